@@ -1,0 +1,2 @@
+//! inertial-platform
+#![forbid(unsafe_code)]

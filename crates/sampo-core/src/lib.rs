@@ -1,0 +1,2 @@
+//! sampo-core
+#![forbid(unsafe_code)]

@@ -1,0 +1,2 @@
+//! sampo-trees
+#![forbid(unsafe_code)]
