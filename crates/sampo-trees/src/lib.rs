@@ -1,2 +1,6 @@
-//! sampo-trees
+//! sampo-trees: gradient-boosted tree ensembles for sampo.
 #![forbid(unsafe_code)]
+
+pub mod model;
+
+pub use model::{MissingType, OutputTransform, Tree, TreeEnsemble, TreeStats};
