@@ -1,0 +1,261 @@
+//! What the controller minimises: the [`Cost`] trait and the quadratic [`QuadraticTracking`] cost.
+//!
+//! # Convention
+//! The stage cost of horizon step `k` sees the input `u_k` and the state it leads to,
+//! `x_{k+1} = f(x_k, u_k)`. The paper sums `l(x(k+n|k), u(k+n|k))` for `n = 0..N-1`; since the
+//! current state `x(k|k)` cannot be influenced, we shift the state index by one so that every
+//! input of the horizon has an effect on the cost. The terminal cost (default 0) sees `x_N`.
+
+use crate::dynamics::Forecast;
+use crate::error::{Error, Result};
+
+/// A cost over one horizon: `sum_k stage(x_{k+1}, u_k, k) + terminal(x_N)`.
+///
+/// Costs may be non-convex and non-differentiable. A non-finite cost marks the sample as invalid
+/// (it gets weight 0).
+pub trait Cost<S>: Send + Sync {
+    /// Stage cost of horizon step `k`: input `control = u_k` and the state it led to,
+    /// `next_state = x_{k+1}`.
+    fn stage(&self, next_state: &S, control: &[f64], k: usize, forecast: &Forecast) -> f64;
+
+    /// Terminal cost of the final state `x_N` (default 0).
+    fn terminal(&self, final_state: &S, forecast: &Forecast) -> f64 {
+        let _ = (final_state, forecast);
+        0.0
+    }
+}
+
+impl<S, C: Cost<S> + ?Sized> Cost<S> for &C {
+    fn stage(&self, next_state: &S, control: &[f64], k: usize, forecast: &Forecast) -> f64 {
+        (**self).stage(next_state, control, k, forecast)
+    }
+    fn terminal(&self, final_state: &S, forecast: &Forecast) -> f64 {
+        (**self).terminal(final_state, forecast)
+    }
+}
+
+/// The largest output dimension [`QuadraticTracking`] supports (outputs are written to a stack
+/// buffer so that cost evaluation never allocates).
+pub const MAX_OUTPUTS: usize = 32;
+
+/// Quadratic tracking of an output map `y(x)` and of a neutral input:
+/// `l(x_{k+1}, u_k, k) = ||y(x_{k+1}) - r_k||^2_Q + ||u_k - u_ref||^2_P`,
+/// optionally with a terminal term `||y(x_N) - r_{N-1}||^2_{Q_N}`.
+///
+/// The reference `r` has one row per horizon step (`horizon x n_y`, row-major); refresh it with
+/// [`QuadraticTracking::reference_mut`] before each control step.
+///
+/// # The input reference `u_ref`
+/// The paper writes `||u||^2_P`. With PWM inputs (valid range 40..60, 50 = zero drive) that would
+/// pull every input towards PWM 0, outside the valid range; the penalty only makes sense about the
+/// neutral input, so `u_ref = 50` there. For a torque input `u_ref = 0`.
+///
+/// The output map writes `y(x)` into a slice of length `n_y` (at most [`MAX_OUTPUTS`]).
+///
+/// # Example
+/// ```
+/// use sampo_core::{Cost, Forecast, QuadraticTracking};
+///
+/// // Track angle x[0] -> 0 with Q = 2, penalise u - 50 with P = 0.5.
+/// let cost = QuadraticTracking::new(
+///     |x: &[f64; 2], y: &mut [f64]| y[0] = x[0],
+///     vec![2.0],
+///     vec![0.5],
+///     vec![50.0],
+///     3,
+/// )
+/// .unwrap();
+/// let l = cost.stage(&[1.0, 0.0], &[52.0], 0, &Forecast::none());
+/// assert!((l - (2.0 * 1.0 + 0.5 * 4.0)).abs() < 1e-12);
+/// ```
+#[derive(Clone, Debug)]
+pub struct QuadraticTracking<F> {
+    output: F,
+    n_y: usize,
+    q: Vec<f64>,
+    p: Vec<f64>,
+    u_ref: Vec<f64>,
+    q_terminal: Option<Vec<f64>>,
+    reference: Vec<f64>,
+    horizon: usize,
+}
+
+impl<F> QuadraticTracking<F> {
+    /// A tracking cost with output weight `q` (`n_y x n_y`, row-major), input weight `p`
+    /// (`n_u x n_u`), neutral input `u_ref` (`n_u`) and a zero reference over `horizon` steps.
+    ///
+    /// `n_y` is deduced from `q` (`q.len() == n_y^2`), `n_u` from `u_ref`. Both weights must be
+    /// finite and symmetric positive semi-definite (checked: symmetry and finiteness; a
+    /// non-negative diagonal).
+    pub fn new(
+        output: F,
+        q: Vec<f64>,
+        p: Vec<f64>,
+        u_ref: Vec<f64>,
+        horizon: usize,
+    ) -> Result<Self> {
+        let n_y = square_dim(&q, "q")?;
+        if n_y > MAX_OUTPUTS {
+            return Err(Error::TooManyOutputs {
+                n_y,
+                max: MAX_OUTPUTS,
+            });
+        }
+        let n_u = u_ref.len();
+        if p.len() != n_u * n_u {
+            return Err(Error::DimensionMismatch {
+                field: "p",
+                expected: n_u * n_u,
+                found: p.len(),
+            });
+        }
+        check_weight(&q, n_y, "q")?;
+        check_weight(&p, n_u, "p")?;
+        if let Some(index) = u_ref.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                field: "u_ref",
+                index,
+            });
+        }
+        if horizon == 0 {
+            return Err(Error::ZeroHorizon);
+        }
+        Ok(Self {
+            output,
+            n_y,
+            q,
+            p,
+            u_ref,
+            q_terminal: None,
+            reference: vec![0.0; horizon * n_y],
+            horizon,
+        })
+    }
+
+    /// Adds a terminal weight `q_terminal` (`n_y x n_y`) on `y(x_N) - r_{N-1}`.
+    pub fn with_terminal(mut self, q_terminal: Vec<f64>) -> Result<Self> {
+        if q_terminal.len() != self.n_y * self.n_y {
+            return Err(Error::DimensionMismatch {
+                field: "q_terminal",
+                expected: self.n_y * self.n_y,
+                found: q_terminal.len(),
+            });
+        }
+        check_weight(&q_terminal, self.n_y, "q_terminal")?;
+        self.q_terminal = Some(q_terminal);
+        Ok(self)
+    }
+
+    /// Output dimension `n_y`.
+    pub fn output_dim(&self) -> usize {
+        self.n_y
+    }
+
+    /// The reference, `horizon x n_y` row-major.
+    pub fn reference(&self) -> &[f64] {
+        &self.reference
+    }
+
+    /// The reference, mutable: row `k` is the target of `y(x_{k+1})`.
+    pub fn reference_mut(&mut self) -> &mut [f64] {
+        &mut self.reference
+    }
+
+    /// The neutral input `u_ref`.
+    pub fn input_reference(&self) -> &[f64] {
+        &self.u_ref
+    }
+
+    fn output_error<S>(&self, state: &S, k: usize, buf: &mut [f64; MAX_OUTPUTS]) -> usize
+    where
+        F: Fn(&S, &mut [f64]),
+    {
+        let n_y = self.n_y;
+        (self.output)(state, &mut buf[..n_y]);
+        let row = k.min(self.horizon - 1);
+        for (e, r) in buf[..n_y]
+            .iter_mut()
+            .zip(&self.reference[row * n_y..(row + 1) * n_y])
+        {
+            *e -= r;
+        }
+        n_y
+    }
+}
+
+impl<S, F> Cost<S> for QuadraticTracking<F>
+where
+    F: Fn(&S, &mut [f64]) + Send + Sync,
+{
+    fn stage(&self, next_state: &S, control: &[f64], k: usize, _forecast: &Forecast) -> f64 {
+        let mut buf = [0.0; MAX_OUTPUTS];
+        let n_y = self.output_error(next_state, k, &mut buf);
+        let tracking = quadratic_form(&self.q, &buf[..n_y]);
+        let n_u = self.u_ref.len();
+        let mut input = 0.0;
+        for i in 0..n_u {
+            let di = control[i] - self.u_ref[i];
+            for j in 0..n_u {
+                input += di * self.p[i * n_u + j] * (control[j] - self.u_ref[j]);
+            }
+        }
+        tracking + input
+    }
+
+    fn terminal(&self, final_state: &S, _forecast: &Forecast) -> f64 {
+        match &self.q_terminal {
+            None => 0.0,
+            Some(qt) => {
+                let mut buf = [0.0; MAX_OUTPUTS];
+                let n_y = self.output_error(final_state, self.horizon - 1, &mut buf);
+                quadratic_form(qt, &buf[..n_y])
+            }
+        }
+    }
+}
+
+/// `e^T W e` for a row-major square `W`.
+fn quadratic_form(w: &[f64], e: &[f64]) -> f64 {
+    let n = e.len();
+    let mut acc = 0.0;
+    for i in 0..n {
+        let mut row = 0.0;
+        for j in 0..n {
+            row += w[i * n + j] * e[j];
+        }
+        acc += e[i] * row;
+    }
+    acc
+}
+
+fn square_dim(w: &[f64], field: &'static str) -> Result<usize> {
+    let n = (w.len() as f64).sqrt().round() as usize;
+    if n * n != w.len() || n == 0 {
+        return Err(Error::NotSquare {
+            field,
+            len: w.len(),
+        });
+    }
+    Ok(n)
+}
+
+fn check_weight(w: &[f64], n: usize, field: &'static str) -> Result<()> {
+    if let Some(index) = w.iter().position(|v| !v.is_finite()) {
+        return Err(Error::NonFinite { field, index });
+    }
+    for i in 0..n {
+        if w[i * n + i] < 0.0 {
+            return Err(Error::NegativeWeight { field, index: i });
+        }
+        for j in 0..i {
+            if w[i * n + j] != w[j * n + i] {
+                return Err(Error::NotSymmetric {
+                    field,
+                    row: i,
+                    col: j,
+                });
+            }
+        }
+    }
+    Ok(())
+}

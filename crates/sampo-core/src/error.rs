@@ -1,0 +1,185 @@
+//! The crate's error type: one variant per kind of invalid input, each naming the field.
+
+/// Everything that can be wrong with settings or data handed to sampo-core.
+///
+/// Running out of iterations or time is not an error: it is a status in the step
+/// report.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// `horizon` must be at least 1.
+    #[error("horizon must be at least 1")]
+    ZeroHorizon,
+    /// The control dimension `n_u` must be at least 1.
+    #[error("the control dimension must be at least 1")]
+    ZeroControlDim,
+    /// `samples` (M_s) must be at least 2.
+    #[error("samples must be at least 2, got {samples}")]
+    TooFewSamples {
+        /// The value given.
+        samples: usize,
+    },
+    /// `iterations` (M_I) must be at least 1.
+    #[error("iterations must be at least 1")]
+    ZeroIterations,
+    /// `batch_size` must be at least 1.
+    #[error("batch_size must be at least 1")]
+    ZeroBatchSize,
+    /// The elite fraction `alpha` must lie in (0, 1].
+    #[error("alpha must lie in (0, 1], got {alpha}")]
+    InvalidEliteFraction {
+        /// The value given.
+        alpha: f64,
+    },
+    /// `ceil(alpha * samples)` must be at least 2.
+    #[error("the elite set has {elites} samples (of {samples}); at least 2 are needed")]
+    TooFewElites {
+        /// Elites implied by `alpha` and `samples`.
+        elites: usize,
+        /// Samples per iteration.
+        samples: usize,
+    },
+    /// The rank slope `phi` must be finite and `>= 0`.
+    #[error("phi must be finite and >= 0, got {phi}")]
+    InvalidPhi {
+        /// The value given.
+        phi: f64,
+    },
+    /// The temperature `lambda` must be finite and `> 0`.
+    #[error("lambda must be finite and > 0, got {lambda}")]
+    InvalidLambda {
+        /// The value given.
+        lambda: f64,
+    },
+    /// An initial variance must be finite and `> 0`.
+    #[error("initial_variance[{index}] must be finite and > 0, got {value}")]
+    NonPositiveVariance {
+        /// Input index.
+        index: usize,
+        /// The value given.
+        value: f64,
+    },
+    /// `min_variance` must be finite and `> 0`.
+    #[error("min_variance must be finite and > 0, got {value}")]
+    InvalidMinVariance {
+        /// The value given.
+        value: f64,
+    },
+    /// A bound is not finite.
+    #[error("bounds[{index}] must be finite, got [{lower}, {upper}]")]
+    NonFiniteBound {
+        /// Input index.
+        index: usize,
+        /// Lower bound given.
+        lower: f64,
+        /// Upper bound given.
+        upper: f64,
+    },
+    /// A lower bound exceeds its upper bound.
+    #[error("bounds[{index}]: lower {lower} exceeds upper {upper}")]
+    InvertedBound {
+        /// Input index.
+        index: usize,
+        /// Lower bound given.
+        lower: f64,
+        /// Upper bound given.
+        upper: f64,
+    },
+    /// A rate limit must be finite and `> 0`.
+    #[error("rate[{index}] must be finite and > 0, got {value}")]
+    InvalidRateLimit {
+        /// Input index.
+        index: usize,
+        /// The value given.
+        value: f64,
+    },
+    /// The neutral (fallback) input must lie inside the hard bounds.
+    #[error("neutral_input[{index}] = {value} lies outside the hard bounds")]
+    NeutralOutsideBounds {
+        /// Input index.
+        index: usize,
+        /// The value given.
+        value: f64,
+    },
+    /// A value that must be finite is not.
+    #[error("{field}[{index}] must be finite")]
+    NonFinite {
+        /// The field.
+        field: &'static str,
+        /// Index of the first offending element.
+        index: usize,
+    },
+    /// A forecast value is not finite.
+    #[error("forecast value {index} is not finite")]
+    NonFiniteForecast {
+        /// Row-major index of the first offending value.
+        index: usize,
+    },
+    /// Two dimensions that must agree do not.
+    #[error("{field}: expected {expected} elements, found {found}")]
+    DimensionMismatch {
+        /// The field whose length is wrong.
+        field: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Actual length.
+        found: usize,
+    },
+    /// A weight matrix is not square.
+    #[error("{field} must be a square matrix (row-major), got {len} elements")]
+    NotSquare {
+        /// The field.
+        field: &'static str,
+        /// Number of elements given.
+        len: usize,
+    },
+    /// A weight matrix is not symmetric.
+    #[error("{field} is not symmetric at ({row}, {col})")]
+    NotSymmetric {
+        /// The field.
+        field: &'static str,
+        /// Row index.
+        row: usize,
+        /// Column index.
+        col: usize,
+    },
+    /// A weight matrix has a negative diagonal element.
+    #[error("{field} has a negative diagonal element at {index}")]
+    NegativeWeight {
+        /// The field.
+        field: &'static str,
+        /// Diagonal index.
+        index: usize,
+    },
+    /// The output map has more outputs than supported.
+    #[error("{n_y} outputs exceed the supported maximum of {max}")]
+    TooManyOutputs {
+        /// Outputs requested.
+        n_y: usize,
+        /// The maximum.
+        max: usize,
+    },
+    /// A dual step size must be finite and `>= 0`.
+    #[error("dual step {field} must be finite and >= 0, got {value}")]
+    InvalidDualStep {
+        /// The field of the schedule.
+        field: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// The multiplier cap must be finite and `> 0`.
+    #[error("max_multiplier must be finite and > 0, got {value}")]
+    InvalidMultiplierCap {
+        /// The value given.
+        value: f64,
+    },
+    /// The cost threshold must not be NaN.
+    #[error("cost_threshold must not be NaN")]
+    NanCostThreshold,
+    /// The deadline must be positive.
+    #[error("the deadline must be positive")]
+    ZeroDeadline,
+}
+
+/// `Result` with [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

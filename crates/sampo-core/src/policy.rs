@@ -1,0 +1,589 @@
+//! The sampling distribution over input sequences: the [`Policy`] trait and the Gaussian
+//! policies [`FullGaussian`] (full covariance, the paper) and [`DiagonalGaussian`].
+//!
+//! A policy is a distribution over the whole input sequence, a vector of `dim = horizon * n_u`
+//! elements, row-major (`u_0` first). Both Gaussians are kept positive definite: variances are
+//! floored at `min_variance`, and a failed Cholesky factorisation is retried with growing jitter
+//! and, as a last resort, replaced by the diagonal; failures are counted, never a panic.
+
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::error::{Error, Result};
+use crate::rng::SampleRng;
+
+/// How the tail of a shifted mean is filled (warm start for the next control step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TailFill<'a> {
+    /// Repeat the last element of the old mean.
+    RepeatLast,
+    /// Use the given input (`n_u` values), e.g. the neutral input or a reference.
+    Value(&'a [f64]),
+}
+
+/// What one fit reports.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FitReport {
+    /// Effective sample size `(sum w)^2 / sum w^2` of the weights used.
+    pub effective_samples: f64,
+    /// The correction factor `H = sum w / ((sum w)^2 - sum w^2)` (paper eq. 9); `NaN` when the
+    /// covariance was not updated.
+    pub h_factor: f64,
+    /// Failed Cholesky attempts during this fit.
+    pub cholesky_failures: u32,
+    /// The weights did not allow a covariance update (fewer than two positive weights); the
+    /// covariance was kept (only the mean was updated if any weight was positive).
+    pub degenerate: bool,
+}
+
+/// A sampling distribution over input sequences (`dim = horizon * n_u`).
+pub trait Policy: Send + Sync {
+    /// Horizon `N`.
+    fn horizon(&self) -> usize;
+
+    /// Inputs per step `n_u`.
+    fn control_dim(&self) -> usize;
+
+    /// Length of one input sequence, `horizon * n_u`.
+    fn dim(&self) -> usize {
+        self.horizon() * self.control_dim()
+    }
+
+    /// The mean input sequence.
+    fn mean(&self) -> &[f64];
+
+    /// Replaces the mean (`mean.len() == dim()`).
+    fn set_mean(&mut self, mean: &[f64]);
+
+    /// Draws one input sequence into `out` (`out.len() == dim()`).
+    fn sample(&self, rng: &mut SampleRng, out: &mut [f64]);
+
+    /// Refits the distribution from weighted samples: `samples` is row-major
+    /// `weights.len() x dim()`, weights are finite and `>= 0` (0 = ignore the sample).
+    fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport;
+
+    /// Shifts the mean one step forward (`u_1..u_{N-1}` become `u_0..u_{N-2}`) and fills the
+    /// last step; the covariance is shifted the same way (the new last step gets its initial
+    /// variance).
+    fn shift(&mut self, tail: TailFill<'_>);
+
+    /// Restores the initial covariance, keeping the mean.
+    fn reset_covariance(&mut self);
+
+    /// Restores the initial mean and covariance.
+    fn reset(&mut self);
+}
+
+/// Settings of the Gaussian policies.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GaussianSettings {
+    /// Prediction horizon `N >= 1`; default 6 (paper).
+    pub horizon: usize,
+    /// Initial mean of each step's input (`n_u` values, repeated over the horizon); default
+    /// `[0.0]`.
+    pub initial_mean: Vec<f64>,
+    /// Initial variance of each input (`n_u` positive values); default `[1.0]`.
+    pub initial_variance: Vec<f64>,
+    /// Variance floor keeping the covariance positive definite (`> 0`); default `1e-9`.
+    pub min_variance: f64,
+}
+
+impl Default for GaussianSettings {
+    /// `horizon = 6`, `initial_mean = [0.0]`, `initial_variance = [1.0]`, `min_variance = 1e-9`.
+    fn default() -> Self {
+        Self {
+            horizon: 6,
+            initial_mean: vec![0.0],
+            initial_variance: vec![1.0],
+            min_variance: 1e-9,
+        }
+    }
+}
+
+impl GaussianSettings {
+    /// Checks every field; one error per violated field.
+    pub fn validate(&self) -> Result<()> {
+        if self.horizon == 0 {
+            return Err(Error::ZeroHorizon);
+        }
+        if self.initial_mean.is_empty() {
+            return Err(Error::ZeroControlDim);
+        }
+        if self.initial_variance.len() != self.initial_mean.len() {
+            return Err(Error::DimensionMismatch {
+                field: "initial_variance",
+                expected: self.initial_mean.len(),
+                found: self.initial_variance.len(),
+            });
+        }
+        if let Some(index) = self.initial_mean.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                field: "initial_mean",
+                index,
+            });
+        }
+        if let Some(index) = self
+            .initial_variance
+            .iter()
+            .position(|v| !(v.is_finite() && *v > 0.0))
+        {
+            return Err(Error::NonPositiveVariance {
+                index,
+                value: self.initial_variance[index],
+            });
+        }
+        if !(self.min_variance.is_finite() && self.min_variance > 0.0) {
+            return Err(Error::InvalidMinVariance {
+                value: self.min_variance,
+            });
+        }
+        Ok(())
+    }
+
+    fn initial_mean_sequence(&self) -> Vec<f64> {
+        self.initial_mean.repeat(self.horizon)
+    }
+
+    fn initial_variance_sequence(&self) -> Vec<f64> {
+        self.initial_variance.repeat(self.horizon)
+    }
+}
+
+/// Weighted sums shared by both fits.
+struct WeightSums {
+    sum: f64,
+    sum_sq: f64,
+    positive: usize,
+}
+
+fn weight_sums(weights: &[f64]) -> WeightSums {
+    let mut s = WeightSums {
+        sum: 0.0,
+        sum_sq: 0.0,
+        positive: 0,
+    };
+    for &w in weights {
+        if w > 0.0 {
+            s.sum += w;
+            s.sum_sq += w * w;
+            s.positive += 1;
+        }
+    }
+    s
+}
+
+/// Weighted mean of the rows of `samples` into `mean`.
+fn weighted_mean(samples: &[f64], weights: &[f64], sum: f64, mean: &mut [f64]) {
+    let d = mean.len();
+    mean.fill(0.0);
+    for (row, &w) in samples.chunks_exact(d).zip(weights) {
+        if w > 0.0 {
+            for (m, &u) in mean.iter_mut().zip(row) {
+                *m += w * u;
+            }
+        }
+    }
+    for m in mean.iter_mut() {
+        *m /= sum;
+    }
+}
+
+/// The paper's `H = sum w / ((sum w)^2 - sum w^2)`, or `None` when it is undefined (fewer than
+/// two effective samples).
+pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
+    let denom = sum * sum - sum_sq;
+    (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
+}
+
+/// Gaussian over the input sequence with a full `dim x dim` covariance (the paper).
+#[derive(Clone, Debug)]
+pub struct FullGaussian {
+    settings: GaussianSettings,
+    mean: Vec<f64>,
+    covariance: Vec<f64>,
+    cholesky: Vec<f64>,
+    scratch: Vec<f64>,
+    cholesky_failures: u64,
+}
+
+impl FullGaussian {
+    /// A policy with mean `initial_mean` and covariance `diag(initial_variance)` on every step.
+    pub fn new(settings: GaussianSettings) -> Result<Self> {
+        settings.validate()?;
+        let mean = settings.initial_mean_sequence();
+        let d = mean.len();
+        let mut policy = Self {
+            mean,
+            covariance: vec![0.0; d * d],
+            cholesky: vec![0.0; d * d],
+            scratch: vec![0.0; d * d],
+            cholesky_failures: 0,
+            settings,
+        };
+        policy.reset_covariance();
+        Ok(policy)
+    }
+
+    /// The settings this policy was built from.
+    pub fn settings(&self) -> &GaussianSettings {
+        &self.settings
+    }
+
+    /// The covariance, `dim x dim` row-major.
+    pub fn covariance(&self) -> &[f64] {
+        &self.covariance
+    }
+
+    /// Replaces the covariance (`dim x dim`, row-major, symmetrised and floored here).
+    pub fn set_covariance(&mut self, covariance: &[f64]) -> Result<()> {
+        let d = self.mean.len();
+        if covariance.len() != d * d {
+            return Err(Error::DimensionMismatch {
+                field: "covariance",
+                expected: d * d,
+                found: covariance.len(),
+            });
+        }
+        if let Some(index) = covariance.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                field: "covariance",
+                index,
+            });
+        }
+        self.scratch.copy_from_slice(covariance);
+        self.install_scratch();
+        Ok(())
+    }
+
+    /// The lower Cholesky factor of the covariance, `dim x dim` row-major.
+    pub fn cholesky(&self) -> &[f64] {
+        &self.cholesky
+    }
+
+    /// Failed Cholesky attempts since construction.
+    pub fn cholesky_failures(&self) -> u64 {
+        self.cholesky_failures
+    }
+
+    /// Symmetrises and floors `scratch`, factorises it (with jitter on failure) and installs it
+    /// as the covariance. Returns the number of failed attempts.
+    fn install_scratch(&mut self) -> u32 {
+        let d = self.mean.len();
+        let floor = self.settings.min_variance;
+        for i in 0..d {
+            for j in 0..i {
+                let s = 0.5 * (self.scratch[i * d + j] + self.scratch[j * d + i]);
+                self.scratch[i * d + j] = s;
+                self.scratch[j * d + i] = s;
+            }
+            let v = self.scratch[i * d + i];
+            self.scratch[i * d + i] = if v.is_finite() { v.max(floor) } else { floor };
+        }
+        let mut failures = 0;
+        let mut jitter = 0.0;
+        loop {
+            if cholesky_lower(&self.scratch, jitter, &mut self.cholesky, d) {
+                break;
+            }
+            failures += 1;
+            if failures > 12 {
+                // Last resort: keep only the (floored) diagonal, which always factorises.
+                for i in 0..d {
+                    for j in 0..d {
+                        if i != j {
+                            self.scratch[i * d + j] = 0.0;
+                        }
+                    }
+                }
+                jitter = 0.0;
+                let ok = cholesky_lower(&self.scratch, 0.0, &mut self.cholesky, d);
+                debug_assert!(ok, "a positive diagonal always factorises");
+                break;
+            }
+            jitter = floor * 10f64.powi(failures as i32);
+        }
+        for i in 0..d {
+            self.scratch[i * d + i] += jitter;
+        }
+        self.covariance.copy_from_slice(&self.scratch);
+        self.cholesky_failures += u64::from(failures);
+        failures
+    }
+}
+
+/// Cholesky `A + jitter I = L L^T` of a row-major `d x d` matrix into `l` (lower, row-major).
+/// Returns `false` when the matrix is not (numerically) positive definite.
+fn cholesky_lower(a: &[f64], jitter: f64, l: &mut [f64], d: usize) -> bool {
+    l.fill(0.0);
+    for i in 0..d {
+        for j in 0..=i {
+            let mut s = a[i * d + j];
+            if i == j {
+                s += jitter;
+            }
+            for k in 0..j {
+                s -= l[i * d + k] * l[j * d + k];
+            }
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    return false;
+                }
+                l[i * d + i] = s.sqrt();
+            } else {
+                l[i * d + j] = s / l[j * d + j];
+            }
+        }
+    }
+    true
+}
+
+impl Policy for FullGaussian {
+    fn horizon(&self) -> usize {
+        self.settings.horizon
+    }
+
+    fn control_dim(&self) -> usize {
+        self.settings.initial_mean.len()
+    }
+
+    fn mean(&self) -> &[f64] {
+        &self.mean
+    }
+
+    fn set_mean(&mut self, mean: &[f64]) {
+        self.mean.copy_from_slice(mean);
+    }
+
+    fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
+        let d = self.mean.len();
+        for z in out.iter_mut() {
+            *z = StandardNormal.sample(rng);
+        }
+        // out = mean + L z, in place: row i of L only reads z_0..z_i, so go from the last row up.
+        for i in (0..d).rev() {
+            let row = &self.cholesky[i * d..i * d + i + 1];
+            let mut acc = 0.0;
+            for (l, z) in row.iter().zip(&out[..=i]) {
+                acc += l * z;
+            }
+            out[i] = self.mean[i] + acc;
+        }
+    }
+
+    fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport {
+        let d = self.mean.len();
+        let sums = weight_sums(weights);
+        let mut report = FitReport {
+            effective_samples: if sums.sum_sq > 0.0 {
+                sums.sum * sums.sum / sums.sum_sq
+            } else {
+                0.0
+            },
+            h_factor: f64::NAN,
+            ..FitReport::default()
+        };
+        if sums.positive == 0 || !sums.sum.is_finite() {
+            report.degenerate = true;
+            return report;
+        }
+        weighted_mean(samples, weights, sums.sum, &mut self.mean);
+        let Some(h) = h_factor(sums.sum, sums.sum_sq).filter(|_| sums.positive >= 2) else {
+            report.degenerate = true;
+            return report;
+        };
+        report.h_factor = h;
+        self.scratch.fill(0.0);
+        for (row, &w) in samples.chunks_exact(d).zip(weights) {
+            if w > 0.0 {
+                for i in 0..d {
+                    let di = w * (row[i] - self.mean[i]);
+                    for j in 0..=i {
+                        self.scratch[i * d + j] += di * (row[j] - self.mean[j]);
+                    }
+                }
+            }
+        }
+        for i in 0..d {
+            for j in 0..=i {
+                let v = h * self.scratch[i * d + j];
+                self.scratch[i * d + j] = v;
+                self.scratch[j * d + i] = v;
+            }
+        }
+        report.cholesky_failures = self.install_scratch();
+        report
+    }
+
+    fn shift(&mut self, tail: TailFill<'_>) {
+        let n_u = self.control_dim();
+        let d = self.mean.len();
+        let last = d - n_u;
+        self.mean.copy_within(n_u.., 0);
+        match tail {
+            // `copy_within` left the old last step in place.
+            TailFill::RepeatLast => {}
+            TailFill::Value(v) => self.mean[last..].copy_from_slice(&v[..n_u]),
+        }
+        // Shift the covariance blocks up-left; the new last step gets its initial variance.
+        self.scratch.fill(0.0);
+        for i in 0..last {
+            for j in 0..last {
+                self.scratch[i * d + j] = self.covariance[(i + n_u) * d + j + n_u];
+            }
+        }
+        for i in 0..n_u {
+            self.scratch[(last + i) * d + last + i] = self.settings.initial_variance[i];
+        }
+        self.install_scratch();
+    }
+
+    fn reset_covariance(&mut self) {
+        let d = self.mean.len();
+        self.scratch.fill(0.0);
+        let variance = self.settings.initial_variance_sequence();
+        for (i, v) in variance.iter().enumerate() {
+            self.scratch[i * d + i] = *v;
+        }
+        self.install_scratch();
+    }
+
+    fn reset(&mut self) {
+        let mean = self.settings.initial_mean_sequence();
+        self.mean.copy_from_slice(&mean);
+        self.reset_covariance();
+    }
+}
+
+/// Gaussian over the input sequence with a diagonal covariance (independent inputs).
+#[derive(Clone, Debug)]
+pub struct DiagonalGaussian {
+    settings: GaussianSettings,
+    mean: Vec<f64>,
+    variance: Vec<f64>,
+    std_dev: Vec<f64>,
+}
+
+impl DiagonalGaussian {
+    /// A policy with mean `initial_mean` and variance `initial_variance` on every step.
+    pub fn new(settings: GaussianSettings) -> Result<Self> {
+        settings.validate()?;
+        let mean = settings.initial_mean_sequence();
+        let variance = settings.initial_variance_sequence();
+        let std_dev = variance.iter().map(|v| v.sqrt()).collect();
+        Ok(Self {
+            settings,
+            mean,
+            variance,
+            std_dev,
+        })
+    }
+
+    /// The settings this policy was built from.
+    pub fn settings(&self) -> &GaussianSettings {
+        &self.settings
+    }
+
+    /// The variances (`dim`).
+    pub fn variance(&self) -> &[f64] {
+        &self.variance
+    }
+
+    fn set_variance_at(&mut self, i: usize, v: f64) {
+        let floor = self.settings.min_variance;
+        let v = if v.is_finite() {
+            v.max(floor)
+        } else {
+            self.settings.initial_variance[i % self.control_dim()]
+        };
+        self.variance[i] = v;
+        self.std_dev[i] = v.sqrt();
+    }
+}
+
+impl Policy for DiagonalGaussian {
+    fn horizon(&self) -> usize {
+        self.settings.horizon
+    }
+
+    fn control_dim(&self) -> usize {
+        self.settings.initial_mean.len()
+    }
+
+    fn mean(&self) -> &[f64] {
+        &self.mean
+    }
+
+    fn set_mean(&mut self, mean: &[f64]) {
+        self.mean.copy_from_slice(mean);
+    }
+
+    fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
+        for ((o, m), s) in out.iter_mut().zip(&self.mean).zip(&self.std_dev) {
+            let z: f64 = StandardNormal.sample(rng);
+            *o = m + s * z;
+        }
+    }
+
+    fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport {
+        let d = self.mean.len();
+        let sums = weight_sums(weights);
+        let mut report = FitReport {
+            effective_samples: if sums.sum_sq > 0.0 {
+                sums.sum * sums.sum / sums.sum_sq
+            } else {
+                0.0
+            },
+            h_factor: f64::NAN,
+            ..FitReport::default()
+        };
+        if sums.positive == 0 || !sums.sum.is_finite() {
+            report.degenerate = true;
+            return report;
+        }
+        weighted_mean(samples, weights, sums.sum, &mut self.mean);
+        let Some(h) = h_factor(sums.sum, sums.sum_sq).filter(|_| sums.positive >= 2) else {
+            report.degenerate = true;
+            return report;
+        };
+        report.h_factor = h;
+        for i in 0..d {
+            let mut acc = 0.0;
+            for (row, &w) in samples.chunks_exact(d).zip(weights) {
+                if w > 0.0 {
+                    let e = row[i] - self.mean[i];
+                    acc += w * e * e;
+                }
+            }
+            self.set_variance_at(i, h * acc);
+        }
+        report
+    }
+
+    fn shift(&mut self, tail: TailFill<'_>) {
+        let n_u = self.control_dim();
+        let d = self.mean.len();
+        let last = d - n_u;
+        self.mean.copy_within(n_u.., 0);
+        self.variance.copy_within(n_u.., 0);
+        self.std_dev.copy_within(n_u.., 0);
+        match tail {
+            // `copy_within` left the old last step in place.
+            TailFill::RepeatLast => {}
+            TailFill::Value(v) => self.mean[last..].copy_from_slice(&v[..n_u]),
+        }
+        for i in 0..n_u {
+            self.set_variance_at(last + i, self.settings.initial_variance[i]);
+        }
+    }
+
+    fn reset_covariance(&mut self) {
+        for i in 0..self.mean.len() {
+            self.set_variance_at(i, self.settings.initial_variance[i % self.control_dim()]);
+        }
+    }
+
+    fn reset(&mut self) {
+        let mean = self.settings.initial_mean_sequence();
+        self.mean.copy_from_slice(&mean);
+        self.reset_covariance();
+    }
+}

@@ -1,0 +1,151 @@
+//! How sorted sample costs become weights: the [`Weighting`] trait and the provided
+//! [`SigmoidRankElites`] (the paper), [`UniformElites`] (cross-entropy method) and
+//! [`Exponential`] (MPPI / path integral).
+
+use crate::error::{Error, Result};
+
+/// Turns the finite sample costs, sorted ascending, into non-negative weights.
+pub trait Weighting: Send + Sync {
+    /// Checks the parameters for `samples` samples per iteration.
+    fn validate(&self, samples: usize) -> Result<()>;
+
+    /// Writes one weight per cost. `sorted_costs` holds the finite costs in ascending order
+    /// (possibly fewer than `total_samples` when some samples were invalid); `weights` has the
+    /// same length. At least one weight must be positive when `sorted_costs` is non-empty.
+    fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]);
+}
+
+impl<W: Weighting + ?Sized> Weighting for &W {
+    fn validate(&self, samples: usize) -> Result<()> {
+        (**self).validate(samples)
+    }
+    fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
+        (**self).weights(sorted_costs, total_samples, weights);
+    }
+}
+
+/// Size of the elite set, `ceil(alpha * samples)` (paper: `i_beta = alpha M_s`).
+pub fn elite_count(alpha: f64, samples: usize) -> usize {
+    ((alpha * samples as f64).ceil() as usize).min(samples)
+}
+
+fn validate_alpha(alpha: f64, samples: usize) -> Result<()> {
+    if !(alpha > 0.0 && alpha <= 1.0) {
+        return Err(Error::InvalidEliteFraction { alpha });
+    }
+    let elites = elite_count(alpha, samples);
+    if elites < 2 {
+        return Err(Error::TooFewElites { elites, samples });
+    }
+    Ok(())
+}
+
+/// The paper's weights (eqs. 7-8): `c_m = 1 / (1 + exp(phi * S_m))` for the elite set of size
+/// `ceil(alpha * M_s)`, 0 outside it.
+///
+/// Ranks `S_m` start at **1** for the best sample, as the paper's indices `N[1, M_s]` do.
+/// When invalid samples leave fewer finite costs than elites, all finite samples are elites.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SigmoidRankElites {
+    /// Elite fraction `alpha` in (0, 1]; paper: 0.4.
+    pub alpha: f64,
+    /// Rank slope `phi >= 0`; paper: 0.02.
+    pub phi: f64,
+}
+
+impl Default for SigmoidRankElites {
+    /// The paper's values: `alpha = 0.4`, `phi = 0.02`.
+    fn default() -> Self {
+        Self {
+            alpha: 0.4,
+            phi: 0.02,
+        }
+    }
+}
+
+impl Weighting for SigmoidRankElites {
+    fn validate(&self, samples: usize) -> Result<()> {
+        validate_alpha(self.alpha, samples)?;
+        if !(self.phi.is_finite() && self.phi >= 0.0) {
+            return Err(Error::InvalidPhi { phi: self.phi });
+        }
+        Ok(())
+    }
+
+    fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
+        let elites = elite_count(self.alpha, total_samples).min(sorted_costs.len());
+        for (rank0, w) in weights.iter_mut().enumerate() {
+            *w = if rank0 < elites {
+                let rank = (rank0 + 1) as f64;
+                1.0 / (1.0 + (self.phi * rank).exp())
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+/// Equal weights on the elite set of size `ceil(alpha * M_s)` (the cross-entropy method).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UniformElites {
+    /// Elite fraction `alpha` in (0, 1]; default 0.4 (as the paper's sigmoid weighting).
+    pub alpha: f64,
+}
+
+impl Default for UniformElites {
+    /// `alpha = 0.4`.
+    fn default() -> Self {
+        Self { alpha: 0.4 }
+    }
+}
+
+impl Weighting for UniformElites {
+    fn validate(&self, samples: usize) -> Result<()> {
+        validate_alpha(self.alpha, samples)
+    }
+
+    fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
+        let elites = elite_count(self.alpha, total_samples).min(sorted_costs.len());
+        for (rank0, w) in weights.iter_mut().enumerate() {
+            *w = if rank0 < elites { 1.0 } else { 0.0 };
+        }
+    }
+}
+
+/// Exponential (softmin) weights `exp(-(J_m - J_min) / lambda)` over all samples (MPPI / path
+/// integral control). Subtracting the best cost keeps the weights in (0, 1] without overflow.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Exponential {
+    /// Temperature `lambda > 0`; default 1.
+    pub lambda: f64,
+}
+
+impl Default for Exponential {
+    /// `lambda = 1`.
+    fn default() -> Self {
+        Self { lambda: 1.0 }
+    }
+}
+
+impl Weighting for Exponential {
+    fn validate(&self, samples: usize) -> Result<()> {
+        if samples < 2 {
+            return Err(Error::TooFewSamples { samples });
+        }
+        if !(self.lambda.is_finite() && self.lambda > 0.0) {
+            return Err(Error::InvalidLambda {
+                lambda: self.lambda,
+            });
+        }
+        Ok(())
+    }
+
+    fn weights(&self, sorted_costs: &[f64], _total_samples: usize, weights: &mut [f64]) {
+        let Some(&best) = sorted_costs.first() else {
+            return;
+        };
+        for (w, &j) in weights.iter_mut().zip(sorted_costs) {
+            *w = (-(j - best) / self.lambda).exp();
+        }
+    }
+}
