@@ -19,6 +19,12 @@ pub enum Error {
         /// The value given.
         samples: usize,
     },
+    /// `samples` must fit the 32-bit sample index of the random streams.
+    #[error("samples must be at most 2^32 - 1, got {samples}")]
+    TooManySamples {
+        /// The value given.
+        samples: usize,
+    },
     /// `iterations` (M_I) must be at least 1.
     #[error("iterations must be at least 1")]
     ZeroIterations,

@@ -8,16 +8,27 @@
 
 pub mod constraint;
 pub mod cost;
+pub mod dual;
 pub mod dynamics;
 pub mod error;
+pub mod mcem;
 pub mod policy;
+pub mod receding;
 pub mod rng;
 pub mod weighting;
 
 pub use constraint::{BoxRate, Constraint, InputBounds, Unconstrained};
 pub use cost::{Cost, QuadraticTracking};
+pub use dual::{Dual, DualSettings, StepSchedule};
 pub use dynamics::{Dynamics, Forecast};
 pub use error::{Error, Result};
+pub use mcem::{
+    IterationInfo, McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Problem,
+    Status, StepInput,
+};
 pub use policy::{DiagonalGaussian, FitReport, FullGaussian, GaussianSettings, Policy, TailFill};
+pub use receding::{
+    ControllerSettings, CovarianceReset, RecedingHorizon, SafetyNet, StepReport, WarmStartTail,
+};
 pub use rng::{SampleRng, StreamKey};
 pub use weighting::{Exponential, SigmoidRankElites, UniformElites, Weighting};

@@ -1,0 +1,183 @@
+//! The Lagrange dual of Section 3.2: one multiplier `nu_j >= 0` per constraint component.
+//!
+//! Samples are ranked by the dual cost `J(u) + sum_j nu_j max(C_j(u), 0)`, and after every
+//! iteration `i` the multipliers take a (sub)gradient ascent step (Algorithm 1, line 10):
+//! `nu_j <- nu_j + beta_i * sum_m max(C_j(u_m), 0)`. The multipliers persist across control
+//! steps (they are a property of the problem, not of one step) and stay finite and `>= 0`: the
+//! update only adds non-negative finite terms and is capped at
+//! [`DualSettings::max_multiplier`].
+
+use crate::error::{Error, Result};
+
+/// Step sizes `beta_i` of the multiplier update, indexed by the iteration `i` within a control
+/// step (the paper's `{beta_{l,0}, beta_{l,1}, ...}`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StepSchedule {
+    /// `beta_i = beta`.
+    Constant {
+        /// The step size, finite and `>= 0` (0 freezes the multipliers).
+        beta: f64,
+    },
+    /// `beta_i = beta0 / (i + 1)`.
+    Harmonic {
+        /// The first step size, finite and `>= 0`.
+        beta0: f64,
+    },
+    /// `beta_i = beta0 * ratio^i`.
+    Geometric {
+        /// The first step size, finite and `>= 0`.
+        beta0: f64,
+        /// The ratio, finite and `>= 0`.
+        ratio: f64,
+    },
+}
+
+impl StepSchedule {
+    /// The step size of iteration `i`.
+    pub fn beta(&self, i: usize) -> f64 {
+        match *self {
+            Self::Constant { beta } => beta,
+            Self::Harmonic { beta0 } => beta0 / (i as f64 + 1.0),
+            Self::Geometric { beta0, ratio } => beta0 * ratio.powi(i.min(i32::MAX as usize) as i32),
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let check = |field: &'static str, value: f64| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::InvalidDualStep { field, value })
+            }
+        };
+        match *self {
+            Self::Constant { beta } => check("beta", beta),
+            Self::Harmonic { beta0 } => check("beta0", beta0),
+            Self::Geometric { beta0, ratio } => {
+                check("beta0", beta0)?;
+                check("ratio", ratio)
+            }
+        }
+    }
+}
+
+/// Settings of the dual update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DualSettings {
+    /// Step sizes; default `Constant { beta: 0.1 }`. The right scale depends on the cost: a
+    /// violation of size `v` in all `M_s` samples raises `nu` by `beta * M_s * v` per iteration.
+    pub schedule: StepSchedule,
+    /// Upper cap on every multiplier (finite, `> 0`); default `1e9`.
+    pub max_multiplier: f64,
+}
+
+impl Default for DualSettings {
+    /// `schedule = Constant { beta: 0.1 }`, `max_multiplier = 1e9`.
+    fn default() -> Self {
+        Self {
+            schedule: StepSchedule::Constant { beta: 0.1 },
+            max_multiplier: 1e9,
+        }
+    }
+}
+
+impl DualSettings {
+    /// Checks every field; one error per violated field.
+    pub fn validate(&self) -> Result<()> {
+        self.schedule.validate()?;
+        if !(self.max_multiplier.is_finite() && self.max_multiplier > 0.0) {
+            return Err(Error::InvalidMultiplierCap {
+                value: self.max_multiplier,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The multipliers and their update rule.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dual {
+    settings: DualSettings,
+    multipliers: Vec<f64>,
+}
+
+impl Dual {
+    /// Zero multipliers for `components` constraint components.
+    pub fn new(settings: DualSettings, components: usize) -> Result<Self> {
+        settings.validate()?;
+        Ok(Self {
+            settings,
+            multipliers: vec![0.0; components],
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &DualSettings {
+        &self.settings
+    }
+
+    /// The current multipliers (all finite and `>= 0`).
+    pub fn multipliers(&self) -> &[f64] {
+        &self.multipliers
+    }
+
+    /// Sets all multipliers to 0.
+    pub fn reset(&mut self) {
+        self.multipliers.fill(0.0);
+    }
+
+    /// The penalty `sum_j nu_j max(C_j, 0)` of one sample's constraint values; `NaN` values of
+    /// `C` make the penalty `NaN` (the sample is then invalid).
+    pub fn penalty(&self, constraint_values: &[f64]) -> f64 {
+        let mut p = 0.0;
+        for (nu, &c) in self.multipliers.iter().zip(constraint_values) {
+            if c.is_nan() {
+                return f64::NAN;
+            }
+            if c > 0.0 && *nu > 0.0 {
+                p += nu * c;
+            }
+        }
+        p
+    }
+
+    /// One ascent step with the step size of `iteration`: `constraint_values` holds one row of
+    /// `C` per sample (row-major, rows with a non-finite value are skipped); rows with
+    /// `valid[m] == false` are skipped too.
+    pub fn update(&mut self, iteration: usize, constraint_values: &[f64], valid: &[bool]) {
+        let n_c = self.multipliers.len();
+        if n_c == 0 {
+            return;
+        }
+        let beta = self.settings.schedule.beta(iteration);
+        if !(beta > 0.0 && beta.is_finite()) {
+            return;
+        }
+        let cap = self.settings.max_multiplier;
+        for (row, _) in constraint_values
+            .chunks_exact(n_c)
+            .zip(valid)
+            .filter(|(row, ok)| **ok && row.iter().all(|c| c.is_finite()))
+        {
+            for (nu, &c) in self.multipliers.iter_mut().zip(row) {
+                if c > 0.0 {
+                    *nu = (*nu + beta * c).min(cap);
+                }
+            }
+        }
+    }
+}
+
+/// Total positive part `sum_j max(C_j, 0)` of one constraint row (non-finite rows give `NaN`).
+pub fn total_violation(constraint_values: &[f64]) -> f64 {
+    let mut v = 0.0;
+    for &c in constraint_values {
+        if !c.is_finite() {
+            return f64::NAN;
+        }
+        if c > 0.0 {
+            v += c;
+        }
+    }
+    v
+}

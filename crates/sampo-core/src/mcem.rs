@@ -1,0 +1,595 @@
+//! The Monte-Carlo expectation-maximisation optimizer ([`McEm`], Algorithm 1 of the paper) and
+//! its caller-owned [`McEmWorkspace`].
+//!
+//! One iteration: draw `M_s` input sequences from the policy, roll each through the dynamics and
+//! the cost, add the dual penalty, sort, weight (expectation), refit the policy from the weighted
+//! samples (maximisation) and take one dual ascent step. Iterations stop after `M_I`, when the
+//! best cost reaches the threshold, or before one that would overrun the deadline.
+//!
+//! # Determinism and parallelism
+//! Sample `m` of iteration `i` at control step `t` draws from its own stream
+//! [`StreamKey`]`{ seed, t, i, m }`; rollouts of different samples are independent; every
+//! reduction (sorting, weights, fit, dual step) runs sequentially in sample order. Results are
+//! therefore bit-identical with or without the `parallel` feature and for any thread count.
+//! Samples are processed in batches of [`McEmSettings::batch_size`]: one
+//! [`Dynamics::step_batch`] call per horizon step and batch, and one rayon task per batch (with a
+//! single batch no rayon task is spawned at all).
+//!
+//! # Allocation
+//! The workspace grows to the problem's size on the first call and is reused afterwards: later
+//! iterations allocate nothing (checked by the `allocation` test with a counting allocator, on
+//! the single-batch path), provided the state's `clone_from` reuses its buffers.
+
+use std::time::{Duration, Instant};
+
+use crate::constraint::Constraint;
+use crate::cost::Cost;
+use crate::dual::{Dual, total_violation};
+use crate::dynamics::{Dynamics, Forecast};
+use crate::error::{Error, Result};
+use crate::policy::Policy;
+use crate::rng::StreamKey;
+use crate::weighting::Weighting;
+
+/// Settings of the optimizer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct McEmSettings {
+    /// Samples per iteration `M_s >= 2`; default 50 (paper).
+    pub samples: usize,
+    /// Maximum iterations per control step `M_I >= 1`; default 5 (paper).
+    pub iterations: usize,
+    /// Stop early once the best (dual) cost is `<=` this; default `-inf` (never).
+    pub cost_threshold: f64,
+    /// Seed of all random streams; default 0.
+    pub seed: u64,
+    /// Samples per [`Dynamics::step_batch`] call and per parallel task (`>= 1`); default 64.
+    /// Results do not depend on it.
+    pub batch_size: usize,
+    /// Project every sample with [`Constraint::project`] before its rollout; default `false`
+    /// (the paper leaves the samples as drawn and lets the dual penalise violations).
+    pub project_samples: bool,
+}
+
+impl Default for McEmSettings {
+    /// `samples = 50`, `iterations = 5`, `cost_threshold = -inf`, `seed = 0`, `batch_size = 64`,
+    /// `project_samples = false`.
+    fn default() -> Self {
+        Self {
+            samples: 50,
+            iterations: 5,
+            cost_threshold: f64::NEG_INFINITY,
+            seed: 0,
+            batch_size: 64,
+            project_samples: false,
+        }
+    }
+}
+
+impl McEmSettings {
+    /// Checks every field; one error per violated field.
+    pub fn validate(&self) -> Result<()> {
+        if self.samples < 2 {
+            return Err(Error::TooFewSamples {
+                samples: self.samples,
+            });
+        }
+        if self.samples > u32::MAX as usize {
+            return Err(Error::TooManySamples {
+                samples: self.samples,
+            });
+        }
+        if self.iterations == 0 {
+            return Err(Error::ZeroIterations);
+        }
+        if self.cost_threshold.is_nan() {
+            return Err(Error::NanCostThreshold);
+        }
+        if self.batch_size == 0 {
+            return Err(Error::ZeroBatchSize);
+        }
+        Ok(())
+    }
+}
+
+/// How an optimization (one control step) ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Status {
+    /// The best cost reached the threshold.
+    Converged,
+    /// All `M_I` iterations ran.
+    MaxIterations,
+    /// Stopped before an iteration that would have overrun the deadline.
+    DeadlineReached,
+    /// Every sample of an iteration had a non-finite rollout or cost, or the policy produced a
+    /// non-finite input; the controller fell back to a safe input.
+    NumericalError,
+}
+
+/// The borrowed pieces of one optimization problem.
+#[derive(Clone, Copy, Debug)]
+pub struct Problem<D, C, K> {
+    /// The model.
+    pub dynamics: D,
+    /// The cost.
+    pub cost: C,
+    /// The constraint.
+    pub constraint: K,
+}
+
+/// Per-control-step inputs of [`McEm::optimize`].
+#[derive(Clone, Copy, Debug)]
+pub struct StepInput<'a, S> {
+    /// The current state `x(k)`.
+    pub state: &'a S,
+    /// Exogenous inputs over the horizon.
+    pub forecast: &'a Forecast,
+    /// The input applied at the previous control step (for rate limits).
+    pub previous_input: Option<&'a [f64]>,
+    /// The control step (selects the random streams).
+    pub control_step: u64,
+    /// Absolute deadline: no iteration starts that would end after it (estimated from the
+    /// longest iteration so far). The first iteration always runs.
+    pub deadline: Option<Instant>,
+}
+
+/// What one iteration reports to an [`Observer`].
+#[derive(Clone, Copy, Debug)]
+pub struct IterationInfo<'a> {
+    /// Control step.
+    pub control_step: u64,
+    /// Iteration within the control step (0-based).
+    pub iteration: usize,
+    /// Lowest dual cost among the samples.
+    pub best_cost: f64,
+    /// Mean dual cost of the valid samples.
+    pub mean_cost: f64,
+    /// Effective sample size of the weights.
+    pub effective_samples: f64,
+    /// Samples with a finite cost.
+    pub valid_samples: usize,
+    /// Mean over valid samples of `sum_j max(C_j(u_m), 0)`.
+    pub sample_violation: f64,
+    /// The policy mean after the update.
+    pub mean: &'a [f64],
+    /// The multipliers after the update.
+    pub multipliers: &'a [f64],
+}
+
+/// A hook called after every iteration (for logging and plots). The default does nothing.
+pub trait Observer {
+    /// Called after each iteration.
+    fn on_iteration(&mut self, info: &IterationInfo<'_>) {
+        let _ = info;
+    }
+}
+
+/// The observer that does nothing.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoObserver;
+
+impl Observer for NoObserver {}
+
+impl<F: FnMut(&IterationInfo<'_>)> Observer for F {
+    fn on_iteration(&mut self, info: &IterationInfo<'_>) {
+        self(info);
+    }
+}
+
+/// The result of one optimization.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outcome {
+    /// How it ended.
+    pub status: Status,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Lowest dual cost of the last iteration (`NaN` if no sample was valid).
+    pub best_cost: f64,
+    /// Mean dual cost of the valid samples of the last iteration.
+    pub mean_cost: f64,
+    /// Effective sample size of the last iteration's weights.
+    pub effective_samples: f64,
+    /// Samples with a non-finite cost over all iterations.
+    pub invalid_samples: usize,
+    /// Mean total violation of the last iteration's valid samples.
+    pub sample_violation: f64,
+    /// Failed Cholesky attempts during the fits.
+    pub cholesky_failures: u32,
+}
+
+/// Buffers of the optimizer, owned by the caller and reused across calls.
+#[derive(Clone, Debug, Default)]
+pub struct McEmWorkspace<S> {
+    samples: Vec<f64>,
+    costs: Vec<f64>,
+    constraint_values: Vec<f64>,
+    states: Vec<S>,
+    controls: Vec<f64>,
+    order: Vec<usize>,
+    sorted_costs: Vec<f64>,
+    sorted_weights: Vec<f64>,
+    weights: Vec<f64>,
+    valid: Vec<bool>,
+}
+
+impl<S: Clone> McEmWorkspace<S> {
+    /// An empty workspace (sized on the first call).
+    pub fn new() -> Self {
+        Self {
+            samples: Vec::new(),
+            costs: Vec::new(),
+            constraint_values: Vec::new(),
+            states: Vec::new(),
+            controls: Vec::new(),
+            order: Vec::new(),
+            sorted_costs: Vec::new(),
+            sorted_weights: Vec::new(),
+            weights: Vec::new(),
+            valid: Vec::new(),
+        }
+    }
+
+    /// The samples of the last iteration, row-major `M_s x dim`.
+    pub fn samples(&self) -> &[f64] {
+        &self.samples
+    }
+
+    /// The constraint values `C(u_m)` of the last iteration's samples, row-major `M_s x n_c`.
+    pub fn constraint_values(&self, n_c: usize) -> &[f64] {
+        &self.constraint_values[..self.costs.len() * n_c]
+    }
+
+    /// The dual costs of the last iteration's samples (`NaN`/`inf` = invalid).
+    pub fn costs(&self) -> &[f64] {
+        &self.costs
+    }
+
+    /// The weights of the last iteration's samples.
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    fn prepare(&mut self, m: usize, d: usize, n_u: usize, n_c: usize, x0: &S) {
+        resize(&mut self.samples, m * d);
+        resize(&mut self.costs, m);
+        resize(&mut self.constraint_values, m * n_c.max(1));
+        resize(&mut self.controls, m * n_u);
+        resize(&mut self.sorted_costs, m);
+        resize(&mut self.sorted_weights, m);
+        resize(&mut self.weights, m);
+        if self.valid.len() != m {
+            self.valid.resize(m, false);
+        }
+        if self.order.len() != m {
+            self.order.resize(m, 0);
+        }
+        if self.states.len() != m {
+            self.states.resize(m, x0.clone());
+        }
+    }
+}
+
+fn resize(v: &mut Vec<f64>, n: usize) {
+    if v.len() != n {
+        v.resize(n, 0.0);
+    }
+}
+
+/// Everything a batch of samples needs, shared read-only by all batches.
+struct BatchContext<'a, D: Dynamics, C, K, P> {
+    problem: &'a Problem<D, C, K>,
+    policy: &'a P,
+    input: &'a StepInput<'a, D::State>,
+    seed: u64,
+    iteration: u32,
+    project: bool,
+}
+
+/// The disjoint slices of the workspace one batch writes.
+struct BatchSlices<'a, S> {
+    first_sample: usize,
+    samples: &'a mut [f64],
+    states: &'a mut [S],
+    costs: &'a mut [f64],
+    constraint_values: &'a mut [f64],
+    controls: &'a mut [f64],
+    n_c: usize,
+}
+
+impl<D, C, K, P> BatchContext<'_, D, C, K, P>
+where
+    D: Dynamics,
+    C: Cost<D::State>,
+    K: Constraint,
+    P: Policy,
+{
+    /// Draws, rolls out and evaluates one batch of samples.
+    fn run(&self, b: BatchSlices<'_, D::State>) {
+        let d = self.policy.dim();
+        let n_u = self.policy.control_dim();
+        let n_c = b.n_c;
+        let horizon = self.policy.horizon();
+        let forecast = self.input.forecast;
+        let previous = self.input.previous_input;
+        for (j, sample) in b.samples.chunks_exact_mut(d).enumerate() {
+            let mut rng = StreamKey {
+                seed: self.seed,
+                control_step: self.input.control_step,
+                iteration: self.iteration,
+                sample: (b.first_sample + j) as u32,
+            }
+            .rng();
+            self.policy.sample(&mut rng, sample);
+            if self.project {
+                self.problem.constraint.project(sample, previous);
+            }
+        }
+        for state in b.states.iter_mut() {
+            state.clone_from(self.input.state);
+        }
+        b.costs.fill(0.0);
+        for k in 0..horizon {
+            for (control, sample) in b
+                .controls
+                .chunks_exact_mut(n_u)
+                .zip(b.samples.chunks_exact(d))
+            {
+                control.copy_from_slice(&sample[k * n_u..(k + 1) * n_u]);
+            }
+            self.problem
+                .dynamics
+                .step_batch(b.states, b.controls, k, forecast);
+            for ((cost, state), control) in b
+                .costs
+                .iter_mut()
+                .zip(b.states.iter())
+                .zip(b.controls.chunks_exact(n_u))
+            {
+                *cost += self.problem.cost.stage(state, control, k, forecast);
+            }
+        }
+        for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
+            *cost += self.problem.cost.terminal(state, forecast);
+        }
+        if n_c > 0 {
+            for (values, sample) in b
+                .constraint_values
+                .chunks_exact_mut(n_c)
+                .zip(b.samples.chunks_exact(d))
+            {
+                self.problem.constraint.evaluate(sample, previous, values);
+            }
+        }
+    }
+}
+
+/// The MC-EM optimizer: settings and weighting (validated on construction).
+#[derive(Clone, Debug)]
+pub struct McEm<W> {
+    settings: McEmSettings,
+    weighting: W,
+}
+
+impl<W: Weighting> McEm<W> {
+    /// Validates the settings and the weighting for `settings.samples`.
+    pub fn new(settings: McEmSettings, weighting: W) -> Result<Self> {
+        settings.validate()?;
+        weighting.validate(settings.samples)?;
+        Ok(Self {
+            settings,
+            weighting,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &McEmSettings {
+        &self.settings
+    }
+
+    /// The weighting.
+    pub fn weighting(&self) -> &W {
+        &self.weighting
+    }
+
+    /// Runs up to `M_I` iterations from the policy's current distribution, updating `policy` and
+    /// `dual` in place.
+    ///
+    /// # Panics
+    /// If the dimensions of the pieces disagree (the policy's `control_dim` differs from the
+    /// dynamics', or `dual` has a different number of components than the constraint):
+    /// [`crate::RecedingHorizon::new`] checks them once with typed errors.
+    pub fn optimize<D, C, K, P>(
+        &self,
+        problem: &Problem<D, C, K>,
+        policy: &mut P,
+        dual: &mut Dual,
+        workspace: &mut McEmWorkspace<D::State>,
+        input: &StepInput<'_, D::State>,
+        observer: &mut dyn Observer,
+    ) -> Outcome
+    where
+        D: Dynamics,
+        C: Cost<D::State>,
+        K: Constraint,
+        P: Policy,
+    {
+        let m = self.settings.samples;
+        let d = policy.dim();
+        let n_u = policy.control_dim();
+        let n_c = problem.constraint.components(policy.horizon());
+        assert_eq!(
+            n_u,
+            problem.dynamics.control_dim(),
+            "policy and dynamics disagree on n_u"
+        );
+        assert_eq!(
+            n_c,
+            dual.multipliers().len(),
+            "dual and constraint disagree on components"
+        );
+        workspace.prepare(m, d, n_u, n_c, input.state);
+
+        let mut outcome = Outcome {
+            status: Status::MaxIterations,
+            iterations: 0,
+            best_cost: f64::NAN,
+            mean_cost: f64::NAN,
+            effective_samples: 0.0,
+            invalid_samples: 0,
+            sample_violation: f64::NAN,
+            cholesky_failures: 0,
+        };
+        let mut longest = Duration::ZERO;
+        for iteration in 0..self.settings.iterations {
+            let started = Instant::now();
+            if let Some(deadline) = input.deadline {
+                if iteration > 0 && started + longest > deadline {
+                    outcome.status = Status::DeadlineReached;
+                    break;
+                }
+            }
+            let context = BatchContext {
+                problem,
+                policy: &*policy,
+                input,
+                seed: self.settings.seed,
+                iteration: iteration.min(u32::MAX as usize) as u32,
+                project: self.settings.project_samples,
+            };
+            evaluate_all(&context, workspace, self.settings.batch_size, d, n_u, n_c);
+
+            // Expectation: dual costs, validity, ranking, weights.
+            let ws = &mut *workspace;
+            let mut valid_count = 0;
+            let mut violation_sum = 0.0;
+            for s in 0..m {
+                let row = &ws.constraint_values[s * n_c..(s + 1) * n_c];
+                let total = ws.costs[s] + dual.penalty(row);
+                let violation = total_violation(row);
+                let ok = total.is_finite() && violation.is_finite();
+                ws.costs[s] = if ok { total } else { f64::NAN };
+                ws.valid[s] = ok;
+                if ok {
+                    ws.order[valid_count] = s;
+                    valid_count += 1;
+                    violation_sum += violation;
+                }
+            }
+            outcome.iterations = iteration + 1;
+            outcome.invalid_samples += m - valid_count;
+            if valid_count == 0 {
+                outcome.status = Status::NumericalError;
+                outcome.best_cost = f64::NAN;
+                outcome.mean_cost = f64::NAN;
+                outcome.effective_samples = 0.0;
+                outcome.sample_violation = f64::NAN;
+                break;
+            }
+            let costs = &ws.costs;
+            let order = &mut ws.order[..valid_count];
+            order.sort_unstable_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b)));
+            for (sorted, &s) in ws.sorted_costs.iter_mut().zip(order.iter()) {
+                *sorted = costs[s];
+            }
+            self.weighting.weights(
+                &ws.sorted_costs[..valid_count],
+                m,
+                &mut ws.sorted_weights[..valid_count],
+            );
+            ws.weights.fill(0.0);
+            for (&w, &s) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
+                ws.weights[s] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
+            }
+            outcome.best_cost = ws.sorted_costs[0];
+            outcome.mean_cost =
+                ws.sorted_costs[..valid_count].iter().sum::<f64>() / valid_count as f64;
+            outcome.sample_violation = violation_sum / valid_count as f64;
+
+            // Maximisation: refit the policy; then one dual ascent step.
+            let fit = policy.fit(&ws.samples, &ws.weights);
+            outcome.effective_samples = fit.effective_samples;
+            outcome.cholesky_failures += fit.cholesky_failures;
+            dual.update(iteration, &ws.constraint_values, &ws.valid);
+
+            observer.on_iteration(&IterationInfo {
+                control_step: input.control_step,
+                iteration,
+                best_cost: outcome.best_cost,
+                mean_cost: outcome.mean_cost,
+                effective_samples: outcome.effective_samples,
+                valid_samples: valid_count,
+                sample_violation: outcome.sample_violation,
+                mean: policy.mean(),
+                multipliers: dual.multipliers(),
+            });
+            longest = longest.max(started.elapsed());
+            if outcome.best_cost <= self.settings.cost_threshold {
+                outcome.status = Status::Converged;
+                break;
+            }
+        }
+        outcome
+    }
+}
+
+/// Evaluates all samples, batch by batch (in parallel when there are several batches and the
+/// `parallel` feature is on).
+fn evaluate_all<D, C, K, P>(
+    context: &BatchContext<'_, D, C, K, P>,
+    ws: &mut McEmWorkspace<D::State>,
+    batch_size: usize,
+    d: usize,
+    n_u: usize,
+    n_c: usize,
+) where
+    D: Dynamics,
+    C: Cost<D::State>,
+    K: Constraint,
+    P: Policy,
+{
+    // The constraint buffer has at least one slot per sample so that every buffer splits into
+    // the same number of batches (see `McEmWorkspace::prepare`).
+    let c_stride = n_c.max(1);
+    #[cfg(feature = "parallel")]
+    if ws.costs.len() > batch_size {
+        use rayon::prelude::*;
+        ws.samples
+            .par_chunks_mut(batch_size * d)
+            .zip(ws.states.par_chunks_mut(batch_size))
+            .zip(ws.costs.par_chunks_mut(batch_size))
+            .zip(ws.constraint_values.par_chunks_mut(batch_size * c_stride))
+            .zip(ws.controls.par_chunks_mut(batch_size * n_u))
+            .enumerate()
+            .for_each(
+                |(b, ((((samples, states), costs), constraint_values), controls))| {
+                    context.run(BatchSlices {
+                        first_sample: b * batch_size,
+                        samples,
+                        states,
+                        costs,
+                        constraint_values,
+                        controls,
+                        n_c,
+                    });
+                },
+            );
+        return;
+    }
+    let chunks = ws
+        .samples
+        .chunks_mut(batch_size * d)
+        .zip(ws.states.chunks_mut(batch_size))
+        .zip(ws.costs.chunks_mut(batch_size))
+        .zip(ws.constraint_values.chunks_mut(batch_size * c_stride))
+        .zip(ws.controls.chunks_mut(batch_size * n_u));
+    for (b, ((((samples, states), costs), constraint_values), controls)) in chunks.enumerate() {
+        context.run(BatchSlices {
+            first_sample: b * batch_size,
+            samples,
+            states,
+            costs,
+            constraint_values,
+            controls,
+            n_c,
+        });
+    }
+}

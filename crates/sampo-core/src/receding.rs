@@ -1,0 +1,421 @@
+//! The receding-horizon controller [`RecedingHorizon`]: warm start, the MC-EM optimization, the
+//! dual, the safety net, and a [`StepReport`] per control step.
+//!
+//! Each control step: shift the previous mean by one step (the tail filled as configured),
+//! optionally reset the covariance, run [`McEm::optimize`], take the first element of the mean
+//! (the paper's `u(k)`), project it with the constraint, clamp it to the hard bounds, and fall
+//! back to the (projected) previous or neutral input if anything is non-finite.
+
+use std::time::{Duration, Instant};
+
+use crate::constraint::{Constraint, InputBounds};
+use crate::cost::Cost;
+use crate::dual::{Dual, DualSettings, total_violation};
+use crate::dynamics::{Dynamics, Forecast};
+use crate::error::{Error, Result};
+use crate::mcem::{
+    McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Problem, Status, StepInput,
+};
+use crate::policy::{Policy, TailFill};
+use crate::weighting::Weighting;
+
+/// How the last step of the shifted mean is filled at a warm start.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum WarmStartTail {
+    /// Repeat the last element of the previous mean (default).
+    #[default]
+    RepeatLast,
+    /// Use the neutral input of the [`SafetyNet`].
+    Neutral,
+}
+
+/// What happens to the covariance between control steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum CovarianceReset {
+    /// Reset to the policy's initial covariance at every control step (default): the warm start
+    /// keeps the mean, while the exploration stays as wide as configured.
+    #[default]
+    Initial,
+    /// Keep the shifted covariance of the previous step (the last step gets its initial
+    /// variance).
+    Keep,
+}
+
+/// Settings of the controller.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ControllerSettings {
+    /// The optimizer; default [`McEmSettings::default`] (paper: `M_s = 50`, `M_I = 5`).
+    pub optimizer: McEmSettings,
+    /// The dual update; default [`DualSettings::default`].
+    pub dual: DualSettings,
+    /// Warm-start tail; default [`WarmStartTail::RepeatLast`].
+    pub tail: WarmStartTail,
+    /// Covariance between steps; default [`CovarianceReset::Initial`].
+    pub covariance_reset: CovarianceReset,
+    /// Wall-clock budget per control step; default `None` (no deadline). The first iteration
+    /// always runs; later ones only start if the longest iteration so far still fits.
+    pub deadline: Option<Duration>,
+}
+
+impl ControllerSettings {
+    /// Checks every field; one error per violated field.
+    pub fn validate(&self) -> Result<()> {
+        self.optimizer.validate()?;
+        self.dual.validate()?;
+        if self.deadline == Some(Duration::ZERO) {
+            return Err(Error::ZeroDeadline);
+        }
+        Ok(())
+    }
+}
+
+/// The hard safety net: every input leaving the controller is finite and inside `bounds`; when
+/// nothing better is available it is the previous input or `neutral`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SafetyNet {
+    bounds: InputBounds,
+    neutral: Vec<f64>,
+}
+
+impl SafetyNet {
+    /// A safety net with the hard `bounds` and a `neutral` input inside them.
+    pub fn new(bounds: InputBounds, neutral: Vec<f64>) -> Result<Self> {
+        if neutral.len() != bounds.dim() {
+            return Err(Error::DimensionMismatch {
+                field: "neutral_input",
+                expected: bounds.dim(),
+                found: neutral.len(),
+            });
+        }
+        for (index, &value) in neutral.iter().enumerate() {
+            if !(value.is_finite()
+                && value >= bounds.lower()[index]
+                && value <= bounds.upper()[index])
+            {
+                return Err(Error::NeutralOutsideBounds { index, value });
+            }
+        }
+        Ok(Self { bounds, neutral })
+    }
+
+    /// The hard bounds.
+    pub fn bounds(&self) -> &InputBounds {
+        &self.bounds
+    }
+
+    /// The neutral input.
+    pub fn neutral(&self) -> &[f64] {
+        &self.neutral
+    }
+}
+
+/// What one control step reports.
+#[derive(Clone, Copy, Debug)]
+pub struct StepReport<'a> {
+    /// The input to apply now, `u(k)`: finite and inside the hard bounds.
+    pub input: &'a [f64],
+    /// How the optimization ended.
+    pub status: Status,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Lowest dual cost of the last iteration.
+    pub best_cost: f64,
+    /// Mean dual cost of the last iteration's valid samples.
+    pub mean_cost: f64,
+    /// Effective sample size of the last iteration's weights.
+    pub effective_samples: f64,
+    /// Samples with a non-finite cost during this step.
+    pub invalid_samples: usize,
+    /// Mean total violation `sum_j max(C_j, 0)` of the last iteration's valid samples.
+    pub sample_violation: f64,
+    /// Total violation of the policy mean before projection.
+    pub mean_violation: f64,
+    /// The input was changed by the projection or the clamp (or replaced by the fallback).
+    pub projected: bool,
+    /// Failed Cholesky attempts during this step.
+    pub cholesky_failures: u32,
+    /// The Lagrange multipliers after this step.
+    pub multipliers: &'a [f64],
+    /// Wall-clock time of the step.
+    pub elapsed: Duration,
+}
+
+/// A receding-horizon controller over a [`Problem`], with an MC-EM optimizer.
+///
+/// # Example
+/// ```
+/// use sampo_core::{
+///     BoxRate, ControllerSettings, Dynamics, Forecast, FullGaussian, GaussianSettings, InputBounds,
+///     Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
+/// };
+///
+/// /// x_{k+1} = 0.9 x_k + 0.5 u_k
+/// struct Scalar;
+/// impl Dynamics for Scalar {
+///     type State = f64;
+///     fn control_dim(&self) -> usize {
+///         1
+///     }
+///     fn step(&self, x: &mut f64, u: &[f64], _k: usize, _w: &Forecast) {
+///         *x = 0.9 * *x + 0.5 * u[0];
+///     }
+/// }
+///
+/// let horizon = 6;
+/// let cost = QuadraticTracking::new(|x: &f64, y: &mut [f64]| y[0] = *x, vec![1.0], vec![0.01], vec![0.0], horizon)?;
+/// let bounds = InputBounds::uniform(1, -1.0, 1.0)?;
+/// let problem = Problem { dynamics: Scalar, cost, constraint: BoxRate::new(bounds.clone()) };
+/// let policy = FullGaussian::new(GaussianSettings { horizon, ..GaussianSettings::default() })?;
+/// let safety = SafetyNet::new(bounds, vec![0.0])?;
+/// let mut controller = RecedingHorizon::new(
+///     problem,
+///     policy,
+///     SigmoidRankElites::default(),
+///     safety,
+///     ControllerSettings::default(),
+/// )?;
+///
+/// let mut x = 2.0;
+/// for _ in 0..20 {
+///     let u = controller.step(&x, &Forecast::none()).input[0];
+///     assert!((-1.0..=1.0).contains(&u));
+///     Scalar.step(&mut x, &[u], 0, &Forecast::none());
+/// }
+/// assert!(x.abs() < 0.5);
+/// # Ok::<(), sampo_core::Error>(())
+/// ```
+#[derive(Debug)]
+pub struct RecedingHorizon<D: Dynamics, C, K, P, W> {
+    problem: Problem<D, C, K>,
+    policy: P,
+    optimizer: McEm<W>,
+    dual: Dual,
+    safety: SafetyNet,
+    settings: ControllerSettings,
+    workspace: McEmWorkspace<D::State>,
+    control_step: u64,
+    input: Vec<f64>,
+    previous: Option<Vec<f64>>,
+    projected_mean: Vec<f64>,
+    constraint_values: Vec<f64>,
+}
+
+impl<D, C, K, P, W> RecedingHorizon<D, C, K, P, W>
+where
+    D: Dynamics,
+    C: Cost<D::State>,
+    K: Constraint,
+    P: Policy,
+    W: Weighting,
+{
+    /// Builds the controller; validates the settings and checks that all dimensions agree.
+    pub fn new(
+        problem: Problem<D, C, K>,
+        policy: P,
+        weighting: W,
+        safety: SafetyNet,
+        settings: ControllerSettings,
+    ) -> Result<Self> {
+        settings.validate()?;
+        let n_u = problem.dynamics.control_dim();
+        if n_u == 0 {
+            return Err(Error::ZeroControlDim);
+        }
+        if policy.control_dim() != n_u {
+            return Err(Error::DimensionMismatch {
+                field: "policy control_dim",
+                expected: n_u,
+                found: policy.control_dim(),
+            });
+        }
+        if policy.horizon() == 0 {
+            return Err(Error::ZeroHorizon);
+        }
+        if safety.bounds.dim() != n_u {
+            return Err(Error::DimensionMismatch {
+                field: "safety bounds",
+                expected: n_u,
+                found: safety.bounds.dim(),
+            });
+        }
+        let optimizer = McEm::new(settings.optimizer, weighting)?;
+        let n_c = problem.constraint.components(policy.horizon());
+        let dual = Dual::new(settings.dual, n_c)?;
+        let d = policy.dim();
+        Ok(Self {
+            problem,
+            optimizer,
+            dual,
+            settings,
+            workspace: McEmWorkspace::new(),
+            control_step: 0,
+            input: safety.neutral.clone(),
+            previous: None,
+            projected_mean: vec![0.0; d],
+            constraint_values: vec![0.0; n_c],
+            policy,
+            safety,
+        })
+    }
+
+    /// One control step from state `x(k)` with the exogenous `forecast`; returns `u(k)` and the
+    /// report.
+    pub fn step(&mut self, state: &D::State, forecast: &Forecast) -> StepReport<'_> {
+        self.step_observed(state, forecast, &mut NoObserver)
+    }
+
+    /// [`RecedingHorizon::step`] with an observer called after every iteration.
+    pub fn step_observed(
+        &mut self,
+        state: &D::State,
+        forecast: &Forecast,
+        observer: &mut dyn Observer,
+    ) -> StepReport<'_> {
+        let started = Instant::now();
+        if self.control_step > 0 {
+            let tail = match self.settings.tail {
+                WarmStartTail::RepeatLast => TailFill::RepeatLast,
+                WarmStartTail::Neutral => TailFill::Value(&self.safety.neutral),
+            };
+            self.policy.shift(tail);
+            if self.settings.covariance_reset == CovarianceReset::Initial {
+                self.policy.reset_covariance();
+            }
+        }
+        let input = StepInput {
+            state,
+            forecast,
+            previous_input: self.previous.as_deref(),
+            control_step: self.control_step,
+            deadline: self.settings.deadline.map(|d| started + d),
+        };
+        let outcome = self.optimizer.optimize(
+            &self.problem,
+            &mut self.policy,
+            &mut self.dual,
+            &mut self.workspace,
+            &input,
+            observer,
+        );
+        let mut status = outcome.status;
+
+        // The mean's violation before projection, then the projection and the hard clamp.
+        let n_u = self.safety.bounds.dim();
+        let mean = self.policy.mean();
+        let mean_finite = mean.iter().all(|v| v.is_finite());
+        self.problem.constraint.evaluate(
+            mean,
+            self.previous.as_deref(),
+            &mut self.constraint_values,
+        );
+        let mean_violation = total_violation(&self.constraint_values);
+        self.projected_mean.copy_from_slice(mean);
+        let fallback: &[f64] = self.previous.as_deref().unwrap_or(&self.safety.neutral);
+        if !mean_finite || status == Status::NumericalError {
+            // Fall back to the previous (or neutral) input, projected.
+            status = Status::NumericalError;
+            for row in self.projected_mean.chunks_exact_mut(n_u) {
+                row.copy_from_slice(fallback);
+            }
+        }
+        self.problem
+            .constraint
+            .project(&mut self.projected_mean, self.previous.as_deref());
+        let first = &mut self.projected_mean[..n_u];
+        self.safety.bounds.clamp(first, fallback);
+        if !first.iter().all(|v| v.is_finite()) {
+            // A projection that produced non-finite values: the neutral input is always safe.
+            first.copy_from_slice(&self.safety.neutral);
+            status = Status::NumericalError;
+        }
+        let projected = status == Status::NumericalError
+            || first
+                .iter()
+                .zip(&mean[..n_u])
+                .any(|(a, b)| a.to_bits() != b.to_bits());
+        self.input.copy_from_slice(first);
+        if !mean_finite {
+            // Do not warm-start the next step from a poisoned mean.
+            self.policy.reset();
+        }
+        match &mut self.previous {
+            Some(p) => p.copy_from_slice(&self.input),
+            None => self.previous = Some(self.input.clone()),
+        }
+        self.control_step += 1;
+        StepReport {
+            input: &self.input,
+            status,
+            iterations: outcome.iterations,
+            best_cost: outcome.best_cost,
+            mean_cost: outcome.mean_cost,
+            effective_samples: outcome.effective_samples,
+            invalid_samples: outcome.invalid_samples,
+            sample_violation: outcome.sample_violation,
+            mean_violation,
+            projected,
+            cholesky_failures: outcome.cholesky_failures,
+            multipliers: self.dual.multipliers(),
+            elapsed: started.elapsed(),
+        }
+    }
+
+    /// Forgets the history: initial policy, zero multipliers, control step 0, no previous input.
+    pub fn reset(&mut self) {
+        self.policy.reset();
+        self.dual.reset();
+        self.control_step = 0;
+        self.previous = None;
+        self.input.copy_from_slice(&self.safety.neutral);
+    }
+
+    /// The problem (dynamics, cost, constraint).
+    pub fn problem(&self) -> &Problem<D, C, K> {
+        &self.problem
+    }
+
+    /// The problem, mutable: e.g. to refresh the cost's reference before a step.
+    pub fn problem_mut(&mut self) -> &mut Problem<D, C, K> {
+        &mut self.problem
+    }
+
+    /// The policy.
+    pub fn policy(&self) -> &P {
+        &self.policy
+    }
+
+    /// The policy, mutable (e.g. to set an initial mean).
+    pub fn policy_mut(&mut self) -> &mut P {
+        &mut self.policy
+    }
+
+    /// The dual (multipliers).
+    pub fn dual(&self) -> &Dual {
+        &self.dual
+    }
+
+    /// The safety net.
+    pub fn safety(&self) -> &SafetyNet {
+        &self.safety
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.settings
+    }
+
+    /// The next control step's index.
+    pub fn control_step(&self) -> u64 {
+        self.control_step
+    }
+
+    /// The input applied at the last step, if any.
+    pub fn previous_input(&self) -> Option<&[f64]> {
+        self.previous.as_deref()
+    }
+
+    /// The optimizer's workspace (the last iteration's samples, costs and weights).
+    pub fn workspace(&self) -> &McEmWorkspace<D::State> {
+        &self.workspace
+    }
+}
