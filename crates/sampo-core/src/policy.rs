@@ -438,17 +438,18 @@ impl Policy for FullGaussian {
 
     fn reset_covariance(&mut self) {
         let d = self.mean.len();
+        let n_u = self.control_dim();
         self.scratch.fill(0.0);
-        let variance = self.settings.initial_variance_sequence();
-        for (i, v) in variance.iter().enumerate() {
-            self.scratch[i * d + i] = *v;
+        for i in 0..d {
+            self.scratch[i * d + i] = self.settings.initial_variance[i % n_u];
         }
         self.install_scratch();
     }
 
     fn reset(&mut self) {
-        let mean = self.settings.initial_mean_sequence();
-        self.mean.copy_from_slice(&mean);
+        for (m, init) in self.mean.chunks_exact_mut(self.settings.initial_mean.len()).zip(std::iter::repeat(&self.settings.initial_mean)) {
+            m.copy_from_slice(init);
+        }
         self.reset_covariance();
     }
 }
@@ -582,8 +583,9 @@ impl Policy for DiagonalGaussian {
     }
 
     fn reset(&mut self) {
-        let mean = self.settings.initial_mean_sequence();
-        self.mean.copy_from_slice(&mean);
+        for (m, init) in self.mean.chunks_exact_mut(self.settings.initial_mean.len()).zip(std::iter::repeat(&self.settings.initial_mean)) {
+            m.copy_from_slice(init);
+        }
         self.reset_covariance();
     }
 }

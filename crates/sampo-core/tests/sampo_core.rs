@@ -1,0 +1,13 @@
+//! The integration tests of sampo-core, one binary with a module per topic.
+
+#[path = "sampo_core/common.rs"]
+mod common;
+
+#[path = "sampo_core/constraints.rs"]
+mod constraints;
+#[path = "sampo_core/lq_optimum.rs"]
+mod lq_optimum;
+#[path = "sampo_core/settings_errors.rs"]
+mod settings_errors;
+#[path = "sampo_core/weights.rs"]
+mod weights;

@@ -1,0 +1,86 @@
+//! Test systems shared by the modules.
+
+use sampo_core::{Dynamics, Forecast};
+
+/// The fixed seed of the tests.
+pub const SEED: u64 = 0x5A4D_2024;
+
+/// `x_{k+1} = A x_k + B u_k` with row-major `A` (`n x n`) and `B` (`n x m`).
+#[derive(Clone, Debug)]
+pub struct Linear {
+    pub n: usize,
+    pub m: usize,
+    pub a: Vec<f64>,
+    pub b: Vec<f64>,
+}
+
+impl Dynamics for Linear {
+    type State = Vec<f64>;
+    fn control_dim(&self) -> usize {
+        self.m
+    }
+    fn step(&self, x: &mut Vec<f64>, u: &[f64], _k: usize, _w: &Forecast) {
+        // A fixed-size stack copy keeps the step allocation-free (n <= 8 in the tests).
+        let mut old = [0.0; 8];
+        old[..self.n].copy_from_slice(x);
+        for i in 0..self.n {
+            let mut v = 0.0;
+            for j in 0..self.n {
+                v += self.a[i * self.n + j] * old[j];
+            }
+            for j in 0..self.m {
+                v += self.b[i * self.m + j] * u[j];
+            }
+            x[i] = v;
+        }
+    }
+}
+
+/// A non-differentiable, piecewise-constant model: `x_{k+1} = x_k + step(floor(u / h) * h)`.
+#[derive(Clone, Debug)]
+pub struct Quantized {
+    pub gain: f64,
+    pub quantum: f64,
+}
+
+impl Dynamics for Quantized {
+    type State = f64;
+    fn control_dim(&self) -> usize {
+        1
+    }
+    fn step(&self, x: &mut f64, u: &[f64], _k: usize, _w: &Forecast) {
+        *x += self.gain * (u[0] / self.quantum).floor() * self.quantum;
+    }
+}
+
+/// `x_{k+1} = x_k + u_k`, but NaN whenever `u_k` exceeds `nan_above`.
+#[derive(Clone, Debug)]
+pub struct NanAbove {
+    pub nan_above: f64,
+}
+
+impl Dynamics for NanAbove {
+    type State = f64;
+    fn control_dim(&self) -> usize {
+        1
+    }
+    fn step(&self, x: &mut f64, u: &[f64], _k: usize, _w: &Forecast) {
+        *x = if u[0] > self.nan_above { f64::NAN } else { *x + u[0] };
+    }
+}
+
+/// Scalar integrator `x_{k+1} = x_k + dt * u_k + w_k` driven by the forecast column 0.
+#[derive(Clone, Debug)]
+pub struct Integrator {
+    pub dt: f64,
+}
+
+impl Dynamics for Integrator {
+    type State = f64;
+    fn control_dim(&self) -> usize {
+        1
+    }
+    fn step(&self, x: &mut f64, u: &[f64], k: usize, w: &Forecast) {
+        *x += self.dt * u[0] + w.row(k).first().copied().unwrap_or(0.0);
+    }
+}

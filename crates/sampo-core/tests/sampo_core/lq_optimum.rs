@@ -1,0 +1,97 @@
+//! (b) A linear-quadratic problem with inactive bounds: the optimizer's first input converges to
+//! the exact unconstrained optimum (solved here as a QP with nalgebra) as `M_s` grows.
+
+use nalgebra::{DMatrix, DVector};
+use sampo_core::{
+    Dual, DualSettings, FullGaussian, GaussianSettings, McEm, McEmSettings, McEmWorkspace, NoObserver, Policy,
+    Problem, QuadraticTracking, SigmoidRankElites, StepInput, Unconstrained,
+};
+
+use super::common::{Linear, SEED};
+
+const HORIZON: usize = 6;
+const P_WEIGHT: f64 = 0.1;
+
+fn double_integrator() -> Linear {
+    Linear {
+        n: 2,
+        m: 1,
+        a: vec![1.0, 0.1, 0.0, 1.0],
+        b: vec![0.005, 0.1],
+    }
+}
+
+/// The exact minimiser of `sum_k ||x_{k+1}||^2 + P u_k^2` over `u_0..u_{N-1}`.
+fn exact_optimum(sys: &Linear, x0: &[f64]) -> DVector<f64> {
+    let a = DMatrix::from_row_slice(2, 2, &sys.a);
+    let b = DMatrix::from_row_slice(2, 1, &sys.b);
+    // X = Phi x0 + Gamma U with X = (x_1, ..., x_N).
+    let mut phi = DMatrix::zeros(2 * HORIZON, 2);
+    let mut gamma = DMatrix::zeros(2 * HORIZON, HORIZON);
+    let mut a_pow = DMatrix::identity(2, 2);
+    for k in 0..HORIZON {
+        a_pow = &a * &a_pow;
+        phi.view_mut((2 * k, 0), (2, 2)).copy_from(&a_pow);
+        for j in 0..=k {
+            let mut a_kj = DMatrix::identity(2, 2);
+            for _ in 0..(k - j) {
+                a_kj = &a * &a_kj;
+            }
+            gamma.view_mut((2 * k, j), (2, 1)).copy_from(&(&a_kj * &b));
+        }
+    }
+    let h = gamma.transpose() * &gamma + DMatrix::identity(HORIZON, HORIZON) * P_WEIGHT;
+    let g = gamma.transpose() * &phi * DVector::from_column_slice(x0);
+    -h.cholesky().expect("H is positive definite").solve(&g)
+}
+
+/// First-input error of one optimization with `samples` samples and seed `seed`.
+fn first_input_error(samples: usize, seed: u64) -> f64 {
+    let sys = double_integrator();
+    let x0 = vec![1.0, 0.0];
+    let exact = exact_optimum(&sys, &x0);
+    let cost = QuadraticTracking::new(
+        |x: &Vec<f64>, y: &mut [f64]| y.copy_from_slice(x),
+        vec![1.0, 0.0, 0.0, 1.0],
+        vec![P_WEIGHT],
+        vec![0.0],
+        HORIZON,
+    )
+    .unwrap();
+    let problem = Problem { dynamics: sys, cost, constraint: Unconstrained };
+    let mut policy = FullGaussian::new(GaussianSettings {
+        horizon: HORIZON,
+        initial_mean: vec![0.0],
+        initial_variance: vec![4.0],
+        min_variance: 1e-12,
+    })
+    .unwrap();
+    let optimizer = McEm::new(
+        McEmSettings { samples, iterations: 40, seed, ..McEmSettings::default() },
+        SigmoidRankElites::default(),
+    )
+    .unwrap();
+    let mut dual = Dual::new(DualSettings::default(), 0).unwrap();
+    let mut ws = McEmWorkspace::new();
+    let forecast = sampo_core::Forecast::none();
+    let input = StepInput {
+        state: &x0,
+        forecast: &forecast,
+        previous_input: None,
+        control_step: 0,
+        deadline: None,
+    };
+    optimizer.optimize(&problem, &mut policy, &mut dual, &mut ws, &input, &mut NoObserver);
+    (policy.mean()[0] - exact[0]).abs()
+}
+
+#[test]
+fn first_input_converges_to_the_exact_qp_optimum() {
+    let seeds = [SEED, SEED + 1, SEED + 2];
+    let mean_error = |samples| seeds.iter().map(|&s| first_input_error(samples, s)).sum::<f64>() / 3.0;
+    let errors: Vec<f64> = [50, 400, 3200].into_iter().map(mean_error).collect();
+    eprintln!("LQ first-input error for M_s = 50, 400, 3200: {errors:?}");
+    // The error shrinks as M_s grows, and with 3200 samples it is within the stated tolerance.
+    assert!(errors[1] < errors[0] && errors[2] < errors[1], "{errors:?}");
+    assert!(errors[2] < 2e-3, "{errors:?}");
+}
