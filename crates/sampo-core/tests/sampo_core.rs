@@ -5,8 +5,14 @@ mod common;
 
 #[path = "sampo_core/constraints.rs"]
 mod constraints;
+#[path = "sampo_core/controller.rs"]
+mod controller;
+#[path = "sampo_core/determinism.rs"]
+mod determinism;
 #[path = "sampo_core/lq_optimum.rs"]
 mod lq_optimum;
+#[path = "sampo_core/nan_samples.rs"]
+mod nan_samples;
 #[path = "sampo_core/settings_errors.rs"]
 mod settings_errors;
 #[path = "sampo_core/weights.rs"]

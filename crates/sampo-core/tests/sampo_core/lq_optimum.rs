@@ -91,7 +91,8 @@ fn first_input_converges_to_the_exact_qp_optimum() {
     let mean_error = |samples| seeds.iter().map(|&s| first_input_error(samples, s)).sum::<f64>() / 3.0;
     let errors: Vec<f64> = [50, 400, 3200].into_iter().map(mean_error).collect();
     eprintln!("LQ first-input error for M_s = 50, 400, 3200: {errors:?}");
-    // The error shrinks as M_s grows, and with 3200 samples it is within the stated tolerance.
+    // The error shrinks as M_s grows, and with 3200 samples it is below 1e-4
+    // (the optimum itself is about -3).
     assert!(errors[1] < errors[0] && errors[2] < errors[1], "{errors:?}");
-    assert!(errors[2] < 2e-3, "{errors:?}");
+    assert!(errors[2] < 1e-4, "{errors:?}");
 }

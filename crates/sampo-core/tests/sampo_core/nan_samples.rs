@@ -1,0 +1,90 @@
+//! (f) Samples with a non-finite rollout or cost get weight 0; if all are non-finite the status
+//! is `NumericalError` and the applied input is the safe fallback.
+
+use sampo_core::{
+    Cost, ControllerSettings, Forecast, FullGaussian, GaussianSettings, InputBounds, McEmSettings, Problem,
+    QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites, Status, Unconstrained,
+};
+
+use super::common::NanAbove;
+
+fn controller<C: Cost<f64>>(
+    nan_above: f64,
+    cost: C,
+    iterations: usize,
+) -> RecedingHorizon<NanAbove, C, Unconstrained, FullGaussian, SigmoidRankElites> {
+    let policy = FullGaussian::new(GaussianSettings { horizon: 3, ..GaussianSettings::default() }).unwrap();
+    let settings = ControllerSettings {
+        optimizer: McEmSettings { samples: 200, iterations, ..McEmSettings::default() },
+        ..ControllerSettings::default()
+    };
+    RecedingHorizon::new(
+        Problem { dynamics: NanAbove { nan_above }, cost, constraint: Unconstrained },
+        policy,
+        SigmoidRankElites::default(),
+        SafetyNet::new(InputBounds::uniform(1, -2.0, 2.0).unwrap(), vec![0.25]).unwrap(),
+        settings,
+    )
+    .unwrap()
+}
+
+fn track_minus_one() -> QuadraticTracking<impl Fn(&f64, &mut [f64]) + Send + Sync> {
+    let mut cost = QuadraticTracking::new(|x: &f64, y: &mut [f64]| y[0] = *x, vec![1.0], vec![0.0], vec![0.0], 3).unwrap();
+    cost.reference_mut().fill(-1.0);
+    cost
+}
+
+#[test]
+fn nan_samples_get_zero_weight() {
+    // Inputs above 0.5 make the model return NaN: about a third of the samples at first.
+    let mut c = controller(0.5, track_minus_one(), 1);
+    let report = c.step(&0.0, &Forecast::none());
+    assert_eq!(report.status, Status::MaxIterations);
+    let invalid_reported = report.invalid_samples;
+    assert!((20..=150).contains(&invalid_reported), "{invalid_reported}");
+    assert!(report.best_cost.is_finite() && report.mean_cost.is_finite());
+    let u = report.input[0];
+    assert!(u.is_finite() && (-2.0..=2.0).contains(&u));
+    let ws = c.workspace();
+    let mut invalid = 0;
+    for (cost, weight) in ws.costs().iter().zip(ws.weights()) {
+        if !cost.is_finite() {
+            invalid += 1;
+            assert_eq!(*weight, 0.0);
+        }
+    }
+    assert_eq!(invalid, invalid_reported);
+}
+
+#[test]
+fn all_nan_rollouts_give_a_numerical_error_and_the_neutral_input() {
+    let mut c = controller(-1e9, track_minus_one(), 3);
+    let report = c.step(&0.0, &Forecast::none());
+    assert_eq!(report.status, Status::NumericalError);
+    assert_eq!(report.input, &[0.25]);
+    assert_eq!(report.iterations, 1);
+    assert_eq!(report.invalid_samples, 200);
+    assert!(report.best_cost.is_nan());
+    // The next step falls back to the previous applied input (here the same neutral input).
+    let report = c.step(&0.0, &Forecast::none());
+    assert_eq!(report.status, Status::NumericalError);
+    assert_eq!(report.input, &[0.25]);
+}
+
+/// A cost that is NaN everywhere.
+struct NanCost;
+
+impl Cost<f64> for NanCost {
+    fn stage(&self, _x: &f64, _u: &[f64], _k: usize, _w: &Forecast) -> f64 {
+        f64::NAN
+    }
+}
+
+#[test]
+fn all_nan_costs_give_a_numerical_error_and_a_safe_input() {
+    let mut c = controller(1e9, NanCost, 3);
+    let report = c.step(&0.0, &Forecast::none());
+    assert_eq!(report.status, Status::NumericalError);
+    assert_eq!(report.input, &[0.25]);
+    assert!(report.multipliers.is_empty());
+}
