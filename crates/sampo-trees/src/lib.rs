@@ -1,6 +1,9 @@
 //! sampo-trees: gradient-boosted tree ensembles for sampo.
 #![forbid(unsafe_code)]
 
+pub mod error;
+pub mod lightgbm;
 pub mod model;
 
+pub use error::{Defect, Error, Result};
 pub use model::{MissingType, OutputTransform, Tree, TreeEnsemble, TreeStats};

@@ -7,13 +7,20 @@
 //!
 //! [`TreeEnsemble::predict_row`] is the reference every faster evaluator is tested against: it
 //! follows LightGBM's decision rules exactly and sums the trees in model order.
+//! [`TreeEnsemble::validate`] checks the invariants it relies on for models from outside.
+
+mod validate;
 
 /// Bit 0 of a decision type: the split is categorical.
 pub const CATEGORICAL_MASK: u8 = 1;
 /// Bit 1 of a decision type: missing values go to the left child.
 pub const DEFAULT_LEFT_MASK: u8 = 2;
-/// Below this magnitude a value counts as zero for [`MissingType::Zero`] (LightGBM's `kZeroThreshold`).
-pub const ZERO_THRESHOLD: f64 = 1e-35;
+/// Bits 2-3 of a decision type: the missing type (see [`MissingType`]).
+pub const MISSING_TYPE_MASK: u8 = 12;
+/// Up to this magnitude a value counts as zero for [`MissingType::Zero`] (LightGBM's
+/// `kZeroThreshold`, declared `const double kZeroThreshold = 1e-35f;`: the float `1e-35` widened
+/// to double, `1.0000000180025095e-35`, not the double `1e-35`).
+pub const ZERO_THRESHOLD: f64 = 1e-35_f32 as f64;
 
 /// How a split treats missing values (bits 2-3 of LightGBM's `decision_type`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -69,7 +76,17 @@ impl OutputTransform {
     pub fn apply(self, raw: f64) -> f64 {
         match self {
             Self::Identity => raw,
-            Self::SignedSquare => raw.signum() * raw * raw,
+            // LightGBM: `Common::Sign(x) * x * x` with an integer sign that is 0 for 0 and NaN.
+            Self::SignedSquare => {
+                let sign = if raw > 0.0 {
+                    1.0
+                } else if raw < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                };
+                sign * raw * raw
+            }
             Self::Sigmoid { sigma } => 1.0 / (1.0 + (-sigma * raw).exp()),
             Self::Exp => raw.exp(),
         }
@@ -194,11 +211,17 @@ impl Tree {
     }
 
     fn categorical_goes_left(&self, n: usize, x: f64) -> bool {
-        // NaN and negative categories go right (LightGBM's CategoricalDecision).
-        if x.is_nan() || x < 0.0 {
+        // LightGBM's CategoricalDecision: NaN goes right, otherwise the category is
+        // `static_cast<int>(x)` (truncation toward zero, so -0.5 is category 0) and a negative
+        // int goes right. Values beyond i32 convert to INT_MIN on x86-64, so they go right too.
+        if x.is_nan() {
             return false;
         }
-        let category = x as u64; // truncation toward zero, as LightGBM's static_cast<int>
+        let truncated = x.trunc();
+        if !(0.0..=i32::MAX as f64).contains(&truncated) {
+            return false;
+        }
+        let category = truncated as u64;
         let k = self.threshold[n] as usize;
         let (start, end) = (
             self.cat_boundaries[k] as usize,

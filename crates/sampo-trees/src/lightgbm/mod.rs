@@ -1,0 +1,46 @@
+//! LightGBM text model files: read them into a [`TreeEnsemble`](crate::TreeEnsemble) and write
+//! them back.
+//!
+//! - [`read_model`] / [`read_model_file`]: format v2/v3/v4 with numerical and categorical
+//!   splits, the missing types None/Zero/NaN, default-left, `average_output`, and the output
+//!   transforms of the usual objectives ([`transform_for_objective`]). Predictions are
+//!   bit-identical to LightGBM 4.7's on the committed fixtures (`tests/data/lightgbm/`).
+//!   Malformed files give [`Error::ModelFile`](crate::Error::ModelFile) naming the line and
+//!   field, never a panic or an allocation beyond the file's size; linear trees and multiclass
+//!   models give [`Error::Unsupported`](crate::Error::Unsupported).
+//! - [`write_model`] / [`write_model_file`]: LightGBM loads the file and predicts identically;
+//!   a read-write cycle is byte-stable.
+//!
+//! One difference from LightGBM's C API remains by design: LightGBM replaces inputs with
+//! `|x| <= 1e-35` by 0 before predicting, sampo-trees does not. It can only change a decision
+//! when a threshold lies strictly between -1e-35 and 1e-35 and not at LightGBM's own
+//! zero-bin bounds (which is where LightGBM puts splits near zero).
+//!
+//! ```
+//! use sampo_trees::lightgbm::{read_model, write_model};
+//!
+//! let text = "tree\nversion=v4\nnum_class=1\nnum_tree_per_iteration=1\nlabel_index=0\n\
+//!     max_feature_idx=1\nobjective=regression\nfeature_names=speed load\n\
+//!     feature_infos=[0:10] [0:1]\n\n\
+//!     Tree=0\nnum_leaves=3\nnum_cat=0\nsplit_feature=0 1\nthreshold=5 0.5\n\
+//!     decision_type=2 10\nleft_child=-1 -2\nright_child=1 -3\n\
+//!     leaf_value=1.5 2.5 3.5\nshrinkage=1\n\nend of trees\n";
+//! let model = read_model(text.as_bytes())?;
+//! assert_eq!(model.predict(&[3.0, 0.0])?, 1.5); // speed <= 5
+//! assert_eq!(model.predict(&[7.0, 0.2])?, 2.5); // speed > 5, load <= 0.5
+//! assert_eq!(model.predict(&[7.0, f64::NAN])?, 2.5); // missing load goes left
+//!
+//! // Writing and reading again gives the same model.
+//! assert_eq!(read_model(write_model(&model)?.as_bytes())?, model);
+//! # Ok::<(), sampo_trees::Error>(())
+//! ```
+
+mod float;
+mod objective;
+mod reader;
+mod writer;
+
+pub use float::G17;
+pub use objective::transform_for_objective;
+pub use reader::{read_model, read_model_file};
+pub use writer::{write_model, write_model_file};

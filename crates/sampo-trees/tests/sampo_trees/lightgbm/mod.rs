@@ -1,0 +1,4 @@
+//! LightGBM model files: fixtures made by LightGBM 4.7, round trips, hostile files.
+
+mod common;
+mod fixtures;
