@@ -236,11 +236,16 @@ impl Tree {
 }
 
 /// LightGBM's numerical decision for the decision-type byte `dt`, threshold `t` and value `x`.
+///
+/// As in LightGBM's predictor, NaN counts as 0 unless the missing type is NaN, and values with
+/// `|x| <= ZERO_THRESHOLD` count as 0 (its C API drops them from the row before predicting).
 #[inline]
 pub fn numerical_goes_left(dt: u8, t: f64, x: f64) -> bool {
     let missing = MissingType::from_decision_type(dt).unwrap_or(MissingType::None);
     let mut x = x;
-    if x.is_nan() && missing != MissingType::NaN {
+    // LightGBM's predict API stores inputs with |x| <= kZeroThreshold as 0 (its sparse row
+    // format keeps only larger values), so such inputs compare as 0 against the threshold.
+    if (x.is_nan() && missing != MissingType::NaN) || x.abs() <= ZERO_THRESHOLD {
         x = 0.0;
     }
     let is_missing = match missing {

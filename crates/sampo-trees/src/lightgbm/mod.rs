@@ -11,10 +11,8 @@
 //! - [`write_model`] / [`write_model_file`]: LightGBM loads the file and predicts identically;
 //!   a read-write cycle is byte-stable.
 //!
-//! One difference from LightGBM's C API remains by design: LightGBM replaces inputs with
-//! `|x| <= 1e-35` by 0 before predicting, sampo-trees does not. It can only change a decision
-//! when a threshold lies strictly between -1e-35 and 1e-35 and not at LightGBM's own
-//! zero-bin bounds (which is where LightGBM puts splits near zero).
+//! Inputs with `|x| <= 1e-35` count as 0 in numerical splits, as in LightGBM's predict API
+//! (see [`numerical_goes_left`](crate::model::numerical_goes_left)).
 //!
 //! ```
 //! use sampo_trees::lightgbm::{read_model, write_model};

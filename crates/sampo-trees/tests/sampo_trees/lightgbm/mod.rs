@@ -2,3 +2,6 @@
 
 mod common;
 mod fixtures;
+mod random_model;
+mod roundtrip;
+mod written;

@@ -1,0 +1,65 @@
+//! Read -> write -> read gives the same model and predictions; a second write is byte-identical.
+
+use proptest::prelude::*;
+use sampo_trees::lightgbm::{read_model, read_model_file, write_model};
+
+use super::common::{FIXTURES, data_file, read_features};
+use super::random_model::{random_ensemble, random_rows};
+
+#[test]
+fn fixtures_round_trip() {
+    for name in FIXTURES {
+        let first = read_model_file(data_file(&format!("{name}.txt"))).unwrap();
+        let text = write_model(&first).unwrap();
+        let second = read_model(text.as_bytes()).unwrap();
+        assert_eq!(second, first, "{name}");
+        let (_, rows) = read_features(&format!("{name}.input.csv"));
+        for row in &rows {
+            assert_eq!(
+                second.predict_row(row).to_bits(),
+                first.predict_row(row).to_bits()
+            );
+        }
+        assert!(
+            write_model(&second).unwrap() == text,
+            "{name}: second save differs"
+        );
+    }
+}
+
+#[test]
+fn writer_refuses_models_it_cannot_express() {
+    let mut model = random_ensemble(1, 3, "regression", false);
+    model.feature_names[1] = "two words".into();
+    assert!(write_model(&model).is_err());
+    let mut model = random_ensemble(1, 3, "regression", false);
+    model.objective = "poisson".into();
+    assert!(
+        write_model(&model).is_err(),
+        "objective and transform disagree"
+    );
+    let mut model = random_ensemble(1, 3, "regression", false);
+    model.trees[0].leaf_value[0] = f64::NAN;
+    assert!(
+        write_model(&model).is_err(),
+        "invalid trees are not written"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn random_models_round_trip(seed in any::<u64>(), trees in 0usize..8, average in any::<bool>()) {
+        let objective = ["regression", "binary sigmoid:1.5", "regression sqrt", "poisson", ""]
+            [(seed % 5) as usize];
+        let model = random_ensemble(seed, trees, objective, average);
+        let text = write_model(&model).unwrap();
+        let back = read_model(text.as_bytes()).unwrap();
+        prop_assert_eq!(&back, &model);
+        prop_assert_eq!(write_model(&back).unwrap(), text);
+        for row in random_rows(seed ^ 1, &model, 50) {
+            prop_assert_eq!(back.predict_row(&row).to_bits(), model.predict_row(&row).to_bits());
+        }
+    }
+}
