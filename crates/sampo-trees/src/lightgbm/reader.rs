@@ -303,8 +303,8 @@ impl Header {
         let (label_index, line) = entries.require("label_index")?;
         scalar::<i32>(label_index, line, "label_index", "integer")?;
         let (max_feature_idx, line) = entries.require("max_feature_idx")?;
-        let max_feature_idx: i32 = scalar(max_feature_idx, line, "max_feature_idx", "integer")?;
-        if max_feature_idx < 0 || max_feature_idx == i32::MAX {
+        let max_feature_idx: i64 = scalar(max_feature_idx, line, "max_feature_idx", "integer")?;
+        if !(0..i64::from(i32::MAX)).contains(&max_feature_idx) {
             return Err(Error::ModelFile {
                 line,
                 field: "max_feature_idx".into(),

@@ -2,6 +2,7 @@
 
 mod common;
 mod fixtures;
+mod hostile;
 mod random_model;
 mod roundtrip;
 mod written;
