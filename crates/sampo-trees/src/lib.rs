@@ -2,5 +2,6 @@
 #![forbid(unsafe_code)]
 
 pub mod model;
+pub mod train;
 
 pub use model::{MissingType, OutputTransform, Tree, TreeEnsemble, TreeStats};

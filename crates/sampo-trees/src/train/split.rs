@@ -1,0 +1,275 @@
+//! The best split of a leaf on one feature, scanning its histogram as LightGBM does.
+
+use super::binning::BinMapper;
+use super::histogram::BinStats;
+use crate::model::MissingType;
+
+/// LightGBM's `kEpsilon` (`1e-15f`, a float literal), seeded into hessian sums.
+pub(crate) const K_EPSILON: f64 = 1e-15_f32 as f64;
+
+/// The limits a split must respect and its regularisation.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SplitRules {
+    pub(crate) min_data_in_leaf: usize,
+    pub(crate) min_sum_hessian_in_leaf: f64,
+    pub(crate) lambda_l2: f64,
+    pub(crate) min_gain_to_split: f64,
+}
+
+impl SplitRules {
+    /// The objective improvement of a leaf with these sums (`G^2 / (H + lambda)`).
+    #[inline]
+    pub(crate) fn leaf_gain(&self, grad: f64, hess: f64) -> f64 {
+        grad * grad / (hess + self.lambda_l2)
+    }
+
+    /// The optimal leaf value (`-G / (H + lambda)`), before shrinkage.
+    #[inline]
+    pub(crate) fn leaf_output(&self, grad: f64, hess: f64) -> f64 {
+        -grad / (hess + self.lambda_l2)
+    }
+}
+
+/// Sums of one side of a split.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct SideSums {
+    pub(crate) grad: f64,
+    pub(crate) hess: f64,
+    pub(crate) count: usize,
+}
+
+/// A candidate split of a leaf.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SplitInfo {
+    /// Feature index, `usize::MAX` when there is no valid split.
+    pub(crate) feature: usize,
+    /// Rows with bin `<= threshold_bin` go left (apart from missing values).
+    pub(crate) threshold_bin: u32,
+    /// Gain over not splitting, net of `min_gain_to_split`; `-inf` when there is no split.
+    pub(crate) gain: f64,
+    /// Where missing values go.
+    pub(crate) default_left: bool,
+    pub(crate) left: SideSums,
+    pub(crate) right: SideSums,
+}
+
+impl SplitInfo {
+    /// No valid split.
+    pub(crate) const NONE: Self = Self {
+        feature: usize::MAX,
+        threshold_bin: 0,
+        gain: f64::NEG_INFINITY,
+        default_left: false,
+        left: SideSums {
+            grad: 0.0,
+            hess: 0.0,
+            count: 0,
+        },
+        right: SideSums {
+            grad: 0.0,
+            hess: 0.0,
+            count: 0,
+        },
+    };
+
+    /// LightGBM's `SplitInfo::operator>`: larger gain, ties to the smaller feature index.
+    #[inline]
+    pub(crate) fn better_than(&self, other: &Self) -> bool {
+        if self.gain != other.gain {
+            self.gain > other.gain
+        } else {
+            self.feature < other.feature
+        }
+    }
+
+    /// Whether this is a real split.
+    #[inline]
+    pub(crate) fn is_valid(&self) -> bool {
+        self.feature != usize::MAX
+    }
+}
+
+/// Sums of the leaf being split.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LeafSums {
+    pub(crate) grad: f64,
+    pub(crate) hess: f64,
+    pub(crate) count: usize,
+}
+
+/// The best split of a leaf on `feature` from its histogram, or [`SplitInfo::NONE`].
+pub(crate) fn best_threshold(
+    feature: usize,
+    hist: &[BinStats],
+    mapper: &BinMapper,
+    leaf: LeafSums,
+    rules: &SplitRules,
+) -> SplitInfo {
+    let min_gain_shift = rules.leaf_gain(leaf.grad, leaf.hess) + rules.min_gain_to_split;
+    let mut best = SplitInfo::NONE;
+    let num_bins = hist.len();
+    if mapper.missing_type() == MissingType::NaN && num_bins > 2 {
+        // Missing values first on the left (reverse scan), then on the right (forward scan).
+        scan_reverse(feature, hist, leaf, rules, min_gain_shift, true, &mut best);
+        scan_forward(feature, hist, leaf, rules, min_gain_shift, &mut best);
+    } else {
+        scan_reverse(feature, hist, leaf, rules, min_gain_shift, false, &mut best);
+        if mapper.missing_type() == MissingType::NaN {
+            // With two bins the NaN bin is the right side.
+            best.default_left = false;
+        }
+    }
+    best
+}
+
+/// Count of a bin from its hessian, as LightGBM estimates it (`round(hess * num_data / sum_hess)`).
+#[inline]
+fn bin_count(hess: f64, count_factor: f64) -> usize {
+    (hess * count_factor + 0.5).floor().max(0.0) as usize
+}
+
+#[allow(clippy::too_many_arguments)]
+fn consider(
+    feature: usize,
+    threshold_bin: u32,
+    left: SideSums,
+    right: SideSums,
+    rules: &SplitRules,
+    min_gain_shift: f64,
+    default_left: bool,
+    scan_best: &mut Option<(f64, SplitInfo)>,
+) {
+    let gain = rules.leaf_gain(left.grad, left.hess) + rules.leaf_gain(right.grad, right.hess);
+    if gain <= min_gain_shift {
+        return;
+    }
+    if scan_best.is_none_or(|(g, _)| gain > g) {
+        *scan_best = Some((
+            gain,
+            SplitInfo {
+                feature,
+                threshold_bin,
+                gain: gain - min_gain_shift,
+                default_left,
+                left,
+                right,
+            },
+        ));
+    }
+}
+
+/// Move bins from the top down to the right side; the threshold is the bin below. With
+/// `nan_left` the NaN bin (the last) stays on the left.
+fn scan_reverse(
+    feature: usize,
+    hist: &[BinStats],
+    leaf: LeafSums,
+    rules: &SplitRules,
+    min_gain_shift: f64,
+    nan_left: bool,
+    best: &mut SplitInfo,
+) {
+    let count_factor = leaf.count as f64 / leaf.hess;
+    let mut right = SideSums {
+        grad: 0.0,
+        hess: K_EPSILON,
+        count: 0,
+    };
+    let top = hist.len() - 1 - usize::from(nan_left);
+    let mut scan_best = None;
+    for bin in (1..=top).rev() {
+        let b = hist[bin];
+        right.grad += b.grad;
+        right.hess += b.hess;
+        right.count += bin_count(b.hess, count_factor);
+        if right.count < rules.min_data_in_leaf || right.hess < rules.min_sum_hessian_in_leaf {
+            continue;
+        }
+        let Some(left_count) = leaf.count.checked_sub(right.count) else {
+            break;
+        };
+        if left_count < rules.min_data_in_leaf {
+            break;
+        }
+        let left_hess = leaf.hess - right.hess;
+        if left_hess < rules.min_sum_hessian_in_leaf {
+            break;
+        }
+        let left = SideSums {
+            grad: leaf.grad - right.grad,
+            hess: left_hess,
+            count: left_count,
+        };
+        consider(
+            feature,
+            bin as u32 - 1,
+            left,
+            right,
+            rules,
+            min_gain_shift,
+            true,
+            &mut scan_best,
+        );
+    }
+    if let Some((_, split)) = scan_best {
+        if split.gain > best.gain {
+            *best = split;
+        }
+    }
+}
+
+/// Move bins from the bottom up to the left side; the NaN bin (the last) stays on the right.
+fn scan_forward(
+    feature: usize,
+    hist: &[BinStats],
+    leaf: LeafSums,
+    rules: &SplitRules,
+    min_gain_shift: f64,
+    best: &mut SplitInfo,
+) {
+    let count_factor = leaf.count as f64 / leaf.hess;
+    let mut left = SideSums {
+        grad: 0.0,
+        hess: K_EPSILON,
+        count: 0,
+    };
+    let mut scan_best = None;
+    for (bin, b) in hist[..hist.len() - 1].iter().enumerate() {
+        left.grad += b.grad;
+        left.hess += b.hess;
+        left.count += bin_count(b.hess, count_factor);
+        if left.count < rules.min_data_in_leaf || left.hess < rules.min_sum_hessian_in_leaf {
+            continue;
+        }
+        let Some(right_count) = leaf.count.checked_sub(left.count) else {
+            break;
+        };
+        if right_count < rules.min_data_in_leaf {
+            break;
+        }
+        let right_hess = leaf.hess - left.hess;
+        if right_hess < rules.min_sum_hessian_in_leaf {
+            break;
+        }
+        let right = SideSums {
+            grad: leaf.grad - left.grad,
+            hess: right_hess,
+            count: right_count,
+        };
+        consider(
+            feature,
+            bin as u32,
+            left,
+            right,
+            rules,
+            min_gain_shift,
+            false,
+            &mut scan_best,
+        );
+    }
+    if let Some((_, split)) = scan_best {
+        if split.gain > best.gain {
+            *best = split;
+        }
+    }
+}
