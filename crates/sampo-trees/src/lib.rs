@@ -4,6 +4,7 @@
 pub mod error;
 pub mod lightgbm;
 pub mod model;
+pub mod train;
 
 pub use error::{Defect, Error, Result};
 pub use model::{MissingType, OutputTransform, Tree, TreeEnsemble, TreeStats};
