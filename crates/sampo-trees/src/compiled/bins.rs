@@ -1,0 +1,202 @@
+//! Per-feature bins over the model's unique thresholds, and the per-row codes the walk compares.
+//!
+//! For a feature with sorted unique thresholds `t[0] < ... < t[K-1]`, the bin of a value `x` is
+//! the number of thresholds below it, `b(x) = #{j : t[j] < x}`. Then `x <= t[j]` exactly when
+//! `b(x) <= j`, so every numerical split becomes an integer comparison on the bin.
+//!
+//! Missing values need per-node treatment (a node's missing type and default direction). A row
+//! therefore carries one 16-bit *code* per *slot*, where a slot is a view of one feature:
+//!
+//! - normal values get `code = b(x) + 1` (in `1..=K+1`) in every view, and a node with threshold
+//!   `t[j]` goes right when `code > j + 1`;
+//! - a view for missing type Zero or NaN maps missing values to [`MISSING_LEFT`] (0, never
+//!   greater than a threshold) or [`MISSING_RIGHT`] (`u16::MAX`, always greater), one view per
+//!   default direction that the model uses;
+//! - a categorical split gets its own slot holding its decision (0 left, 1 right).
+//!
+//! A leaf compares against [`NEVER_RIGHT`] and so stays where it is.
+
+use crate::model::{Tree, ZERO_THRESHOLD};
+
+/// Code of a missing value in a view whose nodes send missing values left.
+pub(crate) const MISSING_LEFT: u16 = 0;
+/// Code of a missing value in a view whose nodes send missing values right.
+pub(crate) const MISSING_RIGHT: u16 = u16::MAX;
+/// Threshold of a leaf: no code is greater, so a leaf's walk stays on the leaf.
+pub(crate) const NEVER_RIGHT: u16 = u16::MAX;
+/// Most unique thresholds per feature: normal codes `1..=K+1` must stay below `u16::MAX`.
+pub(crate) const MAX_THRESHOLDS: usize = u16::MAX as usize - 2;
+
+/// Value-class flag: the value is zero for missing type Zero (`|x| <= 1e-35`, NaN included, since
+/// LightGBM turns NaN into 0 before that test).
+pub(crate) const ZERO_FLAG: u8 = 1;
+/// Value-class flag: the value is NaN.
+pub(crate) const NAN_FLAG: u8 = 2;
+
+/// The number of entries of the sorted `thresholds` that are `< x` (`x` not NaN), by a
+/// branch-free binary search whose trip count depends only on `thresholds.len()`.
+#[inline]
+pub(crate) fn count_below(thresholds: &[f64], x: f64) -> usize {
+    let mut size = thresholds.len();
+    if size == 0 {
+        return 0;
+    }
+    // Invariant: every index < lo is below x, every index >= lo + size is not.
+    let mut lo = 0usize;
+    while size > 1 {
+        let half = size / 2;
+        let mid = lo + half;
+        lo = if thresholds[mid] < x { mid } else { lo };
+        size -= half;
+    }
+    lo + usize::from(thresholds[lo] < x)
+}
+
+/// The value LightGBM compares for a numerical split (NaN becomes 0) and the value's class flags.
+#[inline]
+pub(crate) fn classify(x: f64) -> (f64, u8) {
+    let nan = x.is_nan();
+    let x_num = if nan { 0.0 } else { x };
+    let zero = x_num.abs() <= ZERO_THRESHOLD;
+    (x_num, u8::from(zero) * ZERO_FLAG | u8::from(nan) * NAN_FLAG)
+}
+
+/// One numerical view of a feature: which value classes are missing in it, and their code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct NumericView {
+    /// Class flags that make a value missing in this view (0 for missing type None).
+    pub miss_mask: u8,
+    /// Code of a missing value: [`MISSING_LEFT`] or [`MISSING_RIGHT`].
+    pub miss_code: u16,
+}
+
+impl NumericView {
+    /// The code of a value with bin `bin` and class flags `flags` in this view.
+    #[inline]
+    pub fn code(self, bin: usize, flags: u8) -> u16 {
+        // bin <= MAX_THRESHOLDS, so bin + 1 fits and stays below u16::MAX.
+        let normal = (bin + 1) as u16;
+        if flags & self.miss_mask != 0 {
+            self.miss_code
+        } else {
+            normal
+        }
+    }
+}
+
+/// The thresholds of one feature and the numerical views (slots) the model uses for it.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct FeatureBins {
+    /// The feature index in a row.
+    pub feature: usize,
+    /// Sorted unique numerical thresholds of the feature.
+    pub thresholds: Vec<f64>,
+    /// The first slot of this feature's views; its views occupy consecutive slots.
+    pub first_slot: usize,
+    /// The views, in slot order.
+    pub views: Vec<NumericView>,
+}
+
+/// A categorical split evaluated once per row into its own slot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct CategoricalSlot {
+    /// The feature index in a row.
+    pub feature: usize,
+    /// The tree holding the split (in the kept reference model).
+    pub tree: usize,
+    /// The split's internal node index in that tree.
+    pub node: usize,
+}
+
+impl CategoricalSlot {
+    /// The slot's code: 0 when the split sends `x` left, 1 when right.
+    #[inline]
+    pub fn code(self, trees: &[Tree], x: f64) -> u16 {
+        u16::from(!trees[self.tree].goes_left(self.node, x))
+    }
+}
+
+/// Everything needed to turn a row of feature values into its per-slot codes.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct RowEncoder {
+    /// Features with numerical splits, with their slots.
+    pub features: Vec<FeatureBins>,
+    /// Categorical splits, each with its own slot, after all numerical slots.
+    pub categorical: Vec<CategoricalSlot>,
+    /// The slot index of the first categorical slot.
+    pub first_categorical_slot: usize,
+    /// Total number of slots (codes per row).
+    pub num_slots: usize,
+}
+
+impl RowEncoder {
+    /// Write the codes of `row` into `codes` (`num_slots` entries).
+    #[inline]
+    pub fn encode(&self, trees: &[Tree], row: &[f64], codes: &mut [u16]) {
+        for bins in &self.features {
+            let (x_num, flags) = classify(row[bins.feature]);
+            let bin = count_below(&bins.thresholds, x_num);
+            let out = &mut codes[bins.first_slot..bins.first_slot + bins.views.len()];
+            for (code, view) in out.iter_mut().zip(&bins.views) {
+                *code = view.code(bin, flags);
+            }
+        }
+        let out = &mut codes[self.first_categorical_slot..self.num_slots];
+        for (code, slot) in out.iter_mut().zip(&self.categorical) {
+            *code = slot.code(trees, row[slot.feature]);
+        }
+    }
+}
+
+/// The smallest `f64` greater than the finite or `-inf` value `x` (`f64::next_up` needs a newer
+/// Rust than the workspace's minimum).
+pub(crate) fn next_up(x: f64) -> f64 {
+    if x.is_nan() || x == f64::INFINITY {
+        return x;
+    }
+    if x == 0.0 {
+        return f64::from_bits(1);
+    }
+    let bits = x.to_bits();
+    if x > 0.0 {
+        f64::from_bits(bits + 1)
+    } else {
+        f64::from_bits(bits - 1)
+    }
+}
+
+/// The largest `f64` smaller than `x`.
+pub(crate) fn next_down(x: f64) -> f64 {
+    -next_up(-x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn count_below_matches_a_linear_count() {
+        let t = [-3.0, -1.0, 0.0, 0.5, 2.0, 7.0, 7.5];
+        for n in 0..=t.len() {
+            let t = &t[..n];
+            for x in [
+                -10.0, -3.0, -2.0, -1.0, -0.0, 0.0, 0.25, 0.5, 1.0, 2.0, 7.0, 7.25, 7.5, 9.0,
+            ] {
+                let expected = t.iter().filter(|&&v| v < x).count();
+                assert_eq!(count_below(t, x), expected, "n={n} x={x}");
+            }
+            assert_eq!(count_below(t, f64::INFINITY), n);
+            assert_eq!(count_below(t, f64::NEG_INFINITY), 0);
+        }
+    }
+
+    #[test]
+    fn next_up_and_down_step_one_ulp() {
+        assert_eq!(next_up(1.0), 1.0 + f64::EPSILON);
+        assert_eq!(next_down(1.0), 1.0 - f64::EPSILON / 2.0);
+        assert_eq!(next_up(-0.0), f64::from_bits(1));
+        assert!(next_down(0.0) < 0.0);
+        assert_eq!(next_up(f64::NEG_INFINITY), f64::MIN);
+        assert_eq!(next_up(f64::MAX), f64::INFINITY);
+    }
+}

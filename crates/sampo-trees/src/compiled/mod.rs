@@ -1,0 +1,413 @@
+//! Compiled inference for the MPC hot path: the same predictions as
+//! [`TreeEnsemble::predict_row`], bit for bit, several times faster.
+//!
+//! [`CompiledEnsemble::compile`] turns a model into:
+//!
+//! - a **row encoder**: every input value is mapped once per row to its bin among the model's
+//!   sorted unique thresholds of that feature (a branch-free binary search), giving one 16-bit code
+//!   per feature view. Missing values get dedicated codes per view: for every (missing type,
+//!   default direction) that the model's splits use on a feature, a view in which missing values
+//!   (NaN, or zero and NaN for missing type Zero) take a code below or above every threshold, so
+//!   the split's default direction falls out of the comparison. NaN under missing type None is
+//!   binned as 0, as LightGBM does.
+//! - a **compact forest**: 8-byte nodes (`slot: u16`, code threshold `u16`, left child `u32`; the
+//!   right child is `left + 1`), trees laid out breadth-first. A batch walks each tree level by
+//!   level with `node = left + (code > threshold)`, no data-dependent branch; leaves point to
+//!   themselves, so every walk runs exactly the tree's depth. Tree outputs are added in model
+//!   order, starting from 0.0, then averaged and transformed exactly as the reference does.
+//! - for models with exactly **two features**, an exact **lookup table** over the grid of value
+//!   classes of the two features (bins, with extra rows/columns for zero and NaN where splits
+//!   treat them as missing), filled by the reference evaluator at a representative point of each
+//!   cell, when it fits [`CompileSettings::max_table_bytes`].
+//!
+//! **Categorical splits** are supported: each gets its own code slot holding the split's
+//! decision, evaluated once per row by the reference rule ([`crate::Tree::goes_left`]), so their
+//! cost grows with the number of categorical splits, not with the path length. Models with
+//! categorical splits do not get a lookup table (a category is not a threshold interval) and use
+//! the walk; [`CompiledEnsemble::table_status`] says why a table was not built.
+//!
+//! ```
+//! use sampo_trees::compiled::{CompileSettings, CompiledEnsemble, Workspace};
+//! use sampo_trees::{OutputTransform, Tree, TreeEnsemble};
+//!
+//! // One split: x0 <= 0.5 -> 1.0, else 2.0 (missing type None, so NaN counts as 0).
+//! let mut tree = Tree::constant(0.0);
+//! tree.split_feature = vec![0];
+//! tree.threshold = vec![0.5];
+//! tree.decision_type = vec![0];
+//! tree.left_child = vec![-1];
+//! tree.right_child = vec![-2];
+//! tree.leaf_value = vec![1.0, 2.0];
+//! let model = TreeEnsemble {
+//!     trees: vec![tree],
+//!     feature_names: vec!["x0".into(), "x1".into()],
+//!     feature_infos: vec!["none".into(); 2],
+//!     objective: "regression".into(),
+//!     transform: OutputTransform::Identity,
+//!     average_output: false,
+//! };
+//! let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default())?;
+//! let rows = [0.0, 7.0, 3.0, -1.0, f64::NAN, 0.0]; // three rows of two features
+//! let mut out = [0.0; 3];
+//! let mut ws = Workspace::new();
+//! compiled.predict_batch(&rows, &mut out, &mut ws)?;
+//! assert_eq!(out, [1.0, 2.0, 1.0]);
+//! for (row, &y) in rows.chunks(2).zip(&out) {
+//!     assert_eq!(y.to_bits(), model.predict_row(row).to_bits());
+//! }
+//! # Ok::<(), sampo_trees::compiled::CompileError>(())
+//! ```
+
+mod bins;
+mod error;
+mod forest;
+mod table;
+
+pub use error::{CompileError, Result};
+
+use bins::{
+    CategoricalSlot, FeatureBins, MAX_THRESHOLDS, MISSING_LEFT, MISSING_RIGHT, NAN_FLAG,
+    NumericView, RowEncoder, ZERO_FLAG,
+};
+use forest::Forest;
+use table::{Axis, GridTable};
+
+use crate::model::{CATEGORICAL_MASK, DEFAULT_LEFT_MASK, MissingType, TreeEnsemble};
+
+/// Settings of [`CompiledEnsemble::compile`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CompileSettings {
+    /// Largest lookup table (in bytes of `f64` cell values) built for a two-feature model; `0`
+    /// disables the table. Default: 4 MiB (`4 * 1024 * 1024`).
+    pub max_table_bytes: usize,
+    /// Rows encoded and walked together; bounds the workspace (about
+    /// `block_rows * codes_per_row * 2` bytes). Must be at least 1. Default: 256.
+    pub block_rows: usize,
+}
+
+impl Default for CompileSettings {
+    fn default() -> Self {
+        Self {
+            max_table_bytes: 4 * 1024 * 1024,
+            block_rows: 256,
+        }
+    }
+}
+
+impl CompileSettings {
+    /// Check every field; [`CompiledEnsemble::compile`] calls this.
+    pub fn validate(&self) -> Result<()> {
+        if self.block_rows == 0 {
+            return Err(CompileError::Settings {
+                field: "block_rows",
+                message: "must be at least 1".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Whether [`CompiledEnsemble::predict_batch`] uses the two-feature lookup table, and if not, why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum TableStatus {
+    /// The table is built and used; it takes `bytes` bytes.
+    Built {
+        /// Size of the table's values.
+        bytes: usize,
+    },
+    /// The model does not have exactly two features.
+    NotTwoFeatures,
+    /// The model has categorical splits.
+    Categorical,
+    /// The table would exceed [`CompileSettings::max_table_bytes`] (`bytes` is `usize::MAX` when
+    /// the size overflows).
+    TooLarge {
+        /// Size the table would take.
+        bytes: usize,
+        /// The limit it exceeds.
+        limit: usize,
+    },
+}
+
+/// Caller-owned scratch memory for [`CompiledEnsemble::predict_batch`]. It grows on the first
+/// calls (up to [`CompileSettings::block_rows`] rows) and then allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    codes: Vec<u16>,
+    leaf_values: Vec<f64>,
+}
+
+impl Workspace {
+    /// An empty workspace; it grows on first use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A workspace already large enough for any batch of `model`.
+    pub fn for_model(model: &CompiledEnsemble) -> Self {
+        let mut ws = Self::new();
+        ws.reserve(model, model.block_rows);
+        ws
+    }
+
+    fn reserve(&mut self, model: &CompiledEnsemble, rows: usize) {
+        let codes = rows * model.encoder.num_slots;
+        if self.codes.len() < codes {
+            self.codes.resize(codes, 0);
+        }
+        if self.leaf_values.len() < model.forest.num_trees() {
+            self.leaf_values.resize(model.forest.num_trees(), 0.0);
+        }
+    }
+}
+
+/// A [`TreeEnsemble`] compiled for fast batched prediction; predictions are bit-identical to
+/// [`TreeEnsemble::predict_row`]. See the [module docs](self).
+#[derive(Debug, Clone)]
+pub struct CompiledEnsemble {
+    /// The source model: categorical decisions and the table are evaluated by its rules.
+    reference: TreeEnsemble,
+    encoder: RowEncoder,
+    forest: Forest,
+    table: Option<GridTable>,
+    table_status: TableStatus,
+    block_rows: usize,
+}
+
+/// The numerical view (slot kind) a split with missing type `missing` and decision type `dt` reads.
+fn view_of(missing: MissingType, dt: u8) -> NumericView {
+    let miss_code = if dt & DEFAULT_LEFT_MASK != 0 {
+        MISSING_LEFT
+    } else {
+        MISSING_RIGHT
+    };
+    match missing {
+        MissingType::None => NumericView {
+            miss_mask: 0,
+            miss_code: MISSING_LEFT,
+        },
+        MissingType::Zero => NumericView {
+            miss_mask: ZERO_FLAG,
+            miss_code,
+        },
+        MissingType::NaN => NumericView {
+            miss_mask: NAN_FLAG,
+            miss_code,
+        },
+    }
+}
+
+impl CompiledEnsemble {
+    /// Compile `model`. Fails with a typed error when the settings are invalid, when a tree is
+    /// malformed (array lengths, child indices, shared children, cycles, feature indices, NaN
+    /// thresholds, categorical bitsets), or when the model exceeds the compact form's index
+    /// widths (65,533 unique thresholds per feature, 65,536 code slots, 2^32 nodes).
+    pub fn compile(model: &TreeEnsemble, settings: &CompileSettings) -> Result<Self> {
+        settings.validate()?;
+        let num_features = model.num_features();
+        for (i, tree) in model.trees.iter().enumerate() {
+            forest::validate_tree(i, tree, num_features)?;
+        }
+
+        // Per feature: thresholds and the views in use; categorical splits in (tree, node) order.
+        let mut thresholds: Vec<Vec<f64>> = vec![Vec::new(); num_features];
+        let mut views: Vec<Vec<NumericView>> = vec![Vec::new(); num_features];
+        let mut zero_distinct = vec![false; num_features];
+        let mut nan_distinct = vec![false; num_features];
+        let mut categorical = Vec::new();
+        for (t, tree) in model.trees.iter().enumerate() {
+            for n in 0..tree.num_internal() {
+                let f = tree.split_feature[n] as usize;
+                let dt = tree.decision_type[n];
+                if dt & CATEGORICAL_MASK != 0 {
+                    categorical.push(CategoricalSlot {
+                        feature: f,
+                        tree: t,
+                        node: n,
+                    });
+                    continue;
+                }
+                thresholds[f].push(tree.threshold[n]);
+                let missing = MissingType::from_decision_type(dt).unwrap_or(MissingType::None);
+                zero_distinct[f] |= missing == MissingType::Zero;
+                nan_distinct[f] |= missing == MissingType::NaN;
+                let view = view_of(missing, dt);
+                if !views[f].contains(&view) {
+                    views[f].push(view);
+                }
+            }
+        }
+        for (f, t) in thresholds.iter_mut().enumerate() {
+            t.sort_by(f64::total_cmp);
+            t.dedup_by(|a, b| a == b); // -0.0 == 0.0: they split alike
+            if t.len() > MAX_THRESHOLDS {
+                return Err(CompileError::TooManyThresholds {
+                    feature: f,
+                    count: t.len(),
+                    max: MAX_THRESHOLDS,
+                });
+            }
+        }
+
+        let mut features = Vec::new();
+        let mut num_slots = 0usize;
+        for f in 0..num_features {
+            if views[f].is_empty() {
+                continue;
+            }
+            let first_slot = num_slots;
+            num_slots += views[f].len();
+            features.push(FeatureBins {
+                feature: f,
+                thresholds: thresholds[f].clone(),
+                first_slot,
+                views: std::mem::take(&mut views[f]),
+            });
+        }
+        let first_categorical_slot = num_slots;
+        num_slots += categorical.len();
+        let max_slots = u16::MAX as usize + 1;
+        if num_slots > max_slots {
+            return Err(CompileError::TooManySlots {
+                count: num_slots,
+                max: max_slots,
+            });
+        }
+        let has_categorical = !categorical.is_empty();
+        let encoder = RowEncoder {
+            features,
+            categorical,
+            first_categorical_slot,
+            num_slots,
+        };
+        let codes = forest::node_codes(&model.trees, &encoder);
+        let forest = Forest::build(&model.trees, &codes)?;
+
+        let (table, table_status) = if num_features != 2 {
+            (None, TableStatus::NotTwoFeatures)
+        } else if has_categorical {
+            (None, TableStatus::Categorical)
+        } else {
+            let axes = [0, 1].map(|f| {
+                Axis::new(
+                    std::mem::take(&mut thresholds[f]),
+                    zero_distinct[f],
+                    nan_distinct[f],
+                )
+            });
+            match GridTable::bytes_for(&axes) {
+                Some(bytes) if bytes <= settings.max_table_bytes => {
+                    let table = GridTable::build(model, axes);
+                    let bytes = table.bytes();
+                    (Some(table), TableStatus::Built { bytes })
+                }
+                bytes => (
+                    None,
+                    TableStatus::TooLarge {
+                        bytes: bytes.unwrap_or(usize::MAX),
+                        limit: settings.max_table_bytes,
+                    },
+                ),
+            }
+        };
+
+        Ok(Self {
+            reference: model.clone(),
+            encoder,
+            forest,
+            table,
+            table_status,
+            block_rows: settings.block_rows,
+        })
+    }
+
+    /// Number of input features a row holds.
+    pub fn num_features(&self) -> usize {
+        self.reference.num_features()
+    }
+
+    /// Number of 16-bit codes a row is encoded into (feature views plus categorical splits).
+    pub fn codes_per_row(&self) -> usize {
+        self.encoder.num_slots
+    }
+
+    /// Whether the two-feature lookup table is used, and if not, why.
+    pub fn table_status(&self) -> TableStatus {
+        self.table_status
+    }
+
+    /// Predict `out.len()` rows given row-major in `rows` (`out.len() * num_features()` values,
+    /// NaN = missing), using the lookup table when there is one and the compiled walk otherwise.
+    /// Bit-identical to [`TreeEnsemble::predict_row`] on each row. After the first calls (up to
+    /// [`CompileSettings::block_rows`] rows) it allocates nothing.
+    pub fn predict_batch(&self, rows: &[f64], out: &mut [f64], ws: &mut Workspace) -> Result<()> {
+        self.check_shape(rows, out)?;
+        match &self.table {
+            Some(table) => {
+                for (row, y) in rows.chunks_exact(2).zip(out.iter_mut()) {
+                    *y = table.lookup(row[0], row[1]);
+                }
+            }
+            None => self.walk_batch(rows, out, ws),
+        }
+        Ok(())
+    }
+
+    /// Like [`predict_batch`](Self::predict_batch) but always with the compiled walk, even when a
+    /// lookup table exists (for comparisons and benchmarks).
+    pub fn predict_batch_walk(
+        &self,
+        rows: &[f64],
+        out: &mut [f64],
+        ws: &mut Workspace,
+    ) -> Result<()> {
+        self.check_shape(rows, out)?;
+        self.walk_batch(rows, out, ws);
+        Ok(())
+    }
+
+    fn check_shape(&self, rows: &[f64], out: &[f64]) -> Result<()> {
+        let num_features = self.num_features();
+        if out.len().checked_mul(num_features) != Some(rows.len()) {
+            return Err(CompileError::BatchShape {
+                rows_len: rows.len(),
+                out_len: out.len(),
+                num_features,
+            });
+        }
+        Ok(())
+    }
+
+    fn walk_batch(&self, rows: &[f64], out: &mut [f64], ws: &mut Workspace) {
+        let num_features = self.num_features();
+        let stride = self.encoder.num_slots;
+        let block = self.block_rows.min(out.len());
+        ws.reserve(self, block);
+        let trees = &self.reference.trees;
+        let n_trees = trees.len();
+        for (b, block_out) in out.chunks_mut(self.block_rows).enumerate() {
+            let i = b * self.block_rows;
+            let block_rows = &rows[i * num_features..(i + block_out.len()) * num_features];
+            let codes = &mut ws.codes[..block_out.len() * stride];
+            if num_features > 0 && stride > 0 {
+                for (row, row_codes) in block_rows
+                    .chunks_exact(num_features)
+                    .zip(codes.chunks_exact_mut(stride))
+                {
+                    self.encoder.encode(trees, row, row_codes);
+                }
+            }
+            self.forest
+                .sum_block(codes, stride, block_out, &mut ws.leaf_values);
+            let average = self.reference.average_output && n_trees > 0;
+            for y in block_out.iter_mut() {
+                let mut raw = *y;
+                if average {
+                    raw /= n_trees as f64;
+                }
+                *y = self.reference.transform.apply(raw);
+            }
+        }
+    }
+}
