@@ -9,7 +9,8 @@ the size and shape of the trees, not the plant.
 Writes, under crates/sampo-trees/benches/data/:
   paper_2f.txt   two features (v, u), the paper's model shape
   paper_12f.txt  twelve features (six lags of v and six of u)
-  paper_rows_2f.csv, paper_rows_12f.csv  a few hundred input rows drawn like the training data
+  paper_rows_2f.csv, paper_rows_12f.csv  500 input rows drawn like the training data (some set
+                 to NaN, 0 or a split threshold) and LightGBM's prediction for each, last column
 
 Run from the repository root: python3 scripts/make_inference_models.py
 Needs lightgbm 4.x and numpy. Never needed by CI: the outputs are committed.
@@ -73,11 +74,18 @@ def main():
         path = os.path.join(OUT, f"paper_{name}.txt")
         model.booster_.save_model(path)
         pick = rng.choice(len(x), size=500, replace=False)
+        rows = x[pick].copy()
+        # Some missing and zero inputs, and exact thresholds, so the check covers those paths.
+        rows[:20, 0] = np.nan
+        rows[20:40, -1] = np.nan
+        rows[40:60, 0] = 0.0
+        rows[60:80, 0] = model.booster_.dump_model()["tree_info"][1]["tree_structure"]["threshold"]
+        pred = model.booster_.predict(rows, num_threads=1)
         np.savetxt(
             os.path.join(OUT, f"paper_rows_{name}.csv"),
-            x[pick],
+            np.column_stack([rows, pred]),
             delimiter=",",
-            header=",".join(names),
+            header=",".join(names + ["lightgbm_prediction"]),
             comments="",
             fmt="%.17g",
         )

@@ -151,6 +151,12 @@ impl Workspace {
         ws
     }
 
+    /// Bytes of scratch memory the workspace holds (it only grows, never shrinks).
+    pub fn bytes(&self) -> usize {
+        self.codes.capacity() * std::mem::size_of::<u16>()
+            + self.leaf_values.capacity() * std::mem::size_of::<f64>()
+    }
+
     fn reserve(&mut self, model: &CompiledEnsemble, rows: usize) {
         let codes = rows * model.encoder.num_slots;
         if self.codes.len() < codes {

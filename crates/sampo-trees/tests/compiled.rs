@@ -1,0 +1,344 @@
+//! Compiled inference: bit-identical to the reference evaluator, typed errors, no allocation.
+
+#[path = "compiled/lightgbm_text.rs"]
+mod lightgbm_text;
+#[path = "compiled/random_model.rs"]
+mod random_model;
+
+use proptest::prelude::*;
+use random_model::{ModelSpec, random_model, random_rows};
+use sampo_trees::compiled::{
+    CompileError, CompileSettings, CompiledEnsemble, TableStatus, Workspace,
+};
+use sampo_trees::{OutputTransform, Tree, TreeEnsemble};
+
+const SEED: u64 = 0x5a3b_0c0d;
+
+/// Assert that the compiled walk, and the table when built, match the reference bit for bit.
+fn assert_bit_identical(model: &TreeEnsemble, compiled: &CompiledEnsemble, rows: &[f64]) {
+    let nf = model.num_features();
+    let n = if nf == 0 { 3 } else { rows.len() / nf };
+    let rows = &rows[..n * nf];
+    let mut ws = Workspace::new();
+    let mut walk = vec![0.0; n];
+    let mut auto = vec![0.0; n];
+    compiled
+        .predict_batch_walk(rows, &mut walk, &mut ws)
+        .unwrap();
+    compiled.predict_batch(rows, &mut auto, &mut ws).unwrap();
+    for r in 0..n {
+        let row = &rows[r * nf..(r + 1) * nf];
+        let expected = model.predict_row(row);
+        assert_eq!(
+            walk[r].to_bits(),
+            expected.to_bits(),
+            "walk, row {r} = {row:?}: {} vs {expected}",
+            walk[r]
+        );
+        assert_eq!(
+            auto[r].to_bits(),
+            expected.to_bits(),
+            "predict_batch ({:?}), row {r} = {row:?}",
+            compiled.table_status()
+        );
+    }
+}
+
+fn small_spec(
+    num_features: usize,
+    categorical: f64,
+    max_leaves: usize,
+    num_trees: usize,
+) -> ModelSpec {
+    ModelSpec {
+        num_features,
+        num_trees,
+        max_leaves,
+        full: false,
+        categorical,
+        missing: true,
+        deepen: 0.4,
+        grid: None,
+        random_output: true,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// Random models (shapes, tie-prone thresholds, missing types None/Zero/NaN, default
+    /// directions, categorical splits, output transforms) on random inputs: compiled == reference.
+    #[test]
+    fn compiled_walk_is_bit_identical(
+        seed in any::<u64>(),
+        num_features in 1usize..6,
+        categorical in prop_oneof![Just(0.0), Just(0.2)],
+        max_leaves in 1usize..40,
+        num_trees in 0usize..12,
+        rows in 1usize..40,
+        block_rows in 1usize..20,
+    ) {
+        let model = random_model(seed, &small_spec(num_features, categorical, max_leaves, num_trees));
+        let settings = CompileSettings { block_rows, ..CompileSettings::default() };
+        let compiled = CompiledEnsemble::compile(&model, &settings).unwrap();
+        assert_bit_identical(&model, &compiled, &random_rows(seed ^ SEED, &model, rows));
+    }
+
+    /// Two-feature models get the lookup table; it matches the reference bit for bit.
+    #[test]
+    fn table_is_bit_identical(
+        seed in any::<u64>(),
+        max_leaves in 1usize..40,
+        num_trees in 0usize..12,
+        rows in 1usize..60,
+    ) {
+        let model = random_model(seed, &small_spec(2, 0.0, max_leaves, num_trees));
+        let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+        prop_assert!(matches!(compiled.table_status(), TableStatus::Built { .. }), "{:?}", compiled.table_status());
+        assert_bit_identical(&model, &compiled, &random_rows(seed ^ SEED, &model, rows));
+    }
+}
+
+#[test]
+fn paper_sized_random_models_are_bit_identical() {
+    for num_features in [2, 12] {
+        let model = random_model(SEED, &ModelSpec::paper(num_features));
+        let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+        if num_features == 2 {
+            assert!(matches!(compiled.table_status(), TableStatus::Built { .. }));
+        }
+        assert_bit_identical(&model, &compiled, &random_rows(SEED, &model, 300));
+    }
+}
+
+/// The committed LightGBM models: compiled and table predictions equal the reference's, which
+/// equal LightGBM's own predictions (written by scripts/make_inference_models.py).
+#[test]
+fn paper_lightgbm_models_match_lightgbm() {
+    for num_features in [2, 12] {
+        let model = lightgbm_text::paper_model(num_features);
+        assert_eq!(model.trees.len(), 64);
+        assert!(model.trees.iter().all(|t| t.num_leaves() == 256));
+        let (rows, lightgbm) = lightgbm_text::paper_rows(num_features);
+        let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+        assert_bit_identical(&model, &compiled, &rows);
+        let mut out = vec![0.0; lightgbm.len()];
+        compiled
+            .predict_batch(&rows, &mut out, &mut Workspace::new())
+            .unwrap();
+        for (r, (&ours, &theirs)) in out.iter().zip(&lightgbm).enumerate() {
+            assert_eq!(
+                ours.to_bits(),
+                theirs.to_bits(),
+                "{num_features} features, row {r}: {ours} vs LightGBM {theirs}"
+            );
+        }
+    }
+}
+
+fn stump(feature: u32, threshold: f64, decision_type: u8) -> Tree {
+    let mut tree = Tree::constant(0.0);
+    tree.split_feature = vec![feature];
+    tree.threshold = vec![threshold];
+    tree.decision_type = vec![decision_type];
+    tree.left_child = vec![-1];
+    tree.right_child = vec![-2];
+    tree.leaf_value = vec![-1.0, 1.0];
+    tree
+}
+
+fn ensemble(trees: Vec<Tree>, num_features: usize) -> TreeEnsemble {
+    TreeEnsemble {
+        trees,
+        feature_names: (0..num_features).map(|f| format!("x{f}")).collect(),
+        feature_infos: vec!["none".into(); num_features],
+        objective: "regression".into(),
+        transform: OutputTransform::Identity,
+        average_output: false,
+    }
+}
+
+fn compile_err(tree: Tree) -> CompileError {
+    CompiledEnsemble::compile(
+        &ensemble(vec![Tree::constant(1.0), tree], 2),
+        &CompileSettings::default(),
+    )
+    .unwrap_err()
+}
+
+#[test]
+fn malformed_trees_are_typed_errors() {
+    let mut t = stump(0, 0.5, 0);
+    t.right_child = vec![-3];
+    assert!(matches!(
+        compile_err(t),
+        CompileError::TreeShape { tree: 1, .. }
+    ));
+
+    let mut t = stump(0, 0.5, 0);
+    t.right_child = vec![-1]; // both children are leaf 0
+    assert!(matches!(
+        compile_err(t),
+        CompileError::TreeShape { tree: 1, .. }
+    ));
+
+    let mut t = stump(0, 0.5, 0);
+    t.left_child = vec![0]; // cycle to the root
+    assert!(matches!(
+        compile_err(t),
+        CompileError::TreeShape { tree: 1, .. }
+    ));
+
+    let mut t = stump(0, 0.5, 0);
+    t.leaf_value.push(3.0);
+    assert!(matches!(
+        compile_err(t),
+        CompileError::TreeShape { tree: 1, .. }
+    ));
+
+    let mut t = stump(0, 0.5, 0);
+    t.decision_type.clear();
+    assert!(matches!(
+        compile_err(t),
+        CompileError::TreeShape { tree: 1, .. }
+    ));
+
+    assert!(matches!(
+        compile_err(stump(2, 0.5, 0)),
+        CompileError::FeatureOutOfRange {
+            tree: 1,
+            node: 0,
+            feature: 2,
+            num_features: 2
+        }
+    ));
+    assert!(matches!(
+        compile_err(stump(0, f64::NAN, 0)),
+        CompileError::NanThreshold { tree: 1, node: 0 }
+    ));
+
+    let mut t = stump(0, 0.0, 1); // categorical without bitsets
+    assert!(matches!(
+        compile_err(t.clone()),
+        CompileError::CategoricalSplit {
+            tree: 1,
+            node: 0,
+            ..
+        }
+    ));
+    t.cat_boundaries = vec![0, 2];
+    t.cat_threshold = vec![1]; // boundary beyond the words
+    assert!(matches!(
+        compile_err(t.clone()),
+        CompileError::CategoricalSplit {
+            tree: 1,
+            node: 0,
+            ..
+        }
+    ));
+    t.threshold = vec![-1.0];
+    assert!(matches!(
+        compile_err(t),
+        CompileError::CategoricalSplit {
+            tree: 1,
+            node: 0,
+            ..
+        }
+    ));
+}
+
+#[test]
+fn bad_settings_and_batch_shapes_are_typed_errors() {
+    let model = ensemble(vec![stump(1, 0.5, 0)], 3);
+    let settings = CompileSettings {
+        block_rows: 0,
+        ..CompileSettings::default()
+    };
+    assert!(matches!(
+        CompiledEnsemble::compile(&model, &settings),
+        Err(CompileError::Settings {
+            field: "block_rows",
+            ..
+        })
+    ));
+    let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+    let mut ws = Workspace::new();
+    let mut out = [0.0; 2];
+    assert_eq!(
+        compiled.predict_batch(&[0.0; 5], &mut out, &mut ws),
+        Err(CompileError::BatchShape {
+            rows_len: 5,
+            out_len: 2,
+            num_features: 3
+        })
+    );
+    assert!(
+        compiled
+            .predict_batch_walk(&[0.0; 7], &mut out, &mut ws)
+            .is_err()
+    );
+    compiled
+        .predict_batch(&[0.0, 1.0, 0.0, 0.0, 0.0, 0.0], &mut out, &mut ws)
+        .unwrap();
+    assert_eq!(out, [1.0, -1.0]);
+}
+
+#[test]
+fn table_status_says_why_there_is_no_table() {
+    let two = ensemble(vec![stump(1, 0.5, 0), stump(0, -0.5, 8)], 2);
+    let built = CompiledEnsemble::compile(&two, &CompileSettings::default()).unwrap();
+    // x0: bins {<=-0.5, >-0.5} + NaN class; x1: 2 bins -> 3 x 2 cells.
+    assert_eq!(
+        built.table_status(),
+        TableStatus::Built { bytes: 3 * 2 * 8 }
+    );
+    let limited = CompileSettings {
+        max_table_bytes: 47,
+        ..CompileSettings::default()
+    };
+    assert_eq!(
+        CompiledEnsemble::compile(&two, &limited)
+            .unwrap()
+            .table_status(),
+        TableStatus::TooLarge {
+            bytes: 48,
+            limit: 47
+        }
+    );
+    let three = ensemble(vec![stump(1, 0.5, 0)], 3);
+    let compiled = CompiledEnsemble::compile(&three, &CompileSettings::default()).unwrap();
+    assert_eq!(compiled.table_status(), TableStatus::NotTwoFeatures);
+    let mut cat = stump(0, 0.0, 1);
+    cat.cat_boundaries = vec![0, 1];
+    cat.cat_threshold = vec![0b101];
+    let compiled =
+        CompiledEnsemble::compile(&ensemble(vec![cat], 2), &CompileSettings::default()).unwrap();
+    assert_eq!(compiled.table_status(), TableStatus::Categorical);
+}
+
+#[test]
+fn workspace_stops_growing_after_the_first_call() {
+    for num_features in [2, 12] {
+        let model = random_model(SEED, &ModelSpec::paper(num_features));
+        let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+        let rows = random_rows(SEED, &model, 600);
+        let mut out = vec![0.0; 600];
+        let mut ws = Workspace::new();
+        assert_eq!(ws.bytes(), 0);
+        compiled
+            .predict_batch_walk(&rows, &mut out, &mut ws)
+            .unwrap();
+        let grown = ws.bytes();
+        assert!(grown > 0);
+        for n in [1, 7, 50, 300, 600] {
+            compiled
+                .predict_batch_walk(&rows[..n * num_features], &mut out[..n], &mut ws)
+                .unwrap();
+            compiled
+                .predict_batch(&rows[..n * num_features], &mut out[..n], &mut ws)
+                .unwrap();
+            assert_eq!(ws.bytes(), grown, "{num_features} features, {n} rows");
+        }
+        assert_eq!(Workspace::for_model(&compiled).bytes(), grown);
+    }
+}
