@@ -1,2 +1,31 @@
-//! inertial-platform
+//! The paper's application: a simulated single-axis inertially stabilised platform on a
+//! vibrating base, its gyros, and the controllers that hold it level.
+//!
+//! - [`plant`]: the [`Plant`](plant::Plant) trait and the reference [`Simulator`](plant::Simulator)
+//!   (LuGre friction, cable, unbalance, cogging, voltage-mode motor, command latency, 200 RK4
+//!   substeps per 20 ms step, gyro model).
+//! - [`estimate`]: gyro-bias calibration and integrated angles.
+//! - [`control`]: the [`Controller`](control::Controller) trait, the PID baseline, a constant
+//!   command, the [`SafetyGuard`](control::SafetyGuard), and [`run_closed_loop`](control::run_closed_loop).
+//!
+//! ```
+//! use inertial_platform::control::{Pid, RunSettings, run_closed_loop};
+//! use inertial_platform::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
+//!
+//! let condition = VibrationCondition::new(6.0, 4.8);
+//! let mut plant = Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, 7)?;
+//! let mut pid = Pid::default();
+//! let settings = RunSettings { duration_s: 6.0, ..RunSettings::default() };
+//! let run = run_closed_loop(&mut plant, &mut pid, &settings)?;
+//! let mean = run.metrics.mean_abs_angle_deg.unwrap();
+//! assert!(mean > 0.0 && mean < 3.0);
+//! # Ok::<(), inertial_platform::Error>(())
+//! ```
 #![forbid(unsafe_code)]
+
+pub mod control;
+pub mod error;
+pub mod estimate;
+pub mod plant;
+
+pub use error::{Error, Result};

@@ -1,0 +1,305 @@
+//! Running a controller against a plant and scoring the result.
+
+use std::time::Instant;
+
+use super::Controller;
+use crate::error::{Result, check};
+use crate::estimate::{GyroEstimate, GyroIntegrator, GyroIntegratorSettings};
+use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, Plant, SUBSTEP_S};
+
+/// The time window the metrics cover: substeps (and control steps) whose end time lies in
+/// `(start_s, end_s]`. Both ends are rounded to the nearest substep (0.1 ms).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricWindow {
+    /// Start (exclusive), s. Default 5.
+    pub start_s: f64,
+    /// End (inclusive), s. Default 14.
+    pub end_s: f64,
+}
+
+impl Default for MetricWindow {
+    fn default() -> Self {
+        Self {
+            start_s: 5.0,
+            end_s: 14.0,
+        }
+    }
+}
+
+impl MetricWindow {
+    /// Checks: both finite, `start_s >= 0`, `end_s > start_s`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming
+    /// `metric_window.start_s` or `metric_window.end_s`.
+    pub fn validate(&self) -> Result<()> {
+        check::non_negative("metric_window.start_s", self.start_s)?;
+        check::finite("metric_window.end_s", self.end_s)?;
+        check::require(
+            self.end_s > self.start_s,
+            "metric_window.end_s",
+            self.end_s,
+            "must be > metric_window.start_s",
+        )
+    }
+
+    /// The window in substep-end indices: substep `n` (0-based since t = 0) ends at
+    /// `(n + 1) * 0.1 ms` and counts when `lo < n + 1 <= hi`.
+    fn substep_bounds(&self) -> (u64, u64) {
+        (
+            (self.start_s / SUBSTEP_S).round() as u64,
+            (self.end_s / SUBSTEP_S).round() as u64,
+        )
+    }
+}
+
+/// Settings of [`run_closed_loop`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunSettings {
+    /// Length of the run, s (rounded to whole control steps). Default 14.
+    pub duration_s: f64,
+    /// Where the metrics are taken. Default [`MetricWindow::default`] = (5, 14] s.
+    pub metric_window: MetricWindow,
+    /// Calibration of the gyro-integrated angle used for `mean_abs_angle_gyro_deg`. Default
+    /// [`GyroIntegratorSettings::default`] (bias from steps 0..93).
+    pub gyro_angle: GyroIntegratorSettings,
+    /// Keep one [`StepRecord`] per step. Default `true`.
+    pub record_trajectory: bool,
+}
+
+impl Default for RunSettings {
+    fn default() -> Self {
+        Self {
+            duration_s: 14.0,
+            metric_window: MetricWindow::default(),
+            gyro_angle: GyroIntegratorSettings::default(),
+            record_trajectory: true,
+        }
+    }
+}
+
+impl RunSettings {
+    /// Checks: `duration_s` finite and at least one control step, a valid window that starts
+    /// before the run ends, valid gyro-angle settings.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    pub fn validate(&self) -> Result<()> {
+        check::finite("duration_s", self.duration_s)?;
+        check::require(
+            self.steps() >= 1,
+            "duration_s",
+            self.duration_s,
+            "must be at least one control step (0.02 s)",
+        )?;
+        self.metric_window.validate()?;
+        check::require(
+            self.metric_window.start_s < self.steps() as f64 * CONTROL_STEP_S,
+            "metric_window.start_s",
+            self.metric_window.start_s,
+            "must be before the end of the run",
+        )?;
+        self.gyro_angle.validate()
+    }
+
+    /// Number of control steps of the run.
+    pub fn steps(&self) -> usize {
+        let steps = (self.duration_s / CONTROL_STEP_S).round();
+        if steps.is_finite() && steps > 0.0 {
+            steps as usize
+        } else {
+            0
+        }
+    }
+}
+
+/// One control step of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRecord {
+    /// Step index `k`.
+    pub k: usize,
+    /// End time of the step `0.02 (k + 1)`, s: when the readings and the angle are taken.
+    pub t_s: f64,
+    /// The command applied during the step (clamped to [40, 60]).
+    pub u: f64,
+    /// Platform gyro reading at the end of the step, deg/s.
+    pub y_p: f64,
+    /// Relative gyro reading at the end of the step, deg/s.
+    pub y_b: f64,
+    /// True platform angle at the end of the step, deg (`None` if the plant does not know it).
+    pub theta_deg: Option<f64>,
+    /// Base angle at the end of the step, deg (`None` if the plant does not know it).
+    pub theta_base_deg: Option<f64>,
+    /// Gyro-integrated platform angle, deg (`None` while calibrating).
+    pub gyro_angle_deg: Option<f64>,
+}
+
+/// Scores of one run; everything except the step times is taken over the metric window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunMetrics {
+    /// Mean |true angle| over the window's substeps, deg (`None` if the plant does not know it).
+    pub mean_abs_angle_deg: Option<f64>,
+    /// Mean |gyro-integrated angle| over the window's steps, deg.
+    pub mean_abs_angle_gyro_deg: f64,
+    /// Smallest command in the window.
+    pub pwm_min: f64,
+    /// Largest command in the window.
+    pub pwm_max: f64,
+    /// Fraction of the window's commands at 40 or 60.
+    pub saturated_fraction: f64,
+    /// Median time of one controller call, microseconds (`None` for a one-step run).
+    pub step_time_us_median: Option<f64>,
+    /// 99th percentile (nearest rank) of the controller call time, microseconds.
+    pub step_time_us_p99: Option<f64>,
+    /// Control steps in the window.
+    pub window_steps: usize,
+    /// Faults the controller reported over the run.
+    pub faults: usize,
+}
+
+/// The result of [`run_closed_loop`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOutput {
+    /// One record per step (empty unless `record_trajectory`).
+    pub trajectory: Vec<StepRecord>,
+    /// The scores.
+    pub metrics: RunMetrics,
+}
+
+/// Runs `controller` against `plant` for `settings.duration_s`.
+///
+/// The controller is reset first; the plant is used as it is (reset it for a fresh run). Step
+/// 0 applies [`Controller::first_command`], step `k >= 1` the output of
+/// [`Controller::control`] on the readings of step `k - 1` (its call time is measured with
+/// [`Instant`]). Commands are clamped to [40, 60] before they reach the plant.
+///
+/// # Errors
+/// From [`RunSettings::validate`] and from [`Plant::step`].
+pub fn run_closed_loop<P, C>(
+    plant: &mut P,
+    controller: &mut C,
+    settings: &RunSettings,
+) -> Result<RunOutput>
+where
+    P: Plant + ?Sized,
+    C: Controller + ?Sized,
+{
+    settings.validate()?;
+    controller.reset();
+    let steps = settings.steps();
+    let (lo, hi) = settings.metric_window.substep_bounds();
+    let mut gyro_angle = GyroIntegrator::new(settings.gyro_angle)?;
+    let mut trajectory = Vec::with_capacity(if settings.record_trajectory { steps } else { 0 });
+    let mut step_times_us = Vec::with_capacity(steps.saturating_sub(1));
+
+    let mut angle_sum = 0.0;
+    let mut angle_count = 0_u64;
+    let mut knows_truth = true;
+    let mut gyro_sum = 0.0;
+    let (mut pwm_min, mut pwm_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut saturated = 0_usize;
+    let mut window_steps = 0_usize;
+
+    let mut readings = None;
+    for _ in 0..steps {
+        let k = plant.steps_taken();
+        let output = match readings {
+            None => controller.first_command(),
+            Some(r) => {
+                let started = Instant::now();
+                let out = controller.control(r, k);
+                step_times_us.push(started.elapsed().as_secs_f64() * 1e6);
+                out
+            }
+        };
+        let u = if output.pwm.is_nan() {
+            output.pwm
+        } else {
+            output.pwm.clamp(PWM_MIN, PWM_MAX)
+        };
+        let r = plant.step(u)?;
+        readings = Some(r);
+        let gyro_angle_deg = match gyro_angle.update(r.y_p) {
+            GyroEstimate::Calibrating => None,
+            GyroEstimate::Tracking { angle_deg, .. } => Some(angle_deg),
+        };
+
+        let substeps_before = k as u64 * crate::plant::SUBSTEPS as u64;
+        let step_end = substeps_before + crate::plant::SUBSTEPS as u64;
+        let truth = plant.truth();
+        match truth {
+            Some(truth) => {
+                for (j, theta) in truth.substep_angles_deg.iter().enumerate() {
+                    let end = substeps_before + j as u64 + 1;
+                    if end > lo && end <= hi {
+                        angle_sum += theta.abs();
+                        angle_count += 1;
+                    }
+                }
+            }
+            None => knows_truth = false,
+        }
+        if step_end > lo && step_end <= hi {
+            window_steps += 1;
+            gyro_sum += gyro_angle_deg.unwrap_or(0.0).abs();
+            pwm_min = pwm_min.min(u);
+            pwm_max = pwm_max.max(u);
+            if u <= PWM_MIN || u >= PWM_MAX {
+                saturated += 1;
+            }
+        }
+        if settings.record_trajectory {
+            trajectory.push(StepRecord {
+                k,
+                t_s: (k + 1) as f64 * CONTROL_STEP_S,
+                u,
+                y_p: r.y_p,
+                y_b: r.y_b,
+                theta_deg: truth.map(|t| t.theta_deg),
+                theta_base_deg: truth.map(|t| t.theta_base_deg),
+                gyro_angle_deg,
+            });
+        }
+    }
+
+    let (median, p99) = percentiles(&mut step_times_us);
+    let per_window_step = |x: f64| {
+        if window_steps > 0 {
+            x / window_steps as f64
+        } else {
+            0.0
+        }
+    };
+    let metrics = RunMetrics {
+        mean_abs_angle_deg: (knows_truth && angle_count > 0)
+            .then(|| angle_sum / angle_count as f64),
+        mean_abs_angle_gyro_deg: per_window_step(gyro_sum),
+        pwm_min,
+        pwm_max,
+        saturated_fraction: per_window_step(saturated as f64),
+        step_time_us_median: median,
+        step_time_us_p99: p99,
+        window_steps,
+        faults: controller.fault_count(),
+    };
+    Ok(RunOutput {
+        trajectory,
+        metrics,
+    })
+}
+
+/// Median and 99th percentile (nearest rank) of `values`; sorts them in place.
+fn percentiles(values: &mut [f64]) -> (Option<f64>, Option<f64>) {
+    if values.is_empty() {
+        return (None, None);
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    let median = if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    };
+    let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n);
+    (Some(median), Some(values[rank - 1]))
+}

@@ -1,0 +1,99 @@
+//! Controllers: the [`Controller`] trait, the [`Pid`] baseline, a constant [`Hold`], the
+//! [`SafetyGuard`] for any controller, and [`run_closed_loop`].
+//!
+//! Every shipped controller returns a finite PWM in [40, 60]; on a non-finite reading it holds
+//! its last safe output and reports a [`Fault`].
+
+mod closed_loop;
+mod guard;
+mod hold;
+mod pid;
+
+pub use closed_loop::{
+    MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
+};
+pub use guard::SafetyGuard;
+pub use hold::Hold;
+pub use pid::{Pid, PidGains, PidSettings};
+
+use crate::plant::{GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+
+/// Why a controller did not use its normal output this step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Fault {
+    /// A gyro reading was NaN or infinite; the last safe output was held.
+    NonFiniteReading,
+    /// The control law produced a NaN or infinite value; the last safe output was held.
+    NonFiniteOutput,
+}
+
+/// One control decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    /// The PWM command; always finite and within [40, 60] for the shipped controllers.
+    pub pwm: f64,
+    /// Set when the output is a held value because of a fault.
+    pub fault: Option<Fault>,
+}
+
+impl ControlOutput {
+    /// A normal output.
+    pub fn ok(pwm: f64) -> Self {
+        Self { pwm, fault: None }
+    }
+
+    /// A held output because of `fault`.
+    pub fn faulted(pwm: f64, fault: Fault) -> Self {
+        Self {
+            pwm,
+            fault: Some(fault),
+        }
+    }
+}
+
+/// A feedback law from the two gyro readings to a PWM command.
+///
+/// The loop calls [`Controller::first_command`] for step 0 (no readings yet), then for
+/// `k = 1, 2, ...` [`Controller::control`] with the readings returned by step `k - 1`.
+pub trait Controller {
+    /// A short name for reports, e.g. `pid`.
+    fn name(&self) -> &str;
+
+    /// Returns to the state before the first step (keeps the settings).
+    fn reset(&mut self);
+
+    /// The command for step 0. Default: 50 (zero drive).
+    fn first_command(&mut self) -> ControlOutput {
+        ControlOutput::ok(PWM_NEUTRAL)
+    }
+
+    /// The command for step `k >= 1` from the readings of step `k - 1`.
+    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput;
+
+    /// How many outputs were held because of a fault since the last reset.
+    fn fault_count(&self) -> usize;
+}
+
+impl<C: Controller + ?Sized> Controller for Box<C> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn reset(&mut self) {
+        (**self).reset();
+    }
+    fn first_command(&mut self) -> ControlOutput {
+        (**self).first_command()
+    }
+    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
+        (**self).control(readings, k)
+    }
+    fn fault_count(&self) -> usize {
+        (**self).fault_count()
+    }
+}
+
+/// Whether `pwm` is a command the plant may receive unchanged.
+pub fn is_safe_pwm(pwm: f64) -> bool {
+    pwm.is_finite() && (PWM_MIN..=PWM_MAX).contains(&pwm)
+}

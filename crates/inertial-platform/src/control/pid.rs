@@ -1,0 +1,187 @@
+//! The PID baseline on the integrated platform gyro.
+
+use super::{ControlOutput, Controller, Fault};
+use crate::error::{Result, check};
+use crate::estimate::{GyroEstimate, GyroIntegrator, GyroIntegratorSettings};
+use crate::plant::{GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+
+/// PID gains in PWM per degree (and per degree-second, per degree/second).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PidGains {
+    /// Proportional gain `Kp`, PWM/deg. Default 0.5.
+    pub kp: f64,
+    /// Integral gain `Ki`, PWM/(deg s). Default 1.0.
+    pub ki: f64,
+    /// Derivative gain `Kd` on the gyro rate, PWM/(deg/s). Default 0.18.
+    pub kd: f64,
+}
+
+impl Default for PidGains {
+    fn default() -> Self {
+        Self {
+            kp: 0.5,
+            ki: 1.0,
+            kd: 0.18,
+        }
+    }
+}
+
+impl PidGains {
+    /// Checks: every gain finite and >= 0.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming `gains.kp`,
+    /// `gains.ki` or `gains.kd`.
+    pub fn validate(&self) -> Result<()> {
+        check::non_negative("gains.kp", self.kp)?;
+        check::non_negative("gains.ki", self.ki)?;
+        check::non_negative("gains.kd", self.kd)
+    }
+}
+
+/// Settings of the [`Pid`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PidSettings {
+    /// The gains. Default [`PidGains::default`] = (0.5, 1.0, 0.18).
+    pub gains: PidGains,
+    /// Bias calibration and angle integration. Default [`GyroIntegratorSettings::default`]:
+    /// the readings of steps 0..93 form the bias (the PID returns 50 for k = 1..94), steps of
+    /// 0.02 s.
+    pub integrator: GyroIntegratorSettings,
+}
+
+impl PidSettings {
+    /// Checks the gains and the integrator settings.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    pub fn validate(&self) -> Result<()> {
+        self.gains.validate()?;
+        self.integrator.validate()
+    }
+}
+
+/// The reference PID: holds 50 while it calibrates the gyro bias, then regulates the
+/// integrated, bias-corrected platform angle to 0 with anti-windup.
+///
+/// With `yc = y_p - bias`: `th += yc dt`, `e = -th`, `u_raw = 50 + Kp e + Ki I - Kd yc`,
+/// `u = clip(u_raw, 40, 60)`, then `I += e dt` unless `u_raw` saturated in the direction of `e`.
+/// A non-finite reading (or a non-finite `u_raw`, possible only with absurd gains or
+/// readings) leaves the state untouched and holds the last output, reporting the fault.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pid {
+    settings: PidSettings,
+    integrator: GyroIntegrator,
+    integral: f64,
+    last_output: f64,
+    faults: usize,
+}
+
+impl Default for Pid {
+    /// The PID with the default gains (0.5, 1.0, 0.18).
+    fn default() -> Self {
+        Self::new(PidSettings::default()).expect("the default settings are valid")
+    }
+}
+
+impl Pid {
+    /// A PID with `settings`.
+    ///
+    /// # Errors
+    /// From [`PidSettings::validate`].
+    pub fn new(settings: PidSettings) -> Result<Self> {
+        settings.validate()?;
+        Ok(Self {
+            settings,
+            integrator: GyroIntegrator::new(settings.integrator)?,
+            integral: 0.0,
+            last_output: PWM_NEUTRAL,
+            faults: 0,
+        })
+    }
+
+    /// A PID with the given gains and the default calibration.
+    ///
+    /// # Errors
+    /// From [`PidGains::validate`].
+    pub fn with_gains(gains: PidGains) -> Result<Self> {
+        Self::new(PidSettings {
+            gains,
+            ..PidSettings::default()
+        })
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &PidSettings {
+        &self.settings
+    }
+
+    /// The integrator state `I`, deg s.
+    pub fn integral(&self) -> f64 {
+        self.integral
+    }
+
+    /// The gyro-integrated angle the PID regulates, deg.
+    pub fn angle_deg(&self) -> f64 {
+        self.integrator.angle_deg()
+    }
+}
+
+impl Controller for Pid {
+    fn name(&self) -> &str {
+        "pid"
+    }
+
+    fn reset(&mut self) {
+        self.integrator.reset();
+        self.integral = 0.0;
+        self.last_output = PWM_NEUTRAL;
+        self.faults = 0;
+    }
+
+    fn first_command(&mut self) -> ControlOutput {
+        self.last_output = PWM_NEUTRAL;
+        ControlOutput::ok(PWM_NEUTRAL)
+    }
+
+    fn control(&mut self, readings: GyroReadings, _k: usize) -> ControlOutput {
+        if !readings.is_finite() {
+            self.faults += 1;
+            return ControlOutput::faulted(self.last_output, Fault::NonFiniteReading);
+        }
+        // Work on a copy so a fault leaves the state as it was.
+        let mut integrator = self.integrator.clone();
+        let (yc, th) = match integrator.update(readings.y_p) {
+            GyroEstimate::Calibrating => {
+                self.integrator = integrator;
+                self.last_output = PWM_NEUTRAL;
+                return ControlOutput::ok(PWM_NEUTRAL);
+            }
+            GyroEstimate::Tracking {
+                rate_dps,
+                angle_deg,
+            } => (rate_dps, angle_deg),
+        };
+        let PidGains { kp, ki, kd } = self.settings.gains;
+        let dt = self.settings.integrator.sample_period_s;
+        let e = -th;
+        let u_raw = PWM_NEUTRAL + kp * e + ki * self.integral - kd * yc;
+        let next_integral = self.integral + e * dt;
+        if !u_raw.is_finite() || !next_integral.is_finite() {
+            self.faults += 1;
+            return ControlOutput::faulted(self.last_output, Fault::NonFiniteOutput);
+        }
+        let u = u_raw.clamp(PWM_MIN, PWM_MAX);
+        let winding_up = (u_raw > PWM_MAX && e > 0.0) || (u_raw < PWM_MIN && e < 0.0);
+        if !winding_up {
+            self.integral = next_integral;
+        }
+        self.integrator = integrator;
+        self.last_output = u;
+        ControlOutput::ok(u)
+    }
+
+    fn fault_count(&self) -> usize {
+        self.faults
+    }
+}

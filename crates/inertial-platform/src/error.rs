@@ -1,0 +1,92 @@
+//! The crate's error type.
+
+/// Everything that can go wrong in `inertial-platform`.
+///
+/// Invalid settings name the offending field (dotted path, e.g. `gyro.cutoff_hz`), its value and
+/// the rule it broke, so the message can be shown to a user as is.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A setting or parameter violates its documented rule.
+    #[error("invalid value {value} for `{field}`: {rule}")]
+    InvalidParameter {
+        /// Dotted name of the field, e.g. `inertia` or `gyro.cutoff_hz`.
+        field: &'static str,
+        /// The rejected value.
+        value: f64,
+        /// The rule that was violated, e.g. `must be > 0`.
+        rule: &'static str,
+    },
+    /// A plant was asked to apply a non-finite PWM command.
+    #[error("non-finite PWM command {value}")]
+    NonFiniteCommand {
+        /// The rejected command.
+        value: f64,
+    },
+}
+
+/// `Result` with this crate's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Checks used by every `validate()` in the crate.
+pub(crate) mod check {
+    use super::{Error, Result};
+
+    fn fail(field: &'static str, value: f64, rule: &'static str) -> Result<()> {
+        Err(Error::InvalidParameter { field, value, rule })
+    }
+
+    /// The value must be finite.
+    pub(crate) fn finite(field: &'static str, value: f64) -> Result<()> {
+        if value.is_finite() {
+            Ok(())
+        } else {
+            fail(field, value, "must be finite")
+        }
+    }
+
+    /// The value must be finite and > 0.
+    pub(crate) fn positive(field: &'static str, value: f64) -> Result<()> {
+        finite(field, value)?;
+        if value > 0.0 {
+            Ok(())
+        } else {
+            fail(field, value, "must be > 0")
+        }
+    }
+
+    /// The value must be finite and >= 0.
+    pub(crate) fn non_negative(field: &'static str, value: f64) -> Result<()> {
+        finite(field, value)?;
+        if value >= 0.0 {
+            Ok(())
+        } else {
+            fail(field, value, "must be >= 0")
+        }
+    }
+
+    /// The value must be finite and strictly below `bound`.
+    pub(crate) fn below(
+        field: &'static str,
+        value: f64,
+        bound: f64,
+        rule: &'static str,
+    ) -> Result<()> {
+        finite(field, value)?;
+        if value < bound {
+            Ok(())
+        } else {
+            fail(field, value, rule)
+        }
+    }
+
+    /// A rule that is not a simple bound.
+    pub(crate) fn require(
+        ok: bool,
+        field: &'static str,
+        value: f64,
+        rule: &'static str,
+    ) -> Result<()> {
+        if ok { Ok(()) } else { fail(field, value, rule) }
+    }
+}

@@ -1,0 +1,173 @@
+//! Motion of the vibrating base: quiet period, smooth ramp, sinusoid.
+
+use std::f64::consts::TAU;
+
+use crate::error::{Result, check};
+
+/// The base is still for this long so controllers can calibrate gyro bias, s.
+pub const QUIET_PERIOD_S: f64 = 2.0;
+/// Duration of the smooth amplitude ramp after the quiet period, s.
+pub const RAMP_S: f64 = 1.0;
+
+/// The base vibration of one run: `theta_b(t) = A e(t - 2) sin(2 pi f (t - 2) + phi)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VibrationCondition {
+    /// Amplitude `A`, degrees (>= 0). Default 8.
+    pub amplitude_deg: f64,
+    /// Frequency `f`, Hz (>= 0). Default 4.8.
+    pub frequency_hz: f64,
+    /// Phase `phi`, rad; `None` draws it uniformly in [0, 2 pi) from the run's seed.
+    /// Default `None`.
+    pub phase_rad: Option<f64>,
+}
+
+impl Default for VibrationCondition {
+    fn default() -> Self {
+        Self {
+            amplitude_deg: 8.0,
+            frequency_hz: 4.8,
+            phase_rad: None,
+        }
+    }
+}
+
+impl VibrationCondition {
+    /// A condition with a random phase.
+    pub fn new(amplitude_deg: f64, frequency_hz: f64) -> Self {
+        Self {
+            amplitude_deg,
+            frequency_hz,
+            phase_rad: None,
+        }
+    }
+
+    /// The same condition with a fixed phase.
+    pub fn with_phase(self, phase_rad: f64) -> Self {
+        Self {
+            phase_rad: Some(phase_rad),
+            ..self
+        }
+    }
+
+    /// Checks: amplitude and frequency finite and >= 0, a given phase finite.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    pub fn validate(&self) -> Result<()> {
+        check::non_negative("condition.amplitude_deg", self.amplitude_deg)?;
+        check::non_negative("condition.frequency_hz", self.frequency_hz)?;
+        if let Some(phase) = self.phase_rad {
+            check::finite("condition.phase_rad", phase)?;
+        }
+        Ok(())
+    }
+}
+
+/// Base angle, rate and acceleration at one instant (rad, rad/s, rad/s^2).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BaseKinematics {
+    /// Base angle `theta_b`, rad.
+    pub angle: f64,
+    /// Base rate `omega_b`, rad/s.
+    pub rate: f64,
+    /// Base acceleration `alpha_b`, rad/s^2.
+    pub acceleration: f64,
+}
+
+/// The base motion of one run with its phase fixed; evaluates the exact analytic derivatives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaseMotion {
+    amplitude_rad: f64,
+    angular_frequency: f64,
+    phase_rad: f64,
+}
+
+impl BaseMotion {
+    /// The motion for `condition` with the phase `phase_rad` (the condition's own phase, if
+    /// given, is ignored here: the simulator resolves it).
+    pub fn new(condition: &VibrationCondition, phase_rad: f64) -> Self {
+        Self {
+            amplitude_rad: condition.amplitude_deg.to_radians(),
+            angular_frequency: TAU * condition.frequency_hz,
+            phase_rad,
+        }
+    }
+
+    /// The phase `phi` in use, rad.
+    pub fn phase_rad(&self) -> f64 {
+        self.phase_rad
+    }
+
+    /// Whether the base is at rest at time `t` (quiet period or zero amplitude).
+    #[inline]
+    pub fn is_still(&self, t: f64) -> bool {
+        t - QUIET_PERIOD_S <= 0.0 || self.amplitude_rad == 0.0
+    }
+
+    /// Angle, rate and acceleration at time `t` (s).
+    #[inline]
+    pub fn at(&self, t: f64) -> BaseKinematics {
+        let tau = t - QUIET_PERIOD_S;
+        if tau <= 0.0 || self.amplitude_rad == 0.0 {
+            return BaseKinematics::default();
+        }
+        let (sin, cos) = (self.angular_frequency * tau + self.phase_rad).sin_cos();
+        self.combine(tau, sin, cos)
+    }
+
+    /// Product rule over the ramp `e` and the sine, given `sin`/`cos` of the sine's argument at
+    /// `tau = t - 2 > 0`.
+    #[inline]
+    pub(crate) fn combine(&self, tau: f64, sin: f64, cos: f64) -> BaseKinematics {
+        let (e, de, dde) = ramp(tau);
+        let a = self.amplitude_rad;
+        let w = self.angular_frequency;
+        BaseKinematics {
+            angle: a * e * sin,
+            rate: a * (de * sin + e * w * cos),
+            acceleration: a * (dde * sin + 2.0 * de * w * cos - e * w * w * sin),
+        }
+    }
+}
+
+/// The ramp `e(tau) = 3 r^2 - 2 r^3`, `r = tau / T_ramp`, with its first two derivatives.
+#[inline]
+fn ramp(tau: f64) -> (f64, f64, f64) {
+    if tau <= 0.0 {
+        (0.0, 0.0, 0.0)
+    } else if tau < RAMP_S {
+        let r = tau / RAMP_S;
+        (
+            3.0 * r * r - 2.0 * r * r * r,
+            (6.0 * r - 6.0 * r * r) / RAMP_S,
+            (6.0 - 12.0 * r) / (RAMP_S * RAMP_S),
+        )
+    } else {
+        (1.0, 0.0, 0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let motion = BaseMotion::new(&VibrationCondition::new(8.0, 4.8), 0.7);
+        let h = 1e-6;
+        for &t in &[2.3, 2.9, 3.5, 7.0] {
+            let k = motion.at(t);
+            let rate = (motion.at(t + h).angle - motion.at(t - h).angle) / (2.0 * h);
+            let acc = (motion.at(t + h).rate - motion.at(t - h).rate) / (2.0 * h);
+            assert!(
+                (rate - k.rate).abs() < 1e-6 * (1.0 + k.rate.abs()),
+                "rate at {t}"
+            );
+            assert!(
+                (acc - k.acceleration).abs() < 1e-4 * (1.0 + k.acceleration.abs()),
+                "acc at {t}"
+            );
+        }
+        assert_eq!(motion.at(1.5), BaseKinematics::default());
+    }
+}

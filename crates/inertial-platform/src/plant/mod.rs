@@ -1,0 +1,101 @@
+//! The platform as the controller sees it (the [`Plant`] trait) and the reference simulator.
+//!
+//! Submodules map the physics: [`params`] (validated parameters), [`base`] (vibration of the
+//! base), `dynamics` (rigid body, cable, unbalance, cogging, LuGre, motor and driver, the RK4
+//! substep), [`gyro`] (sensor model and filter) and [`simulator`] (the [`Simulator`], which
+//! ties them together with the command latency and the random draws).
+
+pub mod base;
+mod dynamics;
+pub mod gyro;
+pub mod params;
+pub mod simulator;
+
+pub use base::{BaseKinematics, BaseMotion, VibrationCondition};
+pub use dynamics::GRAVITY;
+pub use params::{GyroParams, PlantParams};
+pub use simulator::{NoiseSettings, Simulator};
+
+use crate::error::Result;
+
+/// Length of one control step, s.
+pub const CONTROL_STEP_S: f64 = 0.02;
+/// Integration substeps per control step.
+pub const SUBSTEPS: usize = 200;
+/// Length of one substep, s.
+pub const SUBSTEP_S: f64 = CONTROL_STEP_S / SUBSTEPS as f64;
+/// Substeps between two gyro samples (1 kHz).
+pub const SUBSTEPS_PER_GYRO_SAMPLE: usize = 10;
+/// The valid PWM range; commands are clamped to it.
+pub const PWM_MIN: f64 = 40.0;
+/// Upper end of the valid PWM range.
+pub const PWM_MAX: f64 = 60.0;
+/// The PWM value for zero drive.
+pub const PWM_NEUTRAL: f64 = 50.0;
+
+/// What a controller reads after each control step, deg/s.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GyroReadings {
+    /// Platform gyro `y_p` (inertial rate of the platform), deg/s.
+    pub y_p: f64,
+    /// Relative channel `y_b` = base gyro minus platform gyro, deg/s, so `y_p + y_b` is the
+    /// base gyro reading.
+    pub y_b: f64,
+}
+
+impl GyroReadings {
+    /// The base gyro reading `y_p + y_b`, deg/s.
+    pub fn base_rate(&self) -> f64 {
+        self.y_p + self.y_b
+    }
+
+    /// Whether both readings are finite.
+    pub fn is_finite(&self) -> bool {
+        self.y_p.is_finite() && self.y_b.is_finite()
+    }
+}
+
+/// The true state after the last control step, known only to a simulator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantTruth<'a> {
+    /// True platform angle at the end of each substep of the last step, deg (oldest first).
+    pub substep_angles_deg: &'a [f64],
+    /// Platform angle at the end of the step, deg.
+    pub theta_deg: f64,
+    /// Platform rate at the end of the step, deg/s.
+    pub omega_dps: f64,
+    /// Base angle at the end of the step, deg.
+    pub theta_base_deg: f64,
+    /// Base rate at the end of the step, deg/s.
+    pub omega_base_dps: f64,
+}
+
+/// A platform driven one control step at a time: the simulator, or later a real rig.
+///
+/// Step `k` covers `[t_k, t_k + 0.02)` s with `t_k = 0.02 k`; [`Plant::step`] applies the PWM
+/// command `u_k` and returns the gyro readings at the step's end.
+pub trait Plant {
+    /// Applies `pwm` (clamped to [40, 60]) for one control step and returns the readings at
+    /// its end.
+    ///
+    /// # Errors
+    /// [`Error::NonFiniteCommand`](crate::Error::NonFiniteCommand) for a NaN or infinite
+    /// command (the plant state is left unchanged); a real rig may also report I/O errors.
+    fn step(&mut self, pwm: f64) -> Result<GyroReadings>;
+
+    /// Number of control steps taken since the last reset (the index of the next step).
+    fn steps_taken(&self) -> usize;
+
+    /// Current time `t_k` of the next step, s.
+    fn time_s(&self) -> f64 {
+        self.steps_taken() as f64 * CONTROL_STEP_S
+    }
+
+    /// Returns to the initial state; a simulator redraws its random quantities from `seed`.
+    fn reset(&mut self, seed: u64);
+
+    /// The true state after the last step, if the plant knows it (a simulator does).
+    fn truth(&self) -> Option<PlantTruth<'_>> {
+        None
+    }
+}
