@@ -1,0 +1,154 @@
+//! Settings of the vibration estimator.
+
+use super::error::{Result, VibrationError};
+use super::gyro::GyroFilterModel;
+
+/// Fewest samples any window may hold: below this a 3-parameter fit plus a spectral peak is not
+/// meaningful.
+pub const MIN_WINDOW_LEN: usize = 8;
+
+/// How the [`VibrationEstimator`](super::VibrationEstimator) reads the base gyro and when it
+/// trusts its fit. Build with `..Default::default()` and change what you need; the estimator's
+/// constructor calls [`validate`](Self::validate).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VibrationSettings {
+    /// Time between two base-gyro samples (the control step), seconds. Default: 0.02.
+    pub sample_period_s: f64,
+    /// Samples kept by [`push`](super::VibrationEstimator::push) and analysed by
+    /// [`estimate`](super::VibrationEstimator::estimate). Default: 75 (1.5 s at 50 Hz), long
+    /// enough for 3.6 cycles at 2.4 Hz, short enough to track a change within 1.5 s.
+    pub window_len: usize,
+    /// Fewest samples a window must hold (at least 8). Default: 25 (0.5 s).
+    pub min_window_len: usize,
+    /// Length of the zero-padded FFT; at least `window_len`. Default: 1024 (bins of 0.049 Hz at
+    /// 50 Hz sampling, so the interpolated peak starts Gauss-Newton well inside its basin).
+    pub fft_len: usize,
+    /// Lowest frequency searched, Hz. Default: 1.5.
+    pub min_frequency_hz: f64,
+    /// Highest frequency searched, Hz; below the Nyquist frequency `0.5 / sample_period_s`.
+    /// Default: 20.0.
+    pub max_frequency_hz: f64,
+    /// Gauss-Newton steps refining the frequency after the spectral estimate (0 = keep the
+    /// spectral frequency). Default: 5.
+    pub gauss_newton_iterations: usize,
+    /// Rate amplitude (deg/s, as the base gyro reports it) below which the base counts as still:
+    /// status [`Quiet`](super::VibrationStatus::Quiet). Default: 0.5 (about 10x the fitted
+    /// amplitude of the default gyro's noise over 1.5 s).
+    pub quiet_rate_amplitude_dps: f64,
+    /// Largest ratio of the fit's residual RMS to the fitted sinusoid's RMS for status
+    /// [`Locked`](super::VibrationStatus::Locked). Default: 0.05.
+    pub lock_residual_ratio: f64,
+    /// Residual RMS (deg/s) always accepted as sensor noise, whatever the ratio; keeps small
+    /// vibrations lockable. Default: 0.15 (3x the default gyro's noise RMS at 50 Hz, 0.048).
+    pub noise_allowance_dps: f64,
+    /// Fewest cycles of the fitted frequency the window must hold for `Locked`. Default: 2.0.
+    pub min_cycles: f64,
+    /// The base gyro's filter, whose gain and lag are undone. Default: 42 Hz at 1 kHz.
+    pub gyro_filter: GyroFilterModel,
+}
+
+impl Default for VibrationSettings {
+    fn default() -> Self {
+        Self {
+            sample_period_s: 0.02,
+            window_len: 75,
+            min_window_len: 25,
+            fft_len: 1024,
+            min_frequency_hz: 1.5,
+            max_frequency_hz: 20.0,
+            gauss_newton_iterations: 5,
+            quiet_rate_amplitude_dps: 0.5,
+            lock_residual_ratio: 0.05,
+            noise_allowance_dps: 0.15,
+            min_cycles: 2.0,
+            gyro_filter: GyroFilterModel::default(),
+        }
+    }
+}
+
+fn invalid(field: &'static str, value: f64, requirement: &'static str) -> VibrationError {
+    VibrationError::InvalidSetting {
+        field,
+        value,
+        requirement,
+    }
+}
+
+impl VibrationSettings {
+    /// Checks every field; the first violation is returned, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.sample_period_s.is_finite() && self.sample_period_s > 0.0) {
+            return Err(invalid(
+                "sample_period_s",
+                self.sample_period_s,
+                "must be finite and > 0",
+            ));
+        }
+        if self.min_window_len < MIN_WINDOW_LEN {
+            return Err(invalid(
+                "min_window_len",
+                self.min_window_len as f64,
+                "must be at least 8",
+            ));
+        }
+        if self.window_len < self.min_window_len {
+            return Err(invalid(
+                "window_len",
+                self.window_len as f64,
+                "must be at least min_window_len",
+            ));
+        }
+        if self.fft_len < self.window_len {
+            return Err(invalid(
+                "fft_len",
+                self.fft_len as f64,
+                "must be at least window_len",
+            ));
+        }
+        let nyquist = 0.5 / self.sample_period_s;
+        if !(self.min_frequency_hz.is_finite() && self.min_frequency_hz > 0.0) {
+            return Err(invalid(
+                "min_frequency_hz",
+                self.min_frequency_hz,
+                "must be finite and > 0",
+            ));
+        }
+        if !(self.max_frequency_hz.is_finite()
+            && self.max_frequency_hz > self.min_frequency_hz
+            && self.max_frequency_hz < nyquist)
+        {
+            return Err(invalid(
+                "max_frequency_hz",
+                self.max_frequency_hz,
+                "must be finite, above min_frequency_hz and below 0.5 / sample_period_s",
+            ));
+        }
+        // The search band must contain at least one interior FFT bin.
+        let bin_hz = 1.0 / (self.fft_len as f64 * self.sample_period_s);
+        if self.max_frequency_hz - self.min_frequency_hz < bin_hz {
+            return Err(invalid(
+                "max_frequency_hz",
+                self.max_frequency_hz,
+                "the band min_frequency_hz..max_frequency_hz must span at least one FFT bin",
+            ));
+        }
+        let non_negative = [
+            ("quiet_rate_amplitude_dps", self.quiet_rate_amplitude_dps),
+            ("noise_allowance_dps", self.noise_allowance_dps),
+            ("min_cycles", self.min_cycles),
+        ];
+        for (field, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(invalid(field, value, "must be finite and >= 0"));
+            }
+        }
+        if !(self.lock_residual_ratio.is_finite() && self.lock_residual_ratio > 0.0) {
+            return Err(invalid(
+                "lock_residual_ratio",
+                self.lock_residual_ratio,
+                "must be finite and > 0",
+            ));
+        }
+        self.gyro_filter.validate()
+    }
+}
