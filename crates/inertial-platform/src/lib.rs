@@ -7,6 +7,8 @@
 //! - [`estimate`]: gyro-bias calibration and integrated angles.
 //! - [`control`]: the [`Controller`](control::Controller) trait, the PID baseline, a constant
 //!   command, the [`SafetyGuard`](control::SafetyGuard), and [`run_closed_loop`](control::run_closed_loop).
+//! - [`vibration`]: estimate the base vibration (frequency, amplitude, phase) from the base gyro
+//!   and forecast the base angle and rate over the MPC horizon.
 //!
 //! ```
 //! use inertial_platform::control::{Pid, RunSettings, run_closed_loop};
@@ -27,5 +29,6 @@ pub mod control;
 pub mod error;
 pub mod estimate;
 pub mod plant;
+pub mod vibration;
 
 pub use error::{Error, Result};
