@@ -447,7 +447,11 @@ impl Policy for FullGaussian {
     }
 
     fn reset(&mut self) {
-        for (m, init) in self.mean.chunks_exact_mut(self.settings.initial_mean.len()).zip(std::iter::repeat(&self.settings.initial_mean)) {
+        for (m, init) in self
+            .mean
+            .chunks_exact_mut(self.settings.initial_mean.len())
+            .zip(std::iter::repeat(&self.settings.initial_mean))
+        {
             m.copy_from_slice(init);
         }
         self.reset_covariance();
@@ -583,7 +587,11 @@ impl Policy for DiagonalGaussian {
     }
 
     fn reset(&mut self) {
-        for (m, init) in self.mean.chunks_exact_mut(self.settings.initial_mean.len()).zip(std::iter::repeat(&self.settings.initial_mean)) {
+        for (m, init) in self
+            .mean
+            .chunks_exact_mut(self.settings.initial_mean.len())
+            .zip(std::iter::repeat(&self.settings.initial_mean))
+        {
             m.copy_from_slice(init);
         }
         self.reset_covariance();

@@ -3,9 +3,9 @@
 //! A binary of its own because it installs a counting global allocator.
 
 use sampo_core::{
-    BoxRate, ControllerSettings, DiagonalGaussian, Dynamics, Exponential, Forecast, FullGaussian, GaussianSettings,
-    InputBounds, McEmSettings, Policy, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
-    Weighting,
+    BoxRate, ControllerSettings, DiagonalGaussian, Dynamics, Exponential, Forecast, FullGaussian,
+    GaussianSettings, InputBounds, McEmSettings, Policy, Problem, QuadraticTracking,
+    RecedingHorizon, SafetyNet, SigmoidRankElites, Weighting,
 };
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 use std::alloc::System;
@@ -28,20 +28,37 @@ impl Dynamics for Oscillator {
     }
 }
 
-fn allocations_after_warm_up<P: Policy, W: Weighting>(policy: P, weighting: W, samples: usize) -> usize {
+fn allocations_after_warm_up<P: Policy, W: Weighting>(
+    policy: P,
+    weighting: W,
+    samples: usize,
+) -> usize {
     let horizon = 6;
     let bounds = InputBounds::uniform(1, -2.0, 2.0).unwrap();
-    let cost = QuadraticTracking::new(|x: &[f64; 2], y: &mut [f64]| y[0] = x[0], vec![1.0], vec![0.01], vec![0.0], horizon)
-        .unwrap()
-        .with_terminal(vec![2.0])
-        .unwrap();
+    let cost = QuadraticTracking::new(
+        |x: &[f64; 2], y: &mut [f64]| y[0] = x[0],
+        vec![1.0],
+        vec![0.01],
+        vec![0.0],
+        horizon,
+    )
+    .unwrap()
+    .with_terminal(vec![2.0])
+    .unwrap();
     let constraint = BoxRate::with_rate(bounds.clone(), vec![0.5]).unwrap();
     let settings = ControllerSettings {
-        optimizer: McEmSettings { samples, ..McEmSettings::default() },
+        optimizer: McEmSettings {
+            samples,
+            ..McEmSettings::default()
+        },
         ..ControllerSettings::default()
     };
     let mut controller = RecedingHorizon::new(
-        Problem { dynamics: Oscillator, cost, constraint },
+        Problem {
+            dynamics: Oscillator,
+            cost,
+            constraint,
+        },
         policy,
         weighting,
         SafetyNet::new(bounds, vec![0.0]).unwrap(),
@@ -50,7 +67,10 @@ fn allocations_after_warm_up<P: Policy, W: Weighting>(policy: P, weighting: W, s
     .unwrap();
     let mut forecast = Forecast::zeros(horizon, 1);
     let mut x = [1.0, 0.0];
-    let run = |steps: usize, x: &mut [f64; 2], forecast: &mut Forecast, controller: &mut RecedingHorizon<_, _, _, _, _>| {
+    let run = |steps: usize,
+               x: &mut [f64; 2],
+               forecast: &mut Forecast,
+               controller: &mut RecedingHorizon<_, _, _, _, _>| {
         for t in 0..steps {
             for (k, w) in forecast.as_mut_slice().iter_mut().enumerate() {
                 *w = 0.1 * ((t + k) as f64 * 0.3).sin();
@@ -66,14 +86,24 @@ fn allocations_after_warm_up<P: Policy, W: Weighting>(policy: P, weighting: W, s
 }
 
 fn gaussian(horizon: usize) -> GaussianSettings {
-    GaussianSettings { horizon, ..GaussianSettings::default() }
+    GaussianSettings {
+        horizon,
+        ..GaussianSettings::default()
+    }
 }
 
 #[test]
 fn controller_steps_do_not_allocate_after_the_first() {
     // The single-batch path (M_s <= batch_size): no rayon task is spawned either.
-    let full = allocations_after_warm_up(FullGaussian::new(gaussian(6)).unwrap(), SigmoidRankElites::default(), 50);
-    let diagonal =
-        allocations_after_warm_up(DiagonalGaussian::new(gaussian(6)).unwrap(), Exponential { lambda: 0.5 }, 50);
+    let full = allocations_after_warm_up(
+        FullGaussian::new(gaussian(6)).unwrap(),
+        SigmoidRankElites::default(),
+        50,
+    );
+    let diagonal = allocations_after_warm_up(
+        DiagonalGaussian::new(gaussian(6)).unwrap(),
+        Exponential { lambda: 0.5 },
+        50,
+    );
     assert_eq!((full, diagonal), (0, 0));
 }

@@ -36,9 +36,11 @@ impl Dynamics for Linear {
     }
 }
 
-/// A non-differentiable, piecewise-constant model: `x_{k+1} = x_k + step(floor(u / h) * h)`.
+/// A non-differentiable, piecewise-constant model:
+/// `x_{k+1} = x_k + gain * floor(sum(u) / quantum) * quantum`.
 #[derive(Clone, Debug)]
 pub struct Quantized {
+    pub n_u: usize,
     pub gain: f64,
     pub quantum: f64,
 }
@@ -46,10 +48,11 @@ pub struct Quantized {
 impl Dynamics for Quantized {
     type State = f64;
     fn control_dim(&self) -> usize {
-        1
+        self.n_u
     }
     fn step(&self, x: &mut f64, u: &[f64], _k: usize, _w: &Forecast) {
-        *x += self.gain * (u[0] / self.quantum).floor() * self.quantum;
+        let total: f64 = u.iter().sum();
+        *x += self.gain * (total / self.quantum).floor() * self.quantum;
     }
 }
 
@@ -65,7 +68,11 @@ impl Dynamics for NanAbove {
         1
     }
     fn step(&self, x: &mut f64, u: &[f64], _k: usize, _w: &Forecast) {
-        *x = if u[0] > self.nan_above { f64::NAN } else { *x + u[0] };
+        *x = if u[0] > self.nan_above {
+            f64::NAN
+        } else {
+            *x + u[0]
+        };
     }
 }
 

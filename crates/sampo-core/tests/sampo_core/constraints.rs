@@ -59,7 +59,11 @@ fn dual_ascends_on_violations_only() {
     dual.update(0, &[1.0, -1.0, 3.0, 2.0], &[true, true]);
     assert_eq!(dual.multipliers(), &[2.0, 1.0]);
     // Iteration 1 uses beta = 0.25; invalid samples and non-finite rows are skipped.
-    dual.update(1, &[4.0, 4.0, f64::NAN, 8.0, 100.0, 100.0], &[true, true, false]);
+    dual.update(
+        1,
+        &[4.0, 4.0, f64::NAN, 8.0, 100.0, 100.0],
+        &[true, true, false],
+    );
     assert_eq!(dual.multipliers(), &[3.0, 2.0]);
     assert_eq!(dual.penalty(&[1.0, -5.0]), 3.0);
     assert!(dual.penalty(&[f64::NAN, 0.0]).is_nan());
@@ -74,5 +78,12 @@ fn dual_ascends_on_violations_only() {
 fn step_schedules() {
     assert_eq!(StepSchedule::Constant { beta: 0.3 }.beta(7), 0.3);
     assert_eq!(StepSchedule::Harmonic { beta0: 1.0 }.beta(3), 0.25);
-    assert_eq!(StepSchedule::Geometric { beta0: 2.0, ratio: 0.5 }.beta(2), 0.5);
+    assert_eq!(
+        StepSchedule::Geometric {
+            beta0: 2.0,
+            ratio: 0.5
+        }
+        .beta(2),
+        0.5
+    );
 }

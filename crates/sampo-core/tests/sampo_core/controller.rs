@@ -3,9 +3,9 @@
 use std::time::Duration;
 
 use sampo_core::{
-    BoxRate, ControllerSettings, CovarianceReset, Dynamics, Forecast, FullGaussian, GaussianSettings, InputBounds,
-    IterationInfo, McEmSettings, Policy, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
-    Status, WarmStartTail,
+    BoxRate, ControllerSettings, CovarianceReset, Dynamics, Forecast, FullGaussian,
+    GaussianSettings, InputBounds, IterationInfo, McEmSettings, Policy, Problem, QuadraticTracking,
+    RecedingHorizon, SafetyNet, SigmoidRankElites, Status, WarmStartTail,
 };
 
 use super::common::{Integrator, SEED};
@@ -20,7 +20,14 @@ fn integrator_controller(
     settings: ControllerSettings,
 ) -> RecedingHorizon<Integrator, Tracking, BoxRate, FullGaussian, SigmoidRankElites> {
     let horizon = 4;
-    let cost: Tracking = QuadraticTracking::new(y as fn(&f64, &mut [f64]), vec![1.0], vec![0.01], vec![0.0], horizon).unwrap();
+    let cost: Tracking = QuadraticTracking::new(
+        y as fn(&f64, &mut [f64]),
+        vec![1.0],
+        vec![0.01],
+        vec![0.0],
+        horizon,
+    )
+    .unwrap();
     let bounds = InputBounds::uniform(1, -1.0, 1.0).unwrap();
     RecedingHorizon::new(
         Problem {
@@ -28,7 +35,11 @@ fn integrator_controller(
             cost,
             constraint: BoxRate::with_rate(bounds.clone(), vec![0.3]).unwrap(),
         },
-        FullGaussian::new(GaussianSettings { horizon, ..GaussianSettings::default() }).unwrap(),
+        FullGaussian::new(GaussianSettings {
+            horizon,
+            ..GaussianSettings::default()
+        })
+        .unwrap(),
         SigmoidRankElites::default(),
         SafetyNet::new(bounds, vec![0.0]).unwrap(),
         settings,
@@ -38,7 +49,10 @@ fn integrator_controller(
 
 fn seeded() -> ControllerSettings {
     ControllerSettings {
-        optimizer: McEmSettings { seed: SEED, ..McEmSettings::default() },
+        optimizer: McEmSettings {
+            seed: SEED,
+            ..McEmSettings::default()
+        },
         ..ControllerSettings::default()
     }
 }
@@ -53,9 +67,17 @@ fn closed_loop_reaches_the_reference_within_rate_and_box() {
         let u = report.input[0];
         assert!((-1.0..=1.0).contains(&u));
         if t > 0 {
-            assert!((u - previous).abs() <= 0.3 + 1e-12, "rate limit violated at {t}: {previous} -> {u}");
+            assert!(
+                (u - previous).abs() <= 0.3 + 1e-12,
+                "rate limit violated at {t}: {previous} -> {u}"
+            );
         }
-        assert!(report.multipliers.iter().all(|m| m.is_finite() && *m >= 0.0));
+        assert!(
+            report
+                .multipliers
+                .iter()
+                .all(|m| m.is_finite() && *m >= 0.0)
+        );
         previous = u;
         Integrator { dt: 0.5 }.step(&mut x, &[u], 0, &Forecast::none());
     }
@@ -90,14 +112,31 @@ fn the_observer_sees_every_iteration() {
     c.step_observed(&1.0, &Forecast::none(), &mut observer);
     c.step_observed(&1.0, &Forecast::none(), &mut observer);
     let steps: Vec<(u64, usize)> = seen.iter().map(|s| (s.0, s.1)).collect();
-    assert_eq!(steps, [(0, 0), (0, 1), (0, 2), (0, 3), (0, 4), (1, 0), (1, 1), (1, 2), (1, 3), (1, 4)]);
+    assert_eq!(
+        steps,
+        [
+            (0, 0),
+            (0, 1),
+            (0, 2),
+            (0, 3),
+            (0, 4),
+            (1, 0),
+            (1, 1),
+            (1, 2),
+            (1, 3),
+            (1, 4)
+        ]
+    );
     assert!(seen.iter().all(|s| s.2.is_finite()));
 }
 
 #[test]
 fn the_cost_threshold_stops_early() {
     let settings = ControllerSettings {
-        optimizer: McEmSettings { cost_threshold: 1e9, ..seeded().optimizer },
+        optimizer: McEmSettings {
+            cost_threshold: 1e9,
+            ..seeded().optimizer
+        },
         ..seeded()
     };
     let mut c = integrator_controller(settings);
@@ -127,17 +166,35 @@ impl Dynamics for Slow {
 #[test]
 fn the_deadline_stops_before_an_overrunning_iteration() {
     let horizon = 3;
-    let cost: Tracking = QuadraticTracking::new(y as fn(&f64, &mut [f64]), vec![1.0], vec![0.0], vec![0.0], horizon).unwrap();
+    let cost: Tracking = QuadraticTracking::new(
+        y as fn(&f64, &mut [f64]),
+        vec![1.0],
+        vec![0.0],
+        vec![0.0],
+        horizon,
+    )
+    .unwrap();
     let bounds = InputBounds::uniform(1, -1.0, 1.0).unwrap();
     let settings = ControllerSettings {
-        optimizer: McEmSettings { iterations: 50, ..seeded().optimizer },
+        optimizer: McEmSettings {
+            iterations: 50,
+            ..seeded().optimizer
+        },
         // One iteration sleeps at least 6 ms: at most two fit into 15 ms.
         deadline: Some(Duration::from_millis(15)),
         ..seeded()
     };
     let mut c = RecedingHorizon::new(
-        Problem { dynamics: Slow, cost, constraint: BoxRate::new(bounds.clone()) },
-        FullGaussian::new(GaussianSettings { horizon, ..GaussianSettings::default() }).unwrap(),
+        Problem {
+            dynamics: Slow,
+            cost,
+            constraint: BoxRate::new(bounds.clone()),
+        },
+        FullGaussian::new(GaussianSettings {
+            horizon,
+            ..GaussianSettings::default()
+        })
+        .unwrap(),
         SigmoidRankElites::default(),
         SafetyNet::new(bounds, vec![0.0]).unwrap(),
         settings,
@@ -145,7 +202,11 @@ fn the_deadline_stops_before_an_overrunning_iteration() {
     .unwrap();
     let report = c.step(&1.0, &Forecast::none());
     assert_eq!(report.status, Status::DeadlineReached);
-    assert!((1..=2).contains(&report.iterations), "{}", report.iterations);
+    assert!(
+        (1..=2).contains(&report.iterations),
+        "{}",
+        report.iterations
+    );
     assert!(report.input[0].is_finite());
 }
 

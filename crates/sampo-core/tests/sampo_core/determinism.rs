@@ -1,9 +1,9 @@
 //! (e) Results are bit-identical for 1, 2 and 4 rayon threads and for the sequential path.
 
 use sampo_core::{
-    BoxRate, ControllerSettings, DiagonalGaussian, Dynamics, Exponential, Forecast, FullGaussian, GaussianSettings,
-    InputBounds, McEmSettings, Policy, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
-    UniformElites, Weighting,
+    BoxRate, ControllerSettings, DiagonalGaussian, Dynamics, Exponential, Forecast, FullGaussian,
+    GaussianSettings, InputBounds, McEmSettings, Policy, Problem, QuadraticTracking,
+    RecedingHorizon, SafetyNet, SigmoidRankElites, UniformElites, Weighting,
 };
 
 use super::common::{Linear, SEED};
@@ -11,7 +11,12 @@ use super::common::{Linear, SEED};
 const HORIZON: usize = 5;
 
 /// Bits of every applied input, best cost and multiplier over a short closed loop.
-fn closed_loop_bits<P: Policy, W: Weighting>(policy: P, weighting: W, batch_size: usize, seed: u64) -> Vec<u64> {
+fn closed_loop_bits<P: Policy, W: Weighting>(
+    policy: P,
+    weighting: W,
+    batch_size: usize,
+    seed: u64,
+) -> Vec<u64> {
     let sys = Linear {
         n: 2,
         m: 1,
@@ -28,7 +33,12 @@ fn closed_loop_bits<P: Policy, W: Weighting>(policy: P, weighting: W, batch_size
     )
     .unwrap();
     let settings = ControllerSettings {
-        optimizer: McEmSettings { samples: 300, seed, batch_size, ..McEmSettings::default() },
+        optimizer: McEmSettings {
+            samples: 300,
+            seed,
+            batch_size,
+            ..McEmSettings::default()
+        },
         ..ControllerSettings::default()
     };
     let mut controller = RecedingHorizon::new(
@@ -60,22 +70,44 @@ fn closed_loop_bits<P: Policy, W: Weighting>(policy: P, weighting: W, batch_size
 }
 
 fn runs_for(threads: usize) -> Vec<Vec<u64>> {
-    let gaussian = || GaussianSettings { horizon: HORIZON, ..GaussianSettings::default() };
+    let gaussian = || GaussianSettings {
+        horizon: HORIZON,
+        ..GaussianSettings::default()
+    };
     let body = || {
         [7, 300]
             .into_iter()
             .flat_map(|batch| {
                 [
-                    closed_loop_bits(FullGaussian::new(gaussian()).unwrap(), SigmoidRankElites::default(), batch, SEED),
-                    closed_loop_bits(DiagonalGaussian::new(gaussian()).unwrap(), UniformElites::default(), batch, SEED),
-                    closed_loop_bits(FullGaussian::new(gaussian()).unwrap(), Exponential { lambda: 0.1 }, batch, SEED),
+                    closed_loop_bits(
+                        FullGaussian::new(gaussian()).unwrap(),
+                        SigmoidRankElites::default(),
+                        batch,
+                        SEED,
+                    ),
+                    closed_loop_bits(
+                        DiagonalGaussian::new(gaussian()).unwrap(),
+                        UniformElites::default(),
+                        batch,
+                        SEED,
+                    ),
+                    closed_loop_bits(
+                        FullGaussian::new(gaussian()).unwrap(),
+                        Exponential { lambda: 0.1 },
+                        batch,
+                        SEED,
+                    ),
                 ]
             })
             .collect()
     };
     #[cfg(feature = "parallel")]
     {
-        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(body)
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(body)
     }
     #[cfg(not(feature = "parallel"))]
     {
@@ -90,17 +122,39 @@ fn bit_identical_for_any_thread_count_and_batch_size() {
     // Batches of 7 samples (the parallel path) and one batch of 300 (the sequential path, the
     // same code that runs without the `parallel` feature) agree bit for bit.
     for w in 0..3 {
-        assert_eq!(reference[w], reference[w + 3], "weighting {w}: batch size changed the result");
+        assert_eq!(
+            reference[w],
+            reference[w + 3],
+            "weighting {w}: batch size changed the result"
+        );
     }
     for threads in [2, 4] {
-        assert_eq!(runs_for(threads), reference, "{threads} threads changed the result");
+        assert_eq!(
+            runs_for(threads),
+            reference,
+            "{threads} threads changed the result"
+        );
     }
 }
 
 #[test]
 fn the_seed_selects_the_streams() {
-    let gaussian = GaussianSettings { horizon: HORIZON, ..GaussianSettings::default() };
-    let run = |seed| closed_loop_bits(FullGaussian::new(gaussian.clone()).unwrap(), SigmoidRankElites::default(), 64, seed);
+    let gaussian = GaussianSettings {
+        horizon: HORIZON,
+        ..GaussianSettings::default()
+    };
+    let run = |seed| {
+        closed_loop_bits(
+            FullGaussian::new(gaussian.clone()).unwrap(),
+            SigmoidRankElites::default(),
+            64,
+            seed,
+        )
+    };
     assert_eq!(run(SEED), run(SEED), "the same seed must reproduce");
-    assert_ne!(run(SEED), run(SEED + 1), "another seed must draw other samples");
+    assert_ne!(
+        run(SEED),
+        run(SEED + 1),
+        "another seed must draw other samples"
+    );
 }

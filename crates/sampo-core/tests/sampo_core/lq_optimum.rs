@@ -3,8 +3,8 @@
 
 use nalgebra::{DMatrix, DVector};
 use sampo_core::{
-    Dual, DualSettings, FullGaussian, GaussianSettings, McEm, McEmSettings, McEmWorkspace, NoObserver, Policy,
-    Problem, QuadraticTracking, SigmoidRankElites, StepInput, Unconstrained,
+    Dual, DualSettings, FullGaussian, GaussianSettings, McEm, McEmSettings, McEmWorkspace,
+    NoObserver, Policy, Problem, QuadraticTracking, SigmoidRankElites, StepInput, Unconstrained,
 };
 
 use super::common::{Linear, SEED};
@@ -58,7 +58,11 @@ fn first_input_error(samples: usize, seed: u64) -> f64 {
         HORIZON,
     )
     .unwrap();
-    let problem = Problem { dynamics: sys, cost, constraint: Unconstrained };
+    let problem = Problem {
+        dynamics: sys,
+        cost,
+        constraint: Unconstrained,
+    };
     let mut policy = FullGaussian::new(GaussianSettings {
         horizon: HORIZON,
         initial_mean: vec![0.0],
@@ -67,7 +71,12 @@ fn first_input_error(samples: usize, seed: u64) -> f64 {
     })
     .unwrap();
     let optimizer = McEm::new(
-        McEmSettings { samples, iterations: 40, seed, ..McEmSettings::default() },
+        McEmSettings {
+            samples,
+            iterations: 40,
+            seed,
+            ..McEmSettings::default()
+        },
         SigmoidRankElites::default(),
     )
     .unwrap();
@@ -81,14 +90,27 @@ fn first_input_error(samples: usize, seed: u64) -> f64 {
         control_step: 0,
         deadline: None,
     };
-    optimizer.optimize(&problem, &mut policy, &mut dual, &mut ws, &input, &mut NoObserver);
+    optimizer.optimize(
+        &problem,
+        &mut policy,
+        &mut dual,
+        &mut ws,
+        &input,
+        &mut NoObserver,
+    );
     (policy.mean()[0] - exact[0]).abs()
 }
 
 #[test]
 fn first_input_converges_to_the_exact_qp_optimum() {
     let seeds = [SEED, SEED + 1, SEED + 2];
-    let mean_error = |samples| seeds.iter().map(|&s| first_input_error(samples, s)).sum::<f64>() / 3.0;
+    let mean_error = |samples| {
+        seeds
+            .iter()
+            .map(|&s| first_input_error(samples, s))
+            .sum::<f64>()
+            / 3.0
+    };
     let errors: Vec<f64> = [50, 400, 3200].into_iter().map(mean_error).collect();
     eprintln!("LQ first-input error for M_s = 50, 400, 3200: {errors:?}");
     // The error shrinks as M_s grows, and with 3200 samples it is below 1e-4

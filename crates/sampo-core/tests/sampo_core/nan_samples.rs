@@ -2,8 +2,9 @@
 //! is `NumericalError` and the applied input is the safe fallback.
 
 use sampo_core::{
-    Cost, ControllerSettings, Forecast, FullGaussian, GaussianSettings, InputBounds, McEmSettings, Problem,
-    QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites, Status, Unconstrained,
+    ControllerSettings, Cost, Forecast, FullGaussian, GaussianSettings, InputBounds, McEmSettings,
+    Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites, Status,
+    Unconstrained,
 };
 
 use super::common::NanAbove;
@@ -13,13 +14,25 @@ fn controller<C: Cost<f64>>(
     cost: C,
     iterations: usize,
 ) -> RecedingHorizon<NanAbove, C, Unconstrained, FullGaussian, SigmoidRankElites> {
-    let policy = FullGaussian::new(GaussianSettings { horizon: 3, ..GaussianSettings::default() }).unwrap();
+    let policy = FullGaussian::new(GaussianSettings {
+        horizon: 3,
+        ..GaussianSettings::default()
+    })
+    .unwrap();
     let settings = ControllerSettings {
-        optimizer: McEmSettings { samples: 200, iterations, ..McEmSettings::default() },
+        optimizer: McEmSettings {
+            samples: 200,
+            iterations,
+            ..McEmSettings::default()
+        },
         ..ControllerSettings::default()
     };
     RecedingHorizon::new(
-        Problem { dynamics: NanAbove { nan_above }, cost, constraint: Unconstrained },
+        Problem {
+            dynamics: NanAbove { nan_above },
+            cost,
+            constraint: Unconstrained,
+        },
         policy,
         SigmoidRankElites::default(),
         SafetyNet::new(InputBounds::uniform(1, -2.0, 2.0).unwrap(), vec![0.25]).unwrap(),
@@ -29,7 +42,14 @@ fn controller<C: Cost<f64>>(
 }
 
 fn track_minus_one() -> QuadraticTracking<impl Fn(&f64, &mut [f64]) + Send + Sync> {
-    let mut cost = QuadraticTracking::new(|x: &f64, y: &mut [f64]| y[0] = *x, vec![1.0], vec![0.0], vec![0.0], 3).unwrap();
+    let mut cost = QuadraticTracking::new(
+        |x: &f64, y: &mut [f64]| y[0] = *x,
+        vec![1.0],
+        vec![0.0],
+        vec![0.0],
+        3,
+    )
+    .unwrap();
     cost.reference_mut().fill(-1.0);
     cost
 }

@@ -3,9 +3,9 @@
 use std::time::Duration;
 
 use sampo_core::{
-    BoxRate, ControllerSettings, DualSettings, Error, Exponential, Forecast, FullGaussian, GaussianSettings,
-    InputBounds, McEm, McEmSettings, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
-    StepSchedule, Unconstrained, UniformElites, Weighting,
+    BoxRate, ControllerSettings, DualSettings, Error, Exponential, Forecast, FullGaussian,
+    GaussianSettings, InputBounds, McEm, McEmSettings, Problem, QuadraticTracking, RecedingHorizon,
+    SafetyNet, SigmoidRankElites, StepSchedule, Unconstrained, UniformElites, Weighting,
 };
 
 use super::common::Integrator;
@@ -19,14 +19,38 @@ fn optimizer_settings() {
     let ok = McEmSettings::default();
     assert_eq!(ok.validate(), Ok(()));
     let cases = [
-        (McEmSettings { samples: 1, ..ok }, Error::TooFewSamples { samples: 1 }),
-        (McEmSettings { iterations: 0, ..ok }, Error::ZeroIterations),
-        (McEmSettings { batch_size: 0, ..ok }, Error::ZeroBatchSize),
-        (McEmSettings { cost_threshold: f64::NAN, ..ok }, Error::NanCostThreshold),
+        (
+            McEmSettings { samples: 1, ..ok },
+            Error::TooFewSamples { samples: 1 },
+        ),
+        (
+            McEmSettings {
+                iterations: 0,
+                ..ok
+            },
+            Error::ZeroIterations,
+        ),
+        (
+            McEmSettings {
+                batch_size: 0,
+                ..ok
+            },
+            Error::ZeroBatchSize,
+        ),
+        (
+            McEmSettings {
+                cost_threshold: f64::NAN,
+                ..ok
+            },
+            Error::NanCostThreshold,
+        ),
     ];
     for (settings, error) in cases {
         assert_eq!(settings.validate(), Err(error.clone()));
-        assert_eq!(McEm::new(settings, SigmoidRankElites::default()).err(), Some(error));
+        assert_eq!(
+            McEm::new(settings, SigmoidRankElites::default()).err(),
+            Some(error)
+        );
     }
     if let Some(samples) = (u32::MAX as usize).checked_add(1) {
         let settings = McEmSettings { samples, ..ok };
@@ -39,24 +63,64 @@ fn weighting_parameters() {
     let sigmoid = |alpha, phi| SigmoidRankElites { alpha, phi }.validate(50);
     assert_eq!(sigmoid(0.4, 0.02), Ok(()));
     for alpha in [0.0, -0.1, 1.5] {
-        assert_eq!(sigmoid(alpha, 0.02), Err(Error::InvalidEliteFraction { alpha }));
+        assert_eq!(
+            sigmoid(alpha, 0.02),
+            Err(Error::InvalidEliteFraction { alpha })
+        );
     }
-    assert_eq!(sigmoid(0.01, 0.02), Err(Error::TooFewElites { elites: 1, samples: 50 }));
+    assert_eq!(
+        sigmoid(0.01, 0.02),
+        Err(Error::TooFewElites {
+            elites: 1,
+            samples: 50
+        })
+    );
     for phi in [-1.0, f64::INFINITY] {
         assert_eq!(sigmoid(0.4, phi), Err(Error::InvalidPhi { phi }));
     }
-    assert!(matches!(sigmoid(0.4, f64::NAN), Err(Error::InvalidPhi { .. })));
-    assert_eq!(UniformElites { alpha: 2.0 }.validate(50), Err(Error::InvalidEliteFraction { alpha: 2.0 }));
-    assert_eq!(UniformElites { alpha: 0.02 }.validate(50), Err(Error::TooFewElites { elites: 1, samples: 50 }));
-    for lambda in [0.0, -2.0, f64::INFINITY] {
-        assert_eq!(Exponential { lambda }.validate(50), Err(Error::InvalidLambda { lambda }));
-    }
-    assert_eq!(Exponential { lambda: 1.0 }.validate(1), Err(Error::TooFewSamples { samples: 1 }));
-    // The weighting is validated against the optimizer's sample count.
-    let settings = McEmSettings { samples: 4, ..McEmSettings::default() };
+    assert!(matches!(
+        sigmoid(0.4, f64::NAN),
+        Err(Error::InvalidPhi { .. })
+    ));
     assert_eq!(
-        McEm::new(settings, SigmoidRankElites { alpha: 0.25, phi: 0.02 }).err(),
-        Some(Error::TooFewElites { elites: 1, samples: 4 })
+        UniformElites { alpha: 2.0 }.validate(50),
+        Err(Error::InvalidEliteFraction { alpha: 2.0 })
+    );
+    assert_eq!(
+        UniformElites { alpha: 0.02 }.validate(50),
+        Err(Error::TooFewElites {
+            elites: 1,
+            samples: 50
+        })
+    );
+    for lambda in [0.0, -2.0, f64::INFINITY] {
+        assert_eq!(
+            Exponential { lambda }.validate(50),
+            Err(Error::InvalidLambda { lambda })
+        );
+    }
+    assert_eq!(
+        Exponential { lambda: 1.0 }.validate(1),
+        Err(Error::TooFewSamples { samples: 1 })
+    );
+    // The weighting is validated against the optimizer's sample count.
+    let settings = McEmSettings {
+        samples: 4,
+        ..McEmSettings::default()
+    };
+    assert_eq!(
+        McEm::new(
+            settings,
+            SigmoidRankElites {
+                alpha: 0.25,
+                phi: 0.02
+            }
+        )
+        .err(),
+        Some(Error::TooFewElites {
+            elites: 1,
+            samples: 4
+        })
     );
 }
 
@@ -64,7 +128,11 @@ fn weighting_parameters() {
 #[test]
 fn nan_alpha_is_rejected() {
     assert!(matches!(
-        SigmoidRankElites { alpha: f64::NAN, phi: 0.0 }.validate(50),
+        SigmoidRankElites {
+            alpha: f64::NAN,
+            phi: 0.0
+        }
+        .validate(50),
         Err(Error::InvalidEliteFraction { .. })
     ));
 }
@@ -74,28 +142,69 @@ fn policy_settings() {
     let ok = GaussianSettings::default();
     assert_eq!(ok.validate(), Ok(()));
     let cases = [
-        (GaussianSettings { horizon: 0, ..ok.clone() }, Error::ZeroHorizon),
         (
-            GaussianSettings { initial_mean: vec![], initial_variance: vec![], ..ok.clone() },
+            GaussianSettings {
+                horizon: 0,
+                ..ok.clone()
+            },
+            Error::ZeroHorizon,
+        ),
+        (
+            GaussianSettings {
+                initial_mean: vec![],
+                initial_variance: vec![],
+                ..ok.clone()
+            },
             Error::ZeroControlDim,
         ),
         (
-            GaussianSettings { initial_variance: vec![1.0, 1.0], ..ok.clone() },
-            Error::DimensionMismatch { field: "initial_variance", expected: 1, found: 2 },
+            GaussianSettings {
+                initial_variance: vec![1.0, 1.0],
+                ..ok.clone()
+            },
+            Error::DimensionMismatch {
+                field: "initial_variance",
+                expected: 1,
+                found: 2,
+            },
         ),
         (
-            GaussianSettings { initial_mean: vec![f64::INFINITY], ..ok.clone() },
-            Error::NonFinite { field: "initial_mean", index: 0 },
+            GaussianSettings {
+                initial_mean: vec![f64::INFINITY],
+                ..ok.clone()
+            },
+            Error::NonFinite {
+                field: "initial_mean",
+                index: 0,
+            },
         ),
         (
-            GaussianSettings { initial_variance: vec![0.0], ..ok.clone() },
-            Error::NonPositiveVariance { index: 0, value: 0.0 },
+            GaussianSettings {
+                initial_variance: vec![0.0],
+                ..ok.clone()
+            },
+            Error::NonPositiveVariance {
+                index: 0,
+                value: 0.0,
+            },
         ),
         (
-            GaussianSettings { initial_variance: vec![-1.0], ..ok.clone() },
-            Error::NonPositiveVariance { index: 0, value: -1.0 },
+            GaussianSettings {
+                initial_variance: vec![-1.0],
+                ..ok.clone()
+            },
+            Error::NonPositiveVariance {
+                index: 0,
+                value: -1.0,
+            },
         ),
-        (GaussianSettings { min_variance: 0.0, ..ok.clone() }, Error::InvalidMinVariance { value: 0.0 }),
+        (
+            GaussianSettings {
+                min_variance: 0.0,
+                ..ok.clone()
+            },
+            Error::InvalidMinVariance { value: 0.0 },
+        ),
     ];
     for (settings, error) in cases {
         assert_eq!(settings.validate(), Err(error.clone()));
@@ -107,33 +216,59 @@ fn policy_settings() {
 fn bounds_rates_and_safety_net() {
     assert_eq!(
         InputBounds::new(vec![0.0], vec![f64::INFINITY]),
-        Err(Error::NonFiniteBound { index: 0, lower: 0.0, upper: f64::INFINITY })
+        Err(Error::NonFiniteBound {
+            index: 0,
+            lower: 0.0,
+            upper: f64::INFINITY
+        })
     );
     assert_eq!(
         InputBounds::new(vec![0.0, 2.0], vec![1.0, 1.0]),
-        Err(Error::InvertedBound { index: 1, lower: 2.0, upper: 1.0 })
+        Err(Error::InvertedBound {
+            index: 1,
+            lower: 2.0,
+            upper: 1.0
+        })
     );
     assert_eq!(
         InputBounds::new(vec![0.0], vec![1.0, 2.0]),
-        Err(Error::DimensionMismatch { field: "upper bounds", expected: 1, found: 2 })
+        Err(Error::DimensionMismatch {
+            field: "upper bounds",
+            expected: 1,
+            found: 2
+        })
     );
     assert_eq!(InputBounds::new(vec![], vec![]), Err(Error::ZeroControlDim));
     let bounds = InputBounds::uniform(2, 40.0, 60.0).unwrap();
     assert_eq!(
         BoxRate::with_rate(bounds.clone(), vec![1.0, 0.0]),
-        Err(Error::InvalidRateLimit { index: 1, value: 0.0 })
+        Err(Error::InvalidRateLimit {
+            index: 1,
+            value: 0.0
+        })
     );
     assert_eq!(
         BoxRate::with_rate(bounds.clone(), vec![1.0]),
-        Err(Error::DimensionMismatch { field: "rate", expected: 2, found: 1 })
+        Err(Error::DimensionMismatch {
+            field: "rate",
+            expected: 2,
+            found: 1
+        })
     );
     assert_eq!(
         SafetyNet::new(bounds.clone(), vec![50.0, 61.0]),
-        Err(Error::NeutralOutsideBounds { index: 1, value: 61.0 })
+        Err(Error::NeutralOutsideBounds {
+            index: 1,
+            value: 61.0
+        })
     );
     assert_eq!(
         SafetyNet::new(bounds, vec![50.0]),
-        Err(Error::DimensionMismatch { field: "neutral_input", expected: 2, found: 1 })
+        Err(Error::DimensionMismatch {
+            field: "neutral_input",
+            expected: 2,
+            found: 1
+        })
     );
 }
 
@@ -143,22 +278,51 @@ fn tracking_cost_weights() {
         QuadraticTracking::new(y, q, p, u_ref, horizon).map(|_| ())
     };
     assert_eq!(new(vec![1.0], vec![1.0], vec![50.0], 6), Ok(()));
-    assert_eq!(new(vec![1.0, 0.0], vec![1.0], vec![0.0], 6), Err(Error::NotSquare { field: "q", len: 2 }));
+    assert_eq!(
+        new(vec![1.0, 0.0], vec![1.0], vec![0.0], 6),
+        Err(Error::NotSquare { field: "q", len: 2 })
+    );
     assert_eq!(
         new(vec![1.0, 0.5, 0.0, 1.0], vec![1.0], vec![0.0], 6),
-        Err(Error::NotSymmetric { field: "q", row: 1, col: 0 })
+        Err(Error::NotSymmetric {
+            field: "q",
+            row: 1,
+            col: 0
+        })
     );
-    assert_eq!(new(vec![1.0], vec![-1.0], vec![0.0], 6), Err(Error::NegativeWeight { field: "p", index: 0 }));
-    assert_eq!(new(vec![f64::NAN], vec![1.0], vec![0.0], 6), Err(Error::NonFinite { field: "q", index: 0 }));
+    assert_eq!(
+        new(vec![1.0], vec![-1.0], vec![0.0], 6),
+        Err(Error::NegativeWeight {
+            field: "p",
+            index: 0
+        })
+    );
+    assert_eq!(
+        new(vec![f64::NAN], vec![1.0], vec![0.0], 6),
+        Err(Error::NonFinite {
+            field: "q",
+            index: 0
+        })
+    );
     assert_eq!(
         new(vec![1.0], vec![1.0, 0.0], vec![0.0], 6),
-        Err(Error::DimensionMismatch { field: "p", expected: 1, found: 2 })
+        Err(Error::DimensionMismatch {
+            field: "p",
+            expected: 1,
+            found: 2
+        })
     );
     assert_eq!(
         new(vec![1.0], vec![1.0], vec![f64::NAN], 6),
-        Err(Error::NonFinite { field: "u_ref", index: 0 })
+        Err(Error::NonFinite {
+            field: "u_ref",
+            index: 0
+        })
     );
-    assert_eq!(new(vec![1.0], vec![1.0], vec![0.0], 0), Err(Error::ZeroHorizon));
+    assert_eq!(
+        new(vec![1.0], vec![1.0], vec![0.0], 0),
+        Err(Error::ZeroHorizon)
+    );
     assert_eq!(
         new(vec![0.0; 33 * 33], vec![1.0], vec![0.0], 1),
         Err(Error::TooManyOutputs { n_y: 33, max: 32 })
@@ -166,7 +330,11 @@ fn tracking_cost_weights() {
     let cost = QuadraticTracking::new(y, vec![1.0], vec![1.0], vec![0.0], 2).unwrap();
     assert_eq!(
         cost.with_terminal(vec![1.0, 1.0]).map(|_| ()),
-        Err(Error::DimensionMismatch { field: "q_terminal", expected: 1, found: 2 })
+        Err(Error::DimensionMismatch {
+            field: "q_terminal",
+            expected: 1,
+            found: 2
+        })
     );
 }
 
@@ -174,7 +342,11 @@ fn tracking_cost_weights() {
 fn forecast_values() {
     assert_eq!(
         Forecast::from_rows(2, 2, vec![0.0; 3]),
-        Err(Error::DimensionMismatch { field: "forecast values", expected: 4, found: 3 })
+        Err(Error::DimensionMismatch {
+            field: "forecast values",
+            expected: 4,
+            found: 3
+        })
     );
     assert_eq!(
         Forecast::from_rows(2, 1, vec![0.0, f64::NAN]),
@@ -188,25 +360,60 @@ fn dual_and_controller_settings() {
     assert_eq!(ok.validate(), Ok(()));
     let cases = [
         (
-            DualSettings { schedule: StepSchedule::Constant { beta: -1.0 }, ..ok },
-            Error::InvalidDualStep { field: "beta", value: -1.0 },
+            DualSettings {
+                schedule: StepSchedule::Constant { beta: -1.0 },
+                ..ok
+            },
+            Error::InvalidDualStep {
+                field: "beta",
+                value: -1.0,
+            },
         ),
         (
-            DualSettings { schedule: StepSchedule::Harmonic { beta0: f64::INFINITY }, ..ok },
-            Error::InvalidDualStep { field: "beta0", value: f64::INFINITY },
+            DualSettings {
+                schedule: StepSchedule::Harmonic {
+                    beta0: f64::INFINITY,
+                },
+                ..ok
+            },
+            Error::InvalidDualStep {
+                field: "beta0",
+                value: f64::INFINITY,
+            },
         ),
         (
-            DualSettings { schedule: StepSchedule::Geometric { beta0: 1.0, ratio: -0.5 }, ..ok },
-            Error::InvalidDualStep { field: "ratio", value: -0.5 },
+            DualSettings {
+                schedule: StepSchedule::Geometric {
+                    beta0: 1.0,
+                    ratio: -0.5,
+                },
+                ..ok
+            },
+            Error::InvalidDualStep {
+                field: "ratio",
+                value: -0.5,
+            },
         ),
-        (DualSettings { max_multiplier: 0.0, ..ok }, Error::InvalidMultiplierCap { value: 0.0 }),
+        (
+            DualSettings {
+                max_multiplier: 0.0,
+                ..ok
+            },
+            Error::InvalidMultiplierCap { value: 0.0 },
+        ),
     ];
     for (dual, error) in cases {
         assert_eq!(dual.validate(), Err(error.clone()));
-        let settings = ControllerSettings { dual, ..ControllerSettings::default() };
+        let settings = ControllerSettings {
+            dual,
+            ..ControllerSettings::default()
+        };
         assert_eq!(settings.validate(), Err(error));
     }
-    let settings = ControllerSettings { deadline: Some(Duration::ZERO), ..ControllerSettings::default() };
+    let settings = ControllerSettings {
+        deadline: Some(Duration::ZERO),
+        ..ControllerSettings::default()
+    };
     assert_eq!(settings.validate(), Err(Error::ZeroDeadline));
 }
 
@@ -227,7 +434,11 @@ fn controller_checks_dimensions_and_settings_on_construction() {
         )
         .unwrap();
         RecedingHorizon::new(
-            Problem { dynamics: Integrator { dt: 0.1 }, cost, constraint: Unconstrained },
+            Problem {
+                dynamics: Integrator { dt: 0.1 },
+                cost,
+                constraint: Unconstrained,
+            },
             policy,
             SigmoidRankElites::default(),
             safety,
@@ -238,15 +449,29 @@ fn controller_checks_dimensions_and_settings_on_construction() {
     assert_eq!(build(1, 1, ControllerSettings::default()), Ok(()));
     assert_eq!(
         build(2, 1, ControllerSettings::default()),
-        Err(Error::DimensionMismatch { field: "policy control_dim", expected: 1, found: 2 })
+        Err(Error::DimensionMismatch {
+            field: "policy control_dim",
+            expected: 1,
+            found: 2
+        })
     );
     assert_eq!(
         build(1, 2, ControllerSettings::default()),
-        Err(Error::DimensionMismatch { field: "safety bounds", expected: 1, found: 2 })
+        Err(Error::DimensionMismatch {
+            field: "safety bounds",
+            expected: 1,
+            found: 2
+        })
     );
     let settings = ControllerSettings {
-        optimizer: McEmSettings { samples: 1, ..McEmSettings::default() },
+        optimizer: McEmSettings {
+            samples: 1,
+            ..McEmSettings::default()
+        },
         ..ControllerSettings::default()
     };
-    assert_eq!(build(1, 1, settings), Err(Error::TooFewSamples { samples: 1 }));
+    assert_eq!(
+        build(1, 1, settings),
+        Err(Error::TooFewSamples { samples: 1 })
+    );
 }

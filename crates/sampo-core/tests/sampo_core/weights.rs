@@ -4,13 +4,16 @@ use approx::assert_abs_diff_eq;
 use sampo_core::policy::h_factor;
 use sampo_core::weighting::elite_count;
 use sampo_core::{
-    DiagonalGaussian, Exponential, FullGaussian, GaussianSettings, Policy, SigmoidRankElites, StreamKey,
-    TailFill, UniformElites, Weighting,
+    DiagonalGaussian, Exponential, FullGaussian, GaussianSettings, Policy, SigmoidRankElites,
+    StreamKey, TailFill, UniformElites, Weighting,
 };
 
 #[test]
 fn sigmoid_rank_weights_follow_eq_7_with_ranks_from_one() {
-    let w = SigmoidRankElites { alpha: 0.4, phi: 0.02 };
+    let w = SigmoidRankElites {
+        alpha: 0.4,
+        phi: 0.02,
+    };
     let costs = [0.1, 0.5, 0.7, 2.0, 9.0];
     let mut out = [f64::NAN; 5];
     w.weights(&costs, 5, &mut out);
@@ -22,7 +25,10 @@ fn sigmoid_rank_weights_follow_eq_7_with_ranks_from_one() {
 
 #[test]
 fn sigmoid_elites_shrink_to_the_valid_samples() {
-    let w = SigmoidRankElites { alpha: 1.0, phi: 0.02 };
+    let w = SigmoidRankElites {
+        alpha: 1.0,
+        phi: 0.02,
+    };
     let mut out = [f64::NAN; 3];
     // 10 samples were drawn but only 3 had a finite cost: all 3 are elites.
     w.weights(&[1.0, 2.0, 3.0], 10, &mut out);
@@ -143,7 +149,16 @@ fn an_indefinite_covariance_is_repaired_and_counted() {
     let l = p.cholesky();
     assert!(l.iter().all(|v| v.is_finite()) && l[0] > 0.0 && l[3] > 0.0);
     let mut x = [0.0; 2];
-    p.sample(&mut StreamKey { seed: 1, control_step: 0, iteration: 0, sample: 0 }.rng(), &mut x);
+    p.sample(
+        &mut StreamKey {
+            seed: 1,
+            control_step: 0,
+            iteration: 0,
+            sample: 0,
+        }
+        .rng(),
+        &mut x,
+    );
     assert!(x.iter().all(|v| v.is_finite()));
 }
 
@@ -156,7 +171,16 @@ fn full_gaussian_samples_have_the_fitted_covariance() {
     let (mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let mut x = [0.0; 2];
     for s in 0..n {
-        p.sample(&mut StreamKey { seed: 7, control_step: 0, iteration: 0, sample: s }.rng(), &mut x);
+        p.sample(
+            &mut StreamKey {
+                seed: 7,
+                control_step: 0,
+                iteration: 0,
+                sample: s,
+            }
+            .rng(),
+            &mut x,
+        );
         sx += x[0];
         sy += x[1];
         sxx += x[0] * x[0];
@@ -214,12 +238,23 @@ fn full_gaussian_shift_moves_the_covariance_blocks() {
 #[test]
 fn streams_are_reproducible_and_distinct() {
     use rand::RngCore;
-    let key = StreamKey { seed: 3, control_step: 4, iteration: 1, sample: 9 };
+    let key = StreamKey {
+        seed: 3,
+        control_step: 4,
+        iteration: 1,
+        sample: 9,
+    };
     assert_eq!(key.rng().next_u64(), key.rng().next_u64());
     let others = [
         StreamKey { seed: 4, ..key },
-        StreamKey { control_step: 5, ..key },
-        StreamKey { iteration: 2, ..key },
+        StreamKey {
+            control_step: 5,
+            ..key
+        },
+        StreamKey {
+            iteration: 2,
+            ..key
+        },
         StreamKey { sample: 10, ..key },
     ];
     for other in others {
