@@ -1,7 +1,9 @@
 //! Invariant checks for trees and ensembles that come from outside (files, user code), and the
 //! checked prediction entry point.
 
-use super::{CATEGORICAL_MASK, DEFAULT_LEFT_MASK, MISSING_TYPE_MASK, Tree, TreeEnsemble};
+use super::{
+    CATEGORICAL_MASK, DEFAULT_LEFT_MASK, MISSING_TYPE_MASK, OutputTransform, Tree, TreeEnsemble,
+};
 use crate::error::{Defect, Error, Result};
 
 /// The decision-type bits LightGBM defines (categorical, default-left, missing type).
@@ -231,8 +233,11 @@ impl Tree {
 }
 
 impl TreeEnsemble {
-    /// Check the ensemble: `feature_infos` has one entry per feature and every tree passes
-    /// [`Tree::validate`]. Every constructor from user data (e.g. the LightGBM reader) calls it.
+    /// Check the ensemble: `feature_infos` has one entry per feature, every tree passes
+    /// [`Tree::validate`], a sigmoid's slope is finite and positive, and no prediction can
+    /// overflow (the largest leaf magnitudes summed over the trees, transformed, are finite), so
+    /// every prediction of a valid ensemble is finite. Every constructor from user data (e.g.
+    /// the LightGBM reader) calls it.
     pub fn validate(&self) -> Result<()> {
         if self.feature_infos.len() != self.feature_names.len() {
             return Err(Error::InvalidModel {
@@ -245,6 +250,40 @@ impl TreeEnsemble {
         }
         for (t, tree) in self.trees.iter().enumerate() {
             tree.validate(t, self.num_features())?;
+        }
+        self.validate_output_bound()
+    }
+
+    /// Every prediction is finite: the sum of the trees' largest leaf magnitudes (a bound on
+    /// any raw score, since rounding is monotone) and its transform must not overflow.
+    fn validate_output_bound(&self) -> Result<()> {
+        if let OutputTransform::Sigmoid { sigma } = self.transform {
+            if !(sigma.is_finite() && sigma > 0.0) {
+                return Err(Error::InvalidModel {
+                    field: "transform".into(),
+                    defect: Defect::OutOfRange {
+                        value: sigma.to_string(),
+                        allowed: "a finite sigmoid > 0".into(),
+                    },
+                });
+            }
+        }
+        let bound = self.trees.iter().fold(0.0_f64, |sum, tree| {
+            sum + tree.leaf_value.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+        });
+        let transformed = match self.transform {
+            OutputTransform::Exp => bound.exp(),
+            OutputTransform::SignedSquare => bound * bound,
+            OutputTransform::Identity | OutputTransform::Sigmoid { .. } => bound,
+        };
+        if !transformed.is_finite() {
+            return Err(Error::InvalidModel {
+                field: "leaf_value".into(),
+                defect: Defect::OutOfRange {
+                    value: format!("a raw score bound of {bound:e}"),
+                    allowed: "leaf values whose sum and transform stay finite".into(),
+                },
+            });
         }
         Ok(())
     }

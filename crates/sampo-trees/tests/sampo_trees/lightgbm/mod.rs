@@ -3,6 +3,7 @@
 mod common;
 mod fixtures;
 mod hostile;
+mod mutate;
 mod random_model;
 mod roundtrip;
 mod written;

@@ -1,6 +1,7 @@
 //! Read -> write -> read gives the same model and predictions; a second write is byte-identical.
 
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 use sampo_trees::lightgbm::{read_model, read_model_file, write_model};
 
 use super::common::{FIXTURES, data_file, read_features};
@@ -47,7 +48,12 @@ fn writer_refuses_models_it_cannot_express() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    // A fixed seed: the same cases on every run (failures are also kept in proptest-regressions/).
+    #![proptest_config(ProptestConfig {
+        cases: 64,
+        rng_seed: RngSeed::Fixed(0x5A4D_0002),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn random_models_round_trip(seed in any::<u64>(), trees in 0usize..8, average in any::<bool>()) {
