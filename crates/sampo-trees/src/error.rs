@@ -63,6 +63,17 @@ pub enum Error {
         defect: Defect,
     },
 
+    /// A feature CSV (see [`crate::lightgbm::read_feature_csv`]) is malformed.
+    #[error("line {line}: {field}: {defect}")]
+    FeatureCsv {
+        /// 1-based line of the CSV.
+        line: usize,
+        /// The column at fault (its name, or `column N` without a header), or `row`.
+        field: String,
+        /// What is wrong.
+        defect: Defect,
+    },
+
     /// A row passed to a checked prediction has the wrong number of values.
     #[error("row has {found} values, the model needs {expected}")]
     RowLength {

@@ -10,6 +10,8 @@
 //!   models give [`Error::Unsupported`](crate::Error::Unsupported).
 //! - [`write_model`] / [`write_model_file`]: LightGBM loads the file and predicts identically;
 //!   a read-write cycle is byte-stable.
+//! - [`read_feature_csv`]: feature rows from CSV matched to the model's features by name, and
+//!   [`G17`] to print predictions the way LightGBM's fixtures are written (`%.17g`).
 //!
 //! Inputs with `|x| <= 1e-35` count as 0 in numerical splits, as in LightGBM's predict API
 //! (see [`numerical_goes_left`](crate::model::numerical_goes_left)).
@@ -33,11 +35,13 @@
 //! # Ok::<(), sampo_trees::Error>(())
 //! ```
 
+mod csv;
 mod float;
 mod objective;
 mod reader;
 mod writer;
 
+pub use csv::read_feature_csv;
 pub use float::G17;
 pub use objective::transform_for_objective;
 pub use reader::{read_model, read_model_file};

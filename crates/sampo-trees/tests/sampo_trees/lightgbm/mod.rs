@@ -1,6 +1,7 @@
 //! LightGBM model files: fixtures made by LightGBM 4.7, round trips, hostile files.
 
 mod common;
+mod csv;
 mod fixtures;
 mod hostile;
 mod mutate;
