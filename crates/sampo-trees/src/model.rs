@@ -268,7 +268,8 @@ pub struct TreeEnsemble {
     pub trees: Vec<Tree>,
     /// Name of each input feature; its length is the number of features a row must hold.
     pub feature_names: Vec<String>,
-    /// LightGBM's `feature_infos` entry per feature (`[min:max]`, `none`, or `a:b:c` categories).
+    /// LightGBM's `feature_infos` entry per feature (`[min:max]`, `none`, or `a:b:c` categories),
+    /// or empty when unknown (a model file then gets `none` for every feature).
     pub feature_infos: Vec<String>,
     /// The objective line as LightGBM writes it (e.g. `regression`), kept for file exchange.
     pub objective: String,

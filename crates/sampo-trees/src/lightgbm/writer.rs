@@ -24,7 +24,8 @@ pub fn write_model_file(model: &TreeEnsemble, path: impl AsRef<Path>) -> Result<
 /// Floats are written with 17 significant digits (`%.17g`) so that every value, statistics
 /// included, reads back to the same bits: writing, reading and writing again gives the same
 /// bytes. `tree_sizes` is omitted (LightGBM then reads the trees in order), as are statistics
-/// arrays that are empty. The model is validated first; feature names and infos must be
+/// arrays that are empty, and empty `feature_infos` are written as `none` for every feature
+/// (LightGBM only reads them for statistics). The model is validated first; feature names and infos must be
 /// non-empty and free of white space, and the objective line must imply the model's transform.
 pub fn write_model(model: &TreeEnsemble) -> Result<String> {
     model.validate()?;
@@ -78,7 +79,12 @@ pub fn write_model(model: &TreeEnsemble) -> Result<String> {
         out.push_str("average_output\n");
     }
     let _ = writeln!(out, "feature_names={}", model.feature_names.join(" "));
-    let _ = writeln!(out, "feature_infos={}", model.feature_infos.join(" "));
+    if model.feature_infos.is_empty() {
+        let none = vec!["none"; model.num_features()];
+        let _ = writeln!(out, "feature_infos={}", none.join(" "));
+    } else {
+        let _ = writeln!(out, "feature_infos={}", model.feature_infos.join(" "));
+    }
     out.push('\n');
     for (index, tree) in model.trees.iter().enumerate() {
         write_tree(&mut out, index, tree);

@@ -233,13 +233,13 @@ impl Tree {
 }
 
 impl TreeEnsemble {
-    /// Check the ensemble: `feature_infos` has one entry per feature, every tree passes
+    /// Check the ensemble: `feature_infos` is empty or has one entry per feature, every tree passes
     /// [`Tree::validate`], a sigmoid's slope is finite and positive, and no prediction can
     /// overflow (the largest leaf magnitudes summed over the trees, transformed, are finite), so
     /// every prediction of a valid ensemble is finite. Every constructor from user data (e.g.
     /// the LightGBM reader) calls it.
     pub fn validate(&self) -> Result<()> {
-        if self.feature_infos.len() != self.feature_names.len() {
+        if !self.feature_infos.is_empty() && self.feature_infos.len() != self.feature_names.len() {
             return Err(Error::InvalidModel {
                 field: "feature_infos".into(),
                 defect: Defect::Count {

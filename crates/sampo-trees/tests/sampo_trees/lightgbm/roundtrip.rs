@@ -47,6 +47,17 @@ fn writer_refuses_models_it_cannot_express() {
     );
 }
 
+#[test]
+fn empty_feature_infos_are_written_as_none() {
+    let mut model = random_ensemble(2, 3, "regression", false);
+    model.feature_infos.clear();
+    let back = read_model(write_model(&model).unwrap().as_bytes()).unwrap();
+    assert_eq!(back.feature_infos, vec!["none"; model.num_features()]);
+    assert_eq!(back.trees, model.trees);
+    model.feature_infos = vec!["[0:1]".into()];
+    assert!(model.validate().is_err(), "one info for four features");
+}
+
 proptest! {
     // A fixed seed: the same cases on every run (failures are also kept in proptest-regressions/).
     #![proptest_config(ProptestConfig {
