@@ -1,6 +1,8 @@
 //! Feature rows from CSV text, matched to a model's features: the input format of the
 //! `predict` example and of the LightGBM fixtures.
 
+use std::collections::HashMap;
+
 use super::objective::clip;
 use crate::error::{Defect, Error, Result};
 
@@ -39,17 +41,19 @@ pub fn read_feature_csv(text: &str, feature_names: &[String], header: bool) -> R
             _ => return Err(fail(1, "header".into(), Defect::Empty)),
         };
         let names: Vec<&str> = line.split(',').map(str::trim).collect();
+        // Hash lookups keep a hostile header of many columns linear.
+        let mut column_of = HashMap::with_capacity(names.len());
         for (i, name) in names.iter().enumerate() {
-            if names[..i].contains(name) {
+            if column_of.insert(*name, i).is_some() {
                 return Err(fail(1, clip(name), Defect::DuplicateKey));
             }
         }
         let columns = feature_names
             .iter()
             .map(|feature| {
-                names
-                    .iter()
-                    .position(|n| n == feature)
+                column_of
+                    .get(feature.as_str())
+                    .copied()
                     .ok_or_else(|| fail(1, clip(feature), Defect::MissingKey))
             })
             .collect::<Result<_>>()?;

@@ -4,6 +4,7 @@
 //! `num_leaves`, every index range-checked, every tree validated) and never allocates more than
 //! the file's own size: arrays grow from the tokens actually present, never from a declared count.
 
+use std::collections::HashMap;
 use std::path::Path;
 use std::str::FromStr;
 
@@ -146,31 +147,35 @@ fn syntax(line: usize, field: &str, message: &str) -> Error {
     }
 }
 
-/// `key=value` lines of one section, in file order, with duplicate keys refused.
+/// `key=value` lines of one section, with duplicate keys refused. A hash map, so that a hostile
+/// section of many distinct keys costs linear time.
 struct Entries<'a> {
-    entries: Vec<(&'a str, &'a str, usize)>,
+    entries: HashMap<&'a str, (&'a str, usize)>,
     /// The line reported for a missing key.
     end_line: usize,
 }
 
 impl<'a> Entries<'a> {
+    fn new(end_line: usize) -> Self {
+        Self {
+            entries: HashMap::new(),
+            end_line,
+        }
+    }
+
     fn insert(&mut self, key: &'a str, value: &'a str, line: usize) -> Result<()> {
-        if self.entries.iter().any(|(k, _, _)| *k == key) {
+        if self.entries.insert(key, (value, line)).is_some() {
             return Err(Error::ModelFile {
                 line,
                 field: clip(key),
                 defect: Defect::DuplicateKey,
             });
         }
-        self.entries.push((key, value, line));
         Ok(())
     }
 
     fn get(&self, key: &str) -> Option<(&'a str, usize)> {
-        self.entries
-            .iter()
-            .find(|(k, _, _)| *k == key)
-            .map(|&(_, v, l)| (v, l))
+        self.entries.get(key).copied()
     }
 
     fn require(&self, key: &str) -> Result<(&'a str, usize)> {
@@ -250,10 +255,7 @@ impl Header {
                 "not a LightGBM model file: the first line must be `tree`",
             ));
         }
-        let mut entries = Entries {
-            entries: Vec::new(),
-            end_line: first,
-        };
+        let mut entries = Entries::new(first);
         let mut average_output = false;
         while let Some((number, line)) = lines.peek() {
             if line.starts_with("Tree=") || line == "end of trees" {
@@ -350,10 +352,7 @@ struct Block<'a> {
 impl<'a> Block<'a> {
     /// Collect lines until a blank line, the next `Tree=`, `end of trees` or the end of file.
     fn collect(lines: &mut Lines<'a>, start: usize) -> Result<Self> {
-        let mut entries = Entries {
-            entries: Vec::new(),
-            end_line: start,
-        };
+        let mut entries = Entries::new(start);
         while let Some((number, line)) = lines.peek() {
             if line.trim().is_empty() || line.starts_with("Tree=") || line == "end of trees" {
                 break;

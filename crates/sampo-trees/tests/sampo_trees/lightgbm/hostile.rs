@@ -2,7 +2,7 @@
 //! `scripts/lightgbm_hostile.py`, plus crashers found by fuzzing): each file gives the typed
 //! error listed here, naming the line and field.
 
-use sampo_trees::lightgbm::read_model_file;
+use sampo_trees::lightgbm::{read_model, read_model_file};
 use sampo_trees::{Defect, Error};
 
 use super::common::data_dir;
@@ -199,4 +199,45 @@ fn stress_files_that_are_valid_read_and_predict() {
     assert_eq!(chain.trees[0].num_leaves(), 5000);
     // Split i sends x <= i to leaf i, whose value is i % 7: 10.5 ends in leaf 11.
     assert_eq!(chain.predict(&[10.5]).unwrap(), (11 % 7) as f64);
+}
+
+/// Inputs too big to commit, built in memory: each must be handled in linear time and memory
+/// (a quadratic duplicate-key check or a count-sized allocation would stall this test).
+#[test]
+fn generated_huge_inputs_are_handled() {
+    let base = std::fs::read_to_string(data_dir().join("hostile/valid_crlf.txt"))
+        .unwrap()
+        .replace("\r\n", "\n");
+    // 200 000 distinct unknown keys in a tree block are ignored.
+    let keys: String = (0..200_000).map(|i| format!("unknown_{i}=1\n")).collect();
+    let many_keys = base.replacen("num_leaves=4\n", &format!("num_leaves=4\n{keys}"), 1);
+    assert_eq!(read_model(many_keys.as_bytes()).unwrap().trees.len(), 2);
+    // A million feature names against max_feature_idx=2.
+    let names: Vec<String> = (0..1_000_000).map(|i| format!("f{i}")).collect();
+    let many_names = base.replacen(
+        "feature_names=a b c",
+        &format!("feature_names={}", names.join(" ")),
+        1,
+    );
+    assert!(matches!(
+        read_model(many_names.as_bytes()),
+        Err(Error::ModelFile {
+            line: 8,
+            defect: Defect::Count {
+                found: 1_000_000,
+                ..
+            },
+            ..
+        })
+    ));
+    // 100 000 constant trees.
+    let tree = "Tree={i}\nnum_leaves=1\nnum_cat=0\nleaf_value=0.5\n\n";
+    let head = &base[..base.find("Tree=0").unwrap()];
+    let trees: String = (0..100_000)
+        .map(|i| tree.replace("{i}", &i.to_string()))
+        .collect();
+    let many_trees = format!("{head}{trees}end of trees\n");
+    let model = read_model(many_trees.as_bytes()).unwrap();
+    assert_eq!(model.trees.len(), 100_000);
+    assert_eq!(model.predict(&[0.0; 3]).unwrap(), 50_000.0);
 }
