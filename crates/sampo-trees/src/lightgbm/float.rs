@@ -79,6 +79,9 @@ mod tests {
             (f64::MIN_POSITIVE, "2.2250738585072014e-308"),
             (5e-324, "4.9406564584124654e-324"),
             (-0.0, "-0"),
+            // Exact ties at the 17th digit round half to even, as glibc does.
+            (0.010_004_043_579_101_562_5, "0.010004043579101562"),
+            (8.940_696_716_308_593_75e-8, "8.9406967163085938e-08"),
             (f64::NEG_INFINITY, "-inf"),
         ];
         for (x, want) in cases {
