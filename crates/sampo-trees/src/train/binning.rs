@@ -9,7 +9,11 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::Dataset;
-use crate::model::{MissingType, ZERO_THRESHOLD};
+use crate::model::MissingType;
+
+/// LightGBM's `kZeroThreshold`: the float literal `1e-35f`, widened to double
+/// (1.0000000180025095e-35). Values within it count as zero and bound the zero bin.
+pub(crate) const ZERO_THRESHOLD: f64 = 1e-35_f32 as f64;
 
 /// Largest magnitude LightGBM writes as a threshold (`Common::AvoidInf`).
 const THRESHOLD_LIMIT: f64 = 1e300;

@@ -3,16 +3,14 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::binning::BinnedData;
+use super::binning::{BinnedData, ZERO_THRESHOLD};
 use super::callback::{FitOutcome, Progress, StopReason, TrainCallback};
 use super::error::{Result, TrainError};
 use super::grower::{GrowInput, Grower, GrownTree, TreeLimits};
 use super::histogram::HistogramLayout;
 use super::split::{K_EPSILON, SplitRules};
 use super::{Dataset, GbdtParams};
-use crate::model::{
-    DEFAULT_LEFT_MASK, OutputTransform, Tree, TreeEnsemble, TreeStats, ZERO_THRESHOLD,
-};
+use crate::model::{DEFAULT_LEFT_MASK, OutputTransform, Tree, TreeEnsemble, TreeStats};
 
 /// ChaCha stream of the bin-construction row sample.
 pub(crate) const STREAM_BIN_SAMPLE: u64 = 1;
@@ -48,10 +46,12 @@ pub(crate) fn fit(
         .collect();
     let n = data.num_rows();
     let targets = train.targets();
+    // LightGBM stores labels in single precision (`label_t`); gradients use the rounded labels.
+    let labels: Vec<f64> = targets.iter().map(|&y| f64::from(y as f32)).collect();
 
     let mut init_score = 0.0;
     if params.boost_from_average {
-        let mean = targets.iter().sum::<f64>() / n as f64;
+        let mean = labels.iter().sum::<f64>() / n as f64;
         if mean.abs() > K_EPSILON {
             init_score = mean;
         }
@@ -88,8 +88,10 @@ pub(crate) fn fit(
     let mut stop_reason = StopReason::Completed;
 
     for iteration in 0..params.n_estimators {
-        for ((g, &s), &y) in grad.iter_mut().zip(&scores).zip(targets) {
-            *g = s - y;
+        for ((g, &s), &y) in grad.iter_mut().zip(&scores).zip(&labels) {
+            // LightGBM keeps gradients in single precision (`score_t`); rounding them the same
+            // way keeps split choices, and so the fitted trees, the same as LightGBM's.
+            *g = f64::from((s - y) as f32);
         }
         if params.bagging_enabled() && iteration % params.bagging_freq == 0 {
             draw_bag(&mut bag_rng, params.bagging_fraction, &mut bag, &mut in_bag);

@@ -76,6 +76,10 @@ pub(crate) struct Grower {
     leaf_depth: Vec<usize>,
     leaf_parent: Vec<i32>,
     best: Vec<SplitInfo>,
+    /// `splittable[leaf * num_features + f]`: whether feature `f` had a split with positive gain
+    /// in `leaf` (or, before the leaf's own search, in its parent).
+    splittable: Vec<bool>,
+    num_features: usize,
     hists: Vec<Vec<BinStats>>,
     ordered_grad: Vec<f64>,
     ordered_hess: Vec<f64>,
@@ -130,6 +134,10 @@ impl Grower {
             let right_leaf = self.split(input, &mut tree, best_leaf, &split);
             self.best[best_leaf] = SplitInfo::NONE;
             self.best[right_leaf] = SplitInfo::NONE;
+            // Both children start from the parent's splittable features.
+            let nf = self.num_features;
+            self.splittable
+                .copy_within(best_leaf * nf..(best_leaf + 1) * nf, right_leaf * nf);
             if !self.may_split(input, best_leaf, Some(right_leaf)) {
                 continue;
             }
@@ -179,6 +187,9 @@ impl Grower {
             hess,
             count: input.rows.len(),
         };
+        self.num_features = input.data.mappers.len();
+        self.splittable.clear();
+        self.splittable.resize(max_leaves * self.num_features, true);
         let bins = input.layout.total_bins();
         if self.hists.len() < max_leaves {
             self.hists.resize_with(max_leaves, Vec::new);
@@ -223,18 +234,24 @@ impl Grower {
         );
     }
 
-    fn find_best(&self, input: &GrowInput<'_>, leaf: usize) -> SplitInfo {
+    /// The best split of `leaf` over the features its parent could still split on.
+    fn find_best(&mut self, input: &GrowInput<'_>, leaf: usize) -> SplitInfo {
         let hist = &self.hists[leaf];
         let sums = self.leaf_sums[leaf];
+        let flags = &mut self.splittable[leaf * self.num_features..(leaf + 1) * self.num_features];
         let mut best = SplitInfo::NONE;
         for &f in input.features {
-            let candidate = split::best_threshold(
+            if !flags[f] {
+                continue;
+            }
+            let (candidate, splittable) = split::best_threshold(
                 f,
                 input.layout.feature(hist, f),
                 &input.data.mappers[f],
                 sums,
                 &input.rules,
             );
+            flags[f] = splittable;
             if candidate.better_than(&best) {
                 best = candidate;
             }

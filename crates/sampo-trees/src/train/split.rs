@@ -97,29 +97,37 @@ pub(crate) struct LeafSums {
     pub(crate) count: usize,
 }
 
-/// The best split of a leaf on `feature` from its histogram, or [`SplitInfo::NONE`].
+/// The best split of a leaf on `feature` from its histogram ([`SplitInfo::NONE`] if none), and
+/// whether any threshold has positive gain (LightGBM's `is_splittable`: when false, the leaf's
+/// descendants do not look at this feature again).
 pub(crate) fn best_threshold(
     feature: usize,
     hist: &[BinStats],
     mapper: &BinMapper,
     leaf: LeafSums,
     rules: &SplitRules,
-) -> SplitInfo {
+) -> (SplitInfo, bool) {
     let min_gain_shift = rules.leaf_gain(leaf.grad, leaf.hess) + rules.min_gain_to_split;
     let mut best = SplitInfo::NONE;
+    let mut splittable = false;
     let num_bins = hist.len();
     if mapper.missing_type() == MissingType::NaN && num_bins > 2 {
         // Missing values first on the left (reverse scan), then on the right (forward scan).
-        scan_reverse(feature, hist, leaf, rules, min_gain_shift, true, &mut best);
-        scan_forward(feature, hist, leaf, rules, min_gain_shift, &mut best);
+        splittable |= scan_reverse(feature, hist, leaf, rules, min_gain_shift, true, &mut best);
+        // Without missing rows in the leaf the forward scan only repeats partitions the reverse
+        // scan saw, with equal gain in exact arithmetic; LightGBM then keeps the reverse result,
+        // so skip it rather than let rounding pick a side.
+        if hist[num_bins - 1].hess > 0.0 {
+            splittable |= scan_forward(feature, hist, leaf, rules, min_gain_shift, &mut best);
+        }
     } else {
-        scan_reverse(feature, hist, leaf, rules, min_gain_shift, false, &mut best);
+        splittable |= scan_reverse(feature, hist, leaf, rules, min_gain_shift, false, &mut best);
         if mapper.missing_type() == MissingType::NaN {
             // With two bins the NaN bin is the right side.
             best.default_left = false;
         }
     }
-    best
+    (best, splittable)
 }
 
 /// Count of a bin from its hessian, as LightGBM estimates it (`round(hess * num_data / sum_hess)`).
@@ -158,6 +166,8 @@ fn consider(
     }
 }
 
+/// Returns whether any threshold had positive gain.
+///
 /// Move bins from the top down to the right side; the threshold is the bin below. With
 /// `nan_left` the NaN bin (the last) stays on the left.
 fn scan_reverse(
@@ -168,7 +178,7 @@ fn scan_reverse(
     min_gain_shift: f64,
     nan_left: bool,
     best: &mut SplitInfo,
-) {
+) -> bool {
     let count_factor = leaf.count as f64 / leaf.hess;
     let mut right = SideSums {
         grad: 0.0,
@@ -211,13 +221,19 @@ fn scan_reverse(
             &mut scan_best,
         );
     }
-    if let Some((_, split)) = scan_best {
-        if split.gain > best.gain {
-            *best = split;
+    match scan_best {
+        Some((_, split)) => {
+            if split.gain > best.gain {
+                *best = split;
+            }
+            true
         }
+        None => false,
     }
 }
 
+/// Returns whether any threshold had positive gain.
+///
 /// Move bins from the bottom up to the left side; the NaN bin (the last) stays on the right.
 fn scan_forward(
     feature: usize,
@@ -226,7 +242,7 @@ fn scan_forward(
     rules: &SplitRules,
     min_gain_shift: f64,
     best: &mut SplitInfo,
-) {
+) -> bool {
     let count_factor = leaf.count as f64 / leaf.hess;
     let mut left = SideSums {
         grad: 0.0,
@@ -267,9 +283,13 @@ fn scan_forward(
             &mut scan_best,
         );
     }
-    if let Some((_, split)) = scan_best {
-        if split.gain > best.gain {
-            *best = split;
+    match scan_best {
+        Some((_, split)) => {
+            if split.gain > best.gain {
+                *best = split;
+            }
+            true
         }
+        None => false,
     }
 }

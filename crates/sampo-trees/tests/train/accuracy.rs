@@ -1,0 +1,121 @@
+//! Held-out accuracy against LightGBM 4.x on the same data and parameters.
+
+use sampo_trees::TreeEnsemble;
+use sampo_trees::train::{Dataset, GbdtParams};
+
+use crate::fixtures::{self, load_csv, load_params};
+
+/// Allowed relative excess of our held-out MSE over LightGBM's.
+const MSE_TOLERANCE: f64 = 1.02;
+
+fn predict(model: &TreeEnsemble, data: &Dataset) -> Vec<f64> {
+    (0..data.num_rows())
+        .map(|i| model.predict_row(data.row(i)))
+        .collect()
+}
+
+struct Comparison {
+    ours: f64,
+    lightgbm: f64,
+    max_prediction_gap: f64,
+}
+
+fn compare(dataset: &str, case: &str, params: &GbdtParams) -> (TreeEnsemble, Comparison) {
+    let train = load_csv(dataset, "train.csv");
+    let test = load_csv(dataset, "test.csv");
+    let model = params.fit(&train).expect("fit");
+    let ours = predict(&model, &test);
+    let theirs = fixtures::lightgbm_predictions(dataset, case);
+    assert_eq!(ours.len(), theirs.len());
+    let comparison = Comparison {
+        ours: fixtures::mse(&ours, &test),
+        lightgbm: fixtures::lightgbm_mse(dataset, case),
+        max_prediction_gap: ours
+            .iter()
+            .zip(&theirs)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max),
+    };
+    // The fixture's own MSE is consistent with its predictions.
+    let recomputed = fixtures::mse(&theirs, &test);
+    assert!((recomputed - comparison.lightgbm).abs() <= 1e-9 * comparison.lightgbm);
+    eprintln!(
+        "{dataset}/{case}: mse ours {:.6} lightgbm {:.6} ratio {:.4} max |pred gap| {:.3e}",
+        comparison.ours,
+        comparison.lightgbm,
+        comparison.ours / comparison.lightgbm,
+        comparison.max_prediction_gap
+    );
+    (model, comparison)
+}
+
+fn assert_close(c: &Comparison) {
+    assert!(
+        c.ours <= MSE_TOLERANCE * c.lightgbm,
+        "held-out MSE {} exceeds {MSE_TOLERANCE} x LightGBM's {}",
+        c.ours,
+        c.lightgbm
+    );
+}
+
+/// Tree 0 splits on the same features at the same thresholds as LightGBM's (same bins, same
+/// gains, same leaf-wise order), at least for its first `splits` nodes.
+fn assert_first_tree_matches(model: &TreeEnsemble, dataset: &str, splits: usize) {
+    let (features, thresholds) = fixtures::lightgbm_tree_splits(dataset, "default", 0);
+    let tree = &model.trees[0];
+    assert!(tree.split_feature.len() >= splits);
+    assert_eq!(tree.split_feature[..splits], features[..splits]);
+    for (ours, theirs) in tree.threshold[..splits].iter().zip(&thresholds[..splits]) {
+        // LightGBM writes thresholds with 17 significant digits: bit-exact after parsing.
+        assert_eq!(
+            ours.to_bits(),
+            theirs.to_bits(),
+            "threshold {ours} vs {theirs}"
+        );
+    }
+}
+
+#[test]
+fn dyn2_default_matches_lightgbm() {
+    let params = load_params("dyn2", "default");
+    assert_eq!(params, GbdtParams::default());
+    let (model, c) = compare("dyn2", "default", &params);
+    assert_close(&c);
+    assert_eq!(model.trees.len(), 100);
+    assert_first_tree_matches(&model, "dyn2", 30);
+}
+
+#[test]
+fn dyn2_paper_preset_matches_lightgbm() {
+    let params = load_params("dyn2", "paper");
+    assert_eq!(params, GbdtParams::paper());
+    let (model, c) = compare("dyn2", "paper", &params);
+    assert_close(&c);
+    assert_eq!(model.trees.len(), 64);
+}
+
+#[test]
+fn friedman12_default_matches_lightgbm() {
+    let params = load_params("friedman12", "default");
+    let (model, c) = compare("friedman12", "default", &params);
+    assert_close(&c);
+    assert_first_tree_matches(&model, "friedman12", 30);
+}
+
+#[test]
+fn missing12_with_nan_features_matches_lightgbm() {
+    let params = load_params("missing12", "default");
+    assert_eq!(params.lambda_l2, 1.0);
+    let (model, c) = compare("missing12", "default", &params);
+    assert_close(&c);
+    assert_first_tree_matches(&model, "missing12", 20);
+}
+
+#[test]
+fn friedman12_bagging_matches_lightgbm() {
+    // Different random streams than LightGBM's, so only the accuracy is comparable.
+    let params = load_params("friedman12", "bagging");
+    assert!(params.bagging_fraction < 1.0 && params.feature_fraction < 1.0);
+    let (_, c) = compare("friedman12", "bagging", &params);
+    assert_close(&c);
+}
