@@ -7,7 +7,9 @@ Writes crates/sampo-trees/tests/data/train/<dataset>/ with
 and for every parameter case <case> trained on that dataset
   <case>.params.txt       key=value, the LightGBM parameters both sides use
   <case>.pred.txt         LightGBM's held-out prediction per test row (%.17g)
-  <case>.result.txt       lightgbm_version, test_mse (%.17g)
+  <case>.result.txt       lightgbm_version, test_mse (%.17g); for randomised cases also the
+                          MSE for each of several seeds and their mean (our random streams
+                          differ from LightGBM's, so only seed-averaged accuracy is comparable)
   <case>.model.txt        LightGBM's model file (only for cases with save_model)
 
 Run once from the repository root: python3 scripts/lightgbm_train_fixtures.py
@@ -47,6 +49,8 @@ BASE = dict(
     force_row_wise=True,
     verbose=-1,
 )
+# Seeds over which randomised cases (bagging, feature_fraction) are averaged.
+SEEDS = [0, 1, 2, 3, 4]
 PAPER = dict(BASE, num_iterations=64, max_depth=24, learning_rate=0.05, num_leaves=256)
 
 
@@ -122,6 +126,14 @@ def main():
                 booster.save_model(os.path.join(d, f"{case}.model.txt"))
             with open(os.path.join(d, f"{case}.result.txt"), "w") as f:
                 f.write(f"lightgbm_version={lgb.__version__}\ntest_mse=%.17g\n" % mse)
+                if params["bagging_freq"] > 0 or params["feature_fraction"] < 1.0:
+                    mses = []
+                    for seed in SEEDS:
+                        b = lgb.train(dict(params, seed=seed), train_set)
+                        mses.append(float(np.mean((b.predict(x_test) - y_test) ** 2)))
+                    f.write("seeds=%s\n" % " ".join(map(str, SEEDS)))
+                    f.write("test_mse_per_seed=%s\n" % " ".join("%.17g" % m for m in mses))
+                    f.write("test_mse_seed_mean=%.17g\n" % float(np.mean(mses)))
             print(f"{name}/{case}: trees={booster.num_trees()} test_mse={mse:.6f}")
 
 

@@ -49,6 +49,15 @@ fn compare(dataset: &str, case: &str, params: &GbdtParams) -> (TreeEnsemble, Com
     (model, comparison)
 }
 
+/// The same algorithm with the same rounding (single-precision labels and gradients) gives the
+/// same trees, so on these fixtures every held-out prediction is bit-identical to LightGBM's.
+fn assert_identical_predictions(c: &Comparison) {
+    assert_eq!(
+        c.max_prediction_gap, 0.0,
+        "predictions differ from LightGBM's"
+    );
+}
+
 fn assert_close(c: &Comparison) {
     assert!(
         c.ours <= MSE_TOLERANCE * c.lightgbm,
@@ -81,6 +90,7 @@ fn dyn2_default_matches_lightgbm() {
     assert_eq!(params, GbdtParams::default());
     let (model, c) = compare("dyn2", "default", &params);
     assert_close(&c);
+    assert_identical_predictions(&c);
     assert_eq!(model.trees.len(), 100);
     assert_first_tree_matches(&model, "dyn2", 30);
 }
@@ -91,7 +101,9 @@ fn dyn2_paper_preset_matches_lightgbm() {
     assert_eq!(params, GbdtParams::paper());
     let (model, c) = compare("dyn2", "paper", &params);
     assert_close(&c);
+    assert_identical_predictions(&c);
     assert_eq!(model.trees.len(), 64);
+    assert!(model.trees.iter().all(|t| t.num_leaves() <= 256));
 }
 
 #[test]
@@ -99,6 +111,7 @@ fn friedman12_default_matches_lightgbm() {
     let params = load_params("friedman12", "default");
     let (model, c) = compare("friedman12", "default", &params);
     assert_close(&c);
+    assert_identical_predictions(&c);
     assert_first_tree_matches(&model, "friedman12", 30);
 }
 
@@ -112,10 +125,31 @@ fn missing12_with_nan_features_matches_lightgbm() {
 }
 
 #[test]
-fn friedman12_bagging_matches_lightgbm() {
-    // Different random streams than LightGBM's, so only the accuracy is comparable.
+fn friedman12_bagging_matches_lightgbm_over_seeds() {
+    // Our random streams differ from LightGBM's, so compare the held-out MSE averaged over the
+    // same seeds on both sides.
     let params = load_params("friedman12", "bagging");
     assert!(params.bagging_fraction < 1.0 && params.feature_fraction < 1.0);
-    let (_, c) = compare("friedman12", "bagging", &params);
-    assert_close(&c);
+    let seeds = fixtures::result_list("friedman12", "bagging", "seeds");
+    let lightgbm = fixtures::result_value("friedman12", "bagging", "test_mse_seed_mean");
+    let train = load_csv("friedman12", "train.csv");
+    let test = load_csv("friedman12", "test.csv");
+    let mut ours = Vec::new();
+    for &seed in &seeds {
+        let model = GbdtParams {
+            seed: seed as u64,
+            ..params.clone()
+        }
+        .fit(&train)
+        .expect("fit");
+        ours.push(fixtures::mse(&predict(&model, &test), &test));
+    }
+    let mean = ours.iter().sum::<f64>() / ours.len() as f64;
+    eprintln!(
+        "friedman12/bagging: mse per seed {ours:?}, mean {mean:.6}, lightgbm mean {lightgbm:.6}"
+    );
+    assert!(
+        mean <= MSE_TOLERANCE * lightgbm,
+        "seed-averaged MSE {mean} exceeds {MSE_TOLERANCE} x LightGBM's {lightgbm}"
+    );
 }

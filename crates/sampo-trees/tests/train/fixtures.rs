@@ -90,6 +90,21 @@ pub fn lightgbm_mse(dataset: &str, case: &str) -> f64 {
     kv["test_mse"].parse().expect("mse")
 }
 
+/// A number from `<case>.result.txt`.
+pub fn result_value(dataset: &str, case: &str, key: &str) -> f64 {
+    let kv = key_values(&read(dataset, &format!("{case}.result.txt")));
+    kv[key].parse().expect("number")
+}
+
+/// A space-separated list of numbers from `<case>.result.txt`.
+pub fn result_list(dataset: &str, case: &str, key: &str) -> Vec<f64> {
+    let kv = key_values(&read(dataset, &format!("{case}.result.txt")));
+    kv[key]
+        .split(' ')
+        .map(|v| v.parse().expect("number"))
+        .collect()
+}
+
 /// LightGBM's held-out predictions.
 pub fn lightgbm_predictions(dataset: &str, case: &str) -> Vec<f64> {
     read(dataset, &format!("{case}.pred.txt"))
