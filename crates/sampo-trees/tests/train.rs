@@ -5,8 +5,6 @@
 mod accuracy;
 #[path = "train/behaviour.rs"]
 mod behaviour;
-#[path = "train/debug_tmp.rs"]
-mod debug_tmp;
 #[path = "train/fixtures.rs"]
 mod fixtures;
 #[path = "train/validation.rs"]
