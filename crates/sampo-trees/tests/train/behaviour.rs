@@ -1,1 +1,299 @@
+//! Training behaviour: determinism, limits, early stopping, callbacks, missing values.
 
+use std::ops::ControlFlow;
+
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sampo_trees::train::{Dataset, GbdtParams, Progress, StopReason};
+use sampo_trees::{Tree, TreeEnsemble};
+
+use crate::fixtures::{self, load_csv};
+
+const SEED: u64 = 0x5a3d_0001;
+
+/// A smooth 3-feature target with noise; NaN in feature 2 for a share `nan_share` of the rows.
+fn synthetic(rows: usize, nan_share: f64, seed: u64) -> Dataset {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut features = Vec::with_capacity(rows * 3);
+    let mut targets = Vec::with_capacity(rows);
+    for _ in 0..rows {
+        let a: f64 = rng.random_range(-2.0..2.0);
+        let b: f64 = rng.random_range(0.0..1.0);
+        let c: f64 = rng.random_range(-1.0..1.0);
+        let missing = rng.random::<f64>() < nan_share;
+        features.extend([a, b, if missing { f64::NAN } else { c }]);
+        let noise: f64 = rng.random_range(-0.1..0.1);
+        targets.push(a.sin() + 2.0 * b * b + if missing { 3.0 } else { c } + noise);
+    }
+    Dataset::from_row_major(features, 3, targets).expect("valid")
+}
+
+fn predictions(model: &TreeEnsemble, data: &Dataset) -> Vec<f64> {
+    (0..data.num_rows())
+        .map(|i| model.predict_row(data.row(i)))
+        .collect()
+}
+
+/// Depth of every leaf of `tree` (the root has depth 0).
+fn leaf_depths(tree: &Tree) -> Vec<usize> {
+    let mut depths = vec![0; tree.num_leaves()];
+    let mut stack = vec![(0i32, 0usize)];
+    if tree.num_internal() == 0 {
+        return depths;
+    }
+    while let Some((node, depth)) = stack.pop() {
+        for child in [
+            tree.left_child[node as usize],
+            tree.right_child[node as usize],
+        ] {
+            if child >= 0 {
+                stack.push((child, depth + 1));
+            } else {
+                depths[!child as usize] = depth + 1;
+            }
+        }
+    }
+    depths
+}
+
+fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("pool")
+        .install(f)
+}
+
+#[test]
+fn bit_identical_for_one_and_two_threads() {
+    // friedman12 has 5000 x 12 cells: histograms are built in parallel at the top of each tree.
+    let train = load_csv("friedman12", "train.csv");
+    let params = GbdtParams {
+        bagging_fraction: 0.8,
+        bagging_freq: 2,
+        feature_fraction: 0.75,
+        seed: SEED,
+        n_estimators: 30,
+        ..GbdtParams::default()
+    };
+    let one = in_pool(1, || params.fit(&train).expect("fit"));
+    let two = in_pool(2, || params.fit(&train).expect("fit"));
+    let many = in_pool(4, || params.fit(&train).expect("fit"));
+    assert_eq!(one, two);
+    assert_eq!(one, many);
+    let again = in_pool(2, || params.fit(&train).expect("fit"));
+    assert_eq!(one, again);
+    let other_seed = GbdtParams {
+        seed: SEED + 1,
+        ..params.clone()
+    };
+    assert_ne!(one, in_pool(2, || other_seed.fit(&train).expect("fit")));
+}
+
+#[test]
+fn training_loss_equals_the_fitted_models_loss() {
+    // The reported loss comes from the binned training path, the model's from thresholds on raw
+    // values: they agree only if every threshold sends rows where the binning sent them.
+    let train = load_csv("missing12", "train.csv");
+    let params = GbdtParams {
+        n_estimators: 20,
+        num_leaves: 63,
+        min_data_in_leaf: 5,
+        ..GbdtParams::default()
+    };
+    let outcome = params.fit_with(&train, None, &mut ()).expect("fit");
+    let model_loss = fixtures::mse(&predictions(&outcome.model, &train), &train);
+    let reported = outcome.history.last().expect("history").train_loss;
+    assert!(
+        (model_loss - reported).abs() <= 1e-12 * reported,
+        "{model_loss} vs {reported}"
+    );
+}
+
+#[test]
+fn limits_on_leaves_depth_and_rows_hold() {
+    let data = synthetic(3000, 0.1, SEED);
+    for (num_leaves, max_depth, min_data_in_leaf) in
+        [(31, None, 20), (64, Some(4), 7), (8, Some(2), 50)]
+    {
+        let params = GbdtParams {
+            num_leaves,
+            max_depth,
+            min_data_in_leaf,
+            n_estimators: 10,
+            ..GbdtParams::default()
+        };
+        let model = params.fit(&data).expect("fit");
+        for tree in &model.trees {
+            assert!(tree.num_leaves() <= num_leaves);
+            assert!(
+                tree.stats
+                    .leaf_count
+                    .iter()
+                    .all(|&c| c as usize >= min_data_in_leaf)
+            );
+            assert_eq!(tree.stats.leaf_count.iter().sum::<u64>(), 3000);
+            if let Some(depth) = max_depth {
+                assert!(leaf_depths(tree).iter().all(|&d| d <= depth));
+                assert!(tree.num_leaves() <= 1 << depth);
+            }
+        }
+    }
+}
+
+#[test]
+fn nan_rows_learn_their_own_direction() {
+    let data = synthetic(4000, 0.2, SEED);
+    let params = GbdtParams {
+        n_estimators: 60,
+        ..GbdtParams::default()
+    };
+    let model = params.fit(&data).expect("fit");
+    // NaN in feature 2 adds 3 to the target; c in [-1, 1] otherwise: a NaN row must not be
+    // predicted like c = 0.
+    let nan_row = model.predict_row(&[0.0, 0.5, f64::NAN]);
+    let zero_row = model.predict_row(&[0.0, 0.5, 0.0]);
+    let expected_nan = 0.5 + 3.0;
+    assert!((nan_row - expected_nan).abs() < 0.3, "{nan_row}");
+    assert!((zero_row - 0.5).abs() < 0.3, "{zero_row}");
+    let nan_split = model
+        .trees
+        .iter()
+        .flat_map(|t| t.split_feature.iter().zip(&t.decision_type))
+        .any(|(&f, &dt)| f == 2 && (dt >> 2) & 3 == 2);
+    assert!(nan_split, "splits on feature 2 have missing type NaN");
+}
+
+#[test]
+fn constant_target_gives_one_constant_tree() {
+    let data = Dataset::from_rows(&[[1.0], [2.0], [3.0], [4.0]], vec![2.5; 4]).expect("data");
+    let outcome = GbdtParams::default()
+        .fit_with(&data, None, &mut ())
+        .expect("fit");
+    assert_eq!(outcome.stop_reason, StopReason::NoSplits);
+    assert_eq!(outcome.model.trees.len(), 1);
+    assert_eq!(outcome.model.trees[0].num_leaves(), 1);
+    assert_eq!(outcome.model.predict_row(&[10.0]), 2.5);
+}
+
+#[test]
+fn early_stopping_keeps_the_best_iteration() {
+    let train = synthetic(2000, 0.0, SEED);
+    let valid = synthetic(1000, 0.0, SEED + 7);
+    let params = GbdtParams {
+        n_estimators: 2000,
+        learning_rate: 0.3,
+        num_leaves: 63,
+        min_data_in_leaf: 2,
+        early_stopping_rounds: Some(10),
+        ..GbdtParams::default()
+    };
+    let outcome = params.fit_with(&train, Some(&valid), &mut ()).expect("fit");
+    assert_eq!(outcome.stop_reason, StopReason::EarlyStopped);
+    let best = outcome.best_iteration.expect("best");
+    assert_eq!(outcome.model.trees.len(), best);
+    assert_eq!(outcome.history.len(), best + 10);
+    let losses: Vec<f64> = outcome
+        .history
+        .iter()
+        .map(|p| p.valid_loss.expect("valid"))
+        .collect();
+    let min = losses.iter().copied().fold(f64::INFINITY, f64::min);
+    assert_eq!(losses[best - 1], min);
+    // The kept model has the best validation loss.
+    let kept = fixtures::mse(&predictions(&outcome.model, &valid), &valid);
+    assert!((kept - min).abs() <= 1e-12 * min);
+}
+
+#[test]
+fn callback_sees_every_iteration_and_can_stop() {
+    let data = synthetic(1000, 0.0, SEED);
+    let mut seen: Vec<Progress> = Vec::new();
+    let mut stop_after_five = |p: &Progress| {
+        seen.push(*p);
+        if p.iteration == 5 {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    };
+    let outcome = GbdtParams::default()
+        .fit_with(&data, Some(&data), &mut stop_after_five)
+        .expect("fit");
+    assert_eq!(outcome.stop_reason, StopReason::Callback);
+    assert_eq!(outcome.model.trees.len(), 5);
+    assert_eq!(
+        seen.iter().map(|p| p.iteration).collect::<Vec<_>>(),
+        [1, 2, 3, 4, 5]
+    );
+    assert!(seen.windows(2).all(|w| w[1].train_loss < w[0].train_loss));
+    // Validating on the training set reports the training loss.
+    assert!(seen.iter().all(|p| p.valid_loss == Some(p.train_loss)));
+    assert_eq!(seen, outcome.history);
+}
+
+#[test]
+fn bin_construction_sample_is_seeded() {
+    let data = synthetic(3000, 0.05, SEED);
+    let params = GbdtParams {
+        bin_construct_sample_cnt: 500,
+        n_estimators: 10,
+        ..GbdtParams::default()
+    };
+    let a = params.fit(&data).expect("fit");
+    assert_eq!(a, params.fit(&data).expect("fit"));
+    let full = GbdtParams {
+        n_estimators: 10,
+        ..GbdtParams::default()
+    }
+    .fit(&data)
+    .expect("fit");
+    assert_ne!(
+        a, full,
+        "a 500-row sample gives other bins than all 3000 rows"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// Any small dataset trains without error into a well-formed, finite model.
+    #[test]
+    fn random_datasets_give_well_formed_models(
+        rows in proptest::collection::vec(
+            (prop_oneof![Just(f64::NAN), -1e3f64..1e3, Just(0.0)], -5.0f64..5.0, -1e6f64..1e6),
+            1..120,
+        ),
+        num_leaves in 2usize..40,
+        max_depth in proptest::option::of(1usize..6),
+        min_data_in_leaf in 0usize..10,
+        lambda_l2 in 0.0f64..5.0,
+        max_bin in 2usize..300,
+    ) {
+        let features: Vec<f64> = rows.iter().flat_map(|r| [r.0, r.1]).collect();
+        let targets: Vec<f64> = rows.iter().map(|r| r.2).collect();
+        let data = Dataset::from_row_major(features, 2, targets).expect("valid");
+        let params = GbdtParams {
+            num_leaves,
+            max_depth,
+            min_data_in_leaf,
+            lambda_l2,
+            max_bin,
+            n_estimators: 8,
+            ..GbdtParams::default()
+        };
+        let model = params.fit(&data).expect("fit");
+        prop_assert!(!model.trees.is_empty());
+        for tree in &model.trees {
+            prop_assert!(tree.num_leaves() <= num_leaves);
+            prop_assert_eq!(tree.split_feature.len(), tree.num_leaves() - 1);
+            prop_assert!(tree.threshold.iter().all(|t| t.is_finite()));
+            prop_assert!(tree.leaf_value.iter().all(|v| v.is_finite()));
+            prop_assert!(tree.split_feature.iter().all(|&f| f < 2));
+        }
+        for i in 0..data.num_rows() {
+            prop_assert!(model.predict_row(data.row(i)).is_finite());
+        }
+    }
+}
