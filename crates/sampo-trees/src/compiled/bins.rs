@@ -130,20 +130,20 @@ pub(crate) struct RowEncoder {
 }
 
 impl RowEncoder {
-    /// Write the codes of `row` into `codes` (`num_slots` entries).
+    /// Write the codes of `row` into lane `lane` of a group's codes, which are lane-interleaved:
+    /// slot `s` of lane `l` is `codes[s * lanes + l]`.
     #[inline]
-    pub fn encode(&self, trees: &[Tree], row: &[f64], codes: &mut [u16]) {
+    pub fn encode(&self, trees: &[Tree], row: &[f64], codes: &mut [u16], lanes: usize, lane: usize) {
         for bins in &self.features {
             let (x_num, flags) = classify(row[bins.feature]);
             let bin = count_below(&bins.thresholds, x_num);
-            let out = &mut codes[bins.first_slot..bins.first_slot + bins.views.len()];
-            for (code, view) in out.iter_mut().zip(&bins.views) {
-                *code = view.code(bin, flags);
+            for (i, view) in bins.views.iter().enumerate() {
+                codes[(bins.first_slot + i) * lanes + lane] = view.code(bin, flags);
             }
         }
-        let out = &mut codes[self.first_categorical_slot..self.num_slots];
-        for (code, slot) in out.iter_mut().zip(&self.categorical) {
-            *code = slot.code(trees, row[slot.feature]);
+        for (i, slot) in self.categorical.iter().enumerate() {
+            codes[(self.first_categorical_slot + i) * lanes + lane] =
+                slot.code(trees, row[slot.feature]);
         }
     }
 }

@@ -139,53 +139,59 @@ impl Forest {
         self.roots.len()
     }
 
-    /// The sum of tree outputs, in model order, for `out.len()` rows whose codes are in `codes`
-    /// (row-major, `stride` codes per row). `leaf_buf` holds one value per tree.
+    /// The sum of tree outputs, in model order, for `out.len()` rows whose codes are in `codes`:
+    /// groups of [`LANES`] rows, each group `stride * LANES` codes, lane-interleaved (slot `s` of
+    /// the group's row `l` at `s * LANES + l`). `leaf_buf` holds one value per tree.
     pub fn sum_block(&self, codes: &[u16], stride: usize, out: &mut [f64], leaf_buf: &mut [f64]) {
         let rows = out.len();
         out.fill(0.0);
         let full = rows / LANES * LANES;
+        let group_len = stride * LANES;
         if full > 0 {
+            let lanes: [usize; LANES] = std::array::from_fn(|lane| lane);
             for (&root, &depth) in self.roots.iter().zip(&self.depths) {
-                for (g, sums) in out[..full].chunks_exact_mut(LANES).enumerate() {
-                    let base: [usize; LANES] =
-                        std::array::from_fn(|lane| (g * LANES + lane) * stride);
-                    let leaves = walk(&self.nodes, codes, [root; LANES], base, depth);
+                for (sums, group_codes) in out[..full]
+                    .chunks_exact_mut(LANES)
+                    .zip(codes.chunks_exact(group_len))
+                {
+                    let leaves = walk(&self.nodes, group_codes, [root; LANES], lanes, depth);
                     for (sum, leaf) in sums.iter_mut().zip(leaves) {
                         *sum += self.values[leaf as usize];
                     }
                 }
             }
         }
-        for (r, sum) in out.iter_mut().enumerate().skip(full) {
-            let base = [r * stride; LANES];
-            for g in &self.groups {
-                let leaves = walk(&self.nodes, codes, g.roots, base, g.depth);
-                for lane in 0..g.len {
-                    leaf_buf[g.trees[lane]] = self.values[leaves[lane] as usize];
+        if full < rows {
+            let group_codes = &codes[full * stride..full * stride + group_len];
+            for (lane, sum) in out[full..].iter_mut().enumerate() {
+                for g in &self.groups {
+                    let leaves = walk(&self.nodes, group_codes, g.roots, [lane; LANES], g.depth);
+                    for l in 0..g.len {
+                        leaf_buf[g.trees[l]] = self.values[leaves[l] as usize];
+                    }
                 }
-            }
-            for &v in &leaf_buf[..self.num_trees()] {
-                *sum += v;
+                for &v in &leaf_buf[..self.num_trees()] {
+                    *sum += v;
+                }
             }
         }
     }
 }
 
-/// Walk `LANES` independent (row, tree) pairs `depth` levels down from `cur`; lane `l` reads the
-/// codes starting at `base[l]`.
+/// Walk `LANES` independent (row, tree) pairs `depth` levels down from `cur`; lane `l` reads its
+/// codes at `offset[l]` in the lane-interleaved `codes` of its row group.
 #[inline(always)]
 fn walk(
     nodes: &[CompactNode],
     codes: &[u16],
     mut cur: [u32; LANES],
-    base: [usize; LANES],
+    offset: [usize; LANES],
     depth: u32,
 ) -> [u32; LANES] {
     for _ in 0..depth {
         for lane in 0..LANES {
             let node = nodes[cur[lane] as usize];
-            let code = codes[base[lane] + node.slot as usize];
+            let code = codes[node.slot as usize * LANES + offset[lane]];
             cur[lane] = node.left + u32::from(code > node.thr);
         }
     }

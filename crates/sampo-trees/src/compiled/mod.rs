@@ -69,7 +69,7 @@ use bins::{
     CategoricalSlot, FeatureBins, MAX_THRESHOLDS, MISSING_LEFT, MISSING_RIGHT, NAN_FLAG,
     NumericView, RowEncoder, ZERO_FLAG,
 };
-use forest::Forest;
+use forest::{Forest, LANES};
 use table::{Axis, GridTable};
 
 use crate::model::{CATEGORICAL_MASK, DEFAULT_LEFT_MASK, MissingType, TreeEnsemble};
@@ -158,7 +158,7 @@ impl Workspace {
     }
 
     fn reserve(&mut self, model: &CompiledEnsemble, rows: usize) {
-        let codes = rows * model.encoder.num_slots;
+        let codes = rows.div_ceil(LANES) * LANES * model.encoder.num_slots;
         if self.codes.len() < codes {
             self.codes.resize(codes, 0);
         }
@@ -395,13 +395,15 @@ impl CompiledEnsemble {
         for (b, block_out) in out.chunks_mut(self.block_rows).enumerate() {
             let i = b * self.block_rows;
             let block_rows = &rows[i * num_features..(i + block_out.len()) * num_features];
-            let codes = &mut ws.codes[..block_out.len() * stride];
+            let codes = &mut ws.codes[..block_out.len().div_ceil(LANES) * LANES * stride];
             if num_features > 0 && stride > 0 {
-                for (row, row_codes) in block_rows
-                    .chunks_exact(num_features)
-                    .zip(codes.chunks_exact_mut(stride))
+                for (rows8, codes8) in block_rows
+                    .chunks(LANES * num_features)
+                    .zip(codes.chunks_exact_mut(LANES * stride))
                 {
-                    self.encoder.encode(trees, row, row_codes);
+                    for (lane, row) in rows8.chunks_exact(num_features).enumerate() {
+                        self.encoder.encode(trees, row, codes8, LANES, lane);
+                    }
                 }
             }
             self.forest

@@ -1,0 +1,95 @@
+//! Per-row inference time on paper-sized models (64 trees, 256 leaves): the reference evaluator,
+//! the compiled walk and (2 features) the lookup table, at batch 1 and batch 50.
+//!
+//! Run: `cargo bench -p sampo-trees --bench inference`. Criterion reports time per batch and
+//! throughput in rows/s (per-row time = batch time / batch size). The models are the committed
+//! LightGBM files (`benches/data/paper_{2,12}f.txt`, made by `scripts/make_inference_models.py`)
+//! and seeded random models of the same size; `scripts/time_lightgbm_predict.py` times LightGBM's
+//! own predict on the same files and rows.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use sampo_trees::TreeEnsemble;
+use sampo_trees::compiled::{CompileSettings, CompiledEnsemble, TableStatus, Workspace};
+
+#[path = "../tests/compiled/lightgbm_text.rs"]
+mod lightgbm_text;
+#[path = "../tests/compiled/random_model.rs"]
+mod random_model;
+
+const SEED: u64 = 0x5a3b_0c0d;
+const BATCHES: [usize; 2] = [1, 50];
+
+fn bench_model(c: &mut Criterion, name: &str, model: &TreeEnsemble, rows: &[f64]) {
+    let nf = model.num_features();
+    let n_rows = rows.len() / nf;
+    let compiled = CompiledEnsemble::compile(model, &CompileSettings::default()).unwrap();
+    let mut group = c.benchmark_group(name);
+    for batch in BATCHES {
+        group.throughput(Throughput::Elements(batch as u64));
+        let batches: Vec<&[f64]> = rows[..n_rows / batch * batch * nf]
+            .chunks_exact(batch * nf)
+            .collect();
+        let mut out = vec![0.0; batch];
+        let mut next = 0usize;
+        group.bench_function(BenchmarkId::new("reference", batch), |b| {
+            b.iter(|| {
+                let input = batches[next % batches.len()];
+                next += 1;
+                for (row, y) in input.chunks_exact(nf).zip(out.iter_mut()) {
+                    *y = model.predict_row(black_box(row));
+                }
+                black_box(&out);
+            })
+        });
+        let mut ws = Workspace::for_model(&compiled);
+        group.bench_function(BenchmarkId::new("compiled", batch), |b| {
+            b.iter(|| {
+                let input = batches[next % batches.len()];
+                next += 1;
+                compiled
+                    .predict_batch_walk(black_box(input), &mut out, &mut ws)
+                    .unwrap();
+                black_box(&out);
+            })
+        });
+        if let TableStatus::Built { .. } = compiled.table_status() {
+            group.bench_function(BenchmarkId::new("table", batch), |b| {
+                b.iter(|| {
+                    let input = batches[next % batches.len()];
+                    next += 1;
+                    compiled
+                        .predict_batch(black_box(input), &mut out, &mut ws)
+                        .unwrap();
+                    black_box(&out);
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+fn inference(c: &mut Criterion) {
+    for nf in [2, 12] {
+        let model = lightgbm_text::paper_model(nf);
+        let (rows, _) = lightgbm_text::paper_rows(nf);
+        bench_model(c, &format!("lightgbm_{nf}f"), &model, &rows);
+    }
+    for nf in [2, 12] {
+        let model = random_model::random_model(SEED, &random_model::ModelSpec::paper(nf));
+        let rows = random_model::random_rows(SEED, &model, 500);
+        bench_model(c, &format!("random_{nf}f"), &model, &rows);
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2))
+        .sample_size(40);
+    targets = inference
+}
+criterion_main!(benches);
