@@ -15,16 +15,22 @@ use crate::model::Tree;
 
 /// Number of walks run in lockstep.
 pub(crate) const LANES: usize = 8;
+/// Most code slots per row: a node stores `slot * LANES` in 16 bits.
+pub(crate) const MAX_SLOTS: usize = (u16::MAX as usize + 1) / LANES;
+/// Most nodes (internal nodes plus leaves) per tree: node indices are local to their tree and
+/// fit 16 bits.
+pub(crate) const MAX_TREE_NODES: usize = u16::MAX as usize + 1;
 
-/// A node in 8 bytes: the slot whose code it compares, the code threshold (go right when
-/// `code > thr`), and the index of its left child (the right child is `left + 1`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A node in 8 bytes: where its code sits in a row group's codes (`slot * LANES`), the code
+/// threshold (go right when `code > thr`), and the tree-local index of its left child (the right
+/// child is `left + 1`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub(crate) struct CompactNode {
-    /// Index of the code in a row's codes.
-    pub slot: u16,
+    /// `slot * LANES`: the offset of the node's code in lane-interleaved group codes.
+    pub code: u16,
     /// Go right when the code is greater; [`NEVER_RIGHT`] for a leaf.
     pub thr: u16,
-    /// Index of the left child in the node array; a leaf's own index.
+    /// Tree-local index of the left child; a leaf's own index.
     pub left: u32,
 }
 
@@ -32,9 +38,7 @@ pub(crate) struct CompactNode {
 /// batch is cut into groups of `LANES` rows).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct TreeGroup {
-    /// Root of each lane's tree (unused lanes repeat lane 0).
-    pub roots: [u32; LANES],
-    /// Model index of each lane's tree.
+    /// Model index of each lane's tree (unused lanes repeat lane 0).
     pub trees: [usize; LANES],
     /// Number of lanes in use.
     pub len: usize,
@@ -43,69 +47,91 @@ pub(crate) struct TreeGroup {
 }
 
 /// All trees of a model as compact nodes.
+///
+/// Index bounds are proven rather than checked in the walk: every tree is read through a window
+/// of `NW` nodes starting at its first node (`NW` a power of two at least as large as every
+/// tree, the node array padded at the end), and a row group's codes through a window of `CW`
+/// codes; indices are masked by `NW - 1` and `CW - 1`, which never changes a valid index.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Forest {
-    /// The nodes of all trees, each tree breadth-first.
+    /// The nodes of all trees, each tree breadth-first, padded by up to one window at the end.
     pub nodes: Vec<CompactNode>,
-    /// Leaf value per node (0 for internal nodes).
+    /// Leaf value per node (0 for internal nodes and padding).
     pub values: Vec<f64>,
-    /// Root node index per tree, in model order.
-    pub roots: Vec<u32>,
+    /// Index of each tree's root (first node) in `nodes`, in model order.
+    pub bases: Vec<usize>,
     /// Depth (levels from the root to the deepest leaf) per tree, in model order.
     pub depths: Vec<u32>,
     /// Trees grouped for single-row walks, deepest first so lanes of a group have similar depths.
     pub groups: Vec<TreeGroup>,
+    /// Node window: 512 or 65536.
+    pub node_window: usize,
+    /// Code window of a row group: 256 or 65536.
+    pub code_window: usize,
 }
 
 /// The slot and code threshold of each internal node of one tree.
 pub(crate) type NodeCodes = Vec<(u16, u16)>;
 
 impl Forest {
-    /// Lay out `trees` given the slot and code threshold of every internal node.
-    pub fn build(trees: &[Tree], node_codes: &[NodeCodes]) -> Result<Self> {
-        let total: usize = trees.iter().map(|t| 2 * t.num_internal() + 1).sum();
-        if total > u32::MAX as usize {
+    /// Lay out `trees` given the slot and code threshold of every internal node; `num_slots` is
+    /// the number of codes per row.
+    pub fn build(trees: &[Tree], node_codes: &[NodeCodes], num_slots: usize) -> Result<Self> {
+        let largest = trees.iter().map(|t| 2 * t.num_internal() + 1).max().unwrap_or(1);
+        if largest > MAX_TREE_NODES {
             return Err(CompileError::TooManyNodes {
-                count: total,
-                max: u32::MAX as usize,
+                count: largest,
+                max: MAX_TREE_NODES,
             });
         }
+        let node_window = if largest <= 512 { 512 } else { MAX_TREE_NODES };
+        let code_window = if num_slots * LANES <= 256 {
+            256
+        } else {
+            MAX_SLOTS * LANES
+        };
+        let total: usize = trees.iter().map(|t| 2 * t.num_internal() + 1).sum();
+        let last = trees.last().map_or(0, |t| 2 * t.num_internal() + 1);
+        let padded = total - last + node_window;
         let leaf = |pos: u32| CompactNode {
-            slot: 0,
+            code: 0,
             thr: NEVER_RIGHT,
             left: pos,
         };
-        let mut nodes = vec![leaf(0); total];
-        let mut values = vec![0.0; total];
-        let mut roots = Vec::with_capacity(trees.len());
+        let mut nodes = vec![CompactNode::default(); padded];
+        let mut values = vec![0.0; padded];
+        let mut bases = Vec::with_capacity(trees.len());
         let mut depths = Vec::with_capacity(trees.len());
         let mut queue = std::collections::VecDeque::new();
         let mut base = 0usize;
         for (tree, codes) in trees.iter().zip(node_codes) {
-            let root = base as u32;
-            let mut next_free = base + 1;
+            let tree_nodes = &mut nodes[base..base + 2 * tree.num_internal() + 1];
+            let tree_values = &mut values[base..base + 2 * tree.num_internal() + 1];
+            let mut next_free = 1u32;
             let mut depth = 0u32;
-            // (child reference as in the tree arrays, position in `nodes`, level)
+            // (child reference as in the tree arrays, local position, level)
             let first = if tree.num_internal() == 0 { -1 } else { 0 };
-            queue.push_back((first, root, 0u32));
+            queue.push_back((first, 0u32, 0u32));
             while let Some((child, pos, level)) = queue.pop_front() {
                 if child >= 0 {
                     let n = child as usize;
-                    let left = next_free as u32;
+                    let left = next_free;
                     next_free += 2;
                     let (slot, thr) = codes[n];
-                    nodes[pos as usize] = CompactNode { slot, thr, left };
+                    // slot < MAX_SLOTS, checked by the caller, so the offset fits 16 bits.
+                    let code = (slot as usize * LANES) as u16;
+                    tree_nodes[pos as usize] = CompactNode { code, thr, left };
                     queue.push_back((tree.left_child[n], left, level + 1));
                     queue.push_back((tree.right_child[n], left + 1, level + 1));
                 } else {
-                    nodes[pos as usize] = leaf(pos);
-                    values[pos as usize] = tree.leaf_value[!child as usize];
+                    tree_nodes[pos as usize] = leaf(pos);
+                    tree_values[pos as usize] = tree.leaf_value[!child as usize];
                     depth = depth.max(level);
                 }
             }
-            roots.push(root);
+            bases.push(base);
             depths.push(depth);
-            base = next_free;
+            base += next_free as usize;
         }
         let mut by_depth: Vec<usize> = (0..trees.len()).collect();
         by_depth.sort_by_key(|&t| std::cmp::Reverse(depths[t]));
@@ -113,61 +139,94 @@ impl Forest {
             .chunks(LANES)
             .map(|chunk| {
                 let mut g = TreeGroup {
-                    roots: [roots[chunk[0]]; LANES],
                     trees: [chunk[0]; LANES],
                     len: chunk.len(),
                     depth: depths[chunk[0]],
                 };
-                for (lane, &t) in chunk.iter().enumerate() {
-                    g.roots[lane] = roots[t];
-                    g.trees[lane] = t;
-                }
+                g.trees[..chunk.len()].copy_from_slice(chunk);
                 g
             })
             .collect();
         Ok(Self {
             nodes,
             values,
-            roots,
+            bases,
             depths,
             groups,
+            node_window,
+            code_window,
         })
     }
 
     /// Number of trees.
     pub fn num_trees(&self) -> usize {
-        self.roots.len()
+        self.bases.len()
+    }
+
+    /// Codes a workspace must hold for `rows` rows of `stride` codes: whole groups of [`LANES`]
+    /// rows, and room for the last group's code window.
+    pub fn codes_len(&self, rows: usize, stride: usize) -> usize {
+        let group = stride * LANES;
+        let groups = rows.div_ceil(LANES);
+        (groups * group).max(groups.saturating_sub(1) * group + self.code_window)
     }
 
     /// The sum of tree outputs, in model order, for `out.len()` rows whose codes are in `codes`:
     /// groups of [`LANES`] rows, each group `stride * LANES` codes, lane-interleaved (slot `s` of
-    /// the group's row `l` at `s * LANES + l`). `leaf_buf` holds one value per tree.
+    /// the group's row `l` at `s * LANES + l`), and at least [`codes_len`](Self::codes_len)
+    /// long. `leaf_buf` holds one value per tree.
     pub fn sum_block(&self, codes: &[u16], stride: usize, out: &mut [f64], leaf_buf: &mut [f64]) {
+        match (self.node_window, self.code_window) {
+            (512, 256) => self.sum_block_in::<512, 256>(codes, stride, out, leaf_buf),
+            (512, _) => self.sum_block_in::<512, 65536>(codes, stride, out, leaf_buf),
+            (_, 256) => self.sum_block_in::<65536, 256>(codes, stride, out, leaf_buf),
+            _ => self.sum_block_in::<65536, 65536>(codes, stride, out, leaf_buf),
+        }
+    }
+
+    fn node_window<const NW: usize>(&self, tree: usize) -> &[CompactNode; NW] {
+        let base = self.bases[tree];
+        self.nodes[base..base + NW]
+            .try_into()
+            .expect("nodes are padded to a window past every tree")
+    }
+
+    fn sum_block_in<const NW: usize, const CW: usize>(
+        &self,
+        codes: &[u16],
+        stride: usize,
+        out: &mut [f64],
+        leaf_buf: &mut [f64],
+    ) {
         let rows = out.len();
         out.fill(0.0);
-        let full = rows / LANES * LANES;
         let group_len = stride * LANES;
+        let code_window = |start: usize| -> &[u16; CW] {
+            codes[start..start + CW]
+                .try_into()
+                .expect("codes are padded to a window past every group")
+        };
+        let full = rows / LANES * LANES;
         if full > 0 {
-            let lanes: [usize; LANES] = std::array::from_fn(|lane| lane);
-            for (&root, &depth) in self.roots.iter().zip(&self.depths) {
-                for (sums, group_codes) in out[..full]
-                    .chunks_exact_mut(LANES)
-                    .zip(codes.chunks_exact(group_len))
-                {
-                    let leaves = walk(&self.nodes, group_codes, [root; LANES], lanes, depth);
+            for (t, &depth) in self.depths.iter().enumerate() {
+                let nodes = self.node_window::<NW>(t);
+                let values = &self.values[self.bases[t]..];
+                for (g, sums) in out[..full].chunks_exact_mut(LANES).enumerate() {
+                    let leaves = walk_rows(nodes, code_window(g * group_len), depth);
                     for (sum, leaf) in sums.iter_mut().zip(leaves) {
-                        *sum += self.values[leaf as usize];
+                        *sum += values[leaf as usize];
                     }
                 }
             }
         }
         if full < rows {
-            let group_codes = &codes[full * stride..full * stride + group_len];
+            let group_codes = code_window(full / LANES * group_len);
             for (lane, sum) in out[full..].iter_mut().enumerate() {
                 for g in &self.groups {
-                    let leaves = walk(&self.nodes, group_codes, g.roots, [lane; LANES], g.depth);
-                    for l in 0..g.len {
-                        leaf_buf[g.trees[l]] = self.values[leaves[l] as usize];
+                    let windows = g.trees.map(|t| self.node_window::<NW>(t));
+                    let leaves = walk_trees(windows, group_codes, lane, g.depth);
+                    for (&t, &leaf) in g.trees[..g.len].iter().zip(&leaves) {
+                        leaf_buf[t] = self.values[self.bases[t] + leaf as usize];
                     }
                 }
                 for &v in &leaf_buf[..self.num_trees()] {
@@ -178,21 +237,39 @@ impl Forest {
     }
 }
 
-/// Walk `LANES` independent (row, tree) pairs `depth` levels down from `cur`; lane `l` reads its
-/// codes at `offset[l]` in the lane-interleaved `codes` of its row group.
+/// Walk the [`LANES`] rows of a group `depth` levels down one tree; lane `l` reads its codes at
+/// `node.code + l`. The masks never change a valid index; they let the compiler drop bounds checks.
 #[inline(always)]
-fn walk(
-    nodes: &[CompactNode],
-    codes: &[u16],
-    mut cur: [u32; LANES],
-    offset: [usize; LANES],
+fn walk_rows<const NW: usize, const CW: usize>(
+    nodes: &[CompactNode; NW],
+    codes: &[u16; CW],
     depth: u32,
 ) -> [u32; LANES] {
+    let mut cur = [0u32; LANES];
     for _ in 0..depth {
-        for lane in 0..LANES {
-            let node = nodes[cur[lane] as usize];
-            let code = codes[node.slot as usize * LANES + offset[lane]];
-            cur[lane] = node.left + u32::from(code > node.thr);
+        for (lane, c) in cur.iter_mut().enumerate() {
+            let node = nodes[*c as usize & (NW - 1)];
+            let code = codes[(node.code as usize | lane) & (CW - 1)];
+            *c = node.left + u32::from(code > node.thr);
+        }
+    }
+    cur
+}
+
+/// Walk one row (lane `lane` of its group) `depth` levels down [`LANES`] trees at once.
+#[inline(always)]
+fn walk_trees<const NW: usize, const CW: usize>(
+    nodes: [&[CompactNode; NW]; LANES],
+    codes: &[u16; CW],
+    lane: usize,
+    depth: u32,
+) -> [u32; LANES] {
+    let mut cur = [0u32; LANES];
+    for _ in 0..depth {
+        for (tree_nodes, c) in nodes.iter().zip(cur.iter_mut()) {
+            let node = tree_nodes[*c as usize & (NW - 1)];
+            let code = codes[(node.code as usize | lane) & (CW - 1)];
+            *c = node.left + u32::from(code > node.thr);
         }
     }
     cur

@@ -69,7 +69,7 @@ use bins::{
     CategoricalSlot, FeatureBins, MAX_THRESHOLDS, MISSING_LEFT, MISSING_RIGHT, NAN_FLAG,
     NumericView, RowEncoder, ZERO_FLAG,
 };
-use forest::{Forest, LANES};
+use forest::{Forest, LANES, MAX_SLOTS};
 use table::{Axis, GridTable};
 
 use crate::model::{CATEGORICAL_MASK, DEFAULT_LEFT_MASK, MissingType, TreeEnsemble};
@@ -158,7 +158,7 @@ impl Workspace {
     }
 
     fn reserve(&mut self, model: &CompiledEnsemble, rows: usize) {
-        let codes = rows.div_ceil(LANES) * LANES * model.encoder.num_slots;
+        let codes = model.forest.codes_len(rows, model.encoder.num_slots);
         if self.codes.len() < codes {
             self.codes.resize(codes, 0);
         }
@@ -273,11 +273,10 @@ impl CompiledEnsemble {
         }
         let first_categorical_slot = num_slots;
         num_slots += categorical.len();
-        let max_slots = u16::MAX as usize + 1;
-        if num_slots > max_slots {
+        if num_slots > MAX_SLOTS {
             return Err(CompileError::TooManySlots {
                 count: num_slots,
-                max: max_slots,
+                max: MAX_SLOTS,
             });
         }
         let has_categorical = !categorical.is_empty();
@@ -288,7 +287,7 @@ impl CompiledEnsemble {
             num_slots,
         };
         let codes = forest::node_codes(&model.trees, &encoder);
-        let forest = Forest::build(&model.trees, &codes)?;
+        let forest = Forest::build(&model.trees, &codes, num_slots)?;
 
         let (table, table_status) = if num_features != 2 {
             (None, TableStatus::NotTwoFeatures)
@@ -395,11 +394,10 @@ impl CompiledEnsemble {
         for (b, block_out) in out.chunks_mut(self.block_rows).enumerate() {
             let i = b * self.block_rows;
             let block_rows = &rows[i * num_features..(i + block_out.len()) * num_features];
-            let codes = &mut ws.codes[..block_out.len().div_ceil(LANES) * LANES * stride];
             if num_features > 0 && stride > 0 {
                 for (rows8, codes8) in block_rows
                     .chunks(LANES * num_features)
-                    .zip(codes.chunks_exact_mut(LANES * stride))
+                    .zip(ws.codes.chunks_exact_mut(LANES * stride))
                 {
                     for (lane, row) in rows8.chunks_exact(num_features).enumerate() {
                         self.encoder.encode(trees, row, codes8, LANES, lane);
@@ -407,7 +405,7 @@ impl CompiledEnsemble {
                 }
             }
             self.forest
-                .sum_block(codes, stride, block_out, &mut ws.leaf_values);
+                .sum_block(&ws.codes, stride, block_out, &mut ws.leaf_values);
             let average = self.reference.average_output && n_trees > 0;
             for y in block_out.iter_mut() {
                 let mut raw = *y;
