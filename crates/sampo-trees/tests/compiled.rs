@@ -58,6 +58,7 @@ fn small_spec(
         categorical,
         missing: true,
         deepen: 0.4,
+        max_depth: 0,
         grid: None,
         random_output: true,
     }

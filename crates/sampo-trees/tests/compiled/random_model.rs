@@ -27,6 +27,8 @@ pub struct ModelSpec {
     pub missing: bool,
     /// Probability of splitting the newest leaf (deep, chain-like trees) instead of a random one.
     pub deepen: f64,
+    /// Leaves at this depth are not split further (0: no limit).
+    pub max_depth: usize,
     /// Thresholds per feature: from a small tie-prone set (`None`) or a grid of this many
     /// quantile-like values (LightGBM's `max_bin` style).
     pub grid: Option<usize>,
@@ -45,6 +47,7 @@ impl ModelSpec {
             categorical: 0.0,
             missing: false,
             deepen: 0.3,
+            max_depth: 24,
             grid: Some(255),
             random_output: false,
         }
@@ -98,14 +101,28 @@ pub fn random_tree(rng: &mut ChaCha8Rng, spec: &ModelSpec) -> Tree {
     tree.cat_boundaries.clear();
     // parent[leaf] = (internal node, is_left) or None for the root leaf.
     let mut parent: Vec<Option<(usize, bool)>> = vec![None];
+    let mut depth = vec![0usize];
     let values = special_values();
     while tree.num_leaves() < leaves {
         let newest = tree.num_leaves() - 1;
-        let leaf = if rng.random_bool(spec.deepen) {
+        let mut leaf = if rng.random_bool(spec.deepen) {
             newest
         } else {
             rng.random_range(0..tree.num_leaves())
         };
+        if spec.max_depth > 0 {
+            let open: Vec<usize> = (0..depth.len())
+                .filter(|&l| depth[l] < spec.max_depth)
+                .collect();
+            if open.is_empty() {
+                break;
+            }
+            if depth[leaf] >= spec.max_depth {
+                leaf = open[rng.random_range(0..open.len())];
+            }
+        }
+        depth[leaf] += 1;
+        depth.push(depth[leaf]);
         let node = tree.num_internal();
         let new_leaf = tree.num_leaves();
         let feature = rng.random_range(0..spec.num_features);
