@@ -2,5 +2,8 @@
 
 mod inertial_platform {
     pub mod common;
+    mod controllers;
     mod golden;
+    mod noise;
+    mod params;
 }

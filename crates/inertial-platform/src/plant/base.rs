@@ -111,8 +111,14 @@ impl BaseMotion {
         if tau <= 0.0 || self.amplitude_rad == 0.0 {
             return BaseKinematics::default();
         }
-        let (sin, cos) = (self.angular_frequency * tau + self.phase_rad).sin_cos();
+        let (sin, cos) = self.argument(t).sin_cos();
         self.combine(tau, sin, cos)
+    }
+
+    /// The sine's argument `2 pi f (t - 2) + phi` at time `t`.
+    #[inline]
+    fn argument(&self, t: f64) -> f64 {
+        self.angular_frequency * (t - QUIET_PERIOD_S) + self.phase_rad
     }
 
     /// Product rule over the ramp `e` and the sine, given `sin`/`cos` of the sine's argument at
@@ -126,6 +132,60 @@ impl BaseMotion {
             angle: a * e * sin,
             rate: a * (de * sin + e * w * cos),
             acceleration: a * (dde * sin + 2.0 * de * w * cos - e * w * w * sin),
+        }
+    }
+}
+
+/// Walks the base motion forward in equal time steps, advancing the sine's argument by the
+/// angle-addition formulas instead of a fresh `sin_cos` per instant.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BaseCursor {
+    motion: BaseMotion,
+    t0: f64,
+    step_s: f64,
+    index: usize,
+    sin: f64,
+    cos: f64,
+}
+
+impl BaseCursor {
+    /// A cursor at `t0` moving `step_s` per [`BaseCursor::advance`].
+    #[inline]
+    pub fn new(motion: BaseMotion, t0: f64, step_s: f64) -> Self {
+        let (sin, cos) = motion.argument(t0).sin_cos();
+        Self {
+            motion,
+            t0,
+            step_s,
+            index: 0,
+            sin,
+            cos,
+        }
+    }
+
+    /// Moves one step forward.
+    #[inline]
+    pub fn advance(&mut self) {
+        self.index += 1;
+        let d = self.motion.angular_frequency * self.step_s;
+        let t = self.time();
+        (self.sin, self.cos) = super::trig::shift(self.sin, self.cos, d, self.motion.argument(t));
+    }
+
+    /// The current time, s.
+    #[inline]
+    pub fn time(&self) -> f64 {
+        self.t0 + self.index as f64 * self.step_s
+    }
+
+    /// The kinematics at the current time.
+    #[inline]
+    pub fn kinematics(&self) -> BaseKinematics {
+        let tau = self.time() - QUIET_PERIOD_S;
+        if tau <= 0.0 || self.motion.amplitude_rad == 0.0 {
+            BaseKinematics::default()
+        } else {
+            self.motion.combine(tau, self.sin, self.cos)
         }
     }
 }
@@ -169,5 +229,18 @@ mod tests {
             );
         }
         assert_eq!(motion.at(1.5), BaseKinematics::default());
+    }
+
+    #[test]
+    fn cursor_matches_direct_evaluation() {
+        let motion = BaseMotion::new(&VibrationCondition::new(10.0, 6.4), 1.3);
+        let mut cursor = BaseCursor::new(motion, 1.98, 5e-5);
+        for _ in 0..4000 {
+            let (a, b) = (cursor.kinematics(), motion.at(cursor.time()));
+            assert!((a.angle - b.angle).abs() < 1e-14);
+            assert!((a.rate - b.rate).abs() < 1e-12);
+            assert!((a.acceleration - b.acceleration).abs() < 1e-10);
+            cursor.advance();
+        }
     }
 }

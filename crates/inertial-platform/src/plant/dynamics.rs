@@ -3,6 +3,7 @@
 
 use super::base::BaseKinematics;
 use super::params::PlantParams;
+use super::trig::{shift, shift_sin};
 
 /// Standard gravity, m/s^2.
 pub const GRAVITY: f64 = 9.80665;
@@ -34,8 +35,21 @@ pub(crate) struct BaseSample {
     pub angle: f64,
     /// Base rate, rad/s.
     pub rate: f64,
+    sin_angle: f64,
+    cos_angle: f64,
     unb_cos: f64,
     unb_sin: f64,
+}
+
+/// The platform angle and cogging argument at a substep's start with their sines.
+#[derive(Debug, Clone, Copy)]
+struct StageAnchor {
+    theta: f64,
+    sin: f64,
+    cos: f64,
+    cog_arg: f64,
+    cog_sin: f64,
+    cog_cos: f64,
 }
 
 /// The parameters rearranged for the substep loop.
@@ -116,6 +130,27 @@ impl Model {
         } else {
             k.angle.sin_cos()
         };
+        self.base_sample_with(k, sb, cb)
+    }
+
+    /// Like [`Model::base_sample`], shifting the base angle's sine and cosine from `previous`.
+    #[inline]
+    pub fn base_sample_after(&self, k: &BaseKinematics, previous: &BaseSample) -> BaseSample {
+        let (sb, cb) = if k.angle == 0.0 {
+            (0.0, 1.0)
+        } else {
+            shift(
+                previous.sin_angle,
+                previous.cos_angle,
+                k.angle - previous.angle,
+                k.angle,
+            )
+        };
+        self.base_sample_with(k, sb, cb)
+    }
+
+    #[inline]
+    fn base_sample_with(&self, k: &BaseKinematics, sb: f64, cb: f64) -> BaseSample {
         let w2 = k.rate * k.rate;
         let (d, h) = (self.pivot_d, self.pivot_h);
         let ax = k.acceleration * (-d * sb - h * cb) - w2 * (d * cb - h * sb);
@@ -125,13 +160,17 @@ impl Model {
         BaseSample {
             angle: k.angle,
             rate: k.rate,
+            sin_angle: sb,
+            cos_angle: cb,
             unb_cos: -self.mrx * g + self.my * ax,
             unb_sin: self.my * g + self.mrx * ax,
         }
     }
 
-    /// `(dtheta, domega, di)` at one RK4 stage.
-    #[inline]
+    /// `(dtheta, domega, di)` at one RK4 stage; `anchor` holds the sines at the substep's
+    /// start, from which this stage's are shifted.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn derivatives(
         &self,
         theta: f64,
@@ -140,12 +179,20 @@ impl Model {
         base: &BaseSample,
         tau_fric: f64,
         voltage: f64,
+        anchor: &StageAnchor,
     ) -> (f64, f64, f64) {
         let theta_r = theta - base.angle;
         let omega_r = omega - base.rate;
         let cable = -self.kc * theta_r * (1.0 + self.alc * theta_r * theta_r) - self.cc * omega_r;
-        let cog = -self.tcog * (self.ncog * theta_r).sin();
-        let (s, c) = theta.sin_cos();
+        let cog_arg = self.ncog * theta_r;
+        let cog_sin = shift_sin(
+            anchor.cog_sin,
+            anchor.cog_cos,
+            cog_arg - anchor.cog_arg,
+            cog_arg,
+        );
+        let cog = -self.tcog * cog_sin;
+        let (s, c) = shift(anchor.sin, anchor.cos, theta - anchor.theta, theta);
         let unbalance = c * base.unb_cos + s * base.unb_sin;
         let domega = (self.kt * current + cable + unbalance + cog - tau_fric) * self.inv_inertia;
         let di = if self.motor_on {
@@ -174,7 +221,8 @@ impl Model {
         // LuGre, frozen relative rate (platform at the start, base at the midpoint), exact z.
         let omega_r = state.omega - mid.rate;
         let x = omega_r * self.inv_ws;
-        let stribeck = (-(x * x)).exp();
+        // exp underflows to exactly 0 below -745.2; skip libm's slow underflow path.
+        let stribeck = if x * x < 746.0 { (-(x * x)).exp() } else { 0.0 };
         let gv = self.tc + self.tstat_minus_tc * stribeck;
         let a = self.sig0 * omega_r.abs() / gv;
         let z = state.bristle;
@@ -192,7 +240,18 @@ impl Model {
         // Classic RK4 on (theta, omega, i).
         let (t0, w0, i0) = (state.theta, state.omega, state.current);
         let half = 0.5 * dt;
-        let k1 = self.derivatives(t0, w0, i0, start, tau_fric, voltage);
+        let cog_arg = self.ncog * (t0 - start.angle);
+        let (sin, cos) = t0.sin_cos();
+        let (cog_sin, cog_cos) = cog_arg.sin_cos();
+        let anchor = StageAnchor {
+            theta: t0,
+            sin,
+            cos,
+            cog_arg,
+            cog_sin,
+            cog_cos,
+        };
+        let k1 = self.derivatives(t0, w0, i0, start, tau_fric, voltage, &anchor);
         let k2 = self.derivatives(
             t0 + half * k1.0,
             w0 + half * k1.1,
@@ -200,6 +259,7 @@ impl Model {
             mid,
             tau_fric,
             voltage,
+            &anchor,
         );
         let k3 = self.derivatives(
             t0 + half * k2.0,
@@ -208,6 +268,7 @@ impl Model {
             mid,
             tau_fric,
             voltage,
+            &anchor,
         );
         let k4 = self.derivatives(
             t0 + dt * k3.0,
@@ -216,6 +277,7 @@ impl Model {
             end,
             tau_fric,
             voltage,
+            &anchor,
         );
         let sixth = dt / 6.0;
         state.theta = t0 + sixth * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);

@@ -10,6 +10,7 @@ mod dynamics;
 pub mod gyro;
 pub mod params;
 pub mod simulator;
+mod trig;
 
 pub use base::{BaseKinematics, BaseMotion, VibrationCondition};
 pub use dynamics::GRAVITY;

@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use super::base::{BaseMotion, VibrationCondition};
+use super::base::{BaseCursor, BaseMotion, VibrationCondition};
 use super::dynamics::{BaseSample, Model, State};
 use super::gyro::{ButterworthCoefficients, GYRO_RATE_HZ, GyroChannel, quantise};
 use super::params::PlantParams;
@@ -193,12 +193,15 @@ impl Plant for Simulator {
         let t_k = CONTROL_STEP_S * self.steps as f64;
         let model = self.model;
         let base = self.base;
-        let mut start = model.base_sample(&base.at(t_k));
+        // The base at every half substep, walked forward from an exact evaluation at t_k.
+        let mut cursor = BaseCursor::new(base, t_k, 0.5 * dt);
+        let mut start = model.base_sample(&cursor.kinematics());
         let mut end = start;
         for j in 0..SUBSTEPS {
-            let t = t_k + j as f64 * dt;
-            let mid = model.base_sample(&base.at(t + 0.5 * dt));
-            end = model.base_sample(&base.at(t + dt));
+            cursor.advance();
+            let mid = model.base_sample_after(&cursor.kinematics(), &start);
+            cursor.advance();
+            end = model.base_sample_after(&cursor.kinematics(), &mid);
             let du = if j < self.latency_substeps {
                 drive_previous
             } else {

@@ -1,0 +1,86 @@
+//! Sines and cosines of angles that moved a little since the last exact evaluation.
+//!
+//! The RK4 stages and the half-substep base samples move their angles by tiny amounts (the
+//! platform by about `omega dt`, the base phase by `2 pi f dt / 2`), so the substep loop
+//! evaluates `sin`/`cos` exactly once and shifts them with the angle-addition formulas, using
+//! Taylor series for the small shift. Below [`SMALL_ANGLE`] the truncated series are exact to
+//! well under one ulp (remainders below 3e-19); larger shifts fall back to the library call.
+
+/// Largest shift handled by the series, rad.
+pub(crate) const SMALL_ANGLE: f64 = 0.1;
+
+/// `(sin(x), cos(x) - 1)` for `|x| <= SMALL_ANGLE`: Taylor polynomials in Horner form
+/// (sin to x^9, cos to x^10), multiplications only.
+#[inline]
+pub(crate) fn small_sin_cosm1(x: f64) -> (f64, f64) {
+    const S3: f64 = -1.0 / 6.0;
+    const S5: f64 = 1.0 / 120.0;
+    const S7: f64 = -1.0 / 5040.0;
+    const S9: f64 = 1.0 / 362_880.0;
+    const C2: f64 = -0.5;
+    const C4: f64 = 1.0 / 24.0;
+    const C6: f64 = -1.0 / 720.0;
+    const C8: f64 = 1.0 / 40_320.0;
+    const C10: f64 = -1.0 / 3_628_800.0;
+    let x2 = x * x;
+    let sin = x + x * x2 * (S3 + x2 * (S5 + x2 * (S7 + x2 * S9)));
+    let cosm1 = x2 * (C2 + x2 * (C4 + x2 * (C6 + x2 * (C8 + x2 * C10))));
+    (sin, cosm1)
+}
+
+/// `(sin(a + d), cos(a + d))` from `(sin(a), cos(a))`; `a_plus_d` is used when `d` is large.
+#[inline]
+pub(crate) fn shift(sin_a: f64, cos_a: f64, d: f64, a_plus_d: f64) -> (f64, f64) {
+    if d.abs() <= SMALL_ANGLE {
+        let (s, cm1) = small_sin_cosm1(d);
+        (
+            sin_a + (sin_a * cm1 + cos_a * s),
+            cos_a + (cos_a * cm1 - sin_a * s),
+        )
+    } else {
+        a_plus_d.sin_cos()
+    }
+}
+
+/// `sin(a + d)` from `(sin(a), cos(a))`; `a_plus_d` is used when `d` is large.
+#[inline]
+pub(crate) fn shift_sin(sin_a: f64, cos_a: f64, d: f64, a_plus_d: f64) -> f64 {
+    if d.abs() <= SMALL_ANGLE {
+        let (s, cm1) = small_sin_cosm1(d);
+        sin_a + (sin_a * cm1 + cos_a * s)
+    } else {
+        a_plus_d.sin()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn series_match_the_library_to_an_ulp() {
+        for i in -1000..=1000 {
+            let x = SMALL_ANGLE * i as f64 / 1000.0;
+            let (s, cm1) = small_sin_cosm1(x);
+            assert!(
+                (s - x.sin()).abs() <= 2.0 * f64::EPSILON * x.abs().max(1e-300),
+                "sin {x}"
+            );
+            assert!((1.0 + cm1 - x.cos()).abs() <= 2.0 * f64::EPSILON, "cos {x}");
+        }
+    }
+
+    #[test]
+    fn shift_matches_direct_evaluation() {
+        for &a in &[-3.0, -0.2, 0.0, 0.7, 2.5, 8.4] {
+            for &d in &[-0.3, -0.05, -1e-6, 0.0, 3e-5, 0.09, 0.5] {
+                let (sa, ca) = f64::sin_cos(a);
+                let (s, c) = shift(sa, ca, d, a + d);
+                // a + d itself is rounded to half an ulp of |a|.
+                let tol = 4e-16 * (1.0 + a.abs());
+                assert!((s - (a + d).sin()).abs() < tol, "sin {a} {d}");
+                assert!((c - (a + d).cos()).abs() < tol, "cos {a} {d}");
+            }
+        }
+    }
+}

@@ -1,0 +1,248 @@
+//! Every validation rule is a typed error naming its field.
+
+use inertial_platform::Error;
+use inertial_platform::control::{Hold, MetricWindow, Pid, PidGains, RunSettings};
+use inertial_platform::estimate::{GyroIntegrator, GyroIntegratorSettings};
+use inertial_platform::plant::{
+    GyroParams, NoiseSettings, PlantParams, Simulator, VibrationCondition,
+};
+
+fn field_of(result: Result<(), Error>) -> &'static str {
+    match result {
+        Err(Error::InvalidParameter { field, .. }) => field,
+        other => panic!("expected InvalidParameter, got {other:?}"),
+    }
+}
+
+fn plant_field(edit: impl Fn(&mut PlantParams)) -> &'static str {
+    let mut p = PlantParams::default();
+    edit(&mut p);
+    let via_new =
+        Simulator::new(p, VibrationCondition::default(), NoiseSettings::ON, 1).map(|_| ());
+    let field = field_of(p.validate());
+    assert_eq!(field_of(via_new), field, "Simulator::new must validate");
+    field
+}
+
+type Setter = fn(&mut PlantParams, f64);
+
+/// Every plant field with its name and a setter.
+fn all_fields() -> Vec<(&'static str, Setter)> {
+    vec![
+        ("inertia", |p, v| p.inertia = v),
+        ("coulomb_torque", |p, v| p.coulomb_torque = v),
+        ("static_torque", |p, v| p.static_torque = v),
+        ("stribeck_velocity", |p, v| p.stribeck_velocity = v),
+        ("bristle_stiffness", |p, v| p.bristle_stiffness = v),
+        ("bristle_damping", |p, v| p.bristle_damping = v),
+        ("viscous_friction", |p, v| p.viscous_friction = v),
+        ("cable_stiffness", |p, v| p.cable_stiffness = v),
+        ("cable_stiffening", |p, v| p.cable_stiffening = v),
+        ("cable_damping", |p, v| p.cable_damping = v),
+        ("mass_offset_horizontal", |p, v| {
+            p.mass_offset_horizontal = v
+        }),
+        ("mass_offset_below", |p, v| p.mass_offset_below = v),
+        ("pivot_d", |p, v| p.pivot_d = v),
+        ("pivot_h", |p, v| p.pivot_h = v),
+        ("resistance", |p, v| p.resistance = v),
+        ("inductance", |p, v| p.inductance = v),
+        ("torque_constant", |p, v| p.torque_constant = v),
+        ("bus_voltage", |p, v| p.bus_voltage = v),
+        ("deadband_pwm", |p, v| p.deadband_pwm = v),
+        ("dead_time_voltage", |p, v| p.dead_time_voltage = v),
+        ("current_limit", |p, v| p.current_limit = v),
+        ("cogging_torque", |p, v| p.cogging_torque = v),
+        ("cogging_periods", |p, v| p.cogging_periods = v),
+        ("command_latency_s", |p, v| p.command_latency_s = v),
+        ("gyro.cutoff_hz", |p, v| p.gyro.cutoff_hz = v),
+        ("gyro.noise_density", |p, v| p.gyro.noise_density = v),
+        ("gyro.bias_sd", |p, v| p.gyro.bias_sd = v),
+        ("gyro.scale_factor_sd", |p, v| p.gyro.scale_factor_sd = v),
+        ("gyro.drift_sd", |p, v| p.gyro.drift_sd = v),
+        ("gyro.drift_tau_s", |p, v| p.gyro.drift_tau_s = v),
+        ("gyro.quantum", |p, v| p.gyro.quantum = v),
+        ("gyro.range", |p, v| p.gyro.range = v),
+    ]
+}
+
+#[test]
+fn defaults_are_valid() {
+    PlantParams::default().validate().unwrap();
+    GyroParams::default().validate().unwrap();
+    VibrationCondition::default().validate().unwrap();
+    RunSettings::default().validate().unwrap();
+}
+
+#[test]
+fn every_field_rejects_non_finite_values() {
+    for (name, set) in all_fields() {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(plant_field(|p| set(p, bad)), name, "{name} = {bad}");
+        }
+    }
+}
+
+#[test]
+fn strictly_positive_fields_reject_zero_and_negatives() {
+    for name in [
+        "inertia",
+        "stribeck_velocity",
+        "bristle_stiffness",
+        "resistance",
+        "inductance",
+        "torque_constant",
+        "bus_voltage",
+        "current_limit",
+        "coulomb_torque",
+        "gyro.cutoff_hz",
+        "gyro.drift_tau_s",
+        "gyro.quantum",
+        "gyro.range",
+    ] {
+        let set = all_fields()
+            .into_iter()
+            .find(|(n, _)| *n == name)
+            .unwrap()
+            .1;
+        assert_eq!(plant_field(|p| set(p, 0.0)), name, "{name} = 0");
+        assert_eq!(plant_field(|p| set(p, -1.0)), name, "{name} = -1");
+    }
+}
+
+#[test]
+fn non_negative_fields_accept_zero_and_reject_negatives() {
+    for name in [
+        "bristle_damping",
+        "viscous_friction",
+        "cable_stiffness",
+        "cable_stiffening",
+        "cable_damping",
+        "deadband_pwm",
+        "dead_time_voltage",
+        "cogging_torque",
+        "cogging_periods",
+        "command_latency_s",
+        "gyro.noise_density",
+        "gyro.bias_sd",
+        "gyro.scale_factor_sd",
+        "gyro.drift_sd",
+    ] {
+        let set = all_fields()
+            .into_iter()
+            .find(|(n, _)| *n == name)
+            .unwrap()
+            .1;
+        let mut p = PlantParams::default();
+        set(&mut p, 0.0);
+        p.validate()
+            .unwrap_or_else(|e| panic!("{name} = 0 rejected: {e}"));
+        assert_eq!(plant_field(|p| set(p, -1e-9)), name, "{name} < 0");
+    }
+}
+
+#[test]
+fn relational_rules() {
+    // Tstat < Tc.
+    assert_eq!(
+        plant_field(|p| p.static_torque = 0.5 * p.coulomb_torque),
+        "static_torque"
+    );
+    plant_field_ok(|p| p.static_torque = p.coulomb_torque);
+    // tio >= control step, udb >= 10, cut-off >= Nyquist.
+    assert_eq!(
+        plant_field(|p| p.command_latency_s = 0.02),
+        "command_latency_s"
+    );
+    plant_field_ok(|p| p.command_latency_s = 0.0199);
+    assert_eq!(plant_field(|p| p.deadband_pwm = 10.0), "deadband_pwm");
+    plant_field_ok(|p| p.deadband_pwm = 9.99);
+    assert_eq!(plant_field(|p| p.gyro.cutoff_hz = 500.0), "gyro.cutoff_hz");
+    plant_field_ok(|p| p.gyro.cutoff_hz = 499.0);
+}
+
+fn plant_field_ok(edit: impl Fn(&mut PlantParams)) {
+    let mut p = PlantParams::default();
+    edit(&mut p);
+    p.validate().unwrap();
+}
+
+#[test]
+fn the_message_names_field_value_and_rule() {
+    let p = PlantParams {
+        inductance: -2.0,
+        ..PlantParams::default()
+    };
+    let message = p.validate().unwrap_err().to_string();
+    assert_eq!(message, "invalid value -2 for `inductance`: must be > 0");
+}
+
+#[test]
+fn condition_rules() {
+    let check = |c: VibrationCondition| field_of(c.validate());
+    assert_eq!(
+        check(VibrationCondition::new(-1.0, 4.8)),
+        "condition.amplitude_deg"
+    );
+    assert_eq!(
+        check(VibrationCondition::new(f64::NAN, 4.8)),
+        "condition.amplitude_deg"
+    );
+    assert_eq!(
+        check(VibrationCondition::new(8.0, -4.8)),
+        "condition.frequency_hz"
+    );
+    assert_eq!(
+        check(VibrationCondition::new(8.0, f64::INFINITY)),
+        "condition.frequency_hz"
+    );
+    assert_eq!(
+        check(VibrationCondition::new(8.0, 4.8).with_phase(f64::NAN)),
+        "condition.phase_rad"
+    );
+    let bad = VibrationCondition::new(8.0, -1.0);
+    let err = Simulator::new(PlantParams::default(), bad, NoiseSettings::ON, 1).unwrap_err();
+    assert_eq!(field_of(Err(err)), "condition.frequency_hz");
+}
+
+#[test]
+fn controller_and_run_rules() {
+    let gains = |kp, ki, kd| Pid::with_gains(PidGains { kp, ki, kd }).map(|_| ());
+    assert_eq!(field_of(gains(-0.1, 1.0, 0.1)), "gains.kp");
+    assert_eq!(field_of(gains(0.1, f64::NAN, 0.1)), "gains.ki");
+    assert_eq!(field_of(gains(0.1, 1.0, f64::INFINITY)), "gains.kd");
+    gains(0.0, 0.0, 0.0).unwrap();
+    assert_eq!(field_of(Hold::new(39.9).map(|_| ())), "pwm");
+    assert_eq!(field_of(Hold::new(f64::NAN).map(|_| ())), "pwm");
+    Hold::new(60.0).unwrap();
+    let integrator = |s: f64| {
+        GyroIntegrator::new(GyroIntegratorSettings {
+            sample_period_s: s,
+            ..Default::default()
+        })
+        .map(|_| ())
+    };
+    assert_eq!(field_of(integrator(0.0)), "sample_period_s");
+    let run = |edit: fn(&mut RunSettings)| {
+        let mut s = RunSettings::default();
+        edit(&mut s);
+        field_of(s.validate())
+    };
+    assert_eq!(run(|s| s.duration_s = 0.001), "duration_s");
+    assert_eq!(run(|s| s.duration_s = f64::NAN), "duration_s");
+    assert_eq!(
+        run(|s| s.metric_window = MetricWindow {
+            start_s: -1.0,
+            end_s: 14.0
+        }),
+        "metric_window.start_s"
+    );
+    assert_eq!(
+        run(|s| s.metric_window = MetricWindow {
+            start_s: 6.0,
+            end_s: 5.0
+        }),
+        "metric_window.end_s"
+    );
+    assert_eq!(run(|s| s.duration_s = 4.0), "metric_window.start_s");
+}
