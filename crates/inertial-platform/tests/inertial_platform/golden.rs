@@ -85,8 +85,9 @@ fn simulator(golden: &Golden) -> Simulator {
     Simulator::new(params, golden.condition, NoiseSettings::OFF, 0).unwrap()
 }
 
-/// Compares one step; returns a description of the first mismatch.
-fn compare(row: &Row, k: usize, u: f64, y_p: f64, y_b: f64, sim: &Simulator) {
+/// Compares one step (panics on a mismatch); returns |theta - golden| and the gyro
+/// differences in quantisation steps.
+fn compare(row: &Row, k: usize, u: f64, y_p: f64, y_b: f64, sim: &Simulator) -> (f64, f64) {
     let truth = sim.truth().unwrap();
     assert_eq!(row.k, k);
     assert!((row.t_end_s - 0.02 * (k + 1) as f64).abs() < 1e-12);
@@ -119,6 +120,32 @@ fn compare(row: &Row, k: usize, u: f64, y_p: f64, y_b: f64, sim: &Simulator) {
         "k={k}: y_b {y_b} vs {}",
         row.y_b
     );
+    let steps = ((y_p - row.y_p).abs().max((y_b - row.y_b).abs()) / QUANTUM).round();
+    ((truth.theta_deg - row.theta_deg).abs(), steps)
+}
+
+/// Largest deviations over a file, printed for `--nocapture` runs.
+#[derive(Default)]
+struct Deviation {
+    theta_deg: f64,
+    gyro_steps: f64,
+}
+
+impl Deviation {
+    fn add(&mut self, (theta, steps): (f64, f64)) {
+        self.theta_deg = self.theta_deg.max(theta);
+        self.gyro_steps = self.gyro_steps.max(steps);
+    }
+
+    fn report(&self, name: &str, mean: f64, golden: f64) {
+        eprintln!(
+            "{name}: max |theta - golden| = {:.2e} deg, max gyro difference = {} steps, \
+             mean |theta| rel. error = {:.2e}",
+            self.theta_deg,
+            self.gyro_steps,
+            (mean - golden).abs() / golden
+        );
+    }
 }
 
 fn assert_mean_matches(golden: &Golden, mean: f64) {
@@ -135,11 +162,12 @@ fn open_loop(name: &str, pwm: impl Fn(usize) -> f64) {
     let golden = load(name);
     let mut sim = simulator(&golden);
     let (mut sum, mut count) = (0.0, 0);
+    let mut deviation = Deviation::default();
     for row in &golden.rows {
         let k = sim.steps_taken();
         let u = pwm(k);
         let r = sim.step(u).unwrap();
-        compare(row, k, u, r.y_p, r.y_b, &sim);
+        deviation.add(compare(row, k, u, r.y_p, r.y_b, &sim));
         if k >= 250 {
             let angles = sim.truth().unwrap().substep_angles_deg;
             sum += angles.iter().map(|a| a.abs()).sum::<f64>();
@@ -147,6 +175,7 @@ fn open_loop(name: &str, pwm: impl Fn(usize) -> f64) {
         }
     }
     assert_eq!(count, 90_000);
+    deviation.report(name, sum / count as f64, golden.mean_abs_theta_deg);
     assert_mean_matches(&golden, sum / count as f64);
 }
 
@@ -173,13 +202,16 @@ fn closed_loop(name: &str, gains: PidGains) {
     assert_eq!(run.trajectory.len(), 700);
     // Replay the trajectory's commands on a fresh simulator to compare the full state per row.
     let mut replay = simulator(&golden);
+    let mut deviation = Deviation::default();
     for (row, rec) in golden.rows.iter().zip(&run.trajectory) {
         let r = replay.step(rec.u).unwrap();
         assert_eq!((r.y_p, r.y_b), (rec.y_p, rec.y_b));
-        compare(row, rec.k, rec.u, rec.y_p, rec.y_b, &replay);
+        deviation.add(compare(row, rec.k, rec.u, rec.y_p, rec.y_b, &replay));
         assert_eq!(rec.theta_deg, Some(replay.truth().unwrap().theta_deg));
     }
-    assert_mean_matches(&golden, run.metrics.mean_abs_angle_deg.unwrap());
+    let mean = run.metrics.mean_abs_angle_deg.unwrap();
+    deviation.report(name, mean, golden.mean_abs_theta_deg);
+    assert_mean_matches(&golden, mean);
 }
 
 #[test]
