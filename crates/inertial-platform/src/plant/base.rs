@@ -144,6 +144,7 @@ pub(crate) struct BaseCursor {
     t0: f64,
     step_s: f64,
     index: usize,
+    rotation: Option<super::trig::Rotation>,
     sin: f64,
     cos: f64,
 }
@@ -153,11 +154,13 @@ impl BaseCursor {
     #[inline]
     pub fn new(motion: BaseMotion, t0: f64, step_s: f64) -> Self {
         let (sin, cos) = motion.argument(t0).sin_cos();
+        let rotation = super::trig::Rotation::new(motion.angular_frequency * step_s);
         Self {
             motion,
             t0,
             step_s,
             index: 0,
+            rotation,
             sin,
             cos,
         }
@@ -167,9 +170,10 @@ impl BaseCursor {
     #[inline]
     pub fn advance(&mut self) {
         self.index += 1;
-        let d = self.motion.angular_frequency * self.step_s;
-        let t = self.time();
-        (self.sin, self.cos) = super::trig::shift(self.sin, self.cos, d, self.motion.argument(t));
+        (self.sin, self.cos) = match &self.rotation {
+            Some(rotation) => rotation.apply(self.sin, self.cos),
+            None => self.motion.argument(self.time()).sin_cos(),
+        };
     }
 
     /// The current time, s.

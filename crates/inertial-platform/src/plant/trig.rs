@@ -9,6 +9,26 @@
 /// Largest shift handled by the series, rad.
 pub(crate) const SMALL_ANGLE: f64 = 0.1;
 
+/// Below this shift the series stop after two terms (relative remainders below 1e-18), rad.
+const TINY_ANGLE: f64 = 1e-4;
+
+/// `(sin(x), cos(x) - 1)` for `|x| <= TINY_ANGLE`: sin to x^3, cos to x^4.
+#[inline]
+fn tiny_sin_cosm1(x: f64) -> (f64, f64) {
+    let x2 = x * x;
+    (x - x * x2 * (1.0 / 6.0), x2 * (-0.5 + x2 * (1.0 / 24.0)))
+}
+
+/// `(sin(x), cos(x) - 1)` for `|x| <= SMALL_ANGLE`, the short series when it is enough.
+#[inline]
+fn sin_cosm1(x: f64) -> (f64, f64) {
+    if x.abs() <= TINY_ANGLE {
+        tiny_sin_cosm1(x)
+    } else {
+        small_sin_cosm1(x)
+    }
+}
+
 /// `(sin(x), cos(x) - 1)` for `|x| <= SMALL_ANGLE`: Taylor polynomials in Horner form
 /// (sin to x^9, cos to x^10), multiplications only.
 #[inline]
@@ -46,10 +66,37 @@ pub(crate) fn shift(sin_a: f64, cos_a: f64, d: f64, a_plus_d: f64) -> (f64, f64)
 #[inline]
 pub(crate) fn shift_sin(sin_a: f64, cos_a: f64, d: f64, a_plus_d: f64) -> f64 {
     if d.abs() <= SMALL_ANGLE {
-        let (s, cm1) = small_sin_cosm1(d);
+        let (s, cm1) = sin_cosm1(d);
         sin_a + (sin_a * cm1 + cos_a * s)
     } else {
         a_plus_d.sin()
+    }
+}
+
+/// A fixed rotation by a small angle, applied repeatedly.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Rotation {
+    sin: f64,
+    cosm1: f64,
+}
+
+impl Rotation {
+    /// The rotation by `angle`, if it is small enough for the series (else `None`).
+    #[inline]
+    pub fn new(angle: f64) -> Option<Self> {
+        (angle.abs() <= SMALL_ANGLE).then(|| {
+            let (sin, cosm1) = small_sin_cosm1(angle);
+            Self { sin, cosm1 }
+        })
+    }
+
+    /// `(sin(a + angle), cos(a + angle))` from `(sin(a), cos(a))`.
+    #[inline]
+    pub fn apply(&self, sin_a: f64, cos_a: f64) -> (f64, f64) {
+        (
+            sin_a + (sin_a * self.cosm1 + cos_a * self.sin),
+            cos_a + (cos_a * self.cosm1 - sin_a * self.sin),
+        )
     }
 }
 
@@ -61,7 +108,11 @@ mod tests {
     fn series_match_the_library_to_an_ulp() {
         for i in -1000..=1000 {
             let x = SMALL_ANGLE * i as f64 / 1000.0;
-            let (s, cm1) = small_sin_cosm1(x);
+            let (s, cm1) = if x.abs() <= TINY_ANGLE {
+                tiny_sin_cosm1(x)
+            } else {
+                small_sin_cosm1(x)
+            };
             assert!(
                 (s - x.sin()).abs() <= 2.0 * f64::EPSILON * x.abs().max(1e-300),
                 "sin {x}"
@@ -73,7 +124,9 @@ mod tests {
     #[test]
     fn shift_matches_direct_evaluation() {
         for &a in &[-3.0, -0.2, 0.0, 0.7, 2.5, 8.4] {
-            for &d in &[-0.3, -0.05, -1e-6, 0.0, 3e-5, 0.09, 0.5] {
+            for &d in &[
+                -0.3, -0.05, -1e-3, -1e-6, 0.0, 3e-5, 9e-5, 1.1e-4, 0.09, 0.5,
+            ] {
                 let (sa, ca) = f64::sin_cos(a);
                 let (s, c) = shift(sa, ca, d, a + d);
                 // a + d itself is rounded to half an ulp of |a|.
