@@ -19,7 +19,8 @@ use crate::error::{Result, check};
 use crate::plant::{CONTROL_STEP_S, GyroReadings};
 
 /// Settings of a [`GyroIntegrator`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GyroIntegratorSettings {
     /// Number of readings averaged into the bias before integration starts. Default 94 (the
     /// readings of steps 0..93, all inside the 2 s quiet period).

@@ -9,7 +9,8 @@ use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, Plant, SUBSTEP_S};
 
 /// The time window the metrics cover: substeps (and control steps) whose end time lies in
 /// `(start_s, end_s]`. Both ends are rounded to the nearest substep (0.1 ms).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct MetricWindow {
     /// Start (exclusive), s. Default 5.
     pub start_s: f64,
@@ -54,7 +55,8 @@ impl MetricWindow {
 }
 
 /// Settings of [`run_closed_loop`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RunSettings {
     /// Length of the run, s (rounded to whole control steps). Default 14.
     pub duration_s: f64,
@@ -114,7 +116,7 @@ impl RunSettings {
 }
 
 /// One control step of a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct StepRecord {
     /// Step index `k`.
     pub k: usize,
@@ -135,7 +137,7 @@ pub struct StepRecord {
 }
 
 /// Scores of one run; everything except the step times is taken over the metric window.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RunMetrics {
     /// Mean |true angle| over the window's substeps, deg (`None` if the plant does not know it).
     pub mean_abs_angle_deg: Option<f64>,

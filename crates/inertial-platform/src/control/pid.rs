@@ -6,7 +6,8 @@ use crate::estimate::{GyroEstimate, GyroIntegrator, GyroIntegratorSettings};
 use crate::plant::{GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// PID gains in PWM per degree (and per degree-second, per degree/second).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PidGains {
     /// Proportional gain `Kp`, PWM/deg. Default 0.5.
     pub kp: f64,
@@ -40,7 +41,8 @@ impl PidGains {
 }
 
 /// Settings of the [`Pid`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PidSettings {
     /// The gains. Default [`PidGains::default`] = (0.5, 1.0, 0.18).
     pub gains: PidGains,

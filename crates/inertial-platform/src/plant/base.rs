@@ -10,7 +10,8 @@ pub const QUIET_PERIOD_S: f64 = 2.0;
 pub const RAMP_S: f64 = 1.0;
 
 /// The base vibration of one run: `theta_b(t) = A e(t - 2) sin(2 pi f (t - 2) + phi)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct VibrationCondition {
     /// Amplitude `A`, degrees (>= 0). Default 8.
     pub amplitude_deg: f64,

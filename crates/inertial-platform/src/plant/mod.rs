@@ -35,7 +35,7 @@ pub const PWM_MAX: f64 = 60.0;
 pub const PWM_NEUTRAL: f64 = 50.0;
 
 /// What a controller reads after each control step, deg/s.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct GyroReadings {
     /// Platform gyro `y_p` (inertial rate of the platform), deg/s.
     pub y_p: f64,

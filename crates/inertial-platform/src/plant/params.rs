@@ -9,7 +9,8 @@ use super::CONTROL_STEP_S;
 /// The defaults are the reference model of `design/plant.md`; the symbol used there is given in
 /// each field's doc. Change fields to build harder or easier plants, then let
 /// [`Simulator::new`](super::Simulator::new) (which calls [`PlantParams::validate`]) check them.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PlantParams {
     /// `J`: platform + payload inertia, kg m^2. Default 1.5e-3.
     pub inertia: f64,
@@ -168,7 +169,8 @@ impl PlantParams {
 
 /// Error model and signal chain of the two rate gyros (both use the same parameters, with
 /// independent random errors).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GyroParams {
     /// Cut-off of the 2nd-order Butterworth low-pass, Hz (sampling at 1 kHz). Default 42.
     pub cutoff_hz: f64,

@@ -28,7 +28,8 @@ use crate::error::{Error, Result};
 const SAMPLES_PER_STEP: usize = SUBSTEPS / SUBSTEPS_PER_GYRO_SAMPLE;
 
 /// Which random error sources are on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct NoiseSettings {
     /// White noise on every gyro sample. Default `true`.
     pub white_noise: bool,

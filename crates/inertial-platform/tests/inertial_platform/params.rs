@@ -246,3 +246,19 @@ fn controller_and_run_rules() {
     );
     assert_eq!(run(|s| s.duration_s = 4.0), "metric_window.start_s");
 }
+
+#[test]
+fn settings_read_from_toml_with_defaults_and_reject_unknown_keys() {
+    let p: PlantParams = toml::from_str("inertia = 2e-3\n[gyro]\ncutoff_hz = 30.0\n").unwrap();
+    assert_eq!(p.inertia, 2e-3);
+    assert_eq!(p.gyro.cutoff_hz, 30.0);
+    assert_eq!(p.coulomb_torque, PlantParams::default().coulomb_torque);
+    let err = toml::from_str::<PlantParams>("inertial = 2e-3\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("inertial"), "{err}");
+    let c: VibrationCondition = toml::from_str("amplitude_deg = 6.0\nphase_rad = 0.5\n").unwrap();
+    assert_eq!(c, VibrationCondition::new(6.0, 4.8).with_phase(0.5));
+    let round_trip: PlantParams = toml::from_str(&toml::to_string(&p).unwrap()).unwrap();
+    assert_eq!(round_trip, p);
+}
