@@ -41,9 +41,11 @@ pub(crate) struct BaseSample {
     unb_sin: f64,
 }
 
-/// The platform angle and cogging argument at a substep's start with their sines.
+/// The platform angle and cogging argument at a substep's start with their sines; carried from
+/// substep to substep (shifted by each substep's small increment) and evaluated exactly once
+/// per control step.
 #[derive(Debug, Clone, Copy)]
-struct StageAnchor {
+pub(crate) struct StageAnchor {
     theta: f64,
     sin: f64,
     cos: f64,
@@ -60,6 +62,7 @@ pub(crate) struct Model {
     tstat_minus_tc: f64,
     inv_ws: f64,
     sig0: f64,
+    inv_sig0: f64,
     sig1: f64,
     sig2: f64,
     kc: f64,
@@ -89,6 +92,7 @@ impl Model {
             tstat_minus_tc: p.static_torque - p.coulomb_torque,
             inv_ws: 1.0 / p.stribeck_velocity,
             sig0: p.bristle_stiffness,
+            inv_sig0: 1.0 / p.bristle_stiffness,
             sig1: p.bristle_damping,
             sig2: p.viscous_friction,
             kc: p.cable_stiffness,
@@ -203,12 +207,31 @@ impl Model {
         (omega, domega, di)
     }
 
-    /// Advances `state` by one substep of length `dt` with drive level `du`, given the base at
-    /// the substep's start, midpoint and end.
+    /// The exact anchor for `state` with the base at `base`.
     #[inline]
+    pub fn anchor(&self, state: &State, base: &BaseSample) -> StageAnchor {
+        let cog_arg = self.ncog * (state.theta - base.angle);
+        let (sin, cos) = state.theta.sin_cos();
+        let (cog_sin, cog_cos) = cog_arg.sin_cos();
+        StageAnchor {
+            theta: state.theta,
+            sin,
+            cos,
+            cog_arg,
+            cog_sin,
+            cog_cos,
+        }
+    }
+
+    /// Advances `state` by one substep of length `dt` with drive level `du`, given the base at
+    /// the substep's start, midpoint and end; `anchor_io` must belong to `state` and `start` and
+    /// is moved to the new state and `end`.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
     pub fn substep(
         &self,
         state: &mut State,
+        anchor_io: &mut StageAnchor,
         du: f64,
         dt: f64,
         start: &BaseSample,
@@ -227,7 +250,8 @@ impl Model {
         let a = self.sig0 * omega_r.abs() / gv;
         let z = state.bristle;
         let z_new = if a * dt > LUGRE_EXACT_THRESHOLD {
-            let z_ss = omega_r / a;
+            // omega_r / a, without the division.
+            let z_ss = gv.copysign(omega_r) * self.inv_sig0;
             z_ss + (z - z_ss) * (-a * dt).exp()
         } else {
             z + omega_r * dt
@@ -240,18 +264,9 @@ impl Model {
         // Classic RK4 on (theta, omega, i).
         let (t0, w0, i0) = (state.theta, state.omega, state.current);
         let half = 0.5 * dt;
-        let cog_arg = self.ncog * (t0 - start.angle);
-        let (sin, cos) = t0.sin_cos();
-        let (cog_sin, cog_cos) = cog_arg.sin_cos();
-        let anchor = StageAnchor {
-            theta: t0,
-            sin,
-            cos,
-            cog_arg,
-            cog_sin,
-            cog_cos,
-        };
-        let k1 = self.derivatives(t0, w0, i0, start, tau_fric, voltage, &anchor);
+        let anchor_now = *anchor_io;
+        let anchor = &anchor_now;
+        let k1 = self.derivatives(t0, w0, i0, start, tau_fric, voltage, anchor);
         let k2 = self.derivatives(
             t0 + half * k1.0,
             w0 + half * k1.1,
@@ -259,7 +274,7 @@ impl Model {
             mid,
             tau_fric,
             voltage,
-            &anchor,
+            anchor,
         );
         let k3 = self.derivatives(
             t0 + half * k2.0,
@@ -268,7 +283,7 @@ impl Model {
             mid,
             tau_fric,
             voltage,
-            &anchor,
+            anchor,
         );
         let k4 = self.derivatives(
             t0 + dt * k3.0,
@@ -277,7 +292,7 @@ impl Model {
             end,
             tau_fric,
             voltage,
-            &anchor,
+            anchor,
         );
         let sixth = dt / 6.0;
         state.theta = t0 + sixth * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
@@ -287,5 +302,21 @@ impl Model {
         } else {
             0.0
         };
+        *anchor_io = anchor_next(anchor, state.theta, self.ncog * (state.theta - end.angle));
+    }
+}
+
+/// The anchor moved to `theta` and `cog_arg`.
+#[inline]
+fn anchor_next(a: &StageAnchor, theta: f64, cog_arg: f64) -> StageAnchor {
+    let (sin, cos) = shift(a.sin, a.cos, theta - a.theta, theta);
+    let (cog_sin, cog_cos) = shift(a.cog_sin, a.cog_cos, cog_arg - a.cog_arg, cog_arg);
+    StageAnchor {
+        theta,
+        sin,
+        cos,
+        cog_arg,
+        cog_sin,
+        cog_cos,
     }
 }

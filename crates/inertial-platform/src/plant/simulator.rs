@@ -198,6 +198,7 @@ impl Plant for Simulator {
         let mut cursor = BaseCursor::new(base, t_k, 0.5 * dt);
         let mut start = model.base_sample(&cursor.kinematics());
         let mut end = start;
+        let mut anchor = model.anchor(&self.state, &start);
         for j in 0..SUBSTEPS {
             cursor.advance();
             let mid = model.base_sample_after(&cursor.kinematics(), &start);
@@ -208,7 +209,7 @@ impl Plant for Simulator {
             } else {
                 drive_new
             };
-            model.substep(&mut self.state, du, dt, &start, &mid, &end);
+            model.substep(&mut self.state, &mut anchor, du, dt, &start, &mid, &end);
             self.substep_angles_deg[j] = self.state.theta.to_degrees();
             if (j + 1) % SUBSTEPS_PER_GYRO_SAMPLE == 0 {
                 let n = (j + 1) / SUBSTEPS_PER_GYRO_SAMPLE - 1;

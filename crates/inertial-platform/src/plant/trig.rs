@@ -19,11 +19,27 @@ fn tiny_sin_cosm1(x: f64) -> (f64, f64) {
     (x - x * x2 * (1.0 / 6.0), x2 * (-0.5 + x2 * (1.0 / 24.0)))
 }
 
-/// `(sin(x), cos(x) - 1)` for `|x| <= SMALL_ANGLE`, the short series when it is enough.
+/// Below this shift the series stop after three terms (relative remainders below 1e-17), rad.
+const MEDIUM_ANGLE: f64 = 5e-3;
+
+/// `(sin(x), cos(x) - 1)` for `|x| <= MEDIUM_ANGLE`: sin to x^5, cos to x^6.
+#[inline]
+fn medium_sin_cosm1(x: f64) -> (f64, f64) {
+    let x2 = x * x;
+    (
+        x + x * x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0)),
+        x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0))),
+    )
+}
+
+/// `(sin(x), cos(x) - 1)` for `|x| <= SMALL_ANGLE` with the shortest series that is exact.
 #[inline]
 fn sin_cosm1(x: f64) -> (f64, f64) {
-    if x.abs() <= TINY_ANGLE {
+    let magnitude = x.abs();
+    if magnitude <= TINY_ANGLE {
         tiny_sin_cosm1(x)
+    } else if magnitude <= MEDIUM_ANGLE {
+        medium_sin_cosm1(x)
     } else {
         small_sin_cosm1(x)
     }
@@ -52,7 +68,7 @@ pub(crate) fn small_sin_cosm1(x: f64) -> (f64, f64) {
 #[inline]
 pub(crate) fn shift(sin_a: f64, cos_a: f64, d: f64, a_plus_d: f64) -> (f64, f64) {
     if d.abs() <= SMALL_ANGLE {
-        let (s, cm1) = small_sin_cosm1(d);
+        let (s, cm1) = sin_cosm1(d);
         (
             sin_a + (sin_a * cm1 + cos_a * s),
             cos_a + (cos_a * cm1 - sin_a * s),
@@ -106,18 +122,30 @@ mod tests {
 
     #[test]
     fn series_match_the_library_to_an_ulp() {
-        for i in -1000..=1000 {
-            let x = SMALL_ANGLE * i as f64 / 1000.0;
-            let (s, cm1) = if x.abs() <= TINY_ANGLE {
-                tiny_sin_cosm1(x)
-            } else {
-                small_sin_cosm1(x)
-            };
-            assert!(
-                (s - x.sin()).abs() <= 2.0 * f64::EPSILON * x.abs().max(1e-300),
-                "sin {x}"
-            );
-            assert!((1.0 + cm1 - x.cos()).abs() <= 2.0 * f64::EPSILON, "cos {x}");
+        type Series = fn(f64) -> (f64, f64);
+        let tiers: [(Series, f64); 4] = [
+            (tiny_sin_cosm1, TINY_ANGLE),
+            (medium_sin_cosm1, MEDIUM_ANGLE),
+            (small_sin_cosm1, SMALL_ANGLE),
+            (sin_cosm1, SMALL_ANGLE),
+        ];
+        for (series, limit) in tiers {
+            for i in -2000..=2000 {
+                // Dense near the limit and log-spaced down to 1e-12.
+                let frac = i as f64 / 2000.0;
+                for x in [
+                    limit * frac,
+                    limit * frac.signum() * 1e-8_f64.powf(1.0 - frac.abs()),
+                ] {
+                    let (s, cm1) = series(x);
+                    let sin_err = (s - x.sin()).abs();
+                    assert!(
+                        sin_err <= 2.0 * f64::EPSILON * x.abs(),
+                        "sin {x}: {sin_err:e}"
+                    );
+                    assert!((1.0 + cm1 - x.cos()).abs() <= 2.0 * f64::EPSILON, "cos {x}");
+                }
+            }
         }
     }
 
