@@ -93,6 +93,24 @@ impl<C: Controller + ?Sized> Controller for Box<C> {
     }
 }
 
+impl<C: Controller + ?Sized> Controller for &mut C {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn reset(&mut self) {
+        (**self).reset();
+    }
+    fn first_command(&mut self) -> ControlOutput {
+        (**self).first_command()
+    }
+    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
+        (**self).control(readings, k)
+    }
+    fn fault_count(&self) -> usize {
+        (**self).fault_count()
+    }
+}
+
 /// Whether `pwm` is a command the plant may receive unchanged.
 pub fn is_safe_pwm(pwm: f64) -> bool {
     pwm.is_finite() && (PWM_MIN..=PWM_MAX).contains(&pwm)
