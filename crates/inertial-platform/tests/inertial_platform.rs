@@ -6,4 +6,5 @@ mod inertial_platform {
     mod golden;
     mod noise;
     mod params;
+    mod reference;
 }

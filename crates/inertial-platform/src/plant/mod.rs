@@ -3,7 +3,10 @@
 //! Submodules map the physics: [`params`] (validated parameters), [`base`] (vibration of the
 //! base), `dynamics` (rigid body, cable, unbalance, cogging, LuGre, motor and driver, the RK4
 //! substep), [`gyro`] (sensor model and filter) and [`simulator`] (the [`Simulator`], which
-//! ties them together with the command latency and the random draws).
+//! ties them together with the command latency and the random draws). `trig` keeps the
+//! substep loop fast: sines are evaluated exactly once per control step and otherwise shifted
+//! by their small increments with the angle-addition formulas (exact to rounding; a literal
+//! transcription of the model in the tests agrees to about 1e-12 deg).
 
 pub mod base;
 mod dynamics;
