@@ -141,6 +141,9 @@ pub struct StepRecord {
 pub struct RunMetrics {
     /// Mean |true angle| over the window's substeps, deg (`None` if the plant does not know it).
     pub mean_abs_angle_deg: Option<f64>,
+    /// Largest |true angle| over the window's substeps, deg (`None` if the plant does not know
+    /// it); a quick instability check.
+    pub max_abs_angle_deg: Option<f64>,
     /// Mean |gyro-integrated angle| over the window's steps, deg.
     pub mean_abs_angle_gyro_deg: f64,
     /// Smallest command in the window.
@@ -196,6 +199,7 @@ where
 
     let mut angle_sum = 0.0;
     let mut angle_count = 0_u64;
+    let mut angle_max = 0.0_f64;
     let mut knows_truth = true;
     let mut gyro_sum = 0.0;
     let (mut pwm_min, mut pwm_max) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -235,6 +239,7 @@ where
                     let end = substeps_before + j as u64 + 1;
                     if end > lo && end <= hi {
                         angle_sum += theta.abs();
+                        angle_max = angle_max.max(theta.abs());
                         angle_count += 1;
                     }
                 }
@@ -275,6 +280,7 @@ where
     let metrics = RunMetrics {
         mean_abs_angle_deg: (knows_truth && angle_count > 0)
             .then(|| angle_sum / angle_count as f64),
+        max_abs_angle_deg: (knows_truth && angle_count > 0).then_some(angle_max),
         mean_abs_angle_gyro_deg: per_window_step(gyro_sum),
         pwm_min,
         pwm_max,

@@ -223,6 +223,11 @@ fn closed_loop_metrics_are_consistent_with_the_trajectory() {
         (m.mean_abs_angle_gyro_deg - true_mean).abs() < 0.5 * true_mean,
         "{m:?}"
     );
+    let max_end = window
+        .iter()
+        .map(|r| r.theta_deg.unwrap().abs())
+        .fold(0.0, f64::max);
+    assert!(m.max_abs_angle_deg.unwrap() >= max_end && max_end > true_mean);
     let (median, p99) = (m.step_time_us_median.unwrap(), m.step_time_us_p99.unwrap());
     assert!(median > 0.0 && p99 >= median);
     assert_eq!(m.faults, 0);
@@ -241,6 +246,7 @@ fn closed_loop_runs_without_truth_and_without_recording() {
     let blind = run_closed_loop(&mut plant, &mut pid, &settings).unwrap();
     assert!(blind.trajectory.is_empty());
     assert_eq!(blind.metrics.mean_abs_angle_deg, None);
+    assert_eq!(blind.metrics.max_abs_angle_deg, None);
     plant.reset(SEED);
     let mut seen = simulator(6.0, 4.8, NoiseSettings::ON, SEED);
     let full = run_closed_loop(&mut seen, &mut pid, &settings).unwrap();
