@@ -9,7 +9,8 @@ use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, Plant, SUBSTEP_S};
 
 /// The time window the metrics cover: substeps (and control steps) whose end time lies in
 /// `(start_s, end_s]`. Both ends are rounded to the nearest substep (0.1 ms).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct MetricWindow {
     /// Start (exclusive), s. Default 5.
     pub start_s: f64,
@@ -54,7 +55,8 @@ impl MetricWindow {
 }
 
 /// Settings of [`run_closed_loop`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RunSettings {
     /// Length of the run, s (rounded to whole control steps). Default 14.
     pub duration_s: f64,
@@ -114,7 +116,7 @@ impl RunSettings {
 }
 
 /// One control step of a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct StepRecord {
     /// Step index `k`.
     pub k: usize,
@@ -135,10 +137,13 @@ pub struct StepRecord {
 }
 
 /// Scores of one run; everything except the step times is taken over the metric window.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RunMetrics {
     /// Mean |true angle| over the window's substeps, deg (`None` if the plant does not know it).
     pub mean_abs_angle_deg: Option<f64>,
+    /// Largest |true angle| over the window's substeps, deg (`None` if the plant does not know
+    /// it); a quick instability check.
+    pub max_abs_angle_deg: Option<f64>,
     /// Mean |gyro-integrated angle| over the window's steps, deg.
     pub mean_abs_angle_gyro_deg: f64,
     /// Smallest command in the window.
@@ -194,6 +199,7 @@ where
 
     let mut angle_sum = 0.0;
     let mut angle_count = 0_u64;
+    let mut angle_max = 0.0_f64;
     let mut knows_truth = true;
     let mut gyro_sum = 0.0;
     let (mut pwm_min, mut pwm_max) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -233,6 +239,7 @@ where
                     let end = substeps_before + j as u64 + 1;
                     if end > lo && end <= hi {
                         angle_sum += theta.abs();
+                        angle_max = angle_max.max(theta.abs());
                         angle_count += 1;
                     }
                 }
@@ -273,6 +280,7 @@ where
     let metrics = RunMetrics {
         mean_abs_angle_deg: (knows_truth && angle_count > 0)
             .then(|| angle_sum / angle_count as f64),
+        max_abs_angle_deg: (knows_truth && angle_count > 0).then_some(angle_max),
         mean_abs_angle_gyro_deg: per_window_step(gyro_sum),
         pwm_min,
         pwm_max,

@@ -3,13 +3,17 @@
 //! Submodules map the physics: [`params`] (validated parameters), [`base`] (vibration of the
 //! base), `dynamics` (rigid body, cable, unbalance, cogging, LuGre, motor and driver, the RK4
 //! substep), [`gyro`] (sensor model and filter) and [`simulator`] (the [`Simulator`], which
-//! ties them together with the command latency and the random draws).
+//! ties them together with the command latency and the random draws). `trig` keeps the
+//! substep loop fast: sines are evaluated exactly once per control step and otherwise shifted
+//! by their small increments with the angle-addition formulas (exact to rounding; a literal
+//! transcription of the model in the tests agrees to about 1e-12 deg).
 
 pub mod base;
 mod dynamics;
 pub mod gyro;
 pub mod params;
 pub mod simulator;
+mod trig;
 
 pub use base::{BaseKinematics, BaseMotion, VibrationCondition};
 pub use dynamics::GRAVITY;
@@ -34,7 +38,7 @@ pub const PWM_MAX: f64 = 60.0;
 pub const PWM_NEUTRAL: f64 = 50.0;
 
 /// What a controller reads after each control step, deg/s.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct GyroReadings {
     /// Platform gyro `y_p` (inertial rate of the platform), deg/s.
     pub y_p: f64,
