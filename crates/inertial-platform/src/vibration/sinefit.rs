@@ -21,9 +21,21 @@ pub(crate) struct SineFit {
     pub sse: f64,
 }
 
-/// Time of sample `i` relative to the centre of an `n`-sample window.
-fn centred_time(i: usize, n: usize, sample_period_s: f64) -> f64 {
-    (i as f64 - 0.5 * (n - 1) as f64) * sample_period_s
+/// `(s_i, sin(omega s_i), cos(omega s_i))` for the samples of an `n`-sample window, `s_i`
+/// measured from the window's centre. One `sin_cos` per window; the rest by rotation, whose
+/// rounding error grows only linearly with the window length.
+fn phasors(n: usize, sample_period_s: f64, omega: f64) -> impl Iterator<Item = (f64, f64, f64)> {
+    let first = -0.5 * (n - 1) as f64 * sample_period_s;
+    let (mut sin, mut cos) = (omega * first).sin_cos();
+    let (step_sin, step_cos) = (omega * sample_period_s).sin_cos();
+    (0..n).map(move |i| {
+        let item = (first + i as f64 * sample_period_s, sin, cos);
+        (sin, cos) = (
+            sin * step_cos + cos * step_sin,
+            cos * step_cos - sin * step_sin,
+        );
+        item
+    })
 }
 
 /// Linear least squares for `(a, b, c)` at a fixed `omega`; `None` if the normal equations are
@@ -32,8 +44,7 @@ pub(crate) fn fit_at(window: &[f64], sample_period_s: f64, omega: f64) -> Option
     let n = window.len();
     let mut gram = Matrix3::<f64>::zeros();
     let mut rhs = Vector3::<f64>::zeros();
-    for (i, &y) in window.iter().enumerate() {
-        let (sin, cos) = (omega * centred_time(i, n, sample_period_s)).sin_cos();
+    for (&y, (_, sin, cos)) in window.iter().zip(phasors(n, sample_period_s, omega)) {
         let row = Vector3::new(cos, sin, 1.0);
         gram += row * row.transpose();
         rhs += row * y;
@@ -41,8 +52,7 @@ pub(crate) fn fit_at(window: &[f64], sample_period_s: f64, omega: f64) -> Option
     let coef = gram.cholesky()?.solve(&rhs);
     let (a, b, c) = (coef[0], coef[1], coef[2]);
     let mut sse = 0.0;
-    for (i, &y) in window.iter().enumerate() {
-        let (sin, cos) = (omega * centred_time(i, n, sample_period_s)).sin_cos();
+    for (&y, (_, sin, cos)) in window.iter().zip(phasors(n, sample_period_s, omega)) {
         let r = y - (a * cos + b * sin + c);
         sse += r * r;
     }
@@ -71,9 +81,7 @@ impl SineFit {
         let (a, b, c) = (self.cos_coef, self.sin_coef, self.offset);
         let mut gram = Matrix4::<f64>::zeros();
         let mut rhs = Vector4::<f64>::zeros();
-        for (i, &y) in window.iter().enumerate() {
-            let s = centred_time(i, n, sample_period_s);
-            let (sin, cos) = (self.omega * s).sin_cos();
+        for (&y, (s, sin, cos)) in window.iter().zip(phasors(n, sample_period_s, self.omega)) {
             let row = Vector4::new(cos, sin, 1.0, s * (b * cos - a * sin));
             gram += row * row.transpose();
             rhs += row * (y - (a * cos + b * sin + c));
