@@ -32,6 +32,10 @@ pub struct VibrationQuality {
     /// about 4e-4 for the default gyro and a 6 deg, 4.8 Hz vibration, tenths while the
     /// vibration ramps in. Large but finite when the fitted amplitude is 0.
     pub residual_ratio: f64,
+    /// Change of the fitted amplitude from the older to the newer half of the window, relative
+    /// to the whole window's amplitude (same frequency): about 0 when the window lies inside
+    /// steady vibration, clearly positive while it ramps in, negative while it decays.
+    pub envelope_change: f64,
     /// Cycles of the fitted frequency the window spans.
     pub cycles_in_window: f64,
     /// The spectral peak lies on the edge of the searched band.

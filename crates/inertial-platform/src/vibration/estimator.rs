@@ -25,7 +25,8 @@ use super::spectrum::SpectrumWorkspace;
 /// 3. divide the fitted amplitude by the gyro filter's gain at that frequency and add back its
 ///    phase lag, giving the true base rate; the angle amplitude is the rate amplitude over
 ///    `2 pi f`;
-/// 4. status from the fitted amplitude, the residual and the cycles in the window.
+/// 4. status from the fitted amplitude, the residual and the cycles in the window; the
+///    envelope trend between the window's halves is reported as a diagnostic.
 ///
 /// The gyro's scale-factor error cannot be seen from one gyro: amplitudes are those of
 /// `(1 + sf) * omega_b`.
@@ -179,6 +180,15 @@ fn analyse(
     let phase_rad = (reading_phase_last - filter.phase_rad).rem_euclid(TAU);
     let amplitude_deg = rate_amplitude_dps / fit.omega;
 
+    // Envelope trend: amplitude fitted to the newer half minus the older half, at the same
+    // frequency. Near 0 for a steady vibration; large while it ramps in or changes.
+    let half = n / 2;
+    let half_amplitude = |part: &[f64]| {
+        fit_at(part, ts, fit.omega).map_or(reading_amplitude, |f| f.cos_coef.hypot(f.sin_coef))
+    };
+    let envelope_change = (half_amplitude(&window[half..]) - half_amplitude(&window[..half]))
+        / reading_amplitude.max(f64::MIN_POSITIVE);
+
     let residual_rms_dps = (fit.sse / n as f64).sqrt();
     let fitted_rms = reading_amplitude / SQRT_2;
     let residual_ratio = residual_rms_dps / fitted_rms.max(f64::MIN_POSITIVE);
@@ -209,6 +219,7 @@ fn analyse(
             gauss_newton_steps,
             residual_rms_dps,
             residual_ratio: residual_ratio.min(f64::MAX),
+            envelope_change: envelope_change.clamp(-f64::MAX, f64::MAX),
             cycles_in_window,
             peak_at_band_edge: peak.at_band_edge,
             window_samples: n,

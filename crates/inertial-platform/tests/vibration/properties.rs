@@ -28,6 +28,7 @@ fn all_finite(e: &VibrationEstimate) -> bool {
         q.residual_rms_dps,
         q.residual_ratio,
         q.cycles_in_window,
+        q.envelope_change,
     ]
     .iter()
     .all(|v| v.is_finite())

@@ -91,7 +91,15 @@ fn ramp_in_settles_then_locks() {
                 if t > QUIET_S + 0.3 && t <= ramp_end + 0.5 {
                     assert_eq!(e.status, VibrationStatus::Settling, "{label}");
                 }
+                if (ramp_end - 0.5..=ramp_end).contains(&t) {
+                    assert!(e.quality.envelope_change > 0.5, "{label}: {:?}", e.quality);
+                }
                 if t >= ramp_end + 1.5 - 1e-9 {
+                    assert!(
+                        e.quality.envelope_change.abs() < 0.01,
+                        "{label}: {:?}",
+                        e.quality
+                    );
                     assert_eq!(e.status, VibrationStatus::Locked, "{label}");
                     assert!(relative(e.frequency_hz, frequency) <= 0.005, "{label}");
                     assert!(relative(e.amplitude_deg, seen) <= 0.02, "{label}");
@@ -148,6 +156,45 @@ fn changes_are_tracked_within_one_window() {
                 }
             }
             assert_eq!(settled, large, "{old:?} -> {new:?}: went Settling");
+            // Mid-change, the newer half of the window holds the new amplitude.
+            let (_, mid) = timeline(&trace, CHANGE_S + 0.75)[0];
+            let expected_sign = (new.0 * new.1 - old.0 * old.1).signum();
+            assert!(
+                mid.quality.envelope_change * expected_sign > 0.02,
+                "{:?}",
+                mid.quality
+            );
         }
+    }
+}
+
+/// A vibration outside the searched band is never reported as Locked.
+#[test]
+fn out_of_band_vibration_is_not_locked() {
+    let settings = VibrationSettings::default();
+    for frequency in [0.8, 22.0] {
+        let trace = Trace::generate(&Scenario::steady(1.0, frequency, 21));
+        for (t, e) in timeline(&trace, 5.0) {
+            assert_ne!(
+                e.status,
+                VibrationStatus::Locked,
+                "f {frequency} t {t:.2}: {e:?}"
+            );
+            assert!(e.frequency_hz >= settings.min_frequency_hz);
+            assert!(e.frequency_hz <= settings.max_frequency_hz);
+        }
+    }
+}
+
+/// A small vibration (0.05 deg at 4.8 Hz: 1.5 deg/s, 30 x the gyro noise) still locks: the
+/// noise allowance keeps the residual test from rejecting it.
+#[test]
+fn small_vibrations_lock() {
+    let trace = Trace::generate(&Scenario::steady(0.05, 4.8, 31));
+    let seen = 0.05 * (1.0 + trace.scale_factor_error);
+    for (t, e) in timeline(&trace, 4.5) {
+        assert_eq!(e.status, VibrationStatus::Locked, "t {t:.2}: {e:?}");
+        assert!(relative(e.frequency_hz, 4.8) < 0.005, "t {t:.2}: {e:?}");
+        assert!(relative(e.amplitude_deg, seen) < 0.03, "t {t:.2}: {e:?}");
     }
 }
