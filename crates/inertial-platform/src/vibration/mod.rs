@@ -10,34 +10,47 @@
 //! (`Quiet`, `Settling`, `Locked`) and fit diagnostics, and fills a caller-owned
 //! [`HorizonForecast`] of base angle and rate.
 //!
-//! Timing: with the default 1.5 s window the estimate is `Locked` once the window holds only
-//! steady vibration, i.e. at most 1.5 s (75 samples) after the vibration finishes ramping in or
-//! changes; while the window mixes two motions the residual is large and the status is
-//! `Settling`.
+//! Behaviour while the vibration ramps in or changes (tested in `tests/vibration/transients.rs`
+//! with the default 1.5 s window): `Quiet` while the window holds only the still base;
+//! `Settling` while it mixes the ramp, or two clearly different vibrations, since one
+//! sinusoid then leaves a large residual; `Locked`, with frequency within 0.5 % and amplitude
+//! within 2 %, at the latest 1.5 s + one step after the new motion is steady (the window then
+//! holds only it). An earlier `Locked` (late in the ramp, or across a small amplitude step) lies
+//! between the old and the new vibration. [`VibrationQuality::envelope_change`] tells a growing
+//! or decaying envelope from a steady one.
+//!
+//! What one gyro cannot tell: its scale-factor error (sd 1 % in plant.md) scales every
+//! amplitude and rate estimate.
 //!
 //! ```
+//! use std::f64::consts::TAU;
 //! use inertial_platform::vibration::{HorizonForecast, VibrationEstimator, VibrationSettings,
 //!     VibrationStatus};
 //!
 //! let settings = VibrationSettings::default();
 //! let mut estimator = VibrationEstimator::new(settings)?;
-//! // A 6 deg, 4.8 Hz base vibration as an ideal base gyro would report it (no filter lag here,
-//! // so the estimate's gyro correction makes the phase slightly off; amplitude and frequency
-//! // are unaffected).
-//! let (amplitude, frequency) = (6.0, 4.8);
-//! let rate_amplitude = 2.0 * std::f64::consts::PI * frequency * amplitude;
+//! // theta_b = 6 sin(2 pi 4.8 t + 1) deg as the base gyro reports its rate: through the
+//! // filter's gain and lag, plus a 0.1 deg/s bias.
+//! let (amplitude, frequency, phase) = (6.0, 4.8, 1.0);
+//! let filter = settings.gyro_filter.response(frequency);
+//! let omega = TAU * frequency;
 //! for k in 0..100 {
 //!     let t = 0.02 * k as f64;
-//!     estimator.push(rate_amplitude * (2.0 * std::f64::consts::PI * frequency * t).cos());
+//!     let rate = omega * amplitude * (omega * t + phase + filter.phase_rad).cos();
+//!     estimator.push(0.1 + filter.gain * rate);
 //! }
 //! let estimate = estimator.estimate()?;
 //! assert_eq!(estimate.status, VibrationStatus::Locked);
-//! assert!((estimate.frequency_hz - frequency).abs() < 1e-6);
-//! assert!((estimate.amplitude_deg - amplitude).abs() / amplitude < 1e-3);
+//! assert!((estimate.frequency_hz - frequency).abs() < 1e-9);
+//! assert!((estimate.amplitude_deg - amplitude).abs() < 1e-9);
 //!
+//! // Base angle and true rate at the end of each of the next 6 control steps.
 //! let mut forecast = HorizonForecast::new(6);
 //! estimate.forecast_into(&mut forecast);
-//! assert_eq!(forecast.rate_dps().len(), 6);
+//! let t_last = 0.02 * 99.0;
+//! let t_ahead = t_last + 6.0 * 0.02;
+//! let expected = amplitude * (omega * t_ahead + phase).sin();
+//! assert!((forecast.angle_deg()[5] - expected).abs() < 1e-9);
 //! # Ok::<(), inertial_platform::vibration::VibrationError>(())
 //! ```
 

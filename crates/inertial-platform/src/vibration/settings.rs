@@ -25,7 +25,8 @@ pub struct VibrationSettings {
     pub fft_len: usize,
     /// Lowest frequency searched, Hz. Default: 1.5.
     pub min_frequency_hz: f64,
-    /// Highest frequency searched, Hz; below the Nyquist frequency `0.5 / sample_period_s`.
+    /// Highest frequency searched, Hz; below the Nyquist frequencies of the samples
+    /// (`0.5 / sample_period_s`) and of the gyro (`gyro_filter.sample_rate_hz / 2`).
     /// Default: 20.0.
     pub max_frequency_hz: f64,
     /// Gauss-Newton steps refining the frequency after the spectral estimate (0 = keep the
@@ -77,6 +78,7 @@ fn invalid(field: &'static str, value: f64, requirement: &'static str) -> Vibrat
 impl VibrationSettings {
     /// Checks every field; the first violation is returned, naming the field.
     pub fn validate(&self) -> Result<()> {
+        self.gyro_filter.validate()?;
         if !(self.sample_period_s.is_finite() && self.sample_period_s > 0.0) {
             return Err(invalid(
                 "sample_period_s",
@@ -115,12 +117,14 @@ impl VibrationSettings {
         }
         if !(self.max_frequency_hz.is_finite()
             && self.max_frequency_hz > self.min_frequency_hz
-            && self.max_frequency_hz < nyquist)
+            && self.max_frequency_hz < nyquist
+            && self.max_frequency_hz < 0.5 * self.gyro_filter.sample_rate_hz)
         {
             return Err(invalid(
                 "max_frequency_hz",
                 self.max_frequency_hz,
-                "must be finite, above min_frequency_hz and below 0.5 / sample_period_s",
+                "must be finite, above min_frequency_hz and below both 0.5 / sample_period_s \
+                 and half the gyro's sample rate",
             ));
         }
         // The search band must contain at least one interior FFT bin.
@@ -149,6 +153,6 @@ impl VibrationSettings {
                 "must be finite and > 0",
             ));
         }
-        self.gyro_filter.validate()
+        Ok(())
     }
 }

@@ -23,7 +23,7 @@ fn estimator() -> VibrationEstimator {
 fn frequency_and_amplitude_from_the_last_one_and_a_half_seconds() {
     let mut estimator = estimator();
     let window_len = estimator.settings().window_len;
-    let (mut worst_f, mut worst_a) = (0.0f64, 0.0f64);
+    let (mut worst_f, mut worst_a, mut worst_spectral) = (0.0f64, 0.0f64, 0.0f64);
     for (c, &(amplitude, frequency)) in CONDITIONS.iter().enumerate() {
         for run in 0..SEEDS_PER_CONDITION {
             let trace = Trace::generate(&Scenario::steady(amplitude, frequency, seed(c, run)));
@@ -54,12 +54,15 @@ fn frequency_and_amplitude_from_the_last_one_and_a_half_seconds() {
                 estimate.offset_dps,
                 trace.bias_dps
             );
+            let spectral = estimate.quality.spectral_frequency_hz;
+            worst_spectral = worst_spectral.max((spectral - frequency).abs() / frequency);
             worst_f = worst_f.max(f_err);
             worst_a = worst_a.max(a_err);
         }
     }
     println!(
-        "noise + sensor errors: worst relative error f {worst_f:.2e}, A vs (1+sf)A {worst_a:.2e}"
+        "noise + sensor errors: worst relative error f {worst_f:.2e} (FFT peak alone \
+         {worst_spectral:.2e}), A vs (1+sf)A {worst_a:.2e}"
     );
 }
 
@@ -179,4 +182,26 @@ fn pushed_history_matches_an_explicit_window() {
         }
     }
     assert_eq!(pushed.len(), window_len);
+}
+
+/// No state leaks between analyses: the same window gives bitwise the same estimate from a
+/// fresh estimator, a clone, and one that analysed other windows before.
+#[test]
+fn analyses_are_deterministic_and_independent() {
+    fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<VibrationEstimator>();
+
+    let trace = Trace::generate(&Scenario::steady(6.0, 4.8, 9));
+    let window_len = VibrationSettings::default().window_len;
+    let window = trace.window_ending_at(6.0, window_len);
+    let mut fresh = estimator();
+    let reference = fresh.estimate_window(window).expect("finite");
+    let mut used = estimator();
+    for t in [3.0, 9.0, 12.5] {
+        used.estimate_window(trace.window_ending_at(t, window_len))
+            .expect("finite");
+    }
+    let mut cloned = used.clone();
+    assert_eq!(used.estimate_window(window).expect("finite"), reference);
+    assert_eq!(cloned.estimate_window(window).expect("finite"), reference);
 }
