@@ -10,6 +10,8 @@ mod signal;
 mod accuracy;
 #[path = "vibration/errors.rs"]
 mod errors;
+#[path = "vibration/golden.rs"]
+mod golden;
 #[path = "vibration/gyro.rs"]
 mod gyro;
 #[path = "vibration/properties.rs"]

@@ -37,6 +37,8 @@ pub struct Scenario {
     pub seed: u64,
     pub noise: bool,
     pub sensor_errors: bool,
+    /// Phase of the base angle at `QUIET_S`; drawn uniformly in `[0, 2 pi)` when `None`.
+    pub phase_rad: Option<f64>,
 }
 
 impl Scenario {
@@ -52,6 +54,7 @@ impl Scenario {
             seed,
             noise: true,
             sensor_errors: true,
+            phase_rad: None,
         }
     }
 
@@ -100,7 +103,8 @@ impl Trace {
         let unit = Normal::new(0.0, 1.0).expect("unit normal");
         // Draw order of plant.md restricted to the base channel: phase, bias0, sf, then per
         // step the white-noise samples and the Gauss-Markov update.
-        let phase_rad = rng.random_range(0.0..TAU);
+        let drawn_phase = rng.random_range(0.0..TAU);
+        let phase_rad = scenario.phase_rad.unwrap_or(drawn_phase);
         let bias_dps = 0.1 * unit.sample(&mut rng);
         let scale_factor_error = 0.01 * unit.sample(&mut rng);
         let (bias_dps, scale_factor_error) = if scenario.sensor_errors {
