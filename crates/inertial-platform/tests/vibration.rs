@@ -1,30 +1,6 @@
-//! Integration tests of the vibration analysis (`inertial_platform::vibration`).
-//!
-//! The base-gyro test signals come from `vibration/signal.rs`, a spec-derived stand-in for the
-//! simulator's base gyro. Run with `--nocapture` to see the measured errors.
+//! Test binary for the vibration analysis until it joins the crate's single test binary
+//! (`tests/inertial_platform.rs`, as `mod vibration;` inside its `inertial_platform` module).
 
-#[path = "vibration/signal.rs"]
-mod signal;
-
-#[path = "vibration/accuracy.rs"]
-mod accuracy;
-#[path = "vibration/errors.rs"]
-mod errors;
-#[path = "vibration/golden.rs"]
-mod golden;
-#[path = "vibration/gyro.rs"]
-mod gyro;
-#[path = "vibration/properties.rs"]
-mod properties;
-#[path = "vibration/transients.rs"]
-mod transients;
-
-/// The paper's conditions (A deg, f Hz) the accuracy targets are stated for.
-pub const CONDITIONS: [(f64, f64); 4] = [(8.0, 4.8), (6.0, 4.8), (5.0, 3.2), (10.0, 6.4)];
-/// Seeds per condition (each run also draws its own phase, bias and scale factor).
-pub const SEEDS_PER_CONDITION: u64 = 6;
-
-/// Distinct seed per (condition, run).
-pub fn seed(condition: usize, run: u64) -> u64 {
-    1000 * condition as u64 + run + 1
+mod inertial_platform {
+    mod vibration;
 }

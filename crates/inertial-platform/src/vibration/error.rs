@@ -7,15 +7,15 @@
 #[non_exhaustive]
 pub enum VibrationError {
     /// A settings field holds a value outside its documented range.
-    #[error("invalid vibration setting `{field}` = {value}: {requirement}")]
+    #[error("invalid value {value} for `{field}`: {rule}")]
     InvalidSetting {
         /// The field's name, as written in [`VibrationSettings`](super::VibrationSettings)
         /// (nested fields as `gyro_filter.cutoff_hz`).
         field: &'static str,
         /// The rejected value (integers converted to `f64`).
         value: f64,
-        /// What the field must satisfy.
-        requirement: &'static str,
+        /// The rule it broke, e.g. `must be finite and > 0`.
+        rule: &'static str,
     },
     /// The window holds too few samples for a spectrum and a fit.
     #[error("vibration window holds {samples} samples, at least {required} are needed")]

@@ -8,7 +8,8 @@ use super::error::{Result, VibrationError};
 
 /// The gyro's 2nd-order Butterworth low-pass, discretised by the bilinear transform (no
 /// pre-warping) and run at the gyro's internal sample rate (plant.md, "Gyros").
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GyroFilterModel {
     /// Cut-off frequency in Hz. Default: 42.0.
     pub cutoff_hz: f64,
@@ -41,7 +42,7 @@ impl GyroFilterModel {
             return Err(VibrationError::InvalidSetting {
                 field: "gyro_filter.sample_rate_hz",
                 value: self.sample_rate_hz,
-                requirement: "must be finite and > 0",
+                rule: "must be finite and > 0",
             });
         }
         if !(self.cutoff_hz.is_finite()
@@ -51,7 +52,7 @@ impl GyroFilterModel {
             return Err(VibrationError::InvalidSetting {
                 field: "gyro_filter.cutoff_hz",
                 value: self.cutoff_hz,
-                requirement: "must be finite, > 0 and below the Nyquist frequency sample_rate_hz / 2",
+                rule: "must be finite, > 0 and below the Nyquist frequency sample_rate_hz / 2",
             });
         }
         Ok(())

@@ -10,7 +10,8 @@ pub const MIN_WINDOW_LEN: usize = 8;
 /// How the [`VibrationEstimator`](super::VibrationEstimator) reads the base gyro and when it
 /// trusts its fit. Build with `..Default::default()` and change what you need; the estimator's
 /// constructor calls [`validate`](Self::validate).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct VibrationSettings {
     /// Time between two base-gyro samples (the control step), seconds. Default: 0.02.
     pub sample_period_s: f64,
@@ -67,12 +68,8 @@ impl Default for VibrationSettings {
     }
 }
 
-fn invalid(field: &'static str, value: f64, requirement: &'static str) -> VibrationError {
-    VibrationError::InvalidSetting {
-        field,
-        value,
-        requirement,
-    }
+fn invalid(field: &'static str, value: f64, rule: &'static str) -> VibrationError {
+    VibrationError::InvalidSetting { field, value, rule }
 }
 
 impl VibrationSettings {

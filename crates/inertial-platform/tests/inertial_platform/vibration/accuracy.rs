@@ -6,8 +6,8 @@ use inertial_platform::vibration::{
     HorizonForecast, VibrationEstimator, VibrationSettings, VibrationStatus,
 };
 
-use crate::signal::{Scenario, Trace};
-use crate::{CONDITIONS, SEEDS_PER_CONDITION, seed};
+use super::signal::{Scenario, Trace};
+use super::{CONDITIONS, SEEDS_PER_CONDITION, seed};
 
 /// The ramp ends at 3 s; at 4.5 s the default 1.5 s window holds only full-amplitude motion.
 const ANALYSIS_TIME_S: f64 = 4.5;

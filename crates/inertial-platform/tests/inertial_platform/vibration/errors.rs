@@ -215,3 +215,23 @@ fn constant_and_extreme_windows_stay_finite() {
         Err(VibrationError::NumericalFailure { .. })
     ));
 }
+
+/// Settings load from TOML (missing keys take their defaults; unknown keys are errors) and are
+/// validated when the estimator is built.
+#[test]
+fn settings_from_toml() {
+    let settings: VibrationSettings =
+        toml::from_str("window_len = 100\n[gyro_filter]\ncutoff_hz = 60.0\n").expect("valid toml");
+    assert_eq!(settings.window_len, 100);
+    assert_eq!(settings.gyro_filter.cutoff_hz, 60.0);
+    assert_eq!(settings.fft_len, VibrationSettings::default().fft_len);
+    let text = toml::to_string(&settings).expect("serialises");
+    assert_eq!(
+        toml::from_str::<VibrationSettings>(&text).expect("round trip"),
+        settings
+    );
+
+    assert!(toml::from_str::<VibrationSettings>("window_length = 100").is_err());
+    let too_short: VibrationSettings = toml::from_str("window_len = 10").expect("valid toml");
+    assert_eq!(rejected_field(too_short), "window_len");
+}

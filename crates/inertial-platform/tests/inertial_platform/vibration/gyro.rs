@@ -4,7 +4,7 @@ use std::f64::consts::{PI, SQRT_2, TAU};
 
 use inertial_platform::vibration::{GyroFilterModel, VibrationEstimator, VibrationSettings};
 
-use crate::signal::{Scenario, Trace};
+use super::signal::{Scenario, Trace};
 
 /// The bilinear transform maps digital frequency f to the analogue prototype frequency
 /// `x = tan(pi f / fs) / tan(pi fc / fs)`, where `H(jx) = 1 / (1 - x^2 + j sqrt(2) x)`.

@@ -1,4 +1,4 @@
-//! Against the reference model: the golden plant trajectories (`tests/data/*.csv`, copied
+//! Against the reference model: the golden plant trajectories (`tests/data/golden/*.csv`, copied
 //! unchanged from the design folder; noise and sensor errors off, phase 0) hold its base-gyro
 //! reading (`y_platform_dps + y_base_rel_dps`) and the true base angle at every step.
 
@@ -8,7 +8,7 @@ use inertial_platform::vibration::{
     HorizonForecast, VibrationEstimator, VibrationSettings, VibrationStatus,
 };
 
-use crate::signal::{Scenario, Trace};
+use super::signal::{Scenario, Trace};
 
 const FILES: [&str; 5] = [
     "motor_off_A6_f4.8.csv",
@@ -36,7 +36,7 @@ fn header_value(line: &str, key: &str) -> f64 {
 }
 
 fn load(name: &str) -> Golden {
-    let path = format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
+    let path = format!("{}/tests/data/golden/{name}", env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let mut lines = text.lines();
     let condition = lines.next().expect("condition line");

@@ -10,8 +10,8 @@ use inertial_platform::vibration::{
     VibrationStatus,
 };
 
-use crate::signal::{QUIET_S, RAMP_S, STEP_S, Scenario, Trace};
-use crate::{CONDITIONS, seed};
+use super::signal::{QUIET_S, RAMP_S, STEP_S, Scenario, Trace};
+use super::{CONDITIONS, seed};
 
 /// Window length plus one step: from then on the window holds only the new motion (and the
 /// gyro filter's 20 ms transient has left it).
