@@ -7,4 +7,5 @@ mod inertial_platform {
     mod noise;
     mod params;
     mod reference;
+    mod vibration;
 }
