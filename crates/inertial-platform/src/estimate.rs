@@ -68,7 +68,7 @@ pub enum GyroEstimate {
 /// reading `y` gives `rate = y - bias` and `angle += rate * sample_period_s`. A non-finite
 /// reading counts as a missing sample: it uses up a calibration slot without entering the mean
 /// (if every slot was missing the bias is 0), and while tracking it leaves the angle unchanged.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GyroIntegrator {
     settings: GyroIntegratorSettings,
     seen: usize,
@@ -161,7 +161,7 @@ impl GyroIntegrator {
 
 /// Integrated platform and base angles from the two gyro channels (the base channel is
 /// `y_p + y_b`), each with its own bias calibration.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IntegratedAngles {
     /// The platform gyro `y_p`.
     pub platform: GyroIntegrator,

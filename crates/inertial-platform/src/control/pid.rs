@@ -152,7 +152,7 @@ impl Controller for Pid {
             return ControlOutput::faulted(self.last_output, Fault::NonFiniteReading);
         }
         // Work on a copy so a fault leaves the state as it was.
-        let mut integrator = self.integrator.clone();
+        let mut integrator = self.integrator;
         let (yc, th) = match integrator.update(readings.y_p) {
             GyroEstimate::Calibrating => {
                 self.integrator = integrator;
