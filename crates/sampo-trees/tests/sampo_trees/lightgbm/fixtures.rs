@@ -1,6 +1,6 @@
 //! Predictions bit-identical to LightGBM 4.7's on the committed fixtures.
 
-use sampo_trees::lightgbm::{read_model, read_model_file};
+use sampo_trees::lightgbm::{G17, read_model, read_model_file};
 use sampo_trees::{Error, OutputTransform};
 
 use super::common::{FIXTURES, data_file, read_features, read_predictions};
@@ -113,4 +113,29 @@ fn checked_predict_refuses_a_wrong_row_length() {
         })
     ));
     assert!(model.predict(&[1.0, 0.0, 3.0]).is_err());
+}
+
+/// LightGBM writes thresholds and leaf values with `%.17g`, which identifies each double: if
+/// parsing a token and printing it again gives the token back, we hold LightGBM's exact value
+/// (and our `%.17g` matches its formatter byte for byte).
+#[test]
+fn floats_parse_to_the_values_lightgbm_wrote() {
+    let mut checked = 0;
+    for name in FIXTURES {
+        let text = std::fs::read_to_string(data_file(&format!("{name}.txt"))).unwrap();
+        for line in text.lines() {
+            let Some(values) = line
+                .strip_prefix("threshold=")
+                .or_else(|| line.strip_prefix("leaf_value="))
+            else {
+                continue;
+            };
+            for token in values.split(' ').filter(|t| !t.is_empty()) {
+                let value: f64 = token.parse().unwrap();
+                assert_eq!(G17(value).to_string(), token, "{name}");
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 50_000, "{checked} values");
 }
