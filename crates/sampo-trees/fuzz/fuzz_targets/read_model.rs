@@ -13,11 +13,17 @@ fuzz_target!(|data: &[u8]| {
     for value in [0.0, -0.5, 1.0, 3.0, 1e300, f64::NAN, -1e-36] {
         let row = vec![value; n];
         let prediction = model.predict(&row).expect("row has num_features values");
-        assert!(prediction.is_finite(), "a valid model predicted {prediction}");
+        assert!(
+            prediction.is_finite(),
+            "a valid model predicted {prediction}"
+        );
     }
     if let Ok(text) = write_model(&model) {
         let again = read_model(text.as_bytes()).expect("a written model reads back");
         let text_again = write_model(&again).expect("a model that was written writes again");
-        assert_eq!(text, text_again, "write -> read -> write is not byte-stable");
+        assert_eq!(
+            text, text_again,
+            "write -> read -> write is not byte-stable"
+        );
     }
 });
