@@ -206,10 +206,15 @@ impl Constraint for BoxRate {
         let n_u = self.bounds.dim();
         let horizon = inputs.len() / n_u;
         let (box_part, rate_part) = out.split_at_mut(2 * horizon * n_u);
-        for (idx, (&u, c)) in inputs.iter().zip(box_part.chunks_exact_mut(2)).enumerate() {
-            let i = idx % n_u;
-            c[0] = u - self.bounds.upper[i];
-            c[1] = self.bounds.lower[i] - u;
+        // Row by row: no `idx % n_u` division per element.
+        for (row, c_row) in inputs
+            .chunks_exact(n_u)
+            .zip(box_part.chunks_exact_mut(2 * n_u))
+        {
+            for i in 0..n_u {
+                c_row[2 * i] = row[i] - self.bounds.upper[i];
+                c_row[2 * i + 1] = self.bounds.lower[i] - row[i];
+            }
         }
         if let Some(rate) = &self.rate {
             for (idx, c) in rate_part.chunks_exact_mut(2).enumerate() {

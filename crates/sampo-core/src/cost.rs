@@ -166,20 +166,35 @@ impl<F> QuadraticTracking<F> {
         &self.u_ref
     }
 
-    fn output_error<S>(&self, state: &S, k: usize, buf: &mut [f64; MAX_OUTPUTS]) -> usize
+    /// `||y(x) - r_row||^2_W`, with `y` written to a stack buffer of `N >= n_y` elements (a
+    /// small `N` keeps the buffer's initialisation cheap in the common low-dimensional case).
+    fn tracking_term<S, const N: usize>(&self, w: &[f64], state: &S, k: usize) -> f64
     where
         F: Fn(&S, &mut [f64]),
     {
         let n_y = self.n_y;
-        (self.output)(state, &mut buf[..n_y]);
+        let mut buf = [0.0; N];
+        let e = &mut buf[..n_y];
+        (self.output)(state, e);
         let row = k.min(self.horizon - 1);
-        for (e, r) in buf[..n_y]
+        for (e, r) in e
             .iter_mut()
             .zip(&self.reference[row * n_y..(row + 1) * n_y])
         {
             *e -= r;
         }
-        n_y
+        quadratic_form(w, e)
+    }
+
+    fn tracking<S>(&self, w: &[f64], state: &S, k: usize) -> f64
+    where
+        F: Fn(&S, &mut [f64]),
+    {
+        match self.n_y {
+            1 => self.tracking_term::<S, 1>(w, state, k),
+            2..=4 => self.tracking_term::<S, 4>(w, state, k),
+            _ => self.tracking_term::<S, MAX_OUTPUTS>(w, state, k),
+        }
     }
 }
 
@@ -188,28 +203,28 @@ where
     F: Fn(&S, &mut [f64]) + Send + Sync,
 {
     fn stage(&self, next_state: &S, control: &[f64], k: usize, _forecast: &Forecast) -> f64 {
-        let mut buf = [0.0; MAX_OUTPUTS];
-        let n_y = self.output_error(next_state, k, &mut buf);
-        let tracking = quadratic_form(&self.q, &buf[..n_y]);
+        let tracking = self.tracking(&self.q, next_state, k);
         let n_u = self.u_ref.len();
-        let mut input = 0.0;
-        for i in 0..n_u {
-            let di = control[i] - self.u_ref[i];
-            for j in 0..n_u {
-                input += di * self.p[i * n_u + j] * (control[j] - self.u_ref[j]);
+        let input = if n_u == 1 {
+            let du = control[0] - self.u_ref[0];
+            self.p[0] * du * du
+        } else {
+            let mut acc = 0.0;
+            for i in 0..n_u {
+                let di = control[i] - self.u_ref[i];
+                for j in 0..n_u {
+                    acc += di * self.p[i * n_u + j] * (control[j] - self.u_ref[j]);
+                }
             }
-        }
+            acc
+        };
         tracking + input
     }
 
     fn terminal(&self, final_state: &S, _forecast: &Forecast) -> f64 {
         match &self.q_terminal {
             None => 0.0,
-            Some(qt) => {
-                let mut buf = [0.0; MAX_OUTPUTS];
-                let n_y = self.output_error(final_state, self.horizon - 1, &mut buf);
-                quadratic_form(qt, &buf[..n_y])
-            }
+            Some(qt) => self.tracking(qt, final_state, self.horizon - 1),
         }
     }
 }
@@ -217,6 +232,10 @@ where
 /// `e^T W e` for a row-major square `W`.
 fn quadratic_form(w: &[f64], e: &[f64]) -> f64 {
     let n = e.len();
+    if n == 1 {
+        // The common scalar case, without loop overhead.
+        return w[0] * e[0] * e[0];
+    }
     let mut acc = 0.0;
     for i in 0..n {
         let mut row = 0.0;

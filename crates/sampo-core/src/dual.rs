@@ -99,6 +99,7 @@ impl DualSettings {
 pub struct Dual {
     settings: DualSettings,
     multipliers: Vec<f64>,
+    any_positive: bool,
 }
 
 impl Dual {
@@ -108,6 +109,7 @@ impl Dual {
         Ok(Self {
             settings,
             multipliers: vec![0.0; components],
+            any_positive: false,
         })
     }
 
@@ -121,14 +123,28 @@ impl Dual {
         &self.multipliers
     }
 
+    /// The penalty and the total violation of one row (see [`penalty_and_violation`]).
+    pub(crate) fn penalty_and_violation(&self, row: &[f64]) -> (f64, f64) {
+        penalty_and_violation(&self.multipliers, self.any_positive, row)
+    }
+
     /// Sets all multipliers to 0.
     pub fn reset(&mut self) {
         self.multipliers.fill(0.0);
+        self.any_positive = false;
     }
 
     /// The penalty `sum_j nu_j max(C_j, 0)` of one sample's constraint values; `NaN` values of
     /// `C` make the penalty `NaN` (the sample is then invalid).
     pub fn penalty(&self, constraint_values: &[f64]) -> f64 {
+        if !self.any_positive {
+            // All multipliers 0: only NaN detection remains.
+            return if constraint_values.iter().any(|c| c.is_nan()) {
+                f64::NAN
+            } else {
+                0.0
+            };
+        }
         let mut p = 0.0;
         for (nu, &c) in self.multipliers.iter().zip(constraint_values) {
             if c.is_nan() {
@@ -142,8 +158,8 @@ impl Dual {
     }
 
     /// One ascent step with the step size of `iteration`: `constraint_values` holds one row of
-    /// `C` per sample (row-major, rows with a non-finite value are skipped); rows with
-    /// `valid[m] == false` are skipped too.
+    /// `C` per sample (row-major); rows with `valid[m] == false` are skipped and non-finite
+    /// components are ignored.
     pub fn update(&mut self, iteration: usize, constraint_values: &[f64], valid: &[bool]) {
         let n_c = self.multipliers.len();
         if n_c == 0 {
@@ -154,18 +170,39 @@ impl Dual {
             return;
         }
         let cap = self.settings.max_multiplier;
-        for (row, _) in constraint_values
-            .chunks_exact(n_c)
-            .zip(valid)
-            .filter(|(row, ok)| **ok && row.iter().all(|c| c.is_finite()))
-        {
+        for (m, _) in valid.iter().enumerate().filter(|(_, ok)| **ok) {
+            let row = &constraint_values[m * n_c..(m + 1) * n_c];
             for (nu, &c) in self.multipliers.iter_mut().zip(row) {
-                if c > 0.0 {
+                // `c > 0` is false for NaN; violations are rare, so test that first.
+                if c > 0.0 && c != f64::INFINITY {
                     *nu = (*nu + beta * c).min(cap);
+                    self.any_positive = true;
                 }
             }
         }
     }
+}
+
+/// The penalty `sum_j nu_j max(C_j, 0)` and the total violation `sum_j max(C_j, 0)` of one
+/// row in one pass; both `NaN` if any component is NaN.
+pub(crate) fn penalty_and_violation(
+    multipliers: &[f64],
+    any_positive: bool,
+    row: &[f64],
+) -> (f64, f64) {
+    let mut penalty = 0.0;
+    let mut violation = 0.0;
+    for (j, &c) in row.iter().enumerate() {
+        if c > 0.0 {
+            violation += c;
+            if any_positive {
+                penalty += multipliers[j] * c;
+            }
+        } else if c.is_nan() {
+            return (f64::NAN, f64::NAN);
+        }
+    }
+    (penalty, violation)
 }
 
 /// Total positive part `sum_j max(C_j, 0)` of one constraint row (non-finite rows give `NaN`).

@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 
 use crate::constraint::Constraint;
 use crate::cost::Cost;
-use crate::dual::{Dual, total_violation};
+use crate::dual::Dual;
 use crate::dynamics::{Dynamics, Forecast};
 use crate::error::{Error, Result};
 use crate::policy::Policy;
@@ -204,11 +204,11 @@ pub struct McEmWorkspace<S> {
     constraint_values: Vec<f64>,
     states: Vec<S>,
     controls: Vec<f64>,
-    order: Vec<usize>,
+    order: Vec<(u64, u32)>,
     sorted_costs: Vec<f64>,
     sorted_weights: Vec<f64>,
     weights: Vec<f64>,
-    valid: Vec<bool>,
+    violating: Vec<bool>,
 }
 
 impl<S: Clone> McEmWorkspace<S> {
@@ -224,7 +224,7 @@ impl<S: Clone> McEmWorkspace<S> {
             sorted_costs: Vec::new(),
             sorted_weights: Vec::new(),
             weights: Vec::new(),
-            valid: Vec::new(),
+            violating: Vec::new(),
         }
     }
 
@@ -256,11 +256,11 @@ impl<S: Clone> McEmWorkspace<S> {
         resize(&mut self.sorted_costs, m);
         resize(&mut self.sorted_weights, m);
         resize(&mut self.weights, m);
-        if self.valid.len() != m {
-            self.valid.resize(m, false);
+        if self.violating.len() != m {
+            self.violating.resize(m, false);
         }
         if self.order.len() != m {
-            self.order.resize(m, 0);
+            self.order.resize(m, (0, 0));
         }
         if self.states.len() != m {
             self.states.resize(m, x0.clone());
@@ -333,7 +333,10 @@ where
                 .chunks_exact_mut(n_u)
                 .zip(b.samples.chunks_exact(d))
             {
-                control.copy_from_slice(&sample[k * n_u..(k + 1) * n_u]);
+                // Element-wise: n_u is tiny, `copy_from_slice` would call memcpy per sample.
+                for (c, s) in control.iter_mut().zip(&sample[k * n_u..(k + 1) * n_u]) {
+                    *c = *s;
+                }
             }
             self.problem
                 .dynamics
@@ -463,13 +466,14 @@ impl<W: Weighting> McEm<W> {
             let mut violation_sum = 0.0;
             for s in 0..m {
                 let row = &ws.constraint_values[s * n_c..(s + 1) * n_c];
-                let total = ws.costs[s] + dual.penalty(row);
-                let violation = total_violation(row);
+                let (penalty, violation) = dual.penalty_and_violation(row);
+                let total = ws.costs[s] + penalty;
                 let ok = total.is_finite() && violation.is_finite();
                 ws.costs[s] = if ok { total } else { f64::NAN };
-                ws.valid[s] = ok;
+                // Only violating valid samples move the multipliers: skip the others' rows.
+                ws.violating[s] = ok && violation > 0.0;
                 if ok {
-                    ws.order[valid_count] = s;
+                    ws.order[valid_count] = (sort_key(total), s as u32);
                     valid_count += 1;
                     violation_sum += violation;
                 }
@@ -485,10 +489,11 @@ impl<W: Weighting> McEm<W> {
                 break;
             }
             let costs = &ws.costs;
+            // Ties are broken by the sample index: the ranking is a total order.
             let order = &mut ws.order[..valid_count];
-            order.sort_unstable_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b)));
-            for (sorted, &s) in ws.sorted_costs.iter_mut().zip(order.iter()) {
-                *sorted = costs[s];
+            order.sort_unstable();
+            for (sorted, &(_, s)) in ws.sorted_costs.iter_mut().zip(order.iter()) {
+                *sorted = costs[s as usize];
             }
             self.weighting.weights(
                 &ws.sorted_costs[..valid_count],
@@ -496,8 +501,8 @@ impl<W: Weighting> McEm<W> {
                 &mut ws.sorted_weights[..valid_count],
             );
             ws.weights.fill(0.0);
-            for (&w, &s) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
-                ws.weights[s] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
+            for (&w, &(_, s)) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
+                ws.weights[s as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
             }
             outcome.best_cost = ws.sorted_costs[0];
             outcome.mean_cost =
@@ -508,7 +513,7 @@ impl<W: Weighting> McEm<W> {
             let fit = policy.fit(&ws.samples, &ws.weights);
             outcome.effective_samples = fit.effective_samples;
             outcome.cholesky_failures += fit.cholesky_failures;
-            dual.update(iteration, &ws.constraint_values, &ws.valid);
+            dual.update(iteration, &ws.constraint_values, &ws.violating);
 
             observer.on_iteration(&IterationInfo {
                 control_step: input.control_step,
@@ -528,6 +533,17 @@ impl<W: Weighting> McEm<W> {
             }
         }
         outcome
+    }
+}
+
+/// An unsigned key with the order of `f64::total_cmp`, so that sorting `(key, index)` pairs
+/// ranks costs without an indirect comparison.
+fn sort_key(cost: f64) -> u64 {
+    let bits = cost.to_bits();
+    if bits >> 63 == 1 {
+        !bits
+    } else {
+        bits | (1 << 63)
     }
 }
 

@@ -3,12 +3,50 @@
 //!
 //! Every sample draws its numbers from its own stream, so a sample gets the same numbers whichever
 //! thread evaluates it and in whatever order: results are bit-identical for any thread count.
-//! The stream key is hashed with SplitMix64 into the 256-bit key of a ChaCha8 generator.
+//!
+//! # The generator
+//! The stream key is hashed with the SplitMix64 finaliser into a 64-bit stream seed; the stream's
+//! `i`-th output is the SplitMix64 output for the counter `seed + (i + 1) * gamma` (Steele, Lea
+//! and Flood, 2014). Setting up a stream costs three hash rounds and each draw about a
+//! nanosecond, with no buffer to refill: a ChaCha8 generator would spend ~250 cycles per sample
+//! on its key setup and first 256-byte block, more than the optimizer's whole per-sample budget
+//! at the paper's settings (50 samples x 5 iterations in 20 us). SplitMix64 passes BigCrush and
+//! is ample for Monte-Carlo sampling; nothing here is meant for cryptography. The streams are
+//! portable (pure integer arithmetic), so results are the same on every platform.
 
-use rand::SeedableRng;
+use rand::RngCore;
 
-/// The generator every sample draws from.
-pub type SampleRng = rand_chacha::ChaCha8Rng;
+/// The generator every sample draws from: a SplitMix64 counter stream.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SampleRng {
+    state: u64,
+}
+
+impl SampleRng {
+    /// A stream starting from a 64-bit seed (use [`StreamKey::rng`] for the optimizer's
+    /// streams).
+    pub fn from_seed_u64(seed: u64) -> Self {
+        Self { state: seed }
+    }
+}
+
+impl RngCore for SampleRng {
+    fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(GOLDEN_GAMMA);
+        mix(self.state)
+    }
+
+    fn fill_bytes(&mut self, dest: &mut [u8]) {
+        for chunk in dest.chunks_mut(8) {
+            let bytes = self.next_u64().to_le_bytes();
+            chunk.copy_from_slice(&bytes[..chunk.len()]);
+        }
+    }
+}
 
 /// Identifies one random stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -26,22 +64,15 @@ pub struct StreamKey {
 impl StreamKey {
     /// The generator of this stream.
     pub fn rng(&self) -> SampleRng {
-        SampleRng::from_seed(self.key_bytes())
+        SampleRng::from_seed_u64(self.stream_seed())
     }
 
-    /// The 32-byte ChaCha key of this stream.
-    pub fn key_bytes(&self) -> [u8; 32] {
-        // Chain the fields through the mixer so that nearby keys give unrelated streams.
+    /// The 64-bit seed of this stream: the fields chained through the mixer, so that nearby keys
+    /// give unrelated streams.
+    pub fn stream_seed(&self) -> u64 {
         let mut h = splitmix64(self.seed ^ 0x5EED_5A4D_0000_0001);
         h = splitmix64(h ^ self.control_step);
-        h = splitmix64(h ^ ((u64::from(self.iteration) << 32) | u64::from(self.sample)));
-        let mut bytes = [0u8; 32];
-        let mut state = h;
-        for chunk in bytes.chunks_exact_mut(8) {
-            state = state.wrapping_add(GOLDEN_GAMMA);
-            chunk.copy_from_slice(&mix(state).to_le_bytes());
-        }
-        bytes
+        splitmix64(h ^ ((u64::from(self.iteration) << 32) | u64::from(self.sample)))
     }
 }
 

@@ -58,14 +58,15 @@ fn dual_ascends_on_violations_only() {
     // Two samples: violations (1, -1) and (3, 2); iteration 0 uses beta = 0.5.
     dual.update(0, &[1.0, -1.0, 3.0, 2.0], &[true, true]);
     assert_eq!(dual.multipliers(), &[2.0, 1.0]);
-    // Iteration 1 uses beta = 0.25; invalid samples and non-finite rows are skipped.
+    // Iteration 1 uses beta = 0.25; invalid samples and non-finite components are skipped.
     dual.update(
         1,
-        &[4.0, 4.0, f64::NAN, 8.0, 100.0, 100.0],
-        &[true, true, false],
+        &[4.0, 4.0, f64::NAN, 8.0, 100.0, 100.0, f64::INFINITY, 0.0],
+        &[true, true, false, true],
     );
-    assert_eq!(dual.multipliers(), &[3.0, 2.0]);
+    assert_eq!(dual.multipliers(), &[3.0, 4.0]);
     assert_eq!(dual.penalty(&[1.0, -5.0]), 3.0);
+    assert_eq!(dual.penalty(&[1.0, 0.5]), 5.0);
     assert!(dual.penalty(&[f64::NAN, 0.0]).is_nan());
     // The cap keeps the multipliers finite.
     dual.update(0, &[f64::MAX, f64::MAX], &[true]);
