@@ -111,5 +111,11 @@ fn scaling(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, paper_settings, scaling);
+// The macro generates an undocumented function.
+#[allow(missing_docs)]
+mod group {
+    use super::*;
+    criterion_group!(benches, paper_settings, scaling);
+}
+use group::benches;
 criterion_main!(benches);

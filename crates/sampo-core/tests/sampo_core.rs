@@ -1,5 +1,8 @@
 //! The integration tests of sampo-core, one binary with a module per topic.
 
+// Index loops mirror the matrix formulas of the test systems.
+#![allow(clippy::needless_range_loop)]
+
 #[path = "sampo_core/common.rs"]
 mod common;
 

@@ -231,6 +231,8 @@ impl Weighting for Box<dyn WeightingBox> {
     }
 }
 
+// The output map must match the state type `Vec<f64>` exactly.
+#[allow(clippy::ptr_arg)]
 fn y_vec(x: &Vec<f64>, y: &mut [f64]) {
     y[0] = x[0];
 }
