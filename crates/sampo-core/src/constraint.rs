@@ -206,14 +206,14 @@ impl Constraint for BoxRate {
         let n_u = self.bounds.dim();
         let horizon = inputs.len() / n_u;
         let (box_part, rate_part) = out.split_at_mut(2 * horizon * n_u);
-        // Row by row: no `idx % n_u` division per element.
-        for (row, c_row) in inputs
-            .chunks_exact(n_u)
-            .zip(box_part.chunks_exact_mut(2 * n_u))
-        {
+        // Plain index loops: this runs for every sample of every iteration.
+        let (upper, lower) = (&self.bounds.upper[..n_u], &self.bounds.lower[..n_u]);
+        for k in 0..horizon {
+            let row = &inputs[k * n_u..(k + 1) * n_u];
+            let c_row = &mut box_part[2 * k * n_u..2 * (k + 1) * n_u];
             for i in 0..n_u {
-                c_row[2 * i] = row[i] - self.bounds.upper[i];
-                c_row[2 * i + 1] = self.bounds.lower[i] - row[i];
+                c_row[2 * i] = row[i] - upper[i];
+                c_row[2 * i + 1] = lower[i] - row[i];
             }
         }
         if let Some(rate) = &self.rate {
