@@ -396,10 +396,10 @@ impl<W: Weighting> McEm<W> {
     /// Runs up to `M_I` iterations from the policy's current distribution, updating `policy` and
     /// `dual` in place.
     ///
-    /// # Panics
-    /// If the dimensions of the pieces disagree (the policy's `control_dim` differs from the
-    /// dynamics', or `dual` has a different number of components than the constraint):
-    /// [`crate::RecedingHorizon::new`] checks them once with typed errors.
+    /// Fails with [`Error::DimensionMismatch`] when the pieces disagree (the policy's
+    /// `control_dim` differs from the dynamics', `dual` has another number of components than
+    /// the constraint, or the previous input has the wrong length); running out of iterations or
+    /// time, or numerical trouble, is a [`Status`] in the [`Outcome`], not an error.
     pub fn optimize<D, C, K, P>(
         &self,
         problem: &Problem<D, C, K>,
@@ -408,7 +408,7 @@ impl<W: Weighting> McEm<W> {
         workspace: &mut McEmWorkspace<D::State>,
         input: &StepInput<'_, D::State>,
         observer: &mut dyn Observer,
-    ) -> Outcome
+    ) -> Result<Outcome>
     where
         D: Dynamics,
         C: Cost<D::State>,
@@ -419,16 +419,22 @@ impl<W: Weighting> McEm<W> {
         let d = policy.dim();
         let n_u = policy.control_dim();
         let n_c = problem.constraint.components(policy.horizon());
-        assert_eq!(
-            n_u,
-            problem.dynamics.control_dim(),
-            "policy and dynamics disagree on n_u"
-        );
-        assert_eq!(
-            n_c,
-            dual.multipliers().len(),
-            "dual and constraint disagree on components"
-        );
+        let check = |field: &'static str, expected: usize, found: usize| {
+            if expected == found {
+                Ok(())
+            } else {
+                Err(Error::DimensionMismatch {
+                    field,
+                    expected,
+                    found,
+                })
+            }
+        };
+        check("policy control_dim", problem.dynamics.control_dim(), n_u)?;
+        check("dual multipliers", n_c, dual.multipliers().len())?;
+        if let Some(previous) = input.previous_input {
+            check("previous_input", n_u, previous.len())?;
+        }
         workspace.prepare(m, d, n_u, n_c, input.state);
 
         let mut outcome = Outcome {
@@ -532,7 +538,7 @@ impl<W: Weighting> McEm<W> {
                 break;
             }
         }
-        outcome
+        Ok(outcome)
     }
 }
 

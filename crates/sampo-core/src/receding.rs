@@ -14,7 +14,7 @@ use crate::dual::{Dual, DualSettings, total_violation};
 use crate::dynamics::{Dynamics, Forecast};
 use crate::error::{Error, Result};
 use crate::mcem::{
-    McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Problem, Status, StepInput,
+    McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Problem, Status, StepInput,
 };
 use crate::policy::{Policy, TailFill};
 use crate::weighting::Weighting;
@@ -297,6 +297,18 @@ where
             &input,
             observer,
         );
+        // `new` checked every dimension and nothing can change them since, so the error arm is
+        // unreachable in practice; it still ends in the safe fallback rather than a panic.
+        let outcome = outcome.unwrap_or(Outcome {
+            status: Status::NumericalError,
+            iterations: 0,
+            best_cost: f64::NAN,
+            mean_cost: f64::NAN,
+            effective_samples: 0.0,
+            invalid_samples: 0,
+            sample_violation: f64::NAN,
+            cholesky_failures: 0,
+        });
         let mut status = outcome.status;
 
         // The mean's violation before projection, then the projection and the hard clamp.

@@ -90,14 +90,16 @@ fn first_input_error(samples: usize, seed: u64) -> f64 {
         control_step: 0,
         deadline: None,
     };
-    optimizer.optimize(
-        &problem,
-        &mut policy,
-        &mut dual,
-        &mut ws,
-        &input,
-        &mut NoObserver,
-    );
+    optimizer
+        .optimize(
+            &problem,
+            &mut policy,
+            &mut dual,
+            &mut ws,
+            &input,
+            &mut NoObserver,
+        )
+        .unwrap();
     (policy.mean()[0] - exact[0]).abs()
 }
 
@@ -117,4 +119,74 @@ fn first_input_converges_to_the_exact_qp_optimum() {
     // (the optimum itself is about -3).
     assert!(errors[1] < errors[0] && errors[2] < errors[1], "{errors:?}");
     assert!(errors[2] < 1e-4, "{errors:?}");
+}
+
+#[test]
+fn optimize_reports_mismatched_dimensions_as_errors() {
+    let sys = double_integrator();
+    let cost = QuadraticTracking::new(
+        |x: &Vec<f64>, y: &mut [f64]| y[0] = x[0],
+        vec![1.0],
+        vec![P_WEIGHT],
+        vec![0.0],
+        HORIZON,
+    )
+    .unwrap();
+    let problem = Problem {
+        dynamics: sys,
+        cost,
+        constraint: Unconstrained,
+    };
+    let mut policy = FullGaussian::new(GaussianSettings {
+        horizon: HORIZON,
+        ..GaussianSettings::default()
+    })
+    .unwrap();
+    let optimizer = McEm::new(McEmSettings::default(), SigmoidRankElites::default()).unwrap();
+    let mut ws = McEmWorkspace::new();
+    let forecast = sampo_core::Forecast::none();
+    let x0 = vec![1.0, 0.0];
+    let input = StepInput {
+        state: &x0,
+        forecast: &forecast,
+        previous_input: Some(&[0.0, 0.0]),
+        control_step: 0,
+        deadline: None,
+    };
+    let mut dual = Dual::new(DualSettings::default(), 0).unwrap();
+    assert_eq!(
+        optimizer.optimize(
+            &problem,
+            &mut policy,
+            &mut dual,
+            &mut ws,
+            &input,
+            &mut NoObserver
+        ),
+        Err(sampo_core::Error::DimensionMismatch {
+            field: "previous_input",
+            expected: 1,
+            found: 2
+        })
+    );
+    let input = StepInput {
+        previous_input: None,
+        ..input
+    };
+    let mut dual = Dual::new(DualSettings::default(), 3).unwrap();
+    assert_eq!(
+        optimizer.optimize(
+            &problem,
+            &mut policy,
+            &mut dual,
+            &mut ws,
+            &input,
+            &mut NoObserver
+        ),
+        Err(sampo_core::Error::DimensionMismatch {
+            field: "dual multipliers",
+            expected: 0,
+            found: 3
+        })
+    );
 }
