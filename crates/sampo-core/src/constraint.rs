@@ -206,14 +206,16 @@ impl Constraint for BoxRate {
         let n_u = self.bounds.dim();
         let horizon = inputs.len() / n_u;
         let (box_part, rate_part) = out.split_at_mut(2 * horizon * n_u);
-        // Plain index loops: this runs for every sample of every iteration.
+        // This runs for every sample of every iteration: one pass, the input index cycles
+        // without a division.
         let (upper, lower) = (&self.bounds.upper[..n_u], &self.bounds.lower[..n_u]);
-        for k in 0..horizon {
-            let row = &inputs[k * n_u..(k + 1) * n_u];
-            let c_row = &mut box_part[2 * k * n_u..2 * (k + 1) * n_u];
-            for i in 0..n_u {
-                c_row[2 * i] = row[i] - upper[i];
-                c_row[2 * i + 1] = lower[i] - row[i];
+        let mut i = 0;
+        for (&u, c) in inputs.iter().zip(box_part.chunks_exact_mut(2)) {
+            c[0] = u - upper[i];
+            c[1] = lower[i] - u;
+            i += 1;
+            if i == n_u {
+                i = 0;
             }
         }
         if let Some(rate) = &self.rate {

@@ -186,12 +186,18 @@ impl<F> QuadraticTracking<F> {
         quadratic_form(w, e)
     }
 
+    #[inline]
     fn tracking<S>(&self, w: &[f64], state: &S, k: usize) -> f64
     where
         F: Fn(&S, &mut [f64]),
     {
         match self.n_y {
-            1 => self.tracking_term::<S, 1>(w, state, k),
+            1 => {
+                let mut y = [0.0];
+                (self.output)(state, &mut y);
+                let e = y[0] - self.reference[k.min(self.horizon - 1)];
+                w[0] * e * e
+            }
             2..=4 => self.tracking_term::<S, 4>(w, state, k),
             _ => self.tracking_term::<S, MAX_OUTPUTS>(w, state, k),
         }
@@ -202,6 +208,7 @@ impl<S, F> Cost<S> for QuadraticTracking<F>
 where
     F: Fn(&S, &mut [f64]) + Send + Sync,
 {
+    #[inline]
     fn stage(&self, next_state: &S, control: &[f64], k: usize, _forecast: &Forecast) -> f64 {
         let tracking = self.tracking(&self.q, next_state, k);
         let n_u = self.u_ref.len();
