@@ -327,27 +327,31 @@ where
             state.clone_from(self.input.state);
         }
         b.costs.fill(0.0);
+        let count = b.costs.len();
+        let (samples, controls) = (&*b.samples, &mut *b.controls);
         for k in 0..horizon {
-            for (control, sample) in b
-                .controls
-                .chunks_exact_mut(n_u)
-                .zip(b.samples.chunks_exact(d))
-            {
-                // Element-wise: n_u is tiny, `copy_from_slice` would call memcpy per sample.
-                for (c, s) in control.iter_mut().zip(&sample[k * n_u..(k + 1) * n_u]) {
-                    *c = *s;
+            // Gather the inputs of step k (index loops: n_u is tiny and this is the hot path).
+            if n_u == 1 {
+                for j in 0..count {
+                    controls[j] = samples[j * d + k];
+                }
+            } else {
+                for j in 0..count {
+                    for i in 0..n_u {
+                        controls[j * n_u + i] = samples[j * d + k * n_u + i];
+                    }
                 }
             }
             self.problem
                 .dynamics
-                .step_batch(b.states, b.controls, k, forecast);
-            for ((cost, state), control) in b
-                .costs
-                .iter_mut()
-                .zip(b.states.iter())
-                .zip(b.controls.chunks_exact(n_u))
-            {
-                *cost += self.problem.cost.stage(state, control, k, forecast);
+                .step_batch(b.states, controls, k, forecast);
+            for j in 0..count {
+                b.costs[j] += self.problem.cost.stage(
+                    &b.states[j],
+                    &controls[j * n_u..(j + 1) * n_u],
+                    k,
+                    forecast,
+                );
             }
         }
         for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
