@@ -206,10 +206,17 @@ impl Constraint for BoxRate {
         let n_u = self.bounds.dim();
         let horizon = inputs.len() / n_u;
         let (box_part, rate_part) = out.split_at_mut(2 * horizon * n_u);
-        for (idx, (&u, c)) in inputs.iter().zip(box_part.chunks_exact_mut(2)).enumerate() {
-            let i = idx % n_u;
-            c[0] = u - self.bounds.upper[i];
-            c[1] = self.bounds.lower[i] - u;
+        // This runs for every sample of every iteration: one pass, the input index cycles
+        // without a division.
+        let (upper, lower) = (&self.bounds.upper[..n_u], &self.bounds.lower[..n_u]);
+        let mut i = 0;
+        for (&u, c) in inputs.iter().zip(box_part.chunks_exact_mut(2)) {
+            c[0] = u - upper[i];
+            c[1] = lower[i] - u;
+            i += 1;
+            if i == n_u {
+                i = 0;
+            }
         }
         if let Some(rate) = &self.rate {
             for (idx, c) in rate_part.chunks_exact_mut(2).enumerate() {
