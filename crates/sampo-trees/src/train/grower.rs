@@ -238,6 +238,11 @@ impl Grower {
     fn find_best(&mut self, input: &GrowInput<'_>, leaf: usize) -> SplitInfo {
         let hist = &self.hists[leaf];
         let sums = self.leaf_sums[leaf];
+        if sums.count < 2 * input.rules.min_data_in_leaf.max(1) {
+            // No threshold can leave enough rows on both sides; the leaf will never be split,
+            // so its splittable flags are never read.
+            return SplitInfo::NONE;
+        }
         let flags = &mut self.splittable[leaf * self.num_features..(leaf + 1) * self.num_features];
         let mut best = SplitInfo::NONE;
         for &f in input.features {

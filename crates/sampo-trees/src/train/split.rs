@@ -133,7 +133,8 @@ pub(crate) fn best_threshold(
 /// Count of a bin from its hessian, as LightGBM estimates it (`round(hess * num_data / sum_hess)`).
 #[inline]
 fn bin_count(hess: f64, count_factor: f64) -> usize {
-    (hess * count_factor + 0.5).floor().max(0.0) as usize
+    // LightGBM's `RoundInt`: add one half and truncate (saturating at 0 for negatives).
+    (hess * count_factor + 0.5) as usize
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -189,6 +190,11 @@ fn scan_reverse(
     let mut scan_best = None;
     for bin in (1..=top).rev() {
         let b = hist[bin];
+        if b.hess == 0.0 && b.grad == 0.0 {
+            // An empty bin changes no sum: the candidate equals the previous one, which was
+            // either skipped for the same reason or cannot be beaten by an equal gain.
+            continue;
+        }
         right.grad += b.grad;
         right.hess += b.hess;
         right.count += bin_count(b.hess, count_factor);
@@ -251,6 +257,9 @@ fn scan_forward(
     };
     let mut scan_best = None;
     for (bin, b) in hist[..hist.len() - 1].iter().enumerate() {
+        if b.hess == 0.0 && b.grad == 0.0 {
+            continue; // as in `scan_reverse`
+        }
         left.grad += b.grad;
         left.hess += b.hess;
         left.count += bin_count(b.hess, count_factor);
