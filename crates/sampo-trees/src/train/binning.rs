@@ -330,8 +330,9 @@ fn greedy_find_bin(
         }
     }
     mean_bin_size = rest_sample_cnt as f64 / rest_bin_cnt as f64;
-    let mut upper = vec![f64::INFINITY; max_bin];
-    let mut lower = vec![f64::INFINITY; max_bin];
+    // One spare entry: with `max_bin == 1` LightGBM writes `lower[1]` before its loop ends.
+    let mut upper = vec![f64::INFINITY; max_bin + 1];
+    let mut lower = vec![f64::INFINITY; max_bin + 1];
     let mut bin_cnt = 0;
     lower[0] = distinct[0];
     let mut in_bin = 0usize;
@@ -487,6 +488,42 @@ mod tests {
         assert_eq!(format_g17(-123456.0), "-123456");
         assert_eq!(format_g17(1e17), "1e+17");
         assert_eq!(format_g17(0.0001), "0.0001");
+    }
+
+    #[test]
+    fn tiny_bin_budgets_do_not_overflow() {
+        // Negative values, zeros, positives and NaN with 2..=4 bins exercise one-bin sides.
+        let sample: Vec<f64> = (0..60)
+            .map(|i| match i % 4 {
+                0 => -(i as f64),
+                1 => 0.0,
+                2 => i as f64,
+                _ => f64::NAN,
+            })
+            .collect();
+        for max_bin in 2..=4 {
+            let m = BinMapper::find(&sample, max_bin, 3, 1, true);
+            assert!(m.num_bins() <= max_bin, "{max_bin}: {:?}", m.upper_bounds);
+            assert_eq!(m.nan_bin(), Some(m.num_bins() as u32 - 1));
+        }
+    }
+
+    #[test]
+    fn many_distinct_values_get_at_most_max_bin_bins() {
+        let sample: Vec<f64> = (0..5000)
+            .map(|i| ((i * 7919) % 5000) as f64 / 5000.0 - 0.3)
+            .collect();
+        for max_bin in [2, 3, 16, 255] {
+            let m = BinMapper::find(&sample, max_bin, 3, 20, true);
+            assert!(m.num_bins() <= max_bin);
+            assert!(m.upper_bounds.windows(2).all(|w| w[0] < w[1]));
+            // every value lands in the bin whose bounds enclose it
+            for &x in &sample {
+                let b = m.value_to_bin(x) as usize;
+                assert!(x <= m.upper_bounds[b]);
+                assert!(b == 0 || x > m.upper_bounds[b - 1]);
+            }
+        }
     }
 
     #[test]

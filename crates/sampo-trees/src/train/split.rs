@@ -149,7 +149,8 @@ fn consider(
     scan_best: &mut Option<(f64, SplitInfo)>,
 ) {
     let gain = rules.leaf_gain(left.grad, left.hess) + rules.leaf_gain(right.grad, right.hess);
-    if gain <= min_gain_shift {
+    // Written so that a NaN gain (possible only with both hessian limits at 0) is rejected.
+    if gain.is_nan() || gain <= min_gain_shift {
         return;
     }
     if scan_best.is_none_or(|(g, _)| gain > g) {

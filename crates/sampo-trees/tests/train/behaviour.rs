@@ -256,7 +256,7 @@ fn bin_construction_sample_is_seeded() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
 
     /// Any small dataset trains without error into a well-formed, finite model.
     #[test]
@@ -269,7 +269,8 @@ proptest! {
         max_depth in proptest::option::of(1usize..6),
         min_data_in_leaf in 0usize..10,
         lambda_l2 in 0.0f64..5.0,
-        max_bin in 2usize..300,
+        max_bin in prop_oneof![2usize..6, 6usize..300],
+        min_sum_hessian_in_leaf in prop_oneof![Just(0.0), Just(1e-3), 0.0f64..10.0],
     ) {
         let features: Vec<f64> = rows.iter().flat_map(|r| [r.0, r.1]).collect();
         let targets: Vec<f64> = rows.iter().map(|r| r.2).collect();
@@ -280,6 +281,8 @@ proptest! {
             min_data_in_leaf,
             lambda_l2,
             max_bin,
+            min_sum_hessian_in_leaf,
+            min_data_in_bin: 1 + max_bin % 3,
             n_estimators: 8,
             ..GbdtParams::default()
         };
