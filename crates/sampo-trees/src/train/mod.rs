@@ -30,7 +30,15 @@
 //! # Determinism
 //! Every random draw comes from ChaCha8 seeded with `seed` (one stream per purpose). Histograms
 //! may be summed on several threads (rayon), one feature per task, each in row order, so the
-//! fitted model is bit-identical for any thread count.
+//! fitted model is bit-identical for any thread count. Training uses rayon's current pool; run
+//! it inside `rayon::ThreadPool::install` to bound the threads.
+//!
+//! # Agreement with LightGBM
+//! Labels and gradients are rounded to single precision as LightGBM stores them, ties are broken
+//! as LightGBM breaks them, and a feature on which a leaf had no split with positive gain is not
+//! tried again in that leaf's descendants (LightGBM's `is_splittable`). On the committed fixtures
+//! (`tests/data/train/`) the fitted models predict bit-identically to LightGBM 4.7's on held-out
+//! data without missing values, and within 0.001% in held-out MSE with missing values.
 //!
 //! # Example
 //! ```
