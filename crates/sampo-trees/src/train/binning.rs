@@ -15,6 +15,9 @@ use crate::model::MissingType;
 /// (1.0000000180025095e-35). Values within it count as zero and bound the zero bin.
 pub(crate) const ZERO_THRESHOLD: f64 = 1e-35_f32 as f64;
 
+/// LightGBM's `kSparseThreshold`.
+const SPARSE_THRESHOLD: f64 = 0.7;
+
 /// Largest magnitude LightGBM writes as a threshold (`Common::AvoidInf`).
 const THRESHOLD_LIMIT: f64 = 1e300;
 
@@ -28,6 +31,10 @@ pub(crate) struct BinMapper {
     max_value: f64,
     /// True when no split on this feature can satisfy `min_data_in_leaf` (LightGBM's pre-filter).
     trivial: bool,
+    /// LightGBM's `most_freq_bin`: the fullest bin, or the bin of zero unless the fullest bin
+    /// holds at least 70% of the rows. LightGBM leaves bin 0 out of its histograms when it is the
+    /// most frequent one, which changes how a forward scan starts (see `split`).
+    most_freq_bin: u32,
 }
 
 impl BinMapper {
@@ -86,6 +93,7 @@ impl BinMapper {
             min_value,
             max_value,
             trivial: false,
+            most_freq_bin: 0,
         };
         let mut count_in_bin = vec![0usize; mapper.num_bins()];
         let mut bin = 0;
@@ -99,6 +107,21 @@ impl BinMapper {
             count_in_bin[mapper.num_bins() - 1] = na_count;
         }
         mapper.trivial = mapper.num_bins() <= 1 || !can_split(&count_in_bin, total, min_split_data);
+        if !mapper.trivial {
+            let default_bin = mapper.value_to_bin(0.0);
+            let mut most = 0;
+            for (bin, &c) in count_in_bin.iter().enumerate() {
+                if c > count_in_bin[most] {
+                    most = bin;
+                }
+            }
+            let sparse_rate = count_in_bin[most] as f64 / total as f64;
+            mapper.most_freq_bin = if most as u32 != default_bin && sparse_rate < SPARSE_THRESHOLD {
+                default_bin
+            } else {
+                most as u32
+            };
+        }
         mapper
     }
 
@@ -118,6 +141,12 @@ impl BinMapper {
     #[inline]
     pub(crate) fn is_trivial(&self) -> bool {
         self.trivial
+    }
+
+    /// LightGBM's most frequent bin (see the field).
+    #[inline]
+    pub(crate) fn most_freq_bin(&self) -> u32 {
+        self.most_freq_bin
     }
 
     /// The NaN bin, if the feature has one.

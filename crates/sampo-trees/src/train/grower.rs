@@ -7,7 +7,7 @@
 
 use super::binning::BinnedData;
 use super::histogram::{self, BinStats, HistogramLayout};
-use super::split::{self, LeafSums, SplitInfo, SplitRules};
+use super::split::{self, K_EPSILON, LeafSums, SplitInfo, SplitRules};
 
 /// Limits on the shape of a tree.
 #[derive(Debug, Clone, Copy)]
@@ -232,6 +232,20 @@ impl Grower {
             &self.ordered_hess,
             &mut self.hists[slot],
         );
+        let sums = self.leaf_sums[leaf];
+        for &f in input.features {
+            let most_freq = input.data.mappers[f].most_freq_bin();
+            if most_freq > 0 {
+                histogram::fix_most_freq_bin(
+                    input.layout,
+                    f,
+                    most_freq as usize,
+                    sums.grad,
+                    sums.hess,
+                    &mut self.hists[slot],
+                );
+            }
+        }
     }
 
     /// The best split of `leaf` over the features its parent could still split on.
@@ -308,16 +322,19 @@ impl Grower {
         self.leaf_parent[right_leaf] = node as i32;
         self.leaf_depth[leaf] += 1;
         self.leaf_depth[right_leaf] = self.leaf_depth[leaf];
+        // LightGBM takes `kEpsilon` off both children's hessian sums.
         self.leaf_sums[leaf] = LeafSums {
             grad: split.left.grad,
-            hess: split.left.hess,
+            hess: split.left.hess - K_EPSILON,
             count: split.left.count,
         };
         self.leaf_sums[right_leaf] = LeafSums {
             grad: split.right.grad,
-            hess: split.right.hess,
+            hess: split.right.hess - K_EPSILON,
             count: split.right.count,
         };
+        tree.leaf_hess[leaf] = self.leaf_sums[leaf].hess;
+        tree.leaf_hess[right_leaf] = self.leaf_sums[right_leaf].hess;
 
         // Stable partition of the leaf's rows: left rows in place, right rows via scratch.
         let begin = self.leaf_begin[leaf];

@@ -92,6 +92,30 @@ pub(crate) fn build(
     }
 }
 
+/// Recompute the most frequent bin of feature `f` as the leaf's sums minus every other bin, as
+/// LightGBM's `FixHistogram` does (its histograms leave that bin out), so that rounding agrees.
+pub(crate) fn fix_most_freq_bin(
+    layout: &HistogramLayout,
+    f: usize,
+    most_freq: usize,
+    grad_sum: f64,
+    hess_sum: f64,
+    hist: &mut [BinStats],
+) {
+    let bins = &mut hist[layout.offsets[f]..layout.offsets[f + 1]];
+    let mut fixed = BinStats {
+        grad: grad_sum,
+        hess: hess_sum,
+    };
+    for (i, b) in bins.iter().enumerate() {
+        if i != most_freq {
+            fixed.grad -= b.grad;
+            fixed.hess -= b.hess;
+        }
+    }
+    bins[most_freq] = fixed;
+}
+
 /// `larger = parent - smaller`, bin by bin, for the `features` (the parent is overwritten).
 pub(crate) fn subtract(
     layout: &HistogramLayout,

@@ -34,11 +34,12 @@
 //! it inside `rayon::ThreadPool::install` to bound the threads.
 //!
 //! # Agreement with LightGBM
-//! Labels and gradients are rounded to single precision as LightGBM stores them, ties are broken
-//! as LightGBM breaks them, and a feature on which a leaf had no split with positive gain is not
-//! tried again in that leaf's descendants (LightGBM's `is_splittable`). On the committed fixtures
-//! (`tests/data/train/`) the fitted models predict bit-identically to LightGBM 4.7's on held-out
-//! data without missing values, and within 0.001% in held-out MSE with missing values.
+//! Labels and gradients are rounded to single precision as LightGBM stores them, sums are formed
+//! in LightGBM's order (its `kEpsilon` seeds, its most-frequent-bin reconstruction), ties are
+//! broken as LightGBM breaks them, and a feature on which a leaf had no split with positive gain
+//! is not tried again in that leaf's descendants (LightGBM's `is_splittable`). On the committed
+//! fixtures (`tests/data/train/`) the fitted trees equal LightGBM 4.7's: held-out predictions are
+//! bit-identical without missing values and within 1e-14 with them.
 //!
 //! # Example
 //! ```

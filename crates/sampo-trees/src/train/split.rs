@@ -114,12 +114,15 @@ pub(crate) fn best_threshold(
     if mapper.missing_type() == MissingType::NaN && num_bins > 2 {
         // Missing values first on the left (reverse scan), then on the right (forward scan).
         splittable |= scan_reverse(feature, hist, leaf, rules, min_gain_shift, true, &mut best);
-        // Without missing rows in the leaf the forward scan only repeats partitions the reverse
-        // scan saw, with equal gain in exact arithmetic; LightGBM then keeps the reverse result,
-        // so skip it rather than let rounding pick a side.
-        if hist[num_bins - 1].hess > 0.0 {
-            splittable |= scan_forward(feature, hist, leaf, rules, min_gain_shift, &mut best);
-        }
+        splittable |= scan_forward(
+            feature,
+            hist,
+            mapper.most_freq_bin(),
+            leaf,
+            rules,
+            min_gain_shift,
+            &mut best,
+        );
     } else {
         splittable |= scan_reverse(feature, hist, leaf, rules, min_gain_shift, false, &mut best);
         if mapper.missing_type() == MissingType::NaN {
@@ -141,6 +144,7 @@ fn bin_count(hess: f64, count_factor: f64) -> usize {
 fn consider(
     feature: usize,
     threshold_bin: u32,
+    leaf: LeafSums,
     left: SideSums,
     right: SideSums,
     rules: &SplitRules,
@@ -154,6 +158,13 @@ fn consider(
         return;
     }
     if scan_best.is_none_or(|(g, _)| gain > g) {
+        // LightGBM scores a candidate with the scanned sums but records the right side as the
+        // leaf minus the left side; the leaf values and the children's sums come from those.
+        let right = SideSums {
+            grad: leaf.grad - left.grad,
+            hess: leaf.hess - left.hess,
+            count: right.count,
+        };
         *scan_best = Some((
             gain,
             SplitInfo {
@@ -165,6 +176,25 @@ fn consider(
                 right,
             },
         ));
+    }
+}
+
+/// Replace `best` by the scan's best if its raw gain beats `best`'s, compared as LightGBM does
+/// (`raw > best.gain + shift`, not on net gains, which can round differently); returns whether
+/// the scan found any candidate.
+fn keep_better(
+    scan_best: Option<(f64, SplitInfo)>,
+    min_gain_shift: f64,
+    best: &mut SplitInfo,
+) -> bool {
+    match scan_best {
+        Some((raw_gain, split)) => {
+            if raw_gain > best.gain + min_gain_shift {
+                *best = split;
+            }
+            true
+        }
+        None => false,
     }
 }
 
@@ -220,6 +250,7 @@ fn scan_reverse(
         consider(
             feature,
             bin as u32 - 1,
+            leaf,
             left,
             right,
             rules,
@@ -228,15 +259,7 @@ fn scan_reverse(
             &mut scan_best,
         );
     }
-    match scan_best {
-        Some((_, split)) => {
-            if split.gain > best.gain {
-                *best = split;
-            }
-            true
-        }
-        None => false,
-    }
+    keep_better(scan_best, min_gain_shift, best)
 }
 
 /// Returns whether any threshold had positive gain.
@@ -245,6 +268,7 @@ fn scan_reverse(
 fn scan_forward(
     feature: usize,
     hist: &[BinStats],
+    most_freq_bin: u32,
     leaf: LeafSums,
     rules: &SplitRules,
     min_gain_shift: f64,
@@ -257,49 +281,94 @@ fn scan_forward(
         count: 0,
     };
     let mut scan_best = None;
-    for (bin, b) in hist[..hist.len() - 1].iter().enumerate() {
-        if b.hess == 0.0 && b.grad == 0.0 {
-            continue; // as in `scan_reverse`
+    let mut first = 0;
+    let mut stopped = false;
+    if most_freq_bin == 0 {
+        // LightGBM has no histogram entry for bin 0 then: the left side starts as the leaf minus
+        // every other bin (rounding included), and bin 0's threshold is tried before any bin is
+        // added.
+        left.grad = leaf.grad;
+        left.hess = leaf.hess - K_EPSILON;
+        left.count = leaf.count;
+        for b in &hist[1..] {
+            left.grad -= b.grad;
+            left.hess -= b.hess;
+            left.count = left.count.saturating_sub(bin_count(b.hess, count_factor));
         }
-        left.grad += b.grad;
-        left.hess += b.hess;
-        left.count += bin_count(b.hess, count_factor);
-        if left.count < rules.min_data_in_leaf || left.hess < rules.min_sum_hessian_in_leaf {
-            continue;
-        }
-        let Some(right_count) = leaf.count.checked_sub(left.count) else {
-            break;
-        };
-        if right_count < rules.min_data_in_leaf {
-            break;
-        }
-        let right_hess = leaf.hess - left.hess;
-        if right_hess < rules.min_sum_hessian_in_leaf {
-            break;
-        }
-        let right = SideSums {
-            grad: leaf.grad - left.grad,
-            hess: right_hess,
-            count: right_count,
-        };
-        consider(
+        first = 1;
+        stopped = try_left(
             feature,
-            bin as u32,
+            0,
             left,
-            right,
+            leaf,
             rules,
             min_gain_shift,
-            false,
             &mut scan_best,
         );
     }
-    match scan_best {
-        Some((_, split)) => {
-            if split.gain > best.gain {
-                *best = split;
+    if !stopped {
+        for (bin, b) in hist[..hist.len() - 1].iter().enumerate().skip(first) {
+            if b.hess == 0.0 && b.grad == 0.0 {
+                continue; // as in `scan_reverse`
             }
-            true
+            left.grad += b.grad;
+            left.hess += b.hess;
+            left.count += bin_count(b.hess, count_factor);
+            if try_left(
+                feature,
+                bin as u32,
+                left,
+                leaf,
+                rules,
+                min_gain_shift,
+                &mut scan_best,
+            ) {
+                break;
+            }
         }
-        None => false,
     }
+    keep_better(scan_best, min_gain_shift, best)
+}
+
+/// Evaluate the forward-scan candidate with `left` on the left; true when the scan must stop
+/// (the right side has become too small).
+fn try_left(
+    feature: usize,
+    threshold_bin: u32,
+    left: SideSums,
+    leaf: LeafSums,
+    rules: &SplitRules,
+    min_gain_shift: f64,
+    scan_best: &mut Option<(f64, SplitInfo)>,
+) -> bool {
+    if left.count < rules.min_data_in_leaf || left.hess < rules.min_sum_hessian_in_leaf {
+        return false;
+    }
+    let Some(right_count) = leaf.count.checked_sub(left.count) else {
+        return true;
+    };
+    if right_count < rules.min_data_in_leaf {
+        return true;
+    }
+    let right_hess = leaf.hess - left.hess;
+    if right_hess < rules.min_sum_hessian_in_leaf {
+        return true;
+    }
+    let right = SideSums {
+        grad: leaf.grad - left.grad,
+        hess: right_hess,
+        count: right_count,
+    };
+    consider(
+        feature,
+        threshold_bin,
+        leaf,
+        left,
+        right,
+        rules,
+        min_gain_shift,
+        false,
+        scan_best,
+    );
+    false
 }

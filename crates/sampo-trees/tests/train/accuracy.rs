@@ -68,7 +68,7 @@ fn assert_close(c: &Comparison) {
 }
 
 /// Tree 0 splits on the same features at the same thresholds as LightGBM's (same bins, same
-/// gains, same leaf-wise order), at least for its first `splits` nodes.
+/// gains, same leaf-wise order) in its first `splits` nodes.
 fn assert_first_tree_matches(model: &TreeEnsemble, dataset: &str, splits: usize) {
     let (features, thresholds) = fixtures::lightgbm_tree_splits(dataset, "default", 0);
     let tree = &model.trees[0];
@@ -121,7 +121,13 @@ fn missing12_with_nan_features_matches_lightgbm() {
     assert_eq!(params.lambda_l2, 1.0);
     let (model, c) = compare("missing12", "default", &params);
     assert_close(&c);
-    assert_first_tree_matches(&model, "missing12", 20);
+    // Same trees as LightGBM's; a few leaf values differ in the last bit.
+    assert!(
+        c.max_prediction_gap <= 1e-12,
+        "gap {}",
+        c.max_prediction_gap
+    );
+    assert_first_tree_matches(&model, "missing12", 62);
 }
 
 #[test]
