@@ -30,7 +30,16 @@
 //! # Determinism
 //! Every random draw comes from ChaCha8 seeded with `seed` (one stream per purpose). Histograms
 //! may be summed on several threads (rayon), one feature per task, each in row order, so the
-//! fitted model is bit-identical for any thread count.
+//! fitted model is bit-identical for any thread count. Training uses rayon's current pool; run
+//! it inside `rayon::ThreadPool::install` to bound the threads.
+//!
+//! # Agreement with LightGBM
+//! Labels and gradients are rounded to single precision as LightGBM stores them, sums are formed
+//! in LightGBM's order (its `kEpsilon` seeds, its most-frequent-bin reconstruction), ties are
+//! broken as LightGBM breaks them, and a feature on which a leaf had no split with positive gain
+//! is not tried again in that leaf's descendants (LightGBM's `is_splittable`). On the committed
+//! fixtures (`tests/data/train/`) the fitted trees equal LightGBM 4.7's: held-out predictions are
+//! bit-identical without missing values and within 1e-14 with them.
 //!
 //! # Example
 //! ```
