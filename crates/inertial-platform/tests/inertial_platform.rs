@@ -3,4 +3,5 @@
 mod inertial_platform {
     pub mod common;
     mod golden;
+    mod vibration;
 }

@@ -1,9 +1,12 @@
 //! Integration tests of the vibration analysis (`inertial_platform::vibration`).
 //!
-//! The base-gyro test signals come from `signal.rs`, a spec-derived stand-in for the
-//! simulator's base gyro, checked against the golden reference trajectories in `golden.rs`.
+//! The base-gyro test signals come from the simulator (`inertial_platform::plant`) and from
+//! `signal.rs`, a generator written from the spec (checked against the golden reference
+//! trajectories in `golden.rs`) that can also change the vibration mid-run; `record.rs` puts
+//! both behind one interface.
 //! Run with `--nocapture` to see the measured errors.
 
+mod record;
 mod signal;
 
 mod accuracy;
