@@ -10,6 +10,7 @@ use inertial_platform::vibration::{
     VibrationStatus,
 };
 
+use super::record::{BaseGyroRecord, both_sources};
 use super::signal::{QUIET_S, RAMP_S, STEP_S, Scenario, Trace};
 use super::{CONDITIONS, seed};
 
@@ -22,11 +23,11 @@ fn estimator() -> VibrationEstimator {
 }
 
 /// Every estimate from `from_s` to the end of the trace, with its time.
-fn timeline(trace: &Trace, from_s: f64) -> Vec<(f64, VibrationEstimate)> {
+fn timeline(trace: &dyn BaseGyroRecord, from_s: f64) -> Vec<(f64, VibrationEstimate)> {
     let mut estimator = estimator();
     let window_len = estimator.settings().window_len;
     let first = ((from_s / STEP_S).round() as usize).max(window_len) - 1;
-    (first..trace.readings_dps.len())
+    (first..trace.readings_dps().len())
         .map(|k| {
             let t = Trace::time(k);
             let window = trace.window_ending_at(t, window_len);
@@ -82,37 +83,42 @@ fn too_few_pushed_samples_is_a_typed_error() {
 fn ramp_in_settles_then_locks() {
     for (c, &(amplitude, frequency)) in CONDITIONS.iter().enumerate() {
         for run in 0..3 {
-            let trace = Trace::generate(&Scenario::steady(amplitude, frequency, seed(c, run)));
-            let seen = amplitude * (1.0 + trace.scale_factor_error);
-            let ramp_end = QUIET_S + RAMP_S;
-            let mut first_lock = None;
-            for (t, e) in timeline(&trace, QUIET_S) {
-                let label = format!("A {amplitude} f {frequency} run {run} t {t:.2}");
-                if t > QUIET_S + 0.3 && t <= ramp_end + 0.5 {
-                    assert_eq!(e.status, VibrationStatus::Settling, "{label}");
+            for trace in both_sources(amplitude, frequency, seed(c, run), true) {
+                let seen = amplitude * (1.0 + trace.scale_factor_error());
+                let ramp_end = QUIET_S + RAMP_S;
+                let mut first_lock = None;
+                for (t, e) in timeline(trace.as_ref(), QUIET_S) {
+                    let source = trace.source();
+                    let label = format!("{source} A {amplitude} f {frequency} run {run} t {t:.2}");
+                    if t > QUIET_S + 0.3 && t <= ramp_end + 0.5 {
+                        assert_eq!(e.status, VibrationStatus::Settling, "{label}");
+                    }
+                    if (ramp_end - 0.5..=ramp_end).contains(&t) {
+                        assert!(e.quality.envelope_change > 0.5, "{label}: {:?}", e.quality);
+                    }
+                    if t >= ramp_end + 1.5 - 1e-9 {
+                        assert!(
+                            e.quality.envelope_change.abs() < 0.01,
+                            "{label}: {:?}",
+                            e.quality
+                        );
+                        assert_eq!(e.status, VibrationStatus::Locked, "{label}");
+                        assert!(relative(e.frequency_hz, frequency) <= 0.005, "{label}");
+                        assert!(relative(e.amplitude_deg, seen) <= 0.02, "{label}");
+                    }
+                    if e.status == VibrationStatus::Locked {
+                        first_lock.get_or_insert(t);
+                        assert!(relative(e.frequency_hz, frequency) <= 0.005, "{label}");
+                        assert!(relative(e.amplitude_deg, seen) <= 0.03, "{label}");
+                    }
                 }
-                if (ramp_end - 0.5..=ramp_end).contains(&t) {
-                    assert!(e.quality.envelope_change > 0.5, "{label}: {:?}", e.quality);
-                }
-                if t >= ramp_end + 1.5 - 1e-9 {
-                    assert!(
-                        e.quality.envelope_change.abs() < 0.01,
-                        "{label}: {:?}",
-                        e.quality
-                    );
-                    assert_eq!(e.status, VibrationStatus::Locked, "{label}");
-                    assert!(relative(e.frequency_hz, frequency) <= 0.005, "{label}");
-                    assert!(relative(e.amplitude_deg, seen) <= 0.02, "{label}");
-                }
-                if e.status == VibrationStatus::Locked {
-                    first_lock.get_or_insert(t);
-                    assert!(relative(e.frequency_hz, frequency) <= 0.005, "{label}");
-                    assert!(relative(e.amplitude_deg, seen) <= 0.03, "{label}");
-                }
+                let first_lock = first_lock.expect("locks");
+                let source = trace.source();
+                println!(
+                    "{source} A {amplitude} f {frequency} run {run}: first Locked at {first_lock:.2} s"
+                );
+                assert!(first_lock <= ramp_end + 1.5 + 1e-9);
             }
-            let first_lock = first_lock.expect("locks");
-            println!("A {amplitude} f {frequency} run {run}: first Locked at {first_lock:.2} s");
-            assert!(first_lock <= ramp_end + 1.5 + 1e-9);
         }
     }
 }
