@@ -41,6 +41,14 @@ pub enum VibrationError {
         /// The offending value.
         value: f64,
     },
+    /// An MPC forecast has a different number of exogenous columns than signals requested.
+    #[error("forecast has {n_exo} exogenous columns but {signals} base signals were requested")]
+    ForecastColumns {
+        /// Signals requested.
+        signals: usize,
+        /// Columns of the forecast.
+        n_exo: usize,
+    },
     /// The window's values are finite but so large that the fit overflowed.
     #[error("vibration fit produced a non-finite {quantity} (samples too large?)")]
     NumericalFailure {

@@ -1,6 +1,21 @@
 //! Forecast of the base motion over the MPC horizon.
 
+use sampo_core::Forecast;
+
+use super::error::{Result, VibrationError};
 use super::estimate::VibrationEstimate;
+
+/// A base-motion signal that can fill a column of an MPC [`Forecast`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[non_exhaustive]
+pub enum BaseSignal {
+    /// Base angle, deg ([`HorizonForecast::angle_deg`]).
+    AngleDeg,
+    /// True base rate, deg/s ([`HorizonForecast::rate_dps`]).
+    RateDps,
+    /// Expected base-gyro reading, deg/s ([`HorizonForecast::measured_rate_dps`]).
+    MeasuredRateDps,
+}
 
 /// Caller-owned forecast arrays over a horizon of `N` control steps.
 ///
@@ -66,5 +81,40 @@ impl VibrationEstimate {
             *rate = self.rate_at(tau);
             *measured = self.measured_rate_at(tau);
         }
+    }
+}
+
+impl VibrationEstimate {
+    /// Fills the exogenous [`Forecast`] of `sampo-core`: row `k` gets, in the order of
+    /// `signals`, the values at the end of horizon step `k` (`(k + 1) * sample_period_s` after
+    /// the last sample), as in [`HorizonForecast`]. Does not allocate.
+    ///
+    /// # Errors
+    /// [`VibrationError::ForecastColumns`] if `forecast.n_exo() != signals.len()`.
+    pub fn fill_exogenous(&self, forecast: &mut Forecast, signals: &[BaseSignal]) -> Result<()> {
+        if forecast.n_exo() != signals.len() {
+            return Err(VibrationError::ForecastColumns {
+                signals: signals.len(),
+                n_exo: forecast.n_exo(),
+            });
+        }
+        if signals.is_empty() {
+            return Ok(());
+        }
+        for (k, row) in forecast
+            .as_mut_slice()
+            .chunks_exact_mut(signals.len())
+            .enumerate()
+        {
+            let tau = (k + 1) as f64 * self.sample_period_s;
+            for (value, signal) in row.iter_mut().zip(signals) {
+                *value = match signal {
+                    BaseSignal::AngleDeg => self.angle_at(tau),
+                    BaseSignal::RateDps => self.rate_at(tau),
+                    BaseSignal::MeasuredRateDps => self.measured_rate_at(tau),
+                };
+            }
+        }
+        Ok(())
     }
 }

@@ -8,9 +8,10 @@
 //! 42 Hz Butterworth ([`GyroFilterModel`]) gain and lag and the rate-to-angle relation
 //! (rate amplitude `2 pi f A`). The [`VibrationEstimate`] carries a [`VibrationStatus`]
 //! (`Quiet`, `Settling`, `Locked`) and fit diagnostics, and fills a caller-owned
-//! [`HorizonForecast`] of base angle and rate.
+//! [`HorizonForecast`] of base angle and rate, or the columns of an MPC's exogenous
+//! [`Forecast`](sampo_core::Forecast) ([`VibrationEstimate::fill_exogenous`]).
 //!
-//! Behaviour while the vibration ramps in or changes (tested in `tests/vibration/transients.rs`
+//! Behaviour while the vibration ramps in or changes (tested in `tests/inertial_platform/vibration/transients.rs`
 //! with the default 1.5 s window): `Quiet` while the window holds only the still base;
 //! `Settling` while it mixes the ramp, or two clearly different vibrations, since one
 //! sinusoid then leaves a large residual; `Locked`, with frequency within 0.5 % and amplitude
@@ -66,6 +67,6 @@ mod spectrum;
 pub use error::{Result, VibrationError};
 pub use estimate::{VibrationEstimate, VibrationQuality, VibrationStatus};
 pub use estimator::VibrationEstimator;
-pub use forecast::HorizonForecast;
+pub use forecast::{BaseSignal, HorizonForecast};
 pub use gyro::{FilterResponse, GyroFilterModel};
 pub use settings::{MIN_WINDOW_LEN, VibrationSettings};

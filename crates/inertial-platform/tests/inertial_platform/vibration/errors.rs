@@ -235,3 +235,47 @@ fn settings_from_toml() {
     let too_short: VibrationSettings = toml::from_str("window_len = 10").expect("valid toml");
     assert_eq!(rejected_field(too_short), "window_len");
 }
+
+/// The MPC's exogenous forecast is filled column by column, or rejected if its shape differs.
+#[test]
+fn exogenous_forecast_columns() {
+    use inertial_platform::vibration::{BaseSignal, HorizonForecast};
+    use sampo_core::Forecast;
+
+    let mut estimator = VibrationEstimator::new(VibrationSettings::default()).expect("valid");
+    let window: Vec<f64> = (0..75)
+        .map(|k| 0.2 + 150.0 * (0.6 * k as f64).cos())
+        .collect();
+    let estimate = estimator.estimate_window(&window).expect("finite");
+    let mut horizon = HorizonForecast::new(6);
+    estimate.forecast_into(&mut horizon);
+
+    let signals = [
+        BaseSignal::RateDps,
+        BaseSignal::AngleDeg,
+        BaseSignal::MeasuredRateDps,
+    ];
+    let mut forecast = Forecast::zeros(6, 3);
+    estimate
+        .fill_exogenous(&mut forecast, &signals)
+        .expect("matching shape");
+    for k in 0..6 {
+        let expected = [
+            horizon.rate_dps()[k],
+            horizon.angle_deg()[k],
+            horizon.measured_rate_dps()[k],
+        ];
+        assert_eq!(forecast.row(k), expected.as_slice(), "row {k}");
+    }
+    let mut wrong = Forecast::zeros(6, 2);
+    assert_eq!(
+        estimate.fill_exogenous(&mut wrong, &signals),
+        Err(VibrationError::ForecastColumns {
+            signals: 3,
+            n_exo: 2
+        })
+    );
+    estimate
+        .fill_exogenous(&mut Forecast::none(), &[])
+        .expect("no columns is fine");
+}
