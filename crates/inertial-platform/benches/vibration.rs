@@ -32,9 +32,9 @@ fn estimate_window(c: &mut Criterion) {
     let readings = readings();
     let mut group = c.benchmark_group("vibration/estimate_window");
     let variants = [
-        ("fft256_gn5", 256, 5),
-        ("fft1024_gn5_default", 1024, 5),
-        ("fft1024_gn0", 1024, 0),
+        ("fft256_gn5_default", 256, 5),
+        ("fft256_gn0", 256, 0),
+        ("fft1024_gn5", 1024, 5),
     ];
     for (name, fft_len, iterations) in variants {
         let settings = VibrationSettings {

@@ -21,7 +21,9 @@
 //! or decaying envelope from a steady one.
 //!
 //! What one gyro cannot tell: its scale-factor error (sd 1 % in plant.md) scales every
-//! amplitude and rate estimate.
+//! amplitude and rate estimate. Vibrations above the Nyquist frequency of the control-rate
+//! samples (25 Hz by default) alias into the band and cannot be told from slower ones; readings
+//! clipped at the gyro's range (+-500 deg/s) leave a large residual (`Settling`).
 //!
 //! ```
 //! use std::f64::consts::TAU;

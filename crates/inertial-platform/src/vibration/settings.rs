@@ -21,8 +21,10 @@ pub struct VibrationSettings {
     pub window_len: usize,
     /// Fewest samples a window must hold (at least 8). Default: 25 (0.5 s).
     pub min_window_len: usize,
-    /// Length of the zero-padded FFT; at least `window_len`. Default: 1024 (bins of 0.049 Hz at
-    /// 50 Hz sampling, so the interpolated peak starts Gauss-Newton well inside its basin).
+    /// Length of the zero-padded FFT; at least `window_len`. Default: 256 (bins of 0.195 Hz at
+    /// 50 Hz sampling, 3.4x padding of the default window: the interpolated peak lands well
+    /// inside Gauss-Newton's basin of about +-0.33 Hz, and 1024 points gave the same final
+    /// accuracy in the tests at twice the cost).
     pub fft_len: usize,
     /// Lowest frequency searched, Hz. Default: 1.5.
     pub min_frequency_hz: f64,
@@ -55,7 +57,7 @@ impl Default for VibrationSettings {
             sample_period_s: 0.02,
             window_len: 75,
             min_window_len: 25,
-            fft_len: 1024,
+            fft_len: 256,
             min_frequency_hz: 1.5,
             max_frequency_hz: 20.0,
             gauss_newton_iterations: 5,

@@ -152,12 +152,13 @@ fn window_length_is_checked() {
             required: 25
         })
     );
-    let long = vec![1.0; 1025];
+    let max = estimator.settings().fft_len;
+    let long = vec![1.0; max + 1];
     assert_eq!(
         estimator.estimate_window(&long),
         Err(VibrationError::WindowTooLong {
-            samples: 1025,
-            max: 1024
+            samples: max + 1,
+            max
         })
     );
     assert!(estimator.estimate_window(&[]).is_err());
