@@ -12,7 +12,7 @@ pub enum VibrationStatus {
     /// A vibration is present but the window does not look like one steady sinusoid: the
     /// residual is above both `lock_residual_ratio` x the fitted RMS and
     /// `noise_allowance_dps`, the window holds fewer than `min_cycles` cycles, or the peak sits
-    /// on the edge of the frequency band. Happens while the vibration ramps in or changes, until
+    /// on the edge of the frequency band, or more than half the readings are clipped. Happens while the vibration ramps in or changes, until
     /// the window holds only the new steady motion.
     Settling,
     /// One steady sinusoid explains the window up to noise.
@@ -42,6 +42,8 @@ pub struct VibrationQuality {
     pub peak_at_band_edge: bool,
     /// Samples in the analysed window.
     pub window_samples: usize,
+    /// Samples at or beyond the gyro's range (`gyro_range_dps`), left out of the fit.
+    pub clipped_samples: usize,
 }
 
 /// The base vibration fitted to the latest window, with times relative to the window's last

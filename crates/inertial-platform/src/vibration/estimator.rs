@@ -4,8 +4,8 @@ use std::f64::consts::{SQRT_2, TAU};
 
 use super::error::{Result, VibrationError};
 use super::estimate::{VibrationEstimate, VibrationQuality, VibrationStatus};
-use super::settings::VibrationSettings;
-use super::sinefit::{fit_at, refine};
+use super::settings::{MIN_WINDOW_LEN, VibrationSettings};
+use super::sinefit::{FitWindow, fit_at, refine};
 use super::spectrum::SpectrumWorkspace;
 
 /// Estimates the base vibration from the base-gyro signal (`y_p + y_b`, deg/s, one sample per
@@ -25,8 +25,12 @@ use super::spectrum::SpectrumWorkspace;
 /// 3. divide the fitted amplitude by the gyro filter's gain at that frequency and add back its
 ///    phase lag, giving the true base rate; the angle amplitude is the rate amplitude over
 ///    `2 pi f`;
-/// 4. status from the fitted amplitude, the residual and the cycles in the window; the
-///    envelope trend between the window's halves is reported as a diagnostic.
+/// 4. status from the fitted amplitude, the residual, the cycles in the window and the share of
+///    clipped readings; the envelope trend between the window's halves is reported as a
+///    diagnostic.
+///
+/// Readings at or beyond `gyro_range_dps` (clipped by the gyro) are left out of the fit, whose
+/// sinusoid still describes the others; more than half clipped prevents `Locked`.
 ///
 /// The gyro's scale-factor error cannot be seen from one gyro: amplitudes are those of
 /// `(1 + sf) * omega_b`.
@@ -151,26 +155,41 @@ fn analyse(
         settings.min_frequency_hz,
         settings.max_frequency_hz,
     );
-    let omega_min = TAU * settings.min_frequency_hz;
-    let omega_max = TAU * settings.max_frequency_hz;
-    let omega_start = (TAU * peak.frequency_hz).clamp(omega_min, omega_max);
-    let start = fit_at(window, ts, omega_start).ok_or(VibrationError::NumericalFailure {
+    // Clipped readings are left out of the fit, unless too few others remain.
+    let clipped_samples = window
+        .iter()
+        .filter(|y| y.abs() >= settings.gyro_range_dps)
+        .count();
+    let clip_level = if n - clipped_samples >= MIN_WINDOW_LEN {
+        settings.gyro_range_dps
+    } else {
+        f64::INFINITY
+    };
+    let fit_window = FitWindow {
+        values: window,
+        sample_period_s: ts,
+        clip_level,
+    };
+    let omega_band = (
+        TAU * settings.min_frequency_hz,
+        TAU * settings.max_frequency_hz,
+    );
+    let omega_start = (TAU * peak.frequency_hz).clamp(omega_band.0, omega_band.1);
+    let start = fit_at(&fit_window, omega_start).ok_or(VibrationError::NumericalFailure {
         quantity: "sine fit",
     })?;
     // Half a bin of the unpadded window: Gauss-Newton's basin is about one bin wide.
     let max_step = 0.5 * TAU / (n as f64 * ts);
     let (fit, gauss_newton_steps) = refine(
-        window,
-        ts,
+        &fit_window,
         start,
         settings.gauss_newton_iterations,
         max_step,
-        omega_min,
-        omega_max,
+        omega_band,
     );
 
     let frequency_hz = fit.omega / TAU;
-    let reading_amplitude = fit.cos_coef.hypot(fit.sin_coef);
+    let reading_amplitude = fit.amplitude();
     // The readings are R cos(w s - beta); at the last sample s = (n - 1) ts / 2.
     let beta = fit.sin_coef.atan2(fit.cos_coef);
     let reading_phase_last = fit.omega * 0.5 * (n - 1) as f64 * ts - beta;
@@ -183,13 +202,13 @@ fn analyse(
     // Envelope trend: amplitude fitted to the newer half minus the older half, at the same
     // frequency. Near 0 for a steady vibration; large while it ramps in or changes.
     let half = n / 2;
-    let half_amplitude = |part: &[f64]| {
-        fit_at(part, ts, fit.omega).map_or(reading_amplitude, |f| f.cos_coef.hypot(f.sin_coef))
+    let half_amplitude = |range| {
+        fit_at(&fit_window.part(range), fit.omega).map_or(reading_amplitude, |f| f.amplitude())
     };
-    let envelope_change = (half_amplitude(&window[half..]) - half_amplitude(&window[..half]))
+    let envelope_change = (half_amplitude(half..n) - half_amplitude(0..half))
         / reading_amplitude.max(f64::MIN_POSITIVE);
 
-    let residual_rms_dps = (fit.sse / n as f64).sqrt();
+    let residual_rms_dps = (fit.sse / fit_window.used() as f64).sqrt();
     let fitted_rms = reading_amplitude / SQRT_2;
     let residual_ratio = residual_rms_dps / fitted_rms.max(f64::MIN_POSITIVE);
     let cycles_in_window = frequency_hz * n as f64 * ts;
@@ -198,7 +217,11 @@ fn analyse(
         <= (settings.lock_residual_ratio * fitted_rms).max(settings.noise_allowance_dps);
     let status = if rate_amplitude_dps < settings.quiet_rate_amplitude_dps {
         VibrationStatus::Quiet
-    } else if steady && cycles_in_window >= settings.min_cycles && !peak.at_band_edge {
+    } else if steady
+        && cycles_in_window >= settings.min_cycles
+        && !peak.at_band_edge
+        && 2 * clipped_samples <= n
+    {
         VibrationStatus::Locked
     } else {
         VibrationStatus::Settling
@@ -223,6 +246,7 @@ fn analyse(
             cycles_in_window,
             peak_at_band_edge: peak.at_band_edge,
             window_samples: n,
+            clipped_samples,
         },
     };
     let values = [

@@ -47,6 +47,9 @@ pub struct VibrationSettings {
     pub noise_allowance_dps: f64,
     /// Fewest cycles of the fitted frequency the window must hold for `Locked`. Default: 2.0.
     pub min_cycles: f64,
+    /// The base gyro's output range, deg/s: readings with `|y| >=` this are taken as clipped
+    /// and left out of the fit (`f64::INFINITY` keeps every reading). Default: 500.0.
+    pub gyro_range_dps: f64,
     /// The base gyro's filter, whose gain and lag are undone. Default: 42 Hz at 1 kHz.
     pub gyro_filter: GyroFilterModel,
 }
@@ -65,6 +68,7 @@ impl Default for VibrationSettings {
             lock_residual_ratio: 0.05,
             noise_allowance_dps: 0.15,
             min_cycles: 2.0,
+            gyro_range_dps: 500.0,
             gyro_filter: GyroFilterModel::default(),
         }
     }
@@ -144,6 +148,13 @@ impl VibrationSettings {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(invalid(field, value, "must be finite and >= 0"));
             }
+        }
+        if self.gyro_range_dps.is_nan() || self.gyro_range_dps <= 0.0 {
+            return Err(invalid(
+                "gyro_range_dps",
+                self.gyro_range_dps,
+                "must be > 0 (infinity keeps every reading)",
+            ));
         }
         if !(self.lock_residual_ratio.is_finite() && self.lock_residual_ratio > 0.0) {
             return Err(invalid(

@@ -2,9 +2,62 @@
 //! `w` (the four-parameter sine fit).
 //!
 //! Time `s` is measured from the window's centre, which decorrelates the frequency from the
-//! phase and keeps the normal equations well conditioned.
+//! phase and keeps the normal equations well conditioned. Samples at or beyond the gyro's range
+//! (clipped readings) are left out of every sum: the sinusoid still describes the others.
 
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+
+/// The samples a fit uses.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FitWindow<'a> {
+    /// Samples, oldest first.
+    pub values: &'a [f64],
+    /// Time between samples, s.
+    pub sample_period_s: f64,
+    /// Samples with `|y| >= clip_level` are ignored (`f64::INFINITY` keeps all).
+    pub clip_level: f64,
+}
+
+impl FitWindow<'_> {
+    /// `(s, sin(omega s), cos(omega s), y)` for every used sample, `s` measured from the window's
+    /// centre. One `sin_cos` per window; the rest by rotation, whose rounding error grows only
+    /// linearly with the window length.
+    fn samples(&self, omega: f64) -> impl Iterator<Item = (f64, f64, f64, f64)> + '_ {
+        let ts = self.sample_period_s;
+        let first = -0.5 * (self.values.len() - 1) as f64 * ts;
+        let (mut sin, mut cos) = (omega * first).sin_cos();
+        let (step_sin, step_cos) = (omega * ts).sin_cos();
+        let clip_level = self.clip_level;
+        self.values
+            .iter()
+            .enumerate()
+            .map(move |(i, &y)| {
+                let item = (first + i as f64 * ts, sin, cos, y);
+                (sin, cos) = (
+                    sin * step_cos + cos * step_sin,
+                    cos * step_cos - sin * step_sin,
+                );
+                item
+            })
+            .filter(move |&(.., y)| y.abs() < clip_level)
+    }
+
+    /// Number of samples the fit uses.
+    pub fn used(&self) -> usize {
+        self.values
+            .iter()
+            .filter(|y| y.abs() < self.clip_level)
+            .count()
+    }
+
+    /// The same window restricted to `range` (for fits to part of the window).
+    pub fn part(&self, range: std::ops::Range<usize>) -> Self {
+        Self {
+            values: &self.values[range],
+            ..*self
+        }
+    }
+}
 
 /// A sinusoid-plus-offset fitted at one angular frequency.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -17,45 +70,26 @@ pub(crate) struct SineFit {
     pub sin_coef: f64,
     /// Constant offset.
     pub offset: f64,
-    /// Sum of squared residuals.
+    /// Sum of squared residuals over the used samples.
     pub sse: f64,
 }
 
-/// `(s_i, sin(omega s_i), cos(omega s_i))` for the samples of an `n`-sample window, `s_i`
-/// measured from the window's centre. One `sin_cos` per window; the rest by rotation, whose
-/// rounding error grows only linearly with the window length.
-fn phasors(n: usize, sample_period_s: f64, omega: f64) -> impl Iterator<Item = (f64, f64, f64)> {
-    let first = -0.5 * (n - 1) as f64 * sample_period_s;
-    let (mut sin, mut cos) = (omega * first).sin_cos();
-    let (step_sin, step_cos) = (omega * sample_period_s).sin_cos();
-    (0..n).map(move |i| {
-        let item = (first + i as f64 * sample_period_s, sin, cos);
-        (sin, cos) = (
-            sin * step_cos + cos * step_sin,
-            cos * step_cos - sin * step_sin,
-        );
-        item
-    })
-}
-
 /// Linear least squares for `(a, b, c)` at a fixed `omega`; `None` if the normal equations are
-/// singular or the window's values overflow.
-pub(crate) fn fit_at(window: &[f64], sample_period_s: f64, omega: f64) -> Option<SineFit> {
-    let n = window.len();
+/// singular (too few used samples) or the window's values overflow.
+pub(crate) fn fit_at(window: &FitWindow<'_>, omega: f64) -> Option<SineFit> {
     let mut gram = Matrix3::<f64>::zeros();
     let mut rhs = Vector3::<f64>::zeros();
-    for (&y, (_, sin, cos)) in window.iter().zip(phasors(n, sample_period_s, omega)) {
+    for (_, sin, cos, y) in window.samples(omega) {
         let row = Vector3::new(cos, sin, 1.0);
         gram += row * row.transpose();
         rhs += row * y;
     }
     let coef = gram.cholesky()?.solve(&rhs);
     let (a, b, c) = (coef[0], coef[1], coef[2]);
-    let mut sse = 0.0;
-    for (&y, (_, sin, cos)) in window.iter().zip(phasors(n, sample_period_s, omega)) {
-        let r = y - (a * cos + b * sin + c);
-        sse += r * r;
-    }
+    let sse = window
+        .samples(omega)
+        .map(|(_, sin, cos, y)| (y - (a * cos + b * sin + c)).powi(2))
+        .sum();
     let fit = SineFit {
         omega,
         cos_coef: a,
@@ -75,13 +109,17 @@ impl SineFit {
             && self.sse.is_finite()
     }
 
+    /// Amplitude `hypot(a, b)` of the fitted sinusoid.
+    pub fn amplitude(&self) -> f64 {
+        self.cos_coef.hypot(self.sin_coef)
+    }
+
     /// One Gauss-Newton step on all four parameters; returns the proposed frequency change.
-    fn gauss_newton_step(&self, window: &[f64], sample_period_s: f64) -> Option<f64> {
-        let n = window.len();
+    fn gauss_newton_step(&self, window: &FitWindow<'_>) -> Option<f64> {
         let (a, b, c) = (self.cos_coef, self.sin_coef, self.offset);
         let mut gram = Matrix4::<f64>::zeros();
         let mut rhs = Vector4::<f64>::zeros();
-        for (&y, (s, sin, cos)) in window.iter().zip(phasors(n, sample_period_s, self.omega)) {
+        for (s, sin, cos, y) in window.samples(self.omega) {
             let row = Vector4::new(cos, sin, 1.0, s * (b * cos - a * sin));
             gram += row * row.transpose();
             rhs += row * (y - (a * cos + b * sin + c));
@@ -95,24 +133,22 @@ impl SineFit {
 /// kept inside `omega_min..=omega_max` and accepted only if it lowers the residual. Returns the
 /// best fit and the number of accepted steps.
 pub(crate) fn refine(
-    window: &[f64],
-    sample_period_s: f64,
+    window: &FitWindow<'_>,
     start: SineFit,
     iterations: usize,
     max_step: f64,
-    omega_min: f64,
-    omega_max: f64,
+    (omega_min, omega_max): (f64, f64),
 ) -> (SineFit, usize) {
     let mut best = start;
     for accepted in 0..iterations {
-        let Some(step) = best.gauss_newton_step(window, sample_period_s) else {
+        let Some(step) = best.gauss_newton_step(window) else {
             return (best, accepted);
         };
         if step.abs() <= 1e-12 * best.omega {
             return (best, accepted);
         }
         let omega = (best.omega + step.clamp(-max_step, max_step)).clamp(omega_min, omega_max);
-        match fit_at(window, sample_period_s, omega) {
+        match fit_at(window, omega) {
             Some(next) if next.sse < best.sse => best = next,
             // No further decrease: at the minimum up to rounding (or at the band's edge).
             _ => return (best, accepted),

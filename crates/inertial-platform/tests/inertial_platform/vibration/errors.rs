@@ -109,6 +109,20 @@ fn every_settings_violation_names_its_field() {
         ),
         (
             VibrationSettings {
+                gyro_range_dps: 0.0,
+                ..base
+            },
+            "gyro_range_dps",
+        ),
+        (
+            VibrationSettings {
+                gyro_range_dps: f64::NAN,
+                ..base
+            },
+            "gyro_range_dps",
+        ),
+        (
+            VibrationSettings {
                 lock_residual_ratio: 0.0,
                 ..base
             },
@@ -139,6 +153,11 @@ fn every_settings_violation_names_its_field() {
         assert_eq!(rejected_field(settings), field);
     }
     assert!(base.validate().is_ok());
+    let unlimited = VibrationSettings {
+        gyro_range_dps: f64::INFINITY,
+        ..base
+    };
+    assert!(unlimited.validate().is_ok());
 }
 
 #[test]

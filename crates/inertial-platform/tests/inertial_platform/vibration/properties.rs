@@ -47,7 +47,7 @@ proptest! {
     /// recovered to rounding: the pipeline is consistent with its own model.
     #[test]
     fn clean_sinusoids_are_recovered(
-        amplitude in 0.2f64..15.0,
+        rate_amplitude in 1.0f64..480.0,
         frequency in 2.0f64..12.0,
         phase in 0.0f64..TAU,
         offset in -1.0f64..1.0,
@@ -57,6 +57,8 @@ proptest! {
         let n = settings.window_len;
         let response = settings.gyro_filter.response(frequency);
         let omega = TAU * frequency;
+        // Within the gyro's +-500 deg/s range (clipping is tested in transients.rs).
+        let amplitude = rate_amplitude / omega;
         let window: Vec<f64> = (0..n)
             .map(|i| {
                 let tau = (i as f64 - (n - 1) as f64) * settings.sample_period_s;

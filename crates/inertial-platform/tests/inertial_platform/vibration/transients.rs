@@ -204,3 +204,25 @@ fn small_vibrations_lock() {
         assert!(relative(e.amplitude_deg, seen) < 0.03, "t {t:.2}: {e:?}");
     }
 }
+
+/// Readings clipped at the gyro's +-500 deg/s range are left out of the fit, so the estimate
+/// stays accurate; with more than half the window clipped it is not `Locked`.
+#[test]
+fn clipped_readings_are_left_out_of_the_fit() {
+    for (amplitude, frequency) in [(14.0, 6.4), (20.0, 6.4), (30.0, 4.8)] {
+        let trace = Trace::generate(&Scenario::steady(amplitude, frequency, 41));
+        let seen = amplitude * (1.0 + trace.scale_factor_error);
+        for (t, e) in timeline(&trace, 4.5) {
+            let label = format!("A {amplitude} f {frequency} t {t:.2}: {e:?}");
+            assert!(e.quality.clipped_samples > 0, "{label}");
+            assert!(relative(e.frequency_hz, frequency) <= 0.005, "{label}");
+            assert!(relative(e.amplitude_deg, seen) <= 0.02, "{label}");
+            let mostly_clipped = 2 * e.quality.clipped_samples > e.quality.window_samples;
+            assert_eq!(
+                e.status == VibrationStatus::Locked,
+                !mostly_clipped,
+                "{label}"
+            );
+        }
+    }
+}
