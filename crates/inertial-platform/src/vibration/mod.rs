@@ -22,8 +22,9 @@
 //!
 //! What one gyro cannot tell: its scale-factor error (sd 1 % in plant.md) scales every
 //! amplitude and rate estimate. Vibrations above the Nyquist frequency of the control-rate
-//! samples (25 Hz by default) alias into the band and cannot be told from slower ones; readings
-//! clipped at the gyro's range (+-500 deg/s) leave a large residual (`Settling`).
+//! samples (25 Hz by default) alias into the band and cannot be told from slower ones. Readings
+//! clipped at the gyro's range (+-500 deg/s) are left out of the fit; with more than half the
+//! window clipped the estimate is not `Locked`.
 //!
 //! ```
 //! use std::f64::consts::TAU;
