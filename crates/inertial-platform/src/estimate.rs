@@ -19,7 +19,8 @@ use crate::error::{Result, check};
 use crate::plant::{CONTROL_STEP_S, GyroReadings};
 
 /// Settings of a [`GyroIntegrator`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GyroIntegratorSettings {
     /// Number of readings averaged into the bias before integration starts. Default 94 (the
     /// readings of steps 0..93, all inside the 2 s quiet period).
@@ -67,7 +68,7 @@ pub enum GyroEstimate {
 /// reading `y` gives `rate = y - bias` and `angle += rate * sample_period_s`. A non-finite
 /// reading counts as a missing sample: it uses up a calibration slot without entering the mean
 /// (if every slot was missing the bias is 0), and while tracking it leaves the angle unchanged.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GyroIntegrator {
     settings: GyroIntegratorSettings,
     seen: usize,
@@ -160,7 +161,7 @@ impl GyroIntegrator {
 
 /// Integrated platform and base angles from the two gyro channels (the base channel is
 /// `y_p + y_b`), each with its own bias calibration.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IntegratedAngles {
     /// The platform gyro `y_p`.
     pub platform: GyroIntegrator,

@@ -3,6 +3,7 @@
 
 use super::base::BaseKinematics;
 use super::params::PlantParams;
+use super::trig::{shift, shift_sin};
 
 /// Standard gravity, m/s^2.
 pub const GRAVITY: f64 = 9.80665;
@@ -34,8 +35,23 @@ pub(crate) struct BaseSample {
     pub angle: f64,
     /// Base rate, rad/s.
     pub rate: f64,
+    sin_angle: f64,
+    cos_angle: f64,
     unb_cos: f64,
     unb_sin: f64,
+}
+
+/// The platform angle and cogging argument at a substep's start with their sines; carried from
+/// substep to substep (shifted by each substep's small increment) and evaluated exactly once
+/// per control step.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct StageAnchor {
+    theta: f64,
+    sin: f64,
+    cos: f64,
+    cog_arg: f64,
+    cog_sin: f64,
+    cog_cos: f64,
 }
 
 /// The parameters rearranged for the substep loop.
@@ -46,6 +62,7 @@ pub(crate) struct Model {
     tstat_minus_tc: f64,
     inv_ws: f64,
     sig0: f64,
+    inv_sig0: f64,
     sig1: f64,
     sig2: f64,
     kc: f64,
@@ -75,6 +92,7 @@ impl Model {
             tstat_minus_tc: p.static_torque - p.coulomb_torque,
             inv_ws: 1.0 / p.stribeck_velocity,
             sig0: p.bristle_stiffness,
+            inv_sig0: 1.0 / p.bristle_stiffness,
             sig1: p.bristle_damping,
             sig2: p.viscous_friction,
             kc: p.cable_stiffness,
@@ -116,6 +134,27 @@ impl Model {
         } else {
             k.angle.sin_cos()
         };
+        self.base_sample_with(k, sb, cb)
+    }
+
+    /// Like [`Model::base_sample`], shifting the base angle's sine and cosine from `previous`.
+    #[inline]
+    pub fn base_sample_after(&self, k: &BaseKinematics, previous: &BaseSample) -> BaseSample {
+        let (sb, cb) = if k.angle == 0.0 {
+            (0.0, 1.0)
+        } else {
+            shift(
+                previous.sin_angle,
+                previous.cos_angle,
+                k.angle - previous.angle,
+                k.angle,
+            )
+        };
+        self.base_sample_with(k, sb, cb)
+    }
+
+    #[inline]
+    fn base_sample_with(&self, k: &BaseKinematics, sb: f64, cb: f64) -> BaseSample {
         let w2 = k.rate * k.rate;
         let (d, h) = (self.pivot_d, self.pivot_h);
         let ax = k.acceleration * (-d * sb - h * cb) - w2 * (d * cb - h * sb);
@@ -125,13 +164,17 @@ impl Model {
         BaseSample {
             angle: k.angle,
             rate: k.rate,
+            sin_angle: sb,
+            cos_angle: cb,
             unb_cos: -self.mrx * g + self.my * ax,
             unb_sin: self.my * g + self.mrx * ax,
         }
     }
 
-    /// `(dtheta, domega, di)` at one RK4 stage.
-    #[inline]
+    /// `(dtheta, domega, di)` at one RK4 stage; `anchor` holds the sines at the substep's
+    /// start, from which this stage's are shifted.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn derivatives(
         &self,
         theta: f64,
@@ -140,12 +183,20 @@ impl Model {
         base: &BaseSample,
         tau_fric: f64,
         voltage: f64,
+        anchor: &StageAnchor,
     ) -> (f64, f64, f64) {
         let theta_r = theta - base.angle;
         let omega_r = omega - base.rate;
         let cable = -self.kc * theta_r * (1.0 + self.alc * theta_r * theta_r) - self.cc * omega_r;
-        let cog = -self.tcog * (self.ncog * theta_r).sin();
-        let (s, c) = theta.sin_cos();
+        let cog_arg = self.ncog * theta_r;
+        let cog_sin = shift_sin(
+            anchor.cog_sin,
+            anchor.cog_cos,
+            cog_arg - anchor.cog_arg,
+            cog_arg,
+        );
+        let cog = -self.tcog * cog_sin;
+        let (s, c) = shift(anchor.sin, anchor.cos, theta - anchor.theta, theta);
         let unbalance = c * base.unb_cos + s * base.unb_sin;
         let domega = (self.kt * current + cable + unbalance + cog - tau_fric) * self.inv_inertia;
         let di = if self.motor_on {
@@ -156,12 +207,31 @@ impl Model {
         (omega, domega, di)
     }
 
-    /// Advances `state` by one substep of length `dt` with drive level `du`, given the base at
-    /// the substep's start, midpoint and end.
+    /// The exact anchor for `state` with the base at `base`.
     #[inline]
+    pub fn anchor(&self, state: &State, base: &BaseSample) -> StageAnchor {
+        let cog_arg = self.ncog * (state.theta - base.angle);
+        let (sin, cos) = state.theta.sin_cos();
+        let (cog_sin, cog_cos) = cog_arg.sin_cos();
+        StageAnchor {
+            theta: state.theta,
+            sin,
+            cos,
+            cog_arg,
+            cog_sin,
+            cog_cos,
+        }
+    }
+
+    /// Advances `state` by one substep of length `dt` with drive level `du`, given the base at
+    /// the substep's start, midpoint and end; `anchor_io` must belong to `state` and `start` and
+    /// is moved to the new state and `end`.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
     pub fn substep(
         &self,
         state: &mut State,
+        anchor_io: &mut StageAnchor,
         du: f64,
         dt: f64,
         start: &BaseSample,
@@ -174,12 +244,14 @@ impl Model {
         // LuGre, frozen relative rate (platform at the start, base at the midpoint), exact z.
         let omega_r = state.omega - mid.rate;
         let x = omega_r * self.inv_ws;
-        let stribeck = (-(x * x)).exp();
+        // exp underflows to exactly 0 below -745.2; skip libm's slow underflow path.
+        let stribeck = if x * x < 746.0 { (-(x * x)).exp() } else { 0.0 };
         let gv = self.tc + self.tstat_minus_tc * stribeck;
         let a = self.sig0 * omega_r.abs() / gv;
         let z = state.bristle;
         let z_new = if a * dt > LUGRE_EXACT_THRESHOLD {
-            let z_ss = omega_r / a;
+            // omega_r / a, without the division.
+            let z_ss = gv.copysign(omega_r) * self.inv_sig0;
             z_ss + (z - z_ss) * (-a * dt).exp()
         } else {
             z + omega_r * dt
@@ -192,7 +264,9 @@ impl Model {
         // Classic RK4 on (theta, omega, i).
         let (t0, w0, i0) = (state.theta, state.omega, state.current);
         let half = 0.5 * dt;
-        let k1 = self.derivatives(t0, w0, i0, start, tau_fric, voltage);
+        let anchor_now = *anchor_io;
+        let anchor = &anchor_now;
+        let k1 = self.derivatives(t0, w0, i0, start, tau_fric, voltage, anchor);
         let k2 = self.derivatives(
             t0 + half * k1.0,
             w0 + half * k1.1,
@@ -200,6 +274,7 @@ impl Model {
             mid,
             tau_fric,
             voltage,
+            anchor,
         );
         let k3 = self.derivatives(
             t0 + half * k2.0,
@@ -208,6 +283,7 @@ impl Model {
             mid,
             tau_fric,
             voltage,
+            anchor,
         );
         let k4 = self.derivatives(
             t0 + dt * k3.0,
@@ -216,6 +292,7 @@ impl Model {
             end,
             tau_fric,
             voltage,
+            anchor,
         );
         let sixth = dt / 6.0;
         state.theta = t0 + sixth * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
@@ -225,5 +302,21 @@ impl Model {
         } else {
             0.0
         };
+        *anchor_io = anchor_next(anchor, state.theta, self.ncog * (state.theta - end.angle));
+    }
+}
+
+/// The anchor moved to `theta` and `cog_arg`.
+#[inline]
+fn anchor_next(a: &StageAnchor, theta: f64, cog_arg: f64) -> StageAnchor {
+    let (sin, cos) = shift(a.sin, a.cos, theta - a.theta, theta);
+    let (cog_sin, cog_cos) = shift(a.cog_sin, a.cog_cos, cog_arg - a.cog_arg, cog_arg);
+    StageAnchor {
+        theta,
+        sin,
+        cos,
+        cog_arg,
+        cog_sin,
+        cog_cos,
     }
 }
