@@ -109,6 +109,20 @@ fn every_settings_violation_names_its_field() {
         ),
         (
             VibrationSettings {
+                gyro_range_dps: 0.0,
+                ..base
+            },
+            "gyro_range_dps",
+        ),
+        (
+            VibrationSettings {
+                gyro_range_dps: f64::NAN,
+                ..base
+            },
+            "gyro_range_dps",
+        ),
+        (
+            VibrationSettings {
                 lock_residual_ratio: 0.0,
                 ..base
             },
@@ -139,6 +153,11 @@ fn every_settings_violation_names_its_field() {
         assert_eq!(rejected_field(settings), field);
     }
     assert!(base.validate().is_ok());
+    let unlimited = VibrationSettings {
+        gyro_range_dps: f64::INFINITY,
+        ..base
+    };
+    assert!(unlimited.validate().is_ok());
 }
 
 #[test]
@@ -152,12 +171,13 @@ fn window_length_is_checked() {
             required: 25
         })
     );
-    let long = vec![1.0; 1025];
+    let max = estimator.settings().fft_len;
+    let long = vec![1.0; max + 1];
     assert_eq!(
         estimator.estimate_window(&long),
         Err(VibrationError::WindowTooLong {
-            samples: 1025,
-            max: 1024
+            samples: max + 1,
+            max
         })
     );
     assert!(estimator.estimate_window(&[]).is_err());
@@ -234,4 +254,48 @@ fn settings_from_toml() {
     assert!(toml::from_str::<VibrationSettings>("window_length = 100").is_err());
     let too_short: VibrationSettings = toml::from_str("window_len = 10").expect("valid toml");
     assert_eq!(rejected_field(too_short), "window_len");
+}
+
+/// The MPC's exogenous forecast is filled column by column, or rejected if its shape differs.
+#[test]
+fn exogenous_forecast_columns() {
+    use inertial_platform::vibration::{BaseSignal, HorizonForecast};
+    use sampo_core::Forecast;
+
+    let mut estimator = VibrationEstimator::new(VibrationSettings::default()).expect("valid");
+    let window: Vec<f64> = (0..75)
+        .map(|k| 0.2 + 150.0 * (0.6 * k as f64).cos())
+        .collect();
+    let estimate = estimator.estimate_window(&window).expect("finite");
+    let mut horizon = HorizonForecast::new(6);
+    estimate.forecast_into(&mut horizon);
+
+    let signals = [
+        BaseSignal::RateDps,
+        BaseSignal::AngleDeg,
+        BaseSignal::MeasuredRateDps,
+    ];
+    let mut forecast = Forecast::zeros(6, 3);
+    estimate
+        .fill_exogenous(&mut forecast, &signals)
+        .expect("matching shape");
+    for k in 0..6 {
+        let expected = [
+            horizon.rate_dps()[k],
+            horizon.angle_deg()[k],
+            horizon.measured_rate_dps()[k],
+        ];
+        assert_eq!(forecast.row(k), expected.as_slice(), "row {k}");
+    }
+    let mut wrong = Forecast::zeros(6, 2);
+    assert_eq!(
+        estimate.fill_exogenous(&mut wrong, &signals),
+        Err(VibrationError::ForecastColumns {
+            signals: 3,
+            n_exo: 2
+        })
+    );
+    estimate
+        .fill_exogenous(&mut Forecast::none(), &[])
+        .expect("no columns is fine");
 }
