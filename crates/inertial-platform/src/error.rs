@@ -23,6 +23,9 @@ pub enum Error {
         /// The rejected command.
         value: f64,
     },
+    /// The vibration analysis failed (its settings or its input window).
+    #[error(transparent)]
+    Vibration(#[from] crate::vibration::VibrationError),
 }
 
 /// `Result` with this crate's [`Error`].

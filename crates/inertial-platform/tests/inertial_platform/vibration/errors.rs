@@ -299,3 +299,18 @@ fn exogenous_forecast_columns() {
         .fill_exogenous(&mut Forecast::none(), &[])
         .expect("no columns is fine");
 }
+
+/// Vibration errors convert into the crate's error, keeping their message.
+#[test]
+fn vibration_errors_convert_into_the_crate_error() {
+    fn build(settings: VibrationSettings) -> inertial_platform::Result<VibrationEstimator> {
+        Ok(VibrationEstimator::new(settings)?)
+    }
+    let error = build(VibrationSettings {
+        window_len: 3,
+        ..Default::default()
+    })
+    .expect_err("invalid window_len");
+    assert!(matches!(error, inertial_platform::Error::Vibration(_)));
+    assert!(error.to_string().contains("window_len"), "{error}");
+}
