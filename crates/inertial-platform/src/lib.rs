@@ -23,9 +23,12 @@
 //! ```
 #![forbid(unsafe_code)]
 
+pub mod cli;
 pub mod control;
 pub mod error;
 pub mod estimate;
+pub mod experiments;
 pub mod plant;
+pub mod report;
 
 pub use error::{Error, Result};

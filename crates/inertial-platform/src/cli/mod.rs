@@ -1,0 +1,1 @@
+//! The `inertial-platform` command.

@@ -1,0 +1,18 @@
+//! Experiments on the simulated platform: single closed-loop runs ([`simulate`]), data
+//! collection with excitation ([`collect`]) and the PID gain search ([`tune_pid`]).
+//!
+//! Controllers are chosen as data ([`controller::ControllerSpec`]) so settings can come from a
+//! config file and be stored in a dataset's metadata.
+
+pub mod collect;
+pub mod controller;
+pub mod excitation;
+pub(crate) mod serde_defs;
+pub mod simulate;
+pub mod tune_pid;
+
+pub use collect::{CollectSettings, CollectedRun, Condition, Dataset, collect};
+pub use controller::{ControllerKind, ControllerSpec};
+pub use excitation::{ExcitationSettings, ExcitationSignal, Excited};
+pub use simulate::{SimulateResult, SimulateSettings, simulate};
+pub use tune_pid::{GainEvaluation, TuneOutcome, TuneSettings, Verdict, tune_pid};

@@ -1,0 +1,99 @@
+//! One closed-loop experiment: a controller against the simulator at one vibration condition
+//! and seed.
+//!
+//! ```
+//! use inertial_platform::experiments::simulate::{SimulateSettings, simulate};
+//!
+//! let mut settings = SimulateSettings::default(); // PID at (8 deg, 4.8 Hz), seed 1
+//! settings.run.duration_s = 6.0;
+//! let result = simulate(&settings)?;
+//! assert_eq!(result.controller, "pid");
+//! assert!(result.run.metrics.mean_abs_angle_deg.unwrap() < 3.0);
+//! # Ok::<(), inertial_platform::Error>(())
+//! ```
+
+use super::controller::ControllerSpec;
+use crate::control::{RunOutput, RunSettings, run_closed_loop};
+use crate::error::Result;
+use crate::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
+
+/// Settings of [`simulate`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulateSettings {
+    /// The plant. Default [`PlantParams::default`].
+    pub plant: PlantParams,
+    /// The base vibration. Default (8 deg, 4.8 Hz), phase drawn from the seed.
+    pub condition: VibrationCondition,
+    /// Noise and sensor errors. Default [`NoiseSettings::ON`].
+    pub noise: NoiseSettings,
+    /// Seed of the run's random draws. Default 1.
+    pub seed: u64,
+    /// The controller. Default [`ControllerSpec::default`] (PID, default gains).
+    pub controller: ControllerSpec,
+    /// Duration, metric window and recording. Default [`RunSettings::default`] (14 s, metrics
+    /// over (5, 14] s).
+    pub run: RunSettings,
+}
+
+impl Default for SimulateSettings {
+    fn default() -> Self {
+        Self {
+            plant: PlantParams::default(),
+            condition: VibrationCondition::default(),
+            noise: NoiseSettings::ON,
+            seed: 1,
+            controller: ControllerSpec::default(),
+            run: RunSettings::default(),
+        }
+    }
+}
+
+impl SimulateSettings {
+    /// Checks every part.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the first invalid field.
+    pub fn validate(&self) -> Result<()> {
+        self.plant.validate()?;
+        self.condition.validate()?;
+        self.controller.validate()?;
+        self.run.validate()
+    }
+}
+
+/// The result of [`simulate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulateResult {
+    /// The controller's name, e.g. `pid`.
+    pub controller: String,
+    /// The condition with the phase that was used (drawn or given), rad.
+    pub condition: VibrationCondition,
+    /// The seed.
+    pub seed: u64,
+    /// Trajectory and metrics.
+    pub run: RunOutput,
+}
+
+/// Runs one closed-loop experiment.
+///
+/// # Errors
+/// From [`SimulateSettings::validate`] and the closed loop.
+pub fn simulate(settings: &SimulateSettings) -> Result<SimulateResult> {
+    settings.validate()?;
+    let mut plant = Simulator::new(
+        settings.plant,
+        settings.condition,
+        settings.noise,
+        settings.seed,
+    )?;
+    let mut controller = settings.controller.build()?;
+    let run = run_closed_loop(&mut plant, &mut controller, &settings.run)?;
+    Ok(SimulateResult {
+        controller: controller.name().to_owned(),
+        condition: settings
+            .condition
+            .with_phase(plant.base_motion().phase_rad()),
+        seed: settings.seed,
+        run,
+    })
+}

@@ -1,0 +1,129 @@
+//! The metadata file written beside a dataset: every setting needed to regenerate it, plus a
+//! per-run summary.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::csv::DATASET_HEADER;
+use super::{ReportError, Result};
+use crate::control::PidGains;
+use crate::experiments::{CollectSettings, Condition, Dataset};
+
+/// The `format` value of a dataset metadata file.
+pub const METADATA_FORMAT: &str = "inertial-platform-dataset";
+/// The current metadata format version.
+pub const METADATA_VERSION: u32 = 1;
+
+/// One run of the dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunMetadata {
+    /// The condition.
+    pub condition: Condition,
+    /// The seed.
+    pub seed: u64,
+    /// The drawn vibration phase, rad.
+    pub phase_rad: f64,
+    /// The PID gains after jitter (`null` for other controllers).
+    #[serde(with = "crate::experiments::serde_defs::option_pid_gains")]
+    pub gains: Option<PidGains>,
+    /// Index of the run's first data row (0-based, header excluded).
+    pub first_row: usize,
+    /// Rows of the run.
+    pub rows: usize,
+    /// Mean |theta| over the metric window, deg.
+    pub mean_abs_angle_deg: Option<f64>,
+    /// Saturated fraction over the metric window.
+    pub saturated_fraction: f64,
+}
+
+/// The metadata file (JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetMetadata {
+    /// Always [`METADATA_FORMAT`].
+    pub format: String,
+    /// Format version, [`METADATA_VERSION`].
+    pub format_version: u32,
+    /// Version of the `inertial-platform` crate that wrote it.
+    pub crate_version: String,
+    /// The data file's name (beside the metadata).
+    pub data_file: String,
+    /// The data file's header.
+    pub columns: String,
+    /// The settings; [`crate::experiments::collect`] on them regenerates the data.
+    pub settings: CollectSettings,
+    /// One entry per run, in file order.
+    pub runs: Vec<RunMetadata>,
+}
+
+impl DatasetMetadata {
+    /// The metadata of `dataset` written to `data_file`.
+    pub fn new(dataset: &Dataset, data_file: &str) -> Self {
+        let mut first_row = 0;
+        let runs = dataset
+            .runs
+            .iter()
+            .map(|run| {
+                let entry = RunMetadata {
+                    condition: run.condition,
+                    seed: run.seed,
+                    phase_rad: run.phase_rad,
+                    gains: run.gains,
+                    first_row,
+                    rows: run.trajectory.len(),
+                    mean_abs_angle_deg: run.metrics.mean_abs_angle_deg,
+                    saturated_fraction: run.metrics.saturated_fraction,
+                };
+                first_row += run.trajectory.len();
+                entry
+            })
+            .collect();
+        Self {
+            format: METADATA_FORMAT.to_owned(),
+            format_version: METADATA_VERSION,
+            crate_version: env!("CARGO_PKG_VERSION").to_owned(),
+            data_file: data_file.to_owned(),
+            columns: DATASET_HEADER.to_owned(),
+            settings: dataset.settings.clone(),
+            runs,
+        }
+    }
+
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Reads and checks a metadata file.
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] if unreadable, [`ReportError::Metadata`] if not valid JSON of this
+    /// format (unknown keys included) or of another format or version.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| ReportError::Io {
+            action: "cannot read",
+            path: path.to_owned(),
+            source,
+        })?;
+        let invalid = |message: String| ReportError::Metadata {
+            path: path.to_owned(),
+            message,
+        };
+        let metadata: Self = serde_json::from_str(&text).map_err(|e| invalid(e.to_string()))?;
+        if metadata.format != METADATA_FORMAT {
+            return Err(invalid(format!(
+                "`format` is `{}`, expected `{METADATA_FORMAT}`",
+                metadata.format
+            )));
+        }
+        if metadata.format_version != METADATA_VERSION {
+            return Err(invalid(format!(
+                "`format_version` {} is not supported (expected {METADATA_VERSION})",
+                metadata.format_version
+            )));
+        }
+        Ok(metadata)
+    }
+}

@@ -1,0 +1,142 @@
+//! Writing results: CSV trajectories and datasets ([`csv`]), the JSON run summary
+//! ([`summary`]), dataset metadata ([`metadata`]) and SVG/PNG plots ([`plot`]).
+//!
+//! Files are written through [`OutputDir`]: the directory is created and probed for writing
+//! before any work starts, and every file is written to a temporary name in the same directory
+//! and renamed into place, so a failure never leaves a partial file under the final name.
+
+pub mod csv;
+pub mod metadata;
+pub mod plot;
+pub mod summary;
+
+use std::fs;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Everything that can go wrong while writing or reading result files.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReportError {
+    /// A file or directory could not be created, written or read.
+    #[error("{action} `{path}`: {source}")]
+    Io {
+        /// What was being done, e.g. `cannot write`.
+        action: &'static str,
+        /// The path.
+        path: PathBuf,
+        /// The underlying error.
+        source: io::Error,
+    },
+    /// A plot could not be drawn.
+    #[error("cannot draw plot `{path}`: {message}")]
+    Plot {
+        /// The plot file.
+        path: PathBuf,
+        /// The drawing backend's message.
+        message: String,
+    },
+    /// A metadata file is not valid.
+    #[error("invalid metadata `{path}`: {message}")]
+    Metadata {
+        /// The metadata file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// `Result` with [`ReportError`].
+pub type Result<T> = std::result::Result<T, ReportError>;
+
+/// A directory checked to be writable, in which files are written atomically.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OutputDir {
+    path: PathBuf,
+}
+
+impl OutputDir {
+    /// Creates `path` (and its parents) if needed and checks that a file can be written in it.
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] naming the path when it cannot be created or written.
+    pub fn prepare(path: impl Into<PathBuf>) -> Result<Self> {
+        let path = path.into();
+        fs::create_dir_all(&path).map_err(|source| ReportError::Io {
+            action: "cannot create output directory",
+            path: path.clone(),
+            source,
+        })?;
+        let probe = path.join(format!(".inertial-platform-probe-{}", std::process::id()));
+        fs::write(&probe, b"").map_err(|source| ReportError::Io {
+            action: "cannot write in output directory",
+            path: path.clone(),
+            source,
+        })?;
+        // Best effort: a probe that cannot be removed is harmless.
+        let _ = fs::remove_file(&probe);
+        Ok(Self { path })
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The path of `name` inside the directory.
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.path.join(name)
+    }
+
+    /// The temporary path used while `name` is written (hidden, same extension as `name`, so
+    /// backends that pick the format from the extension still work).
+    pub fn temp_file(&self, name: &str) -> PathBuf {
+        self.path
+            .join(format!(".tmp-{}-{name}", std::process::id()))
+    }
+
+    /// Writes `name` through `write` to a temporary file, then renames it into place; returns
+    /// the final path.
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] naming the file.
+    pub fn write_atomic(
+        &self,
+        name: &str,
+        write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
+    ) -> Result<PathBuf> {
+        let temp = self.temp_file(name);
+        let result = (|| {
+            let mut file = BufWriter::new(fs::File::create(&temp)?);
+            write(&mut file)?;
+            file.into_inner().map_err(|e| e.into_error())?.sync_all()
+        })();
+        let target = self.file(name);
+        if let Err(source) = result {
+            let _ = fs::remove_file(&temp);
+            return Err(ReportError::Io {
+                action: "cannot write",
+                path: target,
+                source,
+            });
+        }
+        self.commit(&temp, name)
+    }
+
+    /// Renames a finished temporary file to `name`; returns the final path.
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] naming the file.
+    pub fn commit(&self, temp: &Path, name: &str) -> Result<PathBuf> {
+        let target = self.file(name);
+        fs::rename(temp, &target).map_err(|source| {
+            let _ = fs::remove_file(temp);
+            ReportError::Io {
+                action: "cannot write",
+                path: target.clone(),
+                source,
+            }
+        })?;
+        Ok(target)
+    }
+}

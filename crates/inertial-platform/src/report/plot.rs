@@ -1,0 +1,163 @@
+//! SVG and PNG plots of a closed-loop run: platform angle, PWM command and base vibration
+//! against time, one panel each.
+//!
+//! Text uses the bundled DejaVu Sans font (registered with plotters' `ab_glyph` support), so
+//! no system font library is needed.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use super::{OutputDir, ReportError, Result};
+use crate::control::StepRecord;
+use crate::plant::{PWM_MAX, PWM_MIN};
+
+/// The bundled font (DejaVu Sans; its licence is `assets/fonts/DejaVuSans-LICENSE.txt`).
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Size of the plots, pixels.
+pub const PLOT_SIZE: (u32, u32) = (1000, 900);
+
+fn ensure_font() -> std::result::Result<(), String> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok =
+        *REGISTERED.get_or_init(|| register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err("the bundled font could not be loaded".to_owned())
+    }
+}
+
+/// Writes `<stem>.svg` and `<stem>.png` of `trajectory` into `dir` (atomically); returns the two
+/// paths.
+///
+/// # Errors
+/// [`ReportError::Plot`] if drawing fails, [`ReportError::Io`] if a file cannot be written.
+pub fn write_plots(
+    dir: &OutputDir,
+    stem: &str,
+    title: &str,
+    trajectory: &[StepRecord],
+) -> Result<(PathBuf, PathBuf)> {
+    let svg_name = format!("{stem}.svg");
+    let png_name = format!("{stem}.png");
+    let plot_error = |path: &Path, message: String| ReportError::Plot {
+        path: path.to_owned(),
+        message,
+    };
+
+    let svg_temp = dir.temp_file(&svg_name);
+    let drawn = ensure_font().and_then(|()| {
+        let root = SVGBackend::new(&svg_temp, PLOT_SIZE).into_drawing_area();
+        draw(&root, title, trajectory)?;
+        root.present().map_err(|e| e.to_string())
+    });
+    if let Err(message) = drawn {
+        let _ = std::fs::remove_file(&svg_temp);
+        return Err(plot_error(&dir.file(&svg_name), message));
+    }
+    let svg = dir.commit(&svg_temp, &svg_name)?;
+
+    let png_temp = dir.temp_file(&png_name);
+    let drawn = (|| {
+        let root = BitMapBackend::new(&png_temp, PLOT_SIZE).into_drawing_area();
+        draw(&root, title, trajectory)?;
+        root.present().map_err(|e| e.to_string())
+    })();
+    if let Err(message) = drawn {
+        let _ = std::fs::remove_file(&png_temp);
+        return Err(plot_error(&dir.file(&png_name), message));
+    }
+    let png = dir.commit(&png_temp, &png_name)?;
+    Ok((svg, png))
+}
+
+/// A value range with a margin, never empty.
+fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        return -1.0..1.0;
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-3);
+    (lo - pad)..(hi + pad)
+}
+
+type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    trajectory: &[StepRecord],
+) -> std::result::Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, ("sans-serif", 22)).map_err(err)?;
+    let panels = root.split_evenly((3, 1));
+    let t_end = trajectory.last().map_or(1.0, |r| r.t_s);
+    let points = |f: &dyn Fn(&StepRecord) -> Option<f64>| -> Vec<(f64, f64)> {
+        trajectory
+            .iter()
+            .filter_map(|r| f(r).map(|v| (r.t_s, v)))
+            .collect()
+    };
+    let angle: Vec<Series> = vec![
+        ("true angle", RED, points(&|r| r.theta_deg)),
+        ("gyro-integrated angle", BLUE, points(&|r| r.gyro_angle_deg)),
+    ];
+    let pwm: Vec<Series> = vec![("PWM command", BLACK, points(&|r| Some(r.u)))];
+    let base: Vec<Series> = vec![(
+        "base angle",
+        RGBColor(0, 128, 0),
+        points(&|r| r.theta_base_deg),
+    )];
+    let pwm_range = (PWM_MIN - 1.0)..(PWM_MAX + 1.0);
+    let specs = [
+        ("platform angle (deg)", angle, None),
+        ("PWM", pwm, Some(pwm_range)),
+        ("base vibration (deg)", base, None),
+    ];
+    for (panel, (label, series, fixed)) in panels.iter().zip(specs) {
+        let range = fixed
+            .unwrap_or_else(|| padded_range(series.iter().flat_map(|s| s.2.iter().map(|p| p.1))));
+        let mut chart = ChartBuilder::on(panel)
+            .margin(12)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_end, range)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("t (s)")
+            .y_desc(label)
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(err)?;
+        for (name, color, data) in series {
+            chart
+                .draw_series(LineSeries::new(data, color))
+                .map_err(err)?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(err)?;
+    }
+    Ok(())
+}
