@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use super::controller::{ControllerKind, ControllerSpec};
 use super::excitation::{ExcitationSettings, Excited};
 use super::serde_defs::{NoiseSettingsDef, PlantParamsDef};
+use super::simulate::metric_window_for;
 use crate::control::{
     Controller, MetricWindow, PidGains, RunMetrics, RunSettings, StepRecord, run_closed_loop,
 };
@@ -162,22 +163,9 @@ impl CollectSettings {
         }
     }
 
-    /// The metric window of each run: (5, 14] s clipped to the run; for runs not longer than
-    /// 5 s, the second half of the run.
+    /// The metric window of each run: [`metric_window_for`] the duration.
     pub fn metric_window(&self) -> MetricWindow {
-        let end = self.duration_s;
-        let default = MetricWindow::default();
-        if end > default.start_s {
-            MetricWindow {
-                start_s: default.start_s,
-                end_s: end.min(default.end_s),
-            }
-        } else {
-            MetricWindow {
-                start_s: 0.5 * end,
-                end_s: end,
-            }
-        }
+        metric_window_for(self.duration_s)
     }
 
     /// Number of runs: conditions x seeds.

@@ -13,9 +13,26 @@
 //! ```
 
 use super::controller::ControllerSpec;
-use crate::control::{RunOutput, RunSettings, run_closed_loop};
+use crate::control::{MetricWindow, RunOutput, RunSettings, run_closed_loop};
 use crate::error::Result;
 use crate::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
+
+/// The metric window for a run of `duration_s`: the standard (5, 14] s clipped to the run, or
+/// the run's second half for runs not longer than 5 s.
+pub fn metric_window_for(duration_s: f64) -> MetricWindow {
+    let standard = MetricWindow::default();
+    if duration_s > standard.start_s {
+        MetricWindow {
+            start_s: standard.start_s,
+            end_s: duration_s.min(standard.end_s),
+        }
+    } else {
+        MetricWindow {
+            start_s: 0.5 * duration_s,
+            end_s: duration_s,
+        }
+    }
+}
 
 /// Settings of [`simulate`].
 #[derive(Debug, Clone, Copy, PartialEq)]

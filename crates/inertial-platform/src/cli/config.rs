@@ -1,0 +1,80 @@
+//! The TOML config file: one section per subcommand (the same keys as its options) and a
+//! `[plant]` section for the plant parameters. Unknown keys are errors naming the key and line.
+//!
+//! ```
+//! use inertial_platform::cli::config::ConfigFile;
+//!
+//! let config = ConfigFile::parse("[simulate]\namplitude = 6.0\n[plant]\ninertia = 2e-3\n")?;
+//! assert_eq!(config.simulate.amplitude, Some(6.0));
+//! assert_eq!(config.plant.inertia, 2e-3);
+//! let err = ConfigFile::parse("[simulate]\namplitud = 6.0\n").unwrap_err();
+//! assert!(err.to_string().contains("amplitud"));
+//! # Ok::<(), inertial_platform::cli::CliError>(())
+//! ```
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use super::CliError;
+use super::args::{CollectArgs, SimulateArgs, TuneArgs};
+use crate::experiments::serde_defs::PlantParamsDef;
+use crate::plant::PlantParams;
+
+/// The parsed config file; absent sections are empty (every option unset) or default.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfigFile {
+    /// Options of `simulate`.
+    #[serde(default)]
+    pub simulate: SimulateArgs,
+    /// Options of `collect`.
+    #[serde(default)]
+    pub collect: CollectArgs,
+    /// Options of `tune-pid`.
+    #[serde(default, rename = "tune-pid")]
+    pub tune_pid: TuneArgs,
+    /// Plant parameters for every command. Default [`PlantParams::default`].
+    #[serde(default, with = "PlantParamsDef")]
+    pub plant: PlantParams,
+}
+
+impl ConfigFile {
+    /// Reads `path`.
+    ///
+    /// # Errors
+    /// [`CliError::Config`] naming the file (and the line and key for a bad entry).
+    pub fn read(path: &Path) -> Result<Self, CliError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CliError::Config {
+            path: path.display().to_string(),
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::parse(&text).map_err(|e| match e {
+            CliError::Config { message, .. } => CliError::Config {
+                path: path.display().to_string(),
+                message,
+            },
+            other => other,
+        })
+    }
+
+    /// Parses config text (errors name the file as `<text>`).
+    ///
+    /// # Errors
+    /// [`CliError::Config`] with the line and the key for a bad entry.
+    pub fn parse(text: &str) -> Result<Self, CliError> {
+        toml::from_str(text).map_err(|e: toml::de::Error| {
+            let line = e
+                .span()
+                .map(|span| text[..span.start.min(text.len())].matches('\n').count() + 1);
+            let message = e.message().trim().replace('\n', " ");
+            CliError::Config {
+                path: "<text>".to_owned(),
+                message: match line {
+                    Some(line) => format!("line {line}: {message}"),
+                    None => message,
+                },
+            }
+        })
+    }
+}

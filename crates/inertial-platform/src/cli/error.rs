@@ -1,0 +1,90 @@
+//! Errors of the command line, each shown as one line.
+
+use std::process::ExitCode;
+
+use crate::report::ReportError;
+
+/// Why a command failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CliError {
+    /// The config file could not be read or has a bad entry (e.g. an unknown key).
+    #[error("config file `{path}`: {message}")]
+    Config {
+        /// The file.
+        path: String,
+        /// What is wrong, naming the line and key when known.
+        message: String,
+    },
+    /// An option (or its config key) has an invalid value.
+    #[error("invalid value {value} for {option}: {rule}")]
+    InvalidValue {
+        /// The option and config key, e.g. `--amplitude (simulate.amplitude)`.
+        option: String,
+        /// The value.
+        value: String,
+        /// The rule it breaks.
+        rule: String,
+    },
+    /// A required option is missing.
+    #[error("missing {0}")]
+    Missing(String),
+    /// A run failed.
+    #[error("{0}")]
+    Run(#[from] crate::Error),
+    /// Writing or reading a result file failed.
+    #[error("{0}")]
+    Report(#[from] ReportError),
+}
+
+impl CliError {
+    /// The process exit code: 2 for bad input (config, values, missing options), 1 otherwise.
+    pub fn exit_code(&self) -> ExitCode {
+        match self {
+            Self::Config { .. } | Self::InvalidValue { .. } | Self::Missing(_) => ExitCode::from(2),
+            _ => ExitCode::from(1),
+        }
+    }
+
+    /// Turns a settings error of `command` into one naming the option and config key.
+    pub fn from_settings(command: &str, error: crate::Error) -> Self {
+        match error {
+            crate::Error::InvalidParameter { field, value, rule } => Self::InvalidValue {
+                option: option_for_field(command, field),
+                value: value.to_string(),
+                rule: rule.to_owned(),
+            },
+            other => Self::Run(other),
+        }
+    }
+}
+
+/// The option (and config key) that sets a settings field.
+fn option_for_field(command: &str, field: &str) -> String {
+    let option = match field {
+        "condition.amplitude_deg" => "amplitude",
+        "condition.frequency_hz" => "frequency",
+        "condition.phase_rad" => "phase",
+        "duration_s" | "tune_pid.duration_s" | "metric_window.start_s" | "metric_window.end_s" => {
+            "duration"
+        }
+        "gains.kp" => "kp",
+        "gains.ki" => "ki",
+        "gains.kd" => "kd",
+        "pwm" => "pwm",
+        "collect.gain_jitter" => "gain-jitter",
+        "collect.seeds" | "tune_pid.seeds" => "seeds",
+        "collect.conditions" => "conditions",
+        "excitation.step_amplitude_pwm" => "excitation-steps",
+        "excitation.noise_amplitude_pwm" => "excitation-noise",
+        "excitation.step_hold_min" | "excitation.step_hold_max" => "excitation-hold",
+        "excitation.noise_cutoff_hz" => "excitation-cutoff",
+        "excitation.start_s" => "excitation-start",
+        "tune_pid.kp_grid" => "kp-grid",
+        "tune_pid.ki_grid" => "ki-grid",
+        "tune_pid.kd_grid" => "kd-grid",
+        "tune_pid.max_saturated_fraction" => "max-saturation",
+        plant_field => return format!("config key plant.{plant_field}"),
+    };
+    format!("--{option} (config key {command}.{option})")
+}
