@@ -261,7 +261,7 @@ pub struct TuneArgs {
     /// Gyro noise and sensor errors [default: on].
     #[arg(long, value_enum)]
     pub noise: Option<Switch>,
-    /// Coarse grid of Kp, comma-separated [default: 0.125,0.25,0.5,1,2].
+    /// Coarse grid of Kp, comma-separated [default: 0.25,0.5,1,2,4].
     #[arg(
         long,
         value_name = "G,...",
@@ -269,7 +269,7 @@ pub struct TuneArgs {
         allow_negative_numbers = true
     )]
     pub kp_grid: Option<Vec<f64>>,
-    /// Coarse grid of Ki, comma-separated [default: 0.25,0.5,1,2,4].
+    /// Coarse grid of Ki, comma-separated [default: 0.0625,0.25,1,4].
     #[arg(
         long,
         value_name = "G,...",
@@ -285,7 +285,7 @@ pub struct TuneArgs {
         allow_negative_numbers = true
     )]
     pub kd_grid: Option<Vec<f64>>,
-    /// Most gain sets the refinement after the grid may evaluate [default: 60].
+    /// Most gain sets the refinement after the grid may evaluate [default: 100].
     #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
     /// Largest accepted saturated fraction of the PWM, per seed [default: 0.01].

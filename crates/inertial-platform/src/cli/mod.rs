@@ -482,7 +482,7 @@ fn write_tune_table(
         "{:<16} {:>8} {:>8} {:>8} {:>12} {:>12} {:>8} {:>14}  verdict",
         "", "kp", "ki", "kd", "mean|theta|", "mean|gyro|", "sat", "PWM range"
     )?;
-    let row = |out: &mut dyn Write, name: &str, e: &GainEvaluation| {
+    let row = |out: &mut dyn Write, name: &str, e: &GainEvaluation, verdict: &str| {
         let g = |f: fn(&PidGains) -> f64| {
             e.gains
                 .as_ref()
@@ -499,15 +499,16 @@ fn write_tune_table(
             e.mean_abs_angle_gyro_deg,
             e.saturated_fraction,
             format!("[{:.1}, {:.1}]", e.pwm_min, e.pwm_max),
-            verdict_name(e.verdict)
+            verdict
         )
     };
     match &outcome.best {
-        Some(best) => row(out, "best", best)?,
+        Some(best) => row(out, "best", best, verdict_name(best.verdict))?,
         None => writeln!(out, "best             no gain set was accepted")?,
     }
-    row(out, "default PID", &outcome.default_pid)?;
-    row(out, "PWM held at 50", &outcome.baseline_hold)?;
+    let default = &outcome.default_pid;
+    row(out, "default PID", default, verdict_name(default.verdict))?;
+    row(out, "PWM held at 50", &outcome.baseline_hold, "baseline")?;
     Ok(())
 }
 

@@ -44,16 +44,16 @@ pub struct TuneSettings {
     /// The plant. Default [`PlantParams::default`].
     #[serde(with = "PlantParamsDef")]
     pub plant: PlantParams,
-    /// Coarse grid of Kp, PWM/deg. Default `[0.125, 0.25, 0.5, 1, 2]`.
+    /// Coarse grid of Kp, PWM/deg. Default `[0.25, 0.5, 1, 2, 4]`.
     pub kp_grid: Vec<f64>,
-    /// Coarse grid of Ki, PWM/(deg s). Default `[0.25, 0.5, 1, 2, 4]`.
+    /// Coarse grid of Ki, PWM/(deg s). Default `[0.0625, 0.25, 1, 4]`.
     pub ki_grid: Vec<f64>,
     /// Coarse grid of Kd, PWM/(deg/s). Default `[0.045, 0.09, 0.18, 0.36]`.
     pub kd_grid: Vec<f64>,
-    /// Most gain sets evaluated by the refinement after the grid. Default 60.
+    /// Most gain sets evaluated by the refinement after the grid. Default 100.
     pub refine_budget: usize,
-    /// First multiplicative step of the refinement (> 1). Default sqrt(2), half the default
-    /// grid spacing in log scale.
+    /// First multiplicative step of the refinement (> 1). Default 2 (the default Kp and Kd
+    /// grid spacing).
     pub initial_step_factor: f64,
     /// The refinement stops when the step factor falls below this (> 1). Default 1.02.
     pub min_step_factor: f64,
@@ -75,11 +75,11 @@ impl Default for TuneSettings {
             duration_s: 14.0,
             noise: NoiseSettings::ON,
             plant: PlantParams::default(),
-            kp_grid: vec![0.125, 0.25, 0.5, 1.0, 2.0],
-            ki_grid: vec![0.25, 0.5, 1.0, 2.0, 4.0],
+            kp_grid: vec![0.25, 0.5, 1.0, 2.0, 4.0],
+            ki_grid: vec![0.0625, 0.25, 1.0, 4.0],
             kd_grid: vec![0.045, 0.09, 0.18, 0.36],
-            refine_budget: 60,
-            initial_step_factor: std::f64::consts::SQRT_2,
+            refine_budget: 100,
+            initial_step_factor: 2.0,
             min_step_factor: 1.02,
             max_saturated_fraction: 0.01,
             divergence_angle_deg: 20.0,

@@ -1,0 +1,9 @@
+//! Tests of the `inertial-platform` command (runs the built binary).
+
+mod cli {
+    mod collect;
+    pub mod common;
+    mod errors;
+    mod simulate;
+    mod tune_pid;
+}

@@ -1,0 +1,269 @@
+//! `simulate`: JSON output, golden agreement, plots, config precedence.
+
+use super::common::{golden_mean, last_line_json, run, s, scratch, success};
+
+const KEYS: [&str; 11] = [
+    "controller",
+    "amplitude_deg",
+    "frequency_hz",
+    "seed",
+    "mean_abs_angle_deg",
+    "mean_abs_angle_gyro_deg",
+    "pwm_min",
+    "pwm_max",
+    "saturated_fraction",
+    "step_time_us_median",
+    "step_time_us_p99",
+];
+
+#[test]
+fn json_has_every_key_with_sane_values() {
+    let out = success(&run(&[
+        "simulate",
+        "--controller",
+        "pid",
+        "--amplitude",
+        "6",
+        "--frequency",
+        "4.8",
+        "--seed",
+        "1",
+        "--json",
+    ]));
+    let json = last_line_json(&out);
+    let mut keys: Vec<&str> = json.keys().map(String::as_str).collect();
+    keys.sort_unstable();
+    let mut expected = KEYS.to_vec();
+    expected.sort_unstable();
+    assert_eq!(keys, expected);
+    let num = |k: &str| {
+        json[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{k} is a number"))
+    };
+    assert_eq!(json["controller"], "pid");
+    assert_eq!(num("amplitude_deg"), 6.0);
+    assert_eq!(num("frequency_hz"), 4.8);
+    assert_eq!(json["seed"], 1);
+    // The PID roughly halves the open-loop error (about 1.3 deg at this condition).
+    assert!((0.3..1.2).contains(&num("mean_abs_angle_deg")), "{json:?}");
+    assert!(
+        (0.3..1.2).contains(&num("mean_abs_angle_gyro_deg")),
+        "{json:?}"
+    );
+    assert!(40.0 <= num("pwm_min") && num("pwm_min") < 50.0);
+    assert!(50.0 < num("pwm_max") && num("pwm_max") <= 60.0);
+    assert!((0.0..=1.0).contains(&num("saturated_fraction")));
+    assert!(num("step_time_us_median") >= 0.0);
+    assert!(num("step_time_us_p99") >= num("step_time_us_median"));
+}
+
+#[test]
+fn noise_free_pid_matches_the_golden_files() {
+    for (name, amplitude, frequency, gains) in [
+        ("pid_A6_f4.8", "6", "4.8", ["0.5", "1.0", "0.18"]),
+        ("pid_A5_f3.2", "5", "3.2", ["0.5", "1.0", "0.18"]),
+        ("pid_saturating_A8_f4.8", "8", "4.8", ["1.0", "0.5", "0.3"]),
+    ] {
+        let out = success(&run(&[
+            "simulate",
+            "--amplitude",
+            amplitude,
+            "--frequency",
+            frequency,
+            "--phase",
+            "0",
+            "--noise",
+            "off",
+            "--kp",
+            gains[0],
+            "--ki",
+            gains[1],
+            "--kd",
+            gains[2],
+            "--json",
+        ]));
+        let mean = last_line_json(&out)["mean_abs_angle_deg"].as_f64().unwrap();
+        let golden = golden_mean(name);
+        assert!(
+            ((mean - golden) / golden).abs() < 1e-6,
+            "{name}: {mean} vs golden {golden}"
+        );
+    }
+}
+
+#[test]
+fn hold_controller_reports_its_constant_command() {
+    let out = success(&run(&[
+        "simulate",
+        "--controller",
+        "hold",
+        "--pwm",
+        "52",
+        "--duration",
+        "6",
+        "--json",
+    ]));
+    let json = last_line_json(&out);
+    assert_eq!(json["controller"], "hold");
+    assert_eq!(json["pwm_min"], 52.0);
+    assert_eq!(json["pwm_max"], 52.0);
+}
+
+#[test]
+fn out_writes_csv_and_valid_svg_and_png() {
+    let dir = scratch("plots");
+    let out_dir = dir.join("run");
+    let stdout = success(&run(&[
+        "simulate",
+        "--duration",
+        "6",
+        "--out",
+        s(&out_dir),
+        "--json",
+    ]));
+    let json = last_line_json(&stdout);
+    let csv = std::fs::read_to_string(out_dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "k,t_end_s,u_pwm,y_p_dps,y_b_dps,theta_deg,theta_base_deg,gyro_angle_deg"
+    );
+    assert_eq!(lines.count(), 300);
+    let png = std::fs::read(out_dir.join("trajectory.png")).unwrap();
+    assert!(png.len() > 1000);
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let svg = std::fs::read_to_string(out_dir.join("trajectory.svg")).unwrap();
+    let body = svg.trim_start();
+    let body = match body.strip_prefix("<?xml") {
+        Some(rest) => &rest[rest.find("?>").unwrap() + 2..],
+        None => body,
+    };
+    assert!(body.trim_start().starts_with("<svg"), "{}", &svg[..80]);
+    assert!(svg.trim_end().ends_with("</svg>"));
+    assert!(svg.contains("platform angle"));
+    let summary = std::fs::read_to_string(out_dir.join("summary.json")).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert_eq!(summary["mean_abs_angle_deg"], json["mean_abs_angle_deg"]);
+    // No temporary files are left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn command_line_overrides_config_file() {
+    let dir = scratch("precedence");
+    let config = dir.join("config.toml");
+    std::fs::write(
+        &config,
+        "[simulate]\namplitude = 5.0\nfrequency = 3.2\nseed = 3\nduration = 6.0\n\
+         controller = \"hold\"\npwm = 51.0\n",
+    )
+    .unwrap();
+    let from_file = last_line_json(&success(&run(&[
+        "--config",
+        s(&config),
+        "simulate",
+        "--json",
+    ])));
+    assert_eq!(from_file["amplitude_deg"], 5.0);
+    assert_eq!(from_file["frequency_hz"], 3.2);
+    assert_eq!(from_file["seed"], 3);
+    assert_eq!(from_file["controller"], "hold");
+    assert_eq!(from_file["pwm_max"], 51.0);
+
+    let overridden = last_line_json(&success(&run(&[
+        "simulate",
+        "--config",
+        s(&config),
+        "--amplitude",
+        "6",
+        "--controller",
+        "pid",
+        "--json",
+    ])));
+    assert_eq!(overridden["amplitude_deg"], 6.0);
+    assert_eq!(overridden["frequency_hz"], 3.2);
+    assert_eq!(overridden["seed"], 3);
+    assert_eq!(overridden["controller"], "pid");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn config_plant_section_changes_the_plant() {
+    let dir = scratch("plant");
+    let config = dir.join("config.toml");
+    std::fs::write(&config, "[plant]\nmotor_on = false\n").unwrap();
+    let args = [
+        "simulate",
+        "--amplitude",
+        "6",
+        "--phase",
+        "0",
+        "--noise",
+        "off",
+        "--controller",
+        "hold",
+        "--json",
+    ];
+    let mut with_config = vec!["--config", s(&config)];
+    with_config.extend_from_slice(&args);
+    let json = last_line_json(&success(&run(&with_config)));
+    let mean = json["mean_abs_angle_deg"].as_f64().unwrap();
+    let golden = golden_mean("motor_off_A6_f4.8");
+    assert!(
+        ((mean - golden) / golden).abs() < 1e-6,
+        "{mean} vs {golden}"
+    );
+    let motor_on = last_line_json(&success(&run(&args)));
+    assert_ne!(motor_on["mean_abs_angle_deg"], json["mean_abs_angle_deg"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn help_lists_every_option() {
+    let help = success(&run(&["simulate", "--help"]));
+    for option in [
+        "--controller",
+        "--amplitude",
+        "--frequency",
+        "--phase",
+        "--seed",
+        "--duration",
+        "--noise",
+        "--kp",
+        "--ki",
+        "--kd",
+        "--pwm",
+        "--out",
+        "--json",
+        "--config",
+    ] {
+        assert!(help.contains(option), "{option} missing from --help");
+    }
+    let help = success(&run(&["collect", "--help"]));
+    for option in [
+        "--out",
+        "--conditions",
+        "--seeds",
+        "--excitation",
+        "--from-metadata",
+    ] {
+        assert!(
+            help.contains(option),
+            "{option} missing from collect --help"
+        );
+    }
+    let help = success(&run(&["tune-pid", "--help"]));
+    for option in ["--amplitude", "--seeds", "--budget", "--kp-grid", "--json"] {
+        assert!(
+            help.contains(option),
+            "{option} missing from tune-pid --help"
+        );
+    }
+}
