@@ -1,5 +1,6 @@
-//! Experiments on the simulated platform: single closed-loop runs ([`simulate`]), data
-//! collection with excitation ([`collect`]) and the PID gain search ([`tune_pid`]).
+//! Experiments on the simulated platform: single closed-loop runs ([`simulate`](mod@simulate)),
+//! data collection with excitation ([`collect`](mod@collect)) and the PID gain search
+//! ([`tune_pid`](mod@tune_pid)).
 //!
 //! Controllers are chosen as data ([`controller::ControllerSpec`]) so settings can come from a
 //! config file and be stored in a dataset's metadata.

@@ -52,7 +52,7 @@ pub struct DatasetMetadata {
     pub data_file: String,
     /// The data file's header.
     pub columns: String,
-    /// The settings; [`crate::experiments::collect`] on them regenerates the data.
+    /// The settings; [`collect`](fn@crate::experiments::collect) on them regenerates the data.
     pub settings: CollectSettings,
     /// One entry per run, in file order.
     pub runs: Vec<RunMetadata>,
