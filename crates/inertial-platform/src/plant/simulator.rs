@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use super::base::{BaseMotion, VibrationCondition};
+use super::base::{BaseCursor, BaseMotion, VibrationCondition};
 use super::dynamics::{BaseSample, Model, State};
 use super::gyro::{ButterworthCoefficients, GYRO_RATE_HZ, GyroChannel, quantise};
 use super::params::PlantParams;
@@ -28,7 +28,8 @@ use crate::error::{Error, Result};
 const SAMPLES_PER_STEP: usize = SUBSTEPS / SUBSTEPS_PER_GYRO_SAMPLE;
 
 /// Which random error sources are on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct NoiseSettings {
     /// White noise on every gyro sample. Default `true`.
     pub white_noise: bool,
@@ -193,18 +194,22 @@ impl Plant for Simulator {
         let t_k = CONTROL_STEP_S * self.steps as f64;
         let model = self.model;
         let base = self.base;
-        let mut start = model.base_sample(&base.at(t_k));
+        // The base at every half substep, walked forward from an exact evaluation at t_k.
+        let mut cursor = BaseCursor::new(base, t_k, 0.5 * dt);
+        let mut start = model.base_sample(&cursor.kinematics());
         let mut end = start;
+        let mut anchor = model.anchor(&self.state, &start);
         for j in 0..SUBSTEPS {
-            let t = t_k + j as f64 * dt;
-            let mid = model.base_sample(&base.at(t + 0.5 * dt));
-            end = model.base_sample(&base.at(t + dt));
+            cursor.advance();
+            let mid = model.base_sample_after(&cursor.kinematics(), &start);
+            cursor.advance();
+            end = model.base_sample_after(&cursor.kinematics(), &mid);
             let du = if j < self.latency_substeps {
                 drive_previous
             } else {
                 drive_new
             };
-            model.substep(&mut self.state, du, dt, &start, &mid, &end);
+            model.substep(&mut self.state, &mut anchor, du, dt, &start, &mid, &end);
             self.substep_angles_deg[j] = self.state.theta.to_degrees();
             if (j + 1) % SUBSTEPS_PER_GYRO_SAMPLE == 0 {
                 let n = (j + 1) / SUBSTEPS_PER_GYRO_SAMPLE - 1;
