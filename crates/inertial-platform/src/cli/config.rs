@@ -18,7 +18,6 @@ use serde::Deserialize;
 
 use super::CliError;
 use super::args::{CollectArgs, SimulateArgs, TuneArgs};
-use crate::experiments::serde_defs::PlantParamsDef;
 use crate::plant::PlantParams;
 
 /// The parsed config file; absent sections are empty (every option unset) or default.
@@ -35,7 +34,7 @@ pub struct ConfigFile {
     #[serde(default, rename = "tune-pid")]
     pub tune_pid: TuneArgs,
     /// Plant parameters for every command. Default [`PlantParams::default`].
-    #[serde(default, with = "PlantParamsDef")]
+    #[serde(default)]
     pub plant: PlantParams,
 }
 

@@ -26,7 +26,6 @@ use serde::{Deserialize, Serialize};
 
 use super::controller::{ControllerKind, ControllerSpec};
 use super::excitation::{ExcitationSettings, Excited};
-use super::serde_defs::{NoiseSettingsDef, PlantParamsDef};
 use super::simulate::metric_window_for;
 use crate::control::{
     Controller, MetricWindow, PidGains, RunMetrics, RunSettings, StepRecord, run_closed_loop,
@@ -99,10 +98,8 @@ pub struct CollectSettings {
     /// [`ExcitationSettings::default`] (steps of up to +-2 PWM, noise of sd 1 PWM, from 2 s).
     pub excitation: ExcitationSettings,
     /// Noise and sensor errors. Default [`NoiseSettings::ON`].
-    #[serde(with = "NoiseSettingsDef")]
     pub noise: NoiseSettings,
     /// The plant. Default [`PlantParams::default`].
-    #[serde(with = "PlantParamsDef")]
     pub plant: PlantParams,
 }
 

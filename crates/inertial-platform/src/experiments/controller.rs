@@ -3,7 +3,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::serde_defs::PidGainsDef;
 use crate::control::{Controller, Hold, Pid, PidGains};
 use crate::error::Result;
 use crate::plant::PWM_NEUTRAL;
@@ -37,7 +36,6 @@ pub struct ControllerSpec {
     /// Which controller. Default [`ControllerKind::Pid`].
     pub kind: ControllerKind,
     /// PID gains (used by `pid`). Default [`PidGains::default`] = (0.5, 1.0, 0.18).
-    #[serde(with = "PidGainsDef")]
     pub gains: PidGains,
     /// The held command (used by `hold`). Default 50.
     pub hold_pwm: f64,

@@ -8,7 +8,6 @@
 pub mod collect;
 pub mod controller;
 pub mod excitation;
-pub(crate) mod serde_defs;
 pub mod simulate;
 pub mod tune_pid;
 

@@ -22,7 +22,6 @@ use serde::{Deserialize, Serialize};
 
 use super::collect::Condition;
 use super::controller::ControllerSpec;
-use super::serde_defs::{NoiseSettingsDef, PlantParamsDef};
 use super::simulate::{SimulateSettings, simulate};
 use crate::control::{PidGains, RunSettings};
 use crate::error::{Result, check};
@@ -39,10 +38,8 @@ pub struct TuneSettings {
     /// Duration of each run, s (metrics over (5, 14] s). Default 14.
     pub duration_s: f64,
     /// Noise and sensor errors. Default [`NoiseSettings::ON`].
-    #[serde(with = "NoiseSettingsDef")]
     pub noise: NoiseSettings,
     /// The plant. Default [`PlantParams::default`].
-    #[serde(with = "PlantParamsDef")]
     pub plant: PlantParams,
     /// Coarse grid of Kp, PWM/deg. Default `[0.25, 0.5, 1, 2, 4]`.
     pub kp_grid: Vec<f64>,
@@ -184,7 +181,6 @@ pub enum Verdict {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GainEvaluation {
     /// The gains (the baseline's are `None`).
-    #[serde(with = "super::serde_defs::option_pid_gains")]
     pub gains: Option<PidGains>,
     /// Mean over the seeds of the mean |theta| over (5, 14] s, deg: the objective.
     pub mean_abs_angle_deg: f64,
@@ -198,7 +194,7 @@ pub struct GainEvaluation {
     pub pwm_min: f64,
     /// Largest command in the windows.
     pub pwm_max: f64,
-    /// Largest |theta| at a step end in the windows, deg.
+    /// Largest |theta| in the windows, deg.
     pub max_abs_angle_deg: f64,
     /// Largest ratio over the seeds of the mean |theta| in the window's last quarter to its
     /// first quarter.
@@ -390,10 +386,9 @@ fn evaluate(
             .filter(|r| r.t_s > window.start_s + 1e-9 && r.t_s <= window.end_s + 1e-9)
             .map(|r| r.theta_deg.unwrap_or(f64::NAN).abs())
             .collect();
-        for &a in &in_window {
-            finite &= a.is_finite();
-            max_abs = max_abs.max(a);
-        }
+        let run_max = m.max_abs_angle_deg.unwrap_or(f64::NAN);
+        finite &= run_max.is_finite() && in_window.iter().all(|a| a.is_finite());
+        max_abs = max_abs.max(run_max);
         let quarter = (in_window.len() / 4).max(1);
         let mean_of = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len().max(1) as f64;
         let first = mean_of(&in_window[..quarter.min(in_window.len())]);

@@ -26,7 +26,6 @@ pub struct RunMetadata {
     /// The drawn vibration phase, rad.
     pub phase_rad: f64,
     /// The PID gains after jitter (`null` for other controllers).
-    #[serde(with = "crate::experiments::serde_defs::option_pid_gains")]
     pub gains: Option<PidGains>,
     /// Index of the run's first data row (0-based, header excluded).
     pub first_row: usize,
