@@ -4,6 +4,7 @@ mod cli {
     mod collect;
     pub mod common;
     mod errors;
+    mod experiments;
     mod simulate;
     mod tune_pid;
 }

@@ -1,0 +1,151 @@
+//! The library side of the commands: excitation, gain jitter, settings round trips, verdicts.
+
+use inertial_platform::control::{Controller, Pid, PidGains};
+use inertial_platform::experiments::collect::jittered_gains;
+use inertial_platform::experiments::{
+    CollectSettings, Condition, ExcitationSettings, ExcitationSignal, Excited, TuneSettings,
+    Verdict, tune_pid,
+};
+use inertial_platform::plant::GyroReadings;
+use proptest::prelude::*;
+
+const SEED: u64 = 20_241_212;
+
+fn reading() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        8 => -500.0..500.0f64,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Whatever the readings and excitation, the excited PID's command is finite and in
+    /// [40, 60].
+    #[test]
+    fn excited_pid_output_is_always_safe(
+        seed in any::<u64>(),
+        steps in 0.0..=10.0f64,
+        noise in 0.0..=10.0f64,
+        hold_min in 1usize..5,
+        extra in 0usize..10,
+        cutoff in 0.1..24.0f64,
+        readings in proptest::collection::vec((reading(), reading()), 1..300),
+    ) {
+        let settings = ExcitationSettings {
+            step_amplitude_pwm: steps,
+            step_hold_min: hold_min,
+            step_hold_max: hold_min + extra,
+            noise_amplitude_pwm: noise,
+            noise_cutoff_hz: cutoff,
+            start_s: 0.0,
+        };
+        let mut controller = Excited::new(Pid::default(), settings, seed).unwrap();
+        controller.reset();
+        let first = controller.first_command().pwm;
+        prop_assert!(first.is_finite() && (40.0..=60.0).contains(&first));
+        for (k, (y_p, y_b)) in readings.into_iter().enumerate() {
+            let pwm = controller.control(GyroReadings { y_p, y_b }, k + 1).pwm;
+            prop_assert!(pwm.is_finite() && (40.0..=60.0).contains(&pwm), "{pwm}");
+        }
+    }
+
+    /// Jittered gains stay within the relative band and are reproducible.
+    #[test]
+    fn jitter_stays_in_its_band(seed in any::<u64>(), jitter in 0.0..0.99f64) {
+        let base = PidGains::default();
+        let g = jittered_gains(base, jitter, seed);
+        prop_assert_eq!(g, jittered_gains(base, jitter, seed));
+        for (x, b) in [(g.kp, base.kp), (g.ki, base.ki), (g.kd, base.kd)] {
+            prop_assert!((x / b - 1.0).abs() <= jitter + 1e-12);
+        }
+    }
+}
+
+#[test]
+fn excitation_signal_has_the_requested_size_and_is_seeded() {
+    let steps_only = ExcitationSettings {
+        noise_amplitude_pwm: 0.0,
+        ..ExcitationSettings::default()
+    };
+    let mut signal = ExcitationSignal::new(steps_only, SEED).unwrap();
+    let levels: Vec<f64> = (0..5000).map(|k| signal.next(k)).collect();
+    assert!(levels[..100].iter().all(|&x| x == 0.0));
+    assert!(levels.iter().all(|x| x.abs() <= 2.0));
+    // Levels are held between 2 and 10 steps.
+    let mut run = 1;
+    for w in levels[100..].windows(2) {
+        if w[0] == w[1] {
+            run += 1;
+        } else {
+            assert!(run <= 10, "level held {run} steps");
+            run = 1;
+        }
+    }
+
+    let noise_only = ExcitationSettings {
+        step_amplitude_pwm: 0.0,
+        noise_amplitude_pwm: 1.5,
+        ..ExcitationSettings::default()
+    };
+    let mut signal = ExcitationSignal::new(noise_only, SEED).unwrap();
+    let noise: Vec<f64> = (100..20_100).map(|k| signal.next(k)).collect();
+    let sd = (noise.iter().map(|x| x * x).sum::<f64>() / noise.len() as f64).sqrt();
+    assert!((sd / 1.5 - 1.0).abs() < 0.1, "sd {sd}");
+    // Band-limited: neighbouring samples are strongly correlated (5 Hz at 50 Hz sampling).
+    let lag1 = noise.windows(2).map(|w| w[0] * w[1]).sum::<f64>() / (noise.len() as f64 * sd * sd);
+    assert!(lag1 > 0.4, "lag-1 correlation {lag1}");
+
+    let mut other = ExcitationSignal::new(noise_only, SEED + 1).unwrap();
+    assert_ne!(other.next(100), noise[0]);
+}
+
+#[test]
+fn invalid_excitation_names_the_field() {
+    let bad = ExcitationSettings {
+        noise_cutoff_hz: 30.0,
+        ..ExcitationSettings::default()
+    };
+    let err = ExcitationSignal::new(bad, 1).unwrap_err();
+    assert!(
+        err.to_string().contains("excitation.noise_cutoff_hz"),
+        "{err}"
+    );
+}
+
+#[test]
+fn collect_settings_round_trip_through_json() {
+    let settings = CollectSettings {
+        conditions: vec![Condition::new(6.0, 4.8)],
+        seeds: vec![9, 3],
+        gain_jitter: 0.1,
+        ..CollectSettings::default()
+    };
+    let json = serde_json::to_string(&settings).unwrap();
+    let back: CollectSettings = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, settings);
+    assert_eq!(CollectSettings::default().conditions.len(), 16);
+    assert_eq!(CollectSettings::default().run_count(), 64);
+}
+
+#[test]
+fn zero_gains_are_not_better_than_the_baseline() {
+    let settings = TuneSettings {
+        seeds: vec![1],
+        duration_s: 6.0,
+        kp_grid: vec![0.0],
+        ki_grid: vec![0.0],
+        kd_grid: vec![0.0],
+        refine_budget: 0,
+        ..TuneSettings::default()
+    };
+    let outcome = tune_pid(&settings).unwrap();
+    assert!(outcome.best.is_none());
+    assert_eq!(outcome.accepted, 0);
+    assert_eq!(outcome.grid_evaluations, 1);
+    // The default PID is accepted and beats the baseline.
+    assert_eq!(outcome.default_pid.verdict, Verdict::Accepted);
+    assert!(outcome.default_pid.mean_abs_angle_deg < outcome.baseline_hold.mean_abs_angle_deg);
+}
