@@ -7,6 +7,10 @@
 //! - [`estimate`]: gyro-bias calibration and integrated angles.
 //! - [`control`]: the [`Controller`](control::Controller) trait, the PID baseline, a constant
 //!   command, the [`SafetyGuard`](control::SafetyGuard), and [`run_closed_loop`](control::run_closed_loop).
+//! - [`experiments`]: one closed-loop run, data collection with a seeded PWM excitation over
+//!   conditions and seeds, and the `tune-pid` gain search.
+//! - [`report`]: CSV, JSON and dataset-metadata writers and SVG/PNG plots, written atomically.
+//! - [`cli`]: the `inertial-platform` command (clap, TOML config).
 //!
 //! ```
 //! use inertial_platform::control::{Pid, RunSettings, run_closed_loop};
