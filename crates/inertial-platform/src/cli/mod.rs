@@ -20,7 +20,7 @@ use crate::control::{PidGains, RunSettings};
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{
     CollectSettings, Condition, ControllerKind, ControllerSpec, GainEvaluation, SimulateSettings,
-    TuneOutcome, TuneSettings, Verdict, collect, simulate, tune_pid,
+    TuneOutcome, TuneSettings, Verdict, collect, simulate, tune_pid_with_progress,
 };
 use crate::plant::{NoiseSettings, VibrationCondition};
 use crate::report::metadata::DatasetMetadata;
@@ -124,6 +124,21 @@ fn prepare_out(path: Option<&Path>) -> Result<Option<OutputDir>, CliError> {
     path.map(OutputDir::prepare)
         .transpose()
         .map_err(CliError::from)
+}
+
+/// A progress bar on stderr, hidden when stderr is not a terminal.
+fn progress_bar(total: usize, unit: &str) -> ProgressBar {
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(total as u64), target);
+    let template = format!("{{bar:40}} {{pos}}/{{len}} {unit}, {{elapsed}} (eta {{eta}})");
+    if let Ok(style) = ProgressStyle::with_template(&template) {
+        bar.set_style(style);
+    }
+    bar
 }
 
 /// The settings of `simulate` from the command line over the config file.
@@ -351,19 +366,7 @@ fn run_collect(args: CollectArgs, config: ConfigFile, out: &mut dyn Write) -> Re
         .or_else(|| config.collect.out.clone())
         .ok_or_else(|| CliError::Missing("--out (or collect.out in the config file)".to_owned()))?;
     let dir = OutputDir::prepare(out_path)?;
-    let bar = ProgressBar::with_draw_target(
-        Some(settings.run_count() as u64),
-        if std::io::stderr().is_terminal() {
-            ProgressDrawTarget::stderr()
-        } else {
-            ProgressDrawTarget::hidden()
-        },
-    );
-    if let Ok(style) =
-        ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} (eta {eta})")
-    {
-        bar.set_style(style);
-    }
+    let bar = progress_bar(settings.run_count(), "runs");
     let dataset = collect(&settings, &|| bar.inc(1)).map_err(CliError::Run)?;
     bar.finish_and_clear();
     let data = dir.write_atomic(DATASET_FILE, |w| csv::write_dataset(w, &dataset))?;
@@ -447,7 +450,12 @@ fn run_tune(args: TuneArgs, config: ConfigFile, out: &mut dyn Write) -> Result<(
         settings.refine_budget,
         settings.seeds.len()
     );
-    let outcome = tune_pid(&settings).map_err(CliError::Run)?;
+    let bar = progress_bar(
+        crate::experiments::tune_pid::max_evaluations(&settings),
+        "gain sets",
+    );
+    let outcome = tune_pid_with_progress(&settings, &|| bar.inc(1)).map_err(CliError::Run)?;
+    bar.finish_and_clear();
     if json {
         let line = serde_json::json!({
             "amplitude_deg": settings.condition.amplitude_deg,

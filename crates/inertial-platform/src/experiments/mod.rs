@@ -15,4 +15,6 @@ pub use collect::{CollectSettings, CollectedRun, Condition, Dataset, collect};
 pub use controller::{ControllerKind, ControllerSpec};
 pub use excitation::{ExcitationSettings, ExcitationSignal, Excited};
 pub use simulate::{SimulateResult, SimulateSettings, simulate};
-pub use tune_pid::{GainEvaluation, TuneOutcome, TuneSettings, Verdict, tune_pid};
+pub use tune_pid::{
+    GainEvaluation, TuneOutcome, TuneSettings, Verdict, tune_pid, tune_pid_with_progress,
+};

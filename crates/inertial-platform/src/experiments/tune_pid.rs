@@ -236,10 +236,32 @@ pub struct TuneOutcome {
 /// # Errors
 /// From [`TuneSettings::validate`] or a run.
 pub fn tune_pid(settings: &TuneSettings) -> Result<TuneOutcome> {
+    tune_pid_with_progress(settings, &|| {})
+}
+
+/// Most gain sets [`tune_pid`] evaluates: the grid, the refinement budget, and the default PID
+/// and the baseline.
+pub fn max_evaluations(settings: &TuneSettings) -> usize {
+    settings.kp_grid.len() * settings.ki_grid.len() * settings.kd_grid.len()
+        + settings.refine_budget
+        + 2
+}
+
+/// [`tune_pid`], calling `on_evaluation` after each gain set is scored (from worker threads;
+/// at most [`max_evaluations`] times).
+///
+/// # Errors
+/// From [`TuneSettings::validate`] or a run.
+pub fn tune_pid_with_progress(
+    settings: &TuneSettings,
+    on_evaluation: &(dyn Fn() + Sync),
+) -> Result<TuneOutcome> {
     settings.validate()?;
     let baseline = evaluate(settings, ControllerSpec::hold(PWM_NEUTRAL), None)?;
+    on_evaluation();
     let baseline_mean = baseline.mean_abs_angle_deg;
     let default_pid = evaluate_gains(settings, PidGains::default(), baseline_mean)?;
+    on_evaluation();
 
     let mut cache: BTreeMap<[u64; 3], GainEvaluation> = BTreeMap::new();
     let mut grid = Vec::new();
@@ -250,7 +272,7 @@ pub fn tune_pid(settings: &TuneSettings) -> Result<TuneOutcome> {
             }
         }
     }
-    let grid_evaluations = evaluate_new(settings, &grid, baseline_mean, &mut cache)?;
+    let grid_evaluations = evaluate_new(settings, &grid, baseline_mean, &mut cache, on_evaluation)?;
 
     let mut best = grid
         .iter()
@@ -272,7 +294,13 @@ pub fn tune_pid(settings: &TuneSettings) -> Result<TuneOutcome> {
             .filter(|g| !cache.contains_key(&key(g)))
             .collect();
         candidates.truncate(remaining);
-        refine_evaluations += evaluate_new(settings, &candidates, baseline_mean, &mut cache)?;
+        refine_evaluations += evaluate_new(
+            settings,
+            &candidates,
+            baseline_mean,
+            &mut cache,
+            on_evaluation,
+        )?;
         let improved = neighbours(centre, step)
             .iter()
             .filter_map(|g| cache.get(&key(g)))
@@ -326,6 +354,7 @@ fn evaluate_new(
     candidates: &[PidGains],
     baseline_mean: f64,
     cache: &mut BTreeMap<[u64; 3], GainEvaluation>,
+    on_evaluation: &(dyn Fn() + Sync),
 ) -> Result<usize> {
     let mut fresh: Vec<PidGains> = Vec::with_capacity(candidates.len());
     for g in candidates {
@@ -335,7 +364,11 @@ fn evaluate_new(
     }
     let evaluations = fresh
         .par_iter()
-        .map(|&g| evaluate_gains(settings, g, baseline_mean))
+        .map(|&g| {
+            let e = evaluate_gains(settings, g, baseline_mean);
+            on_evaluation();
+            e
+        })
         .collect::<Result<Vec<_>>>()?;
     let count = evaluations.len();
     for (g, e) in fresh.iter().zip(evaluations) {
