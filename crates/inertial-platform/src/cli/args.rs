@@ -14,10 +14,11 @@ use crate::experiments::{Condition, ControllerKind};
 #[derive(Debug, Clone, Parser)]
 #[command(name = "inertial-platform", version, about, long_about = None)]
 pub struct Cli {
-    /// TOML config file: sections `[simulate]`, `[collect]`, `[tune-pid]` take the options of
-    /// those commands (same names, e.g. `amplitude = 6`), `[plant]` sets plant parameters (field
-    /// names of `PlantParams`, e.g. `inertia = 1.5e-3`; `[plant.gyro]` for the gyros). Options
-    /// given on the command line override the file; unknown keys are an error.
+    /// TOML config file: `threads = N` at the top; sections `[simulate]`, `[collect]`,
+    /// `[tune-pid]` take the options of those commands (same names, e.g. `amplitude = 6`;
+    /// `from-metadata` only on the command line), `[plant]` sets plant parameters (field names
+    /// of `PlantParams`, e.g. `inertia = 1.5e-3`; `[plant.gyro]` for the gyros). Options given
+    /// on the command line override the file; unknown keys are an error.
     #[arg(long, global = true, value_name = "FILE")]
     pub config: Option<PathBuf>,
 

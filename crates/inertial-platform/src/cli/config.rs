@@ -24,6 +24,9 @@ use crate::plant::PlantParams;
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConfigFile {
+    /// Worker threads (as `--threads`).
+    #[serde(default)]
+    pub threads: Option<usize>,
     /// Options of `simulate`.
     #[serde(default)]
     pub simulate: SimulateArgs,

@@ -44,7 +44,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Some(path) => ConfigFile::read(path)?,
         None => ConfigFile::default(),
     };
-    if let Some(threads) = cli.threads {
+    if let Some(threads) = cli.threads.or(config.threads) {
         if threads == 0 {
             return Err(CliError::InvalidValue {
                 option: "--threads".to_owned(),

@@ -156,3 +156,32 @@ fn metadata_with_unknown_key_is_rejected() {
     assert!(!dir.join("dataset.csv").exists());
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn config_sets_collect_options_and_the_command_line_overrides() {
+    let dir = scratch("collect-config");
+    let out = dir.join("data");
+    let config = dir.join("config.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "threads = 1\n[collect]\nout = \"{}\"\nconditions = [\"6:4.8\", \"4:2.4\"]\n\
+             seeds = [1]\nduration = 2.0\nexcitation-steps = 1.5\ngain-jitter = 0.0\n\
+             [plant]\ninertia = 2e-3\n",
+            s(&out)
+        ),
+    )
+    .unwrap();
+    success(&run(&["--config", s(&config), "collect", "--seeds", "7,8"]));
+    let metadata: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metadata.json")).unwrap()).unwrap();
+    let settings = &metadata["settings"];
+    assert_eq!(settings["seeds"], serde_json::json!([7, 8]));
+    assert_eq!(settings["conditions"][1]["amplitude_deg"], 4.0);
+    assert_eq!(settings["duration_s"], 2.0);
+    assert_eq!(settings["excitation"]["step_amplitude_pwm"], 1.5);
+    assert_eq!(settings["gain_jitter"], 0.0);
+    assert_eq!(settings["plant"]["inertia"], 2e-3);
+    assert_eq!(metadata["runs"].as_array().unwrap().len(), 4);
+    std::fs::remove_dir_all(dir).unwrap();
+}
