@@ -220,7 +220,8 @@ pub struct CollectArgs {
     /// from the seed [default: 0.2].
     #[arg(long, allow_negative_numbers = true)]
     pub gain_jitter: Option<f64>,
-    /// PWM excitation added to the controller's output [default: on].
+    /// PWM excitation added to the controller's output [default: on]; `off` ignores
+    /// --excitation-steps and --excitation-noise.
     #[arg(long, value_enum)]
     pub excitation: Option<Switch>,
     /// Half-range of the excitation's random step levels, PWM [default: 2].

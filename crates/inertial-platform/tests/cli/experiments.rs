@@ -149,3 +149,31 @@ fn zero_gains_are_not_better_than_the_baseline() {
     assert_eq!(outcome.default_pid.verdict, Verdict::Accepted);
     assert!(outcome.default_pid.mean_abs_angle_deg < outcome.baseline_hold.mean_abs_angle_deg);
 }
+
+#[test]
+fn failed_atomic_write_leaves_no_file() {
+    use inertial_platform::report::OutputDir;
+    let path = std::env::temp_dir().join(format!(
+        "inertial-platform-cli-test-{}-atomic",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&path);
+    let dir = OutputDir::prepare(&path).unwrap();
+    let err = dir
+        .write_atomic("data.csv", |w| {
+            w.write_all(b"partial")?;
+            Err(std::io::Error::other("disk full"))
+        })
+        .unwrap_err();
+    assert!(err.to_string().contains("data.csv"), "{err}");
+    assert_eq!(
+        std::fs::read_dir(&path).unwrap().count(),
+        0,
+        "nothing left behind"
+    );
+    let written = dir
+        .write_atomic("data.csv", |w| w.write_all(b"ok"))
+        .unwrap();
+    assert_eq!(std::fs::read(written).unwrap(), b"ok");
+    std::fs::remove_dir_all(path).unwrap();
+}
