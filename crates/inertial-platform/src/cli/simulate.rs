@@ -1,0 +1,141 @@
+//! `simulate`: one closed-loop run.
+
+use std::io::Write;
+
+use super::args::SimulateArgs;
+use super::config::ConfigFile;
+use super::{CliError, Failure, TRAJECTORY_STEM, gains_of, noise_of, prepare_out};
+use crate::control::{PidGains, RunSettings};
+use crate::experiments::simulate::metric_window_for;
+use crate::experiments::{ControllerKind, ControllerSpec, SimulateSettings, simulate};
+use crate::plant::VibrationCondition;
+use crate::report::summary::RunSummary;
+use crate::report::{csv, plot};
+
+/// The settings of `simulate` from the command line over the config file.
+pub fn simulate_settings(
+    args: &SimulateArgs,
+    config: &ConfigFile,
+) -> Result<SimulateSettings, CliError> {
+    let file = &config.simulate;
+    let defaults = SimulateSettings::default();
+    let mut condition = VibrationCondition::new(
+        args.amplitude
+            .or(file.amplitude)
+            .unwrap_or(defaults.condition.amplitude_deg),
+        args.frequency
+            .or(file.frequency)
+            .unwrap_or(defaults.condition.frequency_hz),
+    );
+    if let Some(phase) = args.phase.or(file.phase) {
+        condition = condition.with_phase(phase);
+    }
+    let duration_s = args
+        .duration
+        .or(file.duration)
+        .unwrap_or(defaults.run.duration_s);
+    let controller = ControllerSpec {
+        kind: args
+            .controller
+            .or(file.controller)
+            .unwrap_or(ControllerKind::Pid),
+        gains: gains_of(
+            args.kp.or(file.kp),
+            args.ki.or(file.ki),
+            args.kd.or(file.kd),
+            PidGains::default(),
+        ),
+        hold_pwm: args
+            .pwm
+            .or(file.pwm)
+            .unwrap_or(ControllerSpec::default().hold_pwm),
+    };
+    let settings = SimulateSettings {
+        plant: config.plant,
+        condition,
+        noise: noise_of(args.noise.or(file.noise)),
+        seed: args.seed.or(file.seed).unwrap_or(defaults.seed),
+        controller,
+        run: RunSettings {
+            duration_s,
+            metric_window: metric_window_for(duration_s),
+            ..RunSettings::default()
+        },
+    };
+    settings
+        .validate()
+        .map_err(|e| CliError::from_settings("simulate", e))?;
+    Ok(settings)
+}
+
+pub(crate) fn run(
+    args: SimulateArgs,
+    config: ConfigFile,
+    out: &mut dyn Write,
+) -> Result<(), Failure> {
+    let settings = simulate_settings(&args, &config)?;
+    let json = args.json || config.simulate.json;
+    let dir = prepare_out(args.out.as_deref().or(config.simulate.out.as_deref()))?;
+    let result = simulate(&settings).map_err(CliError::Run)?;
+    let summary = RunSummary::new(&result);
+    if let Some(dir) = &dir {
+        let csv_path = dir.write_atomic(&format!("{TRAJECTORY_STEM}.csv"), |w| {
+            csv::write_trajectory(w, &result.run.trajectory)
+        })?;
+        let title = format!(
+            "{} at A = {} deg, f = {} Hz, seed {}",
+            result.controller,
+            result.condition.amplitude_deg,
+            result.condition.frequency_hz,
+            result.seed
+        );
+        let (svg, png) = plot::write_plots(dir, TRAJECTORY_STEM, &title, &result.run.trajectory)?;
+        let summary_path = dir.write_atomic("summary.json", |w| {
+            writeln!(w, "{}", summary.to_json_line())
+        })?;
+        for path in [csv_path, svg, png, summary_path] {
+            eprintln!("wrote {}", path.display());
+        }
+    }
+    if json {
+        writeln!(out, "{}", summary.to_json_line())?;
+    } else {
+        let m = &result.run.metrics;
+        let window = settings.run.metric_window;
+        writeln!(
+            out,
+            "{} at A = {} deg, f = {} Hz, seed {} (phase {:.4} rad), metrics over ({}, {}] s:",
+            summary.controller,
+            summary.amplitude_deg,
+            summary.frequency_hz,
+            summary.seed,
+            result.condition.phase_rad.unwrap_or(0.0),
+            window.start_s,
+            window.end_s
+        )?;
+        let opt = |x: Option<f64>| x.map_or("n/a".to_owned(), |v| format!("{v:.6}"));
+        writeln!(
+            out,
+            "  mean |theta|            {} deg",
+            opt(m.mean_abs_angle_deg)
+        )?;
+        writeln!(
+            out,
+            "  mean |gyro angle|       {:.6} deg",
+            m.mean_abs_angle_gyro_deg
+        )?;
+        writeln!(
+            out,
+            "  PWM range               [{}, {}]",
+            m.pwm_min, m.pwm_max
+        )?;
+        writeln!(out, "  saturated fraction      {:.4}", m.saturated_fraction)?;
+        writeln!(
+            out,
+            "  controller step time    median {} us, p99 {} us",
+            opt(m.step_time_us_median),
+            opt(m.step_time_us_p99)
+        )?;
+    }
+    Ok(())
+}
