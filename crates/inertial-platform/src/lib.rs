@@ -9,6 +9,10 @@
 //!   command, the [`SafetyGuard`](control::SafetyGuard), and [`run_closed_loop`](control::run_closed_loop).
 //! - [`vibration`]: estimate the base vibration (frequency, amplitude, phase) from the base gyro
 //!   and forecast the base angle and rate over the MPC horizon.
+//! - [`experiments`]: one closed-loop run, data collection with a seeded PWM excitation over
+//!   conditions and seeds, and the `tune-pid` gain search.
+//! - [`report`]: CSV, JSON and dataset-metadata writers and SVG/PNG plots, written atomically.
+//! - [`cli`]: the `inertial-platform` command (clap, TOML config).
 //!
 //! ```
 //! use inertial_platform::control::{Pid, RunSettings, run_closed_loop};
@@ -25,10 +29,13 @@
 //! ```
 #![forbid(unsafe_code)]
 
+pub mod cli;
 pub mod control;
 pub mod error;
 pub mod estimate;
+pub mod experiments;
 pub mod plant;
+pub mod report;
 pub mod vibration;
 
 pub use error::{Error, Result};

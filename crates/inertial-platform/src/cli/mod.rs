@@ -1,0 +1,146 @@
+//! The `inertial-platform` command: [`args`] (clap), [`config`] (the TOML file), [`error`] and
+//! the three commands, which merge command line > config file > defaults, check every value
+//! and the output directory before any work, then run and report.
+
+pub mod args;
+mod collect;
+pub mod config;
+pub mod error;
+mod simulate;
+mod tune_pid;
+
+use std::io::{IsTerminal, Write};
+use std::path::Path;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+pub use args::Cli;
+use args::{Command, Switch};
+pub use collect::collect_settings;
+use config::ConfigFile;
+pub use error::CliError;
+pub use simulate::simulate_settings;
+pub use tune_pid::tune_settings;
+
+use crate::control::PidGains;
+use crate::plant::NoiseSettings;
+use crate::report::OutputDir;
+
+/// Name of the trajectory files written by `simulate --out` (`.csv`, `.svg`, `.png`).
+pub const TRAJECTORY_STEM: &str = "trajectory";
+/// Name of the data file written by `collect`.
+pub const DATASET_FILE: &str = "dataset.csv";
+/// Name of the metadata file written by `collect`.
+pub const METADATA_FILE: &str = "metadata.json";
+
+/// Runs the parsed command line; human-readable output goes to `out` (stdout), progress and
+/// notes to stderr.
+///
+/// # Errors
+/// [`CliError`]; see [`CliError::exit_code`].
+pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
+    let config = match &cli.config {
+        Some(path) => ConfigFile::read(path)?,
+        None => ConfigFile::default(),
+    };
+    if let Some(threads) = cli.threads.or(config.threads) {
+        if threads == 0 {
+            return Err(CliError::InvalidValue {
+                option: "--threads".to_owned(),
+                value: "0".to_owned(),
+                rule: "must be >= 1".to_owned(),
+            });
+        }
+        // Fails only if a pool already exists (a second call in one process): keep that one.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global();
+    }
+    let io = |e: std::io::Error| {
+        CliError::Report(crate::report::ReportError::Io {
+            action: "cannot write to",
+            path: "stdout".into(),
+            source: e,
+        })
+    };
+    match cli.command {
+        Command::Simulate(args) => simulate::run(args, config, out).map_err(|e| e.or_io(io)),
+        Command::Collect(args) => collect::run(args, config, out).map_err(|e| e.or_io(io)),
+        Command::TunePid(args) => tune_pid::run(args, config, out).map_err(|e| e.or_io(io)),
+    }
+}
+
+/// An error of a command or of writing its text output.
+pub(crate) enum Failure {
+    Cli(CliError),
+    Stdout(std::io::Error),
+}
+
+impl Failure {
+    fn or_io(self, io: impl Fn(std::io::Error) -> CliError) -> CliError {
+        match self {
+            Self::Cli(e) => e,
+            Self::Stdout(e) => io(e),
+        }
+    }
+}
+
+impl From<CliError> for Failure {
+    fn from(e: CliError) -> Self {
+        Self::Cli(e)
+    }
+}
+
+impl From<std::io::Error> for Failure {
+    fn from(e: std::io::Error) -> Self {
+        Self::Stdout(e)
+    }
+}
+
+impl From<crate::report::ReportError> for Failure {
+    fn from(e: crate::report::ReportError) -> Self {
+        Self::Cli(e.into())
+    }
+}
+
+pub(crate) fn noise_of(switch: Option<Switch>) -> NoiseSettings {
+    match switch {
+        Some(Switch::Off) => NoiseSettings::OFF,
+        _ => NoiseSettings::ON,
+    }
+}
+
+pub(crate) fn gains_of(
+    kp: Option<f64>,
+    ki: Option<f64>,
+    kd: Option<f64>,
+    base: PidGains,
+) -> PidGains {
+    PidGains {
+        kp: kp.unwrap_or(base.kp),
+        ki: ki.unwrap_or(base.ki),
+        kd: kd.unwrap_or(base.kd),
+    }
+}
+
+/// Checks the output directory before any work.
+pub(crate) fn prepare_out(path: Option<&Path>) -> Result<Option<OutputDir>, CliError> {
+    path.map(OutputDir::prepare)
+        .transpose()
+        .map_err(CliError::from)
+}
+
+/// A progress bar on stderr, hidden when stderr is not a terminal.
+pub(crate) fn progress_bar(total: usize, unit: &str) -> ProgressBar {
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(total as u64), target);
+    let template = format!("{{bar:40}} {{pos}}/{{len}} {unit}, {{elapsed}} (eta {{eta}})");
+    if let Ok(style) = ProgressStyle::with_template(&template) {
+        bar.set_style(style);
+    }
+    bar
+}

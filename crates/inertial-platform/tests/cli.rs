@@ -1,0 +1,10 @@
+//! Tests of the `inertial-platform` command (runs the built binary).
+
+mod cli {
+    mod collect;
+    pub mod common;
+    mod errors;
+    mod experiments;
+    mod simulate;
+    mod tune_pid;
+}
