@@ -70,6 +70,11 @@ fn assert_close(c: &Comparison) {
 /// Tree 0 splits on the same features at the same thresholds as LightGBM's (same bins, same
 /// gains, same leaf-wise order) in its first `splits` nodes.
 fn assert_first_tree_matches(model: &TreeEnsemble, dataset: &str, splits: usize) {
+    // Same feature ranges, written the same way.
+    assert_eq!(
+        model.feature_infos,
+        fixtures::lightgbm_feature_infos(dataset, "default")
+    );
     let (features, thresholds) = fixtures::lightgbm_tree_splits(dataset, "default", 0);
     let tree = &model.trees[0];
     assert!(tree.split_feature.len() >= splits);

@@ -133,6 +133,16 @@ pub fn lightgbm_tree_splits(dataset: &str, case: &str, index: usize) -> (Vec<u32
     (features, thresholds)
 }
 
+/// The `feature_infos` entries of LightGBM's model file.
+pub fn lightgbm_feature_infos(dataset: &str, case: &str) -> Vec<String> {
+    let text = read(dataset, &format!("{case}.model.txt"));
+    let line = text
+        .lines()
+        .find_map(|l| l.strip_prefix("feature_infos="))
+        .expect("feature_infos line");
+    line.split(' ').map(str::to_owned).collect()
+}
+
 /// Mean squared error of `predictions` against the targets of `data`.
 pub fn mse(predictions: &[f64], data: &Dataset) -> f64 {
     let sum: f64 = predictions
