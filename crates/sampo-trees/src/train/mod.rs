@@ -62,6 +62,33 @@
 //! assert!((model.predict_row(&[0.5, 0.5]) - 0.25).abs() < 0.05);
 //! # Ok::<(), sampo_trees::train::TrainError>(())
 //! ```
+//!
+//! Early stopping on a validation set, with a callback that logs every iteration:
+//! ```
+//! use std::ops::ControlFlow;
+//! use sampo_trees::train::{Dataset, GbdtParams, Progress};
+//!
+//! let rows: Vec<[f64; 1]> = (0..400).map(|i| [i as f64 / 40.0]).collect();
+//! let train = Dataset::from_rows(&rows, rows.iter().map(|r| r[0].sin()).collect())?;
+//! let valid_rows: Vec<[f64; 1]> = (0..100).map(|i| [i as f64 / 10.0 + 0.05]).collect();
+//! let valid = Dataset::from_rows(&valid_rows, valid_rows.iter().map(|r| r[0].sin()).collect())?;
+//! let params = GbdtParams {
+//!     n_estimators: 300,
+//!     early_stopping_rounds: Some(10),
+//!     ..GbdtParams::default()
+//! };
+//! let mut valid_losses = Vec::new();
+//! let mut log = |p: &Progress| {
+//!     valid_losses.push(p.valid_loss.expect("a validation set was given"));
+//!     ControlFlow::Continue(())
+//! };
+//! let outcome = params.fit_with(&train, Some(&valid), &mut log)?;
+//! // The model keeps the trees up to the lowest validation loss.
+//! let best = outcome.best_iteration.expect("early stopping is on");
+//! assert_eq!(outcome.model.trees.len(), best);
+//! assert!(valid_losses.iter().all(|&l| l >= valid_losses[best - 1]));
+//! # Ok::<(), sampo_trees::train::TrainError>(())
+//! ```
 
 mod binning;
 mod boosting;
