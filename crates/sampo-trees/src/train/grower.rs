@@ -190,12 +190,10 @@ impl Grower {
         self.num_features = input.data.mappers.len();
         self.splittable.clear();
         self.splittable.resize(max_leaves * self.num_features, true);
-        let bins = input.layout.total_bins();
+        // Histogram slots are sized when first used: a large `num_leaves` costs memory only for
+        // the leaves a tree really grows.
         if self.hists.len() < max_leaves {
             self.hists.resize_with(max_leaves, Vec::new);
-        }
-        for h in &mut self.hists[..max_leaves] {
-            h.resize(bins, BinStats::default());
         }
     }
 
@@ -215,6 +213,10 @@ impl Grower {
 
     /// Sum the histogram of leaf `leaf` into slot `slot`.
     fn build_histogram(&mut self, input: &GrowInput<'_>, leaf: usize, slot: usize) {
+        let bins = input.layout.total_bins();
+        if self.hists[slot].len() != bins {
+            self.hists[slot].resize(bins, BinStats::default());
+        }
         let begin = self.leaf_begin[leaf];
         let rows = &self.indices[begin..begin + self.leaf_count[leaf]];
         self.ordered_grad.clear();

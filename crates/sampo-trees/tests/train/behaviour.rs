@@ -143,6 +143,20 @@ fn limits_on_leaves_depth_and_rows_hold() {
 }
 
 #[test]
+fn the_largest_leaf_budget_costs_only_what_trees_use() {
+    // Histogram memory is allocated per grown leaf, not per allowed leaf.
+    let data = synthetic(500, 0.0, SEED);
+    let params = GbdtParams {
+        num_leaves: 131_072,
+        min_data_in_leaf: 1,
+        n_estimators: 3,
+        ..GbdtParams::default()
+    };
+    let model = params.fit(&data).expect("fit");
+    assert!(model.trees.iter().all(|t| t.num_leaves() <= 500));
+}
+
+#[test]
 fn nan_rows_learn_their_own_direction() {
     let data = synthetic(4000, 0.2, SEED);
     let params = GbdtParams {
