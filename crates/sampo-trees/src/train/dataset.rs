@@ -2,10 +2,19 @@
 
 use super::error::{Result, TrainError};
 
+/// Largest target magnitude accepted: gradients stay far inside single precision, in which
+/// LightGBM (and so the trainer) keeps them.
+pub const MAX_TARGET: f64 = 1e30;
+
+/// Largest feature magnitude accepted: LightGBM writes thresholds within +-1e300, so larger
+/// values could be routed differently by a written threshold than by the binning.
+pub const MAX_FEATURE: f64 = 1e300;
+
 /// Features and regression targets, checked once at construction.
 ///
 /// Stored row-major. NaN features mean "missing" (see the module docs for how training treats
-/// them); infinite features and non-finite targets are rejected.
+/// them); features beyond [`MAX_FEATURE`] (including infinities) and targets that are not finite
+/// or beyond [`MAX_TARGET`] are rejected.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
     features: Vec<f64>,
@@ -133,17 +142,17 @@ impl Dataset {
             .targets
             .iter()
             .enumerate()
-            .find(|(_, t)| !t.is_finite())
+            .find(|(_, t)| t.is_nan() || t.abs() > MAX_TARGET)
         {
-            return Err(TrainError::NonFiniteTarget { row, value });
+            return Err(TrainError::TargetOutOfRange { row, value });
         }
         if let Some((i, &value)) = self
             .features
             .iter()
             .enumerate()
-            .find(|(_, x)| x.is_infinite())
+            .find(|(_, x)| x.abs() > MAX_FEATURE)
         {
-            return Err(TrainError::InfiniteFeature {
+            return Err(TrainError::FeatureOutOfRange {
                 row: i / self.num_features,
                 feature: i % self.num_features,
                 value,

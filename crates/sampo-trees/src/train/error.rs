@@ -56,17 +56,19 @@ pub enum TrainError {
         /// Number of targets.
         targets: usize,
     },
-    /// A target is NaN or infinite.
-    #[error("target of row {row} is not finite ({value})")]
-    NonFiniteTarget {
+    /// A target is NaN, infinite, or larger in magnitude than [`MAX_TARGET`](super::MAX_TARGET)
+    /// (LightGBM keeps targets and gradients in single precision).
+    #[error("target of row {row} is {value}, not a finite number within +-1e30")]
+    TargetOutOfRange {
         /// Index of the offending row.
         row: usize,
         /// The value found.
         value: f64,
     },
-    /// A feature value is infinite (NaN is allowed and means missing).
-    #[error("feature {feature} of row {row} is infinite ({value})")]
-    InfiniteFeature {
+    /// A feature value is infinite or larger in magnitude than
+    /// [`MAX_FEATURE`](super::MAX_FEATURE) (NaN is allowed and means missing).
+    #[error("feature {feature} of row {row} is {value}, outside +-1e300")]
+    FeatureOutOfRange {
         /// Index of the offending row.
         row: usize,
         /// Index of the offending feature.

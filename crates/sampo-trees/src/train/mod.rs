@@ -101,7 +101,7 @@ mod params;
 mod split;
 
 pub use callback::{FitOutcome, Progress, StopReason, TrainCallback};
-pub use dataset::Dataset;
+pub use dataset::{Dataset, MAX_FEATURE, MAX_TARGET};
 pub use error::{Result, TrainError};
 pub use params::GbdtParams;
 

@@ -276,7 +276,11 @@ proptest! {
     #[test]
     fn random_datasets_give_well_formed_models(
         rows in proptest::collection::vec(
-            (prop_oneof![Just(f64::NAN), -1e3f64..1e3, Just(0.0)], -5.0f64..5.0, -1e6f64..1e6),
+            (
+                prop_oneof![Just(f64::NAN), -1e3f64..1e3, Just(0.0), Just(1e300), Just(-1e300)],
+                -5.0f64..5.0,
+                prop_oneof![-1e6f64..1e6, Just(1e30), Just(-1e30)],
+            ),
             1..120,
         ),
         num_leaves in 2usize..40,

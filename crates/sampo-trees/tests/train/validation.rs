@@ -218,15 +218,28 @@ fn bad_datasets_are_typed_errors() {
     );
     assert!(matches!(
         Dataset::from_rows(&[[1.0], [2.0]], vec![0.0, f64::NAN]),
-        Err(TrainError::NonFiniteTarget { row: 1, .. })
+        Err(TrainError::TargetOutOfRange { row: 1, .. })
     ));
     assert!(matches!(
         Dataset::from_rows(&[[1.0], [2.0]], vec![f64::INFINITY, 0.0]),
-        Err(TrainError::NonFiniteTarget { row: 0, .. })
+        Err(TrainError::TargetOutOfRange { row: 0, .. })
     ));
     assert!(matches!(
+        Dataset::from_rows(&[[1.0], [2.0]], vec![0.0, -2e30]),
+        Err(TrainError::TargetOutOfRange { row: 1, .. })
+    ));
+    assert!(matches!(
+        Dataset::from_rows(&[[1.0], [1.5e300]], vec![0.0, 1.0]),
+        Err(TrainError::FeatureOutOfRange {
+            row: 1,
+            feature: 0,
+            ..
+        })
+    ));
+    assert!(Dataset::from_rows(&[[1e300], [-1e300]], vec![1e30, -1e30]).is_ok());
+    assert!(matches!(
         Dataset::from_rows(&[[1.0, 0.0], [2.0, f64::NEG_INFINITY]], vec![0.0, 1.0]),
-        Err(TrainError::InfiniteFeature {
+        Err(TrainError::FeatureOutOfRange {
             row: 1,
             feature: 1,
             ..
