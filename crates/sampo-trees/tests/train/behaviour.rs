@@ -143,6 +143,20 @@ fn limits_on_leaves_depth_and_rows_hold() {
 }
 
 #[test]
+fn the_largest_leaf_budget_costs_only_what_trees_use() {
+    // Histogram memory is allocated per grown leaf, not per allowed leaf.
+    let data = synthetic(500, 0.0, SEED);
+    let params = GbdtParams {
+        num_leaves: 131_072,
+        min_data_in_leaf: 1,
+        n_estimators: 3,
+        ..GbdtParams::default()
+    };
+    let model = params.fit(&data).expect("fit");
+    assert!(model.trees.iter().all(|t| t.num_leaves() <= 500));
+}
+
+#[test]
 fn nan_rows_learn_their_own_direction() {
     let data = synthetic(4000, 0.2, SEED);
     let params = GbdtParams {
@@ -262,7 +276,11 @@ proptest! {
     #[test]
     fn random_datasets_give_well_formed_models(
         rows in proptest::collection::vec(
-            (prop_oneof![Just(f64::NAN), -1e3f64..1e3, Just(0.0)], -5.0f64..5.0, -1e6f64..1e6),
+            (
+                prop_oneof![Just(f64::NAN), -1e3f64..1e3, Just(0.0), Just(1e300), Just(-1e300)],
+                -5.0f64..5.0,
+                prop_oneof![-1e6f64..1e6, Just(1e30), Just(-1e30)],
+            ),
             1..120,
         ),
         num_leaves in 2usize..40,
