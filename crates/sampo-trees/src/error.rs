@@ -82,6 +82,15 @@ pub enum Error {
         /// Number of values in the row.
         found: usize,
     },
+
+    /// Training failed: bad parameters or data (see [`TrainError`](crate::train::TrainError)).
+    #[error(transparent)]
+    Train(#[from] crate::train::TrainError),
+
+    /// A model could not be compiled for fast inference
+    /// (see [`CompileError`](crate::compiled::CompileError)).
+    #[error(transparent)]
+    Compile(#[from] crate::compiled::CompileError),
 }
 
 /// What is wrong with one field of a model file or of an in-memory tree.
