@@ -1,0 +1,533 @@
+//! [`NarxDynamics`]: sampo-core [`Dynamics`] built from any [`Regressor`] over a
+//! [`FeatureSpec`]. The state is a set of lag buffers ([`NarxState`]).
+//!
+//! # Horizon convention
+//! At horizon step `k` (`0..N` within a control step) the state holds `y(k)`, `y(k-1)`, ...,
+//! the past inputs `u(k-1)`, ... and the past exogenous values `e(k-1)`, .... The control is
+//! `u(k)`; exogenous values at offset `o >= 0` come from the [`Forecast`]: `e(k+o)` is
+//! `forecast.row(k + o)` (row 0 holds the current, measured value). Rows past the end of the
+//! forecast repeat its last row; a forecast with too few columns gives NaN features (the sample's
+//! cost becomes non-finite and the optimizer gives it weight 0). Check a forecast once with
+//! [`NarxDynamics::check_forecast`].
+//!
+//! # Batched step
+//! [`Dynamics::step_batch`] writes the feature rows of all samples into one buffer and makes a
+//! single [`Regressor::predict_batch`] call. The buffer comes from a small pool inside the model
+//! (one per concurrently running batch, so the optimizer's threads do not contend), which grows
+//! during the first calls and is reused afterwards: no allocation per step after warm-up.
+//! [`NarxDynamics::step_batch_with`] takes a caller-owned [`NarxWorkspace`] instead.
+
+use std::sync::{Mutex, PoisonError};
+
+use crate::dynamics::{Dynamics, Forecast};
+use crate::learned::error::{LearnedError, LearnedResult};
+use crate::learned::features::{FeatureSpec, Recording, Signal, Target};
+use crate::learned::regressor::Regressor;
+
+/// Where one feature comes from when stepping a [`NarxState`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Source {
+    /// `y(k - lag)`: `outputs[lag]`.
+    Output(usize),
+    /// `u(k)` of channel `ch`: the control being applied.
+    InputNow(usize),
+    /// `u(k - 1 - index)` of a channel: `inputs[offset]` (channel base included).
+    InputPast(usize),
+    /// `e(k - 1 - index)` of a channel: `exogenous[offset]` (channel base included).
+    ExogenousPast(usize),
+    /// `e(k + ahead)` of channel `ch`, from the forecast.
+    Forecast { ch: usize, ahead: usize },
+}
+
+/// The lag buffers of a NARX model, newest first.
+///
+/// `clone_from` reuses the buffers, so resetting a sample's state allocates nothing.
+#[derive(Debug, PartialEq)]
+pub struct NarxState {
+    /// `y(k), y(k-1), ...`.
+    outputs: Vec<f64>,
+    /// Per input channel, `u(k-1), u(k-2), ...` (`input_len` values each).
+    inputs: Vec<f64>,
+    /// Per exogenous channel, `e(k-1), e(k-2), ...` (`exogenous_len` values each).
+    exogenous: Vec<f64>,
+}
+
+impl Clone for NarxState {
+    fn clone(&self) -> Self {
+        Self {
+            outputs: self.outputs.clone(),
+            inputs: self.inputs.clone(),
+            exogenous: self.exogenous.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, source: &Self) {
+        self.outputs.clone_from(&source.outputs);
+        self.inputs.clone_from(&source.inputs);
+        self.exogenous.clone_from(&source.exogenous);
+    }
+}
+
+impl NarxState {
+    /// The current output `y(k)`.
+    #[inline]
+    pub fn output(&self) -> f64 {
+        self.outputs[0]
+    }
+
+    /// The output history `y(k), y(k-1), ...` (at least one value).
+    pub fn outputs(&self) -> &[f64] {
+        &self.outputs
+    }
+
+    /// The past inputs, per channel `u(k-1), u(k-2), ...`, channels one after another.
+    pub fn past_inputs(&self) -> &[f64] {
+        &self.inputs
+    }
+
+    /// The past exogenous values, per channel `e(k-1), e(k-2), ...`, channels one after another.
+    pub fn past_exogenous(&self) -> &[f64] {
+        &self.exogenous
+    }
+}
+
+/// Shifts each channel's newest-first buffer by one and writes the new value at the front.
+#[inline]
+fn push_channels(buffer: &mut [f64], len: usize, values: impl Iterator<Item = f64>) {
+    if len == 0 {
+        return;
+    }
+    for (channel, value) in buffer.chunks_exact_mut(len).zip(values) {
+        channel.copy_within(..len - 1, 1);
+        channel[0] = value;
+    }
+}
+
+/// Buffers for one batched step: the feature rows and the predictions.
+#[derive(Clone, Debug, Default)]
+pub struct NarxWorkspace {
+    rows: Vec<f64>,
+    predictions: Vec<f64>,
+}
+
+impl NarxWorkspace {
+    /// An empty workspace (it grows to the largest batch seen, then stays).
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// A learned model `y(k+1) = f(features(k))` (or `y(k) + f(...)` for an increment target) as
+/// sampo-core [`Dynamics`].
+///
+/// # Example
+/// ```
+/// use sampo_core::learned::{FeatureSpec, LinearModel, NarxDynamics, Signal, Target};
+/// use sampo_core::{Dynamics, Forecast};
+///
+/// // y(k+1) = 0.9 y(k) + 0.1 u(k)
+/// let spec = FeatureSpec {
+///     output: Signal::lags("y", 1),
+///     inputs: vec![Signal::lags("u", 1)],
+///     exogenous: vec![],
+///     target: Target::Absolute,
+/// };
+/// let model = LinearModel::new(vec![0.9, 0.1], 0.0, vec![], vec![]).unwrap();
+/// let narx = NarxDynamics::new(spec, model).unwrap();
+/// let mut state = narx.constant_state(1.0, &[0.0], &[]).unwrap();
+/// narx.step(&mut state, &[1.0], 0, &Forecast::none());
+/// assert!((state.output() - 1.0).abs() < 1e-12);
+/// ```
+#[derive(Debug)]
+pub struct NarxDynamics<R> {
+    spec: FeatureSpec,
+    names: Vec<String>,
+    plan: Vec<Source>,
+    output_len: usize,
+    input_len: usize,
+    exogenous_len: usize,
+    regressor: R,
+    workspaces: Mutex<Vec<NarxWorkspace>>,
+}
+
+impl<R: Clone> Clone for NarxDynamics<R> {
+    fn clone(&self) -> Self {
+        Self {
+            spec: self.spec.clone(),
+            names: self.names.clone(),
+            plan: self.plan.clone(),
+            output_len: self.output_len,
+            input_len: self.input_len,
+            exogenous_len: self.exogenous_len,
+            regressor: self.regressor.clone(),
+            workspaces: Mutex::new(Vec::new()),
+        }
+    }
+}
+
+fn past_len(signals: &[Signal]) -> usize {
+    signals
+        .iter()
+        .flat_map(|s| s.offsets.iter())
+        .map(|&o| (-o).max(0) as usize)
+        .max()
+        .unwrap_or(0)
+}
+
+impl<R: Regressor> NarxDynamics<R> {
+    /// NARX dynamics over `spec` (validated) with a regressor taking `spec.num_features()`
+    /// features.
+    pub fn new(spec: FeatureSpec, regressor: R) -> LearnedResult<Self> {
+        let names = spec.feature_names()?;
+        if regressor.num_features() != names.len() {
+            return Err(LearnedError::FeatureCountMismatch {
+                regressor: regressor.num_features(),
+                spec: names.len(),
+            });
+        }
+        let output_len = past_len(std::slice::from_ref(&spec.output)) + 1;
+        let input_len = past_len(&spec.inputs);
+        let exogenous_len = past_len(&spec.exogenous);
+        let mut plan = Vec::with_capacity(names.len());
+        for &o in &spec.output.offsets {
+            plan.push(Source::Output((-o) as usize));
+        }
+        for (ch, input) in spec.inputs.iter().enumerate() {
+            for &o in &input.offsets {
+                plan.push(if o == 0 {
+                    Source::InputNow(ch)
+                } else {
+                    Source::InputPast(ch * input_len + (-o - 1) as usize)
+                });
+            }
+        }
+        for (ch, exo) in spec.exogenous.iter().enumerate() {
+            for &o in &exo.offsets {
+                plan.push(if o < 0 {
+                    Source::ExogenousPast(ch * exogenous_len + (-o - 1) as usize)
+                } else {
+                    Source::Forecast {
+                        ch,
+                        ahead: o as usize,
+                    }
+                });
+            }
+        }
+        Ok(Self {
+            spec,
+            names,
+            plan,
+            output_len,
+            input_len,
+            exogenous_len,
+            regressor,
+            workspaces: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// The feature spec.
+    pub fn spec(&self) -> &FeatureSpec {
+        &self.spec
+    }
+
+    /// The regressor.
+    pub fn regressor(&self) -> &R {
+        &self.regressor
+    }
+
+    /// The feature names, in row order.
+    pub fn feature_names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// Number of features per row.
+    pub fn num_features(&self) -> usize {
+        self.names.len()
+    }
+
+    /// Forecast rows a horizon of `horizon` steps reads: `horizon` plus the largest exogenous
+    /// forecast offset (0 without exogenous signals).
+    pub fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        if self.spec.exogenous.is_empty() {
+            return 0;
+        }
+        let ahead = self
+            .spec
+            .exogenous
+            .iter()
+            .flat_map(|s| s.offsets.iter())
+            .map(|&o| o.max(0) as usize)
+            .max()
+            .unwrap_or(0);
+        horizon + ahead
+    }
+
+    /// Checks that `forecast` has one column per exogenous signal and at least
+    /// [`forecast_rows_needed(horizon)`](Self::forecast_rows_needed) rows.
+    pub fn check_forecast(&self, forecast: &Forecast, horizon: usize) -> LearnedResult<()> {
+        let n_e = self.spec.num_exogenous();
+        if n_e == 0 {
+            return Ok(());
+        }
+        if forecast.n_exo() != n_e {
+            return Err(LearnedError::DimensionMismatch {
+                field: "forecast columns",
+                expected: n_e,
+                found: forecast.n_exo(),
+            });
+        }
+        let rows = self.forecast_rows_needed(horizon);
+        if forecast.horizon() < rows {
+            return Err(LearnedError::DimensionMismatch {
+                field: "forecast rows",
+                expected: rows,
+                found: forecast.horizon(),
+            });
+        }
+        Ok(())
+    }
+
+    /// A steady-state history: every past output equal to `output`, every past input to
+    /// `inputs` (`n_u` values) and every past exogenous value to `exogenous` (`n_e` values).
+    pub fn constant_state(
+        &self,
+        output: f64,
+        inputs: &[f64],
+        exogenous: &[f64],
+    ) -> LearnedResult<NarxState> {
+        self.check_measurement(inputs, exogenous, output)?;
+        Ok(NarxState {
+            outputs: vec![output; self.output_len],
+            inputs: inputs
+                .iter()
+                .flat_map(|&u| std::iter::repeat_n(u, self.input_len))
+                .collect(),
+            exogenous: exogenous
+                .iter()
+                .flat_map(|&e| std::iter::repeat_n(e, self.exogenous_len))
+                .collect(),
+        })
+    }
+
+    /// The state at time `t` of a recording: `y(t), y(t-1), ...`, `u(t-1), ...`, `e(t-1), ...`.
+    /// Needs `spec.history_len() <= t < T`.
+    pub fn state_from_recording(
+        &self,
+        recording: &Recording<'_>,
+        t: usize,
+    ) -> LearnedResult<NarxState> {
+        recording.validate(&self.spec)?;
+        let min = self.spec.history_len();
+        if t < min || t >= recording.len() {
+            return Err(LearnedError::TimeOutOfRange {
+                t,
+                min,
+                max: recording.len().saturating_sub(1),
+            });
+        }
+        let n_u = self.spec.num_inputs();
+        let n_e = self.spec.num_exogenous();
+        let outputs = (0..self.output_len)
+            .map(|lag| recording.outputs[t - lag])
+            .collect();
+        let inputs = (0..n_u)
+            .flat_map(|ch| (0..self.input_len).map(move |i| (ch, i)))
+            .map(|(ch, i)| recording.inputs[(t - 1 - i) * n_u + ch])
+            .collect();
+        let exogenous = (0..n_e)
+            .flat_map(|ch| (0..self.exogenous_len).map(move |i| (ch, i)))
+            .map(|(ch, i)| recording.exogenous[(t - 1 - i) * n_e + ch])
+            .collect();
+        Ok(NarxState {
+            outputs,
+            inputs,
+            exogenous,
+        })
+    }
+
+    /// Advances `state` with measurements instead of predictions: the input `inputs` applied at
+    /// time `k`, the exogenous values `exogenous` measured at `k`, and the resulting output
+    /// `y(k+1) = output`. Call it once per real control step to keep the model's history in sync
+    /// with the plant.
+    pub fn observe(
+        &self,
+        state: &mut NarxState,
+        inputs: &[f64],
+        exogenous: &[f64],
+        output: f64,
+    ) -> LearnedResult<()> {
+        self.check_measurement(inputs, exogenous, output)?;
+        self.push(state, inputs, exogenous.iter().copied(), output);
+        Ok(())
+    }
+
+    fn check_measurement(
+        &self,
+        inputs: &[f64],
+        exogenous: &[f64],
+        output: f64,
+    ) -> LearnedResult<()> {
+        let checks: [(&'static str, &[f64], usize); 3] = [
+            ("inputs", inputs, self.spec.num_inputs()),
+            ("exogenous", exogenous, self.spec.num_exogenous()),
+            ("output", std::slice::from_ref(&output), 1),
+        ];
+        for (field, values, expected) in checks {
+            if values.len() != expected {
+                return Err(LearnedError::DimensionMismatch {
+                    field,
+                    expected,
+                    found: values.len(),
+                });
+            }
+            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+                return Err(LearnedError::NonFinite { field, index });
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the feature row of `state` under `control` at horizon step `k` into `row`
+    /// (`num_features()` values).
+    pub fn write_features(
+        &self,
+        state: &NarxState,
+        control: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        row: &mut [f64],
+    ) {
+        for (value, source) in row.iter_mut().zip(&self.plan) {
+            *value = match *source {
+                Source::Output(lag) => state.outputs[lag],
+                Source::InputNow(ch) => control.get(ch).copied().unwrap_or(f64::NAN),
+                Source::InputPast(i) => state.inputs[i],
+                Source::ExogenousPast(i) => state.exogenous[i],
+                Source::Forecast { ch, ahead } => forecast_value(forecast, k + ahead, ch),
+            };
+        }
+    }
+
+    /// Applies a prediction: the next output, and the shift of every lag buffer.
+    #[inline]
+    fn apply(
+        &self,
+        state: &mut NarxState,
+        control: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        prediction: f64,
+    ) {
+        let next = match self.spec.target {
+            Target::Absolute => prediction,
+            Target::Increment => state.outputs[0] + prediction,
+        };
+        let n_e = self.spec.num_exogenous();
+        self.push(
+            state,
+            control,
+            (0..n_e).map(|ch| forecast_value(forecast, k, ch)),
+            next,
+        );
+    }
+
+    #[inline]
+    fn push(
+        &self,
+        state: &mut NarxState,
+        control: &[f64],
+        exogenous: impl Iterator<Item = f64>,
+        output: f64,
+    ) {
+        push_channels(&mut state.outputs, self.output_len, std::iter::once(output));
+        push_channels(&mut state.inputs, self.input_len, control.iter().copied());
+        push_channels(&mut state.exogenous, self.exogenous_len, exogenous);
+    }
+
+    /// [`Dynamics::step_batch`] with a caller-owned workspace: one `predict_batch` call for all
+    /// samples.
+    pub fn step_batch_with(
+        &self,
+        states: &mut [NarxState],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        workspace: &mut NarxWorkspace,
+    ) {
+        let m = states.len();
+        if m == 0 {
+            return;
+        }
+        let n = self.num_features();
+        let n_u = self.spec.num_inputs();
+        let nan_control = [f64::NAN; 1];
+        let control = |s: usize| controls.get(s * n_u..(s + 1) * n_u).unwrap_or(&nan_control);
+        if workspace.rows.len() < m * n {
+            workspace.rows.resize(m * n, 0.0);
+        }
+        if workspace.predictions.len() < m {
+            workspace.predictions.resize(m, 0.0);
+        }
+        let rows = &mut workspace.rows[..m * n];
+        let predictions = &mut workspace.predictions[..m];
+        for (s, (state, row)) in states.iter().zip(rows.chunks_exact_mut(n)).enumerate() {
+            self.write_features(state, control(s), k, forecast, row);
+        }
+        self.regressor.predict_batch(rows, predictions);
+        for (s, (state, &p)) in states.iter_mut().zip(predictions.iter()).enumerate() {
+            self.apply(state, control(s), k, forecast, p);
+        }
+    }
+}
+
+/// `e_ch` at forecast row `row`, clamped to the last row; NaN if the forecast lacks the column.
+#[inline]
+fn forecast_value(forecast: &Forecast, row: usize, ch: usize) -> f64 {
+    if forecast.horizon() == 0 || ch >= forecast.n_exo() {
+        return f64::NAN;
+    }
+    forecast.row(row.min(forecast.horizon() - 1))[ch]
+}
+
+impl<R: Regressor> Dynamics for NarxDynamics<R> {
+    type State = NarxState;
+
+    fn control_dim(&self) -> usize {
+        self.spec.num_inputs()
+    }
+
+    fn step(&self, state: &mut NarxState, control: &[f64], k: usize, forecast: &Forecast) {
+        // A stack row for the common small specs; longer rows take the batched path.
+        const STACK_FEATURES: usize = 64;
+        let n = self.num_features();
+        if n <= STACK_FEATURES {
+            let mut row = [0.0; STACK_FEATURES];
+            let row = &mut row[..n];
+            self.write_features(state, control, k, forecast, row);
+            let p = self.regressor.predict_row(row);
+            self.apply(state, control, k, forecast, p);
+        } else {
+            self.step_batch(std::slice::from_mut(state), control, k, forecast);
+        }
+    }
+
+    fn step_batch(
+        &self,
+        states: &mut [NarxState],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+    ) {
+        let mut workspace = self
+            .workspaces
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .pop()
+            .unwrap_or_default();
+        self.step_batch_with(states, controls, k, forecast, &mut workspace);
+        self.workspaces
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .push(workspace);
+    }
+}
