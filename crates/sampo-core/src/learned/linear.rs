@@ -1,7 +1,7 @@
 //! Least-squares linear regression on the feature row plus optional fixed nonlinear features
 //! (`tanh(s * x_j)`, cubes, pairwise products): [`LinearParams`] fits a [`LinearModel`].
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, SVD};
 
 use crate::learned::error::{LearnedError, LearnedResult};
 use crate::learned::features::FeatureMatrix;
@@ -175,6 +175,13 @@ impl LinearParams {
         let mut terms = vec![0.0; n_terms];
         for (i, row) in x.rows().enumerate() {
             self.write_terms(row, &mut terms);
+            if let Some(j) = terms[n_raw..].iter().position(|v| !v.is_finite()) {
+                // A cube or product overflowed.
+                return Err(LearnedError::NonFinite {
+                    field: "nonlinear features",
+                    index: i * self.nonlinear.len() + j,
+                });
+            }
             for (j, &v) in terms.iter().enumerate() {
                 a[(i, j)] = v;
             }
@@ -187,16 +194,21 @@ impl LinearParams {
         for j in 0..ridge_rows {
             a[(rows + j, j)] = sqrt_ridge;
         }
-        // Scale columns to unit norm so the rank threshold treats all columns alike.
+        // Scale columns to a largest magnitude of 1 (never overflows, unlike the norm) so the
+        // rank threshold treats all columns alike and the SVD works on moderate numbers.
         let mut scales = vec![1.0; n_cols];
         for (j, scale) in scales.iter_mut().enumerate() {
-            let norm = a.column(j).norm();
-            if norm > 0.0 && norm.is_finite() {
-                *scale = norm;
-                a.column_mut(j).unscale_mut(norm);
+            let largest = a.column(j).amax();
+            if largest > 0.0 {
+                *scale = largest;
+                a.column_mut(j).unscale_mut(largest);
             }
         }
-        let svd = a.svd(true, true);
+        // Bounded iterations: the decomposition of finite, scaled data converges in a few sweeps
+        // per column; the bound only guards against a hang.
+        let max_iterations = 1000 * n_cols.max(1);
+        let svd = SVD::try_new(a, true, true, f64::EPSILON, max_iterations)
+            .ok_or(LearnedError::NonFiniteFit)?;
         let largest = svd.singular_values.max();
         let tolerance = largest * (rows + ridge_rows).max(n_cols) as f64 * f64::EPSILON;
         let solution = svd

@@ -1,0 +1,11 @@
+//! Tests of `sampo_core::learned`: feature assembly, least-squares fits, residual composition and
+//! NARX dynamics.
+
+mod learned {
+    pub mod common;
+    mod composite;
+    mod errors;
+    mod features;
+    mod linear;
+    mod narx;
+}
