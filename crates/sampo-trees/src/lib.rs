@@ -5,6 +5,7 @@ pub mod compiled;
 pub mod error;
 pub mod lightgbm;
 pub mod model;
+pub mod regressor;
 pub mod train;
 
 pub use error::{Defect, Error, Result};

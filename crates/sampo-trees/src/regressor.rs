@@ -1,0 +1,290 @@
+//! Tree ensembles as sampo-core [`Regressor`]s, and [`GbdtParams`] as a sampo-core [`Learner`],
+//! so that boosted trees plug into learned NARX dynamics ([`sampo_core::learned`]).
+//!
+//! - [`TreeEnsemble`] implements [`Regressor`] with the reference evaluator
+//!   ([`TreeEnsemble::predict_row`], row by row). This is the straightforward path, and the one a
+//!   model read from a file or just trained has.
+//! - [`CompiledRegressor`] is the seam for the fast path: it keeps the [`CompiledEnsemble`] for
+//!   batches ([`Regressor::predict_batch`], one call per horizon step for all samples) and the
+//!   source model for single rows. Both give bit-identical predictions, so swapping one for the
+//!   other never changes a rollout.
+//! - [`GbdtParams`] implements [`Learner`], so [`sampo_core::learned::fit_base_and_residual`] can
+//!   fit boosted trees on the residuals of a linear model.
+//!
+//! # Example
+//! ```
+//! use sampo_core::learned::{FeatureMatrix, Learner, Regressor};
+//! use sampo_trees::compiled::CompileSettings;
+//! use sampo_trees::regressor::CompiledRegressor;
+//! use sampo_trees::train::GbdtParams;
+//!
+//! // y = |x0| on a grid.
+//! let xs: Vec<f64> = (0..200).map(|i| i as f64 / 50.0 - 2.0).collect();
+//! let y: Vec<f64> = xs.iter().map(|x| x.abs()).collect();
+//! let x = FeatureMatrix::new(xs, 1).unwrap();
+//! let params = GbdtParams { n_estimators: 20, min_data_in_leaf: 5, ..GbdtParams::default() };
+//! let trees = params.learn(&x, &y).unwrap();
+//! let compiled = CompiledRegressor::new(trees.clone(), &CompileSettings::default()).unwrap();
+//! let mut fast = vec![0.0; 200];
+//! compiled.predict_batch(x.as_slice(), &mut fast);
+//! for (row, p) in x.rows().zip(&fast) {
+//!     assert_eq!(p.to_bits(), trees.predict_row(row).to_bits());
+//! }
+//! ```
+
+use std::sync::{Mutex, PoisonError};
+
+use sampo_core::learned::{FeatureMatrix, Learner, Regressor};
+
+use crate::compiled::{CompileError, CompileSettings, CompiledEnsemble, Workspace};
+use crate::model::TreeEnsemble;
+use crate::train::{Dataset, GbdtParams, TrainError};
+
+impl Regressor for TreeEnsemble {
+    fn num_features(&self) -> usize {
+        TreeEnsemble::num_features(self)
+    }
+
+    fn predict_row(&self, row: &[f64]) -> f64 {
+        TreeEnsemble::predict_row(self, row)
+    }
+}
+
+impl Learner for GbdtParams {
+    type Model = TreeEnsemble;
+    type Error = TrainError;
+
+    /// Trains on the rows of `x` (column names become the model's feature names) with targets
+    /// `y`.
+    fn learn(&self, x: &FeatureMatrix, y: &[f64]) -> Result<TreeEnsemble, TrainError> {
+        let data = Dataset::from_row_major(x.as_slice().to_vec(), x.num_features(), y.to_vec())?
+            .with_feature_names(x.names().iter().cloned())?;
+        self.fit(&data)
+    }
+}
+
+/// A tree ensemble evaluated by its [`CompiledEnsemble`] for batches and by the reference
+/// evaluator for single rows (bit-identical either way).
+///
+/// The compiled walk needs scratch memory; it comes from a small pool inside (one workspace per
+/// concurrently running batch), which grows during the first calls and is then reused, so
+/// batched predictions allocate nothing after warm-up.
+#[derive(Debug)]
+pub struct CompiledRegressor {
+    reference: TreeEnsemble,
+    compiled: CompiledEnsemble,
+    workspaces: Mutex<Vec<Workspace>>,
+}
+
+impl Clone for CompiledRegressor {
+    fn clone(&self) -> Self {
+        Self {
+            reference: self.reference.clone(),
+            compiled: self.compiled.clone(),
+            workspaces: Mutex::new(Vec::new()),
+        }
+    }
+}
+
+impl CompiledRegressor {
+    /// Compiles `model` with `settings` (see [`CompiledEnsemble::compile`] for the errors).
+    pub fn new(model: TreeEnsemble, settings: &CompileSettings) -> Result<Self, CompileError> {
+        let compiled = CompiledEnsemble::compile(&model, settings)?;
+        Ok(Self {
+            reference: model,
+            compiled,
+            workspaces: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// The source model.
+    pub fn model(&self) -> &TreeEnsemble {
+        &self.reference
+    }
+
+    /// The compiled form.
+    pub fn compiled(&self) -> &CompiledEnsemble {
+        &self.compiled
+    }
+}
+
+impl Regressor for CompiledRegressor {
+    fn num_features(&self) -> usize {
+        self.reference.num_features()
+    }
+
+    fn predict_row(&self, row: &[f64]) -> f64 {
+        self.reference.predict_row(row)
+    }
+
+    fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
+        let n = self.num_features();
+        // The compiled path wants exact shapes; evaluate the complete rows that fit both.
+        let count = rows
+            .len()
+            .checked_div(n)
+            .unwrap_or(out.len())
+            .min(out.len());
+        let (rows, out) = (&rows[..count * n], &mut out[..count]);
+        let mut workspace = self
+            .workspaces
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .pop()
+            .unwrap_or_default();
+        if self
+            .compiled
+            .predict_batch(rows, out, &mut workspace)
+            .is_err()
+        {
+            // Unreachable with the shapes above; the reference is always a correct answer.
+            for (row, o) in rows.chunks_exact(n.max(1)).zip(out.iter_mut()) {
+                *o = self.reference.predict_row(row);
+            }
+        }
+        self.workspaces
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .push(workspace);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use sampo_core::learned::{
+        FeatureSpec, LinearParams, NarxDynamics, Signal, Target, fit_base_and_residual,
+    };
+    use sampo_core::{Dynamics, Forecast};
+
+    use super::*;
+
+    const SEED: u64 = 0x7ee5;
+
+    /// Rows of 4 features in [-2, 2] (some NaN), targets a nonlinear function of them.
+    fn data(rows: usize, nan: bool) -> (FeatureMatrix, Vec<f64>) {
+        let mut r = ChaCha8Rng::seed_from_u64(SEED);
+        let mut values = Vec::with_capacity(rows * 4);
+        let mut y = Vec::with_capacity(rows);
+        for i in 0..rows {
+            let row: Vec<f64> = (0..4).map(|_| r.random_range(-2.0..2.0)).collect();
+            y.push(row[0].signum() + 0.5 * row[1] * row[2] - 0.2 * row[3]);
+            values.extend(&row);
+            if nan && i % 13 == 0 {
+                let last = values.len() - 1;
+                values[last] = f64::NAN;
+            }
+        }
+        (FeatureMatrix::new(values, 4).unwrap(), y)
+    }
+
+    fn small_params() -> GbdtParams {
+        GbdtParams {
+            n_estimators: 16,
+            num_leaves: 15,
+            min_data_in_leaf: 5,
+            ..GbdtParams::default()
+        }
+    }
+
+    #[test]
+    fn ensemble_and_compiled_regressors_agree_bit_for_bit() {
+        let (x, y) = data(600, true);
+        let trees = small_params().learn(&x, &y).unwrap();
+        assert_eq!(Regressor::num_features(&trees), 4);
+        assert_eq!(trees.feature_names, x.names());
+        let compiled = CompiledRegressor::new(trees.clone(), &CompileSettings::default()).unwrap();
+        let mut reference = vec![0.0; x.num_rows()];
+        trees.predict_batch(x.as_slice(), &mut reference);
+        let mut fast = vec![0.0; x.num_rows()];
+        compiled.predict_batch(x.as_slice(), &mut fast);
+        let mut added = vec![0.5; x.num_rows()];
+        compiled.predict_batch_add(x.as_slice(), &mut added);
+        for (i, row) in x.rows().enumerate() {
+            let single = trees.predict_row(row);
+            assert_eq!(reference[i].to_bits(), single.to_bits());
+            assert_eq!(fast[i].to_bits(), single.to_bits());
+            assert_eq!(compiled.predict_row(row).to_bits(), single.to_bits());
+            assert_eq!(added[i].to_bits(), (0.5 + single).to_bits());
+        }
+        // Mismatched lengths evaluate the complete rows only, never panic.
+        let mut short = vec![7.0; 3];
+        compiled.predict_batch(&x.as_slice()[..9], &mut short);
+        assert_eq!(short[2], 7.0);
+        assert_eq!(short[1].to_bits(), trees.predict_row(x.row(1)).to_bits());
+    }
+
+    #[test]
+    fn trees_on_linear_residuals_improve_the_fit() {
+        let (x, y) = data(2000, false);
+        let (x_test, y_test) = {
+            let (x, y) = data(2500, false);
+            let values = x.as_slice()[2000 * 4..].to_vec();
+            (FeatureMatrix::new(values, 4).unwrap(), y[2000..].to_vec())
+        };
+        let model =
+            fit_base_and_residual(&LinearParams::default(), &small_params(), &x, &y).unwrap();
+        let mse = |m: &dyn Regressor| {
+            x_test
+                .rows()
+                .zip(&y_test)
+                .map(|(row, t)| (m.predict_row(row) - t).powi(2))
+                .sum::<f64>()
+                / y_test.len() as f64
+        };
+        let (base, both) = (mse(&model.base), mse(&model));
+        assert!(both < 0.5 * base, "held-out mse {both} vs linear {base}");
+    }
+
+    #[test]
+    fn training_errors_come_back_typed() {
+        let (x, mut y) = data(50, false);
+        y[3] = f64::NAN;
+        assert!(small_params().learn(&x, &y).is_err());
+        let bad = GbdtParams {
+            learning_rate: -1.0,
+            ..small_params()
+        };
+        assert!(matches!(
+            bad.learn(&x, &data(50, false).1),
+            Err(TrainError::InvalidParameter { .. })
+        ));
+    }
+
+    #[test]
+    fn narx_on_compiled_trees_matches_the_reference() {
+        let spec = FeatureSpec {
+            output: Signal::lags("y", 2),
+            inputs: vec![Signal::lags("u", 2)],
+            exogenous: vec![],
+            target: Target::Increment,
+        };
+        let (x, y) = data(800, false);
+        let trees = small_params().learn(&x, &y).unwrap();
+        let compiled = CompiledRegressor::new(trees.clone(), &CompileSettings::default()).unwrap();
+        let reference = NarxDynamics::new(spec.clone(), trees).unwrap();
+        let fast = NarxDynamics::new(spec, compiled).unwrap();
+        let mut r = ChaCha8Rng::seed_from_u64(SEED + 1);
+        let mut states: Vec<_> = (0..50)
+            .map(|_| {
+                let mut s = reference.constant_state(0.0, &[0.0], &[]).unwrap();
+                for _ in 0..2 {
+                    let u = r.random_range(-2.0..2.0);
+                    let y = r.random_range(-2.0..2.0);
+                    reference.observe(&mut s, &[u], &[], y).unwrap();
+                }
+                s
+            })
+            .collect();
+        let mut single = states.clone();
+        for k in 0..6 {
+            let controls: Vec<f64> = (0..50).map(|_| r.random_range(-2.0..2.0)).collect();
+            fast.step_batch(&mut states, &controls, k, &Forecast::none());
+            for (s, u) in single.iter_mut().zip(&controls) {
+                reference.step(s, &[*u], k, &Forecast::none());
+            }
+            assert_eq!(states, single, "horizon step {k}");
+        }
+    }
+}
