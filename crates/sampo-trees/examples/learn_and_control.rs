@@ -394,9 +394,9 @@ fn main() -> Result<(), AnyError> {
     for t in 0..RUN {
         // Stage k sees the speed after input k: reference r(t+k+1), load e(t+k).
         let tracked = controller.problem_mut().cost.reference_mut();
-        for k in 0..HORIZON {
+        for (k, r) in tracked.iter_mut().enumerate() {
             forecast.row_mut(k)[0] = load_schedule(t + k);
-            tracked[k] = reference(t + k + 1);
+            *r = reference(t + k + 1);
         }
         let report = controller.step(&state, &forecast);
         let u = report.input[0];
