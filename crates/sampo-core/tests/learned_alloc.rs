@@ -1,6 +1,9 @@
 //! NARX rollouts allocate nothing after warm-up: a counting global allocator watches a whole
-//! sequence of control steps (state resets and batched steps). Its own test binary, so no other
-//! test allocates meanwhile.
+//! sequence of control steps (state resets and batched steps).
+//!
+//! A binary of its own without the libtest harness (`harness = false`): the check runs on the
+//! main thread of a process with no other thread, so nothing else can allocate while the counter
+//! watches (under libtest, the harness thread occasionally allocated inside the window).
 
 use std::alloc::System;
 
@@ -25,7 +28,6 @@ impl Regressor for Steps {
     }
 }
 
-#[test]
 fn rollouts_do_not_allocate_after_warm_up() {
     let spec = FeatureSpec {
         output: Signal::lags("y", 2),
@@ -87,4 +89,9 @@ fn rollouts_do_not_allocate_after_warm_up() {
         "{change:?}"
     );
     assert!(states.iter().all(|s| s.output().is_finite()));
+}
+
+fn main() {
+    rollouts_do_not_allocate_after_warm_up();
+    println!("learned_alloc: 1 passed, 0 failed");
 }
