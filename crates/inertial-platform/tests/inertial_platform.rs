@@ -2,5 +2,10 @@
 
 mod inertial_platform {
     pub mod common;
+    mod controllers;
     mod golden;
+    mod noise;
+    mod params;
+    mod reference;
+    mod vibration;
 }
