@@ -6,6 +6,9 @@
 //!
 //! Run with `cargo bench -p sampo-trees --bench narx_step`.
 
+// `criterion_group!` generates an undocumented `pub fn`.
+#![allow(missing_docs)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
