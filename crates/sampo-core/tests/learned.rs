@@ -4,6 +4,7 @@
 mod learned {
     pub mod common;
     mod composite;
+    mod control;
     mod errors;
     mod features;
     mod linear;

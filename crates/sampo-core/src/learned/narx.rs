@@ -41,7 +41,10 @@ enum Source {
 
 /// The lag buffers of a NARX model, newest first.
 ///
-/// `clone_from` reuses the buffers, so resetting a sample's state allocates nothing.
+/// Made by [`NarxDynamics::constant_state`] or [`NarxDynamics::state_from_recording`] and
+/// advanced by [`NarxDynamics::observe`] and the steps; a state belongs to the model that made it
+/// (stepped by a model with another spec it yields NaN outputs). `clone_from` reuses the buffers,
+/// so resetting a sample's state allocates nothing.
 #[derive(Debug, PartialEq)]
 pub struct NarxState {
     /// `y(k), y(k-1), ...`.
@@ -72,7 +75,7 @@ impl NarxState {
     /// The current output `y(k)`.
     #[inline]
     pub fn output(&self) -> f64 {
-        self.outputs[0]
+        self.outputs.first().copied().unwrap_or(f64::NAN)
     }
 
     /// The output history `y(k), y(k-1), ...` (at least one value).
@@ -348,7 +351,7 @@ impl<R: Regressor> NarxDynamics<R> {
     /// Advances `state` with measurements instead of predictions: the input `inputs` applied at
     /// time `k`, the exogenous values `exogenous` measured at `k`, and the resulting output
     /// `y(k+1) = output`. Call it once per real control step to keep the model's history in sync
-    /// with the plant.
+    /// with the plant. A state made by a model with another spec is rejected.
     pub fn observe(
         &self,
         state: &mut NarxState,
@@ -357,6 +360,13 @@ impl<R: Regressor> NarxDynamics<R> {
         output: f64,
     ) -> LearnedResult<()> {
         self.check_measurement(inputs, exogenous, output)?;
+        if !self.owns(state) {
+            return Err(LearnedError::DimensionMismatch {
+                field: "state outputs",
+                expected: self.output_len,
+                found: state.outputs.len(),
+            });
+        }
         self.push(state, inputs, exogenous.iter().copied(), output);
         Ok(())
     }
@@ -397,12 +407,15 @@ impl<R: Regressor> NarxDynamics<R> {
         forecast: &Forecast,
         row: &mut [f64],
     ) {
+        // `get` rather than indexing: a state made by another model gives NaN features (an
+        // invalid sample), never a panic.
+        let at = |values: &[f64], i: usize| values.get(i).copied().unwrap_or(f64::NAN);
         for (value, source) in row.iter_mut().zip(&self.plan) {
             *value = match *source {
-                Source::Output(lag) => state.outputs[lag],
-                Source::InputNow(ch) => control.get(ch).copied().unwrap_or(f64::NAN),
-                Source::InputPast(i) => state.inputs[i],
-                Source::ExogenousPast(i) => state.exogenous[i],
+                Source::Output(lag) => at(&state.outputs, lag),
+                Source::InputNow(ch) => at(control, ch),
+                Source::InputPast(i) => at(&state.inputs, i),
+                Source::ExogenousPast(i) => at(&state.exogenous, i),
                 Source::Forecast { ch, ahead } => forecast_value(forecast, k + ahead, ch),
             };
         }
@@ -418,9 +431,14 @@ impl<R: Regressor> NarxDynamics<R> {
         forecast: &Forecast,
         prediction: f64,
     ) {
+        if !self.owns(state) {
+            // A state of another model: mark it invalid rather than shifting mismatched buffers.
+            state.outputs.fill(f64::NAN);
+            return;
+        }
         let next = match self.spec.target {
             Target::Absolute => prediction,
-            Target::Increment => state.outputs[0] + prediction,
+            Target::Increment => state.outputs.first().copied().unwrap_or(f64::NAN) + prediction,
         };
         let n_e = self.spec.num_exogenous();
         self.push(
@@ -429,6 +447,14 @@ impl<R: Regressor> NarxDynamics<R> {
             (0..n_e).map(|ch| forecast_value(forecast, k, ch)),
             next,
         );
+    }
+
+    /// Whether `state` has this model's buffer sizes.
+    #[inline]
+    fn owns(&self, state: &NarxState) -> bool {
+        state.outputs.len() == self.output_len
+            && state.inputs.len() == self.spec.num_inputs() * self.input_len
+            && state.exogenous.len() == self.spec.num_exogenous() * self.exogenous_len
     }
 
     #[inline]
