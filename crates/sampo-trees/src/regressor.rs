@@ -287,4 +287,43 @@ mod tests {
             assert_eq!(states, single, "horizon step {k}");
         }
     }
+
+    /// NARX feature names survive a LightGBM model file (they avoid the characters LightGBM
+    /// rejects), and the re-read model predicts identically.
+    #[test]
+    fn narx_feature_names_round_trip_through_a_lightgbm_file() {
+        use sampo_core::learned::{Recording, build_training_set};
+
+        let spec = FeatureSpec {
+            output: Signal::lags("y", 2),
+            inputs: vec![Signal::lags("u", 1)],
+            exogenous: vec![Signal::new("e0", [-1, 0, 2])],
+            target: Target::Increment,
+        };
+        let mut r = ChaCha8Rng::seed_from_u64(SEED + 2);
+        let len = 400;
+        let u: Vec<f64> = (0..len).map(|_| r.random_range(-1.0..1.0)).collect();
+        let e: Vec<f64> = (0..len).map(|t| (0.1 * t as f64).sin()).collect();
+        let mut y = vec![0.0; len];
+        for t in 0..len - 1 {
+            y[t + 1] = 0.8 * y[t] + (2.0 * u[t]).tanh() + 0.1 * e[t];
+        }
+        let rec = Recording {
+            outputs: &y,
+            inputs: &u,
+            exogenous: &e,
+        };
+        let set = build_training_set(&spec, &[rec]).unwrap();
+        let trees = small_params().learn(&set.features, &set.targets).unwrap();
+        let text = crate::lightgbm::write_model(&trees).unwrap();
+        assert!(text.contains("feature_names=y(k) y(k-1) u(k) e0(k-1) e0(k) e0(k+2)"));
+        let back = crate::lightgbm::read_model(text.as_bytes()).unwrap();
+        assert_eq!(back.feature_names, spec.feature_names().unwrap());
+        for row in set.features.rows() {
+            assert_eq!(
+                back.predict_row(row).to_bits(),
+                trees.predict_row(row).to_bits()
+            );
+        }
+    }
 }
