@@ -8,9 +8,10 @@
 //! 42 Hz Butterworth ([`GyroFilterModel`]) gain and lag and the rate-to-angle relation
 //! (rate amplitude `2 pi f A`). The [`VibrationEstimate`] carries a [`VibrationStatus`]
 //! (`Quiet`, `Settling`, `Locked`) and fit diagnostics, and fills a caller-owned
-//! [`HorizonForecast`] of base angle and rate.
+//! [`HorizonForecast`] of base angle and rate, or the columns of an MPC's exogenous
+//! [`Forecast`](sampo_core::Forecast) ([`VibrationEstimate::fill_exogenous`]).
 //!
-//! Behaviour while the vibration ramps in or changes (tested in `tests/vibration/transients.rs`
+//! Behaviour while the vibration ramps in or changes (tested in `tests/inertial_platform/vibration/transients.rs`
 //! with the default 1.5 s window): `Quiet` while the window holds only the still base;
 //! `Settling` while it mixes the ramp, or two clearly different vibrations, since one
 //! sinusoid then leaves a large residual; `Locked`, with frequency within 0.5 % and amplitude
@@ -20,7 +21,10 @@
 //! or decaying envelope from a steady one.
 //!
 //! What one gyro cannot tell: its scale-factor error (sd 1 % in plant.md) scales every
-//! amplitude and rate estimate.
+//! amplitude and rate estimate. Vibrations above the Nyquist frequency of the control-rate
+//! samples (25 Hz by default) alias into the band and cannot be told from slower ones. Readings
+//! clipped at the gyro's range (+-500 deg/s) are left out of the fit; with more than half the
+//! window clipped the estimate is not `Locked`.
 //!
 //! ```
 //! use std::f64::consts::TAU;
@@ -66,6 +70,6 @@ mod spectrum;
 pub use error::{Result, VibrationError};
 pub use estimate::{VibrationEstimate, VibrationQuality, VibrationStatus};
 pub use estimator::VibrationEstimator;
-pub use forecast::HorizonForecast;
+pub use forecast::{BaseSignal, HorizonForecast};
 pub use gyro::{FilterResponse, GyroFilterModel};
 pub use settings::{MIN_WINDOW_LEN, VibrationSettings};

@@ -21,8 +21,10 @@ pub struct VibrationSettings {
     pub window_len: usize,
     /// Fewest samples a window must hold (at least 8). Default: 25 (0.5 s).
     pub min_window_len: usize,
-    /// Length of the zero-padded FFT; at least `window_len`. Default: 1024 (bins of 0.049 Hz at
-    /// 50 Hz sampling, so the interpolated peak starts Gauss-Newton well inside its basin).
+    /// Length of the zero-padded FFT; at least `window_len`. Default: 256 (bins of 0.195 Hz at
+    /// 50 Hz sampling, 3.4x padding of the default window: the interpolated peak lands well
+    /// inside Gauss-Newton's basin of about +-0.33 Hz, and 1024 points gave the same final
+    /// accuracy in the tests at twice the cost).
     pub fft_len: usize,
     /// Lowest frequency searched, Hz. Default: 1.5.
     pub min_frequency_hz: f64,
@@ -45,6 +47,9 @@ pub struct VibrationSettings {
     pub noise_allowance_dps: f64,
     /// Fewest cycles of the fitted frequency the window must hold for `Locked`. Default: 2.0.
     pub min_cycles: f64,
+    /// The base gyro's output range, deg/s: readings with `|y| >=` this are taken as clipped
+    /// and left out of the fit (`f64::INFINITY` keeps every reading). Default: 500.0.
+    pub gyro_range_dps: f64,
     /// The base gyro's filter, whose gain and lag are undone. Default: 42 Hz at 1 kHz.
     pub gyro_filter: GyroFilterModel,
 }
@@ -55,7 +60,7 @@ impl Default for VibrationSettings {
             sample_period_s: 0.02,
             window_len: 75,
             min_window_len: 25,
-            fft_len: 1024,
+            fft_len: 256,
             min_frequency_hz: 1.5,
             max_frequency_hz: 20.0,
             gauss_newton_iterations: 5,
@@ -63,6 +68,7 @@ impl Default for VibrationSettings {
             lock_residual_ratio: 0.05,
             noise_allowance_dps: 0.15,
             min_cycles: 2.0,
+            gyro_range_dps: 500.0,
             gyro_filter: GyroFilterModel::default(),
         }
     }
@@ -142,6 +148,13 @@ impl VibrationSettings {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(invalid(field, value, "must be finite and >= 0"));
             }
+        }
+        if self.gyro_range_dps.is_nan() || self.gyro_range_dps <= 0.0 {
+            return Err(invalid(
+                "gyro_range_dps",
+                self.gyro_range_dps,
+                "must be > 0 (infinity keeps every reading)",
+            ));
         }
         if !(self.lock_residual_ratio.is_finite() && self.lock_residual_ratio > 0.0) {
             return Err(invalid(

@@ -15,6 +15,9 @@ use crate::model::MissingType;
 /// (1.0000000180025095e-35). Values within it count as zero and bound the zero bin.
 pub(crate) const ZERO_THRESHOLD: f64 = 1e-35_f32 as f64;
 
+/// LightGBM's `kSparseThreshold`.
+const SPARSE_THRESHOLD: f64 = 0.7;
+
 /// Largest magnitude LightGBM writes as a threshold (`Common::AvoidInf`).
 const THRESHOLD_LIMIT: f64 = 1e300;
 
@@ -28,6 +31,10 @@ pub(crate) struct BinMapper {
     max_value: f64,
     /// True when no split on this feature can satisfy `min_data_in_leaf` (LightGBM's pre-filter).
     trivial: bool,
+    /// LightGBM's `most_freq_bin`: the fullest bin, or the bin of zero unless the fullest bin
+    /// holds at least 70% of the rows. LightGBM leaves bin 0 out of its histograms when it is the
+    /// most frequent one, which changes how a forward scan starts (see `split`).
+    most_freq_bin: u32,
 }
 
 impl BinMapper {
@@ -86,6 +93,7 @@ impl BinMapper {
             min_value,
             max_value,
             trivial: false,
+            most_freq_bin: 0,
         };
         let mut count_in_bin = vec![0usize; mapper.num_bins()];
         let mut bin = 0;
@@ -99,6 +107,21 @@ impl BinMapper {
             count_in_bin[mapper.num_bins() - 1] = na_count;
         }
         mapper.trivial = mapper.num_bins() <= 1 || !can_split(&count_in_bin, total, min_split_data);
+        if !mapper.trivial {
+            let default_bin = mapper.value_to_bin(0.0);
+            let mut most = 0;
+            for (bin, &c) in count_in_bin.iter().enumerate() {
+                if c > count_in_bin[most] {
+                    most = bin;
+                }
+            }
+            let sparse_rate = count_in_bin[most] as f64 / total as f64;
+            mapper.most_freq_bin = if most as u32 != default_bin && sparse_rate < SPARSE_THRESHOLD {
+                default_bin
+            } else {
+                most as u32
+            };
+        }
         mapper
     }
 
@@ -118,6 +141,12 @@ impl BinMapper {
     #[inline]
     pub(crate) fn is_trivial(&self) -> bool {
         self.trivial
+    }
+
+    /// LightGBM's most frequent bin (see the field).
+    #[inline]
+    pub(crate) fn most_freq_bin(&self) -> u32 {
+        self.most_freq_bin
     }
 
     /// The NaN bin, if the feature has one.
@@ -330,8 +359,9 @@ fn greedy_find_bin(
         }
     }
     mean_bin_size = rest_sample_cnt as f64 / rest_bin_cnt as f64;
-    let mut upper = vec![f64::INFINITY; max_bin];
-    let mut lower = vec![f64::INFINITY; max_bin];
+    // One spare entry: with `max_bin == 1` LightGBM writes `lower[1]` before its loop ends.
+    let mut upper = vec![f64::INFINITY; max_bin + 1];
+    let mut lower = vec![f64::INFINITY; max_bin + 1];
     let mut bin_cnt = 0;
     lower[0] = distinct[0];
     let mut in_bin = 0usize;
@@ -487,6 +517,42 @@ mod tests {
         assert_eq!(format_g17(-123456.0), "-123456");
         assert_eq!(format_g17(1e17), "1e+17");
         assert_eq!(format_g17(0.0001), "0.0001");
+    }
+
+    #[test]
+    fn tiny_bin_budgets_do_not_overflow() {
+        // Negative values, zeros, positives and NaN with 2..=4 bins exercise one-bin sides.
+        let sample: Vec<f64> = (0..60)
+            .map(|i| match i % 4 {
+                0 => -(i as f64),
+                1 => 0.0,
+                2 => i as f64,
+                _ => f64::NAN,
+            })
+            .collect();
+        for max_bin in 2..=4 {
+            let m = BinMapper::find(&sample, max_bin, 3, 1, true);
+            assert!(m.num_bins() <= max_bin, "{max_bin}: {:?}", m.upper_bounds);
+            assert_eq!(m.nan_bin(), Some(m.num_bins() as u32 - 1));
+        }
+    }
+
+    #[test]
+    fn many_distinct_values_get_at_most_max_bin_bins() {
+        let sample: Vec<f64> = (0..5000)
+            .map(|i| ((i * 7919) % 5000) as f64 / 5000.0 - 0.3)
+            .collect();
+        for max_bin in [2, 3, 16, 255] {
+            let m = BinMapper::find(&sample, max_bin, 3, 20, true);
+            assert!(m.num_bins() <= max_bin);
+            assert!(m.upper_bounds.windows(2).all(|w| w[0] < w[1]));
+            // every value lands in the bin whose bounds enclose it
+            for &x in &sample {
+                let b = m.value_to_bin(x) as usize;
+                assert!(x <= m.upper_bounds[b]);
+                assert!(b == 0 || x > m.upper_bounds[b - 1]);
+            }
+        }
     }
 
     #[test]

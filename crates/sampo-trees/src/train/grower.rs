@@ -7,7 +7,7 @@
 
 use super::binning::BinnedData;
 use super::histogram::{self, BinStats, HistogramLayout};
-use super::split::{self, LeafSums, SplitInfo, SplitRules};
+use super::split::{self, K_EPSILON, LeafSums, SplitInfo, SplitRules};
 
 /// Limits on the shape of a tree.
 #[derive(Debug, Clone, Copy)]
@@ -232,12 +232,31 @@ impl Grower {
             &self.ordered_hess,
             &mut self.hists[slot],
         );
+        let sums = self.leaf_sums[leaf];
+        for &f in input.features {
+            let most_freq = input.data.mappers[f].most_freq_bin();
+            if most_freq > 0 {
+                histogram::fix_most_freq_bin(
+                    input.layout,
+                    f,
+                    most_freq as usize,
+                    sums.grad,
+                    sums.hess,
+                    &mut self.hists[slot],
+                );
+            }
+        }
     }
 
     /// The best split of `leaf` over the features its parent could still split on.
     fn find_best(&mut self, input: &GrowInput<'_>, leaf: usize) -> SplitInfo {
         let hist = &self.hists[leaf];
         let sums = self.leaf_sums[leaf];
+        if sums.count < 2 * input.rules.min_data_in_leaf.max(1) {
+            // No threshold can leave enough rows on both sides; the leaf will never be split,
+            // so its splittable flags are never read.
+            return SplitInfo::NONE;
+        }
         let flags = &mut self.splittable[leaf * self.num_features..(leaf + 1) * self.num_features];
         let mut best = SplitInfo::NONE;
         for &f in input.features {
@@ -303,16 +322,19 @@ impl Grower {
         self.leaf_parent[right_leaf] = node as i32;
         self.leaf_depth[leaf] += 1;
         self.leaf_depth[right_leaf] = self.leaf_depth[leaf];
+        // LightGBM takes `kEpsilon` off both children's hessian sums.
         self.leaf_sums[leaf] = LeafSums {
             grad: split.left.grad,
-            hess: split.left.hess,
+            hess: split.left.hess - K_EPSILON,
             count: split.left.count,
         };
         self.leaf_sums[right_leaf] = LeafSums {
             grad: split.right.grad,
-            hess: split.right.hess,
+            hess: split.right.hess - K_EPSILON,
             count: split.right.count,
         };
+        tree.leaf_hess[leaf] = self.leaf_sums[leaf].hess;
+        tree.leaf_hess[right_leaf] = self.leaf_sums[right_leaf].hess;
 
         // Stable partition of the leaf's rows: left rows in place, right rows via scratch.
         let begin = self.leaf_begin[leaf];
