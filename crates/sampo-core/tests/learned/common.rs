@@ -1,20 +1,20 @@
 //! Shared helpers: seeded data generation and a small residual learner.
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::Rng;
+use sampo_core::SampleRng;
 use sampo_core::learned::{FeatureMatrix, Regressor};
 
 /// The seed of every random draw in these tests.
 pub const SEED: u64 = 0x5a3b_0c0d;
 
 /// A seeded generator for stream `stream`.
-pub fn rng(stream: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(SEED ^ stream.wrapping_mul(0x9e37_79b9_7f4a_7c15))
+pub fn rng(stream: u64) -> SampleRng {
+    SampleRng::from_seed_u64(SEED ^ stream.wrapping_mul(0x9e37_79b9_7f4a_7c15))
 }
 
 /// `len` values uniform in `[-scale, scale]`, held for `hold` samples each (a random staircase,
 /// a typical identification excitation).
-pub fn staircase(rng: &mut ChaCha8Rng, len: usize, hold: usize, scale: f64) -> Vec<f64> {
+pub fn staircase(rng: &mut SampleRng, len: usize, hold: usize, scale: f64) -> Vec<f64> {
     let mut out = Vec::with_capacity(len);
     while out.len() < len {
         let v = rng.random_range(-scale..=scale);

@@ -3,7 +3,7 @@
 
 use proptest::prelude::*;
 use rand::Rng;
-use rand_chacha::ChaCha8Rng;
+use sampo_core::SampleRng;
 use sampo_core::learned::{
     FeatureSpec, LinearModel, LinearParams, NarxDynamics, NarxState, NarxWorkspace,
     NonlinearFeature, Recording, Regressor, Residual, Signal, Target, build_training_set,
@@ -25,7 +25,7 @@ fn spec(target: Target) -> FeatureSpec {
 const FEATURES: usize = 8;
 
 /// A nonlinear composite with random coefficients: linear + tanh terms, plus a binned residual.
-fn random_model(r: &mut ChaCha8Rng) -> Residual<LinearModel, Bins> {
+fn random_model(r: &mut SampleRng) -> Residual<LinearModel, Bins> {
     let coefficients = (0..FEATURES).map(|_| r.random_range(-0.5..0.5)).collect();
     let nonlinear = vec![
         NonlinearFeature::Tanh {
@@ -46,7 +46,7 @@ fn random_model(r: &mut ChaCha8Rng) -> Residual<LinearModel, Bins> {
 }
 
 /// A random recording of length `len` (inputs two channels, one exogenous signal).
-fn random_recording(r: &mut ChaCha8Rng, len: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+fn random_recording(r: &mut SampleRng, len: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     let y = (0..len).map(|_| r.random_range(-1.5..1.5)).collect();
     let u = (0..2 * len).map(|_| r.random_range(-1.0..1.0)).collect();
     let e = (0..len).map(|t| (0.3 * t as f64).sin()).collect();
@@ -161,7 +161,7 @@ fn identified_linear_model_tracks_the_true_system() {
 
 fn random_states(
     narx: &NarxDynamics<impl Regressor>,
-    r: &mut ChaCha8Rng,
+    r: &mut SampleRng,
     count: usize,
 ) -> Vec<NarxState> {
     (0..count)
