@@ -80,6 +80,7 @@ pub mod cost;
 pub mod dual;
 pub mod dynamics;
 pub mod error;
+pub mod learned;
 pub mod mcem;
 pub mod policy;
 pub mod receding;
@@ -91,6 +92,7 @@ pub use cost::{Cost, QuadraticTracking};
 pub use dual::{Dual, DualSettings, StepSchedule};
 pub use dynamics::{Dynamics, Forecast};
 pub use error::{Error, Result};
+pub use learned::{LearnedError, NarxDynamics, Regressor};
 pub use mcem::{
     IterationInfo, McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Problem,
     Status, StepInput,

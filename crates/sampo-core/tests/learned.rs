@@ -1,0 +1,12 @@
+//! Tests of `sampo_core::learned`: feature assembly, least-squares fits, residual composition and
+//! NARX dynamics.
+
+mod learned {
+    pub mod common;
+    mod composite;
+    mod control;
+    mod errors;
+    mod features;
+    mod linear;
+    mod narx;
+}
