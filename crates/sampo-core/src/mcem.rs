@@ -3,7 +3,9 @@
 //!
 //! One iteration: draw `M_s` input sequences from the policy, roll each through the dynamics and
 //! the cost, add the dual penalty, sort, weight (expectation), refit the policy from the weighted
-//! samples (maximisation) and take one dual ascent step. Iterations stop after `M_I`, when the
+//! samples (maximisation) and take one dual ascent step. A sample whose cost (or constraint
+//! value) is not finite gets weight 0; a rollout that diverges shows up there, as a non-finite
+//! cost of the states it reached. Iterations stop after `M_I`, when the
 //! best cost reaches the threshold, or before one that would overrun the deadline.
 //!
 //! # Determinism and parallelism
