@@ -11,8 +11,9 @@ use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use sampo_core::{
-    BoxRate, ControllerSettings, Dynamics, Forecast, FullGaussian, GaussianSettings, InputBounds,
-    McEmSettings, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
+    BoxRate, ControllerSettings, Cost, Dynamics, Forecast, FullGaussian, GaussianSettings,
+    InputBounds, McEmSettings, Problem, QuadraticTracking, RecedingHorizon, SafetyNet,
+    SigmoidRankElites,
 };
 
 /// `x_{k+1} = 0.9 x_k + 0.1 u_k`: as cheap as a model gets.
@@ -28,18 +29,12 @@ impl Dynamics for Trivial {
     }
 }
 
-type Tracking = QuadraticTracking<fn(&f64, &mut [f64])>;
-
-fn y(x: &f64, out: &mut [f64]) {
-    out[0] = *x;
-}
-
 fn controller(
     samples: usize,
-) -> RecedingHorizon<Trivial, Tracking, BoxRate, FullGaussian, SigmoidRankElites> {
+) -> RecedingHorizon<Trivial, impl Cost<f64>, BoxRate, FullGaussian, SigmoidRankElites> {
     let horizon = 6;
-    let cost: Tracking = QuadraticTracking::new(
-        y as fn(&f64, &mut [f64]),
+    let cost = QuadraticTracking::new(
+        |x: &f64, y: &mut [f64]| y[0] = *x,
         vec![1.0],
         vec![0.01],
         vec![50.0],

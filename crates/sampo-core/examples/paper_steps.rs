@@ -28,10 +28,6 @@ impl Dynamics for Trivial {
     }
 }
 
-fn y(x: &f64, out: &mut [f64]) {
-    out[0] = *x;
-}
-
 fn main() -> Result<(), sampo_core::Error> {
     let steps: usize = match std::env::args().nth(1) {
         Some(arg) => arg.parse().unwrap_or_else(|_| {
@@ -42,7 +38,7 @@ fn main() -> Result<(), sampo_core::Error> {
     };
     let horizon = 6;
     let cost = QuadraticTracking::new(
-        y as fn(&f64, &mut [f64]),
+        |x: &f64, y: &mut [f64]| y[0] = *x,
         vec![1.0],
         vec![0.01],
         vec![50.0],
