@@ -172,13 +172,14 @@ impl Dual {
         let cap = self.settings.max_multiplier;
         for (m, _) in valid.iter().enumerate().filter(|(_, ok)| **ok) {
             let row = &constraint_values[m * n_c..(m + 1) * n_c];
+            let mut any = false;
             for (nu, &c) in self.multipliers.iter_mut().zip(row) {
-                // `c > 0` is false for NaN; violations are rare, so test that first.
-                if c > 0.0 && c != f64::INFINITY {
-                    *nu = (*nu + beta * c).min(cap);
-                    self.any_positive = true;
-                }
+                // Branch-free; NaN and infinite components contribute nothing.
+                let v = if c.is_finite() { c.max(0.0) } else { 0.0 };
+                *nu = (*nu + beta * v).min(cap);
+                any |= v > 0.0;
             }
+            self.any_positive |= any;
         }
     }
 }
@@ -190,19 +191,28 @@ pub(crate) fn penalty_and_violation(
     any_positive: bool,
     row: &[f64],
 ) -> (f64, f64) {
+    // Branch-free: near a bound, whether a sample violates is a coin flip for the predictor.
     let mut penalty = 0.0;
     let mut violation = 0.0;
-    for (j, &c) in row.iter().enumerate() {
-        if c > 0.0 {
-            violation += c;
-            if any_positive {
-                penalty += multipliers[j] * c;
-            }
-        } else if c.is_nan() {
-            return (f64::NAN, f64::NAN);
+    let mut nan = false;
+    if any_positive {
+        for (nu, &c) in multipliers.iter().zip(row) {
+            let v = c.max(0.0);
+            violation += v;
+            penalty += nu * v;
+            nan |= c.is_nan();
+        }
+    } else {
+        for &c in row {
+            violation += c.max(0.0);
+            nan |= c.is_nan();
         }
     }
-    (penalty, violation)
+    if nan {
+        (f64::NAN, f64::NAN)
+    } else {
+        (penalty, violation)
+    }
 }
 
 /// Total positive part `sum_j max(C_j, 0)` of one constraint row (non-finite rows give `NaN`).

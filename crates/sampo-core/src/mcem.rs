@@ -30,7 +30,7 @@ use crate::dual::Dual;
 use crate::dynamics::{Dynamics, Forecast};
 use crate::error::{Error, Result};
 use crate::policy::Policy;
-use crate::rng::StreamKey;
+use crate::rng::{SampleRng, StreamKey};
 use crate::weighting::Weighting;
 
 /// Settings of the optimizer.
@@ -312,14 +312,16 @@ where
         let horizon = self.policy.horizon();
         let forecast = self.input.forecast;
         let previous = self.input.previous_input;
+        let base = StreamKey {
+            seed: self.seed,
+            control_step: self.input.control_step,
+            iteration: self.iteration,
+            sample: 0,
+        }
+        .iteration_base();
         for (j, sample) in b.samples.chunks_exact_mut(d).enumerate() {
-            let mut rng = StreamKey {
-                seed: self.seed,
-                control_step: self.input.control_step,
-                iteration: self.iteration,
-                sample: (b.first_sample + j) as u32,
-            }
-            .rng();
+            let mut rng =
+                SampleRng::from_seed_u64(StreamKey::sample_seed(base, (b.first_sample + j) as u32));
             self.policy.sample(&mut rng, sample);
             if self.project {
                 self.problem.constraint.project(sample, previous);

@@ -70,9 +70,20 @@ impl StreamKey {
     /// The 64-bit seed of this stream: the fields chained through the mixer, so that nearby keys
     /// give unrelated streams.
     pub fn stream_seed(&self) -> u64 {
+        Self::sample_seed(self.iteration_base(), self.sample)
+    }
+
+    /// The part of the stream seed shared by all samples of one iteration (the optimizer hashes
+    /// it once per batch instead of once per sample).
+    pub fn iteration_base(&self) -> u64 {
         let mut h = splitmix64(self.seed ^ 0x5EED_5A4D_0000_0001);
         h = splitmix64(h ^ self.control_step);
-        splitmix64(h ^ ((u64::from(self.iteration) << 32) | u64::from(self.sample)))
+        h ^ (u64::from(self.iteration) << 32)
+    }
+
+    /// The stream seed of `sample` from its [`StreamKey::iteration_base`].
+    pub fn sample_seed(iteration_base: u64, sample: u32) -> u64 {
+        splitmix64(iteration_base ^ u64::from(sample))
     }
 }
 
