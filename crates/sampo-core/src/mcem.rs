@@ -505,7 +505,17 @@ impl<W: Weighting> McEm<W> {
             let costs = &ws.costs;
             // Ties are broken by the sample index: the ranking is a total order.
             let order = &mut ws.order[..valid_count];
-            order.sort_unstable();
+            let ranked = self
+                .weighting
+                .sorted_prefix(valid_count, m)
+                .clamp(1, valid_count);
+            if ranked < valid_count {
+                // Partial sort: the best `ranked` in order, the rest after them.
+                order.select_nth_unstable(ranked - 1);
+                order[..ranked - 1].sort_unstable();
+            } else {
+                order.sort_unstable();
+            }
             for (sorted, &(_, s)) in ws.sorted_costs.iter_mut().zip(order.iter()) {
                 *sorted = costs[s as usize];
             }
@@ -519,6 +529,7 @@ impl<W: Weighting> McEm<W> {
                 ws.weights[s as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
             }
             outcome.best_cost = ws.sorted_costs[0];
+            // The tail is not sorted, so the mean is a plain (deterministic) sum.
             outcome.mean_cost =
                 ws.sorted_costs[..valid_count].iter().sum::<f64>() / valid_count as f64;
             outcome.sample_violation = violation_sum / valid_count as f64;

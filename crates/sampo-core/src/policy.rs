@@ -194,6 +194,9 @@ pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
     (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
 }
 
+/// Sequences up to this length use a stack buffer for the fit's deviations.
+const SMALL_DIM: usize = 32;
+
 /// Gaussian over the input sequence with a full `dim x dim` covariance (the paper).
 #[derive(Clone, Debug)]
 pub struct FullGaussian {
@@ -392,12 +395,28 @@ impl Policy for FullGaussian {
         };
         report.h_factor = h;
         self.scratch.fill(0.0);
+        let mut small = [0.0; SMALL_DIM];
         for (row, &w) in samples.chunks_exact(d).zip(weights) {
             if w > 0.0 {
-                for i in 0..d {
-                    let di = w * (row[i] - self.mean[i]);
-                    for j in 0..=i {
-                        self.scratch[i * d + j] += di * (row[j] - self.mean[j]);
+                if d <= SMALL_DIM {
+                    // Deviations once per sample, then a rank-1 update of the lower triangle.
+                    let dev = &mut small[..d];
+                    for ((e, u), m) in dev.iter_mut().zip(row).zip(&self.mean) {
+                        *e = u - m;
+                    }
+                    for i in 0..d {
+                        let wi = w * dev[i];
+                        let target = &mut self.scratch[i * d..i * d + i + 1];
+                        for (t, e) in target.iter_mut().zip(&dev[..=i]) {
+                            *t += wi * e;
+                        }
+                    }
+                } else {
+                    for i in 0..d {
+                        let di = w * (row[i] - self.mean[i]);
+                        for j in 0..=i {
+                            self.scratch[i * d + j] += di * (row[j] - self.mean[j]);
+                        }
                     }
                 }
             }

@@ -9,10 +9,19 @@ pub trait Weighting: Send + Sync {
     /// Checks the parameters for `samples` samples per iteration.
     fn validate(&self, samples: usize) -> Result<()>;
 
-    /// Writes one weight per cost. `sorted_costs` holds the finite costs in ascending order
-    /// (possibly fewer than `total_samples` when some samples were invalid); `weights` has the
-    /// same length. At least one weight must be positive when `sorted_costs` is non-empty.
+    /// Writes one weight per cost. `sorted_costs` holds the finite costs, the first
+    /// [`Weighting::sorted_prefix`] of them in ascending order and the rest after them (possibly
+    /// fewer than `total_samples` costs when some samples were invalid); `weights` has the same
+    /// length. At least one weight must be positive when `sorted_costs` is non-empty.
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]);
+
+    /// How many of the best costs [`Weighting::weights`] needs in ascending order; the others
+    /// follow them, each no lower than the sorted ones, in an unspecified (but deterministic)
+    /// order. The optimizer then only partially sorts. Default: all of them.
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        let _ = total_samples;
+        valid_samples
+    }
 }
 
 impl<W: Weighting + ?Sized> Weighting for &W {
@@ -21,6 +30,9 @@ impl<W: Weighting + ?Sized> Weighting for &W {
     }
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
         (**self).weights(sorted_costs, total_samples, weights);
+    }
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        (**self).sorted_prefix(valid_samples, total_samples)
     }
 }
 
@@ -83,6 +95,11 @@ impl Weighting for SigmoidRankElites {
             };
         }
     }
+
+    /// Only the elites are ranked.
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        elite_count(self.alpha, total_samples).min(valid_samples)
+    }
 }
 
 /// Equal weights on the elite set of size `ceil(alpha * M_s)` (the cross-entropy method).
@@ -109,6 +126,11 @@ impl Weighting for UniformElites {
         for (rank0, w) in weights.iter_mut().enumerate() {
             *w = if rank0 < elites { 1.0 } else { 0.0 };
         }
+    }
+
+    /// Only the elites are ranked.
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        elite_count(self.alpha, total_samples).min(valid_samples)
     }
 }
 
@@ -147,5 +169,10 @@ impl Weighting for Exponential {
         for (w, &j) in weights.iter_mut().zip(sorted_costs) {
             *w = (-(j - best) / self.lambda).exp();
         }
+    }
+
+    /// Only the best cost must come first.
+    fn sorted_prefix(&self, valid_samples: usize, _total_samples: usize) -> usize {
+        valid_samples.min(1)
     }
 }

@@ -229,6 +229,9 @@ impl Weighting for Box<dyn WeightingBox> {
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
         (**self).weights(sorted_costs, total_samples, weights);
     }
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        (**self).sorted_prefix(valid_samples, total_samples)
+    }
 }
 
 // The output map must match the state type `Vec<f64>` exactly.

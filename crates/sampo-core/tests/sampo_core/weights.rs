@@ -261,3 +261,25 @@ fn streams_are_reproducible_and_distinct() {
         assert_ne!(key.rng().next_u64(), other.rng().next_u64());
     }
 }
+
+#[test]
+fn elite_weightings_only_need_the_elites_ranked() {
+    assert_eq!(
+        SigmoidRankElites {
+            alpha: 0.4,
+            phi: 0.02
+        }
+        .sorted_prefix(50, 50),
+        20
+    );
+    assert_eq!(
+        SigmoidRankElites {
+            alpha: 0.4,
+            phi: 0.02
+        }
+        .sorted_prefix(7, 50),
+        7
+    );
+    assert_eq!(UniformElites { alpha: 0.1 }.sorted_prefix(50, 50), 5);
+    assert_eq!(Exponential { lambda: 1.0 }.sorted_prefix(50, 50), 1);
+}
