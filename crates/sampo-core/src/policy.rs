@@ -51,7 +51,10 @@ pub trait Policy: Send + Sync {
     /// The mean input sequence.
     fn mean(&self) -> &[f64];
 
-    /// Replaces the mean (`mean.len() == dim()`).
+    /// Replaces the mean.
+    ///
+    /// # Panics
+    /// The provided Gaussians panic if `mean.len() != dim()` (a programming error).
     fn set_mean(&mut self, mean: &[f64]);
 
     /// Draws one input sequence into `out` (`out.len() == dim()`).
