@@ -158,35 +158,40 @@ struct WeightSums {
     positive: usize,
 }
 
-fn weight_sums(weights: &[f64]) -> WeightSums {
+/// Collects the indices of the positive weights into `active` (branch-free: whether a weight
+/// is positive is unpredictable) and sums them.
+fn weight_sums(weights: &[f64], active: &mut Vec<usize>) -> WeightSums {
+    if active.len() < weights.len() {
+        active.resize(weights.len(), 0);
+    }
     let mut s = WeightSums {
         sum: 0.0,
         sum_sq: 0.0,
         positive: 0,
     };
-    for &w in weights {
-        if w > 0.0 {
-            s.sum += w;
-            s.sum_sq += w * w;
-            s.positive += 1;
-        }
+    for (m, &w) in weights.iter().enumerate() {
+        active[s.positive] = m;
+        let keep = w > 0.0;
+        s.positive += usize::from(keep);
+        let w = if keep { w } else { 0.0 };
+        s.sum += w;
+        s.sum_sq += w * w;
     }
     s
 }
 
-/// Weighted mean of the rows of `samples` into `mean`.
-fn weighted_mean(samples: &[f64], weights: &[f64], sum: f64, mean: &mut [f64]) {
+/// Weighted mean of the active rows of `samples` into `mean`.
+fn weighted_mean(samples: &[f64], weights: &[f64], active: &[usize], sum: f64, mean: &mut [f64]) {
     let d = mean.len();
     mean.fill(0.0);
-    for (row, &w) in samples.chunks_exact(d).zip(weights) {
-        if w > 0.0 {
-            for (m, &u) in mean.iter_mut().zip(row) {
-                *m += w * u;
-            }
+    for &m in active {
+        let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
+        for (mu, &u) in mean.iter_mut().zip(row) {
+            *mu += w * u;
         }
     }
-    for m in mean.iter_mut() {
-        *m /= sum;
+    for mu in mean.iter_mut() {
+        *mu /= sum;
     }
 }
 
@@ -208,6 +213,7 @@ pub struct FullGaussian {
     covariance: Vec<f64>,
     cholesky: Vec<f64>,
     scratch: Vec<f64>,
+    active: Vec<usize>,
     cholesky_failures: u64,
 }
 
@@ -222,6 +228,7 @@ impl FullGaussian {
             covariance: vec![0.0; d * d],
             cholesky: vec![0.0; d * d],
             scratch: vec![0.0; d * d],
+            active: Vec::new(),
             cholesky_failures: 0,
             settings,
         };
@@ -377,7 +384,8 @@ impl Policy for FullGaussian {
 
     fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport {
         let d = self.mean.len();
-        let sums = weight_sums(weights);
+        let sums = weight_sums(weights, &mut self.active);
+        let active = &self.active[..sums.positive];
         let mut report = FitReport {
             effective_samples: if sums.sum_sq > 0.0 {
                 sums.sum * sums.sum / sums.sum_sq
@@ -391,7 +399,7 @@ impl Policy for FullGaussian {
             report.degenerate = true;
             return report;
         }
-        weighted_mean(samples, weights, sums.sum, &mut self.mean);
+        weighted_mean(samples, weights, active, sums.sum, &mut self.mean);
         let Some(h) = h_factor(sums.sum, sums.sum_sq).filter(|_| sums.positive >= 2) else {
             report.degenerate = true;
             return report;
@@ -399,8 +407,9 @@ impl Policy for FullGaussian {
         report.h_factor = h;
         self.scratch.fill(0.0);
         let mut small = [0.0; SMALL_DIM];
-        for (row, &w) in samples.chunks_exact(d).zip(weights) {
-            if w > 0.0 {
+        for &m in active {
+            let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
+            {
                 if d <= SMALL_DIM {
                     // Deviations once per sample, then a rank-1 update of the lower triangle.
                     let dev = &mut small[..d];
@@ -487,6 +496,7 @@ pub struct DiagonalGaussian {
     mean: Vec<f64>,
     variance: Vec<f64>,
     std_dev: Vec<f64>,
+    active: Vec<usize>,
 }
 
 impl DiagonalGaussian {
@@ -501,6 +511,7 @@ impl DiagonalGaussian {
             mean,
             variance,
             std_dev,
+            active: Vec::new(),
         })
     }
 
@@ -515,15 +526,25 @@ impl DiagonalGaussian {
     }
 
     fn set_variance_at(&mut self, i: usize, v: f64) {
-        let floor = self.settings.min_variance;
-        let v = if v.is_finite() {
-            v.max(floor)
-        } else {
-            self.settings.initial_variance[i % self.control_dim()]
-        };
-        self.variance[i] = v;
-        self.std_dev[i] = v.sqrt();
+        set_variance(&self.settings, &mut self.variance, &mut self.std_dev, i, v);
     }
+}
+
+/// Stores a floored variance (non-finite: the initial one) and its square root.
+fn set_variance(
+    settings: &GaussianSettings,
+    variance: &mut [f64],
+    std_dev: &mut [f64],
+    i: usize,
+    v: f64,
+) {
+    let v = if v.is_finite() {
+        v.max(settings.min_variance)
+    } else {
+        settings.initial_variance[i % settings.initial_variance.len()]
+    };
+    variance[i] = v;
+    std_dev[i] = v.sqrt();
 }
 
 impl Policy for DiagonalGaussian {
@@ -552,7 +573,8 @@ impl Policy for DiagonalGaussian {
 
     fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport {
         let d = self.mean.len();
-        let sums = weight_sums(weights);
+        let sums = weight_sums(weights, &mut self.active);
+        let active = &self.active[..sums.positive];
         let mut report = FitReport {
             effective_samples: if sums.sum_sq > 0.0 {
                 sums.sum * sums.sum / sums.sum_sq
@@ -566,7 +588,7 @@ impl Policy for DiagonalGaussian {
             report.degenerate = true;
             return report;
         }
-        weighted_mean(samples, weights, sums.sum, &mut self.mean);
+        weighted_mean(samples, weights, active, sums.sum, &mut self.mean);
         let Some(h) = h_factor(sums.sum, sums.sum_sq).filter(|_| sums.positive >= 2) else {
             report.degenerate = true;
             return report;
@@ -574,13 +596,17 @@ impl Policy for DiagonalGaussian {
         report.h_factor = h;
         for i in 0..d {
             let mut acc = 0.0;
-            for (row, &w) in samples.chunks_exact(d).zip(weights) {
-                if w > 0.0 {
-                    let e = row[i] - self.mean[i];
-                    acc += w * e * e;
-                }
+            for &m in active {
+                let e = samples[m * d + i] - self.mean[i];
+                acc += weights[m] * e * e;
             }
-            self.set_variance_at(i, h * acc);
+            set_variance(
+                &self.settings,
+                &mut self.variance,
+                &mut self.std_dev,
+                i,
+                h * acc,
+            );
         }
         report
     }
