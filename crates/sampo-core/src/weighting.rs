@@ -61,7 +61,8 @@ fn validate_alpha(alpha: f64, samples: usize) -> Result<()> {
 pub struct SigmoidRankElites {
     /// Elite fraction `alpha` in (0, 1]; paper: 0.4.
     pub alpha: f64,
-    /// Rank slope `phi >= 0`; paper: 0.02.
+    /// Rank slope `phi >= 0`; paper: 0.02. (Above ~700 even the best weight underflows to 0 and
+    /// the policy is not updated.)
     pub phi: f64,
 }
 
@@ -86,10 +87,14 @@ impl Weighting for SigmoidRankElites {
 
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
         let elites = elite_count(self.alpha, total_samples).min(sorted_costs.len());
+        // e^(phi S) for S = 1, 2, ... by repeated multiplication: one `exp` per call.
+        let growth = self.phi.exp();
+        let mut e_phi_rank = growth;
         for (rank0, w) in weights.iter_mut().enumerate() {
             *w = if rank0 < elites {
-                let rank = (rank0 + 1) as f64;
-                1.0 / (1.0 + (self.phi * rank).exp())
+                let c = 1.0 / (1.0 + e_phi_rank);
+                e_phi_rank *= growth;
+                c
             } else {
                 0.0
             };
