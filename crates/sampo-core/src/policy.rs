@@ -478,12 +478,8 @@ impl Policy for FullGaussian {
     }
 
     fn reset(&mut self) {
-        for (m, init) in self
-            .mean
-            .chunks_exact_mut(self.settings.initial_mean.len())
-            .zip(std::iter::repeat(&self.settings.initial_mean))
-        {
-            m.copy_from_slice(init);
+        for step in self.mean.chunks_exact_mut(self.settings.initial_mean.len()) {
+            step.copy_from_slice(&self.settings.initial_mean);
         }
         self.reset_covariance();
     }
@@ -635,12 +631,8 @@ impl Policy for DiagonalGaussian {
     }
 
     fn reset(&mut self) {
-        for (m, init) in self
-            .mean
-            .chunks_exact_mut(self.settings.initial_mean.len())
-            .zip(std::iter::repeat(&self.settings.initial_mean))
-        {
-            m.copy_from_slice(init);
+        for step in self.mean.chunks_exact_mut(self.settings.initial_mean.len()) {
+            step.copy_from_slice(&self.settings.initial_mean);
         }
         self.reset_covariance();
     }
