@@ -3,7 +3,9 @@
 //!
 //! One iteration: draw `M_s` input sequences from the policy, roll each through the dynamics and
 //! the cost, add the dual penalty, sort, weight (expectation), refit the policy from the weighted
-//! samples (maximisation) and take one dual ascent step. Iterations stop after `M_I`, when the
+//! samples (maximisation) and take one dual ascent step. A sample whose cost (or constraint
+//! value) is not finite gets weight 0; a rollout that diverges shows up there, as a non-finite
+//! cost of the states it reached. Iterations stop after `M_I`, when the
 //! best cost reaches the threshold, or before one that would overrun the deadline.
 //!
 //! # Determinism and parallelism
@@ -28,7 +30,7 @@ use crate::dual::Dual;
 use crate::dynamics::{Dynamics, Forecast};
 use crate::error::{Error, Result};
 use crate::policy::Policy;
-use crate::rng::StreamKey;
+use crate::rng::{SampleRng, StreamKey};
 use crate::weighting::Weighting;
 
 /// Settings of the optimizer.
@@ -310,14 +312,16 @@ where
         let horizon = self.policy.horizon();
         let forecast = self.input.forecast;
         let previous = self.input.previous_input;
+        let base = StreamKey {
+            seed: self.seed,
+            control_step: self.input.control_step,
+            iteration: self.iteration,
+            sample: 0,
+        }
+        .iteration_base();
         for (j, sample) in b.samples.chunks_exact_mut(d).enumerate() {
-            let mut rng = StreamKey {
-                seed: self.seed,
-                control_step: self.input.control_step,
-                iteration: self.iteration,
-                sample: (b.first_sample + j) as u32,
-            }
-            .rng();
+            let mut rng =
+                SampleRng::from_seed_u64(StreamKey::sample_seed(base, (b.first_sample + j) as u32));
             self.policy.sample(&mut rng, sample);
             if self.project {
                 self.problem.constraint.project(sample, previous);
@@ -501,7 +505,17 @@ impl<W: Weighting> McEm<W> {
             let costs = &ws.costs;
             // Ties are broken by the sample index: the ranking is a total order.
             let order = &mut ws.order[..valid_count];
-            order.sort_unstable();
+            let ranked = self
+                .weighting
+                .sorted_prefix(valid_count, m)
+                .clamp(1, valid_count);
+            if ranked < valid_count {
+                // Partial sort: the best `ranked` in order, the rest after them.
+                order.select_nth_unstable(ranked - 1);
+                order[..ranked - 1].sort_unstable();
+            } else {
+                order.sort_unstable();
+            }
             for (sorted, &(_, s)) in ws.sorted_costs.iter_mut().zip(order.iter()) {
                 *sorted = costs[s as usize];
             }
@@ -515,6 +529,7 @@ impl<W: Weighting> McEm<W> {
                 ws.weights[s as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
             }
             outcome.best_cost = ws.sorted_costs[0];
+            // The tail is not sorted, so the mean is a plain (deterministic) sum.
             outcome.mean_cost =
                 ws.sorted_costs[..valid_count].iter().sum::<f64>() / valid_count as f64;
             outcome.sample_violation = violation_sum / valid_count as f64;

@@ -7,10 +7,12 @@
 //! # The generator
 //! The stream key is hashed with the SplitMix64 finaliser into a 64-bit stream seed; the stream's
 //! `i`-th output is the SplitMix64 output for the counter `seed + (i + 1) * gamma` (Steele, Lea
-//! and Flood, 2014). Setting up a stream costs three hash rounds and each draw about a
-//! nanosecond, with no buffer to refill: a ChaCha8 generator would spend ~250 cycles per sample
-//! on its key setup and first 256-byte block, more than the optimizer's whole per-sample budget
-//! at the paper's settings (50 samples x 5 iterations in 20 us). SplitMix64 passes BigCrush and
+//! and Flood, 2014). Setting up a sample's stream costs one hash round (the part shared by an
+//! iteration is hashed once per batch) and each draw about a
+//! nanosecond, with no buffer to refill. A first version seeded a ChaCha8 generator per sample:
+//! in a `perf record` profile of the paper-settings benchmark its key setup and 256-byte block
+//! refill took ~21 % of a control step (~65 ns per sample), a budget the whole per-sample work
+//! cannot spare at 50 samples x 5 iterations per step. SplitMix64 passes BigCrush and
 //! is ample for Monte-Carlo sampling; nothing here is meant for cryptography. The streams are
 //! portable (pure integer arithmetic), so results are the same on every platform.
 
@@ -70,9 +72,20 @@ impl StreamKey {
     /// The 64-bit seed of this stream: the fields chained through the mixer, so that nearby keys
     /// give unrelated streams.
     pub fn stream_seed(&self) -> u64 {
+        Self::sample_seed(self.iteration_base(), self.sample)
+    }
+
+    /// The part of the stream seed shared by all samples of one iteration (the optimizer hashes
+    /// it once per batch instead of once per sample).
+    pub fn iteration_base(&self) -> u64 {
         let mut h = splitmix64(self.seed ^ 0x5EED_5A4D_0000_0001);
         h = splitmix64(h ^ self.control_step);
-        splitmix64(h ^ ((u64::from(self.iteration) << 32) | u64::from(self.sample)))
+        h ^ (u64::from(self.iteration) << 32)
+    }
+
+    /// The stream seed of `sample` from its [`StreamKey::iteration_base`].
+    pub fn sample_seed(iteration_base: u64, sample: u32) -> u64 {
+        splitmix64(iteration_base ^ u64::from(sample))
     }
 }
 

@@ -9,10 +9,19 @@ pub trait Weighting: Send + Sync {
     /// Checks the parameters for `samples` samples per iteration.
     fn validate(&self, samples: usize) -> Result<()>;
 
-    /// Writes one weight per cost. `sorted_costs` holds the finite costs in ascending order
-    /// (possibly fewer than `total_samples` when some samples were invalid); `weights` has the
-    /// same length. At least one weight must be positive when `sorted_costs` is non-empty.
+    /// Writes one weight per cost. `sorted_costs` holds the finite costs, the first
+    /// [`Weighting::sorted_prefix`] of them in ascending order and the rest after them (possibly
+    /// fewer than `total_samples` costs when some samples were invalid); `weights` has the same
+    /// length. At least one weight must be positive when `sorted_costs` is non-empty.
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]);
+
+    /// How many of the best costs [`Weighting::weights`] needs in ascending order; the others
+    /// follow them, each no lower than the sorted ones, in an unspecified (but deterministic)
+    /// order. The optimizer then only partially sorts. Default: all of them.
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        let _ = total_samples;
+        valid_samples
+    }
 }
 
 impl<W: Weighting + ?Sized> Weighting for &W {
@@ -21,6 +30,9 @@ impl<W: Weighting + ?Sized> Weighting for &W {
     }
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
         (**self).weights(sorted_costs, total_samples, weights);
+    }
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        (**self).sorted_prefix(valid_samples, total_samples)
     }
 }
 
@@ -49,7 +61,8 @@ fn validate_alpha(alpha: f64, samples: usize) -> Result<()> {
 pub struct SigmoidRankElites {
     /// Elite fraction `alpha` in (0, 1]; paper: 0.4.
     pub alpha: f64,
-    /// Rank slope `phi >= 0`; paper: 0.02.
+    /// Rank slope `phi >= 0`; paper: 0.02. (Above ~700 even the best weight underflows to 0 and
+    /// the policy is not updated.)
     pub phi: f64,
 }
 
@@ -74,14 +87,23 @@ impl Weighting for SigmoidRankElites {
 
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
         let elites = elite_count(self.alpha, total_samples).min(sorted_costs.len());
+        // e^(phi S) for S = 1, 2, ... by repeated multiplication: one `exp` per call.
+        let growth = self.phi.exp();
+        let mut e_phi_rank = growth;
         for (rank0, w) in weights.iter_mut().enumerate() {
             *w = if rank0 < elites {
-                let rank = (rank0 + 1) as f64;
-                1.0 / (1.0 + (self.phi * rank).exp())
+                let c = 1.0 / (1.0 + e_phi_rank);
+                e_phi_rank *= growth;
+                c
             } else {
                 0.0
             };
         }
+    }
+
+    /// Only the elites are ranked.
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        elite_count(self.alpha, total_samples).min(valid_samples)
     }
 }
 
@@ -109,6 +131,11 @@ impl Weighting for UniformElites {
         for (rank0, w) in weights.iter_mut().enumerate() {
             *w = if rank0 < elites { 1.0 } else { 0.0 };
         }
+    }
+
+    /// Only the elites are ranked.
+    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
+        elite_count(self.alpha, total_samples).min(valid_samples)
     }
 }
 
@@ -147,5 +174,10 @@ impl Weighting for Exponential {
         for (w, &j) in weights.iter_mut().zip(sorted_costs) {
             *w = (-(j - best) / self.lambda).exp();
         }
+    }
+
+    /// Only the best cost must come first.
+    fn sorted_prefix(&self, valid_samples: usize, _total_samples: usize) -> usize {
+        valid_samples.min(1)
     }
 }
