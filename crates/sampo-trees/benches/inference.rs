@@ -6,6 +6,11 @@
 //! LightGBM files (`benches/data/paper_{2,12}f.txt`, made by `scripts/make_inference_models.py`)
 //! and seeded random models of the same size; `scripts/time_lightgbm_predict.py` times LightGBM's
 //! own predict on the same files and rows.
+//!
+//! On a shared machine, other processes inflate wall-clock samples; criterion's mean then
+//! overstates the time. `python3 scripts/criterion_best.py` prints, per benchmark, the fastest
+//! sample's time per row from criterion's saved samples (`target/criterion/*/new/sample.json`),
+//! which such interruptions disturb least.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -22,6 +27,8 @@ mod random_model;
 const SEED: u64 = 0x5a3b_0c0d;
 const BATCHES: [usize; 2] = [1, 50];
 
+/// Benchmark the reference, the compiled walk and (when built) the table on `model`, at every
+/// batch size, cycling through `rows`.
 fn bench_model(c: &mut Criterion, name: &str, model: &TreeEnsemble, rows: &[f64]) {
     let nf = model.num_features();
     let n_rows = rows.len() / nf;
@@ -71,6 +78,7 @@ fn bench_model(c: &mut Criterion, name: &str, model: &TreeEnsemble, rows: &[f64]
     group.finish();
 }
 
+/// The committed LightGBM models and seeded random models of the same size.
 fn inference(c: &mut Criterion) {
     for nf in [2, 12] {
         let model = lightgbm_text::paper_model(nf);
@@ -87,9 +95,9 @@ fn inference(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default()
-        .warm_up_time(Duration::from_millis(500))
-        .measurement_time(Duration::from_secs(2))
-        .sample_size(40);
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1))
+        .sample_size(100);
     targets = inference
 }
 criterion_main!(benches);

@@ -133,7 +133,14 @@ impl RowEncoder {
     /// Write the codes of `row` into lane `lane` of a group's codes, which are lane-interleaved:
     /// slot `s` of lane `l` is `codes[s * lanes + l]`.
     #[inline]
-    pub fn encode(&self, trees: &[Tree], row: &[f64], codes: &mut [u16], lanes: usize, lane: usize) {
+    pub fn encode(
+        &self,
+        trees: &[Tree],
+        row: &[f64],
+        codes: &mut [u16],
+        lanes: usize,
+        lane: usize,
+    ) {
         for bins in &self.features {
             let (x_num, flags) = classify(row[bins.feature]);
             let bin = count_below(&bins.thresholds, x_num);

@@ -77,7 +77,11 @@ impl Forest {
     /// Lay out `trees` given the slot and code threshold of every internal node; `num_slots` is
     /// the number of codes per row.
     pub fn build(trees: &[Tree], node_codes: &[NodeCodes], num_slots: usize) -> Result<Self> {
-        let largest = trees.iter().map(|t| 2 * t.num_internal() + 1).max().unwrap_or(1);
+        let largest = trees
+            .iter()
+            .map(|t| 2 * t.num_internal() + 1)
+            .max()
+            .unwrap_or(1);
         if largest > MAX_TREE_NODES {
             return Err(CompileError::TooManyNodes {
                 count: largest,
