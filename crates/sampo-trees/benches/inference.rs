@@ -11,6 +11,7 @@
 //! overstates the time. `python3 scripts/criterion_best.py` prints, per benchmark, the fastest
 //! sample's time per row from criterion's saved samples (`target/criterion/*/new/sample.json`),
 //! which such interruptions disturb least.
+#![allow(missing_docs)] // criterion_group! generates an undocumented public function
 
 use std::hint::black_box;
 use std::time::Duration;

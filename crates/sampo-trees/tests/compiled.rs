@@ -17,7 +17,7 @@ const SEED: u64 = 0x5a3b_0c0d;
 /// Assert that the compiled walk, and the table when built, match the reference bit for bit.
 fn assert_bit_identical(model: &TreeEnsemble, compiled: &CompiledEnsemble, rows: &[f64]) {
     let nf = model.num_features();
-    let n = if nf == 0 { 3 } else { rows.len() / nf };
+    let n = rows.len().checked_div(nf).unwrap_or(3); // no features: 3 empty rows
     let rows = &rows[..n * nf];
     let mut ws = Workspace::new();
     let mut walk = vec![0.0; n];

@@ -58,7 +58,10 @@ pub(crate) fn classify(x: f64) -> (f64, u8) {
     let nan = x.is_nan();
     let x_num = if nan { 0.0 } else { x };
     let zero = x_num.abs() <= ZERO_THRESHOLD;
-    (x_num, u8::from(zero) * ZERO_FLAG | u8::from(nan) * NAN_FLAG)
+    (
+        x_num,
+        (u8::from(zero) * ZERO_FLAG) | (u8::from(nan) * NAN_FLAG),
+    )
 }
 
 /// One numerical view of a feature: which value classes are missing in it, and their code.
