@@ -133,29 +133,70 @@ pub(crate) struct RowEncoder {
 }
 
 impl RowEncoder {
-    /// Write the codes of `row` into lane `lane` of a group's codes, which are lane-interleaved:
-    /// slot `s` of lane `l` is `codes[s * lanes + l]`.
+    /// Write the codes of up to `L` rows (`rows`, row-major with `num_features` values each)
+    /// into a group's lane-interleaved codes: slot `s` of row `l` goes to `codes[s * L + l]`.
+    /// The rows' binary searches run in lockstep, so they overlap in the CPU.
     #[inline]
-    pub fn encode(
+    pub fn encode_group<const L: usize>(
         &self,
         trees: &[Tree],
-        row: &[f64],
+        rows: &[f64],
+        num_features: usize,
         codes: &mut [u16],
-        lanes: usize,
-        lane: usize,
     ) {
+        let n = rows.len() / num_features;
         for bins in &self.features {
-            let (x_num, flags) = classify(row[bins.feature]);
-            let bin = count_below(&bins.thresholds, x_num);
+            let mut x = [0.0; L];
+            let mut flags = [0u8; L];
+            for (lane, row) in rows.chunks_exact(num_features).enumerate() {
+                (x[lane], flags[lane]) = classify(row[bins.feature]);
+            }
+            let bin = if 2 * n >= L {
+                count_below_lanes(&bins.thresholds, x)
+            } else {
+                // Few rows (the batch's remainder): lockstep lanes would mostly search padding.
+                let mut bin = [0; L];
+                for (b, &x) in bin.iter_mut().zip(&x[..n]) {
+                    *b = count_below(&bins.thresholds, x);
+                }
+                bin
+            };
             for (i, view) in bins.views.iter().enumerate() {
-                codes[(bins.first_slot + i) * lanes + lane] = view.code(bin, flags);
+                let slot = &mut codes[(bins.first_slot + i) * L..][..n];
+                for (lane, code) in slot.iter_mut().enumerate() {
+                    *code = view.code(bin[lane], flags[lane]);
+                }
             }
         }
-        for (i, slot) in self.categorical.iter().enumerate() {
-            codes[(self.first_categorical_slot + i) * lanes + lane] =
-                slot.code(trees, row[slot.feature]);
+        for (i, cat) in self.categorical.iter().enumerate() {
+            let slot = &mut codes[(self.first_categorical_slot + i) * L..][..n];
+            for (code, row) in slot.iter_mut().zip(rows.chunks_exact(num_features)) {
+                *code = cat.code(trees, row[cat.feature]);
+            }
         }
     }
+}
+
+/// [`count_below`] for `L` values at once (the same fixed trip count for all).
+#[inline]
+pub(crate) fn count_below_lanes<const L: usize>(thresholds: &[f64], x: [f64; L]) -> [usize; L] {
+    let mut size = thresholds.len();
+    let mut lo = [0usize; L];
+    if size == 0 {
+        return lo;
+    }
+    while size > 1 {
+        let half = size / 2;
+        for (lo, &x) in lo.iter_mut().zip(&x) {
+            let mid = *lo + half;
+            *lo = if thresholds[mid] < x { mid } else { *lo };
+        }
+        size -= half;
+    }
+    for (lo, &x) in lo.iter_mut().zip(&x) {
+        *lo += usize::from(thresholds[*lo] < x);
+    }
+    lo
 }
 
 /// The smallest `f64` greater than the finite or `-inf` value `x` (`f64::next_up` needs a newer
@@ -197,6 +238,18 @@ mod tests {
             }
             assert_eq!(count_below(t, f64::INFINITY), n);
             assert_eq!(count_below(t, f64::NEG_INFINITY), 0);
+        }
+    }
+
+    #[test]
+    fn count_below_lanes_matches_count_below() {
+        let t: Vec<f64> = (0..37).map(|i| (i as f64 - 18.0) * 0.25).collect();
+        for n in 0..t.len() {
+            let x = [-9.0, -4.5, -0.0, 0.1, 0.25, 4.5, 4.6, f64::INFINITY];
+            let lanes = count_below_lanes(&t[..n], x);
+            for (l, &v) in x.iter().enumerate() {
+                assert_eq!(lanes[l], count_below(&t[..n], v), "n={n} x={v}");
+            }
         }
     }
 

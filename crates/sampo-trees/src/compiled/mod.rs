@@ -399,9 +399,8 @@ impl CompiledEnsemble {
                     .chunks(LANES * num_features)
                     .zip(ws.codes.chunks_exact_mut(LANES * stride))
                 {
-                    for (lane, row) in rows8.chunks_exact(num_features).enumerate() {
-                        self.encoder.encode(trees, row, codes8, LANES, lane);
-                    }
+                    self.encoder
+                        .encode_group::<LANES>(trees, rows8, num_features, codes8);
                 }
             }
             self.forest
