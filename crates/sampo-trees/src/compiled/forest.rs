@@ -51,7 +51,8 @@ pub(crate) struct TreeGroup {
 /// Index bounds are proven rather than checked in the walk: every tree is read through a window
 /// of `NW` nodes starting at its first node (`NW` a power of two at least as large as every
 /// tree, the node array padded at the end), and a row group's codes through a window of `CW`
-/// codes; indices are masked by `NW - 1` and `CW - 1`, which never changes a valid index.
+/// codes; node indices are masked by `NW - 1`, which never changes a valid index, and code
+/// indices are bounded by their type (see `code_index`).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Forest {
     /// The nodes of all trees, each tree breadth-first, padded by up to one window at the end.
@@ -66,7 +67,7 @@ pub(crate) struct Forest {
     pub groups: Vec<TreeGroup>,
     /// Node window: 512 or 65536.
     pub node_window: usize,
-    /// Code window of a row group: 256 or 65536.
+    /// Code window of a row group: [`SMALL_WINDOW`] or [`LARGE_WINDOW`].
     pub code_window: usize,
 }
 
@@ -89,10 +90,10 @@ impl Forest {
             });
         }
         let node_window = if largest <= 512 { 512 } else { MAX_TREE_NODES };
-        let code_window = if num_slots * LANES <= 256 {
-            256
+        let code_window = if num_slots * LANES <= SMALL_CODES {
+            SMALL_CODES + LANES
         } else {
-            MAX_SLOTS * LANES
+            MAX_SLOTS * LANES + LANES
         };
         let total: usize = trees.iter().map(|t| 2 * t.num_internal() + 1).sum();
         let last = trees.last().map_or(0, |t| 2 * t.num_internal() + 1);
@@ -181,10 +182,14 @@ impl Forest {
     /// long. `leaf_buf` holds one value per tree.
     pub fn sum_block(&self, codes: &[u16], stride: usize, out: &mut [f64], leaf_buf: &mut [f64]) {
         match (self.node_window, self.code_window) {
-            (512, 256) => self.sum_block_in::<512, 256>(codes, stride, out, leaf_buf),
-            (512, _) => self.sum_block_in::<512, 65536>(codes, stride, out, leaf_buf),
-            (_, 256) => self.sum_block_in::<65536, 256>(codes, stride, out, leaf_buf),
-            _ => self.sum_block_in::<65536, 65536>(codes, stride, out, leaf_buf),
+            (512, SMALL_WINDOW) => {
+                self.sum_block_in::<512, SMALL_WINDOW>(codes, stride, out, leaf_buf)
+            }
+            (512, _) => self.sum_block_in::<512, LARGE_WINDOW>(codes, stride, out, leaf_buf),
+            (_, SMALL_WINDOW) => {
+                self.sum_block_in::<65536, SMALL_WINDOW>(codes, stride, out, leaf_buf)
+            }
+            _ => self.sum_block_in::<65536, LARGE_WINDOW>(codes, stride, out, leaf_buf),
         }
     }
 
@@ -241,6 +246,26 @@ impl Forest {
     }
 }
 
+/// Group codes of a model with at most `SMALL_CODES / LANES` slots fit a small window.
+const SMALL_CODES: usize = 256;
+/// The small code window: node code offsets below [`SMALL_CODES`] plus a lane.
+const SMALL_WINDOW: usize = SMALL_CODES + LANES;
+/// The large code window: any 16-bit node code offset plus a lane.
+const LARGE_WINDOW: usize = MAX_SLOTS * LANES + LANES;
+
+/// Index of a lane's code in a code window of `CW` entries: `code + lane`. The truncation to 8
+/// bits for the small window never changes a valid offset (< 256) and, like the 16-bit type of
+/// `code` for the large window, lets the compiler prove the index in bounds; the lane becomes
+/// part of the address.
+#[inline(always)]
+fn code_index<const CW: usize>(code: u16, lane: usize) -> usize {
+    if CW == SMALL_WINDOW {
+        usize::from(code as u8) + lane
+    } else {
+        usize::from(code) + lane
+    }
+}
+
 /// Walk the [`LANES`] rows of a group `depth` levels down one tree; lane `l` reads its codes at
 /// `node.code + l`. The masks never change a valid index; they let the compiler drop bounds checks.
 #[inline(always)]
@@ -253,7 +278,7 @@ fn walk_rows<const NW: usize, const CW: usize>(
     for _ in 0..depth {
         for (lane, c) in cur.iter_mut().enumerate() {
             let node = nodes[*c as usize & (NW - 1)];
-            let code = codes[(node.code as usize | lane) & (CW - 1)];
+            let code = codes[code_index::<CW>(node.code, lane)];
             *c = node.left + u32::from(code > node.thr);
         }
     }
@@ -272,7 +297,7 @@ fn walk_trees<const NW: usize, const CW: usize>(
     for _ in 0..depth {
         for (tree_nodes, c) in nodes.iter().zip(cur.iter_mut()) {
             let node = tree_nodes[*c as usize & (NW - 1)];
-            let code = codes[(node.code as usize | lane) & (CW - 1)];
+            let code = codes[code_index::<CW>(node.code, lane)];
             *c = node.left + u32::from(code > node.thr);
         }
     }
