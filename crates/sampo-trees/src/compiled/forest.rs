@@ -173,7 +173,8 @@ impl Forest {
     pub fn codes_len(&self, rows: usize, stride: usize) -> usize {
         let group = stride * LANES;
         let groups = rows.div_ceil(LANES);
-        (groups * group).max(groups.saturating_sub(1) * group + self.code_window)
+        // The single-row walk reads the window from the row's lane on, up to LANES - 1 further.
+        (groups * group).max(groups.saturating_sub(1) * group + LANES - 1 + self.code_window)
     }
 
     /// The sum of tree outputs, in model order, for `out.len()` rows whose codes are in `codes`:
@@ -229,11 +230,12 @@ impl Forest {
             }
         }
         if full < rows {
-            let group_codes = code_window(full / LANES * group_len);
             for (lane, sum) in out[full..].iter_mut().enumerate() {
+                // A window starting at the row's lane: its codes are at the nodes' offsets.
+                let row_codes = code_window(full / LANES * group_len + lane);
                 for g in &self.groups {
                     let windows = g.trees.map(|t| self.node_window::<NW>(t));
-                    let leaves = walk_trees(windows, group_codes, lane, g.depth);
+                    let leaves = walk_trees(windows, row_codes, g.depth);
                     for (&t, &leaf) in g.trees[..g.len].iter().zip(&leaves) {
                         leaf_buf[t] = self.values[self.bases[t] + leaf as usize];
                     }
@@ -285,19 +287,19 @@ fn walk_rows<const NW: usize, const CW: usize>(
     cur
 }
 
-/// Walk one row (lane `lane` of its group) `depth` levels down [`LANES`] trees at once.
+/// Walk one row `depth` levels down [`LANES`] trees at once; `codes` is a window starting at the
+/// row's lane, so the row's code for a node is at `node.code`.
 #[inline(always)]
 fn walk_trees<const NW: usize, const CW: usize>(
     nodes: [&[CompactNode; NW]; LANES],
     codes: &[u16; CW],
-    lane: usize,
     depth: u32,
 ) -> [u32; LANES] {
     let mut cur = [0u32; LANES];
     for _ in 0..depth {
         for (tree_nodes, c) in nodes.iter().zip(cur.iter_mut()) {
             let node = tree_nodes[*c as usize & (NW - 1)];
-            let code = codes[code_index::<CW>(node.code, lane)];
+            let code = codes[code_index::<CW>(node.code, 0)];
             *c = node.left + u32::from(code > node.thr);
         }
     }
