@@ -249,6 +249,41 @@ fn malformed_trees_are_typed_errors() {
 }
 
 #[test]
+fn models_beyond_the_compact_limits_are_typed_errors() {
+    // 8,193 categorical splits need one code each: one more than a row's 8,192 codes.
+    let mut cat = stump(0, 0.0, 1);
+    cat.cat_boundaries = vec![0, 1];
+    cat.cat_threshold = vec![1];
+    let many = ensemble(vec![cat; 8193], 1);
+    assert_eq!(
+        CompiledEnsemble::compile(&many, &CompileSettings::default()).unwrap_err(),
+        CompileError::TooManySlots {
+            count: 8193,
+            max: 8192
+        }
+    );
+    // A chain of 32,768 splits has 65,537 nodes: one more than a tree may have.
+    let n = 32768;
+    let mut chain = Tree::constant(0.0);
+    chain.split_feature = vec![0; n];
+    chain.threshold = (0..n).map(|i| i as f64).collect();
+    chain.decision_type = vec![0; n];
+    chain.left_child = (0..n as i32).map(|i| !i).collect();
+    chain.right_child = (1..=n as i32)
+        .map(|i| if i < n as i32 { i } else { !i })
+        .collect();
+    chain.leaf_value = vec![0.5; n + 1];
+    assert_eq!(
+        CompiledEnsemble::compile(&ensemble(vec![chain], 1), &CompileSettings::default())
+            .unwrap_err(),
+        CompileError::TooManyNodes {
+            count: 65537,
+            max: 65536
+        }
+    );
+}
+
+#[test]
 fn bad_settings_and_batch_shapes_are_typed_errors() {
     let model = ensemble(vec![stump(1, 0.5, 0)], 3);
     let settings = CompileSettings {

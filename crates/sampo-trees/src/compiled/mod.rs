@@ -10,11 +10,15 @@
 //!   (NaN, or zero and NaN for missing type Zero) take a code below or above every threshold, so
 //!   the split's default direction falls out of the comparison. NaN under missing type None is
 //!   binned as 0, as LightGBM does.
-//! - a **compact forest**: 8-byte nodes (`slot: u16`, code threshold `u16`, left child `u32`; the
-//!   right child is `left + 1`), trees laid out breadth-first. A batch walks each tree level by
-//!   level with `node = left + (code > threshold)`, no data-dependent branch; leaves point to
-//!   themselves, so every walk runs exactly the tree's depth. Tree outputs are added in model
-//!   order, starting from 0.0, then averaged and transformed exactly as the reference does.
+//! - a **compact forest**: 8-byte nodes (code offset `u16`, code threshold `u16`, left child
+//!   `u32`; the right child is `left + 1`), trees laid out breadth-first. A batch walks each tree
+//!   level by level with `node = left + (code > threshold)`, no data-dependent branch; leaves
+//!   point to themselves, so every walk runs exactly the tree's depth. Eight walks run in
+//!   lockstep (eight rows through one tree, or for the last rows of a batch, one row through
+//!   eight trees) so their memory loads overlap, and fixed-size windows over the nodes and codes
+//!   let the compiler drop bounds checks (six instructions per node step). Tree outputs are added
+//!   in model order, starting from 0.0, then averaged and transformed exactly as the reference
+//!   does.
 //! - for models with exactly **two features**, an exact **lookup table** over the grid of value
 //!   classes of the two features (bins, with extra rows/columns for zero and NaN where splits
 //!   treat them as missing), filled by the reference evaluator at a representative point of each
@@ -81,7 +85,8 @@ pub struct CompileSettings {
     /// disables the table. Default: 4 MiB (`4 * 1024 * 1024`).
     pub max_table_bytes: usize,
     /// Rows encoded and walked together; bounds the workspace (about
-    /// `block_rows * codes_per_row * 2` bytes). Must be at least 1. Default: 256.
+    /// `block_rows * codes_per_row * 2` bytes, plus a fixed 0.5 KiB, or 128 KiB for models with
+    /// more than 32 codes per row). Must be at least 1. Default: 256.
     pub block_rows: usize,
 }
 
@@ -208,7 +213,9 @@ impl CompiledEnsemble {
     /// Compile `model`. Fails with a typed error when the settings are invalid, when a tree is
     /// malformed (array lengths, child indices, shared children, cycles, feature indices, NaN
     /// thresholds, categorical bitsets), or when the model exceeds the compact form's index
-    /// widths (65,533 unique thresholds per feature, 65,536 code slots, 2^32 nodes).
+    /// widths: 65,533 unique thresholds per feature, 8,192 codes per row (feature views plus
+    /// categorical splits), 65,536 nodes (32,768 leaves) per tree. Such models are evaluated with
+    /// [`TreeEnsemble::predict_row`] instead.
     pub fn compile(model: &TreeEnsemble, settings: &CompileSettings) -> Result<Self> {
         settings.validate()?;
         let num_features = model.num_features();
