@@ -378,3 +378,29 @@ fn workspace_stops_growing_after_the_first_call() {
         assert_eq!(Workspace::for_model(&compiled).bytes(), grown);
     }
 }
+
+#[test]
+fn one_workspace_serves_several_models() {
+    let small = random_model(SEED, &small_spec(3, 0.2, 30, 5));
+    let wide = random_model(SEED + 1, &small_spec(40, 0.0, 60, 8)); // > 32 codes per row
+    let mut spec = small_spec(2, 0.1, 600, 3);
+    spec.full = true; // > 256 leaves: the large node window
+    let big = random_model(SEED + 2, &spec);
+    let compiled: Vec<_> = [&small, &wide, &big]
+        .iter()
+        .map(|m| CompiledEnsemble::compile(m, &CompileSettings::default()).unwrap())
+        .collect();
+    assert!(compiled[1].codes_per_row() > 32);
+    let mut ws = Workspace::new();
+    for round in 0..2 {
+        for (model, c) in [&small, &wide, &big].iter().zip(&compiled) {
+            let n = 21 + round;
+            let rows = random_rows(SEED + round as u64, model, n);
+            let mut out = vec![0.0; n];
+            c.predict_batch(&rows, &mut out, &mut ws).unwrap();
+            for (row, y) in rows.chunks_exact(model.num_features()).zip(&out) {
+                assert_eq!(y.to_bits(), model.predict_row(row).to_bits());
+            }
+        }
+    }
+}
