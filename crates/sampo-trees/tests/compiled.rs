@@ -383,7 +383,7 @@ fn workspace_stops_growing_after_the_first_call() {
 fn one_workspace_serves_several_models() {
     let small = random_model(SEED, &small_spec(3, 0.2, 30, 5));
     let wide = random_model(SEED + 1, &small_spec(40, 0.0, 60, 8)); // > 32 codes per row
-    let mut spec = small_spec(2, 0.1, 600, 3);
+    let mut spec = small_spec(3, 0.1, 600, 3);
     spec.full = true; // > 256 leaves: the large node window
     let big = random_model(SEED + 2, &spec);
     let compiled: Vec<_> = [&small, &wide, &big]
