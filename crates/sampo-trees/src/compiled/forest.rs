@@ -65,6 +65,10 @@ pub(crate) struct Forest {
     pub depths: Vec<u32>,
     /// Trees grouped for single-row walks, deepest first so lanes of a group have similar depths.
     pub groups: Vec<TreeGroup>,
+    /// For small trees (the 512-node window), a copy of the nodes by group: group `g`, lane `l`
+    /// at `(g * LANES + l) * 512`, so one window covers a group and a lane's offset is a
+    /// constant. Empty for the large window (the copy would take 4 MiB per group).
+    pub grouped: Vec<CompactNode>,
     /// Node window: 512 or 65536.
     pub node_window: usize,
     /// Code window of a row group: [`SMALL_WINDOW`] or [`LARGE_WINDOW`].
@@ -89,7 +93,11 @@ impl Forest {
                 max: MAX_TREE_NODES,
             });
         }
-        let node_window = if largest <= 512 { 512 } else { MAX_TREE_NODES };
+        let node_window = if largest <= SMALL_TREE {
+            SMALL_TREE
+        } else {
+            MAX_TREE_NODES
+        };
         let code_window = if num_slots * LANES <= SMALL_CODES {
             SMALL_CODES + LANES
         } else {
@@ -151,13 +159,23 @@ impl Forest {
                 g.trees[..chunk.len()].copy_from_slice(chunk);
                 g
             })
-            .collect();
+            .collect::<Vec<TreeGroup>>();
+        let mut grouped = Vec::new();
+        if node_window == SMALL_TREE {
+            grouped.reserve(groups.len() * GROUP_WINDOW);
+            for g in &groups {
+                for &t in &g.trees {
+                    grouped.extend_from_slice(&nodes[bases[t]..bases[t] + SMALL_TREE]);
+                }
+            }
+        }
         Ok(Self {
             nodes,
             values,
             bases,
             depths,
             groups,
+            grouped,
             node_window,
             code_window,
         })
@@ -183,10 +201,12 @@ impl Forest {
     /// long. `leaf_buf` holds one value per tree.
     pub fn sum_block(&self, codes: &[u16], stride: usize, out: &mut [f64], leaf_buf: &mut [f64]) {
         match (self.node_window, self.code_window) {
-            (512, SMALL_WINDOW) => {
-                self.sum_block_in::<512, SMALL_WINDOW>(codes, stride, out, leaf_buf)
+            (SMALL_TREE, SMALL_WINDOW) => {
+                self.sum_block_in::<SMALL_TREE, SMALL_WINDOW>(codes, stride, out, leaf_buf)
             }
-            (512, _) => self.sum_block_in::<512, LARGE_WINDOW>(codes, stride, out, leaf_buf),
+            (SMALL_TREE, _) => {
+                self.sum_block_in::<SMALL_TREE, LARGE_WINDOW>(codes, stride, out, leaf_buf)
+            }
             (_, SMALL_WINDOW) => {
                 self.sum_block_in::<65536, SMALL_WINDOW>(codes, stride, out, leaf_buf)
             }
@@ -233,6 +253,24 @@ impl Forest {
             for (lane, sum) in out[full..].iter_mut().enumerate() {
                 // A window starting at the row's lane: its codes are at the nodes' offsets.
                 let row_codes = code_window(full / LANES * group_len + lane);
+                if NW == SMALL_TREE && !self.grouped.is_empty() {
+                    for (g, windows) in self
+                        .groups
+                        .iter()
+                        .zip(self.grouped.chunks_exact(GROUP_WINDOW))
+                    {
+                        let windows: &[CompactNode; GROUP_WINDOW] =
+                            windows.try_into().expect("whole group windows");
+                        let leaves = walk_group(windows, row_codes, g.depth);
+                        for (&t, &leaf) in g.trees[..g.len].iter().zip(&leaves) {
+                            leaf_buf[t] = self.values[self.bases[t] + leaf as usize];
+                        }
+                    }
+                    for &v in &leaf_buf[..self.num_trees()] {
+                        *sum += v;
+                    }
+                    continue;
+                }
                 for g in &self.groups {
                     let windows = g.trees.map(|t| self.node_window::<NW>(t));
                     let leaves = walk_trees(windows, row_codes, g.depth);
@@ -247,6 +285,11 @@ impl Forest {
         }
     }
 }
+
+/// Node window of models whose trees have at most 512 nodes (256 leaves).
+const SMALL_TREE: usize = 512;
+/// A tree group's window in [`Forest::grouped`].
+const GROUP_WINDOW: usize = LANES * SMALL_TREE;
 
 /// Group codes of a model with at most `SMALL_CODES / LANES` slots fit a small window.
 const SMALL_CODES: usize = 256;
@@ -281,6 +324,24 @@ fn walk_rows<const NW: usize, const CW: usize>(
         for (lane, c) in cur.iter_mut().enumerate() {
             let node = nodes[*c as usize & (NW - 1)];
             let code = codes[code_index::<CW>(node.code, lane)];
+            *c = node.left + u32::from(code > node.thr);
+        }
+    }
+    cur
+}
+
+/// [`walk_trees`] over a group's contiguous copy: lane `l`'s tree at `l * SMALL_TREE`.
+#[inline(always)]
+fn walk_group<const CW: usize>(
+    nodes: &[CompactNode; GROUP_WINDOW],
+    codes: &[u16; CW],
+    depth: u32,
+) -> [u32; LANES] {
+    let mut cur = [0u32; LANES];
+    for _ in 0..depth {
+        for (lane, c) in cur.iter_mut().enumerate() {
+            let node = nodes[lane * SMALL_TREE + (*c as usize & (SMALL_TREE - 1))];
+            let code = codes[code_index::<CW>(node.code, 0)];
             *c = node.left + u32::from(code > node.thr);
         }
     }
