@@ -17,7 +17,7 @@ const SEED: u64 = 0x5a3b_0c0d;
 /// Assert that the compiled walk, and the table when built, match the reference bit for bit.
 fn assert_bit_identical(model: &TreeEnsemble, compiled: &CompiledEnsemble, rows: &[f64]) {
     let nf = model.num_features();
-    let n = if nf == 0 { 3 } else { rows.len() / nf };
+    let n = rows.len().checked_div(nf).unwrap_or(3); // no features: 3 empty rows
     let rows = &rows[..n * nf];
     let mut ws = Workspace::new();
     let mut walk = vec![0.0; n];
@@ -249,6 +249,41 @@ fn malformed_trees_are_typed_errors() {
 }
 
 #[test]
+fn models_beyond_the_compact_limits_are_typed_errors() {
+    // 8,193 categorical splits need one code each: one more than a row's 8,192 codes.
+    let mut cat = stump(0, 0.0, 1);
+    cat.cat_boundaries = vec![0, 1];
+    cat.cat_threshold = vec![1];
+    let many = ensemble(vec![cat; 8193], 1);
+    assert_eq!(
+        CompiledEnsemble::compile(&many, &CompileSettings::default()).unwrap_err(),
+        CompileError::TooManySlots {
+            count: 8193,
+            max: 8192
+        }
+    );
+    // A chain of 32,768 splits has 65,537 nodes: one more than a tree may have.
+    let n = 32768;
+    let mut chain = Tree::constant(0.0);
+    chain.split_feature = vec![0; n];
+    chain.threshold = (0..n).map(|i| i as f64).collect();
+    chain.decision_type = vec![0; n];
+    chain.left_child = (0..n as i32).map(|i| !i).collect();
+    chain.right_child = (1..=n as i32)
+        .map(|i| if i < n as i32 { i } else { !i })
+        .collect();
+    chain.leaf_value = vec![0.5; n + 1];
+    assert_eq!(
+        CompiledEnsemble::compile(&ensemble(vec![chain], 1), &CompileSettings::default())
+            .unwrap_err(),
+        CompileError::TooManyNodes {
+            count: 65537,
+            max: 65536
+        }
+    );
+}
+
+#[test]
 fn bad_settings_and_batch_shapes_are_typed_errors() {
     let model = ensemble(vec![stump(1, 0.5, 0)], 3);
     let settings = CompileSettings {
@@ -341,5 +376,31 @@ fn workspace_stops_growing_after_the_first_call() {
             assert_eq!(ws.bytes(), grown, "{num_features} features, {n} rows");
         }
         assert_eq!(Workspace::for_model(&compiled).bytes(), grown);
+    }
+}
+
+#[test]
+fn one_workspace_serves_several_models() {
+    let small = random_model(SEED, &small_spec(3, 0.2, 30, 5));
+    let wide = random_model(SEED + 1, &small_spec(40, 0.0, 60, 8)); // > 32 codes per row
+    let mut spec = small_spec(3, 0.1, 600, 3);
+    spec.full = true; // > 256 leaves: the large node window
+    let big = random_model(SEED + 2, &spec);
+    let compiled: Vec<_> = [&small, &wide, &big]
+        .iter()
+        .map(|m| CompiledEnsemble::compile(m, &CompileSettings::default()).unwrap())
+        .collect();
+    assert!(compiled[1].codes_per_row() > 32);
+    let mut ws = Workspace::new();
+    for round in 0..2 {
+        for (model, c) in [&small, &wide, &big].iter().zip(&compiled) {
+            let n = 21 + round;
+            let rows = random_rows(SEED + round as u64, model, n);
+            let mut out = vec![0.0; n];
+            c.predict_batch(&rows, &mut out, &mut ws).unwrap();
+            for (row, y) in rows.chunks_exact(model.num_features()).zip(&out) {
+                assert_eq!(y.to_bits(), model.predict_row(row).to_bits());
+            }
+        }
     }
 }

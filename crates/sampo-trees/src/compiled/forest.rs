@@ -51,7 +51,8 @@ pub(crate) struct TreeGroup {
 /// Index bounds are proven rather than checked in the walk: every tree is read through a window
 /// of `NW` nodes starting at its first node (`NW` a power of two at least as large as every
 /// tree, the node array padded at the end), and a row group's codes through a window of `CW`
-/// codes; indices are masked by `NW - 1` and `CW - 1`, which never changes a valid index.
+/// codes; node indices are masked by `NW - 1`, which never changes a valid index, and code
+/// indices are bounded by their type (see `code_index`).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Forest {
     /// The nodes of all trees, each tree breadth-first, padded by up to one window at the end.
@@ -64,9 +65,13 @@ pub(crate) struct Forest {
     pub depths: Vec<u32>,
     /// Trees grouped for single-row walks, deepest first so lanes of a group have similar depths.
     pub groups: Vec<TreeGroup>,
+    /// For small trees (the 512-node window), a copy of the nodes by group: group `g`, lane `l`
+    /// at `(g * LANES + l) * 512`, so one window covers a group and a lane's offset is a
+    /// constant. Empty for the large window (the copy would take 4 MiB per group).
+    pub grouped: Vec<CompactNode>,
     /// Node window: 512 or 65536.
     pub node_window: usize,
-    /// Code window of a row group: 256 or 65536.
+    /// Code window of a row group: [`SMALL_WINDOW`] or [`LARGE_WINDOW`].
     pub code_window: usize,
 }
 
@@ -77,18 +82,26 @@ impl Forest {
     /// Lay out `trees` given the slot and code threshold of every internal node; `num_slots` is
     /// the number of codes per row.
     pub fn build(trees: &[Tree], node_codes: &[NodeCodes], num_slots: usize) -> Result<Self> {
-        let largest = trees.iter().map(|t| 2 * t.num_internal() + 1).max().unwrap_or(1);
+        let largest = trees
+            .iter()
+            .map(|t| 2 * t.num_internal() + 1)
+            .max()
+            .unwrap_or(1);
         if largest > MAX_TREE_NODES {
             return Err(CompileError::TooManyNodes {
                 count: largest,
                 max: MAX_TREE_NODES,
             });
         }
-        let node_window = if largest <= 512 { 512 } else { MAX_TREE_NODES };
-        let code_window = if num_slots * LANES <= 256 {
-            256
+        let node_window = if largest <= SMALL_TREE {
+            SMALL_TREE
         } else {
-            MAX_SLOTS * LANES
+            MAX_TREE_NODES
+        };
+        let code_window = if num_slots * LANES <= SMALL_CODES {
+            SMALL_CODES + LANES
+        } else {
+            MAX_SLOTS * LANES + LANES
         };
         let total: usize = trees.iter().map(|t| 2 * t.num_internal() + 1).sum();
         let last = trees.last().map_or(0, |t| 2 * t.num_internal() + 1);
@@ -146,13 +159,23 @@ impl Forest {
                 g.trees[..chunk.len()].copy_from_slice(chunk);
                 g
             })
-            .collect();
+            .collect::<Vec<TreeGroup>>();
+        let mut grouped = Vec::new();
+        if node_window == SMALL_TREE {
+            grouped.reserve(groups.len() * GROUP_WINDOW);
+            for g in &groups {
+                for &t in &g.trees {
+                    grouped.extend_from_slice(&nodes[bases[t]..bases[t] + SMALL_TREE]);
+                }
+            }
+        }
         Ok(Self {
             nodes,
             values,
             bases,
             depths,
             groups,
+            grouped,
             node_window,
             code_window,
         })
@@ -168,7 +191,8 @@ impl Forest {
     pub fn codes_len(&self, rows: usize, stride: usize) -> usize {
         let group = stride * LANES;
         let groups = rows.div_ceil(LANES);
-        (groups * group).max(groups.saturating_sub(1) * group + self.code_window)
+        // The single-row walk reads the window from the row's lane on, up to LANES - 1 further.
+        (groups * group).max(groups.saturating_sub(1) * group + LANES - 1 + self.code_window)
     }
 
     /// The sum of tree outputs, in model order, for `out.len()` rows whose codes are in `codes`:
@@ -177,10 +201,16 @@ impl Forest {
     /// long. `leaf_buf` holds one value per tree.
     pub fn sum_block(&self, codes: &[u16], stride: usize, out: &mut [f64], leaf_buf: &mut [f64]) {
         match (self.node_window, self.code_window) {
-            (512, 256) => self.sum_block_in::<512, 256>(codes, stride, out, leaf_buf),
-            (512, _) => self.sum_block_in::<512, 65536>(codes, stride, out, leaf_buf),
-            (_, 256) => self.sum_block_in::<65536, 256>(codes, stride, out, leaf_buf),
-            _ => self.sum_block_in::<65536, 65536>(codes, stride, out, leaf_buf),
+            (SMALL_TREE, SMALL_WINDOW) => {
+                self.sum_block_in::<SMALL_TREE, SMALL_WINDOW>(codes, stride, out, leaf_buf)
+            }
+            (SMALL_TREE, _) => {
+                self.sum_block_in::<SMALL_TREE, LARGE_WINDOW>(codes, stride, out, leaf_buf)
+            }
+            (_, SMALL_WINDOW) => {
+                self.sum_block_in::<65536, SMALL_WINDOW>(codes, stride, out, leaf_buf)
+            }
+            _ => self.sum_block_in::<65536, LARGE_WINDOW>(codes, stride, out, leaf_buf),
         }
     }
 
@@ -220,11 +250,30 @@ impl Forest {
             }
         }
         if full < rows {
-            let group_codes = code_window(full / LANES * group_len);
             for (lane, sum) in out[full..].iter_mut().enumerate() {
+                // A window starting at the row's lane: its codes are at the nodes' offsets.
+                let row_codes = code_window(full / LANES * group_len + lane);
+                if NW == SMALL_TREE && !self.grouped.is_empty() {
+                    for (g, windows) in self
+                        .groups
+                        .iter()
+                        .zip(self.grouped.chunks_exact(GROUP_WINDOW))
+                    {
+                        let windows: &[CompactNode; GROUP_WINDOW] =
+                            windows.try_into().expect("whole group windows");
+                        let leaves = walk_group(windows, row_codes, g.depth);
+                        for (&t, &leaf) in g.trees[..g.len].iter().zip(&leaves) {
+                            leaf_buf[t] = self.values[self.bases[t] + leaf as usize];
+                        }
+                    }
+                    for &v in &leaf_buf[..self.num_trees()] {
+                        *sum += v;
+                    }
+                    continue;
+                }
                 for g in &self.groups {
                     let windows = g.trees.map(|t| self.node_window::<NW>(t));
-                    let leaves = walk_trees(windows, group_codes, lane, g.depth);
+                    let leaves = walk_trees(windows, row_codes, g.depth);
                     for (&t, &leaf) in g.trees[..g.len].iter().zip(&leaves) {
                         leaf_buf[t] = self.values[self.bases[t] + leaf as usize];
                     }
@@ -234,6 +283,31 @@ impl Forest {
                 }
             }
         }
+    }
+}
+
+/// Node window of models whose trees have at most 512 nodes (256 leaves).
+const SMALL_TREE: usize = 512;
+/// A tree group's window in [`Forest::grouped`].
+const GROUP_WINDOW: usize = LANES * SMALL_TREE;
+
+/// Group codes of a model with at most `SMALL_CODES / LANES` slots fit a small window.
+const SMALL_CODES: usize = 256;
+/// The small code window: node code offsets below [`SMALL_CODES`] plus a lane.
+const SMALL_WINDOW: usize = SMALL_CODES + LANES;
+/// The large code window: any 16-bit node code offset plus a lane.
+const LARGE_WINDOW: usize = MAX_SLOTS * LANES + LANES;
+
+/// Index of a lane's code in a code window of `CW` entries: `code + lane`. The truncation to 8
+/// bits for the small window never changes a valid offset (< 256) and, like the 16-bit type of
+/// `code` for the large window, lets the compiler prove the index in bounds; the lane becomes
+/// part of the address.
+#[inline(always)]
+fn code_index<const CW: usize>(code: u16, lane: usize) -> usize {
+    if CW == SMALL_WINDOW {
+        usize::from(code as u8) + lane
+    } else {
+        usize::from(code) + lane
     }
 }
 
@@ -249,26 +323,44 @@ fn walk_rows<const NW: usize, const CW: usize>(
     for _ in 0..depth {
         for (lane, c) in cur.iter_mut().enumerate() {
             let node = nodes[*c as usize & (NW - 1)];
-            let code = codes[(node.code as usize | lane) & (CW - 1)];
+            let code = codes[code_index::<CW>(node.code, lane)];
             *c = node.left + u32::from(code > node.thr);
         }
     }
     cur
 }
 
-/// Walk one row (lane `lane` of its group) `depth` levels down [`LANES`] trees at once.
+/// [`walk_trees`] over a group's contiguous copy: lane `l`'s tree at `l * SMALL_TREE`.
+#[inline(always)]
+fn walk_group<const CW: usize>(
+    nodes: &[CompactNode; GROUP_WINDOW],
+    codes: &[u16; CW],
+    depth: u32,
+) -> [u32; LANES] {
+    let mut cur = [0u32; LANES];
+    for _ in 0..depth {
+        for (lane, c) in cur.iter_mut().enumerate() {
+            let node = nodes[lane * SMALL_TREE + (*c as usize & (SMALL_TREE - 1))];
+            let code = codes[code_index::<CW>(node.code, 0)];
+            *c = node.left + u32::from(code > node.thr);
+        }
+    }
+    cur
+}
+
+/// Walk one row `depth` levels down [`LANES`] trees at once; `codes` is a window starting at the
+/// row's lane, so the row's code for a node is at `node.code`.
 #[inline(always)]
 fn walk_trees<const NW: usize, const CW: usize>(
     nodes: [&[CompactNode; NW]; LANES],
     codes: &[u16; CW],
-    lane: usize,
     depth: u32,
 ) -> [u32; LANES] {
     let mut cur = [0u32; LANES];
     for _ in 0..depth {
         for (tree_nodes, c) in nodes.iter().zip(cur.iter_mut()) {
             let node = tree_nodes[*c as usize & (NW - 1)];
-            let code = codes[(node.code as usize | lane) & (CW - 1)];
+            let code = codes[code_index::<CW>(node.code, 0)];
             *c = node.left + u32::from(code > node.thr);
         }
     }
