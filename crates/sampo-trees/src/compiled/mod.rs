@@ -18,7 +18,9 @@
 //!   eight trees) so their memory loads overlap, and fixed-size windows over the nodes and codes
 //!   let the compiler drop bounds checks (six instructions per node step). Tree outputs are added
 //!   in model order, starting from 0.0, then averaged and transformed exactly as the reference
-//!   does.
+//!   does. The walk's cost grows with each tree's depth (its longest path), not with the path a
+//!   row takes: on very unbalanced trees whose rows mostly end high up, the reference evaluator
+//!   can be as fast.
 //! - for models with exactly **two features**, an exact **lookup table** over the grid of value
 //!   classes of the two features (bins, with extra rows/columns for zero and NaN where splits
 //!   treat them as missing), filled by the reference evaluator at a representative point of each
