@@ -45,7 +45,12 @@ impl Regressor for TreeEnsemble {
         TreeEnsemble::num_features(self)
     }
 
+    /// A row shorter than `num_features()` predicts NaN instead of panicking (the optimizer
+    /// excludes non-finite samples); use [`TreeEnsemble::predict`] for a typed error.
     fn predict_row(&self, row: &[f64]) -> f64 {
+        if row.len() < TreeEnsemble::num_features(self) {
+            return f64::NAN;
+        }
         TreeEnsemble::predict_row(self, row)
     }
 }
@@ -114,18 +119,21 @@ impl Regressor for CompiledRegressor {
     }
 
     fn predict_row(&self, row: &[f64]) -> f64 {
-        self.reference.predict_row(row)
+        Regressor::predict_row(&self.reference, row)
     }
 
     fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
         let n = self.num_features();
-        // The compiled path wants exact shapes; evaluate the complete rows that fit both.
+        // The compiled path wants exact shapes: evaluate the complete rows that fit both and set
+        // the rest to NaN, as the trait's provided method does.
         let count = rows
             .len()
             .checked_div(n)
             .unwrap_or(out.len())
             .min(out.len());
-        let (rows, out) = (&rows[..count * n], &mut out[..count]);
+        let (out, unfilled) = out.split_at_mut(count);
+        unfilled.iter_mut().for_each(|o| *o = f64::NAN);
+        let rows = &rows[..count * n];
         let mut workspace = self
             .workspaces
             .lock()
@@ -208,10 +216,14 @@ mod tests {
             assert_eq!(compiled.predict_row(row).to_bits(), single.to_bits());
             assert_eq!(added[i].to_bits(), (0.5 + single).to_bits());
         }
-        // Mismatched lengths evaluate the complete rows only, never panic.
+        // Mismatched lengths evaluate the complete rows only and mark the rest NaN, never panic.
         let mut short = vec![7.0; 3];
         compiled.predict_batch(&x.as_slice()[..9], &mut short);
-        assert_eq!(short[2], 7.0);
+        assert!(short[2].is_nan());
+        let mut short_reference = vec![7.0; 3];
+        trees.predict_batch(&x.as_slice()[..9], &mut short_reference);
+        assert!(short_reference[2].is_nan());
+        assert!(Regressor::predict_row(&trees, &x.row(0)[..1]).is_nan());
         assert_eq!(short[1].to_bits(), trees.predict_row(x.row(1)).to_bits());
     }
 

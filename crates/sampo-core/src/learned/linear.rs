@@ -42,14 +42,18 @@ impl NonlinearFeature {
 
     /// The value of this feature for `row`.
     #[inline]
+    ///
+    /// A feature index beyond `row` reads NaN (never a panic); fitted models validate their
+    /// indices, so this only happens with a row that is too short.
     pub fn eval(&self, row: &[f64]) -> f64 {
+        let at = |j: usize| row.get(j).copied().unwrap_or(f64::NAN);
         match *self {
-            Self::Tanh { feature, scale } => (scale * row[feature]).tanh(),
+            Self::Tanh { feature, scale } => (scale * at(feature)).tanh(),
             Self::Cube { feature } => {
-                let x = row[feature];
+                let x = at(feature);
                 x * x * x
             }
-            Self::Product { a, b } => row[a] * row[b],
+            Self::Product { a, b } => at(a) * at(b),
         }
     }
 

@@ -48,17 +48,21 @@ pub trait Regressor: Send + Sync {
     /// (`rows.len() == out.len() * num_features()`); row `i` is written to `out[i]`.
     ///
     /// The provided version calls [`predict_row`](Regressor::predict_row) per row; models with a
-    /// faster batched evaluation override it. If the lengths disagree, only the complete rows
-    /// that fit both are evaluated.
+    /// faster batched evaluation override it. If the lengths disagree, the complete rows that fit
+    /// both are evaluated and every other entry of `out` is set to NaN, so a caller's shape bug
+    /// shows up as a non-finite prediction (which the optimizer excludes) rather than stale data.
     fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
         let n = self.num_features();
         if n == 0 {
             out.iter_mut().for_each(|o| *o = self.predict_row(&[]));
             return;
         }
+        let mut filled = 0;
         for (row, o) in rows.chunks_exact(n).zip(out.iter_mut()) {
             *o = self.predict_row(row);
+            filled += 1;
         }
+        out[filled..].iter_mut().for_each(|o| *o = f64::NAN);
     }
 
     /// Adds the predictions to `out`: `out[i] += f(row_i)`, with the same layout as
