@@ -404,3 +404,49 @@ fn one_workspace_serves_several_models() {
         }
     }
 }
+
+/// LightGBM's predictor compares every `|x| <= 1e-35` as 0 whatever the missing type, and NaN as
+/// 0 unless the missing type is NaN: a threshold between -1e-35 and 0 splits tiny positive and
+/// tiny negative inputs alike, in the walk and in the table.
+#[test]
+fn tiny_inputs_compare_as_zero_in_every_missing_type() {
+    let z = sampo_trees::model::ZERO_THRESHOLD;
+    for decision_type in [0, 2, 4, 6, 8, 10] {
+        let model = ensemble(
+            vec![
+                stump(0, -1e-36, decision_type),
+                stump(1, 1e-36, decision_type),
+            ],
+            2,
+        );
+        for max_table_bytes in [0, 1 << 20] {
+            let settings = CompileSettings {
+                max_table_bytes,
+                ..CompileSettings::default()
+            };
+            let compiled = CompiledEnsemble::compile(&model, &settings).unwrap();
+            let values = [
+                -2e-35,
+                -z,
+                -1e-36,
+                -0.0,
+                0.0,
+                5e-37,
+                1e-36,
+                z,
+                2e-35,
+                f64::NAN,
+            ];
+            let rows: Vec<f64> = values
+                .iter()
+                .flat_map(|&a| values.iter().flat_map(move |&b| [a, b]))
+                .collect();
+            assert_bit_identical(&model, &compiled, &rows);
+        }
+        // Missing type None: 1e-36 counts as 0, which is above the threshold -1e-36.
+        if decision_type == 0 {
+            assert_eq!(model.trees[0].predict_row(&[1e-36, 0.0]), 1.0);
+            assert_eq!(model.trees[0].predict_row(&[-1e-36, 0.0]), 1.0);
+        }
+    }
+}

@@ -3,6 +3,8 @@
 //! For a feature with sorted unique thresholds `t[0] < ... < t[K-1]`, the bin of a value `x` is
 //! the number of thresholds below it, `b(x) = #{j : t[j] < x}`. Then `x <= t[j]` exactly when
 //! `b(x) <= j`, so every numerical split becomes an integer comparison on the bin.
+//! As in LightGBM's predictor, values with `|x| <= 1e-35` and NaN (outside missing type NaN)
+//! compare as 0, so they are binned as 0.
 //!
 //! Missing values need per-node treatment (a node's missing type and default direction). A row
 //! therefore carries one 16-bit *code* per *slot*, where a slot is a view of one feature:
@@ -27,8 +29,8 @@ pub(crate) const NEVER_RIGHT: u16 = u16::MAX;
 /// Most unique thresholds per feature: normal codes `1..=K+1` must stay below `u16::MAX`.
 pub(crate) const MAX_THRESHOLDS: usize = u16::MAX as usize - 2;
 
-/// Value-class flag: the value is zero for missing type Zero (`|x| <= 1e-35`, NaN included, since
-/// LightGBM turns NaN into 0 before that test).
+/// Value-class flag: the value counts as zero (`|x| <= 1e-35`, NaN included, since LightGBM turns
+/// NaN into 0 before that test); missing for missing type Zero.
 pub(crate) const ZERO_FLAG: u8 = 1;
 /// Value-class flag: the value is NaN.
 pub(crate) const NAN_FLAG: u8 = 2;
@@ -52,12 +54,17 @@ pub(crate) fn count_below(thresholds: &[f64], x: f64) -> usize {
     lo + usize::from(thresholds[lo] < x)
 }
 
-/// The value LightGBM compares for a numerical split (NaN becomes 0) and the value's class flags.
+/// The value LightGBM compares for a numerical split and the value's class flags.
+///
+/// As in [`crate::model::numerical_goes_left`], NaN and every value with `|x| <= 1e-35` compare
+/// as 0 (NaN only where its split's missing type is not NaN; the NaN view's missing code covers
+/// the other case), so all of them fall into the bin of 0.
 #[inline]
 pub(crate) fn classify(x: f64) -> (f64, u8) {
     let nan = x.is_nan();
-    let x_num = if nan { 0.0 } else { x };
-    let zero = x_num.abs() <= ZERO_THRESHOLD;
+    // `!(|x| > t)` is true for NaN too: one comparison covers both.
+    let zero = !(x.abs() > ZERO_THRESHOLD);
+    let x_num = if zero { 0.0 } else { x };
     (
         x_num,
         (u8::from(zero) * ZERO_FLAG) | (u8::from(nan) * NAN_FLAG),

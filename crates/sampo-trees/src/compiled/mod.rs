@@ -8,8 +8,8 @@
 //!   per feature view. Missing values get dedicated codes per view: for every (missing type,
 //!   default direction) that the model's splits use on a feature, a view in which missing values
 //!   (NaN, or zero and NaN for missing type Zero) take a code below or above every threshold, so
-//!   the split's default direction falls out of the comparison. NaN under missing type None is
-//!   binned as 0, as LightGBM does.
+//!   the split's default direction falls out of the comparison. NaN (outside missing type NaN)
+//!   and values with `|x| <= 1e-35` are binned as 0, as LightGBM's predictor does.
 //! - a **compact forest**: 8-byte nodes (code offset `u16`, code threshold `u16`, left child
 //!   `u32`; the right child is `left + 1`), trees laid out breadth-first. A batch walks each tree
 //!   level by level with `node = left + (code > threshold)`, no data-dependent branch; leaves

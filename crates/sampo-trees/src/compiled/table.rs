@@ -1,9 +1,10 @@
 //! The exact lookup table for models with two input features.
 //!
 //! Along each axis, values fall into classes that every split of the model treats alike: one
-//! class per bin of the feature's unique thresholds, split further into zero (`|x| <= 1e-35`) and
-//! non-zero values when some split on the feature has missing type Zero, plus a class for NaN when
-//! some split has missing type NaN (otherwise NaN behaves like 0, as LightGBM treats it). The
+//! class per bin of the feature's unique thresholds for values with `|x| > 1e-35`; values with
+//! `|x| <= 1e-35` compare as 0 in every split (as in LightGBM's predict API), so they join the bin
+//! of 0, or form a class of their own when some split on the feature has missing type Zero; and a
+//! class for NaN when some split has missing type NaN (otherwise NaN behaves like 0). The
 //! table holds, for every pair of classes, the reference prediction at a representative point of
 //! the cell, so a lookup is bit-identical to [`TreeEnsemble::predict_row`] for every point of it.
 
@@ -17,10 +18,10 @@ use crate::model::{TreeEnsemble, ZERO_THRESHOLD};
 pub(crate) struct Axis {
     /// Sorted unique thresholds of the feature.
     thresholds: Vec<f64>,
-    /// Class of a value by bin: entries `0..=K` for non-zero (or all) values, `K+1..=2K+1` for
-    /// zero values, and `2K+2` for NaN.
+    /// Class of a value: entries `0..=K` by bin for the other values, `K+1` for zero values
+    /// (`|x| <= 1e-35`) when zero is distinct, `K+2` for NaN when NaN is distinct.
     class_of: Vec<u32>,
-    /// Class flags that select the zero / NaN parts of `class_of` (others are ignored).
+    /// Class flags that select the zero / NaN entries of `class_of` (others are ignored).
     flag_mask: u8,
     /// One representative value per class.
     representatives: Vec<f64>,
@@ -31,9 +32,13 @@ impl Axis {
     /// whether splits with missing type Zero / NaN test it.
     pub fn new(thresholds: Vec<f64>, zero_distinct: bool, nan_distinct: bool) -> Self {
         let bins = thresholds.len() + 1;
-        let mut class_of = vec![0u32; 2 * bins + 1];
+        let mut class_of = vec![0u32; bins + 2];
         let mut representatives = Vec::new();
         let in_bin = |b: usize, x: f64| count_below(&thresholds, x) == b;
+        // Every value with |x| <= 1e-35 (and NaN where it is not distinct) compares as 0, so
+        // they all share the bin of 0 and, unless zero is distinct, the class of that bin.
+        let zero_bin = count_below(&thresholds, 0.0);
+        let mut zero_class = None;
         for b in 0..bins {
             let lo = if b > 0 {
                 thresholds[b - 1]
@@ -41,8 +46,8 @@ impl Axis {
                 f64::NEG_INFINITY
             };
             let hi = thresholds.get(b).copied().unwrap_or(f64::INFINITY);
-            // Complete candidate lists (see the module tests): the interval (lo, hi] minus or
-            // intersected with [-1e-35, 1e-35].
+            // A complete candidate list (see the module tests) for the interval (lo, hi] minus
+            // [-1e-35, 1e-35].
             let nonzero = [
                 hi,
                 f64::INFINITY,
@@ -53,23 +58,23 @@ impl Axis {
             ]
             .into_iter()
             .find(|&x| in_bin(b, x) && x.abs() > ZERO_THRESHOLD);
-            let zero = [hi, ZERO_THRESHOLD, 0.0]
-                .into_iter()
-                .find(|&x| in_bin(b, x) && x.abs() <= ZERO_THRESHOLD);
-            if zero_distinct {
-                let nz = nonzero.map(|x| push(&mut representatives, x));
-                let z = zero.map(|x| push(&mut representatives, x));
-                class_of[b] = nz.or(z).unwrap_or(0);
-                class_of[bins + b] = z.or(nz).unwrap_or(0);
-            } else if let Some(x) = nonzero.or(zero) {
-                let c = push(&mut representatives, x);
-                class_of[b] = c;
-                class_of[bins + b] = c;
+            let mut class = nonzero.map(|x| push(&mut representatives, x));
+            if b == zero_bin {
+                // Zero gets its own class when some split tells it apart from the bin's other
+                // values, or when the bin has no other values.
+                let zero = match class {
+                    Some(c) if !zero_distinct => c,
+                    _ => push(&mut representatives, 0.0),
+                };
+                class = class.or(Some(zero));
+                zero_class = Some(zero);
             }
+            class_of[b] = class.unwrap_or(0); // bins without values are never looked up
         }
+        class_of[bins] = zero_class.expect("0 lies in one bin");
         let mut flag_mask = if zero_distinct { ZERO_FLAG } else { 0 };
         if nan_distinct {
-            class_of[2 * bins] = push(&mut representatives, f64::NAN);
+            class_of[bins + 1] = push(&mut representatives, f64::NAN);
             flag_mask |= NAN_FLAG;
         }
         Self {
@@ -94,9 +99,9 @@ impl Axis {
         let bins = self.thresholds.len() + 1;
         // NaN (when distinct) wins over zero; NaN also carries ZERO_FLAG.
         let index = if flags & NAN_FLAG != 0 {
-            2 * bins
+            bins + 1
         } else if flags & ZERO_FLAG != 0 {
-            bins + bin
+            bins
         } else {
             bin
         };
