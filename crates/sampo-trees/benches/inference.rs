@@ -20,8 +20,8 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use sampo_trees::TreeEnsemble;
 use sampo_trees::compiled::{CompileSettings, CompiledEnsemble, TableStatus, Workspace};
 
-#[path = "../tests/compiled/lightgbm_text.rs"]
-mod lightgbm_text;
+#[path = "../tests/compiled/paper_files.rs"]
+mod paper_files;
 #[path = "../tests/compiled/random_model.rs"]
 mod random_model;
 
@@ -82,8 +82,8 @@ fn bench_model(c: &mut Criterion, name: &str, model: &TreeEnsemble, rows: &[f64]
 /// The committed LightGBM models and seeded random models of the same size.
 fn inference(c: &mut Criterion) {
     for nf in [2, 12] {
-        let model = lightgbm_text::paper_model(nf);
-        let (rows, _) = lightgbm_text::paper_rows(nf);
+        let model = paper_files::paper_model(nf);
+        let (rows, _) = paper_files::paper_rows(nf);
         bench_model(c, &format!("lightgbm_{nf}f"), &model, &rows);
     }
     for nf in [2, 12] {

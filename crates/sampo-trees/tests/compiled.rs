@@ -1,7 +1,7 @@
 //! Compiled inference: bit-identical to the reference evaluator, typed errors, no allocation.
 
-#[path = "compiled/lightgbm_text.rs"]
-mod lightgbm_text;
+#[path = "compiled/paper_files.rs"]
+mod paper_files;
 #[path = "compiled/random_model.rs"]
 mod random_model;
 
@@ -117,10 +117,10 @@ fn paper_sized_random_models_are_bit_identical() {
 #[test]
 fn paper_lightgbm_models_match_lightgbm() {
     for num_features in [2, 12] {
-        let model = lightgbm_text::paper_model(num_features);
+        let model = paper_files::paper_model(num_features);
         assert_eq!(model.trees.len(), 64);
         assert!(model.trees.iter().all(|t| t.num_leaves() == 256));
-        let (rows, lightgbm) = lightgbm_text::paper_rows(num_features);
+        let (rows, lightgbm) = paper_files::paper_rows(num_features);
         let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
         assert_bit_identical(&model, &compiled, &rows);
         let mut out = vec![0.0; lightgbm.len()];
