@@ -62,8 +62,7 @@ pub(crate) fn count_below(thresholds: &[f64], x: f64) -> usize {
 #[inline]
 pub(crate) fn classify(x: f64) -> (f64, u8) {
     let nan = x.is_nan();
-    // `!(|x| > t)` is true for NaN too: one comparison covers both.
-    let zero = !(x.abs() > ZERO_THRESHOLD);
+    let zero = nan || x.abs() <= ZERO_THRESHOLD;
     let x_num = if zero { 0.0 } else { x };
     (
         x_num,
