@@ -10,6 +10,10 @@ use rand_chacha::ChaCha8Rng;
 use sampo_trees::model::{CATEGORICAL_MASK, DEFAULT_LEFT_MASK, ZERO_THRESHOLD};
 use sampo_trees::{MissingType, OutputTransform, Tree, TreeEnsemble};
 
+#[path = "../shared/ulp.rs"]
+mod ulp;
+pub use ulp::{next_down, next_up};
+
 /// What kind of random model to draw.
 #[derive(Debug, Clone)]
 pub struct ModelSpec {
@@ -218,7 +222,7 @@ pub fn random_rows(seed: u64, model: &TreeEnsemble, n: usize) -> Vec<f64> {
         for (i, &f) in tree.split_feature.iter().enumerate() {
             if tree.decision_type[i] & CATEGORICAL_MASK == 0 {
                 let t = tree.threshold[i];
-                per_feature[f as usize].extend([t, next_up(t), -next_up(-t)]);
+                per_feature[f as usize].extend([t, next_up(t), next_down(t)]);
             }
         }
     }
@@ -235,17 +239,4 @@ pub fn random_rows(seed: u64, model: &TreeEnsemble, n: usize) -> Vec<f64> {
             }
         })
         .collect()
-}
-
-/// The smallest `f64` above `x` (`f64::next_up` is newer than the workspace's minimum Rust).
-pub fn next_up(x: f64) -> f64 {
-    if x.is_nan() || x == f64::INFINITY {
-        x
-    } else if x == 0.0 {
-        f64::from_bits(1)
-    } else if x > 0.0 {
-        f64::from_bits(x.to_bits() + 1)
-    } else {
-        f64::from_bits(x.to_bits() - 1)
-    }
 }

@@ -8,6 +8,10 @@ use sampo_trees::lightgbm::transform_for_objective;
 use sampo_trees::model::ZERO_THRESHOLD;
 use sampo_trees::{Tree, TreeEnsemble, TreeStats};
 
+#[path = "../../shared/ulp.rs"]
+mod ulp;
+pub use ulp::{next_down, next_up};
+
 pub const NUM_FEATURES: usize = 4;
 /// Feature 3 holds categories; the others are numerical.
 pub const CATEGORICAL_FEATURE: u32 = 3;
@@ -26,22 +30,6 @@ const THRESHOLD_POOL: [f64; 10] = [
     1.5,
     2.0,
 ];
-
-pub fn next_up(x: f64) -> f64 {
-    if x.is_nan() || x == f64::INFINITY {
-        x
-    } else if x == 0.0 {
-        f64::from_bits(1)
-    } else if x > 0.0 {
-        f64::from_bits(x.to_bits() + 1)
-    } else {
-        f64::from_bits(x.to_bits() - 1)
-    }
-}
-
-pub fn next_down(x: f64) -> f64 {
-    -next_up(-x)
-}
 
 fn random_tree(rng: &mut ChaCha8Rng) -> Tree {
     let num_leaves = if rng.random_bool(0.1) {
