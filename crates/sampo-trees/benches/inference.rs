@@ -11,6 +11,8 @@
 //! overstates the time. `python3 scripts/criterion_best.py` prints, per benchmark, the fastest
 //! sample's time per row from criterion's saved samples (`target/criterion/*/new/sample.json`),
 //! which such interruptions disturb least.
+//! `python3 scripts/callgrind_inference.py [BENCH]` counts the instructions per row of one benchmark
+//! (default `lightgbm_12f/compiled/50`) under callgrind, which the machine's load does not change.
 #![allow(missing_docs)] // criterion_group! generates an undocumented public function
 
 use std::hint::black_box;
