@@ -209,13 +209,21 @@ impl Constraint for BoxRate {
         // This runs for every sample of every iteration: one pass, the input index cycles
         // without a division.
         let (upper, lower) = (&self.bounds.upper[..n_u], &self.bounds.lower[..n_u]);
-        let mut i = 0;
-        for (&u, c) in inputs.iter().zip(box_part.chunks_exact_mut(2)) {
-            c[0] = u - upper[i];
-            c[1] = lower[i] - u;
-            i += 1;
-            if i == n_u {
-                i = 0;
+        if n_u == 1 {
+            let (upper, lower) = (upper[0], lower[0]);
+            for (&u, c) in inputs.iter().zip(box_part.chunks_exact_mut(2)) {
+                c[0] = u - upper;
+                c[1] = lower - u;
+            }
+        } else {
+            let mut i = 0;
+            for (&u, c) in inputs.iter().zip(box_part.chunks_exact_mut(2)) {
+                c[0] = u - upper[i];
+                c[1] = lower[i] - u;
+                i += 1;
+                if i == n_u {
+                    i = 0;
+                }
             }
         }
         if let Some(rate) = &self.rate {

@@ -23,6 +23,30 @@ pub trait Cost<S>: Send + Sync {
         let _ = (final_state, forecast);
         0.0
     }
+
+    /// Adds the stage cost of horizon step `k` of a whole batch to `costs`:
+    /// `costs[m] += stage(&next_states[m], control_m, k, forecast)`, where `controls` is
+    /// row-major `next_states.len() x n_u`.
+    ///
+    /// The provided version calls [`Cost::stage`] per sample; an override (hoisting what all
+    /// samples share) must add exactly the same values.
+    fn add_stage_batch(
+        &self,
+        next_states: &[S],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        costs: &mut [f64],
+    ) {
+        let n_u = (controls.len() / next_states.len().max(1)).max(1);
+        for ((cost, state), control) in costs
+            .iter_mut()
+            .zip(next_states)
+            .zip(controls.chunks_exact(n_u))
+        {
+            *cost += self.stage(state, control, k, forecast);
+        }
+    }
 }
 
 impl<S, C: Cost<S> + ?Sized> Cost<S> for &C {
@@ -31,6 +55,16 @@ impl<S, C: Cost<S> + ?Sized> Cost<S> for &C {
     }
     fn terminal(&self, final_state: &S, forecast: &Forecast) -> f64 {
         (**self).terminal(final_state, forecast)
+    }
+    fn add_stage_batch(
+        &self,
+        next_states: &[S],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        costs: &mut [f64],
+    ) {
+        (**self).add_stage_batch(next_states, controls, k, forecast, costs);
     }
 }
 
@@ -226,6 +260,38 @@ where
             acc
         };
         tracking + input
+    }
+
+    /// The scalar case (`n_y = n_u = 1`) reads the weights and the reference row once per batch;
+    /// the values are those of [`Cost::stage`], bit for bit.
+    fn add_stage_batch(
+        &self,
+        next_states: &[S],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        costs: &mut [f64],
+    ) {
+        if self.n_y == 1 && self.u_ref.len() == 1 {
+            let (q, p, u_ref) = (self.q[0], self.p[0], self.u_ref[0]);
+            let r = self.reference[k.min(self.horizon - 1)];
+            for ((cost, state), &u) in costs.iter_mut().zip(next_states).zip(controls) {
+                let mut y = [0.0];
+                (self.output)(state, &mut y);
+                let e = y[0] - r;
+                let du = u - u_ref;
+                *cost += q * e * e + p * du * du;
+            }
+            return;
+        }
+        let n_u = self.u_ref.len();
+        for ((cost, state), control) in costs
+            .iter_mut()
+            .zip(next_states)
+            .zip(controls.chunks_exact(n_u))
+        {
+            *cost += self.stage(state, control, k, forecast);
+        }
     }
 
     fn terminal(&self, final_state: &S, _forecast: &Forecast) -> f64 {

@@ -192,28 +192,52 @@ pub(crate) fn penalty_and_violation(
     row: &[f64],
 ) -> (f64, f64) {
     // Branch-free: near a bound, whether a sample violates is a coin flip for the predictor.
-    let mut penalty = 0.0;
-    let mut violation = 0.0;
-    let mut nan = false;
+    // Four interleaved sums (combined in a fixed order) let the compiler use vector lanes. A
+    // NaN component shows up in the plain sum of the row (`max` would swallow it); that sum is
+    // NaN without any NaN component only when the row holds both infinities, and then the
+    // violation is infinite and the sample invalid all the same.
+    let mut penalty = [0.0; LANES];
+    let mut violation = [0.0; LANES];
+    let mut plain = [0.0; LANES];
+    let mut rows = row.chunks_exact(LANES);
     if any_positive {
-        for (nu, &c) in multipliers.iter().zip(row) {
+        let mut nus = multipliers.chunks_exact(LANES);
+        for (c, nu) in rows.by_ref().zip(nus.by_ref()) {
+            for l in 0..LANES {
+                let v = c[l].max(0.0);
+                violation[l] += v;
+                penalty[l] += nu[l] * v;
+                plain[l] += c[l];
+            }
+        }
+        for (l, (&c, nu)) in rows.remainder().iter().zip(nus.remainder()).enumerate() {
             let v = c.max(0.0);
-            violation += v;
-            penalty += nu * v;
-            nan |= c.is_nan();
+            violation[l] += v;
+            penalty[l] += nu * v;
+            plain[l] += c;
         }
     } else {
-        for &c in row {
-            violation += c.max(0.0);
-            nan |= c.is_nan();
+        for c in rows.by_ref() {
+            for l in 0..LANES {
+                violation[l] += c[l].max(0.0);
+                plain[l] += c[l];
+            }
+        }
+        for (l, &c) in rows.remainder().iter().enumerate() {
+            violation[l] += c.max(0.0);
+            plain[l] += c;
         }
     }
-    if nan {
+    let total = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
+    if total(plain).is_nan() {
         (f64::NAN, f64::NAN)
     } else {
-        (penalty, violation)
+        (total(penalty), total(violation))
     }
 }
+
+/// Interleaved partial sums in [`penalty_and_violation`].
+const LANES: usize = 4;
 
 /// Total positive part `sum_j max(C_j, 0)` of one constraint row (non-finite rows give `NaN`).
 pub fn total_violation(constraint_values: &[f64]) -> f64 {

@@ -331,32 +331,26 @@ where
             state.clone_from(self.input.state);
         }
         b.costs.fill(0.0);
-        let count = b.costs.len();
         let (samples, controls) = (&*b.samples, &mut *b.controls);
         for k in 0..horizon {
-            // Gather the inputs of step k (index loops: n_u is tiny and this is the hot path).
+            // Gather the inputs of step k (n_u is tiny and this is the hot path).
             if n_u == 1 {
-                for j in 0..count {
-                    controls[j] = samples[j * d + k];
+                for (c, &u) in controls.iter_mut().zip(samples[k..].iter().step_by(d)) {
+                    *c = u;
                 }
             } else {
-                for j in 0..count {
-                    for i in 0..n_u {
-                        controls[j * n_u + i] = samples[j * d + k * n_u + i];
+                for (c, row) in controls.chunks_exact_mut(n_u).zip(samples.chunks_exact(d)) {
+                    for (c, &u) in c.iter_mut().zip(&row[k * n_u..(k + 1) * n_u]) {
+                        *c = u;
                     }
                 }
             }
             self.problem
                 .dynamics
                 .step_batch(b.states, controls, k, forecast);
-            for j in 0..count {
-                b.costs[j] += self.problem.cost.stage(
-                    &b.states[j],
-                    &controls[j * n_u..(j + 1) * n_u],
-                    k,
-                    forecast,
-                );
-            }
+            self.problem
+                .cost
+                .add_stage_batch(b.states, controls, k, forecast, b.costs);
         }
         for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
             *cost += self.problem.cost.terminal(state, forecast);

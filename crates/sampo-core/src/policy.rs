@@ -212,6 +212,9 @@ pub struct FullGaussian {
     mean: Vec<f64>,
     covariance: Vec<f64>,
     cholesky: Vec<f64>,
+    /// The rows of the lower Cholesky factor back to back (`dim (dim + 1) / 2` values): the
+    /// sampler reads them without skipping the zeros above the diagonal.
+    packed_cholesky: Vec<f64>,
     scratch: Vec<f64>,
     active: Vec<usize>,
     cholesky_failures: u64,
@@ -227,6 +230,7 @@ impl FullGaussian {
             mean,
             covariance: vec![0.0; d * d],
             cholesky: vec![0.0; d * d],
+            packed_cholesky: vec![0.0; d * (d + 1) / 2],
             scratch: vec![0.0; d * d],
             active: Vec::new(),
             cholesky_failures: 0,
@@ -318,6 +322,11 @@ impl FullGaussian {
             self.scratch[i * d + i] += jitter;
         }
         self.covariance.copy_from_slice(&self.scratch);
+        let mut start = 0;
+        for (i, row) in self.cholesky.chunks_exact(d).enumerate() {
+            self.packed_cholesky[start..=start + i].copy_from_slice(&row[..=i]);
+            start += i + 1;
+        }
         self.cholesky_failures += u64::from(failures);
         failures
     }
@@ -349,6 +358,30 @@ fn cholesky_lower(a: &[f64], jitter: f64, l: &mut [f64], d: usize) -> bool {
     true
 }
 
+/// `out = mean + L z` for `z = out` (length `D`), `L` lower triangular with its rows packed
+/// back to back. Each row sums `l_i0 z_0 + l_i1 z_1 + ...` from 0 in that order.
+#[inline(always)]
+fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]) {
+    let (Some(packed), Some(mean), Some(out)) = (
+        packed.get(..D * (D + 1) / 2),
+        mean.get(..D),
+        out.get_mut(..D),
+    ) else {
+        return;
+    };
+    let mut z = [0.0; D];
+    z.copy_from_slice(out);
+    let mut start = 0;
+    for i in 0..D {
+        let mut acc = 0.0;
+        for j in 0..=i {
+            acc += packed[start + j] * z[j];
+        }
+        out[i] = mean[i] + acc;
+        start += i + 1;
+    }
+}
+
 impl Policy for FullGaussian {
     fn horizon(&self) -> usize {
         self.settings.horizon
@@ -371,14 +404,35 @@ impl Policy for FullGaussian {
         for z in out.iter_mut() {
             *z = StandardNormal.sample(rng);
         }
-        // out = mean + L z, in place: row i of L only reads z_0..z_i, so go from the last row up.
-        for i in (0..d).rev() {
-            let row = &self.cholesky[i * d..i * d + i + 1];
-            let mut acc = 0.0;
-            for (l, z) in row.iter().zip(&out[..=i]) {
-                acc += l * z;
+        // out = mean + L z. Fixed sizes unroll completely (no loop or bounds-check overhead in
+        // the optimizer's hottest loop); every size sums each row in the same order.
+        let (packed, mean) = (&self.packed_cholesky[..], &self.mean[..]);
+        match d {
+            1 => add_lower_times::<1>(packed, mean, out),
+            2 => add_lower_times::<2>(packed, mean, out),
+            3 => add_lower_times::<3>(packed, mean, out),
+            4 => add_lower_times::<4>(packed, mean, out),
+            5 => add_lower_times::<5>(packed, mean, out),
+            6 => add_lower_times::<6>(packed, mean, out),
+            7 => add_lower_times::<7>(packed, mean, out),
+            8 => add_lower_times::<8>(packed, mean, out),
+            9 => add_lower_times::<9>(packed, mean, out),
+            10 => add_lower_times::<10>(packed, mean, out),
+            11 => add_lower_times::<11>(packed, mean, out),
+            12 => add_lower_times::<12>(packed, mean, out),
+            _ => {
+                // In place: row i of L only reads z_0..z_i, so go from the last row up.
+                let mut end = packed.len();
+                for i in (0..d).rev() {
+                    let start = end - (i + 1);
+                    let mut acc = 0.0;
+                    for (l, z) in packed[start..end].iter().zip(&out[..=i]) {
+                        acc += l * z;
+                    }
+                    out[i] = mean[i] + acc;
+                    end = start;
+                }
             }
-            out[i] = self.mean[i] + acc;
         }
     }
 
