@@ -185,6 +185,10 @@ pub enum Error {
     /// The deadline must be positive.
     #[error("the deadline must be positive")]
     ZeroDeadline,
+    /// A learned-dynamics spec, recording or learner setting is invalid (see
+    /// [`LearnedError`](crate::learned::LearnedError)).
+    #[error(transparent)]
+    Learned(#[from] crate::learned::LearnedError),
 }
 
 /// `Result` with [`Error`].

@@ -202,8 +202,97 @@ pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
     (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
 }
 
-/// Sequences up to this length use a stack buffer for the fit's deviations.
-const SMALL_DIM: usize = 32;
+/// Calls `f::<D>(args)` for `D = d` when `d <= 12` (the sizes that get fully unrolled code);
+/// otherwise evaluates to `false`.
+macro_rules! by_size {
+    ($d:expr, $f:ident, ($($arg:expr),*)) => {
+        match $d {
+            1 => $f::<1>($($arg),*),
+            2 => $f::<2>($($arg),*),
+            3 => $f::<3>($($arg),*),
+            4 => $f::<4>($($arg),*),
+            5 => $f::<5>($($arg),*),
+            6 => $f::<6>($($arg),*),
+            7 => $f::<7>($($arg),*),
+            8 => $f::<8>($($arg),*),
+            9 => $f::<9>($($arg),*),
+            10 => $f::<10>($($arg),*),
+            11 => $f::<11>($($arg),*),
+            12 => $f::<12>($($arg),*),
+            _ => false,
+        }
+    };
+}
+
+/// The weighted scatter `H sum_m w_m (u_m - mean)(u_m - mean)^T` of the active rows into the
+/// row-major `D x D` matrix `out` (both triangles), for a fixed `D`. Returns `false` (and writes
+/// nothing) if a slice is too short.
+#[inline(always)]
+fn weighted_scatter<const D: usize>(
+    samples: &[f64],
+    weights: &[f64],
+    active: &[usize],
+    mean: &[f64],
+    h: f64,
+    out: &mut [f64],
+) -> bool {
+    let (Some(mean), Some(out)) = (mean.get(..D), out.get_mut(..D * D)) else {
+        return false;
+    };
+    let mut acc = [[0.0; D]; D];
+    for &m in active {
+        let (Some(row), Some(&w)) = (samples.get(m * D..(m + 1) * D), weights.get(m)) else {
+            return false;
+        };
+        let mut dev = [0.0; D];
+        for i in 0..D {
+            dev[i] = row[i] - mean[i];
+        }
+        for i in 0..D {
+            let wi = w * dev[i];
+            for j in 0..=i {
+                acc[i][j] += wi * dev[j];
+            }
+        }
+    }
+    for i in 0..D {
+        for j in 0..=i {
+            let v = h * acc[i][j];
+            out[i * D + j] = v;
+            out[j * D + i] = v;
+        }
+    }
+    true
+}
+
+/// [`weighted_scatter`] for any size (the same sums in the same order).
+fn weighted_scatter_any(
+    samples: &[f64],
+    weights: &[f64],
+    active: &[usize],
+    mean: &[f64],
+    h: f64,
+    out: &mut [f64],
+) {
+    let d = mean.len();
+    out.fill(0.0);
+    for &m in active {
+        let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
+        for i in 0..d {
+            let wi = w * (row[i] - mean[i]);
+            for j in 0..=i {
+                out[i * d + j] += wi * (row[j] - mean[j]);
+            }
+        }
+    }
+    for i in 0..d {
+        for j in 0..=i {
+            let v = h * out[i * d + j];
+            out[i * d + j] = v;
+            out[j * d + i] = v;
+        }
+    }
+}
 
 /// Gaussian over the input sequence with a full `dim x dim` covariance (the paper).
 #[derive(Clone, Debug)]
@@ -335,6 +424,10 @@ impl FullGaussian {
 /// Cholesky `A + jitter I = L L^T` of a row-major `d x d` matrix into `l` (lower, row-major).
 /// Returns `false` when the matrix is not (numerically) positive definite.
 fn cholesky_lower(a: &[f64], jitter: f64, l: &mut [f64], d: usize) -> bool {
+    let mut ok = false;
+    if by_size!(d, cholesky_fixed, (a, jitter, l, &mut ok)) {
+        return ok;
+    }
     l.fill(0.0);
     for i in 0..d {
         for j in 0..=i {
@@ -361,13 +454,13 @@ fn cholesky_lower(a: &[f64], jitter: f64, l: &mut [f64], d: usize) -> bool {
 /// `out = mean + L z` for `z = out` (length `D`), `L` lower triangular with its rows packed
 /// back to back. Each row sums `l_i0 z_0 + l_i1 z_1 + ...` from 0 in that order.
 #[inline(always)]
-fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]) {
+fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]) -> bool {
     let (Some(packed), Some(mean), Some(out)) = (
         packed.get(..D * (D + 1) / 2),
         mean.get(..D),
         out.get_mut(..D),
     ) else {
-        return;
+        return false;
     };
     let mut z = [0.0; D];
     z.copy_from_slice(out);
@@ -380,6 +473,42 @@ fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]
         out[i] = mean[i] + acc;
         start += i + 1;
     }
+    true
+}
+
+/// [`cholesky_lower`] for a fixed size `D` (the same operations in the same order), the result
+/// in `ok`. Returns `false` (and does nothing) if a slice is too short.
+#[inline(always)]
+fn cholesky_fixed<const D: usize>(a: &[f64], jitter: f64, l: &mut [f64], ok: &mut bool) -> bool {
+    let (Some(a), Some(out)) = (a.get(..D * D), l.get_mut(..D * D)) else {
+        return false;
+    };
+    let mut f = [[0.0; D]; D];
+    *ok = true;
+    'rows: for i in 0..D {
+        for j in 0..=i {
+            let mut s = a[i * D + j];
+            if i == j {
+                s += jitter;
+            }
+            for k in 0..j {
+                s -= f[i][k] * f[j][k];
+            }
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    *ok = false;
+                    break 'rows;
+                }
+                f[i][i] = s.sqrt();
+            } else {
+                f[i][j] = s / f[j][j];
+            }
+        }
+    }
+    for (row, f) in out.chunks_exact_mut(D).zip(&f) {
+        row.copy_from_slice(f);
+    }
+    true
 }
 
 impl Policy for FullGaussian {
@@ -407,31 +536,17 @@ impl Policy for FullGaussian {
         // out = mean + L z. Fixed sizes unroll completely (no loop or bounds-check overhead in
         // the optimizer's hottest loop); every size sums each row in the same order.
         let (packed, mean) = (&self.packed_cholesky[..], &self.mean[..]);
-        match d {
-            1 => add_lower_times::<1>(packed, mean, out),
-            2 => add_lower_times::<2>(packed, mean, out),
-            3 => add_lower_times::<3>(packed, mean, out),
-            4 => add_lower_times::<4>(packed, mean, out),
-            5 => add_lower_times::<5>(packed, mean, out),
-            6 => add_lower_times::<6>(packed, mean, out),
-            7 => add_lower_times::<7>(packed, mean, out),
-            8 => add_lower_times::<8>(packed, mean, out),
-            9 => add_lower_times::<9>(packed, mean, out),
-            10 => add_lower_times::<10>(packed, mean, out),
-            11 => add_lower_times::<11>(packed, mean, out),
-            12 => add_lower_times::<12>(packed, mean, out),
-            _ => {
-                // In place: row i of L only reads z_0..z_i, so go from the last row up.
-                let mut end = packed.len();
-                for i in (0..d).rev() {
-                    let start = end - (i + 1);
-                    let mut acc = 0.0;
-                    for (l, z) in packed[start..end].iter().zip(&out[..=i]) {
-                        acc += l * z;
-                    }
-                    out[i] = mean[i] + acc;
-                    end = start;
+        if !by_size!(d, add_lower_times, (packed, mean, out)) {
+            // In place: row i of L only reads z_0..z_i, so go from the last row up.
+            let mut end = packed.len();
+            for i in (0..d).rev() {
+                let start = end - (i + 1);
+                let mut acc = 0.0;
+                for (l, z) in packed[start..end].iter().zip(&out[..=i]) {
+                    acc += l * z;
                 }
+                out[i] = mean[i] + acc;
+                end = start;
             }
         }
     }
@@ -459,40 +574,14 @@ impl Policy for FullGaussian {
             return report;
         };
         report.h_factor = h;
-        self.scratch.fill(0.0);
-        let mut small = [0.0; SMALL_DIM];
-        for &m in active {
-            let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
-            {
-                if d <= SMALL_DIM {
-                    // Deviations once per sample, then a rank-1 update of the lower triangle.
-                    let dev = &mut small[..d];
-                    for ((e, u), m) in dev.iter_mut().zip(row).zip(&self.mean) {
-                        *e = u - m;
-                    }
-                    for i in 0..d {
-                        let wi = w * dev[i];
-                        let target = &mut self.scratch[i * d..i * d + i + 1];
-                        for (t, e) in target.iter_mut().zip(&dev[..=i]) {
-                            *t += wi * e;
-                        }
-                    }
-                } else {
-                    for i in 0..d {
-                        let di = w * (row[i] - self.mean[i]);
-                        for j in 0..=i {
-                            self.scratch[i * d + j] += di * (row[j] - self.mean[j]);
-                        }
-                    }
-                }
-            }
-        }
-        for i in 0..d {
-            for j in 0..=i {
-                let v = h * self.scratch[i * d + j];
-                self.scratch[i * d + j] = v;
-                self.scratch[j * d + i] = v;
-            }
+        let (mean, scratch) = (&self.mean[..], &mut self.scratch[..]);
+        let scattered = by_size!(
+            d,
+            weighted_scatter,
+            (samples, weights, active, mean, h, scratch)
+        );
+        if !scattered {
+            weighted_scatter_any(samples, weights, active, mean, h, scratch);
         }
         report.cholesky_failures = self.install_scratch();
         report

@@ -1,6 +1,9 @@
 //! After the first control step, the controller's iterations allocate nothing.
 //!
-//! A binary of its own because it installs a counting global allocator.
+//! A binary of its own because it installs a counting global allocator, and without the libtest
+//! harness (`harness = false`): the check runs on the main thread of a process with no other
+//! thread, so nothing else can allocate while the counter watches (under libtest, the harness
+//! thread can allocate inside the window).
 
 use sampo_core::{
     BoxRate, ControllerSettings, DiagonalGaussian, Dynamics, Exponential, Forecast, FullGaussian,
@@ -79,10 +82,14 @@ fn allocations_after_warm_up<P: Policy, W: Weighting>(
             Oscillator.step(x, &[u], 0, forecast);
         }
     };
+    // The first step sizes the workspace (which also shows the counter is live).
+    let warm_up = Region::new(GLOBAL);
     run(1, &mut x, &mut forecast, &mut controller);
+    assert!(warm_up.change().allocations > 0);
     let region = Region::new(GLOBAL);
     run(10, &mut x, &mut forecast, &mut controller);
-    region.change().allocations
+    let change = region.change();
+    change.allocations + change.reallocations
 }
 
 fn gaussian(horizon: usize) -> GaussianSettings {
@@ -92,7 +99,6 @@ fn gaussian(horizon: usize) -> GaussianSettings {
     }
 }
 
-#[test]
 fn controller_steps_do_not_allocate_after_the_first() {
     // The single-batch path (M_s <= batch_size): no rayon task is spawned either.
     let full = allocations_after_warm_up(
@@ -106,4 +112,9 @@ fn controller_steps_do_not_allocate_after_the_first() {
         50,
     );
     assert_eq!((full, diagonal), (0, 0));
+}
+
+fn main() {
+    controller_steps_do_not_allocate_after_the_first();
+    println!("allocation: 1 passed, 0 failed");
 }

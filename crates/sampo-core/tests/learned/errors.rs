@@ -366,3 +366,16 @@ fn errors_display_the_field() {
     .to_string();
     assert_eq!(msg, "targets[3] must be finite");
 }
+
+#[test]
+fn learned_errors_convert_into_the_crate_error() {
+    use sampo_core::LearnedError;
+    fn build() -> sampo_core::Result<()> {
+        Err(LearnedError::EmptySpec)?;
+        Ok(())
+    }
+    let err = build().unwrap_err();
+    assert_eq!(err, sampo_core::Error::Learned(LearnedError::EmptySpec));
+    // Transparent: the message is the learned error's own.
+    assert_eq!(err.to_string(), LearnedError::EmptySpec.to_string());
+}
