@@ -192,7 +192,7 @@ pub(crate) fn penalty_and_violation(
     row: &[f64],
 ) -> (f64, f64) {
     // Branch-free: near a bound, whether a sample violates is a coin flip for the predictor.
-    // Four interleaved sums (combined in a fixed order) let the compiler use vector lanes. A
+    // Two interleaved sums (combined in a fixed order) fill the two lanes of a vector. A
     // NaN component shows up in the plain sum of the row (`max` would swallow it); that sum is
     // NaN without any NaN component only when the row holds both infinities, and then the
     // violation is infinite and the sample invalid all the same.
@@ -228,7 +228,7 @@ pub(crate) fn penalty_and_violation(
             plain[l] += c;
         }
     }
-    let total = |a: [f64; LANES]| (a[0] + a[1]) + (a[2] + a[3]);
+    let total = |a: [f64; LANES]| a[0] + a[1];
     if total(plain).is_nan() {
         (f64::NAN, f64::NAN)
     } else {
@@ -237,7 +237,7 @@ pub(crate) fn penalty_and_violation(
 }
 
 /// Interleaved partial sums in [`penalty_and_violation`].
-const LANES: usize = 4;
+const LANES: usize = 2;
 
 /// Total positive part `sum_j max(C_j, 0)` of one constraint row (non-finite rows give `NaN`).
 pub fn total_violation(constraint_values: &[f64]) -> f64 {

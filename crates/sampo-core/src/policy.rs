@@ -6,8 +6,6 @@
 //! floored at `min_variance`, and a failed Cholesky factorisation is retried with growing jitter
 //! and, as a last resort, replaced by the diagonal; failures are counted, never a panic.
 
-use rand_distr::{Distribution, StandardNormal};
-
 use crate::error::{Error, Result};
 use crate::rng::SampleRng;
 
@@ -531,7 +529,7 @@ impl Policy for FullGaussian {
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
         let d = self.mean.len();
         for z in out.iter_mut() {
-            *z = StandardNormal.sample(rng);
+            *z = rng.standard_normal();
         }
         // out = mean + L z. Fixed sizes unroll completely (no loop or bounds-check overhead in
         // the optimizer's hottest loop); every size sums each row in the same order.
@@ -705,8 +703,7 @@ impl Policy for DiagonalGaussian {
 
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
         for ((o, m), s) in out.iter_mut().zip(&self.mean).zip(&self.std_dev) {
-            let z: f64 = StandardNormal.sample(rng);
-            *o = m + s * z;
+            *o = m + s * rng.standard_normal();
         }
     }
 
