@@ -100,6 +100,8 @@ pub struct Dual {
     settings: DualSettings,
     multipliers: Vec<f64>,
     any_positive: bool,
+    /// Scratch for [`Dual::update`]: the per-component sums (all 0 between updates).
+    violation_sums: Vec<f64>,
 }
 
 impl Dual {
@@ -110,6 +112,7 @@ impl Dual {
             settings,
             multipliers: vec![0.0; components],
             any_positive: false,
+            violation_sums: vec![0.0; components],
         })
     }
 
@@ -159,7 +162,8 @@ impl Dual {
 
     /// One ascent step with the step size of `iteration`: `constraint_values` holds one row of
     /// `C` per sample (row-major); rows with `valid[m] == false` are skipped and non-finite
-    /// components are ignored.
+    /// components are ignored. Each multiplier moves once, by `beta` times its summed violation
+    /// (Algorithm 1, line 10), and is capped at [`DualSettings::max_multiplier`].
     pub fn update(&mut self, iteration: usize, constraint_values: &[f64], valid: &[bool]) {
         let n_c = self.multipliers.len();
         if n_c == 0 {
@@ -169,18 +173,25 @@ impl Dual {
         if !(beta > 0.0 && beta.is_finite()) {
             return;
         }
-        let cap = self.settings.max_multiplier;
-        for (m, _) in valid.iter().enumerate().filter(|(_, ok)| **ok) {
-            let row = &constraint_values[m * n_c..(m + 1) * n_c];
-            let mut any = false;
-            for (nu, &c) in self.multipliers.iter_mut().zip(row) {
-                // Branch-free; NaN and infinite components contribute nothing.
-                let v = if c.is_finite() { c.max(0.0) } else { 0.0 };
-                *nu = (*nu + beta * v).min(cap);
-                any |= v > 0.0;
+        let sums = &mut self.violation_sums;
+        for (row, _) in constraint_values
+            .chunks_exact(n_c)
+            .zip(valid)
+            .filter(|(_, ok)| **ok)
+        {
+            // Independent per component (vectorisable); NaN and infinite components count 0.
+            for (sum, &c) in sums.iter_mut().zip(row) {
+                *sum += if c.is_finite() { c.max(0.0) } else { 0.0 };
             }
-            self.any_positive |= any;
         }
+        let cap = self.settings.max_multiplier;
+        let mut any = false;
+        for (nu, sum) in self.multipliers.iter_mut().zip(sums.iter_mut()) {
+            *nu = (*nu + beta * *sum).min(cap);
+            any |= *nu > 0.0;
+            *sum = 0.0;
+        }
+        self.any_positive |= any;
     }
 }
 

@@ -206,7 +206,8 @@ pub struct McEmWorkspace<S> {
     constraint_values: Vec<f64>,
     states: Vec<S>,
     controls: Vec<f64>,
-    order: Vec<(u64, u32)>,
+    /// Ranking keys: the cost's [`sort_key`] in the high 64 bits, the sample index in the low.
+    order: Vec<u128>,
     sorted_costs: Vec<f64>,
     sorted_weights: Vec<f64>,
     weights: Vec<f64>,
@@ -262,7 +263,7 @@ impl<S: Clone> McEmWorkspace<S> {
             self.violating.resize(m, false);
         }
         if self.order.len() != m {
-            self.order.resize(m, (0, 0));
+            self.order.resize(m, 0);
         }
         if self.states.len() != m {
             self.states.resize(m, x0.clone());
@@ -481,7 +482,7 @@ impl<W: Weighting> McEm<W> {
                 // Only violating valid samples move the multipliers: skip the others' rows.
                 ws.violating[s] = ok && violation > 0.0;
                 if ok {
-                    ws.order[valid_count] = (sort_key(total), s as u32);
+                    ws.order[valid_count] = (u128::from(sort_key(total)) << 64) | s as u128;
                     valid_count += 1;
                     violation_sum += violation;
                 }
@@ -510,8 +511,8 @@ impl<W: Weighting> McEm<W> {
             } else {
                 order.sort_unstable();
             }
-            for (sorted, &(_, s)) in ws.sorted_costs.iter_mut().zip(order.iter()) {
-                *sorted = costs[s as usize];
+            for (sorted, &key) in ws.sorted_costs.iter_mut().zip(order.iter()) {
+                *sorted = costs[key as u32 as usize];
             }
             self.weighting.weights(
                 &ws.sorted_costs[..valid_count],
@@ -519,8 +520,8 @@ impl<W: Weighting> McEm<W> {
                 &mut ws.sorted_weights[..valid_count],
             );
             ws.weights.fill(0.0);
-            for (&w, &(_, s)) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
-                ws.weights[s as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
+            for (&w, &key) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
+                ws.weights[key as u32 as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
             }
             outcome.best_cost = ws.sorted_costs[0];
             // The tail is not sorted, so the mean is a plain (deterministic) sum.
@@ -555,7 +556,7 @@ impl<W: Weighting> McEm<W> {
     }
 }
 
-/// An unsigned key with the order of `f64::total_cmp`, so that sorting `(key, index)` pairs
+/// An unsigned key with the order of `f64::total_cmp`, so that sorting `key << 64 | index`
 /// ranks costs without an indirect comparison.
 fn sort_key(cost: f64) -> u64 {
     let bits = cost.to_bits();

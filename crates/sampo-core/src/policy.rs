@@ -67,6 +67,13 @@ pub trait Policy: Send + Sync {
     /// variance).
     fn shift(&mut self, tail: TailFill<'_>);
 
+    /// Shifts the mean as [`Policy::shift`] does and leaves the covariance to the caller, who
+    /// resets it right after (the controller's default warm start). The provided version calls
+    /// [`Policy::shift`]; [`FullGaussian`] skips the covariance shift and its factorisation.
+    fn shift_mean(&mut self, tail: TailFill<'_>) {
+        self.shift(tail);
+    }
+
     /// Restores the initial covariance, keeping the mean.
     fn reset_covariance(&mut self);
 
@@ -586,15 +593,10 @@ impl Policy for FullGaussian {
     }
 
     fn shift(&mut self, tail: TailFill<'_>) {
+        self.shift_mean(tail);
         let n_u = self.control_dim();
         let d = self.mean.len();
         let last = d - n_u;
-        self.mean.copy_within(n_u.., 0);
-        match tail {
-            // `copy_within` left the old last step in place.
-            TailFill::RepeatLast => {}
-            TailFill::Value(v) => self.mean[last..].copy_from_slice(&v[..n_u]),
-        }
         // Shift the covariance blocks up-left; the new last step gets its initial variance.
         self.scratch.fill(0.0);
         for i in 0..last {
@@ -608,14 +610,34 @@ impl Policy for FullGaussian {
         self.install_scratch();
     }
 
+    fn shift_mean(&mut self, tail: TailFill<'_>) {
+        let n_u = self.control_dim();
+        let last = self.mean.len() - n_u;
+        self.mean.copy_within(n_u.., 0);
+        match tail {
+            // `copy_within` left the old last step in place.
+            TailFill::RepeatLast => {}
+            TailFill::Value(v) => self.mean[last..].copy_from_slice(&v[..n_u]),
+        }
+    }
+
     fn reset_covariance(&mut self) {
+        // Diagonal: written directly, with the values `install_scratch` would compute (floored
+        // variances, their square roots as the factor), without a factorisation.
         let d = self.mean.len();
         let n_u = self.control_dim();
-        self.scratch.fill(0.0);
+        let floor = self.settings.min_variance;
+        self.covariance.fill(0.0);
+        self.cholesky.fill(0.0);
+        let mut diagonal = 0;
         for i in 0..d {
-            self.scratch[i * d + i] = self.settings.initial_variance[i % n_u];
+            let v = self.settings.initial_variance[i % n_u].max(floor);
+            self.covariance[i * d + i] = v;
+            self.cholesky[i * d + i] = v.sqrt();
+            self.packed_cholesky[diagonal..=diagonal + i].fill(0.0);
+            self.packed_cholesky[diagonal + i] = v.sqrt();
+            diagonal += i + 1;
         }
-        self.install_scratch();
     }
 
     fn reset(&mut self) {

@@ -277,9 +277,11 @@ where
                 WarmStartTail::RepeatLast => TailFill::RepeatLast,
                 WarmStartTail::Neutral => TailFill::Value(&self.safety.neutral),
             };
-            self.policy.shift(tail);
             if self.settings.covariance_reset == CovarianceReset::Initial {
+                self.policy.shift_mean(tail);
                 self.policy.reset_covariance();
+            } else {
+                self.policy.shift(tail);
             }
         }
         let input = StepInput {
