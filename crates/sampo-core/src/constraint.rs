@@ -202,6 +202,7 @@ impl Constraint for BoxRate {
         per_step * horizon * self.bounds.dim()
     }
 
+    #[inline]
     fn evaluate(&self, inputs: &[f64], previous: Option<&[f64]>, out: &mut [f64]) {
         let n_u = self.bounds.dim();
         let horizon = inputs.len() / n_u;

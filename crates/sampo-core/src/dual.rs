@@ -127,6 +127,7 @@ impl Dual {
     }
 
     /// The penalty and the total violation of one row (see [`penalty_and_violation`]).
+    #[inline]
     pub(crate) fn penalty_and_violation(&self, row: &[f64]) -> (f64, f64) {
         penalty_and_violation(&self.multipliers, self.any_positive, row)
     }
@@ -197,6 +198,7 @@ impl Dual {
 
 /// The penalty `sum_j nu_j max(C_j, 0)` and the total violation `sum_j max(C_j, 0)` of one
 /// row in one pass; both `NaN` if any component is NaN.
+#[inline]
 pub(crate) fn penalty_and_violation(
     multipliers: &[f64],
     any_positive: bool,

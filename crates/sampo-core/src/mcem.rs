@@ -473,14 +473,16 @@ impl<W: Weighting> McEm<W> {
             let ws = &mut *workspace;
             let mut valid_count = 0;
             let mut violation_sum = 0.0;
-            for s in 0..m {
-                let row = &ws.constraint_values[s * n_c..(s + 1) * n_c];
-                let (penalty, violation) = dual.penalty_and_violation(row);
-                let total = ws.costs[s] + penalty;
+            // The constraint buffer has a stride of at least 1 (see `McEmWorkspace::prepare`).
+            let rows = ws.constraint_values.chunks_exact(n_c.max(1));
+            let (costs, violating) = (&mut ws.costs[..m], &mut ws.violating[..m]);
+            for (s, ((cost, flag), row)) in costs.iter_mut().zip(violating).zip(rows).enumerate() {
+                let (penalty, violation) = dual.penalty_and_violation(&row[..n_c]);
+                let total = *cost + penalty;
                 let ok = total.is_finite() && violation.is_finite();
-                ws.costs[s] = if ok { total } else { f64::NAN };
+                *cost = if ok { total } else { f64::NAN };
                 // Only violating valid samples move the multipliers: skip the others' rows.
-                ws.violating[s] = ok && violation > 0.0;
+                *flag = ok && violation > 0.0;
                 if ok {
                     ws.order[valid_count] = (u128::from(sort_key(total)) << 64) | s as u128;
                     valid_count += 1;

@@ -533,6 +533,7 @@ impl Policy for FullGaussian {
         self.mean.copy_from_slice(mean);
     }
 
+    #[inline]
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
         let d = self.mean.len();
         for z in out.iter_mut() {
