@@ -15,6 +15,12 @@
 //! cannot spare at 50 samples x 5 iterations per step. SplitMix64 passes BigCrush and
 //! is ample for Monte-Carlo sampling; nothing here is meant for cryptography. The streams are
 //! portable (pure integer arithmetic), so results are the same on every platform.
+//!
+//! # Normal draws
+//! [`SampleRng::standard_normal`] is a 256-layer ziggurat whose tables are committed source
+//! (`ziggurat_tables.rs`, written by `scripts/ziggurat_tables.py` in 60-digit arithmetic and
+//! checked by the unit tests), so they do not depend on a platform's `exp` or `ln`; only the rare
+//! wedge and tail cases (about 1 % of draws) call them.
 
 use rand::RngCore;
 
