@@ -283,3 +283,117 @@ fn elite_weightings_only_need_the_elites_ranked() {
     assert_eq!(UniformElites { alpha: 0.1 }.sorted_prefix(50, 50), 5);
     assert_eq!(Exponential { lambda: 1.0 }.sorted_prefix(50, 50), 1);
 }
+
+#[test]
+fn full_gaussian_fast_reset_and_shift_mean_match_the_general_path() {
+    let settings = GaussianSettings {
+        horizon: 4,
+        initial_mean: vec![1.0, -2.0],
+        initial_variance: vec![0.5, 3.0],
+        ..GaussianSettings::default()
+    };
+    let mut fast = FullGaussian::new(settings.clone()).unwrap();
+    let mut general = FullGaussian::new(settings).unwrap();
+    // A non-diagonal fit first, so that the reset has something to undo.
+    let samples: Vec<f64> = (0..5 * 8).map(|i| ((i * 37) % 11) as f64 * 0.3).collect();
+    let weights = [0.5, 1.0, 0.25, 0.75, 0.1];
+    fast.fit(&samples, &weights);
+    general.fit(&samples, &weights);
+
+    fast.shift_mean(TailFill::RepeatLast);
+    fast.reset_covariance();
+    general.shift(TailFill::RepeatLast);
+    let d = general.mean().len();
+    let mut diagonal = vec![0.0; d * d];
+    for i in 0..d {
+        diagonal[i * d + i] = [0.5, 3.0][i % 2];
+    }
+    // The general path: symmetrise, floor and factorise through `set_covariance`.
+    general.set_covariance(&diagonal).unwrap();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(fast.mean()), bits(general.mean()));
+    assert_eq!(bits(fast.covariance()), bits(general.covariance()));
+    assert_eq!(bits(fast.cholesky()), bits(general.cholesky()));
+    // Same draws from the same stream.
+    let (mut a, mut b) = (vec![0.0; d], vec![0.0; d]);
+    fast.sample(&mut sampo_core::SampleRng::from_seed_u64(5), &mut a);
+    general.sample(&mut sampo_core::SampleRng::from_seed_u64(5), &mut b);
+    assert_eq!(bits(&a), bits(&b));
+}
+
+#[test]
+fn full_gaussian_samples_are_mean_plus_cholesky_times_normals_for_every_size() {
+    // Sizes up to 12 run unrolled code, larger ones a loop: both must be `mean + L z`, with each
+    // row summed from the left.
+    for horizon in [1, 5, 6, 12, 13, 20] {
+        let mut p = FullGaussian::new(GaussianSettings {
+            horizon,
+            initial_mean: vec![0.5],
+            initial_variance: vec![2.0],
+            ..GaussianSettings::default()
+        })
+        .unwrap();
+        let d = horizon;
+        let samples: Vec<f64> = (0..30 * d).map(|i| ((i * 53) % 17) as f64 * 0.1).collect();
+        let weights: Vec<f64> = (0..30).map(|m| 1.0 + (m % 4) as f64).collect();
+        p.fit(&samples, &weights);
+        let l = p.cholesky().to_vec();
+        let mut z_rng = sampo_core::SampleRng::from_seed_u64(horizon as u64);
+        let z: Vec<f64> = (0..d).map(|_| z_rng.standard_normal()).collect();
+        let mut out = vec![0.0; d];
+        p.sample(
+            &mut sampo_core::SampleRng::from_seed_u64(horizon as u64),
+            &mut out,
+        );
+        for i in 0..d {
+            let mut acc = 0.0;
+            for j in 0..=i {
+                acc += l[i * d + j] * z[j];
+            }
+            assert_eq!(
+                out[i].to_bits(),
+                (p.mean()[i] + acc).to_bits(),
+                "d {d}, row {i}"
+            );
+        }
+    }
+}
+
+#[test]
+fn full_gaussian_fit_matches_a_naive_weighted_covariance_for_every_size() {
+    for horizon in [3, 6, 12, 13, 16] {
+        let d = horizon;
+        let mut p = FullGaussian::new(GaussianSettings {
+            horizon,
+            ..GaussianSettings::default()
+        })
+        .unwrap();
+        let m = 3 * d;
+        let mut rng = sampo_core::SampleRng::from_seed_u64(d as u64);
+        let samples: Vec<f64> = (0..m * d).map(|_| rng.standard_normal()).collect();
+        // Some zero weights: those samples must not count.
+        let weights: Vec<f64> = (0..m).map(|s| (s % 3) as f64 * 0.5).collect();
+        let report = p.fit(&samples, &weights);
+        assert_eq!(report.cholesky_failures, 0, "d {d}");
+        let (sum, sum_sq) = (
+            weights.iter().sum::<f64>(),
+            weights.iter().map(|w| w * w).sum::<f64>(),
+        );
+        let h = h_factor(sum, sum_sq).unwrap();
+        assert_abs_diff_eq!(report.h_factor, h, epsilon = 1e-15);
+        let mean: Vec<f64> = (0..d)
+            .map(|i| (0..m).map(|s| weights[s] * samples[s * d + i]).sum::<f64>() / sum)
+            .collect();
+        for i in 0..d {
+            assert_abs_diff_eq!(p.mean()[i], mean[i], epsilon = 1e-12);
+            for j in 0..d {
+                let c: f64 = (0..m)
+                    .map(|s| {
+                        weights[s] * (samples[s * d + i] - mean[i]) * (samples[s * d + j] - mean[j])
+                    })
+                    .sum();
+                assert_abs_diff_eq!(p.covariance()[i * d + j], h * c, epsilon = 1e-12);
+            }
+        }
+    }
+}
