@@ -100,6 +100,8 @@ pub struct Dual {
     settings: DualSettings,
     multipliers: Vec<f64>,
     any_positive: bool,
+    /// Scratch for [`Dual::update`]: the per-component sums (all 0 between updates).
+    violation_sums: Vec<f64>,
 }
 
 impl Dual {
@@ -110,6 +112,7 @@ impl Dual {
             settings,
             multipliers: vec![0.0; components],
             any_positive: false,
+            violation_sums: vec![0.0; components],
         })
     }
 
@@ -124,6 +127,7 @@ impl Dual {
     }
 
     /// The penalty and the total violation of one row (see [`penalty_and_violation`]).
+    #[inline]
     pub(crate) fn penalty_and_violation(&self, row: &[f64]) -> (f64, f64) {
         penalty_and_violation(&self.multipliers, self.any_positive, row)
     }
@@ -159,7 +163,8 @@ impl Dual {
 
     /// One ascent step with the step size of `iteration`: `constraint_values` holds one row of
     /// `C` per sample (row-major); rows with `valid[m] == false` are skipped and non-finite
-    /// components are ignored.
+    /// components are ignored. Each multiplier moves once, by `beta` times its summed violation
+    /// (Algorithm 1, line 10), and is capped at [`DualSettings::max_multiplier`].
     pub fn update(&mut self, iteration: usize, constraint_values: &[f64], valid: &[bool]) {
         let n_c = self.multipliers.len();
         if n_c == 0 {
@@ -169,51 +174,83 @@ impl Dual {
         if !(beta > 0.0 && beta.is_finite()) {
             return;
         }
-        let cap = self.settings.max_multiplier;
-        for (m, _) in valid.iter().enumerate().filter(|(_, ok)| **ok) {
-            let row = &constraint_values[m * n_c..(m + 1) * n_c];
-            let mut any = false;
-            for (nu, &c) in self.multipliers.iter_mut().zip(row) {
-                // Branch-free; NaN and infinite components contribute nothing.
-                let v = if c.is_finite() { c.max(0.0) } else { 0.0 };
-                *nu = (*nu + beta * v).min(cap);
-                any |= v > 0.0;
+        let sums = &mut self.violation_sums;
+        for (row, _) in constraint_values
+            .chunks_exact(n_c)
+            .zip(valid)
+            .filter(|(_, ok)| **ok)
+        {
+            // Independent per component (vectorisable); NaN and infinite components count 0.
+            for (sum, &c) in sums.iter_mut().zip(row) {
+                *sum += if c.is_finite() { c.max(0.0) } else { 0.0 };
             }
-            self.any_positive |= any;
         }
+        let cap = self.settings.max_multiplier;
+        let mut any = false;
+        for (nu, sum) in self.multipliers.iter_mut().zip(sums.iter_mut()) {
+            *nu = (*nu + beta * *sum).min(cap);
+            any |= *nu > 0.0;
+            *sum = 0.0;
+        }
+        self.any_positive |= any;
     }
 }
 
 /// The penalty `sum_j nu_j max(C_j, 0)` and the total violation `sum_j max(C_j, 0)` of one
 /// row in one pass; both `NaN` if any component is NaN.
+#[inline]
 pub(crate) fn penalty_and_violation(
     multipliers: &[f64],
     any_positive: bool,
     row: &[f64],
 ) -> (f64, f64) {
     // Branch-free: near a bound, whether a sample violates is a coin flip for the predictor.
-    let mut penalty = 0.0;
-    let mut violation = 0.0;
-    let mut nan = false;
+    // Two interleaved sums (combined in a fixed order) fill the two lanes of a vector. A
+    // NaN component shows up in the plain sum of the row (`max` would swallow it); that sum is
+    // NaN without any NaN component only when the row holds both infinities, and then the
+    // violation is infinite and the sample invalid all the same.
+    let mut penalty = [0.0; LANES];
+    let mut violation = [0.0; LANES];
+    let mut plain = [0.0; LANES];
+    let mut rows = row.chunks_exact(LANES);
     if any_positive {
-        for (nu, &c) in multipliers.iter().zip(row) {
+        let mut nus = multipliers.chunks_exact(LANES);
+        for (c, nu) in rows.by_ref().zip(nus.by_ref()) {
+            for l in 0..LANES {
+                let v = c[l].max(0.0);
+                violation[l] += v;
+                penalty[l] += nu[l] * v;
+                plain[l] += c[l];
+            }
+        }
+        for (l, (&c, nu)) in rows.remainder().iter().zip(nus.remainder()).enumerate() {
             let v = c.max(0.0);
-            violation += v;
-            penalty += nu * v;
-            nan |= c.is_nan();
+            violation[l] += v;
+            penalty[l] += nu * v;
+            plain[l] += c;
         }
     } else {
-        for &c in row {
-            violation += c.max(0.0);
-            nan |= c.is_nan();
+        for c in rows.by_ref() {
+            for l in 0..LANES {
+                violation[l] += c[l].max(0.0);
+                plain[l] += c[l];
+            }
+        }
+        for (l, &c) in rows.remainder().iter().enumerate() {
+            violation[l] += c.max(0.0);
+            plain[l] += c;
         }
     }
-    if nan {
+    let total = |a: [f64; LANES]| a[0] + a[1];
+    if total(plain).is_nan() {
         (f64::NAN, f64::NAN)
     } else {
-        (penalty, violation)
+        (total(penalty), total(violation))
     }
 }
+
+/// Interleaved partial sums in [`penalty_and_violation`].
+const LANES: usize = 2;
 
 /// Total positive part `sum_j max(C_j, 0)` of one constraint row (non-finite rows give `NaN`).
 pub fn total_violation(constraint_values: &[f64]) -> f64 {

@@ -14,8 +14,8 @@
 //! reduction (sorting, weights, fit, dual step) runs sequentially in sample order. Results are
 //! therefore bit-identical with or without the `parallel` feature and for any thread count.
 //! Samples are processed in batches of [`McEmSettings::batch_size`]: one
-//! [`Dynamics::step_batch`] call per horizon step and batch, and one rayon task per batch (with a
-//! single batch no rayon task is spawned at all).
+//! [`Dynamics::step_batch`] and one [`Cost::add_stage_batch`] call per horizon step and batch,
+//! and one rayon task per batch (with a single batch no rayon task is spawned at all).
 //!
 //! # Allocation
 //! The workspace grows to the problem's size on the first call and is reused afterwards: later
@@ -206,7 +206,8 @@ pub struct McEmWorkspace<S> {
     constraint_values: Vec<f64>,
     states: Vec<S>,
     controls: Vec<f64>,
-    order: Vec<(u64, u32)>,
+    /// Ranking keys: the cost's [`sort_key`] in the high 64 bits, the sample index in the low.
+    order: Vec<u128>,
     sorted_costs: Vec<f64>,
     sorted_weights: Vec<f64>,
     weights: Vec<f64>,
@@ -262,7 +263,7 @@ impl<S: Clone> McEmWorkspace<S> {
             self.violating.resize(m, false);
         }
         if self.order.len() != m {
-            self.order.resize(m, (0, 0));
+            self.order.resize(m, 0);
         }
         if self.states.len() != m {
             self.states.resize(m, x0.clone());
@@ -331,32 +332,26 @@ where
             state.clone_from(self.input.state);
         }
         b.costs.fill(0.0);
-        let count = b.costs.len();
         let (samples, controls) = (&*b.samples, &mut *b.controls);
         for k in 0..horizon {
-            // Gather the inputs of step k (index loops: n_u is tiny and this is the hot path).
+            // Gather the inputs of step k (n_u is tiny and this is the hot path).
             if n_u == 1 {
-                for j in 0..count {
-                    controls[j] = samples[j * d + k];
+                for (c, &u) in controls.iter_mut().zip(samples[k..].iter().step_by(d)) {
+                    *c = u;
                 }
             } else {
-                for j in 0..count {
-                    for i in 0..n_u {
-                        controls[j * n_u + i] = samples[j * d + k * n_u + i];
+                for (c, row) in controls.chunks_exact_mut(n_u).zip(samples.chunks_exact(d)) {
+                    for (c, &u) in c.iter_mut().zip(&row[k * n_u..(k + 1) * n_u]) {
+                        *c = u;
                     }
                 }
             }
             self.problem
                 .dynamics
                 .step_batch(b.states, controls, k, forecast);
-            for j in 0..count {
-                b.costs[j] += self.problem.cost.stage(
-                    &b.states[j],
-                    &controls[j * n_u..(j + 1) * n_u],
-                    k,
-                    forecast,
-                );
-            }
+            self.problem
+                .cost
+                .add_stage_batch(b.states, controls, k, forecast, b.costs);
         }
         for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
             *cost += self.problem.cost.terminal(state, forecast);
@@ -478,16 +473,18 @@ impl<W: Weighting> McEm<W> {
             let ws = &mut *workspace;
             let mut valid_count = 0;
             let mut violation_sum = 0.0;
-            for s in 0..m {
-                let row = &ws.constraint_values[s * n_c..(s + 1) * n_c];
-                let (penalty, violation) = dual.penalty_and_violation(row);
-                let total = ws.costs[s] + penalty;
+            // The constraint buffer has a stride of at least 1 (see `McEmWorkspace::prepare`).
+            let rows = ws.constraint_values.chunks_exact(n_c.max(1));
+            let (costs, violating) = (&mut ws.costs[..m], &mut ws.violating[..m]);
+            for (s, ((cost, flag), row)) in costs.iter_mut().zip(violating).zip(rows).enumerate() {
+                let (penalty, violation) = dual.penalty_and_violation(&row[..n_c]);
+                let total = *cost + penalty;
                 let ok = total.is_finite() && violation.is_finite();
-                ws.costs[s] = if ok { total } else { f64::NAN };
+                *cost = if ok { total } else { f64::NAN };
                 // Only violating valid samples move the multipliers: skip the others' rows.
-                ws.violating[s] = ok && violation > 0.0;
+                *flag = ok && violation > 0.0;
                 if ok {
-                    ws.order[valid_count] = (sort_key(total), s as u32);
+                    ws.order[valid_count] = (u128::from(sort_key(total)) << 64) | s as u128;
                     valid_count += 1;
                     violation_sum += violation;
                 }
@@ -516,8 +513,8 @@ impl<W: Weighting> McEm<W> {
             } else {
                 order.sort_unstable();
             }
-            for (sorted, &(_, s)) in ws.sorted_costs.iter_mut().zip(order.iter()) {
-                *sorted = costs[s as usize];
+            for (sorted, &key) in ws.sorted_costs.iter_mut().zip(order.iter()) {
+                *sorted = costs[key as u32 as usize];
             }
             self.weighting.weights(
                 &ws.sorted_costs[..valid_count],
@@ -525,8 +522,8 @@ impl<W: Weighting> McEm<W> {
                 &mut ws.sorted_weights[..valid_count],
             );
             ws.weights.fill(0.0);
-            for (&w, &(_, s)) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
-                ws.weights[s as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
+            for (&w, &key) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
+                ws.weights[key as u32 as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
             }
             outcome.best_cost = ws.sorted_costs[0];
             // The tail is not sorted, so the mean is a plain (deterministic) sum.
@@ -561,7 +558,7 @@ impl<W: Weighting> McEm<W> {
     }
 }
 
-/// An unsigned key with the order of `f64::total_cmp`, so that sorting `(key, index)` pairs
+/// An unsigned key with the order of `f64::total_cmp`, so that sorting `key << 64 | index`
 /// ranks costs without an indirect comparison.
 fn sort_key(cost: f64) -> u64 {
     let bits = cost.to_bits();

@@ -6,8 +6,6 @@
 //! floored at `min_variance`, and a failed Cholesky factorisation is retried with growing jitter
 //! and, as a last resort, replaced by the diagonal; failures are counted, never a panic.
 
-use rand_distr::{Distribution, StandardNormal};
-
 use crate::error::{Error, Result};
 use crate::rng::SampleRng;
 
@@ -68,6 +66,13 @@ pub trait Policy: Send + Sync {
     /// last step; the covariance is shifted the same way (the new last step gets its initial
     /// variance).
     fn shift(&mut self, tail: TailFill<'_>);
+
+    /// Shifts the mean as [`Policy::shift`] does and leaves the covariance to the caller, who
+    /// resets it right after (the controller's default warm start). The provided version calls
+    /// [`Policy::shift`]; [`FullGaussian`] skips the covariance shift and its factorisation.
+    fn shift_mean(&mut self, tail: TailFill<'_>) {
+        self.shift(tail);
+    }
 
     /// Restores the initial covariance, keeping the mean.
     fn reset_covariance(&mut self);
@@ -202,8 +207,97 @@ pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
     (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
 }
 
-/// Sequences up to this length use a stack buffer for the fit's deviations.
-const SMALL_DIM: usize = 32;
+/// Calls `f::<D>(args)` for `D = d` when `d <= 12` (the sizes that get fully unrolled code);
+/// otherwise evaluates to `false`.
+macro_rules! by_size {
+    ($d:expr, $f:ident, ($($arg:expr),*)) => {
+        match $d {
+            1 => $f::<1>($($arg),*),
+            2 => $f::<2>($($arg),*),
+            3 => $f::<3>($($arg),*),
+            4 => $f::<4>($($arg),*),
+            5 => $f::<5>($($arg),*),
+            6 => $f::<6>($($arg),*),
+            7 => $f::<7>($($arg),*),
+            8 => $f::<8>($($arg),*),
+            9 => $f::<9>($($arg),*),
+            10 => $f::<10>($($arg),*),
+            11 => $f::<11>($($arg),*),
+            12 => $f::<12>($($arg),*),
+            _ => false,
+        }
+    };
+}
+
+/// The weighted scatter `H sum_m w_m (u_m - mean)(u_m - mean)^T` of the active rows into the
+/// row-major `D x D` matrix `out` (both triangles), for a fixed `D`. Returns `false` (and writes
+/// nothing) if a slice is too short.
+#[inline(always)]
+fn weighted_scatter<const D: usize>(
+    samples: &[f64],
+    weights: &[f64],
+    active: &[usize],
+    mean: &[f64],
+    h: f64,
+    out: &mut [f64],
+) -> bool {
+    let (Some(mean), Some(out)) = (mean.get(..D), out.get_mut(..D * D)) else {
+        return false;
+    };
+    let mut acc = [[0.0; D]; D];
+    for &m in active {
+        let (Some(row), Some(&w)) = (samples.get(m * D..(m + 1) * D), weights.get(m)) else {
+            return false;
+        };
+        let mut dev = [0.0; D];
+        for i in 0..D {
+            dev[i] = row[i] - mean[i];
+        }
+        for i in 0..D {
+            let wi = w * dev[i];
+            for j in 0..=i {
+                acc[i][j] += wi * dev[j];
+            }
+        }
+    }
+    for i in 0..D {
+        for j in 0..=i {
+            let v = h * acc[i][j];
+            out[i * D + j] = v;
+            out[j * D + i] = v;
+        }
+    }
+    true
+}
+
+/// [`weighted_scatter`] for any size (the same sums in the same order).
+fn weighted_scatter_any(
+    samples: &[f64],
+    weights: &[f64],
+    active: &[usize],
+    mean: &[f64],
+    h: f64,
+    out: &mut [f64],
+) {
+    let d = mean.len();
+    out.fill(0.0);
+    for &m in active {
+        let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
+        for i in 0..d {
+            let wi = w * (row[i] - mean[i]);
+            for j in 0..=i {
+                out[i * d + j] += wi * (row[j] - mean[j]);
+            }
+        }
+    }
+    for i in 0..d {
+        for j in 0..=i {
+            let v = h * out[i * d + j];
+            out[i * d + j] = v;
+            out[j * d + i] = v;
+        }
+    }
+}
 
 /// Gaussian over the input sequence with a full `dim x dim` covariance (the paper).
 #[derive(Clone, Debug)]
@@ -212,6 +306,9 @@ pub struct FullGaussian {
     mean: Vec<f64>,
     covariance: Vec<f64>,
     cholesky: Vec<f64>,
+    /// The rows of the lower Cholesky factor back to back (`dim (dim + 1) / 2` values): the
+    /// sampler reads them without skipping the zeros above the diagonal.
+    packed_cholesky: Vec<f64>,
     scratch: Vec<f64>,
     active: Vec<usize>,
     cholesky_failures: u64,
@@ -227,6 +324,7 @@ impl FullGaussian {
             mean,
             covariance: vec![0.0; d * d],
             cholesky: vec![0.0; d * d],
+            packed_cholesky: vec![0.0; d * (d + 1) / 2],
             scratch: vec![0.0; d * d],
             active: Vec::new(),
             cholesky_failures: 0,
@@ -318,6 +416,11 @@ impl FullGaussian {
             self.scratch[i * d + i] += jitter;
         }
         self.covariance.copy_from_slice(&self.scratch);
+        let mut start = 0;
+        for (i, row) in self.cholesky.chunks_exact(d).enumerate() {
+            self.packed_cholesky[start..=start + i].copy_from_slice(&row[..=i]);
+            start += i + 1;
+        }
         self.cholesky_failures += u64::from(failures);
         failures
     }
@@ -326,6 +429,10 @@ impl FullGaussian {
 /// Cholesky `A + jitter I = L L^T` of a row-major `d x d` matrix into `l` (lower, row-major).
 /// Returns `false` when the matrix is not (numerically) positive definite.
 fn cholesky_lower(a: &[f64], jitter: f64, l: &mut [f64], d: usize) -> bool {
+    let mut ok = false;
+    if by_size!(d, cholesky_fixed, (a, jitter, l, &mut ok)) {
+        return ok;
+    }
     l.fill(0.0);
     for i in 0..d {
         for j in 0..=i {
@@ -349,6 +456,66 @@ fn cholesky_lower(a: &[f64], jitter: f64, l: &mut [f64], d: usize) -> bool {
     true
 }
 
+/// `out = mean + L z` for `z = out` (length `D`), `L` lower triangular with its rows packed
+/// back to back. Each row sums `l_i0 z_0 + l_i1 z_1 + ...` from 0 in that order.
+#[inline(always)]
+fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]) -> bool {
+    let (Some(packed), Some(mean), Some(out)) = (
+        packed.get(..D * (D + 1) / 2),
+        mean.get(..D),
+        out.get_mut(..D),
+    ) else {
+        return false;
+    };
+    let mut z = [0.0; D];
+    z.copy_from_slice(out);
+    let mut start = 0;
+    for i in 0..D {
+        let mut acc = 0.0;
+        for j in 0..=i {
+            acc += packed[start + j] * z[j];
+        }
+        out[i] = mean[i] + acc;
+        start += i + 1;
+    }
+    true
+}
+
+/// [`cholesky_lower`] for a fixed size `D` (the same operations in the same order), the result
+/// in `ok`. Returns `false` (and does nothing) if a slice is too short.
+#[inline(always)]
+fn cholesky_fixed<const D: usize>(a: &[f64], jitter: f64, l: &mut [f64], ok: &mut bool) -> bool {
+    let (Some(a), Some(out)) = (a.get(..D * D), l.get_mut(..D * D)) else {
+        return false;
+    };
+    let mut f = [[0.0; D]; D];
+    *ok = true;
+    'rows: for i in 0..D {
+        for j in 0..=i {
+            let mut s = a[i * D + j];
+            if i == j {
+                s += jitter;
+            }
+            for k in 0..j {
+                s -= f[i][k] * f[j][k];
+            }
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    *ok = false;
+                    break 'rows;
+                }
+                f[i][i] = s.sqrt();
+            } else {
+                f[i][j] = s / f[j][j];
+            }
+        }
+    }
+    for (row, f) in out.chunks_exact_mut(D).zip(&f) {
+        row.copy_from_slice(f);
+    }
+    true
+}
+
 impl Policy for FullGaussian {
     fn horizon(&self) -> usize {
         self.settings.horizon
@@ -366,19 +533,27 @@ impl Policy for FullGaussian {
         self.mean.copy_from_slice(mean);
     }
 
+    #[inline]
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
         let d = self.mean.len();
         for z in out.iter_mut() {
-            *z = StandardNormal.sample(rng);
+            *z = rng.standard_normal();
         }
-        // out = mean + L z, in place: row i of L only reads z_0..z_i, so go from the last row up.
-        for i in (0..d).rev() {
-            let row = &self.cholesky[i * d..i * d + i + 1];
-            let mut acc = 0.0;
-            for (l, z) in row.iter().zip(&out[..=i]) {
-                acc += l * z;
+        // out = mean + L z. Fixed sizes unroll completely (no loop or bounds-check overhead in
+        // the optimizer's hottest loop); every size sums each row in the same order.
+        let (packed, mean) = (&self.packed_cholesky[..], &self.mean[..]);
+        if !by_size!(d, add_lower_times, (packed, mean, out)) {
+            // In place: row i of L only reads z_0..z_i, so go from the last row up.
+            let mut end = packed.len();
+            for i in (0..d).rev() {
+                let start = end - (i + 1);
+                let mut acc = 0.0;
+                for (l, z) in packed[start..end].iter().zip(&out[..=i]) {
+                    acc += l * z;
+                }
+                out[i] = mean[i] + acc;
+                end = start;
             }
-            out[i] = self.mean[i] + acc;
         }
     }
 
@@ -405,55 +580,24 @@ impl Policy for FullGaussian {
             return report;
         };
         report.h_factor = h;
-        self.scratch.fill(0.0);
-        let mut small = [0.0; SMALL_DIM];
-        for &m in active {
-            let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
-            {
-                if d <= SMALL_DIM {
-                    // Deviations once per sample, then a rank-1 update of the lower triangle.
-                    let dev = &mut small[..d];
-                    for ((e, u), m) in dev.iter_mut().zip(row).zip(&self.mean) {
-                        *e = u - m;
-                    }
-                    for i in 0..d {
-                        let wi = w * dev[i];
-                        let target = &mut self.scratch[i * d..i * d + i + 1];
-                        for (t, e) in target.iter_mut().zip(&dev[..=i]) {
-                            *t += wi * e;
-                        }
-                    }
-                } else {
-                    for i in 0..d {
-                        let di = w * (row[i] - self.mean[i]);
-                        for j in 0..=i {
-                            self.scratch[i * d + j] += di * (row[j] - self.mean[j]);
-                        }
-                    }
-                }
-            }
-        }
-        for i in 0..d {
-            for j in 0..=i {
-                let v = h * self.scratch[i * d + j];
-                self.scratch[i * d + j] = v;
-                self.scratch[j * d + i] = v;
-            }
+        let (mean, scratch) = (&self.mean[..], &mut self.scratch[..]);
+        let scattered = by_size!(
+            d,
+            weighted_scatter,
+            (samples, weights, active, mean, h, scratch)
+        );
+        if !scattered {
+            weighted_scatter_any(samples, weights, active, mean, h, scratch);
         }
         report.cholesky_failures = self.install_scratch();
         report
     }
 
     fn shift(&mut self, tail: TailFill<'_>) {
+        self.shift_mean(tail);
         let n_u = self.control_dim();
         let d = self.mean.len();
         let last = d - n_u;
-        self.mean.copy_within(n_u.., 0);
-        match tail {
-            // `copy_within` left the old last step in place.
-            TailFill::RepeatLast => {}
-            TailFill::Value(v) => self.mean[last..].copy_from_slice(&v[..n_u]),
-        }
         // Shift the covariance blocks up-left; the new last step gets its initial variance.
         self.scratch.fill(0.0);
         for i in 0..last {
@@ -467,14 +611,34 @@ impl Policy for FullGaussian {
         self.install_scratch();
     }
 
+    fn shift_mean(&mut self, tail: TailFill<'_>) {
+        let n_u = self.control_dim();
+        let last = self.mean.len() - n_u;
+        self.mean.copy_within(n_u.., 0);
+        match tail {
+            // `copy_within` left the old last step in place.
+            TailFill::RepeatLast => {}
+            TailFill::Value(v) => self.mean[last..].copy_from_slice(&v[..n_u]),
+        }
+    }
+
     fn reset_covariance(&mut self) {
+        // Diagonal: written directly, with the values `install_scratch` would compute (floored
+        // variances, their square roots as the factor), without a factorisation.
         let d = self.mean.len();
         let n_u = self.control_dim();
-        self.scratch.fill(0.0);
+        let floor = self.settings.min_variance;
+        self.covariance.fill(0.0);
+        self.cholesky.fill(0.0);
+        let mut diagonal = 0;
         for i in 0..d {
-            self.scratch[i * d + i] = self.settings.initial_variance[i % n_u];
+            let v = self.settings.initial_variance[i % n_u].max(floor);
+            self.covariance[i * d + i] = v;
+            self.cholesky[i * d + i] = v.sqrt();
+            self.packed_cholesky[diagonal..=diagonal + i].fill(0.0);
+            self.packed_cholesky[diagonal + i] = v.sqrt();
+            diagonal += i + 1;
         }
-        self.install_scratch();
     }
 
     fn reset(&mut self) {
@@ -562,8 +726,7 @@ impl Policy for DiagonalGaussian {
 
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
         for ((o, m), s) in out.iter_mut().zip(&self.mean).zip(&self.std_dev) {
-            let z: f64 = StandardNormal.sample(rng);
-            *o = m + s * z;
+            *o = m + s * rng.standard_normal();
         }
     }
 
