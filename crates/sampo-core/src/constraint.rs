@@ -25,6 +25,13 @@ pub trait Constraint: Send + Sync {
     fn project(&self, inputs: &mut [f64], previous: Option<&[f64]>) {
         let _ = (inputs, previous);
     }
+
+    /// The number of inputs `n_u` the constraint is built for, if fixed (default `None`: any).
+    /// The controller checks it against the model's
+    /// [`control_dim`](crate::Dynamics::control_dim).
+    fn control_dim(&self) -> Option<usize> {
+        None
+    }
 }
 
 impl<K: Constraint + ?Sized> Constraint for &K {
@@ -36,6 +43,9 @@ impl<K: Constraint + ?Sized> Constraint for &K {
     }
     fn project(&self, inputs: &mut [f64], previous: Option<&[f64]>) {
         (**self).project(inputs, previous);
+    }
+    fn control_dim(&self) -> Option<usize> {
+        (**self).control_dim()
     }
 }
 
@@ -197,6 +207,11 @@ impl BoxRate {
 }
 
 impl Constraint for BoxRate {
+    /// The bounds' dimension.
+    fn control_dim(&self) -> Option<usize> {
+        Some(self.bounds.dim())
+    }
+
     fn components(&self, horizon: usize) -> usize {
         let per_step = if self.rate.is_some() { 4 } else { 2 };
         per_step * horizon * self.bounds.dim()

@@ -23,6 +23,24 @@ pub trait Cost<S>: Send + Sync {
         let _ = (final_state, forecast);
         0.0
     }
+
+    /// The number of inputs `n_u` the cost expects, if fixed (default `None`: any). The
+    /// controller checks it against the model's [`control_dim`](crate::Dynamics::control_dim).
+    fn control_dim(&self) -> Option<usize> {
+        None
+    }
+
+    /// The horizon the cost is built for, if fixed (default `None`: any). The controller checks
+    /// it against the policy's horizon.
+    fn horizon(&self) -> Option<usize> {
+        None
+    }
+
+    /// The neutral input `u_ref` the cost penalises deviations from, if any (default `None`).
+    /// Used by [`WarmStartTail::Reference`](crate::WarmStartTail::Reference).
+    fn input_reference(&self) -> Option<&[f64]> {
+        None
+    }
 }
 
 impl<S, C: Cost<S> + ?Sized> Cost<S> for &C {
@@ -31,6 +49,15 @@ impl<S, C: Cost<S> + ?Sized> Cost<S> for &C {
     }
     fn terminal(&self, final_state: &S, forecast: &Forecast) -> f64 {
         (**self).terminal(final_state, forecast)
+    }
+    fn control_dim(&self) -> Option<usize> {
+        (**self).control_dim()
+    }
+    fn horizon(&self) -> Option<usize> {
+        (**self).horizon()
+    }
+    fn input_reference(&self) -> Option<&[f64]> {
+        (**self).input_reference()
     }
 }
 
@@ -233,6 +260,19 @@ where
             None => 0.0,
             Some(qt) => self.tracking(qt, final_state, self.horizon - 1),
         }
+    }
+    /// The length of `u_ref`.
+    fn control_dim(&self) -> Option<usize> {
+        Some(self.u_ref.len())
+    }
+
+    /// The number of reference rows.
+    fn horizon(&self) -> Option<usize> {
+        Some(self.horizon)
+    }
+
+    fn input_reference(&self) -> Option<&[f64]> {
+        Some(&self.u_ref)
     }
 }
 

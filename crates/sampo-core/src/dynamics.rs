@@ -140,6 +140,15 @@ pub trait Dynamics: Send + Sync {
     /// Number of control inputs `n_u`.
     fn control_dim(&self) -> usize;
 
+    /// Number of exogenous inputs `n_exo` the model reads from each [`Forecast`] row, if it
+    /// declares one (default `None`: not declared, any forecast width is accepted).
+    ///
+    /// When declared, the controller rejects a forecast of another width. Whether declared or
+    /// not, a forecast with exogenous inputs (`n_exo > 0`) must cover the whole horizon.
+    fn exogenous_dim(&self) -> Option<usize> {
+        None
+    }
+
     /// Advances `state` by one step under `control` (`control.len() == control_dim()`), at
     /// horizon step `k`, with the exogenous inputs `forecast.row(k)`.
     fn step(&self, state: &mut Self::State, control: &[f64], k: usize, forecast: &Forecast);
@@ -169,6 +178,9 @@ impl<D: Dynamics + ?Sized> Dynamics for &D {
     type State = D::State;
     fn control_dim(&self) -> usize {
         (**self).control_dim()
+    }
+    fn exogenous_dim(&self) -> Option<usize> {
+        (**self).exogenous_dim()
     }
     fn step(&self, state: &mut Self::State, control: &[f64], k: usize, forecast: &Forecast) {
         (**self).step(state, control, k, forecast);

@@ -45,8 +45,9 @@ pub enum Error {
         /// Samples per iteration.
         samples: usize,
     },
-    /// The rank slope `phi` must be finite and `>= 0`.
-    #[error("phi must be finite and >= 0, got {phi}")]
+    /// The rank slope `phi` must be finite, `>= 0` and at most
+    /// [`max_phi`](crate::weighting::max_phi) (beyond, every weight underflows).
+    #[error("phi must be finite, >= 0 and <= ln(1 / f64::MIN_POSITIVE - 1) (~708.4), got {phi}")]
     InvalidPhi {
         /// The value given.
         phi: f64,

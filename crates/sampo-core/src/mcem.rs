@@ -105,6 +105,11 @@ pub enum Status {
     /// Every sample of an iteration had a non-finite rollout or cost, or the policy produced a
     /// non-finite input; the controller fell back to a safe input.
     NumericalError,
+    /// The step's inputs do not fit the controller (a forecast too short or of the wrong width,
+    /// or pieces changed through `problem_mut`/`policy_mut` so that their dimensions no longer
+    /// agree): nothing was optimized, the controller applied its safe fallback input, and the
+    /// step report names the error.
+    InvalidInput,
 }
 
 /// The borrowed pieces of one optimization problem.
@@ -116,6 +121,68 @@ pub struct Problem<D, C, K> {
     pub cost: C,
     /// The constraint.
     pub constraint: K,
+}
+
+impl<D, C, K> Problem<D, C, K>
+where
+    D: Dynamics,
+    C: Cost<D::State>,
+    K: Constraint,
+{
+    /// Checks that the pieces agree with the model's `n_u = control_dim()` and with `horizon`:
+    /// the model has at least one input, and the cost's and the constraint's declared
+    /// [`control_dim`](Cost::control_dim) and the cost's declared [`horizon`](Cost::horizon)
+    /// match. Each mismatch is an [`Error::DimensionMismatch`] naming the field.
+    pub fn validate(&self, horizon: usize) -> Result<()> {
+        if horizon == 0 {
+            return Err(Error::ZeroHorizon);
+        }
+        let n_u = self.dynamics.control_dim();
+        if n_u == 0 {
+            return Err(Error::ZeroControlDim);
+        }
+        let declared = [
+            ("cost control_dim", self.cost.control_dim(), n_u),
+            ("cost horizon", self.cost.horizon(), horizon),
+            ("constraint control_dim", self.constraint.control_dim(), n_u),
+        ];
+        for (field, found, expected) in declared {
+            if let Some(found) = found {
+                if found != expected {
+                    return Err(Error::DimensionMismatch {
+                        field,
+                        expected,
+                        found,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks a forecast for a horizon of `horizon` steps: its width must be the model's
+    /// declared [`exogenous_dim`](Dynamics::exogenous_dim), and a forecast with exogenous inputs
+    /// must have at least `horizon` rows ([`Forecast::row`] is empty past its end). A forecast
+    /// without exogenous inputs ([`Forecast::none`]) is accepted unless the model declares some.
+    pub fn check_forecast(&self, forecast: &Forecast, horizon: usize) -> Result<()> {
+        if let Some(n_exo) = self.dynamics.exogenous_dim() {
+            if forecast.n_exo() != n_exo {
+                return Err(Error::DimensionMismatch {
+                    field: "forecast n_exo",
+                    expected: n_exo,
+                    found: forecast.n_exo(),
+                });
+            }
+        }
+        if forecast.n_exo() > 0 && forecast.horizon() < horizon {
+            return Err(Error::DimensionMismatch {
+                field: "forecast horizon",
+                expected: horizon,
+                found: forecast.horizon(),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// Per-control-step inputs of [`McEm::optimize`].
@@ -404,9 +471,10 @@ impl<W: Weighting> McEm<W> {
     /// Runs up to `M_I` iterations from the policy's current distribution, updating `policy` and
     /// `dual` in place.
     ///
-    /// Fails with [`Error::DimensionMismatch`] when the pieces disagree (the policy's
-    /// `control_dim` differs from the dynamics', `dual` has another number of components than
-    /// the constraint, or the previous input has the wrong length); running out of iterations or
+    /// Fails with [`Error::DimensionMismatch`] when the pieces disagree (see
+    /// [`Problem::validate`] and [`Problem::check_forecast`]; the policy's `control_dim` differs
+    /// from the dynamics', `dual` has another number of components than the constraint, or the
+    /// previous input has the wrong length); running out of iterations or
     /// time, or numerical trouble, is a [`Status`] in the [`Outcome`], not an error.
     pub fn optimize<D, C, K, P>(
         &self,
@@ -438,6 +506,8 @@ impl<W: Weighting> McEm<W> {
                 })
             }
         };
+        problem.validate(policy.horizon())?;
+        problem.check_forecast(input.forecast, policy.horizon())?;
         check("policy control_dim", problem.dynamics.control_dim(), n_u)?;
         check("dual multipliers", n_c, dual.multipliers().len())?;
         if let Some(previous) = input.previous_input {

@@ -14,7 +14,7 @@ use crate::dual::{Dual, DualSettings, total_violation};
 use crate::dynamics::{Dynamics, Forecast};
 use crate::error::{Error, Result};
 use crate::mcem::{
-    McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Problem, Status, StepInput,
+    McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Problem, Status, StepInput,
 };
 use crate::policy::{Policy, TailFill};
 use crate::weighting::Weighting;
@@ -27,6 +27,10 @@ pub enum WarmStartTail {
     RepeatLast,
     /// Use the neutral input of the [`SafetyNet`].
     Neutral,
+    /// Use the cost's input reference `u_ref` ([`Cost::input_reference`]; e.g. PWM 50 with
+    /// [`QuadraticTracking`](crate::QuadraticTracking)). [`RecedingHorizon::new`] rejects it for
+    /// a cost without one.
+    Reference,
 }
 
 /// What happens to the covariance between control steps.
@@ -138,6 +142,8 @@ pub struct StepReport<'a> {
     pub multipliers: &'a [f64],
     /// Wall-clock time of the step.
     pub elapsed: Duration,
+    /// Why the step was rejected, with [`Status::InvalidInput`]; `None` otherwise.
+    pub error: Option<&'a Error>,
 }
 
 /// A receding-horizon controller over a [`Problem`], with an MC-EM optimizer.
@@ -198,6 +204,8 @@ pub struct RecedingHorizon<D: Dynamics, C, K, P, W> {
     previous: Option<Vec<f64>>,
     projected_mean: Vec<f64>,
     constraint_values: Vec<f64>,
+    horizon: usize,
+    last_error: Option<Error>,
 }
 
 impl<D, C, K, P, W> RecedingHorizon<D, C, K, P, W>
@@ -208,7 +216,10 @@ where
     P: Policy,
     W: Weighting,
 {
-    /// Builds the controller; validates the settings and checks that all dimensions agree.
+    /// Builds the controller; validates the settings and checks that all dimensions agree with
+    /// the model's `n_u = control_dim()` and the policy's horizon: the policy, the safety net's
+    /// bounds, and what the cost and the constraint declare ([`Problem::validate`]). Each
+    /// mismatch is an [`Error::DimensionMismatch`] naming the field.
     pub fn new(
         problem: Problem<D, C, K>,
         policy: P,
@@ -221,16 +232,6 @@ where
         if n_u == 0 {
             return Err(Error::ZeroControlDim);
         }
-        if policy.control_dim() != n_u {
-            return Err(Error::DimensionMismatch {
-                field: "policy control_dim",
-                expected: n_u,
-                found: policy.control_dim(),
-            });
-        }
-        if policy.horizon() == 0 {
-            return Err(Error::ZeroHorizon);
-        }
         if safety.bounds.dim() != n_u {
             return Err(Error::DimensionMismatch {
                 field: "safety bounds",
@@ -238,6 +239,10 @@ where
                 found: safety.bounds.dim(),
             });
         }
+        if policy.horizon() == 0 {
+            return Err(Error::ZeroHorizon);
+        }
+        check_pieces(&problem, &policy, &settings, n_u, policy.horizon(), None)?;
         let optimizer = McEm::new(settings.optimizer, weighting)?;
         let n_c = problem.constraint.components(policy.horizon());
         let dual = Dual::new(settings.dual, n_c)?;
@@ -253,6 +258,8 @@ where
             previous: None,
             projected_mean: vec![0.0; d],
             constraint_values: vec![0.0; n_c],
+            horizon: policy.horizon(),
+            last_error: None,
             policy,
             safety,
         })
@@ -260,6 +267,15 @@ where
 
     /// One control step from state `x(k)` with the exogenous `forecast`; returns `u(k)` and the
     /// report.
+    ///
+    /// The step first checks its inputs: the forecast ([`Problem::check_forecast`]: a forecast
+    /// with exogenous inputs must cover the whole horizon, with the model's declared width), and
+    /// again every dimension checked by [`RecedingHorizon::new`], since
+    /// [`problem_mut`](Self::problem_mut) and [`policy_mut`](Self::policy_mut) can change them.
+    /// A failed check is never silently accepted: the report has [`Status::InvalidInput`] and
+    /// the typed error in [`StepReport::error`], the input is the safe fallback (the previous
+    /// input, or the neutral one), and the controller's state (warm start, multipliers, control
+    /// step) is left as it was.
     pub fn step(&mut self, state: &D::State, forecast: &Forecast) -> StepReport<'_> {
         self.step_observed(state, forecast, &mut NoObserver)
     }
@@ -272,10 +288,41 @@ where
         observer: &mut dyn Observer,
     ) -> StepReport<'_> {
         let started = Instant::now();
+        let n_u = self.safety.bounds.dim();
+        let checked = check_pieces(
+            &self.problem,
+            &self.policy,
+            &self.settings,
+            n_u,
+            self.horizon,
+            Some(forecast),
+        )
+        .and_then(|()| {
+            let n_c = self.problem.constraint.components(self.horizon);
+            if n_c == self.constraint_values.len() {
+                Ok(())
+            } else {
+                Err(Error::DimensionMismatch {
+                    field: "constraint components",
+                    expected: self.constraint_values.len(),
+                    found: n_c,
+                })
+            }
+        });
+        if let Err(error) = checked {
+            return self.rejected(error, started);
+        }
+        self.last_error = None;
         if self.control_step > 0 {
             let tail = match self.settings.tail {
                 WarmStartTail::RepeatLast => TailFill::RepeatLast,
                 WarmStartTail::Neutral => TailFill::Value(&self.safety.neutral),
+                WarmStartTail::Reference => TailFill::Value(
+                    self.problem
+                        .cost
+                        .input_reference()
+                        .unwrap_or(&self.safety.neutral),
+                ),
             };
             self.policy.shift(tail);
             if self.settings.covariance_reset == CovarianceReset::Initial {
@@ -297,22 +344,15 @@ where
             &input,
             observer,
         );
-        // `new` checked every dimension and nothing can change them since, so the error arm is
-        // unreachable in practice; it still ends in the safe fallback rather than a panic.
-        let outcome = outcome.unwrap_or(Outcome {
-            status: Status::NumericalError,
-            iterations: 0,
-            best_cost: f64::NAN,
-            mean_cost: f64::NAN,
-            effective_samples: 0.0,
-            invalid_samples: 0,
-            sample_violation: f64::NAN,
-            cholesky_failures: 0,
-        });
+        // Every dimension was checked above; should the optimizer still disagree, the step is
+        // rejected like any other invalid input rather than ending in a panic.
+        let outcome = match outcome {
+            Ok(outcome) => outcome,
+            Err(error) => return self.rejected(error, started),
+        };
         let mut status = outcome.status;
 
         // The mean's violation before projection, then the projection and the hard clamp.
-        let n_u = self.safety.bounds.dim();
         let mean = self.policy.mean();
         let mean_finite = mean.iter().all(|v| v.is_finite());
         self.problem.constraint.evaluate(
@@ -369,6 +409,31 @@ where
             cholesky_failures: outcome.cholesky_failures,
             multipliers: self.dual.multipliers(),
             elapsed: started.elapsed(),
+            error: None,
+        }
+    }
+
+    /// The report of a step whose inputs failed the checks: the safe fallback input, nothing
+    /// else changed.
+    fn rejected(&mut self, error: Error, started: Instant) -> StepReport<'_> {
+        let fallback = self.previous.as_deref().unwrap_or(&self.safety.neutral);
+        self.input.copy_from_slice(fallback);
+        self.last_error = Some(error);
+        StepReport {
+            input: &self.input,
+            status: Status::InvalidInput,
+            iterations: 0,
+            best_cost: f64::NAN,
+            mean_cost: f64::NAN,
+            effective_samples: 0.0,
+            invalid_samples: 0,
+            sample_violation: f64::NAN,
+            mean_violation: f64::NAN,
+            projected: true,
+            cholesky_failures: 0,
+            multipliers: self.dual.multipliers(),
+            elapsed: started.elapsed(),
+            error: self.last_error.as_ref(),
         }
     }
 
@@ -386,7 +451,8 @@ where
         &self.problem
     }
 
-    /// The problem, mutable: e.g. to refresh the cost's reference before a step.
+    /// The problem, mutable: e.g. to refresh the cost's reference before a step. Dimensions are
+    /// checked again at the next step (a mismatch gives [`Status::InvalidInput`]).
     pub fn problem_mut(&mut self) -> &mut Problem<D, C, K> {
         &mut self.problem
     }
@@ -396,7 +462,8 @@ where
         &self.policy
     }
 
-    /// The policy, mutable (e.g. to set an initial mean).
+    /// The policy, mutable (e.g. to set an initial mean). Dimensions are checked again at the
+    /// next step (a mismatch gives [`Status::InvalidInput`]).
     pub fn policy_mut(&mut self) -> &mut P {
         &mut self.policy
     }
@@ -430,4 +497,45 @@ where
     pub fn workspace(&self) -> &McEmWorkspace<D::State> {
         &self.workspace
     }
+}
+
+/// The checks shared by [`RecedingHorizon::new`] and every step: the policy and the problem
+/// against `n_u` and `horizon`, the warm-start tail's reference, and the forecast if given.
+fn check_pieces<D, C, K, P>(
+    problem: &Problem<D, C, K>,
+    policy: &P,
+    settings: &ControllerSettings,
+    n_u: usize,
+    horizon: usize,
+    forecast: Option<&Forecast>,
+) -> Result<()>
+where
+    D: Dynamics,
+    C: Cost<D::State>,
+    K: Constraint,
+    P: Policy,
+{
+    let mismatch = |field, expected, found| {
+        if expected == found {
+            Ok(())
+        } else {
+            Err(Error::DimensionMismatch {
+                field,
+                expected,
+                found,
+            })
+        }
+    };
+    mismatch("dynamics control_dim", n_u, problem.dynamics.control_dim())?;
+    mismatch("policy control_dim", n_u, policy.control_dim())?;
+    mismatch("policy horizon", horizon, policy.horizon())?;
+    problem.validate(horizon)?;
+    if settings.tail == WarmStartTail::Reference {
+        let found = problem.cost.input_reference().map_or(0, <[f64]>::len);
+        mismatch("cost input_reference", n_u, found)?;
+    }
+    if let Some(forecast) = forecast {
+        problem.check_forecast(forecast, horizon)?;
+    }
+    Ok(())
 }

@@ -52,6 +52,13 @@ fn validate_alpha(alpha: f64, samples: usize) -> Result<()> {
     Ok(())
 }
 
+/// The largest rank slope `phi` of [`SigmoidRankElites`]: the best weight `1 / (1 + e^phi)`
+/// (rank 1) stays a normal positive `f64`, i.e. `e^phi <= 1 / f64::MIN_POSITIVE - 1`, so
+/// `phi <= ln(1 / f64::MIN_POSITIVE - 1)` (about 708.4).
+pub fn max_phi() -> f64 {
+    (1.0 / f64::MIN_POSITIVE - 1.0).ln()
+}
+
 /// The paper's weights (eqs. 7-8): `c_m = 1 / (1 + exp(phi * S_m))` for the elite set of size
 /// `ceil(alpha * M_s)`, 0 outside it.
 ///
@@ -61,8 +68,9 @@ fn validate_alpha(alpha: f64, samples: usize) -> Result<()> {
 pub struct SigmoidRankElites {
     /// Elite fraction `alpha` in (0, 1]; paper: 0.4.
     pub alpha: f64,
-    /// Rank slope `phi >= 0`; paper: 0.02. (Above ~700 even the best weight underflows to 0 and
-    /// the policy is not updated.)
+    /// Rank slope `0 <= phi <= `[`max_phi()`] (about 708.4); paper: 0.02. Beyond that even
+    /// the best weight `1 / (1 + e^phi)` (rank 1) is no longer a normal positive number, so
+    /// every weight underflows: rejected by `validate`.
     pub phi: f64,
 }
 
@@ -79,7 +87,7 @@ impl Default for SigmoidRankElites {
 impl Weighting for SigmoidRankElites {
     fn validate(&self, samples: usize) -> Result<()> {
         validate_alpha(self.alpha, samples)?;
-        if !(self.phi.is_finite() && self.phi >= 0.0) {
+        if !(self.phi.is_finite() && self.phi >= 0.0 && self.phi <= max_phi()) {
             return Err(Error::InvalidPhi { phi: self.phi });
         }
         Ok(())

@@ -20,5 +20,7 @@ mod nan_samples;
 mod properties;
 #[path = "sampo_core/settings_errors.rs"]
 mod settings_errors;
+#[path = "sampo_core/validation.rs"]
+mod validation;
 #[path = "sampo_core/weights.rs"]
 mod weights;
