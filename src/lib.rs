@@ -12,3 +12,8 @@
 pub use inertial_platform as platform;
 pub use sampo_core as core;
 pub use sampo_trees as trees;
+
+/// The README's Rust code blocks, compiled and run as doctests by `cargo test`.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
