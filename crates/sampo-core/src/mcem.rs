@@ -302,9 +302,12 @@ impl<S: Clone> McEmWorkspace<S> {
         &self.samples
     }
 
-    /// The constraint values `C(u_m)` of the last iteration's samples, row-major `M_s x n_c`.
-    pub fn constraint_values(&self, n_c: usize) -> &[f64] {
-        &self.constraint_values[..self.costs.len() * n_c]
+    /// The constraint values `C(u_m)` of the last iteration's samples, row-major `M_s x n_c`
+    /// (`n_c` = the constraint's [`components`](Constraint::components)); `None` when the
+    /// workspace holds fewer than `M_s x n_c` values (a wrong `n_c`).
+    pub fn constraint_values(&self, n_c: usize) -> Option<&[f64]> {
+        self.constraint_values
+            .get(..self.costs.len().checked_mul(n_c)?)
     }
 
     /// The dual costs of the last iteration's samples (`NaN`/`inf` = invalid).

@@ -3,10 +3,10 @@
 
 use sampo_core::weighting::max_phi;
 use sampo_core::{
-    BoxRate, ControllerSettings, CovarianceReset, Dynamics, Error, Exponential, FitReport,
-    Forecast, FullGaussian, GaussianSettings, InputBounds, McEmSettings, Policy, Problem,
-    QuadraticTracking, RecedingHorizon, SafetyNet, SampleRng, SigmoidRankElites, Status, TailFill,
-    WarmStartTail, Weighting,
+    BoxRate, Constraint, ControllerSettings, CovarianceReset, Dynamics, Error, Exponential,
+    FitReport, Forecast, FullGaussian, GaussianSettings, InputBounds, McEmSettings, Policy,
+    Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SampleRng, SigmoidRankElites, Status,
+    TailFill, WarmStartTail, Weighting,
 };
 
 use super::common::{Integrator, SEED};
@@ -411,4 +411,16 @@ fn the_controller_warm_starts_with_the_configured_tail() {
             assert_eq!(after[HORIZON - 1], last, "{tail:?}");
         }
     }
+}
+
+#[test]
+fn workspace_constraint_values_reject_a_wrong_component_count() {
+    let mut c = controller();
+    c.step(&1.0, &Forecast::none());
+    let n_c = c.problem().constraint.components(HORIZON);
+    let samples = McEmSettings::default().samples;
+    let values = c.workspace().constraint_values(n_c).unwrap();
+    assert_eq!(values.len(), samples * n_c);
+    assert_eq!(c.workspace().constraint_values(n_c + 1), None);
+    assert_eq!(c.workspace().constraint_values(usize::MAX), None);
 }
