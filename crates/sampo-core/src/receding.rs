@@ -1,7 +1,9 @@
 //! The receding-horizon controller [`RecedingHorizon`]: warm start, the MC-EM optimization, the
 //! dual, the safety net, and a [`StepReport`] per control step.
 //!
-//! Each control step: shift the previous mean by one step (the tail filled as configured),
+//! Each control step: check the forecast and every dimension (a mismatch is
+//! [`Status::InvalidInput`] with the typed error in the report, never a panic), shift the
+//! previous mean by one step (the tail filled as configured),
 //! optionally reset the covariance, run [`McEm::optimize`], take the first element of the mean
 //! (the paper's `u(k)`), project it with the constraint, clamp it to the hard bounds, and fall
 //! back to the (projected) previous or neutral input if anything is non-finite.
