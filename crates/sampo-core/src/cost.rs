@@ -47,6 +47,24 @@ pub trait Cost<S>: Send + Sync {
             *cost += self.stage(state, control, k, forecast);
         }
     }
+
+    /// The number of inputs `n_u` the cost expects, if fixed (default `None`: any). The
+    /// controller checks it against the model's [`control_dim`](crate::Dynamics::control_dim).
+    fn control_dim(&self) -> Option<usize> {
+        None
+    }
+
+    /// The horizon the cost is built for, if fixed (default `None`: any). The controller checks
+    /// it against the policy's horizon.
+    fn horizon(&self) -> Option<usize> {
+        None
+    }
+
+    /// The neutral input `u_ref` the cost penalises deviations from, if any (default `None`).
+    /// Used by [`WarmStartTail::Reference`](crate::WarmStartTail::Reference).
+    fn input_reference(&self) -> Option<&[f64]> {
+        None
+    }
 }
 
 impl<S, C: Cost<S> + ?Sized> Cost<S> for &C {
@@ -65,6 +83,16 @@ impl<S, C: Cost<S> + ?Sized> Cost<S> for &C {
         costs: &mut [f64],
     ) {
         (**self).add_stage_batch(next_states, controls, k, forecast, costs);
+    }
+
+    fn control_dim(&self) -> Option<usize> {
+        (**self).control_dim()
+    }
+    fn horizon(&self) -> Option<usize> {
+        (**self).horizon()
+    }
+    fn input_reference(&self) -> Option<&[f64]> {
+        (**self).input_reference()
     }
 }
 
@@ -299,6 +327,19 @@ where
             None => 0.0,
             Some(qt) => self.tracking(qt, final_state, self.horizon - 1),
         }
+    }
+    /// The length of `u_ref`.
+    fn control_dim(&self) -> Option<usize> {
+        Some(self.u_ref.len())
+    }
+
+    /// The number of reference rows.
+    fn horizon(&self) -> Option<usize> {
+        Some(self.horizon)
+    }
+
+    fn input_reference(&self) -> Option<&[f64]> {
+        Some(&self.u_ref)
     }
 }
 
