@@ -522,6 +522,11 @@ impl<R: Regressor> Dynamics for NarxDynamics<R> {
         self.spec.num_inputs()
     }
 
+    /// The spec's exogenous signals: the controller rejects a forecast of another width.
+    fn exogenous_dim(&self) -> Option<usize> {
+        Some(self.spec.num_exogenous())
+    }
+
     fn step(&self, state: &mut NarxState, control: &[f64], k: usize, forecast: &Forecast) {
         // A stack row for the common small specs; longer rows take the batched path.
         const STACK_FEATURES: usize = 64;
