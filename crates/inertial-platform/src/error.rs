@@ -23,6 +23,17 @@ pub enum Error {
         /// The rejected command.
         value: f64,
     },
+    /// The simulated state or a reading became non-finite (a diverging simulation); the run
+    /// is stopped rather than producing NaN results.
+    #[error("the simulation diverged at control step {step}: `{quantity}` is {value}")]
+    NonFiniteState {
+        /// The control step (0-based) at whose end the value was found.
+        step: usize,
+        /// Which quantity, e.g. `theta` or `y_p`.
+        quantity: &'static str,
+        /// The non-finite value.
+        value: f64,
+    },
     /// The vibration analysis failed (its settings or its input window).
     #[error(transparent)]
     Vibration(#[from] crate::vibration::VibrationError),

@@ -153,6 +153,13 @@ pub struct SimulateArgs {
     /// Gyro noise and sensor errors [default: on].
     #[arg(long, value_enum)]
     pub noise: Option<Switch>,
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
     /// PID proportional gain, PWM/deg [default: 0.5].
     #[arg(long, allow_negative_numbers = true)]
     pub kp: Option<f64>,
@@ -165,6 +172,13 @@ pub struct SimulateArgs {
     /// Command of the `hold` controller, PWM in [40, 60] [default: 50].
     #[arg(long, allow_negative_numbers = true)]
     pub pwm: Option<f64>,
+    /// Start of the metric window (exclusive), s [default: 5, or half the run for runs of
+    /// 5 s or less].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_start: Option<f64>,
+    /// End of the metric window (inclusive), s [default: min(14, duration)].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_end: Option<f64>,
     /// Write trajectory.csv, trajectory.svg, trajectory.png and summary.json into DIR
     /// (created if needed; checked for writing before the run).
     #[arg(long, value_name = "DIR")]
@@ -187,7 +201,7 @@ pub struct CollectArgs {
     #[arg(long, value_name = "FILE", conflicts_with_all = [
         "conditions", "seeds", "duration", "controller", "kp", "ki", "kd", "pwm", "gain_jitter",
         "excitation", "excitation_steps", "excitation_noise", "excitation_hold",
-        "excitation_cutoff", "excitation_start", "noise",
+        "excitation_cutoff", "excitation_start", "noise", "white_noise", "sensor_errors",
     ])]
     #[serde(skip)]
     pub from_metadata: Option<PathBuf>,
@@ -242,6 +256,13 @@ pub struct CollectArgs {
     /// Gyro noise and sensor errors [default: on].
     #[arg(long, value_enum)]
     pub noise: Option<Switch>,
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
 }
 
 /// Options of `tune-pid` (and the `[tune-pid]` config section).
@@ -263,6 +284,13 @@ pub struct TuneArgs {
     /// Gyro noise and sensor errors [default: on].
     #[arg(long, value_enum)]
     pub noise: Option<Switch>,
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
     /// Coarse grid of Kp, comma-separated [default: 0.25,0.5,1,2,4].
     #[arg(
         long,
@@ -293,6 +321,25 @@ pub struct TuneArgs {
     /// Largest accepted saturated fraction of the PWM, per seed [default: 0.01].
     #[arg(long, value_name = "FRACTION", allow_negative_numbers = true)]
     pub max_saturation: Option<f64>,
+    /// First multiplicative step of the refinement, > 1 [default: 2].
+    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    pub initial_step: Option<f64>,
+    /// The refinement stops below this step factor, > 1 [default: 1.02].
+    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    pub min_step: Option<f64>,
+    /// An |angle| above this in the metric window marks gains unstable, deg [default: 20].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub divergence_angle: Option<f64>,
+    /// Largest accepted ratio of the mean |theta| in the window's last quarter to its first
+    /// quarter [default: 2].
+    #[arg(long, value_name = "RATIO", allow_negative_numbers = true)]
+    pub growth_ratio: Option<f64>,
+    /// Start of the metric window (exclusive), s [default: 5].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_start: Option<f64>,
+    /// End of the metric window (inclusive), s [default: 14].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_end: Option<f64>,
     /// Print the outcome as one JSON object on the last line of stdout.
     #[arg(long)]
     #[serde(default)]

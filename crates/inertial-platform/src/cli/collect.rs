@@ -92,7 +92,11 @@ pub fn collect_settings(
             .or(file.gain_jitter)
             .unwrap_or(defaults.gain_jitter),
         excitation,
-        noise: noise_of(args.noise.or(file.noise)),
+        noise: noise_of(
+            args.noise.or(file.noise),
+            args.white_noise.or(file.white_noise),
+            args.sensor_errors.or(file.sensor_errors),
+        ),
         plant: config.plant,
     };
     settings

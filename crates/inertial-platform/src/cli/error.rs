@@ -59,15 +59,23 @@ impl CliError {
     }
 }
 
-/// The option (and config key) that sets a settings field.
+/// The option (and config key) of `command` that sets a settings field.
 fn option_for_field(command: &str, field: &str) -> String {
+    let collect = command == "collect";
     let option = match field {
+        // collect takes its conditions as one list, not per-condition options.
+        "condition.amplitude_deg" | "condition.frequency_hz" if collect => "conditions",
+        "collect.rows" => {
+            return "--conditions, --seeds and --duration (config keys collect.conditions, \
+                    collect.seeds, collect.duration)"
+                .to_owned();
+        }
         "condition.amplitude_deg" => "amplitude",
         "condition.frequency_hz" => "frequency",
         "condition.phase_rad" => "phase",
-        "duration_s" | "tune_pid.duration_s" | "metric_window.start_s" | "metric_window.end_s" => {
-            "duration"
-        }
+        "duration_s" | "tune_pid.duration_s" => "duration",
+        "metric_window.start_s" => "metric-start",
+        "metric_window.end_s" => "metric-end",
         "gains.kp" => "kp",
         "gains.ki" => "ki",
         "gains.kd" => "kd",
@@ -83,7 +91,12 @@ fn option_for_field(command: &str, field: &str) -> String {
         "tune_pid.kp_grid" => "kp-grid",
         "tune_pid.ki_grid" => "ki-grid",
         "tune_pid.kd_grid" => "kd-grid",
+        "tune_pid.refine_budget" => "budget",
         "tune_pid.max_saturated_fraction" => "max-saturation",
+        "tune_pid.initial_step_factor" => "initial-step",
+        "tune_pid.min_step_factor" => "min-step",
+        "tune_pid.divergence_angle_deg" => "divergence-angle",
+        "tune_pid.growth_ratio" => "growth-ratio",
         plant_field => return format!("config key plant.{plant_field}"),
     };
     format!("--{option} (config key {command}.{option})")

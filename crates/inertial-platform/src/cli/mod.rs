@@ -103,11 +103,24 @@ impl From<crate::report::ReportError> for Failure {
     }
 }
 
-pub(crate) fn noise_of(switch: Option<Switch>) -> NoiseSettings {
-    match switch {
+/// The noise settings from `--noise` (both sources), then `--white-noise` and
+/// `--sensor-errors` (one each).
+pub(crate) fn noise_of(
+    both: Option<Switch>,
+    white_noise: Option<Switch>,
+    sensor_errors: Option<Switch>,
+) -> NoiseSettings {
+    let mut noise = match both {
         Some(Switch::Off) => NoiseSettings::OFF,
         _ => NoiseSettings::ON,
+    };
+    if let Some(white) = white_noise {
+        noise.white_noise = white.is_on();
     }
+    if let Some(errors) = sensor_errors {
+        noise.sensor_errors = errors.is_on();
+    }
+    noise
 }
 
 pub(crate) fn gains_of(

@@ -5,7 +5,7 @@ use std::io::Write;
 use super::args::SimulateArgs;
 use super::config::ConfigFile;
 use super::{CliError, Failure, TRAJECTORY_STEM, gains_of, noise_of, prepare_out};
-use crate::control::{PidGains, RunSettings};
+use crate::control::{MetricWindow, PidGains, RunSettings};
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{ControllerKind, ControllerSpec, SimulateSettings, simulate};
 use crate::plant::VibrationCondition;
@@ -53,12 +53,28 @@ pub fn simulate_settings(
     let settings = SimulateSettings {
         plant: config.plant,
         condition,
-        noise: noise_of(args.noise.or(file.noise)),
+        noise: noise_of(
+            args.noise.or(file.noise),
+            args.white_noise.or(file.white_noise),
+            args.sensor_errors.or(file.sensor_errors),
+        ),
         seed: args.seed.or(file.seed).unwrap_or(defaults.seed),
         controller,
         run: RunSettings {
             duration_s,
-            metric_window: metric_window_for(duration_s),
+            metric_window: {
+                let standard = metric_window_for(duration_s);
+                MetricWindow {
+                    start_s: args
+                        .metric_start
+                        .or(file.metric_start)
+                        .unwrap_or(standard.start_s),
+                    end_s: args
+                        .metric_end
+                        .or(file.metric_end)
+                        .unwrap_or(standard.end_s),
+                }
+            },
             ..RunSettings::default()
         },
     };

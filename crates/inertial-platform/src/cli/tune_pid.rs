@@ -5,7 +5,7 @@ use std::io::Write;
 use super::args::TuneArgs;
 use super::config::ConfigFile;
 use super::{CliError, Failure, noise_of, progress_bar};
-use crate::control::PidGains;
+use crate::control::{MetricWindow, PidGains};
 use crate::experiments::tune_pid::max_evaluations;
 use crate::experiments::{
     Condition, GainEvaluation, TuneOutcome, TuneSettings, Verdict, tune_pid_with_progress,
@@ -33,7 +33,11 @@ pub fn tune_settings(args: &TuneArgs, config: &ConfigFile) -> Result<TuneSetting
             .duration
             .or(file.duration)
             .unwrap_or(defaults.duration_s),
-        noise: noise_of(args.noise.or(file.noise)),
+        noise: noise_of(
+            args.noise.or(file.noise),
+            args.white_noise.or(file.white_noise),
+            args.sensor_errors.or(file.sensor_errors),
+        ),
         plant: config.plant,
         kp_grid: args
             .kp_grid
@@ -58,6 +62,32 @@ pub fn tune_settings(args: &TuneArgs, config: &ConfigFile) -> Result<TuneSetting
             .max_saturation
             .or(file.max_saturation)
             .unwrap_or(defaults.max_saturated_fraction),
+        initial_step_factor: args
+            .initial_step
+            .or(file.initial_step)
+            .unwrap_or(defaults.initial_step_factor),
+        min_step_factor: args
+            .min_step
+            .or(file.min_step)
+            .unwrap_or(defaults.min_step_factor),
+        divergence_angle_deg: args
+            .divergence_angle
+            .or(file.divergence_angle)
+            .unwrap_or(defaults.divergence_angle_deg),
+        growth_ratio: args
+            .growth_ratio
+            .or(file.growth_ratio)
+            .unwrap_or(defaults.growth_ratio),
+        metric_window: MetricWindow {
+            start_s: args
+                .metric_start
+                .or(file.metric_start)
+                .unwrap_or(defaults.metric_window.start_s),
+            end_s: args
+                .metric_end
+                .or(file.metric_end)
+                .unwrap_or(defaults.metric_window.end_s),
+        },
         ..defaults
     };
     settings
@@ -99,8 +129,12 @@ fn write_tune_table(
 ) -> std::io::Result<()> {
     writeln!(
         out,
-        "tune-pid at A = {} deg, f = {} Hz, seeds {:?} (mean |theta| over (5, 14] s)",
-        settings.condition.amplitude_deg, settings.condition.frequency_hz, settings.seeds
+        "tune-pid at A = {} deg, f = {} Hz, seeds {:?} (mean |theta| over ({}, {}] s)",
+        settings.condition.amplitude_deg,
+        settings.condition.frequency_hz,
+        settings.seeds,
+        settings.metric_window.start_s,
+        settings.metric_window.end_s
     )?;
     writeln!(
         out,

@@ -7,6 +7,10 @@ use crate::error::{Result, check};
 use crate::estimate::{GyroEstimate, GyroIntegrator, GyroIntegratorSettings};
 use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, Plant, SUBSTEP_S};
 
+/// Longest accepted run, s (one hour, 180,000 control steps): bounds the memory of a recorded
+/// trajectory (about 12 MB) and of the step-time samples.
+pub const MAX_DURATION_S: f64 = 3600.0;
+
 /// The time window the metrics cover: substeps (and control steps) whose end time lies in
 /// `(start_s, end_s]`. Both ends are rounded to the nearest substep (0.1 ms).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -58,7 +62,8 @@ impl MetricWindow {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunSettings {
-    /// Length of the run, s (rounded to whole control steps). Default 14.
+    /// Length of the run, s (rounded to whole control steps), in [0.02, [`MAX_DURATION_S`] =
+    /// 3600]. Default 14.
     pub duration_s: f64,
     /// Where the metrics are taken. Default [`MetricWindow::default`] = (5, 14] s.
     pub metric_window: MetricWindow,
@@ -81,8 +86,9 @@ impl Default for RunSettings {
 }
 
 impl RunSettings {
-    /// Checks: `duration_s` finite and at least one control step, a valid window that starts
-    /// before the run ends, valid gyro-angle settings.
+    /// Checks: `duration_s` finite, at least one control step and at most
+    /// [`MAX_DURATION_S`], a valid window that holds at least one control step end of the run,
+    /// valid gyro-angle settings.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
@@ -94,6 +100,12 @@ impl RunSettings {
             self.duration_s,
             "must be at least one control step (0.02 s)",
         )?;
+        check::require(
+            self.duration_s <= MAX_DURATION_S,
+            "duration_s",
+            self.duration_s,
+            "must be <= 3600 s",
+        )?;
         self.metric_window.validate()?;
         check::require(
             self.metric_window.start_s < self.steps() as f64 * CONTROL_STEP_S,
@@ -101,7 +113,24 @@ impl RunSettings {
             self.metric_window.start_s,
             "must be before the end of the run",
         )?;
+        check::require(
+            self.window_steps() >= 1,
+            "metric_window.start_s",
+            self.metric_window.start_s,
+            "must leave at least one control step end in the window (after rounding to 0.1 ms)",
+        )?;
         self.gyro_angle.validate()
+    }
+
+    /// Number of control steps whose end lies in the metric window (and in the run).
+    pub fn window_steps(&self) -> usize {
+        let (lo, hi) = self.metric_window.substep_bounds();
+        let per_step = crate::plant::SUBSTEPS as u64;
+        let run_end = self.steps() as u64 * per_step;
+        // Step `k` ends at substep `(k + 1) * per_step`; count those in `(lo, min(hi, end)]`.
+        let last = hi.min(run_end) / per_step;
+        let first = lo / per_step;
+        last.saturating_sub(first) as usize
     }
 
     /// Number of control steps of the run.

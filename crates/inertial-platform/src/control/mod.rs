@@ -10,7 +10,7 @@ mod hold;
 mod pid;
 
 pub use closed_loop::{
-    MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
+    MAX_DURATION_S, MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
 };
 pub use guard::SafetyGuard;
 pub use hold::Hold;

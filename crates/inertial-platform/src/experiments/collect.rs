@@ -36,6 +36,10 @@ use crate::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
 /// The random stream of the PID gain jitter (stream 0 is the simulator's, 1 the excitation's).
 pub const GAIN_JITTER_STREAM: u64 = 2;
 
+/// Most control steps (CSV rows) a dataset may hold: runs x steps per run. Five million rows
+/// are about 0.5 GB of CSV and of records in memory.
+pub const MAX_DATASET_STEPS: usize = 5_000_000;
+
 /// A vibration condition of the dataset; the phase is drawn from each run's seed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -120,7 +124,8 @@ impl Default for CollectSettings {
 
 impl CollectSettings {
     /// Checks: at least one condition and one seed, every condition valid, a valid duration
-    /// (at least one control step), `gain_jitter` in [0, 1), valid controller, excitation and
+    /// (at least one control step, at most one hour), at most [`MAX_DATASET_STEPS`] rows in
+    /// all, `gain_jitter` in [0, 1), valid controller, excitation and
     /// plant.
     ///
     /// # Errors
@@ -142,6 +147,13 @@ impl CollectSettings {
             condition.vibration().validate()?;
         }
         self.run_settings().validate()?;
+        let total_steps = self.run_count().saturating_mul(self.run_settings().steps());
+        check::require(
+            total_steps <= MAX_DATASET_STEPS,
+            "collect.rows",
+            total_steps as f64,
+            "conditions x seeds x steps per run must be at most 5000000 rows",
+        )?;
         check::non_negative("collect.gain_jitter", self.gain_jitter)?;
         check::below("collect.gain_jitter", self.gain_jitter, 1.0, "must be < 1")?;
         self.controller.validate()?;
@@ -167,7 +179,7 @@ impl CollectSettings {
 
     /// Number of runs: conditions x seeds.
     pub fn run_count(&self) -> usize {
-        self.conditions.len() * self.seeds.len()
+        self.conditions.len().saturating_mul(self.seeds.len())
     }
 
     /// The PID gains of the run with `seed` (the jitter applied).

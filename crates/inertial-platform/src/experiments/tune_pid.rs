@@ -23,9 +23,16 @@ use serde::{Deserialize, Serialize};
 use super::collect::Condition;
 use super::controller::ControllerSpec;
 use super::simulate::{SimulateSettings, simulate};
-use crate::control::{PidGains, RunSettings};
+use crate::control::{MetricWindow, PidGains, RunSettings};
 use crate::error::{Result, check};
 use crate::plant::{NoiseSettings, PWM_NEUTRAL, PlantParams};
+
+/// Most seeds a tuning may average over.
+pub const MAX_TUNE_SEEDS: usize = 100;
+/// Most points of the coarse grid (`kp_grid` x `ki_grid` x `kd_grid`).
+pub const MAX_GRID_POINTS: usize = 10_000;
+/// Largest refinement budget.
+pub const MAX_REFINE_BUDGET: usize = 10_000;
 
 /// Settings of [`tune_pid`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,21 +40,27 @@ use crate::plant::{NoiseSettings, PWM_NEUTRAL, PlantParams};
 pub struct TuneSettings {
     /// The vibration condition. Default (8 deg, 4.8 Hz), the paper's.
     pub condition: Condition,
-    /// Seeds averaged over. Default `[1, 2, 3]`.
+    /// Seeds averaged over, at most [`MAX_TUNE_SEEDS`]. Default `[1, 2, 3]`.
     pub seeds: Vec<u64>,
-    /// Duration of each run, s (metrics over (5, 14] s). Default 14.
+    /// Duration of each run, s, in (5, [`MAX_DURATION_S`](crate::control::MAX_DURATION_S)]
+    /// (metrics over (5, 14] s). Default 14.
     pub duration_s: f64,
     /// Noise and sensor errors. Default [`NoiseSettings::ON`].
     pub noise: NoiseSettings,
     /// The plant. Default [`PlantParams::default`].
     pub plant: PlantParams,
-    /// Coarse grid of Kp, PWM/deg. Default `[0.25, 0.5, 1, 2, 4]`.
+    /// Where the objective, the saturation and the stability are judged. Default
+    /// [`MetricWindow::default`] = (5, 14] s.
+    pub metric_window: MetricWindow,
+    /// Coarse grid of Kp, PWM/deg (the three grids together at most [`MAX_GRID_POINTS`]
+    /// points). Default `[0.25, 0.5, 1, 2, 4]`.
     pub kp_grid: Vec<f64>,
     /// Coarse grid of Ki, PWM/(deg s). Default `[0.0625, 0.25, 1, 4]`.
     pub ki_grid: Vec<f64>,
     /// Coarse grid of Kd, PWM/(deg/s). Default `[0.045, 0.09, 0.18, 0.36]`.
     pub kd_grid: Vec<f64>,
-    /// Most gain sets evaluated by the refinement after the grid. Default 100.
+    /// Most gain sets evaluated by the refinement after the grid, at most
+    /// [`MAX_REFINE_BUDGET`]. Default 100.
     pub refine_budget: usize,
     /// First multiplicative step of the refinement (> 1). Default 2 (the default Kp and Kd
     /// grid spacing).
@@ -72,6 +85,7 @@ impl Default for TuneSettings {
             duration_s: 14.0,
             noise: NoiseSettings::ON,
             plant: PlantParams::default(),
+            metric_window: MetricWindow::default(),
             kp_grid: vec![0.25, 0.5, 1.0, 2.0, 4.0],
             ki_grid: vec![0.0625, 0.25, 1.0, 4.0],
             kd_grid: vec![0.045, 0.09, 0.18, 0.36],
@@ -86,8 +100,9 @@ impl Default for TuneSettings {
 }
 
 impl TuneSettings {
-    /// Checks: a valid condition and plant, at least one seed, a duration longer than 5 s, non-
-    /// empty grids of finite gains >= 0, step factors > 1 with `initial >= min`,
+    /// Checks: a valid condition and plant, 1 to [`MAX_TUNE_SEEDS`] seeds, a duration longer
+    /// than the metric window's start and at most one hour, a window holding a control step, non-empty grids of finite gains >= 0 with at most
+    /// [`MAX_GRID_POINTS`] points, a budget of at most [`MAX_REFINE_BUDGET`], step factors > 1 with `initial >= min`,
     /// `max_saturated_fraction` in [0, 1], `divergence_angle_deg` and `growth_ratio` > 0.
     ///
     /// # Errors
@@ -103,10 +118,29 @@ impl TuneSettings {
         )?;
         check::finite("tune_pid.duration_s", self.duration_s)?;
         check::require(
-            self.duration_s > 5.0,
+            self.duration_s > self.metric_window.start_s,
             "tune_pid.duration_s",
             self.duration_s,
-            "must be > 5 s (the metric window starts at 5 s)",
+            "must be > the metric window's start (default 5 s)",
+        )?;
+        check::require(
+            self.duration_s <= crate::control::MAX_DURATION_S,
+            "tune_pid.duration_s",
+            self.duration_s,
+            "must be <= 3600 s",
+        )?;
+        self.run(ControllerSpec::default(), 0).run.validate()?;
+        check::require(
+            self.seeds.len() <= MAX_TUNE_SEEDS,
+            "tune_pid.seeds",
+            self.seeds.len() as f64,
+            "must list at most 100 seeds",
+        )?;
+        check::require(
+            self.refine_budget <= MAX_REFINE_BUDGET,
+            "tune_pid.refine_budget",
+            self.refine_budget as f64,
+            "must be <= 10000",
         )?;
         for (field, grid) in [
             ("tune_pid.kp_grid", &self.kp_grid),
@@ -118,6 +152,17 @@ impl TuneSettings {
                 check::non_negative(field, gain)?;
             }
         }
+        let grid_points = self
+            .kp_grid
+            .len()
+            .saturating_mul(self.ki_grid.len())
+            .saturating_mul(self.kd_grid.len());
+        check::require(
+            grid_points <= MAX_GRID_POINTS,
+            "tune_pid.kp_grid",
+            grid_points as f64,
+            "kp_grid x ki_grid x kd_grid must have at most 10000 points",
+        )?;
         check::finite("tune_pid.min_step_factor", self.min_step_factor)?;
         check::require(
             self.min_step_factor > 1.0,
@@ -156,6 +201,7 @@ impl TuneSettings {
             controller,
             run: RunSettings {
                 duration_s: self.duration_s,
+                metric_window: self.metric_window,
                 ..RunSettings::default()
             },
         }
@@ -402,7 +448,7 @@ fn evaluate(
     let (mut gyro_sum, mut saturated, mut max_abs, mut growth) = (0.0, 0.0_f64, 0.0_f64, 0.0_f64);
     let (mut pwm_min, mut pwm_max) = (f64::INFINITY, f64::NEG_INFINITY);
     let mut finite = true;
-    let window = RunSettings::default().metric_window;
+    let window = settings.metric_window;
     for result in &runs {
         let m = &result.run.metrics;
         let mean = m.mean_abs_angle_deg.unwrap_or(f64::NAN);

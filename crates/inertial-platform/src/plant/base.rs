@@ -8,14 +8,21 @@ use crate::error::{Result, check};
 pub const QUIET_PERIOD_S: f64 = 2.0;
 /// Duration of the smooth amplitude ramp after the quiet period, s.
 pub const RAMP_S: f64 = 1.0;
+/// Largest accepted vibration amplitude, deg: a quarter turn; beyond it the small-angle
+/// cable and unbalance models of the plant stop meaning anything.
+pub const MAX_AMPLITUDE_DEG: f64 = 90.0;
+/// Largest accepted vibration frequency, Hz: far below the 500 Hz Nyquist frequency of the
+/// 1 kHz gyro sampling and near the 42 Hz gyro filter cut-off, beyond which the gyros hardly
+/// see the motion; the paper's conditions go up to 6.4 Hz.
+pub const MAX_FREQUENCY_HZ: f64 = 50.0;
 
 /// The base vibration of one run: `theta_b(t) = A e(t - 2) sin(2 pi f (t - 2) + phi)`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct VibrationCondition {
-    /// Amplitude `A`, degrees (>= 0). Default 8.
+    /// Amplitude `A`, degrees, in [0, [`MAX_AMPLITUDE_DEG`] = 90]. Default 8.
     pub amplitude_deg: f64,
-    /// Frequency `f`, Hz (>= 0). Default 4.8.
+    /// Frequency `f`, Hz, in [0, [`MAX_FREQUENCY_HZ`] = 50]. Default 4.8.
     pub frequency_hz: f64,
     /// Phase `phi`, rad; `None` draws it uniformly in [0, 2 pi) from the run's seed.
     /// Default `None`.
@@ -50,13 +57,26 @@ impl VibrationCondition {
         }
     }
 
-    /// Checks: amplitude and frequency finite and >= 0, a given phase finite.
+    /// Checks: amplitude finite in [0, [`MAX_AMPLITUDE_DEG`]], frequency finite in
+    /// [0, [`MAX_FREQUENCY_HZ`]], a given phase finite.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
     pub fn validate(&self) -> Result<()> {
         check::non_negative("condition.amplitude_deg", self.amplitude_deg)?;
+        check::require(
+            self.amplitude_deg <= MAX_AMPLITUDE_DEG,
+            "condition.amplitude_deg",
+            self.amplitude_deg,
+            "must be <= 90 deg",
+        )?;
         check::non_negative("condition.frequency_hz", self.frequency_hz)?;
+        check::require(
+            self.frequency_hz <= MAX_FREQUENCY_HZ,
+            "condition.frequency_hz",
+            self.frequency_hz,
+            "must be <= 50 Hz",
+        )?;
         if let Some(phase) = self.phase_rad {
             check::finite("condition.phase_rad", phase)?;
         }

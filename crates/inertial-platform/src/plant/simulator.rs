@@ -232,6 +232,25 @@ impl Plant for Simulator {
         let gyro = &self.params.gyro;
         let y_p = quantise(self.gyro_platform.filtered(), gyro);
         let y_base = quantise(self.gyro_base.filtered(), gyro);
+        // A diverging integration (extreme parameters) must stop the run, not leak NaN.
+        let step = self.steps - 1;
+        for (quantity, value) in [
+            ("theta", self.state.theta),
+            ("omega", self.state.omega),
+            ("current", self.state.current),
+            ("bristle", self.state.bristle),
+            ("theta_base", angle),
+            ("y_p", y_p),
+            ("y_b", y_base),
+        ] {
+            if !value.is_finite() {
+                return Err(Error::NonFiniteState {
+                    step,
+                    quantity,
+                    value,
+                });
+            }
+        }
         Ok(GyroReadings {
             y_p,
             y_b: y_base - y_p,
