@@ -124,3 +124,97 @@ fn collect_without_out_is_an_error() {
     assert_eq!(output.status.code(), Some(2));
     assert!(stderr_of(&output).contains("--out"));
 }
+
+#[test]
+fn size_driving_values_are_bounded_before_any_work() {
+    // Each of these once panicked ("capacity overflow") or aborted allocating terabytes.
+    for (args, option) in [
+        (vec!["simulate", "--duration", "1e300"], "--duration"),
+        (vec!["simulate", "--duration", "3600.5"], "--duration"),
+        (
+            vec!["collect", "--out", "/tmp/x", "--duration", "1e300"],
+            "--duration",
+        ),
+        (vec!["tune-pid", "--duration", "1e9"], "--duration"),
+        (vec!["tune-pid", "--budget", "1000000"], "--budget"),
+        (
+            vec![
+                "tune-pid",
+                "--kp-grid",
+                &"1,".repeat(30)[..59],
+                "--ki-grid",
+                &"1,".repeat(30)[..59],
+                "--kd-grid",
+                &"1,".repeat(30)[..59],
+            ],
+            "--kp-grid",
+        ),
+        (
+            vec![
+                "collect",
+                "--out",
+                "/tmp/x",
+                "--seeds",
+                &(1..=200)
+                    .map(|s| s.to_string())
+                    .collect::<Vec<_>>()
+                    .join(","),
+                "--duration",
+                "600",
+            ],
+            "--seeds",
+        ),
+    ] {
+        let output = run(&args);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.contains(option), "{args:?}: {stderr}");
+    }
+}
+
+#[test]
+fn meaningless_conditions_are_rejected() {
+    for (args, option) in [
+        (vec!["simulate", "--frequency", "1e12"], "--frequency"),
+        (vec!["simulate", "--frequency", "50.1"], "--frequency"),
+        (vec!["simulate", "--amplitude", "1e300"], "--amplitude"),
+        (vec!["simulate", "--amplitude", "90.5"], "--amplitude"),
+        (vec!["tune-pid", "--frequency", "60"], "--frequency"),
+    ] {
+        let output = run(&args);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(option), "{args:?}: {stderr}");
+    }
+    // The limits themselves are accepted.
+    let output = run(&[
+        "simulate",
+        "--amplitude",
+        "90",
+        "--frequency",
+        "50",
+        "--duration",
+        "3",
+        "--json",
+    ]);
+    let stdout = super::common::success(&output);
+    let json = super::common::last_line_json(&stdout);
+    assert!(json["mean_abs_angle_deg"].as_f64().unwrap().is_finite());
+}
+
+#[test]
+fn collect_condition_errors_name_conditions() {
+    for condition in ["-3:4.8", "8:-1", "100:4.8", "8:70"] {
+        let arg = format!("--conditions={condition}");
+        let output = run(&["collect", "--out", "/tmp/x", &arg]);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{condition}: {stderr}");
+        assert!(stderr.contains("--conditions"), "{condition}: {stderr}");
+        assert!(
+            stderr.contains("collect.conditions"),
+            "{condition}: {stderr}"
+        );
+        assert!(!stderr.contains("amplitude ("), "{condition}: {stderr}");
+    }
+}

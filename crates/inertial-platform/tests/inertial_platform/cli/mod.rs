@@ -1,0 +1,8 @@
+//! Tests of the `inertial-platform` command (runs the built binary).
+
+mod collect;
+pub mod common;
+mod errors;
+mod experiments;
+mod simulate;
+mod tune_pid;
