@@ -262,3 +262,107 @@ fn settings_read_from_toml_with_defaults_and_reject_unknown_keys() {
     let round_trip: PlantParams = toml::from_str(&toml::to_string(&p).unwrap()).unwrap();
     assert_eq!(round_trip, p);
 }
+
+#[test]
+fn vibration_limits_are_typed_errors() {
+    use inertial_platform::plant::base::{MAX_AMPLITUDE_DEG, MAX_FREQUENCY_HZ};
+    let field = |a: f64, f: f64| field_of(VibrationCondition::new(a, f).validate());
+    assert_eq!(
+        field(MAX_AMPLITUDE_DEG * 1.001, 4.8),
+        "condition.amplitude_deg"
+    );
+    assert_eq!(field(1e300, 4.8), "condition.amplitude_deg");
+    assert_eq!(
+        field(8.0, MAX_FREQUENCY_HZ * 1.001),
+        "condition.frequency_hz"
+    );
+    assert_eq!(field(8.0, 1e12), "condition.frequency_hz");
+    assert!(
+        VibrationCondition::new(MAX_AMPLITUDE_DEG, MAX_FREQUENCY_HZ)
+            .validate()
+            .is_ok()
+    );
+}
+
+#[test]
+fn run_duration_is_bounded() {
+    use inertial_platform::control::MAX_DURATION_S;
+    for duration_s in [MAX_DURATION_S + 0.1, 1e9, 1e300] {
+        let settings = RunSettings {
+            duration_s,
+            ..RunSettings::default()
+        };
+        assert_eq!(field_of(settings.validate()), "duration_s", "{duration_s}");
+    }
+    let longest = RunSettings {
+        duration_s: MAX_DURATION_S,
+        ..RunSettings::default()
+    };
+    assert!(longest.validate().is_ok());
+}
+
+#[test]
+fn a_metric_window_without_a_control_step_is_an_error() {
+    // Passed validation before and gave pwm_min = +inf, pwm_max = -inf.
+    let settings = RunSettings {
+        duration_s: 6.0,
+        metric_window: MetricWindow {
+            start_s: 5.99999,
+            end_s: 6.0,
+        },
+        ..RunSettings::default()
+    };
+    assert_eq!(settings.window_steps(), 0);
+    assert_eq!(field_of(settings.validate()), "metric_window.start_s");
+    let one_step = RunSettings {
+        metric_window: MetricWindow {
+            start_s: 5.98,
+            end_s: 6.0,
+        },
+        ..settings
+    };
+    assert_eq!(one_step.window_steps(), 1);
+    let mut plant = Simulator::new(
+        PlantParams::default(),
+        VibrationCondition::default(),
+        NoiseSettings::ON,
+        1,
+    )
+    .unwrap();
+    let out = inertial_platform::control::run_closed_loop(
+        &mut plant,
+        &mut Pid::with_gains(PidGains::default()).unwrap(),
+        &one_step,
+    )
+    .unwrap();
+    assert_eq!(out.metrics.window_steps, 1);
+    assert!(out.metrics.pwm_min.is_finite() && out.metrics.pwm_max.is_finite());
+}
+
+#[test]
+fn a_diverging_simulation_is_an_error_not_nan() {
+    use inertial_platform::plant::Plant;
+    // A stiff cable on a tiny inertia: omega dt = sqrt(1e6 / 1e-6) * 1e-4 = 100, far outside
+    // the RK4 stability region, so the state blows up within a few steps.
+    let params = PlantParams {
+        inertia: 1e-6,
+        cable_stiffness: 1e6,
+        ..PlantParams::default()
+    };
+    let mut plant = Simulator::new(params, VibrationCondition::default(), NoiseSettings::OFF, 1)
+        .expect("valid parameters");
+    let mut error = None;
+    for _ in 0..500 {
+        match plant.step(55.0) {
+            Ok(r) => assert!(r.y_p.is_finite() && r.y_b.is_finite()),
+            Err(e) => {
+                error = Some(e);
+                break;
+            }
+        }
+    }
+    assert!(
+        matches!(error, Some(Error::NonFiniteState { .. })),
+        "{error:?}"
+    );
+}
