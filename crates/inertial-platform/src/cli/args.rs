@@ -202,6 +202,7 @@ pub struct CollectArgs {
         "conditions", "seeds", "duration", "controller", "kp", "ki", "kd", "pwm", "gain_jitter",
         "excitation", "excitation_steps", "excitation_noise", "excitation_hold",
         "excitation_cutoff", "excitation_start", "noise", "white_noise", "sensor_errors",
+        "decorrelate",
     ])]
     #[serde(skip)]
     pub from_metadata: Option<PathBuf>,
@@ -263,6 +264,11 @@ pub struct CollectArgs {
     /// [default: as --noise].
     #[arg(long, value_enum)]
     pub sensor_errors: Option<Switch>,
+    /// Own random draws per condition: each run's draws come from a hash of its seed and
+    /// condition; `off` uses the seed itself, so runs with one seed share noise, phase,
+    /// jitter and excitation across conditions [default: on].
+    #[arg(long, value_enum)]
+    pub decorrelate: Option<Switch>,
 }
 
 /// Options of `tune-pid` (and the `[tune-pid]` config section).

@@ -98,6 +98,10 @@ pub fn collect_settings(
             args.sensor_errors.or(file.sensor_errors),
         ),
         plant: config.plant,
+        decorrelate_conditions: args
+            .decorrelate
+            .or(file.decorrelate)
+            .is_none_or(Switch::is_on),
     };
     settings
         .validate()
@@ -120,9 +124,17 @@ pub(crate) fn run(
     let bar = progress_bar(settings.run_count(), "runs");
     let dataset = collect(&settings, &|| bar.inc(1)).map_err(CliError::Run)?;
     bar.finish_and_clear();
-    let data = dir.write_atomic(DATASET_FILE, |w| csv::write_dataset(w, &dataset))?;
     let metadata = DatasetMetadata::new(&dataset, DATASET_FILE);
-    let meta = dir.write_atomic(METADATA_FILE, |w| writeln!(w, "{}", metadata.to_json()))?;
+    // Both files are written to temporary names first and renamed only when both are
+    // complete, so a failure leaves neither a dataset without metadata nor the reverse.
+    let [data, meta] = dir.write_all_atomic([
+        (DATASET_FILE, &mut |w: &mut dyn Write| {
+            csv::write_dataset(w, &dataset)
+        }),
+        (METADATA_FILE, &mut |w: &mut dyn Write| {
+            writeln!(w, "{}", metadata.to_json())
+        }),
+    ])?;
     let rows: usize = dataset.runs.iter().map(|r| r.trajectory.len()).sum();
     writeln!(
         out,

@@ -105,6 +105,13 @@ pub struct CollectSettings {
     pub noise: NoiseSettings,
     /// The plant. Default [`PlantParams::default`].
     pub plant: PlantParams,
+    /// Give each condition its own random draws: every run's draws (plant, excitation, gain
+    /// jitter) come from [`CollectSettings::run_seed`], a hash of the seed and the condition's
+    /// amplitude and frequency, so runs sharing a seed at different conditions share no gyro
+    /// noise, sensor errors, phase, jitter or excitation. `false` uses the seed itself for every
+    /// condition (then a run equals `simulate --seed SEED` with the same controller). Default
+    /// `true`.
+    pub decorrelate_conditions: bool,
 }
 
 impl Default for CollectSettings {
@@ -118,6 +125,7 @@ impl Default for CollectSettings {
             excitation: ExcitationSettings::default(),
             noise: NoiseSettings::ON,
             plant: PlantParams::default(),
+            decorrelate_conditions: true,
         }
     }
 }
@@ -182,10 +190,59 @@ impl CollectSettings {
         self.conditions.len().saturating_mul(self.seeds.len())
     }
 
-    /// The PID gains of the run with `seed` (the jitter applied).
-    pub fn run_gains(&self, seed: u64) -> PidGains {
-        jittered_gains(self.controller.gains, self.gain_jitter, seed)
+    /// The seed of every random draw of the run at `condition` with `seed`: `seed` itself
+    /// unless [`CollectSettings::decorrelate_conditions`], else
+    /// `splitmix(splitmix(splitmix(seed) ^ amplitude bits) ^ frequency bits)` (SplitMix64's
+    /// finaliser), which depends on the condition's value, not its place in the list.
+    pub fn run_seed(&self, condition: Condition, seed: u64) -> u64 {
+        if !self.decorrelate_conditions {
+            return seed;
+        }
+        let a = splitmix64(splitmix64(seed) ^ condition.amplitude_deg.to_bits());
+        splitmix64(a ^ condition.frequency_hz.to_bits())
     }
+
+    /// The PID gains of a run whose draws come from `run_seed` (the jitter applied).
+    pub fn run_gains(&self, run_seed: u64) -> PidGains {
+        jittered_gains(self.controller.gains, self.gain_jitter, run_seed)
+    }
+}
+
+/// SplitMix64's output function: a bijective 64-bit mix.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// What a controller factory of [`collect_with`] is told about the run to build for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunContext {
+    /// Index of the condition in [`CollectSettings::conditions`].
+    pub condition_index: usize,
+    /// The condition.
+    pub condition: Condition,
+    /// The seed from [`CollectSettings::seeds`].
+    pub seed: u64,
+    /// The seed of the run's draws, [`CollectSettings::run_seed`].
+    pub run_seed: u64,
+}
+
+/// A boxed controller as [`collect_with`] runs it.
+pub type BoxedController = Box<dyn Controller + Send>;
+
+/// The factory [`collect`] uses: [`CollectSettings::controller`], with the gain jitter of the
+/// run for the PID.
+///
+/// # Errors
+/// From [`ControllerSpec::build`].
+pub fn spec_controller(settings: &CollectSettings, run: &RunContext) -> Result<BoxedController> {
+    let mut spec = settings.controller;
+    if spec.kind == ControllerKind::Pid {
+        spec.gains = settings.run_gains(run.run_seed);
+    }
+    spec.build()
 }
 
 /// `gains` with each gain multiplied by `1 + jitter * x`, `x` uniform in [-1, 1) drawn in the
@@ -213,6 +270,8 @@ pub struct CollectedRun {
     pub seed: u64,
     /// The drawn phase of the base vibration, rad.
     pub phase_rad: f64,
+    /// The seed of the run's draws ([`CollectSettings::run_seed`]).
+    pub run_seed: u64,
     /// The PID gains used (after jitter); `None` for other controllers.
     pub gains: Option<PidGains>,
     /// Scores of the run.
@@ -226,49 +285,123 @@ pub struct CollectedRun {
 pub struct Dataset {
     /// The settings that produced it.
     pub settings: CollectSettings,
+    /// The name of the controller that ran ([`Controller::name`]); with [`collect_with`] and
+    /// a custom factory it is not the one [`CollectSettings::controller`] describes.
+    pub controller: String,
     /// The runs.
     pub runs: Vec<CollectedRun>,
 }
 
-/// Runs every (condition, seed) pair of `settings` in parallel; `on_run_done` is called after
-/// each run (from the worker threads, e.g. to advance a progress bar).
+/// Runs every (condition, seed) pair of `settings` in parallel with the controller of
+/// [`CollectSettings::controller`] ([`spec_controller`]); `on_run_done` is called after each
+/// run (from the worker threads, e.g. to advance a progress bar).
 ///
 /// # Errors
 /// From [`CollectSettings::validate`] or a run.
 pub fn collect(settings: &CollectSettings, on_run_done: &(dyn Fn() + Sync)) -> Result<Dataset> {
+    collect_runs(
+        settings,
+        &|run| spec_controller(settings, run),
+        true,
+        on_run_done,
+    )
+}
+
+/// [`collect`] with any [`Controller`]: `make_controller` builds a fresh controller for each
+/// run (it may depend on the run, e.g. on its seed). [`CollectSettings::controller`] and
+/// `gain_jitter` are then only used if the factory uses them (as [`spec_controller`] does);
+/// the dataset records the controller's name and `gains` is `None` for its runs.
+/// Regenerating such a dataset needs the same factory.
+///
+/// ```
+/// use inertial_platform::control::Hold;
+/// use inertial_platform::experiments::collect::{CollectSettings, Condition, collect_with};
+///
+/// let settings = CollectSettings {
+///     conditions: vec![Condition::new(6.0, 4.8)],
+///     seeds: vec![1],
+///     duration_s: 1.0,
+///     ..CollectSettings::default()
+/// };
+/// let dataset = collect_with(&settings, &|_run| Ok(Box::new(Hold::new(52.0)?)), &|| {})?;
+/// assert_eq!(dataset.controller, "hold");
+/// # Ok::<(), inertial_platform::Error>(())
+/// ```
+///
+/// # Errors
+/// From [`CollectSettings::validate`], the factory or a run.
+pub fn collect_with<F>(
+    settings: &CollectSettings,
+    make_controller: &F,
+    on_run_done: &(dyn Fn() + Sync),
+) -> Result<Dataset>
+where
+    F: Fn(&RunContext) -> Result<BoxedController> + Sync,
+{
+    collect_runs(settings, make_controller, false, on_run_done)
+}
+
+/// [`collect_with`]; `spec_gains` records the jittered PID gains of each run (the factory is
+/// [`spec_controller`]).
+fn collect_runs<F>(
+    settings: &CollectSettings,
+    make_controller: &F,
+    spec_gains: bool,
+    on_run_done: &(dyn Fn() + Sync),
+) -> Result<Dataset>
+where
+    F: Fn(&RunContext) -> Result<BoxedController> + Sync,
+{
     settings.validate()?;
-    let jobs: Vec<(Condition, u64)> = settings
+    let jobs: Vec<RunContext> = settings
         .conditions
         .iter()
-        .flat_map(|&c| settings.seeds.iter().map(move |&s| (c, s)))
+        .enumerate()
+        .flat_map(|(condition_index, &condition)| {
+            settings.seeds.iter().map(move |&seed| RunContext {
+                condition_index,
+                condition,
+                seed,
+                run_seed: settings.run_seed(condition, seed),
+            })
+        })
         .collect();
     let runs = jobs
         .into_par_iter()
-        .map(|(condition, seed)| {
-            let run = collect_run(settings, condition, seed);
+        .map(|job| {
+            let run = collect_run(settings, &job, make_controller(&job)?, spec_gains);
             on_run_done();
             run
         })
         .collect::<Result<Vec<_>>>()?;
+    let controller = runs
+        .first()
+        .map(|(name, _)| name.clone())
+        .unwrap_or_default();
     Ok(Dataset {
         settings: settings.clone(),
-        runs,
+        controller,
+        runs: runs.into_iter().map(|(_, run)| run).collect(),
     })
 }
 
-/// One run of [`collect`].
+/// One run of [`collect_with`]; returns the controller's name and the run.
 fn collect_run(
     settings: &CollectSettings,
-    condition: Condition,
-    seed: u64,
-) -> Result<CollectedRun> {
-    let mut plant = Simulator::new(settings.plant, condition.vibration(), settings.noise, seed)?;
-    let mut spec = settings.controller;
-    let gains = (spec.kind == ControllerKind::Pid).then(|| settings.run_gains(seed));
-    if let Some(gains) = gains {
-        spec.gains = gains;
-    }
-    let inner: Box<dyn Controller + Send> = spec.build()?;
+    job: &RunContext,
+    inner: BoxedController,
+    spec_gains: bool,
+) -> Result<(String, CollectedRun)> {
+    let seed = job.run_seed;
+    let mut plant = Simulator::new(
+        settings.plant,
+        job.condition.vibration(),
+        settings.noise,
+        seed,
+    )?;
+    let name = inner.name().to_owned();
+    let gains = (spec_gains && settings.controller.kind == ControllerKind::Pid)
+        .then(|| settings.run_gains(seed));
     let output = if settings.excitation.is_off() {
         let mut controller = inner;
         run_closed_loop(&mut plant, &mut controller, &settings.run_settings())?
@@ -276,12 +409,16 @@ fn collect_run(
         let mut controller = Excited::new(inner, settings.excitation, seed)?;
         run_closed_loop(&mut plant, &mut controller, &settings.run_settings())?
     };
-    Ok(CollectedRun {
-        condition,
-        seed,
-        phase_rad: plant.base_motion().phase_rad(),
-        gains,
-        metrics: output.metrics,
-        trajectory: output.trajectory,
-    })
+    Ok((
+        name,
+        CollectedRun {
+            condition: job.condition,
+            seed: job.seed,
+            run_seed: seed,
+            phase_rad: plant.base_motion().phase_rad(),
+            gains,
+            metrics: output.metrics,
+            trajectory: output.trajectory,
+        },
+    ))
 }

@@ -11,10 +11,14 @@ pub mod excitation;
 pub mod simulate;
 pub mod tune_pid;
 
-pub use collect::{CollectSettings, CollectedRun, Condition, Dataset, collect};
+pub use collect::{
+    BoxedController, CollectSettings, CollectedRun, Condition, Dataset, RunContext, collect,
+    collect_with, spec_controller,
+};
 pub use controller::{ControllerKind, ControllerSpec};
 pub use excitation::{ExcitationSettings, ExcitationSignal, Excited};
 pub use simulate::{SimulateResult, SimulateSettings, simulate};
 pub use tune_pid::{
-    GainEvaluation, TuneOutcome, TuneSettings, Verdict, tune_pid, tune_pid_with_progress,
+    GainEvaluation, TuneOutcome, TuneSettings, Verdict, evaluate_pid, tune_pid,
+    tune_pid_with_progress,
 };

@@ -423,6 +423,17 @@ fn evaluate_new(
     Ok(count)
 }
 
+/// Scores and judges one gain set as [`tune_pid`] does (against the PWM-held-at-50 baseline,
+/// which is evaluated first).
+///
+/// # Errors
+/// From [`TuneSettings::validate`], [`PidGains`] validation or a run.
+pub fn evaluate_pid(settings: &TuneSettings, gains: PidGains) -> Result<GainEvaluation> {
+    settings.validate()?;
+    let baseline = evaluate(settings, ControllerSpec::hold(PWM_NEUTRAL), None)?;
+    evaluate_gains(settings, gains, baseline.mean_abs_angle_deg)
+}
+
 fn evaluate_gains(
     settings: &TuneSettings,
     gains: PidGains,

@@ -13,7 +13,7 @@ use crate::experiments::{CollectSettings, Condition, Dataset};
 /// The `format` value of a dataset metadata file.
 pub const METADATA_FORMAT: &str = "inertial-platform-dataset";
 /// The current metadata format version.
-pub const METADATA_VERSION: u32 = 1;
+pub const METADATA_VERSION: u32 = 2;
 
 /// One run of the dataset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -23,6 +23,8 @@ pub struct RunMetadata {
     pub condition: Condition,
     /// The seed.
     pub seed: u64,
+    /// The seed of the run's draws (see `CollectSettings::run_seed`).
+    pub run_seed: u64,
     /// The drawn vibration phase, rad.
     pub phase_rad: f64,
     /// The PID gains after jitter (`null` for other controllers).
@@ -51,6 +53,10 @@ pub struct DatasetMetadata {
     pub data_file: String,
     /// The data file's header.
     pub columns: String,
+    /// The name of the controller that ran; when it is not the one `settings.controller`
+    /// describes (a custom controller of `collect_with`), the settings alone cannot regenerate
+    /// the data.
+    pub controller: String,
     /// The settings; [`collect`](fn@crate::experiments::collect) on them regenerates the data.
     pub settings: CollectSettings,
     /// One entry per run, in file order.
@@ -68,6 +74,7 @@ impl DatasetMetadata {
                 let entry = RunMetadata {
                     condition: run.condition,
                     seed: run.seed,
+                    run_seed: run.run_seed,
                     phase_rad: run.phase_rad,
                     gains: run.gains,
                     first_row,
@@ -85,6 +92,7 @@ impl DatasetMetadata {
             crate_version: env!("CARGO_PKG_VERSION").to_owned(),
             data_file: data_file.to_owned(),
             columns: DATASET_HEADER.to_owned(),
+            controller: dataset.controller.clone(),
             settings: dataset.settings.clone(),
             runs,
         }

@@ -123,6 +123,61 @@ impl OutputDir {
         self.commit(&temp, name)
     }
 
+    /// Writes several files, each through its writer to a temporary file; only when all are
+    /// complete are they renamed into place (in order). Returns the final paths.
+    ///
+    /// If a write fails, every temporary file is removed and no final name is touched. If a
+    /// rename fails, the files already renamed by this call are removed again.
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] naming the file that failed.
+    pub fn write_all_atomic<const N: usize>(
+        &self,
+        files: [(&str, &mut dyn FnMut(&mut dyn Write) -> io::Result<()>); N],
+    ) -> Result<[PathBuf; N]> {
+        let mut temps: Vec<(PathBuf, &str)> = Vec::with_capacity(N);
+        for (name, write) in files {
+            let temp = self.temp_file(name);
+            let result = (|| {
+                let mut file = BufWriter::new(fs::File::create(&temp)?);
+                write(&mut file)?;
+                file.into_inner().map_err(|e| e.into_error())?.sync_all()
+            })();
+            temps.push((temp, name));
+            if let Err(source) = result {
+                for (temp, _) in &temps {
+                    let _ = fs::remove_file(temp);
+                }
+                return Err(ReportError::Io {
+                    action: "cannot write",
+                    path: self.file(name),
+                    source,
+                });
+            }
+        }
+        let mut done: Vec<PathBuf> = Vec::with_capacity(N);
+        for (i, (temp, name)) in temps.iter().enumerate() {
+            match self.commit(temp, name) {
+                Ok(path) => done.push(path),
+                Err(e) => {
+                    for path in &done {
+                        let _ = fs::remove_file(path);
+                    }
+                    for (temp, _) in &temps[i + 1..] {
+                        let _ = fs::remove_file(temp);
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        // `done` holds exactly N paths here.
+        done.try_into().map_err(|_| ReportError::Io {
+            action: "cannot write",
+            path: self.path.clone(),
+            source: io::Error::other("internal: file count mismatch"),
+        })
+    }
+
     /// Renames a finished temporary file to `name`; returns the final path.
     ///
     /// # Errors

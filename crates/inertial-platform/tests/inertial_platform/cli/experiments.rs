@@ -4,7 +4,7 @@ use inertial_platform::control::{Controller, Pid, PidGains};
 use inertial_platform::experiments::collect::jittered_gains;
 use inertial_platform::experiments::{
     CollectSettings, Condition, ExcitationSettings, ExcitationSignal, Excited, TuneSettings,
-    Verdict, tune_pid,
+    Verdict, evaluate_pid, tune_pid,
 };
 use inertial_platform::plant::GyroReadings;
 use proptest::prelude::*;
@@ -175,5 +175,143 @@ fn failed_atomic_write_leaves_no_file() {
         .write_atomic("data.csv", |w| w.write_all(b"ok"))
         .unwrap();
     assert_eq!(std::fs::read(written).unwrap(), b"ok");
+    std::fs::remove_dir_all(path).unwrap();
+}
+
+#[test]
+fn integral_only_control_is_judged_unstable() {
+    // Almost pure integral action oscillates with growing swings until the angle passes the
+    // 20 deg divergence limit (about 65 deg here), though it also saturates: Unstable wins.
+    let settings = TuneSettings {
+        seeds: vec![1],
+        duration_s: 8.0,
+        ..TuneSettings::default()
+    };
+    let gains = PidGains {
+        kp: 0.01,
+        ki: 50.0,
+        kd: 0.0,
+    };
+    let e = evaluate_pid(&settings, gains).unwrap();
+    assert_eq!(e.verdict, Verdict::Unstable, "{e:?}");
+    assert!(e.max_abs_angle_deg > settings.divergence_angle_deg);
+    // The same run with a looser divergence limit is only saturating.
+    let loose = TuneSettings {
+        divergence_angle_deg: 1000.0,
+        growth_ratio: 1000.0,
+        ..settings.clone()
+    };
+    assert_eq!(
+        evaluate_pid(&loose, gains).unwrap().verdict,
+        Verdict::Saturating
+    );
+    // And the search never picks it.
+    let search = TuneSettings {
+        kp_grid: vec![0.01],
+        ki_grid: vec![50.0],
+        kd_grid: vec![0.0],
+        refine_budget: 0,
+        ..settings
+    };
+    assert!(tune_pid(&search).unwrap().best.is_none());
+}
+
+#[test]
+fn collect_runs_any_controller() {
+    use inertial_platform::control::Hold;
+    use inertial_platform::experiments::collect_with;
+    let settings = CollectSettings {
+        conditions: vec![Condition::new(6.0, 4.8), Condition::new(4.0, 3.2)],
+        seeds: vec![1, 2],
+        duration_s: 1.0,
+        excitation: ExcitationSettings::off(),
+        ..CollectSettings::default()
+    };
+    let seen = std::sync::Mutex::new(Vec::new());
+    let dataset = collect_with(
+        &settings,
+        &|run| {
+            seen.lock().unwrap().push((run.condition_index, run.seed));
+            // A different command per run shows the factory is called per run.
+            let pwm = 50.0 + run.condition_index as f64 + 0.5 * run.seed as f64;
+            Ok(Box::new(Hold::new(pwm)?))
+        },
+        &|| {},
+    )
+    .unwrap();
+    assert_eq!(dataset.controller, "hold");
+    let mut seen = seen.into_inner().unwrap();
+    seen.sort();
+    assert_eq!(seen, vec![(0, 1), (0, 2), (1, 1), (1, 2)]);
+    for (i, run) in dataset.runs.iter().enumerate() {
+        let expected = 50.0 + (i / 2) as f64 + 0.5 * run.seed as f64;
+        assert!(run.trajectory.iter().all(|r| r.u == expected), "run {i}");
+        assert_eq!(run.gains, None);
+    }
+    // A factory error is the run's error.
+    let err = collect_with(&settings, &|_| Ok(Box::new(Hold::new(70.0)?)), &|| {}).unwrap_err();
+    assert!(err.to_string().contains("pwm"), "{err}");
+}
+
+#[test]
+fn runs_with_one_seed_are_decorrelated_across_conditions() {
+    let conditions = vec![Condition::new(6.0, 4.8), Condition::new(8.0, 4.8)];
+    let settings = CollectSettings {
+        conditions: conditions.clone(),
+        seeds: vec![3],
+        duration_s: 1.0,
+        ..CollectSettings::default()
+    };
+    let decorrelated = inertial_platform::experiments::collect(&settings, &|| {}).unwrap();
+    let (a, b) = (&decorrelated.runs[0], &decorrelated.runs[1]);
+    assert_ne!(a.run_seed, b.run_seed);
+    assert_ne!(a.phase_rad, b.phase_rad);
+    assert_ne!(a.gains, b.gains);
+    // The run seed depends on the condition's value, not its place in the list.
+    assert_eq!(settings.run_seed(conditions[1], 3), b.run_seed);
+    let shared = CollectSettings {
+        decorrelate_conditions: false,
+        ..settings
+    };
+    let correlated = inertial_platform::experiments::collect(&shared, &|| {}).unwrap();
+    let (a, b) = (&correlated.runs[0], &correlated.runs[1]);
+    assert_eq!((a.run_seed, b.run_seed), (3, 3));
+    assert_eq!(a.phase_rad, b.phase_rad);
+    assert_eq!(a.gains, b.gains);
+}
+
+#[test]
+fn failed_pair_write_leaves_neither_file() {
+    use inertial_platform::report::OutputDir;
+    use std::io::Write;
+    let path = std::env::temp_dir().join(format!(
+        "inertial-platform-cli-test-{}-atomic-pair",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&path);
+    let dir = OutputDir::prepare(&path).unwrap();
+    let err = dir
+        .write_all_atomic([
+            ("dataset.csv", &mut |w: &mut dyn Write| w.write_all(b"rows")),
+            ("metadata.json", &mut |w: &mut dyn Write| {
+                w.write_all(b"{")?;
+                Err(std::io::Error::other("disk full"))
+            }),
+        ])
+        .unwrap_err();
+    assert!(err.to_string().contains("metadata.json"), "{err}");
+    assert_eq!(
+        std::fs::read_dir(&path).unwrap().count(),
+        0,
+        "no orphan dataset"
+    );
+    let [data, meta] = dir
+        .write_all_atomic([
+            ("dataset.csv", &mut |w: &mut dyn Write| w.write_all(b"rows")),
+            ("metadata.json", &mut |w: &mut dyn Write| w.write_all(b"{}")),
+        ])
+        .unwrap();
+    assert_eq!(std::fs::read(data).unwrap(), b"rows");
+    assert_eq!(std::fs::read(meta).unwrap(), b"{}");
     std::fs::remove_dir_all(path).unwrap();
 }
