@@ -88,7 +88,6 @@ pub fn tune_settings(args: &TuneArgs, config: &ConfigFile) -> Result<TuneSetting
                 .or(file.metric_end)
                 .unwrap_or(defaults.metric_window.end_s),
         },
-        ..defaults
     };
     settings
         .validate()

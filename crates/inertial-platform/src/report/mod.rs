@@ -49,6 +49,9 @@ pub enum ReportError {
 /// `Result` with [`ReportError`].
 pub type Result<T> = std::result::Result<T, ReportError>;
 
+/// A writer of one file's contents, for [`OutputDir::write_all_atomic`].
+pub type FileWriter<'a> = &'a mut dyn FnMut(&mut dyn Write) -> io::Result<()>;
+
 /// A directory checked to be writable, in which files are written atomically.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct OutputDir {
@@ -133,7 +136,7 @@ impl OutputDir {
     /// [`ReportError::Io`] naming the file that failed.
     pub fn write_all_atomic<const N: usize>(
         &self,
-        files: [(&str, &mut dyn FnMut(&mut dyn Write) -> io::Result<()>); N],
+        files: [(&str, FileWriter<'_>); N],
     ) -> Result<[PathBuf; N]> {
         let mut temps: Vec<(PathBuf, &str)> = Vec::with_capacity(N);
         for (name, write) in files {
