@@ -2,6 +2,7 @@
 
 mod collect;
 pub mod common;
+mod config;
 mod errors;
 mod experiments;
 mod simulate;
