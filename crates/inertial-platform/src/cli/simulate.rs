@@ -10,7 +10,7 @@ use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{ControllerKind, ControllerSpec, SimulateSettings, simulate};
 use crate::plant::VibrationCondition;
 use crate::report::summary::RunSummary;
-use crate::report::{csv, plot};
+use crate::report::{Staged, csv, plot};
 
 /// The settings of `simulate` from the command line over the config file.
 pub fn simulate_settings(
@@ -95,9 +95,14 @@ pub(crate) fn run(
     let result = simulate(&settings).map_err(CliError::Run)?;
     let summary = RunSummary::new(&result);
     if let Some(dir) = &dir {
-        let csv_path = dir.write_atomic(&format!("{TRAJECTORY_STEM}.csv"), |w| {
+        // Every file goes to a temporary name first; all are renamed only when all are
+        // complete, so a failure leaves no trajectory without its plots or summary.
+        let csv_name = format!("{TRAJECTORY_STEM}.csv");
+        let mut staged = Staged::default();
+        let csv_temp = dir.write_temp(&csv_name, |w| {
             csv::write_trajectory(w, &result.run.trajectory)
         })?;
+        staged.push(csv_temp, &csv_name);
         let title = format!(
             "{} at A = {} deg, f = {} Hz, seed {}",
             result.controller,
@@ -105,11 +110,20 @@ pub(crate) fn run(
             result.condition.frequency_hz,
             result.seed
         );
-        let (svg, png) = plot::write_plots(dir, TRAJECTORY_STEM, &title, &result.run.trajectory)?;
-        let summary_path = dir.write_atomic("summary.json", |w| {
-            writeln!(w, "{}", summary.to_json_line())
-        })?;
-        for path in [csv_path, svg, png, summary_path] {
+        plot::stage_plots(
+            dir,
+            &mut staged,
+            TRAJECTORY_STEM,
+            &title,
+            &result.run.trajectory,
+        )?;
+        let summary_temp = dir
+            .write_temp("summary.json", |w| {
+                writeln!(w, "{}", summary.to_json_line())
+            })
+            .inspect_err(|_| staged.discard())?;
+        staged.push(summary_temp, "summary.json");
+        for path in dir.commit_all(staged)? {
             eprintln!("wrote {}", path.display());
         }
     }

@@ -52,6 +52,27 @@ pub type Result<T> = std::result::Result<T, ReportError>;
 /// A writer of one file's contents, for [`OutputDir::write_all_atomic`].
 pub type FileWriter<'a> = &'a mut dyn FnMut(&mut dyn Write) -> io::Result<()>;
 
+/// Finished temporary files waiting to be renamed into place together by
+/// [`OutputDir::commit_all`].
+#[derive(Debug, Default)]
+pub struct Staged {
+    files: Vec<(PathBuf, String)>,
+}
+
+impl Staged {
+    /// Adds the temporary file `temp` that becomes `name`.
+    pub fn push(&mut self, temp: PathBuf, name: &str) {
+        self.files.push((temp, name.to_owned()));
+    }
+
+    /// Removes every staged temporary file (after a failure).
+    pub fn discard(&mut self) {
+        for (temp, _) in self.files.drain(..) {
+            let _ = fs::remove_file(temp);
+        }
+    }
+}
+
 /// A directory checked to be writable, in which files are written atomically.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct OutputDir {
@@ -138,47 +159,74 @@ impl OutputDir {
         &self,
         files: [(&str, FileWriter<'_>); N],
     ) -> Result<[PathBuf; N]> {
-        let mut temps: Vec<(PathBuf, &str)> = Vec::with_capacity(N);
+        let mut staged = Staged::default();
         for (name, write) in files {
-            let temp = self.temp_file(name);
-            let result = (|| {
-                let mut file = BufWriter::new(fs::File::create(&temp)?);
-                write(&mut file)?;
-                file.into_inner().map_err(|e| e.into_error())?.sync_all()
-            })();
-            temps.push((temp, name));
-            if let Err(source) = result {
-                for (temp, _) in &temps {
-                    let _ = fs::remove_file(temp);
-                }
-                return Err(ReportError::Io {
-                    action: "cannot write",
-                    path: self.file(name),
-                    source,
-                });
-            }
+            let temp = self
+                .write_temp(name, write)
+                .inspect_err(|_| staged.discard())?;
+            staged.push(temp, name);
         }
-        let mut done: Vec<PathBuf> = Vec::with_capacity(N);
-        for (i, (temp, name)) in temps.iter().enumerate() {
-            match self.commit(temp, name) {
-                Ok(path) => done.push(path),
-                Err(e) => {
-                    for path in &done {
-                        let _ = fs::remove_file(path);
-                    }
-                    for (temp, _) in &temps[i + 1..] {
-                        let _ = fs::remove_file(temp);
-                    }
-                    return Err(e);
-                }
-            }
-        }
+        let done = self.commit_all(staged)?;
         // `done` holds exactly N paths here.
         done.try_into().map_err(|_| ReportError::Io {
             action: "cannot write",
             path: self.path.clone(),
             source: io::Error::other("internal: file count mismatch"),
         })
+    }
+
+    /// Writes `name` through `write` to its temporary file (removed again on failure) and
+    /// returns that file, not yet renamed; see [`OutputDir::commit_all`].
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] naming the final file.
+    pub fn write_temp(
+        &self,
+        name: &str,
+        write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
+    ) -> Result<PathBuf> {
+        let temp = self.temp_file(name);
+        let result = (|| {
+            let mut file = BufWriter::new(fs::File::create(&temp)?);
+            write(&mut file)?;
+            file.into_inner().map_err(|e| e.into_error())?.sync_all()
+        })();
+        match result {
+            Ok(()) => Ok(temp),
+            Err(source) => {
+                let _ = fs::remove_file(&temp);
+                Err(ReportError::Io {
+                    action: "cannot write",
+                    path: self.file(name),
+                    source,
+                })
+            }
+        }
+    }
+
+    /// Renames every staged file into place, in order; returns the final paths. If a rename
+    /// fails, the files this call already renamed and the remaining temporary files are
+    /// removed, so either all files appear or none.
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] naming the file that failed.
+    pub fn commit_all(&self, staged: Staged) -> Result<Vec<PathBuf>> {
+        let mut done: Vec<PathBuf> = Vec::with_capacity(staged.files.len());
+        for (i, (temp, name)) in staged.files.iter().enumerate() {
+            match self.commit(temp, name) {
+                Ok(path) => done.push(path),
+                Err(e) => {
+                    for path in &done {
+                        let _ = fs::remove_file(path);
+                    }
+                    for (temp, _) in &staged.files[i + 1..] {
+                        let _ = fs::remove_file(temp);
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        Ok(done)
     }
 
     /// Renames a finished temporary file to `name`; returns the final path.

@@ -11,7 +11,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
-use super::{OutputDir, ReportError, Result};
+use super::{OutputDir, ReportError, Result, Staged};
 use crate::control::StepRecord;
 use crate::plant::{PWM_MAX, PWM_MIN};
 
@@ -43,6 +43,30 @@ pub fn write_plots(
     title: &str,
     trajectory: &[StepRecord],
 ) -> Result<(PathBuf, PathBuf)> {
+    let mut staged = Staged::default();
+    stage_plots(dir, &mut staged, stem, title, trajectory)?;
+    let mut paths = dir.commit_all(staged)?.into_iter();
+    match (paths.next(), paths.next()) {
+        (Some(svg), Some(png)) => Ok((svg, png)),
+        _ => Err(ReportError::Plot {
+            path: dir.file(stem),
+            message: "internal: plot files missing".to_owned(),
+        }),
+    }
+}
+
+/// Draws `<stem>.svg` and `<stem>.png` to temporary files and adds them to `staged` (rename
+/// them with [`OutputDir::commit_all`]); on failure every file of `staged` is discarded.
+///
+/// # Errors
+/// As [`write_plots`].
+pub fn stage_plots(
+    dir: &OutputDir,
+    staged: &mut Staged,
+    stem: &str,
+    title: &str,
+    trajectory: &[StepRecord],
+) -> Result<()> {
     let svg_name = format!("{stem}.svg");
     let png_name = format!("{stem}.png");
     let plot_error = |path: &Path, message: String| ReportError::Plot {
@@ -58,9 +82,10 @@ pub fn write_plots(
     });
     if let Err(message) = drawn {
         let _ = std::fs::remove_file(&svg_temp);
+        staged.discard();
         return Err(plot_error(&dir.file(&svg_name), message));
     }
-    let svg = dir.commit(&svg_temp, &svg_name)?;
+    staged.push(svg_temp, &svg_name);
 
     let png_temp = dir.temp_file(&png_name);
     let drawn = (|| {
@@ -70,10 +95,11 @@ pub fn write_plots(
     })();
     if let Err(message) = drawn {
         let _ = std::fs::remove_file(&png_temp);
+        staged.discard();
         return Err(plot_error(&dir.file(&png_name), message));
     }
-    let png = dir.commit(&png_temp, &png_name)?;
-    Ok((svg, png))
+    staged.push(png_temp, &png_name);
+    Ok(())
 }
 
 /// A value range with a margin, never empty.

@@ -315,3 +315,30 @@ fn failed_pair_write_leaves_neither_file() {
     assert_eq!(std::fs::read(meta).unwrap(), b"{}");
     std::fs::remove_dir_all(path).unwrap();
 }
+
+#[test]
+fn a_failed_rename_takes_back_the_files_already_renamed() {
+    use inertial_platform::report::{OutputDir, Staged};
+    let path = std::env::temp_dir().join(format!(
+        "inertial-platform-cli-test-{}-commit-all",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&path);
+    let dir = OutputDir::prepare(&path).unwrap();
+    // A non-empty directory where the second file should go: its rename fails.
+    std::fs::create_dir_all(path.join("b.txt").join("inside")).unwrap();
+    let mut staged = Staged::default();
+    for name in ["a.txt", "b.txt", "c.txt"] {
+        let temp = dir.write_temp(name, |w| w.write_all(b"x")).unwrap();
+        staged.push(temp, name);
+    }
+    let err = dir.commit_all(staged).unwrap_err();
+    assert!(err.to_string().contains("b.txt"), "{err}");
+    let mut left: Vec<String> = std::fs::read_dir(&path)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, vec!["b.txt".to_owned()], "only the blocker stays");
+    std::fs::remove_dir_all(path).unwrap();
+}
