@@ -134,10 +134,10 @@ pub struct SimulateArgs {
     /// Controller [default: pid].
     #[arg(long, value_enum)]
     pub controller: Option<ControllerKind>,
-    /// Vibration amplitude, deg (>= 0) [default: 8].
+    /// Vibration amplitude, deg, in [0, 90] [default: 8].
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub amplitude: Option<f64>,
-    /// Vibration frequency, Hz (>= 0) [default: 4.8].
+    /// Vibration frequency, Hz, in [0, 50] [default: 4.8].
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub frequency: Option<f64>,
     /// Vibration phase, rad [default: drawn from the seed].
@@ -146,7 +146,7 @@ pub struct SimulateArgs {
     /// Seed of the run's random draws [default: 1].
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Duration, s [default: 14]; metrics over (5, 14] s clipped to the run (the second half
+    /// Duration, s, at most 3600 [default: 14]; metrics over (5, 14] s clipped to the run (the second half
     /// for runs of 5 s or less).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
@@ -206,14 +206,16 @@ pub struct CollectArgs {
     ])]
     #[serde(skip)]
     pub from_metadata: Option<PathBuf>,
-    /// Vibration conditions AMPLITUDE:FREQUENCY, comma-separated [default: 8:4.8 then the grid
+    /// Vibration conditions AMPLITUDE:FREQUENCY (deg in [0, 90], Hz in [0, 50]),
+    /// comma-separated [default: 8:4.8 then the grid
     /// {4,6,8,10} x {2.4,3.2,4.8,6.4}, 16 conditions].
     #[arg(long, value_name = "A:F,...", value_delimiter = ',')]
     pub conditions: Option<Vec<ConditionArg>>,
     /// Seeds, comma-separated; one run per condition and seed [default: 1,2,3,4].
     #[arg(long, value_name = "S,...", value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
-    /// Duration of each run, s [default: 14].
+    /// Duration of each run, s, at most 3600; conditions x seeds x steps at most 5,000,000
+    /// rows [default: 14].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Controller [default: pid].
@@ -275,16 +277,16 @@ pub struct CollectArgs {
 #[derive(Debug, Clone, Default, Args, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct TuneArgs {
-    /// Vibration amplitude, deg [default: 8].
+    /// Vibration amplitude, deg, in [0, 90] [default: 8].
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub amplitude: Option<f64>,
-    /// Vibration frequency, Hz [default: 4.8].
+    /// Vibration frequency, Hz, in [0, 50] [default: 4.8].
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub frequency: Option<f64>,
-    /// Seeds averaged over, comma-separated [default: 1,2,3].
+    /// Seeds averaged over, comma-separated, at most 100 [default: 1,2,3].
     #[arg(long, value_name = "S,...", value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
-    /// Duration of each run, s (> 5) [default: 14].
+    /// Duration of each run, s, in (5, 3600] [default: 14].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
@@ -297,7 +299,8 @@ pub struct TuneArgs {
     /// [default: as --noise].
     #[arg(long, value_enum)]
     pub sensor_errors: Option<Switch>,
-    /// Coarse grid of Kp, comma-separated [default: 0.25,0.5,1,2,4].
+    /// Coarse grid of Kp, comma-separated; the three grids make at most 10000 points
+    /// [default: 0.25,0.5,1,2,4].
     #[arg(
         long,
         value_name = "G,...",
@@ -321,7 +324,8 @@ pub struct TuneArgs {
         allow_negative_numbers = true
     )]
     pub kd_grid: Option<Vec<f64>>,
-    /// Most gain sets the refinement after the grid may evaluate [default: 100].
+    /// Most gain sets the refinement after the grid may evaluate, at most 10000
+    /// [default: 100].
     #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
     /// Largest accepted saturated fraction of the PWM, per seed [default: 0.01].

@@ -29,8 +29,8 @@ pub struct VibrationQuality {
     /// RMS of the fit residual, deg/s.
     pub residual_rms_dps: f64,
     /// `residual_rms_dps` divided by the RMS of the fitted sinusoid (as read by the gyro):
-    /// about 4e-4 for the default gyro and a 6 deg, 4.8 Hz vibration, tenths while the
-    /// vibration ramps in. Large but finite when the fitted amplitude is 0.
+    /// far below the default lock threshold 0.05 for a steady vibration, much larger while
+    /// the vibration ramps in. Large but finite when the fitted amplitude is 0.
     pub residual_ratio: f64,
     /// Change of the fitted amplitude from the older to the newer half of the window, relative
     /// to the whole window's amplitude (same frequency): about 0 when the window lies inside

@@ -23,8 +23,7 @@ pub struct VibrationSettings {
     pub min_window_len: usize,
     /// Length of the zero-padded FFT; at least `window_len`. Default: 256 (bins of 0.195 Hz at
     /// 50 Hz sampling, 3.4x padding of the default window: the interpolated peak lands well
-    /// inside Gauss-Newton's basin of about +-0.33 Hz, and 1024 points gave the same final
-    /// accuracy in the tests at twice the cost).
+    /// inside Gauss-Newton's basin of about +-0.33 Hz, half a bin of the unpadded 1.5 s window).
     pub fft_len: usize,
     /// Lowest frequency searched, Hz. Default: 1.5.
     pub min_frequency_hz: f64,
@@ -36,14 +35,15 @@ pub struct VibrationSettings {
     /// spectral frequency). Default: 5.
     pub gauss_newton_iterations: usize,
     /// Rate amplitude (deg/s, as the base gyro reports it) below which the base counts as still:
-    /// status [`Quiet`](super::VibrationStatus::Quiet). Default: 0.5 (about 10x the fitted
-    /// amplitude of the default gyro's noise over 1.5 s).
+    /// status [`Quiet`](super::VibrationStatus::Quiet). Default: 0.5 (well above the amplitude
+    /// a sinusoid fit picks up from the default gyro's noise alone).
     pub quiet_rate_amplitude_dps: f64,
     /// Largest ratio of the fit's residual RMS to the fitted sinusoid's RMS for status
     /// [`Locked`](super::VibrationStatus::Locked). Default: 0.05.
     pub lock_residual_ratio: f64,
     /// Residual RMS (deg/s) always accepted as sensor noise, whatever the ratio; keeps small
-    /// vibrations lockable. Default: 0.15 (3x the default gyro's noise RMS at 50 Hz, 0.048).
+    /// vibrations lockable. Default: 0.15 (a few times the default
+    /// gyro's noise RMS at 50 Hz).
     pub noise_allowance_dps: f64,
     /// Fewest cycles of the fitted frequency the window must hold for `Locked`. Default: 2.0.
     pub min_cycles: f64,

@@ -236,6 +236,10 @@ fn help_lists_every_option() {
         "--seed",
         "--duration",
         "--noise",
+        "--white-noise",
+        "--sensor-errors",
+        "--metric-start",
+        "--metric-end",
         "--kp",
         "--ki",
         "--kd",
@@ -253,6 +257,8 @@ fn help_lists_every_option() {
         "--seeds",
         "--excitation",
         "--from-metadata",
+        "--decorrelate",
+        "--white-noise",
     ] {
         assert!(
             help.contains(option),
@@ -260,7 +266,19 @@ fn help_lists_every_option() {
         );
     }
     let help = success(&run(&["tune-pid", "--help"]));
-    for option in ["--amplitude", "--seeds", "--budget", "--kp-grid", "--json"] {
+    for option in [
+        "--amplitude",
+        "--seeds",
+        "--budget",
+        "--kp-grid",
+        "--json",
+        "--initial-step",
+        "--min-step",
+        "--divergence-angle",
+        "--growth-ratio",
+        "--metric-start",
+        "--sensor-errors",
+    ] {
         assert!(
             help.contains(option),
             "{option} missing from tune-pid --help"

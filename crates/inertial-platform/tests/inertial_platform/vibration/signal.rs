@@ -1,6 +1,6 @@
 //! Test-signal generator: the base gyro of plant.md, written from the spec for these tests only.
-//! It stands in for the simulator's base gyro (`y_p + y_b`) until the simulator is merged; keep
-//! every use of it behind this file so it can be swapped for the real plant.
+//! An independent second source of base-gyro signals beside the simulator's (`y_p + y_b`), so
+//! the accuracy tests do not rest on the simulator alone.
 
 use std::f64::consts::{PI, SQRT_2, TAU};
 
