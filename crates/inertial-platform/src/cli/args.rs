@@ -146,8 +146,9 @@ pub struct SimulateArgs {
     /// Seed of the run's random draws [default: 1].
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Duration, s, at most 3600 [default: 14]; metrics over (5, 14] s clipped to the run (the second half
-    /// for runs of 5 s or less).
+    /// Duration, s, at most 3600 [default: 14]; metrics over (5, 14] s clipped to the run
+    /// (the second half for runs of 5 s or less) unless --metric-start/--metric-end say
+    /// otherwise.
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Gyro noise and sensor errors [default: on].

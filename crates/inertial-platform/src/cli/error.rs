@@ -51,7 +51,7 @@ impl CliError {
         match error {
             crate::Error::InvalidParameter { field, value, rule } => Self::InvalidValue {
                 option: option_for_field(command, field),
-                value: value.to_string(),
+                value: readable(value),
                 rule: rule.to_owned(),
             },
             other => Self::Run(other),
@@ -100,4 +100,15 @@ fn option_for_field(command: &str, field: &str) -> String {
         plant_field => return format!("config key plant.{plant_field}"),
     };
     format!("--{option} (config key {command}.{option})")
+}
+
+/// `value` as written by a person: plain for moderate magnitudes, in exponent form for huge
+/// or tiny ones (so `1e300` is not printed with 300 digits).
+fn readable(value: f64) -> String {
+    let magnitude = value.abs();
+    if value.is_finite() && magnitude != 0.0 && !(1e-4..1e9).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        value.to_string()
+    }
 }
