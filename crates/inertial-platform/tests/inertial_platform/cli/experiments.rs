@@ -342,3 +342,26 @@ fn a_failed_rename_takes_back_the_files_already_renamed() {
     assert_eq!(left, vec!["b.txt".to_owned()], "only the blocker stays");
     std::fs::remove_dir_all(path).unwrap();
 }
+
+#[test]
+fn tune_pid_does_not_depend_on_the_thread_count() {
+    let settings = TuneSettings {
+        seeds: vec![1, 2],
+        duration_s: 6.0,
+        kp_grid: vec![0.5, 2.0],
+        ki_grid: vec![0.25],
+        kd_grid: vec![0.09, 0.18],
+        refine_budget: 8,
+        ..TuneSettings::default()
+    };
+    let with_threads = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| tune_pid(&settings).unwrap())
+    };
+    let one = with_threads(1);
+    assert!(one.best.is_some() && one.refine_evaluations > 0);
+    assert_eq!(one, with_threads(3));
+}
