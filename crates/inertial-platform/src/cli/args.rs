@@ -180,6 +180,10 @@ pub struct SimulateArgs {
     /// End of the metric window (inclusive), s [default: min(14, duration)].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub metric_end: Option<f64>,
+    /// Platform-gyro readings averaged into the bias of the gyro-integrated angle
+    /// (`mean_abs_angle_gyro_deg`) [default: 94, the readings of steps 0..93].
+    #[arg(long, value_name = "N")]
+    pub gyro_calibration_steps: Option<usize>,
     /// Write trajectory.csv, trajectory.svg, trajectory.png and summary.json into DIR
     /// (created if needed; checked for writing before the run).
     #[arg(long, value_name = "DIR")]

@@ -6,6 +6,7 @@ use super::args::SimulateArgs;
 use super::config::ConfigFile;
 use super::{CliError, Failure, TRAJECTORY_STEM, gains_of, noise_of, prepare_out};
 use crate::control::{MetricWindow, PidGains, RunSettings};
+use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{ControllerKind, ControllerSpec, SimulateSettings, simulate};
 use crate::plant::VibrationCondition;
@@ -74,6 +75,13 @@ pub fn simulate_settings(
                         .or(file.metric_end)
                         .unwrap_or(standard.end_s),
                 }
+            },
+            gyro_angle: GyroIntegratorSettings {
+                calibration_samples: args
+                    .gyro_calibration_steps
+                    .or(file.gyro_calibration_steps)
+                    .unwrap_or(GyroIntegratorSettings::default().calibration_samples),
+                ..GyroIntegratorSettings::default()
             },
             ..RunSettings::default()
         },

@@ -10,6 +10,7 @@ fn config_sets_tune_noise_and_window_settings() {
         "[tune-pid]\ninitial-step = 3.0\nmin-step = 1.1\ndivergence-angle = 12.0\n\
          growth-ratio = 1.5\nmetric-start = 4.0\nmetric-end = 10.0\nwhite-noise = \"off\"\n\
          [simulate]\nsensor-errors = \"off\"\nmetric-start = 6.0\nmetric-end = 12.0\n\
+         gyro-calibration-steps = 50\n\
          [collect]\nwhite-noise = \"off\"\nnoise = \"on\"\ndecorrelate = \"off\"\n",
     )
     .unwrap();
@@ -26,6 +27,7 @@ fn config_sets_tune_noise_and_window_settings() {
 
     let simulate = simulate_settings(&SimulateArgs::default(), &config).unwrap();
     assert!(simulate.noise.white_noise && !simulate.noise.sensor_errors);
+    assert_eq!(simulate.run.gyro_angle.calibration_samples, 50);
     assert_eq!(
         (
             simulate.run.metric_window.start_s,
