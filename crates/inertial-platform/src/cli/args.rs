@@ -134,10 +134,10 @@ pub struct SimulateArgs {
     /// Controller [default: pid].
     #[arg(long, value_enum)]
     pub controller: Option<ControllerKind>,
-    /// Vibration amplitude, deg (>= 0) [default: 8].
+    /// Vibration amplitude, deg, in [0, 90] [default: 8].
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub amplitude: Option<f64>,
-    /// Vibration frequency, Hz (>= 0) [default: 4.8].
+    /// Vibration frequency, Hz, in [0, 50] [default: 4.8].
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub frequency: Option<f64>,
     /// Vibration phase, rad [default: drawn from the seed].
@@ -146,13 +146,21 @@ pub struct SimulateArgs {
     /// Seed of the run's random draws [default: 1].
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Duration, s [default: 14]; metrics over (5, 14] s clipped to the run (the second half
-    /// for runs of 5 s or less).
+    /// Duration, s, at most 3600 [default: 14]; metrics over (5, 14] s clipped to the run
+    /// (the second half for runs of 5 s or less) unless --metric-start/--metric-end say
+    /// otherwise.
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
     #[arg(long, value_enum)]
     pub noise: Option<Switch>,
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
     /// PID proportional gain, PWM/deg [default: 0.5].
     #[arg(long, allow_negative_numbers = true)]
     pub kp: Option<f64>,
@@ -165,6 +173,17 @@ pub struct SimulateArgs {
     /// Command of the `hold` controller, PWM in [40, 60] [default: 50].
     #[arg(long, allow_negative_numbers = true)]
     pub pwm: Option<f64>,
+    /// Start of the metric window (exclusive), s [default: 5, or half the run for runs of
+    /// 5 s or less].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_start: Option<f64>,
+    /// End of the metric window (inclusive), s [default: min(14, duration)].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_end: Option<f64>,
+    /// Platform-gyro readings averaged into the bias of the gyro-integrated angle
+    /// (`mean_abs_angle_gyro_deg`) [default: 94, the readings of steps 0..93].
+    #[arg(long, value_name = "N")]
+    pub gyro_calibration_steps: Option<usize>,
     /// Write trajectory.csv, trajectory.svg, trajectory.png and summary.json into DIR
     /// (created if needed; checked for writing before the run).
     #[arg(long, value_name = "DIR")]
@@ -187,18 +206,21 @@ pub struct CollectArgs {
     #[arg(long, value_name = "FILE", conflicts_with_all = [
         "conditions", "seeds", "duration", "controller", "kp", "ki", "kd", "pwm", "gain_jitter",
         "excitation", "excitation_steps", "excitation_noise", "excitation_hold",
-        "excitation_cutoff", "excitation_start", "noise",
+        "excitation_cutoff", "excitation_start", "noise", "white_noise", "sensor_errors",
+        "decorrelate",
     ])]
     #[serde(skip)]
     pub from_metadata: Option<PathBuf>,
-    /// Vibration conditions AMPLITUDE:FREQUENCY, comma-separated [default: 8:4.8 then the grid
+    /// Vibration conditions AMPLITUDE:FREQUENCY (deg in [0, 90], Hz in [0, 50]),
+    /// comma-separated [default: 8:4.8 then the grid
     /// {4,6,8,10} x {2.4,3.2,4.8,6.4}, 16 conditions].
     #[arg(long, value_name = "A:F,...", value_delimiter = ',')]
     pub conditions: Option<Vec<ConditionArg>>,
     /// Seeds, comma-separated; one run per condition and seed [default: 1,2,3,4].
     #[arg(long, value_name = "S,...", value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
-    /// Duration of each run, s [default: 14].
+    /// Duration of each run, s, at most 3600; conditions x seeds x steps at most 5,000,000
+    /// rows [default: 14].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Controller [default: pid].
@@ -242,28 +264,48 @@ pub struct CollectArgs {
     /// Gyro noise and sensor errors [default: on].
     #[arg(long, value_enum)]
     pub noise: Option<Switch>,
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
+    /// Own random draws per condition: each run's draws come from a hash of its seed and
+    /// condition; `off` uses the seed itself, so runs with one seed share noise, phase,
+    /// jitter and excitation across conditions [default: on].
+    #[arg(long, value_enum)]
+    pub decorrelate: Option<Switch>,
 }
 
 /// Options of `tune-pid` (and the `[tune-pid]` config section).
 #[derive(Debug, Clone, Default, Args, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct TuneArgs {
-    /// Vibration amplitude, deg [default: 8].
+    /// Vibration amplitude, deg, in [0, 90] [default: 8].
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub amplitude: Option<f64>,
-    /// Vibration frequency, Hz [default: 4.8].
+    /// Vibration frequency, Hz, in [0, 50] [default: 4.8].
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub frequency: Option<f64>,
-    /// Seeds averaged over, comma-separated [default: 1,2,3].
+    /// Seeds averaged over, comma-separated, at most 100 [default: 1,2,3].
     #[arg(long, value_name = "S,...", value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
-    /// Duration of each run, s (> 5) [default: 14].
+    /// Duration of each run, s, in (5, 3600] [default: 14].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
     #[arg(long, value_enum)]
     pub noise: Option<Switch>,
-    /// Coarse grid of Kp, comma-separated [default: 0.25,0.5,1,2,4].
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
+    /// Coarse grid of Kp, comma-separated; the three grids make at most 10000 points
+    /// [default: 0.25,0.5,1,2,4].
     #[arg(
         long,
         value_name = "G,...",
@@ -287,12 +329,32 @@ pub struct TuneArgs {
         allow_negative_numbers = true
     )]
     pub kd_grid: Option<Vec<f64>>,
-    /// Most gain sets the refinement after the grid may evaluate [default: 100].
+    /// Most gain sets the refinement after the grid may evaluate, at most 10000
+    /// [default: 100].
     #[arg(long, value_name = "N")]
     pub budget: Option<usize>,
     /// Largest accepted saturated fraction of the PWM, per seed [default: 0.01].
     #[arg(long, value_name = "FRACTION", allow_negative_numbers = true)]
     pub max_saturation: Option<f64>,
+    /// First multiplicative step of the refinement, > 1 [default: 2].
+    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    pub initial_step: Option<f64>,
+    /// The refinement stops below this step factor, > 1 [default: 1.02].
+    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    pub min_step: Option<f64>,
+    /// An |angle| above this in the metric window marks gains unstable, deg [default: 20].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub divergence_angle: Option<f64>,
+    /// Largest accepted ratio of the mean |theta| in the window's last quarter to its first
+    /// quarter [default: 2].
+    #[arg(long, value_name = "RATIO", allow_negative_numbers = true)]
+    pub growth_ratio: Option<f64>,
+    /// Start of the metric window (exclusive), s [default: 5].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_start: Option<f64>,
+    /// End of the metric window (inclusive), s [default: 14].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_end: Option<f64>,
     /// Print the outcome as one JSON object on the last line of stdout.
     #[arg(long)]
     #[serde(default)]

@@ -51,7 +51,7 @@ impl CliError {
         match error {
             crate::Error::InvalidParameter { field, value, rule } => Self::InvalidValue {
                 option: option_for_field(command, field),
-                value: value.to_string(),
+                value: readable(value),
                 rule: rule.to_owned(),
             },
             other => Self::Run(other),
@@ -59,15 +59,23 @@ impl CliError {
     }
 }
 
-/// The option (and config key) that sets a settings field.
+/// The option (and config key) of `command` that sets a settings field.
 fn option_for_field(command: &str, field: &str) -> String {
+    let collect = command == "collect";
     let option = match field {
+        // collect takes its conditions as one list, not per-condition options.
+        "condition.amplitude_deg" | "condition.frequency_hz" if collect => "conditions",
+        "collect.rows" => {
+            return "--conditions, --seeds and --duration (config keys collect.conditions, \
+                    collect.seeds, collect.duration)"
+                .to_owned();
+        }
         "condition.amplitude_deg" => "amplitude",
         "condition.frequency_hz" => "frequency",
         "condition.phase_rad" => "phase",
-        "duration_s" | "tune_pid.duration_s" | "metric_window.start_s" | "metric_window.end_s" => {
-            "duration"
-        }
+        "duration_s" | "tune_pid.duration_s" => "duration",
+        "metric_window.start_s" => "metric-start",
+        "metric_window.end_s" => "metric-end",
         "gains.kp" => "kp",
         "gains.ki" => "ki",
         "gains.kd" => "kd",
@@ -83,8 +91,24 @@ fn option_for_field(command: &str, field: &str) -> String {
         "tune_pid.kp_grid" => "kp-grid",
         "tune_pid.ki_grid" => "ki-grid",
         "tune_pid.kd_grid" => "kd-grid",
+        "tune_pid.refine_budget" => "budget",
         "tune_pid.max_saturated_fraction" => "max-saturation",
+        "tune_pid.initial_step_factor" => "initial-step",
+        "tune_pid.min_step_factor" => "min-step",
+        "tune_pid.divergence_angle_deg" => "divergence-angle",
+        "tune_pid.growth_ratio" => "growth-ratio",
         plant_field => return format!("config key plant.{plant_field}"),
     };
     format!("--{option} (config key {command}.{option})")
+}
+
+/// `value` as written by a person: plain for moderate magnitudes, in exponent form for huge
+/// or tiny ones (so `1e300` is not printed with 300 digits).
+fn readable(value: f64) -> String {
+    let magnitude = value.abs();
+    if value.is_finite() && magnitude != 0.0 && !(1e-4..1e9).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        value.to_string()
+    }
 }

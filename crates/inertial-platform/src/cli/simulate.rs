@@ -5,12 +5,13 @@ use std::io::Write;
 use super::args::SimulateArgs;
 use super::config::ConfigFile;
 use super::{CliError, Failure, TRAJECTORY_STEM, gains_of, noise_of, prepare_out};
-use crate::control::{PidGains, RunSettings};
+use crate::control::{MetricWindow, PidGains, RunSettings};
+use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{ControllerKind, ControllerSpec, SimulateSettings, simulate};
 use crate::plant::VibrationCondition;
 use crate::report::summary::RunSummary;
-use crate::report::{csv, plot};
+use crate::report::{Staged, csv, plot};
 
 /// The settings of `simulate` from the command line over the config file.
 pub fn simulate_settings(
@@ -53,12 +54,35 @@ pub fn simulate_settings(
     let settings = SimulateSettings {
         plant: config.plant,
         condition,
-        noise: noise_of(args.noise.or(file.noise)),
+        noise: noise_of(
+            args.noise.or(file.noise),
+            args.white_noise.or(file.white_noise),
+            args.sensor_errors.or(file.sensor_errors),
+        ),
         seed: args.seed.or(file.seed).unwrap_or(defaults.seed),
         controller,
         run: RunSettings {
             duration_s,
-            metric_window: metric_window_for(duration_s),
+            metric_window: {
+                let standard = metric_window_for(duration_s);
+                MetricWindow {
+                    start_s: args
+                        .metric_start
+                        .or(file.metric_start)
+                        .unwrap_or(standard.start_s),
+                    end_s: args
+                        .metric_end
+                        .or(file.metric_end)
+                        .unwrap_or(standard.end_s),
+                }
+            },
+            gyro_angle: GyroIntegratorSettings {
+                calibration_samples: args
+                    .gyro_calibration_steps
+                    .or(file.gyro_calibration_steps)
+                    .unwrap_or(GyroIntegratorSettings::default().calibration_samples),
+                ..GyroIntegratorSettings::default()
+            },
             ..RunSettings::default()
         },
     };
@@ -79,9 +103,14 @@ pub(crate) fn run(
     let result = simulate(&settings).map_err(CliError::Run)?;
     let summary = RunSummary::new(&result);
     if let Some(dir) = &dir {
-        let csv_path = dir.write_atomic(&format!("{TRAJECTORY_STEM}.csv"), |w| {
+        // Every file goes to a temporary name first; all are renamed only when all are
+        // complete, so a failure leaves no trajectory without its plots or summary.
+        let csv_name = format!("{TRAJECTORY_STEM}.csv");
+        let mut staged = Staged::default();
+        let csv_temp = dir.write_temp(&csv_name, |w| {
             csv::write_trajectory(w, &result.run.trajectory)
         })?;
+        staged.push(csv_temp, &csv_name);
         let title = format!(
             "{} at A = {} deg, f = {} Hz, seed {}",
             result.controller,
@@ -89,11 +118,20 @@ pub(crate) fn run(
             result.condition.frequency_hz,
             result.seed
         );
-        let (svg, png) = plot::write_plots(dir, TRAJECTORY_STEM, &title, &result.run.trajectory)?;
-        let summary_path = dir.write_atomic("summary.json", |w| {
-            writeln!(w, "{}", summary.to_json_line())
-        })?;
-        for path in [csv_path, svg, png, summary_path] {
+        plot::stage_plots(
+            dir,
+            &mut staged,
+            TRAJECTORY_STEM,
+            &title,
+            &result.run.trajectory,
+        )?;
+        let summary_temp = dir
+            .write_temp("summary.json", |w| {
+                writeln!(w, "{}", summary.to_json_line())
+            })
+            .inspect_err(|_| staged.discard())?;
+        staged.push(summary_temp, "summary.json");
+        for path in dir.commit_all(staged)? {
             eprintln!("wrote {}", path.display());
         }
     }

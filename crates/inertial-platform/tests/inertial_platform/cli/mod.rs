@@ -1,0 +1,9 @@
+//! Tests of the `inertial-platform` command (runs the built binary).
+
+mod collect;
+pub mod common;
+mod config;
+mod errors;
+mod experiments;
+mod simulate;
+mod tune_pid;
