@@ -23,15 +23,17 @@ pub(crate) const MAX_TREE_NODES: usize = u16::MAX as usize + 1;
 
 /// A node in 8 bytes: where its code sits in a row group's codes (`slot * LANES`), the code
 /// threshold (go right when `code > thr`), and the tree-local index of its left child (the right
-/// child is `left + 1`).
+/// child is `left + 1`). Aligned to 8 bytes so a node index scales by the addressing mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(C, align(8))]
 pub(crate) struct CompactNode {
     /// `slot * LANES`: the offset of the node's code in lane-interleaved group codes.
     pub code: u16,
     /// Go right when the code is greater; [`NEVER_RIGHT`] for a leaf.
     pub thr: u16,
-    /// Tree-local index of the left child; a leaf's own index.
-    pub left: u32,
+    /// Tree-local index of the left child; a leaf's own index. 16 bits, so `left + 1` is below
+    /// [`ROW_WINDOW`] by its type and the row walk needs no index mask.
+    pub left: u16,
 }
 
 /// Up to [`LANES`] trees walked together for one row (used for the rows left over after the
@@ -49,13 +51,16 @@ pub(crate) struct TreeGroup {
 /// All trees of a model as compact nodes.
 ///
 /// Index bounds are proven rather than checked in the walk: every tree is read through a window
-/// of `NW` nodes starting at its first node (`NW` a power of two at least as large as every
-/// tree, the node array padded at the end), and a row group's codes through a window of `CW`
-/// codes; node indices are masked by `NW - 1`, which never changes a valid index, and code
-/// indices are bounded by their type (see `code_index`).
+/// of nodes starting at its first node (the node array padded at the end), and a row group's
+/// codes through a window of `CW` codes. The row walk's window holds [`ROW_WINDOW`] nodes, so
+/// `left + (code > thr)` is in bounds by its type; the single-row walks use a window of `NW`
+/// nodes (a power of two at least as large as every tree) and mask node indices by `NW - 1`,
+/// which never changes a valid index. Code indices are bounded by their type (see
+/// `code_index`).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Forest {
-    /// The nodes of all trees, each tree breadth-first, padded by up to one window at the end.
+    /// The nodes of all trees, each tree breadth-first, padded at the end so that a window of
+    /// [`ROW_WINDOW`] nodes fits from every tree's first node.
     pub nodes: Vec<CompactNode>,
     /// Leaf value per node (0 for internal nodes and padding).
     pub values: Vec<f64>,
@@ -105,14 +110,16 @@ impl Forest {
         };
         let total: usize = trees.iter().map(|t| 2 * t.num_internal() + 1).sum();
         let last = trees.last().map_or(0, |t| 2 * t.num_internal() + 1);
-        let padded = total - last + node_window;
+        // The row walk reads every tree through a window of ROW_WINDOW nodes.
+        let padded = total - last + node_window.max(ROW_WINDOW);
+        // Positions are below MAX_TREE_NODES (checked above), so they fit 16 bits.
         let leaf = |pos: u32| CompactNode {
             code: 0,
             thr: NEVER_RIGHT,
-            left: pos,
+            left: pos as u16,
         };
         let mut nodes = vec![CompactNode::default(); padded];
-        let mut values = vec![0.0; padded];
+        let mut values = vec![0.0; total];
         let mut bases = Vec::with_capacity(trees.len());
         let mut depths = Vec::with_capacity(trees.len());
         let mut queue = std::collections::VecDeque::new();
@@ -133,7 +140,11 @@ impl Forest {
                     let (slot, thr) = codes[n];
                     // slot < MAX_SLOTS, checked by the caller, so the offset fits 16 bits.
                     let code = (slot as usize * LANES) as u16;
-                    tree_nodes[pos as usize] = CompactNode { code, thr, left };
+                    tree_nodes[pos as usize] = CompactNode {
+                        code,
+                        thr,
+                        left: left as u16,
+                    };
                     queue.push_back((tree.left_child[n], left, level + 1));
                     queue.push_back((tree.right_child[n], left + 1, level + 1));
                 } else {
@@ -239,12 +250,12 @@ impl Forest {
         let full = rows / LANES * LANES;
         if full > 0 {
             for (t, &depth) in self.depths.iter().enumerate() {
-                let nodes = self.node_window::<NW>(t);
+                let nodes = self.node_window::<ROW_WINDOW>(t);
                 let values = &self.values[self.bases[t]..];
                 for (g, sums) in out[..full].chunks_exact_mut(LANES).enumerate() {
                     let leaves = walk_rows(nodes, code_window(g * group_len), depth);
                     for (sum, leaf) in sums.iter_mut().zip(leaves) {
-                        *sum += values[leaf as usize];
+                        *sum += values[leaf];
                     }
                 }
             }
@@ -286,6 +297,10 @@ impl Forest {
     }
 }
 
+/// Node window of the row walk: any 16-bit left child plus one, so `left + (code > thr)` is in
+/// bounds by its type.
+const ROW_WINDOW: usize = MAX_TREE_NODES + 1;
+
 /// Node window of models whose trees have at most 512 nodes (256 leaves).
 const SMALL_TREE: usize = 512;
 /// A tree group's window in [`Forest::grouped`].
@@ -312,19 +327,21 @@ fn code_index<const CW: usize>(code: u16, lane: usize) -> usize {
 }
 
 /// Walk the [`LANES`] rows of a group `depth` levels down one tree; lane `l` reads its codes at
-/// `node.code + l`. The masks never change a valid index; they let the compiler drop bounds checks.
+/// `node.code + l`. Node indices are `u16 + bool`, below [`ROW_WINDOW`] by their types, so the
+/// compiler drops the bounds checks without a mask.
 #[inline(always)]
-fn walk_rows<const NW: usize, const CW: usize>(
-    nodes: &[CompactNode; NW],
+fn walk_rows<const CW: usize>(
+    nodes: &[CompactNode; ROW_WINDOW],
     codes: &[u16; CW],
     depth: u32,
-) -> [u32; LANES] {
-    let mut cur = [0u32; LANES];
+) -> [usize; LANES] {
+    // usize lanes: the index needs no zero extension between levels.
+    let mut cur = [0usize; LANES];
     for _ in 0..depth {
         for (lane, c) in cur.iter_mut().enumerate() {
-            let node = nodes[*c as usize & (NW - 1)];
-            let code = codes[code_index::<CW>(node.code, lane)];
-            *c = node.left + u32::from(code > node.thr);
+            let node = &nodes[*c];
+            let right = codes[code_index::<CW>(node.code, lane)] > node.thr;
+            *c = usize::from(node.left) + usize::from(right);
         }
     }
     cur
@@ -342,7 +359,7 @@ fn walk_group<const CW: usize>(
         for (lane, c) in cur.iter_mut().enumerate() {
             let node = nodes[lane * SMALL_TREE + (*c as usize & (SMALL_TREE - 1))];
             let code = codes[code_index::<CW>(node.code, 0)];
-            *c = node.left + u32::from(code > node.thr);
+            *c = u32::from(node.left) + u32::from(code > node.thr);
         }
     }
     cur
@@ -361,7 +378,7 @@ fn walk_trees<const NW: usize, const CW: usize>(
         for (tree_nodes, c) in nodes.iter().zip(cur.iter_mut()) {
             let node = tree_nodes[*c as usize & (NW - 1)];
             let code = codes[code_index::<CW>(node.code, 0)];
-            *c = node.left + u32::from(code > node.thr);
+            *c = u32::from(node.left) + u32::from(code > node.thr);
         }
     }
     cur

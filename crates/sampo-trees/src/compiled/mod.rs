@@ -11,12 +11,13 @@
 //!   the split's default direction falls out of the comparison. NaN (outside missing type NaN)
 //!   and values with `|x| <= 1e-35` are binned as 0, as LightGBM's predictor does.
 //! - a **compact forest**: 8-byte nodes (code offset `u16`, code threshold `u16`, left child
-//!   `u32`; the right child is `left + 1`), trees laid out breadth-first. A batch walks each tree
+//!   `u16`, padding; the right child is `left + 1`), trees laid out breadth-first. A batch walks each tree
 //!   level by level with `node = left + (code > threshold)`, no data-dependent branch; leaves
 //!   point to themselves, so every walk runs exactly the tree's depth. Eight walks run in
 //!   lockstep (eight rows through one tree, or for the last rows of a batch, one row through
 //!   eight trees) so their memory loads overlap, and fixed-size windows over the nodes and codes
-//!   let the compiler drop bounds checks (six instructions per node step). Tree outputs are added
+//!   let the compiler drop bounds checks (five instructions per node step in the row walk,
+//!   whose node window of 65,537 nodes costs 512 KiB of padding per model). Tree outputs are added
 //!   in model order, starting from 0.0, then averaged and transformed exactly as the reference
 //!   does. The walk's cost grows with each tree's depth (its longest path), not with the path a
 //!   row takes: on very unbalanced trees whose rows mostly end high up, the reference evaluator
