@@ -406,8 +406,11 @@ where
         for k in 0..horizon {
             // Gather the inputs of step k (n_u is tiny and this is the hot path).
             if n_u == 1 {
-                for (c, &u) in controls.iter_mut().zip(samples[k..].iter().step_by(d)) {
-                    *c = u;
+                // One input per step: element k of each sample row (`k < horizon == d`).
+                for (c, row) in controls.iter_mut().zip(samples.chunks_exact(d)) {
+                    if let Some(&u) = row.get(k) {
+                        *c = u;
+                    }
                 }
             } else {
                 for (c, row) in controls.chunks_exact_mut(n_u).zip(samples.chunks_exact(d)) {
