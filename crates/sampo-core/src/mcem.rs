@@ -597,9 +597,11 @@ impl<W: Weighting> McEm<W> {
                 m,
                 &mut ws.sorted_weights[..valid_count],
             );
-            ws.weights.fill(0.0);
+            let weights = &mut ws.weights[..];
+            weights.fill(0.0);
             for (&w, &key) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
-                ws.weights[key as u32 as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
+                // Finite and positive (NaN fails both comparisons).
+                weights[key as u32 as usize] = if w > 0.0 && w < f64::INFINITY { w } else { 0.0 };
             }
             outcome.best_cost = ws.sorted_costs[0];
             // The tail is not sorted, so the mean is a plain (deterministic) sum.
