@@ -57,14 +57,25 @@ impl SampleRng {
         if x.abs() < X[layer + 1] {
             return x;
         }
-        self.normal_outside_rectangle(layer, x)
+        // The state goes by value so that the hot path keeps it in a register (a `&mut self`
+        // call would pin it to memory for every draw).
+        let (z, state) = Self::normal_outside_rectangle(self.state, layer, x);
+        self.state = state;
+        z
     }
 
     /// The rare paths of [`SampleRng::standard_normal`]: the wedge test of `layer` for the
     /// candidate `x`, the tail of the base layer, or a new draw.
     #[cold]
     #[inline(never)]
-    fn normal_outside_rectangle(&mut self, mut layer: usize, mut x: f64) -> f64 {
+    fn normal_outside_rectangle(state: u64, layer: usize, x: f64) -> (f64, u64) {
+        let mut rng = Self { state };
+        let z = rng.outside_rectangle(layer, x);
+        (z, rng.state)
+    }
+
+    /// The body of [`SampleRng::normal_outside_rectangle`].
+    fn outside_rectangle(&mut self, mut layer: usize, mut x: f64) -> f64 {
         use ziggurat_tables::{F, R, X};
         loop {
             if layer == 0 {
