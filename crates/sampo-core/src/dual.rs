@@ -214,20 +214,29 @@ pub(crate) fn penalty_and_violation(
     let mut plain = [0.0; LANES];
     let mut rows = row.chunks_exact(LANES);
     if any_positive {
-        let mut nus = multipliers.chunks_exact(LANES);
-        for (c, nu) in rows.by_ref().zip(nus.by_ref()) {
-            for l in 0..LANES {
-                let v = c[l].max(0.0);
-                violation[l] += v;
-                penalty[l] += nu[l] * v;
-                plain[l] += c[l];
+        // Component `i` goes to lane `i % LANES`; four per trip halves the loop overhead.
+        let n = row.len().min(multipliers.len());
+        let (row, nus) = (&row[..n], &multipliers[..n]);
+        let mut quads = row.chunks_exact(2 * LANES);
+        let mut nu_quads = nus.chunks_exact(2 * LANES);
+        for (c, nu) in quads.by_ref().zip(nu_quads.by_ref()) {
+            for i in 0..2 * LANES {
+                let v = c[i].max(0.0);
+                violation[i % LANES] += v;
+                penalty[i % LANES] += nu[i] * v;
+                plain[i % LANES] += c[i];
             }
         }
-        for (l, (&c, nu)) in rows.remainder().iter().zip(nus.remainder()).enumerate() {
+        for (i, (&c, nu)) in quads
+            .remainder()
+            .iter()
+            .zip(nu_quads.remainder())
+            .enumerate()
+        {
             let v = c.max(0.0);
-            violation[l] += v;
-            penalty[l] += nu * v;
-            plain[l] += c;
+            violation[i % LANES] += v;
+            penalty[i % LANES] += nu * v;
+            plain[i % LANES] += c;
         }
     } else {
         for c in rows.by_ref() {
