@@ -253,9 +253,11 @@ fn weighted_scatter<const D: usize>(
         for i in 0..D {
             dev[i] = row[i] - mean[i];
         }
+        // Whole rows (vectorisable); only the lower triangle is read below, each entry summed
+        // over the samples in the same order.
         for i in 0..D {
             let wi = w * dev[i];
-            for j in 0..=i {
+            for j in 0..D {
                 acc[i][j] += wi * dev[j];
             }
         }
