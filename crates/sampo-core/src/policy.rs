@@ -459,7 +459,7 @@ fn cholesky_lower(a: &[f64], jitter: f64, l: &mut [f64], d: usize) -> bool {
 }
 
 /// `out = mean + L z` for `z = out` (length `D`), `L` lower triangular with its rows packed
-/// back to back. Each row sums `l_i0 z_0 + l_i1 z_1 + ...` from 0 in that order.
+/// back to back. Each row sums `l_i0 z_0 + l_i1 z_1 + ...` from the left, in that order.
 #[inline(always)]
 fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]) -> bool {
     let (Some(packed), Some(mean), Some(out)) = (
@@ -473,8 +473,11 @@ fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]
     z.copy_from_slice(out);
     let mut start = 0;
     for i in 0..D {
-        let mut acc = 0.0;
-        for j in 0..=i {
+        // Starting from the first product saves an add per row. The loop for larger sizes
+        // starts from 0.0: the same bits, since `0.0 + x == x` for every `x` but `-0.0`, and
+        // the diagonal term `l_ii z_i` is nonzero unless the draw `z_i` is exactly zero.
+        let mut acc = packed[start] * z[0];
+        for j in 1..=i {
             acc += packed[start + j] * z[j];
         }
         out[i] = mean[i] + acc;
