@@ -185,28 +185,6 @@ fn weight_sums(weights: &[f64], active: &mut Vec<usize>) -> WeightSums {
     s
 }
 
-/// Weighted mean of the active rows of `samples` into `mean`.
-fn weighted_mean(samples: &[f64], weights: &[f64], active: &[usize], sum: f64, mean: &mut [f64]) {
-    let d = mean.len();
-    mean.fill(0.0);
-    for &m in active {
-        let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
-        for (mu, &u) in mean.iter_mut().zip(row) {
-            *mu += w * u;
-        }
-    }
-    for mu in mean.iter_mut() {
-        *mu /= sum;
-    }
-}
-
-/// The paper's `H = sum w / ((sum w)^2 - sum w^2)`, or `None` when it is undefined (fewer than
-/// two effective samples).
-pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
-    let denom = sum * sum - sum_sq;
-    (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
-}
-
 /// Calls `f::<D>(args)` for `D = d` when `d <= 12` (the sizes that get fully unrolled code);
 /// otherwise evaluates to `false`.
 macro_rules! by_size {
@@ -227,6 +205,63 @@ macro_rules! by_size {
             _ => false,
         }
     };
+}
+
+/// Weighted mean of the active rows of `samples` into `mean`.
+fn weighted_mean(samples: &[f64], weights: &[f64], active: &[usize], sum: f64, mean: &mut [f64]) {
+    let d = mean.len();
+    if by_size!(
+        d,
+        weighted_mean_fixed,
+        (samples, weights, active, sum, &mut *mean)
+    ) {
+        return;
+    }
+    mean.fill(0.0);
+    for &m in active {
+        let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
+        for (mu, &u) in mean.iter_mut().zip(row) {
+            *mu += w * u;
+        }
+    }
+    for mu in mean.iter_mut() {
+        *mu /= sum;
+    }
+}
+
+/// [`weighted_mean`] for a fixed size `D` (the same sums in the same order, in registers).
+/// Returns `false` (and writes nothing) if a slice is too short.
+#[inline(always)]
+fn weighted_mean_fixed<const D: usize>(
+    samples: &[f64],
+    weights: &[f64],
+    active: &[usize],
+    sum: f64,
+    mean: &mut [f64],
+) -> bool {
+    let Some(mean) = mean.get_mut(..D) else {
+        return false;
+    };
+    let mut acc = [0.0; D];
+    for &m in active {
+        let (Some(row), Some(&w)) = (samples.get(m * D..(m + 1) * D), weights.get(m)) else {
+            return false;
+        };
+        for (a, &u) in acc.iter_mut().zip(row) {
+            *a += w * u;
+        }
+    }
+    for (mu, a) in mean.iter_mut().zip(acc) {
+        *mu = a / sum;
+    }
+    true
+}
+
+/// The paper's `H = sum w / ((sum w)^2 - sum w^2)`, or `None` when it is undefined (fewer than
+/// two effective samples).
+pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
+    let denom = sum * sum - sum_sq;
+    (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
 }
 
 /// The weighted scatter `H sum_m w_m (u_m - mean)(u_m - mean)^T` of the active rows into the
