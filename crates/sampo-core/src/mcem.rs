@@ -406,8 +406,11 @@ where
         for k in 0..horizon {
             // Gather the inputs of step k (n_u is tiny and this is the hot path).
             if n_u == 1 {
-                for (c, &u) in controls.iter_mut().zip(samples[k..].iter().step_by(d)) {
-                    *c = u;
+                // One input per step: element k of each sample row (`k < horizon == d`).
+                for (c, row) in controls.iter_mut().zip(samples.chunks_exact(d)) {
+                    if let Some(&u) = row.get(k) {
+                        *c = u;
+                    }
                 }
             } else {
                 for (c, row) in controls.chunks_exact_mut(n_u).zip(samples.chunks_exact(d)) {
@@ -594,9 +597,11 @@ impl<W: Weighting> McEm<W> {
                 m,
                 &mut ws.sorted_weights[..valid_count],
             );
-            ws.weights.fill(0.0);
+            let weights = &mut ws.weights[..];
+            weights.fill(0.0);
             for (&w, &key) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
-                ws.weights[key as u32 as usize] = if w.is_finite() && w > 0.0 { w } else { 0.0 };
+                // Finite and positive (NaN fails both comparisons).
+                weights[key as u32 as usize] = if w > 0.0 && w < f64::INFINITY { w } else { 0.0 };
             }
             outcome.best_cost = ws.sorted_costs[0];
             // The tail is not sorted, so the mean is a plain (deterministic) sum.

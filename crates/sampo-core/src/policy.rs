@@ -185,28 +185,6 @@ fn weight_sums(weights: &[f64], active: &mut Vec<usize>) -> WeightSums {
     s
 }
 
-/// Weighted mean of the active rows of `samples` into `mean`.
-fn weighted_mean(samples: &[f64], weights: &[f64], active: &[usize], sum: f64, mean: &mut [f64]) {
-    let d = mean.len();
-    mean.fill(0.0);
-    for &m in active {
-        let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
-        for (mu, &u) in mean.iter_mut().zip(row) {
-            *mu += w * u;
-        }
-    }
-    for mu in mean.iter_mut() {
-        *mu /= sum;
-    }
-}
-
-/// The paper's `H = sum w / ((sum w)^2 - sum w^2)`, or `None` when it is undefined (fewer than
-/// two effective samples).
-pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
-    let denom = sum * sum - sum_sq;
-    (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
-}
-
 /// Calls `f::<D>(args)` for `D = d` when `d <= 12` (the sizes that get fully unrolled code);
 /// otherwise evaluates to `false`.
 macro_rules! by_size {
@@ -227,6 +205,63 @@ macro_rules! by_size {
             _ => false,
         }
     };
+}
+
+/// Weighted mean of the active rows of `samples` into `mean`.
+fn weighted_mean(samples: &[f64], weights: &[f64], active: &[usize], sum: f64, mean: &mut [f64]) {
+    let d = mean.len();
+    if by_size!(
+        d,
+        weighted_mean_fixed,
+        (samples, weights, active, sum, &mut *mean)
+    ) {
+        return;
+    }
+    mean.fill(0.0);
+    for &m in active {
+        let (row, w) = (&samples[m * d..(m + 1) * d], weights[m]);
+        for (mu, &u) in mean.iter_mut().zip(row) {
+            *mu += w * u;
+        }
+    }
+    for mu in mean.iter_mut() {
+        *mu /= sum;
+    }
+}
+
+/// [`weighted_mean`] for a fixed size `D` (the same sums in the same order, in registers).
+/// Returns `false` (and writes nothing) if a slice is too short.
+#[inline(always)]
+fn weighted_mean_fixed<const D: usize>(
+    samples: &[f64],
+    weights: &[f64],
+    active: &[usize],
+    sum: f64,
+    mean: &mut [f64],
+) -> bool {
+    let Some(mean) = mean.get_mut(..D) else {
+        return false;
+    };
+    let mut acc = [0.0; D];
+    for &m in active {
+        let (Some(row), Some(&w)) = (samples.get(m * D..(m + 1) * D), weights.get(m)) else {
+            return false;
+        };
+        for (a, &u) in acc.iter_mut().zip(row) {
+            *a += w * u;
+        }
+    }
+    for (mu, a) in mean.iter_mut().zip(acc) {
+        *mu = a / sum;
+    }
+    true
+}
+
+/// The paper's `H = sum w / ((sum w)^2 - sum w^2)`, or `None` when it is undefined (fewer than
+/// two effective samples).
+pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
+    let denom = sum * sum - sum_sq;
+    (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
 }
 
 /// The weighted scatter `H sum_m w_m (u_m - mean)(u_m - mean)^T` of the active rows into the
@@ -253,9 +288,11 @@ fn weighted_scatter<const D: usize>(
         for i in 0..D {
             dev[i] = row[i] - mean[i];
         }
+        // Whole rows (vectorisable); only the lower triangle is read below, each entry summed
+        // over the samples in the same order.
         for i in 0..D {
             let wi = w * dev[i];
-            for j in 0..=i {
+            for j in 0..D {
                 acc[i][j] += wi * dev[j];
             }
         }
@@ -457,7 +494,7 @@ fn cholesky_lower(a: &[f64], jitter: f64, l: &mut [f64], d: usize) -> bool {
 }
 
 /// `out = mean + L z` for `z = out` (length `D`), `L` lower triangular with its rows packed
-/// back to back. Each row sums `l_i0 z_0 + l_i1 z_1 + ...` from 0 in that order.
+/// back to back. Each row sums `l_i0 z_0 + l_i1 z_1 + ...` from the left, in that order.
 #[inline(always)]
 fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]) -> bool {
     let (Some(packed), Some(mean), Some(out)) = (
@@ -471,8 +508,11 @@ fn add_lower_times<const D: usize>(packed: &[f64], mean: &[f64], out: &mut [f64]
     z.copy_from_slice(out);
     let mut start = 0;
     for i in 0..D {
-        let mut acc = 0.0;
-        for j in 0..=i {
+        // Starting from the first product saves an add per row. The loop for larger sizes
+        // starts from 0.0: the same bits, since `0.0 + x == x` for every `x` but `-0.0`, and
+        // the diagonal term `l_ii z_i` is nonzero unless the draw `z_i` is exactly zero.
+        let mut acc = packed[start] * z[0];
+        for j in 1..=i {
             acc += packed[start + j] * z[j];
         }
         out[i] = mean[i] + acc;
