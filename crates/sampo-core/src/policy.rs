@@ -264,6 +264,40 @@ pub fn h_factor(sum: f64, sum_sq: f64) -> Option<f64> {
     (denom > 1e-12 * sum * sum && denom.is_finite()).then(|| sum / denom)
 }
 
+/// The start of both Gaussians' fit (eq. 9): weight sums, effective sample size, the weighted
+/// mean (written into `mean`) and the H factor. `Ok((report, h, positive))` carries on with the
+/// covariance over the `positive` indices now at the front of `active`; `Err(report)` is a
+/// degenerate fit (no usable weight, or fewer than two), whose mean is left as it was or as
+/// far as it could be updated.
+fn fit_mean(
+    samples: &[f64],
+    weights: &[f64],
+    active: &mut Vec<usize>,
+    mean: &mut [f64],
+) -> std::result::Result<(FitReport, f64, usize), FitReport> {
+    let sums = weight_sums(weights, active);
+    let mut report = FitReport {
+        effective_samples: if sums.sum_sq > 0.0 {
+            sums.sum * sums.sum / sums.sum_sq
+        } else {
+            0.0
+        },
+        h_factor: f64::NAN,
+        ..FitReport::default()
+    };
+    if sums.positive == 0 || !sums.sum.is_finite() {
+        report.degenerate = true;
+        return Err(report);
+    }
+    weighted_mean(samples, weights, &active[..sums.positive], sums.sum, mean);
+    let Some(h) = h_factor(sums.sum, sums.sum_sq).filter(|_| sums.positive >= 2) else {
+        report.degenerate = true;
+        return Err(report);
+    };
+    report.h_factor = h;
+    Ok((report, h, sums.positive))
+}
+
 /// The weighted scatter `H sum_m w_m (u_m - mean)(u_m - mean)^T` of the active rows into the
 /// row-major `D x D` matrix `out` (both triangles), for a fixed `D`. Returns `false` (and writes
 /// nothing) if a slice is too short.
@@ -599,27 +633,12 @@ impl Policy for FullGaussian {
 
     fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport {
         let d = self.mean.len();
-        let sums = weight_sums(weights, &mut self.active);
-        let active = &self.active[..sums.positive];
-        let mut report = FitReport {
-            effective_samples: if sums.sum_sq > 0.0 {
-                sums.sum * sums.sum / sums.sum_sq
-            } else {
-                0.0
-            },
-            h_factor: f64::NAN,
-            ..FitReport::default()
-        };
-        if sums.positive == 0 || !sums.sum.is_finite() {
-            report.degenerate = true;
-            return report;
-        }
-        weighted_mean(samples, weights, active, sums.sum, &mut self.mean);
-        let Some(h) = h_factor(sums.sum, sums.sum_sq).filter(|_| sums.positive >= 2) else {
-            report.degenerate = true;
-            return report;
-        };
-        report.h_factor = h;
+        let (mut report, h, positive) =
+            match fit_mean(samples, weights, &mut self.active, &mut self.mean) {
+                Ok(fitted) => fitted,
+                Err(degenerate) => return degenerate,
+            };
+        let active = &self.active[..positive];
         let (mean, scratch) = (&self.mean[..], &mut self.scratch[..]);
         let scattered = by_size!(
             d,
@@ -772,27 +791,12 @@ impl Policy for DiagonalGaussian {
 
     fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport {
         let d = self.mean.len();
-        let sums = weight_sums(weights, &mut self.active);
-        let active = &self.active[..sums.positive];
-        let mut report = FitReport {
-            effective_samples: if sums.sum_sq > 0.0 {
-                sums.sum * sums.sum / sums.sum_sq
-            } else {
-                0.0
-            },
-            h_factor: f64::NAN,
-            ..FitReport::default()
-        };
-        if sums.positive == 0 || !sums.sum.is_finite() {
-            report.degenerate = true;
-            return report;
-        }
-        weighted_mean(samples, weights, active, sums.sum, &mut self.mean);
-        let Some(h) = h_factor(sums.sum, sums.sum_sq).filter(|_| sums.positive >= 2) else {
-            report.degenerate = true;
-            return report;
-        };
-        report.h_factor = h;
+        let (report, h, positive) =
+            match fit_mean(samples, weights, &mut self.active, &mut self.mean) {
+                Ok(fitted) => fitted,
+                Err(degenerate) => return degenerate,
+            };
+        let active = &self.active[..positive];
         for i in 0..d {
             let mut acc = 0.0;
             for &m in active {
