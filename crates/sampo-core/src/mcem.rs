@@ -147,14 +147,14 @@ where
             ("constraint control_dim", self.constraint.control_dim(), n_u),
         ];
         for (field, found, expected) in declared {
-            if let Some(found) = found {
-                if found != expected {
-                    return Err(Error::DimensionMismatch {
-                        field,
-                        expected,
-                        found,
-                    });
-                }
+            if let Some(found) = found
+                && found != expected
+            {
+                return Err(Error::DimensionMismatch {
+                    field,
+                    expected,
+                    found,
+                });
             }
         }
         Ok(())
@@ -165,14 +165,14 @@ where
     /// must have at least `horizon` rows ([`Forecast::row`] is empty past its end). A forecast
     /// without exogenous inputs ([`Forecast::none`]) is accepted unless the model declares some.
     pub fn check_forecast(&self, forecast: &Forecast, horizon: usize) -> Result<()> {
-        if let Some(n_exo) = self.dynamics.exogenous_dim() {
-            if forecast.n_exo() != n_exo {
-                return Err(Error::DimensionMismatch {
-                    field: "forecast n_exo",
-                    expected: n_exo,
-                    found: forecast.n_exo(),
-                });
-            }
+        if let Some(n_exo) = self.dynamics.exogenous_dim()
+            && forecast.n_exo() != n_exo
+        {
+            return Err(Error::DimensionMismatch {
+                field: "forecast n_exo",
+                expected: n_exo,
+                found: forecast.n_exo(),
+            });
         }
         if forecast.n_exo() > 0 && forecast.horizon() < horizon {
             return Err(Error::DimensionMismatch {
@@ -529,11 +529,12 @@ impl<W: Weighting> McEm<W> {
         let mut longest = Duration::ZERO;
         for iteration in 0..self.settings.iterations {
             let started = Instant::now();
-            if let Some(deadline) = input.deadline {
-                if iteration > 0 && started + longest > deadline {
-                    outcome.status = Status::DeadlineReached;
-                    break;
-                }
+            if let Some(deadline) = input.deadline
+                && iteration > 0
+                && started + longest > deadline
+            {
+                outcome.status = Status::DeadlineReached;
+                break;
             }
             let context = BatchContext {
                 problem,

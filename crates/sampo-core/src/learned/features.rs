@@ -259,7 +259,7 @@ impl FeatureMatrix {
         if num_features == 0 {
             return Err(LearnedError::ZeroFeatures);
         }
-        if values.len() % num_features != 0 {
+        if !values.len().is_multiple_of(num_features) {
             return Err(LearnedError::DimensionMismatch {
                 field: "feature values",
                 expected: values.len().div_ceil(num_features) * num_features,

@@ -79,10 +79,10 @@ impl NonlinearFeature {
                 num_features,
             });
         }
-        if let Self::Tanh { scale, .. } = *self {
-            if !scale.is_finite() || scale == 0.0 {
-                return Err(LearnedError::InvalidScale { index, scale });
-            }
+        if let Self::Tanh { scale, .. } = *self
+            && (!scale.is_finite() || scale == 0.0)
+        {
+            return Err(LearnedError::InvalidScale { index, scale });
         }
         Ok(())
     }

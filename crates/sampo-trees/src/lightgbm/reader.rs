@@ -276,13 +276,13 @@ impl Header {
         }
         entries.end_line = lines.peek().map_or(lines.last_line + 1, |(n, _)| n);
 
-        if let Some((version, line)) = entries.get("version") {
-            if !matches!(version.trim(), "v2" | "v3" | "v4") {
-                return Err(Error::Unsupported {
-                    line,
-                    feature: format!("model file version `{}`", clip(version)),
-                });
-            }
+        if let Some((version, line)) = entries.get("version")
+            && !matches!(version.trim(), "v2" | "v3" | "v4")
+        {
+            return Err(Error::Unsupported {
+                line,
+                feature: format!("model file version `{}`", clip(version)),
+            });
         }
         let (num_class, line) = entries.require("num_class")?;
         let num_class: i64 = scalar(num_class, line, "num_class", "integer")?;

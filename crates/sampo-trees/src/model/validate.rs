@@ -257,16 +257,16 @@ impl TreeEnsemble {
     /// Every prediction is finite: the sum of the trees' largest leaf magnitudes (a bound on
     /// any raw score, since rounding is monotone) and its transform must not overflow.
     fn validate_output_bound(&self) -> Result<()> {
-        if let OutputTransform::Sigmoid { sigma } = self.transform {
-            if !(sigma.is_finite() && sigma > 0.0) {
-                return Err(Error::InvalidModel {
-                    field: "transform".into(),
-                    defect: Defect::OutOfRange {
-                        value: sigma.to_string(),
-                        allowed: "a finite sigmoid > 0".into(),
-                    },
-                });
-            }
+        if let OutputTransform::Sigmoid { sigma } = self.transform
+            && !(sigma.is_finite() && sigma > 0.0)
+        {
+            return Err(Error::InvalidModel {
+                field: "transform".into(),
+                defect: Defect::OutOfRange {
+                    value: sigma.to_string(),
+                    allowed: "a finite sigmoid > 0".into(),
+                },
+            });
         }
         let bound = self.trees.iter().fold(0.0_f64, |sum, tree| {
             sum + tree.leaf_value.iter().fold(0.0_f64, |m, v| m.max(v.abs()))

@@ -27,13 +27,13 @@ pub(crate) fn fit(
     callback: &mut dyn TrainCallback,
 ) -> Result<FitOutcome> {
     params.validate()?;
-    if let Some(v) = valid {
-        if v.num_features() != train.num_features() {
-            return Err(TrainError::ValidationFeatureCount {
-                expected: train.num_features(),
-                found: v.num_features(),
-            });
-        }
+    if let Some(v) = valid
+        && v.num_features() != train.num_features()
+    {
+        return Err(TrainError::ValidationFeatureCount {
+            expected: train.num_features(),
+            found: v.num_features(),
+        });
     }
     if params.early_stopping_rounds.is_some() && valid.is_none() {
         return Err(TrainError::EarlyStoppingWithoutValidation);

@@ -33,7 +33,7 @@ impl Dataset {
         if num_features == 0 {
             return Err(TrainError::NoFeatures);
         }
-        if features.len() % num_features != 0 {
+        if !features.len().is_multiple_of(num_features) {
             return Err(TrainError::FeatureBufferLength {
                 len: features.len(),
                 num_features,
