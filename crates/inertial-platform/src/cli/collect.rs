@@ -4,11 +4,10 @@ use std::io::Write;
 
 use super::args::{CollectArgs, Switch};
 use super::config::ConfigFile;
-use super::{CliError, DATASET_FILE, Failure, METADATA_FILE, gains_of, noise_of, progress_bar};
-use crate::control::PidGains;
-use crate::experiments::{
-    CollectSettings, Condition, ControllerKind, ControllerSpec, ExcitationSettings, collect,
+use super::{
+    CliError, DATASET_FILE, Failure, METADATA_FILE, controller_of, noise_of, progress_bar,
 };
+use crate::experiments::{CollectSettings, Condition, ExcitationSettings, collect};
 use crate::report::metadata::DatasetMetadata;
 use crate::report::{OutputDir, csv};
 
@@ -71,22 +70,13 @@ pub fn collect_settings(
             .duration
             .or(file.duration)
             .unwrap_or(defaults.duration_s),
-        controller: ControllerSpec {
-            kind: args
-                .controller
-                .or(file.controller)
-                .unwrap_or(ControllerKind::Pid),
-            gains: gains_of(
-                args.kp.or(file.kp),
-                args.ki.or(file.ki),
-                args.kd.or(file.kd),
-                PidGains::default(),
-            ),
-            hold_pwm: args
-                .pwm
-                .or(file.pwm)
-                .unwrap_or(defaults.controller.hold_pwm),
-        },
+        controller: controller_of(
+            args.controller.or(file.controller),
+            args.kp.or(file.kp),
+            args.ki.or(file.ki),
+            args.kd.or(file.kd),
+            args.pwm.or(file.pwm),
+        ),
         gain_jitter: args
             .gain_jitter
             .or(file.gain_jitter)

@@ -23,6 +23,7 @@ pub use simulate::simulate_settings;
 pub use tune_pid::tune_settings;
 
 use crate::control::PidGains;
+use crate::experiments::{ControllerKind, ControllerSpec};
 use crate::plant::NoiseSettings;
 use crate::report::OutputDir;
 
@@ -133,6 +134,22 @@ pub(crate) fn gains_of(
         kp: kp.unwrap_or(base.kp),
         ki: ki.unwrap_or(base.ki),
         kd: kd.unwrap_or(base.kd),
+    }
+}
+
+/// The controller a command runs, from its options (command line over config file): PID with
+/// the default gains and the default hold command wherever nothing is given.
+pub(crate) fn controller_of(
+    kind: Option<ControllerKind>,
+    kp: Option<f64>,
+    ki: Option<f64>,
+    kd: Option<f64>,
+    hold_pwm: Option<f64>,
+) -> ControllerSpec {
+    ControllerSpec {
+        kind: kind.unwrap_or(ControllerKind::Pid),
+        gains: gains_of(kp, ki, kd, PidGains::default()),
+        hold_pwm: hold_pwm.unwrap_or(ControllerSpec::default().hold_pwm),
     }
 }
 

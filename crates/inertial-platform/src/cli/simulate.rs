@@ -4,11 +4,11 @@ use std::io::Write;
 
 use super::args::SimulateArgs;
 use super::config::ConfigFile;
-use super::{CliError, Failure, TRAJECTORY_STEM, gains_of, noise_of, prepare_out};
-use crate::control::{MetricWindow, PidGains, RunSettings};
+use super::{CliError, Failure, TRAJECTORY_STEM, controller_of, noise_of, prepare_out};
+use crate::control::{MetricWindow, RunSettings};
 use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
-use crate::experiments::{ControllerKind, ControllerSpec, SimulateSettings, simulate};
+use crate::experiments::{SimulateSettings, simulate};
 use crate::plant::VibrationCondition;
 use crate::report::summary::RunSummary;
 use crate::report::{Staged, csv, plot};
@@ -35,22 +35,13 @@ pub fn simulate_settings(
         .duration
         .or(file.duration)
         .unwrap_or(defaults.run.duration_s);
-    let controller = ControllerSpec {
-        kind: args
-            .controller
-            .or(file.controller)
-            .unwrap_or(ControllerKind::Pid),
-        gains: gains_of(
-            args.kp.or(file.kp),
-            args.ki.or(file.ki),
-            args.kd.or(file.kd),
-            PidGains::default(),
-        ),
-        hold_pwm: args
-            .pwm
-            .or(file.pwm)
-            .unwrap_or(ControllerSpec::default().hold_pwm),
-    };
+    let controller = controller_of(
+        args.controller.or(file.controller),
+        args.kp.or(file.kp),
+        args.ki.or(file.ki),
+        args.kd.or(file.kd),
+        args.pwm.or(file.pwm),
+    );
     let settings = SimulateSettings {
         plant: config.plant,
         condition,
