@@ -26,6 +26,20 @@ fn assert_bit_identical(model: &TreeEnsemble, compiled: &CompiledEnsemble, rows:
         .predict_batch_walk(rows, &mut walk, &mut ws)
         .unwrap();
     compiled.predict_batch(rows, &mut auto, &mut ws).unwrap();
+    // Batches of every size around the walk's groups of lanes (full groups, a partial last
+    // group, a single row) give the same results as one large batch.
+    if nf > 0 {
+        for batch in [1, 2, 5, 9, 10, 11, 19, 21, 37] {
+            let mut part = vec![0.0; batch];
+            for (i, chunk) in rows.chunks(batch * nf).enumerate() {
+                let out = &mut part[..chunk.len() / nf];
+                compiled.predict_batch_walk(chunk, out, &mut ws).unwrap();
+                for (j, y) in out.iter().enumerate() {
+                    assert_eq!(y.to_bits(), walk[i * batch + j].to_bits(), "batch {batch}");
+                }
+            }
+        }
+    }
     for r in 0..n {
         let row = &rows[r * nf..(r + 1) * nf];
         let expected = model.predict_row(row);
@@ -254,12 +268,12 @@ fn models_beyond_the_compact_limits_are_typed_errors() {
     let mut cat = stump(0, 0.0, 1);
     cat.cat_boundaries = vec![0, 1];
     cat.cat_threshold = vec![1];
-    let many = ensemble(vec![cat; 8193], 1);
+    let many = ensemble(vec![cat; 6554], 1);
     assert_eq!(
         CompiledEnsemble::compile(&many, &CompileSettings::default()).unwrap_err(),
         CompileError::TooManySlots {
-            count: 8193,
-            max: 8192
+            count: 6554,
+            max: 6553
         }
     );
     // A chain of 32,768 splits has 65,537 nodes: one more than a tree may have.

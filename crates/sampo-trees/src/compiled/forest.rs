@@ -13,8 +13,10 @@ use super::bins::{NEVER_RIGHT, RowEncoder};
 use super::error::{CompileError, Result};
 use crate::model::Tree;
 
-/// Number of walks run in lockstep.
-pub(crate) const LANES: usize = 8;
+/// Number of walks run in lockstep. A node step waits on two dependent loads, so more lanes hide
+/// more latency until their cursors no longer fit the registers: on x86-64, 10 lanes measured
+/// faster than 8, 12, 14 and 16 (`cargo bench -p sampo-trees --bench inference`).
+pub(crate) const LANES: usize = 10;
 /// Most code slots per row: a node stores `slot * LANES` in 16 bits.
 pub(crate) const MAX_SLOTS: usize = (u16::MAX as usize + 1) / LANES;
 /// Most nodes (internal nodes plus leaves) per tree: node indices are local to their tree and
@@ -24,16 +26,41 @@ pub(crate) const MAX_TREE_NODES: usize = u16::MAX as usize + 1;
 /// A node in 8 bytes: where its code sits in a row group's codes (`slot * LANES`), the code
 /// threshold (go right when `code > thr`), and the tree-local index of its left child (the right
 /// child is `left + 1`). Aligned to 8 bytes so a node index scales by the addressing mode.
+///
+/// The code offset and the threshold share one 32-bit word, read with one load and split in
+/// registers: the walk is bound by loads (three per step instead of four), not by arithmetic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[repr(C, align(8))]
 pub(crate) struct CompactNode {
-    /// `slot * LANES`: the offset of the node's code in lane-interleaved group codes.
-    pub code: u16,
-    /// Go right when the code is greater; [`NEVER_RIGHT`] for a leaf.
-    pub thr: u16,
+    /// `slot * LANES` (the offset of the node's code in lane-interleaved group codes) in the low
+    /// 16 bits; the code threshold in the high 16 bits: go right when the code is greater,
+    /// [`NEVER_RIGHT`] for a leaf.
+    key: u32,
     /// Tree-local index of the left child; a leaf's own index. 16 bits, so `left + 1` is below
     /// [`ROW_WINDOW`] by its type and the row walk needs no index mask.
     pub left: u16,
+}
+
+impl CompactNode {
+    /// A node reading the code at offset `code`, going right when it is greater than `thr`.
+    pub fn new(code: u16, thr: u16, left: u16) -> Self {
+        Self {
+            key: u32::from(code) | (u32::from(thr) << 16),
+            left,
+        }
+    }
+
+    /// The offset of the node's code in lane-interleaved group codes (`slot * LANES`).
+    #[inline(always)]
+    pub fn code(self) -> u16 {
+        self.key as u16
+    }
+
+    /// The code threshold: go right when the code is greater.
+    #[inline(always)]
+    pub fn thr(self) -> u16 {
+        (self.key >> 16) as u16
+    }
 }
 
 /// Up to [`LANES`] trees walked together for one row (used for the rows left over after the
@@ -113,11 +140,7 @@ impl Forest {
         // The row walk reads every tree through a window of ROW_WINDOW nodes.
         let padded = total - last + node_window.max(ROW_WINDOW);
         // Positions are below MAX_TREE_NODES (checked above), so they fit 16 bits.
-        let leaf = |pos: u32| CompactNode {
-            code: 0,
-            thr: NEVER_RIGHT,
-            left: pos as u16,
-        };
+        let leaf = |pos: u32| CompactNode::new(0, NEVER_RIGHT, pos as u16);
         let mut nodes = vec![CompactNode::default(); padded];
         let mut values = vec![0.0; total];
         let mut bases = Vec::with_capacity(trees.len());
@@ -140,11 +163,7 @@ impl Forest {
                     let (slot, thr) = codes[n];
                     // slot < MAX_SLOTS, checked by the caller, so the offset fits 16 bits.
                     let code = (slot as usize * LANES) as u16;
-                    tree_nodes[pos as usize] = CompactNode {
-                        code,
-                        thr,
-                        left: left as u16,
-                    };
+                    tree_nodes[pos as usize] = CompactNode::new(code, thr, left as u16);
                     queue.push_back((tree.left_child[n], left, level + 1));
                     queue.push_back((tree.right_child[n], left + 1, level + 1));
                 } else {
@@ -197,6 +216,12 @@ impl Forest {
         self.bases.len()
     }
 
+    /// Leaf values [`sum_block`](Self::sum_block) needs room for: one per tree for each of the
+    /// up to `LANES - 1` rows after the last whole group.
+    pub fn leaf_buffer_len(&self) -> usize {
+        (LANES - 1) * self.num_trees()
+    }
+
     /// Codes a workspace must hold for `rows` rows of `stride` codes: whole groups of [`LANES`]
     /// rows, and room for the last group's code window.
     pub fn codes_len(&self, rows: usize, stride: usize) -> usize {
@@ -209,7 +234,7 @@ impl Forest {
     /// The sum of tree outputs, in model order, for `out.len()` rows whose codes are in `codes`:
     /// groups of [`LANES`] rows, each group `stride * LANES` codes, lane-interleaved (slot `s` of
     /// the group's row `l` at `s * LANES + l`), and at least [`codes_len`](Self::codes_len)
-    /// long. `leaf_buf` holds one value per tree.
+    /// long. `leaf_buf` holds [`leaf_buffer_len`](Self::leaf_buffer_len) values.
     pub fn sum_block(&self, codes: &[u16], stride: usize, out: &mut [f64], leaf_buf: &mut [f64]) {
         match (self.node_window, self.code_window) {
             (SMALL_TREE, SMALL_WINDOW) => {
@@ -247,12 +272,18 @@ impl Forest {
                 .try_into()
                 .expect("codes are padded to a window past every group")
         };
-        let full = rows / LANES * LANES;
+        // A last partial group of at least MIN_PADDED_GROUP rows walks as a whole group (its
+        // spare lanes walk whatever codes the workspace holds there, and are dropped): a tail
+        // row walking LANES trees at once costs about twice a lane of the row walk.
+        let mut full = rows / LANES * LANES;
+        if rows - full >= MIN_PADDED_GROUP {
+            full = rows;
+        }
         if full > 0 {
             for (t, &depth) in self.depths.iter().enumerate() {
                 let nodes = self.node_window::<ROW_WINDOW>(t);
                 let values = &self.values[self.bases[t]..];
-                for (g, sums) in out[..full].chunks_exact_mut(LANES).enumerate() {
+                for (g, sums) in out[..full].chunks_mut(LANES).enumerate() {
                     let leaves = walk_rows(nodes, code_window(g * group_len), depth);
                     for (sum, leaf) in sums.iter_mut().zip(leaves) {
                         *sum += values[leaf];
@@ -260,36 +291,48 @@ impl Forest {
                 }
             }
         }
-        if full < rows {
-            for (lane, sum) in out[full..].iter_mut().enumerate() {
-                // A window starting at the row's lane: its codes are at the nodes' offsets.
-                let row_codes = code_window(full / LANES * group_len + lane);
-                if NW == SMALL_TREE && !self.grouped.is_empty() {
-                    for (g, windows) in self
-                        .groups
-                        .iter()
-                        .zip(self.grouped.chunks_exact(GROUP_WINDOW))
-                    {
-                        let windows: &[CompactNode; GROUP_WINDOW] =
-                            windows.try_into().expect("whole group windows");
+        let n_trees = self.num_trees();
+        if full < rows && n_trees > 0 {
+            // The last rows, fewer than a group, each walk LANES trees at once. Rows are the
+            // inner loop so that a tree group's nodes stay in cache across them; the leaf values
+            // are summed per row in model order afterwards.
+            let tail = rows - full;
+            let leaf_values = &mut leaf_buf[..tail * n_trees];
+            let tail_start = full / LANES * group_len;
+            if NW == SMALL_TREE && !self.grouped.is_empty() {
+                for (g, windows) in self
+                    .groups
+                    .iter()
+                    .zip(self.grouped.chunks_exact(GROUP_WINDOW))
+                {
+                    let windows: &[CompactNode; GROUP_WINDOW] =
+                        windows.try_into().expect("whole group windows");
+                    for (lane, row_leaves) in leaf_values.chunks_exact_mut(n_trees).enumerate() {
+                        // A window starting at the row's lane: its codes are at the nodes' offsets.
+                        let row_codes = code_window(tail_start + lane);
                         let leaves = walk_group(windows, row_codes, g.depth);
                         for (&t, &leaf) in g.trees[..g.len].iter().zip(&leaves) {
-                            leaf_buf[t] = self.values[self.bases[t] + leaf as usize];
+                            row_leaves[t] = self.values[self.bases[t] + leaf as usize];
                         }
                     }
-                    for &v in &leaf_buf[..self.num_trees()] {
-                        *sum += v;
-                    }
-                    continue;
                 }
+            } else {
                 for g in &self.groups {
                     let windows = g.trees.map(|t| self.node_window::<NW>(t));
-                    let leaves = walk_trees(windows, row_codes, g.depth);
-                    for (&t, &leaf) in g.trees[..g.len].iter().zip(&leaves) {
-                        leaf_buf[t] = self.values[self.bases[t] + leaf as usize];
+                    for (lane, row_leaves) in leaf_values.chunks_exact_mut(n_trees).enumerate() {
+                        let row_codes = code_window(tail_start + lane);
+                        let leaves = walk_trees(windows, row_codes, g.depth);
+                        for (&t, &leaf) in g.trees[..g.len].iter().zip(&leaves) {
+                            row_leaves[t] = self.values[self.bases[t] + leaf as usize];
+                        }
                     }
                 }
-                for &v in &leaf_buf[..self.num_trees()] {
+            }
+            for (sum, row_leaves) in out[full..]
+                .iter_mut()
+                .zip(leaf_values.chunks_exact(n_trees))
+            {
+                for &v in row_leaves {
                     *sum += v;
                 }
             }
@@ -300,6 +343,10 @@ impl Forest {
 /// Node window of the row walk: any 16-bit left child plus one, so `left + (code > thr)` is in
 /// bounds by its type.
 const ROW_WINDOW: usize = MAX_TREE_NODES + 1;
+
+/// Rows from which a last partial group of rows is walked as a whole group (see
+/// [`Forest::sum_block`]).
+const MIN_PADDED_GROUP: usize = LANES / 2;
 
 /// Node window of models whose trees have at most 512 nodes (256 leaves).
 const SMALL_TREE: usize = 512;
@@ -339,8 +386,8 @@ fn walk_rows<const CW: usize>(
     let mut cur = [0usize; LANES];
     for _ in 0..depth {
         for (lane, c) in cur.iter_mut().enumerate() {
-            let node = &nodes[*c];
-            let right = codes[code_index::<CW>(node.code, lane)] > node.thr;
+            let node = nodes[*c];
+            let right = codes[code_index::<CW>(node.code(), lane)] > node.thr();
             *c = usize::from(node.left) + usize::from(right);
         }
     }
@@ -358,8 +405,8 @@ fn walk_group<const CW: usize>(
     for _ in 0..depth {
         for (lane, c) in cur.iter_mut().enumerate() {
             let node = nodes[lane * SMALL_TREE + (*c as usize & (SMALL_TREE - 1))];
-            let code = codes[code_index::<CW>(node.code, 0)];
-            *c = u32::from(node.left) + u32::from(code > node.thr);
+            let code = codes[code_index::<CW>(node.code(), 0)];
+            *c = u32::from(node.left) + u32::from(code > node.thr());
         }
     }
     cur
@@ -377,8 +424,8 @@ fn walk_trees<const NW: usize, const CW: usize>(
     for _ in 0..depth {
         for (tree_nodes, c) in nodes.iter().zip(cur.iter_mut()) {
             let node = tree_nodes[*c as usize & (NW - 1)];
-            let code = codes[code_index::<CW>(node.code, 0)];
-            *c = u32::from(node.left) + u32::from(code > node.thr);
+            let code = codes[code_index::<CW>(node.code(), 0)];
+            *c = u32::from(node.left) + u32::from(code > node.thr());
         }
     }
     cur

@@ -10,18 +10,21 @@
 //!   (NaN, or zero and NaN for missing type Zero) take a code below or above every threshold, so
 //!   the split's default direction falls out of the comparison. NaN (outside missing type NaN)
 //!   and values with `|x| <= 1e-35` are binned as 0, as LightGBM's predictor does.
-//! - a **compact forest**: 8-byte nodes (code offset `u16`, code threshold `u16`, left child
-//!   `u16`, padding; the right child is `left + 1`), trees laid out breadth-first. A batch walks each tree
-//!   level by level with `node = left + (code > threshold)`, no data-dependent branch; leaves
-//!   point to themselves, so every walk runs exactly the tree's depth. Eight walks run in
-//!   lockstep (eight rows through one tree, or for the last rows of a batch, one row through
-//!   eight trees) so their memory loads overlap, and fixed-size windows over the nodes and codes
-//!   let the compiler drop bounds checks (five instructions per node step in the row walk,
-//!   whose node window of 65,537 nodes costs 512 KiB of padding per model). Tree outputs are added
-//!   in model order, starting from 0.0, then averaged and transformed exactly as the reference
-//!   does. The walk's cost grows with each tree's depth (its longest path), not with the path a
-//!   row takes: on very unbalanced trees whose rows mostly end high up, the reference evaluator
-//!   can be as fast.
+//! - a **compact forest**: 8-byte nodes (code offset `u16` and code threshold `u16` in one
+//!   32-bit word, left child `u16`, padding; the right child is `left + 1`), trees laid out
+//!   breadth-first. A batch walks each tree level by level with
+//!   `node = left + (code > threshold)`, no data-dependent branch; leaves point to themselves, so
+//!   every walk runs exactly the tree's depth. A node step is a chain of two dependent loads (the
+//!   node, then the row's code it names), so the walk is bound by load latency, not by
+//!   arithmetic: ten walks run in lockstep (ten rows through one tree, or for the last rows of a
+//!   batch, one row through ten trees) so that their loads overlap, ten being the most whose
+//!   state stays in x86-64's registers. Fixed-size windows over the nodes and codes let the
+//!   compiler drop bounds checks (six instructions and three loads per node step in the row
+//!   walk, whose node window of 65,537 nodes costs 512 KiB of padding per model). Tree outputs
+//!   are added in model order, starting from 0.0, then averaged and transformed exactly as the
+//!   reference does. The walk's cost grows with each tree's depth (its longest path), not with
+//!   the path a row takes: on very unbalanced trees whose rows mostly end high up, the reference
+//!   evaluator can be as fast.
 //! - for models with exactly **two features**, an exact **lookup table** over the grid of value
 //!   classes of the two features (bins, with extra rows/columns for zero and NaN where splits
 //!   treat them as missing), filled by the reference evaluator at a representative point of each
@@ -170,8 +173,9 @@ impl Workspace {
         if self.codes.len() < codes {
             self.codes.resize(codes, 0);
         }
-        if self.leaf_values.len() < model.forest.num_trees() {
-            self.leaf_values.resize(model.forest.num_trees(), 0.0);
+        let leaves = model.forest.leaf_buffer_len();
+        if self.leaf_values.len() < leaves {
+            self.leaf_values.resize(leaves, 0.0);
         }
     }
 }
