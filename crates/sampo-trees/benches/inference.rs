@@ -1,5 +1,6 @@
 //! Per-row inference time on paper-sized models (64 trees, 256 leaves): the reference evaluator,
-//! the compiled walk and (2 features) the lookup table, at batch 1 and batch 50.
+//! the compiled walk and (2 features) the lookup table, at batch 1, 48, 50, 64 and 256 (the
+//! paper's batch is 50; the others show that the walk's groups of ten rows do not favour it).
 //!
 //! Run: `cargo bench -p sampo-trees --bench inference`. Criterion reports time per batch and
 //! throughput in rows/s (per-row time = batch time / batch size). The models are the committed
@@ -28,7 +29,7 @@ mod paper_files;
 mod random_model;
 
 const SEED: u64 = 0x5a3b_0c0d;
-const BATCHES: [usize; 2] = [1, 50];
+const BATCHES: [usize; 5] = [1, 48, 50, 64, 256];
 
 /// Benchmark the reference, the compiled walk and (when built) the table on `model`, at every
 /// batch size, cycling through `rows`.
