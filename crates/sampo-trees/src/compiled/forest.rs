@@ -17,6 +17,8 @@ use crate::model::Tree;
 /// more latency until their cursors no longer fit the registers: on x86-64, 10 lanes measured
 /// faster than 8, 12, 14 and 16 (`cargo bench -p sampo-trees --bench inference`).
 pub(crate) const LANES: usize = 10;
+/// Number of trees one row walks at once (the rows after the last group of [`LANES`] rows).
+pub(crate) const TREE_LANES: usize = 8;
 /// Most code slots per row: a node stores `slot * LANES` in 16 bits.
 pub(crate) const MAX_SLOTS: usize = (u16::MAX as usize + 1) / LANES;
 /// Most nodes (internal nodes plus leaves) per tree: node indices are local to their tree and
@@ -63,12 +65,12 @@ impl CompactNode {
     }
 }
 
-/// Up to [`LANES`] trees walked together for one row (used for the rows left over after the
-/// batch is cut into groups of `LANES` rows).
+/// Up to [`TREE_LANES`] trees walked together for one row (used for the rows left over after the
+/// batch is cut into groups of [`LANES`] rows).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct TreeGroup {
     /// Model index of each lane's tree (unused lanes repeat lane 0).
-    pub trees: [usize; LANES],
+    pub trees: [usize; TREE_LANES],
     /// Number of lanes in use.
     pub len: usize,
     /// Levels to walk: the deepest tree of the group.
@@ -98,7 +100,7 @@ pub(crate) struct Forest {
     /// Trees grouped for single-row walks, deepest first so lanes of a group have similar depths.
     pub groups: Vec<TreeGroup>,
     /// For small trees (the 512-node window), a copy of the nodes by group: group `g`, lane `l`
-    /// at `(g * LANES + l) * 512`, so one window covers a group and a lane's offset is a
+    /// at `(g * TREE_LANES + l) * 512`, so one window covers a group and a lane's offset is a
     /// constant. Empty for the large window (the copy would take 4 MiB per group).
     pub grouped: Vec<CompactNode>,
     /// Node window: 512 or 65536.
@@ -179,10 +181,10 @@ impl Forest {
         let mut by_depth: Vec<usize> = (0..trees.len()).collect();
         by_depth.sort_by_key(|&t| std::cmp::Reverse(depths[t]));
         let groups = by_depth
-            .chunks(LANES)
+            .chunks(TREE_LANES)
             .map(|chunk| {
                 let mut g = TreeGroup {
-                    trees: [chunk[0]; LANES],
+                    trees: [chunk[0]; TREE_LANES],
                     len: chunk.len(),
                     depth: depths[chunk[0]],
                 };
@@ -274,7 +276,7 @@ impl Forest {
         };
         // A last partial group of at least MIN_PADDED_GROUP rows walks as a whole group (its
         // spare lanes walk whatever codes the workspace holds there, and are dropped): a tail
-        // row walking LANES trees at once costs about twice a lane of the row walk.
+        // row walking TREE_LANES trees at once costs about twice a lane of the row walk.
         let mut full = rows / LANES * LANES;
         if rows - full >= MIN_PADDED_GROUP {
             full = rows;
@@ -293,7 +295,7 @@ impl Forest {
         }
         let n_trees = self.num_trees();
         if full < rows && n_trees > 0 {
-            // The last rows, fewer than a group, each walk LANES trees at once. Rows are the
+            // The last rows, fewer than a group, each walk TREE_LANES trees at once. Rows are the
             // inner loop so that a tree group's nodes stay in cache across them; the leaf values
             // are summed per row in model order afterwards.
             let tail = rows - full;
@@ -351,7 +353,7 @@ const MIN_PADDED_GROUP: usize = LANES / 2;
 /// Node window of models whose trees have at most 512 nodes (256 leaves).
 const SMALL_TREE: usize = 512;
 /// A tree group's window in [`Forest::grouped`].
-const GROUP_WINDOW: usize = LANES * SMALL_TREE;
+const GROUP_WINDOW: usize = TREE_LANES * SMALL_TREE;
 
 /// Group codes of a model with at most `SMALL_CODES / LANES` slots fit a small window.
 const SMALL_CODES: usize = 256;
@@ -400,8 +402,8 @@ fn walk_group<const CW: usize>(
     nodes: &[CompactNode; GROUP_WINDOW],
     codes: &[u16; CW],
     depth: u32,
-) -> [u32; LANES] {
-    let mut cur = [0u32; LANES];
+) -> [u32; TREE_LANES] {
+    let mut cur = [0u32; TREE_LANES];
     for _ in 0..depth {
         for (lane, c) in cur.iter_mut().enumerate() {
             let node = nodes[lane * SMALL_TREE + (*c as usize & (SMALL_TREE - 1))];
@@ -412,15 +414,15 @@ fn walk_group<const CW: usize>(
     cur
 }
 
-/// Walk one row `depth` levels down [`LANES`] trees at once; `codes` is a window starting at the
+/// Walk one row `depth` levels down [`TREE_LANES`] trees at once; `codes` is a window starting at the
 /// row's lane, so the row's code for a node is at `node.code`.
 #[inline(always)]
 fn walk_trees<const NW: usize, const CW: usize>(
-    nodes: [&[CompactNode; NW]; LANES],
+    nodes: [&[CompactNode; NW]; TREE_LANES],
     codes: &[u16; CW],
     depth: u32,
-) -> [u32; LANES] {
-    let mut cur = [0u32; LANES];
+) -> [u32; TREE_LANES] {
+    let mut cur = [0u32; TREE_LANES];
     for _ in 0..depth {
         for (tree_nodes, c) in nodes.iter().zip(cur.iter_mut()) {
             let node = tree_nodes[*c as usize & (NW - 1)];
