@@ -91,7 +91,7 @@ impl<R: Regressor> Step for Controller<R> {
 fn bench(c: &mut Criterion) {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/crates/sampo-trees/tests/data/lightgbm/paper_2f.txt"
+        "/crates/sampo-trees/tests/data/lightgbm/large_2f.txt"
     );
     let reference: TreeEnsemble = read_model_file(path).expect("the committed paper model");
     let compiled = CompiledRegressor::new(reference.clone(), &CompileSettings::default())

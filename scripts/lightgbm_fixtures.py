@@ -197,20 +197,21 @@ def generate():
                "feature_fraction": 0.8}, x[:2000], y[:2000], 20, names)
     fixture("rf_average", b, x[2000:], names)
 
-    # Paper-sized models: 64 trees, num_leaves 256, max_depth 24, learning rate 0.05.
+    # Paper-sized models (64 trees, num_leaves 256, max_depth 24, learning rate 0.05), named
+    # large_*: the inference benches read other models of this size, benches/data/paper_*f.txt.
     paper = {"num_leaves": 256, "max_depth": 24, "learning_rate": 0.05}
     names = ["y_lag1", "u_lag1"]
     x = np.column_stack([rng.uniform(-30, 30, 22000), rng.uniform(-1, 1, 22000)])
     y = 0.95 * x[:, 0] + 8 * np.tanh(3 * x[:, 1]) + 0.5 * rng.normal(size=22000)
     b = train(paper, x[:20000], y[:20000], 64, names)
-    fixture("paper_2f", b, x[20000:], names)
+    fixture("large_2f", b, x[20000:], names)
 
     names = [f"x{i}" for i in range(12)]
     x = rng.normal(size=(22000, 12))
     y = (np.sin(x[:, 0]) * x[:, 1] + np.tanh(x[:, 2] * x[:, 3]) + x[:, 4:8].sum(axis=1) * 0.3
          + np.abs(x[:, 8]) - x[:, 9] * x[:, 10] * 0.5 + 0.1 * x[:, 11] + 0.1 * rng.normal(size=22000))
     b = train(paper, x[:20000], y[:20000], 64, names)
-    fixture("paper_12f", b, x[20000:], names)
+    fixture("large_12f", b, x[20000:], names)
 
     # Files the reader must refuse with `Unsupported`: linear trees and multiclass.
     names = ["l0", "l1"]

@@ -11,8 +11,8 @@ pub const FIXTURES: [&str; 9] = [
     "regression_sqrt",
     "poisson",
     "rf_average",
-    "paper_2f",
-    "paper_12f",
+    "large_2f",
+    "large_12f",
 ];
 
 pub fn data_dir() -> PathBuf {

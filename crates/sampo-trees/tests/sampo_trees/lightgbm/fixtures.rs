@@ -63,7 +63,7 @@ fn fixtures_cover_the_promised_features() {
     );
     assert_eq!(model("poisson").transform, OutputTransform::Exp);
     assert!(model("rf_average").average_output);
-    for (name, features) in [("paper_2f", 2), ("paper_12f", 12)] {
+    for (name, features) in [("large_2f", 2), ("large_12f", 12)] {
         let paper = model(name);
         assert_eq!(paper.trees.len(), 64);
         assert_eq!(paper.num_features(), features);
@@ -104,7 +104,7 @@ fn linear_trees_and_multiclass_are_unsupported() {
 
 #[test]
 fn checked_predict_refuses_a_wrong_row_length() {
-    let model = read_model_file(data_file("paper_2f.txt")).unwrap();
+    let model = read_model_file(data_file("large_2f.txt")).unwrap();
     assert!(matches!(
         model.predict(&[1.0]),
         Err(Error::RowLength {
