@@ -104,6 +104,8 @@ pub(crate) struct FeatureBins {
     pub first_slot: usize,
     /// The views, in slot order.
     pub views: Vec<NumericView>,
+    /// The fast exact bin lookup over `thresholds`.
+    pub lookup: BinLookup,
 }
 
 /// A categorical split evaluated once per row into its own slot.
@@ -158,12 +160,12 @@ impl RowEncoder {
                 (x[lane], flags[lane]) = classify(row[bins.feature]);
             }
             let bin = if 2 * n >= L {
-                count_below_lanes(&bins.thresholds, x)
+                bins.lookup.count_below_lanes(&bins.thresholds, x)
             } else {
                 // Few rows (the batch's remainder): lockstep lanes would mostly search padding.
                 let mut bin = [0; L];
                 for (b, &x) in bin.iter_mut().zip(&x[..n]) {
-                    *b = count_below(&bins.thresholds, x);
+                    *b = bins.lookup.count_below(&bins.thresholds, x);
                 }
                 bin
             };
@@ -203,6 +205,225 @@ pub(crate) fn count_below_lanes<const L: usize>(thresholds: &[f64], x: [f64; L])
         *lo += usize::from(thresholds[*lo] < x);
     }
     lo
+}
+
+/// Largest bucket grid per feature, as a multiple of its threshold count: 4 keeps the grid's
+/// `u16` starts at 8 bytes per threshold, as much again as the thresholds themselves.
+const MAX_BUCKETS_PER_THRESHOLD: usize = 4;
+/// Largest bucket grid per feature (64 KiB of starts), whatever its threshold count.
+const MAX_BUCKETS: usize = 1 << 15;
+/// A bucket lookup (subtract, multiply, convert, clamp, load a start) costs about as many
+/// instructions as this many steps of the binary search it replaces.
+const GRID_COST_STEPS: u32 = 2;
+
+/// How a feature's bins are found: an exact count of the thresholds below a value, either by the
+/// plain binary search or by a [`BucketGrid`] where it saves search steps.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum BinLookup {
+    /// [`count_below`] over all thresholds: no gain from a grid (0 to a few thresholds, or
+    /// thresholds so clustered that a bucket holds many of them).
+    Search,
+    /// A grid of buckets narrowing the search to a fixed window of thresholds.
+    Grid(BucketGrid),
+}
+
+impl BinLookup {
+    /// The lookup for the sorted unique `thresholds`: a [`BucketGrid`] of 1, 2 or 4 buckets per
+    /// threshold (the fewest that give its smallest window) when its window search plus the
+    /// bucket computation take fewer steps than the plain search.
+    pub fn new(thresholds: &[f64]) -> Self {
+        let plain_steps = search_steps(thresholds.len());
+        let mut best: Option<BucketGrid> = None;
+        let mut buckets = thresholds.len();
+        while buckets <= MAX_BUCKETS_PER_THRESHOLD * thresholds.len() && buckets <= MAX_BUCKETS {
+            if let Some(grid) = BucketGrid::new(thresholds, buckets)
+                && best
+                    .as_ref()
+                    .is_none_or(|b| grid.window.len() < b.window.len())
+            {
+                best = Some(grid);
+            }
+            buckets *= 2;
+        }
+        match best {
+            Some(grid) if grid.window.steps() + GRID_COST_STEPS < plain_steps => Self::Grid(grid),
+            _ => Self::Search,
+        }
+    }
+
+    /// The number of `thresholds` (the ones this lookup was built for) below `x` (not NaN).
+    #[inline]
+    pub fn count_below(&self, thresholds: &[f64], x: f64) -> usize {
+        match self {
+            Self::Search => count_below(thresholds, x),
+            Self::Grid(grid) => match grid.window {
+                Window::W1 => grid.count_below::<1>(x),
+                Window::W2 => grid.count_below::<2>(x),
+                Window::W4 => grid.count_below::<4>(x),
+                Window::W8 => grid.count_below::<8>(x),
+                Window::W16 => grid.count_below::<16>(x),
+            },
+        }
+    }
+
+    /// [`count_below`](Self::count_below) for `L` values at once.
+    #[inline]
+    pub fn count_below_lanes<const L: usize>(&self, thresholds: &[f64], x: [f64; L]) -> [usize; L] {
+        match self {
+            Self::Search => count_below_lanes(thresholds, x),
+            Self::Grid(grid) => match grid.window {
+                Window::W1 => grid.count_below_lanes::<L, 1>(x),
+                Window::W2 => grid.count_below_lanes::<L, 2>(x),
+                Window::W4 => grid.count_below_lanes::<L, 4>(x),
+                Window::W8 => grid.count_below_lanes::<L, 8>(x),
+                Window::W16 => grid.count_below_lanes::<L, 16>(x),
+            },
+        }
+    }
+}
+
+/// Comparisons [`count_below`] makes on `n` thresholds: `ceil(log2 n)` halvings and a last test.
+fn search_steps(n: usize) -> u32 {
+    if n == 0 {
+        0
+    } else {
+        n.next_power_of_two().trailing_zeros() + 1
+    }
+}
+
+/// The window sizes a [`BucketGrid`] searches: powers of two, so the search's halvings are exact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Window {
+    W1,
+    W2,
+    W4,
+    W8,
+    W16,
+}
+
+impl Window {
+    /// The smallest window holding `occupancy` thresholds, if one does.
+    fn holding(occupancy: usize) -> Option<Self> {
+        match occupancy {
+            0 | 1 => Some(Self::W1),
+            2 => Some(Self::W2),
+            3..=4 => Some(Self::W4),
+            5..=8 => Some(Self::W8),
+            9..=16 => Some(Self::W16),
+            _ => None,
+        }
+    }
+
+    /// Number of thresholds in the window.
+    fn len(self) -> usize {
+        match self {
+            Self::W1 => 1,
+            Self::W2 => 2,
+            Self::W4 => 4,
+            Self::W8 => 8,
+            Self::W16 => 16,
+        }
+    }
+
+    /// Comparisons [`count_below`] makes on the window.
+    fn steps(self) -> u32 {
+        search_steps(self.len())
+    }
+}
+
+/// An exact bucket index over a feature's sorted unique thresholds `t[0] < ... < t[K-1]`.
+///
+/// A uniform grid of `B` buckets covers `[t[0], t[K-1]]`; the bucket of `x` is
+/// `min(floor((x - t[0]) * scale), B - 1)` (0 below the range), with `scale = B / (t[K-1] - t[0])`.
+/// Each step (a rounded subtraction, a rounded multiplication by `scale > 0`, a saturating
+/// conversion to an integer, a clamp) is monotone non-decreasing in `x`, so a threshold in a
+/// lower bucket than `x`'s is `< x` and one in a higher bucket is `> x`. With `start[b]` the
+/// number of thresholds whose bucket (by the same formula) is below `b`, the count below `x` is
+/// `start[b]` plus the count below `x` among the thresholds of bucket `b`. Those lie in the
+/// fixed window `t[start[b]..start[b] + W]` (`W` at least the fullest bucket's count), and the
+/// window's other entries, from higher buckets or the `+inf` padding, are not below `x`.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct BucketGrid {
+    /// The first threshold.
+    lo: f64,
+    /// Buckets per unit of `x`: finite and positive.
+    scale: f64,
+    /// The last bucket index, `B - 1`.
+    last_bucket: usize,
+    /// Per bucket, the number of thresholds in lower buckets (at most `K`, which fits 16 bits).
+    start: Vec<u16>,
+    /// The thresholds followed by `W` times `+inf`, so every window is in bounds.
+    padded: Vec<f64>,
+    /// The window size `W`.
+    window: Window,
+}
+
+impl BucketGrid {
+    /// The grid of `buckets` buckets over `thresholds` (sorted, unique, at most
+    /// [`MAX_THRESHOLDS`]), or `None` when it cannot work: fewer than two thresholds, a range or
+    /// scale that is not finite (huge or subnormal ranges), or a bucket holding more thresholds
+    /// than the largest window.
+    pub fn new(thresholds: &[f64], buckets: usize) -> Option<Self> {
+        let (&lo, &hi) = (thresholds.first()?, thresholds.last()?);
+        let scale = buckets as f64 / (hi - lo);
+        if thresholds.len() < 2
+            || thresholds.len() > MAX_THRESHOLDS
+            || !lo.is_finite()
+            || !scale.is_finite()
+            || scale <= 0.0
+        {
+            return None;
+        }
+        let mut grid = Self {
+            lo,
+            scale,
+            last_bucket: buckets - 1,
+            start: vec![0; buckets],
+            padded: Vec::new(),
+            window: Window::W1,
+        };
+        // Count per bucket, by the very formula lookups use, then turn counts into starts.
+        let mut count = vec![0usize; buckets];
+        for &t in thresholds {
+            count[grid.bucket(t)] += 1;
+        }
+        grid.window = Window::holding(count.iter().copied().max().unwrap_or(0))?;
+        let mut below = 0usize;
+        for (start, &n) in grid.start.iter_mut().zip(&count) {
+            // below <= thresholds.len() <= MAX_THRESHOLDS < u16::MAX
+            *start = below as u16;
+            below += n;
+        }
+        grid.padded = thresholds.to_vec();
+        grid.padded
+            .extend(std::iter::repeat_n(f64::INFINITY, grid.window.len()));
+        Some(grid)
+    }
+
+    /// The bucket of `x` (not NaN).
+    #[inline]
+    fn bucket(&self, x: f64) -> usize {
+        // `x - lo` and the product may round or overflow to +-inf: both stay monotone, and the
+        // saturating conversion sends negatives and -inf to 0, +inf to usize::MAX (clamped).
+        (((x - self.lo) * self.scale) as usize).min(self.last_bucket)
+    }
+
+    /// [`count_below`](Self::count_below) for `L` values at once.
+    #[inline]
+    fn count_below_lanes<const L: usize, const W: usize>(&self, x: [f64; L]) -> [usize; L] {
+        let mut bin = [0; L];
+        for (bin, &x) in bin.iter_mut().zip(&x) {
+            *bin = self.count_below::<W>(x);
+        }
+        bin
+    }
+
+    /// The number of thresholds below `x` (not NaN), searching the window of size `W`.
+    #[inline]
+    fn count_below<const W: usize>(&self, x: f64) -> usize {
+        let start = usize::from(self.start[self.bucket(x)]);
+        start + count_below(&self.padded[start..][..W], x)
+    }
 }
 
 /// The smallest `f64` greater than the finite or `-inf` value `x` (`f64::next_up` needs a newer

@@ -73,7 +73,7 @@ mod table;
 pub use error::{CompileError, Result};
 
 use bins::{
-    CategoricalSlot, FeatureBins, MAX_THRESHOLDS, MISSING_LEFT, MISSING_RIGHT, NAN_FLAG,
+    BinLookup, CategoricalSlot, FeatureBins, MAX_THRESHOLDS, MISSING_LEFT, MISSING_RIGHT, NAN_FLAG,
     NumericView, RowEncoder, ZERO_FLAG,
 };
 use forest::{Forest, LANES, MAX_SLOTS};
@@ -277,6 +277,7 @@ impl CompiledEnsemble {
             features.push(FeatureBins {
                 feature: f,
                 thresholds: thresholds[f].clone(),
+                lookup: BinLookup::new(&thresholds[f]),
                 first_slot,
                 views: std::mem::take(&mut views[f]),
             });
