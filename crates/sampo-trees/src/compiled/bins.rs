@@ -212,6 +212,8 @@ pub(crate) fn count_below_lanes<const L: usize>(thresholds: &[f64], x: [f64; L])
 const MAX_BUCKETS_PER_THRESHOLD: usize = 4;
 /// Largest bucket grid per feature (64 KiB of starts), whatever its threshold count.
 const MAX_BUCKETS: usize = 1 << 15;
+/// 2^52: adding it to a value in `[0, 2^51]` rounds the value to an integer in the low bits.
+const ROUNDING_OFFSET: f64 = 4_503_599_627_370_496.0;
 /// A bucket lookup (subtract, multiply, convert, clamp, load a start) costs about as many
 /// instructions as this many steps of the binary search it replaces.
 const GRID_COST_STEPS: u32 = 2;
@@ -334,10 +336,10 @@ impl Window {
 /// An exact bucket index over a feature's sorted unique thresholds `t[0] < ... < t[K-1]`.
 ///
 /// A uniform grid of `B` buckets covers `[t[0], t[K-1]]`; the bucket of `x` is
-/// `min(floor((x - t[0]) * scale), B - 1)` (0 below the range), with `scale = B / (t[K-1] - t[0])`.
-/// Each step (a rounded subtraction, a rounded multiplication by `scale > 0`, a saturating
-/// conversion to an integer, a clamp) is monotone non-decreasing in `x`, so a threshold in a
-/// lower bucket than `x`'s is `< x` and one in a higher bucket is `> x`. With `start[b]` the
+/// `round(clamp((x - t[0]) * scale, 0, B - 1))` with `scale = (B - 1) / (t[K-1] - t[0])`.
+/// Each step (a rounded subtraction, a rounded multiplication by `scale > 0`, a clamp, a
+/// rounding to an integer) is monotone non-decreasing in `x`, so a threshold in a lower bucket
+/// than `x`'s is `< x` and one in a higher bucket is `> x`. With `start[b]` the
 /// number of thresholds whose bucket (by the same formula) is below `b`, the count below `x` is
 /// `start[b]` plus the count below `x` among the thresholds of bucket `b`. Those lie in the
 /// fixed window `t[start[b]..start[b] + W]` (`W` at least the fullest bucket's count), and the
@@ -348,8 +350,8 @@ pub(crate) struct BucketGrid {
     lo: f64,
     /// Buckets per unit of `x`: finite and positive.
     scale: f64,
-    /// The last bucket index, `B - 1`.
-    last_bucket: usize,
+    /// The last bucket index, `B - 1`, as a float.
+    last_bucket_f64: f64,
     /// Per bucket, the number of thresholds in lower buckets (at most `K`, which fits 16 bits).
     start: Vec<u16>,
     /// The thresholds followed by `W` times `+inf`, so every window is in bounds.
@@ -360,12 +362,17 @@ pub(crate) struct BucketGrid {
 
 impl BucketGrid {
     /// The grid of `buckets` buckets over `thresholds` (sorted, unique, at most
-    /// [`MAX_THRESHOLDS`]), or `None` when it cannot work: fewer than two thresholds, a range or
+    /// [`MAX_THRESHOLDS`]), or `None` when it cannot work: fewer than two buckets or more than
+    /// [`MAX_BUCKETS`], fewer than two thresholds, a range or
     /// scale that is not finite (huge or subnormal ranges), or a bucket holding more thresholds
     /// than the largest window.
     pub fn new(thresholds: &[f64], buckets: usize) -> Option<Self> {
+        if !(2..=MAX_BUCKETS).contains(&buckets) {
+            return None;
+        }
         let (&lo, &hi) = (thresholds.first()?, thresholds.last()?);
-        let scale = buckets as f64 / (hi - lo);
+        // Rounding to the nearest bucket maps [lo, hi] onto 0..=buckets - 1.
+        let scale = (buckets - 1) as f64 / (hi - lo);
         if thresholds.len() < 2
             || thresholds.len() > MAX_THRESHOLDS
             || !lo.is_finite()
@@ -377,7 +384,7 @@ impl BucketGrid {
         let mut grid = Self {
             lo,
             scale,
-            last_bucket: buckets - 1,
+            last_bucket_f64: (buckets - 1) as f64,
             start: vec![0; buckets],
             padded: Vec::new(),
             window: Window::W1,
@@ -403,9 +410,18 @@ impl BucketGrid {
     /// The bucket of `x` (not NaN).
     #[inline]
     fn bucket(&self, x: f64) -> usize {
-        // `x - lo` and the product may round or overflow to +-inf: both stay monotone, and the
-        // saturating conversion sends negatives and -inf to 0, +inf to usize::MAX (clamped).
-        (((x - self.lo) * self.scale) as usize).min(self.last_bucket)
+        // `x - lo` and the product may round or overflow to +-inf: both stay monotone. The
+        // clamps are plain selects (one `maxsd`/`minsd` each; NaN cannot occur), and adding
+        // 2^52 to a value in [0, 2^51] rounds it to the nearest integer, which then sits in the
+        // low mantissa bits: cheaper than a saturating float-to-int conversion, and as monotone.
+        let v = (x - self.lo) * self.scale;
+        let v = if v > 0.0 { v } else { 0.0 };
+        let v = if v < self.last_bucket_f64 {
+            v
+        } else {
+            self.last_bucket_f64
+        };
+        ((v + ROUNDING_OFFSET).to_bits() - ROUNDING_OFFSET.to_bits()) as usize
     }
 
     /// [`count_below`](Self::count_below) for `L` values at once.
