@@ -236,7 +236,8 @@ impl BinLookup {
     pub fn new(thresholds: &[f64]) -> Self {
         let plain_steps = search_steps(thresholds.len());
         let mut best: Option<BucketGrid> = None;
-        let mut buckets = thresholds.len();
+        // From one bucket per threshold (at least two buckets), doubling.
+        let mut buckets = thresholds.len().max(2);
         while buckets <= MAX_BUCKETS_PER_THRESHOLD * thresholds.len() && buckets <= MAX_BUCKETS {
             if let Some(grid) = BucketGrid::new(thresholds, buckets)
                 && best
@@ -467,6 +468,183 @@ pub(crate) fn next_down(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    fn linear_count(t: &[f64], x: f64) -> usize {
+        t.iter().filter(|&&v| v < x).count()
+    }
+
+    /// Sorted unique thresholds, as `CompiledEnsemble::compile` makes them.
+    fn sorted_unique(mut t: Vec<f64>) -> Vec<f64> {
+        t.sort_by(f64::total_cmp);
+        t.dedup_by(|a, b| a == b);
+        t
+    }
+
+    /// Every threshold and its neighbours, midpoints, doubled and halved thresholds, zeros of
+    /// both signs, infinities and the extreme finite values (NaN never reaches a lookup).
+    fn probes(t: &[f64]) -> Vec<f64> {
+        let mut x = vec![
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::MIN,
+            f64::MAX,
+            -0.0,
+            0.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            f64::from_bits(1),
+            -f64::from_bits(1),
+            1e300,
+            -1e300,
+        ];
+        for w in t.windows(2) {
+            x.push(w[0] / 2.0 + w[1] / 2.0);
+        }
+        for &v in t {
+            x.extend([v, next_up(v), next_down(v), v * 2.0, v * 0.5, -v]);
+        }
+        x.retain(|v| !v.is_nan());
+        x
+    }
+
+    /// `lookup` counts like a linear scan on every value, one at a time and in lanes.
+    fn assert_exact(lookup: &BinLookup, t: &[f64], xs: &[f64]) {
+        for &x in xs {
+            let expected = linear_count(t, x);
+            assert_eq!(lookup.count_below(t, x), expected, "x={x:e} t={t:?}");
+        }
+        for chunk in xs.chunks(8) {
+            let mut lanes = [0.0; 8];
+            lanes[..chunk.len()].copy_from_slice(chunk);
+            let got = lookup.count_below_lanes(t, lanes);
+            for (&x, &got) in lanes.iter().zip(&got) {
+                assert_eq!(got, linear_count(t, x), "lanes, x={x:e} t={t:?}");
+            }
+        }
+    }
+
+    /// Every grid of 2 to `4 K + 3` buckets that can be built, and the chosen lookup, are exact.
+    fn assert_all_grids_exact(t: &[f64], extra: &[f64]) -> usize {
+        let mut xs = probes(t);
+        xs.extend(extra.iter().filter(|x| !x.is_nan()));
+        let mut built = 0;
+        for buckets in 2..=4 * t.len() + 3 {
+            if let Some(grid) = BucketGrid::new(t, buckets) {
+                // The window holds every bucket's thresholds and stays in bounds.
+                assert!(grid.start.windows(2).all(|w| w[0] <= w[1]));
+                assert_eq!(grid.padded.len(), t.len() + grid.window.len());
+                assert_exact(&BinLookup::Grid(grid), t, &xs);
+                built += 1;
+            }
+        }
+        assert_exact(&BinLookup::new(t), t, &xs);
+        built
+    }
+
+    #[test]
+    fn bucket_grids_match_a_linear_count() {
+        let uneven = |k: usize| -> Vec<f64> {
+            (0..k)
+                .map(|i| {
+                    let u = (i as f64 + 0.5) / k as f64;
+                    3.0 * (u - 0.5) * (1.0 + 3.0 * u * u)
+                })
+                .collect()
+        };
+        let sets: Vec<Vec<f64>> = vec![
+            vec![1.0, 2.0],
+            vec![-0.0, 1.0, 2.0, 3.0],               // lo is -0.0
+            vec![0.0, 0.25, 0.5, 3.0],               // lo is +0.0; x = -0.0 is a tie
+            vec![-1.0, -0.0, 1e-300, 0.5, 1.0],      // zero and a tiny value
+            vec![0.0, 0.5, 1.5, 2.5, 3.5, 7.5, 8.0], // halves: ties of the rounding
+            vec![-1e300, -1.0, 0.0, 1.0, 1e300],     // x - lo overflows for huge x
+            vec![0.0, 1e-300, 2e-300],               // scale near the largest floats
+            (0..255).map(|i| i as f64 * 0.37 - 20.0).collect(),
+            uneven(255),
+            uneven(37),
+        ];
+        for t in sets {
+            let t = sorted_unique(t);
+            assert!(assert_all_grids_exact(&t, &[]) > 0, "no grid for {t:?}");
+        }
+    }
+
+    #[test]
+    fn bucket_grids_refuse_what_they_cannot_index() {
+        assert_eq!(BucketGrid::new(&[], 4), None);
+        assert_eq!(BucketGrid::new(&[1.0], 4), None);
+        assert_eq!(BucketGrid::new(&[1.0, 2.0], 1), None);
+        assert_eq!(BucketGrid::new(&[1.0, 2.0], MAX_BUCKETS + 1), None);
+        // The range overflows to inf (scale 0), or is so small that the scale is inf.
+        assert_eq!(BucketGrid::new(&[-f64::MAX, f64::MAX], 4), None);
+        assert_eq!(BucketGrid::new(&[0.0, f64::from_bits(1)], 4), None);
+        // Infinite thresholds.
+        assert_eq!(BucketGrid::new(&[f64::NEG_INFINITY, 0.0, 1.0], 4), None);
+        assert_eq!(BucketGrid::new(&[0.0, 1.0, f64::INFINITY], 4), None);
+        // More than 16 thresholds in one bucket.
+        let mut clustered: Vec<f64> = (0..40).map(|i| i as f64 * 1e-9).collect();
+        clustered.push(1000.0);
+        assert_eq!(BucketGrid::new(&clustered, 4 * clustered.len()), None);
+        // Still exact through the plain search.
+        for t in [
+            clustered,
+            vec![-f64::MAX, f64::MAX],
+            vec![f64::NEG_INFINITY, 0.0, 1.0, f64::INFINITY],
+        ] {
+            assert_eq!(BinLookup::new(&t), BinLookup::Search);
+            assert_exact(&BinLookup::new(&t), &t, &probes(&t));
+        }
+    }
+
+    #[test]
+    fn bin_lookup_uses_a_grid_where_it_saves_steps() {
+        for t in [vec![], vec![1.0], vec![1.0, 2.0], vec![1.0, 2.0, 3.0, 4.0]] {
+            assert_eq!(BinLookup::new(&t), BinLookup::Search, "{t:?}");
+        }
+        let uniform: Vec<f64> = (0..255).map(|i| i as f64 * 0.37 - 20.0).collect();
+        match BinLookup::new(&uniform) {
+            BinLookup::Grid(grid) => {
+                assert!(grid.window.len() <= 2, "{:?}", grid.window);
+                assert!(grid.start.len() <= MAX_BUCKETS_PER_THRESHOLD * uniform.len());
+            }
+            BinLookup::Search => panic!("no grid for uniform thresholds"),
+        }
+    }
+
+    /// A threshold value: ordinary, spread over many magnitudes, a zero, huge, tiny or infinite.
+    fn threshold_value() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            4 => -1e3..1e3f64,
+            2 => (-300i32..300, any::<bool>())
+                .prop_map(|(e, neg)| if neg { -(10f64.powi(e)) } else { 10f64.powi(e) }),
+            1 => prop_oneof![Just(0.0), Just(-0.0), Just(f64::MAX), Just(-f64::MAX)],
+            1 => prop::num::f64::SUBNORMAL,
+            1 => prop::num::f64::INFINITE,
+            1 => (0u32..64).prop_map(|i| 1.0 + f64::from(i) * f64::EPSILON),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Random threshold sets (spread, clustered, with zeros, extremes and infinities) and
+        /// random grid sizes: every grid that can be built counts exactly like a linear scan.
+        #[test]
+        fn bucket_grid_counts_exactly(
+            t in prop::collection::vec(threshold_value(), 0..80),
+            xs in prop::collection::vec(prop::num::f64::ANY, 0..64),
+            buckets in 2usize..600,
+        ) {
+            let t = sorted_unique(t);
+            let mut all = probes(&t);
+            all.extend(xs.iter().filter(|x| !x.is_nan()));
+            if let Some(grid) = BucketGrid::new(&t, buckets) {
+                assert_exact(&BinLookup::Grid(grid), &t, &all);
+            }
+            assert_exact(&BinLookup::new(&t), &t, &all);
+        }
+    }
 
     #[test]
     fn count_below_matches_a_linear_count() {
