@@ -85,6 +85,24 @@ proptest! {
         assert_bit_identical(&model, &compiled, &random_rows(seed ^ SEED, &model, rows));
     }
 
+    /// Models whose thresholds come from a quantile-like grid of 8 to 300 values per feature
+    /// (where the encoder's bucket grid replaces the binary search), with missing types
+    /// None/Zero/NaN and both default directions: compiled == reference.
+    #[test]
+    fn compiled_walk_on_grid_thresholds_is_bit_identical(
+        seed in any::<u64>(),
+        num_features in 1usize..5,
+        grid in 8usize..300,
+        max_leaves in 2usize..64,
+        num_trees in 1usize..8,
+        rows in 1usize..40,
+    ) {
+        let spec = ModelSpec { grid: Some(grid), ..small_spec(num_features, 0.0, max_leaves, num_trees) };
+        let model = random_model(seed, &spec);
+        let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+        assert_bit_identical(&model, &compiled, &random_rows(seed ^ SEED, &model, rows));
+    }
+
     /// Two-feature models get the lookup table; it matches the reference bit for bit.
     #[test]
     fn table_is_bit_identical(
