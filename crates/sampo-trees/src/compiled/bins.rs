@@ -2,7 +2,10 @@
 //!
 //! For a feature with sorted unique thresholds `t[0] < ... < t[K-1]`, the bin of a value `x` is
 //! the number of thresholds below it, `b(x) = #{j : t[j] < x}`. Then `x <= t[j]` exactly when
-//! `b(x) <= j`, so every numerical split becomes an integer comparison on the bin.
+//! `b(x) <= j`, so every numerical split becomes an integer comparison on the bin. The bin is
+//! found by a branch-free binary search ([`count_below`]), or, where it takes fewer steps, by a
+//! [`BucketGrid`]: a uniform grid over the thresholds' range that narrows the search to a fixed
+//! window of one to 16 thresholds, with the same exact result.
 //! As in LightGBM's predictor, values with `|x| <= 1e-35` and NaN (outside missing type NaN)
 //! compare as 0, so they are binned as 0.
 //!
@@ -207,14 +210,16 @@ pub(crate) fn count_below_lanes<const L: usize>(thresholds: &[f64], x: [f64; L])
     lo
 }
 
-/// Largest bucket grid per feature, as a multiple of its threshold count: 4 keeps the grid's
-/// `u16` starts at 8 bytes per threshold, as much again as the thresholds themselves.
-const MAX_BUCKETS_PER_THRESHOLD: usize = 4;
+/// Largest bucket grid per feature, as a multiple of its threshold count: at 8 the grid's `u16`
+/// starts take 16 bytes per threshold (twice the thresholds' own), and on LightGBM's
+/// quantile thresholds most buckets then hold at most one threshold (a one-entry window).
+/// A grid only grows past one bucket per threshold where that makes the window smaller.
+const MAX_BUCKETS_PER_THRESHOLD: usize = 8;
 /// Largest bucket grid per feature (64 KiB of starts), whatever its threshold count.
 const MAX_BUCKETS: usize = 1 << 15;
 /// 2^52: adding it to a value in `[0, 2^51]` rounds the value to an integer in the low bits.
 const ROUNDING_OFFSET: f64 = 4_503_599_627_370_496.0;
-/// A bucket lookup (subtract, multiply, convert, clamp, load a start) costs about as many
+/// A bucket lookup (subtract, multiply, clamp twice, round, load a start) costs about as many
 /// instructions as this many steps of the binary search it replaces.
 const GRID_COST_STEPS: u32 = 2;
 
@@ -230,8 +235,8 @@ pub(crate) enum BinLookup {
 }
 
 impl BinLookup {
-    /// The lookup for the sorted unique `thresholds`: a [`BucketGrid`] of 1, 2 or 4 buckets per
-    /// threshold (the fewest that give its smallest window) when its window search plus the
+    /// The lookup for the sorted unique `thresholds`: a [`BucketGrid`] of 1, 2, 4 or 8 buckets
+    /// per threshold (the fewest that give its smallest window) when its window search plus the
     /// bucket computation take fewer steps than the plain search.
     pub fn new(thresholds: &[f64]) -> Self {
         let plain_steps = search_steps(thresholds.len());
@@ -524,12 +529,12 @@ mod tests {
         }
     }
 
-    /// Every grid of 2 to `4 K + 3` buckets that can be built, and the chosen lookup, are exact.
+    /// Every grid of 2 to `8 K + 3` buckets that can be built, and the chosen lookup, are exact.
     fn assert_all_grids_exact(t: &[f64], extra: &[f64]) -> usize {
         let mut xs = probes(t);
         xs.extend(extra.iter().filter(|x| !x.is_nan()));
         let mut built = 0;
-        for buckets in 2..=4 * t.len() + 3 {
+        for buckets in 2..=MAX_BUCKETS_PER_THRESHOLD * t.len() + 3 {
             if let Some(grid) = BucketGrid::new(t, buckets) {
                 // The window holds every bucket's thresholds and stays in bounds.
                 assert!(grid.start.windows(2).all(|w| w[0] <= w[1]));

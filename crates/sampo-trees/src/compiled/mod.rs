@@ -4,7 +4,8 @@
 //! [`CompiledEnsemble::compile`] turns a model into:
 //!
 //! - a **row encoder**: every input value is mapped once per row to its bin among the model's
-//!   sorted unique thresholds of that feature (a branch-free binary search), giving one 16-bit code
+//!   sorted unique thresholds of that feature (a branch-free binary search, narrowed by a uniform
+//!   bucket grid over the thresholds where that saves steps), giving one 16-bit code
 //!   per feature view. Missing values get dedicated codes per view: for every (missing type,
 //!   default direction) that the model's splits use on a feature, a view in which missing values
 //!   (NaN, or zero and NaN for missing type Zero) take a code below or above every threshold, so
