@@ -2,7 +2,10 @@
 //!
 //! For a feature with sorted unique thresholds `t[0] < ... < t[K-1]`, the bin of a value `x` is
 //! the number of thresholds below it, `b(x) = #{j : t[j] < x}`. Then `x <= t[j]` exactly when
-//! `b(x) <= j`, so every numerical split becomes an integer comparison on the bin.
+//! `b(x) <= j`, so every numerical split becomes an integer comparison on the bin. The bin is
+//! found by a branch-free binary search ([`count_below`]), or, where it takes fewer steps, by a
+//! [`BucketGrid`]: a uniform grid over the thresholds' range that narrows the search to a fixed
+//! window of one to 16 thresholds, with the same exact result.
 //! As in LightGBM's predictor, values with `|x| <= 1e-35` and NaN (outside missing type NaN)
 //! compare as 0, so they are binned as 0.
 //!
@@ -104,6 +107,8 @@ pub(crate) struct FeatureBins {
     pub first_slot: usize,
     /// The views, in slot order.
     pub views: Vec<NumericView>,
+    /// The fast exact bin lookup over `thresholds`.
+    pub lookup: BinLookup,
 }
 
 /// A categorical split evaluated once per row into its own slot.
@@ -158,12 +163,12 @@ impl RowEncoder {
                 (x[lane], flags[lane]) = classify(row[bins.feature]);
             }
             let bin = if 2 * n >= L {
-                count_below_lanes(&bins.thresholds, x)
+                bins.lookup.count_below_lanes(&bins.thresholds, x)
             } else {
                 // Few rows (the batch's remainder): lockstep lanes would mostly search padding.
                 let mut bin = [0; L];
                 for (b, &x) in bin.iter_mut().zip(&x[..n]) {
-                    *b = count_below(&bins.thresholds, x);
+                    *b = bins.lookup.count_below(&bins.thresholds, x);
                 }
                 bin
             };
@@ -205,6 +210,244 @@ pub(crate) fn count_below_lanes<const L: usize>(thresholds: &[f64], x: [f64; L])
     lo
 }
 
+/// Largest bucket grid per feature, as a multiple of its threshold count: at 8 the grid's `u16`
+/// starts take 16 bytes per threshold (twice the thresholds' own), and on LightGBM's
+/// quantile thresholds most buckets then hold at most one threshold (a one-entry window).
+/// A grid only grows past one bucket per threshold where that makes the window smaller.
+const MAX_BUCKETS_PER_THRESHOLD: usize = 8;
+/// Largest bucket grid per feature (64 KiB of starts), whatever its threshold count.
+const MAX_BUCKETS: usize = 1 << 15;
+/// 2^52: adding it to a value in `[0, 2^51]` rounds the value to an integer in the low bits.
+const ROUNDING_OFFSET: f64 = 4_503_599_627_370_496.0;
+/// A bucket lookup (subtract, multiply, clamp twice, round, load a start) costs about as many
+/// instructions as this many steps of the binary search it replaces.
+const GRID_COST_STEPS: u32 = 2;
+
+/// How a feature's bins are found: an exact count of the thresholds below a value, either by the
+/// plain binary search or by a [`BucketGrid`] where it saves search steps.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum BinLookup {
+    /// [`count_below`] over all thresholds: no gain from a grid (0 to a few thresholds, or
+    /// thresholds so clustered that a bucket holds many of them).
+    Search,
+    /// A grid of buckets narrowing the search to a fixed window of thresholds.
+    Grid(BucketGrid),
+}
+
+impl BinLookup {
+    /// The lookup for the sorted unique `thresholds`: a [`BucketGrid`] of 1, 2, 4 or 8 buckets
+    /// per threshold (the fewest that give its smallest window) when its window search plus the
+    /// bucket computation take fewer steps than the plain search.
+    pub fn new(thresholds: &[f64]) -> Self {
+        let plain_steps = search_steps(thresholds.len());
+        let mut best: Option<BucketGrid> = None;
+        // From one bucket per threshold (at least two buckets), doubling.
+        let mut buckets = thresholds.len().max(2);
+        while buckets <= MAX_BUCKETS_PER_THRESHOLD * thresholds.len() && buckets <= MAX_BUCKETS {
+            if let Some(grid) = BucketGrid::new(thresholds, buckets)
+                && best
+                    .as_ref()
+                    .is_none_or(|b| grid.window.len() < b.window.len())
+            {
+                best = Some(grid);
+            }
+            buckets *= 2;
+        }
+        match best {
+            Some(grid) if grid.window.steps() + GRID_COST_STEPS < plain_steps => Self::Grid(grid),
+            _ => Self::Search,
+        }
+    }
+
+    /// The number of `thresholds` (the ones this lookup was built for) below `x` (not NaN).
+    #[inline]
+    pub fn count_below(&self, thresholds: &[f64], x: f64) -> usize {
+        match self {
+            Self::Search => count_below(thresholds, x),
+            Self::Grid(grid) => match grid.window {
+                Window::W1 => grid.count_below::<1>(x),
+                Window::W2 => grid.count_below::<2>(x),
+                Window::W4 => grid.count_below::<4>(x),
+                Window::W8 => grid.count_below::<8>(x),
+                Window::W16 => grid.count_below::<16>(x),
+            },
+        }
+    }
+
+    /// [`count_below`](Self::count_below) for `L` values at once.
+    #[inline]
+    pub fn count_below_lanes<const L: usize>(&self, thresholds: &[f64], x: [f64; L]) -> [usize; L] {
+        match self {
+            Self::Search => count_below_lanes(thresholds, x),
+            Self::Grid(grid) => match grid.window {
+                Window::W1 => grid.count_below_lanes::<L, 1>(x),
+                Window::W2 => grid.count_below_lanes::<L, 2>(x),
+                Window::W4 => grid.count_below_lanes::<L, 4>(x),
+                Window::W8 => grid.count_below_lanes::<L, 8>(x),
+                Window::W16 => grid.count_below_lanes::<L, 16>(x),
+            },
+        }
+    }
+}
+
+/// Comparisons [`count_below`] makes on `n` thresholds: `ceil(log2 n)` halvings and a last test.
+fn search_steps(n: usize) -> u32 {
+    if n == 0 {
+        0
+    } else {
+        n.next_power_of_two().trailing_zeros() + 1
+    }
+}
+
+/// The window sizes a [`BucketGrid`] searches: powers of two, so the search's halvings are exact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Window {
+    W1,
+    W2,
+    W4,
+    W8,
+    W16,
+}
+
+impl Window {
+    /// The smallest window holding `occupancy` thresholds, if one does.
+    fn holding(occupancy: usize) -> Option<Self> {
+        match occupancy {
+            0 | 1 => Some(Self::W1),
+            2 => Some(Self::W2),
+            3..=4 => Some(Self::W4),
+            5..=8 => Some(Self::W8),
+            9..=16 => Some(Self::W16),
+            _ => None,
+        }
+    }
+
+    /// Number of thresholds in the window.
+    fn len(self) -> usize {
+        match self {
+            Self::W1 => 1,
+            Self::W2 => 2,
+            Self::W4 => 4,
+            Self::W8 => 8,
+            Self::W16 => 16,
+        }
+    }
+
+    /// Comparisons [`count_below`] makes on the window.
+    fn steps(self) -> u32 {
+        search_steps(self.len())
+    }
+}
+
+/// An exact bucket index over a feature's sorted unique thresholds `t[0] < ... < t[K-1]`.
+///
+/// A uniform grid of `B` buckets covers `[t[0], t[K-1]]`; the bucket of `x` is
+/// `round(clamp((x - t[0]) * scale, 0, B - 1))` with `scale = (B - 1) / (t[K-1] - t[0])`.
+/// Each step (a rounded subtraction, a rounded multiplication by `scale > 0`, a clamp, a
+/// rounding to an integer) is monotone non-decreasing in `x`, so a threshold in a lower bucket
+/// than `x`'s is `< x` and one in a higher bucket is `> x`. With `start[b]` the
+/// number of thresholds whose bucket (by the same formula) is below `b`, the count below `x` is
+/// `start[b]` plus the count below `x` among the thresholds of bucket `b`. Those lie in the
+/// fixed window `t[start[b]..start[b] + W]` (`W` at least the fullest bucket's count), and the
+/// window's other entries, from higher buckets or the `+inf` padding, are not below `x`.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct BucketGrid {
+    /// The first threshold.
+    lo: f64,
+    /// Buckets per unit of `x`: finite and positive.
+    scale: f64,
+    /// The last bucket index, `B - 1`, as a float.
+    last_bucket_f64: f64,
+    /// Per bucket, the number of thresholds in lower buckets (at most `K`, which fits 16 bits).
+    start: Vec<u16>,
+    /// The thresholds followed by `W` times `+inf`, so every window is in bounds.
+    padded: Vec<f64>,
+    /// The window size `W`.
+    window: Window,
+}
+
+impl BucketGrid {
+    /// The grid of `buckets` buckets over `thresholds` (sorted, unique, at most
+    /// [`MAX_THRESHOLDS`]), or `None` when it cannot work: fewer than two buckets or more than
+    /// [`MAX_BUCKETS`], fewer than two thresholds, a range or
+    /// scale that is not finite (huge or subnormal ranges), or a bucket holding more thresholds
+    /// than the largest window.
+    pub fn new(thresholds: &[f64], buckets: usize) -> Option<Self> {
+        if !(2..=MAX_BUCKETS).contains(&buckets) {
+            return None;
+        }
+        let (&lo, &hi) = (thresholds.first()?, thresholds.last()?);
+        // Rounding to the nearest bucket maps [lo, hi] onto 0..=buckets - 1.
+        let scale = (buckets - 1) as f64 / (hi - lo);
+        if thresholds.len() < 2
+            || thresholds.len() > MAX_THRESHOLDS
+            || !lo.is_finite()
+            || !scale.is_finite()
+            || scale <= 0.0
+        {
+            return None;
+        }
+        let mut grid = Self {
+            lo,
+            scale,
+            last_bucket_f64: (buckets - 1) as f64,
+            start: vec![0; buckets],
+            padded: Vec::new(),
+            window: Window::W1,
+        };
+        // Count per bucket, by the very formula lookups use, then turn counts into starts.
+        let mut count = vec![0usize; buckets];
+        for &t in thresholds {
+            count[grid.bucket(t)] += 1;
+        }
+        grid.window = Window::holding(count.iter().copied().max().unwrap_or(0))?;
+        let mut below = 0usize;
+        for (start, &n) in grid.start.iter_mut().zip(&count) {
+            // below <= thresholds.len() <= MAX_THRESHOLDS < u16::MAX
+            *start = below as u16;
+            below += n;
+        }
+        grid.padded = thresholds.to_vec();
+        grid.padded
+            .extend(std::iter::repeat_n(f64::INFINITY, grid.window.len()));
+        Some(grid)
+    }
+
+    /// The bucket of `x` (not NaN).
+    #[inline]
+    fn bucket(&self, x: f64) -> usize {
+        // `x - lo` and the product may round or overflow to +-inf: both stay monotone. The
+        // clamps are plain selects (one `maxsd`/`minsd` each; NaN cannot occur), and adding
+        // 2^52 to a value in [0, 2^51] rounds it to the nearest integer, which then sits in the
+        // low mantissa bits: cheaper than a saturating float-to-int conversion, and as monotone.
+        let v = (x - self.lo) * self.scale;
+        let v = if v > 0.0 { v } else { 0.0 };
+        let v = if v < self.last_bucket_f64 {
+            v
+        } else {
+            self.last_bucket_f64
+        };
+        ((v + ROUNDING_OFFSET).to_bits() - ROUNDING_OFFSET.to_bits()) as usize
+    }
+
+    /// [`count_below`](Self::count_below) for `L` values at once.
+    #[inline]
+    fn count_below_lanes<const L: usize, const W: usize>(&self, x: [f64; L]) -> [usize; L] {
+        let mut bin = [0; L];
+        for (bin, &x) in bin.iter_mut().zip(&x) {
+            *bin = self.count_below::<W>(x);
+        }
+        bin
+    }
+
+    /// The number of thresholds below `x` (not NaN), searching the window of size `W`.
+    #[inline]
+    fn count_below<const W: usize>(&self, x: f64) -> usize {
+        let start = usize::from(self.start[self.bucket(x)]);
+        start + count_below(&self.padded[start..][..W], x)
+    }
+}
+
 /// The smallest `f64` greater than the finite or `-inf` value `x` (`f64::next_up` needs a newer
 /// Rust than the workspace's minimum).
 pub(crate) fn next_up(x: f64) -> f64 {
@@ -230,6 +473,183 @@ pub(crate) fn next_down(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    fn linear_count(t: &[f64], x: f64) -> usize {
+        t.iter().filter(|&&v| v < x).count()
+    }
+
+    /// Sorted unique thresholds, as `CompiledEnsemble::compile` makes them.
+    fn sorted_unique(mut t: Vec<f64>) -> Vec<f64> {
+        t.sort_by(f64::total_cmp);
+        t.dedup_by(|a, b| a == b);
+        t
+    }
+
+    /// Every threshold and its neighbours, midpoints, doubled and halved thresholds, zeros of
+    /// both signs, infinities and the extreme finite values (NaN never reaches a lookup).
+    fn probes(t: &[f64]) -> Vec<f64> {
+        let mut x = vec![
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::MIN,
+            f64::MAX,
+            -0.0,
+            0.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            f64::from_bits(1),
+            -f64::from_bits(1),
+            1e300,
+            -1e300,
+        ];
+        for w in t.windows(2) {
+            x.push(w[0] / 2.0 + w[1] / 2.0);
+        }
+        for &v in t {
+            x.extend([v, next_up(v), next_down(v), v * 2.0, v * 0.5, -v]);
+        }
+        x.retain(|v| !v.is_nan());
+        x
+    }
+
+    /// `lookup` counts like a linear scan on every value, one at a time and in lanes.
+    fn assert_exact(lookup: &BinLookup, t: &[f64], xs: &[f64]) {
+        for &x in xs {
+            let expected = linear_count(t, x);
+            assert_eq!(lookup.count_below(t, x), expected, "x={x:e} t={t:?}");
+        }
+        for chunk in xs.chunks(8) {
+            let mut lanes = [0.0; 8];
+            lanes[..chunk.len()].copy_from_slice(chunk);
+            let got = lookup.count_below_lanes(t, lanes);
+            for (&x, &got) in lanes.iter().zip(&got) {
+                assert_eq!(got, linear_count(t, x), "lanes, x={x:e} t={t:?}");
+            }
+        }
+    }
+
+    /// Every grid of 2 to `8 K + 3` buckets that can be built, and the chosen lookup, are exact.
+    fn assert_all_grids_exact(t: &[f64], extra: &[f64]) -> usize {
+        let mut xs = probes(t);
+        xs.extend(extra.iter().filter(|x| !x.is_nan()));
+        let mut built = 0;
+        for buckets in 2..=MAX_BUCKETS_PER_THRESHOLD * t.len() + 3 {
+            if let Some(grid) = BucketGrid::new(t, buckets) {
+                // The window holds every bucket's thresholds and stays in bounds.
+                assert!(grid.start.windows(2).all(|w| w[0] <= w[1]));
+                assert_eq!(grid.padded.len(), t.len() + grid.window.len());
+                assert_exact(&BinLookup::Grid(grid), t, &xs);
+                built += 1;
+            }
+        }
+        assert_exact(&BinLookup::new(t), t, &xs);
+        built
+    }
+
+    #[test]
+    fn bucket_grids_match_a_linear_count() {
+        let uneven = |k: usize| -> Vec<f64> {
+            (0..k)
+                .map(|i| {
+                    let u = (i as f64 + 0.5) / k as f64;
+                    3.0 * (u - 0.5) * (1.0 + 3.0 * u * u)
+                })
+                .collect()
+        };
+        let sets: Vec<Vec<f64>> = vec![
+            vec![1.0, 2.0],
+            vec![-0.0, 1.0, 2.0, 3.0],               // lo is -0.0
+            vec![0.0, 0.25, 0.5, 3.0],               // lo is +0.0; x = -0.0 is a tie
+            vec![-1.0, -0.0, 1e-300, 0.5, 1.0],      // zero and a tiny value
+            vec![0.0, 0.5, 1.5, 2.5, 3.5, 7.5, 8.0], // halves: ties of the rounding
+            vec![-1e300, -1.0, 0.0, 1.0, 1e300],     // x - lo overflows for huge x
+            vec![0.0, 1e-300, 2e-300],               // scale near the largest floats
+            (0..255).map(|i| i as f64 * 0.37 - 20.0).collect(),
+            uneven(255),
+            uneven(37),
+        ];
+        for t in sets {
+            let t = sorted_unique(t);
+            assert!(assert_all_grids_exact(&t, &[]) > 0, "no grid for {t:?}");
+        }
+    }
+
+    #[test]
+    fn bucket_grids_refuse_what_they_cannot_index() {
+        assert_eq!(BucketGrid::new(&[], 4), None);
+        assert_eq!(BucketGrid::new(&[1.0], 4), None);
+        assert_eq!(BucketGrid::new(&[1.0, 2.0], 1), None);
+        assert_eq!(BucketGrid::new(&[1.0, 2.0], MAX_BUCKETS + 1), None);
+        // The range overflows to inf (scale 0), or is so small that the scale is inf.
+        assert_eq!(BucketGrid::new(&[-f64::MAX, f64::MAX], 4), None);
+        assert_eq!(BucketGrid::new(&[0.0, f64::from_bits(1)], 4), None);
+        // Infinite thresholds.
+        assert_eq!(BucketGrid::new(&[f64::NEG_INFINITY, 0.0, 1.0], 4), None);
+        assert_eq!(BucketGrid::new(&[0.0, 1.0, f64::INFINITY], 4), None);
+        // More than 16 thresholds in one bucket.
+        let mut clustered: Vec<f64> = (0..40).map(|i| i as f64 * 1e-9).collect();
+        clustered.push(1000.0);
+        assert_eq!(BucketGrid::new(&clustered, 4 * clustered.len()), None);
+        // Still exact through the plain search.
+        for t in [
+            clustered,
+            vec![-f64::MAX, f64::MAX],
+            vec![f64::NEG_INFINITY, 0.0, 1.0, f64::INFINITY],
+        ] {
+            assert_eq!(BinLookup::new(&t), BinLookup::Search);
+            assert_exact(&BinLookup::new(&t), &t, &probes(&t));
+        }
+    }
+
+    #[test]
+    fn bin_lookup_uses_a_grid_where_it_saves_steps() {
+        for t in [vec![], vec![1.0], vec![1.0, 2.0], vec![1.0, 2.0, 3.0, 4.0]] {
+            assert_eq!(BinLookup::new(&t), BinLookup::Search, "{t:?}");
+        }
+        let uniform: Vec<f64> = (0..255).map(|i| i as f64 * 0.37 - 20.0).collect();
+        match BinLookup::new(&uniform) {
+            BinLookup::Grid(grid) => {
+                assert!(grid.window.len() <= 2, "{:?}", grid.window);
+                assert!(grid.start.len() <= MAX_BUCKETS_PER_THRESHOLD * uniform.len());
+            }
+            BinLookup::Search => panic!("no grid for uniform thresholds"),
+        }
+    }
+
+    /// A threshold value: ordinary, spread over many magnitudes, a zero, huge, tiny or infinite.
+    fn threshold_value() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            4 => -1e3..1e3f64,
+            2 => (-300i32..300, any::<bool>())
+                .prop_map(|(e, neg)| if neg { -(10f64.powi(e)) } else { 10f64.powi(e) }),
+            1 => prop_oneof![Just(0.0), Just(-0.0), Just(f64::MAX), Just(-f64::MAX)],
+            1 => prop::num::f64::SUBNORMAL,
+            1 => prop::num::f64::INFINITE,
+            1 => (0u32..64).prop_map(|i| 1.0 + f64::from(i) * f64::EPSILON),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Random threshold sets (spread, clustered, with zeros, extremes and infinities) and
+        /// random grid sizes: every grid that can be built counts exactly like a linear scan.
+        #[test]
+        fn bucket_grid_counts_exactly(
+            t in prop::collection::vec(threshold_value(), 0..80),
+            xs in prop::collection::vec(prop::num::f64::ANY, 0..64),
+            buckets in 2usize..600,
+        ) {
+            let t = sorted_unique(t);
+            let mut all = probes(&t);
+            all.extend(xs.iter().filter(|x| !x.is_nan()));
+            if let Some(grid) = BucketGrid::new(&t, buckets) {
+                assert_exact(&BinLookup::Grid(grid), &t, &all);
+            }
+            assert_exact(&BinLookup::new(&t), &t, &all);
+        }
+    }
 
     #[test]
     fn count_below_matches_a_linear_count() {

@@ -4,7 +4,8 @@
 //! [`CompiledEnsemble::compile`] turns a model into:
 //!
 //! - a **row encoder**: every input value is mapped once per row to its bin among the model's
-//!   sorted unique thresholds of that feature (a branch-free binary search), giving one 16-bit code
+//!   sorted unique thresholds of that feature (a branch-free binary search, narrowed by a uniform
+//!   bucket grid over the thresholds where that saves steps), giving one 16-bit code
 //!   per feature view. Missing values get dedicated codes per view: for every (missing type,
 //!   default direction) that the model's splits use on a feature, a view in which missing values
 //!   (NaN, or zero and NaN for missing type Zero) take a code below or above every threshold, so
@@ -76,7 +77,7 @@ mod table;
 pub use error::{CompileError, Result};
 
 use bins::{
-    CategoricalSlot, FeatureBins, MAX_THRESHOLDS, MISSING_LEFT, MISSING_RIGHT, NAN_FLAG,
+    BinLookup, CategoricalSlot, FeatureBins, MAX_THRESHOLDS, MISSING_LEFT, MISSING_RIGHT, NAN_FLAG,
     NumericView, RowEncoder, ZERO_FLAG,
 };
 use forest::{Forest, LANES, MAX_SLOTS};
@@ -281,6 +282,7 @@ impl CompiledEnsemble {
             features.push(FeatureBins {
                 feature: f,
                 thresholds: thresholds[f].clone(),
+                lookup: BinLookup::new(&thresholds[f]),
                 first_slot,
                 views: std::mem::take(&mut views[f]),
             });
