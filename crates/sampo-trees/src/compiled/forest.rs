@@ -5,9 +5,11 @@
 //! nodes that point to themselves and never go right, so a walk of a fixed number of levels (the
 //! tree's depth) ends on the leaf of every row, whatever the row's path length.
 //!
-//! Several walks run in lockstep ("lanes"): the rows of a batch through one tree, or, for the
-//! last few rows of a batch, one row through several trees. Lanes are independent, so the CPU
-//! overlaps their memory loads. Leaf values are then added to each row's sum in model order.
+//! Several walks run in lockstep ("lanes"): [`LANES`] rows of a batch through one tree, or, for
+//! the last few rows of a batch, one row through [`TREE_LANES`] trees (a last group of at least
+//! half the lanes walks as a padded group instead). Lanes are independent, so the CPU overlaps
+//! their memory loads, which is what bounds the walk. Leaf values are then added to each row's
+//! sum in model order.
 
 use super::bins::{NEVER_RIGHT, RowEncoder};
 use super::error::{CompileError, Result};
