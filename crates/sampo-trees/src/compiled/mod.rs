@@ -17,9 +17,9 @@
 //!   `node = left + (code > threshold)`, no data-dependent branch; leaves point to themselves, so
 //!   every walk runs exactly the tree's depth. A node step is a chain of two dependent loads (the
 //!   node, then the row's code it names), so the walk is bound by load latency, not by
-//!   arithmetic: ten walks run in lockstep (ten rows through one tree, or for the last rows of a
-//!   batch, one row through ten trees) so that their loads overlap, ten being the most whose
-//!   state stays in x86-64's registers. Fixed-size windows over the nodes and codes let the
+//!   arithmetic: ten rows walk one tree in lockstep so that their loads overlap, ten being the
+//!   most whose state stays in x86-64's registers; the last rows of a batch walk eight trees at
+//!   once each, or, from five rows on, as a padded group of ten. Fixed-size windows over the nodes and codes let the
 //!   compiler drop bounds checks (six instructions and three loads per node step in the row
 //!   walk, whose node window of 65,537 nodes costs 512 KiB of padding per model). Tree outputs
 //!   are added in model order, starting from 0.0, then averaged and transformed exactly as the
