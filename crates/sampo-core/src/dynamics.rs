@@ -153,6 +153,19 @@ pub trait Dynamics: Send + Sync {
     /// horizon step `k`, with the exogenous inputs `forecast.row(k)`.
     fn step(&self, state: &mut Self::State, control: &[f64], k: usize, forecast: &Forecast);
 
+    /// Whether `state` is usable (typically: every component finite). The optimizer checks each
+    /// sample's state after every horizon step and gives a sample that fails at any step no
+    /// weight (it counts as invalid, like a sample with a non-finite cost).
+    ///
+    /// The default accepts every state, so only the cost's finiteness is checked. Override it
+    /// when a state component can go non-finite without the cost noticing (a component the cost
+    /// does not read, or a model that maps non-finite inputs to finite outputs, as tree
+    /// ensembles do with missing values).
+    fn state_is_finite(&self, state: &Self::State) -> bool {
+        let _ = state;
+        true
+    }
+
     /// Advances every state of a batch by one horizon step. `controls` is row-major,
     /// `states.len() x control_dim()`: row `m` is the input of `states[m]`.
     ///
@@ -184,6 +197,9 @@ impl<D: Dynamics + ?Sized> Dynamics for &D {
     }
     fn step(&self, state: &mut Self::State, control: &[f64], k: usize, forecast: &Forecast) {
         (**self).step(state, control, k, forecast);
+    }
+    fn state_is_finite(&self, state: &Self::State) -> bool {
+        (**self).state_is_finite(state)
     }
     fn step_batch(
         &self,

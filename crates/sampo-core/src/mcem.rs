@@ -422,6 +422,12 @@ where
             self.problem
                 .dynamics
                 .step_batch(b.states, controls, k, forecast);
+            for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
+                if !self.problem.dynamics.state_is_finite(state) {
+                    // NaN stays NaN through the stage costs: the sample gets no weight.
+                    *cost = f64::NAN;
+                }
+            }
             self.problem
                 .cost
                 .add_stage_batch(b.states, controls, k, forecast, b.costs);

@@ -527,6 +527,17 @@ impl<R: Regressor> Dynamics for NarxDynamics<R> {
         Some(self.spec.num_exogenous())
     }
 
+    /// Every lag in the state is finite (a tree ensemble maps a NaN lag to a finite
+    /// prediction, so a NaN output would otherwise vanish from the next state).
+    fn state_is_finite(&self, state: &NarxState) -> bool {
+        state
+            .outputs
+            .iter()
+            .chain(&state.inputs)
+            .chain(&state.exogenous)
+            .all(|v| v.is_finite())
+    }
+
     fn step(&self, state: &mut NarxState, control: &[f64], k: usize, forecast: &Forecast) {
         // A stack row for the common small specs; longer rows take the batched path.
         const STACK_FEATURES: usize = 64;

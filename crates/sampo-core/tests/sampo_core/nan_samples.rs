@@ -108,3 +108,89 @@ fn all_nan_costs_give_a_numerical_error_and_a_safe_input() {
     assert_eq!(report.input, &[0.25]);
     assert!(report.multipliers.is_empty());
 }
+
+/// `x += u`; a second state component, which the cost does not read, turns NaN once an input
+/// exceeds 0.5. `check` says whether the model reports that through `state_is_finite`.
+struct HiddenNan {
+    check: bool,
+}
+
+impl sampo_core::Dynamics for HiddenNan {
+    type State = [f64; 2];
+    fn control_dim(&self) -> usize {
+        1
+    }
+    fn step(&self, x: &mut [f64; 2], u: &[f64], _k: usize, _w: &Forecast) {
+        x[0] += u[0];
+        if u[0] > 0.5 {
+            x[1] = f64::NAN;
+        }
+    }
+    fn state_is_finite(&self, x: &[f64; 2]) -> bool {
+        !self.check || x.iter().all(|v| v.is_finite())
+    }
+}
+
+#[test]
+fn a_state_the_model_reports_non_finite_gets_zero_weight() {
+    let run = |check: bool| {
+        let mut cost = QuadraticTracking::new(
+            |x: &[f64; 2], y: &mut [f64]| y[0] = x[0],
+            vec![1.0],
+            vec![0.0],
+            vec![0.0],
+            3,
+        )
+        .unwrap();
+        // Tracking +3 rewards large inputs, exactly those that spoil the hidden component.
+        cost.reference_mut().fill(3.0);
+        let policy = FullGaussian::new(GaussianSettings {
+            horizon: 3,
+            ..GaussianSettings::default()
+        })
+        .unwrap();
+        let settings = ControllerSettings {
+            optimizer: McEmSettings {
+                samples: 200,
+                iterations: 1,
+                ..McEmSettings::default()
+            },
+            ..ControllerSettings::default()
+        };
+        let mut c = RecedingHorizon::new(
+            Problem {
+                dynamics: HiddenNan { check },
+                cost,
+                constraint: Unconstrained,
+            },
+            policy,
+            SigmoidRankElites::default(),
+            SafetyNet::new(InputBounds::uniform(1, -2.0, 2.0).unwrap(), vec![0.0]).unwrap(),
+            settings,
+        )
+        .unwrap();
+        let report = c.step(&[0.0, 0.0], &Forecast::none());
+        assert_eq!(report.status, Status::MaxIterations);
+        let (u, invalid) = (report.input[0], report.invalid_samples);
+        let ws = c.workspace();
+        let spoiled = ws
+            .samples()
+            .chunks_exact(3)
+            .filter(|s| s.iter().any(|&u| u > 0.5))
+            .count();
+        for (cost, weight) in ws.costs().iter().zip(ws.weights()) {
+            if !cost.is_finite() {
+                assert_eq!(*weight, 0.0);
+            }
+        }
+        (invalid, spoiled, u)
+    };
+    let (invalid, spoiled, u_checked) = run(true);
+    assert!(spoiled > 20, "{spoiled}");
+    assert_eq!(invalid, spoiled);
+    // Without the check the spoiled samples rank best and pull the input up.
+    let (invalid, _, u_unchecked) = run(false);
+    assert_eq!(invalid, 0);
+    assert!(u_checked < u_unchecked, "{u_checked} vs {u_unchecked}");
+    assert!(u_checked <= 0.5 + 1e-12, "{u_checked}");
+}
