@@ -2,9 +2,9 @@
 //! is `NumericalError` and the applied input is the safe fallback.
 
 use sampo_core::{
-    ControllerSettings, Cost, Forecast, FullGaussian, GaussianSettings, InputBounds, McEmSettings,
-    Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites, Status,
-    Unconstrained,
+    ControllerSettings, Cost, Dynamics, Forecast, FullGaussian, GaussianSettings, InputBounds,
+    McEmSettings, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
+    Status, Unconstrained,
 };
 
 use super::common::NanAbove;
@@ -14,6 +14,16 @@ fn controller<C: Cost<f64>>(
     cost: C,
     iterations: usize,
 ) -> RecedingHorizon<NanAbove, C, Unconstrained, FullGaussian, SigmoidRankElites> {
+    controller_for(NanAbove { nan_above }, cost, iterations, 0.25)
+}
+
+/// 200 samples over a horizon of 3, inputs in [-2, 2], `neutral` as the fallback input.
+fn controller_for<D: Dynamics, C: Cost<D::State>>(
+    dynamics: D,
+    cost: C,
+    iterations: usize,
+    neutral: f64,
+) -> RecedingHorizon<D, C, Unconstrained, FullGaussian, SigmoidRankElites> {
     let policy = FullGaussian::new(GaussianSettings {
         horizon: 3,
         ..GaussianSettings::default()
@@ -29,13 +39,13 @@ fn controller<C: Cost<f64>>(
     };
     RecedingHorizon::new(
         Problem {
-            dynamics: NanAbove { nan_above },
+            dynamics,
             cost,
             constraint: Unconstrained,
         },
         policy,
         SigmoidRankElites::default(),
-        SafetyNet::new(InputBounds::uniform(1, -2.0, 2.0).unwrap(), vec![0.25]).unwrap(),
+        SafetyNet::new(InputBounds::uniform(1, -2.0, 2.0).unwrap(), vec![neutral]).unwrap(),
         settings,
     )
     .unwrap()
@@ -115,7 +125,7 @@ struct HiddenNan {
     check: bool,
 }
 
-impl sampo_core::Dynamics for HiddenNan {
+impl Dynamics for HiddenNan {
     type State = [f64; 2];
     fn control_dim(&self) -> usize {
         1
@@ -144,31 +154,7 @@ fn a_state_the_model_reports_non_finite_gets_zero_weight() {
         .unwrap();
         // Tracking +3 rewards large inputs, exactly those that spoil the hidden component.
         cost.reference_mut().fill(3.0);
-        let policy = FullGaussian::new(GaussianSettings {
-            horizon: 3,
-            ..GaussianSettings::default()
-        })
-        .unwrap();
-        let settings = ControllerSettings {
-            optimizer: McEmSettings {
-                samples: 200,
-                iterations: 1,
-                ..McEmSettings::default()
-            },
-            ..ControllerSettings::default()
-        };
-        let mut c = RecedingHorizon::new(
-            Problem {
-                dynamics: HiddenNan { check },
-                cost,
-                constraint: Unconstrained,
-            },
-            policy,
-            SigmoidRankElites::default(),
-            SafetyNet::new(InputBounds::uniform(1, -2.0, 2.0).unwrap(), vec![0.0]).unwrap(),
-            settings,
-        )
-        .unwrap();
+        let mut c = controller_for(HiddenNan { check }, cost, 1, 0.0);
         let report = c.step(&[0.0, 0.0], &Forecast::none());
         assert_eq!(report.status, Status::MaxIterations);
         let (u, invalid) = (report.input[0], report.invalid_samples);
