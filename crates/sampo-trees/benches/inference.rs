@@ -43,6 +43,10 @@ fn bench_model(c: &mut Criterion, name: &str, model: &TreeEnsemble, rows: &[f64]
         let batches: Vec<&[f64]> = rows[..n_rows / batch * batch * nf]
             .chunks_exact(batch * nf)
             .collect();
+        assert!(
+            !batches.is_empty(),
+            "{name}: {n_rows} rows, fewer than a batch of {batch}"
+        );
         let mut out = vec![0.0; batch];
         let mut next = 0usize;
         group.bench_function(BenchmarkId::new("reference", batch), |b| {

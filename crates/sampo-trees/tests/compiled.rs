@@ -29,7 +29,7 @@ fn assert_bit_identical(model: &TreeEnsemble, compiled: &CompiledEnsemble, rows:
     // Batches of every size around the walk's groups of lanes (full groups, a partial last
     // group, a single row) give the same results as one large batch.
     if nf > 0 {
-        for batch in [1, 2, 5, 9, 10, 11, 19, 21, 37] {
+        for batch in [1, 2, 3, 4, 5, 7, 9, 10, 11, 19, 21, 37] {
             let mut part = vec![0.0; batch];
             for (i, chunk) in rows.chunks(batch * nf).enumerate() {
                 let out = &mut part[..chunk.len() / nf];
@@ -282,7 +282,7 @@ fn malformed_trees_are_typed_errors() {
 
 #[test]
 fn models_beyond_the_compact_limits_are_typed_errors() {
-    // 8,193 categorical splits need one code each: one more than a row's 8,192 codes.
+    // 6,554 categorical splits need one code each: one more than a row's 6,553 codes.
     let mut cat = stump(0, 0.0, 1);
     cat.cat_boundaries = vec![0, 1];
     cat.cat_threshold = vec![1];
@@ -414,7 +414,7 @@ fn workspace_stops_growing_after_the_first_call() {
 #[test]
 fn one_workspace_serves_several_models() {
     let small = random_model(SEED, &small_spec(3, 0.2, 30, 5));
-    let wide = random_model(SEED + 1, &small_spec(40, 0.0, 60, 8)); // > 32 codes per row
+    let wide = random_model(SEED + 1, &small_spec(40, 0.0, 60, 8)); // > 25 codes per row
     let mut spec = small_spec(3, 0.1, 600, 3);
     spec.full = true; // > 256 leaves: the large node window
     let big = random_model(SEED + 2, &spec);
@@ -422,11 +422,13 @@ fn one_workspace_serves_several_models() {
         .iter()
         .map(|m| CompiledEnsemble::compile(m, &CompileSettings::default()).unwrap())
         .collect();
-    assert!(compiled[1].codes_per_row() > 32);
+    assert!(compiled[1].codes_per_row() > 25);
     let mut ws = Workspace::new();
-    for round in 0..2 {
+    // 21 and 22 rows end in a tail walked row by row; 25 to 29 in a padded group of ten, whose
+    // spare lanes read the codes the previous model left in the workspace.
+    for round in 0..7 {
         for (model, c) in [&small, &wide, &big].iter().zip(&compiled) {
-            let n = 21 + round;
+            let n = if round < 2 { 21 + round } else { 23 + round };
             let rows = random_rows(SEED + round as u64, model, n);
             let mut out = vec![0.0; n];
             c.predict_batch(&rows, &mut out, &mut ws).unwrap();

@@ -16,8 +16,10 @@ use super::error::{CompileError, Result};
 use crate::model::Tree;
 
 /// Number of walks run in lockstep. A node step waits on two dependent loads, so more lanes hide
-/// more latency until their cursors no longer fit the registers: on x86-64, 10 lanes measured
-/// faster than 8, 12, 14 and 16 (`cargo bench -p sampo-trees --bench inference`).
+/// more latency until their cursors no longer fit the registers. Measured on the development
+/// machine (AMD EPYC, x86-64) by editing this constant and running
+/// `cargo bench -p sampo-trees --bench inference -- lightgbm_12f/compiled/50` on each build in
+/// turn: fastest samples 655 / 550 / 610 / 700 / 610 ns per row with 8 / 10 / 12 / 14 / 16 lanes.
 pub(crate) const LANES: usize = 10;
 /// Number of trees one row walks at once (the rows after the last group of [`LANES`] rows).
 pub(crate) const TREE_LANES: usize = 8;
@@ -137,7 +139,7 @@ impl Forest {
         let code_window = if num_slots * LANES <= SMALL_CODES {
             SMALL_CODES + LANES
         } else {
-            MAX_SLOTS * LANES + LANES
+            LARGE_WINDOW
         };
         let total: usize = trees.iter().map(|t| 2 * t.num_internal() + 1).sum();
         let last = trees.last().map_or(0, |t| 2 * t.num_internal() + 1);
@@ -220,10 +222,11 @@ impl Forest {
         self.bases.len()
     }
 
-    /// Leaf values [`sum_block`](Self::sum_block) needs room for: one per tree for each of the
-    /// up to `LANES - 1` rows after the last whole group.
+    /// Leaf values [`sum_block`](Self::sum_block) needs room for: one per tree for each row
+    /// after the last whole group, of which there are fewer than [`MIN_PADDED_GROUP`] (a larger
+    /// remainder walks as a padded group).
     pub fn leaf_buffer_len(&self) -> usize {
-        (LANES - 1) * self.num_trees()
+        (MIN_PADDED_GROUP - 1) * self.num_trees()
     }
 
     /// Codes a workspace must hold for `rows` rows of `stride` codes: whole groups of [`LANES`]
@@ -361,8 +364,9 @@ const GROUP_WINDOW: usize = TREE_LANES * SMALL_TREE;
 const SMALL_CODES: usize = 256;
 /// The small code window: node code offsets below [`SMALL_CODES`] plus a lane.
 const SMALL_WINDOW: usize = SMALL_CODES + LANES;
-/// The large code window: any 16-bit node code offset plus a lane.
-const LARGE_WINDOW: usize = MAX_SLOTS * LANES + LANES;
+/// The large code window: any 16-bit node code offset plus a lane (`u16::MAX + LANES - 1` is
+/// its last index), so no offset needs a bounds check.
+const LARGE_WINDOW: usize = u16::MAX as usize + LANES;
 
 /// Index of a lane's code in a code window of `CW` entries: `code + lane`. The truncation to 8
 /// bits for the small window never changes a valid offset (< 256) and, like the 16-bit type of
@@ -416,8 +420,8 @@ fn walk_group<const CW: usize>(
     cur
 }
 
-/// Walk one row `depth` levels down [`TREE_LANES`] trees at once; `codes` is a window starting at the
-/// row's lane, so the row's code for a node is at `node.code`.
+/// Walk one row `depth` levels down [`TREE_LANES`] trees at once; `codes` is a window starting at
+/// the row's lane, so the row's code for a node is at `node.code`.
 #[inline(always)]
 fn walk_trees<const NW: usize, const CW: usize>(
     nodes: [&[CompactNode; NW]; TREE_LANES],

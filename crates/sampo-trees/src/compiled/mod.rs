@@ -19,13 +19,13 @@
 //!   node, then the row's code it names), so the walk is bound by load latency, not by
 //!   arithmetic: ten rows walk one tree in lockstep so that their loads overlap, ten being the
 //!   most whose state stays in x86-64's registers; the last rows of a batch walk eight trees at
-//!   once each, or, from five rows on, as a padded group of ten. Fixed-size windows over the nodes and codes let the
-//!   compiler drop bounds checks (six instructions and three loads per node step in the row
-//!   walk, whose node window of 65,537 nodes costs 512 KiB of padding per model). Tree outputs
-//!   are added in model order, starting from 0.0, then averaged and transformed exactly as the
-//!   reference does. The walk's cost grows with each tree's depth (its longest path), not with
-//!   the path a row takes: on very unbalanced trees whose rows mostly end high up, the reference
-//!   evaluator can be as fast.
+//!   once each, or, from five rows on, as a padded group of ten. Fixed-size windows over the
+//!   nodes and codes let the compiler drop bounds checks (six instructions and three loads per
+//!   node step in the row walk, whose node window of 65,537 nodes costs 512 KiB of padding per
+//!   model). Tree outputs are added in model order, starting from 0.0, then averaged and
+//!   transformed exactly as the reference does. The walk's cost grows with each tree's depth
+//!   (its longest path), not with the path a row takes: on very unbalanced trees whose rows
+//!   mostly end high up, the reference evaluator can be as fast.
 //! - for models with exactly **two features**, an exact **lookup table** over the grid of value
 //!   classes of the two features (bins, with extra rows/columns for zero and NaN where splits
 //!   treat them as missing), filled by the reference evaluator at a representative point of each
@@ -93,7 +93,8 @@ pub struct CompileSettings {
     pub max_table_bytes: usize,
     /// Rows encoded and walked together; bounds the workspace (about
     /// `block_rows * codes_per_row * 2` bytes, plus a fixed 0.5 KiB, or 128 KiB for models with
-    /// more than 32 codes per row). Must be at least 1. Default: 256.
+    /// more than 25 codes per row, plus 32 bytes per tree). Must be at
+    /// least 1. Default: 256.
     pub block_rows: usize,
 }
 
@@ -221,7 +222,7 @@ impl CompiledEnsemble {
     /// Compile `model`. Fails with a typed error when the settings are invalid, when a tree is
     /// malformed (array lengths, child indices, shared children, cycles, feature indices, NaN
     /// thresholds, categorical bitsets), or when the model exceeds the compact form's index
-    /// widths: 65,533 unique thresholds per feature, 8,192 codes per row (feature views plus
+    /// widths: 65,533 unique thresholds per feature, 6,553 codes per row (feature views plus
     /// categorical splits), 65,536 nodes (32,768 leaves) per tree. Such models are evaluated with
     /// [`TreeEnsemble::predict_row`] instead.
     pub fn compile(model: &TreeEnsemble, settings: &CompileSettings) -> Result<Self> {
@@ -411,12 +412,16 @@ impl CompiledEnsemble {
             let i = b * self.block_rows;
             let block_rows = &rows[i * num_features..(i + block_out.len()) * num_features];
             if num_features > 0 && stride > 0 {
-                for (rows8, codes8) in block_rows
+                for (group_rows, group_codes) in block_rows
                     .chunks(LANES * num_features)
                     .zip(ws.codes.chunks_exact_mut(LANES * stride))
                 {
-                    self.encoder
-                        .encode_group::<LANES>(trees, rows8, num_features, codes8);
+                    self.encoder.encode_group::<LANES>(
+                        trees,
+                        group_rows,
+                        num_features,
+                        group_codes,
+                    );
                 }
             }
             self.forest
