@@ -19,7 +19,8 @@ use crate::model::Tree;
 /// more latency until their cursors no longer fit the registers. Measured on the development
 /// machine (AMD EPYC, x86-64) by editing this constant and running
 /// `cargo bench -p sampo-trees --bench inference -- lightgbm_12f/compiled/50` on each build in
-/// turn: fastest samples 655 / 550 / 610 / 700 / 610 ns per row with 8 / 10 / 12 / 14 / 16 lanes.
+/// turn (2026-12-13, two rounds): fastest samples 658-673 / 550-564 / 611-619 / 695-705 /
+/// 608-619 ns per row with 8 / 10 / 12 / 14 / 16 lanes.
 pub(crate) const LANES: usize = 10;
 /// Number of trees one row walks at once (the rows after the last group of [`LANES`] rows).
 pub(crate) const TREE_LANES: usize = 8;
