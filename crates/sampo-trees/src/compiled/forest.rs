@@ -70,6 +70,21 @@ impl CompactNode {
     }
 }
 
+/// A [`CompactNode`] with its code offset and threshold in fields of their own, for the
+/// single-row walk of [`Forest::grouped`]: one row through several trees is a shorter chain of
+/// loads per tree, and there reading the code offset straight from memory (no split of a word)
+/// measured faster.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(C, align(8))]
+pub(crate) struct TailNode {
+    /// As [`CompactNode::code`].
+    pub code: u16,
+    /// As [`CompactNode::thr`].
+    pub thr: u16,
+    /// As [`CompactNode::left`].
+    pub left: u16,
+}
+
 /// Up to [`TREE_LANES`] trees walked together for one row (used for the rows left over after the
 /// batch is cut into groups of [`LANES`] rows).
 #[derive(Debug, Clone, PartialEq)]
@@ -107,7 +122,7 @@ pub(crate) struct Forest {
     /// For small trees (the 512-node window), a copy of the nodes by group: group `g`, lane `l`
     /// at `(g * TREE_LANES + l) * 512`, so one window covers a group and a lane's offset is a
     /// constant. Empty for the large window (the copy would take 4 MiB per group).
-    pub grouped: Vec<CompactNode>,
+    pub grouped: Vec<TailNode>,
     /// Node window: 512 or 65536.
     pub node_window: usize,
     /// Code window of a row group: [`SMALL_WINDOW`] or [`LARGE_WINDOW`].
@@ -202,7 +217,13 @@ impl Forest {
             grouped.reserve(groups.len() * GROUP_WINDOW);
             for g in &groups {
                 for &t in &g.trees {
-                    grouped.extend_from_slice(&nodes[bases[t]..bases[t] + SMALL_TREE]);
+                    grouped.extend(nodes[bases[t]..bases[t] + SMALL_TREE].iter().map(|&n| {
+                        TailNode {
+                            code: n.code(),
+                            thr: n.thr(),
+                            left: n.left,
+                        }
+                    }));
                 }
             }
         }
@@ -313,7 +334,7 @@ impl Forest {
                     .iter()
                     .zip(self.grouped.chunks_exact(GROUP_WINDOW))
                 {
-                    let windows: &[CompactNode; GROUP_WINDOW] =
+                    let windows: &[TailNode; GROUP_WINDOW] =
                         windows.try_into().expect("whole group windows");
                     for (lane, row_leaves) in leaf_values.chunks_exact_mut(n_trees).enumerate() {
                         // A window starting at the row's lane: its codes are at the nodes' offsets.
@@ -406,7 +427,7 @@ fn walk_rows<const CW: usize>(
 /// [`walk_trees`] over a group's contiguous copy: lane `l`'s tree at `l * SMALL_TREE`.
 #[inline(always)]
 fn walk_group<const CW: usize>(
-    nodes: &[CompactNode; GROUP_WINDOW],
+    nodes: &[TailNode; GROUP_WINDOW],
     codes: &[u16; CW],
     depth: u32,
 ) -> [u32; TREE_LANES] {
@@ -414,8 +435,8 @@ fn walk_group<const CW: usize>(
     for _ in 0..depth {
         for (lane, c) in cur.iter_mut().enumerate() {
             let node = nodes[lane * SMALL_TREE + (*c as usize & (SMALL_TREE - 1))];
-            let code = codes[code_index::<CW>(node.code(), 0)];
-            *c = u32::from(node.left) + u32::from(code > node.thr());
+            let code = codes[code_index::<CW>(node.code, 0)];
+            *c = u32::from(node.left) + u32::from(code > node.thr);
         }
     }
     cur
