@@ -1,0 +1,801 @@
+//! Research prototype: identify the simulated platform from gyro data, then stabilise it with
+//! the paper's EM-MPC on the learned model.
+//!
+//! 1. Collect identification data at (8 deg, 4.8 Hz): the PID (default and tuned gains) with a
+//!    seeded PWM excitation, noise on. The last run of each controller is held out.
+//! 2. Identify `v(k+1) - v(k)` (platform rate, deg/s) from the platform rate, PWM and base-gyro
+//!    lags, the base-rate forecast and the gyro-integrated angles: (a) boosted trees with the
+//!    paper's settings, (b) least squares with tanh / cube features plus a 16-tree residual.
+//!    One-step and open-loop 6-step RMSE on the held-out runs.
+//! 3. Close the loop: the PID until the vibration estimate is `Locked`, then
+//!    `sampo_core::RecedingHorizon` (N = 6, M_I = 5, M_s = 50, PWM in [40, 60]) on the learned
+//!    model, cost on the predicted (integrated) platform angle and the input changes.
+//!
+//! Run with `cargo run --release -p inertial-platform --example mpc_prototype`
+//! (add `-- --quick` to skip the paper-settings trees in closed loop).
+
+use std::time::{Duration, Instant};
+
+use inertial_platform::control::{
+    ControlOutput, Controller, Pid, PidGains, RunSettings, SafetyGuard, run_closed_loop,
+};
+use inertial_platform::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
+use inertial_platform::experiments::collect::{CollectSettings, CollectedRun, Condition, collect};
+use inertial_platform::experiments::controller::ControllerSpec;
+use inertial_platform::experiments::excitation::ExcitationSettings;
+use inertial_platform::plant::{
+    CONTROL_STEP_S, GyroReadings, NoiseSettings, PWM_MAX, PWM_MIN, PWM_NEUTRAL, PlantParams,
+    Simulator, VibrationCondition,
+};
+use inertial_platform::vibration::{VibrationEstimator, VibrationSettings, VibrationStatus};
+use sampo_core::learned::{
+    FeatureMatrix, Learner, LinearModel, LinearParams, NonlinearFeature, Regressor, Residual,
+};
+use sampo_core::{
+    BoxRate, ControllerSettings, Cost, Dynamics, Forecast, FullGaussian, GaussianSettings,
+    InputBounds, McEmSettings, Problem, RecedingHorizon, SafetyNet, SigmoidRankElites, Status,
+};
+use sampo_trees::compiled::CompileSettings;
+use sampo_trees::regressor::CompiledRegressor;
+use sampo_trees::train::GbdtParams;
+
+type AnyError = Box<dyn std::error::Error>;
+
+const DT: f64 = CONTROL_STEP_S;
+/// Prediction horizon N (paper).
+const HORIZON: usize = 6;
+/// Identification runs per controller (the last one is held out), and their length.
+const RUNS_PER_CONTROLLER: u64 = 6;
+const ID_DURATION_S: f64 = 30.0;
+/// The tuned PID of `inertial-platform tune-pid` at (8, 4.8) (README).
+const TUNED: PidGains = PidGains {
+    kp: 4.362,
+    ki: 0.0021,
+    kd: 0.180,
+};
+/// Gyro calibration: the readings of steps 0..93 (as the PID).
+const CALIBRATION: usize = 94;
+
+// ---------------------------------------------------------------------------------------------
+// Features: one function used by the training set and by the MPC's model.
+
+/// Feature names, in row order.
+const NAMES: [&str; 13] = [
+    "v_k", "v_km1", "v_km2", "u_k", "u_km1", "u_km2", "b_km1", "b_k", "b_kp1", "rel_k", "a_k",
+    "w_k", "w_kp1",
+];
+const N_FEATURES: usize = NAMES.len();
+
+/// What the model knows at time `k` besides the forecast: platform-rate lags (deg/s), past
+/// PWM, the previous base rate and the gyro-integrated platform angle (deg).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct PlatformState {
+    /// `v(k), v(k-1), v(k-2)`.
+    v: [f64; 3],
+    /// `u(k-1), u(k-2)`.
+    u: [f64; 2],
+    /// `b(k-1)`: bias-corrected base-gyro reading.
+    b_prev: f64,
+    /// Gyro-integrated platform angle `theta(k)`.
+    theta: f64,
+}
+
+impl PlatformState {
+    fn is_finite(&self) -> bool {
+        self.v.iter().chain(&self.u).all(|x| x.is_finite())
+            && self.b_prev.is_finite()
+            && self.theta.is_finite()
+    }
+}
+
+/// The row for `v(k+1) - v(k)`: state at `k`, input `u(k)`, base rate `b(k)`, `b(k+1)`
+/// and integrated base angle `a(k)`.
+fn write_row(s: &PlatformState, u: f64, b_now: f64, b_next: f64, a_now: f64, row: &mut [f64]) {
+    row.copy_from_slice(&[
+        s.v[0],
+        s.v[1],
+        s.v[2],
+        u,
+        s.u[0],
+        s.u[1],
+        s.b_prev,
+        b_now,
+        b_next,
+        s.theta - a_now,
+        a_now,
+        s.v[0] - b_now,
+        s.v[0] - b_next,
+    ]);
+}
+
+/// The next state after the predicted increment `dv` (the angle integrated as the gyro
+/// integrator does: with the new rate).
+fn advance(s: &mut PlatformState, u: f64, b_now: f64, dv: f64) {
+    let v_next = s.v[0] + dv;
+    s.v = [v_next, s.v[0], s.v[1]];
+    s.u = [u, s.u[0]];
+    s.b_prev = b_now;
+    s.theta += DT * v_next;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The learned model as sampo-core dynamics. Forecast row j = [b(k+j), a(k+j)], j = 0..=N.
+
+struct PlatformModel<R> {
+    regressor: R,
+}
+
+impl<R: Regressor> PlatformModel<R> {
+    fn exo(forecast: &Forecast, row: usize) -> (f64, f64) {
+        let r = forecast.row(row.min(forecast.horizon() - 1));
+        (r[0], r[1])
+    }
+}
+
+impl<R: Regressor> Dynamics for PlatformModel<R> {
+    type State = PlatformState;
+
+    fn control_dim(&self) -> usize {
+        1
+    }
+
+    fn exogenous_dim(&self) -> Option<usize> {
+        Some(2)
+    }
+
+    fn state_is_finite(&self, state: &PlatformState) -> bool {
+        state.is_finite()
+    }
+
+    fn step(&self, state: &mut PlatformState, control: &[f64], k: usize, forecast: &Forecast) {
+        let (b_now, a_now) = Self::exo(forecast, k);
+        let (b_next, _) = Self::exo(forecast, k + 1);
+        let mut row = [0.0; N_FEATURES];
+        write_row(state, control[0], b_now, b_next, a_now, &mut row);
+        let dv = self.regressor.predict_row(&row);
+        advance(state, control[0], b_now, dv);
+    }
+
+    fn step_batch(
+        &self,
+        states: &mut [PlatformState],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+    ) {
+        let (b_now, a_now) = Self::exo(forecast, k);
+        let (b_next, _) = Self::exo(forecast, k + 1);
+        // At most the optimizer's batch (64 samples): stack buffers, one batched call.
+        const MAX: usize = 64;
+        for (chunk_states, chunk_u) in states.chunks_mut(MAX).zip(controls.chunks(MAX)) {
+            let m = chunk_states.len();
+            let mut rows = [0.0; MAX * N_FEATURES];
+            let mut out = [0.0; MAX];
+            for (i, (s, &u)) in chunk_states.iter().zip(chunk_u).enumerate() {
+                write_row(
+                    s,
+                    u,
+                    b_now,
+                    b_next,
+                    a_now,
+                    &mut rows[i * N_FEATURES..][..N_FEATURES],
+                );
+            }
+            self.regressor
+                .predict_batch(&rows[..m * N_FEATURES], &mut out[..m]);
+            for ((s, &u), &dv) in chunk_states.iter_mut().zip(chunk_u).zip(&out[..m]) {
+                advance(s, u, b_now, dv);
+            }
+        }
+    }
+}
+
+/// `q theta(k+1)^2 + p (u(k) - u(k-1))^2 + r (u(k) - 50)^2` per stage (theta in deg, u in PWM).
+struct AngleCost {
+    q: f64,
+    p_change: f64,
+    p_level: f64,
+}
+
+impl Cost<PlatformState> for AngleCost {
+    fn stage(&self, next: &PlatformState, control: &[f64], _k: usize, _f: &Forecast) -> f64 {
+        let du = next.u[0] - next.u[1];
+        let dl = control[0] - PWM_NEUTRAL;
+        self.q * next.theta * next.theta + self.p_change * du * du + self.p_level * dl * dl
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Recorded series: what the controller sees, per time index n (reading of step n - 1).
+
+struct Series {
+    /// Bias-corrected platform rate `v(n)`, NaN while calibrating.
+    v: Vec<f64>,
+    /// Gyro-integrated platform angle.
+    theta: Vec<f64>,
+    /// Bias-corrected base-gyro reading `b(n)`.
+    b: Vec<f64>,
+    /// Gyro-integrated base angle `a(n)`.
+    a: Vec<f64>,
+    /// PWM `u(n)` applied during step n.
+    u: Vec<f64>,
+}
+
+fn series(run: &CollectedRun) -> Result<Series, AnyError> {
+    let len = run.trajectory.len();
+    let mut angles = IntegratedAngles::new(GyroIntegratorSettings::default())?;
+    let mut s = Series {
+        v: vec![f64::NAN; len + 1],
+        theta: vec![f64::NAN; len + 1],
+        b: vec![f64::NAN; len + 1],
+        a: vec![f64::NAN; len + 1],
+        u: run.trajectory.iter().map(|r| r.u).collect(),
+    };
+    for (k, rec) in run.trajectory.iter().enumerate() {
+        let readings = GyroReadings {
+            y_p: rec.y_p,
+            y_b: rec.y_b,
+        };
+        if let (
+            GyroEstimate::Tracking {
+                rate_dps: v,
+                angle_deg: th,
+            },
+            GyroEstimate::Tracking {
+                rate_dps: b,
+                angle_deg: a,
+            },
+        ) = angles.update(readings)
+        {
+            s.v[k + 1] = v;
+            s.theta[k + 1] = th;
+            s.b[k + 1] = b;
+            s.a[k + 1] = a;
+        }
+    }
+    Ok(s)
+}
+
+impl Series {
+    /// The model state at time `n` (NaN parts before calibration ends).
+    fn state(&self, n: usize) -> PlatformState {
+        PlatformState {
+            v: [self.v[n], self.v[n - 1], self.v[n - 2]],
+            u: [self.u[n - 1], self.u[n - 2]],
+            b_prev: self.b[n - 1],
+            theta: self.theta[n],
+        }
+    }
+
+    /// Times `n` with a complete row and `horizon` known steps after it.
+    fn valid_times(&self, horizon: usize) -> impl Iterator<Item = usize> + '_ {
+        (CALIBRATION + 4..self.u.len().saturating_sub(horizon))
+            .filter(move |&n| self.state(n).is_finite() && self.v[n + horizon].is_finite())
+    }
+
+    fn row(&self, n: usize, row: &mut [f64]) {
+        write_row(
+            &self.state(n),
+            self.u[n],
+            self.b[n],
+            self.b[n + 1],
+            self.a[n],
+            row,
+        );
+    }
+}
+
+fn training_set(runs: &[Series]) -> Result<(FeatureMatrix, Vec<f64>), AnyError> {
+    let mut values = Vec::new();
+    let mut targets = Vec::new();
+    let mut row = [0.0; N_FEATURES];
+    for s in runs {
+        for n in s.valid_times(1) {
+            s.row(n, &mut row);
+            values.extend_from_slice(&row);
+            targets.push(s.v[n + 1] - s.v[n]);
+        }
+    }
+    let names = NAMES.iter().map(|s| (*s).to_owned()).collect();
+    Ok((FeatureMatrix::with_names(values, names)?, targets))
+}
+
+fn rmse(sum_sq: f64, count: usize) -> f64 {
+    (sum_sq / count.max(1) as f64).sqrt()
+}
+
+/// One-step RMSE of `v(k+1)` and open-loop `HORIZON`-step RMSE of `v` and of the integrated
+/// angle, with the recorded PWM and the recorded (not forecast) base signals.
+fn evaluate<R: Regressor>(model: &PlatformModel<R>, runs: &[Series]) -> (f64, f64, f64) {
+    let (mut one, mut n_one) = (0.0, 0usize);
+    let (mut v6, mut th6, mut n6) = (0.0, 0.0, 0usize);
+    let mut forecast = Forecast::zeros(HORIZON + 1, 2);
+    for s in runs {
+        for n in s.valid_times(HORIZON) {
+            for j in 0..=HORIZON {
+                forecast
+                    .row_mut(j)
+                    .copy_from_slice(&[s.b[n + j], s.a[n + j]]);
+            }
+            let mut state = s.state(n);
+            for k in 0..HORIZON {
+                model.step(&mut state, &[s.u[n + k]], k, &forecast);
+                if k == 0 {
+                    one += (state.v[0] - s.v[n + 1]).powi(2);
+                    n_one += 1;
+                }
+            }
+            v6 += (state.v[0] - s.v[n + HORIZON]).powi(2);
+            th6 += (state.theta - s.theta[n + HORIZON]).powi(2);
+            n6 += 1;
+        }
+    }
+    (rmse(one, n_one), rmse(v6, n6), rmse(th6, n6))
+}
+
+// ---------------------------------------------------------------------------------------------
+// The closed-loop controller.
+
+/// Exponents and weights of the MPC (the cost and the sampler).
+#[derive(Clone, Copy, Debug)]
+struct MpcTuning {
+    q: f64,
+    p_change: f64,
+    p_level: f64,
+    rate_limit: f64,
+    initial_variance: f64,
+}
+
+type Mpc<R> =
+    RecedingHorizon<PlatformModel<R>, AngleCost, BoxRate, FullGaussian, SigmoidRankElites>;
+
+struct EmMpc<R: Regressor> {
+    mpc: Mpc<R>,
+    pid: Pid,
+    angles: IntegratedAngles,
+    vibration: VibrationEstimator,
+    forecast: Forecast,
+    /// `v(k), v(k-1), v(k-2)` measured, `u(k-1), u(k-2)` applied, `b(k-1)`.
+    history: PlatformState,
+    b_now: f64,
+    a_now: f64,
+    tracked: usize,
+    last_output: f64,
+    mpc_steps: usize,
+    mpc_time: Duration,
+    numerical: usize,
+    seed: u64,
+}
+
+impl<R: Regressor> EmMpc<R> {
+    fn new(regressor: R, tuning: MpcTuning, seed: u64) -> Result<Self, AnyError> {
+        let bounds = InputBounds::uniform(1, PWM_MIN, PWM_MAX)?;
+        let problem = Problem {
+            dynamics: PlatformModel { regressor },
+            cost: AngleCost {
+                q: tuning.q,
+                p_change: tuning.p_change,
+                p_level: tuning.p_level,
+            },
+            constraint: BoxRate::with_rate(bounds.clone(), vec![tuning.rate_limit])?,
+        };
+        let policy = FullGaussian::new(GaussianSettings {
+            horizon: HORIZON,
+            initial_mean: vec![PWM_NEUTRAL],
+            initial_variance: vec![tuning.initial_variance],
+            min_variance: 1e-4,
+        })?;
+        let settings = ControllerSettings {
+            optimizer: McEmSettings {
+                samples: 50,
+                iterations: 5,
+                seed,
+                project_samples: true,
+                ..McEmSettings::default()
+            },
+            ..ControllerSettings::default()
+        };
+        let mpc = RecedingHorizon::new(
+            problem,
+            policy,
+            SigmoidRankElites::default(),
+            SafetyNet::new(bounds, vec![PWM_NEUTRAL])?,
+            settings,
+        )?;
+        Ok(Self {
+            mpc,
+            pid: Pid::with_gains(TUNED)?,
+            angles: IntegratedAngles::new(GyroIntegratorSettings::default())?,
+            vibration: VibrationEstimator::new(VibrationSettings::default())?,
+            forecast: Forecast::zeros(HORIZON + 1, 2),
+            history: PlatformState {
+                v: [0.0; 3],
+                u: [PWM_NEUTRAL; 2],
+                b_prev: 0.0,
+                theta: 0.0,
+            },
+            b_now: 0.0,
+            a_now: 0.0,
+            tracked: 0,
+            last_output: PWM_NEUTRAL,
+            mpc_steps: 0,
+            mpc_time: Duration::ZERO,
+            numerical: 0,
+            seed,
+        })
+    }
+
+    /// Fills the forecast rows `[b(k+j), a(k+j)]`, `j = 0..=N`, from the vibration estimate:
+    /// the expected bias-free base-gyro reading, integrated as the base angle is.
+    fn fill_forecast(&mut self, estimate: &inertial_platform::vibration::VibrationEstimate) {
+        let mut a = self.a_now;
+        self.forecast
+            .row_mut(0)
+            .copy_from_slice(&[self.b_now, self.a_now]);
+        for j in 1..=HORIZON {
+            let b = estimate.measured_rate_at(j as f64 * DT) - estimate.offset_dps;
+            a += DT * b;
+            self.forecast.row_mut(j).copy_from_slice(&[b, a]);
+        }
+    }
+}
+
+impl<R: Regressor> Controller for EmMpc<R> {
+    fn name(&self) -> &str {
+        "em-mpc"
+    }
+
+    fn reset(&mut self) {
+        self.mpc.reset();
+        self.pid.reset();
+        self.angles.reset();
+        self.vibration.clear();
+        self.tracked = 0;
+        self.last_output = PWM_NEUTRAL;
+        self.history.u = [PWM_NEUTRAL; 2];
+        self.mpc_steps = 0;
+        self.mpc_time = Duration::ZERO;
+        self.numerical = 0;
+        let _ = self.seed;
+    }
+
+    fn first_command(&mut self) -> ControlOutput {
+        self.last_output = PWM_NEUTRAL;
+        self.history.u = [PWM_NEUTRAL; 2];
+        ControlOutput::ok(PWM_NEUTRAL)
+    }
+
+    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
+        // The PID runs every step so that a fallback continues from a consistent state.
+        let pid = self.pid.control(readings, k);
+        self.vibration.push(readings.base_rate());
+        // u(k-1) is the command applied during the step these readings close.
+        self.history.u = [self.last_output, self.history.u[0]];
+        let (p, b) = self.angles.update(readings);
+        if let (
+            GyroEstimate::Tracking {
+                rate_dps,
+                angle_deg,
+            },
+            GyroEstimate::Tracking {
+                rate_dps: b_rate,
+                angle_deg: b_angle,
+            },
+        ) = (p, b)
+        {
+            self.history.b_prev = self.b_now;
+            self.history.v = [rate_dps, self.history.v[0], self.history.v[1]];
+            self.history.theta = angle_deg;
+            self.b_now = b_rate;
+            self.a_now = b_angle;
+            self.tracked += 1;
+        }
+        let locked = self.tracked >= 4
+            && matches!(self.vibration.estimate(), Ok(e) if e.status == VibrationStatus::Locked);
+        let output = if locked {
+            let estimate = self.vibration.estimate().expect("checked above");
+            self.fill_forecast(&estimate);
+            // The state's u(k-1), u(k-2) are what the model saw in training.
+            let report = self.mpc.step(&self.history, &self.forecast);
+            self.mpc_steps += 1;
+            self.mpc_time += report.elapsed;
+            if report.status == Status::NumericalError {
+                self.numerical += 1;
+            }
+            report.input[0]
+        } else {
+            pid.pwm
+        };
+        self.last_output = output.clamp(PWM_MIN, PWM_MAX);
+        ControlOutput::ok(output)
+    }
+
+    fn fault_count(&self) -> usize {
+        self.pid.fault_count()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+fn collect_runs(
+    controller: ControllerSpec,
+    seeds: Vec<u64>,
+    step: f64,
+    noise: f64,
+) -> Result<Vec<CollectedRun>, AnyError> {
+    let settings = CollectSettings {
+        conditions: vec![Condition::new(8.0, 4.8)],
+        seeds,
+        duration_s: ID_DURATION_S,
+        controller,
+        excitation: ExcitationSettings {
+            step_amplitude_pwm: step,
+            noise_amplitude_pwm: noise,
+            ..ExcitationSettings::default()
+        },
+        noise: NoiseSettings::ON,
+        ..CollectSettings::default()
+    };
+    Ok(collect(&settings, &|| {})?.runs)
+}
+
+struct LoopResult {
+    mean_abs_deg: f64,
+    max_abs_deg: f64,
+    saturated: f64,
+    mpc_ms: f64,
+    mpc_steps: usize,
+    numerical: usize,
+}
+
+fn closed_loop<R: Regressor>(
+    regressor: R,
+    tuning: MpcTuning,
+    condition: (f64, f64),
+    seed: u64,
+) -> Result<LoopResult, AnyError> {
+    let mut plant = Simulator::new(
+        PlantParams::default(),
+        VibrationCondition::new(condition.0, condition.1),
+        NoiseSettings::ON,
+        seed,
+    )?;
+    let mut controller = SafetyGuard::new(EmMpc::new(regressor, tuning, seed)?);
+    let run = run_closed_loop(&mut plant, &mut controller, &RunSettings::default())?;
+    let inner = controller.inner();
+    Ok(LoopResult {
+        mean_abs_deg: run.metrics.mean_abs_angle_deg.unwrap_or(f64::NAN),
+        max_abs_deg: run.metrics.max_abs_angle_deg.unwrap_or(f64::NAN),
+        saturated: run.metrics.saturated_fraction,
+        mpc_ms: inner.mpc_time.as_secs_f64() * 1e3 / inner.mpc_steps.max(1) as f64,
+        mpc_steps: inner.mpc_steps,
+        numerical: inner.numerical,
+    })
+}
+
+fn baseline(spec: ControllerSpec, condition: (f64, f64), seed: u64) -> Result<f64, AnyError> {
+    let mut plant = Simulator::new(
+        PlantParams::default(),
+        VibrationCondition::new(condition.0, condition.1),
+        NoiseSettings::ON,
+        seed,
+    )?;
+    let mut controller = spec.build()?;
+    let run = run_closed_loop(&mut plant, &mut controller, &RunSettings::default())?;
+    Ok(run.metrics.mean_abs_angle_deg.unwrap_or(f64::NAN))
+}
+
+fn main() -> Result<(), AnyError> {
+    let quick = std::env::args().any(|a| a == "--quick");
+    println!("== 1. identification data at (8 deg, 4.8 Hz), {ID_DURATION_S} s runs, noise on");
+    let started = Instant::now();
+    let default_runs = collect_runs(
+        ControllerSpec::default(),
+        (101..101 + RUNS_PER_CONTROLLER).collect(),
+        2.0,
+        1.0,
+    )?;
+    let tuned_runs = collect_runs(
+        ControllerSpec::pid(TUNED),
+        (201..201 + RUNS_PER_CONTROLLER).collect(),
+        4.0,
+        2.0,
+    )?;
+    let mut train = Vec::new();
+    let mut held_out = Vec::new();
+    for runs in [&default_runs, &tuned_runs] {
+        for (i, run) in runs.iter().enumerate() {
+            let s = series(run)?;
+            if i + 1 == runs.len() {
+                held_out.push(s);
+            } else {
+                train.push(s);
+            }
+        }
+    }
+    println!(
+        "default PID (jitter 0.2, excitation +-2 steps, sd 1) seeds 101..{}, tuned PID (excitation \
+         +-4, sd 2) seeds 201..{}; held out: seeds {} and {} ({:.1} s)",
+        100 + RUNS_PER_CONTROLLER,
+        200 + RUNS_PER_CONTROLLER,
+        100 + RUNS_PER_CONTROLLER,
+        200 + RUNS_PER_CONTROLLER,
+        started.elapsed().as_secs_f64()
+    );
+    let (x, y) = training_set(&train)?;
+    let mean_sq = y.iter().map(|d| d * d).sum::<f64>() / y.len() as f64;
+    println!(
+        "{} training rows, features: {}; RMS of dv: {:.3} deg/s",
+        y.len(),
+        NAMES.join(" "),
+        mean_sq.sqrt()
+    );
+
+    println!("\n== 2. identification of dv = v(k+1) - v(k)");
+    let started = Instant::now();
+    let paper = GbdtParams {
+        seed: 7,
+        ..GbdtParams::paper()
+    }
+    .learn(&x, &y)?;
+    let paper_time = started.elapsed();
+    let paper = CompiledRegressor::new(paper, &CompileSettings::default())?;
+    // Friction-like tanh of the relative rates (w = v - b), the cubic cable on rel = theta - a.
+    let mut nonlinear = NonlinearFeature::tanh_scales(11, &[1.0 / 5.0, 1.0 / 30.0]);
+    nonlinear.extend(NonlinearFeature::tanh_scales(12, &[1.0 / 5.0, 1.0 / 30.0]));
+    nonlinear.push(NonlinearFeature::Cube { feature: 9 });
+    nonlinear.push(NonlinearFeature::Cube { feature: 10 });
+    let linear_params = LinearParams {
+        nonlinear,
+        ..LinearParams::default()
+    };
+    let linear: LinearModel = linear_params.fit(&x, &y)?;
+    let started = Instant::now();
+    let residual_params = GbdtParams {
+        n_estimators: 16,
+        num_leaves: 31,
+        learning_rate: 0.1,
+        seed: 7,
+        ..GbdtParams::default()
+    };
+    let hybrid =
+        Residual::fit_on_residuals(linear.clone(), &x, &y, &|x: &FeatureMatrix, r: &[f64]| {
+            let trees = residual_params.learn(x, r)?;
+            CompiledRegressor::new(trees, &CompileSettings::default())
+                .map_err(|e| -> AnyError { Box::new(e) })
+        })
+        .map_err(|e| e.to_string())?;
+    let hybrid_time = started.elapsed();
+
+    println!(
+        "{:<46} {:>12} {:>14} {:>16}",
+        "model (held-out runs)", "1-step v", "6-step v", "6-step theta"
+    );
+    struct Zero;
+    impl Regressor for Zero {
+        fn num_features(&self) -> usize {
+            N_FEATURES
+        }
+        fn predict_row(&self, _row: &[f64]) -> f64 {
+            0.0
+        }
+    }
+    let show = |name: &str, r: (f64, f64, f64)| {
+        println!(
+            "{name:<46} {:>8.3} d/s {:>10.3} d/s {:>12.4} deg",
+            r.0, r.1, r.2
+        );
+    };
+    show(
+        "persistence (dv = 0)",
+        evaluate(&PlatformModel { regressor: Zero }, &held_out),
+    );
+    show(
+        "linear + tanh/cube",
+        evaluate(
+            &PlatformModel {
+                regressor: linear.clone(),
+            },
+            &held_out,
+        ),
+    );
+    show(
+        &format!(
+            "linear + 16-tree residual ({:.1} s)",
+            hybrid_time.as_secs_f64()
+        ),
+        evaluate(
+            &PlatformModel {
+                regressor: hybrid.clone(),
+            },
+            &held_out,
+        ),
+    );
+    show(
+        &format!(
+            "GBDT paper 64 x 256, lr 0.05 ({:.1} s)",
+            paper_time.as_secs_f64()
+        ),
+        evaluate(
+            &PlatformModel {
+                regressor: paper.clone(),
+            },
+            &held_out,
+        ),
+    );
+    println!("(train fit, paper GBDT: {:?})", {
+        let r = evaluate(
+            &PlatformModel {
+                regressor: paper.clone(),
+            },
+            &train[..1],
+        );
+        (r.0 * 1000.0).round() / 1000.0
+    });
+
+    println!("\n== 3. closed loop, 14 s, mean |theta| over (5, 14] s, seeds 1 2 3");
+    let tuning = MpcTuning {
+        q: 10.0,
+        p_change: 0.01,
+        p_level: 0.0,
+        rate_limit: 6.0,
+        initial_variance: 50.0,
+    };
+    println!("{tuning:?}");
+    let mut conditions = vec![(8.0, 4.8)];
+    if std::env::args().any(|a| a == "--generalize") {
+        conditions.push((5.0, 3.2));
+    }
+    for &condition in &conditions {
+        println!(
+            "-- condition A = {} deg, f = {} Hz",
+            condition.0, condition.1
+        );
+        let mut lines: Vec<(String, Vec<f64>)> = Vec::new();
+        for (name, spec) in [
+            ("PWM held at 50", ControllerSpec::hold(PWM_NEUTRAL)),
+            ("PID default (0.5, 1, 0.18)", ControllerSpec::default()),
+            (
+                "PID tuned (4.362, 0.0021, 0.18)",
+                ControllerSpec::pid(TUNED),
+            ),
+        ] {
+            let values = (1..=3)
+                .map(|seed| baseline(spec, condition, seed))
+                .collect::<Result<Vec<_>, _>>()?;
+            lines.push((name.to_owned(), values));
+        }
+        for (name, line) in &lines {
+            let mean = line.iter().sum::<f64>() / 3.0;
+            println!("{name:<40} mean {mean:.4}  per seed {line:.4?}");
+        }
+        let mpc_line = |name: &str, results: Vec<LoopResult>| {
+            let mean = results.iter().map(|r| r.mean_abs_deg).sum::<f64>() / 3.0;
+            println!(
+                "{name:<40} mean {mean:.4}  per seed {:.4?}  max {:.3?}  sat {:.3?}  \
+                 {:.2?} ms/MPC step over {:?} steps, numerical errors {:?}",
+                results.iter().map(|r| r.mean_abs_deg).collect::<Vec<_>>(),
+                results.iter().map(|r| r.max_abs_deg).collect::<Vec<_>>(),
+                results.iter().map(|r| r.saturated).collect::<Vec<_>>(),
+                results.iter().map(|r| r.mpc_ms).collect::<Vec<_>>(),
+                results.iter().map(|r| r.mpc_steps).collect::<Vec<_>>(),
+                results.iter().map(|r| r.numerical).collect::<Vec<_>>(),
+            );
+        };
+        let hybrid_results = (1..=3)
+            .map(|seed| closed_loop(hybrid.clone(), tuning, condition, seed))
+            .collect::<Result<Vec<_>, _>>()?;
+        mpc_line("EM-MPC on linear + 16 trees", hybrid_results);
+        let linear_results = (1..=3)
+            .map(|seed| closed_loop(linear.clone(), tuning, condition, seed))
+            .collect::<Result<Vec<_>, _>>()?;
+        mpc_line("EM-MPC on linear + tanh/cube", linear_results);
+        if !quick {
+            let paper_results = (1..=3)
+                .map(|seed| closed_loop(paper.clone(), tuning, condition, seed))
+                .collect::<Result<Vec<_>, _>>()?;
+            mpc_line("EM-MPC on GBDT paper", paper_results);
+        }
+    }
+    Ok(())
+}
