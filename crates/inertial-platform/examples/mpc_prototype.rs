@@ -344,6 +344,8 @@ struct MpcTuning {
     p_level: f64,
     rate_limit: f64,
     initial_variance: f64,
+    samples: usize,
+    iterations: usize,
 }
 
 type Mpc<R> =
@@ -387,8 +389,8 @@ impl<R: Regressor> EmMpc<R> {
         })?;
         let settings = ControllerSettings {
             optimizer: McEmSettings {
-                samples: 50,
-                iterations: 5,
+                samples: tuning.samples,
+                iterations: tuning.iterations,
                 seed,
                 project_samples: true,
                 ..McEmSettings::default()
@@ -585,6 +587,13 @@ fn baseline(spec: ControllerSpec, condition: (f64, f64), seed: u64) -> Result<f6
     Ok(run.metrics.mean_abs_angle_deg.unwrap_or(f64::NAN))
 }
 
+/// `--name=value` from the command line, else `default`.
+fn arg(name: &str, default: f64) -> f64 {
+    std::env::args()
+        .find_map(|a| a.strip_prefix(name).and_then(|v| v.parse().ok()))
+        .unwrap_or(default)
+}
+
 fn main() -> Result<(), AnyError> {
     let quick = std::env::args().any(|a| a == "--quick");
     println!("== 1. identification data at (8 deg, 4.8 Hz), {ID_DURATION_S} s runs, noise on");
@@ -735,11 +744,13 @@ fn main() -> Result<(), AnyError> {
 
     println!("\n== 3. closed loop, 14 s, mean |theta| over (5, 14] s, seeds 1 2 3");
     let tuning = MpcTuning {
-        q: 10.0,
-        p_change: 0.01,
-        p_level: 0.0,
-        rate_limit: 6.0,
-        initial_variance: 50.0,
+        q: arg("--q=", 10.0),
+        p_change: arg("--p-change=", 0.01),
+        p_level: arg("--p-level=", 0.0),
+        rate_limit: arg("--rate=", 6.0),
+        initial_variance: arg("--variance=", 50.0),
+        samples: arg("--samples=", 50.0) as usize,
+        iterations: arg("--iterations=", 5.0) as usize,
     };
     println!("{tuning:?}");
     let mut conditions = vec![(8.0, 4.8)];
