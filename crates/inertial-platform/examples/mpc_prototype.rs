@@ -32,8 +32,9 @@ use sampo_core::learned::{
     FeatureMatrix, Learner, LinearModel, LinearParams, NonlinearFeature, Regressor, Residual,
 };
 use sampo_core::{
-    BoxRate, ControllerSettings, Cost, Dynamics, Forecast, FullGaussian, GaussianSettings,
-    InputBounds, McEmSettings, Problem, RecedingHorizon, SafetyNet, SigmoidRankElites, Status,
+    BoxRate, ControllerSettings, Cost, CovarianceReset, Dynamics, Forecast, FullGaussian,
+    GaussianSettings, InputBounds, McEmSettings, Problem, RecedingHorizon, SafetyNet,
+    SigmoidRankElites, Status,
 };
 use sampo_trees::compiled::CompileSettings;
 use sampo_trees::regressor::CompiledRegressor;
@@ -346,6 +347,7 @@ struct MpcTuning {
     initial_variance: f64,
     samples: usize,
     iterations: usize,
+    keep_covariance: bool,
 }
 
 type Mpc<R> =
@@ -394,6 +396,11 @@ impl<R: Regressor> EmMpc<R> {
                 seed,
                 project_samples: true,
                 ..McEmSettings::default()
+            },
+            covariance_reset: if tuning.keep_covariance {
+                CovarianceReset::Keep
+            } else {
+                CovarianceReset::Initial
             },
             ..ControllerSettings::default()
         };
@@ -546,6 +553,8 @@ struct LoopResult {
     max_abs_deg: f64,
     saturated: f64,
     mpc_ms: f64,
+    call_us_median: f64,
+    call_us_p99: f64,
     mpc_steps: usize,
     numerical: usize,
 }
@@ -570,6 +579,8 @@ fn closed_loop<R: Regressor>(
         max_abs_deg: run.metrics.max_abs_angle_deg.unwrap_or(f64::NAN),
         saturated: run.metrics.saturated_fraction,
         mpc_ms: inner.mpc_time.as_secs_f64() * 1e3 / inner.mpc_steps.max(1) as f64,
+        call_us_median: run.metrics.step_time_us_median.unwrap_or(f64::NAN),
+        call_us_p99: run.metrics.step_time_us_p99.unwrap_or(f64::NAN),
         mpc_steps: inner.mpc_steps,
         numerical: inner.numerical,
     })
@@ -747,10 +758,11 @@ fn main() -> Result<(), AnyError> {
         q: arg("--q=", 10.0),
         p_change: arg("--p-change=", 0.01),
         p_level: arg("--p-level=", 0.0),
-        rate_limit: arg("--rate=", 6.0),
-        initial_variance: arg("--variance=", 50.0),
+        rate_limit: arg("--rate=", 20.0),
+        initial_variance: arg("--variance=", 25.0),
         samples: arg("--samples=", 50.0) as usize,
         iterations: arg("--iterations=", 5.0) as usize,
+        keep_covariance: std::env::args().any(|a| a == "--keep"),
     };
     println!("{tuning:?}");
     let mut conditions = vec![(8.0, 4.8)];
@@ -783,13 +795,18 @@ fn main() -> Result<(), AnyError> {
         let mpc_line = |name: &str, results: Vec<LoopResult>| {
             let mean = results.iter().map(|r| r.mean_abs_deg).sum::<f64>() / 3.0;
             println!(
-                "{name:<40} mean {mean:.4}  per seed {:.4?}  max {:.3?}  sat {:.3?}  \
-                 {:.2?} ms/MPC step over {:?} steps, numerical errors {:?}",
+                "{name:<40} mean {mean:.4}  per seed {:.4?}",
                 results.iter().map(|r| r.mean_abs_deg).collect::<Vec<_>>(),
+            );
+            println!(
+                "    max |theta| {:.3?}, saturated {:.3?}, MPC {:.2?} ms/step over {:?} steps, \
+                 controller call median {:.0?} us p99 {:.0?} us, numerical errors {:?}",
                 results.iter().map(|r| r.max_abs_deg).collect::<Vec<_>>(),
                 results.iter().map(|r| r.saturated).collect::<Vec<_>>(),
                 results.iter().map(|r| r.mpc_ms).collect::<Vec<_>>(),
                 results.iter().map(|r| r.mpc_steps).collect::<Vec<_>>(),
+                results.iter().map(|r| r.call_us_median).collect::<Vec<_>>(),
+                results.iter().map(|r| r.call_us_p99).collect::<Vec<_>>(),
                 results.iter().map(|r| r.numerical).collect::<Vec<_>>(),
             );
         };
