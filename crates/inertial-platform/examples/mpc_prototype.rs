@@ -20,7 +20,9 @@ use inertial_platform::control::{
     ControlOutput, Controller, Pid, PidGains, RunSettings, SafetyGuard, run_closed_loop,
 };
 use inertial_platform::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
-use inertial_platform::experiments::collect::{CollectSettings, CollectedRun, Condition, collect};
+use inertial_platform::experiments::collect::{
+    BoxedController, CollectSettings, CollectedRun, Condition, collect, collect_with,
+};
 use inertial_platform::experiments::controller::ControllerSpec;
 use inertial_platform::experiments::excitation::ExcitationSettings;
 use inertial_platform::plant::{
@@ -287,6 +289,10 @@ impl Series {
 }
 
 fn training_set(runs: &[Series]) -> Result<(FeatureMatrix, Vec<f64>), AnyError> {
+    training_set_refs(&runs.iter().collect::<Vec<_>>())
+}
+
+fn training_set_refs(runs: &[&Series]) -> Result<(FeatureMatrix, Vec<f64>), AnyError> {
     let mut values = Vec::new();
     let mut targets = Vec::new();
     let mut row = [0.0; N_FEATURES];
@@ -753,6 +759,131 @@ fn main() -> Result<(), AnyError> {
         (r.0 * 1000.0).round() / 1000.0
     });
 
+    println!(
+        "\n== 2b. re-identification on closed-loop EM-MPC data (hybrid model, excitation +-1, sd 0.5)"
+    );
+    let started = Instant::now();
+    let tuning_id = MpcTuning {
+        q: 10.0,
+        p_change: 0.01,
+        p_level: 0.0,
+        rate_limit: 20.0,
+        initial_variance: 25.0,
+        samples: 50,
+        iterations: 5,
+        keep_covariance: false,
+    };
+    let mpc_settings = CollectSettings {
+        conditions: vec![Condition::new(8.0, 4.8)],
+        seeds: (301..301 + RUNS_PER_CONTROLLER).collect(),
+        duration_s: ID_DURATION_S,
+        excitation: ExcitationSettings {
+            step_amplitude_pwm: 1.0,
+            noise_amplitude_pwm: 0.5,
+            ..ExcitationSettings::default()
+        },
+        noise: NoiseSettings::ON,
+        ..CollectSettings::default()
+    };
+    let mpc_runs = collect_with(
+        &mpc_settings,
+        &|run| {
+            let controller = EmMpc::new(hybrid.clone(), tuning_id, run.run_seed).map_err(|_| {
+                inertial_platform::Error::InvalidParameter {
+                    field: "em-mpc",
+                    value: f64::NAN,
+                    rule: "the EM-MPC settings must be valid",
+                }
+            })?;
+            Ok(Box::new(SafetyGuard::new(controller)) as BoxedController)
+        },
+        &|| {},
+    )?
+    .runs;
+    let mut mpc_train = Vec::new();
+    let mut mpc_held_out = Vec::new();
+    for (i, run) in mpc_runs.iter().enumerate() {
+        let s = series(run)?;
+        if i + 1 == mpc_runs.len() {
+            mpc_held_out.push(s);
+        } else {
+            mpc_train.push(s);
+        }
+    }
+    println!(
+        "{} EM-MPC runs (seeds 301..{}, last held out), mean |theta| per run {:.4?} ({:.1} s)",
+        mpc_runs.len(),
+        300 + RUNS_PER_CONTROLLER,
+        mpc_runs
+            .iter()
+            .map(|r| r.metrics.mean_abs_angle_deg.unwrap_or(f64::NAN))
+            .collect::<Vec<_>>(),
+        started.elapsed().as_secs_f64()
+    );
+    let all_train: Vec<&Series> = train.iter().chain(&mpc_train).collect();
+    let (x2, y2) = training_set_refs(&all_train)?;
+    let linear2: LinearModel = linear_params.fit(&x2, &y2)?;
+    let reidentified =
+        Residual::fit_on_residuals(linear2, &x2, &y2, &|x: &FeatureMatrix, r: &[f64]| {
+            let trees = residual_params.learn(x, r)?;
+            CompiledRegressor::new(trees, &CompileSettings::default())
+                .map_err(|e| -> AnyError { Box::new(e) })
+        })
+        .map_err(|e| e.to_string())?;
+    println!(
+        "{:<46} {:>12} {:>14} {:>16}",
+        "model (held-out EM-MPC run)", "1-step v", "6-step v", "6-step theta"
+    );
+    show(
+        "persistence (dv = 0)",
+        evaluate(&PlatformModel { regressor: Zero }, &mpc_held_out),
+    );
+    show(
+        "linear + tanh/cube (PID data)",
+        evaluate(
+            &PlatformModel {
+                regressor: linear.clone(),
+            },
+            &mpc_held_out,
+        ),
+    );
+    show(
+        "linear + 16 trees (PID data)",
+        evaluate(
+            &PlatformModel {
+                regressor: hybrid.clone(),
+            },
+            &mpc_held_out,
+        ),
+    );
+    show(
+        "GBDT paper (PID data)",
+        evaluate(
+            &PlatformModel {
+                regressor: paper.clone(),
+            },
+            &mpc_held_out,
+        ),
+    );
+    show(
+        "re-identified hybrid (PID + EM-MPC data)",
+        evaluate(
+            &PlatformModel {
+                regressor: reidentified.clone(),
+            },
+            &mpc_held_out,
+        ),
+    );
+    show(
+        "re-identified hybrid on held-out PID runs",
+        evaluate(
+            &PlatformModel {
+                regressor: reidentified.clone(),
+            },
+            &held_out,
+        ),
+    );
+
     println!("\n== 3. closed loop, 14 s, mean |theta| over (5, 14] s, seeds 1 2 3");
     let tuning = MpcTuning {
         q: arg("--q=", 10.0),
@@ -810,19 +941,43 @@ fn main() -> Result<(), AnyError> {
                 results.iter().map(|r| r.numerical).collect::<Vec<_>>(),
             );
         };
-        let hybrid_results = (1..=3)
-            .map(|seed| closed_loop(hybrid.clone(), tuning, condition, seed))
-            .collect::<Result<Vec<_>, _>>()?;
-        mpc_line("EM-MPC on linear + 16 trees", hybrid_results);
-        let linear_results = (1..=3)
-            .map(|seed| closed_loop(linear.clone(), tuning, condition, seed))
-            .collect::<Result<Vec<_>, _>>()?;
-        mpc_line("EM-MPC on linear + tanh/cube", linear_results);
-        if !quick {
-            let paper_results = (1..=3)
-                .map(|seed| closed_loop(paper.clone(), tuning, condition, seed))
-                .collect::<Result<Vec<_>, _>>()?;
-            mpc_line("EM-MPC on GBDT paper", paper_results);
+        let big = MpcTuning {
+            samples: 400,
+            ..tuning
+        };
+        type Run<'a> = Box<dyn Fn(u64) -> Result<LoopResult, AnyError> + 'a>;
+        let runs: Vec<(&str, Run)> = vec![
+            (
+                "EM-MPC on linear + 16 trees",
+                Box::new(|seed| closed_loop(hybrid.clone(), tuning, condition, seed)),
+            ),
+            (
+                "EM-MPC on linear + tanh/cube",
+                Box::new(|seed| closed_loop(linear.clone(), tuning, condition, seed)),
+            ),
+            (
+                "EM-MPC on GBDT paper",
+                Box::new(|seed| closed_loop(paper.clone(), tuning, condition, seed)),
+            ),
+            (
+                "EM-MPC on re-identified hybrid",
+                Box::new(|seed| closed_loop(reidentified.clone(), tuning, condition, seed)),
+            ),
+            (
+                "same, M_s = 400: linear + 16 trees",
+                Box::new(|seed| closed_loop(hybrid.clone(), big, condition, seed)),
+            ),
+            (
+                "same, M_s = 400: re-identified hybrid",
+                Box::new(|seed| closed_loop(reidentified.clone(), big, condition, seed)),
+            ),
+        ];
+        for (name, run) in runs {
+            if quick && name.contains("GBDT") {
+                continue;
+            }
+            let results = (1..=3).map(run).collect::<Result<Vec<_>, _>>()?;
+            mpc_line(name, results);
         }
     }
     Ok(())
