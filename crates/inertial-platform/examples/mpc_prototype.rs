@@ -549,6 +549,7 @@ fn collect_runs(
             ..ExcitationSettings::default()
         },
         noise: NoiseSettings::ON,
+        plant: plant_params(),
         ..CollectSettings::default()
     };
     Ok(collect(&settings, &|| {})?.runs)
@@ -572,7 +573,7 @@ fn closed_loop<R: Regressor>(
     seed: u64,
 ) -> Result<LoopResult, AnyError> {
     let mut plant = Simulator::new(
-        PlantParams::default(),
+        plant_params(),
         VibrationCondition::new(condition.0, condition.1),
         NoiseSettings::ON,
         seed,
@@ -594,7 +595,7 @@ fn closed_loop<R: Regressor>(
 
 fn baseline(spec: ControllerSpec, condition: (f64, f64), seed: u64) -> Result<f64, AnyError> {
     let mut plant = Simulator::new(
-        PlantParams::default(),
+        plant_params(),
         VibrationCondition::new(condition.0, condition.1),
         NoiseSettings::ON,
         seed,
@@ -602,6 +603,16 @@ fn baseline(spec: ControllerSpec, condition: (f64, f64), seed: u64) -> Result<f6
     let mut controller = spec.build()?;
     let run = run_closed_loop(&mut plant, &mut controller, &RunSettings::default())?;
     Ok(run.metrics.mean_abs_angle_deg.unwrap_or(f64::NAN))
+}
+
+/// The default plant; `--no-cogging` removes the cogging torque (a diagnostic: how much of
+/// the model error is cogging).
+fn plant_params() -> PlantParams {
+    let mut params = PlantParams::default();
+    if std::env::args().any(|a| a == "--no-cogging") {
+        params.cogging_torque = 0.0;
+    }
+    params
 }
 
 /// `--name=value` from the command line, else `default`.
@@ -659,11 +670,15 @@ fn main() -> Result<(), AnyError> {
 
     println!("\n== 2. identification of dv = v(k+1) - v(k)");
     let started = Instant::now();
-    let paper = GbdtParams {
+    // `--gbdt-trees=` / `--gbdt-leaves=` / `--gbdt-lr=` vary the paper's settings (diagnostic).
+    let paper_params = GbdtParams {
         seed: 7,
+        n_estimators: arg("--gbdt-trees=", 64.0) as usize,
+        num_leaves: arg("--gbdt-leaves=", 256.0) as usize,
+        learning_rate: arg("--gbdt-lr=", 0.05),
         ..GbdtParams::paper()
-    }
-    .learn(&x, &y)?;
+    };
+    let paper = paper_params.learn(&x, &y)?;
     let paper_time = started.elapsed();
     let paper = CompiledRegressor::new(paper, &CompileSettings::default())?;
     // Friction-like tanh of the relative rates (w = v - b), the cubic cable on rel = theta - a.
@@ -739,7 +754,10 @@ fn main() -> Result<(), AnyError> {
     );
     show(
         &format!(
-            "GBDT paper 64 x 256, lr 0.05 ({:.1} s)",
+            "GBDT {} x {} leaves, lr {} ({:.1} s)",
+            paper_params.n_estimators,
+            paper_params.num_leaves,
+            paper_params.learning_rate,
             paper_time.as_secs_f64()
         ),
         evaluate(
@@ -749,15 +767,16 @@ fn main() -> Result<(), AnyError> {
             &held_out,
         ),
     );
-    println!("(train fit, paper GBDT: {:?})", {
-        let r = evaluate(
-            &PlatformModel {
-                regressor: paper.clone(),
-            },
-            &train[..1],
-        );
-        (r.0 * 1000.0).round() / 1000.0
-    });
+    let fit = evaluate(
+        &PlatformModel {
+            regressor: paper.clone(),
+        },
+        &train[..1],
+    );
+    println!(
+        "(GBDT on its first training run: 1-step {:.3} deg/s: overfits)",
+        fit.0
+    );
 
     println!(
         "\n== 2b. re-identification on closed-loop EM-MPC data (hybrid model, excitation +-1, sd 0.5)"
@@ -783,6 +802,7 @@ fn main() -> Result<(), AnyError> {
             ..ExcitationSettings::default()
         },
         noise: NoiseSettings::ON,
+        plant: plant_params(),
         ..CollectSettings::default()
     };
     let mpc_runs = collect_with(
@@ -857,7 +877,7 @@ fn main() -> Result<(), AnyError> {
         ),
     );
     show(
-        "GBDT paper (PID data)",
+        "GBDT (PID data)",
         evaluate(
             &PlatformModel {
                 regressor: paper.clone(),
@@ -956,7 +976,7 @@ fn main() -> Result<(), AnyError> {
                 Box::new(|seed| closed_loop(linear.clone(), tuning, condition, seed)),
             ),
             (
-                "EM-MPC on GBDT paper",
+                "EM-MPC on GBDT (paper: 64 x 256)",
                 Box::new(|seed| closed_loop(paper.clone(), tuning, condition, seed)),
             ),
             (
