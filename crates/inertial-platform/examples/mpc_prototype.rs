@@ -679,6 +679,10 @@ fn main() -> Result<(), AnyError> {
         ..GbdtParams::paper()
     };
     let paper = paper_params.learn(&x, &y)?;
+    let gbdt_label = format!(
+        "EM-MPC on GBDT {} x {}",
+        paper_params.n_estimators, paper_params.num_leaves
+    );
     let paper_time = started.elapsed();
     let paper = CompiledRegressor::new(paper, &CompileSettings::default())?;
     // Friction-like tanh of the relative rates (w = v - b), the cubic cable on rel = theta - a.
@@ -976,7 +980,7 @@ fn main() -> Result<(), AnyError> {
                 Box::new(|seed| closed_loop(linear.clone(), tuning, condition, seed)),
             ),
             (
-                "EM-MPC on GBDT (paper: 64 x 256)",
+                gbdt_label.as_str(),
                 Box::new(|seed| closed_loop(paper.clone(), tuning, condition, seed)),
             ),
             (
