@@ -374,6 +374,13 @@ struct EmMpc<R: Regressor> {
     mpc_steps: usize,
     mpc_time: Duration,
     numerical: usize,
+    /// Base-rate forecasts `b(s+1..=s+N)` made at tracked step `s`, to score them later.
+    pending: std::collections::VecDeque<(usize, [f64; HORIZON])>,
+    /// Squared forecast errors of `b` one and N steps ahead, and their counts.
+    forecast_sq: [f64; 2],
+    forecast_n: [usize; 2],
+    /// Control step of the first MPC decision.
+    first_mpc_step: Option<usize>,
     seed: u64,
 }
 
@@ -436,6 +443,10 @@ impl<R: Regressor> EmMpc<R> {
             mpc_steps: 0,
             mpc_time: Duration::ZERO,
             numerical: 0,
+            pending: std::collections::VecDeque::with_capacity(HORIZON + 1),
+            forecast_sq: [0.0; 2],
+            forecast_n: [0; 2],
+            first_mpc_step: None,
             seed,
         })
     }
@@ -471,6 +482,10 @@ impl<R: Regressor> Controller for EmMpc<R> {
         self.mpc_steps = 0;
         self.mpc_time = Duration::ZERO;
         self.numerical = 0;
+        self.pending.clear();
+        self.forecast_sq = [0.0; 2];
+        self.forecast_n = [0; 2];
+        self.first_mpc_step = None;
         let _ = self.seed;
     }
 
@@ -504,12 +519,41 @@ impl<R: Regressor> Controller for EmMpc<R> {
             self.b_now = b_rate;
             self.a_now = b_angle;
             self.tracked += 1;
+            // Score the earlier base-rate forecasts against this reading.
+            let now = self.tracked;
+            for (made, values) in &self.pending {
+                let ahead = now - made;
+                for (slot, wanted) in [(0, 1), (1, HORIZON)] {
+                    if ahead == wanted {
+                        self.forecast_sq[slot] += (values[ahead - 1] - b_rate).powi(2);
+                        self.forecast_n[slot] += 1;
+                    }
+                }
+            }
+            while self
+                .pending
+                .front()
+                .is_some_and(|(made, _)| now - made >= HORIZON)
+            {
+                self.pending.pop_front();
+            }
         }
-        let locked = self.tracked >= 4
-            && matches!(self.vibration.estimate(), Ok(e) if e.status == VibrationStatus::Locked);
-        let output = if locked {
-            let estimate = self.vibration.estimate().expect("checked above");
+        let locked = if self.tracked >= 4 {
+            self.vibration
+                .estimate()
+                .ok()
+                .filter(|e| e.status == VibrationStatus::Locked)
+        } else {
+            None
+        };
+        let output = if let Some(estimate) = locked {
             self.fill_forecast(&estimate);
+            let mut values = [0.0; HORIZON];
+            for (j, value) in values.iter_mut().enumerate() {
+                *value = self.forecast.row(j + 1)[0];
+            }
+            self.pending.push_back((self.tracked, values));
+            self.first_mpc_step.get_or_insert(k);
             // The state's u(k-1), u(k-2) are what the model saw in training.
             let report = self.mpc.step(&self.history, &self.forecast);
             self.mpc_steps += 1;
@@ -564,6 +608,10 @@ struct LoopResult {
     call_us_p99: f64,
     mpc_steps: usize,
     numerical: usize,
+    gyro_mean_abs_deg: f64,
+    first_mpc_s: f64,
+    max_at_s: f64,
+    forecast_rmse: [f64; 2],
 }
 
 fn closed_loop<R: Regressor>(
@@ -590,6 +638,19 @@ fn closed_loop<R: Regressor>(
         call_us_p99: run.metrics.step_time_us_p99.unwrap_or(f64::NAN),
         mpc_steps: inner.mpc_steps,
         numerical: inner.numerical,
+        gyro_mean_abs_deg: run.metrics.mean_abs_angle_gyro_deg,
+        first_mpc_s: inner.first_mpc_step.map_or(f64::NAN, |k| k as f64 * DT),
+        max_at_s: run
+            .trajectory
+            .iter()
+            .filter(|r| r.t_s > 5.0)
+            .max_by(|a, b| {
+                let abs =
+                    |r: &inertial_platform::control::StepRecord| r.theta_deg.unwrap_or(0.0).abs();
+                abs(a).total_cmp(&abs(b))
+            })
+            .map_or(f64::NAN, |r| r.t_s),
+        forecast_rmse: [0, 1].map(|i| rmse(inner.forecast_sq[i], inner.forecast_n[i])),
     })
 }
 
@@ -963,6 +1024,17 @@ fn main() -> Result<(), AnyError> {
                 results.iter().map(|r| r.call_us_median).collect::<Vec<_>>(),
                 results.iter().map(|r| r.call_us_p99).collect::<Vec<_>>(),
                 results.iter().map(|r| r.numerical).collect::<Vec<_>>(),
+            );
+            println!(
+                "    gyro-integrated mean |angle| {:.4?}, MPC from t = {:.2?} s, largest |theta| \
+                 at t = {:.2?} s, base-rate forecast RMSE 1 / {HORIZON} steps ahead {:.3?} deg/s",
+                results
+                    .iter()
+                    .map(|r| r.gyro_mean_abs_deg)
+                    .collect::<Vec<_>>(),
+                results.iter().map(|r| r.first_mpc_s).collect::<Vec<_>>(),
+                results.iter().map(|r| r.max_at_s).collect::<Vec<_>>(),
+                results.iter().map(|r| r.forecast_rmse).collect::<Vec<_>>(),
             );
         };
         let big = MpcTuning {
