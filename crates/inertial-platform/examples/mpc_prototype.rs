@@ -6,13 +6,22 @@
 //! 2. Identify `v(k+1) - v(k)` (platform rate, deg/s) from the platform rate, PWM and base-gyro
 //!    lags, the base-rate forecast and the gyro-integrated angles: (a) boosted trees with the
 //!    paper's settings, (b) least squares with tanh / cube features plus a 16-tree residual.
-//!    One-step and open-loop 6-step RMSE on the held-out runs.
+//!    One-step and open-loop 6-step RMSE on the held-out runs. 2c: a feature ablation. 2b:
+//!    re-identification on data from the EM-MPC in closed loop (with a small excitation).
 //! 3. Close the loop: the PID until the vibration estimate is `Locked`, then
-//!    `sampo_core::RecedingHorizon` (N = 6, M_I = 5, M_s = 50, PWM in [40, 60]) on the learned
-//!    model, cost on the predicted (integrated) platform angle and the input changes.
+//!    `sampo_core::RecedingHorizon` (N = 6, M_I = 5, M_s = 50, PWM in [40, 60], rate limit) on
+//!    the learned model, cost on the predicted (integrated) platform angle and the input
+//!    changes; the same with M_s = 400. Baselines: PWM 50, default and tuned PID.
 //!
-//! Run with `cargo run --release -p inertial-platform --example mpc_prototype`
-//! (add `-- --quick` to skip the paper-settings trees in closed loop).
+//! The model state ([`PlatformState`]) carries the gyro-integrated platform angle, so the cost
+//! can act on the angle while the regressor predicts the rate; the forecast rows hold the
+//! bias-free base-gyro reading and its integral, exactly as the training features were built.
+//!
+//! Run with `cargo run --release -p inertial-platform --example mpc_prototype`. Flags:
+//! `--quick` (skip the paper GBDT in closed loop), `--generalize` (also run at (5, 3.2) with the
+//! models identified at (8, 4.8)), `--q= --p-change= --p-level= --rate= --variance= --samples=
+//! --iterations= --keep` (MPC tuning), `--gbdt-trees= --gbdt-leaves= --gbdt-lr=` (the trees-only
+//! model), `--no-cogging` (plant without cogging torque, a diagnostic).
 
 use std::time::{Duration, Instant};
 
@@ -305,6 +314,35 @@ fn training_set_refs(runs: &[&Series]) -> Result<(FeatureMatrix, Vec<f64>), AnyE
     }
     let names = NAMES.iter().map(|s| (*s).to_owned()).collect();
     Ok((FeatureMatrix::with_names(values, names)?, targets))
+}
+
+/// A regressor on a subset of the feature row (for the ablation).
+struct Columns<'a, R> {
+    cols: &'a [usize],
+    inner: R,
+}
+
+impl<R: Regressor> Regressor for Columns<'_, R> {
+    fn num_features(&self) -> usize {
+        N_FEATURES
+    }
+
+    fn predict_row(&self, row: &[f64]) -> f64 {
+        let mut sub = [0.0; N_FEATURES];
+        for (value, &c) in sub.iter_mut().zip(self.cols) {
+            *value = row[c];
+        }
+        self.inner.predict_row(&sub[..self.cols.len()])
+    }
+}
+
+fn select_columns(x: &FeatureMatrix, cols: &[usize]) -> Result<FeatureMatrix, AnyError> {
+    let values = x
+        .rows()
+        .flat_map(|row| cols.iter().map(move |&c| row[c]))
+        .collect();
+    let names = cols.iter().map(|&c| x.names()[c].clone()).collect();
+    Ok(FeatureMatrix::with_names(values, names)?)
 }
 
 fn rmse(sum_sq: f64, count: usize) -> f64 {
@@ -774,7 +812,7 @@ fn main() -> Result<(), AnyError> {
     let hybrid_time = started.elapsed();
 
     println!(
-        "{:<46} {:>12} {:>14} {:>16}",
+        "{:<52} {:>12} {:>14} {:>16}",
         "model (held-out runs)", "1-step v", "6-step v", "6-step theta"
     );
     struct Zero;
@@ -788,7 +826,7 @@ fn main() -> Result<(), AnyError> {
     }
     let show = |name: &str, r: (f64, f64, f64)| {
         println!(
-            "{name:<46} {:>8.3} d/s {:>10.3} d/s {:>12.4} deg",
+            "{name:<52} {:>8.3} d/s {:>10.3} d/s {:>12.4} deg",
             r.0, r.1, r.2
         );
     };
@@ -842,6 +880,57 @@ fn main() -> Result<(), AnyError> {
         "(GBDT on its first training run: 1-step {:.3} deg/s: overfits)",
         fit.0
     );
+
+    println!("\n== 2c. feature ablation (held-out PID runs)");
+    let subsets: [(&str, &[usize]); 4] = [
+        ("all 13", &[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]),
+        (
+            "no forecast b(k+1), w(k+1)",
+            &[0, 1, 2, 3, 4, 5, 6, 7, 9, 10, 11],
+        ),
+        (
+            "no angles rel(k), a(k)",
+            &[0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 12],
+        ),
+        ("v(k), u(k), b(k), b(k+1)", &[0, 3, 7, 8]),
+    ];
+    for (name, cols) in subsets {
+        let xs = select_columns(&x, cols)?;
+        let plain = LinearParams::default().fit(&xs, &y)?;
+        let with_trees =
+            Residual::fit_on_residuals(plain, &xs, &y, &|x: &FeatureMatrix, r: &[f64]| {
+                let trees = residual_params.learn(x, r)?;
+                CompiledRegressor::new(trees, &CompileSettings::default())
+                    .map_err(|e| -> AnyError { Box::new(e) })
+            })
+            .map_err(|e| e.to_string())?;
+        let trees =
+            CompiledRegressor::new(paper_params.learn(&xs, &y)?, &CompileSettings::default())?;
+        show(
+            &format!("plain linear + 16 trees: {name}"),
+            evaluate(
+                &PlatformModel {
+                    regressor: Columns {
+                        cols,
+                        inner: with_trees,
+                    },
+                },
+                &held_out,
+            ),
+        );
+        show(
+            &format!(
+                "GBDT {} x {}: {name}",
+                paper_params.n_estimators, paper_params.num_leaves
+            ),
+            evaluate(
+                &PlatformModel {
+                    regressor: Columns { cols, inner: trees },
+                },
+                &held_out,
+            ),
+        );
+    }
 
     println!(
         "\n== 2b. re-identification on closed-loop EM-MPC data (hybrid model, excitation +-1, sd 0.5)"
@@ -916,7 +1005,7 @@ fn main() -> Result<(), AnyError> {
         })
         .map_err(|e| e.to_string())?;
     println!(
-        "{:<46} {:>12} {:>14} {:>16}",
+        "{:<52} {:>12} {:>14} {:>16}",
         "model (held-out EM-MPC run)", "1-step v", "6-step v", "6-step theta"
     );
     show(
