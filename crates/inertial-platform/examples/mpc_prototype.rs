@@ -21,7 +21,8 @@
 //! `--quick` (skip the paper GBDT in closed loop), `--generalize` (also run at (5, 3.2) with the
 //! models identified at (8, 4.8)), `--q= --p-change= --p-level= --rate= --variance= --samples=
 //! --iterations= --keep` (MPC tuning), `--gbdt-trees= --gbdt-leaves= --gbdt-lr=` (the trees-only
-//! model), `--no-cogging` (plant without cogging torque, a diagnostic).
+//! model), `--no-cogging` (plant without cogging torque, a diagnostic), `--default-pid-only` (train on
+//! the default-PID runs alone).
 
 use std::time::{Duration, Instant};
 
@@ -739,12 +740,15 @@ fn main() -> Result<(), AnyError> {
     )?;
     let mut train = Vec::new();
     let mut held_out = Vec::new();
-    for runs in [&default_runs, &tuned_runs] {
+    // `--default-pid-only`: train on the default-PID runs alone (a data-coverage diagnostic;
+    // both held-out runs stay).
+    let default_only = std::env::args().any(|a| a == "--default-pid-only");
+    for (c, runs) in [&default_runs, &tuned_runs].into_iter().enumerate() {
         for (i, run) in runs.iter().enumerate() {
             let s = series(run)?;
             if i + 1 == runs.len() {
                 held_out.push(s);
-            } else {
+            } else if c == 0 || !default_only {
                 train.push(s);
             }
         }
