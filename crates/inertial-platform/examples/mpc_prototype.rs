@@ -66,6 +66,12 @@ const TUNED: PidGains = PidGains {
     ki: 0.0021,
     kd: 0.180,
 };
+/// The tuned PID at (5, 3.2) (README), for the generalisation baseline.
+const TUNED_5_32: PidGains = PidGains {
+    kp: 4.0,
+    ki: 0.0442,
+    kd: 0.2546,
+};
 /// Gyro calibration: the readings of steps 0..93 (as the PID).
 const CALIBRATION: usize = 94;
 
@@ -1088,8 +1094,12 @@ fn main() -> Result<(), AnyError> {
             ("PWM held at 50", ControllerSpec::hold(PWM_NEUTRAL)),
             ("PID default (0.5, 1, 0.18)", ControllerSpec::default()),
             (
-                "PID tuned (4.362, 0.0021, 0.18)",
+                "PID tuned at (8, 4.8): (4.362, 0.0021, 0.18)",
                 ControllerSpec::pid(TUNED),
+            ),
+            (
+                "PID tuned at (5, 3.2): (4.0, 0.0442, 0.2546)",
+                ControllerSpec::pid(TUNED_5_32),
             ),
         ] {
             let values = (1..=3)
@@ -1099,12 +1109,12 @@ fn main() -> Result<(), AnyError> {
         }
         for (name, line) in &lines {
             let mean = line.iter().sum::<f64>() / 3.0;
-            println!("{name:<40} mean {mean:.4}  per seed {line:.4?}");
+            println!("{name:<46} mean {mean:.4}  per seed {line:.4?}");
         }
         let mpc_line = |name: &str, results: Vec<LoopResult>| {
             let mean = results.iter().map(|r| r.mean_abs_deg).sum::<f64>() / 3.0;
             println!(
-                "{name:<40} mean {mean:.4}  per seed {:.4?}",
+                "{name:<46} mean {mean:.4}  per seed {:.4?}",
                 results.iter().map(|r| r.mean_abs_deg).collect::<Vec<_>>(),
             );
             println!(
