@@ -728,6 +728,21 @@ fn arg(name: &str, default: f64) -> f64 {
         .unwrap_or(default)
 }
 
+/// A boosted residual (compiled) on top of `base`, fitted on `base`'s residuals.
+fn fit_hybrid(
+    base: LinearModel,
+    x: &FeatureMatrix,
+    y: &[f64],
+    residual_params: &GbdtParams,
+) -> Result<Residual<LinearModel, CompiledRegressor>, AnyError> {
+    Residual::fit_on_residuals(base, x, y, &|x: &FeatureMatrix, r: &[f64]| {
+        let trees = residual_params.learn(x, r)?;
+        CompiledRegressor::new(trees, &CompileSettings::default())
+            .map_err(|e| -> AnyError { Box::new(e) })
+    })
+    .map_err(|e| e.to_string().into())
+}
+
 fn main() -> Result<(), AnyError> {
     let quick = std::env::args().any(|a| a == "--quick");
     println!("== 1. identification data at (8 deg, 4.8 Hz), {ID_DURATION_S} s runs, noise on");
@@ -812,13 +827,7 @@ fn main() -> Result<(), AnyError> {
         seed: 7,
         ..GbdtParams::default()
     };
-    let hybrid =
-        Residual::fit_on_residuals(linear.clone(), &x, &y, &|x: &FeatureMatrix, r: &[f64]| {
-            let trees = residual_params.learn(x, r)?;
-            CompiledRegressor::new(trees, &CompileSettings::default())
-                .map_err(|e| -> AnyError { Box::new(e) })
-        })
-        .map_err(|e| e.to_string())?;
+    let hybrid = fit_hybrid(linear.clone(), &x, &y, &residual_params)?;
     let hybrid_time = started.elapsed();
 
     println!(
@@ -907,13 +916,7 @@ fn main() -> Result<(), AnyError> {
     for (name, cols) in subsets {
         let xs = select_columns(&x, cols)?;
         let plain = LinearParams::default().fit(&xs, &y)?;
-        let with_trees =
-            Residual::fit_on_residuals(plain, &xs, &y, &|x: &FeatureMatrix, r: &[f64]| {
-                let trees = residual_params.learn(x, r)?;
-                CompiledRegressor::new(trees, &CompileSettings::default())
-                    .map_err(|e| -> AnyError { Box::new(e) })
-            })
-            .map_err(|e| e.to_string())?;
+        let with_trees = fit_hybrid(plain, &xs, &y, &residual_params)?;
         let trees =
             CompiledRegressor::new(paper_params.learn(&xs, &y)?, &CompileSettings::default())?;
         show(
@@ -1007,13 +1010,7 @@ fn main() -> Result<(), AnyError> {
     let all_train: Vec<&Series> = train.iter().chain(&mpc_train).collect();
     let (x2, y2) = training_set_refs(&all_train)?;
     let linear2: LinearModel = linear_params.fit(&x2, &y2)?;
-    let reidentified =
-        Residual::fit_on_residuals(linear2, &x2, &y2, &|x: &FeatureMatrix, r: &[f64]| {
-            let trees = residual_params.learn(x, r)?;
-            CompiledRegressor::new(trees, &CompileSettings::default())
-                .map_err(|e| -> AnyError { Box::new(e) })
-        })
-        .map_err(|e| e.to_string())?;
+    let reidentified = fit_hybrid(linear2, &x2, &y2, &residual_params)?;
     println!(
         "{:<52} {:>12} {:>14} {:>16}",
         "model (held-out EM-MPC run)", "1-step v", "6-step v", "6-step theta"
