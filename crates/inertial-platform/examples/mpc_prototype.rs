@@ -665,12 +665,7 @@ fn closed_loop<R: Regressor>(
     condition: (f64, f64),
     seed: u64,
 ) -> Result<LoopResult, AnyError> {
-    let mut plant = Simulator::new(
-        plant_params(),
-        VibrationCondition::new(condition.0, condition.1),
-        NoiseSettings::ON,
-        seed,
-    )?;
+    let mut plant = simulator(condition, seed)?;
     let mut controller = SafetyGuard::new(EmMpc::new(regressor, tuning, seed)?);
     let run = run_closed_loop(&mut plant, &mut controller, &RunSettings::default())?;
     let inner = controller.inner();
@@ -700,15 +695,20 @@ fn closed_loop<R: Regressor>(
 }
 
 fn baseline(spec: ControllerSpec, condition: (f64, f64), seed: u64) -> Result<f64, AnyError> {
-    let mut plant = Simulator::new(
+    let mut plant = simulator(condition, seed)?;
+    let mut controller = spec.build()?;
+    let run = run_closed_loop(&mut plant, &mut controller, &RunSettings::default())?;
+    Ok(run.metrics.mean_abs_angle_deg.unwrap_or(f64::NAN))
+}
+
+/// The plant at `condition` (amplitude deg, frequency Hz), noise on.
+fn simulator(condition: (f64, f64), seed: u64) -> Result<Simulator, AnyError> {
+    Ok(Simulator::new(
         plant_params(),
         VibrationCondition::new(condition.0, condition.1),
         NoiseSettings::ON,
         seed,
-    )?;
-    let mut controller = spec.build()?;
-    let run = run_closed_loop(&mut plant, &mut controller, &RunSettings::default())?;
-    Ok(run.metrics.mean_abs_angle_deg.unwrap_or(f64::NAN))
+    )?)
 }
 
 /// The default plant; `--no-cogging` removes the cogging torque (a diagnostic: how much of
