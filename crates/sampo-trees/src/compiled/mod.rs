@@ -5,8 +5,8 @@
 //!
 //! - a **row encoder**: every input value is mapped once per row to its bin among the model's
 //!   sorted unique thresholds of that feature (a branch-free binary search, narrowed by a uniform
-//!   bucket grid over the thresholds where that saves steps), giving one 16-bit code
-//!   per feature view. Missing values get dedicated codes per view: for every (missing type,
+//!   bucket grid over the thresholds where that saves steps), giving one 16-bit code per feature
+//!   view. Missing values get dedicated codes per view: for every (missing type,
 //!   default direction) that the model's splits use on a feature, a view in which missing values
 //!   (NaN, or zero and NaN for missing type Zero) take a code below or above every threshold, so
 //!   the split's default direction falls out of the comparison. NaN (outside missing type NaN)
@@ -93,8 +93,7 @@ pub struct CompileSettings {
     pub max_table_bytes: usize,
     /// Rows encoded and walked together; bounds the workspace (about
     /// `block_rows * codes_per_row * 2` bytes, plus a fixed 0.5 KiB, or 128 KiB for models with
-    /// more than 25 codes per row, plus 32 bytes per tree). Must be at
-    /// least 1. Default: 256.
+    /// more than 25 codes per row, plus 32 bytes per tree). Must be at least 1. Default: 256.
     pub block_rows: usize,
 }
 
