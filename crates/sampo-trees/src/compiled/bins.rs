@@ -156,22 +156,21 @@ impl RowEncoder {
         codes: &mut [u16],
     ) {
         let n = rows.len() / num_features;
+        if 2 * n < L {
+            // Few rows (the batch's remainder): lockstep lanes would mostly search padding, so
+            // each row is encoded on its own.
+            for (lane, row) in rows.chunks_exact(num_features).enumerate() {
+                self.encode_row::<L>(trees, row, lane, codes);
+            }
+            return;
+        }
         for bins in &self.features {
             let mut x = [0.0; L];
             let mut flags = [0u8; L];
             for (lane, row) in rows.chunks_exact(num_features).enumerate() {
                 (x[lane], flags[lane]) = classify(row[bins.feature]);
             }
-            let bin = if 2 * n >= L {
-                bins.lookup.count_below_lanes(&bins.thresholds, x)
-            } else {
-                // Few rows (the batch's remainder): lockstep lanes would mostly search padding.
-                let mut bin = [0; L];
-                for (b, &x) in bin.iter_mut().zip(&x[..n]) {
-                    *b = bins.lookup.count_below(&bins.thresholds, x);
-                }
-                bin
-            };
+            let bin = bins.lookup.count_below_lanes(&bins.thresholds, x);
             for (i, view) in bins.views.iter().enumerate() {
                 let slot = &mut codes[(bins.first_slot + i) * L..][..n];
                 for (lane, code) in slot.iter_mut().enumerate() {
@@ -184,6 +183,28 @@ impl RowEncoder {
             for (code, row) in slot.iter_mut().zip(rows.chunks_exact(num_features)) {
                 *code = cat.code(trees, row[cat.feature]);
             }
+        }
+    }
+
+    /// The codes of one row, in lane `lane` of a group's lane-interleaved codes (as
+    /// [`encode_group`](Self::encode_group) writes them).
+    #[inline]
+    fn encode_row<const L: usize>(
+        &self,
+        trees: &[Tree],
+        row: &[f64],
+        lane: usize,
+        codes: &mut [u16],
+    ) {
+        for bins in &self.features {
+            let (x, flags) = classify(row[bins.feature]);
+            let bin = bins.lookup.count_below(&bins.thresholds, x);
+            for (i, view) in bins.views.iter().enumerate() {
+                codes[(bins.first_slot + i) * L + lane] = view.code(bin, flags);
+            }
+        }
+        for (i, cat) in self.categorical.iter().enumerate() {
+            codes[(self.first_categorical_slot + i) * L + lane] = cat.code(trees, row[cat.feature]);
         }
     }
 }
