@@ -129,21 +129,7 @@ impl OutputDir {
         name: &str,
         write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
     ) -> Result<PathBuf> {
-        let temp = self.temp_file(name);
-        let result = (|| {
-            let mut file = BufWriter::new(fs::File::create(&temp)?);
-            write(&mut file)?;
-            file.into_inner().map_err(|e| e.into_error())?.sync_all()
-        })();
-        let target = self.file(name);
-        if let Err(source) = result {
-            let _ = fs::remove_file(&temp);
-            return Err(ReportError::Io {
-                action: "cannot write",
-                path: target,
-                source,
-            });
-        }
+        let temp = self.write_temp(name, write)?;
         self.commit(&temp, name)
     }
 
