@@ -318,6 +318,24 @@ pub struct Recording<'a> {
     pub exogenous: &'a [f64],
 }
 
+/// Checks each `(field, values, expected length)`: the length first, then that every value is
+/// finite; the first failure names its field (and the index of a non-finite value).
+pub(crate) fn check_finite_fields(checks: &[(&'static str, &[f64], usize)]) -> LearnedResult<()> {
+    for &(field, values, expected) in checks {
+        if values.len() != expected {
+            return Err(LearnedError::DimensionMismatch {
+                field,
+                expected,
+                found: values.len(),
+            });
+        }
+        if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+            return Err(LearnedError::NonFinite { field, index });
+        }
+    }
+    Ok(())
+}
+
 impl Recording<'_> {
     /// Number of samples `T`.
     pub fn len(&self) -> usize {
@@ -337,19 +355,7 @@ impl Recording<'_> {
             ("inputs", self.inputs, t * spec.num_inputs()),
             ("exogenous", self.exogenous, t * spec.num_exogenous()),
         ];
-        for (field, values, expected) in checks {
-            if values.len() != expected {
-                return Err(LearnedError::DimensionMismatch {
-                    field,
-                    expected,
-                    found: values.len(),
-                });
-            }
-            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
-                return Err(LearnedError::NonFinite { field, index });
-            }
-        }
-        Ok(())
+        check_finite_fields(&checks)
     }
 
     /// The feature row at time `t` (no bounds checks beyond slice indexing; callers ensure

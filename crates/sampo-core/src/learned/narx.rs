@@ -21,7 +21,7 @@ use std::sync::{Mutex, PoisonError};
 
 use crate::dynamics::{Dynamics, Forecast};
 use crate::learned::error::{LearnedError, LearnedResult};
-use crate::learned::features::{FeatureSpec, Recording, Signal, Target};
+use crate::learned::features::{FeatureSpec, Recording, Signal, Target, check_finite_fields};
 use crate::learned::regressor::Regressor;
 
 /// Where one feature comes from when stepping a [`NarxState`].
@@ -382,19 +382,7 @@ impl<R: Regressor> NarxDynamics<R> {
             ("exogenous", exogenous, self.spec.num_exogenous()),
             ("output", std::slice::from_ref(&output), 1),
         ];
-        for (field, values, expected) in checks {
-            if values.len() != expected {
-                return Err(LearnedError::DimensionMismatch {
-                    field,
-                    expected,
-                    found: values.len(),
-                });
-            }
-            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
-                return Err(LearnedError::NonFinite { field, index });
-            }
-        }
-        Ok(())
+        check_finite_fields(&checks)
     }
 
     /// Writes the feature row of `state` under `control` at horizon step `k` into `row`
