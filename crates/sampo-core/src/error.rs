@@ -194,3 +194,22 @@ pub enum Error {
 
 /// `Result` with [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    /// `Ok` when `found == expected`, else [`Error::DimensionMismatch`] naming `field`.
+    pub(crate) fn check_dimension(
+        field: &'static str,
+        expected: usize,
+        found: usize,
+    ) -> Result<()> {
+        if expected == found {
+            Ok(())
+        } else {
+            Err(Error::DimensionMismatch {
+                field,
+                expected,
+                found,
+            })
+        }
+    }
+}

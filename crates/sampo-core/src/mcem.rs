@@ -502,17 +502,7 @@ impl<W: Weighting> McEm<W> {
         let d = policy.dim();
         let n_u = policy.control_dim();
         let n_c = problem.constraint.components(policy.horizon());
-        let check = |field: &'static str, expected: usize, found: usize| {
-            if expected == found {
-                Ok(())
-            } else {
-                Err(Error::DimensionMismatch {
-                    field,
-                    expected,
-                    found,
-                })
-            }
-        };
+        let check = Error::check_dimension;
         problem.validate(policy.horizon())?;
         problem.check_forecast(input.forecast, policy.horizon())?;
         check("policy control_dim", problem.dynamics.control_dim(), n_u)?;

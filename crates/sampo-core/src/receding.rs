@@ -301,15 +301,7 @@ where
         )
         .and_then(|()| {
             let n_c = self.problem.constraint.components(self.horizon);
-            if n_c == self.constraint_values.len() {
-                Ok(())
-            } else {
-                Err(Error::DimensionMismatch {
-                    field: "constraint components",
-                    expected: self.constraint_values.len(),
-                    found: n_c,
-                })
-            }
+            Error::check_dimension("constraint components", self.constraint_values.len(), n_c)
         });
         if let Err(error) = checked {
             return self.rejected(error, started);
@@ -519,17 +511,7 @@ where
     K: Constraint,
     P: Policy,
 {
-    let mismatch = |field, expected, found| {
-        if expected == found {
-            Ok(())
-        } else {
-            Err(Error::DimensionMismatch {
-                field,
-                expected,
-                found,
-            })
-        }
-    };
+    let mismatch = Error::check_dimension;
     mismatch("dynamics control_dim", n_u, problem.dynamics.control_dim())?;
     mismatch("policy control_dim", n_u, policy.control_dim())?;
     mismatch("policy horizon", horizon, policy.horizon())?;
