@@ -22,7 +22,7 @@ pub use error::CliError;
 pub use simulate::simulate_settings;
 pub use tune_pid::tune_settings;
 
-use crate::control::PidGains;
+use crate::control::{MetricWindow, PidGains};
 use crate::experiments::{ControllerKind, ControllerSpec};
 use crate::plant::NoiseSettings;
 use crate::report::OutputDir;
@@ -134,6 +134,19 @@ pub(crate) fn gains_of(
         kp: kp.unwrap_or(base.kp),
         ki: ki.unwrap_or(base.ki),
         kd: kd.unwrap_or(base.kd),
+    }
+}
+
+/// The metric window from `--metric-start` / `--metric-end` (command line over config file),
+/// `base` where neither gives one.
+pub(crate) fn metric_window_of(
+    start_s: Option<f64>,
+    end_s: Option<f64>,
+    base: MetricWindow,
+) -> MetricWindow {
+    MetricWindow {
+        start_s: start_s.unwrap_or(base.start_s),
+        end_s: end_s.unwrap_or(base.end_s),
     }
 }
 

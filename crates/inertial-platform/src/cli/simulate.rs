@@ -4,8 +4,10 @@ use std::io::Write;
 
 use super::args::SimulateArgs;
 use super::config::ConfigFile;
-use super::{CliError, Failure, TRAJECTORY_STEM, controller_of, noise_of, prepare_out};
-use crate::control::{MetricWindow, RunSettings};
+use super::{
+    CliError, Failure, TRAJECTORY_STEM, controller_of, metric_window_of, noise_of, prepare_out,
+};
+use crate::control::RunSettings;
 use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{SimulateSettings, simulate};
@@ -54,19 +56,11 @@ pub fn simulate_settings(
         controller,
         run: RunSettings {
             duration_s,
-            metric_window: {
-                let standard = metric_window_for(duration_s);
-                MetricWindow {
-                    start_s: args
-                        .metric_start
-                        .or(file.metric_start)
-                        .unwrap_or(standard.start_s),
-                    end_s: args
-                        .metric_end
-                        .or(file.metric_end)
-                        .unwrap_or(standard.end_s),
-                }
-            },
+            metric_window: metric_window_of(
+                args.metric_start.or(file.metric_start),
+                args.metric_end.or(file.metric_end),
+                metric_window_for(duration_s),
+            ),
             gyro_angle: GyroIntegratorSettings {
                 calibration_samples: args
                     .gyro_calibration_steps

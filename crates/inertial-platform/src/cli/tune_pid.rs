@@ -4,8 +4,8 @@ use std::io::Write;
 
 use super::args::TuneArgs;
 use super::config::ConfigFile;
-use super::{CliError, Failure, noise_of, progress_bar};
-use crate::control::{MetricWindow, PidGains};
+use super::{CliError, Failure, metric_window_of, noise_of, progress_bar};
+use crate::control::PidGains;
 use crate::experiments::tune_pid::max_evaluations;
 use crate::experiments::{
     Condition, GainEvaluation, TuneOutcome, TuneSettings, Verdict, tune_pid_with_progress,
@@ -78,16 +78,11 @@ pub fn tune_settings(args: &TuneArgs, config: &ConfigFile) -> Result<TuneSetting
             .growth_ratio
             .or(file.growth_ratio)
             .unwrap_or(defaults.growth_ratio),
-        metric_window: MetricWindow {
-            start_s: args
-                .metric_start
-                .or(file.metric_start)
-                .unwrap_or(defaults.metric_window.start_s),
-            end_s: args
-                .metric_end
-                .or(file.metric_end)
-                .unwrap_or(defaults.metric_window.end_s),
-        },
+        metric_window: metric_window_of(
+            args.metric_start.or(file.metric_start),
+            args.metric_end.or(file.metric_end),
+            defaults.metric_window,
+        ),
     };
     settings
         .validate()
