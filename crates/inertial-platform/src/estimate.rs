@@ -85,14 +85,7 @@ impl GyroIntegrator {
     /// From [`GyroIntegratorSettings::validate`].
     pub fn new(settings: GyroIntegratorSettings) -> Result<Self> {
         settings.validate()?;
-        Ok(Self {
-            settings,
-            seen: 0,
-            bias_sum: 0.0,
-            bias_count: 0,
-            bias: 0.0,
-            angle_deg: 0.0,
-        })
+        Ok(Self::new_unchecked(settings))
     }
 
     /// The settings in use.
