@@ -84,7 +84,7 @@ trait Step {
 
 impl<R: Regressor> Step for Controller<R> {
     fn status(&mut self, state: &NarxState, forecast: &Forecast) -> Status {
-        self.step(state, forecast).status
+        self.step(state, forecast).outcome.status
     }
 }
 

@@ -120,7 +120,7 @@ fn run<W: Weighting>(weighting: W) -> Result<Summary, sampo::core::Error> {
         let report = controller.step(&x, &Forecast::none());
         let u = report.input[0];
         total += report.elapsed;
-        summary.numerical_errors += usize::from(report.status == Status::NumericalError);
+        summary.numerical_errors += usize::from(report.outcome.status == Status::NumericalError);
         summary.max_torque = summary.max_torque.max(u.abs());
         plant.step(&mut x, &[u], 0, &Forecast::none());
         let angle_error = angle_from_upright(x[0]);

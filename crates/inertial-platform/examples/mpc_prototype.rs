@@ -603,7 +603,7 @@ impl<R: Regressor> Controller for EmMpc<R> {
             let report = self.mpc.step(&self.history, &self.forecast);
             self.mpc_steps += 1;
             self.mpc_time += report.elapsed;
-            if report.status == Status::NumericalError {
+            if report.outcome.status == Status::NumericalError {
                 self.numerical += 1;
             }
             report.input[0]

@@ -13,8 +13,8 @@
 //!   [`BoxRate`] (box and rate limits), [`FullGaussian`] (the paper) and [`DiagonalGaussian`],
 //!   [`SigmoidRankElites`] (the paper, eqs. 7-8), [`UniformElites`] (CEM) and [`Exponential`]
 //!   (MPPI).
-//! - [`McEm`] ([`mcem`]): the Monte-Carlo EM optimizer of Algorithm 1 with a caller-owned
-//!   [`McEmWorkspace`]; the Lagrange dual ([`dual`]); the receding-horizon controller
+//! - [`Problem`] ([`problem`]): dynamics, cost and constraint; [`McEm`] ([`mcem`]): the
+//!   Monte-Carlo EM optimizer of Algorithm 1 with a caller-owned [`McEmWorkspace`]; the Lagrange dual ([`dual`]); the receding-horizon controller
 //!   [`RecedingHorizon`] ([`receding`]) with warm start, deadline, observer, safety net and a
 //!   [`StepReport`].
 //! - Deterministic, thread-count independent randomness ([`rng`]); rayon behind the default
@@ -64,7 +64,7 @@
 //! let mut x = [0.0, 0.0];
 //! for _ in 0..150 {
 //!     let report = controller.step(&x, &Forecast::none());
-//!     assert_ne!(report.status, Status::NumericalError);
+//!     assert_ne!(report.outcome.status, Status::NumericalError);
 //!     let u = report.input[0]; // finite and inside [-1, 1], always
 //!     StickyCart.step(&mut x, &[u], 0, &Forecast::none());
 //! }
@@ -83,6 +83,7 @@ pub mod error;
 pub mod learned;
 pub mod mcem;
 pub mod policy;
+pub mod problem;
 pub mod receding;
 pub mod rng;
 pub mod weighting;
@@ -94,10 +95,10 @@ pub use dynamics::{Dynamics, Forecast};
 pub use error::{Error, Result};
 pub use learned::{LearnedError, NarxDynamics, Regressor};
 pub use mcem::{
-    IterationInfo, McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Problem,
-    Status, StepInput,
+    IterationInfo, McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Status,
 };
 pub use policy::{DiagonalGaussian, FitReport, FullGaussian, GaussianSettings, Policy, TailFill};
+pub use problem::{Problem, StepInput};
 pub use receding::{
     ControllerSettings, CovarianceReset, RecedingHorizon, SafetyNet, StepReport, WarmStartTail,
 };

@@ -15,10 +15,9 @@ use crate::cost::Cost;
 use crate::dual::{Dual, DualSettings, total_violation};
 use crate::dynamics::{Dynamics, Forecast};
 use crate::error::{Error, Result};
-use crate::mcem::{
-    McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Problem, Status, StepInput,
-};
+use crate::mcem::{McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Status};
 use crate::policy::{Policy, TailFill};
+use crate::problem::{Problem, StepInput};
 use crate::weighting::Weighting;
 
 /// How the last step of the shifted mean is filled at a warm start.
@@ -120,26 +119,14 @@ impl SafetyNet {
 pub struct StepReport<'a> {
     /// The input to apply now, `u(k)`: finite and inside the hard bounds.
     pub input: &'a [f64],
-    /// How the optimization ended.
-    pub status: Status,
-    /// Iterations run.
-    pub iterations: usize,
-    /// Lowest dual cost of the last iteration.
-    pub best_cost: f64,
-    /// Mean dual cost of the last iteration's valid samples.
-    pub mean_cost: f64,
-    /// Effective sample size of the last iteration's weights.
-    pub effective_samples: f64,
-    /// Samples with a non-finite cost during this step.
-    pub invalid_samples: usize,
-    /// Mean total violation `sum_j max(C_j, 0)` of the last iteration's valid samples.
-    pub sample_violation: f64,
+    /// How the step's optimization ended. Its `status` is the step's: the optimizer's, except
+    /// [`Status::NumericalError`] when the controller fell back to a safe input and
+    /// [`Status::InvalidInput`] (with nothing run) when the step's inputs were rejected.
+    pub outcome: Outcome,
     /// Total violation of the policy mean before projection.
     pub mean_violation: f64,
     /// The input was changed by the projection or the clamp (or replaced by the fallback).
     pub projected: bool,
-    /// Failed Cholesky attempts during this step.
-    pub cholesky_failures: u32,
     /// The Lagrange multipliers after this step.
     pub multipliers: &'a [f64],
     /// Wall-clock time of the step.
@@ -342,11 +329,10 @@ where
         );
         // Every dimension was checked above; should the optimizer still disagree, the step is
         // rejected like any other invalid input rather than ending in a panic.
-        let outcome = match outcome {
+        let mut outcome = match outcome {
             Ok(outcome) => outcome,
             Err(error) => return self.rejected(error, started),
         };
-        let mut status = outcome.status;
 
         // The mean's violation before projection, then the projection and the hard clamp.
         let mean = self.policy.mean();
@@ -359,9 +345,9 @@ where
         let mean_violation = total_violation(&self.constraint_values);
         self.projected_mean.copy_from_slice(mean);
         let fallback: &[f64] = self.previous.as_deref().unwrap_or(&self.safety.neutral);
-        if !mean_finite || status == Status::NumericalError {
+        if !mean_finite || outcome.status == Status::NumericalError {
             // Fall back to the previous (or neutral) input, projected.
-            status = Status::NumericalError;
+            outcome.status = Status::NumericalError;
             for row in self.projected_mean.chunks_exact_mut(n_u) {
                 row.copy_from_slice(fallback);
             }
@@ -374,9 +360,9 @@ where
         if !first.iter().all(|v| v.is_finite()) {
             // A projection that produced non-finite values: the neutral input is always safe.
             first.copy_from_slice(&self.safety.neutral);
-            status = Status::NumericalError;
+            outcome.status = Status::NumericalError;
         }
-        let projected = status == Status::NumericalError
+        let projected = outcome.status == Status::NumericalError
             || first
                 .iter()
                 .zip(&mean[..n_u])
@@ -393,16 +379,9 @@ where
         self.control_step += 1;
         StepReport {
             input: &self.input,
-            status,
-            iterations: outcome.iterations,
-            best_cost: outcome.best_cost,
-            mean_cost: outcome.mean_cost,
-            effective_samples: outcome.effective_samples,
-            invalid_samples: outcome.invalid_samples,
-            sample_violation: outcome.sample_violation,
+            outcome,
             mean_violation,
             projected,
-            cholesky_failures: outcome.cholesky_failures,
             multipliers: self.dual.multipliers(),
             elapsed: started.elapsed(),
             error: None,
@@ -417,16 +396,9 @@ where
         self.last_error = Some(error);
         StepReport {
             input: &self.input,
-            status: Status::InvalidInput,
-            iterations: 0,
-            best_cost: f64::NAN,
-            mean_cost: f64::NAN,
-            effective_samples: 0.0,
-            invalid_samples: 0,
-            sample_violation: f64::NAN,
+            outcome: Outcome::not_run(Status::InvalidInput),
             mean_violation: f64::NAN,
             projected: true,
-            cholesky_failures: 0,
             multipliers: self.dual.multipliers(),
             elapsed: started.elapsed(),
             error: self.last_error.as_ref(),

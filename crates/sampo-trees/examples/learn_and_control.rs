@@ -401,7 +401,7 @@ fn main() -> Result<(), AnyError> {
         let report = controller.step(&state, &forecast);
         let u = report.input[0];
         elapsed += report.elapsed;
-        numerical_errors += usize::from(report.status == Status::NumericalError);
+        numerical_errors += usize::from(report.outcome.status == Status::NumericalError);
         inputs[t] = u;
         speed[t + 1] = motor.step(u, load_schedule(t));
         narx.observe(&mut state, &[u], &[load_schedule(t)], speed[t + 1])?;

@@ -141,7 +141,10 @@ fn the_cost_threshold_stops_early() {
     };
     let mut c = integrator_controller(settings);
     let report = c.step(&1.0, &Forecast::none());
-    assert_eq!((report.status, report.iterations), (Status::Converged, 1));
+    assert_eq!(
+        (report.outcome.status, report.outcome.iterations),
+        (Status::Converged, 1)
+    );
 }
 
 /// An integrator that sleeps, so that the deadline bites.
@@ -201,11 +204,11 @@ fn the_deadline_stops_before_an_overrunning_iteration() {
     )
     .unwrap();
     let report = c.step(&1.0, &Forecast::none());
-    assert_eq!(report.status, Status::DeadlineReached);
+    assert_eq!(report.outcome.status, Status::DeadlineReached);
     assert!(
-        (1..=2).contains(&report.iterations),
+        (1..=2).contains(&report.outcome.iterations),
         "{}",
-        report.iterations
+        report.outcome.iterations
     );
     assert!(report.input[0].is_finite());
 }
@@ -241,7 +244,7 @@ fn mean_violation_is_reported_before_projection() {
     for _ in 0..3 {
         let report = c.step(&0.0, &Forecast::none());
         assert!(report.input[0] <= 1.0);
-        assert!(report.mean_violation.is_finite() && report.sample_violation.is_finite());
+        assert!(report.mean_violation.is_finite() && report.outcome.sample_violation.is_finite());
         any_projected |= report.projected && report.mean_violation > 0.0;
     }
     assert!(any_projected);

@@ -59,8 +59,8 @@ fn closed_loop_bits<P: Policy, W: Weighting>(
     for _ in 0..6 {
         let report = controller.step(&x, &forecast);
         bits.push(report.input[0].to_bits());
-        bits.push(report.best_cost.to_bits());
-        bits.push(report.mean_cost.to_bits());
+        bits.push(report.outcome.best_cost.to_bits());
+        bits.push(report.outcome.mean_cost.to_bits());
         bits.extend(report.multipliers.iter().map(|m| m.to_bits()));
         let u = report.input[0];
         sys.step(&mut x, &[u], 0, &forecast);

@@ -69,10 +69,10 @@ fn nan_samples_get_zero_weight() {
     // Inputs above 0.5 make the model return NaN: about a third of the samples at first.
     let mut c = controller(0.5, track_minus_one(), 1);
     let report = c.step(&0.0, &Forecast::none());
-    assert_eq!(report.status, Status::MaxIterations);
-    let invalid_reported = report.invalid_samples;
+    assert_eq!(report.outcome.status, Status::MaxIterations);
+    let invalid_reported = report.outcome.invalid_samples;
     assert!((20..=150).contains(&invalid_reported), "{invalid_reported}");
-    assert!(report.best_cost.is_finite() && report.mean_cost.is_finite());
+    assert!(report.outcome.best_cost.is_finite() && report.outcome.mean_cost.is_finite());
     let u = report.input[0];
     assert!(u.is_finite() && (-2.0..=2.0).contains(&u));
     let ws = c.workspace();
@@ -90,14 +90,14 @@ fn nan_samples_get_zero_weight() {
 fn all_nan_rollouts_give_a_numerical_error_and_the_neutral_input() {
     let mut c = controller(-1e9, track_minus_one(), 3);
     let report = c.step(&0.0, &Forecast::none());
-    assert_eq!(report.status, Status::NumericalError);
+    assert_eq!(report.outcome.status, Status::NumericalError);
     assert_eq!(report.input, &[0.25]);
-    assert_eq!(report.iterations, 1);
-    assert_eq!(report.invalid_samples, 200);
-    assert!(report.best_cost.is_nan());
+    assert_eq!(report.outcome.iterations, 1);
+    assert_eq!(report.outcome.invalid_samples, 200);
+    assert!(report.outcome.best_cost.is_nan());
     // The next step falls back to the previous applied input (here the same neutral input).
     let report = c.step(&0.0, &Forecast::none());
-    assert_eq!(report.status, Status::NumericalError);
+    assert_eq!(report.outcome.status, Status::NumericalError);
     assert_eq!(report.input, &[0.25]);
 }
 
@@ -114,7 +114,7 @@ impl Cost<f64> for NanCost {
 fn all_nan_costs_give_a_numerical_error_and_a_safe_input() {
     let mut c = controller(1e9, NanCost, 3);
     let report = c.step(&0.0, &Forecast::none());
-    assert_eq!(report.status, Status::NumericalError);
+    assert_eq!(report.outcome.status, Status::NumericalError);
     assert_eq!(report.input, &[0.25]);
     assert!(report.multipliers.is_empty());
 }
@@ -156,8 +156,8 @@ fn a_state_the_model_reports_non_finite_gets_zero_weight() {
         cost.reference_mut().fill(3.0);
         let mut c = controller_for(HiddenNan { check }, cost, 1, 0.0);
         let report = c.step(&[0.0, 0.0], &Forecast::none());
-        assert_eq!(report.status, Status::MaxIterations);
-        let (u, invalid) = (report.input[0], report.invalid_samples);
+        assert_eq!(report.outcome.status, Status::MaxIterations);
+        let (u, invalid) = (report.input[0], report.outcome.invalid_samples);
         let ws = c.workspace();
         let spoiled = ws
             .samples()

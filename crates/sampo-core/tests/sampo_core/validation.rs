@@ -147,7 +147,7 @@ fn controller() -> RecedingHorizon<Integrator, Tracking, BoxRate, FullGaussian, 
 fn a_short_forecast_is_a_typed_error_and_changes_nothing() {
     let mut c = controller();
     let report = c.step(&1.0, &Forecast::zeros(HORIZON - 1, 1));
-    assert_eq!(report.status, Status::InvalidInput);
+    assert_eq!(report.outcome.status, Status::InvalidInput);
     assert_eq!(
         report.error,
         Some(&Error::DimensionMismatch {
@@ -157,18 +157,18 @@ fn a_short_forecast_is_a_typed_error_and_changes_nothing() {
         })
     );
     assert_eq!(report.input, &[0.0], "the neutral input");
-    assert_eq!(report.iterations, 0);
+    assert_eq!(report.outcome.iterations, 0);
     assert_eq!(c.control_step(), 0, "a rejected step is not a control step");
     // A full forecast (and a longer one) is accepted.
     for rows in [HORIZON, HORIZON + 3] {
         let report = c.step(&1.0, &Forecast::zeros(rows, 1));
         assert_eq!(report.error, None);
-        assert_ne!(report.status, Status::InvalidInput);
+        assert_ne!(report.outcome.status, Status::InvalidInput);
     }
     // A rejected step after a good one applies the previous input.
     let previous = c.previous_input().unwrap().to_vec();
     let report = c.step(&1.0, &Forecast::zeros(1, 1));
-    assert_eq!(report.status, Status::InvalidInput);
+    assert_eq!(report.outcome.status, Status::InvalidInput);
     assert_eq!(report.input, previous.as_slice());
 }
 
@@ -201,7 +201,7 @@ fn a_declared_forecast_width_is_checked() {
     .unwrap();
     for wrong in [Forecast::none(), Forecast::zeros(HORIZON, 1)] {
         let report = c.step(&1.0, &wrong);
-        assert_eq!(report.status, Status::InvalidInput);
+        assert_eq!(report.outcome.status, Status::InvalidInput);
         assert!(matches!(
             report.error,
             Some(Error::DimensionMismatch {
@@ -225,7 +225,7 @@ fn problem_mut_changes_are_checked_at_the_next_step() {
     let bounds = InputBounds::uniform(1, -1.0, 1.0).unwrap();
     c.problem_mut().constraint = BoxRate::with_rate(bounds, vec![0.3]).unwrap();
     let report = c.step(&1.0, &Forecast::none());
-    assert_eq!(report.status, Status::InvalidInput);
+    assert_eq!(report.outcome.status, Status::InvalidInput);
     assert_eq!(
         report.error,
         Some(&Error::DimensionMismatch {
@@ -253,7 +253,7 @@ fn policy_mut_changes_are_checked_at_the_next_step() {
     let mut c = controller();
     *c.policy_mut() = gaussian(HORIZON + 1);
     let report = c.step(&1.0, &Forecast::none());
-    assert_eq!(report.status, Status::InvalidInput);
+    assert_eq!(report.outcome.status, Status::InvalidInput);
     assert!(matches!(
         report.error,
         Some(Error::DimensionMismatch {

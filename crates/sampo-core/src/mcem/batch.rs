@@ -1,0 +1,174 @@
+//! The rollouts of one iteration: samples drawn, rolled through the dynamics and the cost, and
+//! their constraints evaluated, batch by batch (one rayon task per batch with `parallel`).
+
+use crate::constraint::Constraint;
+use crate::cost::Cost;
+use crate::dynamics::Dynamics;
+use crate::policy::Policy;
+use crate::problem::{Problem, StepInput};
+use crate::rng::{SampleRng, StreamKey};
+
+use super::workspace::McEmWorkspace;
+
+/// Everything a batch of samples needs, shared read-only by all batches.
+pub(super) struct BatchContext<'a, D: Dynamics, C, K, P> {
+    pub(super) problem: &'a Problem<D, C, K>,
+    pub(super) policy: &'a P,
+    pub(super) input: &'a StepInput<'a, D::State>,
+    pub(super) seed: u64,
+    pub(super) iteration: u32,
+    pub(super) project: bool,
+}
+
+/// The disjoint slices of the workspace one batch writes.
+struct BatchSlices<'a, S> {
+    first_sample: usize,
+    samples: &'a mut [f64],
+    states: &'a mut [S],
+    costs: &'a mut [f64],
+    constraint_values: &'a mut [f64],
+    controls: &'a mut [f64],
+    n_c: usize,
+}
+
+impl<D, C, K, P> BatchContext<'_, D, C, K, P>
+where
+    D: Dynamics,
+    C: Cost<D::State>,
+    K: Constraint,
+    P: Policy,
+{
+    /// Draws, rolls out and evaluates one batch of samples.
+    fn run(&self, b: BatchSlices<'_, D::State>) {
+        let d = self.policy.dim();
+        let n_u = self.policy.control_dim();
+        let n_c = b.n_c;
+        let horizon = self.policy.horizon();
+        let forecast = self.input.forecast;
+        let previous = self.input.previous_input;
+        let base = StreamKey {
+            seed: self.seed,
+            control_step: self.input.control_step,
+            iteration: self.iteration,
+            sample: 0,
+        }
+        .iteration_base();
+        for (j, sample) in b.samples.chunks_exact_mut(d).enumerate() {
+            let mut rng =
+                SampleRng::from_seed_u64(StreamKey::sample_seed(base, (b.first_sample + j) as u32));
+            self.policy.sample(&mut rng, sample);
+            if self.project {
+                self.problem.constraint.project(sample, previous);
+            }
+        }
+        for state in b.states.iter_mut() {
+            state.clone_from(self.input.state);
+        }
+        b.costs.fill(0.0);
+        let (samples, controls) = (&*b.samples, &mut *b.controls);
+        for k in 0..horizon {
+            // Gather the inputs of step k (n_u is tiny and this is the hot path).
+            if n_u == 1 {
+                // One input per step: element k of each sample row (`k < horizon == d`).
+                for (c, row) in controls.iter_mut().zip(samples.chunks_exact(d)) {
+                    if let Some(&u) = row.get(k) {
+                        *c = u;
+                    }
+                }
+            } else {
+                for (c, row) in controls.chunks_exact_mut(n_u).zip(samples.chunks_exact(d)) {
+                    for (c, &u) in c.iter_mut().zip(&row[k * n_u..(k + 1) * n_u]) {
+                        *c = u;
+                    }
+                }
+            }
+            self.problem
+                .dynamics
+                .step_batch(b.states, controls, k, forecast);
+            for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
+                if !self.problem.dynamics.state_is_finite(state) {
+                    // NaN stays NaN through the stage costs: the sample gets no weight.
+                    *cost = f64::NAN;
+                }
+            }
+            self.problem
+                .cost
+                .add_stage_batch(b.states, controls, k, forecast, b.costs);
+        }
+        for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
+            *cost += self.problem.cost.terminal(state, forecast);
+        }
+        if n_c > 0 {
+            for (values, sample) in b
+                .constraint_values
+                .chunks_exact_mut(n_c)
+                .zip(b.samples.chunks_exact(d))
+            {
+                self.problem.constraint.evaluate(sample, previous, values);
+            }
+        }
+    }
+}
+
+/// Evaluates all samples, batch by batch (in parallel when there are several batches and the
+/// `parallel` feature is on).
+pub(super) fn evaluate_all<D, C, K, P>(
+    context: &BatchContext<'_, D, C, K, P>,
+    ws: &mut McEmWorkspace<D::State>,
+    batch_size: usize,
+    d: usize,
+    n_u: usize,
+    n_c: usize,
+) where
+    D: Dynamics,
+    C: Cost<D::State>,
+    K: Constraint,
+    P: Policy,
+{
+    // The constraint buffer has at least one slot per sample so that every buffer splits into
+    // the same number of batches (see `McEmWorkspace::prepare`).
+    let c_stride = n_c.max(1);
+    #[cfg(feature = "parallel")]
+    if ws.costs.len() > batch_size {
+        use rayon::prelude::*;
+        ws.samples
+            .par_chunks_mut(batch_size * d)
+            .zip(ws.states.par_chunks_mut(batch_size))
+            .zip(ws.costs.par_chunks_mut(batch_size))
+            .zip(ws.constraint_values.par_chunks_mut(batch_size * c_stride))
+            .zip(ws.controls.par_chunks_mut(batch_size * n_u))
+            .enumerate()
+            .for_each(
+                |(b, ((((samples, states), costs), constraint_values), controls))| {
+                    context.run(BatchSlices {
+                        first_sample: b * batch_size,
+                        samples,
+                        states,
+                        costs,
+                        constraint_values,
+                        controls,
+                        n_c,
+                    });
+                },
+            );
+        return;
+    }
+    let chunks = ws
+        .samples
+        .chunks_mut(batch_size * d)
+        .zip(ws.states.chunks_mut(batch_size))
+        .zip(ws.costs.chunks_mut(batch_size))
+        .zip(ws.constraint_values.chunks_mut(batch_size * c_stride))
+        .zip(ws.controls.chunks_mut(batch_size * n_u));
+    for (b, ((((samples, states), costs), constraint_values), controls)) in chunks.enumerate() {
+        context.run(BatchSlices {
+            first_sample: b * batch_size,
+            samples,
+            states,
+            costs,
+            constraint_values,
+            controls,
+            n_c,
+        });
+    }
+}

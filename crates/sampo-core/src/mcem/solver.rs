@@ -1,0 +1,207 @@
+//! [`McEm`]: the iteration loop of Algorithm 1 (expectation, maximisation, dual step) and its
+//! termination.
+
+use std::time::{Duration, Instant};
+
+use crate::constraint::Constraint;
+use crate::cost::Cost;
+use crate::dual::Dual;
+use crate::dynamics::Dynamics;
+use crate::error::{Error, Result};
+use crate::policy::Policy;
+use crate::problem::{Problem, StepInput};
+use crate::weighting::Weighting;
+
+use super::batch::{BatchContext, evaluate_all};
+use super::observer::{IterationInfo, Observer};
+use super::outcome::{Outcome, Status};
+use super::settings::McEmSettings;
+use super::workspace::McEmWorkspace;
+
+/// The MC-EM optimizer: settings and weighting (validated on construction).
+#[derive(Clone, Debug)]
+pub struct McEm<W> {
+    settings: McEmSettings,
+    weighting: W,
+}
+
+impl<W: Weighting> McEm<W> {
+    /// Validates the settings and the weighting for `settings.samples`.
+    pub fn new(settings: McEmSettings, weighting: W) -> Result<Self> {
+        settings.validate()?;
+        weighting.validate(settings.samples)?;
+        Ok(Self {
+            settings,
+            weighting,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &McEmSettings {
+        &self.settings
+    }
+
+    /// The weighting.
+    pub fn weighting(&self) -> &W {
+        &self.weighting
+    }
+
+    /// Runs up to `M_I` iterations from the policy's current distribution, updating `policy` and
+    /// `dual` in place.
+    ///
+    /// Fails with [`Error::DimensionMismatch`] when the pieces disagree (see
+    /// [`Problem::validate`] and [`Problem::check_forecast`]; the policy's `control_dim` differs
+    /// from the dynamics', `dual` has another number of components than the constraint, or the
+    /// previous input has the wrong length); running out of iterations or
+    /// time, or numerical trouble, is a [`Status`] in the [`Outcome`], not an error.
+    pub fn optimize<D, C, K, P>(
+        &self,
+        problem: &Problem<D, C, K>,
+        policy: &mut P,
+        dual: &mut Dual,
+        workspace: &mut McEmWorkspace<D::State>,
+        input: &StepInput<'_, D::State>,
+        observer: &mut dyn Observer,
+    ) -> Result<Outcome>
+    where
+        D: Dynamics,
+        C: Cost<D::State>,
+        K: Constraint,
+        P: Policy,
+    {
+        let m = self.settings.samples;
+        let d = policy.dim();
+        let n_u = policy.control_dim();
+        let n_c = problem.constraint.components(policy.horizon());
+        let check = Error::check_dimension;
+        problem.validate(policy.horizon())?;
+        problem.check_forecast(input.forecast, policy.horizon())?;
+        check("policy control_dim", problem.dynamics.control_dim(), n_u)?;
+        check("dual multipliers", n_c, dual.multipliers().len())?;
+        if let Some(previous) = input.previous_input {
+            check("previous_input", n_u, previous.len())?;
+        }
+        workspace.prepare(m, d, n_u, n_c, input.state);
+
+        let mut outcome = Outcome::not_run(Status::MaxIterations);
+        let mut longest = Duration::ZERO;
+        for iteration in 0..self.settings.iterations {
+            let started = Instant::now();
+            if let Some(deadline) = input.deadline
+                && iteration > 0
+                && started + longest > deadline
+            {
+                outcome.status = Status::DeadlineReached;
+                break;
+            }
+            let context = BatchContext {
+                problem,
+                policy: &*policy,
+                input,
+                seed: self.settings.seed,
+                iteration: iteration.min(u32::MAX as usize) as u32,
+                project: self.settings.project_samples,
+            };
+            evaluate_all(&context, workspace, self.settings.batch_size, d, n_u, n_c);
+
+            // Expectation: dual costs, validity, ranking, weights.
+            let ws = &mut *workspace;
+            let mut valid_count = 0;
+            let mut violation_sum = 0.0;
+            // The constraint buffer has a stride of at least 1 (see `McEmWorkspace::prepare`).
+            let rows = ws.constraint_values.chunks_exact(n_c.max(1));
+            let (costs, violating) = (&mut ws.costs[..m], &mut ws.violating[..m]);
+            for (s, ((cost, flag), row)) in costs.iter_mut().zip(violating).zip(rows).enumerate() {
+                let (penalty, violation) = dual.penalty_and_violation(&row[..n_c]);
+                let total = *cost + penalty;
+                let ok = total.is_finite() && violation.is_finite();
+                *cost = if ok { total } else { f64::NAN };
+                // Only violating valid samples move the multipliers: skip the others' rows.
+                *flag = ok && violation > 0.0;
+                if ok {
+                    ws.order[valid_count] = (u128::from(sort_key(total)) << 64) | s as u128;
+                    valid_count += 1;
+                    violation_sum += violation;
+                }
+            }
+            outcome.iterations = iteration + 1;
+            outcome.invalid_samples += m - valid_count;
+            if valid_count == 0 {
+                outcome.status = Status::NumericalError;
+                outcome.best_cost = f64::NAN;
+                outcome.mean_cost = f64::NAN;
+                outcome.effective_samples = 0.0;
+                outcome.sample_violation = f64::NAN;
+                break;
+            }
+            let costs = &ws.costs;
+            // Ties are broken by the sample index: the ranking is a total order.
+            let order = &mut ws.order[..valid_count];
+            let ranked = self
+                .weighting
+                .sorted_prefix(valid_count, m)
+                .clamp(1, valid_count);
+            if ranked < valid_count {
+                // Partial sort: the best `ranked` in order, the rest after them.
+                order.select_nth_unstable(ranked - 1);
+                order[..ranked - 1].sort_unstable();
+            } else {
+                order.sort_unstable();
+            }
+            for (sorted, &key) in ws.sorted_costs.iter_mut().zip(order.iter()) {
+                *sorted = costs[key as u32 as usize];
+            }
+            self.weighting.weights(
+                &ws.sorted_costs[..valid_count],
+                m,
+                &mut ws.sorted_weights[..valid_count],
+            );
+            let weights = &mut ws.weights[..];
+            weights.fill(0.0);
+            for (&w, &key) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
+                // Finite and positive (NaN fails both comparisons).
+                weights[key as u32 as usize] = if w > 0.0 && w < f64::INFINITY { w } else { 0.0 };
+            }
+            outcome.best_cost = ws.sorted_costs[0];
+            // The tail is not sorted, so the mean is a plain (deterministic) sum.
+            outcome.mean_cost =
+                ws.sorted_costs[..valid_count].iter().sum::<f64>() / valid_count as f64;
+            outcome.sample_violation = violation_sum / valid_count as f64;
+
+            // Maximisation: refit the policy; then one dual ascent step.
+            let fit = policy.fit(&ws.samples, &ws.weights);
+            outcome.effective_samples = fit.effective_samples;
+            outcome.cholesky_failures += fit.cholesky_failures;
+            dual.update(iteration, &ws.constraint_values, &ws.violating);
+
+            observer.on_iteration(&IterationInfo {
+                control_step: input.control_step,
+                iteration,
+                best_cost: outcome.best_cost,
+                mean_cost: outcome.mean_cost,
+                effective_samples: outcome.effective_samples,
+                valid_samples: valid_count,
+                sample_violation: outcome.sample_violation,
+                mean: policy.mean(),
+                multipliers: dual.multipliers(),
+            });
+            longest = longest.max(started.elapsed());
+            if outcome.best_cost <= self.settings.cost_threshold {
+                outcome.status = Status::Converged;
+                break;
+            }
+        }
+        Ok(outcome)
+    }
+}
+
+/// An unsigned key with the order of `f64::total_cmp`, so that sorting `key << 64 | index`
+/// ranks costs without an indirect comparison.
+fn sort_key(cost: f64) -> u64 {
+    let bits = cost.to_bits();
+    if bits >> 63 == 1 {
+        !bits
+    } else {
+        bits | (1 << 63)
+    }
+}
