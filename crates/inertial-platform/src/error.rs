@@ -1,12 +1,18 @@
 //! The crate's error type.
+//!
+//! Errors flow one way: the module errors it wraps ([`VibrationError`], [`ReportError`]) live in
+//! leaf files that import nothing of the crate, and nothing here knows the command line, whose
+//! own error (`cli::CliError`, feature `cli`) wraps this one.
 
-/// Everything that can go wrong in `inertial-platform`.
+use crate::report::ReportError;
+use crate::vibration::VibrationError;
+
+/// Everything that can go wrong in the `inertial-platform` library.
 ///
 /// Invalid settings name the offending field (dotted path, e.g. `gyro.cutoff_hz`), its value and
 /// the rule it broke, so the message can be shown to a user as is. The module errors
-/// ([`VibrationError`](crate::vibration::VibrationError),
-/// [`ReportError`](crate::report::ReportError), [`CliError`](crate::cli::CliError)) convert
-/// into it with `?`, so a caller of several modules needs only this one type.
+/// ([`VibrationError`], [`ReportError`]) convert into it with `?`, so a caller of several
+/// modules needs only this one type.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
@@ -39,24 +45,10 @@ pub enum Error {
     },
     /// The vibration analysis failed (its settings or its input window).
     #[error(transparent)]
-    Vibration(#[from] crate::vibration::VibrationError),
+    Vibration(#[from] VibrationError),
     /// Writing or reading a result file failed.
     #[error(transparent)]
-    Report(#[from] crate::report::ReportError),
-    /// A command of the command line failed (boxed: a [`CliError`](crate::cli::CliError) can
-    /// itself hold an [`Error`]).
-    #[error(transparent)]
-    Cli(#[from] Box<crate::cli::CliError>),
-}
-
-impl From<crate::cli::CliError> for Error {
-    fn from(error: crate::cli::CliError) -> Self {
-        match error {
-            // Unwrap rather than nest a library error the command passed on.
-            crate::cli::CliError::Run(inner) => inner,
-            other => Self::Cli(Box::new(other)),
-        }
-    }
+    Report(#[from] ReportError),
 }
 
 /// `Result` with this crate's [`Error`].

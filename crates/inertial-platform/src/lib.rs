@@ -12,7 +12,12 @@
 //! - [`experiments`]: one closed-loop run, data collection with a seeded PWM excitation over
 //!   conditions and seeds, and the `tune-pid` gain search.
 //! - [`report`]: CSV, JSON and dataset-metadata writers and SVG/PNG plots, written atomically.
-//! - [`cli`]: the `inertial-platform` command (clap, TOML config).
+//! - `cli`: the `inertial-platform` command (clap, TOML config, progress bars).
+//!
+//! Cargo features (both default): `cli` (the `cli` module and the binary) and `plots` (SVG/PNG
+//! plots, `report::plot`). A library user who wants the simulator, controllers and analysis
+//! alone takes `default-features = false` and compiles neither clap nor plotters. Errors flow
+//! one way: the library's [`Error`] knows nothing of the command line.
 //!
 //! ```
 //! use inertial_platform::control::{Pid, RunSettings, run_closed_loop};
@@ -29,6 +34,7 @@
 //! ```
 #![forbid(unsafe_code)]
 
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod control;
 pub mod error;

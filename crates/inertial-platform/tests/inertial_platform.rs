@@ -1,6 +1,8 @@
 //! Integration tests of `inertial-platform` (one binary; modules by topic).
 
 mod inertial_platform {
+    // The command line's tests run the binary, which needs both features.
+    #[cfg(all(feature = "cli", feature = "plots"))]
     mod cli;
     pub mod common;
     mod controllers;

@@ -1,8 +1,12 @@
 //! `collect`: a dataset over conditions and seeds.
 
 use std::io::Write;
+use std::path::PathBuf;
 
-use super::args::{CollectArgs, Switch};
+use clap::Args;
+use serde::Deserialize;
+
+use super::args::{ConditionArg, ControllerArg, HoldArg, Switch};
 use super::config::ConfigFile;
 use super::{
     CliError, DATASET_FILE, Failure, METADATA_FILE, controller_of, noise_of, progress_bar,
@@ -137,4 +141,88 @@ pub(crate) fn run(
     writeln!(out, "wrote {}", data.display())?;
     writeln!(out, "wrote {}", meta.display())?;
     Ok(())
+}
+
+/// Options of `collect` (and the `[collect]` config section).
+#[derive(Debug, Clone, Default, Args, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct CollectArgs {
+    /// Output directory for dataset.csv and metadata.json (required here or in the config).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Regenerate the dataset described by a metadata.json (its settings replace every other
+    /// setting, which may then not be given).
+    #[arg(long, value_name = "FILE", conflicts_with_all = [
+        "conditions", "seeds", "duration", "controller", "kp", "ki", "kd", "pwm", "gain_jitter",
+        "excitation", "excitation_steps", "excitation_noise", "excitation_hold",
+        "excitation_cutoff", "excitation_start", "noise", "white_noise", "sensor_errors",
+        "decorrelate",
+    ])]
+    #[serde(skip)]
+    pub from_metadata: Option<PathBuf>,
+    /// Vibration conditions AMPLITUDE:FREQUENCY (deg in [0, 90], Hz in [0, 50]),
+    /// comma-separated [default: 8:4.8 then the grid
+    /// {4,6,8,10} x {2.4,3.2,4.8,6.4}, 16 conditions].
+    #[arg(long, value_name = "A:F,...", value_delimiter = ',')]
+    pub conditions: Option<Vec<ConditionArg>>,
+    /// Seeds, comma-separated; one run per condition and seed [default: 1,2,3,4].
+    #[arg(long, value_name = "S,...", value_delimiter = ',')]
+    pub seeds: Option<Vec<u64>>,
+    /// Duration of each run, s, at most 3600; conditions x seeds x steps at most 5,000,000
+    /// rows [default: 14].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub duration: Option<f64>,
+    /// Controller [default: pid].
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
+    /// PID proportional gain before jitter, PWM/deg [default: 0.5].
+    #[arg(long, allow_negative_numbers = true)]
+    pub kp: Option<f64>,
+    /// PID integral gain before jitter, PWM/(deg s) [default: 1.0].
+    #[arg(long, allow_negative_numbers = true)]
+    pub ki: Option<f64>,
+    /// PID derivative gain before jitter, PWM/(deg/s) [default: 0.18].
+    #[arg(long, allow_negative_numbers = true)]
+    pub kd: Option<f64>,
+    /// Command of the hold controller, PWM in [40, 60] [default: 50].
+    #[arg(long, allow_negative_numbers = true)]
+    pub pwm: Option<f64>,
+    /// Relative PID gain jitter per run, in [0, 1): gains times 1 + jitter * U[-1, 1) drawn
+    /// from the seed [default: 0.2].
+    #[arg(long, allow_negative_numbers = true)]
+    pub gain_jitter: Option<f64>,
+    /// PWM excitation added to the controller's output [default: on]; off ignores
+    /// --excitation-steps and --excitation-noise.
+    #[arg(long, value_enum)]
+    pub excitation: Option<Switch>,
+    /// Half-range of the excitation's random step levels, PWM [default: 2].
+    #[arg(long, value_name = "PWM", allow_negative_numbers = true)]
+    pub excitation_steps: Option<f64>,
+    /// Standard deviation of the excitation's band-limited noise, PWM [default: 1].
+    #[arg(long, value_name = "PWM", allow_negative_numbers = true)]
+    pub excitation_noise: Option<f64>,
+    /// Hold length of a step level, MIN:MAX control steps [default: 2:10].
+    #[arg(long, value_name = "MIN:MAX")]
+    pub excitation_hold: Option<HoldArg>,
+    /// Cut-off of the noise's low-pass, Hz in (0, 25) [default: 5].
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub excitation_cutoff: Option<f64>,
+    /// Excitation starts at this time, s [default: 2, after the PID's bias calibration].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub excitation_start: Option<f64>,
+    /// Gyro noise and sensor errors [default: on].
+    #[arg(long, value_enum)]
+    pub noise: Option<Switch>,
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
+    /// Own random draws per condition: each run's draws come from a hash of its seed and
+    /// condition; off uses the seed itself, so runs with one seed share noise, phase,
+    /// jitter and excitation across conditions [default: on].
+    #[arg(long, value_enum)]
+    pub decorrelate: Option<Switch>,
 }

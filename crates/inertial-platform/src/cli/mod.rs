@@ -26,6 +26,7 @@ use crate::control::{MetricWindow, PidGains};
 use crate::experiments::{ControllerKind, ControllerSpec};
 use crate::plant::NoiseSettings;
 use crate::report::OutputDir;
+use args::ControllerArg;
 
 /// Name of the trajectory files written by `simulate --out` (`.csv`, `.svg`, `.png`).
 pub const TRAJECTORY_STEM: &str = "trajectory";
@@ -153,14 +154,14 @@ pub(crate) fn metric_window_of(
 /// The controller a command runs, from its options (command line over config file): PID with
 /// the default gains and the default hold command wherever nothing is given.
 pub(crate) fn controller_of(
-    kind: Option<ControllerKind>,
+    kind: Option<ControllerArg>,
     kp: Option<f64>,
     ki: Option<f64>,
     kd: Option<f64>,
     hold_pwm: Option<f64>,
 ) -> ControllerSpec {
     ControllerSpec {
-        kind: kind.unwrap_or(ControllerKind::Pid),
+        kind: kind.map_or(ControllerKind::Pid, ControllerKind::from),
         gains: gains_of(kp, ki, kd, PidGains::default()),
         hold_pwm: hold_pwm.unwrap_or(ControllerSpec::default().hold_pwm),
     }

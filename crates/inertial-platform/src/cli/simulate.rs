@@ -1,8 +1,12 @@
 //! `simulate`: one closed-loop run.
 
 use std::io::Write;
+use std::path::PathBuf;
 
-use super::args::SimulateArgs;
+use clap::Args;
+use serde::Deserialize;
+
+use super::args::{ControllerArg, Switch};
 use super::config::ConfigFile;
 use super::{
     CliError, Failure, TRAJECTORY_STEM, controller_of, metric_window_of, noise_of, prepare_out,
@@ -12,8 +16,10 @@ use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{SimulateSettings, simulate};
 use crate::plant::VibrationCondition;
+#[cfg(feature = "plots")]
+use crate::report::plot;
 use crate::report::summary::RunSummary;
-use crate::report::{Staged, csv, plot};
+use crate::report::{Staged, csv};
 
 /// The settings of `simulate` from the command line over the config file.
 pub fn simulate_settings(
@@ -96,20 +102,24 @@ pub(crate) fn run(
             csv::write_trajectory(w, &result.run.trajectory)
         })?;
         staged.push(csv_temp, &csv_name);
-        let title = format!(
-            "{} at A = {} deg, f = {} Hz, seed {}",
-            result.controller,
-            result.condition.amplitude_deg,
-            result.condition.frequency_hz,
-            result.seed
-        );
-        plot::stage_plots(
-            dir,
-            &mut staged,
-            TRAJECTORY_STEM,
-            &title,
-            &result.run.trajectory,
-        )?;
+        // Without the `plots` feature the directory gets the CSV and the summary alone.
+        #[cfg(feature = "plots")]
+        {
+            let title = format!(
+                "{} at A = {} deg, f = {} Hz, seed {}",
+                result.controller,
+                result.condition.amplitude_deg,
+                result.condition.frequency_hz,
+                result.seed
+            );
+            plot::stage_plots(
+                dir,
+                &mut staged,
+                TRAJECTORY_STEM,
+                &title,
+                &result.run.trajectory,
+            )?;
+        }
         let summary_temp = dir
             .write_temp("summary.json", |w| {
                 writeln!(w, "{}", summary.to_json_line())
@@ -161,4 +171,71 @@ pub(crate) fn run(
         )?;
     }
     Ok(())
+}
+
+/// Options of `simulate` (and the `[simulate]` config section).
+#[derive(Debug, Clone, Default, Args, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct SimulateArgs {
+    /// Controller [default: pid].
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
+    /// Vibration amplitude, deg, in [0, 90] [default: 8].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub amplitude: Option<f64>,
+    /// Vibration frequency, Hz, in [0, 50] [default: 4.8].
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub frequency: Option<f64>,
+    /// Vibration phase, rad [default: drawn from the seed].
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub phase: Option<f64>,
+    /// Seed of the run's random draws [default: 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Duration, s, at most 3600 [default: 14]; metrics over (5, 14] s clipped to the run
+    /// (the second half for runs of 5 s or less) unless --metric-start/--metric-end say
+    /// otherwise.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub duration: Option<f64>,
+    /// Gyro noise and sensor errors [default: on].
+    #[arg(long, value_enum)]
+    pub noise: Option<Switch>,
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
+    /// PID proportional gain, PWM/deg [default: 0.5].
+    #[arg(long, allow_negative_numbers = true)]
+    pub kp: Option<f64>,
+    /// PID integral gain, PWM/(deg s) [default: 1.0].
+    #[arg(long, allow_negative_numbers = true)]
+    pub ki: Option<f64>,
+    /// PID derivative gain, PWM/(deg/s) [default: 0.18].
+    #[arg(long, allow_negative_numbers = true)]
+    pub kd: Option<f64>,
+    /// Command of the hold controller, PWM in [40, 60] [default: 50].
+    #[arg(long, allow_negative_numbers = true)]
+    pub pwm: Option<f64>,
+    /// Start of the metric window (exclusive), s [default: 5, or half the run for runs of
+    /// 5 s or less].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_start: Option<f64>,
+    /// End of the metric window (inclusive), s [default: min(14, duration)].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_end: Option<f64>,
+    /// Platform-gyro readings averaged into the bias of the gyro-integrated angle
+    /// (mean_abs_angle_gyro_deg) [default: 94, the readings of steps 0..93].
+    #[arg(long, value_name = "N")]
+    pub gyro_calibration_steps: Option<usize>,
+    /// Write trajectory.csv, trajectory.svg, trajectory.png and summary.json into DIR
+    /// (created if needed; checked for writing before the run).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print the metrics as one JSON object on the last line of stdout.
+    #[arg(long)]
+    #[serde(default)]
+    pub json: bool,
 }

@@ -2,7 +2,10 @@
 
 use std::io::Write;
 
-use super::args::TuneArgs;
+use clap::Args;
+use serde::Deserialize;
+
+use super::args::Switch;
 use super::config::ConfigFile;
 use super::{CliError, Failure, metric_window_of, noise_of, progress_bar};
 use crate::control::PidGains;
@@ -177,4 +180,87 @@ fn verdict_name(verdict: Verdict) -> &'static str {
         Verdict::Unstable => "unstable",
         Verdict::NotBetterThanBaseline => "not better than PWM 50",
     }
+}
+
+/// Options of `tune-pid` (and the `[tune-pid]` config section).
+#[derive(Debug, Clone, Default, Args, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct TuneArgs {
+    /// Vibration amplitude, deg, in [0, 90] [default: 8].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub amplitude: Option<f64>,
+    /// Vibration frequency, Hz, in [0, 50] [default: 4.8].
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub frequency: Option<f64>,
+    /// Seeds averaged over, comma-separated, at most 100 [default: 1,2,3].
+    #[arg(long, value_name = "S,...", value_delimiter = ',')]
+    pub seeds: Option<Vec<u64>>,
+    /// Duration of each run, s, in (5, 3600] [default: 14].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub duration: Option<f64>,
+    /// Gyro noise and sensor errors [default: on].
+    #[arg(long, value_enum)]
+    pub noise: Option<Switch>,
+    /// White gyro noise alone, overrides --noise [default: as --noise].
+    #[arg(long, value_enum)]
+    pub white_noise: Option<Switch>,
+    /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
+    /// [default: as --noise].
+    #[arg(long, value_enum)]
+    pub sensor_errors: Option<Switch>,
+    /// Coarse grid of Kp, comma-separated; the three grids make at most 10000 points
+    /// [default: 0.25,0.5,1,2,4].
+    #[arg(
+        long,
+        value_name = "G,...",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    pub kp_grid: Option<Vec<f64>>,
+    /// Coarse grid of Ki, comma-separated [default: 0.0625,0.25,1,4].
+    #[arg(
+        long,
+        value_name = "G,...",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    pub ki_grid: Option<Vec<f64>>,
+    /// Coarse grid of Kd, comma-separated [default: 0.045,0.09,0.18,0.36].
+    #[arg(
+        long,
+        value_name = "G,...",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    pub kd_grid: Option<Vec<f64>>,
+    /// Most gain sets the refinement after the grid may evaluate, at most 10000
+    /// [default: 100].
+    #[arg(long, value_name = "N")]
+    pub budget: Option<usize>,
+    /// Largest accepted saturated fraction of the PWM, per seed [default: 0.01].
+    #[arg(long, value_name = "FRACTION", allow_negative_numbers = true)]
+    pub max_saturation: Option<f64>,
+    /// First multiplicative step of the refinement, > 1 [default: 2].
+    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    pub initial_step: Option<f64>,
+    /// The refinement stops below this step factor, > 1 [default: 1.02].
+    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    pub min_step: Option<f64>,
+    /// An |angle| above this in the metric window marks gains unstable, deg [default: 20].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub divergence_angle: Option<f64>,
+    /// Largest accepted ratio of the mean |theta| in the window's last quarter to its first
+    /// quarter [default: 2].
+    #[arg(long, value_name = "RATIO", allow_negative_numbers = true)]
+    pub growth_ratio: Option<f64>,
+    /// Start of the metric window (exclusive), s [default: 5].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_start: Option<f64>,
+    /// End of the metric window (inclusive), s [default: 14].
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub metric_end: Option<f64>,
+    /// Print the outcome as one JSON object on the last line of stdout.
+    #[arg(long)]
+    #[serde(default)]
+    pub json: bool,
 }

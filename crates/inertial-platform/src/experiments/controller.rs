@@ -9,7 +9,7 @@ use crate::plant::PWM_NEUTRAL;
 
 /// The controllers the experiments can run. New controllers (e.g. the sampling-based MPC) are
 /// added as variants.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 #[non_exhaustive]
 pub enum ControllerKind {

@@ -1,50 +1,22 @@
 //! Writing results: CSV trajectories and datasets ([`csv`]), the JSON run summary
-//! ([`summary`]), dataset metadata ([`metadata`]) and SVG/PNG plots ([`plot`]).
+//! ([`summary`]), dataset metadata ([`metadata`]) and SVG/PNG plots (`plot`, feature `plots`).
 //!
 //! Files are written through [`OutputDir`]: the directory is created and probed for writing
 //! before any work starts, and every file is written to a temporary name in the same directory
 //! and renamed into place, so a failure never leaves a partial file under the final name.
 
 pub mod csv;
+mod error;
 pub mod metadata;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod summary;
+
+pub use error::ReportError;
 
 use std::fs;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
-
-/// Everything that can go wrong while writing or reading result files.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum ReportError {
-    /// A file or directory could not be created, written or read.
-    #[error("{action} `{path}`: {source}")]
-    Io {
-        /// What was being done, e.g. `cannot write`.
-        action: &'static str,
-        /// The path.
-        path: PathBuf,
-        /// The underlying error.
-        source: io::Error,
-    },
-    /// A plot could not be drawn.
-    #[error("cannot draw plot `{path}`: {message}")]
-    Plot {
-        /// The plot file.
-        path: PathBuf,
-        /// The drawing backend's message.
-        message: String,
-    },
-    /// A metadata file is not valid.
-    #[error("invalid metadata `{path}`: {message}")]
-    Metadata {
-        /// The metadata file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-}
 
 /// `Result` with [`ReportError`].
 pub type Result<T> = std::result::Result<T, ReportError>;

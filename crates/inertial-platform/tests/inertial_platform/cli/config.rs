@@ -77,15 +77,8 @@ fn bad_new_settings_name_their_option_and_unknown_keys_stay_errors() {
 }
 
 #[test]
-fn module_errors_fold_into_the_crate_error() {
-    fn through_question_mark(text: &str) -> inertial_platform::Result<()> {
-        ConfigFile::parse(text)?;
-        Ok(())
-    }
-    let err = through_question_mark("[simulat]\n").unwrap_err();
-    assert!(matches!(err, inertial_platform::Error::Cli(_)), "{err:?}");
-    assert!(err.to_string().contains("simulat"), "{err}");
-
+fn errors_flow_one_way() {
+    // Library module errors fold into the library's error ...
     fn report(path: &std::path::Path) -> inertial_platform::Result<()> {
         inertial_platform::report::metadata::DatasetMetadata::read(path)?;
         Ok(())
@@ -96,18 +89,30 @@ fn module_errors_fold_into_the_crate_error() {
         "{err:?}"
     );
 
-    // A library error the command line passed on comes back unwrapped.
-    let config = ConfigFile::default();
+    // ... and the command line's error wraps the library's, never the other way round.
+    fn through_question_mark(text: &str) -> Result<(), CliError> {
+        ConfigFile::parse(text)?;
+        Err(inertial_platform::Error::NonFiniteCommand { value: f64::NAN })?
+    }
+    let err = through_question_mark("[simulat]\n").unwrap_err();
+    assert!(matches!(err, CliError::Config { .. }), "{err:?}");
+    assert!(err.to_string().contains("simulat"), "{err}");
+    let err = through_question_mark("").unwrap_err();
+    assert!(
+        matches!(
+            err,
+            CliError::Run(inertial_platform::Error::NonFiniteCommand { .. })
+        ),
+        "{err:?}"
+    );
+    assert_eq!(err.exit_code(), std::process::ExitCode::from(1));
+
+    // A settings error of the library becomes one naming the option.
     let args = SimulateArgs {
         duration: Some(1e300),
         ..SimulateArgs::default()
     };
-    let cli_err = simulate_settings(&args, &config).unwrap_err();
-    let err = inertial_platform::Error::from(cli_err);
-    assert!(matches!(err, inertial_platform::Error::Cli(_)), "{err:?}");
-    let run = CliError::Run(inertial_platform::Error::NonFiniteCommand { value: f64::NAN });
-    assert!(matches!(
-        inertial_platform::Error::from(run),
-        inertial_platform::Error::NonFiniteCommand { .. }
-    ));
+    let err = simulate_settings(&args, &ConfigFile::default()).unwrap_err();
+    assert!(matches!(err, CliError::InvalidValue { .. }), "{err:?}");
+    assert!(err.to_string().contains("--duration"), "{err}");
 }

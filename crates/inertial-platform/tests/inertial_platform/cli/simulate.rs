@@ -285,3 +285,22 @@ fn help_lists_every_option() {
         );
     }
 }
+
+#[test]
+fn help_is_plain_terminal_text() {
+    // Doc comments become help text: no rustdoc links or code spans may leak into it.
+    for command in [
+        vec!["--help"],
+        vec!["simulate", "--help"],
+        vec!["collect", "--help"],
+        vec!["tune-pid", "--help"],
+    ] {
+        let help = success(&run(&command));
+        for syntax in ["`", "[`", "](", "::"] {
+            assert!(
+                !help.contains(syntax),
+                "{command:?} help shows `{syntax}`:\n{help}"
+            );
+        }
+    }
+}
