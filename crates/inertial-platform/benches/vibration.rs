@@ -55,11 +55,12 @@ fn estimate_window(c: &mut Criterion) {
     group.finish();
 }
 
-/// What a controller does every step: push the reading, analyse, fill a 6-step forecast.
+/// What a controller does every step: push the reading, analyse, fill a 6-step forecast (rows
+/// 0..=6: now and the next 6 steps).
 fn control_step(c: &mut Criterion) {
     let readings = readings();
     let mut estimator = VibrationEstimator::new(VibrationSettings::default()).expect("valid");
-    let mut forecast = HorizonForecast::new(6);
+    let mut forecast = HorizonForecast::new(7);
     for &y in &readings[..100] {
         estimator.push(y);
     }
@@ -70,7 +71,7 @@ fn control_step(c: &mut Criterion) {
             k = if k + 1 == readings.len() { 100 } else { k + 1 };
             let estimate = estimator.estimate().expect("finite");
             estimate.forecast_into(&mut forecast);
-            black_box(forecast.rate_dps()[5])
+            black_box(forecast.rate_dps()[6])
         });
     });
 }

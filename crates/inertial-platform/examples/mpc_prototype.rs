@@ -27,7 +27,8 @@
 use std::time::{Duration, Instant};
 
 use inertial_platform::control::{
-    ControlOutput, Controller, Pid, PidGains, RunSettings, SafetyGuard, run_closed_loop,
+    ControlOutput, Controller, Measurement, MeasurementNeeds, Pid, PidGains, RunSettings,
+    SafetyGuard, run_closed_loop,
 };
 use inertial_platform::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
 use inertial_platform::experiments::collect::{
@@ -39,7 +40,6 @@ use inertial_platform::plant::{
     CONTROL_STEP_S, GyroReadings, NoiseSettings, PWM_MAX, PWM_MIN, PWM_NEUTRAL, PlantParams,
     Simulator, VibrationCondition,
 };
-use inertial_platform::vibration::{VibrationEstimator, VibrationSettings, VibrationStatus};
 use sampo_core::learned::{
     FeatureMatrix, Learner, LinearModel, LinearParams, NonlinearFeature, Regressor, Residual,
 };
@@ -407,8 +407,6 @@ type Mpc<R> =
 struct EmMpc<R: Regressor> {
     mpc: Mpc<R>,
     pid: Pid,
-    angles: IntegratedAngles,
-    vibration: VibrationEstimator,
     forecast: Forecast,
     /// `v(k), v(k-1), v(k-2)` measured, `u(k-1), u(k-2)` applied, `b(k-1)`.
     history: PlatformState,
@@ -472,8 +470,6 @@ impl<R: Regressor> EmMpc<R> {
         Ok(Self {
             mpc,
             pid: Pid::with_gains(TUNED)?,
-            angles: IntegratedAngles::new(GyroIntegratorSettings::default())?,
-            vibration: VibrationEstimator::new(VibrationSettings::default())?,
             forecast: Forecast::zeros(HORIZON + 1, 2),
             history: PlatformState {
                 v: [0.0; 3],
@@ -519,8 +515,6 @@ impl<R: Regressor> Controller for EmMpc<R> {
     fn reset(&mut self) {
         self.mpc.reset();
         self.pid.reset();
-        self.angles.reset();
-        self.vibration.clear();
         self.tracked = 0;
         self.last_output = PWM_NEUTRAL;
         self.history.u = [PWM_NEUTRAL; 2];
@@ -540,13 +534,19 @@ impl<R: Regressor> Controller for EmMpc<R> {
         ControlOutput::ok(PWM_NEUTRAL)
     }
 
-    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
+    fn needs(&self) -> MeasurementNeeds {
+        MeasurementNeeds {
+            vibration: true,
+            ..MeasurementNeeds::default()
+        }
+    }
+
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        let k = measurement.k;
         // The PID runs every step so that a fallback continues from a consistent state.
-        let pid = self.pid.control(readings, k);
-        self.vibration.push(readings.base_rate());
+        let pid = self.pid.control(measurement);
         // u(k-1) is the command applied during the step these readings close.
         self.history.u = [self.last_output, self.history.u[0]];
-        let (p, b) = self.angles.update(readings);
         if let (
             GyroEstimate::Tracking {
                 rate_dps,
@@ -556,7 +556,7 @@ impl<R: Regressor> Controller for EmMpc<R> {
                 rate_dps: b_rate,
                 angle_deg: b_angle,
             },
-        ) = (p, b)
+        ) = (measurement.platform, measurement.base)
         {
             self.history.b_prev = self.b_now;
             self.history.v = [rate_dps, self.history.v[0], self.history.v[1]];
@@ -584,10 +584,7 @@ impl<R: Regressor> Controller for EmMpc<R> {
             }
         }
         let locked = if self.tracked >= 4 {
-            self.vibration
-                .estimate()
-                .ok()
-                .filter(|e| e.status == VibrationStatus::Locked)
+            measurement.locked_vibration().copied()
         } else {
             None
         };

@@ -17,7 +17,7 @@ const STEPS: usize = 700;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut estimator = VibrationEstimator::new(VibrationSettings::default())?;
-    let mut forecast = HorizonForecast::new(HORIZON);
+    let mut forecast = HorizonForecast::new(HORIZON + 1);
     println!("condition      first Locked  f error   A error   rate forecast RMS / amplitude");
     for (amplitude, frequency) in [(8.0, 4.8), (6.0, 4.8), (5.0, 3.2), (10.0, 6.4)] {
         let condition = VibrationCondition::new(amplitude, frequency);
@@ -50,7 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             if k + 1 >= 225 {
                 estimate.forecast_into(&mut forecast);
-                pending.push_back((k + HORIZON, forecast.rate_dps()[HORIZON - 1]));
+                pending.push_back((k + HORIZON, forecast.rate_dps()[HORIZON]));
             }
         }
         let estimate = at_4_5.ok_or("run too short")?;

@@ -7,6 +7,7 @@ mod inertial_platform {
     pub mod common;
     mod controllers;
     mod golden;
+    mod measurement;
     mod noise;
     mod params;
     mod reference;

@@ -18,6 +18,16 @@ use crate::error::{Error, Result};
 /// Exogenous inputs known over the prediction horizon: a `horizon x n_exo` matrix (row-major),
 /// row `k` holding the values for horizon step `k` (e.g. the forecast base rate).
 ///
+/// # Row convention (the one definition every producer and model follows)
+/// Row `k` holds the exogenous values at horizon time `k`, i.e. `k` control steps after the
+/// latest measurement: row 0 is the value at the measurement itself (measured or estimated
+/// "now"), row 1 one step later, and so on. [`Dynamics::step`] at horizon step `k` (which
+/// advances the state from time `k` to `k + 1` under `u(k)`) reads `row(k)`, the value at the
+/// start of that step; a model that also wants the value at the end of the step reads
+/// `row(k + 1)`, so over a horizon of `N` steps it needs `N + 1` rows. The NARX features of
+/// [`learned`](crate::learned) (`e(k + o)` is `row(k + o)`) and the platform's vibration
+/// forecast follow this convention.
+///
 /// A forecast with `n_exo == 0` (see [`Forecast::none`]) means "no exogenous inputs".
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Forecast {

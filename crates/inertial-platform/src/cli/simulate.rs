@@ -11,7 +11,7 @@ use super::config::ConfigFile;
 use super::{
     CliError, Failure, TRAJECTORY_STEM, controller_of, metric_window_of, noise_of, prepare_out,
 };
-use crate::control::RunSettings;
+use crate::control::{MeasurementSettings, RunSettings};
 use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{SimulateSettings, simulate};
@@ -67,12 +67,15 @@ pub fn simulate_settings(
                 args.metric_end.or(file.metric_end),
                 metric_window_for(duration_s),
             ),
-            gyro_angle: GyroIntegratorSettings {
-                calibration_samples: args
-                    .gyro_calibration_steps
-                    .or(file.gyro_calibration_steps)
-                    .unwrap_or(GyroIntegratorSettings::default().calibration_samples),
-                ..GyroIntegratorSettings::default()
+            measurement: MeasurementSettings {
+                gyro: GyroIntegratorSettings {
+                    calibration_samples: args
+                        .gyro_calibration_steps
+                        .or(file.gyro_calibration_steps)
+                        .unwrap_or(GyroIntegratorSettings::default().calibration_samples),
+                    ..GyroIntegratorSettings::default()
+                },
+                ..MeasurementSettings::default()
             },
             ..RunSettings::default()
         },
@@ -226,8 +229,9 @@ pub struct SimulateArgs {
     /// End of the metric window (inclusive), s [default: min(14, duration)].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub metric_end: Option<f64>,
-    /// Platform-gyro readings averaged into the bias of the gyro-integrated angle
-    /// (mean_abs_angle_gyro_deg) [default: 94, the readings of steps 0..93].
+    /// Gyro readings averaged into the bias before the gyro-integrated angles start: the
+    /// angles every controller regulates (the PID holds 50 meanwhile) and
+    /// mean_abs_angle_gyro_deg [default: 94, the readings of steps 0..93].
     #[arg(long, value_name = "N")]
     pub gyro_calibration_steps: Option<usize>,
     /// Write trajectory.csv, trajectory.svg, trajectory.png and summary.json into DIR

@@ -2,9 +2,9 @@
 
 use std::time::Instant;
 
-use super::Controller;
+use super::{Controller, MeasurementPipeline, MeasurementSettings};
 use crate::error::{Result, check};
-use crate::estimate::{GyroEstimate, GyroIntegrator, GyroIntegratorSettings};
+use crate::estimate::GyroEstimate;
 use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, Plant, SUBSTEP_S};
 
 /// Longest accepted run, s (one hour, 180,000 control steps): bounds the memory of a recorded
@@ -67,9 +67,11 @@ pub struct RunSettings {
     pub duration_s: f64,
     /// Where the metrics are taken. Default [`MetricWindow::default`] = (5, 14] s.
     pub metric_window: MetricWindow,
-    /// Calibration of the gyro-integrated angle used for `mean_abs_angle_gyro_deg`. Default
-    /// [`GyroIntegratorSettings::default`] (bias from steps 0..93).
-    pub gyro_angle: GyroIntegratorSettings,
+    /// How the loop turns readings into the [`Measurement`](super::Measurement) every
+    /// controller receives: the gyro calibration and integration (also behind
+    /// `mean_abs_angle_gyro_deg`) and the vibration estimator. Default
+    /// [`MeasurementSettings::default`] (bias from steps 0..93).
+    pub measurement: MeasurementSettings,
     /// Keep one [`StepRecord`] per step. Default `true`.
     pub record_trajectory: bool,
 }
@@ -79,7 +81,7 @@ impl Default for RunSettings {
         Self {
             duration_s: 14.0,
             metric_window: MetricWindow::default(),
-            gyro_angle: GyroIntegratorSettings::default(),
+            measurement: MeasurementSettings::default(),
             record_trajectory: true,
         }
     }
@@ -88,7 +90,7 @@ impl Default for RunSettings {
 impl RunSettings {
     /// Checks: `duration_s` finite, at least one control step and at most
     /// [`MAX_DURATION_S`], a valid window that holds at least one control step end of the run,
-    /// valid gyro-angle settings.
+    /// valid measurement settings.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
@@ -119,7 +121,7 @@ impl RunSettings {
             self.metric_window.start_s,
             "must leave at least one control step end in the window (after rounding to 0.1 ms)",
         )?;
-        self.gyro_angle.validate()
+        self.measurement.validate()
     }
 
     /// Number of control steps whose end lies in the metric window (and in the run).
@@ -204,8 +206,11 @@ pub struct RunOutput {
 ///
 /// The controller is reset first; the plant is used as it is (reset it for a fresh run). Step
 /// 0 applies [`Controller::first_command`], step `k >= 1` the output of
-/// [`Controller::control`] on the readings of step `k - 1` (its call time is measured with
-/// [`Instant`]). Commands are clamped to [40, 60] before they reach the plant.
+/// [`Controller::control`] on the [`Measurement`](super::Measurement) a
+/// [`MeasurementPipeline`] makes, once per step, from the readings of step `k - 1` (with what
+/// [`Controller::needs`] asks for). The step time is that of the measurement and the control
+/// call together, measured with [`Instant`]. Commands are clamped to [40, 60] before they
+/// reach the plant.
 ///
 /// # Errors
 /// From [`RunSettings::validate`] and from [`Plant::step`].
@@ -222,7 +227,7 @@ where
     controller.reset();
     let steps = settings.steps();
     let (lo, hi) = settings.metric_window.substep_bounds();
-    let mut gyro_angle = GyroIntegrator::new(settings.gyro_angle)?;
+    let mut pipeline = MeasurementPipeline::new(settings.measurement, controller.needs())?;
     let mut trajectory = Vec::with_capacity(if settings.record_trajectory { steps } else { 0 });
     let mut step_times_us = Vec::with_capacity(steps.saturating_sub(1));
 
@@ -235,15 +240,16 @@ where
     let mut saturated = 0_usize;
     let mut window_steps = 0_usize;
 
-    let mut readings = None;
+    // The measurement of the readings that closed the previous step, and the time it took.
+    let mut measured_us = None;
     for _ in 0..steps {
         let k = plant.steps_taken();
-        let output = match readings {
+        let output = match measured_us {
             None => controller.first_command(),
-            Some(r) => {
+            Some(measure_us) => {
                 let started = Instant::now();
-                let out = controller.control(r, k);
-                step_times_us.push(started.elapsed().as_secs_f64() * 1e6);
+                let out = controller.control(pipeline.measurement());
+                step_times_us.push(measure_us + started.elapsed().as_secs_f64() * 1e6);
                 out
             }
         };
@@ -253,8 +259,10 @@ where
             output.pwm.clamp(PWM_MIN, PWM_MAX)
         };
         let r = plant.step(u)?;
-        readings = Some(r);
-        let gyro_angle_deg = match gyro_angle.update(r.y_p) {
+        let started = Instant::now();
+        let measurement = pipeline.update(r, k + 1);
+        measured_us = Some(started.elapsed().as_secs_f64() * 1e6);
+        let gyro_angle_deg = match measurement.platform {
             GyroEstimate::Calibrating => None,
             GyroEstimate::Tracking { angle_deg, .. } => Some(angle_deg),
         };

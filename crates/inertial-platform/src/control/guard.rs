@@ -1,7 +1,7 @@
 //! A safety wrapper for any controller.
 
-use super::{ControlOutput, Controller, Fault, is_safe_pwm};
-use crate::plant::{GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+use super::{ControlOutput, Controller, Fault, Measurement, MeasurementNeeds, is_safe_pwm};
+use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// Makes any [`Controller`] safe to connect to a plant.
 ///
@@ -87,13 +87,17 @@ impl<C: Controller> Controller for SafetyGuard<C> {
         self.screen(out)
     }
 
-    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
-        if !readings.is_finite() {
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        if !measurement.is_finite() {
             self.faults += 1;
             return ControlOutput::faulted(self.last_safe, Fault::NonFiniteReading);
         }
-        let out = self.inner.control(readings, k);
+        let out = self.inner.control(measurement);
         self.screen(out)
+    }
+
+    fn needs(&self) -> MeasurementNeeds {
+        self.inner.needs()
     }
 
     /// The guard's own faults plus the inner controller's.

@@ -1,8 +1,8 @@
 //! A constant command.
 
-use super::{ControlOutput, Controller, Fault};
+use super::{ControlOutput, Controller, Fault, Measurement};
 use crate::error::{Result, check};
-use crate::plant::{GyroReadings, PWM_MAX, PWM_MIN};
+use crate::plant::{PWM_MAX, PWM_MIN};
 
 /// Always returns the same PWM (e.g. 50: the motor left idle, the open-loop baseline).
 ///
@@ -59,8 +59,8 @@ impl Controller for Hold {
         ControlOutput::ok(self.pwm)
     }
 
-    fn control(&mut self, readings: GyroReadings, _k: usize) -> ControlOutput {
-        if readings.is_finite() {
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        if measurement.is_finite() {
             ControlOutput::ok(self.pwm)
         } else {
             self.faults += 1;

@@ -1,5 +1,6 @@
-//! Controllers: the [`Controller`] trait, the [`Pid`] baseline, a constant [`Hold`], the
-//! [`SafetyGuard`] for any controller, and [`run_closed_loop`].
+//! Controllers: the [`Controller`] trait, the [`Measurement`] every controller receives, the
+//! [`Pid`] baseline, a constant [`Hold`], the [`SafetyGuard`] for any controller, and
+//! [`run_closed_loop`].
 //!
 //! Every shipped controller returns a finite PWM in [40, 60]; on a non-finite reading it holds
 //! its last safe output and reports a [`Fault`].
@@ -7,6 +8,7 @@
 mod closed_loop;
 mod guard;
 mod hold;
+mod measurement;
 mod pid;
 
 pub use closed_loop::{
@@ -14,9 +16,10 @@ pub use closed_loop::{
 };
 pub use guard::SafetyGuard;
 pub use hold::Hold;
+pub use measurement::{Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings};
 pub use pid::{Pid, PidGains, PidSettings};
 
-use crate::plant::{GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// Why a controller did not use its normal output this step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -52,10 +55,12 @@ impl ControlOutput {
     }
 }
 
-/// A feedback law from the two gyro readings to a PWM command.
+/// A feedback law from the measurement of the two gyros to a PWM command.
 ///
 /// The loop calls [`Controller::first_command`] for step 0 (no readings yet), then for
-/// `k = 1, 2, ...` [`Controller::control`] with the readings returned by step `k - 1`.
+/// `k = 1, 2, ...` [`Controller::control`] with the [`Measurement`] made from the readings
+/// returned by step `k - 1` (by a [`MeasurementPipeline`] computing what
+/// [`Controller::needs`] asks for).
 pub trait Controller {
     /// A short name for reports, e.g. `pid`.
     fn name(&self) -> &str;
@@ -68,8 +73,13 @@ pub trait Controller {
         ControlOutput::ok(PWM_NEUTRAL)
     }
 
-    /// The command for step `k >= 1` from the readings of step `k - 1`.
-    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput;
+    /// The command for step `measurement.k >= 1` from the measurement of step `k - 1`.
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput;
+
+    /// What the measurement must hold besides the gyro angles. Default: nothing more.
+    fn needs(&self) -> MeasurementNeeds {
+        MeasurementNeeds::default()
+    }
 
     /// How many outputs were held because of a fault since the last reset.
     fn fault_count(&self) -> usize;
@@ -85,8 +95,11 @@ impl<C: Controller + ?Sized> Controller for Box<C> {
     fn first_command(&mut self) -> ControlOutput {
         (**self).first_command()
     }
-    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
-        (**self).control(readings, k)
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        (**self).control(measurement)
+    }
+    fn needs(&self) -> MeasurementNeeds {
+        (**self).needs()
     }
     fn fault_count(&self) -> usize {
         (**self).fault_count()
@@ -103,8 +116,11 @@ impl<C: Controller + ?Sized> Controller for &mut C {
     fn first_command(&mut self) -> ControlOutput {
         (**self).first_command()
     }
-    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
-        (**self).control(readings, k)
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        (**self).control(measurement)
+    }
+    fn needs(&self) -> MeasurementNeeds {
+        (**self).needs()
     }
     fn fault_count(&self) -> usize {
         (**self).fault_count()

@@ -1,9 +1,9 @@
 //! The PID baseline on the integrated platform gyro.
 
-use super::{ControlOutput, Controller, Fault};
+use super::{ControlOutput, Controller, Fault, Measurement};
 use crate::error::{Result, check};
-use crate::estimate::{GyroEstimate, GyroIntegrator, GyroIntegratorSettings};
-use crate::plant::{GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+use crate::estimate::GyroEstimate;
+use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// PID gains in PWM per degree (and per degree-second, per degree/second).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -41,39 +41,38 @@ impl PidGains {
 }
 
 /// Settings of the [`Pid`].
+///
+/// The bias calibration and the angle integration are not here: the PID regulates the
+/// gyro-integrated angle of the [`Measurement`] it receives (the loop's
+/// [`MeasurementSettings::gyro`](super::MeasurementSettings::gyro)).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PidSettings {
     /// The gains. Default [`PidGains::default`] = (0.5, 1.0, 0.18).
     pub gains: PidGains,
-    /// Bias calibration and angle integration. Default [`GyroIntegratorSettings::default`]:
-    /// the readings of steps 0..93 form the bias (the PID returns 50 for k = 1..94), steps of
-    /// 0.02 s.
-    pub integrator: GyroIntegratorSettings,
 }
 
 impl PidSettings {
-    /// Checks the gains and the integrator settings.
+    /// Checks the gains.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
     pub fn validate(&self) -> Result<()> {
-        self.gains.validate()?;
-        self.integrator.validate()
+        self.gains.validate()
     }
 }
 
-/// The reference PID: holds 50 while it calibrates the gyro bias, then regulates the
-/// integrated, bias-corrected platform angle to 0 with anti-windup.
+/// The reference PID: holds 50 while the measurement calibrates the gyro bias, then regulates
+/// the measurement's integrated, bias-corrected platform angle to 0 with anti-windup.
 ///
-/// With `yc = y_p - bias`: `th += yc dt`, `e = -th`, `u_raw = 50 + Kp e + Ki I - Kd yc`,
+/// With the measurement's `yc = y_p - bias` and `th` (`th += yc dt`, integrated by the loop),
+/// `e = -th`, `u_raw = 50 + Kp e + Ki I - Kd yc`,
 /// `u = clip(u_raw, 40, 60)`, then `I += e dt` unless `u_raw` saturated in the direction of `e`.
 /// A non-finite reading (or a non-finite `u_raw`, possible only with absurd gains or
 /// readings) leaves the state untouched and holds the last output, reporting the fault.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pid {
     settings: PidSettings,
-    integrator: GyroIntegrator,
     integral: f64,
     last_output: f64,
     faults: usize,
@@ -95,22 +94,18 @@ impl Pid {
         settings.validate()?;
         Ok(Self {
             settings,
-            integrator: GyroIntegrator::new(settings.integrator)?,
             integral: 0.0,
             last_output: PWM_NEUTRAL,
             faults: 0,
         })
     }
 
-    /// A PID with the given gains and the default calibration.
+    /// A PID with the given gains.
     ///
     /// # Errors
     /// From [`PidGains::validate`].
     pub fn with_gains(gains: PidGains) -> Result<Self> {
-        Self::new(PidSettings {
-            gains,
-            ..PidSettings::default()
-        })
+        Self::new(PidSettings { gains })
     }
 
     /// The settings in use.
@@ -122,11 +117,6 @@ impl Pid {
     pub fn integral(&self) -> f64 {
         self.integral
     }
-
-    /// The gyro-integrated angle the PID regulates, deg.
-    pub fn angle_deg(&self) -> f64 {
-        self.integrator.angle_deg()
-    }
 }
 
 impl Controller for Pid {
@@ -135,7 +125,6 @@ impl Controller for Pid {
     }
 
     fn reset(&mut self) {
-        self.integrator.reset();
         self.integral = 0.0;
         self.last_output = PWM_NEUTRAL;
         self.faults = 0;
@@ -146,16 +135,13 @@ impl Controller for Pid {
         ControlOutput::ok(PWM_NEUTRAL)
     }
 
-    fn control(&mut self, readings: GyroReadings, _k: usize) -> ControlOutput {
-        if !readings.is_finite() {
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        if !measurement.is_finite() {
             self.faults += 1;
             return ControlOutput::faulted(self.last_output, Fault::NonFiniteReading);
         }
-        // Work on a copy so a fault leaves the state as it was.
-        let mut integrator = self.integrator;
-        let (yc, th) = match integrator.update(readings.y_p) {
+        let (yc, th) = match measurement.platform {
             GyroEstimate::Calibrating => {
-                self.integrator = integrator;
                 self.last_output = PWM_NEUTRAL;
                 return ControlOutput::ok(PWM_NEUTRAL);
             }
@@ -165,7 +151,7 @@ impl Controller for Pid {
             } => (rate_dps, angle_deg),
         };
         let PidGains { kp, ki, kd } = self.settings.gains;
-        let dt = self.settings.integrator.sample_period_s;
+        let dt = measurement.sample_period_s;
         let e = -th;
         let u_raw = PWM_NEUTRAL + kp * e + ki * self.integral - kd * yc;
         let next_integral = self.integral + e * dt;
@@ -178,7 +164,6 @@ impl Controller for Pid {
         if !winding_up {
             self.integral = next_integral;
         }
-        self.integrator = integrator;
         self.last_output = u;
         ControlOutput::ok(u)
     }

@@ -22,9 +22,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::control::{ControlOutput, Controller};
+use crate::control::{ControlOutput, Controller, Measurement, MeasurementNeeds};
 use crate::error::{Result, check};
-use crate::plant::{CONTROL_STEP_S, GyroReadings, PWM_MAX, PWM_MIN};
+use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN};
 
 /// The random stream of the excitation generator (the simulator uses stream 0 of the same
 /// seed, so the two never share draws).
@@ -246,9 +246,13 @@ impl<C: Controller> Controller for Excited<C> {
         self.excite(output, 0)
     }
 
-    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
-        let output = self.inner.control(readings, k);
-        self.excite(output, k)
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        let output = self.inner.control(measurement);
+        self.excite(output, measurement.k)
+    }
+
+    fn needs(&self) -> MeasurementNeeds {
+        self.inner.needs()
     }
 
     fn fault_count(&self) -> usize {

@@ -17,12 +17,14 @@ pub enum BaseSignal {
     MeasuredRateDps,
 }
 
-/// Caller-owned forecast arrays over a horizon of `N` control steps.
+/// Caller-owned forecast arrays over the rows of a horizon.
 ///
-/// Entry `j` (0-based) is the value at `(j + 1) * sample_period_s` after the estimate's last
-/// sample, i.e. at the end of horizon step `j` when the last sample is the reading the MPC
-/// acts on. Allocate once with [`new`](Self::new); [`VibrationEstimate::forecast_into`]
-/// overwrites it without allocating.
+/// Row `j` (0-based) is the value at `j * sample_period_s` after the estimate's last sample:
+/// row 0 is the estimate at the last sample (the reading the MPC acts on), row `j` the value
+/// `j` control steps later, as the rows of a [`Forecast`] (whose docs define the convention).
+/// A model that reads one row ahead over a horizon of `N` steps needs `N + 1` rows. Allocate
+/// once with [`new`](Self::new); [`VibrationEstimate::forecast_into`] overwrites it without
+/// allocating.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HorizonForecast {
     angle_deg: Vec<f64>,
@@ -31,18 +33,29 @@ pub struct HorizonForecast {
 }
 
 impl HorizonForecast {
-    /// Zero forecast over `horizon` steps.
-    pub fn new(horizon: usize) -> Self {
+    /// Zero forecast of `rows` rows (times `0, 1, ..., rows - 1` steps after the last sample).
+    pub fn new(rows: usize) -> Self {
         Self {
-            angle_deg: vec![0.0; horizon],
-            rate_dps: vec![0.0; horizon],
-            measured_rate_dps: vec![0.0; horizon],
+            angle_deg: vec![0.0; rows],
+            rate_dps: vec![0.0; rows],
+            measured_rate_dps: vec![0.0; rows],
         }
     }
 
-    /// Number of horizon steps.
-    pub fn horizon(&self) -> usize {
+    /// Number of rows.
+    pub fn rows(&self) -> usize {
         self.angle_deg.len()
+    }
+
+    /// Sets every row to 0 (no forecast).
+    pub fn clear(&mut self) {
+        for column in [
+            &mut self.angle_deg,
+            &mut self.rate_dps,
+            &mut self.measured_rate_dps,
+        ] {
+            column.fill(0.0);
+        }
     }
 
     /// Forecast base angle, deg (zero-mean; the still base's angle is 0).
@@ -76,7 +89,7 @@ impl VibrationEstimate {
             .zip(forecast.rate_dps.iter_mut())
             .zip(forecast.measured_rate_dps.iter_mut());
         for (j, ((angle, rate), measured)) in outputs.enumerate() {
-            let tau = (j + 1) as f64 * self.sample_period_s;
+            let tau = j as f64 * self.sample_period_s;
             *angle = self.angle_at(tau);
             *rate = self.rate_at(tau);
             *measured = self.measured_rate_at(tau);
@@ -86,8 +99,9 @@ impl VibrationEstimate {
 
 impl VibrationEstimate {
     /// Fills the exogenous [`Forecast`] of `sampo-core`: row `k` gets, in the order of
-    /// `signals`, the values at the end of horizon step `k` (`(k + 1) * sample_period_s` after
-    /// the last sample), as in [`HorizonForecast`]. Does not allocate.
+    /// `signals`, the values at horizon time `k` (`k * sample_period_s` after the last sample;
+    /// row 0 is the estimate at the last sample), the convention of [`Forecast`], as in
+    /// [`HorizonForecast`]. Does not allocate.
     ///
     /// # Errors
     /// [`VibrationError::ForecastColumns`] if `forecast.n_exo() != signals.len()`.
@@ -106,7 +120,7 @@ impl VibrationEstimate {
             .chunks_exact_mut(signals.len())
             .enumerate()
         {
-            let tau = (k + 1) as f64 * self.sample_period_s;
+            let tau = k as f64 * self.sample_period_s;
             for (value, signal) in row.iter_mut().zip(signals) {
                 *value = match signal {
                     BaseSignal::AngleDeg => self.angle_at(tau),

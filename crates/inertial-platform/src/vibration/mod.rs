@@ -48,13 +48,13 @@
 //! assert!((estimate.frequency_hz - frequency).abs() < 1e-9);
 //! assert!((estimate.amplitude_deg - amplitude).abs() < 1e-9);
 //!
-//! // Base angle and true rate at the end of each of the next 6 control steps.
-//! let mut forecast = HorizonForecast::new(6);
+//! // Base angle and true rate now (row 0) and at the end of each of the next 6 control steps.
+//! let mut forecast = HorizonForecast::new(7);
 //! estimate.forecast_into(&mut forecast);
 //! let t_last = 0.02 * 99.0;
 //! let t_ahead = t_last + 6.0 * 0.02;
 //! let expected = amplitude * (omega * t_ahead + phase).sin();
-//! assert!((forecast.angle_deg()[5] - expected).abs() < 1e-9);
+//! assert!((forecast.angle_deg()[6] - expected).abs() < 1e-9);
 //! # Ok::<(), inertial_platform::vibration::VibrationError>(())
 //! ```
 

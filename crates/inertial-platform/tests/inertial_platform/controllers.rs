@@ -1,10 +1,10 @@
 //! Controllers: the PID law, fault handling, the guard, the closed-loop helper, and the
 //! safety property (finite output in [40, 60] whatever the readings and gains).
 
-use super::common::{SEED, simulator};
+use super::common::{Feed, SEED, simulator};
 use inertial_platform::Result;
 use inertial_platform::control::{
-    ControlOutput, Controller, Fault, Hold, Pid, PidGains, RunSettings, SafetyGuard,
+    ControlOutput, Controller, Fault, Hold, Measurement, Pid, PidGains, RunSettings, SafetyGuard,
     run_closed_loop,
 };
 use inertial_platform::plant::{GyroReadings, NoiseSettings, Plant, PlantTruth};
@@ -17,24 +17,25 @@ fn reading(y_p: f64) -> GyroReadings {
 #[test]
 fn pid_calibrates_for_94_steps_then_regulates_the_integrated_angle() {
     let mut pid = Pid::default();
+    let mut feed = Feed::for_controller(&pid);
     assert_eq!(pid.first_command(), ControlOutput::ok(50.0));
     for k in 1..=94 {
         // Readings alternate around a bias of 0.3 deg/s.
         let y = 0.3 + if k % 2 == 0 { 0.01 } else { -0.01 };
         assert_eq!(
-            pid.control(reading(y), k),
+            pid.control(feed.next(reading(y))),
             ControlOutput::ok(50.0),
             "k = {k}"
         );
     }
     // k = 95: yc = 1.3 - 0.3 = 1, th = 0.02, e = -0.02, I = 0:
     // u = 50 + 0.5 * -0.02 + 0 - 0.18 * 1 = 49.81.
-    let out = pid.control(reading(1.3), 95);
+    let out = pid.control(feed.next(reading(1.3)));
     assert!((out.pwm - 49.81).abs() < 1e-12, "{out:?}");
-    assert!((pid.angle_deg() - 0.02).abs() < 1e-12);
+    assert!((feed.angle_deg() - 0.02).abs() < 1e-12);
     assert!((pid.integral() + 0.02 * 0.02).abs() < 1e-15);
     // A reading equal to the bias keeps th and adds e dt to the integrator.
-    let out = pid.control(reading(0.3), 96);
+    let out = pid.control(feed.next(reading(0.3)));
     let expected = 50.0 + 0.5 * -0.02 + 1.0 * (-0.0004);
     assert!((out.pwm - expected).abs() < 1e-12, "{out:?}");
 }
@@ -43,26 +44,36 @@ fn pid_calibrates_for_94_steps_then_regulates_the_integrated_angle() {
 fn pid_anti_windup_stops_integrating_into_saturation() {
     let calibrated = |kp, ki, kd| {
         let mut pid = Pid::with_gains(PidGains { kp, ki, kd }).unwrap();
-        for k in 1..=94 {
-            pid.control(reading(0.0), k);
+        let mut feed = Feed::for_controller(&pid);
+        for _ in 1..=94 {
+            pid.control(feed.next(reading(0.0)));
         }
-        pid
+        (pid, feed)
     };
-    let mut pid = calibrated(100.0, 1.0, 0.0);
+    let (mut pid, mut feed) = calibrated(100.0, 1.0, 0.0);
     // th = -0.2, e = 0.2, u_raw = 70: saturated in the direction of e, no integration.
-    assert_eq!(pid.control(reading(-10.0), 95), ControlOutput::ok(60.0));
+    assert_eq!(
+        pid.control(feed.next(reading(-10.0))),
+        ControlOutput::ok(60.0)
+    );
     assert_eq!(pid.integral(), 0.0);
     // th = -0.002, e = 0.002, u_raw = 50.2: unsaturated, I = e dt.
-    let out = pid.control(reading(9.9), 96);
+    let out = pid.control(feed.next(reading(9.9)));
     assert!((out.pwm - 50.2).abs() < 1e-9, "{out:?}");
     assert!((pid.integral() - 0.002 * 0.02).abs() < 1e-12);
 
-    let mut pid = calibrated(1.0, 1.0, 100.0);
+    let (mut pid, mut feed) = calibrated(1.0, 1.0, 100.0);
     // th = 0.02, e = -0.02, u_raw = 50 - 0.02 - 100: low and towards e: no integration.
-    assert_eq!(pid.control(reading(1.0), 95), ControlOutput::ok(40.0));
+    assert_eq!(
+        pid.control(feed.next(reading(1.0))),
+        ControlOutput::ok(40.0)
+    );
     assert_eq!(pid.integral(), 0.0);
     // th = 0.01, e = -0.01, u_raw = 50 - 0.01 + 50: high while e < 0: integrates.
-    assert_eq!(pid.control(reading(-0.5), 96), ControlOutput::ok(60.0));
+    assert_eq!(
+        pid.control(feed.next(reading(-0.5))),
+        ControlOutput::ok(60.0)
+    );
     assert!(
         (pid.integral() + 0.01 * 0.02).abs() < 1e-12,
         "{}",
@@ -77,21 +88,23 @@ fn pid_holds_its_last_output_on_a_non_finite_reading() {
         .collect();
     let mut clean = Pid::default();
     let mut faulty = Pid::default();
+    let (mut clean_feed, mut faulty_feed) =
+        (Feed::for_controller(&clean), Feed::for_controller(&faulty));
     let mut last = clean.first_command().pwm;
     faulty.first_command();
     for (i, &y) in readings.iter().enumerate() {
         let k = i + 1;
         if k == 50 || k == 120 {
             for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-                let held = faulty.control(GyroReadings { y_p: 0.0, y_b: bad }, k);
+                let held = faulty.control(faulty_feed.next(GyroReadings { y_p: 0.0, y_b: bad }));
                 assert_eq!(held, ControlOutput::faulted(last, Fault::NonFiniteReading));
-                let held = faulty.control(reading(bad), k);
+                let held = faulty.control(faulty_feed.next(reading(bad)));
                 assert_eq!(held, ControlOutput::faulted(last, Fault::NonFiniteReading));
             }
         }
-        // The faulty PID skipped the bad readings entirely: same state, same outputs.
-        let out = clean.control(reading(y), k);
-        assert_eq!(faulty.control(reading(y), k), out);
+        // The bad readings entered neither the angles nor the PID: same state, same outputs.
+        let out = clean.control(clean_feed.next(reading(y)));
+        assert_eq!(faulty.control(faulty_feed.next(reading(y))), out);
         last = out.pwm;
     }
     assert_ne!(last, 50.0, "the test must reach the regulating phase");
@@ -104,10 +117,14 @@ fn pid_holds_its_last_output_on_a_non_finite_reading() {
 #[test]
 fn hold_reports_faults_and_keeps_its_value() {
     let mut hold = Hold::new(47.5).unwrap();
+    let mut feed = Feed::for_controller(&hold);
     assert_eq!(hold.first_command().pwm, 47.5);
-    assert_eq!(hold.control(reading(1.0), 1), ControlOutput::ok(47.5));
     assert_eq!(
-        hold.control(reading(f64::NAN), 2),
+        hold.control(feed.next(reading(1.0))),
+        ControlOutput::ok(47.5)
+    );
+    assert_eq!(
+        hold.control(feed.next(reading(f64::NAN))),
         ControlOutput::faulted(47.5, Fault::NonFiniteReading)
     );
     assert_eq!(hold.fault_count(), 1);
@@ -127,7 +144,7 @@ impl Controller for Scripted {
     fn reset(&mut self) {
         self.calls = 0;
     }
-    fn control(&mut self, _readings: GyroReadings, _k: usize) -> ControlOutput {
+    fn control(&mut self, _measurement: &Measurement) -> ControlOutput {
         let out = self.outputs[self.calls % self.outputs.len()];
         self.calls += 1;
         ControlOutput::ok(out)
@@ -144,25 +161,35 @@ fn guard_screens_readings_and_outputs() {
         calls: 0,
     };
     let mut guard = SafetyGuard::new(inner);
-    assert_eq!(guard.control(reading(0.0), 1), ControlOutput::ok(55.0));
+    let mut feed = Feed::for_controller(&guard);
     assert_eq!(
-        guard.control(reading(0.0), 2),
+        guard.control(feed.next(reading(0.0))),
+        ControlOutput::ok(55.0)
+    );
+    assert_eq!(
+        guard.control(feed.next(reading(0.0))),
         ControlOutput::faulted(55.0, Fault::NonFiniteOutput)
     );
-    assert_eq!(guard.control(reading(0.0), 3), ControlOutput::ok(60.0));
+    assert_eq!(
+        guard.control(feed.next(reading(0.0))),
+        ControlOutput::ok(60.0)
+    );
     assert_eq!(guard.clamp_count(), 1);
     assert_eq!(
-        guard.control(reading(0.0), 4),
+        guard.control(feed.next(reading(0.0))),
         ControlOutput::faulted(60.0, Fault::NonFiniteOutput)
     );
     // A bad reading is not passed on: the inner controller is not called.
     let calls = guard.inner().calls;
     assert_eq!(
-        guard.control(reading(f64::INFINITY), 5),
+        guard.control(feed.next(reading(f64::INFINITY))),
         ControlOutput::faulted(60.0, Fault::NonFiniteReading)
     );
     assert_eq!(guard.inner().calls, calls);
-    assert_eq!(guard.control(reading(0.0), 6), ControlOutput::ok(41.0));
+    assert_eq!(
+        guard.control(feed.next(reading(0.0))),
+        ControlOutput::ok(41.0)
+    );
     assert_eq!(guard.fault_count(), 3);
     assert_eq!(guard.name(), "scripted");
     guard.reset();
@@ -300,10 +327,11 @@ proptest! {
         ];
         for c in &mut controllers {
             assert_safe(c.first_command())?;
+            let mut feed = Feed::for_controller(c);
             let mut faults = 0;
-            for (i, &(y_p, y_b)) in readings.iter().enumerate() {
+            for &(y_p, y_b) in &readings {
                 let r = GyroReadings { y_p, y_b };
-                let out = c.control(r, i + 1);
+                let out = c.control(feed.next(r));
                 assert_safe(out)?;
                 if !r.is_finite() {
                     prop_assert_eq!(out.fault, Some(Fault::NonFiniteReading));

@@ -27,7 +27,7 @@ fn config_sets_tune_noise_and_window_settings() {
 
     let simulate = simulate_settings(&SimulateArgs::default(), &config).unwrap();
     assert!(simulate.noise.white_noise && !simulate.noise.sensor_errors);
-    assert_eq!(simulate.run.gyro_angle.calibration_samples, 50);
+    assert_eq!(simulate.run.measurement.gyro.calibration_samples, 50);
     assert_eq!(
         (
             simulate.run.metric_window.start_s,

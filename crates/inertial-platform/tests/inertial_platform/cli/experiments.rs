@@ -44,10 +44,11 @@ proptest! {
         };
         let mut controller = Excited::new(Pid::default(), settings, seed).unwrap();
         controller.reset();
+        let mut feed = crate::inertial_platform::common::Feed::for_controller(&controller);
         let first = controller.first_command().pwm;
         prop_assert!(first.is_finite() && (40.0..=60.0).contains(&first));
-        for (k, (y_p, y_b)) in readings.into_iter().enumerate() {
-            let pwm = controller.control(GyroReadings { y_p, y_b }, k + 1).pwm;
+        for (y_p, y_b) in readings {
+            let pwm = controller.control(feed.next(GyroReadings { y_p, y_b })).pwm;
             prop_assert!(pwm.is_finite() && (40.0..=60.0).contains(&pwm), "{pwm}");
         }
     }

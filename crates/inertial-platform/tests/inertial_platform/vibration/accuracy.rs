@@ -109,7 +109,7 @@ fn forecast_one_horizon_ahead() {
     const HORIZON: usize = 6;
     let mut estimator = estimator();
     let window_len = estimator.settings().window_len;
-    let mut forecast = HorizonForecast::new(HORIZON);
+    let mut forecast = HorizonForecast::new(HORIZON + 1);
     let mut worst = Worst::default();
     for (c, &(amplitude, frequency)) in CONDITIONS.iter().enumerate() {
         for run in 0..SEEDS_PER_CONDITION {
@@ -127,12 +127,12 @@ fn forecast_one_horizon_ahead() {
                         .expect("finite window");
                     estimate.forecast_into(&mut forecast);
                     let ahead = t + HORIZON as f64 * 0.02;
-                    let rate = forecast.rate_dps()[HORIZON - 1];
+                    let rate = forecast.rate_dps()[HORIZON];
                     let errors = [
                         rate - record.rate(ahead),
-                        forecast.angle_deg()[HORIZON - 1] - record.angle(ahead),
+                        forecast.angle_deg()[HORIZON] - record.angle(ahead),
                         rate - gain * record.rate(ahead),
-                        forecast.measured_rate_dps()[HORIZON - 1] - readings[k + HORIZON],
+                        forecast.measured_rate_dps()[HORIZON] - readings[k + HORIZON],
                     ];
                     for (sum, e) in sums.iter_mut().zip(errors) {
                         *sum += e * e;

@@ -108,7 +108,7 @@ fn estimates_and_forecasts_on_the_reference_readings() {
     const HORIZON: usize = 6;
     let mut estimator = VibrationEstimator::new(VibrationSettings::default()).expect("valid");
     let window_len = estimator.settings().window_len;
-    let mut forecast = HorizonForecast::new(HORIZON);
+    let mut forecast = HorizonForecast::new(HORIZON + 1);
     for name in FILES {
         let golden = load(name);
         let (amplitude, frequency) = (golden.amplitude_deg, golden.frequency_hz);
@@ -128,7 +128,7 @@ fn estimates_and_forecasts_on_the_reference_readings() {
             );
             e.forecast_into(&mut forecast);
             let truth = golden.base_angle_deg[last + HORIZON];
-            angle_sq += (forecast.angle_deg()[HORIZON - 1] - truth).powi(2);
+            angle_sq += (forecast.angle_deg()[HORIZON] - truth).powi(2);
             // The angle's phase at the last sample, from the golden angle and its known form.
             let t_last = 0.02 * (last + 1) as f64;
             let true_phase = (TAU * frequency * (t_last - 2.0)).rem_euclid(TAU);
