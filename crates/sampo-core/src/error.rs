@@ -1,5 +1,7 @@
 //! The crate's error type: one variant per kind of invalid input, each naming the field.
 
+use std::sync::Arc;
+
 /// Everything that can be wrong with settings or data handed to sampo-core.
 ///
 /// Running out of iterations or time is not an error: it is a status in the step
@@ -186,6 +188,16 @@ pub enum Error {
     /// The deadline must be positive.
     #[error("the deadline must be positive")]
     ZeroDeadline,
+    /// A plugin (your [`Weighting`](crate::Weighting), policy, model, ...) rejected its own
+    /// settings with its own error; build it with [`Error::plugin`] and get it back with
+    /// [`PluginError::downcast_ref`].
+    #[error("{plugin}: {error}")]
+    Plugin {
+        /// The plugin's name, as it gave it.
+        plugin: &'static str,
+        /// The plugin's error.
+        error: PluginError,
+    },
     /// A learned-dynamics spec, recording or learner setting is invalid (see
     /// [`LearnedError`](crate::learned::LearnedError)).
     #[error(transparent)]
@@ -195,7 +207,49 @@ pub enum Error {
 /// `Result` with [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 
+/// A plugin's own error inside [`Error::Plugin`]: shared (so [`Error`] stays `Clone`), compared
+/// by identity or, failing that, by message.
+#[derive(Clone, Debug)]
+pub struct PluginError(Arc<dyn std::error::Error + Send + Sync>);
+
+impl PluginError {
+    /// The plugin's error as its own type, if it is a `T`.
+    pub fn downcast_ref<T: std::error::Error + 'static>(&self) -> Option<&T> {
+        self.0.downcast_ref::<T>()
+    }
+
+    /// The plugin's error.
+    pub fn get(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
+        &*self.0
+    }
+}
+
+impl std::fmt::Display for PluginError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl PartialEq for PluginError {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0) || self.0.to_string() == other.0.to_string()
+    }
+}
+
 impl Error {
+    /// A plugin's own error (any `std::error::Error`, or a message), named after the plugin:
+    /// what a [`Weighting::validate`](crate::Weighting::validate) of your own returns for a rule
+    /// of its own.
+    pub fn plugin(
+        plugin: &'static str,
+        error: impl Into<Box<dyn std::error::Error + Send + Sync>>,
+    ) -> Self {
+        Error::Plugin {
+            plugin,
+            error: PluginError(Arc::from(error.into())),
+        }
+    }
+
     /// `Ok` when `found == expected`, else [`Error::DimensionMismatch`] naming `field`.
     pub(crate) fn check_dimension(
         field: &'static str,

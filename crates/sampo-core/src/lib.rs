@@ -88,11 +88,16 @@ pub mod receding;
 pub mod rng;
 pub mod weighting;
 
+/// The `rand` version [`SampleRng`] implements `RngCore` for, so a plugin can use `rand`'s
+/// distributions with it without matching versions; [`SampleRng`]'s plain methods
+/// (`next_u64`, `uniform`, `standard_normal`) need no `rand` at all.
+pub use rand;
+
 pub use constraint::{BoxRate, Constraint, InputBounds, Unconstrained};
 pub use cost::{Cost, QuadraticTracking};
 pub use dual::{Dual, DualSettings, StepSchedule};
 pub use dynamics::{Dynamics, Forecast};
-pub use error::{Error, Result};
+pub use error::{Error, PluginError, Result};
 pub use learned::{LearnedError, NarxDynamics, Regressor};
 pub use mcem::{
     IterationInfo, McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Status,

@@ -34,26 +34,100 @@ pub struct FitReport {
 }
 
 /// A sampling distribution over input sequences (`dim = horizon * n_u`).
+///
+/// Five methods are required: [`control_dim`](Policy::control_dim), [`mean`](Policy::mean),
+/// [`mean_mut`](Policy::mean_mut), [`sample`](Policy::sample) and [`fit`](Policy::fit), plus
+/// [`reset`](Policy::reset) to restore the initial distribution. The horizon follows from the
+/// mean's length, and the warm start ([`shift_mean`](Policy::shift_mean), [`shift`](Policy::shift))
+/// and [`reset_covariance`](Policy::reset_covariance) have provided versions for a policy whose
+/// spread does not change along the horizon; a policy that adapts its spread overrides them.
+///
+/// Implemented for `&mut P` and `Box<P>` (also `Box<dyn Policy>`), forwarding every method.
+///
+/// # Example
+/// AR(1) noise along the horizon (`e_k = rho e_{k-1} + sqrt(1 - rho^2) sigma z_k`) around a mean
+/// refitted from the weights; the spread is fixed, so nothing else needs code.
+/// ```
+/// use sampo_core::{FitReport, Policy, SampleRng};
+///
+/// struct Ar1 {
+///     mean: Vec<f64>,
+///     initial: f64,
+///     rho: f64,
+///     sigma: f64,
+/// }
+///
+/// impl Policy for Ar1 {
+///     fn control_dim(&self) -> usize {
+///         1
+///     }
+///     fn mean(&self) -> &[f64] {
+///         &self.mean
+///     }
+///     fn mean_mut(&mut self) -> &mut [f64] {
+///         &mut self.mean
+///     }
+///     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
+///         let mut e = 0.0;
+///         for (o, m) in out.iter_mut().zip(&self.mean) {
+///             e = self.rho * e + (1.0 - self.rho * self.rho).sqrt() * self.sigma * rng.standard_normal();
+///             *o = m + e;
+///         }
+///     }
+///     fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport {
+///         let total: f64 = weights.iter().sum();
+///         if total > 0.0 {
+///             self.mean.fill(0.0);
+///             for (row, w) in samples.chunks_exact(self.mean.len()).zip(weights) {
+///                 for (m, u) in self.mean.iter_mut().zip(row) {
+///                     *m += w / total * u;
+///                 }
+///             }
+///         }
+///         FitReport { effective_samples: sampo_core::policy::effective_samples(weights), ..FitReport::default() }
+///     }
+///     fn reset(&mut self) {
+///         self.mean.fill(self.initial);
+///     }
+/// }
+///
+/// let mut policy = Ar1 { mean: vec![0.0; 6], initial: 0.0, rho: 0.8, sigma: 0.5 };
+/// assert_eq!((policy.horizon(), policy.dim()), (6, 6));
+/// let mut out = [0.0; 6];
+/// policy.sample(&mut SampleRng::from_seed_u64(7), &mut out);
+/// policy.fit(&out, &[1.0]);
+/// assert_eq!(policy.mean(), &out);
+/// ```
 pub trait Policy: Send + Sync {
-    /// Horizon `N`.
-    fn horizon(&self) -> usize;
-
     /// Inputs per step `n_u`.
     fn control_dim(&self) -> usize;
+
+    /// Horizon `N`. The provided version is the mean's length over `n_u` (0 when `n_u == 0`).
+    fn horizon(&self) -> usize {
+        self.mean()
+            .len()
+            .checked_div(self.control_dim())
+            .unwrap_or(0)
+    }
 
     /// Length of one input sequence, `horizon * n_u`.
     fn dim(&self) -> usize {
         self.horizon() * self.control_dim()
     }
 
-    /// The mean input sequence.
+    /// The mean input sequence (`dim()` values, row-major, `u_0` first).
     fn mean(&self) -> &[f64];
 
-    /// Replaces the mean.
+    /// The mean input sequence, mutable (the provided warm start shifts it in place).
+    fn mean_mut(&mut self) -> &mut [f64];
+
+    /// Replaces the mean. The provided version copies `mean` into [`Policy::mean_mut`].
     ///
     /// # Panics
-    /// The provided Gaussians panic if `mean.len() != dim()` (a programming error).
-    fn set_mean(&mut self, mean: &[f64]);
+    /// If `mean.len() != dim()` (a programming error).
+    fn set_mean(&mut self, mean: &[f64]) {
+        self.mean_mut().copy_from_slice(mean);
+    }
 
     /// Draws one input sequence into `out` (`out.len() == dim()`).
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]);
@@ -63,22 +137,106 @@ pub trait Policy: Send + Sync {
     fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport;
 
     /// Shifts the mean one step forward (`u_1..u_{N-1}` become `u_0..u_{N-2}`) and fills the
-    /// last step; the covariance is shifted the same way (the new last step gets its initial
-    /// variance).
-    fn shift(&mut self, tail: TailFill<'_>);
-
-    /// Shifts the mean as [`Policy::shift`] does and leaves the covariance to the caller, who
-    /// resets it right after (the controller's default warm start). The provided version calls
-    /// [`Policy::shift`]; [`FullGaussian`] skips the covariance shift and its factorisation.
+    /// last step; the caller resets the spread right after (the controller's default warm
+    /// start). The provided version shifts [`Policy::mean_mut`] in place.
     fn shift_mean(&mut self, tail: TailFill<'_>) {
-        self.shift(tail);
+        let n_u = self.control_dim();
+        let mean = self.mean_mut();
+        if n_u == 0 || mean.len() < n_u {
+            return;
+        }
+        let last = mean.len() - n_u;
+        mean.copy_within(n_u.., 0);
+        match tail {
+            // `copy_within` left the old last step in place.
+            TailFill::RepeatLast => {}
+            TailFill::Value(v) => {
+                for (m, &v) in mean[last..].iter_mut().zip(v) {
+                    *m = v;
+                }
+            }
+        }
     }
 
-    /// Restores the initial covariance, keeping the mean.
-    fn reset_covariance(&mut self);
+    /// Shifts the mean as [`Policy::shift_mean`] does and the spread with it (the new last step
+    /// gets its initial spread). The provided version only shifts the mean: right for a policy
+    /// whose spread is the same at every step.
+    fn shift(&mut self, tail: TailFill<'_>) {
+        self.shift_mean(tail);
+    }
 
-    /// Restores the initial mean and covariance.
+    /// Restores the initial spread, keeping the mean. The provided version does nothing: right
+    /// for a policy whose [`fit`](Policy::fit) leaves its spread as it is.
+    fn reset_covariance(&mut self) {}
+
+    /// Restores the initial mean and spread.
     fn reset(&mut self);
+}
+
+/// Forwards every method, so a policy can be lent to a controller (`&mut P`) or boxed.
+macro_rules! forward_policy {
+    ($($target:ty),*) => {$(
+        impl<P: Policy + ?Sized> Policy for $target {
+            fn control_dim(&self) -> usize {
+                (**self).control_dim()
+            }
+            fn horizon(&self) -> usize {
+                (**self).horizon()
+            }
+            fn dim(&self) -> usize {
+                (**self).dim()
+            }
+            fn mean(&self) -> &[f64] {
+                (**self).mean()
+            }
+            fn mean_mut(&mut self) -> &mut [f64] {
+                (**self).mean_mut()
+            }
+            fn set_mean(&mut self, mean: &[f64]) {
+                (**self).set_mean(mean);
+            }
+            #[inline]
+            fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
+                (**self).sample(rng, out);
+            }
+            fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport {
+                (**self).fit(samples, weights)
+            }
+            fn shift_mean(&mut self, tail: TailFill<'_>) {
+                (**self).shift_mean(tail);
+            }
+            fn shift(&mut self, tail: TailFill<'_>) {
+                (**self).shift(tail);
+            }
+            fn reset_covariance(&mut self) {
+                (**self).reset_covariance();
+            }
+            fn reset(&mut self) {
+                (**self).reset();
+            }
+        }
+    )*};
+}
+
+forward_policy!(&mut P, Box<P>);
+
+/// The effective sample size `(sum w)^2 / sum w^2` of `weights` (0 when no weight is
+/// positive), as [`FitReport::effective_samples`] reports it.
+pub fn effective_samples(weights: &[f64]) -> f64 {
+    let (sum, sum_sq) = weights
+        .iter()
+        .filter(|w| **w > 0.0)
+        .fold((0.0, 0.0), |(s, q), w| (s + w, q + w * w));
+    effective_from_sums(sum, sum_sq)
+}
+
+/// `(sum w)^2 / sum w^2`, 0 without a positive weight.
+fn effective_from_sums(sum: f64, sum_sq: f64) -> f64 {
+    if sum_sq > 0.0 {
+        sum * sum / sum_sq
+    } else {
+        0.0
+    }
 }
 
 /// Settings of the Gaussian policies.
@@ -277,11 +435,7 @@ fn fit_mean(
 ) -> std::result::Result<(FitReport, f64, usize), FitReport> {
     let sums = weight_sums(weights, active);
     let mut report = FitReport {
-        effective_samples: if sums.sum_sq > 0.0 {
-            sums.sum * sums.sum / sums.sum_sq
-        } else {
-            0.0
-        },
+        effective_samples: effective_from_sums(sums.sum, sums.sum_sq),
         h_factor: f64::NAN,
         ..FitReport::default()
     };
@@ -591,20 +745,20 @@ fn cholesky_fixed<const D: usize>(a: &[f64], jitter: f64, l: &mut [f64], ok: &mu
 }
 
 impl Policy for FullGaussian {
-    fn horizon(&self) -> usize {
-        self.settings.horizon
-    }
-
     fn control_dim(&self) -> usize {
         self.settings.initial_mean.len()
+    }
+
+    fn horizon(&self) -> usize {
+        self.settings.horizon
     }
 
     fn mean(&self) -> &[f64] {
         &self.mean
     }
 
-    fn set_mean(&mut self, mean: &[f64]) {
-        self.mean.copy_from_slice(mean);
+    fn mean_mut(&mut self) -> &mut [f64] {
+        &mut self.mean
     }
 
     #[inline]
@@ -668,17 +822,6 @@ impl Policy for FullGaussian {
             self.scratch[(last + i) * d + last + i] = self.settings.initial_variance[i];
         }
         self.install_scratch();
-    }
-
-    fn shift_mean(&mut self, tail: TailFill<'_>) {
-        let n_u = self.control_dim();
-        let last = self.mean.len() - n_u;
-        self.mean.copy_within(n_u.., 0);
-        match tail {
-            // `copy_within` left the old last step in place.
-            TailFill::RepeatLast => {}
-            TailFill::Value(v) => self.mean[last..].copy_from_slice(&v[..n_u]),
-        }
     }
 
     fn reset_covariance(&mut self) {
@@ -767,20 +910,20 @@ fn set_variance(
 }
 
 impl Policy for DiagonalGaussian {
-    fn horizon(&self) -> usize {
-        self.settings.horizon
-    }
-
     fn control_dim(&self) -> usize {
         self.settings.initial_mean.len()
+    }
+
+    fn horizon(&self) -> usize {
+        self.settings.horizon
     }
 
     fn mean(&self) -> &[f64] {
         &self.mean
     }
 
-    fn set_mean(&mut self, mean: &[f64]) {
-        self.mean.copy_from_slice(mean);
+    fn mean_mut(&mut self) -> &mut [f64] {
+        &mut self.mean
     }
 
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
@@ -818,14 +961,9 @@ impl Policy for DiagonalGaussian {
         let n_u = self.control_dim();
         let d = self.mean.len();
         let last = d - n_u;
-        self.mean.copy_within(n_u.., 0);
+        self.shift_mean(tail);
         self.variance.copy_within(n_u.., 0);
         self.std_dev.copy_within(n_u.., 0);
-        match tail {
-            // `copy_within` left the old last step in place.
-            TailFill::RepeatLast => {}
-            TailFill::Value(v) => self.mean[last..].copy_from_slice(&v[..n_u]),
-        }
         for i in 0..n_u {
             self.set_variance_at(last + i, self.settings.initial_variance[i]);
         }

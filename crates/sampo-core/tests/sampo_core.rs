@@ -16,6 +16,8 @@ mod determinism;
 mod lq_optimum;
 #[path = "sampo_core/nan_samples.rs"]
 mod nan_samples;
+#[path = "sampo_core/plugins.rs"]
+mod plugins;
 #[path = "sampo_core/properties.rs"]
 mod properties;
 #[path = "sampo_core/settings_errors.rs"]

@@ -38,6 +38,21 @@ impl SampleRng {
     pub fn from_seed_u64(seed: u64) -> Self {
         Self { state: seed }
     }
+
+    /// The next 64 random bits. The same as [`RngCore::next_u64`], without importing `rand`: a
+    /// plugin can draw with these plain methods whatever `rand` version it depends on (or
+    /// use [`sampo_core::rand`](crate::rand), the version this type implements `RngCore` for).
+    #[inline(always)]
+    pub fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(GOLDEN_GAMMA);
+        mix(self.state)
+    }
+
+    /// A uniform draw in `[0, 1)` from the top 53 bits (every multiple of `2^-53`).
+    #[inline]
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
 }
 
 impl SampleRng {
@@ -118,17 +133,16 @@ fn signed_unit(bits: u64) -> f64 {
 
 impl RngCore for SampleRng {
     fn next_u32(&mut self) -> u32 {
-        (self.next_u64() >> 32) as u32
+        (SampleRng::next_u64(self) >> 32) as u32
     }
 
     fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(GOLDEN_GAMMA);
-        mix(self.state)
+        SampleRng::next_u64(self)
     }
 
     fn fill_bytes(&mut self, dest: &mut [u8]) {
         for chunk in dest.chunks_mut(8) {
-            let bytes = self.next_u64().to_le_bytes();
+            let bytes = SampleRng::next_u64(self).to_le_bytes();
             chunk.copy_from_slice(&bytes[..chunk.len()]);
         }
     }

@@ -123,7 +123,7 @@ fn check<D: Dynamics>(
         initial_variance: c.initial_variance.clone(),
         min_variance: 1e-9,
     };
-    let policy: Box<dyn PolicyBox> = if c.full_covariance {
+    let policy: Box<dyn Policy> = if c.full_covariance {
         Box::new(FullGaussian::new(gaussian).unwrap())
     } else {
         Box::new(DiagonalGaussian::new(gaussian).unwrap())
@@ -186,41 +186,10 @@ fn check<D: Dynamics>(
     Ok(())
 }
 
-/// Object-safe stand-ins so one test body covers both policies and all weightings.
-trait PolicyBox: Policy {}
-impl<P: Policy> PolicyBox for P {}
+/// An object-safe stand-in so one test body covers all weightings (policies box directly:
+/// `Box<dyn Policy>` is a `Policy`).
 trait WeightingBox: Weighting {}
 impl<W: Weighting> WeightingBox for W {}
-
-impl Policy for Box<dyn PolicyBox> {
-    fn horizon(&self) -> usize {
-        (**self).horizon()
-    }
-    fn control_dim(&self) -> usize {
-        (**self).control_dim()
-    }
-    fn mean(&self) -> &[f64] {
-        (**self).mean()
-    }
-    fn set_mean(&mut self, mean: &[f64]) {
-        (**self).set_mean(mean);
-    }
-    fn sample(&self, rng: &mut sampo_core::SampleRng, out: &mut [f64]) {
-        (**self).sample(rng, out);
-    }
-    fn fit(&mut self, samples: &[f64], weights: &[f64]) -> sampo_core::FitReport {
-        (**self).fit(samples, weights)
-    }
-    fn shift(&mut self, tail: sampo_core::TailFill<'_>) {
-        (**self).shift(tail);
-    }
-    fn reset_covariance(&mut self) {
-        (**self).reset_covariance();
-    }
-    fn reset(&mut self) {
-        (**self).reset();
-    }
-}
 
 impl Weighting for Box<dyn WeightingBox> {
     fn validate(&self, samples: usize) -> sampo_core::Result<()> {

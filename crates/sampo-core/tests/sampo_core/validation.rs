@@ -335,8 +335,8 @@ impl Policy for Recording {
     fn mean(&self) -> &[f64] {
         self.inner.mean()
     }
-    fn set_mean(&mut self, mean: &[f64]) {
-        self.inner.set_mean(mean);
+    fn mean_mut(&mut self) -> &mut [f64] {
+        self.inner.mean_mut()
     }
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
         self.inner.sample(rng, out);

@@ -237,7 +237,6 @@ fn full_gaussian_shift_moves_the_covariance_blocks() {
 
 #[test]
 fn streams_are_reproducible_and_distinct() {
-    use rand::RngCore;
     let key = StreamKey {
         seed: 3,
         control_step: 4,
