@@ -45,7 +45,7 @@ use sampo_core::learned::{
 };
 use sampo_core::{
     BoxRate, ControllerSettings, Cost, CovarianceReset, Dynamics, Forecast, FullGaussian,
-    GaussianSettings, InputBounds, McEmSettings, Problem, RecedingHorizon, SafetyNet,
+    GaussianSettings, InputBounds, McEmSettings, Problem, RecedingHorizon, SafetyNet, Scratch,
     SigmoidRankElites, Status,
 };
 use sampo_trees::compiled::CompileSettings;
@@ -175,12 +175,13 @@ impl<R: Regressor> Dynamics for PlatformModel<R> {
         advance(state, control[0], b_now, dv);
     }
 
-    fn step_batch(
+    fn step_batch_with_scratch(
         &self,
         states: &mut [PlatformState],
         controls: &[f64],
         k: usize,
         forecast: &Forecast,
+        scratch: &mut Scratch,
     ) {
         let (b_now, a_now) = Self::exo(forecast, k);
         let (b_next, _) = Self::exo(forecast, k + 1);
@@ -200,8 +201,11 @@ impl<R: Regressor> Dynamics for PlatformModel<R> {
                     &mut rows[i * N_FEATURES..][..N_FEATURES],
                 );
             }
-            self.regressor
-                .predict_batch(&rows[..m * N_FEATURES], &mut out[..m]);
+            self.regressor.predict_batch_with_scratch(
+                &rows[..m * N_FEATURES],
+                &mut out[..m],
+                scratch,
+            );
             for ((s, &u), &dv) in chunk_states.iter_mut().zip(chunk_u).zip(&out[..m]) {
                 advance(s, u, b_now, dv);
             }

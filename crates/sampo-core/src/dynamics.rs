@@ -14,6 +14,7 @@
 //!   to make one model call per horizon step for a whole batch of samples.
 
 use crate::error::{Error, Result};
+use crate::scratch::Scratch;
 
 /// Exogenous inputs known over the prediction horizon: a `horizon x n_exo` matrix (row-major),
 /// row `k` holding the values for horizon step `k` (e.g. the forecast base rate).
@@ -185,6 +186,23 @@ pub trait Dynamics: Send + Sync {
             self.step(state, &control[..n_u], k, forecast);
         }
     }
+
+    /// [`Dynamics::step_batch`] with caller-owned scratch memory: the optimizer passes one
+    /// [`Scratch`] per batch (kept in its workspace), so a model that needs buffers for its
+    /// batched call (e.g. the feature rows of a learned model) finds them there without a lock
+    /// or an allocation. Same results as `step_batch`. The provided version ignores the scratch
+    /// and calls `step_batch`: a model without scratch needs no code for it.
+    fn step_batch_with_scratch(
+        &self,
+        states: &mut [Self::State],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        scratch: &mut Scratch,
+    ) {
+        let _ = scratch;
+        self.step_batch(states, controls, k, forecast);
+    }
 }
 
 impl<D: Dynamics + ?Sized> Dynamics for &D {
@@ -209,5 +227,15 @@ impl<D: Dynamics + ?Sized> Dynamics for &D {
         forecast: &Forecast,
     ) {
         (**self).step_batch(states, controls, k, forecast);
+    }
+    fn step_batch_with_scratch(
+        &self,
+        states: &mut [Self::State],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        scratch: &mut Scratch,
+    ) {
+        (**self).step_batch_with_scratch(states, controls, k, forecast, scratch);
     }
 }

@@ -86,6 +86,7 @@ pub mod policy;
 pub mod problem;
 pub mod receding;
 pub mod rng;
+pub mod scratch;
 pub mod weighting;
 
 /// The `rand` version [`SampleRng`] implements `RngCore` for, so a plugin can use `rand`'s
@@ -108,4 +109,5 @@ pub use receding::{
     ControllerSettings, CovarianceReset, RecedingHorizon, SafetyNet, StepReport, WarmStartTail,
 };
 pub use rng::{SampleRng, StreamKey};
+pub use scratch::Scratch;
 pub use weighting::{Exponential, SigmoidRankElites, UniformElites, Weighting};

@@ -10,7 +10,7 @@ use std::alloc::System;
 use sampo_core::learned::{
     LinearModel, NarxDynamics, NarxState, NonlinearFeature, Regressor, Residual, Signal, Target,
 };
-use sampo_core::{Dynamics, Forecast, learned::FeatureSpec};
+use sampo_core::{Dynamics, Forecast, Scratch, learned::FeatureSpec};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
 #[global_allocator]
@@ -61,19 +61,20 @@ fn rollouts_do_not_allocate_after_warm_up() {
         (0..=horizon).map(|k| k as f64 * 0.1).collect(),
     )
     .unwrap();
-    let rollout = |states: &mut [NarxState]| {
+    let mut scratch = Scratch::new();
+    let mut rollout = |states: &mut [NarxState]| {
         for state in states.iter_mut() {
             state.clone_from(&initial);
         }
         for k in 0..horizon {
             let u = &controls[k * samples..(k + 1) * samples];
-            narx.step_batch(states, u, k, &forecast);
+            narx.step_batch_with_scratch(states, u, k, &forecast, &mut scratch);
         }
         for state in states.iter_mut() {
             narx.step(state, &[0.3], 0, &forecast);
         }
     };
-    // Warm-up: the workspace pool grows once (which also shows the counter is live).
+    // Warm-up: the scratch buffers grow once (which also shows the counter is live).
     let warm_up = Region::new(GLOBAL);
     rollout(&mut states);
     assert!(warm_up.change().allocations > 0);

@@ -16,7 +16,7 @@ use sampo_core::learned::{
     FeatureMatrix, FeatureSpec, Learner, LinearParams, NarxDynamics, NarxState, Regressor,
     Residual, Signal, Target,
 };
-use sampo_core::{Dynamics, Forecast};
+use sampo_core::{Dynamics, Forecast, Scratch};
 use sampo_trees::compiled::CompileSettings;
 use sampo_trees::regressor::CompiledRegressor;
 use sampo_trees::train::GbdtParams;
@@ -51,16 +51,19 @@ fn rollout<R: Regressor>(
     states: &mut [NarxState],
     controls: &[f64],
     forecast: &Forecast,
+    scratch: &mut Scratch,
 ) -> f64 {
     for (s, i) in states.iter_mut().zip(initial) {
         s.clone_from(i);
     }
     for k in 0..HORIZON {
-        narx.step_batch(
+        // As the optimizer calls it: with the caller-owned scratch of the batch.
+        narx.step_batch_with_scratch(
             states,
             &controls[k * SAMPLES..(k + 1) * SAMPLES],
             k,
             forecast,
+            scratch,
         );
     }
     states[0].output()
@@ -116,16 +119,44 @@ fn bench(c: &mut Criterion) {
     )
     .unwrap();
     let mut states = initial.clone();
+    let mut scratch = Scratch::new();
 
     let mut group = c.benchmark_group("narx_rollout_50x6");
     group.bench_function("reference trees 64x256", |b| {
-        b.iter(|| rollout(&reference, &initial, &mut states, &controls, &forecast))
+        b.iter(|| {
+            rollout(
+                &reference,
+                &initial,
+                &mut states,
+                &controls,
+                &forecast,
+                &mut scratch,
+            )
+        })
     });
     group.bench_function("compiled trees 64x256", |b| {
-        b.iter(|| rollout(&fast, &initial, &mut states, &controls, &forecast))
+        b.iter(|| {
+            rollout(
+                &fast,
+                &initial,
+                &mut states,
+                &controls,
+                &forecast,
+                &mut scratch,
+            )
+        })
     });
     group.bench_function("linear + compiled 16-tree residual", |b| {
-        b.iter(|| rollout(&composite, &initial, &mut states, &controls, &forecast))
+        b.iter(|| {
+            rollout(
+                &composite,
+                &initial,
+                &mut states,
+                &controls,
+                &forecast,
+                &mut scratch,
+            )
+        })
     });
     group.finish();
 }

@@ -32,8 +32,7 @@
 //! }
 //! ```
 
-use std::sync::{Mutex, PoisonError};
-
+use sampo_core::Scratch;
 use sampo_core::learned::{FeatureMatrix, Learner, Regressor};
 
 use crate::compiled::{CompileError, CompileSettings, CompiledEnsemble, Workspace};
@@ -71,24 +70,15 @@ impl Learner for GbdtParams {
 /// A tree ensemble evaluated by its [`CompiledEnsemble`] for batches and by the reference
 /// evaluator for single rows (bit-identical either way).
 ///
-/// The compiled walk needs scratch memory; it comes from a small pool inside (one workspace per
-/// concurrently running batch), which grows during the first calls and is then reused, so
-/// batched predictions allocate nothing after warm-up.
-#[derive(Debug)]
+/// The compiled walk needs scratch memory (a [`Workspace`]): it lives in the caller's
+/// [`Scratch`] ([`Regressor::predict_batch_with_scratch`]; NARX dynamics inside the optimizer
+/// pass one per batch), grows during the first calls and is then reused, so batched predictions
+/// take no lock and allocate nothing after warm-up. [`Regressor::predict_batch`] without scratch
+/// makes a fresh workspace per call.
+#[derive(Clone, Debug)]
 pub struct CompiledRegressor {
     reference: TreeEnsemble,
     compiled: CompiledEnsemble,
-    workspaces: Mutex<Vec<Workspace>>,
-}
-
-impl Clone for CompiledRegressor {
-    fn clone(&self) -> Self {
-        Self {
-            reference: self.reference.clone(),
-            compiled: self.compiled.clone(),
-            workspaces: Mutex::new(Vec::new()),
-        }
-    }
 }
 
 impl CompiledRegressor {
@@ -98,7 +88,6 @@ impl CompiledRegressor {
         Ok(Self {
             reference: model,
             compiled,
-            workspaces: Mutex::new(Vec::new()),
         })
     }
 
@@ -123,6 +112,10 @@ impl Regressor for CompiledRegressor {
     }
 
     fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
+        self.predict_batch_with_scratch(rows, out, &mut Scratch::new());
+    }
+
+    fn predict_batch_with_scratch(&self, rows: &[f64], out: &mut [f64], scratch: &mut Scratch) {
         let n = self.num_features();
         // The compiled path wants exact shapes: evaluate the complete rows that fit both and set
         // the rest to NaN, as the trait's provided method does.
@@ -134,26 +127,13 @@ impl Regressor for CompiledRegressor {
         let (out, unfilled) = out.split_at_mut(count);
         unfilled.iter_mut().for_each(|o| *o = f64::NAN);
         let rows = &rows[..count * n];
-        let mut workspace = self
-            .workspaces
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .pop()
-            .unwrap_or_default();
-        if self
-            .compiled
-            .predict_batch(rows, out, &mut workspace)
-            .is_err()
-        {
+        let workspace: &mut Workspace = scratch.get();
+        if self.compiled.predict_batch(rows, out, workspace).is_err() {
             // Unreachable with the shapes above; the reference is always a correct answer.
             for (row, o) in rows.chunks_exact(n.max(1)).zip(out.iter_mut()) {
                 *o = self.reference.predict_row(row);
             }
         }
-        self.workspaces
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .push(workspace);
     }
 }
 

@@ -8,6 +8,7 @@
 
 use std::alloc::System;
 
+use sampo_core::Scratch;
 use sampo_core::learned::Regressor;
 use sampo_trees::compiled::{CompileSettings, CompiledEnsemble, Workspace};
 use sampo_trees::regressor::CompiledRegressor;
@@ -28,17 +29,18 @@ fn prediction_does_not_allocate_after_warm_up() {
         let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
         let regressor = CompiledRegressor::new(model, &CompileSettings::default()).unwrap();
         let mut ws = Workspace::new();
+        let mut scratch = Scratch::new();
         let mut out = vec![0.0; 300];
-        let run = |ws: &mut Workspace, out: &mut [f64]| {
+        let mut run = |ws: &mut Workspace, out: &mut [f64]| {
             for batch in BATCHES {
                 let input = &rows[..batch * features];
                 let out = &mut out[..batch];
                 compiled.predict_batch(input, out, ws).unwrap();
                 compiled.predict_batch_walk(input, out, ws).unwrap();
-                regressor.predict_batch(input, out);
+                regressor.predict_batch_with_scratch(input, out, &mut scratch);
             }
         };
-        // Warm-up: the workspaces grow (which also shows the counter is live).
+        // Warm-up: the workspace and the scratch grow (which also shows the counter is live).
         let warm_up = Region::new(GLOBAL);
         run(&mut ws, &mut out);
         assert!(warm_up.change().allocations > 0);

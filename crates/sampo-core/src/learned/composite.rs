@@ -6,6 +6,7 @@ use crate::learned::error::LearnedError;
 use crate::learned::features::FeatureMatrix;
 use crate::learned::linear::{LinearModel, LinearParams};
 use crate::learned::regressor::Regressor;
+use crate::scratch::Scratch;
 
 /// Something that fits a [`Regressor`] to rows and targets: parameters in, fitted model out.
 ///
@@ -190,5 +191,15 @@ impl<B: Regressor, R: Regressor> Regressor for Residual<B, R> {
     fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
         self.base.predict_batch(rows, out);
         self.residual.predict_batch_add(rows, out);
+    }
+
+    /// One scratch per part, so each keeps its own buffers.
+    fn predict_batch_with_scratch(&self, rows: &[f64], out: &mut [f64], scratch: &mut Scratch) {
+        let ((), parts) = scratch.parts::<()>(2);
+        let (base, residual) = parts.split_at_mut(1);
+        self.base
+            .predict_batch_with_scratch(rows, out, &mut base[0]);
+        self.residual
+            .predict_batch_add_with_scratch(rows, out, &mut residual[0]);
     }
 }

@@ -62,5 +62,5 @@ pub use features::{
     build_training_set,
 };
 pub use linear::{LinearModel, LinearParams, NonlinearFeature};
-pub use narx::{NarxDynamics, NarxState, NarxWorkspace};
+pub use narx::{NarxDynamics, NarxState};
 pub use regressor::Regressor;

@@ -11,18 +11,17 @@
 //! [`NarxDynamics::check_forecast`].
 //!
 //! # Batched step
-//! [`Dynamics::step_batch`] writes the feature rows of all samples into one buffer and makes a
-//! single [`Regressor::predict_batch`] call. The buffer comes from a small pool inside the model
-//! (one per concurrently running batch, so the optimizer's threads do not contend), which grows
-//! during the first calls and is reused afterwards: no allocation per step after warm-up.
-//! [`NarxDynamics::step_batch_with`] takes a caller-owned [`NarxWorkspace`] instead.
-
-use std::sync::{Mutex, PoisonError};
+//! [`Dynamics::step_batch_with_scratch`] writes the feature rows of all samples into one buffer
+//! and makes a single [`Regressor::predict_batch_with_scratch`] call. The buffers live in the
+//! caller's [`Scratch`] (the optimizer keeps one per batch), with a nested scratch for the
+//! regressor: no lock, and no allocation per step once they have grown. [`Dynamics::step_batch`]
+//! without scratch makes a fresh one per call (it allocates; fine outside hot loops).
 
 use crate::dynamics::{Dynamics, Forecast};
 use crate::learned::error::{LearnedError, LearnedResult};
 use crate::learned::features::{FeatureSpec, Recording, Signal, Target, check_finite_fields};
 use crate::learned::regressor::Regressor;
+use crate::scratch::Scratch;
 
 /// Where one feature comes from when stepping a [`NarxState`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,18 +105,12 @@ fn push_channels(buffer: &mut [f64], len: usize, values: impl Iterator<Item = f6
     }
 }
 
-/// Buffers for one batched step: the feature rows and the predictions.
-#[derive(Clone, Debug, Default)]
-pub struct NarxWorkspace {
+/// Buffers for one batched step, kept in the caller's [`Scratch`]: the feature rows and the
+/// predictions (they grow to the largest batch seen, then stay).
+#[derive(Debug, Default)]
+struct RowBuffers {
     rows: Vec<f64>,
     predictions: Vec<f64>,
-}
-
-impl NarxWorkspace {
-    /// An empty workspace (it grows to the largest batch seen, then stays).
-    pub fn new() -> Self {
-        Self::default()
-    }
 }
 
 /// A learned model `y(k+1) = f(features(k))` (or `y(k) + f(...)` for an increment target) as
@@ -141,7 +134,7 @@ impl NarxWorkspace {
 /// narx.step(&mut state, &[1.0], 0, &Forecast::none());
 /// assert!((state.output() - 1.0).abs() < 1e-12);
 /// ```
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct NarxDynamics<R> {
     spec: FeatureSpec,
     names: Vec<String>,
@@ -150,22 +143,6 @@ pub struct NarxDynamics<R> {
     input_len: usize,
     exogenous_len: usize,
     regressor: R,
-    workspaces: Mutex<Vec<NarxWorkspace>>,
-}
-
-impl<R: Clone> Clone for NarxDynamics<R> {
-    fn clone(&self) -> Self {
-        Self {
-            spec: self.spec.clone(),
-            names: self.names.clone(),
-            plan: self.plan.clone(),
-            output_len: self.output_len,
-            input_len: self.input_len,
-            exogenous_len: self.exogenous_len,
-            regressor: self.regressor.clone(),
-            workspaces: Mutex::new(Vec::new()),
-        }
-    }
 }
 
 fn past_len(signals: &[Signal]) -> usize {
@@ -224,7 +201,6 @@ impl<R: Regressor> NarxDynamics<R> {
             input_len,
             exogenous_len,
             regressor,
-            workspaces: Mutex::new(Vec::new()),
         })
     }
 
@@ -458,15 +434,15 @@ impl<R: Regressor> NarxDynamics<R> {
         push_channels(&mut state.exogenous, self.exogenous_len, exogenous);
     }
 
-    /// [`Dynamics::step_batch`] with a caller-owned workspace: one `predict_batch` call for all
-    /// samples.
-    pub fn step_batch_with(
+    /// The batched step on the buffers in `scratch`: one `predict_batch_with_scratch` call for
+    /// all samples.
+    fn step_batch_in(
         &self,
         states: &mut [NarxState],
         controls: &[f64],
         k: usize,
         forecast: &Forecast,
-        workspace: &mut NarxWorkspace,
+        scratch: &mut Scratch,
     ) {
         let m = states.len();
         if m == 0 {
@@ -476,18 +452,20 @@ impl<R: Regressor> NarxDynamics<R> {
         let n_u = self.spec.num_inputs();
         let nan_control = [f64::NAN; 1];
         let control = |s: usize| controls.get(s * n_u..(s + 1) * n_u).unwrap_or(&nan_control);
-        if workspace.rows.len() < m * n {
-            workspace.rows.resize(m * n, 0.0);
+        let (buffers, parts) = scratch.parts::<RowBuffers>(1);
+        if buffers.rows.len() < m * n {
+            buffers.rows.resize(m * n, 0.0);
         }
-        if workspace.predictions.len() < m {
-            workspace.predictions.resize(m, 0.0);
+        if buffers.predictions.len() < m {
+            buffers.predictions.resize(m, 0.0);
         }
-        let rows = &mut workspace.rows[..m * n];
-        let predictions = &mut workspace.predictions[..m];
+        let rows = &mut buffers.rows[..m * n];
+        let predictions = &mut buffers.predictions[..m];
         for (s, (state, row)) in states.iter().zip(rows.chunks_exact_mut(n)).enumerate() {
             self.write_features(state, control(s), k, forecast, row);
         }
-        self.regressor.predict_batch(rows, predictions);
+        self.regressor
+            .predict_batch_with_scratch(rows, predictions, &mut parts[0]);
         for (s, (state, &p)) in states.iter_mut().zip(predictions.iter()).enumerate() {
             self.apply(state, control(s), k, forecast, p);
         }
@@ -541,6 +519,8 @@ impl<R: Regressor> Dynamics for NarxDynamics<R> {
         }
     }
 
+    /// One batched call with a fresh scratch (it allocates; the optimizer calls
+    /// [`step_batch_with_scratch`](Dynamics::step_batch_with_scratch) instead).
     fn step_batch(
         &self,
         states: &mut [NarxState],
@@ -548,16 +528,17 @@ impl<R: Regressor> Dynamics for NarxDynamics<R> {
         k: usize,
         forecast: &Forecast,
     ) {
-        let mut workspace = self
-            .workspaces
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .pop()
-            .unwrap_or_default();
-        self.step_batch_with(states, controls, k, forecast, &mut workspace);
-        self.workspaces
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .push(workspace);
+        self.step_batch_in(states, controls, k, forecast, &mut Scratch::new());
+    }
+
+    fn step_batch_with_scratch(
+        &self,
+        states: &mut [NarxState],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        scratch: &mut Scratch,
+    ) {
+        self.step_batch_in(states, controls, k, forecast, scratch);
     }
 }

@@ -1,5 +1,7 @@
 //! The [`Regressor`] trait: a fitted model mapping a feature row to one number.
 
+use crate::scratch::Scratch;
+
 /// Rows per chunk in the provided [`Regressor::predict_batch_add`] (a stack buffer, so that
 /// accumulating never allocates).
 const ADD_CHUNK: usize = 64;
@@ -10,6 +12,12 @@ const ADD_CHUNK: usize = 64;
 ///
 /// Object-safe (`Box<dyn Regressor>`, `&dyn Regressor` work) and `Send + Sync`, so one model can
 /// be shared by all threads of the optimizer.
+///
+/// # Scratch
+/// A model whose batched evaluation needs scratch memory (the compiled tree ensembles) overrides
+/// [`predict_batch_with_scratch`](Regressor::predict_batch_with_scratch) and keeps its buffers in
+/// the caller's [`Scratch`]: the hot path (NARX dynamics inside the optimizer) passes one per
+/// batch, so it neither locks nor allocates. Models without scratch need no code for it.
 ///
 /// # Contract for implementations
 /// [`predict_batch`](Regressor::predict_batch) must give every row exactly (bit for bit) the value
@@ -65,13 +73,28 @@ pub trait Regressor: Send + Sync {
         out[filled..].iter_mut().for_each(|o| *o = f64::NAN);
     }
 
+    /// [`predict_batch`](Regressor::predict_batch) with caller-owned scratch memory (see
+    /// [`Scratch`]); the same predictions. The provided version ignores the scratch.
+    fn predict_batch_with_scratch(&self, rows: &[f64], out: &mut [f64], scratch: &mut Scratch) {
+        let _ = scratch;
+        self.predict_batch(rows, out);
+    }
+
     /// Adds the predictions to `out`: `out[i] += f(row_i)`, with the same layout as
-    /// [`predict_batch`](Regressor::predict_batch).
-    ///
-    /// The provided version evaluates chunks of rows with `predict_batch` into a stack buffer and
-    /// adds them, so it uses an overridden batched path and never allocates. Each `out[i]` gets
-    /// exactly `out[i] + predict_row(row_i)`.
+    /// [`predict_batch`](Regressor::predict_batch). The provided version calls
+    /// [`predict_batch_add_with_scratch`](Regressor::predict_batch_add_with_scratch) with an
+    /// empty scratch.
     fn predict_batch_add(&self, rows: &[f64], out: &mut [f64]) {
+        self.predict_batch_add_with_scratch(rows, out, &mut Scratch::new());
+    }
+
+    /// [`predict_batch_add`](Regressor::predict_batch_add) with caller-owned scratch memory.
+    ///
+    /// The provided version evaluates chunks of rows with
+    /// [`predict_batch_with_scratch`](Regressor::predict_batch_with_scratch) into a stack buffer
+    /// and adds them, so it uses an overridden batched path and allocates nothing of its own.
+    /// Each `out[i]` gets exactly `out[i] + predict_row(row_i)`.
+    fn predict_batch_add_with_scratch(&self, rows: &[f64], out: &mut [f64], scratch: &mut Scratch) {
         let n = self.num_features();
         let mut buffer = [0.0; ADD_CHUNK];
         let rows_available = rows.len().checked_div(n).unwrap_or(out.len());
@@ -80,7 +103,7 @@ pub trait Regressor: Send + Sync {
         while start < total {
             let len = (total - start).min(ADD_CHUNK);
             let chunk = &mut buffer[..len];
-            self.predict_batch(&rows[start * n..(start + len) * n], chunk);
+            self.predict_batch_with_scratch(&rows[start * n..(start + len) * n], chunk, scratch);
             for (o, p) in out[start..start + len].iter_mut().zip(chunk.iter()) {
                 *o += *p;
             }
@@ -89,47 +112,35 @@ pub trait Regressor: Send + Sync {
     }
 }
 
-impl<R: Regressor + ?Sized> Regressor for &R {
-    fn num_features(&self) -> usize {
-        (**self).num_features()
-    }
-    fn predict_row(&self, row: &[f64]) -> f64 {
-        (**self).predict_row(row)
-    }
-    fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
-        (**self).predict_batch(rows, out);
-    }
-    fn predict_batch_add(&self, rows: &[f64], out: &mut [f64]) {
-        (**self).predict_batch_add(rows, out);
-    }
+/// Forwards every method (overridden batched paths included).
+macro_rules! forward_regressor {
+    ($($target:ty),*) => {$(
+        impl<R: Regressor + ?Sized> Regressor for $target {
+            fn num_features(&self) -> usize {
+                (**self).num_features()
+            }
+            fn predict_row(&self, row: &[f64]) -> f64 {
+                (**self).predict_row(row)
+            }
+            fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
+                (**self).predict_batch(rows, out);
+            }
+            fn predict_batch_with_scratch(&self, rows: &[f64], out: &mut [f64], scratch: &mut Scratch) {
+                (**self).predict_batch_with_scratch(rows, out, scratch);
+            }
+            fn predict_batch_add(&self, rows: &[f64], out: &mut [f64]) {
+                (**self).predict_batch_add(rows, out);
+            }
+            fn predict_batch_add_with_scratch(
+                &self,
+                rows: &[f64],
+                out: &mut [f64],
+                scratch: &mut Scratch,
+            ) {
+                (**self).predict_batch_add_with_scratch(rows, out, scratch);
+            }
+        }
+    )*};
 }
 
-impl<R: Regressor + ?Sized> Regressor for Box<R> {
-    fn num_features(&self) -> usize {
-        (**self).num_features()
-    }
-    fn predict_row(&self, row: &[f64]) -> f64 {
-        (**self).predict_row(row)
-    }
-    fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
-        (**self).predict_batch(rows, out);
-    }
-    fn predict_batch_add(&self, rows: &[f64], out: &mut [f64]) {
-        (**self).predict_batch_add(rows, out);
-    }
-}
-
-impl<R: Regressor + ?Sized> Regressor for std::sync::Arc<R> {
-    fn num_features(&self) -> usize {
-        (**self).num_features()
-    }
-    fn predict_row(&self, row: &[f64]) -> f64 {
-        (**self).predict_row(row)
-    }
-    fn predict_batch(&self, rows: &[f64], out: &mut [f64]) {
-        (**self).predict_batch(rows, out);
-    }
-    fn predict_batch_add(&self, rows: &[f64], out: &mut [f64]) {
-        (**self).predict_batch_add(rows, out);
-    }
-}
+forward_regressor!(&R, Box<R>, std::sync::Arc<R>);

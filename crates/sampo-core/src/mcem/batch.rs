@@ -7,6 +7,7 @@ use crate::dynamics::Dynamics;
 use crate::policy::Policy;
 use crate::problem::{Problem, StepInput};
 use crate::rng::{SampleRng, StreamKey};
+use crate::scratch::Scratch;
 
 use super::workspace::McEmWorkspace;
 
@@ -28,6 +29,7 @@ struct BatchSlices<'a, S> {
     costs: &'a mut [f64],
     constraint_values: &'a mut [f64],
     controls: &'a mut [f64],
+    scratch: &'a mut Scratch,
     n_c: usize,
 }
 
@@ -84,7 +86,7 @@ where
             }
             self.problem
                 .dynamics
-                .step_batch(b.states, controls, k, forecast);
+                .step_batch_with_scratch(b.states, controls, k, forecast, b.scratch);
             for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
                 if !self.problem.dynamics.state_is_finite(state) {
                     // NaN stays NaN through the stage costs: the sample gets no weight.
@@ -137,9 +139,10 @@ pub(super) fn evaluate_all<D, C, K, P>(
             .zip(ws.costs.par_chunks_mut(batch_size))
             .zip(ws.constraint_values.par_chunks_mut(batch_size * c_stride))
             .zip(ws.controls.par_chunks_mut(batch_size * n_u))
+            .zip(ws.scratch.par_iter_mut())
             .enumerate()
             .for_each(
-                |(b, ((((samples, states), costs), constraint_values), controls))| {
+                |(b, (((((samples, states), costs), constraint_values), controls), scratch))| {
                     context.run(BatchSlices {
                         first_sample: b * batch_size,
                         samples,
@@ -147,6 +150,7 @@ pub(super) fn evaluate_all<D, C, K, P>(
                         costs,
                         constraint_values,
                         controls,
+                        scratch,
                         n_c,
                     });
                 },
@@ -159,8 +163,11 @@ pub(super) fn evaluate_all<D, C, K, P>(
         .zip(ws.states.chunks_mut(batch_size))
         .zip(ws.costs.chunks_mut(batch_size))
         .zip(ws.constraint_values.chunks_mut(batch_size * c_stride))
-        .zip(ws.controls.chunks_mut(batch_size * n_u));
-    for (b, ((((samples, states), costs), constraint_values), controls)) in chunks.enumerate() {
+        .zip(ws.controls.chunks_mut(batch_size * n_u))
+        .zip(ws.scratch.iter_mut());
+    for (b, (((((samples, states), costs), constraint_values), controls), scratch)) in
+        chunks.enumerate()
+    {
         context.run(BatchSlices {
             first_sample: b * batch_size,
             samples,
@@ -168,6 +175,7 @@ pub(super) fn evaluate_all<D, C, K, P>(
             costs,
             constraint_values,
             controls,
+            scratch,
             n_c,
         });
     }

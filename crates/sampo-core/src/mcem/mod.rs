@@ -14,8 +14,9 @@
 //! reduction (sorting, weights, fit, dual step) runs sequentially in sample order. Results are
 //! therefore bit-identical with or without the `parallel` feature and for any thread count.
 //! Samples are processed in batches of [`McEmSettings::batch_size`]: one
-//! [`Dynamics::step_batch`] and one [`Cost::add_stage_batch`] call per horizon step and batch,
-//! and one rayon task per batch (with a single batch no rayon task is spawned at all).
+//! [`Dynamics::step_batch_with_scratch`] and one [`Cost::add_stage_batch`] call per horizon step
+//! and batch, and one rayon task per batch (with a single batch no rayon task is spawned at all).
+//! The workspace keeps one [`Scratch`](crate::Scratch) per batch for the model's buffers.
 //!
 //! # Allocation
 //! The workspace grows to the problem's size on the first call and is reused afterwards: later

@@ -81,7 +81,8 @@ impl<W: Weighting> McEm<W> {
         if let Some(previous) = input.previous_input {
             check("previous_input", n_u, previous.len())?;
         }
-        workspace.prepare(m, d, n_u, n_c, input.state);
+        let batches = m.div_ceil(self.settings.batch_size);
+        workspace.prepare(m, d, n_u, n_c, batches, input.state);
 
         let mut outcome = Outcome::not_run(Status::MaxIterations);
         let mut longest = Duration::ZERO;

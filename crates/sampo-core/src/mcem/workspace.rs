@@ -1,7 +1,8 @@
 //! [`McEmWorkspace`]: the optimizer's buffers, owned by the caller and reused across calls.
 
+use crate::scratch::Scratch;
 #[cfg(doc)]
-use crate::constraint::Constraint;
+use crate::{constraint::Constraint, dynamics::Dynamics};
 
 /// Buffers of the optimizer, owned by the caller and reused across calls.
 #[derive(Clone, Debug, Default)]
@@ -17,6 +18,8 @@ pub struct McEmWorkspace<S> {
     pub(super) sorted_weights: Vec<f64>,
     pub(super) weights: Vec<f64>,
     pub(super) violating: Vec<bool>,
+    /// One model scratch per batch ([`Dynamics::step_batch_with_scratch`]).
+    pub(super) scratch: Vec<Scratch>,
 }
 
 impl<S: Clone> McEmWorkspace<S> {
@@ -33,6 +36,7 @@ impl<S: Clone> McEmWorkspace<S> {
             sorted_weights: Vec::new(),
             weights: Vec::new(),
             violating: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 
@@ -59,7 +63,15 @@ impl<S: Clone> McEmWorkspace<S> {
         &self.weights
     }
 
-    pub(super) fn prepare(&mut self, m: usize, d: usize, n_u: usize, n_c: usize, x0: &S) {
+    pub(super) fn prepare(
+        &mut self,
+        m: usize,
+        d: usize,
+        n_u: usize,
+        n_c: usize,
+        batches: usize,
+        x0: &S,
+    ) {
         resize(&mut self.samples, m * d);
         resize(&mut self.costs, m);
         resize(&mut self.constraint_values, m * n_c.max(1));
@@ -72,6 +84,9 @@ impl<S: Clone> McEmWorkspace<S> {
         }
         if self.order.len() != m {
             self.order.resize(m, 0);
+        }
+        if self.scratch.len() != batches {
+            self.scratch.resize_with(batches, Scratch::new);
         }
         if self.states.len() != m {
             self.states.resize(m, x0.clone());

@@ -5,10 +5,10 @@ use proptest::prelude::*;
 use rand::Rng;
 use sampo_core::SampleRng;
 use sampo_core::learned::{
-    FeatureSpec, LinearModel, LinearParams, NarxDynamics, NarxState, NarxWorkspace,
-    NonlinearFeature, Recording, Regressor, Residual, Signal, Target, build_training_set,
+    FeatureSpec, LinearModel, LinearParams, NarxDynamics, NarxState, NonlinearFeature, Recording,
+    Regressor, Residual, Signal, Target, build_training_set,
 };
-use sampo_core::{Dynamics, Forecast};
+use sampo_core::{Dynamics, Forecast, Scratch};
 
 use super::common::{Bins, rng, staircase};
 
@@ -210,10 +210,10 @@ proptest! {
 
         let split = split.min(samples);
         let mut halves = states.clone();
-        let mut workspace = NarxWorkspace::new();
+        let mut scratch = Scratch::new();
         let (a, b) = halves.split_at_mut(split);
-        narx.step_batch_with(a, &controls[..2 * split], k, &forecast, &mut workspace);
-        narx.step_batch_with(b, &controls[2 * split..], k, &forecast, &mut workspace);
+        narx.step_batch_with_scratch(a, &controls[..2 * split], k, &forecast, &mut scratch);
+        narx.step_batch_with_scratch(b, &controls[2 * split..], k, &forecast, &mut scratch);
         prop_assert_eq!(&halves, &single);
 
         let mut through_trait = states.clone();
