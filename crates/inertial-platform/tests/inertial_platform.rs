@@ -1,10 +1,13 @@
 //! Integration tests of `inertial-platform` (one binary; modules by topic).
 
 mod inertial_platform {
+    // The command line's tests run the binary, which needs both features.
+    #[cfg(all(feature = "cli", feature = "plots"))]
     mod cli;
     pub mod common;
     mod controllers;
     mod golden;
+    mod measurement;
     mod noise;
     mod params;
     mod reference;
