@@ -2,6 +2,8 @@
 
 use std::sync::Arc;
 
+use crate::setting::InvalidSetting;
+
 /// Everything that can be wrong with settings or data handed to sampo-core.
 ///
 /// Running out of iterations or time is not an error: it is a status in the step
@@ -15,24 +17,6 @@ pub enum Error {
     /// The control dimension `n_u` must be at least 1.
     #[error("the control dimension must be at least 1")]
     ZeroControlDim,
-    /// `samples` (M_s) must be at least 2.
-    #[error("samples must be at least 2, got {samples}")]
-    TooFewSamples {
-        /// The value given.
-        samples: usize,
-    },
-    /// `samples` must fit the 32-bit sample index of the random streams.
-    #[error("samples must be at most 2^32 - 1, got {samples}")]
-    TooManySamples {
-        /// The value given.
-        samples: usize,
-    },
-    /// `iterations` (M_I) must be at least 1.
-    #[error("iterations must be at least 1")]
-    ZeroIterations,
-    /// `batch_size` must be at least 1.
-    #[error("batch_size must be at least 1")]
-    ZeroBatchSize,
     /// The elite fraction `alpha` must lie in (0, 1].
     #[error("alpha must lie in (0, 1], got {alpha}")]
     InvalidEliteFraction {
@@ -59,20 +43,6 @@ pub enum Error {
     InvalidLambda {
         /// The value given.
         lambda: f64,
-    },
-    /// An initial variance must be finite and `> 0`.
-    #[error("initial_variance[{index}] must be finite and > 0, got {value}")]
-    NonPositiveVariance {
-        /// Input index.
-        index: usize,
-        /// The value given.
-        value: f64,
-    },
-    /// `min_variance` must be finite and `> 0`.
-    #[error("min_variance must be finite and > 0, got {value}")]
-    InvalidMinVariance {
-        /// The value given.
-        value: f64,
     },
     /// A bound is not finite.
     #[error("bounds[{index}] must be finite, got [{lower}, {upper}]")]
@@ -182,12 +152,9 @@ pub enum Error {
         /// The value given.
         value: f64,
     },
-    /// The cost threshold must not be NaN.
-    #[error("cost_threshold must not be NaN")]
-    NanCostThreshold,
-    /// The deadline must be positive.
-    #[error("the deadline must be positive")]
-    ZeroDeadline,
+    /// A setting breaks its rule (field, value, rule; see [`InvalidSetting`]).
+    #[error(transparent)]
+    InvalidSetting(#[from] InvalidSetting),
     /// A plugin (your [`Weighting`](crate::Weighting), policy, model, ...) rejected its own
     /// settings with its own error; build it with [`Error::plugin`] and get it back with
     /// [`PluginError::downcast_ref`].
@@ -237,6 +204,15 @@ impl PartialEq for PluginError {
 }
 
 impl Error {
+    /// The same error one level down, for nested settings: an [`Error::InvalidSetting`]'s field
+    /// becomes `parent.field`; other errors are returned as they are.
+    pub fn within(self, parent: &'static str) -> Self {
+        match self {
+            Error::InvalidSetting(e) => Error::InvalidSetting(e.within(parent)),
+            other => other,
+        }
+    }
+
     /// A plugin's own error (any `std::error::Error`, or a message), named after the plugin:
     /// what a [`Weighting::validate`](crate::Weighting::validate) of your own returns for a rule
     /// of its own.

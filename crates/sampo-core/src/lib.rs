@@ -87,6 +87,7 @@ pub mod problem;
 pub mod receding;
 pub mod rng;
 pub mod scratch;
+pub mod setting;
 pub mod weighting;
 
 /// The `rand` version [`SampleRng`] implements `RngCore` for, so a plugin can use `rand`'s
@@ -110,4 +111,5 @@ pub use receding::{
 };
 pub use rng::{SampleRng, StreamKey};
 pub use scratch::Scratch;
+pub use setting::{InvalidSetting, SettingValue};
 pub use weighting::{Exponential, SigmoidRankElites, UniformElites, Weighting};

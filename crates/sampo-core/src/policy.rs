@@ -8,6 +8,7 @@
 
 use crate::error::{Error, Result};
 use crate::rng::SampleRng;
+use crate::setting::check;
 
 /// How the tail of a shifted mean is filled (warm start for the next control step).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -287,21 +288,8 @@ impl GaussianSettings {
                 index,
             });
         }
-        if let Some(index) = self
-            .initial_variance
-            .iter()
-            .position(|v| !(v.is_finite() && *v > 0.0))
-        {
-            return Err(Error::NonPositiveVariance {
-                index,
-                value: self.initial_variance[index],
-            });
-        }
-        if !(self.min_variance.is_finite() && self.min_variance > 0.0) {
-            return Err(Error::InvalidMinVariance {
-                value: self.min_variance,
-            });
-        }
+        check::each_positive("initial_variance", &self.initial_variance)?;
+        check::positive("min_variance", self.min_variance)?;
         Ok(())
     }
 

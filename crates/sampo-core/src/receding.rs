@@ -18,6 +18,7 @@ use crate::error::{Error, Result};
 use crate::mcem::{McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Status};
 use crate::policy::{Policy, TailFill};
 use crate::problem::{Problem, StepInput};
+use crate::setting::check;
 use crate::weighting::Weighting;
 
 /// How the last step of the shifted mean is filled at a warm start.
@@ -65,10 +66,17 @@ pub struct ControllerSettings {
 impl ControllerSettings {
     /// Checks every field; one error per violated field.
     pub fn validate(&self) -> Result<()> {
-        self.optimizer.validate()?;
-        self.dual.validate()?;
-        if self.deadline == Some(Duration::ZERO) {
-            return Err(Error::ZeroDeadline);
+        self.optimizer
+            .validate()
+            .map_err(|e| e.within("optimizer"))?;
+        self.dual.validate().map_err(|e| e.within("dual"))?;
+        if let Some(deadline) = self.deadline {
+            check::rule(
+                "deadline",
+                deadline,
+                !deadline.is_zero(),
+                "must be positive",
+            )?;
         }
         Ok(())
     }

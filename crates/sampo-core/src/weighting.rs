@@ -3,6 +3,7 @@
 //! [`Exponential`] (MPPI / path integral).
 
 use crate::error::{Error, Result};
+use crate::setting::InvalidSetting;
 
 /// Turns the finite sample costs, sorted ascending, into non-negative weights.
 pub trait Weighting: Send + Sync {
@@ -165,7 +166,7 @@ impl Default for Exponential {
 impl Weighting for Exponential {
     fn validate(&self, samples: usize) -> Result<()> {
         if samples < 2 {
-            return Err(Error::TooFewSamples { samples });
+            return Err(InvalidSetting::new("samples", samples, "must be at least 2").into());
         }
         if !(self.lambda.is_finite() && self.lambda > 0.0) {
             return Err(Error::InvalidLambda {

@@ -240,7 +240,7 @@ mod tests {
         };
         assert!(matches!(
             bad.learn(&x, &data(50, false).1),
-            Err(TrainError::InvalidParameter { .. })
+            Err(TrainError::InvalidSetting(_))
         ));
     }
 

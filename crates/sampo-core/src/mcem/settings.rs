@@ -1,6 +1,7 @@
 //! [`McEmSettings`]: the optimizer's settings, with documented defaults and `validate`.
 
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::setting::check;
 #[cfg(doc)]
 use crate::{constraint::Constraint, dynamics::Dynamics};
 
@@ -41,25 +42,16 @@ impl Default for McEmSettings {
 impl McEmSettings {
     /// Checks every field; one error per violated field.
     pub fn validate(&self) -> Result<()> {
-        if self.samples < 2 {
-            return Err(Error::TooFewSamples {
-                samples: self.samples,
-            });
-        }
-        if self.samples > u32::MAX as usize {
-            return Err(Error::TooManySamples {
-                samples: self.samples,
-            });
-        }
-        if self.iterations == 0 {
-            return Err(Error::ZeroIterations);
-        }
-        if self.cost_threshold.is_nan() {
-            return Err(Error::NanCostThreshold);
-        }
-        if self.batch_size == 0 {
-            return Err(Error::ZeroBatchSize);
-        }
+        check::at_least("samples", self.samples, 2, "must be at least 2")?;
+        check::at_most(
+            "samples",
+            self.samples,
+            u32::MAX as usize,
+            "must be at most 2^32 - 1 (the random streams' sample index)",
+        )?;
+        check::at_least("iterations", self.iterations, 1, "must be at least 1")?;
+        check::not_nan("cost_threshold", self.cost_threshold)?;
+        check::at_least("batch_size", self.batch_size, 1, "must be at least 1")?;
         Ok(())
     }
 }

@@ -7,8 +7,14 @@ use sampo_core::{
     GaussianSettings, InputBounds, McEm, McEmSettings, Problem, QuadraticTracking, RecedingHorizon,
     SafetyNet, SigmoidRankElites, StepSchedule, Unconstrained, UniformElites, Weighting,
 };
+use sampo_core::{InvalidSetting, SettingValue};
 
 use super::common::Integrator;
+
+/// `field = value` breaks `rule`, as sampo-core reports it.
+fn invalid(field: &'static str, value: impl Into<SettingValue>, rule: &'static str) -> Error {
+    InvalidSetting::new(field, value, rule).into()
+}
 
 fn y(x: &f64, out: &mut [f64]) {
     out[0] = *x;
@@ -21,40 +27,68 @@ fn optimizer_settings() {
     let cases = [
         (
             McEmSettings { samples: 1, ..ok },
-            Error::TooFewSamples { samples: 1 },
+            invalid("samples", 1usize, "must be at least 2"),
         ),
         (
             McEmSettings {
                 iterations: 0,
                 ..ok
             },
-            Error::ZeroIterations,
+            invalid("iterations", 0usize, "must be at least 1"),
         ),
         (
             McEmSettings {
                 batch_size: 0,
                 ..ok
             },
-            Error::ZeroBatchSize,
+            invalid("batch_size", 0usize, "must be at least 1"),
         ),
         (
             McEmSettings {
                 cost_threshold: f64::NAN,
                 ..ok
             },
-            Error::NanCostThreshold,
+            invalid("cost_threshold", f64::NAN, "must not be NaN"),
         ),
     ];
     for (settings, error) in cases {
-        assert_eq!(settings.validate(), Err(error.clone()));
+        let Err(Error::InvalidSetting(found)) = settings.validate() else {
+            panic!("{settings:?} is not an invalid setting");
+        };
+        let Error::InvalidSetting(expected) = &error else {
+            unreachable!()
+        };
+        // NaN != NaN: compare the field, the rule and the value's text.
         assert_eq!(
-            McEm::new(settings, SigmoidRankElites::default()).err(),
-            Some(error)
+            (found.field(), found.rule, found.value.to_string()),
+            (expected.field(), expected.rule, expected.value.to_string())
         );
+        assert_eq!(
+            McEm::new(settings, SigmoidRankElites::default())
+                .err()
+                .map(|e| e.to_string()),
+            Some(error.to_string())
+        );
+        // Nested in the controller's settings, the field names its parent.
+        let nested = ControllerSettings {
+            optimizer: settings,
+            ..ControllerSettings::default()
+        };
+        let Err(Error::InvalidSetting(nested)) = nested.validate() else {
+            panic!("not an invalid setting");
+        };
+        assert_eq!(nested.field(), format!("optimizer.{}", expected.field()));
     }
     if let Some(samples) = (u32::MAX as usize).checked_add(1) {
         let settings = McEmSettings { samples, ..ok };
-        assert_eq!(settings.validate(), Err(Error::TooManySamples { samples }));
+        assert_eq!(
+            settings.validate(),
+            Err(invalid(
+                "samples",
+                samples,
+                "must be at most 2^32 - 1 (the random streams' sample index)"
+            ))
+        );
     }
 }
 
@@ -101,7 +135,7 @@ fn weighting_parameters() {
     }
     assert_eq!(
         Exponential { lambda: 1.0 }.validate(1),
-        Err(Error::TooFewSamples { samples: 1 })
+        Err(invalid("samples", 1usize, "must be at least 2"))
     );
     // The weighting is validated against the optimizer's sample count.
     let settings = McEmSettings {
@@ -183,27 +217,21 @@ fn policy_settings() {
                 initial_variance: vec![0.0],
                 ..ok.clone()
             },
-            Error::NonPositiveVariance {
-                index: 0,
-                value: 0.0,
-            },
+            InvalidSetting::element("initial_variance", 0, 0.0, "must be finite and > 0").into(),
         ),
         (
             GaussianSettings {
                 initial_variance: vec![-1.0],
                 ..ok.clone()
             },
-            Error::NonPositiveVariance {
-                index: 0,
-                value: -1.0,
-            },
+            InvalidSetting::element("initial_variance", 0, -1.0, "must be finite and > 0").into(),
         ),
         (
             GaussianSettings {
                 min_variance: 0.0,
                 ..ok.clone()
             },
-            Error::InvalidMinVariance { value: 0.0 },
+            invalid("min_variance", 0.0, "must be finite and > 0"),
         ),
     ];
     for (settings, error) in cases {
@@ -414,7 +442,12 @@ fn dual_and_controller_settings() {
         deadline: Some(Duration::ZERO),
         ..ControllerSettings::default()
     };
-    assert_eq!(settings.validate(), Err(Error::ZeroDeadline));
+    let error = settings.validate().unwrap_err();
+    assert_eq!(
+        error,
+        invalid("deadline", Duration::ZERO, "must be positive")
+    );
+    assert_eq!(error.to_string(), "deadline = 0: must be positive");
 }
 
 #[test]
@@ -472,6 +505,6 @@ fn controller_checks_dimensions_and_settings_on_construction() {
     };
     assert_eq!(
         build(1, 1, settings),
-        Err(Error::TooFewSamples { samples: 1 })
+        Err(invalid("samples", 1usize, "must be at least 2").within("optimizer"))
     );
 }

@@ -4,16 +4,10 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum TrainError {
-    /// A training parameter is out of its allowed range.
-    #[error("invalid parameter `{field}` = {value}: {requirement}")]
-    InvalidParameter {
-        /// The field of [`GbdtParams`](super::GbdtParams) that is wrong.
-        field: &'static str,
-        /// The offending value, as text.
-        value: String,
-        /// What the value must satisfy.
-        requirement: &'static str,
-    },
+    /// A field of [`GbdtParams`](super::GbdtParams) is out of its allowed range: the shared
+    /// shape of sampo-core (field, value, rule).
+    #[error("invalid parameter {0}")]
+    InvalidSetting(#[from] sampo_core::InvalidSetting),
     /// The dataset has no rows.
     #[error("the dataset has no rows")]
     NoRows,

@@ -1,6 +1,7 @@
 //! Training parameters: [`GbdtParams`] with LightGBM's defaults and the paper's preset.
 
 use super::error::{Result, TrainError};
+use sampo_core::{InvalidSetting, SettingValue};
 
 /// Parameters of gradient-boosted regression trees (L2 loss), named and defaulted like LightGBM's.
 ///
@@ -89,12 +90,12 @@ impl GbdtParams {
 
     /// Check every field; the error names the first field out of range.
     pub fn validate(&self) -> Result<()> {
-        fn bad(field: &'static str, value: impl ToString, requirement: &'static str) -> TrainError {
-            TrainError::InvalidParameter {
-                field,
-                value: value.to_string(),
-                requirement,
-            }
+        fn bad(
+            field: &'static str,
+            value: impl Into<SettingValue>,
+            rule: &'static str,
+        ) -> TrainError {
+            InvalidSetting::new(field, value, rule).into()
         }
         if !(2..=65_535).contains(&self.max_bin) {
             return Err(bad("max_bin", self.max_bin, "must be in 2..=65535"));
@@ -109,7 +110,11 @@ impl GbdtParams {
             return Err(bad("num_leaves", self.num_leaves, "must be in 2..=131072"));
         }
         if self.max_depth == Some(0) {
-            return Err(bad("max_depth", 0, "must be at least 1 (None = unlimited)"));
+            return Err(bad(
+                "max_depth",
+                0usize,
+                "must be at least 1 (None = unlimited)",
+            ));
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return Err(bad(

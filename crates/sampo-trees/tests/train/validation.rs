@@ -4,8 +4,12 @@ use sampo_trees::train::{Dataset, GbdtParams, TrainError};
 
 fn field_of(result: Result<(), TrainError>) -> &'static str {
     match result {
-        Err(TrainError::InvalidParameter { field, .. }) => field,
-        other => panic!("expected InvalidParameter, got {other:?}"),
+        Err(TrainError::InvalidSetting(e)) => {
+            // The message names the field and the rule.
+            assert!(e.to_string().starts_with(e.path[0]), "{e}");
+            e.path[0]
+        }
+        other => panic!("expected InvalidSetting, got {other:?}"),
     }
 }
 
@@ -188,7 +192,7 @@ fn every_invalid_field_is_named() {
         // fit validates first
         assert!(matches!(
             params.fit(&data),
-            Err(TrainError::InvalidParameter { field, .. }) if field == expected
+            Err(TrainError::InvalidSetting(e)) if e.field() == expected
         ));
     }
 }
