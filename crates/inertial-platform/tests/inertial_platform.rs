@@ -6,6 +6,7 @@ mod inertial_platform {
     mod cli;
     pub mod common;
     mod controllers;
+    mod fallback;
     mod golden;
     mod measurement;
     mod noise;

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use super::{Controller, MeasurementPipeline, MeasurementSettings};
+use super::{Controller, FallbackCounts, MeasurementPipeline, MeasurementSettings};
 use crate::error::{Result, check};
 use crate::estimate::GyroEstimate;
 use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, Plant, SUBSTEP_S};
@@ -191,6 +191,9 @@ pub struct RunMetrics {
     pub window_steps: usize,
     /// Faults the controller reported over the run.
     pub faults: usize,
+    /// What a supervising [`Fallback`](super::Fallback) counted over the run (`None` for an
+    /// unsupervised controller).
+    pub fallback: Option<FallbackCounts>,
 }
 
 /// The result of [`run_closed_loop`].
@@ -326,6 +329,7 @@ where
         step_time_us_p99: p99,
         window_steps,
         faults: controller.fault_count(),
+        fallback: controller.fallback_counts(),
     };
     Ok(RunOutput {
         trajectory,

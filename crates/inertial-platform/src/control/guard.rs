@@ -1,6 +1,8 @@
 //! A safety wrapper for any controller.
 
-use super::{ControlOutput, Controller, Fault, Measurement, MeasurementNeeds, is_safe_pwm};
+use super::{
+    ControlOutput, Controller, FallbackCounts, Fault, Measurement, MeasurementNeeds, is_safe_pwm,
+};
 use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// Makes any [`Controller`] safe to connect to a plant.
@@ -98,6 +100,14 @@ impl<C: Controller> Controller for SafetyGuard<C> {
 
     fn needs(&self) -> MeasurementNeeds {
         self.inner.needs()
+    }
+
+    fn take_over(&mut self, previous_pwm: f64) {
+        self.inner.take_over(previous_pwm);
+    }
+
+    fn fallback_counts(&self) -> Option<FallbackCounts> {
+        self.inner.fallback_counts()
     }
 
     /// The guard's own faults plus the inner controller's.

@@ -6,6 +6,7 @@
 //! its last safe output and reports a [`Fault`].
 
 mod closed_loop;
+mod fallback;
 mod guard;
 mod hold;
 mod measurement;
@@ -14,6 +15,7 @@ mod pid;
 pub use closed_loop::{
     MAX_DURATION_S, MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
 };
+pub use fallback::{Fallback, FallbackCounts, FallbackSettings};
 pub use guard::SafetyGuard;
 pub use hold::Hold;
 pub use measurement::{Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings};
@@ -81,6 +83,17 @@ pub trait Controller {
         MeasurementNeeds::default()
     }
 
+    /// Called by a supervisor ([`Fallback`]) when this controller takes over from another
+    /// whose last command was `previous_pwm`, so it can start bumpless (e.g. an MPC centring
+    /// its input distribution there). Default: nothing.
+    fn take_over(&mut self, _previous_pwm: f64) {}
+
+    /// What a supervising [`Fallback`] counted (`None` for a controller that supervises
+    /// nothing, the default); reported in [`RunMetrics::fallback`].
+    fn fallback_counts(&self) -> Option<FallbackCounts> {
+        None
+    }
+
     /// How many outputs were held because of a fault since the last reset.
     fn fault_count(&self) -> usize;
 }
@@ -100,6 +113,12 @@ impl<C: Controller + ?Sized> Controller for Box<C> {
     }
     fn needs(&self) -> MeasurementNeeds {
         (**self).needs()
+    }
+    fn take_over(&mut self, previous_pwm: f64) {
+        (**self).take_over(previous_pwm);
+    }
+    fn fallback_counts(&self) -> Option<FallbackCounts> {
+        (**self).fallback_counts()
     }
     fn fault_count(&self) -> usize {
         (**self).fault_count()
@@ -121,6 +140,12 @@ impl<C: Controller + ?Sized> Controller for &mut C {
     }
     fn needs(&self) -> MeasurementNeeds {
         (**self).needs()
+    }
+    fn take_over(&mut self, previous_pwm: f64) {
+        (**self).take_over(previous_pwm);
+    }
+    fn fallback_counts(&self) -> Option<FallbackCounts> {
+        (**self).fallback_counts()
     }
     fn fault_count(&self) -> usize {
         (**self).fault_count()

@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::control::{ControlOutput, Controller, Measurement, MeasurementNeeds};
+use crate::control::{ControlOutput, Controller, FallbackCounts, Measurement, MeasurementNeeds};
 use crate::error::{Result, check};
 use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN};
 
@@ -253,6 +253,14 @@ impl<C: Controller> Controller for Excited<C> {
 
     fn needs(&self) -> MeasurementNeeds {
         self.inner.needs()
+    }
+
+    fn take_over(&mut self, previous_pwm: f64) {
+        self.inner.take_over(previous_pwm);
+    }
+
+    fn fallback_counts(&self) -> Option<FallbackCounts> {
+        self.inner.fallback_counts()
     }
 
     fn fault_count(&self) -> usize {

@@ -2,6 +2,7 @@
 
 use serde::Serialize;
 
+use crate::control::FallbackCounts;
 use crate::experiments::SimulateResult;
 
 /// The keys printed by `simulate --json` (metrics over (5, 14] s; the gyro angle is the
@@ -30,6 +31,9 @@ pub struct RunSummary {
     pub step_time_us_median: Option<f64>,
     /// 99th percentile of the controller call time, microseconds.
     pub step_time_us_p99: Option<f64>,
+    /// What a supervising fallback counted (absent for an unsupervised controller).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fallback: Option<FallbackCounts>,
 }
 
 impl RunSummary {
@@ -48,6 +52,7 @@ impl RunSummary {
             saturated_fraction: m.saturated_fraction,
             step_time_us_median: m.step_time_us_median,
             step_time_us_p99: m.step_time_us_p99,
+            fallback: m.fallback,
         }
     }
 
