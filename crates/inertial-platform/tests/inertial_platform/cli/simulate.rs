@@ -304,3 +304,46 @@ fn help_is_plain_terminal_text() {
         }
     }
 }
+
+#[test]
+fn simulate_and_tune_pid_honour_the_config_plant() {
+    let dir = scratch("plant-config");
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("light.toml");
+    // A lighter platform on a stiffer cable with stronger cogging.
+    std::fs::write(
+        &config,
+        "[plant]\ninertia = 1.0e-3\ncable_stiffness = 0.2\ncogging_torque = 3e-3\n",
+    )
+    .unwrap();
+    for command in [
+        vec!["simulate", "--duration", "8", "--json"],
+        vec![
+            "tune-pid",
+            "--seeds",
+            "1",
+            "--duration",
+            "8",
+            "--kp-grid",
+            "0.5,1",
+            "--ki-grid",
+            "1",
+            "--kd-grid",
+            "0.18",
+            "--budget",
+            "0",
+            "--json",
+        ],
+    ] {
+        let default = success(&run(&command));
+        let mut with_config = command.clone();
+        with_config.extend(["--config", s(&config)]);
+        let light = success(&run(&with_config));
+        assert_ne!(
+            last_line_json(&default),
+            last_line_json(&light),
+            "{command:?} ignored the [plant] table"
+        );
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
