@@ -86,13 +86,19 @@ pub mod policy;
 pub mod problem;
 pub mod receding;
 pub mod rng;
+pub mod scratch;
 pub mod weighting;
+
+/// The `rand` version [`SampleRng`] implements `RngCore` for, so a plugin can use `rand`'s
+/// distributions with it without matching versions; [`SampleRng`]'s plain methods
+/// (`next_u64`, `uniform`, `standard_normal`) need no `rand` at all.
+pub use rand;
 
 pub use constraint::{BoxRate, Constraint, InputBounds, Unconstrained};
 pub use cost::{Cost, QuadraticTracking};
 pub use dual::{Dual, DualSettings, StepSchedule};
 pub use dynamics::{Dynamics, Forecast};
-pub use error::{Error, Result};
+pub use error::{Error, PluginError, Result};
 pub use learned::{LearnedError, NarxDynamics, Regressor};
 pub use mcem::{
     IterationInfo, McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Status,
@@ -103,4 +109,5 @@ pub use receding::{
     ControllerSettings, CovarianceReset, RecedingHorizon, SafetyNet, StepReport, WarmStartTail,
 };
 pub use rng::{SampleRng, StreamKey};
+pub use scratch::Scratch;
 pub use weighting::{Exponential, SigmoidRankElites, UniformElites, Weighting};
