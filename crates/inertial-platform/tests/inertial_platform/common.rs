@@ -51,3 +51,15 @@ impl Feed {
         }
     }
 }
+
+/// A gyro reading for property tests: mostly plausible, often non-finite or extreme.
+pub fn any_reading() -> impl proptest::strategy::Strategy<Value = f64> {
+    proptest::prop_oneof![
+        4 => -600.0..600.0_f64,
+        1 => proptest::prelude::any::<f64>(),
+        1 => proptest::strategy::Just(f64::NAN),
+        1 => proptest::strategy::Just(f64::INFINITY),
+        1 => proptest::strategy::Just(f64::NEG_INFINITY),
+        1 => proptest::strategy::Just(f64::MAX),
+    ]
+}

@@ -1,7 +1,7 @@
 //! Controllers: the PID law, fault handling, the guard, the closed-loop helper, and the
 //! safety property (finite output in [40, 60] whatever the readings and gains).
 
-use super::common::{Feed, SEED, simulator};
+use super::common::{Feed, SEED, any_reading, simulator};
 use inertial_platform::Result;
 use inertial_platform::control::{
     ControlOutput, Controller, Fault, Hold, Measurement, Pid, PidGains, RunSettings, SafetyGuard,
@@ -282,17 +282,6 @@ fn closed_loop_runs_without_truth_and_without_recording() {
         blind.metrics.mean_abs_angle_gyro_deg
     );
     assert!(full.metrics.mean_abs_angle_deg.is_some());
-}
-
-fn any_reading() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        4 => -600.0..600.0_f64,
-        1 => any::<f64>(),
-        1 => Just(f64::NAN),
-        1 => Just(f64::INFINITY),
-        1 => Just(f64::NEG_INFINITY),
-        1 => Just(f64::MAX),
-    ]
 }
 
 fn any_gain() -> impl Strategy<Value = f64> {

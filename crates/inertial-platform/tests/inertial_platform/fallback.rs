@@ -2,7 +2,7 @@
 //! gives usable commands; otherwise the PID (or the last safe command) takes over, and the
 //! command is always a finite PWM in [40, 60].
 
-use super::common::{Feed, SEED, simulator};
+use super::common::{Feed, SEED, any_reading, simulator};
 use inertial_platform::Result;
 use inertial_platform::control::{
     ControlOutput, Controller, Fallback, FallbackCounts, FallbackSettings, Fault, Hold,
@@ -159,16 +159,6 @@ fn a_primary_that_fails_is_replaced_and_told_where_to_resume() {
     assert_eq!(supervised.counts(), FallbackCounts::default());
 }
 
-fn any_value() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        4 => -600.0..600.0_f64,
-        1 => any::<f64>(),
-        1 => Just(f64::NAN),
-        1 => Just(f64::INFINITY),
-        1 => Just(f64::NEG_INFINITY),
-    ]
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
@@ -176,7 +166,7 @@ proptest! {
     /// [40, 60] and every fault is counted.
     #[test]
     fn supervised_commands_are_always_safe(
-        readings in prop::collection::vec((any_value(), any_value()), 1..200),
+        readings in prop::collection::vec((any_reading(), any_reading()), 1..200),
         raw in prop::collection::vec(any::<f64>(), 1..20),
         require_lock in any::<bool>(),
         kp in 0.0..1e6_f64,
