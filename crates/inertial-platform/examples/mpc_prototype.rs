@@ -976,12 +976,12 @@ fn main() -> Result<(), AnyError> {
     let mpc_runs = collect_with(
         &mpc_settings,
         &|run| {
-            let controller = EmMpc::new(hybrid.clone(), tuning_id, run.run_seed).map_err(|_| {
-                inertial_platform::Error::InvalidParameter {
-                    field: "em-mpc",
-                    value: f64::NAN,
-                    rule: "the EM-MPC settings must be valid",
-                }
+            let controller = EmMpc::new(hybrid.clone(), tuning_id, run.run_seed).map_err(|e| {
+                sampo_core::InvalidSetting::new(
+                    "em-mpc",
+                    e.to_string(),
+                    "the EM-MPC settings must be valid",
+                )
             })?;
             Ok(Box::new(SafetyGuard::new(controller)) as BoxedController)
         },

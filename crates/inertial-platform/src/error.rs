@@ -4,6 +4,8 @@
 //! leaf files that import nothing of the crate, and nothing here knows the command line, whose
 //! own error (`cli::CliError`, feature `cli`) wraps this one.
 
+use sampo_core::InvalidSetting;
+
 use crate::report::ReportError;
 use crate::vibration::VibrationError;
 
@@ -16,16 +18,10 @@ use crate::vibration::VibrationError;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
-    /// A setting or parameter violates its documented rule.
-    #[error("invalid value {value} for `{field}`: {rule}")]
-    InvalidParameter {
-        /// Dotted name of the field, e.g. `inertia` or `gyro.cutoff_hz`.
-        field: &'static str,
-        /// The rejected value.
-        value: f64,
-        /// The rule that was violated, e.g. `must be > 0`.
-        rule: &'static str,
-    },
+    /// A setting or parameter violates its documented rule: the shared shape of the
+    /// workspace, naming the field (dotted, e.g. `gyro.cutoff_hz`), the value and the rule.
+    #[error("invalid value {} for `{}`: {}", .0.value, .0.field(), .0.rule)]
+    InvalidSetting(#[from] InvalidSetting),
     /// A plant was asked to apply a non-finite PWM command.
     #[error("non-finite PWM command {value}")]
     NonFiniteCommand {
@@ -54,41 +50,37 @@ pub enum Error {
 /// `Result` with this crate's [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 
-/// Checks used by every `validate()` in the crate.
+/// Checks used by every `validate()` in the crate: thin wrappers over
+/// [`sampo_core::setting::check`] that return this crate's [`Result`] and split a dotted field
+/// (`gyro.cutoff_hz`) into the error's path, so `InvalidSetting::path` names each level.
 pub(crate) mod check {
+    use sampo_core::setting::check as shared;
+
     use super::{Error, Result};
 
-    fn fail(field: &'static str, value: f64, rule: &'static str) -> Result<()> {
-        Err(Error::InvalidParameter { field, value, rule })
+    /// The shared check's outcome as this crate's, with the dotted field split into its path.
+    fn lift(checked: shared::Checked) -> Result<()> {
+        checked.map_err(|mut e| {
+            e.path = e.path.iter().flat_map(|segment| segment.split('.')).collect();
+            Error::InvalidSetting(e)
+        })
     }
 
     /// The value must be finite.
     pub(crate) fn finite(field: &'static str, value: f64) -> Result<()> {
-        if value.is_finite() {
-            Ok(())
-        } else {
-            fail(field, value, "must be finite")
-        }
+        lift(shared::finite(field, value))
     }
 
     /// The value must be finite and > 0.
     pub(crate) fn positive(field: &'static str, value: f64) -> Result<()> {
         finite(field, value)?;
-        if value > 0.0 {
-            Ok(())
-        } else {
-            fail(field, value, "must be > 0")
-        }
+        require(value > 0.0, field, value, "must be > 0")
     }
 
     /// The value must be finite and >= 0.
     pub(crate) fn non_negative(field: &'static str, value: f64) -> Result<()> {
         finite(field, value)?;
-        if value >= 0.0 {
-            Ok(())
-        } else {
-            fail(field, value, "must be >= 0")
-        }
+        require(value >= 0.0, field, value, "must be >= 0")
     }
 
     /// The value must be finite and strictly below `bound`.
@@ -99,11 +91,7 @@ pub(crate) mod check {
         rule: &'static str,
     ) -> Result<()> {
         finite(field, value)?;
-        if value < bound {
-            Ok(())
-        } else {
-            fail(field, value, rule)
-        }
+        require(value < bound, field, value, rule)
     }
 
     /// A rule that is not a simple bound.
@@ -113,6 +101,20 @@ pub(crate) mod check {
         value: f64,
         rule: &'static str,
     ) -> Result<()> {
-        if ok { Ok(()) } else { fail(field, value, rule) }
+        lift(shared::rule(field, value, ok, rule))
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn dotted_fields_become_paths() {
+            let Err(Error::InvalidSetting(e)) = positive("gyro.cutoff_hz", -1.0) else {
+                panic!("expected InvalidSetting");
+            };
+            assert_eq!(e.path, ["gyro", "cutoff_hz"]);
+            assert_eq!(e.field(), "gyro.cutoff_hz");
+        }
     }
 }

@@ -42,7 +42,7 @@ impl GyroIntegratorSettings {
     /// Checks: `sample_period_s` finite and > 0.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the field.
     pub fn validate(&self) -> Result<()> {
         check::positive("sample_period_s", self.sample_period_s)
     }

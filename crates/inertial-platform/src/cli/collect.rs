@@ -25,6 +25,11 @@ pub fn collect_settings(
         let metadata = DatasetMetadata::read(path)?;
         metadata
             .settings
+            .plant
+            .validate()
+            .map_err(CliError::from_plant)?;
+        metadata
+            .settings
             .validate()
             .map_err(|e| CliError::from_settings("collect", e))?;
         return Ok(metadata.settings);
@@ -97,6 +102,7 @@ pub fn collect_settings(
             .or(file.decorrelate)
             .is_none_or(Switch::is_on),
     };
+    settings.plant.validate().map_err(CliError::from_plant)?;
     settings
         .validate()
         .map_err(|e| CliError::from_settings("collect", e))?;

@@ -2,6 +2,10 @@
 
 use std::process::ExitCode;
 
+use clap::CommandFactory;
+use sampo_core::{InvalidSetting, SettingValue};
+
+use super::args::Cli;
 use crate::report::ReportError;
 
 /// Why a command failed.
@@ -46,69 +50,121 @@ impl CliError {
         }
     }
 
-    /// Turns a settings error of `command` into one naming the option and config key.
+    /// Turns a settings error of `command` into one naming the option and config key, derived
+    /// from the error's field (see [`option_for`]).
     pub fn from_settings(command: &str, error: crate::Error) -> Self {
         match error {
-            crate::Error::InvalidParameter { field, value, rule } => Self::InvalidValue {
-                option: option_for_field(command, field),
-                value: readable(value),
-                rule: rule.to_owned(),
-            },
+            crate::Error::InvalidSetting(setting) => {
+                Self::invalid(option_for(command, &setting), &setting)
+            }
             other => Self::Run(other),
+        }
+    }
+
+    /// Turns an error of the plant parameters (the config file's `[plant]` section) into one
+    /// naming the config key `plant.<field>`.
+    pub fn from_plant(error: crate::Error) -> Self {
+        match error {
+            crate::Error::InvalidSetting(setting) => {
+                let setting = setting.within("plant");
+                Self::invalid(format!("config key {}", setting.field()), &setting)
+            }
+            other => Self::Run(other),
+        }
+    }
+
+    fn invalid(option: String, setting: &InvalidSetting) -> Self {
+        Self::InvalidValue {
+            option,
+            value: readable(&setting.value),
+            rule: setting.rule.to_owned(),
         }
     }
 }
 
-/// The option (and config key) of `command` that sets a settings field.
-fn option_for_field(command: &str, field: &str) -> String {
-    let collect = command == "collect";
+/// Units the settings' field names carry and the options leave out (`duration_s` is set by
+/// `--duration`).
+const UNIT_SUFFIXES: [&str; 4] = ["_s", "_deg", "_hz", "_rad"];
+
+/// The option (and config key) of `command` that sets the field of `setting`: the last segment
+/// of the field in kebab case, without its unit suffix, when `command` has that option (asked of
+/// the clap definition, so a new option needs no entry here); otherwise one of the few options
+/// named apart from their field.
+fn option_for(command: &str, setting: &InvalidSetting) -> String {
+    let field = setting.path.join(".");
+    let last = setting.path.last().copied().unwrap_or_default();
+    let bare = UNIT_SUFFIXES
+        .iter()
+        .find_map(|unit| last.strip_suffix(unit))
+        .unwrap_or(last);
+    let derived = bare.replace('_', "-");
+    let option = if command_has_option(command, &derived) && !(command == "collect" && field.starts_with("condition.")) {
+        derived
+    } else {
+        match renamed(command, &field) {
+            Renamed::Option(option) => option.to_owned(),
+            Renamed::Text(text) => return text.to_owned(),
+            Renamed::None => return format!("setting `{}`", setting.field()),
+        }
+    };
+    format!("--{option} (config key {command}.{option})")
+}
+
+enum Renamed {
+    Option(&'static str),
+    Text(&'static str),
+    None,
+}
+
+/// The options whose name is not their field's: shortened, or one option setting several
+/// fields.
+fn renamed(command: &str, field: &str) -> Renamed {
     let option = match field {
         // collect takes its conditions as one list, not per-condition options.
-        "condition.amplitude_deg" | "condition.frequency_hz" if collect => "conditions",
-        "collect.rows" => {
-            return "--conditions, --seeds and --duration (config keys collect.conditions, \
-                    collect.seeds, collect.duration)"
-                .to_owned();
+        "condition.amplitude_deg" | "condition.frequency_hz" if command == "collect" => {
+            "conditions"
         }
-        "condition.amplitude_deg" => "amplitude",
-        "condition.frequency_hz" => "frequency",
-        "condition.phase_rad" => "phase",
-        "duration_s" | "tune_pid.duration_s" => "duration",
+        "collect.rows" => {
+            return Renamed::Text(
+                "--conditions, --seeds and --duration (config keys collect.conditions, \
+                 collect.seeds, collect.duration)",
+            );
+        }
         "metric_window.start_s" => "metric-start",
         "metric_window.end_s" => "metric-end",
-        "gains.kp" => "kp",
-        "gains.ki" => "ki",
-        "gains.kd" => "kd",
-        "pwm" => "pwm",
-        "collect.gain_jitter" => "gain-jitter",
-        "collect.seeds" | "tune_pid.seeds" => "seeds",
-        "collect.conditions" => "conditions",
         "excitation.step_amplitude_pwm" => "excitation-steps",
         "excitation.noise_amplitude_pwm" => "excitation-noise",
         "excitation.step_hold_min" | "excitation.step_hold_max" => "excitation-hold",
         "excitation.noise_cutoff_hz" => "excitation-cutoff",
         "excitation.start_s" => "excitation-start",
-        "tune_pid.kp_grid" => "kp-grid",
-        "tune_pid.ki_grid" => "ki-grid",
-        "tune_pid.kd_grid" => "kd-grid",
         "tune_pid.refine_budget" => "budget",
         "tune_pid.max_saturated_fraction" => "max-saturation",
         "tune_pid.initial_step_factor" => "initial-step",
         "tune_pid.min_step_factor" => "min-step",
-        "tune_pid.divergence_angle_deg" => "divergence-angle",
-        "tune_pid.growth_ratio" => "growth-ratio",
-        plant_field => return format!("config key plant.{plant_field}"),
+        _ => return Renamed::None,
     };
-    format!("--{option} (config key {command}.{option})")
+    Renamed::Option(option)
+}
+
+/// Whether the subcommand `command` has the long option `--option`.
+fn command_has_option(command: &str, option: &str) -> bool {
+    Cli::command()
+        .find_subcommand(command)
+        .is_some_and(|sub| sub.get_arguments().any(|arg| arg.get_long() == Some(option)))
 }
 
 /// `value` as written by a person: plain for moderate magnitudes, in exponent form for huge
 /// or tiny ones (so `1e300` is not printed with 300 digits).
-fn readable(value: f64) -> String {
-    let magnitude = value.abs();
-    if value.is_finite() && magnitude != 0.0 && !(1e-4..1e9).contains(&magnitude) {
-        format!("{value:e}")
-    } else {
-        value.to_string()
+fn readable(value: &SettingValue) -> String {
+    match *value {
+        SettingValue::Real(value) => {
+            let magnitude = value.abs();
+            if value.is_finite() && magnitude != 0.0 && !(1e-4..1e9).contains(&magnitude) {
+                format!("{value:e}")
+            } else {
+                value.to_string()
+            }
+        }
+        ref other => other.to_string(),
     }
 }

@@ -80,6 +80,7 @@ pub fn simulate_settings(
             ..RunSettings::default()
         },
     };
+    settings.plant.validate().map_err(CliError::from_plant)?;
     settings
         .validate()
         .map_err(|e| CliError::from_settings("simulate", e))?;

@@ -87,6 +87,7 @@ pub fn tune_settings(args: &TuneArgs, config: &ConfigFile) -> Result<TuneSetting
             defaults.metric_window,
         ),
     };
+    settings.plant.validate().map_err(CliError::from_plant)?;
     settings
         .validate()
         .map_err(|e| CliError::from_settings("tune-pid", e))?;

@@ -35,7 +35,7 @@ impl MetricWindow {
     /// Checks: both finite, `start_s >= 0`, `end_s > start_s`.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming
     /// `metric_window.start_s` or `metric_window.end_s`.
     pub fn validate(&self) -> Result<()> {
         check::non_negative("metric_window.start_s", self.start_s)?;
@@ -93,7 +93,7 @@ impl RunSettings {
     /// valid measurement settings.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the field.
     pub fn validate(&self) -> Result<()> {
         check::finite("duration_s", self.duration_s)?;
         check::require(

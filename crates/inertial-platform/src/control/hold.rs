@@ -17,7 +17,7 @@ impl Hold {
     /// A controller holding `pwm`.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) (`pwm`) unless finite and
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) (`pwm`) unless finite and
     /// within [40, 60].
     pub fn new(pwm: f64) -> Result<Self> {
         check::finite("pwm", pwm)?;

@@ -59,7 +59,7 @@ impl MeasurementSettings {
     /// Checks both parts.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) for the gyro settings,
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) for the gyro settings,
     /// [`Error::Vibration`](crate::Error::Vibration) for the vibration settings.
     pub fn validate(&self) -> Result<()> {
         self.gyro.validate()?;

@@ -31,7 +31,7 @@ impl PidGains {
     /// Checks: every gain finite and >= 0.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming `gains.kp`,
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming `gains.kp`,
     /// `gains.ki` or `gains.kd`.
     pub fn validate(&self) -> Result<()> {
         check::non_negative("gains.kp", self.kp)?;
@@ -56,7 +56,7 @@ impl PidSettings {
     /// Checks the gains.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the field.
     pub fn validate(&self) -> Result<()> {
         self.gains.validate()
     }

@@ -137,7 +137,7 @@ impl CollectSettings {
     /// plant.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the field.
     pub fn validate(&self) -> Result<()> {
         check::require(
             !self.conditions.is_empty(),

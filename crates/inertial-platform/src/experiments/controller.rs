@@ -73,7 +73,7 @@ impl ControllerSpec {
     /// Checks the settings the chosen controller uses.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming `gains.*` or `pwm`.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming `gains.*` or `pwm`.
     pub fn validate(&self) -> Result<()> {
         self.build().map(|_| ())
     }

@@ -82,7 +82,7 @@ impl ExcitationSettings {
     /// `start_s` finite and >= 0.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming `excitation.<field>`.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming `excitation.<field>`.
     pub fn validate(&self) -> Result<()> {
         check::non_negative("excitation.step_amplitude_pwm", self.step_amplitude_pwm)?;
         check::require(

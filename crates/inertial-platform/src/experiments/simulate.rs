@@ -69,7 +69,7 @@ impl SimulateSettings {
     /// Checks every part.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the first invalid field.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the first invalid field.
     pub fn validate(&self) -> Result<()> {
         self.plant.validate()?;
         self.condition.validate()?;

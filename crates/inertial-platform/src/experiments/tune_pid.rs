@@ -106,7 +106,7 @@ impl TuneSettings {
     /// `max_saturated_fraction` in [0, 1], `divergence_angle_deg` and `growth_ratio` > 0.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming `tune_pid.<field>`.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming `tune_pid.<field>`.
     pub fn validate(&self) -> Result<()> {
         self.condition.vibration().validate()?;
         self.plant.validate()?;

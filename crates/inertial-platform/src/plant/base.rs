@@ -61,7 +61,7 @@ impl VibrationCondition {
     /// [0, [`MAX_FREQUENCY_HZ`]], a given phase finite.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the field.
     pub fn validate(&self) -> Result<()> {
         check::non_negative("condition.amplitude_deg", self.amplitude_deg)?;
         check::require(

@@ -112,7 +112,7 @@ impl PlantParams {
     /// `deadband_pwm` < 10; and [`GyroParams::validate`].
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the field.
     pub fn validate(&self) -> Result<()> {
         for (field, value) in [
             ("mass_offset_horizontal", self.mass_offset_horizontal),
@@ -212,7 +212,7 @@ impl GyroParams {
     /// deviations and the noise density >= 0.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming the field.
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the field.
     pub fn validate(&self) -> Result<()> {
         check::positive("gyro.cutoff_hz", self.cutoff_hz)?;
         check::below(

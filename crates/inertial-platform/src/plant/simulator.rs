@@ -100,7 +100,7 @@ impl Simulator {
     /// quantities from `seed`.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] naming the first invalid field of `params` or `condition`.
+    /// [`Error::InvalidSetting`] naming the first invalid field of `params` or `condition`.
     pub fn new(
         params: PlantParams,
         condition: VibrationCondition,

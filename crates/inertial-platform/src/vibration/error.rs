@@ -1,4 +1,5 @@
-//! The error type of the vibration analysis.
+//! The error type of the vibration analysis (imports nothing of the crate; the shared
+//! settings error comes from `sampo_core`).
 
 /// Everything that can go wrong in the vibration analysis.
 ///
@@ -6,17 +7,11 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum VibrationError {
-    /// A settings field holds a value outside its documented range.
-    #[error("invalid value {value} for `{field}`: {rule}")]
-    InvalidSetting {
-        /// The field's name, as written in [`VibrationSettings`](super::VibrationSettings)
-        /// (nested fields as `gyro_filter.cutoff_hz`).
-        field: &'static str,
-        /// The rejected value (integers converted to `f64`).
-        value: f64,
-        /// The rule it broke, e.g. `must be finite and > 0`.
-        rule: &'static str,
-    },
+    /// A settings field holds a value outside its documented range: the workspace's shared
+    /// shape, naming the field as written in [`VibrationSettings`](super::VibrationSettings)
+    /// (nested fields as `gyro_filter.cutoff_hz`), the value and the rule.
+    #[error("invalid value {} for `{}`: {}", .0.value, .0.field(), .0.rule)]
+    InvalidSetting(#[from] sampo_core::InvalidSetting),
     /// The window holds too few samples for a spectrum and a fit.
     #[error("vibration window holds {samples} samples, at least {required} are needed")]
     WindowTooShort {
@@ -55,6 +50,18 @@ pub enum VibrationError {
         /// Which result was not finite.
         quantity: &'static str,
     },
+}
+
+/// The shared [`InvalidSetting`](sampo_core::InvalidSetting) for `field`, its dotted name split
+/// into the path (`gyro_filter.cutoff_hz` is `["gyro_filter", "cutoff_hz"]`).
+pub(super) fn invalid(
+    field: &'static str,
+    value: impl Into<sampo_core::SettingValue>,
+    rule: &'static str,
+) -> VibrationError {
+    let mut setting = sampo_core::InvalidSetting::new(field, value, rule);
+    setting.path = field.split('.').collect();
+    VibrationError::InvalidSetting(setting)
 }
 
 /// Result alias of the vibration analysis.

@@ -4,7 +4,7 @@ use std::f64::consts::{PI, SQRT_2};
 
 use rustfft::num_complex::Complex;
 
-use super::error::{Result, VibrationError};
+use super::error::{Result, invalid};
 
 /// The gyro's 2nd-order Butterworth low-pass, discretised by the bilinear transform (no
 /// pre-warping) and run at the gyro's internal sample rate (plant.md, "Gyros").
@@ -39,21 +39,13 @@ impl GyroFilterModel {
     /// Checks `0 < cutoff_hz < sample_rate_hz / 2`, both finite.
     pub fn validate(&self) -> Result<()> {
         if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
-            return Err(VibrationError::InvalidSetting {
-                field: "gyro_filter.sample_rate_hz",
-                value: self.sample_rate_hz,
-                rule: "must be finite and > 0",
-            });
+            return Err(invalid("gyro_filter.sample_rate_hz", self.sample_rate_hz, "must be finite and > 0"));
         }
         if !(self.cutoff_hz.is_finite()
             && self.cutoff_hz > 0.0
             && self.cutoff_hz < 0.5 * self.sample_rate_hz)
         {
-            return Err(VibrationError::InvalidSetting {
-                field: "gyro_filter.cutoff_hz",
-                value: self.cutoff_hz,
-                rule: "must be finite, > 0 and below the Nyquist frequency sample_rate_hz / 2",
-            });
+            return Err(invalid("gyro_filter.cutoff_hz", self.cutoff_hz, "must be finite, > 0 and below the Nyquist frequency sample_rate_hz / 2"));
         }
         Ok(())
     }

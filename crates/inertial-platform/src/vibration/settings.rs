@@ -1,6 +1,6 @@
 //! Settings of the vibration estimator.
 
-use super::error::{Result, VibrationError};
+use super::error::{Result, invalid};
 use super::gyro::GyroFilterModel;
 
 /// Fewest samples any window may hold: below this a 3-parameter fit plus a spectral peak is not
@@ -74,9 +74,6 @@ impl Default for VibrationSettings {
     }
 }
 
-fn invalid(field: &'static str, value: f64, rule: &'static str) -> VibrationError {
-    VibrationError::InvalidSetting { field, value, rule }
-}
 
 impl VibrationSettings {
     /// Checks every field; the first violation is returned, naming the field.
@@ -92,21 +89,21 @@ impl VibrationSettings {
         if self.min_window_len < MIN_WINDOW_LEN {
             return Err(invalid(
                 "min_window_len",
-                self.min_window_len as f64,
+                self.min_window_len,
                 "must be at least 8",
             ));
         }
         if self.window_len < self.min_window_len {
             return Err(invalid(
                 "window_len",
-                self.window_len as f64,
+                self.window_len,
                 "must be at least min_window_len",
             ));
         }
         if self.fft_len < self.window_len {
             return Err(invalid(
                 "fft_len",
-                self.fft_len as f64,
+                self.fft_len,
                 "must be at least window_len",
             ));
         }

@@ -7,14 +7,14 @@ use inertial_platform::plant::{
     GyroParams, NoiseSettings, PlantParams, Simulator, VibrationCondition,
 };
 
-fn field_of(result: Result<(), Error>) -> &'static str {
+fn field_of(result: Result<(), Error>) -> String {
     match result {
-        Err(Error::InvalidParameter { field, .. }) => field,
-        other => panic!("expected InvalidParameter, got {other:?}"),
+        Err(Error::InvalidSetting(setting)) => setting.field(),
+        other => panic!("expected InvalidSetting, got {other:?}"),
     }
 }
 
-fn plant_field(edit: impl Fn(&mut PlantParams)) -> &'static str {
+fn plant_field(edit: impl Fn(&mut PlantParams)) -> String {
     let mut p = PlantParams::default();
     edit(&mut p);
     let via_new =

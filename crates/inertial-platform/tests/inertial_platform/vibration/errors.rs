@@ -4,9 +4,9 @@ use inertial_platform::vibration::{
     GyroFilterModel, VibrationError, VibrationEstimator, VibrationSettings, VibrationStatus,
 };
 
-fn rejected_field(settings: VibrationSettings) -> &'static str {
+fn rejected_field(settings: VibrationSettings) -> String {
     match VibrationEstimator::new(settings) {
-        Err(VibrationError::InvalidSetting { field, .. }) => field,
+        Err(VibrationError::InvalidSetting(setting)) => setting.field(),
         other => panic!("expected InvalidSetting, got {other:?}"),
     }
 }
