@@ -61,7 +61,11 @@ pub(crate) mod check {
     /// The shared check's outcome as this crate's, with the dotted field split into its path.
     fn lift(checked: shared::Checked) -> Result<()> {
         checked.map_err(|mut e| {
-            e.path = e.path.iter().flat_map(|segment| segment.split('.')).collect();
+            e.path = e
+                .path
+                .iter()
+                .flat_map(|segment| segment.split('.'))
+                .collect();
             Error::InvalidSetting(e)
         })
     }

@@ -98,7 +98,7 @@ fn option_for(command: &str, setting: &InvalidSetting) -> String {
         .find_map(|unit| last.strip_suffix(unit))
         .unwrap_or(last);
     let derived = bare.replace('_', "-");
-    let option = if command_has_option(command, &derived) && !(command == "collect" && field.starts_with("condition.")) {
+    let option = if command_has_option(command, &derived) {
         derived
     } else {
         match renamed(command, &field) {
@@ -148,9 +148,10 @@ fn renamed(command: &str, field: &str) -> Renamed {
 
 /// Whether the subcommand `command` has the long option `--option`.
 fn command_has_option(command: &str, option: &str) -> bool {
-    Cli::command()
-        .find_subcommand(command)
-        .is_some_and(|sub| sub.get_arguments().any(|arg| arg.get_long() == Some(option)))
+    Cli::command().find_subcommand(command).is_some_and(|sub| {
+        sub.get_arguments()
+            .any(|arg| arg.get_long() == Some(option))
+    })
 }
 
 /// `value` as written by a person: plain for moderate magnitudes, in exponent form for huge

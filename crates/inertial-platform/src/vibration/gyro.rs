@@ -39,13 +39,21 @@ impl GyroFilterModel {
     /// Checks `0 < cutoff_hz < sample_rate_hz / 2`, both finite.
     pub fn validate(&self) -> Result<()> {
         if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
-            return Err(invalid("gyro_filter.sample_rate_hz", self.sample_rate_hz, "must be finite and > 0"));
+            return Err(invalid(
+                "gyro_filter.sample_rate_hz",
+                self.sample_rate_hz,
+                "must be finite and > 0",
+            ));
         }
         if !(self.cutoff_hz.is_finite()
             && self.cutoff_hz > 0.0
             && self.cutoff_hz < 0.5 * self.sample_rate_hz)
         {
-            return Err(invalid("gyro_filter.cutoff_hz", self.cutoff_hz, "must be finite, > 0 and below the Nyquist frequency sample_rate_hz / 2"));
+            return Err(invalid(
+                "gyro_filter.cutoff_hz",
+                self.cutoff_hz,
+                "must be finite, > 0 and below the Nyquist frequency sample_rate_hz / 2",
+            ));
         }
         Ok(())
     }

@@ -74,7 +74,6 @@ impl Default for VibrationSettings {
     }
 }
 
-
 impl VibrationSettings {
     /// Checks every field; the first violation is returned, naming the field.
     pub fn validate(&self) -> Result<()> {

@@ -53,6 +53,17 @@ fn invalid_values_name_the_option() {
             "--excitation-hold",
         ),
         (vec!["tune-pid", "--duration", "4"], "--duration"),
+        // Derived from the field with its unit left out (`divergence_angle_deg`) ...
+        (
+            vec!["tune-pid", "--divergence-angle", "-3"],
+            "--divergence-angle (config key tune-pid.divergence-angle)",
+        ),
+        // ... or one of the options named apart from their field.
+        (vec!["tune-pid", "--min-step", "nan"], "--min-step"),
+        (
+            vec!["collect", "--out", "/tmp/x", "--conditions=-3:1"],
+            "--conditions",
+        ),
     ] {
         let output = run(&args);
         assert_eq!(output.status.code(), Some(2), "{args:?}");
