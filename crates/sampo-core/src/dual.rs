@@ -1,11 +1,25 @@
 //! The Lagrange dual of Section 3.2: one multiplier `nu_j >= 0` per constraint component.
 //!
 //! Samples are ranked by the dual cost `J(u) + sum_j nu_j max(C_j(u), 0)`, and after every
-//! iteration `i` the multipliers take a (sub)gradient ascent step (Algorithm 1, line 10):
-//! `nu_j <- nu_j + beta_i * sum_m max(C_j(u_m), 0)`. The multipliers persist across control
-//! steps (they are a property of the problem, not of one step) and stay finite and `>= 0`: the
-//! update only adds non-negative finite terms and is capped at
-//! [`DualSettings::max_multiplier`].
+//! iteration `i` the multipliers take one ascent step with the step size `beta_i` of the
+//! [`StepSchedule`], by the [`DualUpdate`] rule:
+//! - [`DualUpdate::ProjectedMean`] (default): `nu_j <- clamp(nu_j + beta_i * mean_m C_j(u_m), 0,
+//!   cap)`, projected ascent on the mean constraint value of the valid samples. It decreases
+//!   again once the samples satisfy the constraint on average, and its step does not grow with
+//!   `M_s`.
+//! - [`DualUpdate::PaperSum`]: `nu_j <- nu_j + beta_i * sum_m max(C_j(u_m), 0)` (Algorithm 1,
+//!   line 10), for reproducing the paper. It never decreases, its step grows with `M_s`
+//!   (a violation `v` in every sample adds `beta * M_s * v`), and with the persistence across
+//!   control steps it keeps growing for as long as any sample violates: measured, it leaves a
+//!   rate-limited reach task far from its target (README, "Constraint handling").
+//!
+//! The multipliers persist across control steps (they are a property of the problem, not of one
+//! step) and stay finite and in `[0, `[`DualSettings::max_multiplier`]`]`.
+//!
+//! Whether the samples are projected before their rollouts is the other half of constraint
+//! handling ([`SampleHandling`](crate::SampleHandling)); with projected samples and a constraint
+//! whose projection is exact (as [`BoxRate`](crate::BoxRate)'s), every sample is feasible and the
+//! default rule keeps the multipliers at 0.
 
 use crate::error::{Error, Result};
 
@@ -61,20 +75,37 @@ impl StepSchedule {
     }
 }
 
+/// How the multipliers move after an iteration (see the [module docs](self)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum DualUpdate {
+    /// `nu_j <- clamp(nu_j + beta_i * mean_m C_j(u_m), 0, cap)` over the valid samples
+    /// (default): can decrease, the step does not scale with `M_s`.
+    #[default]
+    ProjectedMean,
+    /// The paper's `nu_j <- min(nu_j + beta_i * sum_m max(C_j(u_m), 0), cap)`: never decreases,
+    /// the step scales with `M_s`.
+    PaperSum,
+}
+
 /// Settings of the dual update.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DualSettings {
-    /// Step sizes; default `Constant { beta: 0.1 }`. The right scale depends on the cost: a
-    /// violation of size `v` in all `M_s` samples raises `nu` by `beta * M_s * v` per iteration.
+    /// The update rule; default [`DualUpdate::ProjectedMean`].
+    pub update: DualUpdate,
+    /// Step sizes; default `Constant { beta: 0.1 }`. The right scale depends on the cost: with
+    /// [`DualUpdate::ProjectedMean`] a mean constraint value `v` moves `nu` by `beta * v` per
+    /// iteration; with [`DualUpdate::PaperSum`] a violation `v` in all `M_s` samples raises it
+    /// by `beta * M_s * v`.
     pub schedule: StepSchedule,
     /// Upper cap on every multiplier (finite, `> 0`); default `1e9`.
     pub max_multiplier: f64,
 }
 
 impl Default for DualSettings {
-    /// `schedule = Constant { beta: 0.1 }`, `max_multiplier = 1e9`.
+    /// `update = ProjectedMean`, `schedule = Constant { beta: 0.1 }`, `max_multiplier = 1e9`.
     fn default() -> Self {
         Self {
+            update: DualUpdate::ProjectedMean,
             schedule: StepSchedule::Constant { beta: 0.1 },
             max_multiplier: 1e9,
         }
@@ -82,6 +113,14 @@ impl Default for DualSettings {
 }
 
 impl DualSettings {
+    /// The paper's rule ([`DualUpdate::PaperSum`]) with the default step schedule and cap.
+    pub fn paper() -> Self {
+        Self {
+            update: DualUpdate::PaperSum,
+            ..Self::default()
+        }
+    }
+
     /// Checks every field; one error per violated field.
     pub fn validate(&self) -> Result<()> {
         self.schedule.validate()?;
@@ -161,10 +200,10 @@ impl Dual {
         p
     }
 
-    /// One ascent step with the step size of `iteration`: `constraint_values` holds one row of
-    /// `C` per sample (row-major); rows with `valid[m] == false` are skipped and non-finite
-    /// components are ignored. Each multiplier moves once, by `beta` times its summed violation
-    /// (Algorithm 1, line 10), and is capped at [`DualSettings::max_multiplier`].
+    /// One ascent step with the step size of `iteration`, by the [`DualUpdate`] rule:
+    /// `constraint_values` holds one row of `C` per sample (row-major); rows with
+    /// `valid[m] == false` are skipped and non-finite components are ignored. Each multiplier
+    /// moves once and stays in `[0, `[`DualSettings::max_multiplier`]`]`.
     pub fn update(&mut self, iteration: usize, constraint_values: &[f64], valid: &[bool]) {
         let n_c = self.multipliers.len();
         if n_c == 0 {
@@ -174,25 +213,48 @@ impl Dual {
         if !(beta > 0.0 && beta.is_finite()) {
             return;
         }
+        let rule = self.settings.update;
         let sums = &mut self.violation_sums;
+        let mut rows = 0usize;
         for (row, _) in constraint_values
             .chunks_exact(n_c)
             .zip(valid)
             .filter(|(_, ok)| **ok)
         {
+            rows += 1;
             // Independent per component (vectorisable); NaN and infinite components count 0.
-            for (sum, &c) in sums.iter_mut().zip(row) {
-                *sum += if c.is_finite() { c.max(0.0) } else { 0.0 };
+            match rule {
+                DualUpdate::PaperSum => {
+                    for (sum, &c) in sums.iter_mut().zip(row) {
+                        *sum += if c.is_finite() { c.max(0.0) } else { 0.0 };
+                    }
+                }
+                DualUpdate::ProjectedMean => {
+                    for (sum, &c) in sums.iter_mut().zip(row) {
+                        *sum += if c.is_finite() { c } else { 0.0 };
+                    }
+                }
             }
         }
+        if rows == 0 {
+            return;
+        }
+        // The sum's step for the paper; the mean's otherwise (independent of `M_s`).
+        let scale = match rule {
+            DualUpdate::PaperSum => beta,
+            DualUpdate::ProjectedMean => beta / rows as f64,
+        };
         let cap = self.settings.max_multiplier;
         let mut any = false;
         for (nu, sum) in self.multipliers.iter_mut().zip(sums.iter_mut()) {
-            *nu = (*nu + beta * *sum).min(cap);
+            let next = *nu + scale * *sum;
+            // `max` first: a NaN from `inf - inf` cannot happen (finite terms), and the clamp
+            // keeps the multiplier in [0, cap].
+            *nu = next.max(0.0).min(cap);
             any |= *nu > 0.0;
             *sum = 0.0;
         }
-        self.any_positive |= any;
+        self.any_positive = any;
     }
 }
 

@@ -186,6 +186,21 @@ pub enum Error {
     /// The deadline must be positive.
     #[error("the deadline must be positive")]
     ZeroDeadline,
+    /// `Intersection::with_rounds` needs at least one round.
+    #[error("an intersection's projection needs at least 1 round")]
+    ZeroProjectionRounds,
+    /// Neither part of an `Intersection` declares its number of inputs.
+    #[error("an intersection needs a part that declares its control_dim")]
+    UnknownControlDim,
+    /// `SafetyNet::from_constraint` on a constraint without a box.
+    #[error("the constraint declares no bounds to take the safety net's from")]
+    ConstraintWithoutBounds,
+    /// The safety net's hard bounds differ from the box the constraint declares.
+    #[error("safety bounds[{index}] differ from the constraint's bounds")]
+    BoundsDisagree {
+        /// The first input whose limits differ.
+        index: usize,
+    },
     /// A learned-dynamics spec, recording or learner setting is invalid (see
     /// [`LearnedError`](crate::learned::LearnedError)).
     #[error(transparent)]

@@ -87,9 +87,11 @@ pub mod receding;
 pub mod rng;
 pub mod weighting;
 
-pub use constraint::{BoxRate, Constraint, InputBounds, Unconstrained};
+pub use constraint::{
+    BoxRate, Constraint, InputBounds, Intersection, RateLimit, SampleHandling, Unconstrained,
+};
 pub use cost::{Cost, QuadraticTracking};
-pub use dual::{Dual, DualSettings, StepSchedule};
+pub use dual::{Dual, DualSettings, DualUpdate, StepSchedule};
 pub use dynamics::{Dynamics, Forecast};
 pub use error::{Error, Result};
 pub use learned::{LearnedError, NarxDynamics, Regressor};

@@ -9,10 +9,13 @@ pub trait Weighting: Send + Sync {
     /// Checks the parameters for `samples` samples per iteration.
     fn validate(&self, samples: usize) -> Result<()>;
 
-    /// Writes one weight per cost. `sorted_costs` holds the finite costs, the first
-    /// [`Weighting::sorted_prefix`] of them in ascending order and the rest after them (possibly
-    /// fewer than `total_samples` costs when some samples were invalid); `weights` has the same
-    /// length. At least one weight must be positive when `sorted_costs` is non-empty.
+    /// Writes one weight per cost. `sorted_costs` holds the finite costs of the valid samples,
+    /// the first [`Weighting::sorted_prefix`] of them in ascending order and the rest after them
+    /// (fewer than `total_samples` costs when some samples were invalid); `weights` has the same
+    /// length. At least one weight must be positive when `sorted_costs` is non-empty. A
+    /// selection (elite set, temperature) should follow the valid samples, not
+    /// `total_samples`: with many invalid rollouts an elite set sized from all samples holds
+    /// every valid one and selects nothing.
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]);
 
     /// How many of the best costs [`Weighting::weights`] needs in ascending order; the others
@@ -36,7 +39,8 @@ impl<W: Weighting + ?Sized> Weighting for &W {
     }
 }
 
-/// Size of the elite set, `ceil(alpha * samples)` (paper: `i_beta = alpha M_s`).
+/// Size of the elite set, `ceil(alpha * samples)` (paper: `i_beta = alpha M_s`). The provided
+/// weightings apply it to the valid samples of an iteration.
 pub fn elite_count(alpha: f64, samples: usize) -> usize {
     ((alpha * samples as f64).ceil() as usize).min(samples)
 }
@@ -63,7 +67,8 @@ pub fn max_phi() -> f64 {
 /// `ceil(alpha * M_s)`, 0 outside it.
 ///
 /// Ranks `S_m` start at **1** for the best sample, as the paper's indices `N[1, M_s]` do.
-/// When invalid samples leave fewer finite costs than elites, all finite samples are elites.
+/// The elite set is `ceil(alpha * M_valid)` of the `M_valid` samples with a finite cost (all
+/// `M_s` when every rollout is valid, as in the paper).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SigmoidRankElites {
     /// Elite fraction `alpha` in (0, 1]; paper: 0.4.
@@ -93,8 +98,8 @@ impl Weighting for SigmoidRankElites {
         Ok(())
     }
 
-    fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
-        let elites = elite_count(self.alpha, total_samples).min(sorted_costs.len());
+    fn weights(&self, sorted_costs: &[f64], _total_samples: usize, weights: &mut [f64]) {
+        let elites = elite_count(self.alpha, sorted_costs.len());
         // e^(phi S) for S = 1, 2, ... by repeated multiplication: one `exp` per call.
         let growth = self.phi.exp();
         let mut e_phi_rank = growth;
@@ -110,12 +115,13 @@ impl Weighting for SigmoidRankElites {
     }
 
     /// Only the elites are ranked.
-    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
-        elite_count(self.alpha, total_samples).min(valid_samples)
+    fn sorted_prefix(&self, valid_samples: usize, _total_samples: usize) -> usize {
+        elite_count(self.alpha, valid_samples)
     }
 }
 
-/// Equal weights on the elite set of size `ceil(alpha * M_s)` (the cross-entropy method).
+/// Equal weights on the elite set of size `ceil(alpha * M_valid)` of the `M_valid` samples with
+/// a finite cost (the cross-entropy method).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UniformElites {
     /// Elite fraction `alpha` in (0, 1]; default 0.4 (as the paper's sigmoid weighting).
@@ -134,16 +140,16 @@ impl Weighting for UniformElites {
         validate_alpha(self.alpha, samples)
     }
 
-    fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]) {
-        let elites = elite_count(self.alpha, total_samples).min(sorted_costs.len());
+    fn weights(&self, sorted_costs: &[f64], _total_samples: usize, weights: &mut [f64]) {
+        let elites = elite_count(self.alpha, sorted_costs.len());
         for (rank0, w) in weights.iter_mut().enumerate() {
             *w = if rank0 < elites { 1.0 } else { 0.0 };
         }
     }
 
     /// Only the elites are ranked.
-    fn sorted_prefix(&self, valid_samples: usize, total_samples: usize) -> usize {
-        elite_count(self.alpha, total_samples).min(valid_samples)
+    fn sorted_prefix(&self, valid_samples: usize, _total_samples: usize) -> usize {
+        elite_count(self.alpha, valid_samples)
     }
 }
 

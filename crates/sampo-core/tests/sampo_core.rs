@@ -6,6 +6,10 @@
 #[path = "sampo_core/common.rs"]
 mod common;
 
+#[path = "sampo_core/constraint_modes.rs"]
+mod constraint_modes;
+#[path = "sampo_core/constraint_sets.rs"]
+mod constraint_sets;
 #[path = "sampo_core/constraints.rs"]
 mod constraints;
 #[path = "sampo_core/controller.rs"]

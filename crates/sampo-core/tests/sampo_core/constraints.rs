@@ -1,7 +1,9 @@
 //! Box and rate constraints, their projection, and the dual update.
 
 use sampo_core::dual::total_violation;
-use sampo_core::{BoxRate, Constraint, Dual, DualSettings, InputBounds, StepSchedule};
+use sampo_core::{
+    BoxRate, Constraint, Dual, DualSettings, DualUpdate, InputBounds, StepSchedule,
+};
 
 fn pwm_box_rate() -> BoxRate {
     BoxRate::with_rate(InputBounds::uniform(1, 40.0, 60.0).unwrap(), vec![2.0]).unwrap()
@@ -49,8 +51,9 @@ fn bounds_clamp_replaces_non_finite_values() {
 }
 
 #[test]
-fn dual_ascends_on_violations_only() {
+fn paper_dual_ascends_on_violations_only() {
     let settings = DualSettings {
+        update: DualUpdate::PaperSum,
         schedule: StepSchedule::Harmonic { beta0: 0.5 },
         max_multiplier: 100.0,
     };

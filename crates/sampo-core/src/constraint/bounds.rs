@@ -1,0 +1,177 @@
+//! The box `lower <= u <= upper`: [`InputBounds`].
+
+use super::Constraint;
+use crate::error::{Error, Result};
+
+/// Per-input bounds `lower <= u <= upper` (finite, `lower <= upper`): the hard bounds of the
+/// [`SafetyNet`](crate::SafetyNet), and as a [`Constraint`] the box on every step of the
+/// horizon.
+///
+/// As a constraint its components are, for `k in 0..horizon`, `i in 0..n_u`:
+/// `u_{k,i} - upper_i`, `lower_i - u_{k,i}`; its projection is the clamp (which keeps NaN, so
+/// that the controller sees and reports it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputBounds {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+}
+
+impl InputBounds {
+    /// Bounds from per-input lower and upper limits; every value finite and `lower <= upper`.
+    pub fn new(lower: Vec<f64>, upper: Vec<f64>) -> Result<Self> {
+        if lower.len() != upper.len() {
+            return Err(Error::DimensionMismatch {
+                field: "upper bounds",
+                expected: lower.len(),
+                found: upper.len(),
+            });
+        }
+        if lower.is_empty() {
+            return Err(Error::ZeroControlDim);
+        }
+        for (index, (&lo, &hi)) in lower.iter().zip(&upper).enumerate() {
+            if !lo.is_finite() || !hi.is_finite() {
+                return Err(Error::NonFiniteBound {
+                    index,
+                    lower: lo,
+                    upper: hi,
+                });
+            }
+            if lo > hi {
+                return Err(Error::InvertedBound {
+                    index,
+                    lower: lo,
+                    upper: hi,
+                });
+            }
+        }
+        Ok(Self { lower, upper })
+    }
+
+    /// The same interval `[lower, upper]` for each of `n_u` inputs.
+    pub fn uniform(n_u: usize, lower: f64, upper: f64) -> Result<Self> {
+        Self::new(vec![lower; n_u], vec![upper; n_u])
+    }
+
+    /// Number of inputs.
+    pub fn dim(&self) -> usize {
+        self.lower.len()
+    }
+
+    /// Lower limits.
+    pub fn lower(&self) -> &[f64] {
+        &self.lower
+    }
+
+    /// Upper limits.
+    pub fn upper(&self) -> &[f64] {
+        &self.upper
+    }
+
+    /// The midpoint of the box (a natural neutral input), inside the box for any finite bounds.
+    pub fn midpoint(&self) -> Vec<f64> {
+        self.lower
+            .iter()
+            .zip(&self.upper)
+            .map(|(&l, &u)| {
+                // `l + u` overflows near f64::MAX; halving first does not (the clamp covers the
+                // rounding of two halved subnormals).
+                let sum = l + u;
+                let mid = if sum.is_finite() {
+                    0.5 * sum
+                } else {
+                    0.5 * l + 0.5 * u
+                };
+                mid.clamp(l, u)
+            })
+            .collect()
+    }
+
+    /// Clamps every element of `inputs` (`horizon x n_u`, row-major) into the box. Non-finite
+    /// values are replaced by `fallback` (which must have `n_u` elements inside the box).
+    pub fn clamp(&self, inputs: &mut [f64], fallback: &[f64]) {
+        let n_u = self.dim();
+        for row in inputs.chunks_exact_mut(n_u) {
+            for i in 0..n_u {
+                let v = if row[i].is_finite() {
+                    row[i]
+                } else {
+                    fallback[i]
+                };
+                row[i] = v.clamp(self.lower[i], self.upper[i]);
+            }
+        }
+    }
+
+    /// Whether every element of `inputs` is finite and inside the box.
+    pub fn contains(&self, inputs: &[f64]) -> bool {
+        let n_u = self.dim();
+        inputs.chunks_exact(n_u).all(|row| {
+            row.iter()
+                .enumerate()
+                .all(|(i, v)| v.is_finite() && *v >= self.lower[i] && *v <= self.upper[i])
+        })
+    }
+
+    /// The first input whose limits differ (bitwise) from `other`'s, `None` when the boxes are
+    /// the same; a different dimension differs at the first missing input.
+    pub(crate) fn first_difference(&self, other: &InputBounds) -> Option<usize> {
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
+        (0..self.dim().max(other.dim())).find(|&i| {
+            match (self.lower.get(i), other.lower.get(i)) {
+                (Some(&a), Some(&b)) => !(same(a, b) && same(self.upper[i], other.upper[i])),
+                _ => true,
+            }
+        })
+    }
+}
+
+impl Constraint for InputBounds {
+    fn components(&self, horizon: usize) -> usize {
+        2 * horizon * self.dim()
+    }
+
+    #[inline]
+    fn evaluate(&self, inputs: &[f64], _previous: Option<&[f64]>, out: &mut [f64]) {
+        // This runs for every sample of every iteration: one pass, the input index cycles
+        // without a division. `u <= upper` gives `u - upper <= 0` exactly (rounding is
+        // monotone), so the clamp of `project` is accepted here.
+        let n_u = self.dim();
+        let (upper, lower) = (&self.upper[..n_u], &self.lower[..n_u]);
+        if n_u == 1 {
+            let (upper, lower) = (upper[0], lower[0]);
+            for (&u, c) in inputs.iter().zip(out.chunks_exact_mut(2)) {
+                c[0] = u - upper;
+                c[1] = lower - u;
+            }
+        } else {
+            let mut i = 0;
+            for (&u, c) in inputs.iter().zip(out.chunks_exact_mut(2)) {
+                c[0] = u - upper[i];
+                c[1] = lower[i] - u;
+                i += 1;
+                if i == n_u {
+                    i = 0;
+                }
+            }
+        }
+    }
+
+    /// Clamps every element into the box; NaN stays NaN.
+    fn project(&self, inputs: &mut [f64], _previous: Option<&[f64]>) {
+        let n_u = self.dim();
+        for row in inputs.chunks_exact_mut(n_u) {
+            for (v, (&lo, &hi)) in row.iter_mut().zip(self.lower.iter().zip(&self.upper)) {
+                *v = v.clamp(lo, hi);
+            }
+        }
+    }
+
+    fn control_dim(&self) -> Option<usize> {
+        Some(self.dim())
+    }
+
+    fn bounds(&self) -> Option<&InputBounds> {
+        Some(self)
+    }
+}

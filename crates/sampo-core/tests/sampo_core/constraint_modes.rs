@@ -1,0 +1,344 @@
+//! The constraint-handling modes measured on problems with a known answer:
+//! - a box-constrained double integrator (N = 5) whose exact optimum is solved here as a box QP:
+//!   the first input of the default mode converges to it as `M_s` grows, for every weighting;
+//! - a unicycle reaching (3, 1) under box and rate limits: the defaults arrive.
+//!
+//! `cargo test -p sampo-core --release --test sampo_core constraint_modes -- --nocapture`
+//! prints the figures quoted in the README.
+
+use nalgebra::{DMatrix, DVector};
+use sampo_core::{
+    BoxRate, ControllerSettings, Dual, DualSettings, DualUpdate, Dynamics, Exponential, Forecast,
+    FullGaussian, GaussianSettings, InputBounds, McEm, McEmSettings, McEmWorkspace, NoObserver,
+    Policy, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites, StepInput,
+    UniformElites, Weighting,
+};
+
+use super::common::{Linear, SEED};
+
+const HORIZON: usize = 5;
+const P_WEIGHT: f64 = 0.1;
+fn umax() -> f64 { std::env::var("UMAX").map(|v| v.parse().unwrap()).unwrap_or(1.0) }
+fn x00() -> f64 { std::env::var("X0").map(|v| v.parse().unwrap()).unwrap_or(1.0) }
+fn iters() -> usize { std::env::var("ITERS").map(|v| v.parse().unwrap()).unwrap_or(40) }
+const SEEDS: u64 = 12;
+
+/// How the optimizer treats the constraint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Mode {
+    /// `McEmSettings::default()` and `DualSettings::default()`: projected samples, mean dual.
+    Default,
+    /// Samples as drawn, the default (mean) dual.
+    MeanDual,
+    /// The paper: samples as drawn, `nu += beta * sum max(C, 0)`.
+    Paper,
+}
+
+fn settings(mode: Mode) -> (McEmSettings, DualSettings) {
+    match mode {
+        Mode::Default => (
+            McEmSettings {
+                project_samples: true,
+                ..McEmSettings::default()
+            },
+            DualSettings::default(),
+        ),
+        Mode::MeanDual => (
+            McEmSettings {
+                project_samples: false,
+                ..McEmSettings::default()
+            },
+            DualSettings::default(),
+        ),
+        Mode::Paper => (McEmSettings::default(), DualSettings::paper()),
+    }
+}
+
+fn double_integrator() -> Linear {
+    Linear {
+        n: 2,
+        m: 1,
+        a: vec![1.0, 0.1, 0.0, 1.0],
+        b: vec![0.005, 0.1],
+    }
+}
+
+/// The exact minimiser of `sum_k ||x_{k+1}||^2 + P u_k^2` over `|u_k| <= U_MAX`: the QP
+/// `min 1/2 U' H U + g' U` on a box, solved by enumerating the 3^N active sets and keeping the
+/// one that satisfies the KKT conditions (the problem is strictly convex: it is unique).
+fn exact_box_optimum(sys: &Linear, x0: &[f64]) -> DVector<f64> {
+    let U_MAX = umax();
+    let a = DMatrix::from_row_slice(2, 2, &sys.a);
+    let b = DMatrix::from_row_slice(2, 1, &sys.b);
+    let mut phi = DMatrix::zeros(2 * HORIZON, 2);
+    let mut gamma = DMatrix::zeros(2 * HORIZON, HORIZON);
+    let mut a_pow = DMatrix::identity(2, 2);
+    for k in 0..HORIZON {
+        a_pow = &a * &a_pow;
+        phi.view_mut((2 * k, 0), (2, 2)).copy_from(&a_pow);
+        for j in 0..=k {
+            let mut a_kj = DMatrix::identity(2, 2);
+            for _ in 0..(k - j) {
+                a_kj = &a * &a_kj;
+            }
+            gamma.view_mut((2 * k, j), (2, 1)).copy_from(&(&a_kj * &b));
+        }
+    }
+    let h = gamma.transpose() * &gamma + DMatrix::identity(HORIZON, HORIZON) * P_WEIGHT;
+    let g = gamma.transpose() * &phi * DVector::from_column_slice(x0);
+    let tol = 1e-12;
+    for code in 0..3usize.pow(HORIZON as u32) {
+        // Digit j: 0 free, 1 at the lower bound, 2 at the upper bound.
+        let state: Vec<usize> = (0..HORIZON).map(|j| code / 3usize.pow(j as u32) % 3).collect();
+        let free: Vec<usize> = (0..HORIZON).filter(|&j| state[j] == 0).collect();
+        let mut u = DVector::zeros(HORIZON);
+        for j in 0..HORIZON {
+            u[j] = match state[j] {
+                1 => -U_MAX,
+                2 => U_MAX,
+                _ => 0.0,
+            };
+        }
+        if !free.is_empty() {
+            let n = free.len();
+            let h_ff = DMatrix::from_fn(n, n, |r, c| h[(free[r], free[c])]);
+            let rhs = DVector::from_fn(n, |r, _| {
+                -(g[free[r]] + (0..HORIZON).map(|j| h[(free[r], j)] * u[j]).sum::<f64>())
+            });
+            let solved = h_ff.cholesky().expect("H is positive definite").solve(&rhs);
+            for (r, &j) in free.iter().enumerate() {
+                u[j] = solved[r];
+            }
+        }
+        let grad = &h * &u + &g;
+        let kkt = (0..HORIZON).all(|j| match state[j] {
+            0 => u[j].abs() <= U_MAX + tol,
+            1 => grad[j] >= -tol,
+            _ => grad[j] <= tol,
+        });
+        if kkt {
+            return u;
+        }
+    }
+    panic!("no active set satisfies the KKT conditions");
+}
+
+/// First-input error of one optimization (40 iterations from a wide initial distribution).
+fn box_first_input_error<W: Weighting>(mode: Mode, weighting: W, samples: usize, seed: u64) -> f64 {
+    let sys = double_integrator();
+    let x0 = vec![x00(), 0.0];
+    let exact = exact_box_optimum(&sys, &x0);
+    let U_MAX = umax();
+    let cost = QuadraticTracking::new(
+        |x: &Vec<f64>, y: &mut [f64]| y.copy_from_slice(x),
+        vec![1.0, 0.0, 0.0, 1.0],
+        vec![P_WEIGHT],
+        vec![0.0],
+        HORIZON,
+    )
+    .unwrap();
+    let constraint = BoxRate::new(InputBounds::uniform(1, -U_MAX, U_MAX).unwrap());
+    let n_c = sampo_core::Constraint::components(&constraint, HORIZON);
+    let problem = Problem {
+        dynamics: sys,
+        cost,
+        constraint,
+    };
+    let mut policy = FullGaussian::new(GaussianSettings {
+        horizon: HORIZON,
+        initial_mean: vec![0.0],
+        initial_variance: vec![4.0],
+        min_variance: 1e-12,
+    })
+    .unwrap();
+    let (optimizer, dual) = settings(mode);
+    let optimizer = McEm::new(
+        McEmSettings {
+            samples,
+            iterations: iters(),
+            seed,
+            batch_size: 1024,
+            ..optimizer
+        },
+        weighting,
+    )
+    .unwrap();
+    let mut dual = Dual::new(dual, n_c).unwrap();
+    let mut ws = McEmWorkspace::new();
+    let forecast = Forecast::none();
+    let input = StepInput {
+        state: &x0,
+        forecast: &forecast,
+        previous_input: None,
+        control_step: 0,
+        deadline: None,
+    };
+    optimizer
+        .optimize(
+            &problem,
+            &mut policy,
+            &mut dual,
+            &mut ws,
+            &input,
+            &mut NoObserver,
+        )
+        .unwrap();
+    (policy.mean()[0] - exact[0]).abs()
+}
+
+/// Mean first-input error over 12 seeds.
+fn mean_box_error<W: Weighting + Copy>(mode: Mode, weighting: W, samples: usize) -> f64 {
+    (0..SEEDS)
+        .map(|s| box_first_input_error(mode, weighting, samples, SEED + s))
+        .sum::<f64>()
+        / SEEDS as f64
+}
+
+#[test]
+fn exact_box_optimum_has_active_bounds() {
+    let u = exact_box_optimum(&double_integrator(), &[x00(), 0.0]);
+    let U_MAX = umax();
+    eprintln!("optimum {u:?}");
+    // The unconstrained optimum starts near -3: the box is active at the first input.
+    assert_eq!(u[0], -U_MAX);
+    assert!(u.iter().all(|v| v.abs() <= U_MAX));
+}
+
+#[test]
+fn default_mode_converges_to_the_box_optimum_with_the_papers_weighting() {
+    let w = SigmoidRankElites::default();
+    let at = |samples| mean_box_error(Mode::Default, w, samples);
+    let errors = [at(50), at(1_000), at(20_000)];
+    let paper = [50, 1_000].map(|m| mean_box_error(Mode::Paper, w, m));
+    let mean_dual = [50, 1_000].map(|m| mean_box_error(Mode::MeanDual, w, m));
+    eprintln!(
+        "box DI, sigmoid-rank elites, mean first-input error at M_s = 50 / 1000 (/ 20000): \
+         default {errors:?}, paper {paper:?}, mean dual as drawn {mean_dual:?}"
+    );
+    assert!(errors[1] <= 0.02, "{errors:?}");
+    assert!(errors[2] <= 1e-3, "{errors:?}");
+    assert!(errors[2] < errors[1] && errors[1] < errors[0], "{errors:?}");
+}
+
+#[test]
+fn default_mode_improves_with_samples_for_every_weighting() {
+    let uniform = [50, 1_000, 5_000].map(|m| mean_box_error(Mode::Default, UniformElites::default(), m));
+    let exponential = [50, 1_000, 5_000].map(|m| mean_box_error(Mode::Default, Exponential::default(), m));
+    let paper_uniform = [50, 1_000].map(|m| mean_box_error(Mode::Paper, UniformElites::default(), m));
+    let paper_exponential = [50, 1_000].map(|m| mean_box_error(Mode::Paper, Exponential::default(), m));
+    eprintln!(
+        "box DI, mean first-input error at M_s = 50 / 1000 / 5000: uniform elites {uniform:?} \
+         (paper mode {paper_uniform:?}), exponential {exponential:?} (paper mode \
+         {paper_exponential:?})"
+    );
+    for errors in [uniform, exponential] {
+        assert!(errors[2] < errors[1] && errors[1] < errors[0], "{errors:?}");
+        assert!(errors[2] <= 0.02, "{errors:?}");
+    }
+}
+
+/// A unicycle `(x, y, heading)` with a speed dead zone: `dt = 0.1`, inputs (speed, turn rate).
+#[derive(Clone, Copy, Debug)]
+pub struct Unicycle;
+
+impl Dynamics for Unicycle {
+    type State = [f64; 3];
+    fn control_dim(&self) -> usize {
+        2
+    }
+    fn step(&self, x: &mut [f64; 3], u: &[f64], _k: usize, _w: &Forecast) {
+        let v = if u[0].abs() < 0.05 { 0.0 } else { u[0] };
+        x[0] += 0.1 * v * x[2].cos();
+        x[1] += 0.1 * v * x[2].sin();
+        x[2] += 0.1 * u[1];
+    }
+}
+
+/// The target of the reach task.
+pub const TARGET: [f64; 2] = [3.0, 1.0];
+
+/// Drives the unicycle from the origin towards (3, 1) for `steps` control steps with
+/// `|v| <= 1`, `|w| <= 1.5`, rates 0.2 and 0.3 per step; returns the final distance and the
+/// largest multiplier.
+pub fn reach<W: Weighting>(
+    optimizer: McEmSettings,
+    dual: DualSettings,
+    weighting: W,
+    steps: usize,
+) -> (f64, f64) {
+    let horizon = 10;
+    let mut cost = QuadraticTracking::new(
+        |x: &[f64; 3], y: &mut [f64]| y.copy_from_slice(&x[..2]),
+        vec![1.0, 0.0, 0.0, 1.0],
+        vec![0.01, 0.0, 0.0, 0.01],
+        vec![0.0, 0.0],
+        horizon,
+    )
+    .unwrap();
+    for row in cost.reference_mut().chunks_exact_mut(2) {
+        row.copy_from_slice(&TARGET);
+    }
+    let bounds = InputBounds::new(vec![-1.0, -1.5], vec![1.0, 1.5]).unwrap();
+    let constraint = BoxRate::with_rate(bounds.clone(), vec![0.2, 0.3]).unwrap();
+    let safety = SafetyNet::new(bounds.clone(), vec![0.0, 0.0]).unwrap();
+    let mut controller = RecedingHorizon::new(
+        Problem {
+            dynamics: Unicycle,
+            cost,
+            constraint,
+        },
+        FullGaussian::new(GaussianSettings {
+            horizon,
+            initial_mean: vec![0.0, 0.0],
+            initial_variance: vec![0.25, 0.25],
+            ..GaussianSettings::default()
+        })
+        .unwrap(),
+        weighting,
+        safety,
+        ControllerSettings {
+            optimizer,
+            dual,
+            ..ControllerSettings::default()
+        },
+    )
+    .unwrap();
+    let mut x = [0.0; 3];
+    let mut max_nu = 0.0f64;
+    for _ in 0..steps {
+        let report = controller.step(&x, &Forecast::none());
+        max_nu = report.multipliers.iter().fold(max_nu, |m, v| m.max(*v));
+        let u = report.input.to_vec();
+        Unicycle.step(&mut x, &u, 0, &Forecast::none());
+    }
+    ((x[0] - TARGET[0]).hypot(x[1] - TARGET[1]), max_nu)
+}
+
+#[test]
+fn defaults_reach_the_target_under_box_and_rate_limits() {
+    let (default, nu_default) = reach(
+        settings(Mode::Default).0,
+        DualSettings::default(),
+        SigmoidRankElites::default(),
+        150,
+    );
+    let (mean_dual, nu_mean) = reach(
+        settings(Mode::MeanDual).0,
+        DualSettings::default(),
+        SigmoidRankElites::default(),
+        150,
+    );
+    let (paper, nu_paper) = reach(
+        settings(Mode::Paper).0,
+        DualSettings::paper(),
+        SigmoidRankElites::default(),
+        150,
+    );
+    eprintln!(
+        "unicycle reach after 150 steps: default {default:.4} m (max nu {nu_default:.3}), \
+         mean dual as drawn {mean_dual:.4} m (max nu {nu_mean:.3}), paper {paper:.4} m (max nu \
+         {nu_paper:.1})"
+    );
+    assert!(default <= 0.05, "{default}");
+    assert!(mean_dual <= 0.05, "{mean_dual}");
+}
