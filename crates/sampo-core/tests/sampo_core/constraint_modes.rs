@@ -266,6 +266,17 @@ pub fn reach<W: Weighting>(
     weighting: W,
     steps: usize,
 ) -> (f64, f64) {
+    reach_with(Unicycle, optimizer, dual, weighting, steps)
+}
+
+/// [`reach`] with `model` as the controller's model (the plant is always the [`Unicycle`]).
+pub fn reach_with<D: Dynamics<State = [f64; 3]>, W: Weighting>(
+    model: D,
+    optimizer: McEmSettings,
+    dual: DualSettings,
+    weighting: W,
+    steps: usize,
+) -> (f64, f64) {
     let horizon = 10;
     let mut cost = QuadraticTracking::new(
         |x: &[f64; 3], y: &mut [f64]| y.copy_from_slice(&x[..2]),
@@ -283,7 +294,7 @@ pub fn reach<W: Weighting>(
     let safety = SafetyNet::new(bounds.clone(), vec![0.0, 0.0]).unwrap();
     let mut controller = RecedingHorizon::new(
         Problem {
-            dynamics: Unicycle,
+            dynamics: model,
             cost,
             constraint,
         },
@@ -341,4 +352,46 @@ fn defaults_reach_the_target_under_box_and_rate_limits() {
     );
     assert!(default <= 0.05, "{default}");
     assert!(mean_dual <= 0.05, "{mean_dual}");
+}
+
+/// The unicycle, but the rollout of about 73 % of the input sequences (chosen by a hash of the
+/// first input) ends in NaN.
+#[derive(Clone, Copy, Debug)]
+pub struct Hostile;
+
+impl Dynamics for Hostile {
+    type State = [f64; 3];
+    fn control_dim(&self) -> usize {
+        2
+    }
+    fn step(&self, x: &mut [f64; 3], u: &[f64], k: usize, w: &Forecast) {
+        let h = (u[0].to_bits() ^ u[1].to_bits().rotate_left(17)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        if k == 0 && (h >> 40) % 100 < 73 {
+            *x = [f64::NAN; 3];
+        } else {
+            Unicycle.step(x, u, k, w);
+        }
+    }
+}
+
+#[test]
+fn elites_follow_the_valid_samples_with_a_hostile_model() {
+    let (clean, _) = reach(
+        McEmSettings::default(),
+        DualSettings::default(),
+        UniformElites::default(),
+        150,
+    );
+    let (hostile, _) = reach_with(
+        Hostile,
+        McEmSettings::default(),
+        DualSettings::default(),
+        UniformElites::default(),
+        150,
+    );
+    eprintln!(
+        "unicycle reach after 150 steps, uniform elites: clean model {clean:.4} m, 73 % invalid \
+         rollouts {hostile:.4} m"
+    );
+    assert!(clean <= 0.05 && hostile <= 0.05, "{clean} {hostile}");
 }

@@ -168,8 +168,9 @@ fn check<D: Dynamics>(
         prop_assert!(bounds.contains(&u), "input {u:?} outside {bounds:?}");
         if let (Some(rate), Some(prev)) = (&c.rate, &previous) {
             for i in 0..c.n_u {
+                // Exactly as `RateLimit::evaluate` checks it: no rounding slack.
                 prop_assert!(
-                    (u[i] - prev[i]).abs() <= rate[i] * (1.0 + 1e-12) + 1e-12,
+                    (u[i] - prev[i]) - rate[i] <= 0.0 && (prev[i] - u[i]) - rate[i] <= 0.0,
                     "rate: {prev:?} -> {u:?}"
                 );
             }
