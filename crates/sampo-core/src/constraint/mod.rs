@@ -65,41 +65,30 @@ pub trait Constraint: Send + Sync {
     }
 }
 
-impl<K: Constraint + ?Sized> Constraint for &K {
-    fn components(&self, horizon: usize) -> usize {
-        (**self).components(horizon)
-    }
-    fn evaluate(&self, inputs: &[f64], previous: Option<&[f64]>, out: &mut [f64]) {
-        (**self).evaluate(inputs, previous, out);
-    }
-    fn project(&self, inputs: &mut [f64], previous: Option<&[f64]>) {
-        (**self).project(inputs, previous);
-    }
-    fn control_dim(&self) -> Option<usize> {
-        (**self).control_dim()
-    }
-    fn bounds(&self) -> Option<&InputBounds> {
-        (**self).bounds()
-    }
+/// A reference or a box of a constraint is the constraint.
+macro_rules! forward_constraint {
+    ($($wrapper:ty),*) => {$(
+        impl<K: Constraint + ?Sized> Constraint for $wrapper {
+            fn components(&self, horizon: usize) -> usize {
+                (**self).components(horizon)
+            }
+            fn evaluate(&self, inputs: &[f64], previous: Option<&[f64]>, out: &mut [f64]) {
+                (**self).evaluate(inputs, previous, out);
+            }
+            fn project(&self, inputs: &mut [f64], previous: Option<&[f64]>) {
+                (**self).project(inputs, previous);
+            }
+            fn control_dim(&self) -> Option<usize> {
+                (**self).control_dim()
+            }
+            fn bounds(&self) -> Option<&InputBounds> {
+                (**self).bounds()
+            }
+        }
+    )*};
 }
 
-impl<K: Constraint + ?Sized> Constraint for Box<K> {
-    fn components(&self, horizon: usize) -> usize {
-        (**self).components(horizon)
-    }
-    fn evaluate(&self, inputs: &[f64], previous: Option<&[f64]>, out: &mut [f64]) {
-        (**self).evaluate(inputs, previous, out);
-    }
-    fn project(&self, inputs: &mut [f64], previous: Option<&[f64]>) {
-        (**self).project(inputs, previous);
-    }
-    fn control_dim(&self) -> Option<usize> {
-        (**self).control_dim()
-    }
-    fn bounds(&self) -> Option<&InputBounds> {
-        (**self).bounds()
-    }
-}
+forward_constraint!(&K, Box<K>);
 
 /// What the optimizer does with a drawn sample before its rollout (the other half of constraint
 /// handling, beside the dual's [`DualUpdate`](crate::DualUpdate)).

@@ -1,5 +1,6 @@
 //! Test systems shared by the modules.
 
+use nalgebra::{DMatrix, DVector};
 use sampo_core::{Dynamics, Forecast};
 
 /// The fixed seed of the tests.
@@ -90,4 +91,36 @@ impl Dynamics for Integrator {
     fn step(&self, x: &mut f64, u: &[f64], k: usize, w: &Forecast) {
         *x += self.dt * u[0] + w.row(k).first().copied().unwrap_or(0.0);
     }
+}
+
+/// The condensed LQ problem of `sum_k ||x_{k+1}||^2 + p_weight ||u_k||^2` over `horizon` steps
+/// of a single-input `sys` from `x0`: the cost is `U' H U + 2 g' U + const` with
+/// `H = Gamma' Gamma + p_weight I`, `g = Gamma' Phi x0`, where `X = Phi x0 + Gamma U` stacks
+/// `x_1, ..., x_N`.
+pub fn condensed_lq(
+    sys: &Linear,
+    horizon: usize,
+    p_weight: f64,
+    x0: &[f64],
+) -> (DMatrix<f64>, DVector<f64>) {
+    let n = sys.n;
+    let a = DMatrix::from_row_slice(n, n, &sys.a);
+    let b = DMatrix::from_row_slice(n, 1, &sys.b);
+    let mut phi = DMatrix::zeros(n * horizon, n);
+    let mut gamma = DMatrix::zeros(n * horizon, horizon);
+    let mut a_pow = DMatrix::identity(n, n);
+    for k in 0..horizon {
+        a_pow = &a * &a_pow;
+        phi.view_mut((n * k, 0), (n, n)).copy_from(&a_pow);
+        for j in 0..=k {
+            let mut a_kj = DMatrix::identity(n, n);
+            for _ in 0..(k - j) {
+                a_kj = &a * &a_kj;
+            }
+            gamma.view_mut((n * k, j), (n, 1)).copy_from(&(&a_kj * &b));
+        }
+    }
+    let h = gamma.transpose() * &gamma + DMatrix::identity(horizon, horizon) * p_weight;
+    let g = gamma.transpose() * &phi * DVector::from_column_slice(x0);
+    (h, g)
 }

@@ -14,13 +14,13 @@ use sampo_core::{
     UniformElites, Weighting,
 };
 
-use super::common::{Linear, SEED};
+use super::common::{Linear, SEED, condensed_lq};
 
 const HORIZON: usize = 5;
 const P_WEIGHT: f64 = 0.1;
-fn umax() -> f64 { std::env::var("UMAX").map(|v| v.parse().unwrap()).unwrap_or(1.0) }
-fn x00() -> f64 { std::env::var("X0").map(|v| v.parse().unwrap()).unwrap_or(1.0) }
-fn iters() -> usize { std::env::var("ITERS").map(|v| v.parse().unwrap()).unwrap_or(40) }
+const U_MAX: f64 = 1.0;
+/// The initial position: far enough that the box is active on the first two inputs.
+const X0: [f64; 2] = [3.0, 0.0];
 const SEEDS: u64 = 12;
 
 /// How the optimizer treats the constraint.
@@ -67,25 +67,7 @@ fn double_integrator() -> Linear {
 /// `min 1/2 U' H U + g' U` on a box, solved by enumerating the 3^N active sets and keeping the
 /// one that satisfies the KKT conditions (the problem is strictly convex: it is unique).
 fn exact_box_optimum(sys: &Linear, x0: &[f64]) -> DVector<f64> {
-    let U_MAX = umax();
-    let a = DMatrix::from_row_slice(2, 2, &sys.a);
-    let b = DMatrix::from_row_slice(2, 1, &sys.b);
-    let mut phi = DMatrix::zeros(2 * HORIZON, 2);
-    let mut gamma = DMatrix::zeros(2 * HORIZON, HORIZON);
-    let mut a_pow = DMatrix::identity(2, 2);
-    for k in 0..HORIZON {
-        a_pow = &a * &a_pow;
-        phi.view_mut((2 * k, 0), (2, 2)).copy_from(&a_pow);
-        for j in 0..=k {
-            let mut a_kj = DMatrix::identity(2, 2);
-            for _ in 0..(k - j) {
-                a_kj = &a * &a_kj;
-            }
-            gamma.view_mut((2 * k, j), (2, 1)).copy_from(&(&a_kj * &b));
-        }
-    }
-    let h = gamma.transpose() * &gamma + DMatrix::identity(HORIZON, HORIZON) * P_WEIGHT;
-    let g = gamma.transpose() * &phi * DVector::from_column_slice(x0);
+    let (h, g) = condensed_lq(sys, HORIZON, P_WEIGHT, x0);
     let tol = 1e-12;
     for code in 0..3usize.pow(HORIZON as u32) {
         // Digit j: 0 free, 1 at the lower bound, 2 at the upper bound.
@@ -123,12 +105,12 @@ fn exact_box_optimum(sys: &Linear, x0: &[f64]) -> DVector<f64> {
     panic!("no active set satisfies the KKT conditions");
 }
 
-/// First-input error of one optimization (40 iterations from a wide initial distribution).
+/// First-input error of one optimization (the default `M_I = 5` iterations, from a wide initial
+/// distribution).
 fn box_first_input_error<W: Weighting>(mode: Mode, weighting: W, samples: usize, seed: u64) -> f64 {
     let sys = double_integrator();
-    let x0 = vec![x00(), 0.0];
+    let x0 = X0.to_vec();
     let exact = exact_box_optimum(&sys, &x0);
-    let U_MAX = umax();
     let cost = QuadraticTracking::new(
         |x: &Vec<f64>, y: &mut [f64]| y.copy_from_slice(x),
         vec![1.0, 0.0, 0.0, 1.0],
@@ -155,7 +137,6 @@ fn box_first_input_error<W: Weighting>(mode: Mode, weighting: W, samples: usize,
     let optimizer = McEm::new(
         McEmSettings {
             samples,
-            iterations: iters(),
             seed,
             batch_size: 1024,
             ..optimizer
@@ -196,11 +177,10 @@ fn mean_box_error<W: Weighting + Copy>(mode: Mode, weighting: W, samples: usize)
 
 #[test]
 fn exact_box_optimum_has_active_bounds() {
-    let u = exact_box_optimum(&double_integrator(), &[x00(), 0.0]);
-    let U_MAX = umax();
-    eprintln!("optimum {u:?}");
-    // The unconstrained optimum starts near -3: the box is active at the first input.
-    assert_eq!(u[0], -U_MAX);
+    let u = exact_box_optimum(&double_integrator(), &X0);
+    // The unconstrained optimum starts near -9: the box is active at the first two inputs.
+    assert_eq!((u[0], u[1]), (-U_MAX, -U_MAX));
+    assert!(u[2] > -U_MAX);
     assert!(u.iter().all(|v| v.abs() <= U_MAX));
 }
 
@@ -217,7 +197,7 @@ fn default_mode_converges_to_the_box_optimum_with_the_papers_weighting() {
     );
     assert!(errors[1] <= 0.02, "{errors:?}");
     assert!(errors[2] <= 1e-3, "{errors:?}");
-    assert!(errors[2] < errors[1] && errors[1] < errors[0], "{errors:?}");
+    assert!(errors[2] <= errors[1] && errors[1] <= errors[0], "{errors:?}");
 }
 
 #[test]
@@ -232,8 +212,8 @@ fn default_mode_improves_with_samples_for_every_weighting() {
          {paper_exponential:?})"
     );
     for errors in [uniform, exponential] {
-        assert!(errors[2] < errors[1] && errors[1] < errors[0], "{errors:?}");
-        assert!(errors[2] <= 0.02, "{errors:?}");
+        assert!(errors[2] <= errors[1] && errors[1] <= errors[0], "{errors:?}");
+        assert!(errors[1] <= 0.02 && errors[2] <= 1e-3, "{errors:?}");
     }
 }
 

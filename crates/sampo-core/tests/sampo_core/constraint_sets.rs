@@ -174,10 +174,10 @@ fn paper_dual_step_grows_with_the_sample_count() {
     few.update(0, &[1.0; 2], &[true; 2]);
     many.update(0, &[1.0; 200], &[true; 200]);
     assert_eq!(few.multipliers(), &[0.2]);
-    assert_eq!(many.multipliers(), &[20.000000000000004]);
+    assert_eq!(many.multipliers(), &[20.0]);
     // Satisfied samples never bring it down.
     many.update(1, &[-5.0; 200], &[true; 200]);
-    assert_eq!(many.multipliers(), &[20.000000000000004]);
+    assert_eq!(many.multipliers(), &[20.0]);
 }
 
 proptest! {

@@ -1,13 +1,13 @@
 //! (b) A linear-quadratic problem with inactive bounds: the optimizer's first input converges to
 //! the exact unconstrained optimum (solved here as a QP with nalgebra) as `M_s` grows.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use sampo_core::{
     Dual, DualSettings, FullGaussian, GaussianSettings, McEm, McEmSettings, McEmWorkspace,
     NoObserver, Policy, Problem, QuadraticTracking, SigmoidRankElites, StepInput, Unconstrained,
 };
 
-use super::common::{Linear, SEED};
+use super::common::{Linear, SEED, condensed_lq};
 
 const HORIZON: usize = 6;
 const P_WEIGHT: f64 = 0.1;
@@ -23,25 +23,7 @@ fn double_integrator() -> Linear {
 
 /// The exact minimiser of `sum_k ||x_{k+1}||^2 + P u_k^2` over `u_0..u_{N-1}`.
 fn exact_optimum(sys: &Linear, x0: &[f64]) -> DVector<f64> {
-    let a = DMatrix::from_row_slice(2, 2, &sys.a);
-    let b = DMatrix::from_row_slice(2, 1, &sys.b);
-    // X = Phi x0 + Gamma U with X = (x_1, ..., x_N).
-    let mut phi = DMatrix::zeros(2 * HORIZON, 2);
-    let mut gamma = DMatrix::zeros(2 * HORIZON, HORIZON);
-    let mut a_pow = DMatrix::identity(2, 2);
-    for k in 0..HORIZON {
-        a_pow = &a * &a_pow;
-        phi.view_mut((2 * k, 0), (2, 2)).copy_from(&a_pow);
-        for j in 0..=k {
-            let mut a_kj = DMatrix::identity(2, 2);
-            for _ in 0..(k - j) {
-                a_kj = &a * &a_kj;
-            }
-            gamma.view_mut((2 * k, j), (2, 1)).copy_from(&(&a_kj * &b));
-        }
-    }
-    let h = gamma.transpose() * &gamma + DMatrix::identity(HORIZON, HORIZON) * P_WEIGHT;
-    let g = gamma.transpose() * &phi * DVector::from_column_slice(x0);
+    let (h, g) = condensed_lq(sys, HORIZON, P_WEIGHT, x0);
     -h.cholesky().expect("H is positive definite").solve(&g)
 }
 
