@@ -93,7 +93,6 @@ fn run<W: Weighting>(weighting: W) -> Result<Summary, sampo::core::Error> {
             samples: 200,
             iterations: 8,
             seed: 7,
-            project_samples: true,
             ..McEmSettings::default()
         },
         ..ControllerSettings::default()

@@ -452,7 +452,6 @@ impl<R: Regressor> EmMpc<R> {
                 samples: tuning.samples,
                 iterations: tuning.iterations,
                 seed,
-                project_samples: true,
                 ..McEmSettings::default()
             },
             covariance_reset: if tuning.keep_covariance {

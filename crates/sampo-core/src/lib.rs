@@ -86,6 +86,7 @@ pub mod policy;
 pub mod problem;
 pub mod receding;
 pub mod rng;
+pub mod safety;
 pub mod weighting;
 
 pub use constraint::{
@@ -102,7 +103,8 @@ pub use mcem::{
 pub use policy::{DiagonalGaussian, FitReport, FullGaussian, GaussianSettings, Policy, TailFill};
 pub use problem::{Problem, StepInput};
 pub use receding::{
-    ControllerSettings, CovarianceReset, RecedingHorizon, SafetyNet, StepReport, WarmStartTail,
+    ControllerSettings, CovarianceReset, RecedingHorizon, StepReport, WarmStartTail,
 };
+pub use safety::SafetyNet;
 pub use rng::{SampleRng, StreamKey};
 pub use weighting::{Exponential, SigmoidRankElites, UniformElites, Weighting};

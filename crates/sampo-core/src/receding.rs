@@ -4,13 +4,14 @@
 //! Each control step: check the forecast and every dimension (a mismatch is
 //! [`Status::InvalidInput`] with the typed error in the report, never a panic), shift the
 //! previous mean by one step (the tail filled as configured),
-//! optionally reset the covariance, run [`McEm::optimize`], take the first element of the mean
-//! (the paper's `u(k)`), project it with the constraint, clamp it to the hard bounds, and fall
-//! back to the (projected) previous or neutral input if anything is non-finite.
+//! optionally reset the covariance, run [`McEm::optimize`], move the mean into the constraint
+//! set and the hard bounds ([`SafetyNet`]: the constraint's projection, the clamp only for what
+//! is outside the box, see [`SafetyNet::land`](crate::SafetyNet)), take its first element (the
+//! paper's `u(k)`), and fall back to the previous or neutral input if anything is non-finite.
 
 use std::time::{Duration, Instant};
 
-use crate::constraint::{Constraint, InputBounds};
+use crate::constraint::Constraint;
 use crate::cost::Cost;
 use crate::dual::{Dual, DualSettings, total_violation};
 use crate::dynamics::{Dynamics, Forecast};
@@ -18,6 +19,7 @@ use crate::error::{Error, Result};
 use crate::mcem::{McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Status};
 use crate::policy::{Policy, TailFill};
 use crate::problem::{Problem, StepInput};
+use crate::safety::SafetyNet;
 use crate::weighting::Weighting;
 
 /// How the last step of the shifted mean is filled at a warm start.
@@ -74,46 +76,6 @@ impl ControllerSettings {
     }
 }
 
-/// The hard safety net: every input leaving the controller is finite and inside `bounds`; when
-/// nothing better is available it is the previous input or `neutral`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SafetyNet {
-    bounds: InputBounds,
-    neutral: Vec<f64>,
-}
-
-impl SafetyNet {
-    /// A safety net with the hard `bounds` and a `neutral` input inside them.
-    pub fn new(bounds: InputBounds, neutral: Vec<f64>) -> Result<Self> {
-        if neutral.len() != bounds.dim() {
-            return Err(Error::DimensionMismatch {
-                field: "neutral_input",
-                expected: bounds.dim(),
-                found: neutral.len(),
-            });
-        }
-        for (index, &value) in neutral.iter().enumerate() {
-            if !(value.is_finite()
-                && value >= bounds.lower()[index]
-                && value <= bounds.upper()[index])
-            {
-                return Err(Error::NeutralOutsideBounds { index, value });
-            }
-        }
-        Ok(Self { bounds, neutral })
-    }
-
-    /// The hard bounds.
-    pub fn bounds(&self) -> &InputBounds {
-        &self.bounds
-    }
-
-    /// The neutral input.
-    pub fn neutral(&self) -> &[f64] {
-        &self.neutral
-    }
-}
-
 /// What one control step reports.
 #[derive(Clone, Copy, Debug)]
 pub struct StepReport<'a> {
@@ -125,6 +87,11 @@ pub struct StepReport<'a> {
     pub outcome: Outcome,
     /// Total violation of the policy mean before projection.
     pub mean_violation: f64,
+    /// Total violation `sum_j max(C_j, 0)` of the sequence the input was taken from, after the
+    /// projection and the hard bounds: 0 when the output is in the constraint set (always, for
+    /// a constraint whose projection is exact and reachable), `NaN` when the step fell back
+    /// because the projection wrote a non-finite value ([`Status::NumericalError`]).
+    pub output_violation: f64,
     /// The input was changed by the projection or the clamp (or replaced by the fallback).
     pub projected: bool,
     /// The Lagrange multipliers after this step.
@@ -192,6 +159,8 @@ pub struct RecedingHorizon<D: Dynamics, C, K, P, W> {
     input: Vec<f64>,
     previous: Option<Vec<f64>>,
     projected_mean: Vec<f64>,
+    /// Scratch of the landing ([`SafetyNet::land`]): `2 x dim`.
+    landing_scratch: Vec<f64>,
     constraint_values: Vec<f64>,
     horizon: usize,
     last_error: Option<Error>,
@@ -221,17 +190,17 @@ where
         if n_u == 0 {
             return Err(Error::ZeroControlDim);
         }
-        if safety.bounds.dim() != n_u {
+        if safety.bounds().dim() != n_u {
             return Err(Error::DimensionMismatch {
                 field: "safety bounds",
                 expected: n_u,
-                found: safety.bounds.dim(),
+                found: safety.bounds().dim(),
             });
         }
         if policy.horizon() == 0 {
             return Err(Error::ZeroHorizon);
         }
-        check_pieces(&problem, &policy, &settings, n_u, policy.horizon(), None)?;
+        check_pieces(&problem, &policy, &settings, &safety, policy.horizon(), None)?;
         let optimizer = McEm::new(settings.optimizer, weighting)?;
         let n_c = problem.constraint.components(policy.horizon());
         let dual = Dual::new(settings.dual, n_c)?;
@@ -243,9 +212,10 @@ where
             settings,
             workspace: McEmWorkspace::new(),
             control_step: 0,
-            input: safety.neutral.clone(),
+            input: safety.neutral().to_vec(),
             previous: None,
             projected_mean: vec![0.0; d],
+            landing_scratch: vec![0.0; 2 * d],
             constraint_values: vec![0.0; n_c],
             horizon: policy.horizon(),
             last_error: None,
@@ -277,12 +247,12 @@ where
         observer: &mut dyn Observer,
     ) -> StepReport<'_> {
         let started = Instant::now();
-        let n_u = self.safety.bounds.dim();
+        let n_u = self.safety.bounds().dim();
         let checked = check_pieces(
             &self.problem,
             &self.policy,
             &self.settings,
-            n_u,
+            &self.safety,
             self.horizon,
             Some(forecast),
         )
@@ -297,12 +267,12 @@ where
         if self.control_step > 0 {
             let tail = match self.settings.tail {
                 WarmStartTail::RepeatLast => TailFill::RepeatLast,
-                WarmStartTail::Neutral => TailFill::Value(&self.safety.neutral),
+                WarmStartTail::Neutral => TailFill::Value(self.safety.neutral()),
                 WarmStartTail::Reference => TailFill::Value(
                     self.problem
                         .cost
                         .input_reference()
-                        .unwrap_or(&self.safety.neutral),
+                        .unwrap_or(self.safety.neutral()),
                 ),
             };
             if self.settings.covariance_reset == CovarianceReset::Initial {
@@ -334,34 +304,51 @@ where
             Err(error) => return self.rejected(error, started),
         };
 
-        // The mean's violation before projection, then the projection and the hard clamp.
+        // The mean's violation before projection, then the landing in the constraint set and
+        // the hard bounds.
         let mean = self.policy.mean();
         let mean_finite = mean.iter().all(|v| v.is_finite());
-        self.problem.constraint.evaluate(
-            mean,
-            self.previous.as_deref(),
-            &mut self.constraint_values,
-        );
+        let previous = self.previous.as_deref();
+        self.problem
+            .constraint
+            .evaluate(mean, previous, &mut self.constraint_values);
         let mean_violation = total_violation(&self.constraint_values);
         self.projected_mean.copy_from_slice(mean);
-        let fallback: &[f64] = self.previous.as_deref().unwrap_or(&self.safety.neutral);
+        let fallback: &[f64] = previous.unwrap_or(self.safety.neutral());
         if !mean_finite || outcome.status == Status::NumericalError {
-            // Fall back to the previous (or neutral) input, projected.
+            // Fall back to the previous (or neutral) input, landed like any other.
             outcome.status = Status::NumericalError;
             for row in self.projected_mean.chunks_exact_mut(n_u) {
                 row.copy_from_slice(fallback);
             }
         }
-        self.problem
-            .constraint
-            .project(&mut self.projected_mean, self.previous.as_deref());
-        let first = &mut self.projected_mean[..n_u];
-        self.safety.bounds.clamp(first, fallback);
-        if !first.iter().all(|v| v.is_finite()) {
-            // A projection that produced non-finite values: the neutral input is always safe.
-            first.copy_from_slice(&self.safety.neutral);
+        let landing = self.safety.land(
+            &self.problem.constraint,
+            &mut self.projected_mean,
+            previous,
+            &mut self.constraint_values,
+            &mut self.landing_scratch,
+        );
+        let output_violation = if landing.non_finite {
+            // The projection wrote a non-finite value: reported, and the fallback (inside the
+            // hard bounds) replaces its result.
             outcome.status = Status::NumericalError;
-        }
+            for row in self.projected_mean.chunks_exact_mut(n_u) {
+                row.copy_from_slice(fallback);
+            }
+            self.safety
+                .bounds()
+                .clamp(&mut self.projected_mean, self.safety.neutral());
+            self.problem.constraint.evaluate(
+                &self.projected_mean,
+                previous,
+                &mut self.constraint_values,
+            );
+            total_violation(&self.constraint_values)
+        } else {
+            landing.violation
+        };
+        let first = &self.projected_mean[..n_u];
         let projected = outcome.status == Status::NumericalError
             || first
                 .iter()
@@ -381,6 +368,7 @@ where
             input: &self.input,
             outcome,
             mean_violation,
+            output_violation,
             projected,
             multipliers: self.dual.multipliers(),
             elapsed: started.elapsed(),
@@ -391,13 +379,18 @@ where
     /// The report of a step whose inputs failed the checks: the safe fallback input, nothing
     /// else changed.
     fn rejected(&mut self, error: Error, started: Instant) -> StepReport<'_> {
-        let fallback = self.previous.as_deref().unwrap_or(&self.safety.neutral);
+        let fallback = self.previous.as_deref().unwrap_or(self.safety.neutral());
         self.input.copy_from_slice(fallback);
+        // A previous input told by `set_previous_input` may lie outside the box.
+        self.safety
+            .bounds()
+            .clamp(&mut self.input, self.safety.neutral());
         self.last_error = Some(error);
         StepReport {
             input: &self.input,
             outcome: Outcome::not_run(Status::InvalidInput),
             mean_violation: f64::NAN,
+            output_violation: f64::NAN,
             projected: true,
             multipliers: self.dual.multipliers(),
             elapsed: started.elapsed(),
@@ -405,13 +398,60 @@ where
         }
     }
 
-    /// Forgets the history: initial policy, zero multipliers, control step 0, no previous input.
+    /// Forgets the history: initial policy, zero multipliers, control step 0, no previous input
+    /// (so the first step after it has no rate limit; see [`reset_to`](Self::reset_to)).
     pub fn reset(&mut self) {
         self.policy.reset();
         self.dual.reset();
         self.control_step = 0;
         self.previous = None;
-        self.input.copy_from_slice(&self.safety.neutral);
+        self.input.copy_from_slice(self.safety.neutral());
+    }
+
+    /// Tells the controller the input the actuator applies now (e.g. at a handover from another
+    /// controller, or after [`reset`](Self::reset)): the next step's rate limits hold relative
+    /// to it. `input` has `n_u` finite values; it may lie outside the hard bounds (the actuator
+    /// is where it is; the next output is still inside them, as near as the rate allows).
+    pub fn set_previous_input(&mut self, input: &[f64]) -> Result<()> {
+        self.check_actuator_input(input)?;
+        match &mut self.previous {
+            Some(p) => p.copy_from_slice(input),
+            None => self.previous = Some(input.to_vec()),
+        }
+        Ok(())
+    }
+
+    /// [`reset`](Self::reset), then start from the actuator's current `input`: the previous
+    /// input is `input` ([`set_previous_input`](Self::set_previous_input)) and the policy mean
+    /// is `input` (clamped into the hard bounds) at every step of the horizon, so the first
+    /// step neither jumps nor warm-starts from elsewhere. On an error nothing changes.
+    pub fn reset_to(&mut self, input: &[f64]) -> Result<()> {
+        self.check_actuator_input(input)?;
+        self.reset();
+        self.set_previous_input(input)?;
+        let n_u = input.len();
+        if self.policy.dim() == self.projected_mean.len() && self.policy.control_dim() == n_u {
+            for row in self.projected_mean.chunks_exact_mut(n_u) {
+                row.copy_from_slice(input);
+            }
+            self.safety
+                .bounds()
+                .clamp(&mut self.projected_mean, self.safety.neutral());
+            self.policy.set_mean(&self.projected_mean);
+        }
+        Ok(())
+    }
+
+    /// `n_u` finite values, or the error naming `previous_input`.
+    fn check_actuator_input(&self, input: &[f64]) -> Result<()> {
+        Error::check_dimension("previous_input", self.safety.bounds().dim(), input.len())?;
+        match input.iter().position(|v| !v.is_finite()) {
+            Some(index) => Err(Error::NonFinite {
+                field: "previous_input",
+                index,
+            }),
+            None => Ok(()),
+        }
     }
 
     /// The problem (dynamics, cost, constraint).
@@ -473,7 +513,7 @@ fn check_pieces<D, C, K, P>(
     problem: &Problem<D, C, K>,
     policy: &P,
     settings: &ControllerSettings,
-    n_u: usize,
+    safety: &SafetyNet,
     horizon: usize,
     forecast: Option<&Forecast>,
 ) -> Result<()>
@@ -484,10 +524,12 @@ where
     P: Policy,
 {
     let mismatch = Error::check_dimension;
+    let n_u = safety.bounds().dim();
     mismatch("dynamics control_dim", n_u, problem.dynamics.control_dim())?;
     mismatch("policy control_dim", n_u, policy.control_dim())?;
     mismatch("policy horizon", horizon, policy.horizon())?;
     problem.validate(horizon)?;
+    safety.check_agrees(&problem.constraint)?;
     if settings.tail == WarmStartTail::Reference {
         let found = problem.cost.input_reference().map_or(0, <[f64]>::len);
         mismatch("cost input_reference", n_u, found)?;

@@ -368,7 +368,6 @@ fn main() -> Result<(), AnyError> {
             samples: 64,
             iterations: 5,
             seed: SEED,
-            project_samples: true,
             ..McEmSettings::default()
         },
         ..ControllerSettings::default()

@@ -24,6 +24,7 @@ pub(super) struct BatchContext<'a, D: Dynamics, C, K, P> {
 struct BatchSlices<'a, S> {
     first_sample: usize,
     samples: &'a mut [f64],
+    projected: &'a mut [f64],
     states: &'a mut [S],
     costs: &'a mut [f64],
     constraint_values: &'a mut [f64],
@@ -57,15 +58,26 @@ where
             let mut rng =
                 SampleRng::from_seed_u64(StreamKey::sample_seed(base, (b.first_sample + j) as u32));
             self.policy.sample(&mut rng, sample);
-            if self.project {
+        }
+        // The rollouts and the constraint see the projected copies; the fit sees the samples as
+        // drawn (fitting the projected ones collapses the variance along an active bound and
+        // holds the mean off it: measured, CEM then stalls short of a box optimum).
+        if self.project {
+            b.projected.copy_from_slice(b.samples);
+            for sample in b.projected.chunks_exact_mut(d) {
                 self.problem.constraint.project(sample, previous);
             }
         }
+        let rolled: &[f64] = if self.project {
+            &*b.projected
+        } else {
+            &*b.samples
+        };
         for state in b.states.iter_mut() {
             state.clone_from(self.input.state);
         }
         b.costs.fill(0.0);
-        let (samples, controls) = (&*b.samples, &mut *b.controls);
+        let (samples, controls) = (rolled, &mut *b.controls);
         for k in 0..horizon {
             // Gather the inputs of step k (n_u is tiny and this is the hot path).
             if n_u == 1 {
@@ -102,7 +114,7 @@ where
             for (values, sample) in b
                 .constraint_values
                 .chunks_exact_mut(n_c)
-                .zip(b.samples.chunks_exact(d))
+                .zip(rolled.chunks_exact(d))
             {
                 self.problem.constraint.evaluate(sample, previous, values);
             }
@@ -133,16 +145,18 @@ pub(super) fn evaluate_all<D, C, K, P>(
         use rayon::prelude::*;
         ws.samples
             .par_chunks_mut(batch_size * d)
+            .zip(ws.projected.par_chunks_mut(batch_size * d))
             .zip(ws.states.par_chunks_mut(batch_size))
             .zip(ws.costs.par_chunks_mut(batch_size))
             .zip(ws.constraint_values.par_chunks_mut(batch_size * c_stride))
             .zip(ws.controls.par_chunks_mut(batch_size * n_u))
             .enumerate()
             .for_each(
-                |(b, ((((samples, states), costs), constraint_values), controls))| {
+                |(b, (((((samples, projected), states), costs), constraint_values), controls))| {
                     context.run(BatchSlices {
                         first_sample: b * batch_size,
                         samples,
+                        projected,
                         states,
                         costs,
                         constraint_values,
@@ -156,14 +170,18 @@ pub(super) fn evaluate_all<D, C, K, P>(
     let chunks = ws
         .samples
         .chunks_mut(batch_size * d)
+        .zip(ws.projected.chunks_mut(batch_size * d))
         .zip(ws.states.chunks_mut(batch_size))
         .zip(ws.costs.chunks_mut(batch_size))
         .zip(ws.constraint_values.chunks_mut(batch_size * c_stride))
         .zip(ws.controls.chunks_mut(batch_size * n_u));
-    for (b, ((((samples, states), costs), constraint_values), controls)) in chunks.enumerate() {
+    for (b, (((((samples, projected), states), costs), constraint_values), controls)) in
+        chunks.enumerate()
+    {
         context.run(BatchSlices {
             first_sample: b * batch_size,
             samples,
+            projected,
             states,
             costs,
             constraint_values,

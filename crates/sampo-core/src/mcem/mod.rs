@@ -1,9 +1,11 @@
 //! The Monte-Carlo expectation-maximisation optimizer ([`McEm`], Algorithm 1 of the paper) and
 //! its caller-owned [`McEmWorkspace`].
 //!
-//! One iteration: draw `M_s` input sequences from the policy, roll each through the dynamics and
-//! the cost, add the dual penalty, sort, weight (expectation), refit the policy from the weighted
-//! samples (maximisation) and take one dual ascent step. A sample whose cost (or constraint
+//! One iteration: draw `M_s` input sequences from the policy, project each onto the constraint
+//! set (with the default [`SampleHandling::Project`](crate::SampleHandling)), roll each through
+//! the dynamics and the cost, add the dual penalty, sort, weight (expectation), refit the policy
+//! from the weighted samples as drawn and project its mean (maximisation), and take one dual
+//! ascent step. A sample whose cost (or constraint
 //! value) is not finite gets weight 0; a rollout that diverges shows up there, as a non-finite
 //! cost of the states it reached. Iterations stop after `M_I`, when the
 //! best cost reaches the threshold, or before one that would overrun the deadline.

@@ -38,11 +38,20 @@ pub struct Outcome {
     pub sample_violation: f64,
     /// Failed Cholesky attempts during the fits.
     pub cholesky_failures: u32,
+    /// Samples with a finite cost in the last iteration.
+    pub valid_samples: usize,
+    /// Samples with a positive weight in the last iteration (the elites, for an elite
+    /// weighting: `ceil(alpha * valid_samples)`).
+    pub weighted_samples: usize,
+    /// Iterations whose selection degenerated: fewer than 2 samples carried weight, so the
+    /// refit jumped to one sample and collapsed the covariance (e.g. when nearly every rollout
+    /// was invalid). 0 in a healthy step.
+    pub degenerate_iterations: usize,
 }
 
 impl Outcome {
     /// The outcome of an optimization that has not run an iteration yet: `status`, no
-    /// iterations, `NaN` costs and violation, no effective or invalid samples.
+    /// iterations, `NaN` costs and violation, no effective, invalid, valid or weighted samples.
     pub fn not_run(status: Status) -> Self {
         Self {
             status,
@@ -53,6 +62,9 @@ impl Outcome {
             invalid_samples: 0,
             sample_violation: f64::NAN,
             cholesky_failures: 0,
+            valid_samples: 0,
+            weighted_samples: 0,
+            degenerate_iterations: 0,
         }
     }
 }

@@ -1,5 +1,6 @@
 //! [`McEmSettings`]: the optimizer's settings, with documented defaults and `validate`.
 
+use crate::constraint::SampleHandling;
 use crate::error::{Error, Result};
 #[cfg(doc)]
 use crate::{constraint::Constraint, dynamics::Dynamics};
@@ -18,14 +19,15 @@ pub struct McEmSettings {
     /// Samples per [`Dynamics::step_batch`] call and per parallel task (`>= 1`); default 64.
     /// Results do not depend on it.
     pub batch_size: usize,
-    /// Project every sample with [`Constraint::project`] before its rollout; default `false`
-    /// (the paper leaves the samples as drawn and lets the dual penalise violations).
-    pub project_samples: bool,
+    /// What happens to a drawn sample before its rollout; default [`SampleHandling::Project`]
+    /// (every sample is projected with [`Constraint::project`]; the paper's
+    /// [`SampleHandling::AsDrawn`] leaves them as drawn and lets the dual penalise violations).
+    pub sample_handling: SampleHandling,
 }
 
 impl Default for McEmSettings {
     /// `samples = 50`, `iterations = 5`, `cost_threshold = -inf`, `seed = 0`, `batch_size = 64`,
-    /// `project_samples = false`.
+    /// `sample_handling = Project`.
     fn default() -> Self {
         Self {
             samples: 50,
@@ -33,12 +35,22 @@ impl Default for McEmSettings {
             cost_threshold: f64::NEG_INFINITY,
             seed: 0,
             batch_size: 64,
-            project_samples: false,
+            sample_handling: SampleHandling::Project,
         }
     }
 }
 
 impl McEmSettings {
+    /// The paper's optimizer: the defaults (`M_s = 50`, `M_I = 5`) with the samples rolled out
+    /// as drawn ([`SampleHandling::AsDrawn`]); pair it with
+    /// [`DualSettings::paper`](crate::DualSettings::paper) to reproduce Algorithm 1.
+    pub fn paper() -> Self {
+        Self {
+            sample_handling: SampleHandling::AsDrawn,
+            ..Self::default()
+        }
+    }
+
     /// Checks every field; one error per violated field.
     pub fn validate(&self) -> Result<()> {
         if self.samples < 2 {

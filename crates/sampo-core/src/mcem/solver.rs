@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::constraint::Constraint;
+use crate::constraint::{Constraint, SampleHandling};
 use crate::cost::Cost;
 use crate::dual::Dual;
 use crate::dynamics::Dynamics;
@@ -84,6 +84,8 @@ impl<W: Weighting> McEm<W> {
         workspace.prepare(m, d, n_u, n_c, input.state);
 
         let mut outcome = Outcome::not_run(Status::MaxIterations);
+        let context_projects = self.settings.sample_handling == SampleHandling::Project;
+        workspace.projected_last = context_projects;
         let mut longest = Duration::ZERO;
         for iteration in 0..self.settings.iterations {
             let started = Instant::now();
@@ -100,7 +102,7 @@ impl<W: Weighting> McEm<W> {
                 input,
                 seed: self.settings.seed,
                 iteration: iteration.min(u32::MAX as usize) as u32,
-                project: self.settings.project_samples,
+                project: context_projects,
             };
             evaluate_all(&context, workspace, self.settings.batch_size, d, n_u, n_c);
 
@@ -110,14 +112,13 @@ impl<W: Weighting> McEm<W> {
             let mut violation_sum = 0.0;
             // The constraint buffer has a stride of at least 1 (see `McEmWorkspace::prepare`).
             let rows = ws.constraint_values.chunks_exact(n_c.max(1));
-            let (costs, violating) = (&mut ws.costs[..m], &mut ws.violating[..m]);
-            for (s, ((cost, flag), row)) in costs.iter_mut().zip(violating).zip(rows).enumerate() {
+            let (costs, valid) = (&mut ws.costs[..m], &mut ws.valid[..m]);
+            for (s, ((cost, flag), row)) in costs.iter_mut().zip(valid).zip(rows).enumerate() {
                 let (penalty, violation) = dual.penalty_and_violation(&row[..n_c]);
                 let total = *cost + penalty;
                 let ok = total.is_finite() && violation.is_finite();
                 *cost = if ok { total } else { f64::NAN };
-                // Only violating valid samples move the multipliers: skip the others' rows.
-                *flag = ok && violation > 0.0;
+                *flag = ok;
                 if ok {
                     ws.order[valid_count] = (u128::from(sort_key(total)) << 64) | s as u128;
                     valid_count += 1;
@@ -132,6 +133,8 @@ impl<W: Weighting> McEm<W> {
                 outcome.mean_cost = f64::NAN;
                 outcome.effective_samples = 0.0;
                 outcome.sample_violation = f64::NAN;
+                outcome.valid_samples = 0;
+                outcome.weighted_samples = 0;
                 break;
             }
             let costs = &ws.costs;
@@ -158,10 +161,17 @@ impl<W: Weighting> McEm<W> {
             );
             let weights = &mut ws.weights[..];
             weights.fill(0.0);
+            let mut weighted = 0;
             for (&w, &key) in ws.sorted_weights[..valid_count].iter().zip(order.iter()) {
                 // Finite and positive (NaN fails both comparisons).
-                weights[key as u32 as usize] = if w > 0.0 && w < f64::INFINITY { w } else { 0.0 };
+                let ok = w > 0.0 && w < f64::INFINITY;
+                weights[key as u32 as usize] = if ok { w } else { 0.0 };
+                weighted += usize::from(ok);
             }
+            outcome.valid_samples = valid_count;
+            outcome.weighted_samples = weighted;
+            // A refit from a single sample jumps to it and collapses the covariance.
+            outcome.degenerate_iterations += usize::from(weighted < 2);
             outcome.best_cost = ws.sorted_costs[0];
             // The tail is not sorted, so the mean is a plain (deterministic) sum.
             outcome.mean_cost =
@@ -172,7 +182,16 @@ impl<W: Weighting> McEm<W> {
             let fit = policy.fit(&ws.samples, &ws.weights);
             outcome.effective_samples = fit.effective_samples;
             outcome.cholesky_failures += fit.cholesky_failures;
-            dual.update(iteration, &ws.constraint_values, &ws.violating);
+            if context_projects {
+                // The fit saw the samples as drawn; its mean goes back into the feasible set (a
+                // non-finite projection leaves the mean as fitted).
+                ws.mean.copy_from_slice(policy.mean());
+                problem.constraint.project(&mut ws.mean, input.previous_input);
+                if ws.mean.iter().all(|v| v.is_finite()) {
+                    policy.set_mean(&ws.mean);
+                }
+            }
+            dual.update(iteration, &ws.constraint_values, &ws.valid);
 
             observer.on_iteration(&IterationInfo {
                 control_step: input.control_step,

@@ -7,6 +7,12 @@ use crate::constraint::Constraint;
 #[derive(Clone, Debug, Default)]
 pub struct McEmWorkspace<S> {
     pub(super) samples: Vec<f64>,
+    /// The projected samples the rollouts saw ([`SampleHandling::Project`](crate::SampleHandling)).
+    pub(super) projected: Vec<f64>,
+    /// The projected policy mean.
+    pub(super) mean: Vec<f64>,
+    /// Whether the last iteration rolled out `projected` (else `samples`).
+    pub(super) projected_last: bool,
     pub(super) costs: Vec<f64>,
     pub(super) constraint_values: Vec<f64>,
     pub(super) states: Vec<S>,
@@ -16,7 +22,7 @@ pub struct McEmWorkspace<S> {
     pub(super) sorted_costs: Vec<f64>,
     pub(super) sorted_weights: Vec<f64>,
     pub(super) weights: Vec<f64>,
-    pub(super) violating: Vec<bool>,
+    pub(super) valid: Vec<bool>,
 }
 
 impl<S: Clone> McEmWorkspace<S> {
@@ -24,6 +30,9 @@ impl<S: Clone> McEmWorkspace<S> {
     pub fn new() -> Self {
         Self {
             samples: Vec::new(),
+            projected: Vec::new(),
+            mean: Vec::new(),
+            projected_last: false,
             costs: Vec::new(),
             constraint_values: Vec::new(),
             states: Vec::new(),
@@ -32,13 +41,25 @@ impl<S: Clone> McEmWorkspace<S> {
             sorted_costs: Vec::new(),
             sorted_weights: Vec::new(),
             weights: Vec::new(),
-            violating: Vec::new(),
+            valid: Vec::new(),
         }
     }
 
-    /// The samples of the last iteration, row-major `M_s x dim`.
+    /// The samples of the last iteration as drawn (the policy is fitted to these), row-major
+    /// `M_s x dim`.
     pub fn samples(&self) -> &[f64] {
         &self.samples
+    }
+
+    /// The input sequences the last iteration's rollouts saw, row-major `M_s x dim`: the
+    /// projected samples with [`SampleHandling::Project`](crate::SampleHandling), otherwise the
+    /// samples as drawn.
+    pub fn rollout_inputs(&self) -> &[f64] {
+        if self.projected_last {
+            &self.projected
+        } else {
+            &self.samples
+        }
     }
 
     /// The constraint values `C(u_m)` of the last iteration's samples, row-major `M_s x n_c`
@@ -61,14 +82,16 @@ impl<S: Clone> McEmWorkspace<S> {
 
     pub(super) fn prepare(&mut self, m: usize, d: usize, n_u: usize, n_c: usize, x0: &S) {
         resize(&mut self.samples, m * d);
+        resize(&mut self.projected, m * d);
+        resize(&mut self.mean, d);
         resize(&mut self.costs, m);
         resize(&mut self.constraint_values, m * n_c.max(1));
         resize(&mut self.controls, m * n_u);
         resize(&mut self.sorted_costs, m);
         resize(&mut self.sorted_weights, m);
         resize(&mut self.weights, m);
-        if self.violating.len() != m {
-            self.violating.resize(m, false);
+        if self.valid.len() != m {
+            self.valid.resize(m, false);
         }
         if self.order.len() != m {
             self.order.resize(m, 0);

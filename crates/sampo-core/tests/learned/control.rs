@@ -73,7 +73,6 @@ fn controller_tracks_a_reference_on_a_learned_model() {
         ControllerSettings {
             optimizer: McEmSettings {
                 seed: SEED,
-                project_samples: true,
                 ..McEmSettings::default()
             },
             ..ControllerSettings::default()

@@ -238,7 +238,10 @@ fn warm_start_shifts_the_mean_and_reset_forgets() {
 #[test]
 fn mean_violation_is_reported_before_projection() {
     // Push hard: the reference is far away, so the unconstrained optimum is outside the box.
-    let mut c = integrator_controller(seeded());
+    // With the samples as drawn (the paper) the mean leaves the box; the output does not.
+    let mut settings = seeded();
+    settings.optimizer.sample_handling = sampo_core::SampleHandling::AsDrawn;
+    let mut c = integrator_controller(settings);
     c.problem_mut().cost.reference_mut().fill(100.0);
     let mut any_projected = false;
     for _ in 0..3 {
@@ -246,6 +249,14 @@ fn mean_violation_is_reported_before_projection() {
         assert!(report.input[0] <= 1.0);
         assert!(report.mean_violation.is_finite() && report.outcome.sample_violation.is_finite());
         any_projected |= report.projected && report.mean_violation > 0.0;
+        assert_eq!(report.output_violation, 0.0);
     }
     assert!(any_projected);
+    // With projected samples (the default) the mean itself stays in the box.
+    let mut c = integrator_controller(seeded());
+    c.problem_mut().cost.reference_mut().fill(100.0);
+    for _ in 0..3 {
+        let report = c.step(&0.0, &Forecast::none());
+        assert_eq!((report.mean_violation, report.output_violation), (0.0, 0.0));
+    }
 }

@@ -278,7 +278,8 @@ fn elite_weightings_only_need_the_elites_ranked() {
             phi: 0.02
         }
         .sorted_prefix(7, 50),
-        7
+        3,
+        "the elite set follows the valid samples: ceil(0.4 * 7)"
     );
     assert_eq!(UniformElites { alpha: 0.1 }.sorted_prefix(50, 50), 5);
     assert_eq!(Exponential { lambda: 1.0 }.sorted_prefix(50, 50), 1);
