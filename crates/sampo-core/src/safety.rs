@@ -88,9 +88,10 @@ impl SafetyNet {
     /// projected again, alternating (8 rounds at most): the clamp never moves a point that is
     /// already in the box, so it cannot undo a projection that reached the intersection. Should
     /// the alternation end outside the constraint set (alternating projections can approach the
-    /// intersection without reaching it), the sequence moves along the segment towards
-    /// `anchor` (the previous input or the neutral one, repeated), to the last point of a
-    /// bisection that is feasible, if the anchor is. The result is always inside the box
+    /// intersection without reaching it), the sequence moves along the segment towards a
+    /// feasible anchor (the previous input or the neutral one, repeated over the horizon, as
+    /// they are or projected), to the last feasible point of a bisection, if there is such an
+    /// anchor. The result is always inside the box
     /// unless [`Landing::non_finite`]; [`Landing::violation`] is its remaining total violation.
     ///
     /// `values` (the constraint's components) and `scratch` (`2 * inputs.len()`) are scratch.
@@ -126,11 +127,7 @@ impl SafetyNet {
         }
         if violation > 0.0 {
             let (anchor, point) = scratch.split_at_mut(inputs.len());
-            let start = previous.unwrap_or(&self.neutral);
-            for row in anchor.chunks_exact_mut(start.len()) {
-                row.copy_from_slice(start);
-            }
-            if self.bounds.contains(anchor) && violation_of(anchor, values) == 0.0 {
+            if self.find_anchor(constraint, previous, values, anchor) {
                 violation = self.bisect(constraint, inputs, previous, values, anchor, point);
             } else {
                 violation = violation_of(inputs, values);
@@ -140,6 +137,34 @@ impl SafetyNet {
             violation,
             non_finite: false,
         }
+    }
+
+    /// Writes a feasible sequence into `anchor`, if one of the candidates is: the previous input
+    /// and the neutral one, each repeated over the horizon, as they are or projected.
+    fn find_anchor<K: Constraint + ?Sized>(
+        &self,
+        constraint: &K,
+        previous: Option<&[f64]>,
+        values: &mut [f64],
+        anchor: &mut [f64],
+    ) -> bool {
+        let feasible = |anchor: &[f64], values: &mut [f64]| {
+            constraint.evaluate(anchor, previous, values);
+            self.bounds.contains(anchor) && total_violation(values) == 0.0
+        };
+        for start in [previous, Some(&self.neutral[..])].into_iter().flatten() {
+            for row in anchor.chunks_exact_mut(start.len()) {
+                row.copy_from_slice(start);
+            }
+            if feasible(anchor, values) {
+                return true;
+            }
+            constraint.project(anchor, previous);
+            if feasible(anchor, values) {
+                return true;
+            }
+        }
+        false
     }
 
     /// Moves `inputs` (in the box, infeasible) to the feasible point nearest it on the

@@ -22,6 +22,8 @@ mod lq_optimum;
 mod nan_samples;
 #[path = "sampo_core/properties.rs"]
 mod properties;
+#[path = "sampo_core/safety_net.rs"]
+mod safety_net;
 #[path = "sampo_core/settings_errors.rs"]
 mod settings_errors;
 #[path = "sampo_core/validation.rs"]
