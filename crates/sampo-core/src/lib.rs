@@ -10,7 +10,8 @@
 //!   batched step), [`Cost`], [`Constraint`], [`Policy`] (the sampling distribution) and
 //!   [`Weighting`].
 //! - Provided implementations: [`QuadraticTracking`] (output tracking plus `||u - u_ref||_P`),
-//!   [`BoxRate`] (box and rate limits), [`FullGaussian`] (the paper) and [`DiagonalGaussian`],
+//!   [`BoxRate`] (box and rate limits, composed of [`InputBounds`] and [`RateLimit`]),
+//!   [`Intersection`] (any two constraints at once), [`FullGaussian`] (the paper) and [`DiagonalGaussian`],
 //!   [`SigmoidRankElites`] (the paper, eqs. 7-8), [`UniformElites`] (CEM) and [`Exponential`]
 //!   (MPPI).
 //! - [`Problem`] ([`problem`]): dynamics, cost and constraint; [`McEm`] ([`mcem`]): the
@@ -105,6 +106,6 @@ pub use problem::{Problem, StepInput};
 pub use receding::{
     ControllerSettings, CovarianceReset, RecedingHorizon, StepReport, WarmStartTail,
 };
-pub use safety::SafetyNet;
 pub use rng::{SampleRng, StreamKey};
+pub use safety::SafetyNet;
 pub use weighting::{Exponential, SigmoidRankElites, UniformElites, Weighting};

@@ -65,6 +65,17 @@ pub struct ControllerSettings {
 }
 
 impl ControllerSettings {
+    /// The paper's constraint handling ([`McEmSettings::paper`]: samples as drawn;
+    /// [`DualSettings::paper`]: `nu += beta * sum_m max(C, 0)`), otherwise the defaults: for
+    /// reproducing Algorithm 1. A new design wants the defaults (README, "Constraint handling").
+    pub fn paper() -> Self {
+        Self {
+            optimizer: McEmSettings::paper(),
+            dual: DualSettings::paper(),
+            ..Self::default()
+        }
+    }
+
     /// Checks every field; one error per violated field.
     pub fn validate(&self) -> Result<()> {
         self.optimizer.validate()?;
@@ -200,7 +211,14 @@ where
         if policy.horizon() == 0 {
             return Err(Error::ZeroHorizon);
         }
-        check_pieces(&problem, &policy, &settings, &safety, policy.horizon(), None)?;
+        check_pieces(
+            &problem,
+            &policy,
+            &settings,
+            &safety,
+            policy.horizon(),
+            None,
+        )?;
         let optimizer = McEm::new(settings.optimizer, weighting)?;
         let n_c = problem.constraint.components(policy.horizon());
         let dual = Dual::new(settings.dual, n_c)?;

@@ -117,11 +117,9 @@ impl InputBounds {
     /// the same; a different dimension differs at the first missing input.
     pub(crate) fn first_difference(&self, other: &InputBounds) -> Option<usize> {
         let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
-        (0..self.dim().max(other.dim())).find(|&i| {
-            match (self.lower.get(i), other.lower.get(i)) {
-                (Some(&a), Some(&b)) => !(same(a, b) && same(self.upper[i], other.upper[i])),
-                _ => true,
-            }
+        (0..self.dim().max(other.dim())).find(|&i| match (self.lower.get(i), other.lower.get(i)) {
+            (Some(&a), Some(&b)) => !(same(a, b) && same(self.upper[i], other.upper[i])),
+            _ => true,
         })
     }
 }

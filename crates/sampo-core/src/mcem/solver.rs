@@ -186,7 +186,9 @@ impl<W: Weighting> McEm<W> {
                 // The fit saw the samples as drawn; its mean goes back into the feasible set (a
                 // non-finite projection leaves the mean as fitted).
                 ws.mean.copy_from_slice(policy.mean());
-                problem.constraint.project(&mut ws.mean, input.previous_input);
+                problem
+                    .constraint
+                    .project(&mut ws.mean, input.previous_input);
                 if ws.mean.iter().all(|v| v.is_finite()) {
                     policy.set_mean(&ws.mean);
                 }

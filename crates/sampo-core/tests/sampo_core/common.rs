@@ -1,7 +1,10 @@
 //! Test systems shared by the modules.
 
 use nalgebra::{DMatrix, DVector};
-use sampo_core::{Dynamics, Forecast};
+use sampo_core::{
+    Constraint, ControllerSettings, Cost, Dual, Dynamics, Forecast, McEm, McEmSettings,
+    McEmWorkspace, NoObserver, Outcome, Policy, Problem, StepInput, Weighting,
+};
 
 /// The fixed seed of the tests.
 pub const SEED: u64 = 0x5A4D_2024;
@@ -123,4 +126,50 @@ pub fn condensed_lq(
     let h = gamma.transpose() * &gamma + DMatrix::identity(horizon, horizon) * p_weight;
     let g = gamma.transpose() * &phi * DVector::from_column_slice(x0);
     (h, g)
+}
+
+/// The default controller settings with the tests' seed.
+pub fn seeded() -> ControllerSettings {
+    ControllerSettings {
+        optimizer: McEmSettings {
+            seed: SEED,
+            ..McEmSettings::default()
+        },
+        ..ControllerSettings::default()
+    }
+}
+
+/// One optimization from `x0` at control step 0 with no previous input and no forecast.
+pub fn optimize_once<D, C, K, P, W>(
+    optimizer: &McEm<W>,
+    problem: &Problem<D, C, K>,
+    policy: &mut P,
+    dual: &mut Dual,
+    x0: &D::State,
+) -> Outcome
+where
+    D: Dynamics,
+    C: Cost<D::State>,
+    K: Constraint,
+    P: Policy,
+    W: Weighting,
+{
+    let forecast = Forecast::none();
+    let input = StepInput {
+        state: x0,
+        forecast: &forecast,
+        previous_input: None,
+        control_step: 0,
+        deadline: None,
+    };
+    optimizer
+        .optimize(
+            problem,
+            policy,
+            dual,
+            &mut McEmWorkspace::new(),
+            &input,
+            &mut NoObserver,
+        )
+        .expect("the pieces agree")
 }

@@ -8,13 +8,12 @@
 
 use nalgebra::{DMatrix, DVector};
 use sampo_core::{
-    BoxRate, ControllerSettings, Dual, DualSettings, Dynamics, Exponential, Forecast,
-    FullGaussian, GaussianSettings, InputBounds, McEm, McEmSettings, McEmWorkspace, NoObserver,
-    Policy, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SampleHandling,
-    SigmoidRankElites, StepInput, UniformElites, Weighting,
+    BoxRate, ControllerSettings, Dual, DualSettings, Dynamics, Exponential, Forecast, FullGaussian,
+    GaussianSettings, InputBounds, McEm, McEmSettings, Policy, Problem, QuadraticTracking,
+    RecedingHorizon, SafetyNet, SampleHandling, SigmoidRankElites, UniformElites, Weighting,
 };
 
-use super::common::{Linear, SEED, condensed_lq};
+use super::common::{Linear, SEED, condensed_lq, optimize_once};
 
 const HORIZON: usize = 5;
 const P_WEIGHT: f64 = 0.1;
@@ -65,7 +64,9 @@ fn exact_box_optimum(sys: &Linear, x0: &[f64]) -> DVector<f64> {
     let tol = 1e-12;
     for code in 0..3usize.pow(HORIZON as u32) {
         // Digit j: 0 free, 1 at the lower bound, 2 at the upper bound.
-        let state: Vec<usize> = (0..HORIZON).map(|j| code / 3usize.pow(j as u32) % 3).collect();
+        let state: Vec<usize> = (0..HORIZON)
+            .map(|j| code / 3usize.pow(j as u32) % 3)
+            .collect();
         let free: Vec<usize> = (0..HORIZON).filter(|&j| state[j] == 0).collect();
         let mut u = DVector::zeros(HORIZON);
         for j in 0..HORIZON {
@@ -139,25 +140,7 @@ fn box_first_input_error<W: Weighting>(mode: Mode, weighting: W, samples: usize,
     )
     .unwrap();
     let mut dual = Dual::new(dual, n_c).unwrap();
-    let mut ws = McEmWorkspace::new();
-    let forecast = Forecast::none();
-    let input = StepInput {
-        state: &x0,
-        forecast: &forecast,
-        previous_input: None,
-        control_step: 0,
-        deadline: None,
-    };
-    optimizer
-        .optimize(
-            &problem,
-            &mut policy,
-            &mut dual,
-            &mut ws,
-            &input,
-            &mut NoObserver,
-        )
-        .unwrap();
+    optimize_once(&optimizer, &problem, &mut policy, &mut dual, &x0);
     (policy.mean()[0] - exact[0]).abs()
 }
 
@@ -191,22 +174,32 @@ fn default_mode_converges_to_the_box_optimum_with_the_papers_weighting() {
     );
     assert!(errors[1] <= 0.02, "{errors:?}");
     assert!(errors[2] <= 1e-3, "{errors:?}");
-    assert!(errors[2] <= errors[1] && errors[1] <= errors[0], "{errors:?}");
+    assert!(
+        errors[2] <= errors[1] && errors[1] <= errors[0],
+        "{errors:?}"
+    );
 }
 
 #[test]
 fn default_mode_improves_with_samples_for_every_weighting() {
-    let uniform = [50, 1_000, 5_000].map(|m| mean_box_error(Mode::Default, UniformElites::default(), m));
-    let exponential = [50, 1_000, 5_000].map(|m| mean_box_error(Mode::Default, Exponential::default(), m));
-    let paper_uniform = [50, 1_000].map(|m| mean_box_error(Mode::Paper, UniformElites::default(), m));
-    let paper_exponential = [50, 1_000].map(|m| mean_box_error(Mode::Paper, Exponential::default(), m));
+    let uniform =
+        [50, 1_000, 5_000].map(|m| mean_box_error(Mode::Default, UniformElites::default(), m));
+    let exponential =
+        [50, 1_000, 5_000].map(|m| mean_box_error(Mode::Default, Exponential::default(), m));
+    let paper_uniform =
+        [50, 1_000].map(|m| mean_box_error(Mode::Paper, UniformElites::default(), m));
+    let paper_exponential =
+        [50, 1_000].map(|m| mean_box_error(Mode::Paper, Exponential::default(), m));
     eprintln!(
         "box DI, mean first-input error at M_s = 50 / 1000 / 5000: uniform elites {uniform:?} \
          (paper mode {paper_uniform:?}), exponential {exponential:?} (paper mode \
          {paper_exponential:?})"
     );
     for errors in [uniform, exponential] {
-        assert!(errors[2] <= errors[1] && errors[1] <= errors[0], "{errors:?}");
+        assert!(
+            errors[2] <= errors[1] && errors[1] <= errors[0],
+            "{errors:?}"
+        );
         assert!(errors[1] <= 0.02 && errors[2] <= 1e-3, "{errors:?}");
     }
 }
@@ -328,7 +321,10 @@ fn defaults_reach_the_target_under_box_and_rate_limits() {
     // The paper's dual keeps growing and holds the unicycle far off; the mean dual lets it
     // move but (samples as drawn) ends less precisely than projecting.
     assert!(paper > 1.0 && nu_paper > 100.0, "{paper} {nu_paper}");
-    assert!(mean_dual < paper && nu_mean < nu_paper, "{mean_dual} {paper}");
+    assert!(
+        mean_dual < paper && nu_mean < nu_paper,
+        "{mean_dual} {paper}"
+    );
 }
 
 /// The unicycle, but the rollout of about 73 % of the input sequences (chosen by a hash of the
@@ -342,7 +338,8 @@ impl Dynamics for Hostile {
         2
     }
     fn step(&self, x: &mut [f64; 3], u: &[f64], k: usize, w: &Forecast) {
-        let h = (u[0].to_bits() ^ u[1].to_bits().rotate_left(17)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let h =
+            (u[0].to_bits() ^ u[1].to_bits().rotate_left(17)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
         if k == 0 && (h >> 40) % 100 < 73 {
             *x = [f64::NAN; 3];
         } else {

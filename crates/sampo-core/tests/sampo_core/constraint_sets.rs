@@ -35,8 +35,8 @@ fn box_rate_projection_passes_evaluate_exactly() {
 
 #[test]
 fn projection_leaves_feasible_inputs_unchanged() {
-    let c = BoxRate::with_rate(InputBounds::uniform(2, -1.0, 1.0).unwrap(), vec![0.5, 0.25])
-        .unwrap();
+    let c =
+        BoxRate::with_rate(InputBounds::uniform(2, -1.0, 1.0).unwrap(), vec![0.5, 0.25]).unwrap();
     let u = [0.1, 0.2, 0.5, 0.4, 0.9, 0.6];
     let mut v = u;
     c.project(&mut v, Some(&[0.0, 0.0]));
@@ -45,8 +45,11 @@ fn projection_leaves_feasible_inputs_unchanged() {
 
 #[test]
 fn midpoint_cannot_overflow() {
-    let b = InputBounds::new(vec![1e308, -f64::MAX, 5e-324], vec![1.7e308, f64::MAX, 5e-324])
-        .unwrap();
+    let b = InputBounds::new(
+        vec![1e308, -f64::MAX, 5e-324],
+        vec![1.7e308, f64::MAX, 5e-324],
+    )
+    .unwrap();
     let mid = b.midpoint();
     assert!(b.contains(&mid), "{mid:?}");
     assert_eq!(mid[0], 1.35e308);
@@ -131,7 +134,10 @@ fn intersection_evaluates_both_parts_and_keeps_the_common_box() {
         Some(Error::UnknownControlDim)
     );
     assert_eq!(
-        Intersection::new(disk, bounds).unwrap().with_rounds(0).err(),
+        Intersection::new(disk, bounds)
+            .unwrap()
+            .with_rounds(0)
+            .err(),
         Some(Error::ZeroProjectionRounds)
     );
 }

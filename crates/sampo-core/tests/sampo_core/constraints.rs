@@ -1,9 +1,7 @@
 //! Box and rate constraints, their projection, and the dual update.
 
 use sampo_core::dual::total_violation;
-use sampo_core::{
-    BoxRate, Constraint, Dual, DualSettings, DualUpdate, InputBounds, StepSchedule,
-};
+use sampo_core::{BoxRate, Constraint, Dual, DualSettings, DualUpdate, InputBounds, StepSchedule};
 
 fn pwm_box_rate() -> BoxRate {
     BoxRate::with_rate(InputBounds::uniform(1, 40.0, 60.0).unwrap(), vec![2.0]).unwrap()

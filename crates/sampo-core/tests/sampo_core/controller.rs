@@ -8,7 +8,7 @@ use sampo_core::{
     RecedingHorizon, SafetyNet, SigmoidRankElites, Status, WarmStartTail,
 };
 
-use super::common::{Integrator, SEED};
+use super::common::{Integrator, seeded};
 
 type Tracking = QuadraticTracking<fn(&f64, &mut [f64])>;
 
@@ -45,16 +45,6 @@ fn integrator_controller(
         settings,
     )
     .unwrap()
-}
-
-fn seeded() -> ControllerSettings {
-    ControllerSettings {
-        optimizer: McEmSettings {
-            seed: SEED,
-            ..McEmSettings::default()
-        },
-        ..ControllerSettings::default()
-    }
 }
 
 #[test]

@@ -7,7 +7,7 @@ use sampo_core::{
     NoObserver, Policy, Problem, QuadraticTracking, SigmoidRankElites, StepInput, Unconstrained,
 };
 
-use super::common::{Linear, SEED, condensed_lq};
+use super::common::{Linear, SEED, condensed_lq, optimize_once};
 
 const HORIZON: usize = 6;
 const P_WEIGHT: f64 = 0.1;
@@ -63,25 +63,7 @@ fn first_input_error(samples: usize, seed: u64) -> f64 {
     )
     .unwrap();
     let mut dual = Dual::new(DualSettings::default(), 0).unwrap();
-    let mut ws = McEmWorkspace::new();
-    let forecast = sampo_core::Forecast::none();
-    let input = StepInput {
-        state: &x0,
-        forecast: &forecast,
-        previous_input: None,
-        control_step: 0,
-        deadline: None,
-    };
-    optimizer
-        .optimize(
-            &problem,
-            &mut policy,
-            &mut dual,
-            &mut ws,
-            &input,
-            &mut NoObserver,
-        )
-        .unwrap();
+    optimize_once(&optimizer, &problem, &mut policy, &mut dual, &x0);
     (policy.mean()[0] - exact[0]).abs()
 }
 

@@ -9,7 +9,7 @@ use sampo_core::{
     SafetyNet, SigmoidRankElites, Status, Unconstrained,
 };
 
-use super::common::{Integrator, NanAbove, SEED};
+use super::common::{Integrator, NanAbove, SEED, seeded};
 use super::constraint_sets::Disk;
 
 fn tracking(horizon: usize, n_u: usize, target: f64) -> impl sampo_core::Cost<f64> {
@@ -33,16 +33,6 @@ fn policy(horizon: usize, n_u: usize) -> FullGaussian {
         ..GaussianSettings::default()
     })
     .unwrap()
-}
-
-fn seeded() -> ControllerSettings {
-    ControllerSettings {
-        optimizer: McEmSettings {
-            seed: SEED,
-            ..McEmSettings::default()
-        },
-        ..ControllerSettings::default()
-    }
 }
 
 #[test]
@@ -76,7 +66,10 @@ fn rate_limits_hold_from_the_first_step_when_told_the_actuator_input() {
     c.set_previous_input(&[3.0]).unwrap();
     let report = c.step(&0.0, &Forecast::none());
     assert_eq!(report.input[0], 2.0);
-    assert!(report.output_violation > 0.0, "the rate limit cannot hold: reported");
+    assert!(
+        report.output_violation > 0.0,
+        "the rate limit cannot hold: reported"
+    );
     // Bad values are typed errors and change nothing.
     assert_eq!(
         c.set_previous_input(&[f64::NAN]),
@@ -262,7 +255,11 @@ fn a_degenerate_selection_is_reported() {
         )
         .unwrap();
         let o = c.step(&0.0, &Forecast::none()).outcome;
-        assert_eq!(o.weighted_samples, (2 * o.valid_samples).div_ceil(5), "{o:?}");
+        assert_eq!(
+            o.weighted_samples,
+            (2 * o.valid_samples).div_ceil(5),
+            "{o:?}"
+        );
         let degenerate = o.valid_samples > 0 && o.weighted_samples < 2;
         assert_eq!(o.degenerate_iterations, usize::from(degenerate), "{o:?}");
         seen |= degenerate;

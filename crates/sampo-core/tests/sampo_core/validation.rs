@@ -9,7 +9,7 @@ use sampo_core::{
     TailFill, WarmStartTail, Weighting,
 };
 
-use super::common::{Integrator, SEED};
+use super::common::{Integrator, seeded};
 
 const HORIZON: usize = 4;
 
@@ -34,16 +34,6 @@ fn gaussian(horizon: usize) -> FullGaussian {
         ..GaussianSettings::default()
     })
     .unwrap()
-}
-
-fn seeded() -> ControllerSettings {
-    ControllerSettings {
-        optimizer: McEmSettings {
-            seed: SEED,
-            ..McEmSettings::default()
-        },
-        ..ControllerSettings::default()
-    }
 }
 
 fn build<D, P>(
