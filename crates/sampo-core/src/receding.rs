@@ -6,7 +6,7 @@
 //! previous mean by one step (the tail filled as configured),
 //! optionally reset the covariance, run [`McEm::optimize`], move the mean into the constraint
 //! set and the hard bounds ([`SafetyNet`]: the constraint's projection, the clamp only for what
-//! is outside the box, see [`SafetyNet::land`](crate::SafetyNet)), take its first element (the
+//! is outside the box, see [`SafetyNet`]), take its first element (the
 //! paper's `u(k)`), and fall back to the previous or neutral input if anything is non-finite.
 
 use std::time::{Duration, Instant};
@@ -170,7 +170,7 @@ pub struct RecedingHorizon<D: Dynamics, C, K, P, W> {
     input: Vec<f64>,
     previous: Option<Vec<f64>>,
     projected_mean: Vec<f64>,
-    /// Scratch of the landing ([`SafetyNet::land`]): `2 x dim`.
+    /// Scratch of the output's landing in the constraint set: `2 x dim`.
     landing_scratch: Vec<f64>,
     constraint_values: Vec<f64>,
     horizon: usize,

@@ -1,5 +1,5 @@
 //! The hard safety net of the controller: [`SafetyNet`], and how the output is moved into the
-//! constraint set and the hard bounds ([`SafetyNet::land`]).
+//! constraint set and the hard bounds (see [`SafetyNet`]).
 
 use crate::constraint::{Constraint, InputBounds};
 use crate::dual::total_violation;
@@ -11,6 +11,19 @@ use crate::error::{Error, Result};
 /// With a constraint that includes a box ([`Constraint::bounds`], e.g. [`BoxRate`](crate::BoxRate)),
 /// take the bounds from it ([`SafetyNet::from_constraint`]); the controller rejects a safety net
 /// whose bounds differ from the constraint's.
+///
+/// # How the output lands
+/// The controller moves the policy mean (the whole sequence) into the constraint set and the
+/// box, then applies its first input. The constraint's projection comes first. A point it left
+/// outside the box is clamped and projected again, alternating (8 rounds at most): the clamp
+/// never moves a point that is already in the box, so it cannot undo a projection that reached
+/// the intersection. Should the alternation end outside the constraint set (alternating
+/// projections can approach an intersection without reaching it), the sequence moves along the
+/// segment towards a feasible anchor (the previous input or the neutral one, repeated over the
+/// horizon, as they are or projected) to the last feasible point of a bisection. The output is
+/// always inside the box; [`StepReport::output_violation`](crate::StepReport) is the remaining
+/// violation (0 in the constraint set), and a projection that writes a non-finite value makes
+/// the step fall back with [`Status::NumericalError`](crate::Status).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SafetyNet {
     bounds: InputBounds,
@@ -82,19 +95,8 @@ impl SafetyNet {
     }
 
     /// Moves the input sequence `inputs` (`horizon x n_u`) into the constraint set and the hard
-    /// bounds, as far as it can, and reports how it went.
-    ///
-    /// The constraint's projection comes first. A point it left outside the box is clamped and
-    /// projected again, alternating (8 rounds at most): the clamp never moves a point that is
-    /// already in the box, so it cannot undo a projection that reached the intersection. Should
-    /// the alternation end outside the constraint set (alternating projections can approach the
-    /// intersection without reaching it), the sequence moves along the segment towards a
-    /// feasible anchor (the previous input or the neutral one, repeated over the horizon, as
-    /// they are or projected), to the last feasible point of a bisection, if there is such an
-    /// anchor. The result is always inside the box
-    /// unless [`Landing::non_finite`]; [`Landing::violation`] is its remaining total violation.
-    ///
-    /// `values` (the constraint's components) and `scratch` (`2 * inputs.len()`) are scratch.
+    /// bounds as described in the [type docs](SafetyNet), and reports how it went. `values`
+    /// (the constraint's components) and `scratch` (`2 * inputs.len()`) are scratch.
     pub(crate) fn land<K: Constraint + ?Sized>(
         &self,
         constraint: &K,
