@@ -9,8 +9,9 @@ pub enum Status {
     MaxIterations,
     /// Stopped before an iteration that would have overrun the deadline.
     DeadlineReached,
-    /// Every sample of an iteration had a non-finite rollout or cost, or the policy produced a
-    /// non-finite input; the controller fell back to a safe input.
+    /// Every sample of an iteration had a non-finite rollout or cost, the policy produced a
+    /// non-finite input, or the constraint's projection wrote a non-finite value; the
+    /// controller fell back to a safe input.
     NumericalError,
     /// The step's inputs do not fit the controller (a forecast too short or of the wrong width,
     /// or pieces changed through `problem_mut`/`policy_mut` so that their dimensions no longer
