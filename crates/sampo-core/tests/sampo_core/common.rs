@@ -40,6 +40,16 @@ impl Dynamics for Linear {
     }
 }
 
+/// The double integrator `(position, velocity)` with `dt = 0.1` and one input.
+pub fn double_integrator() -> Linear {
+    Linear {
+        n: 2,
+        m: 1,
+        a: vec![1.0, 0.1, 0.0, 1.0],
+        b: vec![0.005, 0.1],
+    }
+}
+
 /// A non-differentiable, piecewise-constant model:
 /// `x_{k+1} = x_k + gain * floor(sum(u) / quantum) * quantum`.
 #[derive(Clone, Debug)]

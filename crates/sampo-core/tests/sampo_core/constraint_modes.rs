@@ -13,7 +13,7 @@ use sampo_core::{
     RecedingHorizon, SafetyNet, SampleHandling, SigmoidRankElites, UniformElites, Weighting,
 };
 
-use super::common::{Linear, SEED, condensed_lq, optimize_once};
+use super::common::{Linear, SEED, condensed_lq, double_integrator, optimize_once};
 
 const HORIZON: usize = 5;
 const P_WEIGHT: f64 = 0.1;
@@ -44,15 +44,6 @@ fn settings(mode: Mode) -> (McEmSettings, DualSettings) {
             DualSettings::default(),
         ),
         Mode::Paper => (McEmSettings::paper(), DualSettings::paper()),
-    }
-}
-
-fn double_integrator() -> Linear {
-    Linear {
-        n: 2,
-        m: 1,
-        a: vec![1.0, 0.1, 0.0, 1.0],
-        b: vec![0.005, 0.1],
     }
 }
 

@@ -7,19 +7,10 @@ use sampo_core::{
     NoObserver, Policy, Problem, QuadraticTracking, SigmoidRankElites, StepInput, Unconstrained,
 };
 
-use super::common::{Linear, SEED, condensed_lq, optimize_once};
+use super::common::{Linear, SEED, condensed_lq, double_integrator, optimize_once};
 
 const HORIZON: usize = 6;
 const P_WEIGHT: f64 = 0.1;
-
-fn double_integrator() -> Linear {
-    Linear {
-        n: 2,
-        m: 1,
-        a: vec![1.0, 0.1, 0.0, 1.0],
-        b: vec![0.005, 0.1],
-    }
-}
 
 /// The exact minimiser of `sum_k ||x_{k+1}||^2 + P u_k^2` over `u_0..u_{N-1}`.
 fn exact_optimum(sys: &Linear, x0: &[f64]) -> DVector<f64> {
