@@ -88,7 +88,13 @@ pub mod problem;
 pub mod receding;
 pub mod rng;
 pub mod safety;
+pub mod scratch;
 pub mod weighting;
+
+/// The `rand` version [`SampleRng`] implements `RngCore` for, so a plugin can use `rand`'s
+/// distributions with it without matching versions; [`SampleRng`]'s plain methods
+/// (`next_u64`, `uniform`, `standard_normal`) need no `rand` at all.
+pub use rand;
 
 pub use constraint::{
     BoxRate, Constraint, InputBounds, Intersection, RateLimit, SampleHandling, Unconstrained,
@@ -96,7 +102,7 @@ pub use constraint::{
 pub use cost::{Cost, QuadraticTracking};
 pub use dual::{Dual, DualSettings, DualUpdate, StepSchedule};
 pub use dynamics::{Dynamics, Forecast};
-pub use error::{Error, Result};
+pub use error::{Error, PluginError, Result};
 pub use learned::{LearnedError, NarxDynamics, Regressor};
 pub use mcem::{
     IterationInfo, McEm, McEmSettings, McEmWorkspace, NoObserver, Observer, Outcome, Status,
@@ -108,4 +114,5 @@ pub use receding::{
 };
 pub use rng::{SampleRng, StreamKey};
 pub use safety::SafetyNet;
+pub use scratch::Scratch;
 pub use weighting::{Exponential, SigmoidRankElites, UniformElites, Weighting};
