@@ -75,6 +75,7 @@
 // Index loops mirror the matrix formulas of the paper; iterator chains would hide them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod compensation;
 pub mod constraint;
 pub mod cost;
 pub mod dual;
@@ -87,6 +88,7 @@ pub mod receding;
 pub mod rng;
 pub mod weighting;
 
+pub use compensation::{CompensationError, Compensated, CorrectableOutput};
 pub use constraint::{BoxRate, Constraint, InputBounds, Unconstrained};
 pub use cost::{Cost, QuadraticTracking};
 pub use dual::{Dual, DualSettings, StepSchedule};

@@ -78,6 +78,15 @@ impl NarxState {
         self.outputs.first().copied().unwrap_or(f64::NAN)
     }
 
+    /// Adds `delta` to the current output `y(k)` (a correction of the prediction, e.g. by
+    /// [`compensation`](crate::compensation); the next step sees the corrected value).
+    #[inline]
+    pub fn add_to_output(&mut self, delta: f64) {
+        if let Some(y) = self.outputs.first_mut() {
+            *y += delta;
+        }
+    }
+
     /// The output history `y(k), y(k-1), ...` (at least one value).
     pub fn outputs(&self) -> &[f64] {
         &self.outputs
