@@ -88,7 +88,7 @@ pub mod receding;
 pub mod rng;
 pub mod weighting;
 
-pub use compensation::{CompensationError, Compensated, CorrectableOutput};
+pub use compensation::{Compensated, CompensationError, CorrectableOutput};
 pub use constraint::{BoxRate, Constraint, InputBounds, Unconstrained};
 pub use cost::{Cost, QuadraticTracking};
 pub use dual::{Dual, DualSettings, StepSchedule};

@@ -256,7 +256,11 @@ impl AdaptiveCorrection {
             .map(|(t, f)| t * f)
             .sum();
         let bound = self.envelope.min(self.settings.max_correction);
-        if c.is_finite() { c.clamp(-bound, bound) } else { 0.0 }
+        if c.is_finite() {
+            c.clamp(-bound, bound)
+        } else {
+            0.0
+        }
     }
 
     /// Learns from one observed error `error` (measured minus the prediction without this
@@ -310,7 +314,9 @@ impl AdaptiveCorrection {
         }
         // A step that overflows leaves the estimate as it was.
         let finite = next.theta[..n].iter().all(|t| t.is_finite())
-            && next.p[..n].iter().all(|r| r[..n].iter().all(|v| v.is_finite()));
+            && next.p[..n]
+                .iter()
+                .all(|r| r[..n].iter().all(|v| v.is_finite()));
         if !finite {
             return Ok(ObserveStatus::NonFinite);
         }
@@ -334,7 +340,11 @@ mod tests {
             let u = f64::from(t % 7) - 3.0;
             a.observe(&[1.0, u], 0.3 - 0.2 * u).unwrap();
         }
-        assert!((a.parameters()[0] - 0.3).abs() < 1e-6, "{:?}", a.parameters());
+        assert!(
+            (a.parameters()[0] - 0.3).abs() < 1e-6,
+            "{:?}",
+            a.parameters()
+        );
         assert!((a.parameters()[1] + 0.2).abs() < 1e-6);
         assert!((a.correction(&[1.0, 2.0]) + 0.1).abs() < 1e-6);
     }

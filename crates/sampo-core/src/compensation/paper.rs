@@ -497,7 +497,10 @@ fn regress(
         // The constant column alone can still be missing when there is no row at all; the
         // caller guarantees at least one row, so the Gram matrix is positive definite.
         let chol = gram.cholesky().ok_or(0usize)?;
-        return Ok((chol.solve(&(x.transpose() * y1)), chol.solve(&(x.transpose() * y2))));
+        return Ok((
+            chol.solve(&(x.transpose() * y1)),
+            chol.solve(&(x.transpose() * y2)),
+        ));
     }
     let svd = x.clone().svd(true, true);
     let max_sv = svd.singular_values.iter().copied().fold(0.0, f64::max);
@@ -584,7 +587,10 @@ mod tests {
         let fit = ridged.fit(&conditions(&d)).unwrap();
         let mut out = [ClusterResidual::default(); 2];
         fit.evaluate(&[1.5], &mut out).unwrap();
-        assert!(out.iter().all(|o| o.mean.is_finite() && o.std_dev.is_finite()));
+        assert!(
+            out.iter()
+                .all(|o| o.mean.is_finite() && o.std_dev.is_finite())
+        );
     }
 
     #[test]
@@ -659,6 +665,9 @@ mod tests {
         assert!(fit.evaluate(&[1.0], &mut out[..1]).is_err());
         // Far out, the polynomial overflows: the result stays finite.
         fit.evaluate(&[1e300], &mut out).unwrap();
-        assert!(out.iter().all(|o| o.mean.is_finite() && o.std_dev.is_finite()));
+        assert!(
+            out.iter()
+                .all(|o| o.mean.is_finite() && o.std_dev.is_finite())
+        );
     }
 }

@@ -37,6 +37,16 @@ pub trait CorrectableOutput: Dynamics {
     fn correct_output(&self, state: &mut Self::State, delta: f64);
 }
 
+impl<D: CorrectableOutput + ?Sized> CorrectableOutput for &D {
+    fn output(&self, state: &Self::State) -> f64 {
+        (**self).output(state)
+    }
+
+    fn correct_output(&self, state: &mut Self::State, delta: f64) {
+        (**self).correct_output(state, delta);
+    }
+}
+
 impl<R: Regressor> CorrectableOutput for NarxDynamics<R> {
     fn output(&self, state: &NarxState) -> f64 {
         state.output()
@@ -137,7 +147,6 @@ impl<D: CorrectableOutput> Compensated<D> {
 }
 
 impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Compensated<D, F> {
-
     /// Adds the paper's compensation, evaluated at the condition `condition` (its features).
     ///
     /// # Errors
@@ -361,7 +370,8 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Compensated<D, F> {
 /// A standard normal from the stream keyed by (seed, horizon step, input, prediction).
 #[inline]
 fn draw(seed: u64, k: usize, u: f64, y: f64) -> f64 {
-    let h = splitmix64(seed ^ splitmix64(k as u64 ^ splitmix64(u.to_bits() ^ splitmix64(y.to_bits()))));
+    let h =
+        splitmix64(seed ^ splitmix64(k as u64 ^ splitmix64(u.to_bits() ^ splitmix64(y.to_bits()))));
     SampleRng::from_seed_u64(h).standard_normal()
 }
 
@@ -385,13 +395,7 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Dynamics for Compensat
         self.apply(state, control, k);
     }
 
-    fn step_batch(
-        &self,
-        states: &mut [D::State],
-        controls: &[f64],
-        k: usize,
-        forecast: &Forecast,
-    ) {
+    fn step_batch(&self, states: &mut [D::State], controls: &[f64], k: usize, forecast: &Forecast) {
         self.inner.step_batch(states, controls, k, forecast);
         let n_u = self.inner.control_dim();
         for (state, control) in states.iter_mut().zip(controls.chunks_exact(n_u.max(1))) {
