@@ -1,5 +1,7 @@
 //! Compares `ckmeans` with sampo-core's `KMeans1d` (compiled from its source file, so this
 //! crate does not depend on sampo-core's other modules).
+// As in sampo-core, whose kmeans.rs this compiles.
+#![allow(clippy::needless_range_loop)]
 
 #[allow(dead_code)]
 #[path = "../../../crates/sampo-core/src/compensation/error.rs"]
@@ -66,7 +68,7 @@ fn brute_force(values: &[f64], k: usize) -> f64 {
 }
 
 fn main() {
-    let mut rng = Rng(0x636b_6d65_616e_73);
+    let mut rng = Rng(0x0063_6b6d_6561_6e73);
     let (mut trials, mut ck_exact, mut ours_exact, mut ck_err) = (0, 0, 0, 0);
     for t in 0..2000 {
         let n = 1 + (rng.next() * 8.0) as usize;

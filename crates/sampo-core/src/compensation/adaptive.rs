@@ -26,7 +26,7 @@ pub const MAX_ADAPTIVE_FEATURES: usize = 6;
 /// way in rollouts and when observing an error.
 pub trait ResidualFeatures<S>: Send + Sync {
     /// Number of features (`1..=MAX_ADAPTIVE_FEATURES`).
-    fn len(&self) -> usize;
+    fn dim(&self) -> usize;
 
     /// Writes the features of the prediction `predicted` (the state after the model's step,
     /// before any correction) made under `control` into `out` (`out.len() == self.len()`).
@@ -58,7 +58,7 @@ impl Default for InputAffine {
 }
 
 impl<S> ResidualFeatures<S> for InputAffine {
-    fn len(&self) -> usize {
+    fn dim(&self) -> usize {
         2
     }
 
@@ -75,7 +75,7 @@ impl<S> ResidualFeatures<S> for InputAffine {
 pub struct Bias;
 
 impl<S> ResidualFeatures<S> for Bias {
-    fn len(&self) -> usize {
+    fn dim(&self) -> usize {
         1
     }
 
@@ -135,7 +135,7 @@ impl AdaptiveSettings {
             ("adaptive.max_correction", self.max_correction),
             ("adaptive.reset_tolerance", self.reset_tolerance),
         ] {
-            if !(value > 0.0) {
+            if value.is_nan() || value <= 0.0 {
                 return Err(CompensationError::InvalidSetting {
                     field,
                     value,

@@ -467,7 +467,7 @@ fn standardisation(conditions: &[ConditionData<'_>], d: usize) -> (Vec<f64>, Vec
     }
     for (s, &m) in scale.iter_mut().zip(&center) {
         *s = s.sqrt();
-        if !(*s > 1e-12 * (1.0 + m.abs())) {
+        if s.is_nan() || *s <= 1e-12 * (1.0 + m.abs()) {
             *s = 1.0;
         }
     }

@@ -177,7 +177,7 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Compensated<D, F> {
         settings: AdaptiveSettings,
         features: G,
     ) -> CompensationResult<Compensated<D, G>> {
-        let estimator = AdaptiveCorrection::new(settings, features.len())?;
+        let estimator = AdaptiveCorrection::new(settings, features.dim())?;
         Ok(Compensated {
             inner: self.inner,
             channel: self.channel,
@@ -341,11 +341,11 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Compensated<D, F> {
         if let Some(p) = self.paper.as_ref().filter(|p| p.enabled) {
             let r = p.residual(u);
             delta += r.mean;
-            if let PaperMode::Sampled { seed } = p.mode {
-                if r.std_dev > 0.0 {
-                    let y = self.inner.output(predicted);
-                    delta += r.std_dev * draw(seed, k, u, y);
-                }
+            if let PaperMode::Sampled { seed } = p.mode
+                && r.std_dev > 0.0
+            {
+                let y = self.inner.output(predicted);
+                delta += r.std_dev * draw(seed, k, u, y);
             }
         }
         if let Some(a) = self.adaptive.as_ref().filter(|a| a.estimator.enabled()) {

@@ -9,7 +9,7 @@ use sampo_core::learned::{
 };
 
 /// The seed of every random draw in these tests.
-pub const SEED: u64 = 0xc0_3e_45a7;
+pub const SEED: u64 = 0xc03e_45a7;
 
 /// A seeded generator for stream `stream`.
 pub fn rng(stream: u64) -> SampleRng {
