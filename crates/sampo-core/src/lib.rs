@@ -17,6 +17,9 @@
 //!   [`McEmWorkspace`]; the Lagrange dual ([`dual`]); the receding-horizon controller
 //!   [`RecedingHorizon`] ([`receding`]) with warm start, deadline, observer, safety net and a
 //!   [`StepReport`].
+//! - Learned dynamics from any regressor ([`learned`]) and the compensation of a learned
+//!   model's residuals across operating conditions ([`compensation`]: the paper's Section 3.3
+//!   and an adaptive correction, as a [`Compensated`] wrapper).
 //! - Deterministic, thread-count independent randomness ([`rng`]); rayon behind the default
 //!   `parallel` feature, with identical results either way.
 //!

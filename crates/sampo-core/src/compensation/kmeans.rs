@@ -13,13 +13,22 @@
 //! deterministic.
 //!
 //! # Why not the `ckmeans` crate
-//! `ckmeans` 2.2.0 (Wang and Song's algorithm; MSRV 1.89, licence BlueOak-1.0.0) was evaluated:
-//! its clusterings matched a brute-force optimum on small random inputs, as ours do (the unit
-//! tests below check ours against an exhaustive search over every assignment). We do not depend
-//! on it because it pulls `wasm-bindgen`, `js-sys`, `libc` and `fearless_simd` into every
-//! native build (they are not optional), builds as a `cdylib` with a C interface, limits the
-//! cluster count to `u8`, and its BlueOak licence would be the only non MIT/Apache licence of
-//! sampo-core's tree; the DP is 150 lines that we test against the exhaustive optimum.
+//! `ckmeans` 2.2.0 (Wang and Song's algorithm; MSRV 1.89, licence BlueOak-1.0.0) was evaluated
+//! with `scripts/ckmeans-eval/run.sh` (a standalone crate, so sampo-core does not depend on it):
+//! - **exactness**: on 1828 seeded random inputs (n <= 8, k <= 4, half on a coarse grid with
+//!   repeated values) both `ckmeans` and [`KMeans1d`] reach the exhaustive optimum; on the
+//!   wide-range input its docs name, `[-94906266, 0, 0, 1]` with k = 3, `ckmeans` returns a
+//!   sum of squares of 0.5 where the optimum (which [`KMeans1d`] finds, equal values being
+//!   merged) is 0;
+//! - **speed** (k = 20, best of 5, on the loaded 2-core machine): 25.8 ms for `ckmeans` against
+//!   32.9 ms here on 10^4 distinct values, 356 ms against 343 ms on 10^5, and 273 ms against
+//!   1.9 ms on 10^5 values with 201 distinct ones (PWM-like quantised data, merged here);
+//! - **dependencies**: `wasm-bindgen`, `js-sys`, `libc` and `fearless_simd` in every native
+//!   build (not optional), a `cdylib` with a C interface, a `u8` cluster count.
+//!
+//! We keep our own DP: no new dependencies or licence in sampo-core's tree, exact on repeated
+//! values, much faster on quantised inputs, and checked against the exhaustive optimum by the
+//! unit tests below.
 //!
 //! Values are assigned to clusters online by the nearest centre (midpoint boundaries), which is
 //! the partition an optimal clustering induces on its own data.

@@ -1,5 +1,5 @@
 //! Compensation of a learned model's residuals across operating conditions: the paper's
-//! (Section 3.3, Algorithm 2) and an adaptive one of our own, as a [`Dynamics`] wrapper for any
+//! (Section 3.3, Algorithm 2) and an adaptive one of our own, as a [`Dynamics`](crate::Dynamics) wrapper for any
 //! model whose output can be corrected ([`CorrectableOutput`], implemented by
 //! [`NarxDynamics`](crate::learned::NarxDynamics)).
 //!
@@ -25,7 +25,7 @@
 //!    estimate);
 //! 2. `model.observe(&state_before, &applied_input, &forecast, measured_output)?` with the
 //!    last step (the adaptive part learns from it);
-//! 3. the controller's rollouts step the wrapped model as any [`Dynamics`]
+//! 3. the controller's rollouts step the wrapped model as any [`Dynamics`](crate::Dynamics)
 //!    (`RecedingHorizon::problem_mut().dynamics` reaches it inside a controller).
 //!
 //! # Example: a model identified at one condition, compensated at another

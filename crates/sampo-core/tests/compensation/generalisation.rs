@@ -62,7 +62,10 @@ fn the_paper_compensation_reduces_prediction_error_at_unseen_conditions() {
         for h in [1, 6] {
             let plain = rms(&open_loop_errors(&model, start, &plant, h));
             let compensated = rms(&open_loop_errors(&wrapped, start, &plant, h));
-            eprintln!("{plant:?} h {h}: rmse {plain:.4} -> {compensated:.4}");
+            eprintln!(
+                "({}, {}) {h}-step rmse: {plain:.4} -> {compensated:.4}",
+                plant.a, plant.w
+            );
             assert!(
                 compensated < 0.5 * plain,
                 "{plant:?}, {h} steps: rmse {plain} without, {compensated} with"
@@ -177,7 +180,10 @@ fn the_compensated_model_controls_better_at_an_unseen_condition() {
             .with_paper(paper.clone(), PaperMode::Mean, &plant.features())
             .unwrap();
         let compensated = tracking_error(&wrapped, &model, &plant);
-        eprintln!("tracking at {plant:?}: {plain:.4} -> {compensated:.4}");
+        eprintln!(
+            "({}, {}) tracking mean |y - 1|: {plain:.4} -> {compensated:.4}",
+            plant.a, plant.w
+        );
         // Near the optimizer's noise floor (about 0.015) when the model is right...
         assert!(compensated < 0.03, "{plant:?}: {plain} -> {compensated}");
         // ... and much better where it is not (at (2, 2) the gain and offset errors of the

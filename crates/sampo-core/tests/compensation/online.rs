@@ -69,7 +69,10 @@ fn tracks_a_gain_change_mid_run() {
     let (plain, compensated) = online_run(&model, &mut wrapped, changed, 2000);
     let before = (rms(&plain[200..1000]), rms(&compensated[200..1000]));
     let after = (rms(&plain[1100..]), rms(&compensated[1100..]));
-    eprintln!("before {before:?}, after {after:?}");
+    eprintln!(
+        "gain change: one-step rmse before {:.4} -> {:.4}, after {:.4} -> {:.4}",
+        before.0, before.1, after.0, after.1
+    );
     // Before the change the errors are noise: the correction costs little.
     assert!(before.1 < 1.1 * before.0, "before the change: {before:?}");
     // After it the model is off by up to 0.3; the correction takes most of that away.
@@ -100,7 +103,10 @@ fn pure_noise_errors_keep_the_correction_near_zero() {
     let late = &corrections[1000..];
     let mean = late.iter().sum::<f64>() / late.len() as f64;
     let worst = late.iter().fold(0.0f64, |m, c| m.max(c.abs()));
-    eprintln!("rms {} mean {mean} worst {worst}", rms(late));
+    eprintln!(
+        "noise sigma {sigma}: correction rms {:.4} mean {mean:.5} worst {worst:.4}",
+        rms(late)
+    );
     // Theory: about sigma * sqrt((1 - lambda) / 2) = 0.07 sigma per unit feature.
     assert!(rms(late) < 0.15 * sigma, "rms {}", rms(late));
     assert!(mean.abs() < 0.02 * sigma, "mean {mean}");
@@ -180,7 +186,7 @@ fn the_adaptive_part_learns_what_the_paper_part_leaves() {
     let (_, with_paper) = online_run(&model, &mut { paper_only }, changed, 1500);
     let tail = |v: &[f64]| rms(&v[300..]);
     eprintln!(
-        "none {} paper {} both {}",
+        "(2, 2) with gain +30 %: one-step rmse none {:.4}, paper {:.4}, paper + adaptive {:.4}",
         tail(&plain),
         tail(&with_paper),
         tail(&with_both)
