@@ -5,6 +5,7 @@
 mod compensation {
     pub mod common;
     mod determinism;
+    mod errors;
     mod generalisation;
     mod online;
     mod properties;

@@ -102,6 +102,6 @@ pub use error::{CompensationError, CompensationResult};
 pub use kmeans::KMeans1d;
 pub use paper::{
     CandidateScore, ClusterCount, ClusterResidual, ConditionBasis, ConditionData,
-    MAX_CONDITION_FEATURES, PaperCompensation, PaperSettings,
+    MAX_CONDITION_FEATURES, PaperCompensation, PaperCompensationParts, PaperSettings,
 };
 pub use wrapper::{Compensated, ConditionUpdate, CorrectableOutput, PaperMode};

@@ -20,7 +20,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::compensation::error::{CompensationError, CompensationResult, check_finite};
+use crate::compensation::error::{
+    CompensationError, CompensationResult, check_finite, check_positive,
+};
 use crate::compensation::kmeans::KMeans1d;
 
 /// The most condition features a compensation takes (keeps the online basis on the stack).
@@ -339,7 +341,91 @@ pub struct PaperCompensation {
     selection: Vec<CandidateScore>,
 }
 
+/// The fitted numbers of a [`PaperCompensation`], for storing it (e.g. as JSON beside a model)
+/// and rebuilding it with [`PaperCompensation::from_parts`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct PaperCompensationParts {
+    /// The cluster centres, strictly increasing (`N_e` of them).
+    pub centers: Vec<f64>,
+    /// The regression basis.
+    pub basis: ConditionBasis,
+    /// Per condition feature, the mean over the training conditions (subtracted first).
+    pub feature_center: Vec<f64>,
+    /// Per condition feature, the standard deviation over the training conditions (`> 0`).
+    pub feature_scale: Vec<f64>,
+    /// `N_e x p` coefficients of the residual means, row-major (`p = basis.len(d)`).
+    pub mean_coefficients: Vec<f64>,
+    /// `N_e x p` coefficients of the residual variances, row-major.
+    pub variance_coefficients: Vec<f64>,
+}
+
 impl PaperCompensation {
+    /// The fitted numbers (see [`PaperCompensation::from_parts`]).
+    pub fn to_parts(&self) -> PaperCompensationParts {
+        PaperCompensationParts {
+            centers: self.clusters.centers().to_vec(),
+            basis: self.basis,
+            feature_center: self.center.clone(),
+            feature_scale: self.scale.clone(),
+            mean_coefficients: self.mean_coef.clone(),
+            variance_coefficients: self.var_coef.clone(),
+        }
+    }
+
+    /// Rebuilds a compensation from stored numbers; it evaluates exactly as the one they came
+    /// from (training diagnostics, the pooled variance and the selection, are not stored).
+    ///
+    /// # Errors
+    /// Centres that are not finite and strictly increasing; more than
+    /// [`MAX_CONDITION_FEATURES`] features; lengths that disagree; a non-finite number or a
+    /// scale that is not `> 0`.
+    pub fn from_parts(parts: PaperCompensationParts) -> CompensationResult<Self> {
+        let clusters = KMeans1d::from_centers(parts.centers)?;
+        let d = parts.feature_center.len();
+        if d > MAX_CONDITION_FEATURES {
+            return Err(CompensationError::DimensionMismatch {
+                field: "feature_center (at most MAX_CONDITION_FEATURES)",
+                expected: MAX_CONDITION_FEATURES,
+                found: d,
+            });
+        }
+        let p = parts.basis.len(d);
+        let n = clusters.len() * p;
+        for (field, expected, found) in [
+            ("feature_scale", d, parts.feature_scale.len()),
+            ("mean_coefficients", n, parts.mean_coefficients.len()),
+            (
+                "variance_coefficients",
+                n,
+                parts.variance_coefficients.len(),
+            ),
+        ] {
+            if found != expected {
+                return Err(CompensationError::DimensionMismatch {
+                    field,
+                    expected,
+                    found,
+                });
+            }
+        }
+        check_finite("feature_center", None, &parts.feature_center)?;
+        check_finite("mean_coefficients", None, &parts.mean_coefficients)?;
+        check_finite("variance_coefficients", None, &parts.variance_coefficients)?;
+        for &s in &parts.feature_scale {
+            check_positive("feature_scale", s)?;
+        }
+        Ok(Self {
+            clusters,
+            basis: parts.basis,
+            center: parts.feature_center,
+            scale: parts.feature_scale,
+            mean_coef: parts.mean_coefficients,
+            var_coef: parts.variance_coefficients,
+            pooled_variance: f64::NAN,
+            selection: Vec::new(),
+        })
+    }
+
     /// The input clusters.
     pub fn clusters(&self) -> &KMeans1d {
         &self.clusters
@@ -563,6 +649,42 @@ mod tests {
             // Jitter +-0.1 in equal halves: variance 0.01 * n / (n - 1).
             assert!((out[0].std_dev - 0.1).abs() < 1e-3);
         }
+    }
+
+    #[test]
+    fn parts_round_trip_and_are_checked() {
+        let d = data(&[1.0, 2.0, 4.0, 6.0]);
+        let settings = PaperSettings {
+            clusters: ClusterCount::Fixed(2),
+            ..PaperSettings::default()
+        };
+        let fit = settings.fit(&conditions(&d)).unwrap();
+        let back = PaperCompensation::from_parts(fit.to_parts()).unwrap();
+        let (mut a, mut b) = (
+            [ClusterResidual::default(); 2],
+            [ClusterResidual::default(); 2],
+        );
+        fit.evaluate(&[3.3], &mut a).unwrap();
+        back.evaluate(&[3.3], &mut b).unwrap();
+        assert_eq!(a, b);
+        let mut bad = fit.to_parts();
+        bad.mean_coefficients.pop();
+        assert!(matches!(
+            PaperCompensation::from_parts(bad),
+            Err(CompensationError::DimensionMismatch {
+                field: "mean_coefficients",
+                ..
+            })
+        ));
+        let mut bad = fit.to_parts();
+        bad.feature_scale[0] = 0.0;
+        assert!(PaperCompensation::from_parts(bad).is_err());
+        let mut bad = fit.to_parts();
+        bad.variance_coefficients[1] = f64::NAN;
+        assert!(PaperCompensation::from_parts(bad).is_err());
+        let mut bad = fit.to_parts();
+        bad.centers.reverse();
+        assert!(PaperCompensation::from_parts(bad).is_err());
     }
 
     #[test]
