@@ -6,9 +6,12 @@
 #[allow(dead_code)]
 #[path = "../../../crates/sampo-core/src/compensation/error.rs"]
 pub mod error;
+#[path = "../../../crates/sampo-core/src/compensation/kmeans_exhaustive.rs"]
+mod exhaustive;
 #[allow(dead_code)]
 #[path = "../../../crates/sampo-core/src/compensation/kmeans.rs"]
 mod kmeans;
+use exhaustive::brute_force;
 /// The module path `kmeans.rs` imports from.
 mod compensation {
     pub use crate::error;
@@ -37,34 +40,6 @@ fn ss(clusters: &[Vec<f64>]) -> f64 {
             c.iter().map(|x| (x - m).powi(2)).sum::<f64>()
         })
         .sum()
-}
-
-/// The least sum of squares over every assignment to `k` non-empty labels.
-fn brute_force(values: &[f64], k: usize) -> f64 {
-    let n = values.len();
-    let mut labels = vec![0usize; n];
-    let mut best = f64::INFINITY;
-    loop {
-        let mut groups = vec![Vec::new(); k];
-        for (&v, &l) in values.iter().zip(&labels) {
-            groups[l].push(v);
-        }
-        if groups.iter().all(|g| !g.is_empty()) {
-            best = best.min(ss(&groups));
-        }
-        let mut i = 0;
-        loop {
-            if i == n {
-                return best;
-            }
-            labels[i] += 1;
-            if labels[i] < k {
-                break;
-            }
-            labels[i] = 0;
-            i += 1;
-        }
-    }
 }
 
 fn main() {

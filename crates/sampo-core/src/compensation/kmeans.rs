@@ -20,9 +20,10 @@
 //!   wide-range input its docs name, `[-94906266, 0, 0, 1]` with k = 3, `ckmeans` returns a
 //!   sum of squares of 0.5 where the optimum (which [`KMeans1d`] finds, equal values being
 //!   merged) is 0;
-//! - **speed** (k = 20, best of 5, on the loaded 2-core machine): 25.8 ms for `ckmeans` against
-//!   32.9 ms here on 10^4 distinct values, 356 ms against 343 ms on 10^5, and 273 ms against
-//!   1.9 ms on 10^5 values with 201 distinct ones (PWM-like quantised data, merged here);
+//! - **speed** (k = 20, best of 5, two runs on the loaded 2-core machine): `ckmeans`
+//!   21.8-25.8 ms against 25.5-32.9 ms here on 10^4 distinct values, 356-375 ms against
+//!   342-343 ms on 10^5, and 233-273 ms against 1.8-1.9 ms on 10^5 values with 201 distinct
+//!   ones (PWM-like quantised data, merged here);
 //! - **dependencies**: `wasm-bindgen`, `js-sys`, `libc` and `fearless_simd` in every native
 //!   build (not optional), a `cdylib` with a C interface, a `u8` cluster count.
 //!
@@ -291,48 +292,17 @@ impl Layer<'_> {
     }
 }
 
+/// The exhaustive optimum, shared with `scripts/ckmeans-eval`.
+#[cfg(test)]
+#[path = "kmeans_exhaustive.rs"]
+mod exhaustive;
+
 #[cfg(test)]
 mod tests {
+    use super::exhaustive::brute_force;
     use super::*;
     use crate::rng::SampleRng;
     use rand::Rng;
-
-    /// The least within sum of squares over every assignment of `values` to `k` labels (each
-    /// used at least once): the exhaustive optimum, with no contiguity assumption.
-    fn brute_force(values: &[f64], k: usize) -> f64 {
-        let n = values.len();
-        let mut labels = vec![0usize; n];
-        let mut best = f64::INFINITY;
-        loop {
-            let mut sum = vec![0.0; k];
-            let mut count = vec![0usize; k];
-            for (&v, &l) in values.iter().zip(&labels) {
-                sum[l] += v;
-                count[l] += 1;
-            }
-            if count.iter().all(|&c| c > 0) {
-                let ss: f64 = values
-                    .iter()
-                    .zip(&labels)
-                    .map(|(&v, &l)| (v - sum[l] / count[l] as f64).powi(2))
-                    .sum();
-                best = best.min(ss);
-            }
-            // Next assignment, as a base-k counter.
-            let mut i = 0;
-            loop {
-                if i == n {
-                    return best;
-                }
-                labels[i] += 1;
-                if labels[i] < k {
-                    break;
-                }
-                labels[i] = 0;
-                i += 1;
-            }
-        }
-    }
 
     #[test]
     fn matches_the_exhaustive_optimum_on_small_inputs() {

@@ -4,8 +4,12 @@ use rand::Rng;
 use sampo_core::SampleRng;
 use sampo_core::compensation::ConditionData;
 use sampo_core::learned::{
-    FeatureSpec, LinearModel, LinearParams, NarxDynamics, NonlinearFeature, Recording, Signal,
-    Target, build_training_set,
+    FeatureSpec, LinearModel, LinearParams, NarxDynamics, NarxState, NonlinearFeature, Recording,
+    Signal, Target, build_training_set,
+};
+use sampo_core::{
+    BoxRate, ControllerSettings, Cost, Dynamics, FullGaussian, GaussianSettings, InputBounds,
+    McEmSettings, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
 };
 
 /// The seed of every random draw in these tests.
@@ -159,4 +163,50 @@ pub fn predict(model: &NarxDynamics<LinearModel>, y: f64, u: f64) -> f64 {
 /// Root mean square.
 pub fn rms(v: &[f64]) -> f64 {
     (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+/// A receding-horizon controller at the paper's settings (N = 6, M_s = 50, M_I = 5) driving the
+/// model's output to 1 with inputs in [-2, 2], on `dynamics`, with `batch_size` samples per
+/// batch.
+pub fn tracking_controller<D: Dynamics<State = NarxState>>(
+    dynamics: D,
+    batch_size: usize,
+) -> RecedingHorizon<D, impl Cost<NarxState>, BoxRate, FullGaussian, SigmoidRankElites> {
+    let horizon = 6;
+    let mut cost = QuadraticTracking::new(
+        |x: &NarxState, out: &mut [f64]| out[0] = x.output(),
+        vec![1.0],
+        vec![0.001],
+        vec![0.0],
+        horizon,
+    )
+    .unwrap();
+    cost.reference_mut().fill(1.0);
+    let bounds = InputBounds::uniform(1, -2.0, 2.0).unwrap();
+    RecedingHorizon::new(
+        Problem {
+            dynamics,
+            cost,
+            constraint: BoxRate::new(bounds.clone()),
+        },
+        FullGaussian::new(GaussianSettings {
+            horizon,
+            initial_mean: vec![0.0],
+            initial_variance: vec![0.05],
+            min_variance: 1e-6,
+        })
+        .unwrap(),
+        SigmoidRankElites::default(),
+        SafetyNet::new(bounds, vec![0.0]).unwrap(),
+        ControllerSettings {
+            optimizer: McEmSettings {
+                seed: SEED,
+                project_samples: true,
+                batch_size,
+                ..McEmSettings::default()
+            },
+            ..ControllerSettings::default()
+        },
+    )
+    .unwrap()
 }

@@ -4,12 +4,11 @@
 
 use sampo_core::compensation::{ClusterCount, Compensated, PaperMode, PaperSettings};
 use sampo_core::learned::{LinearModel, NarxDynamics, NarxState};
-use sampo_core::{
-    BoxRate, ControllerSettings, Dynamics, Forecast, FullGaussian, GaussianSettings, InputBounds,
-    McEmSettings, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
-};
+use sampo_core::{Dynamics, Forecast};
 
-use super::common::{MAIN, Plant, ResidualData, SEED, main_model, record, rms, rng, training_grid};
+use super::common::{
+    MAIN, Plant, ResidualData, main_model, record, rms, rng, tracking_controller, training_grid,
+};
 
 /// Off the training grid (between its points, and beyond its edge).
 const UNSEEN: [Plant; 3] = [
@@ -122,42 +121,7 @@ fn tracking_error<D: Dynamics<State = NarxState>>(
     model: &NarxDynamics<LinearModel>,
     plant: &Plant,
 ) -> f64 {
-    let horizon = 6;
-    let mut cost = QuadraticTracking::new(
-        |x: &NarxState, out: &mut [f64]| out[0] = x.output(),
-        vec![1.0],
-        vec![0.001],
-        vec![0.0],
-        horizon,
-    )
-    .unwrap();
-    cost.reference_mut().fill(1.0);
-    let bounds = InputBounds::uniform(1, -2.0, 2.0).unwrap();
-    let mut controller = RecedingHorizon::new(
-        Problem {
-            dynamics,
-            cost,
-            constraint: BoxRate::new(bounds.clone()),
-        },
-        FullGaussian::new(GaussianSettings {
-            horizon,
-            initial_mean: vec![0.0],
-            initial_variance: vec![0.05],
-            min_variance: 1e-6,
-        })
-        .unwrap(),
-        SigmoidRankElites::default(),
-        SafetyNet::new(bounds, vec![0.0]).unwrap(),
-        ControllerSettings {
-            optimizer: McEmSettings {
-                seed: SEED,
-                project_samples: true,
-                ..McEmSettings::default()
-            },
-            ..ControllerSettings::default()
-        },
-    )
-    .unwrap();
+    let mut controller = tracking_controller(dynamics, 64);
     let mut y = 0.0;
     let mut r = rng(77);
     let mut errors = Vec::new();

@@ -40,19 +40,21 @@ fn online_run(
     (plain, compensated)
 }
 
+/// Bias and input, scaled to the input range [-2, 2].
+fn input_features() -> InputAffine {
+    InputAffine {
+        channel: 0,
+        center: 0.0,
+        scale: 2.0,
+    }
+}
+
 fn adaptive(
     model: &NarxDynamics<LinearModel>,
 ) -> Compensated<&NarxDynamics<LinearModel>, InputAffine> {
     Compensated::new(model, 0)
         .unwrap()
-        .with_adaptive(
-            AdaptiveSettings::default(),
-            InputAffine {
-                channel: 0,
-                center: 0.0,
-                scale: 2.0,
-            },
-        )
+        .with_adaptive(AdaptiveSettings::default(), input_features())
         .unwrap()
 }
 
@@ -162,14 +164,7 @@ fn the_adaptive_part_learns_what_the_paper_part_leaves() {
         .unwrap()
         .with_paper(paper.clone(), PaperMode::Mean, &plant.features())
         .unwrap()
-        .with_adaptive(
-            AdaptiveSettings::default(),
-            InputAffine {
-                channel: 0,
-                center: 0.0,
-                scale: 2.0,
-            },
-        )
+        .with_adaptive(AdaptiveSettings::default(), input_features())
         .unwrap();
     both.set_condition(&plant.features()).unwrap();
     let paper_only = Compensated::new(&model, 0)
