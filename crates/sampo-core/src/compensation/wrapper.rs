@@ -29,6 +29,11 @@ use crate::learned::{NarxDynamics, NarxState, Regressor};
 use crate::rng::{SampleRng, splitmix64};
 
 /// A model whose (scalar) output the compensation can read and correct.
+///
+/// A model whose state also carries quantities derived from the output (e.g. an integrated
+/// angle beside the predicted rate) should correct those too in
+/// [`CorrectableOutput::correct_output`], so that the rest of the rollout sees a consistent
+/// state.
 pub trait CorrectableOutput: Dynamics {
     /// The model's output in `state` (after a step: the prediction).
     fn output(&self, state: &Self::State) -> f64;
@@ -54,6 +59,17 @@ impl<R: Regressor> CorrectableOutput for NarxDynamics<R> {
 
     fn correct_output(&self, state: &mut NarxState, delta: f64) {
         state.add_to_output(delta);
+    }
+}
+
+/// A compensated model's output can be corrected again (e.g. by another wrapper).
+impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> CorrectableOutput for Compensated<D, F> {
+    fn output(&self, state: &D::State) -> f64 {
+        self.inner.output(state)
+    }
+
+    fn correct_output(&self, state: &mut D::State, delta: f64) {
+        self.inner.correct_output(state, delta);
     }
 }
 
