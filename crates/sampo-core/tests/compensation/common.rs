@@ -22,12 +22,13 @@ pub fn rng(stream: u64) -> SampleRng {
 
 /// One member of the family: the condition `(a, w)` (think vibration amplitude and frequency)
 /// changes the input gain and adds an offset; `gain_factor` scales the gain (a parameter
-/// change at a fixed condition).
+/// change at a fixed condition) and `offset` is added to every step (a bias).
 #[derive(Clone, Copy, Debug)]
 pub struct Plant {
     pub a: f64,
     pub w: f64,
     pub gain_factor: f64,
+    pub offset: f64,
 }
 
 /// The condition the main model is identified at.
@@ -39,6 +40,7 @@ impl Plant {
             a,
             w,
             gain_factor: 1.0,
+            offset: 0.0,
         }
     }
 
@@ -50,7 +52,7 @@ impl Plant {
     /// `y(t+1)` without noise.
     pub fn next(&self, y: f64, u: f64) -> f64 {
         let gain = (0.5 + 0.15 * self.a - 0.02 * self.a * self.a) * self.gain_factor;
-        0.8 * y + gain * (1.5 * u).tanh() + 0.1 * self.a - 0.04 * self.w * self.w
+        0.8 * y + gain * (1.5 * u).tanh() + 0.1 * self.a - 0.04 * self.w * self.w + self.offset
     }
 }
 

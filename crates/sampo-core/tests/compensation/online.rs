@@ -82,6 +82,28 @@ fn tracks_a_gain_change_mid_run() {
 }
 
 #[test]
+fn tracks_an_offset_that_appears_mid_run() {
+    let model = main_model();
+    let mut wrapped = adaptive(&model);
+    wrapped.set_condition(&MAIN.features()).unwrap();
+    // A bias of 0.05 (ten times the noise) appears at t = 500.
+    let biased = |t: usize| Plant {
+        offset: if t < 500 { 0.0 } else { 0.05 },
+        ..MAIN
+    };
+    let (plain, compensated) = online_run(&model, &mut wrapped, biased, 1500);
+    let after = (rms(&plain[700..]), rms(&compensated[700..]));
+    let mean_after = compensated[700..].iter().sum::<f64>() / 800.0;
+    eprintln!(
+        "offset 0.05: one-step rmse after {:.4} -> {:.4}, mean error {mean_after:.5}",
+        after.0, after.1
+    );
+    // Left: the noise (0.005) and little else.
+    assert!(after.1 < 0.2 * after.0, "{after:?}");
+    assert!(mean_after.abs() < 0.002, "mean error {mean_after}");
+}
+
+#[test]
 fn pure_noise_errors_keep_the_correction_near_zero() {
     let model = main_model();
     let mut wrapped = adaptive(&model);

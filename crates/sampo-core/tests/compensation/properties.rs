@@ -2,6 +2,7 @@
 //! non-finite state, whatever the condition, the input or the observed errors.
 
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 use sampo_core::compensation::{
     AdaptiveSettings, ClusterCount, Compensated, ConditionData, CorrectableOutput, InputAffine,
     PaperMode, PaperSettings,
@@ -43,7 +44,14 @@ fn wide() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 96,
+        // Failing cases are kept in a committed file (as the other property tests do).
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "proptest-regressions/compensation.txt",
+        ))),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn finite_in_finite_out(
