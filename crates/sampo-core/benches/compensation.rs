@@ -3,7 +3,7 @@
 //! - `kmeans/{n}`: optimal 1-D k-means into 20 clusters of `n` distinct values (and of `n`
 //!   values quantised to 0.1, as PWM duty cycles are).
 //! - `rollout/{plain,mean,sampled,adaptive}`: one rollout of the paper's size (50 samples x
-//!   6 horizon steps, batched) of a linear NARX model, bare and wrapped with the paper's mean
+//!   6 horizon steps, batched, with a caller-owned scratch as the optimizer passes it) of a linear NARX model, bare and wrapped with the paper's mean
 //!   compensation, the sampled one, and the paper's mean plus the adaptive correction.
 //!
 //! Run with `cargo bench -p sampo-core --bench compensation`.
@@ -18,7 +18,7 @@ use sampo_core::compensation::{
 use sampo_core::learned::{
     FeatureSpec, LinearModel, NarxDynamics, NarxState, NonlinearFeature, Signal, Target,
 };
-use sampo_core::{Dynamics, Forecast, SampleRng};
+use sampo_core::{Dynamics, Forecast, SampleRng, Scratch};
 
 fn uniform(rng: &mut SampleRng, n: usize, quantum: Option<f64>) -> Vec<f64> {
     use rand::Rng;
@@ -69,13 +69,20 @@ fn rollout<D: Dynamics<State = NarxState>>(
     start: &NarxState,
     states: &mut [NarxState],
     controls: &[f64],
+    scratch: &mut Scratch,
 ) -> f64 {
     for s in states.iter_mut() {
         s.clone_from(start);
     }
     let forecast = Forecast::none();
     for k in 0..6 {
-        dynamics.step_batch(states, &controls[k * 50..(k + 1) * 50], k, &forecast);
+        dynamics.step_batch_with_scratch(
+            states,
+            &controls[k * 50..(k + 1) * 50],
+            k,
+            &forecast,
+            scratch,
+        );
     }
     states.iter().map(NarxState::output).sum()
 }
@@ -134,19 +141,52 @@ fn rollouts(c: &mut Criterion) {
     }
     let controls = uniform(&mut rng, 300, None);
     let mut states = vec![start.clone(); 50];
+    let mut scratch = Scratch::new();
 
     let mut group = c.benchmark_group("rollout");
     group.bench_function("plain", |b| {
-        b.iter(|| rollout(&narx, &start, &mut states, black_box(&controls)))
+        b.iter(|| {
+            rollout(
+                &narx,
+                &start,
+                &mut states,
+                black_box(&controls),
+                &mut scratch,
+            )
+        })
     });
     group.bench_function("mean", |b| {
-        b.iter(|| rollout(&mean, &start, &mut states, black_box(&controls)))
+        b.iter(|| {
+            rollout(
+                &mean,
+                &start,
+                &mut states,
+                black_box(&controls),
+                &mut scratch,
+            )
+        })
     });
     group.bench_function("sampled", |b| {
-        b.iter(|| rollout(&sampled, &start, &mut states, black_box(&controls)))
+        b.iter(|| {
+            rollout(
+                &sampled,
+                &start,
+                &mut states,
+                black_box(&controls),
+                &mut scratch,
+            )
+        })
     });
     group.bench_function("adaptive", |b| {
-        b.iter(|| rollout(&adaptive, &start, &mut states, black_box(&controls)))
+        b.iter(|| {
+            rollout(
+                &adaptive,
+                &start,
+                &mut states,
+                black_box(&controls),
+                &mut scratch,
+            )
+        })
     });
     group.finish();
 }

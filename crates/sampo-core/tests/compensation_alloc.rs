@@ -12,7 +12,7 @@ use sampo_core::compensation::{
     PaperSettings,
 };
 use sampo_core::learned::{FeatureSpec, LinearModel, NarxDynamics, NarxState, Signal, Target};
-use sampo_core::{Dynamics, Forecast};
+use sampo_core::{Dynamics, Forecast, Scratch};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
 #[global_allocator]
@@ -65,9 +65,10 @@ fn the_online_loop_does_not_allocate_after_the_first_step() {
         .map(|i| ((i * 7919) % 300) as f64 / 100.0 - 1.5)
         .collect();
     let forecast = Forecast::none();
-    let control_step = |model: &mut Compensated<NarxDynamics<LinearModel>, InputAffine>,
-                        states: &mut [NarxState],
-                        t: usize| {
+    let mut scratch = Scratch::new();
+    let mut control_step = |model: &mut Compensated<NarxDynamics<LinearModel>, InputAffine>,
+                            states: &mut [NarxState],
+                            t: usize| {
         let condition = [1.5 + 0.01 * (t % 3) as f64];
         model.set_condition(&condition).unwrap();
         model
@@ -77,11 +78,12 @@ fn the_online_loop_does_not_allocate_after_the_first_step() {
             state.clone_from(&initial);
         }
         for k in 0..horizon {
-            model.step_batch(
+            model.step_batch_with_scratch(
                 states,
                 &controls[k * samples..(k + 1) * samples],
                 k,
                 &forecast,
+                &mut scratch,
             );
         }
     };

@@ -27,6 +27,7 @@ use crate::compensation::paper::{ClusterResidual, PaperCompensation};
 use crate::dynamics::{Dynamics, Forecast};
 use crate::learned::{NarxDynamics, NarxState, Regressor};
 use crate::rng::{SampleRng, splitmix64};
+use crate::scratch::Scratch;
 
 /// A model whose (scalar) output the compensation can read and correct.
 ///
@@ -373,6 +374,14 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Compensated<D, F> {
         delta
     }
 
+    /// Adds the corrections to a stepped batch (`controls` row-major, one row per state).
+    fn apply_batch(&self, states: &mut [D::State], controls: &[f64], k: usize) {
+        let n_u = self.inner.control_dim();
+        for (state, control) in states.iter_mut().zip(controls.chunks_exact(n_u.max(1))) {
+            self.apply(state, &control[..n_u], k);
+        }
+    }
+
     /// Adds the correction to one stepped state.
     #[inline]
     fn apply(&self, state: &mut D::State, control: &[f64], k: usize) {
@@ -413,9 +422,21 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Dynamics for Compensat
 
     fn step_batch(&self, states: &mut [D::State], controls: &[f64], k: usize, forecast: &Forecast) {
         self.inner.step_batch(states, controls, k, forecast);
-        let n_u = self.inner.control_dim();
-        for (state, control) in states.iter_mut().zip(controls.chunks_exact(n_u.max(1))) {
-            self.apply(state, &control[..n_u], k);
-        }
+        self.apply_batch(states, controls, k);
+    }
+
+    /// The inner model's batched step with the caller's scratch (the wrapper itself needs
+    /// none), then the corrections.
+    fn step_batch_with_scratch(
+        &self,
+        states: &mut [D::State],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        scratch: &mut Scratch,
+    ) {
+        self.inner
+            .step_batch_with_scratch(states, controls, k, forecast, scratch);
+        self.apply_batch(states, controls, k);
     }
 }

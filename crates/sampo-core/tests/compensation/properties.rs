@@ -7,7 +7,7 @@ use sampo_core::compensation::{
     AdaptiveSettings, ClusterCount, Compensated, ConditionData, CorrectableOutput, InputAffine,
     PaperMode, PaperSettings,
 };
-use sampo_core::{Dynamics, Forecast};
+use sampo_core::{Dynamics, Forecast, Scratch};
 
 /// A model that stays finite for finite inputs: `y' = 0.5 y + tanh(u)`.
 struct Squash;
@@ -93,6 +93,15 @@ proptest! {
             let mut batch = [y, y0];
             model.step_batch(&mut batch, &[u, -u], k % 6, &Forecast::none());
             prop_assert!(batch.iter().all(|v| v.is_finite()), "{batch:?}");
+            let mut with_scratch = [y, y0];
+            model.step_batch_with_scratch(
+                &mut with_scratch,
+                &[u, -u],
+                k % 6,
+                &Forecast::none(),
+                &mut Scratch::new(),
+            );
+            prop_assert_eq!(batch, with_scratch);
             model.step(&mut y, &[u], k % 6, &Forecast::none());
             prop_assert!(y.is_finite(), "step {k}: {y}");
             prop_assert_eq!(y, batch[0]);
