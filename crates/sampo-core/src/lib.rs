@@ -18,6 +18,9 @@
 //!   Monte-Carlo EM optimizer of Algorithm 1 with a caller-owned [`McEmWorkspace`]; the Lagrange dual ([`dual`]); the receding-horizon controller
 //!   [`RecedingHorizon`] ([`receding`]) with warm start, deadline, observer, safety net and a
 //!   [`StepReport`].
+//! - Learned dynamics from any regressor ([`learned`]) and the compensation of a learned
+//!   model's residuals across operating conditions ([`compensation`]: the paper's Section 3.3
+//!   and an adaptive correction, as a [`Compensated`] wrapper).
 //! - Deterministic, thread-count independent randomness ([`rng`]); rayon behind the default
 //!   `parallel` feature, with identical results either way.
 //!
@@ -76,6 +79,7 @@
 // Index loops mirror the matrix formulas of the paper; iterator chains would hide them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod compensation;
 pub mod constraint;
 pub mod cost;
 pub mod dual;
@@ -97,6 +101,7 @@ pub mod weighting;
 /// (`next_u64`, `uniform`, `standard_normal`) need no `rand` at all.
 pub use rand;
 
+pub use compensation::{Compensated, CompensationError, CorrectableOutput};
 pub use constraint::{
     BoxRate, Constraint, InputBounds, Intersection, RateLimit, SampleHandling, Unconstrained,
 };
