@@ -155,6 +155,21 @@ pub enum Error {
     /// A setting breaks its rule (field, value, rule; see [`InvalidSetting`]).
     #[error(transparent)]
     InvalidSetting(#[from] InvalidSetting),
+    /// `Intersection::with_rounds` needs at least one round.
+    #[error("an intersection's projection needs at least 1 round")]
+    ZeroProjectionRounds,
+    /// Neither part of an `Intersection` declares its number of inputs.
+    #[error("an intersection needs a part that declares its control_dim")]
+    UnknownControlDim,
+    /// `SafetyNet::from_constraint` on a constraint without a box.
+    #[error("the constraint declares no bounds to take the safety net's from")]
+    ConstraintWithoutBounds,
+    /// The safety net's hard bounds differ from the box the constraint declares.
+    #[error("safety bounds[{index}] differ from the constraint's bounds")]
+    BoundsDisagree {
+        /// The first input whose limits differ.
+        index: usize,
+    },
     /// A plugin (your [`Weighting`](crate::Weighting), policy, model, ...) rejected its own
     /// settings with its own error; build it with [`Error::plugin`] and get it back with
     /// [`PluginError::downcast_ref`].

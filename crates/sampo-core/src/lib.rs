@@ -10,13 +10,17 @@
 //!   batched step), [`Cost`], [`Constraint`], [`Policy`] (the sampling distribution) and
 //!   [`Weighting`].
 //! - Provided implementations: [`QuadraticTracking`] (output tracking plus `||u - u_ref||_P`),
-//!   [`BoxRate`] (box and rate limits), [`FullGaussian`] (the paper) and [`DiagonalGaussian`],
+//!   [`BoxRate`] (box and rate limits, composed of [`InputBounds`] and [`RateLimit`]),
+//!   [`Intersection`] (any two constraints at once), [`FullGaussian`] (the paper) and [`DiagonalGaussian`],
 //!   [`SigmoidRankElites`] (the paper, eqs. 7-8), [`UniformElites`] (CEM) and [`Exponential`]
 //!   (MPPI).
 //! - [`Problem`] ([`problem`]): dynamics, cost and constraint; [`McEm`] ([`mcem`]): the
 //!   Monte-Carlo EM optimizer of Algorithm 1 with a caller-owned [`McEmWorkspace`]; the Lagrange dual ([`dual`]); the receding-horizon controller
 //!   [`RecedingHorizon`] ([`receding`]) with warm start, deadline, observer, safety net and a
 //!   [`StepReport`].
+//! - Learned dynamics from any regressor ([`learned`]) and the compensation of a learned
+//!   model's residuals across operating conditions ([`compensation`]: the paper's Section 3.3
+//!   and an adaptive correction, as a [`Compensated`] wrapper).
 //! - Deterministic, thread-count independent randomness ([`rng`]); rayon behind the default
 //!   `parallel` feature, with identical results either way.
 //!
@@ -75,6 +79,7 @@
 // Index loops mirror the matrix formulas of the paper; iterator chains would hide them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod compensation;
 pub mod constraint;
 pub mod cost;
 pub mod dual;
@@ -86,6 +91,7 @@ pub mod policy;
 pub mod problem;
 pub mod receding;
 pub mod rng;
+pub mod safety;
 pub mod scratch;
 pub mod setting;
 pub mod weighting;
@@ -95,9 +101,12 @@ pub mod weighting;
 /// (`next_u64`, `uniform`, `standard_normal`) need no `rand` at all.
 pub use rand;
 
-pub use constraint::{BoxRate, Constraint, InputBounds, Unconstrained};
+pub use compensation::{Compensated, CompensationError, CorrectableOutput};
+pub use constraint::{
+    BoxRate, Constraint, InputBounds, Intersection, RateLimit, SampleHandling, Unconstrained,
+};
 pub use cost::{Cost, QuadraticTracking};
-pub use dual::{Dual, DualSettings, StepSchedule};
+pub use dual::{Dual, DualSettings, DualUpdate, StepSchedule};
 pub use dynamics::{Dynamics, Forecast};
 pub use error::{Error, PluginError, Result};
 pub use learned::{LearnedError, NarxDynamics, Regressor};
@@ -107,9 +116,10 @@ pub use mcem::{
 pub use policy::{DiagonalGaussian, FitReport, FullGaussian, GaussianSettings, Policy, TailFill};
 pub use problem::{Problem, StepInput};
 pub use receding::{
-    ControllerSettings, CovarianceReset, RecedingHorizon, SafetyNet, StepReport, WarmStartTail,
+    ControllerSettings, CovarianceReset, RecedingHorizon, StepReport, WarmStartTail,
 };
 pub use rng::{SampleRng, StreamKey};
+pub use safety::SafetyNet;
 pub use scratch::Scratch;
 pub use setting::{InvalidSetting, SettingValue};
 pub use weighting::{Exponential, SigmoidRankElites, UniformElites, Weighting};

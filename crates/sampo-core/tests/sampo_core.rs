@@ -6,6 +6,10 @@
 #[path = "sampo_core/common.rs"]
 mod common;
 
+#[path = "sampo_core/constraint_modes.rs"]
+mod constraint_modes;
+#[path = "sampo_core/constraint_sets.rs"]
+mod constraint_sets;
 #[path = "sampo_core/constraints.rs"]
 mod constraints;
 #[path = "sampo_core/controller.rs"]
@@ -20,6 +24,8 @@ mod nan_samples;
 mod plugins;
 #[path = "sampo_core/properties.rs"]
 mod properties;
+#[path = "sampo_core/safety_net.rs"]
+mod safety_net;
 #[path = "sampo_core/settings_errors.rs"]
 mod settings_errors;
 #[path = "sampo_core/validation.rs"]

@@ -9,8 +9,9 @@ pub enum Status {
     MaxIterations,
     /// Stopped before an iteration that would have overrun the deadline.
     DeadlineReached,
-    /// Every sample of an iteration had a non-finite rollout or cost, or the policy produced a
-    /// non-finite input; the controller fell back to a safe input.
+    /// Every sample of an iteration had a non-finite rollout or cost, the policy produced a
+    /// non-finite input, or the constraint's projection wrote a non-finite value; the
+    /// controller fell back to a safe input.
     NumericalError,
     /// The step's inputs do not fit the controller (a forecast too short or of the wrong width,
     /// or pieces changed through `problem_mut`/`policy_mut` so that their dimensions no longer
@@ -38,11 +39,20 @@ pub struct Outcome {
     pub sample_violation: f64,
     /// Failed Cholesky attempts during the fits.
     pub cholesky_failures: u32,
+    /// Samples with a finite cost in the last iteration.
+    pub valid_samples: usize,
+    /// Samples with a positive weight in the last iteration (the elites, for an elite
+    /// weighting: `ceil(alpha * valid_samples)`).
+    pub weighted_samples: usize,
+    /// Iterations whose selection degenerated: fewer than 2 samples carried weight, so the
+    /// refit jumped to one sample and collapsed the covariance (e.g. when nearly every rollout
+    /// was invalid). 0 in a healthy step.
+    pub degenerate_iterations: usize,
 }
 
 impl Outcome {
     /// The outcome of an optimization that has not run an iteration yet: `status`, no
-    /// iterations, `NaN` costs and violation, no effective or invalid samples.
+    /// iterations, `NaN` costs and violation, no effective, invalid, valid or weighted samples.
     pub fn not_run(status: Status) -> Self {
         Self {
             status,
@@ -53,6 +63,9 @@ impl Outcome {
             invalid_samples: 0,
             sample_violation: f64::NAN,
             cholesky_failures: 0,
+            valid_samples: 0,
+            weighted_samples: 0,
+            degenerate_iterations: 0,
         }
     }
 }
