@@ -51,7 +51,9 @@ impl CliError {
     }
 
     /// Turns a settings error of `command` into one naming the option and config key, derived
-    /// from the error's field (see [`option_for`]).
+    /// from the error's field: its last segment in kebab case without the unit suffix
+    /// (`tune_pid.divergence_angle_deg` is `--divergence-angle`), or, for the few options named
+    /// apart from their field, a short list of those.
     pub fn from_settings(command: &str, error: crate::Error) -> Self {
         match error {
             crate::Error::InvalidSetting(setting) => {
