@@ -21,7 +21,8 @@
 //! whose projection is exact (as [`BoxRate`](crate::BoxRate)'s), every sample is feasible and the
 //! default rule keeps the multipliers at 0.
 
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::setting::check;
 
 /// Step sizes `beta_i` of the multiplier update, indexed by the iteration `i` within a control
 /// step (the paper's `{beta_{l,0}, beta_{l,1}, ...}`).
@@ -57,12 +58,8 @@ impl StepSchedule {
     }
 
     fn validate(&self) -> Result<()> {
-        let check = |field: &'static str, value: f64| {
-            if value.is_finite() && value >= 0.0 {
-                Ok(())
-            } else {
-                Err(Error::InvalidDualStep { field, value })
-            }
+        let check = |field: &'static str, value: f64| -> Result<()> {
+            Ok(check::non_negative(field, value).map_err(|e| e.within("schedule"))?)
         };
         match *self {
             Self::Constant { beta } => check("beta", beta),
@@ -124,11 +121,7 @@ impl DualSettings {
     /// Checks every field; one error per violated field.
     pub fn validate(&self) -> Result<()> {
         self.schedule.validate()?;
-        if !(self.max_multiplier.is_finite() && self.max_multiplier > 0.0) {
-            return Err(Error::InvalidMultiplierCap {
-                value: self.max_multiplier,
-            });
-        }
+        check::positive("max_multiplier", self.max_multiplier)?;
         Ok(())
     }
 }

@@ -17,69 +17,6 @@ pub enum Error {
     /// The control dimension `n_u` must be at least 1.
     #[error("the control dimension must be at least 1")]
     ZeroControlDim,
-    /// The elite fraction `alpha` must lie in (0, 1].
-    #[error("alpha must lie in (0, 1], got {alpha}")]
-    InvalidEliteFraction {
-        /// The value given.
-        alpha: f64,
-    },
-    /// `ceil(alpha * samples)` must be at least 2.
-    #[error("the elite set has {elites} samples (of {samples}); at least 2 are needed")]
-    TooFewElites {
-        /// Elites implied by `alpha` and `samples`.
-        elites: usize,
-        /// Samples per iteration.
-        samples: usize,
-    },
-    /// The rank slope `phi` must be finite, `>= 0` and at most
-    /// [`max_phi`](crate::weighting::max_phi) (beyond, every weight underflows).
-    #[error("phi must be finite, >= 0 and <= ln(1 / f64::MIN_POSITIVE - 1) (~708.4), got {phi}")]
-    InvalidPhi {
-        /// The value given.
-        phi: f64,
-    },
-    /// The temperature `lambda` must be finite and `> 0`.
-    #[error("lambda must be finite and > 0, got {lambda}")]
-    InvalidLambda {
-        /// The value given.
-        lambda: f64,
-    },
-    /// A bound is not finite.
-    #[error("bounds[{index}] must be finite, got [{lower}, {upper}]")]
-    NonFiniteBound {
-        /// Input index.
-        index: usize,
-        /// Lower bound given.
-        lower: f64,
-        /// Upper bound given.
-        upper: f64,
-    },
-    /// A lower bound exceeds its upper bound.
-    #[error("bounds[{index}]: lower {lower} exceeds upper {upper}")]
-    InvertedBound {
-        /// Input index.
-        index: usize,
-        /// Lower bound given.
-        lower: f64,
-        /// Upper bound given.
-        upper: f64,
-    },
-    /// A rate limit must be finite and `> 0`.
-    #[error("rate[{index}] must be finite and > 0, got {value}")]
-    InvalidRateLimit {
-        /// Input index.
-        index: usize,
-        /// The value given.
-        value: f64,
-    },
-    /// The neutral (fallback) input must lie inside the hard bounds.
-    #[error("neutral_input[{index}] = {value} lies outside the hard bounds")]
-    NeutralOutsideBounds {
-        /// Input index.
-        index: usize,
-        /// The value given.
-        value: f64,
-    },
     /// A value that must be finite is not.
     #[error("{field}[{index}] must be finite")]
     NonFinite {
@@ -138,26 +75,9 @@ pub enum Error {
         /// The maximum.
         max: usize,
     },
-    /// A dual step size must be finite and `>= 0`.
-    #[error("dual step {field} must be finite and >= 0, got {value}")]
-    InvalidDualStep {
-        /// The field of the schedule.
-        field: &'static str,
-        /// The value given.
-        value: f64,
-    },
-    /// The multiplier cap must be finite and `> 0`.
-    #[error("max_multiplier must be finite and > 0, got {value}")]
-    InvalidMultiplierCap {
-        /// The value given.
-        value: f64,
-    },
     /// A setting breaks its rule (field, value, rule; see [`InvalidSetting`]).
     #[error(transparent)]
     InvalidSetting(#[from] InvalidSetting),
-    /// `Intersection::with_rounds` needs at least one round.
-    #[error("an intersection's projection needs at least 1 round")]
-    ZeroProjectionRounds,
     /// Neither part of an `Intersection` declares its number of inputs.
     #[error("an intersection needs a part that declares its control_dim")]
     UnknownControlDim,

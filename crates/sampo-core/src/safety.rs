@@ -4,6 +4,7 @@
 use crate::constraint::{Constraint, InputBounds};
 use crate::dual::total_violation;
 use crate::error::{Error, Result};
+use crate::setting::InvalidSetting;
 
 /// The hard safety net: every input leaving the controller is finite and inside `bounds`; when
 /// nothing better is available it is the previous input or `neutral`.
@@ -53,7 +54,13 @@ impl SafetyNet {
                 && value >= bounds.lower()[index]
                 && value <= bounds.upper()[index])
             {
-                return Err(Error::NeutralOutsideBounds { index, value });
+                return Err(InvalidSetting::element(
+                    "neutral_input",
+                    index,
+                    value,
+                    "must be finite and inside the hard bounds",
+                )
+                .into());
             }
         }
         Ok(Self { bounds, neutral })

@@ -2,8 +2,8 @@
 //! [`SigmoidRankElites`] (the paper), [`UniformElites`] (cross-entropy method) and
 //! [`Exponential`] (MPPI / path integral).
 
-use crate::error::{Error, Result};
-use crate::setting::InvalidSetting;
+use crate::error::Result;
+use crate::setting::{InvalidSetting, check};
 
 /// Turns the finite sample costs, sorted ascending, into non-negative weights.
 pub trait Weighting: Send + Sync {
@@ -47,13 +47,18 @@ pub fn elite_count(alpha: f64, samples: usize) -> usize {
 }
 
 fn validate_alpha(alpha: f64, samples: usize) -> Result<()> {
-    if !(alpha > 0.0 && alpha <= 1.0) {
-        return Err(Error::InvalidEliteFraction { alpha });
-    }
-    let elites = elite_count(alpha, samples);
-    if elites < 2 {
-        return Err(Error::TooFewElites { elites, samples });
-    }
+    check::rule(
+        "alpha",
+        alpha,
+        alpha > 0.0 && alpha <= 1.0,
+        "must lie in (0, 1]",
+    )?;
+    check::rule(
+        "alpha",
+        alpha,
+        elite_count(alpha, samples) >= 2,
+        "ceil(alpha * samples) must be at least 2 (the elite set needs 2 samples)",
+    )?;
     Ok(())
 }
 
@@ -93,9 +98,12 @@ impl Default for SigmoidRankElites {
 impl Weighting for SigmoidRankElites {
     fn validate(&self, samples: usize) -> Result<()> {
         validate_alpha(self.alpha, samples)?;
-        if !(self.phi.is_finite() && self.phi >= 0.0 && self.phi <= max_phi()) {
-            return Err(Error::InvalidPhi { phi: self.phi });
-        }
+        check::rule(
+            "phi",
+            self.phi,
+            self.phi.is_finite() && self.phi >= 0.0 && self.phi <= max_phi(),
+            "must be finite, >= 0 and <= ln(1 / f64::MIN_POSITIVE - 1) (~708.4)",
+        )?;
         Ok(())
     }
 
@@ -174,11 +182,7 @@ impl Weighting for Exponential {
         if samples < 2 {
             return Err(InvalidSetting::new("samples", samples, "must be at least 2").into());
         }
-        if !(self.lambda.is_finite() && self.lambda > 0.0) {
-            return Err(Error::InvalidLambda {
-                lambda: self.lambda,
-            });
-        }
+        check::positive("lambda", self.lambda)?;
         Ok(())
     }
 

@@ -2,6 +2,7 @@
 
 use super::Constraint;
 use crate::error::{Error, Result};
+use crate::setting::InvalidSetting;
 
 /// Per-input bounds `lower <= u <= upper` (finite, `lower <= upper`): the hard bounds of the
 /// [`SafetyNet`](crate::SafetyNet), and as a [`Constraint`] the box on every step of the
@@ -30,19 +31,20 @@ impl InputBounds {
             return Err(Error::ZeroControlDim);
         }
         for (index, (&lo, &hi)) in lower.iter().zip(&upper).enumerate() {
-            if !lo.is_finite() || !hi.is_finite() {
-                return Err(Error::NonFiniteBound {
-                    index,
-                    lower: lo,
-                    upper: hi,
-                });
+            if !lo.is_finite() {
+                return Err(InvalidSetting::element("lower", index, lo, "must be finite").into());
+            }
+            if !hi.is_finite() {
+                return Err(InvalidSetting::element("upper", index, hi, "must be finite").into());
             }
             if lo > hi {
-                return Err(Error::InvertedBound {
+                return Err(InvalidSetting::element(
+                    "lower",
                     index,
-                    lower: lo,
-                    upper: hi,
-                });
+                    lo,
+                    "must not exceed the upper bound",
+                )
+                .into());
             }
         }
         Ok(Self { lower, upper })

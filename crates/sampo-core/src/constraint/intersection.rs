@@ -2,6 +2,7 @@
 
 use super::{Constraint, InputBounds};
 use crate::error::{Error, Result};
+use crate::setting::check;
 
 /// The intersection of two constraint sets: `C(u) = (C_first(u), C_second(u))`, feasible when
 /// both are. Nest it for more (`Intersection::new(Intersection::new(a, b)?, c)?`).
@@ -100,9 +101,7 @@ impl<A: Constraint, B: Constraint> Intersection<A, B> {
 
     /// Sets the number of alternations of the projection (`>= 1`; default 4).
     pub fn with_rounds(mut self, rounds: usize) -> Result<Self> {
-        if rounds == 0 {
-            return Err(Error::ZeroProjectionRounds);
-        }
+        check::at_least("rounds", rounds, 1, "must be at least 1")?;
         self.rounds = rounds;
         Ok(self)
     }

@@ -2,6 +2,7 @@
 
 use super::Constraint;
 use crate::error::{Error, Result};
+use crate::setting::check;
 
 /// Rate limits `|u_{k,i} - u_{k-1,i}| <= rate_i` along the horizon, with `u_{-1}` the input
 /// applied at the previous control step.
@@ -22,12 +23,7 @@ impl RateLimit {
         if rate.is_empty() {
             return Err(Error::ZeroControlDim);
         }
-        if let Some(index) = rate.iter().position(|r| !(r.is_finite() && *r > 0.0)) {
-            return Err(Error::InvalidRateLimit {
-                index,
-                value: rate[index],
-            });
-        }
+        check::each_positive("rate", &rate)?;
         Ok(Self { rate })
     }
 

@@ -123,7 +123,7 @@ fn intersection_evaluates_both_parts_and_keeps_the_common_box() {
     let far = InputBounds::uniform(2, 5.0, 6.0).unwrap();
     assert!(matches!(
         Intersection::new(bounds.clone(), far),
-        Err(Error::InvertedBound { index: 0, .. })
+        Err(Error::InvalidSetting(ref setting)) if setting.field() == "lower[0]"
     ));
     assert!(matches!(
         Intersection::new(bounds.clone(), InputBounds::uniform(3, -1.0, 1.0).unwrap()),
@@ -138,7 +138,7 @@ fn intersection_evaluates_both_parts_and_keeps_the_common_box() {
             .unwrap()
             .with_rounds(0)
             .err(),
-        Some(Error::ZeroProjectionRounds)
+        Some(sampo_core::InvalidSetting::new("rounds", 0usize, "must be at least 1").into())
     );
 }
 

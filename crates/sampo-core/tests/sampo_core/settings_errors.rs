@@ -16,6 +16,14 @@ fn invalid(field: &'static str, value: impl Into<SettingValue>, rule: &'static s
     InvalidSetting::new(field, value, rule).into()
 }
 
+/// The dotted field an invalid-setting error names (`None` for any other error or `Ok`).
+fn field<T: std::fmt::Debug>(result: Result<T, Error>) -> Option<String> {
+    match result {
+        Err(Error::InvalidSetting(setting)) => Some(setting.field()),
+        _ => None,
+    }
+}
+
 fn y(x: &f64, out: &mut [f64]) {
     out[0] = *x;
 }
@@ -99,38 +107,30 @@ fn weighting_parameters() {
     for alpha in [0.0, -0.1, 1.5] {
         assert_eq!(
             sigmoid(alpha, 0.02),
-            Err(Error::InvalidEliteFraction { alpha })
+            Err(invalid("alpha", alpha, "must lie in (0, 1]"))
+        );
+    }
+    let too_few = "ceil(alpha * samples) must be at least 2 (the elite set needs 2 samples)";
+    assert_eq!(sigmoid(0.01, 0.02), Err(invalid("alpha", 0.01, too_few)));
+    for phi in [-1.0, f64::INFINITY, f64::NAN] {
+        assert_eq!(
+            field(sigmoid(0.4, phi)).as_deref(),
+            Some("phi"),
+            "phi = {phi}"
         );
     }
     assert_eq!(
-        sigmoid(0.01, 0.02),
-        Err(Error::TooFewElites {
-            elites: 1,
-            samples: 50
-        })
-    );
-    for phi in [-1.0, f64::INFINITY] {
-        assert_eq!(sigmoid(0.4, phi), Err(Error::InvalidPhi { phi }));
-    }
-    assert!(matches!(
-        sigmoid(0.4, f64::NAN),
-        Err(Error::InvalidPhi { .. })
-    ));
-    assert_eq!(
         UniformElites { alpha: 2.0 }.validate(50),
-        Err(Error::InvalidEliteFraction { alpha: 2.0 })
+        Err(invalid("alpha", 2.0, "must lie in (0, 1]"))
     );
     assert_eq!(
         UniformElites { alpha: 0.02 }.validate(50),
-        Err(Error::TooFewElites {
-            elites: 1,
-            samples: 50
-        })
+        Err(invalid("alpha", 0.02, too_few))
     );
     for lambda in [0.0, -2.0, f64::INFINITY] {
         assert_eq!(
             Exponential { lambda }.validate(50),
-            Err(Error::InvalidLambda { lambda })
+            Err(invalid("lambda", lambda, "must be finite and > 0"))
         );
     }
     assert_eq!(
@@ -151,10 +151,7 @@ fn weighting_parameters() {
             }
         )
         .err(),
-        Some(Error::TooFewElites {
-            elites: 1,
-            samples: 4
-        })
+        Some(invalid("alpha", 0.25, too_few))
     );
 }
 
@@ -167,7 +164,7 @@ fn nan_alpha_is_rejected() {
             phi: 0.0
         }
         .validate(50),
-        Err(Error::InvalidEliteFraction { .. })
+        Err(Error::InvalidSetting(ref setting)) if setting.field() == "alpha"
     ));
 }
 
@@ -244,19 +241,11 @@ fn policy_settings() {
 fn bounds_rates_and_safety_net() {
     assert_eq!(
         InputBounds::new(vec![0.0], vec![f64::INFINITY]),
-        Err(Error::NonFiniteBound {
-            index: 0,
-            lower: 0.0,
-            upper: f64::INFINITY
-        })
+        Err(InvalidSetting::element("upper", 0, f64::INFINITY, "must be finite").into())
     );
     assert_eq!(
         InputBounds::new(vec![0.0, 2.0], vec![1.0, 1.0]),
-        Err(Error::InvertedBound {
-            index: 1,
-            lower: 2.0,
-            upper: 1.0
-        })
+        Err(InvalidSetting::element("lower", 1, 2.0, "must not exceed the upper bound").into())
     );
     assert_eq!(
         InputBounds::new(vec![0.0], vec![1.0, 2.0]),
@@ -270,10 +259,7 @@ fn bounds_rates_and_safety_net() {
     let bounds = InputBounds::uniform(2, 40.0, 60.0).unwrap();
     assert_eq!(
         BoxRate::with_rate(bounds.clone(), vec![1.0, 0.0]),
-        Err(Error::InvalidRateLimit {
-            index: 1,
-            value: 0.0
-        })
+        Err(InvalidSetting::element("rate", 1, 0.0, "must be finite and > 0").into())
     );
     assert_eq!(
         BoxRate::with_rate(bounds.clone(), vec![1.0]),
@@ -285,10 +271,13 @@ fn bounds_rates_and_safety_net() {
     );
     assert_eq!(
         SafetyNet::new(bounds.clone(), vec![50.0, 61.0]),
-        Err(Error::NeutralOutsideBounds {
-            index: 1,
-            value: 61.0
-        })
+        Err(InvalidSetting::element(
+            "neutral_input",
+            1,
+            61.0,
+            "must be finite and inside the hard bounds"
+        )
+        .into())
     );
     assert_eq!(
         SafetyNet::new(bounds, vec![50.0]),
@@ -392,10 +381,9 @@ fn dual_and_controller_settings() {
                 schedule: StepSchedule::Constant { beta: -1.0 },
                 ..ok
             },
-            Error::InvalidDualStep {
-                field: "beta",
-                value: -1.0,
-            },
+            InvalidSetting::new("beta", -1.0, "must be finite and >= 0")
+                .within("schedule")
+                .into(),
         ),
         (
             DualSettings {
@@ -404,10 +392,9 @@ fn dual_and_controller_settings() {
                 },
                 ..ok
             },
-            Error::InvalidDualStep {
-                field: "beta0",
-                value: f64::INFINITY,
-            },
+            InvalidSetting::new("beta0", f64::INFINITY, "must be finite and >= 0")
+                .within("schedule")
+                .into(),
         ),
         (
             DualSettings {
@@ -417,17 +404,16 @@ fn dual_and_controller_settings() {
                 },
                 ..ok
             },
-            Error::InvalidDualStep {
-                field: "ratio",
-                value: -0.5,
-            },
+            InvalidSetting::new("ratio", -0.5, "must be finite and >= 0")
+                .within("schedule")
+                .into(),
         ),
         (
             DualSettings {
                 max_multiplier: 0.0,
                 ..ok
             },
-            Error::InvalidMultiplierCap { value: 0.0 },
+            invalid("max_multiplier", 0.0, "must be finite and > 0"),
         ),
     ];
     for (dual, error) in cases {
@@ -436,7 +422,7 @@ fn dual_and_controller_settings() {
             dual,
             ..ControllerSettings::default()
         };
-        assert_eq!(settings.validate(), Err(error));
+        assert_eq!(settings.validate(), Err(error.within("dual")));
     }
     let settings = ControllerSettings {
         deadline: Some(Duration::ZERO),

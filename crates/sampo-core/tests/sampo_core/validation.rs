@@ -277,7 +277,12 @@ fn phi_beyond_the_underflow_limit_is_rejected() {
     for phi in [f64::from_bits(limit.to_bits() + 1), 750.0, 800.0, 1e6] {
         assert_eq!(
             SigmoidRankElites { alpha: 0.4, phi }.validate(50),
-            Err(Error::InvalidPhi { phi }),
+            Err(sampo_core::InvalidSetting::new(
+                "phi",
+                phi,
+                "must be finite, >= 0 and <= ln(1 / f64::MIN_POSITIVE - 1) (~708.4)"
+            )
+            .into()),
             "phi = {phi}"
         );
     }
