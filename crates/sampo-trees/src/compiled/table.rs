@@ -8,8 +8,6 @@
 //! table holds, for every pair of classes, the reference prediction at a representative point of
 //! the cell, so a lookup is bit-identical to [`TreeEnsemble::predict_row`] for every point of it.
 
-use rayon::prelude::*;
-
 use super::bins::{NAN_FLAG, ZERO_FLAG, classify, count_below, next_down, next_up};
 use crate::model::{TreeEnsemble, ZERO_THRESHOLD};
 
@@ -135,14 +133,24 @@ impl GridTable {
     pub fn build(model: &TreeEnsemble, axes: [Axis; 2]) -> Self {
         let ny = axes[1].len();
         let mut values = vec![0.0; axes[0].len() * ny];
+        let fill_row = |(cells, &x): (&mut [f64], &f64)| {
+            for (cell, &y) in cells.iter_mut().zip(&axes[1].representatives) {
+                *cell = model.predict_row(&[x, y]);
+            }
+        };
+        #[cfg(feature = "parallel")]
+        {
+            use rayon::prelude::*;
+            values
+                .par_chunks_mut(ny.max(1))
+                .zip(axes[0].representatives.par_iter())
+                .for_each(fill_row);
+        }
+        #[cfg(not(feature = "parallel"))]
         values
-            .par_chunks_mut(ny.max(1))
-            .zip(axes[0].representatives.par_iter())
-            .for_each(|(cells, &x)| {
-                for (cell, &y) in cells.iter_mut().zip(&axes[1].representatives) {
-                    *cell = model.predict_row(&[x, y]);
-                }
-            });
+            .chunks_mut(ny.max(1))
+            .zip(&axes[0].representatives)
+            .for_each(fill_row);
         Self { axes, values }
     }
 

@@ -1,12 +1,12 @@
 //! Gradient/hessian histograms per leaf and feature, with the sibling-subtraction trick.
 
-use rayon::prelude::*;
-
 use super::binning::BinnedData;
 
-/// Leaves smaller than this many (row x feature) cells are summed on one thread: below it the
+/// With the `parallel` feature, leaves smaller than this many (row x feature) cells are summed on
+/// one thread: below it the
 /// fork-join overhead outweighs the work. Any value gives identical results, because each
 /// feature's histogram is always summed sequentially in row order.
+#[cfg(feature = "parallel")]
 const PARALLEL_MIN_CELLS: usize = 1 << 15;
 
 /// Sum of gradients and hessians of the rows that fall into one bin.
@@ -83,12 +83,14 @@ pub(crate) fn build(
         rest = tail;
         start = to;
     }
+    #[cfg(feature = "parallel")]
     if features.len() > 1 && rows.len() * features.len() >= PARALLEL_MIN_CELLS {
+        use rayon::prelude::*;
         parts.into_par_iter().for_each(|(f, out)| fill(f, out));
-    } else {
-        for (f, out) in parts {
-            fill(f, out);
-        }
+        return;
+    }
+    for (f, out) in parts {
+        fill(f, out);
     }
 }
 

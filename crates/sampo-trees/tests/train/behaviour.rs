@@ -57,12 +57,22 @@ fn leaf_depths(tree: &Tree) -> Vec<usize> {
     depths
 }
 
+/// Runs `f` on a pool of `threads` threads (with the `parallel` feature; without it training
+/// is sequential and `threads` has no effect).
 fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("pool")
-        .install(f)
+    #[cfg(feature = "parallel")]
+    {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+            .install(f)
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        let _ = threads;
+        f()
+    }
 }
 
 #[test]
