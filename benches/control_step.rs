@@ -1,8 +1,16 @@
 //! One control step of [`RecedingHorizon`] at the paper's settings (N = 6, M_I = 5, M_s = 50,
-//! alpha = 0.4, phi = 0.02) on learned dynamics: [`NarxDynamics`] over the paper-sized
-//! two-feature LightGBM model (`y(k), u(k) -> y(k+1)`, 64 trees of up to 256 leaves), once with
-//! the compiled evaluator ([`CompiledRegressor`]) and once with the reference [`TreeEnsemble`].
-//! This is the paper's "optimization time 0.01 s" figure in our code.
+//! alpha = 0.4, phi = 0.02: 1,500 model evaluations in 30 batched calls of 50 rows) on learned
+//! dynamics: [`NarxDynamics`] over the paper-sized LightGBM models of
+//! `crates/sampo-trees/benches/data/` (64 trees of up to 256 leaves), once with the compiled
+//! evaluator ([`CompiledRegressor`]: the lookup table for two features, the compiled walk for
+//! twelve) and once with the reference [`TreeEnsemble`].
+//!
+//! - `paper_2f`: the paper's model shape, `v(k), u(k) -> v(k+1)` (angular velocity and PWM);
+//! - `paper_12f`: six lags of each, `v(k..k-5), u(k..k-5) -> v(k+1)`.
+//!
+//! This is the paper's "optimization time 0.01 s" figure in our code;
+//! `python3 scripts/lightgbm_control_step.py` times the same step with LightGBM's own
+//! `Booster.predict` on the same files, for the ratio.
 //!
 //! Run with `cargo bench -p sampo --bench control_step`.
 
@@ -22,13 +30,19 @@ use sampo_trees::regressor::CompiledRegressor;
 
 /// The paper's horizon N.
 const HORIZON: usize = 6;
+/// The PWM input's valid range and its neutral value (zero drive).
+const PWM_MIN: f64 = 40.0;
+const PWM_MAX: f64 = 60.0;
+const PWM_NEUTRAL: f64 = 50.0;
+/// The tracked angular velocity (the models' training data spans about -14..16).
+const V_REFERENCE: f64 = 4.0;
 
-/// The model's features are `y_lag1, u_lag1` (the current output and input); the NARX spec
-/// names them `y(k), u(k)`, matched by position.
-fn spec() -> FeatureSpec {
+/// The models' features are `v_lag0.., u_lag0..` (`lags` of each, newest first); the NARX spec
+/// names them `v(k), v(k-1), .., u(k), ..`, matched by position.
+fn spec(lags: usize) -> FeatureSpec {
     FeatureSpec {
-        output: Signal::lags("y", 1),
-        inputs: vec![Signal::lags("u", 1)],
+        output: Signal::lags("v", lags),
+        inputs: vec![Signal::lags("u", lags)],
         exogenous: Vec::new(),
         target: Target::Absolute,
     }
@@ -46,18 +60,18 @@ type Controller<R> = RecedingHorizon<
     SigmoidRankElites,
 >;
 
-fn controller<R: Regressor>(regressor: R) -> Controller<R> {
-    let dynamics = NarxDynamics::new(spec(), regressor).expect("the spec fits the model");
-    // Track y = 0 with a small input penalty; the model's inputs span about [-1, 1].
-    let cost = QuadraticTracking::new(
+fn controller<R: Regressor>(regressor: R, lags: usize) -> Controller<R> {
+    let dynamics = NarxDynamics::new(spec(lags), regressor).expect("the spec fits the model");
+    let mut cost = QuadraticTracking::new(
         output as fn(&NarxState, &mut [f64]),
         vec![1.0],
         vec![0.01],
-        vec![0.0],
+        vec![PWM_NEUTRAL],
         HORIZON,
     )
     .expect("valid weights");
-    let bounds = InputBounds::uniform(1, -1.0, 1.0).expect("valid bounds");
+    cost.reference_mut().fill(V_REFERENCE);
+    let bounds = InputBounds::uniform(1, PWM_MIN, PWM_MAX).expect("valid bounds");
     RecedingHorizon::new(
         Problem {
             dynamics,
@@ -66,54 +80,50 @@ fn controller<R: Regressor>(regressor: R) -> Controller<R> {
         },
         FullGaussian::new(GaussianSettings {
             horizon: HORIZON,
-            initial_variance: vec![0.25],
+            initial_mean: vec![PWM_NEUTRAL],
+            initial_variance: vec![16.0],
             ..GaussianSettings::default()
         })
         .expect("valid policy"),
         SigmoidRankElites::default(),
-        SafetyNet::new(bounds, vec![0.0]).expect("valid safety net"),
+        SafetyNet::new(bounds, vec![PWM_NEUTRAL]).expect("valid safety net"),
         ControllerSettings::default(),
     )
     .expect("consistent controller")
 }
 
-/// One step's status, whichever evaluator the controller uses.
-trait Step {
-    fn status(&mut self, state: &NarxState, forecast: &Forecast) -> Status;
-}
-
-impl<R: Regressor> Step for Controller<R> {
-    fn status(&mut self, state: &NarxState, forecast: &Forecast) -> Status {
-        self.step(state, forecast).status
-    }
-}
-
-fn bench(c: &mut Criterion) {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/crates/sampo-trees/tests/data/lightgbm/large_2f.txt"
+/// Benchmarks one control step with the compiled and the reference evaluator of the committed
+/// model `benches/data/paper_{features}f.txt`.
+fn bench_model(c: &mut Criterion, features: usize) {
+    let lags = features / 2;
+    let path = format!(
+        "{}/crates/sampo-trees/benches/data/paper_{features}f.txt",
+        env!("CARGO_MANIFEST_DIR")
     );
-    let reference: TreeEnsemble = read_model_file(path).expect("the committed paper model");
+    let reference: TreeEnsemble = read_model_file(&path).expect("the committed paper model");
     let compiled = CompiledRegressor::new(reference.clone(), &CompileSettings::default())
         .expect("the paper model compiles");
 
-    let mut fast = controller(&compiled);
-    let mut slow = controller(&reference);
+    let mut fast = controller(&compiled, lags);
+    let mut slow = controller(&reference, lags);
     let state = fast
         .problem()
         .dynamics
-        .constant_state(10.0, &[0.0], &[])
+        .constant_state(0.0, &[PWM_NEUTRAL], &[])
         .expect("a valid state");
     let forecast = Forecast::none();
-    for controller in [&mut fast as &mut dyn Step, &mut slow] {
-        let status = controller.status(&state, &forecast);
+    // Both evaluators give the same predictions, so both controllers take the same steps.
+    for _ in 0..3 {
+        let a = fast.step(&state, &forecast);
+        let (status, input) = (a.status, a.input[0]);
         assert!(
             matches!(status, Status::MaxIterations | Status::Converged),
             "the benchmarked step must be a regular one, got {status:?}"
         );
+        assert_eq!(input.to_bits(), slow.step(&state, &forecast).input[0].to_bits());
     }
 
-    let mut group = c.benchmark_group("control_step_narx_paper_2f");
+    let mut group = c.benchmark_group(format!("control_step_narx_paper_{features}f"));
     group.bench_function("compiled", |b| {
         b.iter(|| fast.step(&state, &forecast).input[0])
     });
@@ -121,6 +131,11 @@ fn bench(c: &mut Criterion) {
         b.iter(|| slow.step(&state, &forecast).input[0])
     });
     group.finish();
+}
+
+fn bench(c: &mut Criterion) {
+    bench_model(c, 2);
+    bench_model(c, 12);
 }
 
 criterion_group!(benches, bench);

@@ -8,7 +8,7 @@
 //! table holds, for every pair of classes, the reference prediction at a representative point of
 //! the cell, so a lookup is bit-identical to [`TreeEnsemble::predict_row`] for every point of it.
 
-use super::bins::{NAN_FLAG, ZERO_FLAG, classify, count_below, next_down, next_up};
+use super::bins::{BinLookup, NAN_FLAG, ZERO_FLAG, classify, count_below, next_down, next_up};
 use crate::model::{TreeEnsemble, ZERO_THRESHOLD};
 
 /// The value classes of one feature.
@@ -16,6 +16,9 @@ use crate::model::{TreeEnsemble, ZERO_THRESHOLD};
 pub(crate) struct Axis {
     /// Sorted unique thresholds of the feature.
     thresholds: Vec<f64>,
+    /// The exact bin search over `thresholds` (a bucket grid where that saves steps, as for the
+    /// walk's row encoder).
+    lookup: BinLookup,
     /// Class of a value: entries `0..=K` by bin for the other values, `K+1` for zero values
     /// (`|x| <= 1e-35`) when zero is distinct, `K+2` for NaN when NaN is distinct.
     class_of: Vec<u32>,
@@ -76,6 +79,7 @@ impl Axis {
             flag_mask |= NAN_FLAG;
         }
         Self {
+            lookup: BinLookup::new(&thresholds),
             thresholds,
             class_of,
             flag_mask,
@@ -92,7 +96,7 @@ impl Axis {
     #[inline]
     pub fn class(&self, x: f64) -> usize {
         let (x_num, flags) = classify(x);
-        let bin = count_below(&self.thresholds, x_num);
+        let bin = self.lookup.count_below(&self.thresholds, x_num);
         let flags = flags & self.flag_mask;
         let bins = self.thresholds.len() + 1;
         // NaN (when distinct) wins over zero; NaN also carries ZERO_FLAG.
