@@ -120,7 +120,10 @@ fn bench_model(c: &mut Criterion, features: usize) {
             matches!(status, Status::MaxIterations | Status::Converged),
             "the benchmarked step must be a regular one, got {status:?}"
         );
-        assert_eq!(input.to_bits(), slow.step(&state, &forecast).input[0].to_bits());
+        assert_eq!(
+            input.to_bits(),
+            slow.step(&state, &forecast).input[0].to_bits()
+        );
     }
 
     let mut group = c.benchmark_group(format!("control_step_narx_paper_{features}f"));

@@ -7,7 +7,7 @@
 
 use super::binning::BinnedData;
 use super::histogram::{self, BinStats, HistogramLayout};
-use super::split::{self, K_EPSILON, LeafSums, SplitInfo, SplitRules};
+use super::split::{self, K_EPSILON, LeafSums, ScanScratch, SplitInfo, SplitRules};
 
 /// Limits on the shape of a tree.
 #[derive(Debug, Clone, Copy)]
@@ -83,6 +83,7 @@ pub(crate) struct Grower {
     hists: Vec<Vec<BinStats>>,
     ordered_grad: Vec<f64>,
     ordered_hess: Vec<f64>,
+    scan: ScanScratch,
 }
 
 /// Everything a tree is grown from.
@@ -134,6 +135,11 @@ impl Grower {
             let right_leaf = self.split(input, &mut tree, best_leaf, &split);
             self.best[best_leaf] = SplitInfo::NONE;
             self.best[right_leaf] = SplitInfo::NONE;
+            if tree.num_leaves() == max_leaves {
+                // The last split: its children are never split, so they need no histograms and
+                // no split search (as in LightGBM, which searches before each split).
+                break;
+            }
             // Both children start from the parent's splittable features.
             let nf = self.num_features;
             self.splittable
@@ -271,6 +277,7 @@ impl Grower {
                 &input.data.mappers[f],
                 sums,
                 &input.rules,
+                &mut self.scan,
             );
             flags[f] = splittable;
             if candidate.better_than(&best) {
@@ -338,29 +345,40 @@ impl Grower {
         tree.leaf_hess[leaf] = self.leaf_sums[leaf].hess;
         tree.leaf_hess[right_leaf] = self.leaf_sums[right_leaf].hess;
 
-        // Stable partition of the leaf's rows: left rows in place, right rows via scratch.
+        // Stable partition of the leaf's rows: left rows in place, right rows via scratch. Each
+        // row is written to both places and only the matching cursor advances, so the direction
+        // (a coin flip for the CPU's branch predictor) costs no branch.
         let begin = self.leaf_begin[leaf];
         let count = self.leaf_count[leaf];
         let bins = input.data.feature_bins(split.feature);
-        let nan_bin = input.data.mappers[split.feature].nan_bin();
+        // A bin no row has when the feature has no NaN bin.
+        let nan_bin = input.data.mappers[split.feature]
+            .nan_bin()
+            .unwrap_or(u32::MAX);
+        let (threshold, default_left) = (split.threshold_bin, split.default_left);
         self.scratch.clear();
-        let mut left_end = begin;
-        for k in begin..begin + count {
-            let row = self.indices[k];
+        self.scratch.resize(count, 0);
+        let rows = &mut self.indices[begin..begin + count];
+        let mut left_n = 0;
+        let mut right_n = 0;
+        for k in 0..count {
+            let row = rows[k];
             let bin = u32::from(bins[row as usize]);
-            let goes_left = if nan_bin == Some(bin) {
-                split.default_left
+            let goes_left = if bin == nan_bin {
+                default_left
             } else {
-                bin <= split.threshold_bin
+                bin <= threshold
             };
-            if goes_left {
-                self.indices[left_end] = row;
-                left_end += 1;
-            } else {
-                self.scratch.push(row);
-            }
+            // left_n <= k and right_n <= k: both writes are in bounds and never overtake a row
+            // still to be read.
+            rows[left_n] = row;
+            self.scratch[right_n] = row;
+            left_n += usize::from(goes_left);
+            right_n += usize::from(!goes_left);
         }
-        self.indices[left_end..begin + count].copy_from_slice(&self.scratch);
+        rows[left_n..].copy_from_slice(&self.scratch[..right_n]);
+        let left_end = begin + left_n;
+        self.scratch.truncate(right_n);
         self.leaf_count[leaf] = left_end - begin;
         self.leaf_begin[right_leaf] = left_end;
         self.leaf_count[right_leaf] = self.scratch.len();

@@ -106,6 +106,7 @@ pub(crate) fn best_threshold(
     mapper: &BinMapper,
     leaf: LeafSums,
     rules: &SplitRules,
+    scratch: &mut ScanScratch,
 ) -> (SplitInfo, bool) {
     let min_gain_shift = rules.leaf_gain(leaf.grad, leaf.hess) + rules.min_gain_to_split;
     let mut best = SplitInfo::NONE;
@@ -113,7 +114,16 @@ pub(crate) fn best_threshold(
     let num_bins = hist.len();
     if mapper.missing_type() == MissingType::NaN && num_bins > 2 {
         // Missing values first on the left (reverse scan), then on the right (forward scan).
-        splittable |= scan_reverse(feature, hist, leaf, rules, min_gain_shift, true, &mut best);
+        splittable |= scan_reverse(
+            feature,
+            hist,
+            leaf,
+            rules,
+            min_gain_shift,
+            true,
+            &mut best,
+            scratch,
+        );
         splittable |= scan_forward(
             feature,
             hist,
@@ -124,7 +134,16 @@ pub(crate) fn best_threshold(
             &mut best,
         );
     } else {
-        splittable |= scan_reverse(feature, hist, leaf, rules, min_gain_shift, false, &mut best);
+        splittable |= scan_reverse(
+            feature,
+            hist,
+            leaf,
+            rules,
+            min_gain_shift,
+            false,
+            &mut best,
+            scratch,
+        );
         if mapper.missing_type() == MissingType::NaN {
             // With two bins the NaN bin is the right side.
             best.default_left = false;
@@ -136,8 +155,10 @@ pub(crate) fn best_threshold(
 /// Count of a bin from its hessian, as LightGBM estimates it (`round(hess * num_data / sum_hess)`).
 #[inline]
 fn bin_count(hess: f64, count_factor: f64) -> usize {
-    // LightGBM's `RoundInt`: add one half and truncate (saturating at 0 for negatives).
-    (hess * count_factor + 0.5) as usize
+    // LightGBM's `RoundInt`: add one half and truncate (saturating at 0 for negatives). Through
+    // u32, whose saturating conversion is branch-free and cheaper than usize's: the value is at
+    // most about the leaf's row count, and row indices are u32.
+    (hess * count_factor + 0.5) as u32 as usize
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -158,25 +179,52 @@ fn consider(
         return;
     }
     if scan_best.is_none_or(|(g, _)| gain > g) {
-        // LightGBM scores a candidate with the scanned sums but records the right side as the
-        // leaf minus the left side; the leaf values and the children's sums come from those.
-        let right = SideSums {
-            grad: leaf.grad - left.grad,
-            hess: leaf.hess - left.hess,
-            count: right.count,
-        };
-        *scan_best = Some((
+        record(
+            feature,
+            threshold_bin,
+            leaf,
+            left,
+            right,
             gain,
-            SplitInfo {
-                feature,
-                threshold_bin,
-                gain: gain - min_gain_shift,
-                default_left,
-                left,
-                right,
-            },
-        ));
+            min_gain_shift,
+            default_left,
+            scan_best,
+        );
     }
+}
+
+/// Make the candidate with these sides and raw `gain` the scan's best.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn record(
+    feature: usize,
+    threshold_bin: u32,
+    leaf: LeafSums,
+    left: SideSums,
+    right: SideSums,
+    gain: f64,
+    min_gain_shift: f64,
+    default_left: bool,
+    scan_best: &mut Option<(f64, SplitInfo)>,
+) {
+    // LightGBM scores a candidate with the scanned sums but records the right side as the leaf
+    // minus the left side; the leaf values and the children's sums come from those.
+    let right = SideSums {
+        grad: leaf.grad - left.grad,
+        hess: leaf.hess - left.hess,
+        count: right.count,
+    };
+    *scan_best = Some((
+        gain,
+        SplitInfo {
+            feature,
+            threshold_bin,
+            gain: gain - min_gain_shift,
+            default_left,
+            left,
+            right,
+        },
+    ));
 }
 
 /// Replace `best` by the scan's best if its raw gain beats `best`'s, compared as LightGBM does
@@ -198,10 +246,42 @@ fn keep_better(
     }
 }
 
+/// Bins [`scan_reverse`] accumulates before it scores them.
+const SCAN_CHUNK: usize = 64;
+
+/// Scratch buffers of a threshold scan, owned by the caller and reused across scans (so that a
+/// scan neither allocates nor clears them).
+#[derive(Debug, Clone)]
+pub(crate) struct ScanScratch {
+    /// Right-side sums of the kept candidates of one chunk.
+    kept: [SideSums; SCAN_CHUNK],
+    /// Their threshold bins.
+    kept_bin: [u32; SCAN_CHUNK],
+    /// Their raw gains.
+    gains: [f64; SCAN_CHUNK],
+}
+
+impl Default for ScanScratch {
+    fn default() -> Self {
+        Self {
+            kept: [SideSums::default(); SCAN_CHUNK],
+            kept_bin: [0; SCAN_CHUNK],
+            gains: [0.0; SCAN_CHUNK],
+        }
+    }
+}
+
 /// Returns whether any threshold had positive gain.
 ///
 /// Move bins from the top down to the right side; the threshold is the bin below. With
 /// `nan_left` the NaN bin (the last) stays on the left.
+///
+/// Two passes per chunk of bins, with the very arithmetic of a one-pass scan: the first
+/// accumulates the right side's sums in bin order and keeps the candidates (non-empty bins whose
+/// sides are both large enough; it stops where the left side becomes too small, which only
+/// shrinks from there on), the second scores the kept candidates. The scores are independent of
+/// each other, so the second pass's divisions overlap instead of waiting on the sums' chain.
+#[allow(clippy::too_many_arguments)]
 fn scan_reverse(
     feature: usize,
     hist: &[BinStats],
@@ -210,6 +290,7 @@ fn scan_reverse(
     min_gain_shift: f64,
     nan_left: bool,
     best: &mut SplitInfo,
+    scratch: &mut ScanScratch,
 ) -> bool {
     let count_factor = leaf.count as f64 / leaf.hess;
     let mut right = SideSums {
@@ -219,45 +300,81 @@ fn scan_reverse(
     };
     let top = hist.len() - 1 - usize::from(nan_left);
     let mut scan_best = None;
-    for bin in (1..=top).rev() {
-        let b = hist[bin];
-        if b.hess == 0.0 && b.grad == 0.0 {
-            // An empty bin changes no sum: the candidate equals the previous one, which was
-            // either skipped for the same reason or cannot be beaten by an equal gain.
-            continue;
+    // The left side is too small once the right one holds more rows than this (it only grows).
+    let Some(max_right_count) = leaf.count.checked_sub(rules.min_data_in_leaf) else {
+        return false;
+    };
+    let ScanScratch {
+        kept,
+        kept_bin,
+        gains,
+    } = scratch;
+    let mut chunk_end = top + 1;
+    for chunk in hist[1..=top].rchunks(SCAN_CHUNK) {
+        let chunk_start = chunk_end - chunk.len();
+        chunk_end = chunk_start;
+        let mut n = 0;
+        let mut stopped = false;
+        for (k, b) in chunk.iter().enumerate().rev() {
+            // Branch-free where the data decides. An empty bin adds zeros, which change no sum
+            // (the grad sum starts at +0.0, so it is never -0.0, and the hessian sum is
+            // positive), and it is no candidate: its candidate would equal the previous one,
+            // which was either skipped for the same reason or cannot be beaten by an equal gain.
+            right.grad += b.grad;
+            right.hess += b.hess;
+            right.count += bin_count(b.hess, count_factor);
+            let non_empty = !(b.hess == 0.0 && b.grad == 0.0);
+            let sides_big_enough = right.count >= rules.min_data_in_leaf
+                && right.hess >= rules.min_sum_hessian_in_leaf;
+            let left_too_small = right.count > max_right_count
+                || leaf.hess - right.hess < rules.min_sum_hessian_in_leaf;
+            if non_empty && sides_big_enough && left_too_small {
+                stopped = true;
+                break;
+            }
+            // Written unconditionally, kept only by advancing `n` (n <= k < SCAN_CHUNK).
+            kept[n] = right;
+            // The threshold is the bin below the first one on the right.
+            kept_bin[n] = (chunk_start + k - 1) as u32;
+            n += usize::from(non_empty & sides_big_enough);
         }
-        right.grad += b.grad;
-        right.hess += b.hess;
-        right.count += bin_count(b.hess, count_factor);
-        if right.count < rules.min_data_in_leaf || right.hess < rules.min_sum_hessian_in_leaf {
-            continue;
+        for (gain, r) in gains[..n].iter_mut().zip(&kept[..n]) {
+            let (left_grad, left_hess) = (leaf.grad - r.grad, leaf.hess - r.hess);
+            *gain = rules.leaf_gain(left_grad, left_hess) + rules.leaf_gain(r.grad, r.hess);
         }
-        let Some(left_count) = leaf.count.checked_sub(right.count) else {
+        // The chunk's best: the first candidate of the largest gain above the shift (a NaN
+        // gain, possible only with both hessian limits at 0, never is), by selects.
+        let (mut best_i, mut best_gain) = (usize::MAX, min_gain_shift);
+        for (i, &gain) in gains[..n].iter().enumerate() {
+            let better = gain > best_gain;
+            best_gain = if better { gain } else { best_gain };
+            best_i = if better { i } else { best_i };
+        }
+        let chunk_best = (best_i != usize::MAX).then_some((best_i, best_gain));
+        if let Some((i, gain)) = chunk_best
+            && scan_best.is_none_or(|(g, _): (f64, SplitInfo)| gain > g)
+        {
+            let r = kept[i];
+            let left = SideSums {
+                grad: leaf.grad - r.grad,
+                hess: leaf.hess - r.hess,
+                count: leaf.count - r.count,
+            };
+            record(
+                feature,
+                kept_bin[i],
+                leaf,
+                left,
+                r,
+                gain,
+                min_gain_shift,
+                true,
+                &mut scan_best,
+            );
+        }
+        if stopped {
             break;
-        };
-        if left_count < rules.min_data_in_leaf {
-            break;
         }
-        let left_hess = leaf.hess - right.hess;
-        if left_hess < rules.min_sum_hessian_in_leaf {
-            break;
-        }
-        let left = SideSums {
-            grad: leaf.grad - right.grad,
-            hess: left_hess,
-            count: left_count,
-        };
-        consider(
-            feature,
-            bin as u32 - 1,
-            leaf,
-            left,
-            right,
-            rules,
-            min_gain_shift,
-            true,
-            &mut scan_best,
-        );
     }
     keep_better(scan_best, min_gain_shift, best)
 }
