@@ -2,7 +2,7 @@
 """Time LightGBM's own training on the data shape of `benches/train.rs` (10k rows, uniform
 features in [-1, 1], target 0.9 x0 + tanh(3 x1) + 0.3 sin(4 x0) + sum_i x_i / i + noise), for the
 side-by-side ratio with `cargo bench -p sampo-trees --bench train`. Prints the median wall time
-of several fits per case. Not used by the build or the tests.
+(and process CPU time) of several fits per case. Not used by the build or the tests.
 
 Run: python3 scripts/lightgbm_train_timing.py [num_threads]
 """
@@ -28,13 +28,16 @@ def dataset(num_features, rng):
 
 
 def median_fit_seconds(params, x, y):
-    times = []
+    """Median wall-clock and process CPU time of a fit (CPU time is less disturbed by other
+    processes on a shared machine)."""
+    times, cpu_times = [], []
     for _ in range(REPEATS):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         # Dataset construction (binning) is part of the fit, as in the Rust benchmark.
         lgb.train(params, lgb.Dataset(x, y))
         times.append(time.perf_counter() - start)
-    return float(np.median(times))
+        cpu_times.append(time.process_time() - start_cpu)
+    return float(np.median(times)), float(np.median(cpu_times))
 
 
 def main():
@@ -44,8 +47,9 @@ def main():
                                        ("paper_12_features", PAPER, 12),
                                        ("default_12_features", DEFAULT, 12)]:
         x, y = dataset(num_features, rng)
-        seconds = median_fit_seconds(dict(params, num_threads=threads), x, y)
-        print(f"fit_10k_rows/{name}: lightgbm {seconds * 1e3:.1f} ms (num_threads={threads})")
+        seconds, cpu = median_fit_seconds(dict(params, num_threads=threads), x, y)
+        print(f"fit_10k_rows/{name}: lightgbm {seconds * 1e3:.1f} ms, CPU {cpu * 1e3:.1f} ms "
+              f"(num_threads={threads})")
 
 
 if __name__ == "__main__":
