@@ -115,7 +115,7 @@ fn bench_model(c: &mut Criterion, features: usize) {
     // Both evaluators give the same predictions, so both controllers take the same steps.
     for _ in 0..3 {
         let a = fast.step(&state, &forecast);
-        let (status, input) = (a.status, a.input[0]);
+        let (status, input) = (a.outcome.status, a.input[0]);
         assert!(
             matches!(status, Status::MaxIterations | Status::Converged),
             "the benchmarked step must be a regular one, got {status:?}"
