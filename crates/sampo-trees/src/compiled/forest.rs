@@ -414,15 +414,28 @@ fn walk_rows<const CW: usize>(
 ) -> [usize; LANES] {
     // usize lanes: the index needs no zero extension between levels.
     let mut cur = [0usize; LANES];
-    for _ in 0..depth {
-        for (lane, c) in cur.iter_mut().enumerate() {
-            let node = nodes[*c];
-            let right = codes[code_index::<CW>(node.code(), lane)] > node.thr();
-            *c = usize::from(node.left) + usize::from(right);
+    let mut level = 0;
+    while level < depth {
+        let steps = (depth - level).min(EXIT_CHECK_LEVELS);
+        for _ in 0..steps {
+            for (lane, c) in cur.iter_mut().enumerate() {
+                let node = nodes[*c];
+                let right = codes[code_index::<CW>(node.code(), lane)] > node.thr();
+                *c = usize::from(node.left) + usize::from(right);
+            }
+        }
+        level += steps;
+        // Leaves stay put, so once every lane is on one the remaining levels change nothing.
+        if level < depth && cur.iter().all(|&c| nodes[c].thr() == NEVER_RIGHT) {
+            break;
         }
     }
     cur
 }
+
+/// Levels [`walk_rows`] walks between checks whether all its lanes have reached leaves: rows of
+/// one batch often end well above a tree's deepest leaf, and a check costs about a level.
+const EXIT_CHECK_LEVELS: u32 = 4;
 
 /// [`walk_trees`] over a group's contiguous copy: lane `l`'s tree at `l * SMALL_TREE`.
 #[inline(always)]
