@@ -17,18 +17,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from callgrind_inference import bench_binary
+
 EVALUATIONS = 6 * 5 * 50  # N x M_I x M_s
-
-
-def bench_binary() -> str:
-    build = subprocess.run(
-        ["cargo", "bench", "-p", "sampo", "--bench", "control_step", "--no-run"],
-        capture_output=True, text=True, check=True,
-    )
-    match = re.search(r"Executable benches/control_step\.rs \(([^)]+)\)", build.stderr)
-    if not match:
-        sys.exit("could not find the bench executable in cargo's output:\n" + build.stderr)
-    return match.group(1)
 
 
 def calls_into(text: str, pattern: str):
@@ -49,7 +40,7 @@ def calls_into(text: str, pattern: str):
 
 def main() -> None:
     bench = sys.argv[1] if len(sys.argv) > 1 else "control_step_narx_paper_2f/compiled"
-    binary = bench_binary()
+    binary = bench_binary("sampo", "control_step")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "callgrind.out"
         subprocess.run(

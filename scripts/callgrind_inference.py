@@ -17,12 +17,13 @@ import tempfile
 from pathlib import Path
 
 
-def bench_binary() -> str:
+def bench_binary(package: str = "sampo-trees", bench: str = "inference") -> str:
+    """Builds `cargo bench -p PACKAGE --bench BENCH` and returns the executable's path."""
     build = subprocess.run(
-        ["cargo", "bench", "-p", "sampo-trees", "--bench", "inference", "--no-run"],
+        ["cargo", "bench", "-p", package, "--bench", bench, "--no-run"],
         capture_output=True, text=True, check=True,
     )
-    match = re.search(r"Executable benches/inference\.rs \(([^)]+)\)", build.stderr)
+    match = re.search(rf"Executable benches/{bench}\.rs \(([^)]+)\)", build.stderr)
     if not match:
         sys.exit("could not find the bench executable in cargo's output:\n" + build.stderr)
     return match.group(1)

@@ -111,19 +111,21 @@ pub(crate) fn best_threshold(
     let min_gain_shift = rules.leaf_gain(leaf.grad, leaf.hess) + rules.min_gain_to_split;
     let mut best = SplitInfo::NONE;
     let mut splittable = false;
-    let num_bins = hist.len();
-    if mapper.missing_type() == MissingType::NaN && num_bins > 2 {
-        // Missing values first on the left (reverse scan), then on the right (forward scan).
-        splittable |= scan_reverse(
-            feature,
-            hist,
-            leaf,
-            rules,
-            min_gain_shift,
-            true,
-            &mut best,
-            scratch,
-        );
+    let nan = mapper.missing_type() == MissingType::NaN;
+    // With more than two bins, missing values go first on the left (reverse scan), then on the
+    // right (forward scan).
+    let both_ways = nan && hist.len() > 2;
+    splittable |= scan_reverse(
+        feature,
+        hist,
+        leaf,
+        rules,
+        min_gain_shift,
+        both_ways,
+        &mut best,
+        scratch,
+    );
+    if both_ways {
         splittable |= scan_forward(
             feature,
             hist,
@@ -133,21 +135,9 @@ pub(crate) fn best_threshold(
             min_gain_shift,
             &mut best,
         );
-    } else {
-        splittable |= scan_reverse(
-            feature,
-            hist,
-            leaf,
-            rules,
-            min_gain_shift,
-            false,
-            &mut best,
-            scratch,
-        );
-        if mapper.missing_type() == MissingType::NaN {
-            // With two bins the NaN bin is the right side.
-            best.default_left = false;
-        }
+    } else if nan {
+        // With two bins the NaN bin is the right side.
+        best.default_left = false;
     }
     (best, splittable)
 }
