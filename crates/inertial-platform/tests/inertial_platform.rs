@@ -6,7 +6,9 @@ mod inertial_platform {
     mod cli;
     pub mod common;
     mod controllers;
+    mod fallback;
     mod golden;
+    mod measurement;
     mod noise;
     mod params;
     mod reference;

@@ -14,9 +14,20 @@
 //!   to make one model call per horizon step for a whole batch of samples.
 
 use crate::error::{Error, Result};
+use crate::scratch::Scratch;
 
 /// Exogenous inputs known over the prediction horizon: a `horizon x n_exo` matrix (row-major),
 /// row `k` holding the values for horizon step `k` (e.g. the forecast base rate).
+///
+/// # Row convention (the one definition every producer and model follows)
+/// Row `k` holds the exogenous values at horizon time `k`, i.e. `k` control steps after the
+/// latest measurement: row 0 is the value at the measurement itself (measured or estimated
+/// "now"), row 1 one step later, and so on. [`Dynamics::step`] at horizon step `k` (which
+/// advances the state from time `k` to `k + 1` under `u(k)`) reads `row(k)`, the value at the
+/// start of that step; a model that also wants the value at the end of the step reads
+/// `row(k + 1)`, so over a horizon of `N` steps it needs `N + 1` rows. The NARX features of
+/// [`learned`](crate::learned) (`e(k + o)` is `row(k + o)`) and the platform's vibration
+/// forecast follow this convention.
 ///
 /// A forecast with `n_exo == 0` (see [`Forecast::none`]) means "no exogenous inputs".
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -185,6 +196,23 @@ pub trait Dynamics: Send + Sync {
             self.step(state, &control[..n_u], k, forecast);
         }
     }
+
+    /// [`Dynamics::step_batch`] with caller-owned scratch memory: the optimizer passes one
+    /// [`Scratch`] per batch (kept in its workspace), so a model that needs buffers for its
+    /// batched call (e.g. the feature rows of a learned model) finds them there without a lock
+    /// or an allocation. Same results as `step_batch`. The provided version ignores the scratch
+    /// and calls `step_batch`: a model without scratch needs no code for it.
+    fn step_batch_with_scratch(
+        &self,
+        states: &mut [Self::State],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        scratch: &mut Scratch,
+    ) {
+        let _ = scratch;
+        self.step_batch(states, controls, k, forecast);
+    }
 }
 
 impl<D: Dynamics + ?Sized> Dynamics for &D {
@@ -209,5 +237,15 @@ impl<D: Dynamics + ?Sized> Dynamics for &D {
         forecast: &Forecast,
     ) {
         (**self).step_batch(states, controls, k, forecast);
+    }
+    fn step_batch_with_scratch(
+        &self,
+        states: &mut [Self::State],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        scratch: &mut Scratch,
+    ) {
+        (**self).step_batch_with_scratch(states, controls, k, forecast, scratch);
     }
 }

@@ -1,5 +1,9 @@
 //! The crate's error type: one variant per kind of invalid input, each naming the field.
 
+use std::sync::Arc;
+
+use crate::setting::InvalidSetting;
+
 /// Everything that can be wrong with settings or data handed to sampo-core.
 ///
 /// Running out of iterations or time is not an error: it is a status in the step
@@ -13,24 +17,6 @@ pub enum Error {
     /// The control dimension `n_u` must be at least 1.
     #[error("the control dimension must be at least 1")]
     ZeroControlDim,
-    /// `samples` (M_s) must be at least 2.
-    #[error("samples must be at least 2, got {samples}")]
-    TooFewSamples {
-        /// The value given.
-        samples: usize,
-    },
-    /// `samples` must fit the 32-bit sample index of the random streams.
-    #[error("samples must be at most 2^32 - 1, got {samples}")]
-    TooManySamples {
-        /// The value given.
-        samples: usize,
-    },
-    /// `iterations` (M_I) must be at least 1.
-    #[error("iterations must be at least 1")]
-    ZeroIterations,
-    /// `batch_size` must be at least 1.
-    #[error("batch_size must be at least 1")]
-    ZeroBatchSize,
     /// The elite fraction `alpha` must lie in (0, 1].
     #[error("alpha must lie in (0, 1], got {alpha}")]
     InvalidEliteFraction {
@@ -57,20 +43,6 @@ pub enum Error {
     InvalidLambda {
         /// The value given.
         lambda: f64,
-    },
-    /// An initial variance must be finite and `> 0`.
-    #[error("initial_variance[{index}] must be finite and > 0, got {value}")]
-    NonPositiveVariance {
-        /// Input index.
-        index: usize,
-        /// The value given.
-        value: f64,
-    },
-    /// `min_variance` must be finite and `> 0`.
-    #[error("min_variance must be finite and > 0, got {value}")]
-    InvalidMinVariance {
-        /// The value given.
-        value: f64,
     },
     /// A bound is not finite.
     #[error("bounds[{index}] must be finite, got [{lower}, {upper}]")]
@@ -180,12 +152,19 @@ pub enum Error {
         /// The value given.
         value: f64,
     },
-    /// The cost threshold must not be NaN.
-    #[error("cost_threshold must not be NaN")]
-    NanCostThreshold,
-    /// The deadline must be positive.
-    #[error("the deadline must be positive")]
-    ZeroDeadline,
+    /// A setting breaks its rule (field, value, rule; see [`InvalidSetting`]).
+    #[error(transparent)]
+    InvalidSetting(#[from] InvalidSetting),
+    /// A plugin (your [`Weighting`](crate::Weighting), policy, model, ...) rejected its own
+    /// settings with its own error; build it with [`Error::plugin`] and get it back with
+    /// [`PluginError::downcast_ref`].
+    #[error("{plugin}: {error}")]
+    Plugin {
+        /// The plugin's name, as it gave it.
+        plugin: &'static str,
+        /// The plugin's error.
+        error: PluginError,
+    },
     /// A learned-dynamics spec, recording or learner setting is invalid (see
     /// [`LearnedError`](crate::learned::LearnedError)).
     #[error(transparent)]
@@ -195,7 +174,58 @@ pub enum Error {
 /// `Result` with [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 
+/// A plugin's own error inside [`Error::Plugin`]: shared (so [`Error`] stays `Clone`), compared
+/// by identity or, failing that, by message.
+#[derive(Clone, Debug)]
+pub struct PluginError(Arc<dyn std::error::Error + Send + Sync>);
+
+impl PluginError {
+    /// The plugin's error as its own type, if it is a `T`.
+    pub fn downcast_ref<T: std::error::Error + 'static>(&self) -> Option<&T> {
+        self.0.downcast_ref::<T>()
+    }
+
+    /// The plugin's error.
+    pub fn get(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
+        &*self.0
+    }
+}
+
+impl std::fmt::Display for PluginError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl PartialEq for PluginError {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0) || self.0.to_string() == other.0.to_string()
+    }
+}
+
 impl Error {
+    /// The same error one level down, for nested settings: an [`Error::InvalidSetting`]'s field
+    /// becomes `parent.field`; other errors are returned as they are.
+    pub fn within(self, parent: &'static str) -> Self {
+        match self {
+            Error::InvalidSetting(e) => Error::InvalidSetting(e.within(parent)),
+            other => other,
+        }
+    }
+
+    /// A plugin's own error (any `std::error::Error`, or a message), named after the plugin:
+    /// what a [`Weighting::validate`](crate::Weighting::validate) of your own returns for a rule
+    /// of its own.
+    pub fn plugin(
+        plugin: &'static str,
+        error: impl Into<Box<dyn std::error::Error + Send + Sync>>,
+    ) -> Self {
+        Error::Plugin {
+            plugin,
+            error: PluginError(Arc::from(error.into())),
+        }
+    }
+
     /// `Ok` when `found == expected`, else [`Error::DimensionMismatch`] naming `field`.
     pub(crate) fn check_dimension(
         field: &'static str,
