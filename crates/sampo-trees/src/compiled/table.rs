@@ -8,9 +8,7 @@
 //! table holds, for every pair of classes, the reference prediction at a representative point of
 //! the cell, so a lookup is bit-identical to [`TreeEnsemble::predict_row`] for every point of it.
 
-use rayon::prelude::*;
-
-use super::bins::{NAN_FLAG, ZERO_FLAG, classify, count_below, next_down, next_up};
+use super::bins::{BinLookup, NAN_FLAG, ZERO_FLAG, classify, count_below, next_down, next_up};
 use crate::model::{TreeEnsemble, ZERO_THRESHOLD};
 
 /// The value classes of one feature.
@@ -18,6 +16,9 @@ use crate::model::{TreeEnsemble, ZERO_THRESHOLD};
 pub(crate) struct Axis {
     /// Sorted unique thresholds of the feature.
     thresholds: Vec<f64>,
+    /// The exact bin search over `thresholds` (a bucket grid where that saves steps, as for the
+    /// walk's row encoder).
+    lookup: BinLookup,
     /// Class of a value: entries `0..=K` by bin for the other values, `K+1` for zero values
     /// (`|x| <= 1e-35`) when zero is distinct, `K+2` for NaN when NaN is distinct.
     class_of: Vec<u32>,
@@ -78,6 +79,7 @@ impl Axis {
             flag_mask |= NAN_FLAG;
         }
         Self {
+            lookup: BinLookup::new(&thresholds),
             thresholds,
             class_of,
             flag_mask,
@@ -94,7 +96,7 @@ impl Axis {
     #[inline]
     pub fn class(&self, x: f64) -> usize {
         let (x_num, flags) = classify(x);
-        let bin = count_below(&self.thresholds, x_num);
+        let bin = self.lookup.count_below(&self.thresholds, x_num);
         let flags = flags & self.flag_mask;
         let bins = self.thresholds.len() + 1;
         // NaN (when distinct) wins over zero; NaN also carries ZERO_FLAG.
@@ -135,14 +137,24 @@ impl GridTable {
     pub fn build(model: &TreeEnsemble, axes: [Axis; 2]) -> Self {
         let ny = axes[1].len();
         let mut values = vec![0.0; axes[0].len() * ny];
+        let fill_row = |(cells, &x): (&mut [f64], &f64)| {
+            for (cell, &y) in cells.iter_mut().zip(&axes[1].representatives) {
+                *cell = model.predict_row(&[x, y]);
+            }
+        };
+        #[cfg(feature = "parallel")]
+        {
+            use rayon::prelude::*;
+            values
+                .par_chunks_mut(ny.max(1))
+                .zip(axes[0].representatives.par_iter())
+                .for_each(fill_row);
+        }
+        #[cfg(not(feature = "parallel"))]
         values
-            .par_chunks_mut(ny.max(1))
-            .zip(axes[0].representatives.par_iter())
-            .for_each(|(cells, &x)| {
-                for (cell, &y) in cells.iter_mut().zip(&axes[1].representatives) {
-                    *cell = model.predict_row(&[x, y]);
-                }
-            });
+            .chunks_mut(ny.max(1))
+            .zip(&axes[0].representatives)
+            .for_each(fill_row);
         Self { axes, values }
     }
 
