@@ -122,6 +122,22 @@ pub enum LearnedError {
         /// Features the spec produces.
         spec: usize,
     },
+    /// The integration step of an integrated model must be finite and `> 0`.
+    #[error("the integration step dt must be finite and > 0, got {dt}")]
+    InvalidIntegrationStep {
+        /// The value given.
+        dt: f64,
+    },
+    /// A derived feature refers to a feature the spec does not produce.
+    #[error(
+        "derived feature {derived:?} uses {feature:?}, which the feature spec does not produce"
+    )]
+    UnknownFeature {
+        /// The derived feature.
+        derived: String,
+        /// The missing feature name.
+        feature: String,
+    },
 }
 
 /// `Result` with [`LearnedError`].

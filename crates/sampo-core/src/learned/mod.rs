@@ -9,6 +9,9 @@
 //!   [`NonlinearFeature`]s (tanh at given scales, cubes, products).
 //! - [`Residual`] / [`fit_base_and_residual`]: a base model plus a model of its residuals, fitted
 //!   through any [`Learner`] (a closure is enough).
+//! - [`IntegratedNarx`] / [`IntegratedSpec`]: NARX dynamics whose state also carries the
+//!   integral of the output (cost on the integral, regressor on the output), with derived
+//!   features (the integral, differences of features) computed once for training and rollouts.
 //! - [`NarxDynamics`]: any regressor as sampo-core [`Dynamics`](crate::Dynamics); the batched
 //!   step makes one `predict_batch` call per horizon step for all samples.
 //!
@@ -49,6 +52,7 @@
 mod composite;
 mod error;
 mod features;
+mod integrated;
 mod linear;
 mod narx;
 mod regressor;
@@ -60,6 +64,10 @@ pub use error::{LearnedError, LearnedResult};
 pub use features::{
     FeatureMatrix, FeatureSpec, MAX_OFFSET, Recording, Signal, Target, TrainingSet,
     build_training_set,
+};
+pub use integrated::{
+    DerivedFeature, IntegratedNarx, IntegratedRecording, IntegratedSpec, IntegratedState,
+    IntegratedWorkspace, Operand, RolloutErrors,
 };
 pub use linear::{LinearModel, LinearParams, NonlinearFeature};
 pub use narx::{NarxDynamics, NarxState, NarxWorkspace};

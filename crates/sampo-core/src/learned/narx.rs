@@ -181,11 +181,21 @@ impl<R: Regressor> NarxDynamics<R> {
     /// NARX dynamics over `spec` (validated) with a regressor taking `spec.num_features()`
     /// features.
     pub fn new(spec: FeatureSpec, regressor: R) -> LearnedResult<Self> {
+        Self::with_extra_features(spec, regressor, 0)
+    }
+
+    /// [`NarxDynamics::new`] for a regressor whose rows hold `extra` features after the spec's
+    /// (written by a wrapper such as [`IntegratedNarx`](crate::learned::IntegratedNarx)).
+    pub(crate) fn with_extra_features(
+        spec: FeatureSpec,
+        regressor: R,
+        extra: usize,
+    ) -> LearnedResult<Self> {
         let names = spec.feature_names()?;
-        if regressor.num_features() != names.len() {
+        if regressor.num_features() != names.len() + extra {
             return Err(LearnedError::FeatureCountMismatch {
                 regressor: regressor.num_features(),
-                spec: names.len(),
+                spec: names.len() + extra,
             });
         }
         let output_len = past_len(std::slice::from_ref(&spec.output)) + 1;
@@ -411,7 +421,7 @@ impl<R: Regressor> NarxDynamics<R> {
 
     /// Applies a prediction: the next output, and the shift of every lag buffer.
     #[inline]
-    fn apply(
+    pub(crate) fn apply(
         &self,
         state: &mut NarxState,
         control: &[f64],
