@@ -34,6 +34,7 @@ pub mod control;
 pub mod error;
 pub mod estimate;
 pub mod experiments;
+pub mod identify;
 pub mod plant;
 pub mod report;
 pub mod vibration;

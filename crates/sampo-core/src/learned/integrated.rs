@@ -63,16 +63,18 @@ use crate::learned::narx::{NarxDynamics, NarxState};
 use crate::learned::regressor::Regressor;
 
 /// One term of a [`DerivedFeature`].
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Operand {
     /// The integral `I(k)` carried by the state.
     Integral,
     /// A feature of the [`FeatureSpec`] by its name, e.g. `"v(k)"`, `"b(k+1)"`.
     Feature(String),
+    /// A constant (finite), e.g. an operating point to subtract.
+    Constant(f64),
 }
 
 /// A feature computed from the others: `plus - minus` (or `plus` alone).
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct DerivedFeature {
     /// The feature name (ASCII letters, digits, `_`, `(`, `)`, `+`, `-`; a valid LightGBM
     /// feature name).
@@ -95,10 +97,11 @@ impl DerivedFeature {
 }
 
 /// A resolved [`Operand`]: the integral or a column of the spec's row.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 enum Term {
     Integral,
     Column(usize),
+    Constant(f64),
 }
 
 impl Term {
@@ -107,6 +110,7 @@ impl Term {
         match self {
             Self::Integral => integral,
             Self::Column(j) => base.get(j).copied().unwrap_or(f64::NAN),
+            Self::Constant(c) => c,
         }
     }
 }
@@ -156,6 +160,11 @@ impl IntegratedSpec {
         }
         let resolve = |d: &DerivedFeature, operand: &Operand| match operand {
             Operand::Integral => Ok(Term::Integral),
+            Operand::Constant(c) if c.is_finite() => Ok(Term::Constant(*c)),
+            Operand::Constant(_) => Err(LearnedError::NonFinite {
+                field: "derived constant",
+                index: self.derived.iter().position(|p| p.name == d.name).unwrap_or(0),
+            }),
             Operand::Feature(name) => names
                 .iter()
                 .position(|n| n == name)

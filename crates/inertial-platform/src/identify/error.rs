@@ -1,0 +1,90 @@
+//! The errors of identification and of the model directory: each names the file and the field
+//! or line at fault.
+
+use std::path::PathBuf;
+
+use sampo_core::learned::LearnedError;
+
+/// Why reading a dataset, fitting a model or reading/writing a model directory failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum IdentifyError {
+    /// A file could not be read or written.
+    #[error("{action} `{path}`: {source}")]
+    Io {
+        /// What was being done, e.g. `cannot read`.
+        action: &'static str,
+        /// The path.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A dataset's metadata file is invalid (see [`crate::report::metadata::DatasetMetadata::read`]).
+    #[error(transparent)]
+    Metadata(#[from] crate::report::ReportError),
+    /// A dataset's CSV file is malformed or disagrees with its metadata.
+    #[error("`{path}` line {line}: {message}")]
+    Csv {
+        /// The CSV file.
+        path: PathBuf,
+        /// 1-based line number (the header is line 1).
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A file of a model directory is missing, malformed or inconsistent.
+    #[error("`{path}`: field `{field}`: {message}")]
+    Model {
+        /// The file.
+        path: PathBuf,
+        /// The field (JSON key path) or part at fault.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The model was made for another plant than the one it is used with.
+    #[error("`{path}`: the model was identified on another plant: `plant.{field}` is {stored}, expected {expected}")]
+    PlantMismatch {
+        /// The model's metadata file.
+        path: PathBuf,
+        /// The differing plant parameter.
+        field: String,
+        /// The value in the model's metadata.
+        stored: String,
+        /// The value of the plant in use.
+        expected: String,
+    },
+    /// The model has another formulation than the one asked for.
+    #[error("`{path}`: field `formulation`: the model is `{found}`, expected `{expected}`")]
+    FormulationMismatch {
+        /// The model's metadata file.
+        path: PathBuf,
+        /// The formulation asked for.
+        expected: &'static str,
+        /// The formulation stored.
+        found: &'static str,
+    },
+    /// Identification settings are invalid.
+    #[error("invalid identify setting `{field}`: {message}")]
+    InvalidSetting {
+        /// The setting.
+        field: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// The data do not allow a fit (too short, nothing left for training or held out).
+    #[error("cannot identify: {0}")]
+    Data(String),
+    /// Building features or fitting the linear part failed.
+    #[error(transparent)]
+    Learned(#[from] LearnedError),
+    /// Training or compiling the trees failed.
+    #[error("trees: {0}")]
+    Trees(String),
+    /// The gyro integration settings are invalid.
+    #[error(transparent)]
+    Platform(#[from] Box<crate::Error>),
+}
+
+/// `Result` with [`IdentifyError`].
+pub type IdentifyResult<T> = std::result::Result<T, IdentifyError>;

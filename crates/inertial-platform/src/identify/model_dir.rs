@@ -1,0 +1,514 @@
+//! The model directory `identify` writes and `--model` reads:
+//!
+//! - `model.json`: the format, the formulation, the feature spec and names, the linear part
+//!   (coefficients, intercept, nonlinear features), the trees file's name and SHA-256, and the
+//!   training record (data files with their SHA-256, settings, seed, plant, crate version,
+//!   held-out errors);
+//! - `trees.txt` (when the model has trees): a LightGBM text model (LightGBM loads it).
+//!
+//! Both are written to temporary names and renamed when complete. Reading is strict: a missing
+//! or corrupted file, unknown keys, a feature spec that does not match the formulation's, a
+//! model for another formulation or another plant are [`IdentifyError`]s naming file and field.
+
+use std::path::{Path, PathBuf};
+
+use sampo_core::learned::{
+    IntegratedSpec, LinearModel, NonlinearFeature, Operand,
+    Residual, Signal, Target,
+};
+use sampo_trees::compiled::CompileSettings;
+use sampo_trees::regressor::CompiledRegressor;
+use serde::{Deserialize, Serialize};
+
+use super::data::sha256_hex;
+use super::error::{IdentifyError, IdentifyResult};
+use super::features::Formulation;
+use super::fit::{Identified, TrainingRecord};
+use super::regressor::{PlatformModel, PlatformRegressor};
+use crate::plant::PlantParams;
+use crate::report::OutputDir;
+
+/// The model description file.
+pub const MODEL_FILE: &str = "model.json";
+/// The trees file (LightGBM text format).
+pub const TREES_FILE: &str = "trees.txt";
+/// The `format` value of a model file.
+pub const MODEL_FORMAT: &str = "inertial-platform-model";
+/// The current model format version.
+pub const MODEL_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SignalJson {
+    name: String,
+    offsets: Vec<i32>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+enum OperandJson {
+    Integral,
+    Feature(String),
+    Constant(f64),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DerivedJson {
+    name: String,
+    plus: OperandJson,
+    minus: Option<OperandJson>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpecJson {
+    output: SignalJson,
+    inputs: Vec<SignalJson>,
+    exogenous: Vec<SignalJson>,
+    /// `absolute` or `increment`.
+    target: String,
+    derived: Vec<DerivedJson>,
+    dt: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "snake_case")]
+enum NonlinearJson {
+    Tanh { feature: usize, scale: f64 },
+    Cube { feature: usize },
+    Product { a: usize, b: usize },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinearJson {
+    coefficients: Vec<f64>,
+    intercept: f64,
+    nonlinear: Vec<NonlinearJson>,
+    nonlinear_coefficients: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TreesJson {
+    file: String,
+    sha256: String,
+    num_trees: usize,
+}
+
+/// The content of `model.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelJson {
+    format: String,
+    format_version: u32,
+    crate_version: String,
+    formulation: Formulation,
+    spec: SpecJson,
+    feature_names: Vec<String>,
+    linear: Option<LinearJson>,
+    trees: Option<TreesJson>,
+    training: TrainingRecord,
+}
+
+fn signal_json(s: &Signal) -> SignalJson {
+    SignalJson {
+        name: s.name.clone(),
+        offsets: s.offsets.clone(),
+    }
+}
+
+fn operand_json(o: &Operand) -> OperandJson {
+    match o {
+        Operand::Integral => OperandJson::Integral,
+        Operand::Feature(name) => OperandJson::Feature(name.clone()),
+        Operand::Constant(c) => OperandJson::Constant(*c),
+        // `Operand` is exhaustive today; a new kind would need a new format version.
+    }
+}
+
+fn spec_json(spec: &IntegratedSpec) -> SpecJson {
+    SpecJson {
+        output: signal_json(&spec.narx.output),
+        inputs: spec.narx.inputs.iter().map(signal_json).collect(),
+        exogenous: spec.narx.exogenous.iter().map(signal_json).collect(),
+        target: match spec.narx.target {
+            Target::Absolute => "absolute",
+            Target::Increment => "increment",
+        }
+        .to_owned(),
+        derived: spec
+            .derived
+            .iter()
+            .map(|d| DerivedJson {
+                name: d.name.clone(),
+                plus: operand_json(&d.plus),
+                minus: d.minus.as_ref().map(operand_json),
+            })
+            .collect(),
+        dt: spec.dt,
+    }
+}
+
+fn linear_json(model: &LinearModel) -> LinearJson {
+    let (nonlinear, nonlinear_coefficients) = model
+        .nonlinear()
+        .map(|(f, c)| {
+            let f = match *f {
+                NonlinearFeature::Tanh { feature, scale } => NonlinearJson::Tanh { feature, scale },
+                NonlinearFeature::Cube { feature } => NonlinearJson::Cube { feature },
+                NonlinearFeature::Product { a, b } => NonlinearJson::Product { a, b },
+            };
+            (f, c)
+        })
+        .unzip();
+    LinearJson {
+        coefficients: model.coefficients().to_vec(),
+        intercept: model.intercept(),
+        nonlinear,
+        nonlinear_coefficients,
+    }
+}
+
+fn linear_model(json: &LinearJson) -> sampo_core::learned::LearnedResult<LinearModel> {
+    let nonlinear = json
+        .nonlinear
+        .iter()
+        .map(|f| match *f {
+            NonlinearJson::Tanh { feature, scale } => NonlinearFeature::Tanh { feature, scale },
+            NonlinearJson::Cube { feature } => NonlinearFeature::Cube { feature },
+            NonlinearJson::Product { a, b } => NonlinearFeature::Product { a, b },
+        })
+        .collect();
+    LinearModel::new(
+        json.coefficients.clone(),
+        json.intercept,
+        nonlinear,
+        json.nonlinear_coefficients.clone(),
+    )
+}
+
+/// A model read back from a directory, with its record.
+#[derive(Debug, Clone)]
+pub struct LoadedModel {
+    /// The model.
+    pub model: PlatformModel,
+    /// The formulation.
+    pub formulation: Formulation,
+    /// How it was made.
+    pub record: TrainingRecord,
+    /// The crate version that wrote it.
+    pub crate_version: String,
+    /// The directory.
+    pub dir: PathBuf,
+}
+
+/// What [`read_model`] checks the model against.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ModelExpectations<'a> {
+    /// The formulation the caller wants; `None` accepts any.
+    pub formulation: Option<Formulation>,
+    /// The plant the model will control; `None` skips the check.
+    pub plant: Option<&'a PlantParams>,
+}
+
+/// Writes `identified` into `dir` (created if needed): `model.json` and, for a model with
+/// trees, `trees.txt`, each through a temporary file renamed when both are complete.
+///
+/// # Errors
+/// [`IdentifyError::Io`] / [`IdentifyError::Metadata`] if the directory or a file cannot be
+/// written, [`IdentifyError::Trees`] if the trees cannot be written as LightGBM text.
+pub fn write_model(dir: &Path, identified: &Identified) -> IdentifyResult<Vec<PathBuf>> {
+    let out = OutputDir::prepare(dir)?;
+    let regressor = identified.model.regressor();
+    let trees_text = regressor
+        .trees()
+        .map(|t| sampo_trees::lightgbm::write_model(t.model()))
+        .transpose()
+        .map_err(|e| IdentifyError::Trees(e.to_string()))?;
+    let spec = identified.model.spec();
+    let json = ModelJson {
+        format: MODEL_FORMAT.to_owned(),
+        format_version: MODEL_VERSION,
+        crate_version: env!("CARGO_PKG_VERSION").to_owned(),
+        formulation: identified.record.settings.formulation,
+        spec: spec_json(spec),
+        feature_names: identified.model.feature_names().to_vec(),
+        linear: regressor.linear().map(linear_json),
+        trees: trees_text.as_ref().map(|text| TreesJson {
+            file: TREES_FILE.to_owned(),
+            sha256: sha256_hex(text.as_bytes()),
+            num_trees: regressor.trees().map_or(0, |t| t.model().trees.len()),
+        }),
+        training: identified.record.clone(),
+    };
+    let text = serde_json::to_string_pretty(&json).map_err(|e| IdentifyError::Model {
+        path: out.file(MODEL_FILE),
+        field: String::new(),
+        message: e.to_string(),
+    })?;
+    let write_json = &mut |w: &mut dyn std::io::Write| writeln!(w, "{text}");
+    let paths = match &trees_text {
+        Some(trees) => out
+            .write_all_atomic([
+                (TREES_FILE, &mut |w: &mut dyn std::io::Write| {
+                    w.write_all(trees.as_bytes())
+                }),
+                (MODEL_FILE, write_json),
+            ])?
+            .to_vec(),
+        None => vec![out.write_atomic(MODEL_FILE, write_json)?],
+    };
+    Ok(paths)
+}
+
+/// Reads and checks the model in `dir` against `expect`.
+///
+/// # Errors
+/// [`IdentifyError::Io`] for a missing file, [`IdentifyError::Model`] naming the file and
+/// field for malformed JSON, another format or version, a spec or feature names that differ
+/// from the formulation's, a linear or tree part that is missing, extra or inconsistent, a
+/// trees file whose SHA-256 differs (corrupted) or that does not parse;
+/// [`IdentifyError::FormulationMismatch`] and [`IdentifyError::PlantMismatch`].
+pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<LoadedModel> {
+    let path = dir.join(MODEL_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|source| IdentifyError::Io {
+        action: "cannot read model file",
+        path: path.clone(),
+        source,
+    })?;
+    let fail = |field: &str, message: String| IdentifyError::Model {
+        path: path.clone(),
+        field: field.to_owned(),
+        message,
+    };
+    let json: ModelJson = serde_json::from_str(&text).map_err(|e| fail("", e.to_string()))?;
+    if json.format != MODEL_FORMAT {
+        return Err(fail(
+            "format",
+            format!("is `{}`, expected `{MODEL_FORMAT}`", json.format),
+        ));
+    }
+    if json.format_version != MODEL_VERSION {
+        return Err(fail(
+            "format_version",
+            format!("{} is not supported (expected {MODEL_VERSION})", json.format_version),
+        ));
+    }
+    if let Some(expected) = expect.formulation
+        && expected != json.formulation
+    {
+        return Err(IdentifyError::FormulationMismatch {
+            path,
+            expected: expected.name(),
+            found: json.formulation.name(),
+        });
+    }
+    if json.training.settings.formulation != json.formulation {
+        return Err(fail(
+            "training.settings.formulation",
+            format!(
+                "is `{}`, but the model is `{}`",
+                json.training.settings.formulation.name(),
+                json.formulation.name()
+            ),
+        ));
+    }
+    let spec = json.formulation.spec();
+    if json.spec != spec_json(&spec) {
+        return Err(fail(
+            "spec",
+            format!(
+                "differs from the `{}` formulation's feature spec of this crate version",
+                json.formulation.name()
+            ),
+        ));
+    }
+    let names = spec.feature_names()?;
+    if json.feature_names != names {
+        return Err(fail(
+            "feature_names",
+            format!("are {:?}, the spec gives {names:?}", json.feature_names),
+        ));
+    }
+    if let Some(plant) = expect.plant {
+        check_plant(&path, &json.training.plant, plant)?;
+    }
+    let trees = match &json.trees {
+        None => None,
+        Some(t) => Some(read_trees(dir, t, &names, &path)?),
+    };
+    let linear = json
+        .linear
+        .as_ref()
+        .map(linear_model)
+        .transpose()
+        .map_err(|e| fail("linear", e.to_string()))?;
+    if let Some(l) = &linear
+        && sampo_core::learned::Regressor::num_features(l) != names.len()
+    {
+        return Err(fail(
+            "linear.coefficients",
+            format!(
+                "{} coefficients for {} features",
+                l.coefficients().len(),
+                names.len()
+            ),
+        ));
+    }
+    let regressor = match (json.formulation, linear, trees) {
+        (Formulation::Paper | Formulation::NarxTrees, None, Some(t)) => PlatformRegressor::Trees(t),
+        (Formulation::Hybrid, Some(l), Some(t)) => PlatformRegressor::Hybrid(
+            Residual::new(l, t).map_err(|e| fail("trees", e.to_string()))?,
+        ),
+        (Formulation::Hybrid, Some(l), None) => PlatformRegressor::Linear(l),
+        (f, linear, trees) => {
+            return Err(fail(
+                if linear.is_some() == (f == Formulation::Hybrid) {
+                    "trees"
+                } else {
+                    "linear"
+                },
+                format!(
+                    "a `{}` model needs {}; found linear: {}, trees: {}",
+                    f.name(),
+                    if f == Formulation::Hybrid {
+                        "a linear part (and optionally trees)"
+                    } else {
+                        "trees and no linear part"
+                    },
+                    linear.is_some(),
+                    trees.is_some()
+                ),
+            ));
+        }
+    };
+    let model = PlatformModel::new(spec, regressor)?;
+    Ok(LoadedModel {
+        model,
+        formulation: json.formulation,
+        record: json.training,
+        crate_version: json.crate_version,
+        dir: dir.to_owned(),
+    })
+}
+
+fn read_trees(
+    dir: &Path,
+    entry: &TreesJson,
+    names: &[String],
+    model_path: &Path,
+) -> IdentifyResult<CompiledRegressor> {
+    let path = dir.join(&entry.file);
+    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
+        action: "cannot read trees file",
+        path: path.clone(),
+        source,
+    })?;
+    let fail = |field: &str, message: String| IdentifyError::Model {
+        path: path.clone(),
+        field: field.to_owned(),
+        message,
+    };
+    let sha = sha256_hex(&bytes);
+    if sha != entry.sha256 {
+        return Err(IdentifyError::Model {
+            path: model_path.to_owned(),
+            field: "trees.sha256".to_owned(),
+            message: format!(
+                "`{}` has SHA-256 {sha}, the model file records {} (corrupted or replaced)",
+                path.display(),
+                entry.sha256
+            ),
+        });
+    }
+    let ensemble =
+        sampo_trees::lightgbm::read_model(&bytes).map_err(|e| fail("", e.to_string()))?;
+    if ensemble.feature_names != names {
+        return Err(fail(
+            "feature_names",
+            format!("are {:?}, the spec gives {names:?}", ensemble.feature_names),
+        ));
+    }
+    if ensemble.trees.len() != entry.num_trees {
+        return Err(IdentifyError::Model {
+            path: model_path.to_owned(),
+            field: "trees.num_trees".to_owned(),
+            message: format!("{} recorded, the file holds {}", entry.num_trees, ensemble.trees.len()),
+        });
+    }
+    CompiledRegressor::new(ensemble, &CompileSettings::default()).map_err(|e| fail("", e.to_string()))
+}
+
+/// The first plant parameter that differs, by its key.
+fn check_plant(path: &Path, stored: &PlantParams, expected: &PlantParams) -> IdentifyResult<()> {
+    if stored == expected {
+        return Ok(());
+    }
+    let as_map = |p: &PlantParams| match serde_json::to_value(p) {
+        Ok(serde_json::Value::Object(map)) => map,
+        _ => serde_json::Map::new(),
+    };
+    let (s, e) = (as_map(stored), as_map(expected));
+    let (field, stored, expected) = e
+        .iter()
+        .find(|(k, v)| s.get(*k) != Some(*v))
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                s.get(k).map_or("missing".to_owned(), |x| x.to_string()),
+                v.to_string(),
+            )
+        })
+        .unwrap_or_else(|| ("?".to_owned(), "different".to_owned(), "equal".to_owned()));
+    Err(IdentifyError::PlantMismatch {
+        path: path.to_owned(),
+        field,
+        stored,
+        expected,
+    })
+}
+
+/// Rebuilds a spec from its JSON (for tests of the format).
+#[cfg(test)]
+fn spec_from_json(json: &SpecJson) -> IntegratedSpec {
+    use sampo_core::learned::{DerivedFeature, FeatureSpec};
+    let signal = |s: &SignalJson| Signal::new(s.name.clone(), s.offsets.clone());
+    let operand = |o: &OperandJson| match o {
+        OperandJson::Integral => Operand::Integral,
+        OperandJson::Feature(n) => Operand::Feature(n.clone()),
+        OperandJson::Constant(c) => Operand::Constant(*c),
+    };
+    IntegratedSpec {
+        narx: FeatureSpec {
+            output: signal(&json.output),
+            inputs: json.inputs.iter().map(signal).collect(),
+            exogenous: json.exogenous.iter().map(signal).collect(),
+            target: if json.target == "absolute" {
+                Target::Absolute
+            } else {
+                Target::Increment
+            },
+        },
+        derived: json
+            .derived
+            .iter()
+            .map(|d| DerivedFeature::new(d.name.clone(), operand(&d.plus), d.minus.as_ref().map(operand)))
+            .collect(),
+        dt: json.dt,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spec_json_round_trips_for_every_formulation() {
+        for f in [Formulation::Paper, Formulation::NarxTrees, Formulation::Hybrid] {
+            let spec = f.spec();
+            assert_eq!(spec_from_json(&spec_json(&spec)), spec);
+        }
+    }
+}
