@@ -5,12 +5,16 @@
 //! its last safe output and reports a [`Fault`].
 
 mod closed_loop;
+mod em_mpc;
 mod guard;
 mod hold;
 mod pid;
 
 pub use closed_loop::{
     MAX_DURATION_S, MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
+};
+pub use em_mpc::{
+    AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
 };
 pub use guard::SafetyGuard;
 pub use hold::Hold;

@@ -79,6 +79,35 @@ pub struct LoadedDataset {
     pub files: Vec<DataFile>,
 }
 
+impl LoadedDataset {
+    /// A dataset collected in memory (no files: `files` is empty, so a model fitted on it
+    /// records no data hashes).
+    pub fn from_dataset(dataset: &crate::experiments::Dataset) -> Self {
+        Self {
+            dir: PathBuf::new(),
+            metadata: DatasetMetadata::new(dataset, ""),
+            runs: dataset
+                .runs
+                .iter()
+                .map(|run| RecordedRun {
+                    condition: run.condition,
+                    seed: run.seed,
+                    steps: run
+                        .trajectory
+                        .iter()
+                        .map(|r| RecordedStep {
+                            pwm: r.u,
+                            y_p: r.y_p,
+                            y_b: r.y_b,
+                        })
+                        .collect(),
+                })
+                .collect(),
+            files: Vec::new(),
+        }
+    }
+}
+
 fn read_bytes(path: &Path) -> IdentifyResult<Vec<u8>> {
     std::fs::read(path).map_err(|source| IdentifyError::Io {
         action: "cannot read",

@@ -1,0 +1,594 @@
+//! [`EmMpc`]: the paper's EM-MPC on a learned platform model (see [`crate::identify`]).
+//!
+//! Each control step: the gyro readings give the bias-corrected rates and the integrated
+//! angles; the model's state is advanced with them (the measured history); while the base
+//! vibration estimate is not `Locked` the PID drives the platform, afterwards sampo-core's
+//! [`RecedingHorizon`] optimises the PWM over the horizon on the learned model, with the cost
+//! on the predicted (integrated) platform angle. The PWM stays in [40, 60] through sampo-core's
+//! constraint handling (the dual of Section 3.2, or projected samples) and its safety net, and
+//! within a rate limit of the PWM applied last, so the handover from the PID is bumpless.
+
+use sampo_core::learned::IntegratedState;
+use sampo_core::{
+    BoxRate, ControllerSettings, Cost, CovarianceReset, DualSettings, Forecast,
+    FullGaussian, GaussianSettings, InputBounds, McEmSettings, Problem, RecedingHorizon,
+    SafetyNet, SigmoidRankElites, Status, StepSchedule,
+};
+use serde::{Deserialize, Serialize};
+
+use super::{ControlOutput, Controller, Fault, Pid, PidGains};
+use crate::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
+use crate::identify::PlatformModel;
+use crate::plant::{CONTROL_STEP_S, GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+use crate::vibration::{VibrationEstimate, VibrationEstimator, VibrationSettings, VibrationStatus};
+
+/// How the PWM bounds enter the optimisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BoundHandling {
+    /// The paper's Lagrange dual (Section 3.2): samples are drawn freely and violations
+    /// penalised; the safety net clamps what leaves the controller.
+    Dual,
+    /// Every sample is projected onto the bounds (and the rate limit) before its rollout.
+    #[default]
+    Project,
+}
+
+/// The two named settings of [`EmMpcSettings`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EmMpcPreset {
+    /// The paper's values exactly: N 6, M_I 5, M_s 50, alpha 0.4, phi 0.02, Q 10 on the angle,
+    /// P 0.2 on u - 50, the dual, cold start with mean 50 and variance 50, no rate limit.
+    Paper,
+    /// The best real-time settings measured on the simulated platform (README): M_s 400,
+    /// variance 25, rate limit 20 PWM per step, P 0.01 on the PWM change, projected samples.
+    #[default]
+    Tuned,
+}
+
+/// Settings of [`EmMpc`]; [`EmMpcSettings::preset`] gives the named ones.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EmMpcSettings {
+    /// Prediction horizon N (steps of 0.02 s, `>= 1`). Paper and tuned: 6.
+    pub horizon: usize,
+    /// EM iterations per control step M_I (`>= 1`). Paper and tuned: 5.
+    pub iterations: usize,
+    /// Samples per iteration M_s (`>= 2`). Paper: 50; tuned: 400.
+    pub samples: usize,
+    /// Elite fraction alpha in (0, 1]. Paper and tuned: 0.4.
+    pub alpha: f64,
+    /// Rank slope phi of the elite weights (`>= 0`). Paper and tuned: 0.02.
+    pub phi: f64,
+    /// Weight Q of the squared predicted angle (deg^2, `>= 0`). Paper and tuned: 10.
+    pub q: f64,
+    /// Weight P of `(u - 50)^2` (`>= 0`). Paper: 0.2; tuned: 0.
+    pub p_level: f64,
+    /// Weight of the squared PWM change `(u(k) - u(k-1))^2` (`>= 0`; needs a model with at
+    /// least two PWM lags). Paper: 0; tuned: 0.01.
+    pub p_change: f64,
+    /// Cold-start mean of every input of the horizon (in [40, 60]). Paper and tuned: 50.
+    pub initial_mean: f64,
+    /// Cold-start variance (PWM^2, `> 0`), also the variance after each reset. Paper: 50;
+    /// tuned: 25.
+    pub initial_variance: f64,
+    /// Largest PWM change per control step (`> 0`), `None` = unlimited. Paper: none; tuned: 20.
+    pub rate_limit: Option<f64>,
+    /// How the bounds enter the optimisation. Paper: dual; tuned: project.
+    pub bounds: BoundHandling,
+    /// Step size of the dual update (`>= 0`, with [`BoundHandling::Dual`]). Paper and tuned:
+    /// 0.1 (sampo-core's default).
+    pub dual_step: f64,
+    /// Keep the covariance between control steps instead of resetting it. Paper and tuned:
+    /// `false`.
+    pub keep_covariance: bool,
+    /// Gains of the PID that runs until the vibration estimate locks. Default the PID's
+    /// defaults; the command line passes `tune-pid`'s gains through `--kp --ki --kd`.
+    pub pid: PidGains,
+    /// Tracked steps before the MPC may take over (`>= 1`; the model needs its lags). Default 4.
+    pub warmup_steps: usize,
+    /// Seed of the optimiser's random streams. Default 0.
+    pub seed: u64,
+}
+
+impl Default for EmMpcSettings {
+    fn default() -> Self {
+        Self::preset(EmMpcPreset::Tuned)
+    }
+}
+
+impl EmMpcSettings {
+    /// The named settings.
+    pub fn preset(preset: EmMpcPreset) -> Self {
+        let paper = Self {
+            horizon: 6,
+            iterations: 5,
+            samples: 50,
+            alpha: 0.4,
+            phi: 0.02,
+            q: 10.0,
+            p_level: 0.2,
+            p_change: 0.0,
+            initial_mean: PWM_NEUTRAL,
+            initial_variance: 50.0,
+            rate_limit: None,
+            bounds: BoundHandling::Dual,
+            dual_step: DualSettings::default().schedule.beta(0),
+            keep_covariance: false,
+            pid: PidGains::default(),
+            warmup_steps: 4,
+            seed: 0,
+        };
+        match preset {
+            EmMpcPreset::Paper => paper,
+            EmMpcPreset::Tuned => Self {
+                samples: 400,
+                p_level: 0.0,
+                p_change: 0.01,
+                initial_variance: 25.0,
+                rate_limit: Some(20.0),
+                bounds: BoundHandling::Project,
+                ..paper
+            },
+        }
+    }
+
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`EmMpcError::InvalidSetting`] naming the field.
+    pub fn validate(&self) -> Result<(), EmMpcError> {
+        let fail = |field: &'static str, message: &str| {
+            Err(EmMpcError::InvalidSetting {
+                field,
+                message: message.to_owned(),
+            })
+        };
+        let non_negative = |x: f64| x.is_finite() && x >= 0.0;
+        if self.horizon == 0 {
+            return fail("em_mpc.horizon", "must be >= 1");
+        }
+        if self.iterations == 0 {
+            return fail("em_mpc.iterations", "must be >= 1");
+        }
+        if self.samples < 2 {
+            return fail("em_mpc.samples", "must be >= 2");
+        }
+        if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha <= 1.0) {
+            return fail("em_mpc.alpha", "must be in (0, 1]");
+        }
+        if !non_negative(self.phi) || self.phi > sampo_core::weighting::max_phi() {
+            return fail("em_mpc.phi", "must be finite, >= 0 and <= 708");
+        }
+        for (field, value) in [
+            ("em_mpc.q", self.q),
+            ("em_mpc.p_level", self.p_level),
+            ("em_mpc.p_change", self.p_change),
+            ("em_mpc.dual_step", self.dual_step),
+        ] {
+            if !non_negative(value) {
+                return fail(field, "must be finite and >= 0");
+            }
+        }
+        if !(self.initial_mean.is_finite() && (PWM_MIN..=PWM_MAX).contains(&self.initial_mean)) {
+            return fail("em_mpc.initial_mean", "must be in [40, 60]");
+        }
+        if !(self.initial_variance.is_finite() && self.initial_variance > 0.0) {
+            return fail("em_mpc.initial_variance", "must be finite and > 0");
+        }
+        if let Some(rate) = self.rate_limit
+            && !(rate.is_finite() && rate > 0.0)
+        {
+            return fail("em_mpc.rate_limit", "must be finite and > 0");
+        }
+        if self.warmup_steps == 0 {
+            return fail("em_mpc.warmup_steps", "must be >= 1");
+        }
+        self.pid.validate().map_err(|e| EmMpcError::InvalidSetting {
+            field: "em_mpc.pid",
+            message: e.to_string(),
+        })
+    }
+}
+
+/// Why an [`EmMpc`] could not be built.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EmMpcError {
+    /// A setting is out of range.
+    #[error("invalid EM-MPC setting `{field}`: {message}")]
+    InvalidSetting {
+        /// The setting.
+        field: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// sampo-core rejected the optimiser's pieces.
+    #[error("EM-MPC optimiser: {0}")]
+    Optimizer(#[from] sampo_core::Error),
+    /// The model rejected its initial state.
+    #[error("EM-MPC model: {0}")]
+    Model(#[from] sampo_core::learned::LearnedError),
+    /// A platform part (PID, gyro integration, vibration estimator) rejected its settings.
+    #[error(transparent)]
+    Platform(#[from] Box<crate::Error>),
+}
+
+/// The stage cost on the learned model's state: `q theta(k+1)^2 + p_level (u(k) - 50)^2 +
+/// p_change (u(k) - u(k-1))^2`, theta the predicted integrated angle (deg), u the PWM.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AngleCost {
+    /// Weight of the squared angle.
+    pub q: f64,
+    /// Weight of the squared distance to 50.
+    pub p_level: f64,
+    /// Weight of the squared PWM change (read from the state's PWM lags).
+    pub p_change: f64,
+}
+
+impl Cost<IntegratedState> for AngleCost {
+    #[inline]
+    fn stage(&self, next: &IntegratedState, control: &[f64], _k: usize, _f: &Forecast) -> f64 {
+        let theta = next.integral;
+        let u = control.first().copied().unwrap_or(f64::NAN);
+        let level = u - PWM_NEUTRAL;
+        // After the step the PWM lags are u(k), u(k-1), ...
+        let change = match next.narx.past_inputs() {
+            [now, before, ..] => now - before,
+            _ => 0.0,
+        };
+        self.q * theta * theta + self.p_level * level * level + self.p_change * change * change
+    }
+}
+
+type Mpc = RecedingHorizon<PlatformModel, AngleCost, BoxRate, FullGaussian, SigmoidRankElites>;
+
+/// What an [`EmMpc`] did over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct EmMpcStats {
+    /// Control calls since the last reset.
+    pub steps: usize,
+    /// Calls decided by the MPC (the rest by the PID or held).
+    pub mpc_steps: usize,
+    /// MPC steps whose optimisation ended in a numerical error (safe fallback applied).
+    pub numerical_errors: usize,
+    /// MPC steps with an invalid problem (e.g. a forecast that does not fit).
+    pub invalid_steps: usize,
+    /// Handovers back to the PID after the vibration estimate lost its lock.
+    pub lock_losses: usize,
+    /// Total optimisation time, s.
+    pub mpc_time_s: f64,
+    /// Control step of the first MPC decision.
+    pub first_mpc_step: Option<usize>,
+}
+
+impl EmMpcStats {
+    /// Fraction of the control calls decided by the MPC.
+    pub fn mpc_fraction(&self) -> f64 {
+        if self.steps == 0 {
+            0.0
+        } else {
+            self.mpc_steps as f64 / self.steps as f64
+        }
+    }
+
+    /// Mean optimisation time per MPC step, s.
+    pub fn mean_mpc_time_s(&self) -> f64 {
+        self.mpc_time_s / self.mpc_steps.max(1) as f64
+    }
+}
+
+/// The EM-MPC controller; see the module docs.
+pub struct EmMpc {
+    settings: EmMpcSettings,
+    mpc: Mpc,
+    pid: Pid,
+    angles: IntegratedAngles,
+    vibration: VibrationEstimator,
+    forecast: Forecast,
+    /// The measured model state at the current time.
+    state: IntegratedState,
+    /// The last tracked `[b, a]` (bias-corrected base rate, integrated base angle).
+    exogenous_now: [f64; 2],
+    tracked: usize,
+    locked: bool,
+    last_output: f64,
+    stats: EmMpcStats,
+    faults: usize,
+}
+
+impl std::fmt::Debug for EmMpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EmMpc")
+            .field("settings", &self.settings)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl EmMpc {
+    /// The controller on `model` with `settings`.
+    ///
+    /// # Errors
+    /// [`EmMpcError::InvalidSetting`] for settings out of range or a PWM-change weight on a model
+    /// without two PWM lags; [`EmMpcError::Optimizer`] if sampo-core rejects the pieces.
+    pub fn new(model: PlatformModel, settings: EmMpcSettings) -> Result<Self, EmMpcError> {
+        settings.validate()?;
+        if settings.p_change > 0.0 && model.spec().narx.inputs[0].offsets.len() < 3 {
+            return Err(EmMpcError::InvalidSetting {
+                field: "em_mpc.p_change",
+                message: "the model has fewer than two past PWM lags; use p_change = 0".to_owned(),
+            });
+        }
+        let bounds = InputBounds::uniform(1, PWM_MIN, PWM_MAX)?;
+        let constraint = match settings.rate_limit {
+            Some(rate) => BoxRate::with_rate(bounds.clone(), vec![rate])?,
+            None => BoxRate::new(bounds.clone()),
+        };
+        let n_e = model.spec().narx.num_exogenous();
+        let forecast = if n_e == 0 {
+            Forecast::none()
+        } else {
+            Forecast::zeros(model.forecast_rows_needed(settings.horizon), n_e)
+        };
+        let state = model.constant_state(0.0, &[PWM_NEUTRAL], &vec![0.0; n_e], 0.0)?;
+        let problem = Problem {
+            dynamics: model,
+            cost: AngleCost {
+                q: settings.q,
+                p_level: settings.p_level,
+                p_change: settings.p_change,
+            },
+            constraint,
+        };
+        let policy = FullGaussian::new(GaussianSettings {
+            horizon: settings.horizon,
+            initial_mean: vec![settings.initial_mean],
+            initial_variance: vec![settings.initial_variance],
+            min_variance: 1e-4,
+        })?;
+        let controller = ControllerSettings {
+            optimizer: McEmSettings {
+                samples: settings.samples,
+                iterations: settings.iterations,
+                seed: settings.seed,
+                project_samples: settings.bounds == BoundHandling::Project,
+                ..McEmSettings::default()
+            },
+            dual: DualSettings {
+                schedule: StepSchedule::Constant {
+                    beta: settings.dual_step,
+                },
+                ..DualSettings::default()
+            },
+            covariance_reset: if settings.keep_covariance {
+                CovarianceReset::Keep
+            } else {
+                CovarianceReset::Initial
+            },
+            ..ControllerSettings::default()
+        };
+        let mpc = RecedingHorizon::new(
+            problem,
+            policy,
+            SigmoidRankElites {
+                alpha: settings.alpha,
+                phi: settings.phi,
+            },
+            SafetyNet::new(bounds, vec![PWM_NEUTRAL])?,
+            controller,
+        )?;
+        let boxed = |e: crate::Error| EmMpcError::Platform(Box::new(e));
+        Ok(Self {
+            settings,
+            mpc,
+            pid: Pid::with_gains(settings.pid).map_err(boxed)?,
+            angles: IntegratedAngles::new(GyroIntegratorSettings::default()).map_err(boxed)?,
+            vibration: VibrationEstimator::new(VibrationSettings::default())
+                .map_err(|e| boxed(e.into()))?,
+            forecast,
+            state,
+            exogenous_now: [0.0; 2],
+            tracked: 0,
+            locked: false,
+            last_output: PWM_NEUTRAL,
+            stats: EmMpcStats::default(),
+            faults: 0,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &EmMpcSettings {
+        &self.settings
+    }
+
+    /// What the controller did since the last reset.
+    pub fn stats(&self) -> EmMpcStats {
+        self.stats
+    }
+
+    /// The model.
+    pub fn model(&self) -> &PlatformModel {
+        &self.mpc.problem().dynamics
+    }
+
+    fn num_exogenous(&self) -> usize {
+        self.model().spec().narx.num_exogenous()
+    }
+
+    /// Fills the forecast rows `[b(k+j), a(k+j)]`, `j = 0, 1, ...`: row 0 is the measurement,
+    /// later rows the estimate's expected bias-free base-gyro reading and its integral.
+    fn fill_forecast(&mut self, estimate: &VibrationEstimate) {
+        let [b_now, a_now] = self.exogenous_now;
+        let mut a = a_now;
+        for j in 0..self.forecast.horizon() {
+            let row = self.forecast.row_mut(j);
+            if j == 0 {
+                row.copy_from_slice(&[b_now, a_now]);
+            } else {
+                let b = estimate.measured_rate_at(j as f64 * CONTROL_STEP_S) - estimate.offset_dps;
+                a += CONTROL_STEP_S * b;
+                row.copy_from_slice(&[b, a]);
+            }
+        }
+    }
+
+    /// Advances the measured model state with the readings' rates and angles.
+    fn observe(&mut self, platform: GyroEstimate, base: GyroEstimate) {
+        let (
+            GyroEstimate::Tracking {
+                rate_dps,
+                angle_deg,
+            },
+            GyroEstimate::Tracking {
+                rate_dps: base_rate,
+                angle_deg: base_angle,
+            },
+        ) = (platform, base)
+        else {
+            return;
+        };
+        let n_e = self.num_exogenous();
+        let previous = self.exogenous_now;
+        let observed = self.mpc.problem().dynamics.observe(
+            &mut self.state,
+            &[self.last_output],
+            &previous[..n_e],
+            rate_dps,
+            angle_deg,
+        );
+        if observed.is_ok() {
+            self.exogenous_now = [base_rate, base_angle];
+            self.tracked += 1;
+        }
+    }
+
+    fn mpc_step(&mut self, k: usize) -> Option<f64> {
+        let report = self.mpc.step(&self.state, &self.forecast);
+        self.stats.mpc_time_s += report.elapsed.as_secs_f64();
+        match report.status {
+            Status::NumericalError => self.stats.numerical_errors += 1,
+            Status::InvalidInput => self.stats.invalid_steps += 1,
+            _ => {}
+        }
+        let u = report.input.first().copied()?;
+        self.stats.mpc_steps += 1;
+        self.stats.first_mpc_step.get_or_insert(k);
+        Some(u)
+    }
+}
+
+impl Controller for EmMpc {
+    fn name(&self) -> &str {
+        "em-mpc"
+    }
+
+    fn reset(&mut self) {
+        self.mpc.reset();
+        self.pid.reset();
+        self.angles.reset();
+        self.vibration.clear();
+        let n_e = self.num_exogenous();
+        if let Ok(state) =
+            self.model()
+                .constant_state(0.0, &[PWM_NEUTRAL], &vec![0.0; n_e], 0.0)
+        {
+            self.state = state;
+        }
+        self.exogenous_now = [0.0; 2];
+        self.tracked = 0;
+        self.locked = false;
+        self.last_output = PWM_NEUTRAL;
+        self.stats = EmMpcStats::default();
+        self.faults = 0;
+    }
+
+    fn first_command(&mut self) -> ControlOutput {
+        self.last_output = PWM_NEUTRAL;
+        ControlOutput::ok(PWM_NEUTRAL)
+    }
+
+    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
+        self.stats.steps += 1;
+        if !readings.is_finite() {
+            self.faults += 1;
+            return ControlOutput::faulted(self.last_output, Fault::NonFiniteReading);
+        }
+        // The PID runs every step so that a handover back continues from a consistent state.
+        let pid = self.pid.control(readings, k);
+        self.vibration.push(readings.base_rate());
+        let (platform, base) = self.angles.update(readings);
+        self.observe(platform, base);
+        let estimate = if self.tracked >= self.settings.warmup_steps {
+            self.vibration
+                .estimate()
+                .ok()
+                .filter(|e| e.status == VibrationStatus::Locked)
+        } else {
+            None
+        };
+        if self.locked && estimate.is_none() {
+            self.stats.lock_losses += 1;
+        }
+        self.locked = estimate.is_some();
+        let mpc = estimate.and_then(|estimate| {
+            if self.num_exogenous() > 0 {
+                self.fill_forecast(&estimate);
+            }
+            self.mpc_step(k)
+        });
+        let proposed = mpc.unwrap_or(pid.pwm);
+        let mut output = if proposed.is_finite() {
+            proposed.clamp(PWM_MIN, PWM_MAX)
+        } else {
+            self.faults += 1;
+            self.last_output
+        };
+        // The rate limit holds from the PWM actually applied, so the handover is bumpless.
+        if let (Some(rate), Some(_)) = (self.settings.rate_limit, mpc) {
+            output = output.clamp(self.last_output - rate, self.last_output + rate);
+        }
+        self.last_output = output;
+        ControlOutput::ok(output)
+    }
+
+    fn fault_count(&self) -> usize {
+        self.faults + self.pid.fault_count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_the_paper_preset_has_the_papers_values() {
+        let paper = EmMpcSettings::preset(EmMpcPreset::Paper);
+        paper.validate().unwrap();
+        EmMpcSettings::preset(EmMpcPreset::Tuned).validate().unwrap();
+        assert_eq!((paper.horizon, paper.iterations, paper.samples), (6, 5, 50));
+        assert_eq!((paper.alpha, paper.phi, paper.q, paper.p_level), (0.4, 0.02, 10.0, 0.2));
+        assert_eq!((paper.initial_mean, paper.initial_variance), (50.0, 50.0));
+        assert_eq!(paper.bounds, BoundHandling::Dual);
+    }
+
+    #[test]
+    fn invalid_settings_name_their_field() {
+        let cases: [(fn(&mut EmMpcSettings), &str); 5] = [
+            (|s| s.samples = 1, "em_mpc.samples"),
+            (|s| s.alpha = 0.0, "em_mpc.alpha"),
+            (|s| s.q = f64::NAN, "em_mpc.q"),
+            (|s| s.initial_mean = 70.0, "em_mpc.initial_mean"),
+            (|s| s.rate_limit = Some(0.0), "em_mpc.rate_limit"),
+        ];
+        for (change, name) in cases {
+            let mut settings = EmMpcSettings::default();
+            change(&mut settings);
+            match settings.validate() {
+                Err(EmMpcError::InvalidSetting { field, .. }) => assert_eq!(field, name),
+                other => panic!("{name}: {other:?}"),
+            }
+        }
+    }
+}
