@@ -43,6 +43,8 @@ pub enum Command {
     /// Search PID gains minimising the mean |theta| over seeds at one condition, rejecting
     /// gains that saturate the PWM or are unstable.
     TunePid(TuneArgs),
+    /// Fit a platform model on collect datasets and write a model directory.
+    Identify(super::identify::IdentifyArgs),
 }
 
 /// `on` or `off`.
@@ -192,6 +194,10 @@ pub struct SimulateArgs {
     #[arg(long)]
     #[serde(default)]
     pub json: bool,
+    /// The EM-MPC's options (config section `[em-mpc]`).
+    #[command(flatten)]
+    #[serde(skip)]
+    pub em_mpc: super::em_mpc::EmMpcArgs,
 }
 
 /// Options of `collect` (and the `[collect]` config section).
@@ -276,6 +282,10 @@ pub struct CollectArgs {
     /// jitter and excitation across conditions [default: on].
     #[arg(long, value_enum)]
     pub decorrelate: Option<Switch>,
+    /// The EM-MPC's options (config section `[em-mpc]`).
+    #[command(flatten)]
+    #[serde(skip)]
+    pub em_mpc: super::em_mpc::EmMpcArgs,
 }
 
 /// Options of `tune-pid` (and the `[tune-pid]` config section).

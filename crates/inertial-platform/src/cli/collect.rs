@@ -7,7 +7,11 @@ use super::config::ConfigFile;
 use super::{
     CliError, DATASET_FILE, Failure, METADATA_FILE, controller_of, noise_of, progress_bar,
 };
-use crate::experiments::{CollectSettings, Condition, ExcitationSettings, collect};
+use crate::control::{EmMpc, EmMpcSettings, SafetyGuard};
+use crate::experiments::{
+    BoxedController, CollectSettings, Condition, ControllerKind, ExcitationSettings, RunContext,
+    collect, collect_with,
+};
 use crate::report::metadata::DatasetMetadata;
 use crate::report::{OutputDir, csv};
 
@@ -112,7 +116,34 @@ pub(crate) fn run(
         .ok_or_else(|| CliError::Missing("--out (or collect.out in the config file)".to_owned()))?;
     let dir = OutputDir::prepare(out_path)?;
     let bar = progress_bar(settings.run_count(), "runs");
-    let dataset = collect(&settings, &|| bar.inc(1)).map_err(CliError::Run)?;
+    let dataset = if settings.controller.kind == ControllerKind::EmMpc {
+        // Each run gets its own controller, seeded by the run's seed.
+        let options = args.em_mpc.or(&config.em_mpc);
+        let base = options.settings(settings.controller.gains, 0)?;
+        let model = options.model(&settings.plant)?;
+        let factory = |run: &RunContext| -> crate::Result<BoxedController> {
+            let controller = EmMpc::new(
+                model.clone(),
+                EmMpcSettings {
+                    seed: run.run_seed,
+                    ..base
+                },
+            )
+            .map_err(|e| crate::Error::InvalidParameter {
+                field: "controller",
+                value: f64::NAN,
+                rule: if matches!(e, crate::control::EmMpcError::InvalidSetting { .. }) {
+                    "invalid EM-MPC settings"
+                } else {
+                    "the EM-MPC could not be built on this model"
+                },
+            })?;
+            Ok(Box::new(SafetyGuard::new(controller)))
+        };
+        collect_with(&settings, &factory, &|| bar.inc(1)).map_err(CliError::Run)?
+    } else {
+        collect(&settings, &|| bar.inc(1)).map_err(CliError::Run)?
+    };
     bar.finish_and_clear();
     let metadata = DatasetMetadata::new(&dataset, DATASET_FILE);
     // Both files are written to temporary names first and renamed only when both are

@@ -39,6 +39,12 @@ pub struct ConfigFile {
     /// Plant parameters for every command. Default [`PlantParams::default`].
     #[serde(default)]
     pub plant: PlantParams,
+    /// The `[identify]` section.
+    #[serde(default)]
+    pub identify: super::identify::IdentifyArgs,
+    /// The `[em-mpc]` section: the EM-MPC options of `simulate` and `collect`.
+    #[serde(default, rename = "em-mpc")]
+    pub em_mpc: super::em_mpc::EmMpcArgs,
 }
 
 impl ConfigFile {

@@ -35,6 +35,9 @@ pub enum CliError {
     /// Writing or reading a result file failed.
     #[error("{0}")]
     Report(#[from] ReportError),
+    /// Reading a dataset, identifying or reading a model failed.
+    #[error("{0}")]
+    Identify(#[from] crate::identify::IdentifyError),
 }
 
 impl CliError {

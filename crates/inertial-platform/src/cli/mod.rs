@@ -5,7 +5,9 @@
 pub mod args;
 mod collect;
 pub mod config;
+pub mod em_mpc;
 pub mod error;
+pub mod identify;
 mod simulate;
 mod tune_pid;
 
@@ -68,6 +70,7 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::Simulate(args) => simulate::run(args, config, out).map_err(|e| e.or_io(io)),
         Command::Collect(args) => collect::run(args, config, out).map_err(|e| e.or_io(io)),
         Command::TunePid(args) => tune_pid::run(args, config, out).map_err(|e| e.or_io(io)),
+        Command::Identify(args) => identify::run(args, config, out).map_err(|e| e.or_io(io)),
     }
 }
 

@@ -7,10 +7,11 @@ use super::config::ConfigFile;
 use super::{
     CliError, Failure, TRAJECTORY_STEM, controller_of, metric_window_of, noise_of, prepare_out,
 };
-use crate::control::RunSettings;
+use super::em_mpc::em_mpc_error;
+use crate::control::{EmMpc, EmMpcStats, RunSettings, SafetyGuard};
 use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
-use crate::experiments::{SimulateSettings, simulate};
+use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with};
 use crate::plant::VibrationCondition;
 use crate::report::summary::RunSummary;
 use crate::report::{Staged, csv, plot};
@@ -85,8 +86,19 @@ pub(crate) fn run(
     let settings = simulate_settings(&args, &config)?;
     let json = args.json || config.simulate.json;
     let dir = prepare_out(args.out.as_deref().or(config.simulate.out.as_deref()))?;
-    let result = simulate(&settings).map_err(CliError::Run)?;
+    let (result, em_mpc) = if settings.controller.kind == ControllerKind::EmMpc {
+        let options = args.em_mpc.or(&config.em_mpc);
+        let mpc_settings = options.settings(settings.controller.gains, settings.seed)?;
+        let model = options.model(&settings.plant)?;
+        let mut controller =
+            SafetyGuard::new(EmMpc::new(model, mpc_settings).map_err(em_mpc_error)?);
+        let result = simulate_with(&settings, &mut controller).map_err(CliError::Run)?;
+        (result, Some(controller.inner().stats()))
+    } else {
+        (simulate(&settings).map_err(CliError::Run)?, None)
+    };
     let summary = RunSummary::new(&result);
+    let json_line = summary_line(&summary, em_mpc.as_ref());
     if let Some(dir) = &dir {
         // Every file goes to a temporary name first; all are renamed only when all are
         // complete, so a failure leaves no trajectory without its plots or summary.
@@ -112,7 +124,7 @@ pub(crate) fn run(
         )?;
         let summary_temp = dir
             .write_temp("summary.json", |w| {
-                writeln!(w, "{}", summary.to_json_line())
+                writeln!(w, "{json_line}")
             })
             .inspect_err(|_| staged.discard())?;
         staged.push(summary_temp, "summary.json");
@@ -121,7 +133,7 @@ pub(crate) fn run(
         }
     }
     if json {
-        writeln!(out, "{}", summary.to_json_line())?;
+        writeln!(out, "{json_line}")?;
     } else {
         let m = &result.run.metrics;
         let window = settings.run.metric_window;
@@ -159,6 +171,35 @@ pub(crate) fn run(
             opt(m.step_time_us_median),
             opt(m.step_time_us_p99)
         )?;
+        if let Some(stats) = &em_mpc {
+            writeln!(
+                out,
+                "  EM-MPC                  {:.1} % of steps, {:.3} ms per optimisation, {} numerical errors, {} lock losses",
+                100.0 * stats.mpc_fraction(),
+                1e3 * stats.mean_mpc_time_s(),
+                stats.numerical_errors,
+                stats.lock_losses
+            )?;
+        }
     }
     Ok(())
+}
+
+/// The JSON summary line, with the EM-MPC's figures (fraction of steps under MPC, mean
+/// optimisation time, numerical errors) when it ran.
+fn summary_line(summary: &RunSummary, em_mpc: Option<&EmMpcStats>) -> String {
+    let Some(stats) = em_mpc else {
+        return summary.to_json_line();
+    };
+    let mut value = serde_json::to_value(summary).unwrap_or_default();
+    if let serde_json::Value::Object(map) = &mut value {
+        map.insert("mpc_fraction".to_owned(), stats.mpc_fraction().into());
+        map.insert(
+            "mpc_time_ms_mean".to_owned(),
+            (1e3 * stats.mean_mpc_time_s()).into(),
+        );
+        map.insert("numerical_errors".to_owned(), stats.numerical_errors.into());
+        map.insert("lock_losses".to_owned(), stats.lock_losses.into());
+    }
+    value.to_string()
 }

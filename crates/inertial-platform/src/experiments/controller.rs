@@ -17,6 +17,9 @@ pub enum ControllerKind {
     Pid,
     /// A constant command ([`Hold`]); 50 is the open-loop baseline.
     Hold,
+    /// The EM-MPC on a learned model (built from a model directory by the command, not from
+    /// this spec: see `control::EmMpc`).
+    EmMpc,
 }
 
 impl ControllerKind {
@@ -25,6 +28,7 @@ impl ControllerKind {
         match self {
             Self::Pid => "pid",
             Self::Hold => "hold",
+            Self::EmMpc => "em-mpc",
         }
     }
 }
@@ -75,6 +79,9 @@ impl ControllerSpec {
     /// # Errors
     /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) naming `gains.*` or `pwm`.
     pub fn validate(&self) -> Result<()> {
+        if self.kind == ControllerKind::EmMpc {
+            return self.gains.validate();
+        }
         self.build().map(|_| ())
     }
 
@@ -86,6 +93,13 @@ impl ControllerSpec {
         Ok(match self.kind {
             ControllerKind::Pid => Box::new(Pid::with_gains(self.gains)?),
             ControllerKind::Hold => Box::new(Hold::new(self.hold_pwm)?),
+            ControllerKind::EmMpc => {
+                return Err(crate::Error::InvalidParameter {
+                    field: "controller",
+                    value: f64::NAN,
+                    rule: "em-mpc is built from a model directory (control::EmMpc::new)",
+                });
+            }
         })
     }
 }

@@ -97,14 +97,26 @@ pub struct SimulateResult {
 /// From [`SimulateSettings::validate`] and the closed loop.
 pub fn simulate(settings: &SimulateSettings) -> Result<SimulateResult> {
     settings.validate()?;
+    let mut controller = settings.controller.build()?;
+    simulate_with(settings, &mut controller)
+}
+
+/// [`simulate`] with any controller (`settings.controller` is not used).
+///
+/// # Errors
+/// From [`SimulateSettings::validate`] or the run.
+pub fn simulate_with(
+    settings: &SimulateSettings,
+    controller: &mut dyn crate::control::Controller,
+) -> Result<SimulateResult> {
+    settings.validate()?;
     let mut plant = Simulator::new(
         settings.plant,
         settings.condition,
         settings.noise,
         settings.seed,
     )?;
-    let mut controller = settings.controller.build()?;
-    let run = run_closed_loop(&mut plant, &mut controller, &settings.run)?;
+    let run = run_closed_loop(&mut plant, controller, &settings.run)?;
     Ok(SimulateResult {
         controller: controller.name().to_owned(),
         condition: settings

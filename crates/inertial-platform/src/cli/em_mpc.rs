@@ -1,0 +1,200 @@
+//! The EM-MPC options shared by `simulate` and `collect` (`--controller em-mpc --model DIR
+//! --preset paper|tuned` and one option per setting), and the `[em-mpc]` config section.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use serde::Deserialize;
+
+use super::CliError;
+use super::args::Switch;
+use crate::control::{BoundHandling, EmMpcError, EmMpcPreset, EmMpcSettings, PidGains};
+use crate::identify::{IdentifyError, ModelExpectations, PlatformModel, read_model};
+use crate::plant::PlantParams;
+
+/// `--preset` (the command line's mirror of [`EmMpcPreset`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PresetArg {
+    /// The paper's values exactly (N 6, M_I 5, M_s 50, alpha 0.4, phi 0.02, Q 10, P 0.2 on
+    /// u - 50, the dual, cold start mean 50 variance 50).
+    Paper,
+    /// The measured best real-time settings (M_s 400, variance 25, rate limit 20, P 0.01 on the
+    /// PWM change, projected samples).
+    Tuned,
+}
+
+impl From<PresetArg> for EmMpcPreset {
+    fn from(p: PresetArg) -> Self {
+        match p {
+            PresetArg::Paper => Self::Paper,
+            PresetArg::Tuned => Self::Tuned,
+        }
+    }
+}
+
+/// `--mpc-bounds` (mirror of [`BoundHandling`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BoundsArg {
+    /// The paper's Lagrange dual.
+    Dual,
+    /// Project every sample onto the bounds and the rate limit.
+    Project,
+}
+
+/// Options of the EM-MPC controller (and the `[em-mpc]` config section).
+#[derive(Debug, Clone, Default, Args, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct EmMpcArgs {
+    /// Model directory written by `identify` (required with --controller em-mpc).
+    #[arg(long, value_name = "DIR")]
+    pub model: Option<PathBuf>,
+    /// EM-MPC settings preset [default: tuned].
+    #[arg(long, value_enum)]
+    pub preset: Option<PresetArg>,
+    /// Prediction horizon N, steps [default: 6].
+    #[arg(long, value_name = "N")]
+    pub mpc_horizon: Option<usize>,
+    /// EM iterations per step M_I [default: 5].
+    #[arg(long, value_name = "N")]
+    pub mpc_iterations: Option<usize>,
+    /// Samples per iteration M_s [default: paper 50, tuned 400].
+    #[arg(long, value_name = "N")]
+    pub mpc_samples: Option<usize>,
+    /// Elite fraction alpha [default: 0.4].
+    #[arg(long, value_name = "X")]
+    pub mpc_alpha: Option<f64>,
+    /// Rank slope phi of the elite weights [default: 0.02].
+    #[arg(long, value_name = "X")]
+    pub mpc_phi: Option<f64>,
+    /// Weight Q of the squared predicted angle [default: 10].
+    #[arg(long, value_name = "X")]
+    pub mpc_q: Option<f64>,
+    /// Weight P of (u - 50)^2 [default: paper 0.2, tuned 0].
+    #[arg(long, value_name = "X")]
+    pub mpc_p_level: Option<f64>,
+    /// Weight of the squared PWM change [default: paper 0, tuned 0.01].
+    #[arg(long, value_name = "X")]
+    pub mpc_p_change: Option<f64>,
+    /// Cold-start mean of the inputs, PWM [default: 50].
+    #[arg(long, value_name = "PWM")]
+    pub mpc_initial_mean: Option<f64>,
+    /// Cold-start variance of the inputs, PWM^2 [default: paper 50, tuned 25].
+    #[arg(long, value_name = "X")]
+    pub mpc_variance: Option<f64>,
+    /// Largest PWM change per step; 0 = unlimited [default: paper unlimited, tuned 20].
+    #[arg(long, value_name = "PWM")]
+    pub mpc_rate_limit: Option<f64>,
+    /// How the PWM bounds enter the optimisation [default: paper dual, tuned project].
+    #[arg(long, value_enum)]
+    pub mpc_bounds: Option<BoundsArg>,
+    /// Step size of the dual update [default: 0.1].
+    #[arg(long, value_name = "X")]
+    pub mpc_dual_step: Option<f64>,
+    /// Keep the covariance between control steps [default: off].
+    #[arg(long, value_enum)]
+    pub mpc_keep_covariance: Option<Switch>,
+    /// Tracked steps before the MPC may take over [default: 4].
+    #[arg(long, value_name = "N")]
+    pub mpc_warmup: Option<usize>,
+}
+
+impl EmMpcArgs {
+    /// Command line over the config section.
+    pub fn or(&self, file: &Self) -> Self {
+        macro_rules! pick {
+            ($($f:ident),*) => { Self { $($f: self.$f.clone().or_else(|| file.$f.clone())),* } };
+        }
+        pick!(
+            model, preset, mpc_horizon, mpc_iterations, mpc_samples, mpc_alpha, mpc_phi, mpc_q,
+            mpc_p_level, mpc_p_change, mpc_initial_mean, mpc_variance, mpc_rate_limit,
+            mpc_bounds, mpc_keep_covariance, mpc_dual_step, mpc_warmup
+        )
+    }
+
+    /// The settings: the preset, then each option given; the PID that runs until the lock
+    /// uses `pid`; `seed` seeds the optimiser.
+    ///
+    /// # Errors
+    /// [`CliError::InvalidValue`] naming the option of an invalid setting.
+    pub fn settings(&self, pid: PidGains, seed: u64) -> Result<EmMpcSettings, CliError> {
+        let mut s = EmMpcSettings::preset(self.preset.map_or(EmMpcPreset::Tuned, Into::into));
+        s.pid = pid;
+        s.seed = seed;
+        macro_rules! set {
+            ($($arg:ident => $field:ident),*) => { $(if let Some(v) = self.$arg { s.$field = v; })* };
+        }
+        set!(
+            mpc_horizon => horizon, mpc_iterations => iterations, mpc_samples => samples,
+            mpc_alpha => alpha, mpc_phi => phi, mpc_q => q, mpc_p_level => p_level,
+            mpc_p_change => p_change, mpc_initial_mean => initial_mean,
+            mpc_variance => initial_variance, mpc_dual_step => dual_step,
+            mpc_warmup => warmup_steps
+        );
+        if let Some(rate) = self.mpc_rate_limit {
+            s.rate_limit = (rate != 0.0).then_some(rate);
+        }
+        if let Some(b) = self.mpc_bounds {
+            s.bounds = match b {
+                BoundsArg::Dual => BoundHandling::Dual,
+                BoundsArg::Project => BoundHandling::Project,
+            };
+        }
+        if let Some(keep) = self.mpc_keep_covariance {
+            s.keep_covariance = keep.is_on();
+        }
+        s.validate().map_err(em_mpc_error)?;
+        Ok(s)
+    }
+
+    /// Reads the model of `--model`, checked against `plant`.
+    ///
+    /// # Errors
+    /// [`CliError::Missing`] without `--model`, [`CliError::Identify`] for a bad model.
+    pub fn model(&self, plant: &PlantParams) -> Result<PlatformModel, CliError> {
+        let dir = self
+            .model
+            .as_ref()
+            .ok_or_else(|| CliError::Missing("--model (or em-mpc.model in the config file) for --controller em-mpc".to_owned()))?;
+        let loaded = read_model(
+            dir,
+            ModelExpectations {
+                formulation: None,
+                plant: Some(plant),
+            },
+        )?;
+        Ok(loaded.model)
+    }
+}
+
+/// A settings error as the option that sets it.
+pub(crate) fn em_mpc_error(e: EmMpcError) -> CliError {
+    match e {
+        EmMpcError::InvalidSetting { field, message } => {
+            let key = match field.trim_start_matches("em_mpc.") {
+                "horizon" => "mpc-horizon",
+                "iterations" => "mpc-iterations",
+                "samples" => "mpc-samples",
+                "alpha" => "mpc-alpha",
+                "phi" => "mpc-phi",
+                "q" => "mpc-q",
+                "p_level" => "mpc-p-level",
+                "p_change" => "mpc-p-change",
+                "initial_mean" => "mpc-initial-mean",
+                "initial_variance" => "mpc-variance",
+                "rate_limit" => "mpc-rate-limit",
+                "dual_step" => "mpc-dual-step",
+                "warmup_steps" => "mpc-warmup",
+                "pid" => "kp",
+                other => other,
+            };
+            CliError::InvalidValue {
+                option: format!("--{key} (em-mpc.{key})"),
+                value: "given".to_owned(),
+                rule: message,
+            }
+        }
+        other => CliError::Identify(IdentifyError::Data(other.to_string())),
+    }
+}

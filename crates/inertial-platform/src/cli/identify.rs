@@ -1,0 +1,175 @@
+//! `identify`: fit a platform model on `collect` datasets and write the model directory.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use serde::Deserialize;
+
+use super::{CliError, Failure};
+use crate::identify::{
+    Formulation, IdentifySettings, PredictionErrors, identify, read_dataset, write_model,
+};
+
+/// `--formulation` (the command line's mirror of [`Formulation`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FormulationArg {
+    /// v(k+1) = f(v(k), u(k)) by trees with the paper's settings.
+    Paper,
+    /// The NARX features (rate, PWM and base-gyro lags, base-rate forecast, angles) by trees
+    /// with the paper's settings.
+    NarxTrees,
+    /// Least squares on the NARX features plus fixed nonlinear features, plus a small boosted
+    /// residual.
+    Hybrid,
+}
+
+impl From<FormulationArg> for Formulation {
+    fn from(f: FormulationArg) -> Self {
+        match f {
+            FormulationArg::Paper => Self::Paper,
+            FormulationArg::NarxTrees => Self::NarxTrees,
+            FormulationArg::Hybrid => Self::Hybrid,
+        }
+    }
+}
+
+/// Options of `identify` (and the `[identify]` config section).
+#[derive(Debug, Clone, Default, Args, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct IdentifyArgs {
+    /// Dataset directories written by `collect`, comma-separated (required here or in the
+    /// config).
+    #[arg(long, value_name = "DIR[,DIR...]", value_delimiter = ',')]
+    pub data: Option<Vec<PathBuf>>,
+    /// Output model directory (model.json, trees.txt) (required here or in the config).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Model formulation [default: hybrid].
+    #[arg(long, value_enum)]
+    pub formulation: Option<FormulationArg>,
+    /// Trees of paper / narx-trees [default: 64].
+    #[arg(long, value_name = "N")]
+    pub trees: Option<usize>,
+    /// Leaves per tree of paper / narx-trees [default: 256].
+    #[arg(long, value_name = "N")]
+    pub leaves: Option<usize>,
+    /// Learning rate of paper / narx-trees [default: 0.05].
+    #[arg(long, value_name = "X")]
+    pub learning_rate: Option<f64>,
+    /// Residual trees of hybrid; 0 = linear only [default: 16].
+    #[arg(long, value_name = "N")]
+    pub residual_trees: Option<usize>,
+    /// Runs per (dataset, condition) held out for the errors [default: 1].
+    #[arg(long, value_name = "N")]
+    pub held_out: Option<usize>,
+    /// Open-loop horizon of the multi-step errors [default: 6].
+    #[arg(long, value_name = "N")]
+    pub horizon: Option<usize>,
+    /// Seed of the tree training [default: 7].
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+/// The settings of `identify` from the command line over the config file.
+///
+/// # Errors
+/// [`CliError::InvalidValue`] naming the option of an invalid setting.
+pub fn identify_settings(args: &IdentifyArgs, file: &IdentifyArgs) -> Result<IdentifySettings, CliError> {
+    let mut s = IdentifySettings::default();
+    if let Some(f) = args.formulation.or(file.formulation) {
+        s.formulation = f.into();
+    }
+    if let Some(n) = args.trees.or(file.trees) {
+        s.trees.n_estimators = n;
+    }
+    if let Some(n) = args.leaves.or(file.leaves) {
+        s.trees.num_leaves = n;
+    }
+    if let Some(x) = args.learning_rate.or(file.learning_rate) {
+        s.trees.learning_rate = x;
+    }
+    if let Some(n) = args.residual_trees.or(file.residual_trees) {
+        s.residual.n_estimators = n;
+    }
+    if let Some(n) = args.held_out.or(file.held_out) {
+        s.held_out_per_condition = n;
+    }
+    if let Some(n) = args.horizon.or(file.horizon) {
+        s.horizon = n;
+    }
+    if let Some(n) = args.seed.or(file.seed) {
+        s.seed = n;
+    }
+    s.validate().map_err(|e| match e {
+        crate::identify::IdentifyError::InvalidSetting { field, message } => {
+            let key = match field {
+                "trees" => "trees, --leaves or --learning-rate",
+                "residual" => "residual-trees",
+                "horizon" => "horizon",
+                other => other,
+            };
+            CliError::InvalidValue {
+                option: format!("--{key} (identify.{key})"),
+                value: "given".to_owned(),
+                rule: message,
+            }
+        }
+        other => CliError::Identify(other),
+    })?;
+    Ok(s)
+}
+
+fn errors_line(name: &str, e: &PredictionErrors) -> String {
+    format!(
+        "  {name:<22} 1-step {:>8.4} deg/s {:>9.5} deg   {}-step {:>8.4} deg/s {:>9.5} deg",
+        e.one_step_rate_dps, e.one_step_angle_deg, e.horizon, e.horizon_rate_dps, e.horizon_angle_deg
+    )
+}
+
+pub(crate) fn run(
+    args: IdentifyArgs,
+    config: super::config::ConfigFile,
+    out: &mut dyn Write,
+) -> Result<(), Failure> {
+    let file = &config.identify;
+    let settings = identify_settings(&args, file)?;
+    let data = args
+        .data
+        .clone()
+        .or_else(|| file.data.clone())
+        .filter(|d| !d.is_empty())
+        .ok_or_else(|| CliError::Missing("--data (or identify.data in the config file)".to_owned()))?;
+    let out_dir = args
+        .out
+        .clone()
+        .or_else(|| file.out.clone())
+        .ok_or_else(|| CliError::Missing("--out (or identify.out in the config file)".to_owned()))?;
+    let datasets = data
+        .iter()
+        .map(|d| read_dataset(d))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(CliError::Identify)?;
+    let identified = identify(&datasets, &settings).map_err(CliError::Identify)?;
+    let paths = write_model(&out_dir, &identified).map_err(CliError::Identify)?;
+    let r = &identified.record;
+    let runs = r.runs.len();
+    let held = r.runs.iter().filter(|x| x.held_out).count();
+    writeln!(
+        out,
+        "identified `{}` on {} rows of {} runs ({} held out) in {:.1} s",
+        settings.formulation.name(),
+        r.training_rows,
+        runs - held,
+        held,
+        r.fit_time_s
+    )?;
+    writeln!(out, "{}", errors_line("held out", &r.held_out))?;
+    writeln!(out, "{}", errors_line("persistence, held out", &r.persistence))?;
+    writeln!(out, "{}", errors_line("training", &r.training))?;
+    for path in paths {
+        writeln!(out, "wrote {}", path.display())?;
+    }
+    Ok(())
+}
