@@ -7,6 +7,7 @@ mod learned {
     mod control;
     mod errors;
     mod features;
+    mod integrated;
     mod linear;
     mod narx;
 }

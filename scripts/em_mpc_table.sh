@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# The README's EM-MPC table: the default pipeline (collect, identify), the EM-MPC presets and
+# formulations, re-identification on closed-loop data, and the tuned PID baselines (tune-pid's
+# gains per condition), 3 seeds, noise on, mean |theta| over (5, 14] s.
+# Usage: scripts/em_mpc_table.sh [WORKDIR]   (builds the release binary first)
+set -euo pipefail
+W=${1:-target/em-mpc-table}
+cargo build --release -p inertial-platform --quiet
+B=target/release/inertial-platform
+mkdir -p "$W"
+gains() { case "$1" in
+  8:4.8) echo "--kp 4.362 --ki 0.0021 --kd 0.180" ;;
+  6:4.8) echo "--kp 4.757 --ki 0.0078 --kd 0.180" ;;
+  5:3.2) echo "--kp 4.000 --ki 0.0442 --kd 0.2546" ;;
+esac; }
+row() { # name condition args...
+  local name=$1 c=$2; shift 2
+  local a=${c%%:*} f=${c##*:} line="" 
+  for s in 1 2 3; do
+    line+=" $($B simulate --amplitude "$a" --frequency "$f" --seed "$s" $(gains "$c") "$@" --json | tail -1)"
+  done
+  python3 - "$name" "$c" $line <<'PY'
+import json, sys
+name, c, rows = sys.argv[1], sys.argv[2], [json.loads(x) for x in sys.argv[3:]]
+mean = lambda k: sum(r.get(k) or 0 for r in rows) / len(rows)
+extra = ""
+if "mpc_fraction" in rows[0]:
+    extra = f" | MPC {100*mean('mpc_fraction'):.0f} % | {mean('mpc_time_ms_mean'):.2f} ms | {sum(r['numerical_errors'] for r in rows)} num. err."
+print(f"| {name} | ({c.replace(':', ', ')}) | {mean('mean_abs_angle_deg'):.4f} | {mean('mean_abs_angle_gyro_deg'):.4f} | "
+      + " ".join(f"{r['mean_abs_angle_deg']:.4f}" for r in rows) + extra + " |")
+PY
+}
+[ -d "$W/pid" ] || $B collect --out "$W/pid" > /dev/null
+[ -d "$W/pid-8" ] || $B collect --conditions 8:4.8 --seeds 1,2,3,4,5,6 --duration 30 --out "$W/pid-8" > /dev/null
+for f in hybrid narx-trees paper; do
+  [ -d "$W/$f" ] || $B identify --data "$W/pid" --out "$W/$f" --formulation $f | tee "$W/$f.txt"
+done
+[ -d "$W/hybrid-8" ] || $B identify --data "$W/pid-8" --out "$W/hybrid-8" | tee "$W/hybrid-8.txt"
+echo "| controller | (A, f) | mean abs theta | gyro-integrated | per seed |"
+echo "|---|---|---|---|---|"
+for c in 8:4.8 6:4.8 5:3.2; do
+  row "PID, tune-pid's gains" $c --controller pid
+  row "EM-MPC tuned, hybrid" $c --controller em-mpc --model "$W/hybrid" --preset tuned
+done
+row "EM-MPC tuned, hybrid identified at (8, 4.8) alone" 5:3.2 --controller em-mpc --model "$W/hybrid-8" --preset tuned
+row "EM-MPC paper, hybrid" 8:4.8 --controller em-mpc --model "$W/hybrid" --preset paper
+row "EM-MPC paper, narx-trees" 8:4.8 --controller em-mpc --model "$W/narx-trees" --preset paper
+row "EM-MPC paper, formulation paper" 8:4.8 --controller em-mpc --model "$W/paper" --preset paper
+# Re-identification: closed-loop EM-MPC data with a small seeded excitation, then PID + MPC data.
+[ -d "$W/mpc" ] || $B collect --controller em-mpc --model "$W/hybrid" --kp 4.362 --ki 0.0021 --kd 0.180 \
+  --excitation-steps 1 --excitation-noise 0.5 --out "$W/mpc" > /dev/null
+[ -d "$W/reidentified" ] || $B identify --data "$W/pid,$W/mpc" --out "$W/reidentified" | tee "$W/reidentified.txt"
+for c in 8:4.8 6:4.8 5:3.2; do
+  row "EM-MPC tuned, re-identified hybrid" $c --controller em-mpc --model "$W/reidentified" --preset tuned
+done
