@@ -464,6 +464,14 @@ impl EmMpc {
         }
     }
 
+    /// Runs one optimisation on the current measured state and forecast, as
+    /// [`Controller::control`] does once the vibration estimate is locked, and returns the
+    /// PWM it would apply (before the rate limit); `None` if the optimiser gave no input. For
+    /// benchmarks and diagnostics: the controller's state does not advance.
+    pub fn plan(&mut self, k: usize) -> Option<f64> {
+        self.mpc_step(k)
+    }
+
     fn mpc_step(&mut self, k: usize) -> Option<f64> {
         let report = self.mpc.step(&self.state, &self.forecast);
         self.stats.mpc_time_s += report.elapsed.as_secs_f64();

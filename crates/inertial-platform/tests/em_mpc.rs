@@ -1,0 +1,325 @@
+//! The learned-model pipeline: identify -> model directory -> EM-MPC. A short run checks that the
+//! EM-MPC beats the tuned PID (so CI keeps the README's claim true), and each way a model
+//! directory or a dataset can be wrong gives a typed error naming the file and field.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use inertial_platform::control::{
+    EmMpc, EmMpcPreset, EmMpcSettings, Pid, PidGains, RunSettings, SafetyGuard, run_closed_loop,
+};
+use inertial_platform::experiments::{CollectSettings, Condition, Dataset, collect};
+use inertial_platform::identify::{
+    Formulation, IdentifyError, IdentifySettings, Identified, LoadedDataset, ModelExpectations,
+    TreeSettings, identify, read_dataset, read_model, write_model,
+};
+use inertial_platform::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
+use inertial_platform::report::csv::write_dataset;
+use inertial_platform::report::metadata::DatasetMetadata;
+
+/// `tune-pid`'s gains at (8 deg, 4.8 Hz) (README).
+const TUNED: PidGains = PidGains {
+    kp: 4.362,
+    ki: 0.0021,
+    kd: 0.180,
+};
+
+/// Three 14 s PID runs at (8, 4.8) with the default excitation.
+fn dataset() -> &'static Dataset {
+    static DATA: OnceLock<Dataset> = OnceLock::new();
+    DATA.get_or_init(|| {
+        let settings = CollectSettings {
+            conditions: vec![Condition::new(8.0, 4.8)],
+            seeds: vec![1, 2, 3],
+            ..CollectSettings::default()
+        };
+        collect(&settings, &|| {}).unwrap()
+    })
+}
+
+fn small_settings(formulation: Formulation) -> IdentifySettings {
+    IdentifySettings {
+        formulation,
+        trees: TreeSettings {
+            n_estimators: 8,
+            num_leaves: 31,
+            ..TreeSettings::paper()
+        },
+        ..IdentifySettings::default()
+    }
+}
+
+fn hybrid() -> &'static Identified {
+    static MODEL: OnceLock<Identified> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        identify(
+            &[LoadedDataset::from_dataset(dataset())],
+            &small_settings(Formulation::Hybrid),
+        )
+        .unwrap()
+    })
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("em_mpc_{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn mean_abs(controller: &mut dyn inertial_platform::control::Controller, seed: u64) -> f64 {
+    let condition = VibrationCondition::new(8.0, 4.8);
+    let mut plant = Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, seed).unwrap();
+    let settings = RunSettings {
+        duration_s: 9.0,
+        ..RunSettings::default()
+    };
+    let run = run_closed_loop(&mut plant, controller, &settings).unwrap();
+    run.metrics.mean_abs_angle_deg.unwrap()
+}
+
+#[test]
+fn the_em_mpc_beats_the_tuned_pid_on_a_short_run() {
+    let identified = hybrid();
+    assert!(
+        identified.record.held_out.horizon_angle_deg < 0.2 * identified.record.persistence.horizon_angle_deg,
+        "{:?}",
+        identified.record
+    );
+    let settings = EmMpcSettings {
+        samples: 50,
+        pid: TUNED,
+        seed: 4,
+        ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+    };
+    let mut mpc = SafetyGuard::new(EmMpc::new(identified.model.clone(), settings).unwrap());
+    let mpc_mean = mean_abs(&mut mpc, 4);
+    let pid_mean = mean_abs(&mut Pid::with_gains(TUNED).unwrap(), 4);
+    let stats = mpc.inner().stats();
+    assert!(stats.mpc_fraction() > 0.4, "{stats:?}");
+    assert_eq!(stats.numerical_errors, 0);
+    assert!(
+        mpc_mean < 0.2 * pid_mean,
+        "EM-MPC {mpc_mean} deg vs tuned PID {pid_mean} deg"
+    );
+}
+
+#[test]
+fn a_model_directory_round_trips() {
+    let dir = scratch("round_trip");
+    write_model(&dir, hybrid()).unwrap();
+    let loaded = read_model(&dir, ModelExpectations::default()).unwrap();
+    assert_eq!(loaded.formulation, Formulation::Hybrid);
+    // JSON keeps every setting; the errors within the text's last digit.
+    let (a, b) = (&loaded.record, &hybrid().record);
+    assert_eq!((&a.settings, &a.plant, &a.runs, a.training_rows), (&b.settings, &b.plant, &b.runs, b.training_rows));
+    assert!((a.held_out.horizon_angle_deg - b.held_out.horizon_angle_deg).abs() < 1e-12);
+    // The same predictions: the same one-step errors on the same data.
+    let series: Vec<_> = LoadedDataset::from_dataset(dataset())
+        .runs
+        .iter()
+        .map(|r| inertial_platform::identify::PlatformSeries::from_steps(&r.steps, Default::default()).unwrap())
+        .collect();
+    let recordings: Vec<_> = series.iter().map(|s| s.recording(Formulation::Hybrid)).collect();
+    assert_eq!(
+        loaded.model.rollout_errors(&recordings, 6).unwrap(),
+        hybrid().model.rollout_errors(&recordings, 6).unwrap()
+    );
+}
+
+fn written(name: &str) -> PathBuf {
+    let dir = scratch(name);
+    write_model(&dir, hybrid()).unwrap();
+    dir
+}
+
+fn edit_json(dir: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
+    let path = dir.join("model.json");
+    let mut value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    edit(&mut value);
+    std::fs::write(&path, value.to_string()).unwrap();
+}
+
+fn model_field(error: IdentifyError) -> String {
+    match error {
+        IdentifyError::Model { field, .. } => field,
+        other => panic!("expected a model-file error, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_missing_file_is_an_io_error_naming_it() {
+    let dir = written("missing");
+    std::fs::remove_file(dir.join("trees.txt")).unwrap();
+    match read_model(&dir, ModelExpectations::default()) {
+        Err(IdentifyError::Io { path, .. }) => assert!(path.ends_with("trees.txt")),
+        other => panic!("{other:?}"),
+    }
+    std::fs::remove_file(dir.join("model.json")).unwrap();
+    match read_model(&dir, ModelExpectations::default()) {
+        Err(IdentifyError::Io { path, .. }) => assert!(path.ends_with("model.json")),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_corrupted_trees_file_is_caught_by_its_hash() {
+    let dir = written("corrupted");
+    let path = dir.join("trees.txt");
+    let mut text = std::fs::read_to_string(&path).unwrap();
+    text = text.replacen("leaf_value=", "leaf_value=1", 1);
+    std::fs::write(&path, text).unwrap();
+    let e = read_model(&dir, ModelExpectations::default()).unwrap_err();
+    assert_eq!(model_field(e), "trees.sha256");
+}
+
+#[test]
+fn a_spec_or_feature_names_that_do_not_match_are_rejected() {
+    let dir = written("spec");
+    edit_json(&dir, |v| v["spec"]["dt"] = 0.01.into());
+    assert_eq!(model_field(read_model(&dir, ModelExpectations::default()).unwrap_err()), "spec");
+    let dir = written("names");
+    edit_json(&dir, |v| v["feature_names"][0] = "y(k)".into());
+    assert_eq!(
+        model_field(read_model(&dir, ModelExpectations::default()).unwrap_err()),
+        "feature_names"
+    );
+    let dir = written("linear");
+    edit_json(&dir, |v| {
+        v["linear"]["coefficients"].as_array_mut().unwrap().pop();
+    });
+    assert!(
+        model_field(read_model(&dir, ModelExpectations::default()).unwrap_err()).starts_with("linear")
+    );
+    let dir = written("unknown");
+    edit_json(&dir, |v| v["extra"] = 1.into());
+    let e = read_model(&dir, ModelExpectations::default()).unwrap_err();
+    assert!(e.to_string().contains("unknown field"), "{e}");
+}
+
+#[test]
+fn another_formulation_or_plant_is_rejected() {
+    let dir = written("expectations");
+    match read_model(
+        &dir,
+        ModelExpectations {
+            formulation: Some(Formulation::Paper),
+            plant: None,
+        },
+    ) {
+        Err(IdentifyError::FormulationMismatch { expected, found, .. }) => {
+            assert_eq!((expected, found), ("paper", "hybrid"));
+        }
+        other => panic!("{other:?}"),
+    }
+    let lighter = PlantParams {
+        inertia: 0.5 * PlantParams::default().inertia,
+        ..PlantParams::default()
+    };
+    match read_model(
+        &dir,
+        ModelExpectations {
+            formulation: None,
+            plant: Some(&lighter),
+        },
+    ) {
+        Err(IdentifyError::PlantMismatch { field, .. }) => assert_eq!(field, "inertia"),
+        other => panic!("{other:?}"),
+    }
+    let e = read_model(
+        &dir,
+        ModelExpectations {
+            formulation: Some(Formulation::Hybrid),
+            plant: Some(&PlantParams::default()),
+        },
+    );
+    assert!(e.is_ok());
+}
+
+fn write_dataset_dir(name: &str) -> PathBuf {
+    let dir = scratch(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = dataset();
+    let mut csv = Vec::new();
+    write_dataset(&mut csv, data).unwrap();
+    std::fs::write(dir.join("dataset.csv"), csv).unwrap();
+    let metadata = DatasetMetadata::new(data, "dataset.csv");
+    std::fs::write(dir.join("metadata.json"), metadata.to_json()).unwrap();
+    dir
+}
+
+#[test]
+fn a_dataset_reads_back_with_hashes_and_bad_rows_name_their_line() {
+    let dir = write_dataset_dir("dataset");
+    let loaded = read_dataset(&dir).unwrap();
+    assert_eq!(loaded.runs, LoadedDataset::from_dataset(dataset()).runs);
+    assert_eq!(loaded.files.len(), 2);
+    assert!(loaded.files.iter().all(|f| f.sha256.len() == 64));
+    let path = dir.join("dataset.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    let broken = lines[5].replacen(',', ",NaN,", 1);
+    lines[5] = &broken;
+    std::fs::write(&path, lines.join("\n")).unwrap();
+    match read_dataset(&dir) {
+        Err(IdentifyError::Csv { line, .. }) => assert_eq!(line, 6),
+        other => panic!("{other:?}"),
+    }
+    let dir = write_dataset_dir("dataset_short");
+    let path = dir.join("dataset.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let short: Vec<&str> = text.lines().take(100).collect();
+    std::fs::write(&path, short.join("\n")).unwrap();
+    assert!(matches!(read_dataset(&dir), Err(IdentifyError::Csv { .. })));
+}
+
+#[test]
+fn invalid_identify_settings_name_the_field() {
+    let mut s = IdentifySettings::default();
+    s.horizon = 0;
+    assert!(matches!(s.validate(), Err(IdentifyError::InvalidSetting { field: "horizon", .. })));
+    let mut s = IdentifySettings::default();
+    s.friction_scales_dps = vec![0.0];
+    assert!(matches!(
+        s.validate(),
+        Err(IdentifyError::InvalidSetting { field: "friction_scales_dps", .. })
+    ));
+    let all_held = IdentifySettings {
+        held_out_per_condition: 3,
+        ..small_settings(Formulation::Hybrid)
+    };
+    assert!(matches!(
+        identify(&[LoadedDataset::from_dataset(dataset())], &all_held),
+        Err(IdentifyError::Data(_))
+    ));
+}
+
+#[test]
+fn every_formulation_fits_and_drives_the_plant_safely() {
+    for formulation in [Formulation::Paper, Formulation::NarxTrees] {
+        let identified =
+            identify(&[LoadedDataset::from_dataset(dataset())], &small_settings(formulation)).unwrap();
+        let dir = scratch(formulation.name());
+        write_model(&dir, &identified).unwrap();
+        let loaded = read_model(&dir, ModelExpectations::default()).unwrap();
+        let settings = EmMpcSettings {
+            pid: TUNED,
+            ..EmMpcSettings::preset(EmMpcPreset::Paper)
+        };
+        let mut mpc = SafetyGuard::new(EmMpc::new(loaded.model, settings).unwrap());
+        let condition = VibrationCondition::new(8.0, 4.8);
+        let mut plant =
+            Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, 2).unwrap();
+        let run = run_closed_loop(
+            &mut plant,
+            &mut mpc,
+            &RunSettings {
+                duration_s: 6.0,
+                ..RunSettings::default()
+            },
+        )
+        .unwrap();
+        assert!(run.trajectory.iter().all(|r| (40.0..=60.0).contains(&r.u)));
+        assert!(mpc.inner().stats().mpc_steps > 0, "{formulation:?}");
+    }
+}
