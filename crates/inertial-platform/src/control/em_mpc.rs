@@ -475,7 +475,7 @@ impl EmMpc {
     fn mpc_step(&mut self, k: usize) -> Option<f64> {
         let report = self.mpc.step(&self.state, &self.forecast);
         self.stats.mpc_time_s += report.elapsed.as_secs_f64();
-        match report.status {
+        match report.outcome.status {
             Status::NumericalError => self.stats.numerical_errors += 1,
             Status::InvalidInput => self.stats.invalid_steps += 1,
             _ => {}
