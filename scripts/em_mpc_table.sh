@@ -53,3 +53,8 @@ row "EM-MPC paper, formulation paper" 8:4.8 --controller em-mpc --model "$W/pape
 for c in 8:4.8 6:4.8 5:3.2; do
   row "EM-MPC tuned, re-identified hybrid" $c --controller em-mpc --model "$W/reidentified" --preset tuned
 done
+# The same re-identification with data at (8, 4.8) alone, scored at (5, 3.2).
+[ -d "$W/mpc-8" ] || $B collect --controller em-mpc --model "$W/hybrid-8" --kp 4.362 --ki 0.0021 --kd 0.180 \
+  --conditions 8:4.8 --seeds 1,2,3,4,5,6 --duration 30 --excitation-steps 1 --excitation-noise 0.5 --out "$W/mpc-8" > /dev/null
+[ -d "$W/reidentified-8" ] || $B identify --data "$W/pid-8,$W/mpc-8" --out "$W/reidentified-8" | tee "$W/reidentified-8.txt"
+row "EM-MPC tuned, re-identified at (8, 4.8) alone" 5:3.2 --controller em-mpc --model "$W/reidentified-8" --preset tuned

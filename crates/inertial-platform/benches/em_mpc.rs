@@ -4,6 +4,9 @@
 //!
 //! `cargo bench -p inertial-platform --bench em_mpc`
 
+// `criterion_group!` generates an undocumented public function.
+#![allow(missing_docs)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use inertial_platform::control::{
     Controller, EmMpc, EmMpcPreset, EmMpcSettings, PidGains, RunSettings, run_closed_loop,
@@ -17,7 +20,9 @@ fn warmed(formulation: Formulation, preset: EmMpcPreset, data: &LoadedDataset) -
         formulation,
         ..IdentifySettings::default()
     };
-    let model = identify(std::slice::from_ref(data), &settings).unwrap().model;
+    let model = identify(std::slice::from_ref(data), &settings)
+        .unwrap()
+        .model;
     let mut mpc = EmMpc::new(
         model,
         EmMpcSettings {
@@ -56,8 +61,16 @@ fn bench(c: &mut Criterion) {
     let data = LoadedDataset::from_dataset(&collect(&settings, &|| {}).unwrap());
     let mut group = c.benchmark_group("em_mpc_step");
     for (name, formulation, preset) in [
-        ("paper_preset_narx_trees_64", Formulation::NarxTrees, EmMpcPreset::Paper),
-        ("tuned_preset_hybrid", Formulation::Hybrid, EmMpcPreset::Tuned),
+        (
+            "paper_preset_narx_trees_64",
+            Formulation::NarxTrees,
+            EmMpcPreset::Paper,
+        ),
+        (
+            "tuned_preset_hybrid",
+            Formulation::Hybrid,
+            EmMpcPreset::Tuned,
+        ),
     ] {
         let mut mpc = warmed(formulation, preset, &data);
         group.bench_function(name, |b| b.iter(|| mpc.plan(700)));

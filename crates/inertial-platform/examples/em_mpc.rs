@@ -18,7 +18,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some("paper") => EmMpcPreset::Paper,
         _ => EmMpcPreset::Tuned,
     };
-    let number = |i: usize, default: f64| args.get(i).and_then(|a| a.parse().ok()).unwrap_or(default);
+    let number =
+        |i: usize, default: f64| args.get(i).and_then(|a| a.parse().ok()).unwrap_or(default);
     let condition = VibrationCondition::new(number(1, 8.0), number(2, 4.8));
     let gains = PidGains {
         kp: number(3, PidGains::default().kp),
@@ -29,7 +30,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let started = std::time::Instant::now();
     let dataset = collect(&CollectSettings::default(), &|| {})?;
     let dataset = LoadedDataset::from_dataset(&dataset);
-    println!("collected {} runs ({:.1} s)", dataset.runs.len(), started.elapsed().as_secs_f64());
+    println!(
+        "collected {} runs ({:.1} s)",
+        dataset.runs.len(),
+        started.elapsed().as_secs_f64()
+    );
     let identified = identify(&[dataset], &IdentifySettings::default())?;
     let e = identified.record.held_out;
     println!(

@@ -10,7 +10,7 @@ use inertial_platform::control::{
 };
 use inertial_platform::experiments::{CollectSettings, Condition, Dataset, collect};
 use inertial_platform::identify::{
-    Formulation, IdentifyError, IdentifySettings, Identified, LoadedDataset, ModelExpectations,
+    Formulation, Identified, IdentifyError, IdentifySettings, LoadedDataset, ModelExpectations,
     TreeSettings, identify, read_dataset, read_model, write_model,
 };
 use inertial_platform::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
@@ -68,7 +68,8 @@ fn scratch(name: &str) -> PathBuf {
 
 fn mean_abs(controller: &mut dyn inertial_platform::control::Controller, seed: u64) -> f64 {
     let condition = VibrationCondition::new(8.0, 4.8);
-    let mut plant = Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, seed).unwrap();
+    let mut plant =
+        Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, seed).unwrap();
     let settings = RunSettings {
         duration_s: 9.0,
         ..RunSettings::default()
@@ -81,7 +82,8 @@ fn mean_abs(controller: &mut dyn inertial_platform::control::Controller, seed: u
 fn the_em_mpc_beats_the_tuned_pid_on_a_short_run() {
     let identified = hybrid();
     assert!(
-        identified.record.held_out.horizon_angle_deg < 0.2 * identified.record.persistence.horizon_angle_deg,
+        identified.record.held_out.horizon_angle_deg
+            < 0.2 * identified.record.persistence.horizon_angle_deg,
         "{:?}",
         identified.record
     );
@@ -111,15 +113,24 @@ fn a_model_directory_round_trips() {
     assert_eq!(loaded.formulation, Formulation::Hybrid);
     // JSON keeps every setting; the errors within the text's last digit.
     let (a, b) = (&loaded.record, &hybrid().record);
-    assert_eq!((&a.settings, &a.plant, &a.runs, a.training_rows), (&b.settings, &b.plant, &b.runs, b.training_rows));
+    assert_eq!(
+        (&a.settings, &a.plant, &a.runs, a.training_rows),
+        (&b.settings, &b.plant, &b.runs, b.training_rows)
+    );
     assert!((a.held_out.horizon_angle_deg - b.held_out.horizon_angle_deg).abs() < 1e-12);
     // The same predictions: the same one-step errors on the same data.
     let series: Vec<_> = LoadedDataset::from_dataset(dataset())
         .runs
         .iter()
-        .map(|r| inertial_platform::identify::PlatformSeries::from_steps(&r.steps, Default::default()).unwrap())
+        .map(|r| {
+            inertial_platform::identify::PlatformSeries::from_steps(&r.steps, Default::default())
+                .unwrap()
+        })
         .collect();
-    let recordings: Vec<_> = series.iter().map(|s| s.recording(Formulation::Hybrid)).collect();
+    let recordings: Vec<_> = series
+        .iter()
+        .map(|s| s.recording(Formulation::Hybrid))
+        .collect();
     assert_eq!(
         loaded.model.rollout_errors(&recordings, 6).unwrap(),
         hybrid().model.rollout_errors(&recordings, 6).unwrap()
@@ -177,7 +188,10 @@ fn a_corrupted_trees_file_is_caught_by_its_hash() {
 fn a_spec_or_feature_names_that_do_not_match_are_rejected() {
     let dir = written("spec");
     edit_json(&dir, |v| v["spec"]["dt"] = 0.01.into());
-    assert_eq!(model_field(read_model(&dir, ModelExpectations::default()).unwrap_err()), "spec");
+    assert_eq!(
+        model_field(read_model(&dir, ModelExpectations::default()).unwrap_err()),
+        "spec"
+    );
     let dir = written("names");
     edit_json(&dir, |v| v["feature_names"][0] = "y(k)".into());
     assert_eq!(
@@ -189,7 +203,8 @@ fn a_spec_or_feature_names_that_do_not_match_are_rejected() {
         v["linear"]["coefficients"].as_array_mut().unwrap().pop();
     });
     assert!(
-        model_field(read_model(&dir, ModelExpectations::default()).unwrap_err()).starts_with("linear")
+        model_field(read_model(&dir, ModelExpectations::default()).unwrap_err())
+            .starts_with("linear")
     );
     let dir = written("unknown");
     edit_json(&dir, |v| v["extra"] = 1.into());
@@ -207,7 +222,9 @@ fn another_formulation_or_plant_is_rejected() {
             plant: None,
         },
     ) {
-        Err(IdentifyError::FormulationMismatch { expected, found, .. }) => {
+        Err(IdentifyError::FormulationMismatch {
+            expected, found, ..
+        }) => {
             assert_eq!((expected, found), ("paper", "hybrid"));
         }
         other => panic!("{other:?}"),
@@ -275,14 +292,27 @@ fn a_dataset_reads_back_with_hashes_and_bad_rows_name_their_line() {
 
 #[test]
 fn invalid_identify_settings_name_the_field() {
-    let mut s = IdentifySettings::default();
-    s.horizon = 0;
-    assert!(matches!(s.validate(), Err(IdentifyError::InvalidSetting { field: "horizon", .. })));
-    let mut s = IdentifySettings::default();
-    s.friction_scales_dps = vec![0.0];
+    let s = IdentifySettings {
+        horizon: 0,
+        ..IdentifySettings::default()
+    };
     assert!(matches!(
         s.validate(),
-        Err(IdentifyError::InvalidSetting { field: "friction_scales_dps", .. })
+        Err(IdentifyError::InvalidSetting {
+            field: "horizon",
+            ..
+        })
+    ));
+    let s = IdentifySettings {
+        friction_scales_dps: vec![0.0],
+        ..IdentifySettings::default()
+    };
+    assert!(matches!(
+        s.validate(),
+        Err(IdentifyError::InvalidSetting {
+            field: "friction_scales_dps",
+            ..
+        })
     ));
     let all_held = IdentifySettings {
         held_out_per_condition: 3,
@@ -297,8 +327,11 @@ fn invalid_identify_settings_name_the_field() {
 #[test]
 fn every_formulation_fits_and_drives_the_plant_safely() {
     for formulation in [Formulation::Paper, Formulation::NarxTrees] {
-        let identified =
-            identify(&[LoadedDataset::from_dataset(dataset())], &small_settings(formulation)).unwrap();
+        let identified = identify(
+            &[LoadedDataset::from_dataset(dataset())],
+            &small_settings(formulation),
+        )
+        .unwrap();
         let dir = scratch(formulation.name());
         write_model(&dir, &identified).unwrap();
         let loaded = read_model(&dir, ModelExpectations::default()).unwrap();
@@ -321,5 +354,39 @@ fn every_formulation_fits_and_drives_the_plant_safely() {
         .unwrap();
         assert!(run.trajectory.iter().all(|r| (40.0..=60.0).contains(&r.u)));
         assert!(mpc.inner().stats().mpc_steps > 0, "{formulation:?}");
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(12))]
+
+    /// Whatever the readings (huge, NaN, infinite), the EM-MPC commands a finite PWM in
+    /// [40, 60], before any guard.
+    #[test]
+    fn the_em_mpc_never_commands_an_unsafe_pwm(
+        readings in proptest::collection::vec(
+            (proptest::prop_oneof![-500.0..500.0f64, proptest::strategy::Just(f64::NAN), proptest::strategy::Just(f64::INFINITY), -1e9..1e9f64],
+             proptest::prop_oneof![-500.0..500.0f64, proptest::strategy::Just(f64::NAN), -50.0..50.0f64]),
+            1..60),
+        warm in 100usize..400,
+    ) {
+        use inertial_platform::control::Controller;
+        use inertial_platform::plant::GyroReadings;
+        let settings = EmMpcSettings { samples: 16, iterations: 2, warmup_steps: 1, ..EmMpcSettings::default() };
+        let mut mpc = EmMpc::new(hybrid().model.clone(), settings).unwrap();
+        mpc.reset();
+        let first = mpc.first_command().pwm;
+        proptest::prop_assert!((40.0..=60.0).contains(&first));
+        // A plausible vibrating base first, so the estimate may lock and the MPC decide.
+        for k in 1..warm {
+            let t = k as f64 * 0.02;
+            let b = 241.0 * (2.0 * std::f64::consts::PI * 4.8 * t).cos();
+            let out = mpc.control(GyroReadings { y_p: 0.3, y_b: -b }, k);
+            proptest::prop_assert!(out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm));
+        }
+        for (i, &(y_p, y_b)) in readings.iter().enumerate() {
+            let out = mpc.control(GyroReadings { y_p, y_b }, warm + i);
+            proptest::prop_assert!(out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm), "{out:?}");
+        }
     }
 }

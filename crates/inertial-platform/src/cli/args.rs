@@ -21,9 +21,10 @@ use crate::experiments::{Condition, ControllerKind};
 #[derive(Debug, Clone, Parser)]
 #[command(name = "inertial-platform", version, about, long_about = None)]
 pub struct Cli {
-    /// TOML config file: threads = N at the top; sections [simulate], [collect], [tune-pid]
-    /// take the options of those commands (same names, e.g. amplitude = 6; from-metadata only
-    /// on the command line), [plant] sets the plant parameters of every command (e.g.
+    /// TOML config file: threads = N at the top; sections [simulate], [collect], [tune-pid],
+    /// [identify] take the options of those commands (same names, e.g. amplitude = 6;
+    /// from-metadata only on the command line), [em-mpc] the EM-MPC options of simulate and
+    /// collect (e.g. mpc-samples = 400), [plant] sets the plant parameters of every command (e.g.
     /// inertia = 1.5e-3; [plant.gyro] for the gyros). Options given on the command line
     /// override the file; unknown keys are an error.
     #[arg(long, global = true, value_name = "FILE")]

@@ -47,7 +47,7 @@ pub enum BoundsArg {
 #[derive(Debug, Clone, Default, Args, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct EmMpcArgs {
-    /// Model directory written by `identify` (required with --controller em-mpc).
+    /// Model directory written by identify (required with --controller em-mpc).
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
     /// EM-MPC settings preset [default: tuned].
@@ -107,9 +107,23 @@ impl EmMpcArgs {
             ($($f:ident),*) => { Self { $($f: self.$f.clone().or_else(|| file.$f.clone())),* } };
         }
         pick!(
-            model, preset, mpc_horizon, mpc_iterations, mpc_samples, mpc_alpha, mpc_phi, mpc_q,
-            mpc_p_level, mpc_p_change, mpc_initial_mean, mpc_variance, mpc_rate_limit,
-            mpc_bounds, mpc_keep_covariance, mpc_dual_step, mpc_warmup
+            model,
+            preset,
+            mpc_horizon,
+            mpc_iterations,
+            mpc_samples,
+            mpc_alpha,
+            mpc_phi,
+            mpc_q,
+            mpc_p_level,
+            mpc_p_change,
+            mpc_initial_mean,
+            mpc_variance,
+            mpc_rate_limit,
+            mpc_bounds,
+            mpc_keep_covariance,
+            mpc_dual_step,
+            mpc_warmup
         )
     }
 
@@ -153,10 +167,11 @@ impl EmMpcArgs {
     /// # Errors
     /// [`CliError::Missing`] without `--model`, [`CliError::Identify`] for a bad model.
     pub fn model(&self, plant: &PlantParams) -> Result<PlatformModel, CliError> {
-        let dir = self
-            .model
-            .as_ref()
-            .ok_or_else(|| CliError::Missing("--model (or em-mpc.model in the config file) for --controller em-mpc".to_owned()))?;
+        let dir = self.model.as_ref().ok_or_else(|| {
+            CliError::Missing(
+                "--model (or em-mpc.model in the config file) for --controller em-mpc".to_owned(),
+            )
+        })?;
         let loaded = read_model(
             dir,
             ModelExpectations {

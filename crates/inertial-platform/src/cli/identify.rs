@@ -39,7 +39,7 @@ impl From<FormulationArg> for Formulation {
 #[derive(Debug, Clone, Default, Args, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct IdentifyArgs {
-    /// Dataset directories written by `collect`, comma-separated (required here or in the
+    /// Dataset directories written by collect, comma-separated (required here or in the
     /// config).
     #[arg(long, value_name = "DIR[,DIR...]", value_delimiter = ',')]
     pub data: Option<Vec<PathBuf>>,
@@ -76,7 +76,10 @@ pub struct IdentifyArgs {
 ///
 /// # Errors
 /// [`CliError::InvalidValue`] naming the option of an invalid setting.
-pub fn identify_settings(args: &IdentifyArgs, file: &IdentifyArgs) -> Result<IdentifySettings, CliError> {
+pub fn identify_settings(
+    args: &IdentifyArgs,
+    file: &IdentifyArgs,
+) -> Result<IdentifySettings, CliError> {
     let mut s = IdentifySettings::default();
     if let Some(f) = args.formulation.or(file.formulation) {
         s.formulation = f.into();
@@ -124,7 +127,11 @@ pub fn identify_settings(args: &IdentifyArgs, file: &IdentifyArgs) -> Result<Ide
 fn errors_line(name: &str, e: &PredictionErrors) -> String {
     format!(
         "  {name:<22} 1-step {:>8.4} deg/s {:>9.5} deg   {}-step {:>8.4} deg/s {:>9.5} deg",
-        e.one_step_rate_dps, e.one_step_angle_deg, e.horizon, e.horizon_rate_dps, e.horizon_angle_deg
+        e.one_step_rate_dps,
+        e.one_step_angle_deg,
+        e.horizon,
+        e.horizon_rate_dps,
+        e.horizon_angle_deg
     )
 }
 
@@ -140,12 +147,16 @@ pub(crate) fn run(
         .clone()
         .or_else(|| file.data.clone())
         .filter(|d| !d.is_empty())
-        .ok_or_else(|| CliError::Missing("--data (or identify.data in the config file)".to_owned()))?;
+        .ok_or_else(|| {
+            CliError::Missing("--data (or identify.data in the config file)".to_owned())
+        })?;
     let out_dir = args
         .out
         .clone()
         .or_else(|| file.out.clone())
-        .ok_or_else(|| CliError::Missing("--out (or identify.out in the config file)".to_owned()))?;
+        .ok_or_else(|| {
+            CliError::Missing("--out (or identify.out in the config file)".to_owned())
+        })?;
     let datasets = data
         .iter()
         .map(|d| read_dataset(d))
@@ -166,7 +177,11 @@ pub(crate) fn run(
         r.fit_time_s
     )?;
     writeln!(out, "{}", errors_line("held out", &r.held_out))?;
-    writeln!(out, "{}", errors_line("persistence, held out", &r.persistence))?;
+    writeln!(
+        out,
+        "{}",
+        errors_line("persistence, held out", &r.persistence)
+    )?;
     writeln!(out, "{}", errors_line("training", &r.training))?;
     for path in paths {
         writeln!(out, "wrote {}", path.display())?;

@@ -8,10 +8,10 @@ use serde::Deserialize;
 
 use super::args::{ControllerArg, Switch};
 use super::config::ConfigFile;
+use super::em_mpc::em_mpc_error;
 use super::{
     CliError, Failure, TRAJECTORY_STEM, controller_of, metric_window_of, noise_of, prepare_out,
 };
-use super::em_mpc::em_mpc_error;
 use crate::control::{EmMpc, EmMpcStats, RunSettings, SafetyGuard};
 use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
@@ -133,9 +133,7 @@ pub(crate) fn run(
             )?;
         }
         let summary_temp = dir
-            .write_temp("summary.json", |w| {
-                writeln!(w, "{json_line}")
-            })
+            .write_temp("summary.json", |w| writeln!(w, "{json_line}"))
             .inspect_err(|_| staged.discard())?;
         staged.push(summary_temp, "summary.json");
         for path in dir.commit_all(staged)? {

@@ -10,15 +10,16 @@
 
 use sampo_core::learned::IntegratedState;
 use sampo_core::{
-    BoxRate, ControllerSettings, Cost, CovarianceReset, DualSettings, Forecast,
-    FullGaussian, GaussianSettings, InputBounds, McEmSettings, Problem, RecedingHorizon,
-    SafetyNet, SigmoidRankElites, Status, StepSchedule,
+    BoxRate, ControllerSettings, Cost, CovarianceReset, DualSettings, Forecast, FullGaussian,
+    GaussianSettings, InputBounds, McEmSettings, Problem, RecedingHorizon, SafetyNet,
+    SigmoidRankElites, Status, StepSchedule,
 };
 use serde::{Deserialize, Serialize};
 
 use super::{ControlOutput, Controller, Fault, Pid, PidGains};
 use crate::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
 use crate::identify::PlatformModel;
+use crate::identify::features::tracked;
 use crate::plant::{CONTROL_STEP_S, GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 use crate::vibration::{VibrationEstimate, VibrationEstimator, VibrationSettings, VibrationStatus};
 
@@ -435,18 +436,8 @@ impl EmMpc {
     }
 
     /// Advances the measured model state with the readings' rates and angles.
-    fn observe(&mut self, platform: GyroEstimate, base: GyroEstimate) {
-        let (
-            GyroEstimate::Tracking {
-                rate_dps,
-                angle_deg,
-            },
-            GyroEstimate::Tracking {
-                rate_dps: base_rate,
-                angle_deg: base_angle,
-            },
-        ) = (platform, base)
-        else {
+    fn observe(&mut self, estimates: (GyroEstimate, GyroEstimate)) {
+        let Some([rate_dps, angle_deg, base_rate, base_angle]) = tracked(estimates) else {
             return;
         };
         let n_e = self.num_exogenous();
@@ -498,9 +489,9 @@ impl Controller for EmMpc {
         self.angles.reset();
         self.vibration.clear();
         let n_e = self.num_exogenous();
-        if let Ok(state) =
-            self.model()
-                .constant_state(0.0, &[PWM_NEUTRAL], &vec![0.0; n_e], 0.0)
+        if let Ok(state) = self
+            .model()
+            .constant_state(0.0, &[PWM_NEUTRAL], &vec![0.0; n_e], 0.0)
         {
             self.state = state;
         }
@@ -526,8 +517,8 @@ impl Controller for EmMpc {
         // The PID runs every step so that a handover back continues from a consistent state.
         let pid = self.pid.control(readings, k);
         self.vibration.push(readings.base_rate());
-        let (platform, base) = self.angles.update(readings);
-        self.observe(platform, base);
+        let estimates = self.angles.update(readings);
+        self.observe(estimates);
         let estimate = if self.tracked >= self.settings.warmup_steps {
             self.vibration
                 .estimate()
@@ -574,16 +565,22 @@ mod tests {
     fn presets_are_valid_and_the_paper_preset_has_the_papers_values() {
         let paper = EmMpcSettings::preset(EmMpcPreset::Paper);
         paper.validate().unwrap();
-        EmMpcSettings::preset(EmMpcPreset::Tuned).validate().unwrap();
+        EmMpcSettings::preset(EmMpcPreset::Tuned)
+            .validate()
+            .unwrap();
         assert_eq!((paper.horizon, paper.iterations, paper.samples), (6, 5, 50));
-        assert_eq!((paper.alpha, paper.phi, paper.q, paper.p_level), (0.4, 0.02, 10.0, 0.2));
+        assert_eq!(
+            (paper.alpha, paper.phi, paper.q, paper.p_level),
+            (0.4, 0.02, 10.0, 0.2)
+        );
         assert_eq!((paper.initial_mean, paper.initial_variance), (50.0, 50.0));
         assert_eq!(paper.bounds, BoundHandling::Dual);
     }
 
     #[test]
     fn invalid_settings_name_their_field() {
-        let cases: [(fn(&mut EmMpcSettings), &str); 5] = [
+        type Change = fn(&mut EmMpcSettings);
+        let cases: [(Change, &str); 5] = [
             (|s| s.samples = 1, "em_mpc.samples"),
             (|s| s.alpha = 0.0, "em_mpc.alpha"),
             (|s| s.q = f64::NAN, "em_mpc.q"),

@@ -133,8 +133,8 @@ pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
         line,
         message,
     };
-    let text = std::str::from_utf8(&data_bytes)
-        .map_err(|e| csv_error(0, format!("not UTF-8: {e}")))?;
+    let text =
+        std::str::from_utf8(&data_bytes).map_err(|e| csv_error(0, format!("not UTF-8: {e}")))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
     if header != DATASET_HEADER {
@@ -184,10 +184,7 @@ pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
     if rows.len() != expected {
         return Err(csv_error(
             rows.len() + 1,
-            format!(
-                "{} data rows, the metadata lists {expected}",
-                rows.len()
-            ),
+            format!("{} data rows, the metadata lists {expected}", rows.len()),
         ));
     }
     let mut runs = Vec::with_capacity(metadata.runs.len());
@@ -198,7 +195,10 @@ pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
         if let Some((i, (k, _))) = slice.iter().enumerate().find(|(i, (k, _))| k != i) {
             return Err(csv_error(
                 run.first_row + i + 2,
-                format!("step index k = {k}, expected {i} (run of seed {})", run.seed),
+                format!(
+                    "step index k = {k}, expected {i} (run of seed {})",
+                    run.seed
+                ),
             ));
         }
         runs.push(RecordedRun {

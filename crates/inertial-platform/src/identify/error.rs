@@ -43,7 +43,9 @@ pub enum IdentifyError {
         message: String,
     },
     /// The model was made for another plant than the one it is used with.
-    #[error("`{path}`: the model was identified on another plant: `plant.{field}` is {stored}, expected {expected}")]
+    #[error(
+        "`{path}`: the model was identified on another plant: `plant.{field}` is {stored}, expected {expected}"
+    )]
     PlantMismatch {
         /// The model's metadata file.
         path: PathBuf,

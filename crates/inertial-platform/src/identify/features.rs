@@ -20,7 +20,9 @@ use crate::plant::{CONTROL_STEP_S, GyroReadings, PWM_NEUTRAL};
 use super::data::RecordedStep;
 
 /// How the platform's dynamics are modelled.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Formulation {
     /// The paper's: `v(k+1) = f(v(k), u(k))` by boosted trees with the paper's settings (the
@@ -85,9 +87,31 @@ pub fn narx_spec() -> IntegratedSpec {
             DerivedFeature::new("rel(k)", Operand::Integral, Some(feature("a(k)"))),
             DerivedFeature::new("w(k)", feature("v(k)"), Some(feature("b(k)"))),
             DerivedFeature::new("w(k+1)", feature("v(k)"), Some(feature("b(k+1)"))),
-            DerivedFeature::new("du(k)", feature("u(k)"), Some(Operand::Constant(PWM_NEUTRAL))),
+            DerivedFeature::new(
+                "du(k)",
+                feature("u(k)"),
+                Some(Operand::Constant(PWM_NEUTRAL)),
+            ),
         ],
         dt: CONTROL_STEP_S,
+    }
+}
+
+/// `[v, theta, b, a]` once both gyros are tracked: the platform rate and angle, the base rate
+/// and angle (what the model's state and forecast rows are made of).
+pub(crate) fn tracked((platform, base): (GyroEstimate, GyroEstimate)) -> Option<[f64; 4]> {
+    match (platform, base) {
+        (
+            GyroEstimate::Tracking {
+                rate_dps,
+                angle_deg,
+            },
+            GyroEstimate::Tracking {
+                rate_dps: base_rate,
+                angle_deg: base_angle,
+            },
+        ) => Some([rate_dps, angle_deg, base_rate, base_angle]),
+        _ => None,
     }
 }
 
@@ -110,8 +134,12 @@ impl PlatformSeries {
     ///
     /// # Errors
     /// Invalid gyro settings, or a run too short to leave any tracked step.
-    pub fn from_steps(steps: &[RecordedStep], gyro: GyroIntegratorSettings) -> IdentifyResult<Self> {
-        let mut angles = IntegratedAngles::new(gyro).map_err(|e| IdentifyError::Platform(Box::new(e)))?;
+    pub fn from_steps(
+        steps: &[RecordedStep],
+        gyro: GyroIntegratorSettings,
+    ) -> IdentifyResult<Self> {
+        let mut angles =
+            IntegratedAngles::new(gyro).map_err(|e| IdentifyError::Platform(Box::new(e)))?;
         let mut series = Self {
             rate: Vec::with_capacity(steps.len()),
             angle: Vec::with_capacity(steps.len()),
@@ -125,19 +153,9 @@ impl PlatformSeries {
                 y_b: step.y_b,
             });
             let Some(next) = steps.get(n + 1) else { break };
-            if let (
-                GyroEstimate::Tracking {
-                    rate_dps,
-                    angle_deg,
-                },
-                GyroEstimate::Tracking {
-                    rate_dps: base_rate,
-                    angle_deg: base_angle,
-                },
-            ) = estimate
-            {
-                series.rate.push(rate_dps);
-                series.angle.push(angle_deg);
+            if let Some([rate, angle, base_rate, base_angle]) = tracked(estimate) {
+                series.rate.push(rate);
+                series.angle.push(angle);
                 series.pwm.push(next.pwm);
                 series.exogenous.extend_from_slice(&[base_rate, base_angle]);
             }

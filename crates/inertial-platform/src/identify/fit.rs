@@ -1,8 +1,6 @@
 //! Fitting a platform model from recorded runs: [`IdentifySettings`] and [`identify`].
 
-use sampo_core::learned::{
-    FeatureMatrix, LinearParams, NonlinearFeature, Residual, RolloutErrors,
-};
+use sampo_core::learned::{FeatureMatrix, LinearParams, NonlinearFeature, Residual, RolloutErrors};
 use sampo_trees::compiled::CompileSettings;
 use sampo_trees::regressor::CompiledRegressor;
 use sampo_trees::train::GbdtParams;
@@ -323,7 +321,10 @@ fn fit_regressor(
 ///
 /// # Errors
 /// Invalid settings, datasets of different plants, too little data, or a failed fit.
-pub fn identify(datasets: &[LoadedDataset], settings: &IdentifySettings) -> IdentifyResult<Identified> {
+pub fn identify(
+    datasets: &[LoadedDataset],
+    settings: &IdentifySettings,
+) -> IdentifyResult<Identified> {
     settings.validate()?;
     let Some(first) = datasets.first() else {
         return Err(IdentifyError::Data("no dataset given".to_owned()));
@@ -416,7 +417,8 @@ fn split(runs: &[RecordedRun], held_out: usize) -> Vec<(&RecordedRun, bool)> {
     }
     let mut out = Vec::with_capacity(runs.len());
     for condition in conditions {
-        let mut group: Vec<&RecordedRun> = runs.iter().filter(|r| r.condition == condition).collect();
+        let mut group: Vec<&RecordedRun> =
+            runs.iter().filter(|r| r.condition == condition).collect();
         group.sort_by_key(|r| r.seed);
         let keep = group.len().saturating_sub(held_out);
         for (i, run) in group.into_iter().enumerate() {

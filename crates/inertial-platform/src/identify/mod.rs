@@ -22,8 +22,7 @@ pub use data::{DataFile, LoadedDataset, RecordedRun, RecordedStep, read_dataset}
 pub use error::{IdentifyError, IdentifyResult};
 pub use features::{Formulation, PlatformSeries, narx_spec, paper_spec};
 pub use fit::{
-    Identified, IdentifySettings, PredictionErrors, RunRole, TrainingRecord, TreeSettings,
-    identify,
+    Identified, IdentifySettings, PredictionErrors, RunRole, TrainingRecord, TreeSettings, identify,
 };
 pub use model_dir::{
     LoadedModel, MODEL_FILE, ModelExpectations, TREES_FILE, read_model, write_model,

@@ -13,8 +13,7 @@
 use std::path::{Path, PathBuf};
 
 use sampo_core::learned::{
-    IntegratedSpec, LinearModel, NonlinearFeature, Operand,
-    Residual, Signal, Target,
+    IntegratedSpec, LinearModel, NonlinearFeature, Operand, Residual, Signal, Target,
 };
 use sampo_trees::compiled::CompileSettings;
 use sampo_trees::regressor::CompiledRegressor;
@@ -293,7 +292,10 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
     if json.format_version != MODEL_VERSION {
         return Err(fail(
             "format_version",
-            format!("{} is not supported (expected {MODEL_VERSION})", json.format_version),
+            format!(
+                "{} is not supported (expected {MODEL_VERSION})",
+                json.format_version
+            ),
         ));
     }
     if let Some(expected) = expect.formulation
@@ -435,10 +437,15 @@ fn read_trees(
         return Err(IdentifyError::Model {
             path: model_path.to_owned(),
             field: "trees.num_trees".to_owned(),
-            message: format!("{} recorded, the file holds {}", entry.num_trees, ensemble.trees.len()),
+            message: format!(
+                "{} recorded, the file holds {}",
+                entry.num_trees,
+                ensemble.trees.len()
+            ),
         });
     }
-    CompiledRegressor::new(ensemble, &CompileSettings::default()).map_err(|e| fail("", e.to_string()))
+    CompiledRegressor::new(ensemble, &CompileSettings::default())
+        .map_err(|e| fail("", e.to_string()))
 }
 
 /// The first plant parameter that differs, by its key.
@@ -494,7 +501,13 @@ fn spec_from_json(json: &SpecJson) -> IntegratedSpec {
         derived: json
             .derived
             .iter()
-            .map(|d| DerivedFeature::new(d.name.clone(), operand(&d.plus), d.minus.as_ref().map(operand)))
+            .map(|d| {
+                DerivedFeature::new(
+                    d.name.clone(),
+                    operand(&d.plus),
+                    d.minus.as_ref().map(operand),
+                )
+            })
             .collect(),
         dt: json.dt,
     }
@@ -506,7 +519,11 @@ mod tests {
 
     #[test]
     fn spec_json_round_trips_for_every_formulation() {
-        for f in [Formulation::Paper, Formulation::NarxTrees, Formulation::Hybrid] {
+        for f in [
+            Formulation::Paper,
+            Formulation::NarxTrees,
+            Formulation::Hybrid,
+        ] {
             let spec = f.spec();
             assert_eq!(spec_from_json(&spec_json(&spec)), spec);
         }

@@ -115,6 +115,9 @@ impl Term {
     }
 }
 
+/// A derived feature resolved to terms: `plus - minus`.
+type Plan = Vec<(Term, Option<Term>)>;
+
 /// The layout of an [`IntegratedNarx`]: the NARX spec, the derived features and the
 /// integration step.
 #[derive(Clone, Debug, PartialEq)]
@@ -153,7 +156,7 @@ impl IntegratedSpec {
     }
 
     /// The NARX names and the resolved terms of each derived feature.
-    fn resolve(&self) -> LearnedResult<(Vec<String>, Vec<(Term, Option<Term>)>)> {
+    fn resolve(&self) -> LearnedResult<(Vec<String>, Plan)> {
         let names = self.narx.feature_names()?;
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(LearnedError::InvalidIntegrationStep { dt: self.dt });
@@ -163,7 +166,11 @@ impl IntegratedSpec {
             Operand::Constant(c) if c.is_finite() => Ok(Term::Constant(*c)),
             Operand::Constant(_) => Err(LearnedError::NonFinite {
                 field: "derived constant",
-                index: self.derived.iter().position(|p| p.name == d.name).unwrap_or(0),
+                index: self
+                    .derived
+                    .iter()
+                    .position(|p| p.name == d.name)
+                    .unwrap_or(0),
             }),
             Operand::Feature(name) => names
                 .iter()
@@ -337,7 +344,7 @@ pub struct RolloutErrors {
 pub struct IntegratedNarx<R> {
     spec: IntegratedSpec,
     names: Vec<String>,
-    plan: Vec<(Term, Option<Term>)>,
+    plan: Plan,
     narx: NarxDynamics<R>,
     workspaces: Mutex<Vec<IntegratedWorkspace>>,
 }

@@ -2,8 +2,8 @@
 //! single step, the integral follows `I(k+1) = I(k) + dt y(k+1)`, and bad specs are named.
 
 use sampo_core::learned::{
-    DerivedFeature, FeatureSpec, IntegratedNarx, IntegratedRecording, IntegratedSpec,
-    LearnedError, LinearModel, Operand, Recording, Signal, Target,
+    DerivedFeature, FeatureSpec, IntegratedNarx, IntegratedRecording, IntegratedSpec, LearnedError,
+    LinearModel, Operand, Recording, Signal, Target,
 };
 use sampo_core::{Dynamics, Forecast};
 
@@ -56,8 +56,11 @@ fn recording(d: &Data) -> IntegratedRecording<'_> {
 fn model() -> IntegratedNarx<LinearModel> {
     let n = spec().num_features();
     let coefficients: Vec<f64> = (0..n).map(|j| 0.01 * (j as f64 + 1.0)).collect();
-    IntegratedNarx::new(spec(), LinearModel::new(coefficients, 0.1, vec![], vec![]).unwrap())
-        .unwrap()
+    IntegratedNarx::new(
+        spec(),
+        LinearModel::new(coefficients, 0.1, vec![], vec![]).unwrap(),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -132,9 +135,11 @@ fn rollout_errors_are_zero_for_the_true_model() {
         derived: vec![],
         dt: 0.02,
     };
-    let model =
-        IntegratedNarx::new(spec, LinearModel::new(vec![0.0, 0.1], -5.0, vec![], vec![]).unwrap())
-            .unwrap();
+    let model = IntegratedNarx::new(
+        spec,
+        LinearModel::new(vec![0.0, 0.1], -5.0, vec![], vec![]).unwrap(),
+    )
+    .unwrap();
     let rec = IntegratedRecording {
         recording: Recording {
             outputs: &v,
@@ -145,7 +150,10 @@ fn rollout_errors_are_zero_for_the_true_model() {
     };
     let e = model.rollout_errors(&[rec], 6).unwrap();
     assert!(e.count > 40);
-    assert!(e.one_step_output < 1e-9 && e.horizon_integral < 1e-9, "{e:?}");
+    assert!(
+        e.one_step_output < 1e-9 && e.horizon_integral < 1e-9,
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -158,13 +166,22 @@ fn bad_specs_name_the_part_at_fault() {
     ));
     let mut s = spec();
     s.derived[0].name = "v(k)".to_owned();
-    assert!(matches!(s.validate(), Err(LearnedError::DuplicateSignalName { .. })));
+    assert!(matches!(
+        s.validate(),
+        Err(LearnedError::DuplicateSignalName { .. })
+    ));
     let mut s = spec();
     s.derived[0].name = "a,b".to_owned();
-    assert!(matches!(s.validate(), Err(LearnedError::InvalidSignalName { .. })));
+    assert!(matches!(
+        s.validate(),
+        Err(LearnedError::InvalidSignalName { .. })
+    ));
     let mut s = spec();
     s.dt = 0.0;
-    assert!(matches!(s.validate(), Err(LearnedError::InvalidIntegrationStep { .. })));
+    assert!(matches!(
+        s.validate(),
+        Err(LearnedError::InvalidIntegrationStep { .. })
+    ));
     let short = LinearModel::new(vec![0.0; 3], 0.0, vec![], vec![]).unwrap();
     assert!(matches!(
         IntegratedNarx::new(spec(), short),
@@ -176,6 +193,9 @@ fn bad_specs_name_the_part_at_fault() {
     bad.integral = &theta;
     assert!(matches!(
         spec().training_set(&[bad]),
-        Err(LearnedError::DimensionMismatch { field: "integral", .. })
+        Err(LearnedError::DimensionMismatch {
+            field: "integral",
+            ..
+        })
     ));
 }

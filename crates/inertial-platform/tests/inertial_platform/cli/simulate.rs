@@ -294,6 +294,7 @@ fn help_is_plain_terminal_text() {
         vec!["simulate", "--help"],
         vec!["collect", "--help"],
         vec!["tune-pid", "--help"],
+        vec!["identify", "--help"],
     ] {
         let help = success(&run(&command));
         for syntax in ["`", "[`", "](", "::"] {
