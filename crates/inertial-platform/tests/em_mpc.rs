@@ -370,22 +370,23 @@ proptest::proptest! {
             1..60),
         warm in 100usize..400,
     ) {
-        use inertial_platform::control::Controller;
+        use inertial_platform::control::{Controller, MeasurementPipeline, MeasurementSettings};
         use inertial_platform::plant::GyroReadings;
         let settings = EmMpcSettings { samples: 16, iterations: 2, warmup_steps: 1, ..EmMpcSettings::default() };
         let mut mpc = EmMpc::new(hybrid().model.clone(), settings).unwrap();
         mpc.reset();
+        let mut pipeline = MeasurementPipeline::new(MeasurementSettings::default(), mpc.needs()).unwrap();
         let first = mpc.first_command().pwm;
         proptest::prop_assert!((40.0..=60.0).contains(&first));
         // A plausible vibrating base first, so the estimate may lock and the MPC decide.
         for k in 1..warm {
             let t = k as f64 * 0.02;
             let b = 241.0 * (2.0 * std::f64::consts::PI * 4.8 * t).cos();
-            let out = mpc.control(GyroReadings { y_p: 0.3, y_b: -b }, k);
+            let out = mpc.control(pipeline.update(GyroReadings { y_p: 0.3, y_b: -b }, k));
             proptest::prop_assert!(out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm));
         }
         for (i, &(y_p, y_b)) in readings.iter().enumerate() {
-            let out = mpc.control(GyroReadings { y_p, y_b }, warm + i);
+            let out = mpc.control(pipeline.update(GyroReadings { y_p, y_b }, warm + i));
             proptest::prop_assert!(out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm), "{out:?}");
         }
     }

@@ -1,7 +1,7 @@
 //! [`EmMpc`]: the paper's EM-MPC on a learned platform model (see [`crate::identify`]).
 //!
-//! Each control step: the gyro readings give the bias-corrected rates and the integrated
-//! angles; the model's state is advanced with them (the measured history); while the base
+//! Each control step: the loop's [`Measurement`] gives the bias-corrected rates, the integrated
+//! angles and the base-vibration estimate; the model's state is advanced with them (the measured history); while the base
 //! vibration estimate is not `Locked` the PID drives the platform, afterwards sampo-core's
 //! [`RecedingHorizon`] optimises the PWM over the horizon on the learned model, with the cost
 //! on the predicted (integrated) platform angle. The PWM stays in [40, 60] through sampo-core's
@@ -16,12 +16,12 @@ use sampo_core::{
 };
 use serde::{Deserialize, Serialize};
 
-use super::{ControlOutput, Controller, Fault, Pid, PidGains};
-use crate::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
+use super::{ControlOutput, Controller, Fault, Measurement, MeasurementNeeds, Pid, PidGains};
+use crate::estimate::GyroEstimate;
 use crate::identify::PlatformModel;
 use crate::identify::features::tracked;
-use crate::plant::{CONTROL_STEP_S, GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
-use crate::vibration::{VibrationEstimate, VibrationEstimator, VibrationSettings, VibrationStatus};
+use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+use crate::vibration::VibrationEstimate;
 
 /// How the PWM bounds enter the optimisation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -285,8 +285,6 @@ pub struct EmMpc {
     settings: EmMpcSettings,
     mpc: Mpc,
     pid: Pid,
-    angles: IntegratedAngles,
-    vibration: VibrationEstimator,
     forecast: Forecast,
     /// The measured model state at the current time.
     state: IntegratedState,
@@ -385,9 +383,6 @@ impl EmMpc {
             settings,
             mpc,
             pid: Pid::with_gains(settings.pid).map_err(boxed)?,
-            angles: IntegratedAngles::new(GyroIntegratorSettings::default()).map_err(boxed)?,
-            vibration: VibrationEstimator::new(VibrationSettings::default())
-                .map_err(|e| boxed(e.into()))?,
             forecast,
             state,
             exogenous_now: [0.0; 2],
@@ -486,8 +481,6 @@ impl Controller for EmMpc {
     fn reset(&mut self) {
         self.mpc.reset();
         self.pid.reset();
-        self.angles.reset();
-        self.vibration.clear();
         let n_e = self.num_exogenous();
         if let Ok(state) = self
             .model()
@@ -508,22 +501,18 @@ impl Controller for EmMpc {
         ControlOutput::ok(PWM_NEUTRAL)
     }
 
-    fn control(&mut self, readings: GyroReadings, k: usize) -> ControlOutput {
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
         self.stats.steps += 1;
-        if !readings.is_finite() {
+        let k = measurement.k;
+        if !measurement.is_finite() {
             self.faults += 1;
             return ControlOutput::faulted(self.last_output, Fault::NonFiniteReading);
         }
         // The PID runs every step so that a handover back continues from a consistent state.
-        let pid = self.pid.control(readings, k);
-        self.vibration.push(readings.base_rate());
-        let estimates = self.angles.update(readings);
-        self.observe(estimates);
+        let pid = self.pid.control(measurement);
+        self.observe((measurement.platform, measurement.base));
         let estimate = if self.tracked >= self.settings.warmup_steps {
-            self.vibration
-                .estimate()
-                .ok()
-                .filter(|e| e.status == VibrationStatus::Locked)
+            measurement.locked_vibration().copied()
         } else {
             None
         };
@@ -550,6 +539,14 @@ impl Controller for EmMpc {
         }
         self.last_output = output;
         ControlOutput::ok(output)
+    }
+
+    /// The vibration estimate (the forecast rows are made from it).
+    fn needs(&self) -> MeasurementNeeds {
+        MeasurementNeeds {
+            vibration: true,
+            forecast_rows: 0,
+        }
     }
 
     fn fault_count(&self) -> usize {

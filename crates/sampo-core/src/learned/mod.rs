@@ -70,5 +70,5 @@ pub use integrated::{
     IntegratedWorkspace, Operand, RolloutErrors,
 };
 pub use linear::{LinearModel, LinearParams, NonlinearFeature};
-pub use narx::{NarxDynamics, NarxState, NarxWorkspace};
+pub use narx::{NarxDynamics, NarxState};
 pub use regressor::Regressor;
