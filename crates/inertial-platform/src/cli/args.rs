@@ -21,10 +21,12 @@ use crate::experiments::{Condition, ControllerKind};
 #[derive(Debug, Clone, Parser)]
 #[command(name = "inertial-platform", version, about, long_about = None)]
 pub struct Cli {
-    /// TOML config file: threads = N at the top; the sections simulate, collect and tune-pid
-    /// take the options of those commands (same names, e.g. amplitude = 6; from-metadata only
-    /// on the command line), the section plant sets the plant parameters of every command
-    /// (e.g. inertia = 1.5e-3; plant.gyro for the gyros). Options given on the command line
+    /// TOML config file: threads = N at the top; the sections simulate, collect, tune-pid and
+    /// identify take the options of those commands (same names, e.g. amplitude = 6;
+    /// from-metadata only on the command line), the section em-mpc the EM-MPC options of
+    /// simulate and collect (e.g. mpc-samples = 400), the section plant sets the plant
+    /// parameters of every command (e.g. inertia = 1.5e-3; plant.gyro for the gyros). Options
+    /// given on the command line
     /// override the file; unknown keys are an error.
     #[arg(long, global = true, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -50,6 +52,8 @@ pub enum Command {
     /// Search PID gains minimising the mean |theta| over seeds at one condition, rejecting
     /// gains that saturate the PWM or are unstable.
     TunePid(TuneArgs),
+    /// Fit a platform model on collect datasets and write a model directory.
+    Identify(super::identify::IdentifyArgs),
 }
 
 /// `on` or `off`.
@@ -71,6 +75,8 @@ pub enum ControllerArg {
     Pid,
     /// A constant command (--pwm); 50 is the open-loop baseline.
     Hold,
+    /// The EM-MPC on a learned model (--model DIR from identify, --preset paper|tuned).
+    EmMpc,
 }
 
 impl From<ControllerArg> for ControllerKind {
@@ -78,6 +84,7 @@ impl From<ControllerArg> for ControllerKind {
         match arg {
             ControllerArg::Pid => Self::Pid,
             ControllerArg::Hold => Self::Hold,
+            ControllerArg::EmMpc => Self::EmMpc,
         }
     }
 }

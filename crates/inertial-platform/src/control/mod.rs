@@ -6,6 +6,7 @@
 //! its last safe output and reports a [`Fault`].
 
 mod closed_loop;
+mod em_mpc;
 mod fallback;
 mod guard;
 mod hold;
@@ -14,6 +15,9 @@ mod pid;
 
 pub use closed_loop::{
     MAX_DURATION_S, MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
+};
+pub use em_mpc::{
+    AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
 };
 pub use fallback::{Fallback, FallbackCounts, FallbackSettings};
 pub use guard::SafetyGuard;

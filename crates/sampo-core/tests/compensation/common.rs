@@ -203,7 +203,6 @@ pub fn tracking_controller<D: Dynamics<State = NarxState>>(
         ControllerSettings {
             optimizer: McEmSettings {
                 seed: SEED,
-                project_samples: true,
                 batch_size,
                 ..McEmSettings::default()
             },
