@@ -30,7 +30,10 @@ pub enum BoundHandling {
     /// The paper's Lagrange dual (Section 3.2): samples are drawn freely and violations
     /// penalised; the safety net clamps what leaves the controller.
     Dual,
-    /// Every sample is projected onto the bounds (and the rate limit) before its rollout.
+    /// Every sample is projected onto the bounds (and the rate limit) before its rollout, and
+    /// the policy is refitted to the projected samples
+    /// ([`SampleHandling::ProjectAndFitProjected`](sampo_core::SampleHandling)): with the
+    /// platform's tight rate limit this keeps the policy near the feasible set.
     #[default]
     Project,
 }
@@ -353,7 +356,7 @@ impl EmMpc {
                 iterations: settings.iterations,
                 seed: settings.seed,
                 sample_handling: match settings.bounds {
-                    BoundHandling::Project => sampo_core::SampleHandling::Project,
+                    BoundHandling::Project => sampo_core::SampleHandling::ProjectAndFitProjected,
                     BoundHandling::Dual => sampo_core::SampleHandling::AsDrawn,
                 },
                 ..McEmSettings::default()

@@ -94,13 +94,21 @@ forward_constraint!(&K, Box<K>);
 /// handling, beside the dual's [`DualUpdate`](crate::DualUpdate)).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum SampleHandling {
-    /// Project every sample with [`Constraint::project`] (default). The rollouts, the ranking
-    /// and the refit see feasible inputs only, so a constraint with an exact projection (box,
-    /// rate limits, a disk) costs the optimizer nothing; the dual handles what the projection
-    /// leaves. Measured on a box-constrained LQ problem, the first input converges to the exact
-    /// optimum as `M_s` grows, with every weighting (README, "Constraint handling").
+    /// Project every sample with [`Constraint::project`] (default). The rollouts and the
+    /// ranking see feasible inputs only, so a constraint with an exact projection (box, rate
+    /// limits, a disk) costs the optimizer nothing; the dual handles what the projection leaves.
+    /// The policy is refitted to the samples as drawn and its mean is then projected: fitting
+    /// the projected samples collapses the variance along an active bound. Measured on a
+    /// box-constrained LQ problem, the first input converges to the exact optimum as `M_s`
+    /// grows, with every weighting (README, "Constraint handling").
     #[default]
     Project,
+    /// Project every sample in place: the rollouts, the ranking and the refit all see the
+    /// projected samples. The distribution's variance shrinks along active bounds, which holds
+    /// CEM and MPPI short of a box optimum on the LQ problem, but keeps the policy close to the
+    /// feasible set when the constraint depends on the previous input (tight rate limits: the
+    /// inertial platform's EM-MPC measures better with it).
+    ProjectAndFitProjected,
     /// Roll the samples out as drawn and let the dual penalise violations (the paper). For
     /// constraints without a projection, or to reproduce the paper.
     AsDrawn,

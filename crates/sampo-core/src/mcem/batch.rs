@@ -19,6 +19,8 @@ pub(super) struct BatchContext<'a, D: Dynamics, C, K, P> {
     pub(super) seed: u64,
     pub(super) iteration: u32,
     pub(super) project: bool,
+    /// Project the samples in place (the fit sees them projected), not copies.
+    pub(super) fit_projected: bool,
 }
 
 /// The disjoint slices of the workspace one batch writes.
@@ -64,13 +66,17 @@ where
         // The rollouts and the constraint see the projected copies; the fit sees the samples as
         // drawn (fitting the projected ones collapses the variance along an active bound and
         // holds the mean off it: measured, CEM then stalls short of a box optimum).
-        if self.project {
+        if self.project && self.fit_projected {
+            for sample in b.samples.chunks_exact_mut(d) {
+                self.problem.constraint.project(sample, previous);
+            }
+        } else if self.project {
             b.projected.copy_from_slice(b.samples);
             for sample in b.projected.chunks_exact_mut(d) {
                 self.problem.constraint.project(sample, previous);
             }
         }
-        let rolled: &[f64] = if self.project {
+        let rolled: &[f64] = if self.project && !self.fit_projected {
             &*b.projected
         } else {
             &*b.samples

@@ -85,8 +85,11 @@ impl<W: Weighting> McEm<W> {
         workspace.prepare(m, d, n_u, n_c, batches, input.state);
 
         let mut outcome = Outcome::not_run(Status::MaxIterations);
-        let context_projects = self.settings.sample_handling == SampleHandling::Project;
-        workspace.projected_last = context_projects;
+        let fit_projected = self.settings.sample_handling == SampleHandling::ProjectAndFitProjected;
+        let context_projects =
+            fit_projected || self.settings.sample_handling == SampleHandling::Project;
+        // `rollout_inputs` differ from the samples only when projected copies were rolled out.
+        workspace.projected_last = context_projects && !fit_projected;
         let mut longest = Duration::ZERO;
         for iteration in 0..self.settings.iterations {
             let started = Instant::now();
@@ -104,6 +107,7 @@ impl<W: Weighting> McEm<W> {
                 seed: self.settings.seed,
                 iteration: iteration.min(u32::MAX as usize) as u32,
                 project: context_projects,
+                fit_projected,
             };
             evaluate_all(&context, workspace, self.settings.batch_size, d, n_u, n_c);
 

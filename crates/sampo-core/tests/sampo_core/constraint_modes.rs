@@ -360,3 +360,92 @@ fn elites_follow_the_valid_samples_with_a_hostile_model() {
     );
     assert!(clean <= 0.05 && hostile <= 0.05, "{clean} {hostile}");
 }
+
+/// Which inputs the rollouts and the fit see in each projecting mode: `Project` rolls out
+/// projected copies and keeps the drawn samples for the fit; `ProjectAndFitProjected` projects
+/// the samples themselves; both roll out only feasible inputs.
+#[test]
+fn projecting_modes_differ_in_what_the_fit_sees() {
+    use sampo_core::{Constraint, Dual, McEmWorkspace, NoObserver, StepInput};
+
+    use super::common::Integrator;
+
+    let bounds = InputBounds::uniform(1, -0.2, 0.2).unwrap();
+    let constraint = BoxRate::with_rate(bounds, vec![0.05]).unwrap();
+    let cost = QuadraticTracking::new(
+        |x: &f64, y: &mut [f64]| y[0] = *x,
+        vec![1.0],
+        vec![0.0],
+        vec![0.0],
+        HORIZON,
+    )
+    .unwrap();
+    let problem = Problem {
+        dynamics: Integrator { dt: 0.1 },
+        cost,
+        constraint,
+    };
+    let n_c = problem.constraint.components(HORIZON);
+    let feasible = |inputs: &[f64]| {
+        let mut values = vec![0.0; n_c];
+        inputs.chunks_exact(HORIZON).all(|u| {
+            problem.constraint.evaluate(u, Some(&[0.1]), &mut values);
+            values.iter().all(|&c| c <= 0.0)
+        })
+    };
+    let forecast = Forecast::none();
+    let input = StepInput {
+        state: &5.0,
+        forecast: &forecast,
+        previous_input: Some(&[0.1]),
+        control_step: 0,
+        deadline: None,
+    };
+    let mut seen = Vec::new();
+    for handling in [
+        SampleHandling::Project,
+        SampleHandling::ProjectAndFitProjected,
+    ] {
+        let optimizer = McEm::new(
+            McEmSettings {
+                seed: SEED,
+                samples: 64,
+                iterations: 1,
+                sample_handling: handling,
+                ..McEmSettings::default()
+            },
+            SigmoidRankElites::default(),
+        )
+        .unwrap();
+        let mut policy = FullGaussian::new(GaussianSettings {
+            horizon: HORIZON,
+            ..GaussianSettings::default()
+        })
+        .unwrap();
+        let mut dual = Dual::new(DualSettings::default(), n_c).unwrap();
+        let mut workspace = McEmWorkspace::new();
+        optimizer
+            .optimize(
+                &problem,
+                &mut policy,
+                &mut dual,
+                &mut workspace,
+                &input,
+                &mut NoObserver,
+            )
+            .unwrap();
+        assert!(feasible(workspace.rollout_inputs()), "{handling:?}");
+        seen.push((
+            feasible(workspace.samples()),
+            workspace.rollout_inputs().to_vec(),
+        ));
+    }
+    // Unit variance against a 0.05 rate limit: some drawn samples are infeasible.
+    assert!(!seen[0].0, "Project keeps the drawn samples for the fit");
+    assert!(
+        seen[1].0,
+        "ProjectAndFitProjected fits the projected samples"
+    );
+    // The same draws, projected the same way: identical rollouts.
+    assert_eq!(seen[0].1, seen[1].1);
+}
