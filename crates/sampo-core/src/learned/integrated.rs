@@ -52,8 +52,6 @@
 //! assert!((state.integral - x[101]).abs() < 1e-9);
 //! ```
 
-use std::sync::{Mutex, PoisonError};
-
 use crate::dynamics::{Dynamics, Forecast};
 use crate::learned::error::{LearnedError, LearnedResult};
 use crate::learned::features::{
@@ -61,6 +59,7 @@ use crate::learned::features::{
 };
 use crate::learned::narx::{NarxDynamics, NarxState};
 use crate::learned::regressor::Regressor;
+use crate::scratch::Scratch;
 
 /// One term of a [`DerivedFeature`].
 #[derive(Clone, Debug, PartialEq)]
@@ -340,25 +339,12 @@ pub struct RolloutErrors {
 ///
 /// The forecast convention is [`NarxDynamics`]'s: exogenous offset `o >= 0` at horizon step
 /// `k` reads `forecast.row(k + o)`, row 0 holding the current measured value.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct IntegratedNarx<R> {
     spec: IntegratedSpec,
     names: Vec<String>,
     plan: Plan,
     narx: NarxDynamics<R>,
-    workspaces: Mutex<Vec<IntegratedWorkspace>>,
-}
-
-impl<R: Clone> Clone for IntegratedNarx<R> {
-    fn clone(&self) -> Self {
-        Self {
-            spec: self.spec.clone(),
-            names: self.names.clone(),
-            plan: self.plan.clone(),
-            narx: self.narx.clone(),
-            workspaces: Mutex::new(Vec::new()),
-        }
-    }
 }
 
 impl<R: Regressor> IntegratedNarx<R> {
@@ -376,7 +362,6 @@ impl<R: Regressor> IntegratedNarx<R> {
             names,
             plan,
             narx,
-            workspaces: Mutex::new(Vec::new()),
         })
     }
 
@@ -502,16 +487,19 @@ impl<R: Regressor> IntegratedNarx<R> {
         state.integral += self.spec.dt * state.narx.output();
     }
 
-    /// [`Dynamics::step_batch`] with a caller-owned workspace: one `predict_batch` call for all
-    /// samples.
-    pub fn step_batch_with(
+    /// [`Dynamics::step_batch`] with caller-owned buffers: one batched regressor call for all
+    /// samples; the rows live in `scratch` (an [`IntegratedWorkspace`]) and the regressor gets
+    /// a nested scratch of its own, so the hot path neither allocates (after the first call)
+    /// nor locks.
+    pub fn step_batch_in(
         &self,
         states: &mut [IntegratedState],
         controls: &[f64],
         k: usize,
         forecast: &Forecast,
-        workspace: &mut IntegratedWorkspace,
+        scratch: &mut Scratch,
     ) {
+        let (workspace, parts) = scratch.parts::<IntegratedWorkspace>(1);
         let m = states.len();
         if m == 0 {
             return;
@@ -531,7 +519,9 @@ impl<R: Regressor> IntegratedNarx<R> {
         for (s, (state, row)) in states.iter().zip(rows.chunks_exact_mut(n)).enumerate() {
             self.write_features(state, control(s), k, forecast, row);
         }
-        self.narx.regressor().predict_batch(rows, predictions);
+        self.narx
+            .regressor()
+            .predict_batch_with_scratch(rows, predictions, &mut parts[0]);
         for (s, (state, &p)) in states.iter_mut().zip(predictions.iter()).enumerate() {
             self.apply(state, control(s), k, forecast, p);
         }
@@ -655,16 +645,18 @@ impl<R: Regressor> Dynamics for IntegratedNarx<R> {
         k: usize,
         forecast: &Forecast,
     ) {
-        let mut workspace = self
-            .workspaces
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .pop()
-            .unwrap_or_default();
-        self.step_batch_with(states, controls, k, forecast, &mut workspace);
-        self.workspaces
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .push(workspace);
+        // Without a caller's scratch the buffers are made anew: the optimizer always passes one.
+        self.step_batch_in(states, controls, k, forecast, &mut Scratch::new());
+    }
+
+    fn step_batch_with_scratch(
+        &self,
+        states: &mut [IntegratedState],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        scratch: &mut Scratch,
+    ) {
+        self.step_batch_in(states, controls, k, forecast, scratch);
     }
 }
