@@ -104,6 +104,10 @@ pub enum Error {
     /// [`LearnedError`](crate::learned::LearnedError)).
     #[error(transparent)]
     Learned(#[from] crate::learned::LearnedError),
+    /// A compensation setting or its fitting data is invalid (see
+    /// [`CompensationError`](crate::compensation::CompensationError)).
+    #[error(transparent)]
+    Compensation(#[from] crate::compensation::CompensationError),
 }
 
 /// `Result` with [`Error`].
