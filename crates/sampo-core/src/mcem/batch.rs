@@ -1,7 +1,7 @@
 //! The rollouts of one iteration: samples drawn, rolled through the dynamics and the cost, and
 //! their constraints evaluated, batch by batch (one rayon task per batch with `parallel`).
 
-use crate::constraint::Constraint;
+use crate::constraint::{Constraint, SampleHandling};
 use crate::cost::Cost;
 use crate::dynamics::Dynamics;
 use crate::policy::Policy;
@@ -18,9 +18,7 @@ pub(super) struct BatchContext<'a, D: Dynamics, C, K, P> {
     pub(super) input: &'a StepInput<'a, D::State>,
     pub(super) seed: u64,
     pub(super) iteration: u32,
-    pub(super) project: bool,
-    /// Project the samples in place (the fit sees them projected), not copies.
-    pub(super) fit_projected: bool,
+    pub(super) sample_handling: SampleHandling,
 }
 
 /// The disjoint slices of the workspace one batch writes.
@@ -63,23 +61,24 @@ where
                 SampleRng::from_seed_u64(StreamKey::sample_seed(base, (b.first_sample + j) as u32));
             self.policy.sample(&mut rng, sample);
         }
-        // The rollouts and the constraint see the projected copies; the fit sees the samples as
-        // drawn (fitting the projected ones collapses the variance along an active bound and
-        // holds the mean off it: measured, CEM then stalls short of a box optimum).
-        if self.project && self.fit_projected {
-            for sample in b.samples.chunks_exact_mut(d) {
-                self.problem.constraint.project(sample, previous);
+        let rolled: &[f64] = match self.sample_handling {
+            // The rollouts and the constraint see projected copies; the fit sees the samples as
+            // drawn (fitting the projected ones collapses the variance along an active bound
+            // and holds the mean off it: measured, CEM then stalls short of a box optimum).
+            SampleHandling::Project => {
+                b.projected.copy_from_slice(b.samples);
+                for sample in b.projected.chunks_exact_mut(d) {
+                    self.problem.constraint.project(sample, previous);
+                }
+                &*b.projected
             }
-        } else if self.project {
-            b.projected.copy_from_slice(b.samples);
-            for sample in b.projected.chunks_exact_mut(d) {
-                self.problem.constraint.project(sample, previous);
+            SampleHandling::ProjectAndFitProjected => {
+                for sample in b.samples.chunks_exact_mut(d) {
+                    self.problem.constraint.project(sample, previous);
+                }
+                &*b.samples
             }
-        }
-        let rolled: &[f64] = if self.project && !self.fit_projected {
-            &*b.projected
-        } else {
-            &*b.samples
+            SampleHandling::AsDrawn => &*b.samples,
         };
         for state in b.states.iter_mut() {
             state.clone_from(self.input.state);

@@ -85,11 +85,10 @@ impl<W: Weighting> McEm<W> {
         workspace.prepare(m, d, n_u, n_c, batches, input.state);
 
         let mut outcome = Outcome::not_run(Status::MaxIterations);
-        let fit_projected = self.settings.sample_handling == SampleHandling::ProjectAndFitProjected;
-        let context_projects =
-            fit_projected || self.settings.sample_handling == SampleHandling::Project;
+        let handling = self.settings.sample_handling;
+        let context_projects = handling != SampleHandling::AsDrawn;
         // `rollout_inputs` differ from the samples only when projected copies were rolled out.
-        workspace.projected_last = context_projects && !fit_projected;
+        workspace.projected_last = handling == SampleHandling::Project;
         let mut longest = Duration::ZERO;
         for iteration in 0..self.settings.iterations {
             let started = Instant::now();
@@ -106,8 +105,7 @@ impl<W: Weighting> McEm<W> {
                 input,
                 seed: self.settings.seed,
                 iteration: iteration.min(u32::MAX as usize) as u32,
-                project: context_projects,
-                fit_projected,
+                sample_handling: handling,
             };
             evaluate_all(&context, workspace, self.settings.batch_size, d, n_u, n_c);
 
