@@ -140,7 +140,7 @@ pub(crate) fn run(
                 },
             )
             .map_err(|e| {
-                let rule = if matches!(e, crate::control::EmMpcError::InvalidSetting { .. }) {
+                let rule = if matches!(e, crate::control::EmMpcError::InvalidSetting(_)) {
                     "invalid EM-MPC settings"
                 } else {
                     "the EM-MPC could not be built on this model"

@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
+use sampo_core::InvalidSetting;
 use serde::Deserialize;
 
 use super::CliError;
@@ -183,33 +184,77 @@ impl EmMpcArgs {
     }
 }
 
-/// A settings error as the option that sets it.
+/// A settings error as the option that sets it: `--mpc-<field>` in kebab case (`samples` is
+/// `--mpc-samples`), except the few options named apart from their field.
 pub(crate) fn em_mpc_error(e: EmMpcError) -> CliError {
     match e {
-        EmMpcError::InvalidSetting { field, message } => {
-            let key = match field.trim_start_matches("em_mpc.") {
-                "horizon" => "mpc-horizon",
-                "iterations" => "mpc-iterations",
-                "samples" => "mpc-samples",
-                "alpha" => "mpc-alpha",
-                "phi" => "mpc-phi",
-                "q" => "mpc-q",
-                "p_level" => "mpc-p-level",
-                "p_change" => "mpc-p-change",
-                "initial_mean" => "mpc-initial-mean",
-                "initial_variance" => "mpc-variance",
-                "rate_limit" => "mpc-rate-limit",
-                "dual_step" => "mpc-dual-step",
-                "warmup_steps" => "mpc-warmup",
-                "pid" => "kp",
-                other => other,
-            };
+        EmMpcError::InvalidSetting(setting) => {
+            let option = option_for(&setting);
             CliError::InvalidValue {
-                option: format!("--{key} (em-mpc.{key})"),
-                value: "given".to_owned(),
-                rule: message,
+                option: format!("--{option} (config key em-mpc.{option})"),
+                value: setting.value.to_string(),
+                rule: setting.rule.to_owned(),
             }
         }
         other => CliError::Identify(IdentifyError::Data(other.to_string())),
+    }
+}
+
+/// The option of an [`EmMpcSettings`] field.
+fn option_for(setting: &InvalidSetting) -> String {
+    match setting.path.as_slice() {
+        ["pid", gain] => (*gain).to_owned(),
+        ["initial_variance"] => "mpc-variance".to_owned(),
+        ["warmup_steps"] => "mpc-warmup".to_owned(),
+        ["bounds"] => "mpc-bounds".to_owned(),
+        _ => format!("mpc-{}", setting.field().replace('_', "-")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    use super::*;
+
+    /// Every setting `validate` can name maps to an option `simulate` has.
+    #[test]
+    fn every_invalid_setting_names_an_existing_option() {
+        type Change = fn(&mut EmMpcSettings);
+        let changes: [Change; 16] = [
+            |s| s.horizon = 0,
+            |s| s.iterations = 0,
+            |s| s.samples = 1,
+            |s| s.alpha = 2.0,
+            |s| s.phi = -1.0,
+            |s| s.q = -1.0,
+            |s| s.p_level = f64::NAN,
+            |s| s.p_change = -1.0,
+            |s| s.dual_step = -1.0,
+            |s| s.initial_mean = 30.0,
+            |s| s.initial_variance = 0.0,
+            |s| s.rate_limit = Some(-1.0),
+            |s| s.warmup_steps = 0,
+            |s| s.pid.kp = -1.0,
+            |s| s.pid.ki = -1.0,
+            |s| s.pid.kd = f64::INFINITY,
+        ];
+        let cli = super::super::args::Cli::command();
+        let simulate = cli.find_subcommand("simulate").unwrap();
+        for change in changes {
+            let mut settings = EmMpcSettings::default();
+            change(&mut settings);
+            let Err(EmMpcError::InvalidSetting(e)) = settings.validate() else {
+                panic!("{settings:?} passed");
+            };
+            let option = option_for(&e);
+            assert!(
+                simulate
+                    .get_arguments()
+                    .any(|a| a.get_long() == Some(option.as_str())),
+                "{} -> --{option}",
+                e.field()
+            );
+        }
     }
 }

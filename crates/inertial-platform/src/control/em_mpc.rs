@@ -11,8 +11,8 @@
 use sampo_core::learned::IntegratedState;
 use sampo_core::{
     BoxRate, ControllerSettings, Cost, CovarianceReset, DualSettings, Forecast, FullGaussian,
-    GaussianSettings, InputBounds, McEmSettings, Problem, RecedingHorizon, SafetyNet,
-    SigmoidRankElites, Status, StepSchedule,
+    GaussianSettings, InputBounds, InvalidSetting, McEmSettings, Problem, RecedingHorizon,
+    SafetyNet, SigmoidRankElites, Status, StepSchedule,
 };
 use serde::{Deserialize, Serialize};
 
@@ -141,57 +141,52 @@ impl EmMpcSettings {
     /// Checks every field.
     ///
     /// # Errors
-    /// [`EmMpcError::InvalidSetting`] naming the field.
+    /// [`EmMpcError::InvalidSetting`] naming the field (a field of these settings, e.g.
+    /// `samples`; `pid.kp` for the PID's gains), its value and the rule.
     pub fn validate(&self) -> Result<(), EmMpcError> {
-        let fail = |field: &'static str, message: &str| {
-            Err(EmMpcError::InvalidSetting {
-                field,
-                message: message.to_owned(),
-            })
-        };
-        let non_negative = |x: f64| x.is_finite() && x >= 0.0;
-        if self.horizon == 0 {
-            return fail("em_mpc.horizon", "must be >= 1");
-        }
-        if self.iterations == 0 {
-            return fail("em_mpc.iterations", "must be >= 1");
-        }
-        if self.samples < 2 {
-            return fail("em_mpc.samples", "must be >= 2");
-        }
-        if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha <= 1.0) {
-            return fail("em_mpc.alpha", "must be in (0, 1]");
-        }
-        if !non_negative(self.phi) || self.phi > sampo_core::weighting::max_phi() {
-            return fail("em_mpc.phi", "must be finite, >= 0 and <= 708");
-        }
+        use sampo_core::setting::check;
+        check::at_least("horizon", self.horizon, 1, "must be >= 1")?;
+        check::at_least("iterations", self.iterations, 1, "must be >= 1")?;
+        check::at_least("samples", self.samples, 2, "must be >= 2")?;
+        check::rule(
+            "alpha",
+            self.alpha,
+            self.alpha > 0.0 && self.alpha <= 1.0,
+            "must be in (0, 1]",
+        )?;
+        check::rule(
+            "phi",
+            self.phi,
+            self.phi >= 0.0 && self.phi <= sampo_core::weighting::max_phi(),
+            "must be finite, >= 0 and <= 708",
+        )?;
         for (field, value) in [
-            ("em_mpc.q", self.q),
-            ("em_mpc.p_level", self.p_level),
-            ("em_mpc.p_change", self.p_change),
-            ("em_mpc.dual_step", self.dual_step),
+            ("q", self.q),
+            ("p_level", self.p_level),
+            ("p_change", self.p_change),
+            ("dual_step", self.dual_step),
         ] {
-            if !non_negative(value) {
-                return fail(field, "must be finite and >= 0");
-            }
+            check::non_negative(field, value)?;
         }
-        if !(self.initial_mean.is_finite() && (PWM_MIN..=PWM_MAX).contains(&self.initial_mean)) {
-            return fail("em_mpc.initial_mean", "must be in [40, 60]");
+        check::in_range(
+            "initial_mean",
+            self.initial_mean,
+            PWM_MIN,
+            PWM_MAX,
+            "must be in [40, 60]",
+        )?;
+        check::positive("initial_variance", self.initial_variance)?;
+        if let Some(rate) = self.rate_limit {
+            check::positive("rate_limit", rate)?;
         }
-        if !(self.initial_variance.is_finite() && self.initial_variance > 0.0) {
-            return fail("em_mpc.initial_variance", "must be finite and > 0");
-        }
-        if let Some(rate) = self.rate_limit
-            && !(rate.is_finite() && rate > 0.0)
-        {
-            return fail("em_mpc.rate_limit", "must be finite and > 0");
-        }
-        if self.warmup_steps == 0 {
-            return fail("em_mpc.warmup_steps", "must be >= 1");
-        }
-        self.pid.validate().map_err(|e| EmMpcError::InvalidSetting {
-            field: "em_mpc.pid",
-            message: e.to_string(),
+        check::at_least("warmup_steps", self.warmup_steps, 1, "must be >= 1")?;
+        self.pid.validate().map_err(|e| match e {
+            // `gains.kp` of the PID's own settings is `pid.kp` here.
+            crate::Error::InvalidSetting(e) => EmMpcError::InvalidSetting(InvalidSetting {
+                path: vec!["pid", e.path.last().copied().unwrap_or("gains")],
+                ..e
+            }),
+            other => EmMpcError::Platform(Box::new(other)),
         })
     }
 }
@@ -200,14 +195,10 @@ impl EmMpcSettings {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum EmMpcError {
-    /// A setting is out of range.
-    #[error("invalid EM-MPC setting `{field}`: {message}")]
-    InvalidSetting {
-        /// The setting.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
+    /// A setting is out of range: the shared shape, naming the field of [`EmMpcSettings`]
+    /// (`samples`, `pid.kp`, ...), the value and the rule.
+    #[error("invalid EM-MPC setting {0}")]
+    InvalidSetting(#[from] InvalidSetting),
     /// sampo-core rejected the optimiser's pieces.
     #[error("EM-MPC optimiser: {0}")]
     Optimizer(#[from] sampo_core::Error),
@@ -318,10 +309,11 @@ impl EmMpc {
     pub fn new(model: PlatformModel, settings: EmMpcSettings) -> Result<Self, EmMpcError> {
         settings.validate()?;
         if settings.p_change > 0.0 && model.spec().narx.inputs[0].offsets.len() < 3 {
-            return Err(EmMpcError::InvalidSetting {
-                field: "em_mpc.p_change",
-                message: "the model has fewer than two past PWM lags; use p_change = 0".to_owned(),
-            });
+            return Err(EmMpcError::InvalidSetting(InvalidSetting::new(
+                "p_change",
+                settings.p_change,
+                "must be 0 on a model with fewer than two past PWM lags",
+            )));
         }
         let bounds = InputBounds::uniform(1, PWM_MIN, PWM_MAX)?;
         let constraint = match settings.rate_limit {
@@ -588,18 +580,19 @@ mod tests {
     #[test]
     fn invalid_settings_name_their_field() {
         type Change = fn(&mut EmMpcSettings);
-        let cases: [(Change, &str); 5] = [
-            (|s| s.samples = 1, "em_mpc.samples"),
-            (|s| s.alpha = 0.0, "em_mpc.alpha"),
-            (|s| s.q = f64::NAN, "em_mpc.q"),
-            (|s| s.initial_mean = 70.0, "em_mpc.initial_mean"),
-            (|s| s.rate_limit = Some(0.0), "em_mpc.rate_limit"),
+        let cases: [(Change, &str); 6] = [
+            (|s| s.samples = 1, "samples"),
+            (|s| s.alpha = 0.0, "alpha"),
+            (|s| s.q = f64::NAN, "q"),
+            (|s| s.initial_mean = 70.0, "initial_mean"),
+            (|s| s.rate_limit = Some(0.0), "rate_limit"),
+            (|s| s.pid.kd = -1.0, "pid.kd"),
         ];
         for (change, name) in cases {
             let mut settings = EmMpcSettings::default();
             change(&mut settings);
             match settings.validate() {
-                Err(EmMpcError::InvalidSetting { field, .. }) => assert_eq!(field, name),
+                Err(EmMpcError::InvalidSetting(e)) => assert_eq!(e.field(), name),
                 other => panic!("{name}: {other:?}"),
             }
         }
