@@ -6,16 +6,19 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use inertial_platform::control::{
-    EmMpc, EmMpcPreset, EmMpcSettings, Pid, PidGains, RunSettings, SafetyGuard, run_closed_loop,
+    Controller, EmMpc, EmMpcPreset, EmMpcSettings, Pid, PidGains, RunSettings, SafetyGuard,
+    run_closed_loop,
 };
 use inertial_platform::experiments::{CollectSettings, Condition, Dataset, collect};
 use inertial_platform::identify::{
     Formulation, Identified, IdentifyError, IdentifySettings, LoadedDataset, ModelExpectations,
-    TreeSettings, identify, read_dataset, read_model, write_model,
+    PlatformModel, PlatformRegressor, TreeSettings, identify, narx_spec, read_dataset, read_model,
+    write_model,
 };
 use inertial_platform::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
 use inertial_platform::report::csv::write_dataset;
 use inertial_platform::report::metadata::DatasetMetadata;
+use sampo_core::learned::{LinearModel, NonlinearFeature};
 
 /// `tune-pid`'s gains at (8 deg, 4.8 Hz) (README).
 const TUNED: PidGains = PidGains {
@@ -66,7 +69,7 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-fn mean_abs(controller: &mut dyn inertial_platform::control::Controller, seed: u64) -> f64 {
+fn mean_abs(controller: &mut dyn Controller, seed: u64) -> f64 {
     let condition = VibrationCondition::new(8.0, 4.8);
     let mut plant =
         Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, seed).unwrap();
@@ -357,37 +360,160 @@ fn every_formulation_fits_and_drives_the_plant_safely() {
     }
 }
 
-proptest::proptest! {
-    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(12))]
+/// A linear model over the NARX layout with `coefficients` (cycled over the features), one
+/// cube term: with huge coefficients its predictions overflow to infinities and NaN.
+fn random_model(coefficients: &[f64], intercept: f64, cube: f64) -> PlatformModel {
+    let spec = narx_spec();
+    let n = spec.num_features();
+    let linear = LinearModel::new(
+        (0..n)
+            .map(|i| coefficients[i % coefficients.len()])
+            .collect(),
+        intercept,
+        vec![NonlinearFeature::Cube { feature: 0 }],
+        vec![cube],
+    )
+    .unwrap();
+    PlatformModel::new(spec, PlatformRegressor::Linear(linear)).unwrap()
+}
 
-    /// Whatever the readings (huge, NaN, infinite), the EM-MPC commands a finite PWM in
-    /// [40, 60], before any guard.
+/// One segment of base readings after the warm-up.
+#[derive(Debug, Clone)]
+enum Segment {
+    /// The base vibrating (the estimate may lock).
+    Vibrating(usize),
+    /// The base still (the estimate loses its lock).
+    Quiet(usize),
+    /// Arbitrary readings: huge, NaN, infinite.
+    Readings(Vec<(f64, f64)>),
+}
+
+fn segment() -> impl proptest::strategy::Strategy<Value = Segment> {
+    use proptest::prelude::*;
+    let value = || {
+        prop_oneof![
+            -500.0..500.0f64,
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            -1e9..1e9f64
+        ]
+    };
+    prop_oneof![
+        (10usize..120).prop_map(Segment::Vibrating),
+        (10usize..120).prop_map(Segment::Quiet),
+        proptest::collection::vec((value(), value()), 1..20).prop_map(Segment::Readings),
+    ]
+}
+
+/// Drives `mpc` with the readings of `segments` after a vibrating warm-up of `warm` steps;
+/// checks every PWM is finite and in [40, 60], and returns (non-finite readings, lock
+/// losses) as the controller should have counted them.
+fn drive(mpc: &mut EmMpc, warm: usize, segments: &[Segment]) -> (usize, usize) {
+    use inertial_platform::control::{MeasurementPipeline, MeasurementSettings};
+    use inertial_platform::estimate::GyroEstimate;
+    use inertial_platform::plant::GyroReadings;
+    mpc.reset();
+    let mut pipeline =
+        MeasurementPipeline::new(MeasurementSettings::default(), mpc.needs()).unwrap();
+    let first = mpc.first_command().pwm;
+    assert!((40.0..=60.0).contains(&first));
+    let vibrating = |k: usize| {
+        let t = k as f64 * 0.02;
+        let b = 241.0 * (2.0 * std::f64::consts::PI * 4.8 * t).cos();
+        GyroReadings { y_p: 0.3, y_b: -b }
+    };
+    let mut readings: Vec<GyroReadings> = (1..warm).map(vibrating).collect();
+    for segment in segments {
+        let k0 = readings.len() + 1;
+        match segment {
+            Segment::Vibrating(n) => readings.extend((k0..k0 + n).map(vibrating)),
+            Segment::Quiet(n) => {
+                readings.extend((0..*n).map(|_| GyroReadings { y_p: 0.0, y_b: 0.0 }))
+            }
+            Segment::Readings(values) => {
+                readings.extend(values.iter().map(|&(y_p, y_b)| GyroReadings { y_p, y_b }))
+            }
+        }
+    }
+    let (mut non_finite, mut losses, mut tracked, mut locked) = (0, 0, 0, false);
+    let warmup = mpc.settings().warmup_steps;
+    for (i, &reading) in readings.iter().enumerate() {
+        let measurement = pipeline.update(reading, i + 1);
+        // The controller's own bookkeeping, mirrored from the measurement.
+        if reading.is_finite() {
+            let tracking = |e: &GyroEstimate| matches!(e, GyroEstimate::Tracking { .. });
+            if tracking(&measurement.platform) && tracking(&measurement.base) {
+                tracked += 1;
+            }
+            let now = tracked >= warmup && measurement.locked_vibration().is_some();
+            losses += usize::from(locked && !now);
+            locked = now;
+        } else {
+            non_finite += 1;
+        }
+        let out = mpc.control(measurement);
+        assert!(
+            out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm),
+            "step {i}: {out:?}"
+        );
+    }
+    (non_finite, losses)
+}
+
+#[test]
+fn a_model_that_overflows_everywhere_hands_every_step_to_the_pid_and_counts_it() {
+    // 1e308 on every feature: every prediction is infinite or NaN.
+    let model = random_model(&[1e308], 0.0, 0.0);
+    let settings = EmMpcSettings {
+        samples: 16,
+        iterations: 2,
+        warmup_steps: 1,
+        pid: TUNED,
+        ..EmMpcSettings::default()
+    };
+    let mut mpc = EmMpc::new(model, settings).unwrap();
+    drive(&mut mpc, 300, &[]);
+    let stats = mpc.stats();
+    assert!(stats.numerical_errors > 50, "{stats:?}");
+    assert_eq!(stats.mpc_steps, 0, "{stats:?}");
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(16))]
+
+    /// Whatever the model (finite, or returning infinities and NaN) and the readings (huge,
+    /// NaN, infinite, the base vibrating and going still so the estimate locks and loses its
+    /// lock), the EM-MPC commands a finite PWM in [40, 60], before any guard; it counts every
+    /// non-finite reading as a fault and every lost lock, and the failed optimisations as
+    /// numerical errors, never as MPC decisions.
     #[test]
-    fn the_em_mpc_never_commands_an_unsafe_pwm(
-        readings in proptest::collection::vec(
-            (proptest::prop_oneof![-500.0..500.0f64, proptest::strategy::Just(f64::NAN), proptest::strategy::Just(f64::INFINITY), -1e9..1e9f64],
-             proptest::prop_oneof![-500.0..500.0f64, proptest::strategy::Just(f64::NAN), -50.0..50.0f64]),
-            1..60),
-        warm in 100usize..400,
+    fn the_em_mpc_never_commands_an_unsafe_pwm_and_counts_every_fault(
+        coefficients in proptest::collection::vec(
+            proptest::prop_oneof![
+                -2.0..2.0f64,
+                proptest::strategy::Just(0.0),
+                proptest::strategy::Just(1e300),
+                proptest::strategy::Just(-1e308),
+            ],
+            1..8),
+        intercept in proptest::prop_oneof![-5.0..5.0f64, proptest::strategy::Just(1e308)],
+        cube in proptest::prop_oneof![proptest::strategy::Just(0.0), -1.0..1.0f64, proptest::strategy::Just(1e300)],
+        learned in proptest::bool::ANY,
+        segments in proptest::collection::vec(segment(), 0..6),
+        warm in 100usize..300,
     ) {
-        use inertial_platform::control::{Controller, MeasurementPipeline, MeasurementSettings};
-        use inertial_platform::plant::GyroReadings;
+        let model = if learned {
+            hybrid().model.clone()
+        } else {
+            random_model(&coefficients, intercept, cube)
+        };
         let settings = EmMpcSettings { samples: 16, iterations: 2, warmup_steps: 1, ..EmMpcSettings::default() };
-        let mut mpc = EmMpc::new(hybrid().model.clone(), settings).unwrap();
-        mpc.reset();
-        let mut pipeline = MeasurementPipeline::new(MeasurementSettings::default(), mpc.needs()).unwrap();
-        let first = mpc.first_command().pwm;
-        proptest::prop_assert!((40.0..=60.0).contains(&first));
-        // A plausible vibrating base first, so the estimate may lock and the MPC decide.
-        for k in 1..warm {
-            let t = k as f64 * 0.02;
-            let b = 241.0 * (2.0 * std::f64::consts::PI * 4.8 * t).cos();
-            let out = mpc.control(pipeline.update(GyroReadings { y_p: 0.3, y_b: -b }, k));
-            proptest::prop_assert!(out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm));
-        }
-        for (i, &(y_p, y_b)) in readings.iter().enumerate() {
-            let out = mpc.control(pipeline.update(GyroReadings { y_p, y_b }, warm + i));
-            proptest::prop_assert!(out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm), "{out:?}");
-        }
+        let mut mpc = EmMpc::new(model, settings).unwrap();
+        let (non_finite, losses) = drive(&mut mpc, warm, &segments);
+        let stats = mpc.stats();
+        proptest::prop_assert!(mpc.fault_count() >= non_finite, "{} < {non_finite}", mpc.fault_count());
+        proptest::prop_assert_eq!(stats.lock_losses, losses);
+        proptest::prop_assert!(stats.mpc_steps + stats.numerical_errors + stats.invalid_steps <= stats.steps);
     }
 }

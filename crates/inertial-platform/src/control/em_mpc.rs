@@ -246,9 +246,11 @@ pub struct EmMpcStats {
     pub steps: usize,
     /// Calls decided by the MPC (the rest by the PID or held).
     pub mpc_steps: usize,
-    /// MPC steps whose optimisation ended in a numerical error (safe fallback applied).
+    /// Optimisations that ended in a numerical error (e.g. a model returning NaN or
+    /// infinities); the PID decided those steps.
     pub numerical_errors: usize,
-    /// MPC steps with an invalid problem (e.g. a forecast that does not fit).
+    /// Optimisations refused as invalid (e.g. a forecast that does not fit); the PID decided
+    /// those steps.
     pub invalid_steps: usize,
     /// Handovers back to the PID after the vibration estimate lost its lock.
     pub lock_losses: usize,
@@ -455,7 +457,8 @@ impl EmMpc {
 
     /// Runs one optimisation on the current measured state and forecast, as
     /// [`Controller::control`] does once the vibration estimate is locked, and returns the
-    /// PWM it would apply (before the rate limit); `None` if the optimiser gave no input. For
+    /// PWM it would apply (before the rate limit); `None` if the optimisation failed (counted
+    /// in [`EmMpcStats`]; the PID would decide). For
     /// benchmarks and diagnostics: the controller's state does not advance.
     pub fn plan(&mut self, k: usize) -> Option<f64> {
         self.mpc_step(k)
@@ -464,9 +467,17 @@ impl EmMpc {
     fn mpc_step(&mut self, k: usize) -> Option<f64> {
         let report = self.mpc.step(&self.state, &self.forecast);
         self.stats.mpc_time_s += report.elapsed.as_secs_f64();
+        // A failed optimisation (a model returning NaN or infinities, a rejected forecast) is
+        // counted and the PID decides this step.
         match report.outcome.status {
-            Status::NumericalError => self.stats.numerical_errors += 1,
-            Status::InvalidInput => self.stats.invalid_steps += 1,
+            Status::NumericalError => {
+                self.stats.numerical_errors += 1;
+                return None;
+            }
+            Status::InvalidInput => {
+                self.stats.invalid_steps += 1;
+                return None;
+            }
             _ => {}
         }
         let u = report.input.first().copied()?;
