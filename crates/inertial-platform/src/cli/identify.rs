@@ -61,6 +61,9 @@ pub struct IdentifyArgs {
     /// Residual trees of hybrid; 0 = linear only [default: 16].
     #[arg(long, value_name = "N")]
     pub residual_trees: Option<usize>,
+    /// Ridge penalty of hybrid's least squares, on max-abs-scaled columns [default: 0].
+    #[arg(long, value_name = "X")]
+    pub ridge: Option<f64>,
     /// Runs per (dataset, condition) held out for the errors [default: 1].
     #[arg(long, value_name = "N")]
     pub held_out: Option<usize>,
@@ -96,6 +99,9 @@ pub fn identify_settings(
     if let Some(n) = args.residual_trees.or(file.residual_trees) {
         s.residual.n_estimators = n;
     }
+    if let Some(x) = args.ridge.or(file.ridge) {
+        s.ridge = x;
+    }
     if let Some(n) = args.held_out.or(file.held_out) {
         s.held_out_per_condition = n;
     }
@@ -111,6 +117,7 @@ pub fn identify_settings(
                 "trees" => "trees, --leaves or --learning-rate",
                 "residual" => "residual-trees",
                 "horizon" => "horizon",
+                "ridge" => "ridge",
                 other => other,
             };
             CliError::InvalidValue {

@@ -45,8 +45,9 @@ pub enum EmMpcPreset {
     /// The paper's values exactly: N 6, M_I 5, M_s 50, alpha 0.4, phi 0.02, Q 10 on the angle,
     /// P 0.2 on u - 50, the dual, cold start with mean 50 and variance 50, no rate limit.
     Paper,
-    /// The best real-time settings measured on the simulated platform (README): M_s 400,
-    /// variance 25, rate limit 20 PWM per step, P 0.01 on the PWM change, projected samples.
+    /// The best settings measured on the simulated platform within 1 ms per step on one core
+    /// (README): N 4, M_I 6, M_s 100, variance 25, rate limit 10 PWM per step, P 0.03 on the
+    /// PWM change, projected samples.
     #[default]
     Tuned,
 }
@@ -55,11 +56,11 @@ pub enum EmMpcPreset {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EmMpcSettings {
-    /// Prediction horizon N (steps of 0.02 s, `>= 1`). Paper and tuned: 6.
+    /// Prediction horizon N (steps of 0.02 s, `>= 1`). Paper: 6; tuned: 4.
     pub horizon: usize,
-    /// EM iterations per control step M_I (`>= 1`). Paper and tuned: 5.
+    /// EM iterations per control step M_I (`>= 1`). Paper: 5; tuned: 6.
     pub iterations: usize,
-    /// Samples per iteration M_s (`>= 2`). Paper: 50; tuned: 400.
+    /// Samples per iteration M_s (`>= 2`). Paper: 50; tuned: 100.
     pub samples: usize,
     /// Elite fraction alpha in (0, 1]. Paper and tuned: 0.4.
     pub alpha: f64,
@@ -70,14 +71,14 @@ pub struct EmMpcSettings {
     /// Weight P of `(u - 50)^2` (`>= 0`). Paper: 0.2; tuned: 0.
     pub p_level: f64,
     /// Weight of the squared PWM change `(u(k) - u(k-1))^2` (`>= 0`; needs a model with at
-    /// least two PWM lags). Paper: 0; tuned: 0.01.
+    /// least two PWM lags). Paper: 0; tuned: 0.03.
     pub p_change: f64,
     /// Cold-start mean of every input of the horizon (in [40, 60]). Paper and tuned: 50.
     pub initial_mean: f64,
     /// Cold-start variance (PWM^2, `> 0`), also the variance after each reset. Paper: 50;
     /// tuned: 25.
     pub initial_variance: f64,
-    /// Largest PWM change per control step (`> 0`), `None` = unlimited. Paper: none; tuned: 20.
+    /// Largest PWM change per control step (`> 0`), `None` = unlimited. Paper: none; tuned: 10.
     pub rate_limit: Option<f64>,
     /// How the bounds enter the optimisation. Paper: dual; tuned: project.
     pub bounds: BoundHandling,
@@ -127,11 +128,13 @@ impl EmMpcSettings {
         match preset {
             EmMpcPreset::Paper => paper,
             EmMpcPreset::Tuned => Self {
-                samples: 400,
+                horizon: 4,
+                iterations: 6,
+                samples: 100,
                 p_level: 0.0,
-                p_change: 0.01,
+                p_change: 0.03,
                 initial_variance: 25.0,
-                rate_limit: Some(20.0),
+                rate_limit: Some(10.0),
                 bounds: BoundHandling::Project,
                 ..paper
             },
