@@ -1,7 +1,8 @@
 //! Compensation of a learned model's residuals across operating conditions: the paper's
 //! (Section 3.3, Algorithm 2) and an adaptive one of our own, as a [`Dynamics`](crate::Dynamics) wrapper for any
 //! model whose output can be corrected ([`CorrectableOutput`], implemented by
-//! [`NarxDynamics`](crate::learned::NarxDynamics)).
+//! [`NarxDynamics`](crate::learned::NarxDynamics) and, correcting the integral too, by
+//! [`IntegratedNarx`](crate::learned::IntegratedNarx) in [`integrated`]).
 //!
 //! - [`KMeans1d`] ([`kmeans`]): optimal (exact) 1-D k-means, our dynamic programme (the module
 //!   docs say why not the `ckmeans` crate).
@@ -90,6 +91,7 @@
 
 pub mod adaptive;
 mod error;
+pub mod integrated;
 pub mod kmeans;
 pub mod paper;
 pub mod wrapper;
