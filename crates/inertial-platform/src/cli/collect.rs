@@ -130,10 +130,11 @@ pub(crate) fn run(
         // Each run gets its own controller, seeded by the run's seed.
         let options = args.em_mpc.or(&config.em_mpc);
         let base = options.settings(settings.controller.gains, 0)?;
-        let model = options.model(&settings.plant)?;
+        let (model, paper) = options.model_with_compensation(&settings.plant)?;
         let factory = |run: &RunContext| -> crate::Result<BoxedController> {
-            let controller = EmMpc::new(
+            let controller = EmMpc::with_compensation(
                 model.clone(),
+                paper.clone(),
                 EmMpcSettings {
                     seed: run.run_seed,
                     ..base

@@ -8,7 +8,11 @@ use serde::Deserialize;
 
 use super::CliError;
 use super::args::Switch;
-use crate::control::{BoundHandling, EmMpcError, EmMpcPreset, EmMpcSettings, PidGains};
+use crate::control::{
+    BoundHandling, CompensationKind, EmMpcError, EmMpcPreset, EmMpcSettings, PidGains,
+};
+use sampo_core::compensation::PaperCompensation;
+
 use crate::identify::{IdentifyError, ModelExpectations, PlatformModel, read_model};
 use crate::plant::PlantParams;
 
@@ -41,6 +45,31 @@ pub enum BoundsArg {
     Dual,
     /// Project every sample onto the bounds and the rate limit.
     Project,
+}
+
+/// `--compensation` (mirror of [`CompensationKind`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CompensationArg {
+    /// The model as identified.
+    None,
+    /// The paper's compensation stored in the model directory (identify --compensation-data).
+    Paper,
+    /// Ours: recursive least squares on the observed one-step errors.
+    Adaptive,
+    /// The paper's and ours on top.
+    PaperAdaptive,
+}
+
+impl From<CompensationArg> for CompensationKind {
+    fn from(c: CompensationArg) -> Self {
+        match c {
+            CompensationArg::None => Self::None,
+            CompensationArg::Paper => Self::Paper,
+            CompensationArg::Adaptive => Self::Adaptive,
+            CompensationArg::PaperAdaptive => Self::PaperAdaptive,
+        }
+    }
 }
 
 /// Options of the EM-MPC controller (and the `[em-mpc]` config section).
@@ -98,6 +127,24 @@ pub struct EmMpcArgs {
     /// Tracked steps before the MPC may take over [default: 4].
     #[arg(long, value_name = "N")]
     pub mpc_warmup: Option<usize>,
+    /// Vibration compensation of the rollouts, with the vibration estimate as the condition
+    /// [default: none].
+    #[arg(long, value_enum)]
+    pub compensation: Option<CompensationArg>,
+    /// Forgetting factor of the adaptive compensation, in (0, 1] [default: 0.99].
+    #[arg(long, value_name = "X")]
+    pub compensation_forgetting: Option<f64>,
+    /// Bound on the adaptive correction of the predicted rate, deg/s [default: 20].
+    #[arg(long, value_name = "DPS")]
+    pub compensation_max_correction: Option<f64>,
+    /// Relative change of the estimated amplitude or frequency that resets the adaptive
+    /// compensation [default: 0.1].
+    #[arg(long, value_name = "X")]
+    pub compensation_reset_tolerance: Option<f64>,
+    /// Rollouts draw the paper's compensation from its distributions instead of adding its
+    /// mean [default: off].
+    #[arg(long, value_enum)]
+    pub compensation_sampled: Option<Switch>,
 }
 
 impl EmMpcArgs {
@@ -123,7 +170,12 @@ impl EmMpcArgs {
             mpc_bounds,
             mpc_keep_covariance,
             mpc_dual_step,
-            mpc_warmup
+            mpc_warmup,
+            compensation,
+            compensation_forgetting,
+            compensation_max_correction,
+            compensation_reset_tolerance,
+            compensation_sampled
         )
     }
 
@@ -158,6 +210,22 @@ impl EmMpcArgs {
         if let Some(keep) = self.mpc_keep_covariance {
             s.keep_covariance = keep.is_on();
         }
+        let c = &mut s.compensation;
+        if let Some(kind) = self.compensation {
+            c.kind = kind.into();
+        }
+        if let Some(x) = self.compensation_forgetting {
+            c.forgetting = x;
+        }
+        if let Some(x) = self.compensation_max_correction {
+            c.max_correction_dps = x;
+        }
+        if let Some(x) = self.compensation_reset_tolerance {
+            c.reset_tolerance = x;
+        }
+        if let Some(sampled) = self.compensation_sampled {
+            c.paper_sampled = sampled.is_on();
+        }
         s.validate().map_err(em_mpc_error)?;
         Ok(s)
     }
@@ -167,6 +235,18 @@ impl EmMpcArgs {
     /// # Errors
     /// [`CliError::Missing`] without `--model`, [`CliError::Identify`] for a bad model.
     pub fn model(&self, plant: &PlantParams) -> Result<PlatformModel, CliError> {
+        self.model_with_compensation(plant).map(|(model, _)| model)
+    }
+
+    /// Reads the model of `--model`, checked against `plant`, with the paper's compensation
+    /// stored beside it (if any).
+    ///
+    /// # Errors
+    /// As [`EmMpcArgs::model`].
+    pub fn model_with_compensation(
+        &self,
+        plant: &PlantParams,
+    ) -> Result<(PlatformModel, Option<PaperCompensation>), CliError> {
         let dir = self.model.as_ref().ok_or_else(|| {
             CliError::Missing(
                 "--model (or em-mpc.model in the config file) for --controller em-mpc".to_owned(),
@@ -179,7 +259,7 @@ impl EmMpcArgs {
                 plant: Some(plant),
             },
         )?;
-        Ok(loaded.model)
+        Ok((loaded.model, loaded.compensation.map(|c| c.paper)))
     }
 }
 
@@ -202,6 +282,10 @@ pub(crate) fn em_mpc_error(e: EmMpcError) -> CliError {
                 "dual_step" => "mpc-dual-step",
                 "warmup_steps" => "mpc-warmup",
                 "pid" => "kp",
+                "compensation.kind" => "compensation",
+                "compensation.forgetting" => "compensation-forgetting",
+                "compensation.max_correction_dps" => "compensation-max-correction",
+                "compensation.reset_tolerance" => "compensation-reset-tolerance",
                 other => other,
             };
             CliError::InvalidValue {

@@ -8,7 +8,8 @@ use serde::Deserialize;
 
 use super::{CliError, Failure};
 use crate::identify::{
-    Formulation, IdentifySettings, PredictionErrors, identify, read_dataset, write_model,
+    CompensationFitSettings, Formulation, IdentifyError, IdentifySettings, PredictionErrors,
+    fit_compensation, identify, read_dataset, write_model_with,
 };
 
 /// `--formulation` (the command line's mirror of [`Formulation`]).
@@ -70,6 +71,14 @@ pub struct IdentifyArgs {
     /// Seed of the tree training [default: 7].
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Datasets of other vibration conditions, comma-separated: fit the paper's compensation
+    /// of the model on them and store it in the model directory (compensation.json)
+    /// [default: none].
+    #[arg(long, value_name = "DIR[,DIR...]", value_delimiter = ',')]
+    pub compensation_data: Option<Vec<PathBuf>>,
+    /// PWM clusters N_e of the paper's compensation [default: 20].
+    #[arg(long, value_name = "N")]
+    pub compensation_clusters: Option<usize>,
 }
 
 /// The settings of `identify` from the command line over the config file.
@@ -163,7 +172,50 @@ pub(crate) fn run(
         .collect::<Result<Vec<_>, _>>()
         .map_err(CliError::Identify)?;
     let identified = identify(&datasets, &settings).map_err(CliError::Identify)?;
-    let paths = write_model(&out_dir, &identified).map_err(CliError::Identify)?;
+    let compensation_data = args
+        .compensation_data
+        .clone()
+        .or_else(|| file.compensation_data.clone())
+        .filter(|d| !d.is_empty());
+    let compensation = match compensation_data {
+        None => None,
+        Some(dirs) => {
+            let mut fit = CompensationFitSettings::default();
+            if let Some(n) = args.compensation_clusters.or(file.compensation_clusters) {
+                if n == 0 {
+                    return Err(CliError::InvalidValue {
+                        option: "--compensation-clusters (identify.compensation-clusters)"
+                            .to_owned(),
+                        value: n.to_string(),
+                        rule: "must be >= 1".to_owned(),
+                    }
+                    .into());
+                }
+                fit.clusters = n;
+            }
+            let data = dirs
+                .iter()
+                .map(|d| read_dataset(d))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(CliError::Identify)?;
+            if let Some(other) = data
+                .iter()
+                .find(|d| d.metadata.settings.plant != identified.record.plant)
+            {
+                return Err(CliError::Identify(IdentifyError::Data(format!(
+                    "compensation data `{}` was collected on another plant than the model's data",
+                    other.dir.display()
+                )))
+                .into());
+            }
+            Some(
+                fit_compensation(&identified.model, &data, settings.gyro, &fit)
+                    .map_err(CliError::Identify)?,
+            )
+        }
+    };
+    let paths = write_model_with(&out_dir, &identified, compensation.as_ref())
+        .map_err(CliError::Identify)?;
     let r = &identified.record;
     let runs = r.runs.len();
     let held = r.runs.iter().filter(|x| x.held_out).count();
@@ -183,6 +235,15 @@ pub(crate) fn run(
         errors_line("persistence, held out", &r.persistence)
     )?;
     writeln!(out, "{}", errors_line("training", &r.training))?;
+    if let Some(c) = &compensation {
+        writeln!(
+            out,
+            "  compensation           {} PWM clusters, {} conditions, {} residuals",
+            c.paper.num_clusters(),
+            c.conditions.len(),
+            c.residuals_per_condition.iter().sum::<usize>()
+        )?;
+    }
     for path in paths {
         writeln!(out, "wrote {}", path.display())?;
     }

@@ -99,9 +99,10 @@ pub(crate) fn run(
     let (result, em_mpc) = if settings.controller.kind == ControllerKind::EmMpc {
         let options = args.em_mpc.or(&config.em_mpc);
         let mpc_settings = options.settings(settings.controller.gains, settings.seed)?;
-        let model = options.model(&settings.plant)?;
-        let mut controller =
-            SafetyGuard::new(EmMpc::new(model, mpc_settings).map_err(em_mpc_error)?);
+        let (model, paper) = options.model_with_compensation(&settings.plant)?;
+        let mut controller = SafetyGuard::new(
+            EmMpc::with_compensation(model, paper, mpc_settings).map_err(em_mpc_error)?,
+        );
         let result = simulate_with(&settings, &mut controller).map_err(CliError::Run)?;
         (result, Some(controller.inner().stats()))
     } else {

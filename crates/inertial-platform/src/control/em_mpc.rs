@@ -16,6 +16,9 @@ use sampo_core::{
 };
 use serde::{Deserialize, Serialize};
 
+use super::compensation::{
+    CompensationSettings, OnlineLearning, PlatformDynamics, condition_features, platform_dynamics,
+};
 use super::{ControlOutput, Controller, Fault, Measurement, MeasurementNeeds, Pid, PidGains};
 use crate::estimate::GyroEstimate;
 use crate::identify::PlatformModel;
@@ -94,6 +97,8 @@ pub struct EmMpcSettings {
     pub warmup_steps: usize,
     /// Seed of the optimiser's random streams. Default 0.
     pub seed: u64,
+    /// The vibration compensation of the rollouts ([`super::compensation`]). Default none.
+    pub compensation: CompensationSettings,
 }
 
 impl Default for EmMpcSettings {
@@ -123,6 +128,7 @@ impl EmMpcSettings {
             pid: PidGains::default(),
             warmup_steps: 4,
             seed: 0,
+            compensation: CompensationSettings::default(),
         };
         match preset {
             EmMpcPreset::Paper => paper,
@@ -189,6 +195,7 @@ impl EmMpcSettings {
         if self.warmup_steps == 0 {
             return fail("em_mpc.warmup_steps", "must be >= 1");
         }
+        self.compensation.validate()?;
         self.pid.validate().map_err(|e| EmMpcError::InvalidSetting {
             field: "em_mpc.pid",
             message: e.to_string(),
@@ -246,7 +253,7 @@ impl Cost<IntegratedState> for AngleCost {
     }
 }
 
-type Mpc = RecedingHorizon<PlatformModel, AngleCost, BoxRate, FullGaussian, SigmoidRankElites>;
+type Mpc = RecedingHorizon<PlatformDynamics, AngleCost, BoxRate, FullGaussian, SigmoidRankElites>;
 
 /// What an [`EmMpc`] did over a run.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
@@ -298,6 +305,7 @@ pub struct EmMpc {
     last_output: f64,
     stats: EmMpcStats,
     faults: usize,
+    learning: OnlineLearning,
 }
 
 impl std::fmt::Debug for EmMpc {
@@ -310,12 +318,28 @@ impl std::fmt::Debug for EmMpc {
 }
 
 impl EmMpc {
-    /// The controller on `model` with `settings`.
+    /// The controller on `model` with `settings` (without a fitted paper's compensation: see
+    /// [`EmMpc::with_compensation`]).
     ///
     /// # Errors
     /// [`EmMpcError::InvalidSetting`] for settings out of range or a PWM-change weight on a model
     /// without two PWM lags; [`EmMpcError::Optimizer`] if sampo-core rejects the pieces.
     pub fn new(model: PlatformModel, settings: EmMpcSettings) -> Result<Self, EmMpcError> {
+        Self::with_compensation(model, None, settings)
+    }
+
+    /// The controller on `model` with `settings` and the paper's compensation `paper` fitted
+    /// for it (from the model directory: `LoadedModel::compensation`), which
+    /// `settings.compensation.kind` `paper` or `paper-adaptive` requires.
+    ///
+    /// # Errors
+    /// As [`EmMpc::new`], and [`EmMpcError::InvalidSetting`] for the paper's compensation
+    /// without `paper`.
+    pub fn with_compensation(
+        model: PlatformModel,
+        paper: Option<sampo_core::compensation::PaperCompensation>,
+        settings: EmMpcSettings,
+    ) -> Result<Self, EmMpcError> {
         settings.validate()?;
         if settings.p_change > 0.0 && model.spec().narx.inputs[0].offsets.len() < 3 {
             return Err(EmMpcError::InvalidSetting {
@@ -335,8 +359,10 @@ impl EmMpc {
             Forecast::zeros(model.forecast_rows_needed(settings.horizon), n_e)
         };
         let state = model.constant_state(0.0, &[PWM_NEUTRAL], &vec![0.0; n_e], 0.0)?;
+        let dynamics = platform_dynamics(model, paper, &settings.compensation, settings.seed)?;
+        let learning = OnlineLearning::new(&dynamics, &state);
         let problem = Problem {
-            dynamics: model,
+            dynamics,
             cost: AngleCost {
                 q: settings.q,
                 p_level: settings.p_level,
@@ -402,6 +428,7 @@ impl EmMpc {
             last_output: PWM_NEUTRAL,
             stats: EmMpcStats::default(),
             faults: 0,
+            learning,
         })
     }
 
@@ -417,6 +444,11 @@ impl EmMpc {
 
     /// The model.
     pub fn model(&self) -> &PlatformModel {
+        self.mpc.problem().dynamics.inner()
+    }
+
+    /// The model with its compensation, as the rollouts step it.
+    pub fn dynamics(&self) -> &PlatformDynamics {
         &self.mpc.problem().dynamics
     }
 
@@ -448,7 +480,8 @@ impl EmMpc {
         };
         let n_e = self.num_exogenous();
         let previous = self.exogenous_now;
-        let observed = self.mpc.problem().dynamics.observe(
+        self.learning.remember(&self.state);
+        let observed = self.mpc.problem().dynamics.inner().observe(
             &mut self.state,
             &[self.last_output],
             &previous[..n_e],
@@ -457,6 +490,16 @@ impl EmMpc {
         );
         if observed.is_ok() {
             self.exogenous_now = [base_rate, base_angle];
+            // The remembered state is a measured one once the lags are filled.
+            if self.tracked >= self.settings.warmup_steps {
+                self.learning.learn(
+                    &mut self.mpc.problem_mut().dynamics,
+                    self.last_output,
+                    &previous[..n_e],
+                    &self.exogenous_now[..n_e],
+                    rate_dps,
+                );
+            }
             self.tracked += 1;
         }
     }
@@ -505,6 +548,10 @@ impl Controller for EmMpc {
         self.last_output = PWM_NEUTRAL;
         self.stats = EmMpcStats::default();
         self.faults = 0;
+        if let Some(a) = self.mpc.problem_mut().dynamics.adaptive_mut() {
+            a.reset();
+        }
+        self.learning.reset();
     }
 
     fn first_command(&mut self) -> ControlOutput {
@@ -535,6 +582,12 @@ impl Controller for EmMpc {
             if self.num_exogenous() > 0 {
                 self.fill_forecast(&estimate);
             }
+            // The estimate is finite when locked; a rejected condition keeps the last one.
+            let _ = self
+                .mpc
+                .problem_mut()
+                .dynamics
+                .set_condition(&condition_features(&estimate));
             self.mpc_step(k)
         });
         let proposed = mpc.unwrap_or(pid.pwm);

@@ -6,6 +6,7 @@
 //! its last safe output and reports a [`Fault`].
 
 mod closed_loop;
+pub mod compensation;
 mod em_mpc;
 mod fallback;
 mod guard;
@@ -19,6 +20,7 @@ pub use closed_loop::{
 pub use em_mpc::{
     AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
 };
+pub use compensation::{CompensationKind, CompensationSettings, PlatformDynamics};
 pub use fallback::{Fallback, FallbackCounts, FallbackSettings};
 pub use guard::SafetyGuard;
 pub use hold::Hold;

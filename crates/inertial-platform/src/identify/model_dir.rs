@@ -4,7 +4,9 @@
 //!   (coefficients, intercept, nonlinear features), the trees file's name and SHA-256, and the
 //!   training record (data files with their SHA-256, settings, seed, plant, crate version,
 //!   held-out errors);
-//! - `trees.txt` (when the model has trees): a LightGBM text model (LightGBM loads it).
+//! - `trees.txt` (when the model has trees): a LightGBM text model (LightGBM loads it);
+//! - `compensation.json` (when fitted, `identify --compensation-data`): the paper's
+//!   compensation ([`super::compensation`]), listed in `model.json` with its SHA-256.
 //!
 //! Both are written to temporary names and renamed when complete. Reading is strict: a missing
 //! or corrupted file, unknown keys, a feature spec that does not match the formulation's, a
@@ -19,6 +21,9 @@ use sampo_trees::compiled::CompileSettings;
 use sampo_trees::regressor::CompiledRegressor;
 use serde::{Deserialize, Serialize};
 
+use super::compensation::{
+    COMPENSATION_FILE, FittedCompensation, compensation_text, read_compensation,
+};
 use super::data::sha256_hex;
 use super::error::{IdentifyError, IdentifyResult};
 use super::features::Formulation;
@@ -96,6 +101,15 @@ struct TreesJson {
     num_trees: usize,
 }
 
+/// The entry of `compensation.json` in `model.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CompensationEntry {
+    file: String,
+    sha256: String,
+    conditions: usize,
+}
+
 /// The content of `model.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -109,6 +123,9 @@ struct ModelJson {
     linear: Option<LinearJson>,
     trees: Option<TreesJson>,
     training: TrainingRecord,
+    /// Absent in models without a compensation (and in those written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    compensation: Option<CompensationEntry>,
 }
 
 fn signal_json(s: &Signal) -> SignalJson {
@@ -201,6 +218,8 @@ pub struct LoadedModel {
     pub crate_version: String,
     /// The directory.
     pub dir: PathBuf,
+    /// The paper's compensation, if one was fitted for the model.
+    pub compensation: Option<FittedCompensation>,
 }
 
 /// What [`read_model`] checks the model against.
@@ -219,7 +238,21 @@ pub struct ModelExpectations<'a> {
 /// [`IdentifyError::Io`] / [`IdentifyError::Metadata`] if the directory or a file cannot be
 /// written, [`IdentifyError::Trees`] if the trees cannot be written as LightGBM text.
 pub fn write_model(dir: &Path, identified: &Identified) -> IdentifyResult<Vec<PathBuf>> {
+    write_model_with(dir, identified, None)
+}
+
+/// [`write_model`] with the paper's compensation fitted for the model (`compensation.json`,
+/// listed in `model.json`); all files are renamed into place only when all are complete.
+///
+/// # Errors
+/// As [`write_model`].
+pub fn write_model_with(
+    dir: &Path,
+    identified: &Identified,
+    compensation: Option<&FittedCompensation>,
+) -> IdentifyResult<Vec<PathBuf>> {
     let out = OutputDir::prepare(dir)?;
+    let compensation_text = compensation.map(compensation_text).transpose()?;
     let regressor = identified.model.regressor();
     let trees_text = regressor
         .trees()
@@ -241,25 +274,33 @@ pub fn write_model(dir: &Path, identified: &Identified) -> IdentifyResult<Vec<Pa
             num_trees: regressor.trees().map_or(0, |t| t.model().trees.len()),
         }),
         training: identified.record.clone(),
+        compensation: compensation
+            .zip(compensation_text.as_ref())
+            .map(|(c, text)| CompensationEntry {
+                file: COMPENSATION_FILE.to_owned(),
+                sha256: sha256_hex(text.as_bytes()),
+                conditions: c.conditions.len(),
+            }),
     };
     let text = serde_json::to_string_pretty(&json).map_err(|e| IdentifyError::Model {
         path: out.file(MODEL_FILE),
         field: String::new(),
         message: e.to_string(),
     })?;
-    let write_json = &mut |w: &mut dyn std::io::Write| writeln!(w, "{text}");
-    let paths = match &trees_text {
-        Some(trees) => out
-            .write_all_atomic([
-                (TREES_FILE, &mut |w: &mut dyn std::io::Write| {
-                    w.write_all(trees.as_bytes())
-                }),
-                (MODEL_FILE, write_json),
-            ])?
-            .to_vec(),
-        None => vec![out.write_atomic(MODEL_FILE, write_json)?],
-    };
-    Ok(paths)
+    // model.json last: it names the others.
+    let mut staged = crate::report::Staged::default();
+    let files = [
+        trees_text.as_deref().map(|t| (TREES_FILE, t.to_owned())),
+        compensation_text.map(|t| (COMPENSATION_FILE, t)),
+        Some((MODEL_FILE, format!("{text}\n"))),
+    ];
+    for (name, content) in files.into_iter().flatten() {
+        let temp = out
+            .write_temp(name, |w| w.write_all(content.as_bytes()))
+            .inspect_err(|_| staged.discard())?;
+        staged.push(temp, name);
+    }
+    Ok(out.commit_all(staged)?)
 }
 
 /// Reads and checks the model in `dir` against `expect`.
@@ -387,12 +428,36 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
         }
     };
     let model = PlatformModel::new(spec, regressor)?;
+    let compensation = match &json.compensation {
+        None => None,
+        Some(entry) => {
+            if entry.file != COMPENSATION_FILE {
+                return Err(fail(
+                    "compensation.file",
+                    format!("is `{}`, expected `{COMPENSATION_FILE}`", entry.file),
+                ));
+            }
+            let fitted = read_compensation(dir, &entry.file, &entry.sha256)?;
+            if fitted.conditions.len() != entry.conditions {
+                return Err(fail(
+                    "compensation.conditions",
+                    format!(
+                        "{} recorded, the file holds {}",
+                        entry.conditions,
+                        fitted.conditions.len()
+                    ),
+                ));
+            }
+            Some(fitted)
+        }
+    };
     Ok(LoadedModel {
         model,
         formulation: json.formulation,
         record: json.training,
         crate_version: json.crate_version,
         dir: dir.to_owned(),
+        compensation,
     })
 }
 

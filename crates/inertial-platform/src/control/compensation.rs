@@ -1,0 +1,356 @@
+//! The vibration compensation of [`EmMpc`](super::EmMpc): sampo-core's
+//! [`Compensated`] wrapper around the learned platform model, with the base-vibration estimate
+//! (amplitude in deg, frequency in Hz) as the condition.
+//!
+//! - [`CompensationKind::Paper`]: the paper's compensation (Section 3.3, Algorithm 2), fitted
+//!   offline from datasets of other conditions and stored in the model directory
+//!   (`identify --compensation-data`, see [`crate::identify::compensation`]); its residual
+//!   distributions are re-evaluated at the estimated (A, f) every MPC step.
+//! - [`CompensationKind::Adaptive`] (ours): recursive least squares over a few
+//!   [`PlatformResidualFeatures`] of the prediction, learnt online from the one-step rate errors
+//!   the controller observes (the model stepped from the measured state under the applied PWM,
+//!   with the measured base rate, against the measured rate); bounded, reset when the estimated
+//!   condition moves by more than [`CompensationSettings::reset_tolerance`], and zero-mean
+//!   errors leave it near zero (see [`sampo_core::compensation::adaptive`]).
+//! - [`CompensationKind::PaperAdaptive`]: both (the adaptive part learns what the paper's mean
+//!   leaves).
+//!
+//! The rollouts step the wrapped model ([`PlatformDynamics`]); a correction of the predicted
+//! rate also moves the predicted integrated angle, on which the cost acts.
+
+use sampo_core::compensation::{
+    AdaptiveSettings, Compensated, CompensationError, PaperCompensation, PaperMode,
+    ResidualFeatures,
+};
+use sampo_core::learned::IntegratedState;
+use sampo_core::Forecast;
+use serde::{Deserialize, Serialize};
+
+use super::em_mpc::EmMpcError;
+use crate::identify::PlatformModel;
+use crate::plant::PWM_NEUTRAL;
+use crate::vibration::VibrationEstimate;
+
+/// Which compensation the EM-MPC's rollouts use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CompensationKind {
+    /// The model as identified (the default).
+    #[default]
+    None,
+    /// The paper's compensation from the model directory (needs one fitted with
+    /// `identify --compensation-data`).
+    Paper,
+    /// Ours: the online recursive least-squares correction.
+    Adaptive,
+    /// The paper's compensation and ours on top of it.
+    PaperAdaptive,
+}
+
+impl CompensationKind {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Paper => "paper",
+            Self::Adaptive => "adaptive",
+            Self::PaperAdaptive => "paper-adaptive",
+        }
+    }
+
+    /// Whether the paper's part is used.
+    pub fn uses_paper(self) -> bool {
+        matches!(self, Self::Paper | Self::PaperAdaptive)
+    }
+
+    /// Whether the adaptive part is used.
+    pub fn uses_adaptive(self) -> bool {
+        matches!(self, Self::Adaptive | Self::PaperAdaptive)
+    }
+}
+
+/// Settings of the EM-MPC's compensation (field `compensation` of
+/// [`EmMpcSettings`](super::EmMpcSettings), config keys `compensation*` in `[em-mpc]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CompensationSettings {
+    /// Which compensation. Default [`CompensationKind::None`].
+    pub kind: CompensationKind,
+    /// Rollouts add a draw from the paper's cluster distribution (from each sample's own
+    /// deterministic stream, seeded by the EM-MPC's seed) instead of its mean. Default `false`
+    /// (the mean).
+    pub paper_sampled: bool,
+    /// Forgetting factor of the adaptive part, in (0, 1]. Default 0.99 (a memory of about 100
+    /// steps, 2 s).
+    pub forgetting: f64,
+    /// Bound on the adaptive correction of the predicted rate, deg/s (`> 0`, may be infinite;
+    /// it never exceeds the largest error observed since the last reset either). Default 20.
+    pub max_correction_dps: f64,
+    /// Relative change of the estimated amplitude or frequency that resets the adaptive part
+    /// (`> 0`, infinite: never). Default 0.1.
+    pub reset_tolerance: f64,
+    /// The residual features of the adaptive part. Default [`PlatformResidualFeatures::default`].
+    pub features: PlatformResidualFeatures,
+}
+
+impl Default for CompensationSettings {
+    fn default() -> Self {
+        Self {
+            kind: CompensationKind::None,
+            paper_sampled: false,
+            forgetting: 0.99,
+            max_correction_dps: 20.0,
+            reset_tolerance: 0.1,
+            features: PlatformResidualFeatures::default(),
+        }
+    }
+}
+
+impl CompensationSettings {
+    /// The adaptive part's settings in sampo-core's terms.
+    pub fn adaptive(&self) -> AdaptiveSettings {
+        AdaptiveSettings {
+            enabled: true,
+            forgetting: self.forgetting,
+            max_correction: self.max_correction_dps,
+            reset_tolerance: self.reset_tolerance,
+            ..AdaptiveSettings::default()
+        }
+    }
+
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`EmMpcError::InvalidSetting`] naming the field (`em_mpc.compensation.*`).
+    pub fn validate(&self) -> Result<(), EmMpcError> {
+        let fail = |field: &'static str, message: &str| {
+            Err(EmMpcError::InvalidSetting {
+                field,
+                message: message.to_owned(),
+            })
+        };
+        if !(self.forgetting > 0.0 && self.forgetting <= 1.0) {
+            return fail("em_mpc.compensation.forgetting", "must be in (0, 1]");
+        }
+        if self.max_correction_dps.is_nan() || self.max_correction_dps <= 0.0 {
+            return fail(
+                "em_mpc.compensation.max_correction_dps",
+                "must be > 0 (infinite allowed)",
+            );
+        }
+        if self.reset_tolerance.is_nan() || self.reset_tolerance <= 0.0 {
+            return fail(
+                "em_mpc.compensation.reset_tolerance",
+                "must be > 0 (infinite allowed)",
+            );
+        }
+        self.features.validate()
+    }
+}
+
+/// The adaptive part's residual features of a prediction: `[1, (u - 50) / pwm_scale,
+/// b(k) / rate_scale, a(k) / angle_scale]` with `u` the PWM, `b(k)` and `a(k)` the base rate and
+/// angle at the step's start (the latter two only for a model with the base signals; the
+/// paper's layout gets zeros there). The scales only bring the features to order one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlatformResidualFeatures {
+    /// PWM excursion of order one, PWM (`> 0`). Default 5.
+    pub pwm_scale: f64,
+    /// Base rate of order one, deg/s (`> 0`). Default 100.
+    pub rate_scale: f64,
+    /// Base angle of order one, deg (`> 0`). Default 5.
+    pub angle_scale: f64,
+    /// Use the base rate and angle (else only the bias and the PWM). Default `true`.
+    pub base: bool,
+}
+
+impl Default for PlatformResidualFeatures {
+    fn default() -> Self {
+        Self {
+            pwm_scale: 5.0,
+            rate_scale: 100.0,
+            angle_scale: 5.0,
+            base: true,
+        }
+    }
+}
+
+impl PlatformResidualFeatures {
+    /// Checks the scales.
+    ///
+    /// # Errors
+    /// [`EmMpcError::InvalidSetting`] naming the field.
+    pub fn validate(&self) -> Result<(), EmMpcError> {
+        for (field, value) in [
+            ("em_mpc.compensation.features.pwm_scale", self.pwm_scale),
+            ("em_mpc.compensation.features.rate_scale", self.rate_scale),
+            ("em_mpc.compensation.features.angle_scale", self.angle_scale),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(EmMpcError::InvalidSetting {
+                    field,
+                    message: "must be finite and > 0".to_owned(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl ResidualFeatures<IntegratedState> for PlatformResidualFeatures {
+    fn dim(&self) -> usize {
+        if self.base { 4 } else { 2 }
+    }
+
+    #[inline]
+    fn write(&self, predicted: &IntegratedState, control: &[f64], out: &mut [f64]) {
+        out[0] = 1.0;
+        out[1] = control
+            .first()
+            .map_or(0.0, |u| (u - PWM_NEUTRAL) / self.pwm_scale);
+        if self.base {
+            // After the step, the newest past exogenous values are b(k), a(k) (one lag per
+            // channel at least whenever the model has the channel).
+            let past = predicted.narx.past_exogenous();
+            let channel = past.len() / 2;
+            let (b, a) = if channel > 0 {
+                (past[0], past[channel])
+            } else {
+                (0.0, 0.0)
+            };
+            out[2] = b / self.rate_scale;
+            out[3] = a / self.angle_scale;
+        }
+    }
+}
+
+/// The EM-MPC's rollout model: the learned platform model with the chosen compensation.
+pub type PlatformDynamics = Compensated<PlatformModel, PlatformResidualFeatures>;
+
+/// The rollout model for `settings` (`paper`: the fitted compensation from the model
+/// directory, required by the paper's kinds); `seed` seeds the paper's sampled mode.
+///
+/// # Errors
+/// [`EmMpcError::InvalidSetting`] (`em_mpc.compensation.kind`) for the paper's compensation
+/// without a fitted one, or a fitted one whose conditions are not (amplitude, frequency);
+/// invalid settings.
+pub fn platform_dynamics(
+    model: PlatformModel,
+    paper: Option<PaperCompensation>,
+    settings: &CompensationSettings,
+    seed: u64,
+) -> Result<PlatformDynamics, EmMpcError> {
+    settings.validate()?;
+    let core = |e: CompensationError| EmMpcError::Optimizer(e.into());
+    let mut dynamics = Compensated::new(model, 0)
+        .map_err(core)?
+        .with_adaptive(settings.adaptive(), settings.features)
+        .map_err(core)?;
+    dynamics.set_adaptive_enabled(settings.kind.uses_adaptive());
+    if settings.kind.uses_paper() {
+        let Some(paper) = paper else {
+            return Err(EmMpcError::InvalidSetting {
+                field: "em_mpc.compensation.kind",
+                message: format!(
+                    "`{}` needs the paper's compensation in the model directory (identify \
+                     --compensation-data DIR[,DIR])",
+                    settings.kind.name()
+                ),
+            });
+        };
+        if paper.num_features() != 2 {
+            return Err(EmMpcError::InvalidSetting {
+                field: "em_mpc.compensation.kind",
+                message: format!(
+                    "the stored compensation has {} condition features, expected 2 \
+                     (amplitude, frequency)",
+                    paper.num_features()
+                ),
+            });
+        }
+        let mode = if settings.paper_sampled {
+            PaperMode::Sampled { seed }
+        } else {
+            PaperMode::Mean
+        };
+        // Evaluated at a neutral condition until the first vibration estimate.
+        let neutral = paper.to_parts().feature_center;
+        dynamics = dynamics.with_paper(paper, mode, &neutral).map_err(core)?;
+    }
+    Ok(dynamics)
+}
+
+/// The condition features of a vibration estimate: `[amplitude deg, frequency Hz]`.
+pub fn condition_features(estimate: &VibrationEstimate) -> [f64; 2] {
+    [estimate.amplitude_deg, estimate.frequency_hz]
+}
+
+/// What the controller keeps to feed the adaptive part: the model state before the last
+/// observation and a one-step forecast of the measured base signals (no allocation per step).
+#[derive(Debug, Clone)]
+pub(crate) struct OnlineLearning {
+    before: IntegratedState,
+    forecast: Forecast,
+    /// Observations fed since the last reset (diagnostics).
+    pub(crate) observed: usize,
+}
+
+impl OnlineLearning {
+    /// Buffers shaped after `state` and `dynamics`' one-step forecast.
+    pub(crate) fn new(dynamics: &PlatformDynamics, state: &IntegratedState) -> Self {
+        let model = dynamics.inner();
+        let n_e = model.spec().narx.num_exogenous();
+        let forecast = if n_e == 0 {
+            Forecast::none()
+        } else {
+            Forecast::zeros(model.forecast_rows_needed(1), n_e)
+        };
+        Self {
+            before: state.clone(),
+            forecast,
+            observed: 0,
+        }
+    }
+
+    /// Remembers the measured state before it is advanced.
+    pub(crate) fn remember(&mut self, state: &IntegratedState) {
+        self.before.clone_from(state);
+    }
+
+    /// Feeds the adaptive part the step from the remembered state under `applied`, with the
+    /// base signals `exogenous_before` at its start and `exogenous_after` at its end (the
+    /// measured ones), against the measured rate `rate_dps`. Does nothing unless the adaptive
+    /// part is on.
+    pub(crate) fn learn(
+        &mut self,
+        dynamics: &mut PlatformDynamics,
+        applied: f64,
+        exogenous_before: &[f64],
+        exogenous_after: &[f64],
+        rate_dps: f64,
+    ) {
+        if !dynamics.adaptive().is_some_and(|a| a.enabled()) {
+            return;
+        }
+        for j in 0..self.forecast.horizon() {
+            let row = if j == 0 {
+                exogenous_before
+            } else {
+                exogenous_after
+            };
+            self.forecast.row_mut(j).copy_from_slice(row);
+        }
+        if dynamics
+            .observe(&self.before, &[applied], &self.forecast, rate_dps)
+            .is_ok()
+        {
+            self.observed += 1;
+        }
+    }
+
+    /// Forgets the count (the estimator itself is reset by the wrapper).
+    pub(crate) fn reset(&mut self) {
+        self.observed = 0;
+    }
+}
