@@ -1,5 +1,6 @@
 //! The TOML config file: one section per subcommand (the same keys as its options) and a
-//! `[plant]` section for the plant parameters. Unknown keys are errors naming the key and line.
+//! `[plant]` section for the plant parameters (and `[[plant-schedule]]` tables for scripted
+//! changes during a `simulate` run). Unknown keys are errors naming the key and line.
 //!
 //! ```
 //! use inertial_platform::cli::config::ConfigFile;
@@ -18,7 +19,7 @@ use serde::Deserialize;
 
 use super::CliError;
 use super::args::{CollectArgs, SimulateArgs, TuneArgs};
-use crate::plant::PlantParams;
+use crate::plant::{PlantParams, PlantSchedule};
 
 /// The parsed config file; absent sections are empty (every option unset) or default.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -42,6 +43,10 @@ pub struct ConfigFile {
     /// The `[identify]` section.
     #[serde(default)]
     pub identify: super::identify::IdentifyArgs,
+    /// `[[plant-schedule]]` tables: scripted parameter changes during a `simulate` run
+    /// (`at-s`, `friction-scale`). Default none.
+    #[serde(default, rename = "plant-schedule")]
+    pub plant_schedule: PlantSchedule,
     /// The `[em-mpc]` section: the EM-MPC options of `simulate` and `collect`.
     #[serde(default, rename = "em-mpc")]
     pub em_mpc: super::em_mpc::EmMpcArgs,

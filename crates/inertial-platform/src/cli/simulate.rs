@@ -15,7 +15,7 @@ use super::{
 use crate::control::{EmMpc, EmMpcStats, MeasurementSettings, RunSettings, SafetyGuard};
 use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
-use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with};
+use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with_schedule};
 use crate::plant::VibrationCondition;
 #[cfg(feature = "plots")]
 use crate::report::plot;
@@ -103,10 +103,16 @@ pub(crate) fn run(
         let mut controller = SafetyGuard::new(
             EmMpc::with_compensation(model, paper, mpc_settings).map_err(em_mpc_error)?,
         );
-        let result = simulate_with(&settings, &mut controller).map_err(CliError::Run)?;
+        let result = simulate_with_schedule(&settings, &config.plant_schedule, &mut controller)
+            .map_err(CliError::Run)?;
         (result, Some(controller.inner().stats()))
-    } else {
+    } else if config.plant_schedule.is_empty() {
         (simulate(&settings).map_err(CliError::Run)?, None)
+    } else {
+        let mut controller = settings.controller.build().map_err(CliError::Run)?;
+        let result = simulate_with_schedule(&settings, &config.plant_schedule, &mut *controller)
+            .map_err(CliError::Run)?;
+        (result, None)
     };
     let summary = RunSummary::new(&result);
     let json_line = summary_line(&summary, em_mpc.as_ref());

@@ -18,12 +18,12 @@
 //! The rollouts step the wrapped model ([`PlatformDynamics`]); a correction of the predicted
 //! rate also moves the predicted integrated angle, on which the cost acts.
 
+use sampo_core::Forecast;
 use sampo_core::compensation::{
     AdaptiveSettings, Compensated, CompensationError, PaperCompensation, PaperMode,
     ResidualFeatures,
 };
 use sampo_core::learned::IntegratedState;
-use sampo_core::Forecast;
 use serde::{Deserialize, Serialize};
 
 use super::em_mpc::EmMpcError;

@@ -17,10 +17,10 @@ mod pid;
 pub use closed_loop::{
     MAX_DURATION_S, MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
 };
+pub use compensation::{CompensationKind, CompensationSettings, PlatformDynamics};
 pub use em_mpc::{
     AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
 };
-pub use compensation::{CompensationKind, CompensationSettings, PlatformDynamics};
 pub use fallback::{Fallback, FallbackCounts, FallbackSettings};
 pub use guard::SafetyGuard;
 pub use hold::Hold;

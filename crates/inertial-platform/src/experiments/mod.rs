@@ -17,7 +17,9 @@ pub use collect::{
 };
 pub use controller::{ControllerKind, ControllerSpec};
 pub use excitation::{ExcitationSettings, ExcitationSignal, Excited};
-pub use simulate::{SimulateResult, SimulateSettings, simulate, simulate_with};
+pub use simulate::{
+    SimulateResult, SimulateSettings, simulate, simulate_with, simulate_with_schedule,
+};
 pub use tune_pid::{
     GainEvaluation, TuneOutcome, TuneSettings, Verdict, evaluate_pid, tune_pid,
     tune_pid_with_progress,

@@ -15,7 +15,9 @@
 use super::controller::ControllerSpec;
 use crate::control::{MetricWindow, RunOutput, RunSettings, run_closed_loop};
 use crate::error::Result;
-use crate::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
+use crate::plant::{
+    NoiseSettings, PlantParams, PlantSchedule, ScheduledSimulator, Simulator, VibrationCondition,
+};
 
 /// The metric window for a run of `duration_s`: the standard (5, 14] s clipped to the run, or
 /// the run's second half for runs not longer than 5 s.
@@ -122,6 +124,35 @@ pub fn simulate_with(
         condition: settings
             .condition
             .with_phase(plant.base_motion().phase_rad()),
+        seed: settings.seed,
+        run,
+    })
+}
+
+/// [`simulate_with`] on a plant whose parameters follow `schedule` (e.g. friction +50 % at
+/// half the run); an empty schedule gives the same run as [`simulate_with`].
+///
+/// # Errors
+/// From [`SimulateSettings::validate`], [`PlantSchedule::validate`] or the run.
+pub fn simulate_with_schedule(
+    settings: &SimulateSettings,
+    schedule: &PlantSchedule,
+    controller: &mut dyn crate::control::Controller,
+) -> Result<SimulateResult> {
+    settings.validate()?;
+    let sim = Simulator::new(
+        settings.plant,
+        settings.condition,
+        settings.noise,
+        settings.seed,
+    )?;
+    let mut plant = ScheduledSimulator::new(sim, schedule.clone())?;
+    let run = run_closed_loop(&mut plant, controller, &settings.run)?;
+    Ok(SimulateResult {
+        controller: controller.name().to_owned(),
+        condition: settings
+            .condition
+            .with_phase(plant.simulator().base_motion().phase_rad()),
         seed: settings.seed,
         run,
     })

@@ -130,7 +130,8 @@ fn run_residuals(
     if n < 2 {
         return Ok(());
     }
-    let mut state = model.constant_state(series.rate[0], &[series.pwm[0]], exo(0), series.angle[0])?;
+    let mut state =
+        model.constant_state(series.rate[0], &[series.pwm[0]], exo(0), series.angle[0])?;
     let mut scratch = state.clone();
     // The controller's measured state is complete once the lags are filled.
     let warmup = spec.history_len();
@@ -146,9 +147,7 @@ fn run_residuals(
             continue;
         }
         for j in 0..forecast.horizon() {
-            forecast
-                .row_mut(j)
-                .copy_from_slice(exo((t + j).min(n - 1)));
+            forecast.row_mut(j).copy_from_slice(exo((t + j).min(n - 1)));
         }
         scratch.clone_from(&state);
         model.step(&mut scratch, &[series.pwm[t]], 0, &forecast);
@@ -289,7 +288,11 @@ pub fn compensation_text(fitted: &FittedCompensation) -> IdentifyResult<String> 
 /// # Errors
 /// [`IdentifyError::Io`] for a missing file, [`IdentifyError::Model`] naming the file and
 /// field for anything else.
-pub fn read_compensation(dir: &Path, file: &str, sha256: &str) -> IdentifyResult<FittedCompensation> {
+pub fn read_compensation(
+    dir: &Path,
+    file: &str,
+    sha256: &str,
+) -> IdentifyResult<FittedCompensation> {
     let path = dir.join(file);
     let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
         action: "cannot read compensation file",

@@ -3,7 +3,8 @@
 //! Submodules map the physics: [`params`] (validated parameters), [`base`] (vibration of the
 //! base), `dynamics` (rigid body, cable, unbalance, cogging, LuGre, motor and driver, the RK4
 //! substep), [`gyro`] (sensor model and filter) and [`simulator`] (the [`Simulator`], which
-//! ties them together with the command latency and the random draws). `trig` keeps the
+//! ties them together with the command latency and the random draws), and [`schedule`]
+//! (scripted parameter changes during a run, [`ScheduledSimulator`]). `trig` keeps the
 //! substep loop fast: sines are evaluated exactly once per control step and otherwise shifted
 //! by their small increments with the angle-addition formulas (exact to rounding; a literal
 //! transcription of the model in the tests agrees to about 1e-12 deg).
@@ -12,12 +13,14 @@ pub mod base;
 mod dynamics;
 pub mod gyro;
 pub mod params;
+pub mod schedule;
 pub mod simulator;
 mod trig;
 
 pub use base::{BaseKinematics, BaseMotion, VibrationCondition};
 pub use dynamics::GRAVITY;
 pub use params::{GyroParams, PlantParams};
+pub use schedule::{ParameterChange, PlantSchedule, ScheduledSimulator};
 pub use simulator::{NoiseSettings, Simulator};
 
 use crate::error::Result;

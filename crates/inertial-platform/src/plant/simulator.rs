@@ -141,6 +141,33 @@ impl Simulator {
         &self.params
     }
 
+    /// Changes the mechanical and motor parameters from the next step on, keeping the state,
+    /// the random stream and the gyros (a scripted change during a run, see
+    /// [`PlantSchedule`](super::PlantSchedule)). The gyro parameters and the command latency
+    /// are fixed for a run.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] naming the first invalid field, or `gyro` /
+    /// `command_latency_s` if they differ from the parameters in use (nothing is changed).
+    pub fn set_mechanics(&mut self, params: PlantParams) -> Result<()> {
+        params.validate()?;
+        crate::error::check::require(
+            params.gyro == self.params.gyro,
+            "gyro",
+            f64::NAN,
+            "cannot change during a run",
+        )?;
+        crate::error::check::require(
+            params.command_latency_s == self.params.command_latency_s,
+            "command_latency_s",
+            params.command_latency_s,
+            "cannot change during a run",
+        )?;
+        self.model = Model::new(&params);
+        self.params = params;
+        Ok(())
+    }
+
     /// The vibration condition in use (its phase as given, `None` if drawn).
     pub fn condition(&self) -> &VibrationCondition {
         &self.condition

@@ -24,8 +24,8 @@ impl<R: Regressor> CorrectableOutput for IntegratedNarx<R> {
 mod tests {
     use crate::compensation::{Bias, Compensated, CorrectableOutput, InputAffine};
     use crate::learned::{
-        DerivedFeature, FeatureSpec, IntegratedNarx, IntegratedSpec, LinearModel, Operand,
-        Signal, Target,
+        DerivedFeature, FeatureSpec, IntegratedNarx, IntegratedSpec, LinearModel, Operand, Signal,
+        Target,
     };
     use crate::{Dynamics, Forecast};
 
@@ -72,7 +72,8 @@ mod tests {
             let u = f64::from(t % 5);
             let before = c.inner().constant_state(1.0, &[0.0], &[], 0.0).unwrap();
             let measured = 0.5 + 0.1 * u + 0.3;
-            c.observe(&before, &[u], &Forecast::none(), measured).unwrap();
+            c.observe(&before, &[u], &Forecast::none(), measured)
+                .unwrap();
         }
         let mut s = c.inner().constant_state(1.0, &[0.0], &[], 0.0).unwrap();
         c.step(&mut s, &[1.0], 0, &Forecast::none());
