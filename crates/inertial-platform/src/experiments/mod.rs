@@ -1,6 +1,7 @@
 //! Experiments on the simulated platform: single closed-loop runs ([`simulate`](mod@simulate)),
 //! data collection with excitation ([`collect`](mod@collect)) and the PID gain search
-//! ([`tune_pid`](mod@tune_pid)).
+//! ([`tune_pid`](mod@tune_pid)), and the generalisation experiments with and without the
+//! vibration compensation ([`generalisation`](mod@generalisation)).
 //!
 //! Controllers are chosen as data ([`controller::ControllerSpec`]) so settings can come from a
 //! config file and be stored in a dataset's metadata.
@@ -8,6 +9,7 @@
 pub mod collect;
 pub mod controller;
 pub mod excitation;
+pub mod generalisation;
 pub mod simulate;
 pub mod tune_pid;
 
@@ -17,6 +19,10 @@ pub use collect::{
 };
 pub use controller::{ControllerKind, ControllerSpec};
 pub use excitation::{ExcitationSettings, ExcitationSignal, Excited};
+pub use generalisation::{
+    GeneralisationReport, GeneralisationRow, GeneralisationSettings, GeneralisationTest, RowKind,
+    generalisation, generalisation_with,
+};
 pub use simulate::{
     SimulateResult, SimulateSettings, simulate, simulate_with, simulate_with_schedule,
 };

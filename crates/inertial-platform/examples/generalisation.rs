@@ -1,0 +1,37 @@
+//! The generalisation table of the README (issue 10 item 3): the EM-MPC on a model identified
+//! at (8 deg, 4.8 Hz) alone, at (5, 3.2), two conditions off the collect grid and with the
+//! friction +50 % from half the run; no compensation, the paper's, ours, and the grid-trained
+//! model. Everything from scratch (collect, identify, fit, control), 3 seeds, noise on, mean
+//! |theta| over (5, 14] s:
+//!
+//! `cargo run --release -p inertial-platform --example generalisation [-- --quick] [-- --json FILE]`
+//!
+//! (`scripts/generalisation_table.sh` runs it and keeps the output.)
+
+use inertial_platform::experiments::generalisation::{
+    GeneralisationSettings, generalisation, markdown_table,
+};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let quick = args.iter().any(|a| a == "--quick");
+    let json = args
+        .iter()
+        .position(|a| a == "--json")
+        .and_then(|i| args.get(i + 1));
+    let settings = if quick {
+        GeneralisationSettings::quick()
+    } else {
+        GeneralisationSettings::default()
+    };
+    let started = std::time::Instant::now();
+    let report = generalisation(&settings, &|stage| {
+        eprintln!("[{:>6.1} s] {stage}", started.elapsed().as_secs_f64());
+    })?;
+    print!("{}", markdown_table(&report.rows));
+    if let Some(path) = json {
+        std::fs::write(path, serde_json::to_string_pretty(&report.rows)?)?;
+        eprintln!("wrote {path}");
+    }
+    Ok(())
+}

@@ -1,0 +1,212 @@
+//! The vibration compensation on the platform: the model directory's `compensation.json`
+//! (round trip, strict reading), the EM-MPC's compensation settings, and, on a small budget,
+//! that our adaptive compensation does not lose to no compensation at a condition the model
+//! was not identified at.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use inertial_platform::control::{
+    CompensationKind, CompensationSettings, EmMpc, EmMpcError, EmMpcSettings,
+};
+use inertial_platform::experiments::generalisation::{
+    GeneralisationSettings, GeneralisationTest, RowKind, generalisation,
+};
+use inertial_platform::experiments::{CollectSettings, Condition, collect};
+use inertial_platform::identify::{
+    COMPENSATION_FILE, CompensationFitSettings, FittedCompensation, Identified, IdentifyError,
+    IdentifySettings, LoadedDataset, MODEL_FILE, ModelExpectations, fit_compensation, identify,
+    read_model, write_model_with,
+};
+
+fn data(conditions: Vec<Condition>, seeds: Vec<u64>, duration_s: f64) -> LoadedDataset {
+    let settings = CollectSettings {
+        conditions,
+        seeds,
+        duration_s,
+        ..CollectSettings::default()
+    };
+    LoadedDataset::from_dataset(&collect(&settings, &|| {}).unwrap())
+}
+
+/// A model at (8, 4.8) and its compensation fitted on four other conditions.
+fn fitted() -> &'static (Identified, FittedCompensation) {
+    static FITTED: OnceLock<(Identified, FittedCompensation)> = OnceLock::new();
+    FITTED.get_or_init(|| {
+        let main = data(vec![Condition::new(8.0, 4.8)], vec![1, 2], 10.0);
+        let identified = identify(&[main], &IdentifySettings::default()).unwrap();
+        let grid = data(
+            vec![
+                Condition::new(6.0, 3.2),
+                Condition::new(6.0, 4.8),
+                Condition::new(10.0, 3.2),
+                Condition::new(10.0, 4.8),
+            ],
+            vec![1],
+            8.0,
+        );
+        let fit = CompensationFitSettings {
+            clusters: 6,
+            ..CompensationFitSettings::default()
+        };
+        let c = fit_compensation(
+            &identified.model,
+            &[grid],
+            IdentifySettings::default().gyro,
+            &fit,
+        )
+        .unwrap();
+        (identified, c)
+    })
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "sampo-generalisation-{name}-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn the_compensation_round_trips_through_the_model_directory() {
+    let (identified, c) = fitted();
+    assert_eq!(c.conditions.len(), 4);
+    assert_eq!(c.paper.num_clusters(), 6);
+    let dir = temp_dir("round-trip");
+    let paths = write_model_with(&dir, identified, Some(c)).unwrap();
+    assert!(paths.iter().any(|p| p.ends_with(COMPENSATION_FILE)));
+    let loaded = read_model(&dir, ModelExpectations::default()).unwrap();
+    let back = loaded
+        .compensation
+        .expect("the compensation is listed in model.json");
+    assert_eq!(back.paper.to_parts(), c.paper.to_parts());
+    assert_eq!(back.conditions, c.conditions);
+    // A model without one reads back without one.
+    let plain = temp_dir("plain");
+    write_model_with(&plain, identified, None).unwrap();
+    assert!(
+        read_model(&plain, ModelExpectations::default())
+            .unwrap()
+            .compensation
+            .is_none()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&plain);
+}
+
+#[test]
+fn a_damaged_compensation_file_is_a_typed_error() {
+    let (identified, c) = fitted();
+    let dir = temp_dir("damaged");
+    write_model_with(&dir, identified, Some(c)).unwrap();
+    let file = dir.join(COMPENSATION_FILE);
+    let text = std::fs::read_to_string(&file).unwrap();
+    // Changed content: the SHA-256 in model.json no longer matches.
+    std::fs::write(
+        &file,
+        text.replace("\"format_version\": 1", "\"format_version\": 2"),
+    )
+    .unwrap();
+    match read_model(&dir, ModelExpectations::default()) {
+        Err(IdentifyError::Model { path, message, .. }) => {
+            assert!(path.ends_with(COMPENSATION_FILE));
+            assert!(message.contains("SHA-256"), "{message}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // Missing file.
+    std::fs::remove_file(&file).unwrap();
+    assert!(matches!(
+        read_model(&dir, ModelExpectations::default()),
+        Err(IdentifyError::Io { .. })
+    ));
+    // model.json naming another file.
+    std::fs::write(&file, &text).unwrap();
+    let model = dir.join(MODEL_FILE);
+    let json = std::fs::read_to_string(&model).unwrap();
+    std::fs::write(
+        &model,
+        json.replace("\"compensation.json\"", "\"other.json\""),
+    )
+    .unwrap();
+    match read_model(&dir, ModelExpectations::default()) {
+        Err(IdentifyError::Model { field, .. }) => assert_eq!(field, "compensation.file"),
+        other => panic!("{other:?}"),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_papers_compensation_needs_a_fitted_one_and_settings_are_validated() {
+    let (identified, c) = fitted();
+    let paper = EmMpcSettings {
+        compensation: CompensationSettings {
+            kind: CompensationKind::Paper,
+            ..CompensationSettings::default()
+        },
+        ..EmMpcSettings::default()
+    };
+    match EmMpc::new(identified.model.clone(), paper) {
+        Err(EmMpcError::InvalidSetting { field, .. }) => {
+            assert_eq!(field, "em_mpc.compensation.kind");
+        }
+        other => panic!("{:?}", other.map(|_| ())),
+    }
+    EmMpc::with_compensation(identified.model.clone(), Some(c.paper.clone()), paper).unwrap();
+    type Change = fn(&mut CompensationSettings);
+    let cases: [(Change, &str); 4] = [
+        (|s| s.forgetting = 0.0, "em_mpc.compensation.forgetting"),
+        (
+            |s| s.max_correction_dps = f64::NAN,
+            "em_mpc.compensation.max_correction_dps",
+        ),
+        (
+            |s| s.reset_tolerance = -1.0,
+            "em_mpc.compensation.reset_tolerance",
+        ),
+        (
+            |s| s.features.rate_scale = 0.0,
+            "em_mpc.compensation.features.rate_scale",
+        ),
+    ];
+    for (change, name) in cases {
+        let mut settings = EmMpcSettings::default();
+        change(&mut settings.compensation);
+        match settings.validate() {
+            Err(EmMpcError::InvalidSetting { field, .. }) => assert_eq!(field, name),
+            other => panic!("{name}: {other:?}"),
+        }
+    }
+}
+
+/// The target on a small budget: the model identified at (8, 4.8) alone, controlled at
+/// (5, 3.2) with our adaptive compensation, does not lose to no compensation (by more than
+/// the seeds' spread allows) and stays in the PWM bounds.
+#[test]
+fn ours_does_not_lose_to_no_compensation_off_the_training_condition() {
+    let settings = GeneralisationSettings {
+        tests: vec![GeneralisationTest::at(5.0, 3.2)],
+        rows: vec![
+            RowKind::Main(CompensationKind::None),
+            RowKind::Main(CompensationKind::Adaptive),
+        ],
+        seeds: vec![1, 2],
+        ..GeneralisationSettings::quick()
+    };
+    let report = generalisation(&settings, &|_| {}).unwrap();
+    let [none, ours] = &report.rows[..] else {
+        panic!("{:?}", report.rows)
+    };
+    for r in [none, ours] {
+        assert!(r.mean_abs_angle_deg.is_finite());
+        assert!(r.pwm_min >= 40.0 && r.pwm_max <= 60.0, "{r:?}");
+    }
+    assert!(
+        ours.mean_abs_angle_deg <= 1.05 * none.mean_abs_angle_deg,
+        "ours {} vs none {}",
+        ours.mean_abs_angle_deg,
+        none.mean_abs_angle_deg
+    );
+}
