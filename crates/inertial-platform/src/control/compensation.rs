@@ -148,10 +148,11 @@ impl CompensationSettings {
     }
 }
 
-/// The adaptive part's residual features of a prediction: `[1, (u - 50) / pwm_scale,
-/// b(k) / rate_scale, a(k) / angle_scale]` with `u` the PWM, `b(k)` and `a(k)` the base rate and
-/// angle at the step's start (the latter two only for a model with the base signals; the
-/// paper's layout gets zeros there). The scales only bring the features to order one.
+/// The adaptive part's residual features of a prediction: `1`, then (if `pwm`)
+/// `(u - 50) / pwm_scale`, then (if `base`) `b(k) / rate_scale, a(k) / angle_scale`, with `u`
+/// the PWM, `b(k)` and `a(k)` the base rate and angle at the step's start (zeros for the
+/// paper's layout, which has no base signals). The scales only bring the features to order
+/// one.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlatformResidualFeatures {
@@ -161,8 +162,10 @@ pub struct PlatformResidualFeatures {
     pub rate_scale: f64,
     /// Base angle of order one, deg (`> 0`). Default 5.
     pub angle_scale: f64,
-    /// Use the base rate and angle (else only the bias and the PWM). Default `true`.
+    /// Use the base rate and angle. Default `true`.
     pub base: bool,
+    /// Use the PWM (a correction of the model's input gain). Default `true`.
+    pub pwm: bool,
 }
 
 impl Default for PlatformResidualFeatures {
@@ -172,6 +175,7 @@ impl Default for PlatformResidualFeatures {
             rate_scale: 100.0,
             angle_scale: 5.0,
             base: true,
+            pwm: true,
         }
     }
 }
@@ -200,15 +204,19 @@ impl PlatformResidualFeatures {
 
 impl ResidualFeatures<IntegratedState> for PlatformResidualFeatures {
     fn dim(&self) -> usize {
-        if self.base { 4 } else { 2 }
+        1 + usize::from(self.pwm) + 2 * usize::from(self.base)
     }
 
     #[inline]
     fn write(&self, predicted: &IntegratedState, control: &[f64], out: &mut [f64]) {
         out[0] = 1.0;
-        out[1] = control
-            .first()
-            .map_or(0.0, |u| (u - PWM_NEUTRAL) / self.pwm_scale);
+        let mut i = 1;
+        if self.pwm {
+            out[i] = control
+                .first()
+                .map_or(0.0, |u| (u - PWM_NEUTRAL) / self.pwm_scale);
+            i += 1;
+        }
         if self.base {
             // After the step, the newest past exogenous values are b(k), a(k) (one lag per
             // channel at least whenever the model has the channel).
@@ -219,8 +227,8 @@ impl ResidualFeatures<IntegratedState> for PlatformResidualFeatures {
             } else {
                 (0.0, 0.0)
             };
-            out[2] = b / self.rate_scale;
-            out[3] = a / self.angle_scale;
+            out[i] = b / self.rate_scale;
+            out[i + 1] = a / self.angle_scale;
         }
     }
 }
