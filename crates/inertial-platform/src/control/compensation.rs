@@ -362,3 +362,44 @@ impl OnlineLearning {
         self.observed = 0;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::identify::{PlatformRegressor, narx_spec};
+    use sampo_core::learned::LinearModel;
+
+    #[test]
+    fn the_features_read_the_pwm_and_the_base_signals_at_the_steps_start() {
+        let spec = narx_spec();
+        let n = spec.num_features();
+        let linear = LinearModel::new(vec![0.0; n], 0.0, vec![], vec![]).unwrap();
+        let model = PlatformModel::new(spec, PlatformRegressor::Linear(linear)).unwrap();
+        // b = 30 deg/s and a = 2 deg held: the past exogenous values after a step are those.
+        let state = model
+            .constant_state(1.0, &[50.0], &[30.0, 2.0], 0.0)
+            .unwrap();
+        let features = PlatformResidualFeatures::default();
+        assert_eq!(ResidualFeatures::<IntegratedState>::dim(&features), 4);
+        let mut out = [0.0; 4];
+        features.write(&state, &[55.0], &mut out);
+        assert_eq!(out, [1.0, 1.0, 0.3, 0.4]);
+        let bias_only = PlatformResidualFeatures {
+            base: false,
+            pwm: false,
+            ..features
+        };
+        assert_eq!(ResidualFeatures::<IntegratedState>::dim(&bias_only), 1);
+    }
+
+    #[test]
+    fn the_kinds_say_which_parts_they_use() {
+        use CompensationKind::*;
+        let parts =
+            [None, Paper, Adaptive, PaperAdaptive].map(|k| (k.uses_paper(), k.uses_adaptive()));
+        assert_eq!(
+            parts,
+            [(false, false), (true, false), (false, true), (true, true)]
+        );
+    }
+}

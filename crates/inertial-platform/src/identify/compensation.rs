@@ -282,6 +282,18 @@ pub fn compensation_text(fitted: &FittedCompensation) -> IdentifyResult<String> 
     serde_json::to_string_pretty(&json).map_err(|e| IdentifyError::Data(e.to_string()))
 }
 
+/// A file's bytes and their SHA-256 (the model directory's files are checked against the
+/// hashes `model.json` records).
+pub(super) fn read_hashed(path: &Path, action: &'static str) -> IdentifyResult<(Vec<u8>, String)> {
+    let bytes = std::fs::read(path).map_err(|source| IdentifyError::Io {
+        action,
+        path: path.to_owned(),
+        source,
+    })?;
+    let sha = sha256_hex(&bytes);
+    Ok((bytes, sha))
+}
+
 /// Reads `compensation.json` from `dir`, checking its SHA-256 against `sha256` (the one
 /// `model.json` records).
 ///
@@ -294,17 +306,12 @@ pub fn read_compensation(
     sha256: &str,
 ) -> IdentifyResult<FittedCompensation> {
     let path = dir.join(file);
-    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
-        action: "cannot read compensation file",
-        path: path.clone(),
-        source,
-    })?;
+    let (bytes, sha) = read_hashed(&path, "cannot read compensation file")?;
     let fail = |field: &str, message: String| IdentifyError::Model {
         path: path.clone(),
         field: field.to_owned(),
         message,
     };
-    let sha = sha256_hex(&bytes);
     if sha != sha256 {
         return Err(fail(
             "",

@@ -22,7 +22,7 @@ use sampo_trees::regressor::CompiledRegressor;
 use serde::{Deserialize, Serialize};
 
 use super::compensation::{
-    COMPENSATION_FILE, FittedCompensation, compensation_text, read_compensation,
+    COMPENSATION_FILE, FittedCompensation, compensation_text, read_compensation, read_hashed,
 };
 use super::data::sha256_hex;
 use super::error::{IdentifyError, IdentifyResult};
@@ -468,17 +468,12 @@ fn read_trees(
     model_path: &Path,
 ) -> IdentifyResult<CompiledRegressor> {
     let path = dir.join(&entry.file);
-    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
-        action: "cannot read trees file",
-        path: path.clone(),
-        source,
-    })?;
+    let (bytes, sha) = read_hashed(&path, "cannot read trees file")?;
     let fail = |field: &str, message: String| IdentifyError::Model {
         path: path.clone(),
         field: field.to_owned(),
         message,
     };
-    let sha = sha256_hex(&bytes);
     if sha != entry.sha256 {
         return Err(IdentifyError::Model {
             path: model_path.to_owned(),
