@@ -12,6 +12,8 @@
 //! - [`experiments`]: one closed-loop run, data collection with a seeded PWM excitation over
 //!   conditions and seeds, and the `tune-pid` gain search.
 //! - [`report`]: CSV, JSON and dataset-metadata writers and SVG/PNG plots, written atomically.
+//! - `reproduce` (feature `plots`): every experiment of the paper from scratch in one report,
+//!   as a job list that can be split into shards and merged.
 //! - `cli`: the `inertial-platform` command (clap, TOML config, progress bars).
 //!
 //! Cargo features (both default): `cli` (the `cli` module and the binary) and `plots` (SVG/PNG
@@ -43,6 +45,8 @@ pub mod experiments;
 pub mod identify;
 pub mod plant;
 pub mod report;
+#[cfg(feature = "plots")]
+pub mod reproduce;
 pub mod vibration;
 
 pub use error::{Error, Result};

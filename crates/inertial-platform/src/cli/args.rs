@@ -54,6 +54,11 @@ pub enum Command {
     TunePid(TuneArgs),
     /// Fit a platform model on collect datasets and write a model directory.
     Identify(super::identify::IdentifyArgs),
+    /// Every experiment of the paper from scratch (collect, identify, tune the PID per
+    /// condition, control) in one report: report.md, report.html, figures, results.json and
+    /// CSVs; --shard I/N runs one part, --merge combines the parts.
+    #[cfg(feature = "plots")]
+    Reproduce(super::reproduce::ReproduceArgs),
 }
 
 /// `on` or `off`.

@@ -42,6 +42,11 @@ pub enum CliError {
     /// Reading a dataset, identifying or reading a model failed.
     #[error("{0}")]
     Identify(#[from] crate::identify::IdentifyError),
+    /// `reproduce` failed (an existing report directory, shards that do not belong
+    /// together, a run that failed).
+    #[cfg(feature = "plots")]
+    #[error("{0}")]
+    Reproduce(#[from] crate::reproduce::ReproduceError),
 }
 
 impl CliError {

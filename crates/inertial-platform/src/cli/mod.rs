@@ -1,5 +1,5 @@
 //! The `inertial-platform` command: [`args`] (clap), [`config`] (the TOML file), [`error`] and
-//! the three commands, which merge command line > config file > defaults, check every value
+//! the commands, which merge command line > config file > defaults, check every value
 //! and the output directory before any work, then run and report.
 
 pub mod args;
@@ -8,6 +8,8 @@ pub mod config;
 pub mod em_mpc;
 pub mod error;
 pub mod identify;
+#[cfg(feature = "plots")]
+pub mod reproduce;
 mod simulate;
 mod tune_pid;
 
@@ -72,6 +74,8 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::Collect(args) => collect::run(args, config, out).map_err(|e| e.or_io(io)),
         Command::TunePid(args) => tune_pid::run(args, config, out).map_err(|e| e.or_io(io)),
         Command::Identify(args) => identify::run(args, config, out).map_err(|e| e.or_io(io)),
+        #[cfg(feature = "plots")]
+        Command::Reproduce(args) => reproduce::run(args, out).map_err(|e| e.or_io(io)),
     }
 }
 

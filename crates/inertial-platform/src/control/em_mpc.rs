@@ -461,6 +461,27 @@ impl EmMpc {
         }
     }
 
+    /// The measured model state and the forecast of the last control call: a recorded
+    /// situation to optimise from offline ([`EmMpc::plan_cold`], e.g. learning curves).
+    pub fn situation(&self) -> (&IntegratedState, &Forecast) {
+        (&self.state, &self.forecast)
+    }
+
+    /// One optimisation from `state` and `forecast` after a cold start (the policy's initial
+    /// distribution, zero multipliers, control step 0), with `observer` called after every EM
+    /// iteration; the first input, `None` if the optimiser gave none. The measured state and
+    /// the statistics do not change.
+    pub fn plan_cold(
+        &mut self,
+        state: &IntegratedState,
+        forecast: &Forecast,
+        observer: &mut dyn sampo_core::Observer,
+    ) -> Option<f64> {
+        self.mpc.reset();
+        let report = self.mpc.step_observed(state, forecast, observer);
+        report.input.first().copied()
+    }
+
     /// Runs one optimisation on the current measured state and forecast, as
     /// [`Controller::control`] does once the vibration estimate is locked, and returns the
     /// PWM it would apply (before the rate limit); `None` if the optimiser gave no input. For

@@ -187,3 +187,164 @@ where
     }
     Ok(())
 }
+
+/// One line of a [`Figure`] panel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Line {
+    /// The legend entry.
+    pub name: String,
+    /// The points `(x, y)`; non-finite ones are skipped.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One panel of a [`Figure`]: lines on shared axes.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Panel {
+    /// The x-axis label.
+    pub x_label: String,
+    /// The y-axis label.
+    pub y_label: String,
+    /// The lines, drawn in the palette's order.
+    pub lines: Vec<Line>,
+    /// The x range; `None` spans the points.
+    pub x_range: Option<(f64, f64)>,
+    /// The y range; `None` spans the points (within `x_range`) with a margin.
+    pub y_range: Option<(f64, f64)>,
+}
+
+/// A figure of panels stacked vertically, drawn as SVG and PNG by [`stage_figure`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// The title above the panels.
+    pub title: String,
+    /// The panels, top to bottom.
+    pub panels: Vec<Panel>,
+    /// Size in pixels (width, height).
+    pub size: (u32, u32),
+}
+
+/// The line colours, in order (distinguishable, colour-blind safe first four).
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(230, 159, 0),
+    RGBColor(0, 0, 0),
+    RGBColor(240, 228, 66),
+];
+
+/// Draws `figure` as `stem.svg` and `stem.png` in `dir` (staged: renamed into place with the
+/// other staged files) and returns the SVG text, for inlining in an HTML page.
+///
+/// # Errors
+/// [`ReportError::Plot`] if drawing fails, [`ReportError::Io`] if writing does.
+pub fn stage_figure(
+    dir: &OutputDir,
+    staged: &mut Staged,
+    stem: &str,
+    figure: &Figure,
+) -> Result<String> {
+    let svg_name = format!("{stem}.svg");
+    let png_name = format!("{stem}.png");
+    let plot_error = |name: &str, message: String| ReportError::Plot {
+        path: dir.file(name),
+        message,
+    };
+    let mut svg = String::new();
+    ensure_font()
+        .and_then(|()| {
+            let root = SVGBackend::with_string(&mut svg, figure.size).into_drawing_area();
+            draw_figure(&root, figure)?;
+            root.present().map_err(|e| e.to_string())
+        })
+        .map_err(|message| plot_error(&svg_name, message))?;
+    let svg_temp = dir.write_temp(&svg_name, |w| w.write_all(svg.as_bytes()))?;
+    staged.push(svg_temp, &svg_name);
+    let png_temp = dir.temp_file(&png_name);
+    let drawn = (|| {
+        let root = BitMapBackend::new(&png_temp, figure.size).into_drawing_area();
+        draw_figure(&root, figure)?;
+        root.present().map_err(|e| e.to_string())
+    })();
+    if let Err(message) = drawn {
+        let _ = std::fs::remove_file(&png_temp);
+        staged.discard();
+        return Err(plot_error(&png_name, message));
+    }
+    staged.push(png_temp, &png_name);
+    Ok(svg)
+}
+
+fn span(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    lo.is_finite().then_some((lo, hi))
+}
+
+fn draw_figure<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    figure: &Figure,
+) -> std::result::Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(&figure.title, ("sans-serif", 22)).map_err(err)?;
+    let areas = root.split_evenly((figure.panels.len().max(1), 1));
+    for (area, panel) in areas.iter().zip(&figure.panels) {
+        let finite = |p: &&(f64, f64)| p.0.is_finite() && p.1.is_finite();
+        let points = || panel.lines.iter().flat_map(|l| l.points.iter().filter(finite));
+        let (x0, x1) = panel
+            .x_range
+            .or_else(|| span(points().map(|p| p.0)))
+            .unwrap_or((0.0, 1.0));
+        let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+        let in_x = |p: &&(f64, f64)| p.0 >= x0 && p.0 <= x1;
+        let y = panel
+            .y_range
+            .or_else(|| span(points().filter(in_x).map(|p| p.1)))
+            .map_or(-1.0..1.0, |(lo, hi)| {
+                let pad = ((hi - lo) * 0.05).max(1e-6 * lo.abs().max(hi.abs())).max(1e-9);
+                (lo - pad)..(hi + pad)
+            });
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .x_label_area_size(35)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(panel.x_label.as_str())
+            .y_desc(panel.y_label.as_str())
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(err)?;
+        for (i, line) in panel.lines.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let data: Vec<(f64, f64)> = line.points.iter().filter(finite).filter(in_x).copied().collect();
+            chart
+                .draw_series(LineSeries::new(data, color.stroke_width(2)))
+                .map_err(err)?
+                .label(line.name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+        if !panel.lines.is_empty() {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()
+                .map_err(err)?;
+        }
+    }
+    Ok(())
+}

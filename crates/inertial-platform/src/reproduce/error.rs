@@ -1,0 +1,102 @@
+//! The error of `reproduce`.
+
+use std::path::PathBuf;
+
+use crate::control::EmMpcError;
+use crate::identify::IdentifyError;
+use crate::report::ReportError;
+
+/// Why a `reproduce` run, shard or merge failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReproduceError {
+    /// A setting is out of range.
+    #[error("invalid reproduce setting `{field}`: {message}")]
+    InvalidSetting {
+        /// The setting.
+        field: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// `--shard` is not `I/N` with `1 <= I <= N`.
+    #[error("invalid shard `{value}`: {rule}")]
+    InvalidShard {
+        /// What was given.
+        value: String,
+        /// The rule it breaks.
+        rule: &'static str,
+    },
+    /// The report directory exists already (nothing is overwritten).
+    #[error("`{path}` exists already: choose another --out or remove it (nothing was written)")]
+    OutputExists {
+        /// The directory.
+        path: PathBuf,
+    },
+    /// A directory given to `--merge` holds no readable shard.
+    #[error("`{path}` is not a reproduce shard: {message}")]
+    NotAShard {
+        /// The directory.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Two shards were made with different settings, versions or shard counts.
+    #[error(
+        "`{path}` does not belong with `{first}`: its {field} is {found}, the first shard's {expected}"
+    )]
+    ShardMismatch {
+        /// The shard that differs.
+        path: PathBuf,
+        /// The first shard given.
+        first: PathBuf,
+        /// What differs (`crate version`, `settings`, `shard count`, `job list`).
+        field: &'static str,
+        /// The first shard's value.
+        expected: String,
+        /// This shard's value.
+        found: String,
+    },
+    /// Shards of the job list are missing.
+    #[error("shard(s) {} of {count} missing: give every shard's directory to --merge", list(.missing))]
+    MissingShards {
+        /// The shard count.
+        count: usize,
+        /// The missing shards (1-based).
+        missing: Vec<usize>,
+    },
+    /// The same shard was given twice.
+    #[error("shard {index}/{count} given twice: `{first}` and `{second}`")]
+    DuplicateShard {
+        /// The shard (1-based).
+        index: usize,
+        /// The shard count.
+        count: usize,
+        /// Its first directory.
+        first: PathBuf,
+        /// Its second directory.
+        second: PathBuf,
+    },
+    /// A simulation, PID search or setting of the platform failed.
+    #[error(transparent)]
+    Run(#[from] crate::Error),
+    /// The identification failed.
+    #[error(transparent)]
+    Identify(#[from] IdentifyError),
+    /// The EM-MPC rejected its settings or model.
+    #[error(transparent)]
+    EmMpc(#[from] EmMpcError),
+    /// Writing the report failed.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+}
+
+fn list(items: &[usize]) -> String {
+    items
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The result of `reproduce`'s functions.
+pub type ReproduceResult<T> = std::result::Result<T, ReproduceError>;

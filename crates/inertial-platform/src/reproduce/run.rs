@@ -1,0 +1,502 @@
+//! Running a shard of the job list: its artifacts first (datasets, then models and tuned gains,
+//! then recorded situations), each computed once per process, then its jobs in parallel.
+
+use rayon::prelude::*;
+use sampo_core::learned::IntegratedState;
+use sampo_core::{Dynamics, Forecast, IterationInfo};
+
+use super::error::ReproduceResult;
+use super::jobs::{
+    ClosedLoopOutput, ControllerChoice, CurveOutput, IdentificationOutput, Job, JobOutput,
+    ModelSource, TracePoint, TrajectoryPoint, TuneOutput,
+};
+use super::settings::{PAPER_CONDITION, ReproduceSettings};
+use super::shard::Shard;
+use crate::control::{
+    ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Measurement, MeasurementNeeds,
+    PidGains, RunSettings, SafetyGuard,
+};
+use crate::experiments::simulate::metric_window_for;
+use crate::experiments::{
+    Condition, ControllerSpec, SimulateResult, SimulateSettings, TuneOutcome, TuneSettings,
+    collect, simulate, simulate_with, tune_pid,
+};
+use crate::identify::{
+    Formulation, Identified, IdentifySettings, LoadedDataset, PlatformModel, PlatformSeries,
+    identify,
+};
+use crate::plant::CONTROL_STEP_S;
+
+/// A recorded situation of a closed-loop run: the measured model state and the forecast.
+type Situation = (IntegratedState, Forecast);
+
+/// What the jobs of a shard need besides the settings.
+#[derive(Debug, Default)]
+struct Needs {
+    sources: Vec<ModelSource>,
+    models: Vec<(Formulation, ModelSource)>,
+    gains: Vec<Condition>,
+    situations: bool,
+}
+
+fn push_new<T: PartialEq>(items: &mut Vec<T>, item: T) {
+    if !items.contains(&item) {
+        items.push(item);
+    }
+}
+
+impl Needs {
+    fn of(jobs: &[(usize, Job)]) -> Self {
+        let mut needs = Self::default();
+        for (_, job) in jobs {
+            match *job {
+                Job::TunePid { condition } => push_new(&mut needs.gains, condition),
+                Job::Identification { formulation, model } => {
+                    push_new(&mut needs.models, (formulation, model));
+                }
+                Job::ClosedLoop { row, .. } => {
+                    push_new(&mut needs.gains, row.condition);
+                    if let ControllerChoice::EmMpc {
+                        formulation, model, ..
+                    } = row.controller
+                    {
+                        push_new(&mut needs.models, (formulation, model));
+                    }
+                }
+                Job::LearningCurve { .. } => {
+                    needs.situations = true;
+                    push_new(&mut needs.models, (Formulation::Hybrid, ModelSource::Grid));
+                    push_new(&mut needs.gains, PAPER_CONDITION);
+                }
+            }
+        }
+        for &(_, source) in &needs.models {
+            push_new(&mut needs.sources, source);
+        }
+        needs
+    }
+
+    fn steps(&self, seeds: usize) -> usize {
+        self.sources.len()
+            + self.models.len()
+            + self.gains.len()
+            + if self.situations { seeds } else { 0 }
+    }
+}
+
+/// The jobs of `shard` (with their ids in the full list) and the number of progress steps a
+/// run of them reports (artifacts plus jobs).
+pub fn plan(settings: &ReproduceSettings, shard: Shard) -> (Vec<(usize, Job)>, usize) {
+    let jobs: Vec<(usize, Job)> = super::jobs::job_list(settings)
+        .into_iter()
+        .enumerate()
+        .filter(|(id, _)| shard.takes(*id))
+        .collect();
+    let steps = Needs::of(&jobs).steps(settings.seeds.len()) + jobs.len();
+    (jobs, steps)
+}
+
+/// The artifacts of a shard.
+struct Artifacts {
+    datasets: Vec<(ModelSource, LoadedDataset)>,
+    models: Vec<((Formulation, ModelSource), Identified)>,
+    gains: Vec<(Condition, TuneOutcome)>,
+    situations: Vec<(u64, Vec<Situation>)>,
+}
+
+impl Artifacts {
+    fn dataset(&self, source: ModelSource) -> &LoadedDataset {
+        &find(&self.datasets, &source).expect("planned").1
+    }
+
+    fn model(&self, formulation: Formulation, source: ModelSource) -> &Identified {
+        &find(&self.models, &(formulation, source)).expect("planned").1
+    }
+
+    fn tuned(&self, condition: Condition) -> &TuneOutcome {
+        &find(&self.gains, &condition).expect("planned").1
+    }
+
+    fn gains(&self, condition: Condition) -> PidGains {
+        gains_of(self.tuned(condition))
+    }
+}
+
+fn find<'a, K: PartialEq, V>(items: &'a [(K, V)], key: &K) -> Option<&'a (K, V)> {
+    items.iter().find(|(k, _)| k == key)
+}
+
+fn gains_of(outcome: &TuneOutcome) -> PidGains {
+    outcome
+        .best
+        .as_ref()
+        .and_then(|b| b.gains)
+        .unwrap_or_default()
+}
+
+/// Runs the jobs of `shard`; `progress` is called after each artifact and each job with a short
+/// description. Results do not depend on the number of threads.
+///
+/// # Errors
+/// Invalid settings, or the first failing artifact or job.
+pub fn run_shard(
+    settings: &ReproduceSettings,
+    shard: Shard,
+    progress: &(dyn Fn(&str) + Sync),
+) -> ReproduceResult<Vec<(usize, Job, JobOutput)>> {
+    settings.validate()?;
+    let (jobs, _) = plan(settings, shard);
+    let needs = Needs::of(&jobs);
+    let artifacts = artifacts(settings, &needs, progress)?;
+    jobs.par_iter()
+        .map(|&(id, job)| {
+            let output = run_job(settings, &artifacts, &job)?;
+            progress(&format!("job {}", id + 1));
+            Ok((id, job, output))
+        })
+        .collect()
+}
+
+fn artifacts(
+    settings: &ReproduceSettings,
+    needs: &Needs,
+    progress: &(dyn Fn(&str) + Sync),
+) -> ReproduceResult<Artifacts> {
+    let datasets = needs
+        .sources
+        .par_iter()
+        .map(|&source| {
+            let collect_settings = match source {
+                ModelSource::Grid => &settings.collect,
+                ModelSource::PaperCondition => &settings.paper_condition_collect,
+            };
+            let dataset = collect(collect_settings, &|| {})?;
+            progress(&format!("collected {}", source.name()));
+            Ok((source, LoadedDataset::from_dataset(&dataset)))
+        })
+        .collect::<ReproduceResult<Vec<_>>>()?;
+    let (models, gains) = rayon::join(
+        || {
+            needs
+                .models
+                .par_iter()
+                .map(|&(formulation, source)| {
+                    let identify_settings = IdentifySettings {
+                        formulation,
+                        ..settings.identify.clone()
+                    };
+                    let dataset = &find(&datasets, &source).expect("planned").1;
+                    let identified = identify(std::slice::from_ref(dataset), &identify_settings)?;
+                    progress(&format!("identified {}", formulation.name()));
+                    Ok(((formulation, source), identified))
+                })
+                .collect::<ReproduceResult<Vec<_>>>()
+        },
+        || {
+            needs
+                .gains
+                .par_iter()
+                .map(|&condition| {
+                    let outcome = tune_pid(&TuneSettings {
+                        condition,
+                        ..settings.tune.clone()
+                    })?;
+                    progress("tuned a PID");
+                    Ok((condition, outcome))
+                })
+                .collect::<ReproduceResult<Vec<_>>>()
+        },
+    );
+    let mut artifacts = Artifacts {
+        datasets,
+        models: models?,
+        gains: gains?,
+        situations: Vec::new(),
+    };
+    if needs.situations {
+        artifacts.situations = settings
+            .seeds
+            .par_iter()
+            .map(|&seed| {
+                let taken = situations(settings, &artifacts, seed)?;
+                progress("recorded situations");
+                Ok((seed, taken))
+            })
+            .collect::<ReproduceResult<Vec<_>>>()?;
+    }
+    Ok(artifacts)
+}
+
+fn run_job(
+    settings: &ReproduceSettings,
+    artifacts: &Artifacts,
+    job: &Job,
+) -> ReproduceResult<JobOutput> {
+    Ok(match *job {
+        Job::TunePid { condition } => {
+            let outcome = artifacts.tuned(condition);
+            JobOutput::TunePid(TuneOutput {
+                gains: gains_of(outcome),
+                accepted: outcome.best.is_some(),
+                best_deg: outcome.best.as_ref().map(|b| b.mean_abs_angle_deg),
+                default_pid_deg: outcome.default_pid.mean_abs_angle_deg,
+                hold_deg: outcome.baseline_hold.mean_abs_angle_deg,
+            })
+        }
+        Job::Identification { formulation, model } => {
+            let identified = artifacts.model(formulation, model);
+            let trace = if (formulation, model) == (Formulation::Hybrid, ModelSource::Grid) {
+                trace(settings, artifacts.dataset(model), &identified.model)?
+            } else {
+                Vec::new()
+            };
+            JobOutput::Identification(IdentificationOutput {
+                training_rows: identified.record.training_rows,
+                held_out: identified.record.held_out,
+                persistence: identified.record.persistence,
+                trace,
+            })
+        }
+        Job::ClosedLoop { row, seed, record } => {
+            let gains = artifacts.gains(row.condition);
+            let run = run_settings(settings, row.condition, seed, gains, record);
+            let output = match row.controller {
+                ControllerChoice::Pid => closed_loop_output(settings, &simulate(&run)?, None),
+                ControllerChoice::EmMpc {
+                    formulation,
+                    preset,
+                    model,
+                    compensation: _,
+                } => {
+                    let mut mpc = SafetyGuard::new(EmMpc::new(
+                        artifacts.model(formulation, model).model.clone(),
+                        mpc_settings(preset, gains, seed),
+                    )?);
+                    let result = simulate_with(&run, &mut mpc)?;
+                    closed_loop_output(settings, &result, Some(mpc.inner()))
+                }
+            };
+            JobOutput::ClosedLoop(output)
+        }
+        Job::LearningCurve { sweep } => {
+            let (samples, elites, phi) = sweep.parameters(settings.sweeps.elites_of_sample_sweep);
+            let model = &artifacts.model(Formulation::Hybrid, ModelSource::Grid).model;
+            let n = settings.sweeps.iterations;
+            let (mut mean_cost, mut best_cost) = (vec![0.0; n], vec![0.0; n]);
+            let mut count = 0usize;
+            for (seed, taken) in &artifacts.situations {
+                let mpc_settings = EmMpcSettings {
+                    iterations: n,
+                    samples,
+                    // elite_count = ceil(alpha M_s): half an elite below keeps the rounding
+                    // exact for every M_s.
+                    alpha: (elites as f64 - 0.5) / samples as f64,
+                    phi,
+                    seed: *seed,
+                    ..EmMpcSettings::preset(EmMpcPreset::Paper)
+                };
+                let mut mpc = EmMpc::new(model.clone(), mpc_settings)?;
+                for (state, forecast) in taken {
+                    let mut observe = |info: &IterationInfo<'_>| {
+                        if let (Some(m), Some(b)) = (
+                            mean_cost.get_mut(info.iteration),
+                            best_cost.get_mut(info.iteration),
+                        ) {
+                            *m += info.mean_cost;
+                            *b += info.best_cost;
+                        }
+                    };
+                    mpc.plan_cold(state, forecast, &mut observe);
+                    count += 1;
+                }
+            }
+            let scale = 1.0 / count.max(1) as f64;
+            mean_cost.iter_mut().for_each(|c| *c *= scale);
+            best_cost.iter_mut().for_each(|c| *c *= scale);
+            JobOutput::LearningCurve(CurveOutput {
+                mean_cost,
+                best_cost,
+                situations: count,
+            })
+        }
+    })
+}
+
+fn mpc_settings(preset: EmMpcPreset, pid: PidGains, seed: u64) -> EmMpcSettings {
+    EmMpcSettings {
+        pid,
+        seed,
+        ..EmMpcSettings::preset(preset)
+    }
+}
+
+fn run_settings(
+    settings: &ReproduceSettings,
+    condition: Condition,
+    seed: u64,
+    gains: PidGains,
+    record: bool,
+) -> SimulateSettings {
+    SimulateSettings {
+        condition: condition.vibration(),
+        seed,
+        controller: ControllerSpec::pid(gains),
+        run: RunSettings {
+            duration_s: settings.duration_s,
+            metric_window: metric_window_for(settings.duration_s),
+            record_trajectory: record,
+            ..RunSettings::default()
+        },
+        ..SimulateSettings::default()
+    }
+}
+
+fn closed_loop_output(
+    settings: &ReproduceSettings,
+    result: &SimulateResult,
+    mpc: Option<&EmMpc>,
+) -> ClosedLoopOutput {
+    let m = &result.run.metrics;
+    let timed = |x: Option<f64>| x.filter(|_| settings.timing);
+    let stats = mpc.map(EmMpc::stats);
+    ClosedLoopOutput {
+        mean_abs_angle_deg: m.mean_abs_angle_deg,
+        mean_abs_angle_gyro_deg: m.mean_abs_angle_gyro_deg,
+        pwm_min: m.pwm_min,
+        pwm_max: m.pwm_max,
+        step_time_us_median: timed(m.step_time_us_median),
+        step_time_us_p99: timed(m.step_time_us_p99),
+        optimisation_time_us_mean: timed(
+            stats
+                .filter(|s| s.mpc_steps > 0)
+                .map(|s| 1e6 * s.mean_mpc_time_s()),
+        ),
+        mpc_fraction: stats.map(|s| s.mpc_fraction()),
+        numerical_errors: stats.map(|s| s.numerical_errors),
+        trajectory: result
+            .run
+            .trajectory
+            .iter()
+            .map(|r| TrajectoryPoint {
+                t_s: r.t_s,
+                theta_deg: r.theta_deg,
+                gyro_angle_deg: r.gyro_angle_deg,
+                pwm: r.u,
+            })
+            .collect(),
+    }
+}
+
+/// One-step predictions of `model` on the held-out run (the last seed) at the paper's
+/// condition of `dataset`, with the recorded exogenous signals as the forecast.
+fn trace(
+    settings: &ReproduceSettings,
+    dataset: &LoadedDataset,
+    model: &PlatformModel,
+) -> ReproduceResult<Vec<TracePoint>> {
+    let Some(run) = dataset
+        .runs
+        .iter()
+        .filter(|r| r.condition == PAPER_CONDITION)
+        .max_by_key(|r| r.seed)
+    else {
+        return Ok(Vec::new());
+    };
+    let series = PlatformSeries::from_steps(&run.steps, settings.identify.gyro)?;
+    let recording = series.recording(Formulation::Hybrid);
+    let n_e = model.spec().narx.num_exogenous();
+    let rows = model.forecast_rows_needed(1);
+    let start = model.spec().narx.history_len();
+    let offset = run.steps.len() - series.len();
+    let mut points = Vec::new();
+    for t in start..series.len().saturating_sub(rows.max(2)) {
+        let forecast = if n_e == 0 {
+            Forecast::none()
+        } else {
+            let values = series.exogenous[t * n_e..(t + rows) * n_e].to_vec();
+            Forecast::from_rows(rows, n_e, values)
+                .map_err(|e| crate::identify::IdentifyError::Data(e.to_string()))?
+        };
+        let mut state = model
+            .state_from_recording(&recording, t)
+            .map_err(crate::identify::IdentifyError::from)?;
+        model.step(&mut state, &[series.pwm[t]], 0, &forecast);
+        points.push(TracePoint {
+            t_s: (t + offset) as f64 * CONTROL_STEP_S,
+            pwm: series.pwm[t],
+            measured_dps: series.rate[t + 1],
+            predicted_dps: state.output(),
+        });
+    }
+    Ok(points)
+}
+
+/// Records the measured state and forecast of a tuned EM-MPC run at the paper's condition at
+/// evenly spaced steps after `first_situation_s`, where the MPC decided the step.
+fn situations(
+    settings: &ReproduceSettings,
+    artifacts: &Artifacts,
+    seed: u64,
+) -> ReproduceResult<Vec<Situation>> {
+    let gains = artifacts.gains(PAPER_CONDITION);
+    let model = artifacts.model(Formulation::Hybrid, ModelSource::Grid);
+    let sweeps = &settings.sweeps;
+    let steps = (settings.duration_s / CONTROL_STEP_S).round() as usize;
+    let first = (sweeps.first_situation_s / CONTROL_STEP_S).round() as usize;
+    let n = sweeps.situations_per_seed;
+    let at = (0..n)
+        .map(|j| first + j * (steps.saturating_sub(first + 1)) / n)
+        .collect();
+    let mut recorder = Recorder {
+        inner: SafetyGuard::new(EmMpc::new(
+            model.model.clone(),
+            mpc_settings(EmMpcPreset::Tuned, gains, seed),
+        )?),
+        at,
+        taken: Vec::new(),
+    };
+    let run = run_settings(settings, PAPER_CONDITION, seed, gains, false);
+    simulate_with(&run, &mut recorder)?;
+    Ok(recorder.taken)
+}
+
+/// Passes every call to a guarded EM-MPC and keeps its situation at the listed steps.
+struct Recorder {
+    inner: SafetyGuard<EmMpc>,
+    at: Vec<usize>,
+    taken: Vec<Situation>,
+}
+
+impl Controller for Recorder {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+        self.taken.clear();
+    }
+
+    fn first_command(&mut self) -> ControlOutput {
+        self.inner.first_command()
+    }
+
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        let before = self.inner.inner().stats().mpc_steps;
+        let out = self.inner.control(measurement);
+        let mpc = self.inner.inner();
+        if self.at.contains(&measurement.k) && mpc.stats().mpc_steps > before {
+            let (state, forecast) = mpc.situation();
+            self.taken.push((state.clone(), forecast.clone()));
+        }
+        out
+    }
+
+    fn needs(&self) -> MeasurementNeeds {
+        self.inner.needs()
+    }
+
+    fn fault_count(&self) -> usize {
+        self.inner.fault_count()
+    }
+}

@@ -1,0 +1,227 @@
+//! [`ReproduceSettings`]: what `reproduce` runs, with the full and quick presets.
+
+use serde::{Deserialize, Serialize};
+
+use super::error::{ReproduceError, ReproduceResult};
+use crate::experiments::{CollectSettings, Condition, TuneSettings};
+use crate::identify::{Formulation, IdentifySettings};
+
+/// The paper's condition, A = 8 deg, f = 4.8 Hz (Section 4.1).
+pub const PAPER_CONDITION: Condition = Condition {
+    amplitude_deg: 8.0,
+    frequency_hz: 4.8,
+};
+
+/// The sweeps of Fig. 5 (Section 4.2): the cost per EM iteration from recorded situations,
+/// one parameter changed at a time, the rest at the paper's values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSettings {
+    /// EM iterations per optimisation (`>= 1`). Full and quick: 10 (the paper's M_s sweep).
+    pub iterations: usize,
+    /// Sample numbers M_s of the first sweep, each `>= elites_of_sample_sweep`. Full: 25, 50,
+    /// 100, 200 with 20 elites and phi 0.02 (the paper's).
+    pub samples: Vec<usize>,
+    /// The elite number of the M_s sweep (`>= 2`). Full: 20 (the paper's).
+    pub elites_of_sample_sweep: usize,
+    /// Elite numbers of the second sweep, with M_s = 50 and phi 0.02 (the paper's), each in
+    /// [2, 50]. Full: 10, 20, 30, 40.
+    pub elites: Vec<usize>,
+    /// Rank slopes phi of the third sweep, with M_s = 50 and 40 elites (the paper's), each
+    /// finite and `>= 0`. Full: 0, 0.02, 0.1, 0.5.
+    pub phis: Vec<f64>,
+    /// Recorded situations per seed: control steps of a tuned EM-MPC run at the paper's
+    /// condition, evenly spaced from `first_situation_s` to the end (`>= 1`). Full: 12.
+    pub situations_per_seed: usize,
+    /// Time of the first situation, s (after the vibration lock; finite, `> 0`). Full: 5.
+    pub first_situation_s: f64,
+}
+
+impl SweepSettings {
+    /// The full sweep.
+    pub fn full() -> Self {
+        Self {
+            iterations: 10,
+            samples: vec![25, 50, 100, 200],
+            elites_of_sample_sweep: 20,
+            elites: vec![10, 20, 30, 40],
+            phis: vec![0.0, 0.02, 0.1, 0.5],
+            situations_per_seed: 12,
+            first_situation_s: 5.0,
+        }
+    }
+}
+
+/// Settings of a `reproduce` run. Every random draw comes from the seeds listed here; the
+/// settings (with the crate version) are the fingerprint shards must share.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReproduceSettings {
+    /// Seeds of the closed-loop runs (each row is the mean over them). Full: 1, 2, 3.
+    pub seeds: Vec<u64>,
+    /// Duration of each closed-loop run, s (metrics over (5, 14] s clipped to it). Full: 14.
+    pub duration_s: f64,
+    /// The grid dataset (PID with a seeded excitation over the collect grid). Full: `collect`'s
+    /// default, 16 conditions x 4 seeds x 14 s.
+    pub collect: CollectSettings,
+    /// The dataset at the paper's condition alone, for the model of the generalisation
+    /// experiment (Section 4.3). Full: (8, 4.8), seeds 1-6, 30 s.
+    pub paper_condition_collect: CollectSettings,
+    /// The identification (its `formulation` is set per model). Full: `identify`'s default.
+    pub identify: IdentifySettings,
+    /// The formulations compared with the paper preset at the paper's condition (the hybrid
+    /// is always identified). Full: narx-trees and paper.
+    pub formulations: Vec<Formulation>,
+    /// The PID search, run once per condition (its `condition` is set per run). Full:
+    /// `tune-pid`'s default.
+    pub tune: TuneSettings,
+    /// Conditions of the PID vs EM-MPC comparison; the first must be the paper's. Full:
+    /// (8, 4.8), (6, 4.8), (5, 3.2).
+    pub conditions: Vec<Condition>,
+    /// Conditions of the generalisation experiment (the model identified at the paper's
+    /// condition alone). Full: (5, 3.2) (the paper's), (7, 4.0) and (9, 5.6) (off the grid).
+    pub generalisation: Vec<Condition>,
+    /// The learning curves of Fig. 5.
+    pub sweeps: SweepSettings,
+    /// Measure the controller's step times (wall clock). Everything else in the report is
+    /// bit-identical for any thread count; with `false` the time fields are `null` and the
+    /// whole report is. Default `true`.
+    pub timing: bool,
+}
+
+impl ReproduceSettings {
+    /// The full run (about 10 minutes on a 2-core machine; README).
+    pub fn full() -> Self {
+        Self {
+            seeds: vec![1, 2, 3],
+            duration_s: 14.0,
+            collect: CollectSettings::default(),
+            paper_condition_collect: CollectSettings {
+                conditions: vec![PAPER_CONDITION],
+                seeds: (1..=6).collect(),
+                duration_s: 30.0,
+                ..CollectSettings::default()
+            },
+            identify: IdentifySettings::default(),
+            formulations: vec![Formulation::NarxTrees, Formulation::Paper],
+            tune: TuneSettings::default(),
+            conditions: vec![
+                PAPER_CONDITION,
+                Condition::new(6.0, 4.8),
+                Condition::new(5.0, 3.2),
+            ],
+            generalisation: vec![
+                Condition::new(5.0, 3.2),
+                Condition::new(7.0, 4.0),
+                Condition::new(9.0, 5.6),
+            ],
+            sweeps: SweepSettings::full(),
+            timing: true,
+        }
+    }
+
+    /// The quick run (`--quick`, under 3 minutes): one seed, half the grid data, a smaller PID
+    /// search, the hybrid model only, shorter sweeps.
+    pub fn quick() -> Self {
+        let full = Self::full();
+        Self {
+            seeds: vec![1],
+            collect: CollectSettings {
+                seeds: vec![1, 2],
+                ..full.collect
+            },
+            paper_condition_collect: CollectSettings {
+                seeds: (1..=4).collect(),
+                duration_s: 20.0,
+                ..full.paper_condition_collect
+            },
+            formulations: Vec::new(),
+            tune: TuneSettings {
+                seeds: vec![1],
+                kp_grid: vec![1.0, 4.0],
+                ki_grid: vec![0.0625],
+                kd_grid: vec![0.09, 0.18],
+                refine_budget: 24,
+                ..full.tune
+            },
+            conditions: vec![PAPER_CONDITION, Condition::new(5.0, 3.2)],
+            generalisation: vec![Condition::new(5.0, 3.2)],
+            sweeps: SweepSettings {
+                samples: vec![25, 50, 200],
+                elites: vec![10, 40],
+                phis: vec![0.0, 0.02, 0.5],
+                situations_per_seed: 6,
+                ..full.sweeps
+            },
+            ..full
+        }
+    }
+
+    /// Checks what the parts' own checks do not.
+    ///
+    /// # Errors
+    /// [`ReproduceError::InvalidSetting`] naming the field, or a part's own error.
+    pub fn validate(&self) -> ReproduceResult<()> {
+        let fail = |field: &'static str, message: &str| {
+            Err(ReproduceError::InvalidSetting {
+                field,
+                message: message.to_owned(),
+            })
+        };
+        if self.seeds.is_empty() {
+            return fail("reproduce.seeds", "must list at least one seed");
+        }
+        if !(self.duration_s.is_finite() && self.duration_s > 1.0 && self.duration_s <= 600.0) {
+            return fail("reproduce.duration_s", "must be in (1, 600] s");
+        }
+        if self.conditions.first() != Some(&PAPER_CONDITION) {
+            return fail(
+                "reproduce.conditions",
+                "must start with the paper's condition (8, 4.8)",
+            );
+        }
+        for c in self.conditions.iter().chain(&self.generalisation) {
+            c.vibration().validate()?;
+        }
+        if self.formulations.contains(&Formulation::Hybrid) {
+            return fail(
+                "reproduce.formulations",
+                "lists the formulations besides the hybrid (which is always identified)",
+            );
+        }
+        self.collect.validate()?;
+        self.paper_condition_collect.validate()?;
+        self.identify.validate()?;
+        self.tune.validate()?;
+        let s = &self.sweeps;
+        if s.iterations == 0 {
+            return fail("reproduce.sweeps.iterations", "must be >= 1");
+        }
+        if s.situations_per_seed == 0 {
+            return fail("reproduce.sweeps.situations_per_seed", "must be >= 1");
+        }
+        if !(s.first_situation_s.is_finite()
+            && s.first_situation_s > 0.0
+            && s.first_situation_s < self.duration_s)
+        {
+            return fail(
+                "reproduce.sweeps.first_situation_s",
+                "must be in (0, duration_s)",
+            );
+        }
+        if s.elites_of_sample_sweep < 2 || s.samples.iter().any(|&m| m < s.elites_of_sample_sweep)
+        {
+            return fail(
+                "reproduce.sweeps.samples",
+                "each sample number must be >= the elite number (>= 2)",
+            );
+        }
+        if s.elites.iter().any(|&e| !(2..=50).contains(&e)) {
+            return fail("reproduce.sweeps.elites", "each must be in [2, 50]");
+        }
+        if s.phis.iter().any(|&p| !(p.is_finite() && p >= 0.0)) {
+            return fail("reproduce.sweeps.phis", "each must be finite and >= 0");
+        }
+        Ok(())
+    }
+}
