@@ -12,5 +12,8 @@ mod inertial_platform {
     mod noise;
     mod params;
     mod reference;
+    // `reproduce` writes figures, which need the plots.
+    #[cfg(feature = "plots")]
+    mod reproduce;
     mod vibration;
 }

@@ -54,6 +54,8 @@ impl CliError {
     pub fn exit_code(&self) -> ExitCode {
         match self {
             Self::Config { .. } | Self::InvalidValue { .. } | Self::Missing(_) => ExitCode::from(2),
+            #[cfg(feature = "plots")]
+            Self::Reproduce(e) if e.is_bad_input() => ExitCode::from(2),
             _ => ExitCode::from(1),
         }
     }

@@ -90,6 +90,23 @@ pub enum ReproduceError {
     Report(#[from] ReportError),
 }
 
+impl ReproduceError {
+    /// Whether the error is the caller's input (settings, shard, directories) rather than a
+    /// failed run: the command line exits with 2 for these.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            Self::InvalidSetting { .. }
+                | Self::InvalidShard { .. }
+                | Self::OutputExists { .. }
+                | Self::NotAShard { .. }
+                | Self::ShardMismatch { .. }
+                | Self::MissingShards { .. }
+                | Self::DuplicateShard { .. }
+        )
+    }
+}
+
 fn list(items: &[usize]) -> String {
     items
         .iter()

@@ -143,6 +143,13 @@ pub struct RowSpec {
     pub controller: ControllerChoice,
 }
 
+impl RowSpec {
+    /// Whether both rows run the same closed loop (the experiment is only a label).
+    pub fn same_run(&self, other: &Self) -> bool {
+        self.condition == other.condition && self.controller == other.controller
+    }
+}
+
 /// A parameter of the Fig. 5 sweeps.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -414,13 +421,24 @@ pub fn job_list(settings: &ReproduceSettings) -> Vec<Job> {
             model: ModelSource::PaperCondition,
         });
     }
+    // A run that two rows share (the grid model at a condition of both experiments) is one
+    // job, kept under the first row and recorded if either row records it.
+    let first_loop = jobs.len();
     for row in rows(settings) {
         for (i, &seed) in settings.seeds.iter().enumerate() {
-            jobs.push(Job::ClosedLoop {
-                row,
-                seed,
-                record: i == 0 && records(settings, &row),
+            let record = i == 0 && records(settings, &row);
+            let shared = jobs[first_loop..].iter_mut().find_map(|job| match job {
+                Job::ClosedLoop {
+                    row: r,
+                    seed: s,
+                    record,
+                } if r.same_run(&row) && *s == seed => Some(record),
+                _ => None,
             });
+            match shared {
+                Some(recorded) => *recorded |= record,
+                None => jobs.push(Job::ClosedLoop { row, seed, record }),
+            }
         }
     }
     let s = &settings.sweeps;

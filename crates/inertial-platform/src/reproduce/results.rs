@@ -115,7 +115,7 @@ impl Results {
             let runs: Vec<&ClosedLoopOutput> = outputs
                 .iter()
                 .filter_map(|(job, output)| match (job, output) {
-                    (Job::ClosedLoop { row, .. }, JobOutput::ClosedLoop(o)) if *row == spec => {
+                    (Job::ClosedLoop { row, .. }, JobOutput::ClosedLoop(o)) if row.same_run(&spec) => {
                         Some(o)
                     }
                     _ => None,

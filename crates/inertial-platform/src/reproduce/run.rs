@@ -148,13 +148,24 @@ pub fn run_shard(
     let (jobs, _) = plan(settings, shard);
     let needs = Needs::of(&jobs);
     let artifacts = artifacts(settings, &needs, progress)?;
-    jobs.par_iter()
-        .map(|&(id, job)| {
-            let output = run_job(settings, &artifacts, &job)?;
-            progress(&format!("job {}", id + 1));
-            Ok((id, job, output))
-        })
-        .collect()
+    let run = |&(id, job): &(usize, Job)| {
+        let output = run_job(settings, &artifacts, &job)?;
+        progress(&format!("job {}", id + 1));
+        Ok((id, job, output))
+    };
+    // With timing on, the closed loops run one at a time after the rest, so that no other
+    // job of this process competes for the cores while their steps are timed.
+    let timed = |job: &Job| settings.timing && matches!(job, Job::ClosedLoop { .. });
+    let (sequential, parallel): (Vec<_>, Vec<_>) = jobs.iter().partition(|(_, job)| timed(job));
+    let mut outputs = parallel
+        .into_par_iter()
+        .map(run)
+        .collect::<ReproduceResult<Vec<_>>>()?;
+    for job in sequential {
+        outputs.push(run(job)?);
+    }
+    outputs.sort_by_key(|(id, _, _)| *id);
+    Ok(outputs)
 }
 
 fn artifacts(

@@ -229,3 +229,34 @@ fn collect_condition_errors_name_conditions() {
         assert!(!stderr.contains("amplitude ("), "{condition}: {stderr}");
     }
 }
+
+#[test]
+fn reproduce_refuses_an_existing_report_and_a_bad_shard_at_once() {
+    let dir = scratch("reproduce");
+    let out = dir.join("report");
+    std::fs::create_dir_all(&out).unwrap();
+    for args in [
+        vec!["reproduce", "--quick", "--out", s(&out)],
+        vec!["reproduce", "--merge", s(&dir), "--out", s(&out)],
+    ] {
+        let output = run(&args);
+        assert_eq!(output.status.code(), Some(2), "{args:?}");
+        let stderr = stderr_of(&output);
+        assert!(stderr.contains("exists already"), "{stderr}");
+        assert!(stderr.contains(s(&out)), "{stderr}");
+    }
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 0);
+    let fresh = dir.join("fresh");
+    for shard in ["0/2", "3/2", "x"] {
+        let output = run(&["reproduce", "--quick", "--shard", shard, "--out", s(&fresh)]);
+        assert_eq!(output.status.code(), Some(2), "{shard}");
+        assert!(stderr_of(&output).contains("--shard"), "{shard}");
+        assert!(!fresh.exists());
+    }
+    // A directory without jobs.json is not a shard.
+    let output = run(&["reproduce", "--merge", s(&out), "--out", s(&fresh)]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(stderr_of(&output).contains("not a reproduce shard"));
+    assert!(!fresh.exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
