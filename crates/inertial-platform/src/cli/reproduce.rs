@@ -30,7 +30,12 @@ pub struct ReproduceArgs {
     #[arg(long, value_name = "DIR", num_args = 1..)]
     pub merge: Option<Vec<PathBuf>>,
     /// Seeds of the closed-loop runs [default: full 1,2,3; quick 1].
-    #[arg(long, value_name = "S,...", value_delimiter = ',', conflicts_with = "merge")]
+    #[arg(
+        long,
+        value_name = "S,...",
+        value_delimiter = ',',
+        conflicts_with = "merge"
+    )]
     pub seeds: Option<Vec<u64>>,
     /// Leave out the wall-clock step times (`null` in results.json), so that the whole report
     /// is bit-identical between runs.
@@ -90,8 +95,8 @@ pub(crate) fn run(args: ReproduceArgs, out: &mut dyn Write) -> Result<(), Failur
     };
     match shard {
         Some(shard) => {
-            let dir = reproduce_shard(&settings, shard, &args.out, &progress)
-                .map_err(reproduce_error)?;
+            let dir =
+                reproduce_shard(&settings, shard, &args.out, &progress).map_err(reproduce_error)?;
             bar.finish_and_clear();
             writeln!(
                 out,

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
@@ -184,8 +185,8 @@ where
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// The legend of the labelled series, boxed on a translucent background.
-fn draw_legend<DB: DrawingBackend>(
-    chart: &mut Chart<'_, DB>,
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
     position: SeriesLabelPosition,
 ) -> std::result::Result<(), String>
 where
@@ -308,11 +309,18 @@ where
 {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
-    let root = root.titled(&figure.title, ("sans-serif", 22)).map_err(err)?;
+    let root = root
+        .titled(&figure.title, ("sans-serif", 22))
+        .map_err(err)?;
     let areas = root.split_evenly((figure.panels.len().max(1), 1));
     for (area, panel) in areas.iter().zip(&figure.panels) {
         let finite = |p: &&(f64, f64)| p.0.is_finite() && p.1.is_finite();
-        let points = || panel.lines.iter().flat_map(|l| l.points.iter().filter(finite));
+        let points = || {
+            panel
+                .lines
+                .iter()
+                .flat_map(|l| l.points.iter().filter(finite))
+        };
         let (x0, x1) = panel
             .x_range
             .or_else(|| span(points().map(|p| p.0)))
@@ -323,7 +331,9 @@ where
             .y_range
             .or_else(|| span(points().filter(in_x).map(|p| p.1)))
             .map_or(-1.0..1.0, |(lo, hi)| {
-                let pad = ((hi - lo) * 0.05).max(1e-6 * lo.abs().max(hi.abs())).max(1e-9);
+                let pad = ((hi - lo) * 0.05)
+                    .max(1e-6 * lo.abs().max(hi.abs()))
+                    .max(1e-9);
                 (lo - pad)..(hi + pad)
             });
         let mut chart = ChartBuilder::on(area)
@@ -341,12 +351,20 @@ where
             .map_err(err)?;
         for (i, line) in panel.lines.iter().enumerate() {
             let color = PALETTE[i % PALETTE.len()];
-            let data: Vec<(f64, f64)> = line.points.iter().filter(finite).filter(in_x).copied().collect();
+            let data: Vec<(f64, f64)> = line
+                .points
+                .iter()
+                .filter(finite)
+                .filter(in_x)
+                .copied()
+                .collect();
             chart
                 .draw_series(LineSeries::new(data, color.stroke_width(2)))
                 .map_err(err)?
                 .label(line.name.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
         }
         if !panel.lines.is_empty() {
             draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;

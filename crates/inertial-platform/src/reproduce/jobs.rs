@@ -349,7 +349,11 @@ pub fn rows(settings: &ReproduceSettings) -> Vec<RowSpec> {
         rows.push(RowSpec {
             experiment: Experiment::Formulations,
             condition: PAPER_CONDITION,
-            controller: ControllerChoice::em_mpc(formulation, EmMpcPreset::Paper, ModelSource::Grid),
+            controller: ControllerChoice::em_mpc(
+                formulation,
+                EmMpcPreset::Paper,
+                ModelSource::Grid,
+            ),
         });
     }
     for &condition in &settings.generalisation {

@@ -77,7 +77,10 @@ pub fn reproduce(
 ) -> ReproduceResult<Report> {
     check_absent(out)?;
     let outputs = run_shard(settings, Shard::WHOLE, progress)?;
-    finish(&JobsFile::new(settings, Shard::WHOLE, entries(outputs)), out)
+    finish(
+        &JobsFile::new(settings, Shard::WHOLE, entries(outputs)),
+        out,
+    )
 }
 
 /// Runs the jobs of `shard` and writes their `jobs.json` into `out` (must not exist).

@@ -115,7 +115,9 @@ impl Results {
             let runs: Vec<&ClosedLoopOutput> = outputs
                 .iter()
                 .filter_map(|(job, output)| match (job, output) {
-                    (Job::ClosedLoop { row, .. }, JobOutput::ClosedLoop(o)) if row.same_run(&spec) => {
+                    (Job::ClosedLoop { row, .. }, JobOutput::ClosedLoop(o))
+                        if row.same_run(&spec) =>
+                    {
                         Some(o)
                     }
                     _ => None,
@@ -132,7 +134,11 @@ impl Results {
     }
 }
 
-fn summarise(settings: &ReproduceSettings, spec: RowSpec, runs: &[&ClosedLoopOutput]) -> RowSummary {
+fn summarise(
+    settings: &ReproduceSettings,
+    spec: RowSpec,
+    runs: &[&ClosedLoopOutput],
+) -> RowSummary {
     let (formulation, preset, compensation) = match spec.controller {
         ControllerChoice::Pid => (None, None, None),
         ControllerChoice::EmMpc {

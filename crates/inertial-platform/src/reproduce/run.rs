@@ -110,7 +110,9 @@ impl Artifacts {
     }
 
     fn model(&self, formulation: Formulation, source: ModelSource) -> &Identified {
-        &find(&self.models, &(formulation, source)).expect("planned").1
+        &find(&self.models, &(formulation, source))
+            .expect("planned")
+            .1
     }
 
     fn tuned(&self, condition: Condition) -> &TuneOutcome {
@@ -291,7 +293,9 @@ fn run_job(
         }
         Job::LearningCurve { sweep } => {
             let (samples, elites, phi) = sweep.parameters(settings.sweeps.elites_of_sample_sweep);
-            let model = &artifacts.model(Formulation::Hybrid, ModelSource::Grid).model;
+            let model = &artifacts
+                .model(Formulation::Hybrid, ModelSource::Grid)
+                .model;
             let n = settings.sweeps.iterations;
             let (mut mean_cost, mut best_cost) = (vec![0.0; n], vec![0.0; n]);
             let mut count = 0usize;

@@ -209,8 +209,7 @@ impl ReproduceSettings {
                 "must be in (0, duration_s)",
             );
         }
-        if s.elites_of_sample_sweep < 2 || s.samples.iter().any(|&m| m < s.elites_of_sample_sweep)
-        {
+        if s.elites_of_sample_sweep < 2 || s.samples.iter().any(|&m| m < s.elites_of_sample_sweep) {
             return fail(
                 "reproduce.sweeps.samples",
                 "each sample number must be >= the elite number (>= 2)",

@@ -56,7 +56,11 @@ impl FromStr for Shard {
         let (i, n) = value
             .split_once('/')
             .ok_or_else(|| invalid("must be I/N, e.g. 2/4"))?;
-        let parse = |s: &str| s.trim().parse::<usize>().map_err(|_| invalid("I and N must be whole numbers"));
+        let parse = |s: &str| {
+            s.trim()
+                .parse::<usize>()
+                .map_err(|_| invalid("I and N must be whole numbers"))
+        };
         let (index, count) = (parse(i)?, parse(n)?);
         if count == 0 || index == 0 || index > count {
             return Err(invalid("needs 1 <= I <= N"));
@@ -222,12 +226,11 @@ pub fn merge(shards: Vec<(PathBuf, JobsFile)>) -> ReproduceResult<JobsFile> {
                 second: dir,
             });
         }
-        let wanted: Vec<usize> = (0..expected.len()).filter(|&i| file.shard.takes(i)).collect();
+        let wanted: Vec<usize> = (0..expected.len())
+            .filter(|&i| file.shard.takes(i))
+            .collect();
         let ids: Vec<usize> = file.jobs.iter().map(|e| e.id).collect();
-        let jobs_match = file
-            .jobs
-            .iter()
-            .all(|e| expected.get(e.id) == Some(&e.job));
+        let jobs_match = file.jobs.iter().all(|e| expected.get(e.id) == Some(&e.job));
         if ids != wanted || !jobs_match {
             return Err(mismatch(
                 "job list",

@@ -190,7 +190,9 @@ fn headline(results: &Results) -> Headline {
             with_ratio(paper_value, paper::MPC_DEG)
         ),
     ));
-    let time_s = paper_row.and_then(|r| r.optimisation_us).map(|us| us * 1e-6);
+    let time_s = paper_row
+        .and_then(|r| r.optimisation_us)
+        .map(|us| us * 1e-6);
     rows.push((
         "optimisation time per step, M_I 5, M_s 50, s".to_owned(),
         format!("{}", paper::OPTIMISATION_S),
@@ -464,7 +466,11 @@ fn row_table(rows: &[&RowSummary]) -> Block {
                     cond(r.spec.condition),
                     f4(r.row.mean_abs_angle_deg),
                     f4(Some(r.row.mean_abs_angle_gyro_deg)),
-                    r.per_seed.iter().map(|v| f4(*v)).collect::<Vec<_>>().join(" "),
+                    r.per_seed
+                        .iter()
+                        .map(|v| f4(*v))
+                        .collect::<Vec<_>>()
+                        .join(" "),
                     format!("[{:.1}, {:.1}]", r.row.pwm_min, r.row.pwm_max),
                     r.mpc_fraction
                         .map_or("-".to_owned(), |f| format!("{:.0} %", 100.0 * f)),
@@ -474,7 +480,12 @@ fn row_table(rows: &[&RowSummary]) -> Block {
     )
 }
 
-fn figure_block(figures: &[(String, Figure)], svgs: &[String], stem: &str, caption: &str) -> Option<Block> {
+fn figure_block(
+    figures: &[(String, Figure)],
+    svgs: &[String],
+    stem: &str,
+    caption: &str,
+) -> Option<Block> {
     let i = figures.iter().position(|(s, _)| s == stem)?;
     Some(Block::Figure {
         stem: stem.to_owned(),
@@ -491,7 +502,10 @@ fn sections(
 ) -> Vec<Block> {
     let mut b = Vec::new();
     // Identification.
-    b.push(Block::Heading(2, "Identification (Section 4.1, Fig. 3)".to_owned()));
+    b.push(Block::Heading(
+        2,
+        "Identification (Section 4.1, Fig. 3)".to_owned(),
+    ));
     b.push(Block::Text(format!(
         "Models identified on the PID data with excitation ({} conditions x {} seeds x {} s; the last seed per condition held out), scored on the held-out runs with a perfect forecast of the base signals; {}-step errors are open loop. CSV: `identification.csv`, `fig3_identification.csv`.",
         settings.collect.conditions.len(),
@@ -534,7 +548,10 @@ fn sections(
         "Fig. 3: the PWM of a held-out run at (8, 4.8), the measured platform rate beside the hybrid model's one-step prediction, and the error over time.",
     ));
     // PID search.
-    b.push(Block::Heading(2, "The PID baseline per condition".to_owned()));
+    b.push(Block::Heading(
+        2,
+        "The PID baseline per condition".to_owned(),
+    ));
     b.push(Block::Text(format!(
         "tune-pid's search at each condition (seeds {:?}, grid of {} gain sets, then up to {} compass steps); every PID row and every EM-MPC's PID (which runs until the vibration estimate locks) uses these gains. CSV: `pid_tuning.csv`.",
         settings.tune.seeds,
@@ -542,9 +559,17 @@ fn sections(
         settings.tune.refine_budget
     )));
     b.push(Block::Table(
-        ["(A, f)", "Kp", "Ki", "Kd", "best", "default PID", "PWM at 50"]
-            .map(str::to_owned)
-            .to_vec(),
+        [
+            "(A, f)",
+            "Kp",
+            "Ki",
+            "Kd",
+            "best",
+            "default PID",
+            "PWM at 50",
+        ]
+        .map(str::to_owned)
+        .to_vec(),
         results
             .tuned
             .iter()
@@ -562,7 +587,10 @@ fn sections(
             .collect(),
     ));
     // Control.
-    b.push(Block::Heading(2, "PID vs EM-MPC (Section 4.2, Fig. 4)".to_owned()));
+    b.push(Block::Heading(
+        2,
+        "PID vs EM-MPC (Section 4.2, Fig. 4)".to_owned(),
+    ));
     b.push(Block::Text(
         "Mean |theta| in deg (true angle; the controllers see the gyro-integrated one, next column), mean over the seeds. CSV: `rows.csv`, `fig4_control.csv`.".to_owned(),
     ));
@@ -612,7 +640,10 @@ fn sections(
             .collect(),
     ));
     // Learning curves.
-    b.push(Block::Heading(2, "Learning curves (Section 4.2, Fig. 5)".to_owned()));
+    b.push(Block::Heading(
+        2,
+        "Learning curves (Section 4.2, Fig. 5)".to_owned(),
+    ));
     b.push(Block::Text(format!(
         "Cost per EM iteration of one cold-started optimisation (the paper preset: mu 50, Sigma 50, P 0.2, the dual; {} iterations) from {} situations per seed recorded in tuned EM-MPC runs at (8, 4.8) from {} s on, one parameter changed at a time as in the paper: M_s with {} elites and phi 0.02; the elite number with M_s 50 and phi 0.02; phi with M_s 50 and 40 elites. CSV: `fig5_learning_curves.csv`.",
         settings.sweeps.iterations,
@@ -621,9 +652,16 @@ fn sections(
         settings.sweeps.elites_of_sample_sweep
     )));
     b.push(Block::Table(
-        ["sweep", "value", "mean cost, iteration 1", "last iteration", "best cost, last", "situations"]
-            .map(str::to_owned)
-            .to_vec(),
+        [
+            "sweep",
+            "value",
+            "mean cost, iteration 1",
+            "last iteration",
+            "best cost, last",
+            "situations",
+        ]
+        .map(str::to_owned)
+        .to_vec(),
         results
             .curves
             .iter()
@@ -646,7 +684,10 @@ fn sections(
         "Fig. 5: mean sample cost after each EM iteration for the sweeps of M_s, the elite number and phi.",
     ));
     // Generalisation.
-    b.push(Block::Heading(2, "Generalisation (Section 4.3, Fig. 6)".to_owned()));
+    b.push(Block::Heading(
+        2,
+        "Generalisation (Section 4.3, Fig. 6)".to_owned(),
+    ));
     b.push(Block::Text(format!(
         "The hybrid model identified at (8, 4.8) alone ({} seeds x {} s) controls other conditions; the grid-trained model is the upper reference. Compensation rows (the paper's Algorithm 2 and ours) join here once the platform wires the compensation into the EM-MPC. CSV: `rows.csv`, `fig6_generalisation.csv`.",
         settings.paper_condition_collect.seeds.len(),
@@ -698,7 +739,11 @@ fn csvs(results: &Results) -> Vec<(String, String)> {
             r.row.compensation.clone().unwrap_or_default(),
             r.row.amplitude_deg,
             r.row.frequency_hz,
-            r.per_seed.iter().map(|v| csv_opt(*v)).collect::<Vec<_>>().join(" "),
+            r.per_seed
+                .iter()
+                .map(|v| csv_opt(*v))
+                .collect::<Vec<_>>()
+                .join(" "),
             csv_opt(r.row.mean_abs_angle_deg),
             r.row.mean_abs_angle_gyro_deg,
             r.row.pwm_min,
@@ -753,7 +798,9 @@ fn csvs(results: &Results) -> Vec<(String, String)> {
     }
     files.push(("identification.csv".to_owned(), ident));
     files.push(("fig3_identification.csv".to_owned(), trace));
-    let mut tuning = String::from("amplitude_deg,frequency_hz,kp,ki,kd,accepted,best_deg,default_pid_deg,hold_deg\n");
+    let mut tuning = String::from(
+        "amplitude_deg,frequency_hz,kp,ki,kd,accepted,best_deg,default_pid_deg,hold_deg\n",
+    );
     for (c, t) in &results.tuned {
         let _ = writeln!(
             tuning,
@@ -781,7 +828,9 @@ fn csvs(results: &Results) -> Vec<(String, String)> {
         ("fig4_control.csv", Experiment::Control),
         ("fig6_generalisation.csv", Experiment::Generalisation),
     ] {
-        let mut text = String::from("experiment,controller,amplitude_deg,frequency_hz,t_s,theta_deg,gyro_angle_deg,pwm\n");
+        let mut text = String::from(
+            "experiment,controller,amplitude_deg,frequency_hz,t_s,theta_deg,gyro_angle_deg,pwm\n",
+        );
         for r in results
             .rows
             .iter()
@@ -929,6 +978,9 @@ mod tests {
     #[test]
     fn ratio_text_says_which_way() {
         assert_eq!(ratio_text(2.0, 1.0), "ours is 2.00x the paper's");
-        assert_eq!(ratio_text(0.5, 1.0), "ours is 2.00x smaller than the paper's");
+        assert_eq!(
+            ratio_text(0.5, 1.0),
+            "ours is 2.00x smaller than the paper's"
+        );
     }
 }

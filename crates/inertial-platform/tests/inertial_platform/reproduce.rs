@@ -5,8 +5,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use inertial_platform::experiments::{CollectSettings, Condition, TuneSettings};
 use inertial_platform::experiments::simulate::metric_window_for;
+use inertial_platform::experiments::{CollectSettings, Condition, TuneSettings};
 use inertial_platform::identify::{Formulation, IdentifySettings, TreeSettings};
 use inertial_platform::reproduce::{
     JOBS_FILE, PAPER_CONDITION, ReproduceError, ReproduceSettings, Shard, SweepSettings,
@@ -147,7 +147,10 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
         "temporary files left"
     );
     assert!(files(&one_thread) == expected, "1 thread differs from 2");
-    assert!(files(&merged) == expected, "merged shards differ from the single run");
+    assert!(
+        files(&merged) == expected,
+        "merged shards differ from the single run"
+    );
 
     // results.json: one object per row with exactly the fields.
     let rows: Vec<serde_json::Map<String, serde_json::Value>> =
@@ -184,7 +187,12 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
     let angle = |i: usize| rows[i]["mean_abs_angle_deg"].as_f64().unwrap_or(f64::NAN);
     assert_eq!(rows[0]["controller"], "pid");
     assert_eq!(rows[1]["preset"], "tuned");
-    assert!(angle(1) < angle(0), "EM-MPC {} vs PID {}", angle(1), angle(0));
+    assert!(
+        angle(1) < angle(0),
+        "EM-MPC {} vs PID {}",
+        angle(1),
+        angle(0)
+    );
 
     // The HTML page stands alone: figures inline, nothing fetched.
     let html = String::from_utf8(expected["report.html"].clone()).expect("utf-8");
@@ -197,10 +205,7 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
 
 /// A cheap shard: with 100 parts, shard 1 holds job 0 alone (a PID search).
 fn cheap_shard(settings: &ReproduceSettings, index: usize, dir: &Path) {
-    let shard = Shard {
-        index,
-        count: 100,
-    };
+    let shard = Shard { index, count: 100 };
     reproduce_shard(settings, shard, dir, &|_| {}).expect("shard");
 }
 
@@ -227,7 +232,11 @@ fn bad_merges_are_typed_errors_and_write_nothing() {
     std::fs::copy(a.join(JOBS_FILE), a_again.join(JOBS_FILE)).expect("copy");
     assert!(matches!(
         merge_shards(&[a.clone(), a_again], &out),
-        Err(ReproduceError::DuplicateShard { index: 1, count: 100, .. })
+        Err(ReproduceError::DuplicateShard {
+            index: 1,
+            count: 100,
+            ..
+        })
     ));
     // A shard of other settings.
     let other = root.join("other");
@@ -277,7 +286,10 @@ fn bad_merges_are_typed_errors_and_write_nothing() {
         .filter_map(|e| e.ok())
         .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
         .collect();
-    assert!(leftovers.is_empty(), "temporary directories left: {leftovers:?}");
+    assert!(
+        leftovers.is_empty(),
+        "temporary directories left: {leftovers:?}"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -308,10 +320,16 @@ fn an_existing_directory_is_refused_before_any_work_and_left_untouched() {
 
 #[test]
 fn shards_parse_as_i_of_n() {
-    assert_eq!("2/4".parse::<Shard>().ok(), Some(Shard { index: 2, count: 4 }));
+    assert_eq!(
+        "2/4".parse::<Shard>().ok(),
+        Some(Shard { index: 2, count: 4 })
+    );
     for bad in ["0/4", "5/4", "2", "a/b", "1/0", ""] {
         assert!(
-            matches!(bad.parse::<Shard>(), Err(ReproduceError::InvalidShard { .. })),
+            matches!(
+                bad.parse::<Shard>(),
+                Err(ReproduceError::InvalidShard { .. })
+            ),
             "{bad}"
         );
     }
