@@ -46,7 +46,7 @@ pub enum CliError {
     /// together, a run that failed).
     #[cfg(feature = "plots")]
     #[error("{0}")]
-    Reproduce(#[from] crate::reproduce::ReproduceError),
+    Reproduce(#[from] Box<crate::reproduce::ReproduceError>),
 }
 
 impl CliError {

@@ -55,7 +55,7 @@ fn reproduce_error(e: ReproduceError) -> CliError {
             value: "given".to_owned(),
             rule: message,
         },
-        other => CliError::Reproduce(other),
+        other => CliError::Reproduce(Box::new(other)),
     }
 }
 

@@ -41,20 +41,14 @@ pub enum ReproduceError {
         message: String,
     },
     /// Two shards were made with different settings, versions or shard counts.
-    #[error(
-        "`{path}` does not belong with `{first}`: its {field} is {found}, the first shard's {expected}"
-    )]
+    #[error("`{path}` does not belong with the first shard: its {field} differs ({detail})")]
     ShardMismatch {
         /// The shard that differs.
         path: PathBuf,
-        /// The first shard given.
-        first: PathBuf,
         /// What differs (`crate version`, `settings`, `shard count`, `job list`).
         field: &'static str,
-        /// The first shard's value.
-        expected: String,
-        /// This shard's value.
-        found: String,
+        /// The first shard's directory and value beside this shard's.
+        detail: String,
     },
     /// Shards of the job list are missing.
     #[error("shard(s) {} of {count} missing: give every shard's directory to --merge", list(.missing))]

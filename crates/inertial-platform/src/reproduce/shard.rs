@@ -176,10 +176,8 @@ pub fn merge(shards: Vec<(PathBuf, JobsFile)>) -> ReproduceResult<JobsFile> {
     for (dir, file) in shards {
         let mismatch = |field, expected: String, found: String| ReproduceError::ShardMismatch {
             path: dir.clone(),
-            first: first_dir.clone(),
             field,
-            expected,
-            found,
+            detail: format!("`{}` has {expected}, this one {found}", first_dir.display()),
         };
         if file.crate_version != first.crate_version {
             return Err(mismatch(

@@ -93,12 +93,16 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
         .collect()
 }
 
-fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+/// Runs `f` on a pool of `threads` threads (as `RAYON_NUM_THREADS` would), its error as text.
+fn with_threads<T: Send>(
+    threads: usize,
+    f: impl FnOnce() -> Result<T, ReproduceError> + Send,
+) -> Result<T, String> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .expect("pool")
-        .install(f)
+        .install(|| f().map_err(|e| e.to_string()))
 }
 
 #[test]
@@ -267,9 +271,9 @@ fn bad_merges_are_typed_errors_and_write_nothing() {
     )
     .expect("write");
     match merge_shards(&[a.clone(), old], &out) {
-        Err(ReproduceError::ShardMismatch { field, found, .. }) => {
+        Err(ReproduceError::ShardMismatch { field, detail, .. }) => {
             assert_eq!(field, "crate version");
-            assert_eq!(found, "0.0.1");
+            assert!(detail.ends_with("this one 0.0.1"), "{detail}");
         }
         other => panic!("{other:?}"),
     }
@@ -303,7 +307,7 @@ fn an_existing_directory_is_refused_before_any_work_and_left_untouched() {
     for result in [
         reproduce(&tiny(), &out, &|_| {}).map(|r| r.dir),
         reproduce_shard(&tiny(), Shard::WHOLE, &out, &|_| {}),
-        merge_shards(&[root.clone()], &out).map(|r| r.dir),
+        merge_shards(std::slice::from_ref(&root), &out).map(|r| r.dir),
     ] {
         match result {
             Err(ReproduceError::OutputExists { path }) => assert_eq!(path, out),
