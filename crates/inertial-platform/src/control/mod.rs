@@ -6,6 +6,7 @@
 //! its last safe output and reports a [`Fault`].
 
 mod closed_loop;
+pub mod compensation;
 mod em_mpc;
 mod fallback;
 mod guard;
@@ -16,6 +17,7 @@ mod pid;
 pub use closed_loop::{
     MAX_DURATION_S, MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
 };
+pub use compensation::{CompensationKind, CompensationSettings, PlatformDynamics};
 pub use em_mpc::{
     AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
 };
