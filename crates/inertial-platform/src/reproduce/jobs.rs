@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
-use crate::control::{EmMpcPreset, PidGains};
+use crate::control::{CompensationKind, EmMpcPreset, PidGains};
 use crate::experiments::Condition;
 use crate::identify::{Formulation, PredictionErrors};
 
@@ -32,25 +32,6 @@ impl ModelSource {
     }
 }
 
-/// What the rollouts add to the model's prediction. Only `None` exists on the platform today;
-/// the paper's and the adaptive compensation are added with their platform wiring.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum CompensationChoice {
-    /// The model as identified.
-    #[default]
-    None,
-}
-
-impl CompensationChoice {
-    /// The name in reports and `results.json`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::None => "none",
-        }
-    }
-}
-
 /// The controller of a row.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -65,8 +46,8 @@ pub enum ControllerChoice {
         preset: EmMpcPreset,
         /// The model's data.
         model: ModelSource,
-        /// The compensation in the rollouts.
-        compensation: CompensationChoice,
+        /// The compensation in the rollouts (the paper's is fitted on the grid data).
+        compensation: CompensationKind,
     },
 }
 
@@ -77,7 +58,25 @@ impl ControllerChoice {
             formulation,
             preset,
             model,
-            compensation: CompensationChoice::None,
+            compensation: CompensationKind::None,
+        }
+    }
+
+    /// This controller with `compensation` (the PID has none).
+    pub fn compensated(self, compensation: CompensationKind) -> Self {
+        match self {
+            Self::Pid => Self::Pid,
+            Self::EmMpc {
+                formulation,
+                preset,
+                model,
+                ..
+            } => Self::EmMpc {
+                formulation,
+                preset,
+                model,
+                compensation,
+            },
         }
     }
 
@@ -96,7 +95,10 @@ impl ControllerChoice {
                     EmMpcPreset::Tuned => "tuned",
                 };
                 let comp = match compensation {
-                    CompensationChoice::None => String::new(),
+                    CompensationKind::None => String::new(),
+                    CompensationKind::Paper => ", paper's compensation".to_owned(),
+                    CompensationKind::Adaptive => ", ours (adaptive)".to_owned(),
+                    other => format!(", {}", other.name()),
                 };
                 format!(
                     "EM-MPC {preset}, {} ({}){comp}",
@@ -368,13 +370,16 @@ pub fn rows(settings: &ReproduceSettings) -> Vec<RowSpec> {
     rows
 }
 
-/// The generalisation rows at each condition: the model of the paper's condition alone with
-/// each compensation, and the grid-trained model as the upper reference. The seam where the
-/// compensated rows join.
+/// The generalisation rows at each condition: the model of the paper's condition alone
+/// without compensation, with the paper's (fitted on the grid data) and with ours (adaptive),
+/// and the grid-trained model as the upper reference.
 pub fn generalisation_controllers() -> Vec<ControllerChoice> {
     let hybrid = Formulation::Hybrid;
+    let main = ControllerChoice::em_mpc(hybrid, EmMpcPreset::Tuned, ModelSource::PaperCondition);
     vec![
-        ControllerChoice::em_mpc(hybrid, EmMpcPreset::Tuned, ModelSource::PaperCondition),
+        main,
+        main.compensated(CompensationKind::Paper),
+        main.compensated(CompensationKind::Adaptive),
         ControllerChoice::em_mpc(hybrid, EmMpcPreset::Tuned, ModelSource::Grid),
     ]
 }

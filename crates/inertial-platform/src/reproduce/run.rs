@@ -22,8 +22,8 @@ use crate::experiments::{
     collect, simulate, simulate_with, tune_pid,
 };
 use crate::identify::{
-    Formulation, Identified, IdentifySettings, LoadedDataset, PlatformModel, PlatformSeries,
-    identify,
+    FittedCompensation, Formulation, Identified, IdentifySettings, LoadedDataset, PlatformModel,
+    PlatformSeries, fit_compensation, identify,
 };
 use crate::plant::CONTROL_STEP_S;
 
@@ -37,6 +37,8 @@ struct Needs {
     models: Vec<(Formulation, ModelSource)>,
     gains: Vec<Condition>,
     situations: bool,
+    /// The paper's compensation of the hybrid model of the paper's condition.
+    compensation: bool,
 }
 
 fn push_new<T: PartialEq>(items: &mut Vec<T>, item: T) {
@@ -57,10 +59,21 @@ impl Needs {
                 Job::ClosedLoop { row, .. } => {
                     push_new(&mut needs.gains, row.condition);
                     if let ControllerChoice::EmMpc {
-                        formulation, model, ..
+                        formulation,
+                        model,
+                        compensation,
+                        ..
                     } = row.controller
                     {
                         push_new(&mut needs.models, (formulation, model));
+                        if compensation.uses_paper() {
+                            needs.compensation = true;
+                            push_new(
+                                &mut needs.models,
+                                (Formulation::Hybrid, ModelSource::PaperCondition),
+                            );
+                            push_new(&mut needs.sources, ModelSource::Grid);
+                        }
                     }
                 }
                 Job::LearningCurve { .. } => {
@@ -81,6 +94,7 @@ impl Needs {
             + self.models.len()
             + self.gains.len()
             + if self.situations { seeds } else { 0 }
+            + usize::from(self.compensation)
     }
 }
 
@@ -102,6 +116,7 @@ struct Artifacts {
     models: Vec<((Formulation, ModelSource), Identified)>,
     gains: Vec<(Condition, TuneOutcome)>,
     situations: Vec<(u64, Vec<Situation>)>,
+    compensation: Option<FittedCompensation>,
 }
 
 impl Artifacts {
@@ -225,7 +240,18 @@ fn artifacts(
         models: models?,
         gains: gains?,
         situations: Vec::new(),
+        compensation: None,
     };
+    if needs.compensation {
+        let main = artifacts.model(Formulation::Hybrid, ModelSource::PaperCondition);
+        artifacts.compensation = Some(fit_compensation(
+            &main.model,
+            std::slice::from_ref(artifacts.dataset(ModelSource::Grid)),
+            settings.identify.gyro,
+            &settings.compensation,
+        )?);
+        progress("fitted the paper's compensation");
+    }
     if needs.situations {
         artifacts.situations = settings
             .seeds
@@ -279,11 +305,19 @@ fn run_job(
                     formulation,
                     preset,
                     model,
-                    compensation: _,
+                    compensation,
                 } => {
-                    let mut mpc = SafetyGuard::new(EmMpc::new(
+                    let mut mpc_settings = mpc_settings(preset, gains, seed);
+                    mpc_settings.compensation.kind = compensation;
+                    let paper = if compensation.uses_paper() {
+                        artifacts.compensation.as_ref().map(|c| c.paper.clone())
+                    } else {
+                        None
+                    };
+                    let mut mpc = SafetyGuard::new(EmMpc::with_compensation(
                         artifacts.model(formulation, model).model.clone(),
-                        mpc_settings(preset, gains, seed),
+                        paper,
+                        mpc_settings,
                     )?);
                     let result = simulate_with(&run, &mut mpc)?;
                     closed_loop_output(settings, &result, Some(mpc.inner()))

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::{ReproduceError, ReproduceResult};
 use crate::experiments::{CollectSettings, Condition, TuneSettings};
-use crate::identify::{Formulation, IdentifySettings};
+use crate::identify::{CompensationFitSettings, Formulation, IdentifySettings};
 
 /// The paper's condition, A = 8 deg, f = 4.8 Hz (Section 4.1).
 pub const PAPER_CONDITION: Condition = Condition {
@@ -69,6 +69,9 @@ pub struct ReproduceSettings {
     pub paper_condition_collect: CollectSettings,
     /// The identification (its `formulation` is set per model). Full: `identify`'s default.
     pub identify: IdentifySettings,
+    /// The paper's compensation of the model of the paper's condition, fitted on the grid
+    /// data. Full: [`CompensationFitSettings::default`] (N_e = 20).
+    pub compensation: CompensationFitSettings,
     /// The formulations compared with the paper preset at the paper's condition (the hybrid
     /// is always identified). Full: narx-trees and paper.
     pub formulations: Vec<Formulation>,
@@ -103,6 +106,7 @@ impl ReproduceSettings {
                 ..CollectSettings::default()
             },
             identify: IdentifySettings::default(),
+            compensation: CompensationFitSettings::default(),
             formulations: vec![Formulation::NarxTrees, Formulation::Paper],
             tune: TuneSettings::default(),
             conditions: vec![

@@ -10,7 +10,7 @@ use super::jobs::{ControllerChoice, Experiment, Job, JobOutput, ModelSource, Row
 use super::results::{Results, RowSummary};
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
 use super::shard::{JOBS_FILE, JobsFile};
-use crate::control::EmMpcPreset;
+use crate::control::{CompensationKind, EmMpcPreset};
 use crate::experiments::Condition;
 use crate::identify::Formulation;
 use crate::report::plot::{Figure, Line, Panel, stage_figure};
@@ -205,6 +205,36 @@ fn headline(results: &Results) -> Headline {
                 .map_or("-".to_owned(), |us| format!("{:.2e}", us * 1e-6))
         ),
     ));
+    if let Some(&condition) = results
+        .rows
+        .iter()
+        .find(|r| r.spec.experiment == Experiment::Generalisation)
+        .map(|r| &r.spec.condition)
+    {
+        let value = |controller| {
+            f4(results
+                .row(&RowSpec {
+                    experiment: Experiment::Generalisation,
+                    condition,
+                    controller,
+                })
+                .and_then(|r| r.row.mean_abs_angle_deg))
+        };
+        let main =
+            ControllerChoice::em_mpc(hybrid, EmMpcPreset::Tuned, ModelSource::PaperCondition);
+        rows.push((
+            format!("generalisation: model of (8, 4.8) alone at {}, deg", cond(condition)),
+            "qualitative (Fig. 6: closer to 0 with compensation)".to_owned(),
+            format!(
+                "none {}, paper's {}, ours {}; grid-trained {}",
+                value(main),
+                value(main.compensated(CompensationKind::Paper)),
+                value(main.compensated(CompensationKind::Adaptive)),
+                value(ControllerChoice::em_mpc(hybrid, EmMpcPreset::Tuned, ModelSource::Grid))
+            ),
+            "The paper shows trajectories, no number; the tuned EM-MPC on the main model with each compensation, against the model trained on the whole grid (what compensation could reach at best).".to_owned(),
+        ));
+    }
     let identified = results
         .identified
         .iter()
@@ -424,7 +454,7 @@ fn figures(settings: &ReproduceSettings, results: &Results) -> Vec<(String, Figu
             "fig6_generalisation".to_owned(),
             Figure {
                 title: format!(
-                    "Fig. 6: generalisation at {}, model of (8, 4.8) alone vs the grid's",
+                    "Fig. 6: generalisation at {}, model of (8, 4.8) alone with and without compensation",
                     cond(condition)
                 ),
                 panels: vec![
@@ -689,9 +719,10 @@ fn sections(
         "Generalisation (Section 4.3, Fig. 6)".to_owned(),
     ));
     b.push(Block::Text(format!(
-        "The hybrid model identified at (8, 4.8) alone ({} seeds x {} s) controls other conditions; the grid-trained model is the upper reference. Compensation rows (the paper's Algorithm 2 and ours) join here once the platform wires the compensation into the EM-MPC. CSV: `rows.csv`, `fig6_generalisation.csv`.",
+        "The hybrid model identified at (8, 4.8) alone ({} seeds x {} s) controls other conditions: without compensation, with the paper's (Algorithm 2: N_e = {} PWM clusters, Gaussians of the residuals per cluster and condition regressed on (A, f), fitted on the grid data, the vibration estimate as the condition) and with ours (the online recursive least-squares correction of the observed one-step errors); the grid-trained model is the upper reference. CSV: `rows.csv`, `fig6_generalisation.csv`.",
         settings.paper_condition_collect.seeds.len(),
-        settings.paper_condition_collect.duration_s
+        settings.paper_condition_collect.duration_s,
+        settings.compensation.clusters
     )));
     let generalisation: Vec<&RowSummary> = results
         .rows
@@ -703,7 +734,7 @@ fn sections(
         figures,
         &svgs,
         "fig6_generalisation",
-        "Fig. 6: platform angle at the first generalisation condition with each model, with a zoom on one second.",
+        "Fig. 6: platform angle at the first generalisation condition with the model of (8, 4.8) alone (no compensation, the paper's, ours) and the grid-trained model, with a zoom on one second.",
     ));
     b.push(Block::Heading(2, "Regenerate".to_owned()));
     b.push(Block::Code(

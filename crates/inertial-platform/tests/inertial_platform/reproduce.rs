@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 use inertial_platform::experiments::simulate::metric_window_for;
 use inertial_platform::experiments::{CollectSettings, Condition, TuneSettings};
-use inertial_platform::identify::{Formulation, IdentifySettings, TreeSettings};
+use inertial_platform::identify::{
+    CompensationFitSettings, Formulation, IdentifySettings, TreeSettings,
+};
 use inertial_platform::reproduce::{
     JOBS_FILE, PAPER_CONDITION, ReproduceError, ReproduceSettings, Shard, SweepSettings,
     merge_shards, reproduce, reproduce_shard,
@@ -42,6 +44,10 @@ fn tiny() -> ReproduceSettings {
             trees: small_trees,
             residual: small_trees,
             ..IdentifySettings::default()
+        },
+        compensation: CompensationFitSettings {
+            clusters: 4,
+            ..CompensationFitSettings::default()
         },
         formulations: vec![Formulation::Paper],
         tune: TuneSettings {
@@ -175,8 +181,14 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
         "step_time_us_median",
         "step_time_us_p99",
     ];
-    // control: PID, tuned, paper; formulations: paper; generalisation: two models.
-    assert_eq!(rows.len(), 6);
+    // control: PID, tuned, paper; formulations: paper; generalisation: the main model with
+    // no, the paper's and our compensation, the grid-trained model.
+    assert_eq!(rows.len(), 8);
+    let compensations: Vec<&str> = rows[4..]
+        .iter()
+        .map(|r| r["compensation"].as_str().unwrap_or("-"))
+        .collect();
+    assert_eq!(compensations, ["none", "paper", "adaptive", "none"]);
     for row in &rows {
         let mut keys: Vec<&str> = row.keys().map(String::as_str).collect();
         keys.sort_unstable();
