@@ -6,9 +6,9 @@
 //!   learning curves) and what each job returns; each job is pure in the settings and the
 //!   artifacts it names, so its output does not depend on the shard or the thread count.
 //! - [`run`]: a shard's artifacts (datasets, models, tuned gains, recorded situations) and jobs.
-//! - [`shard`]: `--shard I/N`, the `jobs.json` file, [`merge`](shard::merge) with its checks, and
+//! - [`shard`]: `--shard I/N`, the `jobs.json` file, [`merge`] with its checks, and
 //!   [`NewDir`] (a directory written under a temporary name and renamed into place).
-//! - [`results`]: the rows of `results.json`; [`write`]: the report itself.
+//! - [`results`]: the rows of `results.json`; [`write`](mod@write): the report itself.
 //!
 //! A whole run and a merge of shards go through the same path (job outputs -> `jobs.json` text
 //! -> parsed -> report), so a merged report is byte-identical to a single run's.
