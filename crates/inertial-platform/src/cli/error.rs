@@ -42,6 +42,11 @@ pub enum CliError {
     /// Reading a dataset, identifying or reading a model failed.
     #[error("{0}")]
     Identify(#[from] crate::identify::IdentifyError),
+    /// `reproduce` failed (an existing report directory, shards that do not belong
+    /// together, a run that failed).
+    #[cfg(feature = "plots")]
+    #[error("{0}")]
+    Reproduce(#[from] Box<crate::reproduce::ReproduceError>),
 }
 
 impl CliError {
@@ -49,6 +54,8 @@ impl CliError {
     pub fn exit_code(&self) -> ExitCode {
         match self {
             Self::Config { .. } | Self::InvalidValue { .. } | Self::Missing(_) => ExitCode::from(2),
+            #[cfg(feature = "plots")]
+            Self::Reproduce(e) if e.is_bad_input() => ExitCode::from(2),
             _ => ExitCode::from(1),
         }
     }
