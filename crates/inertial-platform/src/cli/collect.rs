@@ -16,6 +16,7 @@ use crate::experiments::{
     BoxedController, CollectSettings, Condition, ControllerKind, ExcitationSettings, RunContext,
     collect, collect_with,
 };
+use crate::report::atomic::StagedDir;
 use crate::report::metadata::DatasetMetadata;
 use crate::report::{OutputDir, csv};
 
@@ -124,7 +125,10 @@ pub(crate) fn run(
         .clone()
         .or_else(|| config.collect.out.clone())
         .ok_or_else(|| CliError::Missing("--out (or collect.out in the config file)".to_owned()))?;
-    let dir = OutputDir::prepare(out_path)?;
+    // The dataset directory is built beside its place and swapped in whole when complete: a
+    // crash leaves the old dataset or the new one (checked here, before the work).
+    let staged = StagedDir::prepare(&out_path, &[DATASET_FILE, METADATA_FILE])?;
+    let dir = OutputDir::prepare(staged.path())?;
     let bar = progress_bar(settings.run_count(), "runs");
     let dataset = if settings.controller.kind == ControllerKind::EmMpc {
         // Each run gets its own controller, seeded by the run's seed.
@@ -159,9 +163,7 @@ pub(crate) fn run(
     };
     bar.finish_and_clear();
     let metadata = DatasetMetadata::new(&dataset, DATASET_FILE);
-    // Both files are written to temporary names first and renamed only when both are
-    // complete, so a failure leaves neither a dataset without metadata nor the reverse.
-    let [data, meta] = dir.write_all_atomic([
+    dir.write_all_atomic([
         (DATASET_FILE, &mut |w: &mut dyn Write| {
             csv::write_dataset(w, &dataset)
         }),
@@ -169,6 +171,8 @@ pub(crate) fn run(
             writeln!(w, "{}", metadata.to_json())
         }),
     ])?;
+    staged.commit()?;
+    let (data, meta) = (out_path.join(DATASET_FILE), out_path.join(METADATA_FILE));
     let rows: usize = dataset.runs.iter().map(|r| r.trajectory.len()).sum();
     writeln!(
         out,

@@ -157,6 +157,8 @@ pub(crate) fn run(
         .ok_or_else(|| {
             CliError::Missing("--out (or identify.out in the config file)".to_owned())
         })?;
+    // Refuse an output directory holding other files before the fit, not after.
+    crate::report::atomic::check_replaceable(&out_dir, &crate::identify::model_dir::OWNED_FILES)?;
     let datasets = data
         .iter()
         .map(|d| read_dataset(d))

@@ -7,6 +7,9 @@ use sha2::{Digest, Sha256};
 
 use super::error::{IdentifyError, IdentifyResult};
 use crate::experiments::Condition;
+use crate::experiments::collect::MAX_DATASET_STEPS;
+use crate::plant::CONTROL_STEP_S;
+use crate::report::ReportError;
 use crate::report::csv::DATASET_HEADER;
 use crate::report::metadata::DatasetMetadata;
 
@@ -116,39 +119,196 @@ fn read_bytes(path: &Path) -> IdentifyResult<Vec<u8>> {
     })
 }
 
-/// Reads the dataset in `dir`: `metadata.json`, then the data file it names; checks the header,
-/// every field, the row count and each run's step indices against the metadata.
+/// Largest relative difference between a row's `t_end_s` and `(k + 1) * CONTROL_STEP_S`: the
+/// writer prints the shortest round-trip form of that product, so anything beyond rounding
+/// means another sampling period.
+const TIME_TOLERANCE: f64 = 1e-9;
+
+/// `name` as a plain file name inside the dataset or model directory: not empty, no path
+/// separator, not `.` or `..` (a hostile metadata file must not make the reader open files
+/// elsewhere).
+pub(crate) fn plain_file_name(name: &str) -> Result<&str, String> {
+    let bad = name.is_empty()
+        || name == "."
+        || name == ".."
+        || name.contains(['/', '\\', '\0'])
+        || Path::new(name).is_absolute();
+    if bad {
+        Err(format!(
+            "`{name}` is not a plain file name in the same directory"
+        ))
+    } else {
+        Ok(name)
+    }
+}
+
+/// Reads the dataset in `dir`: `metadata.json`, then the data file it names (a plain file
+/// name in `dir`); see [`parse_dataset`] for the checks.
 ///
 /// # Errors
 /// [`IdentifyError::Io`], [`IdentifyError::Metadata`], or [`IdentifyError::Csv`] naming the
-/// line.
+/// line and column.
 pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
     let meta_path = dir.join(METADATA_FILE);
     let meta_bytes = read_bytes(&meta_path)?;
-    let metadata = DatasetMetadata::read(&meta_path)?;
+    let metadata = parse_metadata(&meta_path, &meta_bytes)?;
     let data_path = dir.join(&metadata.data_file);
     let data_bytes = read_bytes(&data_path)?;
+    let runs = parse_rows(&metadata, &data_path, &data_bytes)?;
+    Ok(LoadedDataset {
+        dir: dir.to_owned(),
+        files: vec![
+            DataFile::of(&meta_path, &meta_bytes),
+            DataFile::of(&data_path, &data_bytes),
+        ],
+        metadata,
+        runs,
+    })
+}
+
+/// The dataset of `dir` from the bytes of its metadata file and of its data file (what
+/// [`read_dataset`] does after reading them; the fuzz target and tests call it directly).
+///
+/// Checks: the metadata's format and version, its data file name (a plain name), its column
+/// list, its runs (contiguous, in file order, within [`MAX_DATASET_STEPS`] rows); the header
+/// (a missing, duplicate, unknown or moved column is named); on every row the field count,
+/// finite numbers, the step index, the time `t_end_s = 0.02 (k + 1)` (a dataset sampled at
+/// another period is rejected), and the condition and seed of the run the metadata puts it in.
+///
+/// # Errors
+/// [`IdentifyError::Metadata`], or [`IdentifyError::Csv`] naming the line and column.
+pub fn parse_dataset(
+    dir: &Path,
+    metadata_bytes: &[u8],
+    data_bytes: &[u8],
+) -> IdentifyResult<LoadedDataset> {
+    let meta_path = dir.join(METADATA_FILE);
+    let metadata = parse_metadata(&meta_path, metadata_bytes)?;
+    let data_path = dir.join(&metadata.data_file);
+    let runs = parse_rows(&metadata, &data_path, data_bytes)?;
+    Ok(LoadedDataset {
+        dir: dir.to_owned(),
+        files: vec![
+            DataFile::of(&meta_path, metadata_bytes),
+            DataFile::of(&data_path, data_bytes),
+        ],
+        metadata,
+        runs,
+    })
+}
+
+fn parse_metadata(path: &Path, bytes: &[u8]) -> IdentifyResult<DatasetMetadata> {
+    let metadata = DatasetMetadata::parse(path, bytes)?;
+    let invalid = |message: String| {
+        IdentifyError::Metadata(ReportError::Metadata {
+            path: path.to_owned(),
+            message,
+        })
+    };
+    plain_file_name(&metadata.data_file).map_err(|m| invalid(format!("`data_file`: {m}")))?;
+    if metadata.columns != DATASET_HEADER {
+        return Err(invalid(format!(
+            "`columns` is `{}`, expected `{DATASET_HEADER}`",
+            metadata.columns
+        )));
+    }
+    let mut next_row = 0usize;
+    for (i, run) in metadata.runs.iter().enumerate() {
+        if run.first_row != next_row {
+            return Err(invalid(format!(
+                "`runs[{i}].first_row` is {}, expected {next_row} (runs are contiguous, in file order)",
+                run.first_row
+            )));
+        }
+        next_row = next_row
+            .checked_add(run.rows)
+            .filter(|n| *n <= MAX_DATASET_STEPS)
+            .ok_or_else(|| {
+                invalid(format!(
+                    "`runs[{i}].rows`: the runs hold more than {MAX_DATASET_STEPS} rows"
+                ))
+            })?;
+    }
+    Ok(metadata)
+}
+
+/// What is wrong with a header that is not [`DATASET_HEADER`]: the first missing, duplicate
+/// or unknown column, else the order.
+fn header_problem(header: &str) -> String {
+    let expected: Vec<&str> = DATASET_HEADER.split(',').collect();
+    let found: Vec<&str> = header.split(',').collect();
+    for (i, name) in found.iter().enumerate() {
+        if let Some(j) = found[..i].iter().position(|n| n == name) {
+            return format!(
+                "column `{name}` appears twice (columns {} and {})",
+                j + 1,
+                i + 1
+            );
+        }
+        if !expected.contains(name) {
+            return format!("unknown column `{name}` (column {})", i + 1);
+        }
+    }
+    if let Some(name) = expected.iter().find(|n| !found.contains(n)) {
+        return format!("column `{name}` is missing");
+    }
+    format!("the columns are in another order than `{DATASET_HEADER}`")
+}
+
+fn parse_rows(
+    metadata: &DatasetMetadata,
+    data_path: &Path,
+    data_bytes: &[u8],
+) -> IdentifyResult<Vec<RecordedRun>> {
     let csv_error = |line: usize, message: String| IdentifyError::Csv {
-        path: data_path.clone(),
+        path: data_path.to_owned(),
         line,
         message,
     };
     let text =
-        std::str::from_utf8(&data_bytes).map_err(|e| csv_error(0, format!("not UTF-8: {e}")))?;
+        std::str::from_utf8(data_bytes).map_err(|e| csv_error(0, format!("not UTF-8: {e}")))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
     if header != DATASET_HEADER {
         return Err(csv_error(
             1,
-            format!("header is `{header}`, expected `{DATASET_HEADER}`"),
+            format!("header `{header}`: {}", header_problem(header)),
         ));
     }
     let columns: Vec<&str> = DATASET_HEADER.split(',').collect();
     let col = |name: &str| columns.iter().position(|c| *c == name).unwrap_or(0);
-    let (c_k, c_u, c_p, c_b) = (col("k"), col("u_pwm"), col("y_p_dps"), col("y_b_dps"));
-    let mut rows = Vec::new();
+    let (c_t, c_k, c_u, c_p, c_b) = (
+        col("t_end_s"),
+        col("k"),
+        col("u_pwm"),
+        col("y_p_dps"),
+        col("y_b_dps"),
+    );
+    let (c_a, c_f, c_s) = (col("amplitude_deg"), col("frequency_hz"), col("seed"));
+    let expected: usize = metadata.runs.iter().map(|r| r.rows).sum();
+    let mut runs: Vec<RecordedRun> = metadata
+        .runs
+        .iter()
+        .map(|r| RecordedRun {
+            condition: r.condition,
+            seed: r.seed,
+            steps: Vec::with_capacity(r.rows),
+        })
+        .collect();
+    let mut run_index = 0;
+    let mut row = 0usize;
     for (i, line) in lines.enumerate() {
         let number = i + 2;
+        if row == expected {
+            return Err(csv_error(
+                number,
+                format!("more than the {expected} data rows the metadata lists"),
+            ));
+        }
+        while metadata.runs[run_index].rows == runs[run_index].steps.len() {
+            run_index += 1;
+        }
+        let run = &metadata.runs[run_index];
         let fields: Vec<&str> = line.split(',').collect();
         if fields.len() != columns.len() {
             return Err(csv_error(
@@ -171,49 +331,60 @@ pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
                 format!("`k` is `{}`, not a step index", fields[c_k]),
             )
         })?;
-        rows.push((
-            k,
-            RecordedStep {
-                pwm: value(c_u)?,
-                y_p: value(c_p)?,
-                y_b: value(c_b)?,
-            },
-        ));
-    }
-    let expected: usize = metadata.runs.iter().map(|r| r.rows).sum();
-    if rows.len() != expected {
-        return Err(csv_error(
-            rows.len() + 1,
-            format!("{} data rows, the metadata lists {expected}", rows.len()),
-        ));
-    }
-    let mut runs = Vec::with_capacity(metadata.runs.len());
-    for run in &metadata.runs {
-        let slice = rows
-            .get(run.first_row..run.first_row + run.rows)
-            .ok_or_else(|| csv_error(run.first_row + 2, "run rows out of range".to_owned()))?;
-        if let Some((i, (k, _))) = slice.iter().enumerate().find(|(i, (k, _))| k != i) {
+        let step_in_run = runs[run_index].steps.len();
+        if k != step_in_run {
             return Err(csv_error(
-                run.first_row + i + 2,
+                number,
                 format!(
-                    "step index k = {k}, expected {i} (run of seed {})",
+                    "step index k = {k}, expected {step_in_run} (run of seed {})",
                     run.seed
                 ),
             ));
         }
-        runs.push(RecordedRun {
-            condition: run.condition,
-            seed: run.seed,
-            steps: slice.iter().map(|(_, s)| *s).collect(),
+        let t = value(c_t)?;
+        let t_expected = (k as f64 + 1.0) * CONTROL_STEP_S;
+        if (t - t_expected).abs() > TIME_TOLERANCE * t_expected {
+            return Err(csv_error(
+                number,
+                format!(
+                    "`t_end_s` is {t}, expected {t_expected} for k = {k}: the data were sampled at another period than {CONTROL_STEP_S} s"
+                ),
+            ));
+        }
+        let condition = Condition::new(value(c_a)?, value(c_f)?);
+        if condition != run.condition {
+            return Err(csv_error(
+                number,
+                format!(
+                    "`amplitude_deg`, `frequency_hz` are {}, {}; the metadata's run {run_index} is at {}, {}",
+                    condition.amplitude_deg,
+                    condition.frequency_hz,
+                    run.condition.amplitude_deg,
+                    run.condition.frequency_hz
+                ),
+            ));
+        }
+        if fields[c_s].parse::<u64>().ok() != Some(run.seed) {
+            return Err(csv_error(
+                number,
+                format!(
+                    "`seed` is `{}`; the metadata's run {run_index} has seed {}",
+                    fields[c_s], run.seed
+                ),
+            ));
+        }
+        runs[run_index].steps.push(RecordedStep {
+            pwm: value(c_u)?,
+            y_p: value(c_p)?,
+            y_b: value(c_b)?,
         });
+        row += 1;
     }
-    Ok(LoadedDataset {
-        dir: dir.to_owned(),
-        files: vec![
-            DataFile::of(&meta_path, &meta_bytes),
-            DataFile::of(&data_path, &data_bytes),
-        ],
-        metadata,
-        runs,
-    })
+    if row != expected {
+        return Err(csv_error(
+            row + 2,
+            format!("{row} data rows, the metadata lists {expected}"),
+        ));
+    }
+    Ok(runs)
 }

@@ -18,13 +18,13 @@ pub mod fit;
 pub mod model_dir;
 pub mod regressor;
 
-pub use data::{DataFile, LoadedDataset, RecordedRun, RecordedStep, read_dataset};
+pub use data::{DataFile, LoadedDataset, RecordedRun, RecordedStep, parse_dataset, read_dataset};
 pub use error::{IdentifyError, IdentifyResult};
 pub use features::{Formulation, PlatformSeries, narx_spec, paper_spec};
 pub use fit::{
     Identified, IdentifySettings, PredictionErrors, RunRole, TrainingRecord, TreeSettings, identify,
 };
 pub use model_dir::{
-    LoadedModel, MODEL_FILE, ModelExpectations, TREES_FILE, read_model, write_model,
+    LoadedModel, MODEL_FILE, ModelExpectations, TREES_FILE, parse_model, read_model, write_model,
 };
 pub use regressor::{PlatformModel, PlatformRegressor};

@@ -6,7 +6,7 @@
 //!   held-out errors);
 //! - `trees.txt` (when the model has trees): a LightGBM text model (LightGBM loads it).
 //!
-//! Both are written to temporary names and renamed when complete. Reading is strict: a missing
+//! The directory is built beside its place and swapped in whole when complete. Reading is strict: a missing
 //! or corrupted file, unknown keys, a feature spec that does not match the formulation's, a
 //! model for another formulation or another plant are [`IdentifyError`]s naming file and field.
 
@@ -19,13 +19,14 @@ use sampo_trees::compiled::CompileSettings;
 use sampo_trees::regressor::CompiledRegressor;
 use serde::{Deserialize, Serialize};
 
-use super::data::sha256_hex;
+use super::data::{plain_file_name, sha256_hex};
 use super::error::{IdentifyError, IdentifyResult};
 use super::features::Formulation;
 use super::fit::{Identified, TrainingRecord};
 use super::regressor::{PlatformModel, PlatformRegressor};
 use crate::plant::PlantParams;
 use crate::report::OutputDir;
+use crate::report::atomic::StagedDir;
 
 /// The model description file.
 pub const MODEL_FILE: &str = "model.json";
@@ -35,6 +36,8 @@ pub const TREES_FILE: &str = "trees.txt";
 pub const MODEL_FORMAT: &str = "inertial-platform-model";
 /// The current model format version.
 pub const MODEL_VERSION: u32 = 1;
+/// Every file of a model directory (the trees first: the order `write_model` reports them).
+pub const OWNED_FILES: [&str; 2] = [TREES_FILE, MODEL_FILE];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -213,13 +216,17 @@ pub struct ModelExpectations<'a> {
 }
 
 /// Writes `identified` into `dir` (created if needed): `model.json` and, for a model with
-/// trees, `trees.txt`, each through a temporary file renamed when both are complete.
+/// trees, `trees.txt`. The directory is built beside `dir` and swapped in whole
+/// ([`StagedDir`]), so a crash leaves the old model or the new one, never a mix; an existing
+/// `dir` may hold only these two files.
 ///
 /// # Errors
 /// [`IdentifyError::Io`] / [`IdentifyError::Metadata`] if the directory or a file cannot be
-/// written, [`IdentifyError::Trees`] if the trees cannot be written as LightGBM text.
+/// written or `dir` holds other files, [`IdentifyError::Trees`] if the trees cannot be written
+/// as LightGBM text.
 pub fn write_model(dir: &Path, identified: &Identified) -> IdentifyResult<Vec<PathBuf>> {
-    let out = OutputDir::prepare(dir)?;
+    let staged = StagedDir::prepare(dir, &OWNED_FILES)?;
+    let out = OutputDir::prepare(staged.path())?;
     let regressor = identified.model.regressor();
     let trees_text = regressor
         .trees()
@@ -243,46 +250,82 @@ pub fn write_model(dir: &Path, identified: &Identified) -> IdentifyResult<Vec<Pa
         training: identified.record.clone(),
     };
     let text = serde_json::to_string_pretty(&json).map_err(|e| IdentifyError::Model {
-        path: out.file(MODEL_FILE),
+        path: dir.join(MODEL_FILE),
         field: String::new(),
         message: e.to_string(),
     })?;
     let write_json = &mut |w: &mut dyn std::io::Write| writeln!(w, "{text}");
-    let paths = match &trees_text {
-        Some(trees) => out
-            .write_all_atomic([
+    let names: &[&str] = match &trees_text {
+        Some(trees) => {
+            out.write_all_atomic([
                 (TREES_FILE, &mut |w: &mut dyn std::io::Write| {
                     w.write_all(trees.as_bytes())
                 }),
                 (MODEL_FILE, write_json),
-            ])?
-            .to_vec(),
-        None => vec![out.write_atomic(MODEL_FILE, write_json)?],
+            ])?;
+            &OWNED_FILES
+        }
+        None => {
+            out.write_atomic(MODEL_FILE, write_json)?;
+            &OWNED_FILES[1..]
+        }
     };
-    Ok(paths)
+    staged.commit()?;
+    Ok(names.iter().map(|name| dir.join(name)).collect())
 }
 
-/// Reads and checks the model in `dir` against `expect`.
+/// Reads and checks the model in `dir` against `expect`: `model.json`, then the trees file it
+/// names (a plain file name in `dir`); see [`parse_model`] for the checks.
 ///
 /// # Errors
-/// [`IdentifyError::Io`] for a missing file, [`IdentifyError::Model`] naming the file and
-/// field for malformed JSON, another format or version, a spec or feature names that differ
-/// from the formulation's, a linear or tree part that is missing, extra or inconsistent, a
-/// trees file whose SHA-256 differs (corrupted) or that does not parse;
-/// [`IdentifyError::FormulationMismatch`] and [`IdentifyError::PlantMismatch`].
+/// [`IdentifyError::Io`] for a missing file, and those of [`parse_model`].
 pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<LoadedModel> {
     let path = dir.join(MODEL_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|source| IdentifyError::Io {
+    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
         action: "cannot read model file",
         path: path.clone(),
         source,
     })?;
+    parse_model(
+        dir,
+        &bytes,
+        &mut |name| {
+            let path = dir.join(name);
+            std::fs::read(&path).map_err(|source| IdentifyError::Io {
+                action: "cannot read trees file",
+                path,
+                source,
+            })
+        },
+        expect,
+    )
+}
+
+/// The model of `dir` from the bytes of its `model.json`; `trees_file` returns the bytes of
+/// the trees file it names (called only after the name is checked to be a plain file name).
+/// [`read_model`] reads both from disk; the fuzz target and tests call this directly.
+///
+/// # Errors
+/// [`IdentifyError::Model`] naming the file and field for malformed JSON, another format or
+/// version, a spec or feature names that differ from the formulation's, a linear or tree part
+/// that is missing, extra or inconsistent, a trees file name that is not a plain name, a trees
+/// file whose SHA-256 differs (corrupted) or that does not parse;
+/// [`IdentifyError::FormulationMismatch`] and [`IdentifyError::PlantMismatch`]; the errors of
+/// `trees_file`.
+pub fn parse_model(
+    dir: &Path,
+    model_json: &[u8],
+    trees_file: &mut dyn FnMut(&str) -> IdentifyResult<Vec<u8>>,
+    expect: ModelExpectations<'_>,
+) -> IdentifyResult<LoadedModel> {
+    let path = dir.join(MODEL_FILE);
     let fail = |field: &str, message: String| IdentifyError::Model {
         path: path.clone(),
         field: field.to_owned(),
         message,
     };
-    let json: ModelJson = serde_json::from_str(&text).map_err(|e| fail("", e.to_string()))?;
+    let json: ModelJson =
+        serde_json::from_slice(model_json).map_err(|e| fail("", e.to_string()))?;
     if json.format != MODEL_FORMAT {
         return Err(fail(
             "format",
@@ -339,7 +382,11 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
     }
     let trees = match &json.trees {
         None => None,
-        Some(t) => Some(read_trees(dir, t, &names, &path)?),
+        Some(t) => {
+            let name = plain_file_name(&t.file).map_err(|m| fail("trees.file", m))?;
+            let bytes = trees_file(name)?;
+            Some(read_trees(&dir.join(name), &bytes, t, &names, &path)?)
+        }
     };
     let linear = json
         .linear
@@ -397,23 +444,18 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
 }
 
 fn read_trees(
-    dir: &Path,
+    path: &Path,
+    bytes: &[u8],
     entry: &TreesJson,
     names: &[String],
     model_path: &Path,
 ) -> IdentifyResult<CompiledRegressor> {
-    let path = dir.join(&entry.file);
-    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
-        action: "cannot read trees file",
-        path: path.clone(),
-        source,
-    })?;
     let fail = |field: &str, message: String| IdentifyError::Model {
-        path: path.clone(),
+        path: path.to_owned(),
         field: field.to_owned(),
         message,
     };
-    let sha = sha256_hex(&bytes);
+    let sha = sha256_hex(bytes);
     if sha != entry.sha256 {
         return Err(IdentifyError::Model {
             path: model_path.to_owned(),
@@ -425,8 +467,7 @@ fn read_trees(
             ),
         });
     }
-    let ensemble =
-        sampo_trees::lightgbm::read_model(&bytes).map_err(|e| fail("", e.to_string()))?;
+    let ensemble = sampo_trees::lightgbm::read_model(bytes).map_err(|e| fail("", e.to_string()))?;
     if ensemble.feature_names != names {
         return Err(fail(
             "feature_names",

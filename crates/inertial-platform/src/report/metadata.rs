@@ -109,16 +109,25 @@ impl DatasetMetadata {
     /// [`ReportError::Io`] if unreadable, [`ReportError::Metadata`] if not valid JSON of this
     /// format (unknown keys included) or of another format or version.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| ReportError::Io {
+        let bytes = std::fs::read(path).map_err(|source| ReportError::Io {
             action: "cannot read",
             path: path.to_owned(),
             source,
         })?;
+        Self::parse(path, &bytes)
+    }
+
+    /// Checks the bytes of a metadata file read from `path` (named in errors).
+    ///
+    /// # Errors
+    /// [`ReportError::Metadata`] if not UTF-8 JSON of this format (unknown keys included) or of
+    /// another format or version.
+    pub fn parse(path: &Path, bytes: &[u8]) -> Result<Self> {
         let invalid = |message: String| ReportError::Metadata {
             path: path.to_owned(),
             message,
         };
-        let metadata: Self = serde_json::from_str(&text).map_err(|e| invalid(e.to_string()))?;
+        let metadata: Self = serde_json::from_slice(bytes).map_err(|e| invalid(e.to_string()))?;
         if metadata.format != METADATA_FORMAT {
             return Err(invalid(format!(
                 "`format` is `{}`, expected `{METADATA_FORMAT}`",

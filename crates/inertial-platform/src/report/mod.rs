@@ -2,9 +2,12 @@
 //! ([`summary`]), dataset metadata ([`metadata`]) and SVG/PNG plots (`plot`, feature `plots`).
 //!
 //! Files are written through [`OutputDir`]: the directory is created and probed for writing
-//! before any work starts, and every file is written to a temporary name in the same directory
-//! and renamed into place, so a failure never leaves a partial file under the final name.
+//! before any work starts, and every file is written to a temporary name in the same directory,
+//! flushed to disk and renamed into place, so a failure or a crash never leaves a partial file
+//! under the final name. Sets of files that belong together are built in an
+//! [`atomic::StagedDir`] and swapped in whole.
 
+pub mod atomic;
 pub mod csv;
 mod error;
 pub mod metadata;
@@ -15,7 +18,7 @@ pub mod summary;
 pub use error::ReportError;
 
 use std::fs;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 /// `Result` with [`ReportError`].
@@ -144,22 +147,12 @@ impl OutputDir {
         write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
     ) -> Result<PathBuf> {
         let temp = self.temp_file(name);
-        let result = (|| {
-            let mut file = BufWriter::new(fs::File::create(&temp)?);
-            write(&mut file)?;
-            file.into_inner().map_err(|e| e.into_error())?.sync_all()
-        })();
-        match result {
-            Ok(()) => Ok(temp),
-            Err(source) => {
-                let _ = fs::remove_file(&temp);
-                Err(ReportError::Io {
-                    action: "cannot write",
-                    path: self.file(name),
-                    source,
-                })
-            }
-        }
+        atomic::write_synced(&temp, write).map_err(|source| ReportError::Io {
+            action: "cannot write",
+            path: self.file(name),
+            source,
+        })?;
+        Ok(temp)
     }
 
     /// Renames every staged file into place, in order; returns the final paths. If a rename
@@ -187,13 +180,14 @@ impl OutputDir {
         Ok(done)
     }
 
-    /// Renames a finished temporary file to `name`; returns the final path.
+    /// Renames a finished temporary file to `name` and flushes the directory; returns the
+    /// final path.
     ///
     /// # Errors
     /// [`ReportError::Io`] naming the file.
     pub fn commit(&self, temp: &Path, name: &str) -> Result<PathBuf> {
         let target = self.file(name);
-        fs::rename(temp, &target).map_err(|source| {
+        atomic::rename_synced(temp, &target).map_err(|source| {
             let _ = fs::remove_file(temp);
             ReportError::Io {
                 action: "cannot write",

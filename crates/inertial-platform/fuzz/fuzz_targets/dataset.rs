@@ -1,0 +1,9 @@
+//! Fuzz target `dataset`: see `harness::dataset`.
+#![no_main]
+
+#[path = "../harness.rs"]
+mod harness;
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    harness::dataset(data);
+});

@@ -1,0 +1,9 @@
+//! Fuzz target `model_dir`: see `harness::model_dir`.
+#![no_main]
+
+#[path = "../harness.rs"]
+mod harness;
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    harness::model_dir(data);
+});

@@ -1,0 +1,125 @@
+//! The checks the fuzz targets run on one input, shared with the stable regression test
+//! (`tests/fuzz_corpus.rs` includes this file), so CI replays the committed corpus through
+//! exactly the code the fuzzer ran.
+//!
+//! Inputs of the two-file formats hold both files, separated by the first NUL byte (which
+//! neither JSON nor the CSV may contain): `metadata.json NUL dataset.csv` and
+//! `model.json NUL trees.txt`. Each check returns whether the input was accepted (the
+//! regression test requires that of the seeds named `valid-*`).
+
+use std::path::Path;
+
+use inertial_platform::cli::config::ConfigFile;
+use inertial_platform::cli::identify::identify_settings;
+use inertial_platform::cli::{collect_settings, simulate_settings, tune_settings};
+use inertial_platform::control::PidGains;
+use inertial_platform::estimate::GyroIntegratorSettings;
+use inertial_platform::identify::{
+    ModelExpectations, PlatformSeries, RecordedStep, parse_dataset, parse_model,
+};
+use sampo_core::learned::Regressor;
+
+/// The two files of a two-file input.
+pub fn split_files(data: &[u8]) -> (&[u8], &[u8]) {
+    match data.iter().position(|b| *b == 0) {
+        Some(i) => (&data[..i], &data[i + 1..]),
+        None => (data, &[]),
+    }
+}
+
+/// `metadata.json NUL dataset.csv`: a dataset or a typed error; a dataset that reads holds
+/// finite values only, as many steps per run as its metadata lists, and its runs integrate.
+pub fn dataset(data: &[u8]) -> bool {
+    let (metadata, csv) = split_files(data);
+    let Ok(loaded) = parse_dataset(Path::new("fuzz"), metadata, csv) else {
+        return false;
+    };
+    assert_eq!(loaded.runs.len(), loaded.metadata.runs.len());
+    for (run, meta) in loaded.runs.iter().zip(&loaded.metadata.runs) {
+        assert_eq!(run.steps.len(), meta.rows);
+        assert!(
+            run.steps
+                .iter()
+                .all(|s| s.pwm.is_finite() && s.y_p.is_finite() && s.y_b.is_finite())
+        );
+        // Too short a run is an error, never a panic.
+        let _ = PlatformSeries::from_steps(&run.steps, GyroIntegratorSettings::default());
+    }
+    true
+}
+
+/// A short recorded run for the model target: still, then a PWM step, with a slow base
+/// oscillation.
+fn probe_steps() -> Vec<RecordedStep> {
+    (0..80)
+        .map(|k| RecordedStep {
+            pwm: if k < 60 { 50.0 } else { 53.0 },
+            y_p: 0.1 * (k as f64 * 0.3).sin(),
+            y_b: (k as f64 * 0.2).cos(),
+        })
+        .collect()
+}
+
+/// `FLAGS model.json NUL trees.txt`: a model or a typed error, never a panic. With bit 0 of
+/// the first byte set, the target writes the real SHA-256 of the trees part into
+/// `trees.sha256` first (the fuzzer cannot forge a hash), so the checks behind it are reached.
+/// A model that reads predicts (any value: a hostile linear part may overflow) and rolls out.
+pub fn model_dir(data: &[u8]) -> bool {
+    let Some((&flags, rest)) = data.split_first() else {
+        return false;
+    };
+    let (json, trees) = split_files(rest);
+    let mut patched = None;
+    if flags & 1 == 1
+        && let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(json)
+        && let Some(entry) = value.get_mut("trees").and_then(|t| t.as_object_mut())
+    {
+        entry.insert(
+            "sha256".to_owned(),
+            inertial_platform::identify::data::sha256_hex(trees).into(),
+        );
+        patched = serde_json::to_vec(&value).ok();
+    }
+    let json = patched.as_deref().unwrap_or(json);
+    let loaded = parse_model(
+        Path::new("fuzz"),
+        json,
+        &mut |_name| Ok(trees.to_vec()),
+        ModelExpectations::default(),
+    );
+    let Ok(loaded) = loaded else {
+        return false;
+    };
+    let regressor = loaded.model.regressor();
+    let n = regressor.num_features();
+    for value in [0.0, 1.0, -3.0, 1e300, f64::NAN] {
+        let _ = regressor.predict_row(&vec![value; n]);
+    }
+    if let Ok(series) =
+        PlatformSeries::from_steps(&probe_steps(), GyroIntegratorSettings::default())
+    {
+        let _ = loaded
+            .model
+            .rollout_errors(&[series.recording(loaded.formulation)], 2);
+    }
+    true
+}
+
+/// TOML text: a config or a typed error; a config that parses gives every command's settings
+/// or a typed error (the model directory it may name is not read).
+pub fn config(data: &[u8]) -> bool {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return false;
+    };
+    let Ok(config) = ConfigFile::parse(text) else {
+        return false;
+    };
+    let _ = simulate_settings(&Default::default(), &config);
+    let _ = collect_settings(&Default::default(), &config);
+    let _ = tune_settings(&Default::default(), &config);
+    let _ = identify_settings(&Default::default(), &config.identify);
+    let _ = config
+        .em_mpc
+        .settings(PidGains::default(), config.threads.unwrap_or(0) as u64);
+    true
+}

@@ -1,0 +1,270 @@
+//! Crash-safe outputs: a file or a whole directory appears complete or not at all, whatever
+//! happens to the process (a panic, `SIGKILL`, a power cut after the rename returned).
+//!
+//! - [`write_file`]: a single file, written to a temporary name in the same directory, flushed
+//!   to disk (`fsync`), renamed over the final name, and the directory flushed too.
+//! - [`StagedDir`]: a directory of files that belong together (a dataset's CSV and metadata, a
+//!   model's `model.json` and `trees.txt`), built in a hidden sibling directory and swapped in
+//!   by one rename, so a reader sees the old set or the new set, never a mix. The command owns
+//!   that directory: an existing one may hold only the files the command writes (anything else
+//!   is an error before any work, never silently deleted).
+//!
+//! On Linux an existing directory is replaced by `renameat2(RENAME_EXCHANGE)`, atomic. On other
+//! systems it is moved aside and the new one renamed in: a crash between those two renames
+//! leaves no directory under the final name (never a partial one) and the old one beside it
+//! as `.NAME.tmp-PID`.
+//!
+//! Temporary names are hidden (`.NAME.tmp-PID`, `.tmp-PID-NAME`); one left by a killed run is
+//! never read as output and is removed by the next [`StagedDir::prepare`] of the same target.
+
+use std::fs;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use super::{ReportError, Result};
+
+fn io_error<'a>(
+    action: &'static str,
+    path: &'a Path,
+) -> impl FnOnce(io::Error) -> ReportError + 'a {
+    move |source| ReportError::Io {
+        action,
+        path: path.to_owned(),
+        source,
+    }
+}
+
+/// Flushes a directory's entries (a completed rename) to disk. Best effort where the system
+/// cannot open a directory for that (Windows).
+pub fn sync_dir(dir: &Path) -> io::Result<()> {
+    match fs::File::open(dir) {
+        Ok(file) => file.sync_all().or_else(|e| {
+            // Some file systems refuse fsync on a directory; the rename itself still happened.
+            if e.kind() == io::ErrorKind::InvalidInput || e.kind() == io::ErrorKind::Unsupported {
+                Ok(())
+            } else {
+                Err(e)
+            }
+        }),
+        Err(_) if cfg!(windows) => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+/// Writes `temp` through `write` and flushes it to disk; removes it on failure.
+pub(crate) fn write_synced(
+    temp: &Path,
+    write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
+) -> io::Result<()> {
+    let result = (|| {
+        let mut file = BufWriter::new(fs::File::create(temp)?);
+        write(&mut file)?;
+        file.into_inner().map_err(|e| e.into_error())?.sync_all()
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(temp);
+    }
+    result
+}
+
+/// Renames `temp` to `target` (same directory) and flushes the directory.
+pub(crate) fn rename_synced(temp: &Path, target: &Path) -> io::Result<()> {
+    fs::rename(temp, target)?;
+    sync_dir(target.parent().unwrap_or(Path::new(".")))
+}
+
+/// Writes the file `path` through `write`: a temporary file in the same directory, flushed,
+/// renamed over `path`, the directory flushed. `path` holds its old content or the new one,
+/// never a part.
+///
+/// # Errors
+/// [`ReportError::Io`] naming `path`; the temporary file is removed.
+pub fn write_file(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
+) -> Result<PathBuf> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| ReportError::Io {
+            action: "cannot write",
+            path: path.to_owned(),
+            source: io::Error::new(io::ErrorKind::InvalidInput, "not a file name"),
+        })?
+        .to_string_lossy();
+    let temp = path.with_file_name(format!(".tmp-{}-{name}", std::process::id()));
+    write_synced(&temp, write).map_err(io_error("cannot write", path))?;
+    rename_synced(&temp, path).map_err(|e| {
+        let _ = fs::remove_file(&temp);
+        io_error("cannot write", path)(e)
+    })?;
+    Ok(path.to_owned())
+}
+
+/// A directory being built beside its final place, swapped in whole by [`StagedDir::commit`];
+/// dropped uncommitted, it is removed and the final place is untouched.
+#[derive(Debug)]
+pub struct StagedDir {
+    target: PathBuf,
+    temp: PathBuf,
+    committed: bool,
+}
+
+impl StagedDir {
+    /// Checks that `target` is absent or a directory holding only entries named in `owned`
+    /// (the files the command writes), removes temporaries a killed run left beside it, and
+    /// creates the hidden staging directory in the same parent (created if needed).
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] naming the path: `target` is a file, holds another entry, or the
+    /// parent cannot be written.
+    pub fn prepare(target: &Path, owned: &[&str]) -> Result<Self> {
+        let target = absolute_target(target)?;
+        let name = target
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let parent = target.parent().unwrap_or(Path::new("/")).to_owned();
+        check_replaceable(&target, owned)?;
+        fs::create_dir_all(&parent).map_err(io_error("cannot create output directory", &parent))?;
+        let prefix = format!(".{name}.tmp-");
+        if let Ok(entries) = fs::read_dir(&parent) {
+            for entry in entries.flatten() {
+                if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                    // A killed run's staging (or its swapped-out old directory).
+                    let _ = fs::remove_dir_all(entry.path());
+                }
+            }
+        }
+        let temp = parent.join(format!("{prefix}{}", std::process::id()));
+        fs::create_dir(&temp).map_err(io_error("cannot write in output directory", &parent))?;
+        Ok(Self {
+            target,
+            temp,
+            committed: false,
+        })
+    }
+
+    /// The staging directory, where the files are written.
+    pub fn path(&self) -> &Path {
+        &self.temp
+    }
+
+    /// The final directory.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Flushes the staged files and the directory, swaps the staging directory in for the
+    /// target, removes the old one; returns the target.
+    ///
+    /// # Errors
+    /// [`ReportError::Io`] naming the target; the target keeps its old content.
+    pub fn commit(mut self) -> Result<PathBuf> {
+        let fail = |e| io_error("cannot replace output directory", &self.target)(e);
+        for entry in fs::read_dir(&self.temp).map_err(fail)? {
+            let path = entry.map_err(fail)?.path();
+            if path.is_file() {
+                fs::File::open(&path)
+                    .and_then(|f| f.sync_all())
+                    .map_err(fail)?;
+            }
+        }
+        sync_dir(&self.temp).map_err(fail)?;
+        swap_in(&self.temp, &self.target).map_err(fail)?;
+        self.committed = true;
+        let parent = self.target.parent().unwrap_or(Path::new("/"));
+        sync_dir(parent).map_err(fail)?;
+        // After the swap `temp` holds the old directory (or nothing).
+        let _ = fs::remove_dir_all(&self.temp);
+        Ok(self.target.clone())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_dir_all(&self.temp);
+        }
+    }
+}
+
+/// `target` made absolute with a final name (`.` and `..` resolved for an existing path).
+fn absolute_target(target: &Path) -> Result<PathBuf> {
+    let invalid = |message: &str| ReportError::Io {
+        action: "cannot use as output directory",
+        path: target.to_owned(),
+        source: io::Error::new(io::ErrorKind::InvalidInput, message.to_owned()),
+    };
+    let absolute = if target.exists() {
+        fs::canonicalize(target).map_err(io_error("cannot resolve", target))?
+    } else {
+        std::path::absolute(target).map_err(io_error("cannot resolve", target))?
+    };
+    match absolute.file_name() {
+        Some(_) if absolute.parent().is_some() => Ok(absolute),
+        _ => Err(invalid(
+            "the output directory must have a name and a parent",
+        )),
+    }
+}
+
+/// Checks that [`StagedDir::prepare`] may replace `target`: it is absent, or a directory whose
+/// every entry is one of `owned` (or a temporary file of an earlier run). Commands call it
+/// before their work, so a refusal costs nothing.
+///
+/// # Errors
+/// [`ReportError::Io`] naming `target` and the first foreign entry.
+pub fn check_replaceable(target: &Path, owned: &[&str]) -> Result<()> {
+    let meta = match fs::symlink_metadata(target) {
+        Ok(meta) => meta,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io_error("cannot read", target)(e)),
+    };
+    let refuse = |message: String| ReportError::Io {
+        action: "will not replace output directory",
+        path: target.to_owned(),
+        source: io::Error::new(io::ErrorKind::AlreadyExists, message),
+    };
+    if !meta.is_dir() {
+        return Err(refuse("it is not a directory".to_owned()));
+    }
+    for entry in fs::read_dir(target).map_err(io_error("cannot read", target))? {
+        let entry = entry.map_err(io_error("cannot read", target))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let stale = name.starts_with(".tmp-") || name.starts_with(".inertial-platform-probe-");
+        if !stale && !owned.contains(&name.as_str()) {
+            return Err(refuse(format!(
+                "it holds `{name}`, which this command does not write (it replaces the whole \
+                 directory, holding only {owned:?}): choose a new or empty directory"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Puts the directory `temp` at `target`: a plain rename when `target` is absent, else an
+/// exchange (Linux) or move-aside-and-rename; afterwards `temp` holds the old directory.
+fn swap_in(temp: &Path, target: &Path) -> io::Result<()> {
+    if fs::symlink_metadata(target).is_err() {
+        return fs::rename(temp, target);
+    }
+    exchange(temp, target)
+}
+
+#[cfg(any(target_os = "linux", target_os = "android"))]
+fn exchange(temp: &Path, target: &Path) -> io::Result<()> {
+    use rustix::fs::{CWD, RenameFlags, renameat_with};
+    renameat_with(CWD, temp, CWD, target, RenameFlags::EXCHANGE).map_err(io::Error::from)
+}
+
+#[cfg(not(any(target_os = "linux", target_os = "android")))]
+fn exchange(temp: &Path, target: &Path) -> io::Result<()> {
+    let aside = temp.with_extension("old");
+    fs::rename(target, &aside)?;
+    if let Err(e) = fs::rename(temp, target) {
+        let _ = fs::rename(&aside, target);
+        return Err(e);
+    }
+    // Leave the old directory where `commit` removes it.
+    fs::rename(&aside, temp)
+}
