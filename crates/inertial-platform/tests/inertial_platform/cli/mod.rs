@@ -3,6 +3,7 @@
 mod collect;
 pub mod common;
 mod config;
+mod crash;
 mod errors;
 mod experiments;
 mod simulate;
