@@ -235,6 +235,9 @@ fn parse_metadata(path: &Path, bytes: &[u8]) -> IdentifyResult<DatasetMetadata> 
 /// What is wrong with a header that is not [`DATASET_HEADER`]: the first missing, duplicate
 /// or unknown column, else the order.
 fn header_problem(header: &str) -> String {
+    if header.trim().is_empty() {
+        return format!("the header line is empty, expected `{DATASET_HEADER}`");
+    }
     let expected: Vec<&str> = DATASET_HEADER.split(',').collect();
     let found: Vec<&str> = header.split(',').collect();
     for (i, name) in found.iter().enumerate() {
@@ -387,4 +390,92 @@ fn parse_rows(
         ));
     }
     Ok(runs)
+}
+
+/// The first plant parameter (by its key, nested keys joined by `.`) in which `a` and `b`
+/// differ, with both values; `None` when equal.
+pub fn plant_difference(
+    a: &crate::plant::PlantParams,
+    b: &crate::plant::PlantParams,
+) -> Option<(String, String, String)> {
+    if a == b {
+        return None;
+    }
+    fn walk(
+        prefix: &str,
+        a: &serde_json::Value,
+        b: &serde_json::Value,
+    ) -> Option<(String, String, String)> {
+        match (a, b) {
+            (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+                x.iter().find_map(|(k, v)| {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    match y.get(k) {
+                        Some(w) => walk(&key, v, w),
+                        None => Some((key, v.to_string(), "missing".to_owned())),
+                    }
+                })
+            }
+            _ if a != b => Some((prefix.to_owned(), a.to_string(), b.to_string())),
+            _ => None,
+        }
+    }
+    let (x, y) = (serde_json::to_value(a).ok()?, serde_json::to_value(b).ok()?);
+    walk("", &x, &y).or_else(|| Some(("?".to_owned(), "different".to_owned(), "equal".to_owned())))
+}
+
+/// Checks that `datasets` can be fitted together: at least one, all collected on the same
+/// plant (the differing parameter is named), none given twice (the same data file hash).
+///
+/// # Errors
+/// [`IdentifyError::Data`] naming the datasets and the parameter.
+pub fn check_datasets(datasets: &[LoadedDataset]) -> IdentifyResult<()> {
+    let Some(first) = datasets.first() else {
+        return Err(IdentifyError::Data("no dataset given".to_owned()));
+    };
+    for (i, other) in datasets.iter().enumerate().skip(1) {
+        if let Some((field, theirs, ours)) =
+            plant_difference(&other.metadata.settings.plant, &first.metadata.settings.plant)
+        {
+            return Err(IdentifyError::Data(format!(
+                "`{}` was collected on another plant than `{}`: `plant.{field}` is {theirs}, not {ours}",
+                other.dir.display(),
+                first.dir.display()
+            )));
+        }
+        let hash = |d: &LoadedDataset| d.files.last().map(|f| f.sha256.clone());
+        if let Some(j) = datasets[..i]
+            .iter()
+            .position(|d| hash(d).is_some() && hash(d) == hash(other))
+        {
+            return Err(IdentifyError::Data(format!(
+                "`{}` holds the same data as `{}` (dataset {} and {} of the list): each run would count twice",
+                other.dir.display(),
+                datasets[j].dir.display(),
+                j + 1,
+                i + 1
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The columns of `x` whose every row holds the same value (what the data cannot teach).
+pub fn constant_columns(x: &sampo_core::learned::FeatureMatrix) -> Vec<usize> {
+    let n = x.num_features();
+    let mut rows = x.rows();
+    let Some(first) = rows.next() else {
+        return Vec::new();
+    };
+    let mut constant = vec![true; n];
+    for row in rows {
+        for (c, (v, f)) in constant.iter_mut().zip(row.iter().zip(first)) {
+            *c &= v == f;
+        }
+    }
+    (0..n).filter(|&j| constant[j]).collect()
 }

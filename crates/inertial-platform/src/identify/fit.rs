@@ -6,7 +6,7 @@ use sampo_trees::regressor::CompiledRegressor;
 use sampo_trees::train::GbdtParams;
 use serde::{Deserialize, Serialize};
 
-use super::data::{DataFile, LoadedDataset, RecordedRun};
+use super::data::{DataFile, LoadedDataset, RecordedRun, check_datasets, constant_columns};
 use super::error::{IdentifyError, IdentifyResult};
 use super::features::{Formulation, PlatformSeries};
 use super::regressor::{PlatformModel, PlatformRegressor};
@@ -251,6 +251,11 @@ pub struct TrainingRecord {
     pub runs: Vec<RunRole>,
     /// Training rows.
     pub training_rows: usize,
+    /// Features constant over the training rows (e.g. the base rate of data without
+    /// vibration and noise): the fit cannot learn their effect, the model ignores their
+    /// changes. Empty in model files written before the field existed.
+    #[serde(default)]
+    pub constant_features: Vec<String>,
     /// Errors on the held-out runs (on the training runs when none is held out).
     pub held_out: PredictionErrors,
     /// Errors of persistence (`v(k+1) = v(k)`) on the same runs: the baseline.
@@ -326,24 +331,23 @@ pub fn identify(
     settings: &IdentifySettings,
 ) -> IdentifyResult<Identified> {
     settings.validate()?;
-    let Some(first) = datasets.first() else {
-        return Err(IdentifyError::Data("no dataset given".to_owned()));
-    };
-    let plant = first.metadata.settings.plant;
-    if let Some(other) = datasets.iter().find(|d| d.metadata.settings.plant != plant) {
-        return Err(IdentifyError::Data(format!(
-            "`{}` was collected on another plant than `{}`",
-            other.dir.display(),
-            first.dir.display()
-        )));
-    }
+    check_datasets(datasets)?;
+    let plant = datasets[0].metadata.settings.plant;
     let started = std::time::Instant::now();
     let mut roles = Vec::new();
     let mut train = Vec::new();
     let mut held = Vec::new();
     for (d, dataset) in datasets.iter().enumerate() {
         for (run, is_held) in split(&dataset.runs, settings.held_out_per_condition) {
-            let series = PlatformSeries::from_steps(&run.steps, settings.gyro)?;
+            let series = PlatformSeries::from_steps(&run.steps, settings.gyro).map_err(|e| {
+                IdentifyError::Data(format!(
+                    "`{}`, run at {} deg {} Hz seed {}: {e}",
+                    dataset.dir.display(),
+                    run.condition.amplitude_deg,
+                    run.condition.frequency_hz,
+                    run.seed
+                ))
+            })?;
             roles.push(RunRole {
                 dataset: d,
                 amplitude_deg: run.condition.amplitude_deg.to_string(),
@@ -364,6 +368,7 @@ pub fn identify(
     let spec = formulation.spec();
     let recordings: Vec<_> = train.iter().map(|s| s.recording(formulation)).collect();
     let set = spec.training_set(&recordings)?;
+    let constant_features = check_excitation(&set.features)?;
     let regressor = fit_regressor(settings, &set.features, &set.targets)?;
     let model = PlatformModel::new(spec.clone(), regressor)?;
     let fit_time_s = started.elapsed().as_secs_f64();
@@ -386,12 +391,31 @@ pub fn identify(
             data,
             runs: roles,
             training_rows: set.targets.len(),
+            constant_features,
             held_out,
             persistence,
             training,
             fit_time_s,
         },
     })
+}
+
+/// The names of the constant training columns; an error if the PWM columns are among them (a
+/// model that cannot see its input is useless to the MPC: collect with excitation).
+fn check_excitation(x: &FeatureMatrix) -> IdentifyResult<Vec<String>> {
+    let names: Vec<String> = constant_columns(x)
+        .into_iter()
+        .map(|j| x.names()[j].clone())
+        .collect();
+    if let Some(input) = names.iter().find(|n| n.starts_with("u(")) {
+        return Err(IdentifyError::Data(format!(
+            "feature `{input}` (the PWM) is constant over the {} training rows: the data do not \
+             excite the input, so no model of its effect can be fitted (collect with the \
+             excitation on or another controller)",
+            x.num_rows()
+        )));
+    }
+    Ok(names)
 }
 
 /// Persistence, `v(k+1) = v(k)`, in `formulation`'s layout (a zero increment, or the identity

@@ -19,7 +19,7 @@ use sampo_trees::compiled::CompileSettings;
 use sampo_trees::regressor::CompiledRegressor;
 use serde::{Deserialize, Serialize};
 
-use super::data::{plain_file_name, sha256_hex};
+use super::data::{plain_file_name, plant_difference, sha256_hex};
 use super::error::{IdentifyError, IdentifyResult};
 use super::features::Formulation;
 use super::fit::{Identified, TrainingRecord};
@@ -491,31 +491,15 @@ fn read_trees(
 
 /// The first plant parameter that differs, by its key.
 fn check_plant(path: &Path, stored: &PlantParams, expected: &PlantParams) -> IdentifyResult<()> {
-    if stored == expected {
-        return Ok(());
+    match plant_difference(stored, expected) {
+        None => Ok(()),
+        Some((field, stored, expected)) => Err(IdentifyError::PlantMismatch {
+            path: path.to_owned(),
+            field,
+            stored,
+            expected,
+        }),
     }
-    let as_map = |p: &PlantParams| match serde_json::to_value(p) {
-        Ok(serde_json::Value::Object(map)) => map,
-        _ => serde_json::Map::new(),
-    };
-    let (s, e) = (as_map(stored), as_map(expected));
-    let (field, stored, expected) = e
-        .iter()
-        .find(|(k, v)| s.get(*k) != Some(*v))
-        .map(|(k, v)| {
-            (
-                k.clone(),
-                s.get(k).map_or("missing".to_owned(), |x| x.to_string()),
-                v.to_string(),
-            )
-        })
-        .unwrap_or_else(|| ("?".to_owned(), "different".to_owned(), "equal".to_owned()));
-    Err(IdentifyError::PlantMismatch {
-        path: path.to_owned(),
-        field,
-        stored,
-        expected,
-    })
 }
 
 /// Rebuilds a spec from its JSON (for tests of the format).
