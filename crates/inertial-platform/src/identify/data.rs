@@ -151,19 +151,10 @@ pub(crate) fn plain_file_name(name: &str) -> Result<&str, String> {
 pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
     let meta_path = dir.join(METADATA_FILE);
     let meta_bytes = read_bytes(&meta_path)?;
+    // The metadata names the data file (checked to be a plain name before it is opened).
     let metadata = parse_metadata(&meta_path, &meta_bytes)?;
-    let data_path = dir.join(&metadata.data_file);
-    let data_bytes = read_bytes(&data_path)?;
-    let runs = parse_rows(&metadata, &data_path, &data_bytes)?;
-    Ok(LoadedDataset {
-        dir: dir.to_owned(),
-        files: vec![
-            DataFile::of(&meta_path, &meta_bytes),
-            DataFile::of(&data_path, &data_bytes),
-        ],
-        metadata,
-        runs,
-    })
+    let data_bytes = read_bytes(&dir.join(&metadata.data_file))?;
+    parse_dataset(dir, &meta_bytes, &data_bytes)
 }
 
 /// The dataset of `dir` from the bytes of its metadata file and of its data file (what
