@@ -1,11 +1,11 @@
 //! The checks the fuzz targets run on one input, shared with the stable regression test
 //! (`tests/fuzz_corpus.rs` includes this file), so CI replays the committed corpus through
-//! exactly the code the fuzzer ran.
+//! the checks the fuzzer ran.
 //!
-//! Inputs of the two-file formats hold both files, separated by the first NUL byte (which
-//! neither JSON nor the CSV may contain): `metadata.json NUL dataset.csv` and
-//! `model.json NUL trees.txt`. Each check returns whether the input was accepted (the
-//! regression test requires that of the seeds named `valid-*`).
+//! Inputs of the multi-file formats hold the files separated by NUL bytes (which neither JSON
+//! nor the CSV may contain): `metadata.json NUL dataset.csv` and
+//! `model.json NUL trees.txt NUL compensation.json`. Each check returns whether the input was
+//! accepted (the regression test requires that of the seeds named `valid-*`).
 
 use std::path::Path;
 
@@ -15,7 +15,7 @@ use inertial_platform::cli::{collect_settings, simulate_settings, tune_settings}
 use inertial_platform::control::PidGains;
 use inertial_platform::estimate::GyroIntegratorSettings;
 use inertial_platform::identify::{
-    ModelExpectations, PlatformSeries, RecordedStep, parse_dataset, parse_model,
+    COMPENSATION_FILE, ModelExpectations, PlatformSeries, RecordedStep, parse_dataset, parse_model,
 };
 use sampo_core::learned::Regressor;
 
@@ -60,7 +60,8 @@ fn probe_steps() -> Vec<RecordedStep> {
         .collect()
 }
 
-/// `FLAGS model.json NUL trees.txt`: a model or a typed error, never a panic. With bit 0 of
+/// `FLAGS model.json NUL trees.txt NUL compensation.json`: a model or a typed error, never a
+/// panic. With bit 0 of
 /// the first byte set, the target writes the real SHA-256 of the trees part into
 /// `trees.sha256` first (the fuzzer cannot forge a hash), so the checks behind it are reached.
 /// A model that reads predicts (any value: a hostile linear part may overflow) and rolls out.
@@ -68,7 +69,8 @@ pub fn model_dir(data: &[u8]) -> bool {
     let Some((&flags, rest)) = data.split_first() else {
         return false;
     };
-    let (json, trees) = split_files(rest);
+    let (json, files) = split_files(rest);
+    let (trees, compensation) = split_files(files);
     let mut patched = None;
     if flags & 1 == 1
         && let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(json)
@@ -84,7 +86,13 @@ pub fn model_dir(data: &[u8]) -> bool {
     let loaded = parse_model(
         Path::new("fuzz"),
         json,
-        &mut |_name| Ok(trees.to_vec()),
+        &mut |name| {
+            Ok(if name == COMPENSATION_FILE {
+                compensation.to_vec()
+            } else {
+                trees.to_vec()
+            })
+        },
         ModelExpectations::default(),
     );
     let Ok(loaded) = loaded else {

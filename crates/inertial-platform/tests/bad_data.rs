@@ -87,10 +87,16 @@ fn duplicate_missing_unknown_or_moved_headers_are_named() {
     let header = csv.lines().next().unwrap();
     let body = &csv[header.len()..];
     for (bad, expected) in [
-        (header.replace("y_b_dps", "y_p_dps"), "`y_p_dps` appears twice"),
+        (
+            header.replace("y_b_dps", "y_p_dps"),
+            "`y_p_dps` appears twice",
+        ),
         (header.replace(",seed", ""), "`seed` is missing"),
         (header.replace("k,", "step,"), "unknown column `step`"),
-        (header.replace("y_p_dps,y_b_dps", "y_b_dps,y_p_dps"), "another order"),
+        (
+            header.replace("y_p_dps,y_b_dps", "y_b_dps,y_p_dps"),
+            "another order",
+        ),
         (String::new(), "header line is empty"),
     ] {
         let (line, message) = csv_error(parse(&metadata, &format!("{bad}{body}")));
@@ -105,11 +111,18 @@ fn rows_that_disagree_with_the_metadata_name_their_line() {
     let rows: Vec<&str> = csv.lines().collect();
     // Too few rows, too many, a short row, a step index out of order.
     let (line, message) = csv_error(parse(&metadata, &rows[..150].join("\n")));
-    assert!(message.contains("149 data rows, the metadata lists 400"), "{message}");
+    assert!(
+        message.contains("149 data rows, the metadata lists 400"),
+        "{message}"
+    );
     assert_eq!(line, 151);
     let extra = format!("{csv}{}\n", rows[5]);
     let (line, message) = csv_error(parse(&metadata, &extra));
-    assert_eq!((line, message.contains("more than the 400")), (402, true), "{message}");
+    assert_eq!(
+        (line, message.contains("more than the 400")),
+        (402, true),
+        "{message}"
+    );
     let (line, message) = csv_error(parse(&metadata, &csv.replacen(",0,", ",0,0,", 1)));
     assert_eq!(line, 2, "{message}");
     let (line, message) = csv_error(parse(&metadata, &with_field(&csv, 7, 1, "8")));
@@ -143,8 +156,16 @@ fn a_dataset_sampled_at_another_period_is_rejected() {
 fn a_metadata_file_pointing_elsewhere_or_with_overlapping_runs_is_rejected() {
     let (metadata, csv) = files(dataset());
     for (from, to, expected) in [
-        ("\"data_file\": \"dataset.csv\"", "\"data_file\": \"../../etc/passwd\"", "data_file"),
-        ("\"data_file\": \"dataset.csv\"", "\"data_file\": \"/etc/passwd\"", "data_file"),
+        (
+            "\"data_file\": \"dataset.csv\"",
+            "\"data_file\": \"../../etc/passwd\"",
+            "data_file",
+        ),
+        (
+            "\"data_file\": \"dataset.csv\"",
+            "\"data_file\": \"/etc/passwd\"",
+            "data_file",
+        ),
         ("\"first_row\": 200", "\"first_row\": 100", "first_row"),
         ("\"rows\": 200", "\"rows\": 18446744073709551615", "rows"),
     ] {
@@ -193,8 +214,14 @@ fn datasets_of_another_plant_or_given_twice_are_rejected() {
 #[test]
 fn a_run_too_short_names_the_dataset_and_run() {
     let short = collect(&settings(vec![1, 2], 0.3), &|| {}).unwrap();
-    let message = data_error(identify(&[LoadedDataset::from_dataset(&short)], &linear_only()));
-    assert!(message.contains("seed 1") && message.contains("calibration"), "{message}");
+    let message = data_error(identify(
+        &[LoadedDataset::from_dataset(&short)],
+        &linear_only(),
+    ));
+    assert!(
+        message.contains("seed 1") && message.contains("calibration"),
+        "{message}"
+    );
 }
 
 #[test]
@@ -208,8 +235,14 @@ fn a_constant_pwm_is_an_error_and_other_constant_features_are_recorded() {
         ..settings(vec![1, 2], 4.0)
     };
     let data = collect(&hold, &|| {}).unwrap();
-    let message = data_error(identify(&[LoadedDataset::from_dataset(&data)], &linear_only()));
-    assert!(message.contains("`u(k)` (the PWM) is constant"), "{message}");
+    let message = data_error(identify(
+        &[LoadedDataset::from_dataset(&data)],
+        &linear_only(),
+    ));
+    assert!(
+        message.contains("`u(k)` (the PWM) is constant"),
+        "{message}"
+    );
     // No vibration and no noise: the base gyro reads 0, its features are constant; the fit
     // goes on and the model records them.
     let still = CollectSettings {
@@ -221,7 +254,14 @@ fn a_constant_pwm_is_an_error_and_other_constant_features_are_recorded() {
     let fitted = identify(&[LoadedDataset::from_dataset(&data)], &linear_only()).unwrap();
     let constant = &fitted.record.constant_features;
     assert!(constant.iter().any(|n| n == "b(k)"), "{constant:?}");
-    assert!(constant.iter().all(|n| !n.starts_with("u(")), "{constant:?}");
+    assert!(
+        constant.iter().all(|n| !n.starts_with("u(")),
+        "{constant:?}"
+    );
     let normal = identify(&[LoadedDataset::from_dataset(dataset())], &linear_only()).unwrap();
-    assert!(normal.record.constant_features.is_empty(), "{:?}", normal.record.constant_features);
+    assert!(
+        normal.record.constant_features.is_empty(),
+        "{:?}",
+        normal.record.constant_features
+    );
 }

@@ -15,7 +15,7 @@ use super::{
 use crate::control::{EmMpc, EmMpcStats, MeasurementSettings, RunSettings, SafetyGuard};
 use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::simulate::metric_window_for;
-use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with};
+use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with_schedule};
 use crate::plant::VibrationCondition;
 #[cfg(feature = "plots")]
 use crate::report::plot;
@@ -99,13 +99,20 @@ pub(crate) fn run(
     let (result, em_mpc) = if settings.controller.kind == ControllerKind::EmMpc {
         let options = args.em_mpc.or(&config.em_mpc);
         let mpc_settings = options.settings(settings.controller.gains, settings.seed)?;
-        let model = options.model(&settings.plant)?;
-        let mut controller =
-            SafetyGuard::new(EmMpc::new(model, mpc_settings).map_err(em_mpc_error)?);
-        let result = simulate_with(&settings, &mut controller).map_err(CliError::Run)?;
+        let (model, paper) = options.model_with_compensation(&settings.plant)?;
+        let mut controller = SafetyGuard::new(
+            EmMpc::with_compensation(model, paper, mpc_settings).map_err(em_mpc_error)?,
+        );
+        let result = simulate_with_schedule(&settings, &config.plant_schedule, &mut controller)
+            .map_err(CliError::Run)?;
         (result, Some(controller.inner().stats()))
-    } else {
+    } else if config.plant_schedule.is_empty() {
         (simulate(&settings).map_err(CliError::Run)?, None)
+    } else {
+        let mut controller = settings.controller.build().map_err(CliError::Run)?;
+        let result = simulate_with_schedule(&settings, &config.plant_schedule, &mut *controller)
+            .map_err(CliError::Run)?;
+        (result, None)
     };
     let summary = RunSummary::new(&result);
     let json_line = summary_line(&summary, em_mpc.as_ref());

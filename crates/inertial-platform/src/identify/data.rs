@@ -429,9 +429,10 @@ pub fn check_datasets(datasets: &[LoadedDataset]) -> IdentifyResult<()> {
         return Err(IdentifyError::Data("no dataset given".to_owned()));
     };
     for (i, other) in datasets.iter().enumerate().skip(1) {
-        if let Some((field, theirs, ours)) =
-            plant_difference(&other.metadata.settings.plant, &first.metadata.settings.plant)
-        {
+        if let Some((field, theirs, ours)) = plant_difference(
+            &other.metadata.settings.plant,
+            &first.metadata.settings.plant,
+        ) {
             return Err(IdentifyError::Data(format!(
                 "`{}` was collected on another plant than `{}`: `plant.{field}` is {theirs}, not {ours}",
                 other.dir.display(),

@@ -4,7 +4,9 @@
 //!   (coefficients, intercept, nonlinear features), the trees file's name and SHA-256, and the
 //!   training record (data files with their SHA-256, settings, seed, plant, crate version,
 //!   held-out errors);
-//! - `trees.txt` (when the model has trees): a LightGBM text model (LightGBM loads it).
+//! - `trees.txt` (when the model has trees): a LightGBM text model (LightGBM loads it);
+//! - `compensation.json` (when fitted, `identify --compensation-data`): the paper's
+//!   compensation ([`super::compensation`]), listed in `model.json` with its SHA-256.
 //!
 //! The directory is built beside its place and swapped in whole when complete. Reading is strict: a missing
 //! or corrupted file, unknown keys, a feature spec that does not match the formulation's, a
@@ -19,6 +21,9 @@ use sampo_trees::compiled::CompileSettings;
 use sampo_trees::regressor::CompiledRegressor;
 use serde::{Deserialize, Serialize};
 
+use super::compensation::{
+    COMPENSATION_FILE, FittedCompensation, compensation_text, parse_compensation,
+};
 use super::data::{plain_file_name, plant_difference, sha256_hex};
 use super::error::{IdentifyError, IdentifyResult};
 use super::features::Formulation;
@@ -36,8 +41,8 @@ pub const TREES_FILE: &str = "trees.txt";
 pub const MODEL_FORMAT: &str = "inertial-platform-model";
 /// The current model format version.
 pub const MODEL_VERSION: u32 = 1;
-/// Every file of a model directory (the trees first: the order `write_model` reports them).
-pub const OWNED_FILES: [&str; 2] = [TREES_FILE, MODEL_FILE];
+/// Every file a model directory may hold (what `identify` may replace).
+pub const OWNED_FILES: [&str; 3] = [TREES_FILE, COMPENSATION_FILE, MODEL_FILE];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -99,6 +104,15 @@ struct TreesJson {
     num_trees: usize,
 }
 
+/// The entry of `compensation.json` in `model.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CompensationEntry {
+    file: String,
+    sha256: String,
+    conditions: usize,
+}
+
 /// The content of `model.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -112,6 +126,9 @@ struct ModelJson {
     linear: Option<LinearJson>,
     trees: Option<TreesJson>,
     training: TrainingRecord,
+    /// Absent in models without a compensation (and in those written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    compensation: Option<CompensationEntry>,
 }
 
 fn signal_json(s: &Signal) -> SignalJson {
@@ -204,6 +221,8 @@ pub struct LoadedModel {
     pub crate_version: String,
     /// The directory.
     pub dir: PathBuf,
+    /// The paper's compensation, if one was fitted for the model.
+    pub compensation: Option<FittedCompensation>,
 }
 
 /// What [`read_model`] checks the model against.
@@ -225,8 +244,22 @@ pub struct ModelExpectations<'a> {
 /// written or `dir` holds other files, [`IdentifyError::Trees`] if the trees cannot be written
 /// as LightGBM text.
 pub fn write_model(dir: &Path, identified: &Identified) -> IdentifyResult<Vec<PathBuf>> {
+    write_model_with(dir, identified, None)
+}
+
+/// [`write_model`] with the paper's compensation fitted for the model (`compensation.json`,
+/// listed in `model.json`); all files are renamed into place only when all are complete.
+///
+/// # Errors
+/// As [`write_model`].
+pub fn write_model_with(
+    dir: &Path,
+    identified: &Identified,
+    compensation: Option<&FittedCompensation>,
+) -> IdentifyResult<Vec<PathBuf>> {
     let staged = StagedDir::prepare(dir, &OWNED_FILES)?;
     let out = OutputDir::prepare(staged.path())?;
+    let compensation_text = compensation.map(compensation_text).transpose()?;
     let regressor = identified.model.regressor();
     let trees_text = regressor
         .trees()
@@ -248,30 +281,40 @@ pub fn write_model(dir: &Path, identified: &Identified) -> IdentifyResult<Vec<Pa
             num_trees: regressor.trees().map_or(0, |t| t.model().trees.len()),
         }),
         training: identified.record.clone(),
+        compensation: compensation
+            .zip(compensation_text.as_ref())
+            .map(|(c, text)| CompensationEntry {
+                file: COMPENSATION_FILE.to_owned(),
+                sha256: sha256_hex(text.as_bytes()),
+                conditions: c.conditions.len(),
+            }),
     };
     let text = serde_json::to_string_pretty(&json).map_err(|e| IdentifyError::Model {
         path: dir.join(MODEL_FILE),
         field: String::new(),
         message: e.to_string(),
     })?;
-    let write_json = &mut |w: &mut dyn std::io::Write| writeln!(w, "{text}");
-    let names: &[&str] = match &trees_text {
-        Some(trees) => {
-            out.write_all_atomic([
-                (TREES_FILE, &mut |w: &mut dyn std::io::Write| {
-                    w.write_all(trees.as_bytes())
-                }),
-                (MODEL_FILE, write_json),
-            ])?;
-            &OWNED_FILES
-        }
-        None => {
-            out.write_atomic(MODEL_FILE, write_json)?;
-            &OWNED_FILES[1..]
-        }
-    };
+    // model.json last: it names the others.
+    let mut files_staged = crate::report::Staged::default();
+    let files = [
+        trees_text.as_deref().map(|t| (TREES_FILE, t.to_owned())),
+        compensation_text.map(|t| (COMPENSATION_FILE, t)),
+        Some((MODEL_FILE, format!("{text}\n"))),
+    ];
+    for (name, content) in files.into_iter().flatten() {
+        let temp = out
+            .write_temp(name, |w| w.write_all(content.as_bytes()))
+            .inspect_err(|_| files_staged.discard())?;
+        files_staged.push(temp, name);
+    }
+    let written = out.commit_all(files_staged)?;
     staged.commit()?;
-    Ok(names.iter().map(|name| dir.join(name)).collect())
+    // The paths under `dir` (the staging directory is now `dir`).
+    Ok(written
+        .iter()
+        .filter_map(|p| p.file_name())
+        .map(|name| dir.join(name))
+        .collect())
 }
 
 /// Reads and checks the model in `dir` against `expect`: `model.json`, then the trees file it
@@ -292,7 +335,7 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
         &mut |name| {
             let path = dir.join(name);
             std::fs::read(&path).map_err(|source| IdentifyError::Io {
-                action: "cannot read trees file",
+                action: "cannot read model file",
                 path,
                 source,
             })
@@ -301,8 +344,8 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
     )
 }
 
-/// The model of `dir` from the bytes of its `model.json`; `trees_file` returns the bytes of
-/// the trees file it names (called only after the name is checked to be a plain file name).
+/// The model of `dir` from the bytes of its `model.json`; `read_file` returns the bytes of
+/// the trees or compensation file it names (called only with a checked, plain file name).
 /// [`read_model`] reads both from disk; the fuzz target and tests call this directly.
 ///
 /// # Errors
@@ -311,11 +354,11 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
 /// that is missing, extra or inconsistent, a trees file name that is not a plain name, a trees
 /// file whose SHA-256 differs (corrupted) or that does not parse;
 /// [`IdentifyError::FormulationMismatch`] and [`IdentifyError::PlantMismatch`]; the errors of
-/// `trees_file`.
+/// `read_file`.
 pub fn parse_model(
     dir: &Path,
     model_json: &[u8],
-    trees_file: &mut dyn FnMut(&str) -> IdentifyResult<Vec<u8>>,
+    read_file: &mut dyn FnMut(&str) -> IdentifyResult<Vec<u8>>,
     expect: ModelExpectations<'_>,
 ) -> IdentifyResult<LoadedModel> {
     let path = dir.join(MODEL_FILE);
@@ -384,7 +427,7 @@ pub fn parse_model(
         None => None,
         Some(t) => {
             let name = plain_file_name(&t.file).map_err(|m| fail("trees.file", m))?;
-            let bytes = trees_file(name)?;
+            let bytes = read_file(name)?;
             Some(read_trees(&dir.join(name), &bytes, t, &names, &path)?)
         }
     };
@@ -434,12 +477,37 @@ pub fn parse_model(
         }
     };
     let model = PlatformModel::new(spec, regressor)?;
+    let compensation = match &json.compensation {
+        None => None,
+        Some(entry) => {
+            if entry.file != COMPENSATION_FILE {
+                return Err(fail(
+                    "compensation.file",
+                    format!("is `{}`, expected `{COMPENSATION_FILE}`", entry.file),
+                ));
+            }
+            let bytes = read_file(&entry.file)?;
+            let fitted = parse_compensation(&dir.join(&entry.file), &bytes, &entry.sha256)?;
+            if fitted.conditions.len() != entry.conditions {
+                return Err(fail(
+                    "compensation.conditions",
+                    format!(
+                        "{} recorded, the file holds {}",
+                        entry.conditions,
+                        fitted.conditions.len()
+                    ),
+                ));
+            }
+            Some(fitted)
+        }
+    };
     Ok(LoadedModel {
         model,
         formulation: json.formulation,
         record: json.training,
         crate_version: json.crate_version,
         dir: dir.to_owned(),
+        compensation,
     })
 }
 
