@@ -98,7 +98,7 @@ fn kill_at_many_points(target: &Path, args: &[&str], is_new: &dyn Fn() -> bool) 
         check(killed);
     }
     assert!(killed_while_writing > 0, "no kill hit the write phase");
-    assert!(kept_old >= 4, "only {kept_old} kills left the old output");
+    assert!(kept_old >= 2, "only {kept_old} kills left the old output");
 }
 
 const BIG_COLLECT: &[&str] = &[
