@@ -282,18 +282,6 @@ pub fn compensation_text(fitted: &FittedCompensation) -> IdentifyResult<String> 
     serde_json::to_string_pretty(&json).map_err(|e| IdentifyError::Data(e.to_string()))
 }
 
-/// A file's bytes and their SHA-256 (the model directory's files are checked against the
-/// hashes `model.json` records).
-pub(super) fn read_hashed(path: &Path, action: &'static str) -> IdentifyResult<(Vec<u8>, String)> {
-    let bytes = std::fs::read(path).map_err(|source| IdentifyError::Io {
-        action,
-        path: path.to_owned(),
-        source,
-    })?;
-    let sha = sha256_hex(&bytes);
-    Ok((bytes, sha))
-}
-
 /// Reads `compensation.json` from `dir`, checking its SHA-256 against `sha256` (the one
 /// `model.json` records).
 ///
@@ -306,19 +294,37 @@ pub fn read_compensation(
     sha256: &str,
 ) -> IdentifyResult<FittedCompensation> {
     let path = dir.join(file);
-    let (bytes, sha) = read_hashed(&path, "cannot read compensation file")?;
-    let fail = |field: &str, message: String| IdentifyError::Model {
+    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
+        action: "cannot read compensation file",
         path: path.clone(),
+        source,
+    })?;
+    parse_compensation(&path, &bytes, sha256)
+}
+
+/// The compensation from the bytes of its file read from `path` (named in errors), checked
+/// against `sha256`; [`read_compensation`] after reading, the model reader's in-memory path.
+///
+/// # Errors
+/// [`IdentifyError::Model`] naming the file and field.
+pub fn parse_compensation(
+    path: &Path,
+    bytes: &[u8],
+    sha256: &str,
+) -> IdentifyResult<FittedCompensation> {
+    let fail = |field: &str, message: String| IdentifyError::Model {
+        path: path.to_owned(),
         field: field.to_owned(),
         message,
     };
+    let sha = sha256_hex(bytes);
     if sha != sha256 {
         return Err(fail(
             "",
             format!("has SHA-256 {sha}, the model file records {sha256} (corrupted or replaced)"),
         ));
     }
-    let text = std::str::from_utf8(&bytes).map_err(|e| fail("", e.to_string()))?;
+    let text = std::str::from_utf8(bytes).map_err(|e| fail("", e.to_string()))?;
     let json: CompensationJson = serde_json::from_str(text).map_err(|e| fail("", e.to_string()))?;
     if json.format != COMPENSATION_FORMAT {
         return Err(fail(

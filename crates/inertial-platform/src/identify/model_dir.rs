@@ -8,7 +8,7 @@
 //! - `compensation.json` (when fitted, `identify --compensation-data`): the paper's
 //!   compensation ([`super::compensation`]), listed in `model.json` with its SHA-256.
 //!
-//! Both are written to temporary names and renamed when complete. Reading is strict: a missing
+//! The directory is built beside its place and swapped in whole when complete. Reading is strict: a missing
 //! or corrupted file, unknown keys, a feature spec that does not match the formulation's, a
 //! model for another formulation or another plant are [`IdentifyError`]s naming file and field.
 
@@ -22,15 +22,16 @@ use sampo_trees::regressor::CompiledRegressor;
 use serde::{Deserialize, Serialize};
 
 use super::compensation::{
-    COMPENSATION_FILE, FittedCompensation, compensation_text, read_compensation, read_hashed,
+    COMPENSATION_FILE, FittedCompensation, compensation_text, parse_compensation,
 };
-use super::data::sha256_hex;
+use super::data::{plain_file_name, plant_difference, sha256_hex};
 use super::error::{IdentifyError, IdentifyResult};
 use super::features::Formulation;
 use super::fit::{Identified, TrainingRecord};
 use super::regressor::{PlatformModel, PlatformRegressor};
 use crate::plant::PlantParams;
 use crate::report::OutputDir;
+use crate::report::atomic::StagedDir;
 
 /// The model description file.
 pub const MODEL_FILE: &str = "model.json";
@@ -40,6 +41,8 @@ pub const TREES_FILE: &str = "trees.txt";
 pub const MODEL_FORMAT: &str = "inertial-platform-model";
 /// The current model format version.
 pub const MODEL_VERSION: u32 = 1;
+/// Every file a model directory may hold (what `identify` may replace).
+pub const OWNED_FILES: [&str; 3] = [TREES_FILE, COMPENSATION_FILE, MODEL_FILE];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -232,11 +235,14 @@ pub struct ModelExpectations<'a> {
 }
 
 /// Writes `identified` into `dir` (created if needed): `model.json` and, for a model with
-/// trees, `trees.txt`, each through a temporary file renamed when both are complete.
+/// trees, `trees.txt`. The directory is built beside `dir` and swapped in whole
+/// ([`StagedDir`]), so a crash leaves the old model or the new one, never a mix; an existing
+/// `dir` may hold only these two files.
 ///
 /// # Errors
 /// [`IdentifyError::Io`] / [`IdentifyError::Metadata`] if the directory or a file cannot be
-/// written, [`IdentifyError::Trees`] if the trees cannot be written as LightGBM text.
+/// written or `dir` holds other files, [`IdentifyError::Trees`] if the trees cannot be written
+/// as LightGBM text.
 pub fn write_model(dir: &Path, identified: &Identified) -> IdentifyResult<Vec<PathBuf>> {
     write_model_with(dir, identified, None)
 }
@@ -251,7 +257,8 @@ pub fn write_model_with(
     identified: &Identified,
     compensation: Option<&FittedCompensation>,
 ) -> IdentifyResult<Vec<PathBuf>> {
-    let out = OutputDir::prepare(dir)?;
+    let staged = StagedDir::prepare(dir, &OWNED_FILES)?;
+    let out = OutputDir::prepare(staged.path())?;
     let compensation_text = compensation.map(compensation_text).transpose()?;
     let regressor = identified.model.regressor();
     let trees_text = regressor
@@ -283,12 +290,12 @@ pub fn write_model_with(
             }),
     };
     let text = serde_json::to_string_pretty(&json).map_err(|e| IdentifyError::Model {
-        path: out.file(MODEL_FILE),
+        path: dir.join(MODEL_FILE),
         field: String::new(),
         message: e.to_string(),
     })?;
     // model.json last: it names the others.
-    let mut staged = crate::report::Staged::default();
+    let mut files_staged = crate::report::Staged::default();
     let files = [
         trees_text.as_deref().map(|t| (TREES_FILE, t.to_owned())),
         compensation_text.map(|t| (COMPENSATION_FILE, t)),
@@ -297,33 +304,71 @@ pub fn write_model_with(
     for (name, content) in files.into_iter().flatten() {
         let temp = out
             .write_temp(name, |w| w.write_all(content.as_bytes()))
-            .inspect_err(|_| staged.discard())?;
-        staged.push(temp, name);
+            .inspect_err(|_| files_staged.discard())?;
+        files_staged.push(temp, name);
     }
-    Ok(out.commit_all(staged)?)
+    let written = out.commit_all(files_staged)?;
+    staged.commit()?;
+    // The paths under `dir` (the staging directory is now `dir`).
+    Ok(written
+        .iter()
+        .filter_map(|p| p.file_name())
+        .map(|name| dir.join(name))
+        .collect())
 }
 
-/// Reads and checks the model in `dir` against `expect`.
+/// Reads and checks the model in `dir` against `expect`: `model.json`, then the trees file it
+/// names (a plain file name in `dir`); see [`parse_model`] for the checks.
 ///
 /// # Errors
-/// [`IdentifyError::Io`] for a missing file, [`IdentifyError::Model`] naming the file and
-/// field for malformed JSON, another format or version, a spec or feature names that differ
-/// from the formulation's, a linear or tree part that is missing, extra or inconsistent, a
-/// trees file whose SHA-256 differs (corrupted) or that does not parse;
-/// [`IdentifyError::FormulationMismatch`] and [`IdentifyError::PlantMismatch`].
+/// [`IdentifyError::Io`] for a missing file, and those of [`parse_model`].
 pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<LoadedModel> {
     let path = dir.join(MODEL_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|source| IdentifyError::Io {
+    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
         action: "cannot read model file",
         path: path.clone(),
         source,
     })?;
+    parse_model(
+        dir,
+        &bytes,
+        &mut |name| {
+            let path = dir.join(name);
+            std::fs::read(&path).map_err(|source| IdentifyError::Io {
+                action: "cannot read model file",
+                path,
+                source,
+            })
+        },
+        expect,
+    )
+}
+
+/// The model of `dir` from the bytes of its `model.json`; `read_file` returns the bytes of
+/// the trees or compensation file it names (called only with a checked, plain file name).
+/// [`read_model`] reads both from disk; the fuzz target and tests call this directly.
+///
+/// # Errors
+/// [`IdentifyError::Model`] naming the file and field for malformed JSON, another format or
+/// version, a spec or feature names that differ from the formulation's, a linear or tree part
+/// that is missing, extra or inconsistent, a trees file name that is not a plain name, a trees
+/// file whose SHA-256 differs (corrupted) or that does not parse;
+/// [`IdentifyError::FormulationMismatch`] and [`IdentifyError::PlantMismatch`]; the errors of
+/// `read_file`.
+pub fn parse_model(
+    dir: &Path,
+    model_json: &[u8],
+    read_file: &mut dyn FnMut(&str) -> IdentifyResult<Vec<u8>>,
+    expect: ModelExpectations<'_>,
+) -> IdentifyResult<LoadedModel> {
+    let path = dir.join(MODEL_FILE);
     let fail = |field: &str, message: String| IdentifyError::Model {
         path: path.clone(),
         field: field.to_owned(),
         message,
     };
-    let json: ModelJson = serde_json::from_str(&text).map_err(|e| fail("", e.to_string()))?;
+    let json: ModelJson =
+        serde_json::from_slice(model_json).map_err(|e| fail("", e.to_string()))?;
     if json.format != MODEL_FORMAT {
         return Err(fail(
             "format",
@@ -380,7 +425,11 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
     }
     let trees = match &json.trees {
         None => None,
-        Some(t) => Some(read_trees(dir, t, &names, &path)?),
+        Some(t) => {
+            let name = plain_file_name(&t.file).map_err(|m| fail("trees.file", m))?;
+            let bytes = read_file(name)?;
+            Some(read_trees(&dir.join(name), &bytes, t, &names, &path)?)
+        }
     };
     let linear = json
         .linear
@@ -437,7 +486,8 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
                     format!("is `{}`, expected `{COMPENSATION_FILE}`", entry.file),
                 ));
             }
-            let fitted = read_compensation(dir, &entry.file, &entry.sha256)?;
+            let bytes = read_file(&entry.file)?;
+            let fitted = parse_compensation(&dir.join(&entry.file), &bytes, &entry.sha256)?;
             if fitted.conditions.len() != entry.conditions {
                 return Err(fail(
                     "compensation.conditions",
@@ -462,18 +512,18 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
 }
 
 fn read_trees(
-    dir: &Path,
+    path: &Path,
+    bytes: &[u8],
     entry: &TreesJson,
     names: &[String],
     model_path: &Path,
 ) -> IdentifyResult<CompiledRegressor> {
-    let path = dir.join(&entry.file);
-    let (bytes, sha) = read_hashed(&path, "cannot read trees file")?;
     let fail = |field: &str, message: String| IdentifyError::Model {
-        path: path.clone(),
+        path: path.to_owned(),
         field: field.to_owned(),
         message,
     };
+    let sha = sha256_hex(bytes);
     if sha != entry.sha256 {
         return Err(IdentifyError::Model {
             path: model_path.to_owned(),
@@ -485,8 +535,7 @@ fn read_trees(
             ),
         });
     }
-    let ensemble =
-        sampo_trees::lightgbm::read_model(&bytes).map_err(|e| fail("", e.to_string()))?;
+    let ensemble = sampo_trees::lightgbm::read_model(bytes).map_err(|e| fail("", e.to_string()))?;
     if ensemble.feature_names != names {
         return Err(fail(
             "feature_names",
@@ -510,31 +559,15 @@ fn read_trees(
 
 /// The first plant parameter that differs, by its key.
 fn check_plant(path: &Path, stored: &PlantParams, expected: &PlantParams) -> IdentifyResult<()> {
-    if stored == expected {
-        return Ok(());
+    match plant_difference(stored, expected) {
+        None => Ok(()),
+        Some((field, stored, expected)) => Err(IdentifyError::PlantMismatch {
+            path: path.to_owned(),
+            field,
+            stored,
+            expected,
+        }),
     }
-    let as_map = |p: &PlantParams| match serde_json::to_value(p) {
-        Ok(serde_json::Value::Object(map)) => map,
-        _ => serde_json::Map::new(),
-    };
-    let (s, e) = (as_map(stored), as_map(expected));
-    let (field, stored, expected) = e
-        .iter()
-        .find(|(k, v)| s.get(*k) != Some(*v))
-        .map(|(k, v)| {
-            (
-                k.clone(),
-                s.get(k).map_or("missing".to_owned(), |x| x.to_string()),
-                v.to_string(),
-            )
-        })
-        .unwrap_or_else(|| ("?".to_owned(), "different".to_owned(), "equal".to_owned()));
-    Err(IdentifyError::PlantMismatch {
-        path: path.to_owned(),
-        field,
-        stored,
-        expected,
-    })
 }
 
 /// Rebuilds a spec from its JSON (for tests of the format).
