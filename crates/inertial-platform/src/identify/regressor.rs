@@ -1,6 +1,7 @@
 //! The learned part of a platform model: trees, a linear model, or linear plus a boosted
 //! residual, behind one [`Regressor`].
 
+use sampo_core::Scratch;
 use sampo_core::learned::{IntegratedNarx, LinearModel, Regressor, Residual};
 use sampo_trees::regressor::CompiledRegressor;
 
@@ -67,6 +68,29 @@ impl Regressor for PlatformRegressor {
             Self::Trees(r) => r.predict_batch_add(rows, out),
             Self::Linear(r) => r.predict_batch_add(rows, out),
             Self::Hybrid(r) => r.predict_batch_add(rows, out),
+        }
+    }
+
+    // The optimizer's path: without these the trees would get a fresh scratch (and workspace)
+    // on every batched call.
+    fn predict_batch_with_scratch(&self, rows: &[f64], out: &mut [f64], scratch: &mut Scratch) {
+        match self {
+            Self::Trees(r) => r.predict_batch_with_scratch(rows, out, scratch),
+            Self::Linear(r) => r.predict_batch_with_scratch(rows, out, scratch),
+            Self::Hybrid(r) => r.predict_batch_with_scratch(rows, out, scratch),
+        }
+    }
+
+    fn predict_batch_add_with_scratch(
+        &self,
+        rows: &[f64],
+        out: &mut [f64],
+        scratch: &mut Scratch,
+    ) {
+        match self {
+            Self::Trees(r) => r.predict_batch_add_with_scratch(rows, out, scratch),
+            Self::Linear(r) => r.predict_batch_add_with_scratch(rows, out, scratch),
+            Self::Hybrid(r) => r.predict_batch_add_with_scratch(rows, out, scratch),
         }
     }
 }

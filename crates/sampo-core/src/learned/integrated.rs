@@ -57,7 +57,7 @@ use crate::learned::error::{LearnedError, LearnedResult};
 use crate::learned::features::{
     FeatureMatrix, FeatureSpec, Recording, TrainingSet, build_training_set,
 };
-use crate::learned::narx::{NarxDynamics, NarxState};
+use crate::learned::narx::{LagState, NarxDynamics, NarxState};
 use crate::learned::regressor::Regressor;
 use crate::scratch::Scratch;
 
@@ -296,25 +296,22 @@ impl Clone for IntegratedState {
     }
 }
 
+impl LagState for IntegratedState {
+    #[inline(always)]
+    fn lags(&self) -> &NarxState {
+        &self.narx
+    }
+    #[inline(always)]
+    fn lags_mut(&mut self) -> &mut NarxState {
+        &mut self.narx
+    }
+}
+
 impl IntegratedState {
     /// The current output `y(k)`.
     #[inline]
     pub fn output(&self) -> f64 {
         self.narx.output()
-    }
-}
-
-/// Buffers for one batched step of an [`IntegratedNarx`].
-#[derive(Clone, Debug, Default)]
-pub struct IntegratedWorkspace {
-    rows: Vec<f64>,
-    predictions: Vec<f64>,
-}
-
-impl IntegratedWorkspace {
-    /// An empty workspace (it grows to the largest batch seen, then stays).
-    pub fn new() -> Self {
-        Self::default()
     }
 }
 
@@ -488,9 +485,8 @@ impl<R: Regressor> IntegratedNarx<R> {
     }
 
     /// [`Dynamics::step_batch`] with caller-owned buffers: one batched regressor call for all
-    /// samples; the rows live in `scratch` (an [`IntegratedWorkspace`]) and the regressor gets
-    /// a nested scratch of its own, so the hot path neither allocates (after the first call)
-    /// nor locks.
+    /// samples; the rows live in `scratch` and the regressor gets a nested scratch of its own,
+    /// so the hot path neither allocates (after the first call) nor locks.
     pub fn step_batch_in(
         &self,
         states: &mut [IntegratedState],
@@ -499,32 +495,18 @@ impl<R: Regressor> IntegratedNarx<R> {
         forecast: &Forecast,
         scratch: &mut Scratch,
     ) {
-        let (workspace, parts) = scratch.parts::<IntegratedWorkspace>(1);
-        let m = states.len();
-        if m == 0 {
-            return;
-        }
-        let n = self.num_features();
-        let n_u = self.spec.narx.num_inputs();
-        let nan_control = [f64::NAN; 1];
-        let control = |s: usize| controls.get(s * n_u..(s + 1) * n_u).unwrap_or(&nan_control);
-        if workspace.rows.len() < m * n {
-            workspace.rows.resize(m * n, 0.0);
-        }
-        if workspace.predictions.len() < m {
-            workspace.predictions.resize(m, 0.0);
-        }
-        let rows = &mut workspace.rows[..m * n];
-        let predictions = &mut workspace.predictions[..m];
-        for (s, (state, row)) in states.iter().zip(rows.chunks_exact_mut(n)).enumerate() {
-            self.write_features(state, control(s), k, forecast, row);
-        }
-        self.narx
-            .regressor()
-            .predict_batch_with_scratch(rows, predictions, &mut parts[0]);
-        for (s, (state, &p)) in states.iter_mut().zip(predictions.iter()).enumerate() {
-            self.apply(state, control(s), k, forecast, p);
-        }
+        let n_base = self.names.len() - self.plan.len();
+        let dt = self.spec.dt;
+        self.narx.step_batch_with(
+            states,
+            controls,
+            k,
+            forecast,
+            scratch,
+            self.num_features(),
+            |state, row| write_derived(&self.plan, state.integral, row, n_base),
+            |state| state.integral += dt * state.narx.output(),
+        );
     }
 
     /// One-step and `horizon`-step open-loop errors of the output and the integral on

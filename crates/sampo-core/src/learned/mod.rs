@@ -66,8 +66,8 @@ pub use features::{
     build_training_set,
 };
 pub use integrated::{
-    DerivedFeature, IntegratedNarx, IntegratedRecording, IntegratedSpec, IntegratedState,
-    IntegratedWorkspace, Operand, RolloutErrors,
+    DerivedFeature, IntegratedNarx, IntegratedRecording, IntegratedSpec, IntegratedState, Operand,
+    RolloutErrors,
 };
 pub use linear::{LinearModel, LinearParams, NonlinearFeature};
 pub use narx::{NarxDynamics, NarxState};

@@ -103,23 +103,52 @@ impl NarxState {
 }
 
 /// Shifts each channel's newest-first buffer by one and writes the new value at the front.
+///
+/// An element loop rather than `copy_within`: the buffers hold a few lags, and a `memmove` call
+/// per buffer and sample cost more than the shift (measured with callgrind on the control-step
+/// bench).
 #[inline]
 fn push_channels(buffer: &mut [f64], len: usize, values: impl Iterator<Item = f64>) {
     if len == 0 {
         return;
     }
     for (channel, value) in buffer.chunks_exact_mut(len).zip(values) {
-        channel.copy_within(..len - 1, 1);
+        for i in (1..channel.len()).rev() {
+            channel[i] = channel[i - 1];
+        }
         channel[0] = value;
     }
 }
 
-/// Buffers for one batched step, kept in the caller's [`Scratch`]: the feature rows and the
-/// predictions (they grow to the largest batch seen, then stay).
+/// A state holding a [`NarxState`]: the plain one, or a wrapper's (e.g. an
+/// [`IntegratedState`](crate::learned::IntegratedState)), so both share the batched step.
+pub(crate) trait LagState {
+    /// The lag buffers.
+    fn lags(&self) -> &NarxState;
+    /// The lag buffers, to advance.
+    fn lags_mut(&mut self) -> &mut NarxState;
+}
+
+impl LagState for NarxState {
+    #[inline(always)]
+    fn lags(&self) -> &NarxState {
+        self
+    }
+    #[inline(always)]
+    fn lags_mut(&mut self) -> &mut NarxState {
+        self
+    }
+}
+
+/// Buffers for one batched step, kept in the caller's [`Scratch`] (they grow to the largest
+/// batch seen, then stay): the feature rows, the predictions, the exogenous values pushed into
+/// every state, and a NaN-padded copy of the controls when the caller passed too few.
 #[derive(Debug, Default)]
 struct RowBuffers {
     rows: Vec<f64>,
     predictions: Vec<f64>,
+    exogenous: Vec<f64>,
+    padded_controls: Vec<f64>,
 }
 
 /// A learned model `y(k+1) = f(features(k))` (or `y(k) + f(...)` for an increment target) as
@@ -151,6 +180,9 @@ pub struct NarxDynamics<R> {
     output_len: usize,
     input_len: usize,
     exogenous_len: usize,
+    /// `spec.num_inputs()` and `spec.num_exogenous()`, read on every step.
+    n_u: usize,
+    n_e: usize,
     regressor: R,
 }
 
@@ -213,6 +245,8 @@ impl<R: Regressor> NarxDynamics<R> {
             }
         }
         Ok(Self {
+            n_u: spec.num_inputs(),
+            n_e: spec.num_exogenous(),
             spec,
             names,
             plan,
@@ -414,6 +448,19 @@ impl<R: Regressor> NarxDynamics<R> {
         forecast: &Forecast,
         prediction: f64,
     ) {
+        let exogenous = (0..self.n_e).map(|ch| forecast_value(forecast, k, ch));
+        self.apply_with(state, control, exogenous, prediction);
+    }
+
+    /// [`apply`](Self::apply) with the exogenous values `e(k)` given.
+    #[inline]
+    fn apply_with(
+        &self,
+        state: &mut NarxState,
+        control: &[f64],
+        exogenous: impl Iterator<Item = f64>,
+        prediction: f64,
+    ) {
         if !self.owns(state) {
             // A state of another model: mark it invalid rather than shifting mismatched buffers.
             state.outputs.fill(f64::NAN);
@@ -423,21 +470,15 @@ impl<R: Regressor> NarxDynamics<R> {
             Target::Absolute => prediction,
             Target::Increment => state.outputs.first().copied().unwrap_or(f64::NAN) + prediction,
         };
-        let n_e = self.spec.num_exogenous();
-        self.push(
-            state,
-            control,
-            (0..n_e).map(|ch| forecast_value(forecast, k, ch)),
-            next,
-        );
+        self.push(state, control, exogenous, next);
     }
 
     /// Whether `state` has this model's buffer sizes.
     #[inline]
     fn owns(&self, state: &NarxState) -> bool {
         state.outputs.len() == self.output_len
-            && state.inputs.len() == self.spec.num_inputs() * self.input_len
-            && state.exogenous.len() == self.spec.num_exogenous() * self.exogenous_len
+            && state.inputs.len() == self.n_u * self.input_len
+            && state.exogenous.len() == self.n_e * self.exogenous_len
     }
 
     #[inline]
@@ -453,40 +494,112 @@ impl<R: Regressor> NarxDynamics<R> {
         push_channels(&mut state.exogenous, self.exogenous_len, exogenous);
     }
 
-    /// The batched step on the buffers in `scratch`: one `predict_batch_with_scratch` call for
-    /// all samples.
-    fn step_batch_in(
+    /// Writes the spec's features of every state into `rows` (row-major, `width` values per
+    /// row, the spec's features first), one feature at a time: the source of a feature is
+    /// matched once per batch, not once per sample. `controls` holds `n_u` values per state.
+    fn write_columns<S: LagState>(
         &self,
-        states: &mut [NarxState],
+        states: &[S],
+        controls: &[f64],
+        k: usize,
+        forecast: &Forecast,
+        rows: &mut [f64],
+        width: usize,
+    ) {
+        // `get` rather than indexing: a state made by another model gives NaN features (an
+        // invalid sample), never a panic.
+        let at = |values: &[f64], i: usize| values.get(i).copied().unwrap_or(f64::NAN);
+        let n_u = self.n_u.max(1);
+        for (j, &source) in self.plan.iter().enumerate() {
+            let column = rows.chunks_exact_mut(width).map(|row| &mut row[j]);
+            match source {
+                Source::Output(lag) => {
+                    for (x, state) in column.zip(states) {
+                        *x = at(&state.lags().outputs, lag);
+                    }
+                }
+                Source::InputNow(ch) => {
+                    for (x, control) in column.zip(controls.chunks_exact(n_u)) {
+                        *x = at(control, ch);
+                    }
+                }
+                Source::InputPast(i) => {
+                    for (x, state) in column.zip(states) {
+                        *x = at(&state.lags().inputs, i);
+                    }
+                }
+                Source::ExogenousPast(i) => {
+                    for (x, state) in column.zip(states) {
+                        *x = at(&state.lags().exogenous, i);
+                    }
+                }
+                Source::Forecast { ch, ahead } => {
+                    let value = forecast_value(forecast, k + ahead, ch);
+                    column.for_each(|x| *x = value);
+                }
+            }
+        }
+    }
+
+    /// The batched step shared by this model and its wrappers: one
+    /// `predict_batch_with_scratch` call for all samples on rows of `width` features (the
+    /// spec's, then the ones `extra` writes into each row), then the lag buffers advance and
+    /// `finish` updates whatever else a wrapper's state holds.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn step_batch_with<S: LagState>(
+        &self,
+        states: &mut [S],
         controls: &[f64],
         k: usize,
         forecast: &Forecast,
         scratch: &mut Scratch,
+        width: usize,
+        mut extra: impl FnMut(&S, &mut [f64]),
+        mut finish: impl FnMut(&mut S),
     ) {
         let m = states.len();
-        if m == 0 {
+        if m == 0 || width < self.plan.len() {
             return;
         }
-        let n = self.num_features();
-        let n_u = self.spec.num_inputs();
-        let nan_control = [f64::NAN; 1];
-        let control = |s: usize| controls.get(s * n_u..(s + 1) * n_u).unwrap_or(&nan_control);
+        let n_u = self.n_u;
         let (buffers, parts) = scratch.parts::<RowBuffers>(1);
-        if buffers.rows.len() < m * n {
-            buffers.rows.resize(m * n, 0.0);
+        let RowBuffers {
+            rows,
+            predictions,
+            exogenous,
+            padded_controls,
+        } = buffers;
+        // Samples without controls step under NaN inputs (invalid samples, never a panic).
+        let controls = if controls.len() >= m * n_u {
+            &controls[..m * n_u]
+        } else {
+            padded_controls.clear();
+            padded_controls.extend_from_slice(controls);
+            padded_controls.resize(m * n_u, f64::NAN);
+            &padded_controls[..]
+        };
+        if rows.len() < m * width {
+            rows.resize(m * width, 0.0);
         }
-        if buffers.predictions.len() < m {
-            buffers.predictions.resize(m, 0.0);
+        if predictions.len() < m {
+            predictions.resize(m, 0.0);
         }
-        let rows = &mut buffers.rows[..m * n];
-        let predictions = &mut buffers.predictions[..m];
-        for (s, (state, row)) in states.iter().zip(rows.chunks_exact_mut(n)).enumerate() {
-            self.write_features(state, control(s), k, forecast, row);
+        let rows = &mut rows[..m * width];
+        let predictions = &mut predictions[..m];
+        self.write_columns(states, controls, k, forecast, rows, width);
+        if width > self.plan.len() {
+            for (state, row) in states.iter().zip(rows.chunks_exact_mut(width)) {
+                extra(state, row);
+            }
         }
         self.regressor
             .predict_batch_with_scratch(rows, predictions, &mut parts[0]);
+        exogenous.clear();
+        exogenous.extend((0..self.n_e).map(|ch| forecast_value(forecast, k, ch)));
         for (s, (state, &p)) in states.iter_mut().zip(predictions.iter()).enumerate() {
-            self.apply(state, control(s), k, forecast, p);
+            let control = &controls[s * n_u..(s + 1) * n_u];
+            self.apply_with(state.lags_mut(), control, exogenous.iter().copied(), p);
+            finish(state);
         }
     }
 }
@@ -547,7 +660,7 @@ impl<R: Regressor> Dynamics for NarxDynamics<R> {
         k: usize,
         forecast: &Forecast,
     ) {
-        self.step_batch_in(states, controls, k, forecast, &mut Scratch::new());
+        self.step_batch_with_scratch(states, controls, k, forecast, &mut Scratch::new());
     }
 
     fn step_batch_with_scratch(
@@ -558,6 +671,16 @@ impl<R: Regressor> Dynamics for NarxDynamics<R> {
         forecast: &Forecast,
         scratch: &mut Scratch,
     ) {
-        self.step_batch_in(states, controls, k, forecast, scratch);
+        let width = self.num_features();
+        self.step_batch_with(
+            states,
+            controls,
+            k,
+            forecast,
+            scratch,
+            width,
+            |_, _| {},
+            |_| {},
+        );
     }
 }
