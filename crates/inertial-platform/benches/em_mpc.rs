@@ -72,8 +72,13 @@ fn bench(c: &mut Criterion) {
             EmMpcPreset::Tuned,
         ),
     ] {
-        let mut mpc = warmed(formulation, preset, &data);
-        group.bench_function(name, |b| b.iter(|| mpc.plan(700)));
+        // Identified and warmed up on first use, so that a filtered run (or a profile of one
+        // benchmark) only builds the model it measures.
+        let mut mpc = None;
+        group.bench_function(name, |b| {
+            let mpc = mpc.get_or_insert_with(|| warmed(formulation, preset, &data));
+            b.iter(|| mpc.plan(700))
+        });
     }
     group.finish();
 }

@@ -484,3 +484,55 @@ fn tiny_inputs_compare_as_zero_in_every_missing_type() {
         }
     }
 }
+
+/// Rows of an MPC batch share most features (the measured history, the forecast): the walk then
+/// runs on the forest specialized to the shared codes, kept in the workspace across batches. It
+/// must give the reference's predictions bit for bit, for every batch shape, on repeated batches
+/// (a kept specialization) and when one workspace serves two models whose batches share the
+/// same codes.
+#[test]
+fn batches_sharing_features_match_the_reference() {
+    let mut deep = small_spec(6, 0.0, 300, 12);
+    deep.full = true;
+    let specs = [
+        ModelSpec::paper(12),
+        small_spec(6, 0.2, 40, 20), // categorical splits and missing values
+        deep,
+    ];
+    for (m, spec) in specs.iter().enumerate() {
+        let model = random_model(SEED + m as u64, spec);
+        let other = random_model(SEED + 10 + m as u64, spec);
+        let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+        let compiled_other =
+            CompiledEnsemble::compile(&other, &CompileSettings::default()).unwrap();
+        let nf = model.num_features();
+        let rows = random_rows(SEED + 20 + m as u64, &model, 300);
+        let mut ws = Workspace::new();
+        for shared in [nf - 1, nf / 2, 1] {
+            for batch in [10, 15, 50, 57, 300] {
+                // Every row takes the first `shared` features of row 0.
+                let mut batch_rows = rows[..batch * nf].to_vec();
+                for r in 1..batch {
+                    for f in 0..shared {
+                        batch_rows[r * nf + f] = batch_rows[f];
+                    }
+                }
+                for (ensemble, compiled) in [(&model, &compiled), (&other, &compiled_other)] {
+                    for _ in 0..2 {
+                        let mut out = vec![0.0; batch];
+                        compiled
+                            .predict_batch_walk(&batch_rows, &mut out, &mut ws)
+                            .unwrap();
+                        for (row, y) in batch_rows.chunks_exact(nf).zip(&out) {
+                            assert_eq!(
+                                y.to_bits(),
+                                ensemble.predict_row(row).to_bits(),
+                                "model {m}, {shared} shared features, batch {batch}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

@@ -127,6 +127,9 @@ pub(crate) struct Forest {
     pub node_window: usize,
     /// Code window of a row group: [`SMALL_WINDOW`] or [`LARGE_WINDOW`].
     pub code_window: usize,
+    /// Internal nodes per code slot, over all trees (bounds the size of a forest specialized to
+    /// a batch's shared codes, see `specialize`).
+    pub slot_nodes: Vec<usize>,
 }
 
 /// The slot and code threshold of each internal node of one tree.
@@ -227,6 +230,10 @@ impl Forest {
                 }
             }
         }
+        let mut slot_nodes = vec![0; num_slots];
+        for &(slot, _) in node_codes.iter().flatten() {
+            slot_nodes[usize::from(slot)] += 1;
+        }
         Ok(Self {
             nodes,
             values,
@@ -236,6 +243,7 @@ impl Forest {
             grouped,
             node_window,
             code_window,
+            slot_nodes,
         })
     }
 
@@ -309,16 +317,15 @@ impl Forest {
             full = rows;
         }
         if full > 0 {
-            for (t, &depth) in self.depths.iter().enumerate() {
-                let nodes = self.node_window::<ROW_WINDOW>(t);
-                let values = &self.values[self.bases[t]..];
-                for (g, sums) in out[..full].chunks_mut(LANES).enumerate() {
-                    let leaves = walk_rows(nodes, code_window(g * group_len), depth);
-                    for (sum, leaf) in sums.iter_mut().zip(leaves) {
-                        *sum += values[leaf];
-                    }
-                }
-            }
+            sum_groups::<CW>(
+                &self.nodes,
+                &self.values,
+                &self.bases,
+                &self.depths,
+                codes,
+                group_len,
+                &mut out[..full],
+            );
         }
         let n_trees = self.num_trees();
         if full < rows && n_trees > 0 {
@@ -369,13 +376,47 @@ impl Forest {
     }
 }
 
+/// Adds to `out` (one sum per row, rows in whole or padded groups of [`LANES`]) the leaf values
+/// of every tree of a forest given as its parts: trees in model order, tree `t` starting at
+/// `bases[t]` in `nodes` (padded so that a window of [`ROW_WINDOW`] nodes fits from every base)
+/// and walked `depths[t]` levels, its leaf values at the same indices in `values`. `codes` holds
+/// the groups' lane-interleaved codes, `group_len` per group, padded as
+/// [`Forest::codes_len`] says.
+pub(crate) fn sum_groups<const CW: usize>(
+    nodes: &[CompactNode],
+    values: &[f64],
+    bases: &[usize],
+    depths: &[u32],
+    codes: &[u16],
+    group_len: usize,
+    out: &mut [f64],
+) {
+    let code_window = |start: usize| -> &[u16; CW] {
+        codes[start..start + CW]
+            .try_into()
+            .expect("codes are padded to a window past every group")
+    };
+    for (&base, &depth) in bases.iter().zip(depths) {
+        let tree_nodes: &[CompactNode; ROW_WINDOW] = nodes[base..base + ROW_WINDOW]
+            .try_into()
+            .expect("nodes are padded to a window past every tree");
+        let values = &values[base..];
+        for (g, sums) in out.chunks_mut(LANES).enumerate() {
+            let leaves = walk_rows(tree_nodes, code_window(g * group_len), depth);
+            for (sum, leaf) in sums.iter_mut().zip(leaves) {
+                *sum += values[leaf];
+            }
+        }
+    }
+}
+
 /// Node window of the row walk: any 16-bit left child plus one, so `left + (code > thr)` is in
 /// bounds by its type.
-const ROW_WINDOW: usize = MAX_TREE_NODES + 1;
+pub(crate) const ROW_WINDOW: usize = MAX_TREE_NODES + 1;
 
 /// Rows from which a last partial group of rows is walked as a whole group (see
 /// [`Forest::sum_block`]).
-const MIN_PADDED_GROUP: usize = LANES / 2;
+pub(crate) const MIN_PADDED_GROUP: usize = LANES / 2;
 
 /// Node window of models whose trees have at most 512 nodes (256 leaves).
 const SMALL_TREE: usize = 512;
@@ -385,10 +426,10 @@ const GROUP_WINDOW: usize = TREE_LANES * SMALL_TREE;
 /// Group codes of a model with at most `SMALL_CODES / LANES` slots fit a small window.
 const SMALL_CODES: usize = 256;
 /// The small code window: node code offsets below [`SMALL_CODES`] plus a lane.
-const SMALL_WINDOW: usize = SMALL_CODES + LANES;
+pub(crate) const SMALL_WINDOW: usize = SMALL_CODES + LANES;
 /// The large code window: any 16-bit node code offset plus a lane (`u16::MAX + LANES - 1` is
 /// its last index), so no offset needs a bounds check.
-const LARGE_WINDOW: usize = u16::MAX as usize + LANES;
+pub(crate) const LARGE_WINDOW: usize = u16::MAX as usize + LANES;
 
 /// Index of a lane's code in a code window of `CW` entries: `code + lane`. The truncation to 8
 /// bits for the small window never changes a valid offset (< 256) and, like the 16-bit type of

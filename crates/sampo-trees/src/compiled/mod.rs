@@ -26,6 +26,11 @@
 //!   transformed exactly as the reference does. The walk's cost grows with each tree's depth
 //!   (its longest path), not with the path a row takes: on very unbalanced trees whose rows
 //!   mostly end high up, the reference evaluator can be as fast.
+//! - a **batch specialization**: when the rows of a batch share codes (an MPC batch shares the
+//!   measured history and the forecast, and early in the horizon most lags), the walk runs on
+//!   the forest with the nodes on shared codes resolved (see `specialize.rs`): shallower trees,
+//!   the same leaves and sums. The workspace keeps the last few specializations, so the
+//!   optimizer's iterations of one control step build each once.
 //! - for models with exactly **two features**, an exact **lookup table** over the grid of value
 //!   classes of the two features (bins, with extra rows/columns for zero and NaN where splits
 //!   treat them as missing), filled by the reference evaluator at a representative point of each
@@ -72,6 +77,7 @@
 mod bins;
 mod error;
 mod forest;
+mod specialize;
 mod table;
 
 pub use error::{CompileError, Result};
@@ -81,6 +87,7 @@ use bins::{
     NumericView, RowEncoder, ZERO_FLAG,
 };
 use forest::{Forest, LANES, MAX_SLOTS};
+use specialize::Specialized;
 use table::{Axis, GridTable};
 
 use crate::model::{CATEGORICAL_MASK, DEFAULT_LEFT_MASK, MissingType, TreeEnsemble};
@@ -93,7 +100,9 @@ pub struct CompileSettings {
     pub max_table_bytes: usize,
     /// Rows encoded and walked together; bounds the workspace (about
     /// `block_rows * codes_per_row * 2` bytes, plus a fixed 0.5 KiB, or 128 KiB for models with
-    /// more than 25 codes per row, plus 32 bytes per tree). Must be at least 1. Default: 256.
+    /// more than 25 codes per row, plus 32 bytes per tree; once a batch's rows share codes, also
+    /// 32 bytes per node of the model plus 0.5 MiB for the specialized forests). Must be at
+    /// least 1. Default: 256.
     pub block_rows: usize,
 }
 
@@ -148,6 +157,9 @@ pub enum TableStatus {
 pub struct Workspace {
     codes: Vec<u16>,
     leaf_values: Vec<f64>,
+    /// The forests specialized to batches' shared codes (allocated on the first batch that
+    /// uses one: twice the model's nodes and leaf values, plus 0.5 MiB).
+    specialized: Specialized,
 }
 
 impl Workspace {
@@ -167,6 +179,7 @@ impl Workspace {
     pub fn bytes(&self) -> usize {
         self.codes.capacity() * std::mem::size_of::<u16>()
             + self.leaf_values.capacity() * std::mem::size_of::<f64>()
+            + self.specialized.bytes()
     }
 
     fn reserve(&mut self, model: &CompiledEnsemble, rows: usize) {
@@ -178,6 +191,7 @@ impl Workspace {
         if self.leaf_values.len() < leaves {
             self.leaf_values.resize(leaves, 0.0);
         }
+        self.specialized.reserve(model.encoder.num_slots);
     }
 }
 
@@ -192,7 +206,13 @@ pub struct CompiledEnsemble {
     table: Option<GridTable>,
     table_status: TableStatus,
     block_rows: usize,
+    /// Distinct per compiled model (clones share it: they are the same model), so that a
+    /// workspace's kept specializations are never used with another model.
+    id: u64,
 }
+
+/// The source of [`CompiledEnsemble`] ids.
+static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 /// The numerical view (slot kind) a split with missing type `missing` and decision type `dt` reads.
 fn view_of(missing: MissingType, dt: u8) -> NumericView {
@@ -340,6 +360,7 @@ impl CompiledEnsemble {
             table,
             table_status,
             block_rows: settings.block_rows,
+            id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         })
     }
 
@@ -423,8 +444,14 @@ impl CompiledEnsemble {
                     );
                 }
             }
-            self.forest
-                .sum_block(&ws.codes, stride, block_out, &mut ws.leaf_values);
+            block_out.fill(0.0);
+            if !ws
+                .specialized
+                .sum(self.id, &self.forest, &ws.codes, stride, block_out)
+            {
+                self.forest
+                    .sum_block(&ws.codes, stride, block_out, &mut ws.leaf_values);
+            }
             let average = self.reference.average_output && n_trees > 0;
             for y in block_out.iter_mut() {
                 let mut raw = *y;
