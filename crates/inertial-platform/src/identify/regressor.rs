@@ -81,12 +81,7 @@ impl Regressor for PlatformRegressor {
         }
     }
 
-    fn predict_batch_add_with_scratch(
-        &self,
-        rows: &[f64],
-        out: &mut [f64],
-        scratch: &mut Scratch,
-    ) {
+    fn predict_batch_add_with_scratch(&self, rows: &[f64], out: &mut [f64], scratch: &mut Scratch) {
         match self {
             Self::Trees(r) => r.predict_batch_add_with_scratch(rows, out, scratch),
             Self::Linear(r) => r.predict_batch_add_with_scratch(rows, out, scratch),
