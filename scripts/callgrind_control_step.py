@@ -38,19 +38,26 @@ def calls_into(text: str, pattern: str):
     return calls, cost
 
 
-def main() -> None:
-    bench = sys.argv[1] if len(sys.argv) > 1 else "control_step_narx_paper_2f/compiled"
-    binary = bench_binary("sampo", "control_step")
+def profile(binary: str, bench: str, toggle: str, cwd=None):
+    """Runs criterion benchmark `bench` of `binary` for one second of profiling under callgrind,
+    counting only inside functions matching `toggle`; returns the profile's text and its total
+    instruction count."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "callgrind.out"
         subprocess.run(
             ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
-             "--toggle-collect=*Bencher*iter*", "--compress-strings=no", "--compress-pos=no",
+             f"--toggle-collect={toggle}", "--compress-strings=no", "--compress-pos=no",
              binary, "--bench", f"^{re.escape(bench)}$", "--profile-time", "1"],
-            capture_output=True, text=True, check=True,
+            capture_output=True, text=True, check=True, cwd=cwd,
         )
         text = out.read_text()
-    total = int(re.search(r"^(?:summary|totals): (\d+)", text, re.M).group(1))
+    return text, int(re.search(r"^(?:summary|totals): (\d+)", text, re.M).group(1))
+
+
+def main() -> None:
+    bench = sys.argv[1] if len(sys.argv) > 1 else "control_step_narx_paper_2f/compiled"
+    binary = bench_binary("sampo", "control_step")
+    text, total = profile(binary, bench, "*Bencher*iter*")
     steps, _ = calls_into(text, r"RecedingHorizon.*::step_observed")
     if steps == 0:
         sys.exit(f"no control steps recorded for {bench}")

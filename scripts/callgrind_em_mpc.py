@@ -17,29 +17,16 @@ Usage (from the workspace root):
     python3 scripts/callgrind_em_mpc.py                                  # paper_preset_narx_trees_64
     python3 scripts/callgrind_em_mpc.py em_mpc_step/tuned_preset_hybrid
 """
-import re
-import subprocess
 import sys
-import tempfile
-from pathlib import Path
 
-from callgrind_control_step import calls_into
+from callgrind_control_step import calls_into, profile
 from callgrind_inference import bench_binary
 
 
 def main() -> None:
     bench = sys.argv[1] if len(sys.argv) > 1 else "em_mpc_step/paper_preset_narx_trees_64"
     binary = bench_binary("inertial-platform", "em_mpc")
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "callgrind.out"
-        subprocess.run(
-            ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
-             "--toggle-collect=*BatchContext*run*", "--compress-strings=no", "--compress-pos=no",
-             binary, "--bench", f"^{re.escape(bench)}$", "--profile-time", "1"],
-            capture_output=True, text=True, check=True, cwd="crates/inertial-platform",
-        )
-        text = out.read_text()
-    total = int(re.search(r"^(?:summary|totals): (\d+)", text, re.M).group(1))
+    text, total = profile(binary, bench, "*BatchContext*run*", cwd="crates/inertial-platform")
     batches, _ = calls_into(text, r"BatchContext.*::run")
     if batches == 0:
         sys.exit(f"no batches recorded for {bench}")

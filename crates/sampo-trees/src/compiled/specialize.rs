@@ -35,8 +35,11 @@ const MAX_ENTRIES: usize = 16;
 
 /// The kept specializations' nodes, in model sizes (a specialized forest is at most the model's
 /// size): when a new one might not fit, all are dropped. The buffers are allocated once, on the
-/// first specialization, at this size plus a row window.
-const SPAN_MODELS: usize = 2;
+/// first specialization, at this size plus a row window. The optimizer cycles through one
+/// specialization per horizon step, so the span must hold a horizon's worth or every batch
+/// rebuilds (measured on the platform's 64-tree model with a span of 2: a third of the walk's
+/// instructions went into rebuilding).
+const SPAN_MODELS: usize = 8;
 
 /// One kept specialization: the model and shared codes it was built for, and its trees (bases
 /// into [`Specialized::nodes`] and depths), or none when it does not pay.
