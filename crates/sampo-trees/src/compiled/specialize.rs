@@ -113,7 +113,10 @@ impl Specialized {
         let rows = out.len();
         // A last partial group walks as a padded group; below MIN_PADDED_GROUP rows the plain
         // walk's per-row tail walk is cheaper than walking the padding.
-        if rows < LANES || rows % LANES != 0 && rows % LANES < MIN_PADDED_GROUP || stride == 0 {
+        if rows < LANES
+            || !rows.is_multiple_of(LANES) && rows % LANES < MIN_PADDED_GROUP
+            || stride == 0
+        {
             return false;
         }
         if self.find_shared(codes, stride, rows) == 0 {
