@@ -72,17 +72,35 @@ pub enum ReproduceError {
     },
     /// A simulation, PID search or setting of the platform failed.
     #[error(transparent)]
-    Run(#[from] crate::Error),
+    Run(Box<crate::Error>),
     /// The identification failed.
     #[error(transparent)]
-    Identify(#[from] IdentifyError),
+    Identify(Box<IdentifyError>),
     /// The EM-MPC rejected its settings or model.
     #[error(transparent)]
-    EmMpc(#[from] EmMpcError),
+    EmMpc(Box<EmMpcError>),
     /// Writing the report failed.
     #[error(transparent)]
-    Report(#[from] ReportError),
+    Report(Box<ReportError>),
 }
+
+// The wrapped errors are boxed so that `ReproduceError` stays small (clippy's
+// `result_large_err`); `?` still converts them.
+macro_rules! boxed_from {
+    ($($variant:ident($source:ty)),*) => {$(
+        impl From<$source> for ReproduceError {
+            fn from(source: $source) -> Self {
+                Self::$variant(Box::new(source))
+            }
+        }
+    )*};
+}
+boxed_from!(
+    Run(crate::Error),
+    Identify(IdentifyError),
+    EmMpc(EmMpcError),
+    Report(ReportError)
+);
 
 impl ReproduceError {
     /// Whether the error is the caller's input (settings, shard, directories) rather than a

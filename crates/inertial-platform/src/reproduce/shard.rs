@@ -278,7 +278,7 @@ impl NewDir {
             .unwrap_or(Path::new("."));
         let temp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
         let io = |source| {
-            ReproduceError::Report(ReportError::Io {
+            ReproduceError::from(ReportError::Io {
                 action: "cannot create",
                 path: temp.clone(),
                 source,
@@ -307,7 +307,7 @@ impl NewDir {
     pub fn finish(mut self) -> ReproduceResult<PathBuf> {
         check_absent(&self.target)?;
         fs::rename(&self.temp, &self.target).map_err(|source| {
-            ReproduceError::Report(ReportError::Io {
+            ReproduceError::from(ReportError::Io {
                 action: "cannot rename the finished report to",
                 path: self.target.clone(),
                 source,
