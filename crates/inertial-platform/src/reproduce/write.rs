@@ -10,7 +10,7 @@ use super::jobs::{ControllerChoice, Experiment, Job, JobOutput, ModelSource, Row
 use super::results::{Results, RowSummary};
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
 use super::shard::{JOBS_FILE, JobsFile};
-use crate::control::{CompensationKind, EmMpcPreset};
+use crate::control::{CompensationKind, EmMpcPreset, EmMpcSettings};
 use crate::experiments::Condition;
 use crate::identify::Formulation;
 use crate::report::plot::{Figure, Line, Panel, stage_figure};
@@ -117,6 +117,22 @@ pub fn write_report(dir: &Path, file: &JobsFile) -> ReproduceResult<String> {
 /// (quantity, paper, ours, explanation) of the headline table.
 type Headline = Vec<(String, String, String, String)>;
 
+/// The settings a preset row is run with, as the headline table explains them (taken from the
+/// preset itself, so the text follows the preset).
+fn preset_text(settings: &EmMpcSettings) -> String {
+    let rate = settings.rate_limit.map_or("no rate limit".to_owned(), |r| {
+        format!("a rate limit of {r} PWM per step")
+    });
+    format!(
+        "N {}, M_I {}, M_s {}, {rate}, P {} on (u - 50)^2, {} on the squared PWM change",
+        settings.horizon,
+        settings.iterations,
+        settings.samples,
+        settings.p_level,
+        settings.p_change
+    )
+}
+
 fn ratio_text(ours: f64, paper: f64) -> String {
     let r = ours / paper;
     if r >= 1.0 {
@@ -175,8 +191,9 @@ fn headline(results: &Results) -> Headline {
         format!("{}", paper::MPC_DEG),
         f4(tuned_value),
         format!(
-            "{} (tuned preset, hybrid model: M_s 400, a rate limit of 20 PWM per step, no P term on u - 50). The model is phase-aware: it sees the base gyro's rate and angle and their forecast, which v(k+1) = f(v(k), u(k)) cannot; the controller acts on the gyro-integrated angle (mean abs {} deg here), which drifts from the true one by the gyro's residual bias and scale error.",
+            "{} (tuned preset, hybrid model: {}). The model is phase-aware: it sees the base gyro's rate and angle and their forecast, which v(k+1) = f(v(k), u(k)) cannot; the controller acts on the gyro-integrated angle (mean abs {} deg here), which drifts from the true one by the gyro's residual bias and scale error.",
             with_ratio(tuned_value, paper::MPC_DEG),
+            preset_text(&EmMpcSettings::preset(EmMpcPreset::Tuned)),
             f4(tuned.map(|r| r.row.mean_abs_angle_gyro_deg))
         ),
     ));
@@ -198,8 +215,9 @@ fn headline(results: &Results) -> Headline {
         format!("{}", paper::OPTIMISATION_S),
         time_s.map_or("timing off".to_owned(), |t| format!("{t:.2e}")),
         format!(
-            "{}: the paper's figure is for the authors' Intel i5 PC and implementation; ours is compiled Rust with one batched model call per horizon step, measured as wall clock on a shared 2-core machine (tuned preset, M_s 400: {} s).",
+            "{}: the paper's figure is for the authors' Intel i5 PC and implementation; ours is compiled Rust with one batched model call per horizon step, measured as wall clock on a shared 2-core machine (tuned preset, M_s {}: {} s).",
             with_ratio(time_s, paper::OPTIMISATION_S),
+            EmMpcSettings::preset(EmMpcPreset::Tuned).samples,
             tuned
                 .and_then(|r| r.optimisation_us)
                 .map_or("-".to_owned(), |us| format!("{:.2e}", us * 1e-6))
