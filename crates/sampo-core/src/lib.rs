@@ -79,12 +79,14 @@
 // Index loops mirror the matrix formulas of the paper; iterator chains would hide them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod clock;
 pub mod compensation;
 pub mod constraint;
 pub mod cost;
 pub mod dual;
 pub mod dynamics;
 pub mod error;
+pub mod faults;
 pub mod learned;
 pub mod mcem;
 pub mod policy;
@@ -101,6 +103,7 @@ pub mod weighting;
 /// (`next_u64`, `uniform`, `standard_normal`) need no `rand` at all.
 pub use rand;
 
+pub use clock::{Clock, SystemClock, VirtualClock};
 pub use compensation::{Compensated, CompensationError, CorrectableOutput};
 pub use constraint::{
     BoxRate, Constraint, InputBounds, Intersection, RateLimit, SampleHandling, Unconstrained,
@@ -116,7 +119,7 @@ pub use mcem::{
 pub use policy::{DiagonalGaussian, FitReport, FullGaussian, GaussianSettings, Policy, TailFill};
 pub use problem::{Problem, StepInput};
 pub use receding::{
-    ControllerSettings, CovarianceReset, RecedingHorizon, StepReport, WarmStartTail,
+    ControllerSettings, CovarianceReset, DeadlineCounts, RecedingHorizon, StepReport, WarmStartTail,
 };
 pub use rng::{SampleRng, StreamKey};
 pub use safety::SafetyNet;

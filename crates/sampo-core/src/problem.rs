@@ -3,6 +3,7 @@
 
 use std::time::Instant;
 
+use crate::clock::Clock;
 use crate::constraint::Constraint;
 use crate::cost::Cost;
 use crate::dynamics::{Dynamics, Forecast};
@@ -92,7 +93,14 @@ pub struct StepInput<'a, S> {
     pub previous_input: Option<&'a [f64]>,
     /// The control step (selects the random streams).
     pub control_step: u64,
-    /// Absolute deadline: no iteration starts that would end after it (estimated from the
-    /// longest iteration so far). The first iteration always runs.
+    /// Absolute deadline, on `clock`: before every group of
+    /// [`McEmSettings::batches_per_check`](crate::McEmSettings::batches_per_check) batches of
+    /// rollouts (the first one of the first iteration too) the optimizer stops if the deadline
+    /// has passed or the slowest group so far would not fit before it
+    /// ([`Status::DeadlineReached`](crate::Status)); so a step ends at most one group (plus the
+    /// refit) after the deadline. `None`: no deadline, and no clock read inside the optimizer.
     pub deadline: Option<Instant>,
+    /// The clock the deadline is on: [`SystemClock`](crate::SystemClock) for real time, a
+    /// [`VirtualClock`](crate::VirtualClock) for reproducible runs. Read only with a deadline.
+    pub clock: &'a dyn Clock,
 }

@@ -9,8 +9,10 @@
 //! is outside the box, see [`SafetyNet`]), take its first element (the
 //! paper's `u(k)`), and fall back to the previous or neutral input if anything is non-finite.
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::clock::{Clock, SystemClock};
 use crate::constraint::Constraint;
 use crate::cost::Cost;
 use crate::dual::{Dual, DualSettings, total_violation};
@@ -60,8 +62,13 @@ pub struct ControllerSettings {
     pub tail: WarmStartTail,
     /// Covariance between steps; default [`CovarianceReset::Initial`].
     pub covariance_reset: CovarianceReset,
-    /// Wall-clock budget per control step; default `None` (no deadline). The first iteration
-    /// always runs; later ones only start if the longest iteration so far still fits.
+    /// Time budget per control step, on the controller's [`Clock`]
+    /// ([`RecedingHorizon::set_clock`]; the real clock by default); default `None` (no
+    /// deadline). The optimizer checks it between groups of batches
+    /// ([`McEmSettings::batches_per_check`]) and stops with the best mean so far
+    /// ([`Status::DeadlineReached`]), so a step ends within the budget plus one group; a step
+    /// that ends after its budget anyway is reported ([`StepReport::overran`]) and counted
+    /// ([`RecedingHorizon::deadline_counts`]).
     pub deadline: Option<Duration>,
 }
 
@@ -115,10 +122,25 @@ pub struct StepReport<'a> {
     pub projected: bool,
     /// The Lagrange multipliers after this step.
     pub multipliers: &'a [f64],
-    /// Wall-clock time of the step.
+    /// Time of the step on the controller's clock (wall-clock time with the default
+    /// [`SystemClock`]).
     pub elapsed: Duration,
+    /// The step ended after its budget ([`ControllerSettings::deadline`]): its optimization
+    /// was cut, but its last group of batches (or the step's own work) took longer than
+    /// the budget left. Always `false` without a deadline.
+    pub overran: bool,
     /// Why the step was rejected, with [`Status::InvalidInput`]; `None` otherwise.
     pub error: Option<&'a Error>,
+}
+
+/// What the deadline did since the controller was built (kept by [`RecedingHorizon::reset`]:
+/// these are statistics, not history).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DeadlineCounts {
+    /// Steps whose optimization the deadline stopped ([`Status::DeadlineReached`]).
+    pub stopped: u64,
+    /// Steps that ended after their budget ([`StepReport::overran`]).
+    pub overruns: u64,
 }
 
 /// A receding-horizon controller over a [`Problem`], with an MC-EM optimizer.
@@ -183,6 +205,8 @@ pub struct RecedingHorizon<D: Dynamics, C, K, P, W> {
     constraint_values: Vec<f64>,
     horizon: usize,
     last_error: Option<Error>,
+    clock: Arc<dyn Clock>,
+    deadline_counts: DeadlineCounts,
 }
 
 impl<D, C, K, P, W> RecedingHorizon<D, C, K, P, W>
@@ -245,6 +269,8 @@ where
             constraint_values: vec![0.0; n_c],
             horizon: policy.horizon(),
             last_error: None,
+            clock: Arc::new(SystemClock),
+            deadline_counts: DeadlineCounts::default(),
             policy,
             safety,
         })
@@ -272,7 +298,7 @@ where
         forecast: &Forecast,
         observer: &mut dyn Observer,
     ) -> StepReport<'_> {
-        let started = Instant::now();
+        let started = self.clock.now();
         let n_u = self.safety.bounds().dim();
         let checked = check_pieces(
             &self.problem,
@@ -308,12 +334,14 @@ where
                 self.policy.shift(tail);
             }
         }
+        let deadline = self.settings.deadline.and_then(|d| started.checked_add(d));
         let input = StepInput {
             state,
             forecast,
             previous_input: self.previous.as_deref(),
             control_step: self.control_step,
-            deadline: self.settings.deadline.map(|d| started + d),
+            deadline,
+            clock: &*self.clock,
         };
         let outcome = self.optimizer.optimize(
             &self.problem,
@@ -390,6 +418,10 @@ where
             None => self.previous = Some(self.input.clone()),
         }
         self.control_step += 1;
+        let ended = self.clock.now();
+        let overran = deadline.is_some_and(|deadline| ended > deadline);
+        self.deadline_counts.stopped += u64::from(outcome.status == Status::DeadlineReached);
+        self.deadline_counts.overruns += u64::from(overran);
         StepReport {
             input: &self.input,
             outcome,
@@ -397,7 +429,8 @@ where
             output_violation,
             projected,
             multipliers: self.dual.multipliers(),
-            elapsed: started.elapsed(),
+            elapsed: ended.saturating_duration_since(started),
+            overran,
             error: None,
         }
     }
@@ -419,7 +452,8 @@ where
             output_violation: f64::NAN,
             projected: true,
             multipliers: self.dual.multipliers(),
-            elapsed: started.elapsed(),
+            elapsed: self.clock.now().saturating_duration_since(started),
+            overran: false,
             error: self.last_error.as_ref(),
         }
     }
@@ -478,6 +512,23 @@ where
             }),
             None => Ok(()),
         }
+    }
+
+    /// Reads the time (for the deadline and [`StepReport::elapsed`]) from `clock` from now
+    /// on, e.g. a [`VirtualClock`](crate::VirtualClock) shared with a model that advances it.
+    /// The default is the [`SystemClock`].
+    pub fn set_clock(&mut self, clock: Arc<dyn Clock>) {
+        self.clock = clock;
+    }
+
+    /// The clock in use.
+    pub fn clock(&self) -> &Arc<dyn Clock> {
+        &self.clock
+    }
+
+    /// What the deadline did since the controller was built.
+    pub fn deadline_counts(&self) -> DeadlineCounts {
+        self.deadline_counts
     }
 
     /// The problem (dynamics, cost, constraint).

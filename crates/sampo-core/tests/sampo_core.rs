@@ -14,6 +14,8 @@ mod constraint_sets;
 mod constraints;
 #[path = "sampo_core/controller.rs"]
 mod controller;
+#[path = "sampo_core/deadline.rs"]
+mod deadline;
 #[path = "sampo_core/determinism.rs"]
 mod determinism;
 #[path = "sampo_core/lq_optimum.rs"]

@@ -1,6 +1,8 @@
 //! The rollouts of one iteration: samples drawn, rolled through the dynamics and the cost, and
 //! their constraints evaluated, batch by batch (one rayon task per batch with `parallel`).
 
+use std::ops::Range;
+
 use crate::constraint::{Constraint, SampleHandling};
 use crate::cost::Cost;
 use crate::dynamics::Dynamics;
@@ -129,35 +131,51 @@ where
     }
 }
 
-/// Evaluates all samples, batch by batch (in parallel when there are several batches and the
-/// `parallel` feature is on).
-pub(super) fn evaluate_all<D, C, K, P>(
+/// Evaluates the samples of batches `batches` (all of them, or one group of a step with a
+/// deadline), batch by batch (in parallel when the range holds several batches and the
+/// `parallel` feature is on). A batch sees the same samples and streams whichever range it is
+/// evaluated in.
+pub(super) fn evaluate_batches<D, C, K, P>(
     context: &BatchContext<'_, D, C, K, P>,
     ws: &mut McEmWorkspace<D::State>,
-    batch_size: usize,
-    d: usize,
-    n_u: usize,
-    n_c: usize,
+    shape: BatchShape,
+    batches: Range<usize>,
 ) where
     D: Dynamics,
     C: Cost<D::State>,
     K: Constraint,
     P: Policy,
 {
+    let BatchShape {
+        batch_size,
+        m,
+        d,
+        n_u,
+        n_c,
+    } = shape;
     // The constraint buffer has at least one slot per sample so that every buffer splits into
     // the same number of batches (see `McEmWorkspace::prepare`).
     let c_stride = n_c.max(1);
+    let first = (batches.start * batch_size).min(m);
+    let last = (batches.end * batch_size).min(m);
+    let samples = &mut ws.samples[first * d..last * d];
+    let projected = &mut ws.projected[first * d..last * d];
+    let states = &mut ws.states[first..last];
+    let costs = &mut ws.costs[first..last];
+    let constraint_values = &mut ws.constraint_values[first * c_stride..last * c_stride];
+    let controls = &mut ws.controls[first * n_u..last * n_u];
+    let scratch = &mut ws.scratch[batches.clone()];
     #[cfg(feature = "parallel")]
-    if ws.costs.len() > batch_size {
+    if batches.len() > 1 {
         use rayon::prelude::*;
-        ws.samples
+        samples
             .par_chunks_mut(batch_size * d)
-            .zip(ws.projected.par_chunks_mut(batch_size * d))
-            .zip(ws.states.par_chunks_mut(batch_size))
-            .zip(ws.costs.par_chunks_mut(batch_size))
-            .zip(ws.constraint_values.par_chunks_mut(batch_size * c_stride))
-            .zip(ws.controls.par_chunks_mut(batch_size * n_u))
-            .zip(ws.scratch.par_iter_mut())
+            .zip(projected.par_chunks_mut(batch_size * d))
+            .zip(states.par_chunks_mut(batch_size))
+            .zip(costs.par_chunks_mut(batch_size))
+            .zip(constraint_values.par_chunks_mut(batch_size * c_stride))
+            .zip(controls.par_chunks_mut(batch_size * n_u))
+            .zip(scratch.par_iter_mut())
             .enumerate()
             .for_each(
                 |(
@@ -168,7 +186,7 @@ pub(super) fn evaluate_all<D, C, K, P>(
                     ),
                 )| {
                     context.run(BatchSlices {
-                        first_sample: b * batch_size,
+                        first_sample: first + b * batch_size,
                         samples,
                         projected,
                         states,
@@ -182,20 +200,19 @@ pub(super) fn evaluate_all<D, C, K, P>(
             );
         return;
     }
-    let chunks = ws
-        .samples
+    let chunks = samples
         .chunks_mut(batch_size * d)
-        .zip(ws.projected.chunks_mut(batch_size * d))
-        .zip(ws.states.chunks_mut(batch_size))
-        .zip(ws.costs.chunks_mut(batch_size))
-        .zip(ws.constraint_values.chunks_mut(batch_size * c_stride))
-        .zip(ws.controls.chunks_mut(batch_size * n_u))
-        .zip(ws.scratch.iter_mut());
+        .zip(projected.chunks_mut(batch_size * d))
+        .zip(states.chunks_mut(batch_size))
+        .zip(costs.chunks_mut(batch_size))
+        .zip(constraint_values.chunks_mut(batch_size * c_stride))
+        .zip(controls.chunks_mut(batch_size * n_u))
+        .zip(scratch.iter_mut());
     for (b, ((((((samples, projected), states), costs), constraint_values), controls), scratch)) in
         chunks.enumerate()
     {
         context.run(BatchSlices {
-            first_sample: b * batch_size,
+            first_sample: first + b * batch_size,
             samples,
             projected,
             states,
@@ -206,4 +223,15 @@ pub(super) fn evaluate_all<D, C, K, P>(
             n_c,
         });
     }
+}
+
+/// The sizes that split the workspace into batches.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct BatchShape {
+    pub(super) batch_size: usize,
+    /// Samples per iteration.
+    pub(super) m: usize,
+    pub(super) d: usize,
+    pub(super) n_u: usize,
+    pub(super) n_c: usize,
 }

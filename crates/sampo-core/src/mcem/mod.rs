@@ -8,7 +8,19 @@
 //! ascent step. A sample whose cost (or constraint
 //! value) is not finite gets weight 0; a rollout that diverges shows up there, as a non-finite
 //! cost of the states it reached. Iterations stop after `M_I`, when the
-//! best cost reaches the threshold, or before one that would overrun the deadline.
+//! best cost reaches the threshold, or when the deadline comes.
+//!
+//! # Deadline
+//! With a deadline ([`StepInput::deadline`](crate::StepInput)) the batches of every iteration
+//! are evaluated in groups of [`McEmSettings::batches_per_check`], and before each group (the
+//! first of the first iteration included) the optimizer stops if the deadline has passed or the
+//! slowest group so far would overrun it: [`Status::DeadlineReached`], with the mean of the last
+//! completed iteration (the warm start if none completed). A step therefore ends at most one
+//! group (plus one refit) after its deadline. The clock is the caller's
+//! ([`Clock`](crate::Clock)); a group is checked as a whole after all its batches ran, so with a
+//! clock advanced deterministically by the rollouts (a [`VirtualClock`](crate::VirtualClock))
+//! the cut, and thus the result, is the same for any thread count. Without a deadline every
+//! batch of an iteration runs in one call and the clock is never read.
 //!
 //! # Determinism and parallelism
 //! Sample `m` of iteration `i` at control step `t` draws from its own stream

@@ -7,7 +7,13 @@ pub enum Status {
     Converged,
     /// All `M_I` iterations ran.
     MaxIterations,
-    /// Stopped before an iteration that would have overrun the deadline.
+    /// The deadline stopped the optimization between two groups of batches (see
+    /// [`StepInput::deadline`](crate::StepInput)): the policy keeps the mean of the last
+    /// completed iteration, or the warm start when none completed
+    /// ([`Outcome::iterations`] is 0); the interrupted iteration's samples are dropped
+    /// ([`Outcome::interrupted_batches`]). A partial iteration's best sample is not used: a
+    /// few samples are a noisier guess than the warm start, which the previous step optimized
+    /// with a full set.
     DeadlineReached,
     /// Every sample of an iteration had a non-finite rollout or cost, the policy produced a
     /// non-finite input, or the constraint's projection wrote a non-finite value; the
@@ -25,8 +31,14 @@ pub enum Status {
 pub struct Outcome {
     /// How it ended.
     pub status: Status,
-    /// Iterations run.
+    /// Iterations completed (the policy refitted).
     pub iterations: usize,
+    /// Batches of rollouts evaluated over all iterations, the dropped ones of an interrupted
+    /// iteration included.
+    pub evaluated_batches: usize,
+    /// Batches the interrupted iteration had evaluated when the deadline stopped it
+    /// ([`Status::DeadlineReached`]); 0 otherwise.
+    pub interrupted_batches: usize,
     /// Lowest dual cost of the last iteration (`NaN` if no sample was valid).
     pub best_cost: f64,
     /// Mean dual cost of the valid samples of the last iteration.
@@ -57,6 +69,8 @@ impl Outcome {
         Self {
             status,
             iterations: 0,
+            evaluated_batches: 0,
+            interrupted_batches: 0,
             best_cost: f64::NAN,
             mean_cost: f64::NAN,
             effective_samples: 0.0,

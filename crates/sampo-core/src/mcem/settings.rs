@@ -20,6 +20,11 @@ pub struct McEmSettings {
     /// Samples per [`Dynamics::step_batch`] call and per parallel task (`>= 1`); default 64.
     /// Results do not depend on it.
     pub batch_size: usize,
+    /// Batches evaluated between two checks of the deadline (`>= 1`), run in parallel with
+    /// the `parallel` feature; default 1 (the finest check: a step ends at most one batch after
+    /// its deadline). Set it to the number of threads to keep them busy under a deadline. Only
+    /// read with a deadline; where the deadline cuts depends on it, never on the thread count.
+    pub batches_per_check: usize,
     /// What happens to a drawn sample before its rollout; default [`SampleHandling::Project`]
     /// (every sample is projected with [`Constraint::project`]; the paper's
     /// [`SampleHandling::AsDrawn`] leaves them as drawn and lets the dual penalise violations).
@@ -28,7 +33,7 @@ pub struct McEmSettings {
 
 impl Default for McEmSettings {
     /// `samples = 50`, `iterations = 5`, `cost_threshold = -inf`, `seed = 0`, `batch_size = 64`,
-    /// `sample_handling = Project`.
+    /// `batches_per_check = 1`, `sample_handling = Project`.
     fn default() -> Self {
         Self {
             samples: 50,
@@ -36,6 +41,7 @@ impl Default for McEmSettings {
             cost_threshold: f64::NEG_INFINITY,
             seed: 0,
             batch_size: 64,
+            batches_per_check: 1,
             sample_handling: SampleHandling::Project,
         }
     }
@@ -64,6 +70,12 @@ impl McEmSettings {
         check::at_least("iterations", self.iterations, 1, "must be at least 1")?;
         check::not_nan("cost_threshold", self.cost_threshold)?;
         check::at_least("batch_size", self.batch_size, 1, "must be at least 1")?;
+        check::at_least(
+            "batches_per_check",
+            self.batches_per_check,
+            1,
+            "must be at least 1",
+        )?;
         Ok(())
     }
 }

@@ -1,7 +1,7 @@
 //! [`McEm`]: the iteration loop of Algorithm 1 (expectation, maximisation, dual step) and its
 //! termination.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use crate::constraint::{Constraint, SampleHandling};
 use crate::cost::Cost;
@@ -12,7 +12,7 @@ use crate::policy::Policy;
 use crate::problem::{Problem, StepInput};
 use crate::weighting::Weighting;
 
-use super::batch::{BatchContext, evaluate_all};
+use super::batch::{BatchContext, BatchShape, evaluate_batches};
 use super::observer::{IterationInfo, Observer};
 use super::outcome::{Outcome, Status};
 use super::settings::McEmSettings;
@@ -89,16 +89,18 @@ impl<W: Weighting> McEm<W> {
         let context_projects = handling != SampleHandling::AsDrawn;
         // `rollout_inputs` differ from the samples only when projected copies were rolled out.
         workspace.projected_last = handling == SampleHandling::Project;
-        let mut longest = Duration::ZERO;
-        for iteration in 0..self.settings.iterations {
-            let started = Instant::now();
-            if let Some(deadline) = input.deadline
-                && iteration > 0
-                && started + longest > deadline
-            {
-                outcome.status = Status::DeadlineReached;
-                break;
-            }
+        let shape = BatchShape {
+            batch_size: self.settings.batch_size,
+            m,
+            d,
+            n_u,
+            n_c,
+        };
+        // With a deadline: the slowest group of batches so far in this step (the prediction
+        // of the next group's time), and the groups' size.
+        let mut slowest_group = Duration::ZERO;
+        let group = self.settings.batches_per_check.max(1);
+        'iterations: for iteration in 0..self.settings.iterations {
             let context = BatchContext {
                 problem,
                 policy: &*policy,
@@ -107,7 +109,36 @@ impl<W: Weighting> McEm<W> {
                 iteration: iteration.min(u32::MAX as usize) as u32,
                 sample_handling: handling,
             };
-            evaluate_all(&context, workspace, self.settings.batch_size, d, n_u, n_c);
+            match input.deadline {
+                // The hot path: every batch in one call, no clock read.
+                None => evaluate_batches(&context, workspace, shape, 0..batches),
+                Some(deadline) => {
+                    let mut next = 0;
+                    while next < batches {
+                        let started = input.clock.now();
+                        let fits = started
+                            .checked_add(slowest_group)
+                            .is_some_and(|end| end < deadline);
+                        if !fits {
+                            // The policy keeps the mean of the last completed iteration (the
+                            // warm start if none completed); this iteration's partial samples
+                            // are dropped.
+                            outcome.status = Status::DeadlineReached;
+                            outcome.interrupted_batches = next;
+                            break 'iterations;
+                        }
+                        let end = (next + group).min(batches);
+                        evaluate_batches(&context, workspace, shape, next..end);
+                        outcome.evaluated_batches += end - next;
+                        slowest_group =
+                            slowest_group.max(input.clock.now().saturating_duration_since(started));
+                        next = end;
+                    }
+                }
+            }
+            if input.deadline.is_none() {
+                outcome.evaluated_batches += batches;
+            }
 
             // Expectation: dual costs, validity, ranking, weights.
             let ws = &mut *workspace;
@@ -209,7 +240,6 @@ impl<W: Weighting> McEm<W> {
                 mean: policy.mean(),
                 multipliers: dual.multipliers(),
             });
-            longest = longest.max(started.elapsed());
             if outcome.best_cost <= self.settings.cost_threshold {
                 outcome.status = Status::Converged;
                 break;

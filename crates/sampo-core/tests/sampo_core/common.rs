@@ -171,6 +171,7 @@ where
         previous_input: None,
         control_step: 0,
         deadline: None,
+        clock: &sampo_core::SystemClock,
     };
     optimizer
         .optimize(

@@ -400,6 +400,7 @@ fn projecting_modes_differ_in_what_the_fit_sees() {
         previous_input: Some(&[0.1]),
         control_step: 0,
         deadline: None,
+        clock: &sampo_core::SystemClock,
     };
     let mut seen = Vec::new();
     for handling in [

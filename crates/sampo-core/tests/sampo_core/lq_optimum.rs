@@ -107,6 +107,7 @@ fn optimize_reports_mismatched_dimensions_as_errors() {
         previous_input: Some(&[0.0, 0.0]),
         control_step: 0,
         deadline: None,
+        clock: &sampo_core::SystemClock,
     };
     let mut dual = Dual::new(DualSettings::default(), 0).unwrap();
     assert_eq!(
