@@ -175,6 +175,13 @@ impl<D> NanModel<D> {
         self.control_step = step;
     }
 
+    /// New settings (validated; on an error nothing changes).
+    pub fn set_settings(&mut self, settings: NanSettings) -> Result<()> {
+        settings.validate()?;
+        self.settings = settings;
+        Ok(())
+    }
+
     /// The settings.
     pub fn settings(&self) -> &NanSettings {
         &self.settings
@@ -193,7 +200,7 @@ impl<D> NanModel<D> {
     /// Whether the evaluation of `control` at horizon step `k` fails.
     fn fails(&self, k: usize, control: &[f64]) -> bool {
         let s = &self.settings;
-        if !s.window.contains(self.control_step) || s.probability <= 0.0 {
+        if !self.active() {
             return false;
         }
         if s.probability >= 1.0 {
@@ -208,6 +215,13 @@ impl<D> NanModel<D> {
         }
         // The top 53 bits as a uniform draw in [0, 1).
         ((key >> 11) as f64) * (1.0 / (1u64 << 53) as f64) < s.probability
+    }
+}
+
+impl<D> NanModel<D> {
+    /// Whether evaluations may fail at the current control step.
+    fn active(&self) -> bool {
+        self.settings.probability > 0.0 && self.settings.window.contains(self.control_step)
     }
 }
 
@@ -271,7 +285,7 @@ where
 {
     /// Poisons the states of the batch whose evaluation fails.
     fn poison_batch(&self, states: &mut [D::State], controls: &[f64], k: usize) {
-        if !self.settings.window.contains(self.control_step) {
+        if !self.active() {
             return;
         }
         let n_u = self.inner.control_dim().max(1);
@@ -367,6 +381,18 @@ impl<D> Slowed<D> {
     /// The control step the next evaluations belong to (selects the window).
     pub fn set_control_step(&mut self, step: u64) {
         self.control_step = step;
+    }
+
+    /// New settings (validated; on an error nothing changes).
+    pub fn set_settings(&mut self, settings: SlowSettings) -> Result<()> {
+        settings.validate()?;
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// Advances `clock` instead of waiting (`Some`), or waits on the real clock (`None`).
+    pub fn set_virtual_clock(&mut self, clock: Option<Arc<VirtualClock>>) {
+        self.clock = clock;
     }
 
     /// The settings.

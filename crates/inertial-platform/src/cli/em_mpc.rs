@@ -146,6 +146,22 @@ pub struct EmMpcArgs {
     /// mean [default: off].
     #[arg(long, value_enum)]
     pub compensation_sampled: Option<Switch>,
+    /// Time budget of one optimisation, ms, in (0, 1000]; 0 = none. The optimiser stops
+    /// between batches with its best mean so far; a step that still ends late is not used
+    /// (the guard holds) [default: none].
+    #[arg(long, value_name = "MS")]
+    pub mpc_deadline: Option<f64>,
+    /// Batches of rollouts between two deadline checks [default: 1].
+    #[arg(long, value_name = "N")]
+    pub mpc_batches_per_check: Option<usize>,
+    /// Guard: longest hold of the last safe PWM after a bad reading or a failed or late
+    /// optimisation before the PID takes over, s, in [0, 1] [default: 0.06].
+    #[arg(long, value_name = "S")]
+    pub hold_time: Option<f64>,
+    /// Guard: good readings in a row after a handover before the MPC may act again
+    /// [default: 10].
+    #[arg(long, value_name = "N")]
+    pub return_steps: Option<usize>,
 }
 
 impl EmMpcArgs {
@@ -176,7 +192,11 @@ impl EmMpcArgs {
             compensation_forgetting,
             compensation_max_correction,
             compensation_reset_tolerance,
-            compensation_sampled
+            compensation_sampled,
+            mpc_deadline,
+            mpc_batches_per_check,
+            hold_time,
+            return_steps
         )
     }
 
@@ -197,8 +217,12 @@ impl EmMpcArgs {
             mpc_alpha => alpha, mpc_phi => phi, mpc_q => q, mpc_p_level => p_level,
             mpc_p_change => p_change, mpc_initial_mean => initial_mean,
             mpc_variance => initial_variance, mpc_dual_step => dual_step,
-            mpc_warmup => warmup_steps
+            mpc_warmup => warmup_steps, mpc_batches_per_check => batches_per_check,
+            hold_time => hold_time_s, return_steps => return_steps
         );
+        if let Some(ms) = self.mpc_deadline {
+            s.deadline_ms = (ms != 0.0).then_some(ms);
+        }
         if let Some(rate) = self.mpc_rate_limit {
             s.rate_limit = (rate != 0.0).then_some(rate);
         }
@@ -286,6 +310,9 @@ fn option_for(setting: &InvalidSetting) -> String {
         ["pid", gain] => (*gain).to_owned(),
         ["initial_variance"] => "mpc-variance".to_owned(),
         ["warmup_steps"] => "mpc-warmup".to_owned(),
+        ["deadline_ms"] => "mpc-deadline".to_owned(),
+        ["hold_time_s"] => "hold-time".to_owned(),
+        ["return_steps"] => "return-steps".to_owned(),
         ["bounds"] => "mpc-bounds".to_owned(),
         ["compensation", "kind"] => "compensation".to_owned(),
         ["compensation", "max_correction_dps"] => "compensation-max-correction".to_owned(),
@@ -304,7 +331,11 @@ mod tests {
     #[test]
     fn every_invalid_setting_names_an_existing_option() {
         type Change = fn(&mut EmMpcSettings);
-        let changes: [Change; 19] = [
+        let changes: [Change; 23] = [
+            |s| s.deadline_ms = Some(-1.0),
+            |s| s.batches_per_check = 0,
+            |s| s.hold_time_s = 5.0,
+            |s| s.return_steps = 0,
             |s| s.horizon = 0,
             |s| s.iterations = 0,
             |s| s.samples = 1,

@@ -199,6 +199,18 @@ pub(crate) fn run(
                 stats.numerical_errors,
                 stats.lock_losses
             )?;
+            if let Some(f) = &m.fallback {
+                writeln!(
+                    out,
+                    "  guard                   {} held ({} late), {} handovers to the PID, {} returns, {} overruns, {} deadline stops",
+                    f.held_steps,
+                    f.held_late,
+                    f.handovers,
+                    f.returns_to_primary,
+                    f.overruns,
+                    stats.deadline_stops
+                )?;
+            }
         }
     }
     Ok(())
@@ -219,6 +231,8 @@ fn summary_line(summary: &RunSummary, em_mpc: Option<&EmMpcStats>) -> String {
         );
         map.insert("numerical_errors".to_owned(), stats.numerical_errors.into());
         map.insert("lock_losses".to_owned(), stats.lock_losses.into());
+        map.insert("deadline_stops".to_owned(), stats.deadline_stops.into());
+        map.insert("overruns".to_owned(), stats.overruns.into());
     }
     value.to_string()
 }

@@ -8,18 +8,23 @@
 //! constraint handling (the dual of Section 3.2, or projected samples) and its safety net, and
 //! within a rate limit of the PWM applied last, so the handover from the PID is bumpless.
 
+use std::sync::Arc;
+use std::time::Duration;
+
+use sampo_core::faults::{NanModel, NanSettings, SlowSettings, Slowed};
 use sampo_core::learned::IntegratedState;
 use sampo_core::{
-    BoxRate, ControllerSettings, Cost, CovarianceReset, DualSettings, Forecast, FullGaussian,
-    GaussianSettings, InputBounds, InvalidSetting, McEmSettings, Problem, RecedingHorizon,
-    SafetyNet, SigmoidRankElites, Status, StepSchedule,
+    BoxRate, Clock, ControllerSettings, Cost, CovarianceReset, DualSettings, Forecast,
+    FullGaussian, GaussianSettings, InputBounds, InvalidSetting, McEmSettings, Problem,
+    RecedingHorizon, SafetyNet, SigmoidRankElites, Status, StepSchedule, VirtualClock,
 };
 use serde::{Deserialize, Serialize};
 
 use super::compensation::{
     CompensationSettings, OnlineLearning, PlatformDynamics, condition_features, platform_dynamics,
 };
-use super::{ControlOutput, Controller, Fault, Measurement, MeasurementNeeds, Pid, PidGains};
+use super::fallback::{Action, FallbackCounts, FallbackSettings, Supervisor, Verdict, reading_ok};
+use super::{ControlOutput, Controller, Measurement, MeasurementNeeds, Pid, PidGains};
 use crate::estimate::GyroEstimate;
 use crate::identify::PlatformModel;
 use crate::identify::features::tracked;
@@ -100,6 +105,22 @@ pub struct EmMpcSettings {
     pub seed: u64,
     /// The vibration compensation of the rollouts ([`super::compensation`]). Default none.
     pub compensation: CompensationSettings,
+    /// Time budget of one optimisation, ms (`> 0`), `None` = none. Paper and tuned: none.
+    /// The optimiser stops between batches when it would overrun
+    /// ([`ControllerSettings::deadline`]); a step that overruns anyway is late: its result is
+    /// not used (the guard holds, see `hold_time_s`).
+    pub deadline_ms: Option<f64>,
+    /// Batches of rollouts between two deadline checks (`>= 1`; see
+    /// [`McEmSettings::batches_per_check`]). Default 1.
+    pub batches_per_check: usize,
+    /// The guard ([`Supervisor`]): longest hold of the last safe command after a bad reading
+    /// or a failed or late optimisation before the PID takes over, s, in [0, 1]. Default 0.06
+    /// ([`FallbackSettings::hold_time_s`]).
+    pub hold_time_s: f64,
+    /// The guard: good readings in a row after a handover to the PID before the MPC may act
+    /// again (`>= 1`); it then restarts from the measured state with its warm start reset to
+    /// the applied PWM. Default 10 ([`FallbackSettings::return_steps`]).
+    pub return_steps: usize,
 }
 
 impl Default for EmMpcSettings {
@@ -130,6 +151,10 @@ impl EmMpcSettings {
             warmup_steps: 4,
             seed: 0,
             compensation: CompensationSettings::default(),
+            deadline_ms: None,
+            batches_per_check: 1,
+            hold_time_s: FallbackSettings::default().hold_time_s,
+            return_steps: FallbackSettings::default().return_steps,
         };
         match preset {
             EmMpcPreset::Paper => paper,
@@ -189,6 +214,28 @@ impl EmMpcSettings {
             check::positive("rate_limit", rate)?;
         }
         check::at_least("warmup_steps", self.warmup_steps, 1, "must be >= 1")?;
+        if let Some(ms) = self.deadline_ms {
+            check::rule(
+                "deadline_ms",
+                ms,
+                ms.is_finite() && ms > 0.0 && ms <= 1000.0,
+                "must be in (0, 1000]",
+            )?;
+        }
+        check::at_least(
+            "batches_per_check",
+            self.batches_per_check,
+            1,
+            "must be >= 1",
+        )?;
+        check::in_range(
+            "hold_time_s",
+            self.hold_time_s,
+            0.0,
+            1.0,
+            "must be in [0, 1]",
+        )?;
+        check::at_least("return_steps", self.return_steps, 1, "must be >= 1")?;
         self.compensation.validate()?;
         self.pid.validate().map_err(|e| match e {
             // `gains.kp` of the PID's own settings is `pid.kp` here.
@@ -247,7 +294,12 @@ impl Cost<IntegratedState> for AngleCost {
     }
 }
 
-type Mpc = RecedingHorizon<PlatformDynamics, AngleCost, BoxRate, FullGaussian, SigmoidRankElites>;
+/// The rollouts' model: the platform model with its compensation, inside the controller-side
+/// fault injection (inactive unless set: [`EmMpc::set_nan_fault`], [`EmMpc::set_slow_fault`]).
+pub type FaultyPlatformDynamics = Slowed<NanModel<PlatformDynamics>>;
+
+type Mpc =
+    RecedingHorizon<FaultyPlatformDynamics, AngleCost, BoxRate, FullGaussian, SigmoidRankElites>;
 
 /// What an [`EmMpc`] did over a run.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
@@ -264,6 +316,10 @@ pub struct EmMpcStats {
     pub invalid_steps: usize,
     /// Handovers back to the PID after the vibration estimate lost its lock.
     pub lock_losses: usize,
+    /// Optimisations the deadline stopped early (their result used: the best mean so far).
+    pub deadline_stops: usize,
+    /// Optimisations that ended after their budget (their result not used).
+    pub overruns: usize,
     /// Total optimisation time, s.
     pub mpc_time_s: f64,
     /// Control step of the first MPC decision.
@@ -302,6 +358,7 @@ pub struct EmMpc {
     stats: EmMpcStats,
     faults: usize,
     learning: OnlineLearning,
+    supervisor: Supervisor,
 }
 
 impl std::fmt::Debug for EmMpc {
@@ -358,6 +415,15 @@ impl EmMpc {
         let state = model.constant_state(0.0, &[PWM_NEUTRAL], &vec![0.0; n_e], 0.0)?;
         let dynamics = platform_dynamics(model, paper, &settings.compensation, settings.seed)?;
         let learning = OnlineLearning::new(&dynamics, &state);
+        let inactive = NanSettings {
+            probability: 0.0,
+            ..NanSettings::default()
+        };
+        let unslowed = SlowSettings {
+            delay_per_batch: Duration::ZERO,
+            ..SlowSettings::default()
+        };
+        let dynamics = Slowed::new(NanModel::new(dynamics, inactive)?, unslowed)?;
         let problem = Problem {
             dynamics,
             cost: AngleCost {
@@ -382,8 +448,12 @@ impl EmMpc {
                     BoundHandling::Project => sampo_core::SampleHandling::ProjectAndFitProjected,
                     BoundHandling::Dual => sampo_core::SampleHandling::AsDrawn,
                 },
+                batches_per_check: settings.batches_per_check,
                 ..McEmSettings::default()
             },
+            deadline: settings
+                .deadline_ms
+                .map(|ms| Duration::from_secs_f64(ms / 1e3)),
             // The paper's update (nu += beta sum_m max(C, 0)) with the dual; sampo-core's
             // default (projected mean) with projected samples.
             dual: DualSettings {
@@ -426,7 +496,76 @@ impl EmMpc {
             stats: EmMpcStats::default(),
             faults: 0,
             learning,
+            supervisor: Supervisor::new(FallbackSettings {
+                require_lock: true,
+                hold_time_s: settings.hold_time_s,
+                return_steps: settings.return_steps,
+            })
+            .map_err(boxed)?,
         })
+    }
+
+    /// Reads the time for the deadline from `clock` (default: the real clock), e.g. the
+    /// [`VirtualClock`] a slowed model advances ([`EmMpc::set_slow_fault`]).
+    pub fn set_clock(&mut self, clock: Arc<dyn Clock>) {
+        self.mpc.set_clock(clock);
+    }
+
+    /// Fault injection: the model's evaluations return NaN as `settings` say (control steps are
+    /// the loop's `k`); `None` switches it off.
+    ///
+    /// # Errors
+    /// [`EmMpcError::Optimizer`] for invalid settings (nothing changes).
+    pub fn set_nan_fault(&mut self, settings: Option<NanSettings>) -> Result<(), EmMpcError> {
+        let settings = settings.unwrap_or(NanSettings {
+            probability: 0.0,
+            ..NanSettings::default()
+        });
+        self.mpc
+            .problem_mut()
+            .dynamics
+            .inner_mut()
+            .set_settings(settings)?;
+        Ok(())
+    }
+
+    /// Fault injection: every batch rollout takes `settings.delay_per_batch` longer, on the
+    /// real clock, or, with `clock`, by advancing that clock (which then becomes the
+    /// controller's clock, [`EmMpc::set_clock`]); `None` switches it off.
+    ///
+    /// # Errors
+    /// [`EmMpcError::Optimizer`] for invalid settings (nothing changes).
+    pub fn set_slow_fault(
+        &mut self,
+        settings: Option<SlowSettings>,
+        clock: Option<Arc<VirtualClock>>,
+    ) -> Result<(), EmMpcError> {
+        let settings = settings.unwrap_or(SlowSettings {
+            delay_per_batch: Duration::ZERO,
+            ..SlowSettings::default()
+        });
+        let dynamics = &mut self.mpc.problem_mut().dynamics;
+        dynamics.set_settings(settings)?;
+        dynamics.set_virtual_clock(clock.clone());
+        if let Some(clock) = clock {
+            self.mpc.set_clock(clock);
+        }
+        Ok(())
+    }
+
+    /// What the guard counted since the last reset.
+    pub fn fallback_counts(&self) -> FallbackCounts {
+        self.supervisor.counts()
+    }
+
+    /// Whether the MPC made the latest command.
+    pub fn mpc_active(&self) -> bool {
+        self.supervisor.primary_active()
+    }
+
+    /// The PID the guard hands over to.
+    pub fn pid(&self) -> &Pid {
+        &self.pid
     }
 
     /// The settings.
@@ -441,12 +580,23 @@ impl EmMpc {
 
     /// The model.
     pub fn model(&self) -> &PlatformModel {
-        self.mpc.problem().dynamics.inner()
+        self.dynamics().inner()
     }
 
     /// The model with its compensation, as the rollouts step it.
     pub fn dynamics(&self) -> &PlatformDynamics {
-        &self.mpc.problem().dynamics
+        self.mpc.problem().dynamics.inner().inner()
+    }
+
+    fn dynamics_mut(&mut self) -> &mut PlatformDynamics {
+        self.mpc.problem_mut().dynamics.inner_mut().inner_mut()
+    }
+
+    /// Tells the fault injection the loop's control step.
+    fn set_fault_step(&mut self, k: usize) {
+        let dynamics = &mut self.mpc.problem_mut().dynamics;
+        dynamics.set_control_step(k as u64);
+        dynamics.inner_mut().set_control_step(k as u64);
     }
 
     fn num_exogenous(&self) -> usize {
@@ -478,7 +628,7 @@ impl EmMpc {
         let n_e = self.num_exogenous();
         let previous = self.exogenous_now;
         self.learning.remember(&self.state);
-        let observed = self.mpc.problem().dynamics.inner().observe(
+        let observed = self.mpc.problem().dynamics.inner().inner().inner().observe(
             &mut self.state,
             &[self.last_output],
             &previous[..n_e],
@@ -490,7 +640,7 @@ impl EmMpc {
             // The remembered state is a measured one once the lags are filled.
             if self.tracked >= self.settings.warmup_steps {
                 self.learning.learn(
-                    &mut self.mpc.problem_mut().dynamics,
+                    self.mpc.problem_mut().dynamics.inner_mut().inner_mut(),
                     self.last_output,
                     &previous[..n_e],
                     &self.exogenous_now[..n_e],
@@ -532,25 +682,54 @@ impl EmMpc {
     }
 
     fn mpc_step(&mut self, k: usize) -> Option<f64> {
-        let report = self.mpc.step(&self.state, &self.forecast);
-        self.stats.mpc_time_s += report.elapsed.as_secs_f64();
-        // A failed optimisation (a model returning NaN or infinities, a rejected forecast) is
-        // counted and the PID decides this step.
-        match report.outcome.status {
-            Status::NumericalError => {
-                self.stats.numerical_errors += 1;
-                return None;
-            }
-            Status::InvalidInput => {
-                self.stats.invalid_steps += 1;
-                return None;
-            }
-            _ => {}
+        match optimise(
+            &mut self.mpc,
+            &self.state,
+            &self.forecast,
+            &mut self.stats,
+            k,
+        ) {
+            Verdict::Usable(u) => Some(u),
+            _ => None,
         }
-        let u = report.input.first().copied()?;
-        self.stats.mpc_steps += 1;
-        self.stats.first_mpc_step.get_or_insert(k);
-        Some(u)
+    }
+}
+
+/// One optimisation and its verdict for the guard, counted in `stats`: a result after its
+/// budget is late, a numerical error (e.g. a model returning NaN or infinities) or a rejected
+/// input (a forecast that does not fit) failed.
+fn optimise(
+    mpc: &mut Mpc,
+    state: &IntegratedState,
+    forecast: &Forecast,
+    stats: &mut EmMpcStats,
+    k: usize,
+) -> Verdict {
+    let report = mpc.step(state, forecast);
+    stats.mpc_time_s += report.elapsed.as_secs_f64();
+    match report.outcome.status {
+        Status::NumericalError => {
+            stats.numerical_errors += 1;
+            return Verdict::Failed;
+        }
+        Status::InvalidInput => {
+            stats.invalid_steps += 1;
+            return Verdict::Failed;
+        }
+        Status::DeadlineReached => stats.deadline_stops += 1,
+        _ => {}
+    }
+    if report.overran {
+        stats.overruns += 1;
+        return Verdict::Late;
+    }
+    match report.input.first().copied() {
+        Some(u) if u.is_finite() => {
+            stats.mpc_steps += 1;
+            stats.first_mpc_step.get_or_insert(k);
+            Verdict::Usable(u)
+        }
+        _ => Verdict::Failed,
     }
 }
 
@@ -575,7 +754,8 @@ impl Controller for EmMpc {
         self.last_output = PWM_NEUTRAL;
         self.stats = EmMpcStats::default();
         self.faults = 0;
-        if let Some(a) = self.mpc.problem_mut().dynamics.adaptive_mut() {
+        self.supervisor.reset();
+        if let Some(a) = self.dynamics_mut().adaptive_mut() {
             a.reset();
         }
         self.learning.reset();
@@ -583,53 +763,92 @@ impl Controller for EmMpc {
 
     fn first_command(&mut self) -> ControlOutput {
         self.last_output = PWM_NEUTRAL;
+        self.supervisor.note_command(PWM_NEUTRAL);
         ControlOutput::ok(PWM_NEUTRAL)
     }
 
     fn control(&mut self, measurement: &Measurement) -> ControlOutput {
         self.stats.steps += 1;
         let k = measurement.k;
-        if !measurement.is_finite() {
-            self.faults += 1;
-            return ControlOutput::faulted(self.last_output, Fault::NonFiniteReading);
+        self.set_fault_step(k);
+        let ok = reading_ok(measurement);
+        if ok {
+            self.observe((measurement.platform, measurement.base));
+        } else {
+            // A missing sample breaks the measured history: the model's lags must refill.
+            self.tracked = 0;
         }
-        // The PID runs every step so that a handover back continues from a consistent state.
-        let pid = self.pid.control(measurement);
-        self.observe((measurement.platform, measurement.base));
-        let estimate = if self.tracked >= self.settings.warmup_steps {
+        let estimate = if ok && self.tracked >= self.settings.warmup_steps {
             measurement.locked_vibration().copied()
         } else {
             None
         };
-        if self.locked && estimate.is_none() {
-            self.stats.lock_losses += 1;
+        if ok {
+            if self.locked && estimate.is_none() {
+                self.stats.lock_losses += 1;
+            }
+            self.locked = estimate.is_some();
         }
-        self.locked = estimate.is_some();
-        let mpc = estimate.and_then(|estimate| {
+        if let Some(estimate) = &estimate {
             if self.num_exogenous() > 0 {
-                self.fill_forecast(&estimate);
+                self.fill_forecast(estimate);
             }
             // The estimate is finite when locked; a rejected condition keeps the last one.
             let _ = self
-                .mpc
-                .problem_mut()
-                .dynamics
-                .set_condition(&condition_features(&estimate));
-            self.mpc_step(k)
-        });
-        let proposed = mpc.unwrap_or(pid.pwm);
-        let mut output = if proposed.is_finite() {
-            proposed.clamp(PWM_MIN, PWM_MAX)
-        } else {
-            self.faults += 1;
-            self.last_output
-        };
-        // The rate limit holds from the PWM actually applied, so the handover is bumpless.
-        if let (Some(rate), Some(_)) = (self.settings.rate_limit, mpc) {
-            output = output.clamp(self.last_output - rate, self.last_output + rate);
+                .dynamics_mut()
+                .set_condition(&condition_features(estimate));
         }
-        self.last_output = output;
-        ControlOutput::ok(output)
+        let last = self.last_output;
+        let (mpc, state, forecast, stats) =
+            (&mut self.mpc, &self.state, &self.forecast, &mut self.stats);
+        let action = self.supervisor.step(
+            ok,
+            measurement.sample_period_s,
+            estimate.is_some(),
+            |resuming| {
+                // Back from the PID: restart from the measured state with the warm start at
+                // the applied PWM (the very first takeover is the configured cold start).
+                if resuming && mpc.control_step() > 0 {
+                    let _ = mpc.reset_to(&[last]);
+                }
+                optimise(mpc, state, forecast, stats, k)
+            },
+        );
+        let out = match action {
+            Action::Primary(u) => {
+                // The rate limit holds from the PWM actually applied.
+                let u = match self.settings.rate_limit {
+                    Some(rate) => u.clamp(last - rate, last + rate),
+                    None => u,
+                };
+                self.supervisor.emit(u)
+            }
+            Action::Fallback { handover } => {
+                if handover {
+                    // Bumpless: the PID's integrator is set so that it starts at `last`.
+                    self.pid.take_over(last);
+                }
+                let pid = self.pid.control(measurement);
+                self.supervisor.emit(pid.pwm)
+            }
+            Action::Hold(fault) => ControlOutput::faulted(last, fault),
+        };
+        if out.fault.is_some() {
+            self.faults += 1;
+        }
+        self.last_output = out.pwm;
+        out
+    }
+
+    fn take_over(&mut self, previous_pwm: f64) {
+        if super::is_safe_pwm(previous_pwm) {
+            self.last_output = previous_pwm;
+            self.supervisor.note_command(previous_pwm);
+        }
+    }
+
+    fn fallback_counts(&self) -> Option<FallbackCounts> {
+        Some(self.supervisor.counts())
     }
 
     /// The vibration estimate (the forecast rows are made from it).

@@ -1,81 +1,365 @@
 //! Supervision of a controller that may not always be trusted (e.g. a learned-model MPC): it
-//! runs only while its preconditions hold, and a trusted fallback (the PID) takes over
-//! otherwise.
+//! runs only while its preconditions hold; on a bad reading or a bad or late result the last
+//! safe command is held for a while, then a trusted fallback (the PID) takes over bumplessly,
+//! and the primary returns once the readings have been good again for a while.
+//!
+//! The decisions are made by one state machine, [`Supervisor`], shared by the generic
+//! [`Fallback`] and by [`EmMpc`](super::EmMpc) (which runs its own PID).
 
 use super::{ControlOutput, Controller, Fault, Measurement, MeasurementNeeds, is_safe_pwm};
+use crate::error::{Result, check};
 use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
-/// What the [`Fallback`] counted since the last reset (reported in
-/// [`RunMetrics::fallback`](super::RunMetrics::fallback)).
+/// Whether a measurement may be used by a controller: the one predicate every supervisor asks
+/// (today: both readings finite).
+pub fn reading_ok(measurement: &Measurement) -> bool {
+    measurement.is_finite()
+}
+
+/// What a [`Supervisor`] counted since the last reset (reported in
+/// [`RunMetrics::fallback`](super::RunMetrics::fallback) and the `--json` line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub struct FallbackCounts {
     /// Steps whose command came from the primary controller.
     pub primary_steps: usize,
     /// Steps whose command came from the fallback controller.
     pub fallback_steps: usize,
-    /// Steps that held the last safe command because a reading was not finite.
+    /// Steps that held the last safe command (a bad reading, or a bad or late primary result
+    /// within the hold time).
     pub held_steps: usize,
-    /// Hand-overs from the primary to the fallback (a lock lost, a primary fault).
+    /// Of `held_steps`, those held because the primary's result came after its budget.
+    pub held_late: usize,
+    /// Hand-overs from the primary to the fallback (the hold time ran out, a lock lost).
     pub handovers: usize,
-    /// Steps on which the primary was eligible but returned a non-finite command or reported
-    /// a fault; the fallback's command was used.
+    /// Returns from the fallback to the primary.
+    pub returns_to_primary: usize,
+    /// Steps on which the primary ran but returned a non-finite command or reported a fault.
     pub primary_faults: usize,
+    /// Steps on which the primary's optimisation overran its budget (its result not used).
+    pub overruns: usize,
 }
 
-/// When the [`Fallback`] lets its primary controller act.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// When and for how long the supervisor trusts its primary.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FallbackSettings {
     /// The primary acts only while the measurement's vibration estimate is
     /// [`Locked`](crate::vibration::VibrationStatus::Locked) (a model that uses the forecast
-    /// is blind without it). Default `true`.
+    /// is blind without it). Default `true`. ([`EmMpc`](super::EmMpc) always requires it.)
     pub require_lock: bool,
+    /// Longest time the last safe command is held after a bad reading or a bad or late primary
+    /// result, s, in [0, 1] (0: hand over at once); then the fallback takes over. Default 0.06
+    /// (3 control steps: a single late optimisation or glitch does not cost the primary, a
+    /// fault that lasts longer than about a third of a 5 Hz vibration period does).
+    pub hold_time_s: f64,
+    /// Consecutive good readings after a handover before the primary may act again (`>= 1`).
+    /// Default 10 (0.2 s).
+    pub return_steps: usize,
 }
 
 impl Default for FallbackSettings {
     fn default() -> Self {
-        Self { require_lock: true }
+        Self {
+            require_lock: true,
+            hold_time_s: 0.06,
+            return_steps: 10,
+        }
+    }
+}
+
+impl FallbackSettings {
+    /// Checks `hold_time_s` in [0, 1] and `return_steps >= 1`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the field.
+    pub fn validate(&self) -> Result<()> {
+        check::non_negative("hold_time_s", self.hold_time_s)?;
+        check::require(
+            self.hold_time_s <= 1.0,
+            "hold_time_s",
+            self.hold_time_s,
+            "must be <= 1 s",
+        )?;
+        check::require(
+            self.return_steps >= 1,
+            "return_steps",
+            self.return_steps as f64,
+            "must be >= 1",
+        )
+    }
+}
+
+/// How a primary's attempt at a step went, as its supervisor judges it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict {
+    /// A finite command, on time.
+    Usable(f64),
+    /// The result came after its budget (not used).
+    Late,
+    /// A non-finite command or a reported fault.
+    Failed,
+    /// The primary may not act (not locked, not warmed up); it did not run.
+    Ineligible,
+}
+
+/// What the supervisor decided for one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// Apply the primary's command.
+    Primary(f64),
+    /// Hold the last safe command, reporting `fault`.
+    Hold(Fault),
+    /// Apply the fallback's command; with `handover`, the fallback takes over now and must
+    /// start from the last safe command ([`Controller::take_over`]).
+    Fallback {
+        /// The fallback starts this step.
+        handover: bool,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// The fallback acts (at the start, and after a handover).
+    Fallback,
+    /// The primary acts.
+    Primary,
+    /// The last safe command is held for `held` steps so far.
+    Holding { held: usize },
+}
+
+/// The state machine of a supervised primary: hold on a bad reading or a bad or late result
+/// for at most [`FallbackSettings::hold_time_s`], then hand over to the fallback, and return to
+/// the primary after [`FallbackSettings::return_steps`] good readings. It also keeps the last
+/// safe command (finite, in [40, 60]).
+///
+/// Per step: [`Supervisor::step`] with whether the reading is good, whether the primary could
+/// act, and a closure that runs the primary (told whether it resumes after the fallback, so it
+/// can reset its warm start) and judges its result; then [`Supervisor::emit`] with the command
+/// the action selects.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    settings: FallbackSettings,
+    mode: Mode,
+    /// Good readings in a row.
+    good_run: usize,
+    /// The fallback has not yet been told to take over (the handover happened on a bad
+    /// reading, when it could not run).
+    pending_handover: bool,
+    /// On the fallback after a handover: the primary waits for `return_steps` good readings
+    /// (at the start it may act at once).
+    returning: bool,
+    last_safe: f64,
+    counts: FallbackCounts,
+}
+
+impl Supervisor {
+    /// A supervisor starting on the fallback, holding 50.
+    ///
+    /// # Errors
+    /// From [`FallbackSettings::validate`].
+    pub fn new(settings: FallbackSettings) -> Result<Self> {
+        settings.validate()?;
+        Ok(Self {
+            settings,
+            mode: Mode::Fallback,
+            good_run: 0,
+            pending_handover: false,
+            returning: false,
+            last_safe: PWM_NEUTRAL,
+            counts: FallbackCounts::default(),
+        })
+    }
+
+    /// Back to the start (keeps the settings).
+    pub fn reset(&mut self) {
+        self.mode = Mode::Fallback;
+        self.good_run = 0;
+        self.pending_handover = false;
+        self.returning = false;
+        self.last_safe = PWM_NEUTRAL;
+        self.counts = FallbackCounts::default();
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &FallbackSettings {
+        &self.settings
+    }
+
+    /// The counts since the last reset.
+    pub fn counts(&self) -> FallbackCounts {
+        self.counts
+    }
+
+    /// The last command emitted (finite, in [40, 60]); 50 before the first.
+    pub fn last_safe(&self) -> f64 {
+        self.last_safe
+    }
+
+    /// Whether the primary made the latest command.
+    pub fn primary_active(&self) -> bool {
+        self.mode == Mode::Primary
+    }
+
+    /// Whether the fallback acts now (the start, or after a handover).
+    pub fn on_fallback(&self) -> bool {
+        self.mode == Mode::Fallback
+    }
+
+    /// Records a command made outside the supervisor (e.g. a step-0 command), as the last safe
+    /// one if it is safe.
+    pub fn note_command(&mut self, pwm: f64) {
+        if is_safe_pwm(pwm) {
+            self.last_safe = pwm;
+        }
+    }
+
+    /// Decides one step. `reading_ok`: the measurement may be used ([`reading_ok`]);
+    /// `primary_ready`: the primary's own preconditions hold (lock, warm-up); `run_primary`
+    /// runs it (its argument: it takes over from the fallback) and judges its result. It is
+    /// called only when the reading is good, the primary is ready, and (on the fallback after
+    /// a handover) the readings have been good for [`FallbackSettings::return_steps`].
+    pub fn step(
+        &mut self,
+        reading_ok: bool,
+        sample_period_s: f64,
+        primary_ready: bool,
+        run_primary: impl FnOnce(bool) -> Verdict,
+    ) -> Action {
+        if !reading_ok {
+            self.good_run = 0;
+            self.counts.held_steps += 1;
+            if matches!(self.mode, Mode::Primary | Mode::Holding { .. }) {
+                self.hold_one_more(sample_period_s);
+            }
+            return Action::Hold(Fault::NonFiniteReading);
+        }
+        self.good_run += 1;
+        let may_run = primary_ready
+            && (self.mode != Mode::Fallback
+                || !self.returning
+                || self.good_run >= self.settings.return_steps);
+        let verdict = if may_run {
+            run_primary(self.mode == Mode::Fallback)
+        } else {
+            Verdict::Ineligible
+        };
+        match verdict {
+            Verdict::Usable(pwm) => {
+                if self.mode == Mode::Fallback && self.returning {
+                    self.counts.returns_to_primary += 1;
+                }
+                self.mode = Mode::Primary;
+                self.pending_handover = false;
+                self.returning = false;
+                self.counts.primary_steps += 1;
+                Action::Primary(pwm)
+            }
+            Verdict::Late | Verdict::Failed => {
+                if verdict == Verdict::Late {
+                    self.counts.overruns += 1;
+                } else {
+                    self.counts.primary_faults += 1;
+                }
+                if self.mode != Mode::Fallback && self.hold_one_more(sample_period_s) {
+                    self.counts.held_steps += 1;
+                    if verdict == Verdict::Late {
+                        self.counts.held_late += 1;
+                        return Action::Hold(Fault::LateResult);
+                    }
+                    return Action::Hold(Fault::NonFiniteOutput);
+                }
+                self.fallback_step()
+            }
+            Verdict::Ineligible => {
+                // Not a fault (e.g. the vibration lock lost): nothing to ride out.
+                if self.mode != Mode::Fallback {
+                    self.hand_over();
+                }
+                self.fallback_step()
+            }
+        }
+    }
+
+    /// The command of the step (the selected controller's, or the held one), clamped into
+    /// [40, 60]; a non-finite one holds the last safe command and reports
+    /// [`Fault::NonFiniteOutput`].
+    pub fn emit(&mut self, pwm: f64) -> ControlOutput {
+        if pwm.is_finite() {
+            self.last_safe = pwm.clamp(PWM_MIN, PWM_MAX);
+            ControlOutput::ok(self.last_safe)
+        } else {
+            ControlOutput::faulted(self.last_safe, Fault::NonFiniteOutput)
+        }
+    }
+
+    /// Counts one more held step of the primary; `false` (and the handover made) once the
+    /// hold time is used up.
+    fn hold_one_more(&mut self, sample_period_s: f64) -> bool {
+        let held = match self.mode {
+            Mode::Holding { held } => held + 1,
+            _ => 1,
+        };
+        // Whole steps within the hold time (with a margin for the division's rounding).
+        let limit = (self.settings.hold_time_s / sample_period_s + 1e-9).floor();
+        if (held as f64) <= limit {
+            self.mode = Mode::Holding { held };
+            true
+        } else {
+            self.hand_over();
+            false
+        }
+    }
+
+    fn hand_over(&mut self) {
+        self.counts.handovers += 1;
+        self.mode = Mode::Fallback;
+        self.pending_handover = true;
+        self.returning = true;
+    }
+
+    fn fallback_step(&mut self) -> Action {
+        self.counts.fallback_steps += 1;
+        Action::Fallback {
+            handover: std::mem::take(&mut self.pending_handover),
+        }
     }
 }
 
 /// Runs `primary` while it may act and `fallback` otherwise; never emits a non-finite PWM or
 /// one outside [40, 60].
 ///
-/// Every step:
-/// - a non-finite reading: neither controller acts; the last safe command is held and
-///   [`Fault::NonFiniteReading`] reported (the vibration estimate then stays unlocked until the
-///   reading has left its window, so the fallback acts next);
-/// - otherwise the fallback always runs (so its state, e.g. the PID's integrator, is current
-///   when it takes over); the primary runs when it may (the vibration locked, if
-///   [`FallbackSettings::require_lock`]) and its command is used if finite and without a
-///   fault, else the fallback's ([`FallbackCounts::primary_faults`]);
-/// - when the primary takes over it is told the last command ([`Controller::take_over`]) so it
-///   can start bumpless;
+/// Every step, as the [`Supervisor`] decides:
+/// - a bad reading ([`reading_ok`]): neither controller acts; the last safe command is held
+///   and [`Fault::NonFiniteReading`] reported (if the primary was acting, the hold time runs);
+/// - the primary runs when it may (the vibration locked, if [`FallbackSettings::require_lock`];
+///   after a handover only once the readings have been good for `return_steps`); when it takes
+///   over it is told the last command ([`Controller::take_over`]); its command is used if
+///   finite and without a fault; otherwise the last safe command is held for at most
+///   `hold_time_s`, then the fallback takes over, told the last command so it starts bumpless
+///   (the PID sets its integrator so that its first output is that command);
+/// - the fallback runs every step with a good reading, so its state is current;
 /// - the command is clamped to [40, 60]; a non-finite one (a broken fallback) holds the last
 ///   safe command with [`Fault::NonFiniteOutput`].
 #[derive(Debug, Clone)]
 pub struct Fallback<P, F> {
     primary: P,
     fallback: F,
-    settings: FallbackSettings,
-    primary_active: bool,
-    last_safe: f64,
-    counts: FallbackCounts,
+    supervisor: Supervisor,
     faults: usize,
 }
 
 impl<P: Controller, F: Controller> Fallback<P, F> {
     /// `primary` supervised, with `fallback` taking over when it may not act.
-    pub fn new(primary: P, fallback: F, settings: FallbackSettings) -> Self {
-        Self {
+    ///
+    /// # Errors
+    /// From [`FallbackSettings::validate`].
+    pub fn new(primary: P, fallback: F, settings: FallbackSettings) -> Result<Self> {
+        Ok(Self {
             primary,
             fallback,
-            settings,
-            primary_active: false,
-            last_safe: PWM_NEUTRAL,
-            counts: FallbackCounts::default(),
+            supervisor: Supervisor::new(settings)?,
             faults: 0,
-        }
+        })
     }
 
     /// The primary controller.
@@ -90,40 +374,12 @@ impl<P: Controller, F: Controller> Fallback<P, F> {
 
     /// Whether the primary made the latest command.
     pub fn primary_active(&self) -> bool {
-        self.primary_active
+        self.supervisor.primary_active()
     }
 
     /// The counts since the last reset.
     pub fn counts(&self) -> FallbackCounts {
-        self.counts
-    }
-
-    /// The primary's command if it may act and gives a usable one.
-    fn primary_command(&mut self, measurement: &Measurement) -> Option<f64> {
-        let may_act = !self.settings.require_lock || measurement.locked_vibration().is_some();
-        if !may_act {
-            return None;
-        }
-        if !self.primary_active {
-            self.primary.take_over(self.last_safe);
-        }
-        let out = self.primary.control(measurement);
-        if out.pwm.is_finite() && out.fault.is_none() {
-            Some(out.pwm)
-        } else {
-            self.counts.primary_faults += 1;
-            None
-        }
-    }
-
-    fn emit(&mut self, pwm: f64) -> ControlOutput {
-        if pwm.is_finite() {
-            self.last_safe = pwm.clamp(PWM_MIN, PWM_MAX);
-            ControlOutput::ok(self.last_safe)
-        } else {
-            self.faults += 1;
-            ControlOutput::faulted(self.last_safe, Fault::NonFiniteOutput)
-        }
+        self.supervisor.counts()
     }
 }
 
@@ -135,9 +391,7 @@ impl<P: Controller, F: Controller> Controller for Fallback<P, F> {
     fn reset(&mut self) {
         self.primary.reset();
         self.fallback.reset();
-        self.primary_active = false;
-        self.last_safe = PWM_NEUTRAL;
-        self.counts = FallbackCounts::default();
+        self.supervisor.reset();
         self.faults = 0;
     }
 
@@ -145,38 +399,51 @@ impl<P: Controller, F: Controller> Controller for Fallback<P, F> {
         // No measurement yet: the fallback starts (the primary cannot be locked).
         let out = self.fallback.first_command();
         self.primary.first_command();
-        self.primary_active = false;
-        self.counts.fallback_steps += 1;
+        self.supervisor.counts.fallback_steps += 1;
         self.emit(out.pwm)
     }
 
     fn control(&mut self, measurement: &Measurement) -> ControlOutput {
-        if !measurement.is_finite() {
-            self.counts.held_steps += 1;
-            self.faults += 1;
-            return ControlOutput::faulted(self.last_safe, Fault::NonFiniteReading);
-        }
-        let fallback = self.fallback.control(measurement);
-        match self.primary_command(measurement) {
-            Some(pwm) => {
-                self.primary_active = true;
-                self.counts.primary_steps += 1;
-                self.emit(pwm)
-            }
-            None => {
-                if self.primary_active {
-                    self.counts.handovers += 1;
+        let ok = reading_ok(measurement);
+        let ready =
+            !self.supervisor.settings.require_lock || measurement.locked_vibration().is_some();
+        let last_safe = self.supervisor.last_safe();
+        let primary = &mut self.primary;
+        let action = self
+            .supervisor
+            .step(ok, measurement.sample_period_s, ready, |resuming| {
+                if resuming {
+                    primary.take_over(last_safe);
                 }
-                self.primary_active = false;
-                self.counts.fallback_steps += 1;
-                self.emit(fallback.pwm)
+                let out = primary.control(measurement);
+                if out.pwm.is_finite() && out.fault.is_none() {
+                    Verdict::Usable(out.pwm)
+                } else {
+                    Verdict::Failed
+                }
+            });
+        if let Action::Fallback { handover: true } = action {
+            self.fallback.take_over(last_safe);
+        }
+        let fallback = ok.then(|| self.fallback.control(measurement));
+        match (action, fallback) {
+            (Action::Primary(pwm), _) => self.emit(pwm),
+            (Action::Fallback { .. }, Some(out)) => self.emit(out.pwm),
+            (Action::Hold(fault), _) => {
+                self.faults += 1;
+                ControlOutput::faulted(last_safe, fault)
+            }
+            // Not reached: a bad reading is a hold.
+            (Action::Fallback { .. }, None) => {
+                self.faults += 1;
+                ControlOutput::faulted(last_safe, Fault::NonFiniteReading)
             }
         }
     }
 
     fn needs(&self) -> MeasurementNeeds {
         let lock = MeasurementNeeds {
-            vibration: self.settings.require_lock,
+            vibration: self.supervisor.settings.require_lock,
             ..MeasurementNeeds::default()
         };
         self.primary
@@ -186,9 +453,7 @@ impl<P: Controller, F: Controller> Controller for Fallback<P, F> {
     }
 
     fn take_over(&mut self, previous_pwm: f64) {
-        if is_safe_pwm(previous_pwm) {
-            self.last_safe = previous_pwm;
-        }
+        self.supervisor.note_command(previous_pwm);
         self.fallback.take_over(previous_pwm);
     }
 
@@ -199,6 +464,14 @@ impl<P: Controller, F: Controller> Controller for Fallback<P, F> {
     }
 
     fn fallback_counts(&self) -> Option<FallbackCounts> {
-        Some(self.counts)
+        Some(self.supervisor.counts())
+    }
+}
+
+impl<P: Controller, F: Controller> Fallback<P, F> {
+    fn emit(&mut self, pwm: f64) -> ControlOutput {
+        let out = self.supervisor.emit(pwm);
+        self.faults += usize::from(out.fault.is_some());
+        out
     }
 }

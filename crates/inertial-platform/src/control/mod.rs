@@ -21,7 +21,9 @@ pub use compensation::{CompensationKind, CompensationSettings, PlatformDynamics}
 pub use em_mpc::{
     AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
 };
-pub use fallback::{Fallback, FallbackCounts, FallbackSettings};
+pub use fallback::{
+    Action, Fallback, FallbackCounts, FallbackSettings, Supervisor, Verdict, reading_ok,
+};
 pub use guard::SafetyGuard;
 pub use hold::Hold;
 pub use measurement::{Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings};
@@ -37,6 +39,9 @@ pub enum Fault {
     NonFiniteReading,
     /// The control law produced a NaN or infinite value; the last safe output was held.
     NonFiniteOutput,
+    /// The controller's optimisation overran its time budget; its result was not used and the
+    /// last safe output was held.
+    LateResult,
 }
 
 /// One control decision.
@@ -91,7 +96,8 @@ pub trait Controller {
 
     /// Called by a supervisor ([`Fallback`]) when this controller takes over from another
     /// whose last command was `previous_pwm`, so it can start bumpless (e.g. an MPC centring
-    /// its input distribution there). Default: nothing.
+    /// its input distribution there, the [`Pid`] setting its integrator so that its next
+    /// output is `previous_pwm`). Default: nothing.
     fn take_over(&mut self, _previous_pwm: f64) {}
 
     /// What a supervising [`Fallback`] counted (`None` for a controller that supervises

@@ -70,12 +70,16 @@ impl PidSettings {
 /// `u = clip(u_raw, 40, 60)`, then `I += e dt` unless `u_raw` saturated in the direction of `e`.
 /// A non-finite reading (or a non-finite `u_raw`, possible only with absurd gains or
 /// readings) leaves the state untouched and holds the last output, reporting the fault.
+/// [`Controller::take_over`] makes the handover from another controller bumpless: the
+/// integrator is set so that the next output equals that controller's last command.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pid {
     settings: PidSettings,
     integral: f64,
     last_output: f64,
     faults: usize,
+    /// The command the next tracked output starts from ([`Controller::take_over`]).
+    resume_from: Option<f64>,
 }
 
 impl Default for Pid {
@@ -97,6 +101,7 @@ impl Pid {
             integral: 0.0,
             last_output: PWM_NEUTRAL,
             faults: 0,
+            resume_from: None,
         })
     }
 
@@ -117,6 +122,21 @@ impl Pid {
     pub fn integral(&self) -> f64 {
         self.integral
     }
+
+    /// Sets the integrator state `I`, deg s (finite; a non-finite value is ignored).
+    pub fn set_integral(&mut self, integral: f64) {
+        if integral.is_finite() {
+            self.integral = integral;
+        }
+    }
+
+    /// The integrator that makes the law's output `pwm` at error `e` and rate `yc`; `None`
+    /// without an integral gain or for a non-finite result.
+    fn integral_for(&self, pwm: f64, e: f64, yc: f64) -> Option<f64> {
+        let PidGains { kp, ki, kd } = self.settings.gains;
+        let integral = (pwm - PWM_NEUTRAL - kp * e + kd * yc) / ki;
+        (ki > 0.0 && integral.is_finite()).then_some(integral)
+    }
 }
 
 impl Controller for Pid {
@@ -128,6 +148,17 @@ impl Controller for Pid {
         self.integral = 0.0;
         self.last_output = PWM_NEUTRAL;
         self.faults = 0;
+        self.resume_from = None;
+    }
+
+    /// The next tracked output is `previous_pwm` (if finite and in [40, 60]): the integrator
+    /// is set for it from that step's error and rate, so the handover does not jump. Without
+    /// an integral gain (`ki = 0`) there is nothing to set and the output is the P-D law's.
+    fn take_over(&mut self, previous_pwm: f64) {
+        if super::is_safe_pwm(previous_pwm) {
+            self.resume_from = Some(previous_pwm);
+            self.last_output = previous_pwm;
+        }
     }
 
     fn first_command(&mut self) -> ControlOutput {
@@ -153,6 +184,12 @@ impl Controller for Pid {
         let PidGains { kp, ki, kd } = self.settings.gains;
         let dt = measurement.sample_period_s;
         let e = -th;
+        if let Some(pwm) = self.resume_from.take()
+            && let Some(integral) = self.integral_for(pwm, e, yc)
+        {
+            // Bumpless: this output is the command the PID takes over from.
+            self.integral = integral;
+        }
         let u_raw = PWM_NEUTRAL + kp * e + ki * self.integral - kd * yc;
         let next_integral = self.integral + e * dt;
         if !u_raw.is_finite() || !next_integral.is_finite() {

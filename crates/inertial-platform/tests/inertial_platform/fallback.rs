@@ -91,7 +91,8 @@ fn the_pid_takes_over_while_the_vibration_is_not_locked() {
         Pid::with_gains(tuned).unwrap(),
         Pid::default(),
         FallbackSettings::default(),
-    );
+    )
+    .unwrap();
     let run = run_closed_loop(&mut plant, &mut supervised, &RunSettings::default()).unwrap();
     let counts = run
         .metrics
@@ -108,6 +109,7 @@ fn the_pid_takes_over_while_the_vibration_is_not_locked() {
     assert_eq!(counts.primary_faults, 0);
     // The lock comes after the quiet 2 s and the ramp; the glitch breaks it once.
     assert_eq!(counts.handovers, 1, "{counts:?}");
+    assert_eq!(counts.returns_to_primary, 1, "{counts:?}");
     assert!(counts.primary_steps > 300, "{counts:?}");
     // Unlocked for a window (75 steps) after the glitch, then the primary again.
     assert!(supervised.primary_active());
@@ -116,47 +118,105 @@ fn the_pid_takes_over_while_the_vibration_is_not_locked() {
 }
 
 #[test]
-fn a_primary_that_fails_is_replaced_and_told_where_to_resume() {
+fn a_failing_primary_is_held_then_replaced_and_told_where_to_resume() {
+    // Hold for at most 2 steps, return after 2 good readings.
     let settings = FallbackSettings {
         require_lock: false,
+        hold_time_s: 0.04,
+        return_steps: 2,
     };
     let mut supervised = Fallback::new(
-        Scripted::new(vec![55.0, f64::NAN, 70.0, f64::NEG_INFINITY]),
+        Scripted::new(vec![55.0, f64::NAN, f64::INFINITY, f64::NAN, 70.0, 55.0]),
         Hold::new(45.0).unwrap(),
         settings,
-    );
+    )
+    .unwrap();
     let mut feed = Feed::for_controller(&supervised);
     let r = GyroReadings { y_p: 0.1, y_b: 0.0 };
-    // No measurement yet: the fallback starts.
+    let held = |pwm, fault| ControlOutput::faulted(pwm, fault);
+    // No measurement yet: the fallback starts; the primary takes over at once from 45.
     assert_eq!(supervised.first_command(), ControlOutput::ok(45.0));
     assert_eq!(supervised.control(feed.next(r)), ControlOutput::ok(55.0));
     assert_eq!(supervised.primary().took_over_at, [45.0]);
-    // NaN: the hold's 45; then 70 is clamped; then -inf: the hold again.
+    // Two failures are held (0.04 s), the third hands over to the fallback.
+    assert_eq!(
+        supervised.control(feed.next(r)),
+        held(55.0, Fault::NonFiniteOutput)
+    );
+    assert_eq!(
+        supervised.control(feed.next(r)),
+        held(55.0, Fault::NonFiniteOutput)
+    );
     assert_eq!(supervised.control(feed.next(r)), ControlOutput::ok(45.0));
+    // The readings have been good for long enough: the primary returns, told 45; 70 is
+    // clamped.
     assert_eq!(supervised.control(feed.next(r)), ControlOutput::ok(60.0));
     assert_eq!(supervised.primary().took_over_at, [45.0, 45.0]);
-    assert_eq!(supervised.control(feed.next(r)), ControlOutput::ok(45.0));
+    // A bad reading holds; the primary goes on at the next good one.
     let bad = GyroReadings {
         y_p: f64::NAN,
         y_b: 0.0,
     };
     assert_eq!(
         supervised.control(feed.next(bad)),
-        ControlOutput::faulted(45.0, Fault::NonFiniteReading)
+        held(60.0, Fault::NonFiniteReading)
     );
+    assert_eq!(supervised.control(feed.next(r)), ControlOutput::ok(55.0));
     assert_eq!(
         supervised.counts(),
         FallbackCounts {
-            primary_steps: 2,
-            fallback_steps: 3,
-            held_steps: 1,
-            handovers: 2,
-            primary_faults: 2,
+            primary_steps: 3,
+            fallback_steps: 2,
+            held_steps: 3,
+            held_late: 0,
+            handovers: 1,
+            returns_to_primary: 1,
+            primary_faults: 3,
+            overruns: 0,
         }
     );
-    assert_eq!(supervised.fault_count(), 1);
+    assert_eq!(supervised.fault_count(), 3);
     supervised.reset();
     assert_eq!(supervised.counts(), FallbackCounts::default());
+}
+
+#[test]
+fn fallback_settings_are_validated() {
+    for (settings, field) in [
+        (
+            FallbackSettings {
+                hold_time_s: -0.1,
+                ..FallbackSettings::default()
+            },
+            "hold_time_s",
+        ),
+        (
+            FallbackSettings {
+                hold_time_s: f64::NAN,
+                ..FallbackSettings::default()
+            },
+            "hold_time_s",
+        ),
+        (
+            FallbackSettings {
+                hold_time_s: 2.0,
+                ..FallbackSettings::default()
+            },
+            "hold_time_s",
+        ),
+        (
+            FallbackSettings {
+                return_steps: 0,
+                ..FallbackSettings::default()
+            },
+            "return_steps",
+        ),
+    ] {
+        match settings.validate() {
+            Err(inertial_platform::Error::InvalidSetting(e)) => assert_eq!(e.field(), field),
+            other => panic!("{settings:?}: {other:?}"),
+        }
+    }
 }
 
 proptest! {
@@ -172,7 +232,8 @@ proptest! {
         kp in 0.0..1e6_f64,
     ) {
         let pid = Pid::with_gains(PidGains { kp, ki: 1.0, kd: 0.18 }).unwrap();
-        let mut c = Fallback::new(Scripted::new(raw), pid, FallbackSettings { require_lock });
+        let settings = FallbackSettings { require_lock, ..FallbackSettings::default() };
+        let mut c = Fallback::new(Scripted::new(raw), pid, settings).unwrap();
         let mut feed = Feed::for_controller(&c);
         let mut faults = 0;
         let first = c.first_command();
