@@ -517,3 +517,6 @@ proptest::proptest! {
         proptest::prop_assert!(stats.mpc_steps + stats.numerical_errors + stats.invalid_steps <= stats.steps);
     }
 }
+
+#[path = "em_mpc/guard.rs"]
+mod guard;

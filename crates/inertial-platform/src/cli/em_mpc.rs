@@ -151,6 +151,9 @@ pub struct EmMpcArgs {
     /// (the guard holds) [default: none].
     #[arg(long, value_name = "MS")]
     pub mpc_deadline: Option<f64>,
+    /// Samples per batch of rollouts [default: 64].
+    #[arg(long, value_name = "N")]
+    pub mpc_batch_size: Option<usize>,
     /// Batches of rollouts between two deadline checks [default: 1].
     #[arg(long, value_name = "N")]
     pub mpc_batches_per_check: Option<usize>,
@@ -194,6 +197,7 @@ impl EmMpcArgs {
             compensation_reset_tolerance,
             compensation_sampled,
             mpc_deadline,
+            mpc_batch_size,
             mpc_batches_per_check,
             hold_time,
             return_steps
@@ -218,6 +222,7 @@ impl EmMpcArgs {
             mpc_p_change => p_change, mpc_initial_mean => initial_mean,
             mpc_variance => initial_variance, mpc_dual_step => dual_step,
             mpc_warmup => warmup_steps, mpc_batches_per_check => batches_per_check,
+            mpc_batch_size => batch_size,
             hold_time => hold_time_s, return_steps => return_steps
         );
         if let Some(ms) = self.mpc_deadline {
@@ -331,7 +336,8 @@ mod tests {
     #[test]
     fn every_invalid_setting_names_an_existing_option() {
         type Change = fn(&mut EmMpcSettings);
-        let changes: [Change; 23] = [
+        let changes: [Change; 24] = [
+            |s| s.batch_size = 0,
             |s| s.deadline_ms = Some(-1.0),
             |s| s.batches_per_check = 0,
             |s| s.hold_time_s = 5.0,

@@ -110,6 +110,10 @@ pub struct EmMpcSettings {
     /// ([`ControllerSettings::deadline`]); a step that overruns anyway is late: its result is
     /// not used (the guard holds, see `hold_time_s`).
     pub deadline_ms: Option<f64>,
+    /// Samples per batch of rollouts (`>= 1`; one model call per horizon step and batch, one
+    /// parallel task per batch). Default 64 (sampo-core's); results do not depend on it
+    /// without a deadline.
+    pub batch_size: usize,
     /// Batches of rollouts between two deadline checks (`>= 1`; see
     /// [`McEmSettings::batches_per_check`]). Default 1.
     pub batches_per_check: usize,
@@ -152,6 +156,7 @@ impl EmMpcSettings {
             seed: 0,
             compensation: CompensationSettings::default(),
             deadline_ms: None,
+            batch_size: McEmSettings::default().batch_size,
             batches_per_check: 1,
             hold_time_s: FallbackSettings::default().hold_time_s,
             return_steps: FallbackSettings::default().return_steps,
@@ -222,6 +227,7 @@ impl EmMpcSettings {
                 "must be in (0, 1000]",
             )?;
         }
+        check::at_least("batch_size", self.batch_size, 1, "must be >= 1")?;
         check::at_least(
             "batches_per_check",
             self.batches_per_check,
@@ -448,6 +454,7 @@ impl EmMpc {
                     BoundHandling::Project => sampo_core::SampleHandling::ProjectAndFitProjected,
                     BoundHandling::Dual => sampo_core::SampleHandling::AsDrawn,
                 },
+                batch_size: settings.batch_size,
                 batches_per_check: settings.batches_per_check,
                 ..McEmSettings::default()
             },
@@ -566,6 +573,12 @@ impl EmMpc {
     /// The PID the guard hands over to.
     pub fn pid(&self) -> &Pid {
         &self.pid
+    }
+
+    /// Optimisations since the MPC last started (from cold, or from the applied PWM on a
+    /// return from the PID).
+    pub fn optimizer_steps(&self) -> u64 {
+        self.mpc.control_step()
     }
 
     /// The settings.

@@ -1,0 +1,298 @@
+//! The EM-MPC's guard on the learned model: a real deadline over 10^4 control steps with slowed
+//! rollouts (every command finite, in [40, 60], returned within its budget plus one batch; the
+//! same commands for 1 and 4 threads on a virtual clock), the hold on a failed or late
+//! optimisation, the bumpless handover to the PID, and the return with a reset warm start.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use inertial_platform::control::{
+    ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, MeasurementPipeline,
+    MeasurementSettings,
+};
+use inertial_platform::plant::{NoiseSettings, Plant, PlantParams, Simulator, VibrationCondition};
+use sampo_core::VirtualClock;
+use sampo_core::faults::{FaultWindow, NanScope, NanSettings, SlowSettings, Wait};
+
+use super::{TUNED, hybrid};
+
+/// The tuned preset with 100 samples in batches of 25 (4 per iteration) under `deadline_ms`.
+fn settings(deadline_ms: Option<f64>, batches_per_check: usize) -> EmMpcSettings {
+    EmMpcSettings {
+        samples: 100,
+        batch_size: 25,
+        batches_per_check,
+        deadline_ms,
+        pid: TUNED,
+        seed: 4,
+        ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+    }
+}
+
+fn mpc(settings: EmMpcSettings) -> EmMpc {
+    EmMpc::new(hybrid().model.clone(), settings).unwrap()
+}
+
+/// One control step's command and the controller's call time.
+struct Step {
+    out: ControlOutput,
+    took: Duration,
+}
+
+/// Runs `controller` for `steps` control steps at (8, 4.8) with noise, calling `before(k, c)`
+/// ahead of each step.
+fn drive(
+    controller: &mut EmMpc,
+    steps: usize,
+    mut before: impl FnMut(usize, &mut EmMpc),
+) -> Vec<Step> {
+    let condition = VibrationCondition::new(8.0, 4.8);
+    let mut plant =
+        Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, 4).unwrap();
+    let mut pipeline =
+        MeasurementPipeline::new(MeasurementSettings::default(), controller.needs()).unwrap();
+    let mut u = controller.first_command().pwm;
+    (1..=steps)
+        .map(|k| {
+            let readings = plant.step(u).unwrap();
+            let measurement = pipeline.update(readings, k);
+            before(k, controller);
+            let started = Instant::now();
+            let out = controller.control(measurement);
+            let took = started.elapsed();
+            u = out.pwm;
+            Step { out, took }
+        })
+        .collect()
+}
+
+fn assert_safe(steps: &[Step]) {
+    for (k, s) in steps.iter().enumerate() {
+        let pwm = s.out.pwm;
+        assert!(
+            pwm.is_finite() && (40.0..=60.0).contains(&pwm),
+            "step {k}: {pwm}"
+        );
+    }
+}
+
+#[test]
+fn slowed_rollouts_on_the_real_clock_deliver_every_command_within_budget_plus_a_batch() {
+    // Every batch spins 0.15 ms longer: a full optimisation (24 batches) needs about 4 ms, the
+    // budget is 2 ms.
+    let budget_ms = 2.0;
+    let delay = Duration::from_micros(150);
+    let mut c = mpc(settings(Some(budget_ms), 1));
+    let slow = SlowSettings {
+        delay_per_batch: delay,
+        wait: Wait::Spin,
+        ..SlowSettings::default()
+    };
+    c.set_slow_fault(Some(slow), None).unwrap();
+    let steps = drive(&mut c, 10_000, |_, _| {});
+    assert_safe(&steps);
+    let stats = c.stats();
+    let counts = c.fallback_counts();
+    // The deadline cut most optimisations (on a quiet machine all of them).
+    assert!(stats.deadline_stops > 0, "{stats:?}");
+    // One batch is the delay plus its rollouts; 1 ms of margin for the loop and the machine.
+    let budget = Duration::from_secs_f64(budget_ms / 1e3);
+    let over_budget = steps.iter().filter(|s| s.took > budget).count();
+    let over_batch = steps
+        .iter()
+        .filter(|s| s.took > budget + 2 * delay + Duration::from_millis(1))
+        .count();
+    // Every overrun the guard reports is one the loop saw; the calls the loop saw take longer
+    // than the budget plus a batch are the guard's overruns (a busy machine preempting the
+    // optimiser), give or take 1 % of the steps (preempted outside the optimiser).
+    assert!(
+        counts.overruns <= over_budget,
+        "{counts:?} vs {over_budget}"
+    );
+    assert_eq!(counts.overruns, stats.overruns);
+    assert!(
+        over_batch <= counts.overruns + steps.len() / 100,
+        "{over_batch} steps over budget + batch; {counts:?}"
+    );
+    eprintln!(
+        "real clock: {} deadline stops, {} overruns reported, {over_budget} calls over budget, \
+         {over_batch} over budget + batch + 1 ms, {:?}",
+        stats.deadline_stops, counts.overruns, counts
+    );
+}
+
+/// 10^4 steps on a virtual clock advanced 0.3 ms per batch, under a 2 ms budget, with groups
+/// of 2 batches run in parallel in a pool of `threads`: the commands' bits.
+fn virtual_run(threads: usize) -> (Vec<u64>, usize) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut c = mpc(settings(Some(2.0), 2));
+        let slow = SlowSettings {
+            delay_per_batch: Duration::from_micros(300),
+            ..SlowSettings::default()
+        };
+        c.set_slow_fault(Some(slow), Some(Arc::new(VirtualClock::new())))
+            .unwrap();
+        let steps = drive(&mut c, 10_000, |_, _| {});
+        assert_safe(&steps);
+        let bits = steps.iter().map(|s| s.out.pwm.to_bits()).collect();
+        (bits, c.stats().deadline_stops)
+    })
+}
+
+#[test]
+fn on_a_virtual_clock_the_cut_commands_are_identical_for_one_and_four_threads() {
+    let (one, stops) = virtual_run(1);
+    let (four, _) = virtual_run(4);
+    assert!(stops > 5_000, "{stops}");
+    let first_difference = one.iter().zip(&four).position(|(a, b)| a != b);
+    assert_eq!(first_difference, None);
+}
+
+/// Runs until the MPC acts, then applies `fault` for steps `onset..onset + length`; returns
+/// the steps and the controller.
+fn with_fault(
+    mut c: EmMpc,
+    onset: usize,
+    steps: usize,
+    mut fault: impl FnMut(usize, &mut EmMpc),
+) -> (Vec<Step>, EmMpc) {
+    let mut active_before = false;
+    let run = drive(&mut c, steps, |k, c| {
+        if k == onset {
+            active_before = c.mpc_active();
+        }
+        fault(k, c);
+    });
+    assert!(active_before, "the MPC was not acting at step {onset}");
+    assert_safe(&run);
+    (run, c)
+}
+
+/// The command of step `k` (1-based).
+fn pwm(run: &[Step], k: usize) -> f64 {
+    run[k - 1].out.pwm
+}
+
+#[test]
+fn a_failing_model_is_held_then_handed_to_the_pid_bumplessly_and_the_mpc_returns_reset() {
+    let (onset, length) = (350, 25);
+    let nan = NanSettings {
+        window: FaultWindow {
+            start_step: onset as u64,
+            end_step: Some((onset + length) as u64),
+        },
+        scope: NanScope::ControlStep,
+        ..NanSettings::default()
+    };
+    let mut c = mpc(settings(None, 1));
+    c.set_nan_fault(Some(nan)).unwrap();
+    let mut optimizer_steps_after_return = None;
+    let (run, c) = with_fault(c, onset, onset + length + 10, |k, c| {
+        if k == onset + length + 1 {
+            optimizer_steps_after_return = Some(c.optimizer_steps());
+        }
+    });
+    let before = pwm(&run, onset - 1);
+    // 0.06 s: three steps hold the last command.
+    for k in onset..onset + 3 {
+        assert_eq!(
+            run[k - 1].out,
+            ControlOutput::faulted(before, Fault::NonFiniteOutput),
+            "step {k}"
+        );
+    }
+    // Then the PID, starting exactly where the hold was (its integrator set for it), and
+    // moving no faster than the MPC's rate limit.
+    assert!((pwm(&run, onset + 3) - before).abs() < 1e-9);
+    let rate = settings(None, 1).rate_limit.unwrap();
+    for k in onset + 3..onset + length + 10 {
+        let jump = (pwm(&run, k + 1) - pwm(&run, k)).abs();
+        assert!(jump <= rate, "step {k}: jump {jump}");
+    }
+    // The readings stayed good: the MPC returns on the first step after the fault, from a
+    // reset warm start (its optimiser restarted: one optimisation since).
+    let counts = c.fallback_counts();
+    assert_eq!(counts.held_steps, 3, "{counts:?}");
+    assert_eq!(counts.handovers, 1, "{counts:?}");
+    assert_eq!(counts.returns_to_primary, 1, "{counts:?}");
+    assert_eq!(counts.primary_faults, length, "{counts:?}");
+    assert_eq!(c.stats().numerical_errors, length);
+    assert!(c.mpc_active());
+    assert_eq!(optimizer_steps_after_return, Some(1));
+    assert_eq!(run[onset + length - 1].out.fault, None);
+}
+
+#[test]
+fn late_optimisations_are_held_counted_and_handed_over() {
+    let (onset, length) = (350, 10);
+    // 10 ms per batch on the virtual clock, 5 ms budget: every optimisation in the window
+    // overruns with its first batch.
+    let slow = SlowSettings {
+        window: FaultWindow {
+            start_step: onset as u64,
+            end_step: Some((onset + length) as u64),
+        },
+        delay_per_batch: Duration::from_millis(10),
+        ..SlowSettings::default()
+    };
+    let mut c = mpc(settings(Some(5.0), 1));
+    c.set_slow_fault(Some(slow), Some(Arc::new(VirtualClock::new())))
+        .unwrap();
+    let (run, c) = with_fault(c, onset, onset + length + 10, |_, _| {});
+    let before = pwm(&run, onset - 1);
+    for k in onset..onset + 3 {
+        assert_eq!(
+            run[k - 1].out,
+            ControlOutput::faulted(before, Fault::LateResult),
+            "step {k}"
+        );
+    }
+    assert!((pwm(&run, onset + 3) - before).abs() < 1e-9);
+    let counts = c.fallback_counts();
+    assert_eq!(
+        (counts.held_steps, counts.held_late, counts.overruns),
+        (3, 3, length),
+        "{counts:?}"
+    );
+    assert_eq!((counts.handovers, counts.returns_to_primary), (1, 1));
+    assert_eq!(c.stats().overruns, length);
+    assert!(c.mpc_active());
+}
+
+#[test]
+fn a_bad_reading_is_held_and_the_mpc_waits_for_good_readings_and_the_lock() {
+    let onset = 350;
+    let mut c = mpc(settings(None, 1));
+    // The glitch: a NaN base reading at `onset` (it stays in the vibration window for 1.5 s,
+    // so the lock is lost meanwhile).
+    let condition = VibrationCondition::new(8.0, 4.8);
+    let mut plant =
+        Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, 4).unwrap();
+    let mut pipeline = MeasurementPipeline::new(MeasurementSettings::default(), c.needs()).unwrap();
+    let mut u = c.first_command().pwm;
+    let mut outputs = Vec::new();
+    for k in 1..=onset + 200 {
+        let mut readings = plant.step(u).unwrap();
+        if k == onset {
+            readings.y_b = f64::NAN;
+        }
+        let out = c.control(pipeline.update(readings, k));
+        assert!(out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm));
+        u = out.pwm;
+        outputs.push(out);
+    }
+    let before = outputs[onset - 2].pwm;
+    assert_eq!(
+        outputs[onset - 1],
+        ControlOutput::faulted(before, Fault::NonFiniteReading)
+    );
+    // The model's history is broken and the lock lost: the PID takes over at once, bumpless.
+    assert!((outputs[onset].pwm - before).abs() < 1e-9);
+    let counts = c.fallback_counts();
+    assert_eq!((counts.held_steps, counts.handovers), (1, 1), "{counts:?}");
+    assert_eq!(counts.primary_faults, 0);
+}
