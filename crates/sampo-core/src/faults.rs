@@ -59,22 +59,13 @@ impl Poison for IntegratedState {
 }
 
 /// The control steps a fault is active in: `start_step <= step < end_step`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct FaultWindow {
     /// First faulty control step; default 0.
     pub start_step: u64,
     /// First control step after the fault (`> start_step`), `None` = never ends; default
     /// `None`.
     pub end_step: Option<u64>,
-}
-
-impl Default for FaultWindow {
-    fn default() -> Self {
-        Self {
-            start_step: 0,
-            end_step: None,
-        }
-    }
 }
 
 impl FaultWindow {
