@@ -263,7 +263,7 @@ where
         };
         let r = plant.step(u)?;
         let started = Instant::now();
-        let measurement = pipeline.update(r, k + 1);
+        let measurement = pipeline.update_sample(r, plant.sample_freshness(), k + 1);
         measured_us = Some(started.elapsed().as_secs_f64() * 1e6);
         let gyro_angle_deg = match measurement.platform {
             GyroEstimate::Calibrating => None,

@@ -8,10 +8,19 @@
 //! estimate and its [`HorizonForecast`]. No controller integrates a gyro or runs a vibration
 //! estimator of its own, so two controllers compared on one run see the same numbers, and a
 //! fallback controller continues from the same state as the one it replaces.
+//!
+//! Each reading is validated first ([`ReadingValidation`]): a reading that is not finite,
+//! missing (the plant says no new sample came, [`Plant::sample_freshness`]), stuck (exactly
+//! repeated for longer than the gyro's noise allows) or jumping (a change no physical rate of
+//! the platform or the base can make in one step) is reported on the measurement
+//! ([`Measurement::reading_fault`], [`Measurement::reading_ok`]) and kept out of the
+//! integrated angles, the bias and the vibration window.
+//!
+//! [`Plant::sample_freshness`]: crate::plant::Plant::sample_freshness
 
-use crate::error::Result;
+use crate::error::{Result, check};
 use crate::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
-use crate::plant::GyroReadings;
+use crate::plant::{Gyro, GyroReadings, SampleFreshness};
 use crate::vibration::{
     HorizonForecast, VibrationEstimate, VibrationEstimator, VibrationSettings, VibrationStatus,
 };
@@ -53,6 +62,131 @@ pub struct MeasurementSettings {
     /// The base-vibration estimator (used only when a controller needs it). Default
     /// [`VibrationSettings::default`].
     pub vibration: VibrationSettings,
+    /// Which readings count as bad. Default [`ReadingValidation::default`].
+    pub validation: ReadingValidation,
+}
+
+/// When a gyro reading is bad: the checks of the [`MeasurementPipeline`], per gyro and step.
+///
+/// A reading is, in this order of precedence:
+/// - **missing** when the plant says the gyro delivered no new sample;
+/// - **non-finite** (NaN or infinite; a non-finite `y_p` or `y_b` makes both gyros' readings
+///   bad, as `y_b` is the difference of the two);
+/// - a **jump** when it differs from the last good reading of its gyro by more than
+///   `max_*_acceleration_dps2 x sample period x steps since that reading`: no rate of the
+///   platform or the base can change that fast (a spike, or a bias step of that size; the
+///   allowance grows with every step since the last good reading, so a persistent offset is
+///   accepted again after `offset / (limit x period)` steps);
+/// - **stuck** when it equals the previous `stuck_steps` readings of its gyro (to 1e-9 deg/s,
+///   the rounding of `y_p + y_b`).
+///   A quantised gyro repeats its value now and then through noise alone, and a noise-free
+///   one repeats it forever while the platform rests, so the check is armed per gyro only if
+///   its longest run of exact repeats during the bias calibration (the still start of a run)
+///   stayed below `stuck_steps`: the readings proved noisy enough that such a run is a fault.
+///   A stuck gyro is therefore reported `stuck_steps - 1` steps after it froze (its first
+///   frozen reading equals the last good one), not within one step.
+///
+/// Not detectable from the readings alone: a bias step or spike smaller than the jump bound
+/// (it is integrated as a real rate), an added delay (a delayed signal is a plausible signal),
+/// a stuck gyro during the calibration or on a noise-free gyro.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReadingValidation {
+    /// Exact repeats after which a reading is stuck (`>= 2`), or 0 to switch the check off.
+    /// Default 10: with the default gyro's noise a reading repeats its predecessor with a
+    /// probability of about 0.09 at rest (50 seeds, the calibration period), so ten repeats
+    /// in a row happen by chance about once in 10^10 steps.
+    pub stuck_steps: usize,
+    /// Largest plausible change of the platform gyro's reading, per second, deg/s^2 (`> 0`;
+    /// `inf` switches the check off). Default 15000: above what the default plant's motor,
+    /// cable, friction and unbalance can accelerate the platform by (about 9300 deg/s^2 at
+    /// full current); a plant with a stronger motor or less inertia needs its own bound.
+    pub max_platform_acceleration_dps2: f64,
+    /// Largest plausible change of the base gyro's reading, per second, deg/s^2 (`> 0`;
+    /// `inf` switches the check off). Default 20000: above the peak acceleration of the
+    /// harshest vibration condition the project runs (10 deg at 6.4 Hz, about 16200 deg/s^2).
+    pub max_base_acceleration_dps2: f64,
+}
+
+impl Default for ReadingValidation {
+    fn default() -> Self {
+        Self {
+            stuck_steps: 10,
+            max_platform_acceleration_dps2: 15_000.0,
+            max_base_acceleration_dps2: 20_000.0,
+        }
+    }
+}
+
+impl ReadingValidation {
+    /// Checks: `stuck_steps` 0 or `>= 2`, both accelerations `> 0` (infinity allowed).
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming
+    /// `validation.<field>`.
+    pub fn validate(&self) -> Result<()> {
+        check::require(
+            self.stuck_steps != 1,
+            "validation.stuck_steps",
+            1.0,
+            "must be 0 (off) or >= 2",
+        )?;
+        for (field, value) in [
+            (
+                "validation.max_platform_acceleration_dps2",
+                self.max_platform_acceleration_dps2,
+            ),
+            (
+                "validation.max_base_acceleration_dps2",
+                self.max_base_acceleration_dps2,
+            ),
+        ] {
+            check::require(value > 0.0, field, value, "must be > 0 (inf: off)")?;
+        }
+        Ok(())
+    }
+
+    fn max_acceleration_dps2(&self, gyro: Gyro) -> f64 {
+        match gyro {
+            Gyro::Platform => self.max_platform_acceleration_dps2,
+            Gyro::Base => self.max_base_acceleration_dps2,
+        }
+    }
+}
+
+/// What is wrong with a gyro reading (see [`ReadingValidation`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReadingFaultKind {
+    /// The plant delivered no new sample.
+    Missing,
+    /// NaN or infinite.
+    NonFinite,
+    /// A change faster than the gyro's physical bound.
+    Jump,
+    /// Exactly repeated for longer than noise allows.
+    Stuck,
+}
+
+impl ReadingFaultKind {
+    /// A short name for reports: `missing`, `non-finite`, `jump`, `stuck`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Missing => "missing",
+            Self::NonFinite => "non-finite",
+            Self::Jump => "jump",
+            Self::Stuck => "stuck",
+        }
+    }
+}
+
+/// A bad reading: which gyro and what is wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+pub struct ReadingFault {
+    /// The gyro.
+    pub gyro: Gyro,
+    /// What is wrong.
+    pub kind: ReadingFaultKind,
 }
 
 impl MeasurementSettings {
@@ -64,7 +198,7 @@ impl MeasurementSettings {
     pub fn validate(&self) -> Result<()> {
         self.gyro.validate()?;
         self.vibration.validate()?;
-        Ok(())
+        self.validation.validate()
     }
 }
 
@@ -79,21 +213,40 @@ pub struct Measurement {
     /// Time between readings, s (the control step).
     pub sample_period_s: f64,
     /// Platform gyro: calibrating, or the bias-corrected rate (deg/s) and integrated angle
-    /// (deg). On a non-finite reading the angle is held and the rate is 0.
+    /// (deg). On a bad platform reading ([`Measurement::gyro_fault`]) the angle is held and
+    /// the rate is 0.
     pub platform: GyroEstimate,
     /// Base gyro (`y_p + y_b`), as `platform`.
     pub base: GyroEstimate,
     /// The base-vibration estimate, when a controller asked for it and the estimator's window
-    /// holds enough finite readings (`None` otherwise, e.g. for 1.5 s after a non-finite
-    /// reading, which stays in the window).
+    /// holds enough good readings (`None` otherwise, e.g. for 1.5 s after a bad base reading,
+    /// which stays in the window as a gap).
     pub vibration: Option<VibrationEstimate>,
+    /// The first bad reading of this step (the platform gyro's before the base gyro's),
+    /// `None` when both are good; see [`ReadingValidation`].
+    pub reading_fault: Option<ReadingFault>,
+    gyro_faults: [Option<ReadingFaultKind>; 2],
     forecast: HorizonForecast,
 }
 
 impl Measurement {
-    /// Whether both readings are finite; a controller must not use a non-finite one.
+    /// Whether both readings are finite. A finite reading may still be bad: a controller
+    /// should act on [`Measurement::reading_ok`].
     pub fn is_finite(&self) -> bool {
         self.readings.is_finite()
+    }
+
+    /// Whether both readings passed the [`ReadingValidation`] (finite, fresh, not stuck, no
+    /// implausible jump): the one predicate a controller or a supervisor asks before it uses
+    /// the readings.
+    pub fn reading_ok(&self) -> bool {
+        self.reading_fault.is_none()
+    }
+
+    /// What is wrong with `gyro`'s reading, `None` if it is good. A bad platform reading
+    /// leaves the base estimate usable and vice versa.
+    pub fn gyro_fault(&self, gyro: Gyro) -> Option<ReadingFaultKind> {
+        self.gyro_faults[gyro as usize]
     }
 
     /// The vibration estimate if it is [`VibrationStatus::Locked`].
@@ -117,6 +270,9 @@ impl Measurement {
 pub struct MeasurementPipeline {
     angles: IntegratedAngles,
     vibration: Option<VibrationEstimator>,
+    validation: ReadingValidation,
+    calibration_samples: usize,
+    checks: [ChannelCheck; 2],
     measurement: Measurement,
 }
 
@@ -134,6 +290,9 @@ impl MeasurementPipeline {
         Ok(Self {
             angles: IntegratedAngles::new(settings.gyro)?,
             vibration,
+            validation: settings.validation,
+            calibration_samples: settings.gyro.calibration_samples,
+            checks: [ChannelCheck::default(); 2],
             measurement: Measurement {
                 k: 0,
                 readings: GyroReadings { y_p: 0.0, y_b: 0.0 },
@@ -141,6 +300,8 @@ impl MeasurementPipeline {
                 platform: GyroEstimate::Calibrating,
                 base: GyroEstimate::Calibrating,
                 vibration: None,
+                reading_fault: None,
+                gyro_faults: [None; 2],
                 forecast: HorizonForecast::new(needs.forecast_rows),
             },
         })
@@ -149,6 +310,7 @@ impl MeasurementPipeline {
     /// Forgets every reading (keeps the settings and the buffers).
     pub fn reset(&mut self) {
         self.angles.reset();
+        self.checks = [ChannelCheck::default(); 2];
         if let Some(estimator) = &mut self.vibration {
             estimator.clear();
         }
@@ -158,6 +320,8 @@ impl MeasurementPipeline {
         m.platform = GyroEstimate::Calibrating;
         m.base = GyroEstimate::Calibrating;
         m.vibration = None;
+        m.reading_fault = None;
+        m.gyro_faults = [None; 2];
         m.forecast.clear();
     }
 
@@ -166,24 +330,68 @@ impl MeasurementPipeline {
         &self.measurement
     }
 
-    /// Takes the readings that closed step `k - 1` and returns the measurement for step `k`.
-    ///
-    /// A non-finite reading does not enter the gyro integrators (no calibration slot is used,
-    /// the angles are held), so the angles stay those of the finite readings; it does enter
-    /// the vibration window (its time base must stay right), which yields no estimate until
-    /// it has left the window.
+    /// Takes the readings that closed step `k - 1` (both gyros sampled anew) and returns the
+    /// measurement for step `k`; [`update_sample`](Self::update_sample) with
+    /// [`SampleFreshness::BOTH`].
     pub fn update(&mut self, readings: GyroReadings, k: usize) -> &Measurement {
+        self.update_sample(readings, SampleFreshness::BOTH, k)
+    }
+
+    /// Takes the readings that closed step `k - 1`, with which gyros sampled anew
+    /// ([`Plant::sample_freshness`](crate::plant::Plant::sample_freshness)), and returns the
+    /// measurement for step `k`.
+    ///
+    /// Each reading is validated ([`ReadingValidation`]). A bad one does not enter its gyro's
+    /// integrator (no calibration slot is used, the angle is held, the rate is 0); a bad base
+    /// reading enters the vibration window as a gap (its time base must stay right), which
+    /// yields no estimate until it has left the window. Good readings are processed exactly
+    /// as without validation.
+    pub fn update_sample(
+        &mut self,
+        readings: GyroReadings,
+        fresh: SampleFreshness,
+        k: usize,
+    ) -> &Measurement {
+        // `y_b` is the difference of both gyros: a non-finite one cannot be put on either
+        // gyro, so the pair is bad.
+        let values = if readings.is_finite() {
+            [readings.y_p, readings.base_rate()]
+        } else {
+            [f64::NAN; 2]
+        };
+        let mut faults = [None; 2];
+        for gyro in Gyro::BOTH {
+            let i = gyro as usize;
+            faults[i] = self.checks[i].check(
+                values[i],
+                fresh.of(gyro),
+                &self.validation,
+                gyro,
+                self.calibration_samples,
+                self.measurement.sample_period_s,
+            );
+        }
         let m = &mut self.measurement;
         m.k = k;
         m.readings = readings;
-        if readings.is_finite() {
-            (m.platform, m.base) = self.angles.update(readings);
-        } else {
-            m.platform = held(m.platform);
-            m.base = held(m.base);
-        }
+        m.gyro_faults = faults;
+        m.reading_fault = Gyro::BOTH
+            .into_iter()
+            .find_map(|gyro| faults[gyro as usize].map(|kind| ReadingFault { gyro, kind }));
+        m.platform = match faults[0] {
+            None => self.angles.platform.update(values[0]),
+            Some(_) => held(m.platform),
+        };
+        m.base = match faults[1] {
+            None => self.angles.base.update(values[1]),
+            Some(_) => held(m.base),
+        };
         if let Some(estimator) = &mut self.vibration {
-            estimator.push(readings.base_rate());
+            estimator.push(if faults[1].is_none() {
+                values[1]
+            } else {
+                f64::NAN
+            });
             m.vibration = estimator.estimate().ok();
             match &m.vibration {
                 Some(estimate) => estimate.forecast_into(&mut m.forecast),
@@ -191,6 +399,75 @@ impl MeasurementPipeline {
             }
         }
         &self.measurement
+    }
+}
+
+/// Two readings this close are the same value: the base reading `y_p + y_b` of a frozen
+/// base gyro differs from step to step by the rounding of the sum alone, far below any gyro's
+/// quantum.
+const REPEAT_TOLERANCE_DPS: f64 = 1e-9;
+
+/// The validation state of one gyro.
+#[derive(Debug, Clone, Copy, Default)]
+struct ChannelCheck {
+    /// Fresh readings seen (the first `calibration_samples` are the calibration's).
+    seen: usize,
+    /// The previous fresh reading and how many fresh readings in a row equalled it.
+    previous: Option<f64>,
+    repeats: usize,
+    /// The longest run of repeats during the calibration.
+    calibration_repeats: usize,
+    /// The last good reading and the steps since it.
+    last_good: Option<f64>,
+    steps_since_good: usize,
+}
+
+impl ChannelCheck {
+    fn check(
+        &mut self,
+        value: f64,
+        fresh: bool,
+        validation: &ReadingValidation,
+        gyro: Gyro,
+        calibration_samples: usize,
+        period_s: f64,
+    ) -> Option<ReadingFaultKind> {
+        self.steps_since_good = self.steps_since_good.saturating_add(1);
+        if !fresh {
+            return Some(ReadingFaultKind::Missing);
+        }
+        self.seen = self.seen.saturating_add(1);
+        self.repeats = if self
+            .previous
+            .is_some_and(|previous| (value - previous).abs() <= REPEAT_TOLERANCE_DPS)
+        {
+            self.repeats.saturating_add(1)
+        } else {
+            0
+        };
+        self.previous = Some(value);
+        let calibrating = self.seen <= calibration_samples;
+        if calibrating {
+            self.calibration_repeats = self.calibration_repeats.max(self.repeats);
+        }
+        if !value.is_finite() {
+            return Some(ReadingFaultKind::NonFinite);
+        }
+        if let Some(good) = self.last_good {
+            let bound =
+                validation.max_acceleration_dps2(gyro) * period_s * self.steps_since_good as f64;
+            if (value - good).abs() > bound {
+                return Some(ReadingFaultKind::Jump);
+            }
+        }
+        let n = validation.stuck_steps;
+        let armed = n > 0 && !calibrating && self.calibration_repeats < n;
+        if armed && self.repeats >= n {
+            return Some(ReadingFaultKind::Stuck);
+        }
+        self.last_good = Some(value);
+        self.steps_since_good = 0;
+        None
     }
 }
 

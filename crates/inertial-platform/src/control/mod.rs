@@ -24,7 +24,10 @@ pub use em_mpc::{
 pub use fallback::{Fallback, FallbackCounts, FallbackSettings};
 pub use guard::SafetyGuard;
 pub use hold::Hold;
-pub use measurement::{Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings};
+pub use measurement::{
+    Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings, ReadingFault,
+    ReadingFaultKind, ReadingValidation,
+};
 pub use pid::{Pid, PidGains, PidSettings};
 
 use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};

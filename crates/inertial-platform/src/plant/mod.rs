@@ -62,6 +62,62 @@ impl GyroReadings {
     }
 }
 
+/// One of the two gyros.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Gyro {
+    /// The platform gyro (`y_p`).
+    Platform,
+    /// The base gyro (`y_p + y_b`).
+    Base,
+}
+
+impl Gyro {
+    /// Both gyros, platform first.
+    pub const BOTH: [Gyro; 2] = [Gyro::Platform, Gyro::Base];
+
+    /// The name used in configs and reports: `platform` or `base`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Gyro::Platform => "platform",
+            Gyro::Base => "base",
+        }
+    }
+}
+
+/// Which gyros delivered a new sample in the last step. A real driver knows (a sequence
+/// number that did not advance, a data-ready flag that stayed low); on a missing sample the
+/// reading repeats the gyro's last value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SampleFreshness {
+    /// The platform gyro sampled anew.
+    pub platform: bool,
+    /// The base gyro sampled anew.
+    pub base: bool,
+}
+
+impl SampleFreshness {
+    /// Both gyros sampled anew (every step of a healthy plant).
+    pub const BOTH: Self = Self {
+        platform: true,
+        base: true,
+    };
+
+    /// Whether `gyro` sampled anew.
+    pub fn of(self, gyro: Gyro) -> bool {
+        match gyro {
+            Gyro::Platform => self.platform,
+            Gyro::Base => self.base,
+        }
+    }
+}
+
+impl Default for SampleFreshness {
+    fn default() -> Self {
+        Self::BOTH
+    }
+}
+
 /// The true state after the last control step, known only to a simulator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlantTruth<'a> {
@@ -104,5 +160,11 @@ pub trait Plant {
     /// The true state after the last step, if the plant knows it (a simulator does).
     fn truth(&self) -> Option<PlantTruth<'_>> {
         None
+    }
+
+    /// Which gyros sampled anew in the last step (a missing sample repeats the last
+    /// reading). Default: both, always.
+    fn sample_freshness(&self) -> SampleFreshness {
+        SampleFreshness::BOTH
     }
 }

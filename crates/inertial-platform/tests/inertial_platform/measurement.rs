@@ -3,10 +3,12 @@
 
 use super::common::{SEED, simulator};
 use inertial_platform::control::{
-    ControlOutput, Controller, Measurement, MeasurementNeeds, RunSettings, run_closed_loop,
+    ControlOutput, Controller, Measurement, MeasurementNeeds, MeasurementPipeline,
+    MeasurementSettings, Pid, ReadingFault, ReadingFaultKind, ReadingValidation, RunSettings,
+    run_closed_loop,
 };
 use inertial_platform::estimate::GyroEstimate;
-use inertial_platform::plant::{NoiseSettings, PWM_NEUTRAL};
+use inertial_platform::plant::{Gyro, GyroReadings, NoiseSettings, PWM_NEUTRAL, SampleFreshness};
 use inertial_platform::vibration::BaseSignal;
 use sampo_core::Forecast;
 
@@ -113,4 +115,198 @@ fn forecast_row_j_is_j_steps_after_the_readings() {
     // windows), while one step at 4.8 Hz moves the base angle by up to 4.8 deg.
     assert!(worst < 0.3, "worst base-angle forecast error {worst} deg");
     assert!(worst_shifted > 10.0 * worst, "{worst_shifted} vs {worst}");
+}
+
+/// Runs `inner` and keeps every measurement's reading fault.
+struct Watch<C> {
+    inner: C,
+    faults: Vec<Option<ReadingFault>>,
+}
+
+impl<C: Controller> Controller for Watch<C> {
+    fn name(&self) -> &str {
+        "watch"
+    }
+    fn reset(&mut self) {
+        self.inner.reset();
+        self.faults.clear();
+    }
+    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+        self.faults.push(measurement.reading_fault);
+        self.inner.control(measurement)
+    }
+    fn needs(&self) -> MeasurementNeeds {
+        self.inner.needs()
+    }
+    fn fault_count(&self) -> usize {
+        self.inner.fault_count()
+    }
+}
+
+#[test]
+fn clean_readings_are_never_flagged() {
+    // The harshest condition the project runs, noisy and noise-free, open loop and under the
+    // PID: the physical bounds and the stuck check leave every clean reading alone.
+    for (amplitude, frequency) in [(8.0, 4.8), (10.0, 6.4), (5.0, 3.2)] {
+        for noise in [NoiseSettings::ON, NoiseSettings::OFF] {
+            for seed in [SEED, SEED + 1] {
+                let mut plant = simulator(amplitude, frequency, noise, seed);
+                let mut watch = Watch {
+                    inner: Pid::default(),
+                    faults: Vec::new(),
+                };
+                run_closed_loop(&mut plant, &mut watch, &RunSettings::default()).unwrap();
+                let flagged = watch.faults.iter().filter(|f| f.is_some()).count();
+                assert_eq!(
+                    flagged, 0,
+                    "({amplitude}, {frequency}) {noise:?} seed {seed}"
+                );
+            }
+        }
+    }
+}
+
+/// A pipeline with the default settings fed the readings of a noisy PID run, with `corrupt`
+/// changing the readings of step `k` (and saying whether the sample is fresh).
+fn corrupted(
+    corrupt: impl Fn(usize, GyroReadings, GyroReadings) -> (GyroReadings, bool),
+) -> Vec<Measurement> {
+    let mut plant = simulator(8.0, 4.8, NoiseSettings::ON, SEED);
+    let clean = run_closed_loop(&mut plant, &mut Pid::default(), &RunSettings::default())
+        .unwrap()
+        .trajectory;
+    let mut pipeline = MeasurementPipeline::new(
+        MeasurementSettings::default(),
+        MeasurementNeeds {
+            vibration: true,
+            forecast_rows: 0,
+        },
+    )
+    .unwrap();
+    let mut previous = GyroReadings::default();
+    let mut out = Vec::new();
+    for r in &clean {
+        let reading = GyroReadings {
+            y_p: r.y_p,
+            y_b: r.y_b,
+        };
+        let (given, fresh) = corrupt(r.k, reading, previous);
+        let freshness = SampleFreshness {
+            platform: fresh,
+            base: fresh,
+        };
+        out.push(pipeline.update_sample(given, freshness, r.k + 1).clone());
+        previous = given;
+    }
+    out
+}
+
+fn angle(m: &Measurement) -> f64 {
+    match m.platform {
+        GyroEstimate::Tracking { angle_deg, .. } => angle_deg,
+        GyroEstimate::Calibrating => f64::NAN,
+    }
+}
+
+#[test]
+fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
+    const AT: usize = 400;
+    let kind_at = |ms: &[Measurement], k: usize| ms[k].reading_fault.map(|f| (f.gyro, f.kind));
+    let clean = corrupted(|_, r, _| (r, true));
+    assert!(clean.iter().all(Measurement::reading_ok));
+
+    // Non-finite: both gyros, the very reading.
+    let nan = corrupted(|k, mut r, _| {
+        if k == AT {
+            r.y_p = f64::NAN;
+        }
+        (r, true)
+    });
+    assert_eq!(
+        kind_at(&nan, AT),
+        Some((Gyro::Platform, ReadingFaultKind::NonFinite))
+    );
+    assert_eq!(
+        nan[AT].gyro_fault(Gyro::Base),
+        Some(ReadingFaultKind::NonFinite)
+    );
+    assert_eq!(angle(&nan[AT]), angle(&nan[AT - 1]));
+
+    // Missing: the reading repeats and the plant says so.
+    let missing = corrupted(|k, r, previous| {
+        if k == AT {
+            (previous, false)
+        } else {
+            (r, true)
+        }
+    });
+    assert_eq!(
+        kind_at(&missing, AT),
+        Some((Gyro::Platform, ReadingFaultKind::Missing))
+    );
+    assert_eq!(angle(&missing[AT]), angle(&missing[AT - 1]));
+    assert!(missing[AT + 1].reading_ok());
+
+    // A spike on the platform gyro only (the relative channel keeps the base reading).
+    let spike = corrupted(|k, mut r, _| {
+        if k == AT {
+            r.y_p += 400.0;
+            r.y_b -= 400.0;
+        }
+        (r, true)
+    });
+    assert_eq!(
+        kind_at(&spike, AT),
+        Some((Gyro::Platform, ReadingFaultKind::Jump))
+    );
+    assert_eq!(spike[AT].gyro_fault(Gyro::Base), None);
+    assert_eq!(angle(&spike[AT]), angle(&spike[AT - 1]));
+    assert!(spike[AT + 1].reading_ok(), "the spike's end is no jump");
+    // Held for one step, then integrated on as before: the angle differs only by the one
+    // skipped reading's increment.
+    let skipped = clean[AT].readings.y_p * 0.02;
+    let drift = (angle(&spike[AT + 5]) - angle(&clean[AT + 5])).abs();
+    assert!(drift < skipped.abs() + 1e-9, "{drift} vs {skipped}");
+
+    // Stuck on the base gyro: reported after stuck_steps repeats; the platform stays good.
+    let stuck_steps = ReadingValidation::default().stuck_steps;
+    let frozen = clean[AT - 1].readings.base_rate();
+    let stuck = corrupted(|k, mut r, _| {
+        if (AT..AT + 30).contains(&k) {
+            r.y_b = frozen - r.y_p;
+        }
+        (r, true)
+    });
+    let first = (AT..AT + 30)
+        .find(|&k| !stuck[k].reading_ok())
+        .expect("stuck is reported");
+    assert_eq!(first, AT + stuck_steps - 1);
+    assert_eq!(
+        kind_at(&stuck, first),
+        Some((Gyro::Base, ReadingFaultKind::Stuck))
+    );
+    assert_eq!(stuck[first].gyro_fault(Gyro::Platform), None);
+    assert!((first..AT + 30).all(|k| !stuck[k].reading_ok()));
+    // A bad base reading is a gap in the vibration window: no estimate while it is in it.
+    assert!(stuck[first].vibration.is_none());
+    assert!(clean[first].vibration.is_some());
+}
+
+#[test]
+fn invalid_validation_settings_name_their_field() {
+    let bad = |change: fn(&mut ReadingValidation), field: &str| {
+        let mut settings = MeasurementSettings::default();
+        change(&mut settings.validation);
+        let err = MeasurementPipeline::new(settings, MeasurementNeeds::default()).unwrap_err();
+        assert!(err.to_string().contains(field), "{err}");
+    };
+    bad(|v| v.stuck_steps = 1, "validation.stuck_steps");
+    bad(
+        |v| v.max_platform_acceleration_dps2 = 0.0,
+        "validation.max_platform_acceleration_dps2",
+    );
+    bad(
+        |v| v.max_base_acceleration_dps2 = f64::NAN,
+        "validation.max_base_acceleration_dps2",
+    );
 }
