@@ -4,12 +4,13 @@
 //! model. Everything from scratch (collect, identify, fit, control), 3 seeds, noise on, mean
 //! |theta| over (5, 14] s:
 //!
-//! `cargo run --release -p inertial-platform --example generalisation [-- --quick] [-- --json FILE]`
+//! `cargo run --release -p inertial-platform --example generalisation [-- --quick] [-- --json FILE]
+//! [-- --at A:F,A:F]` (`--at`: these conditions instead of the default tests)
 //!
 //! (`scripts/generalisation_table.sh` runs it and keeps the output.)
 
 use inertial_platform::experiments::generalisation::{
-    GeneralisationSettings, generalisation, markdown_table,
+    GeneralisationSettings, GeneralisationTest, generalisation, markdown_table,
 };
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -19,11 +20,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .position(|a| a == "--json")
         .and_then(|i| args.get(i + 1));
-    let settings = if quick {
+    let mut settings = if quick {
         GeneralisationSettings::quick()
     } else {
         GeneralisationSettings::default()
     };
+    if let Some(list) = args.iter().position(|a| a == "--at").and_then(|i| args.get(i + 1)) {
+        settings.tests = list
+            .split(',')
+            .map(|c| {
+                let (a, f) = c.split_once(':').ok_or("--at takes A:F[,A:F...]")?;
+                Ok(GeneralisationTest::at(a.parse()?, f.parse()?))
+            })
+            .collect::<Result<_, Box<dyn std::error::Error>>>()?;
+    }
     let started = std::time::Instant::now();
     let report = generalisation(&settings, &|stage| {
         eprintln!("[{:>6.1} s] {stage}", started.elapsed().as_secs_f64());

@@ -21,7 +21,7 @@
 use sampo_core::Forecast;
 use sampo_core::compensation::{
     AdaptiveSettings, Compensated, CompensationError, PaperCompensation, PaperMode,
-    ResidualFeatures,
+    ResidualFeatures, TrialSettings,
 };
 use sampo_core::learned::IntegratedState;
 use serde::{Deserialize, Serialize};
@@ -91,6 +91,11 @@ pub struct CompensationSettings {
     pub reset_tolerance: f64,
     /// The residual features of the adaptive part. Default [`PlatformResidualFeatures::default`].
     pub features: PlatformResidualFeatures,
+    /// Guard the adaptive correction: scale it by its validated gain (how much of it the next
+    /// observed errors confirm, [`sampo_core::compensation::AdaptiveCorrection::gain`]) and
+    /// apply it only while the closed-loop trial shows that it lowers the measured squared
+    /// angle ([`sampo_core::compensation::trial`], blocks of 25 steps). Default `true`.
+    pub guard: bool,
 }
 
 impl Default for CompensationSettings {
@@ -102,6 +107,7 @@ impl Default for CompensationSettings {
             max_correction_dps: 20.0,
             reset_tolerance: 0.1,
             features: PlatformResidualFeatures::default(),
+            guard: true,
         }
     }
 }
@@ -114,6 +120,8 @@ impl CompensationSettings {
             forgetting: self.forgetting,
             max_correction: self.max_correction_dps,
             reset_tolerance: self.reset_tolerance,
+            guard: self.guard,
+            trial: self.guard.then(TrialSettings::default),
             ..AdaptiveSettings::default()
         }
     }
@@ -364,6 +372,12 @@ impl OnlineLearning {
         {
             self.observed += 1;
         }
+    }
+
+    /// Scores a step the MPC decides for the adaptive part's closed-loop trial: the squared
+    /// measured angle `angle_deg`.
+    pub(crate) fn score(&mut self, dynamics: &mut PlatformDynamics, angle_deg: f64) {
+        dynamics.score(angle_deg * angle_deg);
     }
 
     /// Forgets the count (the estimator itself is reset by the wrapper).

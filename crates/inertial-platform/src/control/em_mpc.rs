@@ -610,11 +610,10 @@ impl Controller for EmMpc {
                 self.fill_forecast(&estimate);
             }
             // The estimate is finite when locked; a rejected condition keeps the last one.
-            let _ = self
-                .mpc
-                .problem_mut()
-                .dynamics
-                .set_condition(&condition_features(&estimate));
+            let dynamics = &mut self.mpc.problem_mut().dynamics;
+            let _ = dynamics.set_condition(&condition_features(&estimate));
+            // The adaptive correction's closed-loop trial scores the steps the MPC decides.
+            self.learning.score(dynamics, self.state.integral);
             self.mpc_step(k)
         });
         let proposed = mpc.unwrap_or(pid.pwm);

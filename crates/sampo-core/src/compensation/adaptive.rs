@@ -17,7 +17,9 @@
 //!   [`Compensated::set_condition`](crate::compensation::Compensated::set_condition)): what
 //!   was learnt at one condition does not leak into another.
 
-use crate::compensation::error::{CompensationError, CompensationResult, check_positive};
+use crate::compensation::error::{CompensationError, CompensationResult};
+use crate::compensation::trial::{Trial, TrialSettings};
+use crate::setting::{InvalidSetting, check};
 
 /// The most residual features an [`AdaptiveCorrection`] takes (keeps its state on the stack).
 pub const MAX_ADAPTIVE_FEATURES: usize = 6;
@@ -101,11 +103,19 @@ pub struct AdaptiveSettings {
     /// Relative change of any condition feature, `|new - old| / max(|old|, 1e-9)`, that resets
     /// the correction (`> 0`, infinite: never); default 0.1.
     pub reset_tolerance: f64,
+    /// Scale the correction by its validated gain ([`AdaptiveCorrection::gain`]): how much of
+    /// it the errors observed after it was made confirm; default `true`. Off: the correction
+    /// is applied in full.
+    pub guard: bool,
+    /// The closed-loop trial ([`crate::compensation::trial`]): the correction is applied only
+    /// while the controller's cost, fed to [`AdaptiveCorrection::score`], shows that it helps;
+    /// `None` (the default: a model used without a controller's cost): always applied.
+    pub trial: Option<TrialSettings>,
 }
 
 impl Default for AdaptiveSettings {
     /// `enabled = true`, `forgetting = 0.99`, `initial_covariance = 1`, `max_correction = inf`,
-    /// `reset_tolerance = 0.1`.
+    /// `reset_tolerance = 0.1`, `guard = true`, `trial = None`.
     fn default() -> Self {
         Self {
             enabled: true,
@@ -113,6 +123,8 @@ impl Default for AdaptiveSettings {
             initial_covariance: 1.0,
             max_correction: f64::INFINITY,
             reset_tolerance: 0.1,
+            guard: true,
+            trial: None,
         }
     }
 }
@@ -124,24 +136,31 @@ impl AdaptiveSettings {
     /// [`CompensationError::InvalidSetting`] naming the field.
     pub fn validate(&self) -> CompensationResult<()> {
         if !(self.forgetting > 0.0 && self.forgetting <= 1.0) {
-            return Err(CompensationError::InvalidSetting {
-                field: "adaptive.forgetting",
-                value: self.forgetting,
-                rule: "must be in (0, 1]",
-            });
+            return Err(
+                InvalidSetting::new("forgetting", self.forgetting, "must be in (0, 1]")
+                    .within("adaptive")
+                    .into(),
+            );
         }
-        check_positive("adaptive.initial_covariance", self.initial_covariance)?;
+        check::positive("initial_covariance", self.initial_covariance)
+            .map_err(|e| e.within("adaptive"))?;
         for (field, value) in [
-            ("adaptive.max_correction", self.max_correction),
-            ("adaptive.reset_tolerance", self.reset_tolerance),
+            ("max_correction", self.max_correction),
+            ("reset_tolerance", self.reset_tolerance),
         ] {
             if value.is_nan() || value <= 0.0 {
-                return Err(CompensationError::InvalidSetting {
-                    field,
-                    value,
-                    rule: "must be > 0 (infinite allowed)",
-                });
+                return Err(
+                    InvalidSetting::new(field, value, "must be > 0 (infinite allowed)")
+                        .within("adaptive")
+                        .into(),
+                );
             }
+        }
+        if let Some(trial) = &self.trial {
+            trial.validate().map_err(|e| match e {
+                CompensationError::InvalidSetting(e) => e.within("adaptive").into(),
+                other => other,
+            })?;
         }
         Ok(())
     }
@@ -169,6 +188,24 @@ pub struct AdaptiveCorrection {
     /// The largest |error| observed since the last reset (bounds the correction).
     envelope: f64,
     observations: u64,
+    /// A-priori statistics of the correction against the errors it was made for.
+    validation: Validation,
+    /// [`AdaptiveCorrection::gain`], kept from the last observation (rollouts read it often).
+    gain: f64,
+    /// Resets since construction (diagnostics).
+    resets: u64,
+    /// The closed-loop trial, if any.
+    trial: Option<Trial>,
+}
+
+/// Forgotten sums over the observations of the error `e` and the correction `c` the estimate
+/// gave for it *before* learning from it (an out-of-sample prediction): `sum e c` and
+/// `sum c^2`, `sum e^2`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Validation {
+    ec: f64,
+    cc: f64,
+    ee: f64,
 }
 
 impl AdaptiveCorrection {
@@ -179,11 +216,13 @@ impl AdaptiveCorrection {
     pub fn new(settings: AdaptiveSettings, dim: usize) -> CompensationResult<Self> {
         settings.validate()?;
         if dim == 0 || dim > MAX_ADAPTIVE_FEATURES {
-            return Err(CompensationError::InvalidSetting {
-                field: "adaptive features",
-                value: dim as f64,
-                rule: "the feature count must be in 1..=MAX_ADAPTIVE_FEATURES",
-            });
+            return Err(InvalidSetting::new(
+                "features",
+                dim,
+                "the feature count must be in 1..=MAX_ADAPTIVE_FEATURES",
+            )
+            .within("adaptive")
+            .into());
         }
         let mut out = Self {
             settings,
@@ -192,8 +231,13 @@ impl AdaptiveCorrection {
             p: [[0.0; MAX_ADAPTIVE_FEATURES]; MAX_ADAPTIVE_FEATURES],
             envelope: 0.0,
             observations: 0,
+            validation: Validation::default(),
+            gain: 0.0,
+            resets: 0,
+            trial: settings.trial.map(Trial::new).transpose()?,
         };
         out.reset();
+        out.resets = 0;
         Ok(out)
     }
 
@@ -237,6 +281,73 @@ impl AdaptiveCorrection {
         }
         self.envelope = 0.0;
         self.observations = 0;
+        self.validation = Validation::default();
+        self.gain = self.validated_gain();
+        self.resets += 1;
+        if let Some(t) = &mut self.trial {
+            t.reset();
+        }
+    }
+
+    /// The closed-loop trial, if any.
+    pub fn trial(&self) -> Option<&Trial> {
+        self.trial.as_ref()
+    }
+
+    /// Feeds the closed-loop trial the controller's cost of one step on which the correction
+    /// could act (e.g. the squared tracking error); no-op without a trial or when disabled.
+    pub fn score(&mut self, cost: f64) {
+        if let (true, Some(t)) = (self.settings.enabled, &mut self.trial) {
+            t.score(cost);
+        }
+    }
+
+    /// Whether the correction is applied now: enabled, and on in the closed-loop trial.
+    #[inline]
+    pub fn applies(&self) -> bool {
+        self.settings.enabled && self.trial.as_ref().is_none_or(Trial::applies)
+    }
+
+    /// Resets since construction (each change of condition beyond the tolerance is one).
+    pub fn resets(&self) -> u64 {
+        self.resets
+    }
+
+    /// The validated gain in `[0, 1]` that scales the correction (1 without the guard): the
+    /// least-squares factor `sum e c / sum c^2` of the a-priori corrections `c` (made before
+    /// each error `e` was learnt) against the errors, over the same forgotten window as the
+    /// estimate, clamped to `[0, 1]`. Corrections that do not predict the next errors (noise,
+    /// regressors that the closed loop makes collinear, a residual that moved faster than
+    /// the estimate follows) get a gain near 0; ones that do, near 1. 0 before any
+    /// correction could be checked.
+    pub fn gain(&self) -> f64 {
+        self.gain
+    }
+
+    fn validated_gain(&self) -> f64 {
+        if !self.settings.guard {
+            return 1.0;
+        }
+        let v = self.validation;
+        if v.cc > 0.0 && v.ec.is_finite() {
+            (v.ec / v.cc).clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    }
+
+    /// The fraction of the errors' energy the a-priori corrections removed over the window,
+    /// `1 - sum (e - g c)^2 / sum e^2` at the gain `g` that [`AdaptiveCorrection::gain`]
+    /// applies (0 when nothing was observed): a diagnostic of how much the correction helps
+    /// the one-step prediction.
+    pub fn explained(&self) -> f64 {
+        let v = self.validation;
+        if v.ee <= 0.0 {
+            return 0.0;
+        }
+        let g = self.gain();
+        let residual = v.ee - 2.0 * g * v.ec + g * g * v.cc;
+        1.0 - residual / v.ee
     }
 
     /// The correction `theta . phi` for the features `phi`, bounded; 0 when disabled or for
@@ -247,9 +358,15 @@ impl AdaptiveCorrection {
     #[inline]
     pub fn correction(&self, features: &[f64]) -> f64 {
         assert_eq!(features.len(), self.dim, "adaptive feature count");
-        if !self.settings.enabled {
+        if !self.applies() {
             return 0.0;
         }
+        self.gain * self.raw_correction(features)
+    }
+
+    /// The bounded correction before the validated gain.
+    #[inline]
+    fn raw_correction(&self, features: &[f64]) -> f64 {
         let c: f64 = self.theta[..self.dim]
             .iter()
             .zip(features)
@@ -320,6 +437,13 @@ impl AdaptiveCorrection {
         if !finite {
             return Ok(ObserveStatus::NonFinite);
         }
+        // The correction this observation could check was made before learning from it.
+        let checked = self.raw_correction(features);
+        let v = &mut next.validation;
+        v.ec = lambda * v.ec + error * checked;
+        v.cc = lambda * v.cc + checked * checked;
+        v.ee = lambda * v.ee + error * error;
+        next.gain = next.validated_gain();
         next.envelope = self.envelope.max(error.abs());
         next.observations += 1;
         *self = next;
@@ -352,13 +476,16 @@ mod tests {
     #[test]
     fn disabled_is_zero_and_learns_nothing_and_reset_forgets() {
         let mut a = AdaptiveCorrection::new(AdaptiveSettings::default(), 1).unwrap();
+        // The first observation cannot check a correction yet (the guard's gain is 0).
+        a.observe(&[1.0], 1.0).unwrap();
+        assert_eq!(a.correction(&[1.0]), 0.0);
         a.observe(&[1.0], 1.0).unwrap();
         assert!(a.correction(&[1.0]) > 0.0);
         a.set_enabled(false);
         assert_eq!(a.correction(&[1.0]), 0.0);
         assert_eq!(a.observe(&[1.0], 5.0).unwrap(), ObserveStatus::Disabled);
         a.set_enabled(true);
-        assert_eq!(a.observations(), 1);
+        assert_eq!(a.observations(), 2);
         assert_eq!(
             a.observe(&[f64::NAN], 1.0).unwrap(),
             ObserveStatus::NonFinite
@@ -366,6 +493,67 @@ mod tests {
         a.reset();
         assert_eq!((a.correction(&[1.0]), a.observations()), (0.0, 0));
         assert!(a.observe(&[1.0, 2.0], 1.0).is_err());
+    }
+
+    #[test]
+    fn the_guard_gain_follows_what_the_a_priori_corrections_predict() {
+        let mut rng = SampleRng::from_seed_u64(5);
+        // Zero-mean noise: what RLS learns does not predict the next errors.
+        let mut noise = AdaptiveCorrection::new(AdaptiveSettings::default(), 2).unwrap();
+        // A real residual 0.5 + 0.3 u under the same noise: it does.
+        let mut real = noise.clone();
+        for t in 0..3000 {
+            let u = f64::from(t % 9) - 4.0;
+            let e = rng.standard_normal();
+            noise.observe(&[1.0, u], e).unwrap();
+            real.observe(&[1.0, u], 0.5 + 0.3 * u + 0.2 * e).unwrap();
+        }
+        assert!(noise.gain() < 0.3, "noise gain {}", noise.gain());
+        assert!(real.gain() > 0.9, "real gain {}", real.gain());
+        assert!(real.explained() > 0.5 && noise.explained() < 0.05);
+        // Without the guard the correction is applied in full.
+        let unguarded = AdaptiveSettings {
+            guard: false,
+            ..AdaptiveSettings::default()
+        };
+        assert_eq!(AdaptiveCorrection::new(unguarded, 1).unwrap().gain(), 1.0);
+    }
+
+    #[test]
+    fn with_a_trial_the_correction_waits_for_the_controllers_cost() {
+        let settings = AdaptiveSettings {
+            trial: Some(TrialSettings::default()),
+            guard: false,
+            ..AdaptiveSettings::default()
+        };
+        let mut a = AdaptiveCorrection::new(settings, 1).unwrap();
+        for _ in 0..50 {
+            a.observe(&[1.0], 1.0).unwrap();
+        }
+        assert_eq!(a.correction(&[1.0]), 0.0);
+        // Warm-up, reference, candidate (cheaper), reference: then the correction is on.
+        for block in 0..4 {
+            for _ in 0..TrialSettings::default().block_steps {
+                a.score(if block == 2 { 1.0 } else { 2.0 });
+            }
+        }
+        assert!(a.applies() && a.correction(&[1.0]) > 0.9, "{}", a.correction(&[1.0]));
+        // A reset (new condition) starts the trial over.
+        a.reset();
+        assert!(!a.applies());
+        let invalid = AdaptiveSettings {
+            trial: Some(TrialSettings {
+                settle_steps: 30,
+                ..TrialSettings::default()
+            }),
+            ..AdaptiveSettings::default()
+        };
+        match AdaptiveCorrection::new(invalid, 1) {
+            Err(CompensationError::InvalidSetting(e)) => {
+                assert_eq!(e.field(), "adaptive.trial.block_steps");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

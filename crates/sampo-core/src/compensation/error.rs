@@ -1,21 +1,16 @@
 //! The error type of the compensation module: one variant per kind of invalid setting or data,
 //! each naming the field, condition, cluster or index at fault.
 
+use crate::setting::InvalidSetting;
+
 /// Everything that can be wrong with compensation settings or fitting data.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum CompensationError {
-    /// A setting breaks its rule (the shape of sampo-core's shared invalid-setting errors:
-    /// field, value, rule).
-    #[error("{field} = {value} is invalid: {rule}")]
-    InvalidSetting {
-        /// The dotted field name.
-        field: &'static str,
-        /// The value given.
-        value: f64,
-        /// The rule it breaks.
-        rule: &'static str,
-    },
+    /// A setting breaks its rule: sampo-core's shared [`InvalidSetting`] (field, value, rule),
+    /// so a command line maps it to its option by the field alone.
+    #[error(transparent)]
+    InvalidSetting(InvalidSetting),
     /// A value that must be finite is not.
     #[error("{field}[{index}] must be finite")]
     NonFinite {
@@ -94,6 +89,12 @@ pub enum CompensationError {
     },
 }
 
+impl From<InvalidSetting> for CompensationError {
+    fn from(e: InvalidSetting) -> Self {
+        CompensationError::InvalidSetting(e)
+    }
+}
+
 /// `Result` with [`CompensationError`].
 pub type CompensationResult<T> = std::result::Result<T, CompensationError>;
 
@@ -102,11 +103,7 @@ pub(crate) fn check_positive(field: &'static str, value: f64) -> CompensationRes
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(CompensationError::InvalidSetting {
-            field,
-            value,
-            rule: "must be finite and > 0",
-        })
+        Err(InvalidSetting::new(field, value, "must be finite and > 0").into())
     }
 }
 

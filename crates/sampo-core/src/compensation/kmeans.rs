@@ -56,11 +56,12 @@ impl KMeans1d {
     /// distinct values.
     pub fn fit(values: &[f64], k: usize) -> CompensationResult<Self> {
         if k == 0 {
-            return Err(CompensationError::InvalidSetting {
-                field: "clusters",
-                value: 0.0,
-                rule: "must be at least 1",
-            });
+            return Err(crate::setting::InvalidSetting::new(
+                "clusters",
+                0usize,
+                "must be at least 1",
+            )
+            .into());
         }
         check_finite("values", None, values)?;
         let mut sorted = values.to_vec();
@@ -103,11 +104,12 @@ impl KMeans1d {
         }
         check_finite("centers", None, &centers)?;
         if let Some(w) = centers.windows(2).find(|w| w[1] <= w[0]) {
-            return Err(CompensationError::InvalidSetting {
-                field: "centers",
-                value: w[1],
-                rule: "centres must be strictly increasing",
-            });
+            return Err(crate::setting::InvalidSetting::new(
+                "centers",
+                w[1],
+                "centres must be strictly increasing",
+            )
+            .into());
         }
         let counts = vec![0; centers.len()];
         Ok(Self::with_counts(centers, counts, f64::NAN))

@@ -94,6 +94,7 @@ mod error;
 pub mod integrated;
 pub mod kmeans;
 pub mod paper;
+pub mod trial;
 pub mod wrapper;
 
 pub use adaptive::{
@@ -106,4 +107,5 @@ pub use paper::{
     CandidateScore, ClusterCount, ClusterResidual, ConditionBasis, ConditionData,
     MAX_CONDITION_FEATURES, PaperCompensation, PaperCompensationParts, PaperSettings,
 };
+pub use trial::{Trial, TrialPhase, TrialSettings};
 pub use wrapper::{Compensated, ConditionUpdate, CorrectableOutput, PaperMode};

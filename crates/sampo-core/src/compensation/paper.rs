@@ -127,32 +127,33 @@ impl PaperSettings {
             ClusterCount::SmallestVariance(c) => c,
         };
         if candidates.is_empty() {
-            return Err(CompensationError::InvalidSetting {
-                field: "clusters",
-                value: 0.0,
-                rule: "needs at least one candidate",
-            });
+            return Err(crate::setting::InvalidSetting::new(
+                "clusters",
+                0usize,
+                "needs at least one candidate",
+            )
+            .into());
         }
         if let Some(&n) = candidates.iter().find(|&&n| n == 0) {
-            return Err(CompensationError::InvalidSetting {
-                field: "clusters",
-                value: n as f64,
-                rule: "must be at least 1",
-            });
+            return Err(
+                crate::setting::InvalidSetting::new("clusters", n, "must be at least 1").into(),
+            );
         }
         if self.min_points < 2 {
-            return Err(CompensationError::InvalidSetting {
-                field: "min_points",
-                value: self.min_points as f64,
-                rule: "must be at least 2 (a variance needs two residuals)",
-            });
+            return Err(crate::setting::InvalidSetting::new(
+                "min_points",
+                self.min_points,
+                "must be at least 2 (a variance needs two residuals)",
+            )
+            .into());
         }
         if !(self.ridge.is_finite() && self.ridge >= 0.0) {
-            return Err(CompensationError::InvalidSetting {
-                field: "ridge",
-                value: self.ridge,
-                rule: "must be finite and >= 0",
-            });
+            return Err(crate::setting::InvalidSetting::new(
+                "ridge",
+                self.ridge,
+                "must be finite and >= 0",
+            )
+            .into());
         }
         Ok(())
     }
@@ -776,7 +777,7 @@ mod tests {
         ] {
             assert!(matches!(
                 bad.validate(),
-                Err(CompensationError::InvalidSetting { .. })
+                Err(CompensationError::InvalidSetting(_))
             ));
         }
         let d = data(&[1.0, 2.0, 4.0]);

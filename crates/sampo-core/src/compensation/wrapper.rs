@@ -344,6 +344,14 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Compensated<D, F> {
         a.estimator.observe(phi, measured - predicted)
     }
 
+    /// Feeds the adaptive part's closed-loop trial the controller's cost of one step on which
+    /// the correction could act (see [`crate::compensation::trial`]); no-op without it.
+    pub fn score(&mut self, cost: f64) {
+        if let Some(a) = &mut self.adaptive {
+            a.estimator.score(cost);
+        }
+    }
+
     /// The correction the wrapper adds to the prediction in `predicted` (the state after the
     /// model's step) made under `control` at horizon step `k`.
     #[inline]
@@ -365,7 +373,7 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Compensated<D, F> {
                 delta += r.std_dev * draw(seed, k, u, y);
             }
         }
-        if let Some(a) = self.adaptive.as_ref().filter(|a| a.estimator.enabled()) {
+        if let Some(a) = self.adaptive.as_ref().filter(|a| a.estimator.applies()) {
             let mut phi = [0.0; MAX_ADAPTIVE_FEATURES];
             let phi = &mut phi[..a.estimator.dim()];
             a.features.write(predicted, control, phi);
