@@ -18,7 +18,9 @@ use serde::{Deserialize, Serialize};
 
 use super::collect::{CollectSettings, Condition, collect};
 use super::controller::ControllerSpec;
-use super::simulate::{SimulateSettings, metric_window_for, simulate_with_schedule};
+use super::simulate::{
+    SimulateResult, SimulateSettings, metric_window_for, simulate_with_schedule,
+};
 use crate::control::{
     CompensationKind, EmMpc, EmMpcError, EmMpcSettings, PidGains, RunSettings, SafetyGuard,
 };
@@ -28,6 +30,7 @@ use crate::identify::{
     PlatformModel, fit_compensation, identify,
 };
 use crate::plant::{NoiseSettings, PlantParams, PlantSchedule};
+use sampo_core::compensation::PaperCompensation;
 
 /// One test of the experiment: a condition and the plant's scripted changes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -421,6 +424,51 @@ pub fn generalisation_with(
     Ok(GeneralisationReport { models, rows })
 }
 
+/// One closed-loop run of the experiment: the EM-MPC of `settings.em_mpc` (its seed and
+/// compensation set here) on `model` with `compensation` (the paper's needs `paper`), at
+/// `test` (its condition and plant changes) with plant seed `seed`, the trajectory kept if
+/// `record`. Returns the run and the controller (for its statistics). [`generalisation`] runs
+/// every row and seed through it; `reproduce` runs its generalisation jobs through it.
+///
+/// # Errors
+/// The EM-MPC could not be built (e.g. the paper's compensation without `paper`), or the run
+/// failed.
+pub fn run_seed(
+    settings: &GeneralisationSettings,
+    model: &PlatformModel,
+    paper: Option<&PaperCompensation>,
+    test: &GeneralisationTest,
+    compensation: CompensationKind,
+    seed: u64,
+    record: bool,
+) -> Result<(SimulateResult, EmMpc)> {
+    let mut em = settings.em_mpc;
+    em.seed = seed;
+    em.compensation.kind = compensation;
+    let paper = paper.filter(|_| compensation.uses_paper()).cloned();
+    let mpc = EmMpc::with_compensation(model.clone(), paper, em).map_err(em_mpc_error)?;
+    let mut controller = SafetyGuard::new(mpc);
+    let sim = SimulateSettings {
+        plant: settings.plant,
+        condition: test.condition.vibration(),
+        noise: settings.noise,
+        seed,
+        controller: ControllerSpec {
+            kind: super::ControllerKind::EmMpc,
+            gains: em.pid,
+            ..ControllerSpec::default()
+        },
+        run: RunSettings {
+            duration_s: settings.duration_s,
+            metric_window: metric_window_for(settings.duration_s),
+            record_trajectory: record,
+            ..RunSettings::default()
+        },
+    };
+    let result = simulate_with_schedule(&sim, &test.schedule, &mut controller)?;
+    Ok((result, controller.into_inner()))
+}
+
 /// The closed-loop runs of one row, one per seed (in parallel).
 fn run_row(
     settings: &GeneralisationSettings,
@@ -432,37 +480,13 @@ fn run_row(
         RowKind::Main(c) => (&models.main, c),
         RowKind::GridTrained => (&models.grid, CompensationKind::None),
     };
-    let paper = compensation
-        .uses_paper()
-        .then(|| models.compensation.paper.clone());
+    let paper = Some(&models.compensation.paper);
     let runs: Vec<_> = settings
         .seeds
         .par_iter()
         .map(|&seed| {
-            let mut em = settings.em_mpc;
-            em.seed = seed;
-            em.compensation.kind = compensation;
-            let mpc =
-                EmMpc::with_compensation(model.clone(), paper.clone(), em).map_err(em_mpc_error)?;
-            let mut controller = SafetyGuard::new(mpc);
-            let sim = SimulateSettings {
-                plant: settings.plant,
-                condition: test.condition.vibration(),
-                noise: settings.noise,
-                seed,
-                controller: ControllerSpec {
-                    kind: super::ControllerKind::EmMpc,
-                    gains: em.pid,
-                    ..ControllerSpec::default()
-                },
-                run: RunSettings {
-                    duration_s: settings.duration_s,
-                    metric_window: metric_window_for(settings.duration_s),
-                    record_trajectory: false,
-                    ..RunSettings::default()
-                },
-            };
-            simulate_with_schedule(&sim, &test.schedule, &mut controller).map(|r| r.run.metrics)
+            run_seed(settings, model, paper, test, compensation, seed, false)
+                .map(|(r, _)| r.run.metrics)
         })
         .collect::<Result<_>>()?;
     let n = runs.len() as f64;

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
 use crate::control::{CompensationKind, EmMpcPreset, PidGains};
 use crate::experiments::Condition;
+use crate::experiments::generalisation::GeneralisationTest;
 use crate::identify::{Formulation, PredictionErrors};
 
 /// Which data a model is identified on.
@@ -134,13 +135,56 @@ impl Experiment {
     }
 }
 
-/// One row of the results: an experiment, a condition and a controller, over the seeds.
+/// A scripted change of the plant during a row's runs.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlantChange {
+    /// The plant as configured.
+    #[default]
+    None,
+    /// The friction times `scale` from `at_s` on.
+    Friction {
+        /// Time of the change, s.
+        at_s: f64,
+        /// Factor on the friction.
+        scale: f64,
+    },
+}
+
+impl PlantChange {
+    /// A label for reports, e.g. `friction x1.5 from 7 s` (`None` for no change).
+    pub fn label(&self) -> Option<String> {
+        match *self {
+            Self::None => None,
+            Self::Friction { at_s, scale } => Some(format!("friction x{scale} from {at_s} s")),
+        }
+    }
+
+    /// The generalisation experiment's test at `condition` with this change.
+    pub fn test(&self, condition: Condition) -> GeneralisationTest {
+        match *self {
+            Self::None => GeneralisationTest::at(condition.amplitude_deg, condition.frequency_hz),
+            Self::Friction { at_s, scale } => GeneralisationTest::friction_change(
+                condition.amplitude_deg,
+                condition.frequency_hz,
+                at_s,
+                scale,
+            ),
+        }
+    }
+}
+
+/// One row of the results: an experiment, a condition, a plant change and a controller, over
+/// the seeds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RowSpec {
     /// The experiment.
     pub experiment: Experiment,
     /// The vibration condition.
     pub condition: Condition,
+    /// The plant's scripted change (generalisation rows only).
+    #[serde(default)]
+    pub plant: PlantChange,
     /// The controller.
     pub controller: ControllerChoice,
 }
@@ -148,7 +192,9 @@ pub struct RowSpec {
 impl RowSpec {
     /// Whether both rows run the same closed loop (the experiment is only a label).
     pub fn same_run(&self, other: &Self) -> bool {
-        self.condition == other.condition && self.controller == other.controller
+        self.condition == other.condition
+            && self.plant == other.plant
+            && self.controller == other.controller
     }
 }
 
@@ -343,6 +389,7 @@ pub fn rows(settings: &ReproduceSettings) -> Vec<RowSpec> {
             rows.push(RowSpec {
                 experiment: Experiment::Control,
                 condition,
+                plant: PlantChange::None,
                 controller,
             });
         }
@@ -351,6 +398,7 @@ pub fn rows(settings: &ReproduceSettings) -> Vec<RowSpec> {
         rows.push(RowSpec {
             experiment: Experiment::Formulations,
             condition: PAPER_CONDITION,
+            plant: PlantChange::None,
             controller: ControllerChoice::em_mpc(
                 formulation,
                 EmMpcPreset::Paper,
@@ -358,11 +406,24 @@ pub fn rows(settings: &ReproduceSettings) -> Vec<RowSpec> {
             ),
         });
     }
-    for &condition in &settings.generalisation {
+    let changes = settings.friction_change.map(|f| {
+        let change = PlantChange::Friction {
+            at_s: f.at_s,
+            scale: f.scale,
+        };
+        (f.condition, change)
+    });
+    let tests = settings
+        .generalisation
+        .iter()
+        .map(|&c| (c, PlantChange::None))
+        .chain(changes);
+    for (condition, plant) in tests {
         for controller in generalisation_controllers() {
             rows.push(RowSpec {
                 experiment: Experiment::Generalisation,
                 condition,
+                plant,
                 controller,
             });
         }
@@ -400,7 +461,10 @@ fn records(settings: &ReproduceSettings, row: &RowSpec) -> bool {
                 )
         }
         Experiment::Formulations => false,
-        Experiment::Generalisation => settings.generalisation.first() == Some(&row.condition),
+        Experiment::Generalisation => {
+            row.plant == PlantChange::None
+                && settings.generalisation.first() == Some(&row.condition)
+        }
     }
 }
 
@@ -408,7 +472,13 @@ fn records(settings: &ReproduceSettings, row: &RowSpec) -> bool {
 pub fn job_list(settings: &ReproduceSettings) -> Vec<Job> {
     let mut jobs = Vec::new();
     let mut tuned: Vec<Condition> = Vec::new();
-    for &c in settings.conditions.iter().chain(&settings.generalisation) {
+    let friction = settings.friction_change.map(|f| f.condition);
+    for &c in settings
+        .conditions
+        .iter()
+        .chain(&settings.generalisation)
+        .chain(friction.as_ref())
+    {
         if !tuned.contains(&c) {
             tuned.push(c);
             jobs.push(Job::TunePid { condition: c });
@@ -424,7 +494,7 @@ pub fn job_list(settings: &ReproduceSettings) -> Vec<Job> {
             model: ModelSource::Grid,
         });
     }
-    if !settings.generalisation.is_empty() {
+    if !settings.generalisation.is_empty() || settings.friction_change.is_some() {
         jobs.push(Job::Identification {
             formulation: Formulation::Hybrid,
             model: ModelSource::PaperCondition,

@@ -11,7 +11,7 @@ use crate::control::EmMpcPreset;
 use crate::experiments::Condition;
 use crate::identify::Formulation;
 
-/// One row of `results.json` (exactly the fields).
+/// One row of `results.json` (the fields, and the plant change of a row that has one).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ResultRow {
     /// `control`, `formulations` or `generalisation`.
@@ -28,6 +28,8 @@ pub struct ResultRow {
     pub amplitude_deg: f64,
     /// Vibration frequency, Hz.
     pub frequency_hz: f64,
+    /// The plant's scripted change, e.g. `friction x1.5 from 7 s` (`null`: none).
+    pub plant_change: Option<String>,
     /// The seeds averaged.
     pub seeds: Vec<u64>,
     /// Mean over seeds of the mean |true angle| over (5, 14] s, deg.
@@ -181,6 +183,7 @@ fn summarise(
         compensation,
         amplitude_deg: spec.condition.amplitude_deg,
         frequency_hz: spec.condition.frequency_hz,
+        plant_change: spec.plant.label(),
         seeds: settings.seeds.clone(),
         mean_abs_angle_deg: if all_angles {
             mean(per_seed.iter().flatten().copied())

@@ -7,8 +7,8 @@ use sampo_core::{Dynamics, Forecast, IterationInfo};
 
 use super::error::ReproduceResult;
 use super::jobs::{
-    ClosedLoopOutput, ControllerChoice, CurveOutput, IdentificationOutput, Job, JobOutput,
-    ModelSource, TracePoint, TrajectoryPoint, TuneOutput,
+    ClosedLoopOutput, ControllerChoice, CurveOutput, Experiment, IdentificationOutput, Job,
+    JobOutput, ModelSource, TracePoint, TrajectoryPoint, TuneOutput,
 };
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
 use super::shard::Shard;
@@ -16,6 +16,7 @@ use crate::control::{
     ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Measurement, MeasurementNeeds,
     PidGains, RunSettings, SafetyGuard,
 };
+use crate::experiments::generalisation::{self, GeneralisationSettings};
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{
     Condition, ControllerSpec, SimulateResult, SimulateSettings, TuneOutcome, TuneSettings,
@@ -301,6 +302,32 @@ fn run_job(
             let run = run_settings(settings, row.condition, seed, gains, record);
             let output = match row.controller {
                 ControllerChoice::Pid => closed_loop_output(settings, &simulate(&run)?, None),
+                ControllerChoice::EmMpc {
+                    formulation,
+                    preset,
+                    model,
+                    compensation,
+                } if row.experiment == Experiment::Generalisation => {
+                    // The generalisation experiment's own runner, with this run's settings.
+                    let experiment = GeneralisationSettings {
+                        seeds: vec![seed],
+                        duration_s: settings.duration_s,
+                        em_mpc: mpc_settings(preset, gains, seed),
+                        noise: run.noise,
+                        plant: run.plant,
+                        ..GeneralisationSettings::default()
+                    };
+                    let (result, mpc) = generalisation::run_seed(
+                        &experiment,
+                        &artifacts.model(formulation, model).model,
+                        artifacts.compensation.as_ref().map(|c| &c.paper),
+                        &row.plant.test(row.condition),
+                        compensation,
+                        seed,
+                        record,
+                    )?;
+                    closed_loop_output(settings, &result, Some(&mpc))
+                }
                 ControllerChoice::EmMpc {
                     formulation,
                     preset,

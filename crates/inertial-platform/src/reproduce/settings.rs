@@ -52,6 +52,19 @@ impl SweepSettings {
     }
 }
 
+/// The generalisation experiment's plant change: the model of the paper's condition alone at
+/// `condition` on a plant whose friction is multiplied by `scale` from `at_s` on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionChange {
+    /// The vibration condition.
+    pub condition: Condition,
+    /// Time of the change, s (in `(0, duration_s)`).
+    pub at_s: f64,
+    /// Factor on the friction (finite, `> 0`).
+    pub scale: f64,
+}
+
 /// Settings of a `reproduce` run. Every random draw comes from the seeds listed here; the
 /// settings (with the crate version) are the fingerprint shards must share.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,6 +97,9 @@ pub struct ReproduceSettings {
     /// Conditions of the generalisation experiment (the model identified at the paper's
     /// condition alone). Full: (5, 3.2) (the paper's), (7, 4.0) and (9, 5.6) (off the grid).
     pub generalisation: Vec<Condition>,
+    /// The generalisation rows on a plant whose friction changes during the run (`None`: no
+    /// such rows). Full and quick: the paper's condition, friction x1.5 from half the run.
+    pub friction_change: Option<FrictionChange>,
     /// The learning curves of Fig. 5.
     pub sweeps: SweepSettings,
     /// Measure the controller's step times (wall clock). Everything else in the report is
@@ -119,6 +135,11 @@ impl ReproduceSettings {
                 Condition::new(7.0, 4.0),
                 Condition::new(9.0, 5.6),
             ],
+            friction_change: Some(FrictionChange {
+                condition: PAPER_CONDITION,
+                at_s: 7.0,
+                scale: 1.5,
+            }),
             sweeps: SweepSettings::full(),
             timing: true,
         }
@@ -186,6 +207,18 @@ impl ReproduceSettings {
         }
         for c in self.conditions.iter().chain(&self.generalisation) {
             c.vibration().validate()?;
+        }
+        if let Some(f) = &self.friction_change {
+            f.condition.vibration().validate()?;
+            if !(f.at_s > 0.0 && f.at_s < self.duration_s) {
+                return fail(
+                    "reproduce.friction_change.at_s",
+                    "must be in (0, duration_s)",
+                );
+            }
+            if !(f.scale.is_finite() && f.scale > 0.0) {
+                return fail("reproduce.friction_change.scale", "must be finite and > 0");
+            }
         }
         if self.formulations.contains(&Formulation::Hybrid) {
             return fail(

@@ -6,7 +6,9 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::error::ReproduceResult;
-use super::jobs::{ControllerChoice, Experiment, Job, JobOutput, ModelSource, RowSpec};
+use super::jobs::{
+    ControllerChoice, Experiment, Job, JobOutput, ModelSource, PlantChange, RowSpec,
+};
 use super::results::{Results, RowSummary};
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
 use super::shard::{JOBS_FILE, JobsFile};
@@ -147,6 +149,7 @@ fn headline(results: &Results) -> Headline {
     let at_paper = |controller| RowSpec {
         experiment: Experiment::Control,
         condition: PAPER_CONDITION,
+        plant: PlantChange::None,
         controller,
     };
     let value = |spec: RowSpec| results.row(&spec).and_then(|r| r.row.mean_abs_angle_deg);
@@ -234,6 +237,7 @@ fn headline(results: &Results) -> Headline {
                 .row(&RowSpec {
                     experiment: Experiment::Generalisation,
                     condition,
+                    plant: PlantChange::None,
                     controller,
                 })
                 .and_then(|r| r.row.mean_abs_angle_deg))
@@ -465,6 +469,7 @@ fn figures(settings: &ReproduceSettings, results: &Results) -> Vec<(String, Figu
             .filter(|r| {
                 r.spec.experiment == Experiment::Generalisation
                     && r.spec.condition == condition
+                    && r.spec.plant == PlantChange::None
                     && r.trajectory.is_some()
             })
             .collect();
@@ -494,6 +499,14 @@ fn figures(settings: &ReproduceSettings, results: &Results) -> Vec<(String, Figu
     figures
 }
 
+/// The row's condition, with its plant change if any: `(8, 4.8), friction x1.5 from 7 s`.
+fn condition_label(spec: &RowSpec) -> String {
+    match spec.plant.label() {
+        Some(change) => format!("{}, {change}", cond(spec.condition)),
+        None => cond(spec.condition),
+    }
+}
+
 fn row_table(rows: &[&RowSummary]) -> Block {
     Block::Table(
         [
@@ -511,7 +524,7 @@ fn row_table(rows: &[&RowSummary]) -> Block {
             .map(|r| {
                 vec![
                     r.spec.controller.label(),
-                    cond(r.spec.condition),
+                    condition_label(&r.spec),
                     f4(r.row.mean_abs_angle_deg),
                     f4(Some(r.row.mean_abs_angle_gyro_deg)),
                     r.per_seed
@@ -678,7 +691,7 @@ fn sections(
             .map(|r| {
                 vec![
                     r.spec.controller.label(),
-                    cond(r.spec.condition),
+                    condition_label(&r.spec),
                     f1(r.optimisation_us),
                     f1(r.row.step_time_us_median),
                     f1(r.row.step_time_us_p99),
@@ -737,10 +750,13 @@ fn sections(
         "Generalisation (Section 4.3, Fig. 6)".to_owned(),
     ));
     b.push(Block::Text(format!(
-        "The hybrid model identified at (8, 4.8) alone ({} seeds x {} s) controls other conditions: without compensation, with the paper's (Algorithm 2: N_e = {} PWM clusters, Gaussians of the residuals per cluster and condition regressed on (A, f), fitted on the grid data, the vibration estimate as the condition) and with ours (the online recursive least-squares correction of the observed one-step errors); the grid-trained model is the upper reference. CSV: `rows.csv`, `fig6_generalisation.csv`.",
+        "The hybrid model identified at (8, 4.8) alone ({} seeds x {} s) controls other conditions: without compensation, with the paper's (Algorithm 2: N_e = {} PWM clusters, Gaussians of the residuals per cluster and condition regressed on (A, f), fitted on the grid data, the vibration estimate as the condition) and with ours (the online recursive least-squares correction of the observed one-step errors, applied while a closed-loop trial shows that it lowers the measured angle); the grid-trained model is the upper reference. The last rows run at {} on a plant whose friction changes during the run. CSV: `rows.csv`, `fig6_generalisation.csv`.",
         settings.paper_condition_collect.seeds.len(),
         settings.paper_condition_collect.duration_s,
-        settings.compensation.clusters
+        settings.compensation.clusters,
+        settings
+            .friction_change
+            .map_or("no condition".to_owned(), |f| cond(f.condition))
     )));
     let generalisation: Vec<&RowSummary> = results
         .rows
@@ -767,10 +783,10 @@ fn sections(
 fn csvs(results: &Results) -> Vec<(String, String)> {
     let mut files = Vec::new();
     let mut rows = String::from(
-        "experiment,controller,formulation,preset,model,compensation,amplitude_deg,frequency_hz,seed_values_deg,mean_abs_angle_deg,mean_abs_angle_gyro_deg,pwm_min,pwm_max,mpc_fraction\n",
+        "experiment,controller,formulation,preset,model,compensation,amplitude_deg,frequency_hz,plant_change,seed_values_deg,mean_abs_angle_deg,mean_abs_angle_gyro_deg,pwm_min,pwm_max,mpc_fraction\n",
     );
     let mut timing = String::from(
-        "controller,amplitude_deg,frequency_hz,optimisation_us,step_time_us_median,step_time_us_p99\n",
+        "controller,amplitude_deg,frequency_hz,plant_change,optimisation_us,step_time_us_median,step_time_us_p99\n",
     );
     for r in &results.rows {
         let (model, label) = match r.spec.controller {
@@ -779,7 +795,7 @@ fn csvs(results: &Results) -> Vec<(String, String)> {
         };
         let _ = writeln!(
             rows,
-            "{},{},{},{},\"{}\",{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{}",
             r.row.experiment,
             label,
             r.row.formulation.clone().unwrap_or_default(),
@@ -788,6 +804,7 @@ fn csvs(results: &Results) -> Vec<(String, String)> {
             r.row.compensation.clone().unwrap_or_default(),
             r.row.amplitude_deg,
             r.row.frequency_hz,
+            r.row.plant_change.clone().unwrap_or_default(),
             r.per_seed
                 .iter()
                 .map(|v| csv_opt(*v))
@@ -802,10 +819,11 @@ fn csvs(results: &Results) -> Vec<(String, String)> {
         if matches!(r.spec.controller, ControllerChoice::EmMpc { .. }) {
             let _ = writeln!(
                 timing,
-                "\"{}\",{},{},{},{},{}",
+                "\"{}\",{},{},{},{},{},{}",
                 r.spec.controller.label(),
                 r.row.amplitude_deg,
                 r.row.frequency_hz,
+                r.row.plant_change.clone().unwrap_or_default(),
                 csv_opt(r.optimisation_us),
                 csv_opt(r.row.step_time_us_median),
                 csv_opt(r.row.step_time_us_p99)

@@ -11,8 +11,8 @@ use inertial_platform::identify::{
     CompensationFitSettings, Formulation, IdentifySettings, TreeSettings,
 };
 use inertial_platform::reproduce::{
-    JOBS_FILE, PAPER_CONDITION, ReproduceError, ReproduceSettings, Shard, SweepSettings,
-    merge_shards, reproduce, reproduce_shard,
+    FrictionChange, JOBS_FILE, PAPER_CONDITION, ReproduceError, ReproduceSettings, Shard,
+    SweepSettings, merge_shards, reproduce, reproduce_shard,
 };
 
 const DURATION_S: f64 = 7.0;
@@ -62,6 +62,11 @@ fn tiny() -> ReproduceSettings {
         },
         conditions: vec![PAPER_CONDITION],
         generalisation: vec![Condition::new(5.0, 3.2)],
+        friction_change: Some(FrictionChange {
+            condition: PAPER_CONDITION,
+            at_s: 0.5 * DURATION_S,
+            scale: 1.5,
+        }),
         sweeps: SweepSettings {
             iterations: 3,
             samples: vec![25],
@@ -173,6 +178,7 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
         "compensation",
         "amplitude_deg",
         "frequency_hz",
+        "plant_change",
         "seeds",
         "mean_abs_angle_deg",
         "mean_abs_angle_gyro_deg",
@@ -182,13 +188,20 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
         "step_time_us_p99",
     ];
     // control: PID, tuned, paper; formulations: paper; generalisation: the main model with
-    // no, the paper's and our compensation, the grid-trained model.
-    assert_eq!(rows.len(), 8);
+    // no, the paper's and our compensation, the grid-trained model, at (5, 3.2) and at the
+    // paper's condition with the friction x1.5 from half the run.
+    assert_eq!(rows.len(), 12);
     let compensations: Vec<&str> = rows[4..]
         .iter()
         .map(|r| r["compensation"].as_str().unwrap_or("-"))
         .collect();
-    assert_eq!(compensations, ["none", "paper", "adaptive", "none"]);
+    assert_eq!(
+        compensations,
+        ["none", "paper", "adaptive", "none"].repeat(2)
+    );
+    let changes: Vec<Option<&str>> = rows.iter().map(|r| r["plant_change"].as_str()).collect();
+    assert_eq!(changes[..8], [None; 8]);
+    assert_eq!(changes[8..], [Some("friction x1.5 from 3.5 s"); 4]);
     for row in &rows {
         let mut keys: Vec<&str> = row.keys().map(String::as_str).collect();
         keys.sort_unstable();
