@@ -23,7 +23,9 @@ use serde::{Deserialize, Serialize};
 use super::compensation::{
     CompensationSettings, OnlineLearning, PlatformDynamics, condition_features, platform_dynamics,
 };
-use super::fallback::{Action, FallbackCounts, FallbackSettings, Supervisor, Verdict, reading_ok};
+use super::fallback::{
+    Action, FallbackCounts, FallbackSettings, Supervisor, Verdict, held_fault, reading_ok,
+};
 use super::{ControlOutput, Controller, Measurement, MeasurementNeeds, Pid, PidGains};
 use crate::estimate::GyroEstimate;
 use crate::identify::PlatformModel;
@@ -812,8 +814,13 @@ impl Controller for EmMpc {
                 .set_condition(&condition_features(estimate));
         }
         let last = self.last_output;
-        let (mpc, state, forecast, stats) =
-            (&mut self.mpc, &self.state, &self.forecast, &mut self.stats);
+        let (mpc, state, forecast, stats, learning) = (
+            &mut self.mpc,
+            &self.state,
+            &self.forecast,
+            &mut self.stats,
+            &mut self.learning,
+        );
         let action = self.supervisor.step(
             ok,
             measurement.sample_period_s,
@@ -824,6 +831,9 @@ impl Controller for EmMpc {
                 if resuming && mpc.control_step() > 0 {
                     let _ = mpc.reset_to(&[last]);
                 }
+                // The adaptive correction's closed-loop trial scores the steps the MPC decides.
+                let dynamics = mpc.problem_mut().dynamics.inner_mut().inner_mut();
+                learning.score(dynamics, state.integral);
                 optimise(mpc, state, forecast, stats, k)
             },
         );
@@ -844,7 +854,7 @@ impl Controller for EmMpc {
                 let pid = self.pid.control(measurement);
                 self.supervisor.emit(pid.pwm)
             }
-            Action::Hold(fault) => ControlOutput::faulted(last, fault),
+            Action::Hold(fault) => ControlOutput::faulted(last, held_fault(measurement, fault)),
         };
         if out.fault.is_some() {
             self.faults += 1;

@@ -11,9 +11,19 @@ use crate::error::{Result, check};
 use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// Whether a measurement may be used by a controller: the one predicate every supervisor asks
-/// (today: both readings finite).
+/// ([`Measurement::reading_ok`]: finite, fresh, not stuck, no implausible jump).
 pub fn reading_ok(measurement: &Measurement) -> bool {
-    measurement.is_finite()
+    measurement.reading_ok()
+}
+
+/// The fault to report for a held step: [`Fault::BadReading`] for a finite reading the
+/// validation rejected, else `fault`.
+pub(crate) fn held_fault(measurement: &Measurement, fault: Fault) -> Fault {
+    if fault == Fault::NonFiniteReading && measurement.is_finite() {
+        Fault::BadReading
+    } else {
+        fault
+    }
 }
 
 /// What a [`Supervisor`] counted since the last reset (reported in
@@ -213,7 +223,9 @@ impl Supervisor {
         }
     }
 
-    /// Decides one step. `reading_ok`: the measurement may be used ([`reading_ok`]);
+    /// Decides one step. `reading_ok`: the measurement may be used ([`reading_ok`]; a bad
+    /// one is a hold reported as [`Fault::NonFiniteReading`], which [`Fallback`] and
+    /// [`EmMpc`](super::EmMpc) report as [`Fault::BadReading`] for a finite reading);
     /// `primary_ready`: the primary's own preconditions hold (lock, warm-up); `run_primary`
     /// runs it (its argument: it takes over from the fallback) and judges its result. It is
     /// called only when the reading is good, the primary is ready, and (on the fallback after
@@ -431,7 +443,7 @@ impl<P: Controller, F: Controller> Controller for Fallback<P, F> {
             (Action::Fallback { .. }, Some(out)) => self.emit(out.pwm),
             (Action::Hold(fault), _) => {
                 self.faults += 1;
-                ControlOutput::faulted(last_safe, fault)
+                ControlOutput::faulted(last_safe, held_fault(measurement, fault))
             }
             // Not reached: a bad reading is a hold.
             (Action::Fallback { .. }, None) => {

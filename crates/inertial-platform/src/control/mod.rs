@@ -26,7 +26,10 @@ pub use fallback::{
 };
 pub use guard::SafetyGuard;
 pub use hold::Hold;
-pub use measurement::{Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings};
+pub use measurement::{
+    Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings, ReadingFault,
+    ReadingFaultKind, ReadingValidation,
+};
 pub use pid::{Pid, PidGains, PidSettings};
 
 use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
@@ -39,6 +42,9 @@ pub enum Fault {
     NonFiniteReading,
     /// The control law produced a NaN or infinite value; the last safe output was held.
     NonFiniteOutput,
+    /// A finite reading failed the measurement's validation (stuck, missing, an implausible
+    /// jump: [`Measurement::reading_fault`]); the last safe output was held.
+    BadReading,
     /// The controller's optimisation overran its time budget; its result was not used and the
     /// last safe output was held.
     LateResult,
