@@ -39,6 +39,9 @@ pub enum Error {
         /// The non-finite value.
         value: f64,
     },
+    /// A `[[faults]]` entry of a sensor-fault schedule is invalid (names the entry and field).
+    #[error(transparent)]
+    InvalidFault(#[from] crate::plant::InvalidFault),
     /// The vibration analysis failed (its settings or its input window).
     #[error(transparent)]
     Vibration(#[from] VibrationError),

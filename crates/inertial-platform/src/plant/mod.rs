@@ -4,13 +4,15 @@
 //! base), `dynamics` (rigid body, cable, unbalance, cogging, LuGre, motor and driver, the RK4
 //! substep), [`gyro`] (sensor model and filter) and [`simulator`] (the [`Simulator`], which
 //! ties them together with the command latency and the random draws), and [`schedule`]
-//! (scripted parameter changes during a run, [`ScheduledSimulator`]). `trig` keeps the
+//! (scripted parameter changes during a run, [`ScheduledSimulator`]), and [`faults`] (sensor
+//! faults on a schedule, for any plant: [`FaultyGyros`]). `trig` keeps the
 //! substep loop fast: sines are evaluated exactly once per control step and otherwise shifted
 //! by their small increments with the angle-addition formulas (exact to rounding; a literal
 //! transcription of the model in the tests agrees to about 1e-12 deg).
 
 pub mod base;
 mod dynamics;
+pub mod faults;
 pub mod gyro;
 pub mod params;
 pub mod schedule;
@@ -19,6 +21,7 @@ mod trig;
 
 pub use base::{BaseKinematics, BaseMotion, VibrationCondition};
 pub use dynamics::GRAVITY;
+pub use faults::{FaultKind, FaultSchedule, FaultyGyros, Intermittent, InvalidFault, SensorFault};
 pub use params::{GyroParams, PlantParams};
 pub use schedule::{ParameterChange, PlantSchedule, ScheduledSimulator};
 pub use simulator::{NoiseSettings, Simulator};
