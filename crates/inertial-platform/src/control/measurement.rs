@@ -73,10 +73,12 @@ pub struct MeasurementSettings {
 /// - **non-finite** (NaN or infinite; a non-finite `y_p` or `y_b` makes both gyros' readings
 ///   bad, as `y_b` is the difference of the two);
 /// - a **jump** when it differs from the last good reading of its gyro by more than
-///   `max_*_acceleration_dps2 x sample period x steps since that reading`: no rate of the
-///   platform or the base can change that fast (a spike, or a bias step of that size; the
-///   allowance grows with every step since the last good reading, so a persistent offset is
-///   accepted again after `offset / (limit x period)` steps);
+///   `max_*_acceleration_dps2 x sample period x (1 + unusable steps since that reading)`:
+///   no rate of the platform or the base can change that fast (a spike, or a bias step of
+///   that size; the allowance grows over missing, non-finite and stuck readings, during
+///   which the rate moved unseen). A new level is accepted once `jump_confirm_steps` jumped
+///   readings in a row agree with each other (each within one step's bound of the one
+///   before): a persistent offset, not a spike;
 /// - **stuck** when it equals the previous `stuck_steps` readings of its gyro (to 1e-9 deg/s,
 ///   the rounding of `y_p + y_b`).
 ///   A quantised gyro repeats its value now and then through noise alone, and a noise-free
@@ -98,28 +100,35 @@ pub struct ReadingValidation {
     /// in a row happen by chance about once in 10^10 steps.
     pub stuck_steps: usize,
     /// Largest plausible change of the platform gyro's reading, per second, deg/s^2 (`> 0`;
-    /// `inf` switches the check off). Default 15000: above what the default plant's motor,
-    /// cable, friction and unbalance can accelerate the platform by (about 9300 deg/s^2 at
-    /// full current); a plant with a stronger motor or less inertia needs its own bound.
+    /// `inf` switches the check off). Default 25000: above what the default plant's motor
+    /// at full current, friction, cogging and the stiffening cable at a 30 deg deflection
+    /// can accelerate the platform by (about 21000 deg/s^2; 9300 from the motor alone); a
+    /// plant with a stronger motor or less inertia needs its own bound.
     pub max_platform_acceleration_dps2: f64,
     /// Largest plausible change of the base gyro's reading, per second, deg/s^2 (`> 0`;
     /// `inf` switches the check off). Default 20000: above the peak acceleration of the
     /// harshest vibration condition the project runs (10 deg at 6.4 Hz, about 16200 deg/s^2).
     pub max_base_acceleration_dps2: f64,
+    /// Jumped readings in a row, agreeing with each other, after which their level is
+    /// accepted (`>= 1`). Default 3: two spikes of one sign and size in a row stay reported
+    /// (1 in 100 steps with spikes on 20 % of them), a bias step is accepted after 3 steps.
+    pub jump_confirm_steps: usize,
 }
 
 impl Default for ReadingValidation {
     fn default() -> Self {
         Self {
             stuck_steps: 10,
-            max_platform_acceleration_dps2: 15_000.0,
+            max_platform_acceleration_dps2: 25_000.0,
             max_base_acceleration_dps2: 20_000.0,
+            jump_confirm_steps: 3,
         }
     }
 }
 
 impl ReadingValidation {
-    /// Checks: `stuck_steps` 0 or `>= 2`, both accelerations `> 0` (infinity allowed).
+    /// Checks: `stuck_steps` 0 or `>= 2`, `jump_confirm_steps >= 1`, both accelerations
+    /// `> 0` (infinity allowed).
     ///
     /// # Errors
     /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming
@@ -130,6 +139,12 @@ impl ReadingValidation {
             "validation.stuck_steps",
             1.0,
             "must be 0 (off) or >= 2",
+        )?;
+        check::require(
+            self.jump_confirm_steps >= 1,
+            "validation.jump_confirm_steps",
+            0.0,
+            "must be >= 1",
         )?;
         for (field, value) in [
             (
@@ -417,9 +432,13 @@ struct ChannelCheck {
     repeats: usize,
     /// The longest run of repeats during the calibration.
     calibration_repeats: usize,
-    /// The last good reading and the steps since it.
+    /// The last good reading, and the steps since it without a usable reading (missing,
+    /// non-finite, stuck), over which the rate may have moved unseen.
     last_good: Option<f64>,
-    steps_since_good: usize,
+    gap_steps: usize,
+    /// The latest run of jumps that agree with each other: its length and last reading.
+    jump_run: usize,
+    jump_last: Option<f64>,
 }
 
 impl ChannelCheck {
@@ -432,7 +451,38 @@ impl ChannelCheck {
         calibration_samples: usize,
         period_s: f64,
     ) -> Option<ReadingFaultKind> {
-        self.steps_since_good = self.steps_since_good.saturating_add(1);
+        let fault = self.classify(
+            value,
+            fresh,
+            validation,
+            gyro,
+            calibration_samples,
+            period_s,
+        );
+        match fault {
+            None => {
+                self.last_good = Some(value);
+                self.gap_steps = 0;
+            }
+            Some(ReadingFaultKind::Jump) => {}
+            Some(_) => self.gap_steps = self.gap_steps.saturating_add(1),
+        }
+        if fault != Some(ReadingFaultKind::Jump) {
+            self.jump_run = 0;
+            self.jump_last = None;
+        }
+        fault
+    }
+
+    fn classify(
+        &mut self,
+        value: f64,
+        fresh: bool,
+        validation: &ReadingValidation,
+        gyro: Gyro,
+        calibration_samples: usize,
+        period_s: f64,
+    ) -> Option<ReadingFaultKind> {
         if !fresh {
             return Some(ReadingFaultKind::Missing);
         }
@@ -453,10 +503,17 @@ impl ChannelCheck {
         if !value.is_finite() {
             return Some(ReadingFaultKind::NonFinite);
         }
-        if let Some(good) = self.last_good {
-            let bound =
-                validation.max_acceleration_dps2(gyro) * period_s * self.steps_since_good as f64;
-            if (value - good).abs() > bound {
+        let per_step = validation.max_acceleration_dps2(gyro) * period_s;
+        if let Some(good) = self.last_good
+            && (value - good).abs() > per_step * (1 + self.gap_steps) as f64
+        {
+            // A new level is accepted once enough jumped readings agree with each other.
+            let agrees = self
+                .jump_last
+                .is_some_and(|last| (value - last).abs() <= per_step);
+            self.jump_run = if agrees { self.jump_run + 1 } else { 1 };
+            self.jump_last = Some(value);
+            if self.jump_run < validation.jump_confirm_steps {
                 return Some(ReadingFaultKind::Jump);
             }
         }
@@ -465,8 +522,6 @@ impl ChannelCheck {
         if armed && self.repeats >= n {
             return Some(ReadingFaultKind::Stuck);
         }
-        self.last_good = Some(value);
-        self.steps_since_good = 0;
         None
     }
 }

@@ -1,7 +1,8 @@
 //! Experiments on the simulated platform: single closed-loop runs ([`simulate`](mod@simulate)),
 //! data collection with excitation ([`collect`](mod@collect)) and the PID gain search
 //! ([`tune_pid`](mod@tune_pid)), and the generalisation experiments with and without the
-//! vibration compensation ([`generalisation`](mod@generalisation)).
+//! vibration compensation ([`generalisation`](mod@generalisation)), and sensor faults in the
+//! closed loop ([`faults`](mod@faults)).
 //!
 //! Controllers are chosen as data ([`controller::ControllerSpec`]) so settings can come from a
 //! config file and be stored in a dataset's metadata.
@@ -9,6 +10,7 @@
 pub mod collect;
 pub mod controller;
 pub mod excitation;
+pub mod faults;
 pub mod generalisation;
 pub mod simulate;
 pub mod tune_pid;
@@ -19,6 +21,7 @@ pub use collect::{
 };
 pub use controller::{ControllerKind, ControllerSpec};
 pub use excitation::{ExcitationSettings, ExcitationSignal, Excited};
+pub use faults::{ControllerUnderTest, FaultRow, FaultSettings, fault_experiment};
 pub use generalisation::{
     GeneralisationReport, GeneralisationRow, GeneralisationSettings, GeneralisationTest, RowKind,
     generalisation, generalisation_with,

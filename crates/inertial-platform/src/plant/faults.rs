@@ -165,6 +165,23 @@ impl SensorFault {
         }
     }
 
+    /// A short name for reports: the kind's, with `intermittent` appended when it is.
+    pub fn label(&self) -> String {
+        match self.intermittent {
+            None => self.kind.name().to_owned(),
+            Some(_) => format!("{} intermittent", self.kind.name()),
+        }
+    }
+
+    /// The same fault `offset_s` later (for repeating it in one run).
+    pub fn shifted(&self, offset_s: f64) -> Self {
+        Self {
+            start_s: self.start_s + offset_s,
+            end_s: self.end_s + offset_s,
+            ..*self
+        }
+    }
+
     /// The reading index (the control step whose end reading it is) of the first faulty
     /// reading, and of the first reading after the fault.
     pub fn step_span(&self) -> (usize, usize) {
@@ -351,6 +368,7 @@ pub struct FaultyGyros<P> {
     /// The last reading each gyro reported (after its faults).
     last_reported: [f64; 2],
     freshness: SampleFreshness,
+    affected: bool,
 }
 
 impl<P: Plant> FaultyGyros<P> {
@@ -375,6 +393,7 @@ impl<P: Plant> FaultyGyros<P> {
             head: 0,
             last_reported: [0.0; 2],
             freshness: SampleFreshness::BOTH,
+            affected: false,
         };
         plant.restart();
         Ok(plant)
@@ -388,6 +407,12 @@ impl<P: Plant> FaultyGyros<P> {
     /// The schedule.
     pub fn schedule(&self) -> &FaultSchedule {
         &self.schedule
+    }
+
+    /// Whether a fault acted on the readings of the last step (a `spike` fault only on the
+    /// steps it spiked).
+    pub fn last_affected(&self) -> bool {
+        self.affected
     }
 
     /// Whether any fault is on for the reading of step `k`.
@@ -412,6 +437,7 @@ impl<P: Plant> FaultyGyros<P> {
         self.head = 0;
         self.last_reported = [0.0; 2];
         self.freshness = SampleFreshness::BOTH;
+        self.affected = false;
     }
 }
 
@@ -442,7 +468,8 @@ impl<P: Plant> Plant for FaultyGyros<P> {
             if !on {
                 continue;
             }
-            changed = true;
+            let spiked = draws.is_some_and(|(chance, _)| chance < fault.spike_probability());
+            changed |= fault.kind != FaultKind::Spike || spiked;
             values[g] = match fault.kind {
                 FaultKind::Nan => f64::NAN,
                 FaultKind::Inf => f64::INFINITY,
@@ -467,6 +494,7 @@ impl<P: Plant> Plant for FaultyGyros<P> {
             };
         }
         self.last_reported = values;
+        self.affected = changed;
         self.freshness = SampleFreshness {
             platform: fresh[0],
             base: fresh[1],

@@ -1,0 +1,111 @@
+//! Sensor faults in the closed loop: a short version of the `faults` experiment against the
+//! PID and the EM-MPC (a small model identified here), asserting what must hold for every
+//! fault: a valid command on every step, and the faults the readings can show reported
+//! within one step of their onset.
+
+use inertial_platform::control::{EmMpc, EmMpcPreset, EmMpcSettings, Pid, SafetyGuard};
+use inertial_platform::experiments::{
+    CollectSettings, Condition, ControllerUnderTest, FaultSettings, collect, fault_experiment,
+};
+use inertial_platform::identify::{
+    Formulation, IdentifySettings, LoadedDataset, TreeSettings, identify,
+};
+use inertial_platform::plant::FaultKind;
+
+#[test]
+fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once() {
+    let data = collect(
+        &CollectSettings {
+            conditions: vec![Condition::new(8.0, 4.8)],
+            seeds: vec![1, 2],
+            ..CollectSettings::default()
+        },
+        &|| {},
+    )
+    .unwrap();
+    let model = identify(
+        &[LoadedDataset::from_dataset(&data)],
+        &IdentifySettings {
+            formulation: Formulation::Hybrid,
+            trees: TreeSettings {
+                n_estimators: 8,
+                ..TreeSettings::paper()
+            },
+            ..IdentifySettings::default()
+        },
+    )
+    .unwrap()
+    .model;
+    // 30 s runs: each fault from 8 s, 18 s and 28 s.
+    let settings = FaultSettings {
+        steps: 1500,
+        repeat_every_s: Some(10.0),
+        scenarios: FaultSettings::default_scenarios()
+            .iter()
+            .map(|s| s.shifted(-12.0))
+            .collect(),
+        ..FaultSettings::default()
+    };
+    let pid = || Ok(Box::new(SafetyGuard::new(Pid::default())) as Box<_>);
+    let mpc = || {
+        let settings = EmMpcSettings {
+            samples: 50,
+            ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+        };
+        let mpc = EmMpc::new(model.clone(), settings).expect("valid settings");
+        Ok(Box::new(SafetyGuard::new(mpc)) as Box<_>)
+    };
+    let rows = fault_experiment(
+        &settings,
+        &[
+            ControllerUnderTest {
+                name: "pid".into(),
+                build: &pid,
+            },
+            ControllerUnderTest {
+                name: "em-mpc".into(),
+                build: &mpc,
+            },
+        ],
+    )
+    .unwrap();
+    println!(
+        "{}",
+        inertial_platform::experiments::faults::markdown_table(&rows)
+    );
+    assert_eq!(rows.len(), 2 * settings.scenarios.len());
+    let stuck_steps = settings.measurement.validation.stuck_steps;
+    for (row, scenario) in rows.iter().zip(
+        settings
+            .scenarios
+            .iter()
+            .flat_map(|s| std::iter::repeat_n(s, 2)),
+    ) {
+        let what = format!("{} {:?} {}", row.fault, row.gyro, row.controller);
+        assert_eq!(row.occurrences, 3, "{what}");
+        assert_eq!(row.steps_without_valid_command, 0, "{what}");
+        assert_eq!(row.invalid_commands, 0, "{what}");
+        assert!(row.affected_readings > 0, "{what}");
+        match scenario.kind {
+            // Visible in the very reading: every changed reading reported, at once.
+            FaultKind::Nan | FaultKind::Inf | FaultKind::NegInf | FaultKind::Dropout => {
+                assert_eq!(row.onset_to_report_steps, Some(0), "{what}");
+                assert_eq!(row.reported_readings, row.affected_readings, "{what}");
+            }
+            // Spikes above the physical bound: each reported at once.
+            FaultKind::Spike => {
+                assert_eq!(row.onset_to_report_steps, Some(0), "{what}");
+                assert_eq!(row.reported_readings, row.affected_readings, "{what}");
+            }
+            // A frozen reading is a plausible one until it has repeated too often.
+            FaultKind::Stuck => {
+                assert_eq!(row.reported_occurrences, 3, "{what}");
+                assert!(row.onset_to_report_steps <= Some(stuck_steps - 1), "{what}");
+            }
+            // Below the jump bound and a plausible signal: not visible in the readings.
+            FaultKind::BiasStep | FaultKind::Delay => {
+                assert_eq!(row.onset_to_report_steps, None, "{what}");
+            }
+        }
+    }
+}
