@@ -109,3 +109,29 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
         }
     }
 }
+
+#[cfg(feature = "cli")]
+#[test]
+fn faults_tables_in_the_config_are_strict_and_name_their_entry() {
+    use inertial_platform::cli::config::ConfigFile;
+    use inertial_platform::cli::faults::{FaultsArgs, faults_settings};
+
+    let text = "[fault-experiment]\nsteps = 500\n\n[[faults]]\nkind = \"nan\"\ngyro = \"base\"\n\
+                start-s = 3.0\nend-s = 3.5\n\n[[faults]]\nkind = \"spike\"\ngyro = \"platform\"\n\
+                start-s = 4.0\nend-s = 5.0\nmagnitude-dps = 600.0\n\
+                intermittent = { on-s = 0.1, off-s = 0.2 }\n";
+    let config = ConfigFile::parse(text).unwrap();
+    let settings = faults_settings(&FaultsArgs::default(), &config).unwrap();
+    assert_eq!(settings.steps, 500);
+    assert_eq!(settings.scenarios.len(), 2);
+    assert_eq!(settings.scenarios[1].kind, FaultKind::Spike);
+    // An unknown key: the parser names it and its line.
+    let err = ConfigFile::parse(&text.replace("magnitude-dps", "magnitude")).unwrap_err();
+    assert!(err.to_string().contains("line 15"), "{err}");
+    assert!(err.to_string().contains("magnitude"), "{err}");
+    // A value against the kind's rules: the entry's index and the field.
+    let config = ConfigFile::parse(&text.replace("600.0", "-1.0")).unwrap();
+    let err = faults_settings(&FaultsArgs::default(), &config).unwrap_err();
+    assert!(err.to_string().contains("faults[1]"), "{err}");
+    assert!(err.to_string().contains("magnitude_dps"), "{err}");
+}

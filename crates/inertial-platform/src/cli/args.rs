@@ -54,6 +54,11 @@ pub enum Command {
     TunePid(TuneArgs),
     /// Fit a platform model on collect datasets and write a model directory.
     Identify(super::identify::IdentifyArgs),
+    /// Every sensor fault (NaN, infinities, stuck, spikes, dropout, bias step, delay,
+    /// intermittent; or the config's [[faults]] tables) repeated through a long run against
+    /// the PID and, with --model, the EM-MPC: a table of valid commands, time to report,
+    /// recovery and PWM jumps (markdown; --out DIR also writes CSV and JSON).
+    Faults(super::faults::FaultsArgs),
     /// Every experiment of the paper from scratch (collect, identify, tune the PID per
     /// condition, control) in one report: report.md, report.html, figures, results.json and
     /// CSVs; --shard I/N runs one part, --merge combines the parts.

@@ -1,6 +1,8 @@
 //! The TOML config file: one section per subcommand (the same keys as its options) and a
 //! `[plant]` section for the plant parameters (and `[[plant-schedule]]` tables for scripted
-//! changes during a `simulate` run). Unknown keys are errors naming the key and line.
+//! changes during a `simulate` run; `[[faults]]` tables for the scenarios of `faults`, whose
+//! options are the `[fault-experiment]` section). Unknown keys are errors naming the key and
+//! line.
 //!
 //! ```
 //! use inertial_platform::cli::config::ConfigFile;
@@ -50,6 +52,14 @@ pub struct ConfigFile {
     /// The `[em-mpc]` section: the EM-MPC options of `simulate` and `collect`.
     #[serde(default, rename = "em-mpc")]
     pub em_mpc: super::em_mpc::EmMpcArgs,
+    /// `[[faults]]` tables: the sensor-fault scenarios of `faults` (`kind`, `gyro`,
+    /// `start-s`, `end-s`, and what the kind needs). Default none (`faults` then runs its
+    /// default list).
+    #[serde(default)]
+    pub faults: crate::plant::FaultSchedule,
+    /// The `[fault-experiment]` section: the options of `faults`.
+    #[serde(default, rename = "fault-experiment")]
+    pub fault_experiment: super::faults::FaultsArgs,
 }
 
 impl ConfigFile {

@@ -458,7 +458,7 @@ fn score(
         late_commands: r.late,
         max_step_time_ms: r.max_step_s * 1e3,
         recovered_occurrences: recovered,
-        recovery_s: all_recovered.then(|| worst_recovery as f64 * CONTROL_STEP_S),
+        recovery_s: all_recovered.then_some(worst_recovery as f64 * CONTROL_STEP_S),
         max_recovery_jump_pwm: recovery_jump,
         max_pre_fault_jump_pwm: pre_jump,
         angle_error_change_deg: error_change,
