@@ -25,7 +25,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         GeneralisationSettings::default()
     };
-    if let Some(list) = args.iter().position(|a| a == "--at").and_then(|i| args.get(i + 1)) {
+    if let Some(list) = args
+        .iter()
+        .position(|a| a == "--at")
+        .and_then(|i| args.get(i + 1))
+    {
         settings.tests = list
             .split(',')
             .map(|c| {

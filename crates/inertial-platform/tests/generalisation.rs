@@ -207,3 +207,42 @@ fn ours_does_not_lose_to_no_compensation_off_the_training_condition() {
         none.mean_abs_angle_deg
     );
 }
+
+/// Where the actuator saturates (11 deg at 5.6 Hz, beyond the grid), the correction that
+/// removes half the one-step error energy makes the short-horizon EM-MPC worse; the guard's
+/// closed-loop trial finds it out and keeps ours close to no compensation (the trial's own
+/// candidate blocks cost a little), while without the guard ours loses clearly. On this small
+/// budget: none 0.208, ours 0.232, unguarded 0.438 deg.
+#[test]
+fn the_guard_keeps_ours_from_losing_where_the_actuator_saturates() {
+    let base = GeneralisationSettings {
+        tests: vec![GeneralisationTest::at(11.0, 5.6)],
+        rows: vec![
+            RowKind::Main(CompensationKind::None),
+            RowKind::Main(CompensationKind::Adaptive),
+        ],
+        seeds: vec![1, 2],
+        duration_s: 14.0,
+        ..GeneralisationSettings::quick()
+    };
+    let mut unguarded = base.clone();
+    unguarded.rows = vec![RowKind::Main(CompensationKind::Adaptive)];
+    unguarded.em_mpc.compensation.guard = false;
+    let guarded = generalisation(&base, &|_| {}).unwrap();
+    let [none, ours] = &guarded.rows[..] else {
+        panic!("{:?}", guarded.rows)
+    };
+    let unguarded = generalisation(&unguarded, &|_| {}).unwrap();
+    let (none, ours, raw) = (
+        none.mean_abs_angle_deg,
+        ours.mean_abs_angle_deg,
+        unguarded.rows[0].mean_abs_angle_deg,
+    );
+    eprintln!("none {none} ours {ours} unguarded {raw}");
+    assert!(raw > 1.2 * none, "unguarded {raw} vs none {none}");
+    assert!(ours <= 1.15 * none, "ours {ours} vs none {none}");
+    assert!(
+        ours - none < 0.25 * (raw - none),
+        "the guard removed too little of the loss: none {none} ours {ours} unguarded {raw}"
+    );
+}

@@ -537,7 +537,11 @@ mod tests {
                 a.score(if block == 2 { 1.0 } else { 2.0 });
             }
         }
-        assert!(a.applies() && a.correction(&[1.0]) > 0.9, "{}", a.correction(&[1.0]));
+        assert!(
+            a.applies() && a.correction(&[1.0]) > 0.9,
+            "{}",
+            a.correction(&[1.0])
+        );
         // A reset (new condition) starts the trial over.
         a.reset();
         assert!(!a.applies());
