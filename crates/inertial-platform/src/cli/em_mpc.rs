@@ -130,14 +130,20 @@ pub struct EmMpcArgs {
     pub mpc_warmup: Option<usize>,
     /// Vibration compensation of the rollouts, with the vibration estimate as the condition
     /// [default: none].
-    #[arg(long, value_enum)]
-    pub compensation: Option<CompensationArg>,
+    #[arg(long, visible_alias = "compensation", value_enum)]
+    #[serde(alias = "compensation")]
+    pub compensation_kind: Option<CompensationArg>,
     /// Forgetting factor of the adaptive compensation, in (0, 1] [default: 0.99].
     #[arg(long, value_name = "X")]
     pub compensation_forgetting: Option<f64>,
     /// Bound on the adaptive correction of the predicted rate, deg/s [default: 20].
-    #[arg(long, value_name = "DPS")]
-    pub compensation_max_correction: Option<f64>,
+    #[arg(
+        long,
+        visible_alias = "compensation-max-correction",
+        value_name = "DPS"
+    )]
+    #[serde(alias = "compensation-max-correction")]
+    pub compensation_max_correction_dps: Option<f64>,
     /// Relative change of the estimated amplitude or frequency that resets the adaptive
     /// compensation [default: 0.1].
     #[arg(long, value_name = "X")]
@@ -146,6 +152,11 @@ pub struct EmMpcArgs {
     /// mean [default: off].
     #[arg(long, value_enum)]
     pub compensation_sampled: Option<Switch>,
+    /// Guard the adaptive compensation: scale it by how much of it the next one-step errors
+    /// confirm, and apply it only while a closed-loop trial shows that it lowers the measured
+    /// angle [default: on].
+    #[arg(long, value_enum)]
+    pub compensation_guard: Option<Switch>,
 }
 
 impl EmMpcArgs {
@@ -172,11 +183,12 @@ impl EmMpcArgs {
             mpc_keep_covariance,
             mpc_dual_step,
             mpc_warmup,
-            compensation,
+            compensation_kind,
             compensation_forgetting,
-            compensation_max_correction,
+            compensation_max_correction_dps,
             compensation_reset_tolerance,
-            compensation_sampled
+            compensation_sampled,
+            compensation_guard
         )
     }
 
@@ -212,13 +224,13 @@ impl EmMpcArgs {
             s.keep_covariance = keep.is_on();
         }
         let c = &mut s.compensation;
-        if let Some(kind) = self.compensation {
+        if let Some(kind) = self.compensation_kind {
             c.kind = kind.into();
         }
         if let Some(x) = self.compensation_forgetting {
             c.forgetting = x;
         }
-        if let Some(x) = self.compensation_max_correction {
+        if let Some(x) = self.compensation_max_correction_dps {
             c.max_correction_dps = x;
         }
         if let Some(x) = self.compensation_reset_tolerance {
@@ -226,6 +238,9 @@ impl EmMpcArgs {
         }
         if let Some(sampled) = self.compensation_sampled {
             c.paper_sampled = sampled.is_on();
+        }
+        if let Some(guard) = self.compensation_guard {
+            c.guard = guard.is_on();
         }
         s.validate().map_err(em_mpc_error)?;
         Ok(s)
@@ -287,9 +302,9 @@ fn option_for(setting: &InvalidSetting) -> String {
         ["initial_variance"] => "mpc-variance".to_owned(),
         ["warmup_steps"] => "mpc-warmup".to_owned(),
         ["bounds"] => "mpc-bounds".to_owned(),
-        ["compensation", "kind"] => "compensation".to_owned(),
-        ["compensation", "max_correction_dps"] => "compensation-max-correction".to_owned(),
-        ["compensation", field] => format!("compensation-{}", field.replace('_', "-")),
+        // The compensation's options are its fields: `compensation.max_correction_dps` is
+        // `--compensation-max-correction-dps`.
+        ["compensation", ..] => setting.path.join("-").replace('_', "-"),
         _ => format!("mpc-{}", setting.field().replace('_', "-")),
     }
 }
