@@ -5,7 +5,8 @@
 //! |theta| over (5, 14] s:
 //!
 //! `cargo run --release -p inertial-platform --example generalisation [-- --quick] [-- --json FILE]
-//! [-- --at A:F,A:F]` (`--at`: these conditions instead of the default tests)
+//! [-- --at A:F,A:F] [-- --unguarded]` (`--at`: these conditions instead of the default tests;
+//! `--unguarded`: our compensation without its guard)
 //!
 //! (`scripts/generalisation_table.sh` runs it and keeps the output.)
 
@@ -25,6 +26,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         GeneralisationSettings::default()
     };
+    if args.iter().any(|a| a == "--unguarded") {
+        settings.em_mpc.compensation.guard = false;
+    }
     if let Some(list) = args
         .iter()
         .position(|a| a == "--at")
