@@ -93,6 +93,19 @@ pub enum Error {
     Compile(#[from] crate::compiled::CompileError),
 }
 
+impl Error {
+    /// The invalid setting behind this error, if it is one (training parameters or compile
+    /// settings): the shared shape of sampo-core, so a command line maps it to its option by
+    /// [`InvalidSetting::field`](sampo_core::InvalidSetting::field).
+    pub fn invalid_setting(&self) -> Option<&sampo_core::InvalidSetting> {
+        match self {
+            Error::Train(crate::train::TrainError::InvalidSetting(e))
+            | Error::Compile(crate::compiled::CompileError::InvalidSetting(e)) => Some(e),
+            _ => None,
+        }
+    }
+}
+
 /// What is wrong with one field of a model file or of an in-memory tree.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]

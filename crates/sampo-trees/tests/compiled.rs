@@ -322,13 +322,25 @@ fn bad_settings_and_batch_shapes_are_typed_errors() {
         block_rows: 0,
         ..CompileSettings::default()
     };
-    assert!(matches!(
-        CompiledEnsemble::compile(&model, &settings),
-        Err(CompileError::Settings {
-            field: "block_rows",
-            ..
-        })
-    ));
+    match CompiledEnsemble::compile(&model, &settings) {
+        Err(CompileError::InvalidSetting(e)) => {
+            assert_eq!(e.field(), "block_rows");
+            assert_eq!(e.value, sampo_core::SettingValue::Integer(0));
+            assert_eq!(e.rule, "must be at least 1");
+        }
+        other => panic!("expected an invalid setting, got {other:?}"),
+    }
+    // Wrapped in the crate's error, the setting is still there by field.
+    let wrapped =
+        sampo_trees::Error::from(CompiledEnsemble::compile(&model, &settings).unwrap_err());
+    assert_eq!(
+        wrapped.invalid_setting().map(|e| e.field()),
+        Some("block_rows".to_owned())
+    );
+    assert_eq!(
+        sampo_trees::Error::from(CompileError::NanThreshold { tree: 0, node: 0 }).invalid_setting(),
+        None
+    );
     let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
     let mut ws = Workspace::new();
     let mut out = [0.0; 2];

@@ -4,14 +4,10 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum CompileError {
-    /// A field of [`CompileSettings`](super::CompileSettings) is out of range.
-    #[error("compile settings: `{field}` {message}")]
-    Settings {
-        /// The offending field.
-        field: &'static str,
-        /// What is wrong with it.
-        message: String,
-    },
+    /// A field of [`CompileSettings`](super::CompileSettings) is out of range: the shared
+    /// shape of sampo-core (field, value, rule), as [`TrainError::InvalidSetting`](crate::train::TrainError::InvalidSetting).
+    #[error("invalid compile setting {0}")]
+    InvalidSetting(#[from] sampo_core::InvalidSetting),
     /// A tree's arrays disagree in length, a child index is out of range, or a node is reached
     /// twice (shared child or cycle).
     #[error("tree {tree}: {message}")]

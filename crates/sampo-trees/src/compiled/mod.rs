@@ -118,12 +118,12 @@ impl Default for CompileSettings {
 impl CompileSettings {
     /// Check every field; [`CompiledEnsemble::compile`] calls this.
     pub fn validate(&self) -> Result<()> {
-        if self.block_rows == 0 {
-            return Err(CompileError::Settings {
-                field: "block_rows",
-                message: "must be at least 1".into(),
-            });
-        }
+        sampo_core::setting::check::at_least(
+            "block_rows",
+            self.block_rows,
+            1,
+            "must be at least 1",
+        )?;
         Ok(())
     }
 }
