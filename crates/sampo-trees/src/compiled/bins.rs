@@ -295,6 +295,35 @@ impl BinLookup {
         }
     }
 
+    /// Calls `f(i, count_below(x), tag)` with `(x, tag) = item(i)` for `i` in `0..n` (`x` not
+    /// NaN), in order: the lookup kind and window are matched once for all items, not once per
+    /// value, and the tag (anything the caller needs beside the count) is passed through. Plain
+    /// index loops: iterator adapters here were not inlined (measured, callgrind).
+    #[inline(always)]
+    pub fn count_below_each<T>(
+        &self,
+        thresholds: &[f64],
+        n: usize,
+        item: impl Fn(usize) -> (f64, T),
+        mut f: impl FnMut(usize, usize, T),
+    ) {
+        match self {
+            Self::Search => {
+                for i in 0..n {
+                    let (x, tag) = item(i);
+                    f(i, count_below(thresholds, x), tag);
+                }
+            }
+            Self::Grid(grid) => match grid.window {
+                Window::W1 => grid.count_below_each::<1, T>(n, item, f),
+                Window::W2 => grid.count_below_each::<2, T>(n, item, f),
+                Window::W4 => grid.count_below_each::<4, T>(n, item, f),
+                Window::W8 => grid.count_below_each::<8, T>(n, item, f),
+                Window::W16 => grid.count_below_each::<16, T>(n, item, f),
+            },
+        }
+    }
+
     /// [`count_below`](Self::count_below) for `L` values at once.
     #[inline]
     pub fn count_below_lanes<const L: usize>(&self, thresholds: &[f64], x: [f64; L]) -> [usize; L] {
@@ -459,6 +488,20 @@ impl BucketGrid {
             *bin = self.count_below::<W>(x);
         }
         bin
+    }
+
+    /// [`BinLookup::count_below_each`] with window `W`.
+    #[inline(always)]
+    fn count_below_each<const W: usize, T>(
+        &self,
+        n: usize,
+        item: impl Fn(usize) -> (f64, T),
+        mut f: impl FnMut(usize, usize, T),
+    ) {
+        for i in 0..n {
+            let (x, tag) = item(i);
+            f(i, self.count_below::<W>(x), tag);
+        }
     }
 
     /// The number of thresholds below `x` (not NaN), searching the window of size `W`.

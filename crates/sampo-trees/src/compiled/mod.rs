@@ -386,11 +386,7 @@ impl CompiledEnsemble {
     pub fn predict_batch(&self, rows: &[f64], out: &mut [f64], ws: &mut Workspace) -> Result<()> {
         self.check_shape(rows, out)?;
         match &self.table {
-            Some(table) => {
-                for (row, y) in rows.chunks_exact(2).zip(out.iter_mut()) {
-                    *y = table.lookup(row[0], row[1]);
-                }
-            }
+            Some(table) => table.lookup_batch(rows, out),
             None => self.walk_batch(rows, out, ws),
         }
         Ok(())

@@ -11,6 +11,9 @@
 use super::bins::{BinLookup, NAN_FLAG, ZERO_FLAG, classify, count_below, next_down, next_up};
 use crate::model::{TreeEnsemble, ZERO_THRESHOLD};
 
+/// Rows whose classes [`GridTable::lookup_batch`] finds together (stack buffers).
+const BATCH_CHUNK: usize = 64;
+
 /// The value classes of one feature.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Axis {
@@ -92,8 +95,40 @@ impl Axis {
         self.representatives.len()
     }
 
-    /// The class of the value `x`.
-    #[inline]
+    /// Calls `f(i, class(x(i)))` for `i` in `0..n`, in order, with the lookup's dispatch once
+    /// for all values and, when no split on the feature tells zero or NaN apart (the common
+    /// case), no flag tests at all.
+    #[inline(always)]
+    fn classes_each(&self, n: usize, x: impl Fn(usize) -> f64, mut f: impl FnMut(usize, u32)) {
+        let class_of = &self.class_of;
+        let thresholds = &self.thresholds;
+        let mask = self.flag_mask;
+        if mask == 0 {
+            let item = |i| (classify(x(i)).0, ());
+            self.lookup
+                .count_below_each(thresholds, n, item, |i, bin, ()| f(i, class_of[bin]));
+        } else {
+            let bins = thresholds.len() + 1;
+            let item = |i| classify(x(i));
+            self.lookup
+                .count_below_each(thresholds, n, item, |i, bin, flags| {
+                    let flags = flags & mask;
+                    // NaN (when distinct) wins over zero; NaN also carries ZERO_FLAG.
+                    let index = if flags & NAN_FLAG != 0 {
+                        bins + 1
+                    } else if flags & ZERO_FLAG != 0 {
+                        bins
+                    } else {
+                        bin
+                    };
+                    f(i, class_of[index]);
+                });
+        }
+    }
+
+    /// The class of the value `x` (the per-value definition the batched classes are tested
+    /// against).
+    #[cfg(test)]
     pub fn class(&self, x: f64) -> usize {
         let (x_num, flags) = classify(x);
         let bin = self.lookup.count_below(&self.thresholds, x_num);
@@ -163,12 +198,25 @@ impl GridTable {
         self.values.len() * std::mem::size_of::<f64>()
     }
 
-    /// The prediction for the row `(x, y)`.
-    #[inline]
-    pub fn lookup(&self, x: f64, y: f64) -> f64 {
-        let i = self.axes[0].class(x);
-        let j = self.axes[1].class(y);
-        self.values[i * self.axes[1].len() + j]
+    /// The predictions for the rows of `rows` (row-major, two values each) into `out`: each
+    /// axis's classes for a chunk of rows at a time (one lookup dispatch per chunk and axis),
+    /// then one load per row. The same values as [`lookup`](Self::lookup) per row.
+    pub fn lookup_batch(&self, rows: &[f64], out: &mut [f64]) {
+        let ny = self.axes[1].len();
+        let mut cell = [0usize; BATCH_CHUNK];
+        for (rows, out) in rows
+            .chunks(2 * BATCH_CHUNK)
+            .zip(out.chunks_mut(BATCH_CHUNK))
+        {
+            let n = out.len().min(rows.len() / 2);
+            let cell = &mut cell[..n];
+            let (xs, ys) = (|i: usize| rows[2 * i], |i: usize| rows[2 * i + 1]);
+            self.axes[0].classes_each(n, xs, |i, c| cell[i] = c as usize * ny);
+            self.axes[1].classes_each(n, ys, |i, c| cell[i] += c as usize);
+            for (y, &c) in out.iter_mut().zip(cell.iter()) {
+                *y = self.values[c];
+            }
+        }
     }
 }
 
@@ -189,6 +237,8 @@ mod tests {
             vec![next_down(-z), -1e-36, 1e-36, z],
             vec![f64::NEG_INFINITY, -1.0, 0.5, f64::INFINITY],
             vec![1.0000000180025095e-35, 2.0],
+            // Enough thresholds for a bucket grid (the batched lookup's other dispatch).
+            (0..200).map(|i| f64::from(i) * 0.37 - 20.0).collect(),
         ];
         for t in sets {
             for (zd, nd) in [(false, false), (true, false), (false, true), (true, true)] {
@@ -199,6 +249,12 @@ mod tests {
                 let mut probes = vec![0.0, -0.0, z, -z, f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
                 for &v in &t {
                     probes.extend([v, next_up(v), next_down(v)]);
+                }
+                // The batched classes are the per-value ones.
+                let mut classes = vec![u32::MAX; probes.len()];
+                axis.classes_each(probes.len(), |i| probes[i], |i, c| classes[i] = c);
+                for (&x, &c) in probes.iter().zip(&classes) {
+                    assert_eq!(c as usize, axis.class(x), "t={t:?} zd={zd} nd={nd} x={x}");
                 }
                 for x in probes {
                     let rep = axis.representatives[axis.class(x)];
