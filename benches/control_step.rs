@@ -18,7 +18,7 @@
 #![allow(missing_docs)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use sampo_core::learned::{FeatureSpec, NarxDynamics, NarxState, Regressor, Signal, Target};
+use sampo_core::learned::{FeatureSpec, NarxDynamics, NarxOutput, Regressor, Signal, Target};
 use sampo_core::{
     BoxRate, ControllerSettings, Forecast, FullGaussian, GaussianSettings, InputBounds, Problem,
     QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites, Status,
@@ -48,13 +48,9 @@ fn spec(lags: usize) -> FeatureSpec {
     }
 }
 
-fn output(state: &NarxState, y: &mut [f64]) {
-    y[0] = state.output();
-}
-
 type Controller<R> = RecedingHorizon<
     NarxDynamics<R>,
-    QuadraticTracking<fn(&NarxState, &mut [f64])>,
+    QuadraticTracking<NarxOutput>,
     BoxRate,
     FullGaussian,
     SigmoidRankElites,
@@ -63,7 +59,7 @@ type Controller<R> = RecedingHorizon<
 fn controller<R: Regressor>(regressor: R, lags: usize) -> Controller<R> {
     let dynamics = NarxDynamics::new(spec(lags), regressor).expect("the spec fits the model");
     let mut cost = QuadraticTracking::new(
-        output as fn(&NarxState, &mut [f64]),
+        NarxOutput,
         vec![1.0],
         vec![0.01],
         vec![PWM_NEUTRAL],

@@ -96,6 +96,25 @@ impl<S, C: Cost<S> + ?Sized> Cost<S> for &C {
     }
 }
 
+/// The output map `y(x)` of a [`QuadraticTracking`] cost: writes the `n_y` outputs of a state.
+///
+/// Implemented for every `Fn(&S, &mut [f64]) + Send + Sync`, so a closure is enough. A closure
+/// type cannot be named, though, and a cost stored as `QuadraticTracking<fn(&S, &mut [f64])>`
+/// makes an indirect call per sample and horizon step; a named type (such as
+/// [`learned::NarxOutput`](crate::learned::NarxOutput)) is inlined into the batched stage cost
+/// (measured with callgrind on the control-step bench: the cost's share fell from 8 % to 3 %).
+pub trait OutputMap<S>: Send + Sync {
+    /// Writes `y(state)` into `y` (`n_y` values).
+    fn output(&self, state: &S, y: &mut [f64]);
+}
+
+impl<S, F: Fn(&S, &mut [f64]) + Send + Sync> OutputMap<S> for F {
+    #[inline]
+    fn output(&self, state: &S, y: &mut [f64]) {
+        self(state, y);
+    }
+}
+
 /// The largest output dimension [`QuadraticTracking`] supports (outputs are written to a stack
 /// buffer so that cost evaluation never allocates).
 pub const MAX_OUTPUTS: usize = 32;
@@ -112,7 +131,8 @@ pub const MAX_OUTPUTS: usize = 32;
 /// pull every input towards PWM 0, outside the valid range; the penalty only makes sense about the
 /// neutral input, so `u_ref = 50` there. For a torque input `u_ref = 0`.
 ///
-/// The output map writes `y(x)` into a slice of length `n_y` (at most [`MAX_OUTPUTS`]).
+/// The output map ([`OutputMap`]: a closure, or a named type for the fastest batched cost)
+/// writes `y(x)` into a slice of length `n_y` (at most [`MAX_OUTPUTS`]).
 ///
 /// # Example
 /// ```
@@ -232,12 +252,12 @@ impl<F> QuadraticTracking<F> {
     /// small `N` keeps the buffer's initialisation cheap in the common low-dimensional case).
     fn tracking_term<S, const N: usize>(&self, w: &[f64], state: &S, k: usize) -> f64
     where
-        F: Fn(&S, &mut [f64]),
+        F: OutputMap<S>,
     {
         let n_y = self.n_y;
         let mut buf = [0.0; N];
         let e = &mut buf[..n_y];
-        (self.output)(state, e);
+        self.output.output(state, e);
         let row = k.min(self.horizon - 1);
         for (e, r) in e
             .iter_mut()
@@ -251,12 +271,12 @@ impl<F> QuadraticTracking<F> {
     #[inline]
     fn tracking<S>(&self, w: &[f64], state: &S, k: usize) -> f64
     where
-        F: Fn(&S, &mut [f64]),
+        F: OutputMap<S>,
     {
         match self.n_y {
             1 => {
                 let mut y = [0.0];
-                (self.output)(state, &mut y);
+                self.output.output(state, &mut y);
                 let e = y[0] - self.reference[k.min(self.horizon - 1)];
                 w[0] * e * e
             }
@@ -268,7 +288,7 @@ impl<F> QuadraticTracking<F> {
 
 impl<S, F> Cost<S> for QuadraticTracking<F>
 where
-    F: Fn(&S, &mut [f64]) + Send + Sync,
+    F: OutputMap<S>,
 {
     #[inline]
     fn stage(&self, next_state: &S, control: &[f64], k: usize, _forecast: &Forecast) -> f64 {
@@ -305,7 +325,7 @@ where
             let r = self.reference[k.min(self.horizon - 1)];
             for ((cost, state), &u) in costs.iter_mut().zip(next_states).zip(controls) {
                 let mut y = [0.0];
-                (self.output)(state, &mut y);
+                self.output.output(state, &mut y);
                 let e = y[0] - r;
                 let du = u - u_ref;
                 *cost += q * e * e + p * du * du;

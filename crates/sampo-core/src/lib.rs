@@ -105,7 +105,7 @@ pub use compensation::{Compensated, CompensationError, CorrectableOutput};
 pub use constraint::{
     BoxRate, Constraint, InputBounds, Intersection, RateLimit, SampleHandling, Unconstrained,
 };
-pub use cost::{Cost, QuadraticTracking};
+pub use cost::{Cost, OutputMap, QuadraticTracking};
 pub use dual::{Dual, DualSettings, DualUpdate, StepSchedule};
 pub use dynamics::{Dynamics, Forecast};
 pub use error::{Error, PluginError, Result};

@@ -70,5 +70,5 @@ pub use integrated::{
     RolloutErrors,
 };
 pub use linear::{LinearModel, LinearParams, NonlinearFeature};
-pub use narx::{NarxDynamics, NarxState};
+pub use narx::{NarxDynamics, NarxOutput, NarxState};
 pub use regressor::Regressor;

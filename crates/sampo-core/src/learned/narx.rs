@@ -17,6 +17,7 @@
 //! regressor: no lock, and no allocation per step once they have grown. [`Dynamics::step_batch`]
 //! without scratch makes a fresh one per call (it allocates; fine outside hot loops).
 
+use crate::cost::OutputMap;
 use crate::dynamics::{Dynamics, Forecast};
 use crate::learned::error::{LearnedError, LearnedResult};
 use crate::learned::features::{FeatureSpec, Recording, Signal, Target, check_finite_fields};
@@ -99,6 +100,39 @@ impl NarxState {
     /// The past exogenous values, per channel `e(k-1), e(k-2), ...`, channels one after another.
     pub fn past_exogenous(&self) -> &[f64] {
         &self.exogenous
+    }
+}
+
+/// The output map `y = y(k)` of a [`NarxState`] (its current output), as a named type: a
+/// [`QuadraticTracking<NarxOutput>`](crate::QuadraticTracking) tracks the model's output
+/// without an indirect call per sample (see [`OutputMap`]).
+///
+/// ```
+/// use sampo_core::learned::{FeatureSpec, LinearModel, NarxDynamics, NarxOutput, Signal, Target};
+/// use sampo_core::{Cost, Forecast, QuadraticTracking};
+///
+/// let spec = FeatureSpec {
+///     output: Signal::lags("y", 1),
+///     inputs: vec![Signal::lags("u", 1)],
+///     exogenous: vec![],
+///     target: Target::Absolute,
+/// };
+/// let model = LinearModel::new(vec![0.9, 0.1], 0.0, vec![], vec![]).unwrap();
+/// let narx = NarxDynamics::new(spec, model).unwrap();
+/// let state = narx.constant_state(2.0, &[0.0], &[]).unwrap();
+/// // Track y -> 0 with Q = 1, no input weight.
+/// let cost = QuadraticTracking::new(NarxOutput, vec![1.0], vec![0.0], vec![0.0], 4).unwrap();
+/// assert_eq!(cost.stage(&state, &[0.0], 0, &Forecast::none()), 4.0);
+/// ```
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct NarxOutput;
+
+impl OutputMap<NarxState> for NarxOutput {
+    #[inline]
+    fn output(&self, state: &NarxState, y: &mut [f64]) {
+        if let Some(y) = y.first_mut() {
+            *y = state.output();
+        }
     }
 }
 
