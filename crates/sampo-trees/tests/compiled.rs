@@ -40,6 +40,25 @@ fn assert_bit_identical(model: &TreeEnsemble, compiled: &CompiledEnsemble, rows:
             }
         }
     }
+    // Every other feature shared by all rows (binned once per block by the encoder), with the
+    // values of row 0 (NaN, zeros, tiny values and categories included, as random rows have).
+    let mut shared_rows = rows.to_vec();
+    for r in 1..n {
+        for f in (0..nf).step_by(2) {
+            shared_rows[r * nf + f] = rows[f];
+        }
+    }
+    let mut shared_out = vec![0.0; n];
+    compiled
+        .predict_batch_walk(&shared_rows, &mut shared_out, &mut ws)
+        .unwrap();
+    for (row, y) in shared_rows.chunks_exact(nf.max(1)).zip(&shared_out) {
+        assert_eq!(
+            y.to_bits(),
+            model.predict_row(row).to_bits(),
+            "shared features, row {row:?}"
+        );
+    }
     for r in 0..n {
         let row = &rows[r * nf..(r + 1) * nf];
         let expected = model.predict_row(row);

@@ -147,6 +147,10 @@ impl RowEncoder {
     /// Write the codes of up to `L` rows (`rows`, row-major with `num_features` values each)
     /// into a group's lane-interleaved codes: slot `s` of row `l` goes to `codes[s * L + l]`.
     /// The rows' binary searches run in lockstep, so they overlap in the CPU.
+    ///
+    /// Features flagged in `skip` (one flag per entry of [`features`](Self::features), or empty
+    /// for none) are left alone in the lockstep path: [`fill_shared`](Self::fill_shared) writes
+    /// them for the whole block.
     #[inline]
     pub fn encode_group<const L: usize>(
         &self,
@@ -154,6 +158,7 @@ impl RowEncoder {
         rows: &[f64],
         num_features: usize,
         codes: &mut [u16],
+        skip: &[bool],
     ) {
         let n = rows.len() / num_features;
         if 2 * n < L {
@@ -164,7 +169,10 @@ impl RowEncoder {
             }
             return;
         }
-        for bins in &self.features {
+        for (f, bins) in self.features.iter().enumerate() {
+            if skip.get(f) == Some(&true) {
+                continue;
+            }
             let mut x = [0.0; L];
             let mut flags = [0u8; L];
             for (lane, row) in rows.chunks_exact(num_features).enumerate() {
@@ -182,6 +190,48 @@ impl RowEncoder {
             let slot = &mut codes[(self.first_categorical_slot + i) * L..][..n];
             for (code, row) in slot.iter_mut().zip(rows.chunks_exact(num_features)) {
                 *code = cat.code(trees, row[cat.feature]);
+            }
+        }
+    }
+
+    /// Flags in `shared` (one per entry of [`features`](Self::features)) the numerical features
+    /// whose value has the same bits in every row of `rows` (row-major, `num_features` values
+    /// each): an MPC batch shares the measured history and the forecast, and such a feature
+    /// needs one bin search per block instead of one per row. Returns whether any is shared.
+    pub fn find_shared(&self, rows: &[f64], num_features: usize, shared: &mut Vec<bool>) -> bool {
+        shared.clear();
+        let mut any = false;
+        for bins in &self.features {
+            let first = rows[bins.feature].to_bits();
+            let same = rows
+                .chunks_exact(num_features)
+                .all(|row| row[bins.feature].to_bits() == first);
+            shared.push(same);
+            any |= same;
+        }
+        any
+    }
+
+    /// Writes the codes of the features flagged in `shared` (by [`find_shared`](Self::find_shared))
+    /// into every lane of every group of `codes` (`groups` groups of `L` lanes): the value of
+    /// `row`, which all rows share.
+    pub fn fill_shared<const L: usize>(
+        &self,
+        row: &[f64],
+        shared: &[bool],
+        codes: &mut [u16],
+        groups: usize,
+    ) {
+        let group_len = self.num_slots * L;
+        for (bins, _) in self.features.iter().zip(shared).filter(|&(_, &s)| s) {
+            let (x, flags) = classify(row[bins.feature]);
+            let bin = bins.lookup.count_below(&bins.thresholds, x);
+            for (i, view) in bins.views.iter().enumerate() {
+                let code = view.code(bin, flags);
+                let offset = (bins.first_slot + i) * L;
+                for group in codes.chunks_exact_mut(group_len).take(groups) {
+                    group[offset..offset + L].fill(code);
+                }
             }
         }
     }

@@ -156,6 +156,8 @@ pub enum TableStatus {
 #[derive(Debug, Clone, Default)]
 pub struct Workspace {
     codes: Vec<u16>,
+    /// Per numerical feature of the encoder: whether every row of the block has its value.
+    shared: Vec<bool>,
     leaf_values: Vec<f64>,
     /// The forests specialized to batches' shared codes (allocated on the first batch that
     /// uses one: eight times the model's nodes and leaf values, plus 0.5 MiB).
@@ -178,6 +180,7 @@ impl Workspace {
     /// Bytes of scratch memory the workspace holds (it only grows, never shrinks).
     pub fn bytes(&self) -> usize {
         self.codes.capacity() * std::mem::size_of::<u16>()
+            + self.shared.capacity()
             + self.leaf_values.capacity() * std::mem::size_of::<f64>()
             + self.specialized.bytes()
     }
@@ -192,6 +195,13 @@ impl Workspace {
             self.leaf_values.resize(leaves, 0.0);
         }
         self.specialized.reserve(model.encoder.num_slots);
+        self.shared.reserve_exact(
+            model
+                .encoder
+                .features
+                .len()
+                .saturating_sub(self.shared.len()),
+        );
     }
 }
 
@@ -428,6 +438,12 @@ impl CompiledEnsemble {
             let i = b * self.block_rows;
             let block_rows = &rows[i * num_features..(i + block_out.len()) * num_features];
             if num_features > 0 && stride > 0 {
+                // Features equal in every row are binned once for the block.
+                let any_shared = block_out.len() > 1
+                    && self
+                        .encoder
+                        .find_shared(block_rows, num_features, &mut ws.shared);
+                let skip: &[bool] = if any_shared { &ws.shared } else { &[] };
                 for (group_rows, group_codes) in block_rows
                     .chunks(LANES * num_features)
                     .zip(ws.codes.chunks_exact_mut(LANES * stride))
@@ -437,6 +453,15 @@ impl CompiledEnsemble {
                         group_rows,
                         num_features,
                         group_codes,
+                        skip,
+                    );
+                }
+                if any_shared {
+                    self.encoder.fill_shared::<LANES>(
+                        &block_rows[..num_features],
+                        &ws.shared,
+                        &mut ws.codes,
+                        block_out.len().div_ceil(LANES),
                     );
                 }
             }
