@@ -40,6 +40,25 @@ fn assert_bit_identical(model: &TreeEnsemble, compiled: &CompiledEnsemble, rows:
             }
         }
     }
+    // Every other feature shared by all rows (binned once per block by the encoder), with the
+    // values of row 0 (NaN, zeros, tiny values and categories included, as random rows have).
+    let mut shared_rows = rows.to_vec();
+    for r in 1..n {
+        for f in (0..nf).step_by(2) {
+            shared_rows[r * nf + f] = rows[f];
+        }
+    }
+    let mut shared_out = vec![0.0; n];
+    compiled
+        .predict_batch_walk(&shared_rows, &mut shared_out, &mut ws)
+        .unwrap();
+    for (row, y) in shared_rows.chunks_exact(nf.max(1)).zip(&shared_out) {
+        assert_eq!(
+            y.to_bits(),
+            model.predict_row(row).to_bits(),
+            "shared features, row {row:?}"
+        );
+    }
     for r in 0..n {
         let row = &rows[r * nf..(r + 1) * nf];
         let expected = model.predict_row(row);
@@ -322,13 +341,25 @@ fn bad_settings_and_batch_shapes_are_typed_errors() {
         block_rows: 0,
         ..CompileSettings::default()
     };
-    assert!(matches!(
-        CompiledEnsemble::compile(&model, &settings),
-        Err(CompileError::Settings {
-            field: "block_rows",
-            ..
-        })
-    ));
+    match CompiledEnsemble::compile(&model, &settings) {
+        Err(CompileError::InvalidSetting(e)) => {
+            assert_eq!(e.field(), "block_rows");
+            assert_eq!(e.value, sampo_core::SettingValue::Integer(0));
+            assert_eq!(e.rule, "must be at least 1");
+        }
+        other => panic!("expected an invalid setting, got {other:?}"),
+    }
+    // Wrapped in the crate's error, the setting is still there by field.
+    let wrapped =
+        sampo_trees::Error::from(CompiledEnsemble::compile(&model, &settings).unwrap_err());
+    assert_eq!(
+        wrapped.invalid_setting().map(|e| e.field()),
+        Some("block_rows".to_owned())
+    );
+    assert_eq!(
+        sampo_trees::Error::from(CompileError::NanThreshold { tree: 0, node: 0 }).invalid_setting(),
+        None
+    );
     let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
     let mut ws = Workspace::new();
     let mut out = [0.0; 2];

@@ -118,12 +118,12 @@ impl Default for CompileSettings {
 impl CompileSettings {
     /// Check every field; [`CompiledEnsemble::compile`] calls this.
     pub fn validate(&self) -> Result<()> {
-        if self.block_rows == 0 {
-            return Err(CompileError::Settings {
-                field: "block_rows",
-                message: "must be at least 1".into(),
-            });
-        }
+        sampo_core::setting::check::at_least(
+            "block_rows",
+            self.block_rows,
+            1,
+            "must be at least 1",
+        )?;
         Ok(())
     }
 }
@@ -156,6 +156,8 @@ pub enum TableStatus {
 #[derive(Debug, Clone, Default)]
 pub struct Workspace {
     codes: Vec<u16>,
+    /// Per numerical feature of the encoder: whether every row of the block has its value.
+    shared: Vec<bool>,
     leaf_values: Vec<f64>,
     /// The forests specialized to batches' shared codes (allocated on the first batch that
     /// uses one: eight times the model's nodes and leaf values, plus 0.5 MiB).
@@ -178,6 +180,7 @@ impl Workspace {
     /// Bytes of scratch memory the workspace holds (it only grows, never shrinks).
     pub fn bytes(&self) -> usize {
         self.codes.capacity() * std::mem::size_of::<u16>()
+            + self.shared.capacity()
             + self.leaf_values.capacity() * std::mem::size_of::<f64>()
             + self.specialized.bytes()
     }
@@ -192,6 +195,13 @@ impl Workspace {
             self.leaf_values.resize(leaves, 0.0);
         }
         self.specialized.reserve(model.encoder.num_slots);
+        self.shared.reserve_exact(
+            model
+                .encoder
+                .features
+                .len()
+                .saturating_sub(self.shared.len()),
+        );
     }
 }
 
@@ -386,11 +396,7 @@ impl CompiledEnsemble {
     pub fn predict_batch(&self, rows: &[f64], out: &mut [f64], ws: &mut Workspace) -> Result<()> {
         self.check_shape(rows, out)?;
         match &self.table {
-            Some(table) => {
-                for (row, y) in rows.chunks_exact(2).zip(out.iter_mut()) {
-                    *y = table.lookup(row[0], row[1]);
-                }
-            }
+            Some(table) => table.lookup_batch(rows, out),
             None => self.walk_batch(rows, out, ws),
         }
         Ok(())
@@ -432,6 +438,12 @@ impl CompiledEnsemble {
             let i = b * self.block_rows;
             let block_rows = &rows[i * num_features..(i + block_out.len()) * num_features];
             if num_features > 0 && stride > 0 {
+                // Features equal in every row are binned once for the block.
+                let any_shared = block_out.len() > 1
+                    && self
+                        .encoder
+                        .find_shared(block_rows, num_features, &mut ws.shared);
+                let skip: &[bool] = if any_shared { &ws.shared } else { &[] };
                 for (group_rows, group_codes) in block_rows
                     .chunks(LANES * num_features)
                     .zip(ws.codes.chunks_exact_mut(LANES * stride))
@@ -441,6 +453,15 @@ impl CompiledEnsemble {
                         group_rows,
                         num_features,
                         group_codes,
+                        skip,
+                    );
+                }
+                if any_shared {
+                    self.encoder.fill_shared::<LANES>(
+                        &block_rows[..num_features],
+                        &ws.shared,
+                        &mut ws.codes,
+                        block_out.len().div_ceil(LANES),
                     );
                 }
             }
