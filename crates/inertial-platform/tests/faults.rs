@@ -92,10 +92,18 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
                 assert_eq!(row.onset_to_report_steps, Some(0), "{what}");
                 assert_eq!(row.reported_readings, row.affected_readings, "{what}");
             }
-            // Spikes above the physical bound: each reported at once.
+            // Spikes above the physical bound: reported at once. A run of
+            // `jump_confirm_steps` spikes of one sign is accepted as a new level (documented on
+            // `ReadingValidation`; about 1 in 500 steps with spikes on 20 % of them), so a few
+            // may pass, never most.
             FaultKind::Spike => {
                 assert_eq!(row.onset_to_report_steps, Some(0), "{what}");
-                assert_eq!(row.reported_readings, row.affected_readings, "{what}");
+                assert!(
+                    row.reported_readings * 20 >= row.affected_readings * 19,
+                    "{what}: {} of {}",
+                    row.reported_readings,
+                    row.affected_readings
+                );
             }
             // A frozen reading is a plausible one until it has repeated too often.
             FaultKind::Stuck => {
