@@ -440,8 +440,9 @@ fn drive(mpc: &mut EmMpc, warm: usize, segments: &[Segment]) -> (usize, usize) {
     let warmup = mpc.settings().warmup_steps;
     for (i, &reading) in readings.iter().enumerate() {
         let measurement = pipeline.update(reading, i + 1);
-        // The controller's own bookkeeping, mirrored from the measurement.
-        if reading.is_finite() {
+        // The controller's own bookkeeping, mirrored from the measurement: a reading the
+        // validation rejects (non-finite, or a jump no rate can make) breaks the history.
+        if measurement.reading_ok() {
             let tracking = |e: &GyroEstimate| matches!(e, GyroEstimate::Tracking { .. });
             if tracking(&measurement.platform) && tracking(&measurement.base) {
                 tracked += 1;
@@ -450,8 +451,9 @@ fn drive(mpc: &mut EmMpc, warm: usize, segments: &[Segment]) -> (usize, usize) {
             losses += usize::from(locked && !now);
             locked = now;
         } else {
-            non_finite += 1;
+            tracked = 0;
         }
+        non_finite += usize::from(!reading.is_finite());
         let out = mpc.control(measurement);
         assert!(
             out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm),
