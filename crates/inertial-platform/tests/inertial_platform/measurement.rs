@@ -247,11 +247,12 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     assert_eq!(angle(&missing[AT]), angle(&missing[AT - 1]));
     assert!(missing[AT + 1].reading_ok());
 
-    // A spike on the platform gyro only (the relative channel keeps the base reading).
+    // A spike on the platform gyro only (the relative channel keeps the base reading), above
+    // the default bound of 25000 deg/s^2 x 0.02 s = 500 deg/s.
     let spike = corrupted(|k, mut r, _| {
         if k == AT {
-            r.y_p += 400.0;
-            r.y_b -= 400.0;
+            r.y_p += 700.0;
+            r.y_b -= 700.0;
         }
         (r, true)
     });
