@@ -52,7 +52,7 @@ impl Poison for Vec<f64> {
 
 impl Poison for IntegratedState {
     /// The integral (the integrated output the cost usually reads) becomes NaN, which
-    /// [`IntegratedModel`](crate::learned::IntegratedModel)'s `state_is_finite` rejects.
+    /// [`IntegratedNarx`](crate::learned::IntegratedNarx)'s `state_is_finite` rejects.
     fn poison(&mut self) {
         self.integral = f64::NAN;
     }

@@ -62,7 +62,8 @@ impl TrialSettings {
     /// Checks every field.
     ///
     /// # Errors
-    /// [`CompensationError::InvalidSetting`] naming the field.
+    /// [`CompensationError::InvalidSetting`](crate::compensation::CompensationError::InvalidSetting)
+    /// naming the field.
     pub fn validate(&self) -> CompensationResult<()> {
         use crate::setting::check;
         let within = |e: crate::setting::InvalidSetting| e.within("trial");
