@@ -55,7 +55,7 @@ pub enum Command {
     /// Fit a platform model on collect datasets and write a model directory.
     Identify(super::identify::IdentifyArgs),
     /// Every sensor fault (NaN, infinities, stuck, spikes, dropout, bias step, delay,
-    /// intermittent; or the config's `[[faults]]` tables) repeated through a long run against
+    /// intermittent; or the config file's faults tables) repeated through a long run against
     /// the PID and, with --model, the EM-MPC: a table of valid commands, time to report,
     /// recovery and PWM jumps (markdown; --out DIR also writes CSV and JSON).
     Faults(super::faults::FaultsArgs),

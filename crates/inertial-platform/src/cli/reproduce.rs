@@ -37,7 +37,7 @@ pub struct ReproduceArgs {
         conflicts_with = "merge"
     )]
     pub seeds: Option<Vec<u64>>,
-    /// Leave out the wall-clock step times (`null` in results.json), so that the whole report
+    /// Leave out the wall-clock step times (null in results.json), so that the whole report
     /// is bit-identical between runs.
     #[arg(long, conflicts_with = "merge")]
     pub no_timing: bool,

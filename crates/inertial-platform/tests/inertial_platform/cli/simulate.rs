@@ -295,6 +295,8 @@ fn help_is_plain_terminal_text() {
         vec!["collect", "--help"],
         vec!["tune-pid", "--help"],
         vec!["identify", "--help"],
+        vec!["faults", "--help"],
+        vec!["reproduce", "--help"],
     ] {
         let help = success(&run(&command));
         for syntax in ["`", "[`", "](", "::"] {
