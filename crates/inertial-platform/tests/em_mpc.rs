@@ -299,24 +299,18 @@ fn invalid_identify_settings_name_the_field() {
         horizon: 0,
         ..IdentifySettings::default()
     };
-    assert!(matches!(
-        s.validate(),
-        Err(IdentifyError::InvalidSetting {
-            field: "horizon",
-            ..
-        })
-    ));
+    match s.validate() {
+        Err(IdentifyError::InvalidSetting(e)) => assert_eq!(e.field(), "horizon"),
+        other => panic!("expected InvalidSetting, got {other:?}"),
+    }
     let s = IdentifySettings {
         friction_scales_dps: vec![0.0],
         ..IdentifySettings::default()
     };
-    assert!(matches!(
-        s.validate(),
-        Err(IdentifyError::InvalidSetting {
-            field: "friction_scales_dps",
-            ..
-        })
-    ));
+    match s.validate() {
+        Err(IdentifyError::InvalidSetting(e)) => assert_eq!(e.field(), "friction_scales_dps[0]"),
+        other => panic!("expected InvalidSetting, got {other:?}"),
+    }
     let all_held = IdentifySettings {
         held_out_per_condition: 3,
         ..small_settings(Formulation::Hybrid)

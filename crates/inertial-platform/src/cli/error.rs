@@ -110,16 +110,24 @@ fn option_for(command: &str, setting: &InvalidSetting) -> String {
         .find_map(|unit| last.strip_suffix(unit))
         .unwrap_or(last);
     let derived = bare.replace('_', "-");
-    let option = if command_has_option(command, &derived) {
-        derived
-    } else {
-        match renamed(command, &field) {
-            Renamed::Option(option) => option.to_owned(),
-            Renamed::Text(text) => return text.to_owned(),
-            Renamed::None => return format!("setting `{}`", setting.field()),
+    // A renamed field first: a nested field's last segment can be another field's option
+    // (`residual.learning_rate` is not `--learning-rate`).
+    let option = match renamed(command, &field) {
+        Renamed::Option(option) => option.to_owned(),
+        Renamed::Text(text) => return text.to_owned(),
+        Renamed::None
+            if command_has_option(command, &derived) && !nested_apart(command, &field) =>
+        {
+            derived
         }
+        Renamed::None => return format!("setting `{}`", setting.field()),
     };
     format!("--{option} (config key {command}.{option})")
+}
+
+/// A nested field that no option of `command` sets although its last segment names one.
+fn nested_apart(command: &str, field: &str) -> bool {
+    command == "identify" && field.starts_with("residual.")
 }
 
 enum Renamed {
@@ -153,6 +161,11 @@ fn renamed(command: &str, field: &str) -> Renamed {
         "tune_pid.max_saturated_fraction" => "max-saturation",
         "tune_pid.initial_step_factor" => "initial-step",
         "tune_pid.min_step_factor" => "min-step",
+        // identify's tree options set the main trees; the residual has only its count.
+        "trees.n_estimators" if command == "identify" => "trees",
+        "trees.num_leaves" if command == "identify" => "leaves",
+        "residual.n_estimators" if command == "identify" => "residual-trees",
+        "held_out_per_condition" if command == "identify" => "held-out",
         _ => return Renamed::None,
     };
     Renamed::Option(option)

@@ -121,19 +121,8 @@ pub fn identify_settings(
         s.seed = n;
     }
     s.validate().map_err(|e| match e {
-        crate::identify::IdentifyError::InvalidSetting { field, message } => {
-            let key = match field {
-                "trees" => "trees, --leaves or --learning-rate",
-                "residual" => "residual-trees",
-                "horizon" => "horizon",
-                "ridge" => "ridge",
-                other => other,
-            };
-            CliError::InvalidValue {
-                option: format!("--{key} (identify.{key})"),
-                value: "given".to_owned(),
-                rule: message,
-            }
+        crate::identify::IdentifyError::InvalidSetting(setting) => {
+            CliError::from_settings("identify", crate::Error::InvalidSetting(*setting))
         }
         other => CliError::Identify(other),
     })?;

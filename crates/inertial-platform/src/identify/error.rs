@@ -66,14 +66,9 @@ pub enum IdentifyError {
         /// The formulation stored.
         found: &'static str,
     },
-    /// Identification settings are invalid.
-    #[error("invalid identify setting `{field}`: {message}")]
-    InvalidSetting {
-        /// The setting.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
+    /// An identification setting breaks its rule (the shared shape: field, value, rule).
+    #[error("invalid identify setting {0}")]
+    InvalidSetting(Box<sampo_core::InvalidSetting>),
     /// The data do not allow a fit (too short, nothing left for training or held out).
     #[error("cannot identify: {0}")]
     Data(String),
@@ -90,3 +85,10 @@ pub enum IdentifyError {
 
 /// `Result` with [`IdentifyError`].
 pub type IdentifyResult<T> = std::result::Result<T, IdentifyError>;
+
+impl From<sampo_core::InvalidSetting> for IdentifyError {
+    fn from(setting: sampo_core::InvalidSetting) -> Self {
+        // Boxed: the shared shape is large next to the other variants.
+        IdentifyError::InvalidSetting(Box::new(setting))
+    }
+}

@@ -13,6 +13,8 @@ use super::regressor::{PlatformModel, PlatformRegressor};
 use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::Condition;
 use crate::plant::PlantParams;
+use sampo_core::InvalidSetting;
+use sampo_core::setting::check;
 
 /// Settings of one boosted-tree fit (the LightGBM names; the rest at LightGBM's defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -116,10 +118,22 @@ impl Default for IdentifySettings {
     }
 }
 
-fn invalid(field: &'static str, message: impl Into<String>) -> IdentifyError {
-    IdentifyError::InvalidSetting {
-        field,
-        message: message.into(),
+impl TreeSettings {
+    /// Checks every field (`allow_empty`: zero trees is a valid choice, as for the residual).
+    fn validate(&self, allow_empty: bool) -> Result<(), InvalidSetting> {
+        if !allow_empty {
+            check::at_least("n_estimators", self.n_estimators, 1, "must be >= 1")?;
+        }
+        check::at_least("num_leaves", self.num_leaves, 2, "must be >= 2")?;
+        let lr = self.learning_rate;
+        check::rule(
+            "learning_rate",
+            lr,
+            lr > 0.0 && lr <= 1.0,
+            "must be in (0, 1]",
+        )?;
+        check::at_least("min_data_in_leaf", self.min_data_in_leaf, 1, "must be >= 1")?;
+        Ok(())
     }
 }
 
@@ -127,42 +141,21 @@ impl IdentifySettings {
     /// Checks every field.
     ///
     /// # Errors
-    /// [`IdentifyError::InvalidSetting`] naming the field.
+    /// [`IdentifyError::InvalidSetting`] naming the field (dotted for the nested settings,
+    /// e.g. `trees.num_leaves`).
     pub fn validate(&self) -> IdentifyResult<()> {
-        let trees = |field: &'static str, t: &TreeSettings, allow_zero: bool| {
-            if t.n_estimators == 0 && !allow_zero {
-                return Err(invalid(field, "n_estimators must be >= 1"));
-            }
-            if t.num_leaves < 2 {
-                return Err(invalid(field, "num_leaves must be >= 2"));
-            }
-            if !(t.learning_rate.is_finite() && t.learning_rate > 0.0 && t.learning_rate <= 1.0) {
-                return Err(invalid(field, "learning_rate must be in (0, 1]"));
-            }
-            if t.min_data_in_leaf == 0 {
-                return Err(invalid(field, "min_data_in_leaf must be >= 1"));
-            }
-            Ok(())
-        };
-        trees("trees", &self.trees, false)?;
-        trees("residual", &self.residual, true)?;
-        for (field, scales) in [
-            ("friction_scales_dps", &self.friction_scales_dps),
-            ("drive_scales_pwm", &self.drive_scales_pwm),
-        ] {
-            if scales.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                return Err(invalid(field, "every scale must be finite and > 0"));
-            }
-        }
-        if !(self.ridge.is_finite() && self.ridge >= 0.0) {
-            return Err(invalid("ridge", "must be finite and >= 0"));
-        }
-        if self.horizon == 0 {
-            return Err(invalid("horizon", "must be >= 1"));
-        }
-        self.gyro
-            .validate()
-            .map_err(|e| invalid("gyro", e.to_string()))
+        self.trees.validate(false).map_err(|e| e.within("trees"))?;
+        self.residual
+            .validate(true)
+            .map_err(|e| e.within("residual"))?;
+        check::each_positive("friction_scales_dps", &self.friction_scales_dps)?;
+        check::each_positive("drive_scales_pwm", &self.drive_scales_pwm)?;
+        check::non_negative("ridge", self.ridge)?;
+        check::at_least("horizon", self.horizon, 1, "must be >= 1")?;
+        self.gyro.validate().map_err(|e| match e {
+            crate::Error::InvalidSetting(e) => IdentifyError::from(e.within("gyro")),
+            other => IdentifyError::Platform(Box::new(other)),
+        })
     }
 
     /// The fixed nonlinear features of the hybrid model over the NARX layout: `tanh(w / s)` of

@@ -34,6 +34,12 @@ fn unknown_config_key_names_the_key() {
 
 #[test]
 fn invalid_values_name_the_option() {
+    // The settings are checked before any data is read.
+    let identify = |extra: &[&'static str]| {
+        let mut args = vec!["identify", "--data", "/nonexistent", "--out", "/tmp/x"];
+        args.extend_from_slice(extra);
+        args
+    };
     for (args, option) in [
         (vec!["simulate", "--amplitude", "-1"], "--amplitude"),
         (vec!["simulate", "--amplitude", "nan"], "--amplitude"),
@@ -64,6 +70,15 @@ fn invalid_values_name_the_option() {
             vec!["collect", "--out", "/tmp/x", "--conditions=-3:1"],
             "--conditions",
         ),
+        // identify's nested tree settings (`trees.num_leaves`) map to their options.
+        (
+            identify(&["--leaves", "1"]),
+            "--leaves (config key identify.leaves)",
+        ),
+        (identify(&["--trees", "0"]), "--trees"),
+        (identify(&["--learning-rate", "2"]), "--learning-rate"),
+        (identify(&["--ridge=-1"]), "--ridge"),
+        (identify(&["--horizon", "0"]), "--horizon"),
     ] {
         let output = run(&args);
         assert_eq!(output.status.code(), Some(2), "{args:?}");
