@@ -176,6 +176,25 @@ pub struct EmMpcArgs {
     /// angle [default: on].
     #[arg(long, value_enum)]
     pub compensation_guard: Option<Switch>,
+    /// State estimate: correct the gyro-integrated angle by a Kalman filter on the model's
+    /// one-step rate errors (offset and calibrated-bias error of the angle) [default: off].
+    #[arg(long, value_enum)]
+    pub mpc_angle_filter: Option<Switch>,
+    /// State estimate: random-walk density of the calibrated gyro bias, deg/s per sqrt(s)
+    /// [default: 0].
+    #[arg(long, value_name = "X")]
+    pub mpc_angle_filter_drift: Option<f64>,
+    /// State estimate: step of the finite difference for the model's sensitivity to its
+    /// angle, deg [default: 0.01].
+    #[arg(long, value_name = "DEG")]
+    pub mpc_angle_filter_step: Option<f64>,
+    /// State estimate: steps over which the variance of the one-step errors is averaged
+    /// [default: 200].
+    #[arg(long, value_name = "N")]
+    pub mpc_angle_filter_window: Option<usize>,
+    /// State estimate: one-step errors collected before the first correction [default: 25].
+    #[arg(long, value_name = "N")]
+    pub mpc_angle_filter_min_residuals: Option<usize>,
 }
 
 impl EmMpcArgs {
@@ -212,7 +231,12 @@ impl EmMpcArgs {
             mpc_batches_per_check,
             hold_time,
             return_steps,
-            compensation_guard
+            compensation_guard,
+            mpc_angle_filter,
+            mpc_angle_filter_drift,
+            mpc_angle_filter_step,
+            mpc_angle_filter_window,
+            mpc_angle_filter_min_residuals
         )
     }
 
@@ -270,6 +294,22 @@ impl EmMpcArgs {
         }
         if let Some(guard) = self.compensation_guard {
             c.guard = guard.is_on();
+        }
+        let f = &mut s.angle_filter;
+        if let Some(on) = self.mpc_angle_filter {
+            f.enabled = on.is_on();
+        }
+        if let Some(x) = self.mpc_angle_filter_drift {
+            f.bias_drift_dps_per_sqrt_s = x;
+        }
+        if let Some(x) = self.mpc_angle_filter_step {
+            f.sensitivity_step_deg = x;
+        }
+        if let Some(n) = self.mpc_angle_filter_window {
+            f.residual_window = n;
+        }
+        if let Some(n) = self.mpc_angle_filter_min_residuals {
+            f.min_residuals = n;
         }
         s.validate().map_err(em_mpc_error)?;
         Ok(s)
@@ -337,6 +377,16 @@ fn option_for(setting: &InvalidSetting) -> String {
         // The compensation's options are its fields: `compensation.max_correction_dps` is
         // `--compensation-max-correction-dps`.
         ["compensation", ..] => setting.path.join("-").replace('_', "-"),
+        ["angle_filter", field] => format!(
+            "mpc-angle-filter-{}",
+            match *field {
+                "bias_drift_dps_per_sqrt_s" => "drift",
+                "sensitivity_step_deg" => "step",
+                "residual_window" => "window",
+                other => other,
+            }
+            .replace('_', "-")
+        ),
         _ => format!("mpc-{}", setting.field().replace('_', "-")),
     }
 }
@@ -351,7 +401,11 @@ mod tests {
     #[test]
     fn every_invalid_setting_names_an_existing_option() {
         type Change = fn(&mut EmMpcSettings);
-        let changes: [Change; 24] = [
+        let changes: [Change; 28] = [
+            |s| s.angle_filter.bias_drift_dps_per_sqrt_s = -1.0,
+            |s| s.angle_filter.sensitivity_step_deg = 0.0,
+            |s| s.angle_filter.residual_window = 0,
+            |s| s.angle_filter.min_residuals = 0,
             |s| s.batch_size = 0,
             |s| s.deadline_ms = Some(-1.0),
             |s| s.batches_per_check = 0,

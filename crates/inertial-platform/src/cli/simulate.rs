@@ -233,6 +233,12 @@ fn summary_line(summary: &RunSummary, em_mpc: Option<&EmMpcStats>) -> String {
         map.insert("lock_losses".to_owned(), stats.lock_losses.into());
         map.insert("deadline_stops".to_owned(), stats.deadline_stops.into());
         map.insert("overruns".to_owned(), stats.overruns.into());
+        if let Some(filter) = &stats.angle_filter {
+            map.insert(
+                "angle_filter".to_owned(),
+                serde_json::to_value(filter).unwrap_or_default(),
+            );
+        }
     }
     value.to_string()
 }

@@ -20,6 +20,7 @@ use sampo_core::{
 };
 use serde::{Deserialize, Serialize};
 
+use super::angle_filter::{AngleFilter, AngleFilterSettings, AngleFilterStats};
 use super::compensation::{
     CompensationSettings, OnlineLearning, PlatformDynamics, condition_features, platform_dynamics,
 };
@@ -127,6 +128,9 @@ pub struct EmMpcSettings {
     /// again (`>= 1`); it then restarts from the measured state with its warm start reset to
     /// the applied PWM. Default 10 ([`FallbackSettings::return_steps`]).
     pub return_steps: usize,
+    /// The state estimate: the integrated angle corrected by a Kalman filter on the model's
+    /// one-step errors ([`AngleFilter`]). Default off (paper and tuned).
+    pub angle_filter: AngleFilterSettings,
 }
 
 impl Default for EmMpcSettings {
@@ -162,6 +166,7 @@ impl EmMpcSettings {
             batches_per_check: 1,
             hold_time_s: FallbackSettings::default().hold_time_s,
             return_steps: FallbackSettings::default().return_steps,
+            angle_filter: AngleFilterSettings::default(),
         };
         match preset {
             EmMpcPreset::Paper => paper,
@@ -245,6 +250,7 @@ impl EmMpcSettings {
         )?;
         check::at_least("return_steps", self.return_steps, 1, "must be >= 1")?;
         self.compensation.validate()?;
+        self.angle_filter.validate()?;
         self.pid.validate().map_err(|e| match e {
             // `gains.kp` of the PID's own settings is `pid.kp` here.
             crate::Error::InvalidSetting(e) => EmMpcError::InvalidSetting(InvalidSetting {
@@ -332,6 +338,8 @@ pub struct EmMpcStats {
     pub mpc_time_s: f64,
     /// Control step of the first MPC decision.
     pub first_mpc_step: Option<usize>,
+    /// The state estimate's diagnostics, when it is on.
+    pub angle_filter: Option<AngleFilterStats>,
 }
 
 impl EmMpcStats {
@@ -366,6 +374,7 @@ pub struct EmMpc {
     stats: EmMpcStats,
     faults: usize,
     learning: OnlineLearning,
+    angle_filter: AngleFilter,
     supervisor: Supervisor,
 }
 
@@ -421,6 +430,7 @@ impl EmMpc {
             Forecast::zeros(model.forecast_rows_needed(settings.horizon), n_e)
         };
         let state = model.constant_state(0.0, &[PWM_NEUTRAL], &vec![0.0; n_e], 0.0)?;
+        let angle_filter = AngleFilter::new(settings.angle_filter, &model, &state, CONTROL_STEP_S)?;
         let dynamics = platform_dynamics(model, paper, &settings.compensation, settings.seed)?;
         let learning = OnlineLearning::new(&dynamics, &state);
         let inactive = NanSettings {
@@ -505,6 +515,7 @@ impl EmMpc {
             stats: EmMpcStats::default(),
             faults: 0,
             learning,
+            angle_filter,
             supervisor: Supervisor::new(FallbackSettings {
                 require_lock: true,
                 hold_time_s: settings.hold_time_s,
@@ -590,7 +601,13 @@ impl EmMpc {
 
     /// What the controller did since the last reset.
     pub fn stats(&self) -> EmMpcStats {
-        self.stats
+        EmMpcStats {
+            angle_filter: self
+                .angle_filter
+                .enabled()
+                .then(|| self.angle_filter.stats()),
+            ..self.stats
+        }
     }
 
     /// The model.
@@ -643,6 +660,18 @@ impl EmMpc {
         let n_e = self.num_exogenous();
         let previous = self.exogenous_now;
         self.learning.remember(&self.state);
+        // The state estimate reads the model's error from the state before this reading.
+        let model = self.mpc.problem().dynamics.inner().inner().inner();
+        let angle_deg = self.angle_filter.correct(
+            model,
+            &self.state,
+            self.last_output,
+            &previous[..n_e],
+            &[base_rate, base_angle][..n_e],
+            rate_dps,
+            angle_deg,
+            self.tracked >= self.settings.warmup_steps,
+        );
         let observed = self.mpc.problem().dynamics.inner().inner().inner().observe(
             &mut self.state,
             &[self.last_output],
@@ -774,6 +803,7 @@ impl Controller for EmMpc {
             a.reset();
         }
         self.learning.reset();
+        self.angle_filter.reset();
     }
 
     fn first_command(&mut self) -> ControlOutput {
@@ -787,6 +817,10 @@ impl Controller for EmMpc {
         let k = measurement.k;
         self.set_fault_step(k);
         let ok = reading_ok(measurement);
+        if ok && measurement.platform == GyroEstimate::Calibrating {
+            self.angle_filter
+                .calibration_reading(measurement.readings.y_p);
+        }
         if ok {
             self.observe((measurement.platform, measurement.base));
         } else {

@@ -5,6 +5,7 @@
 //! Every shipped controller returns a finite PWM in [40, 60]; on a non-finite reading it holds
 //! its last safe output and reports a [`Fault`].
 
+pub mod angle_filter;
 mod closed_loop;
 pub mod compensation;
 mod em_mpc;
@@ -14,6 +15,7 @@ mod hold;
 mod measurement;
 mod pid;
 
+pub use angle_filter::{AngleFilter, AngleFilterSettings, AngleFilterStats};
 pub use closed_loop::{
     MAX_DURATION_S, MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
 };
