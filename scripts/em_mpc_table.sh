@@ -51,6 +51,14 @@ for c in 8:4.8 6:4.8 5:3.2; do
   row "EM-MPC tuned, hybrid" $c --controller em-mpc --model "$W/hybrid" --preset tuned
 done
 row "EM-MPC tuned, hybrid identified at (8, 4.8) alone" 5:3.2 --controller em-mpc --model "$W/hybrid-8" --preset tuned
+row "EM-MPC tuned, hybrid identified at (8, 4.8) alone, --compensation adaptive" 5:3.2 --controller em-mpc --model "$W/hybrid-8" --preset tuned --compensation adaptive
+# The state estimate: the integrated angle corrected by the Kalman filter on the model's
+# one-step errors (--mpc-angle-filter on), beside the rows above.
+for c in 8:4.8 6:4.8 5:3.2; do
+  row "EM-MPC tuned, hybrid, --mpc-angle-filter on" $c --controller em-mpc --model "$W/hybrid" --preset tuned --mpc-angle-filter on
+done
+row "EM-MPC tuned, hybrid identified at (8, 4.8) alone, --mpc-angle-filter on" 5:3.2 --controller em-mpc --model "$W/hybrid-8" --preset tuned --mpc-angle-filter on
+row "EM-MPC tuned, hybrid identified at (8, 4.8) alone, --mpc-angle-filter on --compensation adaptive" 5:3.2 --controller em-mpc --model "$W/hybrid-8" --preset tuned --mpc-angle-filter on --compensation adaptive
 # Where the true and the gyro-integrated angle part: without the gyros' bias, scale and drift
 # errors, then also without their white noise (the integrated angle's random walk).
 row "EM-MPC tuned, hybrid, --sensor-errors off" 8:4.8 --controller em-mpc --model "$W/hybrid" --preset tuned --sensor-errors off
@@ -64,6 +72,9 @@ row "EM-MPC paper, formulation paper" 8:4.8 --controller em-mpc --model "$W/pape
 [ -d "$W/reidentified" ] || $B identify --data "$W/pid,$W/mpc" --out "$W/reidentified" | tee "$W/reidentified.txt"
 for c in 8:4.8 6:4.8 5:3.2; do
   row "EM-MPC tuned, re-identified hybrid" $c --controller em-mpc --model "$W/reidentified" --preset tuned
+done
+for c in 8:4.8 6:4.8 5:3.2; do
+  row "EM-MPC tuned, re-identified hybrid, --mpc-angle-filter on" $c --controller em-mpc --model "$W/reidentified" --preset tuned --mpc-angle-filter on
 done
 # The same re-identification with data at (8, 4.8) alone, scored at (5, 3.2).
 [ -d "$W/mpc-8" ] || $B collect --controller em-mpc --model "$W/hybrid-8" $(gains 8:4.8) \
