@@ -488,7 +488,7 @@ proptest::proptest! {
     /// NaN, infinite, the base vibrating and going still so the estimate locks and loses its
     /// lock), the EM-MPC commands a finite PWM in [40, 60], before any guard; it counts every
     /// non-finite reading as a fault and every lost lock, and the failed optimisations as
-    /// numerical errors, never as MPC decisions.
+    /// numerical errors, never as MPC decisions; with the state estimate on or off.
     #[test]
     fn the_em_mpc_never_commands_an_unsafe_pwm_and_counts_every_fault(
         coefficients in proptest::collection::vec(
@@ -502,6 +502,7 @@ proptest::proptest! {
         intercept in proptest::prop_oneof![-5.0..5.0f64, proptest::strategy::Just(1e308)],
         cube in proptest::prop_oneof![proptest::strategy::Just(0.0), -1.0..1.0f64, proptest::strategy::Just(1e300)],
         learned in proptest::bool::ANY,
+        angle_filter in proptest::bool::ANY,
         segments in proptest::collection::vec(segment(), 0..6),
         warm in 100usize..300,
     ) {
@@ -510,7 +511,9 @@ proptest::proptest! {
         } else {
             random_model(&coefficients, intercept, cube)
         };
-        let settings = EmMpcSettings { samples: 16, iterations: 2, warmup_steps: 1, ..EmMpcSettings::default() };
+        let mut settings = EmMpcSettings { samples: 16, iterations: 2, warmup_steps: 1, ..EmMpcSettings::default() };
+        // The state estimate reads the same model: its errors must not reach the command.
+        settings.angle_filter.enabled = angle_filter;
         let mut mpc = EmMpc::new(model, settings).unwrap();
         let (non_finite, losses) = drive(&mut mpc, warm, &segments);
         let stats = mpc.stats();
