@@ -195,6 +195,10 @@ pub struct EmMpcArgs {
     /// State estimate: one-step errors collected before the first correction [default: 25].
     #[arg(long, value_name = "N")]
     pub mpc_angle_filter_min_residuals: Option<usize>,
+    /// State estimate: estimate a slowly moving bias of the model's one-step error beside the
+    /// angle offset [default: off].
+    #[arg(long, value_enum)]
+    pub mpc_angle_filter_model_bias: Option<Switch>,
 }
 
 impl EmMpcArgs {
@@ -236,7 +240,8 @@ impl EmMpcArgs {
             mpc_angle_filter_drift,
             mpc_angle_filter_step,
             mpc_angle_filter_window,
-            mpc_angle_filter_min_residuals
+            mpc_angle_filter_min_residuals,
+            mpc_angle_filter_model_bias
         )
     }
 
@@ -310,6 +315,9 @@ impl EmMpcArgs {
         }
         if let Some(n) = self.mpc_angle_filter_min_residuals {
             f.min_residuals = n;
+        }
+        if let Some(on) = self.mpc_angle_filter_model_bias {
+            f.model_bias = on.is_on();
         }
         s.validate().map_err(em_mpc_error)?;
         Ok(s)

@@ -14,9 +14,15 @@
 //! count, the random walk's step that times the sample period), the error variance `R` from
 //! the running mean square of the errors.
 //!
-//! It is off by default: measured on the default plant (README, "state estimate") it does not
-//! lower the true angle, because the stiffness signal (`h` about -1.9 deg/s per deg and step)
-//! is small against the model's one-step error (about 1.4 deg/s) and the error's own bias.
+//! With `model_bias` a third state, a slowly moving bias `c` of the model's error, enters the
+//! measurement (`nu = -h (delta - delta_hat) + c + v`).
+//!
+//! It is off by default. Measured (README, "State estimate"): on the default plant it lowers
+//! the mean true angle at (8, 4.8), (6, 4.8) and (5, 3.2) over 9 seeds, though not on every
+//! seed; on a lighter plant with a stiffer cable it helps at (8, 4.8) and loses at (6, 4.8).
+//! What it sees is mostly the mean of the model's error, which it reads as an offset: with
+//! `model_bias`, which tells the two apart through the variation of `h` alone, it corrects
+//! almost nothing.
 
 use sampo_core::Dynamics;
 use sampo_core::Forecast;
@@ -44,6 +50,13 @@ pub struct AngleFilterSettings {
     pub residual_window: usize,
     /// Errors collected before the filter corrects (`>= 1`; they set `R`). Default 25.
     pub min_residuals: usize,
+    /// Estimate a slowly moving bias `c` of the model's one-step error beside the offset
+    /// (measurement `nu = -h (delta - delta_hat) + c + v`), so that a model's mean error is
+    /// not taken for an angle offset; the offset is then seen through the variation of `h`
+    /// (the cable's stiffening over the vibration). Default `false`: measured on the default
+    /// plant (README) the variation carries too little of the offset, and the filter with this
+    /// state corrects almost nothing.
+    pub model_bias: bool,
 }
 
 impl Default for AngleFilterSettings {
@@ -54,6 +67,7 @@ impl Default for AngleFilterSettings {
             sensitivity_step_deg: 0.01,
             residual_window: 200,
             min_residuals: 25,
+            model_bias: false,
         }
     }
 }
@@ -94,6 +108,8 @@ pub struct AngleFilterStats {
     pub bias_dps: f64,
     /// The prior deviation of the calibrated bias, deg/s (from the calibration readings).
     pub bias_prior_sd_dps: f64,
+    /// The estimated bias of the model's one-step error, deg/s (0 unless `model_bias`).
+    pub model_bias_dps: f64,
 }
 
 /// The Kalman filter of the integrated angle's offset (module docs).
@@ -103,8 +119,9 @@ pub struct AngleFilter {
     sample_period_s: f64,
     /// Calibration readings: count, mean and sum of squared deviations (Welford).
     calibration: (usize, f64, f64),
-    /// `[delta, beta]` and its covariance; `None` before the first tracked reading.
-    estimate: Option<([f64; 2], [[f64; 2]; 2])>,
+    /// `[delta, beta, c]` (c the model's error bias) and its covariance; `None` before the
+    /// first tracked reading.
+    estimate: Option<([f64; 3], [[f64; 3]; 3])>,
     /// Running mean square of the one-step errors and their count.
     residual_ms: f64,
     residuals: usize,
@@ -214,19 +231,31 @@ impl AngleFilter {
                 let bias_var = if n >= 1 { reading_var / n as f64 } else { 0.0 };
                 self.walk_variance = reading_var * dt * dt;
                 self.stats.bias_prior_sd_dps = bias_var.sqrt();
-                ([0.0, 0.0], [[0.0, 0.0], [0.0, bias_var]])
+                let mut p = [[0.0; 3]; 3];
+                p[1][1] = bias_var;
+                ([0.0; 3], p)
             }
         };
-        // Predict: delta += dt beta (+ walk), beta += drift.
+        // Predict: delta += dt beta (+ walk), beta += drift, the model's bias c drifts.
+        let f = [[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
         x[0] += dt * x[1];
-        let drift_var = self.settings.bias_drift_dps_per_sqrt_s.powi(2) * dt;
-        p = [
-            [
-                p[0][0] + 2.0 * dt * p[0][1] + dt * dt * p[1][1] + self.walk_variance,
-                p[0][1] + dt * p[1][1],
-            ],
-            [p[1][0] + dt * p[1][1], p[1][1] + drift_var],
-        ];
+        let mut fp = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                fp[i][j] = (0..3).map(|l| f[i][l] * p[l][j]).sum();
+            }
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                p[i][j] = (0..3).map(|l| fp[i][l] * f[j][l]).sum();
+            }
+        }
+        p[0][0] += self.walk_variance;
+        p[1][1] += self.settings.bias_drift_dps_per_sqrt_s.powi(2) * dt;
+        if self.settings.model_bias && self.residuals >= self.settings.min_residuals {
+            // The bias may move over about one averaging window.
+            p[2][2] += self.residual_ms / self.settings.residual_window as f64;
+        }
         if valid
             && let Some((nu, h)) = self.one_step_error(
                 model,
@@ -240,19 +269,26 @@ impl AngleFilter {
             self.residuals += 1;
             let weight = 1.0 / self.residuals.min(self.settings.residual_window) as f64;
             self.residual_ms += weight * (nu * nu - self.residual_ms);
+            if self.residuals == self.settings.min_residuals && self.settings.model_bias {
+                // The bias's prior: as large as the errors themselves.
+                p[2][2] = self.residual_ms;
+            }
             if self.residuals >= self.settings.min_residuals && self.residual_ms > 0.0 {
-                // Innovation nu with H = [-h, 0].
-                let ph = [-h * p[0][0], -h * p[1][0]];
-                let s = h * h * p[0][0] + self.residual_ms;
-                let k = [ph[0] / s, ph[1] / s];
-                x[0] += k[0] * nu;
-                x[1] += k[1] * nu;
-                // Joseph-free form; symmetric by construction of the 2x2 update.
-                let hp = [-h * p[0][0], -h * p[0][1]];
-                p = [
-                    [p[0][0] - k[0] * hp[0], p[0][1] - k[0] * hp[1]],
-                    [p[1][0] - k[1] * hp[0], p[1][1] - k[1] * hp[1]],
-                ];
+                // Innovation nu (the error from the estimate) with H = [-h, 0, 1 or 0].
+                let hv = [-h, 0.0, if self.settings.model_bias { 1.0 } else { 0.0 }];
+                let ph: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| p[i][j] * hv[j]).sum());
+                let s = (0..3).map(|i| hv[i] * ph[i]).sum::<f64>() + self.residual_ms;
+                let innovation = nu - hv[2] * x[2];
+                let k: [f64; 3] = std::array::from_fn(|i| ph[i] / s);
+                for i in 0..3 {
+                    x[i] += k[i] * innovation;
+                }
+                // P -= K (H P); H P is ph transposed (P symmetric).
+                for i in 0..3 {
+                    for j in 0..3 {
+                        p[i][j] -= k[i] * ph[j];
+                    }
+                }
                 self.stats.updates += 1;
             }
         }
@@ -265,6 +301,7 @@ impl AngleFilter {
         self.stats.offset_deg = x[0];
         self.stats.offset_sd_deg = p[0][0].max(0.0).sqrt();
         self.stats.bias_dps = x[1];
+        self.stats.model_bias_dps = x[2];
         angle_deg - x[0]
     }
 
