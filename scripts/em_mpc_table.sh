@@ -4,8 +4,10 @@
 # gains per condition), 3 seeds, noise on, mean |theta| over (5, 14] s.
 # The PID gains come from `tune-pid --amplitude A --frequency F --json` (seeds 1-3), run once per
 # condition and cached in WORKDIR.
-# Usage: scripts/em_mpc_table.sh [WORKDIR]   (builds the release binary first)
+# Usage: [SEEDS="4 5 6"] scripts/em_mpc_table.sh [WORKDIR]   (builds the release binary first;
+# SEEDS: the seeds of every closed-loop row, default 1 2 3)
 set -euo pipefail
+SEEDS=${SEEDS:-1 2 3}
 W=${1:-target/em-mpc-table}
 cargo build --release -p inertial-platform --quiet
 B=target/release/inertial-platform
@@ -23,7 +25,7 @@ PY
 row() { # name condition args...
   local name=$1 c=$2; shift 2
   local a=${c%%:*} f=${c##*:} line="" 
-  for s in 1 2 3; do
+  for s in $SEEDS; do
     line+=" $($B simulate --amplitude "$a" --frequency "$f" --seed "$s" $(gains "$c") "$@" --json | tail -1)"
   done
   python3 - "$name" "$c" $line <<'PY'
@@ -63,6 +65,10 @@ row "EM-MPC tuned, hybrid identified at (8, 4.8) alone, --mpc-angle-filter on --
 # errors, then also without their white noise (the integrated angle's random walk).
 row "EM-MPC tuned, hybrid, --sensor-errors off" 8:4.8 --controller em-mpc --model "$W/hybrid" --preset tuned --sensor-errors off
 row "EM-MPC tuned, hybrid, --noise off" 8:4.8 --controller em-mpc --model "$W/hybrid" --preset tuned --noise off
+# Where (6, 4.8) misses: each error source of the gyros alone, and none.
+row "EM-MPC tuned, hybrid, --sensor-errors off" 6:4.8 --controller em-mpc --model "$W/hybrid" --preset tuned --sensor-errors off
+row "EM-MPC tuned, hybrid, --white-noise off" 6:4.8 --controller em-mpc --model "$W/hybrid" --preset tuned --white-noise off
+row "EM-MPC tuned, hybrid, --noise off" 6:4.8 --controller em-mpc --model "$W/hybrid" --preset tuned --noise off
 row "EM-MPC paper, hybrid" 8:4.8 --controller em-mpc --model "$W/hybrid" --preset paper
 row "EM-MPC paper, narx-trees" 8:4.8 --controller em-mpc --model "$W/narx-trees" --preset paper
 row "EM-MPC paper, formulation paper" 8:4.8 --controller em-mpc --model "$W/paper" --preset paper
