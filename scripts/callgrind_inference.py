@@ -26,7 +26,8 @@ def bench_binary(package: str = "sampo-trees", bench: str = "inference") -> str:
     match = re.search(rf"Executable benches/{bench}\.rs \(([^)]+)\)", build.stderr)
     if not match:
         sys.exit("could not find the bench executable in cargo's output:\n" + build.stderr)
-    return match.group(1)
+    # Absolute, so that callers may run it from another directory (the platform's bench).
+    return str(Path(match.group(1)).resolve())
 
 
 def main() -> None:

@@ -111,8 +111,11 @@ pub(crate) struct Forest {
     /// The nodes of all trees, each tree breadth-first, padded at the end so that a window of
     /// [`ROW_WINDOW`] nodes fits from every tree's first node.
     pub nodes: Vec<CompactNode>,
-    /// Leaf value per node (0 for internal nodes and padding).
+    /// Leaf value per node (0 for internal nodes and padding), padded at the end so that a
+    /// window of `node_window` values fits from every tree's first node.
     pub values: Vec<f64>,
+    /// Nodes of all trees (without the padding).
+    pub total: usize,
     /// Index of each tree's root (first node) in `nodes`, in model order.
     pub bases: Vec<usize>,
     /// Depth (levels from the root to the deepest leaf) per tree, in model order.
@@ -167,7 +170,7 @@ impl Forest {
         // Positions are below MAX_TREE_NODES (checked above), so they fit 16 bits.
         let leaf = |pos: u32| CompactNode::new(0, NEVER_RIGHT, pos as u16);
         let mut nodes = vec![CompactNode::default(); padded];
-        let mut values = vec![0.0; total];
+        let mut values = vec![0.0; total - last + node_window];
         let mut bases = Vec::with_capacity(trees.len());
         let mut depths = Vec::with_capacity(trees.len());
         let mut queue = std::collections::VecDeque::new();
@@ -237,6 +240,7 @@ impl Forest {
         Ok(Self {
             nodes,
             values,
+            total,
             bases,
             depths,
             groups,
@@ -317,7 +321,7 @@ impl Forest {
             full = rows;
         }
         if full > 0 {
-            sum_groups::<CW>(
+            sum_groups::<NW, CW>(
                 &self.nodes,
                 &self.values,
                 &self.bases,
@@ -379,10 +383,14 @@ impl Forest {
 /// Adds to `out` (one sum per row, rows in whole or padded groups of [`LANES`]) the leaf values
 /// of every tree of a forest given as its parts: trees in model order, tree `t` starting at
 /// `bases[t]` in `nodes` (padded so that a window of [`ROW_WINDOW`] nodes fits from every base)
-/// and walked `depths[t]` levels, its leaf values at the same indices in `values`. `codes` holds
-/// the groups' lane-interleaved codes, `group_len` per group, padded as
-/// [`Forest::codes_len`] says.
-pub(crate) fn sum_groups<const CW: usize>(
+/// and walked `depths[t]` levels, its leaf values at the same indices in `values` (padded so
+/// that a window of `NW` values fits from every base; `NW`, a power of two, is at least every
+/// tree's node count). `codes` holds the groups' lane-interleaved codes, `group_len` per group,
+/// padded as [`Forest::codes_len`] says.
+///
+/// Groups are the outer loop and trees the inner one, so that a group's sums stay in registers
+/// across the trees (the same additions in the same order as tree by tree).
+pub(crate) fn sum_groups<const NW: usize, const CW: usize>(
     nodes: &[CompactNode],
     values: &[f64],
     bases: &[usize],
@@ -396,17 +404,25 @@ pub(crate) fn sum_groups<const CW: usize>(
             .try_into()
             .expect("codes are padded to a window past every group")
     };
-    for (&base, &depth) in bases.iter().zip(depths) {
-        let tree_nodes: &[CompactNode; ROW_WINDOW] = nodes[base..base + ROW_WINDOW]
-            .try_into()
-            .expect("nodes are padded to a window past every tree");
-        let values = &values[base..];
-        for (g, sums) in out.chunks_mut(LANES).enumerate() {
-            let leaves = walk_rows(tree_nodes, code_window(g * group_len), depth);
+    for (g, out_sums) in out.chunks_mut(LANES).enumerate() {
+        let group_codes = code_window(g * group_len);
+        let mut sums = [0.0; LANES];
+        sums[..out_sums.len()].copy_from_slice(out_sums);
+        for (&base, &depth) in bases.iter().zip(depths) {
+            let tree_nodes: &[CompactNode; ROW_WINDOW] = nodes[base..base + ROW_WINDOW]
+                .try_into()
+                .expect("nodes are padded to a window past every tree");
+            let tree_values: &[f64; NW] = values[base..base + NW]
+                .try_into()
+                .expect("values are padded to a window past every tree");
+            let leaves = walk_rows(tree_nodes, group_codes, depth);
             for (sum, leaf) in sums.iter_mut().zip(leaves) {
-                *sum += values[leaf];
+                // A leaf's index is below the tree's node count, so the mask changes nothing
+                // and spares the bounds check.
+                *sum += tree_values[leaf & (NW - 1)];
             }
         }
+        out_sums.copy_from_slice(&sums[..out_sums.len()]);
     }
 }
 
@@ -419,7 +435,7 @@ pub(crate) const ROW_WINDOW: usize = MAX_TREE_NODES + 1;
 pub(crate) const MIN_PADDED_GROUP: usize = LANES / 2;
 
 /// Node window of models whose trees have at most 512 nodes (256 leaves).
-const SMALL_TREE: usize = 512;
+pub(crate) const SMALL_TREE: usize = 512;
 /// A tree group's window in [`Forest::grouped`].
 const GROUP_WINDOW: usize = TREE_LANES * SMALL_TREE;
 

@@ -16,8 +16,8 @@
 
 use super::bins::NEVER_RIGHT;
 use super::forest::{
-    CompactNode, Forest, LANES, LARGE_WINDOW, MIN_PADDED_GROUP, ROW_WINDOW, SMALL_WINDOW,
-    sum_groups,
+    CompactNode, Forest, LANES, LARGE_WINDOW, MAX_TREE_NODES, MIN_PADDED_GROUP, ROW_WINDOW,
+    SMALL_TREE, SMALL_WINDOW, sum_groups,
 };
 
 /// Marks a slot whose code differs between rows.
@@ -136,10 +136,19 @@ impl Specialized {
         let group_len = stride * LANES;
         let (nodes, values) = (&self.nodes, &self.values);
         let (bases, depths) = (&entry.bases, &entry.depths);
-        if forest.code_window == SMALL_WINDOW {
-            sum_groups::<SMALL_WINDOW>(nodes, values, bases, depths, codes, group_len, out);
-        } else {
-            sum_groups::<LARGE_WINDOW>(nodes, values, bases, depths, codes, group_len, out);
+        match (forest.node_window, forest.code_window) {
+            (SMALL_TREE, SMALL_WINDOW) => sum_groups::<SMALL_TREE, SMALL_WINDOW>(
+                nodes, values, bases, depths, codes, group_len, out,
+            ),
+            (SMALL_TREE, _) => sum_groups::<SMALL_TREE, LARGE_WINDOW>(
+                nodes, values, bases, depths, codes, group_len, out,
+            ),
+            (_, SMALL_WINDOW) => sum_groups::<MAX_TREE_NODES, SMALL_WINDOW>(
+                nodes, values, bases, depths, codes, group_len, out,
+            ),
+            _ => sum_groups::<MAX_TREE_NODES, LARGE_WINDOW>(
+                nodes, values, bases, depths, codes, group_len, out,
+            ),
         }
         true
     }
@@ -167,7 +176,7 @@ impl Specialized {
     /// Builds the specialization for the current `shared` codes into a new entry (dropping all
     /// entries first when they are full) and returns its index.
     fn insert(&mut self, model: u64, forest: &Forest, rows: usize) -> usize {
-        let total = forest.values.len();
+        let total = forest.total;
         if self.live == MAX_ENTRIES || self.used + total > SPAN_MODELS * total {
             self.live = 0;
             self.used = 0;
@@ -198,15 +207,17 @@ impl Specialized {
     /// Builds the specialized trees after the used nodes into `entry`; `false` (using no
     /// nodes) when they would exceed `budget` nodes.
     fn build(&mut self, forest: &Forest, budget: usize, entry: &mut Entry) -> bool {
-        let total = forest.values.len();
+        let total = forest.total;
         let start = self.used;
         // `insert` keeps `start + total` within the span.
         if self.nodes.len() < SPAN_MODELS * total + ROW_WINDOW {
             self.nodes
                 .resize(SPAN_MODELS * total + ROW_WINDOW, CompactNode::default());
         }
-        if self.values.len() < SPAN_MODELS * total {
-            self.values.resize(SPAN_MODELS * total, 0.0);
+        // Values, like nodes, are read through a window from each tree's base.
+        if self.values.len() < SPAN_MODELS * total + forest.node_window {
+            self.values
+                .resize(SPAN_MODELS * total + forest.node_window, 0.0);
         }
         entry.bases.clear();
         entry.depths.clear();
