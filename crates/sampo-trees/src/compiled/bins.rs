@@ -29,6 +29,18 @@ pub(crate) const MISSING_LEFT: u16 = 0;
 pub(crate) const MISSING_RIGHT: u16 = u16::MAX;
 /// Threshold of a leaf: no code is greater, so a leaf's walk stays on the leaf.
 pub(crate) const NEVER_RIGHT: u16 = u16::MAX;
+/// A code as the walk stores it: the 16-bit code in the high half of a 32-bit word, so that one
+/// comparison with a node's key (threshold in the high half, left child in the low half) says
+/// whether the code is greater than the threshold: `code << 16 > thr << 16 | left` exactly when
+/// `code > thr`.
+pub(crate) type Code = u32;
+
+/// The stored form of `code` (see [`Code`]).
+#[inline(always)]
+pub(crate) fn wide(code: u16) -> Code {
+    Code::from(code) << 16
+}
+
 /// Most unique thresholds per feature: normal codes `1..=K+1` must stay below `u16::MAX`.
 pub(crate) const MAX_THRESHOLDS: usize = u16::MAX as usize - 2;
 
@@ -157,7 +169,7 @@ impl RowEncoder {
         trees: &[Tree],
         rows: &[f64],
         num_features: usize,
-        codes: &mut [u16],
+        codes: &mut [Code],
         skip: &[bool],
     ) {
         let n = rows.len() / num_features;
@@ -182,14 +194,14 @@ impl RowEncoder {
             for (i, view) in bins.views.iter().enumerate() {
                 let slot = &mut codes[(bins.first_slot + i) * L..][..n];
                 for (lane, code) in slot.iter_mut().enumerate() {
-                    *code = view.code(bin[lane], flags[lane]);
+                    *code = wide(view.code(bin[lane], flags[lane]));
                 }
             }
         }
         for (i, cat) in self.categorical.iter().enumerate() {
             let slot = &mut codes[(self.first_categorical_slot + i) * L..][..n];
             for (code, row) in slot.iter_mut().zip(rows.chunks_exact(num_features)) {
-                *code = cat.code(trees, row[cat.feature]);
+                *code = wide(cat.code(trees, row[cat.feature]));
             }
         }
     }
@@ -219,7 +231,7 @@ impl RowEncoder {
         &self,
         row: &[f64],
         shared: &[bool],
-        codes: &mut [u16],
+        codes: &mut [Code],
         groups: usize,
     ) {
         let group_len = self.num_slots * L;
@@ -227,7 +239,7 @@ impl RowEncoder {
             let (x, flags) = classify(row[bins.feature]);
             let bin = bins.lookup.count_below(&bins.thresholds, x);
             for (i, view) in bins.views.iter().enumerate() {
-                let code = view.code(bin, flags);
+                let code = wide(view.code(bin, flags));
                 let offset = (bins.first_slot + i) * L;
                 for group in codes.chunks_exact_mut(group_len).take(groups) {
                     group[offset..offset + L].fill(code);
@@ -244,17 +256,18 @@ impl RowEncoder {
         trees: &[Tree],
         row: &[f64],
         lane: usize,
-        codes: &mut [u16],
+        codes: &mut [Code],
     ) {
         for bins in &self.features {
             let (x, flags) = classify(row[bins.feature]);
             let bin = bins.lookup.count_below(&bins.thresholds, x);
             for (i, view) in bins.views.iter().enumerate() {
-                codes[(bins.first_slot + i) * L + lane] = view.code(bin, flags);
+                codes[(bins.first_slot + i) * L + lane] = wide(view.code(bin, flags));
             }
         }
         for (i, cat) in self.categorical.iter().enumerate() {
-            codes[(self.first_categorical_slot + i) * L + lane] = cat.code(trees, row[cat.feature]);
+            codes[(self.first_categorical_slot + i) * L + lane] =
+                wide(cat.code(trees, row[cat.feature]));
         }
     }
 }

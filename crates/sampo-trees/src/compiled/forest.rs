@@ -11,7 +11,7 @@
 //! their memory loads, which is what bounds the walk. Leaf values are then added to each row's
 //! sum in model order.
 
-use super::bins::{NEVER_RIGHT, RowEncoder};
+use super::bins::{Code, NEVER_RIGHT, RowEncoder};
 use super::error::{CompileError, Result};
 use crate::model::Tree;
 
@@ -34,33 +34,36 @@ pub(crate) const MAX_TREE_NODES: usize = u16::MAX as usize + 1;
 /// threshold (go right when `code > thr`), and the tree-local index of its left child (the right
 /// child is `left + 1`). Aligned to 8 bytes so a node index scales by the addressing mode.
 ///
-/// The code offset and the threshold share one 32-bit word, read with one load and split in
-/// registers: the walk is bound by loads (three per step instead of four), not by arithmetic.
+/// The threshold and the left child share one 32-bit key, threshold in the high half, and codes
+/// are stored in the high half of a 32-bit word ([`Code`]), so one comparison of the stored code
+/// with the key gives the direction and the key's low half is the left child: a node step is
+/// three loads (code offset, key, code) and five instructions. (Offset and threshold in one word
+/// took six: the split costs two register moves.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[repr(C, align(8))]
 pub(crate) struct CompactNode {
-    /// `slot * LANES` (the offset of the node's code in lane-interleaved group codes) in the low
-    /// 16 bits; the code threshold in the high 16 bits: go right when the code is greater,
-    /// [`NEVER_RIGHT`] for a leaf.
+    /// The code threshold in the high 16 bits (go right when the code is greater,
+    /// [`NEVER_RIGHT`] for a leaf); the tree-local index of the left child in the low 16 bits (a
+    /// leaf's own index). 16 bits, so `left + 1` is below [`ROW_WINDOW`] by its type and the row
+    /// walk needs no index mask.
     key: u32,
-    /// Tree-local index of the left child; a leaf's own index. 16 bits, so `left + 1` is below
-    /// [`ROW_WINDOW`] by its type and the row walk needs no index mask.
-    pub left: u16,
+    /// `slot * LANES`: the offset of the node's code in lane-interleaved group codes.
+    pub code: u16,
 }
 
 impl CompactNode {
     /// A node reading the code at offset `code`, going right when it is greater than `thr`.
     pub fn new(code: u16, thr: u16, left: u16) -> Self {
         Self {
-            key: u32::from(code) | (u32::from(thr) << 16),
-            left,
+            key: u32::from(left) | (u32::from(thr) << 16),
+            code,
         }
     }
 
     /// The offset of the node's code in lane-interleaved group codes (`slot * LANES`).
     #[inline(always)]
     pub fn code(self) -> u16 {
-        self.key as u16
+        self.code
     }
 
     /// The code threshold: go right when the code is greater.
@@ -68,21 +71,19 @@ impl CompactNode {
     pub fn thr(self) -> u16 {
         (self.key >> 16) as u16
     }
-}
 
-/// A [`CompactNode`] with its code offset and threshold in fields of their own, for the
-/// single-row walk of [`Forest::grouped`]: one row through several trees is a shorter chain of
-/// loads per tree, and there reading the code offset straight from memory (no split of a word)
-/// measured faster.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[repr(C, align(8))]
-pub(crate) struct TailNode {
-    /// As [`CompactNode::code`].
-    pub code: u16,
-    /// As [`CompactNode::thr`].
-    pub thr: u16,
-    /// As [`CompactNode::left`].
-    pub left: u16,
+    /// Tree-local index of the left child (a leaf's own index).
+    #[inline(always)]
+    pub fn left(self) -> u16 {
+        self.key as u16
+    }
+
+    /// Whether a row whose stored code is `code` goes right: `code >> 16 > thr`, as one
+    /// comparison (the key's low half, the left child, is below `1 << 16`).
+    #[inline(always)]
+    pub fn goes_right(self, code: Code) -> bool {
+        code > self.key
+    }
 }
 
 /// Up to [`TREE_LANES`] trees walked together for one row (used for the rows left over after the
@@ -125,7 +126,7 @@ pub(crate) struct Forest {
     /// For small trees (the 512-node window), a copy of the nodes by group: group `g`, lane `l`
     /// at `(g * TREE_LANES + l) * 512`, so one window covers a group and a lane's offset is a
     /// constant. Empty for the large window (the copy would take 4 MiB per group).
-    pub grouped: Vec<TailNode>,
+    pub grouped: Vec<CompactNode>,
     /// Node window: 512 or 65536.
     pub node_window: usize,
     /// Code window of a row group: [`SMALL_WINDOW`] or [`LARGE_WINDOW`].
@@ -223,13 +224,7 @@ impl Forest {
             grouped.reserve(groups.len() * GROUP_WINDOW);
             for g in &groups {
                 for &t in &g.trees {
-                    grouped.extend(nodes[bases[t]..bases[t] + SMALL_TREE].iter().map(|&n| {
-                        TailNode {
-                            code: n.code(),
-                            thr: n.thr(),
-                            left: n.left,
-                        }
-                    }));
+                    grouped.extend_from_slice(&nodes[bases[t]..bases[t] + SMALL_TREE]);
                 }
             }
         }
@@ -276,7 +271,7 @@ impl Forest {
     /// groups of [`LANES`] rows, each group `stride * LANES` codes, lane-interleaved (slot `s` of
     /// the group's row `l` at `s * LANES + l`), and at least [`codes_len`](Self::codes_len)
     /// long. `leaf_buf` holds [`leaf_buffer_len`](Self::leaf_buffer_len) values.
-    pub fn sum_block(&self, codes: &[u16], stride: usize, out: &mut [f64], leaf_buf: &mut [f64]) {
+    pub fn sum_block(&self, codes: &[Code], stride: usize, out: &mut [f64], leaf_buf: &mut [f64]) {
         match (self.node_window, self.code_window) {
             (SMALL_TREE, SMALL_WINDOW) => {
                 self.sum_block_in::<SMALL_TREE, SMALL_WINDOW>(codes, stride, out, leaf_buf)
@@ -300,7 +295,7 @@ impl Forest {
 
     fn sum_block_in<const NW: usize, const CW: usize>(
         &self,
-        codes: &[u16],
+        codes: &[Code],
         stride: usize,
         out: &mut [f64],
         leaf_buf: &mut [f64],
@@ -308,7 +303,7 @@ impl Forest {
         let rows = out.len();
         out.fill(0.0);
         let group_len = stride * LANES;
-        let code_window = |start: usize| -> &[u16; CW] {
+        let code_window = |start: usize| -> &[Code; CW] {
             codes[start..start + CW]
                 .try_into()
                 .expect("codes are padded to a window past every group")
@@ -345,7 +340,7 @@ impl Forest {
                     .iter()
                     .zip(self.grouped.chunks_exact(GROUP_WINDOW))
                 {
-                    let windows: &[TailNode; GROUP_WINDOW] =
+                    let windows: &[CompactNode; GROUP_WINDOW] =
                         windows.try_into().expect("whole group windows");
                     for (lane, row_leaves) in leaf_values.chunks_exact_mut(n_trees).enumerate() {
                         // A window starting at the row's lane: its codes are at the nodes' offsets.
@@ -395,11 +390,11 @@ pub(crate) fn sum_groups<const NW: usize, const CW: usize>(
     values: &[f64],
     bases: &[usize],
     depths: &[u32],
-    codes: &[u16],
+    codes: &[Code],
     group_len: usize,
     out: &mut [f64],
 ) {
-    let code_window = |start: usize| -> &[u16; CW] {
+    let code_window = |start: usize| -> &[Code; CW] {
         codes[start..start + CW]
             .try_into()
             .expect("codes are padded to a window past every group")
@@ -466,7 +461,7 @@ fn code_index<const CW: usize>(code: u16, lane: usize) -> usize {
 #[inline(always)]
 fn walk_rows<const CW: usize>(
     nodes: &[CompactNode; ROW_WINDOW],
-    codes: &[u16; CW],
+    codes: &[Code; CW],
     depth: u32,
 ) -> [usize; LANES] {
     // usize lanes: the index needs no zero extension between levels.
@@ -477,8 +472,8 @@ fn walk_rows<const CW: usize>(
         for _ in 0..steps {
             for (lane, c) in cur.iter_mut().enumerate() {
                 let node = nodes[*c];
-                let right = codes[code_index::<CW>(node.code(), lane)] > node.thr();
-                *c = usize::from(node.left) + usize::from(right);
+                let right = node.goes_right(codes[code_index::<CW>(node.code(), lane)]);
+                *c = usize::from(node.left()) + usize::from(right);
             }
         }
         level += steps;
@@ -497,16 +492,16 @@ const EXIT_CHECK_LEVELS: u32 = 4;
 /// [`walk_trees`] over a group's contiguous copy: lane `l`'s tree at `l * SMALL_TREE`.
 #[inline(always)]
 fn walk_group<const CW: usize>(
-    nodes: &[TailNode; GROUP_WINDOW],
-    codes: &[u16; CW],
+    nodes: &[CompactNode; GROUP_WINDOW],
+    codes: &[Code; CW],
     depth: u32,
 ) -> [u32; TREE_LANES] {
     let mut cur = [0u32; TREE_LANES];
     for _ in 0..depth {
         for (lane, c) in cur.iter_mut().enumerate() {
             let node = nodes[lane * SMALL_TREE + (*c as usize & (SMALL_TREE - 1))];
-            let code = codes[code_index::<CW>(node.code, 0)];
-            *c = u32::from(node.left) + u32::from(code > node.thr);
+            let code = codes[code_index::<CW>(node.code(), 0)];
+            *c = u32::from(node.left()) + u32::from(node.goes_right(code));
         }
     }
     cur
@@ -517,7 +512,7 @@ fn walk_group<const CW: usize>(
 #[inline(always)]
 fn walk_trees<const NW: usize, const CW: usize>(
     nodes: [&[CompactNode; NW]; TREE_LANES],
-    codes: &[u16; CW],
+    codes: &[Code; CW],
     depth: u32,
 ) -> [u32; TREE_LANES] {
     let mut cur = [0u32; TREE_LANES];
@@ -525,7 +520,7 @@ fn walk_trees<const NW: usize, const CW: usize>(
         for (tree_nodes, c) in nodes.iter().zip(cur.iter_mut()) {
             let node = tree_nodes[*c as usize & (NW - 1)];
             let code = codes[code_index::<CW>(node.code(), 0)];
-            *c = u32::from(node.left) + u32::from(code > node.thr());
+            *c = u32::from(node.left()) + u32::from(node.goes_right(code));
         }
     }
     cur

@@ -6,21 +6,22 @@
 //! - a **row encoder**: every input value is mapped once per row to its bin among the model's
 //!   sorted unique thresholds of that feature (a branch-free binary search, narrowed by a uniform
 //!   bucket grid over the thresholds where that saves steps), giving one 16-bit code per feature
-//!   view. Missing values get dedicated codes per view: for every (missing type,
+//!   view (stored in the high half of a 32-bit word, see the nodes below). Missing values get dedicated codes per view: for every (missing type,
 //!   default direction) that the model's splits use on a feature, a view in which missing values
 //!   (NaN, or zero and NaN for missing type Zero) take a code below or above every threshold, so
 //!   the split's default direction falls out of the comparison. NaN (outside missing type NaN)
 //!   and values with `|x| <= 1e-35` are binned as 0, as LightGBM's predictor does.
-//! - a **compact forest**: 8-byte nodes (code offset `u16` and code threshold `u16` in one
-//!   32-bit word, left child `u16`, padding; the right child is `left + 1`), trees laid out
-//!   breadth-first. A batch walks each tree level by level with
+//! - a **compact forest**: 8-byte nodes (code threshold `u16` and left child `u16` in one
+//!   32-bit key, code offset `u16`, padding; the right child is `left + 1`), trees laid out
+//!   breadth-first. With the code in the high half of its word, one comparison of code and key
+//!   gives the direction, and the key's low half is the left child. A batch walks each tree level by level with
 //!   `node = left + (code > threshold)`, no data-dependent branch; leaves point to themselves, so
 //!   every walk runs exactly the tree's depth. A node step is a chain of two dependent loads (the
 //!   node, then the row's code it names), so the walk is bound by load latency, not by
 //!   arithmetic: ten rows walk one tree in lockstep so that their loads overlap, ten being the
 //!   most whose state stays in x86-64's registers; the last rows of a batch walk eight trees at
 //!   once each, or, from five rows on, as a padded group of ten. Fixed-size windows over the
-//!   nodes and codes let the compiler drop bounds checks (six instructions and three loads per
+//!   nodes and codes let the compiler drop bounds checks (five instructions and three loads per
 //!   node step in the row walk, whose node window of 65,537 nodes costs 512 KiB of padding per
 //!   model). Tree outputs are added in model order, starting from 0.0, then averaged and
 //!   transformed exactly as the reference does. The walk's cost grows with each tree's depth
@@ -155,7 +156,7 @@ pub enum TableStatus {
 /// calls (up to [`CompileSettings::block_rows`] rows) and then allocates nothing.
 #[derive(Debug, Clone, Default)]
 pub struct Workspace {
-    codes: Vec<u16>,
+    codes: Vec<bins::Code>,
     /// Per numerical feature of the encoder: whether every row of the block has its value.
     shared: Vec<bool>,
     leaf_values: Vec<f64>,
@@ -179,7 +180,7 @@ impl Workspace {
 
     /// Bytes of scratch memory the workspace holds (it only grows, never shrinks).
     pub fn bytes(&self) -> usize {
-        self.codes.capacity() * std::mem::size_of::<u16>()
+        self.codes.capacity() * std::mem::size_of::<bins::Code>()
             + self.shared.capacity()
             + self.leaf_values.capacity() * std::mem::size_of::<f64>()
             + self.specialized.bytes()

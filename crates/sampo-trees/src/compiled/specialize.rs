@@ -14,13 +14,13 @@
 //! known before building (the nodes on the codes that vary) and a budget while building fall
 //! back to the plain walk when the batch shares too little for the rebuild to pay.
 
-use super::bins::NEVER_RIGHT;
+use super::bins::{Code, NEVER_RIGHT};
 use super::forest::{
     CompactNode, Forest, LANES, LARGE_WINDOW, MAX_TREE_NODES, MIN_PADDED_GROUP, ROW_WINDOW,
     SMALL_TREE, SMALL_WINDOW, sum_groups,
 };
 
-/// Marks a slot whose code differs between rows.
+/// Marks a slot whose code differs between rows (no stored code: their low half is 0).
 const VARYING: u32 = u32::MAX;
 
 /// Levels walked per specialized node built: building a node (a queue entry, a copy, two child
@@ -106,7 +106,7 @@ impl Specialized {
         &mut self,
         model: u64,
         forest: &Forest,
-        codes: &[u16],
+        codes: &[Code],
         stride: usize,
         out: &mut [f64],
     ) -> bool {
@@ -154,18 +154,17 @@ impl Specialized {
     }
 
     /// Fills `shared` from the first `rows` rows' codes; returns the number of shared slots.
-    fn find_shared(&mut self, codes: &[u16], stride: usize, rows: usize) -> usize {
+    fn find_shared(&mut self, codes: &[Code], stride: usize, rows: usize) -> usize {
         let group_len = stride * LANES;
         self.shared.clear();
-        self.shared
-            .extend((0..stride).map(|s| u32::from(codes[s * LANES])));
+        self.shared.extend((0..stride).map(|s| codes[s * LANES]));
         for (g, group) in codes[..rows.div_ceil(LANES) * group_len]
             .chunks_exact(group_len)
             .enumerate()
         {
             let lanes = (rows - g * LANES).min(LANES);
             for (shared, slot) in self.shared.iter_mut().zip(group.chunks_exact(LANES)) {
-                if *shared != VARYING && slot[..lanes].iter().any(|&c| u32::from(c) != *shared) {
+                if *shared != VARYING && slot[..lanes].iter().any(|&c| c != *shared) {
                     *shared = VARYING;
                 }
             }
@@ -239,7 +238,7 @@ impl Specialized {
                     match shared[usize::from(node.code()) / LANES] {
                         VARYING => break,
                         code => {
-                            p = node.left + u16::from(code > u32::from(node.thr()));
+                            p = node.left() + u16::from(node.goes_right(code));
                             node = source[usize::from(p)];
                         }
                     }
@@ -254,8 +253,8 @@ impl Specialized {
                     let left = next_free as u16;
                     next_free += 2;
                     self.nodes[at] = CompactNode::new(node.code(), node.thr(), left);
-                    self.queue.push((node.left, left, level + 1));
-                    self.queue.push((node.left + 1, left + 1, level + 1));
+                    self.queue.push((node.left(), left, level + 1));
+                    self.queue.push((node.left() + 1, left + 1, level + 1));
                 }
             }
             entry.bases.push(base);
