@@ -44,27 +44,34 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
             .iter()
             .map(|s| s.shifted(-12.0))
             .collect(),
+        controller_faults: FaultSettings::default_controller_faults()
+            .iter()
+            .map(|f| f.shifted(-12.0))
+            .collect(),
         ..FaultSettings::default()
     };
     let pid = || Ok(Box::new(SafetyGuard::new(Pid::default())) as Box<_>);
-    let mpc = || {
+    let bare = |deadline_ms: Option<f64>| {
         let settings = EmMpcSettings {
             samples: 50,
+            deadline_ms,
             ..EmMpcSettings::preset(EmMpcPreset::Tuned)
         };
-        let mpc = EmMpc::new(model.clone(), settings).expect("valid settings");
-        Ok(Box::new(SafetyGuard::new(mpc)) as Box<_>)
+        Ok(EmMpc::new(model.clone(), settings).expect("valid settings"))
     };
+    let mpc = || Ok(Box::new(SafetyGuard::new(bare(None)?)) as Box<_>);
     let rows = fault_experiment(
         &settings,
         &[
             ControllerUnderTest {
                 name: "pid".into(),
                 build: &pid,
+                em_mpc: None,
             },
             ControllerUnderTest {
                 name: "em-mpc".into(),
                 build: &mpc,
+                em_mpc: Some(&bare),
             },
         ],
     )
@@ -73,9 +80,25 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
         "{}",
         inertial_platform::experiments::faults::markdown_table(&rows)
     );
-    assert_eq!(rows.len(), 2 * settings.scenarios.len());
+    let sensor_rows = 2 * settings.scenarios.len();
+    assert_eq!(rows.len(), sensor_rows + settings.controller_faults.len());
+    // The controller faults, on the EM-MPC only: every command valid, the fault reported
+    // (the command held) on its first step, each repetition recovered (the readings stayed
+    // good, so nothing was lost).
+    for row in &rows[sensor_rows..] {
+        let what = format!("{} {}", row.fault, row.controller);
+        assert_eq!(row.controller, "em-mpc", "{what}");
+        assert_eq!(row.occurrences, 3, "{what}");
+        assert_eq!(row.steps_without_valid_command, 0, "{what}");
+        assert_eq!(row.invalid_commands, 0, "{what}");
+        assert_eq!(row.affected_readings, 3 * 25, "{what}");
+        assert_eq!(row.onset_to_report_steps, Some(0), "{what}");
+        assert_eq!(row.reported_occurrences, 3, "{what}");
+        assert!(row.recovery_s.is_some(), "{what}");
+        assert!(row.angle_error_change_deg < 0.05, "{what}");
+    }
     let stuck_steps = settings.measurement.validation.stuck_steps;
-    for (row, scenario) in rows.iter().zip(
+    for (row, scenario) in rows[..sensor_rows].iter().zip(
         settings
             .scenarios
             .iter()

@@ -9,7 +9,7 @@ use serde::Deserialize;
 use super::config::ConfigFile;
 use super::em_mpc::em_mpc_error;
 use super::{CliError, Failure, gains_of, prepare_out};
-use crate::control::{Controller, EmMpc, Pid, PidGains, SafetyGuard};
+use crate::control::{Controller, EmMpc, EmMpcSettings, Pid, PidGains, SafetyGuard};
 use crate::experiments::faults::{CSV_HEADER, csv_row, markdown_table};
 use crate::experiments::{
     Condition, ControllerUnderTest, FaultRow, FaultSettings, fault_experiment,
@@ -132,27 +132,38 @@ pub(crate) fn run(
         }
     };
     let mpc_factory = model.map(|(model, paper, mpc_settings)| {
-        move || -> crate::Result<Box<dyn Controller>> {
-            let mpc = EmMpc::with_compensation(model.clone(), paper.clone(), mpc_settings)
-                // Built once before the runs with the same inputs, so this does not fail.
+        move |deadline_ms: Option<f64>| -> crate::Result<EmMpc> {
+            let settings = EmMpcSettings {
+                deadline_ms: deadline_ms.or(mpc_settings.deadline_ms),
+                ..mpc_settings
+            };
+            EmMpc::with_compensation(model.clone(), paper.clone(), settings)
+                // Built once before the runs with the same inputs (a deadline only adds a
+                // budget), so this does not fail.
                 .map_err(|e| {
                     crate::Error::InvalidSetting(sampo_core::InvalidSetting::new(
                         "em_mpc",
                         e.to_string(),
                         "the EM-MPC could not be built",
                     ))
-                })?;
-            Ok(Box::new(SafetyGuard::new(mpc)))
+                })
+        }
+    });
+    let guarded = mpc_factory.as_ref().map(|factory| {
+        move || -> crate::Result<Box<dyn Controller>> {
+            Ok(Box::new(SafetyGuard::new(factory(None)?)))
         }
     });
     let mut controllers = vec![ControllerUnderTest {
         name: "pid".to_owned(),
         build: &pid,
+        em_mpc: None,
     }];
-    if let Some(factory) = &mpc_factory {
+    if let (Some(factory), Some(guarded)) = (&mpc_factory, &guarded) {
         controllers.push(ControllerUnderTest {
             name: "em-mpc".to_owned(),
-            build: factory,
+            build: guarded,
+            em_mpc: Some(factory),
         });
     }
     let rows = fault_experiment(&settings, &controllers).map_err(CliError::Run)?;
@@ -197,8 +208,10 @@ fn heading(settings: &FaultSettings) -> String {
         .repeat_every_s
         .map_or("once".to_owned(), |s| format!("every {s} s"));
     format!(
-        "Sensor faults at A = {} deg, f = {} Hz, seed {}: {} control steps per run, each fault \
-         {repeat}.\n\n",
+        "Sensor and controller faults at A = {} deg, f = {} Hz, seed {}: {} control steps per \
+         run, each fault {repeat}. Recovery is on the gyro-integrated angle (what the controller \
+         regulates); the true angle's is beside it, and the lost angle is what the gyro did not \
+         see. The controller faults run on the EM-MPC only.\n\n",
         settings.condition.amplitude_deg,
         settings.condition.frequency_hz,
         settings.seed,

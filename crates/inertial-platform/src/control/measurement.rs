@@ -70,8 +70,9 @@ pub struct MeasurementSettings {
 ///
 /// A reading is, in this order of precedence:
 /// - **missing** when the plant says the gyro delivered no new sample;
-/// - **non-finite** (NaN or infinite; a non-finite `y_p` or `y_b` makes both gyros' readings
-///   bad, as `y_b` is the difference of the two);
+/// - **non-finite** (NaN or infinite; a non-finite `y_p` makes both gyros' readings bad, as
+///   the base reading is `y_p + y_b`; a non-finite `y_b` only the base gyro's, so the
+///   platform's angle keeps being integrated through a base-gyro fault);
 /// - a **jump** when it differs from the last good reading of its gyro by more than
 ///   `max_*_acceleration_dps2 x sample period x (1 + unusable steps since that reading)`:
 ///   no rate of the platform or the base can change that fast (a spike, or a bias step of
@@ -367,13 +368,20 @@ impl MeasurementPipeline {
         fresh: SampleFreshness,
         k: usize,
     ) -> &Measurement {
-        // `y_b` is the difference of both gyros: a non-finite one cannot be put on either
-        // gyro, so the pair is bad.
-        let values = if readings.is_finite() {
-            [readings.y_p, readings.base_rate()]
+        // The base reading is `y_p + y_b`: a non-finite `y_p` spoils both, a non-finite `y_b`
+        // only the base (the platform gyro is read directly, and losing its rate for the gap
+        // would lose the platform's angle for good).
+        let platform = if readings.y_p.is_finite() {
+            readings.y_p
         } else {
-            [f64::NAN; 2]
+            f64::NAN
         };
+        let base = if readings.is_finite() {
+            readings.base_rate()
+        } else {
+            f64::NAN
+        };
+        let values = [platform, base];
         let mut faults = [None; 2];
         for gyro in Gyro::BOTH {
             let i = gyro as usize;

@@ -9,9 +9,11 @@ use serde::{Deserialize, Serialize};
 
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
 use crate::control::{CompensationKind, EmMpcPreset, PidGains};
-use crate::experiments::Condition;
+use crate::experiments::faults::ControllerFault;
 use crate::experiments::generalisation::GeneralisationTest;
+use crate::experiments::{Condition, FaultRow};
 use crate::identify::{Formulation, PredictionErrors};
+use crate::plant::SensorFault;
 
 /// Which data a model is identified on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -239,6 +241,36 @@ impl Sweep {
     }
 }
 
+/// What fails in a job of the fault section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultCase {
+    /// A gyro.
+    Sensor(SensorFault),
+    /// The EM-MPC's model or clock.
+    Controller(ControllerFault),
+}
+
+/// The controller of a job of the fault section.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultController {
+    /// The PID with tune-pid's gains at the paper's condition.
+    Pid,
+    /// The tuned EM-MPC on the grid's hybrid model (its PID with the same gains).
+    EmMpc,
+}
+
+impl FaultController {
+    /// The name in the fault table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Pid => "pid",
+            Self::EmMpc => "em-mpc",
+        }
+    }
+}
+
 /// One unit of work.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -268,6 +300,13 @@ pub enum Job {
     LearningCurve {
         /// The swept parameter and its value.
         sweep: Sweep,
+    },
+    /// One row of the fault section: a fault against a controller.
+    Fault {
+        /// What fails.
+        fault: FaultCase,
+        /// The controller.
+        controller: FaultController,
     },
 }
 
@@ -374,6 +413,8 @@ pub enum JobOutput {
     ClosedLoop(ClosedLoopOutput),
     /// Of [`Job::LearningCurve`].
     LearningCurve(CurveOutput),
+    /// Of [`Job::Fault`].
+    Fault(FaultRow),
 }
 
 /// The rows of the results, in report order.
@@ -528,5 +569,21 @@ pub fn job_list(settings: &ReproduceSettings) -> Vec<Job> {
         .chain(s.elites.iter().map(|&e| Sweep::Elites(e)))
         .chain(s.phis.iter().map(|&p| Sweep::Phi(p)));
     jobs.extend(sweeps.map(|sweep| Job::LearningCurve { sweep }));
+    if let Some(section) = &settings.faults {
+        for fault in section.sensor_faults() {
+            for controller in [FaultController::Pid, FaultController::EmMpc] {
+                jobs.push(Job::Fault {
+                    fault: FaultCase::Sensor(fault),
+                    controller,
+                });
+            }
+        }
+        for fault in section.controller_faults() {
+            jobs.push(Job::Fault {
+                fault: FaultCase::Controller(fault),
+                controller: FaultController::EmMpc,
+            });
+        }
+    }
     jobs
 }

@@ -33,7 +33,9 @@ use std::path::{Path, PathBuf};
 
 pub use error::{ReproduceError, ReproduceResult};
 pub use run::{plan, run_shard};
-pub use settings::{FrictionChange, PAPER_CONDITION, ReproduceSettings, SweepSettings};
+pub use settings::{
+    FaultSection, FrictionChange, PAPER_CONDITION, ReproduceSettings, SweepSettings,
+};
 pub use shard::{JOBS_FILE, JobEntry, JobsFile, NewDir, Shard, check_absent, merge};
 
 /// A finished report.

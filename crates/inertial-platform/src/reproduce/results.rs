@@ -8,7 +8,7 @@ use super::jobs::{
 };
 use super::settings::ReproduceSettings;
 use crate::control::EmMpcPreset;
-use crate::experiments::Condition;
+use crate::experiments::{Condition, FaultRow};
 use crate::identify::Formulation;
 
 /// One row of `results.json` (the fields, and the plant change of a row that has one).
@@ -75,6 +75,8 @@ pub struct Results {
     pub identified: Vec<(Formulation, ModelSource, IdentificationOutput)>,
     /// The learning curves.
     pub curves: Vec<(Sweep, CurveOutput)>,
+    /// The rows of the fault section, in job-list order.
+    pub faults: Vec<FaultRow>,
 }
 
 fn median(values: &mut [f64]) -> Option<f64> {
@@ -110,6 +112,7 @@ impl Results {
                 (Job::LearningCurve { sweep }, JobOutput::LearningCurve(c)) => {
                     results.curves.push((*sweep, c.clone()));
                 }
+                (Job::Fault { .. }, JobOutput::Fault(row)) => results.faults.push(row.clone()),
                 _ => {}
             }
         }

@@ -5,17 +5,19 @@ use rayon::prelude::*;
 use sampo_core::learned::IntegratedState;
 use sampo_core::{Dynamics, Forecast, IterationInfo};
 
-use super::error::ReproduceResult;
+use super::error::{ReproduceError, ReproduceResult};
 use super::jobs::{
-    ClosedLoopOutput, ControllerChoice, CurveOutput, Experiment, IdentificationOutput, Job,
-    JobOutput, ModelSource, TracePoint, TrajectoryPoint, TuneOutput,
+    ClosedLoopOutput, ControllerChoice, CurveOutput, Experiment, FaultCase, FaultController,
+    IdentificationOutput, Job, JobOutput, ModelSource, TracePoint, TrajectoryPoint, TuneOutput,
 };
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
 use super::shard::Shard;
 use crate::control::{
     ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Measurement, MeasurementNeeds,
-    PidGains, RunSettings, SafetyGuard,
+    Pid, PidGains, RunSettings, SafetyGuard,
 };
+use crate::experiments::FaultRow;
+use crate::experiments::faults::{controller_row, sensor_row};
 use crate::experiments::generalisation::{self, GeneralisationSettings};
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{
@@ -81,6 +83,12 @@ impl Needs {
                     needs.situations = true;
                     push_new(&mut needs.models, (Formulation::Hybrid, ModelSource::Grid));
                     push_new(&mut needs.gains, PAPER_CONDITION);
+                }
+                Job::Fault { controller, .. } => {
+                    push_new(&mut needs.gains, PAPER_CONDITION);
+                    if controller == FaultController::EmMpc {
+                        push_new(&mut needs.models, (Formulation::Hybrid, ModelSource::Grid));
+                    }
                 }
             }
         }
@@ -394,6 +402,62 @@ fn run_job(
                 best_cost,
                 situations: count,
             })
+        }
+        Job::Fault { fault, controller } => {
+            JobOutput::Fault(fault_row(settings, artifacts, fault, controller)?)
+        }
+    })
+}
+
+/// One row of the fault section.
+fn fault_row(
+    settings: &ReproduceSettings,
+    artifacts: &Artifacts,
+    fault: FaultCase,
+    controller: FaultController,
+) -> ReproduceResult<FaultRow> {
+    let Some(section) = &settings.faults else {
+        return Err(ReproduceError::InvalidSetting {
+            field: "reproduce.faults",
+            message: "a fault job needs the fault section".to_owned(),
+        });
+    };
+    let experiment = section.experiment();
+    let gains = artifacts.gains(PAPER_CONDITION);
+    let model = &artifacts
+        .model(Formulation::Hybrid, ModelSource::Grid)
+        .model;
+    let em_mpc = |deadline_ms: Option<f64>| -> crate::Result<EmMpc> {
+        let mpc_settings = EmMpcSettings {
+            deadline_ms,
+            ..mpc_settings(EmMpcPreset::Tuned, gains, section.seed)
+        };
+        EmMpc::new(model.clone(), mpc_settings).map_err(|e| {
+            crate::Error::InvalidSetting(sampo_core::InvalidSetting::new(
+                "em_mpc",
+                e.to_string(),
+                "the EM-MPC could not be built",
+            ))
+        })
+    };
+    let name = controller.name();
+    Ok(match (fault, controller) {
+        (FaultCase::Sensor(sensor), FaultController::Pid) => {
+            let mut pid = SafetyGuard::new(Pid::with_gains(gains)?);
+            sensor_row(&experiment, &sensor, name, &mut pid)?
+        }
+        (FaultCase::Sensor(sensor), FaultController::EmMpc) => {
+            let mut mpc = SafetyGuard::new(em_mpc(None)?);
+            sensor_row(&experiment, &sensor, name, &mut mpc)?
+        }
+        (FaultCase::Controller(c), FaultController::EmMpc) => {
+            controller_row(&experiment, &c, name, &em_mpc)?
+        }
+        (FaultCase::Controller(_), FaultController::Pid) => {
+            return Err(ReproduceError::InvalidSetting {
+                field: "reproduce.faults",
+                message: "a controller fault needs the EM-MPC".to_owned(),
+            });
         }
     })
 }

@@ -65,6 +65,93 @@ pub struct FrictionChange {
     pub scale: f64,
 }
 
+/// The fault section (issue 11): every sensor fault of
+/// [`FaultSettings::default_scenarios`](crate::experiments::FaultSettings::default_scenarios)
+/// and every controller fault of
+/// [`FaultSettings::default_controller_faults`](crate::experiments::FaultSettings::default_controller_faults)
+/// against the PID (tune-pid's gains at the paper's condition) and the tuned EM-MPC on the
+/// grid's hybrid model, at the paper's condition, with noise; one job per fault and
+/// controller. The wall-clock columns are left out (the deadline is shown on a virtual
+/// clock), so the section is bit-identical for any thread count.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSection {
+    /// Control steps per run, in 1..=180000. Full: 10^4 (200 s); quick: 2500.
+    pub steps: usize,
+    /// Time of each fault's first repetition, s (the default scenarios, which start at
+    /// 20 s, shifted there; after the vibration lock and the pre-fault window). Full: 20;
+    /// quick: 10.
+    pub first_fault_s: f64,
+    /// Each fault repeats this often, s (`None`: once). Full and quick: 20.
+    pub repeat_every_s: Option<f64>,
+    /// Seed of the plant. Full and quick: 1.
+    pub seed: u64,
+}
+
+impl FaultSection {
+    /// The full run's section.
+    pub fn full() -> Self {
+        Self {
+            steps: 10_000,
+            first_fault_s: 20.0,
+            repeat_every_s: Some(20.0),
+            seed: 1,
+        }
+    }
+
+    /// The experiment's settings for one scenario list (the caller sets `scenarios` and
+    /// `controller_faults`), timing off.
+    pub fn experiment(&self) -> crate::experiments::FaultSettings {
+        crate::experiments::FaultSettings {
+            condition: PAPER_CONDITION,
+            seed: self.seed,
+            steps: self.steps,
+            scenarios: Vec::new(),
+            controller_faults: Vec::new(),
+            repeat_every_s: self.repeat_every_s,
+            timing: false,
+            ..crate::experiments::FaultSettings::default()
+        }
+    }
+
+    /// The sensor faults, shifted to `first_fault_s`.
+    pub fn sensor_faults(&self) -> Vec<crate::plant::SensorFault> {
+        crate::experiments::FaultSettings::default_scenarios()
+            .iter()
+            .map(|f| f.shifted(self.first_fault_s - 20.0))
+            .collect()
+    }
+
+    /// The controller faults, shifted to `first_fault_s`.
+    pub fn controller_faults(&self) -> Vec<crate::experiments::faults::ControllerFault> {
+        crate::experiments::FaultSettings::default_controller_faults()
+            .iter()
+            .map(|f| f.shifted(self.first_fault_s - 20.0))
+            .collect()
+    }
+
+    /// Checks the section through the experiment's own checks, with its scenarios.
+    ///
+    /// # Errors
+    /// [`ReproduceError::InvalidSetting`] naming `reproduce.faults.first_fault_s`, or the
+    /// experiment's own error.
+    pub fn validate(&self) -> ReproduceResult<()> {
+        if !(self.first_fault_s.is_finite() && self.first_fault_s >= 0.0) {
+            return Err(ReproduceError::InvalidSetting {
+                field: "reproduce.faults.first_fault_s",
+                message: "must be finite and >= 0".to_owned(),
+            });
+        }
+        let settings = crate::experiments::FaultSettings {
+            scenarios: self.sensor_faults(),
+            controller_faults: self.controller_faults(),
+            ..self.experiment()
+        };
+        settings.validate()?;
+        Ok(())
+    }
+}
+
 /// Settings of a `reproduce` run. Every random draw comes from the seeds listed here; the
 /// settings (with the crate version) are the fingerprint shards must share.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,6 +193,9 @@ pub struct ReproduceSettings {
     /// bit-identical for any thread count; with `false` the time fields are `null` and the
     /// whole report is. Default `true`.
     pub timing: bool,
+    /// The fault section (`None`: none). Full: [`FaultSection::full`]; quick: 2500 steps
+    /// with the first faults at 10 s.
+    pub faults: Option<FaultSection>,
 }
 
 impl ReproduceSettings {
@@ -142,6 +232,7 @@ impl ReproduceSettings {
             }),
             sweeps: SweepSettings::full(),
             timing: true,
+            faults: Some(FaultSection::full()),
         }
     }
 
@@ -178,6 +269,11 @@ impl ReproduceSettings {
                 situations_per_seed: 6,
                 ..full.sweeps
             },
+            faults: Some(FaultSection {
+                steps: 2500,
+                first_fault_s: 10.0,
+                ..FaultSection::full()
+            }),
             ..full
         }
     }
@@ -257,6 +353,9 @@ impl ReproduceSettings {
         }
         if s.phis.iter().any(|&p| !(p.is_finite() && p >= 0.0)) {
             return fail("reproduce.sweeps.phis", "each must be finite and >= 0");
+        }
+        if let Some(faults) = &self.faults {
+            faults.validate()?;
         }
         Ok(())
     }

@@ -10,10 +10,10 @@ use super::jobs::{
     ControllerChoice, Experiment, Job, JobOutput, ModelSource, PlantChange, RowSpec,
 };
 use super::results::{Results, RowSummary};
-use super::settings::{PAPER_CONDITION, ReproduceSettings};
+use super::settings::{FaultSection, PAPER_CONDITION, ReproduceSettings};
 use super::shard::{JOBS_FILE, JobsFile};
 use crate::control::{CompensationKind, EmMpcPreset, EmMpcSettings};
-use crate::experiments::Condition;
+use crate::experiments::{Condition, faults};
 use crate::identify::Formulation;
 use crate::report::plot::{Figure, Line, Panel, stage_figure};
 use crate::report::{OutputDir, Staged};
@@ -36,6 +36,8 @@ pub const REPORT_MD: &str = "report.md";
 pub const REPORT_HTML: &str = "report.html";
 /// The rows of the results.
 pub const RESULTS_JSON: &str = "results.json";
+/// The rows of the fault section (`experiments::FaultRow`), apart from `results.json`.
+pub const FAULTS_JSON: &str = "faults.json";
 
 /// A piece of the report, rendered both as Markdown and as HTML.
 enum Block {
@@ -95,6 +97,20 @@ pub fn write_report(dir: &Path, file: &JobsFile) -> ReproduceResult<String> {
     )?;
     for (name, text) in csvs(&results) {
         stage_text(&mut staged, &name, &text)?;
+    }
+    if settings.faults.is_some() {
+        stage_text(
+            &mut staged,
+            FAULTS_JSON,
+            &(serde_json::to_string_pretty(&results.faults).unwrap_or_default() + "\n"),
+        )?;
+        let mut csv = String::from(faults::CSV_HEADER);
+        csv.push('\n');
+        for row in &results.faults {
+            csv.push_str(&faults::csv_row(row));
+            csv.push('\n');
+        }
+        stage_text(&mut staged, "faults.csv", &csv)?;
     }
     let mut blocks = Vec::new();
     let headline = headline(&results);
@@ -770,6 +786,9 @@ fn sections(
         "fig6_generalisation",
         "Fig. 6: platform angle at the first generalisation condition with the model of (8, 4.8) alone (no compensation, the paper's, ours) and the grid-trained model, with a zoom on one second.",
     ));
+    if let Some(section) = &settings.faults {
+        b.extend(fault_section(section, results));
+    }
     b.push(Block::Heading(2, "Regenerate".to_owned()));
     b.push(Block::Code(
         "cargo run --release -p inertial-platform -- reproduce --out DIR            # add --quick for the short run\n\
@@ -778,6 +797,23 @@ fn sections(
             .to_owned(),
     ));
     b
+}
+
+fn fault_section(section: &FaultSection, results: &Results) -> Vec<Block> {
+    let repeat = section
+        .repeat_every_s
+        .map_or("once".to_owned(), |s| format!("every {s} s"));
+    vec![
+        Block::Heading(2, "Sensor and controller faults".to_owned()),
+        Block::Text(format!(
+            "Every sensor fault (per gyro: NaN, +-inf, stuck, spikes, dropout, a bias step, a delay, intermittent ones) against the PID with tune-pid's gains at (8, 4.8) and the tuned EM-MPC on the grid's hybrid model, and the controller faults (the model returning NaN; rollouts of 10 ms of virtual time against a 5 ms budget) against the EM-MPC: {} control steps per run at (8, 4.8) with noise, seed {}, each fault from {} s {repeat}. Steps without a valid command and invalid commands must be 0; onset to report counts steps from the first step a fault acted on to the first reading the validation rejected (or command the controller held). Recovery is on the gyro-integrated angle, what the controller regulates; the true angle's is beside it, and the lost angle is the motion the gyro did not see during the fault (a rate gyro cannot recover it). The wall-clock columns are left out (see `inertial-platform faults` and docs/reliability.md). CSV: `faults.csv`; rows: `faults.json`.",
+            section.steps, section.seed, section.first_fault_s
+        )),
+        Block::Table(
+            faults::TABLE_HEADER.map(str::to_owned).to_vec(),
+            results.faults.iter().map(faults::table_cells).collect(),
+        ),
+    ]
 }
 
 fn csvs(results: &Results) -> Vec<(String, String)> {

@@ -232,6 +232,23 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     );
     assert_eq!(angle(&nan[AT]), angle(&nan[AT - 1]));
 
+    // A non-finite relative channel spoils the base reading only: the platform gyro is read
+    // directly, so its angle goes on exactly as without the fault.
+    let nan_base = corrupted(|k, mut r, _| {
+        if k == AT {
+            r.y_b = f64::NAN;
+        }
+        (r, true)
+    });
+    assert_eq!(
+        kind_at(&nan_base, AT),
+        Some((Gyro::Base, ReadingFaultKind::NonFinite))
+    );
+    assert_eq!(nan_base[AT].gyro_fault(Gyro::Platform), None);
+    assert!(!nan_base[AT].reading_ok());
+    assert_eq!(angle(&nan_base[AT]), angle(&clean[AT]));
+    assert_ne!(angle(&nan_base[AT]), angle(&nan_base[AT - 1]));
+
     // Missing: the reading repeats and the plant says so.
     let missing = corrupted(|k, r, previous| {
         if k == AT {

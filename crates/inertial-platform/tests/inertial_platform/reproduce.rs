@@ -11,8 +11,8 @@ use inertial_platform::identify::{
     CompensationFitSettings, Formulation, IdentifySettings, TreeSettings,
 };
 use inertial_platform::reproduce::{
-    FrictionChange, JOBS_FILE, PAPER_CONDITION, ReproduceError, ReproduceSettings, Shard,
-    SweepSettings, merge_shards, reproduce, reproduce_shard,
+    FaultSection, FrictionChange, JOBS_FILE, PAPER_CONDITION, ReproduceError, ReproduceSettings,
+    Shard, SweepSettings, merge_shards, reproduce, reproduce_shard,
 };
 
 const DURATION_S: f64 = 7.0;
@@ -77,6 +77,14 @@ fn tiny() -> ReproduceSettings {
             first_situation_s: 5.0,
         },
         timing: false,
+        // 9 s runs, each fault once from 6 s (after the lock at about 4.2 s and the 2 s
+        // pre-fault window).
+        faults: Some(FaultSection {
+            steps: 450,
+            first_fault_s: 6.0,
+            repeat_every_s: None,
+            seed: 1,
+        }),
     }
 }
 
@@ -154,6 +162,8 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
         "fig5_learning_curves.csv",
         "fig6_generalisation.svg",
         "fig6_generalisation.png",
+        "faults.csv",
+        "faults.json",
     ] {
         assert!(expected.contains_key(name), "{name} missing");
     }
@@ -221,6 +231,29 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
         "EM-MPC {} vs PID {}",
         angle(1),
         angle(0)
+    );
+
+    // The fault section: every sensor fault against both controllers, the controller faults
+    // against the EM-MPC, a valid command on every step, no wall-clock column.
+    let faults: Vec<serde_json::Map<String, serde_json::Value>> =
+        serde_json::from_slice(&expected["faults.json"]).expect("faults.json");
+    let sensor = inertial_platform::experiments::FaultSettings::default_scenarios().len();
+    assert_eq!(faults.len(), 2 * sensor + 2);
+    for row in &faults {
+        assert_eq!(row["steps"], 450, "{row:?}");
+        assert_eq!(row["steps_without_valid_command"], 0, "{row:?}");
+        assert_eq!(row["invalid_commands"], 0, "{row:?}");
+        assert!(row["late_commands"].is_null(), "timing was off");
+    }
+    assert_eq!(faults[2 * sensor]["fault"], "model nan");
+    assert_eq!(faults[2 * sensor]["onset_to_report_steps"], 0);
+    let md = String::from_utf8(expected["report.md"].clone()).expect("utf-8");
+    assert!(md.contains("## Sensor and controller faults"));
+    assert_eq!(
+        String::from_utf8_lossy(&expected["faults.csv"])
+            .lines()
+            .count(),
+        faults.len() + 1
     );
 
     // The HTML page stands alone: figures inline, nothing fetched.
