@@ -136,6 +136,29 @@ impl GyroIntegrator {
         }
     }
 
+    /// Integrates a predicted reading (deg/s) in place of a missing one: as
+    /// [`update`](Self::update) while tracking; during the calibration, or for a non-finite
+    /// prediction, the estimate stays as it is (a prediction never enters the bias).
+    pub fn bridge(&mut self, predicted_reading_dps: f64) -> GyroEstimate {
+        if !self.is_tracking() || !predicted_reading_dps.is_finite() {
+            return self.held();
+        }
+        self.update(predicted_reading_dps)
+    }
+
+    /// The estimate without a new reading: the angle held, no rate (`Calibrating` before the
+    /// first tracked reading).
+    fn held(&self) -> GyroEstimate {
+        if self.is_tracking() {
+            GyroEstimate::Tracking {
+                rate_dps: 0.0,
+                angle_deg: self.angle_deg,
+            }
+        } else {
+            GyroEstimate::Calibrating
+        }
+    }
+
     /// The bias estimate so far, deg/s.
     pub fn bias_dps(&self) -> f64 {
         self.bias

@@ -232,7 +232,10 @@ pub struct Measurement {
     /// (deg). On a bad platform reading ([`Measurement::gyro_fault`]) the angle is held and
     /// the rate is 0.
     pub platform: GyroEstimate,
-    /// Base gyro (`y_p + y_b`), as `platform`.
+    /// Base gyro (`y_p + y_b`), as `platform`, except that through a bad base reading, when
+    /// the vibration estimate was locked at the last good one (a controller asked for it),
+    /// the angle goes on with the estimate's predicted reading (for up to 2 s; the rate is
+    /// then the predicted one).
     pub base: GyroEstimate,
     /// The base-vibration estimate, when a controller asked for it and the estimator's window
     /// holds enough good readings (`None` otherwise, e.g. for 1.5 s after a bad base reading,
@@ -289,8 +292,16 @@ pub struct MeasurementPipeline {
     validation: ReadingValidation,
     calibration_samples: usize,
     checks: [ChannelCheck; 2],
+    /// The locked vibration estimate at the last good base reading, and the bad base
+    /// readings since it, bridged with its prediction.
+    bridge: Option<VibrationEstimate>,
+    bridge_steps: usize,
     measurement: Measurement,
 }
+
+/// Longest base-gyro gap bridged with the vibration estimate's prediction, steps (2 s: a
+/// phase error of 0.01 Hz grows to 0.13 rad over it); the base angle is held after it.
+const BRIDGE_MAX_STEPS: usize = 100;
 
 impl MeasurementPipeline {
     /// A pipeline computing what `needs` asks for.
@@ -309,6 +320,8 @@ impl MeasurementPipeline {
             validation: settings.validation,
             calibration_samples: settings.gyro.calibration_samples,
             checks: [ChannelCheck::default(); 2],
+            bridge: None,
+            bridge_steps: 0,
             measurement: Measurement {
                 k: 0,
                 readings: GyroReadings { y_p: 0.0, y_b: 0.0 },
@@ -327,6 +340,8 @@ impl MeasurementPipeline {
     pub fn reset(&mut self) {
         self.angles.reset();
         self.checks = [ChannelCheck::default(); 2];
+        self.bridge = None;
+        self.bridge_steps = 0;
         if let Some(estimator) = &mut self.vibration {
             estimator.clear();
         }
@@ -358,7 +373,9 @@ impl MeasurementPipeline {
     /// measurement for step `k`.
     ///
     /// Each reading is validated ([`ReadingValidation`]). A bad one does not enter its gyro's
-    /// integrator (no calibration slot is used, the angle is held, the rate is 0); a bad base
+    /// integrator (no calibration slot is used, the angle is held, the rate is 0; a bad base
+    /// reading is bridged with the locked vibration estimate's prediction, see
+    /// [`Measurement::base`]); a bad base
     /// reading enters the vibration window as a gap (its time base must stay right), which
     /// yields no estimate until it has left the window. Good readings are processed exactly
     /// as without validation.
@@ -405,9 +422,21 @@ impl MeasurementPipeline {
             None => self.angles.platform.update(values[0]),
             Some(_) => held(m.platform),
         };
-        m.base = match faults[1] {
-            None => self.angles.base.update(values[1]),
-            Some(_) => held(m.base),
+        m.base = match (faults[1], self.bridge.as_ref()) {
+            (None, _) => {
+                self.bridge_steps = 0;
+                self.angles.base.update(values[1])
+            }
+            // The base vibrates as the locked estimate says: its predicted reading keeps
+            // the base angle going through the gap (a held angle would lose the base's
+            // motion for good, and the model reads the relative angle). Not past
+            // `BRIDGE_MAX_STEPS`: the prediction's phase error grows with time.
+            (Some(_), Some(estimate)) if self.bridge_steps < BRIDGE_MAX_STEPS => {
+                self.bridge_steps += 1;
+                let tau_s = self.bridge_steps as f64 * estimate.sample_period_s;
+                self.angles.base.bridge(estimate.measured_rate_at(tau_s))
+            }
+            (Some(_), _) => held(m.base),
         };
         if let Some(estimator) = &mut self.vibration {
             estimator.push(if faults[1].is_none() {
@@ -416,6 +445,10 @@ impl MeasurementPipeline {
                 f64::NAN
             });
             m.vibration = estimator.estimate().ok();
+            // The last locked estimate of a good reading is the one a gap is bridged from.
+            if faults[1].is_none() {
+                self.bridge = m.vibration.filter(|e| e.status == VibrationStatus::Locked);
+            }
             match &m.vibration {
                 Some(estimate) => estimate.forecast_into(&mut m.forecast),
                 None => m.forecast.clear(),

@@ -4,10 +4,10 @@
 use super::common::{Feed, SEED, any_reading, simulator};
 use inertial_platform::Result;
 use inertial_platform::control::{
-    ControlOutput, Controller, Fault, Hold, Measurement, Pid, PidGains, RunSettings, SafetyGuard,
-    run_closed_loop,
+    ControlOutput, Controller, Fault, Hold, Measurement, Pid, PidGains, ReadingFaultKind,
+    RunSettings, SafetyGuard, run_closed_loop,
 };
-use inertial_platform::plant::{GyroReadings, NoiseSettings, Plant, PlantTruth};
+use inertial_platform::plant::{Gyro, GyroReadings, NoiseSettings, Plant, PlantTruth};
 use proptest::prelude::*;
 
 fn reading(y_p: f64) -> GyroReadings {
@@ -96,7 +96,7 @@ fn pid_holds_its_last_output_on_a_non_finite_reading() {
         let k = i + 1;
         if k == 50 || k == 120 {
             for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-                let held = faulty.control(faulty_feed.next(GyroReadings { y_p: 0.0, y_b: bad }));
+                let held = faulty.control(faulty_feed.next(GyroReadings { y_p: bad, y_b: 0.0 }));
                 assert_eq!(held, ControlOutput::faulted(last, Fault::NonFiniteReading));
                 let held = faulty.control(faulty_feed.next(reading(bad)));
                 assert_eq!(held, ControlOutput::faulted(last, Fault::NonFiniteReading));
@@ -108,7 +108,21 @@ fn pid_holds_its_last_output_on_a_non_finite_reading() {
         last = out.pwm;
     }
     assert_ne!(last, 50.0, "the test must reach the regulating phase");
-    assert_eq!(faulty.fault_count(), 12);
+    // A non-finite y_b alone spoils the base reading only: the PID holds (it acts on finite
+    // readings only), and the platform gyro's reading enters the angle all the same.
+    let before = faulty_feed.angle_deg();
+    let m = faulty_feed.next(GyroReadings {
+        y_p: 5.0,
+        y_b: f64::NAN,
+    });
+    assert_eq!(m.gyro_fault(Gyro::Platform), None);
+    assert_eq!(m.gyro_fault(Gyro::Base), Some(ReadingFaultKind::NonFinite));
+    assert_eq!(
+        faulty.control(m),
+        ControlOutput::faulted(last, Fault::NonFiniteReading)
+    );
+    assert!(faulty_feed.angle_deg() > before);
+    assert_eq!(faulty.fault_count(), 13);
     assert_eq!(clean.fault_count(), 0);
     faulty.reset();
     assert_eq!(faulty.fault_count(), 0);

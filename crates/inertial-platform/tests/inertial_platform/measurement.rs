@@ -249,6 +249,30 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     assert_eq!(angle(&nan_base[AT]), angle(&clean[AT]));
     assert_ne!(angle(&nan_base[AT]), angle(&nan_base[AT - 1]));
 
+    // Through a 0.5 s base-gyro gap the base angle goes on with the locked vibration
+    // estimate's prediction: it ends near the clean run's, where a held angle would have lost
+    // the base's motion over the gap.
+    let base_angle = |m: &Measurement| match m.base {
+        GyroEstimate::Tracking { angle_deg, .. } => angle_deg,
+        GyroEstimate::Calibrating => f64::NAN,
+    };
+    let gap = corrupted(|k, mut r, _| {
+        if (AT..AT + 25).contains(&k) {
+            r.y_b = f64::NAN;
+        }
+        (r, true)
+    });
+    assert!(clean[AT - 1].locked_vibration().is_some());
+    let end = AT + 24;
+    assert!(gap[AT..=end].iter().all(|m| !m.reading_ok()));
+    let lost_if_held = (base_angle(&clean[end]) - base_angle(&clean[AT - 1])).abs();
+    let bridged_error = (base_angle(&gap[end]) - base_angle(&clean[end])).abs();
+    assert!(lost_if_held > 2.0, "{lost_if_held}");
+    assert!(
+        bridged_error < 0.1 * lost_if_held,
+        "{bridged_error} vs {lost_if_held}"
+    );
+
     // Missing: the reading repeats and the plant says so.
     let missing = corrupted(|k, r, previous| {
         if k == AT {
