@@ -56,8 +56,9 @@ pub enum Command {
     Identify(super::identify::IdentifyArgs),
     /// Every sensor fault (NaN, infinities, stuck, spikes, dropout, bias step, delay,
     /// intermittent; or the config file's faults tables) repeated through a long run against
-    /// the PID and, with --model, the EM-MPC: a table of valid commands, time to report,
-    /// recovery and PWM jumps (markdown; --out DIR also writes CSV and JSON).
+    /// the PID and, with --model, the EM-MPC, which also meets a model returning NaN and
+    /// rollouts slowed past its deadline: a table of valid commands, time to report,
+    /// recovery, lost angle and PWM jumps (markdown; --out DIR also writes CSV and JSON).
     Faults(super::faults::FaultsArgs),
     /// Every experiment of the paper from scratch (collect, identify, tune the PID per
     /// condition, control) in one report: report.md, report.html, figures, results.json and
