@@ -70,8 +70,9 @@ pub struct MeasurementSettings {
 ///
 /// A reading is, in this order of precedence:
 /// - **missing** when the plant says the gyro delivered no new sample;
-/// - **non-finite** (NaN or infinite; a non-finite `y_p` or `y_b` makes both gyros' readings
-///   bad, as `y_b` is the difference of the two);
+/// - **non-finite** (NaN or infinite; a non-finite `y_p` makes both gyros' readings bad, as
+///   the base reading is `y_p + y_b`; a non-finite `y_b` only the base gyro's, so the
+///   platform's angle keeps being integrated through a base-gyro fault);
 /// - a **jump** when it differs from the last good reading of its gyro by more than
 ///   `max_*_acceleration_dps2 x sample period x (1 + unusable steps since that reading)`:
 ///   no rate of the platform or the base can change that fast (a spike, or a bias step of
@@ -231,7 +232,10 @@ pub struct Measurement {
     /// (deg). On a bad platform reading ([`Measurement::gyro_fault`]) the angle is held and
     /// the rate is 0.
     pub platform: GyroEstimate,
-    /// Base gyro (`y_p + y_b`), as `platform`.
+    /// Base gyro (`y_p + y_b`), as `platform`, except that through a bad base reading, when
+    /// the vibration estimate was locked at the last good one (a controller asked for it),
+    /// the angle goes on with the estimate's predicted reading (for up to 2 s; the rate is
+    /// then the predicted one).
     pub base: GyroEstimate,
     /// The base-vibration estimate, when a controller asked for it and the estimator's window
     /// holds enough good readings (`None` otherwise, e.g. for 1.5 s after a bad base reading,
@@ -288,8 +292,16 @@ pub struct MeasurementPipeline {
     validation: ReadingValidation,
     calibration_samples: usize,
     checks: [ChannelCheck; 2],
+    /// The locked vibration estimate at the last good base reading, and the bad base
+    /// readings since it, bridged with its prediction.
+    bridge: Option<VibrationEstimate>,
+    bridge_steps: usize,
     measurement: Measurement,
 }
+
+/// Longest base-gyro gap bridged with the vibration estimate's prediction, steps (2 s: a
+/// phase error of 0.01 Hz grows to 0.13 rad over it); the base angle is held after it.
+const BRIDGE_MAX_STEPS: usize = 100;
 
 impl MeasurementPipeline {
     /// A pipeline computing what `needs` asks for.
@@ -308,6 +320,8 @@ impl MeasurementPipeline {
             validation: settings.validation,
             calibration_samples: settings.gyro.calibration_samples,
             checks: [ChannelCheck::default(); 2],
+            bridge: None,
+            bridge_steps: 0,
             measurement: Measurement {
                 k: 0,
                 readings: GyroReadings { y_p: 0.0, y_b: 0.0 },
@@ -326,6 +340,8 @@ impl MeasurementPipeline {
     pub fn reset(&mut self) {
         self.angles.reset();
         self.checks = [ChannelCheck::default(); 2];
+        self.bridge = None;
+        self.bridge_steps = 0;
         if let Some(estimator) = &mut self.vibration {
             estimator.clear();
         }
@@ -357,7 +373,9 @@ impl MeasurementPipeline {
     /// measurement for step `k`.
     ///
     /// Each reading is validated ([`ReadingValidation`]). A bad one does not enter its gyro's
-    /// integrator (no calibration slot is used, the angle is held, the rate is 0); a bad base
+    /// integrator (no calibration slot is used, the angle is held, the rate is 0; a bad base
+    /// reading is bridged with the locked vibration estimate's prediction, see
+    /// [`Measurement::base`]); a bad base
     /// reading enters the vibration window as a gap (its time base must stay right), which
     /// yields no estimate until it has left the window. Good readings are processed exactly
     /// as without validation.
@@ -367,13 +385,20 @@ impl MeasurementPipeline {
         fresh: SampleFreshness,
         k: usize,
     ) -> &Measurement {
-        // `y_b` is the difference of both gyros: a non-finite one cannot be put on either
-        // gyro, so the pair is bad.
-        let values = if readings.is_finite() {
-            [readings.y_p, readings.base_rate()]
+        // The base reading is `y_p + y_b`: a non-finite `y_p` spoils both, a non-finite `y_b`
+        // only the base (the platform gyro is read directly, and losing its rate for the gap
+        // would lose the platform's angle for good).
+        let platform = if readings.y_p.is_finite() {
+            readings.y_p
         } else {
-            [f64::NAN; 2]
+            f64::NAN
         };
+        let base = if readings.is_finite() {
+            readings.base_rate()
+        } else {
+            f64::NAN
+        };
+        let values = [platform, base];
         let mut faults = [None; 2];
         for gyro in Gyro::BOTH {
             let i = gyro as usize;
@@ -397,9 +422,21 @@ impl MeasurementPipeline {
             None => self.angles.platform.update(values[0]),
             Some(_) => held(m.platform),
         };
-        m.base = match faults[1] {
-            None => self.angles.base.update(values[1]),
-            Some(_) => held(m.base),
+        m.base = match (faults[1], self.bridge.as_ref()) {
+            (None, _) => {
+                self.bridge_steps = 0;
+                self.angles.base.update(values[1])
+            }
+            // The base vibrates as the locked estimate says: its predicted reading keeps
+            // the base angle going through the gap (a held angle would lose the base's
+            // motion for good, and the model reads the relative angle). Not past
+            // `BRIDGE_MAX_STEPS`: the prediction's phase error grows with time.
+            (Some(_), Some(estimate)) if self.bridge_steps < BRIDGE_MAX_STEPS => {
+                self.bridge_steps += 1;
+                let tau_s = self.bridge_steps as f64 * estimate.sample_period_s;
+                self.angles.base.bridge(estimate.measured_rate_at(tau_s))
+            }
+            (Some(_), _) => held(m.base),
         };
         if let Some(estimator) = &mut self.vibration {
             estimator.push(if faults[1].is_none() {
@@ -408,6 +445,10 @@ impl MeasurementPipeline {
                 f64::NAN
             });
             m.vibration = estimator.estimate().ok();
+            // The last locked estimate of a good reading is the one a gap is bridged from.
+            if faults[1].is_none() {
+                self.bridge = m.vibration.filter(|e| e.status == VibrationStatus::Locked);
+            }
             match &m.vibration {
                 Some(estimate) => estimate.forecast_into(&mut m.forecast),
                 None => m.forecast.clear(),
