@@ -50,11 +50,9 @@ fn reproduce_error(e: ReproduceError) -> CliError {
             value,
             rule: rule.to_owned(),
         },
-        ReproduceError::InvalidSetting { field, message } => CliError::InvalidValue {
-            option: format!("`{field}`"),
-            value: "given".to_owned(),
-            rule: message,
-        },
+        ReproduceError::InvalidSetting(setting) => {
+            CliError::from_settings("reproduce", crate::Error::InvalidSetting(*setting))
+        }
         other => CliError::Reproduce(Box::new(other)),
     }
 }

@@ -10,14 +10,9 @@ use crate::report::ReportError;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ReproduceError {
-    /// A setting is out of range.
-    #[error("invalid reproduce setting `{field}`: {message}")]
-    InvalidSetting {
-        /// The setting.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
+    /// A setting breaks its rule (the shared shape: field, value, rule).
+    #[error("invalid reproduce setting {0}")]
+    InvalidSetting(Box<sampo_core::InvalidSetting>),
     /// `--shard` is not `I/N` with `1 <= I <= N`.
     #[error("invalid shard `{value}`: {rule}")]
     InvalidShard {
@@ -108,7 +103,7 @@ impl ReproduceError {
     pub fn is_bad_input(&self) -> bool {
         matches!(
             self,
-            Self::InvalidSetting { .. }
+            Self::InvalidSetting(_)
                 | Self::InvalidShard { .. }
                 | Self::OutputExists { .. }
                 | Self::NotAShard { .. }
@@ -129,3 +124,10 @@ fn list(items: &[usize]) -> String {
 
 /// The result of `reproduce`'s functions.
 pub type ReproduceResult<T> = std::result::Result<T, ReproduceError>;
+
+impl From<sampo_core::InvalidSetting> for ReproduceError {
+    fn from(setting: sampo_core::InvalidSetting) -> Self {
+        // Boxed: the shared shape is large next to the other variants.
+        ReproduceError::InvalidSetting(Box::new(setting))
+    }
+}

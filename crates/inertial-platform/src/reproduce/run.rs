@@ -5,12 +5,12 @@ use rayon::prelude::*;
 use sampo_core::learned::IntegratedState;
 use sampo_core::{Dynamics, Forecast, IterationInfo};
 
-use super::error::{ReproduceError, ReproduceResult};
+use super::error::ReproduceResult;
 use super::jobs::{
     ClosedLoopOutput, ControllerChoice, CurveOutput, Experiment, FaultCase, FaultController,
     IdentificationOutput, Job, JobOutput, ModelSource, TracePoint, TrajectoryPoint, TuneOutput,
 };
-use super::settings::{PAPER_CONDITION, ReproduceSettings};
+use super::settings::{PAPER_CONDITION, ReproduceSettings, invalid};
 use super::shard::Shard;
 use crate::control::{
     ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Measurement, MeasurementNeeds,
@@ -417,10 +417,11 @@ fn fault_row(
     controller: FaultController,
 ) -> ReproduceResult<FaultRow> {
     let Some(section) = &settings.faults else {
-        return Err(ReproduceError::InvalidSetting {
-            field: "reproduce.faults",
-            message: "a fault job needs the fault section".to_owned(),
-        });
+        return invalid(
+            "reproduce.faults",
+            "none",
+            "a fault job needs the fault section",
+        );
     };
     let experiment = section.experiment();
     let gains = artifacts.gains(PAPER_CONDITION);
@@ -454,10 +455,11 @@ fn fault_row(
             controller_row(&experiment, &c, name, &em_mpc)?
         }
         (FaultCase::Controller(_), FaultController::Pid) => {
-            return Err(ReproduceError::InvalidSetting {
-                field: "reproduce.faults",
-                message: "a controller fault needs the EM-MPC".to_owned(),
-            });
+            return invalid(
+                "reproduce.faults",
+                controller.name(),
+                "a controller fault needs the EM-MPC",
+            );
         }
     })
 }

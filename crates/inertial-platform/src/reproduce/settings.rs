@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::error::{ReproduceError, ReproduceResult};
+use super::error::ReproduceResult;
 use crate::experiments::{CollectSettings, Condition, TuneSettings};
 use crate::identify::{CompensationFitSettings, Formulation, IdentifySettings};
 
@@ -133,14 +133,15 @@ impl FaultSection {
     /// Checks the section through the experiment's own checks, with its scenarios.
     ///
     /// # Errors
-    /// [`ReproduceError::InvalidSetting`] naming `reproduce.faults.first_fault_s`, or the
+    /// [`ReproduceError::InvalidSetting`](super::ReproduceError::InvalidSetting) naming `reproduce.faults.first_fault_s`, or the
     /// experiment's own error.
     pub fn validate(&self) -> ReproduceResult<()> {
         if !(self.first_fault_s.is_finite() && self.first_fault_s >= 0.0) {
-            return Err(ReproduceError::InvalidSetting {
-                field: "reproduce.faults.first_fault_s",
-                message: "must be finite and >= 0".to_owned(),
-            });
+            return invalid(
+                "reproduce.faults.first_fault_s",
+                self.first_fault_s,
+                "must be finite and >= 0",
+            );
         }
         let settings = crate::experiments::FaultSettings {
             scenarios: self.sensor_faults(),
@@ -281,23 +282,26 @@ impl ReproduceSettings {
     /// Checks what the parts' own checks do not.
     ///
     /// # Errors
-    /// [`ReproduceError::InvalidSetting`] naming the field, or a part's own error.
+    /// [`ReproduceError::InvalidSetting`](super::ReproduceError::InvalidSetting) naming the field, or a part's own error.
     pub fn validate(&self) -> ReproduceResult<()> {
-        let fail = |field: &'static str, message: &str| {
-            Err(ReproduceError::InvalidSetting {
-                field,
-                message: message.to_owned(),
-            })
-        };
         if self.seeds.is_empty() {
-            return fail("reproduce.seeds", "must list at least one seed");
+            return invalid(
+                "reproduce.seeds",
+                self.seeds.len(),
+                "must list at least one seed",
+            );
         }
         if !(self.duration_s.is_finite() && self.duration_s > 1.0 && self.duration_s <= 600.0) {
-            return fail("reproduce.duration_s", "must be in (1, 600] s");
+            return invalid(
+                "reproduce.duration_s",
+                self.duration_s,
+                "must be in (1, 600] s",
+            );
         }
         if self.conditions.first() != Some(&PAPER_CONDITION) {
-            return fail(
+            return invalid(
                 "reproduce.conditions",
+                format!("{:?}", self.conditions.first()),
                 "must start with the paper's condition (8, 4.8)",
             );
         }
@@ -307,18 +311,24 @@ impl ReproduceSettings {
         if let Some(f) = &self.friction_change {
             f.condition.vibration().validate()?;
             if !(f.at_s > 0.0 && f.at_s < self.duration_s) {
-                return fail(
+                return invalid(
                     "reproduce.friction_change.at_s",
+                    f.at_s,
                     "must be in (0, duration_s)",
                 );
             }
             if !(f.scale.is_finite() && f.scale > 0.0) {
-                return fail("reproduce.friction_change.scale", "must be finite and > 0");
+                return invalid(
+                    "reproduce.friction_change.scale",
+                    f.scale,
+                    "must be finite and > 0",
+                );
             }
         }
         if self.formulations.contains(&Formulation::Hybrid) {
-            return fail(
+            return invalid(
                 "reproduce.formulations",
+                format!("{:?}", self.formulations),
                 "lists the formulations besides the hybrid (which is always identified)",
             );
         }
@@ -328,35 +338,61 @@ impl ReproduceSettings {
         self.tune.validate()?;
         let s = &self.sweeps;
         if s.iterations == 0 {
-            return fail("reproduce.sweeps.iterations", "must be >= 1");
+            return invalid("reproduce.sweeps.iterations", s.iterations, "must be >= 1");
         }
         if s.situations_per_seed == 0 {
-            return fail("reproduce.sweeps.situations_per_seed", "must be >= 1");
+            return invalid(
+                "reproduce.sweeps.situations_per_seed",
+                s.situations_per_seed,
+                "must be >= 1",
+            );
         }
         if !(s.first_situation_s.is_finite()
             && s.first_situation_s > 0.0
             && s.first_situation_s < self.duration_s)
         {
-            return fail(
+            return invalid(
                 "reproduce.sweeps.first_situation_s",
+                s.first_situation_s,
                 "must be in (0, duration_s)",
             );
         }
         if s.elites_of_sample_sweep < 2 || s.samples.iter().any(|&m| m < s.elites_of_sample_sweep) {
-            return fail(
+            return invalid(
                 "reproduce.sweeps.samples",
+                format!("{:?} with {} elites", s.samples, s.elites_of_sample_sweep),
                 "each sample number must be >= the elite number (>= 2)",
             );
         }
         if s.elites.iter().any(|&e| !(2..=50).contains(&e)) {
-            return fail("reproduce.sweeps.elites", "each must be in [2, 50]");
+            return invalid(
+                "reproduce.sweeps.elites",
+                format!("{:?}", s.elites),
+                "each must be in [2, 50]",
+            );
         }
         if s.phis.iter().any(|&p| !(p.is_finite() && p >= 0.0)) {
-            return fail("reproduce.sweeps.phis", "each must be finite and >= 0");
+            return invalid(
+                "reproduce.sweeps.phis",
+                format!("{:?}", s.phis),
+                "each must be finite and >= 0",
+            );
         }
         if let Some(faults) = &self.faults {
             faults.validate()?;
         }
         Ok(())
     }
+}
+
+/// `Err` of the shared [`InvalidSetting`](sampo_core::InvalidSetting) for the dotted `field`
+/// (`reproduce.sweeps.elites`: one path segment per level).
+pub(crate) fn invalid<T>(
+    field: &'static str,
+    value: impl Into<sampo_core::SettingValue>,
+    rule: &'static str,
+) -> ReproduceResult<T> {
+    let mut setting = sampo_core::InvalidSetting::new(field, value, rule);
+    setting.path = field.split('.').collect();
+    Err(setting.into())
 }

@@ -408,8 +408,9 @@ fn settings_are_checked_before_any_work() {
     settings.conditions = vec![Condition::new(5.0, 3.2)];
     let out = scratch("settings").join("report");
     match reproduce(&settings, &out, &|_| {}) {
-        Err(ReproduceError::InvalidSetting { field, .. }) => {
-            assert_eq!(field, "reproduce.conditions");
+        Err(ReproduceError::InvalidSetting(e)) => {
+            assert_eq!(e.field(), "reproduce.conditions");
+            assert!(e.to_string().contains("Some(Condition"), "{e}");
         }
         other => panic!("{other:?}"),
     }
