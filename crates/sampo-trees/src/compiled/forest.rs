@@ -478,7 +478,12 @@ fn walk_rows<const CW: usize>(
         }
         level += steps;
         // Leaves stay put, so once every lane is on one the remaining levels change nothing.
-        if level < depth && cur.iter().all(|&c| nodes[c].thr() == NEVER_RIGHT) {
+        // (A leaf's threshold is NEVER_RIGHT, all ones: the AND of the keys keeps it in its
+        // high half exactly when every lane is on a leaf, without a branch per lane.)
+        if level < depth
+            && cur.iter().fold(u32::MAX, |all, &c| all & nodes[c].key) >> 16
+                == u32::from(NEVER_RIGHT)
+        {
             break;
         }
     }
