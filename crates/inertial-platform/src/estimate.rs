@@ -146,6 +146,19 @@ impl GyroIntegrator {
         self.update(predicted_reading_dps)
     }
 
+    /// Takes back the integration of the last `steps` readings, each `reading_dps` (readings
+    /// found bad after they were integrated, e.g. a gyro found frozen at that value); at most
+    /// the readings integrated since the calibration.
+    pub fn retract(&mut self, reading_dps: f64, steps: usize) -> GyroEstimate {
+        let tracked = self.seen.saturating_sub(self.settings.calibration_samples);
+        let steps = steps.min(tracked);
+        if steps > 0 && reading_dps.is_finite() {
+            let rate_dps = reading_dps - self.bias;
+            self.angle_deg -= rate_dps * self.settings.sample_period_s * steps as f64;
+        }
+        self.held()
+    }
+
     /// The estimate without a new reading: the angle held, no rate (`Calibrating` before the
     /// first tracked reading).
     fn held(&self) -> GyroEstimate {

@@ -87,7 +87,9 @@ pub struct MeasurementSettings {
 ///   its longest run of exact repeats during the bias calibration (the still start of a run)
 ///   stayed below `stuck_steps`: the readings proved noisy enough that such a run is a fault.
 ///   A stuck gyro is therefore reported `stuck_steps - 1` steps after it froze (its first
-///   frozen reading equals the last good one), not within one step.
+///   frozen reading equals the last good one), not within one step; the frozen readings
+///   integrated until then are then taken back from its angle
+///   ([`GyroIntegrator::retract`](crate::estimate::GyroIntegrator::retract)).
 ///
 /// Not detectable from the readings alone: a bias step or spike smaller than the jump bound
 /// (it is integrated as a real rate), an added delay (a delayed signal is a plausible signal),
@@ -418,6 +420,16 @@ impl MeasurementPipeline {
         m.reading_fault = Gyro::BOTH
             .into_iter()
             .find_map(|gyro| faults[gyro as usize].map(|kind| ReadingFault { gyro, kind }));
+        // A gyro just found frozen: the frozen readings integrated before the run was long
+        // enough to tell are taken back (a frozen rate integrated for stuck_steps - 1 steps
+        // is a large angle error; holding the angle over them is a bounded one).
+        let retract = [0, 1].map(|i| std::mem::take(&mut self.checks[i].retract));
+        if retract[0] > 0 {
+            m.platform = self.angles.platform.retract(values[0], retract[0]);
+        }
+        if retract[1] > 0 {
+            m.base = self.angles.base.retract(values[1], retract[1]);
+        }
         m.platform = match faults[0] {
             None => self.angles.platform.update(values[0]),
             Some(_) => held(m.platform),
@@ -480,6 +492,12 @@ struct ChannelCheck {
     /// The latest run of jumps that agree with each other: its length and last reading.
     jump_run: usize,
     jump_last: Option<f64>,
+    /// Readings of the current run of repeats that passed as good after the calibration
+    /// (integrated before the run was long enough to be called stuck).
+    run_passed: usize,
+    /// Set when a run is first called stuck: how many of its readings were integrated, to be
+    /// taken back by the pipeline.
+    retract: usize,
 }
 
 impl ChannelCheck {
@@ -500,6 +518,18 @@ impl ChannelCheck {
             calibration_samples,
             period_s,
         );
+        if self.repeats == 0 {
+            self.run_passed = 0;
+        }
+        let calibrating = self.seen <= calibration_samples;
+        match fault {
+            None if self.repeats > 0 && !calibrating => self.run_passed += 1,
+            // The run's first stuck reading: its earlier readings were the frozen value too.
+            Some(ReadingFaultKind::Stuck) if self.run_passed > 0 => {
+                self.retract = std::mem::take(&mut self.run_passed);
+            }
+            _ => {}
+        }
         match fault {
             None => {
                 self.last_good = Some(value);

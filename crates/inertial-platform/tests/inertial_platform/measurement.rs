@@ -332,6 +332,36 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     // A bad base reading is a gap in the vibration window: no estimate while it is in it.
     assert!(stuck[first].vibration.is_none());
     assert!(clean[first].vibration.is_some());
+    let base_angle = |m: &Measurement| match m.base {
+        GyroEstimate::Tracking { angle_deg, .. } => angle_deg,
+        GyroEstimate::Calibrating => f64::NAN,
+    };
+    // The frozen readings integrated before the report are taken back: the base angle is
+    // the last good reading's, as over any gap (here no bridge: the estimate is gone).
+    assert!((base_angle(&stuck[first]) - base_angle(&stuck[AT - 1])).abs() < 1e-9);
+
+    // Stuck on the platform gyro (the base reading kept): its angle is taken back too.
+    let frozen_p = clean[AT - 1].readings.y_p;
+    let stuck_p = corrupted(|k, mut r, _| {
+        if (AT..AT + 30).contains(&k) {
+            r.y_b += r.y_p - frozen_p;
+            r.y_p = frozen_p;
+        }
+        (r, true)
+    });
+    let first_p = (AT..AT + 30)
+        .find(|&k| !stuck_p[k].reading_ok())
+        .expect("stuck is reported");
+    assert_eq!(first_p, AT + stuck_steps - 1);
+    assert_eq!(
+        kind_at(&stuck_p, first_p),
+        Some((Gyro::Platform, ReadingFaultKind::Stuck))
+    );
+    // Before the report the frozen rate was integrated (the angle moved) ...
+    assert!((angle(&stuck_p[first_p - 1]) - angle(&stuck_p[AT - 1])).abs() > 1e-6);
+    // ... and at the report it is taken back, then held.
+    assert!((angle(&stuck_p[first_p]) - angle(&stuck_p[AT - 1])).abs() < 1e-9);
+    assert_eq!(angle(&stuck_p[first_p + 5]), angle(&stuck_p[first_p]));
 }
 
 #[test]
