@@ -29,6 +29,7 @@ use sampo_core::Forecast;
 use sampo_core::learned::IntegratedState;
 use serde::{Deserialize, Serialize};
 
+use super::compensation::fill_one_step_forecast;
 use super::em_mpc::EmMpcError;
 use crate::identify::PlatformModel;
 
@@ -316,14 +317,7 @@ impl AngleFilter {
         exogenous_after: &[f64],
         rate_dps: f64,
     ) -> Option<(f64, f64)> {
-        for j in 0..self.forecast.horizon() {
-            let row = if j == 0 {
-                exogenous_before
-            } else {
-                exogenous_after
-            };
-            self.forecast.row_mut(j).copy_from_slice(row);
-        }
+        fill_one_step_forecast(&mut self.forecast, exogenous_before, exogenous_after);
         let eps = self.settings.sensitivity_step_deg;
         self.scratch.clone_from(before);
         self.scratch_shifted.clone_from(before);

@@ -358,14 +358,7 @@ impl OnlineLearning {
         if !dynamics.adaptive().is_some_and(|a| a.enabled()) {
             return;
         }
-        for j in 0..self.forecast.horizon() {
-            let row = if j == 0 {
-                exogenous_before
-            } else {
-                exogenous_after
-            };
-            self.forecast.row_mut(j).copy_from_slice(row);
-        }
+        fill_one_step_forecast(&mut self.forecast, exogenous_before, exogenous_after);
         if dynamics
             .observe(&self.before, &[applied], &self.forecast, rate_dps)
             .is_ok()
@@ -383,6 +376,15 @@ impl OnlineLearning {
     /// Forgets the count (the estimator itself is reset by the wrapper).
     pub(crate) fn reset(&mut self) {
         self.observed = 0;
+    }
+}
+
+/// The forecast of one measured step: row 0 the base signals at its start, every later row
+/// those at its end (what the model reads for a step from `before` to `after`).
+pub(crate) fn fill_one_step_forecast(forecast: &mut Forecast, before: &[f64], after: &[f64]) {
+    for j in 0..forecast.horizon() {
+        let row = if j == 0 { before } else { after };
+        forecast.row_mut(j).copy_from_slice(row);
     }
 }
 
