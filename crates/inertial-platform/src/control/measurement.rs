@@ -521,22 +521,22 @@ impl ChannelCheck {
         if self.repeats == 0 {
             self.run_passed = 0;
         }
-        let calibrating = self.seen <= calibration_samples;
-        match fault {
-            None if self.repeats > 0 && !calibrating => self.run_passed += 1,
-            // The run's first stuck reading: its earlier readings were the frozen value too.
-            Some(ReadingFaultKind::Stuck) if self.run_passed > 0 => {
-                self.retract = std::mem::take(&mut self.run_passed);
-            }
-            _ => {}
-        }
         match fault {
             None => {
+                if self.repeats > 0 && self.seen > calibration_samples {
+                    self.run_passed += 1;
+                }
                 self.last_good = Some(value);
                 self.gap_steps = 0;
             }
             Some(ReadingFaultKind::Jump) => {}
-            Some(_) => self.gap_steps = self.gap_steps.saturating_add(1),
+            Some(kind) => {
+                // The run's first stuck reading: its earlier readings were the frozen value too.
+                if kind == ReadingFaultKind::Stuck {
+                    self.retract = std::mem::take(&mut self.run_passed);
+                }
+                self.gap_steps = self.gap_steps.saturating_add(1);
+            }
         }
         if fault != Some(ReadingFaultKind::Jump) {
             self.jump_run = 0;

@@ -33,6 +33,23 @@ pub struct TreeSettings {
 }
 
 impl TreeSettings {
+    /// Checks every field (`allow_empty`: zero trees is a valid choice, as for the residual).
+    fn validate(&self, allow_empty: bool) -> Result<(), InvalidSetting> {
+        if !allow_empty {
+            check::at_least("n_estimators", self.n_estimators, 1, "must be >= 1")?;
+        }
+        check::at_least("num_leaves", self.num_leaves, 2, "must be >= 2")?;
+        let lr = self.learning_rate;
+        check::rule(
+            "learning_rate",
+            lr,
+            lr > 0.0 && lr <= 1.0,
+            "must be in (0, 1]",
+        )?;
+        check::at_least("min_data_in_leaf", self.min_data_in_leaf, 1, "must be >= 1")?;
+        Ok(())
+    }
+
     /// The paper's: 64 trees, 256 leaves, depth 24, learning rate 0.05 (min 20 rows per leaf).
     pub fn paper() -> Self {
         let p = GbdtParams::paper();
@@ -115,25 +132,6 @@ impl Default for IdentifySettings {
             seed: 7,
             gyro: GyroIntegratorSettings::default(),
         }
-    }
-}
-
-impl TreeSettings {
-    /// Checks every field (`allow_empty`: zero trees is a valid choice, as for the residual).
-    fn validate(&self, allow_empty: bool) -> Result<(), InvalidSetting> {
-        if !allow_empty {
-            check::at_least("n_estimators", self.n_estimators, 1, "must be >= 1")?;
-        }
-        check::at_least("num_leaves", self.num_leaves, 2, "must be >= 2")?;
-        let lr = self.learning_rate;
-        check::rule(
-            "learning_rate",
-            lr,
-            lr > 0.0 && lr <= 1.0,
-            "must be in (0, 1]",
-        )?;
-        check::at_least("min_data_in_leaf", self.min_data_in_leaf, 1, "must be >= 1")?;
-        Ok(())
     }
 }
 
