@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::error::{ReproduceError, ReproduceResult};
 use super::jobs::{Job, JobOutput, job_list};
 use super::settings::ReproduceSettings;
-use crate::report::ReportError;
+use crate::report::atomic::StagedDir;
 
 /// The file of a shard's (or a whole run's) job outputs.
 pub const JOBS_FILE: &str = "jobs.json";
@@ -253,13 +253,12 @@ pub fn merge(shards: Vec<(PathBuf, JobsFile)>) -> ReproduceResult<JobsFile> {
     Ok(JobsFile::new(&first.settings, Shard::WHOLE, entries))
 }
 
-/// A directory written under a temporary name beside its target and renamed into place by
-/// [`NewDir::finish`]; dropped unfinished, it is removed. The target must not exist.
+/// A report directory written under a temporary name beside its target and renamed into place
+/// by [`NewDir::finish`]; dropped unfinished, it is removed. Unlike a dataset or a model (a
+/// [`StagedDir`] may replace those), a report is never replaced: the target must not exist.
 #[derive(Debug)]
 pub struct NewDir {
-    temp: PathBuf,
-    target: PathBuf,
-    finished: bool,
+    staged: StagedDir,
 }
 
 impl NewDir {
@@ -269,60 +268,23 @@ impl NewDir {
     /// [`ReproduceError::OutputExists`] or an I/O error creating it.
     pub fn begin(target: &Path) -> ReproduceResult<Self> {
         check_absent(target)?;
-        let name = target
-            .file_name()
-            .map_or("report".into(), |n| n.to_string_lossy().into_owned());
-        let parent = target
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let temp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
-        let io = |source| {
-            ReproduceError::from(ReportError::Io {
-                action: "cannot create",
-                path: temp.clone(),
-                source,
-            })
-        };
-        if temp.exists() {
-            fs::remove_dir_all(&temp).map_err(io)?;
-        }
-        fs::create_dir_all(&temp).map_err(io)?;
         Ok(Self {
-            temp,
-            target: target.to_owned(),
-            finished: false,
+            staged: StagedDir::prepare(target, &[])?,
         })
     }
 
     /// The temporary directory to write into.
     pub fn path(&self) -> &Path {
-        &self.temp
+        self.staged.path()
     }
 
-    /// Renames the directory into place.
+    /// Flushes the files and renames the directory into place.
     ///
     /// # Errors
     /// [`ReproduceError::OutputExists`] if the target appeared meanwhile, or the rename's error.
-    pub fn finish(mut self) -> ReproduceResult<PathBuf> {
-        check_absent(&self.target)?;
-        fs::rename(&self.temp, &self.target).map_err(|source| {
-            ReproduceError::from(ReportError::Io {
-                action: "cannot rename the finished report to",
-                path: self.target.clone(),
-                source,
-            })
-        })?;
-        self.finished = true;
-        Ok(self.target.clone())
-    }
-}
-
-impl Drop for NewDir {
-    fn drop(&mut self) {
-        if !self.finished {
-            let _ = fs::remove_dir_all(&self.temp);
-        }
+    pub fn finish(self) -> ReproduceResult<PathBuf> {
+        check_absent(self.staged.target())?;
+        Ok(self.staged.commit()?)
     }
 }
 
