@@ -118,59 +118,40 @@ pub trait Controller {
     fn fault_count(&self) -> usize;
 }
 
-impl<C: Controller + ?Sized> Controller for Box<C> {
-    fn name(&self) -> &str {
-        (**self).name()
-    }
-    fn reset(&mut self) {
-        (**self).reset();
-    }
-    fn first_command(&mut self) -> ControlOutput {
-        (**self).first_command()
-    }
-    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
-        (**self).control(measurement)
-    }
-    fn needs(&self) -> MeasurementNeeds {
-        (**self).needs()
-    }
-    fn take_over(&mut self, previous_pwm: f64) {
-        (**self).take_over(previous_pwm);
-    }
-    fn fallback_counts(&self) -> Option<FallbackCounts> {
-        (**self).fallback_counts()
-    }
-    fn fault_count(&self) -> usize {
-        (**self).fault_count()
-    }
+/// `Controller` for a pointer to one (`Box<C>`, `&mut C`): every method forwarded, the
+/// provided ones too, so a wrapped controller behaves exactly as itself.
+macro_rules! forward_controller {
+    ($($pointer:ty),+) => {$(
+        impl<C: Controller + ?Sized> Controller for $pointer {
+            fn name(&self) -> &str {
+                (**self).name()
+            }
+            fn reset(&mut self) {
+                (**self).reset();
+            }
+            fn first_command(&mut self) -> ControlOutput {
+                (**self).first_command()
+            }
+            fn control(&mut self, measurement: &Measurement) -> ControlOutput {
+                (**self).control(measurement)
+            }
+            fn needs(&self) -> MeasurementNeeds {
+                (**self).needs()
+            }
+            fn take_over(&mut self, previous_pwm: f64) {
+                (**self).take_over(previous_pwm);
+            }
+            fn fallback_counts(&self) -> Option<FallbackCounts> {
+                (**self).fallback_counts()
+            }
+            fn fault_count(&self) -> usize {
+                (**self).fault_count()
+            }
+        }
+    )+};
 }
 
-impl<C: Controller + ?Sized> Controller for &mut C {
-    fn name(&self) -> &str {
-        (**self).name()
-    }
-    fn reset(&mut self) {
-        (**self).reset();
-    }
-    fn first_command(&mut self) -> ControlOutput {
-        (**self).first_command()
-    }
-    fn control(&mut self, measurement: &Measurement) -> ControlOutput {
-        (**self).control(measurement)
-    }
-    fn needs(&self) -> MeasurementNeeds {
-        (**self).needs()
-    }
-    fn take_over(&mut self, previous_pwm: f64) {
-        (**self).take_over(previous_pwm);
-    }
-    fn fallback_counts(&self) -> Option<FallbackCounts> {
-        (**self).fallback_counts()
-    }
-    fn fault_count(&self) -> usize {
-        (**self).fault_count()
-    }
-}
+forward_controller!(Box<C>, &mut C);
 
 /// Whether `pwm` is a command the plant may receive unchanged.
 pub fn is_safe_pwm(pwm: f64) -> bool {
