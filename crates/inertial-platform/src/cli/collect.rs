@@ -198,9 +198,9 @@ pub struct CollectArgs {
     /// Regenerate the dataset described by a metadata.json (its settings replace every other
     /// setting, which may then not be given).
     #[arg(long, value_name = "FILE", conflicts_with_all = [
-        "conditions", "seeds", "duration", "controller", "kp", "ki", "kd", "pwm", "gain_jitter",
-        "excitation", "excitation_steps", "excitation_noise", "excitation_hold",
-        "excitation_cutoff", "excitation_start", "noise", "white_noise", "sensor_errors",
+        "condition.*", "seeds", "duration", "controller", "kp", "ki", "kd", "pwm", "gain_jitter",
+        "excitation", "excitation.step_amplitude_pwm", "excitation.noise_amplitude_pwm", "excitation.step_hold",
+        "excitation.noise_cutoff_hz", "excitation.start_s", "noise", "white_noise", "sensor_errors",
         "decorrelate",
     ])]
     #[serde(skip)]
@@ -208,7 +208,12 @@ pub struct CollectArgs {
     /// Vibration conditions AMPLITUDE:FREQUENCY (deg in [0, 90], Hz in [0, 50]),
     /// comma-separated [default: 8:4.8 then the grid
     /// {4,6,8,10} x {2.4,3.2,4.8,6.4}, 16 conditions].
-    #[arg(long, value_name = "A:F,...", value_delimiter = ',')]
+    #[arg(
+        long = "conditions",
+        id = "condition.*",
+        value_name = "A:F,...",
+        value_delimiter = ','
+    )]
     pub conditions: Option<Vec<ConditionArg>>,
     /// Seeds, comma-separated; one run per condition and seed [default: 1,2,3,4].
     #[arg(long, value_name = "S,...", value_delimiter = ',')]
@@ -241,19 +246,43 @@ pub struct CollectArgs {
     #[arg(long, value_enum)]
     pub excitation: Option<Switch>,
     /// Half-range of the excitation's random step levels, PWM [default: 2].
-    #[arg(long, value_name = "PWM", allow_negative_numbers = true)]
+    #[arg(
+        long = "excitation-steps",
+        id = "excitation.step_amplitude_pwm",
+        value_name = "PWM",
+        allow_negative_numbers = true
+    )]
     pub excitation_steps: Option<f64>,
     /// Standard deviation of the excitation's band-limited noise, PWM [default: 1].
-    #[arg(long, value_name = "PWM", allow_negative_numbers = true)]
+    #[arg(
+        long = "excitation-noise",
+        id = "excitation.noise_amplitude_pwm",
+        value_name = "PWM",
+        allow_negative_numbers = true
+    )]
     pub excitation_noise: Option<f64>,
     /// Hold length of a step level, MIN:MAX control steps [default: 2:10].
-    #[arg(long, value_name = "MIN:MAX")]
+    #[arg(
+        long = "excitation-hold",
+        id = "excitation.step_hold",
+        value_name = "MIN:MAX"
+    )]
     pub excitation_hold: Option<HoldArg>,
     /// Cut-off of the noise's low-pass, Hz in (0, 25) [default: 5].
-    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    #[arg(
+        long = "excitation-cutoff",
+        id = "excitation.noise_cutoff_hz",
+        value_name = "HZ",
+        allow_negative_numbers = true
+    )]
     pub excitation_cutoff: Option<f64>,
     /// Excitation starts at this time, s [default: 2, after the PID's bias calibration].
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    #[arg(
+        long = "excitation-start",
+        id = "excitation.start_s",
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
     pub excitation_start: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
     #[arg(long, value_enum)]

@@ -60,10 +60,10 @@ impl CliError {
         }
     }
 
-    /// Turns a settings error of `command` into one naming the option and config key, derived
-    /// from the error's field: its last segment in kebab case without the unit suffix
-    /// (`tune_pid.divergence_angle_deg` is `--divergence-angle`), or, for the few options named
-    /// apart from their field, a short list of those.
+    /// Turns a settings error of `command` into one naming the option and config key, found
+    /// from the error's field in the clap definition: the option that declares the field as its
+    /// id, or the one named after the field's last segment in kebab case without the unit
+    /// suffix (`tune_pid.divergence_angle_deg` is `--divergence-angle`).
     pub fn from_settings(command: &str, error: crate::Error) -> Self {
         match error {
             crate::Error::InvalidSetting(setting) => {
@@ -98,85 +98,58 @@ impl CliError {
 /// `--duration`).
 const UNIT_SUFFIXES: [&str; 4] = ["_s", "_deg", "_hz", "_rad"];
 
-/// The option (and config key) of `command` that sets the field of `setting`: the last segment
-/// of the field in kebab case, without its unit suffix, when `command` has that option (asked of
-/// the clap definition, so a new option needs no entry here); otherwise one of the few options
-/// named apart from their field.
+/// The option (and config key) of `command` that sets the field of `setting`, asked of the
+/// clap definition (so a new option needs no entry here): see [`long_option_of`].
 fn option_for(command: &str, setting: &InvalidSetting) -> String {
     let field = setting.path.join(".");
-    let last = setting.path.last().copied().unwrap_or_default();
+    // A rule over several options at once: no one option to name.
+    if field == "collect.rows" {
+        return "--conditions, --seeds and --duration (config keys collect.conditions, \
+                collect.seeds, collect.duration)"
+            .to_owned();
+    }
+    match long_option_of(command, &field) {
+        Some(option) => format!("--{option} (config key {command}.{option})"),
+        None => format!("setting `{}`", setting.field()),
+    }
+}
+
+/// The long option of the subcommand `command` that sets the settings field `field`:
+/// - the option whose clap id is the field: an option named apart from its field declares the
+///   field as its id (`#[arg(long = "leaves", id = "trees.num_leaves")]`); a `MIN:MAX` option's
+///   id is the pair's field without `_min` / `_max`; an option that sets a whole nested struct
+///   has the id `struct.*` (collect's `--conditions`, id `condition.*`);
+/// - else the option named after the field's last segment (kebab case, unit suffix dropped:
+///   `tune_pid.divergence_angle_deg` is `--divergence-angle`), if its id is that plain name:
+///   an option that declared another field (`--learning-rate` sets `trees.learning_rate`)
+///   does not also claim `residual.learning_rate`.
+fn long_option_of(command: &str, field: &str) -> Option<String> {
+    let cli = Cli::command();
+    let sub = cli.find_subcommand(command)?;
+    let pair = field
+        .strip_suffix("_min")
+        .or_else(|| field.strip_suffix("_max"));
+    let whole = field
+        .rsplit_once('.')
+        .map(|(parent, _)| format!("{parent}.*"));
+    let declared = sub.get_arguments().find(|arg| {
+        let id = arg.get_id().as_str();
+        id == field || pair == Some(id) || whole.as_deref() == Some(id)
+    });
+    if let Some(arg) = declared {
+        return arg.get_long().map(str::to_owned);
+    }
+    let last = field.rsplit('.').next().unwrap_or(field);
     let bare = UNIT_SUFFIXES
         .iter()
         .find_map(|unit| last.strip_suffix(unit))
         .unwrap_or(last);
     let derived = bare.replace('_', "-");
-    // A renamed field first: a nested field's last segment can be another field's option
-    // (`residual.learning_rate` is not `--learning-rate`).
-    let option = match renamed(command, &field) {
-        Renamed::Option(option) => option.to_owned(),
-        Renamed::Text(text) => return text.to_owned(),
-        Renamed::None
-            if command_has_option(command, &derived) && !nested_apart(command, &field) =>
-        {
-            derived
-        }
-        Renamed::None => return format!("setting `{}`", setting.field()),
-    };
-    format!("--{option} (config key {command}.{option})")
-}
-
-/// A nested field that no option of `command` sets although its last segment names one.
-fn nested_apart(command: &str, field: &str) -> bool {
-    command == "identify" && field.starts_with("residual.")
-}
-
-enum Renamed {
-    Option(&'static str),
-    Text(&'static str),
-    None,
-}
-
-/// The options whose name is not their field's: shortened, or one option setting several
-/// fields.
-fn renamed(command: &str, field: &str) -> Renamed {
-    let option = match field {
-        // collect takes its conditions as one list, not per-condition options.
-        "condition.amplitude_deg" | "condition.frequency_hz" if command == "collect" => {
-            "conditions"
-        }
-        "collect.rows" => {
-            return Renamed::Text(
-                "--conditions, --seeds and --duration (config keys collect.conditions, \
-                 collect.seeds, collect.duration)",
-            );
-        }
-        "metric_window.start_s" => "metric-start",
-        "metric_window.end_s" => "metric-end",
-        "excitation.step_amplitude_pwm" => "excitation-steps",
-        "excitation.noise_amplitude_pwm" => "excitation-noise",
-        "excitation.step_hold_min" | "excitation.step_hold_max" => "excitation-hold",
-        "excitation.noise_cutoff_hz" => "excitation-cutoff",
-        "excitation.start_s" => "excitation-start",
-        "tune_pid.refine_budget" => "budget",
-        "tune_pid.max_saturated_fraction" => "max-saturation",
-        "tune_pid.initial_step_factor" => "initial-step",
-        "tune_pid.min_step_factor" => "min-step",
-        // identify's tree options set the main trees; the residual has only its count.
-        "trees.n_estimators" if command == "identify" => "trees",
-        "trees.num_leaves" if command == "identify" => "leaves",
-        "residual.n_estimators" if command == "identify" => "residual-trees",
-        "held_out_per_condition" if command == "identify" => "held-out",
-        _ => return Renamed::None,
-    };
-    Renamed::Option(option)
-}
-
-/// Whether the subcommand `command` has the long option `--option`.
-fn command_has_option(command: &str, option: &str) -> bool {
-    Cli::command().find_subcommand(command).is_some_and(|sub| {
-        sub.get_arguments()
-            .any(|arg| arg.get_long() == Some(option))
-    })
+    sub.get_arguments()
+        .find(|arg| {
+            arg.get_long() == Some(derived.as_str()) && !arg.get_id().as_str().contains('.')
+        })
+        .and_then(|arg| arg.get_long().map(str::to_owned))
 }
 
 /// `value` as written by a person: plain for moderate magnitudes, in exponent form for huge

@@ -51,22 +51,26 @@ pub struct IdentifyArgs {
     #[arg(long, value_enum)]
     pub formulation: Option<FormulationArg>,
     /// Trees of paper / narx-trees [default: 64].
-    #[arg(long, value_name = "N")]
+    #[arg(long = "trees", id = "trees.n_estimators", value_name = "N")]
     pub trees: Option<usize>,
     /// Leaves per tree of paper / narx-trees [default: 256].
-    #[arg(long, value_name = "N")]
+    #[arg(long = "leaves", id = "trees.num_leaves", value_name = "N")]
     pub leaves: Option<usize>,
     /// Learning rate of paper / narx-trees [default: 0.05].
-    #[arg(long, value_name = "X")]
+    #[arg(long = "learning-rate", id = "trees.learning_rate", value_name = "X")]
     pub learning_rate: Option<f64>,
     /// Residual trees of hybrid; 0 = linear only [default: 16].
-    #[arg(long, value_name = "N")]
+    #[arg(
+        long = "residual-trees",
+        id = "residual.n_estimators",
+        value_name = "N"
+    )]
     pub residual_trees: Option<usize>,
     /// Ridge penalty of hybrid's least squares, on max-abs-scaled columns [default: 0].
     #[arg(long, value_name = "X")]
     pub ridge: Option<f64>,
     /// Runs per (dataset, condition) held out for the errors [default: 1].
-    #[arg(long, value_name = "N")]
+    #[arg(long = "held-out", id = "held_out_per_condition", value_name = "N")]
     pub held_out: Option<usize>,
     /// Open-loop horizon of the multi-step errors [default: 6].
     #[arg(long, value_name = "N")]

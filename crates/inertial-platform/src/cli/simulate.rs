@@ -291,10 +291,20 @@ pub struct SimulateArgs {
     pub pwm: Option<f64>,
     /// Start of the metric window (exclusive), s [default: 5, or half the run for runs of
     /// 5 s or less].
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    #[arg(
+        long = "metric-start",
+        id = "metric_window.start_s",
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
     pub metric_start: Option<f64>,
     /// End of the metric window (inclusive), s [default: min(14, duration)].
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    #[arg(
+        long = "metric-end",
+        id = "metric_window.end_s",
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
     pub metric_end: Option<f64>,
     /// Gyro readings averaged into the bias before the gyro-integrated angles start: the
     /// angles every controller regulates (the PID holds 50 meanwhile) and

@@ -236,16 +236,31 @@ pub struct TuneArgs {
     pub kd_grid: Option<Vec<f64>>,
     /// Most gain sets the refinement after the grid may evaluate, at most 10000
     /// [default: 100].
-    #[arg(long, value_name = "N")]
+    #[arg(long = "budget", id = "tune_pid.refine_budget", value_name = "N")]
     pub budget: Option<usize>,
     /// Largest accepted saturated fraction of the PWM, per seed [default: 0.01].
-    #[arg(long, value_name = "FRACTION", allow_negative_numbers = true)]
+    #[arg(
+        long = "max-saturation",
+        id = "tune_pid.max_saturated_fraction",
+        value_name = "FRACTION",
+        allow_negative_numbers = true
+    )]
     pub max_saturation: Option<f64>,
     /// First multiplicative step of the refinement, > 1 [default: 2].
-    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    #[arg(
+        long = "initial-step",
+        id = "tune_pid.initial_step_factor",
+        value_name = "FACTOR",
+        allow_negative_numbers = true
+    )]
     pub initial_step: Option<f64>,
     /// The refinement stops below this step factor, > 1 [default: 1.02].
-    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    #[arg(
+        long = "min-step",
+        id = "tune_pid.min_step_factor",
+        value_name = "FACTOR",
+        allow_negative_numbers = true
+    )]
     pub min_step: Option<f64>,
     /// An |angle| above this in the metric window marks gains unstable, deg [default: 20].
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
@@ -255,10 +270,20 @@ pub struct TuneArgs {
     #[arg(long, value_name = "RATIO", allow_negative_numbers = true)]
     pub growth_ratio: Option<f64>,
     /// Start of the metric window (exclusive), s [default: 5].
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    #[arg(
+        long = "metric-start",
+        id = "metric_window.start_s",
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
     pub metric_start: Option<f64>,
     /// End of the metric window (inclusive), s [default: 14].
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    #[arg(
+        long = "metric-end",
+        id = "metric_window.end_s",
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
     pub metric_end: Option<f64>,
     /// Print the outcome as one JSON object on the last line of stdout.
     #[arg(long)]

@@ -64,8 +64,35 @@ fn invalid_values_name_the_option() {
             vec!["tune-pid", "--divergence-angle", "-3"],
             "--divergence-angle (config key tune-pid.divergence-angle)",
         ),
-        // ... or one of the options named apart from their field.
+        // ... or an option named apart from its field, which declares the field as its id.
         (vec!["tune-pid", "--min-step", "nan"], "--min-step"),
+        (
+            vec!["tune-pid", "--initial-step", "0"],
+            "--initial-step (config key tune-pid.initial-step)",
+        ),
+        (
+            vec!["tune-pid", "--max-saturation", "2"],
+            "--max-saturation",
+        ),
+        (vec!["tune-pid", "--metric-start=-1"], "--metric-start"),
+        (vec!["simulate", "--metric-start=-1"], "--metric-start"),
+        (vec!["simulate", "--metric-end", "nan"], "--metric-end"),
+        (
+            vec!["collect", "--out", "/tmp/x", "--excitation-steps=-1"],
+            "--excitation-steps (config key collect.excitation-steps)",
+        ),
+        (
+            vec!["collect", "--out", "/tmp/x", "--excitation-noise=-1"],
+            "--excitation-noise",
+        ),
+        (
+            vec!["collect", "--out", "/tmp/x", "--excitation-cutoff", "30"],
+            "--excitation-cutoff",
+        ),
+        (
+            vec!["collect", "--out", "/tmp/x", "--excitation-start=-1"],
+            "--excitation-start",
+        ),
         (
             vec!["collect", "--out", "/tmp/x", "--conditions=-3:1"],
             "--conditions",
