@@ -111,13 +111,13 @@ pub struct EmMpcArgs {
     #[arg(long, value_name = "PWM")]
     pub mpc_initial_mean: Option<f64>,
     /// Cold-start variance of the inputs, PWM^2 [default: paper 50, tuned 25].
-    #[arg(long, value_name = "X")]
+    #[arg(long = "mpc-variance", id = "initial_variance", value_name = "X")]
     pub mpc_variance: Option<f64>,
     /// Largest PWM change per step; 0 = unlimited [default: paper unlimited, tuned 10].
     #[arg(long, value_name = "PWM")]
     pub mpc_rate_limit: Option<f64>,
     /// How the PWM bounds enter the optimisation [default: paper dual, tuned project].
-    #[arg(long, value_enum)]
+    #[arg(long = "mpc-bounds", id = "bounds", value_enum)]
     pub mpc_bounds: Option<BoundsArg>,
     /// Step size of the dual update [default: 0.1].
     #[arg(long, value_name = "X")]
@@ -126,7 +126,7 @@ pub struct EmMpcArgs {
     #[arg(long, value_enum)]
     pub mpc_keep_covariance: Option<Switch>,
     /// Tracked steps before the MPC may take over [default: 4].
-    #[arg(long, value_name = "N")]
+    #[arg(long = "mpc-warmup", id = "warmup_steps", value_name = "N")]
     pub mpc_warmup: Option<usize>,
     /// Vibration compensation of the rollouts, with the vibration estimate as the condition
     /// [default: none].
@@ -155,7 +155,7 @@ pub struct EmMpcArgs {
     /// Time budget of one optimisation, ms, in (0, 1000]; 0 = none. The optimiser stops
     /// between batches with its best mean so far; a step that still ends late is not used
     /// (the guard holds) [default: none].
-    #[arg(long, value_name = "MS")]
+    #[arg(long = "mpc-deadline", id = "deadline_ms", value_name = "MS")]
     pub mpc_deadline: Option<f64>,
     /// Samples per batch of rollouts [default: 64].
     #[arg(long, value_name = "N")]
@@ -165,7 +165,7 @@ pub struct EmMpcArgs {
     pub mpc_batches_per_check: Option<usize>,
     /// Guard: longest hold of the last safe PWM after a bad reading or a failed or late
     /// optimisation before the PID takes over, s, in [0, 1] [default: 0.06].
-    #[arg(long, value_name = "S")]
+    #[arg(long = "hold-time", id = "hold_time_s", value_name = "S")]
     pub hold_time: Option<f64>,
     /// Guard: good readings in a row after a handover before the MPC may act again
     /// [default: 10].
@@ -182,15 +182,27 @@ pub struct EmMpcArgs {
     pub mpc_angle_filter: Option<Switch>,
     /// State estimate: random-walk density of the calibrated gyro bias, deg/s per sqrt(s)
     /// [default: 0].
-    #[arg(long, value_name = "X")]
+    #[arg(
+        long = "mpc-angle-filter-drift",
+        id = "angle_filter.bias_drift_dps_per_sqrt_s",
+        value_name = "X"
+    )]
     pub mpc_angle_filter_drift: Option<f64>,
     /// State estimate: step of the finite difference for the model's sensitivity to its
     /// angle, deg [default: 0.01].
-    #[arg(long, value_name = "DEG")]
+    #[arg(
+        long = "mpc-angle-filter-step",
+        id = "angle_filter.sensitivity_step_deg",
+        value_name = "DEG"
+    )]
     pub mpc_angle_filter_step: Option<f64>,
     /// State estimate: steps over which the variance of the one-step errors is averaged
     /// [default: 200].
-    #[arg(long, value_name = "N")]
+    #[arg(
+        long = "mpc-angle-filter-window",
+        id = "angle_filter.residual_window",
+        value_name = "N"
+    )]
     pub mpc_angle_filter_window: Option<usize>,
     /// State estimate: one-step errors collected before the first correction [default: 25].
     #[arg(long, value_name = "N")]
@@ -372,31 +384,22 @@ pub(crate) fn em_mpc_error(e: EmMpcError) -> CliError {
     }
 }
 
-/// The option of an [`EmMpcSettings`] field.
+/// The option of an [`EmMpcSettings`] field, asked of `simulate`'s clap definition (every
+/// command that runs the EM-MPC has the same options): the option that declares the field as
+/// its id (`--mpc-variance` is id `initial_variance`), else `--mpc-<field>` (`samples` is
+/// `--mpc-samples`, `angle_filter.min_residuals` is `--mpc-angle-filter-min-residuals`), else
+/// `--<field>` (`compensation.forgetting` is `--compensation-forgetting`), else the last
+/// segment (`pid.kp` is `--kp`).
 fn option_for(setting: &InvalidSetting) -> String {
-    match setting.path.as_slice() {
-        ["pid", gain] => (*gain).to_owned(),
-        ["initial_variance"] => "mpc-variance".to_owned(),
-        ["warmup_steps"] => "mpc-warmup".to_owned(),
-        ["deadline_ms"] => "mpc-deadline".to_owned(),
-        ["hold_time_s"] => "hold-time".to_owned(),
-        ["return_steps"] => "return-steps".to_owned(),
-        ["bounds"] => "mpc-bounds".to_owned(),
-        // The compensation's options are its fields: `compensation.max_correction_dps` is
-        // `--compensation-max-correction-dps`.
-        ["compensation", ..] => setting.path.join("-").replace('_', "-"),
-        ["angle_filter", field] => format!(
-            "mpc-angle-filter-{}",
-            match *field {
-                "bias_drift_dps_per_sqrt_s" => "drift",
-                "sensitivity_step_deg" => "step",
-                "residual_window" => "window",
-                other => other,
-            }
-            .replace('_', "-")
-        ),
-        _ => format!("mpc-{}", setting.field().replace('_', "-")),
-    }
+    let field = setting.field();
+    let joined = field.replace(['.', '_'], "-");
+    let last = setting.path.last().copied().unwrap_or_default();
+    let names = [
+        format!("mpc-{joined}"),
+        joined.clone(),
+        last.replace('_', "-"),
+    ];
+    super::error::declared_or_named("simulate", &field, &names).unwrap_or(joined)
 }
 
 #[cfg(test)]

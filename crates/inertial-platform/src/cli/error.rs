@@ -120,10 +120,21 @@ fn option_for(command: &str, setting: &InvalidSetting) -> String {
 ///   id is the pair's field without `_min` / `_max`; an option that sets a whole nested struct
 ///   has the id `struct.*` (collect's `--conditions`, id `condition.*`);
 /// - else the option named after the field's last segment (kebab case, unit suffix dropped:
-///   `tune_pid.divergence_angle_deg` is `--divergence-angle`), if its id is that plain name:
+///   `tune_pid.divergence_angle_deg` is `--divergence-angle`) if its id is that plain name:
 ///   an option that declared another field (`--learning-rate` sets `trees.learning_rate`)
 ///   does not also claim `residual.learning_rate`.
 fn long_option_of(command: &str, field: &str) -> Option<String> {
+    let last = field.rsplit('.').next().unwrap_or(field);
+    let bare = UNIT_SUFFIXES
+        .iter()
+        .find_map(|unit| last.strip_suffix(unit))
+        .unwrap_or(last);
+    declared_or_named(command, field, &[bare.replace('_', "-")])
+}
+
+/// The long option of `command` whose clap id is `field` (see [`long_option_of`]), else the
+/// first of `names` that `command` has with a plain id (one that declares no other field).
+pub(crate) fn declared_or_named(command: &str, field: &str, names: &[String]) -> Option<String> {
     let cli = Cli::command();
     let sub = cli.find_subcommand(command)?;
     let pair = field
@@ -139,17 +150,13 @@ fn long_option_of(command: &str, field: &str) -> Option<String> {
     if let Some(arg) = declared {
         return arg.get_long().map(str::to_owned);
     }
-    let last = field.rsplit('.').next().unwrap_or(field);
-    let bare = UNIT_SUFFIXES
-        .iter()
-        .find_map(|unit| last.strip_suffix(unit))
-        .unwrap_or(last);
-    let derived = bare.replace('_', "-");
-    sub.get_arguments()
-        .find(|arg| {
-            arg.get_long() == Some(derived.as_str()) && !arg.get_id().as_str().contains('.')
-        })
-        .and_then(|arg| arg.get_long().map(str::to_owned))
+    names.iter().find_map(|name| {
+        sub.get_arguments()
+            .find(|arg| {
+                arg.get_long() == Some(name.as_str()) && !arg.get_id().as_str().contains('.')
+            })
+            .and_then(|arg| arg.get_long().map(str::to_owned))
+    })
 }
 
 /// `value` as written by a person: plain for moderate magnitudes, in exponent form for huge
