@@ -8,6 +8,9 @@
 //! - `paper_2f`: the paper's model shape, `v(k), u(k) -> v(k+1)` (angular velocity and PWM);
 //! - `paper_12f`: six lags of each, `v(k..k-5), u(k..k-5) -> v(k+1)`.
 //!
+//! `compiled` steps from the same state every time; `compiled_closed_loop` moves the model's
+//! history on after every step, as a plant's measurements do, which is what a real loop pays.
+//!
 //! This is the paper's "optimization time 0.01 s" figure in our code;
 //! `python3 scripts/lightgbm_control_step.py` times the same step with LightGBM's own
 //! `Booster.predict` on the same files, for the ratio.
@@ -20,8 +23,8 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use sampo_core::learned::{FeatureSpec, NarxDynamics, NarxOutput, Regressor, Signal, Target};
 use sampo_core::{
-    BoxRate, ControllerSettings, Forecast, FullGaussian, GaussianSettings, InputBounds, Problem,
-    QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites, Status,
+    BoxRate, ControllerSettings, Dynamics, Forecast, FullGaussian, GaussianSettings, InputBounds,
+    Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites, Status,
 };
 use sampo_trees::TreeEnsemble;
 use sampo_trees::compiled::CompileSettings;
@@ -36,6 +39,10 @@ const PWM_MAX: f64 = 60.0;
 const PWM_NEUTRAL: f64 = 50.0;
 /// The tracked angular velocity (the models' training data spans about -14..16).
 const V_REFERENCE: f64 = 4.0;
+
+/// Amplitude of the disturbance added to the predicted output in the closed-loop benchmark
+/// (a sine of 0.6 rad per step: a 4.8 Hz vibration sampled at 50 Hz).
+const DISTURBANCE: f64 = 2.0;
 
 /// The models' features are `v_lag0.., u_lag0..` (`lags` of each, newest first); the NARX spec
 /// names them `v(k), v(k-1), .., u(k), ..`, matched by position.
@@ -125,6 +132,26 @@ fn bench_model(c: &mut Criterion, features: usize) {
     let mut group = c.benchmark_group(format!("control_step_narx_paper_{features}f"));
     group.bench_function("compiled", |b| {
         b.iter(|| fast.step(&state, &forecast).input[0])
+    });
+    // The same step in a closed loop: the model's history moves on every step (its prediction
+    // under the applied input plus a deterministic disturbance), as the measured history of a
+    // plant does, so what the evaluator keeps for the rows a batch shares cannot be reused
+    // from the step before as in the fixed-state benchmark above.
+    let mut moving = state.clone();
+    let mut k = 0_u32;
+    group.bench_function("compiled_closed_loop", |b| {
+        b.iter(|| {
+            let input = fast.step(&moving, &forecast).input[0];
+            let dynamics = &fast.problem().dynamics;
+            let mut next = moving.clone();
+            dynamics.step(&mut next, &[input], 0, &forecast);
+            let output = next.output() + DISTURBANCE * (0.6 * f64::from(k)).sin();
+            dynamics
+                .observe(&mut moving, &[input], &[], output)
+                .expect("a finite measurement");
+            k = k.wrapping_add(1);
+            input
+        })
     });
     group.bench_function("tree_ensemble", |b| {
         b.iter(|| slow.step(&state, &forecast).input[0])
