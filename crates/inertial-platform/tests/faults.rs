@@ -3,14 +3,20 @@
 //! fault: a valid command on every step, and the faults the readings can show reported
 //! within one step of their onset.
 
-use inertial_platform::control::{EmMpc, EmMpcPreset, EmMpcSettings, Pid, SafetyGuard};
+use inertial_platform::control::{
+    Controller, EmMpc, EmMpcPreset, EmMpcSettings, Hold, MeasurementNeeds, MeasurementPipeline,
+    MeasurementSettings, Pid, ReadingFault, ReadingFaultKind, SafetyGuard,
+};
 use inertial_platform::experiments::{
     CollectSettings, Condition, ControllerUnderTest, FaultSettings, collect, fault_experiment,
 };
 use inertial_platform::identify::{
     Formulation, IdentifySettings, LoadedDataset, TreeSettings, identify,
 };
-use inertial_platform::plant::FaultKind;
+use inertial_platform::plant::{
+    FaultKind, FaultSchedule, FaultyGyros, Gyro, GyroParams, NoiseSettings, Plant, PlantParams,
+    SensorFault, Simulator, VibrationCondition,
+};
 
 #[test]
 fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once() {
@@ -132,6 +138,9 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
             FaultKind::Stuck => {
                 assert_eq!(row.reported_occurrences, 3, "{what}");
                 assert!(row.onset_to_report_steps <= Some(stuck_steps - 1), "{what}");
+                // Under vibration both gyros move: within one step (the repeat rules for a
+                // moving gyro, tests below).
+                assert!(row.onset_to_report_steps <= Some(1), "{what}");
             }
             // Below the jump bound and a plausible signal: not visible in the readings.
             FaultKind::BiasStep | FaultKind::Delay => {
@@ -139,6 +148,45 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
             }
         }
     }
+    // The EM-MPC's model bridges a platform-gyro gap (switchable): with it the platform's
+    // motion through a dropout is far less lost than with the angle held.
+    let dropout = FaultSettings {
+        scenarios: settings
+            .scenarios
+            .iter()
+            .filter(|s| s.kind == FaultKind::Dropout && s.intermittent.is_none())
+            .copied()
+            .collect(),
+        controller_faults: vec![],
+        ..settings.clone()
+    };
+    let lost = |bridge_s: f64| {
+        let build = || {
+            let settings = EmMpcSettings {
+                samples: 50,
+                platform_bridge_s: bridge_s,
+                ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+            };
+            Ok(Box::new(SafetyGuard::new(
+                EmMpc::new(model.clone(), settings).unwrap(),
+            )) as Box<_>)
+        };
+        let rows = fault_experiment(
+            &dropout,
+            &[ControllerUnderTest {
+                name: "em-mpc".into(),
+                build: &build,
+                em_mpc: None,
+            }],
+        )
+        .unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].steps_without_valid_command, 0);
+        rows[0].angle_error_change_deg
+    };
+    let (held, bridged) = (lost(0.0), lost(EmMpcSettings::default().platform_bridge_s));
+    println!("platform dropout, EM-MPC: lost angle {held:.3} deg held, {bridged:.3} bridged");
+    assert!(bridged < 0.5 * held, "{bridged} vs {held}");
 }
 
 #[cfg(feature = "cli")]
@@ -165,4 +213,139 @@ fn faults_tables_in_the_config_are_strict_and_name_their_entry() {
     let err = faults_settings(&FaultsArgs::default(), &config).unwrap_err();
     assert!(err.to_string().contains("faults[1]"), "{err}");
     assert!(err.to_string().contains("magnitude_dps"), "{err}");
+}
+
+/// One closed-loop run of `steps` on `plant` (with `faults`), the pipeline estimating the
+/// vibration (so the base's forecast rule is on); per step the reading fault of the
+/// measurement, `None` when both readings were good.
+fn reading_faults(
+    plant: PlantParams,
+    condition: (f64, f64),
+    seed: u64,
+    controller: &mut dyn Controller,
+    faults: Vec<SensorFault>,
+    steps: usize,
+) -> Vec<Option<ReadingFault>> {
+    let sim = Simulator::new(
+        plant,
+        VibrationCondition::new(condition.0, condition.1),
+        NoiseSettings::ON,
+        seed,
+    )
+    .unwrap();
+    let mut plant = FaultyGyros::new(sim, FaultSchedule { faults }).unwrap();
+    let needs = MeasurementNeeds {
+        vibration: true,
+        forecast_rows: 0,
+    };
+    let mut pipeline = MeasurementPipeline::new(MeasurementSettings::default(), needs).unwrap();
+    controller.reset();
+    let mut out = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let u = if k == 0 {
+            controller.first_command().pwm
+        } else {
+            controller.control(pipeline.measurement()).pwm
+        };
+        let readings = plant.step(u).unwrap();
+        let m = pipeline.update_sample(readings, plant.sample_freshness(), k + 1);
+        out.push(m.reading_fault);
+    }
+    out
+}
+
+/// The default plant, a lighter one with a stiffer cable and more cogging, and one with a
+/// coarser, noisier gyro.
+fn plants() -> [PlantParams; 3] {
+    let default = PlantParams::default();
+    let lighter = PlantParams {
+        inertia: default.inertia * 2.0 / 3.0,
+        cable_stiffness: default.cable_stiffness * 1.5,
+        cogging_torque: default.cogging_torque * 2.0,
+        ..default
+    };
+    let coarse = PlantParams {
+        gyro: GyroParams {
+            quantum: default.gyro.quantum * 4.0,
+            noise_density: default.gyro.noise_density * 2.0,
+            ..default.gyro
+        },
+        ..default
+    };
+    [default, lighter, coarse]
+}
+
+#[test]
+fn a_stuck_gyro_is_reported_within_one_step_while_it_moves_and_never_falsely() {
+    let conditions = [(0.0, 0.0), (3.0, 2.0), (8.0, 4.8), (10.0, 6.4)];
+    let steps = 3000;
+    let mut false_alarms = Vec::new();
+    let mut worst_onset = [0_usize; 2];
+    let mut worst_rest = 0;
+    for (p, plant) in plants().into_iter().enumerate() {
+        for &condition in &conditions {
+            for seed in 1..=3 {
+                let controllers: [Box<dyn Controller>; 2] =
+                    [Box::new(Pid::default()), Box::new(Hold::default())];
+                for mut controller in controllers {
+                    // Clean: no reading of a gyro at rest or moving is called stuck.
+                    let clean =
+                        reading_faults(plant, condition, seed, &mut *controller, vec![], steps);
+                    let stuck = clean
+                        .iter()
+                        .filter(|f| f.is_some_and(|f| f.kind == ReadingFaultKind::Stuck))
+                        .count();
+                    if stuck > 0 {
+                        false_alarms.push((p, condition, seed, controller.name().to_owned()));
+                    }
+                    if condition.0 == 0.0 {
+                        // At rest nothing moves: the repeat rule alone, after stuck_steps.
+                        let fault = SensorFault::new(FaultKind::Stuck, Gyro::Platform, 40.0, 40.5);
+                        let (first, after) = fault.step_span();
+                        let run = reading_faults(
+                            plant,
+                            condition,
+                            seed,
+                            &mut *controller,
+                            vec![fault],
+                            steps,
+                        );
+                        let report = (first..after)
+                            .find(|&k| run[k].is_some())
+                            .expect("reported");
+                        worst_rest = worst_rest.max(report - first);
+                        continue;
+                    }
+                    // Under vibration both gyros move: frozen from 40 s, reported within one
+                    // step of the first frozen reading (it equals the last good one).
+                    for gyro in Gyro::BOTH {
+                        let fault = SensorFault::new(FaultKind::Stuck, gyro, 40.0, 40.5);
+                        let (first, after) = fault.step_span();
+                        let run = reading_faults(
+                            plant,
+                            condition,
+                            seed,
+                            &mut *controller,
+                            vec![fault],
+                            steps,
+                        );
+                        let report = (first..after)
+                            .find(|&k| run[k].is_some_and(|f| f.gyro == gyro))
+                            .expect("reported");
+                        worst_onset[gyro as usize] = worst_onset[gyro as usize].max(report - first);
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        false_alarms.is_empty(),
+        "false stuck reports: {false_alarms:?}"
+    );
+    // The base: its vibration estimate says the reading must move (at a turning point of
+    // the rate, one step later); the platform: two repeats after motion.
+    assert!(worst_onset[Gyro::Base as usize] <= 1, "{worst_onset:?}");
+    assert!(worst_onset[Gyro::Platform as usize] <= 1, "{worst_onset:?}");
+    let stuck_steps = MeasurementSettings::default().validation.stuck_steps;
+    assert_eq!(worst_rest, stuck_steps - 1);
 }

@@ -263,7 +263,12 @@ where
         };
         let r = plant.step(u)?;
         let started = Instant::now();
-        let measurement = pipeline.update_sample(r, plant.sample_freshness(), k + 1);
+        let measurement = pipeline.update_predicted(
+            r,
+            plant.sample_freshness(),
+            k + 1,
+            controller.predicted_platform_rate(),
+        );
         measured_us = Some(started.elapsed().as_secs_f64() * 1e6);
         let gyro_angle_deg = match measurement.platform {
             GyroEstimate::Calibrating => None,

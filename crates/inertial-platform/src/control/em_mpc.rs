@@ -14,7 +14,7 @@ use std::time::Duration;
 use sampo_core::faults::{NanModel, NanSettings, SlowSettings, Slowed};
 use sampo_core::learned::IntegratedState;
 use sampo_core::{
-    BoxRate, Clock, ControllerSettings, Cost, CovarianceReset, DualSettings, Forecast,
+    BoxRate, Clock, ControllerSettings, Cost, CovarianceReset, DualSettings, Dynamics, Forecast,
     FullGaussian, GaussianSettings, InputBounds, InvalidSetting, McEmSettings, Problem,
     RecedingHorizon, SafetyNet, SigmoidRankElites, Status, StepSchedule, VirtualClock,
 };
@@ -22,16 +22,18 @@ use serde::{Deserialize, Serialize};
 
 use super::angle_filter::{AngleFilter, AngleFilterSettings, AngleFilterStats};
 use super::compensation::{
-    CompensationSettings, OnlineLearning, PlatformDynamics, condition_features, platform_dynamics,
+    CompensationSettings, OnlineLearning, PlatformDynamics, condition_features,
+    fill_one_step_forecast, platform_dynamics,
 };
 use super::fallback::{
-    Action, FallbackCounts, FallbackSettings, Supervisor, Verdict, held_fault, reading_ok,
+    Action, FallbackCounts, FallbackSettings, ReadingUse, Supervisor, Verdict, held_fault,
+    reading_ok,
 };
 use super::{ControlOutput, Controller, Measurement, MeasurementNeeds, Pid, PidGains};
 use crate::estimate::GyroEstimate;
 use crate::identify::PlatformModel;
 use crate::identify::features::tracked;
-use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+use crate::plant::{CONTROL_STEP_S, Gyro, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 use crate::vibration::VibrationEstimate;
 
 /// How the PWM bounds enter the optimisation.
@@ -128,6 +130,21 @@ pub struct EmMpcSettings {
     /// again (`>= 1`); it then restarts from the measured state with its warm start reset to
     /// the applied PWM. Default 10 ([`FallbackSettings::return_steps`]).
     pub return_steps: usize,
+    /// The guard: time constant of the smooth handover to the PID, s, in [0, 10]
+    /// ([`Supervisor::set_handover_blend`]): the PID starts at the mean command of the last
+    /// vibration period (the MPC's cancelling of the vibration averaged out) plus an offset
+    /// to the last command that decays with this time constant, and a hold that outlasts
+    /// `hold_time_s` approaches that mean the same way; 0: the PID starts at the last
+    /// command itself, and a hold holds it. Default 0.1.
+    pub handover_blend_s: f64,
+    /// Longest platform-gyro gap bridged with the model, s, in [0, 2] (0: off): while the
+    /// platform reading is bad, the controller predicts the platform rate its command will
+    /// leave (the model driven by the applied PWM, the base reading and the history) and the
+    /// measurement integrates it in place of the reading
+    /// ([`Controller::predicted_platform_rate`]), so the angle goes on and the MPC (or the
+    /// PID) keeps acting on it; past this time the angle is held. Default 1 (the model's
+    /// open-loop drift over 1 s is measured in docs/reliability.md).
+    pub platform_bridge_s: f64,
     /// The state estimate: the integrated angle corrected by a Kalman filter on the model's
     /// one-step errors ([`AngleFilter`]). Default off (paper and tuned).
     pub angle_filter: AngleFilterSettings,
@@ -166,6 +183,8 @@ impl EmMpcSettings {
             batches_per_check: 1,
             hold_time_s: FallbackSettings::default().hold_time_s,
             return_steps: FallbackSettings::default().return_steps,
+            handover_blend_s: 0.1,
+            platform_bridge_s: 1.0,
             angle_filter: AngleFilterSettings::default(),
         };
         match preset {
@@ -249,6 +268,20 @@ impl EmMpcSettings {
             "must be in [0, 1]",
         )?;
         check::at_least("return_steps", self.return_steps, 1, "must be >= 1")?;
+        check::in_range(
+            "platform_bridge_s",
+            self.platform_bridge_s,
+            0.0,
+            2.0,
+            "must be in [0, 2]",
+        )?;
+        check::in_range(
+            "handover_blend_s",
+            self.handover_blend_s,
+            0.0,
+            10.0,
+            "must be in [0, 10]",
+        )?;
         self.compensation.validate()?;
         self.angle_filter.validate()?;
         self.pid.validate().map_err(|e| match e {
@@ -376,6 +409,15 @@ pub struct EmMpc {
     learning: OnlineLearning,
     angle_filter: AngleFilter,
     supervisor: Supervisor,
+    /// The platform-rate prediction for the next reading ([`EmMpcSettings::platform_bridge_s`]),
+    /// bad platform readings in a row, and the scratch state and forecast it is made with.
+    prediction: Option<f64>,
+    platform_gap: usize,
+    /// The last locked vibration estimate and the steps since it (the base's next reading
+    /// for the prediction while the lock is lost).
+    last_locked: Option<(VibrationEstimate, usize)>,
+    predicted: IntegratedState,
+    one_step: Forecast,
 }
 
 impl std::fmt::Debug for EmMpc {
@@ -428,6 +470,11 @@ impl EmMpc {
             Forecast::none()
         } else {
             Forecast::zeros(model.forecast_rows_needed(settings.horizon), n_e)
+        };
+        let one_step = if n_e == 0 {
+            Forecast::none()
+        } else {
+            Forecast::zeros(model.forecast_rows_needed(1), n_e)
         };
         let state = model.constant_state(0.0, &[PWM_NEUTRAL], &vec![0.0; n_e], 0.0)?;
         let angle_filter = AngleFilter::new(settings.angle_filter, &model, &state, CONTROL_STEP_S)?;
@@ -502,12 +549,18 @@ impl EmMpc {
             controller,
         )?;
         let boxed = |e: crate::Error| EmMpcError::Platform(Box::new(e));
+        let mut supervisor = Supervisor::new(FallbackSettings {
+            require_lock: true,
+            hold_time_s: settings.hold_time_s,
+            return_steps: settings.return_steps,
+        })
+        .map_err(boxed)?;
+        supervisor.set_handover_blend(settings.handover_blend_s);
         Ok(Self {
             settings,
             mpc,
             pid: Pid::with_gains(settings.pid).map_err(boxed)?,
             forecast,
-            state,
             exogenous_now: [0.0; 2],
             tracked: 0,
             locked: false,
@@ -516,12 +569,13 @@ impl EmMpc {
             faults: 0,
             learning,
             angle_filter,
-            supervisor: Supervisor::new(FallbackSettings {
-                require_lock: true,
-                hold_time_s: settings.hold_time_s,
-                return_steps: settings.return_steps,
-            })
-            .map_err(boxed)?,
+            supervisor,
+            prediction: None,
+            platform_gap: 0,
+            last_locked: None,
+            predicted: state.clone(),
+            one_step,
+            state,
         })
     }
 
@@ -652,13 +706,52 @@ impl EmMpc {
         }
     }
 
-    /// Advances the measured model state with the readings' rates and angles.
-    fn observe(&mut self, estimates: (GyroEstimate, GyroEstimate)) {
+    /// The platform rate the model predicts at the end of this step under `pwm`, from the
+    /// measured state; the base's next reading from the last locked vibration estimate (for
+    /// up to 2 s; else the base reading held). `None` if not finite.
+    fn predict_rate(&mut self, pwm: f64) -> Option<f64> {
+        let n_e = self.num_exogenous();
+        if n_e > 0 {
+            let now = self.exogenous_now;
+            let mut next = now;
+            if let Some((estimate, steps)) = self.last_locked.filter(|(_, s)| *s < 100) {
+                let tau_s = (steps + 1) as f64 * CONTROL_STEP_S;
+                let b = estimate.measured_rate_at(tau_s) - estimate.offset_dps;
+                next = [b, now[1] + CONTROL_STEP_S * b];
+            }
+            fill_one_step_forecast(&mut self.one_step, &now[..n_e], &next[..n_e]);
+        }
+        self.predicted.clone_from(&self.state);
+        let dynamics = self.mpc.problem().dynamics.inner().inner();
+        dynamics.step(&mut self.predicted, &[pwm], 0, &self.one_step);
+        let rate = self.predicted.output();
+        rate.is_finite().then_some(rate)
+    }
+
+    /// Advances the measured model state with the readings' rates and angles (`measured`:
+    /// real readings; a bridged one, the model's own prediction, neither corrects the angle
+    /// nor teaches the adaptive correction).
+    fn observe(&mut self, estimates: (GyroEstimate, GyroEstimate), measured: bool) {
         let Some([rate_dps, angle_deg, base_rate, base_angle]) = tracked(estimates) else {
             return;
         };
         let n_e = self.num_exogenous();
         let previous = self.exogenous_now;
+        if !measured {
+            let model = self.mpc.problem().dynamics.inner().inner().inner();
+            let observed = model.observe(
+                &mut self.state,
+                &[self.last_output],
+                &previous[..n_e],
+                rate_dps,
+                angle_deg,
+            );
+            if observed.is_ok() {
+                self.exogenous_now = [base_rate, base_angle];
+                self.tracked += 1;
+            }
+            return;
+        }
         self.learning.remember(&self.state);
         // The state estimate reads the model's error from the state before this reading.
         let model = self.mpc.problem().dynamics.inner().inner().inner();
@@ -804,6 +897,9 @@ impl Controller for EmMpc {
         }
         self.learning.reset();
         self.angle_filter.reset();
+        self.prediction = None;
+        self.platform_gap = 0;
+        self.last_locked = None;
     }
 
     fn first_command(&mut self) -> ControlOutput {
@@ -821,24 +917,35 @@ impl Controller for EmMpc {
             self.angle_filter
                 .calibration_reading(measurement.readings.y_p);
         }
-        if ok {
-            self.observe((measurement.platform, measurement.base));
+        // A bad reading that the measurement bridged (the platform with this controller's
+        // own prediction, the base with the vibration estimate) keeps the history going.
+        let usable = |gyro| measurement.gyro_fault(gyro).is_none() || measurement.bridged(gyro);
+        let platform_usable = usable(Gyro::Platform);
+        let both_usable = platform_usable && usable(Gyro::Base);
+        if both_usable {
+            self.observe((measurement.platform, measurement.base), ok);
         } else {
             // A missing sample breaks the measured history: the model's lags must refill.
             self.tracked = 0;
         }
-        let estimate = if ok && self.tracked >= self.settings.warmup_steps {
+        let estimate = if both_usable && self.tracked >= self.settings.warmup_steps {
             measurement.locked_vibration().copied()
         } else {
             None
         };
-        if ok {
+        if both_usable {
             if self.locked && estimate.is_none() {
                 self.stats.lock_losses += 1;
             }
             self.locked = estimate.is_some();
         }
         if let Some(estimate) = &estimate {
+            // The handover's reference: the mean command over one vibration period.
+            let period_steps = 1.0 / (estimate.frequency_hz * measurement.sample_period_s);
+            if period_steps.is_finite() {
+                self.supervisor
+                    .set_reference_steps(period_steps.round().max(1.0) as usize);
+            }
             if self.num_exogenous() > 0 {
                 self.fill_forecast(estimate);
             }
@@ -855,8 +962,13 @@ impl Controller for EmMpc {
             &mut self.stats,
             &mut self.learning,
         );
-        let action = self.supervisor.step(
-            ok,
+        // The PID reads the platform gyro only: through a base-gyro fault it may act.
+        let readings = ReadingUse {
+            primary: both_usable,
+            fallback: platform_usable,
+        };
+        let action = self.supervisor.step_with(
+            readings,
             measurement.sample_period_s,
             estimate.is_some(),
             |resuming| {
@@ -882,18 +994,41 @@ impl Controller for EmMpc {
             }
             Action::Fallback { handover } => {
                 if handover {
-                    // Bumpless: the PID's integrator is set so that it starts at `last`.
-                    self.pid.take_over(last);
+                    // Bumpless: the PID's integrator is set so that it starts at `last`, or,
+                    // with the blend, at the recent mean, the offset to `last` decaying.
+                    let from = if self.supervisor.blends() {
+                        self.supervisor.reference_command()
+                    } else {
+                        last
+                    };
+                    self.pid.take_over(from);
                 }
                 let pid = self.pid.control(measurement);
-                self.supervisor.emit(pid.pwm)
+                self.supervisor
+                    .emit_fallback(pid.pwm, handover, measurement.sample_period_s)
             }
-            Action::Hold(fault) => ControlOutput::faulted(last, held_fault(measurement, fault)),
+            Action::Hold(fault) => self
+                .supervisor
+                .emit_held(held_fault(measurement, fault), measurement.sample_period_s),
         };
         if out.fault.is_some() {
             self.faults += 1;
         }
         self.last_output = out.pwm;
+        self.platform_gap = match measurement.gyro_fault(Gyro::Platform) {
+            None => 0,
+            Some(_) => self.platform_gap.saturating_add(1),
+        };
+        self.last_locked = match (estimate, self.last_locked) {
+            (Some(e), _) => Some((e, 0)),
+            (None, Some((e, steps))) => Some((e, steps + 1)),
+            (None, None) => None,
+        };
+        let limit = (self.settings.platform_bridge_s / measurement.sample_period_s).floor();
+        self.prediction = (self.tracked >= self.settings.warmup_steps
+            && (self.platform_gap as f64) < limit)
+            .then(|| self.predict_rate(out.pwm))
+            .flatten();
         out
     }
 
@@ -918,6 +1053,10 @@ impl Controller for EmMpc {
 
     fn fault_count(&self) -> usize {
         self.faults + self.pid.fault_count()
+    }
+
+    fn predicted_platform_rate(&self) -> Option<f64> {
+        self.prediction
     }
 }
 

@@ -99,6 +99,25 @@ impl FallbackSettings {
     }
 }
 
+/// Which controller may use the step's readings ([`Supervisor::step_with`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadingUse {
+    /// The primary may (its readings passed the validation).
+    pub primary: bool,
+    /// The fallback may (a reading the primary may use, the fallback may use too).
+    pub fallback: bool,
+}
+
+impl ReadingUse {
+    /// Both may, or neither.
+    pub fn both(ok: bool) -> Self {
+        Self {
+            primary: ok,
+            fallback: ok,
+        }
+    }
+}
+
 /// How a primary's attempt at a step went, as its supervisor judges it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Verdict {
@@ -160,6 +179,50 @@ pub struct Supervisor {
     returning: bool,
     last_safe: f64,
     counts: FallbackCounts,
+    blend: HandoverBlend,
+}
+
+/// Commands kept for [`Supervisor::reference_command`]: 1.28 s, a whole period down to
+/// 0.8 Hz.
+const REFERENCE_CAPACITY: usize = 64;
+
+/// The smooth handover of [`Supervisor::set_handover_blend`].
+#[derive(Debug, Clone)]
+struct HandoverBlend {
+    /// Time constant, s (0: off).
+    time_constant_s: f64,
+    /// The commands emitted last (a ring), and how many of them make the reference.
+    recent: [f64; REFERENCE_CAPACITY],
+    recent_count: usize,
+    window: usize,
+    /// The offset of the emitted command from the fallback's, decaying.
+    offset: f64,
+}
+
+impl HandoverBlend {
+    fn new() -> Self {
+        Self {
+            time_constant_s: 0.0,
+            recent: [PWM_NEUTRAL; REFERENCE_CAPACITY],
+            recent_count: 0,
+            window: 1,
+            offset: 0.0,
+        }
+    }
+
+    fn record(&mut self, pwm: f64) {
+        self.recent[self.recent_count % REFERENCE_CAPACITY] = pwm;
+        self.recent_count = self.recent_count.saturating_add(1);
+    }
+
+    /// The fraction of an offset left after one step.
+    fn decay(&self, sample_period_s: f64) -> f64 {
+        if self.time_constant_s > 0.0 {
+            (-sample_period_s / self.time_constant_s).exp()
+        } else {
+            0.0
+        }
+    }
 }
 
 impl Supervisor {
@@ -177,7 +240,87 @@ impl Supervisor {
             returning: false,
             last_safe: PWM_NEUTRAL,
             counts: FallbackCounts::default(),
+            blend: HandoverBlend::new(),
         })
+    }
+
+    /// A smooth handover, for a primary whose commands carry a fast periodic part (an MPC
+    /// cancelling a vibration): with `time_constant_s > 0` (finite), a fallback taking over
+    /// is started at [`Supervisor::reference_command`] (the mean of the recent commands,
+    /// its periodic part averaged out) rather than at the last command, and the difference
+    /// is added to its commands, decaying with this time constant, so the first command is
+    /// still the last one (bumpless) but the fallback does not keep a momentary value of
+    /// that periodic part as its level (the PID's integrator would, for a long time). A hold
+    /// that outlasts the hold time (no controller can read the measurement) approaches the
+    /// reference the same way instead of holding a momentary value. 0 (the default): the
+    /// fallback starts at the last command, a hold holds it.
+    pub fn set_handover_blend(&mut self, time_constant_s: f64) {
+        self.blend.time_constant_s = if time_constant_s.is_finite() {
+            time_constant_s.max(0.0)
+        } else {
+            0.0
+        };
+    }
+
+    /// The reference is the mean of the last `steps` commands (at least 1, at most 64; e.g.
+    /// one period of the vibration the primary cancels). Default 1 (the last command).
+    pub fn set_reference_steps(&mut self, steps: usize) {
+        self.blend.window = steps.clamp(1, REFERENCE_CAPACITY);
+    }
+
+    /// The mean of the last [`Supervisor::set_reference_steps`] commands emitted (fewer at
+    /// the start; the last safe command before the first).
+    pub fn reference_command(&self) -> f64 {
+        let n = self.blend.window.min(self.blend.recent_count);
+        if n == 0 {
+            return self.last_safe;
+        }
+        let newest = self.blend.recent_count - 1;
+        let sum: f64 = (0..n)
+            .map(|i| self.blend.recent[(newest - i) % REFERENCE_CAPACITY])
+            .sum();
+        sum / n as f64
+    }
+
+    /// Whether a fallback taking over should start at [`Supervisor::reference_command`]
+    /// (the blend is on) rather than at [`Supervisor::last_safe`].
+    pub fn blends(&self) -> bool {
+        self.blend.time_constant_s > 0.0
+    }
+
+    /// The command of a fallback step (the fallback's `pwm`; `handover`: it took over this
+    /// step, started at [`Supervisor::reference_command`] if [`Supervisor::blends`]): with
+    /// the blend on, `pwm` plus the decaying offset (on the handover step the offset is the
+    /// last command minus `pwm`, so the command does not jump); then as [`Supervisor::emit`].
+    pub fn emit_fallback(
+        &mut self,
+        pwm: f64,
+        handover: bool,
+        sample_period_s: f64,
+    ) -> ControlOutput {
+        if !self.blends() || !pwm.is_finite() {
+            return self.emit(pwm);
+        }
+        self.blend.offset = if handover {
+            self.last_safe - pwm
+        } else {
+            self.blend.offset * self.blend.decay(sample_period_s)
+        };
+        self.emit(pwm + self.blend.offset)
+    }
+
+    /// The command of a held step, reporting `fault`: the last safe command, or, with the
+    /// blend on and the hold time used up (the primary has handed over but no controller
+    /// can read the measurement), one step closer to [`Supervisor::reference_command`].
+    pub fn emit_held(&mut self, fault: Fault, sample_period_s: f64) -> ControlOutput {
+        if self.blends() && self.mode == Mode::Fallback && self.returning {
+            let reference = self.reference_command();
+            let decay = self.blend.decay(sample_period_s);
+            self.last_safe = reference + (self.last_safe - reference) * decay;
+            self.last_safe = self.last_safe.clamp(PWM_MIN, PWM_MAX);
+        }
+        // Not recorded: the reference stays the mean of what the controllers commanded.
+        ControlOutput::faulted(self.last_safe, fault)
     }
 
     /// Back to the start (keeps the settings).
@@ -188,6 +331,10 @@ impl Supervisor {
         self.returning = false;
         self.last_safe = PWM_NEUTRAL;
         self.counts = FallbackCounts::default();
+        self.blend = HandoverBlend {
+            time_constant_s: self.blend.time_constant_s,
+            ..HandoverBlend::new()
+        };
     }
 
     /// The settings.
@@ -237,12 +384,32 @@ impl Supervisor {
         primary_ready: bool,
         run_primary: impl FnOnce(bool) -> Verdict,
     ) -> Action {
-        if !reading_ok {
+        self.step_with(
+            ReadingUse::both(reading_ok),
+            sample_period_s,
+            primary_ready,
+            run_primary,
+        )
+    }
+
+    /// [`Supervisor::step`] for a fallback that reads less than the primary (the PID reads
+    /// the platform gyro only): on a reading only the fallback may use, the primary is held
+    /// as on a bad reading, but once it has handed over the fallback acts instead of a hold.
+    pub fn step_with(
+        &mut self,
+        readings: ReadingUse,
+        sample_period_s: f64,
+        primary_ready: bool,
+        run_primary: impl FnOnce(bool) -> Verdict,
+    ) -> Action {
+        if !readings.primary {
             self.good_run = 0;
-            self.counts.held_steps += 1;
-            if matches!(self.mode, Mode::Primary | Mode::Holding { .. }) {
-                self.hold_one_more(sample_period_s);
+            let holding = matches!(self.mode, Mode::Primary | Mode::Holding { .. })
+                && self.hold_one_more(sample_period_s);
+            if readings.fallback && !holding {
+                return self.fallback_step();
             }
+            self.counts.held_steps += 1;
             return Action::Hold(Fault::NonFiniteReading);
         }
         self.good_run += 1;
@@ -298,6 +465,7 @@ impl Supervisor {
     pub fn emit(&mut self, pwm: f64) -> ControlOutput {
         if pwm.is_finite() {
             self.last_safe = pwm.clamp(PWM_MIN, PWM_MAX);
+            self.blend.record(self.last_safe);
             ControlOutput::ok(self.last_safe)
         } else {
             ControlOutput::faulted(self.last_safe, Fault::NonFiniteOutput)
@@ -477,6 +645,13 @@ impl<P: Controller, F: Controller> Controller for Fallback<P, F> {
 
     fn fallback_counts(&self) -> Option<FallbackCounts> {
         Some(self.supervisor.counts())
+    }
+
+    /// The primary's prediction, else the fallback's.
+    fn predicted_platform_rate(&self) -> Option<f64> {
+        self.primary
+            .predicted_platform_rate()
+            .or_else(|| self.fallback.predicted_platform_rate())
     }
 }
 

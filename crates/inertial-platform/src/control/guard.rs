@@ -3,12 +3,16 @@
 use super::{
     ControlOutput, Controller, FallbackCounts, Fault, Measurement, MeasurementNeeds, is_safe_pwm,
 };
-use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+use crate::plant::{Gyro, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// Makes any [`Controller`] safe to connect to a plant.
 ///
-/// - a non-finite reading is not passed on: the last safe output is held and
-///   [`Fault::NonFiniteReading`] reported;
+/// - a non-finite platform reading is not passed on: the last safe output is held and
+///   [`Fault::NonFiniteReading`] reported (every controller regulates the platform; a
+///   non-finite base reading is passed on, marked by the measurement's validation,
+///   [`Measurement::gyro_fault`], so a controller that reads the base holds and one that does
+///   not, the PID, goes on; so is a platform reading the measurement bridged with the
+///   controller's model, [`Measurement::bridged`]);
 /// - a non-finite inner output is replaced by the last safe output ([`Fault::NonFiniteOutput`]);
 /// - a finite inner output outside [40, 60] is clamped (counted in
 ///   [`SafetyGuard::clamp_count`], not a fault).
@@ -90,7 +94,7 @@ impl<C: Controller> Controller for SafetyGuard<C> {
     }
 
     fn control(&mut self, measurement: &Measurement) -> ControlOutput {
-        if !measurement.is_finite() {
+        if !measurement.readings.y_p.is_finite() && !measurement.bridged(Gyro::Platform) {
             self.faults += 1;
             return ControlOutput::faulted(self.last_safe, Fault::NonFiniteReading);
         }
@@ -113,5 +117,11 @@ impl<C: Controller> Controller for SafetyGuard<C> {
     /// The guard's own faults plus the inner controller's.
     fn fault_count(&self) -> usize {
         self.faults + self.inner.fault_count()
+    }
+
+    fn predicted_platform_rate(&self) -> Option<f64> {
+        self.inner
+            .predicted_platform_rate()
+            .filter(|r| r.is_finite())
     }
 }

@@ -86,10 +86,15 @@ pub struct MeasurementSettings {
 ///   one repeats it forever while the platform rests, so the check is armed per gyro only if
 ///   its longest run of exact repeats during the bias calibration (the still start of a run)
 ///   stayed below `stuck_steps`: the readings proved noisy enough that such a run is a fault.
-///   A stuck gyro is therefore reported `stuck_steps - 1` steps after it froze (its first
-///   frozen reading equals the last good one), not within one step; the frozen readings
-///   integrated until then are then taken back from its angle
-///   ([`GyroIntegrator::retract`](crate::estimate::GyroIntegrator::retract)).
+///   At rest a stuck gyro is therefore reported `stuck_steps - 1` steps after it froze (its
+///   first frozen reading equals the last good one). Sooner where the readings make a
+///   repeat implausible (same arming): after `moving_stuck_steps` repeats when the gyro was
+///   moving (its recent step changes far above its calibration noise), and at once for the
+///   base gyro when the locked vibration estimate says the reading should have moved by
+///   many times the fit's residual (`forecast_stuck_sigmas`). The frozen readings
+///   integrated before the report are then taken back from its angle
+///   ([`GyroIntegrator::retract`](crate::estimate::GyroIntegrator::retract)); the base
+///   angle's are replaced by the estimate's prediction, as over a gap.
 ///
 /// Not detectable from the readings alone: a bias step or spike smaller than the jump bound
 /// (it is integrated as a real rate), an added delay (a delayed signal is a plausible signal),
@@ -116,6 +121,26 @@ pub struct ReadingValidation {
     /// accepted (`>= 1`). Default 3: two spikes of one sign and size in a row stay reported
     /// (1 in 100 steps with spikes on 20 % of them), a bias step is accepted after 3 steps.
     pub jump_confirm_steps: usize,
+    /// Exact repeats after which a reading is stuck when its gyro was moving before the run
+    /// (`>= 2` and at most `stuck_steps`, or 0 to switch this rule off). Default 2: a moving
+    /// gyro's rate can pass through a value once (its change turning sign between two
+    /// readings), but to repeat it twice the rate must stop dead, which a moving platform
+    /// or base does not do in 0.04 s. Armed as the `stuck_steps` rule (only on a gyro whose
+    /// calibration proved it noisy: a noise-free gyro repeats whenever its rate is steady).
+    pub moving_stuck_steps: usize,
+    /// When a gyro counts as moving: the rms of its last 4 step changes before the run
+    /// exceeds this many times the rms step change of its calibration readings (its noise
+    /// at rest) (`> 0`, finite). Default 10: then the rate turns by far more than the noise
+    /// within a step, and three equal readings in a row would need it to stop dead.
+    pub moving_change_factor: f64,
+    /// A repeated base reading is stuck at once when the locked vibration estimate (taken
+    /// at or before the run's first reading) says the reading should have changed since
+    /// that first reading by more than this many times the fit's residual rms (the noise of
+    /// one reading) (`> 0`; `inf` switches the rule off; it needs the vibration estimate,
+    /// i.e. a controller that asks for it). Default 10: a noisy reading strays 10 rms from
+    /// the fitted sinusoid essentially never; at a rate's turning point the predicted
+    /// change is small and the rule waits.
+    pub forecast_stuck_sigmas: f64,
 }
 
 impl Default for ReadingValidation {
@@ -125,13 +150,17 @@ impl Default for ReadingValidation {
             max_platform_acceleration_dps2: 25_000.0,
             max_base_acceleration_dps2: 20_000.0,
             jump_confirm_steps: 3,
+            moving_stuck_steps: 2,
+            moving_change_factor: 10.0,
+            forecast_stuck_sigmas: 10.0,
         }
     }
 }
 
 impl ReadingValidation {
-    /// Checks: `stuck_steps` 0 or `>= 2`, `jump_confirm_steps >= 1`, both accelerations
-    /// `> 0` (infinity allowed).
+    /// Checks: `stuck_steps` 0 or `>= 2`, `moving_stuck_steps` 0 or in `2..=stuck_steps`,
+    /// `jump_confirm_steps >= 1`, both accelerations, `moving_change_factor` and
+    /// `forecast_stuck_sigmas` `> 0` (infinity allowed except for the factor).
     ///
     /// # Errors
     /// [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming
@@ -142,6 +171,26 @@ impl ReadingValidation {
             "validation.stuck_steps",
             1.0,
             "must be 0 (off) or >= 2",
+        )?;
+        check::require(
+            self.moving_stuck_steps == 0
+                || (self.moving_stuck_steps >= 2
+                    && (self.stuck_steps == 0 || self.moving_stuck_steps <= self.stuck_steps)),
+            "validation.moving_stuck_steps",
+            self.moving_stuck_steps as f64,
+            "must be 0 (off) or >= 2 and <= stuck_steps",
+        )?;
+        check::require(
+            self.moving_change_factor.is_finite() && self.moving_change_factor > 0.0,
+            "validation.moving_change_factor",
+            self.moving_change_factor,
+            "must be finite and > 0",
+        )?;
+        check::require(
+            self.forecast_stuck_sigmas > 0.0,
+            "validation.forecast_stuck_sigmas",
+            self.forecast_stuck_sigmas,
+            "must be > 0 (inf: off)",
         )?;
         check::require(
             self.jump_confirm_steps >= 1,
@@ -247,6 +296,7 @@ pub struct Measurement {
     /// `None` when both are good; see [`ReadingValidation`].
     pub reading_fault: Option<ReadingFault>,
     gyro_faults: [Option<ReadingFaultKind>; 2],
+    bridged: [bool; 2],
     forecast: HorizonForecast,
 }
 
@@ -268,6 +318,13 @@ impl Measurement {
     /// leaves the base estimate usable and vice versa.
     pub fn gyro_fault(&self, gyro: Gyro) -> Option<ReadingFaultKind> {
         self.gyro_faults[gyro as usize]
+    }
+
+    /// Whether `gyro`'s reading was bad and its estimate goes on with a prediction instead
+    /// of being held: the base's with the locked vibration estimate, the platform's with
+    /// the controller's model ([`MeasurementPipeline::update_predicted`]).
+    pub fn bridged(&self, gyro: Gyro) -> bool {
+        self.bridged[gyro as usize]
     }
 
     /// The vibration estimate if it is [`VibrationStatus::Locked`].
@@ -294,10 +351,12 @@ pub struct MeasurementPipeline {
     validation: ReadingValidation,
     calibration_samples: usize,
     checks: [ChannelCheck; 2],
-    /// The locked vibration estimate at the last good base reading, and the bad base
-    /// readings since it, bridged with its prediction.
+    /// The locked vibration estimate at the last good base reading that was not a repeat of
+    /// its predecessor, and the steps since it (a gap is bridged with its prediction).
     bridge: Option<VibrationEstimate>,
     bridge_steps: usize,
+    /// Bad platform readings in a row.
+    platform_gap: usize,
     measurement: Measurement,
 }
 
@@ -324,6 +383,7 @@ impl MeasurementPipeline {
             checks: [ChannelCheck::default(); 2],
             bridge: None,
             bridge_steps: 0,
+            platform_gap: 0,
             measurement: Measurement {
                 k: 0,
                 readings: GyroReadings { y_p: 0.0, y_b: 0.0 },
@@ -333,6 +393,7 @@ impl MeasurementPipeline {
                 vibration: None,
                 reading_fault: None,
                 gyro_faults: [None; 2],
+                bridged: [false; 2],
                 forecast: HorizonForecast::new(needs.forecast_rows),
             },
         })
@@ -344,6 +405,7 @@ impl MeasurementPipeline {
         self.checks = [ChannelCheck::default(); 2];
         self.bridge = None;
         self.bridge_steps = 0;
+        self.platform_gap = 0;
         if let Some(estimator) = &mut self.vibration {
             estimator.clear();
         }
@@ -355,6 +417,7 @@ impl MeasurementPipeline {
         m.vibration = None;
         m.reading_fault = None;
         m.gyro_faults = [None; 2];
+        m.bridged = [false; 2];
         m.forecast.clear();
     }
 
@@ -387,6 +450,22 @@ impl MeasurementPipeline {
         fresh: SampleFreshness,
         k: usize,
     ) -> &Measurement {
+        self.update_predicted(readings, fresh, k, None)
+    }
+
+    /// [`update_sample`](Self::update_sample) with the controller's prediction of the
+    /// bias-corrected platform rate at these readings
+    /// ([`Controller::predicted_platform_rate`](super::Controller::predicted_platform_rate)):
+    /// a bad platform reading is then bridged, the prediction integrated in place of it (the
+    /// measurement's rate is the prediction; [`Measurement::bridged`]), for at most 2 s of
+    /// consecutive bad readings. A good reading ignores it.
+    pub fn update_predicted(
+        &mut self,
+        readings: GyroReadings,
+        fresh: SampleFreshness,
+        k: usize,
+        platform_rate_dps: Option<f64>,
+    ) -> &Measurement {
         // The base reading is `y_p + y_b`: a non-finite `y_p` spoils both, a non-finite `y_b`
         // only the base (the platform gyro is read directly, and losing its rate for the gap
         // would lose the platform's angle for good).
@@ -401,17 +480,22 @@ impl MeasurementPipeline {
             f64::NAN
         };
         let values = [platform, base];
+        // The base reading's forecast: the bridge estimate and this reading's steps after it.
+        let forecast = self
+            .bridge
+            .filter(|_| self.bridge_steps < BRIDGE_MAX_STEPS)
+            .map(|estimate| (estimate, self.bridge_steps + 1));
         let mut faults = [None; 2];
         for gyro in Gyro::BOTH {
             let i = gyro as usize;
-            faults[i] = self.checks[i].check(
-                values[i],
-                fresh.of(gyro),
-                &self.validation,
+            let context = CheckContext {
+                validation: &self.validation,
                 gyro,
-                self.calibration_samples,
-                self.measurement.sample_period_s,
-            );
+                calibration_samples: self.calibration_samples,
+                period_s: self.measurement.sample_period_s,
+                forecast: if gyro == Gyro::Base { forecast } else { None },
+            };
+            faults[i] = self.checks[i].check(values[i], fresh.of(gyro), &context);
         }
         let m = &mut self.measurement;
         m.k = k;
@@ -429,23 +513,47 @@ impl MeasurementPipeline {
         }
         if retract[1] > 0 {
             m.base = self.angles.base.retract(values[1], retract[1]);
-        }
-        m.platform = match faults[0] {
-            None => self.angles.platform.update(values[0]),
-            Some(_) => held(m.platform),
-        };
-        m.base = match (faults[1], self.bridge.as_ref()) {
-            (None, _) => {
-                self.bridge_steps = 0;
-                self.angles.base.update(values[1])
+            // The frozen readings taken back are replaced by what the base did meanwhile,
+            // as the estimate from before the freeze predicts (the bridge is not renewed
+            // during a run of repeats, so it is that estimate, `bridge_steps` old).
+            if let Some(estimate) = self.bridge.filter(|_| self.bridge_steps < BRIDGE_MAX_STEPS) {
+                let first = self.bridge_steps.saturating_sub(retract[1]) + 1;
+                for step in first..=self.bridge_steps {
+                    let tau_s = step as f64 * estimate.sample_period_s;
+                    m.base = self.angles.base.bridge(estimate.measured_rate_at(tau_s));
+                }
             }
+        }
+        self.platform_gap = if faults[0].is_none() {
+            0
+        } else {
+            self.platform_gap.saturating_add(1)
+        };
+        let prediction = platform_rate_dps
+            .filter(|r| r.is_finite() && self.platform_gap <= BRIDGE_MAX_STEPS)
+            .filter(|_| self.angles.platform.is_tracking());
+        m.bridged = [faults[0].is_some() && prediction.is_some(), false];
+        m.platform = match (faults[0], prediction) {
+            (None, _) => self.angles.platform.update(values[0]),
+            // The controller's model says how the platform moved: its rate is integrated
+            // (as a reading: the bias added back for the integrator to take off).
+            (Some(_), Some(rate)) => self
+                .angles
+                .platform
+                .bridge(rate + self.angles.platform.bias_dps()),
+            (Some(_), None) => held(m.platform),
+        };
+        // Steps since the bridge estimate's last reading.
+        self.bridge_steps = self.bridge_steps.saturating_add(1);
+        m.base = match (faults[1], self.bridge.as_ref()) {
+            (None, _) => self.angles.base.update(values[1]),
             // The base vibrates as the locked estimate says: its predicted reading keeps
             // the base angle going through the gap (a held angle would lose the base's
             // motion for good, and the model reads the relative angle). Not past
             // `BRIDGE_MAX_STEPS`: the prediction's phase error grows with time.
-            (Some(_), Some(estimate)) if self.bridge_steps < BRIDGE_MAX_STEPS => {
-                self.bridge_steps += 1;
+            (Some(_), Some(estimate)) if self.bridge_steps <= BRIDGE_MAX_STEPS => {
                 let tau_s = self.bridge_steps as f64 * estimate.sample_period_s;
+                m.bridged[1] = true;
                 self.angles.base.bridge(estimate.measured_rate_at(tau_s))
             }
             (Some(_), _) => held(m.base),
@@ -457,9 +565,20 @@ impl MeasurementPipeline {
                 f64::NAN
             });
             m.vibration = estimator.estimate().ok();
-            // The last locked estimate of a good reading is the one a gap is bridged from.
-            if faults[1].is_none() {
-                self.bridge = m.vibration.filter(|e| e.status == VibrationStatus::Locked);
+            // A gap is bridged from the locked estimate of the last good reading that moved:
+            // a repeated one may be the first of a frozen run, whose readings (in the window)
+            // spoil the estimate before the run is long enough to be called stuck. While the
+            // window holds an earlier gap (no estimate) the older estimate goes on serving,
+            // up to `BRIDGE_MAX_STEPS` old; a still base ends the bridge (held is right).
+            if faults[1].is_none() && self.checks[1].repeats == 0 {
+                match m.vibration.map(|e| e.status) {
+                    Some(VibrationStatus::Locked) => {
+                        self.bridge = m.vibration;
+                        self.bridge_steps = 0;
+                    }
+                    Some(VibrationStatus::Quiet) => self.bridge = None,
+                    _ => {}
+                }
             }
             match &m.vibration {
                 Some(estimate) => estimate.forecast_into(&mut m.forecast),
@@ -474,6 +593,20 @@ impl MeasurementPipeline {
 /// base gyro differs from step to step by the rounding of the sum alone, far below any gyro's
 /// quantum.
 const REPEAT_TOLERANCE_DPS: f64 = 1e-9;
+
+/// Step changes before a run of repeats whose rms tells whether the gyro was moving
+/// ([`ReadingValidation::moving_change_factor`]): 0.08 s.
+const MOTION_HISTORY: usize = 4;
+
+/// What a [`ChannelCheck`] needs besides the reading.
+struct CheckContext<'a> {
+    validation: &'a ReadingValidation,
+    gyro: Gyro,
+    calibration_samples: usize,
+    period_s: f64,
+    /// The base reading's forecast: the bridge estimate and this reading's steps after it.
+    forecast: Option<(VibrationEstimate, usize)>,
+}
 
 /// The validation state of one gyro.
 #[derive(Debug, Clone, Copy, Default)]
@@ -498,6 +631,17 @@ struct ChannelCheck {
     /// Set when a run is first called stuck: how many of its readings were integrated, to be
     /// taken back by the pipeline.
     retract: usize,
+    /// Sum of the squared step changes of the calibration readings, and their count.
+    calibration_change_sq: f64,
+    calibration_changes: usize,
+    /// The latest step changes `|reading - previous|` of fresh finite readings (a ring).
+    recent_changes: [f64; MOTION_HISTORY],
+    recent_count: usize,
+    /// The current run of repeats began while the gyro was moving (see
+    /// [`ReadingValidation::moving_change_factor`]).
+    run_moving: bool,
+    /// Steps since the current run's first reading (missing ones included).
+    run_steps: usize,
 }
 
 impl ChannelCheck {
@@ -505,19 +649,11 @@ impl ChannelCheck {
         &mut self,
         value: f64,
         fresh: bool,
-        validation: &ReadingValidation,
-        gyro: Gyro,
-        calibration_samples: usize,
-        period_s: f64,
+        context: &CheckContext<'_>,
     ) -> Option<ReadingFaultKind> {
-        let fault = self.classify(
-            value,
-            fresh,
-            validation,
-            gyro,
-            calibration_samples,
-            period_s,
-        );
+        let calibration_samples = context.calibration_samples;
+        self.run_steps = self.run_steps.saturating_add(1);
+        let fault = self.classify(value, fresh, context);
         if self.repeats == 0 {
             self.run_passed = 0;
         }
@@ -549,25 +685,43 @@ impl ChannelCheck {
         &mut self,
         value: f64,
         fresh: bool,
-        validation: &ReadingValidation,
-        gyro: Gyro,
-        calibration_samples: usize,
-        period_s: f64,
+        context: &CheckContext<'_>,
     ) -> Option<ReadingFaultKind> {
+        let &CheckContext {
+            validation,
+            gyro,
+            calibration_samples,
+            period_s,
+            forecast,
+        } = context;
         if !fresh {
             return Some(ReadingFaultKind::Missing);
         }
         self.seen = self.seen.saturating_add(1);
-        self.repeats = if self
+        let calibrating = self.seen <= calibration_samples;
+        let change = self
             .previous
-            .is_some_and(|previous| (value - previous).abs() <= REPEAT_TOLERANCE_DPS)
-        {
+            .map(|previous| (value - previous).abs())
+            .filter(|c| c.is_finite());
+        self.repeats = if change.is_some_and(|c| c <= REPEAT_TOLERANCE_DPS) {
             self.repeats.saturating_add(1)
         } else {
             0
         };
         self.previous = Some(value);
-        let calibrating = self.seen <= calibration_samples;
+        if self.repeats == 0 {
+            self.run_steps = 0;
+        } else if self.repeats == 1 {
+            self.run_moving = self.was_moving(validation);
+        }
+        if let Some(change) = change {
+            if calibrating {
+                self.calibration_change_sq += change * change;
+                self.calibration_changes += 1;
+            }
+            self.recent_changes[self.recent_count % MOTION_HISTORY] = change;
+            self.recent_count = self.recent_count.saturating_add(1);
+        }
         if calibrating {
             self.calibration_repeats = self.calibration_repeats.max(self.repeats);
         }
@@ -589,11 +743,51 @@ impl ChannelCheck {
             }
         }
         let n = validation.stuck_steps;
-        let armed = n > 0 && !calibrating && self.calibration_repeats < n;
-        if armed && self.repeats >= n {
+        let armed = n > 0 && !calibrating && self.calibration_repeats < n && self.repeats > 0;
+        if armed
+            && (self.repeats >= n
+                || (validation.moving_stuck_steps > 0
+                    && self.run_moving
+                    && self.repeats >= validation.moving_stuck_steps)
+                || self.forecast_says_moved(forecast, validation, period_s))
+        {
             return Some(ReadingFaultKind::Stuck);
         }
         None
+    }
+
+    /// Whether the rms of the last [`MOTION_HISTORY`] step changes before this reading's (a
+    /// repeat) exceeded `moving_change_factor` times the calibration's rms step change.
+    fn was_moving(&self, validation: &ReadingValidation) -> bool {
+        if self.calibration_changes == 0 || self.recent_count < MOTION_HISTORY {
+            return false;
+        }
+        let rms = (self.calibration_change_sq / self.calibration_changes as f64).sqrt();
+        // This reading's own change (0) is not in the ring yet.
+        let recent = self.recent_changes.iter().map(|c| c * c).sum::<f64>() / MOTION_HISTORY as f64;
+        rms > 0.0 && recent.sqrt() > validation.moving_change_factor * rms
+    }
+
+    /// Whether the vibration estimate `forecast` (with this reading's steps after its last
+    /// sample) says the reading should have changed since the run's first reading by more
+    /// than `forecast_stuck_sigmas` times the fit's residual rms.
+    fn forecast_says_moved(
+        &self,
+        forecast: Option<(VibrationEstimate, usize)>,
+        validation: &ReadingValidation,
+        period_s: f64,
+    ) -> bool {
+        let Some((estimate, steps)) = forecast else {
+            return false;
+        };
+        // The estimate must predate the run's first reading (it is the bridge, not renewed
+        // during a run, so it does unless the run started before it).
+        let Some(first) = steps.checked_sub(self.run_steps) else {
+            return false;
+        };
+        let predicted = estimate.measured_rate_at(steps as f64 * period_s)
+            - estimate.measured_rate_at(first as f64 * period_s);
+        predicted.abs() > validation.forecast_stuck_sigmas * estimate.quality.residual_rms_dps
     }
 }
 

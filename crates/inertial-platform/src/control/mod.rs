@@ -24,7 +24,7 @@ pub use em_mpc::{
     AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
 };
 pub use fallback::{
-    Action, Fallback, FallbackCounts, FallbackSettings, Supervisor, Verdict, reading_ok,
+    Action, Fallback, FallbackCounts, FallbackSettings, ReadingUse, Supervisor, Verdict, reading_ok,
 };
 pub use guard::SafetyGuard;
 pub use hold::Hold;
@@ -116,6 +116,15 @@ pub trait Controller {
 
     /// How many outputs were held because of a fault since the last reset.
     fn fault_count(&self) -> usize;
+
+    /// The controller's prediction of the bias-corrected platform rate (deg/s) its last
+    /// command will leave at the end of the step, from a model of the platform, if it has
+    /// one; the loop hands it to the measurement
+    /// ([`MeasurementPipeline::update_predicted`]), which integrates it in place of a bad
+    /// platform reading (so a gap does not lose the platform's motion). Default `None`.
+    fn predicted_platform_rate(&self) -> Option<f64> {
+        None
+    }
 }
 
 impl<C: Controller + ?Sized> Controller for Box<C> {
@@ -143,6 +152,10 @@ impl<C: Controller + ?Sized> Controller for Box<C> {
     fn fault_count(&self) -> usize {
         (**self).fault_count()
     }
+
+    fn predicted_platform_rate(&self) -> Option<f64> {
+        (**self).predicted_platform_rate()
+    }
 }
 
 impl<C: Controller + ?Sized> Controller for &mut C {
@@ -169,6 +182,10 @@ impl<C: Controller + ?Sized> Controller for &mut C {
     }
     fn fault_count(&self) -> usize {
         (**self).fault_count()
+    }
+
+    fn predicted_platform_rate(&self) -> Option<f64> {
+        (**self).predicted_platform_rate()
     }
 }
 

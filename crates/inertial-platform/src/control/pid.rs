@@ -3,7 +3,7 @@
 use super::{ControlOutput, Controller, Fault, Measurement};
 use crate::error::{Result, check};
 use crate::estimate::GyroEstimate;
-use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
+use crate::plant::{Gyro, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// PID gains in PWM per degree (and per degree-second, per degree/second).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -68,8 +68,9 @@ impl PidSettings {
 /// With the measurement's `yc = y_p - bias` and `th` (`th += yc dt`, integrated by the loop),
 /// `e = -th`, `u_raw = 50 + Kp e + Ki I - Kd yc`,
 /// `u = clip(u_raw, 40, 60)`, then `I += e dt` unless `u_raw` saturated in the direction of `e`.
-/// A non-finite reading (or a non-finite `u_raw`, possible only with absurd gains or
-/// readings) leaves the state untouched and holds the last output, reporting the fault.
+/// A non-finite platform reading (or a non-finite `u_raw`, possible only with absurd gains or
+/// readings) leaves the state untouched and holds the last output, reporting the fault; the
+/// base reading is not read, so a fault of the base gyro alone does not stop the law.
 /// [`Controller::take_over`] makes the handover from another controller bumpless: the
 /// integrator is set so that the next output equals that controller's last command.
 #[derive(Debug, Clone, PartialEq)]
@@ -167,7 +168,9 @@ impl Controller for Pid {
     }
 
     fn control(&mut self, measurement: &Measurement) -> ControlOutput {
-        if !measurement.is_finite() {
+        // The law reads the platform gyro only: a non-finite base reading does not stop it,
+        // nor a non-finite platform reading the measurement bridged with a model.
+        if !measurement.readings.y_p.is_finite() && !measurement.bridged(Gyro::Platform) {
             self.faults += 1;
             return ControlOutput::faulted(self.last_output, Fault::NonFiniteReading);
         }

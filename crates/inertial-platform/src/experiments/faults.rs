@@ -677,6 +677,10 @@ impl Controller for Injected {
     fn fault_count(&self) -> usize {
         self.mpc.fault_count()
     }
+
+    fn predicted_platform_rate(&self) -> Option<f64> {
+        self.mpc.predicted_platform_rate()
+    }
 }
 
 fn record_run(
@@ -732,7 +736,12 @@ fn record_run(
         last_valid = u;
         let readings = plant.step(u)?;
         let started = settings.timing.then(Instant::now);
-        let m = pipeline.update_sample(readings, plant.sample_freshness(), k + 1);
+        let m = pipeline.update_predicted(
+            readings,
+            plant.sample_freshness(),
+            k + 1,
+            controller.predicted_platform_rate(),
+        );
         measured_s = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         r.reported.push(!m.reading_ok());
         r.gyro_angle.push(match m.platform {

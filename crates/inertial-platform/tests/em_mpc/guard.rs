@@ -179,6 +179,15 @@ fn pwm(run: &[Step], k: usize) -> f64 {
 
 #[test]
 fn a_failing_model_is_held_then_handed_to_the_pid_bumplessly_and_the_mpc_returns_reset() {
+    // The plain handover (the PID starts at the held command) and the blended one (it
+    // starts at the last vibration period's mean command plus a decaying offset to the held
+    // one): both bumpless.
+    for blend_s in [0.0, EmMpcSettings::default().handover_blend_s] {
+        a_failing_model_is_handed_over(blend_s);
+    }
+}
+
+fn a_failing_model_is_handed_over(blend_s: f64) {
     let (onset, length) = (350, 25);
     let nan = NanSettings {
         window: FaultWindow {
@@ -188,7 +197,10 @@ fn a_failing_model_is_held_then_handed_to_the_pid_bumplessly_and_the_mpc_returns
         scope: NanScope::ControlStep,
         ..NanSettings::default()
     };
-    let mut c = mpc(settings(None, 1));
+    let mut c = mpc(EmMpcSettings {
+        handover_blend_s: blend_s,
+        ..settings(None, 1)
+    });
     c.set_nan_fault(Some(nan)).unwrap();
     let mut optimizer_steps_after_return = None;
     let (run, c) = with_fault(c, onset, onset + length + 10, |k, c| {
@@ -205,13 +217,14 @@ fn a_failing_model_is_held_then_handed_to_the_pid_bumplessly_and_the_mpc_returns
             "step {k}"
         );
     }
-    // Then the PID, starting exactly where the hold was (its integrator set for it), and
-    // moving no faster than the MPC's rate limit.
+    // Then the PID, starting exactly where the hold was (its integrator set for it, or for
+    // the mean with the offset added), and without the blend moving no faster than the
+    // MPC's rate limit.
     assert!((pwm(&run, onset + 3) - before).abs() < 1e-9);
     let rate = settings(None, 1).rate_limit.unwrap();
     for k in onset + 3..onset + length + 10 {
         let jump = (pwm(&run, k + 1) - pwm(&run, k)).abs();
-        assert!(jump <= rate, "step {k}: jump {jump}");
+        assert!(blend_s > 0.0 || jump <= rate, "step {k}: jump {jump}");
     }
     // The readings stayed good: the MPC returns on the first step after the fault, from a
     // reset warm start (its optimiser restarted: one optimisation since).
@@ -266,9 +279,13 @@ fn late_optimisations_are_held_counted_and_handed_over() {
 #[test]
 fn a_bad_reading_is_held_and_the_mpc_waits_for_good_readings_and_the_lock() {
     let onset = 350;
-    let mut c = mpc(settings(None, 1));
-    // The glitch: a NaN base reading at `onset` (it stays in the vibration window for 1.5 s,
-    // so the lock is lost meanwhile).
+    // Without the model's bridge of the platform angle, so that nothing can read the step.
+    let mut c = mpc(EmMpcSettings {
+        platform_bridge_s: 0.0,
+        ..settings(None, 1)
+    });
+    // The glitch: a NaN platform reading at `onset` (it spoils the base reading too, which
+    // stays in the vibration window for 1.5 s, so the lock is lost meanwhile).
     let condition = VibrationCondition::new(8.0, 4.8);
     let mut plant =
         Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, 4).unwrap();
@@ -278,7 +295,7 @@ fn a_bad_reading_is_held_and_the_mpc_waits_for_good_readings_and_the_lock() {
     for k in 1..=onset + 200 {
         let mut readings = plant.step(u).unwrap();
         if k == onset {
-            readings.y_b = f64::NAN;
+            readings.y_p = f64::NAN;
         }
         let out = c.control(pipeline.update(readings, k));
         assert!(out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm));

@@ -108,8 +108,8 @@ fn pid_holds_its_last_output_on_a_non_finite_reading() {
         last = out.pwm;
     }
     assert_ne!(last, 50.0, "the test must reach the regulating phase");
-    // A non-finite y_b alone spoils the base reading only: the PID holds (it acts on finite
-    // readings only), and the platform gyro's reading enters the angle all the same.
+    // A non-finite y_b alone spoils the base reading only: the PID, which reads the platform
+    // gyro only, acts on it as the clean one does (the platform reading enters the angle).
     let before = faulty_feed.angle_deg();
     let m = faulty_feed.next(GyroReadings {
         y_p: 5.0,
@@ -117,12 +117,14 @@ fn pid_holds_its_last_output_on_a_non_finite_reading() {
     });
     assert_eq!(m.gyro_fault(Gyro::Platform), None);
     assert_eq!(m.gyro_fault(Gyro::Base), Some(ReadingFaultKind::NonFinite));
+    let out = faulty.control(m);
     assert_eq!(
-        faulty.control(m),
-        ControlOutput::faulted(last, Fault::NonFiniteReading)
+        out,
+        clean.control(clean_feed.next(GyroReadings { y_p: 5.0, y_b: 0.0 }))
     );
+    assert_eq!(out.fault, None);
     assert!(faulty_feed.angle_deg() > before);
-    assert_eq!(faulty.fault_count(), 13);
+    assert_eq!(faulty.fault_count(), 12);
     assert_eq!(clean.fault_count(), 0);
     faulty.reset();
     assert_eq!(faulty.fault_count(), 0);
@@ -336,7 +338,10 @@ proptest! {
                 let r = GyroReadings { y_p, y_b };
                 let out = c.control(feed.next(r));
                 assert_safe(out)?;
-                if !r.is_finite() {
+                // Every shipped controller regulates the platform: a non-finite platform
+                // reading is held (Hold holds on a non-finite base reading too; the PID does
+                // not read the base).
+                if !r.y_p.is_finite() {
                     prop_assert_eq!(out.fault, Some(Fault::NonFiniteReading));
                 }
                 faults += usize::from(out.fault.is_some());

@@ -310,8 +310,9 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     let drift = (angle(&spike[AT + 5]) - angle(&clean[AT + 5])).abs();
     assert!(drift < skipped.abs() + 1e-9, "{drift} vs {skipped}");
 
-    // Stuck on the base gyro: reported after stuck_steps repeats; the platform stays good.
-    let stuck_steps = ReadingValidation::default().stuck_steps;
+    // Stuck on the base gyro: the locked vibration estimate says the reading should have
+    // moved, so the first frozen reading (it equals the last good one) is reported, or the
+    // next one at a turning point of the rate; the platform stays good.
     let frozen = clean[AT - 1].readings.base_rate();
     let stuck = corrupted(|k, mut r, _| {
         if (AT..AT + 30).contains(&k) {
@@ -322,7 +323,7 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     let first = (AT..AT + 30)
         .find(|&k| !stuck[k].reading_ok())
         .expect("stuck is reported");
-    assert_eq!(first, AT + stuck_steps - 1);
+    assert!(first <= AT + 1, "{first}");
     assert_eq!(
         kind_at(&stuck, first),
         Some((Gyro::Base, ReadingFaultKind::Stuck))
@@ -336,9 +337,17 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
         GyroEstimate::Tracking { angle_deg, .. } => angle_deg,
         GyroEstimate::Calibrating => f64::NAN,
     };
-    // The frozen readings integrated before the report are taken back: the base angle is
-    // the last good reading's, as over any gap (here no bridge: the estimate is gone).
-    assert!((base_angle(&stuck[first]) - base_angle(&stuck[AT - 1])).abs() < 1e-9);
+    // Frozen readings integrated before the report are taken back and, like the gap after
+    // it, bridged with the estimate from before the freeze: the base angle follows the
+    // clean run's, where the frozen rate (or a held angle) would have lost the motion.
+    let end = AT + 29;
+    let lost_if_held = (base_angle(&clean[end]) - base_angle(&clean[AT - 1])).abs();
+    let bridged_error = (base_angle(&stuck[end]) - base_angle(&clean[end])).abs();
+    assert!(lost_if_held > 2.0, "{lost_if_held}");
+    assert!(
+        bridged_error < 0.1 * lost_if_held,
+        "{bridged_error} vs {lost_if_held}"
+    );
 
     // Stuck on the platform gyro (the base reading kept): its angle is taken back too.
     let frozen_p = clean[AT - 1].readings.y_p;
@@ -352,7 +361,9 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     let first_p = (AT..AT + 30)
         .find(|&k| !stuck_p[k].reading_ok())
         .expect("stuck is reported");
-    assert_eq!(first_p, AT + stuck_steps - 1);
+    // The platform was moving (each of its last changes far above its calibration noise):
+    // the second frozen reading is reported.
+    assert_eq!(first_p, AT + 1);
     assert_eq!(
         kind_at(&stuck_p, first_p),
         Some((Gyro::Platform, ReadingFaultKind::Stuck))
@@ -381,4 +392,60 @@ fn invalid_validation_settings_name_their_field() {
         |v| v.max_base_acceleration_dps2 = f64::NAN,
         "validation.max_base_acceleration_dps2",
     );
+    bad(
+        |v| v.moving_stuck_steps = 1,
+        "validation.moving_stuck_steps",
+    );
+    bad(
+        |v| v.moving_stuck_steps = 11,
+        "validation.moving_stuck_steps",
+    );
+    bad(
+        |v| v.moving_change_factor = f64::INFINITY,
+        "validation.moving_change_factor",
+    );
+    bad(
+        |v| v.forecast_stuck_sigmas = 0.0,
+        "validation.forecast_stuck_sigmas",
+    );
+}
+
+#[test]
+fn a_bad_platform_reading_is_bridged_with_the_controllers_prediction() {
+    let mut plant = simulator(8.0, 4.8, NoiseSettings::ON, SEED);
+    let clean = run_closed_loop(&mut plant, &mut Pid::default(), &RunSettings::default())
+        .unwrap()
+        .trajectory;
+    let mut pipeline =
+        MeasurementPipeline::new(MeasurementSettings::default(), MeasurementNeeds::default())
+            .unwrap();
+    const AT: usize = 400;
+    let mut angles = Vec::new();
+    for r in &clean {
+        let bad = r.k >= AT;
+        let readings = GyroReadings {
+            y_p: if bad { f64::NAN } else { r.y_p },
+            y_b: r.y_b,
+        };
+        // A prediction of 10 deg/s every step: ignored while the readings are good.
+        let m = pipeline.update_predicted(readings, SampleFreshness::BOTH, r.k + 1, Some(10.0));
+        let bridged = bad && r.k < AT + 100;
+        assert_eq!(m.bridged(Gyro::Platform), bridged, "step {}", r.k);
+        assert!(!m.bridged(Gyro::Base));
+        angles.push(angle(m));
+        if bridged {
+            assert_eq!(
+                m.platform,
+                GyroEstimate::Tracking {
+                    rate_dps: 10.0,
+                    angle_deg: angles[r.k],
+                }
+            );
+        }
+    }
+    // Integrated in place of the reading, 0.2 deg a step, for at most 2 s; then held.
+    assert!((angles[AT] - angles[AT - 1] - 0.2).abs() < 1e-9);
+    assert!((angles[AT + 99] - angles[AT - 1] - 20.0).abs() < 1e-9);
+    assert_eq!(angles[AT + 100], angles[AT + 99]);
+    assert_eq!(angles[AT + 150], angles[AT + 99]);
 }
