@@ -401,12 +401,12 @@ fn segment() -> impl proptest::strategy::Strategy<Value = Segment> {
 }
 
 /// Drives `mpc` with the readings of `segments` after a vibrating warm-up of `warm` steps;
-/// checks every PWM is finite and in [40, 60], and returns (non-finite readings, lock
-/// losses) as the controller should have counted them.
+/// checks every PWM is finite and in [40, 60], and returns (non-finite platform readings,
+/// lock losses) as the controller should have counted them.
 fn drive(mpc: &mut EmMpc, warm: usize, segments: &[Segment]) -> (usize, usize) {
     use inertial_platform::control::{MeasurementPipeline, MeasurementSettings};
     use inertial_platform::estimate::GyroEstimate;
-    use inertial_platform::plant::GyroReadings;
+    use inertial_platform::plant::{Gyro, GyroReadings};
     mpc.reset();
     let mut pipeline =
         MeasurementPipeline::new(MeasurementSettings::default(), mpc.needs()).unwrap();
@@ -435,8 +435,11 @@ fn drive(mpc: &mut EmMpc, warm: usize, segments: &[Segment]) -> (usize, usize) {
     for (i, &reading) in readings.iter().enumerate() {
         let measurement = pipeline.update(reading, i + 1);
         // The controller's own bookkeeping, mirrored from the measurement: a reading the
-        // validation rejects (non-finite, or a jump no rate can make) breaks the history.
-        if measurement.reading_ok() {
+        // validation rejects (non-finite, or a jump no rate can make) breaks the history,
+        // unless the measurement bridged it (the base with the vibration estimate; the
+        // platform never here: no prediction is handed to the pipeline).
+        let usable = |gyro| measurement.gyro_fault(gyro).is_none() || measurement.bridged(gyro);
+        if usable(Gyro::Platform) && usable(Gyro::Base) {
             let tracking = |e: &GyroEstimate| matches!(e, GyroEstimate::Tracking { .. });
             if tracking(&measurement.platform) && tracking(&measurement.base) {
                 tracked += 1;
@@ -447,7 +450,9 @@ fn drive(mpc: &mut EmMpc, warm: usize, segments: &[Segment]) -> (usize, usize) {
         } else {
             tracked = 0;
         }
-        non_finite += usize::from(!reading.is_finite());
+        // A non-finite platform reading is held (nothing can read it); a non-finite base
+        // reading alone is not when the PID acts (it reads the platform gyro only).
+        non_finite += usize::from(!reading.y_p.is_finite());
         let out = mpc.control(measurement);
         assert!(
             out.pwm.is_finite() && (40.0..=60.0).contains(&out.pwm),
@@ -481,7 +486,7 @@ proptest::proptest! {
     /// Whatever the model (finite, or returning infinities and NaN) and the readings (huge,
     /// NaN, infinite, the base vibrating and going still so the estimate locks and loses its
     /// lock), the EM-MPC commands a finite PWM in [40, 60], before any guard; it counts every
-    /// non-finite reading as a fault and every lost lock, and the failed optimisations as
+    /// non-finite platform reading as a fault and every lost lock, and the failed optimisations as
     /// numerical errors, never as MPC decisions; with the state estimate on or off.
     #[test]
     fn the_em_mpc_never_commands_an_unsafe_pwm_and_counts_every_fault(
