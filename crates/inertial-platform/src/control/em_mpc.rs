@@ -142,8 +142,9 @@ pub struct EmMpcSettings {
     /// leave (the model driven by the applied PWM, the base reading and the history) and the
     /// measurement integrates it in place of the reading
     /// ([`Controller::predicted_platform_rate`]), so the angle goes on and the MPC (or the
-    /// PID) keeps acting on it; past this time the angle is held. Default 1 (the model's
-    /// open-loop drift over 1 s is measured in docs/reliability.md).
+    /// PID) keeps acting on it; past this time the angle is held. Default 1 (twice the
+    /// fault table's 0.5 s gaps, over which the bridge loses 0.1-0.3 deg; longer gaps, where
+    /// the model's open-loop error grows, are not measured).
     pub platform_bridge_s: f64,
     /// The state estimate: the integrated angle corrected by a Kalman filter on the model's
     /// one-step errors ([`AngleFilter`]). Default off (paper and tuned).
