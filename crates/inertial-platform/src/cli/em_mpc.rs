@@ -171,6 +171,15 @@ pub struct EmMpcArgs {
     /// [default: 10].
     #[arg(long, value_name = "N")]
     pub return_steps: Option<usize>,
+    /// Guard: time constant of the smooth handover to the PID, s, in [0, 10]: the PID starts
+    /// at the last vibration period's mean command, its offset to the held command decaying;
+    /// 0 = the PID starts at the held command itself [default: 0.1].
+    #[arg(long = "handover-blend", id = "handover_blend_s", value_name = "S")]
+    pub handover_blend: Option<f64>,
+    /// Guard: longest platform-gyro gap bridged with the model's predicted rate, s, in [0, 2];
+    /// 0 = off, the angle is held through a gap [default: 1].
+    #[arg(long = "platform-bridge", id = "platform_bridge_s", value_name = "S")]
+    pub platform_bridge: Option<f64>,
     /// Guard the adaptive compensation: scale it by how much of it the next one-step errors
     /// confirm, and apply it only while a closed-loop trial shows that it lowers the measured
     /// angle [default: on].
@@ -247,6 +256,8 @@ impl EmMpcArgs {
             mpc_batches_per_check,
             hold_time,
             return_steps,
+            handover_blend,
+            platform_bridge,
             compensation_guard,
             mpc_angle_filter,
             mpc_angle_filter_drift,
@@ -276,7 +287,8 @@ impl EmMpcArgs {
             mpc_variance => initial_variance, mpc_dual_step => dual_step,
             mpc_warmup => warmup_steps, mpc_batches_per_check => batches_per_check,
             mpc_batch_size => batch_size,
-            hold_time => hold_time_s, return_steps => return_steps
+            hold_time => hold_time_s, return_steps => return_steps,
+            handover_blend => handover_blend_s, platform_bridge => platform_bridge_s
         );
         if let Some(ms) = self.mpc_deadline {
             s.deadline_ms = (ms != 0.0).then_some(ms);
@@ -412,7 +424,7 @@ mod tests {
     #[test]
     fn every_invalid_setting_names_an_existing_option() {
         type Change = fn(&mut EmMpcSettings);
-        let changes: [Change; 28] = [
+        let changes: [Change; 30] = [
             |s| s.angle_filter.bias_drift_dps_per_sqrt_s = -1.0,
             |s| s.angle_filter.sensitivity_step_deg = 0.0,
             |s| s.angle_filter.residual_window = 0,
@@ -422,6 +434,8 @@ mod tests {
             |s| s.batches_per_check = 0,
             |s| s.hold_time_s = 5.0,
             |s| s.return_steps = 0,
+            |s| s.handover_blend_s = 11.0,
+            |s| s.platform_bridge_s = -1.0,
             |s| s.horizon = 0,
             |s| s.iterations = 0,
             |s| s.samples = 1,
