@@ -21,6 +21,7 @@ use serde::Deserialize;
 
 use super::CliError;
 use super::args::{CollectArgs, SimulateArgs, TuneArgs};
+use crate::control::ReadingValidation;
 use crate::plant::{PlantParams, PlantSchedule};
 
 /// The parsed config file; absent sections are empty (every option unset) or default.
@@ -57,6 +58,13 @@ pub struct ConfigFile {
     /// default list).
     #[serde(default)]
     pub faults: crate::plant::FaultSchedule,
+    /// The `[validation]` section: which gyro readings count as bad (missing, non-finite,
+    /// jumped, stuck), for `simulate` and `faults`; keys as the fields of
+    /// [`ReadingValidation`] (`stuck_steps`, `max_platform_acceleration_dps2`, ...). A plant
+    /// with a stronger motor or less inertia than the default needs its own acceleration bound.
+    /// Default [`ReadingValidation::default`].
+    #[serde(default)]
+    pub validation: ReadingValidation,
     /// The `[fault-experiment]` section: the options of `faults`.
     #[serde(default, rename = "fault-experiment")]
     pub fault_experiment: super::faults::FaultsArgs,

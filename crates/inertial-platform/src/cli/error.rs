@@ -108,6 +108,10 @@ fn option_for(command: &str, setting: &InvalidSetting) -> String {
                 collect.seeds, collect.duration)"
             .to_owned();
     }
+    // The `[validation]` section has no options: its keys are its fields.
+    if field.starts_with("validation.") {
+        return format!("config key {field}");
+    }
     match long_option_of(command, &field) {
         Some(option) => format!("--{option} (config key {command}.{option})"),
         None => format!("setting `{}`", setting.field()),

@@ -9,7 +9,9 @@ use serde::Deserialize;
 use super::config::ConfigFile;
 use super::em_mpc::em_mpc_error;
 use super::{CliError, Failure, gains_of, prepare_out};
-use crate::control::{Controller, EmMpc, EmMpcSettings, Pid, PidGains, SafetyGuard};
+use crate::control::{
+    Controller, EmMpc, EmMpcSettings, MeasurementSettings, Pid, PidGains, SafetyGuard,
+};
 use crate::experiments::faults::{CSV_HEADER, csv_row, markdown_table};
 use crate::experiments::{
     Condition, ControllerUnderTest, FaultRow, FaultSettings, fault_experiment,
@@ -88,6 +90,10 @@ pub fn faults_settings(args: &FaultsArgs, config: &ConfigFile) -> Result<FaultSe
             config.faults.faults.clone()
         },
         repeat_every_s: repeat,
+        measurement: MeasurementSettings {
+            validation: config.validation,
+            ..defaults.measurement
+        },
         ..defaults
     };
     settings.plant.validate().map_err(CliError::from_plant)?;

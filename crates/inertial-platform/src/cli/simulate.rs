@@ -76,6 +76,7 @@ pub fn simulate_settings(
                         .unwrap_or(GyroIntegratorSettings::default().calibration_samples),
                     ..GyroIntegratorSettings::default()
                 },
+                validation: config.validation,
                 ..MeasurementSettings::default()
             },
             ..RunSettings::default()

@@ -131,6 +131,17 @@ fn invalid_config_value_names_the_config_key() {
         "{}",
         stderr_of(&output)
     );
+    // The reading validation's section, for simulate and faults.
+    std::fs::write(&config, "[validation]\nstuck_steps = 1\n").unwrap();
+    for command in ["simulate", "faults"] {
+        let output = run(&["--config", s(&config), command]);
+        assert_eq!(output.status.code(), Some(2), "{command}");
+        assert!(
+            stderr_of(&output).contains("config key validation.stuck_steps"),
+            "{command}: {}",
+            stderr_of(&output)
+        );
+    }
     std::fs::write(&config, "[simulate]\namplitude = \"six\"\n").unwrap();
     let output = run(&["--config", s(&config), "simulate"]);
     assert_eq!(output.status.code(), Some(2));
