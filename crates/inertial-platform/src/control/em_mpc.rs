@@ -738,34 +738,23 @@ impl EmMpc {
         };
         let n_e = self.num_exogenous();
         let previous = self.exogenous_now;
-        if !measured {
+        let angle_deg = if measured {
+            self.learning.remember(&self.state);
+            // The state estimate reads the model's error from the state before this reading.
             let model = self.mpc.problem().dynamics.inner().inner().inner();
-            let observed = model.observe(
-                &mut self.state,
-                &[self.last_output],
+            self.angle_filter.correct(
+                model,
+                &self.state,
+                self.last_output,
                 &previous[..n_e],
+                &[base_rate, base_angle][..n_e],
                 rate_dps,
                 angle_deg,
-            );
-            if observed.is_ok() {
-                self.exogenous_now = [base_rate, base_angle];
-                self.tracked += 1;
-            }
-            return;
-        }
-        self.learning.remember(&self.state);
-        // The state estimate reads the model's error from the state before this reading.
-        let model = self.mpc.problem().dynamics.inner().inner().inner();
-        let angle_deg = self.angle_filter.correct(
-            model,
-            &self.state,
-            self.last_output,
-            &previous[..n_e],
-            &[base_rate, base_angle][..n_e],
-            rate_dps,
-            angle_deg,
-            self.tracked >= self.settings.warmup_steps,
-        );
+                self.tracked >= self.settings.warmup_steps,
+            )
+        } else {
+            angle_deg
+        };
         let observed = self.mpc.problem().dynamics.inner().inner().inner().observe(
             &mut self.state,
             &[self.last_output],
@@ -773,20 +762,21 @@ impl EmMpc {
             rate_dps,
             angle_deg,
         );
-        if observed.is_ok() {
-            self.exogenous_now = [base_rate, base_angle];
-            // The remembered state is a measured one once the lags are filled.
-            if self.tracked >= self.settings.warmup_steps {
-                self.learning.learn(
-                    self.mpc.problem_mut().dynamics.inner_mut().inner_mut(),
-                    self.last_output,
-                    &previous[..n_e],
-                    &self.exogenous_now[..n_e],
-                    rate_dps,
-                );
-            }
-            self.tracked += 1;
+        if observed.is_err() {
+            return;
         }
+        self.exogenous_now = [base_rate, base_angle];
+        // The remembered state is a measured one once the lags are filled.
+        if measured && self.tracked >= self.settings.warmup_steps {
+            self.learning.learn(
+                self.mpc.problem_mut().dynamics.inner_mut().inner_mut(),
+                self.last_output,
+                &previous[..n_e],
+                &self.exogenous_now[..n_e],
+                rate_dps,
+            );
+        }
+        self.tracked += 1;
     }
 
     /// The measured model state and the forecast of the last control call: a recorded
