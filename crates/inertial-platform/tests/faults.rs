@@ -275,6 +275,24 @@ fn plants() -> [PlantParams; 3] {
     [default, lighter, coarse]
 }
 
+/// Steps from the onset of `gyro` stuck from 40 s to 40.5 s to its first report.
+fn stuck_onset_to_report(
+    plant: PlantParams,
+    condition: (f64, f64),
+    seed: u64,
+    controller: &mut dyn Controller,
+    gyro: Gyro,
+    steps: usize,
+) -> usize {
+    let fault = SensorFault::new(FaultKind::Stuck, gyro, 40.0, 40.5);
+    let (first, after) = fault.step_span();
+    let run = reading_faults(plant, condition, seed, controller, vec![fault], steps);
+    let report = (first..after)
+        .find(|&k| run[k].is_some_and(|f| f.gyro == gyro))
+        .expect("reported");
+    report - first
+}
+
 #[test]
 fn a_stuck_gyro_is_reported_within_one_step_while_it_moves_and_never_falsely() {
     let conditions = [(0.0, 0.0), (3.0, 2.0), (8.0, 4.8), (10.0, 6.4)];
@@ -300,39 +318,29 @@ fn a_stuck_gyro_is_reported_within_one_step_while_it_moves_and_never_falsely() {
                     }
                     if condition.0 == 0.0 {
                         // At rest nothing moves: the repeat rule alone, after stuck_steps.
-                        let fault = SensorFault::new(FaultKind::Stuck, Gyro::Platform, 40.0, 40.5);
-                        let (first, after) = fault.step_span();
-                        let run = reading_faults(
+                        let onset = stuck_onset_to_report(
                             plant,
                             condition,
                             seed,
                             &mut *controller,
-                            vec![fault],
+                            Gyro::Platform,
                             steps,
                         );
-                        let report = (first..after)
-                            .find(|&k| run[k].is_some())
-                            .expect("reported");
-                        worst_rest = worst_rest.max(report - first);
+                        worst_rest = worst_rest.max(onset);
                         continue;
                     }
                     // Under vibration both gyros move: frozen from 40 s, reported within one
                     // step of the first frozen reading (it equals the last good one).
                     for gyro in Gyro::BOTH {
-                        let fault = SensorFault::new(FaultKind::Stuck, gyro, 40.0, 40.5);
-                        let (first, after) = fault.step_span();
-                        let run = reading_faults(
+                        let onset = stuck_onset_to_report(
                             plant,
                             condition,
                             seed,
                             &mut *controller,
-                            vec![fault],
+                            gyro,
                             steps,
                         );
-                        let report = (first..after)
-                            .find(|&k| run[k].is_some_and(|f| f.gyro == gyro))
-                            .expect("reported");
-                        worst_onset[gyro as usize] = worst_onset[gyro as usize].max(report - first);
+                        worst_onset[gyro as usize] = worst_onset[gyro as usize].max(onset);
                     }
                 }
             }
