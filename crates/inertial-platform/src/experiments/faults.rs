@@ -343,38 +343,42 @@ impl FaultSettings {
 
     /// The repetitions of a controller fault within the run.
     pub fn controller_occurrences(&self, fault: &ControllerFault) -> Vec<ControllerFault> {
-        let run_end = self.steps as f64 * CONTROL_STEP_S;
-        let mut out = vec![*fault];
-        if let Some(every) = self.repeat_every_s {
-            let mut i = 1_u64;
-            loop {
-                let next = fault.shifted(i as f64 * every);
-                if next.span_s().1 > run_end {
-                    break;
-                }
-                out.push(next);
-                i += 1;
-            }
-        }
-        out
+        self.repetitions(
+            *fault,
+            |i, every| fault.shifted(i as f64 * every),
+            |f| f.span_s().1,
+        )
     }
 
     /// The repetitions of `scenario` within the run.
     pub fn occurrences(&self, scenario: &SensorFault) -> Vec<SensorFault> {
+        self.repetitions(
+            *scenario,
+            |i, every| SensorFault {
+                seed: scenario.seed.wrapping_add(i),
+                ..scenario.shifted(i as f64 * every)
+            },
+            |f| f.end_s,
+        )
+    }
+
+    /// `first`, then its `i`-th repetition (`shifted(i, repeat_every_s)`) for i = 1, 2, ...
+    /// while it ends (`end_s`) within the run.
+    fn repetitions<T>(
+        &self,
+        first: T,
+        shifted: impl Fn(u64, f64) -> T,
+        end_s: impl Fn(&T) -> f64,
+    ) -> Vec<T> {
         let run_end = self.steps as f64 * CONTROL_STEP_S;
-        let mut out = vec![*scenario];
+        let mut out = vec![first];
         if let Some(every) = self.repeat_every_s {
-            let mut i = 1_u64;
-            loop {
-                let next = SensorFault {
-                    seed: scenario.seed.wrapping_add(i),
-                    ..scenario.shifted(i as f64 * every)
-                };
-                if next.end_s > run_end {
+            for i in 1_u64.. {
+                let next = shifted(i, every);
+                if end_s(&next) > run_end {
                     break;
                 }
                 out.push(next);
-                i += 1;
             }
         }
         out
