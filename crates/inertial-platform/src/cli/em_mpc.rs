@@ -277,8 +277,17 @@ impl EmMpcArgs {
         let mut s = EmMpcSettings::preset(self.preset.map_or(EmMpcPreset::Tuned, Into::into));
         s.pid = pid;
         s.seed = seed;
+        // `option => field` of `s` (or of its part `s.part`): the option's value if given;
+        // `switch!` the same for on/off options.
         macro_rules! set {
-            ($($arg:ident => $field:ident),*) => { $(if let Some(v) = self.$arg { s.$field = v; })* };
+            ($($arg:ident => $($field:ident).+),* $(,)?) => {
+                $(if let Some(v) = self.$arg { s.$($field).+ = v; })*
+            };
+        }
+        macro_rules! switch {
+            ($($arg:ident => $($field:ident).+),* $(,)?) => {
+                $(if let Some(v) = self.$arg { s.$($field).+ = v.is_on(); })*
+            };
         }
         set!(
             mpc_horizon => horizon, mpc_iterations => iterations, mpc_samples => samples,
@@ -302,47 +311,25 @@ impl EmMpcArgs {
                 BoundsArg::Project => BoundHandling::Project,
             };
         }
-        if let Some(keep) = self.mpc_keep_covariance {
-            s.keep_covariance = keep.is_on();
-        }
-        let c = &mut s.compensation;
         if let Some(kind) = self.compensation_kind {
-            c.kind = kind.into();
+            s.compensation.kind = kind.into();
         }
-        if let Some(x) = self.compensation_forgetting {
-            c.forgetting = x;
-        }
-        if let Some(x) = self.compensation_max_correction_dps {
-            c.max_correction_dps = x;
-        }
-        if let Some(x) = self.compensation_reset_tolerance {
-            c.reset_tolerance = x;
-        }
-        if let Some(sampled) = self.compensation_sampled {
-            c.paper_sampled = sampled.is_on();
-        }
-        if let Some(guard) = self.compensation_guard {
-            c.guard = guard.is_on();
-        }
-        let f = &mut s.angle_filter;
-        if let Some(on) = self.mpc_angle_filter {
-            f.enabled = on.is_on();
-        }
-        if let Some(x) = self.mpc_angle_filter_drift {
-            f.bias_drift_dps_per_sqrt_s = x;
-        }
-        if let Some(x) = self.mpc_angle_filter_step {
-            f.sensitivity_step_deg = x;
-        }
-        if let Some(n) = self.mpc_angle_filter_window {
-            f.residual_window = n;
-        }
-        if let Some(n) = self.mpc_angle_filter_min_residuals {
-            f.min_residuals = n;
-        }
-        if let Some(on) = self.mpc_angle_filter_model_bias {
-            f.model_bias = on.is_on();
-        }
+        set!(
+            compensation_forgetting => compensation.forgetting,
+            compensation_max_correction_dps => compensation.max_correction_dps,
+            compensation_reset_tolerance => compensation.reset_tolerance,
+            mpc_angle_filter_drift => angle_filter.bias_drift_dps_per_sqrt_s,
+            mpc_angle_filter_step => angle_filter.sensitivity_step_deg,
+            mpc_angle_filter_window => angle_filter.residual_window,
+            mpc_angle_filter_min_residuals => angle_filter.min_residuals,
+        );
+        switch!(
+            mpc_keep_covariance => keep_covariance,
+            compensation_sampled => compensation.paper_sampled,
+            compensation_guard => compensation.guard,
+            mpc_angle_filter => angle_filter.enabled,
+            mpc_angle_filter_model_bias => angle_filter.model_bias,
+        );
         s.validate().map_err(em_mpc_error)?;
         Ok(s)
     }
@@ -419,6 +406,44 @@ mod tests {
     use clap::CommandFactory;
 
     use super::*;
+
+    /// Each option of a nested part (compensation, angle filter) and each switch lands in its
+    /// field.
+    #[test]
+    fn nested_and_switch_options_set_their_fields() {
+        let args = EmMpcArgs {
+            mpc_keep_covariance: Some(Switch::On),
+            compensation_kind: Some(CompensationArg::Adaptive),
+            compensation_forgetting: Some(0.95),
+            compensation_max_correction_dps: Some(7.0),
+            compensation_reset_tolerance: Some(0.3),
+            compensation_sampled: Some(Switch::On),
+            compensation_guard: Some(Switch::Off),
+            mpc_angle_filter: Some(Switch::On),
+            mpc_angle_filter_drift: Some(0.002),
+            mpc_angle_filter_step: Some(0.05),
+            mpc_angle_filter_window: Some(77),
+            mpc_angle_filter_min_residuals: Some(33),
+            mpc_angle_filter_model_bias: Some(Switch::On),
+            ..EmMpcArgs::default()
+        };
+        let s = args.settings(PidGains::default(), 1).unwrap();
+        assert!(s.keep_covariance);
+        let c = &s.compensation;
+        assert_eq!(c.kind, CompensationArg::Adaptive.into());
+        assert_eq!(
+            (c.forgetting, c.max_correction_dps, c.reset_tolerance),
+            (0.95, 7.0, 0.3)
+        );
+        assert!(c.paper_sampled && !c.guard);
+        let f = &s.angle_filter;
+        assert!(f.enabled && f.model_bias);
+        assert_eq!(
+            (f.bias_drift_dps_per_sqrt_s, f.sensitivity_step_deg),
+            (0.002, 0.05)
+        );
+        assert_eq!((f.residual_window, f.min_residuals), (77, 33));
+    }
 
     /// Every setting `validate` can name maps to an option `simulate` has.
     #[test]
