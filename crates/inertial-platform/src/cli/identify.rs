@@ -66,6 +66,16 @@ pub struct IdentifyArgs {
         value_name = "N"
     )]
     pub residual_trees: Option<usize>,
+    /// Leaves per residual tree of hybrid [default: 127].
+    #[arg(long = "residual-leaves", id = "residual.num_leaves", value_name = "N")]
+    pub residual_leaves: Option<usize>,
+    /// Learning rate of hybrid's residual trees [default: 0.2].
+    #[arg(
+        long = "residual-learning-rate",
+        id = "residual.learning_rate",
+        value_name = "X"
+    )]
+    pub residual_learning_rate: Option<f64>,
     /// Ridge penalty of hybrid's least squares, on max-abs-scaled columns [default: 0].
     #[arg(long, value_name = "X")]
     pub ridge: Option<f64>,
@@ -111,6 +121,12 @@ pub fn identify_settings(
     }
     if let Some(n) = args.residual_trees.or(file.residual_trees) {
         s.residual.n_estimators = n;
+    }
+    if let Some(n) = args.residual_leaves.or(file.residual_leaves) {
+        s.residual.num_leaves = n;
+    }
+    if let Some(x) = args.residual_learning_rate.or(file.residual_learning_rate) {
+        s.residual.learning_rate = x;
     }
     if let Some(x) = args.ridge.or(file.ridge) {
         s.ridge = x;
@@ -250,4 +266,47 @@ pub(crate) fn run(
         writeln!(out, "wrote {}", path.display())?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn residual_options_land_in_their_fields_over_the_config_file() {
+        let defaults = identify_settings(&IdentifyArgs::default(), &IdentifyArgs::default())
+            .unwrap()
+            .residual;
+        assert_eq!(defaults, crate::identify::TreeSettings::residual());
+        let file = IdentifyArgs {
+            residual_trees: Some(8),
+            residual_leaves: Some(63),
+            residual_learning_rate: Some(0.3),
+            ..IdentifyArgs::default()
+        };
+        let from_file = identify_settings(&IdentifyArgs::default(), &file)
+            .unwrap()
+            .residual;
+        assert_eq!(
+            (
+                from_file.n_estimators,
+                from_file.num_leaves,
+                from_file.learning_rate
+            ),
+            (8, 63, 0.3)
+        );
+        let args = IdentifyArgs {
+            residual_leaves: Some(15),
+            residual_learning_rate: Some(0.05),
+            ..IdentifyArgs::default()
+        };
+        let both = identify_settings(&args, &file).unwrap().residual;
+        assert_eq!(
+            (both.n_estimators, both.num_leaves, both.learning_rate),
+            (8, 15, 0.05)
+        );
+        // The paper / narx-trees trees keep their own settings.
+        let trees = identify_settings(&args, &file).unwrap().trees;
+        assert_eq!(trees, crate::identify::TreeSettings::paper());
+    }
 }

@@ -62,13 +62,19 @@ impl TreeSettings {
         }
     }
 
-    /// The hybrid model's residual: 16 trees of 31 leaves, learning rate 0.1.
+    /// The hybrid model's residual: 16 trees of 127 leaves, learning rate 0.2.
+    ///
+    /// The number of trees sets the cost of a rollout step (one walk per tree); within it the
+    /// leaves and the learning rate set how much of the least squares' error the residual takes
+    /// up. 31 leaves at 0.1 left it underfitted: on the default dataset the held-out 6-step
+    /// angle error falls from 0.199 to 0.126 deg with 127 leaves at 0.2, and the EM-MPC's
+    /// closed-loop angle with it (README, "Model capacity").
     pub fn residual() -> Self {
         Self {
             n_estimators: 16,
-            num_leaves: 31,
+            num_leaves: 127,
             max_depth: None,
-            learning_rate: 0.1,
+            learning_rate: 0.2,
             min_data_in_leaf: 20,
         }
     }

@@ -104,6 +104,11 @@ fn invalid_values_name_the_option() {
         ),
         (identify(&["--trees", "0"]), "--trees"),
         (identify(&["--learning-rate", "2"]), "--learning-rate"),
+        (identify(&["--residual-leaves", "1"]), "--residual-leaves"),
+        (
+            identify(&["--residual-learning-rate", "0"]),
+            "--residual-learning-rate",
+        ),
         (identify(&["--ridge=-1"]), "--ridge"),
         (identify(&["--horizon", "0"]), "--horizon"),
     ] {
