@@ -26,7 +26,13 @@ const VARYING: u32 = u32::MAX;
 /// Levels walked per specialized node built: building a node (a queue entry, a copy, two child
 /// entries) costs about as much as a few walk steps of a group's lanes, so a rebuild pays when the
 /// kept nodes stay below `rows x levels / NODE_COST_LEVELS`, levels being those of the full walk.
-const NODE_COST_LEVELS: usize = 2;
+/// In a real loop a specialization serves only the iterations of one control step, so the bar is
+/// set for that, not for a state that never moves. Instructions per step
+/// (`python3 scripts/callgrind_control_step.py`, 12-feature model, fixed state / closed loop),
+/// by value: 1: 5.54 M / 7.99 M, 2: 5.50 / 7.99, 3: 5.52 / 7.76, 4: 5.51 / 6.79, 5: 6.05 /
+/// 6.44, 8: 6.90 / 6.70, 1000 (almost never): 7.51 / 7.44; the platform's `paper` preset per
+/// batch (`scripts/callgrind_em_mpc.py`) is the same for 2 and 4.
+const NODE_COST_LEVELS: usize = 4;
 
 /// Specializations kept: the batches of one control step share the same codes at the same
 /// horizon step in every optimizer iteration, so a few entries let each be built once per
