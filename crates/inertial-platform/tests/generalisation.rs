@@ -209,7 +209,8 @@ fn ours_does_not_lose_to_no_compensation_off_the_training_condition() {
 }
 
 /// Where the actuator saturates (11 deg at 5.6 Hz, beyond the grid), the correction that
-/// removes half the one-step error energy makes the short-horizon EM-MPC worse; the guard's
+/// removes half the one-step error energy makes the EM-MPC worse (through the preset's weight
+/// on the PWM change, see the next test); the guard's
 /// closed-loop trial finds it out and keeps ours close to no compensation (the trial's own
 /// candidate blocks cost a little), while without the guard ours loses clearly. On this small
 /// budget: none 0.208, ours 0.232, unguarded 0.438 deg.
@@ -244,5 +245,48 @@ fn the_guard_keeps_ours_from_losing_where_the_actuator_saturates() {
     assert!(
         ours - none < 0.25 * (raw - none),
         "the guard removed too little of the loss: none {none} ours {ours} unguarded {raw}"
+    );
+}
+
+/// What makes the correction lose where the PWM nears its bounds (README, "What makes the
+/// correction lose at (9, 5.6) and (11, 5.6)"): the preset's weight on the squared PWM
+/// change, not the saturation. At (9, 5.6) the unguarded correction loses to no compensation
+/// with the preset's weight and wins without it (and without the rate limit). On this small
+/// budget: with the preset's weight none 0.152, ours 0.300; without the change term and the
+/// rate limit none 0.209, ours 0.158.
+#[test]
+fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
+    let run = |p_change: f64, rate_limit: Option<f64>| {
+        let mut settings = GeneralisationSettings {
+            tests: vec![GeneralisationTest::at(9.0, 5.6)],
+            rows: vec![
+                RowKind::Main(CompensationKind::None),
+                RowKind::Main(CompensationKind::Adaptive),
+            ],
+            seeds: vec![1, 2],
+            duration_s: 14.0,
+            ..GeneralisationSettings::quick()
+        };
+        settings.em_mpc.compensation.guard = false;
+        settings.em_mpc.p_change = p_change;
+        settings.em_mpc.rate_limit = rate_limit;
+        let report = generalisation(&settings, &|_| {}).unwrap();
+        let [none, ours] = &report.rows[..] else {
+            panic!("{:?}", report.rows)
+        };
+        (none.mean_abs_angle_deg, ours.mean_abs_angle_deg)
+    };
+    let preset = GeneralisationSettings::quick().em_mpc;
+    let (none, ours) = run(preset.p_change, preset.rate_limit);
+    let (none_free, ours_free) = run(0.0, None);
+    eprintln!("preset none {none} ours {ours}; no change term none {none_free} ours {ours_free}");
+    assert!(preset.p_change > 0.0);
+    assert!(
+        ours > 1.2 * none,
+        "with the change weight: ours {ours} none {none}"
+    );
+    assert!(
+        ours_free < 0.9 * none_free,
+        "without it: ours {ours_free} none {none_free}"
     );
 }
