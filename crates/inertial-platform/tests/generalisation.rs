@@ -276,11 +276,13 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
         };
         (none.mean_abs_angle_deg, ours.mean_abs_angle_deg)
     };
-    let preset = GeneralisationSettings::quick().em_mpc;
-    let (none, ours) = run(preset.p_change, preset.rate_limit);
+    // The change weight and rate limit of the tuned preset when this was measured (2026-12-24),
+    // fixed here so the claim does not move with the preset.
+    let (none, ours) = run(0.03, Some(10.0));
     let (none_free, ours_free) = run(0.0, None);
-    eprintln!("preset none {none} ours {ours}; no change term none {none_free} ours {ours_free}");
-    assert!(preset.p_change > 0.0);
+    eprintln!(
+        "0.03 on the change: none {none} ours {ours}; no change term none {none_free} ours {ours_free}"
+    );
     assert!(
         ours > 1.2 * none,
         "with the change weight: ours {ours} none {none}"
