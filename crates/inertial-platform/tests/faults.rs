@@ -42,9 +42,14 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
     )
     .unwrap()
     .model;
-    // 30 s runs: each fault from 8 s, 18 s and 28 s.
+    // 38 s runs: each fault from 8 s, 18 s and 28 s, each repetition with at least 8 s after
+    // it to recover in. A recovery is the first 1 s the gyro-integrated angle stays within
+    // the largest |angle| of the 2 s before the fault: an angle regulated as before the fault
+    // leaves that band now and then by chance, so the time to the first such second varies
+    // (0.1-1.4 s after a regained control, README "The tuned preset across conditions"); the
+    // last repetition must not be cut off by the end of the run.
     let settings = FaultSettings {
-        steps: 1500,
+        steps: 1900,
         repeat_every_s: Some(10.0),
         scenarios: FaultSettings::default_scenarios()
             .iter()

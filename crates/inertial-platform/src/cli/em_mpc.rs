@@ -24,8 +24,8 @@ pub enum PresetArg {
     /// The paper's values exactly (N 6, M_I 5, M_s 50, alpha 0.4, phi 0.02, Q 10, P 0.2 on
     /// u - 50, the dual, cold start mean 50 variance 50).
     Paper,
-    /// The measured best settings within 1 ms per step (N 4, M_I 6, M_s 100, variance 25, rate
-    /// limit 10, P 0.03 on the PWM change, projected samples).
+    /// The measured best settings within 1 ms per step (N 3, M_I 6, M_s 128, variance 25, P 0.005
+    /// on the PWM change, no rate limit, projected samples).
     Tuned,
 }
 
@@ -83,13 +83,13 @@ pub struct EmMpcArgs {
     /// EM-MPC settings preset [default: tuned].
     #[arg(long, value_enum)]
     pub preset: Option<PresetArg>,
-    /// Prediction horizon N, steps [default: paper 6, tuned 4].
+    /// Prediction horizon N, steps [default: paper 6, tuned 3].
     #[arg(long, value_name = "N")]
     pub mpc_horizon: Option<usize>,
     /// EM iterations per step M_I [default: paper 5, tuned 6].
     #[arg(long, value_name = "N")]
     pub mpc_iterations: Option<usize>,
-    /// Samples per iteration M_s [default: paper 50, tuned 100].
+    /// Samples per iteration M_s [default: paper 50, tuned 128].
     #[arg(long, value_name = "N")]
     pub mpc_samples: Option<usize>,
     /// Elite fraction alpha [default: 0.4].
@@ -104,7 +104,7 @@ pub struct EmMpcArgs {
     /// Weight P of (u - 50)^2 [default: paper 0.2, tuned 0].
     #[arg(long, value_name = "X")]
     pub mpc_p_level: Option<f64>,
-    /// Weight of the squared PWM change [default: paper 0, tuned 0.03].
+    /// Weight of the squared PWM change [default: paper 0, tuned 0.005].
     #[arg(long, value_name = "X")]
     pub mpc_p_change: Option<f64>,
     /// Cold-start mean of the inputs, PWM [default: 50].
@@ -113,7 +113,7 @@ pub struct EmMpcArgs {
     /// Cold-start variance of the inputs, PWM^2 [default: paper 50, tuned 25].
     #[arg(long = "mpc-variance", id = "initial_variance", value_name = "X")]
     pub mpc_variance: Option<f64>,
-    /// Largest PWM change per step; 0 = unlimited [default: paper unlimited, tuned 10].
+    /// Largest PWM change per step; 0 = unlimited [default: unlimited].
     #[arg(long, value_name = "PWM")]
     pub mpc_rate_limit: Option<f64>,
     /// How the PWM bounds enter the optimisation [default: paper dual, tuned project].

@@ -6,7 +6,9 @@
 //! [`RecedingHorizon`] optimises the PWM over the horizon on the learned model, with the cost
 //! on the predicted (integrated) platform angle. The PWM stays in [40, 60] through sampo-core's
 //! constraint handling (the dual of Section 3.2, or projected samples) and its safety net, and
-//! within a rate limit of the PWM applied last, so the handover from the PID is bumpless.
+//! within the rate limit, if one is set, of the PWM applied last. The handover from the PID is
+//! bumpless: the plan's warm start is the PWM applied last, and the weight on the PWM change
+//! reads its first change from that PWM (the model state's PWM lag).
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -58,9 +60,9 @@ pub enum EmMpcPreset {
     /// The paper's values exactly: N 6, M_I 5, M_s 50, alpha 0.4, phi 0.02, Q 10 on the angle,
     /// P 0.2 on u - 50, the dual, cold start with mean 50 and variance 50, no rate limit.
     Paper,
-    /// The best settings measured on the simulated platform within 1 ms per step on one core
-    /// (README): N 4, M_I 6, M_s 100, variance 25, rate limit 10 PWM per step, P 0.03 on the
-    /// PWM change, projected samples.
+    /// The best settings measured on the simulated platform within 1 ms per step on one core,
+    /// across vibration conditions and on two plants (README): N 3, M_I 6, M_s 128, variance
+    /// 25, P 0.005 on the PWM change, no rate limit, projected samples.
     #[default]
     Tuned,
 }
@@ -69,11 +71,11 @@ pub enum EmMpcPreset {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EmMpcSettings {
-    /// Prediction horizon N (steps of 0.02 s, `>= 1`). Paper: 6; tuned: 4.
+    /// Prediction horizon N (steps of 0.02 s, `>= 1`). Paper: 6; tuned: 3.
     pub horizon: usize,
     /// EM iterations per control step M_I (`>= 1`). Paper: 5; tuned: 6.
     pub iterations: usize,
-    /// Samples per iteration M_s (`>= 2`). Paper: 50; tuned: 100.
+    /// Samples per iteration M_s (`>= 2`). Paper: 50; tuned: 128.
     pub samples: usize,
     /// Elite fraction alpha in (0, 1]. Paper and tuned: 0.4.
     pub alpha: f64,
@@ -84,14 +86,14 @@ pub struct EmMpcSettings {
     /// Weight P of `(u - 50)^2` (`>= 0`). Paper: 0.2; tuned: 0.
     pub p_level: f64,
     /// Weight of the squared PWM change `(u(k) - u(k-1))^2` (`>= 0`; needs a model with at
-    /// least two PWM lags). Paper: 0; tuned: 0.03.
+    /// least two PWM lags). Paper: 0; tuned: 0.005.
     pub p_change: f64,
     /// Cold-start mean of every input of the horizon (in [40, 60]). Paper and tuned: 50.
     pub initial_mean: f64,
     /// Cold-start variance (PWM^2, `> 0`), also the variance after each reset. Paper: 50;
     /// tuned: 25.
     pub initial_variance: f64,
-    /// Largest PWM change per control step (`> 0`), `None` = unlimited. Paper: none; tuned: 10.
+    /// Largest PWM change per control step (`> 0`), `None` = unlimited. Paper and tuned: none.
     pub rate_limit: Option<f64>,
     /// How the bounds enter the optimisation. Paper: dual; tuned: project.
     pub bounds: BoundHandling,
@@ -191,13 +193,13 @@ impl EmMpcSettings {
         match preset {
             EmMpcPreset::Paper => paper,
             EmMpcPreset::Tuned => Self {
-                horizon: 4,
+                horizon: 3,
                 iterations: 6,
-                samples: 100,
+                samples: 128,
                 p_level: 0.0,
-                p_change: 0.03,
+                p_change: 0.005,
                 initial_variance: 25.0,
-                rate_limit: Some(10.0),
+                rate_limit: None,
                 bounds: BoundHandling::Project,
                 ..paper
             },

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use inertial_platform::control::{
     ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, MeasurementPipeline,
-    MeasurementSettings,
+    MeasurementSettings, Pid,
 };
 use inertial_platform::plant::{NoiseSettings, Plant, PlantParams, Simulator, VibrationCondition};
 use sampo_core::VirtualClock;
@@ -172,6 +172,28 @@ fn with_fault(
     (run, c)
 }
 
+/// The largest change of the command in one step of the PID alone (`TUNED`, from the start)
+/// over steps `from..to` of [`drive`]'s run.
+fn pid_largest_step(from: usize, to: usize) -> f64 {
+    let mut pid = Pid::with_gains(TUNED).unwrap();
+    let condition = VibrationCondition::new(8.0, 4.8);
+    let mut plant =
+        Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, 4).unwrap();
+    let mut pipeline =
+        MeasurementPipeline::new(MeasurementSettings::default(), pid.needs()).unwrap();
+    let mut u = pid.first_command().pwm;
+    let mut largest = 0.0_f64;
+    for k in 1..=to {
+        let readings = plant.step(u).unwrap();
+        let next = pid.control(pipeline.update(readings, k)).pwm;
+        if k > from {
+            largest = largest.max((next - u).abs());
+        }
+        u = next;
+    }
+    largest
+}
+
 /// The command of step `k` (1-based).
 fn pwm(run: &[Step], k: usize) -> f64 {
     run[k - 1].out.pwm
@@ -203,11 +225,17 @@ fn a_failing_model_is_handed_over(blend_s: f64) {
     });
     c.set_nan_fault(Some(nan)).unwrap();
     let mut optimizer_steps_after_return = None;
+    // Steps of the second before the fault that the MPC did not decide.
+    let mut not_mpc_before = 0;
     let (run, c) = with_fault(c, onset, onset + length + 10, |k, c| {
+        if (onset - 49..onset).contains(&k) && !c.mpc_active() {
+            not_mpc_before += 1;
+        }
         if k == onset + length + 1 {
             optimizer_steps_after_return = Some(c.optimizer_steps());
         }
     });
+    assert_eq!(not_mpc_before, 0);
     let before = pwm(&run, onset - 1);
     // 0.06 s: three steps hold the last command.
     for k in onset..onset + 3 {
@@ -218,14 +246,17 @@ fn a_failing_model_is_handed_over(blend_s: f64) {
         );
     }
     // Then the PID, starting exactly where the hold was (its integrator set for it, or for
-    // the mean with the offset added), and without the blend moving no faster than the
-    // MPC's rate limit.
+    // the mean with the offset added), and without the blend taking its next step from there
+    // no larger than its largest step on its own over the same steps (the handover adds no
+    // kick; what follows is the PID's own response to the platform's motion, up to 10.8 PWM
+    // in a step on this run, which no rate limit bounds since the tuned preset has none).
     assert!((pwm(&run, onset + 3) - before).abs() < 1e-9);
-    let rate = settings(None, 1).rate_limit.unwrap();
-    for k in onset + 3..onset + length + 10 {
-        let jump = (pwm(&run, k + 1) - pwm(&run, k)).abs();
-        assert!(blend_s > 0.0 || jump <= rate, "step {k}: jump {jump}");
-    }
+    let own = pid_largest_step(onset, onset + length + 10);
+    let next = (pwm(&run, onset + 4) - pwm(&run, onset + 3)).abs();
+    assert!(
+        blend_s > 0.0 || next <= own,
+        "next step {next}, the PID's own {own}"
+    );
     // The readings stayed good: the MPC returns on the first step after the fault, from a
     // reset warm start (its optimiser restarted: one optimisation since).
     let counts = c.fallback_counts();
