@@ -9,14 +9,14 @@
 # WORKDIR holds (or gets) the datasets pid, pid-8, the models hybrid, hybrid-8 and tune-A-F.json
 # (scripts/em_mpc_table.sh's layout, so its WORKDIR can be reused); CONFIG: a config file with
 # a [plant] section for another plant (use a WORKDIR of its own). Default variants: the preset
-# and the candidate of README "The tuned preset across conditions" (N 3, M_s 128, 0.01 on the
-# PWM change, no rate limit).
+# and the earlier preset of README "The tuned preset across conditions" (N 4, M_s 100, 0.03 on
+# the PWM change, rate limit 10).
 set -euo pipefail
 SEEDS=${SEEDS:-1 2 3}
 W=${1:?usage: scripts/em_mpc_settings_sweep.sh WORKDIR [VARIANT...]}
 shift
 if [ $# -eq 0 ]; then
-  set -- "" "--mpc-horizon 3 --mpc-samples 128 --mpc-p-change 0.01 --mpc-rate-limit 0"
+  set -- "" "--mpc-horizon 4 --mpc-samples 100 --mpc-p-change 0.03 --mpc-rate-limit 10"
 fi
 cargo build --release -p inertial-platform --quiet
 B=$PWD/target/release/inertial-platform
