@@ -268,6 +268,7 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
             ..GeneralisationSettings::quick()
         };
         settings.em_mpc.compensation.guard = false;
+        settings.em_mpc.horizon = 4;
         settings.em_mpc.p_change = p_change;
         settings.em_mpc.rate_limit = rate_limit;
         let report = generalisation(&settings, &|_| {}).unwrap();
@@ -276,8 +277,8 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
         };
         (none.mean_abs_angle_deg, ours.mean_abs_angle_deg)
     };
-    // The change weight and rate limit of the tuned preset when this was measured (2026-12-24),
-    // fixed here so the claim does not move with the preset.
+    // The horizon, change weight and rate limit of the tuned preset when this was measured
+    // (2026-12-24, before N 3 and 0.005), fixed here so the claim does not move with the preset.
     let (none, ours) = run(0.03, Some(10.0));
     let (none_free, ours_free) = run(0.0, None);
     eprintln!(
