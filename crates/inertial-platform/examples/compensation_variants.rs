@@ -27,6 +27,7 @@ fn variant(base: EmMpcSettings, name: &str) -> Result<EmMpcSettings, Box<dyn std
         let (key, value) = option.split_once('=').ok_or("options are @KEY=VALUE")?;
         match key {
             "pc" => em.p_change = value.parse()?,
+            "cpc" => em.compensation.p_change = Some(value.parse()?),
             "rl" if value == "none" => em.rate_limit = None,
             "rl" => em.rate_limit = Some(value.parse()?),
             "n" => em.horizon = value.parse()?,

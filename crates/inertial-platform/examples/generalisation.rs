@@ -5,8 +5,12 @@
 //! |theta| over (5, 14] s:
 //!
 //! `cargo run --release -p inertial-platform --example generalisation [-- --quick] [-- --json FILE]
-//! [-- --at A:F,A:F] [-- --unguarded]` (`--at`: these conditions instead of the default tests;
-//! `--unguarded`: our compensation without its guard)
+//! [-- --at A:F,A:F] [-- --unguarded] [-- --compensation-p-change X] [-- --other-plant]` (`--at`: these conditions
+//! instead of the default tests; `--unguarded`: our compensation without its guard;
+//! `--compensation-p-change`: the EM-MPC's weight on the PWM change while our correction
+//! applies; `--other-plant`: the plant of `tests/any_plant.rs`, 2/3 of the inertia, a 1.5
+//! times stiffer cable, twice the cogging, with the default plant's PID gains for the
+//! handover)
 //!
 //! (`scripts/generalisation_table.sh` runs it and keeps the output.)
 
@@ -28,6 +32,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     if args.iter().any(|a| a == "--unguarded") {
         settings.em_mpc.compensation.guard = false;
+    }
+    if args.iter().any(|a| a == "--other-plant") {
+        let d = settings.plant;
+        settings.plant.inertia = d.inertia * 2.0 / 3.0;
+        settings.plant.cable_stiffness = d.cable_stiffness * 1.5;
+        settings.plant.cogging_torque = d.cogging_torque * 2.0;
+    }
+    if let Some(w) = args
+        .iter()
+        .position(|a| a == "--compensation-p-change")
+        .and_then(|i| args.get(i + 1))
+    {
+        settings.em_mpc.compensation.p_change = Some(w.parse()?);
     }
     if let Some(list) = args
         .iter()

@@ -290,3 +290,43 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
         "without it: ours {ours_free} none {none_free}"
     );
 }
+
+/// `compensation.p_change`: the weight on the PWM change while our correction applies, the
+/// EM-MPC's own otherwise (so the trial compares the two settings as wholes). At (9, 5.6),
+/// with 0 there and the preset's weight for the uncorrected steps, ours (guarded) loses less
+/// to no compensation, and the uncorrected loop is unchanged. On this small budget: none
+/// 0.152, ours 0.168 with the preset's weight, 0.161 with 0 while correcting (on the full
+/// budget ours wins with 0: README, "What makes the correction lose").
+#[test]
+fn a_lower_change_weight_while_correcting_shrinks_the_loss_at_9_5_6() {
+    let run = |p_change: Option<f64>| {
+        let mut settings = GeneralisationSettings {
+            tests: vec![GeneralisationTest::at(9.0, 5.6)],
+            rows: vec![
+                RowKind::Main(CompensationKind::None),
+                RowKind::Main(CompensationKind::Adaptive),
+            ],
+            seeds: vec![1, 2],
+            duration_s: 14.0,
+            ..GeneralisationSettings::quick()
+        };
+        settings.em_mpc.compensation.p_change = p_change;
+        let report = generalisation(&settings, &|_| {}).unwrap();
+        let [none, ours] = &report.rows[..] else {
+            panic!("{:?}", report.rows)
+        };
+        (none.mean_abs_angle_deg, ours.mean_abs_angle_deg)
+    };
+    let (none, ours) = run(None);
+    let (none_too, ours_lower) = run(Some(0.0));
+    eprintln!(
+        "none {none} ours {ours}; with 0 while correcting: none {none_too} ours {ours_lower}"
+    );
+    // The uncorrected loop does not see the option.
+    assert_eq!(none, none_too);
+    assert!(ours > none, "ours {ours} none {none}");
+    assert!(
+        ours_lower - none < 0.75 * (ours - none),
+        "none {none} ours {ours}, with 0 while correcting {ours_lower}"
+    );
+}

@@ -148,6 +148,10 @@ pub struct EmMpcArgs {
     /// compensation [default: 0.1].
     #[arg(long, value_name = "X")]
     pub compensation_reset_tolerance: Option<f64>,
+    /// Weight on the squared PWM change while the adaptive compensation is applied [default:
+    /// that of --mpc-p-change].
+    #[arg(long, value_name = "W")]
+    pub compensation_p_change: Option<f64>,
     /// Rollouts draw the paper's compensation from its distributions instead of adding its
     /// mean [default: off].
     #[arg(long, value_enum)]
@@ -250,6 +254,7 @@ impl EmMpcArgs {
             compensation_forgetting,
             compensation_max_correction_dps,
             compensation_reset_tolerance,
+            compensation_p_change,
             compensation_sampled,
             mpc_deadline,
             mpc_batch_size,
@@ -313,6 +318,9 @@ impl EmMpcArgs {
         }
         if let Some(kind) = self.compensation_kind {
             s.compensation.kind = kind.into();
+        }
+        if let Some(w) = self.compensation_p_change {
+            s.compensation.p_change = Some(w);
         }
         set!(
             compensation_forgetting => compensation.forgetting,
@@ -417,6 +425,7 @@ mod tests {
             compensation_forgetting: Some(0.95),
             compensation_max_correction_dps: Some(7.0),
             compensation_reset_tolerance: Some(0.3),
+            compensation_p_change: Some(0.004),
             compensation_sampled: Some(Switch::On),
             compensation_guard: Some(Switch::Off),
             mpc_angle_filter: Some(Switch::On),
@@ -436,6 +445,7 @@ mod tests {
             (0.95, 7.0, 0.3)
         );
         assert!(c.paper_sampled && !c.guard);
+        assert_eq!(c.p_change, Some(0.004));
         let f = &s.angle_filter;
         assert!(f.enabled && f.model_bias);
         assert_eq!(
@@ -449,7 +459,7 @@ mod tests {
     #[test]
     fn every_invalid_setting_names_an_existing_option() {
         type Change = fn(&mut EmMpcSettings);
-        let changes: [Change; 30] = [
+        let changes: [Change; 31] = [
             |s| s.angle_filter.bias_drift_dps_per_sqrt_s = -1.0,
             |s| s.angle_filter.sensitivity_step_deg = 0.0,
             |s| s.angle_filter.residual_window = 0,
@@ -480,6 +490,7 @@ mod tests {
             |s| s.compensation.forgetting = 2.0,
             |s| s.compensation.max_correction_dps = 0.0,
             |s| s.compensation.reset_tolerance = f64::NAN,
+            |s| s.compensation.p_change = Some(-1.0),
         ];
         let cli = super::super::args::Cli::command();
         let simulate = cli.find_subcommand("simulate").unwrap();

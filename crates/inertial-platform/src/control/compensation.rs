@@ -96,6 +96,12 @@ pub struct CompensationSettings {
     /// apply it only while the closed-loop trial shows that it lowers the measured squared
     /// angle ([`sampo_core::compensation::trial`], blocks of 25 steps). Default `true`.
     pub guard: bool,
+    /// The weight on the squared PWM change ([`EmMpcSettings::p_change`](super::EmMpcSettings))
+    /// while the adaptive correction is applied (`>= 0`, finite); `None` (the default): the
+    /// EM-MPC's own. The EM-MPC's weight smooths the plans against the uncorrected model's
+    /// error at the vibration frequency; where the correction removes that error the smoothing
+    /// only delays the PWM (README, vibration compensation).
+    pub p_change: Option<f64>,
 }
 
 impl Default for CompensationSettings {
@@ -108,6 +114,7 @@ impl Default for CompensationSettings {
             reset_tolerance: 0.1,
             features: PlatformResidualFeatures::default(),
             guard: true,
+            p_change: None,
         }
     }
 }
@@ -150,6 +157,11 @@ impl CompensationSettings {
                 self.reset_tolerance,
                 "must be > 0 (infinite allowed)",
             );
+        }
+        if let Some(w) = self.p_change
+            && !(w.is_finite() && w >= 0.0)
+        {
+            return fail("p_change", w, "must be finite and >= 0");
         }
         self.features.validate()
     }

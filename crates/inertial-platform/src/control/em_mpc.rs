@@ -461,6 +461,19 @@ impl EmMpc {
                 "must be 0 on a model with fewer than two past PWM lags",
             )));
         }
+        if let Some(w) = settings.compensation.p_change
+            && w > 0.0
+            && model.spec().narx.inputs[0].offsets.len() < 3
+        {
+            return Err(EmMpcError::InvalidSetting(
+                InvalidSetting::new(
+                    "p_change",
+                    w,
+                    "must be 0 on a model with fewer than two past PWM lags",
+                )
+                .within("compensation"),
+            ));
+        }
         let bounds = InputBounds::uniform(1, PWM_MIN, PWM_MAX)?;
         let constraint = match settings.rate_limit {
             Some(rate) => BoxRate::with_rate(bounds.clone(), vec![rate])?,
@@ -946,6 +959,8 @@ impl Controller for EmMpc {
                 .set_condition(&condition_features(estimate));
         }
         let last = self.last_output;
+        let (p_change, corrected_p_change) =
+            (self.settings.p_change, self.settings.compensation.p_change);
         let (mpc, state, forecast, stats, learning) = (
             &mut self.mpc,
             &self.state,
@@ -971,6 +986,11 @@ impl Controller for EmMpc {
                 // The adaptive correction's closed-loop trial scores the steps the MPC decides.
                 let dynamics = mpc.problem_mut().dynamics.inner_mut().inner_mut();
                 learning.score(dynamics, state.integral);
+                let corrected = dynamics.adaptive().is_some_and(|a| a.applies());
+                mpc.problem_mut().cost.p_change = match corrected_p_change {
+                    Some(w) if corrected => w,
+                    _ => p_change,
+                };
                 optimise(mpc, state, forecast, stats, k)
             },
         );
