@@ -295,9 +295,9 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
 
 /// `compensation.p_change`: the weight on the PWM change while our correction applies, the
 /// EM-MPC's own otherwise (so the trial compares the two settings as wholes). At (9, 5.6),
-/// with 0 there and the preset's weight for the uncorrected steps, ours (guarded) loses less
+/// with 0 there and 0.03 for the uncorrected steps, ours (guarded) loses less
 /// to no compensation, and the uncorrected loop is unchanged. On this small budget: none
-/// 0.152, ours 0.168 with the preset's weight, 0.161 with 0 while correcting (on the full
+/// 0.152, ours 0.168 with 0.03 throughout, 0.161 with 0 while correcting (on the full
 /// budget ours wins with 0: README, "What makes the correction lose").
 #[test]
 fn a_lower_change_weight_while_correcting_shrinks_the_loss_at_9_5_6() {
@@ -312,6 +312,10 @@ fn a_lower_change_weight_while_correcting_shrinks_the_loss_at_9_5_6() {
             duration_s: 14.0,
             ..GeneralisationSettings::quick()
         };
+        // The tuned preset's change weight and rate limit when this was measured (2026-12-24),
+        // fixed so the claim does not move with the preset.
+        settings.em_mpc.p_change = 0.03;
+        settings.em_mpc.rate_limit = Some(10.0);
         settings.em_mpc.compensation.p_change = p_change;
         let report = generalisation(&settings, &|_| {}).unwrap();
         let [none, ours] = &report.rows[..] else {
