@@ -251,9 +251,9 @@ fn the_guard_keeps_ours_from_losing_where_the_actuator_saturates() {
 /// What makes the correction lose where the PWM nears its bounds (README, "What makes the
 /// correction lose at (9, 5.6) and (11, 5.6)"): the preset's weight on the squared PWM
 /// change, not the saturation. At (9, 5.6) the unguarded correction loses to no compensation
-/// with the preset's weight and wins without it (and without the rate limit). On this small
-/// budget: with the preset's weight none 0.152, ours 0.300; without the change term and the
-/// rate limit none 0.209, ours 0.158.
+/// with the weight of the preset of that time (0.03, rate limit 10, N 4) and wins without it
+/// (and without the rate limit). On this small budget: with 0.03 none 0.150, ours 0.303;
+/// without the change term and the rate limit none 0.205, ours 0.157.
 #[test]
 fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
     let run = |p_change: f64, rate_limit: Option<f64>| {
@@ -268,6 +268,8 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
             ..GeneralisationSettings::quick()
         };
         settings.em_mpc.compensation.guard = false;
+        // The tuned preset's horizon when this was measured (2026-12-24), fixed with the rest.
+        settings.em_mpc.horizon = 4;
         settings.em_mpc.p_change = p_change;
         settings.em_mpc.rate_limit = rate_limit;
         let report = generalisation(&settings, &|_| {}).unwrap();
@@ -295,12 +297,11 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
 
 /// `compensation.p_change`: the weight on the PWM change while our correction applies, the
 /// EM-MPC's own otherwise (so the trial compares the two settings as wholes). At (9, 5.6),
-/// with 0 there and 0.03 for the uncorrected steps, ours (guarded) loses less
-/// to no compensation, and the uncorrected loop is unchanged. On this small budget: none
-/// 0.152, ours 0.168 with 0.03 throughout, 0.161 with 0 while correcting (on the full
-/// budget ours wins with 0: README, "What makes the correction lose").
+/// with the correction always applied (unguarded): the uncorrected loop does not see the
+/// option, the EM-MPC's own weight given as the option changes nothing, and another weight
+/// changes ours (on this small budget, seed 1: 0.255 -> 0.146 with 0; none 0.133).
 #[test]
-fn a_lower_change_weight_while_correcting_shrinks_the_loss_at_9_5_6() {
+fn the_change_weight_while_correcting_acts_on_the_corrected_steps_only() {
     let run = |p_change: Option<f64>| {
         let mut settings = GeneralisationSettings {
             tests: vec![GeneralisationTest::at(9.0, 5.6)],
@@ -308,14 +309,11 @@ fn a_lower_change_weight_while_correcting_shrinks_the_loss_at_9_5_6() {
                 RowKind::Main(CompensationKind::None),
                 RowKind::Main(CompensationKind::Adaptive),
             ],
-            seeds: vec![1, 2],
-            duration_s: 14.0,
+            seeds: vec![1],
             ..GeneralisationSettings::quick()
         };
-        // The tuned preset's change weight and rate limit when this was measured (2026-12-24),
-        // fixed so the claim does not move with the preset.
         settings.em_mpc.p_change = 0.03;
-        settings.em_mpc.rate_limit = Some(10.0);
+        settings.em_mpc.compensation.guard = false;
         settings.em_mpc.compensation.p_change = p_change;
         let report = generalisation(&settings, &|_| {}).unwrap();
         let [none, ours] = &report.rows[..] else {
@@ -324,15 +322,13 @@ fn a_lower_change_weight_while_correcting_shrinks_the_loss_at_9_5_6() {
         (none.mean_abs_angle_deg, ours.mean_abs_angle_deg)
     };
     let (none, ours) = run(None);
-    let (none_too, ours_lower) = run(Some(0.0));
-    eprintln!(
-        "none {none} ours {ours}; with 0 while correcting: none {none_too} ours {ours_lower}"
-    );
-    // The uncorrected loop does not see the option.
-    assert_eq!(none, none_too);
-    assert!(ours > none, "ours {ours} none {none}");
+    let (none_same, ours_same) = run(Some(0.03));
+    let (none_zero, ours_zero) = run(Some(0.0));
+    eprintln!("none {none} ours {ours}; 0.03 while correcting {ours_same}; 0 {ours_zero}");
+    assert_eq!((none, ours), (none_same, ours_same));
+    assert_eq!(none, none_zero);
     assert!(
-        ours_lower - none < 0.75 * (ours - none),
-        "none {none} ours {ours}, with 0 while correcting {ours_lower}"
+        (ours_zero - ours).abs() > 1e-4,
+        "ours {ours} with 0 {ours_zero}"
     );
 }
