@@ -251,9 +251,9 @@ fn the_guard_keeps_ours_from_losing_where_the_actuator_saturates() {
 /// What makes the correction lose where the PWM nears its bounds (README, "What makes the
 /// correction lose at (9, 5.6) and (11, 5.6)"): the preset's weight on the squared PWM
 /// change, not the saturation. At (9, 5.6) the unguarded correction loses to no compensation
-/// with the preset's weight and wins without it (and without the rate limit). On this small
-/// budget: with the preset's weight none 0.152, ours 0.300; without the change term and the
-/// rate limit none 0.209, ours 0.158.
+/// with the weight of the preset of that time (0.03, rate limit 10, N 4) and wins without it
+/// (and without the rate limit). On this small budget: with 0.03 none 0.150, ours 0.303;
+/// without the change term and the rate limit none 0.205, ours 0.157.
 #[test]
 fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
     let run = |p_change: f64, rate_limit: Option<f64>| {
@@ -291,5 +291,43 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
     assert!(
         ours_free < 0.9 * none_free,
         "without it: ours {ours_free} none {none_free}"
+    );
+}
+
+/// `compensation.p_change`: the weight on the PWM change while our correction applies, the
+/// EM-MPC's own otherwise (so the trial compares the two settings as wholes). At (9, 5.6),
+/// with the correction always applied (unguarded): the uncorrected loop does not see the
+/// option, the EM-MPC's own weight given as the option changes nothing, and another weight
+/// changes ours (on this small budget, seed 1: 0.255 -> 0.146 with 0; none 0.133).
+#[test]
+fn the_change_weight_while_correcting_acts_on_the_corrected_steps_only() {
+    let run = |p_change: Option<f64>| {
+        let mut settings = GeneralisationSettings {
+            tests: vec![GeneralisationTest::at(9.0, 5.6)],
+            rows: vec![
+                RowKind::Main(CompensationKind::None),
+                RowKind::Main(CompensationKind::Adaptive),
+            ],
+            seeds: vec![1],
+            ..GeneralisationSettings::quick()
+        };
+        settings.em_mpc.p_change = 0.03;
+        settings.em_mpc.compensation.guard = false;
+        settings.em_mpc.compensation.p_change = p_change;
+        let report = generalisation(&settings, &|_| {}).unwrap();
+        let [none, ours] = &report.rows[..] else {
+            panic!("{:?}", report.rows)
+        };
+        (none.mean_abs_angle_deg, ours.mean_abs_angle_deg)
+    };
+    let (none, ours) = run(None);
+    let (none_same, ours_same) = run(Some(0.03));
+    let (none_zero, ours_zero) = run(Some(0.0));
+    eprintln!("none {none} ours {ours}; 0.03 while correcting {ours_same}; 0 {ours_zero}");
+    assert_eq!((none, ours), (none_same, ours_same));
+    assert_eq!(none, none_zero);
+    assert!(
+        (ours_zero - ours).abs() > 1e-4,
+        "ours {ours} with 0 {ours_zero}"
     );
 }
