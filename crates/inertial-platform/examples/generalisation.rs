@@ -5,8 +5,10 @@
 //! |theta| over (5, 14] s:
 //!
 //! `cargo run --release -p inertial-platform --example generalisation [-- --quick] [-- --json FILE]
-//! [-- --at A:F,A:F] [-- --unguarded]` (`--at`: these conditions instead of the default tests;
-//! `--unguarded`: our compensation without its guard)
+//! [-- --at A:F,A:F] [-- --unguarded] [-- --residual LEAVES:RATE]` (`--at`: these conditions
+//! instead of the default tests; `--unguarded`: our compensation without its guard;
+//! `--residual`: the leaves and the learning rate of both models' residual trees instead of
+//! identify's defaults, e.g. `31:0.1`, the earlier default)
 //!
 //! (`scripts/generalisation_table.sh` runs it and keeps the output.)
 
@@ -41,6 +43,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 Ok(GeneralisationTest::at(a.parse()?, f.parse()?))
             })
             .collect::<Result<_, Box<dyn std::error::Error>>>()?;
+    }
+    if let Some(residual) = args
+        .iter()
+        .position(|a| a == "--residual")
+        .and_then(|i| args.get(i + 1))
+    {
+        let (leaves, rate) = residual
+            .split_once(':')
+            .ok_or("--residual takes LEAVES:RATE")?;
+        settings.identify.residual.num_leaves = leaves.parse()?;
+        settings.identify.residual.learning_rate = rate.parse()?;
     }
     let started = std::time::Instant::now();
     let report = generalisation(&settings, &|stage| {
