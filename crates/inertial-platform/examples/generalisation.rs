@@ -5,12 +5,14 @@
 //! |theta| over (5, 14] s:
 //!
 //! `cargo run --release -p inertial-platform --example generalisation [-- --quick] [-- --json FILE]
-//! [-- --at A:F,A:F] [-- --unguarded] [-- --compensation-p-change X] [-- --other-plant]` (`--at`: these conditions
-//! instead of the default tests; `--unguarded`: our compensation without its guard;
-//! `--compensation-p-change`: the EM-MPC's weight on the PWM change while our correction
-//! applies; `--other-plant`: the plant of `tests/any_plant.rs`, 2/3 of the inertia, a 1.5
-//! times stiffer cable, twice the cogging, with the default plant's PID gains for the
-//! handover)
+//! [-- --at A:F,A:F] [-- --unguarded] [-- --compensation-p-change X] [-- --other-plant]
+//! [-- --residual LEAVES:RATE]` (`--at`: these conditions instead of the default tests;
+//! `--unguarded`: our compensation without its guard; `--compensation-p-change`: the EM-MPC's
+//! weight on the PWM change while our correction applies; `--other-plant`: the plant of
+//! `tests/any_plant.rs`, 2/3 of the inertia, a 1.5 times stiffer cable, twice the cogging, with
+//! the default plant's PID gains for the handover; `--residual`: the leaves and the learning
+//! rate of both models' residual trees instead of identify's defaults, e.g. `31:0.1`, the
+//! earlier default)
 //!
 //! (`scripts/generalisation_table.sh` runs it and keeps the output.)
 
@@ -58,6 +60,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 Ok(GeneralisationTest::at(a.parse()?, f.parse()?))
             })
             .collect::<Result<_, Box<dyn std::error::Error>>>()?;
+    }
+    if let Some(residual) = args
+        .iter()
+        .position(|a| a == "--residual")
+        .and_then(|i| args.get(i + 1))
+    {
+        let (leaves, rate) = residual
+            .split_once(':')
+            .ok_or("--residual takes LEAVES:RATE")?;
+        settings.identify.residual.num_leaves = leaves.parse()?;
+        settings.identify.residual.learning_rate = rate.parse()?;
     }
     let started = std::time::Instant::now();
     let report = generalisation(&settings, &|stage| {
