@@ -183,15 +183,7 @@ fn the_papers_compensation_needs_a_fitted_one_and_settings_are_validated() {
 /// the seeds' spread allows) and stays in the PWM bounds.
 #[test]
 fn ours_does_not_lose_to_no_compensation_off_the_training_condition() {
-    let settings = GeneralisationSettings {
-        tests: vec![GeneralisationTest::at(5.0, 3.2)],
-        rows: vec![
-            RowKind::Main(CompensationKind::None),
-            RowKind::Main(CompensationKind::Adaptive),
-        ],
-        seeds: vec![1, 2],
-        ..GeneralisationSettings::quick()
-    };
+    let settings = none_and_ours_at(5.0, 3.2, &[1, 2]);
     let report = generalisation(&settings, &|_| {}).unwrap();
     let [none, ours] = &report.rows[..] else {
         panic!("{:?}", report.rows)
@@ -217,14 +209,8 @@ fn ours_does_not_lose_to_no_compensation_off_the_training_condition() {
 #[test]
 fn the_guard_keeps_ours_from_losing_where_the_actuator_saturates() {
     let base = GeneralisationSettings {
-        tests: vec![GeneralisationTest::at(11.0, 5.6)],
-        rows: vec![
-            RowKind::Main(CompensationKind::None),
-            RowKind::Main(CompensationKind::Adaptive),
-        ],
-        seeds: vec![1, 2],
         duration_s: 14.0,
-        ..GeneralisationSettings::quick()
+        ..none_and_ours_at(11.0, 5.6, &[1, 2])
     };
     let mut unguarded = base.clone();
     unguarded.rows = vec![RowKind::Main(CompensationKind::Adaptive)];
@@ -258,14 +244,8 @@ fn the_guard_keeps_ours_from_losing_where_the_actuator_saturates() {
 fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
     let run = |p_change: f64, rate_limit: Option<f64>| {
         let mut settings = GeneralisationSettings {
-            tests: vec![GeneralisationTest::at(9.0, 5.6)],
-            rows: vec![
-                RowKind::Main(CompensationKind::None),
-                RowKind::Main(CompensationKind::Adaptive),
-            ],
-            seeds: vec![1, 2],
             duration_s: 14.0,
-            ..GeneralisationSettings::quick()
+            ..none_and_ours_at(9.0, 5.6, &[1, 2])
         };
         settings.em_mpc.compensation.guard = false;
         settings.em_mpc.horizon = 4;
@@ -302,15 +282,7 @@ fn the_correction_loses_at_9_5_6_only_through_the_pwm_change_weight() {
 #[test]
 fn the_change_weight_while_correcting_acts_on_the_corrected_steps_only() {
     let run = |p_change: Option<f64>| {
-        let mut settings = GeneralisationSettings {
-            tests: vec![GeneralisationTest::at(9.0, 5.6)],
-            rows: vec![
-                RowKind::Main(CompensationKind::None),
-                RowKind::Main(CompensationKind::Adaptive),
-            ],
-            seeds: vec![1],
-            ..GeneralisationSettings::quick()
-        };
+        let mut settings = none_and_ours_at(9.0, 5.6, &[1]);
         settings.em_mpc.p_change = 0.03;
         settings.em_mpc.compensation.guard = false;
         settings.em_mpc.compensation.p_change = p_change;
@@ -330,4 +302,21 @@ fn the_change_weight_while_correcting_acts_on_the_corrected_steps_only() {
         (ours_zero - ours).abs() > 1e-4,
         "ours {ours} with 0 {ours_zero}"
     );
+}
+
+/// Quick settings with two rows, no compensation and ours (adaptive), at one test condition.
+fn none_and_ours_at(
+    amplitude_deg: f64,
+    frequency_hz: f64,
+    seeds: &[u64],
+) -> GeneralisationSettings {
+    GeneralisationSettings {
+        tests: vec![GeneralisationTest::at(amplitude_deg, frequency_hz)],
+        rows: vec![
+            RowKind::Main(CompensationKind::None),
+            RowKind::Main(CompensationKind::Adaptive),
+        ],
+        seeds: seeds.to_vec(),
+        ..GeneralisationSettings::quick()
+    }
 }
