@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use inertial_platform::control::{
-    Controller, EmMpc, EmMpcPreset, EmMpcSettings, Pid, PidGains, RunSettings, SafetyGuard,
-    run_closed_loop,
+    Controller, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, Pid, PidGains, RunSettings,
+    SafetyGuard, run_closed_loop,
 };
 use inertial_platform::experiments::{CollectSettings, Condition, Dataset, collect};
 use inertial_platform::identify::{
@@ -336,6 +336,20 @@ fn every_formulation_fits_and_drives_the_plant_safely() {
             pid: TUNED,
             ..EmMpcSettings::preset(EmMpcPreset::Paper)
         };
+        if formulation == Formulation::Paper {
+            // v(k+1) = f(v(k), u(k)) keeps no past PWM, so no weight on the PWM change reads
+            // one: neither the EM-MPC's own nor the one while the correction applies.
+            let mut own = settings;
+            own.p_change = 0.01;
+            let mut corrected = settings;
+            corrected.compensation.p_change = Some(0.01);
+            for (s, field) in [(own, "p_change"), (corrected, "compensation.p_change")] {
+                match EmMpc::new(loaded.model.clone(), s) {
+                    Err(EmMpcError::InvalidSetting(e)) => assert_eq!(e.field(), field),
+                    other => panic!("expected InvalidSetting for {field}, got {other:?}"),
+                }
+            }
+        }
         let mut mpc = SafetyGuard::new(EmMpc::new(loaded.model, settings).unwrap());
         let condition = VibrationCondition::new(8.0, 4.8);
         let mut plant =

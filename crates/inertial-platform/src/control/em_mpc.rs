@@ -456,25 +456,23 @@ impl EmMpc {
         settings: EmMpcSettings,
     ) -> Result<Self, EmMpcError> {
         settings.validate()?;
-        if settings.p_change > 0.0 && model.spec().narx.inputs[0].offsets.len() < 3 {
-            return Err(EmMpcError::InvalidSetting(InvalidSetting::new(
-                "p_change",
-                settings.p_change,
-                "must be 0 on a model with fewer than two past PWM lags",
-            )));
-        }
-        if let Some(w) = settings.compensation.p_change
-            && w > 0.0
-            && model.spec().narx.inputs[0].offsets.len() < 3
-        {
-            return Err(EmMpcError::InvalidSetting(
-                InvalidSetting::new(
+        // A weight on the PWM change reads u(k-1) from the state's PWM lags: the EM-MPC's own,
+        // and the one while the adaptive correction applies.
+        let too_few_lags = model.spec().narx.inputs[0].offsets.len() < 3;
+        let change_weight = |w: f64| {
+            if w > 0.0 && too_few_lags {
+                Err(InvalidSetting::new(
                     "p_change",
                     w,
                     "must be 0 on a model with fewer than two past PWM lags",
-                )
-                .within("compensation"),
-            ));
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        change_weight(settings.p_change).map_err(EmMpcError::InvalidSetting)?;
+        if let Some(w) = settings.compensation.p_change {
+            change_weight(w).map_err(|e| EmMpcError::InvalidSetting(e.within("compensation")))?;
         }
         let bounds = InputBounds::uniform(1, PWM_MIN, PWM_MAX)?;
         let constraint = match settings.rate_limit {
