@@ -41,10 +41,10 @@ struct Step {
 
 /// Runs `controller` for `steps` control steps at (8, 4.8) with noise, calling `before(k, c)`
 /// ahead of each step.
-fn drive(
-    controller: &mut EmMpc,
+fn drive<C: Controller>(
+    controller: &mut C,
     steps: usize,
-    mut before: impl FnMut(usize, &mut EmMpc),
+    mut before: impl FnMut(usize, &mut C),
 ) -> Vec<Step> {
     let condition = VibrationCondition::new(8.0, 4.8);
     let mut plant =
@@ -176,22 +176,16 @@ fn with_fault(
 /// over steps `from..to` of [`drive`]'s run.
 fn pid_largest_step(from: usize, to: usize) -> f64 {
     let mut pid = Pid::with_gains(TUNED).unwrap();
-    let condition = VibrationCondition::new(8.0, 4.8);
-    let mut plant =
-        Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, 4).unwrap();
-    let mut pipeline =
-        MeasurementPipeline::new(MeasurementSettings::default(), pid.needs()).unwrap();
-    let mut u = pid.first_command().pwm;
-    let mut largest = 0.0_f64;
-    for k in 1..=to {
-        let readings = plant.step(u).unwrap();
-        let next = pid.control(pipeline.update(readings, k)).pwm;
-        if k > from {
-            largest = largest.max((next - u).abs());
-        }
-        u = next;
-    }
-    largest
+    let first = pid.first_command().pwm;
+    let run = drive(&mut pid, to, |_, _| {});
+    // commands[k]: the command of step k, commands[0] the first one.
+    let commands: Vec<f64> = std::iter::once(first)
+        .chain(run.iter().map(|s| s.out.pwm))
+        .collect();
+    commands[from..=to]
+        .windows(2)
+        .map(|w| (w[1] - w[0]).abs())
+        .fold(0.0, f64::max)
 }
 
 /// The command of step `k` (1-based).
