@@ -57,7 +57,7 @@ use crate::learned::error::{LearnedError, LearnedResult};
 use crate::learned::features::{
     FeatureMatrix, FeatureSpec, Recording, TrainingSet, build_training_set,
 };
-use crate::learned::narx::{LagState, NarxDynamics, NarxState};
+use crate::learned::narx::{LagState, NarxDynamics, NarxState, on_stack_row};
 use crate::learned::regressor::Regressor;
 use crate::scratch::Scratch;
 
@@ -607,15 +607,12 @@ impl<R: Regressor> Dynamics for IntegratedNarx<R> {
     }
 
     fn step(&self, state: &mut IntegratedState, control: &[f64], k: usize, forecast: &Forecast) {
-        const STACK_FEATURES: usize = 64;
-        let n = self.num_features();
-        if n <= STACK_FEATURES {
-            let mut row = [0.0; STACK_FEATURES];
-            let row = &mut row[..n];
+        let stepped = on_stack_row(self.num_features(), |row| {
             self.write_features(state, control, k, forecast, row);
             let p = self.narx.regressor().predict_row(row);
             self.apply(state, control, k, forecast, p);
-        } else {
+        });
+        if !stepped {
             self.step_batch(std::slice::from_mut(state), control, k, forecast);
         }
     }

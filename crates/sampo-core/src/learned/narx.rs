@@ -638,6 +638,20 @@ impl<R: Regressor> NarxDynamics<R> {
     }
 }
 
+/// Runs `f` on a zeroed feature row of length `n` on the stack, for a single step of a common
+/// small spec; `false` (and `f` not run) when `n` is too long, where the caller takes the batched
+/// path with its heap buffers instead.
+#[inline]
+pub(crate) fn on_stack_row(n: usize, f: impl FnOnce(&mut [f64])) -> bool {
+    const STACK_FEATURES: usize = 64;
+    if n > STACK_FEATURES {
+        return false;
+    }
+    let mut row = [0.0; STACK_FEATURES];
+    f(&mut row[..n]);
+    true
+}
+
 /// `e_ch` at forecast row `row`, clamped to the last row; NaN if the forecast lacks the column.
 #[inline]
 fn forecast_value(forecast: &Forecast, row: usize, ch: usize) -> f64 {
@@ -671,16 +685,12 @@ impl<R: Regressor> Dynamics for NarxDynamics<R> {
     }
 
     fn step(&self, state: &mut NarxState, control: &[f64], k: usize, forecast: &Forecast) {
-        // A stack row for the common small specs; longer rows take the batched path.
-        const STACK_FEATURES: usize = 64;
-        let n = self.num_features();
-        if n <= STACK_FEATURES {
-            let mut row = [0.0; STACK_FEATURES];
-            let row = &mut row[..n];
+        let stepped = on_stack_row(self.num_features(), |row| {
             self.write_features(state, control, k, forecast, row);
             let p = self.regressor.predict_row(row);
             self.apply(state, control, k, forecast, p);
-        } else {
+        });
+        if !stepped {
             self.step_batch(std::slice::from_mut(state), control, k, forecast);
         }
     }
