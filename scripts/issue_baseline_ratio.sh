@@ -30,29 +30,31 @@ em=$(bin "$root" em_mpc)
 # Criterion writes under $CARGO_TARGET_DIR/criterion: one scratch directory for every run here.
 results=$(mktemp -d)
 trap 'rm -rf "$results"' EXIT
-# criterion's point estimate of the mean, in microseconds, of a bench run here (GROUP/FUNCTION).
+# criterion's estimate of the median, in microseconds, of a bench run here (GROUP/FUNCTION).
 estimate() {
-  python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['mean']['point_estimate'] / 1e3)" \
+  python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['median']['point_estimate'] / 1e3)" \
     "$results/criterion/$1/new/estimates.json"
 }
 run() { CARGO_TARGET_DIR=$results "$@" --bench --warm-up-time 1 --measurement-time 3 >/dev/null 2>&1; }
+# Each figure is paired with a baseline run just before it, so a change of the host's speed
+# within a round (the other processes' load, the virtual machine's share) scales both.
+pair() {
+  local id=$1 target=$2 label=$3
+  shift 3
+  run "$old" 'control_step_narx_paper_2f/compiled$'
+  local b t
+  b=$(estimate control_step_narx_paper_2f/compiled)
+  (cd crates/inertial-platform && run "$@")
+  t=$(estimate "$id")
+  python3 -c "import sys; t,b,g=map(float,sys.argv[1:4]); print(f'  {sys.argv[4]:<32} {t:8.1f} us here, baseline {b:6.1f} us ({t/b:5.3f} of it): {t*164/b:7.1f} us on the issue machine (target {g:.0f})')" \
+    "$t" "$b" "$target" "$label"
+}
 for round in $(seq "$rounds"); do
   echo "== round $round $(date -u +%H:%M:%S) $(uptime | sed 's/.*load/load/')"
-  run "$old" 'control_step_narx_paper_2f/compiled$'
-  b=$(estimate control_step_narx_paper_2f/compiled)
-  printf '  baseline 5add671, 2 features: %8.1f us (the issue: 164 us)\n' "$b"
-  report() {
-    t=$(estimate "$1")
-    python3 -c "import sys; t,b,g=map(float,sys.argv[1:4]); print(f'  {sys.argv[4]:<32} {t:8.1f} us here ({t/b:5.3f} of the baseline), {t*164/b:7.1f} us on the issue machine (target {g:.0f})')" \
-      "$t" "$b" "$2" "$3"
-  }
-  run "$new" 'control_step_narx_paper_2f/compiled$'
-  report control_step_narx_paper_2f/compiled 60 "2 features"
-  run "$new" 'control_step_narx_paper_12f/compiled$'
-  report control_step_narx_paper_12f/compiled 500 "12 features"
-  run "$new" 'control_step_narx_paper_12f/compiled_closed_loop'
-  report control_step_narx_paper_12f/compiled_closed_loop 500 "12 features, closed loop"
-  (cd crates/inertial-platform && run "$em")
-  report em_mpc_step/paper_preset_narx_trees_64 400 "platform paper preset, one core"
-  report em_mpc_step/tuned_preset_hybrid 1000 "platform tuned preset, one core"
+  pair control_step_narx_paper_2f/compiled 60 "2 features" "$new" 'control_step_narx_paper_2f/compiled$'
+  pair control_step_narx_paper_12f/compiled 500 "12 features" "$new" 'control_step_narx_paper_12f/compiled$'
+  pair control_step_narx_paper_12f/compiled_closed_loop 500 "12 features, closed loop" \
+    "$new" 'control_step_narx_paper_12f/compiled_closed_loop'
+  pair em_mpc_step/paper_preset_narx_trees_64 400 "platform paper preset, one core" "$em" paper
+  pair em_mpc_step/tuned_preset_hybrid 1000 "platform tuned preset, one core" "$em" tuned
 done
