@@ -152,6 +152,45 @@ pub struct EmMpcArgs {
     /// that of --mpc-p-change].
     #[arg(long, value_name = "W")]
     pub compensation_p_change: Option<f64>,
+    /// Adaptive compensation: use the PWM feature (a correction of the model's input gain)
+    /// [default: on].
+    #[arg(
+        long = "compensation-pwm-feature",
+        id = "compensation.features.pwm",
+        value_enum
+    )]
+    pub compensation_pwm_feature: Option<Switch>,
+    /// Adaptive compensation: use the base rate and base angle features [default: on].
+    #[arg(
+        long = "compensation-base-features",
+        id = "compensation.features.base",
+        value_enum
+    )]
+    pub compensation_base_features: Option<Switch>,
+    /// Adaptive compensation: PWM excursion that makes the PWM feature of order one, PWM
+    /// [default: 5].
+    #[arg(
+        long = "compensation-pwm-scale",
+        id = "compensation.features.pwm_scale",
+        value_name = "PWM"
+    )]
+    pub compensation_pwm_scale: Option<f64>,
+    /// Adaptive compensation: base rate that makes its feature of order one, deg/s [default:
+    /// 100].
+    #[arg(
+        long = "compensation-rate-scale",
+        id = "compensation.features.rate_scale",
+        value_name = "DPS"
+    )]
+    pub compensation_rate_scale: Option<f64>,
+    /// Adaptive compensation: base angle that makes its feature of order one, deg [default:
+    /// 5].
+    #[arg(
+        long = "compensation-angle-scale",
+        id = "compensation.features.angle_scale",
+        value_name = "DEG"
+    )]
+    pub compensation_angle_scale: Option<f64>,
     /// Rollouts draw the paper's compensation from its distributions instead of adding its
     /// mean [default: off].
     #[arg(long, value_enum)]
@@ -255,6 +294,11 @@ impl EmMpcArgs {
             compensation_max_correction_dps,
             compensation_reset_tolerance,
             compensation_p_change,
+            compensation_pwm_feature,
+            compensation_base_features,
+            compensation_pwm_scale,
+            compensation_rate_scale,
+            compensation_angle_scale,
             compensation_sampled,
             mpc_deadline,
             mpc_batch_size,
@@ -326,6 +370,9 @@ impl EmMpcArgs {
             compensation_forgetting => compensation.forgetting,
             compensation_max_correction_dps => compensation.max_correction_dps,
             compensation_reset_tolerance => compensation.reset_tolerance,
+            compensation_pwm_scale => compensation.features.pwm_scale,
+            compensation_rate_scale => compensation.features.rate_scale,
+            compensation_angle_scale => compensation.features.angle_scale,
             mpc_angle_filter_drift => angle_filter.bias_drift_dps_per_sqrt_s,
             mpc_angle_filter_step => angle_filter.sensitivity_step_deg,
             mpc_angle_filter_window => angle_filter.residual_window,
@@ -335,6 +382,8 @@ impl EmMpcArgs {
             mpc_keep_covariance => keep_covariance,
             compensation_sampled => compensation.paper_sampled,
             compensation_guard => compensation.guard,
+            compensation_pwm_feature => compensation.features.pwm,
+            compensation_base_features => compensation.features.base,
             mpc_angle_filter => angle_filter.enabled,
             mpc_angle_filter_model_bias => angle_filter.model_bias,
         );
@@ -428,6 +477,11 @@ mod tests {
             compensation_p_change: Some(0.004),
             compensation_sampled: Some(Switch::On),
             compensation_guard: Some(Switch::Off),
+            compensation_pwm_feature: Some(Switch::Off),
+            compensation_base_features: Some(Switch::Off),
+            compensation_pwm_scale: Some(4.0),
+            compensation_rate_scale: Some(90.0),
+            compensation_angle_scale: Some(6.0),
             mpc_angle_filter: Some(Switch::On),
             mpc_angle_filter_drift: Some(0.002),
             mpc_angle_filter_step: Some(0.05),
@@ -446,6 +500,16 @@ mod tests {
         );
         assert!(c.paper_sampled && !c.guard);
         assert_eq!(c.p_change, Some(0.004));
+        let features = &c.features;
+        assert!(!features.pwm && !features.base);
+        assert_eq!(
+            (
+                features.pwm_scale,
+                features.rate_scale,
+                features.angle_scale
+            ),
+            (4.0, 90.0, 6.0)
+        );
         let f = &s.angle_filter;
         assert!(f.enabled && f.model_bias);
         assert_eq!(
@@ -459,7 +523,7 @@ mod tests {
     #[test]
     fn every_invalid_setting_names_an_existing_option() {
         type Change = fn(&mut EmMpcSettings);
-        let changes: [Change; 31] = [
+        let changes: [Change; 34] = [
             |s| s.angle_filter.bias_drift_dps_per_sqrt_s = -1.0,
             |s| s.angle_filter.sensitivity_step_deg = 0.0,
             |s| s.angle_filter.residual_window = 0,
@@ -491,6 +555,9 @@ mod tests {
             |s| s.compensation.max_correction_dps = 0.0,
             |s| s.compensation.reset_tolerance = f64::NAN,
             |s| s.compensation.p_change = Some(-1.0),
+            |s| s.compensation.features.pwm_scale = 0.0,
+            |s| s.compensation.features.rate_scale = f64::NAN,
+            |s| s.compensation.features.angle_scale = -1.0,
         ];
         let cli = super::super::args::Cli::command();
         let simulate = cli.find_subcommand("simulate").unwrap();

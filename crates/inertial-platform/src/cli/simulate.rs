@@ -14,6 +14,7 @@ use super::{
 };
 use crate::control::{EmMpc, EmMpcStats, MeasurementSettings, RunSettings, SafetyGuard};
 use crate::estimate::GyroIntegratorSettings;
+use crate::experiments::diagnostics::{FrequencyComponent, NEAR_BOUND_PWM, RunDiagnostics};
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with_schedule};
 use crate::plant::VibrationCondition;
@@ -116,7 +117,12 @@ pub(crate) fn run(
         (result, None)
     };
     let summary = RunSummary::new(&result);
-    let json_line = summary_line(&summary, em_mpc.as_ref());
+    let diagnostics = RunDiagnostics::new(
+        &result.run.trajectory,
+        settings.run.metric_window,
+        settings.condition.frequency_hz,
+    );
+    let json_line = summary_line(&summary, diagnostics.as_ref(), em_mpc.as_ref());
     if let Some(dir) = &dir {
         // Every file goes to a temporary name first; all are renamed only when all are
         // complete, so a failure leaves no trajectory without its plots or summary.
@@ -185,6 +191,25 @@ pub(crate) fn run(
             m.pwm_min, m.pwm_max
         )?;
         writeln!(out, "  saturated fraction      {:.4}", m.saturated_fraction)?;
+        if let Some(d) = &diagnostics {
+            writeln!(
+                out,
+                "  PWM near a bound        {:.4} of the steps (within {NEAR_BOUND_PWM}), RMS change {:.3} per step",
+                d.near_bound_fraction, d.pwm_change_rms
+            )?;
+            let at = |c: Option<FrequencyComponent>, unit: &str| {
+                c.map_or("n/a".to_owned(), |c| {
+                    format!("{:.4} {unit} at {:+.1} deg", c.amplitude, c.phase_deg)
+                })
+            };
+            writeln!(
+                out,
+                "  at {} Hz                PWM {}, theta {} (phase against the base angle's)",
+                d.frequency_hz,
+                at(d.pwm, "PWM"),
+                at(d.angle_deg, "deg")
+            )?;
+        }
         writeln!(
             out,
             "  controller step time    median {} us, p99 {} us",
@@ -212,18 +237,43 @@ pub(crate) fn run(
                     stats.deadline_stops
                 )?;
             }
+            if let Some(c) = &stats.compensation {
+                let trial = c.trial.map_or("no trial".to_owned(), |t| {
+                    format!("trial won {} lost {}, {:?}", t.wins, t.losses, t.phase)
+                });
+                writeln!(
+                    out,
+                    "  adaptive compensation   gain {:.3}, explains {:.3} of the one-step error energy, {}, {}",
+                    c.gain,
+                    c.explained,
+                    if c.applied { "applied" } else { "not applied" },
+                    trial
+                )?;
+            }
         }
     }
     Ok(())
 }
 
-/// The JSON summary line, with the EM-MPC's figures (fraction of steps under MPC, mean
-/// optimisation time, numerical errors) when it ran.
-fn summary_line(summary: &RunSummary, em_mpc: Option<&EmMpcStats>) -> String {
-    let Some(stats) = em_mpc else {
-        return summary.to_json_line();
-    };
+/// The JSON summary line: the summary, the run's `diagnostics` (null without a recorded step
+/// in the window), and the EM-MPC's figures when it ran (fraction of steps under MPC, mean
+/// optimisation time, numerical errors, ...; the state estimate's and the adaptive
+/// compensation's state when they are on).
+fn summary_line(
+    summary: &RunSummary,
+    diagnostics: Option<&RunDiagnostics>,
+    em_mpc: Option<&EmMpcStats>,
+) -> String {
     let mut value = serde_json::to_value(summary).unwrap_or_default();
+    if let serde_json::Value::Object(map) = &mut value {
+        map.insert(
+            "diagnostics".to_owned(),
+            serde_json::to_value(diagnostics).unwrap_or_default(),
+        );
+    }
+    let Some(stats) = em_mpc else {
+        return value.to_string();
+    };
     if let serde_json::Value::Object(map) = &mut value {
         map.insert("mpc_fraction".to_owned(), stats.mpc_fraction().into());
         map.insert(
@@ -238,6 +288,12 @@ fn summary_line(summary: &RunSummary, em_mpc: Option<&EmMpcStats>) -> String {
             map.insert(
                 "angle_filter".to_owned(),
                 serde_json::to_value(filter).unwrap_or_default(),
+            );
+        }
+        if let Some(compensation) = &stats.compensation {
+            map.insert(
+                "compensation".to_owned(),
+                serde_json::to_value(compensation).unwrap_or_default(),
             );
         }
     }
@@ -316,7 +372,9 @@ pub struct SimulateArgs {
     /// (created if needed; checked for writing before the run).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Print the metrics as one JSON object on the last line of stdout.
+    /// Print the metrics as one JSON object on the last line of stdout, with the run's
+    /// diagnostics (PWM near the bounds, RMS change, components at the vibration frequency)
+    /// and, for the EM-MPC, the adaptive compensation's state.
     #[arg(long)]
     #[serde(default)]
     pub json: bool,

@@ -48,6 +48,14 @@ impl MetricWindow {
         )
     }
 
+    /// Whether control step `k` (0-based; it ends at `0.02 (k + 1)` s) is in the window, as
+    /// the run's metrics count it.
+    pub fn contains_step(&self, k: usize) -> bool {
+        let (lo, hi) = self.substep_bounds();
+        let end = (k as u64 + 1) * crate::plant::SUBSTEPS as u64;
+        end > lo && end <= hi
+    }
+
     /// The window in substep-end indices: substep `n` (0-based since t = 0) ends at
     /// `(n + 1) * 0.1 ms` and counts when `lo < n + 1 <= hi`.
     fn substep_bounds(&self) -> (u64, u64) {
@@ -276,7 +284,6 @@ where
         };
 
         let substeps_before = k as u64 * crate::plant::SUBSTEPS as u64;
-        let step_end = substeps_before + crate::plant::SUBSTEPS as u64;
         let truth = plant.truth();
         match truth {
             Some(truth) => {
@@ -291,7 +298,7 @@ where
             }
             None => knows_truth = false,
         }
-        if step_end > lo && step_end <= hi {
+        if settings.metric_window.contains_step(k) {
             window_steps += 1;
             gyro_sum += gyro_angle_deg.unwrap_or(0.0).abs();
             pwm_min = pwm_min.min(u);

@@ -21,7 +21,7 @@
 use sampo_core::Forecast;
 use sampo_core::compensation::{
     AdaptiveSettings, Compensated, CompensationError, PaperCompensation, PaperMode,
-    ResidualFeatures, TrialSettings,
+    ResidualFeatures, TrialPhase, TrialSettings,
 };
 use sampo_core::learned::IntegratedState;
 use serde::{Deserialize, Serialize};
@@ -316,6 +316,125 @@ pub fn platform_dynamics(
         dynamics = dynamics.with_paper(paper, mode, &neutral).map_err(core)?;
     }
     Ok(dynamics)
+}
+
+/// The state of the adaptive compensation at one moment (the end of a run:
+/// [`EmMpcStats::compensation`](super::EmMpcStats::compensation)).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AdaptiveCompensationStats {
+    /// The estimate: the rate correction's coefficient of each residual feature.
+    pub coefficients: AdaptiveCoefficients,
+    /// The validated gain in [0, 1] that scales the correction (1 without the guard):
+    /// [`sampo_core::compensation::AdaptiveCorrection::gain`].
+    pub gain: f64,
+    /// Share of the one-step rate errors' energy that the a-priori corrections at that gain
+    /// removed over the forgetting window (1 = all, 0 = none or nothing observed; negative
+    /// when they added error): [`sampo_core::compensation::AdaptiveCorrection::explained`].
+    pub explained: f64,
+    /// Whether the correction is applied in the rollouts now.
+    pub applied: bool,
+    /// One-step errors learnt since the last reset.
+    pub observations: u64,
+    /// Resets of the estimate since the controller was built (the controller's reset at a
+    /// run's start is one; each change of the estimated condition beyond
+    /// [`CompensationSettings::reset_tolerance`] is one more).
+    pub resets: u64,
+    /// The closed-loop trial (with the guard only).
+    pub trial: Option<TrialStats>,
+}
+
+/// The coefficients of the adaptive compensation's rate correction, deg/s per unit of each
+/// [`PlatformResidualFeature`](PlatformResidualFeatures) (the features are of order one); a
+/// feature that is off has none.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct AdaptiveCoefficients {
+    /// Of the constant feature (a rate bias), deg/s.
+    pub bias_dps: f64,
+    /// Of the PWM excursion `(u - 50) / pwm_scale` (`None` without the PWM feature).
+    pub pwm_dps: Option<f64>,
+    /// Of the base rate `b / rate_scale` (`None` without the base features).
+    pub base_rate_dps: Option<f64>,
+    /// Of the base angle `a / angle_scale` (`None` without the base features).
+    pub base_angle_dps: Option<f64>,
+}
+
+/// Where the adaptive compensation's closed-loop trial stands
+/// ([`sampo_core::compensation::trial`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrialStats {
+    /// Comparisons the correction won.
+    pub wins: u64,
+    /// Comparisons the correction lost.
+    pub losses: u64,
+    /// The current block.
+    pub phase: TrialBlock,
+    /// Blocks left off before the next candidate block (`phase` `off` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub off_blocks_remaining: Option<usize>,
+}
+
+/// What the trial's current block is for (mirror of sampo-core's `TrialPhase`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrialBlock {
+    /// Without the correction, not scored: the controller settles.
+    Warmup,
+    /// Without the correction: the reference before the candidate block.
+    Before,
+    /// With the correction, compared with the references around it.
+    Candidate,
+    /// Without the correction: the reference after the candidate block.
+    After,
+    /// The correction won and is on.
+    On,
+    /// The correction lost and is off.
+    Off,
+}
+
+impl AdaptiveCompensationStats {
+    /// The adaptive part's state in `dynamics` with the residual `features` it was built
+    /// with; `None` when the adaptive part is off (its kind does not use it) or absent.
+    pub fn of(dynamics: &PlatformDynamics, features: &PlatformResidualFeatures) -> Option<Self> {
+        let a = dynamics.adaptive().filter(|a| a.enabled())?;
+        let mut theta = a.parameters().iter().copied();
+        let mut coefficients = AdaptiveCoefficients {
+            bias_dps: theta.next().unwrap_or(0.0),
+            ..AdaptiveCoefficients::default()
+        };
+        if features.pwm {
+            coefficients.pwm_dps = theta.next();
+        }
+        if features.base {
+            coefficients.base_rate_dps = theta.next();
+            coefficients.base_angle_dps = theta.next();
+        }
+        let trial = a.trial().map(|t| {
+            let (wins, losses) = t.record();
+            let (phase, remaining) = match t.phase() {
+                TrialPhase::Warmup => (TrialBlock::Warmup, None),
+                TrialPhase::Before => (TrialBlock::Before, None),
+                TrialPhase::Candidate => (TrialBlock::Candidate, None),
+                TrialPhase::After => (TrialBlock::After, None),
+                TrialPhase::On => (TrialBlock::On, None),
+                TrialPhase::Off { remaining } => (TrialBlock::Off, Some(remaining)),
+            };
+            TrialStats {
+                wins,
+                losses,
+                phase,
+                off_blocks_remaining: remaining,
+            }
+        });
+        Some(Self {
+            coefficients,
+            gain: a.gain(),
+            explained: a.explained(),
+            applied: a.applies(),
+            observations: a.observations(),
+            resets: a.resets(),
+            trial,
+        })
+    }
 }
 
 /// The condition features of a vibration estimate: `[amplitude deg, frequency Hz]`.

@@ -24,8 +24,8 @@ use serde::{Deserialize, Serialize};
 
 use super::angle_filter::{AngleFilter, AngleFilterSettings, AngleFilterStats};
 use super::compensation::{
-    CompensationSettings, OnlineLearning, PlatformDynamics, condition_features,
-    fill_one_step_forecast, platform_dynamics,
+    AdaptiveCompensationStats, CompensationSettings, OnlineLearning, PlatformDynamics,
+    condition_features, fill_one_step_forecast, platform_dynamics,
 };
 use super::fallback::{
     Action, FallbackCounts, FallbackSettings, ReadingUse, Supervisor, Verdict, held_fault,
@@ -376,6 +376,9 @@ pub struct EmMpcStats {
     pub first_mpc_step: Option<usize>,
     /// The state estimate's diagnostics, when it is on.
     pub angle_filter: Option<AngleFilterStats>,
+    /// The adaptive compensation's state, when the compensation uses it
+    /// ([`CompensationKind::uses_adaptive`](super::CompensationKind::uses_adaptive)).
+    pub compensation: Option<AdaptiveCompensationStats>,
 }
 
 impl EmMpcStats {
@@ -674,6 +677,11 @@ impl EmMpc {
                 .angle_filter
                 .enabled()
                 .then(|| self.angle_filter.stats()),
+            compensation: AdaptiveCompensationStats::of(
+                self.dynamics(),
+                &self.settings.compensation.features,
+            )
+            .filter(|_| self.settings.compensation.kind.uses_adaptive()),
             ..self.stats
         }
     }

@@ -19,7 +19,10 @@ pub use angle_filter::{AngleFilter, AngleFilterSettings, AngleFilterStats};
 pub use closed_loop::{
     MAX_DURATION_S, MetricWindow, RunMetrics, RunOutput, RunSettings, StepRecord, run_closed_loop,
 };
-pub use compensation::{CompensationKind, CompensationSettings, PlatformDynamics};
+pub use compensation::{
+    AdaptiveCoefficients, AdaptiveCompensationStats, CompensationKind, CompensationSettings,
+    PlatformDynamics, TrialBlock, TrialStats,
+};
 pub use em_mpc::{
     AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
 };

@@ -2,13 +2,15 @@
 //! data collection with excitation ([`collect`](mod@collect)) and the PID gain search
 //! ([`tune_pid`](mod@tune_pid)), and the generalisation experiments with and without the
 //! vibration compensation ([`generalisation`](mod@generalisation)), and sensor faults in the
-//! closed loop ([`faults`](mod@faults)).
+//! closed loop ([`faults`](mod@faults)); [`diagnostics`](mod@diagnostics) of a run's PWM and of
+//! its components at the vibration frequency.
 //!
 //! Controllers are chosen as data ([`controller::ControllerSpec`]) so settings can come from a
 //! config file and be stored in a dataset's metadata.
 
 pub mod collect;
 pub mod controller;
+pub mod diagnostics;
 pub mod excitation;
 pub mod faults;
 pub mod generalisation;
@@ -20,6 +22,7 @@ pub use collect::{
     collect_with, spec_controller,
 };
 pub use controller::{ControllerKind, ControllerSpec};
+pub use diagnostics::{FrequencyComponent, RunDiagnostics};
 pub use excitation::{ExcitationSettings, ExcitationSignal, Excited};
 pub use faults::{ControllerUnderTest, FaultRow, FaultSettings, fault_experiment};
 pub use generalisation::{

@@ -2,8 +2,9 @@
 
 use super::common::{golden_mean, last_line_json, run, s, scratch, success};
 
-const KEYS: [&str; 11] = [
+const KEYS: [&str; 12] = [
     "controller",
+    "diagnostics",
     "amplitude_deg",
     "frequency_hz",
     "seed",
@@ -56,6 +57,139 @@ fn json_has_every_key_with_sane_values() {
     assert!((0.0..=1.0).contains(&num("saturated_fraction")));
     assert!(num("step_time_us_median") >= 0.0);
     assert!(num("step_time_us_p99") >= num("step_time_us_median"));
+    let d = &json["diagnostics"];
+    assert_eq!(keys_of(d), DIAGNOSTICS_KEYS, "{d}");
+    assert!(all_finite(d), "{d}");
+    assert_eq!(d["window_steps"], 450);
+    assert_eq!(d["pwm_min"], json["pwm_min"]);
+    assert_eq!(d["pwm_max"], json["pwm_max"]);
+    assert_eq!(d["frequency_hz"], 4.8);
+    for part in ["pwm", "angle_deg"] {
+        assert_eq!(keys_of(&d[part]), ["amplitude", "phase_deg"], "{d}");
+    }
+}
+
+const DIAGNOSTICS_KEYS: [&str; 9] = [
+    "angle_deg",
+    "base_amplitude_deg",
+    "frequency_hz",
+    "near_bound_fraction",
+    "pwm",
+    "pwm_change_rms",
+    "pwm_max",
+    "pwm_min",
+    "window_steps",
+];
+
+/// The keys of a JSON object, sorted.
+fn keys_of(value: &serde_json::Value) -> Vec<&str> {
+    let mut keys: Vec<&str> = value
+        .as_object()
+        .unwrap_or_else(|| panic!("{value} is an object"))
+        .keys()
+        .map(String::as_str)
+        .collect();
+    keys.sort_unstable();
+    keys
+}
+
+/// Every number in `value` is finite and nothing is null.
+fn all_finite(value: &serde_json::Value) -> bool {
+    match value {
+        serde_json::Value::Null => false,
+        serde_json::Value::Number(n) => n.as_f64().is_some_and(f64::is_finite),
+        serde_json::Value::Array(items) => items.iter().all(all_finite),
+        serde_json::Value::Object(map) => map.values().all(all_finite),
+        _ => true,
+    }
+}
+
+/// The EM-MPC's JSON carries the run's diagnostics, and the adaptive compensation's state
+/// only when the compensation uses it; the feature options reach the controller.
+#[test]
+fn em_mpc_json_carries_the_adaptive_state_only_with_the_adaptive_compensation() {
+    let dir = scratch("em-mpc-diagnostics");
+    let (data, model) = (dir.join("data"), dir.join("model"));
+    success(&run(&[
+        "collect",
+        "--conditions",
+        "8:4.8",
+        "--seeds",
+        "1,2",
+        "--duration",
+        "9",
+        "--out",
+        s(&data),
+    ]));
+    success(&run(&["identify", "--data", s(&data), "--out", s(&model)]));
+    let simulate = |options: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            "--controller",
+            "em-mpc",
+            "--model",
+            s(&model),
+            "--mpc-samples",
+            "32",
+            "--amplitude",
+            "6",
+            "--duration",
+            "8",
+            "--json",
+        ];
+        args.extend(options);
+        last_line_json(&success(&run(&args)))
+    };
+    let none = simulate(&["--compensation", "none"]);
+    assert!(!none.contains_key("compensation"), "{none:?}");
+    assert_eq!(keys_of(&none["diagnostics"]), DIAGNOSTICS_KEYS);
+    assert!(all_finite(&none["diagnostics"]), "{none:?}");
+    assert_eq!(none["diagnostics"]["window_steps"], 150);
+
+    let ours = simulate(&["--compensation", "adaptive"]);
+    assert!(all_finite(&ours["diagnostics"]), "{ours:?}");
+    let c = &ours["compensation"];
+    assert_eq!(
+        keys_of(c),
+        [
+            "applied",
+            "coefficients",
+            "explained",
+            "gain",
+            "observations",
+            "resets",
+            "trial"
+        ]
+    );
+    assert!(all_finite(c), "{c}");
+    assert!(c["observations"].as_u64().unwrap() > 0, "{c}");
+    assert!((0.0..=1.0).contains(&c["gain"].as_f64().unwrap()), "{c}");
+    assert_eq!(
+        keys_of(&c["coefficients"]),
+        ["base_angle_dps", "base_rate_dps", "bias_dps", "pwm_dps"]
+    );
+    let trial = &c["trial"];
+    assert!(trial["wins"].is_u64() && trial["losses"].is_u64(), "{c}");
+    assert!(trial["phase"].is_string(), "{c}");
+
+    let bias = simulate(&[
+        "--compensation",
+        "adaptive",
+        "--compensation-guard",
+        "off",
+        "--compensation-pwm-feature",
+        "off",
+        "--compensation-base-features",
+        "off",
+    ]);
+    let c = &bias["compensation"];
+    assert!(c["trial"].is_null(), "{c}");
+    assert_eq!(c["gain"], 1.0, "{c}");
+    let k = &c["coefficients"];
+    assert!(k["bias_dps"].as_f64().unwrap().is_finite(), "{c}");
+    for feature in ["pwm_dps", "base_rate_dps", "base_angle_dps"] {
+        assert!(k[feature].is_null(), "{c}");
+    }
 }
 
 #[test]
