@@ -191,6 +191,20 @@ fn ours_does_not_lose_to_no_compensation_off_the_training_condition() {
     for r in [none, ours] {
         assert!(r.mean_abs_angle_deg.is_finite());
         assert!(r.pwm_min >= 40.0 && r.pwm_max <= 60.0, "{r:?}");
+        // Per seed the run's diagnostics over (5, 10] s, the same PWM range as the row's.
+        assert_eq!(r.per_seed_diagnostics.len(), 2);
+        for d in &r.per_seed_diagnostics {
+            let d = d.expect("the runs are recorded");
+            assert_eq!((d.window_steps, d.frequency_hz), (250, 3.2));
+            assert!(d.pwm_min >= r.pwm_min && d.pwm_max <= r.pwm_max, "{d:?}");
+            assert!(d.pwm.is_some() && d.angle_deg.is_some(), "{d:?}");
+        }
+    }
+    // The adaptive state on ours' rows only, with its trial (the guard is on by default).
+    assert_eq!(none.per_seed_compensation, [None, None]);
+    for c in &ours.per_seed_compensation {
+        let c = c.expect("ours has an adaptive state");
+        assert!(c.observations > 0 && c.trial.is_some(), "{c:?}");
     }
     assert!(
         ours.mean_abs_angle_deg <= 1.05 * none.mean_abs_angle_deg,

@@ -320,7 +320,7 @@ pub fn platform_dynamics(
 
 /// The state of the adaptive compensation at one moment (the end of a run:
 /// [`EmMpcStats::compensation`](super::EmMpcStats::compensation)).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AdaptiveCompensationStats {
     /// The estimate: the rate correction's coefficient of each residual feature.
     pub coefficients: AdaptiveCoefficients,
@@ -346,7 +346,7 @@ pub struct AdaptiveCompensationStats {
 /// The coefficients of the adaptive compensation's rate correction, deg/s per unit of each
 /// [`PlatformResidualFeature`](PlatformResidualFeatures) (the features are of order one); a
 /// feature that is off has none.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct AdaptiveCoefficients {
     /// Of the constant feature (a rate bias), deg/s.
     pub bias_dps: f64,
@@ -360,7 +360,7 @@ pub struct AdaptiveCoefficients {
 
 /// Where the adaptive compensation's closed-loop trial stands
 /// ([`sampo_core::compensation::trial`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrialStats {
     /// Comparisons the correction won.
     pub wins: u64,
@@ -374,7 +374,7 @@ pub struct TrialStats {
 }
 
 /// What the trial's current block is for (mirror of sampo-core's `TrialPhase`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TrialBlock {
     /// Without the correction, not scored: the controller settles.

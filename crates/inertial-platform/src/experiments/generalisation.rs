@@ -18,11 +18,13 @@ use serde::{Deserialize, Serialize};
 
 use super::collect::{CollectSettings, Condition, collect};
 use super::controller::ControllerSpec;
+use super::diagnostics::RunDiagnostics;
 use super::simulate::{
     SimulateResult, SimulateSettings, metric_window_for, simulate_with_schedule,
 };
 use crate::control::{
-    CompensationKind, EmMpc, EmMpcError, EmMpcSettings, PidGains, RunSettings, SafetyGuard,
+    AdaptiveCompensationStats, CompensationKind, EmMpc, EmMpcError, EmMpcSettings, PidGains,
+    RunSettings, SafetyGuard,
 };
 use crate::error::Result;
 use crate::identify::{
@@ -307,6 +309,15 @@ pub struct GeneralisationRow {
     pub step_time_us_median: f64,
     /// Mean over the seeds of the 99th-percentile controller step time, us.
     pub step_time_us_p99: f64,
+    /// Per seed, the run's diagnostics over its metric window at the test's frequency (PWM
+    /// near the bounds, RMS change, the PWM's and the angle's components with phases against
+    /// the base angle's; [`RunDiagnostics`]).
+    #[serde(default)]
+    pub per_seed_diagnostics: Vec<Option<RunDiagnostics>>,
+    /// Per seed, the adaptive compensation's state at the run's end (`None` for rows whose
+    /// compensation does not use it; [`AdaptiveCompensationStats`]).
+    #[serde(default)]
+    pub per_seed_compensation: Vec<Option<AdaptiveCompensationStats>>,
 }
 
 /// The models of the experiment.
@@ -481,14 +492,19 @@ fn run_row(
         RowKind::GridTrained => (&models.grid, CompensationKind::None),
     };
     let paper = Some(&models.compensation.paper);
-    let runs: Vec<_> = settings
+    let window = metric_window_for(settings.duration_s);
+    let frequency_hz = test.condition.frequency_hz;
+    let per_seed: Vec<_> = settings
         .seeds
         .par_iter()
         .map(|&seed| {
-            run_seed(settings, model, paper, test, compensation, seed, false)
-                .map(|(r, _)| r.run.metrics)
+            run_seed(settings, model, paper, test, compensation, seed, true).map(|(r, mpc)| {
+                let diagnostics = RunDiagnostics::new(&r.run.trajectory, window, frequency_hz);
+                (r.run.metrics, diagnostics, mpc.stats().compensation)
+            })
         })
         .collect::<Result<_>>()?;
+    let runs: Vec<_> = per_seed.iter().map(|(m, _, _)| *m).collect();
     let n = runs.len() as f64;
     let mean = |f: &dyn Fn(&crate::control::RunMetrics) -> f64| runs.iter().map(f).sum::<f64>() / n;
     let per_seed_deg: Vec<f64> = runs
@@ -514,6 +530,8 @@ fn run_row(
             .fold(f64::NEG_INFINITY, f64::max),
         step_time_us_median: mean(&|m| m.step_time_us_median.unwrap_or(f64::NAN)),
         step_time_us_p99: mean(&|m| m.step_time_us_p99.unwrap_or(f64::NAN)),
+        per_seed_diagnostics: per_seed.iter().map(|(_, d, _)| *d).collect(),
+        per_seed_compensation: per_seed.iter().map(|(_, _, c)| *c).collect(),
     })
 }
 
