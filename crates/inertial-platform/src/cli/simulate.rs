@@ -204,8 +204,8 @@ pub(crate) fn run(
             };
             writeln!(
                 out,
-                "  at {} Hz                PWM {}, theta {} (phase against the base angle's)",
-                d.frequency_hz,
+                "  {:<24}PWM {}, theta {} (phase against the base angle's)",
+                format!("at {} Hz", d.frequency_hz),
                 at(d.pwm, "PWM"),
                 at(d.angle_deg, "deg")
             )?;
@@ -239,7 +239,15 @@ pub(crate) fn run(
             }
             if let Some(c) = &stats.compensation {
                 let trial = c.trial.map_or("no trial".to_owned(), |t| {
-                    format!("trial won {} lost {}, {:?}", t.wins, t.losses, t.phase)
+                    let off = t
+                        .off_blocks_remaining
+                        .map_or(String::new(), |n| format!(" for {n} more blocks"));
+                    format!(
+                        "trial won {} lost {}, {}{off}",
+                        t.wins,
+                        t.losses,
+                        t.phase.name()
+                    )
                 });
                 writeln!(
                     out,

@@ -391,6 +391,20 @@ pub enum TrialBlock {
     Off,
 }
 
+impl TrialBlock {
+    /// The name in reports and JSON, e.g. `candidate`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Warmup => "warmup",
+            Self::Before => "before",
+            Self::Candidate => "candidate",
+            Self::After => "after",
+            Self::On => "on",
+            Self::Off => "off",
+        }
+    }
+}
+
 impl AdaptiveCompensationStats {
     /// The adaptive part's state in `dynamics` with the residual `features` it was built
     /// with; `None` when the adaptive part is off (its kind does not use it) or absent.
@@ -546,6 +560,15 @@ mod tests {
             ..features
         };
         assert_eq!(ResidualFeatures::<IntegratedState>::dim(&bias_only), 1);
+    }
+
+    #[test]
+    fn trial_blocks_are_named_as_in_json() {
+        use TrialBlock::*;
+        for block in [Warmup, Before, Candidate, After, On, Off] {
+            let json = serde_json::to_string(&block).unwrap();
+            assert_eq!(json, format!("\"{}\"", block.name()));
+        }
     }
 
     #[test]
