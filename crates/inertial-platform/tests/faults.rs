@@ -5,7 +5,7 @@
 
 use inertial_platform::control::{
     Controller, EmMpc, EmMpcPreset, EmMpcSettings, Hold, MeasurementNeeds, MeasurementPipeline,
-    MeasurementSettings, Pid, ReadingFault, ReadingFaultKind, SafetyGuard,
+    MeasurementSettings, Pid, ReadingFault, SafetyGuard,
 };
 use inertial_platform::experiments::{
     CollectSettings, Condition, ControllerUnderTest, FaultSettings, collect, fault_experiment,
@@ -147,8 +147,17 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
                 // moving gyro, tests below).
                 assert!(row.onset_to_report_steps <= Some(1), "{what}");
             }
-            // Below the jump bound and a plausible signal: not visible in the readings.
-            FaultKind::BiasStep | FaultKind::Delay => {
+            // A delay replays the readings of `d` steps before: reported on the second
+            // replayed one with the default gyro (the replay rule, tests below); after the `d`
+            // replayed readings the delayed stream is plausible again.
+            FaultKind::Delay => {
+                let d = scenario.delay_steps.expect("a delay");
+                assert!(row.onset_to_report_steps <= Some(1), "{what}");
+                assert_eq!(row.reported_occurrences, 3, "{what}");
+                assert!(row.reported_readings <= 3 * d, "{what}");
+            }
+            // Below the jump bound: not visible in the readings alone.
+            FaultKind::BiasStep => {
                 assert_eq!(row.onset_to_report_steps, None, "{what}");
             }
         }
@@ -280,85 +289,120 @@ fn plants() -> [PlantParams; 3] {
     [default, lighter, coarse]
 }
 
-/// Steps from the onset of `gyro` stuck from 40 s to 40.5 s to its first report.
-fn stuck_onset_to_report(
+/// Steps from the onset of `fault` (on `fault.gyro` from 40 s) to its first report, `None`
+/// if it was not reported (runs end 2 s after the onset).
+fn onset_to_report(
     plant: PlantParams,
     condition: (f64, f64),
     seed: u64,
     controller: &mut dyn Controller,
-    gyro: Gyro,
-    steps: usize,
-) -> usize {
-    let fault = SensorFault::new(FaultKind::Stuck, gyro, 40.0, 40.5);
+    fault: SensorFault,
+) -> Option<usize> {
     let (first, after) = fault.step_span();
-    let run = reading_faults(plant, condition, seed, controller, vec![fault], steps);
-    let report = (first..after)
-        .find(|&k| run[k].is_some_and(|f| f.gyro == gyro))
-        .expect("reported");
-    report - first
+    let run = reading_faults(plant, condition, seed, controller, vec![fault], after + 50);
+    (first..after)
+        .find(|&k| run[k].is_some_and(|f| f.gyro == fault.gyro))
+        .map(|report| report - first)
+}
+
+fn stuck(gyro: Gyro) -> SensorFault {
+    SensorFault::new(FaultKind::Stuck, gyro, 40.0, 40.5)
+}
+
+fn delay(gyro: Gyro, steps: usize) -> SensorFault {
+    SensorFault {
+        delay_steps: Some(steps),
+        ..SensorFault::new(FaultKind::Delay, gyro, 40.0, 40.5)
+    }
 }
 
 #[test]
-fn a_stuck_gyro_is_reported_within_one_step_while_it_moves_and_never_falsely() {
+fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_never_falsely() {
     let conditions = [(0.0, 0.0), (3.0, 2.0), (8.0, 4.8), (10.0, 6.4)];
     let steps = 3000;
     let mut false_alarms = Vec::new();
     let mut worst_onset = [0_usize; 2];
     let mut worst_rest = 0;
+    // Per plant and delay (2 and 3 steps), the worst steps from its onset to its report over
+    // both gyros, `None` if one was not reported.
+    let mut worst_delay = [[Some(0_usize); 2]; 3];
     for (p, plant) in plants().into_iter().enumerate() {
         for &condition in &conditions {
             for seed in 1..=3 {
                 let controllers: [Box<dyn Controller>; 2] =
                     [Box::new(Pid::default()), Box::new(Hold::default())];
                 for mut controller in controllers {
-                    // Clean: no reading of a gyro at rest or moving is called stuck.
+                    // Clean: no reading of a gyro at rest or moving is reported (stuck,
+                    // replayed or anything else).
                     let clean =
                         reading_faults(plant, condition, seed, &mut *controller, vec![], steps);
-                    let stuck = clean
+                    if let Some((k, fault)) = clean
                         .iter()
-                        .filter(|f| f.is_some_and(|f| f.kind == ReadingFaultKind::Stuck))
-                        .count();
-                    if stuck > 0 {
-                        false_alarms.push((p, condition, seed, controller.name().to_owned()));
+                        .enumerate()
+                        .find_map(|(k, f)| f.map(|f| (k, f)))
+                    {
+                        false_alarms.push((
+                            p,
+                            condition,
+                            seed,
+                            controller.name().to_owned(),
+                            k,
+                            fault,
+                        ));
                     }
                     if condition.0 == 0.0 {
                         // At rest nothing moves: the repeat rule alone, after stuck_steps.
-                        let onset = stuck_onset_to_report(
+                        let onset = onset_to_report(
                             plant,
                             condition,
                             seed,
                             &mut *controller,
-                            Gyro::Platform,
-                            steps,
-                        );
+                            stuck(Gyro::Platform),
+                        )
+                        .expect("reported");
                         worst_rest = worst_rest.max(onset);
                         continue;
                     }
                     // Under vibration both gyros move: frozen from 40 s, reported within one
-                    // step of the first frozen reading (it equals the last good one).
+                    // step of the first frozen reading (it equals the last good one); a delay
+                    // of 2 or 3 steps (by seed) replays readings, reported on its m-th
+                    // replayed reading.
                     for gyro in Gyro::BOTH {
-                        let onset = stuck_onset_to_report(
+                        let g = gyro as usize;
+                        let onset =
+                            onset_to_report(plant, condition, seed, &mut *controller, stuck(gyro))
+                                .expect("reported");
+                        worst_onset[g] = worst_onset[g].max(onset);
+                        let d = if seed == 2 { 2 } else { 3 };
+                        let onset = onset_to_report(
                             plant,
                             condition,
                             seed,
                             &mut *controller,
-                            gyro,
-                            steps,
+                            delay(gyro, d),
                         );
-                        worst_onset[gyro as usize] = worst_onset[gyro as usize].max(onset);
+                        let worst = &mut worst_delay[p][d - 2];
+                        *worst = match (*worst, onset) {
+                            (Some(a), Some(b)) => Some(a.max(b)),
+                            _ => None,
+                        };
                     }
                 }
             }
         }
     }
-    assert!(
-        false_alarms.is_empty(),
-        "false stuck reports: {false_alarms:?}"
-    );
+    assert!(false_alarms.is_empty(), "false reports: {false_alarms:?}");
     // The base: its vibration estimate says the reading must move (at a turning point of
     // the rate, one step later); the platform: two repeats after motion.
     assert!(worst_onset[Gyro::Base as usize] <= 1, "{worst_onset:?}");
     assert!(worst_onset[Gyro::Platform as usize] <= 1, "{worst_onset:?}");
     let stuck_steps = MeasurementSettings::default().validation.stuck_steps;
     assert_eq!(worst_rest, stuck_steps - 1);
+    // A replay is reported on its m-th replayed reading, m the least with p^m <= 0.01 (p the
+    // chance that two readings of one rate coincide): the default gyro's p (about 0.075)
+    // gives m = 2, the coarse gyro's (about 0.15) m = 3, so its 2-step delay stays unseen.
+    println!("worst delay onset to report, per plant [d = 2, d = 3]: {worst_delay:?}");
+    assert_eq!(worst_delay[0], [Some(1); 2]);
+    assert_eq!(worst_delay[1], [Some(1); 2]);
+    assert_eq!(worst_delay[2], [None, Some(2)]);
 }

@@ -11,10 +11,10 @@
 //!
 //! Each reading is validated first ([`ReadingValidation`]): a reading that is not finite,
 //! missing (the plant says no new sample came, [`Plant::sample_freshness`]), stuck (exactly
-//! repeated for longer than the gyro's noise allows) or jumping (a change no physical rate of
-//! the platform or the base can make in one step) is reported on the measurement
-//! ([`Measurement::reading_fault`], [`Measurement::reading_ok`]) and kept out of the
-//! integrated angles, the bias and the vibration window.
+//! repeated for longer than the gyro's noise allows), jumping (a change no physical rate of
+//! the platform or the base can make in one step) or replayed (old samples again) is reported
+//! on the measurement ([`Measurement::reading_fault`], [`Measurement::reading_ok`]) and kept
+//! out of the integrated angles, the bias and the vibration window.
 //!
 //! [`Plant::sample_freshness`]: crate::plant::Plant::sample_freshness
 
@@ -94,11 +94,19 @@ pub struct MeasurementSettings {
 ///   many times the fit's residual (`forecast_stuck_sigmas`). The frozen readings
 ///   integrated before the report are then taken back from its angle
 ///   ([`GyroIntegrator::retract`](crate::estimate::GyroIntegrator::retract)); the base
-///   angle's are replaced by the estimate's prediction, as over a gap.
+///   angle's are replaced by the estimate's prediction, as over a gap;
+/// - a **replay** when, the gyro moving, it and the readings just before it each equal the
+///   reading the same number of steps (2 to `replay_window`) before them, `m` readings in a
+///   row, `m` set by `replay_coincidence` and the gyro's calibrated chance of an exact
+///   coincidence (2 for the default gyro): old samples handed out again, as an added delay
+///   of `d >= m` steps does at its onset (its first `d` readings repeat the `d` before it).
+///   Armed as the stuck rule.
 ///
 /// Not detectable from the readings alone: a bias step or spike smaller than the jump bound
-/// (it is integrated as a real rate), an added delay (a delayed signal is a plausible signal),
-/// a stuck gyro during the calibration or on a noise-free gyro.
+/// (it is integrated as a real rate); an added delay after its first `d` readings (the
+/// delayed stream repeats no reading, it is a plausible signal and is accepted), a delay
+/// shorter than `m` steps, and any delay of a gyro at rest (noise repeats its values by
+/// chance); a stuck gyro during the calibration or on a noise-free gyro.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReadingValidation {
@@ -141,7 +149,31 @@ pub struct ReadingValidation {
     /// the fitted sinusoid essentially never; at a rate's turning point the predicted
     /// change is small and the rule waits.
     pub forecast_stuck_sigmas: f64,
+    /// A reading that exactly repeats one of the gyro's last `replay_window` fresh readings
+    /// (2 to `replay_window` readings back; 1 back is the stuck rule's) while the gyro is
+    /// moving (`moving_change_factor`) is a **replay** (a driver's buffer handing out old
+    /// samples: an added delay of `d` steps replays, at its onset, the reading of `d` steps
+    /// before) (0 switches the rule off, else in `2..=500`, the longest delay the simulator
+    /// injects). Default 16 (0.32 s): a moving, noisy gyro returns to one exact value of its
+    /// recent past only by chance (measured: never in the 216 000 fault-free moving steps
+    /// of `tests/faults.rs`); armed as the stuck rule (a gyro whose calibration proved it
+    /// noisy).
+    pub replay_window: usize,
+    /// How unlikely a chance replay must be: a run of `m` readings in a row, each equal to
+    /// the one the same number of steps before it, is a replay once `p^m` is at most this,
+    /// where `p` is the chance that two readings of one rate coincide exactly, estimated per
+    /// gyro from its calibration readings (its smallest non-zero step change, the quantum,
+    /// over `sqrt(2 pi)` times their rms step change) (in (0, 1)). Default 0.01: with the
+    /// default gyro (`p` about 0.075) `m` = 2, so a delay of 2 or more steps is reported on
+    /// its second reading; a gyro 4 times coarser and twice as noisy (`p` about 0.15) needs
+    /// `m` = 3. Two readings of moving rates rarely have equal rates to begin with, so the
+    /// false reports are far rarer than `p^m` per step (none in `tests/faults.rs`).
+    pub replay_coincidence: f64,
 }
+
+/// Longest [`ReadingValidation::replay_window`]: the longest delay the simulator injects
+/// ([`MAX_DELAY_STEPS`](crate::plant::faults::MAX_DELAY_STEPS)).
+pub const MAX_REPLAY_WINDOW: usize = crate::plant::faults::MAX_DELAY_STEPS;
 
 impl Default for ReadingValidation {
     fn default() -> Self {
@@ -153,6 +185,8 @@ impl Default for ReadingValidation {
             moving_stuck_steps: 2,
             moving_change_factor: 10.0,
             forecast_stuck_sigmas: 10.0,
+            replay_window: 16,
+            replay_coincidence: 0.01,
         }
     }
 }
@@ -191,6 +225,18 @@ impl ReadingValidation {
             "validation.forecast_stuck_sigmas",
             self.forecast_stuck_sigmas,
             "must be > 0 (inf: off)",
+        )?;
+        check::require(
+            self.replay_window == 0 || (2..=MAX_REPLAY_WINDOW).contains(&self.replay_window),
+            "validation.replay_window",
+            self.replay_window as f64,
+            "must be 0 (off) or in 2..=500",
+        )?;
+        check::require(
+            self.replay_coincidence > 0.0 && self.replay_coincidence < 1.0,
+            "validation.replay_coincidence",
+            self.replay_coincidence,
+            "must be in (0, 1)",
         )?;
         check::require(
             self.jump_confirm_steps >= 1,
@@ -233,16 +279,20 @@ pub enum ReadingFaultKind {
     Jump,
     /// Exactly repeated for longer than noise allows.
     Stuck,
+    /// Exactly repeats a reading of a few steps before while the gyro moves: old samples
+    /// handed out again (an added delay at its onset).
+    Replay,
 }
 
 impl ReadingFaultKind {
-    /// A short name for reports: `missing`, `non-finite`, `jump`, `stuck`.
+    /// A short name for reports: `missing`, `non-finite`, `jump`, `stuck`, `replay`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Missing => "missing",
             Self::NonFinite => "non-finite",
             Self::Jump => "jump",
             Self::Stuck => "stuck",
+            Self::Replay => "replay",
         }
     }
 }
@@ -380,7 +430,7 @@ impl MeasurementPipeline {
             vibration,
             validation: settings.validation,
             calibration_samples: settings.gyro.calibration_samples,
-            checks: [ChannelCheck::default(); 2],
+            checks: [(); 2].map(|_| ChannelCheck::new(settings.validation.replay_window)),
             bridge: None,
             bridge_steps: 0,
             platform_gap: 0,
@@ -402,7 +452,9 @@ impl MeasurementPipeline {
     /// Forgets every reading (keeps the settings and the buffers).
     pub fn reset(&mut self) {
         self.angles.reset();
-        self.checks = [ChannelCheck::default(); 2];
+        for check in &mut self.checks {
+            check.reset();
+        }
         self.bridge = None;
         self.bridge_steps = 0;
         self.platform_gap = 0;
@@ -609,8 +661,18 @@ struct CheckContext<'a> {
 }
 
 /// The validation state of one gyro.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 struct ChannelCheck {
+    /// The last fresh finite readings (a ring of `replay_window` slots, newest at
+    /// `history_head`; `history_len` of them filled), for the replay rule.
+    history: Vec<f64>,
+    history_head: usize,
+    history_len: usize,
+    /// The current run of replayed readings: its length and its lag.
+    replay_run: usize,
+    replay_lag: usize,
+    /// The current replay run began while the gyro was moving.
+    replay_moving: bool,
     /// Fresh readings seen (the first `calibration_samples` are the calibration's).
     seen: usize,
     /// The previous fresh reading and how many fresh readings in a row equalled it.
@@ -633,6 +695,9 @@ struct ChannelCheck {
     retract: usize,
     /// Sum of the squared step changes of the calibration readings, and their count.
     calibration_change_sq: f64,
+    /// The smallest non-zero step change of the calibration readings (the gyro's quantum,
+    /// as far as they show it).
+    calibration_min_change: Option<f64>,
     calibration_changes: usize,
     /// The latest step changes `|reading - previous|` of fresh finite readings (a ring).
     recent_changes: [f64; MOTION_HISTORY],
@@ -645,6 +710,48 @@ struct ChannelCheck {
 }
 
 impl ChannelCheck {
+    /// A fresh state whose replay history holds `replay_window` readings (allocated here
+    /// only).
+    fn new(replay_window: usize) -> Self {
+        Self {
+            history: vec![0.0; replay_window],
+            ..Self::default()
+        }
+    }
+
+    /// Forgets every reading, keeping the history's buffer.
+    fn reset(&mut self) {
+        let history = std::mem::take(&mut self.history);
+        *self = Self {
+            history,
+            ..Self::default()
+        };
+    }
+
+    /// The lag (in `2..=replay_window` fresh readings back) of the most recent earlier
+    /// reading that `value` repeats exactly, preferring `preferred` (the current run's lag);
+    /// `None` when it repeats none. Lag 1, the predecessor, is the stuck rule's.
+    fn replayed_lag(&self, value: f64, preferred: usize) -> Option<usize> {
+        let n = self.history.len();
+        let at = |lag: usize| self.history[(self.history_head + n - (lag - 1)) % n];
+        let same = |lag: usize| (value - at(lag)).abs() <= REPEAT_TOLERANCE_DPS;
+        if preferred >= 2 && preferred <= self.history_len && same(preferred) {
+            return Some(preferred);
+        }
+        (2..=self.history_len).find(|&lag| same(lag))
+    }
+
+    /// Appends a fresh finite reading to the replay history.
+    fn remember(&mut self, value: f64) {
+        let n = self.history.len();
+        if n == 0 {
+            return;
+        }
+        self.history_head = (self.history_head + 1) % n;
+        self.history[self.history_head] = value;
+        self.history_len = (self.history_len + 1).min(n);
+    }
+
     fn check(
         &mut self,
         value: f64,
@@ -709,14 +816,22 @@ impl ChannelCheck {
             0
         };
         self.previous = Some(value);
+        // Whether the gyro was moving before this reading (its own change not counted).
+        let moving = self.was_moving(validation);
         if self.repeats == 0 {
             self.run_steps = 0;
         } else if self.repeats == 1 {
-            self.run_moving = self.was_moving(validation);
+            self.run_moving = moving;
         }
         if let Some(change) = change {
             if calibrating {
                 self.calibration_change_sq += change * change;
+                if change > REPEAT_TOLERANCE_DPS {
+                    self.calibration_min_change = Some(
+                        self.calibration_min_change
+                            .map_or(change, |least| least.min(change)),
+                    );
+                }
                 self.calibration_changes += 1;
             }
             self.recent_changes[self.recent_count % MOTION_HISTORY] = change;
@@ -728,6 +843,22 @@ impl ChannelCheck {
         if !value.is_finite() {
             return Some(ReadingFaultKind::NonFinite);
         }
+        // The replay rule: this reading against the delivered readings before it.
+        match self.replayed_lag(value, self.replay_lag) {
+            Some(lag) if self.replay_run > 0 && lag == self.replay_lag => {
+                self.replay_run = self.replay_run.saturating_add(1);
+            }
+            Some(lag) => {
+                self.replay_run = 1;
+                self.replay_lag = lag;
+                self.replay_moving = moving;
+            }
+            None => {
+                self.replay_run = 0;
+                self.replay_lag = 0;
+            }
+        }
+        self.remember(value);
         let per_step = validation.max_acceleration_dps2(gyro) * period_s;
         if let Some(good) = self.last_good
             && (value - good).abs() > per_step * (1 + self.gap_steps) as f64
@@ -753,6 +884,15 @@ impl ChannelCheck {
         {
             return Some(ReadingFaultKind::Stuck);
         }
+        let noisy = n > 0 && !calibrating && self.calibration_repeats < n;
+        if noisy
+            && self.replay_moving
+            && self
+                .replay_run_needed(validation)
+                .is_some_and(|m| self.replay_run >= m)
+        {
+            return Some(ReadingFaultKind::Replay);
+        }
         None
     }
 
@@ -766,6 +906,26 @@ impl ChannelCheck {
         // This reading's own change (0) is not in the ring yet.
         let recent = self.recent_changes.iter().map(|c| c * c).sum::<f64>() / MOTION_HISTORY as f64;
         rms > 0.0 && recent.sqrt() > validation.moving_change_factor * rms
+    }
+
+    /// The replayed readings in a row after which a run is a replay: the least `m` with
+    /// `p^m <= replay_coincidence`, `p` the chance that two readings of one rate coincide
+    /// (the calibration's quantum over `sqrt(2 pi)` times its rms step change, the density
+    /// of the difference of two noisy readings at 0); `None` (the rule unarmed) when the
+    /// calibration showed no noise or no quantum, or `p >= 1`.
+    fn replay_run_needed(&self, validation: &ReadingValidation) -> Option<usize> {
+        if self.calibration_changes == 0 {
+            return None;
+        }
+        let rms = (self.calibration_change_sq / self.calibration_changes as f64).sqrt();
+        let quantum = self.calibration_min_change?;
+        let p = quantum / ((2.0 * std::f64::consts::PI).sqrt() * rms);
+        if !(p > 0.0 && p < 1.0) {
+            return None;
+        }
+        let m = (validation.replay_coincidence.ln() / p.ln()).ceil();
+        // `m` is finite and >= 1 (both logarithms negative); bounded by the window anyway.
+        Some((m.max(1.0) as usize).min(MAX_REPLAY_WINDOW))
     }
 
     /// Whether the vibration estimate `forecast` (with this reading's steps after its last

@@ -408,6 +408,20 @@ fn invalid_validation_settings_name_their_field() {
         |v| v.forecast_stuck_sigmas = 0.0,
         "validation.forecast_stuck_sigmas",
     );
+    bad(|v| v.replay_window = 1, "validation.replay_window");
+    bad(|v| v.replay_window = 501, "validation.replay_window");
+    bad(
+        |v| v.replay_coincidence = 0.0,
+        "validation.replay_coincidence",
+    );
+    bad(
+        |v| v.replay_coincidence = 1.0,
+        "validation.replay_coincidence",
+    );
+    bad(
+        |v| v.replay_coincidence = f64::NAN,
+        "validation.replay_coincidence",
+    );
 }
 
 #[test]
