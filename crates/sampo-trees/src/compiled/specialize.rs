@@ -36,15 +36,21 @@ const NODE_COST_LEVELS: usize = 4;
 
 /// Specializations kept: the batches of one control step share the same codes at the same
 /// horizon step in every optimizer iteration, so a few entries let each be built once per
-/// control step instead of once per iteration.
+/// control step instead of once per iteration. When they are full, the least recently used one
+/// is dropped (in a closed loop: one of a past control step's, never used again).
 const MAX_ENTRIES: usize = 16;
 
 /// The kept specializations' nodes, in model sizes (a specialized forest is at most the model's
-/// size): when a new one might not fit, all are dropped. The buffers are allocated once, on the
-/// first specialization, at this size plus a row window. The optimizer cycles through one
-/// specialization per horizon step, so the span must hold a horizon's worth or every batch
-/// rebuilds (measured on the platform's 64-tree model with a span of 2: a third of the walk's
-/// instructions went into rebuilding).
+/// size), used as a ring: each new specialization is built after the last one, or from the
+/// start when it might not fit before the end, and the kept ones it overwrites are dropped. So
+/// the oldest nodes go first and none is ever moved. (Dropping all entries when the buffer or the
+/// entries were full, as before, also dropped the current control step's, which its next
+/// iteration then built again: in a closed loop, where the history moves on every step, that
+/// happened every two or three steps; moving the kept ones to the front instead cost as much
+/// in copies as it saved in builds.) The buffers are allocated once, on the first specialization, at this
+/// size plus a row window. The optimizer cycles through one specialization per horizon step, so
+/// the span must hold a horizon's worth or every batch rebuilds (measured on the platform's
+/// 64-tree model with a span of 2: a third of the walk's instructions went into rebuilding).
 const SPAN_MODELS: usize = 8;
 
 /// One kept specialization: the model and shared codes it was built for, and its trees (bases
@@ -56,6 +62,11 @@ struct Entry {
     pays: bool,
     bases: Vec<usize>,
     depths: Vec<u32>,
+    /// The entry's nodes: `start..end` of [`Specialized::nodes`] (empty when it does not pay).
+    start: usize,
+    end: usize,
+    /// The [`Specialized::clock`] of its last use.
+    last_use: u64,
 }
 
 /// Buffers of the specialized forests, kept in the caller's [`Workspace`](super::Workspace).
@@ -68,11 +79,17 @@ pub(crate) struct Specialized {
     nodes: Vec<CompactNode>,
     /// Leaf values at the nodes' indices.
     values: Vec<f64>,
-    /// Nodes in use by the live entries.
+    /// Where the next specialization's nodes go (the ring's head).
     used: usize,
+    /// The end of the nodes the last build wrote (more than it kept when it did not pay).
+    written: usize,
     /// Kept specializations; the first `live` are valid (the rest keep their buffers).
     entries: Vec<Entry>,
     live: usize,
+    /// Counts the lookups, to order the entries by their last use.
+    clock: u64,
+    /// Specializations built (or found not to pay) so far: each costs a rebuild.
+    builds: u64,
     /// Breadth-first queue: (node in the full tree, position in the specialized tree, level).
     queue: Vec<(u16, u16, u32)>,
 }
@@ -135,6 +152,8 @@ impl Specialized {
             Some(i) => i,
             None => self.insert(model, forest, rows),
         };
+        self.clock += 1;
+        self.entries[index].last_use = self.clock;
         let entry = &self.entries[index];
         if !entry.pays {
             return false;
@@ -178,12 +197,19 @@ impl Specialized {
         self.shared.iter().filter(|&&c| c != VARYING).count()
     }
 
-    /// Builds the specialization for the current `shared` codes into a new entry (dropping all
-    /// entries first when they are full) and returns its index.
+    /// Builds the specialization for the current `shared` codes into a new entry (dropping the
+    /// least recently used one first when they are full, and those whose nodes it overwrites)
+    /// and returns its index.
     fn insert(&mut self, model: u64, forest: &Forest, rows: usize) -> usize {
         let total = forest.total;
-        if self.live == MAX_ENTRIES || self.used + total > SPAN_MODELS * total {
-            self.live = 0;
+        if self.live == MAX_ENTRIES
+            && let Some(lru) = (0..self.live).min_by_key(|&i| self.entries[i].last_use)
+        {
+            self.drop_entry(lru);
+        }
+        // A specialization has at most the model's nodes: start from the beginning when it
+        // might not fit before the end.
+        if self.used + total > SPAN_MODELS * total {
             self.used = 0;
         }
         if self.live == self.entries.len() {
@@ -191,6 +217,7 @@ impl Specialized {
         }
         let index = self.live;
         self.live += 1;
+        self.builds += 1;
         let levels: usize = forest.depths.iter().map(|&d| d as usize).sum();
         let budget = rows * levels / NODE_COST_LEVELS;
         // The nodes on varying codes bound the specialized forest's size.
@@ -204,13 +231,38 @@ impl Specialized {
         let mut entry = std::mem::take(&mut self.entries[index]);
         entry.model = model;
         entry.shared.clone_from(&self.shared);
+        entry.start = self.used;
+        self.written = self.used;
         entry.pays = bound <= budget && self.build(forest, budget, &mut entry);
+        entry.end = self.used;
+        let (start, end) = (entry.start, self.written);
         self.entries[index] = entry;
+        // Drop the kept specializations whose nodes the build overwrote.
+        let mut i = 0;
+        let mut index = index;
+        while i < self.live {
+            let e = &self.entries[i];
+            if i != index && e.start < end && start < e.end {
+                if self.live - 1 == index {
+                    index = i;
+                }
+                self.drop_entry(i);
+            } else {
+                i += 1;
+            }
+        }
         index
     }
 
-    /// Builds the specialized trees after the used nodes into `entry`; `false` (using no
-    /// nodes) when they would exceed `budget` nodes.
+    /// Drops live entry `i` (the last live entry takes its place; its buffers are kept).
+    fn drop_entry(&mut self, i: usize) {
+        self.live -= 1;
+        self.entries.swap(i, self.live);
+    }
+
+    /// Builds the specialized trees at the ring's head into `entry`; `false` (leaving the head
+    /// where it was) when they would exceed `budget` nodes. Either way the nodes up to
+    /// [`written`](Self::written) are overwritten.
     fn build(&mut self, forest: &Forest, budget: usize, entry: &mut Entry) -> bool {
         let total = forest.total;
         let start = self.used;
@@ -266,11 +318,158 @@ impl Specialized {
             entry.bases.push(base);
             entry.depths.push(depth);
             base += next_free;
+            self.written = base;
             if base - start > budget {
                 return false;
             }
         }
         self.used = base;
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{CompileSettings, CompiledEnsemble, Workspace};
+    use crate::lightgbm::{read_feature_csv, read_model_file};
+
+    /// A closed loop on the committed 12-feature paper model (features `v_lag0..5`,
+    /// `u_lag0..5`): every control step has a new measured history, and each of its optimizer
+    /// iterations evaluates one batch per horizon step k, whose rows share the lags k and older
+    /// (the input lags from k + 1). Once the kept specializations are full, evicting them must
+    /// keep the current step's, so each step builds one per horizon step, whatever came before;
+    /// and the predictions stay bit-identical through the moves of the compaction.
+    #[test]
+    fn a_closed_loop_builds_each_specialization_once_per_step() {
+        let dir = format!("{}/benches/data", env!("CARGO_MANIFEST_DIR"));
+        let model = read_model_file(format!("{dir}/paper_12f.txt")).unwrap();
+        let text = std::fs::read_to_string(format!("{dir}/paper_rows_12f.csv")).unwrap();
+        let data = read_feature_csv(&text, &model.feature_names, true).unwrap();
+        let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+        let (nf, n) = (12, data.len() / 12);
+        let (horizon, iterations, batch) = (6, 5, 50);
+        // The sampled lags: a value in a random bin of the feature (the committed rows repeat
+        // values, so that a whole batch might share a sampled lag's code by chance).
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut sample = |f: usize| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let t = &compiled
+                .encoder
+                .features
+                .iter()
+                .find(|b| b.feature == f)
+                .unwrap()
+                .thresholds;
+            let i = (state % (t.len() as u64 + 1)) as usize;
+            match (i.checked_sub(1).map(|j| t[j]), t.get(i)) {
+                (Some(a), Some(&b)) => a + (b - a) / 2.0,
+                (Some(a), None) => a + 1.0,
+                (None, Some(&b)) => b - 1.0,
+                (None, None) => 0.0,
+            }
+        };
+        let mut ws = Workspace::new();
+        let mut out = vec![0.0; batch];
+        let mut rows = vec![0.0; batch * nf];
+        for step in 0..30 {
+            let history = &data[(step % n) * nf..][..nf];
+            let before = ws.specialized.builds;
+            for _ in 0..iterations {
+                for k in 0..horizon {
+                    for row in rows.chunks_exact_mut(nf) {
+                        for (f, x) in row.iter_mut().enumerate() {
+                            *x = sample(f);
+                        }
+                        row[k..6].copy_from_slice(&history[k..6]);
+                        row[6 + k + 1..].copy_from_slice(&history[6 + k + 1..]);
+                    }
+                    compiled
+                        .predict_batch_walk(&rows, &mut out, &mut ws)
+                        .unwrap();
+                    for (row, y) in rows.chunks_exact(nf).zip(&out) {
+                        assert_eq!(y.to_bits(), model.predict_row(row).to_bits(), "step {step}");
+                    }
+                }
+            }
+            assert_eq!(
+                ws.specialized.builds - before,
+                horizon as u64,
+                "step {step}"
+            );
+        }
+    }
+
+    /// Large batches make specializations of nearly the model's size pay, so that cycling
+    /// through more patterns than the ring holds overwrites kept ones (dropped, then rebuilt when
+    /// they come back), also by builds that stop over their budget; predictions stay
+    /// bit-identical.
+    #[test]
+    fn specializations_overwritten_in_the_ring_are_rebuilt() {
+        let dir = format!("{}/benches/data", env!("CARGO_MANIFEST_DIR"));
+        let model = read_model_file(format!("{dir}/paper_12f.txt")).unwrap();
+        let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
+        let nf = 12;
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut sample = |f: usize| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let t = &compiled
+                .encoder
+                .features
+                .iter()
+                .find(|b| b.feature == f)
+                .unwrap()
+                .thresholds;
+            let i = (state % (t.len() as u64 + 1)) as usize;
+            match (i.checked_sub(1).map(|j| t[j]), t.get(i)) {
+                (Some(a), Some(&b)) => a + (b - a) / 2.0,
+                (Some(a), None) => a + 1.0,
+                (None, Some(&b)) => b - 1.0,
+                (None, None) => 0.0,
+            }
+        };
+        // (rows, histories, depths): nine specializations of 250 rows, each nearly the model's
+        // size, overfill the ring (eight model sizes); builds for 80 rows stop over their budget
+        // after writing most of a model's size; the small ones pay or not.
+        let patterns: [(usize, usize, &[usize]); 4] = [
+            (250, 3, &[1, 2, 4]),
+            (80, 1, &[1, 2]),
+            (20, 1, &[4, 10]),
+            (10, 1, &[4, 10]),
+        ];
+        let bases: Vec<Vec<Vec<f64>>> = patterns
+            .iter()
+            .map(|&(_, n, _)| (0..n).map(|_| (0..nf).map(&mut sample).collect()).collect())
+            .collect();
+        let mut ws = Workspace::new();
+        for round in 0..3 {
+            for (&(batch, _, depths), bases) in patterns.iter().zip(&bases) {
+                let mut out = vec![0.0; batch];
+                let mut rows = vec![0.0; batch * nf];
+                for (b, base) in bases.iter().enumerate() {
+                    for &shared in depths {
+                        for row in rows.chunks_exact_mut(nf) {
+                            for (f, x) in row.iter_mut().enumerate() {
+                                *x = sample(f);
+                            }
+                            row[nf - shared..].copy_from_slice(&base[nf - shared..]);
+                        }
+                        compiled
+                            .predict_batch_walk(&rows, &mut out, &mut ws)
+                            .unwrap();
+                        for (row, y) in rows.chunks_exact(nf).zip(&out) {
+                            assert_eq!(
+                                y.to_bits(),
+                                model.predict_row(row).to_bits(),
+                                "batch {batch}, round {round}, base {b}, {shared} shared"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }
