@@ -90,8 +90,9 @@ pub(crate) struct Specialized {
     clock: u64,
     /// Specializations built (or found not to pay) so far: each costs a rebuild.
     builds: u64,
-    /// Breadth-first queue: (node in the full tree, position in the specialized tree, level).
-    queue: Vec<(u16, u16, u32)>,
+    /// Breadth-first queue of one tree's build: the nodes of the full tree that entry `q`
+    /// stands for (entry `q` becomes node `q` of the specialized tree).
+    queue: Vec<u16>,
 }
 
 impl Specialized {
@@ -117,7 +118,7 @@ impl Specialized {
             + self.shared.capacity() * std::mem::size_of::<u32>()
             + self.nodes.capacity() * std::mem::size_of::<CompactNode>()
             + self.values.capacity() * std::mem::size_of::<f64>()
-            + self.queue.capacity() * std::mem::size_of::<(u16, u16, u32)>()
+            + self.queue.capacity() * std::mem::size_of::<u16>()
     }
 
     /// Adds to `out` (pre-filled with 0.0) the sum of tree outputs of each of its rows through
@@ -278,17 +279,40 @@ impl Specialized {
         }
         entry.bases.clear();
         entry.depths.clear();
-        let shared = &self.shared;
+        // Locals, so that the loop keeps lengths in registers (no reload after every store).
+        let mut queue = std::mem::take(&mut self.queue);
+        let shared = &self.shared[..];
+        let nodes = &mut self.nodes[..];
+        let values = &mut self.values[..];
         let mut base = start;
+        let mut fits = true;
         for &source_base in &forest.bases {
-            let source = &forest.nodes[source_base..];
+            // Windows of the row walk's size: 16-bit node indices need no bounds checks.
+            let source: &[CompactNode; ROW_WINDOW] = forest.nodes
+                [source_base..source_base + ROW_WINDOW]
+                .try_into()
+                .expect("nodes are padded to a window past every tree");
             let source_values = &forest.values[source_base..];
-            self.queue.clear();
-            self.queue.push((0, 0, 0));
-            let mut next_free = 1usize;
-            let mut depth = 0u32;
+            let out: &mut [CompactNode; ROW_WINDOW] = (&mut nodes[base..base + ROW_WINDOW])
+                .try_into()
+                .expect("the span is padded to a window past its end");
+            let out_values = &mut values[base..];
+            // Breadth-first, so queue entry `q` (a node of the full tree) becomes node `q` of
+            // the specialized tree, and the levels follow one another: the last entry is on the
+            // deepest level.
+            queue.clear();
+            queue.push(0u16);
             let mut head = 0;
-            while let Some(&(mut p, q, level)) = self.queue.get(head) {
+            let mut level = 0u32;
+            let mut level_end = 1;
+            while head < queue.len() {
+                if head == level_end {
+                    level += 1;
+                    level_end = queue.len();
+                }
+                let mut p = queue[head];
+                // Positions stay below the full tree's node count, so they fit 16 bits.
+                let q = head as u16;
                 head += 1;
                 // Follow the shared codes down to a node on a varying code, or a leaf.
                 let mut node = source[usize::from(p)];
@@ -301,27 +325,28 @@ impl Specialized {
                         }
                     }
                 }
-                let at = base + usize::from(q);
                 if node.thr() == NEVER_RIGHT {
-                    self.nodes[at] = CompactNode::new(0, NEVER_RIGHT, q);
-                    self.values[at] = source_values[usize::from(p)];
-                    depth = depth.max(level);
+                    out[usize::from(q)] = CompactNode::new(0, NEVER_RIGHT, q);
+                    out_values[usize::from(q)] = source_values[usize::from(p)];
                 } else {
-                    // Positions stay below the full tree's node count, so they fit 16 bits.
-                    let left = next_free as u16;
-                    next_free += 2;
-                    self.nodes[at] = CompactNode::new(node.code(), node.thr(), left);
-                    self.queue.push((node.left(), left, level + 1));
-                    self.queue.push((node.left() + 1, left + 1, level + 1));
+                    let left = queue.len() as u16;
+                    out[usize::from(q)] = CompactNode::new(node.code(), node.thr(), left);
+                    queue.push(node.left());
+                    queue.push(node.left() + 1);
                 }
             }
             entry.bases.push(base);
-            entry.depths.push(depth);
-            base += next_free;
-            self.written = base;
+            entry.depths.push(level);
+            base += queue.len();
             if base - start > budget {
-                return false;
+                fits = false;
+                break;
             }
+        }
+        self.queue = queue;
+        self.written = base;
+        if !fits {
+            return false;
         }
         self.used = base;
         true
