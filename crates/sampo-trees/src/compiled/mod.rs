@@ -102,8 +102,8 @@ pub struct CompileSettings {
     /// Rows encoded and walked together; bounds the workspace (about
     /// `block_rows * codes_per_row * 2` bytes, plus a fixed 0.5 KiB, or 128 KiB for models with
     /// more than 25 codes per row, plus 32 bytes per tree; once a batch's rows share codes, also
-    /// 128 bytes per node of the model plus 0.5 MiB for the specialized forests). Must be at
-    /// least 1. Default: 256.
+    /// 128 bytes per node of the model plus about 0.65 MiB, or 1.15 MiB for trees of more than
+    /// 512 nodes, for the specialized forests). Must be at least 1. Default: 256.
     pub block_rows: usize,
 }
 
@@ -161,7 +161,8 @@ pub struct Workspace {
     shared: Vec<bool>,
     leaf_values: Vec<f64>,
     /// The forests specialized to batches' shared codes (allocated on the first batch that
-    /// uses one: eight times the model's nodes and leaf values, plus 0.5 MiB).
+    /// uses one: eight times the model's nodes and leaf values, plus windows for 16-bit indices
+    /// past the nodes and values and the build queue).
     specialized: Specialized,
 }
 

@@ -280,7 +280,10 @@ impl Specialized {
         entry.bases.clear();
         entry.depths.clear();
         // Locals, so that the loop keeps lengths in registers (no reload after every store).
-        let mut queue = std::mem::take(&mut self.queue);
+        if self.queue.len() < ROW_WINDOW {
+            self.queue.resize(ROW_WINDOW, 0);
+        }
+        let queue = &mut self.queue[..];
         let shared = &self.shared[..];
         let nodes = &mut self.nodes[..];
         let values = &mut self.values[..];
@@ -298,52 +301,56 @@ impl Specialized {
                 .expect("the span is padded to a window past its end");
             let out_values = &mut values[base..];
             // Breadth-first, so queue entry `q` (a node of the full tree) becomes node `q` of
-            // the specialized tree, and the levels follow one another: the last entry is on the
-            // deepest level.
-            queue.clear();
-            queue.push(0u16);
-            let mut head = 0;
-            let mut level = 0u32;
-            let mut level_end = 1;
-            while head < queue.len() {
-                if head == level_end {
-                    level += 1;
-                    level_end = queue.len();
-                }
-                let mut p = queue[head];
-                // Positions stay below the full tree's node count, so they fit 16 bits.
-                let q = head as u16;
-                head += 1;
-                // Follow the shared codes down to a node on a varying code, or a leaf.
-                let mut node = source[usize::from(p)];
-                while node.thr() != NEVER_RIGHT {
-                    match shared[usize::from(node.code()) / LANES] {
-                        VARYING => break,
-                        code => {
-                            p = node.left() + u16::from(node.goes_right(code));
-                            node = source[usize::from(p)];
+            // the specialized tree, and the tree is built level by level. The queue is a window
+            // of the row walk's size, so 16-bit positions index it without bounds checks.
+            let queue: &mut [u16; ROW_WINDOW] = (&mut queue[..ROW_WINDOW])
+                .try_into()
+                .expect("the queue holds a window");
+            queue[0] = 0;
+            let mut len = 1u16;
+            let mut head = 0u16;
+            let mut depth = 0u32;
+            loop {
+                let level_end = len;
+                while head < level_end {
+                    let q = head;
+                    let mut p = queue[usize::from(q)];
+                    head += 1;
+                    // Follow the shared codes down to a node on a varying code, or a leaf.
+                    let mut node = source[usize::from(p)];
+                    while node.thr() != NEVER_RIGHT {
+                        match shared[usize::from(node.code()) / LANES] {
+                            VARYING => break,
+                            code => {
+                                p = node.left() + u16::from(node.goes_right(code));
+                                node = source[usize::from(p)];
+                            }
                         }
                     }
+                    if node.thr() == NEVER_RIGHT {
+                        out[usize::from(q)] = CompactNode::new(0, NEVER_RIGHT, q);
+                        out_values[usize::from(q)] = source_values[usize::from(p)];
+                    } else {
+                        // Positions stay below the full tree's node count, so they fit 16 bits.
+                        out[usize::from(q)] = CompactNode::new(node.code(), node.thr(), len);
+                        queue[usize::from(len)] = node.left();
+                        queue[usize::from(len) + 1] = node.left() + 1;
+                        len += 2;
+                    }
                 }
-                if node.thr() == NEVER_RIGHT {
-                    out[usize::from(q)] = CompactNode::new(0, NEVER_RIGHT, q);
-                    out_values[usize::from(q)] = source_values[usize::from(p)];
-                } else {
-                    let left = queue.len() as u16;
-                    out[usize::from(q)] = CompactNode::new(node.code(), node.thr(), left);
-                    queue.push(node.left());
-                    queue.push(node.left() + 1);
+                if len == level_end {
+                    break;
                 }
+                depth += 1;
             }
             entry.bases.push(base);
-            entry.depths.push(level);
-            base += queue.len();
+            entry.depths.push(depth);
+            base += usize::from(len);
             if base - start > budget {
                 fits = false;
                 break;
             }
         }
-        self.queue = queue;
         self.written = base;
         if !fits {
             return false;
