@@ -14,6 +14,7 @@ use super::{
 };
 use crate::control::{EmMpc, EmMpcStats, MeasurementSettings, RunSettings, SafetyGuard};
 use crate::estimate::GyroIntegratorSettings;
+use crate::experiments::angle_offset::{AngleOffset, angle_offset};
 use crate::experiments::diagnostics::{FrequencyComponent, NEAR_BOUND_PWM, RunDiagnostics};
 use crate::experiments::simulate::metric_window_for;
 use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with_schedule};
@@ -122,7 +123,17 @@ pub(crate) fn run(
         settings.run.metric_window,
         settings.condition.frequency_hz,
     );
-    let json_line = summary_line(&summary, diagnostics.as_ref(), em_mpc.as_ref());
+    let offset = if args.angle_offset || config.simulate.angle_offset {
+        Some(angle_offset(&settings, &config.plant_schedule, &result).map_err(CliError::Run)?)
+    } else {
+        None
+    };
+    let json_line = summary_line(
+        &summary,
+        diagnostics.as_ref(),
+        offset.as_ref().map(Option::as_ref),
+        em_mpc.as_ref(),
+    );
     if let Some(dir) = &dir {
         // Every file goes to a temporary name first; all are renamed only when all are
         // complete, so a failure leaves no trajectory without its plots or summary.
@@ -210,6 +221,16 @@ pub(crate) fn run(
                 at(d.angle_deg, "deg")
             )?;
         }
+        if let Some(offset) = &offset {
+            writeln!(
+                out,
+                "  angle offset            {}",
+                offset.map_or("n/a".to_owned(), |o| format!(
+                    "{:+.4} deg (true - integrated) = calibration {:+.4} + sampling {:+.4} + rest {:+.4}; bias error {:+.5} deg/s",
+                    o.offset_deg, o.calibration_deg, o.sampling_deg, o.rest_deg, o.bias_error_dps
+                ))
+            )?;
+        }
         writeln!(
             out,
             "  controller step time    median {} us, p99 {} us",
@@ -264,12 +285,14 @@ pub(crate) fn run(
 }
 
 /// The JSON summary line: the summary, the run's `diagnostics` (null without a recorded step
-/// in the window), and the EM-MPC's figures when it ran (fraction of steps under MPC, mean
+/// in the window), with `--angle-offset` its `angle_offset` (null when there is nothing to
+/// split), and the EM-MPC's figures when it ran (fraction of steps under MPC, mean
 /// optimisation time, numerical errors, ...; the state estimate's and the adaptive
 /// compensation's state when they are on).
 fn summary_line(
     summary: &RunSummary,
     diagnostics: Option<&RunDiagnostics>,
+    offset: Option<Option<&AngleOffset>>,
     em_mpc: Option<&EmMpcStats>,
 ) -> String {
     let mut value = serde_json::to_value(summary).unwrap_or_default();
@@ -278,6 +301,12 @@ fn summary_line(
             "diagnostics".to_owned(),
             serde_json::to_value(diagnostics).unwrap_or_default(),
         );
+        if let Some(offset) = offset {
+            map.insert(
+                "angle_offset".to_owned(),
+                serde_json::to_value(offset).unwrap_or_default(),
+            );
+        }
     }
     let Some(stats) = em_mpc else {
         return value.to_string();
@@ -376,6 +405,13 @@ pub struct SimulateArgs {
     /// mean_abs_angle_gyro_deg [default: 94, the readings of steps 0..93].
     #[arg(long, value_name = "N")]
     pub gyro_calibration_steps: Option<usize>,
+    /// Split the angle offset (true minus gyro-integrated platform angle, mean over the metric
+    /// window) into the bias calibration's error, the rate sampling (a replay of the run's
+    /// commands without gyro errors) and the rest; adds the key angle_offset to the JSON line
+    /// (two open-loop replays of the run, about a third of its time with the EM-MPC).
+    #[arg(long)]
+    #[serde(default)]
+    pub angle_offset: bool,
     /// Write trajectory.csv, trajectory.svg, trajectory.png and summary.json into DIR
     /// (created if needed; checked for writing before the run).
     #[arg(long, value_name = "DIR")]

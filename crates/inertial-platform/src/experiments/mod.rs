@@ -3,11 +3,13 @@
 //! ([`tune_pid`](mod@tune_pid)), and the generalisation experiments with and without the
 //! vibration compensation ([`generalisation`](mod@generalisation)), and sensor faults in the
 //! closed loop ([`faults`](mod@faults)); [`diagnostics`](mod@diagnostics) of a run's PWM and of
-//! its components at the vibration frequency.
+//! its components at the vibration frequency, and the split of its angle offset (true minus
+//! gyro-integrated) into its sources ([`angle_offset`](mod@angle_offset)).
 //!
 //! Controllers are chosen as data ([`controller::ControllerSpec`]) so settings can come from a
 //! config file and be stored in a dataset's metadata.
 
+pub mod angle_offset;
 pub mod collect;
 pub mod controller;
 pub mod diagnostics;
@@ -17,6 +19,7 @@ pub mod generalisation;
 pub mod simulate;
 pub mod tune_pid;
 
+pub use angle_offset::{AngleOffset, angle_offset};
 pub use collect::{
     BoxedController, CollectSettings, CollectedRun, Condition, Dataset, RunContext, collect,
     collect_with, spec_controller,
