@@ -147,18 +147,23 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
                 // moving gyro, tests below).
                 assert!(row.onset_to_report_steps <= Some(1), "{what}");
             }
-            // A delay replays the readings of `d` steps before: reported on the second
+            // A delay replays the readings of `d` steps before: reported on the third
             // replayed one with the default gyro (the replay rule, tests below); after the `d`
             // replayed readings the delayed stream is plausible again.
             FaultKind::Delay => {
                 let d = scenario.delay_steps.expect("a delay");
-                assert!(row.onset_to_report_steps <= Some(1), "{what}");
+                assert!(row.onset_to_report_steps <= Some(2), "{what}");
                 assert_eq!(row.reported_occurrences, 3, "{what}");
                 assert!(row.reported_readings <= 3 * d, "{what}");
             }
-            // Below the jump bound: not visible in the readings alone.
+            // Below the jump bound: a 2 deg/s step of the base gyro is far outside the locked
+            // vibration estimate's prediction (the EM-MPC asks for it, the PID does not); the
+            // platform's is within the EM-MPC's closed-loop model residual, and the PID has no
+            // model (tests below).
             FaultKind::BiasStep => {
-                assert_eq!(row.onset_to_report_steps, None, "{what}");
+                let expected =
+                    (scenario.gyro == Gyro::Base && row.controller == "em-mpc").then_some(0);
+                assert_eq!(row.onset_to_report_steps, expected, "{what}");
             }
         }
     }
@@ -323,7 +328,7 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
     let mut false_alarms = Vec::new();
     let mut worst_onset = [0_usize; 2];
     let mut worst_rest = 0;
-    // Per plant and delay (2 and 3 steps), the worst steps from its onset to its report over
+    // Per plant and delay (3 and 5 steps), the worst steps from its onset to its report over
     // both gyros, `None` if one was not reported.
     let mut worst_delay = [[Some(0_usize); 2]; 3];
     for (p, plant) in plants().into_iter().enumerate() {
@@ -373,7 +378,7 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
                             onset_to_report(plant, condition, seed, &mut *controller, stuck(gyro))
                                 .expect("reported");
                         worst_onset[g] = worst_onset[g].max(onset);
-                        let d = if seed == 2 { 2 } else { 3 };
+                        let d = if seed == 2 { 5 } else { 3 };
                         let onset = onset_to_report(
                             plant,
                             condition,
@@ -381,7 +386,7 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
                             &mut *controller,
                             delay(gyro, d),
                         );
-                        let worst = &mut worst_delay[p][d - 2];
+                        let worst = &mut worst_delay[p][usize::from(d == 5)];
                         *worst = match (*worst, onset) {
                             (Some(a), Some(b)) => Some(a.max(b)),
                             _ => None,
@@ -398,11 +403,218 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
     assert!(worst_onset[Gyro::Platform as usize] <= 1, "{worst_onset:?}");
     let stuck_steps = MeasurementSettings::default().validation.stuck_steps;
     assert_eq!(worst_rest, stuck_steps - 1);
-    // A replay is reported on its m-th replayed reading, m the least with p^m <= 0.01 (p the
+    // A replay is reported on its m-th replayed reading, m the least with p^m <= 0.001 (p the
     // chance that two readings of one rate coincide): the default gyro's p (about 0.075)
-    // gives m = 2, the coarse gyro's (about 0.15) m = 3, so its 2-step delay stays unseen.
-    println!("worst delay onset to report, per plant [d = 2, d = 3]: {worst_delay:?}");
-    assert_eq!(worst_delay[0], [Some(1); 2]);
-    assert_eq!(worst_delay[1], [Some(1); 2]);
-    assert_eq!(worst_delay[2], [None, Some(2)]);
+    // gives m = 3, the coarse gyro's (about 0.18) m = 5, so its 3-step delay stays unseen.
+    println!("worst delay onset to report, per plant [d = 3, d = 5]: {worst_delay:?}");
+    assert_eq!(worst_delay[0], [Some(2); 2]);
+    assert_eq!(worst_delay[1], [Some(2); 2]);
+    assert_eq!(worst_delay[2], [None, Some(4)]);
+}
+
+fn small_model() -> inertial_platform::identify::PlatformModel {
+    let data = collect(
+        &CollectSettings {
+            conditions: vec![Condition::new(8.0, 4.8)],
+            seeds: vec![1, 2],
+            ..CollectSettings::default()
+        },
+        &|| {},
+    )
+    .unwrap();
+    identify(
+        &[LoadedDataset::from_dataset(&data)],
+        &IdentifySettings {
+            formulation: Formulation::Hybrid,
+            trees: TreeSettings {
+                n_estimators: 8,
+                ..TreeSettings::paper()
+            },
+            ..IdentifySettings::default()
+        },
+    )
+    .unwrap()
+    .model
+}
+
+fn residual_run(
+    plant: PlantParams,
+    condition: (f64, f64),
+    seed: u64,
+    controller: &mut dyn Controller,
+    faults: Vec<SensorFault>,
+    steps: usize,
+    settings: MeasurementSettings,
+) -> Vec<(Option<ReadingFault>, [Option<f64>; 2])> {
+    let sim = Simulator::new(
+        plant,
+        VibrationCondition::new(condition.0, condition.1),
+        NoiseSettings::ON,
+        seed,
+    )
+    .unwrap();
+    let mut plant = FaultyGyros::new(sim, FaultSchedule { faults }).unwrap();
+    let needs = MeasurementNeeds {
+        vibration: true,
+        forecast_rows: 0,
+    }
+    .union(controller.needs());
+    let mut pipeline = MeasurementPipeline::new(settings, needs).unwrap();
+    controller.reset();
+    let mut out = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let u = if k == 0 {
+            controller.first_command().pwm
+        } else {
+            controller.control(pipeline.measurement()).pwm
+        };
+        let readings = plant.step(u).unwrap();
+        let m = pipeline.update_predicted(
+            readings,
+            plant.sample_freshness(),
+            k + 1,
+            controller.predicted_platform_rate(),
+        );
+        out.push((
+            m.reading_fault,
+            [Gyro::Platform, Gyro::Base].map(|g| m.residual_sigmas(g)),
+        ));
+    }
+    out
+}
+
+/// Steps from the onset of each bias step (`magnitudes`, deg/s, on `gyro` from 40 s for
+/// 0.5 s) to its report, `None` if it was not reported within the fault.
+fn bias_onsets(
+    plant: PlantParams,
+    condition: (f64, f64),
+    seed: u64,
+    build: &dyn Fn() -> Box<dyn Controller>,
+    gyro: Gyro,
+    magnitudes: &[f64],
+) -> Vec<Option<usize>> {
+    magnitudes
+        .iter()
+        .map(|&b| {
+            let fault = SensorFault {
+                magnitude_dps: Some(b),
+                ..SensorFault::new(FaultKind::BiasStep, gyro, 40.0, 40.5)
+            };
+            let (first, after) = fault.step_span();
+            let run = residual_run(
+                plant,
+                condition,
+                seed,
+                &mut *build(),
+                vec![fault],
+                after + 10,
+                MeasurementSettings::default(),
+            );
+            (first..after)
+                .find(|&k| run[k].0.is_some_and(|f| f.gyro == gyro))
+                .map(|k| k - first)
+        })
+        .collect()
+}
+
+#[test]
+fn bias_steps_are_reported_against_the_predictions_and_clean_runs_never() {
+    let model = small_model();
+    let mpc = || -> Box<dyn Controller> {
+        let settings = EmMpcSettings {
+            samples: 50,
+            ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+        };
+        Box::new(SafetyGuard::new(
+            EmMpc::new(model.clone(), settings).unwrap(),
+        ))
+    };
+    let pid = || -> Box<dyn Controller> { Box::new(Pid::default()) };
+    let magnitudes = [2.0, 5.0, 10.0];
+    let mut false_alarms = Vec::new();
+    // Per gyro, at rest and moving, the worst steps to report per magnitude (`None`: one
+    // not reported).
+    let mut worst = [[[Some(0_usize); 3]; 2]; 2];
+    // Per gyro, over the clean runs: the largest |residual| and CUSUM, in spreads.
+    let mut clean_stats = [(0.0_f64, 0.0_f64); 2];
+    // The platform at rest, 10 deg/s, per plant.
+    let mut rest_platform = [Some(0_usize); 3];
+    for (p, plant) in plants().into_iter().enumerate() {
+        for condition in [(0.0, 0.0), (3.0, 2.0), (8.0, 4.8), (10.0, 6.4)] {
+            let moving = usize::from(condition.0 > 0.0);
+            for seed in 1..=2 {
+                let clean = residual_run(
+                    plant,
+                    condition,
+                    seed,
+                    &mut *mpc(),
+                    vec![],
+                    3000,
+                    MeasurementSettings::default(),
+                );
+                if let Some((k, f)) = clean
+                    .iter()
+                    .enumerate()
+                    .find_map(|(k, r)| r.0.map(|f| (k, f)))
+                {
+                    false_alarms.push((p, condition, seed, k, f));
+                }
+                // The residuals' largest size and CUSUM (drift 1 spread), per gyro.
+                for (g, stat) in clean_stats.iter_mut().enumerate() {
+                    let z: Vec<f64> = clean.iter().filter_map(|r| r.1[g]).collect();
+                    let (mut high, mut low) = (0.0_f64, 0.0_f64);
+                    for &z in &z {
+                        high = (high + z - 1.0).max(0.0);
+                        low = (low - z - 1.0).max(0.0);
+                        stat.1 = stat.1.max(high).max(low);
+                    }
+                    stat.0 = z.iter().fold(stat.0, |a, z| a.max(z.abs()));
+                }
+                // The bias steps on seed 1 only (the test's time).
+                for gyro in Gyro::BOTH.into_iter().filter(|_| seed == 1) {
+                    let onsets = bias_onsets(plant, condition, seed, &mpc, gyro, &magnitudes);
+                    println!(
+                        "plant {p} {condition:?} seed {seed} {gyro:?} bias {magnitudes:?} deg/s: \
+                         reported after {onsets:?} steps"
+                    );
+                    if gyro == Gyro::Platform && moving == 0 {
+                        rest_platform[p] = rest_platform[p].zip(onsets[2]).map(|(a, b)| a.max(b));
+                    }
+                    for (w, o) in worst[gyro as usize][moving].iter_mut().zip(onsets) {
+                        *w = match (*w, o) {
+                            (Some(a), Some(b)) => Some(a.max(b)),
+                            _ => None,
+                        };
+                    }
+                }
+            }
+        }
+    }
+    println!("worst steps to report [platform, base][rest, moving][2, 5, 10 deg/s]: {worst:?}");
+    println!(
+        "clean runs, largest |residual| and CUSUM (drift 1) in spreads [platform, base]: \
+         {clean_stats:.2?}"
+    );
+    assert!(false_alarms.is_empty(), "false reports: {false_alarms:?}");
+    // The base against the locked vibration estimate (residual rms about 0.05 deg/s): every
+    // bias from 2 deg/s at once; at rest there is no locked estimate to read against.
+    assert_eq!(worst[Gyro::Base as usize][1], [Some(0); 3]);
+    assert_eq!(worst[Gyro::Base as usize][0], [None; 3]);
+    // The platform against the EM-MPC's model: 10 deg/s at rest at once (16 spreads of its
+    // closed-loop residual) on the default and the lighter plant (the coarse gyro's noise
+    // makes it 8 spreads, at the threshold); under vibration the spread is larger and the
+    // model's state takes the offset in after one step, so nothing is asserted but its
+    // printout.
+    println!("platform at rest, 10 deg/s, per plant: {rest_platform:?}");
+    assert_eq!(rest_platform[..2], [Some(0); 2]);
+    // The PID has no model: a platform bias step stays invisible to it.
+    let onsets = bias_onsets(
+        plants()[0],
+        (8.0, 4.8),
+        1,
+        &pid,
+        Gyro::Platform,
+        &magnitudes,
+    );
+    assert_eq!(onsets, [None; 3]);
 }

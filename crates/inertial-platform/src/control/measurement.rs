@@ -95,18 +95,30 @@ pub struct MeasurementSettings {
 ///   integrated before the report are then taken back from its angle
 ///   ([`GyroIntegrator::retract`](crate::estimate::GyroIntegrator::retract)); the base
 ///   angle's are replaced by the estimate's prediction, as over a gap;
-/// - a **replay** when, the gyro moving, it and the readings just before it each equal the
-///   reading the same number of steps (2 to `replay_window`) before them, `m` readings in a
-///   row, `m` set by `replay_coincidence` and the gyro's calibrated chance of an exact
-///   coincidence (2 for the default gyro): old samples handed out again, as an added delay
-///   of `d >= m` steps does at its onset (its first `d` readings repeat the `d` before it).
-///   Armed as the stuck rule.
+/// - a **replay** when it and the readings just before it each equal the reading the same
+///   number of steps `L` (2 to `replay_window`) before them, `m` readings in a row, while
+///   the readings before the run differed from those `L` before them by far more than the
+///   noise (`moving_change_factor`: the signal was not `L`-periodic); `m` is set by
+///   `replay_coincidence` and the gyro's calibrated chance of an exact coincidence (3 for
+///   the default gyro): old samples handed out again, as an added delay of `d >= m` steps
+///   does at its onset (its first `d` readings repeat the `d` before it). Armed as the
+///   stuck rule;
+/// - **inconsistent** when, after a good (or inconsistent) reading, it differs from its
+///   prediction by more than `residual_sigmas` spreads, or (the base) a CUSUM of its
+///   residuals reaches `cusum_threshold_sigmas`: the platform reading against the
+///   controller's model's prediction of the bias-corrected rate
+///   ([`MeasurementPipeline::update_predicted`]; centre and spread running estimates from
+///   the good readings' residuals, after 250 of them), the base reading against the locked
+///   vibration estimate's (the spread the fit's residual rms). A bias step, a spike or a
+///   delay far outside the prediction is reported at once; `Measurement::residual_sigmas`
+///   gives the residual.
 ///
 /// Not detectable from the readings alone: a bias step or spike smaller than the jump bound
-/// (it is integrated as a real rate); an added delay after its first `d` readings (the
-/// delayed stream repeats no reading, it is a plausible signal and is accepted), a delay
-/// shorter than `m` steps, and any delay of a gyro at rest (noise repeats its values by
-/// chance); a stuck gyro during the calibration or on a noise-free gyro.
+/// and within the prediction's spread, or without a prediction (the PID has no model; the
+/// base at rest has no locked vibration estimate); an added delay after its first `d`
+/// readings (the delayed stream repeats no reading, it is a plausible signal and is
+/// accepted), a delay shorter than `m` steps, and any delay of a gyro at rest (noise repeats
+/// its values by chance); a stuck gyro during the calibration or on a noise-free gyro.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReadingValidation {
@@ -149,26 +161,44 @@ pub struct ReadingValidation {
     /// the fitted sinusoid essentially never; at a rate's turning point the predicted
     /// change is small and the rule waits.
     pub forecast_stuck_sigmas: f64,
-    /// A reading that exactly repeats one of the gyro's last `replay_window` fresh readings
-    /// (2 to `replay_window` readings back; 1 back is the stuck rule's) while the gyro is
-    /// moving (`moving_change_factor`) is a **replay** (a driver's buffer handing out old
-    /// samples: an added delay of `d` steps replays, at its onset, the reading of `d` steps
-    /// before) (0 switches the rule off, else in `2..=500`, the longest delay the simulator
-    /// injects). Default 16 (0.32 s): a moving, noisy gyro returns to one exact value of its
-    /// recent past only by chance (measured: never in the 216 000 fault-free moving steps
-    /// of `tests/faults.rs`); armed as the stuck rule (a gyro whose calibration proved it
-    /// noisy).
+    /// The longest lag of the replay rule, fresh readings (see the list above; 0 switches
+    /// the rule off, else in `2..=500`, the longest delay the simulator injects). Default
+    /// 16 (0.32 s): a delay of up to 16 steps is caught at its onset; a longer one replays
+    /// readings older than the window (a longer window costs a scan of it per reading).
     pub replay_window: usize,
     /// How unlikely a chance replay must be: a run of `m` readings in a row, each equal to
     /// the one the same number of steps before it, is a replay once `p^m` is at most this,
     /// where `p` is the chance that two readings of one rate coincide exactly, estimated per
     /// gyro from its calibration readings (its smallest non-zero step change, the quantum,
-    /// over `sqrt(2 pi)` times their rms step change) (in (0, 1)). Default 0.01: with the
-    /// default gyro (`p` about 0.075) `m` = 2, so a delay of 2 or more steps is reported on
-    /// its second reading; a gyro 4 times coarser and twice as noisy (`p` about 0.15) needs
-    /// `m` = 3. Two readings of moving rates rarely have equal rates to begin with, so the
-    /// false reports are far rarer than `p^m` per step (none in `tests/faults.rs`).
+    /// over `sqrt(2 pi)` times their rms step change) (in (0, 1)). Default 0.001: with the
+    /// default gyro (`p` about 0.075) `m` = 3, so a delay of 3 or more steps is reported on
+    /// its third reading; a gyro 4 times coarser and twice as noisy (`p` about 0.18) needs
+    /// `m` = 5. A closed loop can make the rate periodic (the EM-MPC's command alternating
+    /// between two values makes a period of 2 steps), and then noisy readings repeat the
+    /// ones a period before with chance `p` each: with 0.01 (`m` = 2) `tests/faults.rs`
+    /// counted 4 false replays in 72 000 fault-free EM-MPC steps, with 0.001 none.
     pub replay_coincidence: f64,
+    /// A reading is **inconsistent** when it differs from its prediction by more than this
+    /// many times the prediction's spread (`> 0`; `inf` switches the one-step test off): the
+    /// platform reading against the controller's model
+    /// ([`MeasurementPipeline::update_predicted`]; the spread a running estimate from the
+    /// good readings' residuals), the base reading against the locked vibration estimate
+    /// (the spread the fit's residual rms). Default 8: above the largest residuals of the
+    /// fault-free runs of `tests/faults.rs` (24 EM-MPC runs of 60 s on 3 plants, at rest and
+    /// under vibration: 4.66 spreads for the platform, 5.15 for the base).
+    pub residual_sigmas: f64,
+    /// The CUSUM of the same residuals in units of their spread: each step adds
+    /// `residual / spread - cusum_drift_sigmas` (and its negative to the other sum; neither
+    /// below 0), and a reading is inconsistent while a sum reaches `cusum_threshold_sigmas`
+    /// (a small persistent offset) (`> 0`, finite). Used for the base only: it needs serially independent residuals, as
+    /// a fit's to its own window are; a closed-loop model's errors follow the state for
+    /// many steps (its CUSUM reached 545 spreads in those fault-free runs). Default
+    /// 1: the classic half of the smallest offset it is for (2 spreads).
+    pub cusum_drift_sigmas: f64,
+    /// See `cusum_drift_sigmas` (`> 0`; `inf` switches the CUSUM off). Default 10: more than
+    /// twice the largest base CUSUM of those fault-free runs (4.49); an offset of 2 spreads
+    /// (about 0.1 deg/s on the default gyro) reaches it in 10 steps, 6 spreads in 2.
+    pub cusum_threshold_sigmas: f64,
 }
 
 /// Longest [`ReadingValidation::replay_window`]: the longest delay the simulator injects
@@ -186,7 +216,10 @@ impl Default for ReadingValidation {
             moving_change_factor: 10.0,
             forecast_stuck_sigmas: 10.0,
             replay_window: 16,
-            replay_coincidence: 0.01,
+            replay_coincidence: 0.001,
+            residual_sigmas: 8.0,
+            cusum_drift_sigmas: 1.0,
+            cusum_threshold_sigmas: 10.0,
         }
     }
 }
@@ -239,6 +272,24 @@ impl ReadingValidation {
             "must be in (0, 1)",
         )?;
         check::require(
+            self.residual_sigmas > 0.0,
+            "validation.residual_sigmas",
+            self.residual_sigmas,
+            "must be > 0 (inf: off)",
+        )?;
+        check::require(
+            self.cusum_drift_sigmas.is_finite() && self.cusum_drift_sigmas > 0.0,
+            "validation.cusum_drift_sigmas",
+            self.cusum_drift_sigmas,
+            "must be finite and > 0",
+        )?;
+        check::require(
+            self.cusum_threshold_sigmas > 0.0,
+            "validation.cusum_threshold_sigmas",
+            self.cusum_threshold_sigmas,
+            "must be > 0 (inf: off)",
+        )?;
+        check::require(
             self.jump_confirm_steps >= 1,
             "validation.jump_confirm_steps",
             0.0,
@@ -282,10 +333,14 @@ pub enum ReadingFaultKind {
     /// Exactly repeats a reading of a few steps before while the gyro moves: old samples
     /// handed out again (an added delay at its onset).
     Replay,
+    /// Far from its prediction (the controller's model, the vibration estimate), at once or
+    /// persistently (a bias step).
+    Inconsistent,
 }
 
 impl ReadingFaultKind {
-    /// A short name for reports: `missing`, `non-finite`, `jump`, `stuck`, `replay`.
+    /// A short name for reports: `missing`, `non-finite`, `jump`, `stuck`, `replay`,
+    /// `inconsistent`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Missing => "missing",
@@ -293,6 +348,7 @@ impl ReadingFaultKind {
             Self::Jump => "jump",
             Self::Stuck => "stuck",
             Self::Replay => "replay",
+            Self::Inconsistent => "inconsistent",
         }
     }
 }
@@ -347,6 +403,7 @@ pub struct Measurement {
     pub reading_fault: Option<ReadingFault>,
     gyro_faults: [Option<ReadingFaultKind>; 2],
     bridged: [bool; 2],
+    residuals: [Option<f64>; 2],
     forecast: HorizonForecast,
 }
 
@@ -377,6 +434,14 @@ impl Measurement {
         self.bridged[gyro as usize]
     }
 
+    /// `gyro`'s reading minus its prediction, in units of the prediction's spread (see
+    /// [`ReadingValidation::residual_sigmas`]); `None` without a prediction (the platform's
+    /// needs a controller with a model, the base's a locked vibration estimate) or while the
+    /// spread is being learnt.
+    pub fn residual_sigmas(&self, gyro: Gyro) -> Option<f64> {
+        self.residuals[gyro as usize]
+    }
+
     /// The vibration estimate if it is [`VibrationStatus::Locked`].
     pub fn locked_vibration(&self) -> Option<&VibrationEstimate> {
         self.vibration
@@ -401,6 +466,7 @@ pub struct MeasurementPipeline {
     validation: ReadingValidation,
     calibration_samples: usize,
     checks: [ChannelCheck; 2],
+    residual_checks: [ResidualCheck; 2],
     /// The locked vibration estimate at the last good base reading that was not a repeat of
     /// its predecessor, and the steps since it (a gap is bridged with its prediction).
     bridge: Option<VibrationEstimate>,
@@ -431,6 +497,7 @@ impl MeasurementPipeline {
             validation: settings.validation,
             calibration_samples: settings.gyro.calibration_samples,
             checks: [(); 2].map(|_| ChannelCheck::new(settings.validation.replay_window)),
+            residual_checks: [ResidualCheck::default(); 2],
             bridge: None,
             bridge_steps: 0,
             platform_gap: 0,
@@ -444,6 +511,7 @@ impl MeasurementPipeline {
                 reading_fault: None,
                 gyro_faults: [None; 2],
                 bridged: [false; 2],
+                residuals: [None; 2],
                 forecast: HorizonForecast::new(needs.forecast_rows),
             },
         })
@@ -455,6 +523,7 @@ impl MeasurementPipeline {
         for check in &mut self.checks {
             check.reset();
         }
+        self.residual_checks = [ResidualCheck::default(); 2];
         self.bridge = None;
         self.bridge_steps = 0;
         self.platform_gap = 0;
@@ -470,6 +539,7 @@ impl MeasurementPipeline {
         m.reading_fault = None;
         m.gyro_faults = [None; 2];
         m.bridged = [false; 2];
+        m.residuals = [None; 2];
         m.forecast.clear();
     }
 
@@ -549,10 +619,56 @@ impl MeasurementPipeline {
             };
             faults[i] = self.checks[i].check(values[i], fresh.of(gyro), &context);
         }
+        // The readings that passed against their predictions: the platform's from the
+        // controller's model (of the bias-corrected rate), the base's from the locked
+        // vibration estimate (of the reading itself, with the fit's residual as spread).
+        let platform_residual = platform_rate_dps
+            .filter(|r| r.is_finite() && self.angles.platform.is_tracking())
+            .map(|r| (values[0] - self.angles.platform.bias_dps() - r, None));
+        // Only against the estimate of the previous reading: the fit's residual rms is the
+        // spread of a reading about it at its own window's end, while the error of a
+        // prediction further out grows with the estimate's age (its frequency error turns
+        // into phase; an estimate kept over a gap is older). So a persistent offset is
+        // reported on its first reading; the gap it leaves then stops the check until the
+        // estimate is renewed.
+        let base_residual = forecast
+            .filter(|&(_, steps)| steps == 1)
+            .map(|(estimate, steps)| {
+                let tau_s = steps as f64 * estimate.sample_period_s;
+                (
+                    values[1] - estimate.measured_rate_at(tau_s),
+                    Some(estimate.quality.residual_rms_dps),
+                )
+            });
+        let mut residuals = [None; 2];
+        for (i, residual) in [platform_residual, base_residual].into_iter().enumerate() {
+            let check = &mut self.residual_checks[i];
+            match (faults[i], residual) {
+                // Only after a reading that was good or itself inconsistent: after a gap of
+                // another kind the prediction went on without readings (a bridge), and its
+                // error is not the residual's spread.
+                (None, Some((residual, spread))) if check.ready => {
+                    let (z, fault) = check.check(residual, spread, &self.validation);
+                    residuals[i] = z;
+                    if fault {
+                        faults[i] = Some(ReadingFaultKind::Inconsistent);
+                        self.checks[i].note_inconsistent();
+                    }
+                }
+                _ => check.restart(),
+            }
+        }
+        // Ready for the next reading: its own reading good or inconsistent (not a gap of
+        // another kind), and for the platform the base's good and its vibration estimate
+        // current (locked or quiet) too: the model's prediction reads the base's forecast,
+        // and one made from a bridged base or an old estimate is not the residual's spread.
+        let usable = |i: usize| matches!(faults[i], None | Some(ReadingFaultKind::Inconsistent));
+        let ready = [usable(0) && faults[1].is_none(), usable(1)];
         let m = &mut self.measurement;
         m.k = k;
         m.readings = readings;
         m.gyro_faults = faults;
+        m.residuals = residuals;
         m.reading_fault = Gyro::BOTH
             .into_iter()
             .find_map(|gyro| faults[gyro as usize].map(|kind| ReadingFault { gyro, kind }));
@@ -637,6 +753,12 @@ impl MeasurementPipeline {
                 None => m.forecast.clear(),
             }
         }
+        let current = self.vibration.is_none()
+            || m.vibration.is_some_and(|e| {
+                matches!(e.status, VibrationStatus::Locked | VibrationStatus::Quiet)
+            });
+        self.residual_checks[0].ready = ready[0] && current;
+        self.residual_checks[1].ready = ready[1];
         &self.measurement
     }
 }
@@ -663,15 +785,17 @@ struct CheckContext<'a> {
 /// The validation state of one gyro.
 #[derive(Debug, Clone, Default)]
 struct ChannelCheck {
-    /// The last fresh finite readings (a ring of `replay_window` slots, newest at
+    /// The last fresh finite readings (a ring of `replay_window + 4` slots, newest at
     /// `history_head`; `history_len` of them filled), for the replay rule.
     history: Vec<f64>,
+    replay_window: usize,
     history_head: usize,
     history_len: usize,
     /// The current run of replayed readings: its length and its lag.
     replay_run: usize,
     replay_lag: usize,
-    /// The current replay run began while the gyro was moving.
+    /// The current replay run began while the readings differed from those its lag before
+    /// them by far more than the noise.
     replay_moving: bool,
     /// Fresh readings seen (the first `calibration_samples` are the calibration's).
     seen: usize,
@@ -684,6 +808,8 @@ struct ChannelCheck {
     /// non-finite, stuck), over which the rate may have moved unseen.
     last_good: Option<f64>,
     gap_steps: usize,
+    /// Both before the latest good reading (to take it back when it is found inconsistent).
+    undo_good: (Option<f64>, usize),
     /// The latest run of jumps that agree with each other: its length and last reading.
     jump_run: usize,
     jump_last: Option<f64>,
@@ -713,8 +839,14 @@ impl ChannelCheck {
     /// A fresh state whose replay history holds `replay_window` readings (allocated here
     /// only).
     fn new(replay_window: usize) -> Self {
+        let size = if replay_window == 0 {
+            0
+        } else {
+            replay_window + MOTION_HISTORY
+        };
         Self {
-            history: vec![0.0; replay_window],
+            history: vec![0.0; size],
+            replay_window,
             ..Self::default()
         }
     }
@@ -724,6 +856,7 @@ impl ChannelCheck {
         let history = std::mem::take(&mut self.history);
         *self = Self {
             history,
+            replay_window: self.replay_window,
             ..Self::default()
         };
     }
@@ -735,10 +868,38 @@ impl ChannelCheck {
         let n = self.history.len();
         let at = |lag: usize| self.history[(self.history_head + n - (lag - 1)) % n];
         let same = |lag: usize| (value - at(lag)).abs() <= REPEAT_TOLERANCE_DPS;
-        if preferred >= 2 && preferred <= self.history_len && same(preferred) {
+        let longest = self.history_len.min(self.replay_window);
+        if preferred >= 2 && preferred <= longest && same(preferred) {
             return Some(preferred);
         }
-        (2..=self.history_len).find(|&lag| same(lag))
+        (2..=longest).find(|&lag| same(lag))
+    }
+
+    /// The reading just passed was found inconsistent with its prediction afterwards: it is
+    /// not the last good one (a gap for the jump bound).
+    fn note_inconsistent(&mut self) {
+        let (last_good, gap_steps) = self.undo_good;
+        self.last_good = last_good;
+        self.gap_steps = gap_steps.saturating_add(1);
+    }
+
+    /// Whether the last [`MOTION_HISTORY`] readings (before this one) differ from the ones
+    /// `lag` readings before them by an rms above `moving_change_factor` times the
+    /// calibration's rms step change: the signal is not `lag`-periodic (a platform following
+    /// a vibration of that period repeats its rate every period, up to the noise), so an
+    /// exact repeat at that lag is improbable.
+    fn moved_over(&self, lag: usize, validation: &ReadingValidation) -> bool {
+        let n = self.history.len();
+        if self.calibration_changes == 0 || self.history_len < lag + MOTION_HISTORY {
+            return false;
+        }
+        let at = |back: usize| self.history[(self.history_head + n - (back - 1)) % n];
+        let sum_sq: f64 = (1..=MOTION_HISTORY)
+            .map(|j| (at(j) - at(j + lag)).powi(2))
+            .sum();
+        let rms = (self.calibration_change_sq / self.calibration_changes as f64).sqrt();
+        let moved = (sum_sq / MOTION_HISTORY as f64).sqrt();
+        rms > 0.0 && moved > validation.moving_change_factor * rms
     }
 
     /// Appends a fresh finite reading to the replay history.
@@ -769,6 +930,7 @@ impl ChannelCheck {
                 if self.repeats > 0 && self.seen > calibration_samples {
                     self.run_passed += 1;
                 }
+                self.undo_good = (self.last_good, self.gap_steps);
                 self.last_good = Some(value);
                 self.gap_steps = 0;
             }
@@ -816,12 +978,10 @@ impl ChannelCheck {
             0
         };
         self.previous = Some(value);
-        // Whether the gyro was moving before this reading (its own change not counted).
-        let moving = self.was_moving(validation);
         if self.repeats == 0 {
             self.run_steps = 0;
         } else if self.repeats == 1 {
-            self.run_moving = moving;
+            self.run_moving = self.was_moving(validation);
         }
         if let Some(change) = change {
             if calibrating {
@@ -851,7 +1011,7 @@ impl ChannelCheck {
             Some(lag) => {
                 self.replay_run = 1;
                 self.replay_lag = lag;
-                self.replay_moving = moving;
+                self.replay_moving = self.moved_over(lag, validation);
             }
             None => {
                 self.replay_run = 0;
@@ -948,6 +1108,90 @@ impl ChannelCheck {
         let predicted = estimate.measured_rate_at(steps as f64 * period_s)
             - estimate.measured_rate_at(first as f64 * period_s);
         predicted.abs() > validation.forecast_stuck_sigmas * estimate.quality.residual_rms_dps
+    }
+}
+
+/// Residuals before a running spread is trusted, and the time constant of its running mean,
+/// steps (5 and 10 s). A closed loop's residuals are not stationary (the controller hands
+/// over, the vibration estimate locks); with 50 (1 s) a spread learnt in a run's first
+/// seconds was too small for the residuals after a handover (tests/faults.rs: readings
+/// after a model fault called inconsistent).
+const RESIDUAL_WARMUP: usize = 250;
+const RESIDUAL_SPREAD_STEPS: f64 = 500.0;
+
+/// The residual test of one gyro: a one-step threshold and a two-sided CUSUM of the
+/// residuals in units of their spread ([`ReadingValidation::residual_sigmas`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct ResidualCheck {
+    /// Running means of the good readings' residual and of its distance from that mean
+    /// (for a prediction without a spread of its own: a model's systematic error at the
+    /// current operating point is its centre, not a fault), and how many entered them.
+    mean: f64,
+    mean_abs: f64,
+    count: usize,
+    /// The CUSUMs of positive and negative offsets, in spreads (at most the threshold).
+    high: f64,
+    low: f64,
+    /// The previous reading was good or inconsistent (not a gap of another kind).
+    ready: bool,
+}
+
+impl ResidualCheck {
+    /// The residual in spreads (`None` while the running spread is learnt) and whether the
+    /// reading is inconsistent. `spread`: the prediction's own, else the running one.
+    fn check(
+        &mut self,
+        residual: f64,
+        spread: Option<f64>,
+        validation: &ReadingValidation,
+    ) -> (Option<f64>, bool) {
+        if !residual.is_finite() {
+            return (None, false);
+        }
+        // The mean |residual| of a normal residual is sqrt(2 / pi) of its standard deviation.
+        let running = (self.count >= RESIDUAL_WARMUP).then(|| {
+            (
+                self.mean,
+                self.mean_abs * (std::f64::consts::PI / 2.0).sqrt(),
+            )
+        });
+        let given = spread.map(|spread| (0.0, spread));
+        let Some((centre, spread)) = given.or(running).filter(|(_, s)| *s > 0.0 && s.is_finite())
+        else {
+            self.learn(residual);
+            return (None, false);
+        };
+        let z = (residual - centre) / spread;
+        // The CUSUM needs serially independent residuals: a fit's to its own window's
+        // readings (the base's), not a closed-loop model's, whose errors follow the state
+        // for many steps (tests/faults.rs measured its CUSUM at up to 545 spreads in
+        // fault-free runs).
+        let h = if given.is_some() {
+            validation.cusum_threshold_sigmas
+        } else {
+            f64::INFINITY
+        };
+        let kappa = validation.cusum_drift_sigmas;
+        self.high = (self.high + z - kappa).clamp(0.0, h.min(f64::MAX));
+        self.low = (self.low - z - kappa).clamp(0.0, h.min(f64::MAX));
+        let fault = z.abs() > validation.residual_sigmas || self.high >= h || self.low >= h;
+        if !fault {
+            self.learn(residual);
+        }
+        (Some(z), fault)
+    }
+
+    fn learn(&mut self, residual: f64) {
+        self.count = self.count.saturating_add(1);
+        let weight = 1.0 / (self.count as f64).min(RESIDUAL_SPREAD_STEPS);
+        self.mean_abs += ((residual - self.mean).abs() - self.mean_abs) * weight;
+        self.mean += (residual - self.mean) * weight;
+    }
+
+    /// No prediction or a bad reading: the sums start again (the spread is kept).
+    fn restart(&mut self) {
+        self.high = 0.0;
+        self.low = 0.0;
     }
 }
 

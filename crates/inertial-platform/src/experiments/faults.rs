@@ -257,6 +257,10 @@ impl FaultSettings {
                 ..at(FaultKind::BiasStep, Gyro::Platform)
             },
             SensorFault {
+                magnitude_dps: Some(2.0),
+                ..at(FaultKind::BiasStep, Gyro::Base)
+            },
+            SensorFault {
                 delay_steps: Some(3),
                 ..at(FaultKind::Delay, Gyro::Platform)
             },

@@ -422,6 +422,19 @@ fn invalid_validation_settings_name_their_field() {
         |v| v.replay_coincidence = f64::NAN,
         "validation.replay_coincidence",
     );
+    bad(|v| v.residual_sigmas = 0.0, "validation.residual_sigmas");
+    bad(
+        |v| v.residual_sigmas = f64::NAN,
+        "validation.residual_sigmas",
+    );
+    bad(
+        |v| v.cusum_drift_sigmas = f64::INFINITY,
+        "validation.cusum_drift_sigmas",
+    );
+    bad(
+        |v| v.cusum_threshold_sigmas = -1.0,
+        "validation.cusum_threshold_sigmas",
+    );
 }
 
 #[test]
