@@ -20,28 +20,7 @@ use inertial_platform::plant::{
 
 #[test]
 fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once() {
-    let data = collect(
-        &CollectSettings {
-            conditions: vec![Condition::new(8.0, 4.8)],
-            seeds: vec![1, 2],
-            ..CollectSettings::default()
-        },
-        &|| {},
-    )
-    .unwrap();
-    let model = identify(
-        &[LoadedDataset::from_dataset(&data)],
-        &IdentifySettings {
-            formulation: Formulation::Hybrid,
-            trees: TreeSettings {
-                n_estimators: 8,
-                ..TreeSettings::paper()
-            },
-            ..IdentifySettings::default()
-        },
-    )
-    .unwrap()
-    .model;
+    let model = small_model();
     // 38 s runs: each fault from 8 s, 18 s and 28 s, each repetition with at least 8 s after
     // it to recover in. A recovery is the first 1 s the gyro-integrated angle stays within
     // the largest |angle| of the 2 s before the fault: an angle regulated as before the fault

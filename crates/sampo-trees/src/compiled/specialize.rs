@@ -365,6 +365,28 @@ mod tests {
     use super::super::{CompileSettings, CompiledEnsemble, Workspace};
     use crate::lightgbm::{read_feature_csv, read_model_file};
 
+    /// A value of feature `f` in a random bin of its thresholds (xorshift on `state`): the
+    /// middle of an inner bin, or one past either end.
+    fn value_in_random_bin(compiled: &CompiledEnsemble, f: usize, state: &mut u64) -> f64 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        let t = &compiled
+            .encoder
+            .features
+            .iter()
+            .find(|b| b.feature == f)
+            .unwrap()
+            .thresholds;
+        let i = (*state % (t.len() as u64 + 1)) as usize;
+        match (i.checked_sub(1).map(|j| t[j]), t.get(i)) {
+            (Some(a), Some(&b)) => a + (b - a) / 2.0,
+            (Some(a), None) => a + 1.0,
+            (None, Some(&b)) => b - 1.0,
+            (None, None) => 0.0,
+        }
+    }
+
     /// A closed loop on the committed 12-feature paper model (features `v_lag0..5`,
     /// `u_lag0..5`): every control step has a new measured history, and each of its optimizer
     /// iterations evaluates one batch per horizon step k, whose rows share the lags k and older
@@ -383,25 +405,7 @@ mod tests {
         // The sampled lags: a value in a random bin of the feature (the committed rows repeat
         // values, so that a whole batch might share a sampled lag's code by chance).
         let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut sample = |f: usize| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            let t = &compiled
-                .encoder
-                .features
-                .iter()
-                .find(|b| b.feature == f)
-                .unwrap()
-                .thresholds;
-            let i = (state % (t.len() as u64 + 1)) as usize;
-            match (i.checked_sub(1).map(|j| t[j]), t.get(i)) {
-                (Some(a), Some(&b)) => a + (b - a) / 2.0,
-                (Some(a), None) => a + 1.0,
-                (None, Some(&b)) => b - 1.0,
-                (None, None) => 0.0,
-            }
-        };
+        let mut sample = |f: usize| value_in_random_bin(&compiled, f, &mut state);
         let mut ws = Workspace::new();
         let mut out = vec![0.0; batch];
         let mut rows = vec![0.0; batch * nf];
@@ -444,25 +448,7 @@ mod tests {
         let compiled = CompiledEnsemble::compile(&model, &CompileSettings::default()).unwrap();
         let nf = 12;
         let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut sample = |f: usize| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            let t = &compiled
-                .encoder
-                .features
-                .iter()
-                .find(|b| b.feature == f)
-                .unwrap()
-                .thresholds;
-            let i = (state % (t.len() as u64 + 1)) as usize;
-            match (i.checked_sub(1).map(|j| t[j]), t.get(i)) {
-                (Some(a), Some(&b)) => a + (b - a) / 2.0,
-                (Some(a), None) => a + 1.0,
-                (None, Some(&b)) => b - 1.0,
-                (None, None) => 0.0,
-            }
-        };
+        let mut sample = |f: usize| value_in_random_bin(&compiled, f, &mut state);
         // (rows, histories, depths): nine specializations of 250 rows, each nearly the model's
         // size, overfill the ring (eight model sizes); builds for 80 rows stop over their budget
         // after writing most of a model's size; the small ones pay or not.
