@@ -865,9 +865,7 @@ impl ChannelCheck {
     /// reading that `value` repeats exactly, preferring `preferred` (the current run's lag);
     /// `None` when it repeats none. Lag 1, the predecessor, is the stuck rule's.
     fn replayed_lag(&self, value: f64, preferred: usize) -> Option<usize> {
-        let n = self.history.len();
-        let at = |lag: usize| self.history[(self.history_head + n - (lag - 1)) % n];
-        let same = |lag: usize| (value - at(lag)).abs() <= REPEAT_TOLERANCE_DPS;
+        let same = |lag: usize| (value - self.reading_back(lag)).abs() <= REPEAT_TOLERANCE_DPS;
         let longest = self.history_len.min(self.replay_window);
         if preferred >= 2 && preferred <= longest && same(preferred) {
             return Some(preferred);
@@ -889,17 +887,30 @@ impl ChannelCheck {
     /// a vibration of that period repeats its rate every period, up to the noise), so an
     /// exact repeat at that lag is improbable.
     fn moved_over(&self, lag: usize, validation: &ReadingValidation) -> bool {
-        let n = self.history.len();
-        if self.calibration_changes == 0 || self.history_len < lag + MOTION_HISTORY {
+        let Some(rms) = self.calibration_rms() else {
+            return false;
+        };
+        if self.history_len < lag + MOTION_HISTORY {
             return false;
         }
-        let at = |back: usize| self.history[(self.history_head + n - (back - 1)) % n];
         let sum_sq: f64 = (1..=MOTION_HISTORY)
-            .map(|j| (at(j) - at(j + lag)).powi(2))
+            .map(|j| (self.reading_back(j) - self.reading_back(j + lag)).powi(2))
             .sum();
-        let rms = (self.calibration_change_sq / self.calibration_changes as f64).sqrt();
         let moved = (sum_sq / MOTION_HISTORY as f64).sqrt();
         rms > 0.0 && moved > validation.moving_change_factor * rms
+    }
+
+    /// The fresh finite reading `back` readings ago in the replay history (1 = the newest;
+    /// `back` at most its length).
+    fn reading_back(&self, back: usize) -> f64 {
+        let n = self.history.len();
+        self.history[(self.history_head + n - (back - 1)) % n]
+    }
+
+    /// The rms step change of the calibration readings; `None` before any.
+    fn calibration_rms(&self) -> Option<f64> {
+        (self.calibration_changes > 0)
+            .then(|| (self.calibration_change_sq / self.calibration_changes as f64).sqrt())
     }
 
     /// Appends a fresh finite reading to the replay history.
@@ -1059,10 +1070,12 @@ impl ChannelCheck {
     /// Whether the rms of the last [`MOTION_HISTORY`] step changes before this reading's (a
     /// repeat) exceeded `moving_change_factor` times the calibration's rms step change.
     fn was_moving(&self, validation: &ReadingValidation) -> bool {
-        if self.calibration_changes == 0 || self.recent_count < MOTION_HISTORY {
+        let Some(rms) = self.calibration_rms() else {
+            return false;
+        };
+        if self.recent_count < MOTION_HISTORY {
             return false;
         }
-        let rms = (self.calibration_change_sq / self.calibration_changes as f64).sqrt();
         // This reading's own change (0) is not in the ring yet.
         let recent = self.recent_changes.iter().map(|c| c * c).sum::<f64>() / MOTION_HISTORY as f64;
         rms > 0.0 && recent.sqrt() > validation.moving_change_factor * rms
@@ -1074,10 +1087,7 @@ impl ChannelCheck {
     /// of the difference of two noisy readings at 0); `None` (the rule unarmed) when the
     /// calibration showed no noise or no quantum, or `p >= 1`.
     fn replay_run_needed(&self, validation: &ReadingValidation) -> Option<usize> {
-        if self.calibration_changes == 0 {
-            return None;
-        }
-        let rms = (self.calibration_change_sq / self.calibration_changes as f64).sqrt();
+        let rms = self.calibration_rms()?;
         let quantum = self.calibration_min_change?;
         let p = quantum / ((2.0 * std::f64::consts::PI).sqrt() * rms);
         if !(p > 0.0 && p < 1.0) {
