@@ -214,8 +214,8 @@ fn faults_tables_in_the_config_are_strict_and_name_their_entry() {
 }
 
 /// One closed-loop run of `steps` on `plant` (with `faults`), the pipeline estimating the
-/// vibration (so the base's forecast rule is on); per step the reading fault of the
-/// measurement, `None` when both readings were good.
+/// vibration (so the base's forecast rule is on) with the default validation; per step the
+/// reading fault of the measurement, `None` when both readings were good.
 fn reading_faults(
     plant: PlantParams,
     condition: (f64, f64),
@@ -224,32 +224,11 @@ fn reading_faults(
     faults: Vec<SensorFault>,
     steps: usize,
 ) -> Vec<Option<ReadingFault>> {
-    let sim = Simulator::new(
-        plant,
-        VibrationCondition::new(condition.0, condition.1),
-        NoiseSettings::ON,
-        seed,
-    )
-    .unwrap();
-    let mut plant = FaultyGyros::new(sim, FaultSchedule { faults }).unwrap();
-    let needs = MeasurementNeeds {
-        vibration: true,
-        forecast_rows: 0,
-    };
-    let mut pipeline = MeasurementPipeline::new(MeasurementSettings::default(), needs).unwrap();
-    controller.reset();
-    let mut out = Vec::with_capacity(steps);
-    for k in 0..steps {
-        let u = if k == 0 {
-            controller.first_command().pwm
-        } else {
-            controller.control(pipeline.measurement()).pwm
-        };
-        let readings = plant.step(u).unwrap();
-        let m = pipeline.update_sample(readings, plant.sample_freshness(), k + 1);
-        out.push(m.reading_fault);
-    }
-    out
+    let settings = MeasurementSettings::default();
+    residual_run(plant, condition, seed, controller, faults, steps, settings)
+        .into_iter()
+        .map(|(fault, _)| fault)
+        .collect()
 }
 
 /// The default plant, a lighter one with a stiffer cable and more cogging, and one with a
