@@ -392,7 +392,7 @@ mod tests {
     /// iterations evaluates one batch per horizon step k, whose rows share the lags k and older
     /// (the input lags from k + 1). Once the kept specializations are full, evicting them must
     /// keep the current step's, so each step builds one per horizon step, whatever came before;
-    /// and the predictions stay bit-identical through the moves of the compaction.
+    /// and the predictions stay bit-identical through the evictions.
     #[test]
     fn a_closed_loop_builds_each_specialization_once_per_step() {
         let dir = format!("{}/benches/data", env!("CARGO_MANIFEST_DIR"));
