@@ -576,3 +576,142 @@ fn bias_steps_are_reported_against_the_predictions_and_clean_runs_never() {
     );
     assert_eq!(onsets, [None; 3]);
 }
+
+/// One EM-MPC run (the test's small model) on `plant` at (8 deg, 4.8 Hz) with `faults`: per
+/// step, whether the base reading was reported, whether the MPC commanded it, the handovers
+/// and lock losses so far, and the imputed samples in the vibration window.
+fn gap_run(
+    model: &inertial_platform::identify::PlatformModel,
+    plant: PlantParams,
+    faults: Vec<SensorFault>,
+    steps: usize,
+) -> Vec<(bool, bool, usize, usize, usize)> {
+    let settings = EmMpcSettings {
+        samples: 50,
+        ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+    };
+    let mut mpc = SafetyGuard::new(EmMpc::new(model.clone(), settings).unwrap());
+    let sim = Simulator::new(
+        plant,
+        VibrationCondition::new(8.0, 4.8),
+        NoiseSettings::ON,
+        1,
+    )
+    .unwrap();
+    let mut plant = FaultyGyros::new(sim, FaultSchedule { faults }).unwrap();
+    let mut pipeline =
+        MeasurementPipeline::new(MeasurementSettings::default(), mpc.needs()).unwrap();
+    mpc.reset();
+    let mut out = Vec::with_capacity(steps);
+    let mut u = mpc.first_command().pwm;
+    for k in 1..=steps {
+        let readings = plant.step(u).unwrap();
+        let m = pipeline.update_predicted(
+            readings,
+            plant.sample_freshness(),
+            k,
+            mpc.predicted_platform_rate(),
+        );
+        let primary_before = mpc.inner().fallback_counts().primary_steps;
+        u = mpc.control(m).pwm;
+        let counts = mpc.inner().fallback_counts();
+        out.push((
+            m.gyro_fault(Gyro::Base).is_some(),
+            counts.primary_steps > primary_before,
+            counts.handovers,
+            mpc.inner().stats().lock_losses,
+            m.vibration.map_or(0, |e| e.quality.imputed_samples),
+        ));
+    }
+    out
+}
+
+#[test]
+fn a_short_base_gap_keeps_the_lock_and_the_mpc_and_a_longer_one_hands_over() {
+    let model = small_model();
+    let vibration = inertial_platform::vibration::VibrationSettings::default();
+    let bound = (vibration.max_imputed_share * vibration.window_len as f64).floor() as usize;
+    // Faults from 12 s (the MPC acts by then), the run 4 s longer.
+    let nan = |gyro, steps: usize| {
+        SensorFault::new(FaultKind::Nan, gyro, 12.0, 12.0 + 0.02 * steps as f64)
+    };
+    let spike = SensorFault {
+        magnitude_dps: Some(400.0),
+        probability: Some(1.0),
+        ..SensorFault::new(FaultKind::Spike, Gyro::Base, 12.0, 12.02)
+    };
+    let bias = SensorFault {
+        magnitude_dps: Some(2.0),
+        ..SensorFault::new(FaultKind::BiasStep, Gyro::Base, 12.0, 12.5)
+    };
+    let stuck = SensorFault::new(FaultKind::Stuck, Gyro::Base, 12.0, 12.1);
+    let short: [(&str, SensorFault); 5] = [
+        ("one NaN", nan(Gyro::Base, 1)),
+        ("gap at the bound", nan(Gyro::Base, bound)),
+        ("one spike", spike),
+        ("2 deg/s bias step", bias),
+        ("stuck 0.1 s", stuck),
+    ];
+    let (onset, steps) = (600, 800);
+    // Handovers and lock losses from 1 s before the fault to the end.
+    let span = |run: &[(bool, bool, usize, usize, usize)]| {
+        let (before, end) = (run[onset - 50], run[steps - 1]);
+        (end.2 - before.2, end.3 - before.3)
+    };
+    let most_imputed =
+        |run: &[(bool, bool, usize, usize, usize)]| run.iter().map(|r| r.4).max().unwrap_or(0);
+    for (p, plant) in plants().into_iter().enumerate() {
+        for (name, fault) in short {
+            let run = gap_run(&model, plant, vec![fault], steps);
+            let reported: Vec<usize> = (0..steps).filter(|&k| run[k].0).collect();
+            println!(
+                "plant {p}, {name}: base readings reported at steps {reported:?}, imputed at \
+                 most {}, (handovers, lock losses) {:?}",
+                most_imputed(&run),
+                span(&run),
+            );
+            assert!(!reported.is_empty(), "plant {p}, {name}: not reported");
+            assert!(reported.len() <= bound, "plant {p}, {name}: {reported:?}");
+            // The MPC commanded every step from before the fault to the end, with no
+            // handover and no lost lock.
+            assert!(
+                (onset - 50..steps).all(|k| run[k].1),
+                "plant {p}, {name}: the MPC did not act on every step"
+            );
+            assert_eq!(span(&run), (0, 0), "plant {p}, {name}");
+            assert!(most_imputed(&run) > 0, "plant {p}, {name}: nothing imputed");
+        }
+        // One bad base reading more than the bound, and one bad platform reading (it spoils
+        // the base reading too, and nothing measured is left): a gap, the lock lost and the
+        // PID in charge, then the MPC back once the gap has left the window.
+        for (name, fault, lost_at) in [
+            (
+                "gap over the bound",
+                nan(Gyro::Base, bound + 1),
+                onset + bound,
+            ),
+            ("one platform NaN", nan(Gyro::Platform, 1), onset),
+        ] {
+            let run = gap_run(&model, plant, vec![fault], steps);
+            println!(
+                "plant {p}, {name}: (handovers, lock losses) {:?}, imputed at most {}",
+                span(&run),
+                most_imputed(&run),
+            );
+            let (handovers, losses) = span(&run);
+            assert!(handovers >= 1 && losses >= 1, "plant {p}, {name}");
+            assert!(
+                run[lost_at - 2].1,
+                "plant {p}, {name}: the MPC stopped early"
+            );
+            assert!(
+                !run[lost_at - 1].1,
+                "plant {p}, {name}: the MPC acted without a lock"
+            );
+            assert!(
+                run[steps - 1].1,
+                "plant {p}, {name}: the MPC did not return"
+            );
+        }
+    }
+}

@@ -14,7 +14,8 @@
 //! repeated for longer than the gyro's noise allows), jumping (a change no physical rate of
 //! the platform or the base can make in one step) or replayed (old samples again) is reported
 //! on the measurement ([`Measurement::reading_fault`], [`Measurement::reading_ok`]) and kept
-//! out of the integrated angles, the bias and the vibration window.
+//! out of the integrated angles, the bias and the vibration window (a short base gap enters
+//! it as the bridge's prediction, which the fit leaves out, see [`Measurement::vibration`]).
 //!
 //! [`Plant::sample_freshness`]: crate::plant::Plant::sample_freshness
 
@@ -395,8 +396,11 @@ pub struct Measurement {
     /// then the predicted one).
     pub base: GyroEstimate,
     /// The base-vibration estimate, when a controller asked for it and the estimator's window
-    /// holds enough good readings (`None` otherwise, e.g. for 1.5 s after a bad base reading,
-    /// which stays in the window as a gap).
+    /// holds enough good readings (`None` otherwise, e.g. for 1.5 s after a gap in the
+    /// window). A bad base reading that the bridge covers, while the platform reading is
+    /// good, enters the window as the bridge's prediction, imputed, within
+    /// [`VibrationSettings::max_imputed_share`] of the window (the estimate is fitted to the
+    /// measured samples only and keeps its lock); any other bad base reading is a gap.
     pub vibration: Option<VibrationEstimate>,
     /// The first bad reading of this step (the platform gyro's before the base gyro's),
     /// `None` when both are good; see [`ReadingValidation`].
@@ -563,7 +567,8 @@ impl MeasurementPipeline {
     /// integrator (no calibration slot is used, the angle is held, the rate is 0; a bad base
     /// reading is bridged with the locked vibration estimate's prediction, see
     /// [`Measurement::base`]); a bad base
-    /// reading enters the vibration window as a gap (its time base must stay right), which
+    /// reading enters the vibration window as the bridge's prediction (imputed, see
+    /// [`Measurement::vibration`]) or as a gap (its time base must stay right), which
     /// yields no estimate until it has left the window. Good readings are processed exactly
     /// as without validation.
     pub fn update_sample(
@@ -713,25 +718,23 @@ impl MeasurementPipeline {
         };
         // Steps since the bridge estimate's last reading.
         self.bridge_steps = self.bridge_steps.saturating_add(1);
-        m.base = match (faults[1], self.bridge.as_ref()) {
+        let base_prediction = faults[1].and(bridged_base_reading(self.bridge, self.bridge_steps));
+        m.base = match (faults[1], base_prediction) {
             (None, _) => self.angles.base.update(values[1]),
             // The base vibrates as the locked estimate says: its predicted reading keeps
             // the base angle going through the gap (a held angle would lose the base's
-            // motion for good, and the model reads the relative angle). Not past
-            // `BRIDGE_MAX_STEPS`: the prediction's phase error grows with time.
-            (Some(_), Some(estimate)) if self.bridge_steps <= BRIDGE_MAX_STEPS => {
-                let tau_s = self.bridge_steps as f64 * estimate.sample_period_s;
+            // motion for good, and the model reads the relative angle).
+            (Some(_), Some(predicted)) => {
                 m.bridged[1] = true;
-                self.angles.base.bridge(estimate.measured_rate_at(tau_s))
+                self.angles.base.bridge(predicted)
             }
-            (Some(_), _) => held(m.base),
+            (Some(_), None) => held(m.base),
         };
         if let Some(estimator) = &mut self.vibration {
-            estimator.push(if faults[1].is_none() {
-                values[1]
-            } else {
-                f64::NAN
-            });
+            // Imputed only while the platform reading is good: with both gyros bridged nothing
+            // measured is left to act on, and the lock, the MPC's licence to act, goes.
+            let imputable = base_prediction.filter(|_| faults[0].is_none());
+            push_base_sample(estimator, values[1], faults[1].is_none(), imputable);
             m.vibration = estimator.estimate().ok();
             // A gap is bridged from the locked estimate of the last good reading that moved:
             // a repeated one may be the first of a frozen run, whose readings (in the window)
@@ -760,6 +763,34 @@ impl MeasurementPipeline {
         self.residual_checks[0].ready = ready[0] && current;
         self.residual_checks[1].ready = ready[1];
         &self.measurement
+    }
+}
+
+/// The base reading the bridge estimate predicts `steps` after its last reading, while it is
+/// at most `BRIDGE_MAX_STEPS` old: the prediction's phase error grows with time.
+fn bridged_base_reading(bridge: Option<VibrationEstimate>, steps: usize) -> Option<f64> {
+    bridge
+        .filter(|_| steps <= BRIDGE_MAX_STEPS)
+        .map(|estimate| estimate.measured_rate_at(steps as f64 * estimate.sample_period_s))
+}
+
+/// Records the step's base sample in the vibration window: a good reading as it is; a bad one
+/// that the bridge covers (`prediction`) as the bridge's prediction, while the imputed samples
+/// stay within `VibrationSettings::max_imputed_share` of the window (the estimate, fitted to
+/// the measured samples only, then keeps its lock through a short gap); otherwise a gap, which
+/// yields no estimate until it has left the window.
+fn push_base_sample(
+    estimator: &mut VibrationEstimator,
+    reading: f64,
+    good: bool,
+    prediction: Option<f64>,
+) {
+    match (good, prediction) {
+        (true, _) => estimator.push(reading),
+        (false, Some(predicted)) => {
+            estimator.push_imputed(predicted);
+        }
+        (false, None) => estimator.push(f64::NAN),
     }
 }
 

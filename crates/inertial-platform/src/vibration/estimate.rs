@@ -26,7 +26,8 @@ pub struct VibrationQuality {
     pub spectral_frequency_hz: f64,
     /// Accepted Gauss-Newton steps.
     pub gauss_newton_steps: usize,
-    /// RMS of the fit residual, deg/s.
+    /// RMS of the fit residual over the samples the fit used (neither clipped nor imputed),
+    /// deg/s.
     pub residual_rms_dps: f64,
     /// `residual_rms_dps` divided by the RMS of the fitted sinusoid (as read by the gyro):
     /// far below the default lock threshold 0.05 for a steady vibration, much larger while
@@ -42,8 +43,13 @@ pub struct VibrationQuality {
     pub peak_at_band_edge: bool,
     /// Samples in the analysed window.
     pub window_samples: usize,
-    /// Samples at or beyond the gyro's range (`gyro_range_dps`), left out of the fit.
+    /// Measured samples at or beyond the gyro's range (`gyro_range_dps`), left out of the fit.
     pub clipped_samples: usize,
+    /// Imputed samples in the window ([`push_imputed`](super::VibrationEstimator::push_imputed):
+    /// predictions standing in for bad readings), left out of the fit, of `residual_rms_dps`
+    /// and of the status, which describe the measured samples only; counted in
+    /// `window_samples` and `cycles_in_window` (they keep the time grid).
+    pub imputed_samples: usize,
 }
 
 /// The base vibration fitted to the latest window, with times relative to the window's last

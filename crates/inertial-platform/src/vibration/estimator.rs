@@ -30,7 +30,9 @@ use super::spectrum::SpectrumWorkspace;
 ///    diagnostic.
 ///
 /// Readings at or beyond `gyro_range_dps` (clipped by the gyro) are left out of the fit, whose
-/// sinusoid still describes the others; more than half clipped prevents `Locked`.
+/// sinusoid still describes the others; more than half clipped prevents `Locked`. So are
+/// imputed samples ([`push_imputed`](Self::push_imputed)): they fill the spectrum's time grid
+/// only, and the fit, its residual and the status describe the measured samples.
 ///
 /// The gyro's scale-factor error cannot be seen from one gyro: amplitudes are those of
 /// `(1 + sf) * omega_b`.
@@ -40,10 +42,15 @@ pub struct VibrationEstimator {
     spectrum: SpectrumWorkspace,
     /// Ring buffer of the latest `window_len` samples; `next` is the slot written next.
     history: Vec<f64>,
+    /// Per slot of `history`: the sample was imputed ([`push_imputed`](Self::push_imputed)).
+    imputed: Vec<bool>,
+    /// Imputed samples among the held ones.
+    imputed_held: usize,
     next: usize,
     filled: usize,
     /// The history in time order, rebuilt by `estimate`.
     ordered: Vec<f64>,
+    ordered_imputed: Vec<bool>,
 }
 
 impl VibrationEstimator {
@@ -54,9 +61,12 @@ impl VibrationEstimator {
             settings,
             spectrum: SpectrumWorkspace::new(settings.fft_len),
             history: vec![0.0; settings.window_len],
+            imputed: vec![false; settings.window_len],
+            imputed_held: 0,
             next: 0,
             filled: 0,
             ordered: Vec::with_capacity(settings.window_len),
+            ordered_imputed: Vec::with_capacity(settings.window_len),
         })
     }
 
@@ -70,14 +80,53 @@ impl VibrationEstimator {
     /// [`estimate`](Self::estimate) return [`VibrationError::NonFiniteSample`] until it has
     /// left the window.
     pub fn push(&mut self, reading_dps: f64) {
-        self.history[self.next] = reading_dps;
-        self.next = (self.next + 1) % self.history.len();
-        self.filled = (self.filled + 1).min(self.history.len());
+        self.record(reading_dps, false);
+    }
+
+    /// Records a prediction (deg/s, e.g. an earlier locked estimate's
+    /// [`measured_rate_at`](super::VibrationEstimate::measured_rate_at)) in place of a bad
+    /// reading, if it is finite and the imputed samples then held stay within
+    /// `max_imputed_share` of the held samples; otherwise records a gap (a non-finite sample,
+    /// as [`push`](Self::push) of NaN). Returns whether the prediction was recorded.
+    ///
+    /// An imputed sample keeps the spectrum's time grid whole and is left out of the fit, its
+    /// residual and the status ([`VibrationQuality::imputed_samples`] counts them): the
+    /// estimate describes the measured samples only.
+    pub fn push_imputed(&mut self, predicted_dps: f64) -> bool {
+        let capacity = self.history.len();
+        let held = (self.filled + 1).min(capacity);
+        let evicted = self.filled == capacity && self.imputed[self.next];
+        let imputed = self.imputed_held + 1 - usize::from(evicted);
+        let fits = imputed as f64 <= self.settings.max_imputed_share * held as f64;
+        if predicted_dps.is_finite() && fits {
+            self.record(predicted_dps, true);
+            true
+        } else {
+            self.record(f64::NAN, false);
+            false
+        }
+    }
+
+    fn record(&mut self, value: f64, imputed: bool) {
+        let capacity = self.history.len();
+        if self.filled == capacity && self.imputed[self.next] {
+            self.imputed_held -= 1;
+        }
+        self.history[self.next] = value;
+        self.imputed[self.next] = imputed;
+        self.imputed_held += usize::from(imputed);
+        self.next = (self.next + 1) % capacity;
+        self.filled = (self.filled + 1).min(capacity);
     }
 
     /// Samples currently held (at most `window_len`).
     pub fn len(&self) -> usize {
         self.filled
+    }
+
+    /// Imputed samples among the held ones ([`push_imputed`](Self::push_imputed)).
+    pub fn imputed_len(&self) -> usize {
+        self.imputed_held
     }
 
     /// True when no sample is held.
@@ -89,6 +138,8 @@ impl VibrationEstimator {
     pub fn clear(&mut self) {
         self.next = 0;
         self.filled = 0;
+        self.imputed.fill(false);
+        self.imputed_held = 0;
     }
 
     /// Analyses the pushed samples (all of them once `min_window_len` are held; the last
@@ -102,10 +153,22 @@ impl VibrationEstimator {
         let capacity = self.history.len();
         let start = (self.next + capacity - self.filled) % capacity;
         self.ordered.clear();
+        self.ordered_imputed.clear();
         for i in 0..self.filled {
             self.ordered.push(self.history[(start + i) % capacity]);
         }
-        analyse(&self.settings, &mut self.spectrum, &self.ordered)
+        if self.imputed_held > 0 {
+            for i in 0..self.filled {
+                self.ordered_imputed
+                    .push(self.imputed[(start + i) % capacity]);
+            }
+        }
+        analyse(
+            &self.settings,
+            &mut self.spectrum,
+            &self.ordered,
+            &self.ordered_imputed,
+        )
     }
 
     /// Analyses `window` (oldest sample first, spaced `sample_period_s`), ignoring the pushed
@@ -117,14 +180,17 @@ impl VibrationEstimator {
     /// [`VibrationError::NonFiniteSample`] naming the first non-finite sample,
     /// [`VibrationError::NumericalFailure`] if finite samples overflow the fit.
     pub fn estimate_window(&mut self, window: &[f64]) -> Result<VibrationEstimate> {
-        analyse(&self.settings, &mut self.spectrum, window)
+        analyse(&self.settings, &mut self.spectrum, window, &[])
     }
 }
 
+/// `imputed`: per sample of `window`, whether it was imputed (left out of the fit); empty
+/// when none was.
 fn analyse(
     settings: &VibrationSettings,
     spectrum: &mut SpectrumWorkspace,
     window: &[f64],
+    imputed: &[bool],
 ) -> Result<VibrationEstimate> {
     let n = window.len();
     if n < settings.min_window_len {
@@ -156,11 +222,14 @@ fn analyse(
         settings.max_frequency_hz,
     );
     // Clipped readings are left out of the fit, unless too few others remain.
+    let is_imputed = |i: usize| imputed.get(i).copied().unwrap_or(false);
+    let imputed_samples = imputed.iter().filter(|&&b| b).count();
     let clipped_samples = window
         .iter()
-        .filter(|y| y.abs() >= settings.gyro_range_dps)
+        .enumerate()
+        .filter(|&(i, y)| y.abs() >= settings.gyro_range_dps && !is_imputed(i))
         .count();
-    let clip_level = if n - clipped_samples >= MIN_WINDOW_LEN {
+    let clip_level = if n - imputed_samples - clipped_samples >= MIN_WINDOW_LEN {
         settings.gyro_range_dps
     } else {
         f64::INFINITY
@@ -169,6 +238,7 @@ fn analyse(
         values: window,
         sample_period_s: ts,
         clip_level,
+        imputed,
     };
     let omega_band = (
         TAU * settings.min_frequency_hz,
@@ -247,6 +317,7 @@ fn analyse(
             peak_at_band_edge: peak.at_band_edge,
             window_samples: n,
             clipped_samples,
+            imputed_samples,
         },
     };
     let values = [

@@ -52,6 +52,22 @@ pub struct VibrationSettings {
     pub gyro_range_dps: f64,
     /// The base gyro's filter, whose gain and lag are undone. Default: 42 Hz at 1 kHz.
     pub gyro_filter: GyroFilterModel,
+    /// Largest share of the held samples that may be imputed
+    /// ([`push_imputed`](super::VibrationEstimator::push_imputed): a bad reading replaced by
+    /// the prediction of an earlier locked estimate), in `[0, 0.5]`; an imputation that would
+    /// exceed it is a gap (a non-finite sample) instead. 0: every bad reading is a gap.
+    /// Default: 0.1 (7 of the default window's 75 samples, 0.14 s).
+    ///
+    /// Imputed samples only keep the spectrum's time grid whole: the least-squares fit, its
+    /// residual and the status read the measured samples alone (an estimate fitted on its own
+    /// predictions would confirm itself). The share bounds what the gaps cost: the fit's
+    /// standard errors grow as `1 / sqrt(1 - share)` with the samples it loses (at 0.1 by
+    /// 5 %, within the noise of one window's estimate), and the imputed samples, which carry
+    /// the old estimate's sinusoid, hold at most a fifth of the Hann window's weight in the
+    /// spectrum whose peak starts the fit (7 samples at its centre, where the weight is 1,
+    /// against 37.5 in all), too little to move its peak to another vibration. A single bad reading, a spike or
+    /// a short stuck run keeps the lock; a longer gap loses it until it has left the window.
+    pub max_imputed_share: f64,
 }
 
 impl Default for VibrationSettings {
@@ -70,6 +86,7 @@ impl Default for VibrationSettings {
             min_cycles: 2.0,
             gyro_range_dps: 500.0,
             gyro_filter: GyroFilterModel::default(),
+            max_imputed_share: 0.1,
         }
     }
 }
@@ -150,6 +167,13 @@ impl VibrationSettings {
                 "gyro_range_dps",
                 self.gyro_range_dps,
                 "must be > 0 (infinity keeps every reading)",
+            ));
+        }
+        if !(self.max_imputed_share.is_finite() && (0.0..=0.5).contains(&self.max_imputed_share)) {
+            return Err(invalid(
+                "max_imputed_share",
+                self.max_imputed_share,
+                "must be finite and in [0, 0.5] (the measured samples must be the majority)",
             ));
         }
         if !(self.lock_residual_ratio.is_finite() && self.lock_residual_ratio > 0.0) {

@@ -3,7 +3,8 @@
 //!
 //! Time `s` is measured from the window's centre, which decorrelates the frequency from the
 //! phase and keeps the normal equations well conditioned. Samples at or beyond the gyro's range
-//! (clipped readings) are left out of every sum: the sinusoid still describes the others.
+//! (clipped readings) and imputed samples (predictions standing in for bad readings) are left
+//! out of every sum: the sinusoid still describes the others.
 
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 
@@ -16,6 +17,8 @@ pub(crate) struct FitWindow<'a> {
     pub sample_period_s: f64,
     /// Samples with `|y| >= clip_level` are ignored (`f64::INFINITY` keeps all).
     pub clip_level: f64,
+    /// Per sample, whether it was imputed (ignored); empty when none was.
+    pub imputed: &'a [bool],
 }
 
 impl FitWindow<'_> {
@@ -27,7 +30,6 @@ impl FitWindow<'_> {
         let first = -0.5 * (self.values.len() - 1) as f64 * ts;
         let (mut sin, mut cos) = (omega * first).sin_cos();
         let (step_sin, step_cos) = (omega * ts).sin_cos();
-        let clip_level = self.clip_level;
         self.values
             .iter()
             .enumerate()
@@ -37,23 +39,31 @@ impl FitWindow<'_> {
                     sin * step_cos + cos * step_sin,
                     cos * step_cos - sin * step_sin,
                 );
-                item
+                (i, item)
             })
-            .filter(move |&(.., y)| y.abs() < clip_level)
+            .filter(move |&(i, (.., y))| self.uses(i, y))
+            .map(|(_, item)| item)
+    }
+
+    /// Whether the fit uses sample `i` of value `y`: not clipped, not imputed.
+    fn uses(&self, i: usize, y: f64) -> bool {
+        y.abs() < self.clip_level && !self.imputed.get(i).copied().unwrap_or(false)
     }
 
     /// Number of samples the fit uses.
     pub fn used(&self) -> usize {
         self.values
             .iter()
-            .filter(|y| y.abs() < self.clip_level)
+            .enumerate()
+            .filter(|&(i, &y)| self.uses(i, y))
             .count()
     }
 
     /// The same window restricted to `range` (for fits to part of the window).
     pub fn part(&self, range: std::ops::Range<usize>) -> Self {
         Self {
-            values: &self.values[range],
+            values: &self.values[range.clone()],
+            imputed: self.imputed.get(range).unwrap_or(&[]),
             ..*self
         }
     }

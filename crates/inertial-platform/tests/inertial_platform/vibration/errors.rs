@@ -130,6 +130,27 @@ fn every_settings_violation_names_its_field() {
         ),
         (
             VibrationSettings {
+                max_imputed_share: 0.6,
+                ..base
+            },
+            "max_imputed_share",
+        ),
+        (
+            VibrationSettings {
+                max_imputed_share: -0.1,
+                ..base
+            },
+            "max_imputed_share",
+        ),
+        (
+            VibrationSettings {
+                max_imputed_share: f64::NAN,
+                ..base
+            },
+            "max_imputed_share",
+        ),
+        (
+            VibrationSettings {
                 gyro_filter: GyroFilterModel {
                     cutoff_hz: 500.0,
                     ..Default::default()

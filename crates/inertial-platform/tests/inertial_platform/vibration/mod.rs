@@ -13,6 +13,7 @@ mod accuracy;
 mod errors;
 mod golden;
 mod gyro;
+mod imputed;
 mod properties;
 mod transients;
 
