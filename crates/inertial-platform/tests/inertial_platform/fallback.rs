@@ -49,10 +49,12 @@ impl Controller for Scripted {
     }
 }
 
-/// The simulator with one reading replaced by NaN.
+/// The simulator with one reading replaced by NaN: `y_p` (both gyros' readings bad) or,
+/// with `base_only`, `y_b` (the base reading only).
 struct Glitch {
     plant: Simulator,
     at_step: usize,
+    base_only: bool,
 }
 
 impl Plant for Glitch {
@@ -60,7 +62,11 @@ impl Plant for Glitch {
         let k = self.plant.steps_taken();
         let mut r = self.plant.step(pwm)?;
         if k == self.at_step {
-            r.y_b = f64::NAN;
+            if self.base_only {
+                r.y_b = f64::NAN;
+            } else {
+                r.y_p = f64::NAN;
+            }
         }
         Ok(r)
     }
@@ -81,6 +87,7 @@ fn the_pid_takes_over_while_the_vibration_is_not_locked() {
     let mut plant = Glitch {
         plant: simulator(8.0, 4.8, NoiseSettings::ON, SEED),
         at_step: glitch_step,
+        base_only: false,
     };
     let tuned = PidGains {
         kp: 1.0,
@@ -115,6 +122,27 @@ fn the_pid_takes_over_while_the_vibration_is_not_locked() {
     assert!(supervised.primary_active());
     assert!(counts.fallback_steps > 100 + 75, "{counts:?}");
     assert!(run.trajectory.iter().all(|r| (40.0..=60.0).contains(&r.u)));
+
+    // A NaN base reading alone enters the vibration window as the bridge's prediction: the
+    // lock holds, the bad reading is held over, and the primary goes on after it.
+    let mut plant = Glitch {
+        plant: simulator(8.0, 4.8, NoiseSettings::ON, SEED),
+        at_step: glitch_step,
+        base_only: true,
+    };
+    supervised.reset();
+    let run = run_closed_loop(&mut plant, &mut supervised, &RunSettings::default()).unwrap();
+    let base_only = run.metrics.fallback.expect("counts");
+    assert_eq!(base_only.held_steps, 1, "{base_only:?}");
+    assert_eq!(base_only.handovers, 0, "{base_only:?}");
+    // The PID only before the first lock: about a window's worth (75 steps) fewer than
+    // above, where the lock was lost until the NaN had left the window.
+    assert_eq!(base_only.returns_to_primary, 0, "{base_only:?}");
+    assert!(
+        base_only.fallback_steps + 50 < counts.fallback_steps,
+        "{base_only:?} vs {counts:?}"
+    );
+    assert!(supervised.primary_active());
 }
 
 #[test]

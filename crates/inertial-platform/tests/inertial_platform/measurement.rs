@@ -330,9 +330,21 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     );
     assert_eq!(stuck[first].gyro_fault(Gyro::Platform), None);
     assert!((first..AT + 30).all(|k| !stuck[k].reading_ok()));
-    // A bad base reading is a gap in the vibration window: no estimate while it is in it.
-    assert!(stuck[first].vibration.is_none());
-    assert!(clean[first].vibration.is_some());
+    // A bad base reading the bridge covers enters the vibration window as the bridge's
+    // prediction, up to `max_imputed_share` of the window (7 of 75): the estimate stays
+    // locked (fitted to the measured samples); the next one is a gap: no estimate while it
+    // is in it.
+    let vibration = MeasurementSettings::default().vibration;
+    let bound = (vibration.max_imputed_share * vibration.window_len as f64).floor() as usize;
+    let imputed = |k: usize| {
+        stuck[k]
+            .locked_vibration()
+            .map(|e| e.quality.imputed_samples)
+    };
+    assert_eq!(imputed(first), Some(1));
+    assert_eq!(imputed(first + bound - 1), Some(bound));
+    assert!(stuck[first + bound].vibration.is_none());
+    assert!(clean[first + bound].vibration.is_some());
     let base_angle = |m: &Measurement| match m.base {
         GyroEstimate::Tracking { angle_deg, .. } => angle_deg,
         GyroEstimate::Calibrating => f64::NAN,
