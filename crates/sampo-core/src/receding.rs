@@ -603,7 +603,11 @@ where
     let mismatch = Error::check_dimension;
     let n_u = safety.bounds().dim();
     mismatch("dynamics control_dim", n_u, problem.dynamics.control_dim())?;
-    mismatch("policy control_dim", n_u, policy.control_dim())?;
+    mismatch(
+        "policy control_dim (of a Gaussian policy: the length of initial_mean)",
+        n_u,
+        policy.control_dim(),
+    )?;
     mismatch("policy horizon", horizon, policy.horizon())?;
     problem.validate(horizon)?;
     safety.check_agrees(&problem.constraint)?;

@@ -76,7 +76,11 @@ impl<W: Weighting> McEm<W> {
         let check = Error::check_dimension;
         problem.validate(policy.horizon())?;
         problem.check_forecast(input.forecast, policy.horizon())?;
-        check("policy control_dim", problem.dynamics.control_dim(), n_u)?;
+        check(
+            "policy control_dim (of a Gaussian policy: the length of initial_mean)",
+            problem.dynamics.control_dim(),
+            n_u,
+        )?;
         check("dual multipliers", n_c, dual.multipliers().len())?;
         if let Some(previous) = input.previous_input {
             check("previous_input", n_u, previous.len())?;

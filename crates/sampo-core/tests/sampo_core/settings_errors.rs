@@ -469,7 +469,7 @@ fn controller_checks_dimensions_and_settings_on_construction() {
     assert_eq!(
         build(2, 1, ControllerSettings::default()),
         Err(Error::DimensionMismatch {
-            field: "policy control_dim",
+            field: "policy control_dim (of a Gaussian policy: the length of initial_mean)",
             expected: 1,
             found: 2
         })
