@@ -1,10 +1,24 @@
 #!/usr/bin/env bash
 # The README's generalisation table (issue 10 item 3): everything from scratch (collect at
-# (8, 4.8) and on the grid, identify, fit the paper's compensation, control), 3 seeds, noise on.
-# Usage: scripts/generalisation_table.sh [OUTDIR] [--quick]   (about 10 minutes on 2 cores)
+# (8, 4.8) and on the grid, identify, fit the paper's compensation, control), 3 seeds, noise on,
+# through `inertial-platform generalisation`, which writes OUTDIR/rows.json and OUTDIR/table.md.
+# --other-plant runs it on configs/other-plant.toml (the plant of tests/any_plant.rs); every
+# other argument goes to the command (e.g. --quick, --at 9:5.6,11:4, --compensation-guard off,
+# --compensation-p-change 0.01, --residual-leaves 31 --residual-learning-rate 0.1).
+# Usage: scripts/generalisation_table.sh [OUTDIR] [--other-plant] [OPTIONS...]
+#   (--quick: 6 s on the 2-core machine at load 6.7, 2026-12-24 17:22 UTC)
 set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${1:-target/generalisation}
 shift || true
-mkdir -p "$OUT"
-cargo run --release -p inertial-platform --example generalisation -- --json "$OUT/rows.json" "$@" \
-  | tee "$OUT/table.md"
+config=()
+options=()
+for arg in "$@"; do
+  if [ "$arg" = --other-plant ]; then
+    config=(--config "$root/configs/other-plant.toml")
+  else
+    options+=("$arg")
+  fi
+done
+cargo run --release -p inertial-platform -- ${config[@]+"${config[@]}"} \
+  generalisation --out "$OUT" ${options[@]+"${options[@]}"}

@@ -254,3 +254,27 @@ fn the_commands_honour_the_configs_plant_and_record_it() {
     };
     assert_ne!(tune(true), tune(false));
 }
+
+/// `configs/other-plant.toml` (the plant `scripts/generalisation_table.sh --other-plant` runs
+/// on) is this file's other plant.
+#[test]
+fn the_other_plant_config_file_is_this_plant() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/other-plant.toml");
+    let config = inertial_platform::cli::config::ConfigFile::read(&path).unwrap();
+    let (file, ours) = (config.plant, other_plant());
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+    assert!(close(file.inertia, ours.inertia), "{file:?}");
+    assert!(
+        close(file.cable_stiffness, ours.cable_stiffness),
+        "{file:?}"
+    );
+    assert!(close(file.cogging_torque, ours.cogging_torque), "{file:?}");
+    // Every other parameter is the default one.
+    let rest = PlantParams {
+        inertia: ours.inertia,
+        cable_stiffness: ours.cable_stiffness,
+        cogging_torque: ours.cogging_torque,
+        ..file
+    };
+    assert_eq!(rest, ours);
+}

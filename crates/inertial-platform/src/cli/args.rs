@@ -17,17 +17,18 @@ pub use super::simulate::SimulateArgs;
 pub use super::tune_pid::TuneArgs;
 use crate::experiments::{Condition, ControllerKind};
 
-/// Simulated inertially stabilised platform: closed-loop runs, data collection and PID tuning.
+/// Simulated inertially stabilised platform: closed-loop runs, data collection, PID tuning,
+/// identification, sensor faults, the generalisation experiment and the paper's report.
 #[derive(Debug, Clone, Parser)]
 #[command(name = "inertial-platform", version, about, long_about = None)]
 pub struct Cli {
-    /// TOML config file: threads = N at the top; the sections simulate, collect, tune-pid and
-    /// identify take the options of those commands (same names, e.g. amplitude = 6;
-    /// from-metadata only on the command line), the section em-mpc the EM-MPC options of
-    /// simulate and collect (e.g. mpc-samples = 400), the section plant sets the plant
-    /// parameters of every command (e.g. inertia = 1.5e-3; plant.gyro for the gyros). Options
-    /// given on the command line
-    /// override the file; unknown keys are an error.
+    /// TOML config file: threads = N at the top; the sections simulate, collect, tune-pid,
+    /// identify and generalisation take the options of those commands (same names, e.g.
+    /// amplitude = 6; from-metadata only on the command line), fault-experiment those of
+    /// faults, the section em-mpc the EM-MPC options of simulate, collect, faults and
+    /// generalisation (e.g. mpc-samples = 400), the section plant sets the plant parameters of
+    /// every command (e.g. inertia = 1.5e-3; plant.gyro for the gyros). Options given on the
+    /// command line override the file; unknown keys are an error.
     #[arg(long, global = true, value_name = "FILE")]
     pub config: Option<PathBuf>,
 
@@ -60,6 +61,12 @@ pub enum Command {
     /// rollouts slowed past its deadline: a table of valid commands, time to report,
     /// recovery, lost angle and PWM jumps (markdown; --out DIR also writes CSV and JSON).
     Faults(super::faults::FaultsArgs),
+    /// The model identified at (8, 4.8) alone, controlled at other conditions and through a
+    /// friction change without compensation, with the paper's and with ours, beside the
+    /// grid-trained model; everything from scratch (collect, identify, fit, control) on the
+    /// plant of the config file: a markdown table of mean |theta| per row and seed (--out DIR
+    /// also writes rows.json with the per-seed diagnostics, and table.md).
+    Generalisation(super::generalisation::GeneralisationArgs),
     /// Every experiment of the paper from scratch (collect, identify, tune the PID per
     /// condition, control) in one report: report.md, report.html, figures, results.json and
     /// CSVs; --shard I/N runs one part, --merge combines the parts.

@@ -1,7 +1,8 @@
 //! The TOML config file: one section per subcommand (the same keys as its options) and a
 //! `[plant]` section for the plant parameters (and `[[plant-schedule]]` tables for scripted
 //! changes during a `simulate` run; `[[faults]]` tables for the scenarios of `faults`, whose
-//! options are the `[fault-experiment]` section). Unknown keys are errors naming the key and
+//! options are the `[fault-experiment]` section; `[generalisation]` for the command of that
+//! name). Unknown keys are errors naming the key and
 //! line.
 //!
 //! ```
@@ -68,6 +69,10 @@ pub struct ConfigFile {
     /// The `[fault-experiment]` section: the options of `faults`.
     #[serde(default, rename = "fault-experiment")]
     pub fault_experiment: super::faults::FaultsArgs,
+    /// The `[generalisation]` section: the options of `generalisation` (its plant is the
+    /// `[plant]` section, its EM-MPC options the `[em-mpc]` section).
+    #[serde(default)]
+    pub generalisation: super::generalisation::GeneralisationArgs,
 }
 
 impl ConfigFile {

@@ -1,5 +1,6 @@
-//! The EM-MPC options shared by `simulate` and `collect` (`--controller em-mpc --model DIR
-//! --preset paper|tuned` and one option per setting), and the `[em-mpc]` config section.
+//! The EM-MPC options shared by `simulate`, `collect`, `faults` and `generalisation`
+//! (`--controller em-mpc --model DIR --preset paper|tuned` and one option per setting), and
+//! the `[em-mpc]` config section.
 
 use std::path::PathBuf;
 
@@ -323,9 +324,27 @@ impl EmMpcArgs {
     /// # Errors
     /// [`CliError::InvalidValue`] naming the option of an invalid setting.
     pub fn settings(&self, pid: PidGains, seed: u64) -> Result<EmMpcSettings, CliError> {
-        let mut s = EmMpcSettings::preset(self.preset.map_or(EmMpcPreset::Tuned, Into::into));
-        s.pid = pid;
-        s.seed = seed;
+        self.settings_over(EmMpcSettings {
+            pid,
+            seed,
+            ..EmMpcSettings::default()
+        })
+    }
+
+    /// The settings over `base`: with `--preset` the preset (keeping `base`'s PID gains and
+    /// seed), else `base`; then each option given.
+    ///
+    /// # Errors
+    /// [`CliError::InvalidValue`] naming the option of an invalid setting.
+    pub fn settings_over(&self, base: EmMpcSettings) -> Result<EmMpcSettings, CliError> {
+        let mut s = match self.preset {
+            Some(preset) => EmMpcSettings {
+                pid: base.pid,
+                seed: base.seed,
+                ..EmMpcSettings::preset(preset.into())
+            },
+            None => base,
+        };
         // `option => field` of `s` (or of its part `s.part`): the option's value if given;
         // `switch!` the same for on/off options.
         macro_rules! set {

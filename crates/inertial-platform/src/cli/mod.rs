@@ -8,6 +8,7 @@ pub mod config;
 pub mod em_mpc;
 pub mod error;
 pub mod faults;
+pub mod generalisation;
 pub mod identify;
 #[cfg(feature = "plots")]
 pub mod reproduce;
@@ -76,6 +77,9 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::TunePid(args) => tune_pid::run(args, config, out).map_err(|e| e.or_io(io)),
         Command::Identify(args) => identify::run(args, config, out).map_err(|e| e.or_io(io)),
         Command::Faults(args) => faults::run(args, config, out).map_err(|e| e.or_io(io)),
+        Command::Generalisation(args) => {
+            generalisation::run(args, config, out).map_err(|e| e.or_io(io))
+        }
         #[cfg(feature = "plots")]
         Command::Reproduce(args) => reproduce::run(args, out).map_err(|e| e.or_io(io)),
     }

@@ -6,5 +6,6 @@ mod config;
 mod crash;
 mod errors;
 mod experiments;
+mod generalisation;
 mod simulate;
 mod tune_pid;

@@ -430,6 +430,7 @@ fn help_is_plain_terminal_text() {
         vec!["tune-pid", "--help"],
         vec!["identify", "--help"],
         vec!["faults", "--help"],
+        vec!["generalisation", "--help"],
         vec!["reproduce", "--help"],
     ] {
         let help = success(&run(&command));
