@@ -15,7 +15,8 @@ use crate::control::{
 };
 use sampo_core::compensation::PaperCompensation;
 
-use crate::identify::{IdentifyError, ModelExpectations, PlatformModel, read_model};
+use crate::identify::data::plant_difference;
+use crate::identify::{IdentifyError, MODEL_FILE, ModelExpectations, PlatformModel, read_model};
 use crate::plant::PlantParams;
 
 /// `--preset` (the command line's mirror of [`EmMpcPreset`]).
@@ -264,13 +265,22 @@ pub struct EmMpcArgs {
     /// angle offset [default: off].
     #[arg(long, value_enum)]
     pub mpc_angle_filter_model_bias: Option<Switch>,
+    /// Run the model on a plant other than the one it was identified on (a robustness study):
+    /// the plant check is skipped and one note on stderr names the first differing parameter
+    /// [default: off, such a model is refused].
+    #[arg(long)]
+    #[serde(default)]
+    pub allow_plant_mismatch: bool,
 }
 
 impl EmMpcArgs {
     /// Command line over the config section.
     pub fn or(&self, file: &Self) -> Self {
         macro_rules! pick {
-            ($($f:ident),*) => { Self { $($f: self.$f.clone().or_else(|| file.$f.clone())),* } };
+            ($($f:ident),*) => { Self {
+                $($f: self.$f.clone().or_else(|| file.$f.clone()),)*
+                allow_plant_mismatch: self.allow_plant_mismatch || file.allow_plant_mismatch,
+            } };
         }
         pick!(
             model,
@@ -436,9 +446,20 @@ impl EmMpcArgs {
             dir,
             ModelExpectations {
                 formulation: None,
-                plant: Some(plant),
+                plant: (!self.allow_plant_mismatch).then_some(plant),
             },
         )?;
+        if self.allow_plant_mismatch
+            && let Some((field, stored, expected)) = plant_difference(&loaded.record.plant, plant)
+        {
+            let mismatch = IdentifyError::PlantMismatch {
+                path: dir.join(MODEL_FILE),
+                field,
+                stored,
+                expected,
+            };
+            eprintln!("note (--allow-plant-mismatch): {mismatch}");
+        }
         Ok((loaded.model, loaded.compensation.map(|c| c.paper)))
     }
 }
@@ -455,7 +476,41 @@ pub(crate) fn em_mpc_error(e: EmMpcError) -> CliError {
                 rule: setting.rule.to_owned(),
             }
         }
-        other => CliError::Identify(IdentifyError::Data(other.to_string())),
+        // A setting the optimiser rejects (sampo-core checks what needs several settings at
+        // once, e.g. ceil(alpha * samples) >= 2): the option of its field, and of every other
+        // EM-MPC option its rule names.
+        EmMpcError::Optimizer(sampo_core::Error::InvalidSetting(setting)) => {
+            let mut options = vec![option_for(&setting)];
+            for word in setting
+                .rule
+                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+            {
+                let named = format!("mpc-{}", word.replace('_', "-"));
+                if !options.contains(&named)
+                    && super::error::declared_or_named(
+                        "simulate",
+                        word,
+                        std::slice::from_ref(&named),
+                    )
+                    .is_some_and(|o| o == named)
+                {
+                    options.push(named);
+                }
+            }
+            let keys: Vec<String> = options.iter().map(|o| format!("em-mpc.{o}")).collect();
+            let options: Vec<String> = options.iter().map(|o| format!("--{o}")).collect();
+            CliError::InvalidValue {
+                option: format!(
+                    "{} (config key{} {})",
+                    options.join(" with "),
+                    if keys.len() > 1 { "s" } else { "" },
+                    keys.join(", ")
+                ),
+                value: setting.value.to_string(),
+                rule: setting.rule.to_owned(),
+            }
+        }
+        other => CliError::EmMpc(Box::new(other)),
     }
 }
 

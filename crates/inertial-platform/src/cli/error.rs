@@ -42,6 +42,10 @@ pub enum CliError {
     /// Reading a dataset, identifying or reading a model failed.
     #[error("{0}")]
     Identify(#[from] crate::identify::IdentifyError),
+    /// The EM-MPC could not be built from valid settings (the optimiser's pieces, the model's
+    /// initial state, a platform part).
+    #[error("{}", em_mpc_message(.0))]
+    EmMpc(Box<crate::control::EmMpcError>),
     /// `reproduce` failed (an existing report directory, shards that do not belong
     /// together, a run that failed).
     #[cfg(feature = "plots")]
@@ -91,6 +95,16 @@ impl CliError {
             value: readable(&setting.value),
             rule: setting.rule.to_owned(),
         }
+    }
+}
+
+/// An EM-MPC error as one line that says it is the EM-MPC's.
+fn em_mpc_message(e: &crate::control::EmMpcError) -> String {
+    let text = e.to_string();
+    if text.starts_with("EM-MPC") {
+        text
+    } else {
+        format!("EM-MPC: {text}")
     }
 }
 

@@ -4,6 +4,7 @@ mod collect;
 pub mod common;
 mod config;
 mod crash;
+mod em_mpc;
 mod errors;
 mod experiments;
 mod generalisation;

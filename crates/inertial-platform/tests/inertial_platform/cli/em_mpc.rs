@@ -1,0 +1,142 @@
+//! The EM-MPC options' errors and `--allow-plant-mismatch`, on one small model.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use super::common::{last_line_json, run, s, scratch, success};
+
+/// A model of 2 PID runs of 9 s at (8, 4.8) on the default plant.
+fn model() -> &'static PathBuf {
+    static MODEL: OnceLock<PathBuf> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let dir = scratch("em-mpc-options");
+        let (data, model) = (dir.join("data"), dir.join("model"));
+        success(&run(&[
+            "collect",
+            "--conditions",
+            "8:4.8",
+            "--seeds",
+            "1,2",
+            "--duration",
+            "9",
+            "--out",
+            s(&data),
+        ]));
+        success(&run(&["identify", "--data", s(&data), "--out", s(&model)]));
+        model
+    })
+}
+
+fn stderr_of(output: &std::process::Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// A rule of the optimiser over two settings names both options, exits 2, and is not called
+/// an identification error.
+#[test]
+fn an_optimiser_rule_over_two_settings_names_both_options() {
+    let output = run(&[
+        "simulate",
+        "--controller",
+        "em-mpc",
+        "--model",
+        s(model()),
+        "--mpc-samples",
+        "2",
+        "--mpc-horizon",
+        "1",
+        "--duration",
+        "2",
+    ]);
+    let stderr = stderr_of(&output);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(
+            "--mpc-alpha with --mpc-samples (config keys em-mpc.mpc-alpha, em-mpc.mpc-samples)"
+        ),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("cannot identify"), "{stderr}");
+}
+
+/// A model on another plant is refused, and runs with --allow-plant-mismatch (or its config
+/// key) in simulate, collect and faults, with one note naming the first differing parameter.
+#[test]
+fn allow_plant_mismatch_runs_a_model_on_another_plant() {
+    let dir = scratch("plant-mismatch");
+    let plant = dir.join("plant.toml");
+    std::fs::write(&plant, "[plant]\ninertia = 1.0e-3\n").unwrap();
+    let allowed = dir.join("allowed.toml");
+    std::fs::write(
+        &allowed,
+        "[plant]\ninertia = 1.0e-3\n[em-mpc]\nallow-plant-mismatch = true\n",
+    )
+    .unwrap();
+    let simulate = |config: &PathBuf, extra: &[&str]| {
+        let mut args = vec![
+            "--config",
+            s(config),
+            "simulate",
+            "--controller",
+            "em-mpc",
+            "--model",
+            s(model()),
+            "--duration",
+            "6",
+            "--json",
+        ];
+        args.extend(extra);
+        run(&args)
+    };
+    let refused = simulate(&plant, &[]);
+    let stderr = stderr_of(&refused);
+    assert!(!refused.status.success(), "{stderr}");
+    assert!(stderr.contains("another plant"), "{stderr}");
+    for output in [
+        simulate(&plant, &["--allow-plant-mismatch"]),
+        simulate(&allowed, &[]),
+    ] {
+        let stderr = stderr_of(&output);
+        let json = last_line_json(&success(&output));
+        assert!(json["mean_abs_angle_deg"].as_f64().unwrap().is_finite());
+        let notes: Vec<&str> = stderr
+            .lines()
+            .filter(|l| l.contains("--allow-plant-mismatch"))
+            .collect();
+        assert_eq!(notes.len(), 1, "{stderr}");
+        assert!(notes[0].contains("plant.inertia"), "{stderr}");
+    }
+    let collect = run(&[
+        "--config",
+        s(&plant),
+        "collect",
+        "--controller",
+        "em-mpc",
+        "--model",
+        s(model()),
+        "--allow-plant-mismatch",
+        "--conditions",
+        "8:4.8",
+        "--seeds",
+        "1",
+        "--duration",
+        "3",
+        "--out",
+        s(&dir.join("data")),
+    ]);
+    success(&collect);
+    let faults = run(&[
+        "--config",
+        s(&plant),
+        "faults",
+        "--model",
+        s(model()),
+        "--allow-plant-mismatch",
+        "--steps",
+        "400",
+        "--repeat-every",
+        "0",
+    ]);
+    assert!(success(&faults).contains("em-mpc"));
+    std::fs::remove_dir_all(dir).unwrap();
+}
