@@ -8,7 +8,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::settings::{PAPER_CONDITION, ReproduceSettings};
-use crate::control::{CompensationKind, EmMpcPreset, PidGains};
+use crate::control::{AdaptiveCompensationStats, CompensationKind, EmMpcPreset, PidGains};
+use crate::experiments::diagnostics::RunDiagnostics;
 use crate::experiments::faults::ControllerFault;
 use crate::experiments::generalisation::GeneralisationTest;
 use crate::experiments::{Condition, FaultRow};
@@ -386,6 +387,14 @@ pub struct ClosedLoopOutput {
     pub mpc_fraction: Option<f64>,
     /// MPC steps that ended in a numerical error (EM-MPC only).
     pub numerical_errors: Option<usize>,
+    /// The run's diagnostics over its metric window at the vibration frequency (generalisation
+    /// rows only, as the `generalisation` command's `per_seed_diagnostics`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<RunDiagnostics>,
+    /// The adaptive compensation's state at the run's end (generalisation rows whose
+    /// compensation uses it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compensation: Option<AdaptiveCompensationStats>,
     /// The trajectory (empty unless recorded).
     pub trajectory: Vec<TrajectoryPoint>,
 }

@@ -3,11 +3,12 @@
 use serde::Serialize;
 
 use super::jobs::{
-    ClosedLoopOutput, ControllerChoice, CurveOutput, IdentificationOutput, Job, JobOutput,
-    ModelSource, RowSpec, Sweep, TuneOutput,
+    ClosedLoopOutput, ControllerChoice, CurveOutput, Experiment, IdentificationOutput, Job,
+    JobOutput, ModelSource, RowSpec, Sweep, TuneOutput,
 };
 use super::settings::ReproduceSettings;
-use crate::control::EmMpcPreset;
+use crate::control::{AdaptiveCompensationStats, EmMpcPreset};
+use crate::experiments::diagnostics::RunDiagnostics;
 use crate::experiments::{Condition, FaultRow};
 use crate::identify::Formulation;
 
@@ -45,6 +46,14 @@ pub struct ResultRow {
     pub step_time_us_median: Option<f64>,
     /// Largest over seeds of each run's 99th-percentile step time, us (`null` with timing off).
     pub step_time_us_p99: Option<f64>,
+    /// Generalisation rows: per seed, the run's diagnostics over its metric window at the
+    /// row's frequency (as the `generalisation` command's rows; absent for other rows).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub per_seed_diagnostics: Vec<Option<RunDiagnostics>>,
+    /// Generalisation rows: per seed, the adaptive compensation's state at the run's end
+    /// (`null` for rows whose compensation does not use it; absent for other rows).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub per_seed_compensation: Vec<Option<AdaptiveCompensationStats>>,
 }
 
 /// A row with what the report shows beside the JSON fields.
@@ -174,6 +183,18 @@ fn summarise(
         .iter()
         .filter_map(|r| r.step_time_us_p99)
         .reduce(f64::max);
+    // The per-seed diagnostics and compensation states of the generalisation rows.
+    let generalisation = spec.experiment == Experiment::Generalisation;
+    let per_seed_diagnostics = if generalisation {
+        runs.iter().map(|r| r.diagnostics).collect()
+    } else {
+        Vec::new()
+    };
+    let per_seed_compensation = if generalisation {
+        runs.iter().map(|r| r.compensation).collect()
+    } else {
+        Vec::new()
+    };
     let row = ResultRow {
         experiment: spec.experiment.name().to_owned(),
         formulation,
@@ -202,6 +223,8 @@ fn summarise(
             .fold(f64::NEG_INFINITY, f64::max),
         step_time_us_median: median(&mut medians),
         step_time_us_p99: p99,
+        per_seed_diagnostics,
+        per_seed_compensation,
     };
     RowSummary {
         spec,

@@ -17,6 +17,7 @@ use crate::control::{
     Pid, PidGains, RunSettings, SafetyGuard,
 };
 use crate::experiments::FaultRow;
+use crate::experiments::diagnostics::RunDiagnostics;
 use crate::experiments::faults::{controller_row, sensor_row};
 use crate::experiments::generalisation::{self, GeneralisationSettings};
 use crate::experiments::simulate::metric_window_for;
@@ -325,6 +326,8 @@ fn run_job(
                         plant: run.plant,
                         ..GeneralisationSettings::default()
                     };
+                    // Every run is recorded for its diagnostics; the trajectory is kept only
+                    // where the job asks for it.
                     let (result, mpc) = generalisation::run_seed(
                         &experiment,
                         &artifacts.model(formulation, model).model,
@@ -332,9 +335,19 @@ fn run_job(
                         &row.plant.test(row.condition),
                         compensation,
                         seed,
-                        record,
+                        true,
                     )?;
-                    closed_loop_output(settings, &result, Some(&mpc))
+                    let mut output = closed_loop_output(settings, &result, Some(&mpc));
+                    output.diagnostics = RunDiagnostics::new(
+                        &result.run.trajectory,
+                        metric_window_for(settings.duration_s),
+                        row.condition.frequency_hz,
+                    );
+                    output.compensation = mpc.stats().compensation;
+                    if !record {
+                        output.trajectory.clear();
+                    }
+                    output
                 }
                 ControllerChoice::EmMpc {
                     formulation,
@@ -515,6 +528,8 @@ fn closed_loop_output(
         ),
         mpc_fraction: stats.map(|s| s.mpc_fraction()),
         numerical_errors: stats.map(|s| s.numerical_errors),
+        diagnostics: None,
+        compensation: None,
         trajectory: result
             .run
             .trajectory

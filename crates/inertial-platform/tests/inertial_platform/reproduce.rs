@@ -216,8 +216,25 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
         let mut keys: Vec<&str> = row.keys().map(String::as_str).collect();
         keys.sort_unstable();
         let mut want = fields.to_vec();
+        // The generalisation rows add, per seed, the run's diagnostics and the adaptive
+        // compensation's state (as the `generalisation` command's rows).
+        let generalisation = row["experiment"] == "generalisation";
+        if generalisation {
+            want.extend(["per_seed_diagnostics", "per_seed_compensation"]);
+        }
         want.sort_unstable();
         assert_eq!(keys, want);
+        if generalisation {
+            let diagnostics = row["per_seed_diagnostics"].as_array().unwrap();
+            assert_eq!(diagnostics.len(), 2, "{row:?}");
+            for d in diagnostics {
+                assert_eq!(d["frequency_hz"], row["frequency_hz"], "{row:?}");
+                assert!(d["pwm_change_rms"].as_f64().unwrap().is_finite(), "{row:?}");
+            }
+            let states = row["per_seed_compensation"].as_array().unwrap();
+            let adaptive = row["compensation"] == "adaptive";
+            assert!(states.iter().all(|c| c.is_object() == adaptive), "{row:?}");
+        }
         let angle = row["mean_abs_angle_deg"].as_f64().expect("an angle");
         assert!(angle > 0.0 && angle < 3.0, "{row:?}");
         assert!(row["step_time_us_median"].is_null(), "timing was off");
