@@ -64,3 +64,26 @@ pub fn golden_mean(name: &str) -> f64 {
         .expect("header line");
     line.split('=').nth(1).unwrap().trim().parse().unwrap()
 }
+
+/// A small model shared by the tests that run the EM-MPC (read-only): `collect` 2 PID runs of
+/// 9 s at (8, 4.8) on the default plant, then `identify` with the defaults. Built once.
+pub fn small_model() -> &'static Path {
+    static MODEL: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    MODEL.get_or_init(|| {
+        let dir = scratch("small-model");
+        let (data, model) = (dir.join("data"), dir.join("model"));
+        success(&run(&[
+            "collect",
+            "--conditions",
+            "8:4.8",
+            "--seeds",
+            "1,2",
+            "--duration",
+            "9",
+            "--out",
+            s(&data),
+        ]));
+        success(&run(&["identify", "--data", s(&data), "--out", s(&model)]));
+        model
+    })
+}

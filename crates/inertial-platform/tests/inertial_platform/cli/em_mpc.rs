@@ -1,31 +1,8 @@
 //! The EM-MPC options' errors and `--allow-plant-mismatch`, on one small model.
 
 use std::path::PathBuf;
-use std::sync::OnceLock;
 
-use super::common::{last_line_json, run, s, scratch, success};
-
-/// A model of 2 PID runs of 9 s at (8, 4.8) on the default plant.
-fn model() -> &'static PathBuf {
-    static MODEL: OnceLock<PathBuf> = OnceLock::new();
-    MODEL.get_or_init(|| {
-        let dir = scratch("em-mpc-options");
-        let (data, model) = (dir.join("data"), dir.join("model"));
-        success(&run(&[
-            "collect",
-            "--conditions",
-            "8:4.8",
-            "--seeds",
-            "1,2",
-            "--duration",
-            "9",
-            "--out",
-            s(&data),
-        ]));
-        success(&run(&["identify", "--data", s(&data), "--out", s(&model)]));
-        model
-    })
-}
+use super::common::{last_line_json, run, s, scratch, small_model as model, success};
 
 fn stderr_of(output: &std::process::Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()

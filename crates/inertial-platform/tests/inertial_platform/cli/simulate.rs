@@ -108,27 +108,14 @@ fn all_finite(value: &serde_json::Value) -> bool {
 /// only when the compensation uses it; the feature options reach the controller.
 #[test]
 fn em_mpc_json_carries_the_adaptive_state_only_with_the_adaptive_compensation() {
-    let dir = scratch("em-mpc-diagnostics");
-    let (data, model) = (dir.join("data"), dir.join("model"));
-    success(&run(&[
-        "collect",
-        "--conditions",
-        "8:4.8",
-        "--seeds",
-        "1,2",
-        "--duration",
-        "9",
-        "--out",
-        s(&data),
-    ]));
-    success(&run(&["identify", "--data", s(&data), "--out", s(&model)]));
+    let model = super::common::small_model();
     let simulate = |options: &[&str]| {
         let mut args = vec![
             "simulate",
             "--controller",
             "em-mpc",
             "--model",
-            s(&model),
+            s(model),
             "--mpc-samples",
             "32",
             "--amplitude",
