@@ -25,6 +25,12 @@ pub const TABLE_FILE: &str = "table.md";
 /// `[plant]` section, the EM-MPC's options the `[em-mpc]` section).
 #[derive(Debug, Clone, Default, Args, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
+// The EM-MPC options that do not apply here stay out of the help (and are refused if given).
+#[command(
+    mut_arg("model", |a| a.hide(true)),
+    mut_arg("compensation_kind", |a| a.hide(true)),
+    mut_arg("allow_plant_mismatch", |a| a.hide(true))
+)]
 pub struct GeneralisationArgs {
     /// A small budget: 3 main seeds of 20 s, the grid's (6, 8) x (3.2, 4.8) corners with 2
     /// seeds of 10 s, 8 PWM clusters, M_s 100 and 3 EM iterations, runs of 10 s [default: off,
@@ -157,6 +163,13 @@ pub fn generalisation_settings(
             option: "--model (config key em-mpc.model)".to_owned(),
             value: dir.display().to_string(),
             rule: "generalisation identifies its own models; leave it out".to_owned(),
+        });
+    }
+    if options.allow_plant_mismatch {
+        return Err(CliError::InvalidValue {
+            option: "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)".to_owned(),
+            value: "true".to_owned(),
+            rule: "generalisation identifies its models on its own plant; leave it out".to_owned(),
         });
     }
     if let Some(kind) = options.compensation_kind {
@@ -361,6 +374,7 @@ mod tests {
             (vec!["--mpc-samples", "1"], "", "--mpc-samples"),
             (vec!["--model", "m"], "", "--model"),
             (vec!["--compensation", "paper"], "", "--compensation"),
+            (vec!["--allow-plant-mismatch"], "", "--allow-plant-mismatch"),
             (vec![], "[generalisation]\nseeds = []\n", "seeds"),
         ] {
             let e = settings(&args, config).unwrap_err();

@@ -30,6 +30,10 @@ fn help_lists_the_command_and_its_options() {
             "{option} missing from generalisation --help"
         );
     }
+    // The EM-MPC options that do not apply here (refused if given) are not offered.
+    for option in ["--model", "--compensation ", "--allow-plant-mismatch"] {
+        assert!(!help.contains(option), "{option} in generalisation --help");
+    }
 }
 
 #[test]
