@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The state estimate (--mpc-angle-filter) on another plant: 2/3 of the default inertia, a 1.5
-# times stiffer cable, twice the cogging torque (the plant of tests/any_plant.rs), through the
-# default pipeline (tune-pid at (8, 4.8) for the PID that runs until the lock, collect, identify),
+# times stiffer cable, twice the cogging torque (configs/other-plant.toml, the plant of
+# tests/any_plant.rs), through the default pipeline (tune-pid at (8, 4.8) for the PID that runs until the lock, collect, identify),
 # then the EM-MPC preset tuned with the filter off and on at (8, 4.8), (6, 4.8), (5, 3.2),
 # seeds 1-3, noise on, mean |theta| over (5, 14] s.
 # Usage: scripts/angle_filter_other_plant.sh [WORKDIR]   (builds the release binary first)
@@ -10,13 +10,7 @@ W=${1:-target/angle-filter-other-plant}
 cargo build --release -p inertial-platform --quiet
 B=$PWD/target/release/inertial-platform
 mkdir -p "$W"
-cat > "$W/plant.toml" <<'TOML'
-[plant]
-inertia = 1.0e-3
-cable_stiffness = 0.15
-cogging_torque = 3.0e-3
-TOML
-C="--config $W/plant.toml"
+C="--config $PWD/configs/other-plant.toml"
 [ -s "$W/tune.json" ] || $B $C tune-pid --amplitude 8 --frequency 4.8 --json 2>/dev/null | tail -1 > "$W/tune.json"
 G=$(python3 -c "import json,sys;g=json.load(open(sys.argv[1]))['outcome']['best']['gains'];print(f\"--kp {g['kp']} --ki {g['ki']} --kd {g['kd']}\")" "$W/tune.json")
 echo "tune-pid's gains at (8, 4.8): $G"

@@ -448,7 +448,11 @@ impl EmMpcArgs {
                 formulation: None,
                 plant: (!self.allow_plant_mismatch).then_some(plant),
             },
-        )?;
+        )
+        .map_err(|e| match e {
+            IdentifyError::PlantMismatch { .. } => CliError::PlantMismatch(e),
+            other => other.into(),
+        })?;
         if self.allow_plant_mismatch
             && let Some((field, stored, expected)) = plant_difference(&loaded.record.plant, plant)
         {

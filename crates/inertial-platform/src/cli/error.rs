@@ -42,6 +42,11 @@ pub enum CliError {
     /// Reading a dataset, identifying or reading a model failed.
     #[error("{0}")]
     Identify(#[from] crate::identify::IdentifyError),
+    /// The EM-MPC's model was identified on another plant (an
+    /// [`IdentifyError::PlantMismatch`](crate::identify::IdentifyError::PlantMismatch)); the
+    /// message names the option that runs it anyway.
+    #[error("{0} (--allow-plant-mismatch runs it anyway)")]
+    PlantMismatch(crate::identify::IdentifyError),
     /// The EM-MPC could not be built from valid settings (the optimiser's pieces, the model's
     /// initial state, a platform part).
     #[error("{}", em_mpc_message(.0))]

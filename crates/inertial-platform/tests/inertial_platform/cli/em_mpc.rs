@@ -69,6 +69,10 @@ fn allow_plant_mismatch_runs_a_model_on_another_plant() {
     let stderr = stderr_of(&refused);
     assert!(!refused.status.success(), "{stderr}");
     assert!(stderr.contains("another plant"), "{stderr}");
+    assert!(
+        stderr.contains("(--allow-plant-mismatch runs it anyway)"),
+        "{stderr}"
+    );
     for output in [
         simulate(&plant, &["--allow-plant-mismatch"]),
         simulate(&allowed, &[]),
