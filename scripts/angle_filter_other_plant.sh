@@ -2,8 +2,8 @@
 # The state estimate (--mpc-angle-filter) on another plant: 2/3 of the default inertia, a 1.5
 # times stiffer cable, twice the cogging torque (configs/other-plant.toml, the plant of
 # tests/any_plant.rs), through the default pipeline (tune-pid at (8, 4.8) for the PID that runs
-# until the lock, collect, identify), then the EM-MPC preset tuned with the filter off and on at (8, 4.8), (6, 4.8), (5, 3.2),
-# seeds 1-3, noise on, mean |theta| over (5, 14] s.
+# until the lock, collect, identify), then the EM-MPC preset tuned with the filter off and on
+# at (8, 4.8), (6, 4.8), (5, 3.2), seeds 1-3, noise on, mean |theta| over (5, 14] s.
 # Usage: scripts/angle_filter_other_plant.sh [WORKDIR]   (builds the release binary first)
 set -euo pipefail
 W=${1:-target/angle-filter-other-plant}
