@@ -5,12 +5,21 @@
 //!   (LuGre friction, cable, unbalance, cogging, voltage-mode motor, command latency, 200 RK4
 //!   substeps per 20 ms step, gyro model).
 //! - [`estimate`]: gyro-bias calibration and integrated angles.
-//! - [`control`]: the [`Controller`](control::Controller) trait, the PID baseline, a constant
-//!   command, the [`SafetyGuard`](control::SafetyGuard), and [`run_closed_loop`](control::run_closed_loop).
+//! - [`control`]: the [`Controller`](control::Controller) trait, the
+//!   [`MeasurementPipeline`](control::MeasurementPipeline) every controller reads through, the
+//!   PID baseline, a constant command, the paper's [`EmMpc`](control::EmMpc) on a learned model
+//!   with its compensation and supervisor, the [`SafetyGuard`](control::SafetyGuard), and
+//!   [`run_closed_loop`](control::run_closed_loop).
 //! - [`vibration`]: estimate the base vibration (frequency, amplitude, phase) from the base gyro
 //!   and forecast the base angle and rate over the MPC horizon.
+//! - [`identify`]: read `collect` datasets, fit a platform model (formulations `paper`,
+//!   `narx-trees`, `hybrid`) and the paper's compensation, and read and write model directories.
 //! - [`experiments`]: one closed-loop run, data collection with a seeded PWM excitation over
-//!   conditions and seeds, and the `tune-pid` gain search.
+//!   conditions and seeds, the `tune-pid` gain search, the
+//!   [`generalisation`](mod@experiments::generalisation) experiment, the sensor and controller
+//!   [`faults`](mod@experiments::faults) experiment, and a run's
+//!   [`diagnostics`](mod@experiments::diagnostics) and
+//!   [`angle_offset`](mod@experiments::angle_offset).
 //! - [`report`]: CSV, JSON and dataset-metadata writers and SVG/PNG plots, written atomically.
 //! - `reproduce` (feature `plots`): every experiment of the paper from scratch in one report,
 //!   as a job list that can be split into shards and merged.

@@ -189,8 +189,8 @@ impl GeneralisationSettings {
     }
 
     /// A small budget for tests and `--quick` runs: 3 main seeds of 20 s, the grid's
-    /// (6, 8) x (3.2, 4.8) corners with 2 seeds of 10 s, M_s 100 and 3 EM iterations, runs of
-    /// 10 s.
+    /// (6, 8) x (3.2, 4.8) corners with 2 seeds of 10 s, 8 PWM clusters for the paper's
+    /// compensation, M_s 100 and 3 EM iterations, runs of 10 s.
     pub fn quick() -> Self {
         let d = Self::default();
         let mut grid = Vec::new();
