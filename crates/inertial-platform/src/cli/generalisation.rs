@@ -78,7 +78,8 @@ pub struct GeneralisationArgs {
     pub json: bool,
     /// The EM-MPC's options (config section `[em-mpc]`) over the experiment's (the tuned
     /// preset, with --quick its M_s and iterations); each row sets its own compensation, and
-    /// the models are the experiment's, so --model and --compensation are not taken.
+    /// the models are the experiment's (identified on its plant), so --model, --compensation
+    /// and --allow-plant-mismatch are not taken.
     #[command(flatten)]
     #[serde(skip)]
     pub em_mpc: super::em_mpc::EmMpcArgs,
@@ -166,6 +167,15 @@ pub fn generalisation_settings(
                 .to_possible_value()
                 .map_or_else(String::new, |v| v.get_name().to_owned()),
             rule: "each row sets its own compensation; leave it out".to_owned(),
+        });
+    }
+    if options.allow_plant_mismatch {
+        return Err(CliError::InvalidValue {
+            option: "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)".to_owned(),
+            value: "true".to_owned(),
+            rule: "generalisation identifies its models on its own plant, so there is no \
+                   mismatch to allow; leave it out"
+                .to_owned(),
         });
     }
     settings.em_mpc = options.settings_over(crate::control::EmMpcSettings {
@@ -361,6 +371,16 @@ mod tests {
             (vec!["--mpc-samples", "1"], "", "--mpc-samples"),
             (vec!["--model", "m"], "", "--model"),
             (vec!["--compensation", "paper"], "", "--compensation"),
+            (
+                vec!["--allow-plant-mismatch"],
+                "",
+                "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)",
+            ),
+            (
+                vec![],
+                "[em-mpc]\nallow-plant-mismatch = true\n",
+                "--allow-plant-mismatch",
+            ),
             (vec![], "[generalisation]\nseeds = []\n", "seeds"),
         ] {
             let e = settings(&args, config).unwrap_err();
