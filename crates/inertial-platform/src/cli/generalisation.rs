@@ -84,7 +84,8 @@ pub struct GeneralisationArgs {
     pub json: bool,
     /// The EM-MPC's options (config section `[em-mpc]`) over the experiment's (the tuned
     /// preset, with --quick its M_s and iterations); each row sets its own compensation, and
-    /// the models are the experiment's, so --model and --compensation are not taken.
+    /// the models are the experiment's (identified on its plant), so --model, --compensation
+    /// and --allow-plant-mismatch are not taken.
     #[command(flatten)]
     #[serde(skip)]
     pub em_mpc: super::em_mpc::EmMpcArgs,
@@ -374,7 +375,16 @@ mod tests {
             (vec!["--mpc-samples", "1"], "", "--mpc-samples"),
             (vec!["--model", "m"], "", "--model"),
             (vec!["--compensation", "paper"], "", "--compensation"),
-            (vec!["--allow-plant-mismatch"], "", "--allow-plant-mismatch"),
+            (
+                vec!["--allow-plant-mismatch"],
+                "",
+                "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)",
+            ),
+            (
+                vec![],
+                "[em-mpc]\nallow-plant-mismatch = true\n",
+                "--allow-plant-mismatch",
+            ),
             (vec![], "[generalisation]\nseeds = []\n", "seeds"),
         ] {
             let e = settings(&args, config).unwrap_err();
