@@ -370,7 +370,9 @@ pub struct EmMpcStats {
     pub deadline_stops: usize,
     /// Optimisations that ended after their budget (their result not used).
     pub overruns: usize,
-    /// Total optimisation time, s.
+    /// Optimisations run (used, late and failed ones alike).
+    pub optimisations: usize,
+    /// Total optimisation time, s (of all `optimisations`).
     pub mpc_time_s: f64,
     /// Control step of the first MPC decision.
     pub first_mpc_step: Option<usize>,
@@ -391,9 +393,10 @@ impl EmMpcStats {
         }
     }
 
-    /// Mean optimisation time per MPC step, s.
+    /// Mean time of one optimisation, s (late and failed ones included: each took its
+    /// time, whether its result was used or not); 0 before the first.
     pub fn mean_mpc_time_s(&self) -> f64 {
-        self.mpc_time_s / self.mpc_steps.max(1) as f64
+        self.mpc_time_s / self.optimisations.max(1) as f64
     }
 }
 
@@ -855,6 +858,7 @@ fn optimise(
     k: usize,
 ) -> Verdict {
     let report = mpc.step(state, forecast);
+    stats.optimisations += 1;
     stats.mpc_time_s += report.elapsed.as_secs_f64();
     match report.outcome.status {
         Status::NumericalError => {

@@ -523,7 +523,7 @@ fn closed_loop_output(
         step_time_us_p99: timed(m.step_time_us_p99),
         optimisation_time_us_mean: timed(
             stats
-                .filter(|s| s.mpc_steps > 0)
+                .filter(|s| s.optimisations > 0)
                 .map(|s| 1e6 * s.mean_mpc_time_s()),
         ),
         mpc_fraction: stats.map(|s| s.mpc_fraction()),

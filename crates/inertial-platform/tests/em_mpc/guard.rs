@@ -299,6 +299,20 @@ fn late_optimisations_are_held_counted_and_handed_over() {
     assert_eq!((counts.handovers, counts.returns_to_primary), (1, 1));
     assert_eq!(c.stats().overruns, length);
     assert!(c.mpc_active());
+    // Every optimisation counts in the mean time, the late ones too: on the virtual clock
+    // only the window's took time, one batch of 10 ms each.
+    let stats = c.stats();
+    assert_eq!(
+        stats.optimisations,
+        stats.mpc_steps + stats.overruns,
+        "{stats:?}"
+    );
+    assert!(
+        (stats.mpc_time_s - 0.010 * length as f64).abs() < 1e-9,
+        "{stats:?}"
+    );
+    let mean = 0.010 * length as f64 / stats.optimisations as f64;
+    assert!((stats.mean_mpc_time_s() - mean).abs() < 1e-12, "{stats:?}");
 }
 
 #[test]
