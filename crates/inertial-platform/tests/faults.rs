@@ -129,11 +129,13 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
             // A delay replays the readings of `d` steps before: reported on the third
             // replayed one with the default gyro (the replay rule, tests below); after the `d`
             // replayed readings the delayed stream is plausible again.
+            // With the PID the model-free prediction may see the first delayed reading off
+            // it (when the rate moved far in 3 steps and the loop was settled), and later
+            // ones where the delayed loop leaves it.
             FaultKind::Delay => {
-                let d = scenario.delay_steps.expect("a delay");
                 assert!(row.onset_to_report_steps <= Some(2), "{what}");
                 assert_eq!(row.reported_occurrences, 3, "{what}");
-                assert!(row.reported_readings <= 3 * d, "{what}");
+                assert!(row.reported_readings <= row.affected_readings, "{what}");
             }
             // Below the jump bound: a 2 deg/s step of the base gyro is far outside the locked
             // vibration estimate's prediction (the EM-MPC asks for it, the PID does not); the
@@ -227,7 +229,7 @@ fn reading_faults(
     let settings = MeasurementSettings::default();
     residual_run(plant, condition, seed, controller, faults, steps, settings)
         .into_iter()
-        .map(|(fault, _)| fault)
+        .map(|(fault, _, _)| fault)
         .collect()
 }
 
@@ -285,7 +287,8 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
     let steps = 3000;
     let mut false_alarms = Vec::new();
     let mut worst_onset = [0_usize; 2];
-    let mut worst_rest = 0;
+    // Per plant, the worst steps from a platform freeze at rest to its report.
+    let mut worst_rest = [0_usize; 3];
     // Per plant and delay (3 and 5 steps), the worst steps from its onset to its report over
     // both gyros, `None` if one was not reported.
     let mut worst_delay = [[Some(0_usize); 2]; 3];
@@ -323,7 +326,7 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
                             stuck(Gyro::Platform),
                         )
                         .expect("reported");
-                        worst_rest = worst_rest.max(onset);
+                        worst_rest[p] = worst_rest[p].max(onset);
                         continue;
                     }
                     // Under vibration both gyros move: frozen from 40 s, reported within one
@@ -359,15 +362,32 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
     // the rate, one step later); the platform: two repeats after motion.
     assert!(worst_onset[Gyro::Base as usize] <= 1, "{worst_onset:?}");
     assert!(worst_onset[Gyro::Platform as usize] <= 1, "{worst_onset:?}");
+    // At rest the repeat rule alone: after the least n repeats with p^n <= stuck_coincidence
+    // (1e-7; p about 0.09 on the default gyro, so n = 7, 6 steps after the first frozen
+    // reading), at most after stuck_steps (the coarse gyro's p, about 0.18, needs 10).
     let stuck_steps = MeasurementSettings::default().validation.stuck_steps;
-    assert_eq!(worst_rest, stuck_steps - 1);
+    println!("platform frozen at rest, worst steps to report per plant: {worst_rest:?}");
+    assert!(
+        worst_rest.iter().all(|&w| w < stuck_steps),
+        "{worst_rest:?}"
+    );
+    assert!(
+        worst_rest[..2].iter().all(|&w| w < stuck_steps - 1),
+        "{worst_rest:?}"
+    );
     // A replay is reported on its m-th replayed reading, m the least with p^m <= 0.001 (p the
     // chance that two readings of one rate coincide): the default gyro's p (about 0.075)
     // gives m = 3, the coarse gyro's (about 0.18) m = 5, so its 3-step delay stays unseen.
+    // The model-free prediction of the platform reading reports a delay sooner where the
+    // rate moved far over it (printed): never later than the replay rule.
     println!("worst delay onset to report, per plant [d = 3, d = 5]: {worst_delay:?}");
-    assert_eq!(worst_delay[0], [Some(2); 2]);
-    assert_eq!(worst_delay[1], [Some(2); 2]);
-    assert_eq!(worst_delay[2], [None, Some(4)]);
+    for worst in &worst_delay[..2] {
+        assert!(
+            worst.iter().all(|w| w.is_some_and(|w| w <= 2)),
+            "{worst_delay:?}"
+        );
+    }
+    assert!(worst_delay[2][1].is_some_and(|w| w <= 4), "{worst_delay:?}");
 }
 
 fn small_model() -> inertial_platform::identify::PlatformModel {
@@ -395,6 +415,13 @@ fn small_model() -> inertial_platform::identify::PlatformModel {
     .model
 }
 
+/// One step of [`residual_run`]: the reading fault, the model residuals per gyro (in
+/// spreads) and the model-free prediction's residual (in spreads) and spread (deg/s).
+type StepVerdict = (Option<ReadingFault>, [Option<f64>; 2], Option<(f64, f64)>);
+
+/// A controller under test, built afresh per run.
+type Build<'a> = (&'a str, &'a dyn Fn() -> Box<dyn Controller>);
+
 fn residual_run(
     plant: PlantParams,
     condition: (f64, f64),
@@ -403,7 +430,7 @@ fn residual_run(
     faults: Vec<SensorFault>,
     steps: usize,
     settings: MeasurementSettings,
-) -> Vec<(Option<ReadingFault>, [Option<f64>; 2])> {
+) -> Vec<StepVerdict> {
     let sim = Simulator::new(
         plant,
         VibrationCondition::new(condition.0, condition.1),
@@ -426,6 +453,7 @@ fn residual_run(
         } else {
             controller.control(pipeline.measurement()).pwm
         };
+        pipeline.note_command(u.clamp(40.0, 60.0));
         let readings = plant.step(u).unwrap();
         let m = pipeline.update_predicted(
             readings,
@@ -436,6 +464,7 @@ fn residual_run(
         out.push((
             m.reading_fault,
             [Gyro::Platform, Gyro::Base].map(|g| m.residual_sigmas(g)),
+            m.innovation_sigmas().zip(m.innovation_spread_dps()),
         ));
     }
     out
@@ -488,91 +517,148 @@ fn bias_steps_are_reported_against_the_predictions_and_clean_runs_never() {
         ))
     };
     let pid = || -> Box<dyn Controller> { Box::new(Pid::default()) };
+    let builds: [Build<'_>; 2] = [("em-mpc", &mpc), ("pid", &pid)];
     let magnitudes = [2.0, 5.0, 10.0];
+    let (em_mpc, pid) = (0, 1);
     let mut false_alarms = Vec::new();
-    // Per gyro, at rest and moving, the worst steps to report per magnitude (`None`: one
-    // not reported).
-    let mut worst = [[[Some(0_usize); 3]; 2]; 2];
-    // Per gyro, over the clean runs: the largest |residual| and CUSUM, in spreads.
+    // Per controller (EM-MPC, PID) and gyro, at rest and moving, the worst steps to report
+    // per magnitude (`None`: one not reported).
+    let mut worst = [[[[Some(0_usize); 3]; 2]; 2]; 2];
+    // Per gyro, over the clean EM-MPC runs: the largest |residual| and CUSUM, in spreads;
+    // and over all clean runs the largest |residual| of the model-free prediction.
     let mut clean_stats = [(0.0_f64, 0.0_f64); 2];
-    // The platform at rest, 10 deg/s, per plant.
-    let mut rest_platform = [Some(0_usize); 3];
+    let mut innovation_max = 0.0_f64;
     for (p, plant) in plants().into_iter().enumerate() {
         for condition in [(0.0, 0.0), (3.0, 2.0), (8.0, 4.8), (10.0, 6.4)] {
             let moving = usize::from(condition.0 > 0.0);
-            for seed in 1..=2 {
-                let clean = residual_run(
-                    plant,
-                    condition,
-                    seed,
-                    &mut *mpc(),
-                    vec![],
-                    3000,
-                    MeasurementSettings::default(),
-                );
-                if let Some((k, f)) = clean
-                    .iter()
-                    .enumerate()
-                    .find_map(|(k, r)| r.0.map(|f| (k, f)))
-                {
-                    false_alarms.push((p, condition, seed, k, f));
-                }
-                // The residuals' largest size and CUSUM (drift 1 spread), per gyro.
-                for (g, stat) in clean_stats.iter_mut().enumerate() {
-                    let z: Vec<f64> = clean.iter().filter_map(|r| r.1[g]).collect();
-                    let (mut high, mut low) = (0.0_f64, 0.0_f64);
-                    for &z in &z {
-                        high = (high + z - 1.0).max(0.0);
-                        low = (low - z - 1.0).max(0.0);
-                        stat.1 = stat.1.max(high).max(low);
-                    }
-                    stat.0 = z.iter().fold(stat.0, |a, z| a.max(z.abs()));
-                }
-                // The bias steps on seed 1 only (the test's time).
-                for gyro in Gyro::BOTH.into_iter().filter(|_| seed == 1) {
-                    let onsets = bias_onsets(plant, condition, seed, &mpc, gyro, &magnitudes);
-                    println!(
-                        "plant {p} {condition:?} seed {seed} {gyro:?} bias {magnitudes:?} deg/s: \
-                         reported after {onsets:?} steps"
+            for (c, (name, build)) in builds.into_iter().enumerate() {
+                for seed in 1..=2 {
+                    let clean = residual_run(
+                        plant,
+                        condition,
+                        seed,
+                        &mut *build(),
+                        vec![],
+                        3000,
+                        MeasurementSettings::default(),
                     );
-                    if gyro == Gyro::Platform && moving == 0 {
-                        rest_platform[p] = rest_platform[p].zip(onsets[2]).map(|(a, b)| a.max(b));
+                    if let Some((k, f)) = clean
+                        .iter()
+                        .enumerate()
+                        .find_map(|(k, r)| r.0.map(|f| (k, f)))
+                    {
+                        false_alarms.push((p, condition, name, seed, k, f));
                     }
-                    for (w, o) in worst[gyro as usize][moving].iter_mut().zip(onsets) {
-                        *w = match (*w, o) {
-                            (Some(a), Some(b)) => Some(a.max(b)),
-                            _ => None,
-                        };
+                    // The model-free prediction: its spread (median over the run, deg/s)
+                    // and largest residual.
+                    let mut spreads: Vec<f64> =
+                        clean.iter().filter_map(|r| r.2.map(|i| i.1)).collect();
+                    spreads.sort_by(f64::total_cmp);
+                    let largest = clean
+                        .iter()
+                        .filter_map(|r| r.2.map(|i| i.0.abs()))
+                        .fold(0.0_f64, f64::max);
+                    innovation_max = innovation_max.max(largest);
+                    println!(
+                        "plant {p} {condition:?} {name} seed {seed}: model-free prediction \
+                         spread {:.3} deg/s (median), largest residual {largest:.2} spreads",
+                        spreads.get(spreads.len() / 2).copied().unwrap_or(f64::NAN)
+                    );
+                    // The model residuals' largest size and CUSUM (drift 1 spread), per gyro.
+                    for (g, stat) in clean_stats.iter_mut().enumerate().filter(|_| c == 0) {
+                        let z: Vec<f64> = clean.iter().filter_map(|r| r.1[g]).collect();
+                        let (mut high, mut low) = (0.0_f64, 0.0_f64);
+                        for &z in &z {
+                            high = (high + z - 1.0).max(0.0);
+                            low = (low - z - 1.0).max(0.0);
+                            stat.1 = stat.1.max(high).max(low);
+                        }
+                        stat.0 = z.iter().fold(stat.0, |a, z| a.max(z.abs()));
+                    }
+                    // The bias steps on seed 1 only (the test's time); the base's check does
+                    // not depend on the controller, so the PID's on the platform only.
+                    for gyro in Gyro::BOTH
+                        .into_iter()
+                        .filter(|&g| seed == 1 && (c == em_mpc || g == Gyro::Platform))
+                    {
+                        let onsets = bias_onsets(plant, condition, seed, build, gyro, &magnitudes);
+                        println!(
+                            "plant {p} {condition:?} {name} seed {seed} {gyro:?} bias \
+                             {magnitudes:?} deg/s: reported after {onsets:?} steps"
+                        );
+                        for (w, o) in worst[c][gyro as usize][moving].iter_mut().zip(onsets) {
+                            *w = match (*w, o) {
+                                (Some(a), Some(b)) => Some(a.max(b)),
+                                _ => None,
+                            };
+                        }
                     }
                 }
             }
         }
     }
-    println!("worst steps to report [platform, base][rest, moving][2, 5, 10 deg/s]: {worst:?}");
     println!(
-        "clean runs, largest |residual| and CUSUM (drift 1) in spreads [platform, base]: \
-         {clean_stats:.2?}"
+        "worst steps to report, EM-MPC [platform, base][rest, moving][2, 5, 10 deg/s]: {:?}; \
+         PID, platform [rest, moving][2, 5, 10 deg/s]: {:?}",
+        worst[em_mpc],
+        worst[pid][Gyro::Platform as usize]
+    );
+    println!(
+        "clean EM-MPC runs, largest |residual| and CUSUM (drift 1) in spreads [platform, \
+         base]: {clean_stats:.2?}; model-free prediction, all clean runs: {innovation_max:.2}"
     );
     assert!(false_alarms.is_empty(), "false reports: {false_alarms:?}");
     // The base against the locked vibration estimate (residual rms about 0.05 deg/s): every
-    // bias from 2 deg/s at once; at rest there is no locked estimate to read against.
-    assert_eq!(worst[Gyro::Base as usize][1], [Some(0); 3]);
-    assert_eq!(worst[Gyro::Base as usize][0], [None; 3]);
-    // The platform against the EM-MPC's model: 10 deg/s at rest at once (16 spreads of its
-    // closed-loop residual) on the default and the lighter plant (the coarse gyro's noise
-    // makes it 8 spreads, at the threshold); under vibration the spread is larger and the
-    // model's state takes the offset in after one step, so nothing is asserted but its
-    // printout.
-    println!("platform at rest, 10 deg/s, per plant: {rest_platform:?}");
-    assert_eq!(rest_platform[..2], [Some(0); 2]);
-    // The PID has no model: a platform bias step stays invisible to it.
-    let onsets = bias_onsets(
-        plants()[0],
-        (8.0, 4.8),
-        1,
-        &pid,
-        Gyro::Platform,
-        &magnitudes,
-    );
-    assert_eq!(onsets, [None; 3]);
+    // bias from 2 deg/s at once; at rest there is no locked estimate to read against, and
+    // the PID asks for none.
+    assert_eq!(worst[em_mpc][Gyro::Base as usize][1], [Some(0); 3]);
+    assert_eq!(worst[em_mpc][Gyro::Base as usize][0], [None; 3]);
+    // The platform at rest, against the model-free one-step prediction (its spread there is
+    // the gyro noise's, about 0.06 deg/s on the default gyro, 0.11 on the coarse one): every
+    // bias from 2 deg/s at once on every plant, with either controller. Under vibration the
+    // platform rate moves by 1-3 deg/s per step unpredictably (LuGre friction), so only the
+    // printout says which were seen.
+    assert_eq!(worst[em_mpc][Gyro::Platform as usize][0], [Some(0); 3]);
+    assert_eq!(worst[pid][Gyro::Platform as usize][0], [Some(0); 3]);
+}
+
+/// The model-free prediction's check after a fault: with the PID a platform fault (a frozen
+/// gyro, a delay, spikes) destabilises the loop for a while, and the transient after it or a
+/// limit cycle is outside what the regression has learnt. No healthy reading after the
+/// fault may be reported (the check waits for 1 s of consistent readings after a gap or a
+/// report): a 200 s run with the fault every 20 s, as in the `faults` command.
+#[test]
+fn no_healthy_reading_is_reported_after_a_platform_fault() {
+    let mut false_reports = Vec::new();
+    for kind in [FaultKind::Stuck, FaultKind::Delay, FaultKind::Spike] {
+        for seed in 1..=3 {
+            let faults: Vec<SensorFault> = (0..9)
+                .map(|r| {
+                    let start = 20.0 + 20.0 * r as f64;
+                    SensorFault {
+                        delay_steps: (kind == FaultKind::Delay).then_some(3),
+                        magnitude_dps: (kind == FaultKind::Spike).then_some(600.0),
+                        probability: (kind == FaultKind::Spike).then_some(0.2),
+                        ..SensorFault::new(kind, Gyro::Platform, start, start + 0.5)
+                    }
+                })
+                .collect();
+            let spans: Vec<(usize, usize)> = faults.iter().map(|f| f.step_span()).collect();
+            let run = reading_faults(
+                plants()[0],
+                (8.0, 4.8),
+                seed,
+                &mut Pid::default(),
+                faults,
+                10_000,
+            );
+            let outside = (0..run.len())
+                .filter(|&k| run[k].is_some() && !spans.iter().any(|&(a, b)| k >= a && k < b))
+                .count();
+            if outside > 0 {
+                false_reports.push((kind, seed, outside));
+            }
+        }
+    }
+    assert!(false_reports.is_empty(), "{false_reports:?}");
 }

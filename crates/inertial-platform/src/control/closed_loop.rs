@@ -269,6 +269,7 @@ where
         } else {
             output.pwm.clamp(PWM_MIN, PWM_MAX)
         };
+        pipeline.note_command(u);
         let r = plant.step(u)?;
         let started = Instant::now();
         let measurement = pipeline.update_predicted(

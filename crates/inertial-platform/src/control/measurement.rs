@@ -18,6 +18,7 @@
 //!
 //! [`Plant::sample_freshness`]: crate::plant::Plant::sample_freshness
 
+use super::innovation::{PlatformPredictor, PredictorInput};
 use crate::error::{Result, check};
 use crate::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
 use crate::plant::{Gyro, GyroReadings, SampleFreshness};
@@ -127,6 +128,14 @@ pub struct ReadingValidation {
     /// probability of about 0.09 at rest (50 seeds, the calibration period), so ten repeats
     /// in a row happen by chance about once in 10^10 steps.
     pub stuck_steps: usize,
+    /// How unlikely a chance run of repeats at rest must be, per step: a gyro whose
+    /// readings repeat their predecessor with chance `p` (the larger of the calibrated
+    /// coincidence chance, as for `replay_coincidence`, and the fraction of calibration
+    /// readings that did) is stuck after the least `n >= 2` exact repeats with
+    /// `p^n <= stuck_coincidence`, if that is below `stuck_steps` (and the calibration
+    /// made no such run; else after `stuck_steps`) (in (0, 1)). Default 1e-7: a false
+    /// report at rest about once in 10^7 steps (2.3 days at 50 Hz).
+    pub stuck_coincidence: f64,
     /// Largest plausible change of the platform gyro's reading, per second, deg/s^2 (`> 0`;
     /// `inf` switches the check off). Default 25000: above what the default plant's motor
     /// at full current, friction, cogging and the stiffening cable at a 30 deg deflection
@@ -199,6 +208,17 @@ pub struct ReadingValidation {
     /// twice the largest base CUSUM of those fault-free runs (4.49); an offset of 2 spreads
     /// (about 0.1 deg/s on the default gyro) reaches it in 10 steps, 6 spreads in 2.
     pub cusum_threshold_sigmas: f64,
+    /// A platform reading is also **inconsistent** when it differs from the model-free
+    /// one-step prediction of [`PlatformPredictor`](super::innovation::PlatformPredictor)
+    /// (a ridge regression of the reading's change on the last commands, readings and
+    /// angles, fitted online to the good readings) by more than this many times its spread
+    /// (the running mean size of its residuals, widened by the regressor's leverage) (`> 0`;
+    /// `inf` switches the check off). It needs the applied commands
+    /// ([`MeasurementPipeline::note_command`]) and gives the PID a check of its own.
+    pub innovation_sigmas: f64,
+    /// The memory of that regression, steps: each step the earlier samples' weights are
+    /// multiplied by `1 - 1 / innovation_memory_steps` (`> 1`, finite).
+    pub innovation_memory_steps: f64,
 }
 
 /// Longest [`ReadingValidation::replay_window`]: the longest delay the simulator injects
@@ -209,6 +229,7 @@ impl Default for ReadingValidation {
     fn default() -> Self {
         Self {
             stuck_steps: 10,
+            stuck_coincidence: 1e-7,
             max_platform_acceleration_dps2: 25_000.0,
             max_base_acceleration_dps2: 20_000.0,
             jump_confirm_steps: 3,
@@ -220,6 +241,8 @@ impl Default for ReadingValidation {
             residual_sigmas: 8.0,
             cusum_drift_sigmas: 1.0,
             cusum_threshold_sigmas: 10.0,
+            innovation_sigmas: 8.0,
+            innovation_memory_steps: 250.0,
         }
     }
 }
@@ -266,6 +289,12 @@ impl ReadingValidation {
             "must be 0 (off) or in 2..=500",
         )?;
         check::require(
+            self.stuck_coincidence > 0.0 && self.stuck_coincidence < 1.0,
+            "validation.stuck_coincidence",
+            self.stuck_coincidence,
+            "must be in (0, 1)",
+        )?;
+        check::require(
             self.replay_coincidence > 0.0 && self.replay_coincidence < 1.0,
             "validation.replay_coincidence",
             self.replay_coincidence,
@@ -288,6 +317,18 @@ impl ReadingValidation {
             "validation.cusum_threshold_sigmas",
             self.cusum_threshold_sigmas,
             "must be > 0 (inf: off)",
+        )?;
+        check::require(
+            self.innovation_sigmas > 0.0,
+            "validation.innovation_sigmas",
+            self.innovation_sigmas,
+            "must be > 0 (inf: off)",
+        )?;
+        check::require(
+            self.innovation_memory_steps.is_finite() && self.innovation_memory_steps > 1.0,
+            "validation.innovation_memory_steps",
+            self.innovation_memory_steps,
+            "must be finite and > 1",
         )?;
         check::require(
             self.jump_confirm_steps >= 1,
@@ -404,6 +445,7 @@ pub struct Measurement {
     gyro_faults: [Option<ReadingFaultKind>; 2],
     bridged: [bool; 2],
     residuals: [Option<f64>; 2],
+    innovation: Option<(f64, f64)>,
     forecast: HorizonForecast,
 }
 
@@ -442,6 +484,19 @@ impl Measurement {
         self.residuals[gyro as usize]
     }
 
+    /// The platform reading minus the model-free one-step prediction, in units of its
+    /// spread (see [`ReadingValidation::innovation_sigmas`]); `None` without a prediction
+    /// (no commands noted, a bad reading among the last two) or while the spread is learnt.
+    pub fn innovation_sigmas(&self) -> Option<f64> {
+        self.innovation.map(|(z, _)| z)
+    }
+
+    /// The spread of the model-free one-step prediction of the platform reading, deg/s (the
+    /// unit of [`Measurement::innovation_sigmas`]), with it.
+    pub fn innovation_spread_dps(&self) -> Option<f64> {
+        self.innovation.map(|(_, spread)| spread)
+    }
+
     /// The vibration estimate if it is [`VibrationStatus::Locked`].
     pub fn locked_vibration(&self) -> Option<&VibrationEstimate> {
         self.vibration
@@ -467,6 +522,12 @@ pub struct MeasurementPipeline {
     calibration_samples: usize,
     checks: [ChannelCheck; 2],
     residual_checks: [ResidualCheck; 2],
+    /// The model-free one-step predictor of the platform reading and its residual test.
+    predictor: PlatformPredictor,
+    innovation_check: ResidualCheck,
+    /// Consistent model-free residuals in a row (the check reports after
+    /// [`INNOVATION_REARM_STEPS`] of them).
+    innovation_consistent: usize,
     /// The locked vibration estimate at the last good base reading that was not a repeat of
     /// its predecessor, and the steps since it (a gap is bridged with its prediction).
     bridge: Option<VibrationEstimate>,
@@ -475,6 +536,11 @@ pub struct MeasurementPipeline {
     platform_gap: usize,
     measurement: Measurement,
 }
+
+/// Consistent model-free residuals in a row, since the last large one and the last gap,
+/// before one beyond [`ReadingValidation::innovation_sigmas`] is reported (1 s): one that
+/// follows large ones, or a gap's transient, is the regression's error, not the gyro's.
+const INNOVATION_REARM_STEPS: usize = 50;
 
 /// Longest base-gyro gap bridged with the vibration estimate's prediction, steps (2 s: a
 /// phase error of 0.01 Hz grows to 0.13 rad over it); the base angle is held after it.
@@ -498,6 +564,9 @@ impl MeasurementPipeline {
             calibration_samples: settings.gyro.calibration_samples,
             checks: [(); 2].map(|_| ChannelCheck::new(settings.validation.replay_window)),
             residual_checks: [ResidualCheck::default(); 2],
+            predictor: PlatformPredictor::new(settings.validation.innovation_memory_steps),
+            innovation_check: ResidualCheck::default(),
+            innovation_consistent: 0,
             bridge: None,
             bridge_steps: 0,
             platform_gap: 0,
@@ -512,6 +581,7 @@ impl MeasurementPipeline {
                 gyro_faults: [None; 2],
                 bridged: [false; 2],
                 residuals: [None; 2],
+                innovation: None,
                 forecast: HorizonForecast::new(needs.forecast_rows),
             },
         })
@@ -524,6 +594,9 @@ impl MeasurementPipeline {
             check.reset();
         }
         self.residual_checks = [ResidualCheck::default(); 2];
+        self.predictor.reset();
+        self.innovation_check = ResidualCheck::default();
+        self.innovation_consistent = 0;
         self.bridge = None;
         self.bridge_steps = 0;
         self.platform_gap = 0;
@@ -540,7 +613,16 @@ impl MeasurementPipeline {
         m.gyro_faults = [None; 2];
         m.bridged = [false; 2];
         m.residuals = [None; 2];
+        m.innovation = None;
         m.forecast.clear();
+    }
+
+    /// The command (PWM) applied over the step whose closing readings the next
+    /// [`update`](Self::update) takes: the model-free prediction of the platform reading
+    /// reads it ([`ReadingValidation::innovation_sigmas`]); without it that check is off for
+    /// the next reading.
+    pub fn note_command(&mut self, pwm: f64) {
+        self.predictor.note_command(pwm);
     }
 
     /// The latest measurement.
@@ -648,7 +730,12 @@ impl MeasurementPipeline {
                 // another kind the prediction went on without readings (a bridge), and its
                 // error is not the residual's spread.
                 (None, Some((residual, spread))) if check.ready => {
-                    let (z, fault) = check.check(residual, spread, &self.validation);
+                    let (z, fault) = check.check(
+                        residual,
+                        spread,
+                        self.validation.residual_sigmas,
+                        &self.validation,
+                    );
                     residuals[i] = z;
                     if fault {
                         faults[i] = Some(ReadingFaultKind::Inconsistent);
@@ -657,6 +744,45 @@ impl MeasurementPipeline {
                 }
                 _ => check.restart(),
             }
+        }
+        // The model-free prediction of the platform reading, from the last two good readings
+        // of both gyros and the commands after them.
+        let tracking = self.angles.platform.is_tracking() && self.angles.base.is_tracking();
+        let innovation = self.predictor.predict().filter(|_| tracking);
+        let mut innovation_z = None;
+        if let (None, None, Some(p)) = (faults[0], faults[1], innovation) {
+            // The residual scaled to the spread of a regressor of leverage 0.
+            let scaled = (values[0] - p.reading_dps) / (1.0 + p.leverage).sqrt();
+            let spread = self.innovation_check.spread();
+            let (z, fault) = self.innovation_check.check(
+                scaled,
+                None,
+                self.validation.innovation_sigmas,
+                &self.validation,
+            );
+            innovation_z = z
+                .zip(spread)
+                .map(|(z, spread)| (z, spread * (1.0 + p.leverage).sqrt()));
+            // Reported only after a stretch of consistent readings: a sensor fault is an
+            // event (a bias step leaves the prediction once; with the offset reading as
+            // input the next ones fit again), while residuals that stay large mean that the
+            // regression does not describe the loop at the moment (a limit cycle, a
+            // saturated command), not that the gyro is wrong.
+            if fault && self.innovation_consistent >= INNOVATION_REARM_STEPS {
+                faults[0] = Some(ReadingFaultKind::Inconsistent);
+                self.checks[0].note_inconsistent();
+            }
+            self.innovation_consistent = if fault {
+                0
+            } else {
+                self.innovation_consistent
+                    .saturating_add(usize::from(z.is_some()))
+            };
+        } else {
+            // A gap (or a report of another check): the loop after it may be in a
+            // transient the regression has not seen; consistent readings must show first
+            // that it describes the loop again.
+            self.innovation_consistent = 0;
         }
         // Ready for the next reading: its own reading good or inconsistent (not a gap of
         // another kind), and for the platform the base's good and its vibration estimate
@@ -669,6 +795,7 @@ impl MeasurementPipeline {
         m.readings = readings;
         m.gyro_faults = faults;
         m.residuals = residuals;
+        m.innovation = innovation_z;
         m.reading_fault = Gyro::BOTH
             .into_iter()
             .find_map(|gyro| faults[gyro as usize].map(|kind| ReadingFault { gyro, kind }));
@@ -757,6 +884,20 @@ impl MeasurementPipeline {
             || m.vibration.is_some_and(|e| {
                 matches!(e.status, VibrationStatus::Locked | VibrationStatus::Quiet)
             });
+        // The inputs of the next prediction: readings that were good or only inconsistent
+        // (a bias step's offset reading is the level the next ones continue from); learnt
+        // from only when good.
+        let good = faults[0].is_none() && faults[1].is_none() && tracking;
+        self.predictor.push(
+            PredictorInput {
+                platform_dps: values[0],
+                base_dps: values[1],
+                platform_deg: self.angles.platform.angle_deg(),
+                base_deg: self.angles.base.angle_deg(),
+            },
+            usable(0) && usable(1) && tracking,
+            innovation.filter(|_| good),
+        );
         self.residual_checks[0].ready = ready[0] && current;
         self.residual_checks[1].ready = ready[1];
         &self.measurement
@@ -804,6 +945,8 @@ struct ChannelCheck {
     repeats: usize,
     /// The longest run of repeats during the calibration.
     calibration_repeats: usize,
+    /// Calibration readings that repeated their predecessor exactly.
+    calibration_repeat_count: usize,
     /// The last good reading, and the steps since it without a usable reading (missing,
     /// non-finite, stuck), over which the rate may have moved unseen.
     last_good: Option<f64>,
@@ -997,7 +1140,9 @@ impl ChannelCheck {
         if let Some(change) = change {
             if calibrating {
                 self.calibration_change_sq += change * change;
-                if change > REPEAT_TOLERANCE_DPS {
+                if change <= REPEAT_TOLERANCE_DPS {
+                    self.calibration_repeat_count += 1;
+                } else {
                     self.calibration_min_change = Some(
                         self.calibration_min_change
                             .map_or(change, |least| least.min(change)),
@@ -1044,7 +1189,7 @@ impl ChannelCheck {
                 return Some(ReadingFaultKind::Jump);
             }
         }
-        let n = validation.stuck_steps;
+        let n = self.stuck_run_needed(validation);
         let armed = n > 0 && !calibrating && self.calibration_repeats < n && self.repeats > 0;
         if armed
             && (self.repeats >= n
@@ -1055,7 +1200,9 @@ impl ChannelCheck {
         {
             return Some(ReadingFaultKind::Stuck);
         }
-        let noisy = n > 0 && !calibrating && self.calibration_repeats < n;
+        let noisy = validation.stuck_steps > 0
+            && !calibrating
+            && self.calibration_repeats < validation.stuck_steps;
         if noisy
             && self.replay_moving
             && self
@@ -1081,16 +1228,56 @@ impl ChannelCheck {
         rms > 0.0 && recent.sqrt() > validation.moving_change_factor * rms
     }
 
+    /// The chance that a reading coincides exactly with another of the same rate, from the
+    /// calibration readings: the quantum over `sqrt(2 pi)` times their rms step change (the
+    /// density of the difference of two noisy readings at 0); `None` when the calibration
+    /// showed no noise or no quantum.
+    fn coincidence_chance(&self) -> Option<f64> {
+        let rms = self.calibration_rms()?;
+        let quantum = self.calibration_min_change?;
+        let p = quantum / ((2.0 * std::f64::consts::PI).sqrt() * rms);
+        (p > 0.0 && p.is_finite()).then_some(p)
+    }
+
+    /// The exact repeats after which a reading is stuck at rest: the least `n >= 2` with
+    /// `p^n <= stuck_coincidence`, `p` the larger of the calibrated coincidence chance and
+    /// the fraction of calibration readings that repeated their predecessor, if that is
+    /// below `stuck_steps` and the calibration made no run of `n` repeats; else
+    /// `stuck_steps` (0: off).
+    fn stuck_run_needed(&self, validation: &ReadingValidation) -> usize {
+        let cap = validation.stuck_steps;
+        if cap == 0 {
+            return 0;
+        }
+        let observed = (self.calibration_changes > 0)
+            .then(|| self.calibration_repeat_count as f64 / self.calibration_changes as f64);
+        let Some(p) = self
+            .coincidence_chance()
+            .map(|p| observed.map_or(p, |o| p.max(o)))
+            .filter(|&p| p < 1.0)
+        else {
+            return cap;
+        };
+        let n = (validation.stuck_coincidence.ln() / p.ln()).ceil();
+        if !(n.is_finite() && n >= 0.0) {
+            return cap;
+        }
+        let n = (n as usize).max(2);
+        if n < cap && self.calibration_repeats < n {
+            n
+        } else {
+            cap
+        }
+    }
+
     /// The replayed readings in a row after which a run is a replay: the least `m` with
     /// `p^m <= replay_coincidence`, `p` the chance that two readings of one rate coincide
     /// (the calibration's quantum over `sqrt(2 pi)` times its rms step change, the density
     /// of the difference of two noisy readings at 0); `None` (the rule unarmed) when the
     /// calibration showed no noise or no quantum, or `p >= 1`.
     fn replay_run_needed(&self, validation: &ReadingValidation) -> Option<usize> {
-        let rms = self.calibration_rms()?;
-        let quantum = self.calibration_min_change?;
-        let p = quantum / ((2.0 * std::f64::consts::PI).sqrt() * rms);
-        if !(p > 0.0 && p < 1.0) {
+        let p = self.coincidence_chance()?;
+        if p >= 1.0 {
             return None;
         }
         let m = (validation.replay_coincidence.ln() / p.ln()).ceil();
@@ -1153,6 +1340,7 @@ impl ResidualCheck {
         &mut self,
         residual: f64,
         spread: Option<f64>,
+        threshold_sigmas: f64,
         validation: &ReadingValidation,
     ) -> (Option<f64>, bool) {
         if !residual.is_finite() {
@@ -1184,11 +1372,16 @@ impl ResidualCheck {
         let kappa = validation.cusum_drift_sigmas;
         self.high = (self.high + z - kappa).clamp(0.0, h.min(f64::MAX));
         self.low = (self.low - z - kappa).clamp(0.0, h.min(f64::MAX));
-        let fault = z.abs() > validation.residual_sigmas || self.high >= h || self.low >= h;
+        let fault = z.abs() > threshold_sigmas || self.high >= h || self.low >= h;
         if !fault {
             self.learn(residual);
         }
         (Some(z), fault)
+    }
+
+    /// The running spread, `None` while it is learnt.
+    fn spread(&self) -> Option<f64> {
+        (self.count >= RESIDUAL_WARMUP).then(|| self.mean_abs * (std::f64::consts::PI / 2.0).sqrt())
     }
 
     fn learn(&mut self, residual: f64) {

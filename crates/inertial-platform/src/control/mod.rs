@@ -12,6 +12,7 @@ mod em_mpc;
 mod fallback;
 mod guard;
 mod hold;
+pub mod innovation;
 mod measurement;
 mod pid;
 

@@ -742,6 +742,7 @@ fn record_run(
             last_valid
         };
         last_valid = u;
+        pipeline.note_command(u);
         let readings = plant.step(u)?;
         let started = settings.timing.then(Instant::now);
         let m = pipeline.update_predicted(

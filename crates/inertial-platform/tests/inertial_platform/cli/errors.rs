@@ -137,15 +137,22 @@ fn invalid_config_value_names_the_config_key() {
         stderr_of(&output)
     );
     // The reading validation's section, for simulate and faults.
-    std::fs::write(&config, "[validation]\nstuck_steps = 1\n").unwrap();
-    for command in ["simulate", "faults"] {
-        let output = run(&["--config", s(&config), command]);
-        assert_eq!(output.status.code(), Some(2), "{command}");
-        assert!(
-            stderr_of(&output).contains("config key validation.stuck_steps"),
-            "{command}: {}",
-            stderr_of(&output)
-        );
+    for (text, key) in [
+        ("stuck_steps = 1", "stuck_steps"),
+        ("stuck_coincidence = 1.5", "stuck_coincidence"),
+        ("innovation_sigmas = 0.0", "innovation_sigmas"),
+        ("innovation_memory_steps = 1.0", "innovation_memory_steps"),
+    ] {
+        std::fs::write(&config, format!("[validation]\n{text}\n")).unwrap();
+        for command in ["simulate", "faults"] {
+            let output = run(&["--config", s(&config), command]);
+            assert_eq!(output.status.code(), Some(2), "{command}");
+            assert!(
+                stderr_of(&output).contains(&format!("config key validation.{key}")),
+                "{command}: {}",
+                stderr_of(&output)
+            );
+        }
     }
     std::fs::write(&config, "[simulate]\namplitude = \"six\"\n").unwrap();
     let output = run(&["--config", s(&config), "simulate"]);
