@@ -87,8 +87,10 @@ pub struct MeasurementSettings {
 ///   one repeats it forever while the platform rests, so the check is armed per gyro only if
 ///   its longest run of exact repeats during the bias calibration (the still start of a run)
 ///   stayed below `stuck_steps`: the readings proved noisy enough that such a run is a fault.
-///   At rest a stuck gyro is therefore reported `stuck_steps - 1` steps after it froze (its
-///   first frozen reading equals the last good one). Sooner where the readings make a
+///   At rest a stuck gyro is reported after the least `n` repeats whose chance `p^n` is
+///   within `stuck_coincidence` (`p` its calibrated chance of a repeat), at most after
+///   `stuck_steps`: `n - 1` steps after it froze (its first frozen reading equals the last
+///   good one). Sooner where the readings make a
 ///   repeat implausible (same arming): after `moving_stuck_steps` repeats when the gyro was
 ///   moving (its recent step changes far above its calibration noise), and at once for the
 ///   base gyro when the locked vibration estimate says the reading should have moved by
@@ -110,8 +112,12 @@ pub struct MeasurementSettings {
 ///   controller's model's prediction of the bias-corrected rate
 ///   ([`MeasurementPipeline::update_predicted`]; centre and spread running estimates from
 ///   the good readings' residuals, after 250 of them), the base reading against the locked
-///   vibration estimate's (the spread the fit's residual rms). A bias step, a spike or a
-///   delay far outside the prediction is reported at once; `Measurement::residual_sigmas`
+///   vibration estimate's (the spread the fit's residual rms); and the platform reading
+///   against the model-free one-step prediction of
+///   [`PlatformPredictor`](super::innovation::PlatformPredictor), for any controller
+///   (`innovation_sigmas`; after 50 consistent residuals in a row since the last gap or
+///   large residual). A bias step, a spike or a delay far outside a prediction is reported
+///   at once; `Measurement::residual_sigmas`
 ///   gives the residual.
 ///
 /// Not detectable from the readings alone: a bias step or spike smaller than the jump bound
@@ -123,10 +129,11 @@ pub struct MeasurementSettings {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReadingValidation {
-    /// Exact repeats after which a reading is stuck (`>= 2`), or 0 to switch the check off.
-    /// Default 10: with the default gyro's noise a reading repeats its predecessor with a
-    /// probability of about 0.09 at rest (50 seeds, the calibration period), so ten repeats
-    /// in a row happen by chance about once in 10^10 steps.
+    /// The most exact repeats after which a reading is stuck (`>= 2`), or 0 to switch the
+    /// check off (fewer at rest when `stuck_coincidence` allows). Default 10: with the default
+    /// gyro's noise a reading repeats its predecessor with a probability of about 0.09 at
+    /// rest (50 seeds, the calibration period), so ten repeats in a row happen by chance
+    /// about once in 10^10 steps.
     pub stuck_steps: usize,
     /// How unlikely a chance run of repeats at rest must be, per step: a gyro whose
     /// readings repeat their predecessor with chance `p` (the larger of the calibrated
