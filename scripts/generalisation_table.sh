@@ -9,8 +9,12 @@
 #   (--quick: 6 s on the 2-core machine at load 6.7, 2026-12-24 17:22 UTC)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
-OUT=${1:-target/generalisation}
-shift || true
+# OUTDIR is the first argument unless that is an option (then target/generalisation).
+OUT=target/generalisation
+if [ $# -gt 0 ] && [ "${1#-}" = "$1" ]; then
+  OUT=$1
+  shift
+fi
 config=()
 options=()
 for arg in "$@"; do
