@@ -25,6 +25,12 @@ pub const TABLE_FILE: &str = "table.md";
 /// `[plant]` section, the EM-MPC's options the `[em-mpc]` section).
 #[derive(Debug, Clone, Default, Args, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
+// The EM-MPC options that do not apply here stay out of the help (and are refused if given).
+#[command(
+    mut_arg("model", |a| a.hide(true)),
+    mut_arg("compensation_kind", |a| a.hide(true)),
+    mut_arg("allow_plant_mismatch", |a| a.hide(true))
+)]
 pub struct GeneralisationArgs {
     /// A small budget: 3 main seeds of 20 s, the grid's (6, 8) x (3.2, 4.8) corners with 2
     /// seeds of 10 s, 8 PWM clusters, M_s 100 and 3 EM iterations, runs of 10 s [default: off,
@@ -78,8 +84,7 @@ pub struct GeneralisationArgs {
     pub json: bool,
     /// The EM-MPC's options (config section `[em-mpc]`) over the experiment's (the tuned
     /// preset, with --quick its M_s and iterations); each row sets its own compensation, and
-    /// the models are the experiment's (identified on its plant), so --model, --compensation
-    /// and --allow-plant-mismatch are not taken.
+    /// the models are the experiment's, so --model and --compensation are not taken.
     #[command(flatten)]
     #[serde(skip)]
     pub em_mpc: super::em_mpc::EmMpcArgs,
@@ -160,6 +165,13 @@ pub fn generalisation_settings(
             rule: "generalisation identifies its own models; leave it out".to_owned(),
         });
     }
+    if options.allow_plant_mismatch {
+        return Err(CliError::InvalidValue {
+            option: "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)".to_owned(),
+            value: "true".to_owned(),
+            rule: "generalisation identifies its models on its own plant; leave it out".to_owned(),
+        });
+    }
     if let Some(kind) = options.compensation_kind {
         return Err(CliError::InvalidValue {
             option: "--compensation (config key em-mpc.compensation-kind)".to_owned(),
@@ -167,15 +179,6 @@ pub fn generalisation_settings(
                 .to_possible_value()
                 .map_or_else(String::new, |v| v.get_name().to_owned()),
             rule: "each row sets its own compensation; leave it out".to_owned(),
-        });
-    }
-    if options.allow_plant_mismatch {
-        return Err(CliError::InvalidValue {
-            option: "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)".to_owned(),
-            value: "true".to_owned(),
-            rule: "generalisation identifies its models on its own plant, so there is no \
-                   mismatch to allow; leave it out"
-                .to_owned(),
         });
     }
     settings.em_mpc = options.settings_over(crate::control::EmMpcSettings {
@@ -371,15 +374,11 @@ mod tests {
             (vec!["--mpc-samples", "1"], "", "--mpc-samples"),
             (vec!["--model", "m"], "", "--model"),
             (vec!["--compensation", "paper"], "", "--compensation"),
-            (
-                vec!["--allow-plant-mismatch"],
-                "",
-                "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)",
-            ),
+            (vec!["--allow-plant-mismatch"], "", "--allow-plant-mismatch"),
             (
                 vec![],
                 "[em-mpc]\nallow-plant-mismatch = true\n",
-                "--allow-plant-mismatch",
+                "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)",
             ),
             (vec![], "[generalisation]\nseeds = []\n", "seeds"),
         ] {
