@@ -84,8 +84,7 @@ pub struct GeneralisationArgs {
     pub json: bool,
     /// The EM-MPC's options (config section `[em-mpc]`) over the experiment's (the tuned
     /// preset, with --quick its M_s and iterations); each row sets its own compensation, and
-    /// the models are the experiment's (identified on its plant), so --model, --compensation
-    /// and --allow-plant-mismatch are not taken.
+    /// the models are the experiment's, so --model and --compensation are not taken.
     #[command(flatten)]
     #[serde(skip)]
     pub em_mpc: super::em_mpc::EmMpcArgs,
@@ -383,7 +382,7 @@ mod tests {
             (
                 vec![],
                 "[em-mpc]\nallow-plant-mismatch = true\n",
-                "--allow-plant-mismatch",
+                "--allow-plant-mismatch (config key em-mpc.allow-plant-mismatch)",
             ),
             (vec![], "[generalisation]\nseeds = []\n", "seeds"),
         ] {
