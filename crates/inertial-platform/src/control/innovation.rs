@@ -18,6 +18,8 @@
 //! uncertain and widens the spread), and `s` the running mean size of the leverage-scaled
 //! residuals of the good readings.
 
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
+
 /// Regressors of [`PlatformPredictor`]: a constant, the last two commands (PWM minus the
 /// neutral 50), the platform's last reading and its last change, the base's last reading
 /// and its last change, the gyro-integrated relative angle (cable) and platform angle
@@ -45,17 +47,20 @@ pub struct PredictorInput {
     pub base_deg: f64,
 }
 
+type Matrix = SMatrix<f64, REGRESSORS, REGRESSORS>;
+type Vector = SVector<f64, REGRESSORS>;
+
 /// Exponentially weighted ridge regression of the platform reading's next change (see the
 /// module). Fixed-size state: nothing is allocated after construction.
 #[derive(Debug, Clone)]
 pub struct PlatformPredictor {
     forgetting: f64,
     /// The weighted Gram matrix `R` and cross vector `f` of the regressors and targets.
-    gram: [[f64; REGRESSORS]; REGRESSORS],
-    cross: [f64; REGRESSORS],
+    gram: Matrix,
+    cross: Vector,
     /// The Cholesky factor of `R + delta I` and the coefficients, after the last update.
-    chol: [[f64; REGRESSORS]; REGRESSORS],
-    coefficients: [f64; REGRESSORS],
+    chol: Cholesky<f64, Const<REGRESSORS>>,
+    coefficients: Vector,
     /// The previous input and the one before it (for the changes), and the command applied
     /// after each.
     last: Option<(PredictorInput, f64)>,
@@ -74,7 +79,7 @@ pub struct Prediction {
     /// `phi' (R + delta I)^-1 phi` (the spread is the residual scale times
     /// `sqrt(1 + leverage)`).
     pub leverage: f64,
-    regressor: [f64; REGRESSORS],
+    regressor: Vector,
     base_reading: f64,
 }
 
@@ -82,16 +87,13 @@ impl PlatformPredictor {
     /// A predictor forgetting with factor `1 - 1 / memory_steps` per step (`memory_steps`
     /// `> 1`, checked by the caller).
     pub fn new(memory_steps: f64) -> Self {
-        let mut chol = [[0.0; REGRESSORS]; REGRESSORS];
-        for (i, row) in chol.iter_mut().enumerate() {
-            row[i] = RIDGE.sqrt();
-        }
         Self {
             forgetting: 1.0 - 1.0 / memory_steps,
-            gram: [[0.0; REGRESSORS]; REGRESSORS],
-            cross: [0.0; REGRESSORS],
-            chol,
-            coefficients: [0.0; REGRESSORS],
+            gram: Matrix::zeros(),
+            cross: Vector::zeros(),
+            // The factor of the prior alone, `R = 0`: `sqrt(delta) I`.
+            chol: Cholesky::pack_dirty(Matrix::identity() * RIDGE.sqrt()),
+            coefficients: Vector::zeros(),
             last: None,
             before: None,
             command: None,
@@ -122,7 +124,7 @@ impl PlatformPredictor {
         let (last, _) = self.last?;
         let (before, u_before) = self.before?;
         let command = self.command?;
-        let phi = [
+        let phi = Vector::from([
             1.0,
             command - crate::plant::PWM_NEUTRAL,
             u_before - crate::plant::PWM_NEUTRAL,
@@ -135,11 +137,11 @@ impl PlatformPredictor {
             (last.base_dps - last.platform_dps).signum(),
             (2.0 * (last.base_dps - last.platform_dps) - (before.base_dps - before.platform_dps))
                 .signum(),
-        ];
+        ]);
         if !phi.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let change: f64 = phi.iter().zip(&self.coefficients).map(|(a, b)| a * b).sum();
+        let change = phi.dot(&self.coefficients);
         let leverage = self.leverage(&phi);
         (change.is_finite() && leverage.is_finite()).then_some(Prediction {
             reading_dps: last.platform_dps + change,
@@ -173,70 +175,34 @@ impl PlatformPredictor {
         self.last = Some((input, f64::NAN));
     }
 
-    fn learn(&mut self, phi: &[f64; REGRESSORS], target: f64) {
+    fn learn(&mut self, phi: &Vector, target: f64) {
         let lambda = self.forgetting;
-        for i in 0..REGRESSORS {
-            for j in 0..REGRESSORS {
-                self.gram[i][j] = lambda * self.gram[i][j] + phi[i] * phi[j];
-            }
-            self.cross[i] = lambda * self.cross[i] + phi[i] * target;
-        }
+        self.gram = self.gram * lambda + phi * phi.transpose();
+        self.cross = self.cross * lambda + phi * target;
         // Cholesky of R + delta I (positive definite: R is a sum of outer products).
-        let mut l = [[0.0; REGRESSORS]; REGRESSORS];
-        for i in 0..REGRESSORS {
-            for j in 0..=i {
-                let sum = self.gram[i][j] + if i == j { RIDGE } else { 0.0 }
-                    - dot(&l[i][..j], &l[j][..j]);
-                if i == j {
-                    if !(sum > 0.0 && sum.is_finite()) {
-                        // Lost to rounding: start again rather than predict from it.
-                        let memory = 1.0 / (1.0 - self.forgetting);
-                        let (last, before) = (self.last, self.before);
-                        *self = Self::new(memory);
-                        self.last = last;
-                        self.before = before;
-                        return;
-                    }
-                    l[i][i] = sum.sqrt();
-                } else {
-                    l[i][j] = sum / l[j][j];
-                }
-            }
-        }
-        self.chol = l;
-        let solved = self.solve(&self.cross);
-        self.coefficients = solved;
+        let chol = Cholesky::new(self.gram + Matrix::identity() * RIDGE)
+            .filter(|c| c.l_dirty().diagonal().iter().all(|d| d.is_finite()));
+        let Some(chol) = chol else {
+            // Lost to rounding: start again rather than predict from it.
+            let memory = 1.0 / (1.0 - self.forgetting);
+            let (last, before) = (self.last, self.before);
+            *self = Self::new(memory);
+            self.last = last;
+            self.before = before;
+            return;
+        };
+        self.coefficients = chol.solve(&self.cross);
+        self.chol = chol;
         self.learnt = self.learnt.saturating_add(1);
     }
 
-    /// `(R + delta I)^-1 b` from the Cholesky factor.
-    fn solve(&self, b: &[f64; REGRESSORS]) -> [f64; REGRESSORS] {
-        let l = &self.chol;
-        let mut y = [0.0; REGRESSORS];
-        for i in 0..REGRESSORS {
-            y[i] = (b[i] - dot(&l[i][..i], &y[..i])) / l[i][i];
-        }
-        let mut x = [0.0; REGRESSORS];
-        for i in (0..REGRESSORS).rev() {
-            let tail: f64 = (i + 1..REGRESSORS).map(|k| l[k][i] * x[k]).sum();
-            x[i] = (y[i] - tail) / l[i][i];
-        }
-        x
-    }
-
     /// `phi' (R + delta I)^-1 phi = |L^-1 phi|^2`.
-    fn leverage(&self, phi: &[f64; REGRESSORS]) -> f64 {
-        let l = &self.chol;
-        let mut y = [0.0; REGRESSORS];
-        for i in 0..REGRESSORS {
-            y[i] = (phi[i] - dot(&l[i][..i], &y[..i])) / l[i][i];
-        }
-        dot(&y, &y)
+    fn leverage(&self, phi: &Vector) -> f64 {
+        self.chol
+            .l_dirty()
+            .solve_lower_triangular(phi)
+            .map_or(f64::INFINITY, |y| y.norm_squared())
     }
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 #[cfg(test)]
