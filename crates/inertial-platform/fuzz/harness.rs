@@ -10,13 +10,16 @@
 use std::path::Path;
 
 use inertial_platform::cli::config::ConfigFile;
+use inertial_platform::cli::faults::faults_settings;
+use inertial_platform::cli::generalisation::generalisation_settings;
 use inertial_platform::cli::identify::identify_settings;
 use inertial_platform::cli::{collect_settings, simulate_settings, tune_settings};
-use inertial_platform::control::PidGains;
+use inertial_platform::control::{CompensationKind, EmMpc, EmMpcSettings, PidGains};
 use inertial_platform::estimate::GyroIntegratorSettings;
 use inertial_platform::identify::{
     COMPENSATION_FILE, ModelExpectations, PlatformSeries, RecordedStep, parse_dataset, parse_model,
 };
+use sampo_core::compensation::ClusterResidual;
 use sampo_core::learned::Regressor;
 
 /// The two files of a two-file input.
@@ -61,10 +64,12 @@ fn probe_steps() -> Vec<RecordedStep> {
 }
 
 /// `FLAGS model.json NUL trees.txt NUL compensation.json`: a model or a typed error, never a
-/// panic. With bit 0 of
-/// the first byte set, the target writes the real SHA-256 of the trees part into
-/// `trees.sha256` first (the fuzzer cannot forge a hash), so the checks behind it are reached.
-/// A model that reads predicts (any value: a hostile linear part may overflow) and rolls out.
+/// panic. With bit 0 of the first byte set, the target writes the real SHA-256 of the trees
+/// part into `trees.sha256` first, with bit 1 that of the compensation part into
+/// `compensation.sha256` (the fuzzer cannot forge a hash), so the checks behind them are
+/// reached. A model that reads predicts (any value: a hostile linear part may overflow) and
+/// rolls out; its paper compensation evaluates to finite cluster residuals (or a typed
+/// error), assigns every PWM to a cluster, and builds an EM-MPC or gives a typed error.
 pub fn model_dir(data: &[u8]) -> bool {
     let Some((&flags, rest)) = data.split_first() else {
         return false;
@@ -72,14 +77,19 @@ pub fn model_dir(data: &[u8]) -> bool {
     let (json, files) = split_files(rest);
     let (trees, compensation) = split_files(files);
     let mut patched = None;
-    if flags & 1 == 1
+    if flags & 3 != 0
         && let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(json)
-        && let Some(entry) = value.get_mut("trees").and_then(|t| t.as_object_mut())
     {
-        entry.insert(
-            "sha256".to_owned(),
-            inertial_platform::identify::data::sha256_hex(trees).into(),
-        );
+        for (bit, key, part) in [(1, "trees", trees), (2, "compensation", compensation)] {
+            if flags & bit != 0
+                && let Some(entry) = value.get_mut(key).and_then(|t| t.as_object_mut())
+            {
+                entry.insert(
+                    "sha256".to_owned(),
+                    inertial_platform::identify::data::sha256_hex(part).into(),
+                );
+            }
+        }
         patched = serde_json::to_vec(&value).ok();
     }
     let json = patched.as_deref().unwrap_or(json);
@@ -110,11 +120,31 @@ pub fn model_dir(data: &[u8]) -> bool {
             .model
             .rollout_errors(&[series.recording(loaded.formulation)], 2);
     }
+    if let Some(fitted) = &loaded.compensation {
+        let paper = &fitted.paper;
+        let mut out = vec![ClusterResidual::default(); paper.num_clusters()];
+        for features in [[8.0, 4.8], [0.0, 0.0], [-1e300, 1e300]] {
+            if paper.evaluate(&features, &mut out).is_ok() {
+                assert!(
+                    out.iter()
+                        .all(|c| c.mean.is_finite() && c.std_dev.is_finite() && c.std_dev >= 0.0)
+                );
+            }
+        }
+        for pwm in [40.0, 50.0, 60.0, f64::NAN] {
+            assert!(paper.clusters().assign(pwm) < paper.num_clusters());
+        }
+        let mut settings = EmMpcSettings::default();
+        settings.compensation.kind = CompensationKind::Paper;
+        let _ = EmMpc::with_compensation(loaded.model.clone(), Some(paper.clone()), settings);
+    }
     true
 }
 
 /// TOML text: a config or a typed error; a config that parses gives every command's settings
-/// or a typed error (the model directory it may name is not read).
+/// (`simulate`, `collect`, `tune-pid`, `identify`, the EM-MPC's, `faults` with its
+/// `[[faults]]` and `[validation]`, `generalisation`) or a typed error (the model directory it
+/// may name is not read).
 pub fn config(data: &[u8]) -> bool {
     let Ok(text) = std::str::from_utf8(data) else {
         return false;
@@ -129,5 +159,8 @@ pub fn config(data: &[u8]) -> bool {
     let _ = config
         .em_mpc
         .settings(PidGains::default(), config.threads.unwrap_or(0) as u64);
+    let _ = faults_settings(&Default::default(), &config);
+    let _ = generalisation_settings(&Default::default(), &config);
+    let _ = config.validation.validate();
     true
 }

@@ -2,6 +2,7 @@
 #![no_main]
 
 #[path = "../harness.rs"]
+#[allow(dead_code)] // each target uses one of the harness's checks
 mod harness;
 
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
