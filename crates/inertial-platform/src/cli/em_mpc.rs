@@ -11,7 +11,7 @@ use serde::Deserialize;
 use super::CliError;
 use super::args::Switch;
 use crate::control::{
-    BoundHandling, CompensationKind, EmMpcError, EmMpcPreset, EmMpcSettings, PidGains,
+    BoundHandling, CompensationKind, EmMpcError, EmMpcPreset, EmMpcSettings, HoldCommand, PidGains,
 };
 use sampo_core::compensation::PaperCompensation;
 
@@ -48,6 +48,28 @@ pub enum BoundsArg {
     Dual,
     /// Project every sample onto the bounds and the rate limit.
     Project,
+}
+
+/// `--hold-command` (mirror of [`HoldCommand`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HoldArg {
+    /// Repeat the last command.
+    Last,
+    /// The MPC's last usable plan.
+    Plan,
+    /// The command of one vibration period before.
+    Period,
+}
+
+impl From<HoldArg> for HoldCommand {
+    fn from(h: HoldArg) -> Self {
+        match h {
+            HoldArg::Last => Self::Last,
+            HoldArg::Plan => Self::Plan,
+            HoldArg::Period => Self::Period,
+        }
+    }
 }
 
 /// `--compensation` (mirror of [`CompensationKind`]).
@@ -212,6 +234,11 @@ pub struct EmMpcArgs {
     /// optimisation before the PID takes over, s, in [0, 1] [default: 0.06].
     #[arg(long = "hold-time", id = "hold_time_s", value_name = "S")]
     pub hold_time: Option<f64>,
+    /// Guard: the command while the MPC is held: last (repeat the last command), plan (the
+    /// MPC's last usable plan), period (the command of one vibration period before)
+    /// [default: period].
+    #[arg(long, value_enum, value_name = "KIND")]
+    pub hold_command: Option<HoldArg>,
     /// Guard: good readings in a row after a handover before the MPC may act again
     /// [default: 10].
     #[arg(long, value_name = "N")]
@@ -315,6 +342,7 @@ impl EmMpcArgs {
             mpc_batch_size,
             mpc_batches_per_check,
             hold_time,
+            hold_command,
             return_steps,
             handover_blend,
             platform_bridge,
@@ -382,6 +410,9 @@ impl EmMpcArgs {
         }
         if let Some(rate) = self.mpc_rate_limit {
             s.rate_limit = (rate != 0.0).then_some(rate);
+        }
+        if let Some(h) = self.hold_command {
+            s.hold_command = h.into();
         }
         if let Some(b) = self.mpc_bounds {
             s.bounds = match b {
@@ -654,5 +685,31 @@ mod tests {
                 e.field()
             );
         }
+    }
+
+    /// The guard's hold command: the config key `hold-command` (beside `hold-time`) and the
+    /// option land in the field; the default is the period hold; an unknown kind is an error
+    /// naming the line and the value.
+    #[test]
+    fn the_hold_command_is_read_from_the_config_and_the_option() {
+        use super::super::config::ConfigFile;
+        let pid = PidGains::default();
+        let default = EmMpcArgs::default().settings(pid, 0).unwrap();
+        assert_eq!(default.hold_command, HoldCommand::Period);
+        let config =
+            ConfigFile::parse("[em-mpc]\nhold-time = 0.04\nhold-command = \"plan\"\n").unwrap();
+        let s = config.em_mpc.settings(pid, 0).unwrap();
+        assert_eq!((s.hold_command, s.hold_time_s), (HoldCommand::Plan, 0.04));
+        let args = EmMpcArgs {
+            hold_command: Some(HoldArg::Last),
+            ..EmMpcArgs::default()
+        };
+        let s = args.or(&config.em_mpc).settings(pid, 0).unwrap();
+        assert_eq!(s.hold_command, HoldCommand::Last);
+        let Err(e) = ConfigFile::parse("[em-mpc]\nhold-command = \"replay\"\n") else {
+            panic!("an unknown hold command was accepted");
+        };
+        let text = e.to_string();
+        assert!(text.contains("line 2") && text.contains("replay"), "{text}");
     }
 }

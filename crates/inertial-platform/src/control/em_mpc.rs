@@ -53,6 +53,25 @@ pub enum BoundHandling {
     Project,
 }
 
+/// What the guard applies while it holds the MPC (a bad reading, a failed or late
+/// optimisation, for at most [`EmMpcSettings::hold_time_s`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HoldCommand {
+    /// The last command, repeated. With a vibration being cancelled it is a momentary point
+    /// of the command's swing, so holding it is a torque step.
+    Last,
+    /// The MPC's last usable plan: the commands its last optimisation chose for these steps
+    /// (beyond its horizon the plan's last one).
+    Plan,
+    /// The command of one vibration period before (the locked estimate's period, linearly
+    /// interpolated between whole steps): the MPC's command under a periodic vibration is
+    /// periodic, so this continues its cancelling of the vibration; the last command while
+    /// fewer commands than a period are known.
+    #[default]
+    Period,
+}
+
 /// The two named settings of [`EmMpcSettings`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -128,6 +147,9 @@ pub struct EmMpcSettings {
     /// or a failed or late optimisation before the PID takes over, s, in [0, 1]. Default 0.06
     /// ([`FallbackSettings::hold_time_s`]).
     pub hold_time_s: f64,
+    /// The guard: the command while the MPC is held (at most `hold_time_s`, see
+    /// [`HoldCommand`]). Default [`HoldCommand::Period`].
+    pub hold_command: HoldCommand,
     /// The guard: good readings in a row after a handover to the PID before the MPC may act
     /// again (`>= 1`); it then restarts from the measured state with its warm start reset to
     /// the applied PWM. Default 10 ([`FallbackSettings::return_steps`]).
@@ -185,6 +207,7 @@ impl EmMpcSettings {
             batch_size: McEmSettings::default().batch_size,
             batches_per_check: 1,
             hold_time_s: FallbackSettings::default().hold_time_s,
+            hold_command: HoldCommand::Period,
             return_steps: FallbackSettings::default().return_steps,
             handover_blend_s: 0.1,
             platform_bridge_s: 1.0,
@@ -427,6 +450,13 @@ pub struct EmMpc {
     last_locked: Option<(VibrationEstimate, usize)>,
     predicted: IntegratedState,
     one_step: Forecast,
+    /// The mean of the last usable optimisation (`u(k), u(k+1), ...` of its step `k`) and the
+    /// steps since it: while the guard holds the MPC, its step `k + j` follows `plan[j]`
+    /// (the last entry beyond the horizon), as a deadline-cut step keeps the warm start.
+    plan: Vec<f64>,
+    plan_age: usize,
+    /// The period of the last locked vibration estimate, control steps.
+    period_steps: Option<f64>,
 }
 
 impl std::fmt::Debug for EmMpc {
@@ -596,6 +626,9 @@ impl EmMpc {
             predicted: state.clone(),
             one_step,
             state,
+            plan: Vec::with_capacity(settings.horizon),
+            plan_age: 0,
+            period_steps: None,
         })
     }
 
@@ -916,6 +949,9 @@ impl Controller for EmMpc {
         self.prediction = None;
         self.platform_gap = 0;
         self.last_locked = None;
+        self.plan.clear();
+        self.plan_age = 0;
+        self.period_steps = None;
     }
 
     fn first_command(&mut self) -> ControlOutput {
@@ -961,6 +997,7 @@ impl Controller for EmMpc {
             if period_steps.is_finite() {
                 self.supervisor
                     .set_reference_steps(period_steps.round().max(1.0) as usize);
+                self.period_steps = Some(period_steps);
             }
             if self.num_exogenous() > 0 {
                 self.fill_forecast(estimate);
@@ -973,13 +1010,16 @@ impl Controller for EmMpc {
         let last = self.last_output;
         let (p_change, corrected_p_change) =
             (self.settings.p_change, self.settings.compensation.p_change);
-        let (mpc, state, forecast, stats, learning) = (
+        let (mpc, state, forecast, stats, learning, plan) = (
             &mut self.mpc,
             &self.state,
             &self.forecast,
             &mut self.stats,
             &mut self.learning,
+            &mut self.plan,
         );
+        self.plan_age = self.plan_age.saturating_add(1);
+        let plan_age = &mut self.plan_age;
         // The PID reads the platform gyro only: through a base-gyro fault it may act.
         let readings = ReadingUse {
             primary: both_usable,
@@ -1003,7 +1043,14 @@ impl Controller for EmMpc {
                     Some(w) if corrected => w,
                     _ => p_change,
                 };
-                optimise(mpc, state, forecast, stats, k)
+                let verdict = optimise(mpc, state, forecast, stats, k);
+                if let Verdict::Usable(_) = verdict {
+                    use sampo_core::Policy;
+                    plan.clear();
+                    plan.extend_from_slice(mpc.policy().mean());
+                    *plan_age = 0;
+                }
+                verdict
             },
         );
         let out = match action {
@@ -1030,9 +1077,34 @@ impl Controller for EmMpc {
                 self.supervisor
                     .emit_fallback(pid.pwm, handover, measurement.sample_period_s)
             }
-            Action::Hold(fault) => self
-                .supervisor
-                .emit_held(held_fault(measurement, fault), measurement.sample_period_s),
+            Action::Hold(fault) => {
+                let fault = held_fault(measurement, fault);
+                let dt = measurement.sample_period_s;
+                // The MPC held: follow its last usable plan (the command it chose for this
+                // step then), within the rate limit from the PWM applied.
+                let planned = match self.settings.hold_command {
+                    _ if !self.supervisor.holding_primary() => None,
+                    HoldCommand::Last => None,
+                    HoldCommand::Plan => self
+                        .plan
+                        .get(self.plan_age.min(self.plan.len().saturating_sub(1)))
+                        .copied()
+                        .filter(|_| self.plan_age >= 1),
+                    HoldCommand::Period => self
+                        .period_steps
+                        .and_then(|p| self.supervisor.command_before(p)),
+                };
+                match planned {
+                    Some(u) => {
+                        let u = match self.settings.rate_limit {
+                            Some(rate) => u.clamp(last - rate, last + rate),
+                            None => u,
+                        };
+                        self.supervisor.emit_planned(u, fault, dt)
+                    }
+                    None => self.supervisor.emit_held(fault, dt),
+                }
+            }
         };
         if out.fault.is_some() {
             self.faults += 1;

@@ -217,11 +217,17 @@ impl HandoverBlend {
 
     /// The fraction of an offset left after one step.
     fn decay(&self, sample_period_s: f64) -> f64 {
-        if self.time_constant_s > 0.0 {
-            (-sample_period_s / self.time_constant_s).exp()
-        } else {
-            0.0
-        }
+        decay(self.time_constant_s, sample_period_s)
+    }
+}
+
+/// The fraction of an offset left after one step of `sample_period_s` with `time_constant_s`
+/// (0 when the time constant is 0: no offset kept).
+fn decay(time_constant_s: f64, sample_period_s: f64) -> f64 {
+    if time_constant_s > 0.0 {
+        (-sample_period_s / time_constant_s).exp()
+    } else {
+        0.0
     }
 }
 
@@ -282,6 +288,26 @@ impl Supervisor {
         sum / n as f64
     }
 
+    /// The command emitted `lag_steps` steps before the coming one (1: the last; linearly
+    /// interpolated between whole steps), from the commands recorded for the reference
+    /// (held ones not among them, planned ones are: [`Supervisor::emit_planned`]); `None`
+    /// unless `lag_steps` is finite, `>= 1` and that far back is recorded (at most 64
+    /// steps).
+    pub fn command_before(&self, lag_steps: f64) -> Option<f64> {
+        if !(lag_steps.is_finite() && lag_steps >= 1.0) {
+            return None;
+        }
+        let lo = lag_steps.floor() as usize;
+        let hi = lo + usize::from(lag_steps > lo as f64);
+        if hi > self.blend.recent_count.min(REFERENCE_CAPACITY) {
+            return None;
+        }
+        let newest = self.blend.recent_count - 1;
+        let at = |lag: usize| self.blend.recent[(newest + 1 - lag) % REFERENCE_CAPACITY];
+        let w = lag_steps - lo as f64;
+        Some(at(lo) * (1.0 - w) + at(hi) * w)
+    }
+
     /// Whether a fallback taking over should start at [`Supervisor::reference_command`]
     /// (the blend is on) rather than at [`Supervisor::last_safe`].
     pub fn blends(&self) -> bool {
@@ -320,6 +346,31 @@ impl Supervisor {
             self.last_safe = self.last_safe.clamp(PWM_MIN, PWM_MAX);
         }
         // Not recorded: the reference stays the mean of what the controllers commanded.
+        ControlOutput::faulted(self.last_safe, fault)
+    }
+
+    /// Whether the primary is being held now (a bad reading or a bad or late result within
+    /// the hold time; not a hold after the handover).
+    pub fn holding_primary(&self) -> bool {
+        matches!(self.mode, Mode::Holding { .. })
+    }
+
+    /// The command of a step on which the primary is held ([`Supervisor::holding_primary`])
+    /// but a command it planned earlier for this step is known (an MPC's last usable plan):
+    /// `planned` clamped into [40, 60] becomes the last safe command and counts for the
+    /// reference, reported with `fault` (the step is still held: no fresh decision). A
+    /// non-finite `planned` holds as [`Supervisor::emit_held`].
+    pub fn emit_planned(
+        &mut self,
+        planned: f64,
+        fault: Fault,
+        sample_period_s: f64,
+    ) -> ControlOutput {
+        if !planned.is_finite() || !self.holding_primary() {
+            return self.emit_held(fault, sample_period_s);
+        }
+        self.last_safe = planned.clamp(PWM_MIN, PWM_MAX);
+        self.blend.record(self.last_safe);
         ControlOutput::faulted(self.last_safe, fault)
     }
 
@@ -660,5 +711,56 @@ impl<P: Controller, F: Controller> Fallback<P, F> {
         let out = self.supervisor.emit(pwm);
         self.faults += usize::from(out.fault.is_some());
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_command_of_a_period_before_is_interpolated_from_the_recorded_ones() {
+        let mut s = Supervisor::new(FallbackSettings::default()).unwrap();
+        assert_eq!(s.command_before(1.0), None);
+        for pwm in [41.0, 43.0, 47.0, 55.0] {
+            s.emit(pwm);
+        }
+        assert_eq!(s.command_before(1.0), Some(55.0));
+        assert_eq!(s.command_before(4.0), Some(41.0));
+        // 2.25 steps back: a quarter of the way from 47 to 43.
+        assert_eq!(s.command_before(2.25), Some(46.0));
+        for lag in [0.5, 4.5, 5.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(s.command_before(lag), None, "{lag}");
+        }
+        // The ring keeps 64: 63 steps back is known after 100 commands, the oldest recorded.
+        for i in 0..100 {
+            s.emit(40.0 + 0.1 * f64::from(i));
+        }
+        assert_eq!(s.command_before(64.0), Some(40.0 + 0.1 * 36.0));
+        assert_eq!(s.command_before(64.5), None);
+    }
+
+    #[test]
+    fn a_planned_command_is_used_only_while_the_primary_is_held() {
+        let mut s = Supervisor::new(FallbackSettings::default()).unwrap();
+        s.emit(45.0);
+        // On the fallback (the start): a plan is not the primary's to follow; the last is held.
+        let out = s.emit_planned(52.0, Fault::NonFiniteOutput, 0.02);
+        assert_eq!(out, ControlOutput::faulted(45.0, Fault::NonFiniteOutput));
+        // The primary acts, then fails: held, following the plan (clamped into [40, 60]).
+        assert_eq!(
+            s.step(true, 0.02, true, |_| Verdict::Usable(48.0)),
+            Action::Primary(48.0)
+        );
+        s.emit(48.0);
+        let action = s.step(true, 0.02, true, |_| Verdict::Failed);
+        assert_eq!(action, Action::Hold(Fault::NonFiniteOutput));
+        assert!(s.holding_primary());
+        let out = s.emit_planned(63.0, Fault::NonFiniteOutput, 0.02);
+        assert_eq!(out, ControlOutput::faulted(60.0, Fault::NonFiniteOutput));
+        assert_eq!((s.last_safe(), s.command_before(1.0)), (60.0, Some(60.0)));
+        // A non-finite plan holds the last safe command.
+        let out = s.emit_planned(f64::NAN, Fault::NonFiniteOutput, 0.02);
+        assert_eq!(out, ControlOutput::faulted(60.0, Fault::NonFiniteOutput));
     }
 }

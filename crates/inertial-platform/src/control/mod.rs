@@ -26,6 +26,7 @@ pub use compensation::{
 };
 pub use em_mpc::{
     AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
+    HoldCommand,
 };
 pub use fallback::{
     Action, Fallback, FallbackCounts, FallbackSettings, ReadingUse, Supervisor, Verdict, reading_ok,

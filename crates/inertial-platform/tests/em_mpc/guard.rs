@@ -6,9 +6,15 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use std::sync::OnceLock;
+
 use inertial_platform::control::{
-    ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, MeasurementPipeline,
-    MeasurementSettings, Pid,
+    ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, HoldCommand,
+    MeasurementPipeline, MeasurementSettings, Pid,
+};
+use inertial_platform::experiments::{CollectSettings, Condition, collect};
+use inertial_platform::identify::{
+    Formulation, IdentifySettings, LoadedDataset, PlatformModel, TreeSettings, identify,
 };
 use inertial_platform::plant::{NoiseSettings, Plant, PlantParams, Simulator, VibrationCondition};
 use sampo_core::VirtualClock;
@@ -33,10 +39,12 @@ fn mpc(settings: EmMpcSettings) -> EmMpc {
     EmMpc::new(hybrid().model.clone(), settings).unwrap()
 }
 
-/// One control step's command and the controller's call time.
+/// One control step's command, the controller's call time and the true platform angle after
+/// the step.
 struct Step {
     out: ControlOutput,
     took: Duration,
+    theta_deg: f64,
 }
 
 /// Runs `controller` for `steps` control steps at (8, 4.8) with noise, calling `before(k, c)`
@@ -44,11 +52,21 @@ struct Step {
 fn drive<C: Controller>(
     controller: &mut C,
     steps: usize,
+    before: impl FnMut(usize, &mut C),
+) -> Vec<Step> {
+    drive_on(PlantParams::default(), 4, controller, steps, before)
+}
+
+/// [`drive`] on `params` with plant seed `seed`.
+fn drive_on<C: Controller>(
+    params: PlantParams,
+    seed: u64,
+    controller: &mut C,
+    steps: usize,
     mut before: impl FnMut(usize, &mut C),
 ) -> Vec<Step> {
     let condition = VibrationCondition::new(8.0, 4.8);
-    let mut plant =
-        Simulator::new(PlantParams::default(), condition, NoiseSettings::ON, 4).unwrap();
+    let mut plant = Simulator::new(params, condition, NoiseSettings::ON, seed).unwrap();
     let mut pipeline =
         MeasurementPipeline::new(MeasurementSettings::default(), controller.needs()).unwrap();
     let mut u = controller.first_command().pwm;
@@ -61,7 +79,12 @@ fn drive<C: Controller>(
             let out = controller.control(measurement);
             let took = started.elapsed();
             u = out.pwm;
-            Step { out, took }
+            let theta_deg = plant.truth().map_or(f64::NAN, |t| t.theta_deg);
+            Step {
+                out,
+                took,
+                theta_deg,
+            }
         })
         .collect()
 }
@@ -215,6 +238,7 @@ fn a_failing_model_is_handed_over(blend_s: f64) {
     };
     let mut c = mpc(EmMpcSettings {
         handover_blend_s: blend_s,
+        hold_command: HoldCommand::Last,
         ..settings(None, 1)
     });
     c.set_nan_fault(Some(nan)).unwrap();
@@ -277,7 +301,10 @@ fn late_optimisations_are_held_counted_and_handed_over() {
         delay_per_batch: Duration::from_millis(10),
         ..SlowSettings::default()
     };
-    let mut c = mpc(settings(Some(5.0), 1));
+    let mut c = mpc(EmMpcSettings {
+        hold_command: HoldCommand::Last,
+        ..settings(Some(5.0), 1)
+    });
     c.set_slow_fault(Some(slow), Some(Arc::new(VirtualClock::new())))
         .unwrap();
     let (run, c) = with_fault(c, onset, onset + length + 10, |_, _| {});
@@ -321,6 +348,7 @@ fn a_bad_reading_is_held_and_the_mpc_waits_for_good_readings_and_the_lock() {
     // Without the model's bridge of the platform angle, so that nothing can read the step.
     let mut c = mpc(EmMpcSettings {
         platform_bridge_s: 0.0,
+        hold_command: HoldCommand::Last,
         ..settings(None, 1)
     });
     // The glitch: a NaN platform reading at `onset` (it spoils the base reading too, which
@@ -351,4 +379,140 @@ fn a_bad_reading_is_held_and_the_mpc_waits_for_good_readings_and_the_lock() {
     let counts = c.fallback_counts();
     assert_eq!((counts.held_steps, counts.handovers), (1, 1), "{counts:?}");
     assert_eq!(counts.primary_faults, 0);
+}
+
+/// Lighter (2/3 of the inertia), a 1.5 times stiffer cable, twice the cogging torque (the
+/// other plant of `tests/any_plant.rs` and `configs/other-plant.toml`).
+fn lighter_plant() -> PlantParams {
+    let default = PlantParams::default();
+    PlantParams {
+        inertia: default.inertia * 2.0 / 3.0,
+        cable_stiffness: default.cable_stiffness * 1.5,
+        cogging_torque: default.cogging_torque * 2.0,
+        ..default
+    }
+}
+
+/// A hybrid model of 8 trees identified on the lighter plant, as [`hybrid`] on the default one.
+fn lighter_model() -> &'static PlatformModel {
+    static MODEL: OnceLock<PlatformModel> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let data = collect(
+            &CollectSettings {
+                conditions: vec![Condition::new(8.0, 4.8)],
+                seeds: vec![1, 2, 3],
+                plant: lighter_plant(),
+                ..CollectSettings::default()
+            },
+            &|| {},
+        )
+        .unwrap();
+        let settings = IdentifySettings {
+            formulation: Formulation::Hybrid,
+            trees: TreeSettings {
+                n_estimators: 8,
+                num_leaves: 31,
+                ..TreeSettings::paper()
+            },
+            ..IdentifySettings::default()
+        };
+        identify(&[LoadedDataset::from_dataset(&data)], &settings)
+            .unwrap()
+            .model
+    })
+}
+
+/// What one model-NaN episode did: the largest step-to-step change of the command over the
+/// second before the fault (the MPC's own activity: its cancelling of the vibration), the
+/// largest over the held steps, the change on the step the MPC returned, the largest change
+/// from the fault's onset to 1 s after the return, and the largest and mean |true angle|
+/// over that span. (Not all fields are asserted; all are printed.)
+#[derive(Debug, Clone, Copy)]
+#[allow(dead_code)]
+struct Episode {
+    before_step: f64,
+    hold_step: f64,
+    return_step: f64,
+    largest_step: f64,
+    max_theta: f64,
+    mean_theta: f64,
+}
+
+/// The model returns NaN for 0.5 s from step 350 of a run on `params` (plant seed `seed`).
+fn nan_episode(
+    model: &PlatformModel,
+    params: PlantParams,
+    seed: u64,
+    hold_command: HoldCommand,
+) -> Episode {
+    let (onset, length, after) = (350, 25, 50);
+    let mut c = EmMpc::new(
+        model.clone(),
+        EmMpcSettings {
+            hold_command,
+            ..settings(None, 1)
+        },
+    )
+    .unwrap();
+    c.set_nan_fault(Some(NanSettings {
+        window: FaultWindow {
+            start_step: onset as u64,
+            end_step: Some((onset + length) as u64),
+        },
+        scope: NanScope::ControlStep,
+        ..NanSettings::default()
+    }))
+    .unwrap();
+    let (mut active_before, mut returned) = (false, None);
+    let run = drive_on(params, seed, &mut c, onset + length + after, |k, c| {
+        if k == onset {
+            active_before = c.mpc_active();
+        }
+        if k > onset && returned.is_none() && c.mpc_active() {
+            // The previous step was the MPC's first after the fault.
+            returned = Some(k - 1);
+        }
+    });
+    assert!(active_before, "the MPC was not acting at the onset");
+    assert_safe(&run);
+    let returned = returned.expect("the MPC returned");
+    assert_eq!(returned, onset + length, "the MPC returned late");
+    let step = |k: usize| (pwm(&run, k) - pwm(&run, k - 1)).abs();
+    let span = onset..returned + after;
+    let theta: Vec<f64> = span.clone().map(|k| run[k - 1].theta_deg.abs()).collect();
+    Episode {
+        before_step: (onset - 50..onset).map(step).fold(0.0, f64::max),
+        hold_step: (onset..onset + 3).map(step).fold(0.0, f64::max),
+        return_step: step(returned),
+        largest_step: span.map(step).fold(0.0, f64::max),
+        max_theta: theta.iter().copied().fold(0.0, f64::max),
+        mean_theta: theta.iter().sum::<f64>() / theta.len() as f64,
+    }
+}
+
+#[test]
+fn holding_the_command_of_a_period_before_keeps_the_angle_and_the_return_calm_on_two_plants() {
+    // The MPC cancels a 4.8 Hz vibration: its last command is a momentary point of a swing
+    // of about +-7 PWM, so holding it for the hold time is a torque step that the PID then
+    // has to catch (the platform swung by up to 11 deg in these runs, and the MPC returned
+    // into that swing). Holding the command of one vibration period before continues the
+    // cancelling through the hold; the PID then takes over from a platform near its
+    // setpoint, and the MPC returns to a calm one.
+    for (name, model, params) in [
+        ("default", &hybrid().model, PlantParams::default()),
+        ("lighter", lighter_model(), lighter_plant()),
+    ] {
+        for seed in [4, 5, 6] {
+            let last = nan_episode(model, params, seed, HoldCommand::Last);
+            let period = nan_episode(model, params, seed, HoldCommand::Period);
+            eprintln!("{name} plant, seed {seed}: last {last:?}\n  period {period:?}");
+            let what = format!("{name} plant, seed {seed}: last {last:?}, period {period:?}");
+            assert!(period.mean_theta < last.mean_theta, "{what}");
+            assert!(period.max_theta < last.max_theta, "{what}");
+            // Through the hold the commands change from step to step as the MPC's own did
+            // before the fault (the replayed period's changes; the first from the last
+            // command to the replay, interpolated: up to twice such a change).
+            assert!(period.hold_step <= 2.0 * period.before_step, "{what}");
+        }
+    }
 }
