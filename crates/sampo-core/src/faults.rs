@@ -82,7 +82,8 @@ impl FaultWindow {
                 end,
                 end > self.start_step,
                 "must be > start_step",
-            )?;
+            )
+            .map_err(|e| e.involving("start_step"))?;
         }
         Ok(())
     }

@@ -251,7 +251,12 @@ where
             policy.horizon(),
             None,
         )?;
-        let optimizer = McEm::new(settings.optimizer, weighting)?;
+        // The weighting's rules over the optimizer's settings (`alpha` with `samples`) name
+        // them as fields of these settings: `optimizer.samples`.
+        let optimizer = McEm::new(settings.optimizer, weighting).map_err(|e| match e {
+            Error::InvalidSetting(e) => Error::InvalidSetting(e.involved_within("optimizer")),
+            other => other,
+        })?;
         let n_c = problem.constraint.components(policy.horizon());
         let dual = Dual::new(settings.dual, n_c)?;
         let d = policy.dim();

@@ -60,6 +60,7 @@ impl SafetyNet {
                     value,
                     "must be finite and inside the hard bounds",
                 )
+                .involving("bounds")
                 .into());
             }
         }

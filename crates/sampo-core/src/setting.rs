@@ -1,7 +1,8 @@
 //! One shape for an invalid setting, shared by the crates: [`InvalidSetting`] names the field
 //! (dotted for nested settings, e.g. `optimizer.samples`), the value given ([`SettingValue`]) and
-//! the rule it breaks; the [`check`] helpers build it. A command line or a config reader maps an
-//! error to its option by the field alone.
+//! the rule it breaks, and the other settings a rule over several of them involves
+//! ([`InvalidSetting::involves`]); the [`check`] helpers build it. A command line or a config
+//! reader maps an error to its options by these fields alone, never by the rule's text.
 
 use std::fmt;
 
@@ -75,7 +76,8 @@ impl From<std::time::Duration> for SettingValue {
 }
 
 /// A setting that breaks its rule: `field` (dotted for nested settings, with `[i]` for an
-/// element, e.g. `initial_variance[1]`), the `value` given and the `rule`.
+/// element, e.g. `initial_variance[1]`), the `value` given and the `rule`; for a rule over
+/// several settings, the others it `involves`.
 ///
 /// # Example
 /// ```
@@ -87,6 +89,11 @@ impl From<std::time::Duration> for SettingValue {
 /// assert_eq!(error.to_string(), "learning_rate = -0.1: must be finite and > 0");
 /// // Nested settings prefix their parent's field.
 /// assert_eq!(error.within("trees").field(), "trees.learning_rate");
+///
+/// // A rule over two settings names the other one as data, not only in its text.
+/// let error = InvalidSetting::new("end_step", 3_u64, "must be > start_step").involving("start_step");
+/// assert_eq!(error.involved_fields(), ["start_step"]);
+/// assert_eq!(error.within("window").involved_fields(), ["window.start_step"]);
 /// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct InvalidSetting {
@@ -98,6 +105,56 @@ pub struct InvalidSetting {
     pub value: SettingValue,
     /// The rule it breaks, e.g. `must be at least 2`.
     pub rule: &'static str,
+    /// The other settings the rule involves, each a field path like `path` (in the same
+    /// settings, and nested with it by [`within`](Self::within)): `samples` for the rule
+    /// `ceil(alpha * samples) must be at least 2` on `alpha`. Empty for a rule on this setting
+    /// alone. A reader maps them to its own options as it maps `path`.
+    pub involves: Involved,
+}
+
+/// The other settings a rule involves ([`InvalidSetting::involves`]): field paths, outermost
+/// first, in the order given. Held behind one pointer (an empty list allocates nothing), so
+/// that the errors that carry an [`InvalidSetting`] stay small.
+#[derive(Clone, Debug, Default, PartialEq)]
+// A thin pointer on purpose: a `Vec` (three words) or a boxed slice (two) would make
+// `sampo_core::Error` too large to return by value (clippy's `result_large_err`).
+#[allow(clippy::box_collection)]
+pub struct Involved(Option<Box<Vec<Vec<&'static str>>>>);
+
+impl Involved {
+    /// No other setting.
+    pub fn none() -> Self {
+        Self(None)
+    }
+
+    /// Adds the setting at `path` (outermost first).
+    pub fn push(&mut self, path: Vec<&'static str>) {
+        self.0.get_or_insert_default().push(path);
+    }
+
+    /// The paths, in the order given.
+    pub fn iter(&self) -> impl Iterator<Item = &[&'static str]> {
+        self.0
+            .iter()
+            .flat_map(|paths| paths.iter().map(Vec::as_slice))
+    }
+
+    /// How many settings.
+    pub fn len(&self) -> usize {
+        self.0.as_ref().map_or(0, |paths| paths.len())
+    }
+
+    /// Whether the rule involves no other setting.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Every path one level down, under `parent`.
+    fn nest(&mut self, parent: &'static str) {
+        for path in self.0.iter_mut().flat_map(|paths| paths.iter_mut()) {
+            path.insert(0, parent);
+        }
+    }
 }
 
 impl InvalidSetting {
@@ -108,7 +165,15 @@ impl InvalidSetting {
             index: None,
             value: value.into(),
             rule,
+            involves: Involved::none(),
         }
+    }
+
+    /// The same error with `other` (a field of the same settings) among the settings its rule
+    /// involves.
+    pub fn involving(mut self, other: &'static str) -> Self {
+        self.involves.push(vec![other]);
+        self
     }
 
     /// Element `index` of the list `field` breaks `rule`.
@@ -127,7 +192,21 @@ impl InvalidSetting {
     /// The same error one level down: the field becomes `parent.field`.
     pub fn within(mut self, parent: &'static str) -> Self {
         self.path.insert(0, parent);
+        self.involved_within(parent)
+    }
+
+    /// The involved settings one level down, the field itself left as it is: for a rule whose
+    /// field belongs to one part and whose other settings to a nested part `parent` (the
+    /// weighting's `alpha` and the optimizer's `samples` in
+    /// [`RecedingHorizon::new`](crate::RecedingHorizon::new): `optimizer.samples`).
+    pub fn involved_within(mut self, parent: &'static str) -> Self {
+        self.involves.nest(parent);
         self
+    }
+
+    /// The involved settings as dotted fields (`optimizer.samples`), in the order given.
+    pub fn involved_fields(&self) -> Vec<String> {
+        self.involves.iter().map(|path| path.join(".")).collect()
     }
 
     /// The dotted field, with the element index if any: `optimizer.samples`,

@@ -7,7 +7,10 @@ use crate::setting::{InvalidSetting, check};
 
 /// Turns the finite sample costs, sorted ascending, into non-negative weights.
 pub trait Weighting: Send + Sync {
-    /// Checks the parameters for `samples` samples per iteration.
+    /// Checks the parameters for `samples` samples per iteration. A rule over the sample
+    /// count as well names it as involved, under the optimizer's field name:
+    /// `InvalidSetting::new("alpha", ..).involving("samples")`
+    /// ([`McEmSettings::samples`](crate::McEmSettings::samples)).
     fn validate(&self, samples: usize) -> Result<()>;
 
     /// Writes one weight per cost. `sorted_costs` holds the finite costs of the valid samples,
@@ -58,7 +61,8 @@ fn validate_alpha(alpha: f64, samples: usize) -> Result<()> {
         alpha,
         elite_count(alpha, samples) >= 2,
         "ceil(alpha * samples) must be at least 2 (the elite set needs 2 samples)",
-    )?;
+    )
+    .map_err(|e| e.involving("samples"))?;
     Ok(())
 }
 

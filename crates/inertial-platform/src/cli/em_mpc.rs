@@ -5,7 +5,6 @@
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
-use sampo_core::InvalidSetting;
 use serde::Deserialize;
 
 use super::CliError;
@@ -15,8 +14,9 @@ use crate::control::{
 };
 use sampo_core::compensation::PaperCompensation;
 
-use crate::identify::data::plant_difference;
-use crate::identify::{IdentifyError, MODEL_FILE, ModelExpectations, PlatformModel, read_model};
+use crate::identify::{
+    IdentifyError, ModelExpectations, PlatformModel, plant_mismatch, read_model,
+};
 use crate::plant::PlantParams;
 
 /// `--preset` (the command line's mirror of [`EmMpcPreset`]).
@@ -454,14 +454,8 @@ impl EmMpcArgs {
             other => other.into(),
         })?;
         if self.allow_plant_mismatch
-            && let Some((field, stored, expected)) = plant_difference(&loaded.record.plant, plant)
+            && let Some(mismatch) = plant_mismatch(dir, &loaded.record.plant, plant)
         {
-            let mismatch = IdentifyError::PlantMismatch {
-                path: dir.join(MODEL_FILE),
-                field,
-                stored,
-                expected,
-            };
             eprintln!("note (--allow-plant-mismatch): {mismatch}");
         }
         Ok((loaded.model, loaded.compensation.map(|c| c.paper)))
@@ -469,65 +463,67 @@ impl EmMpcArgs {
 }
 
 /// A settings error as the option that sets it: `--mpc-<field>` in kebab case (`samples` is
-/// `--mpc-samples`), except the few options named apart from their field.
+/// `--mpc-samples`), except the few options named apart from their field. A rule of the
+/// optimiser over several settings (sampo-core checks what needs several at once, e.g.
+/// `ceil(alpha * samples) >= 2`) names the option of its field and of every setting it
+/// involves ([`sampo_core::InvalidSetting::involves`]).
 pub(crate) fn em_mpc_error(e: EmMpcError) -> CliError {
-    match e {
-        EmMpcError::InvalidSetting(setting) => {
-            let option = option_for(&setting);
-            CliError::InvalidValue {
-                option: format!("--{option} (config key em-mpc.{option})"),
-                value: setting.value.to_string(),
-                rule: setting.rule.to_owned(),
-            }
+    let (setting, from_core) = match e {
+        EmMpcError::InvalidSetting(setting) => (setting, false),
+        EmMpcError::Optimizer(sampo_core::Error::InvalidSetting(setting)) => (setting, true),
+        other => return CliError::EmMpc(Box::new(other)),
+    };
+    let field = |path: &[&'static str]| {
+        if from_core {
+            em_mpc_field(path)
+        } else {
+            path.to_vec()
         }
-        // A setting the optimiser rejects (sampo-core checks what needs several settings at
-        // once, e.g. ceil(alpha * samples) >= 2): the option of its field, and of every other
-        // EM-MPC option its rule names.
-        EmMpcError::Optimizer(sampo_core::Error::InvalidSetting(setting)) => {
-            let mut options = vec![option_for(&setting)];
-            for word in setting
-                .rule
-                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
-            {
-                let named = format!("mpc-{}", word.replace('_', "-"));
-                if !options.contains(&named)
-                    && super::error::declared_or_named(
-                        "simulate",
-                        word,
-                        std::slice::from_ref(&named),
-                    )
-                    .is_some_and(|o| o == named)
-                {
-                    options.push(named);
-                }
-            }
-            let keys: Vec<String> = options.iter().map(|o| format!("em-mpc.{o}")).collect();
-            let options: Vec<String> = options.iter().map(|o| format!("--{o}")).collect();
-            CliError::InvalidValue {
-                option: format!(
-                    "{} (config key{} {})",
-                    options.join(" with "),
-                    if keys.len() > 1 { "s" } else { "" },
-                    keys.join(", ")
-                ),
-                value: setting.value.to_string(),
-                rule: setting.rule.to_owned(),
-            }
+    };
+    let mut options = vec![option_for(&field(&setting.path), setting.index)];
+    for path in setting.involves.iter() {
+        let option = option_for(&field(path), None);
+        if !options.contains(&option) {
+            options.push(option);
         }
-        other => CliError::EmMpc(Box::new(other)),
+    }
+    let keys: Vec<String> = options.iter().map(|o| format!("em-mpc.{o}")).collect();
+    let options: Vec<String> = options.iter().map(|o| format!("--{o}")).collect();
+    CliError::InvalidValue {
+        option: format!(
+            "{} (config key{} {})",
+            options.join(" with "),
+            if keys.len() > 1 { "s" } else { "" },
+            keys.join(", ")
+        ),
+        value: setting.value.to_string(),
+        rule: setting.rule.to_owned(),
     }
 }
 
-/// The option of an [`EmMpcSettings`] field, asked of `simulate`'s clap definition (every
-/// command that runs the EM-MPC has the same options): the option that declares the field as
-/// its id (`--mpc-variance` is id `initial_variance`), else `--mpc-<field>` (`samples` is
-/// `--mpc-samples`, `angle_filter.min_residuals` is `--mpc-angle-filter-min-residuals`), else
-/// `--<field>` (`compensation.forgetting` is `--compensation-forgetting`), else the last
-/// segment (`pid.kp` is `--kp`).
-fn option_for(setting: &InvalidSetting) -> String {
-    let field = setting.field();
+/// The [`EmMpcSettings`] field of a field of the sampo-core settings the EM-MPC builds from
+/// them: the optimiser's `optimizer.samples`, `optimizer.iterations`, ... are the EM-MPC's
+/// `samples`, `iterations`, ... (the same names one level up); every other field is its own.
+fn em_mpc_field(path: &[&'static str]) -> Vec<&'static str> {
+    match path {
+        ["optimizer", rest @ ..] if !rest.is_empty() => rest.to_vec(),
+        other => other.to_vec(),
+    }
+}
+
+/// The option of an [`EmMpcSettings`] field (`path`, with the element `index` if any), asked
+/// of `simulate`'s clap definition (every command that runs the EM-MPC has the same options):
+/// the option that declares the field as its id (`--mpc-variance` is id `initial_variance`),
+/// else `--mpc-<field>` (`samples` is `--mpc-samples`, `angle_filter.min_residuals` is
+/// `--mpc-angle-filter-min-residuals`), else `--<field>` (`compensation.forgetting` is
+/// `--compensation-forgetting`), else the last segment (`pid.kp` is `--kp`).
+fn option_for(path: &[&'static str], index: Option<usize>) -> String {
+    let mut field = path.join(".");
+    if let Some(index) = index {
+        field.push_str(&format!("[{index}]"));
+    }
     let joined = field.replace(['.', '_'], "-");
-    let last = setting.path.last().copied().unwrap_or_default();
+    let last = path.last().copied().unwrap_or_default();
     let names = [
         format!("mpc-{joined}"),
         joined.clone(),
@@ -539,6 +535,8 @@ fn option_for(setting: &InvalidSetting) -> String {
 #[cfg(test)]
 mod tests {
     use clap::CommandFactory;
+
+    use sampo_core::InvalidSetting;
 
     use super::*;
 
@@ -597,6 +595,32 @@ mod tests {
         assert_eq!((f.residual_window, f.min_residuals), (77, 33));
     }
 
+    /// An optimiser rule over several settings names the option of each setting it involves,
+    /// from the error's fields (sampo-core's `optimizer.*` are the EM-MPC's own fields), and
+    /// not the settings its text happens to mention.
+    #[test]
+    fn an_optimiser_rule_names_the_options_of_the_settings_it_involves() {
+        let option = |setting: InvalidSetting| match em_mpc_error(EmMpcError::Optimizer(
+            sampo_core::Error::InvalidSetting(setting),
+        )) {
+            CliError::InvalidValue { option, .. } => option,
+            other => panic!("{other:?}"),
+        };
+        let setting = InvalidSetting::new("alpha", 0.4, "must suit the sample count")
+            .involving("samples")
+            .involving("batch_size")
+            .involved_within("optimizer");
+        assert_eq!(
+            option(setting),
+            "--mpc-alpha with --mpc-samples with --mpc-batch-size (config keys \
+             em-mpc.mpc-alpha, em-mpc.mpc-samples, em-mpc.mpc-batch-size)"
+        );
+        let words_only = InvalidSetting::new("phi", 1.0, "see samples and iterations");
+        assert_eq!(option(words_only), "--mpc-phi (config key em-mpc.mpc-phi)");
+        // The real rule, as the EM-MPC's optimiser reports it: tests/inertial_platform/cli
+        // (`an_optimiser_rule_over_two_settings_names_both_options`).
+    }
+
     /// Every setting `validate` can name maps to an option `simulate` has.
     #[test]
     fn every_invalid_setting_names_an_existing_option() {
@@ -645,7 +669,7 @@ mod tests {
             let Err(EmMpcError::InvalidSetting(e)) = settings.validate() else {
                 panic!("{settings:?} passed");
             };
-            let option = option_for(&e);
+            let option = option_for(&e.path, e.index);
             assert!(
                 simulate
                     .get_arguments()

@@ -267,6 +267,7 @@ fn invalid(
         index: None,
         value: value.into(),
         rule,
+        involves: sampo_core::setting::Involved::none(),
     })
 }
 

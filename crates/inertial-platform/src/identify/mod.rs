@@ -32,7 +32,7 @@ pub use fit::{
     Identified, IdentifySettings, PredictionErrors, RunRole, TrainingRecord, TreeSettings, identify,
 };
 pub use model_dir::{
-    LoadedModel, MODEL_FILE, ModelExpectations, TREES_FILE, parse_model, read_model, write_model,
-    write_model_with,
+    LoadedModel, MODEL_FILE, ModelExpectations, TREES_FILE, parse_model, plant_mismatch,
+    read_model, write_model, write_model_with,
 };
 pub use regressor::{PlatformModel, PlatformRegressor};

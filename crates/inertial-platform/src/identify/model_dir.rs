@@ -420,8 +420,10 @@ pub fn parse_model(
             format!("are {:?}, the spec gives {names:?}", json.feature_names),
         ));
     }
-    if let Some(plant) = expect.plant {
-        check_plant(&path, &json.training.plant, plant)?;
+    if let Some(plant) = expect.plant
+        && let Some(mismatch) = plant_mismatch(dir, &json.training.plant, plant)
+    {
+        return Err(mismatch);
     }
     let trees = match &json.trees {
         None => None,
@@ -557,17 +559,24 @@ fn read_trees(
         .map_err(|e| fail("", e.to_string()))
 }
 
-/// The first plant parameter that differs, by its key.
-fn check_plant(path: &Path, stored: &PlantParams, expected: &PlantParams) -> IdentifyResult<()> {
-    match plant_difference(stored, expected) {
-        None => Ok(()),
-        Some((field, stored, expected)) => Err(IdentifyError::PlantMismatch {
-            path: path.to_owned(),
+/// The error of using the model in `dir`, identified on the plant `stored`, on the plant
+/// `expected`: [`IdentifyError::PlantMismatch`] naming the model's metadata file and the first
+/// parameter that differs (by its key, with both values); `None` when the plants are equal.
+/// What [`read_model`] refuses a model with, and the note a caller that runs the model anyway
+/// prints.
+pub fn plant_mismatch(
+    dir: &Path,
+    stored: &PlantParams,
+    expected: &PlantParams,
+) -> Option<IdentifyError> {
+    plant_difference(stored, expected).map(|(field, stored, expected)| {
+        IdentifyError::PlantMismatch {
+            path: dir.join(MODEL_FILE),
             field,
             stored,
             expected,
-        }),
-    }
+        }
+    })
 }
 
 /// Rebuilds a spec from its JSON (for tests of the format).
@@ -620,5 +629,31 @@ mod tests {
             let spec = f.spec();
             assert_eq!(spec_from_json(&spec_json(&spec)), spec);
         }
+    }
+
+    /// The plant check of `read_model` and the note of a run on another plant share one
+    /// error: the metadata file, the first differing key and both values.
+    #[test]
+    fn plant_mismatch_names_the_file_and_the_first_differing_parameter() {
+        let dir = Path::new("models/a");
+        let plant = PlantParams::default();
+        assert!(plant_mismatch(dir, &plant, &plant).is_none());
+        let other = PlantParams {
+            cable_stiffness: plant.cable_stiffness * 2.0,
+            ..plant
+        };
+        let Some(IdentifyError::PlantMismatch {
+            path,
+            field,
+            stored,
+            expected,
+        }) = plant_mismatch(dir, &plant, &other)
+        else {
+            panic!("no mismatch");
+        };
+        assert_eq!(path, dir.join(MODEL_FILE));
+        assert_eq!(field, "cable_stiffness");
+        assert_eq!(stored, plant.cable_stiffness.to_string());
+        assert_eq!(expected, other.cable_stiffness.to_string());
     }
 }

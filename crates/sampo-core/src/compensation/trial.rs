@@ -73,7 +73,7 @@ impl TrialSettings {
             self.block_steps > self.settle_steps,
             "must be > trial.settle_steps",
         )
-        .map_err(within)?;
+        .map_err(|e| within(e.involving("settle_steps")))?;
         check::rule(
             "recheck_ratio",
             self.recheck_ratio,
@@ -88,7 +88,7 @@ impl TrialSettings {
             self.max_wait_blocks >= self.wait_blocks,
             "must be >= trial.wait_blocks",
         )
-        .map_err(within)?;
+        .map_err(|e| within(e.involving("wait_blocks")))?;
         Ok(())
     }
 }

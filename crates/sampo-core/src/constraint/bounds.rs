@@ -44,6 +44,7 @@ impl InputBounds {
                     lo,
                     "must not exceed the upper bound",
                 )
+                .involving("upper")
                 .into());
             }
         }

@@ -111,7 +111,11 @@ fn weighting_parameters() {
         );
     }
     let too_few = "ceil(alpha * samples) must be at least 2 (the elite set needs 2 samples)";
-    assert_eq!(sigmoid(0.01, 0.02), Err(invalid("alpha", 0.01, too_few)));
+    // The rule over alpha and the sample count names the count as a field, not only in its
+    // text.
+    let too_few_error =
+        |alpha: f64| Error::from(InvalidSetting::new("alpha", alpha, too_few).involving("samples"));
+    assert_eq!(sigmoid(0.01, 0.02), Err(too_few_error(0.01)));
     for phi in [-1.0, f64::INFINITY, f64::NAN] {
         assert_eq!(
             field(sigmoid(0.4, phi)).as_deref(),
@@ -125,7 +129,7 @@ fn weighting_parameters() {
     );
     assert_eq!(
         UniformElites { alpha: 0.02 }.validate(50),
-        Err(invalid("alpha", 0.02, too_few))
+        Err(too_few_error(0.02))
     );
     for lambda in [0.0, -2.0, f64::INFINITY] {
         assert_eq!(
@@ -151,7 +155,78 @@ fn weighting_parameters() {
             }
         )
         .err(),
-        Some(invalid("alpha", 0.25, too_few))
+        Some(too_few_error(0.25))
+    );
+}
+
+/// A rule over several settings lists the others as fields of the settings the caller passed
+/// (the controller's `optimizer.samples`, the window's `start_step`), nested with the field.
+#[test]
+fn a_rule_over_several_settings_names_the_others_as_fields() {
+    let involved = |result: Result<(), Error>| match result {
+        Err(Error::InvalidSetting(e)) => (e.field(), e.involved_fields()),
+        other => panic!("{other:?}"),
+    };
+    let policy = FullGaussian::new(GaussianSettings {
+        horizon: 3,
+        initial_mean: vec![0.0],
+        initial_variance: vec![1.0],
+        ..GaussianSettings::default()
+    })
+    .unwrap();
+    let settings = ControllerSettings {
+        optimizer: McEmSettings {
+            samples: 4,
+            ..McEmSettings::default()
+        },
+        ..ControllerSettings::default()
+    };
+    let built = RecedingHorizon::new(
+        Problem {
+            dynamics: Integrator { dt: 0.1 },
+            cost: QuadraticTracking::new(y, vec![1.0], vec![1.0], vec![0.0], 3).unwrap(),
+            constraint: Unconstrained,
+        },
+        policy,
+        SigmoidRankElites {
+            alpha: 0.25,
+            phi: 0.02,
+        },
+        SafetyNet::new(InputBounds::uniform(1, -1.0, 1.0).unwrap(), vec![0.0]).unwrap(),
+        settings,
+    );
+    assert_eq!(
+        involved(built.map(|_| ())),
+        ("alpha".to_owned(), vec!["optimizer.samples".to_owned()])
+    );
+    assert_eq!(
+        involved(InputBounds::new(vec![2.0], vec![1.0]).map(|_| ())),
+        ("lower[0]".to_owned(), vec!["upper".to_owned()])
+    );
+    assert_eq!(
+        involved(
+            SafetyNet::new(InputBounds::uniform(1, -1.0, 1.0).unwrap(), vec![3.0]).map(|_| ())
+        ),
+        ("neutral_input[0]".to_owned(), vec!["bounds".to_owned()])
+    );
+    let window = sampo_core::faults::FaultWindow {
+        start_step: 5,
+        end_step: Some(5),
+    };
+    assert_eq!(
+        involved(window.validate()),
+        ("end_step".to_owned(), vec!["start_step".to_owned()])
+    );
+    // A rule on one setting involves no other.
+    assert_eq!(
+        involved(
+            McEmSettings {
+                samples: 1,
+                ..McEmSettings::default()
+            }
+            .validate()
+        ),
+        ("samples".to_owned(), vec![])
     );
 }
 
@@ -245,7 +320,11 @@ fn bounds_rates_and_safety_net() {
     );
     assert_eq!(
         InputBounds::new(vec![0.0, 2.0], vec![1.0, 1.0]),
-        Err(InvalidSetting::element("lower", 1, 2.0, "must not exceed the upper bound").into())
+        Err(
+            InvalidSetting::element("lower", 1, 2.0, "must not exceed the upper bound")
+                .involving("upper")
+                .into()
+        )
     );
     assert_eq!(
         InputBounds::new(vec![0.0], vec![1.0, 2.0]),
@@ -277,6 +356,7 @@ fn bounds_rates_and_safety_net() {
             61.0,
             "must be finite and inside the hard bounds"
         )
+        .involving("bounds")
         .into())
     );
     assert_eq!(
