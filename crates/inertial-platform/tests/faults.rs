@@ -663,15 +663,31 @@ fn no_healthy_reading_is_reported_after_a_platform_fault() {
     assert!(false_reports.is_empty(), "{false_reports:?}");
 }
 
-/// One EM-MPC run (the test's small model) on `plant` at (8 deg, 4.8 Hz) with `faults`: per
-/// step, whether the base reading was reported, whether the MPC commanded it, the handovers
-/// and lock losses so far, and the imputed samples in the vibration window.
+/// One step of [`gap_run`].
+#[derive(Debug, Clone, Copy)]
+struct GapStep {
+    /// The base reading was reported.
+    reported: bool,
+    /// The MPC commanded the step.
+    primary: bool,
+    /// Handovers and lock losses so far.
+    handovers: usize,
+    lock_losses: usize,
+    /// Imputed samples in the vibration window.
+    imputed: usize,
+    /// The fault injection changed the reading.
+    affected: bool,
+}
+
+/// One EM-MPC run (the test's small model) on `plant` at `condition` (deg, Hz) with
+/// `faults`, per step.
 fn gap_run(
     model: &inertial_platform::identify::PlatformModel,
     plant: PlantParams,
+    condition: (f64, f64),
     faults: Vec<SensorFault>,
     steps: usize,
-) -> Vec<(bool, bool, usize, usize, usize)> {
+) -> Vec<GapStep> {
     let settings = EmMpcSettings {
         samples: 50,
         ..EmMpcSettings::preset(EmMpcPreset::Tuned)
@@ -679,7 +695,7 @@ fn gap_run(
     let mut mpc = SafetyGuard::new(EmMpc::new(model.clone(), settings).unwrap());
     let sim = Simulator::new(
         plant,
-        VibrationCondition::new(8.0, 4.8),
+        VibrationCondition::new(condition.0, condition.1),
         NoiseSettings::ON,
         1,
     )
@@ -701,13 +717,14 @@ fn gap_run(
         let primary_before = mpc.inner().fallback_counts().primary_steps;
         u = mpc.control(m).pwm;
         let counts = mpc.inner().fallback_counts();
-        out.push((
-            m.gyro_fault(Gyro::Base).is_some(),
-            counts.primary_steps > primary_before,
-            counts.handovers,
-            mpc.inner().stats().lock_losses,
-            m.vibration.map_or(0, |e| e.quality.imputed_samples),
-        ));
+        out.push(GapStep {
+            reported: m.gyro_fault(Gyro::Base).is_some(),
+            primary: counts.primary_steps > primary_before,
+            handovers: counts.handovers,
+            lock_losses: mpc.inner().stats().lock_losses,
+            imputed: m.vibration.map_or(0, |e| e.quality.imputed_samples),
+            affected: plant.last_affected(),
+        });
     }
     out
 }
@@ -740,16 +757,18 @@ fn a_short_base_gap_keeps_the_lock_and_the_mpc_and_a_longer_one_hands_over() {
     ];
     let (onset, steps) = (600, 800);
     // Handovers and lock losses from 1 s before the fault to the end.
-    let span = |run: &[(bool, bool, usize, usize, usize)]| {
+    let span = |run: &[GapStep]| {
         let (before, end) = (run[onset - 50], run[steps - 1]);
-        (end.2 - before.2, end.3 - before.3)
+        (
+            end.handovers - before.handovers,
+            end.lock_losses - before.lock_losses,
+        )
     };
-    let most_imputed =
-        |run: &[(bool, bool, usize, usize, usize)]| run.iter().map(|r| r.4).max().unwrap_or(0);
+    let most_imputed = |run: &[GapStep]| run.iter().map(|r| r.imputed).max().unwrap_or(0);
     for (p, plant) in plants().into_iter().enumerate() {
         for (name, fault) in short {
-            let run = gap_run(&model, plant, vec![fault], steps);
-            let reported: Vec<usize> = (0..steps).filter(|&k| run[k].0).collect();
+            let run = gap_run(&model, plant, (8.0, 4.8), vec![fault], steps);
+            let reported: Vec<usize> = (0..steps).filter(|&k| run[k].reported).collect();
             println!(
                 "plant {p}, {name}: base readings reported at steps {reported:?}, imputed at \
                  most {}, (handovers, lock losses) {:?}",
@@ -757,11 +776,27 @@ fn a_short_base_gap_keeps_the_lock_and_the_mpc_and_a_longer_one_hands_over() {
                 span(&run),
             );
             assert!(!reported.is_empty(), "plant {p}, {name}: not reported");
-            assert!(reported.len() <= bound, "plant {p}, {name}: {reported:?}");
+            // A bias step is a new level: each `jump_confirm_steps`-th (3rd) agreeing offset
+            // reading is accepted and enters the window measured, so its reports never make
+            // a run of imputations as long as the bound, however many they are.
+            let (mut longest_run, mut run_len) = (0, 0);
+            for (i, &k) in reported.iter().enumerate() {
+                run_len = if i > 0 && reported[i - 1] + 1 == k {
+                    run_len + 1
+                } else {
+                    1
+                };
+                longest_run = usize::max(longest_run, run_len);
+            }
+            if name == "2 deg/s bias step" {
+                assert!(longest_run < bound, "plant {p}, {name}: {reported:?}");
+            } else {
+                assert!(reported.len() <= bound, "plant {p}, {name}: {reported:?}");
+            }
             // The MPC commanded every step from before the fault to the end, with no
             // handover and no lost lock.
             assert!(
-                (onset - 50..steps).all(|k| run[k].1),
+                (onset - 50..steps).all(|k| run[k].primary),
                 "plant {p}, {name}: the MPC did not act on every step"
             );
             assert_eq!(span(&run), (0, 0), "plant {p}, {name}");
@@ -778,7 +813,7 @@ fn a_short_base_gap_keeps_the_lock_and_the_mpc_and_a_longer_one_hands_over() {
             ),
             ("one platform NaN", nan(Gyro::Platform, 1), onset),
         ] {
-            let run = gap_run(&model, plant, vec![fault], steps);
+            let run = gap_run(&model, plant, (8.0, 4.8), vec![fault], steps);
             println!(
                 "plant {p}, {name}: (handovers, lock losses) {:?}, imputed at most {}",
                 span(&run),
@@ -787,16 +822,61 @@ fn a_short_base_gap_keeps_the_lock_and_the_mpc_and_a_longer_one_hands_over() {
             let (handovers, losses) = span(&run);
             assert!(handovers >= 1 && losses >= 1, "plant {p}, {name}");
             assert!(
-                run[lost_at - 2].1,
+                run[lost_at - 2].primary,
                 "plant {p}, {name}: the MPC stopped early"
             );
             assert!(
-                !run[lost_at - 1].1,
+                !run[lost_at - 1].primary,
                 "plant {p}, {name}: the MPC acted without a lock"
             );
             assert!(
-                run[steps - 1].1,
+                run[steps - 1].primary,
                 "plant {p}, {name}: the MPC did not return"
+            );
+        }
+    }
+}
+
+/// A train of base-gyro spikes under vibration (50 deg/s, below the jump bound, on 30 % of
+/// the steps for 2 s): every spiked reading is reported on its own step (each checked
+/// against the vibration estimate renewed after the reading before it, imputed in the
+/// window and left out of the fit), no clean reading between them is, and the lock and the
+/// MPC hold throughout. Before, only the first spike was reported: the next reading went
+/// unchecked, a spike entered the fit and the lock was lost.
+#[test]
+fn a_base_spike_train_is_reported_spike_by_spike_and_the_lock_holds() {
+    let model = small_model();
+    let spikes = SensorFault {
+        magnitude_dps: Some(50.0),
+        probability: Some(0.3),
+        seed: 7,
+        ..SensorFault::new(FaultKind::Spike, Gyro::Base, 12.0, 14.0)
+    };
+    let (onset, steps) = (600, 900);
+    for (p, plant) in plants().into_iter().enumerate() {
+        for condition in [(8.0, 4.8), (5.0, 3.2)] {
+            let run = gap_run(&model, plant, condition, vec![spikes], steps);
+            let affected: Vec<usize> = (0..steps).filter(|&k| run[k].affected).collect();
+            let reported: Vec<usize> = (0..steps).filter(|&k| run[k].reported).collect();
+            let (before, end) = (run[onset - 50], run[steps - 1]);
+            let lost = (
+                end.handovers - before.handovers,
+                end.lock_losses - before.lock_losses,
+            );
+            let most_imputed = run.iter().map(|r| r.imputed).max().unwrap_or(0);
+            println!(
+                "plant {p} {condition:?}: {} of {} spikes reported, {} reports in all, imputed \
+                 at most {most_imputed}, (handovers, lock losses) {lost:?}",
+                reported.iter().filter(|&&k| run[k].affected).count(),
+                affected.len(),
+                reported.len(),
+            );
+            assert!(affected.len() > 20, "plant {p} {condition:?}: {affected:?}");
+            assert_eq!(reported, affected, "plant {p} {condition:?}");
+            assert_eq!(lost, (0, 0), "plant {p} {condition:?}");
+            assert!(
+                (onset - 50..steps).all(|k| run[k].primary),
+                "plant {p} {condition:?}: the MPC did not act on every step"
             );
         }
     }

@@ -545,7 +545,24 @@ pub struct MeasurementPipeline {
     bridge_steps: usize,
     /// Bad platform readings in a row.
     platform_gap: usize,
+    /// The base readings just reported as inconsistent, in a row, whose residuals agree with
+    /// each other (a new level, see [`BaseLevel`]).
+    base_level: BaseLevel,
     measurement: Measurement,
+}
+
+/// A run of base readings reported as inconsistent with the vibration estimate whose
+/// residuals agree with each other (each within `residual_sigmas` spreads of the difference
+/// of two readings, `sqrt(2)` times the fit's residual rms, of the one before): after
+/// `jump_confirm_steps` of them the offset is a new level of the gyro (a bias step), not a
+/// spike, and the reading is accepted: it enters the vibration window as measured, and the
+/// fit takes the level in as the window fills with it (until then the readings are checked
+/// against the estimate as it learns the level, and a run may start again). Spikes of a
+/// random sign, or with good readings between them, never make such a run.
+#[derive(Debug, Clone, Copy, Default)]
+struct BaseLevel {
+    run: usize,
+    last_residual_dps: f64,
 }
 
 /// Consistent model-free residuals in a row, since the last large one and the last gap,
@@ -581,6 +598,7 @@ impl MeasurementPipeline {
             bridge: None,
             bridge_steps: 0,
             platform_gap: 0,
+            base_level: BaseLevel::default(),
             measurement: Measurement {
                 k: 0,
                 readings: GyroReadings { y_p: 0.0, y_b: 0.0 },
@@ -611,6 +629,7 @@ impl MeasurementPipeline {
         self.bridge = None;
         self.bridge_steps = 0;
         self.platform_gap = 0;
+        self.base_level = BaseLevel::default();
         if let Some(estimator) = &mut self.vibration {
             estimator.clear();
         }
@@ -722,9 +741,10 @@ impl MeasurementPipeline {
         // Only against the estimate of the previous reading: the fit's residual rms is the
         // spread of a reading about it at its own window's end, while the error of a
         // prediction further out grows with the estimate's age (its frequency error turns
-        // into phase; an estimate kept over a gap is older). So a persistent offset is
-        // reported on its first reading; the gap it leaves then stops the check until the
-        // estimate is renewed.
+        // into phase; an estimate kept over a gap is older). The estimate is renewed after a
+        // reading found inconsistent or jumping too (it entered the window imputed, which the
+        // fit leaves out), so a train of spikes is checked reading by reading; after a gap of
+        // another kind the check waits for the estimate to be renewed.
         let base_residual = forecast
             .filter(|&(_, steps)| steps == 1)
             .map(|(estimate, steps)| {
@@ -749,13 +769,26 @@ impl MeasurementPipeline {
                         &self.validation,
                     );
                     residuals[i] = z;
-                    if fault {
+                    let confirmed = match (fault, spread) {
+                        (true, Some(spread)) if i == Gyro::Base as usize => {
+                            self.base_level.confirm(residual, spread, &self.validation)
+                        }
+                        _ => false,
+                    };
+                    if confirmed {
+                        // A new level: accepted as a reading (measured in the window, whose
+                        // fit takes it in as it fills with it), the sums restart.
+                        check.restart();
+                    } else if fault {
                         faults[i] = Some(ReadingFaultKind::Inconsistent);
                         self.checks[i].note_inconsistent();
                     }
                 }
                 _ => check.restart(),
             }
+        }
+        if faults[1] != Some(ReadingFaultKind::Inconsistent) {
+            self.base_level = BaseLevel::default();
         }
         // The model-free prediction of the platform reading, from the last two good readings
         // of both gyros and the commands after them.
@@ -801,7 +834,10 @@ impl MeasurementPipeline {
         // current (locked or quiet) too: the model's prediction reads the base's forecast,
         // and one made from a bridged base or an old estimate is not the residual's spread.
         let usable = |i: usize| matches!(faults[i], None | Some(ReadingFaultKind::Inconsistent));
-        let ready = [usable(0) && faults[1].is_none(), usable(1)];
+        // The base check also after a jump (a spike above the bound): its reading is imputed
+        // and the estimate renewed, as after an inconsistent one.
+        let base_ready = usable(1) || faults[1] == Some(ReadingFaultKind::Jump);
+        let ready = [usable(0) && faults[1].is_none(), base_ready];
         let m = &mut self.measurement;
         m.k = k;
         m.readings = readings;
@@ -868,14 +904,21 @@ impl MeasurementPipeline {
             // Imputed only while the platform reading is good: with both gyros bridged nothing
             // measured is left to act on, and the lock, the MPC's licence to act, goes.
             let imputable = base_prediction.filter(|_| faults[0].is_none());
-            push_base_sample(estimator, values[1], faults[1].is_none(), imputable);
+            let imputed = push_base_sample(estimator, values[1], faults[1].is_none(), imputable);
             m.vibration = estimator.estimate().ok();
             // A gap is bridged from the locked estimate of the last good reading that moved:
             // a repeated one may be the first of a frozen run, whose readings (in the window)
             // spoil the estimate before the run is long enough to be called stuck. While the
             // window holds an earlier gap (no estimate) the older estimate goes on serving,
             // up to `BRIDGE_MAX_STEPS` old; a still base ends the bridge (held is right).
-            if faults[1].is_none() && self.checks[1].repeats == 0 {
+            // A reading off its prediction (inconsistent, or a jump), imputed, renews it too:
+            // the fit leaves the imputed sample out and is as current as the window.
+            let off_prediction = imputed
+                && matches!(
+                    faults[1],
+                    Some(ReadingFaultKind::Inconsistent | ReadingFaultKind::Jump)
+                );
+            if (faults[1].is_none() || off_prediction) && self.checks[1].repeats == 0 {
                 match m.vibration.map(|e| e.status) {
                     Some(VibrationStatus::Locked) => {
                         self.bridge = m.vibration;
@@ -927,18 +970,45 @@ fn bridged_base_reading(bridge: Option<VibrationEstimate>, steps: usize) -> Opti
 /// stay within `VibrationSettings::max_imputed_share` of the window (the estimate, fitted to
 /// the measured samples only, then keeps its lock through a short gap); otherwise a gap, which
 /// yields no estimate until it has left the window.
+/// Returns whether the sample was imputed.
 fn push_base_sample(
     estimator: &mut VibrationEstimator,
     reading: f64,
     good: bool,
     prediction: Option<f64>,
-) {
+) -> bool {
     match (good, prediction) {
-        (true, _) => estimator.push(reading),
-        (false, Some(predicted)) => {
-            estimator.push_imputed(predicted);
+        (true, _) => {
+            estimator.push(reading);
+            false
         }
-        (false, None) => estimator.push(f64::NAN),
+        (false, Some(predicted)) => estimator.push_imputed(predicted),
+        (false, None) => {
+            estimator.push(f64::NAN);
+            false
+        }
+    }
+}
+
+impl BaseLevel {
+    /// Counts a base reading found inconsistent with residual `residual_dps` (the fit's
+    /// residual rms `spread_dps`); whether it completes a new level (the run is then over).
+    fn confirm(
+        &mut self,
+        residual_dps: f64,
+        spread_dps: f64,
+        validation: &ReadingValidation,
+    ) -> bool {
+        let tolerance = validation.residual_sigmas * std::f64::consts::SQRT_2 * spread_dps;
+        let agrees = self.run > 0 && (residual_dps - self.last_residual_dps).abs() <= tolerance;
+        self.run = if agrees { self.run + 1 } else { 1 };
+        self.last_residual_dps = residual_dps;
+        if self.run >= validation.jump_confirm_steps {
+            *self = Self::default();
+            true
+        } else {
+            false
+        }
     }
 }
 
@@ -1407,10 +1477,16 @@ impl ResidualCheck {
         } else {
             f64::INFINITY
         };
-        let kappa = validation.cusum_drift_sigmas;
-        self.high = (self.high + z - kappa).clamp(0.0, h.min(f64::MAX));
-        self.low = (self.low - z - kappa).clamp(0.0, h.min(f64::MAX));
-        let fault = z.abs() > threshold_sigmas || self.high >= h || self.low >= h;
+        // A residual beyond the one-step threshold is reported on its own and left out of the
+        // sums: they are for small persistent offsets, and a spike's thousand spreads, clamped
+        // at the threshold, would carry a sum to it for the next small residual of its sign.
+        let outlier = z.abs() > threshold_sigmas;
+        if !outlier {
+            let kappa = validation.cusum_drift_sigmas;
+            self.high = (self.high + z - kappa).clamp(0.0, h.min(f64::MAX));
+            self.low = (self.low - z - kappa).clamp(0.0, h.min(f64::MAX));
+        }
+        let fault = outlier || self.high >= h || self.low >= h;
         if !fault {
             self.learn(residual);
         }

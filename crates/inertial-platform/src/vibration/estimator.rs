@@ -44,8 +44,10 @@ pub struct VibrationEstimator {
     history: Vec<f64>,
     /// Per slot of `history`: the sample was imputed ([`push_imputed`](Self::push_imputed)).
     imputed: Vec<bool>,
-    /// Imputed samples among the held ones.
+    /// Imputed samples among the held ones, and the newest samples in a row that are not
+    /// measured readings (imputed or gaps: the current run, 0 after a measured reading).
     imputed_held: usize,
+    imputed_run: usize,
     next: usize,
     filled: usize,
     /// The history in time order, rebuilt by `estimate`.
@@ -63,6 +65,7 @@ impl VibrationEstimator {
             history: vec![0.0; settings.window_len],
             imputed: vec![false; settings.window_len],
             imputed_held: 0,
+            imputed_run: 0,
             next: 0,
             filled: 0,
             ordered: Vec::with_capacity(settings.window_len),
@@ -85,19 +88,28 @@ impl VibrationEstimator {
 
     /// Records a prediction (deg/s, e.g. an earlier locked estimate's
     /// [`measured_rate_at`](super::VibrationEstimate::measured_rate_at)) in place of a bad
-    /// reading, if it is finite and the imputed samples then held stay within
-    /// `max_imputed_share` of the held samples; otherwise records a gap (a non-finite sample,
-    /// as [`push`](Self::push) of NaN). Returns whether the prediction was recorded.
+    /// reading, if it is finite, the run of samples in a row that are not measured readings
+    /// (imputed or gaps) it extends stays within
+    /// `max_imputed_share` of the window, and the imputed samples held stay at most half of
+    /// the held samples; otherwise records a gap (a non-finite sample, as
+    /// [`push`](Self::push) of NaN). Returns whether the prediction was recorded.
     ///
     /// An imputed sample keeps the spectrum's time grid whole and is left out of the fit, its
     /// residual and the status ([`VibrationQuality::imputed_samples`] counts them): the
-    /// estimate describes the measured samples only.
+    /// estimate describes the measured samples only. A run bounds how far the fit is
+    /// extrapolated over a gap; the half keeps the measured samples the majority of the
+    /// spectrum that starts the fit and of the fit's samples (isolated bad readings, a spike
+    /// train, scattered through the window between measured ones, are such imputations).
+    ///
+    /// [`VibrationQuality::imputed_samples`]: super::VibrationQuality::imputed_samples
     pub fn push_imputed(&mut self, predicted_dps: f64) -> bool {
         let capacity = self.history.len();
         let held = (self.filled + 1).min(capacity);
         let evicted = self.filled == capacity && self.imputed[self.next];
         let imputed = self.imputed_held + 1 - usize::from(evicted);
-        let fits = imputed as f64 <= self.settings.max_imputed_share * held as f64;
+        let run = self.imputed_run + 1;
+        let fits =
+            run as f64 <= self.settings.max_imputed_share * capacity as f64 && 2 * imputed <= held;
         if predicted_dps.is_finite() && fits {
             self.record(predicted_dps, true);
             true
@@ -115,6 +127,13 @@ impl VibrationEstimator {
         self.history[self.next] = value;
         self.imputed[self.next] = imputed;
         self.imputed_held += usize::from(imputed);
+        // A gap (a non-finite sample) continues the run: a run of bad readings longer than
+        // the bound is a gap to its end, not imputed again after its first gap sample.
+        self.imputed_run = if imputed || !value.is_finite() {
+            self.imputed_run.saturating_add(1)
+        } else {
+            0
+        };
         self.next = (self.next + 1) % capacity;
         self.filled = (self.filled + 1).min(capacity);
     }
@@ -140,6 +159,7 @@ impl VibrationEstimator {
         self.filled = 0;
         self.imputed.fill(false);
         self.imputed_held = 0;
+        self.imputed_run = 0;
     }
 
     /// Analyses the pushed samples (all of them once `min_window_len` are held; the last

@@ -52,21 +52,25 @@ pub struct VibrationSettings {
     pub gyro_range_dps: f64,
     /// The base gyro's filter, whose gain and lag are undone. Default: 42 Hz at 1 kHz.
     pub gyro_filter: GyroFilterModel,
-    /// Largest share of the held samples that may be imputed
+    /// Longest run of imputed samples in a row
     /// ([`push_imputed`](super::VibrationEstimator::push_imputed): a bad reading replaced by
-    /// the prediction of an earlier locked estimate), in `[0, 0.5]`; an imputation that would
-    /// exceed it is a gap (a non-finite sample) instead. 0: every bad reading is a gap.
-    /// Default: 0.1 (7 of the default window's 75 samples, 0.14 s).
+    /// the prediction of an earlier locked estimate), as a share of `window_len`, in
+    /// `[0, 0.5]`; an imputation that would exceed it, or make the imputed samples more than
+    /// half of the held ones, is a gap (a non-finite sample) instead. 0: every bad reading is
+    /// a gap. Default: 0.1 (7 of the default window's 75 samples, 0.14 s).
     ///
     /// Imputed samples only keep the spectrum's time grid whole: the least-squares fit, its
     /// residual and the status read the measured samples alone (an estimate fitted on its own
-    /// predictions would confirm itself). The share bounds what the gaps cost: the fit's
-    /// standard errors grow as `1 / sqrt(1 - share)` with the samples it loses (at 0.1 by
-    /// 5 %, within the noise of one window's estimate), and the imputed samples, which carry
-    /// the old estimate's sinusoid, hold at most a fifth of the Hann window's weight in the
-    /// spectrum whose peak starts the fit (7 samples at its centre, where the weight is 1,
-    /// against 37.5 in all), too little to move its peak to another vibration. A single bad reading, a spike or
-    /// a short stuck run keeps the lock; a longer gap loses it until it has left the window.
+    /// predictions would confirm itself). The run bounds what a gap costs: over it the fit is
+    /// extrapolated from the measured samples before it, and the imputed samples, which carry
+    /// the old estimate's sinusoid in one block, hold at most a fifth of the Hann window's
+    /// weight in the spectrum whose peak starts the fit (7 samples at its centre, where the
+    /// weight is 1, against 37.5 in all), too little to move its peak to another vibration.
+    /// Isolated bad readings between measured ones (a spike train) cost only the samples
+    /// they take from the fit: its standard errors grow as `1 / sqrt(1 - share)`, by at most
+    /// `sqrt(2)` at the half, and the measured samples stay the majority of the spectrum. A
+    /// single bad reading, a spike train or a short stuck run keeps the lock; a longer gap
+    /// loses it until it has left the window.
     pub max_imputed_share: f64,
 }
 

@@ -104,3 +104,63 @@ fn imputed_samples_stay_within_their_share_and_a_gap_beyond_it_loses_the_estimat
     estimator.clear();
     assert_eq!(estimator.imputed_len(), 0);
 }
+
+#[test]
+fn scattered_imputations_keep_the_estimate_up_to_half_the_window_and_a_long_run_is_a_gap() {
+    let settings = VibrationSettings::default();
+    let n = settings.window_len;
+    let mut estimator = VibrationEstimator::new(settings).unwrap();
+    let mut clean = VibrationEstimator::new(settings).unwrap();
+    for k in 0..n {
+        estimator.push(reading(&settings, k));
+        clean.push(reading(&settings, k));
+    }
+    // Every third sample imputed (a spike train), 50 deg/s off: 25 of 75, far beyond the run
+    // bound of 7 in all but never more than one in a row; the fit reads the others.
+    for k in n..2 * n {
+        clean.push(reading(&settings, k));
+        if k % 3 == 0 {
+            assert!(
+                estimator.push_imputed(reading(&settings, k) + 50.0),
+                "step {k}"
+            );
+        } else {
+            estimator.push(reading(&settings, k));
+        }
+    }
+    assert_eq!(estimator.imputed_len(), 25);
+    let estimate = estimator.estimate().unwrap();
+    assert_eq!(estimate.status, VibrationStatus::Locked);
+    assert!(close(&estimate, &clean.estimate().unwrap()), "{estimate:?}");
+    // Imputed samples beyond half of the held ones are a gap.
+    let mut half = VibrationEstimator::new(settings).unwrap();
+    for k in 0..n {
+        half.push(reading(&settings, k));
+    }
+    let mut recorded = 0;
+    for k in n..3 * n {
+        if k % 2 == 0 {
+            if !half.push_imputed(reading(&settings, k)) {
+                break;
+            }
+            recorded += 1;
+        } else {
+            half.push(reading(&settings, k));
+        }
+        assert!(2 * half.imputed_len() <= half.len(), "step {k}");
+    }
+    assert!(recorded >= 37, "{recorded}");
+    assert!(half.estimate().is_err());
+    // A run of bad samples longer than the bound stays a gap to its end (a gap sample does
+    // not start a new run of imputations).
+    let mut run = VibrationEstimator::new(settings).unwrap();
+    for k in 0..n {
+        run.push(reading(&settings, k));
+    }
+    for k in n..n + 7 {
+        assert!(run.push_imputed(reading(&settings, k)));
+    }
+    for k in n + 7..n + 20 {
+        assert!(!run.push_imputed(reading(&settings, k)), "step {k}");
+    }
+}
