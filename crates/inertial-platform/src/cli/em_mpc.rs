@@ -5,18 +5,18 @@
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
-use sampo_core::InvalidSetting;
 use serde::Deserialize;
 
 use super::CliError;
 use super::args::Switch;
 use crate::control::{
-    BoundHandling, CompensationKind, EmMpcError, EmMpcPreset, EmMpcSettings, PidGains,
+    BoundHandling, CompensationKind, EmMpcError, EmMpcPreset, EmMpcSettings, HoldCommand, PidGains,
 };
 use sampo_core::compensation::PaperCompensation;
 
-use crate::identify::data::plant_difference;
-use crate::identify::{IdentifyError, MODEL_FILE, ModelExpectations, PlatformModel, read_model};
+use crate::identify::{
+    IdentifyError, ModelExpectations, PlatformModel, plant_mismatch, read_model,
+};
 use crate::plant::PlantParams;
 
 /// `--preset` (the command line's mirror of [`EmMpcPreset`]).
@@ -48,6 +48,28 @@ pub enum BoundsArg {
     Dual,
     /// Project every sample onto the bounds and the rate limit.
     Project,
+}
+
+/// `--hold-command` (mirror of [`HoldCommand`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HoldArg {
+    /// Repeat the last command.
+    Last,
+    /// The MPC's last usable plan.
+    Plan,
+    /// The command of one vibration period before.
+    Period,
+}
+
+impl From<HoldArg> for HoldCommand {
+    fn from(h: HoldArg) -> Self {
+        match h {
+            HoldArg::Last => Self::Last,
+            HoldArg::Plan => Self::Plan,
+            HoldArg::Period => Self::Period,
+        }
+    }
 }
 
 /// `--compensation` (mirror of [`CompensationKind`]).
@@ -212,6 +234,11 @@ pub struct EmMpcArgs {
     /// optimisation before the PID takes over, s, in [0, 1] [default: 0.06].
     #[arg(long = "hold-time", id = "hold_time_s", value_name = "S")]
     pub hold_time: Option<f64>,
+    /// Guard: the command while the MPC is held: last (repeat the last command), plan (the
+    /// MPC's last usable plan), period (the command of one vibration period before)
+    /// [default: period].
+    #[arg(long, value_enum, value_name = "KIND")]
+    pub hold_command: Option<HoldArg>,
     /// Guard: good readings in a row after a handover before the MPC may act again
     /// [default: 10].
     #[arg(long, value_name = "N")]
@@ -315,6 +342,7 @@ impl EmMpcArgs {
             mpc_batch_size,
             mpc_batches_per_check,
             hold_time,
+            hold_command,
             return_steps,
             handover_blend,
             platform_bridge,
@@ -382,6 +410,9 @@ impl EmMpcArgs {
         }
         if let Some(rate) = self.mpc_rate_limit {
             s.rate_limit = (rate != 0.0).then_some(rate);
+        }
+        if let Some(h) = self.hold_command {
+            s.hold_command = h.into();
         }
         if let Some(b) = self.mpc_bounds {
             s.bounds = match b {
@@ -454,14 +485,8 @@ impl EmMpcArgs {
             other => other.into(),
         })?;
         if self.allow_plant_mismatch
-            && let Some((field, stored, expected)) = plant_difference(&loaded.record.plant, plant)
+            && let Some(mismatch) = plant_mismatch(dir, &loaded.record.plant, plant)
         {
-            let mismatch = IdentifyError::PlantMismatch {
-                path: dir.join(MODEL_FILE),
-                field,
-                stored,
-                expected,
-            };
             eprintln!("note (--allow-plant-mismatch): {mismatch}");
         }
         Ok((loaded.model, loaded.compensation.map(|c| c.paper)))
@@ -469,65 +494,67 @@ impl EmMpcArgs {
 }
 
 /// A settings error as the option that sets it: `--mpc-<field>` in kebab case (`samples` is
-/// `--mpc-samples`), except the few options named apart from their field.
+/// `--mpc-samples`), except the few options named apart from their field. A rule of the
+/// optimiser over several settings (sampo-core checks what needs several at once, e.g.
+/// `ceil(alpha * samples) >= 2`) names the option of its field and of every setting it
+/// involves ([`sampo_core::InvalidSetting::involves`]).
 pub(crate) fn em_mpc_error(e: EmMpcError) -> CliError {
-    match e {
-        EmMpcError::InvalidSetting(setting) => {
-            let option = option_for(&setting);
-            CliError::InvalidValue {
-                option: format!("--{option} (config key em-mpc.{option})"),
-                value: setting.value.to_string(),
-                rule: setting.rule.to_owned(),
-            }
+    let (setting, from_core) = match e {
+        EmMpcError::InvalidSetting(setting) => (setting, false),
+        EmMpcError::Optimizer(sampo_core::Error::InvalidSetting(setting)) => (setting, true),
+        other => return CliError::EmMpc(Box::new(other)),
+    };
+    let field = |path: &[&'static str]| {
+        if from_core {
+            em_mpc_field(path)
+        } else {
+            path.to_vec()
         }
-        // A setting the optimiser rejects (sampo-core checks what needs several settings at
-        // once, e.g. ceil(alpha * samples) >= 2): the option of its field, and of every other
-        // EM-MPC option its rule names.
-        EmMpcError::Optimizer(sampo_core::Error::InvalidSetting(setting)) => {
-            let mut options = vec![option_for(&setting)];
-            for word in setting
-                .rule
-                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
-            {
-                let named = format!("mpc-{}", word.replace('_', "-"));
-                if !options.contains(&named)
-                    && super::error::declared_or_named(
-                        "simulate",
-                        word,
-                        std::slice::from_ref(&named),
-                    )
-                    .is_some_and(|o| o == named)
-                {
-                    options.push(named);
-                }
-            }
-            let keys: Vec<String> = options.iter().map(|o| format!("em-mpc.{o}")).collect();
-            let options: Vec<String> = options.iter().map(|o| format!("--{o}")).collect();
-            CliError::InvalidValue {
-                option: format!(
-                    "{} (config key{} {})",
-                    options.join(" with "),
-                    if keys.len() > 1 { "s" } else { "" },
-                    keys.join(", ")
-                ),
-                value: setting.value.to_string(),
-                rule: setting.rule.to_owned(),
-            }
+    };
+    let mut options = vec![option_for(&field(&setting.path), setting.index)];
+    for path in setting.involves.iter() {
+        let option = option_for(&field(path), None);
+        if !options.contains(&option) {
+            options.push(option);
         }
-        other => CliError::EmMpc(Box::new(other)),
+    }
+    let keys: Vec<String> = options.iter().map(|o| format!("em-mpc.{o}")).collect();
+    let options: Vec<String> = options.iter().map(|o| format!("--{o}")).collect();
+    CliError::InvalidValue {
+        option: format!(
+            "{} (config key{} {})",
+            options.join(" with "),
+            if keys.len() > 1 { "s" } else { "" },
+            keys.join(", ")
+        ),
+        value: setting.value.to_string(),
+        rule: setting.rule.to_owned(),
     }
 }
 
-/// The option of an [`EmMpcSettings`] field, asked of `simulate`'s clap definition (every
-/// command that runs the EM-MPC has the same options): the option that declares the field as
-/// its id (`--mpc-variance` is id `initial_variance`), else `--mpc-<field>` (`samples` is
-/// `--mpc-samples`, `angle_filter.min_residuals` is `--mpc-angle-filter-min-residuals`), else
-/// `--<field>` (`compensation.forgetting` is `--compensation-forgetting`), else the last
-/// segment (`pid.kp` is `--kp`).
-fn option_for(setting: &InvalidSetting) -> String {
-    let field = setting.field();
+/// The [`EmMpcSettings`] field of a field of the sampo-core settings the EM-MPC builds from
+/// them: the optimiser's `optimizer.samples`, `optimizer.iterations`, ... are the EM-MPC's
+/// `samples`, `iterations`, ... (the same names one level up); every other field is its own.
+fn em_mpc_field(path: &[&'static str]) -> Vec<&'static str> {
+    match path {
+        ["optimizer", rest @ ..] if !rest.is_empty() => rest.to_vec(),
+        other => other.to_vec(),
+    }
+}
+
+/// The option of an [`EmMpcSettings`] field (`path`, with the element `index` if any), asked
+/// of `simulate`'s clap definition (every command that runs the EM-MPC has the same options):
+/// the option that declares the field as its id (`--mpc-variance` is id `initial_variance`),
+/// else `--mpc-<field>` (`samples` is `--mpc-samples`, `angle_filter.min_residuals` is
+/// `--mpc-angle-filter-min-residuals`), else `--<field>` (`compensation.forgetting` is
+/// `--compensation-forgetting`), else the last segment (`pid.kp` is `--kp`).
+fn option_for(path: &[&'static str], index: Option<usize>) -> String {
+    let mut field = path.join(".");
+    if let Some(index) = index {
+        field.push_str(&format!("[{index}]"));
+    }
     let joined = field.replace(['.', '_'], "-");
-    let last = setting.path.last().copied().unwrap_or_default();
+    let last = path.last().copied().unwrap_or_default();
     let names = [
         format!("mpc-{joined}"),
         joined.clone(),
@@ -539,6 +566,8 @@ fn option_for(setting: &InvalidSetting) -> String {
 #[cfg(test)]
 mod tests {
     use clap::CommandFactory;
+
+    use sampo_core::InvalidSetting;
 
     use super::*;
 
@@ -597,6 +626,32 @@ mod tests {
         assert_eq!((f.residual_window, f.min_residuals), (77, 33));
     }
 
+    /// An optimiser rule over several settings names the option of each setting it involves,
+    /// from the error's fields (sampo-core's `optimizer.*` are the EM-MPC's own fields), and
+    /// not the settings its text happens to mention.
+    #[test]
+    fn an_optimiser_rule_names_the_options_of_the_settings_it_involves() {
+        let option = |setting: InvalidSetting| match em_mpc_error(EmMpcError::Optimizer(
+            sampo_core::Error::InvalidSetting(setting),
+        )) {
+            CliError::InvalidValue { option, .. } => option,
+            other => panic!("{other:?}"),
+        };
+        let setting = InvalidSetting::new("alpha", 0.4, "must suit the sample count")
+            .involving("samples")
+            .involving("batch_size")
+            .involved_within("optimizer");
+        assert_eq!(
+            option(setting),
+            "--mpc-alpha with --mpc-samples with --mpc-batch-size (config keys \
+             em-mpc.mpc-alpha, em-mpc.mpc-samples, em-mpc.mpc-batch-size)"
+        );
+        let words_only = InvalidSetting::new("phi", 1.0, "see samples and iterations");
+        assert_eq!(option(words_only), "--mpc-phi (config key em-mpc.mpc-phi)");
+        // The real rule, as the EM-MPC's optimiser reports it: tests/inertial_platform/cli
+        // (`an_optimiser_rule_over_two_settings_names_both_options`).
+    }
+
     /// Every setting `validate` can name maps to an option `simulate` has.
     #[test]
     fn every_invalid_setting_names_an_existing_option() {
@@ -645,7 +700,7 @@ mod tests {
             let Err(EmMpcError::InvalidSetting(e)) = settings.validate() else {
                 panic!("{settings:?} passed");
             };
-            let option = option_for(&e);
+            let option = option_for(&e.path, e.index);
             assert!(
                 simulate
                     .get_arguments()
@@ -654,5 +709,31 @@ mod tests {
                 e.field()
             );
         }
+    }
+
+    /// The guard's hold command: the config key `hold-command` (beside `hold-time`) and the
+    /// option land in the field; the default is the period hold; an unknown kind is an error
+    /// naming the line and the value.
+    #[test]
+    fn the_hold_command_is_read_from_the_config_and_the_option() {
+        use super::super::config::ConfigFile;
+        let pid = PidGains::default();
+        let default = EmMpcArgs::default().settings(pid, 0).unwrap();
+        assert_eq!(default.hold_command, HoldCommand::Period);
+        let config =
+            ConfigFile::parse("[em-mpc]\nhold-time = 0.04\nhold-command = \"plan\"\n").unwrap();
+        let s = config.em_mpc.settings(pid, 0).unwrap();
+        assert_eq!((s.hold_command, s.hold_time_s), (HoldCommand::Plan, 0.04));
+        let args = EmMpcArgs {
+            hold_command: Some(HoldArg::Last),
+            ..EmMpcArgs::default()
+        };
+        let s = args.or(&config.em_mpc).settings(pid, 0).unwrap();
+        assert_eq!(s.hold_command, HoldCommand::Last);
+        let Err(e) = ConfigFile::parse("[em-mpc]\nhold-command = \"replay\"\n") else {
+            panic!("an unknown hold command was accepted");
+        };
+        let text = e.to_string();
+        assert!(text.contains("line 2") && text.contains("replay"), "{text}");
     }
 }
