@@ -202,6 +202,13 @@ impl<F> QuadraticTracking<F> {
         if horizon == 0 {
             return Err(Error::ZeroHorizon);
         }
+        let reference_len = crate::setting::check::value_count(
+            "horizon",
+            horizon,
+            "q",
+            n_y,
+            "horizon * n_y reference values exceed the address space",
+        )?;
         Ok(Self {
             output,
             n_y,
@@ -209,7 +216,7 @@ impl<F> QuadraticTracking<F> {
             p,
             u_ref,
             q_terminal: None,
-            reference: vec![0.0; horizon * n_y],
+            reference: vec![0.0; reference_len],
             horizon,
         })
     }

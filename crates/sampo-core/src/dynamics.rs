@@ -44,21 +44,40 @@ impl Forecast {
     }
 
     /// A `horizon x n_exo` forecast filled with zeros.
+    ///
+    /// # Panics
+    /// If `horizon * n_exo` values cannot be allocated (as `vec!` does); [`Forecast::from_rows`]
+    /// returns that as an error.
     pub fn zeros(horizon: usize, n_exo: usize) -> Self {
+        let len = horizon
+            .checked_mul(n_exo)
+            .expect("forecast size horizon * n_exo overflows usize");
         Self {
             horizon,
             n_exo,
-            values: vec![0.0; horizon * n_exo],
+            values: vec![0.0; len],
         }
     }
 
     /// A forecast from row-major values; `values.len()` must be `horizon * n_exo` and every value
     /// finite.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] on `horizon` (involving `n_exo`) when `horizon * n_exo` values
+    /// cannot exist (the product overflows), [`Error::DimensionMismatch`] for another number
+    /// of values, [`Error::NonFiniteForecast`] for a non-finite one.
     pub fn from_rows(horizon: usize, n_exo: usize, values: Vec<f64>) -> Result<Self> {
-        if values.len() != horizon * n_exo {
+        let len = crate::setting::check::value_count(
+            "horizon",
+            horizon,
+            "n_exo",
+            n_exo,
+            "horizon * n_exo values exceed the address space",
+        )?;
+        if values.len() != len {
             return Err(Error::DimensionMismatch {
                 field: "forecast values",
-                expected: horizon * n_exo,
+                expected: len,
                 found: values.len(),
             });
         }

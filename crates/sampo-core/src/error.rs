@@ -25,6 +25,15 @@ pub enum Error {
         /// Index of the first offending element.
         index: usize,
     },
+    /// A forecast with exogenous inputs has fewer rows than the horizon (row `k` is read at
+    /// horizon step `k`).
+    #[error("the forecast has {rows} rows, the horizon needs at least {needed}")]
+    ForecastTooShort {
+        /// The forecast's rows ([`Forecast::horizon`](crate::Forecast::horizon)).
+        rows: usize,
+        /// The horizon.
+        needed: usize,
+    },
     /// A forecast value is not finite.
     #[error("forecast value {index} is not finite")]
     NonFiniteForecast {

@@ -290,7 +290,19 @@ impl GaussianSettings {
         }
         check::each_positive("initial_variance", &self.initial_variance)?;
         check::positive("min_variance", self.min_variance)?;
+        self.dim()?;
         Ok(())
+    }
+
+    /// The policy's dimension `horizon * n_u`, or the error when that many values cannot exist.
+    fn dim(&self) -> Result<usize> {
+        Ok(check::value_count(
+            "horizon",
+            self.horizon,
+            "initial_mean",
+            self.initial_mean.len(),
+            "horizon * n_u values exceed the address space",
+        )?)
     }
 
     fn initial_mean_sequence(&self) -> Vec<f64> {
@@ -531,8 +543,19 @@ impl FullGaussian {
     /// A policy with mean `initial_mean` and covariance `diag(initial_variance)` on every step.
     pub fn new(settings: GaussianSettings) -> Result<Self> {
         settings.validate()?;
+        // The covariance and its factors hold `dim^2` values each.
+        let d = settings.dim()?;
+        let fits = d
+            .checked_mul(d)
+            .is_some_and(|n| n <= isize::MAX as usize / std::mem::size_of::<f64>());
+        check::rule(
+            "horizon",
+            settings.horizon,
+            fits,
+            "the covariance's (horizon * n_u)^2 values exceed the address space",
+        )
+        .map_err(|e| e.involving("initial_mean"))?;
         let mean = settings.initial_mean_sequence();
-        let d = mean.len();
         let mut policy = Self {
             mean,
             covariance: vec![0.0; d * d],

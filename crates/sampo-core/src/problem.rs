@@ -72,10 +72,9 @@ where
             });
         }
         if forecast.n_exo() > 0 && forecast.horizon() < horizon {
-            return Err(Error::DimensionMismatch {
-                field: "forecast horizon",
-                expected: horizon,
-                found: forecast.horizon(),
+            return Err(Error::ForecastTooShort {
+                rows: forecast.horizon(),
+                needed: horizon,
             });
         }
         Ok(())

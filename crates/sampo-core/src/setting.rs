@@ -313,6 +313,24 @@ pub mod check {
         }
     }
 
+    /// `Ok(count * factor)` when that many `f64` values can be held in one buffer (the product
+    /// does not overflow and its bytes stay within `isize::MAX`, as `Vec` requires), else
+    /// `field = count` breaks `text`, involving `other` (the setting `factor` comes from). A
+    /// size that no machine can allocate is a typed error, never a wrapped product or a
+    /// "capacity overflow" panic.
+    pub fn value_count(
+        field: &'static str,
+        count: usize,
+        other: &'static str,
+        factor: usize,
+        text: &'static str,
+    ) -> Result<usize, InvalidSetting> {
+        match count.checked_mul(factor) {
+            Some(n) if n <= isize::MAX as usize / std::mem::size_of::<f64>() => Ok(n),
+            _ => Err(InvalidSetting::new(field, count, text).involving(other)),
+        }
+    }
+
     /// `holds`, else `field = value` breaks `text`.
     pub fn rule<T: Into<super::SettingValue>>(
         field: &'static str,

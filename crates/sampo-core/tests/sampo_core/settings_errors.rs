@@ -574,3 +574,60 @@ fn controller_checks_dimensions_and_settings_on_construction() {
         Err(invalid("samples", 1usize, "must be at least 2").within("optimizer"))
     );
 }
+
+/// A size no machine can hold (a product that overflows `usize`, or more bytes than
+/// `isize::MAX`) is a typed error naming the setting, not a wrapped product that passes the
+/// checks and panics on first use, nor a "capacity overflow" panic.
+#[test]
+fn sizes_beyond_the_address_space_are_typed_errors() {
+    let involved = |e: Error| match e {
+        Error::InvalidSetting(e) => (e.field(), e.involved_fields()),
+        other => panic!("{other:?}"),
+    };
+    // 2^63 rows of 2 values: the product wraps to 0, which the empty values matched.
+    let forecast = Forecast::from_rows(1 << 63, 2, vec![]).unwrap_err();
+    assert_eq!(
+        involved(forecast),
+        ("horizon".to_owned(), vec!["n_exo".to_owned()])
+    );
+    // A product that does not wrap but is still too large: no misleading expected count.
+    assert!(matches!(
+        Forecast::from_rows(usize::MAX, 2, vec![]),
+        Err(Error::InvalidSetting(_))
+    ));
+    let tracking = QuadraticTracking::new(
+        |x: &f64, y: &mut [f64]| {
+            y[0] = *x;
+            y[1] = *x;
+        },
+        vec![1.0, 0.0, 0.0, 1.0],
+        vec![0.1],
+        vec![0.0],
+        1 << 63,
+    )
+    .err()
+    .unwrap();
+    assert_eq!(
+        involved(tracking),
+        ("horizon".to_owned(), vec!["q".to_owned()])
+    );
+    let huge = |horizon: usize| GaussianSettings {
+        horizon,
+        initial_mean: vec![0.0, 0.0],
+        initial_variance: vec![1.0, 1.0],
+        ..GaussianSettings::default()
+    };
+    for error in [
+        FullGaussian::new(huge(1 << 62)).err().unwrap(),
+        sampo_core::DiagonalGaussian::new(huge(1 << 62))
+            .err()
+            .unwrap(),
+        // 2^32 means (32 GiB, allocatable) but 2^64 covariance entries.
+        FullGaussian::new(huge(1 << 31)).err().unwrap(),
+    ] {
+        assert_eq!(
+            involved(error),
+            ("horizon".to_owned(), vec!["initial_mean".to_owned()])
+        );
+    }
+}

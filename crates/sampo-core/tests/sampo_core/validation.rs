@@ -140,11 +140,15 @@ fn a_short_forecast_is_a_typed_error_and_changes_nothing() {
     assert_eq!(report.outcome.status, Status::InvalidInput);
     assert_eq!(
         report.error,
-        Some(&Error::DimensionMismatch {
-            field: "forecast horizon",
-            expected: HORIZON,
-            found: HORIZON - 1,
+        Some(&Error::ForecastTooShort {
+            rows: HORIZON - 1,
+            needed: HORIZON,
         })
+    );
+    assert_eq!(
+        report.error.map(ToString::to_string).as_deref(),
+        Some("the forecast has 3 rows, the horizon needs at least 4"),
+        "rows, not elements, and a lower limit, not an exact count"
     );
     assert_eq!(report.input, &[0.0], "the neutral input");
     assert_eq!(report.outcome.iterations, 0);
