@@ -22,7 +22,9 @@
 //!   model's residuals across operating conditions ([`compensation`]: the paper's Section 3.3
 //!   and an adaptive correction, as a [`Compensated`] wrapper).
 //! - Deterministic, thread-count independent randomness ([`rng`]); rayon behind the default
-//!   `parallel` feature, with identical results either way.
+//!   `parallel` feature, with identical results either way. The rollouts run on rayon's
+//!   current thread pool (the global one, sized by `RAYON_NUM_THREADS`, or the pool a step is
+//!   called inside with `ThreadPool::install`).
 //!
 //! ## Example: your own system
 //! ```
