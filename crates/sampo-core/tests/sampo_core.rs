@@ -30,6 +30,8 @@ mod properties;
 mod safety_net;
 #[path = "sampo_core/settings_errors.rs"]
 mod settings_errors;
+#[path = "sampo_core/two_inputs.rs"]
+mod two_inputs;
 #[path = "sampo_core/validation.rs"]
 mod validation;
 #[path = "sampo_core/weights.rs"]
