@@ -111,6 +111,27 @@ pub(crate) mod check {
         lift(shared::rule(field, value, ok, rule))
     }
 
+    /// A rule over several settings at once: `field` names the quantity the rule bounds (one
+    /// no setting sets by itself, e.g. `collect.rows`), `involves` the dotted fields that
+    /// make it, recorded in [`sampo_core::setting::InvalidSetting::involves`] (the CLI names
+    /// their options).
+    pub(crate) fn require_over(
+        ok: bool,
+        field: &'static str,
+        value: f64,
+        rule: &'static str,
+        involves: &[&'static str],
+    ) -> Result<()> {
+        require(ok, field, value, rule).map_err(|e| match e {
+            Error::InvalidSetting(setting) => Error::InvalidSetting(
+                involves
+                    .iter()
+                    .fold(setting, |setting, other| setting.involving(other)),
+            ),
+            other => other,
+        })
+    }
+
     #[cfg(test)]
     mod tests {
         use super::*;

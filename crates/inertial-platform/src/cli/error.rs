@@ -121,11 +121,23 @@ const UNIT_SUFFIXES: [&str; 4] = ["_s", "_deg", "_hz", "_rad"];
 /// clap definition (so a new option needs no entry here): see [`long_option_of`].
 fn option_for(command: &str, setting: &InvalidSetting) -> String {
     let field = setting.path.join(".");
-    // A rule over several options at once: no one option to name.
-    if field == "collect.rows" {
-        return "--conditions, --seeds and --duration (config keys collect.conditions, \
-                collect.seeds, collect.duration)"
-            .to_owned();
+    // A rule over a quantity no one option sets (`collect.rows`): the options of the
+    // settings that make it.
+    if long_option_of(command, &field).is_none() {
+        let options: Vec<String> = setting
+            .involves
+            .iter()
+            .filter_map(|path| long_option_of(command, &path.join(".")))
+            .collect();
+        if let Some((last, rest)) = options.split_last().filter(|_| options.len() > 1) {
+            let keys: Vec<String> = options.iter().map(|o| format!("{command}.{o}")).collect();
+            let rest: Vec<String> = rest.iter().map(|o| format!("--{o}")).collect();
+            return format!(
+                "{} and --{last} (config keys {})",
+                rest.join(", "),
+                keys.join(", ")
+            );
+        }
     }
     // The `[validation]` section has no options: its keys are its fields.
     if field.starts_with("validation.") {
@@ -141,7 +153,8 @@ fn option_for(command: &str, setting: &InvalidSetting) -> String {
 /// - the option whose clap id is the field: an option named apart from its field declares the
 ///   field as its id (`#[arg(long = "leaves", id = "trees.num_leaves")]`); a `MIN:MAX` option's
 ///   id is the pair's field without `_min` / `_max`; an option that sets a whole nested struct
-///   has the id `struct.*` (collect's `--conditions`, id `condition.*`);
+///   has the id `struct.*` (collect's `--conditions`, id `condition.*`), which also names
+///   the struct as a whole (`condition`);
 /// - else the option named after the field's last segment (kebab case, unit suffix dropped:
 ///   `tune_pid.divergence_angle_deg` is `--divergence-angle`) if its id is that plain name:
 ///   an option that declared another field (`--learning-rate` sets `trees.learning_rate`)
@@ -168,7 +181,10 @@ pub(crate) fn declared_or_named(command: &str, field: &str, names: &[String]) ->
         .map(|(parent, _)| format!("{parent}.*"));
     let declared = sub.get_arguments().find(|arg| {
         let id = arg.get_id().as_str();
-        id == field || pair == Some(id) || whole.as_deref() == Some(id)
+        id == field
+            || pair == Some(id)
+            || whole.as_deref() == Some(id)
+            || id.strip_suffix(".*") == Some(field)
     });
     if let Some(arg) = declared {
         return arg.get_long().map(str::to_owned);

@@ -156,11 +156,12 @@ impl CollectSettings {
         }
         self.run_settings().validate()?;
         let total_steps = self.run_count().saturating_mul(self.run_settings().steps());
-        check::require(
+        check::require_over(
             total_steps <= MAX_DATASET_STEPS,
             "collect.rows",
             total_steps as f64,
             "conditions x seeds x steps per run must be at most 5000000 rows",
+            &["condition", "collect.seeds", "collect.duration_s"],
         )?;
         check::non_negative("collect.gain_jitter", self.gain_jitter)?;
         check::below("collect.gain_jitter", self.gain_jitter, 1.0, "must be < 1")?;
@@ -421,4 +422,25 @@ fn collect_run(
             trajectory: output.trajectory,
         },
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn too_many_rows_names_the_settings_that_make_them() {
+        let settings = CollectSettings {
+            duration_s: 3000.0,
+            ..CollectSettings::default()
+        };
+        let Err(crate::Error::InvalidSetting(e)) = settings.validate() else {
+            panic!("16 conditions x 4 seeds x 150000 steps must be refused");
+        };
+        assert_eq!(e.field(), "collect.rows");
+        assert_eq!(
+            e.involved_fields(),
+            ["condition", "collect.seeds", "collect.duration_s"]
+        );
+    }
 }

@@ -97,6 +97,13 @@ fn invalid_values_name_the_option() {
             vec!["collect", "--out", "/tmp/x", "--conditions=-3:1"],
             "--conditions",
         ),
+        // A rule over several options (16 conditions x 4 seeds x 150000 steps is too many
+        // rows): each of them, from the settings the rule involves.
+        (
+            vec!["collect", "--out", "/tmp/x", "--duration", "3000"],
+            "--conditions, --seeds and --duration (config keys collect.conditions, \
+             collect.seeds, collect.duration)",
+        ),
         // identify's nested tree settings (`trees.num_leaves`) map to their options.
         (
             identify(&["--leaves", "1"]),
