@@ -292,6 +292,12 @@ where
     /// the typed error in [`StepReport::error`], the input is the safe fallback (the previous
     /// input, or the neutral one), and the controller's state (warm start, multipliers, control
     /// step) is left as it was.
+    ///
+    /// The state `x(k)` is not among the checked inputs: it is the model's to read. A
+    /// non-finite state (a failed sensor) typically makes every rollout's cost non-finite;
+    /// the step then returns the safe fallback input with [`Status::NumericalError`] and no
+    /// [`StepReport::error`]. Check the state before the step if a bad measurement should be
+    /// told apart from a model that failed.
     pub fn step(&mut self, state: &D::State, forecast: &Forecast) -> StepReport<'_> {
         self.step_observed(state, forecast, &mut NoObserver)
     }

@@ -266,3 +266,30 @@ fn a_degenerate_selection_is_reported() {
     }
     assert!(seen);
 }
+
+#[test]
+fn a_non_finite_state_falls_back_with_a_numerical_error_and_no_typed_error() {
+    // As `RecedingHorizon::step` documents: the state is the model's to read, not checked.
+    let bounds = InputBounds::uniform(1, -2.0, 2.0).unwrap();
+    let mut c = RecedingHorizon::new(
+        Problem {
+            dynamics: Integrator { dt: 0.1 },
+            cost: tracking(4, 1, 1.0),
+            constraint: Unconstrained,
+        },
+        policy(4, 1),
+        SigmoidRankElites::default(),
+        SafetyNet::new(bounds, vec![0.25]).unwrap(),
+        seeded(),
+    )
+    .unwrap();
+    for state in [f64::NAN, f64::INFINITY] {
+        let report = c.step(&state, &Forecast::none());
+        assert_eq!(report.outcome.status, Status::NumericalError, "{state}");
+        assert!(report.error.is_none(), "{state}");
+        assert!(report.input.iter().all(|u| u.is_finite() && u.abs() <= 2.0));
+    }
+    // A finite state afterwards is controlled again.
+    let report = c.step(&0.0, &Forecast::none());
+    assert_ne!(report.outcome.status, Status::NumericalError);
+}
