@@ -20,16 +20,9 @@ use inertial_platform::identify::{
 };
 use inertial_platform::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
 
-/// Lighter (2/3 of the inertia), a 1.5 times stiffer cable, twice the cogging torque.
-fn other_plant() -> PlantParams {
-    let default = PlantParams::default();
-    PlantParams {
-        inertia: default.inertia * 2.0 / 3.0,
-        cable_stiffness: default.cable_stiffness * 1.5,
-        cogging_torque: default.cogging_torque * 2.0,
-        ..default
-    }
-}
+#[path = "support/other_plant.rs"]
+mod other_plant;
+use other_plant::other_plant;
 
 const CONDITION: (f64, f64) = (8.0, 4.8);
 const SEEDS: [u64; 2] = [1, 2];

@@ -538,3 +538,5 @@ proptest::proptest! {
 
 #[path = "em_mpc/guard.rs"]
 mod guard;
+#[path = "support/other_plant.rs"]
+mod other_plant;

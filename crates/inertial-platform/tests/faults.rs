@@ -3,6 +3,9 @@
 //! fault: a valid command on every step, and the faults the readings can show reported
 //! within one step of their onset.
 
+#[path = "support/other_plant.rs"]
+mod other_plant;
+
 use inertial_platform::control::{
     Controller, EmMpc, EmMpcPreset, EmMpcSettings, Hold, MeasurementNeeds, MeasurementPipeline,
     MeasurementSettings, Pid, ReadingFault, SafetyGuard,
@@ -237,12 +240,7 @@ fn reading_faults(
 /// coarser, noisier gyro.
 fn plants() -> [PlantParams; 3] {
     let default = PlantParams::default();
-    let lighter = PlantParams {
-        inertia: default.inertia * 2.0 / 3.0,
-        cable_stiffness: default.cable_stiffness * 1.5,
-        cogging_torque: default.cogging_torque * 2.0,
-        ..default
-    };
+    let lighter = other_plant::other_plant();
     let coarse = PlantParams {
         gyro: GyroParams {
             quantum: default.gyro.quantum * 4.0,

@@ -381,16 +381,9 @@ fn a_bad_reading_is_held_and_the_mpc_waits_for_good_readings_and_the_lock() {
     assert_eq!(counts.primary_faults, 0);
 }
 
-/// Lighter (2/3 of the inertia), a 1.5 times stiffer cable, twice the cogging torque (the
-/// other plant of `tests/any_plant.rs` and `configs/other-plant.toml`).
+/// The other plant of `tests/any_plant.rs` and `configs/other-plant.toml`.
 fn lighter_plant() -> PlantParams {
-    let default = PlantParams::default();
-    PlantParams {
-        inertia: default.inertia * 2.0 / 3.0,
-        cable_stiffness: default.cable_stiffness * 1.5,
-        cogging_torque: default.cogging_torque * 2.0,
-        ..default
-    }
+    crate::other_plant::other_plant()
 }
 
 /// A hybrid model of 8 trees identified on the lighter plant, as [`hybrid`] on the default one.
