@@ -452,7 +452,8 @@ pub struct EmMpc {
     one_step: Forecast,
     /// The mean of the last usable optimisation (`u(k), u(k+1), ...` of its step `k`) and the
     /// steps since it: while the guard holds the MPC, its step `k + j` follows `plan[j]`
-    /// (the last entry beyond the horizon), as a deadline-cut step keeps the warm start.
+    /// (the last entry beyond the horizon), as a deadline-cut step keeps the warm start. Kept
+    /// for [`HoldCommand::Plan`] only (empty otherwise).
     plan: Vec<f64>,
     plan_age: usize,
     /// The period of the last locked vibration estimate, control steps.
@@ -1020,6 +1021,8 @@ impl Controller for EmMpc {
         );
         self.plan_age = self.plan_age.saturating_add(1);
         let plan_age = &mut self.plan_age;
+        // Only the `plan` hold reads the plan: the other holds copy nothing per step.
+        let keeps_plan = self.settings.hold_command == HoldCommand::Plan;
         // The PID reads the platform gyro only: through a base-gyro fault it may act.
         let readings = ReadingUse {
             primary: both_usable,
@@ -1044,7 +1047,7 @@ impl Controller for EmMpc {
                     _ => p_change,
                 };
                 let verdict = optimise(mpc, state, forecast, stats, k);
-                if let Verdict::Usable(_) = verdict {
+                if keeps_plan && matches!(verdict, Verdict::Usable(_)) {
                     use sampo_core::Policy;
                     plan.clear();
                     plan.extend_from_slice(mpc.policy().mean());

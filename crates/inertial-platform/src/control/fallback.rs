@@ -215,19 +215,19 @@ impl HandoverBlend {
         self.recent_count = self.recent_count.saturating_add(1);
     }
 
+    /// The command recorded `lag` steps back (1: the newest), for `lag` in
+    /// `1..=recent_count.min(REFERENCE_CAPACITY)`.
+    fn recorded(&self, lag: usize) -> f64 {
+        self.recent[(self.recent_count - lag) % REFERENCE_CAPACITY]
+    }
+
     /// The fraction of an offset left after one step.
     fn decay(&self, sample_period_s: f64) -> f64 {
-        decay(self.time_constant_s, sample_period_s)
-    }
-}
-
-/// The fraction of an offset left after one step of `sample_period_s` with `time_constant_s`
-/// (0 when the time constant is 0: no offset kept).
-fn decay(time_constant_s: f64, sample_period_s: f64) -> f64 {
-    if time_constant_s > 0.0 {
-        (-sample_period_s / time_constant_s).exp()
-    } else {
-        0.0
+        if self.time_constant_s > 0.0 {
+            (-sample_period_s / self.time_constant_s).exp()
+        } else {
+            0.0
+        }
     }
 }
 
@@ -281,10 +281,7 @@ impl Supervisor {
         if n == 0 {
             return self.last_safe;
         }
-        let newest = self.blend.recent_count - 1;
-        let sum: f64 = (0..n)
-            .map(|i| self.blend.recent[(newest - i) % REFERENCE_CAPACITY])
-            .sum();
+        let sum: f64 = (1..=n).map(|lag| self.blend.recorded(lag)).sum();
         sum / n as f64
     }
 
@@ -302,10 +299,8 @@ impl Supervisor {
         if hi > self.blend.recent_count.min(REFERENCE_CAPACITY) {
             return None;
         }
-        let newest = self.blend.recent_count - 1;
-        let at = |lag: usize| self.blend.recent[(newest + 1 - lag) % REFERENCE_CAPACITY];
         let w = lag_steps - lo as f64;
-        Some(at(lo) * (1.0 - w) + at(hi) * w)
+        Some(self.blend.recorded(lo) * (1.0 - w) + self.blend.recorded(hi) * w)
     }
 
     /// Whether a fallback taking over should start at [`Supervisor::reference_command`]
