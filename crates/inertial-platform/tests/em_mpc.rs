@@ -538,5 +538,7 @@ proptest::proptest! {
 
 #[path = "em_mpc/guard.rs"]
 mod guard;
+#[path = "em_mpc/hold_plan.rs"]
+mod hold_plan;
 #[path = "support/other_plant.rs"]
 mod other_plant;
