@@ -672,7 +672,8 @@ impl MeasurementPipeline {
     /// measurement for step `k`.
     ///
     /// Each reading is validated ([`ReadingValidation`]). A bad one does not enter its gyro's
-    /// integrator (no calibration slot is used, the angle is held, the rate is 0; a bad base
+    /// integrator (during the calibration it uses up its slot without entering the bias, so
+    /// the calibration stays within the quiet start; later the angle is held, the rate is 0; a bad base
     /// reading is bridged with the locked vibration estimate's prediction, see
     /// [`Measurement::base`]); a bad base
     /// reading enters the vibration window as the bridge's prediction (imputed, see
@@ -878,6 +879,12 @@ impl MeasurementPipeline {
         m.bridged = [faults[0].is_some() && prediction.is_some(), false];
         m.platform = match (faults[0], prediction) {
             (None, _) => self.angles.platform.update(values[0]),
+            // During the calibration a bad reading uses up its slot (without entering the
+            // bias): the calibration is the quiet start's readings, and a gap must not push
+            // it into the vibration after it.
+            (Some(_), _) if !self.angles.platform.is_tracking() => {
+                self.angles.platform.update(f64::NAN)
+            }
             // The controller's model says how the platform moved: its rate is integrated
             // (as a reading: the bias added back for the integrator to take off).
             (Some(_), Some(rate)) => self
@@ -891,6 +898,7 @@ impl MeasurementPipeline {
         let base_prediction = faults[1].and(bridged_base_reading(self.bridge, self.bridge_steps));
         m.base = match (faults[1], base_prediction) {
             (None, _) => self.angles.base.update(values[1]),
+            (Some(_), _) if !self.angles.base.is_tracking() => self.angles.base.update(f64::NAN),
             // The base vibrates as the locked estimate says: its predicted reading keeps
             // the base angle going through the gap (a held angle would lose the base's
             // motion for good, and the model reads the relative angle).
@@ -1046,7 +1054,7 @@ struct ChannelCheck {
     /// The current replay run began while the readings differed from those its lag before
     /// them by far more than the noise.
     replay_moving: bool,
-    /// Fresh readings seen (the first `calibration_samples` are the calibration's).
+    /// Steps seen (the readings of the first `calibration_samples` are the calibration's).
     seen: usize,
     /// The previous fresh reading and how many fresh readings in a row equalled it.
     previous: Option<f64>,
@@ -1225,10 +1233,12 @@ impl ChannelCheck {
             period_s,
             forecast,
         } = context;
+        // Steps, fresh or not: the calibration is the quiet start's readings, whatever a
+        // dropout in it leaves of them.
+        self.seen = self.seen.saturating_add(1);
         if !fresh {
             return Some(ReadingFaultKind::Missing);
         }
-        self.seen = self.seen.saturating_add(1);
         let calibrating = self.seen <= calibration_samples;
         let change = self
             .previous

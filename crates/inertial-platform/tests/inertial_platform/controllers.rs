@@ -94,7 +94,10 @@ fn pid_holds_its_last_output_on_a_non_finite_reading() {
     faulty.first_command();
     for (i, &y) in readings.iter().enumerate() {
         let k = i + 1;
-        if k == 50 || k == 120 {
+        // After the calibration: during it a bad reading uses up a slot (the calibration is
+        // the quiet start's readings), so the extra readings would end it sooner
+        // (`measurement.rs`, `a_gap_in_the_calibration_...`).
+        if k == 100 || k == 120 {
             for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
                 let held = faulty.control(faulty_feed.next(GyroReadings { y_p: bad, y_b: 0.0 }));
                 assert_eq!(held, ControlOutput::faulted(last, Fault::NonFiniteReading));

@@ -488,3 +488,93 @@ fn a_bad_platform_reading_is_bridged_with_the_controllers_prediction() {
     assert_eq!(angles[AT + 100], angles[AT + 99]);
     assert_eq!(angles[AT + 150], angles[AT + 99]);
 }
+
+/// Changes the readings of step `k` given the clean ones and the last given (see [`corrupted`]).
+type Corruption = dyn Fn(usize, GyroReadings, GyroReadings) -> (GyroReadings, bool);
+
+#[test]
+fn a_gap_in_the_calibration_uses_up_its_slots_and_the_bias_is_the_good_readings_mean() {
+    // The bias calibration is the quiet start's readings (steps 0..93): a gap in it must not
+    // push the calibration into the vibration after the quiet start (then the bias takes in
+    // the platform's motion and the angle drifts for the rest of the run).
+    const GAP: std::ops::Range<usize> = 40..70;
+    let calibration =
+        inertial_platform::estimate::GyroIntegratorSettings::default().calibration_samples;
+    let first_tracking = |ms: &[Measurement], gyro: Gyro| {
+        ms.iter().position(|m| {
+            matches!(
+                if gyro == Gyro::Platform {
+                    m.platform
+                } else {
+                    m.base
+                },
+                GyroEstimate::Tracking { .. }
+            )
+        })
+    };
+    let clean = corrupted(|_, r, _| (r, true));
+    assert_eq!(first_tracking(&clean, Gyro::Platform), Some(calibration));
+    let nan_platform = |k: usize, mut r: GyroReadings, _| {
+        if GAP.contains(&k) {
+            r.y_p = f64::NAN;
+        }
+        (r, true)
+    };
+    let nan_base = |k: usize, mut r: GyroReadings, _| {
+        if GAP.contains(&k) {
+            r.y_b = f64::NAN;
+        }
+        (r, true)
+    };
+    let dropout = |k: usize, r: GyroReadings, previous| {
+        if GAP.contains(&k) {
+            (previous, false)
+        } else {
+            (r, true)
+        }
+    };
+    let cases: [(&str, &Corruption); 3] = [
+        ("platform NaN", &nan_platform),
+        ("base NaN", &nan_base),
+        ("dropout", &dropout),
+    ];
+    for (name, corrupt) in cases {
+        let ms = corrupted(corrupt);
+        for gyro in Gyro::BOTH {
+            assert_eq!(
+                first_tracking(&ms, gyro),
+                Some(calibration),
+                "{name}, {gyro:?}"
+            );
+            // The bias: the mean of the calibration's good readings, the gap's left out.
+            let reading = |m: &Measurement| match gyro {
+                Gyro::Platform => m.readings.y_p,
+                Gyro::Base => m.readings.base_rate(),
+            };
+            let good: Vec<f64> = ms[..calibration]
+                .iter()
+                .filter(|m| m.gyro_fault(gyro).is_none())
+                .map(reading)
+                .collect();
+            // A NaN platform reading spoils the base reading (`y_p + y_b`) too.
+            let spoiled = name != "base NaN" || gyro == Gyro::Base;
+            let expected = calibration - if spoiled { GAP.len() } else { 0 };
+            assert_eq!(good.len(), expected, "{name}, {gyro:?}");
+            let bias = good.iter().sum::<f64>() / good.len() as f64;
+            let m = &ms[calibration];
+            let rate = match if gyro == Gyro::Platform {
+                m.platform
+            } else {
+                m.base
+            } {
+                GyroEstimate::Tracking { rate_dps, .. } => rate_dps,
+                GyroEstimate::Calibrating => f64::NAN,
+            };
+            assert!(
+                (reading(m) - bias - rate).abs() < 1e-9,
+                "{name}, {gyro:?}: bias {} against the good readings' mean {bias}",
+                reading(m) - rate
+            );
+        }
+    }
+}
