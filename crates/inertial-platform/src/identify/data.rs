@@ -8,10 +8,10 @@ use sha2::{Digest, Sha256};
 use super::error::{IdentifyError, IdentifyResult};
 use crate::experiments::Condition;
 use crate::experiments::collect::MAX_DATASET_STEPS;
-use crate::plant::CONTROL_STEP_S;
+use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN};
 use crate::report::ReportError;
 use crate::report::csv::DATASET_HEADER;
-use crate::report::metadata::DatasetMetadata;
+use crate::report::metadata::{BYTE_ORDER_MARK, DatasetMetadata};
 
 /// The metadata file name of a dataset directory (as `collect` writes it).
 pub const METADATA_FILE: &str = "metadata.json";
@@ -162,9 +162,12 @@ pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
 ///
 /// Checks: the metadata's format and version, its data file name (a plain name), its column
 /// list, its runs (contiguous, in file order, within [`MAX_DATASET_STEPS`] rows); the header
-/// (a missing, duplicate, unknown or moved column is named); on every row the field count,
-/// finite numbers, the step index, the time `t_end_s = 0.02 (k + 1)` (a dataset sampled at
-/// another period is rejected), and the condition and seed of the run the metadata puts it in.
+/// (a missing, duplicate, unknown or moved column is named; a byte-order mark or CR-only line
+/// ends are named; CRLF line ends read as LF); on every row: not empty, the field count,
+/// finite numbers (the true angles finite or empty), a PWM in the platform's range
+/// [`PWM_MIN`, `PWM_MAX`], the step index, the time `t_end_s = 0.02 (k + 1)` (a dataset
+/// sampled at another period is rejected), and the condition and seed of the run the metadata
+/// puts it in. Quoted values are shortened to 60 characters.
 ///
 /// # Errors
 /// [`IdentifyError::Metadata`], or [`IdentifyError::Csv`] naming the line and column.
@@ -223,9 +226,25 @@ fn parse_metadata(path: &Path, bytes: &[u8]) -> IdentifyResult<DatasetMetadata> 
     Ok(metadata)
 }
 
+/// At most this many characters of a field or header are quoted in an error message (a file
+/// without line ends, or one huge field, must not make a message of megabytes).
+const QUOTE_CHARS: usize = 60;
+
+/// `text` for an error message: whole if short, else its first [`QUOTE_CHARS`] characters and
+/// its length.
+fn quoted(text: &str) -> String {
+    match text.char_indices().nth(QUOTE_CHARS) {
+        None => text.to_owned(),
+        Some((end, _)) => format!("{}... ({} bytes)", &text[..end], text.len()),
+    }
+}
+
 /// What is wrong with a header that is not [`DATASET_HEADER`]: the first missing, duplicate
 /// or unknown column, else the order.
 fn header_problem(header: &str) -> String {
+    if header.contains('\r') {
+        return "it holds a CR (carriage return) that ends no line: lines must end with LF or CRLF, not CR alone".to_owned();
+    }
     if header.trim().is_empty() {
         return format!("the header line is empty, expected `{DATASET_HEADER}`");
     }
@@ -240,7 +259,7 @@ fn header_problem(header: &str) -> String {
             );
         }
         if !expected.contains(name) {
-            return format!("unknown column `{name}` (column {})", i + 1);
+            return format!("unknown column `{}` (column {})", quoted(name), i + 1);
         }
     }
     if let Some(name) = expected.iter().find(|n| !found.contains(n)) {
@@ -261,12 +280,15 @@ fn parse_rows(
     };
     let text =
         std::str::from_utf8(data_bytes).map_err(|e| csv_error(0, format!("not UTF-8: {e}")))?;
+    if text.starts_with('\u{feff}') {
+        return Err(csv_error(1, BYTE_ORDER_MARK.to_owned()));
+    }
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
     if header != DATASET_HEADER {
         return Err(csv_error(
             1,
-            format!("header `{header}`: {}", header_problem(header)),
+            format!("header `{}`: {}", quoted(header), header_problem(header)),
         ));
     }
     let columns: Vec<&str> = DATASET_HEADER.split(',').collect();
@@ -279,6 +301,7 @@ fn parse_rows(
         col("y_b_dps"),
     );
     let (c_a, c_f, c_s) = (col("amplitude_deg"), col("frequency_hz"), col("seed"));
+    let (c_theta, c_theta_base) = (col("theta_deg"), col("theta_base_deg"));
     let expected: usize = metadata.runs.iter().map(|r| r.rows).sum();
     let mut runs: Vec<RecordedRun> = metadata
         .runs
@@ -293,6 +316,14 @@ fn parse_rows(
     let mut row = 0usize;
     for (i, line) in lines.enumerate() {
         let number = i + 2;
+        if line.trim().is_empty() {
+            return Err(csv_error(
+                number,
+                format!(
+                    "an empty line after {row} data rows (the metadata lists {expected}; collect writes no empty line)"
+                ),
+            ));
+        }
         if row == expected {
             return Err(csv_error(
                 number,
@@ -315,14 +346,34 @@ fn parse_rows(
                 Ok(v) if v.is_finite() => Ok(v),
                 _ => Err(csv_error(
                     number,
-                    format!("`{}` is `{}`, not a finite number", columns[c], fields[c]),
+                    format!(
+                        "`{}` is `{}`, not a finite number",
+                        columns[c],
+                        quoted(fields[c])
+                    ),
                 )),
             }
         };
+        // The true angles are not trained on, but a value there is a number or empty (not
+        // recorded), as `collect` writes them: anything else means the file was altered.
+        for c in [c_theta, c_theta_base] {
+            if !fields[c].is_empty() {
+                value(c).map_err(|_| {
+                    csv_error(
+                        number,
+                        format!(
+                            "`{}` is `{}`, neither empty nor a finite number",
+                            columns[c],
+                            quoted(fields[c])
+                        ),
+                    )
+                })?;
+            }
+        }
         let k = fields[c_k].parse::<usize>().map_err(|_| {
             csv_error(
                 number,
-                format!("`k` is `{}`, not a step index", fields[c_k]),
+                format!("`k` is `{}`, not a step index", quoted(fields[c_k])),
             )
         })?;
         let step_in_run = runs[run_index].steps.len();
@@ -363,12 +414,22 @@ fn parse_rows(
                 number,
                 format!(
                     "`seed` is `{}`; the metadata's run {run_index} has seed {}",
-                    fields[c_s], run.seed
+                    quoted(fields[c_s]),
+                    run.seed
+                ),
+            ));
+        }
+        let pwm = value(c_u)?;
+        if !(PWM_MIN..=PWM_MAX).contains(&pwm) {
+            return Err(csv_error(
+                number,
+                format!(
+                    "`u_pwm` is {pwm}, outside the platform's PWM range [{PWM_MIN}, {PWM_MAX}] (every applied command is clamped to it: these data are not of this platform)"
                 ),
             ));
         }
         runs[run_index].steps.push(RecordedStep {
-            pwm: value(c_u)?,
+            pwm,
             y_p: value(c_p)?,
             y_b: value(c_b)?,
         });
@@ -420,7 +481,8 @@ pub fn plant_difference(
 }
 
 /// Checks that `datasets` can be fitted together: at least one, all collected on the same
-/// plant (the differing parameter is named), none given twice (the same data file hash).
+/// plant (the differing parameter is named), none given twice (the same data file hash), and
+/// no run twice (the same condition, seed and recorded steps, in any dataset of the list).
 ///
 /// # Errors
 /// [`IdentifyError::Data`] naming the datasets and the parameter.
@@ -453,7 +515,50 @@ pub fn check_datasets(datasets: &[LoadedDataset]) -> IdentifyResult<()> {
             )));
         }
     }
+    if let Some(((a, i), (b, j))) = repeated_run(datasets) {
+        let run = &datasets[b].runs[j];
+        return Err(IdentifyError::Data(format!(
+            "run {} of `{}` (condition {} deg, {} Hz, seed {}) holds the same steps as run {} of `{}`: it would count twice",
+            j + 1,
+            datasets[b].dir.display(),
+            run.condition.amplitude_deg,
+            run.condition.frequency_hz,
+            run.seed,
+            i + 1,
+            datasets[a].dir.display(),
+        )));
+    }
     Ok(())
+}
+
+/// The first run (dataset index, run index) whose condition, seed and every recorded step
+/// equal those of an earlier run, with that earlier run: the same data in another byte form
+/// (CRLF line ends, another number spelling, a copy merged into a larger dataset) escapes the
+/// file-hash check.
+fn repeated_run(datasets: &[LoadedDataset]) -> Option<((usize, usize), (usize, usize))> {
+    let key = |r: &RecordedRun| {
+        (
+            r.condition.amplitude_deg.to_bits(),
+            r.condition.frequency_hz.to_bits(),
+            r.seed,
+            r.steps.len(),
+        )
+    };
+    let mut seen: std::collections::HashMap<_, Vec<(usize, usize)>> =
+        std::collections::HashMap::new();
+    for (d, dataset) in datasets.iter().enumerate() {
+        for (r, run) in dataset.runs.iter().enumerate() {
+            let earlier = seen.entry(key(run)).or_default();
+            if let Some(&first) = earlier
+                .iter()
+                .find(|&&(e, f)| datasets[e].runs[f].steps == run.steps)
+            {
+                return Some((first, (d, r)));
+            }
+            earlier.push((d, r));
+        }
+    }
+    None
 }
 
 /// The columns of `x` whose every row holds the same value (what the data cannot teach).

@@ -15,6 +15,13 @@ pub const METADATA_FORMAT: &str = "inertial-platform-dataset";
 /// The current metadata format version.
 pub const METADATA_VERSION: u32 = 2;
 
+/// The bytes of a UTF-8 byte-order mark (U+FEFF), as some editors and spreadsheets save a file.
+pub(crate) const BYTE_ORDER_MARK_BYTES: &[u8] = b"\xEF\xBB\xBF";
+
+/// The error for a file that starts with a byte-order mark: named, since it is invisible in a
+/// quoted header and JSON parsers only say "expected value at line 1 column 1".
+pub(crate) const BYTE_ORDER_MARK: &str = "the file starts with a UTF-8 byte-order mark (U+FEFF, bytes EF BB BF), which the commands never write: save it without one";
+
 /// One run of the dataset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -127,6 +134,9 @@ impl DatasetMetadata {
             path: path.to_owned(),
             message,
         };
+        if bytes.starts_with(BYTE_ORDER_MARK_BYTES) {
+            return Err(invalid(BYTE_ORDER_MARK.to_owned()));
+        }
         let metadata: Self = serde_json::from_slice(bytes).map_err(|e| invalid(e.to_string()))?;
         if metadata.format != METADATA_FORMAT {
             return Err(invalid(format!(
