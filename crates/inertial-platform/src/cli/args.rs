@@ -27,8 +27,10 @@ pub struct Cli {
     /// amplitude = 6; from-metadata only on the command line), fault-experiment those of
     /// faults, the section em-mpc the EM-MPC options of simulate, collect, faults and
     /// generalisation (e.g. mpc-samples = 400), the section plant sets the plant parameters of
-    /// every command (e.g. inertia = 1.5e-3; plant.gyro for the gyros). Options given on the
-    /// command line override the file; unknown keys are an error.
+    /// every command (e.g. inertia = 1.5e-3; plant.gyro for the gyros), faults tables (kind,
+    /// gyro, start-s, end-s, ...) are the scenarios of faults and the sensor faults simulate
+    /// injects. Options given on the command line override the file; unknown keys are an
+    /// error.
     #[arg(long, global = true, value_name = "FILE")]
     pub config: Option<PathBuf>,
 

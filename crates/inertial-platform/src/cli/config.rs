@@ -1,7 +1,8 @@
 //! The TOML config file: one section per subcommand (the same keys as its options) and a
 //! `[plant]` section for the plant parameters (and `[[plant-schedule]]` tables for scripted
-//! changes during a `simulate` run; `[[faults]]` tables for the scenarios of `faults`, whose
-//! options are the `[fault-experiment]` section; `[generalisation]` for the command of that
+//! changes during a `simulate` run; `[[faults]]` tables for the scenarios of `faults` (each
+//! its own run), whose options are the `[fault-experiment]` section, and for `simulate` (all
+//! in one run); `[generalisation]` for the command of that
 //! name). Unknown keys are errors naming the key and
 //! line.
 //!
@@ -55,8 +56,9 @@ pub struct ConfigFile {
     #[serde(default, rename = "em-mpc")]
     pub em_mpc: super::em_mpc::EmMpcArgs,
     /// `[[faults]]` tables: the sensor-fault scenarios of `faults` (`kind`, `gyro`,
-    /// `start-s`, `end-s`, and what the kind needs). Default none (`faults` then runs its
-    /// default list).
+    /// `start-s`, `end-s`, and what the kind needs; each a run of its own), and the faults
+    /// `simulate` injects (all together in its run; they may overlap). Default none (`faults`
+    /// then runs its default list, `simulate` none).
     #[serde(default)]
     pub faults: crate::plant::FaultSchedule,
     /// The `[validation]` section: which gyro readings count as bad (missing, non-finite,

@@ -17,7 +17,7 @@ use crate::estimate::GyroIntegratorSettings;
 use crate::experiments::angle_offset::{AngleOffset, angle_offset};
 use crate::experiments::diagnostics::{FrequencyComponent, NEAR_BOUND_PWM, RunDiagnostics};
 use crate::experiments::simulate::metric_window_for;
-use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with_schedule};
+use crate::experiments::{ControllerKind, SimulateSettings, simulate, simulate_with_faults};
 use crate::plant::VibrationCondition;
 #[cfg(feature = "plots")]
 use crate::report::plot;
@@ -106,15 +106,25 @@ pub(crate) fn run(
         let mut controller = SafetyGuard::new(
             EmMpc::with_compensation(model, paper, mpc_settings).map_err(em_mpc_error)?,
         );
-        let result = simulate_with_schedule(&settings, &config.plant_schedule, &mut controller)
-            .map_err(CliError::Run)?;
+        let result = simulate_with_faults(
+            &settings,
+            &config.plant_schedule,
+            &config.faults,
+            &mut controller,
+        )
+        .map_err(CliError::Run)?;
         (result, Some(controller.inner().stats()))
-    } else if config.plant_schedule.is_empty() {
+    } else if config.plant_schedule.is_empty() && config.faults.is_empty() {
         (simulate(&settings).map_err(CliError::Run)?, None)
     } else {
         let mut controller = settings.controller.build().map_err(CliError::Run)?;
-        let result = simulate_with_schedule(&settings, &config.plant_schedule, &mut *controller)
-            .map_err(CliError::Run)?;
+        let result = simulate_with_faults(
+            &settings,
+            &config.plant_schedule,
+            &config.faults,
+            &mut *controller,
+        )
+        .map_err(CliError::Run)?;
         (result, None)
     };
     let summary = RunSummary::new(&result);

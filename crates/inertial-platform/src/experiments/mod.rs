@@ -33,7 +33,8 @@ pub use generalisation::{
     generalisation, generalisation_with,
 };
 pub use simulate::{
-    SimulateResult, SimulateSettings, simulate, simulate_with, simulate_with_schedule,
+    SimulateResult, SimulateSettings, simulate, simulate_with, simulate_with_faults,
+    simulate_with_schedule,
 };
 pub use tune_pid::{
     GainEvaluation, TuneOutcome, TuneSettings, Verdict, evaluate_pid, tune_pid,

@@ -16,7 +16,8 @@ use super::controller::ControllerSpec;
 use crate::control::{MetricWindow, RunOutput, RunSettings, run_closed_loop};
 use crate::error::Result;
 use crate::plant::{
-    NoiseSettings, PlantParams, PlantSchedule, ScheduledSimulator, Simulator, VibrationCondition,
+    FaultSchedule, FaultyGyros, NoiseSettings, PlantParams, PlantSchedule, ScheduledSimulator,
+    Simulator, VibrationCondition,
 };
 
 /// The metric window for a run of `duration_s`: the standard (5, 14] s clipped to the run, or
@@ -153,6 +154,45 @@ pub fn simulate_with_schedule(
         condition: settings
             .condition
             .with_phase(plant.simulator().base_motion().phase_rad()),
+        seed: settings.seed,
+        run,
+    })
+}
+
+/// [`simulate_with_schedule`] with sensor faults on the gyros (`faults`, e.g. the config
+/// file's `[[faults]]` tables, applied together: they may overlap, on either gyro): the
+/// readings change, never the platform. An empty `faults` gives the same run as
+/// [`simulate_with_schedule`].
+///
+/// # Errors
+/// From [`SimulateSettings::validate`], [`PlantSchedule::validate`],
+/// [`FaultSchedule::validate`] or the run.
+pub fn simulate_with_faults(
+    settings: &SimulateSettings,
+    schedule: &PlantSchedule,
+    faults: &FaultSchedule,
+    controller: &mut dyn crate::control::Controller,
+) -> Result<SimulateResult> {
+    if faults.is_empty() {
+        return simulate_with_schedule(settings, schedule, controller);
+    }
+    settings.validate()?;
+    let sim = Simulator::new(
+        settings.plant,
+        settings.condition,
+        settings.noise,
+        settings.seed,
+    )?;
+    let mut plant = FaultyGyros::new(
+        ScheduledSimulator::new(sim, schedule.clone())?,
+        faults.clone(),
+    )?;
+    let run = run_closed_loop(&mut plant, controller, &settings.run)?;
+    Ok(SimulateResult {
+        controller: controller.name().to_owned(),
+        condition: settings
+            .condition
+            .with_phase(plant.inner().simulator().base_motion().phase_rad()),
         seed: settings.seed,
         run,
     })

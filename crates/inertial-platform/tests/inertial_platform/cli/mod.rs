@@ -9,4 +9,5 @@ mod errors;
 mod experiments;
 mod generalisation;
 mod simulate;
+mod simulate_faults;
 mod tune_pid;
