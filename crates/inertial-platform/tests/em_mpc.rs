@@ -52,6 +52,36 @@ fn small_settings(formulation: Formulation) -> IdentifySettings {
     }
 }
 
+/// A hybrid model of 8 trees identified on the other plant (`other_plant`), as [`hybrid`] on the
+/// default one; for the guard's tests on two plants.
+fn lighter_model() -> &'static PlatformModel {
+    static MODEL: OnceLock<PlatformModel> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let data = collect(
+            &CollectSettings {
+                conditions: vec![Condition::new(8.0, 4.8)],
+                seeds: vec![1, 2, 3],
+                plant: other_plant::other_plant(),
+                ..CollectSettings::default()
+            },
+            &|| {},
+        )
+        .unwrap();
+        let settings = IdentifySettings {
+            formulation: Formulation::Hybrid,
+            trees: TreeSettings {
+                n_estimators: 8,
+                num_leaves: 31,
+                ..TreeSettings::paper()
+            },
+            ..IdentifySettings::default()
+        };
+        identify(&[LoadedDataset::from_dataset(&data)], &settings)
+            .unwrap()
+            .model
+    })
+}
+
 fn hybrid() -> &'static Identified {
     static MODEL: OnceLock<Identified> = OnceLock::new();
     MODEL.get_or_init(|| {

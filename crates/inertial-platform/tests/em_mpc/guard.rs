@@ -6,21 +6,16 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use std::sync::OnceLock;
-
 use inertial_platform::control::{
     ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, HoldCommand,
     MeasurementPipeline, MeasurementSettings, Pid,
 };
-use inertial_platform::experiments::{CollectSettings, Condition, collect};
-use inertial_platform::identify::{
-    Formulation, IdentifySettings, LoadedDataset, PlatformModel, TreeSettings, identify,
-};
+use inertial_platform::identify::PlatformModel;
 use inertial_platform::plant::{NoiseSettings, Plant, PlantParams, Simulator, VibrationCondition};
 use sampo_core::VirtualClock;
 use sampo_core::faults::{FaultWindow, NanScope, NanSettings, SlowSettings, Wait};
 
-use super::{TUNED, hybrid};
+use super::{TUNED, hybrid, lighter_model};
 
 /// The tuned preset with 100 samples in batches of 25 (4 per iteration) under `deadline_ms`.
 fn settings(deadline_ms: Option<f64>, batches_per_check: usize) -> EmMpcSettings {
@@ -384,35 +379,6 @@ fn a_bad_reading_is_held_and_the_mpc_waits_for_good_readings_and_the_lock() {
 /// The other plant of `tests/any_plant.rs` and `configs/other-plant.toml`.
 fn lighter_plant() -> PlantParams {
     crate::other_plant::other_plant()
-}
-
-/// A hybrid model of 8 trees identified on the lighter plant, as [`hybrid`] on the default one.
-fn lighter_model() -> &'static PlatformModel {
-    static MODEL: OnceLock<PlatformModel> = OnceLock::new();
-    MODEL.get_or_init(|| {
-        let data = collect(
-            &CollectSettings {
-                conditions: vec![Condition::new(8.0, 4.8)],
-                seeds: vec![1, 2, 3],
-                plant: lighter_plant(),
-                ..CollectSettings::default()
-            },
-            &|| {},
-        )
-        .unwrap();
-        let settings = IdentifySettings {
-            formulation: Formulation::Hybrid,
-            trees: TreeSettings {
-                n_estimators: 8,
-                num_leaves: 31,
-                ..TreeSettings::paper()
-            },
-            ..IdentifySettings::default()
-        };
-        identify(&[LoadedDataset::from_dataset(&data)], &settings)
-            .unwrap()
-            .model
-    })
 }
 
 /// What one model-NaN episode did: the largest step-to-step change of the command over the

@@ -13,22 +13,19 @@
 //! are the plan's `u(k+1), u(k+2), ...` of its last full optimisation at step `k`, landed in
 //! [40, 60] as any command.
 
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 use std::time::Duration;
 
 use inertial_platform::control::{
     ControlOutput, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, HoldCommand,
     MeasurementPipeline, MeasurementSettings,
 };
-use inertial_platform::experiments::{CollectSettings, Condition, collect};
-use inertial_platform::identify::{
-    Formulation, IdentifySettings, LoadedDataset, PlatformModel, TreeSettings, identify,
-};
+use inertial_platform::identify::PlatformModel;
 use inertial_platform::plant::{NoiseSettings, Plant, PlantParams, Simulator, VibrationCondition};
 use sampo_core::VirtualClock;
 use sampo_core::faults::{FaultWindow, NanScope, NanSettings, SlowSettings};
 
-use super::{TUNED, hybrid};
+use super::{TUNED, hybrid, lighter_model};
 
 /// The fault's first step, its length, and the steps run after it.
 const ONSET: usize = 350;
@@ -50,36 +47,6 @@ fn settings(hold_time_s: f64, deadline_ms: Option<f64>) -> EmMpcSettings {
         hold_command: HoldCommand::Plan,
         ..EmMpcSettings::preset(EmMpcPreset::Tuned)
     }
-}
-
-/// A hybrid model of 8 trees identified on the other plant (as `guard.rs`'s, which is private
-/// to that module).
-fn lighter_model() -> &'static PlatformModel {
-    static MODEL: OnceLock<PlatformModel> = OnceLock::new();
-    MODEL.get_or_init(|| {
-        let data = collect(
-            &CollectSettings {
-                conditions: vec![Condition::new(8.0, 4.8)],
-                seeds: vec![1, 2, 3],
-                plant: crate::other_plant::other_plant(),
-                ..CollectSettings::default()
-            },
-            &|| {},
-        )
-        .unwrap();
-        let settings = IdentifySettings {
-            formulation: Formulation::Hybrid,
-            trees: TreeSettings {
-                n_estimators: 8,
-                num_leaves: 31,
-                ..TreeSettings::paper()
-            },
-            ..IdentifySettings::default()
-        };
-        identify(&[LoadedDataset::from_dataset(&data)], &settings)
-            .unwrap()
-            .model
-    })
 }
 
 /// One step of a run: the command and whether the MPC made it.
