@@ -11,7 +11,8 @@ use std::sync::OnceLock;
 
 use inertial_platform::experiments::{CollectSettings, Condition, Dataset, collect};
 use inertial_platform::identify::{
-    IdentifyError, IdentifySettings, LoadedDataset, identify, parse_dataset,
+    IdentifyError, IdentifySettings, LoadedDataset, ModelExpectations, identify, parse_dataset,
+    read_model, write_model,
 };
 use inertial_platform::report::csv::write_dataset;
 use inertial_platform::report::metadata::DatasetMetadata;
@@ -195,4 +196,32 @@ fn the_same_runs_in_another_byte_form_are_rejected_as_given_twice() {
         Err(other) => panic!("expected a data error, got {other:?}"),
         Ok(_) => panic!("expected a data error, a model was fitted"),
     }
+}
+
+#[test]
+fn a_byte_order_mark_in_model_json_is_named_and_crlf_reads() {
+    let (metadata, csv) = files();
+    let mut settings = IdentifySettings::default();
+    settings.residual.n_estimators = 0;
+    let fitted = identify(&[parse(&metadata, &csv).unwrap()], &settings).unwrap();
+    let dir = std::env::temp_dir().join(format!("hostile-model-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    write_model(&dir, &fitted).unwrap();
+    let expect = ModelExpectations {
+        formulation: None,
+        plant: None,
+    };
+    let path = dir.join("model.json");
+    let json = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, json.replace('\n', "\r\n")).unwrap();
+    read_model(&dir, expect).unwrap();
+    std::fs::write(&path, format!("\u{feff}{json}")).unwrap();
+    match read_model(&dir, expect) {
+        Err(e @ IdentifyError::Model { .. }) => {
+            assert!(e.to_string().contains("byte-order mark"), "{e}");
+        }
+        Err(other) => panic!("expected a model error, got {other:?}"),
+        Ok(_) => panic!("expected a model error, the model was read"),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -367,6 +367,12 @@ pub fn parse_model(
         field: field.to_owned(),
         message,
     };
+    if model_json.starts_with(crate::report::metadata::BYTE_ORDER_MARK_BYTES) {
+        return Err(fail(
+            "",
+            crate::report::metadata::BYTE_ORDER_MARK.to_owned(),
+        ));
+    }
     let json: ModelJson =
         serde_json::from_slice(model_json).map_err(|e| fail("", e.to_string()))?;
     if json.format != MODEL_FORMAT {
