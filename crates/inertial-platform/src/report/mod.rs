@@ -159,9 +159,39 @@ impl OutputDir {
     /// fails, the files this call already renamed and the remaining temporary files are
     /// removed, so either all files appear or none.
     ///
+    /// A set of several files replaces the files of an earlier run under the same names: those
+    /// are removed first (and the directory flushed), so a crash between the renames leaves
+    /// files of the new run and missing ones, never a new file beside an old one of another
+    /// run (before, a SIGKILL there left e.g. a new `faults.md` beside the old `faults.json`).
+    ///
     /// # Errors
     /// [`ReportError::Io`] naming the file that failed.
-    pub fn commit_all(&self, staged: Staged) -> Result<Vec<PathBuf>> {
+    pub fn commit_all(&self, mut staged: Staged) -> Result<Vec<PathBuf>> {
+        if staged.files.len() > 1 {
+            for (_, name) in &staged.files {
+                let target = self.file(name);
+                match fs::remove_file(&target) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+                    Err(source) => {
+                        staged.discard();
+                        return Err(ReportError::Io {
+                            action: "cannot replace",
+                            path: target,
+                            source,
+                        });
+                    }
+                }
+            }
+            if let Err(source) = atomic::sync_dir(&self.path) {
+                staged.discard();
+                return Err(ReportError::Io {
+                    action: "cannot write",
+                    path: self.path.clone(),
+                    source,
+                });
+            }
+        }
         let mut done: Vec<PathBuf> = Vec::with_capacity(staged.files.len());
         for (i, (temp, name)) in staged.files.iter().enumerate() {
             match self.commit(temp, name) {
