@@ -34,7 +34,8 @@ pub struct Cli {
     #[arg(long, global = true, value_name = "FILE")]
     pub config: Option<PathBuf>,
 
-    /// Worker threads for parallel runs [default: all cores]; results do not depend on it.
+    /// Worker threads for parallel runs, in 1..=512 [default: all cores]; results do not
+    /// depend on it.
     #[arg(long, global = true, value_name = "N")]
     pub threads: Option<usize>,
 

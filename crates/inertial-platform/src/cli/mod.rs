@@ -41,6 +41,9 @@ pub const DATASET_FILE: &str = "dataset.csv";
 /// Name of the metadata file written by `collect`.
 pub const METADATA_FILE: &str = "metadata.json";
 
+/// The largest `--threads` (or config `threads`) accepted.
+pub const MAX_THREADS: usize = 512;
+
 /// Runs the parsed command line; human-readable output goes to `out` (stdout), progress and
 /// notes to stderr.
 ///
@@ -57,6 +60,16 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
                 option: "--threads".to_owned(),
                 value: "0".to_owned(),
                 rule: "must be >= 1".to_owned(),
+            });
+        }
+        // Results do not depend on the thread count, so a count beyond any machine's cores
+        // buys nothing and costs the spawning: a 4 s PID run (0.03 s) took 0.7 s with 512
+        // threads, 37 s with 4096, and did not end within 120 s with 100000.
+        if threads > MAX_THREADS {
+            return Err(CliError::InvalidValue {
+                option: "--threads".to_owned(),
+                value: threads.to_string(),
+                rule: format!("must be at most {MAX_THREADS}"),
             });
         }
         // Fails only if a pool already exists (a second call in one process): keep that one.

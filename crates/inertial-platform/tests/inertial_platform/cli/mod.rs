@@ -10,4 +10,5 @@ mod experiments;
 mod generalisation;
 mod simulate;
 mod simulate_faults;
+mod threads;
 mod tune_pid;
