@@ -265,3 +265,6 @@ fn a_constant_pwm_is_an_error_and_other_constant_features_are_recorded() {
         normal.record.constant_features
     );
 }
+
+#[path = "bad_data/hostile_csv.rs"]
+mod hostile_csv;

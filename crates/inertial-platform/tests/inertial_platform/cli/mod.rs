@@ -4,6 +4,7 @@ mod collect;
 pub mod common;
 mod config;
 mod crash;
+mod crash_sets;
 mod em_mpc;
 mod errors;
 mod experiments;

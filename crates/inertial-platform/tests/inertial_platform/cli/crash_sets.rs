@@ -5,7 +5,6 @@
 //! old files were removed first (`OutputDir::commit_all`), 17 of these 40 kills left a new
 //! `faults.md` (and `faults.csv`) beside the old `faults.json`; after, 15 of 40 hit between
 //! the old and the new set and left new and missing files only (2026-12-24 23:40 UTC).
-#![forbid(unsafe_code)]
 
 use std::path::Path;
 use std::process::{Command, Stdio};

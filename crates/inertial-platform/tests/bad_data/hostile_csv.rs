@@ -4,7 +4,6 @@
 //! not numbers, a PWM the platform cannot apply, and the same data given twice in another
 //! byte form. Each is a typed error naming the line and column (kept short), or the documented
 //! treatment (CRLF line ends read as LF; `docs/reliability.md`, "Bad training data").
-#![forbid(unsafe_code)]
 
 use std::path::Path;
 use std::sync::OnceLock;
