@@ -130,8 +130,9 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
                 assert!(row.onset_to_report_steps <= Some(1), "{what}");
             }
             // A delay replays the readings of `d` steps before: reported on the third
-            // replayed one with the default gyro (the replay rule, tests below); after the `d`
-            // replayed readings the delayed stream is plausible again.
+            // replayed one with the default gyro at the latest (the replay rule; sooner where
+            // the model-free prediction makes the replayed values unlikely, tests below);
+            // after the `d` replayed readings the delayed stream is plausible again.
             // With the PID the model-free prediction may see the first delayed reading off
             // it (when the rate moved far in 3 steps and the loop was settled), and later
             // ones where the delayed loop leaves it.
@@ -375,9 +376,10 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
     );
     // A replay is reported on its m-th replayed reading, m the least with p^m <= 0.001 (p the
     // chance that two readings of one rate coincide): the default gyro's p (about 0.075)
-    // gives m = 3, the coarse gyro's (about 0.18) m = 5, so its 3-step delay stays unseen.
-    // The model-free prediction of the platform reading reports a delay sooner where the
-    // rate moved far over it (printed): never later than the replay rule.
+    // gives m = 3, the coarse gyro's (about 0.18) m = 5, so that rule alone misses its
+    // 3-step delay. The model-free prediction of the platform reading reports a delay sooner
+    // where the rate moved far over it (printed), and makes the replayed values unlikely
+    // coincidences (the replay rule's chance under it): the coarse gyro's 3-step delay too.
     println!("worst delay onset to report, per plant [d = 3, d = 5]: {worst_delay:?}");
     for worst in &worst_delay[..2] {
         assert!(
@@ -386,6 +388,7 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
         );
     }
     assert!(worst_delay[2][1].is_some_and(|w| w <= 4), "{worst_delay:?}");
+    assert!(worst_delay[2][0].is_some(), "{worst_delay:?}");
 }
 
 fn small_model() -> inertial_platform::identify::PlatformModel {
@@ -878,4 +881,98 @@ fn a_base_spike_train_is_reported_spike_by_spike_and_the_lock_holds() {
             );
         }
     }
+}
+
+/// Steps from the onset of a 3-step platform delay (from 40 s) to its report with
+/// `settings`, `None` if not reported within the fault.
+fn delay_onset_with(
+    plant: PlantParams,
+    condition: (f64, f64),
+    seed: u64,
+    controller: &mut dyn Controller,
+    settings: MeasurementSettings,
+) -> Option<usize> {
+    let fault = delay(Gyro::Platform, 3);
+    let (first, after) = fault.step_span();
+    let run = residual_run(
+        plant,
+        condition,
+        seed,
+        controller,
+        vec![fault],
+        after + 50,
+        settings,
+    );
+    (first..after)
+        .find(|&k| run[k].0.is_some_and(|f| f.gyro == fault.gyro))
+        .map(|report| report - first)
+}
+
+/// The replay rule's chance from the model-free prediction
+/// (`ReadingValidation::replay_predicted_coincidence`): a 3-step platform delay whose replayed
+/// readings are unlikely values under the prediction (the loop moved over the delay, or the
+/// delayed reading sent the prediction off) is reported within one step of its onset, where
+/// the `p^m` rule alone needs 2 steps (its 3rd replayed reading); and no run is reported later
+/// than with that rule alone. "Alone": a budget of 1e-300, which only a run hundreds of
+/// spreads off the prediction meets (the model-free check reports such a reading anyway).
+/// On two plants (the default and the other one), at two conditions, with the EM-MPC (the
+/// test's small model) and the PID, plant seeds 1-4; asserted within one step where the
+/// readings carry the evidence (printed: the other runs are at 2 steps with both rules,
+/// their replayed readings as likely under the prediction as a chance coincidence is in the
+/// clean runs).
+#[test]
+fn a_delay_the_prediction_finds_unlikely_is_reported_within_one_step_on_two_plants() {
+    let model = small_model();
+    let mpc = || -> Box<dyn Controller> {
+        let settings = EmMpcSettings {
+            samples: 50,
+            ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+        };
+        Box::new(SafetyGuard::new(
+            EmMpc::new(model.clone(), settings).unwrap(),
+        ))
+    };
+    let pid = || -> Box<dyn Controller> { Box::new(Pid::default()) };
+    let builds: [Build<'_>; 2] = [("em-mpc", &mpc), ("pid", &pid)];
+    let mut alone = MeasurementSettings::default();
+    alone.validation.replay_predicted_coincidence = 1e-300;
+    let plants = plants();
+    // (condition, controller, seeds) where the delay is asserted within one step.
+    let within_one: [((f64, f64), &str, &[u64]); 2] = [
+        ((3.0, 2.0), "em-mpc", &[1, 2]),
+        ((5.0, 3.2), "pid", &[1, 2, 3, 4]),
+    ];
+    let mut sooner = 0;
+    for condition in [(3.0, 2.0), (5.0, 3.2)] {
+        for (name, build) in builds {
+            for (p, &plant) in plants[..2].iter().enumerate() {
+                let mut onsets = Vec::new();
+                for seed in 1..=4 {
+                    let with =
+                        delay_onset_with(plant, condition, seed, &mut *build(), Default::default());
+                    let without = delay_onset_with(plant, condition, seed, &mut *build(), alone);
+                    onsets.push((without, with));
+                    let what = format!("{condition:?} {name} plant {p} seed {seed}");
+                    let with = with.unwrap_or_else(|| panic!("{what}: not reported"));
+                    assert!(
+                        without.is_none_or(|w| with <= w),
+                        "{what}: {without:?} -> {with}"
+                    );
+                    let asserted = within_one.iter().any(|(c, n, seeds)| {
+                        *c == condition && *n == name && seeds.contains(&seed)
+                    });
+                    if asserted {
+                        assert!(with <= 1, "{what}: {with} steps");
+                        sooner += usize::from(without.is_none_or(|w| w > 1));
+                    }
+                }
+                println!(
+                    "3-step delay {condition:?} {name} plant {p}, steps to report (p^m rule \
+                     alone, with the prediction's chance) seeds 1-4: {onsets:?}"
+                );
+            }
+        }
+    }
+    // The p^m rule alone reported some of the asserted runs after 2 steps.
+    assert!(sooner > 0, "the prediction's chance made no run sooner");
 }

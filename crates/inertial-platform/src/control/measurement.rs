@@ -105,8 +105,15 @@ pub struct MeasurementSettings {
 ///   noise (`moving_change_factor`: the signal was not `L`-periodic); `m` is set by
 ///   `replay_coincidence` and the gyro's calibrated chance of an exact coincidence (3 for
 ///   the default gyro): old samples handed out again, as an added delay of `d >= m` steps
-///   does at its onset (its first `d` readings repeat the `d` before it). Armed as the
-///   stuck rule;
+///   does at its onset (its first `d` readings repeat the `d` before it). Sooner where
+///   the readings have a trusted prediction (the model-free one of the platform reading
+///   once its check is armed, the locked vibration estimate's of the base reading): a run
+///   is also a replay once `replay_window - 1` times the product of its readings' chances
+///   of the coincidence is at most `replay_predicted_coincidence`, each reading's chance
+///   the quantum times the density of its prediction's residual (Laplace) at the old
+///   value, at most `p` (a reading whose old value was many spreads from its prediction
+///   is a far less likely coincidence than `p` says; the derivation on the channel's
+///   `log_coincidence`). Armed as the stuck rule;
 /// - **inconsistent** when, after a good (or inconsistent) reading, it differs from its
 ///   prediction by more than `residual_sigmas` spreads, or (the base) a CUSUM of its
 ///   residuals reaches `cusum_threshold_sigmas`: the platform reading against the
@@ -195,6 +202,16 @@ pub struct ReadingValidation {
     /// ones a period before with chance `p` each: with 0.01 (`m` = 2) `tests/faults.rs`
     /// counted 4 false replays in 72 000 fault-free EM-MPC steps, with 0.001 none.
     pub replay_coincidence: f64,
+    /// How unlikely a chance replay must be where the readings have a trusted prediction,
+    /// per step and over all the lags the rule scans (in (0, 1)): a run of readings each
+    /// equal to the one the same number of steps before it is also a replay once
+    /// `(replay_window - 1)` times the product of its readings' chances of such a
+    /// coincidence is at most this, each reading's chance the chance of the old value under
+    /// the reading's prediction (the model-free one for the platform, the locked vibration
+    /// estimate's for the base; at most `p`, and `p` for a reading without one; see the
+    /// list above). Default 1e-7, the stuck rule's budget: a false report about once in
+    /// 10^7 steps.
+    pub replay_predicted_coincidence: f64,
     /// A reading is **inconsistent** when it differs from its prediction by more than this
     /// many times the prediction's spread (`> 0`; `inf` switches the one-step test off): the
     /// platform reading against the controller's model
@@ -246,6 +263,7 @@ impl Default for ReadingValidation {
             forecast_stuck_sigmas: 10.0,
             replay_window: 16,
             replay_coincidence: 0.001,
+            replay_predicted_coincidence: 1e-7,
             residual_sigmas: 8.0,
             cusum_drift_sigmas: 1.0,
             cusum_threshold_sigmas: 10.0,
@@ -306,6 +324,12 @@ impl ReadingValidation {
             self.replay_coincidence > 0.0 && self.replay_coincidence < 1.0,
             "validation.replay_coincidence",
             self.replay_coincidence,
+            "must be in (0, 1)",
+        )?;
+        check::require(
+            self.replay_predicted_coincidence > 0.0 && self.replay_predicted_coincidence < 1.0,
+            "validation.replay_predicted_coincidence",
+            self.replay_predicted_coincidence,
             "must be in (0, 1)",
         )?;
         check::require(
@@ -720,6 +744,31 @@ impl MeasurementPipeline {
             .bridge
             .filter(|_| self.bridge_steps < BRIDGE_MAX_STEPS)
             .map(|estimate| (estimate, self.bridge_steps + 1));
+        // The model-free prediction of the platform reading, from the last two good readings
+        // of both gyros and the commands after them.
+        let tracking = self.angles.platform.is_tracking() && self.angles.base.is_tracking();
+        let innovation = self.predictor.predict().filter(|_| tracking);
+        // The predictions the replay rule trusts: the model-free one once its check is armed
+        // (its spread learnt, the regression describing the loop), the base's from the
+        // locked estimate of the previous reading (as its residual check).
+        let platform_prediction = innovation
+            .filter(|_| self.innovation_consistent >= INNOVATION_REARM_STEPS)
+            .and_then(|p| {
+                let (centre, spread) = self.innovation_check.centre_spread()?;
+                let widen = (1.0 + p.leverage).sqrt();
+                Some(ReadingPrediction {
+                    centre_dps: p.reading_dps + centre * widen,
+                    spread_dps: spread * widen,
+                })
+            });
+        let base_prediction = forecast
+            .filter(|&(_, steps)| steps == 1 && self.residual_checks[1].ready)
+            .map(|(estimate, steps)| ReadingPrediction {
+                centre_dps: estimate.measured_rate_at(steps as f64 * estimate.sample_period_s),
+                spread_dps: estimate.quality.residual_rms_dps,
+            });
+        let predictions = [platform_prediction, base_prediction]
+            .map(|p| p.filter(|p| p.spread_dps > 0.0 && p.spread_dps.is_finite()));
         let mut faults = [None; 2];
         for gyro in Gyro::BOTH {
             let i = gyro as usize;
@@ -729,6 +778,7 @@ impl MeasurementPipeline {
                 calibration_samples: self.calibration_samples,
                 period_s: self.measurement.sample_period_s,
                 forecast: if gyro == Gyro::Base { forecast } else { None },
+                prediction: predictions[i],
             };
             faults[i] = self.checks[i].check(values[i], fresh.of(gyro), &context);
         }
@@ -790,10 +840,6 @@ impl MeasurementPipeline {
         if faults[1] != Some(ReadingFaultKind::Inconsistent) {
             self.base_level = BaseLevel::default();
         }
-        // The model-free prediction of the platform reading, from the last two good readings
-        // of both gyros and the commands after them.
-        let tracking = self.angles.platform.is_tracking() && self.angles.base.is_tracking();
-        let innovation = self.predictor.predict().filter(|_| tracking);
         let mut innovation_z = None;
         if let (None, None, Some(p)) = (faults[0], faults[1], innovation) {
             // The residual scaled to the spread of a regressor of leverage 0.
@@ -1029,6 +1075,25 @@ struct CheckContext<'a> {
     period_s: f64,
     /// The base reading's forecast: the bridge estimate and this reading's steps after it.
     forecast: Option<(VibrationEstimate, usize)>,
+    /// A trusted prediction of this reading, for the replay rule's coincidence chance.
+    prediction: Option<ReadingPrediction>,
+}
+
+/// A prediction of a reading with the spread of its residual (a Gaussian), deg/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ReadingPrediction {
+    centre_dps: f64,
+    spread_dps: f64,
+}
+
+/// The log of the chance that a reading predicted by `prediction` falls on the quantisation
+/// cell (width `quantum`) of `value`, bounded above: the cell's width times the density at
+/// its point nearest the centre, the density a Laplace one with the prediction's mean
+/// absolute residual (its spread over `sqrt(pi / 2)`), see [`ChannelCheck::log_coincidence`].
+fn log_cell_chance(value: f64, prediction: ReadingPrediction, quantum: f64) -> f64 {
+    let mean_abs = prediction.spread_dps / (std::f64::consts::PI / 2.0).sqrt();
+    let distance = ((value - prediction.centre_dps).abs() - 0.5 * quantum).max(0.0);
+    (quantum / (2.0 * mean_abs)).ln() - distance / mean_abs
 }
 
 /// The validation state of one gyro.
@@ -1046,6 +1111,9 @@ struct ChannelCheck {
     /// The current replay run began while the readings differed from those its lag before
     /// them by far more than the noise.
     replay_moving: bool,
+    /// The natural logarithm of the current run's chance: the sum over its readings of the
+    /// log of each one's chance of coinciding by chance (see [`ChannelCheck::coincidence`]).
+    replay_log_chance: f64,
     /// Fresh readings seen (the first `calibration_samples` are the calibration's).
     seen: usize,
     /// The previous fresh reading and how many fresh readings in a row equalled it.
@@ -1224,6 +1292,7 @@ impl ChannelCheck {
             calibration_samples,
             period_s,
             forecast,
+            prediction,
         } = context;
         if !fresh {
             return Some(ReadingFaultKind::Missing);
@@ -1271,15 +1340,18 @@ impl ChannelCheck {
         match self.replayed_lag(value, self.replay_lag) {
             Some(lag) if self.replay_run > 0 && lag == self.replay_lag => {
                 self.replay_run = self.replay_run.saturating_add(1);
+                self.replay_log_chance += self.log_coincidence(value, prediction);
             }
             Some(lag) => {
                 self.replay_run = 1;
                 self.replay_lag = lag;
                 self.replay_moving = self.moved_over(lag, validation);
+                self.replay_log_chance = self.log_coincidence(value, prediction);
             }
             None => {
                 self.replay_run = 0;
                 self.replay_lag = 0;
+                self.replay_log_chance = 0.0;
             }
         }
         self.remember(value);
@@ -1313,9 +1385,11 @@ impl ChannelCheck {
             && self.calibration_repeats < validation.stuck_steps;
         if noisy
             && self.replay_moving
-            && self
+            && self.replay_run > 0
+            && (self
                 .replay_run_needed(validation)
                 .is_some_and(|m| self.replay_run >= m)
+                || self.replay_unlikely(validation))
         {
             return Some(ReadingFaultKind::Replay);
         }
@@ -1345,6 +1419,50 @@ impl ChannelCheck {
         let quantum = self.calibration_min_change?;
         let p = quantum / ((2.0 * std::f64::consts::PI).sqrt() * rms);
         (p > 0.0 && p.is_finite()).then_some(p)
+    }
+
+    /// The log of the chance that the reading `value`, equal to the one `replay_lag` back,
+    /// took that value by chance, given the readings before it.
+    ///
+    /// Under "no fault", a reading is the rate plus noise, quantised. With a prediction of
+    /// it from the readings before (centre `c`, residual spread `s`), the chance that it
+    /// lands exactly on the quantisation cell of a given old value `v` is the residual's
+    /// probability over that cell: about `quantum x f(v - c)`, `f` the residual's density.
+    /// Bounded above by the cell's width times the density at the cell's point nearest `c`,
+    /// and the density taken as the Laplace one with the residual's mean absolute size
+    /// `b = s / sqrt(pi / 2)` (the running spread is that mean size, scaled), `f(x) =
+    /// exp(-|x| / b) / (2 b)`: heavier tails than a Gaussian's (the model-free residuals of
+    /// the clean runs reach 6.2 spreads, which a Gaussian gives once in 2 x 10^9 residuals,
+    /// of about 10^5 there), so a reading
+    /// a few spreads off is not taken for an impossible one. It is further capped at the
+    /// one-rate chance `p` (the coincidence of two noisy readings of one rate,
+    /// [`coincidence_chance`](Self::coincidence_chance)), so a periodic rate whose
+    /// prediction says "as `L` steps before" (the EM-MPC's 2-periodic command) is judged as
+    /// by `p` alone; without a trusted prediction the chance is `p` (the rule as before).
+    ///
+    /// A run's chance is the sum of these logs over its readings: by the chain rule the
+    /// chance of the joint event is the product of each reading's chance given the readings
+    /// before it, which is what the one-step prediction conditions on (it takes the run's
+    /// earlier readings as its inputs). Under "no fault", `1 / product` over a growing run
+    /// is a martingale of mean 1 (each factor is the reading's chance of exactly that
+    /// event), so the chance that a run at a given lag ever gets as unlikely as `a` is at
+    /// most `a` (Ville's inequality). The rule scans `replay_window - 1` lags at every
+    /// reading; a run at any of them is a report, so the budget is shared over them
+    /// (Bonferroni: `(replay_window - 1) x product <= replay_predicted_coincidence`): the
+    /// chance of a false report starting at a given reading is at most that budget, if the
+    /// predictions' spreads are honest (docs/reliability.md compares the coincidences the
+    /// chances predict with those seen in clean runs).
+    fn log_coincidence(&self, value: f64, prediction: Option<ReadingPrediction>) -> f64 {
+        let Some(p) = self.coincidence_chance() else {
+            return 0.0;
+        };
+        let Some(quantum) = self.calibration_min_change else {
+            return p.ln();
+        };
+        match prediction {
+            Some(pr) => log_cell_chance(value, pr, quantum).min(p.ln()),
+            None => p.ln(),
+        }
     }
 
     /// The exact repeats after which a reading is stuck at rest: the least `n >= 2` with
@@ -1391,6 +1509,13 @@ impl ChannelCheck {
         let m = (validation.replay_coincidence.ln() / p.ln()).ceil();
         // `m` is finite and >= 1 (both logarithms negative); bounded by the window anyway.
         Some((m.max(1.0) as usize).min(MAX_REPLAY_WINDOW))
+    }
+
+    /// Whether the current run's chance, times the lags scanned, is within
+    /// `replay_predicted_coincidence`.
+    fn replay_unlikely(&self, validation: &ReadingValidation) -> bool {
+        let lags = self.replay_window.saturating_sub(1).max(1) as f64;
+        self.replay_log_chance + lags.ln() <= validation.replay_predicted_coincidence.ln()
     }
 
     /// Whether the vibration estimate `forecast` (with this reading's steps after its last
@@ -1493,6 +1618,11 @@ impl ResidualCheck {
         (Some(z), fault)
     }
 
+    /// The running centre and spread, `None` while they are learnt.
+    fn centre_spread(&self) -> Option<(f64, f64)> {
+        self.spread().map(|spread| (self.mean, spread))
+    }
+
     /// The running spread, `None` while it is learnt.
     fn spread(&self) -> Option<f64> {
         (self.count >= RESIDUAL_WARMUP).then(|| self.mean_abs * (std::f64::consts::PI / 2.0).sqrt())
@@ -1520,5 +1650,37 @@ fn held(estimate: GyroEstimate) -> GyroEstimate {
             rate_dps: 0.0,
             angle_deg,
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The replay rule's per-reading chance bounds the probability of a quantisation cell
+    /// from above: over every cell it sums to at least 1 (and not much more for a spread of
+    /// a few quanta and more), it is largest at the prediction and falls by `e` per mean absolute
+    /// residual beyond half a cell.
+    #[test]
+    fn the_cell_chance_bounds_a_probability_and_has_laplace_tails() {
+        let quantum = 1.0 / 65.5;
+        for spread in [0.5 * quantum, 3.0 * quantum, 60.0 * quantum] {
+            let prediction = ReadingPrediction {
+                centre_dps: 0.3 * quantum,
+                spread_dps: spread,
+            };
+            let total: f64 = (-100_000..=100_000)
+                .map(|k| log_cell_chance(k as f64 * quantum, prediction, quantum).exp())
+                .sum();
+            // A monotone density's largest value over each cell overshoots its integral by
+            // at most two cells' width times its peak, `1 / (2 b)`.
+            let b = spread / (std::f64::consts::PI / 2.0).sqrt();
+            assert!(total >= 1.0, "{spread}: {total}");
+            assert!(total <= 1.0 + quantum / b + 1e-9, "{spread}: {total}");
+            let at = |x: f64| log_cell_chance(x, prediction, quantum);
+            let far = 0.3 * quantum + 10.0 * b;
+            assert!((at(far) - at(far + b) - 1.0).abs() < 1e-9);
+            assert!(at(0.3 * quantum) >= at(far));
+        }
     }
 }

@@ -434,6 +434,18 @@ fn invalid_validation_settings_name_their_field() {
         |v| v.replay_coincidence = f64::NAN,
         "validation.replay_coincidence",
     );
+    bad(
+        |v| v.replay_predicted_coincidence = 0.0,
+        "validation.replay_predicted_coincidence",
+    );
+    bad(
+        |v| v.replay_predicted_coincidence = 1.0,
+        "validation.replay_predicted_coincidence",
+    );
+    bad(
+        |v| v.replay_predicted_coincidence = f64::NAN,
+        "validation.replay_predicted_coincidence",
+    );
     bad(|v| v.residual_sigmas = 0.0, "validation.residual_sigmas");
     bad(
         |v| v.residual_sigmas = f64::NAN,
