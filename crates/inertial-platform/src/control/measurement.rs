@@ -696,7 +696,8 @@ impl MeasurementPipeline {
     /// measurement for step `k`.
     ///
     /// Each reading is validated ([`ReadingValidation`]). A bad one does not enter its gyro's
-    /// integrator (no calibration slot is used, the angle is held, the rate is 0; a bad base
+    /// integrator (during the calibration it uses up its slot without entering the bias, so
+    /// the calibration stays within the quiet start; later the angle is held, the rate is 0; a bad base
     /// reading is bridged with the locked vibration estimate's prediction, see
     /// [`Measurement::base`]); a bad base
     /// reading enters the vibration window as the bridge's prediction (imputed, see
@@ -924,6 +925,12 @@ impl MeasurementPipeline {
         m.bridged = [faults[0].is_some() && prediction.is_some(), false];
         m.platform = match (faults[0], prediction) {
             (None, _) => self.angles.platform.update(values[0]),
+            // During the calibration a bad reading uses up its slot (without entering the
+            // bias): the calibration is the quiet start's readings, and a gap must not push
+            // it into the vibration after it.
+            (Some(_), _) if !self.angles.platform.is_tracking() => {
+                self.angles.platform.update(f64::NAN)
+            }
             // The controller's model says how the platform moved: its rate is integrated
             // (as a reading: the bias added back for the integrator to take off).
             (Some(_), Some(rate)) => self
@@ -937,6 +944,7 @@ impl MeasurementPipeline {
         let base_prediction = faults[1].and(bridged_base_reading(self.bridge, self.bridge_steps));
         m.base = match (faults[1], base_prediction) {
             (None, _) => self.angles.base.update(values[1]),
+            (Some(_), _) if !self.angles.base.is_tracking() => self.angles.base.update(f64::NAN),
             // The base vibrates as the locked estimate says: its predicted reading keeps
             // the base angle going through the gap (a held angle would lose the base's
             // motion for good, and the model reads the relative angle).
@@ -1112,9 +1120,10 @@ struct ChannelCheck {
     /// them by far more than the noise.
     replay_moving: bool,
     /// The natural logarithm of the current run's chance: the sum over its readings of the
-    /// log of each one's chance of coinciding by chance (see [`ChannelCheck::coincidence`]).
+    /// log of each one's chance of coinciding by chance (see
+    /// [`ChannelCheck::log_coincidence`]).
     replay_log_chance: f64,
-    /// Fresh readings seen (the first `calibration_samples` are the calibration's).
+    /// Steps seen (the readings of the first `calibration_samples` are the calibration's).
     seen: usize,
     /// The previous fresh reading and how many fresh readings in a row equalled it.
     previous: Option<f64>,
@@ -1294,10 +1303,12 @@ impl ChannelCheck {
             forecast,
             prediction,
         } = context;
+        // Steps, fresh or not: the calibration is the quiet start's readings, whatever a
+        // dropout in it leaves of them.
+        self.seen = self.seen.saturating_add(1);
         if !fresh {
             return Some(ReadingFaultKind::Missing);
         }
-        self.seen = self.seen.saturating_add(1);
         let calibrating = self.seen <= calibration_samples;
         let change = self
             .previous
