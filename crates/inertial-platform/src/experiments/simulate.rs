@@ -140,6 +140,16 @@ pub fn simulate_with_schedule(
     schedule: &PlantSchedule,
     controller: &mut dyn crate::control::Controller,
 ) -> Result<SimulateResult> {
+    let mut plant = scheduled_plant(settings, schedule)?;
+    let run = run_closed_loop(&mut plant, controller, &settings.run)?;
+    Ok(result(settings, controller, plant.simulator(), run))
+}
+
+/// The validated settings' simulator, its parameters following `schedule`.
+fn scheduled_plant(
+    settings: &SimulateSettings,
+    schedule: &PlantSchedule,
+) -> Result<ScheduledSimulator> {
     settings.validate()?;
     let sim = Simulator::new(
         settings.plant,
@@ -147,16 +157,22 @@ pub fn simulate_with_schedule(
         settings.noise,
         settings.seed,
     )?;
-    let mut plant = ScheduledSimulator::new(sim, schedule.clone())?;
-    let run = run_closed_loop(&mut plant, controller, &settings.run)?;
-    Ok(SimulateResult {
+    ScheduledSimulator::new(sim, schedule.clone())
+}
+
+/// The result of `run` on `sim` (the condition with the phase the simulator drew).
+fn result(
+    settings: &SimulateSettings,
+    controller: &dyn crate::control::Controller,
+    sim: &Simulator,
+    run: RunOutput,
+) -> SimulateResult {
+    SimulateResult {
         controller: controller.name().to_owned(),
-        condition: settings
-            .condition
-            .with_phase(plant.simulator().base_motion().phase_rad()),
+        condition: settings.condition.with_phase(sim.base_motion().phase_rad()),
         seed: settings.seed,
         run,
-    })
+    }
 }
 
 /// [`simulate_with_schedule`] with sensor faults on the gyros (`faults`, e.g. the config
@@ -176,24 +192,7 @@ pub fn simulate_with_faults(
     if faults.is_empty() {
         return simulate_with_schedule(settings, schedule, controller);
     }
-    settings.validate()?;
-    let sim = Simulator::new(
-        settings.plant,
-        settings.condition,
-        settings.noise,
-        settings.seed,
-    )?;
-    let mut plant = FaultyGyros::new(
-        ScheduledSimulator::new(sim, schedule.clone())?,
-        faults.clone(),
-    )?;
+    let mut plant = FaultyGyros::new(scheduled_plant(settings, schedule)?, faults.clone())?;
     let run = run_closed_loop(&mut plant, controller, &settings.run)?;
-    Ok(SimulateResult {
-        controller: controller.name().to_owned(),
-        condition: settings
-            .condition
-            .with_phase(plant.inner().simulator().base_motion().phase_rad()),
-        seed: settings.seed,
-        run,
-    })
+    Ok(result(settings, controller, plant.inner().simulator(), run))
 }
