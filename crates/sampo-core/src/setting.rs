@@ -6,7 +6,9 @@
 
 use std::fmt;
 
-/// The value of an invalid setting, as given.
+/// The value of an invalid setting, as given. Shown as Rust shows the number, except beyond
+/// `[1e-6, 1e16)` in magnitude (not 0, finite or not): there in exponent form (`1e308`,
+/// `1e-300`, `inf`).
 #[derive(Clone, Debug, PartialEq)]
 pub enum SettingValue {
     /// A real number.
@@ -20,6 +22,11 @@ pub enum SettingValue {
 impl fmt::Display for SettingValue {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            // Plain decimals print every digit (1e308 as 309 of them, 1e-300 as 300 zeros
+            // and a 1): the extremes in exponent form, as given.
+            SettingValue::Real(v) if *v != 0.0 && !(1e-6..1e16).contains(&v.abs()) => {
+                write!(f, "{v:e}")
+            }
             SettingValue::Real(v) => write!(f, "{v}"),
             SettingValue::Integer(v) => write!(f, "{v}"),
             SettingValue::Text(v) => write!(f, "{v:?}"),

@@ -631,3 +631,19 @@ fn sizes_beyond_the_address_space_are_typed_errors() {
         );
     }
 }
+
+#[test]
+fn a_real_value_is_shown_short_at_any_magnitude() {
+    let shown = |v: f64| SettingValue::Real(v).to_string();
+    // As Rust shows it within [1e-6, 1e16) (and 0)...
+    assert_eq!(shown(-0.1), "-0.1");
+    assert_eq!(shown(0.0), "0");
+    assert_eq!(shown(2.5e-6), "0.0000025");
+    assert_eq!(shown(1234.5), "1234.5");
+    // ...and in exponent form beyond, where plain decimals print hundreds of digits.
+    assert_eq!(shown(1e308), "1e308");
+    assert_eq!(shown(-1e-300), "-1e-300");
+    assert_eq!(shown(1.5e16), "1.5e16");
+    assert_eq!(shown(f64::INFINITY), "inf");
+    assert_eq!(shown(f64::NAN), "NaN");
+}
