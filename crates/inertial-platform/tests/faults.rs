@@ -391,6 +391,17 @@ fn stuck_and_replaying_gyros_are_reported_within_one_step_while_they_move_and_ne
     assert!(worst_delay[2][0].is_some(), "{worst_delay:?}");
 }
 
+/// The guarded EM-MPC of the tuned preset with 50 samples on `model`.
+fn guarded_small_mpc(model: &inertial_platform::identify::PlatformModel) -> Box<dyn Controller> {
+    let settings = EmMpcSettings {
+        samples: 50,
+        ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+    };
+    Box::new(SafetyGuard::new(
+        EmMpc::new(model.clone(), settings).unwrap(),
+    ))
+}
+
 fn small_model() -> inertial_platform::identify::PlatformModel {
     let data = collect(
         &CollectSettings {
@@ -508,15 +519,7 @@ fn bias_onsets(
 #[test]
 fn bias_steps_are_reported_against_the_predictions_and_clean_runs_never() {
     let model = small_model();
-    let mpc = || -> Box<dyn Controller> {
-        let settings = EmMpcSettings {
-            samples: 50,
-            ..EmMpcSettings::preset(EmMpcPreset::Tuned)
-        };
-        Box::new(SafetyGuard::new(
-            EmMpc::new(model.clone(), settings).unwrap(),
-        ))
-    };
+    let mpc = || guarded_small_mpc(&model);
     let pid = || -> Box<dyn Controller> { Box::new(Pid::default()) };
     let builds: [Build<'_>; 2] = [("em-mpc", &mpc), ("pid", &pid)];
     let magnitudes = [2.0, 5.0, 10.0];
@@ -923,15 +926,7 @@ fn delay_onset_with(
 #[test]
 fn a_delay_the_prediction_finds_unlikely_is_reported_within_one_step_on_two_plants() {
     let model = small_model();
-    let mpc = || -> Box<dyn Controller> {
-        let settings = EmMpcSettings {
-            samples: 50,
-            ..EmMpcSettings::preset(EmMpcPreset::Tuned)
-        };
-        Box::new(SafetyGuard::new(
-            EmMpc::new(model.clone(), settings).unwrap(),
-        ))
-    };
+    let mpc = || guarded_small_mpc(&model);
     let pid = || -> Box<dyn Controller> { Box::new(Pid::default()) };
     let builds: [Build<'_>; 2] = [("em-mpc", &mpc), ("pid", &pid)];
     let mut alone = MeasurementSettings::default();
