@@ -5,63 +5,21 @@
 //! byte form. Each is a typed error naming the line and column (kept short), or the documented
 //! treatment (CRLF line ends read as LF; `docs/reliability.md`, "Bad training data").
 
-use std::path::Path;
-use std::sync::OnceLock;
-
-use inertial_platform::experiments::{CollectSettings, Condition, Dataset, collect};
 use inertial_platform::identify::{
-    IdentifyError, IdentifySettings, LoadedDataset, ModelExpectations, identify, parse_dataset,
-    read_model, write_model,
+    IdentifyError, IdentifySettings, ModelExpectations, identify, read_model, write_model,
 };
-use inertial_platform::report::csv::write_dataset;
-use inertial_platform::report::metadata::DatasetMetadata;
 
-/// Two 4 s PID runs at (6 deg, 4.8 Hz).
-fn dataset() -> &'static Dataset {
-    static DATA: OnceLock<Dataset> = OnceLock::new();
-    DATA.get_or_init(|| {
-        collect(
-            &CollectSettings {
-                conditions: vec![Condition::new(6.0, 4.8)],
-                seeds: vec![1, 2],
-                duration_s: 4.0,
-                ..CollectSettings::default()
-            },
-            &|| {},
-        )
-        .unwrap()
-    })
-}
+use super::{csv_error, dataset, parse};
 
 /// The metadata and CSV text of `dataset`.
 fn files() -> (String, String) {
-    let mut csv = Vec::new();
-    write_dataset(&mut csv, dataset()).unwrap();
-    let metadata = DatasetMetadata::new(dataset(), "dataset.csv").to_json();
-    (metadata, String::from_utf8(csv).unwrap())
+    super::files(dataset())
 }
 
-fn parse(metadata: &str, csv: &str) -> Result<LoadedDataset, IdentifyError> {
-    parse_dataset(Path::new("hostile"), metadata.as_bytes(), csv.as_bytes())
-}
-
-/// The CSV error's line and message.
-fn csv_error(result: Result<LoadedDataset, IdentifyError>) -> (usize, String) {
-    match result {
-        Err(IdentifyError::Csv { line, message, .. }) => (line, message),
-        Err(other) => panic!("expected a CSV error, got {other:?}"),
-        Ok(_) => panic!("expected a CSV error, the dataset was read"),
-    }
-}
-
-/// `csv` with field `column` of data row `row` (0-based) replaced by `value` (LF line ends,
-/// a final LF as `collect` writes).
+/// `csv` with field `column` of data row `row` (0-based) replaced by `value`, with the final LF
+/// `collect` writes.
 fn with_field(csv: &str, row: usize, column: usize, value: &str) -> String {
-    let mut lines: Vec<String> = csv.lines().map(str::to_owned).collect();
-    let mut fields: Vec<&str> = lines[row + 1].split(',').collect();
-    fields[column] = value;
-    lines[row + 1] = fields.join(",");
-    lines.join("\n") + "\n"
+    super::with_field(csv, row, column, value) + "\n"
 }
 
 #[test]
