@@ -219,7 +219,7 @@ pub struct EmMpcArgs {
     /// mean [default: off].
     #[arg(long, value_enum)]
     pub compensation_sampled: Option<Switch>,
-    /// Time budget of one optimisation, ms, in (0, 1000]; 0 = none. The optimiser stops
+    /// Time budget of one optimisation, ms, in [1e-6, 1000] (1 ns to 1 s); 0 = none. The optimiser stops
     /// between batches with its best mean so far; a step that still ends late is not used
     /// (the guard holds) [default: none].
     #[arg(long = "mpc-deadline", id = "deadline_ms", value_name = "MS")]

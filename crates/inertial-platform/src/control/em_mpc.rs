@@ -131,7 +131,7 @@ pub struct EmMpcSettings {
     pub seed: u64,
     /// The vibration compensation of the rollouts ([`super::compensation`]). Default none.
     pub compensation: CompensationSettings,
-    /// Time budget of one optimisation, ms (`> 0`), `None` = none. Paper and tuned: none.
+    /// Time budget of one optimisation, ms (in `[1e-6, 1000]`: 1 ns to 1 s), `None` = none. Paper and tuned: none.
     /// The optimiser stops between batches when it would overrun
     /// ([`ControllerSettings::deadline`]); a step that overruns anyway is late: its result is
     /// not used (the guard holds, see `hold_time_s`).
@@ -275,8 +275,9 @@ impl EmMpcSettings {
             check::rule(
                 "deadline_ms",
                 ms,
-                ms.is_finite() && ms > 0.0 && ms <= 1000.0,
-                "must be in (0, 1000]",
+                // Below a nanosecond (the clock's resolution) a budget rounds to none.
+                (1e-6..=1000.0).contains(&ms),
+                "must be in [1e-6, 1000] (1 ns to 1 s)",
             )?;
         }
         check::at_least("batch_size", self.batch_size, 1, "must be >= 1")?;

@@ -36,6 +36,35 @@ fn an_optimiser_rule_over_two_settings_names_both_options() {
     assert!(!stderr.contains("cannot identify"), "{stderr}");
 }
 
+/// A deadline below a nanosecond (which would round to none) is refused with the value given.
+#[test]
+fn a_deadline_below_a_nanosecond_is_refused_with_the_value_given() {
+    for (value, shown) in [
+        ("1e-300", "1e-300"),
+        ("0.0000005", "5e-7"),
+        ("1001", "1001"),
+    ] {
+        let output = run(&[
+            "simulate",
+            "--controller",
+            "em-mpc",
+            "--model",
+            s(model()),
+            "--mpc-deadline",
+            value,
+            "--duration",
+            "1",
+        ]);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{stderr}");
+        assert!(
+            stderr.contains(&format!("invalid value {shown} for --mpc-deadline")),
+            "{stderr}"
+        );
+        assert!(stderr.contains("must be in [1e-6, 1000]"), "{stderr}");
+    }
+}
+
 /// A model on another plant is refused, and runs with --allow-plant-mismatch (or its config
 /// key) in simulate, collect and faults, with one note naming the first differing parameter.
 #[test]
