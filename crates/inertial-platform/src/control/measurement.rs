@@ -1464,11 +1464,10 @@ impl ChannelCheck {
     /// predictions' spreads are honest (docs/reliability.md compares the coincidences the
     /// chances predict with those seen in clean runs).
     fn log_coincidence(&self, value: f64, prediction: Option<ReadingPrediction>) -> f64 {
-        let Some(p) = self.coincidence_chance() else {
+        // `coincidence_chance` is `Some` only with a calibrated quantum.
+        let (Some(p), Some(quantum)) = (self.coincidence_chance(), self.calibration_min_change)
+        else {
             return 0.0;
-        };
-        let Some(quantum) = self.calibration_min_change else {
-            return p.ln();
         };
         match prediction {
             Some(pr) => log_cell_chance(value, pr, quantum).min(p.ln()),
