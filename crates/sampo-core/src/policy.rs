@@ -248,9 +248,13 @@ pub struct GaussianSettings {
     /// Initial mean of each step's input (`n_u` values, repeated over the horizon); default
     /// `[0.0]`.
     pub initial_mean: Vec<f64>,
-    /// Initial variance of each input (`n_u` positive values); default `[1.0]`.
+    /// Initial variance of each input (`n_u` positive values, in the input's units squared);
+    /// default `[1.0]`. A value below `min_variance` is raised to it.
     pub initial_variance: Vec<f64>,
-    /// Variance floor keeping the covariance positive definite (`> 0`); default `1e-9`.
+    /// Variance floor keeping the covariance positive definite (`> 0`, in the inputs' units
+    /// squared); default `1e-9`. It is absolute: for inputs on a small scale (e.g. `1e-6`
+    /// units, variances near `1e-12`) set it below the smallest variance you want explored,
+    /// or it raises every variance, the initial ones included, to `1e-9`.
     pub min_variance: f64,
 }
 
@@ -540,7 +544,8 @@ pub struct FullGaussian {
 }
 
 impl FullGaussian {
-    /// A policy with mean `initial_mean` and covariance `diag(initial_variance)` on every step.
+    /// A policy with mean `initial_mean` and covariance `diag(initial_variance)` (floored at
+    /// `min_variance`) on every step.
     pub fn new(settings: GaussianSettings) -> Result<Self> {
         settings.validate()?;
         // The covariance and its factors hold `dim^2` values each.
@@ -873,19 +878,23 @@ pub struct DiagonalGaussian {
 }
 
 impl DiagonalGaussian {
-    /// A policy with mean `initial_mean` and variance `initial_variance` on every step.
+    /// A policy with mean `initial_mean` and variance `initial_variance` (floored at
+    /// `min_variance`, as [`Policy::reset`] restores it) on every step.
     pub fn new(settings: GaussianSettings) -> Result<Self> {
         settings.validate()?;
         let mean = settings.initial_mean_sequence();
         let variance = settings.initial_variance_sequence();
-        let std_dev = variance.iter().map(|v| v.sqrt()).collect();
-        Ok(Self {
+        let std_dev = vec![0.0; variance.len()];
+        let mut policy = Self {
             settings,
             mean,
             variance,
             std_dev,
             active: Vec::new(),
-        })
+        };
+        // The variances `reset` restores (floored at `min_variance`), from the start.
+        policy.reset_covariance();
+        Ok(policy)
     }
 
     /// The settings this policy was built from.

@@ -22,6 +22,8 @@ mod determinism;
 mod lq_optimum;
 #[path = "sampo_core/nan_samples.rs"]
 mod nan_samples;
+#[path = "sampo_core/outside_user.rs"]
+mod outside_user;
 #[path = "sampo_core/plugins.rs"]
 mod plugins;
 #[path = "sampo_core/properties.rs"]

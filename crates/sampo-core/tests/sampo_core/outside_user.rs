@@ -1,0 +1,602 @@
+//! An outside user's controllers: plants unlike the inertial platform (a three-input plant with
+//! inputs on scales from 1e-6 to 1e4, a pendulum whose model fails in part of its state space, horizon 1 with two
+//! samples), written from the public API and its docs alone, asserting what the docs promise.
+
+use sampo_core::{
+    BoxRate, ControllerSettings, Cost, DiagonalGaussian, Dynamics, Exponential, Forecast,
+    FullGaussian, GaussianSettings, InputBounds, McEmSettings, Policy, Problem, RecedingHorizon,
+    SafetyNet, SampleHandling, SigmoidRankElites, Status, UniformElites, Weighting,
+};
+
+use super::common::SEED;
+
+/// Runs `body` on a rayon pool of `threads` threads (sequentially without `parallel`).
+fn on_threads<T: Send>(threads: usize, body: impl FnOnce() -> T + Send) -> T {
+    #[cfg(feature = "parallel")]
+    {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(body)
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        let _ = threads;
+        body()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// A three-input plant, inputs on very different scales.
+// ---------------------------------------------------------------------------------------------
+
+/// Three decoupled first-order lags `x_i <- 0.8 x_i + gain_i u_i` whose inputs live on their
+/// own scales: `u_0` in [0, 2e4] (a heater in W), `u_1` in [-1, 1], `u_2` in [-1e-6, 1e-6] (a
+/// piezo stroke in m). The gains bring every state to order 1.
+#[derive(Clone, Copy, Debug)]
+struct ThreeScales;
+
+const GAINS: [f64; 3] = [1e-4, 0.2, 2e5];
+const LOWER: [f64; 3] = [0.0, -1.0, -1e-6];
+const UPPER: [f64; 3] = [2e4, 1.0, 1e-6];
+const TARGET: [f64; 3] = [1.5, -0.5, 0.3];
+
+impl Dynamics for ThreeScales {
+    type State = [f64; 3];
+    fn control_dim(&self) -> usize {
+        3
+    }
+    fn step(&self, x: &mut [f64; 3], u: &[f64], _k: usize, _forecast: &Forecast) {
+        for i in 0..3 {
+            x[i] = 0.8 * x[i] + GAINS[i] * u[i];
+        }
+    }
+}
+
+/// `sum_i (x_i - target_i)^2` plus a small effort term in each input's own units.
+struct ReachTargets;
+
+impl Cost<[f64; 3]> for ReachTargets {
+    fn stage(&self, x: &[f64; 3], u: &[f64], _k: usize, _forecast: &Forecast) -> f64 {
+        let mut c = 0.0;
+        for i in 0..3 {
+            c += (x[i] - TARGET[i]).powi(2) + 1e-4 * (GAINS[i] * u[i]).powi(2);
+        }
+        c
+    }
+}
+
+fn three_scales_policy<P: Policy>(make: impl FnOnce(GaussianSettings) -> P) -> P {
+    // Each input's spread moves its state by about as much as the others'; the variance floor is below the
+    // smallest scale's square, as the docs of `min_variance` ask.
+    make(GaussianSettings {
+        horizon: 4,
+        initial_mean: vec![1e4, 0.0, 0.0],
+        initial_variance: vec![1e3 * 1e3, 0.25, 0.25e-12],
+        min_variance: 1e-20,
+    })
+}
+
+/// The bits of every applied input over a closed loop of `steps` steps, and the final state.
+fn three_scales_run<P: Policy, W: Weighting>(
+    policy: P,
+    weighting: W,
+    seed: u64,
+    steps: usize,
+) -> (Vec<u64>, [f64; 3]) {
+    let bounds = InputBounds::new(LOWER.to_vec(), UPPER.to_vec()).unwrap();
+    let constraint =
+        BoxRate::with_rate(bounds.clone(), vec![4e3, 0.4, 0.4e-6]).expect("valid rates");
+    let safety = SafetyNet::from_constraint(&constraint, vec![1e4, 0.0, 0.0]).unwrap();
+    let settings = ControllerSettings {
+        optimizer: McEmSettings {
+            samples: 120,
+            iterations: 6,
+            seed,
+            // Several batches, so that the rollouts run on several threads.
+            batch_size: 16,
+            ..McEmSettings::default()
+        },
+        ..ControllerSettings::default()
+    };
+    let problem = Problem {
+        dynamics: ThreeScales,
+        cost: ReachTargets,
+        constraint,
+    };
+    let mut controller =
+        RecedingHorizon::new(problem, policy, weighting, safety, settings).unwrap();
+    controller.set_previous_input(&[1e4, 0.0, 0.0]).unwrap();
+    let mut x = [0.0; 3];
+    let mut bits = Vec::new();
+    let mut previous = [1e4, 0.0, 0.0];
+    for step in 0..steps {
+        let report = controller.step(&x, &Forecast::none());
+        assert!(report.error.is_none(), "step {step}: {:?}", report.error);
+        assert_ne!(report.outcome.status, Status::NumericalError, "step {step}");
+        let u: [f64; 3] = report.input.try_into().unwrap();
+        for i in 0..3 {
+            assert!(
+                u[i].is_finite() && LOWER[i] <= u[i] && u[i] <= UPPER[i],
+                "step {step}: input {i} = {} outside its bounds",
+                u[i]
+            );
+        }
+        // The rate limits hold from the first step on (the actuator's input was told).
+        let rates = [4e3, 0.4, 0.4e-6];
+        for i in 0..3 {
+            assert!(
+                (u[i] - previous[i]).abs() <= rates[i] * (1.0 + 1e-12),
+                "step {step}: input {i} moved {} (rate {})",
+                u[i] - previous[i],
+                rates[i]
+            );
+        }
+        assert_eq!(report.output_violation, 0.0, "step {step}");
+        bits.extend(u.iter().map(|v| v.to_bits()));
+        bits.push(report.outcome.best_cost.to_bits());
+        previous = u;
+        ThreeScales.step(&mut x, &u, 0, &Forecast::none());
+    }
+    (bits, x)
+}
+
+#[test]
+fn three_inputs_on_scales_from_1e_minus_6_to_1e4_reach_their_targets() {
+    let (_, full) = three_scales_run(
+        three_scales_policy(|s| FullGaussian::new(s).unwrap()),
+        SigmoidRankElites::default(),
+        SEED,
+        40,
+    );
+    let (_, diagonal) = three_scales_run(
+        three_scales_policy(|s| DiagonalGaussian::new(s).unwrap()),
+        UniformElites::default(),
+        SEED,
+        40,
+    );
+    for (name, x) in [("full", full), ("diagonal", diagonal)] {
+        for i in 0..3 {
+            assert!(
+                (x[i] - TARGET[i]).abs() < 0.1,
+                "{name}: state {i} = {} (target {})",
+                x[i],
+                TARGET[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn three_inputs_are_bit_identical_for_1_2_3_threads_and_repeated_runs() {
+    let run = || {
+        let (full, _) = three_scales_run(
+            three_scales_policy(|s| FullGaussian::new(s).unwrap()),
+            SigmoidRankElites::default(),
+            SEED,
+            6,
+        );
+        let (mppi, _) = three_scales_run(
+            three_scales_policy(|s| DiagonalGaussian::new(s).unwrap()),
+            Exponential { lambda: 0.05 },
+            SEED,
+            6,
+        );
+        (full, mppi)
+    };
+    let reference = on_threads(1, run);
+    assert_eq!(on_threads(1, run), reference, "a repeated run differs");
+    for threads in [2, 3] {
+        assert_eq!(on_threads(threads, run), reference, "{threads} threads");
+    }
+    let (other_seed, _) = three_scales_run(
+        three_scales_policy(|s| FullGaussian::new(s).unwrap()),
+        SigmoidRankElites::default(),
+        SEED + 1,
+        6,
+    );
+    assert_ne!(
+        other_seed, reference.0,
+        "another seed drew the same samples"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// A double integrator.
+// ---------------------------------------------------------------------------------------------
+
+/// The double integrator `(position, velocity)`, `dt = 0.1`.
+#[derive(Clone, Copy, Debug)]
+struct DoubleIntegrator;
+
+impl Dynamics for DoubleIntegrator {
+    type State = [f64; 2];
+    fn control_dim(&self) -> usize {
+        1
+    }
+    fn step(&self, x: &mut [f64; 2], u: &[f64], _k: usize, _forecast: &Forecast) {
+        let dt = 0.1;
+        *x = [x[0] + dt * x[1] + 0.5 * dt * dt * u[0], x[1] + dt * u[0]];
+    }
+}
+
+/// Reach position 2.
+struct ReachTwo;
+
+impl Cost<[f64; 2]> for ReachTwo {
+    fn stage(&self, x: &[f64; 2], u: &[f64], _k: usize, _forecast: &Forecast) -> f64 {
+        (x[0] - 2.0).powi(2) + 0.01 * u[0] * u[0]
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// A nonlinear pendulum whose model fails (NaN) in part of its state space.
+// ---------------------------------------------------------------------------------------------
+
+/// A torque-limited pendulum (`theta = 0` hanging, `pi` upright) whose model returns NaN
+/// whenever the speed exceeds 4.5 rad/s (outside its validity).
+#[derive(Clone, Copy, Debug)]
+struct FragilePendulum;
+
+impl Dynamics for FragilePendulum {
+    type State = [f64; 2];
+    fn control_dim(&self) -> usize {
+        1
+    }
+    fn step(&self, x: &mut [f64; 2], u: &[f64], _k: usize, _forecast: &Forecast) {
+        let dt = 0.05;
+        let omega = x[1] + dt * (-9.81 * x[0].sin() - 0.1 * x[1] + u[0]);
+        if omega.abs() > 4.5 {
+            *x = [f64::NAN, f64::NAN];
+            return;
+        }
+        *x = [x[0] + dt * omega, omega];
+    }
+}
+
+/// Upright: `1 - cos(theta)` far from 2 costs.
+struct Upright;
+
+impl Cost<[f64; 2]> for Upright {
+    fn stage(&self, x: &[f64; 2], u: &[f64], _k: usize, _forecast: &Forecast) -> f64 {
+        (1.0 + x[0].cos()) + 0.02 * x[1] * x[1] + 1e-3 * u[0] * u[0]
+    }
+}
+
+#[test]
+fn a_model_that_fails_in_part_of_its_state_space_never_reaches_the_actuator() {
+    let bounds = InputBounds::uniform(1, -5.0, 5.0).unwrap();
+    let constraint = BoxRate::new(bounds);
+    let safety = SafetyNet::from_constraint(&constraint, vec![0.0]).unwrap();
+    let mut controller = RecedingHorizon::new(
+        Problem {
+            dynamics: FragilePendulum,
+            cost: Upright,
+            constraint,
+        },
+        FullGaussian::new(GaussianSettings {
+            horizon: 15,
+            initial_variance: vec![16.0],
+            ..GaussianSettings::default()
+        })
+        .unwrap(),
+        UniformElites { alpha: 0.2 },
+        safety,
+        ControllerSettings {
+            optimizer: McEmSettings {
+                samples: 150,
+                seed: SEED,
+                ..McEmSettings::default()
+            },
+            ..ControllerSettings::default()
+        },
+    )
+    .unwrap();
+    let mut x = [0.0, 0.0];
+    let mut invalid = 0;
+    for step in 0..200 {
+        let report = controller.step(&x, &Forecast::none());
+        let u = report.input[0];
+        assert!(
+            u.is_finite() && (-5.0..=5.0).contains(&u),
+            "step {step}: {u}"
+        );
+        assert!(
+            matches!(
+                report.outcome.status,
+                Status::MaxIterations | Status::NumericalError
+            ),
+            "step {step}: {:?}",
+            report.outcome.status
+        );
+        invalid += report.outcome.invalid_samples;
+        FragilePendulum.step(&mut x, &[u], 0, &Forecast::none());
+        assert!(
+            x[0].is_finite(),
+            "step {step}: the plant left the model's range"
+        );
+    }
+    assert!(invalid > 0, "the model's failures were never counted");
+    assert!((1.0 + x[0].cos()) < 0.05, "not upright: theta = {}", x[0]);
+}
+
+#[test]
+fn a_model_that_fails_everywhere_gives_the_previous_input_with_numerical_error() {
+    /// A model that fails for every input once the state passes 1.
+    #[derive(Clone, Copy)]
+    struct Cliff;
+    impl Dynamics for Cliff {
+        type State = f64;
+        fn control_dim(&self) -> usize {
+            2
+        }
+        fn step(&self, x: &mut f64, u: &[f64], _k: usize, _forecast: &Forecast) {
+            *x = if *x > 1.0 { f64::NAN } else { *x + u[0] - u[1] };
+        }
+    }
+    struct Square;
+    impl Cost<f64> for Square {
+        fn stage(&self, x: &f64, _u: &[f64], _k: usize, _forecast: &Forecast) -> f64 {
+            (x - 3.0).powi(2)
+        }
+    }
+    let bounds = InputBounds::new(vec![0.0, -1.0], vec![1.0, 1.0]).unwrap();
+    let mut controller = RecedingHorizon::new(
+        Problem {
+            dynamics: Cliff,
+            cost: Square,
+            constraint: BoxRate::new(bounds.clone()),
+        },
+        DiagonalGaussian::new(GaussianSettings {
+            horizon: 3,
+            initial_mean: vec![0.5, 0.0],
+            initial_variance: vec![0.1, 0.1],
+            ..GaussianSettings::default()
+        })
+        .unwrap(),
+        SigmoidRankElites::default(),
+        SafetyNet::new(bounds, vec![0.5, 0.0]).unwrap(),
+        ControllerSettings::default(),
+    )
+    .unwrap();
+    controller.set_previous_input(&[0.25, 0.75]).unwrap();
+    let report = controller.step(&2.0, &Forecast::none());
+    assert_eq!(report.outcome.status, Status::NumericalError);
+    assert!(report.error.is_none());
+    assert_eq!(report.input, [0.25, 0.75], "the previous input, landed");
+    assert!(report.projected);
+    assert_eq!(report.outcome.valid_samples, 0);
+    // The next step starts again from a sound state and works.
+    let report = controller.step(&0.0, &Forecast::none());
+    assert_ne!(report.outcome.status, Status::NumericalError);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The smallest problems, reset and warm start.
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn horizon_one_with_two_samples_works_with_every_weighting() {
+    fn run<W: Weighting>(weighting: W) {
+        let bounds = InputBounds::uniform(1, -1.0, 1.0).unwrap();
+        let mut controller = RecedingHorizon::new(
+            Problem {
+                dynamics: DoubleIntegrator,
+                cost: ReachTwo,
+                constraint: BoxRate::with_rate(bounds.clone(), vec![0.5]).unwrap(),
+            },
+            FullGaussian::new(GaussianSettings {
+                horizon: 1,
+                ..GaussianSettings::default()
+            })
+            .unwrap(),
+            weighting,
+            SafetyNet::new(bounds, vec![0.0]).unwrap(),
+            ControllerSettings {
+                optimizer: McEmSettings {
+                    samples: 2,
+                    iterations: 1,
+                    seed: SEED,
+                    ..McEmSettings::default()
+                },
+                ..ControllerSettings::default()
+            },
+        )
+        .unwrap();
+        let mut x = [0.0, 0.0];
+        let mut previous = 0.0;
+        for step in 0..30 {
+            let report = controller.step(&x, &Forecast::none());
+            let u = report.input[0];
+            assert!(
+                u.is_finite() && (-1.0..=1.0).contains(&u),
+                "step {step}: {u}"
+            );
+            assert_eq!(report.outcome.status, Status::MaxIterations);
+            assert_eq!(report.outcome.iterations, 1);
+            assert_eq!(report.outcome.valid_samples, 2);
+            if step > 0 {
+                assert!((u - previous).abs() <= 0.5, "step {step}: rate");
+            }
+            previous = u;
+            DoubleIntegrator.step(&mut x, &[u], 0, &Forecast::none());
+        }
+    }
+    run(SigmoidRankElites {
+        alpha: 1.0,
+        phi: 0.02,
+    });
+    run(UniformElites { alpha: 1.0 });
+    run(Exponential { lambda: 1.0 });
+}
+
+/// The bits of the inputs of `steps` steps of `controller` from the double integrator at
+/// `(x0, 0)`.
+fn run_bits<P: Policy, W: Weighting>(
+    controller: &mut RecedingHorizon<DoubleIntegrator, ReachTwo, BoxRate, P, W>,
+    steps: usize,
+) -> Vec<u64> {
+    let mut x = [0.0, 0.0];
+    let mut bits = Vec::new();
+    for _ in 0..steps {
+        let report = controller.step(&x, &Forecast::none());
+        bits.push(report.input[0].to_bits());
+        bits.push(report.outcome.best_cost.to_bits());
+        let u = report.input[0];
+        DoubleIntegrator.step(&mut x, &[u], 0, &Forecast::none());
+    }
+    bits
+}
+
+fn small_scale_controller<P: Policy>(
+    policy: P,
+) -> RecedingHorizon<DoubleIntegrator, ReachTwo, BoxRate, P, SigmoidRankElites> {
+    let bounds = InputBounds::uniform(1, -1.0, 1.0).unwrap();
+    RecedingHorizon::new(
+        Problem {
+            dynamics: DoubleIntegrator,
+            cost: ReachTwo,
+            constraint: BoxRate::new(bounds.clone()),
+        },
+        policy,
+        SigmoidRankElites::default(),
+        SafetyNet::new(bounds, vec![0.0]).unwrap(),
+        ControllerSettings {
+            optimizer: McEmSettings {
+                seed: SEED,
+                ..McEmSettings::default()
+            },
+            ..ControllerSettings::default()
+        },
+    )
+    .unwrap()
+}
+
+/// `reset` forgets the history: the run after it is the run of a fresh controller, bit for
+/// bit, whichever policy, also when an initial variance lies below the variance floor (which
+/// the policy raises to the floor).
+#[test]
+fn a_reset_controller_repeats_a_fresh_one_bit_for_bit() {
+    let settings = |variance: f64| GaussianSettings {
+        horizon: 5,
+        initial_variance: vec![variance],
+        min_variance: 1e-3,
+        ..GaussianSettings::default()
+    };
+    for variance in [0.5, 1e-6] {
+        let mut fresh = small_scale_controller(DiagonalGaussian::new(settings(variance)).unwrap());
+        let reference = run_bits(&mut fresh, 10);
+        fresh.reset();
+        assert_eq!(
+            run_bits(&mut fresh, 10),
+            reference,
+            "diagonal, variance {variance}"
+        );
+
+        let mut fresh = small_scale_controller(FullGaussian::new(settings(variance)).unwrap());
+        let reference = run_bits(&mut fresh, 10);
+        fresh.reset();
+        assert_eq!(
+            run_bits(&mut fresh, 10),
+            reference,
+            "full, variance {variance}"
+        );
+    }
+}
+
+#[test]
+fn reset_to_starts_from_the_actuator_without_a_jump() {
+    let bounds = InputBounds::uniform(1, -1.0, 1.0).unwrap();
+    let mut controller = RecedingHorizon::new(
+        Problem {
+            dynamics: DoubleIntegrator,
+            cost: ReachTwo,
+            constraint: BoxRate::with_rate(bounds.clone(), vec![0.1]).unwrap(),
+        },
+        FullGaussian::new(GaussianSettings::default()).unwrap(),
+        SigmoidRankElites::default(),
+        SafetyNet::new(bounds, vec![0.0]).unwrap(),
+        ControllerSettings::default(),
+    )
+    .unwrap();
+    controller.step(&[0.0, 0.0], &Forecast::none());
+    // The actuator was moved by hand to -0.8: the next input is within the rate of it.
+    controller.reset_to(&[-0.8]).unwrap();
+    assert_eq!(controller.control_step(), 0);
+    assert!(controller.policy().mean().iter().all(|m| *m == -0.8));
+    let u = controller.step(&[0.0, 0.0], &Forecast::none()).input[0];
+    assert!((u + 0.8).abs() <= 0.1, "jumped to {u}");
+    // Outside the hard bounds: the actuator is where it is; the output comes back inside.
+    controller.reset_to(&[1.5]).unwrap();
+    let u = controller.step(&[0.0, 0.0], &Forecast::none()).input[0];
+    assert!((-1.0..=1.0).contains(&u), "{u}");
+    // A bad value changes nothing and names the field.
+    let before = controller.control_step();
+    let error = controller.reset_to(&[f64::NAN]).unwrap_err();
+    assert!(error.to_string().contains("previous_input"), "{error}");
+    assert_eq!(controller.control_step(), before);
+}
+
+#[test]
+fn the_sample_handling_modes_all_keep_the_output_feasible() {
+    for handling in [
+        SampleHandling::Project,
+        SampleHandling::ProjectAndFitProjected,
+        SampleHandling::AsDrawn,
+    ] {
+        let bounds = InputBounds::uniform(1, -0.5, 0.5).unwrap();
+        let mut controller = RecedingHorizon::new(
+            Problem {
+                dynamics: DoubleIntegrator,
+                cost: ReachTwo,
+                constraint: BoxRate::with_rate(bounds.clone(), vec![0.05]).unwrap(),
+            },
+            FullGaussian::new(GaussianSettings::default()).unwrap(),
+            SigmoidRankElites::default(),
+            SafetyNet::new(bounds, vec![0.0]).unwrap(),
+            ControllerSettings {
+                optimizer: McEmSettings {
+                    sample_handling: handling,
+                    seed: SEED,
+                    ..McEmSettings::default()
+                },
+                ..ControllerSettings::default()
+            },
+        )
+        .unwrap();
+        controller.set_previous_input(&[0.0]).unwrap();
+        let mut x = [0.0, 0.0];
+        let mut previous = 0.0;
+        for step in 0..40 {
+            let report = controller.step(&x, &Forecast::none());
+            let u = report.input[0];
+            assert!((-0.5..=0.5).contains(&u), "{handling:?} step {step}: {u}");
+            assert!(
+                (u - previous).abs() <= 0.05,
+                "{handling:?} step {step}: rate"
+            );
+            assert_eq!(report.output_violation, 0.0, "{handling:?} step {step}");
+            previous = u;
+            DoubleIntegrator.step(&mut x, &[u], 0, &Forecast::none());
+        }
+    }
+}
+
+/// The variance floor applies from construction on, as after every reset: a policy samples
+/// the same spread at its first step as after [`Policy::reset`].
+#[test]
+fn an_initial_variance_below_the_floor_is_raised_to_it_from_the_start() {
+    let settings = GaussianSettings {
+        horizon: 2,
+        initial_variance: vec![1e-12],
+        min_variance: 1e-9,
+        ..GaussianSettings::default()
+    };
+    let mut diagonal = DiagonalGaussian::new(settings.clone()).unwrap();
+    assert_eq!(diagonal.variance(), [1e-9, 1e-9]);
+    diagonal.reset();
+    assert_eq!(diagonal.variance(), [1e-9, 1e-9]);
+    let full = FullGaussian::new(settings).unwrap();
+    assert_eq!(full.covariance(), [1e-9, 0.0, 0.0, 1e-9]);
+}
