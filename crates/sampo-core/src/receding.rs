@@ -105,7 +105,8 @@ impl ControllerSettings {
 /// What one control step reports.
 #[derive(Clone, Copy, Debug)]
 pub struct StepReport<'a> {
-    /// The input to apply now, `u(k)`: finite and inside the hard bounds.
+    /// The input to apply now, `u(k)`: finite and inside the hard bounds (the first step of
+    /// the whole plan, [`RecedingHorizon::plan`]).
     pub input: &'a [f64],
     /// How the step's optimization ended. Its `status` is the step's: the optimizer's, except
     /// [`Status::NumericalError`] when the controller fell back to a safe input and
@@ -200,6 +201,8 @@ pub struct RecedingHorizon<D: Dynamics, C, K, P, W> {
     input: Vec<f64>,
     previous: Option<Vec<f64>>,
     projected_mean: Vec<f64>,
+    /// `projected_mean` is the plan of the last step that ran ([`RecedingHorizon::plan`]).
+    plan_ready: bool,
     /// Scratch of the output's landing in the constraint set: `2 x dim`.
     landing_scratch: Vec<f64>,
     constraint_values: Vec<f64>,
@@ -270,6 +273,7 @@ where
             input: safety.neutral().to_vec(),
             previous: None,
             projected_mean: vec![0.0; d],
+            plan_ready: false,
             landing_scratch: vec![0.0; 2 * d],
             constraint_values: vec![0.0; n_c],
             horizon: policy.horizon(),
@@ -420,6 +424,7 @@ where
                 .zip(&mean[..n_u])
                 .any(|(a, b)| a.to_bits() != b.to_bits());
         self.input.copy_from_slice(first);
+        self.plan_ready = true;
         if !mean_finite {
             // Do not warm-start the next step from a poisoned mean.
             self.policy.reset();
@@ -451,6 +456,7 @@ where
     fn rejected(&mut self, error: Error, started: Instant) -> StepReport<'_> {
         let fallback = self.previous.as_deref().unwrap_or(self.safety.neutral());
         self.input.copy_from_slice(fallback);
+        self.plan_ready = false;
         // A previous input told by `set_previous_input` may lie outside the box.
         self.safety
             .bounds()
@@ -476,6 +482,7 @@ where
         self.dual.reset();
         self.control_step = 0;
         self.previous = None;
+        self.plan_ready = false;
         self.input.copy_from_slice(self.safety.neutral());
     }
 
@@ -587,6 +594,21 @@ where
     /// The input applied at the last step, if any.
     pub fn previous_input(&self) -> Option<&[f64]> {
         self.previous.as_deref()
+    }
+
+    /// The whole input sequence the last step's input was taken from: `horizon x n_u` values,
+    /// row-major, the applied `u(k)` first, then the inputs planned for the following steps.
+    /// It is the policy mean after the landing in the constraint set and the hard bounds (or
+    /// the fallback input repeated, after [`Status::NumericalError`]): finite, inside the hard
+    /// bounds, and with the violation [`StepReport::output_violation`] reports. The policy
+    /// mean itself ([`policy`](Self::policy)) is the unprojected optimum, which may lie outside
+    /// both.
+    ///
+    /// `None` before the first step, after [`reset`](Self::reset) and
+    /// [`reset_to`](Self::reset_to), and after a step whose inputs were rejected
+    /// ([`Status::InvalidInput`]: its input is the fallback, taken from no plan).
+    pub fn plan(&self) -> Option<&[f64]> {
+        self.plan_ready.then_some(&self.projected_mean[..])
     }
 
     /// The optimizer's workspace (the last iteration's samples, costs and weights).

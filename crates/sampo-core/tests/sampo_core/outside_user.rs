@@ -1,11 +1,15 @@
 //! An outside user's controllers: plants unlike the inertial platform (a three-input plant with
-//! inputs on scales from 1e-6 to 1e4, a pendulum whose model fails in part of its state space, horizon 1 with two
+//! inputs on scales from 1e-6 to 1e4, a double integrator under a state constraint handled by
+//! the dual, a pendulum whose model fails in part of its state space, horizon 1 with two
 //! samples), written from the public API and its docs alone, asserting what the docs promise.
 
+use std::sync::Mutex;
+
 use sampo_core::{
-    BoxRate, ControllerSettings, Cost, DiagonalGaussian, Dynamics, Exponential, Forecast,
-    FullGaussian, GaussianSettings, InputBounds, McEmSettings, Policy, Problem, RecedingHorizon,
-    SafetyNet, SampleHandling, SigmoidRankElites, Status, UniformElites, Weighting,
+    BoxRate, Constraint, ControllerSettings, Cost, DiagonalGaussian, DualSettings, Dynamics,
+    Exponential, Forecast, FullGaussian, GaussianSettings, InputBounds, Intersection, McEmSettings,
+    Policy, Problem, RecedingHorizon, SafetyNet, SampleHandling, SigmoidRankElites, Status,
+    StepSchedule, UniformElites, Weighting,
 };
 
 use super::common::SEED;
@@ -203,7 +207,7 @@ fn three_inputs_are_bit_identical_for_1_2_3_threads_and_repeated_runs() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// A double integrator.
+// A state constraint through the Lagrange dual.
 // ---------------------------------------------------------------------------------------------
 
 /// The double integrator `(position, velocity)`, `dt = 0.1`.
@@ -221,13 +225,136 @@ impl Dynamics for DoubleIntegrator {
     }
 }
 
-/// Reach position 2.
+/// Reach position 2 (beyond the wall at 1).
 struct ReachTwo;
 
 impl Cost<[f64; 2]> for ReachTwo {
     fn stage(&self, x: &[f64; 2], u: &[f64], _k: usize, _forecast: &Forecast) -> f64 {
         (x[0] - 2.0).powi(2) + 0.01 * u[0] * u[0]
     }
+}
+
+/// The state constraint `position_{k+1} <= wall` for every step of the horizon, as a constraint
+/// on the input sequence: it rolls the model out from the current state, which the user sets
+/// before each control step (the constraint only sees inputs). No projection: the dual handles
+/// it.
+struct Wall {
+    wall: f64,
+    state: Mutex<[f64; 2]>,
+}
+
+impl Constraint for Wall {
+    fn components(&self, horizon: usize) -> usize {
+        horizon
+    }
+    fn evaluate(&self, inputs: &[f64], _previous: Option<&[f64]>, out: &mut [f64]) {
+        let mut x = *self.state.lock().unwrap();
+        for (c, u) in out.iter_mut().zip(inputs) {
+            DoubleIntegrator.step(&mut x, &[*u], 0, &Forecast::none());
+            *c = x[0] - self.wall;
+        }
+    }
+    fn control_dim(&self) -> Option<usize> {
+        Some(1)
+    }
+}
+
+#[test]
+fn a_state_constraint_through_the_dual_holds_or_its_violation_is_reported() {
+    let bounds = InputBounds::uniform(1, -2.0, 2.0).unwrap();
+    let wall = Wall {
+        wall: 1.0,
+        state: Mutex::new([0.0, 0.0]),
+    };
+    let constraint = Intersection::new(wall, BoxRate::new(bounds.clone())).unwrap();
+    let safety = SafetyNet::from_constraint(&constraint, vec![0.0]).unwrap();
+    let horizon = 8;
+    let settings = ControllerSettings {
+        optimizer: McEmSettings {
+            samples: 200,
+            iterations: 6,
+            seed: SEED,
+            ..McEmSettings::default()
+        },
+        // The wall's violations are positions (order 0.1-1) against a cost of order 1: a
+        // step that moves the multipliers by a few per iteration.
+        dual: DualSettings {
+            schedule: StepSchedule::Constant { beta: 5.0 },
+            ..DualSettings::default()
+        },
+        ..ControllerSettings::default()
+    };
+    let mut controller = RecedingHorizon::new(
+        Problem {
+            dynamics: DoubleIntegrator,
+            cost: ReachTwo,
+            constraint,
+        },
+        FullGaussian::new(GaussianSettings {
+            horizon,
+            ..GaussianSettings::default()
+        })
+        .unwrap(),
+        SigmoidRankElites::default(),
+        safety,
+        settings,
+    )
+    .unwrap();
+    assert!(controller.plan().is_none(), "a plan before the first step");
+    let mut x = [0.0, 0.0];
+    let mut feasible = 0;
+    let mut max_position = f64::NEG_INFINITY;
+    let mut values = vec![0.0; controller.problem().constraint.components(horizon)];
+    for step in 0..80 {
+        *controller
+            .problem()
+            .constraint
+            .first()
+            .state
+            .lock()
+            .unwrap() = x;
+        let report = controller.step(&x, &Forecast::none());
+        assert!(report.error.is_none());
+        let (u, violation) = (report.input[0], report.output_violation);
+        assert!(
+            u.is_finite() && (-2.0..=2.0).contains(&u),
+            "step {step}: {u}"
+        );
+        assert!(
+            report
+                .multipliers
+                .iter()
+                .all(|m| m.is_finite() && *m >= 0.0)
+        );
+        assert!(violation.is_finite() && violation >= 0.0, "step {step}");
+        // The violation reported is the plan's, and the input is the plan's first.
+        let plan = controller.plan().expect("a step ran").to_vec();
+        assert_eq!(plan.len(), horizon);
+        assert_eq!(plan[0].to_bits(), u.to_bits());
+        assert!(plan.iter().all(|v| (-2.0..=2.0).contains(v)));
+        controller
+            .problem()
+            .constraint
+            .evaluate(&plan, None, &mut values);
+        let plan_violation: f64 = values.iter().map(|c| c.max(0.0)).sum();
+        assert_eq!(plan_violation, violation, "step {step}");
+        DoubleIntegrator.step(&mut x, &[u], 0, &Forecast::none());
+        if violation == 0.0 {
+            // The applied plan is feasible from this state, and the plant is the model: the
+            // next position stays behind the wall.
+            assert!(x[0] <= 1.0, "step {step}: position {} past the wall", x[0]);
+            feasible += 1;
+        }
+        max_position = max_position.max(x[0]);
+    }
+    assert!(feasible > 0, "no plan was feasible");
+    // The wall, not the target, is where the cart ends; an infeasible plan (reported) lets
+    // it lean on the wall by little.
+    assert!(
+        (0.95..1.01).contains(&x[0]) && max_position < 1.05,
+        "final position {}, max {max_position}",
+        x[0]
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -367,6 +494,11 @@ fn a_model_that_fails_everywhere_gives_the_previous_input_with_numerical_error()
     assert_eq!(report.input, [0.25, 0.75], "the previous input, landed");
     assert!(report.projected);
     assert_eq!(report.outcome.valid_samples, 0);
+    // The plan is the fallback over the whole horizon.
+    assert_eq!(
+        controller.plan(),
+        Some(&[0.25, 0.75, 0.25, 0.75, 0.25, 0.75][..])
+    );
     // The next step starts again from a sound state and works.
     let report = controller.step(&0.0, &Forecast::none());
     assert_ne!(report.outcome.status, Status::NumericalError);
@@ -522,8 +654,10 @@ fn reset_to_starts_from_the_actuator_without_a_jump() {
     .unwrap();
     controller.step(&[0.0, 0.0], &Forecast::none());
     // The actuator was moved by hand to -0.8: the next input is within the rate of it.
+    assert!(controller.plan().is_some());
     controller.reset_to(&[-0.8]).unwrap();
     assert_eq!(controller.control_step(), 0);
+    assert!(controller.plan().is_none(), "a plan from before the reset");
     assert!(controller.policy().mean().iter().all(|m| *m == -0.8));
     let u = controller.step(&[0.0, 0.0], &Forecast::none()).input[0];
     assert!((u + 0.8).abs() <= 0.1, "jumped to {u}");
@@ -536,6 +670,12 @@ fn reset_to_starts_from_the_actuator_without_a_jump() {
     let error = controller.reset_to(&[f64::NAN]).unwrap_err();
     assert!(error.to_string().contains("previous_input"), "{error}");
     assert_eq!(controller.control_step(), before);
+    // A step whose inputs are rejected applies the fallback, from no plan.
+    assert!(controller.plan().is_some());
+    let short = Forecast::from_rows(2, 1, vec![0.0, 0.0]).unwrap();
+    let report = controller.step(&[0.0, 0.0], &short);
+    assert_eq!(report.outcome.status, Status::InvalidInput);
+    assert!(controller.plan().is_none());
 }
 
 #[test]
