@@ -153,6 +153,20 @@ impl Dual {
         &self.settings
     }
 
+    /// Replaces the settings from the next update on, keeping the multipliers (lowered to a
+    /// smaller [`max_multiplier`](DualSettings::max_multiplier), so that they stay in
+    /// `[0, max_multiplier]`); on an invalid setting nothing changes.
+    pub fn set_settings(&mut self, settings: DualSettings) -> Result<()> {
+        settings.validate()?;
+        let cap = settings.max_multiplier;
+        for nu in &mut self.multipliers {
+            *nu = nu.min(cap);
+        }
+        self.any_positive = self.multipliers.iter().any(|nu| *nu > 0.0);
+        self.settings = settings;
+        Ok(())
+    }
+
     /// The current multipliers (all finite and `>= 0`).
     pub fn multipliers(&self) -> &[f64] {
         &self.multipliers

@@ -256,10 +256,8 @@ where
         )?;
         // The weighting's rules over the optimizer's settings (`alpha` with `samples`) name
         // them as fields of these settings: `optimizer.samples`.
-        let optimizer = McEm::new(settings.optimizer, weighting).map_err(|e| match e {
-            Error::InvalidSetting(e) => Error::InvalidSetting(e.involved_within("optimizer")),
-            other => other,
-        })?;
+        let optimizer =
+            McEm::new(settings.optimizer, weighting).map_err(involved_within_optimizer)?;
         let n_c = problem.constraint.components(policy.horizon());
         let dual = Dual::new(settings.dual, n_c)?;
         let d = policy.dim();
@@ -586,6 +584,35 @@ where
         &self.settings
     }
 
+    /// Replaces the settings from the next step on: e.g. another deadline, seed, number of
+    /// samples or dual step. Checked as [`RecedingHorizon::new`] checks them (every field, the
+    /// weighting's rules over `optimizer.samples`, a [`WarmStartTail::Reference`] against the
+    /// cost); on an error nothing changes. The warm start, the multipliers (lowered to a
+    /// smaller `dual.max_multiplier`), the previous input and the control step are kept, so
+    /// the next step goes on from where the controller is.
+    pub fn set_settings(&mut self, settings: ControllerSettings) -> Result<()> {
+        settings.validate()?;
+        check_pieces(
+            &self.problem,
+            &self.policy,
+            &settings,
+            &self.safety,
+            self.horizon,
+            None,
+        )?;
+        // The weighting's rules over the optimizer's settings, named as in `new`.
+        self.optimizer
+            .weighting()
+            .validate(settings.optimizer.samples)
+            .map_err(involved_within_optimizer)?;
+        // Every rule held above, so neither of these fails (and the first leaves nothing
+        // changed if it did).
+        self.optimizer.set_settings(settings.optimizer)?;
+        self.dual.set_settings(settings.dual)?;
+        self.settings = settings;
+        Ok(())
+    }
+
     /// The next control step's index.
     pub fn control_step(&self) -> u64 {
         self.control_step
@@ -614,6 +641,15 @@ where
     /// The optimizer's workspace (the last iteration's samples, costs and weights).
     pub fn workspace(&self) -> &McEmWorkspace<D::State> {
         &self.workspace
+    }
+}
+
+/// A rule of the weighting over the optimizer's settings (`alpha` with `samples`) names them as
+/// fields of the controller's settings: `optimizer.samples`.
+fn involved_within_optimizer(error: Error) -> Error {
+    match error {
+        Error::InvalidSetting(e) => Error::InvalidSetting(e.involved_within("optimizer")),
+        other => other,
     }
 }
 

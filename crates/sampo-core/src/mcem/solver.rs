@@ -41,6 +41,15 @@ impl<W: Weighting> McEm<W> {
         &self.settings
     }
 
+    /// Replaces the settings, validated as [`McEm::new`] validates them (the weighting's rules
+    /// for `settings.samples` too); on an error nothing changes.
+    pub fn set_settings(&mut self, settings: McEmSettings) -> Result<()> {
+        settings.validate()?;
+        self.weighting.validate(settings.samples)?;
+        self.settings = settings;
+        Ok(())
+    }
+
     /// The weighting.
     pub fn weighting(&self) -> &W {
         &self.weighting

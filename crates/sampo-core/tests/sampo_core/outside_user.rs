@@ -740,3 +740,105 @@ fn an_initial_variance_below_the_floor_is_raised_to_it_from_the_start() {
     let full = FullGaussian::new(settings).unwrap();
     assert_eq!(full.covariance(), [1e-9, 0.0, 0.0, 1e-9]);
 }
+
+/// Settings change between steps: checked as on construction (nothing changes on an error),
+/// the same settings change nothing, and new ones apply from the next step on.
+#[test]
+fn settings_change_between_steps() {
+    let build = || {
+        let bounds = InputBounds::uniform(1, -1.0, 1.0).unwrap();
+        RecedingHorizon::new(
+            Problem {
+                dynamics: DoubleIntegrator,
+                cost: ReachTwo,
+                constraint: BoxRate::new(bounds.clone()),
+            },
+            FullGaussian::new(GaussianSettings::default()).unwrap(),
+            SigmoidRankElites::default(),
+            SafetyNet::new(bounds, vec![0.0]).unwrap(),
+            ControllerSettings {
+                optimizer: McEmSettings {
+                    seed: SEED,
+                    ..McEmSettings::default()
+                },
+                ..ControllerSettings::default()
+            },
+        )
+        .unwrap()
+    };
+    // `run_bits` starts the plant from rest; the controller goes on from its warm start.
+    let mut controller = build();
+    let mut bits = run_bits(&mut controller, 3);
+    let settings = *controller.settings();
+    controller.set_settings(settings).unwrap();
+    bits.extend(run_bits(&mut controller, 3));
+    let mut direct = build();
+    let mut expected = run_bits(&mut direct, 3);
+    expected.extend(run_bits(&mut direct, 3));
+    assert_eq!(bits, expected, "the same settings changed the run");
+
+    // Invalid settings are typed errors naming the field, and change nothing.
+    let before = *controller.settings();
+    let mut bad = before;
+    bad.optimizer.samples = 1;
+    let error = controller.set_settings(bad).unwrap_err();
+    assert!(error.to_string().contains("optimizer.samples"), "{error}");
+    let mut bad = before;
+    bad.optimizer.samples = 4; // ceil(0.4 * 4) = 2 elites: fine
+    controller.set_settings(bad).unwrap();
+    bad.optimizer.samples = 2; // ceil(0.4 * 2) = 1 elite: the weighting's rule
+    let Err(sampo_core::Error::InvalidSetting(error)) = controller.set_settings(bad) else {
+        panic!("the elite rule was not checked");
+    };
+    assert_eq!(error.field(), "alpha");
+    assert_eq!(error.involved_fields(), ["optimizer.samples"]);
+    let mut bad = before;
+    bad.dual.max_multiplier = f64::NAN;
+    let error = controller.set_settings(bad).unwrap_err();
+    assert!(error.to_string().contains("dual.max_multiplier"), "{error}");
+    let mut bad = before;
+    bad.deadline = Some(std::time::Duration::ZERO);
+    let error = controller.set_settings(bad).unwrap_err();
+    assert!(error.to_string().contains("deadline"), "{error}");
+    let mut bad = before;
+    bad.tail = sampo_core::WarmStartTail::Reference; // ReachTwo declares no input reference
+    assert!(controller.set_settings(bad).is_err());
+    assert_eq!(
+        controller.settings().optimizer.samples,
+        4,
+        "a failed change applied"
+    );
+    controller.set_settings(before).unwrap();
+
+    // A new deadline applies from the next step on.
+    let mut quick = before;
+    quick.deadline = Some(std::time::Duration::from_nanos(1));
+    controller.set_settings(quick).unwrap();
+    let report = controller.step(&[0.0, 0.0], &Forecast::none());
+    assert_eq!(report.outcome.status, Status::DeadlineReached);
+    assert!((-1.0..=1.0).contains(&report.input[0]));
+    assert_eq!(controller.deadline_counts().stopped, 1);
+}
+
+/// A smaller multiplier cap lowers the multipliers at once.
+#[test]
+fn a_smaller_multiplier_cap_lowers_the_multipliers() {
+    let mut dual = sampo_core::Dual::new(DualSettings::default(), 2).unwrap();
+    dual.update(0, &[50.0, -1.0], &[true]);
+    assert_eq!(dual.multipliers(), [5.0, 0.0]);
+    let error = dual
+        .set_settings(DualSettings {
+            max_multiplier: 0.0,
+            ..DualSettings::default()
+        })
+        .unwrap_err();
+    assert!(error.to_string().contains("max_multiplier"), "{error}");
+    assert_eq!(dual.multipliers(), [5.0, 0.0], "a failed change applied");
+    dual.set_settings(DualSettings {
+        max_multiplier: 2.0,
+        ..DualSettings::default()
+    })
+    .unwrap();
+    assert_eq!(dual.multipliers(), [2.0, 0.0]);
+    assert_eq!(dual.penalty(&[1.0, 1.0]), 2.0);
+}
