@@ -5,6 +5,14 @@ use crate::scratch::Scratch;
 use crate::{constraint::Constraint, dynamics::Dynamics};
 
 /// Buffers of the optimizer, owned by the caller and reused across calls.
+///
+/// After a call, the accessors show the last iteration: its samples, the inputs its rollouts
+/// saw, their constraint values, dual costs and weights, row `m` for sample `m`. One
+/// exception: when the deadline cut an iteration after some of its batches
+/// ([`Outcome::interrupted_batches`](crate::Outcome::interrupted_batches) `> 0`), the rows of
+/// those batches (the first `interrupted_batches * batch_size`) hold the interrupted
+/// iteration's draws, with their rollout costs before the dual's penalty, while the other
+/// rows and all the weights are still the last completed iteration's.
 #[derive(Clone, Debug, Default)]
 pub struct McEmWorkspace<S> {
     pub(super) samples: Vec<f64>,

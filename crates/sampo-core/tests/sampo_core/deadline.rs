@@ -118,6 +118,38 @@ fn the_deadline_cuts_inside_an_iteration_and_keeps_the_last_completed_mean() {
     assert_eq!(c.deadline_counts().overruns, 0);
 }
 
+/// What the workspace shows after a cut mid-iteration (its docs): the rows of the interrupted
+/// batches hold the interrupted iteration's draws, the others and every weight the last
+/// completed iteration's.
+#[test]
+fn after_a_cut_the_interrupted_batches_rows_hold_its_draws() {
+    // As above: iteration 0 completes, batches 0 and 1 of iteration 1 run.
+    let (mut c, _clock) = on_virtual_clock(settings(Some(Duration::from_micros(6500)), 1));
+    let mut full = controller(Integrator { dt: 0.5 }, {
+        let mut s = settings(None, 1);
+        s.optimizer.iterations = 1;
+        s
+    });
+    assert_eq!(
+        c.step(&1.0, &Forecast::none()).outcome.interrupted_batches,
+        2
+    );
+    full.step(&1.0, &Forecast::none());
+    let (cut, done) = (c.workspace(), full.workspace());
+    let d = c.policy().dim();
+    let split = 2 * 50;
+    assert_eq!(cut.weights(), done.weights());
+    assert_eq!(cut.samples()[split * d..], done.samples()[split * d..]);
+    assert_eq!(cut.costs()[split..], done.costs()[split..]);
+    for m in 0..split {
+        assert_ne!(
+            cut.samples()[m * d..(m + 1) * d],
+            done.samples()[m * d..(m + 1) * d],
+            "row {m} is not the interrupted iteration's draw"
+        );
+    }
+}
+
 #[test]
 fn a_budget_shorter_than_one_batch_keeps_the_warm_start_and_counts_the_overrun() {
     let (mut c, _clock) = on_virtual_clock(settings(Some(Duration::from_micros(500)), 1));
