@@ -142,12 +142,11 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
                 assert!(row.reported_readings <= row.affected_readings, "{what}");
             }
             // Below the jump bound: a 2 deg/s step of the base gyro is far outside the locked
-            // vibration estimate's prediction (the EM-MPC asks for it, the PID does not); the
-            // platform's is within the EM-MPC's closed-loop model residual, and the PID has no
-            // model (tests below).
+            // vibration estimate's prediction (with either controller: the base is checked
+            // whatever the controller reads, `check_base_always`); the platform's is within
+            // the EM-MPC's closed-loop model residual, and the PID has no model (tests below).
             FaultKind::BiasStep => {
-                let expected =
-                    (scenario.gyro == Gyro::Base && row.controller == "em-mpc").then_some(0);
+                let expected = (scenario.gyro == Gyro::Base).then_some(0);
                 assert_eq!(row.onset_to_report_steps, expected, "{what}");
             }
         }
@@ -613,8 +612,8 @@ fn bias_steps_are_reported_against_the_predictions_and_clean_runs_never() {
     );
     assert!(false_alarms.is_empty(), "false reports: {false_alarms:?}");
     // The base against the locked vibration estimate (residual rms about 0.05 deg/s): every
-    // bias from 2 deg/s at once; at rest there is no locked estimate to read against, and
-    // the PID asks for none.
+    // bias from 2 deg/s at once; at rest there is no locked estimate to read against (a base
+    // that starts to move and a bias step look alike there).
     assert_eq!(worst[em_mpc][Gyro::Base as usize][1], [Some(0); 3]);
     assert_eq!(worst[em_mpc][Gyro::Base as usize][0], [None; 3]);
     // The platform at rest, against the model-free one-step prediction (its spread there is
@@ -970,4 +969,88 @@ fn a_delay_the_prediction_finds_unlikely_is_reported_within_one_step_on_two_plan
     }
     // The p^m rule alone reported some of the asserted runs after 2 steps.
     assert!(sooner > 0, "the prediction's chance made no run sooner");
+}
+
+/// The PID's commands and the pipeline's reports, with the PID's own needs (no vibration
+/// estimate asked for) and `settings`.
+fn pid_under_faults(
+    plant: PlantParams,
+    condition: (f64, f64),
+    faults: Vec<SensorFault>,
+    steps: usize,
+    settings: MeasurementSettings,
+) -> (Vec<f64>, Vec<Option<ReadingFault>>) {
+    let sim = Simulator::new(
+        plant,
+        VibrationCondition::new(condition.0, condition.1),
+        NoiseSettings::ON,
+        1,
+    )
+    .unwrap();
+    let mut plant = FaultyGyros::new(sim, FaultSchedule { faults }).unwrap();
+    let mut pid = Pid::default();
+    let mut pipeline = MeasurementPipeline::new(settings, pid.needs()).unwrap();
+    let (mut commands, mut reports) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
+    for k in 0..steps {
+        let u = if k == 0 {
+            pid.first_command().pwm
+        } else {
+            pid.control(pipeline.measurement()).pwm
+        };
+        commands.push(u);
+        pipeline.note_command(u.clamp(40.0, 60.0));
+        let readings = plant.step(u).unwrap();
+        let m = pipeline.update_sample(readings, plant.sample_freshness(), k + 1);
+        reports.push(m.reading_fault);
+    }
+    (commands, reports)
+}
+
+/// The base gyro is checked whatever the controller reads
+/// (`ReadingValidation::check_base_always`, default on): under the PID, which asks for no
+/// vibration estimate, a 2 deg/s base bias step and a frozen base gyro are reported on their
+/// first reading, on 3 plants at two conditions, and the PID's commands are the same as with
+/// the check off (the PID reads no base).
+#[test]
+fn the_base_gyro_is_checked_under_the_pid_too_and_its_commands_stay_the_same() {
+    let bias = SensorFault {
+        magnitude_dps: Some(2.0),
+        ..SensorFault::new(FaultKind::BiasStep, Gyro::Base, 40.0, 40.5)
+    };
+    let off = {
+        let mut settings = MeasurementSettings::default();
+        settings.validation.check_base_always = false;
+        settings
+    };
+    for (p, plant) in plants().into_iter().enumerate() {
+        for condition in [(8.0, 4.8), (5.0, 3.2)] {
+            for fault in [bias, stuck(Gyro::Base)] {
+                let (first, after) = fault.step_span();
+                let steps = after + 50;
+                let onset = |reports: &[Option<ReadingFault>]| {
+                    (first..after)
+                        .find(|&k| reports[k].is_some_and(|f| f.gyro == Gyro::Base))
+                        .map(|k| k - first)
+                };
+                let (checked, reports) = pid_under_faults(
+                    plant,
+                    condition,
+                    vec![fault],
+                    steps,
+                    MeasurementSettings::default(),
+                );
+                let (unchecked, unchecked_reports) =
+                    pid_under_faults(plant, condition, vec![fault], steps, off);
+                let what = format!("plant {p} {condition:?} {:?}", fault.kind);
+                println!(
+                    "{what}: reported after {:?} steps (check off: {:?})",
+                    onset(&reports),
+                    onset(&unchecked_reports)
+                );
+                assert_eq!(onset(&reports), Some(0), "{what}");
+                assert!(reports[..first].iter().all(Option::is_none), "{what}");
+                assert_eq!(checked, unchecked, "{what}");
+            }
+        }
+    }
 }

@@ -61,7 +61,8 @@ pub struct MeasurementSettings {
     /// Bias calibration and integration of both gyro channels. Default
     /// [`GyroIntegratorSettings::default`] (bias from the readings of steps 0..93, 0.02 s).
     pub gyro: GyroIntegratorSettings,
-    /// The base-vibration estimator (used only when a controller needs it). Default
+    /// The base-vibration estimator (used when a controller needs it or
+    /// [`ReadingValidation::check_base_always`] is set). Default
     /// [`VibrationSettings::default`].
     pub vibration: VibrationSettings,
     /// Which readings count as bad. Default [`ReadingValidation::default`].
@@ -244,6 +245,15 @@ pub struct ReadingValidation {
     /// The memory of that regression, steps: each step the earlier samples' weights are
     /// multiplied by `1 - 1 / innovation_memory_steps` (`> 1`, finite).
     pub innovation_memory_steps: f64,
+    /// Estimate the base vibration every step even when no controller asks for it, so that
+    /// the base gyro is checked against the locked estimate (inconsistent, stuck at once,
+    /// the replay chance) and bridged with it under every controller, the PID's too: a
+    /// health check of both gyros whatever reads them. Default `true`. It costs one
+    /// vibration analysis per step (about 18 us, `cargo bench -p inertial-platform --bench
+    /// vibration`, `push_estimate_forecast`); a controller that reads no base (the PID)
+    /// gives the same commands either way while no base reading is reported. `false`: the
+    /// base is checked against the estimate only when a controller asks for one.
+    pub check_base_always: bool,
 }
 
 /// Longest [`ReadingValidation::replay_window`]: the longest delay the simulator injects
@@ -269,6 +279,7 @@ impl Default for ReadingValidation {
             cusum_threshold_sigmas: 10.0,
             innovation_sigmas: 8.0,
             innovation_memory_steps: 250.0,
+            check_base_always: true,
         }
     }
 }
@@ -467,7 +478,8 @@ pub struct Measurement {
     /// the angle goes on with the estimate's predicted reading (for up to 2 s; the rate is
     /// then the predicted one).
     pub base: GyroEstimate,
-    /// The base-vibration estimate, when a controller asked for it and the estimator's window
+    /// The base-vibration estimate, when a controller asked for it (or
+    /// [`ReadingValidation::check_base_always`]) and the estimator's window
     /// holds enough good readings (`None` otherwise, e.g. for 1.5 s after a gap in the
     /// window). A bad base reading that the bridge covers, while the platform reading is
     /// good, enters the window as the bridge's prediction, imputed, within
@@ -605,8 +617,7 @@ impl MeasurementPipeline {
     /// From [`MeasurementSettings::validate`].
     pub fn new(settings: MeasurementSettings, needs: MeasurementNeeds) -> Result<Self> {
         settings.validate()?;
-        let vibration = needs
-            .wants_vibration()
+        let vibration = (needs.wants_vibration() || settings.validation.check_base_always)
             .then(|| VibrationEstimator::new(settings.vibration))
             .transpose()?;
         Ok(Self {

@@ -38,18 +38,28 @@ impl Controller for Recorder {
 }
 
 fn record(needs: MeasurementNeeds) -> (Vec<Measurement>, inertial_platform::control::RunOutput) {
+    record_with(needs, RunSettings::default())
+}
+
+fn record_with(
+    needs: MeasurementNeeds,
+    settings: RunSettings,
+) -> (Vec<Measurement>, inertial_platform::control::RunOutput) {
     let mut plant = simulator(8.0, 4.8, NoiseSettings::ON, SEED);
     let mut recorder = Recorder {
         needs,
         seen: Vec::new(),
     };
-    let run = run_closed_loop(&mut plant, &mut recorder, &RunSettings::default()).unwrap();
+    let run = run_closed_loop(&mut plant, &mut recorder, &settings).unwrap();
     (recorder.seen, run)
 }
 
 #[test]
 fn the_loop_measures_once_per_step_what_the_controller_needs() {
-    let (seen, run) = record(MeasurementNeeds::default());
+    // Without the base check of every controller (`check_base_always`, below).
+    let mut settings = RunSettings::default();
+    settings.measurement.validation.check_base_always = false;
+    let (seen, run) = record_with(MeasurementNeeds::default(), settings);
     assert_eq!(seen.len(), run.trajectory.len() - 1);
     for (m, previous) in seen.iter().zip(&run.trajectory) {
         // Step k's measurement is made of the readings that closed step k - 1.
@@ -71,6 +81,13 @@ fn the_loop_measures_once_per_step_what_the_controller_needs() {
     assert!(matches!(seen[93].platform, GyroEstimate::Calibrating));
     assert!(matches!(seen[94].platform, GyroEstimate::Tracking { .. }));
     assert!(matches!(seen[94].base, GyroEstimate::Tracking { .. }));
+    // By default the base is analysed for its check whatever the controller needs (the
+    // estimate locks under the vibration), with no forecast rows asked for; the angles are
+    // the same.
+    let (checked, checked_run) = record(MeasurementNeeds::default());
+    assert!(checked.iter().any(|m| m.locked_vibration().is_some()));
+    assert!(checked.iter().all(|m| m.forecast().rows() == 0));
+    assert_eq!(checked_run.trajectory, run.trajectory);
 }
 
 #[test]
@@ -482,7 +499,9 @@ fn a_bad_platform_reading_is_bridged_with_the_controllers_prediction() {
         let m = pipeline.update_predicted(readings, SampleFreshness::BOTH, r.k + 1, Some(10.0));
         let bridged = bad && r.k < AT + 100;
         assert_eq!(m.bridged(Gyro::Platform), bridged, "step {}", r.k);
-        assert!(!m.bridged(Gyro::Base));
+        // The base reading (`y_p + y_b`) is bad too: bridged with the locked vibration
+        // estimate (analysed for the base check with any controller), also for 2 s.
+        assert_eq!(m.bridged(Gyro::Base), bridged, "step {}", r.k);
         angles.push(angle(m));
         if bridged {
             assert_eq!(
