@@ -1,5 +1,6 @@
 //! LightGBM model files: fixtures made by LightGBM 4.7, round trips, hostile files.
 
+mod audit;
 mod common;
 mod csv;
 mod fixtures;
