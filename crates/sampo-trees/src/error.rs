@@ -164,7 +164,7 @@ pub enum Defect {
     #[error("the file ends before `end of trees`")]
     Truncated,
     /// A name or text field cannot be written to a model file (empty, or holds white space).
-    #[error("`{0}` cannot be written (empty or contains white space or `=`)")]
+    #[error("`{0}` cannot be written (empty, or contains white space, or `=` in a feature info)")]
     BadName(String),
     /// The objective line and the output transform disagree.
     #[error("{0}")]

@@ -25,8 +25,9 @@ pub fn write_model_file(model: &TreeEnsemble, path: impl AsRef<Path>) -> Result<
 /// included, reads back to the same bits: writing, reading and writing again gives the same
 /// bytes. `tree_sizes` is omitted (LightGBM then reads the trees in order), as are statistics
 /// arrays that are empty, and empty `feature_infos` are written as `none` for every feature
-/// (LightGBM only reads them for statistics). The model is validated first; feature names and infos must be
-/// non-empty and free of white space, and the objective line must imply the model's transform.
+/// (LightGBM only reads them for statistics). The model is validated first; feature names and
+/// infos must be non-empty and free of white space (infos also of `=`), and the objective line
+/// must imply the model's transform.
 pub fn write_model(model: &TreeEnsemble) -> Result<String> {
     model.validate()?;
     if model.feature_names.is_empty() {
@@ -38,12 +39,16 @@ pub fn write_model(model: &TreeEnsemble) -> Result<String> {
             },
         });
     }
-    for (field, values) in [
-        ("feature_names", &model.feature_names),
-        ("feature_infos", &model.feature_infos),
+    // LightGBM takes `feature_names=` to the end of its line, so a name may hold `=`; an info
+    // never does (LightGBM writes `[min:max]`, `none` or categories).
+    for (field, values, equals_allowed) in [
+        ("feature_names", &model.feature_names, true),
+        ("feature_infos", &model.feature_infos, false),
     ] {
         for (i, value) in values.iter().enumerate() {
-            if value.is_empty() || value.contains(|c: char| c.is_whitespace() || c == '=') {
+            if value.is_empty()
+                || value.contains(|c: char| c.is_whitespace() || (c == '=' && !equals_allowed))
+            {
                 return Err(Error::InvalidModel {
                     field: format!("{field}[{i}]"),
                     defect: Defect::BadName(value.clone()),

@@ -80,3 +80,23 @@ proptest! {
         }
     }
 }
+
+/// LightGBM reads `feature_names=` up to the end of the line and splits it on spaces only, so a
+/// name may hold `=` (LightGBM 4.7 writes and reloads `a=b`; `audit/odd_feature_names.txt`),
+/// and the trainer accepts such names: the writer must write them.
+#[test]
+fn names_with_an_equals_sign_are_written_and_read_back() {
+    let mut model = random_ensemble(3, 3, "regression", false);
+    model.feature_names[1] = "a=b".into();
+    model.feature_names[2] = "=x=".into();
+    let text = write_model(&model).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("feature_names="))
+        .unwrap();
+    assert!(line.contains(" a=b =x="), "{line}");
+    assert_eq!(read_model(text.as_bytes()).unwrap(), model);
+    // `=` in a feature info is still refused: LightGBM never writes one.
+    model.feature_infos[1] = "[0=1]".into();
+    assert!(write_model(&model).is_err());
+}
