@@ -163,8 +163,11 @@ pub enum Defect {
     /// The file ends before `end of trees`.
     #[error("the file ends before `end of trees`")]
     Truncated,
-    /// A name or text field cannot be written to a model file (empty, or holds white space).
-    #[error("`{0}` cannot be written (empty, or contains white space, or `=` in a feature info)")]
+    /// A name or text field cannot be written to a model file: empty, or holding a character
+    /// LightGBM would split it at (see [`write_model`](crate::lightgbm::write_model)).
+    #[error(
+        "`{0:?}` cannot be written (empty, or holds a space, line break or NUL; an info also white space or `=`)"
+    )]
     BadName(String),
     /// The objective line and the output transform disagree.
     #[error("{0}")]

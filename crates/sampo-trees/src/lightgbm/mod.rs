@@ -46,3 +46,10 @@ pub use float::G17;
 pub use objective::transform_for_objective;
 pub use reader::{read_model, read_model_file};
 pub use writer::{write_model, write_model_file};
+
+/// Whether LightGBM reads `name` back from a model file as one feature name: not empty, and
+/// without a space (LightGBM splits `feature_names` on spaces), a line break or a NUL. Tabs, `=`
+/// and non-ASCII characters are part of a name (LightGBM 4.7 writes and reloads them).
+pub(crate) fn is_writable_feature_name(name: &str) -> bool {
+    !name.is_empty() && !name.contains([' ', '\n', '\r', '\0'])
+}

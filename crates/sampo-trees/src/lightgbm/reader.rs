@@ -319,7 +319,12 @@ impl Header {
         let num_features = max_feature_idx as usize + 1;
         let names_and_infos = ["feature_names", "feature_infos"].map(|key| {
             let (value, line) = entries.require(key)?;
-            let tokens: Vec<String> = value.split_ascii_whitespace().map(String::from).collect();
+            // Split on spaces only, as LightGBM does: a tab or `=` belongs to a name.
+            let tokens: Vec<String> = value
+                .split(' ')
+                .filter(|t| !t.is_empty())
+                .map(String::from)
+                .collect();
             expect_count(tokens.len(), num_features, line, key)?;
             Ok::<_, Error>(tokens)
         });

@@ -25,9 +25,10 @@ pub fn write_model_file(model: &TreeEnsemble, path: impl AsRef<Path>) -> Result<
 /// included, reads back to the same bits: writing, reading and writing again gives the same
 /// bytes. `tree_sizes` is omitted (LightGBM then reads the trees in order), as are statistics
 /// arrays that are empty, and empty `feature_infos` are written as `none` for every feature
-/// (LightGBM only reads them for statistics). The model is validated first; feature names and
-/// infos must be non-empty and free of white space (infos also of `=`), and the objective line
-/// must imply the model's transform.
+/// (LightGBM only reads them for statistics). The model is validated first; feature names must
+/// be non-empty and free of spaces, line breaks and NULs (LightGBM splits them on spaces; tabs,
+/// `=` and non-ASCII characters are kept), feature infos non-empty and free of white space and
+/// `=`, and the objective line must imply the model's transform.
 pub fn write_model(model: &TreeEnsemble) -> Result<String> {
     model.validate()?;
     if model.feature_names.is_empty() {
@@ -39,21 +40,21 @@ pub fn write_model(model: &TreeEnsemble) -> Result<String> {
             },
         });
     }
-    // LightGBM takes `feature_names=` to the end of its line, so a name may hold `=`; an info
-    // never does (LightGBM writes `[min:max]`, `none` or categories).
-    for (field, values, equals_allowed) in [
-        ("feature_names", &model.feature_names, true),
-        ("feature_infos", &model.feature_infos, false),
-    ] {
-        for (i, value) in values.iter().enumerate() {
-            if value.is_empty()
-                || value.contains(|c: char| c.is_whitespace() || (c == '=' && !equals_allowed))
-            {
-                return Err(Error::InvalidModel {
-                    field: format!("{field}[{i}]"),
-                    defect: Defect::BadName(value.clone()),
-                });
-            }
+    for (i, name) in model.feature_names.iter().enumerate() {
+        if !super::is_writable_feature_name(name) {
+            return Err(Error::InvalidModel {
+                field: format!("feature_names[{i}]"),
+                defect: Defect::BadName(name.clone()),
+            });
+        }
+    }
+    // LightGBM writes an info as `[min:max]`, `none` or categories `a:b:c`.
+    for (i, info) in model.feature_infos.iter().enumerate() {
+        if info.is_empty() || info.contains(|c: char| c.is_whitespace() || c == '=') {
+            return Err(Error::InvalidModel {
+                field: format!("feature_infos[{i}]"),
+                defect: Defect::BadName(info.clone()),
+            });
         }
     }
     let objective = model.objective.trim();

@@ -102,7 +102,10 @@ impl Dataset {
         Self::from_row_major(features, columns.len(), targets)
     }
 
-    /// Replace the default names (`Column_0`, `Column_1`, ... as LightGBM names them).
+    /// Replace the default names (`Column_0`, `Column_1`, ... as LightGBM names them). A name
+    /// must be non-empty and free of spaces, line breaks and NULs, so that a model file holds it
+    /// ([`TrainError::InvalidFeatureName`] otherwise); tabs, `=` and non-ASCII characters are
+    /// kept, as LightGBM keeps them.
     pub fn with_feature_names<S: Into<String>>(
         mut self,
         names: impl IntoIterator<Item = S>,
@@ -117,7 +120,7 @@ impl Dataset {
         if let Some((index, name)) = names
             .iter()
             .enumerate()
-            .find(|(_, n)| n.is_empty() || n.chars().any(char::is_whitespace))
+            .find(|(_, n)| !crate::lightgbm::is_writable_feature_name(n))
         {
             return Err(TrainError::InvalidFeatureName {
                 index,

@@ -78,8 +78,9 @@ pub enum TrainError {
         /// Number of names given.
         found: usize,
     },
-    /// A feature name is empty or contains whitespace (LightGBM's files separate names by spaces).
-    #[error("feature name {index} ({name:?}) is empty or contains whitespace")]
+    /// A feature name is empty or holds a space, a line break or a NUL (LightGBM's files separate
+    /// names by spaces, one line for all).
+    #[error("feature name {index} ({name:?}) is empty or holds a space, line break or NUL")]
     InvalidFeatureName {
         /// Index of the offending name.
         index: usize,

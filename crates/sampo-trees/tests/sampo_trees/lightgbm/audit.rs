@@ -10,12 +10,13 @@ use std::path::PathBuf;
 
 use sampo_trees::compiled::{CompileSettings, CompiledEnsemble, Workspace};
 use sampo_trees::lightgbm::{read_model, read_model_file, write_model};
+use sampo_trees::train::{Dataset, GbdtParams};
 use sampo_trees::{Error, MissingType, OutputTransform, Tree, TreeEnsemble};
 
 use super::common::{read_features, read_predictions};
 
 /// The audit models (each with `.txt`, `.input.csv`, `.pred.csv`).
-const AUDIT: [&str; 24] = [
+const AUDIT: [&str; 25] = [
     "objective_regression_l1",
     "objective_huber",
     "objective_quantile",
@@ -40,6 +41,7 @@ const AUDIT: [&str; 24] = [
     "categorical_100",
     "deep_chain",
     "many_features_600",
+    "odd_feature_names",
 ];
 
 fn audit_file(name: &str) -> PathBuf {
@@ -251,6 +253,55 @@ fn audit_fixtures_cover_their_cases() {
     let wide = model("many_features_600");
     assert_eq!(wide.num_features(), 600);
     assert!(wide.trees.iter().any(|t| t.split_feature.contains(&599)));
+}
+
+/// LightGBM splits `feature_names` on spaces only (it writes a space in a name as `_`): a tab,
+/// `=` or a non-ASCII character is part of a name, and the file is read, predicted and written
+/// back as LightGBM does.
+#[test]
+fn feature_names_are_split_on_spaces_only() {
+    let model = model("odd_feature_names");
+    assert_eq!(
+        model.feature_names,
+        [
+            "has_space",
+            "tab\there",
+            "a=b",
+            "temp°C",
+            "Ω",
+            "x/y",
+            "f(0)",
+            "q#1"
+        ]
+    );
+    let text = write_model(&model).unwrap();
+    assert!(text.contains("\nfeature_names=has_space tab\there a=b temp°C Ω x/y f(0) q#1\n"));
+    // A model with such names (here from the trainer) is written and read back.
+    let rows: Vec<[f64; 2]> = (0..60).map(|i| [f64::from(i), f64::from(i % 7)]).collect();
+    let targets = rows.iter().map(|r| r[0] - r[1]).collect();
+    let data = Dataset::from_rows(&rows, targets)
+        .unwrap()
+        .with_feature_names(["tab\tx", "non\u{a0}breaking"])
+        .unwrap();
+    let trained = GbdtParams {
+        n_estimators: 3,
+        min_data_in_leaf: 5,
+        ..GbdtParams::default()
+    }
+    .fit(&data)
+    .unwrap();
+    let back = read_model(write_model(&trained).unwrap().as_bytes()).unwrap();
+    assert_eq!(back, trained);
+    // Names LightGBM cannot read back are refused: a space, a line break, a NUL, empty.
+    for bad in ["a b", "a\nb", "a\rb", "a\0b", ""] {
+        let mut named = trained.clone();
+        named.feature_names[0] = bad.into();
+        assert!(write_model(&named).is_err(), "{bad:?}");
+        let refused = Dataset::from_rows(&rows, vec![0.0; 60])
+            .unwrap()
+            .with_feature_names([bad, "y"]);
+        assert!(refused.is_err(), "{bad:?}");
+    }
 }
 
 #[test]
