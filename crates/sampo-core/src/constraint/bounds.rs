@@ -76,44 +76,46 @@ impl InputBounds {
         self.lower
             .iter()
             .zip(&self.upper)
-            .map(|(&l, &u)| {
-                // `l + u` overflows near f64::MAX; halving first does not (the clamp covers the
-                // rounding of two halved subnormals).
-                let sum = l + u;
-                let mid = if sum.is_finite() {
-                    0.5 * sum
-                } else {
-                    0.5 * l + 0.5 * u
-                };
-                mid.clamp(l, u)
-            })
+            .map(|(&l, &u)| midpoint(l, u))
             .collect()
     }
 
-    /// Clamps every element of `inputs` (`horizon x n_u`, row-major) into the box. Non-finite
-    /// values are replaced by `fallback` (which must have `n_u` elements inside the box).
+    /// Clamps every element of `inputs` (`horizon x n_u`, row-major: element `j` is input
+    /// `j % n_u`, a trailing partial step included) into the box. A non-finite value of input
+    /// `i` is replaced by `fallback[i]` (clamped too), or by the box's midpoint when `fallback`
+    /// has no element `i`.
     pub fn clamp(&self, inputs: &mut [f64], fallback: &[f64]) {
         let n_u = self.dim();
-        for row in inputs.chunks_exact_mut(n_u) {
-            for i in 0..n_u {
-                let v = if row[i].is_finite() {
-                    row[i]
+        let clamp_row = |row: &mut [f64]| {
+            for (i, v) in row.iter_mut().enumerate() {
+                let (lo, hi) = (self.lower[i], self.upper[i]);
+                let value = if v.is_finite() {
+                    *v
                 } else {
-                    fallback[i]
+                    match fallback.get(i) {
+                        Some(&f) if f.is_finite() => f,
+                        _ => midpoint(lo, hi),
+                    }
                 };
-                row[i] = v.clamp(self.lower[i], self.upper[i]);
+                *v = value.clamp(lo, hi);
             }
-        }
+        };
+        let mut rows = inputs.chunks_exact_mut(n_u);
+        rows.by_ref().for_each(clamp_row);
+        clamp_row(rows.into_remainder());
     }
 
-    /// Whether every element of `inputs` is finite and inside the box.
+    /// Whether every element of `inputs` (element `j` is input `j % n_u`, a trailing partial
+    /// step included) is finite and inside the box.
     pub fn contains(&self, inputs: &[f64]) -> bool {
         let n_u = self.dim();
-        inputs.chunks_exact(n_u).all(|row| {
+        let row_inside = |row: &[f64]| {
             row.iter()
                 .enumerate()
                 .all(|(i, v)| v.is_finite() && *v >= self.lower[i] && *v <= self.upper[i])
-        })
+        };
+        let mut rows = inputs.chunks_exact(n_u);
+        rows.by_ref().all(row_inside) && row_inside(rows.remainder())
     }
 
     /// The first input whose limits differ (bitwise) from `other`'s, `None` when the boxes are
@@ -125,6 +127,19 @@ impl InputBounds {
             _ => true,
         })
     }
+}
+
+/// The midpoint of `[l, u]` (finite `l <= u`), inside the interval: `l + u` overflows near
+/// `f64::MAX`, halving first does not (the clamp covers the rounding of two halved
+/// subnormals).
+fn midpoint(l: f64, u: f64) -> f64 {
+    let sum = l + u;
+    let mid = if sum.is_finite() {
+        0.5 * sum
+    } else {
+        0.5 * l + 0.5 * u
+    };
+    mid.clamp(l, u)
 }
 
 impl Constraint for InputBounds {
@@ -158,14 +173,18 @@ impl Constraint for InputBounds {
         }
     }
 
-    /// Clamps every element into the box; NaN stays NaN.
+    /// Clamps every element into the box (a trailing partial step too, as `evaluate` checks
+    /// it); NaN stays NaN.
     fn project(&self, inputs: &mut [f64], _previous: Option<&[f64]>) {
         let n_u = self.dim();
-        for row in inputs.chunks_exact_mut(n_u) {
+        let project_row = |row: &mut [f64]| {
             for (v, (&lo, &hi)) in row.iter_mut().zip(self.lower.iter().zip(&self.upper)) {
                 *v = v.clamp(lo, hi);
             }
-        }
+        };
+        let mut rows = inputs.chunks_exact_mut(n_u);
+        rows.by_ref().for_each(project_row);
+        project_row(rows.into_remainder());
     }
 
     fn control_dim(&self) -> Option<usize> {

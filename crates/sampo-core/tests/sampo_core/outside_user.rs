@@ -842,3 +842,35 @@ fn a_smaller_multiplier_cap_lowers_the_multipliers() {
     assert_eq!(dual.multipliers(), [2.0, 0.0]);
     assert_eq!(dual.penalty(&[1.0, 1.0]), 2.0);
 }
+
+/// The box's own methods on sequences of any length: a trailing partial step is checked,
+/// clamped and projected like the inputs it holds (input `i` at position `i` of its step),
+/// and a missing fallback value is never an index panic.
+#[test]
+fn the_box_checks_clamps_and_projects_every_element() {
+    let bounds = InputBounds::new(vec![0.0, -1.0], vec![1.0, 1.0]).unwrap();
+    // One step and a half: the trailing 5.0 is input 0, outside [0, 1].
+    assert!(!bounds.contains(&[5.0]));
+    assert!(!bounds.contains(&[0.5, 0.0, 5.0]));
+    assert!(bounds.contains(&[0.5, 0.0, 1.0]));
+    assert!(!bounds.contains(&[0.5, 0.0, f64::NAN]));
+
+    let mut u = [0.5, 0.0, 5.0];
+    bounds.clamp(&mut u, &[0.25, 0.0]);
+    assert_eq!(u, [0.5, 0.0, 1.0]);
+    let mut u = [f64::NAN, f64::INFINITY, -3.0];
+    bounds.clamp(&mut u, &[0.25, 0.5]);
+    assert_eq!(u, [0.25, 0.5, 0.0]);
+    // Without a fallback value for an input, a non-finite one goes to the box's midpoint.
+    let mut u = [f64::NAN, f64::NAN];
+    bounds.clamp(&mut u, &[]);
+    assert_eq!(u, [0.5, 0.0]);
+    assert!(bounds.contains(&u));
+
+    let mut u = [2.0, -2.0, -1.0];
+    Constraint::project(&bounds, &mut u, None);
+    assert_eq!(u, [1.0, -1.0, 0.0]);
+    let mut values = [0.0; 6];
+    bounds.evaluate(&u, None, &mut values);
+    assert!(values.iter().all(|c| *c <= 0.0), "{values:?}");
+}
