@@ -16,6 +16,7 @@ use inertial_platform::cli::identify::identify_settings;
 use inertial_platform::cli::{collect_settings, simulate_settings, tune_settings};
 use inertial_platform::control::{CompensationKind, EmMpc, EmMpcSettings, PidGains};
 use inertial_platform::estimate::GyroIntegratorSettings;
+use inertial_platform::identify::data::check_datasets;
 use inertial_platform::identify::{
     COMPENSATION_FILE, ModelExpectations, PlatformSeries, RecordedStep, parse_dataset, parse_model,
 };
@@ -31,7 +32,8 @@ pub fn split_files(data: &[u8]) -> (&[u8], &[u8]) {
 }
 
 /// `metadata.json NUL dataset.csv`: a dataset or a typed error; a dataset that reads holds
-/// finite values only, as many steps per run as its metadata lists, and its runs integrate.
+/// finite values only, as many steps per run as its metadata lists, and its runs integrate;
+/// `check_datasets` refuses it alone exactly when two of its runs repeat, and always twice.
 pub fn dataset(data: &[u8]) -> bool {
     let (metadata, csv) = split_files(data);
     let Ok(loaded) = parse_dataset(Path::new("fuzz"), metadata, csv) else {
@@ -48,6 +50,18 @@ pub fn dataset(data: &[u8]) -> bool {
         // Too short a run is an error, never a panic.
         let _ = PlatformSeries::from_steps(&run.steps, GyroIntegratorSettings::default());
     }
+    // Alone, the dataset is refused exactly when two of its runs repeat each other (the same
+    // condition, seed and steps); given twice, always (the same data file).
+    let repeats = loaded.runs.iter().enumerate().any(|(i, a)| {
+        loaded.runs[..i]
+            .iter()
+            .any(|b| a.condition == b.condition && a.seed == b.seed && a.steps == b.steps)
+    });
+    assert_eq!(
+        check_datasets(std::slice::from_ref(&loaded)).is_err(),
+        repeats
+    );
+    assert!(check_datasets(&[loaded.clone(), loaded]).is_err());
     true
 }
 

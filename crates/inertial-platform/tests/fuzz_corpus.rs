@@ -1,9 +1,9 @@
 //! Replays the committed fuzz corpus (`tests/data/fuzz/<target>/`: seeds and the inputs the
 //! fuzzer found interesting, minimized) through the fuzz targets' own checks
 //! (`fuzz/harness.rs`) on the stable toolchain: every file must give a value or a typed error,
-//! never a panic, and
-//! the seeds named `valid-*` (files `collect`, `identify` and the README's config write) must
-//! read. `fuzz/README.md` says how to run the fuzzers and refresh the corpus.
+//! never a panic; the seeds named `valid-*` (files `collect`, `identify` and the README's
+//! config write) must read, those named `bad-*` (a byte-order mark, CR-only line ends, ...)
+//! must be refused. `fuzz/README.md` says how to run the fuzzers and refresh the corpus.
 #![forbid(unsafe_code)]
 
 #[path = "../fuzz/harness.rs"]
@@ -34,6 +34,11 @@ fn replay(target: &str, check: fn(&[u8]) -> bool) {
         assert!(
             accepted || !name.starts_with("valid-"),
             "the seed {} no longer reads",
+            file.display()
+        );
+        assert!(
+            !accepted || !name.starts_with("bad-"),
+            "the seed {} reads, but must be refused",
             file.display()
         );
     }
