@@ -7,7 +7,9 @@ and `tests/sampo_trees/lightgbm/audit.rs` reads them.
     python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py generate
         Per model NAME: NAME.txt (saved by LightGBM), NAME.input.csv (header = feature names,
         empty field = NaN), NAME.pred.csv (LightGBM's raw,pred per row, %.17g). Files LightGBM
-        writes that sampo-trees refuses are saved as unsupported_NAME.txt.
+        writes that sampo-trees refuses are saved as unsupported_NAME.txt. The trained_*.txt
+        models are LightGBM's fits of tests/data/train/friedman12/train.csv, which
+        tests/train/behaviour.rs compares with sampo's.
 
     python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py check-written DIR
         For every DIR/NAME.txt written by sampo-trees (e.g. by the `audit` test with
@@ -209,6 +211,18 @@ def generate():
     names = ["has space", "tab\there", "a=b", "temp°C", "Ω", "x/y", "f(0)", "q#1"]
     b = train(small, xn[tr], y[tr], 6, names=names)
     fixture("odd_feature_names", b, xn[te])
+
+    # Trained on the committed training fixture, for sampo's trainer to match: no split in the
+    # first tree (min_data_in_leaf above the rows) without boost_from_average, and five
+    # ordinary iterations without boost_from_average.
+    friedman = os.path.join(HERE, "..", "tests", "data", "train", "friedman12", "train.csv")
+    data = np.genfromtxt(friedman, delimiter=",", skip_header=1)
+    fx, fy = data[:, :-1], data[:, -1]
+    for name, p, rounds in [("trained_no_split_no_average", {"min_data_in_leaf": 100000}, 3),
+                            ("trained_no_average", {}, 5)]:
+        b = train({"boost_from_average": False, "force_row_wise": True, **p}, fx, fy, rounds)
+        b.save_model(os.path.join(OUT, name + ".txt"))
+        print(f"{name}: {b.num_trees()} trees")
 
     # Kinds sampo-trees refuses with a typed error (Unsupported).
     ym3 = np.digitize(y, np.quantile(y, [0.33, 0.66])).astype(float)

@@ -51,7 +51,7 @@ pub(crate) fn fit(
 
     let mut init_score = 0.0;
     if params.boost_from_average {
-        let mean = labels.iter().sum::<f64>() / n as f64;
+        let mean = mean(&labels);
         if mean.abs() > K_EPSILON {
             init_score = mean;
         }
@@ -122,7 +122,15 @@ pub(crate) fn fit(
 
         if grown.num_leaves() <= 1 {
             if trees.is_empty() {
-                trees.push(Tree::constant(init_score));
+                // LightGBM's `GBDT::TrainOneIter`: a first tree without splits is the starting
+                // score, which without boost_from_average is still the mean label (its
+                // `ObtainAutomaticInitialScore`, no `kEpsilon` cut), so the model is not 0.
+                let constant = if params.boost_from_average {
+                    init_score
+                } else {
+                    mean(&labels)
+                };
+                trees.push(Tree::constant(constant));
             }
             stop_reason = StopReason::NoSplits;
             break;
@@ -294,6 +302,12 @@ fn add_bias(tree: &mut Tree, bias: f64) {
         *v = round_to_zero(*v + bias);
     }
     tree.stats.shrinkage = 1.0;
+}
+
+/// The mean label, summed in row order (LightGBM's `RegressionL2loss::BoostFromScore` on one
+/// thread).
+fn mean(labels: &[f64]) -> f64 {
+    labels.iter().sum::<f64>() / labels.len() as f64
 }
 
 fn mean_squared_error(scores: &[f64], targets: &[f64]) -> f64 {

@@ -17,8 +17,10 @@
 //! `min_gain_to_split`. Histograms of gradient and hessian sums are built for the smaller child of
 //! a split only; the larger child's is the parent's minus the smaller's. Leaf values are
 //! `-G/(H+lambda)` times `learning_rate`; the mean target (boost from average) is added to the first
-//! tree's leaves, as LightGBM does. A split's threshold is the upper bound of its last left bin,
-//! so `x <= threshold` goes left for exactly the rows the binning sent left.
+//! tree's leaves, as LightGBM does. A first tree without any split is the mean target, with or
+//! without boost from average (as LightGBM's), and ends training. A split's threshold is the upper
+//! bound of its last left bin, so `x <= threshold` goes left for exactly the rows the binning sent
+//! left.
 //!
 //! # Missing values
 //! A feature with NaN among the rows sampled for binning gets a NaN bin, and every split on it

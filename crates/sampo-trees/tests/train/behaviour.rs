@@ -328,3 +328,61 @@ proptest! {
         }
     }
 }
+
+/// LightGBM 4.7.0 (`GBDT::TrainOneIter`): when the first tree finds no split, it becomes the
+/// constant mean target even without boost_from_average, so a model that cannot split still
+/// predicts the mean, not 0 (`audit/trained_*.txt`: LightGBM's fits of the same CSV).
+#[test]
+fn without_boost_from_average_a_first_tree_without_splits_is_the_mean() {
+    let lightgbm = |name: &str| {
+        sampo_trees::lightgbm::read_model_file(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/data/lightgbm/audit")
+                .join(name),
+        )
+        .unwrap()
+    };
+    let data = load_csv("friedman12", "train.csv");
+    let no_average = GbdtParams {
+        boost_from_average: false,
+        ..GbdtParams::default()
+    };
+    let unsplittable = GbdtParams {
+        min_data_in_leaf: 100_000,
+        n_estimators: 3,
+        ..no_average.clone()
+    };
+    let ours = unsplittable.fit(&data).unwrap();
+    let theirs = lightgbm("trained_no_split_no_average.txt");
+    assert_eq!(ours.trees.len(), 1);
+    assert_eq!(ours.trees[0].num_leaves(), 1);
+    assert_eq!(
+        ours.trees[0].leaf_value[0].to_bits(),
+        theirs.trees[0].leaf_value[0].to_bits(),
+        "{} vs LightGBM's {}",
+        ours.trees[0].leaf_value[0],
+        theirs.trees[0].leaf_value[0]
+    );
+    // A constant target is predicted exactly.
+    let constant = Dataset::from_rows(&[[1.0], [2.0], [3.0]], vec![2.5; 3]).unwrap();
+    let model = GbdtParams {
+        min_data_in_leaf: 1,
+        ..no_average.clone()
+    }
+    .fit(&constant)
+    .unwrap();
+    assert_eq!(model.predict_row(&[2.0]), 2.5);
+    // Ordinary trees without boost_from_average are LightGBM's, leaf for leaf.
+    let ours = GbdtParams {
+        n_estimators: 5,
+        ..no_average
+    }
+    .fit(&data)
+    .unwrap();
+    let theirs = lightgbm("trained_no_average.txt");
+    assert_eq!(ours.trees.len(), theirs.trees.len());
+    for (a, b) in ours.trees.iter().zip(&theirs.trees) {
+        assert_eq!(a.split_feature, b.split_feature);
+        assert_eq!(a.leaf_value, b.leaf_value);
+    }
+}
