@@ -212,6 +212,18 @@ def generate():
     b = train(small, xn[tr], y[tr], 6, names=names)
     fixture("odd_feature_names", b, xn[te])
 
+    # Log-link models from diverging fits on zero-heavy counts: gamma's one (learning rate 2)
+    # tree has a leaf near -1474 (exp gives 0 there, every prediction is finite); poisson's has
+    # (learning rate 30) a leaf near +834, where LightGBM predicts inf (sampo refuses the file).
+    xl = rng.normal(size=(2000, 3))
+    counts = rng.poisson(np.exp(2.5 * xl[:, 0] - 3)).astype(float)
+    log_link = {"num_leaves": 3, "min_data_in_leaf": 1}
+    b = train({"objective": "gamma", "learning_rate": 2.0, **log_link}, xl, counts + 1e-3, 200)
+    fixture("gamma_huge_negative_leaf", b, xl[:100])
+    b = train({"objective": "poisson", "learning_rate": 30.0, **log_link}, xl, counts, 100)
+    assert np.isinf(b.predict(xl)).any()
+    b.save_model(os.path.join(OUT, "refused_poisson_overflow.txt"))
+
     # Trained on the committed training fixture, for sampo's trainer to match: no split in the
     # first tree (min_data_in_leaf above the rows) without boost_from_average, and five
     # ordinary iterations without boost_from_average.

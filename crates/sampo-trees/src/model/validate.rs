@@ -235,7 +235,8 @@ impl Tree {
 impl TreeEnsemble {
     /// Check the ensemble: `feature_infos` is empty or has one entry per feature, every tree passes
     /// [`Tree::validate`], a sigmoid's slope is finite and positive, and no prediction can
-    /// overflow (the largest leaf magnitudes summed over the trees, transformed, are finite), so
+    /// overflow (the largest leaf magnitudes summed over the trees are finite, and so is the
+    /// transform of that sum, for `exp` of the sum of the largest leaves), so
     /// every prediction of a valid ensemble is finite. Every constructor from user data (e.g.
     /// the LightGBM reader) calls it.
     pub fn validate(&self) -> Result<()> {
@@ -255,7 +256,9 @@ impl TreeEnsemble {
     }
 
     /// Every prediction is finite: the sum of the trees' largest leaf magnitudes (a bound on
-    /// any raw score, since rounding is monotone) and its transform must not overflow.
+    /// any raw score's magnitude, since rounding is monotone; averaged with `average_output`)
+    /// must be finite, and so must its transform; for `exp`, which only overflows upwards, the
+    /// transform of the sum of the trees' largest leaves.
     fn validate_output_bound(&self) -> Result<()> {
         if let OutputTransform::Sigmoid { sigma } = self.transform
             && !(sigma.is_finite() && sigma > 0.0)
@@ -268,13 +271,32 @@ impl TreeEnsemble {
                 },
             });
         }
-        let bound = self.trees.iter().fold(0.0_f64, |sum, tree| {
+        // Rounding is monotone, so summing each tree's largest (or largest magnitude) leaf in
+        // model order from 0.0, as every evaluator sums, bounds every raw score the evaluators
+        // can compute; dividing by the number of trees (average_output) keeps it a bound.
+        let average = |sum: f64| {
+            if self.average_output && !self.trees.is_empty() {
+                sum / self.trees.len() as f64
+            } else {
+                sum
+            }
+        };
+        let magnitude = average(self.trees.iter().fold(0.0_f64, |sum, tree| {
             sum + tree.leaf_value.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
-        });
-        let transformed = match self.transform {
-            OutputTransform::Exp => bound.exp(),
-            OutputTransform::SignedSquare => bound * bound,
-            OutputTransform::Identity | OutputTransform::Sigmoid { .. } => bound,
+        }));
+        // Only the largest raw score can overflow `exp` (a very negative one gives 0).
+        let largest = || {
+            average(self.trees.iter().fold(0.0_f64, |sum, tree| {
+                sum + tree
+                    .leaf_value
+                    .iter()
+                    .fold(f64::NEG_INFINITY, |m, &v| m.max(v))
+            }))
+        };
+        let (bound, transformed) = match self.transform {
+            OutputTransform::Exp if magnitude.is_finite() => (largest(), largest().exp()),
+            OutputTransform::SignedSquare => (magnitude, magnitude * magnitude),
+            _ => (magnitude, magnitude),
         };
         if !transformed.is_finite() {
             return Err(Error::InvalidModel {

@@ -16,7 +16,7 @@ use sampo_trees::{Error, MissingType, OutputTransform, Tree, TreeEnsemble};
 use super::common::{read_features, read_predictions};
 
 /// The audit models (each with `.txt`, `.input.csv`, `.pred.csv`).
-const AUDIT: [&str; 25] = [
+const AUDIT: [&str; 26] = [
     "objective_regression_l1",
     "objective_huber",
     "objective_quantile",
@@ -42,6 +42,7 @@ const AUDIT: [&str; 25] = [
     "deep_chain",
     "many_features_600",
     "odd_feature_names",
+    "gamma_huge_negative_leaf",
 ];
 
 fn audit_file(name: &str) -> PathBuf {
@@ -302,6 +303,39 @@ fn feature_names_are_split_on_spaces_only() {
             .with_feature_names([bad, "y"]);
         assert!(refused.is_err(), "{bad:?}");
     }
+}
+
+/// Only the largest raw score can overflow `exp`: a log-link model whose leaves reach far below
+/// -709 (LightGBM's gamma fit with a leaf near -1474; exp gives 0 there) is valid, while one
+/// whose leaves can sum above 709.78 (poisson, a leaf near +837, where LightGBM predicts inf)
+/// is refused with a typed error.
+#[test]
+fn log_link_models_are_refused_only_when_exp_can_overflow() {
+    let gamma = model("gamma_huge_negative_leaf");
+    assert!(gamma.trees[0].leaf_value.iter().any(|&v| v < -1000.0));
+    let rows = cases("gamma_huge_negative_leaf").rows;
+    assert!(rows.iter().any(|r| gamma.predict_row(r) == 0.0));
+    assert!(rows.iter().all(|r| gamma.predict_row(r).is_finite()));
+    match read_model_file(audit_file("refused_poisson_overflow.txt")) {
+        Err(Error::InvalidModel { field, .. }) => assert_eq!(field, "leaf_value"),
+        other => panic!("{other:?}"),
+    }
+    // The bound is on the sum of each tree's largest leaf, averaged with average_output.
+    let mut model = gamma.clone();
+    let mut tree = Tree::constant(0.0);
+    tree.split_feature = vec![0];
+    tree.threshold = vec![0.0];
+    tree.decision_type = vec![0];
+    tree.left_child = vec![-1];
+    tree.right_child = vec![-2];
+    tree.leaf_value = vec![-1e300, 400.0];
+    tree.stats = Default::default();
+    model.trees = vec![tree.clone(), tree.clone()];
+    assert!(model.validate().is_err(), "400 + 400 > 709.78");
+    model.average_output = true;
+    model.validate().unwrap();
+    assert_eq!(model.predict_row(&[1.0, 0.0, 0.0]), 400.0_f64.exp());
+    assert_eq!(model.predict_row(&[-1.0, 0.0, 0.0]), 0.0);
 }
 
 #[test]
