@@ -11,6 +11,10 @@ and `tests/sampo_trees/lightgbm/audit.rs` reads them.
         models are LightGBM's fits of tests/data/train/friedman12/train.csv, which
         tests/train/behaviour.rs compares with sampo's.
 
+    python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py generate-v3
+        With lightgbm 3.3.x (numpy < 2) instead: the format-v3 files v3_*.txt (regression with
+        NaN, categorical, zero as missing, binary) and unsupported_v3_linear_tree.txt.
+
     python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py check-written DIR
         For every DIR/NAME.txt written by sampo-trees (e.g. by the `audit` test with
         SAMPO_AUDIT_WRITE=DIR), load it with LightGBM, predict the fixture's NAME.input.csv and
@@ -116,7 +120,7 @@ def train(params, x, y, rounds, names=None, categorical=(), **kw):
 def generate():
     os.makedirs(OUT, exist_ok=True)
     for old in glob.glob(os.path.join(OUT, "*")):
-        if not old.endswith(".md"):
+        if not (old.endswith(".md") or "v3_" in os.path.basename(old)):
             os.remove(old)
     rng = np.random.default_rng(SEED)
 
@@ -244,6 +248,30 @@ def generate():
         .save_model(os.path.join(OUT, "unsupported_cross_entropy_lambda.txt"))
 
 
+def generate_v3():
+    assert lgb.__version__.startswith("3."), lgb.__version__
+    rng = np.random.default_rng(SEED + 3)
+    n = 1500
+    x = rng.uniform(0, 1, (n, 6))
+    y = (10 * np.sin(np.pi * x[:, 0] * x[:, 1]) + 20 * (x[:, 2] - 0.5) ** 2 + 10 * x[:, 3]
+         + rng.normal(size=n))
+    x[rng.random(x.shape) < 0.1] = np.nan
+    x = np.column_stack([x, rng.integers(0, 40, n)])
+    y = y + 4 * (x[:, 6] % 3)
+    labels = (y > np.median(y)).astype(float)
+    inputs = x[1200:1300].copy()
+    inputs[:10, 6] = [-1, np.nan, 40, 100, 0.5, 2.0 ** 31, 1e300, -0.0, 39.99, 5]
+    for name, params, target, categorical in [
+        ("v3_regression_nan", {"num_leaves": 7}, y, ()),
+        ("v3_categorical", {"num_leaves": 7, "min_data_per_group": 5, "cat_smooth": 1}, y, (6,)),
+        ("v3_zero_as_missing", {"num_leaves": 7, "zero_as_missing": True}, y, ()),
+        ("v3_binary", {"objective": "binary", "num_leaves": 7}, labels, ()),
+    ]:
+        fixture(name, train(params, x[:1200], target[:1200], 6, categorical=categorical), inputs)
+    train({"linear_tree": True, "num_leaves": 4}, np.nan_to_num(x[:1200]), y[:1200], 2) \
+        .save_model(os.path.join(OUT, "unsupported_v3_linear_tree.txt"))
+
+
 def bits(v):
     return struct.unpack("<Q", struct.pack("<d", v))[0]
 
@@ -268,6 +296,9 @@ def check_written(directory):
 def main():
     if sys.argv[1:] == ["generate"]:
         generate()
+        return 0
+    if sys.argv[1:] == ["generate-v3"]:
+        generate_v3()
         return 0
     if len(sys.argv) == 3 and sys.argv[1] == "check-written":
         return check_written(sys.argv[2])

@@ -1,5 +1,6 @@
-//! An outside user's models: LightGBM 4.7 files of kinds the main fixtures do not cover
-//! (`tests/data/lightgbm/audit/`, made by `scripts/lightgbm_audit_fixtures.py generate`).
+//! An outside user's models: LightGBM 4.7 files of kinds the main fixtures do not cover, and
+//! format-v3 files of LightGBM 3.3.5 (`tests/data/lightgbm/audit/`, made by
+//! `scripts/lightgbm_audit_fixtures.py generate` and `generate-v3`).
 //!
 //! Each model's reference prediction, raw score and compiled batch (and single-row) prediction
 //! must be LightGBM's bit for bit, and every model must survive a write-read cycle unchanged.
@@ -16,7 +17,7 @@ use sampo_trees::{Error, MissingType, OutputTransform, Tree, TreeEnsemble};
 use super::common::{read_features, read_predictions};
 
 /// The audit models (each with `.txt`, `.input.csv`, `.pred.csv`).
-const AUDIT: [&str; 26] = [
+const AUDIT: [&str; 30] = [
     "objective_regression_l1",
     "objective_huber",
     "objective_quantile",
@@ -43,6 +44,10 @@ const AUDIT: [&str; 26] = [
     "many_features_600",
     "odd_feature_names",
     "gamma_huge_negative_leaf",
+    "v3_regression_nan",
+    "v3_categorical",
+    "v3_zero_as_missing",
+    "v3_binary",
 ];
 
 fn audit_file(name: &str) -> PathBuf {
@@ -251,6 +256,18 @@ fn audit_fixtures_cover_their_cases() {
     assert!(categorical_missing.contains(&MissingType::None));
     assert!(categorical_missing.contains(&MissingType::NaN));
     assert!(depth(&model("deep_chain").trees[0]) >= 100);
+    // Format v3, written by LightGBM 3.3.5.
+    for name in AUDIT.iter().filter(|n| n.starts_with("v3_")) {
+        let text = std::fs::read_to_string(audit_file(&format!("{name}.txt"))).unwrap();
+        assert!(text.starts_with("tree\nversion=v3\n"), "{name}");
+    }
+    assert!(missing_types("v3_zero_as_missing").contains(&MissingType::Zero));
+    assert!(
+        model("v3_categorical")
+            .trees
+            .iter()
+            .any(|t| !t.cat_boundaries.is_empty())
+    );
     let wide = model("many_features_600");
     assert_eq!(wide.num_features(), 600);
     assert!(wide.trees.iter().any(|t| t.split_feature.contains(&599)));
@@ -342,6 +359,7 @@ fn log_link_models_are_refused_only_when_exp_can_overflow() {
 fn audit_kinds_sampo_does_not_support_are_typed_errors() {
     for (file, line, what) in [
         ("unsupported_multiclassova.txt", 3, "multiclass"),
+        ("unsupported_v3_linear_tree.txt", 27, "linear trees"),
         (
             "unsupported_cross_entropy_lambda.txt",
             7,
