@@ -13,7 +13,8 @@ use crate::error::{Defect, Error, Result};
 /// the same name (column order is free, extra columns such as an id are ignored, a duplicate or
 /// absent feature column is an error). Without, the columns are the features in order, exactly
 /// one per feature. Fields are separated by `,` without quoting and trimmed; an empty field is a
-/// missing value (NaN); blank lines are skipped; `\r\n` endings are accepted. Errors are
+/// missing value (NaN); blank lines are skipped; `\r\n` endings and a leading UTF-8 byte-order
+/// mark are accepted. Errors are
 /// [`Error::FeatureCsv`] with the 1-based line and the column.
 ///
 /// ```
@@ -30,6 +31,8 @@ pub fn read_feature_csv(text: &str, feature_names: &[String], header: bool) -> R
         field,
         defect,
     };
+    // A UTF-8 byte-order mark (spreadsheets write one) is not part of the first field.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text
         .split('\n')
         .map(|l| l.strip_suffix('\r').unwrap_or(l))

@@ -78,3 +78,29 @@ fn bad_csv_names_the_line_and_column() {
         matches!(d, Defect::BadNumber(..))
     });
 }
+
+/// A UTF-8 byte-order mark (spreadsheets write one before "UTF-8 CSV" files) is not part of the
+/// first column's name.
+#[test]
+fn a_byte_order_mark_is_skipped() {
+    let features = names(&["a", "b"]);
+    let rows = read_feature_csv("\u{feff}a,b\n1,2\n", &features, true).unwrap();
+    assert_eq!(rows, [1.0, 2.0]);
+    let rows = read_feature_csv("\u{feff}1,2\n", &features, false).unwrap();
+    assert_eq!(rows, [1.0, 2.0]);
+}
+
+/// The audit fixtures' inputs (odd feature names such as `tab\there`, 600 columns) parse to
+/// the rows the tests read.
+#[test]
+fn audit_inputs_parse_by_name() {
+    for name in ["odd_feature_names", "many_features_600", "categorical_100"] {
+        let model = read_model_file(data_file(&format!("audit/{name}.txt"))).unwrap();
+        let text = std::fs::read_to_string(data_file(&format!("audit/{name}.input.csv"))).unwrap();
+        let flat = read_feature_csv(&text, &model.feature_names, true).unwrap();
+        let (_, rows) = read_features(&format!("audit/{name}.input.csv"));
+        let expected: Vec<u64> = rows.iter().flatten().map(|x| x.to_bits()).collect();
+        let got: Vec<u64> = flat.iter().map(|x| x.to_bits()).collect();
+        assert!(got == expected, "{name}");
+    }
+}
