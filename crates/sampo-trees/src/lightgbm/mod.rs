@@ -4,12 +4,14 @@
 //! - [`read_model`] / [`read_model_file`]: format v2/v3/v4 with numerical and categorical
 //!   splits, the missing types None/Zero/NaN, default-left, `average_output`, and the output
 //!   transforms of the usual objectives ([`transform_for_objective`]). Predictions are
-//!   bit-identical to LightGBM 4.7's on the committed fixtures (`tests/data/lightgbm/`).
+//!   bit-identical to LightGBM 4.7's on the committed fixtures (`tests/data/lightgbm/`, with
+//!   `audit/`: more objectives, boosting modes, single-leaf and very deep trees, 600 features,
+//!   odd feature names, and format-v3 files of LightGBM 3.3.5).
 //!   Malformed files give [`Error::ModelFile`](crate::Error::ModelFile) naming the line and
 //!   field, never a panic or an allocation beyond the file's size; linear trees and multiclass
 //!   models give [`Error::Unsupported`](crate::Error::Unsupported).
-//! - [`write_model`] / [`write_model_file`]: LightGBM loads the file and predicts identically;
-//!   a read-write cycle is byte-stable.
+//! - [`write_model`] / [`write_model_file`]: LightGBM (4.7 and 3.3.5 checked) loads the file
+//!   and predicts identically; a read-write cycle is byte-stable.
 //! - [`read_feature_csv`]: feature rows from CSV matched to the model's features by name, and
 //!   [`G17`] to print predictions the way LightGBM's fixtures are written (`%.17g`).
 //!
