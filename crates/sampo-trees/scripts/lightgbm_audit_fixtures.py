@@ -7,7 +7,13 @@ and `tests/sampo_trees/lightgbm/audit.rs` reads them.
     python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py generate
         Per model NAME: NAME.txt (saved by LightGBM), NAME.input.csv (header = feature names,
         empty field = NaN), NAME.pred.csv (LightGBM's raw,pred per row, %.17g). Files LightGBM
-        writes that sampo-trees refuses are saved as unsupported_NAME.txt.
+        writes that sampo-trees refuses are saved as unsupported_NAME.txt. The trained_*.txt
+        models are LightGBM's fits of tests/data/train/friedman12/train.csv, which
+        tests/train/behaviour.rs compares with sampo's.
+
+    python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py generate-v3
+        With lightgbm 3.3.x (numpy < 2) instead: the format-v3 files v3_*.txt (regression with
+        NaN, categorical, zero as missing, binary) and unsupported_v3_linear_tree.txt.
 
     python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py check-written DIR
         For every DIR/NAME.txt written by sampo-trees (e.g. by the `audit` test with
@@ -114,7 +120,7 @@ def train(params, x, y, rounds, names=None, categorical=(), **kw):
 def generate():
     os.makedirs(OUT, exist_ok=True)
     for old in glob.glob(os.path.join(OUT, "*")):
-        if not old.endswith(".md"):
+        if not (old.endswith(".md") or "v3_" in os.path.basename(old)):
             os.remove(old)
     rng = np.random.default_rng(SEED)
 
@@ -210,12 +216,60 @@ def generate():
     b = train(small, xn[tr], y[tr], 6, names=names)
     fixture("odd_feature_names", b, xn[te])
 
+    # Log-link models from diverging fits on zero-heavy counts: gamma's one (learning rate 2)
+    # tree has a leaf near -1474 (exp gives 0 there, every prediction is finite); poisson's has
+    # (learning rate 30) a leaf near +834, where LightGBM predicts inf (sampo refuses the file).
+    xl = rng.normal(size=(2000, 3))
+    counts = rng.poisson(np.exp(2.5 * xl[:, 0] - 3)).astype(float)
+    log_link = {"num_leaves": 3, "min_data_in_leaf": 1}
+    b = train({"objective": "gamma", "learning_rate": 2.0, **log_link}, xl, counts + 1e-3, 200)
+    fixture("gamma_huge_negative_leaf", b, xl[:100])
+    b = train({"objective": "poisson", "learning_rate": 30.0, **log_link}, xl, counts, 100)
+    assert np.isinf(b.predict(xl)).any()
+    b.save_model(os.path.join(OUT, "refused_poisson_overflow.txt"))
+
+    # Trained on the committed training fixture, for sampo's trainer to match: no split in the
+    # first tree (min_data_in_leaf above the rows) without boost_from_average, and five
+    # ordinary iterations without boost_from_average.
+    friedman = os.path.join(HERE, "..", "tests", "data", "train", "friedman12", "train.csv")
+    data = np.genfromtxt(friedman, delimiter=",", skip_header=1)
+    fx, fy = data[:, :-1], data[:, -1]
+    for name, p, rounds in [("trained_no_split_no_average", {"min_data_in_leaf": 100000}, 3),
+                            ("trained_no_average", {}, 5)]:
+        b = train({"boost_from_average": False, "force_row_wise": True, **p}, fx, fy, rounds)
+        b.save_model(os.path.join(OUT, name + ".txt"))
+        print(f"{name}: {b.num_trees()} trees")
+
     # Kinds sampo-trees refuses with a typed error (Unsupported).
     ym3 = np.digitize(y, np.quantile(y, [0.33, 0.66])).astype(float)
     train({"objective": "multiclassova", "num_class": 3, "num_leaves": 4}, xn[tr], ym3[tr], 2) \
         .save_model(os.path.join(OUT, "unsupported_multiclassova.txt"))
     train({"objective": "cross_entropy_lambda", "num_leaves": 4}, xn[tr], labels[tr], 2) \
         .save_model(os.path.join(OUT, "unsupported_cross_entropy_lambda.txt"))
+
+
+def generate_v3():
+    assert lgb.__version__.startswith("3."), lgb.__version__
+    rng = np.random.default_rng(SEED + 3)
+    n = 1500
+    x = rng.uniform(0, 1, (n, 6))
+    y = (10 * np.sin(np.pi * x[:, 0] * x[:, 1]) + 20 * (x[:, 2] - 0.5) ** 2 + 10 * x[:, 3]
+         + rng.normal(size=n))
+    x[rng.random(x.shape) < 0.1] = np.nan
+    x = np.column_stack([x, rng.integers(0, 40, n)])
+    y = y + 4 * (x[:, 6] % 3)
+    labels = (y > np.median(y)).astype(float)
+    inputs = x[1200:1300].copy()
+    inputs[:10, 6] = [-1, np.nan, 40, 100, 0.5, 2.0 ** 31, 1e300, -0.0, 39.99, 5]
+    for name, params, target, categorical in [
+        ("v3_regression_nan", {"num_leaves": 7}, y, ()),
+        ("v3_categorical", {"num_leaves": 7, "min_data_per_group": 5, "cat_smooth": 1}, y, (6,)),
+        ("v3_zero_as_missing", {"num_leaves": 7, "zero_as_missing": True}, y, ()),
+        ("v3_binary", {"objective": "binary", "num_leaves": 7}, labels, ()),
+    ]:
+        fixture(name, train(params, x[:1200], target[:1200], 6, categorical=categorical), inputs)
+    train({"linear_tree": True, "num_leaves": 4}, np.nan_to_num(x[:1200]), y[:1200], 2) \
+        .save_model(os.path.join(OUT, "unsupported_v3_linear_tree.txt"))
 
 
 def bits(v):
@@ -242,6 +296,9 @@ def check_written(directory):
 def main():
     if sys.argv[1:] == ["generate"]:
         generate()
+        return 0
+    if sys.argv[1:] == ["generate-v3"]:
+        generate_v3()
         return 0
     if len(sys.argv) == 3 and sys.argv[1] == "check-written":
         return check_written(sys.argv[2])

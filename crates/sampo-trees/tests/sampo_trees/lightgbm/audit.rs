@@ -1,5 +1,6 @@
-//! An outside user's models: LightGBM 4.7 files of kinds the main fixtures do not cover
-//! (`tests/data/lightgbm/audit/`, made by `scripts/lightgbm_audit_fixtures.py generate`).
+//! An outside user's models: LightGBM 4.7 files of kinds the main fixtures do not cover, and
+//! format-v3 files of LightGBM 3.3.5 (`tests/data/lightgbm/audit/`, made by
+//! `scripts/lightgbm_audit_fixtures.py generate` and `generate-v3`).
 //!
 //! Each model's reference prediction, raw score and compiled batch (and single-row) prediction
 //! must be LightGBM's bit for bit, and every model must survive a write-read cycle unchanged.
@@ -16,7 +17,7 @@ use sampo_trees::{Error, MissingType, OutputTransform, Tree, TreeEnsemble};
 use super::common::{read_features, read_predictions};
 
 /// The audit models (each with `.txt`, `.input.csv`, `.pred.csv`).
-const AUDIT: [&str; 25] = [
+const AUDIT: [&str; 30] = [
     "objective_regression_l1",
     "objective_huber",
     "objective_quantile",
@@ -42,6 +43,11 @@ const AUDIT: [&str; 25] = [
     "deep_chain",
     "many_features_600",
     "odd_feature_names",
+    "gamma_huge_negative_leaf",
+    "v3_regression_nan",
+    "v3_categorical",
+    "v3_zero_as_missing",
+    "v3_binary",
 ];
 
 fn audit_file(name: &str) -> PathBuf {
@@ -250,6 +256,18 @@ fn audit_fixtures_cover_their_cases() {
     assert!(categorical_missing.contains(&MissingType::None));
     assert!(categorical_missing.contains(&MissingType::NaN));
     assert!(depth(&model("deep_chain").trees[0]) >= 100);
+    // Format v3, written by LightGBM 3.3.5.
+    for name in AUDIT.iter().filter(|n| n.starts_with("v3_")) {
+        let text = std::fs::read_to_string(audit_file(&format!("{name}.txt"))).unwrap();
+        assert!(text.starts_with("tree\nversion=v3\n"), "{name}");
+    }
+    assert!(missing_types("v3_zero_as_missing").contains(&MissingType::Zero));
+    assert!(
+        model("v3_categorical")
+            .trees
+            .iter()
+            .any(|t| !t.cat_boundaries.is_empty())
+    );
     let wide = model("many_features_600");
     assert_eq!(wide.num_features(), 600);
     assert!(wide.trees.iter().any(|t| t.split_feature.contains(&599)));
@@ -304,10 +322,44 @@ fn feature_names_are_split_on_spaces_only() {
     }
 }
 
+/// Only the largest raw score can overflow `exp`: a log-link model whose leaves reach far below
+/// -709 (LightGBM's gamma fit with a leaf near -1474; exp gives 0 there) is valid, while one
+/// whose leaves can sum above 709.78 (poisson, a leaf near +837, where LightGBM predicts inf)
+/// is refused with a typed error.
+#[test]
+fn log_link_models_are_refused_only_when_exp_can_overflow() {
+    let gamma = model("gamma_huge_negative_leaf");
+    assert!(gamma.trees[0].leaf_value.iter().any(|&v| v < -1000.0));
+    let rows = cases("gamma_huge_negative_leaf").rows;
+    assert!(rows.iter().any(|r| gamma.predict_row(r) == 0.0));
+    assert!(rows.iter().all(|r| gamma.predict_row(r).is_finite()));
+    match read_model_file(audit_file("refused_poisson_overflow.txt")) {
+        Err(Error::InvalidModel { field, .. }) => assert_eq!(field, "leaf_value"),
+        other => panic!("{other:?}"),
+    }
+    // The bound is on the sum of each tree's largest leaf, averaged with average_output.
+    let mut model = gamma.clone();
+    let mut tree = Tree::constant(0.0);
+    tree.split_feature = vec![0];
+    tree.threshold = vec![0.0];
+    tree.decision_type = vec![0];
+    tree.left_child = vec![-1];
+    tree.right_child = vec![-2];
+    tree.leaf_value = vec![-1e300, 400.0];
+    tree.stats = Default::default();
+    model.trees = vec![tree.clone(), tree.clone()];
+    assert!(model.validate().is_err(), "400 + 400 > 709.78");
+    model.average_output = true;
+    model.validate().unwrap();
+    assert_eq!(model.predict_row(&[1.0, 0.0, 0.0]), 400.0_f64.exp());
+    assert_eq!(model.predict_row(&[-1.0, 0.0, 0.0]), 0.0);
+}
+
 #[test]
 fn audit_kinds_sampo_does_not_support_are_typed_errors() {
     for (file, line, what) in [
         ("unsupported_multiclassova.txt", 3, "multiclass"),
+        ("unsupported_v3_linear_tree.txt", 27, "linear trees"),
         (
             "unsupported_cross_entropy_lambda.txt",
             7,
