@@ -14,11 +14,15 @@
 //! leaves no directory under the final name (never a partial one) and the old one beside it
 //! as `.NAME.tmp-PID`.
 //!
-//! Temporary names are hidden (`.NAME.tmp-PID`, `.tmp-PID-NAME`); one left by a killed run is
-//! never read as output and is removed by the next [`StagedDir::prepare`] of the same target.
+//! Temporary names are hidden (`.NAME.tmp-PID`, `.tmp-TOKEN-NAME`); one left by a killed run
+//! is never read as output. A staging directory is removed by the next [`StagedDir::prepare`]
+//! of the same target; the temporary files [`crate::report::OutputDir`] writes into a
+//! directory of the user's belong to a `TempClaim`, and `sweep_dead_temporaries` (run by
+//! the next `OutputDir::prepare` of that directory) removes those of a claim whose process is
+//! gone, never those of a live one.
 
 use std::fs;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use super::{ReportError, Result};
@@ -267,4 +271,207 @@ fn exchange(temp: &Path, target: &Path) -> io::Result<()> {
     }
     // Leave the old directory where `commit` removes it.
     fs::rename(&aside, temp)
+}
+
+/// The prefix of the temporary files of a [`TempClaim`] and of its lock file.
+pub(crate) const TEMP_PREFIX: &str = ".tmp-";
+
+/// What a claim's lock file holds. A sweep removes only lock files holding exactly this (and
+/// the temporary files named by their token), never another file of the directory.
+const CLAIM_MARK: &[u8] = b"inertial-platform: the temporary files of a running command\n";
+
+/// A run's claim on its temporary files in a directory: they are named `.tmp-TOKEN-NAME`,
+/// where TOKEN is the process id, a dot and a random hexadecimal number, made unique in the
+/// directory by the lock file `.tmp-TOKEN.lock` (created new), which the claim holds locked
+/// while its temporary files may exist and removes after them.
+///
+/// The lock is an advisory file lock (`flock` on Unix, `LockFileEx` on Windows) that the system
+/// releases when the process ends, however it ends (a panic, `SIGKILL`): so
+/// [`sweep_dead_temporaries`] tells a dead run's files from a live one's by whether it can take
+/// the lock, not by the process id (which another process may reuse, and which tells nothing
+/// about a process in another PID namespace or on another host sharing the directory). Where
+/// files cannot be locked, the claim has no lock file: its temporary files, if a crash leaves
+/// them, are never swept.
+#[derive(Debug)]
+pub(crate) struct TempClaim {
+    dir: PathBuf,
+    token: String,
+    /// The locked lock file; `None` where files cannot be locked (or it could not be created).
+    lock: Option<fs::File>,
+}
+
+/// A random number, different on every call (std's hash keys are seeded from the system's
+/// randomness).
+fn random_u32() -> u32 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
+    hasher.write_u128(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos()),
+    );
+    hasher.finish() as u32
+}
+
+/// Whether `token` has the form of a claim's token: decimal digits, a dot, hexadecimal digits.
+fn is_token(token: &str) -> bool {
+    token.split_once('.').is_some_and(|(pid, random)| {
+        !pid.is_empty()
+            && !random.is_empty()
+            && pid.bytes().all(|b| b.is_ascii_digit())
+            && random.bytes().all(|b| b.is_ascii_hexdigit())
+    })
+}
+
+fn lock_path(dir: &Path, token: &str) -> PathBuf {
+    dir.join(format!("{TEMP_PREFIX}{token}.lock"))
+}
+
+impl TempClaim {
+    /// Creates and locks a new lock file in `dir`. Never fails: where the lock file cannot be
+    /// created or locked, the claim has none (and writing the temporary files will report
+    /// the directory's error).
+    pub(crate) fn acquire(dir: &Path) -> Self {
+        let mut token = String::new();
+        for _ in 0..16 {
+            token = format!("{}.{:x}", std::process::id(), random_u32());
+            let path = lock_path(dir, &token);
+            let file = match fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(file) => file,
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
+                Err(_) => break,
+            };
+            // Blocks only while a sweep that opened the new, still empty file looks at it (it
+            // finds no mark and lets go); the mark is written only under the lock, so no sweep
+            // can remove the file before it is held.
+            let held = file.lock().is_ok() && (&file).write_all(CLAIM_MARK).is_ok();
+            if held {
+                return Self {
+                    dir: dir.to_owned(),
+                    token,
+                    lock: Some(file),
+                };
+            }
+            drop(file);
+            let _ = fs::remove_file(&path);
+            break;
+        }
+        Self {
+            dir: dir.to_owned(),
+            token,
+            lock: None,
+        }
+    }
+
+    /// The temporary path of the final file `name`: `.tmp-TOKEN-NAME` (the same extension as
+    /// `name`, so backends that pick the format from the extension still work).
+    pub(crate) fn temp_path(&self, name: &str) -> PathBuf {
+        self.dir.join(format!("{TEMP_PREFIX}{}-{name}", self.token))
+    }
+
+    /// Whether a temporary file of this claim exists (or the directory cannot be read).
+    pub(crate) fn has_temporaries(&self) -> bool {
+        let prefix = format!("{TEMP_PREFIX}{}-", self.token);
+        fs::read_dir(&self.dir).map_or(true, |entries| {
+            entries
+                .flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        })
+    }
+}
+
+impl Drop for TempClaim {
+    /// Removes the claim's remaining temporary files (those of a failed write that were not
+    /// discarded), then its lock file.
+    fn drop(&mut self) {
+        let Some(lock) = self.lock.take() else {
+            return;
+        };
+        let prefix = format!("{TEMP_PREFIX}{}-", self.token);
+        if let Ok(entries) = fs::read_dir(&self.dir) {
+            for entry in entries.flatten() {
+                if entry.file_name().to_string_lossy().starts_with(&prefix) {
+                    let _ = fs::remove_file(entry.path());
+                }
+            }
+        }
+        let _ = fs::remove_file(lock_path(&self.dir, &self.token));
+        drop(lock);
+    }
+}
+
+/// Whether `path` still names the file `file` is open on (not another file created under the
+/// same name since). Where that cannot be told (not Unix), true.
+fn same_file(file: &fs::File, path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (file.metadata(), fs::symlink_metadata(path)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (file, path);
+        true
+    }
+}
+
+/// Removes from `dir` the temporary files of runs that are gone: for every lock file
+/// `.tmp-TOKEN.lock` (TOKEN of a [`TempClaim`]'s form) that holds the claim mark and can be
+/// locked, the files `.tmp-TOKEN-*`, then the lock file. A lock file held by a live process
+/// (of this or another PID namespace or host, a concurrent run into the same directory), one
+/// without the mark, temporary files without a lock file (of a version before claims, or of a
+/// system without file locks) and every other file are left. Best effort: returns how many
+/// files it removed; one it cannot read, lock or remove stays.
+pub(crate) fn sweep_dead_temporaries(dir: &Path) -> usize {
+    let Ok(entries) = fs::read_dir(dir) else {
+        return 0;
+    };
+    let names: Vec<String> = entries
+        .flatten()
+        .filter_map(|e| e.file_name().into_string().ok())
+        .collect();
+    let mut removed = 0;
+    for name in &names {
+        let Some(token) = name
+            .strip_prefix(TEMP_PREFIX)
+            .and_then(|rest| rest.strip_suffix(".lock"))
+            .filter(|token| is_token(token))
+        else {
+            continue;
+        };
+        let path = dir.join(name);
+        // Read and write: an exclusive lock on a network file system (emulated by a POSIX
+        // lock) needs a file open for writing. Nothing is written.
+        let Ok(file) = fs::OpenOptions::new().read(true).write(true).open(&path) else {
+            continue;
+        };
+        // Held: its run is alive. Unsupported or failed: cannot tell, so leave it.
+        if file.try_lock().is_err() {
+            continue;
+        }
+        let mut mark = Vec::new();
+        let marked = (&file)
+            .take(CLAIM_MARK.len() as u64 + 1)
+            .read_to_end(&mut mark)
+            .is_ok()
+            && mark == CLAIM_MARK;
+        // A sweep beside this one may have removed the file while this one waited.
+        if !marked || !same_file(&file, &path) {
+            continue;
+        }
+        let prefix = format!("{TEMP_PREFIX}{token}-");
+        for temp in names.iter().filter(|n| n.starts_with(&prefix)) {
+            removed += usize::from(fs::remove_file(dir.join(temp)).is_ok());
+        }
+        removed += usize::from(fs::remove_file(&path).is_ok());
+    }
+    removed
 }

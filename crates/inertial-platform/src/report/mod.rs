@@ -4,8 +4,9 @@
 //! Files are written through [`OutputDir`]: the directory is created and probed for writing
 //! before any work starts, and every file is written to a temporary name in the same directory,
 //! flushed to disk and renamed into place, so a failure or a crash never leaves a partial file
-//! under the final name. Sets of files that belong together are built in an
-//! [`atomic::StagedDir`] and swapped in whole.
+//! under the final name (and the temporary files a killed run left there are removed by the
+//! next run that writes into the directory, those of a live run never). Sets of files that
+//! belong together are built in an [`atomic::StagedDir`] and swapped in whole.
 
 pub mod atomic;
 pub mod csv;
@@ -20,6 +21,7 @@ pub use error::ReportError;
 use std::fs;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, PoisonError};
 
 /// `Result` with [`ReportError`].
 pub type Result<T> = std::result::Result<T, ReportError>;
@@ -49,13 +51,29 @@ impl Staged {
 }
 
 /// A directory checked to be writable, in which files are written atomically.
-#[derive(Debug, Clone, PartialEq, Eq)]
+///
+/// The temporary files belong to a claim (`atomic::TempClaim`: named `.tmp-TOKEN-NAME`, and
+/// a lock file `.tmp-TOKEN.lock` held locked while they exist), taken when the first is named
+/// and released (the lock file removed) once a commit leaves none; clones share it. A process
+/// killed while writing leaves its claim unlocked: the next [`OutputDir::prepare`] of the
+/// directory removes its files (`atomic::sweep_dead_temporaries`).
+#[derive(Debug, Clone)]
 pub struct OutputDir {
     path: PathBuf,
+    claim: Arc<Mutex<Option<atomic::TempClaim>>>,
 }
 
+impl PartialEq for OutputDir {
+    fn eq(&self, other: &Self) -> bool {
+        self.path == other.path
+    }
+}
+
+impl Eq for OutputDir {}
+
 impl OutputDir {
-    /// Creates `path` (and its parents) if needed and checks that a file can be written in it.
+    /// Creates `path` (and its parents) if needed, removes the temporary files a killed run
+    /// left there (those of a live run stay) and checks that a file can be written in it.
     ///
     /// # Errors
     /// [`ReportError::Io`] naming the path when it cannot be created or written.
@@ -66,6 +84,7 @@ impl OutputDir {
             path: path.clone(),
             source,
         })?;
+        atomic::sweep_dead_temporaries(&path);
         let probe = path.join(format!(".inertial-platform-probe-{}", std::process::id()));
         fs::write(&probe, b"").map_err(|source| ReportError::Io {
             action: "cannot write in output directory",
@@ -74,7 +93,10 @@ impl OutputDir {
         })?;
         // Best effort: a probe that cannot be removed is harmless.
         let _ = fs::remove_file(&probe);
-        Ok(Self { path })
+        Ok(Self {
+            path,
+            claim: Arc::default(),
+        })
     }
 
     /// The directory.
@@ -87,11 +109,23 @@ impl OutputDir {
         self.path.join(name)
     }
 
-    /// The temporary path used while `name` is written (hidden, same extension as `name`, so
-    /// backends that pick the format from the extension still work).
+    /// The temporary path used while `name` is written (hidden, `.tmp-TOKEN-NAME`, the same
+    /// extension as `name`, so backends that pick the format from the extension still work).
+    /// Takes this directory's claim on its temporary files if it holds none.
     pub fn temp_file(&self, name: &str) -> PathBuf {
-        self.path
-            .join(format!(".tmp-{}-{name}", std::process::id()))
+        let mut claim = self.claim.lock().unwrap_or_else(PoisonError::into_inner);
+        claim
+            .get_or_insert_with(|| atomic::TempClaim::acquire(&self.path))
+            .temp_path(name)
+    }
+
+    /// Releases the claim on the temporary files (removing its lock file) when none is left,
+    /// so a directory staged for a swap holds only the final files.
+    fn release_claim_if_done(&self) {
+        let mut claim = self.claim.lock().unwrap_or_else(PoisonError::into_inner);
+        if claim.as_ref().is_some_and(|c| !c.has_temporaries()) {
+            *claim = None;
+        }
     }
 
     /// Writes `name` through `write` to a temporary file, then renames it into place; returns
@@ -122,9 +156,10 @@ impl OutputDir {
     ) -> Result<[PathBuf; N]> {
         let mut staged = Staged::default();
         for (name, write) in files {
-            let temp = self
-                .write_temp(name, write)
-                .inspect_err(|_| staged.discard())?;
+            let temp = self.write_temp(name, write).inspect_err(|_| {
+                staged.discard();
+                self.release_claim_if_done();
+            })?;
             staged.push(temp, name);
         }
         let done = self.commit_all(staged)?;
@@ -147,10 +182,14 @@ impl OutputDir {
         write: impl FnOnce(&mut dyn Write) -> io::Result<()>,
     ) -> Result<PathBuf> {
         let temp = self.temp_file(name);
-        atomic::write_synced(&temp, write).map_err(|source| ReportError::Io {
-            action: "cannot write",
-            path: self.file(name),
-            source,
+        atomic::write_synced(&temp, write).map_err(|source| {
+            // The failed temporary file is gone: nothing else may be left of this claim.
+            self.release_claim_if_done();
+            ReportError::Io {
+                action: "cannot write",
+                path: self.file(name),
+                source,
+            }
         })?;
         Ok(temp)
     }
@@ -166,7 +205,14 @@ impl OutputDir {
     ///
     /// # Errors
     /// [`ReportError::Io`] naming the file that failed.
-    pub fn commit_all(&self, mut staged: Staged) -> Result<Vec<PathBuf>> {
+    pub fn commit_all(&self, staged: Staged) -> Result<Vec<PathBuf>> {
+        let done = self.replace_all(staged);
+        self.release_claim_if_done();
+        done
+    }
+
+    /// [`OutputDir::commit_all`] but the claim's release.
+    fn replace_all(&self, mut staged: Staged) -> Result<Vec<PathBuf>> {
         if staged.files.len() > 1 {
             for (_, name) in &staged.files {
                 let target = self.file(name);
@@ -194,7 +240,7 @@ impl OutputDir {
         }
         let mut done: Vec<PathBuf> = Vec::with_capacity(staged.files.len());
         for (i, (temp, name)) in staged.files.iter().enumerate() {
-            match self.commit(temp, name) {
+            match self.rename_into_place(temp, name) {
                 Ok(path) => done.push(path),
                 Err(e) => {
                     for path in &done {
@@ -216,6 +262,13 @@ impl OutputDir {
     /// # Errors
     /// [`ReportError::Io`] naming the file.
     pub fn commit(&self, temp: &Path, name: &str) -> Result<PathBuf> {
+        let done = self.rename_into_place(temp, name);
+        self.release_claim_if_done();
+        done
+    }
+
+    /// The rename of [`OutputDir::commit`].
+    fn rename_into_place(&self, temp: &Path, name: &str) -> Result<PathBuf> {
         let target = self.file(name);
         atomic::rename_synced(temp, &target).map_err(|source| {
             let _ = fs::remove_file(temp);

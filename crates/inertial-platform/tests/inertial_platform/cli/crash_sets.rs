@@ -7,7 +7,7 @@
 //! the old and the new set and left new and missing files only (2026-12-24 23:40 UTC).
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 const NAMES: [&str; 3] = ["faults.md", "faults.csv", "faults.json"];
@@ -29,6 +29,48 @@ fn faults(out: &Path, seed: &str) -> Command {
         .stdout(Stdio::null())
         .stderr(Stdio::null());
     command
+}
+
+/// The names of the hidden temporary files of the process `pid` in `dir` (`.tmp-PID.RANDOM-NAME`
+/// and its claim's lock file `.tmp-PID.RANDOM.lock`), sorted.
+fn temporaries(dir: &Path, pid: u32) -> Vec<String> {
+    let prefix = format!(".tmp-{pid}.");
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect();
+    names.sort();
+    names
+}
+
+/// Starts `faults` into `out` and stops it (`signal`: `KILL` or `STOP`) once its first
+/// temporary file is written; retries until one is left (a child may finish its renames before
+/// the signal lands). Returns the child and the names of its temporary files and lock file.
+fn signal_while_writing(out: &Path, seed: &str, signal: &str) -> (Child, Vec<String>) {
+    for _ in 0..20 {
+        let mut child = faults(out, seed).spawn().unwrap();
+        let (pid, started) = (child.id(), Instant::now());
+        while child.try_wait().unwrap().is_none()
+            && !temporaries(out, pid)
+                .iter()
+                .any(|n| n.ends_with("-faults.md"))
+        {
+            assert!(started.elapsed() < Duration::from_secs(60));
+        }
+        let sent = Command::new("kill")
+            .args([&format!("-{signal}"), &pid.to_string()])
+            .stderr(Stdio::null())
+            .status()
+            .unwrap();
+        let left = temporaries(out, pid);
+        if sent.success() && left.iter().any(|n| n.ends_with(".lock")) && left.len() > 1 {
+            return (child, left);
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    panic!("no signal hit a faults child's write phase in 20 attempts");
 }
 
 fn contents(dir: &Path) -> Vec<Option<Vec<u8>>> {
@@ -64,9 +106,14 @@ fn a_kill_between_the_renames_never_mixes_two_runs() {
         }
         let mut child = faults(&out, "2").spawn().unwrap();
         let started = Instant::now();
-        // This child's last temporary file (a killed one's stay behind, hidden).
-        let last_temp = out.join(format!(".tmp-{}-faults.json", child.id()));
-        while child.try_wait().unwrap().is_none() && !last_temp.exists() {
+        // Until this child's last temporary file appears (a killed child's are removed by the
+        // next one: `a_killed_runs_temporaries_go_with_the_next_run_a_live_runs_stay`).
+        let pid = child.id();
+        while child.try_wait().unwrap().is_none()
+            && !temporaries(&out, pid)
+                .iter()
+                .any(|n| n.ends_with("-faults.json"))
+        {
             assert!(started.elapsed() < Duration::from_secs(60));
         }
         std::thread::sleep(Duration::from_micros(attempt * 100));
@@ -97,4 +144,110 @@ fn a_kill_between_the_renames_never_mixes_two_runs() {
         "old and new files side by side: {mixed:?}"
     );
     println!("{hits} of 40 kills left the set between the old and the new one");
+}
+
+/// A stopped child, killed when dropped.
+struct Stopped(Option<Child>);
+
+impl Drop for Stopped {
+    fn drop(&mut self) {
+        if let Some(child) = &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// The names of the entries of `dir`.
+fn listing(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect()
+}
+
+/// The next run into a directory removes the temporary files a killed `faults` left there (its
+/// claim's lock file is no longer locked), and leaves those of a live run (a `faults` child
+/// stopped with SIGSTOP in its write phase, which afterwards completes), also when the dead
+/// run's process id is taken by a live process, and every file that is not a claimed
+/// temporary: the user's, an older version's unclaimed `.tmp-PID-NAME`, a lock-file name
+/// without the claim's mark.
+#[test]
+fn a_killed_runs_temporaries_go_with_the_next_run_a_live_runs_stay() {
+    let root = std::env::temp_dir().join(format!("crash-sweep-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let (out, side) = (root.join("out"), root.join("side"));
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::create_dir_all(&side).unwrap();
+    let foreign = [
+        ("notes.txt", "the user's"),
+        (
+            ".tmp-12345-faults.md",
+            "an older version's temporary: no claim",
+        ),
+        (".tmp-1.a.lock", "a lock file's name, not a claim's mark"),
+        (".tmp-1.a-faults.md", "named by that lock file"),
+    ];
+    for (name, text) in foreign {
+        std::fs::write(out.join(name), text).unwrap();
+    }
+    // The live run first (a run's start sweeps the directory); killed if the test fails.
+    let (live, alive) = signal_while_writing(&out, "2", "STOP");
+    let mut live = Stopped(Some(live));
+    // Two runs killed in another directory, their files moved here (as if killed here): the
+    // second's renamed to this test's process id, a live process that is not the run.
+    let me = std::process::id();
+    let mut dead = Vec::new();
+    for pid_reused in [false, true] {
+        let (mut killed, left) = signal_while_writing(&side, "1", "KILL");
+        killed.wait().unwrap();
+        for name in left {
+            let moved = if pid_reused {
+                name.replacen(&format!(".tmp-{}.", killed.id()), &format!(".tmp-{me}."), 1)
+            } else {
+                name.clone()
+            };
+            std::fs::rename(side.join(&name), out.join(&moved)).unwrap();
+            dead.push(moved);
+        }
+    }
+    let before = listing(&out);
+    let next = faults(&out, "3").status().unwrap();
+    let after = listing(&out);
+    let mut live = live.0.take().unwrap();
+    let _ = Command::new("kill")
+        .args(["-CONT", &live.id().to_string()])
+        .status();
+    let live_finished = live.wait().unwrap();
+    let after_live = temporaries(&out, live.id());
+    let kept: Vec<String> = foreign
+        .iter()
+        .map(|(name, _)| std::fs::read_to_string(out.join(name)).unwrap_or_default())
+        .collect();
+    let _ = std::fs::remove_dir_all(&root);
+    assert!(next.success());
+    for name in dead.iter().chain(&alive) {
+        assert!(
+            before.contains(name),
+            "{name} missing before the next run: {before:?}"
+        );
+    }
+    for name in &dead {
+        assert!(
+            !after.contains(name),
+            "the dead run's {name} is left: {after:?}"
+        );
+    }
+    for name in &alive {
+        assert!(
+            after.contains(name),
+            "the live run's {name} was removed: {after:?}"
+        );
+    }
+    // The live run's files were intact: it renamed them into place and released its claim.
+    assert!(live_finished.success());
+    assert!(after_live.is_empty(), "{after_live:?}");
+    for ((name, text), found) in foreign.iter().zip(&kept) {
+        assert_eq!(found, text, "{name}");
+    }
 }
