@@ -65,6 +65,18 @@ pub enum ReproduceError {
         /// Its second directory.
         second: PathBuf,
     },
+    /// A learning curve's cold plan from a recorded situation ran no iteration.
+    #[error(
+        "learning curve {sweep}: the cold plan from situation {situation} of seed {seed} was rejected before its first iteration"
+    )]
+    PlanFailed {
+        /// The sweep and its value.
+        sweep: String,
+        /// The seed of the run the situation was recorded in.
+        seed: u64,
+        /// The situation's index within that run.
+        situation: usize,
+    },
     /// A simulation, PID search or setting of the platform failed.
     #[error(transparent)]
     Run(Box<crate::Error>),

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use sampo_core::learned::IntegratedState;
 use sampo_core::{Dynamics, Forecast, IterationInfo};
 
-use super::error::ReproduceResult;
+use super::error::{ReproduceError, ReproduceResult};
 use super::jobs::{
     ClosedLoopOutput, ControllerChoice, CurveOutput, Experiment, FaultCase, FaultController,
     IdentificationOutput, Job, JobOutput, ModelSource, TracePoint, TrajectoryPoint, TuneOutput,
@@ -30,6 +30,7 @@ use crate::identify::{
     PlatformSeries, fit_compensation, identify,
 };
 use crate::plant::CONTROL_STEP_S;
+use crate::vibration::VibrationEstimate;
 
 /// A recorded situation of a closed-loop run: the measured model state and the forecast.
 type Situation = (IntegratedState, Forecast);
@@ -393,8 +394,12 @@ fn run_job(
                     ..EmMpcSettings::preset(EmMpcPreset::Paper)
                 };
                 let mut mpc = EmMpc::new(model.clone(), mpc_settings)?;
-                for (state, forecast) in taken {
+                for (situation, (state, forecast)) in taken.iter().enumerate() {
+                    // A plan rejected before its first iteration (e.g. a forecast too short
+                    // for the horizon) is never observed: an error, not a curve of zeros.
+                    let mut observed = 0usize;
                     let mut observe = |info: &IterationInfo<'_>| {
+                        observed += 1;
                         if let (Some(m), Some(b)) = (
                             mean_cost.get_mut(info.iteration),
                             best_cost.get_mut(info.iteration),
@@ -403,7 +408,14 @@ fn run_job(
                             *b += info.best_cost;
                         }
                     };
-                    mpc.plan_cold(state, forecast, &mut observe);
+                    let planned = mpc.plan_cold(state, forecast, &mut observe);
+                    if planned.is_none() || observed == 0 {
+                        return Err(ReproduceError::PlanFailed {
+                            sweep: format!("{sweep:?}"),
+                            seed: *seed,
+                            situation,
+                        });
+                    }
                     count += 1;
                 }
             }
@@ -604,12 +616,18 @@ fn situations(
     let at = (0..n)
         .map(|j| first + j * (steps.saturating_sub(first + 1)) / n)
         .collect();
+    // The learning curves plan with the paper preset's horizon, longer than the tuned one's:
+    // their forecasts must reach that far.
+    let rows = model
+        .model
+        .forecast_rows_needed(EmMpcSettings::preset(EmMpcPreset::Paper).horizon);
     let mut recorder = Recorder {
         inner: SafetyGuard::new(EmMpc::new(
             model.model.clone(),
             mpc_settings(EmMpcPreset::Tuned, gains, seed),
         )?),
         at,
+        rows,
         taken: Vec::new(),
     };
     let run = run_settings(settings, PAPER_CONDITION, seed, gains, false);
@@ -617,11 +635,35 @@ fn situations(
     Ok(recorder.taken)
 }
 
-/// Passes every call to a guarded EM-MPC and keeps its situation at the listed steps.
+/// Passes every call to a guarded EM-MPC and keeps its situation at the listed steps, the
+/// forecast continued to `rows` rows.
 struct Recorder {
     inner: SafetyGuard<EmMpc>,
     at: Vec<usize>,
+    rows: usize,
     taken: Vec<Situation>,
+}
+
+/// `recorded` (an EM-MPC's forecast, `[b, a]` rows for its own horizon) continued to `rows`
+/// rows as the EM-MPC fills its forecast from the locked vibration estimate: row `j` the
+/// estimate's expected bias-free base-gyro reading `j` steps after the readings, and its
+/// running integral. A forecast that is long enough, or has no `[b, a]` columns, is kept.
+fn continued_forecast(recorded: &Forecast, estimate: &VibrationEstimate, rows: usize) -> Forecast {
+    let have = recorded.horizon();
+    if have >= rows || have == 0 || recorded.n_exo() != 2 {
+        return recorded.clone();
+    }
+    let mut forecast = Forecast::zeros(rows, 2);
+    for j in 0..have {
+        forecast.row_mut(j).copy_from_slice(recorded.row(j));
+    }
+    let mut a = recorded.row(have - 1)[1];
+    for j in have..rows {
+        let b = estimate.measured_rate_at(j as f64 * CONTROL_STEP_S) - estimate.offset_dps;
+        a += CONTROL_STEP_S * b;
+        forecast.row_mut(j).copy_from_slice(&[b, a]);
+    }
+    forecast
 }
 
 impl Controller for Recorder {
@@ -643,8 +685,12 @@ impl Controller for Recorder {
         let out = self.inner.control(measurement);
         let mpc = self.inner.inner();
         if self.at.contains(&measurement.k) && mpc.stats().mpc_steps > before {
-            let (state, forecast) = mpc.situation();
-            self.taken.push((state.clone(), forecast.clone()));
+            // The MPC decided this step, so the estimate it planned with was locked.
+            if let Some(estimate) = measurement.locked_vibration() {
+                let (state, forecast) = mpc.situation();
+                let forecast = continued_forecast(forecast, estimate, self.rows);
+                self.taken.push((state.clone(), forecast));
+            }
         }
         out
     }

@@ -273,6 +273,34 @@ fn single_run_merged_shards_and_thread_counts_write_the_same_report() {
         faults.len() + 1
     );
 
+    // Fig. 5: every learning curve is a real optimisation's costs (the cost is a sum of
+    // squares with Q > 0 and P > 0: positive), from every recorded situation. The curves were
+    // all zero when the tuned runs' 3-step forecasts were handed to the paper preset's 6-step
+    // horizon: every cold plan was rejected unobserved, and still counted.
+    let curves = String::from_utf8_lossy(&expected["fig5_learning_curves.csv"]).into_owned();
+    let mut lines = curves.lines();
+    assert_eq!(
+        lines.next(),
+        Some("parameter,value,iteration,mean_cost,best_cost")
+    );
+    let mut points = 0;
+    for line in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        let cost = |i: usize| fields[i].parse::<f64>().unwrap_or(f64::NAN);
+        assert!(cost(3).is_finite() && cost(3) > 0.0, "{line}");
+        assert!(cost(4).is_finite() && cost(4) > 0.0, "{line}");
+        assert!(cost(4) <= cost(3), "best above mean: {line}");
+        points += 1;
+    }
+    // Three sweeps of one value each, three iterations.
+    assert_eq!(points, 3 * 3, "{curves}");
+    // Two situations per seed, two seeds: all four planned.
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| samples | 25 |"))
+        .expect("the learning-curve table");
+    assert!(row.ends_with("| 4 |"), "{row}");
+
     // The HTML page stands alone: figures inline, nothing fetched.
     let html = String::from_utf8(expected["report.html"].clone()).expect("utf-8");
     assert_eq!(html.matches("<svg").count(), 4);
