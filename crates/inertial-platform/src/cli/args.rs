@@ -20,7 +20,13 @@ use crate::experiments::{Condition, ControllerKind};
 /// Simulated inertially stabilised platform: closed-loop runs, data collection, PID tuning,
 /// identification, sensor faults, the generalisation experiment and the paper's report.
 #[derive(Debug, Clone, Parser)]
-#[command(name = "inertial-platform", version, about, long_about = None)]
+#[command(
+    name = "inertial-platform",
+    version,
+    about,
+    long_about = None,
+    after_help = super::error::EXIT_STATUS
+)]
 pub struct Cli {
     /// TOML config file: threads = N at the top; the sections simulate, collect, tune-pid,
     /// identify and generalisation take the options of those commands (same names, e.g.

@@ -27,7 +27,7 @@ pub fn collect_settings(
     config: &ConfigFile,
 ) -> Result<CollectSettings, CliError> {
     if let Some(path) = &args.from_metadata {
-        let metadata = DatasetMetadata::read(path)?;
+        let metadata = DatasetMetadata::read(path).map_err(CliError::Unusable)?;
         metadata
             .settings
             .plant
@@ -120,6 +120,12 @@ pub(crate) fn run(
     out: &mut dyn Write,
 ) -> Result<(), Failure> {
     let settings = collect_settings(&args, &config)?;
+    super::check_controller_options(
+        settings.controller.kind,
+        &args.em_mpc,
+        args.pwm,
+        [("kp", args.kp), ("ki", args.ki), ("kd", args.kd)],
+    )?;
     let out_path = args
         .out
         .clone()
@@ -127,8 +133,9 @@ pub(crate) fn run(
         .ok_or_else(|| CliError::Missing("--out (or collect.out in the config file)".to_owned()))?;
     // The dataset directory is built beside its place and swapped in whole when complete: a
     // crash leaves the old dataset or the new one (checked here, before the work).
-    let staged = StagedDir::prepare(&out_path, &[DATASET_FILE, METADATA_FILE])?;
-    let dir = OutputDir::prepare(staged.path())?;
+    let staged = StagedDir::prepare(&out_path, &[DATASET_FILE, METADATA_FILE])
+        .map_err(CliError::Unusable)?;
+    let dir = OutputDir::prepare(staged.path()).map_err(CliError::Unusable)?;
     let bar = progress_bar(settings.run_count(), "runs");
     let dataset = if settings.controller.kind == ControllerKind::EmMpc {
         // Each run gets its own controller, seeded by the run's seed.

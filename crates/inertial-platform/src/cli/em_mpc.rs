@@ -300,16 +300,11 @@ pub struct EmMpcArgs {
     pub allow_plant_mismatch: bool,
 }
 
-impl EmMpcArgs {
-    /// Command line over the config section.
-    pub fn or(&self, file: &Self) -> Self {
-        macro_rules! pick {
-            ($($f:ident),*) => { Self {
-                $($f: self.$f.clone().or_else(|| file.$f.clone()),)*
-                allow_plant_mismatch: self.allow_plant_mismatch || file.allow_plant_mismatch,
-            } };
-        }
-        pick!(
+/// Invokes the macro `$then` with every optional field of [`EmMpcArgs`] (all but
+/// `allow_plant_mismatch`); each field's option is its name in kebab case.
+macro_rules! em_mpc_fields {
+    ($then:ident) => {
+        $then!(
             model,
             preset,
             mpc_horizon,
@@ -354,6 +349,33 @@ impl EmMpcArgs {
             mpc_angle_filter_min_residuals,
             mpc_angle_filter_model_bias
         )
+    };
+}
+
+impl EmMpcArgs {
+    /// Command line over the config section.
+    pub fn or(&self, file: &Self) -> Self {
+        macro_rules! pick {
+            ($($f:ident),*) => { Self {
+                $($f: self.$f.clone().or_else(|| file.$f.clone()),)*
+                allow_plant_mismatch: self.allow_plant_mismatch || file.allow_plant_mismatch,
+            } };
+        }
+        em_mpc_fields!(pick)
+    }
+
+    /// The long name of the first option given (`model`, `mpc-samples`, ...), if any.
+    pub fn first_given(&self) -> Option<String> {
+        macro_rules! first {
+            ($($f:ident),*) => {
+                $(if self.$f.is_some() {
+                    return Some(stringify!($f).replace('_', "-"));
+                })*
+            };
+        }
+        em_mpc_fields!(first);
+        self.allow_plant_mismatch
+            .then(|| "allow-plant-mismatch".to_owned())
     }
 
     /// The settings: the preset, then each option given; the PID that runs until the lock

@@ -33,6 +33,20 @@ pub enum CliError {
     /// A required option is missing.
     #[error("missing {0}")]
     Missing(String),
+    /// An option that the command would ignore: it belongs to a controller that does not run
+    /// (`simulate --model DIR` without `--controller em-mpc`).
+    #[error("{option} is used only with {needs}: give {needs}, or leave {option} out")]
+    Conflict {
+        /// The option given, e.g. `--model`.
+        option: String,
+        /// What it needs, e.g. `--controller em-mpc`.
+        needs: String,
+    },
+    /// A file or directory named by an option or the config file cannot be used: an input
+    /// that cannot be read, an output directory that cannot be created or written. Checked
+    /// before any work.
+    #[error("{0}")]
+    Unusable(ReportError),
     /// A run failed.
     #[error("{0}")]
     Run(#[from] crate::Error),
@@ -59,10 +73,21 @@ pub enum CliError {
 }
 
 impl CliError {
-    /// The process exit code: 2 for bad input (config, values, missing options), 1 otherwise.
+    /// The process exit code (`inertial-platform --help` documents them, [`EXIT_STATUS`]): 2
+    /// for bad input, caught before any work (the config file, an option's value, a missing
+    /// or ignored option, a file or directory given that cannot be used: a dataset, model or
+    /// metadata file that cannot be read or is invalid, a model of another plant, an output
+    /// directory that cannot be made), 1 for a run that failed (a simulation, an
+    /// identification, writing the results).
     pub fn exit_code(&self) -> ExitCode {
         match self {
-            Self::Config { .. } | Self::InvalidValue { .. } | Self::Missing(_) => ExitCode::from(2),
+            Self::Config { .. }
+            | Self::InvalidValue { .. }
+            | Self::Missing(_)
+            | Self::Conflict { .. }
+            | Self::Unusable(_)
+            | Self::PlantMismatch(_) => ExitCode::from(2),
+            Self::Identify(e) if is_bad_input(e) => ExitCode::from(2),
             #[cfg(feature = "plots")]
             Self::Reproduce(e) if e.is_bad_input() => ExitCode::from(2),
             _ => ExitCode::from(1),
@@ -101,6 +126,32 @@ impl CliError {
             rule: setting.rule.to_owned(),
         }
     }
+}
+
+/// The exit status of the command, as `inertial-platform --help` shows it.
+pub const EXIT_STATUS: &str = "Exit status:
+  0  success
+  1  the run failed (a simulation, an identification, writing the results)
+  2  bad input, and no result is written: an option or config key (unknown, invalid,
+     missing, or one the command would ignore), or a file or directory given that cannot
+     be used (a dataset, model or metadata file that cannot be read or is invalid, a model
+     of another plant, an output directory that cannot be made); the message names it";
+
+/// Whether an identify error is the input's (a dataset or model given that cannot be read,
+/// is invalid or does not fit) rather than a failed fit.
+fn is_bad_input(e: &crate::identify::IdentifyError) -> bool {
+    use crate::identify::IdentifyError as E;
+    matches!(
+        e,
+        E::Io { .. }
+            | E::Metadata(_)
+            | E::Csv { .. }
+            | E::Model { .. }
+            | E::PlantMismatch { .. }
+            | E::FormulationMismatch { .. }
+            | E::InvalidSetting(_)
+            | E::Data(_)
+    )
 }
 
 /// An EM-MPC error as one line that says it is the EM-MPC's.

@@ -183,7 +183,8 @@ pub(crate) fn run(
             CliError::Missing("--out (or identify.out in the config file)".to_owned())
         })?;
     // Refuse an output directory holding other files before the fit, not after.
-    crate::report::atomic::check_replaceable(&out_dir, &crate::identify::model_dir::OWNED_FILES)?;
+    crate::report::atomic::check_replaceable(&out_dir, &crate::identify::model_dir::OWNED_FILES)
+        .map_err(CliError::Unusable)?;
     let datasets = data
         .iter()
         .map(|d| read_dataset(d))
@@ -232,8 +233,13 @@ pub(crate) fn run(
             )
         }
     };
-    let paths = write_model_with(&out_dir, &identified, compensation.as_ref())
-        .map_err(CliError::Identify)?;
+    // Writing the model is the run's last step: its failure is the run's (exit 1), not the
+    // input's (the directory was checked above).
+    let paths =
+        write_model_with(&out_dir, &identified, compensation.as_ref()).map_err(|e| match e {
+            IdentifyError::Metadata(report) => CliError::Report(report),
+            other => CliError::Identify(other),
+        })?;
     let r = &identified.record;
     let runs = r.runs.len();
     let held = r.runs.iter().filter(|x| x.held_out).count();

@@ -193,11 +193,45 @@ pub(crate) fn controller_of(
     }
 }
 
-/// Checks the output directory before any work.
+/// Checks the output directory before any work (a failure is bad input,
+/// [`CliError::Unusable`]).
 pub(crate) fn prepare_out(path: Option<&Path>) -> Result<Option<OutputDir>, CliError> {
     path.map(OutputDir::prepare)
         .transpose()
-        .map_err(CliError::from)
+        .map_err(CliError::Unusable)
+}
+
+/// Refuses the command-line options of a controller other than the one `kind` runs, which
+/// the run would ignore (`simulate --model DIR` ran the PID): the EM-MPC's options need
+/// `--controller em-mpc`, `--pwm` needs `--controller hold`, the PID gains a controller with
+/// a PID (`pid`, or `em-mpc` for its PID before the lock). The config file's `[em-mpc]`
+/// section is shared with `faults` and `generalisation`, so only the command line counts.
+pub(crate) fn check_controller_options(
+    kind: ControllerKind,
+    em_mpc: &em_mpc::EmMpcArgs,
+    pwm: Option<f64>,
+    gains: [(&str, Option<f64>); 3],
+) -> Result<(), CliError> {
+    let conflict = |option: String, needs: &str| {
+        Err(CliError::Conflict {
+            option,
+            needs: needs.to_owned(),
+        })
+    };
+    if kind != ControllerKind::EmMpc
+        && let Some(option) = em_mpc.first_given()
+    {
+        return conflict(format!("--{option}"), "--controller em-mpc");
+    }
+    if kind != ControllerKind::Hold && pwm.is_some() {
+        return conflict("--pwm".to_owned(), "--controller hold");
+    }
+    if kind == ControllerKind::Hold
+        && let Some((name, _)) = gains.iter().find(|(_, value)| value.is_some())
+    {
+        return conflict(format!("--{name}"), "--controller pid or em-mpc");
+    }
+    Ok(())
 }
 
 /// A progress bar on stderr, hidden when stderr is not a terminal.

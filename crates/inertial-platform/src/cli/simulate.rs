@@ -10,7 +10,8 @@ use super::args::{ControllerArg, Switch};
 use super::config::ConfigFile;
 use super::em_mpc::em_mpc_error;
 use super::{
-    CliError, Failure, TRAJECTORY_STEM, controller_of, metric_window_of, noise_of, prepare_out,
+    CliError, Failure, TRAJECTORY_STEM, check_controller_options, controller_of, metric_window_of,
+    noise_of, prepare_out,
 };
 use crate::control::{EmMpc, EmMpcStats, MeasurementSettings, RunSettings, SafetyGuard};
 use crate::estimate::GyroIntegratorSettings;
@@ -97,6 +98,12 @@ pub(crate) fn run(
     out: &mut dyn Write,
 ) -> Result<(), Failure> {
     let settings = simulate_settings(&args, &config)?;
+    check_controller_options(
+        settings.controller.kind,
+        &args.em_mpc,
+        args.pwm,
+        [("kp", args.kp), ("ki", args.ki), ("kd", args.kd)],
+    )?;
     let json = args.json || config.simulate.json;
     let dir = prepare_out(args.out.as_deref().or(config.simulate.out.as_deref()))?;
     let (result, em_mpc) = if settings.controller.kind == ControllerKind::EmMpc {

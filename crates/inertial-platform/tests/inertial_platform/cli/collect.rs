@@ -150,7 +150,7 @@ fn metadata_with_unknown_key_is_rejected() {
     )
     .unwrap();
     let output = run(&["collect", "--from-metadata", s(&meta), "--out", s(&dir)]);
-    assert_eq!(output.status.code(), Some(1));
+    assert_eq!(output.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("metadata.json"), "{stderr}");
     assert!(!dir.join("dataset.csv").exists());

@@ -96,7 +96,7 @@ fn allow_plant_mismatch_runs_a_model_on_another_plant() {
     };
     let refused = simulate(&plant, &[]);
     let stderr = stderr_of(&refused);
-    assert!(!refused.status.success(), "{stderr}");
+    assert_eq!(refused.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("another plant"), "{stderr}");
     assert!(
         stderr.contains("(--allow-plant-mismatch runs it anyway)"),

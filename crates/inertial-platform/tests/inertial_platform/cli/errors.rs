@@ -180,7 +180,8 @@ fn unwritable_output_is_an_error_before_any_work() {
     std::fs::write(&blocker, b"x").unwrap();
     let out = blocker.join("run");
     let output = run(&["simulate", "--out", s(&out), "--json"]);
-    assert_eq!(output.status.code(), Some(1));
+    // A path given that cannot be used is bad input (2), like a bad value, not a failed run.
+    assert_eq!(output.status.code(), Some(2));
     let stderr = stderr_of(&output);
     assert!(stderr.contains(s(&out)), "{stderr}");
     assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
@@ -195,8 +196,19 @@ fn unwritable_output_is_an_error_before_any_work() {
         "--duration",
         "1",
     ]);
-    assert_eq!(output.status.code(), Some(1));
+    assert_eq!(output.status.code(), Some(2));
     assert!(stderr_of(&output).contains(s(&out)));
+    for args in [
+        vec!["faults", "--steps", "10", "--out", s(&out)],
+        vec!["generalisation", "--quick", "--out", s(&out)],
+        vec!["identify", "--data", s(&dir), "--out", s(&out)],
+    ] {
+        let output = run(&args);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(s(&out)), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+    }
     assert_eq!(std::fs::read(&blocker).unwrap(), b"x");
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -330,5 +342,139 @@ fn reproduce_refuses_an_existing_report_and_a_bad_shard_at_once() {
     assert_eq!(output.status.code(), Some(2));
     assert!(stderr_of(&output).contains("not a reproduce shard"));
     assert!(!fresh.exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn input_files_that_cannot_be_used_exit_with_2_and_name_the_file() {
+    let dir = scratch("bad-inputs");
+    let missing = dir.join("missing");
+    let not_json = dir.join("metadata.json");
+    std::fs::write(&not_json, "not json").unwrap();
+    let empty_model = dir.join("empty-model");
+    std::fs::create_dir_all(&empty_model).unwrap();
+    let out = dir.join("out");
+    for (args, names) in [
+        (
+            vec!["simulate", "--controller", "em-mpc", "--model", s(&missing)],
+            s(&missing),
+        ),
+        (vec!["faults", "--model", s(&empty_model)], s(&empty_model)),
+        (
+            vec!["identify", "--data", s(&missing), "--out", s(&out)],
+            s(&missing),
+        ),
+        (
+            vec!["collect", "--from-metadata", s(&not_json), "--out", s(&out)],
+            s(&not_json),
+        ),
+        (
+            vec!["collect", "--from-metadata", s(&missing), "--out", s(&out)],
+            s(&missing),
+        ),
+    ] {
+        let output = run(&args);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(names), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(output.stdout.is_empty(), "{args:?}");
+    }
+    assert!(!out.exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn exit_codes_are_documented_in_the_help() {
+    let help = super::common::success(&run(&["--help"]));
+    for code in ["0", "1", "2"] {
+        assert!(
+            help.lines().any(|l| l.trim_start().starts_with(code)),
+            "exit status {code} not described: {help}"
+        );
+    }
+    assert!(help.contains("Exit status"), "{help}");
+}
+
+/// An option of a controller that does not run would be ignored: `simulate --model DIR`
+/// without `--controller em-mpc` ran the PID and said nothing.
+#[test]
+fn options_of_a_controller_that_does_not_run_are_refused() {
+    for (args, option, needs) in [
+        (
+            vec!["simulate", "--model", "models/hybrid"],
+            "--model",
+            "--controller em-mpc",
+        ),
+        (
+            vec!["simulate", "--controller", "pid", "--mpc-samples", "10"],
+            "--mpc-samples",
+            "--controller em-mpc",
+        ),
+        (
+            vec!["simulate", "--controller", "hold", "--preset", "paper"],
+            "--preset",
+            "--controller em-mpc",
+        ),
+        (
+            vec!["simulate", "--allow-plant-mismatch"],
+            "--allow-plant-mismatch",
+            "--controller em-mpc",
+        ),
+        (
+            vec!["simulate", "--pwm", "45"],
+            "--pwm",
+            "--controller hold",
+        ),
+        (
+            vec!["simulate", "--controller", "hold", "--kp", "3"],
+            "--kp",
+            "--controller pid or em-mpc",
+        ),
+        (
+            vec!["collect", "--out", "/tmp/x", "--model", "models/hybrid"],
+            "--model",
+            "--controller em-mpc",
+        ),
+        (
+            vec![
+                "collect",
+                "--out",
+                "/tmp/x",
+                "--controller",
+                "em-mpc",
+                "--pwm",
+                "45",
+            ],
+            "--pwm",
+            "--controller hold",
+        ),
+    ] {
+        let output = run(&args);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.contains(option), "{args:?}: {stderr}");
+        assert!(stderr.contains(needs), "{args:?}: {stderr}");
+        assert!(output.stdout.is_empty(), "{args:?}");
+    }
+    // The config file's [em-mpc] section is shared with faults and generalisation: it does
+    // not make a PID run an error.
+    let dir = scratch("shared-em-mpc");
+    let config = dir.join("config.toml");
+    std::fs::write(
+        &config,
+        "[em-mpc]\nmodel = \"models/hybrid\"\nmpc-samples = 10\n",
+    )
+    .unwrap();
+    let output = run(&[
+        "--config",
+        s(&config),
+        "simulate",
+        "--duration",
+        "1",
+        "--json",
+    ]);
+    super::common::success(&output);
     std::fs::remove_dir_all(dir).unwrap();
 }
