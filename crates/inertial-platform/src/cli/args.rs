@@ -55,32 +55,68 @@ pub struct Cli {
 pub enum Command {
     /// Run one closed-loop experiment; print its metrics (over t in (5, 14] s), optionally
     /// write the trajectory CSV and SVG/PNG plots.
+    #[command(after_help = examples::SIMULATE)]
     Simulate(SimulateArgs),
     /// Collect a dataset: a controller plus a PWM excitation over vibration conditions and
     /// seeds; writes dataset.csv and metadata.json.
+    #[command(after_help = examples::COLLECT)]
     Collect(CollectArgs),
     /// Search PID gains minimising the mean |theta| over seeds at one condition, rejecting
     /// gains that saturate the PWM or are unstable.
+    #[command(after_help = examples::TUNE_PID)]
     TunePid(TuneArgs),
     /// Fit a platform model on collect datasets and write a model directory.
+    #[command(after_help = examples::IDENTIFY)]
     Identify(super::identify::IdentifyArgs),
     /// Every sensor fault (NaN, infinities, stuck, spikes, dropout, bias step, delay,
     /// intermittent; or the config file's faults tables) repeated through a long run against
     /// the PID and, with --model, the EM-MPC, which also meets a model returning NaN and
     /// rollouts slowed past its deadline: a table of valid commands, time to report,
     /// recovery, lost angle and PWM jumps (markdown; --out DIR also writes CSV and JSON).
+    #[command(after_help = examples::FAULTS)]
     Faults(super::faults::FaultsArgs),
     /// The model identified at (8, 4.8) alone, controlled at other conditions and through a
     /// friction change without compensation, with the paper's and with ours, beside the
     /// grid-trained model; everything from scratch (collect, identify, fit, control) on the
     /// plant of the config file: a markdown table of mean |theta| per row and seed (--out DIR
     /// also writes rows.json with the per-seed diagnostics, and table.md).
+    #[command(after_help = examples::GENERALISATION)]
     Generalisation(super::generalisation::GeneralisationArgs),
     /// Every experiment of the paper from scratch (collect, identify, tune the PID per
     /// condition, control) in one report: report.md, report.html, figures, results.json and
     /// CSVs; --shard I/N runs one part, --merge combines the parts.
     #[cfg(feature = "plots")]
+    #[command(after_help = examples::REPRODUCE)]
     Reproduce(super::reproduce::ReproduceArgs),
+}
+
+/// The examples each subcommand's help ends with (tested to parse: `tests/.../cli/help.rs`).
+mod examples {
+    pub const SIMULATE: &str = "Examples:
+  inertial-platform simulate --amplitude 8 --frequency 4.8 --seed 1 --out out/pid --json
+  inertial-platform simulate --controller hold --pwm 50   # the open-loop baseline
+  inertial-platform simulate --controller em-mpc --model models/hybrid --kp 4.362 --ki 0.0021 --kd 0.180 --json";
+    pub const COLLECT: &str = "Examples:
+  inertial-platform collect --out data/pid   # the PID, 16 conditions x 4 seeds x 14 s
+  inertial-platform collect --from-metadata data/pid/metadata.json --out data/again   # the same CSV
+  inertial-platform collect --conditions 8:4.8 --seeds 1,2,3 --duration 20 --out data/one";
+    pub const TUNE_PID: &str = "Examples:
+  inertial-platform tune-pid --amplitude 8 --frequency 4.8 --json
+  inertial-platform tune-pid --amplitude 5 --frequency 3.2 --seeds 1,2,3,4,5";
+    pub const IDENTIFY: &str = "Examples:
+  inertial-platform identify --data data/pid --out models/hybrid
+  inertial-platform identify --data data/pid,data/mpc --out models/reidentified
+  inertial-platform identify --data data/pid --formulation narx-trees --out models/narx-trees";
+    pub const FAULTS: &str = "Examples:
+  inertial-platform faults --out out/faults-pid   # the PID alone
+  inertial-platform faults --model models/hybrid --kp 4.362 --ki 0.0021 --kd 0.180 --out out/faults";
+    pub const GENERALISATION: &str = "Examples:
+  inertial-platform generalisation --quick --out out/gen
+  inertial-platform --config configs/other-plant.toml generalisation --at 9:5.6,11:4 --out out/gen-other";
+    pub const REPRODUCE: &str = "Examples:
+  inertial-platform reproduce --quick --out out/report
+  inertial-platform reproduce --shard 2/4 --out out/part-2   # one of 4 parts
+  inertial-platform reproduce --merge out/part-1 out/part-2 out/part-3 out/part-4 --out out/merged";
 }
 
 /// `on` or `off`.

@@ -250,7 +250,7 @@ pub struct CollectArgs {
     pub gain_jitter: Option<f64>,
     /// PWM excitation added to the controller's output [default: on]; off ignores
     /// --excitation-steps and --excitation-noise.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub excitation: Option<Switch>,
     /// Half-range of the excitation's random step levels, PWM [default: 2].
     #[arg(
@@ -292,19 +292,19 @@ pub struct CollectArgs {
     )]
     pub excitation_start: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub noise: Option<Switch>,
     /// White gyro noise alone, overrides --noise [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub white_noise: Option<Switch>,
     /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
     /// [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub sensor_errors: Option<Switch>,
     /// Own random draws per condition: each run's draws come from a hash of its seed and
     /// condition; off uses the seed itself, so runs with one seed share noise, phase,
     /// jitter and excitation across conditions [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub decorrelate: Option<Switch>,
     /// The EM-MPC's options (config section `[em-mpc]`).
     #[command(flatten)]

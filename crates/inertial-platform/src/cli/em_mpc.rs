@@ -101,7 +101,8 @@ impl From<CompensationArg> for CompensationKind {
 #[derive(Debug, Clone, Default, Args, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct EmMpcArgs {
-    /// Model directory written by identify (required with --controller em-mpc).
+    /// Model directory written by identify: the EM-MPC's model (needed for the controller
+    /// em-mpc; faults runs the EM-MPC beside the PID only when it is given).
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
     /// EM-MPC settings preset [default: tuned].
@@ -141,13 +142,13 @@ pub struct EmMpcArgs {
     #[arg(long, value_name = "PWM")]
     pub mpc_rate_limit: Option<f64>,
     /// How the PWM bounds enter the optimisation [default: paper dual, tuned project].
-    #[arg(long = "mpc-bounds", id = "bounds", value_enum)]
+    #[arg(long = "mpc-bounds", id = "bounds", value_enum, value_name = "KIND")]
     pub mpc_bounds: Option<BoundsArg>,
     /// Step size of the dual update [default: 0.1].
     #[arg(long, value_name = "X")]
     pub mpc_dual_step: Option<f64>,
     /// Keep the covariance between control steps [default: off].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub mpc_keep_covariance: Option<Switch>,
     /// Tracked steps before the MPC may take over [default: 4].
     #[arg(long = "mpc-warmup", id = "warmup_steps", value_name = "N")]
@@ -179,6 +180,7 @@ pub struct EmMpcArgs {
     /// Adaptive compensation: use the PWM feature (a correction of the model's input gain)
     /// [default: on].
     #[arg(
+        value_name = "on|off",
         long = "compensation-pwm-feature",
         id = "compensation.features.pwm",
         value_enum
@@ -186,6 +188,7 @@ pub struct EmMpcArgs {
     pub compensation_pwm_feature: Option<Switch>,
     /// Adaptive compensation: use the base rate and base angle features [default: on].
     #[arg(
+        value_name = "on|off",
         long = "compensation-base-features",
         id = "compensation.features.base",
         value_enum
@@ -217,7 +220,7 @@ pub struct EmMpcArgs {
     pub compensation_angle_scale: Option<f64>,
     /// Rollouts draw the paper's compensation from its distributions instead of adding its
     /// mean [default: off].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub compensation_sampled: Option<Switch>,
     /// Time budget of one optimisation, ms, in [1e-6, 1000] (1 ns to 1 s); 0 = none. The optimiser stops
     /// between batches with its best mean so far; a step that still ends late is not used
@@ -255,11 +258,11 @@ pub struct EmMpcArgs {
     /// Guard the adaptive compensation: scale it by how much of it the next one-step errors
     /// confirm, and apply it only while a closed-loop trial shows that it lowers the measured
     /// angle [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub compensation_guard: Option<Switch>,
     /// State estimate: correct the gyro-integrated angle by a Kalman filter on the model's
     /// one-step rate errors (offset and calibrated-bias error of the angle) [default: off].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub mpc_angle_filter: Option<Switch>,
     /// State estimate: random-walk density of the calibrated gyro bias, deg/s per sqrt(s)
     /// [default: 0].
@@ -290,7 +293,7 @@ pub struct EmMpcArgs {
     pub mpc_angle_filter_min_residuals: Option<usize>,
     /// State estimate: estimate a slowly moving bias of the model's one-step error beside the
     /// angle offset [default: off].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub mpc_angle_filter_model_bias: Option<Switch>,
     /// Run the model on a plant other than the one it was identified on (a robustness study):
     /// the plant check is skipped and one note on stderr names the first differing parameter

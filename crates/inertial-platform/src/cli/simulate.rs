@@ -379,14 +379,14 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub noise: Option<Switch>,
     /// White gyro noise alone, overrides --noise [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub white_noise: Option<Switch>,
     /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
     /// [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub sensor_errors: Option<Switch>,
     /// PID proportional gain, PWM/deg [default: 0.5].
     #[arg(long, allow_negative_numbers = true)]

@@ -200,14 +200,14 @@ pub struct TuneArgs {
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub noise: Option<Switch>,
     /// White gyro noise alone, overrides --noise [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub white_noise: Option<Switch>,
     /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
     /// [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub sensor_errors: Option<Switch>,
     /// Coarse grid of Kp, comma-separated; the three grids make at most 10000 points
     /// [default: 0.25,0.5,1,2,4].

@@ -9,6 +9,7 @@ mod em_mpc;
 mod errors;
 mod experiments;
 mod generalisation;
+mod help;
 mod simulate;
 mod simulate_faults;
 mod threads;
