@@ -29,10 +29,10 @@ pub struct FaultsArgs {
     /// Repeat each fault this often through the run, s; 0 = once [default: 20].
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub repeat_every: Option<f64>,
-    /// Vibration amplitude, deg [default: 8].
+    /// Vibration amplitude, deg, in [0, 90] [default: 8].
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub amplitude: Option<f64>,
-    /// Vibration frequency, Hz [default: 4.8].
+    /// Vibration frequency, Hz, in [0, 50] [default: 4.8].
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub frequency: Option<f64>,
     /// Seed of the plant [default: 1].

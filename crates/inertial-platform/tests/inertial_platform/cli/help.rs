@@ -99,3 +99,28 @@ fn value_names_are_upper_case_or_on_off() {
         }
     }
 }
+
+/// The vibration condition's options state the range every command checks (faults' did not).
+#[test]
+fn amplitude_and_frequency_state_their_range() {
+    for (name, help) in helps() {
+        let lines: Vec<&str> = help.lines().collect();
+        for (option, range) in [
+            ("--amplitude <", "in [0, 90]"),
+            ("--frequency <", "in [0, 50]"),
+        ] {
+            let Some(i) = lines
+                .iter()
+                .position(|l| l.trim_start().starts_with(option))
+            else {
+                continue;
+            };
+            let text = lines[i + 1..]
+                .iter()
+                .find(|l| !l.trim().is_empty())
+                .copied()
+                .unwrap_or("");
+            assert!(text.contains(range), "{name} {option}...>: {text}");
+        }
+    }
+}
