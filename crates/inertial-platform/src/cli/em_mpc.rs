@@ -512,7 +512,7 @@ impl EmMpcArgs {
         if self.allow_plant_mismatch
             && let Some(mismatch) = plant_mismatch(dir, &loaded.record.plant, plant)
         {
-            eprintln!("note (--allow-plant-mismatch): {mismatch}");
+            super::note!("note (--allow-plant-mismatch): {mismatch}");
         }
         Ok((loaded.model, loaded.compensation.map(|c| c.paper)))
     }

@@ -133,7 +133,7 @@ pub(crate) fn run(
             Some((model, paper, mpc_settings))
         }
         None => {
-            eprintln!("note: no --model given, so the EM-MPC rows are left out");
+            super::note!("note: no --model given, so the EM-MPC rows are left out");
             None
         }
     };
@@ -190,7 +190,7 @@ pub(crate) fn run(
             .inspect_err(|_| staged.discard())?;
         staged.push(js, "faults.json");
         for path in dir.commit_all(staged)? {
-            eprintln!("wrote {}", path.display());
+            super::note!("wrote {}", path.display());
         }
     }
     if json {

@@ -198,7 +198,7 @@ pub(crate) fn run(
     let file = &config.generalisation;
     let json = args.json || file.json;
     let dir = prepare_out(args.out.as_deref().or(file.out.as_deref()))?;
-    eprintln!(
+    super::note!(
         "generalisation: {} tests x {} rows x {} seeds, after collecting {} + {} runs and \
          identifying two models",
         settings.tests.len(),
@@ -209,7 +209,7 @@ pub(crate) fn run(
     );
     let started = std::time::Instant::now();
     let report = generalisation(&settings, &|stage| {
-        eprintln!("[{:>6.1} s] {stage}", started.elapsed().as_secs_f64());
+        super::note!("[{:>6.1} s] {stage}", started.elapsed().as_secs_f64());
     })
     .map_err(CliError::Run)?;
     let table = markdown_table(&report.rows);
@@ -223,7 +223,7 @@ pub(crate) fn run(
             .inspect_err(|_| staged.discard())?;
         staged.push(temp, TABLE_FILE);
         for path in dir.commit_all(staged)? {
-            eprintln!("wrote {}", path.display());
+            super::note!("wrote {}", path.display());
         }
     }
     if json {

@@ -2,6 +2,17 @@
 //! the commands, which merge command line > config file > defaults, check every value
 //! and the output directory before any work, then run and report.
 
+/// `eprintln!` that cannot fail the run: a line for stderr (a note, a progress line, the
+/// files written) is dropped when stderr is closed or full, where `eprintln!` would panic
+/// (`inertial-platform ... 2>&1 | head -1` ended with exit 101).
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+pub(crate) use note;
+
 pub mod args;
 mod collect;
 pub mod config;

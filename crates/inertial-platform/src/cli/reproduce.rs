@@ -80,7 +80,7 @@ pub(crate) fn run(args: ReproduceArgs, out: &mut dyn Write) -> Result<(), Failur
         .transpose()
         .map_err(reproduce_error)?;
     let (jobs, steps) = plan(&settings, shard.unwrap_or(Shard::WHOLE));
-    eprintln!(
+    super::note!(
         "reproduce{}: {} jobs{}",
         if args.quick { " --quick" } else { "" },
         jobs.len(),

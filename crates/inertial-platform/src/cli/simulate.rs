@@ -183,7 +183,7 @@ pub(crate) fn run(
             .inspect_err(|_| staged.discard())?;
         staged.push(summary_temp, "summary.json");
         for path in dir.commit_all(staged)? {
-            eprintln!("wrote {}", path.display());
+            super::note!("wrote {}", path.display());
         }
     }
     if json {

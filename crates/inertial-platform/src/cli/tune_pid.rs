@@ -97,7 +97,7 @@ pub fn tune_settings(args: &TuneArgs, config: &ConfigFile) -> Result<TuneSetting
 pub(crate) fn run(args: TuneArgs, config: ConfigFile, out: &mut dyn Write) -> Result<(), Failure> {
     let settings = tune_settings(&args, &config)?;
     let json = args.json || config.tune_pid.json;
-    eprintln!(
+    super::note!(
         "tune-pid: {} grid points + up to {} refinement evaluations, {} seeds each",
         settings.kp_grid.len() * settings.ki_grid.len() * settings.kd_grid.len(),
         settings.refine_budget,

@@ -478,3 +478,45 @@ fn options_of_a_controller_that_does_not_run_are_refused() {
     super::common::success(&output);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// A closed stderr (`inertial-platform ... 2>&1 | head -1`) changes no exit code: the notes,
+/// progress lines and the error line were `eprintln!`s, which panic (exit 101) when stderr is
+/// gone.
+#[test]
+fn a_closed_stderr_changes_no_exit_code() {
+    let dir = scratch("closed-stderr");
+    let out = dir.join("run");
+    for (args, code) in [
+        (vec!["simulate", "--amplitude", "-1"], 2),
+        (vec!["simulate", "--duration", "1", "--out", s(&out)], 0),
+        (
+            vec![
+                "tune-pid",
+                "--kp-grid",
+                "1",
+                "--ki-grid",
+                "0.1",
+                "--kd-grid",
+                "0.1",
+                "--budget",
+                "1",
+                "--seeds",
+                "1",
+                "--duration",
+                "6",
+            ],
+            0,
+        ),
+    ] {
+        let (reader, writer) = std::io::pipe().expect("a pipe");
+        drop(reader);
+        let output = std::process::Command::new(env!("CARGO_BIN_EXE_inertial-platform"))
+            .args(&args)
+            .stderr(writer)
+            .output()
+            .expect("the binary runs");
+        assert_eq!(output.status.code(), Some(code), "{args:?}");
+    }
+    assert!(out.join("summary.json").exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
