@@ -105,7 +105,8 @@ impl ControllerSettings {
 /// What one control step reports.
 #[derive(Clone, Copy, Debug)]
 pub struct StepReport<'a> {
-    /// The input to apply now, `u(k)`: finite and inside the hard bounds.
+    /// The input to apply now, `u(k)`: finite and inside the hard bounds (the first step of
+    /// the whole plan, [`RecedingHorizon::plan`]).
     pub input: &'a [f64],
     /// How the step's optimization ended. Its `status` is the step's: the optimizer's, except
     /// [`Status::NumericalError`] when the controller fell back to a safe input and
@@ -200,6 +201,8 @@ pub struct RecedingHorizon<D: Dynamics, C, K, P, W> {
     input: Vec<f64>,
     previous: Option<Vec<f64>>,
     projected_mean: Vec<f64>,
+    /// `projected_mean` is the plan of the last step that ran ([`RecedingHorizon::plan`]).
+    plan_ready: bool,
     /// Scratch of the output's landing in the constraint set: `2 x dim`.
     landing_scratch: Vec<f64>,
     constraint_values: Vec<f64>,
@@ -253,10 +256,8 @@ where
         )?;
         // The weighting's rules over the optimizer's settings (`alpha` with `samples`) name
         // them as fields of these settings: `optimizer.samples`.
-        let optimizer = McEm::new(settings.optimizer, weighting).map_err(|e| match e {
-            Error::InvalidSetting(e) => Error::InvalidSetting(e.involved_within("optimizer")),
-            other => other,
-        })?;
+        let optimizer =
+            McEm::new(settings.optimizer, weighting).map_err(involved_within_optimizer)?;
         let n_c = problem.constraint.components(policy.horizon());
         let dual = Dual::new(settings.dual, n_c)?;
         let d = policy.dim();
@@ -270,6 +271,7 @@ where
             input: safety.neutral().to_vec(),
             previous: None,
             projected_mean: vec![0.0; d],
+            plan_ready: false,
             landing_scratch: vec![0.0; 2 * d],
             constraint_values: vec![0.0; n_c],
             horizon: policy.horizon(),
@@ -420,6 +422,7 @@ where
                 .zip(&mean[..n_u])
                 .any(|(a, b)| a.to_bits() != b.to_bits());
         self.input.copy_from_slice(first);
+        self.plan_ready = true;
         if !mean_finite {
             // Do not warm-start the next step from a poisoned mean.
             self.policy.reset();
@@ -451,6 +454,7 @@ where
     fn rejected(&mut self, error: Error, started: Instant) -> StepReport<'_> {
         let fallback = self.previous.as_deref().unwrap_or(self.safety.neutral());
         self.input.copy_from_slice(fallback);
+        self.plan_ready = false;
         // A previous input told by `set_previous_input` may lie outside the box.
         self.safety
             .bounds()
@@ -476,6 +480,7 @@ where
         self.dual.reset();
         self.control_step = 0;
         self.previous = None;
+        self.plan_ready = false;
         self.input.copy_from_slice(self.safety.neutral());
     }
 
@@ -579,6 +584,35 @@ where
         &self.settings
     }
 
+    /// Replaces the settings from the next step on: e.g. another deadline, seed, number of
+    /// samples or dual step. Checked as [`RecedingHorizon::new`] checks them (every field, the
+    /// weighting's rules over `optimizer.samples`, a [`WarmStartTail::Reference`] against the
+    /// cost); on an error nothing changes. The warm start, the multipliers (lowered to a
+    /// smaller `dual.max_multiplier`), the previous input and the control step are kept, so
+    /// the next step goes on from where the controller is.
+    pub fn set_settings(&mut self, settings: ControllerSettings) -> Result<()> {
+        settings.validate()?;
+        check_pieces(
+            &self.problem,
+            &self.policy,
+            &settings,
+            &self.safety,
+            self.horizon,
+            None,
+        )?;
+        // The weighting's rules over the optimizer's settings, named as in `new`.
+        self.optimizer
+            .weighting()
+            .validate(settings.optimizer.samples)
+            .map_err(involved_within_optimizer)?;
+        // Every rule held above, so neither of these fails (and the first leaves nothing
+        // changed if it did).
+        self.optimizer.set_settings(settings.optimizer)?;
+        self.dual.set_settings(settings.dual)?;
+        self.settings = settings;
+        Ok(())
+    }
+
     /// The next control step's index.
     pub fn control_step(&self) -> u64 {
         self.control_step
@@ -589,9 +623,33 @@ where
         self.previous.as_deref()
     }
 
+    /// The whole input sequence the last step's input was taken from: `horizon x n_u` values,
+    /// row-major, the applied `u(k)` first, then the inputs planned for the following steps.
+    /// It is the policy mean after the landing in the constraint set and the hard bounds (or
+    /// the fallback input repeated, after [`Status::NumericalError`]): finite, inside the hard
+    /// bounds, and with the violation [`StepReport::output_violation`] reports. The policy
+    /// mean itself ([`policy`](Self::policy)) is the unprojected optimum, which may lie outside
+    /// both.
+    ///
+    /// `None` before the first step, after [`reset`](Self::reset) and
+    /// [`reset_to`](Self::reset_to), and after a step whose inputs were rejected
+    /// ([`Status::InvalidInput`]: its input is the fallback, taken from no plan).
+    pub fn plan(&self) -> Option<&[f64]> {
+        self.plan_ready.then_some(&self.projected_mean[..])
+    }
+
     /// The optimizer's workspace (the last iteration's samples, costs and weights).
     pub fn workspace(&self) -> &McEmWorkspace<D::State> {
         &self.workspace
+    }
+}
+
+/// A rule of the weighting over the optimizer's settings (`alpha` with `samples`) names them as
+/// fields of the controller's settings: `optimizer.samples`.
+fn involved_within_optimizer(error: Error) -> Error {
+    match error {
+        Error::InvalidSetting(e) => Error::InvalidSetting(e.involved_within("optimizer")),
+        other => other,
     }
 }
 
