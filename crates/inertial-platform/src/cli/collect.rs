@@ -27,7 +27,7 @@ pub fn collect_settings(
     config: &ConfigFile,
 ) -> Result<CollectSettings, CliError> {
     if let Some(path) = &args.from_metadata {
-        let metadata = DatasetMetadata::read(path)?;
+        let metadata = DatasetMetadata::read(path).map_err(CliError::Unusable)?;
         metadata
             .settings
             .plant
@@ -120,6 +120,12 @@ pub(crate) fn run(
     out: &mut dyn Write,
 ) -> Result<(), Failure> {
     let settings = collect_settings(&args, &config)?;
+    super::check_controller_options(
+        settings.controller.kind,
+        &args.em_mpc,
+        args.pwm,
+        [("kp", args.kp), ("ki", args.ki), ("kd", args.kd)],
+    )?;
     let out_path = args
         .out
         .clone()
@@ -127,8 +133,9 @@ pub(crate) fn run(
         .ok_or_else(|| CliError::Missing("--out (or collect.out in the config file)".to_owned()))?;
     // The dataset directory is built beside its place and swapped in whole when complete: a
     // crash leaves the old dataset or the new one (checked here, before the work).
-    let staged = StagedDir::prepare(&out_path, &[DATASET_FILE, METADATA_FILE])?;
-    let dir = OutputDir::prepare(staged.path())?;
+    let staged = StagedDir::prepare(&out_path, &[DATASET_FILE, METADATA_FILE])
+        .map_err(CliError::Unusable)?;
+    let dir = OutputDir::prepare(staged.path()).map_err(CliError::Unusable)?;
     let bar = progress_bar(settings.run_count(), "runs");
     let dataset = if settings.controller.kind == ControllerKind::EmMpc {
         // Each run gets its own controller, seeded by the run's seed.
@@ -243,7 +250,7 @@ pub struct CollectArgs {
     pub gain_jitter: Option<f64>,
     /// PWM excitation added to the controller's output [default: on]; off ignores
     /// --excitation-steps and --excitation-noise.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub excitation: Option<Switch>,
     /// Half-range of the excitation's random step levels, PWM [default: 2].
     #[arg(
@@ -285,19 +292,19 @@ pub struct CollectArgs {
     )]
     pub excitation_start: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub noise: Option<Switch>,
     /// White gyro noise alone, overrides --noise [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub white_noise: Option<Switch>,
     /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
     /// [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub sensor_errors: Option<Switch>,
     /// Own random draws per condition: each run's draws come from a hash of its seed and
     /// condition; off uses the seed itself, so runs with one seed share noise, phase,
     /// jitter and excitation across conditions [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub decorrelate: Option<Switch>,
     /// The EM-MPC's options (config section `[em-mpc]`).
     #[command(flatten)]

@@ -101,7 +101,8 @@ impl From<CompensationArg> for CompensationKind {
 #[derive(Debug, Clone, Default, Args, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct EmMpcArgs {
-    /// Model directory written by identify (required with --controller em-mpc).
+    /// Model directory written by identify: the EM-MPC's model (needed for the controller
+    /// em-mpc; faults runs the EM-MPC beside the PID only when it is given).
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
     /// EM-MPC settings preset [default: tuned].
@@ -141,13 +142,13 @@ pub struct EmMpcArgs {
     #[arg(long, value_name = "PWM")]
     pub mpc_rate_limit: Option<f64>,
     /// How the PWM bounds enter the optimisation [default: paper dual, tuned project].
-    #[arg(long = "mpc-bounds", id = "bounds", value_enum)]
+    #[arg(long = "mpc-bounds", id = "bounds", value_enum, value_name = "KIND")]
     pub mpc_bounds: Option<BoundsArg>,
     /// Step size of the dual update [default: 0.1].
     #[arg(long, value_name = "X")]
     pub mpc_dual_step: Option<f64>,
     /// Keep the covariance between control steps [default: off].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub mpc_keep_covariance: Option<Switch>,
     /// Tracked steps before the MPC may take over [default: 4].
     #[arg(long = "mpc-warmup", id = "warmup_steps", value_name = "N")]
@@ -179,6 +180,7 @@ pub struct EmMpcArgs {
     /// Adaptive compensation: use the PWM feature (a correction of the model's input gain)
     /// [default: on].
     #[arg(
+        value_name = "on|off",
         long = "compensation-pwm-feature",
         id = "compensation.features.pwm",
         value_enum
@@ -186,6 +188,7 @@ pub struct EmMpcArgs {
     pub compensation_pwm_feature: Option<Switch>,
     /// Adaptive compensation: use the base rate and base angle features [default: on].
     #[arg(
+        value_name = "on|off",
         long = "compensation-base-features",
         id = "compensation.features.base",
         value_enum
@@ -217,7 +220,7 @@ pub struct EmMpcArgs {
     pub compensation_angle_scale: Option<f64>,
     /// Rollouts draw the paper's compensation from its distributions instead of adding its
     /// mean [default: off].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub compensation_sampled: Option<Switch>,
     /// Time budget of one optimisation, ms, in [1e-6, 1000] (1 ns to 1 s); 0 = none. The optimiser stops
     /// between batches with its best mean so far; a step that still ends late is not used
@@ -255,11 +258,11 @@ pub struct EmMpcArgs {
     /// Guard the adaptive compensation: scale it by how much of it the next one-step errors
     /// confirm, and apply it only while a closed-loop trial shows that it lowers the measured
     /// angle [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub compensation_guard: Option<Switch>,
     /// State estimate: correct the gyro-integrated angle by a Kalman filter on the model's
     /// one-step rate errors (offset and calibrated-bias error of the angle) [default: off].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub mpc_angle_filter: Option<Switch>,
     /// State estimate: random-walk density of the calibrated gyro bias, deg/s per sqrt(s)
     /// [default: 0].
@@ -290,7 +293,7 @@ pub struct EmMpcArgs {
     pub mpc_angle_filter_min_residuals: Option<usize>,
     /// State estimate: estimate a slowly moving bias of the model's one-step error beside the
     /// angle offset [default: off].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub mpc_angle_filter_model_bias: Option<Switch>,
     /// Run the model on a plant other than the one it was identified on (a robustness study):
     /// the plant check is skipped and one note on stderr names the first differing parameter
@@ -300,16 +303,11 @@ pub struct EmMpcArgs {
     pub allow_plant_mismatch: bool,
 }
 
-impl EmMpcArgs {
-    /// Command line over the config section.
-    pub fn or(&self, file: &Self) -> Self {
-        macro_rules! pick {
-            ($($f:ident),*) => { Self {
-                $($f: self.$f.clone().or_else(|| file.$f.clone()),)*
-                allow_plant_mismatch: self.allow_plant_mismatch || file.allow_plant_mismatch,
-            } };
-        }
-        pick!(
+/// Invokes the macro `$then` with every optional field of [`EmMpcArgs`] (all but
+/// `allow_plant_mismatch`); each field's option is its name in kebab case.
+macro_rules! em_mpc_fields {
+    ($then:ident) => {
+        $then!(
             model,
             preset,
             mpc_horizon,
@@ -354,6 +352,33 @@ impl EmMpcArgs {
             mpc_angle_filter_min_residuals,
             mpc_angle_filter_model_bias
         )
+    };
+}
+
+impl EmMpcArgs {
+    /// Command line over the config section.
+    pub fn or(&self, file: &Self) -> Self {
+        macro_rules! pick {
+            ($($f:ident),*) => { Self {
+                $($f: self.$f.clone().or_else(|| file.$f.clone()),)*
+                allow_plant_mismatch: self.allow_plant_mismatch || file.allow_plant_mismatch,
+            } };
+        }
+        em_mpc_fields!(pick)
+    }
+
+    /// The long name of the first option given (`model`, `mpc-samples`, ...), if any.
+    pub fn first_given(&self) -> Option<String> {
+        macro_rules! first {
+            ($($f:ident),*) => {
+                $(if self.$f.is_some() {
+                    return Some(stringify!($f).replace('_', "-"));
+                })*
+            };
+        }
+        em_mpc_fields!(first);
+        self.allow_plant_mismatch
+            .then(|| "allow-plant-mismatch".to_owned())
     }
 
     /// The settings: the preset, then each option given; the PID that runs until the lock
@@ -487,7 +512,7 @@ impl EmMpcArgs {
         if self.allow_plant_mismatch
             && let Some(mismatch) = plant_mismatch(dir, &loaded.record.plant, plant)
         {
-            eprintln!("note (--allow-plant-mismatch): {mismatch}");
+            super::note!("note (--allow-plant-mismatch): {mismatch}");
         }
         Ok((loaded.model, loaded.compensation.map(|c| c.paper)))
     }

@@ -10,7 +10,8 @@ use super::args::{ControllerArg, Switch};
 use super::config::ConfigFile;
 use super::em_mpc::em_mpc_error;
 use super::{
-    CliError, Failure, TRAJECTORY_STEM, controller_of, metric_window_of, noise_of, prepare_out,
+    CliError, Failure, TRAJECTORY_STEM, check_controller_options, controller_of, metric_window_of,
+    noise_of, prepare_out,
 };
 use crate::control::{EmMpc, EmMpcStats, MeasurementSettings, RunSettings, SafetyGuard};
 use crate::estimate::GyroIntegratorSettings;
@@ -97,6 +98,12 @@ pub(crate) fn run(
     out: &mut dyn Write,
 ) -> Result<(), Failure> {
     let settings = simulate_settings(&args, &config)?;
+    check_controller_options(
+        settings.controller.kind,
+        &args.em_mpc,
+        args.pwm,
+        [("kp", args.kp), ("ki", args.ki), ("kd", args.kd)],
+    )?;
     let json = args.json || config.simulate.json;
     let dir = prepare_out(args.out.as_deref().or(config.simulate.out.as_deref()))?;
     let (result, em_mpc) = if settings.controller.kind == ControllerKind::EmMpc {
@@ -176,7 +183,7 @@ pub(crate) fn run(
             .inspect_err(|_| staged.discard())?;
         staged.push(summary_temp, "summary.json");
         for path in dir.commit_all(staged)? {
-            eprintln!("wrote {}", path.display());
+            super::note!("wrote {}", path.display());
         }
     }
     if json {
@@ -372,14 +379,14 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub noise: Option<Switch>,
     /// White gyro noise alone, overrides --noise [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub white_noise: Option<Switch>,
     /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
     /// [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub sensor_errors: Option<Switch>,
     /// PID proportional gain, PWM/deg [default: 0.5].
     #[arg(long, allow_negative_numbers = true)]

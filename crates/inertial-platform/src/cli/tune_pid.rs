@@ -97,7 +97,7 @@ pub fn tune_settings(args: &TuneArgs, config: &ConfigFile) -> Result<TuneSetting
 pub(crate) fn run(args: TuneArgs, config: ConfigFile, out: &mut dyn Write) -> Result<(), Failure> {
     let settings = tune_settings(&args, &config)?;
     let json = args.json || config.tune_pid.json;
-    eprintln!(
+    super::note!(
         "tune-pid: {} grid points + up to {} refinement evaluations, {} seeds each",
         settings.kp_grid.len() * settings.ki_grid.len() * settings.kd_grid.len(),
         settings.refine_budget,
@@ -200,14 +200,14 @@ pub struct TuneArgs {
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Gyro noise and sensor errors [default: on].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub noise: Option<Switch>,
     /// White gyro noise alone, overrides --noise [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub white_noise: Option<Switch>,
     /// Gyro sensor errors alone (turn-on bias, scale factor, drift), overrides --noise
     /// [default: as --noise].
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, value_name = "on|off")]
     pub sensor_errors: Option<Switch>,
     /// Coarse grid of Kp, comma-separated; the three grids make at most 10000 points
     /// [default: 0.25,0.5,1,2,4].
