@@ -236,6 +236,23 @@ fn reading_faults(
         .collect()
 }
 
+/// `plant` at `condition` (amplitude deg, frequency Hz) with noise, its gyros under `faults`.
+fn faulty_plant(
+    plant: PlantParams,
+    condition: (f64, f64),
+    seed: u64,
+    faults: Vec<SensorFault>,
+) -> FaultyGyros<Simulator> {
+    let sim = Simulator::new(
+        plant,
+        VibrationCondition::new(condition.0, condition.1),
+        NoiseSettings::ON,
+        seed,
+    )
+    .unwrap();
+    FaultyGyros::new(sim, FaultSchedule { faults }).unwrap()
+}
+
 /// The default plant, a lighter one with a stiffer cable and more cogging, and one with a
 /// coarser, noisier gyro.
 fn plants() -> [PlantParams; 3] {
@@ -442,14 +459,7 @@ fn residual_run(
     steps: usize,
     settings: MeasurementSettings,
 ) -> Vec<StepVerdict> {
-    let sim = Simulator::new(
-        plant,
-        VibrationCondition::new(condition.0, condition.1),
-        NoiseSettings::ON,
-        seed,
-    )
-    .unwrap();
-    let mut plant = FaultyGyros::new(sim, FaultSchedule { faults }).unwrap();
+    let mut plant = faulty_plant(plant, condition, seed, faults);
     let needs = MeasurementNeeds {
         vibration: true,
         forecast_rows: 0,
@@ -696,14 +706,7 @@ fn gap_run(
         ..EmMpcSettings::preset(EmMpcPreset::Tuned)
     };
     let mut mpc = SafetyGuard::new(EmMpc::new(model.clone(), settings).unwrap());
-    let sim = Simulator::new(
-        plant,
-        VibrationCondition::new(condition.0, condition.1),
-        NoiseSettings::ON,
-        1,
-    )
-    .unwrap();
-    let mut plant = FaultyGyros::new(sim, FaultSchedule { faults }).unwrap();
+    let mut plant = faulty_plant(plant, condition, 1, faults);
     let mut pipeline =
         MeasurementPipeline::new(MeasurementSettings::default(), mpc.needs()).unwrap();
     mpc.reset();
@@ -980,14 +983,7 @@ fn pid_under_faults(
     steps: usize,
     settings: MeasurementSettings,
 ) -> (Vec<f64>, Vec<Option<ReadingFault>>) {
-    let sim = Simulator::new(
-        plant,
-        VibrationCondition::new(condition.0, condition.1),
-        NoiseSettings::ON,
-        1,
-    )
-    .unwrap();
-    let mut plant = FaultyGyros::new(sim, FaultSchedule { faults }).unwrap();
+    let mut plant = faulty_plant(plant, condition, 1, faults);
     let mut pid = Pid::default();
     let mut pipeline = MeasurementPipeline::new(settings, pid.needs()).unwrap();
     let (mut commands, mut reports) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
