@@ -111,6 +111,31 @@ pub(crate) mod check {
         lift(shared::rule(field, value, ok, rule))
     }
 
+    /// Each seed at most once: a seed given twice would repeat its runs exactly (a dataset
+    /// with a repeated run is refused by `identify`; a mean over seeds would count one twice).
+    /// The value named is the first repeated seed.
+    pub(crate) fn distinct_seeds(field: &'static str, seeds: &[u64]) -> Result<()> {
+        let repeated = first_repeated(seeds);
+        require(
+            repeated.is_none(),
+            field,
+            repeated.unwrap_or_default() as f64,
+            REPEATED_SEED_RULE,
+        )
+    }
+
+    /// The rule [`distinct_seeds`] states.
+    pub(crate) const REPEATED_SEED_RULE: &str =
+        "must list each seed at most once (a repeated seed repeats its runs exactly)";
+
+    /// The first seed that appears a second time in `seeds`.
+    pub(crate) fn first_repeated(seeds: &[u64]) -> Option<u64> {
+        seeds
+            .iter()
+            .enumerate()
+            .find_map(|(i, s)| seeds[..i].contains(s).then_some(*s))
+    }
+
     /// A rule over several settings at once: `field` names the quantity the rule bounds (one
     /// no setting sets by itself, e.g. `collect.rows`), `involves` the dotted fields that
     /// make it, recorded in [`sampo_core::setting::InvalidSetting::involves`] (the CLI names

@@ -222,7 +222,8 @@ pub struct CollectArgs {
         value_delimiter = ','
     )]
     pub conditions: Option<Vec<ConditionArg>>,
-    /// Seeds, comma-separated; one run per condition and seed [default: 1,2,3,4].
+    /// Seeds, comma-separated, each at most once; one run per condition and seed [default:
+    /// 1,2,3,4].
     #[arg(long, value_name = "S,...", value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
     /// Duration of each run, s, at most 3600; conditions x seeds x steps at most 5,000,000

@@ -49,8 +49,8 @@ pub struct GeneralisationArgs {
         value_delimiter = ','
     )]
     pub at: Option<Vec<ConditionArg>>,
-    /// Closed-loop seeds, comma-separated; each row averages one run per seed [default:
-    /// 1,2,3].
+    /// Closed-loop seeds, comma-separated, each at most once; each row averages one run per
+    /// seed [default: 1,2,3].
     #[arg(long, value_name = "S,...", value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
     /// Proportional gain of the PID that runs until the MPC's lock and after a handover,

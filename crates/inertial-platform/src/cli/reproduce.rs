@@ -29,7 +29,7 @@ pub struct ReproduceArgs {
     /// Combine the shard directories (all N of one run's settings) into the report.
     #[arg(long, value_name = "DIR", num_args = 1..)]
     pub merge: Option<Vec<PathBuf>>,
-    /// Seeds of the closed-loop runs [default: full 1,2,3; quick 1].
+    /// Seeds of the closed-loop runs, each at most once [default: full 1,2,3; quick 1].
     #[arg(
         long,
         value_name = "S,...",

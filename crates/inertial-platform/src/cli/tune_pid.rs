@@ -193,7 +193,7 @@ pub struct TuneArgs {
     /// Vibration frequency, Hz, in [0, 50] [default: 4.8].
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub frequency: Option<f64>,
-    /// Seeds averaged over, comma-separated, at most 100 [default: 1,2,3].
+    /// Seeds averaged over, comma-separated, each at most once, at most 100 [default: 1,2,3].
     #[arg(long, value_name = "S,...", value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
     /// Duration of each run, s, in (5, 3600] [default: 14].

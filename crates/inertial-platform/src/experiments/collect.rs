@@ -151,6 +151,7 @@ impl CollectSettings {
             0.0,
             "must list at least one seed",
         )?;
+        check::distinct_seeds("collect.seeds", &self.seeds)?;
         for condition in &self.conditions {
             condition.vibration().validate()?;
         }

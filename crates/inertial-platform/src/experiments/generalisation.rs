@@ -256,6 +256,7 @@ impl GeneralisationSettings {
                 "needs at least one seed",
             ));
         }
+        crate::error::check::distinct_seeds("generalisation.seeds", &self.seeds)?;
         for t in &self.tests {
             t.condition.vibration().validate()?;
             t.schedule.validate(&self.plant)?;

@@ -116,6 +116,7 @@ impl TuneSettings {
             0.0,
             "must list at least one seed",
         )?;
+        check::distinct_seeds("tune_pid.seeds", &self.seeds)?;
         check::finite("tune_pid.duration_s", self.duration_s)?;
         check::require(
             self.duration_s > self.metric_window.start_s,

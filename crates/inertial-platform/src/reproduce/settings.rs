@@ -291,6 +291,13 @@ impl ReproduceSettings {
                 "must list at least one seed",
             );
         }
+        if let Some(seed) = crate::error::check::first_repeated(&self.seeds) {
+            return invalid(
+                "reproduce.seeds",
+                seed as f64,
+                crate::error::check::REPEATED_SEED_RULE,
+            );
+        }
         if !(self.duration_s.is_finite() && self.duration_s > 1.0 && self.duration_s <= 600.0) {
             return invalid(
                 "reproduce.duration_s",

@@ -520,3 +520,33 @@ fn a_closed_stderr_changes_no_exit_code() {
     assert!(out.join("summary.json").exists());
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn a_seed_given_twice_is_refused_naming_seeds() {
+    // A repeated seed repeats its runs exactly: collect would write a dataset identify
+    // refuses (a run given twice), and a mean over seeds would count one twice.
+    let dir = scratch("repeated-seed");
+    let out = dir.join("out");
+    for args in [
+        vec!["collect", "--seeds", "1,2,1", "--out", s(&out)],
+        vec!["tune-pid", "--seeds", "3,3"],
+        vec![
+            "generalisation",
+            "--quick",
+            "--seeds",
+            "2,5,2",
+            "--out",
+            s(&out),
+        ],
+        vec!["reproduce", "--quick", "--seeds", "1,1", "--out", s(&out)],
+    ] {
+        let output = run(&args);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.contains("--seeds"), "{args:?}: {stderr}");
+        assert!(stderr.contains("at most once"), "{args:?}: {stderr}");
+        assert!(!out.exists(), "{args:?}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
