@@ -184,3 +184,20 @@ where
         )
         .expect("the pieces agree")
 }
+
+/// Runs `body` on a rayon pool of `threads` threads (sequentially without `parallel`).
+pub fn on_threads<T: Send>(threads: usize, body: impl FnOnce() -> T + Send) -> T {
+    #[cfg(feature = "parallel")]
+    {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(body)
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        let _ = threads;
+        body()
+    }
+}

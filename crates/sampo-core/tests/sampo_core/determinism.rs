@@ -6,7 +6,7 @@ use sampo_core::{
     RecedingHorizon, SafetyNet, SigmoidRankElites, UniformElites, Weighting,
 };
 
-use super::common::{Linear, SEED};
+use super::common::{Linear, SEED, on_threads};
 
 const HORIZON: usize = 5;
 
@@ -101,19 +101,7 @@ fn runs_for(threads: usize) -> Vec<Vec<u64>> {
             })
             .collect()
     };
-    #[cfg(feature = "parallel")]
-    {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(body)
-    }
-    #[cfg(not(feature = "parallel"))]
-    {
-        let _ = threads;
-        body()
-    }
+    on_threads(threads, body)
 }
 
 #[test]

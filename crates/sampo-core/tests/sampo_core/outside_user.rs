@@ -12,24 +12,7 @@ use sampo_core::{
     StepSchedule, UniformElites, Weighting,
 };
 
-use super::common::SEED;
-
-/// Runs `body` on a rayon pool of `threads` threads (sequentially without `parallel`).
-fn on_threads<T: Send>(threads: usize, body: impl FnOnce() -> T + Send) -> T {
-    #[cfg(feature = "parallel")]
-    {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(body)
-    }
-    #[cfg(not(feature = "parallel"))]
-    {
-        let _ = threads;
-        body()
-    }
-}
+use super::common::{SEED, on_threads};
 
 // ---------------------------------------------------------------------------------------------
 // A three-input plant, inputs on very different scales.
