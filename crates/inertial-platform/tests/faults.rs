@@ -7,8 +7,8 @@
 mod other_plant;
 
 use inertial_platform::control::{
-    Controller, EmMpc, EmMpcPreset, EmMpcSettings, Hold, MeasurementNeeds, MeasurementPipeline,
-    MeasurementSettings, Pid, ReadingFault, SafetyGuard,
+    Controller, EmMpc, EmMpcPreset, EmMpcSettings, Hold, MeasurementPipeline, MeasurementSettings,
+    Pid, ReadingFault, SafetyGuard,
 };
 use inertial_platform::experiments::{
     CollectSettings, Condition, ControllerUnderTest, FaultSettings, collect, fault_experiment,
@@ -459,21 +459,32 @@ fn residual_run(
     steps: usize,
     settings: MeasurementSettings,
 ) -> Vec<StepVerdict> {
+    commanded_run(plant, condition, seed, controller, faults, steps, settings).1
+}
+
+/// The commands and the verdicts of a closed-loop run, the pipeline computing what the
+/// controller needs (the base is checked against the vibration estimate with any controller
+/// while `settings.validation.check_base_always` is set, as by default).
+fn commanded_run(
+    plant: PlantParams,
+    condition: (f64, f64),
+    seed: u64,
+    controller: &mut dyn Controller,
+    faults: Vec<SensorFault>,
+    steps: usize,
+    settings: MeasurementSettings,
+) -> (Vec<f64>, Vec<StepVerdict>) {
     let mut plant = faulty_plant(plant, condition, seed, faults);
-    let needs = MeasurementNeeds {
-        vibration: true,
-        forecast_rows: 0,
-    }
-    .union(controller.needs());
-    let mut pipeline = MeasurementPipeline::new(settings, needs).unwrap();
+    let mut pipeline = MeasurementPipeline::new(settings, controller.needs()).unwrap();
     controller.reset();
-    let mut out = Vec::with_capacity(steps);
+    let (mut commands, mut out) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
     for k in 0..steps {
         let u = if k == 0 {
             controller.first_command().pwm
         } else {
             controller.control(pipeline.measurement()).pwm
         };
+        commands.push(u);
         pipeline.note_command(u.clamp(40.0, 60.0));
         let readings = plant.step(u).unwrap();
         let m = pipeline.update_predicted(
@@ -488,7 +499,7 @@ fn residual_run(
             m.innovation_sigmas().zip(m.innovation_spread_dps()),
         ));
     }
-    out
+    (commands, out)
 }
 
 /// Steps from the onset of each bias step (`magnitudes`, deg/s, on `gyro` from 40 s for
@@ -974,34 +985,6 @@ fn a_delay_the_prediction_finds_unlikely_is_reported_within_one_step_on_two_plan
     assert!(sooner > 0, "the prediction's chance made no run sooner");
 }
 
-/// The PID's commands and the pipeline's reports, with the PID's own needs (no vibration
-/// estimate asked for) and `settings`.
-fn pid_under_faults(
-    plant: PlantParams,
-    condition: (f64, f64),
-    faults: Vec<SensorFault>,
-    steps: usize,
-    settings: MeasurementSettings,
-) -> (Vec<f64>, Vec<Option<ReadingFault>>) {
-    let mut plant = faulty_plant(plant, condition, 1, faults);
-    let mut pid = Pid::default();
-    let mut pipeline = MeasurementPipeline::new(settings, pid.needs()).unwrap();
-    let (mut commands, mut reports) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
-    for k in 0..steps {
-        let u = if k == 0 {
-            pid.first_command().pwm
-        } else {
-            pid.control(pipeline.measurement()).pwm
-        };
-        commands.push(u);
-        pipeline.note_command(u.clamp(40.0, 60.0));
-        let readings = plant.step(u).unwrap();
-        let m = pipeline.update_sample(readings, plant.sample_freshness(), k + 1);
-        reports.push(m.reading_fault);
-    }
-    (commands, reports)
-}
-
 /// The base gyro is checked whatever the controller reads
 /// (`ReadingValidation::check_base_always`, default on): under the PID, which asks for no
 /// vibration estimate, a 2 deg/s base bias step and a frozen base gyro are reported on their
@@ -1028,15 +1011,22 @@ fn the_base_gyro_is_checked_under_the_pid_too_and_its_commands_stay_the_same() {
                         .find(|&k| reports[k].is_some_and(|f| f.gyro == Gyro::Base))
                         .map(|k| k - first)
                 };
-                let (checked, reports) = pid_under_faults(
-                    plant,
-                    condition,
-                    vec![fault],
-                    steps,
-                    MeasurementSettings::default(),
-                );
-                let (unchecked, unchecked_reports) =
-                    pid_under_faults(plant, condition, vec![fault], steps, off);
+                // The PID's own needs: it asks for no vibration estimate.
+                let pid_run = |settings| {
+                    let (commands, verdicts) = commanded_run(
+                        plant,
+                        condition,
+                        1,
+                        &mut Pid::default(),
+                        vec![fault],
+                        steps,
+                        settings,
+                    );
+                    let reports: Vec<_> = verdicts.into_iter().map(|v| v.0).collect();
+                    (commands, reports)
+                };
+                let (checked, reports) = pid_run(MeasurementSettings::default());
+                let (unchecked, unchecked_reports) = pid_run(off);
                 let what = format!("plant {p} {condition:?} {:?}", fault.kind);
                 println!(
                     "{what}: reported after {:?} steps (check off: {:?})",
