@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Diagnostics of our adaptive compensation (README, vibration compensation and
+# Diagnostics of our adaptive compensation (docs/inertial-platform.md, vibration compensation and
 # generalisation), through the commands: the EM-MPC (tuned preset, the generalisation
 # experiment's handover PID gains) on the model identified at (8, 4.8) alone (the
 # generalisation experiment's main model: collect --conditions 8:4.8 --seeds 1-6 --duration 30,

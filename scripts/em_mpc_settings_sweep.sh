@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# EM-MPC settings across conditions (README, the tuned preset): each variant (a quoted string of
+# EM-MPC settings across conditions (docs/inertial-platform.md, "The tuned preset across conditions"): each variant (a quoted string of
 # simulate options over preset tuned; "" is the preset itself) at (8, 4.8), (6, 4.8), (5, 3.2)
 # on the default pipeline's hybrid model, and at (5, 3.2), (9, 5.6), (11, 5.6) on the model
 # identified at (8, 4.8) alone (where the PWM reaches both bounds at 5.6 Hz); mean |theta| in
@@ -9,7 +9,7 @@
 # WORKDIR holds (or gets) the datasets pid, pid-8, the models hybrid, hybrid-8 and tune-A-F.json
 # (scripts/em_mpc_table.sh's layout, so its WORKDIR can be reused); CONFIG: a config file with
 # a [plant] section for another plant (use a WORKDIR of its own). Default variants: the preset
-# and the earlier preset of README "The tuned preset across conditions" (N 4, M_s 100, 0.03 on
+# and the earlier preset of docs/inertial-platform.md "The tuned preset across conditions" (N 4, M_s 100, 0.03 on
 # the PWM change, rate limit 10).
 set -euo pipefail
 SEEDS=${SEEDS:-1 2 3}

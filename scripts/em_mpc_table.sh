@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The README's EM-MPC table: the default pipeline (collect, identify), the EM-MPC presets and
+# The EM-MPC table (docs/inertial-platform.md, "The EM-MPC table"; its headline rows in the
+# README): the default pipeline (collect, identify), the EM-MPC presets and
 # formulations, re-identification on closed-loop data, and the tuned PID baselines (tune-pid's
 # gains per condition), 3 seeds, noise on, mean |theta| over (5, 14] s.
 # The PID gains come from `tune-pid --amplitude A --frequency F --json` (seeds 1-3), run once per

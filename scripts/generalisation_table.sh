@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's generalisation table (issue 10 item 3): everything from scratch (collect at
+# The generalisation table (docs/inertial-platform.md, "Generalisation") (issue 10 item 3): everything from scratch (collect at
 # (8, 4.8) and on the grid, identify, fit the paper's compensation, control), 3 seeds, noise on,
 # through `inertial-platform generalisation`, which writes OUTDIR/rows.json and OUTDIR/table.md.
 # --other-plant runs it on configs/other-plant.toml (the plant of tests/any_plant.rs); every

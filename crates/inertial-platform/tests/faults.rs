@@ -28,8 +28,8 @@ fn every_fault_leaves_a_valid_command_and_the_visible_ones_are_reported_at_once(
     // it to recover in. A recovery is the first 1 s the gyro-integrated angle stays within
     // the largest |angle| of the 2 s before the fault: an angle regulated as before the fault
     // leaves that band now and then by chance, so the time to the first such second varies
-    // (0.1-1.4 s after a regained control, README "The tuned preset across conditions"); the
-    // last repetition must not be cut off by the end of the run.
+    // (0.1-1.4 s after a regained control, docs/inertial-platform.md "The tuned preset across
+    // conditions"); the last repetition must not be cut off by the end of the run.
     let settings = FaultSettings {
         steps: 1900,
         repeat_every_s: Some(10.0),

@@ -248,8 +248,8 @@ fn the_guard_keeps_ours_from_losing_where_the_actuator_saturates() {
     );
 }
 
-/// What makes the correction lose where the PWM nears its bounds (README, "What makes the
-/// correction lose at (9, 5.6) and (11, 5.6)"): the preset's weight on the squared PWM
+/// What makes the correction lose where the PWM nears its bounds (docs/inertial-platform.md,
+/// "What makes the correction lose at (9, 5.6) and (11, 5.6)"): the preset's weight on the squared PWM
 /// change, not the saturation. At (9, 5.6) the unguarded correction loses to no compensation
 /// with the weight of the preset of that time (0.03, rate limit 10, N 4) and wins without it
 /// (and without the rate limit). On this small budget: with 0.03 none 0.150, ours 0.303;
