@@ -209,7 +209,9 @@ impl Dual {
 
     /// One ascent step with the step size of `iteration`, by the [`DualUpdate`] rule:
     /// `constraint_values` holds one row of `C` per sample (row-major); rows with
-    /// `valid[m] == false` are skipped and non-finite components are ignored. Each multiplier
+    /// `valid[m] == false` are skipped and non-finite components are ignored (a valid sample
+    /// has no `NaN` or `+inf` component; `-inf`, satisfied by any amount, counts as 0, so it
+    /// neither raises nor lowers its multiplier). Each multiplier
     /// moves once and stays in `[0, `[`DualSettings::max_multiplier`]`]`.
     pub fn update(&mut self, iteration: usize, constraint_values: &[f64], valid: &[bool]) {
         let n_c = self.multipliers.len();
@@ -330,11 +332,15 @@ pub(crate) fn penalty_and_violation(
 /// Interleaved partial sums in [`penalty_and_violation`].
 const LANES: usize = 2;
 
-/// Total positive part `sum_j max(C_j, 0)` of one constraint row (non-finite rows give `NaN`).
+/// Total positive part `sum_j max(C_j, 0)` of one constraint row.
+///
+/// A component of `-inf` is satisfied (by an unbounded amount, e.g. `lower - u` overflowing
+/// for bounds near `f64::MAX`) and adds 0; `+inf` is an infinite violation (the total is
+/// `+inf`); `NaN` is unknown and makes the total `NaN`, whatever the other components.
 pub fn total_violation(constraint_values: &[f64]) -> f64 {
     let mut v = 0.0;
     for &c in constraint_values {
-        if !c.is_finite() {
+        if c.is_nan() {
             return f64::NAN;
         }
         if c > 0.0 {

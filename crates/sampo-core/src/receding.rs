@@ -112,12 +112,15 @@ pub struct StepReport<'a> {
     /// [`Status::NumericalError`] when the controller fell back to a safe input and
     /// [`Status::InvalidInput`] (with nothing run) when the step's inputs were rejected.
     pub outcome: Outcome,
-    /// Total violation of the policy mean before projection.
+    /// Total violation `sum_j max(C_j, 0)` of the policy mean before projection
+    /// ([`total_violation`](crate::dual::total_violation): a `-inf` component adds 0, `+inf`
+    /// makes it `+inf`, `NaN` makes it `NaN`).
     pub mean_violation: f64,
     /// Total violation `sum_j max(C_j, 0)` of the sequence the input was taken from, after the
     /// projection and the hard bounds: 0 when the output is in the constraint set (always, for
-    /// a constraint whose projection is exact and reachable), `NaN` when the step fell back
-    /// because the projection wrote a non-finite value ([`Status::NumericalError`]).
+    /// a constraint whose projection is exact and reachable; a `-inf` component is satisfied),
+    /// `NaN` when the step fell back because the projection wrote a non-finite value
+    /// ([`Status::NumericalError`]) or the constraint evaluates to `NaN` there.
     pub output_violation: f64,
     /// The input was changed by the projection or the clamp (or replaced by the fallback).
     pub projected: bool,

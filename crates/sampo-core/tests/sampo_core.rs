@@ -18,6 +18,8 @@ mod controller;
 mod deadline;
 #[path = "sampo_core/determinism.rs"]
 mod determinism;
+#[path = "sampo_core/extension_points.rs"]
+mod extension_points;
 #[path = "sampo_core/lq_optimum.rs"]
 mod lq_optimum;
 #[path = "sampo_core/nan_samples.rs"]

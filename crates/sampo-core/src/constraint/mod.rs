@@ -36,6 +36,20 @@ pub trait Constraint: Send + Sync {
     /// Writes `C(u)` into `out` (`out.len() == components(horizon)`); a component `> 0` is a
     /// violation by that amount. `previous` is the input applied at the last control step (for
     /// rate limits), `None` before the first one.
+    ///
+    /// # Non-finite components
+    /// - `-inf` is satisfied by an unbounded amount (e.g. `lower - u` overflowing for bounds
+    ///   near `f64::MAX`, or the distance to an obstacle that is absent): it counts as
+    ///   satisfied everywhere, adds 0 to every violation
+    ///   ([`total_violation`](crate::dual::total_violation),
+    ///   [`StepReport::output_violation`](crate::StepReport::output_violation)) and counts 0
+    ///   in its multiplier's update ([`Dual::update`](crate::Dual::update)).
+    /// - `+inf` is an infinite violation: a sample with one gets no weight (it is invalid), and
+    ///   a reported violation is `+inf`.
+    /// - `NaN` is unknown: the sample gets no weight, a reported violation is `NaN`.
+    ///
+    /// Called from several threads at once (one call per sample, `&self`), so it must not
+    /// depend on the order of the calls.
     fn evaluate(&self, inputs: &[f64], previous: Option<&[f64]>, out: &mut [f64]);
 
     /// Moves `inputs` into the feasible set, in place. The contract: a finite result is one
