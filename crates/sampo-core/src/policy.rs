@@ -5,6 +5,12 @@
 //! elements, row-major (`u_0` first). Both Gaussians are kept positive definite: variances are
 //! floored at `min_variance`, and a failed Cholesky factorisation is retried with growing jitter
 //! and, as a last resort, replaced by the diagonal; failures are counted, never a panic.
+//!
+//! A fit whose variance of an element is not finite (the weighted spread overflowed `f64`, e.g.
+//! samples `1e200` apart) knows nothing about that element's spread: both Gaussians replace
+//! that variance by the element's initial variance (floored), and [`FullGaussian`] sets its
+//! covariances with the other elements to 0, so the two agree and keep exploring as configured
+//! (the floor instead would freeze the element).
 
 use crate::error::{Error, Result};
 use crate::rng::SampleRng;
@@ -618,17 +624,33 @@ impl FullGaussian {
 
     /// Symmetrises and floors `scratch`, factorises it (with jitter on failure) and installs it
     /// as the covariance. Returns the number of failed attempts.
+    ///
+    /// A non-finite variance (an overflowed fit) is replaced by the element's initial variance
+    /// (floored) and its covariances by 0, as [`DiagonalGaussian`] replaces it; a non-finite
+    /// covariance between finite variances becomes 0. Finite entries are untouched by this.
     fn install_scratch(&mut self) -> u32 {
         let d = self.mean.len();
         let floor = self.settings.min_variance;
+        let initial = &self.settings.initial_variance;
+        for i in 0..d {
+            let v = self.scratch[i * d + i];
+            if v.is_finite() {
+                self.scratch[i * d + i] = v.max(floor);
+            } else {
+                for j in 0..d {
+                    self.scratch[i * d + j] = 0.0;
+                    self.scratch[j * d + i] = 0.0;
+                }
+                self.scratch[i * d + i] = initial[i % initial.len()].max(floor);
+            }
+        }
         for i in 0..d {
             for j in 0..i {
                 let s = 0.5 * (self.scratch[i * d + j] + self.scratch[j * d + i]);
+                let s = if s.is_finite() { s } else { 0.0 };
                 self.scratch[i * d + j] = s;
                 self.scratch[j * d + i] = s;
             }
-            let v = self.scratch[i * d + i];
-            self.scratch[i * d + i] = if v.is_finite() { v.max(floor) } else { floor };
         }
         let mut failures = 0;
         let mut jitter = 0.0;
@@ -912,7 +934,7 @@ impl DiagonalGaussian {
     }
 }
 
-/// Stores a floored variance (non-finite: the initial one) and its square root.
+/// Stores a floored variance (non-finite: the initial one, floored) and its square root.
 fn set_variance(
     settings: &GaussianSettings,
     variance: &mut [f64],
@@ -921,10 +943,11 @@ fn set_variance(
     v: f64,
 ) {
     let v = if v.is_finite() {
-        v.max(settings.min_variance)
+        v
     } else {
         settings.initial_variance[i % settings.initial_variance.len()]
-    };
+    }
+    .max(settings.min_variance);
     variance[i] = v;
     std_dev[i] = v.sqrt();
 }

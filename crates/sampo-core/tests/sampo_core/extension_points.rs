@@ -4,9 +4,9 @@
 
 use sampo_core::dual::total_violation;
 use sampo_core::{
-    Constraint, ControllerSettings, Cost, Dynamics, Forecast, FullGaussian, GaussianSettings,
-    InputBounds, McEmSettings, Problem, RecedingHorizon, SafetyNet, SampleHandling,
-    SigmoidRankElites, Status,
+    Constraint, ControllerSettings, Cost, DiagonalGaussian, Dynamics, Forecast, FullGaussian,
+    GaussianSettings, InputBounds, McEmSettings, Policy, Problem, RecedingHorizon, SafetyNet,
+    SampleHandling, SigmoidRankElites, Status,
 };
 
 use super::common::SEED;
@@ -161,4 +161,75 @@ fn a_minus_infinite_component_does_not_poison_the_landing_or_the_reports() {
         );
         assert!((x - 0.5).abs() < 0.1, "{handling:?}: x = {x}");
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The Gaussian policies on an overflowed variance.
+// ---------------------------------------------------------------------------------------------
+
+/// Samples whose spread in input 0 overflows `f64` (`(1e200)^2 = inf`) and is ordinary in
+/// input 1; weights 1.
+fn overflowing_samples() -> (Vec<f64>, Vec<f64>) {
+    let samples = vec![
+        1e200, 0.5, //
+        -1e200, -0.5, //
+        0.0, 1.0, //
+        0.0, -1.0,
+    ];
+    (samples, vec![1.0; 4])
+}
+
+fn two_step_settings() -> GaussianSettings {
+    GaussianSettings {
+        horizon: 2,
+        initial_mean: vec![0.0],
+        initial_variance: vec![0.3],
+        min_variance: 1e-9,
+    }
+}
+
+/// An overflowed variance carries no information about the spread: both Gaussians replace it
+/// by the input's initial variance (floored), decorrelated from the other inputs, and keep the
+/// finite ones as fitted: the two agree.
+#[test]
+fn both_gaussians_replace_an_overflowed_variance_by_the_initial_one() {
+    let (samples, weights) = overflowing_samples();
+    let mut full = FullGaussian::new(two_step_settings()).unwrap();
+    let mut diagonal = DiagonalGaussian::new(two_step_settings()).unwrap();
+    let full_report = full.fit(&samples, &weights);
+    let diagonal_report = diagonal.fit(&samples, &weights);
+    assert_eq!(full.mean(), diagonal.mean());
+    assert_eq!(
+        full_report.effective_samples,
+        diagonal_report.effective_samples
+    );
+    let cov = full.covariance();
+    assert_eq!(diagonal.variance()[0], 0.3, "diagonal");
+    assert_eq!(cov[0], 0.3, "full");
+    // The overflowed input is decorrelated; the other keeps its fitted variance, bit for bit
+    // the same in both.
+    assert_eq!((cov[1], cov[2]), (0.0, 0.0));
+    assert_eq!(cov[3].to_bits(), diagonal.variance()[1].to_bits());
+    assert!(cov[3] > 0.3 && cov[3].is_finite(), "{}", cov[3]);
+    // No factorisation failed: the installed covariance is positive definite as it is.
+    assert_eq!(full_report.cholesky_failures, 0);
+    // Both sample from a finite distribution afterwards.
+    let mut rng = sampo_core::SampleRng::from_seed_u64(SEED);
+    let mut out = [0.0; 2];
+    full.sample(&mut rng, &mut out);
+    assert!(out.iter().all(|v| v.is_finite()));
+    diagonal.sample(&mut rng, &mut out);
+    assert!(out.iter().all(|v| v.is_finite()));
+
+    // An initial variance below the floor: the replacement is floored, as `reset` floors it.
+    let low = GaussianSettings {
+        initial_variance: vec![1e-12],
+        ..two_step_settings()
+    };
+    let mut full = FullGaussian::new(low.clone()).unwrap();
+    let mut diagonal = DiagonalGaussian::new(low).unwrap();
+    full.fit(&samples, &weights);
+    diagonal.fit(&samples, &weights);
+    assert_eq!(diagonal.variance()[0], 1e-9);
+    assert_eq!(full.covariance()[0], 1e-9);
 }
