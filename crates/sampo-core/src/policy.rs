@@ -136,11 +136,19 @@ pub trait Policy: Send + Sync {
         self.mean_mut().copy_from_slice(mean);
     }
 
-    /// Draws one input sequence into `out` (`out.len() == dim()`).
+    /// Draws one input sequence into `out` (`out.len() == dim()`) from `rng`, the sample's own
+    /// stream (keyed by seed, control step, iteration and sample index). Called from several
+    /// threads at once (`&self`); a draw must depend on `rng` and `&self` alone, for results
+    /// that do not depend on the thread count. A draw with a non-finite value is invalid (no
+    /// weight), whatever the projection makes of it.
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]);
 
     /// Refits the distribution from weighted samples: `samples` is row-major
-    /// `weights.len() x dim()`, weights are finite and `>= 0` (0 = ignore the sample).
+    /// `weights.len() x dim()` (`M_s` rows: the samples as drawn, or as projected with
+    /// [`SampleHandling::ProjectAndFitProjected`](crate::SampleHandling)), weights are finite
+    /// and `>= 0` (0 = ignore the sample; an invalid sample, e.g. one with a non-finite value,
+    /// always has 0, so skip the rows of weight 0 rather than multiply them by 0:
+    /// `0 * inf` is `NaN`), possibly all 0 (keep the distribution then).
     fn fit(&mut self, samples: &[f64], weights: &[f64]) -> FitReport;
 
     /// Shifts the mean one step forward (`u_1..u_{N-1}` become `u_0..u_{N-2}`) and fills the

@@ -119,6 +119,15 @@ where
         for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
             *cost += self.problem.cost.terminal(state, forecast);
         }
+        if self.sample_handling == SampleHandling::Project {
+            // The fit sees the samples as drawn: one that was drawn non-finite is invalid,
+            // whatever its projection made of it (the clamp moves `inf` onto the bound).
+            for (cost, sample) in b.costs.iter_mut().zip(b.samples.chunks_exact(d)) {
+                if !sample.iter().all(|u| u.is_finite()) {
+                    *cost = f64::NAN;
+                }
+            }
+        }
         if n_c > 0 {
             for (values, sample) in b
                 .constraint_values
