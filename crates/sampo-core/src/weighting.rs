@@ -13,13 +13,20 @@ pub trait Weighting: Send + Sync {
     /// ([`McEmSettings::samples`](crate::McEmSettings::samples)).
     fn validate(&self, samples: usize) -> Result<()>;
 
-    /// Writes one weight per cost. `sorted_costs` holds the finite costs of the valid samples,
-    /// the first [`Weighting::sorted_prefix`] of them in ascending order and the rest after them
-    /// (fewer than `total_samples` costs when some samples were invalid); `weights` has the same
-    /// length. At least one weight must be positive when `sorted_costs` is non-empty. A
+    /// Writes one weight per cost. `sorted_costs` holds the finite costs of the valid samples
+    /// (never empty), the first [`Weighting::sorted_prefix`] of them in ascending order and the
+    /// rest after them (fewer than `total_samples` costs when some samples were invalid);
+    /// `weights` has the same length and arrives filled with 0, so a weighting need only write
+    /// its positive weights. A weight counts only if finite and `> 0`: the optimizer treats
+    /// `NaN`, infinite and negative weights as 0. At least one weight should be positive: with
+    /// none the policy keeps its mean and spread (a degenerate fit, counted in
+    /// [`Outcome::degenerate_iterations`](crate::Outcome::degenerate_iterations)). A
     /// selection (elite set, temperature) should follow the valid samples, not
     /// `total_samples`: with many invalid rollouts an elite set sized from all samples holds
     /// every valid one and selects nothing.
+    ///
+    /// Called once per iteration on the thread that runs the optimizer; the weights must be a
+    /// function of the arguments (and of `&self`), for results that are reproducible.
     fn weights(&self, sorted_costs: &[f64], total_samples: usize, weights: &mut [f64]);
 
     /// How many of the best costs [`Weighting::weights`] needs in ascending order; the others

@@ -201,6 +201,9 @@ impl<W: Weighting> McEm<W> {
             for (sorted, &key) in ws.sorted_costs.iter_mut().zip(order.iter()) {
                 *sorted = costs[key as u32 as usize];
             }
+            // Zeroed, so a weighting need only write its positive weights (and nothing an
+            // earlier iteration wrote can leak in).
+            ws.sorted_weights[..valid_count].fill(0.0);
             self.weighting.weights(
                 &ws.sorted_costs[..valid_count],
                 m,
