@@ -13,8 +13,15 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// A source of the current time.
+///
+/// The controller reads it at the start and at the end of every control step (for
+/// [`StepReport::elapsed`](crate::StepReport::elapsed) and the deadline), and with a deadline
+/// the optimizer reads it before every group of batches (the check) and after it, always on
+/// the thread that runs the step. A clock whose time moves only when those reads (or the model) advance it
+/// makes the cut of an optimization a function of the inputs alone.
 pub trait Clock: Send + Sync + fmt::Debug {
-    /// The current time.
+    /// The current time; never earlier than a previous read (a clock that goes back makes the
+    /// elapsed time saturate at 0).
     fn now(&self) -> Instant;
 }
 

@@ -11,8 +11,12 @@ use crate::error::{Error, Result};
 
 /// A cost over one horizon: `sum_k stage(x_{k+1}, u_k, k) + terminal(x_N)`.
 ///
-/// Costs may be non-convex and non-differentiable. A non-finite cost marks the sample as invalid
-/// (it gets weight 0).
+/// Costs may be non-convex and non-differentiable. A non-finite cost (`NaN`, `+inf` or `-inf`,
+/// stage or terminal) marks the sample as invalid: it gets weight 0 and is never the best.
+///
+/// The methods run in the rollouts, from several threads at once (`&self`); a cost must be a
+/// function of its arguments (and of `&self`), for results that do not depend on the thread
+/// count or the batch size.
 pub trait Cost<S>: Send + Sync {
     /// Stage cost of horizon step `k`: input `control = u_k` and the state it led to,
     /// `next_state = x_{k+1}`.

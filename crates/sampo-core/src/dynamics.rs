@@ -139,6 +139,15 @@ impl Forecast {
 ///
 /// `k` is the horizon step (0-based, `0..N`) within the current control step.
 ///
+/// # Contract
+/// Only [`control_dim`](Dynamics::control_dim) and [`step`](Dynamics::step) are required. The
+/// optimizer steps every sample through the same model from several threads at once (`&self`,
+/// batches of at most [`McEmSettings::batch_size`](crate::McEmSettings::batch_size) samples),
+/// so a step must be a function of its arguments (and of `&self`): results are then
+/// bit-identical for any thread count and batch size. A state that goes non-finite is fine:
+/// the sample is invalid if its cost is non-finite or [`state_is_finite`](Dynamics::state_is_finite)
+/// says so, and an invalid sample never reaches the actuator.
+///
 /// # Example
 /// ```
 /// use sampo_core::{Dynamics, Forecast};

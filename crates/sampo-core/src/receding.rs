@@ -113,7 +113,7 @@ pub struct StepReport<'a> {
     /// [`Status::InvalidInput`] (with nothing run) when the step's inputs were rejected.
     pub outcome: Outcome,
     /// Total violation `sum_j max(C_j, 0)` of the policy mean before projection
-    /// ([`total_violation`](crate::dual::total_violation): a `-inf` component adds 0, `+inf`
+    /// ([`total_violation`]: a `-inf` component adds 0, `+inf`
     /// makes it `+inf`, `NaN` makes it `NaN`).
     pub mean_violation: f64,
     /// Total violation `sum_j max(C_j, 0)` of the sequence the input was taken from, after the

@@ -26,12 +26,19 @@ pub const MAX_ADAPTIVE_FEATURES: usize = 6;
 
 /// Residual features computed from the model's (uncorrected) prediction and the input, the same
 /// way in rollouts and when observing an error.
+///
+/// [`write`](Self::write) runs in every rollout step of every sample, from several threads at
+/// once (`&self`), so it should be cheap and a function of its arguments. A non-finite feature
+/// is not an error: the observation is skipped ([`ObserveStatus::NonFinite`]) and the
+/// correction is 0.
 pub trait ResidualFeatures<S>: Send + Sync {
-    /// Number of features (`1..=MAX_ADAPTIVE_FEATURES`).
+    /// Number of features (`1..=MAX_ADAPTIVE_FEATURES`, checked by
+    /// [`Compensated::with_adaptive`](crate::Compensated::with_adaptive)); the same on every
+    /// call.
     fn dim(&self) -> usize;
 
     /// Writes the features of the prediction `predicted` (the state after the model's step,
-    /// before any correction) made under `control` into `out` (`out.len() == self.len()`).
+    /// before any correction) made under `control` into `out` (`out.len() == self.dim()`).
     fn write(&self, predicted: &S, control: &[f64], out: &mut [f64]);
 }
 
@@ -350,15 +357,12 @@ impl AdaptiveCorrection {
         1.0 - residual / v.ee
     }
 
-    /// The correction `theta . phi` for the features `phi`, bounded; 0 when disabled or for
-    /// non-finite features. Allocates nothing.
-    ///
-    /// # Panics
-    /// If `features.len() != dim()` (a programming error: the wrapper checks it once).
+    /// The correction `theta . phi` for the features `phi`, bounded; 0 when disabled, for
+    /// non-finite features, or for a slice of another length than [`dim`](Self::dim) (which
+    /// [`observe`](Self::observe) reports as an error). Allocates nothing.
     #[inline]
     pub fn correction(&self, features: &[f64]) -> f64 {
-        assert_eq!(features.len(), self.dim, "adaptive feature count");
-        if !self.applies() {
+        if features.len() != self.dim || !self.applies() {
             return 0.0;
         }
         self.gain * self.raw_correction(features)

@@ -35,6 +35,11 @@ use crate::scratch::Scratch;
 /// angle beside the predicted rate) should correct those too in
 /// [`CorrectableOutput::correct_output`], so that the rest of the rollout sees a consistent
 /// state.
+///
+/// [`Compensated`] calls `correct_output` only with a finite, nonzero `delta` that keeps a
+/// finite output finite (a non-finite output is left alone, for
+/// [`Dynamics::state_is_finite`] to catch); both methods run in rollouts, from several
+/// threads at once.
 pub trait CorrectableOutput: Dynamics {
     /// The model's output in `state` (after a step: the prediction).
     fn output(&self, state: &Self::State) -> f64;
