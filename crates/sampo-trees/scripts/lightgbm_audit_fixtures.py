@@ -11,6 +11,13 @@ and `tests/sampo_trees/lightgbm/audit.rs` reads them.
         models are LightGBM's fits of tests/data/train/friedman12/train.csv, which
         tests/train/behaviour.rs compares with sampo's.
 
+    python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py generate-tiny
+        Only the tiny-data fits (also part of `generate`): tiny_friedman.csv and
+        tiny_friedman_nan.csv (200 rows of an 8-feature Friedman-1 set, the second with 10 % NaN)
+        and LightGBM's fits of their first 40 and 200 rows with min_data_in_leaf=1 and
+        min_data_in_bin=1 (tiny_NAME.txt, .input.csv, .pred.csv), which
+        tests/train/behaviour.rs trains sampo on and compares bit for bit.
+
     python3 crates/sampo-trees/scripts/lightgbm_audit_fixtures.py generate-v3
         With lightgbm 3.3.x (numpy < 2) instead: the format-v3 files v3_*.txt (regression with
         NaN, categorical, zero as missing, binary) and unsupported_v3_linear_tree.txt.
@@ -240,12 +247,40 @@ def generate():
         b.save_model(os.path.join(OUT, name + ".txt"))
         print(f"{name}: {b.num_trees()} trees")
 
+    generate_tiny()
+
     # Kinds sampo-trees refuses with a typed error (Unsupported).
     ym3 = np.digitize(y, np.quantile(y, [0.33, 0.66])).astype(float)
     train({"objective": "multiclassova", "num_class": 3, "num_leaves": 4}, xn[tr], ym3[tr], 2) \
         .save_model(os.path.join(OUT, "unsupported_multiclassova.txt"))
     train({"objective": "cross_entropy_lambda", "num_leaves": 4}, xn[tr], labels[tr], 2) \
         .save_model(os.path.join(OUT, "unsupported_cross_entropy_lambda.txt"))
+
+
+TINY_PARAMS = {"min_data_in_leaf": 1, "min_data_in_bin": 1}
+TINY_ROUNDS = 10
+
+
+def generate_tiny():
+    """Leaves of one or two rows, where LightGBM's kEpsilon terms in the hessian sums are not
+    lost in rounding (its own rng, so that the other fixtures do not change)."""
+    rng = np.random.default_rng(SEED + 4)
+    n = 200
+    x = rng.uniform(0, 1, (n, 8))
+    y = (10 * np.sin(np.pi * x[:, 0] * x[:, 1]) + 20 * (x[:, 2] - 0.5) ** 2 + 10 * x[:, 3]
+         + 5 * x[:, 4] + rng.normal(size=n))
+    xn = x.copy()
+    xn[rng.random(xn.shape) < 0.1] = np.nan
+    names = [f"x{i}" for i in range(8)]
+    for suffix, xs in [("", x), ("_nan", xn)]:
+        # Rounded to 6 digits (small files); the fits read the CSV back, as the Rust test does.
+        xs = np.where(np.isfinite(xs), np.round(xs, 6), xs)
+        csv = os.path.join(OUT, f"tiny_friedman{suffix}.csv")
+        write_csv(csv, names + ["y"], np.column_stack([xs, np.round(y, 6)]))
+        data = read_csv(csv)
+        for rows in [40, 200]:
+            b = train(TINY_PARAMS, data[:rows, :-1], data[:rows, -1], TINY_ROUNDS, names=names)
+            fixture(f"tiny_{rows}{suffix}", b, data[:40, :-1], edges=20)
 
 
 def generate_v3():
@@ -296,6 +331,9 @@ def check_written(directory):
 def main():
     if sys.argv[1:] == ["generate"]:
         generate()
+        return 0
+    if sys.argv[1:] == ["generate-tiny"]:
+        generate_tiny()
         return 0
     if sys.argv[1:] == ["generate-v3"]:
         generate_v3()

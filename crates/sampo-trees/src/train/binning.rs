@@ -18,9 +18,6 @@ pub(crate) const ZERO_THRESHOLD: f64 = 1e-35_f32 as f64;
 /// LightGBM's `kSparseThreshold`.
 const SPARSE_THRESHOLD: f64 = 0.7;
 
-/// Largest magnitude LightGBM writes as a threshold (`Common::AvoidInf`).
-const THRESHOLD_LIMIT: f64 = 1e300;
-
 /// Bin boundaries of one feature.
 #[derive(Debug, Clone)]
 pub(crate) struct BinMapper {
@@ -174,9 +171,12 @@ impl BinMapper {
         bin.min(searchable.len() - 1) as u32
     }
 
-    /// The threshold LightGBM writes for a split after `bin`: its upper bound, kept finite.
+    /// The threshold of a split after `bin`: its upper bound, as LightGBM 4.7.0's
+    /// `BinMapper::BinToValue`. A split after the last bin of numbers (only NaN goes right) has
+    /// the threshold `+inf`, which LightGBM writes as `inf` in its model files (it clamps to
+    /// +-1e300 only in its JSON dump): `+inf` inputs go left with the other numbers.
     pub(crate) fn threshold(&self, bin: u32) -> f64 {
-        self.upper_bounds[bin as usize].clamp(-THRESHOLD_LIMIT, THRESHOLD_LIMIT)
+        self.upper_bounds[bin as usize]
     }
 
     /// LightGBM's `feature_infos` entry: `[min:max]`, or `none` for an unused feature.

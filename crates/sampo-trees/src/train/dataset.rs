@@ -6,8 +6,8 @@ use super::error::{Result, TrainError};
 /// LightGBM (and so the trainer) keeps them.
 pub const MAX_TARGET: f64 = 1e30;
 
-/// Largest feature magnitude accepted: LightGBM writes thresholds within +-1e300, so larger
-/// values could be routed differently by a written threshold than by the binning.
+/// Largest feature magnitude accepted: thresholds lie just above midpoints of training values,
+/// so within +-1e300 every written threshold routes the training rows as the binning does.
 pub const MAX_FEATURE: f64 = 1e300;
 
 /// Features and regression targets, checked once at construction.

@@ -108,6 +108,14 @@ pub(crate) fn best_threshold(
     rules: &SplitRules,
     scratch: &mut ScanScratch,
 ) -> (SplitInfo, bool) {
+    // LightGBM's `FeatureHistogram::FindBestThreshold` scans with the leaf's hessian sum plus
+    // 2 * kEpsilon (one kEpsilon for each side, which it takes off again when it records the
+    // children's sums). The term is lost in rounding for large leaves, not for leaves of a few
+    // rows: without it a leaf of 2 rows gets other sums, gains and ties than LightGBM's.
+    let leaf = LeafSums {
+        hess: leaf.hess + 2.0 * K_EPSILON,
+        ..leaf
+    };
     let min_gain_shift = rules.leaf_gain(leaf.grad, leaf.hess) + rules.min_gain_to_split;
     let mut best = SplitInfo::NONE;
     let mut splittable = false;

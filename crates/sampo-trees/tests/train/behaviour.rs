@@ -319,7 +319,8 @@ proptest! {
         for tree in &model.trees {
             prop_assert!(tree.num_leaves() <= num_leaves);
             prop_assert_eq!(tree.split_feature.len(), tree.num_leaves() - 1);
-            prop_assert!(tree.threshold.iter().all(|t| t.is_finite()));
+            // Finite, or +inf for a split of the numbers from NaN (as LightGBM's).
+            prop_assert!(tree.threshold.iter().all(|&t| t.is_finite() || t == f64::INFINITY));
             prop_assert!(tree.leaf_value.iter().all(|v| v.is_finite()));
             prop_assert!(tree.split_feature.iter().all(|&f| f < 2));
         }
@@ -384,5 +385,83 @@ fn without_boost_from_average_a_first_tree_without_splits_is_the_mean() {
     for (a, b) in ours.trees.iter().zip(&theirs.trees) {
         assert_eq!(a.split_feature, b.split_feature);
         assert_eq!(a.leaf_value, b.leaf_value);
+    }
+}
+
+/// A CSV of the audit fixtures: header, then rows (empty field = NaN).
+fn audit_csv(name: &str) -> Vec<Vec<f64>> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/lightgbm/audit")
+        .join(name);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .map(|f| {
+                    if f.is_empty() {
+                        f64::NAN
+                    } else {
+                        f.parse().unwrap()
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Leaves of one or two rows (`min_data_in_leaf` 1, `min_data_in_bin` 1, the first 40 and 200
+/// rows of an 8-feature Friedman-1 set, with and without NaN): LightGBM 4.7.0's trees
+/// (`audit/tiny_*.txt`), node for node and leaf for leaf, and its predictions, bit for bit. Such
+/// leaves keep the 2 * kEpsilon LightGBM adds to a leaf's hessian sum when it scans for a split;
+/// without it, ties between features broke differently and leaf values differed in the last bits.
+#[test]
+fn trees_of_one_row_leaves_are_lightgbms() {
+    for (csv, rows) in [("", 40), ("", 200), ("_nan", 40), ("_nan", 200)] {
+        let name = format!("tiny_{rows}{csv}");
+        let table = audit_csv(&format!("tiny_friedman{csv}.csv"));
+        let features: Vec<f64> = table[..rows].iter().flat_map(|r| r[..8].to_vec()).collect();
+        let targets = table[..rows].iter().map(|r| r[8]).collect();
+        let data = Dataset::from_row_major(features, 8, targets).unwrap();
+        let ours = GbdtParams {
+            min_data_in_leaf: 1,
+            min_data_in_bin: 1,
+            n_estimators: 10,
+            ..GbdtParams::default()
+        }
+        .fit(&data)
+        .unwrap();
+        let theirs = sampo_trees::lightgbm::read_model_file(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/data/lightgbm/audit")
+                .join(format!("{name}.txt")),
+        )
+        .unwrap();
+        assert_eq!(ours.trees.len(), theirs.trees.len(), "{name}");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (i, (a, b)) in ours.trees.iter().zip(&theirs.trees).enumerate() {
+            assert_eq!(a.split_feature, b.split_feature, "{name} tree {i}");
+            assert_eq!(bits(&a.threshold), bits(&b.threshold), "{name} tree {i}");
+            assert_eq!(a.decision_type, b.decision_type, "{name} tree {i}");
+            assert_eq!(a.left_child, b.left_child, "{name} tree {i}");
+            assert_eq!(a.right_child, b.right_child, "{name} tree {i}");
+            assert_eq!(bits(&a.leaf_value), bits(&b.leaf_value), "{name} tree {i}");
+        }
+        assert!(
+            ours.trees[0].stats.leaf_count.contains(&1),
+            "{name}: one-row leaves"
+        );
+        let inputs = audit_csv(&format!("{name}.input.csv"));
+        let expected = audit_csv(&format!("{name}.pred.csv"));
+        assert_eq!(inputs.len(), expected.len());
+        for (row, want) in inputs.iter().zip(&expected) {
+            let got = ours.predict_row(row);
+            assert_eq!(
+                got.to_bits(),
+                want[1].to_bits(),
+                "{name}: {got} vs {}",
+                want[1]
+            );
+        }
     }
 }

@@ -17,7 +17,7 @@ use sampo_trees::{Error, MissingType, OutputTransform, Tree, TreeEnsemble};
 use super::common::{read_features, read_predictions};
 
 /// The audit models (each with `.txt`, `.input.csv`, `.pred.csv`).
-const AUDIT: [&str; 30] = [
+const AUDIT: [&str; 34] = [
     "objective_regression_l1",
     "objective_huber",
     "objective_quantile",
@@ -48,6 +48,10 @@ const AUDIT: [&str; 30] = [
     "v3_categorical",
     "v3_zero_as_missing",
     "v3_binary",
+    "tiny_40",
+    "tiny_200",
+    "tiny_40_nan",
+    "tiny_200_nan",
 ];
 
 fn audit_file(name: &str) -> PathBuf {
@@ -268,6 +272,16 @@ fn audit_fixtures_cover_their_cases() {
             .iter()
             .any(|t| !t.cat_boundaries.is_empty())
     );
+    // Trees with leaves of one row (min_data_in_leaf 1), with and without NaN splits.
+    for name in AUDIT.iter().filter(|n| n.starts_with("tiny_")) {
+        let tree = &model(name).trees[0];
+        assert!(tree.stats.leaf_count.contains(&1), "{name}");
+        assert_eq!(
+            missing_types(name).contains(&MissingType::NaN),
+            name.ends_with("_nan"),
+            "{name}"
+        );
+    }
     let wide = model("many_features_600");
     assert_eq!(wide.num_features(), 600);
     assert!(wide.trees.iter().any(|t| t.split_feature.contains(&599)));
