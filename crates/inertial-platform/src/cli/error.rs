@@ -77,8 +77,8 @@ impl CliError {
     /// for bad input, caught before any work (the config file, an option's value, a missing
     /// or ignored option, a file or directory given that cannot be used: a dataset, model or
     /// metadata file that cannot be read or is invalid, a model of another plant, an output
-    /// directory that cannot be made), 1 for a run that failed (a simulation, an
-    /// identification, writing the results).
+    /// directory that cannot be made or that another running command is writing), 1 for a run
+    /// that failed (a simulation, an identification, writing the results).
     pub fn exit_code(&self) -> ExitCode {
         match self {
             Self::Config { .. }
@@ -135,7 +135,8 @@ pub const EXIT_STATUS: &str = "Exit status:
   2  bad input, and no result is written: an option or config key (unknown, invalid,
      missing, or one the command would ignore), or a file or directory given that cannot
      be used (a dataset, model or metadata file that cannot be read or is invalid, a model
-     of another plant, an output directory that cannot be made); the message names it";
+     of another plant, an output directory that cannot be made or that another running
+     command is writing); the message names it";
 
 /// Whether an identify error is the input's (a dataset or model given that cannot be read,
 /// is invalid or does not fit) rather than a failed fit.

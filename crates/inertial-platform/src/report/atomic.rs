@@ -12,14 +12,16 @@
 //! On Linux an existing directory is replaced by `renameat2(RENAME_EXCHANGE)`, atomic. On other
 //! systems it is moved aside and the new one renamed in: a crash between those two renames
 //! leaves no directory under the final name (never a partial one) and the old one beside it
-//! as `.NAME.tmp-PID`.
+//! as `.tmp-TOKEN-NAME.old`.
 //!
-//! Temporary names are hidden (`.NAME.tmp-PID`, `.tmp-TOKEN-NAME`); one left by a killed run
-//! is never read as output. A staging directory is removed by the next [`StagedDir::prepare`]
-//! of the same target; the temporary files [`crate::report::OutputDir`] writes into a
-//! directory of the user's belong to a `TempClaim`, and `sweep_dead_temporaries` (run by
-//! the next `OutputDir::prepare` of that directory) removes those of a claim whose process is
-//! gone, never those of a live one.
+//! Temporary names are hidden (`.tmp-TOKEN-NAME`); one left by a killed run is never read as
+//! output. They belong to a `TempClaim`: the temporary files [`crate::report::OutputDir`]
+//! writes into a directory of the user's, and the staging directory of a [`StagedDir`] (a
+//! claim in the target's parent). `sweep_dead_temporaries` (run by the next
+//! `OutputDir::prepare` of that directory, or [`StagedDir::prepare`] of a target in it)
+//! removes those of a claim whose process is gone, never those of a live one; a
+//! [`StagedDir::prepare`] while a live run stages the same target is refused
+//! ([`ReportError::Busy`]).
 
 use std::fs;
 use std::io::{self, BufWriter, Read, Write};
@@ -106,21 +108,30 @@ pub fn write_file(
 
 /// A directory being built beside its final place, swapped in whole by [`StagedDir::commit`];
 /// dropped uncommitted, it is removed and the final place is untouched.
+///
+/// The staging directory is `.tmp-TOKEN-NAME` beside the target `NAME`, the temporary of a
+/// `TempClaim` in the parent: a killed run's is removed by the next prepare of any target in
+/// that directory (or the next [`crate::report::OutputDir`] there), a live run's never.
 #[derive(Debug)]
 pub struct StagedDir {
     target: PathBuf,
     temp: PathBuf,
     committed: bool,
+    /// The staging directory's claim, held until it is gone (fields drop after `drop`).
+    claim: TempClaim,
 }
 
 impl StagedDir {
     /// Checks that `target` is absent or a directory holding only entries named in `owned`
-    /// (the files the command writes), removes temporaries a killed run left beside it, and
-    /// creates the hidden staging directory in the same parent (created if needed).
+    /// (the files the command writes) and that no other live run is staging it, removes the
+    /// temporaries of killed runs beside it, and creates the hidden staging directory in the
+    /// same parent (created if needed).
     ///
     /// # Errors
     /// [`ReportError::Io`] naming the path: `target` is a file, holds another entry, or the
-    /// parent cannot be written.
+    /// parent cannot be written; [`ReportError::Busy`] naming `target` when another run that
+    /// is still going stages it (checked after this one's staging directory exists, so of two
+    /// runs started together at least one is refused, never neither).
     pub fn prepare(target: &Path, owned: &[&str]) -> Result<Self> {
         let target = absolute_target(target)?;
         let name = target
@@ -129,23 +140,22 @@ impl StagedDir {
             .unwrap_or_default();
         let parent = target.parent().unwrap_or(Path::new("/")).to_owned();
         check_replaceable(&target, owned)?;
+        sweep_dead_temporaries(&parent);
         fs::create_dir_all(&parent).map_err(io_error("cannot create output directory", &parent))?;
-        let prefix = format!(".{name}.tmp-");
-        if let Ok(entries) = fs::read_dir(&parent) {
-            for entry in entries.flatten() {
-                if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                    // A killed run's staging (or its swapped-out old directory).
-                    let _ = fs::remove_dir_all(entry.path());
-                }
-            }
-        }
-        let temp = parent.join(format!("{prefix}{}", std::process::id()));
+        let claim = TempClaim::acquire(&parent);
+        let temp = claim.temp_path(&name);
         fs::create_dir(&temp).map_err(io_error("cannot write in output directory", &parent))?;
-        Ok(Self {
+        let staged = Self {
             target,
             temp,
             committed: false,
-        })
+            claim,
+        };
+        // Dropped on refusal: the staging directory and the claim go.
+        if let Some(pid) = live_staging(&parent, &name, Some(&staged.claim.token)) {
+            return Err(busy(&staged.target, pid));
+        }
+        Ok(staged)
     }
 
     /// The staging directory, where the files are written.
@@ -213,15 +223,17 @@ fn absolute_target(target: &Path) -> Result<PathBuf> {
 }
 
 /// Checks that [`StagedDir::prepare`] may replace `target`: it is absent, or a directory whose
-/// every entry is one of `owned` (or a temporary file of an earlier run). Commands call it
-/// before their work, so a refusal costs nothing.
+/// every entry is one of `owned` (or a temporary file of an earlier run), and no live run is
+/// staging it. Commands call it before their work, so a refusal costs nothing.
 ///
 /// # Errors
-/// [`ReportError::Io`] naming `target` and the first foreign entry.
+/// [`ReportError::Io`] naming `target` and the first foreign entry; [`ReportError::Busy`]
+/// naming `target` and the other run's process id.
 pub fn check_replaceable(target: &Path, owned: &[&str]) -> Result<()> {
     let meta = match fs::symlink_metadata(target) {
         Ok(meta) => meta,
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        // Absent: a live run may still be staging it.
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return check_not_staged(target),
         Err(e) => return Err(io_error("cannot read", target)(e)),
     };
     let refuse = |message: String| ReportError::Io {
@@ -243,7 +255,55 @@ pub fn check_replaceable(target: &Path, owned: &[&str]) -> Result<()> {
             )));
         }
     }
-    Ok(())
+    check_not_staged(target)
+}
+
+/// [`ReportError::Busy`] if a live run stages `target` (a [`StagedDir`] of it exists whose
+/// claim is held). Commands whose work comes before [`StagedDir::prepare`] call it (through
+/// [`check_replaceable`]) before the work; the prepare checks again.
+///
+/// # Errors
+/// As described.
+fn check_not_staged(target: &Path) -> Result<()> {
+    let (Some(parent), Some(name)) = (target.parent(), target.file_name()) else {
+        return Ok(());
+    };
+    let parent = if parent.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        parent
+    };
+    match live_staging(parent, &name.to_string_lossy(), None) {
+        Some(pid) => Err(busy(target, pid)),
+        None => Ok(()),
+    }
+}
+
+fn busy(target: &Path, pid: String) -> ReportError {
+    ReportError::Busy {
+        path: target.to_owned(),
+        pid,
+    }
+}
+
+/// The process id of a live run (other than the claim `own`) whose staging directory of the
+/// target `name` is in `dir`: a directory `.tmp-TOKEN-NAME` whose claim's lock is held.
+fn live_staging(dir: &Path, name: &str, own: Option<&str>) -> Option<String> {
+    let entries = fs::read_dir(dir).ok()?;
+    entries.flatten().find_map(|entry| {
+        let file_name = entry.file_name().into_string().ok()?;
+        let (token, staged) = file_name.strip_prefix(TEMP_PREFIX)?.split_once('-')?;
+        let is_dir = fs::symlink_metadata(entry.path()).is_ok_and(|m| m.is_dir());
+        if staged != name || !is_token(token) || own == Some(token) || !is_dir {
+            return None;
+        }
+        matches!(inspect_claim(dir, token), ClaimLock::Live).then(|| {
+            token
+                .split_once('.')
+                .map_or(token, |(pid, _)| pid)
+                .to_owned()
+        })
+    })
 }
 
 /// Puts the directory `temp` at `target`: a plain rename when `target` is absent, else an
@@ -263,7 +323,10 @@ fn exchange(temp: &Path, target: &Path) -> io::Result<()> {
 
 #[cfg(not(any(target_os = "linux", target_os = "android")))]
 fn exchange(temp: &Path, target: &Path) -> io::Result<()> {
-    let aside = temp.with_extension("old");
+    // `.tmp-TOKEN-NAME.old`: still a temporary of the claim, swept if a crash leaves it.
+    let mut aside_name = temp.file_name().unwrap_or_default().to_owned();
+    aside_name.push(".old");
+    let aside = temp.with_file_name(aside_name);
     fs::rename(target, &aside)?;
     if let Err(e) = fs::rename(temp, target) {
         let _ = fs::rename(&aside, target);
@@ -280,10 +343,11 @@ pub(crate) const TEMP_PREFIX: &str = ".tmp-";
 /// the temporary files named by their token), never another file of the directory.
 const CLAIM_MARK: &[u8] = b"inertial-platform: the temporary files of a running command\n";
 
-/// A run's claim on its temporary files in a directory: they are named `.tmp-TOKEN-NAME`,
-/// where TOKEN is the process id, a dot and a random hexadecimal number, made unique in the
-/// directory by the lock file `.tmp-TOKEN.lock` (created new), which the claim holds locked
-/// while its temporary files may exist and removes after them.
+/// A run's claim on its temporary files (or a [`StagedDir`]'s staging directory) in a
+/// directory: they are named `.tmp-TOKEN-NAME`, where TOKEN is the process id, a dot and a
+/// random hexadecimal number, made unique in the directory by the lock file `.tmp-TOKEN.lock`
+/// (created new), which the claim holds locked while its temporaries may exist and removes
+/// after them.
 ///
 /// The lock is an advisory file lock (`flock` on Unix, `LockFileEx` on Windows) that the system
 /// releases when the process ends, however it ends (a panic, `SIGKILL`): so
@@ -396,7 +460,7 @@ impl Drop for TempClaim {
         if let Ok(entries) = fs::read_dir(&self.dir) {
             for entry in entries.flatten() {
                 if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                    let _ = fs::remove_file(entry.path());
+                    let _ = remove_temporary(&entry.path());
                 }
             }
         }
@@ -423,13 +487,61 @@ fn same_file(file: &fs::File, path: &Path) -> bool {
     }
 }
 
-/// Removes from `dir` the temporary files of runs that are gone: for every lock file
+/// Removes a claim's temporary: a file, or a staging directory with its content (a symbolic
+/// link is removed, not followed).
+fn remove_temporary(path: &Path) -> io::Result<()> {
+    if fs::symlink_metadata(path)?.is_dir() {
+        fs::remove_dir_all(path)
+    } else {
+        fs::remove_file(path)
+    }
+}
+
+/// What the lock file of a claim tells of its run.
+enum ClaimLock {
+    /// Held by a live process.
+    Live,
+    /// Its run is gone: the file (holding the claim mark) is now locked by this process, until
+    /// it is dropped.
+    Dead(fs::File),
+    /// Missing, unmarked, or its lock cannot be tried (no file locks): cannot tell.
+    Unknown,
+}
+
+/// Looks at the lock file `.tmp-TOKEN.lock` of the claim `token` in `dir`.
+fn inspect_claim(dir: &Path, token: &str) -> ClaimLock {
+    let path = lock_path(dir, token);
+    // Read and write: an exclusive lock on a network file system (emulated by a POSIX lock)
+    // needs a file open for writing. Nothing is written.
+    let Ok(file) = fs::OpenOptions::new().read(true).write(true).open(&path) else {
+        return ClaimLock::Unknown;
+    };
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(fs::TryLockError::WouldBlock) => return ClaimLock::Live,
+        Err(fs::TryLockError::Error(_)) => return ClaimLock::Unknown,
+    }
+    let mut mark = Vec::new();
+    let marked = (&file)
+        .take(CLAIM_MARK.len() as u64 + 1)
+        .read_to_end(&mut mark)
+        .is_ok()
+        && mark == CLAIM_MARK;
+    // A sweep beside this one may have removed the file while this one waited.
+    if marked && same_file(&file, &path) {
+        ClaimLock::Dead(file)
+    } else {
+        ClaimLock::Unknown
+    }
+}
+
+/// Removes from `dir` the temporaries of runs that are gone: for every lock file
 /// `.tmp-TOKEN.lock` (TOKEN of a [`TempClaim`]'s form) that holds the claim mark and can be
-/// locked, the files `.tmp-TOKEN-*`, then the lock file. A lock file held by a live process
-/// (of this or another PID namespace or host, a concurrent run into the same directory), one
-/// without the mark, temporary files without a lock file (of a version before claims, or of a
-/// system without file locks) and every other file are left. Best effort: returns how many
-/// files it removed; one it cannot read, lock or remove stays.
+/// locked, the files and staging directories `.tmp-TOKEN-*`, then the lock file. A lock file
+/// held by a live process (of this or another PID namespace or host, a concurrent run into the
+/// same directory), one without the mark, temporaries without a lock file (of a version before
+/// claims, or of a system without file locks) and every other entry are left. Best effort:
+/// returns how many entries it removed; one it cannot read, lock or remove stays.
 pub(crate) fn sweep_dead_temporaries(dir: &Path) -> usize {
     let Ok(entries) = fs::read_dir(dir) else {
         return 0;
@@ -447,31 +559,15 @@ pub(crate) fn sweep_dead_temporaries(dir: &Path) -> usize {
         else {
             continue;
         };
-        let path = dir.join(name);
-        // Read and write: an exclusive lock on a network file system (emulated by a POSIX
-        // lock) needs a file open for writing. Nothing is written.
-        let Ok(file) = fs::OpenOptions::new().read(true).write(true).open(&path) else {
+        let ClaimLock::Dead(lock) = inspect_claim(dir, token) else {
             continue;
         };
-        // Held: its run is alive. Unsupported or failed: cannot tell, so leave it.
-        if file.try_lock().is_err() {
-            continue;
-        }
-        let mut mark = Vec::new();
-        let marked = (&file)
-            .take(CLAIM_MARK.len() as u64 + 1)
-            .read_to_end(&mut mark)
-            .is_ok()
-            && mark == CLAIM_MARK;
-        // A sweep beside this one may have removed the file while this one waited.
-        if !marked || !same_file(&file, &path) {
-            continue;
-        }
         let prefix = format!("{TEMP_PREFIX}{token}-");
         for temp in names.iter().filter(|n| n.starts_with(&prefix)) {
-            removed += usize::from(fs::remove_file(dir.join(temp)).is_ok());
+            removed += usize::from(remove_temporary(&dir.join(temp)).is_ok());
         }
-        removed += usize::from(fs::remove_file(&path).is_ok());
+        removed += usize::from(fs::remove_file(lock_path(dir, token)).is_ok());
+        drop(lock);
     }
     removed
 }

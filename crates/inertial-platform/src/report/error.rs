@@ -17,6 +17,19 @@ pub enum ReportError {
         /// The underlying error.
         source: io::Error,
     },
+    /// Another command that is still running is building the same output directory (a dataset
+    /// or model directory, a report): refused, so that neither run breaks the other's.
+    #[error(
+        "another run (process {pid}) is writing `{path}`: wait until it ends, or choose \
+         another output directory"
+    )]
+    Busy {
+        /// The output directory.
+        path: PathBuf,
+        /// The process id of the other run, as its temporary names give it (of its own PID
+        /// namespace or host).
+        pid: String,
+    },
     /// A plot could not be drawn.
     #[error("cannot draw plot `{path}`: {message}")]
     Plot {
