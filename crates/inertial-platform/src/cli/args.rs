@@ -25,7 +25,9 @@ use crate::experiments::{Condition, ControllerKind};
     version,
     about,
     long_about = None,
-    after_help = super::error::EXIT_STATUS
+    after_help = super::error::EXIT_STATUS,
+    mut_args = numeric_option,
+    mut_subcommands = numeric_options
 )]
 pub struct Cli {
     /// TOML config file: threads = N at the top; the sections simulate, collect, tune-pid,
@@ -117,6 +119,73 @@ mod examples {
   inertial-platform reproduce --quick --out out/report
   inertial-platform reproduce --shard 2/4 --out out/part-2   # one of 4 parts
   inertial-platform reproduce --merge out/part-1 out/part-2 out/part-3 out/part-4 --out out/merged";
+}
+
+/// Every numeric option of `command` through [`numeric_option`].
+fn numeric_options(command: clap::Command) -> clap::Command {
+    command.mut_args(numeric_option)
+}
+
+/// A numeric option (of any command: applied to the clap definition as a whole, so a new
+/// option needs nothing) takes a negative value as its value (`--seed -1` is not an unknown
+/// option `-1`) and explains a value that is not of its kind: whole-number options (counts,
+/// seeds) through [`whole`], real ones through [`real`].
+fn numeric_option(arg: clap::Arg) -> clap::Arg {
+    use std::any::TypeId;
+    let kind = arg.get_value_parser().type_id();
+    if kind == TypeId::of::<u64>() {
+        arg.value_parser(whole::<u64>).allow_negative_numbers(true)
+    } else if kind == TypeId::of::<usize>() {
+        arg.value_parser(whole::<usize>)
+            .allow_negative_numbers(true)
+    } else if kind == TypeId::of::<f64>() {
+        arg.value_parser(real).allow_negative_numbers(true)
+    } else {
+        arg
+    }
+}
+
+/// A whole number, 0 or more (spaces around it allowed): the message for anything else says
+/// so, and gives the largest for one too large.
+pub(crate) fn whole<T>(text: &str) -> Result<T, String>
+where
+    T: FromStr<Err = std::num::ParseIntError> + std::fmt::Display + Bounded,
+{
+    use std::num::IntErrorKind;
+    let trimmed = text.trim();
+    trimmed.parse::<T>().map_err(|e| match e.kind() {
+        IntErrorKind::Empty => "empty: give a whole number >= 0 (e.g. 3)".to_owned(),
+        IntErrorKind::PosOverflow => format!("too large: a whole number from 0 to {}", T::MAX),
+        _ if trimmed.starts_with('-') => "negative: give a whole number >= 0 (e.g. 3)".to_owned(),
+        _ => "not a whole number >= 0 (e.g. 3)".to_owned(),
+    })
+}
+
+/// The largest value of a whole-number option's type, for [`whole`]'s message.
+pub(crate) trait Bounded {
+    /// The largest value.
+    const MAX: Self;
+}
+
+impl Bounded for u64 {
+    const MAX: Self = u64::MAX;
+}
+
+impl Bounded for usize {
+    const MAX: Self = usize::MAX;
+}
+
+/// A real number (spaces around it allowed); anything else gets a message saying a number is
+/// wanted. NaN and the infinities parse: each command's settings check refuses them in one
+/// line naming the option and its config key, as for a value the config file gives.
+pub(crate) fn real(text: &str) -> Result<f64, String> {
+    let trimmed = text.trim();
+    if trimmed.is_empty() {
+        return Err("empty: give a number (e.g. 4.8)".to_owned());
+    }
+    trimmed
+        .parse::<f64>()
+        .map_err(|_| "not a number (e.g. 4.8)".to_owned())
 }
 
 /// `on` or `off`.

@@ -550,3 +550,71 @@ fn a_seed_given_twice_is_refused_naming_seeds() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Every numeric option of every subcommand (asked of the clap definition, so a new option is
+/// covered) takes a negative value as its value and says what kind of number it wants: before,
+/// `--seed -1` was "unexpected argument '-1'" and `--trees x` "invalid digit found in string".
+#[test]
+fn numeric_options_say_what_number_they_want() {
+    use clap::{CommandFactory, Parser};
+    use inertial_platform::cli::Cli;
+    use std::any::TypeId;
+    let mut cli = Cli::command();
+    cli.build();
+    let (mut whole, mut real) = (0, 0);
+    for sub in cli.get_subcommands().filter(|s| s.get_name() != "help") {
+        for arg in sub.get_arguments() {
+            let (Some(long), kind) = (arg.get_long(), arg.get_value_parser().type_id()) else {
+                continue;
+            };
+            let option = format!("--{long}");
+            let tries: &[(&str, &str)] =
+                if kind == TypeId::of::<u64>() || kind == TypeId::of::<usize>() {
+                    whole += 1;
+                    &[
+                        ("-1", "negative: give a whole number >= 0"),
+                        ("1.5", "not a whole number >= 0"),
+                        ("x", "not a whole number >= 0"),
+                        ("", "empty: give a whole number >= 0"),
+                        ("99999999999999999999999", "too large"),
+                    ]
+                } else if kind == TypeId::of::<f64>() {
+                    real += 1;
+                    &[("x", "not a number"), ("", "empty: give a number")]
+                } else {
+                    continue;
+                };
+            for (value, says) in tries {
+                let words = ["inertial-platform", sub.get_name(), &option, value];
+                let message = match Cli::try_parse_from(words) {
+                    Ok(_) => panic!("{words:?} parsed"),
+                    Err(e) => e.to_string(),
+                };
+                let first = message.lines().next().unwrap_or_default();
+                assert!(
+                    first.contains(&option) && first.contains(says),
+                    "{words:?}: {message}"
+                );
+            }
+        }
+    }
+    // Seeds, counts, steps; amplitudes, gains, times (a regression guard on the detection).
+    assert!(
+        whole >= 20 && real >= 50,
+        "{whole} whole, {real} real options"
+    );
+    // The binary: the clap line, exit 2, no work; a negative real still reaches the checks.
+    let output = run(&["simulate", "--seed", "-1"]);
+    let stderr = stderr_of(&output);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.starts_with("error: invalid value '-1' for '--seed <SEED>': negative"),
+        "{stderr}"
+    );
+    let output = run(&["--threads", "-2", "simulate"]);
+    assert!(
+        stderr_of(&output).contains("negative"),
+        "{}",
+        stderr_of(&output)
+    );
+}
