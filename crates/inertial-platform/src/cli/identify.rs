@@ -160,6 +160,43 @@ fn errors_line(name: &str, e: &PredictionErrors) -> String {
     )
 }
 
+/// Refuses a held-out count that leaves no run for training (every (dataset, condition) has at
+/// most that many runs), naming the option and config key the user sets it with; the
+/// identification itself refuses it too, naming its settings field, which a user of the
+/// command never typed.
+///
+/// # Errors
+/// [`CliError::InvalidValue`] for `--held-out`.
+fn check_held_out(
+    datasets: &[crate::identify::LoadedDataset],
+    held_out: usize,
+) -> Result<(), CliError> {
+    let most = datasets
+        .iter()
+        .flat_map(|d| {
+            d.runs.iter().map(|run| {
+                d.runs
+                    .iter()
+                    .filter(|r| r.condition == run.condition)
+                    .count()
+            })
+        })
+        .max();
+    match most {
+        Some(most) if most <= held_out => Err(CliError::InvalidValue {
+            option: "--held-out (config key identify.held-out)".to_owned(),
+            value: held_out.to_string(),
+            rule: format!(
+                "every run would be held out, none left for training: the data have at most \
+                 {most} run(s) per condition and dataset; give at most {}, or collect more \
+                 seeds per condition",
+                most - 1
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
 pub(crate) fn run(
     args: IdentifyArgs,
     config: super::config::ConfigFile,
@@ -190,6 +227,7 @@ pub(crate) fn run(
         .map(|d| read_dataset(d))
         .collect::<Result<Vec<_>, _>>()
         .map_err(CliError::Identify)?;
+    check_held_out(&datasets, settings.held_out_per_condition)?;
     let identified = identify(&datasets, &settings).map_err(CliError::Identify)?;
     let compensation_data = args
         .compensation_data

@@ -618,3 +618,46 @@ fn numeric_options_say_what_number_they_want() {
         stderr_of(&output)
     );
 }
+
+/// `identify --held-out N` that holds out every run names the option (and config key) the user
+/// sets, not the settings field `held_out_per_condition`, before the fit.
+#[test]
+fn a_held_out_count_leaving_nothing_to_train_names_held_out() {
+    let dir = scratch("held-out-all");
+    let data = dir.join("data");
+    super::common::success(&run(&[
+        "collect",
+        "--conditions",
+        "6:4.8,8:4.8",
+        "--seeds",
+        "1,2",
+        "--duration",
+        "1",
+        "--out",
+        s(&data),
+    ]));
+    let model = dir.join("model");
+    for held_out in ["2", "5"] {
+        let output = run(&[
+            "identify",
+            "--data",
+            s(&data),
+            "--out",
+            s(&model),
+            "--held-out",
+            held_out,
+        ]);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains(&format!(
+                "invalid value {held_out} for --held-out (config key identify.held-out)"
+            )) && stderr.contains("at most 2 run(s) per condition")
+                && !stderr.contains("held_out_per_condition"),
+            "{stderr}"
+        );
+    }
+    assert!(!model.exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
