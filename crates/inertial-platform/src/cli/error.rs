@@ -136,7 +136,9 @@ pub const EXIT_STATUS: &str = "Exit status:
      missing, or one the command would ignore), or a file or directory given that cannot
      be used (a dataset, model or metadata file that cannot be read or is invalid, a model
      of another plant, an output directory that cannot be made or that another running
-     command is writing); the message names it";
+     command is writing); the message names it
+A reader of the text output that stops early (... | head -1) changes nothing: the command
+finishes its run and files, drops the rest of its text, and exits as above.";
 
 /// Whether an identify error is the input's (a dataset or model given that cannot be read,
 /// is invalid or does not fit) rather than a failed fit.

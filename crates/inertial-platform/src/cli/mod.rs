@@ -109,6 +109,59 @@ pub fn run(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
     }
 }
 
+/// The command's text output (stdout) ending quietly when its reader goes away: once a write
+/// fails with a broken pipe (`inertial-platform ... | head -1`), the rest of the text is
+/// dropped and the command carries on, so its files are still written and the exit status is
+/// the run's (`EXIT_STATUS`). Any other write error (a full disk) is returned as before.
+#[derive(Debug)]
+pub struct TextOutput<W> {
+    inner: W,
+    closed: bool,
+}
+
+impl<W: Write> TextOutput<W> {
+    /// Writes to `inner` until its reader goes away.
+    pub fn new(inner: W) -> Self {
+        Self {
+            inner,
+            closed: false,
+        }
+    }
+
+    fn unless_closed(&mut self, result: std::io::Result<()>) -> std::io::Result<()> {
+        match result {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                self.closed = true;
+                Ok(())
+            }
+            other => other,
+        }
+    }
+}
+
+impl<W: Write> Write for TextOutput<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if self.closed {
+            return Ok(buf.len());
+        }
+        match self.inner.write(buf) {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                self.closed = true;
+                Ok(buf.len())
+            }
+            other => other,
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if self.closed {
+            return Ok(());
+        }
+        let result = self.inner.flush();
+        self.unless_closed(result)
+    }
+}
+
 /// An error of a command or of writing its text output.
 pub(crate) enum Failure {
     Cli(CliError),

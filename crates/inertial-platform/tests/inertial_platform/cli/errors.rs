@@ -661,3 +661,53 @@ fn a_held_out_count_leaving_nothing_to_train_names_held_out() {
     assert!(!model.exists());
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// A reader of the text output that stops early (`inertial-platform ... | head -1`, here a
+/// pipe whose reader is gone before the first line) changes nothing: the run completes, its
+/// files are written, the exit status is the run's, no error on stderr. Before, a closed stdout
+/// was "error: cannot write to `stdout`: Broken pipe", exit 1.
+#[test]
+fn a_closed_stdout_ends_the_text_not_the_run() {
+    let dir = scratch("closed-stdout");
+    let (out, data) = (dir.join("run"), dir.join("data"));
+    for (args, code) in [
+        (
+            vec!["simulate", "--duration", "1", "--out", s(&out), "--json"],
+            0,
+        ),
+        (
+            vec![
+                "collect",
+                "--conditions",
+                "8:4.8",
+                "--seeds",
+                "1",
+                "--duration",
+                "1",
+                "--out",
+                s(&data),
+            ],
+            0,
+        ),
+        (vec!["simulate", "--amplitude", "-1"], 2),
+    ] {
+        let (reader, writer) = std::io::pipe().expect("a pipe");
+        drop(reader);
+        let output = std::process::Command::new(env!("CARGO_BIN_EXE_inertial-platform"))
+            .args(&args)
+            .stdout(writer)
+            .output()
+            .expect("the binary runs");
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(code), "{args:?}: {stderr}");
+        if code == 0 {
+            assert!(
+                !stderr.contains("error") && !stderr.contains("panicked"),
+                "{args:?}: {stderr}"
+            );
+        }
+    }
+    assert!(out.join("summary.json").exists());
+    assert!(data.join("dataset.csv").exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
