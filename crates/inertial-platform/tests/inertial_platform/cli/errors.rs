@@ -550,3 +550,164 @@ fn a_seed_given_twice_is_refused_naming_seeds() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Every numeric option of every subcommand (asked of the clap definition, so a new option is
+/// covered) takes a negative value as its value and says what kind of number it wants: before,
+/// `--seed -1` was "unexpected argument '-1'" and `--trees x` "invalid digit found in string".
+#[test]
+fn numeric_options_say_what_number_they_want() {
+    use clap::{CommandFactory, Parser};
+    use inertial_platform::cli::Cli;
+    use std::any::TypeId;
+    let mut cli = Cli::command();
+    cli.build();
+    let (mut whole, mut real) = (0, 0);
+    for sub in cli.get_subcommands().filter(|s| s.get_name() != "help") {
+        for arg in sub.get_arguments() {
+            let (Some(long), kind) = (arg.get_long(), arg.get_value_parser().type_id()) else {
+                continue;
+            };
+            let option = format!("--{long}");
+            let tries: &[(&str, &str)] =
+                if kind == TypeId::of::<u64>() || kind == TypeId::of::<usize>() {
+                    whole += 1;
+                    &[
+                        ("-1", "negative: give a whole number >= 0"),
+                        ("1.5", "not a whole number >= 0"),
+                        ("x", "not a whole number >= 0"),
+                        ("", "empty: give a whole number >= 0"),
+                        ("99999999999999999999999", "too large"),
+                    ]
+                } else if kind == TypeId::of::<f64>() {
+                    real += 1;
+                    &[("x", "not a number"), ("", "empty: give a number")]
+                } else {
+                    continue;
+                };
+            for (value, says) in tries {
+                let words = ["inertial-platform", sub.get_name(), &option, value];
+                let message = match Cli::try_parse_from(words) {
+                    Ok(_) => panic!("{words:?} parsed"),
+                    Err(e) => e.to_string(),
+                };
+                let first = message.lines().next().unwrap_or_default();
+                assert!(
+                    first.contains(&option) && first.contains(says),
+                    "{words:?}: {message}"
+                );
+            }
+        }
+    }
+    // Seeds, counts, steps; amplitudes, gains, times (a regression guard on the detection).
+    assert!(
+        whole >= 20 && real >= 50,
+        "{whole} whole, {real} real options"
+    );
+    // The binary: the clap line, exit 2, no work; a negative real still reaches the checks.
+    let output = run(&["simulate", "--seed", "-1"]);
+    let stderr = stderr_of(&output);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.starts_with("error: invalid value '-1' for '--seed <SEED>': negative"),
+        "{stderr}"
+    );
+    let output = run(&["--threads", "-2", "simulate"]);
+    assert!(
+        stderr_of(&output).contains("negative"),
+        "{}",
+        stderr_of(&output)
+    );
+}
+
+/// `identify --held-out N` that holds out every run names the option (and config key) the user
+/// sets, not the settings field `held_out_per_condition`, before the fit.
+#[test]
+fn a_held_out_count_leaving_nothing_to_train_names_held_out() {
+    let dir = scratch("held-out-all");
+    let data = dir.join("data");
+    super::common::success(&run(&[
+        "collect",
+        "--conditions",
+        "6:4.8,8:4.8",
+        "--seeds",
+        "1,2",
+        "--duration",
+        "1",
+        "--out",
+        s(&data),
+    ]));
+    let model = dir.join("model");
+    for held_out in ["2", "5"] {
+        let output = run(&[
+            "identify",
+            "--data",
+            s(&data),
+            "--out",
+            s(&model),
+            "--held-out",
+            held_out,
+        ]);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains(&format!(
+                "invalid value {held_out} for --held-out (config key identify.held-out)"
+            )) && stderr.contains("at most 2 run(s) per condition")
+                && !stderr.contains("held_out_per_condition"),
+            "{stderr}"
+        );
+    }
+    assert!(!model.exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// A reader of the text output that stops early (`inertial-platform ... | head -1`, here a
+/// pipe whose reader is gone before the first line) changes nothing: the run completes, its
+/// files are written, the exit status is the run's, no error on stderr. Before, a closed stdout
+/// was "error: cannot write to `stdout`: Broken pipe", exit 1.
+#[test]
+fn a_closed_stdout_ends_the_text_not_the_run() {
+    let dir = scratch("closed-stdout");
+    let (out, data) = (dir.join("run"), dir.join("data"));
+    for (args, code) in [
+        (
+            vec!["simulate", "--duration", "1", "--out", s(&out), "--json"],
+            0,
+        ),
+        (
+            vec![
+                "collect",
+                "--conditions",
+                "8:4.8",
+                "--seeds",
+                "1",
+                "--duration",
+                "1",
+                "--out",
+                s(&data),
+            ],
+            0,
+        ),
+        (vec!["simulate", "--amplitude", "-1"], 2),
+    ] {
+        let (reader, writer) = std::io::pipe().expect("a pipe");
+        drop(reader);
+        let output = std::process::Command::new(env!("CARGO_BIN_EXE_inertial-platform"))
+            .args(&args)
+            .stdout(writer)
+            .output()
+            .expect("the binary runs");
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(code), "{args:?}: {stderr}");
+        if code == 0 {
+            assert!(
+                !stderr.contains("error") && !stderr.contains("panicked"),
+                "{args:?}: {stderr}"
+            );
+        }
+    }
+    assert!(out.join("summary.json").exists());
+    assert!(data.join("dataset.csv").exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
