@@ -8,6 +8,7 @@ mod inertial_platform {
     mod controllers;
     mod fallback;
     mod golden;
+    mod library_user;
     mod measurement;
     mod noise;
     mod params;

@@ -33,8 +33,8 @@ use super::fallback::{
 };
 use super::{ControlOutput, Controller, Measurement, MeasurementNeeds, Pid, PidGains};
 use crate::estimate::GyroEstimate;
-use crate::identify::PlatformModel;
 use crate::identify::features::tracked;
+use crate::identify::{LoadedModel, PlatformModel};
 use crate::plant::{CONTROL_STEP_S, Gyro, PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 use crate::vibration::VibrationEstimate;
 
@@ -632,6 +632,34 @@ impl EmMpc {
             plan_age: 0,
             period_steps: None,
         })
+    }
+
+    /// The controller on a model read from a model directory ([`read_model`]), with the
+    /// paper's compensation stored beside it if one was fitted (`compensation.json`), which
+    /// `settings.compensation.kind` `paper` or `paper-adaptive` requires: what the command
+    /// line's `--model` does. The model and compensation are cloned, so one loaded model
+    /// builds several controllers.
+    ///
+    /// ```no_run
+    /// use std::path::Path;
+    /// use inertial_platform::control::{EmMpc, EmMpcSettings};
+    /// use inertial_platform::identify::{ModelExpectations, read_model};
+    /// use inertial_platform::plant::PlantParams;
+    ///
+    /// let plant = PlantParams::default();
+    /// let expect = ModelExpectations { plant: Some(&plant), ..ModelExpectations::default() };
+    /// let loaded = read_model(Path::new("out/model"), expect)?;
+    /// let mpc = EmMpc::from_loaded(&loaded, EmMpcSettings::default())?;
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`EmMpc::with_compensation`].
+    ///
+    /// [`read_model`]: crate::identify::read_model
+    pub fn from_loaded(loaded: &LoadedModel, settings: EmMpcSettings) -> Result<Self, EmMpcError> {
+        let paper = loaded.compensation.as_ref().map(|c| c.paper.clone());
+        Self::with_compensation(loaded.model.clone(), paper, settings)
     }
 
     /// Reads the time for the deadline from `clock` (default: the real clock), e.g. the

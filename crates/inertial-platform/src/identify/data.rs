@@ -6,12 +6,14 @@ use std::path::{Path, PathBuf};
 use sha2::{Digest, Sha256};
 
 use super::error::{IdentifyError, IdentifyResult};
-use crate::experiments::Condition;
 use crate::experiments::collect::MAX_DATASET_STEPS;
-use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN};
+use crate::experiments::{CollectSettings, Condition};
+use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, PlantParams};
 use crate::report::ReportError;
 use crate::report::csv::DATASET_HEADER;
-use crate::report::metadata::{BYTE_ORDER_MARK, DatasetMetadata};
+use crate::report::metadata::{
+    BYTE_ORDER_MARK, DatasetMetadata, METADATA_FORMAT, METADATA_VERSION, RunMetadata,
+};
 
 /// The metadata file name of a dataset directory (as `collect` writes it).
 pub const METADATA_FILE: &str = "metadata.json";
@@ -109,6 +111,143 @@ impl LoadedDataset {
             files: Vec::new(),
         }
     }
+
+    /// A dataset of runs recorded outside the crate (a rig's log, your own loop around a
+    /// [`Plant`](crate::plant::Plant)) on a platform with the parameters `plant`, the one
+    /// [`identify`](super::identify) records in the model and the one
+    /// [`read_model`](super::read_model) checks a model against. No files: `files` is empty,
+    /// so a model fitted on it records no data hashes; `dir` is empty.
+    ///
+    /// Each run is what a controller saw, one [`RecordedStep`] per control step of 0.02 s from
+    /// `k = 0`: the PWM applied during the step and the two readings at its end. As in the
+    /// simulator's runs the base must be still over the gyro calibration (the readings of
+    /// steps 0..93 with the default [`GyroIntegratorSettings`](crate::estimate::GyroIntegratorSettings))
+    /// and the PWM must move (add [`Excited`](crate::experiments::Excited)'s excitation to the
+    /// controller), or [`identify`](super::identify) refuses the data.
+    ///
+    /// # Errors
+    /// [`IdentifyError::Platform`] naming the first invalid field of `plant`;
+    /// [`IdentifyError::Data`] without a run, for a run without steps, or naming the run and
+    /// step of the first value that a dataset file may not hold either: a non-finite reading,
+    /// a PWM that is not finite or outside [40, 60], a non-finite condition.
+    pub fn from_runs(plant: PlantParams, runs: Vec<RecordedRun>) -> IdentifyResult<Self> {
+        plant
+            .validate()
+            .map_err(|e| IdentifyError::Platform(Box::new(e)))?;
+        if runs.is_empty() {
+            return Err(IdentifyError::Data("no recorded run given".to_owned()));
+        }
+        if let Some(i) = runs.iter().position(|r| r.steps.is_empty()) {
+            return Err(IdentifyError::Data(format!(
+                "recorded run {} holds no step",
+                i + 1
+            )));
+        }
+        check_runs(Path::new(""), &runs)?;
+        let mut conditions: Vec<Condition> = Vec::new();
+        let mut seeds: Vec<u64> = Vec::new();
+        for run in &runs {
+            if !conditions.contains(&run.condition) {
+                conditions.push(run.condition);
+            }
+            if !seeds.contains(&run.seed) {
+                seeds.push(run.seed);
+            }
+        }
+        let longest = runs.iter().map(|r| r.steps.len()).max().unwrap_or(0);
+        let mut first_row = 0;
+        let run_metadata = runs
+            .iter()
+            .map(|run| {
+                let entry = RunMetadata {
+                    condition: run.condition,
+                    seed: run.seed,
+                    run_seed: run.seed,
+                    phase_rad: 0.0,
+                    gains: None,
+                    first_row,
+                    rows: run.steps.len(),
+                    mean_abs_angle_deg: None,
+                    saturated_fraction: 0.0,
+                };
+                first_row += run.steps.len();
+                entry
+            })
+            .collect();
+        let metadata = DatasetMetadata {
+            format: METADATA_FORMAT.to_owned(),
+            format_version: METADATA_VERSION,
+            crate_version: env!("CARGO_PKG_VERSION").to_owned(),
+            data_file: String::new(),
+            columns: DATASET_HEADER.to_owned(),
+            // Not the controller of `settings`: the settings cannot regenerate these data.
+            controller: RECORDED_CONTROLLER.to_owned(),
+            settings: CollectSettings {
+                conditions,
+                seeds,
+                duration_s: longest as f64 * CONTROL_STEP_S,
+                plant,
+                ..CollectSettings::default()
+            },
+            runs: run_metadata,
+        };
+        Ok(Self {
+            dir: PathBuf::new(),
+            metadata,
+            runs,
+            files: Vec::new(),
+        })
+    }
+}
+
+/// The controller name in the metadata of a dataset made by [`LoadedDataset::from_runs`].
+pub const RECORDED_CONTROLLER: &str = "recorded";
+
+/// Checks every recorded step of `runs` (of the dataset in `dir`) as the CSV reader checks a
+/// row: finite readings, a finite PWM in [`PWM_MIN`, `PWM_MAX`], a finite condition.
+fn check_runs(dir: &Path, runs: &[RecordedRun]) -> IdentifyResult<()> {
+    for (i, run) in runs.iter().enumerate() {
+        let at = |k: usize, problem: String| {
+            let place = if dir.as_os_str().is_empty() {
+                String::new()
+            } else {
+                format!("`{}`, ", dir.display())
+            };
+            IdentifyError::Data(format!(
+                "{place}run {} (condition {} deg, {} Hz, seed {}), step {k}: {problem}",
+                i + 1,
+                run.condition.amplitude_deg,
+                run.condition.frequency_hz,
+                run.seed
+            ))
+        };
+        let condition = run.condition;
+        if !(condition.amplitude_deg.is_finite() && condition.frequency_hz.is_finite()) {
+            return Err(at(0, "the condition is not finite".to_owned()));
+        }
+        for (k, step) in run.steps.iter().enumerate() {
+            if !step.pwm.is_finite() || !(PWM_MIN..=PWM_MAX).contains(&step.pwm) {
+                return Err(at(
+                    k,
+                    format!(
+                        "`pwm` is {}, not a PWM in the platform's range [{PWM_MIN}, {PWM_MAX}] (every applied command is clamped to it)",
+                        step.pwm
+                    ),
+                ));
+            }
+            for (field, value) in [("y_p", step.y_p), ("y_b", step.y_b)] {
+                if !value.is_finite() {
+                    return Err(at(
+                        k,
+                        format!(
+                            "`{field}` is {value}, not a finite reading (a dataset holds only finite readings)"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 fn read_bytes(path: &Path) -> IdentifyResult<Vec<u8>> {

@@ -1,0 +1,428 @@
+//! The crate as a control engineer uses it from Rust, through the public API and its docs
+//! only, and with `default-features = false` as well (nothing here needs the command line or
+//! the plots): another plant, the PID, identification from runs recorded by the user's own
+//! loop, the EM-MPC with its compensation and guard on a faulty plant, the vibration
+//! estimator alone. Every run is a few simulated seconds.
+
+use inertial_platform::Error;
+use inertial_platform::control::{
+    CompensationKind, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, MetricWindow, Pid, PidGains,
+    RunOutput, RunSettings, SafetyGuard, run_closed_loop,
+};
+use inertial_platform::experiments::{Condition, ExcitationSettings, Excited};
+use inertial_platform::identify::{
+    IdentifyError, IdentifySettings, LoadedDataset, ModelExpectations, RecordedRun, RecordedStep,
+    TreeSettings, identify, read_model, write_model,
+};
+use inertial_platform::plant::{
+    FaultKind, FaultSchedule, FaultyGyros, Gyro, GyroParams, NoiseSettings, PWM_MAX, PWM_MIN,
+    PlantParams, SensorFault, Simulator, VibrationCondition,
+};
+use inertial_platform::vibration::{
+    HorizonForecast, VibrationError, VibrationEstimator, VibrationSettings, VibrationStatus,
+};
+
+/// The user's platform: a heavier payload, more friction, a stiffer cable, within the ranges
+/// of docs/plant.md.
+fn my_plant() -> PlantParams {
+    PlantParams {
+        inertia: 2.5e-3,
+        coulomb_torque: 0.014,
+        static_torque: 0.018,
+        cable_stiffness: 0.14,
+        ..PlantParams::default()
+    }
+}
+
+/// The user's vibration condition (not the paper's).
+fn my_condition() -> VibrationCondition {
+    VibrationCondition::new(5.0, 3.2)
+}
+
+/// Runs of `duration_s` with a metric window from 3 s (from the start of the vibration in
+/// shorter runs) to the end.
+fn short_run(duration_s: f64) -> RunSettings {
+    RunSettings {
+        duration_s,
+        metric_window: MetricWindow {
+            start_s: if duration_s > 3.0 { 3.0 } else { 2.0 },
+            end_s: duration_s,
+        },
+        ..RunSettings::default()
+    }
+}
+
+/// Every command of `run` is a PWM the plant accepts.
+fn assert_safe_commands(run: &RunOutput) {
+    assert!(!run.trajectory.is_empty());
+    for step in &run.trajectory {
+        assert!(
+            step.u.is_finite() && (PWM_MIN..=PWM_MAX).contains(&step.u),
+            "step {}: PWM {}",
+            step.k,
+            step.u
+        );
+    }
+}
+
+/// Whether two runs recorded the same steps, bit for bit (the NaN readings of a fault too).
+fn same_steps(a: &RunOutput, b: &RunOutput) -> bool {
+    format!("{:?}", a.trajectory) == format!("{:?}", b.trajectory)
+}
+
+/// The field an invalid setting names.
+fn field_of(e: &Error) -> String {
+    match e {
+        Error::InvalidSetting(s) => s.field(),
+        Error::Vibration(VibrationError::InvalidSetting(s)) => s.field(),
+        other => panic!("not a settings error: {other}"),
+    }
+}
+
+#[test]
+fn my_plant_under_the_pid_stays_in_range_and_is_repeatable() {
+    let run = |seed| {
+        let mut plant = Simulator::new(my_plant(), my_condition(), NoiseSettings::ON, seed)?;
+        let mut pid = Pid::with_gains(PidGains {
+            kp: 0.6,
+            ki: 1.0,
+            kd: 0.2,
+        })?;
+        run_closed_loop(&mut plant, &mut pid, &short_run(6.0))
+    };
+    let first = run(11).unwrap();
+    assert_safe_commands(&first);
+    let metrics = first.metrics;
+    let mean = metrics.mean_abs_angle_deg.unwrap();
+    assert!(mean.is_finite() && mean > 0.0 && mean < 5.0, "{mean}");
+    assert_eq!(metrics.window_steps, 150);
+    assert!(metrics.pwm_min >= PWM_MIN && metrics.pwm_max <= PWM_MAX);
+    // The step times aside, a seed repeats the run exactly.
+    let again = run(11).unwrap();
+    assert!(same_steps(&first, &again));
+    assert_eq!(metrics.mean_abs_angle_deg, again.metrics.mean_abs_angle_deg);
+    assert!(!same_steps(&first, &run(12).unwrap()));
+}
+
+#[test]
+fn bad_plant_parameters_name_their_field() {
+    type Change = fn(&mut PlantParams);
+    let cases: [(Change, &str); 9] = [
+        (|p| p.inertia = f64::NAN, "inertia"),
+        (|p| p.inertia = 0.0, "inertia"),
+        (|p| p.coulomb_torque = -0.01, "coulomb_torque"),
+        (|p| p.static_torque = 0.001, "static_torque"),
+        (|p| p.resistance = f64::INFINITY, "resistance"),
+        (|p| p.cable_damping = -1.0, "cable_damping"),
+        (|p| p.command_latency_s = 0.02, "command_latency_s"),
+        (|p| p.pivot_h = f64::NAN, "pivot_h"),
+        (
+            |p| {
+                p.gyro = GyroParams {
+                    cutoff_hz: 600.0,
+                    ..GyroParams::default()
+                }
+            },
+            "gyro.cutoff_hz",
+        ),
+    ];
+    for (change, field) in cases {
+        let mut params = my_plant();
+        change(&mut params);
+        let e = Simulator::new(params, my_condition(), NoiseSettings::ON, 1).unwrap_err();
+        assert_eq!(field_of(&e), field, "{e}");
+    }
+    let bad_condition = VibrationCondition::new(f64::NAN, 3.2);
+    let e = Simulator::new(my_plant(), bad_condition, NoiseSettings::ON, 1).unwrap_err();
+    assert_eq!(field_of(&e), "condition.amplitude_deg");
+    let e = Simulator::new(
+        my_plant(),
+        VibrationCondition::new(5.0, -1.0),
+        NoiseSettings::ON,
+        1,
+    )
+    .unwrap_err();
+    assert_eq!(field_of(&e), "condition.frequency_hz");
+}
+
+#[test]
+fn bad_run_and_controller_settings_name_their_field() {
+    let mut plant = Simulator::new(my_plant(), my_condition(), NoiseSettings::OFF, 1).unwrap();
+    let mut pid = Pid::default();
+    type Change = fn(&mut RunSettings);
+    let cases: [(Change, &str); 5] = [
+        (|s| s.duration_s = f64::NAN, "duration_s"),
+        (|s| s.duration_s = 0.0, "duration_s"),
+        (|s| s.metric_window.end_s = 1.0, "metric_window.end_s"),
+        (|s| s.metric_window.start_s = -1.0, "metric_window.start_s"),
+        (
+            |s| s.measurement.gyro.sample_period_s = 0.0,
+            "sample_period_s",
+        ),
+    ];
+    for (change, field) in cases {
+        let mut settings = short_run(4.0);
+        change(&mut settings);
+        let e = run_closed_loop(&mut plant, &mut pid, &settings).unwrap_err();
+        assert!(field_of(&e).ends_with(field), "{field}: {e}");
+    }
+    let e = Pid::with_gains(PidGains {
+        ki: f64::NAN,
+        ..PidGains::default()
+    })
+    .unwrap_err();
+    assert_eq!(field_of(&e), "gains.ki");
+    let mut vibration = VibrationSettings::default();
+    vibration.fft_len = vibration.window_len - 1;
+    let e = VibrationEstimator::new(vibration).unwrap_err();
+    assert!(matches!(&e, VibrationError::InvalidSetting(s) if s.field() == "fft_len"));
+}
+
+/// The user's own recording loop: their plant under a PID with the crate's excitation added,
+/// one [`RecordedStep`] per control step, as a real rig would log it.
+fn record_run(plant: PlantParams, condition: Condition, seed: u64, duration_s: f64) -> RecordedRun {
+    let mut sim = Simulator::new(plant, condition.vibration(), NoiseSettings::ON, seed).unwrap();
+    let pid = Pid::default();
+    let mut controller = Excited::new(pid, ExcitationSettings::default(), seed).unwrap();
+    let settings = RunSettings {
+        duration_s,
+        ..short_run(duration_s)
+    };
+    let run = run_closed_loop(&mut sim, &mut controller, &settings).unwrap();
+    RecordedRun {
+        condition,
+        seed,
+        steps: run
+            .trajectory
+            .iter()
+            .map(|r| RecordedStep {
+                pwm: r.u,
+                y_p: r.y_p,
+                y_b: r.y_b,
+            })
+            .collect(),
+    }
+}
+
+/// Fewer, smaller trees than the defaults: enough for a short test.
+fn quick_identify() -> IdentifySettings {
+    IdentifySettings {
+        residual: TreeSettings {
+            n_estimators: 4,
+            num_leaves: 15,
+            ..TreeSettings::residual()
+        },
+        ..IdentifySettings::default()
+    }
+}
+
+fn my_dataset() -> LoadedDataset {
+    let conditions = [Condition::new(5.0, 3.2), Condition::new(7.0, 4.8)];
+    let runs = conditions
+        .iter()
+        .flat_map(|&c| (1..=3).map(move |seed| record_run(my_plant(), c, seed, 6.0)))
+        .collect();
+    LoadedDataset::from_runs(my_plant(), runs).unwrap()
+}
+
+/// A copy of `run` with `change` made to its step 120.
+fn spoiled(run: &RecordedRun, change: fn(&mut RecordedStep)) -> RecordedRun {
+    let mut run = run.clone();
+    change(&mut run.steps[120]);
+    run
+}
+
+type StepChange = fn(&mut RecordedStep);
+
+/// Values a dataset file may not hold either, and the field each spoils.
+const BAD_STEPS: [(StepChange, &str); 4] = [
+    (|s| s.pwm = f64::NAN, "pwm"),
+    (|s| s.pwm = 75.0, "pwm"),
+    (|s| s.y_p = f64::INFINITY, "y_p"),
+    (|s| s.y_b = f64::NAN, "y_b"),
+];
+
+#[test]
+fn recorded_runs_with_bad_values_are_refused_naming_the_run_and_step() {
+    let good = record_run(my_plant(), Condition::new(5.0, 3.2), 1, 3.0);
+    for (change, field) in BAD_STEPS {
+        let runs = vec![good.clone(), spoiled(&good, change)];
+        let message = LoadedDataset::from_runs(my_plant(), runs)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains("run 2") && message.contains("step 120") && message.contains(field),
+            "{message}"
+        );
+    }
+    let empty = RecordedRun {
+        steps: Vec::new(),
+        ..good.clone()
+    };
+    assert!(LoadedDataset::from_runs(my_plant(), vec![empty]).is_err());
+    assert!(LoadedDataset::from_runs(my_plant(), Vec::new()).is_err());
+    let mut bad_plant = my_plant();
+    bad_plant.inertia = -1.0;
+    let e = LoadedDataset::from_runs(bad_plant, vec![good]).unwrap_err();
+    assert!(e.to_string().contains("inertia"), "{e}");
+}
+
+#[test]
+fn identified_model_drives_the_em_mpc_through_sensor_faults() {
+    let identified = identify(&[my_dataset()], &quick_identify()).unwrap();
+    let record = &identified.record;
+    assert_eq!(record.plant, my_plant());
+    assert!(record.held_out.horizon_angle_deg.is_finite());
+    assert!(
+        record.held_out.one_step_rate_dps < record.persistence.one_step_rate_dps,
+        "{:?} vs persistence {:?}",
+        record.held_out,
+        record.persistence
+    );
+
+    // Through a model directory, as another program would load it.
+    let dir = std::env::temp_dir().join(format!("library-user-model-{}", std::process::id()));
+    write_model(&dir, &identified).unwrap();
+    let expect = ModelExpectations {
+        plant: Some(&my_plant()),
+        ..ModelExpectations::default()
+    };
+    let loaded = read_model(&dir, expect).unwrap();
+    // A model of another plant is refused, naming the parameter.
+    let other = PlantParams::default();
+    let e = read_model(
+        &dir,
+        ModelExpectations {
+            plant: Some(&other),
+            ..ModelExpectations::default()
+        },
+    )
+    .unwrap_err();
+    // The first differing parameter by key.
+    let changed = [
+        "inertia",
+        "coulomb_torque",
+        "static_torque",
+        "cable_stiffness",
+    ];
+    assert!(
+        matches!(&e, IdentifyError::PlantMismatch { field, .. } if changed.contains(&field.as_str())),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    let settings = EmMpcSettings {
+        seed: 3,
+        ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+    };
+    let faults = FaultSchedule {
+        faults: vec![
+            SensorFault::new(FaultKind::Nan, Gyro::Platform, 6.0, 6.1),
+            SensorFault::new(FaultKind::Dropout, Gyro::Base, 7.0, 7.3),
+            SensorFault {
+                // Above the jump bound (500 deg/s in a step), as the fault table's.
+                magnitude_dps: Some(600.0),
+                ..SensorFault::new(FaultKind::Spike, Gyro::Platform, 8.0, 8.5)
+            },
+        ],
+    };
+    let run = |threads: usize| {
+        let mut controller = SafetyGuard::new(EmMpc::from_loaded(&loaded, settings).unwrap());
+        let sim = Simulator::new(my_plant(), my_condition(), NoiseSettings::ON, 5).unwrap();
+        let mut plant = FaultyGyros::new(sim, faults.clone()).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let out = pool
+            .install(|| run_closed_loop(&mut plant, &mut controller, &short_run(10.0)))
+            .unwrap();
+        (out, controller.inner().stats())
+    };
+    let (one, stats) = run(1);
+    assert_safe_commands(&one);
+    assert!(stats.mpc_steps > 100, "{stats:?}");
+    let counts = one.metrics.fallback.expect("the EM-MPC reports its guard");
+    assert_eq!(counts.primary_steps, stats.mpc_steps, "{counts:?}");
+    let mean = one.metrics.mean_abs_angle_deg.unwrap();
+    assert!(mean < 1.0, "{mean}");
+    // Independent of the thread count and repeatable.
+    let (two, _) = run(2);
+    assert!(same_steps(&one, &two));
+    assert_eq!(
+        one.metrics.mean_abs_angle_deg,
+        two.metrics.mean_abs_angle_deg
+    );
+}
+
+#[test]
+fn em_mpc_settings_and_models_are_checked() {
+    let identified = identify(&[my_dataset()], &quick_identify()).unwrap();
+    type Change = fn(&mut EmMpcSettings);
+    let cases: [(Change, &str); 6] = [
+        (|s| s.horizon = 0, "horizon"),
+        (|s| s.samples = 1, "samples"),
+        (|s| s.alpha = f64::NAN, "alpha"),
+        (|s| s.initial_variance = -1.0, "initial_variance"),
+        (|s| s.hold_time_s = f64::INFINITY, "hold_time_s"),
+        (|s| s.pid.kp = -0.1, "pid.kp"),
+    ];
+    for (change, field) in cases {
+        let mut settings = EmMpcSettings::default();
+        change(&mut settings);
+        match EmMpc::new(identified.model.clone(), settings) {
+            Err(EmMpcError::InvalidSetting(e)) => assert_eq!(e.field(), field),
+            other => panic!("{field}: {other:?}"),
+        }
+    }
+    // The paper's compensation needs a fitted one.
+    let mut settings = EmMpcSettings::default();
+    settings.compensation.kind = CompensationKind::Paper;
+    assert!(EmMpc::new(identified.model.clone(), settings).is_err());
+}
+
+#[test]
+fn vibration_estimator_alone_on_a_synthetic_base_signal() {
+    use std::f64::consts::TAU;
+    let settings = VibrationSettings::default();
+    let mut estimator = VibrationEstimator::new(settings).unwrap();
+    let (amplitude, frequency, phase) = (3.0, 5.5, 0.4);
+    let omega = TAU * frequency;
+    let filter = settings.gyro_filter.response(frequency);
+    // A deterministic pseudo-noise of 0.05 deg/s and a 0.3 deg/s bias.
+    let noise = |k: usize| 0.05 * ((k as f64 * 12.9898).sin() * 43_758.545).fract();
+    for k in 0..150 {
+        let t = settings.sample_period_s * k as f64;
+        let rate = omega * amplitude * (omega * t + phase + filter.phase_rad).cos();
+        estimator.push(0.3 + filter.gain * rate + noise(k));
+    }
+    let estimate = estimator.estimate().unwrap();
+    assert_eq!(estimate.status, VibrationStatus::Locked);
+    assert!(
+        (estimate.frequency_hz - frequency).abs() < 0.01,
+        "{estimate:?}"
+    );
+    assert!(
+        (estimate.amplitude_deg - amplitude).abs() < 0.03,
+        "{estimate:?}"
+    );
+    let mut forecast = HorizonForecast::new(4);
+    estimate.forecast_into(&mut forecast);
+    assert!(
+        forecast
+            .angle_deg()
+            .iter()
+            .all(|a| a.abs() <= 1.01 * amplitude)
+    );
+
+    // A NaN sample makes the window unusable until it has left it, naming it.
+    estimator.push(f64::NAN);
+    assert!(matches!(
+        estimator.estimate(),
+        Err(VibrationError::NonFiniteSample { index: 74, .. })
+    ));
+    for _ in 0..settings.window_len {
+        estimator.push(0.3);
+    }
+    assert_eq!(estimator.estimate().unwrap().status, VibrationStatus::Quiet);
+}
