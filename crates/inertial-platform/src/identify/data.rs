@@ -619,16 +619,22 @@ pub fn plant_difference(
     walk("", &x, &y).or_else(|| Some(("?".to_owned(), "different".to_owned(), "equal".to_owned())))
 }
 
-/// Checks that `datasets` can be fitted together: at least one, all collected on the same
+/// Checks that `datasets` can be fitted together: at least one, every recorded step one a
+/// dataset file may hold (finite readings, a finite PWM in [40, 60], a finite condition: a
+/// dataset built or changed in memory is checked as a file is), all collected on the same
 /// plant (the differing parameter is named), none given twice (the same data file hash), and
 /// no run twice (the same condition, seed and recorded steps, in any dataset of the list).
 ///
 /// # Errors
-/// [`IdentifyError::Data`] naming the datasets and the parameter.
+/// [`IdentifyError::Data`] naming the datasets and the parameter, or the dataset, run and
+/// step of a bad value.
 pub fn check_datasets(datasets: &[LoadedDataset]) -> IdentifyResult<()> {
     let Some(first) = datasets.first() else {
         return Err(IdentifyError::Data("no dataset given".to_owned()));
     };
+    for dataset in datasets {
+        check_runs(&dataset.dir, &dataset.runs)?;
+    }
     for (i, other) in datasets.iter().enumerate().skip(1) {
         if let Some((field, theirs, ours)) = plant_difference(
             &other.metadata.settings.plant,

@@ -267,6 +267,35 @@ fn recorded_runs_with_bad_values_are_refused_naming_the_run_and_step() {
     assert!(e.to_string().contains("inertia"), "{e}");
 }
 
+/// A dataset changed by hand after it was made is checked by `identify` as a file is: before,
+/// a PWM of 75 and non-finite readings were fitted (the readings as missing ones), and a NaN
+/// PWM failed as `inputs[25] must be finite`, naming neither run nor step.
+#[test]
+fn identify_refuses_bad_steps_in_a_dataset_changed_by_hand() {
+    let runs: Vec<_> = (1..=2)
+        .map(|seed| record_run(my_plant(), Condition::new(5.0, 3.2), seed, 3.0))
+        .collect();
+    let settings = IdentifySettings {
+        held_out_per_condition: 0,
+        ..quick_identify()
+    };
+    let dataset = LoadedDataset::from_runs(my_plant(), runs).unwrap();
+    identify(std::slice::from_ref(&dataset), &settings).unwrap();
+    for (change, field) in BAD_STEPS {
+        let mut changed = dataset.clone();
+        changed.runs[1] = spoiled(&changed.runs[1], change);
+        let e = identify(&[changed], &settings).unwrap_err();
+        let message = e.to_string();
+        assert!(
+            matches!(e, IdentifyError::Data(_))
+                && message.contains("run 2")
+                && message.contains("step 120")
+                && message.contains(field),
+            "{message}"
+        );
+    }
+}
+
 #[test]
 fn identified_model_drives_the_em_mpc_through_sensor_faults() {
     let identified = identify(&[my_dataset()], &quick_identify()).unwrap();
