@@ -10,6 +10,9 @@
 //!   other never changes a rollout.
 //! - [`GbdtParams`] implements [`Learner`], so [`sampo_core::learned::fit_base_and_residual`] can
 //!   fit boosted trees on the residuals of a linear model.
+//! - [`CompiledGbdt`] is the [`Learner`] for the fast path: it trains with its [`GbdtParams`] and
+//!   hands back a [`CompiledRegressor`], the model a controller's rollouts should evaluate (one
+//!   typed [`LearnError`] for both steps).
 //!
 //! # Example
 //! ```
@@ -137,6 +140,69 @@ impl Regressor for CompiledRegressor {
     }
 }
 
+/// Boosted trees that come out compiled: a [`Learner`] whose model is a [`CompiledRegressor`]
+/// (trained with `params`, compiled with `compile`).
+///
+/// Use it where the fitted model will be evaluated many times, e.g. as the residual learner of
+/// [`sampo_core::learned::fit_base_and_residual`] or
+/// [`Residual::fit_on_residuals`](sampo_core::learned::Residual::fit_on_residuals) for a model
+/// that drives [`sampo_core::learned::NarxDynamics`] inside the optimizer. Its predictions are
+/// those of `params.learn(x, y)`, bit for bit.
+///
+/// ```
+/// use sampo_core::learned::{FeatureMatrix, Learner, LinearParams, Regressor, fit_base_and_residual};
+/// use sampo_trees::regressor::CompiledGbdt;
+/// use sampo_trees::train::GbdtParams;
+///
+/// // y = x0 + sign(x0): a line misses the jump, trees on its residuals find it.
+/// let xs: Vec<f64> = (0..300).map(|i| i as f64 / 75.0 - 2.0).collect();
+/// let y: Vec<f64> = xs.iter().map(|&v| v + v.signum()).collect();
+/// let x = FeatureMatrix::new(xs, 1).unwrap();
+/// let trees = CompiledGbdt::new(GbdtParams { n_estimators: 20, ..GbdtParams::default() });
+/// let model = fit_base_and_residual(&LinearParams::default(), &trees, &x, &y).unwrap();
+/// assert!((model.predict_row(&[1.0]) - 2.0).abs() < 0.1);
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct CompiledGbdt {
+    /// The training parameters.
+    pub params: GbdtParams,
+    /// The settings of the compiled form.
+    pub compile: CompileSettings,
+}
+
+impl CompiledGbdt {
+    /// Trains with `params` and compiles with the default [`CompileSettings`].
+    pub fn new(params: GbdtParams) -> Self {
+        Self {
+            params,
+            compile: CompileSettings::default(),
+        }
+    }
+}
+
+/// Why [`CompiledGbdt`] could not produce a model: training or compiling failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LearnError {
+    /// Training failed (a parameter, the data).
+    #[error("training failed: {0}")]
+    Train(#[from] TrainError),
+    /// Compiling the trained model failed (a compile setting).
+    #[error("compiling the trained model failed: {0}")]
+    Compile(#[from] CompileError),
+}
+
+impl Learner for CompiledGbdt {
+    type Model = CompiledRegressor;
+    type Error = LearnError;
+
+    /// Trains on the rows of `x` with targets `y` (as [`GbdtParams`]'s [`Learner`]), then
+    /// compiles the model.
+    fn learn(&self, x: &FeatureMatrix, y: &[f64]) -> Result<CompiledRegressor, LearnError> {
+        let model = self.params.learn(x, y)?;
+        Ok(CompiledRegressor::new(model, &self.compile)?)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use rand::{Rng, SeedableRng};
@@ -227,6 +293,38 @@ mod tests {
         };
         let (base, both) = (mse(&model.base), mse(&model));
         assert!(both < 0.5 * base, "held-out mse {both} vs linear {base}");
+    }
+
+    #[test]
+    fn the_compiled_learner_predicts_what_the_trained_model_does() {
+        let (x, y) = data(600, true);
+        let trees = small_params().learn(&x, &y).unwrap();
+        let compiled = CompiledGbdt::new(small_params()).learn(&x, &y).unwrap();
+        assert_eq!(compiled.model(), &trees);
+        let mut fast = vec![0.0; x.num_rows()];
+        compiled.predict_batch(x.as_slice(), &mut fast);
+        for (row, p) in x.rows().zip(&fast) {
+            assert_eq!(p.to_bits(), trees.predict_row(row).to_bits());
+        }
+        // Both failures are typed and say which step failed.
+        let bad_training = CompiledGbdt::new(GbdtParams {
+            learning_rate: 0.0,
+            ..small_params()
+        });
+        assert!(matches!(
+            bad_training.learn(&x, &y),
+            Err(LearnError::Train(TrainError::InvalidSetting(_)))
+        ));
+        let bad_compile = CompiledGbdt {
+            compile: CompileSettings {
+                block_rows: 0,
+                ..CompileSettings::default()
+            },
+            ..CompiledGbdt::new(small_params())
+        };
+        let err = bad_compile.learn(&x, &y).unwrap_err();
+        assert!(matches!(err, LearnError::Compile(_)), "{err}");
+        assert!(err.to_string().starts_with("compiling"), "{err}");
     }
 
     #[test]
