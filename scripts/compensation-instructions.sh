@@ -4,8 +4,15 @@
 # Usage: scripts/compensation-instructions.sh   (needs valgrind and python3)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo bench -p sampo-core --bench compensation --no-run 2>/dev/null
-bin=$(ls -t target/release/deps/compensation-* | grep -v '\.d$' | head -1)
+# The bench's executable as cargo names it (target/release/deps also holds the `compensation`
+# test binary and older builds, so the newest file of that name need not be the bench).
+build=$(cargo bench -p sampo-core --bench compensation --no-run 2>&1) || { echo "$build" >&2; exit 1; }
+bin=$(sed -n 's/.*Executable benches\/compensation\.rs (\(.*\))$/\1/p' <<<"$build")
+if [ -z "$bin" ]; then
+  echo "could not find the compensation bench executable in cargo's output:" >&2
+  echo "$build" >&2
+  exit 1
+fi
 out=$(mktemp -d)
 for f in plain mean sampled adaptive; do
   valgrind --tool=callgrind --callgrind-out-file="$out/$f" "$bin" --bench "rollout/$f\$" \
