@@ -3,8 +3,9 @@
 //! through the fuzz targets' own checks (`fuzz/harness.rs`) on the stable toolchain: every
 //! file must give a model or a typed error, never a panic, a model that reads must predict
 //! finite values, write back byte-stably, and compile (or fail typed) to an evaluator that
-//! predicts bit for bit what the reference evaluator does. The seeds must read, but for the
-//! one of a feature the reader refuses (`unsupported_*`).
+//! predicts bit for bit what the reference evaluator does. The seeds must read, but for those
+//! of a feature the reader refuses (`unsupported_*`) or of a model it must refuse
+//! (`refused_*`: predictions that overflow).
 #![forbid(unsafe_code)]
 
 #[path = "../fuzz/harness.rs"]
@@ -45,7 +46,7 @@ fn replay(corpus: &str, check: fn(&[u8]) -> bool) -> usize {
         let name = file.file_name().unwrap().to_string_lossy();
         assert_eq!(
             accepted,
-            !name.starts_with("unsupported_"),
+            !(name.starts_with("unsupported_") || name.starts_with("refused_")),
             "the seed {}",
             file.display()
         );
