@@ -234,7 +234,11 @@ pub fn check_replaceable(target: &Path, owned: &[&str]) -> Result<()> {
         Ok(meta) => meta,
         // Absent: a live run may still be staging it.
         Err(e) if e.kind() == io::ErrorKind::NotFound => return check_not_staged(target),
-        Err(e) => return Err(io_error("cannot read", target)(e)),
+        Err(e) => {
+            return Err(
+                not_a_directory(target).unwrap_or_else(|| io_error("cannot read", target)(e))
+            );
+        }
     };
     let refuse = |message: String| ReportError::Io {
         action: "will not replace output directory",
@@ -277,6 +281,27 @@ fn check_not_staged(target: &Path) -> Result<()> {
         Some(pid) => Err(busy(target, pid)),
         None => Ok(()),
     }
+}
+
+/// The error for an output directory `path` that cannot be one because it, or a directory it
+/// would be made in, exists and is not a directory (a file): naming which. `None` when the
+/// first existing one of them is a directory.
+pub(crate) fn not_a_directory(path: &Path) -> Option<ReportError> {
+    let blocking = path
+        .ancestors()
+        .filter(|p| !p.as_os_str().is_empty())
+        .find_map(|p| fs::metadata(p).ok().map(|meta| (p, meta.is_dir())))
+        .and_then(|(p, is_dir)| (!is_dir).then_some(p))?;
+    let message = if blocking == path {
+        "it is not a directory".to_owned()
+    } else {
+        format!("`{}` is not a directory", blocking.display())
+    };
+    Some(ReportError::Io {
+        action: "cannot use as output directory",
+        path: path.to_owned(),
+        source: io::Error::new(io::ErrorKind::NotADirectory, message),
+    })
 }
 
 fn busy(target: &Path, pid: String) -> ReportError {

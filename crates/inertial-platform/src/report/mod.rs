@@ -79,10 +79,12 @@ impl OutputDir {
     /// [`ReportError::Io`] naming the path when it cannot be created or written.
     pub fn prepare(path: impl Into<PathBuf>) -> Result<Self> {
         let path = path.into();
-        fs::create_dir_all(&path).map_err(|source| ReportError::Io {
-            action: "cannot create output directory",
-            path: path.clone(),
-            source,
+        fs::create_dir_all(&path).map_err(|source| {
+            atomic::not_a_directory(&path).unwrap_or_else(|| ReportError::Io {
+                action: "cannot create output directory",
+                path: path.clone(),
+                source,
+            })
         })?;
         atomic::sweep_dead_temporaries(&path);
         let probe = path.join(format!(".inertial-platform-probe-{}", std::process::id()));

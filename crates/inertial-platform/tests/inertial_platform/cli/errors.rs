@@ -711,3 +711,48 @@ fn a_closed_stdout_ends_the_text_not_the_run() {
     assert!(data.join("dataset.csv").exists());
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// An output directory given as a file, or inside one, is refused saying which path is not a
+/// directory (before: "File exists (os error 17)" for `simulate --out FILE`, "Not a directory
+/// (os error 20)" for `collect --out FILE/run`).
+#[test]
+fn an_output_directory_that_is_a_file_says_so() {
+    let dir = scratch("out-is-file");
+    let file = dir.join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let inside = file.join("run");
+    for (out, names) in [
+        (&file, "it is not a directory"),
+        (&inside, "is not a directory"),
+    ] {
+        for args in [
+            vec!["simulate", "--duration", "1", "--out", s(out)],
+            vec!["faults", "--steps", "10", "--out", s(out)],
+            vec!["generalisation", "--quick", "--out", s(out)],
+            vec![
+                "collect",
+                "--seeds",
+                "1",
+                "--duration",
+                "1",
+                "--out",
+                s(out),
+            ],
+            vec!["identify", "--data", s(&dir), "--out", s(out)],
+        ] {
+            let output = run(&args);
+            let stderr = stderr_of(&output);
+            assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+            assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+            assert!(stderr.contains(names), "{args:?}: {stderr}");
+            if out == &inside {
+                assert!(
+                    stderr.contains(&format!("`{}` is not", s(&file))),
+                    "{stderr}"
+                );
+            }
+        }
+    }
+    assert_eq!(std::fs::read(&file).unwrap(), b"x");
+    std::fs::remove_dir_all(dir).unwrap();
+}
