@@ -161,7 +161,8 @@ pub struct EmMpcArgs {
     /// Forgetting factor of the adaptive compensation, in (0, 1] [default: 0.99].
     #[arg(long, value_name = "X")]
     pub compensation_forgetting: Option<f64>,
-    /// Bound on the adaptive correction of the predicted rate, deg/s [default: 20].
+    /// Bound on the adaptive correction of the predicted rate, deg/s, > 0; inf for none
+    /// [default: 20].
     #[arg(
         long,
         visible_alias = "compensation-max-correction",
@@ -170,7 +171,7 @@ pub struct EmMpcArgs {
     #[serde(alias = "compensation-max-correction")]
     pub compensation_max_correction_dps: Option<f64>,
     /// Relative change of the estimated amplitude or frequency that resets the adaptive
-    /// compensation [default: 0.1].
+    /// compensation, > 0; inf never resets it [default: 0.1].
     #[arg(long, value_name = "X")]
     pub compensation_reset_tolerance: Option<f64>,
     /// Weight on the squared PWM change while the adaptive compensation is applied [default:
