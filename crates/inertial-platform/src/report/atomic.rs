@@ -204,6 +204,7 @@ impl Drop for StagedDir {
 
 /// `target` made absolute with a final name (`.` and `..` resolved for an existing path).
 fn absolute_target(target: &Path) -> Result<PathBuf> {
+    check_not_empty(target)?;
     let invalid = |message: &str| ReportError::Io {
         action: "cannot use as output directory",
         path: target.to_owned(),
@@ -230,6 +231,7 @@ fn absolute_target(target: &Path) -> Result<PathBuf> {
 /// [`ReportError::Io`] naming `target` and the first foreign entry; [`ReportError::Busy`]
 /// naming `target` and the other run's process id.
 pub fn check_replaceable(target: &Path, owned: &[&str]) -> Result<()> {
+    check_not_empty(target)?;
     let meta = match fs::symlink_metadata(target) {
         Ok(meta) => meta,
         // Absent: a live run may still be staging it.
@@ -281,6 +283,23 @@ fn check_not_staged(target: &Path) -> Result<()> {
         Some(pid) => Err(busy(target, pid)),
         None => Ok(()),
     }
+}
+
+/// Refuses an empty output path (a config file's `out = ""`: the command line refuses an
+/// empty value itself), which would otherwise resolve to the working directory for some
+/// writes and fail others after the work.
+///
+/// # Errors
+/// [`ReportError::Io`] naming the empty path.
+pub(crate) fn check_not_empty(path: &Path) -> Result<()> {
+    if path.as_os_str().is_empty() {
+        return Err(ReportError::Io {
+            action: "cannot use as output directory",
+            path: path.to_owned(),
+            source: io::Error::new(io::ErrorKind::InvalidInput, "the path is empty"),
+        });
+    }
+    Ok(())
 }
 
 /// The error for an output directory `path` that cannot be one because it, or a directory it

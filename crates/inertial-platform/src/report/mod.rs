@@ -76,9 +76,10 @@ impl OutputDir {
     /// left there (those of a live run stay) and checks that a file can be written in it.
     ///
     /// # Errors
-    /// [`ReportError::Io`] naming the path when it cannot be created or written.
+    /// [`ReportError::Io`] naming the path when it is empty, or cannot be created or written.
     pub fn prepare(path: impl Into<PathBuf>) -> Result<Self> {
         let path = path.into();
+        atomic::check_not_empty(&path)?;
         fs::create_dir_all(&path).map_err(|source| {
             atomic::not_a_directory(&path).unwrap_or_else(|| ReportError::Io {
                 action: "cannot create output directory",

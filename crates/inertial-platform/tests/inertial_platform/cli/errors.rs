@@ -756,3 +756,32 @@ fn an_output_directory_that_is_a_file_says_so() {
     assert_eq!(std::fs::read(&file).unwrap(), b"x");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// An empty output path from the config file (the command line refuses an empty value itself)
+/// is refused before the work, exit 2; before, simulate, identify and generalisation ran, then
+/// failed with "cannot write ``" (exit 1), and collect said "cannot make an empty path absolute".
+#[test]
+fn an_empty_output_path_in_the_config_file_is_refused_before_the_work() {
+    let dir = scratch("empty-out");
+    let config = dir.join("config.toml");
+    for (section, extra, args) in [
+        ("simulate", "", vec!["simulate", "--duration", "1"]),
+        ("generalisation", "quick = true\n", vec!["generalisation"]),
+        (
+            "collect",
+            "",
+            vec!["collect", "--seeds", "1", "--duration", "1"],
+        ),
+        ("identify", "data = [\"/nonexistent\"]\n", vec!["identify"]),
+    ] {
+        std::fs::write(&config, format!("[{section}]\nout = \"\"\n{extra}")).unwrap();
+        let mut words = vec!["--config", s(&config)];
+        words.extend_from_slice(&args);
+        let output = run(&words);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{section}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{section}: {stderr}");
+        assert!(stderr.contains("the path is empty"), "{section}: {stderr}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
