@@ -239,6 +239,14 @@ impl EmMpcSettings {
         check::at_least("horizon", self.horizon, 1, "must be >= 1")?;
         check::at_least("iterations", self.iterations, 1, "must be >= 1")?;
         check::at_least("samples", self.samples, 2, "must be >= 2")?;
+        // The optimizer's own bound (`McEmSettings::validate`), checked here so that a command
+        // refuses it before it collects or fits anything.
+        check::at_most(
+            "samples",
+            self.samples,
+            u32::MAX as usize,
+            "must be at most 2^32 - 1",
+        )?;
         check::rule(
             "alpha",
             self.alpha,

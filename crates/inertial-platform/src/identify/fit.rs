@@ -16,13 +16,16 @@ use crate::plant::PlantParams;
 use sampo_core::InvalidSetting;
 use sampo_core::setting::check;
 
+/// Most trees a fit may ask for ([`TreeSettings::n_estimators`]).
+const MAX_TREES: usize = 1_000_000;
+
 /// Settings of one boosted-tree fit (the LightGBM names; the rest at LightGBM's defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TreeSettings {
-    /// Number of trees (`>= 1`).
+    /// Number of trees (in `1..=1_000_000`).
     pub n_estimators: usize,
-    /// Largest number of leaves per tree (`>= 2`).
+    /// Largest number of leaves per tree (in `2..=131_072`).
     pub num_leaves: usize,
     /// Largest depth; `None` = unlimited.
     pub max_depth: Option<usize>,
@@ -38,7 +41,21 @@ impl TreeSettings {
         if !allow_empty {
             check::at_least("n_estimators", self.n_estimators, 1, "must be >= 1")?;
         }
-        check::at_least("num_leaves", self.num_leaves, 2, "must be >= 2")?;
+        // Every tree is walked in every rollout step of the EM-MPC: far fewer than this fit a
+        // control step. The bound turns a mistyped count into an error before any training.
+        check::at_most(
+            "n_estimators",
+            self.n_estimators,
+            MAX_TREES,
+            "must be at most 1000000",
+        )?;
+        // sampo-trees' own bound, checked here so that it is refused before the data are read.
+        check::rule(
+            "num_leaves",
+            self.num_leaves,
+            (2..=131_072).contains(&self.num_leaves),
+            "must be in 2..=131072",
+        )?;
         let lr = self.learning_rate;
         check::rule(
             "learning_rate",

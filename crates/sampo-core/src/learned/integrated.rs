@@ -565,7 +565,7 @@ impl<R: Regressor> IntegratedNarx<R> {
         }
         if count == 0 {
             return Err(LearnedError::NoTrainingRows {
-                needed: history + span + 1,
+                needed: history.saturating_add(span).saturating_add(1),
             });
         }
         let rmse = |s: f64| (s / count as f64).sqrt();

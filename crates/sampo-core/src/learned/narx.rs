@@ -325,7 +325,8 @@ impl<R: Regressor> NarxDynamics<R> {
             .map(|&o| o.max(0) as usize)
             .max()
             .unwrap_or(0);
-        horizon + ahead
+        // Saturating: a huge horizon asks for more rows than any recording has, not for few.
+        horizon.saturating_add(ahead)
     }
 
     /// Checks that `forecast` has one column per exogenous signal and at least

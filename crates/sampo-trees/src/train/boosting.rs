@@ -18,6 +18,8 @@ pub(crate) const STREAM_BIN_SAMPLE: u64 = 1;
 const STREAM_BAGGING: u64 = 2;
 /// ChaCha stream of the per-tree feature subsets.
 const STREAM_FEATURES: u64 = 3;
+/// Most trees whose room is reserved before the loop; beyond, the vectors grow as trees come.
+const MAX_RESERVED_TREES: usize = 1 << 12;
 
 /// Fit `params` to `train`, reporting to `callback` and early-stopping on `valid`.
 pub(crate) fn fit(
@@ -82,8 +84,11 @@ pub(crate) fn fit(
         max_depth: params.max_depth,
     };
     let mut grower = Grower::default();
-    let mut trees: Vec<Tree> = Vec::with_capacity(params.n_estimators);
-    let mut history = Vec::with_capacity(params.n_estimators);
+    // Reserved up to a bound: `n_estimators` may be far more than will run (early stopping, a
+    // callback that stops), and reserving it all would abort on a huge value.
+    let reserve = params.n_estimators.min(MAX_RESERVED_TREES);
+    let mut trees: Vec<Tree> = Vec::with_capacity(reserve);
+    let mut history = Vec::with_capacity(reserve);
     let mut best: Option<(usize, f64)> = None;
     let mut stop_reason = StopReason::Completed;
 

@@ -230,6 +230,36 @@ fn early_stopping_keeps_the_best_iteration() {
     assert!((kept - min).abs() <= 1e-12 * min);
 }
 
+/// `n_estimators` is an upper bound, not a reservation: a value far beyond what will run (here
+/// `usize::MAX`, stopped by the callback) trains as a small one does. Before, the loop reserved
+/// room for every tree and aborted ("capacity overflow").
+#[test]
+fn a_huge_tree_count_stopped_early_trains_without_reserving_it() {
+    let data = synthetic(200, 0.0, SEED);
+    let mut stop_after_three = |p: &Progress| {
+        if p.iteration == 3 {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    };
+    let huge = GbdtParams {
+        n_estimators: usize::MAX,
+        ..GbdtParams::default()
+    };
+    let outcome = huge
+        .fit_with(&data, None, &mut stop_after_three)
+        .expect("fit");
+    assert_eq!(outcome.stop_reason, StopReason::Callback);
+    let three = GbdtParams {
+        n_estimators: 3,
+        ..GbdtParams::default()
+    }
+    .fit(&data)
+    .expect("fit");
+    assert_eq!(outcome.model.trees, three.trees);
+}
+
 #[test]
 fn callback_sees_every_iteration_and_can_stop() {
     let data = synthetic(1000, 0.0, SEED);

@@ -785,3 +785,63 @@ fn an_empty_output_path_in_the_config_file_is_refused_before_the_work() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Counts no fit or optimizer could take are refused by the settings checks, naming the option,
+/// exit 2, before any data are read or collected. Before, `identify --residual-trees 2^64-1`
+/// panicked ("capacity overflow", exit 101), 2^32 trees aborted on a 1.4 TB allocation, huge
+/// leaves were refused by sampo-trees after the data were read (exit 1), and `generalisation
+/// --mpc-samples 2^64-1` collected its data before the EM-MPC refused the count (exit 1).
+#[test]
+fn counts_beyond_what_a_fit_or_the_optimizer_takes_are_refused_naming_the_option() {
+    let dir = scratch("huge-counts");
+    // No dataset: the settings are checked before the data are read.
+    let (data, model) = (dir.join("no-data"), dir.join("model"));
+    for (option, value, rule) in [
+        (
+            "--residual-trees",
+            "18446744073709551615",
+            "must be at most 1000000",
+        ),
+        ("--trees", "4294967296", "must be at most 1000000"),
+        (
+            "--residual-leaves",
+            "18446744073709551615",
+            "must be in 2..=131072",
+        ),
+        ("--leaves", "131073", "must be in 2..=131072"),
+    ] {
+        let output = run(&[
+            "identify",
+            "--data",
+            s(&data),
+            "--out",
+            s(&model),
+            option,
+            value,
+        ]);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{option}: {stderr}");
+        assert!(
+            stderr.contains(&format!("invalid value {value} for {option}"))
+                && stderr.contains(rule),
+            "{option}: {stderr}"
+        );
+    }
+    let out = dir.join("generalisation");
+    let output = run(&[
+        "generalisation",
+        "--quick",
+        "--mpc-samples",
+        "18446744073709551615",
+        "--out",
+        s(&out),
+    ]);
+    let stderr = stderr_of(&output);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("for --mpc-samples") && stderr.contains("must be at most 2^32 - 1"),
+        "{stderr}"
+    );
+    assert!(!model.exists() && !out.join("rows.json").exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
