@@ -120,7 +120,8 @@ pub struct StepReport<'a> {
     /// projection and the hard bounds: 0 when the output is in the constraint set (always, for
     /// a constraint whose projection is exact and reachable; a `-inf` component is satisfied),
     /// `NaN` when the step fell back because the projection wrote a non-finite value
-    /// ([`Status::NumericalError`]) or the constraint evaluates to `NaN` there.
+    /// ([`Status::NumericalError`]) or the constraint evaluates to `NaN` there, `+inf` when a
+    /// component is `+inf` there (no feasible point was found).
     pub output_violation: f64,
     /// The input was changed by the projection or the clamp (or replaced by the fallback).
     pub projected: bool,
@@ -681,6 +682,11 @@ where
         policy.control_dim(),
     )?;
     mismatch("policy horizon", horizon, policy.horizon())?;
+    // A user policy may override `horizon` or `dim`: its mean must still be the whole
+    // sequence, or the copies of it below would panic.
+    let d = horizon.saturating_mul(n_u);
+    mismatch("policy mean length (horizon * n_u)", d, policy.mean().len())?;
+    mismatch("policy dim (horizon * n_u)", d, policy.dim())?;
     problem.validate(horizon)?;
     safety.check_agrees(&problem.constraint)?;
     if settings.tail == WarmStartTail::Reference {

@@ -60,9 +60,10 @@ impl<W: Weighting> McEm<W> {
     ///
     /// Fails with [`Error::DimensionMismatch`] when the pieces disagree (see
     /// [`Problem::validate`] and [`Problem::check_forecast`]; the policy's `control_dim` differs
-    /// from the dynamics', `dual` has another number of components than the constraint, or the
-    /// previous input has the wrong length); running out of iterations or
-    /// time, or numerical trouble, is a [`Status`] in the [`Outcome`], not an error.
+    /// from the dynamics', its mean or `dim` is not `horizon * n_u` values, `dual` has another
+    /// number of components than the constraint, or the previous input has the wrong length);
+    /// running out of iterations or time, or numerical trouble, is a [`Status`] in the
+    /// [`Outcome`], not an error.
     pub fn optimize<D, C, K, P>(
         &self,
         problem: &Problem<D, C, K>,
@@ -91,6 +92,13 @@ impl<W: Weighting> McEm<W> {
             n_u,
         )?;
         check("dual multipliers", n_c, dual.multipliers().len())?;
+        let sequence = policy.horizon().saturating_mul(n_u);
+        check(
+            "policy mean length (horizon * n_u)",
+            sequence,
+            policy.mean().len(),
+        )?;
+        check("policy dim (horizon * n_u)", sequence, d)?;
         if let Some(previous) = input.previous_input {
             check("previous_input", n_u, previous.len())?;
         }

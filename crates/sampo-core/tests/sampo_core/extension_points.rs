@@ -1113,3 +1113,73 @@ fn the_adaptive_compensation_learns_a_users_residual_through_the_users_traits() 
             .is_err()
     );
 }
+
+/// A user policy whose mean does not have `horizon * n_u` values (here: its horizon is
+/// declared by an override that disagrees with the mean) is a typed error naming the mean, at
+/// construction and at every step after `policy_mut` changed it, never an index panic.
+#[test]
+fn a_policy_whose_mean_disagrees_with_its_horizon_is_a_typed_error() {
+    struct Misshapen {
+        mean: Vec<f64>,
+    }
+    impl Policy for Misshapen {
+        fn control_dim(&self) -> usize {
+            1
+        }
+        fn horizon(&self) -> usize {
+            4
+        }
+        fn mean(&self) -> &[f64] {
+            &self.mean
+        }
+        fn mean_mut(&mut self) -> &mut [f64] {
+            &mut self.mean
+        }
+        fn sample(&self, rng: &mut SampleRng, out: &mut [f64]) {
+            for (o, m) in out.iter_mut().zip(&self.mean) {
+                *o = m + 0.3 * rng.standard_normal();
+            }
+        }
+        fn fit(&mut self, _samples: &[f64], _weights: &[f64]) -> FitReport {
+            FitReport::default()
+        }
+        fn reset(&mut self) {
+            self.mean.fill(0.0);
+        }
+    }
+    let build = |len: usize| {
+        let bounds = InputBounds::uniform(1, -1.0, 1.0).unwrap();
+        RecedingHorizon::new(
+            Problem {
+                dynamics: Heater,
+                cost: Reach(0.6),
+                constraint: BoxRate::new(bounds.clone()),
+            },
+            Misshapen {
+                mean: vec![0.0; len],
+            },
+            SigmoidRankElites::default(),
+            SafetyNet::new(bounds, vec![0.0]).unwrap(),
+            ControllerSettings::default(),
+        )
+    };
+    let misfit = |error: &sampo_core::Error| {
+        matches!(
+            error,
+            sampo_core::Error::DimensionMismatch {
+                field,
+                expected: 4,
+                found: 5,
+            } if field.contains("policy mean")
+        )
+    };
+    let error = build(5).err().expect("a mean of 5 values for 4 steps");
+    assert!(misfit(&error), "{error:?}");
+    let mut controller = build(4).unwrap();
+    let u = controller.step(&0.0, &Forecast::none()).input[0];
+    controller.policy_mut().mean.push(0.0);
+    let report = controller.step(&0.0, &Forecast::none());
+    assert_eq!(report.outcome.status, Status::InvalidInput);
+    assert!(misfit(report.error.expect("the typed error")));
+    assert_eq!(report.input[0].to_bits(), u.to_bits(), "the previous input");
+}
