@@ -140,7 +140,8 @@ pub trait Policy: Send + Sync {
     /// stream (keyed by seed, control step, iteration and sample index). Called from several
     /// threads at once (`&self`); a draw must depend on `rng` and `&self` alone, for results
     /// that do not depend on the thread count. A draw with a non-finite value is invalid (no
-    /// weight), whatever the projection makes of it.
+    /// weight, never the best), whatever the projection makes of it, in every
+    /// [`SampleHandling`](crate::SampleHandling).
     fn sample(&self, rng: &mut SampleRng, out: &mut [f64]);
 
     /// Refits the distribution from weighted samples: `samples` is row-major

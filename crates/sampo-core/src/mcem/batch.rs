@@ -58,10 +58,15 @@ where
             sample: 0,
         }
         .iteration_base();
-        for (j, sample) in b.samples.chunks_exact_mut(d).enumerate() {
+        for ((j, sample), cost) in b.samples.chunks_exact_mut(d).enumerate().zip(&mut *b.costs) {
             let mut rng =
                 SampleRng::from_seed_u64(StreamKey::sample_seed(base, (b.first_sample + j) as u32));
             self.policy.sample(&mut rng, sample);
+            // The cost starts at 0, or at NaN for a draw with a non-finite value: that sample
+            // is invalid whatever the projection makes of it (the clamp moves `inf` onto the
+            // bound, and the fit may see the draw). `u * 0` is 0 for a finite `u`, NaN
+            // otherwise (and `0 + -0 = 0`: a finite draw's cost starts at +0 as before).
+            *cost = sample.iter().fold(0.0, |acc, &u| acc + u * 0.0);
         }
         let rolled: &[f64] = match self.sample_handling {
             // The rollouts and the constraint see projected copies; the fit sees the samples as
@@ -85,7 +90,6 @@ where
         for state in b.states.iter_mut() {
             state.clone_from(self.input.state);
         }
-        b.costs.fill(0.0);
         let (samples, controls) = (rolled, &mut *b.controls);
         for k in 0..horizon {
             // Gather the inputs of step k (n_u is tiny and this is the hot path).
@@ -119,15 +123,7 @@ where
         for (cost, state) in b.costs.iter_mut().zip(b.states.iter()) {
             *cost += self.problem.cost.terminal(state, forecast);
         }
-        if self.sample_handling == SampleHandling::Project {
-            // The fit sees the samples as drawn: one that was drawn non-finite is invalid,
-            // whatever its projection made of it (the clamp moves `inf` onto the bound).
-            for (cost, sample) in b.costs.iter_mut().zip(b.samples.chunks_exact(d)) {
-                if !sample.iter().all(|u| u.is_finite()) {
-                    *cost = f64::NAN;
-                }
-            }
-        }
+
         if n_c > 0 {
             for (values, sample) in b
                 .constraint_values
