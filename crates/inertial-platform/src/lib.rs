@@ -12,8 +12,10 @@
 //!   [`run_closed_loop`](control::run_closed_loop).
 //! - [`vibration`]: estimate the base vibration (frequency, amplitude, phase) from the base gyro
 //!   and forecast the base angle and rate over the MPC horizon.
-//! - [`identify`]: read `collect` datasets, fit a platform model (formulations `paper`,
-//!   `narx-trees`, `hybrid`) and the paper's compensation, and read and write model directories.
+//! - [`identify`]: read `collect` datasets (or take runs you recorded,
+//!   [`LoadedDataset::from_runs`](identify::LoadedDataset::from_runs)), fit a platform model
+//!   (formulations `paper`, `narx-trees`, `hybrid`) and the paper's compensation, and read and
+//!   write model directories (an EM-MPC from one: [`EmMpc::from_loaded`](control::EmMpc::from_loaded)).
 //! - [`experiments`]: one closed-loop run, data collection with a seeded PWM excitation over
 //!   conditions and seeds, the `tune-pid` gain search, the
 //!   [`generalisation`](mod@experiments::generalisation) experiment, the sensor and controller

@@ -221,10 +221,14 @@ pub struct RunOutput {
 /// [`MeasurementPipeline`] makes, once per step, from the readings of step `k - 1` (with what
 /// [`Controller::needs`] asks for). The step time is that of the measurement and the control
 /// call together, measured with [`Instant`]. Commands are clamped to [40, 60] before they
-/// reach the plant.
+/// reach the plant (an infinite one to 40 or 60; wrap a controller of your own in a
+/// [`SafetyGuard`](super::SafetyGuard) to hold its last safe command instead).
 ///
 /// # Errors
-/// From [`RunSettings::validate`] and from [`Plant::step`].
+/// From [`RunSettings::validate`] and from [`Plant::step`]: a NaN command (a controller of
+/// your own; the shipped ones never return one) stops the run with
+/// [`Error::NonFiniteCommand`](crate::Error::NonFiniteCommand), a diverging simulation with
+/// [`Error::NonFiniteState`](crate::Error::NonFiniteState).
 pub fn run_closed_loop<P, C>(
     plant: &mut P,
     controller: &mut C,

@@ -6,7 +6,7 @@ use super::CONTROL_STEP_S;
 
 /// Physical parameters of the simulated single-axis platform (SI units unless noted).
 ///
-/// The defaults are the reference model of `design/plant.md`; the symbol used there is given in
+/// The defaults are the reference model of `docs/plant.md`; the symbol used there is given in
 /// each field's doc. Change fields to build harder or easier plants, then let
 /// [`Simulator::new`](super::Simulator::new) (which calls [`PlantParams::validate`]) check them.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -57,6 +57,10 @@ pub struct VibrationEstimator {
 
 impl VibrationEstimator {
     /// Validates `settings` and allocates every buffer (the FFT is planned here, once).
+    ///
+    /// # Errors
+    /// [`VibrationError::InvalidSetting`] naming the first invalid field (see
+    /// [`VibrationSettings::validate`]).
     pub fn new(settings: VibrationSettings) -> Result<Self> {
         settings.validate()?;
         Ok(Self {
