@@ -72,4 +72,4 @@ pub use estimate::{VibrationEstimate, VibrationQuality, VibrationStatus};
 pub use estimator::VibrationEstimator;
 pub use forecast::{BaseSignal, HorizonForecast};
 pub use gyro::{FilterResponse, GyroFilterModel};
-pub use settings::{MIN_WINDOW_LEN, VibrationSettings};
+pub use settings::{MAX_FFT_LEN, MIN_WINDOW_LEN, VibrationSettings};

@@ -7,6 +7,11 @@ use super::gyro::GyroFilterModel;
 /// meaningful.
 pub const MIN_WINDOW_LEN: usize = 8;
 
+/// Longest FFT, and so the longest window, samples: 2^18 = 262,144, the next power of two above
+/// the samples of the longest closed-loop run (one hour at 50 Hz, 180,000; a window longer than
+/// a run holds nothing more). Bounds the estimator's buffers, which grow with it.
+pub const MAX_FFT_LEN: usize = 1 << 18;
+
 /// How the [`VibrationEstimator`](super::VibrationEstimator) reads the base gyro and when it
 /// trusts its fit. Build with `..Default::default()` and change what you need; the estimator's
 /// constructor calls [`validate`](Self::validate).
@@ -21,7 +26,8 @@ pub struct VibrationSettings {
     pub window_len: usize,
     /// Fewest samples a window must hold (at least 8). Default: 25 (0.5 s).
     pub min_window_len: usize,
-    /// Length of the zero-padded FFT; at least `window_len`. Default: 256 (bins of 0.195 Hz at
+    /// Length of the zero-padded FFT; at least `window_len`, at most [`MAX_FFT_LEN`]
+    /// (262,144). Default: 256 (bins of 0.195 Hz at
     /// 50 Hz sampling, 3.4x padding of the default window: the interpolated peak lands well
     /// inside Gauss-Newton's basin of about +-0.33 Hz, half a bin of the unpadded 1.5 s window).
     pub fft_len: usize,
@@ -97,6 +103,10 @@ impl Default for VibrationSettings {
 
 impl VibrationSettings {
     /// Checks every field; the first violation is returned, naming the field.
+    ///
+    /// # Errors
+    /// [`VibrationError::InvalidSetting`](super::VibrationError::InvalidSetting) naming the
+    /// field (`gyro_filter.cutoff_hz` for the nested filter).
     pub fn validate(&self) -> Result<()> {
         self.gyro_filter.validate()?;
         if !(self.sample_period_s.is_finite() && self.sample_period_s > 0.0) {
@@ -125,6 +135,13 @@ impl VibrationSettings {
                 "fft_len",
                 self.fft_len,
                 "must be at least window_len",
+            ));
+        }
+        if self.fft_len > MAX_FFT_LEN {
+            return Err(invalid(
+                "fft_len",
+                self.fft_len,
+                "must be at most 262144 (2^18; a window longer than the longest run holds nothing more)",
             ));
         }
         let nyquist = 0.5 / self.sample_period_s;

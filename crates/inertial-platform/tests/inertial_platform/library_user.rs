@@ -19,7 +19,8 @@ use inertial_platform::plant::{
     PlantParams, SensorFault, Simulator, VibrationCondition,
 };
 use inertial_platform::vibration::{
-    HorizonForecast, VibrationError, VibrationEstimator, VibrationSettings, VibrationStatus,
+    HorizonForecast, MAX_FFT_LEN, VibrationError, VibrationEstimator, VibrationSettings,
+    VibrationStatus,
 };
 
 /// The user's platform: a heavier payload, more friction, a stiffer cable, within the ranges
@@ -408,6 +409,41 @@ fn em_mpc_settings_and_models_are_checked() {
     let mut settings = EmMpcSettings::default();
     settings.compensation.kind = CompensationKind::Paper;
     assert!(EmMpc::new(identified.model.clone(), settings).is_err());
+}
+
+/// Window and FFT lengths beyond any run are refused, naming the field: before, an estimator
+/// (and so a closed-loop run) with `window_len = fft_len = 2^61` panicked allocating its
+/// buffers ("capacity overflow").
+#[test]
+fn an_oversized_vibration_window_is_an_error_not_a_panic() {
+    for (window_len, fft_len) in [(1 << 18, 1 << 19), (1 << 61, 1 << 61)] {
+        let settings = VibrationSettings {
+            window_len,
+            fft_len,
+            ..VibrationSettings::default()
+        };
+        let e = VibrationEstimator::new(settings).unwrap_err();
+        assert!(
+            matches!(&e, VibrationError::InvalidSetting(s) if s.field() == "fft_len"),
+            "{e}"
+        );
+        let mut run = short_run(4.0);
+        run.measurement.vibration = settings;
+        let mut plant = Simulator::new(my_plant(), my_condition(), NoiseSettings::OFF, 1).unwrap();
+        let e = run_closed_loop(&mut plant, &mut Pid::default(), &run).unwrap_err();
+        assert_eq!(field_of(&e), "fft_len");
+    }
+    // The longest accepted window is analysed.
+    let settings = VibrationSettings {
+        window_len: MAX_FFT_LEN,
+        fft_len: MAX_FFT_LEN,
+        ..VibrationSettings::default()
+    };
+    let mut estimator = VibrationEstimator::new(settings).unwrap();
+    for k in 0..100 {
+        estimator.push((0.3 * k as f64).sin());
+    }
+    assert!(estimator.estimate().is_ok());
 }
 
 #[test]
