@@ -491,3 +491,47 @@ fn vibration_estimator_alone_on_a_synthetic_base_signal() {
     }
     assert_eq!(estimator.estimate().unwrap().status, VibrationStatus::Quiet);
 }
+
+/// Issue 11 item 1, found by this audit: a train of platform-gyro spikes below the jump bound
+/// (500 deg/s in a step) is reported only for its first spike, since the model-free check is
+/// off for 50 steps after any large residual, its own reports included; the later spikes are
+/// integrated into the angle. Measured on f96277b: 2 of 5 spikes reported at 300 and 450 deg/s
+/// (5 of 5 at 600, as jumps). Ignored until the check keeps checking after a reported spike.
+#[test]
+#[ignore = "issue 11 item 1: fails until the innovation check re-arms after a reported spike"]
+fn a_platform_spike_train_below_the_jump_bound_is_reported_spike_by_spike() {
+    use inertial_platform::control::{Controller, MeasurementPipeline, MeasurementSettings};
+    use inertial_platform::plant::Plant;
+    for magnitude in [300.0, 450.0] {
+        let spikes = SensorFault {
+            magnitude_dps: Some(magnitude),
+            ..SensorFault::new(FaultKind::Spike, Gyro::Platform, 8.0, 8.5)
+        };
+        let sim = Simulator::new(my_plant(), my_condition(), NoiseSettings::ON, 5).unwrap();
+        let mut plant = FaultyGyros::new(
+            sim,
+            FaultSchedule {
+                faults: vec![spikes],
+            },
+        )
+        .unwrap();
+        let mut pid = Pid::default();
+        let mut pipeline =
+            MeasurementPipeline::new(MeasurementSettings::default(), pid.needs()).unwrap();
+        let mut u = pid.first_command().pwm;
+        let (mut spiked, mut reported) = (0, 0);
+        for k in 0..500 {
+            pipeline.note_command(u);
+            let readings = plant.step(u).unwrap();
+            let freshness = plant.sample_freshness();
+            let m = pipeline.update_predicted(readings, freshness, k + 1, None);
+            if plant.last_affected() {
+                spiked += 1;
+                reported += usize::from(m.reading_fault.is_some());
+            }
+            u = pid.control(m).pwm;
+        }
+        assert!(spiked >= 3, "{spiked}");
+        assert_eq!(reported, spiked, "{magnitude} deg/s");
+    }
+}
