@@ -86,11 +86,14 @@ pub enum EmMpcPreset {
     Tuned,
 }
 
+/// Longest plan [`EmMpcSettings::horizon`] may ask for, in control steps.
+const MAX_HORIZON: usize = 1000;
+
 /// Settings of [`EmMpc`]; [`EmMpcSettings::preset`] gives the named ones.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EmMpcSettings {
-    /// Prediction horizon N (steps of 0.02 s, `>= 1`). Paper: 6; tuned: 3.
+    /// Prediction horizon N (steps of 0.02 s, in `1..=1000`). Paper: 6; tuned: 3.
     pub horizon: usize,
     /// EM iterations per control step M_I (`>= 1`). Paper: 5; tuned: 6.
     pub iterations: usize,
@@ -237,6 +240,14 @@ impl EmMpcSettings {
     pub fn validate(&self) -> Result<(), EmMpcError> {
         use sampo_core::setting::check;
         check::at_least("horizon", self.horizon, 1, "must be >= 1")?;
+        // The policy's covariance holds horizon^2 values: a mistyped horizon would be an
+        // allocation abort, not an error. 1000 steps are 20 s, far beyond any useful plan.
+        check::at_most(
+            "horizon",
+            self.horizon,
+            MAX_HORIZON,
+            "must be at most 1000 (20 s)",
+        )?;
         check::at_least("iterations", self.iterations, 1, "must be >= 1")?;
         check::at_least("samples", self.samples, 2, "must be >= 2")?;
         // The optimizer's own bound (`McEmSettings::validate`), checked here so that a command

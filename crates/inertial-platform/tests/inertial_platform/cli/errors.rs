@@ -842,6 +842,21 @@ fn counts_beyond_what_a_fit_or_the_optimizer_takes_are_refused_naming_the_option
         stderr.contains("for --mpc-samples") && stderr.contains("must be at most 2^32 - 1"),
         "{stderr}"
     );
+    // A horizon whose covariance (horizon^2 values) could not be allocated.
+    let output = run(&[
+        "generalisation",
+        "--quick",
+        "--mpc-horizon",
+        "4294967296",
+        "--out",
+        s(&out),
+    ]);
+    let stderr = stderr_of(&output);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("for --mpc-horizon") && stderr.contains("must be at most 1000"),
+        "{stderr}"
+    );
     assert!(!model.exists() && !out.join("rows.json").exists());
     std::fs::remove_dir_all(dir).unwrap();
 }
