@@ -17,9 +17,9 @@
 //! With `model_bias` a third state, a slowly moving bias `c` of the model's error, enters the
 //! measurement (`nu = -h (delta - delta_hat) + c + v`).
 //!
-//! It is off by default. Measured (README, "State estimate"): on the default plant it lowers
-//! the mean true angle at (8, 4.8), (6, 4.8) and (5, 3.2) over 9 seeds, though not on every
-//! seed; on a lighter plant with a stiffer cable it helps at (8, 4.8) and loses at (6, 4.8).
+//! It is off by default. Measured (docs/inertial-platform.md, "State estimate"): on the default
+//! plant it lowers the mean true angle at (8, 4.8), (6, 4.8) and (5, 3.2) over 9 seeds, though
+//! not on every seed; on a lighter plant with a stiffer cable it helps at (8, 4.8) and loses at (6, 4.8).
 //! What it sees is mostly the mean of the model's error, which it reads as an offset: with
 //! `model_bias`, which tells the two apart through the variation of `h` alone, it corrects
 //! almost nothing.
@@ -55,8 +55,8 @@ pub struct AngleFilterSettings {
     /// (measurement `nu = -h (delta - delta_hat) + c + v`), so that a model's mean error is
     /// not taken for an angle offset; the offset is then seen through the variation of `h`
     /// (the cable's stiffening over the vibration). Default `false`: measured on the default
-    /// plant (README) the variation carries too little of the offset, and the filter with this
-    /// state corrects almost nothing.
+    /// plant (docs/inertial-platform.md) the variation carries too little of the offset, and the
+    /// filter with this state corrects almost nothing.
     pub model_bias: bool,
 }
 

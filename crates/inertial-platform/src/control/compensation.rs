@@ -100,7 +100,7 @@ pub struct CompensationSettings {
     /// while the adaptive correction is applied (`>= 0`, finite); `None` (the default): the
     /// EM-MPC's own. The EM-MPC's weight smooths the plans against the uncorrected model's
     /// error at the vibration frequency; where the correction removes that error the smoothing
-    /// only delays the PWM (README, vibration compensation).
+    /// only delays the PWM (docs/inertial-platform.md, vibration compensation).
     pub p_change: Option<f64>,
 }
 

@@ -80,8 +80,8 @@ pub enum EmMpcPreset {
     /// P 0.2 on u - 50, the dual, cold start with mean 50 and variance 50, no rate limit.
     Paper,
     /// The best settings measured on the simulated platform within 1 ms per step on one core,
-    /// across vibration conditions and on two plants (README): N 3, M_I 6, M_s 128, variance
-    /// 25, P 0.005 on the PWM change, no rate limit, projected samples.
+    /// across vibration conditions and on two plants (docs/inertial-platform.md): N 3, M_I 6, M_s
+    /// 128, variance 25, P 0.005 on the PWM change, no rate limit, projected samples.
     #[default]
     Tuned,
 }

@@ -1,4 +1,4 @@
-//! Where a run's angle offset comes from (README, "Why some seeds are hard").
+//! Where a run's angle offset comes from (docs/inertial-platform.md, "Why some seeds are hard").
 //!
 //! Every controller regulates the gyro-integrated platform angle; the metric is the true one.
 //! Their difference, the *offset* (true minus integrated), is split into four parts by

@@ -1,6 +1,6 @@
-//! Diagnostics of one closed-loop run at its vibration frequency (README, vibration
-//! compensation): how the PWM uses its range over the metric window (range, share of steps
-//! within [`NEAR_BOUND_PWM`] of a bound, RMS change per step), and the components at the
+//! Diagnostics of one closed-loop run at its vibration frequency (docs/inertial-platform.md,
+//! vibration compensation): how the PWM uses its range over the metric window (range, share of
+//! steps within [`NEAR_BOUND_PWM`] of a bound, RMS change per step), and the components at the
 //! vibration frequency of the PWM's excursion from neutral and of the platform angle, each as
 //! an amplitude and a phase relative to the base angle's component.
 //!

@@ -85,7 +85,7 @@ impl TreeSettings {
     /// leaves and the learning rate set how much of the least squares' error the residual takes
     /// up. 31 leaves at 0.1 left it underfitted: on the default dataset the held-out 6-step
     /// angle error falls from 0.199 to 0.126 deg with 127 leaves at 0.2, and the EM-MPC's
-    /// closed-loop angle with it (README, "Model capacity").
+    /// closed-loop angle with it (docs/inertial-platform.md, "Model capacity").
     pub fn residual() -> Self {
         Self {
             n_estimators: 16,

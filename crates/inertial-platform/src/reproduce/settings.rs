@@ -200,7 +200,8 @@ pub struct ReproduceSettings {
 }
 
 impl ReproduceSettings {
-    /// The full run (about 10 minutes on a 2-core machine; README).
+    /// The full run (125 jobs; 68 s on a quiet 2-core machine on 2026-12-24,
+    /// docs/inertial-platform.md).
     pub fn full() -> Self {
         Self {
             seeds: vec![1, 2, 3],
