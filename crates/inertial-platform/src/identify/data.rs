@@ -71,6 +71,30 @@ pub struct RecordedRun {
     pub steps: Vec<RecordedStep>,
 }
 
+impl RecordedRun {
+    /// The run a closed loop recorded (`RunOutput::trajectory` of
+    /// [`run_closed_loop`](crate::control::run_closed_loop)): its PWM and both gyro readings per
+    /// step, as `collect` writes them.
+    pub fn from_trajectory(
+        condition: Condition,
+        seed: u64,
+        trajectory: &[crate::control::StepRecord],
+    ) -> Self {
+        Self {
+            condition,
+            seed,
+            steps: trajectory
+                .iter()
+                .map(|r| RecordedStep {
+                    pwm: r.u,
+                    y_p: r.y_p,
+                    y_b: r.y_b,
+                })
+                .collect(),
+        }
+    }
+}
+
 /// A dataset read from disk.
 #[derive(Debug, Clone)]
 pub struct LoadedDataset {
@@ -94,19 +118,7 @@ impl LoadedDataset {
             runs: dataset
                 .runs
                 .iter()
-                .map(|run| RecordedRun {
-                    condition: run.condition,
-                    seed: run.seed,
-                    steps: run
-                        .trajectory
-                        .iter()
-                        .map(|r| RecordedStep {
-                            pwm: r.u,
-                            y_p: r.y_p,
-                            y_b: r.y_b,
-                        })
-                        .collect(),
-                })
+                .map(|run| RecordedRun::from_trajectory(run.condition, run.seed, &run.trajectory))
                 .collect(),
             files: Vec::new(),
         }

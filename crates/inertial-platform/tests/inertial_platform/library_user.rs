@@ -190,19 +190,7 @@ fn record_run(plant: PlantParams, condition: Condition, seed: u64, duration_s: f
         ..short_run(duration_s)
     };
     let run = run_closed_loop(&mut sim, &mut controller, &settings).unwrap();
-    RecordedRun {
-        condition,
-        seed,
-        steps: run
-            .trajectory
-            .iter()
-            .map(|r| RecordedStep {
-                pwm: r.u,
-                y_p: r.y_p,
-                y_b: r.y_b,
-            })
-            .collect(),
-    }
+    RecordedRun::from_trajectory(condition, seed, &run.trajectory)
 }
 
 /// Fewer, smaller trees than the defaults: enough for a short test.
