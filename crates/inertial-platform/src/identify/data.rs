@@ -11,9 +11,7 @@ use crate::experiments::{CollectSettings, Condition};
 use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, PlantParams};
 use crate::report::ReportError;
 use crate::report::csv::DATASET_HEADER;
-use crate::report::metadata::{
-    BYTE_ORDER_MARK, DatasetMetadata, METADATA_FORMAT, METADATA_VERSION, RunMetadata,
-};
+use crate::report::metadata::{BYTE_ORDER_MARK, DatasetMetadata, RunMetadata};
 
 /// The metadata file name of a dataset directory (as `collect` writes it).
 pub const METADATA_FILE: &str = "metadata.json";
@@ -167,42 +165,27 @@ impl LoadedDataset {
             }
         }
         let longest = runs.iter().map(|r| r.steps.len()).max().unwrap_or(0);
-        let mut first_row = 0;
-        let run_metadata = runs
-            .iter()
-            .map(|run| {
-                let entry = RunMetadata {
-                    condition: run.condition,
-                    seed: run.seed,
-                    run_seed: run.seed,
-                    phase_rad: 0.0,
-                    gains: None,
-                    first_row,
-                    rows: run.steps.len(),
-                    mean_abs_angle_deg: None,
-                    saturated_fraction: 0.0,
-                };
-                first_row += run.steps.len();
-                entry
-            })
-            .collect();
-        let metadata = DatasetMetadata {
-            format: METADATA_FORMAT.to_owned(),
-            format_version: METADATA_VERSION,
-            crate_version: env!("CARGO_PKG_VERSION").to_owned(),
-            data_file: String::new(),
-            columns: DATASET_HEADER.to_owned(),
-            // Not the controller of `settings`: the settings cannot regenerate these data.
-            controller: RECORDED_CONTROLLER.to_owned(),
-            settings: CollectSettings {
-                conditions,
-                seeds,
-                duration_s: longest as f64 * CONTROL_STEP_S,
-                plant,
-                ..CollectSettings::default()
-            },
-            runs: run_metadata,
+        let run_metadata = runs.iter().map(|run| RunMetadata {
+            condition: run.condition,
+            seed: run.seed,
+            run_seed: run.seed,
+            phase_rad: 0.0,
+            gains: None,
+            first_row: 0,
+            rows: run.steps.len(),
+            mean_abs_angle_deg: None,
+            saturated_fraction: 0.0,
+        });
+        let settings = CollectSettings {
+            conditions,
+            seeds,
+            duration_s: longest as f64 * CONTROL_STEP_S,
+            plant,
+            ..CollectSettings::default()
         };
+        // Not the controller of `settings`: the settings cannot regenerate these data.
+        let metadata =
+            DatasetMetadata::of_runs(RECORDED_CONTROLLER.to_owned(), settings, "", run_metadata);
         Ok(Self {
             dir: PathBuf::new(),
             metadata,

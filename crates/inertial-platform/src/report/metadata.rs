@@ -73,23 +73,39 @@ pub struct DatasetMetadata {
 impl DatasetMetadata {
     /// The metadata of `dataset` written to `data_file`.
     pub fn new(dataset: &Dataset, data_file: &str) -> Self {
+        let runs = dataset.runs.iter().map(|run| RunMetadata {
+            condition: run.condition,
+            seed: run.seed,
+            run_seed: run.run_seed,
+            phase_rad: run.phase_rad,
+            gains: run.gains,
+            first_row: 0,
+            rows: run.trajectory.len(),
+            mean_abs_angle_deg: run.metrics.mean_abs_angle_deg,
+            saturated_fraction: run.metrics.saturated_fraction,
+        });
+        Self::of_runs(
+            dataset.controller.clone(),
+            dataset.settings.clone(),
+            data_file,
+            runs,
+        )
+    }
+
+    /// The metadata of `runs` in file order, written to `data_file` by `controller` under
+    /// `settings`: each run's `first_row` follows from the `rows` of the runs before it.
+    pub(crate) fn of_runs(
+        controller: String,
+        settings: CollectSettings,
+        data_file: &str,
+        runs: impl IntoIterator<Item = RunMetadata>,
+    ) -> Self {
         let mut first_row = 0;
-        let runs = dataset
-            .runs
-            .iter()
-            .map(|run| {
-                let entry = RunMetadata {
-                    condition: run.condition,
-                    seed: run.seed,
-                    run_seed: run.run_seed,
-                    phase_rad: run.phase_rad,
-                    gains: run.gains,
-                    first_row,
-                    rows: run.trajectory.len(),
-                    mean_abs_angle_deg: run.metrics.mean_abs_angle_deg,
-                    saturated_fraction: run.metrics.saturated_fraction,
-                };
-                first_row += run.trajectory.len();
+        let runs = runs
+            .into_iter()
+            .map(|mut entry| {
+                entry.first_row = first_row;
+                first_row += entry.rows;
                 entry
             })
             .collect();
@@ -99,8 +115,8 @@ impl DatasetMetadata {
             crate_version: env!("CARGO_PKG_VERSION").to_owned(),
             data_file: data_file.to_owned(),
             columns: DATASET_HEADER.to_owned(),
-            controller: dataset.controller.clone(),
-            settings: dataset.settings.clone(),
+            controller,
+            settings,
             runs,
         }
     }
