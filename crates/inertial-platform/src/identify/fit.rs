@@ -53,7 +53,7 @@ impl TreeSettings {
         check::rule(
             "num_leaves",
             self.num_leaves,
-            (2..=131_072).contains(&self.num_leaves),
+            (2..=sampo_trees::train::MAX_LEAVES).contains(&self.num_leaves),
             "must be in 2..=131072",
         )?;
         let lr = self.learning_rate;

@@ -105,7 +105,7 @@ mod split;
 pub use callback::{FitOutcome, Progress, StopReason, TrainCallback};
 pub use dataset::{Dataset, MAX_FEATURE, MAX_TARGET};
 pub use error::{Result, TrainError};
-pub use params::GbdtParams;
+pub use params::{GbdtParams, MAX_LEAVES};
 
 use crate::model::TreeEnsemble;
 

@@ -3,6 +3,9 @@
 use super::error::{Result, TrainError};
 use sampo_core::{InvalidSetting, SettingValue};
 
+/// Most leaves a tree may have ([`GbdtParams::num_leaves`]; LightGBM's bound).
+pub const MAX_LEAVES: usize = 131_072;
+
 /// Parameters of gradient-boosted regression trees (L2 loss), named and defaulted like LightGBM's.
 ///
 /// A plain settings struct: change fields freely, then call [`GbdtParams::fit`](super::GbdtParams::fit),
@@ -106,7 +109,7 @@ impl GbdtParams {
         if self.bin_construct_sample_cnt == 0 {
             return Err(bad("bin_construct_sample_cnt", 0, "must be at least 1"));
         }
-        if !(2..=131_072).contains(&self.num_leaves) {
+        if !(2..=MAX_LEAVES).contains(&self.num_leaves) {
             return Err(bad("num_leaves", self.num_leaves, "must be in 2..=131072"));
         }
         if self.max_depth == Some(0) {
