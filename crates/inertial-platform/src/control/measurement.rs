@@ -19,7 +19,7 @@
 //!
 //! [`Plant::sample_freshness`]: crate::plant::Plant::sample_freshness
 
-use super::innovation::{PlatformPredictor, PredictorInput};
+use super::innovation::{PlatformPredictor, Prediction, PredictorInput};
 use crate::error::{Result, check};
 use crate::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
 use crate::plant::{Gyro, GyroReadings, SampleFreshness};
@@ -163,7 +163,8 @@ pub struct ReadingValidation {
     /// harshest vibration condition the project runs (10 deg at 6.4 Hz, about 16200 deg/s^2).
     pub max_base_acceleration_dps2: f64,
     /// Jumped readings in a row, agreeing with each other, after which their level is
-    /// accepted (`>= 1`). Default 3: two spikes of one sign and size in a row stay reported
+    /// accepted (`>= 1`; the same for the platform readings the model-free check reports,
+    /// see `innovation_reports_in_a_row`). Default 3: two spikes of one sign and size in a row stay reported
     /// (1 in 100 steps with spikes on 20 % of them), a bias step is accepted after 3 steps.
     pub jump_confirm_steps: usize,
     /// Exact repeats after which a reading is stuck when its gyro was moving before the run
@@ -245,6 +246,21 @@ pub struct ReadingValidation {
     /// The memory of that regression, steps: each step the earlier samples' weights are
     /// multiplied by `1 - 1 / innovation_memory_steps` (`> 1`, finite).
     pub innovation_memory_steps: f64,
+    /// After a platform reading that check reported, the next ones are checked against two
+    /// hypotheses: the report was a **spike** (the platform went on as predicted: a reading
+    /// that fits the prediction made as if the reported readings had been their
+    /// predictions is good, and the check stays armed, so a train of spikes is reported
+    /// spike by spike) or a **bias step** (the readings are offset from that prediction by
+    /// the same amount: `jump_confirm_steps` reported readings in a row whose residuals
+    /// agree, each within `innovation_sigmas` spreads of the difference of two residuals
+    /// of the one before, are a new level; the last is accepted, and the check re-arms as
+    /// after a gap). A reading that fits neither is reported too, at most this many in a
+    /// row; then the check stands down until it re-arms, since readings that fit no
+    /// hypothesis for that long say that the regression does not describe the loop (each
+    /// report holds the platform angle for the step). `>= 1`; default 3 (60 ms at 50 Hz).
+    /// Not told apart: `jump_confirm_steps` spikes in a row of the same size and sign are
+    /// a bias step's onset to this check, as to the others.
+    pub innovation_reports_in_a_row: usize,
     /// Estimate the base vibration every step even when no controller asks for it, so that
     /// the base gyro is checked against the locked estimate (inconsistent, stuck at once,
     /// the replay chance) and bridged with it under every controller, the PID's too: a
@@ -279,6 +295,7 @@ impl Default for ReadingValidation {
             cusum_threshold_sigmas: 10.0,
             innovation_sigmas: 8.0,
             innovation_memory_steps: 250.0,
+            innovation_reports_in_a_row: 3,
             check_base_always: true,
         }
     }
@@ -372,6 +389,12 @@ impl ReadingValidation {
             "validation.innovation_memory_steps",
             self.innovation_memory_steps,
             "must be finite and > 1",
+        )?;
+        check::require(
+            self.innovation_reports_in_a_row >= 1,
+            "validation.innovation_reports_in_a_row",
+            0.0,
+            "must be >= 1",
         )?;
         check::require(
             self.jump_confirm_steps >= 1,
@@ -518,7 +541,9 @@ impl Measurement {
 
     /// Whether `gyro`'s reading was bad and its estimate goes on with a prediction instead
     /// of being held: the base's with the locked vibration estimate, the platform's with
-    /// the controller's model ([`MeasurementPipeline::update_predicted`]).
+    /// the controller's model ([`MeasurementPipeline::update_predicted`]), or without one
+    /// during a run of reports of the model-free check with its prediction
+    /// ([`ReadingValidation::innovation_reports_in_a_row`]).
     pub fn bridged(&self, gyro: Gyro) -> bool {
         self.bridged[gyro as usize]
     }
@@ -575,6 +600,9 @@ pub struct MeasurementPipeline {
     /// Consistent model-free residuals in a row (the check reports after
     /// [`INNOVATION_REARM_STEPS`] of them).
     innovation_consistent: usize,
+    /// The platform readings that check just reported, until a reading tells a spike from
+    /// a new level.
+    reported: Option<ReportedRun>,
     /// The locked vibration estimate at the last good base reading that was not a repeat of
     /// its predecessor, and the steps since it (a gap is bridged with its prediction).
     bridge: Option<VibrationEstimate>,
@@ -599,6 +627,20 @@ pub struct MeasurementPipeline {
 struct BaseLevel {
     run: usize,
     last_residual_dps: f64,
+}
+
+/// Platform readings the model-free check reported in a row, and the predictor the next
+/// reading is checked with ([`ReadingValidation::innovation_reports_in_a_row`]).
+#[derive(Debug, Clone)]
+struct ReportedRun {
+    /// The predictor fed the predictions in place of the reported readings: its prediction
+    /// is the next reading's if the reports were spikes (the platform went on as predicted).
+    clean: PlatformPredictor,
+    /// The last report's residual from the clean prediction, deg/s (scaled to leverage
+    /// 0), and the reports in a row before it whose residuals agree with it (a new level).
+    residual: f64,
+    level_run: usize,
+    reports: usize,
 }
 
 /// Consistent model-free residuals in a row, since the last large one and the last gap,
@@ -630,6 +672,7 @@ impl MeasurementPipeline {
             predictor: PlatformPredictor::new(settings.validation.innovation_memory_steps),
             innovation_check: ResidualCheck::default(),
             innovation_consistent: 0,
+            reported: None,
             bridge: None,
             bridge_steps: 0,
             platform_gap: 0,
@@ -661,6 +704,7 @@ impl MeasurementPipeline {
         self.predictor.reset();
         self.innovation_check = ResidualCheck::default();
         self.innovation_consistent = 0;
+        self.reported = None;
         self.bridge = None;
         self.bridge_steps = 0;
         self.platform_gap = 0;
@@ -688,6 +732,9 @@ impl MeasurementPipeline {
     /// the next reading.
     pub fn note_command(&mut self, pwm: f64) {
         self.predictor.note_command(pwm);
+        if let Some(run) = &mut self.reported {
+            run.clean.note_command(pwm);
+        }
     }
 
     /// The latest measurement.
@@ -765,6 +812,7 @@ impl MeasurementPipeline {
         // locked estimate of the previous reading (as its residual check).
         let platform_prediction = innovation
             .filter(|_| self.innovation_consistent >= INNOVATION_REARM_STEPS)
+            .filter(|_| self.reported.is_none())
             .and_then(|p| {
                 let (centre, spread) = self.innovation_check.centre_spread()?;
                 let widen = (1.0 + p.leverage).sqrt();
@@ -852,41 +900,10 @@ impl MeasurementPipeline {
         if faults[1] != Some(ReadingFaultKind::Inconsistent) {
             self.base_level = BaseLevel::default();
         }
-        let mut innovation_z = None;
-        if let (None, None, Some(p)) = (faults[0], faults[1], innovation) {
-            // The residual scaled to the spread of a regressor of leverage 0.
-            let scaled = (values[0] - p.reading_dps) / (1.0 + p.leverage).sqrt();
-            let spread = self.innovation_check.spread();
-            let (z, fault) = self.innovation_check.check(
-                scaled,
-                None,
-                self.validation.innovation_sigmas,
-                &self.validation,
-            );
-            innovation_z = z
-                .zip(spread)
-                .map(|(z, spread)| (z, spread * (1.0 + p.leverage).sqrt()));
-            // Reported only after a stretch of consistent readings: a sensor fault is an
-            // event (a bias step leaves the prediction once; with the offset reading as
-            // input the next ones fit again), while residuals that stay large mean that the
-            // regression does not describe the loop at the moment (a limit cycle, a
-            // saturated command), not that the gyro is wrong.
-            if fault && self.innovation_consistent >= INNOVATION_REARM_STEPS {
-                faults[0] = Some(ReadingFaultKind::Inconsistent);
-                self.checks[0].note_inconsistent();
-            }
-            self.innovation_consistent = if fault {
-                0
-            } else {
-                self.innovation_consistent
-                    .saturating_add(usize::from(z.is_some()))
-            };
-        } else {
-            // A gap (or a report of another check): the loop after it may be in a
-            // transient the regression has not seen; consistent readings must show first
-            // that it describes the loop again.
-            self.innovation_consistent = 0;
-        }
+        // The model-free check: the prediction the reading is learnt with if it is good, and
+        // the run of reports it continues (with the clean prediction fed in its place).
+        let (innovation_z, learn_with, run) =
+            self.check_innovation(values[0], innovation, &mut faults, tracking);
         // Ready for the next reading: its own reading good or inconsistent (not a gap of
         // another kind), and for the platform the base's good and its vibration estimate
         // current (locked or quiet) too: the model's prediction reads the base's forecast,
@@ -933,7 +950,14 @@ impl MeasurementPipeline {
         let prediction = platform_rate_dps
             .filter(|r| r.is_finite() && self.platform_gap <= BRIDGE_MAX_STEPS)
             .filter(|_| self.angles.platform.is_tracking());
-        m.bridged = [faults[0].is_some() && prediction.is_some(), false];
+        // Without the controller's prediction, a reading in a run of the model-free check's
+        // is bridged with its clean prediction (of the reading, the bias included): the
+        // platform goes on moving while the spikes are left out.
+        let clean_reading = run.as_ref().map(|&(_, clean)| clean);
+        m.bridged = [
+            faults[0].is_some() && (prediction.is_some() || clean_reading.is_some()),
+            false,
+        ];
         m.platform = match (faults[0], prediction) {
             (None, _) => self.angles.platform.update(values[0]),
             // During the calibration a bad reading uses up its slot (without entering the
@@ -948,7 +972,10 @@ impl MeasurementPipeline {
                 .angles
                 .platform
                 .bridge(rate + self.angles.platform.bias_dps()),
-            (Some(_), None) => held(m.platform),
+            (Some(_), None) => match clean_reading {
+                Some(reading) => self.angles.platform.bridge(reading),
+                None => held(m.platform),
+            },
         };
         // Steps since the bridge estimate's last reading.
         self.bridge_steps = self.bridge_steps.saturating_add(1);
@@ -1006,19 +1033,170 @@ impl MeasurementPipeline {
         // (a bias step's offset reading is the level the next ones continue from); learnt
         // from only when good.
         let good = faults[0].is_none() && faults[1].is_none() && tracking;
+        let input = PredictorInput {
+            platform_dps: values[0],
+            base_dps: values[1],
+            platform_deg: self.angles.platform.angle_deg(),
+            base_deg: self.angles.base.angle_deg(),
+        };
         self.predictor.push(
-            PredictorInput {
-                platform_dps: values[0],
-                base_dps: values[1],
-                platform_deg: self.angles.platform.angle_deg(),
-                base_deg: self.angles.base.angle_deg(),
-            },
+            input,
             usable(0) && usable(1) && tracking,
-            innovation.filter(|_| good),
+            learn_with.filter(|_| good),
         );
+        self.reported = run.map(|(mut run, clean)| {
+            let input = PredictorInput {
+                platform_dps: clean,
+                ..input
+            };
+            run.clean.push(input, true, None);
+            run
+        });
         self.residual_checks[0].ready = ready[0] && current;
         self.residual_checks[1].ready = ready[1];
         &self.measurement
+    }
+
+    /// The model-free check of the platform reading `reading` (the reading's faults so far
+    /// in `faults`; a report is added there): its residual in spreads and the spread, the
+    /// prediction to learn from if the reading is good, and the run of reports it opens or
+    /// continues with the clean prediction to feed in place of the reading
+    /// ([`ReadingValidation::innovation_reports_in_a_row`]).
+    #[allow(clippy::type_complexity)]
+    fn check_innovation(
+        &mut self,
+        reading: f64,
+        innovation: Option<Prediction>,
+        faults: &mut [Option<ReadingFaultKind>; 2],
+        tracking: bool,
+    ) -> (
+        Option<(f64, f64)>,
+        Option<Prediction>,
+        Option<(ReportedRun, f64)>,
+    ) {
+        let reported = self.reported.take();
+        let armed = reported.is_some() || self.innovation_consistent >= INNOVATION_REARM_STEPS;
+        if faults[0] == Some(ReadingFaultKind::Jump) && faults[1].is_none() && armed && tracking {
+            // A spike above the jump bound: the run goes on with its clean prediction in
+            // its place, so that one large spike among smaller ones does not stand the
+            // check down. (After the other faults, a replay, a frozen or missing reading,
+            // the loop may be in a transient: the check re-arms.)
+            let mut run = reported.unwrap_or_else(|| ReportedRun {
+                clean: self.predictor.clone(),
+                residual: f64::NAN,
+                level_run: 0,
+                reports: 0,
+            });
+            let clean = run.clean.predict();
+            if let Some(p) =
+                clean.filter(|_| run.reports < self.validation.innovation_reports_in_a_row)
+            {
+                run.reports += 1;
+                run.residual = f64::NAN;
+                run.level_run = 0;
+                return (None, None, Some((run, p.reading_dps)));
+            }
+            self.innovation_consistent = 0;
+            return (None, innovation, None);
+        }
+        if faults[0].is_some() || faults[1].is_some() {
+            // A gap (or a report of another check) the run does not bridge: the loop after
+            // it may be in a transient the regression has not seen; consistent readings
+            // must show first that it describes the loop again.
+            self.innovation_consistent = 0;
+            return (None, innovation, None);
+        }
+        let sigmas = self.validation.innovation_sigmas;
+        // The residual scaled to the spread of a regressor of leverage 0.
+        let scaled =
+            |p: &Prediction, reading: f64| (reading - p.reading_dps) / (1.0 + p.leverage).sqrt();
+        let spread = self.innovation_check.spread();
+        // The residual in spreads and the spread of the prediction (deg/s), `chained`
+        // times the one-step spread.
+        let with_spread = |z: Option<f64>, p: &Prediction, chained: f64| {
+            z.zip(spread)
+                .map(|(z, spread)| (z, spread * chained * (1.0 + p.leverage).sqrt()))
+        };
+        if let Some(mut run) = reported {
+            let Some(p) = run.clean.predict().filter(|_| tracking) else {
+                self.innovation_consistent = 0;
+                return (None, innovation, None);
+            };
+            let spike = scaled(&p, reading);
+            // The clean prediction stands on `reports` predictions in place of readings:
+            // the rate's error is the sum of that many one-step errors and its own.
+            let chained = ((run.reports + 1) as f64).sqrt();
+            let z = self.innovation_check.sigmas(spike / chained);
+            // The residuals of a new level agree: their difference has the spread of two.
+            let agrees = self
+                .innovation_check
+                .sigmas(spike - run.residual)
+                .is_some_and(|z| z.abs() <= sigmas * std::f64::consts::SQRT_2);
+            run.level_run = if agrees { run.level_run + 1 } else { 1 };
+            run.residual = spike;
+            if z.is_some_and(|z| z.abs() <= sigmas) {
+                // The reports were spikes: the platform went on as predicted. The clean
+                // predictor takes over and the check stays armed.
+                let (z, _) =
+                    self.innovation_check
+                        .check(spike / chained, None, sigmas, &self.validation);
+                self.predictor = run.clean;
+                self.innovation_consistent = self.innovation_consistent.saturating_add(1);
+                (with_spread(z, &p, chained), Some(p), None)
+            } else if run.level_run >= self.validation.jump_confirm_steps {
+                // A new level (a bias step): the readings carry it, and the check re-arms
+                // after consistent readings, as after a gap. Not learnt from: the
+                // predictor's inputs straddle the step.
+                self.innovation_consistent = 0;
+                (with_spread(z, &p, chained), None, None)
+            } else if run.reports < self.validation.innovation_reports_in_a_row {
+                // Another spike, or a level still to be confirmed.
+                faults[0] = Some(ReadingFaultKind::Inconsistent);
+                self.checks[0].note_inconsistent();
+                run.reports += 1;
+                (
+                    with_spread(z, &p, chained),
+                    None,
+                    Some((run, p.reading_dps)),
+                )
+            } else {
+                // Readings that fit no hypothesis: the regression does not describe the
+                // loop; the check stands down until it re-arms.
+                self.innovation_consistent = 0;
+                (with_spread(z, &p, chained), innovation, None)
+            }
+        } else if let Some(p) = innovation {
+            let residual = scaled(&p, reading);
+            let (z, fault) = self
+                .innovation_check
+                .check(residual, None, sigmas, &self.validation);
+            // Reported only after a stretch of consistent readings: residuals that stay
+            // large mean that the regression does not describe the loop at the moment (a
+            // limit cycle, a saturated command), not that the gyro is wrong.
+            let run = if fault && self.innovation_consistent >= INNOVATION_REARM_STEPS {
+                faults[0] = Some(ReadingFaultKind::Inconsistent);
+                self.checks[0].note_inconsistent();
+                let run = ReportedRun {
+                    clean: self.predictor.clone(),
+                    residual,
+                    level_run: 1,
+                    reports: 1,
+                };
+                Some((run, p.reading_dps))
+            } else {
+                self.innovation_consistent = if fault {
+                    0
+                } else {
+                    self.innovation_consistent
+                        .saturating_add(usize::from(z.is_some()))
+                };
+                None
+            };
+            (with_spread(z, &p, 1.0), Some(p), run)
+        } else {
+            self.innovation_consistent = 0;
+            (None, None, None)
+        }
     }
 }
 
@@ -1167,6 +1345,11 @@ struct ChannelCheck {
     /// The latest step changes `|reading - previous|` of fresh finite readings (a ring).
     recent_changes: [f64; MOTION_HISTORY],
     recent_count: usize,
+    /// The last reading was found bad after it entered the ring: the change from it is
+    /// left out too (a spike is no evidence that the gyro moves).
+    skip_change: bool,
+    /// The ring's value the last reading's change replaced, while it is there.
+    replaced_change: Option<f64>,
     /// The current run of repeats began while the gyro was moving (see
     /// [`ReadingValidation::moving_change_factor`]).
     run_moving: bool,
@@ -1218,6 +1401,21 @@ impl ChannelCheck {
         let (last_good, gap_steps) = self.undo_good;
         self.last_good = last_good;
         self.gap_steps = gap_steps.saturating_add(1);
+        self.forget_change();
+    }
+
+    /// The reading just passed was bad (a jump, inconsistent): its step changes, into it
+    /// and out of it, are no evidence of motion (for the moving stuck rule), and a later
+    /// reading equal to it is no replay of a delivered one (spikes of one size coincide).
+    fn forget_change(&mut self) {
+        if !self.history.is_empty() && self.history_len > 0 {
+            self.history[self.history_head] = f64::NAN;
+        }
+        if let Some(replaced) = self.replaced_change.take() {
+            self.recent_count -= 1;
+            self.recent_changes[self.recent_count % MOTION_HISTORY] = replaced;
+        }
+        self.skip_change = true;
     }
 
     /// Whether the last [`MOTION_HISTORY`] readings (before this one) differ from the ones
@@ -1232,10 +1430,15 @@ impl ChannelCheck {
         if self.history_len < lag + MOTION_HISTORY {
             return false;
         }
-        let sum_sq: f64 = (1..=MOTION_HISTORY)
-            .map(|j| (self.reading_back(j) - self.reading_back(j + lag)).powi(2))
-            .sum();
-        let moved = (sum_sq / MOTION_HISTORY as f64).sqrt();
+        // Over the pairs of readings that were not found bad (those are NaN in the history).
+        let (sum_sq, pairs) = (1..=MOTION_HISTORY)
+            .map(|j| self.reading_back(j) - self.reading_back(j + lag))
+            .filter(|d| d.is_finite())
+            .fold((0.0, 0_usize), |(sum, n), d| (sum + d * d, n + 1));
+        if pairs == 0 {
+            return false;
+        }
+        let moved = (sum_sq / pairs as f64).sqrt();
         rms > 0.0 && moved > validation.moving_change_factor * rms
     }
 
@@ -1284,7 +1487,7 @@ impl ChannelCheck {
                 self.last_good = Some(value);
                 self.gap_steps = 0;
             }
-            Some(ReadingFaultKind::Jump) => {}
+            Some(ReadingFaultKind::Jump) => self.forget_change(),
             Some(kind) => {
                 // The run's first stuck reading: its earlier readings were the frozen value too.
                 if kind == ReadingFaultKind::Stuck {
@@ -1336,6 +1539,8 @@ impl ChannelCheck {
         } else if self.repeats == 1 {
             self.run_moving = self.was_moving(validation);
         }
+        let change = change.filter(|_| !std::mem::take(&mut self.skip_change));
+        self.replaced_change = None;
         if let Some(change) = change {
             if calibrating {
                 self.calibration_change_sq += change * change;
@@ -1349,7 +1554,8 @@ impl ChannelCheck {
                 }
                 self.calibration_changes += 1;
             }
-            self.recent_changes[self.recent_count % MOTION_HISTORY] = change;
+            let slot = &mut self.recent_changes[self.recent_count % MOTION_HISTORY];
+            self.replaced_change = Some(std::mem::replace(slot, change));
             self.recent_count = self.recent_count.saturating_add(1);
         }
         if calibrating {
@@ -1637,6 +1843,15 @@ impl ResidualCheck {
             self.learn(residual);
         }
         (Some(z), fault)
+    }
+
+    /// A residual in running spreads from the running centre (as
+    /// [`check`](Self::check) without a spread of its own), without learning it; `None` while
+    /// they are learnt.
+    fn sigmas(&self, residual: f64) -> Option<f64> {
+        let (centre, spread) = self.centre_spread()?;
+        (spread > 0.0 && spread.is_finite() && residual.is_finite())
+            .then(|| (residual - centre) / spread)
     }
 
     /// The running centre and spread, `None` while they are learnt.

@@ -480,46 +480,70 @@ fn vibration_estimator_alone_on_a_synthetic_base_signal() {
     assert_eq!(estimator.estimate().unwrap().status, VibrationStatus::Quiet);
 }
 
-/// Issue 11 item 1, found by this audit: a train of platform-gyro spikes below the jump bound
-/// (500 deg/s in a step) is reported only for its first spike, since the model-free check is
-/// off for 50 steps after any large residual, its own reports included; the later spikes are
-/// integrated into the angle. Measured on f96277b: 2 of 5 spikes reported at 300 and 450 deg/s
-/// (5 of 5 at 600, as jumps). Ignored until the check keeps checking after a reported spike.
+/// Issue 11 item 1, found by an audit: a train of platform-gyro spikes below the jump bound
+/// (500 deg/s in a step) was reported only for its first spike, since the model-free check
+/// stood down for 50 steps after any large residual, its own reports included, and the
+/// later spikes entered the integrated angle (measured on f96277b: 2 of 5 at 300 and 450
+/// deg/s). The check now tells a spike from a new level on the reading after a report
+/// ([`ReadingValidation::innovation_reports_in_a_row`]): every spike of a train is reported,
+/// on two plants, at rest and vibrating, and no healthy reading is.
 #[test]
-#[ignore = "issue 11 item 1: fails until the innovation check re-arms after a reported spike"]
 fn a_platform_spike_train_below_the_jump_bound_is_reported_spike_by_spike() {
     use inertial_platform::control::{Controller, MeasurementPipeline, MeasurementSettings};
     use inertial_platform::plant::Plant;
-    for magnitude in [300.0, 450.0] {
-        let spikes = SensorFault {
-            magnitude_dps: Some(magnitude),
-            ..SensorFault::new(FaultKind::Spike, Gyro::Platform, 8.0, 8.5)
-        };
-        let sim = Simulator::new(my_plant(), my_condition(), NoiseSettings::ON, 5).unwrap();
-        let mut plant = FaultyGyros::new(
-            sim,
-            FaultSchedule {
-                faults: vec![spikes],
-            },
-        )
-        .unwrap();
-        let mut pid = Pid::default();
-        let mut pipeline =
-            MeasurementPipeline::new(MeasurementSettings::default(), pid.needs()).unwrap();
-        let mut u = pid.first_command().pwm;
-        let (mut spiked, mut reported) = (0, 0);
-        for k in 0..500 {
-            pipeline.note_command(u);
-            let readings = plant.step(u).unwrap();
-            let freshness = plant.sample_freshness();
-            let m = pipeline.update_predicted(readings, freshness, k + 1, None);
-            if plant.last_affected() {
-                spiked += 1;
-                reported += usize::from(m.reading_fault.is_some());
+    let mut missed = Vec::new();
+    for (plant, condition) in [
+        (my_plant(), my_condition()),
+        (PlantParams::default(), VibrationCondition::new(8.0, 4.8)),
+        (PlantParams::default(), VibrationCondition::new(0.0, 0.0)),
+    ] {
+        for magnitude in [30.0, 100.0, 300.0, 450.0] {
+            for seed in 1..=3 {
+                let spikes = SensorFault {
+                    magnitude_dps: Some(magnitude),
+                    probability: Some(0.3),
+                    ..SensorFault::new(FaultKind::Spike, Gyro::Platform, 8.0, 9.0)
+                };
+                let sim = Simulator::new(plant, condition, NoiseSettings::ON, seed).unwrap();
+                let schedule = FaultSchedule {
+                    faults: vec![spikes],
+                };
+                let mut plant = FaultyGyros::new(sim, schedule).unwrap();
+                let mut pid = Pid::default();
+                let mut pipeline =
+                    MeasurementPipeline::new(MeasurementSettings::default(), pid.needs()).unwrap();
+                let mut u = pid.first_command().pwm;
+                let (mut spiked, mut reported, mut healthy_reported) = (0, 0, 0);
+                for k in 0..1000 {
+                    pipeline.note_command(u);
+                    let readings = plant.step(u).unwrap();
+                    let freshness = plant.sample_freshness();
+                    let m = pipeline.update_predicted(readings, freshness, k + 1, None);
+                    let report = m.reading_fault.is_some();
+                    if plant.last_affected() {
+                        spiked += 1;
+                        reported += usize::from(report);
+                    } else if report {
+                        healthy_reported += 1;
+                    }
+                    u = pid.control(m).pwm;
+                }
+                assert!(spiked >= 5, "{spiked}");
+                if reported != spiked || healthy_reported > 0 {
+                    missed.push((
+                        condition,
+                        magnitude,
+                        seed,
+                        spiked,
+                        reported,
+                        healthy_reported,
+                    ));
+                }
             }
-            u = pid.control(m).pwm;
         }
-        assert!(spiked >= 3, "{spiked}");
-        assert_eq!(reported, spiked, "{magnitude} deg/s");
     }
+    assert!(
+        missed.is_empty(),
+        "(condition, deg/s, seed, spikes, reported, healthy readings reported): {missed:?}"
+    );
 }
