@@ -28,6 +28,8 @@ mod nan_samples;
 mod outside_user;
 #[path = "sampo_core/plugins.rs"]
 mod plugins;
+#[path = "sampo_core/projection_batch.rs"]
+mod projection_batch;
 #[path = "sampo_core/properties.rs"]
 mod properties;
 #[path = "sampo_core/safety_net.rs"]

@@ -127,6 +127,33 @@ impl InputBounds {
             _ => true,
         })
     }
+
+    /// Clamps element `j` of `inputs` into the limits of input `j % n_u` (`f64::clamp`: NaN
+    /// stays NaN). One input, the hot case of the optimizer, is a single loop over the slice.
+    #[inline]
+    fn clamp_elements(&self, inputs: &mut [f64]) {
+        let n_u = self.dim();
+        if n_u == 1 {
+            let (lo, hi) = (self.lower[0], self.upper[0]);
+            for v in inputs.iter_mut() {
+                *v = v.clamp(lo, hi);
+            }
+            return;
+        }
+        let mut rows = inputs.chunks_exact_mut(n_u);
+        for row in rows.by_ref() {
+            for (v, (&lo, &hi)) in row.iter_mut().zip(self.lower.iter().zip(&self.upper)) {
+                *v = v.clamp(lo, hi);
+            }
+        }
+        for (v, (&lo, &hi)) in rows
+            .into_remainder()
+            .iter_mut()
+            .zip(self.lower.iter().zip(&self.upper))
+        {
+            *v = v.clamp(lo, hi);
+        }
+    }
 }
 
 /// The midpoint of `[l, u]` (finite `l <= u`), inside the interval: `l + u` overflows near
@@ -177,17 +204,22 @@ impl Constraint for InputBounds {
     /// it); NaN stays NaN.
     #[inline]
     fn project(&self, inputs: &mut [f64], _previous: Option<&[f64]>) {
-        let n_u = self.dim();
-        let mut rows = inputs.chunks_exact_mut(n_u);
-        for row in rows.by_ref() {
-            for (v, (&lo, &hi)) in row.iter_mut().zip(self.lower.iter().zip(&self.upper)) {
-                *v = v.clamp(lo, hi);
-            }
+        self.clamp_elements(inputs);
+    }
+
+    /// The clamp of [`project`](Constraint::project) on every sample, in one pass over the
+    /// batch when `dim` is a multiple of `n_u` (every sample then starts at input 0, so the
+    /// input index cycles through the batch as through each sample).
+    #[inline]
+    fn project_batch(&self, samples: &mut [f64], dim: usize, _previous: Option<&[f64]>) {
+        if dim == 0 {
+            return;
         }
-        let rest = rows.into_remainder();
-        if !rest.is_empty() {
-            for (v, (&lo, &hi)) in rest.iter_mut().zip(self.lower.iter().zip(&self.upper)) {
-                *v = v.clamp(lo, hi);
+        if dim.is_multiple_of(self.dim()) {
+            self.clamp_elements(samples);
+        } else {
+            for sample in samples.chunks_mut(dim) {
+                self.clamp_elements(sample);
             }
         }
     }

@@ -81,8 +81,9 @@ impl Constraint for BoxRate {
         };
         let n_u = self.bounds.dim();
         let (lower, upper) = (self.bounds.lower(), self.bounds.upper());
+        // Input `i = idx % n_u`, cycled without a division.
+        let mut i = 0;
         for idx in 0..inputs.len() {
-            let i = idx % n_u;
             let (mut lo, mut hi) = (lower[i], upper[i]);
             if let Some(b) = RateLimit::before(inputs, previous, n_u, idx) {
                 let (w_lo, w_hi) = rate.window(i, b);
@@ -97,6 +98,23 @@ impl Constraint for BoxRate {
                 }
             }
             inputs[idx] = inputs[idx].clamp(lo, hi);
+            i += 1;
+            if i == n_u {
+                i = 0;
+            }
+        }
+    }
+
+    /// Without rate limits, the box's one pass over the batch
+    /// ([`InputBounds::project_batch`](Constraint::project_batch)); with them, each sample as
+    /// [`project`](Constraint::project) does (a step's window depends on the step before it).
+    fn project_batch(&self, samples: &mut [f64], dim: usize, previous: Option<&[f64]>) {
+        if self.rate.is_none() {
+            self.bounds.project_batch(samples, dim, previous);
+        } else if dim > 0 {
+            for sample in samples.chunks_mut(dim) {
+                self.project(sample, previous);
+            }
         }
     }
 

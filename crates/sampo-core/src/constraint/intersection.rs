@@ -144,6 +144,23 @@ impl<A: Constraint, B: Constraint> Constraint for Intersection<A, B> {
         }
     }
 
+    /// The same alternation on the whole batch: each part's
+    /// [`project_batch`](Constraint::project_batch) in turn, which moves every sample as the
+    /// part's `project` does, so each sample goes through the same steps as in
+    /// [`project`](Constraint::project).
+    fn project_batch(&self, samples: &mut [f64], dim: usize, previous: Option<&[f64]>) {
+        if dim == 0 {
+            return;
+        }
+        for _ in 0..self.rounds {
+            self.first.project_batch(samples, dim, previous);
+            self.second.project_batch(samples, dim, previous);
+        }
+        if let Some(bounds) = &self.bounds {
+            bounds.project_batch(samples, dim, previous);
+        }
+    }
+
     fn control_dim(&self) -> Option<usize> {
         Some(self.n_u)
     }

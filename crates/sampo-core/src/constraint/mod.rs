@@ -62,6 +62,21 @@ pub trait Constraint: Send + Sync {
         let _ = (inputs, previous);
     }
 
+    /// Projects many samples at once: `samples` holds consecutive input sequences of `dim`
+    /// elements each (a trailing shorter one too), each moved as
+    /// [`project`](Self::project) moves it, with the same `previous`. The optimizer calls this
+    /// once per batch of samples. The default calls `project` on each sample (nothing when
+    /// `dim == 0`); an override must give the same values, bit for bit (the provided box and
+    /// rate constraints do, in one pass over the batch).
+    fn project_batch(&self, samples: &mut [f64], dim: usize, previous: Option<&[f64]>) {
+        if dim == 0 {
+            return;
+        }
+        for sample in samples.chunks_mut(dim) {
+            self.project(sample, previous);
+        }
+    }
+
     /// The number of inputs `n_u` the constraint is built for, if fixed (default `None`: any).
     /// The controller checks it against the model's
     /// [`control_dim`](crate::Dynamics::control_dim).
@@ -91,6 +106,9 @@ macro_rules! forward_constraint {
             }
             fn project(&self, inputs: &mut [f64], previous: Option<&[f64]>) {
                 (**self).project(inputs, previous);
+            }
+            fn project_batch(&self, samples: &mut [f64], dim: usize, previous: Option<&[f64]>) {
+                (**self).project_batch(samples, dim, previous);
             }
             fn control_dim(&self) -> Option<usize> {
                 (**self).control_dim()

@@ -70,7 +70,8 @@ impl RateLimit {
     }
 
     /// The input before step `k` of input `i`: the previous step's (already projected) value,
-    /// or the previous control step's input at `k = 0`; `None` when unknown or not finite.
+    /// or the previous control step's input at `k = 0`; `None` when unknown, not finite or
+    /// missing (a `previous` shorter than `n_u`).
     #[inline]
     pub(crate) fn before(
         inputs: &[f64],
@@ -79,7 +80,7 @@ impl RateLimit {
         idx: usize,
     ) -> Option<f64> {
         let b = if idx < n_u {
-            previous.map(|p| p[idx])
+            previous.and_then(|p| p.get(idx).copied())
         } else {
             Some(inputs[idx - n_u])
         };

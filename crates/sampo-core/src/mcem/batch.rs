@@ -74,15 +74,15 @@ where
             // and holds the mean off it: measured, CEM then stalls short of a box optimum).
             SampleHandling::Project => {
                 b.projected.copy_from_slice(b.samples);
-                for sample in b.projected.chunks_exact_mut(d) {
-                    self.problem.constraint.project(sample, previous);
-                }
+                self.problem
+                    .constraint
+                    .project_batch(b.projected, d, previous);
                 &*b.projected
             }
             SampleHandling::ProjectAndFitProjected => {
-                for sample in b.samples.chunks_exact_mut(d) {
-                    self.problem.constraint.project(sample, previous);
-                }
+                self.problem
+                    .constraint
+                    .project_batch(b.samples, d, previous);
                 &*b.samples
             }
             SampleHandling::AsDrawn => &*b.samples,
