@@ -183,9 +183,20 @@ pub trait Dynamics: Send + Sync {
     /// declares one (default `None`: not declared, any forecast width is accepted).
     ///
     /// When declared, the controller rejects a forecast of another width. Whether declared or
-    /// not, a forecast with exogenous inputs (`n_exo > 0`) must cover the whole horizon.
+    /// not, a forecast with exogenous inputs (`n_exo > 0`) must have the rows the model reads
+    /// ([`forecast_rows_needed`](Self::forecast_rows_needed)).
     fn exogenous_dim(&self) -> Option<usize> {
         None
+    }
+
+    /// Number of [`Forecast`] rows the model reads over a horizon of `horizon` steps: default
+    /// `horizon` (step `k` reads row `k`). A model that also reads ahead (row `k + 1`, the value
+    /// at the end of the step, as the NARX features `e(k + o)` with `o >= 1` do) returns more,
+    /// e.g. `horizon + 1`: the controller then rejects a forecast with exogenous inputs and
+    /// fewer rows ([`Error::ForecastTooShort`]) instead of
+    /// letting the last steps read past its end ([`Forecast::row`] is empty there).
+    fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        horizon
     }
 
     /// Advances `state` by one step under `control` (`control.len() == control_dim()`), at
@@ -250,6 +261,9 @@ impl<D: Dynamics + ?Sized> Dynamics for &D {
     }
     fn exogenous_dim(&self) -> Option<usize> {
         (**self).exogenous_dim()
+    }
+    fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        (**self).forecast_rows_needed(horizon)
     }
     fn step(&self, state: &mut Self::State, control: &[f64], k: usize, forecast: &Forecast) {
         (**self).step(state, control, k, forecast);

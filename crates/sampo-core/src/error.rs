@@ -31,7 +31,9 @@ pub enum Error {
     ForecastTooShort {
         /// The forecast's rows ([`Forecast::horizon`](crate::Forecast::horizon)).
         rows: usize,
-        /// The horizon.
+        /// The rows the model reads over the horizon
+        /// ([`Dynamics::forecast_rows_needed`](crate::Dynamics::forecast_rows_needed): the
+        /// horizon, or more for a model that reads ahead).
         needed: usize,
     },
     /// A forecast value is not finite.

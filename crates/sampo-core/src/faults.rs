@@ -237,6 +237,9 @@ where
     fn exogenous_dim(&self) -> Option<usize> {
         self.inner.exogenous_dim()
     }
+    fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        self.inner.forecast_rows_needed(horizon)
+    }
     fn step(&self, state: &mut Self::State, control: &[f64], k: usize, forecast: &Forecast) {
         self.inner.step(state, control, k, forecast);
         if self.fails(k, control) {
@@ -427,6 +430,9 @@ impl<D: Dynamics> Dynamics for Slowed<D> {
     }
     fn exogenous_dim(&self) -> Option<usize> {
         self.inner.exogenous_dim()
+    }
+    fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        self.inner.forecast_rows_needed(horizon)
     }
     fn step(&self, state: &mut Self::State, control: &[f64], k: usize, forecast: &Forecast) {
         self.inner.step(state, control, k, forecast);

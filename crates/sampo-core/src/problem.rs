@@ -59,8 +59,10 @@ where
 
     /// Checks a forecast for a horizon of `horizon` steps: its width must be the model's
     /// declared [`exogenous_dim`](Dynamics::exogenous_dim), and a forecast with exogenous inputs
-    /// must have at least `horizon` rows ([`Forecast::row`] is empty past its end). A forecast
-    /// without exogenous inputs ([`Forecast::none`]) is accepted unless the model declares some.
+    /// must have at least the rows the model reads,
+    /// [`forecast_rows_needed(horizon)`](Dynamics::forecast_rows_needed) (`horizon` unless the
+    /// model reads ahead; [`Forecast::row`] is empty past the end). A forecast without
+    /// exogenous inputs ([`Forecast::none`]) is accepted unless the model declares some.
     pub fn check_forecast(&self, forecast: &Forecast, horizon: usize) -> Result<()> {
         if let Some(n_exo) = self.dynamics.exogenous_dim()
             && forecast.n_exo() != n_exo
@@ -71,11 +73,14 @@ where
                 found: forecast.n_exo(),
             });
         }
-        if forecast.n_exo() > 0 && forecast.horizon() < horizon {
-            return Err(Error::ForecastTooShort {
-                rows: forecast.horizon(),
-                needed: horizon,
-            });
+        if forecast.n_exo() > 0 {
+            let needed = self.dynamics.forecast_rows_needed(horizon);
+            if forecast.horizon() < needed {
+                return Err(Error::ForecastTooShort {
+                    rows: forecast.horizon(),
+                    needed,
+                });
+            }
         }
         Ok(())
     }

@@ -291,7 +291,8 @@ where
     /// report.
     ///
     /// The step first checks its inputs: the forecast ([`Problem::check_forecast`]: a forecast
-    /// with exogenous inputs must cover the whole horizon, with the model's declared width), and
+    /// with exogenous inputs must have the rows the model reads over the horizon, with the
+    /// model's declared width), and
     /// again every dimension checked by [`RecedingHorizon::new`], since
     /// [`problem_mut`](Self::problem_mut) and [`policy_mut`](Self::policy_mut) can change them.
     /// A failed check is never silently accepted: the report has [`Status::InvalidInput`] and

@@ -424,6 +424,10 @@ impl<D: CorrectableOutput, F: ResidualFeatures<D::State>> Dynamics for Compensat
         self.inner.exogenous_dim()
     }
 
+    fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        self.inner.forecast_rows_needed(horizon)
+    }
+
     fn state_is_finite(&self, state: &D::State) -> bool {
         self.inner.state_is_finite(state)
     }

@@ -602,6 +602,11 @@ impl<R: Regressor> Dynamics for IntegratedNarx<R> {
         Some(self.spec.narx.num_exogenous())
     }
 
+    /// [`NarxDynamics::forecast_rows_needed`]: the horizon plus the largest forecast offset.
+    fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        IntegratedNarx::forecast_rows_needed(self, horizon)
+    }
+
     fn state_is_finite(&self, state: &IntegratedState) -> bool {
         state.integral.is_finite() && self.narx.state_is_finite(&state.narx)
     }

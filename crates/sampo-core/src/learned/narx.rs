@@ -5,10 +5,12 @@
 //! At horizon step `k` (`0..N` within a control step) the state holds `y(k)`, `y(k-1)`, ...,
 //! the past inputs `u(k-1)`, ... and the past exogenous values `e(k-1)`, .... The control is
 //! `u(k)`; exogenous values at offset `o >= 0` come from the [`Forecast`]: `e(k+o)` is
-//! `forecast.row(k + o)` (row 0 holds the current, measured value). Rows past the end of the
-//! forecast repeat its last row; a forecast with too few columns gives NaN features (the sample's
-//! cost becomes non-finite and the optimizer gives it weight 0). Check a forecast once with
-//! [`NarxDynamics::check_forecast`].
+//! `forecast.row(k + o)` (row 0 holds the current, measured value), so a horizon of `N` steps
+//! reads `N + max(o)` rows ([`NarxDynamics::forecast_rows_needed`], which the controller checks
+//! through [`Dynamics::forecast_rows_needed`]). Stepped directly with fewer rows, the model
+//! reads the forecast's last row in place of the missing ones; a forecast with too few columns
+//! gives NaN features (the sample's cost becomes non-finite and the optimizer gives it weight
+//! 0). Check a forecast once with [`NarxDynamics::check_forecast`].
 //!
 //! # Batched step
 //! [`Dynamics::step_batch_with_scratch`] writes the feature rows of all samples into one buffer
@@ -672,6 +674,12 @@ impl<R: Regressor> Dynamics for NarxDynamics<R> {
     /// The spec's exogenous signals: the controller rejects a forecast of another width.
     fn exogenous_dim(&self) -> Option<usize> {
         Some(self.spec.num_exogenous())
+    }
+
+    /// [`NarxDynamics::forecast_rows_needed`]: the horizon plus the largest forecast offset, so
+    /// the controller rejects a forecast without the rows `e(k + o)` reads.
+    fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        NarxDynamics::forecast_rows_needed(self, horizon)
     }
 
     /// Every lag in the state is finite (a tree ensemble maps a NaN lag to a finite

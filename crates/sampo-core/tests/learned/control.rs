@@ -8,6 +8,7 @@ use sampo_core::learned::{
 use sampo_core::{
     BoxRate, ControllerSettings, Forecast, FullGaussian, GaussianSettings, InputBounds,
     McEmSettings, Problem, QuadraticTracking, RecedingHorizon, SafetyNet, SigmoidRankElites,
+    Status,
 };
 
 use super::common::{SEED, rng, staircase};
@@ -145,4 +146,63 @@ fn a_state_of_another_model_gives_nan_not_a_panic() {
             found: 1
         }
     );
+}
+
+#[test]
+fn a_forecast_without_the_row_a_model_reads_ahead_is_a_typed_error() {
+    // `e0` at offsets 0 and 1: step k reads forecast rows k and k + 1, so a horizon of 4 steps
+    // reads 5 rows. A forecast of 4 rows used to be accepted (the controller checked the
+    // horizon) and the last step read row 3 again in place of row 4.
+    let spec = FeatureSpec {
+        output: Signal::lags("y", 1),
+        inputs: vec![Signal::lags("u", 1)],
+        exogenous: vec![Signal::new("e0", [0, 1])],
+        target: Target::Increment,
+    };
+    let model =
+        sampo_core::learned::LinearModel::new(vec![0.1, 0.2, 0.3, 0.4], 0.0, vec![], vec![])
+            .unwrap();
+    let narx = NarxDynamics::new(spec, model).unwrap();
+    let horizon = 4;
+    assert_eq!(
+        sampo_core::Dynamics::forecast_rows_needed(&narx, horizon),
+        5
+    );
+    let bounds = InputBounds::uniform(1, -2.0, 2.0).unwrap();
+    let mut controller = RecedingHorizon::new(
+        Problem {
+            dynamics: &narx,
+            cost: QuadraticTracking::new(
+                |x: &NarxState, out: &mut [f64]| out[0] = x.output(),
+                vec![1.0],
+                vec![0.01],
+                vec![0.0],
+                horizon,
+            )
+            .unwrap(),
+            constraint: BoxRate::new(bounds.clone()),
+        },
+        FullGaussian::new(GaussianSettings {
+            horizon,
+            ..GaussianSettings::default()
+        })
+        .unwrap(),
+        SigmoidRankElites::default(),
+        SafetyNet::new(bounds, vec![0.0]).unwrap(),
+        ControllerSettings::default(),
+    )
+    .unwrap();
+    let state = narx.constant_state(0.0, &[0.0], &[0.0]).unwrap();
+    let report = controller.step(&state, &Forecast::zeros(horizon, 1));
+    assert_eq!(report.outcome.status, Status::InvalidInput);
+    assert_eq!(
+        report.error,
+        Some(&sampo_core::Error::ForecastTooShort {
+            rows: horizon,
+            needed: horizon + 1
+        })
+    );
+    let report = controller.step(&state, &Forecast::zeros(horizon + 1, 1));
+    assert_eq!(report.error, None);
+    assert_ne!(report.outcome.status, Status::InvalidInput);
 }

@@ -113,6 +113,9 @@ fn the_batched_step_equals_the_single_step_and_integrates_the_output() {
     }
     assert_eq!(single, batch);
     assert!(batch.iter().all(|s| model.state_is_finite(s)));
+    // `b(k + 1)` is read: the controller's check asks for one row past the horizon.
+    assert_eq!(Dynamics::forecast_rows_needed(&model, 3), 4);
+    assert_eq!(model.forecast_rows_needed(3), 4);
 }
 
 #[test]

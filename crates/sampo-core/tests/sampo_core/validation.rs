@@ -210,6 +210,75 @@ fn a_declared_forecast_width_is_checked() {
     assert!(report.input[0].is_finite());
 }
 
+/// The integrator driven by the forecast at the end of each step: step `k` reads rows `k`
+/// and `k + 1`, and says so.
+struct ReadsAhead;
+
+impl Dynamics for ReadsAhead {
+    type State = f64;
+    fn control_dim(&self) -> usize {
+        1
+    }
+    fn exogenous_dim(&self) -> Option<usize> {
+        Some(1)
+    }
+    fn forecast_rows_needed(&self, horizon: usize) -> usize {
+        horizon + 1
+    }
+    fn step(&self, x: &mut f64, u: &[f64], k: usize, w: &Forecast) {
+        // Indexes row k + 1: past a forecast's end this would panic.
+        *x += 0.5 * u[0] + 0.5 * (w.row(k)[0] + w.row(k + 1)[0]);
+    }
+}
+
+#[test]
+fn a_model_reading_ahead_gets_a_typed_error_not_a_panic() {
+    // Through a reference and the fault wrappers, which forward the count.
+    let slowed = sampo_core::faults::Slowed::new(&ReadsAhead, Default::default()).unwrap();
+    let nan = sampo_core::faults::NanModel::new(
+        &ReadsAhead,
+        sampo_core::faults::NanSettings {
+            probability: 0.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        Dynamics::forecast_rows_needed(&&ReadsAhead, HORIZON),
+        HORIZON + 1
+    );
+    assert_eq!(slowed.forecast_rows_needed(HORIZON), HORIZON + 1);
+    assert_eq!(nan.forecast_rows_needed(HORIZON), HORIZON + 1);
+    assert_eq!(
+        Integrator { dt: 0.5 }.forecast_rows_needed(HORIZON),
+        HORIZON
+    );
+
+    let mut c = build(
+        nan,
+        tracking(vec![0.0], HORIZON),
+        box_of(1),
+        gaussian(HORIZON),
+        seeded(),
+    )
+    .unwrap();
+    // The horizon's rows are one short of what the last step reads.
+    let report = c.step(&1.0, &Forecast::zeros(HORIZON, 1));
+    assert_eq!(report.outcome.status, Status::InvalidInput);
+    assert_eq!(
+        report.error,
+        Some(&Error::ForecastTooShort {
+            rows: HORIZON,
+            needed: HORIZON + 1,
+        })
+    );
+    assert_eq!(report.input, &[0.0], "the neutral input");
+    assert_eq!(c.control_step(), 0);
+    let report = c.step(&1.0, &Forecast::zeros(HORIZON + 1, 1));
+    assert_eq!(report.error, None);
+    assert!(report.input[0].is_finite());
+}
+
 #[test]
 fn problem_mut_changes_are_checked_at_the_next_step() {
     let mut c = controller();
