@@ -209,10 +209,17 @@ impl Dual {
 
     /// One ascent step with the step size of `iteration`, by the [`DualUpdate`] rule:
     /// `constraint_values` holds one row of `C` per sample (row-major); rows with
-    /// `valid[m] == false` are skipped and non-finite components are ignored (a valid sample
-    /// has no `NaN` or `+inf` component; `-inf`, satisfied by any amount, counts as 0, so it
-    /// neither raises nor lowers its multiplier). Each multiplier
-    /// moves once and stays in `[0, `[`DualSettings::max_multiplier`]`]`.
+    /// `valid[m] == false` are skipped. Each multiplier moves once and stays finite, in
+    /// `[0, `[`DualSettings::max_multiplier`]`]`, whatever the values:
+    /// - `NaN` (unknown) and `+inf` components count 0 (in the optimizer a sample with one is
+    ///   invalid and skipped whole; here they cannot make a multiplier NaN or infinite).
+    /// - `-inf` is satisfied by an unbounded amount: under [`DualUpdate::PaperSum`] its
+    ///   positive part is 0, so it does not raise the multiplier; under
+    ///   [`DualUpdate::ProjectedMean`] the mean of the component is `-inf` and its multiplier
+    ///   drops to 0, as it does for a very large finite margin (the limit, not a jump back to
+    ///   "on the boundary").
+    /// - Sums that overflow end at the cap (`+inf`) or at 0 (`-inf`, or `NaN` when a finite sum
+    ///   overflowing to `+inf` meets a `-inf`).
     pub fn update(&mut self, iteration: usize, constraint_values: &[f64], valid: &[bool]) {
         let n_c = self.multipliers.len();
         if n_c == 0 {
@@ -231,7 +238,8 @@ impl Dual {
             .filter(|(_, ok)| **ok)
         {
             rows += 1;
-            // Independent per component (vectorisable); NaN and infinite components count 0.
+            // Independent per component (vectorisable). NaN and +inf components count 0; -inf
+            // adds 0 to the paper's positive parts and -inf to the mean's sum.
             match rule {
                 DualUpdate::PaperSum => {
                     for (sum, &c) in sums.iter_mut().zip(row) {
@@ -240,7 +248,8 @@ impl Dual {
                 }
                 DualUpdate::ProjectedMean => {
                     for (sum, &c) in sums.iter_mut().zip(row) {
-                        *sum += if c.is_finite() { c } else { 0.0 };
+                        // `c < inf` is false for NaN and +inf.
+                        *sum += if c < f64::INFINITY { c } else { 0.0 };
                     }
                 }
             }
@@ -257,8 +266,8 @@ impl Dual {
         let mut any = false;
         for (nu, sum) in self.multipliers.iter_mut().zip(sums.iter_mut()) {
             let next = *nu + scale * *sum;
-            // `max` first: a NaN from `inf - inf` cannot happen (finite terms), and the clamp
-            // keeps the multiplier in [0, cap].
+            // `max` first: it maps a NaN sum (an overflow to +inf meeting a -inf) and -inf to
+            // 0, and the clamp keeps the multiplier in [0, cap].
             *nu = next.max(0.0).min(cap);
             any |= *nu > 0.0;
             *sum = 0.0;

@@ -42,8 +42,9 @@ pub trait Constraint: Send + Sync {
     ///   near `f64::MAX`, or the distance to an obstacle that is absent): it counts as
     ///   satisfied everywhere, adds 0 to every violation
     ///   ([`total_violation`](crate::dual::total_violation),
-    ///   [`StepReport::output_violation`](crate::StepReport::output_violation)) and counts 0
-    ///   in its multiplier's update ([`Dual::update`](crate::Dual::update)).
+    ///   [`StepReport::output_violation`](crate::StepReport::output_violation)); in its
+    ///   multiplier's update ([`Dual::update`](crate::Dual::update)) it does not raise the
+    ///   multiplier, and under the default rule it lowers it to 0, as a very large margin does.
     /// - `+inf` is an infinite violation: a sample with one gets no weight (it is invalid), and
     ///   a reported violation is `+inf`.
     /// - `NaN` is unknown: the sample gets no weight, a reported violation is `NaN`.

@@ -89,3 +89,68 @@ fn step_schedules() {
         0.5
     );
 }
+
+/// `Dual::update` on each kind of non-finite component, under both rules: the multipliers stay
+/// finite and in `[0, cap]`; `-inf` (satisfied by an unbounded amount) never raises one and
+/// under the mean rule lowers it to 0, as a huge finite margin does; `+inf` and `NaN` count 0.
+#[test]
+fn dual_update_with_infinite_and_nan_components() {
+    let inf = f64::INFINITY;
+    let settings = |update| DualSettings {
+        update,
+        schedule: StepSchedule::Constant { beta: 0.5 },
+        max_multiplier: 100.0,
+    };
+    // Two components, started at (4, 4) by one row of violations 8.
+    let started = |update| {
+        let mut dual = Dual::new(settings(update), 2).unwrap();
+        dual.update(0, &[8.0, 8.0], &[true]);
+        assert_eq!(dual.multipliers(), &[4.0, 4.0]);
+        dual
+    };
+    let after = |update, rows: &[f64]| {
+        let mut dual = started(update);
+        dual.update(0, rows, &vec![true; rows.len() / 2]);
+        let nu = dual.multipliers().to_vec();
+        assert!(
+            nu.iter()
+                .all(|v| v.is_finite() && (0.0..=100.0).contains(v)),
+            "{nu:?}"
+        );
+        nu
+    };
+    use DualUpdate::{PaperSum, ProjectedMean};
+
+    // -inf: the mean rule drops the multiplier to 0 (a margin of -1e300 does the same), the
+    // paper's adds its positive part, 0; the other component moves as without it.
+    assert_eq!(after(ProjectedMean, &[-inf, 2.0, 6.0, 2.0]), [0.0, 5.0]);
+    assert_eq!(after(ProjectedMean, &[-1e300, 2.0, 6.0, 2.0]), [0.0, 5.0]);
+    assert_eq!(after(PaperSum, &[-inf, 2.0, 6.0, 2.0]), [7.0, 6.0]);
+    // +inf and NaN count 0 under both rules (the mean still divides by the two rows).
+    for bad in [inf, f64::NAN] {
+        assert_eq!(after(ProjectedMean, &[bad, 2.0, 6.0, 2.0]), [5.5, 5.0]);
+        assert_eq!(after(PaperSum, &[bad, 2.0, 6.0, 2.0]), [7.0, 6.0]);
+        assert_eq!(after(ProjectedMean, &[bad, bad]), [4.0, 4.0]);
+    }
+    // +inf and -inf in one component: the -inf decides under the mean rule; no NaN either way.
+    assert_eq!(after(ProjectedMean, &[inf, 0.0, -inf, 0.0]), [0.0, 4.0]);
+    assert_eq!(after(PaperSum, &[inf, 0.0, -inf, 0.0]), [4.0, 4.0]);
+    // Finite sums that overflow: to the cap, or to 0 when the overflow meets a -inf (in either
+    // order of the rows).
+    let max = f64::MAX;
+    assert_eq!(after(ProjectedMean, &[max, 0.0, max, 0.0]), [100.0, 4.0]);
+    assert_eq!(after(PaperSum, &[max, 0.0, max, 0.0]), [100.0, 4.0]);
+    assert_eq!(
+        after(ProjectedMean, &[max, 0.0, max, 0.0, -inf, 0.0]),
+        [0.0, 4.0]
+    );
+    assert_eq!(
+        after(ProjectedMean, &[-inf, 0.0, max, 0.0, max, 0.0]),
+        [0.0, 4.0]
+    );
+    // A multiplier at 0 and a -inf: it stays 0, and the penalty stays finite.
+    let mut dual = Dual::new(settings(ProjectedMean), 2).unwrap();
+    dual.update(0, &[-inf, -inf], &[true]);
+    assert_eq!(dual.multipliers(), &[0.0, 0.0]);
+    assert_eq!(dual.penalty(&[-inf, 1.0]), 0.0);
+}
