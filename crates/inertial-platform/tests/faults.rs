@@ -7,8 +7,9 @@
 mod other_plant;
 
 use inertial_platform::control::{
-    Controller, EmMpc, EmMpcPreset, EmMpcSettings, Hold, MeasurementPipeline, MeasurementSettings,
-    Pid, ReadingFault, SafetyGuard,
+    CommandSource, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, Hold, MeasurementPipeline,
+    MeasurementSettings, Pid, ReadingFault, ReadingFaultKind, RunSettings, SafetyGuard, StepRecord,
+    run_closed_loop,
 };
 use inertial_platform::experiments::{
     CollectSettings, Condition, ControllerUnderTest, FaultSettings, collect, fault_experiment,
@@ -1038,5 +1039,112 @@ fn the_base_gyro_is_checked_under_the_pid_too_and_its_commands_stay_the_same() {
                 assert_eq!(checked, unchecked, "{what}");
             }
         }
+    }
+}
+
+/// The trajectory says what happened, as a user reading it sees it, on two plants:
+/// - the EM-MPC's model returning NaN for the commands of steps 600..610 (12 s, the MPC
+///   acting by then; the readings good): the last safe command held for the hold time
+///   (3 steps, each naming the fault), then the PID after the hand-over, then the MPC again
+///   once its model works, and no bad reading anywhere;
+/// - the platform gyro reading NaN for 0.2 s from 12 s: each of those readings recorded as
+///   a bad platform reading, the vibration lock lost with them, so the PID commands at once
+///   (bumpless, no hold: the MPC may not act without the lock), and the MPC again later.
+#[test]
+fn a_fault_runs_records_show_the_hold_then_the_pid_then_the_mpc_again() {
+    use sampo_core::faults::{FaultWindow, NanScope, NanSettings};
+    let model = small_model();
+    let settings = RunSettings {
+        duration_s: 16.0,
+        ..RunSettings::default()
+    };
+    let mpc = || {
+        let settings = EmMpcSettings {
+            samples: 50,
+            ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+        };
+        SafetyGuard::new(EmMpc::new(model.clone(), settings).unwrap())
+    };
+    let hold_steps = 3;
+    for (p, plant) in plants().into_iter().take(2).enumerate() {
+        // The model fault.
+        let (onset, end) = (600, 610);
+        let mut faulty_model = mpc();
+        faulty_model
+            .inner_mut()
+            .set_nan_fault(Some(NanSettings {
+                window: FaultWindow {
+                    start_step: onset as u64,
+                    end_step: Some(end as u64),
+                },
+                scope: NanScope::ControlStep,
+                ..NanSettings::default()
+            }))
+            .unwrap();
+        let mut sim = faulty_plant(plant, (8.0, 4.8), 1, vec![]);
+        let run = run_closed_loop(&mut sim, &mut faulty_model, &settings).unwrap();
+        let t: &[StepRecord] = &run.trajectory;
+        let sources = |range: std::ops::Range<usize>| -> Vec<CommandSource> {
+            t[range].iter().map(|r| r.command_source).collect()
+        };
+        println!("plant {p}, model NaN: {:?}", sources(onset - 2..end + 4));
+        use CommandSource::{Fallback as Pid, Hold as Held, Primary as Mpc};
+        assert_eq!(sources(onset - 50..onset), [Mpc; 50], "plant {p}");
+        assert_eq!(
+            sources(onset..onset + hold_steps),
+            [Held; 3],
+            "plant {p}: not held"
+        );
+        assert_eq!(
+            sources(onset + hold_steps..end),
+            [Pid; 7],
+            "plant {p}: no hand-over"
+        );
+        assert_eq!(sources(end..end + 50), [Mpc; 50], "plant {p}: no return");
+        for r in t {
+            let held = r.command_source == Held;
+            assert_eq!(
+                r.hold_fault,
+                held.then_some(Fault::NonFiniteOutput),
+                "plant {p}, step {}",
+                r.k
+            );
+            assert_eq!(r.reading_fault, None, "plant {p}, step {}", r.k);
+        }
+
+        // The platform gyro's NaN readings: rows 599..609 (their end times in [12, 12.2)).
+        let fault = SensorFault::new(FaultKind::Nan, Gyro::Platform, 12.0, 12.2);
+        let (first, after) = (599, 609);
+        let mut sim = faulty_plant(plant, (8.0, 4.8), 1, vec![fault]);
+        let run = run_closed_loop(&mut sim, &mut mpc(), &settings).unwrap();
+        let t: &[StepRecord] = &run.trajectory;
+        let nan = Some(ReadingFault {
+            gyro: Gyro::Platform,
+            kind: ReadingFaultKind::NonFinite,
+        });
+        let bad: Vec<usize> = t
+            .iter()
+            .filter(|r| r.reading_fault.is_some())
+            .map(|r| r.k)
+            .collect();
+        assert_eq!(bad, (first..after).collect::<Vec<_>>(), "plant {p}");
+        assert!(
+            (first..after).all(|k| t[k].reading_fault == nan),
+            "plant {p}"
+        );
+        let back = (after..t.len())
+            .find(|&k| t[k].command_source == Mpc)
+            .expect("the MPC came back");
+        println!(
+            "plant {p}, platform NaN: the PID from {}, the MPC from {back}",
+            first + 1
+        );
+        assert_eq!(sources(first - 50..first + 1), [Mpc; 51], "plant {p}");
+        assert!(
+            t[first + 1..back].iter().all(|r| r.command_source == Pid),
+            "plant {p}: {:?}",
+            sources(first + 1..back)
+        );
+        assert!(t.iter().all(|r| r.hold_fault.is_none()), "plant {p}");
     }
 }

@@ -2,13 +2,16 @@
 
 use std::time::Instant;
 
-use super::{Controller, FallbackCounts, MeasurementPipeline, MeasurementSettings};
+use super::{
+    CommandSource, Controller, FallbackCounts, Fault, MeasurementPipeline, MeasurementSettings,
+    ReadingFault,
+};
 use crate::error::{Result, check};
 use crate::estimate::GyroEstimate;
 use crate::plant::{CONTROL_STEP_S, PWM_MAX, PWM_MIN, Plant, SUBSTEP_S};
 
 /// Longest accepted run, s (one hour, 180,000 control steps): bounds the memory of a recorded
-/// trajectory (about 12 MB) and of the step-time samples.
+/// trajectory (at most 96 bytes a [`StepRecord`], about 17 MB) and of the step-time samples.
 pub const MAX_DURATION_S: f64 = 3600.0;
 
 /// The time window the metrics cover: substeps (and control steps) whose end time lies in
@@ -173,6 +176,19 @@ pub struct StepRecord {
     pub theta_base_deg: Option<f64>,
     /// Gyro-integrated platform angle, deg (`None` while calibrating).
     pub gyro_angle_deg: Option<f64>,
+    /// Which controller made `u` ([`ControlOutput::source`](super::ControlOutput::source)):
+    /// the controller's own law (under a supervisor its primary, the EM-MPC's optimisation),
+    /// a supervisor's fallback (the PID), or a hold of the last safe command.
+    pub command_source: CommandSource,
+    /// Why `u` is a held command: the fault the controller reported
+    /// ([`ControlOutput::fault`](super::ControlOutput::fault)); `None` for a command it
+    /// decided.
+    pub hold_fault: Option<Fault>,
+    /// The first bad one of this step's readings `y_p`, `y_b` (the platform gyro's before
+    /// the base gyro's; [`Measurement::reading_fault`](super::Measurement::reading_fault)),
+    /// `None` when both passed the measurement's validation. The command these readings
+    /// affect is the next step's.
+    pub reading_fault: Option<ReadingFault>,
 }
 
 /// Scores of one run; everything except the step times is taken over the metric window.
@@ -283,6 +299,7 @@ where
             controller.predicted_platform_rate(),
         );
         measured_us = Some(started.elapsed().as_secs_f64() * 1e6);
+        let reading_fault = measurement.reading_fault;
         let gyro_angle_deg = match measurement.platform {
             GyroEstimate::Calibrating => None,
             GyroEstimate::Tracking { angle_deg, .. } => Some(angle_deg),
@@ -322,6 +339,9 @@ where
                 theta_deg: truth.map(|t| t.theta_deg),
                 theta_base_deg: truth.map(|t| t.theta_base_deg),
                 gyro_angle_deg,
+                command_source: output.source,
+                hold_fault: output.fault,
+                reading_fault,
             });
         }
     }
@@ -368,4 +388,50 @@ fn percentiles(values: &mut [f64]) -> (Option<f64>, Option<f64>) {
     };
     let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n);
     (Some(median), Some(values[rank - 1]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::Pid;
+    use crate::plant::{NoiseSettings, PlantParams, Simulator, VibrationCondition};
+
+    #[test]
+    fn a_step_record_takes_at_most_the_bytes_the_duration_bound_is_stated_with() {
+        assert!(std::mem::size_of::<StepRecord>() <= 96);
+    }
+
+    /// A PID run without faults: every record is the PID's own command, none held, no bad
+    /// reading; the records serialise with the new fields by name.
+    #[test]
+    fn a_run_without_faults_records_the_controllers_own_commands_and_no_bad_reading() {
+        let mut plant = Simulator::new(
+            PlantParams::default(),
+            VibrationCondition::new(8.0, 4.8),
+            NoiseSettings::default(),
+            1,
+        )
+        .unwrap();
+        let settings = RunSettings {
+            duration_s: 4.0,
+            metric_window: MetricWindow {
+                start_s: 2.0,
+                end_s: 4.0,
+            },
+            ..RunSettings::default()
+        };
+        let run = run_closed_loop(&mut plant, &mut Pid::default(), &settings).unwrap();
+        assert_eq!(run.trajectory.len(), 200);
+        for r in &run.trajectory {
+            assert_eq!(
+                (r.command_source, r.hold_fault, r.reading_fault),
+                (CommandSource::Primary, None, None),
+                "step {}",
+                r.k
+            );
+        }
+        let json = serde_json::to_value(run.trajectory[150]).unwrap();
+        assert_eq!(json["command_source"], "primary");
+        assert!(json["hold_fault"].is_null() && json["reading_fault"].is_null());
+    }
 }

@@ -1006,7 +1006,8 @@ impl Controller for EmMpc {
     fn first_command(&mut self) -> ControlOutput {
         self.last_output = PWM_NEUTRAL;
         self.supervisor.note_command(PWM_NEUTRAL);
-        ControlOutput::ok(PWM_NEUTRAL)
+        // The PID's first command: the supervisor starts on the fallback.
+        ControlOutput::from_fallback(PWM_NEUTRAL)
     }
 
     fn control(&mut self, measurement: &Measurement) -> ControlOutput {

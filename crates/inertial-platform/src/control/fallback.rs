@@ -506,13 +506,20 @@ impl Supervisor {
     }
 
     /// The command of the step (the selected controller's, or the held one), clamped into
-    /// [40, 60]; a non-finite one holds the last safe command and reports
+    /// [40, 60], its [`source`](ControlOutput::source)
+    /// [`CommandSource::Fallback`](super::CommandSource::Fallback) on the fallback
+    /// ([`Supervisor::on_fallback`]: the start, after a handover), else
+    /// [`CommandSource::Primary`](super::CommandSource::Primary); a non-finite one holds the last safe command and reports
     /// [`Fault::NonFiniteOutput`].
     pub fn emit(&mut self, pwm: f64) -> ControlOutput {
         if pwm.is_finite() {
             self.last_safe = pwm.clamp(PWM_MIN, PWM_MAX);
             self.blend.record(self.last_safe);
-            ControlOutput::ok(self.last_safe)
+            if self.on_fallback() {
+                ControlOutput::from_fallback(self.last_safe)
+            } else {
+                ControlOutput::ok(self.last_safe)
+            }
         } else {
             ControlOutput::faulted(self.last_safe, Fault::NonFiniteOutput)
         }

@@ -69,10 +69,7 @@ impl<C: Controller> SafetyGuard<C> {
             out.pwm.clamp(PWM_MIN, PWM_MAX)
         };
         self.last_safe = pwm;
-        ControlOutput {
-            pwm,
-            fault: out.fault,
-        }
+        ControlOutput { pwm, ..out }
     }
 }
 

@@ -42,7 +42,8 @@ pub use pid::{Pid, PidGains, PidSettings};
 use crate::plant::{PWM_MAX, PWM_MIN, PWM_NEUTRAL};
 
 /// Why a controller did not use its normal output this step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 #[non_exhaustive]
 pub enum Fault {
     /// A gyro reading was NaN or infinite; the last safe output was held.
@@ -57,6 +58,48 @@ pub enum Fault {
     LateResult,
 }
 
+impl Fault {
+    /// The name used in reports (and serde): `non-finite-reading`, `non-finite-output`,
+    /// `bad-reading`, `late-result`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NonFiniteReading => "non-finite-reading",
+            Self::NonFiniteOutput => "non-finite-output",
+            Self::BadReading => "bad-reading",
+            Self::LateResult => "late-result",
+        }
+    }
+}
+
+/// Which controller made a step's command ([`ControlOutput::source`], recorded per step in
+/// [`StepRecord::command_source`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[non_exhaustive]
+pub enum CommandSource {
+    /// The controller's own law; under a supervisor ([`Fallback`](crate::control::Fallback),
+    /// [`EmMpc`](crate::control::EmMpc)) its primary (the EM-MPC's optimisation).
+    Primary,
+    /// A supervisor's fallback (the PID of an [`EmMpc`](crate::control::EmMpc), the
+    /// `fallback` of a [`Fallback`](crate::control::Fallback)): at the start, while the
+    /// primary may not act, and after a hand-over.
+    Fallback,
+    /// No controller decided: the last safe command (or, for a held EM-MPC, the command it
+    /// planned for this step earlier) was held because of a fault ([`ControlOutput::fault`]).
+    Hold,
+}
+
+impl CommandSource {
+    /// The name used in reports (and serde): `primary`, `fallback`, `hold`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Primary => "primary",
+            Self::Fallback => "fallback",
+            Self::Hold => "hold",
+        }
+    }
+}
+
 /// One control decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControlOutput {
@@ -64,12 +107,30 @@ pub struct ControlOutput {
     pub pwm: f64,
     /// Set when the output is a held value because of a fault.
     pub fault: Option<Fault>,
+    /// Which controller made the command: [`CommandSource::Hold`] for a held value
+    /// ([`ControlOutput::faulted`]), [`CommandSource::Primary`] for a controller's own
+    /// output ([`ControlOutput::ok`]), [`CommandSource::Fallback`] for a supervisor's
+    /// fallback ([`ControlOutput::from_fallback`]). A wrapper that changes the command keeps
+    /// it (`ControlOutput { pwm, ..inner }`).
+    pub source: CommandSource,
 }
 
 impl ControlOutput {
-    /// A normal output.
+    /// A normal output of the controller's own law.
     pub fn ok(pwm: f64) -> Self {
-        Self { pwm, fault: None }
+        Self {
+            pwm,
+            fault: None,
+            source: CommandSource::Primary,
+        }
+    }
+
+    /// A normal output of a supervisor's fallback controller.
+    pub fn from_fallback(pwm: f64) -> Self {
+        Self {
+            source: CommandSource::Fallback,
+            ..Self::ok(pwm)
+        }
     }
 
     /// A held output because of `fault`.
@@ -77,6 +138,7 @@ impl ControlOutput {
         Self {
             pwm,
             fault: Some(fault),
+            source: CommandSource::Hold,
         }
     }
 }

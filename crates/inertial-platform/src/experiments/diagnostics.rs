@@ -180,6 +180,9 @@ mod tests {
                     theta_deg: Some(theta(t_s)),
                     theta_base_deg: Some(base(t_s)),
                     gyro_angle_deg: None,
+                    command_source: crate::control::CommandSource::Primary,
+                    hold_fault: None,
+                    reading_fault: None,
                 }
             })
             .collect()

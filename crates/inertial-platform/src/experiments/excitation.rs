@@ -227,7 +227,10 @@ impl<C: Controller> Excited<C> {
             return output;
         }
         let pwm = output.pwm + self.signal.next(k);
-        ControlOutput::ok(pwm.clamp(PWM_MIN, PWM_MAX))
+        ControlOutput {
+            pwm: pwm.clamp(PWM_MIN, PWM_MAX),
+            ..output
+        }
     }
 }
 

@@ -163,7 +163,11 @@ fn a_failing_primary_is_held_then_replaced_and_told_where_to_resume() {
     let r = GyroReadings { y_p: 0.1, y_b: 0.0 };
     let held = |pwm, fault| ControlOutput::faulted(pwm, fault);
     // No measurement yet: the fallback starts; the primary takes over at once from 45.
-    assert_eq!(supervised.first_command(), ControlOutput::ok(45.0));
+    // Each output says which controller made it (held ones: `faulted`).
+    assert_eq!(
+        supervised.first_command(),
+        ControlOutput::from_fallback(45.0)
+    );
     assert_eq!(supervised.control(feed.next(r)), ControlOutput::ok(55.0));
     assert_eq!(supervised.primary().took_over_at, [45.0]);
     // Two failures are held (0.04 s), the third hands over to the fallback.
@@ -175,7 +179,10 @@ fn a_failing_primary_is_held_then_replaced_and_told_where_to_resume() {
         supervised.control(feed.next(r)),
         held(55.0, Fault::NonFiniteOutput)
     );
-    assert_eq!(supervised.control(feed.next(r)), ControlOutput::ok(45.0));
+    assert_eq!(
+        supervised.control(feed.next(r)),
+        ControlOutput::from_fallback(45.0)
+    );
     // The readings have been good for long enough: the primary returns, told 45; 70 is
     // clamped.
     assert_eq!(supervised.control(feed.next(r)), ControlOutput::ok(60.0));

@@ -246,9 +246,11 @@ fn out_writes_csv_and_valid_svg_and_png() {
     let json = last_line_json(&stdout);
     let csv = std::fs::read_to_string(out_dir.join("trajectory.csv")).unwrap();
     let mut lines = csv.lines();
+    // The first eight columns as before; what happened at each step follows.
     assert_eq!(
         lines.next().unwrap(),
-        "k,t_end_s,u_pwm,y_p_dps,y_b_dps,theta_deg,theta_base_deg,gyro_angle_deg"
+        "k,t_end_s,u_pwm,y_p_dps,y_b_dps,theta_deg,theta_base_deg,gyro_angle_deg,\
+         command_source,hold_fault,bad_reading_gyro,bad_reading_kind"
     );
     assert_eq!(lines.count(), 300);
     let png = std::fs::read(out_dir.join("trajectory.png")).unwrap();
