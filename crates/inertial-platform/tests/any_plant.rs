@@ -4,7 +4,6 @@
 //! config file's `[plant]` section and record it in the dataset and the model.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use inertial_platform::control::{
@@ -129,132 +128,150 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_inertial-platform"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
+/// The commands (they need the binary, built with the `cli` and `plots` features).
+#[cfg(all(feature = "cli", feature = "plots"))]
+mod commands {
+    use super::{other_plant, scratch};
+    use std::path::Path;
+    use std::process::{Command, Output};
 
-fn stdout(output: &Output) -> String {
-    assert!(
-        output.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    String::from_utf8(output.stdout.clone()).unwrap()
-}
+    fn run(args: &[&str]) -> Output {
+        Command::new(env!("CARGO_BIN_EXE_inertial-platform"))
+            .args(args)
+            .output()
+            .expect("the binary runs")
+    }
 
-fn json_file(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
+    fn stdout(output: &Output) -> String {
+        assert!(
+            output.status.success(),
+            "stderr: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        String::from_utf8(output.stdout.clone()).unwrap()
+    }
 
-fn last_json(text: &str) -> serde_json::Value {
-    serde_json::from_str(text.lines().last().unwrap()).unwrap()
-}
+    fn json_file(path: &Path) -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    }
 
-#[test]
-fn the_commands_honour_the_configs_plant_and_record_it() {
-    let plant = other_plant();
-    let dir = scratch("cli");
-    std::fs::create_dir_all(&dir).unwrap();
-    let config = dir.join("config.toml");
-    std::fs::write(
-        &config,
-        format!(
-            "[plant]\ninertia = {:e}\ncable_stiffness = {}\ncogging_torque = {:e}\n",
-            plant.inertia, plant.cable_stiffness, plant.cogging_torque
-        ),
-    )
-    .unwrap();
-    let config = config.to_str().unwrap();
-    let data = dir.join("data");
-    let model = dir.join("model");
-    let (data_s, model_s) = (data.to_str().unwrap(), model.to_str().unwrap());
-    stdout(&run(&[
-        "collect",
-        "--config",
-        config,
-        "--conditions",
-        "8:4.8",
-        "--seeds",
-        "1,2,3",
-        "--duration",
-        "9",
-        "--out",
-        data_s,
-    ]));
-    let metadata = json_file(&data.join("metadata.json"));
-    let inertia = |v: &serde_json::Value| v["inertia"].as_f64().unwrap();
-    assert_eq!(inertia(&metadata["settings"]["plant"]), plant.inertia);
-    stdout(&run(&[
-        "identify", "--config", config, "--data", data_s, "--out", model_s,
-    ]));
-    let written = json_file(&model.join("model.json"));
-    assert_eq!(inertia(&written["training"]["plant"]), plant.inertia);
-    assert_eq!(
-        written["training"]["plant"]["cogging_torque"].as_f64(),
-        Some(plant.cogging_torque)
-    );
-    // The model drives the configured plant, and is refused for the default one.
-    let simulate = |with_config: bool| {
-        let mut args = vec![
-            "simulate",
-            "--controller",
-            "em-mpc",
-            "--model",
-            model_s,
-            "--mpc-samples",
-            "20",
-            "--duration",
-            "6",
-            "--json",
-        ];
-        if with_config {
-            args.extend(["--config", config]);
-        }
-        run(&args)
-    };
-    let line = last_json(&stdout(&simulate(true)));
-    assert!(line["mpc_fraction"].as_f64().unwrap() > 0.0, "{line}");
-    let refused = simulate(false);
-    assert!(!refused.status.success());
-    let message = String::from_utf8_lossy(&refused.stderr);
-    assert!(message.contains("another plant"), "{message}");
-    // tune-pid judges the configured plant: its PWM-at-50 baseline differs from the default's.
-    let tune = |with_config: bool| {
-        let mut args = vec![
-            "tune-pid",
+    fn last_json(text: &str) -> serde_json::Value {
+        serde_json::from_str(text.lines().last().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn the_commands_honour_the_configs_plant_and_record_it() {
+        let plant = other_plant();
+        let dir = scratch("cli");
+        std::fs::create_dir_all(&dir).unwrap();
+        let config = dir.join("config.toml");
+        std::fs::write(
+            &config,
+            format!(
+                "[plant]\ninertia = {:e}\ncable_stiffness = {}\ncogging_torque = {:e}\n",
+                plant.inertia, plant.cable_stiffness, plant.cogging_torque
+            ),
+        )
+        .unwrap();
+        let config = config.to_str().unwrap();
+        let data = dir.join("data");
+        let model = dir.join("model");
+        let (data_s, model_s) = (data.to_str().unwrap(), model.to_str().unwrap());
+        stdout(&run(&[
+            "collect",
+            "--config",
+            config,
+            "--conditions",
+            "8:4.8",
             "--seeds",
-            "1",
-            "--kp-grid",
-            "2",
-            "--ki-grid",
-            "0.01",
-            "--kd-grid",
-            "0.18",
-            "--budget",
-            "0",
-            "--json",
-        ];
-        if with_config {
-            args.extend(["--config", config]);
-        }
-        let line = last_json(&stdout(&run(&args)));
-        line["outcome"]["baseline_hold"]["mean_abs_angle_deg"]
-            .as_f64()
-            .unwrap()
-    };
-    assert_ne!(tune(true), tune(false));
+            "1,2,3",
+            "--duration",
+            "9",
+            "--out",
+            data_s,
+        ]));
+        let metadata = json_file(&data.join("metadata.json"));
+        let inertia = |v: &serde_json::Value| v["inertia"].as_f64().unwrap();
+        assert_eq!(inertia(&metadata["settings"]["plant"]), plant.inertia);
+        stdout(&run(&[
+            "identify", "--config", config, "--data", data_s, "--out", model_s,
+        ]));
+        let written = json_file(&model.join("model.json"));
+        assert_eq!(inertia(&written["training"]["plant"]), plant.inertia);
+        assert_eq!(
+            written["training"]["plant"]["cogging_torque"].as_f64(),
+            Some(plant.cogging_torque)
+        );
+        // The model drives the configured plant, and is refused for the default one.
+        let simulate = |with_config: bool| {
+            let mut args = vec![
+                "simulate",
+                "--controller",
+                "em-mpc",
+                "--model",
+                model_s,
+                "--mpc-samples",
+                "20",
+                "--duration",
+                "6",
+                "--json",
+            ];
+            if with_config {
+                args.extend(["--config", config]);
+            }
+            run(&args)
+        };
+        let line = last_json(&stdout(&simulate(true)));
+        assert!(line["mpc_fraction"].as_f64().unwrap() > 0.0, "{line}");
+        let refused = simulate(false);
+        assert!(!refused.status.success());
+        let message = String::from_utf8_lossy(&refused.stderr);
+        assert!(message.contains("another plant"), "{message}");
+        // tune-pid judges the configured plant: its PWM-at-50 baseline differs from the default's.
+        let tune = |with_config: bool| {
+            let mut args = vec![
+                "tune-pid",
+                "--seeds",
+                "1",
+                "--kp-grid",
+                "2",
+                "--ki-grid",
+                "0.01",
+                "--kd-grid",
+                "0.18",
+                "--budget",
+                "0",
+                "--json",
+            ];
+            if with_config {
+                args.extend(["--config", config]);
+            }
+            let line = last_json(&stdout(&run(&args)));
+            line["outcome"]["baseline_hold"]["mean_abs_angle_deg"]
+                .as_f64()
+                .unwrap()
+        };
+        assert_ne!(tune(true), tune(false));
+    }
 }
 
 /// `configs/other-plant.toml` (the plant `scripts/generalisation_table.sh --other-plant` runs
-/// on) is this file's other plant.
+/// on) is this file's other plant: its `[plant]` section read as the config file reads it
+/// (serde into `PlantParams`), so this runs without the `cli` feature too.
 #[test]
 fn the_other_plant_config_file_is_this_plant() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/other-plant.toml");
-    let config = inertial_platform::cli::config::ConfigFile::read(&path).unwrap();
-    let (file, ours) = (config.plant, other_plant());
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut table: toml::Table = toml::from_str(&text).unwrap();
+    let plant = table.remove("plant").expect("a [plant] section");
+    assert!(table.is_empty(), "only [plant]: {table:?}");
+    let file: PlantParams = plant.try_into().unwrap();
+    #[cfg(feature = "cli")]
+    {
+        let config = inertial_platform::cli::config::ConfigFile::read(&path).unwrap();
+        assert_eq!(config.plant, file);
+    }
+    let ours = other_plant();
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
     assert!(close(file.inertia, ours.inertia), "{file:?}");
     assert!(
