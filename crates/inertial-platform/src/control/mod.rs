@@ -77,12 +77,11 @@ impl Fault {
 #[serde(rename_all = "kebab-case")]
 #[non_exhaustive]
 pub enum CommandSource {
-    /// The controller's own law; under a supervisor ([`Fallback`](crate::control::Fallback),
-    /// [`EmMpc`](crate::control::EmMpc)) its primary (the EM-MPC's optimisation).
+    /// The controller's own law; under a supervisor ([`Fallback`], [`EmMpc`]) its primary
+    /// (the EM-MPC's optimisation).
     Primary,
-    /// A supervisor's fallback (the PID of an [`EmMpc`](crate::control::EmMpc), the
-    /// `fallback` of a [`Fallback`](crate::control::Fallback)): at the start, while the
-    /// primary may not act, and after a hand-over.
+    /// A supervisor's fallback (the PID of an [`EmMpc`], the `fallback` of a [`Fallback`]):
+    /// at the start, while the primary may not act, and after a hand-over.
     Fallback,
     /// No controller decided: the last safe command (or, for a held EM-MPC, the command it
     /// planned for this step earlier) was held because of a fault ([`ControlOutput::fault`]).
