@@ -153,12 +153,40 @@ where
 {
     use std::num::IntErrorKind;
     let trimmed = text.trim();
-    trimmed.parse::<T>().map_err(|e| match e.kind() {
-        IntErrorKind::Empty => "empty: give a whole number >= 0 (e.g. 3)".to_owned(),
-        IntErrorKind::PosOverflow => format!("too large: a whole number from 0 to {}", T::MAX),
-        _ if trimmed.starts_with('-') => "negative: give a whole number >= 0 (e.g. 3)".to_owned(),
-        _ => "not a whole number >= 0 (e.g. 3)".to_owned(),
+    trimmed.parse::<T>().map_err(|e| {
+        match e.kind() {
+            IntErrorKind::Empty => NotWhole::Empty,
+            IntErrorKind::PosOverflow => NotWhole::TooLarge(T::MAX.to_string()),
+            _ if trimmed.starts_with('-') => NotWhole::Negative,
+            _ => NotWhole::Other,
+        }
+        .to_string()
     })
+}
+
+/// Why a value is not a whole number >= 0, in the words of [`whole`] (the command line) and
+/// of the config file's whole-number keys (`config::ConfigFile::parse`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum NotWhole {
+    /// Nothing given.
+    Empty,
+    /// Below 0.
+    Negative,
+    /// Above the largest of its type (written out).
+    TooLarge(String),
+    /// Anything else (a fraction, a word).
+    Other,
+}
+
+impl std::fmt::Display for NotWhole {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Empty => write!(f, "empty: give a whole number >= 0 (e.g. 3)"),
+            Self::Negative => write!(f, "negative: give a whole number >= 0 (e.g. 3)"),
+            Self::TooLarge(max) => write!(f, "too large: a whole number from 0 to {max}"),
+            Self::Other => write!(f, "not a whole number >= 0 (e.g. 3)"),
+        }
+    }
 }
 
 /// The largest value of a whole-number option's type, for [`whole`]'s message.

@@ -22,7 +22,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::CliError;
-use super::args::{CollectArgs, SimulateArgs, TuneArgs};
+use super::args::{CollectArgs, NotWhole, SimulateArgs, TuneArgs};
 use crate::control::ReadingValidation;
 use crate::plant::{PlantParams, PlantSchedule};
 
@@ -99,13 +99,26 @@ impl ConfigFile {
     /// Parses config text (errors name the file as `<text>`).
     ///
     /// # Errors
-    /// [`CliError::Config`] with the line and the key for a bad entry.
+    /// [`CliError::Config`] with the line and the key for a bad entry; a whole-number key
+    /// given anything else says so as the command line does (`line 2: invalid value 1.5 for
+    /// seed: not a whole number >= 0 (e.g. 3)`; negative, too large), not in serde's words.
     pub fn parse(text: &str) -> Result<Self, CliError> {
         toml::from_str(text).map_err(|e: toml::de::Error| {
             let line = e
                 .span()
                 .map(|span| text[..span.start.min(text.len())].matches('\n').count() + 1);
-            let message = e.message().trim().replace('\n', " ");
+            let mut message = e.message().trim().replace('\n', " ");
+            if let Some(reason) = not_whole(&message) {
+                let (key, value) = e.span().map_or((None, None), |span| written_at(text, span));
+                message = match (key, value) {
+                    (Some(key), Some(value)) => {
+                        format!("invalid value {value} for {key}: {reason}")
+                    }
+                    (None, Some(value)) => format!("invalid value {value}: {reason}"),
+                    (Some(key), None) => format!("invalid value for {key}: {reason}"),
+                    (None, None) => reason.to_string(),
+                };
+            }
             CliError::Config {
                 path: "<text>".to_owned(),
                 message: match line {
@@ -114,5 +127,150 @@ impl ConfigFile {
                 },
             }
         })
+    }
+}
+
+/// The reason, in the command line's words, when serde refused a value for a whole-number
+/// key (its message ends "expected u64", "expected usize", ...); `None` for any other error.
+fn not_whole(message: &str) -> Option<NotWhole> {
+    let max = [
+        ("u8", u64::from(u8::MAX)),
+        ("u16", u64::from(u16::MAX)),
+        ("u32", u64::from(u32::MAX)),
+        ("u64", u64::MAX),
+        ("usize", usize::MAX as u64),
+    ]
+    .into_iter()
+    .find_map(|(name, max)| {
+        message
+            .ends_with(&format!(", expected {name}"))
+            .then_some(max)
+    })?;
+    // serde: "invalid value: integer `-1`", "invalid type: integer `1e20` as i128" (beyond
+    // i64), "invalid type: floating point `1.5`", "invalid type: string \"3\"", ...
+    let integer = message
+        .strip_prefix("invalid value: integer `")
+        .or_else(|| message.strip_prefix("invalid type: integer `"));
+    Some(match integer {
+        Some(rest) if rest.starts_with('-') => NotWhole::Negative,
+        Some(_) => NotWhole::TooLarge(max.to_string()),
+        None => NotWhole::Other,
+    })
+}
+
+/// The key (as written, quotes removed) and the value text of the entry whose value lies at
+/// `span` of `text`: the key is the last `key =` before it on its line (an inline table's or
+/// an array's entry too); `None` for what cannot be found.
+fn written_at(text: &str, span: std::ops::Range<usize>) -> (Option<String>, Option<String>) {
+    let (start, end) = (span.start.min(text.len()), span.end.min(text.len()));
+    let value = text
+        .get(start..end)
+        .map(str::trim)
+        .filter(|v| !v.is_empty() && !v.contains('\n'))
+        .map(str::to_owned);
+    let line_start = text
+        .get(..start)
+        .and_then(|before| before.rfind('\n'))
+        .map_or(0, |i| i + 1);
+    let key = text.get(line_start..start).and_then(|before| {
+        let before = &before[..before.rfind('=')?];
+        let key = before
+            .rsplit(['{', ','])
+            .next()?
+            .trim()
+            .trim_matches(|c| c == '"' || c == '\'');
+        (!key.is_empty()).then(|| key.to_owned())
+    });
+    (key, value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn message(text: &str) -> String {
+        ConfigFile::parse(text).unwrap_err().to_string()
+    }
+
+    /// A whole-number key with another value says so in the command line's words, with the
+    /// line, the key and the value as written; any section (an options section, the top
+    /// level, `[validation]`, a `[[faults]]` table, an inline table, an array).
+    #[test]
+    fn a_whole_number_key_given_something_else_names_its_line_key_and_value() {
+        let cases = [
+            (
+                "[simulate]\nseed = -1\n",
+                "line 2: invalid value -1 for seed: negative: give a whole number >= 0 (e.g. 3)",
+            ),
+            (
+                "[simulate]\n\nseed = 1.5\n",
+                "line 3: invalid value 1.5 for seed: not a whole number >= 0 (e.g. 3)",
+            ),
+            (
+                "[simulate]\nseed = \"3\"\n",
+                "line 2: invalid value \"3\" for seed: not a whole number >= 0 (e.g. 3)",
+            ),
+            (
+                "[simulate]\nseed = true\n",
+                "line 2: invalid value true for seed: not a whole number >= 0 (e.g. 3)",
+            ),
+            (
+                "[simulate]\nseed = 99999999999999999999\n",
+                "line 2: invalid value 99999999999999999999 for seed: too large: a whole number \
+                 from 0 to 18446744073709551615",
+            ),
+            (
+                "threads = -2\n",
+                "line 1: invalid value -2 for threads: negative: give a whole number >= 0 (e.g. 3)",
+            ),
+            (
+                "[validation]\nstuck_steps = 2.5\n",
+                "line 2: invalid value 2.5 for stuck_steps: not a whole number >= 0 (e.g. 3)",
+            ),
+            (
+                "[[faults]]\nkind = \"delay\"\ngyro = \"platform\"\nstart-s = 1.0\n\
+                 end-s = 2.0\ndelay-steps = -4\n",
+                "line 6: invalid value -4 for delay-steps: negative: give a whole number >= 0 \
+                 (e.g. 3)",
+            ),
+            (
+                "[tune-pid]\nseeds = [1, 2.5]\n",
+                "line 2: invalid value 2.5 for seeds: not a whole number >= 0 (e.g. 3)",
+            ),
+            (
+                "[em-mpc]\nmpc-samples = 1e3\n",
+                "line 2: invalid value 1e3 for mpc-samples: not a whole number >= 0 (e.g. 3)",
+            ),
+        ];
+        for (text, expected) in cases {
+            assert_eq!(
+                message(text),
+                format!("config file `<text>`: {expected}"),
+                "{text}"
+            );
+        }
+        // Other errors keep their wording.
+        let unknown = message("[simulate]\nseeed = 1\n");
+        assert!(
+            unknown.contains("line 2: unknown field `seeed`"),
+            "{unknown}"
+        );
+        let real = message("[simulate]\namplitude = \"x\"\n");
+        assert!(real.contains("expected f64"), "{real}");
+    }
+
+    #[test]
+    fn the_reason_follows_serdes_wording_for_each_integer_type() {
+        let reason = |m: &str| not_whole(m).map(|r| r.to_string());
+        assert_eq!(
+            reason("invalid value: integer `70000`, expected u16").as_deref(),
+            Some("too large: a whole number from 0 to 65535")
+        );
+        assert_eq!(
+            reason("invalid value: integer `-1`, expected u32").as_deref(),
+            Some("negative: give a whole number >= 0 (e.g. 3)")
+        );
+        assert_eq!(reason("invalid type: string \"x\", expected f64"), None);
+        assert_eq!(reason("unknown field `x`, expected one of `a`, `b`"), None);
     }
 }
