@@ -10,7 +10,8 @@ use serde::Deserialize;
 use super::CliError;
 use super::args::Switch;
 use crate::control::{
-    BoundHandling, CompensationKind, EmMpcError, EmMpcPreset, EmMpcSettings, HoldCommand, PidGains,
+    BoundHandling, CompensationKind, EmMpcError, EmMpcPreset, EmMpcSettings, HoldCommand,
+    MAX_HORIZON, MAX_SAMPLES, PidGains,
 };
 use sampo_core::compensation::PaperCompensation;
 
@@ -108,14 +109,22 @@ pub struct EmMpcArgs {
     /// EM-MPC settings preset [default: tuned].
     #[arg(long, value_enum)]
     pub preset: Option<PresetArg>,
-    /// Prediction horizon N, steps [default: paper 6, tuned 3].
-    #[arg(long, value_name = "N")]
+    /// Prediction horizon N, steps (the help states the bounds the settings check).
+    #[arg(
+        long,
+        value_name = "N",
+        help = format!("Prediction horizon N, steps, in 1..={MAX_HORIZON} [default: paper 6, tuned 3]")
+    )]
     pub mpc_horizon: Option<usize>,
     /// EM iterations per step M_I [default: paper 5, tuned 6].
     #[arg(long, value_name = "N")]
     pub mpc_iterations: Option<usize>,
-    /// Samples per iteration M_s [default: paper 50, tuned 128].
-    #[arg(long, value_name = "N")]
+    /// Samples per iteration M_s (the help states the bounds).
+    #[arg(
+        long,
+        value_name = "N",
+        help = format!("Samples per iteration M_s, in 2..={MAX_SAMPLES} [default: paper 50, tuned 128]")
+    )]
     pub mpc_samples: Option<usize>,
     /// Elite fraction alpha [default: 0.4].
     #[arg(long, value_name = "X")]
@@ -596,6 +605,35 @@ mod tests {
     use sampo_core::InvalidSetting;
 
     use super::*;
+
+    /// The help of the horizon and the sample count states the range the settings check
+    /// accepts: both ends accepted, one beyond either end refused naming the option.
+    #[test]
+    fn the_horizon_and_samples_help_states_the_bounds_the_settings_check() {
+        type Set = fn(&mut EmMpcArgs, usize);
+        let cases: [(&str, &str, usize, usize, Set); 2] = [
+            ("mpc_horizon", "--mpc-horizon", 1, MAX_HORIZON, |a, n| {
+                a.mpc_horizon = Some(n)
+            }),
+            ("mpc_samples", "--mpc-samples", 2, MAX_SAMPLES, |a, n| {
+                a.mpc_samples = Some(n)
+            }),
+        ];
+        for (id, option, lo, hi, set) in cases {
+            let help = crate::cli::identify::tests::help_of("simulate", id);
+            assert!(help.contains(&format!("in {lo}..={hi}")), "{id}: {help}");
+            let settings = |n| {
+                let mut args = EmMpcArgs::default();
+                set(&mut args, n);
+                args.settings(PidGains::default(), 1)
+            };
+            assert!(settings(lo).is_ok() && settings(hi).is_ok(), "{id}");
+            for n in [lo - 1, hi + 1] {
+                let err = settings(n).unwrap_err().to_string();
+                assert!(err.contains(option), "{id} = {n}: {err}");
+            }
+        }
+    }
 
     /// Each option of a nested part (compensation, angle filter) and each switch lands in its
     /// field.

@@ -8,9 +8,10 @@ use serde::Deserialize;
 
 use super::{CliError, Failure};
 use crate::identify::{
-    CompensationFitSettings, Formulation, IdentifyError, IdentifySettings, PredictionErrors,
-    fit_compensation, identify, read_dataset, write_model_with,
+    CompensationFitSettings, Formulation, IdentifyError, IdentifySettings, MAX_TREES,
+    PredictionErrors, fit_compensation, identify, read_dataset, write_model_with,
 };
+use sampo_trees::train::MAX_LEAVES;
 
 /// `--formulation` (the command line's mirror of [`Formulation`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize)]
@@ -50,24 +51,40 @@ pub struct IdentifyArgs {
     /// Model formulation [default: hybrid].
     #[arg(long, value_enum)]
     pub formulation: Option<FormulationArg>,
-    /// Trees of paper / narx-trees [default: 64].
-    #[arg(long = "trees", id = "trees.n_estimators", value_name = "N")]
+    /// Trees of paper / narx-trees (the help states the bounds the settings check).
+    #[arg(
+        long = "trees",
+        id = "trees.n_estimators",
+        value_name = "N",
+        help = format!("Trees of paper / narx-trees, in 1..={MAX_TREES} [default: 64]")
+    )]
     pub trees: Option<usize>,
-    /// Leaves per tree of paper / narx-trees [default: 256].
-    #[arg(long = "leaves", id = "trees.num_leaves", value_name = "N")]
+    /// Leaves per tree of paper / narx-trees (the help states the bounds).
+    #[arg(
+        long = "leaves",
+        id = "trees.num_leaves",
+        value_name = "N",
+        help = format!("Leaves per tree of paper / narx-trees, in 2..={MAX_LEAVES} [default: 256]")
+    )]
     pub leaves: Option<usize>,
     /// Learning rate of paper / narx-trees [default: 0.05].
     #[arg(long = "learning-rate", id = "trees.learning_rate", value_name = "X")]
     pub learning_rate: Option<f64>,
-    /// Residual trees of hybrid; 0 = linear only [default: 16].
+    /// Residual trees of hybrid; 0 = linear only (the help states the bounds).
     #[arg(
         long = "residual-trees",
         id = "residual.n_estimators",
-        value_name = "N"
+        value_name = "N",
+        help = format!("Residual trees of hybrid, in 0..={MAX_TREES}; 0 = linear only [default: 16]")
     )]
     pub residual_trees: Option<usize>,
-    /// Leaves per residual tree of hybrid [default: 127].
-    #[arg(long = "residual-leaves", id = "residual.num_leaves", value_name = "N")]
+    /// Leaves per residual tree of hybrid (the help states the bounds).
+    #[arg(
+        long = "residual-leaves",
+        id = "residual.num_leaves",
+        value_name = "N",
+        help = format!("Leaves per residual tree of hybrid, in 2..={MAX_LEAVES} [default: 127]")
+    )]
     pub residual_leaves: Option<usize>,
     /// Learning rate of hybrid's residual trees [default: 0.2].
     #[arg(
@@ -313,8 +330,64 @@ pub(crate) fn run(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// The help of `command`'s option `id`.
+    pub(crate) fn help_of(command: &str, id: &str) -> String {
+        use clap::CommandFactory;
+        let mut cli = crate::cli::Cli::command();
+        cli.build();
+        let sub = cli.find_subcommand(command).expect("the command");
+        let arg = sub.get_arguments().find(|a| a.get_id() == id);
+        arg.and_then(|a| a.get_help())
+            .map(ToString::to_string)
+            .unwrap_or_else(|| panic!("{command} has no help for {id}"))
+    }
+
+    /// The help of each tree option states the range the settings check accepts: both ends
+    /// accepted, one beyond either end refused naming the option.
+    #[test]
+    fn the_tree_options_help_states_the_bounds_the_settings_check() {
+        type Set = fn(&mut IdentifyArgs, usize);
+        let cases: [(&str, &str, usize, usize, Set); 4] = [
+            ("trees.n_estimators", "--trees", 1, MAX_TREES, |a, n| {
+                a.trees = Some(n)
+            }),
+            ("trees.num_leaves", "--leaves", 2, MAX_LEAVES, |a, n| {
+                a.leaves = Some(n)
+            }),
+            (
+                "residual.n_estimators",
+                "--residual-trees",
+                0,
+                MAX_TREES,
+                |a, n| a.residual_trees = Some(n),
+            ),
+            (
+                "residual.num_leaves",
+                "--residual-leaves",
+                2,
+                MAX_LEAVES,
+                |a, n| a.residual_leaves = Some(n),
+            ),
+        ];
+        for (id, option, lo, hi, set) in cases {
+            let help = help_of("identify", id);
+            assert!(help.contains(&format!("in {lo}..={hi}")), "{id}: {help}");
+            let settings = |n| {
+                let mut args = IdentifyArgs::default();
+                set(&mut args, n);
+                identify_settings(&args, &IdentifyArgs::default())
+            };
+            assert!(settings(lo).is_ok() && settings(hi).is_ok(), "{id}");
+            let beyond = [lo.checked_sub(1), Some(hi + 1)];
+            for n in beyond.into_iter().flatten() {
+                let err = settings(n).unwrap_err().to_string();
+                assert!(err.contains(option), "{id} = {n}: {err}");
+            }
+        }
+    }
 
     #[test]
     fn residual_options_land_in_their_fields_over_the_config_file() {

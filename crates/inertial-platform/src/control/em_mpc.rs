@@ -87,7 +87,11 @@ pub enum EmMpcPreset {
 }
 
 /// Longest plan [`EmMpcSettings::horizon`] may ask for, in control steps.
-const MAX_HORIZON: usize = 1000;
+pub const MAX_HORIZON: usize = 1000;
+
+/// Most samples per iteration [`EmMpcSettings::samples`] may ask for: the optimizer's bound
+/// (its random streams index samples with 32 bits, `McEmSettings::validate`).
+pub const MAX_SAMPLES: usize = u32::MAX as usize;
 
 /// Settings of [`EmMpc`]; [`EmMpcSettings::preset`] gives the named ones.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -255,7 +259,7 @@ impl EmMpcSettings {
         check::at_most(
             "samples",
             self.samples,
-            u32::MAX as usize,
+            MAX_SAMPLES,
             "must be at most 2^32 - 1",
         )?;
         check::rule(

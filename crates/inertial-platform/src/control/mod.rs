@@ -26,7 +26,7 @@ pub use compensation::{
 };
 pub use em_mpc::{
     AngleCost, BoundHandling, EmMpc, EmMpcError, EmMpcPreset, EmMpcSettings, EmMpcStats,
-    HoldCommand,
+    HoldCommand, MAX_HORIZON, MAX_SAMPLES,
 };
 pub use fallback::{
     Action, Fallback, FallbackCounts, FallbackSettings, ReadingUse, Supervisor, Verdict, reading_ok,

@@ -17,7 +17,7 @@ use sampo_core::InvalidSetting;
 use sampo_core::setting::check;
 
 /// Most trees a fit may ask for ([`TreeSettings::n_estimators`]).
-const MAX_TREES: usize = 1_000_000;
+pub const MAX_TREES: usize = 1_000_000;
 
 /// Settings of one boosted-tree fit (the LightGBM names; the rest at LightGBM's defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -62,7 +62,8 @@ pub use data::{DataFile, LoadedDataset, RecordedRun, RecordedStep, parse_dataset
 pub use error::{IdentifyError, IdentifyResult};
 pub use features::{Formulation, PlatformSeries, narx_spec, paper_spec};
 pub use fit::{
-    Identified, IdentifySettings, PredictionErrors, RunRole, TrainingRecord, TreeSettings, identify,
+    Identified, IdentifySettings, MAX_TREES, PredictionErrors, RunRole, TrainingRecord,
+    TreeSettings, identify,
 };
 pub use model_dir::{
     LoadedModel, MODEL_FILE, ModelExpectations, TREES_FILE, parse_model, plant_mismatch,
