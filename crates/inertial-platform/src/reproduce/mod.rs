@@ -3,8 +3,9 @@
 //! - [`settings`]: [`ReproduceSettings`] with the [`full`](ReproduceSettings::full) and
 //!   [`quick`](ReproduceSettings::quick) presets.
 //! - [`jobs`]: the job list (PID searches, identifications, closed-loop runs per row and seed,
-//!   learning curves) and what each job returns; each job is pure in the settings and the
-//!   artifacts it names, so its output does not depend on the shard or the thread count.
+//!   learning curves, the fault section's runs: one per fault and controller) and what each
+//!   job returns; each job is pure in the settings and the artifacts it names, so its output
+//!   does not depend on the shard or the thread count.
 //! - [`run`]: a shard's artifacts (datasets, models, tuned gains, recorded situations) and jobs.
 //! - [`shard`]: `--shard I/N`, the `jobs.json` file, [`merge`] with its checks, and
 //!   [`NewDir`] (a directory written under a temporary name and renamed into place).

@@ -200,8 +200,8 @@ pub struct ReproduceSettings {
 }
 
 impl ReproduceSettings {
-    /// The full run (125 jobs; 68 s on a quiet 2-core machine on 2026-12-24,
-    /// docs/inertial-platform.md).
+    /// The full run (127 jobs on 2026-12-25; 68 s on a quiet 2-core machine on 2026-12-24,
+    /// 6 min 9 s at load 7.3-7.8 on 2026-12-25: docs/inertial-platform.md, "`reproduce`").
     pub fn full() -> Self {
         Self {
             seeds: vec![1, 2, 3],
@@ -238,8 +238,8 @@ impl ReproduceSettings {
         }
     }
 
-    /// The quick run (`--quick`, under 3 minutes): one seed, half the grid data, a smaller PID
-    /// search, the hybrid model only, shorter sweeps.
+    /// The quick run (`--quick`, 53 jobs; 11 s on a quiet 2-core machine, 65 s at load 7.3):
+    /// one seed, half the grid data, a smaller PID search, the hybrid model only, shorter sweeps.
     pub fn quick() -> Self {
         let full = Self::full();
         Self {
