@@ -149,7 +149,10 @@ fn invalid_config_value_names_the_config_key() {
         ("stuck_coincidence = 1.5", "stuck_coincidence"),
         ("innovation_sigmas = 0.0", "innovation_sigmas"),
         ("innovation_memory_steps = 1.0", "innovation_memory_steps"),
-        ("innovation_reports_in_a_row = 0", "innovation_reports_in_a_row"),
+        (
+            "innovation_reports_in_a_row = 0",
+            "innovation_reports_in_a_row",
+        ),
     ] {
         std::fs::write(&config, format!("[validation]\n{text}\n")).unwrap();
         for command in ["simulate", "faults"] {
