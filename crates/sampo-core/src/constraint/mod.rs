@@ -42,8 +42,9 @@ pub trait Constraint: Send + Sync {
     ///   near `f64::MAX`, or the distance to an obstacle that is absent): it counts as
     ///   satisfied everywhere, adds 0 to every violation
     ///   ([`total_violation`](crate::dual::total_violation),
-    ///   [`StepReport::output_violation`](crate::StepReport::output_violation)) and counts 0
-    ///   in its multiplier's update ([`Dual::update`](crate::Dual::update)).
+    ///   [`StepReport::output_violation`](crate::StepReport::output_violation)); in its
+    ///   multiplier's update ([`Dual::update`](crate::Dual::update)) it does not raise the
+    ///   multiplier, and under the default rule it lowers it to 0, as a very large margin does.
     /// - `+inf` is an infinite violation: a sample with one gets no weight (it is invalid), and
     ///   a reported violation is `+inf`.
     /// - `NaN` is unknown: the sample gets no weight, a reported violation is `NaN`.
@@ -60,6 +61,21 @@ pub trait Constraint: Send + Sync {
     /// constraint handled by the dual alone).
     fn project(&self, inputs: &mut [f64], previous: Option<&[f64]>) {
         let _ = (inputs, previous);
+    }
+
+    /// Projects many samples at once: `samples` holds consecutive input sequences of `dim`
+    /// elements each (a trailing shorter one too), each moved as
+    /// [`project`](Self::project) moves it, with the same `previous`. The optimizer calls this
+    /// once per batch of samples. The default calls `project` on each sample (nothing when
+    /// `dim == 0`); an override must give the same values, bit for bit (the provided box and
+    /// rate constraints do, in one pass over the batch).
+    fn project_batch(&self, samples: &mut [f64], dim: usize, previous: Option<&[f64]>) {
+        if dim == 0 {
+            return;
+        }
+        for sample in samples.chunks_mut(dim) {
+            self.project(sample, previous);
+        }
     }
 
     /// The number of inputs `n_u` the constraint is built for, if fixed (default `None`: any).
@@ -91,6 +107,9 @@ macro_rules! forward_constraint {
             }
             fn project(&self, inputs: &mut [f64], previous: Option<&[f64]>) {
                 (**self).project(inputs, previous);
+            }
+            fn project_batch(&self, samples: &mut [f64], dim: usize, previous: Option<&[f64]>) {
+                (**self).project_batch(samples, dim, previous);
             }
             fn control_dim(&self) -> Option<usize> {
                 (**self).control_dim()
