@@ -219,7 +219,7 @@ fn ours_does_not_lose_to_no_compensation_off_the_training_condition() {
 /// on the PWM change, see the next test); the guard's
 /// closed-loop trial finds it out and keeps ours close to no compensation (the trial's own
 /// candidate blocks cost a little), while without the guard ours loses clearly. On this small
-/// budget: none 0.208, ours 0.232, unguarded 0.438 deg.
+/// budget (the test prints them; on 6c37956): none 0.128, ours 0.139, unguarded 0.237 deg.
 #[test]
 fn the_guard_keeps_ours_from_losing_where_the_actuator_saturates() {
     let base = GeneralisationSettings {

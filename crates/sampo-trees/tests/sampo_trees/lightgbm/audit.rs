@@ -1,5 +1,5 @@
 //! An outside user's models: LightGBM 4.7 files of kinds the main fixtures do not cover, and
-//! format-v3 files of LightGBM 3.3.5 (`tests/data/lightgbm/audit/`, made by
+//! format-v3 files of LightGBM 3.3.5 (`tests/data/lightgbm/audit/`, made by the crate's
 //! `scripts/lightgbm_audit_fixtures.py generate` and `generate-v3`).
 //!
 //! Each model's reference prediction, raw score and compiled batch (and single-row) prediction
