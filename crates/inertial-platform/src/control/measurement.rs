@@ -125,9 +125,10 @@ pub struct MeasurementSettings {
 ///   against the model-free one-step prediction of
 ///   [`PlatformPredictor`](super::innovation::PlatformPredictor), for any controller
 ///   (`innovation_sigmas`; after 50 consistent residuals in a row since the last gap or
-///   large residual). A bias step, a spike or a delay far outside a prediction is reported
-///   at once; `Measurement::residual_sigmas`
-///   gives the residual.
+///   large residual, and after its own reports on the spike or level hypothesis of
+///   `innovation_reports_in_a_row`). A bias step, a spike or a delay far outside a
+///   prediction is reported at once, and every spike of a train;
+///   `Measurement::residual_sigmas` gives the residual.
 ///
 /// Not detectable from the readings alone: a bias step or spike smaller than the jump bound
 /// and within the prediction's spread, or without a prediction (the PID has no model; the
