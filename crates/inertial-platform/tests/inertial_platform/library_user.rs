@@ -547,3 +547,53 @@ fn a_platform_spike_train_below_the_jump_bound_is_reported_spike_by_spike() {
         "(condition, deg/s, seed, spikes, reported, healthy readings reported): {missed:?}"
     );
 }
+
+/// The other hypothesis after a report of the model-free check: a bias step below the jump
+/// bound (10 deg/s on a resting platform gyro, the PID) is reported on its first
+/// `jump_confirm_steps - 1` readings, whose residuals agree, and then accepted as the new
+/// level (no report while it lasts); its end, a step back, at most as often (where the
+/// check has re-armed by then). So a bias step costs at most two bridged readings at each
+/// edge, and the check does not report a level reading by reading.
+#[test]
+fn a_platform_bias_step_is_reported_at_its_onset_then_accepted_as_a_level() {
+    use inertial_platform::control::{Controller, MeasurementPipeline, MeasurementSettings};
+    use inertial_platform::plant::Plant;
+    let confirm = MeasurementSettings::default().validation.jump_confirm_steps;
+    for seed in 1..=3 {
+        let step = SensorFault {
+            magnitude_dps: Some(10.0),
+            ..SensorFault::new(FaultKind::BiasStep, Gyro::Platform, 8.0, 10.0)
+        };
+        let (first, after) = step.step_span();
+        let sim = Simulator::new(
+            PlantParams::default(),
+            VibrationCondition::new(0.0, 0.0),
+            NoiseSettings::ON,
+            seed,
+        )
+        .unwrap();
+        let schedule = FaultSchedule { faults: vec![step] };
+        let mut plant = FaultyGyros::new(sim, schedule).unwrap();
+        let mut pid = Pid::default();
+        let mut pipeline =
+            MeasurementPipeline::new(MeasurementSettings::default(), pid.needs()).unwrap();
+        let mut u = pid.first_command().pwm;
+        let mut reported = Vec::new();
+        for k in 0..800 {
+            pipeline.note_command(u);
+            let readings = plant.step(u).unwrap();
+            let freshness = plant.sample_freshness();
+            let m = pipeline.update_predicted(readings, freshness, k + 1, None);
+            if m.reading_fault.is_some() {
+                reported.push(k);
+            }
+            u = pid.control(m).pwm;
+        }
+        let onset: Vec<usize> = (first..first + confirm - 1).collect();
+        let during: Vec<usize> = reported.iter().copied().filter(|&k| k < after).collect();
+        assert_eq!(during, onset, "seed {seed}");
+        // Its end, where the check is armed again (the PID's loop moved with the level).
+        let end = reported.len() - during.len();
+        assert!(end < confirm, "seed {seed}: {reported:?}");
+    }
+}
