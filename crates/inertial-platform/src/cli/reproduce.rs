@@ -19,7 +19,8 @@ pub struct ReproduceArgs {
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// The short run (one seed, half the grid data, a smaller PID search, the hybrid model
-    /// only; under 3 minutes on 2 cores) instead of the full one (under 20 minutes).
+    /// only) instead of the full one. On 2 cores the full run took 68 s on a quiet machine
+    /// and 6 min at a load of 7, the short one 65 s at that load.
     #[arg(long, conflicts_with = "merge")]
     pub quick: bool,
     /// Run only the I-th of N disjoint parts of the job list (e.g. 2/4) and write its

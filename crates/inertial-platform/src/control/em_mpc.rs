@@ -47,8 +47,9 @@ pub enum BoundHandling {
     Dual,
     /// Every sample is projected onto the bounds (and the rate limit) before its rollout, and
     /// the policy is refitted to the projected samples
-    /// ([`SampleHandling::ProjectAndFitProjected`](sampo_core::SampleHandling)): with the
-    /// platform's tight rate limit this keeps the policy near the feasible set.
+    /// ([`SampleHandling::ProjectAndFitProjected`](sampo_core::SampleHandling)): the
+    /// policy stays near the feasible set (the bounds, and a rate limit when one is set),
+    /// so its mean is a command the safety net does not have to clamp.
     #[default]
     Project,
 }
