@@ -1128,11 +1128,11 @@ impl MeasurementPipeline {
             // the rate's error is the sum of that many one-step errors and its own.
             let chained = ((run.reports + 1) as f64).sqrt();
             let z = self.innovation_check.sigmas(spike / chained);
-            // The residuals of a new level agree: their difference has the spread of two.
-            let agrees = self
-                .innovation_check
-                .sigmas(spike - run.residual)
-                .is_some_and(|z| z.abs() <= sigmas * std::f64::consts::SQRT_2);
+            // The residuals of a new level agree: their difference (centred on 0) has the
+            // spread of two.
+            let agrees = spread.is_some_and(|spread| {
+                (spike - run.residual).abs() <= sigmas * std::f64::consts::SQRT_2 * spread
+            });
             run.level_run = if agrees { run.level_run + 1 } else { 1 };
             run.residual = spike;
             if z.is_some_and(|z| z.abs() <= sigmas) {
