@@ -597,3 +597,55 @@ fn a_platform_bias_step_is_reported_at_its_onset_then_accepted_as_a_level() {
         assert!(end < confirm, "seed {seed}: {reported:?}");
     }
 }
+
+/// The bounds' messages are written out as text (the settings checks take a fixed rule);
+/// they must state the constants the checks and the command-line help use.
+#[test]
+fn the_bound_messages_state_the_bounds_the_checks_use() {
+    use inertial_platform::control::{MAX_HORIZON, MAX_SAMPLES};
+    use inertial_platform::identify::MAX_TREES;
+    use sampo_trees::train::{GbdtParams, MAX_LEAVES};
+    let mpc = |settings: EmMpcSettings| settings.validate().unwrap_err().to_string();
+    let horizon = mpc(EmMpcSettings {
+        horizon: MAX_HORIZON + 1,
+        ..EmMpcSettings::default()
+    });
+    assert!(
+        horizon.contains(&format!("at most {MAX_HORIZON} ")),
+        "{horizon}"
+    );
+    let samples = mpc(EmMpcSettings {
+        samples: MAX_SAMPLES + 1,
+        ..EmMpcSettings::default()
+    });
+    assert_eq!(MAX_SAMPLES, (1_usize << 32) - 1);
+    assert!(samples.contains("at most 2^32 - 1"), "{samples}");
+    let identify = |trees: TreeSettings| {
+        IdentifySettings {
+            trees,
+            ..IdentifySettings::default()
+        }
+        .validate()
+        .unwrap_err()
+        .to_string()
+    };
+    let defaults = IdentifySettings::default().trees;
+    let trees = identify(TreeSettings {
+        n_estimators: MAX_TREES + 1,
+        ..defaults
+    });
+    assert!(trees.contains(&format!("at most {MAX_TREES}")), "{trees}");
+    let leaves = identify(TreeSettings {
+        num_leaves: MAX_LEAVES + 1,
+        ..defaults
+    });
+    assert!(leaves.contains(&format!("2..={MAX_LEAVES}")), "{leaves}");
+    let trainer = GbdtParams {
+        num_leaves: MAX_LEAVES + 1,
+        ..GbdtParams::default()
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(trainer.contains(&format!("2..={MAX_LEAVES}")), "{trainer}");
+}
