@@ -1807,13 +1807,7 @@ impl ResidualCheck {
         if !residual.is_finite() {
             return (None, false);
         }
-        // The mean |residual| of a normal residual is sqrt(2 / pi) of its standard deviation.
-        let running = (self.count >= RESIDUAL_WARMUP).then(|| {
-            (
-                self.mean,
-                self.mean_abs * (std::f64::consts::PI / 2.0).sqrt(),
-            )
-        });
+        let running = self.centre_spread();
         let given = spread.map(|spread| (0.0, spread));
         let Some((centre, spread)) = given.or(running).filter(|(_, s)| *s > 0.0 && s.is_finite())
         else {
@@ -1860,7 +1854,8 @@ impl ResidualCheck {
         self.spread().map(|spread| (self.mean, spread))
     }
 
-    /// The running spread, `None` while it is learnt.
+    /// The running spread, `None` while it is learnt (the mean |residual| of a normal
+    /// residual is sqrt(2 / pi) of its standard deviation).
     fn spread(&self) -> Option<f64> {
         (self.count >= RESIDUAL_WARMUP).then(|| self.mean_abs * (std::f64::consts::PI / 2.0).sqrt())
     }
