@@ -104,6 +104,21 @@ fn kill_at_many_points(target: &Path, args: &[&str], is_new: &dyn Fn() -> bool) 
     assert!(kept_old >= 2, "only {kept_old} kills left the old output");
 }
 
+/// A one-second `collect` of one condition and `seed` into `out`.
+fn small_collect(out: &std::path::Path, seed: &str) -> std::process::Output {
+    run(&[
+        "collect",
+        "--conditions",
+        "6:4.8",
+        "--seeds",
+        seed,
+        "--duration",
+        "1",
+        "--out",
+        s(out),
+    ])
+}
+
 const BIG_COLLECT: &[&str] = &[
     "--conditions",
     "6:4.8,4:2.4,8:3.2,10:6.4",
@@ -119,17 +134,7 @@ const BIG_COLLECT: &[&str] = &[
 fn a_killed_collect_leaves_the_old_dataset_or_the_complete_new_one() {
     let dir = scratch("crash-collect");
     let out = dir.join("data");
-    success(&run(&[
-        "collect",
-        "--conditions",
-        "6:4.8",
-        "--seeds",
-        "9",
-        "--duration",
-        "1",
-        "--out",
-        s(&out),
-    ]));
+    success(&small_collect(&out, "9"));
     let mut args = vec!["collect", "--out", s(&out)];
     args.extend_from_slice(BIG_COLLECT);
     kill_at_many_points(&out, &args, &|| {
@@ -185,17 +190,7 @@ fn an_output_directory_holding_other_files_is_refused_before_the_work() {
     let out = dir.join("data");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("notes.txt"), "mine").unwrap();
-    let output = run(&[
-        "collect",
-        "--conditions",
-        "6:4.8",
-        "--seeds",
-        "1",
-        "--duration",
-        "1",
-        "--out",
-        s(&out),
-    ]);
+    let output = small_collect(&out, "1");
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("notes.txt"), "{stderr}");
@@ -310,17 +305,7 @@ fn a_second_collect_into_a_live_runs_dataset_is_refused_a_killed_runs_staging_is
         "a staging directory and a lock file each: {dead:?}"
     );
     let staged_files = std::fs::read_dir(&live_staging[0]).unwrap().count();
-    let second = run(&[
-        "collect",
-        "--conditions",
-        "6:4.8",
-        "--seeds",
-        "9",
-        "--duration",
-        "1",
-        "--out",
-        s(&out),
-    ]);
+    let second = small_collect(&out, "9");
     let stderr = String::from_utf8_lossy(&second.stderr).into_owned();
     // The live run's staging is intact (the refusal came before its sweep could touch it).
     let staged_after = std::fs::read_dir(&live_staging[0]).map(|d| d.count());
@@ -341,17 +326,7 @@ fn a_second_collect_into_a_live_runs_dataset_is_refused_a_killed_runs_staging_is
     for name in &dead {
         assert!(dir.join(name).exists(), "{name} went before the next run");
     }
-    success(&run(&[
-        "collect",
-        "--conditions",
-        "6:4.8",
-        "--seeds",
-        "9",
-        "--duration",
-        "1",
-        "--out",
-        s(&out),
-    ]));
+    success(&small_collect(&out, "9"));
     assert_eq!(read_dataset(&out).unwrap().runs.len(), 1);
     for name in &dead {
         assert!(!dir.join(name).exists(), "the dead run's {name} is left");
