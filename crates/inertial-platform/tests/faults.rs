@@ -7,9 +7,9 @@
 mod other_plant;
 
 use inertial_platform::control::{
-    CommandSource, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, Hold, MeasurementPipeline,
-    MeasurementSettings, Pid, ReadingFault, ReadingFaultKind, RunSettings, SafetyGuard, StepRecord,
-    run_closed_loop,
+    CommandSource, Controller, EmMpc, EmMpcPreset, EmMpcSettings, Fault, Hold, InconsistentWith,
+    MeasurementPipeline, MeasurementSettings, Pid, ReadingFault, ReadingFaultKind, RunSettings,
+    SafetyGuard, StepRecord, run_closed_loop,
 };
 use inertial_platform::experiments::{
     CollectSettings, Condition, ControllerUnderTest, FaultSettings, collect, fault_experiment,
@@ -530,9 +530,27 @@ fn bias_onsets(
                 after + 10,
                 MeasurementSettings::default(),
             );
-            (first..after)
-                .find(|&k| run[k].0.is_some_and(|f| f.gyro == gyro))
-                .map(|k| k - first)
+            let onset = (first..after).find(|&k| run[k].0.is_some_and(|f| f.gyro == gyro));
+            if let Some(fault) = onset.and_then(|k| run[k].0) {
+                // The base is checked against the vibration estimate, the platform against
+                // the controller's model or the model-free prediction.
+                let checks: &[InconsistentWith] = match gyro {
+                    Gyro::Base => &[InconsistentWith::VibrationEstimate],
+                    Gyro::Platform => &[
+                        InconsistentWith::ControllerModel,
+                        InconsistentWith::ModelFree,
+                    ],
+                };
+                match fault.kind {
+                    ReadingFaultKind::Inconsistent => assert!(
+                        fault.inconsistent_with.is_some_and(|c| checks.contains(&c)),
+                        "{fault:?}"
+                    ),
+                    _ => assert_eq!(fault.inconsistent_with, None, "{fault:?}"),
+                }
+                println!("bias {b} deg/s on {gyro:?} reported: {fault:?}");
+            }
+            onset.map(|k| k - first)
         })
         .collect()
 }
@@ -1121,6 +1139,7 @@ fn a_fault_runs_records_show_the_hold_then_the_pid_then_the_mpc_again() {
         let nan = Some(ReadingFault {
             gyro: Gyro::Platform,
             kind: ReadingFaultKind::NonFinite,
+            inconsistent_with: None,
         });
         let bad: Vec<usize> = t
             .iter()

@@ -461,6 +461,33 @@ impl ReadingFaultKind {
     }
 }
 
+/// The prediction a reading was found [inconsistent](ReadingFaultKind::Inconsistent) with:
+/// which of the residual checks of [`ReadingValidation`] reported it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InconsistentWith {
+    /// The controller's model (the platform gyro, when the controller supplies a
+    /// prediction: the EM-MPC; [`ReadingValidation::residual_sigmas`]).
+    ControllerModel,
+    /// The model-free prediction of the platform reading from the last readings and commands
+    /// ([`ReadingValidation::innovation_sigmas`]), for any controller.
+    ModelFree,
+    /// The locked base-vibration estimate (the base gyro;
+    /// [`ReadingValidation::residual_sigmas`]).
+    VibrationEstimate,
+}
+
+impl InconsistentWith {
+    /// A short name for reports: `controller-model`, `model-free`, `vibration-estimate`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ControllerModel => "controller-model",
+            Self::ModelFree => "model-free",
+            Self::VibrationEstimate => "vibration-estimate",
+        }
+    }
+}
+
 /// A bad reading: which gyro and what is wrong.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 pub struct ReadingFault {
@@ -468,6 +495,9 @@ pub struct ReadingFault {
     pub gyro: Gyro,
     /// What is wrong.
     pub kind: ReadingFaultKind,
+    /// For [`ReadingFaultKind::Inconsistent`], the prediction it was inconsistent with
+    /// (`None` for the other kinds: each has one rule).
+    pub inconsistent_with: Option<InconsistentWith>,
 }
 
 impl MeasurementSettings {
@@ -866,6 +896,7 @@ impl MeasurementPipeline {
                 )
             });
         let mut residuals = [None; 2];
+        let mut inconsistent_with = [None; 2];
         for (i, residual) in [platform_residual, base_residual].into_iter().enumerate() {
             let check = &mut self.residual_checks[i];
             match (faults[i], residual) {
@@ -892,6 +923,11 @@ impl MeasurementPipeline {
                         check.restart();
                     } else if fault {
                         faults[i] = Some(ReadingFaultKind::Inconsistent);
+                        inconsistent_with[i] = Some(if i == Gyro::Base as usize {
+                            InconsistentWith::VibrationEstimate
+                        } else {
+                            InconsistentWith::ControllerModel
+                        });
                         self.checks[i].note_inconsistent();
                     }
                 }
@@ -905,6 +941,11 @@ impl MeasurementPipeline {
         // the run of reports it continues (with the clean prediction fed in its place).
         let (innovation_z, learn_with, run) =
             self.check_innovation(values[0], innovation, &mut faults, tracking);
+        if faults[0] == Some(ReadingFaultKind::Inconsistent) && inconsistent_with[0].is_none() {
+            // Not the controller's model (the model-free check runs only on readings no other
+            // check reported).
+            inconsistent_with[0] = Some(InconsistentWith::ModelFree);
+        }
         // Ready for the next reading: its own reading good or inconsistent (not a gap of
         // another kind), and for the platform the base's good and its vibration estimate
         // current (locked or quiet) too: the model's prediction reads the base's forecast,
@@ -920,9 +961,13 @@ impl MeasurementPipeline {
         m.gyro_faults = faults;
         m.residuals = residuals;
         m.innovation = innovation_z;
-        m.reading_fault = Gyro::BOTH
-            .into_iter()
-            .find_map(|gyro| faults[gyro as usize].map(|kind| ReadingFault { gyro, kind }));
+        m.reading_fault = Gyro::BOTH.into_iter().find_map(|gyro| {
+            faults[gyro as usize].map(|kind| ReadingFault {
+                gyro,
+                kind,
+                inconsistent_with: inconsistent_with[gyro as usize],
+            })
+        });
         // A gyro just found frozen: the frozen readings integrated before the run was long
         // enough to tell are taken back (a frozen rate integrated for stuck_steps - 1 steps
         // is a large angle error; holding the angle over them is a bounded one).

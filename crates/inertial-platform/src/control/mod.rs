@@ -34,8 +34,8 @@ pub use fallback::{
 pub use guard::SafetyGuard;
 pub use hold::Hold;
 pub use measurement::{
-    Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings, ReadingFault,
-    ReadingFaultKind, ReadingValidation,
+    InconsistentWith, Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings,
+    ReadingFault, ReadingFaultKind, ReadingValidation,
 };
 pub use pid::{Pid, PidGains, PidSettings};
 

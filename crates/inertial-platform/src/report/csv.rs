@@ -3,12 +3,13 @@
 
 use std::io::{self, Write};
 
-use crate::control::{Fault, StepRecord};
+use crate::control::{Fault, InconsistentWith, StepRecord};
 use crate::experiments::Dataset;
 
 /// Header of a trajectory file ([`write_trajectory`]).
 pub const TRAJECTORY_HEADER: &str = "k,t_end_s,u_pwm,y_p_dps,y_b_dps,theta_deg,theta_base_deg,\
-     gyro_angle_deg,command_source,hold_fault,bad_reading_gyro,bad_reading_kind";
+     gyro_angle_deg,command_source,hold_fault,bad_reading_gyro,bad_reading_kind,\
+     bad_reading_inconsistent_with";
 
 /// Header of a dataset file ([`write_dataset`]).
 pub const DATASET_HEADER: &str =
@@ -26,7 +27,9 @@ fn optional(value: Option<f64>) -> String {
 /// `hold`), why it was held (`non-finite-reading`, `bad-reading`, `non-finite-output`,
 /// `late-result`; empty when it was not), and the first bad reading of the step's two (its
 /// gyro, `platform` or `base`, and kind, [`ReadingFaultKind::name`](crate::control::ReadingFaultKind::name); empty when both were
-/// good), which the next step's command is made from.
+/// good) and, for an inconsistent one, the prediction it disagreed with
+/// ([`InconsistentWith::name`](crate::control::InconsistentWith::name)), which the next step's
+/// command is made from.
 ///
 /// # Errors
 /// From the writer.
@@ -35,7 +38,7 @@ pub fn write_trajectory(out: &mut dyn Write, trajectory: &[StepRecord]) -> io::R
     for r in trajectory {
         writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.k,
             r.t_s,
             r.u,
@@ -48,6 +51,9 @@ pub fn write_trajectory(out: &mut dyn Write, trajectory: &[StepRecord]) -> io::R
             r.hold_fault.map_or("", Fault::name),
             r.reading_fault.map_or("", |f| f.gyro.name()),
             r.reading_fault.map_or("", |f| f.kind.name()),
+            r.reading_fault
+                .and_then(|f| f.inconsistent_with)
+                .map_or("", InconsistentWith::name),
         )?;
     }
     Ok(())
@@ -83,7 +89,7 @@ pub fn write_dataset(out: &mut dyn Write, dataset: &Dataset) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::{CommandSource, ReadingFault, ReadingFaultKind};
+    use crate::control::{CommandSource, InconsistentWith, ReadingFault, ReadingFaultKind};
     use crate::plant::Gyro;
 
     /// The columns before `command_source` are the file's first eight as they always were;
@@ -104,7 +110,16 @@ mod tests {
             reading_fault: Some(ReadingFault {
                 gyro: Gyro::Base,
                 kind: ReadingFaultKind::NonFinite,
+                inconsistent_with: None,
             }),
+        };
+        let inconsistent = StepRecord {
+            reading_fault: Some(ReadingFault {
+                gyro: Gyro::Platform,
+                kind: ReadingFaultKind::Inconsistent,
+                inconsistent_with: Some(InconsistentWith::ModelFree),
+            }),
+            ..record
         };
         let good = StepRecord {
             command_source: CommandSource::Fallback,
@@ -113,16 +128,18 @@ mod tests {
             ..record
         };
         let mut out = Vec::new();
-        write_trajectory(&mut out, &[record, good]).unwrap();
+        write_trajectory(&mut out, &[record, inconsistent, good]).unwrap();
         let text = String::from_utf8(out).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(
             lines,
             [
                 "k,t_end_s,u_pwm,y_p_dps,y_b_dps,theta_deg,theta_base_deg,gyro_angle_deg,\
-                 command_source,hold_fault,bad_reading_gyro,bad_reading_kind",
-                "7,0.16,47.5,-1.25,NaN,0.5,,0.25,hold,bad-reading,base,non-finite",
-                "7,0.16,47.5,-1.25,NaN,0.5,,0.25,fallback,,,",
+                 command_source,hold_fault,bad_reading_gyro,bad_reading_kind,\
+                 bad_reading_inconsistent_with",
+                "7,0.16,47.5,-1.25,NaN,0.5,,0.25,hold,bad-reading,base,non-finite,",
+                "7,0.16,47.5,-1.25,NaN,0.5,,0.25,hold,bad-reading,platform,inconsistent,model-free",
+                "7,0.16,47.5,-1.25,NaN,0.5,,0.25,fallback,,,,",
             ]
         );
     }

@@ -556,7 +556,9 @@ fn a_platform_spike_train_below_the_jump_bound_is_reported_spike_by_spike() {
 /// edge, and the check does not report a level reading by reading.
 #[test]
 fn a_platform_bias_step_is_reported_at_its_onset_then_accepted_as_a_level() {
-    use inertial_platform::control::{Controller, MeasurementPipeline, MeasurementSettings};
+    use inertial_platform::control::{
+        Controller, InconsistentWith, MeasurementPipeline, MeasurementSettings, ReadingFaultKind,
+    };
     use inertial_platform::plant::Plant;
     let confirm = MeasurementSettings::default().validation.jump_confirm_steps;
     for seed in 1..=3 {
@@ -584,8 +586,18 @@ fn a_platform_bias_step_is_reported_at_its_onset_then_accepted_as_a_level() {
             let readings = plant.step(u).unwrap();
             let freshness = plant.sample_freshness();
             let m = pipeline.update_predicted(readings, freshness, k + 1, None);
-            if m.reading_fault.is_some() {
+            if let Some(fault) = m.reading_fault {
                 reported.push(k);
+                // The PID gives no prediction: the model-free check is the one that reports.
+                assert_eq!(
+                    (fault.gyro, fault.kind, fault.inconsistent_with),
+                    (
+                        Gyro::Platform,
+                        ReadingFaultKind::Inconsistent,
+                        Some(InconsistentWith::ModelFree)
+                    ),
+                    "seed {seed}, step {k}"
+                );
             }
             u = pid.control(m).pwm;
         }

@@ -250,7 +250,8 @@ fn out_writes_csv_and_valid_svg_and_png() {
     assert_eq!(
         lines.next().unwrap(),
         "k,t_end_s,u_pwm,y_p_dps,y_b_dps,theta_deg,theta_base_deg,gyro_angle_deg,\
-         command_source,hold_fault,bad_reading_gyro,bad_reading_kind"
+         command_source,hold_fault,bad_reading_gyro,bad_reading_kind,\
+         bad_reading_inconsistent_with"
     );
     assert_eq!(lines.count(), 300);
     let png = std::fs::read(out_dir.join("trajectory.png")).unwrap();
