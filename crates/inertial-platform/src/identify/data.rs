@@ -246,7 +246,7 @@ fn check_runs(dir: &Path, runs: &[RecordedRun]) -> IdentifyResult<()> {
 }
 
 fn read_bytes(path: &Path) -> IdentifyResult<Vec<u8>> {
-    std::fs::read(path).map_err(|source| IdentifyError::Io {
+    crate::report::read_regular_file(path).map_err(|source| IdentifyError::Io {
         action: "cannot read",
         path: path.to_owned(),
         source,

@@ -324,7 +324,7 @@ pub fn write_model_with(
 /// [`IdentifyError::Io`] for a missing file, and those of [`parse_model`].
 pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<LoadedModel> {
     let path = dir.join(MODEL_FILE);
-    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
+    let bytes = crate::report::read_regular_file(&path).map_err(|source| IdentifyError::Io {
         action: "cannot read model file",
         path: path.clone(),
         source,
@@ -334,7 +334,7 @@ pub fn read_model(dir: &Path, expect: ModelExpectations<'_>) -> IdentifyResult<L
         &bytes,
         &mut |name| {
             let path = dir.join(name);
-            std::fs::read(&path).map_err(|source| IdentifyError::Io {
+            crate::report::read_regular_file(&path).map_err(|source| IdentifyError::Io {
                 action: "cannot read model file",
                 path,
                 source,

@@ -132,7 +132,7 @@ impl DatasetMetadata {
     /// [`ReportError::Io`] if unreadable, [`ReportError::Metadata`] if not valid JSON of this
     /// format (unknown keys included) or of another format or version.
     pub fn read(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| ReportError::Io {
+        let bytes = super::read_regular_file(path).map_err(|source| ReportError::Io {
             action: "cannot read",
             path: path.to_owned(),
             source,

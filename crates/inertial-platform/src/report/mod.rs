@@ -29,6 +29,63 @@ pub type Result<T> = std::result::Result<T, ReportError>;
 /// A writer of one file's contents, for [`OutputDir::write_all_atomic`].
 pub type FileWriter<'a> = &'a mut dyn FnMut(&mut dyn Write) -> io::Result<()>;
 
+/// Reads the whole of `path`, which must be a regular file (a symbolic link to one is
+/// followed). A directory, a FIFO, a socket or a device is refused before it is opened: opening
+/// a FIFO blocks until some other process writes to it, and a device such as `/dev/zero` or
+/// `/dev/urandom` never ends, so reading one would hang or fill the memory. The file type is
+/// checked again on the opened file (a file replaced by another kind in between is refused
+/// too).
+///
+/// # Errors
+/// The `io::Error` of the file system; [`io::ErrorKind::InvalidInput`] saying what the path is
+/// ("a directory", "a FIFO (named pipe)", ...) when it is no regular file.
+pub fn read_regular_file(path: &Path) -> io::Result<Vec<u8>> {
+    use std::io::Read;
+    let check = |kind: fs::FileType| {
+        if kind.is_file() {
+            Ok(())
+        } else {
+            Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!(
+                    "it is {}, not a regular file (only regular files are read)",
+                    file_kind(kind)
+                ),
+            ))
+        }
+    };
+    check(fs::metadata(path)?.file_type())?;
+    let mut file = fs::File::open(path)?;
+    check(file.metadata()?.file_type())?;
+    let mut bytes = Vec::new();
+    file.read_to_end(&mut bytes)?;
+    Ok(bytes)
+}
+
+/// What a file that is no regular file is, for [`read_regular_file`]'s error.
+fn file_kind(kind: fs::FileType) -> &'static str {
+    if kind.is_dir() {
+        return "a directory";
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if kind.is_fifo() {
+            return "a FIFO (named pipe)";
+        }
+        if kind.is_socket() {
+            return "a socket";
+        }
+        if kind.is_char_device() {
+            return "a character device";
+        }
+        if kind.is_block_device() {
+            return "a block device";
+        }
+    }
+    "a special file"
+}
+
 /// Finished temporary files waiting to be renamed into place together by
 /// [`OutputDir::commit_all`].
 #[derive(Debug, Default)]

@@ -12,5 +12,6 @@ mod generalisation;
 mod help;
 mod simulate;
 mod simulate_faults;
+mod special_files;
 mod threads;
 mod tune_pid;
