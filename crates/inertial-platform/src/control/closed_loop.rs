@@ -258,7 +258,8 @@ where
     controller.reset();
     let steps = settings.steps();
     let (lo, hi) = settings.metric_window.substep_bounds();
-    let mut pipeline = MeasurementPipeline::new(settings.measurement, controller.needs())?;
+    let measurement = settings.measurement.for_plant(plant);
+    let mut pipeline = MeasurementPipeline::new(measurement, controller.needs())?;
     let mut trajectory = Vec::with_capacity(if settings.record_trajectory { steps } else { 0 });
     let mut step_times_us = Vec::with_capacity(steps.saturating_sub(1));
 

@@ -22,7 +22,7 @@
 use super::innovation::{PlatformPredictor, Prediction, PredictorInput};
 use crate::error::{Result, check};
 use crate::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
-use crate::plant::{Gyro, GyroReadings, SampleFreshness};
+use crate::plant::{Gyro, GyroReadings, Plant, ReadingLimits, SampleFreshness};
 use crate::vibration::{
     HorizonForecast, VibrationEstimate, VibrationEstimator, VibrationSettings, VibrationStatus,
 };
@@ -76,6 +76,10 @@ pub struct MeasurementSettings {
 /// - **non-finite** (NaN or infinite; a non-finite `y_p` makes both gyros' readings bad, as
 ///   the base reading is `y_p + y_b`; a non-finite `y_b` only the base gyro's, so the
 ///   platform's angle keeps being integrated through a base-gyro fault);
+/// - **out of range** when its size exceeds `gyro_range_dps`: no gyro gives a reading beyond
+///   its range (it clips there), whatever happened before it (the first reading of a run,
+///   a reading after a long gap, where the jump rule's allowance has grown large). Treated as
+///   a jump otherwise, except that such readings never make a new level;
 /// - a **jump** when it differs from the last good reading of its gyro by more than
 ///   `max_*_acceleration_dps2 x sample period x (1 + unusable steps since that reading)`:
 ///   no rate of the platform or the base can change that fast (a spike, or a bias step of
@@ -163,6 +167,11 @@ pub struct ReadingValidation {
     /// `inf` switches the check off). Default 20000: above the peak acceleration of the
     /// harshest vibration condition the project runs (10 deg at 6.4 Hz, about 16200 deg/s^2).
     pub max_base_acceleration_dps2: f64,
+    /// The gyros' output range, deg/s: a reading of larger size is out of range (`> 0`;
+    /// `inf` switches the check off). Default 500, the default gyro's range
+    /// ([`GyroParams::range`](crate::plant::GyroParams::range)). A closed-loop run raises it
+    /// to the plant's range when the plant states one ([`ReadingValidation::covering`]).
+    pub gyro_range_dps: f64,
     /// Jumped readings in a row, agreeing with each other, after which their level is
     /// accepted (`>= 1`; the same for the platform readings the model-free check reports,
     /// see `innovation_reports_in_a_row`). Default 3: two spikes of one sign and size in a row stay reported
@@ -284,6 +293,7 @@ impl Default for ReadingValidation {
             stuck_coincidence: 1e-7,
             max_platform_acceleration_dps2: 25_000.0,
             max_base_acceleration_dps2: 20_000.0,
+            gyro_range_dps: 500.0,
             jump_confirm_steps: 3,
             moving_stuck_steps: 2,
             moving_change_factor: 10.0,
@@ -412,6 +422,7 @@ impl ReadingValidation {
                 "validation.max_base_acceleration_dps2",
                 self.max_base_acceleration_dps2,
             ),
+            ("validation.gyro_range_dps", self.gyro_range_dps),
         ] {
             check::require(value > 0.0, field, value, "must be > 0 (inf: off)")?;
         }
@@ -438,6 +449,8 @@ pub enum ReadingFaultKind {
     Jump,
     /// Exactly repeated for longer than noise allows.
     Stuck,
+    /// Larger than the gyro's range ([`ReadingValidation::gyro_range_dps`]).
+    OutOfRange,
     /// Exactly repeats a reading of a few steps before while the gyro moves: old samples
     /// handed out again (an added delay at its onset).
     Replay,
@@ -447,17 +460,24 @@ pub enum ReadingFaultKind {
 }
 
 impl ReadingFaultKind {
-    /// A short name for reports: `missing`, `non-finite`, `jump`, `stuck`, `replay`,
-    /// `inconsistent`.
+    /// A short name for reports: `missing`, `non-finite`, `out-of-range`, `jump`, `stuck`,
+    /// `replay`, `inconsistent`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Missing => "missing",
             Self::NonFinite => "non-finite",
+            Self::OutOfRange => "out-of-range",
             Self::Jump => "jump",
             Self::Stuck => "stuck",
             Self::Replay => "replay",
             Self::Inconsistent => "inconsistent",
         }
+    }
+
+    /// A reading far off the last good one, beyond what the gyro could move (a jump) or
+    /// give (out of range): a spike or a step, handled alike by the checks after it.
+    fn is_spike(self) -> bool {
+        matches!(self, Self::Jump | Self::OutOfRange)
     }
 }
 
@@ -500,7 +520,47 @@ pub struct ReadingFault {
     pub inconsistent_with: Option<InconsistentWith>,
 }
 
+/// How far above a plant's stated base acceleration the base's jump bound is set by
+/// [`ReadingValidation::covering`]: the gyro's scale-factor error (1 % on the default gyro)
+/// and noise (a few tenths of a deg/s per step against a bound of hundreds) with room to spare.
+pub const BASE_ACCELERATION_MARGIN: f64 = 1.25;
+
+impl ReadingValidation {
+    /// These checks widened to what a plant states its gyros can read
+    /// ([`Plant::reading_limits`](crate::plant::Plant::reading_limits)), so that no reading
+    /// it can give is reported: `gyro_range_dps` raised to the plant's range,
+    /// `max_base_acceleration_dps2` to [`BASE_ACCELERATION_MARGIN`] times its base's largest
+    /// acceleration. Bounds are only raised (a larger one set here stays); a non-finite or
+    /// negative limit changes nothing. [`run_closed_loop`](super::run_closed_loop) and the
+    /// fault experiment apply it: without it a vibration that accelerates the base beyond the
+    /// default bound (e.g. 3 deg at 15 Hz, about 27,000 deg/s^2) has healthy base readings
+    /// reported as jumps, and the EM-MPC, which acts on the locked vibration estimate, hands
+    /// over to the PID for good.
+    pub fn covering(mut self, limits: ReadingLimits) -> Self {
+        let raise = |bound: &mut f64, limit: f64| {
+            if limit.is_finite() && limit > *bound {
+                *bound = limit;
+            }
+        };
+        raise(&mut self.gyro_range_dps, limits.gyro_range_dps);
+        raise(
+            &mut self.max_base_acceleration_dps2,
+            BASE_ACCELERATION_MARGIN * limits.base_acceleration_dps2,
+        );
+        self
+    }
+}
+
 impl MeasurementSettings {
+    /// These settings with the validation [covering](ReadingValidation::covering) what
+    /// `plant` states its gyros can read (unchanged for a plant that states nothing).
+    pub fn for_plant<P: Plant + ?Sized>(mut self, plant: &P) -> Self {
+        if let Some(limits) = plant.reading_limits() {
+            self.validation = self.validation.covering(limits);
+        }
+        self
+    }
+
     /// Checks both parts.
     ///
     /// # Errors
@@ -953,7 +1013,7 @@ impl MeasurementPipeline {
         let usable = |i: usize| matches!(faults[i], None | Some(ReadingFaultKind::Inconsistent));
         // The base check also after a jump (a spike above the bound): its reading is imputed
         // and the estimate renewed, as after an inconsistent one.
-        let base_ready = usable(1) || faults[1] == Some(ReadingFaultKind::Jump);
+        let base_ready = usable(1) || faults[1].is_some_and(ReadingFaultKind::is_spike);
         let ready = [usable(0) && faults[1].is_none(), base_ready];
         let m = &mut self.measurement;
         m.k = k;
@@ -1054,7 +1114,11 @@ impl MeasurementPipeline {
             let off_prediction = imputed
                 && matches!(
                     faults[1],
-                    Some(ReadingFaultKind::Inconsistent | ReadingFaultKind::Jump)
+                    Some(
+                        ReadingFaultKind::Inconsistent
+                            | ReadingFaultKind::Jump
+                            | ReadingFaultKind::OutOfRange
+                    )
                 );
             if (faults[1].is_none() || off_prediction) && self.checks[1].repeats == 0 {
                 match m.vibration.map(|e| e.status) {
@@ -1122,7 +1186,11 @@ impl MeasurementPipeline {
     ) {
         let reported = self.reported.take();
         let armed = reported.is_some() || self.innovation_consistent >= INNOVATION_REARM_STEPS;
-        if faults[0] == Some(ReadingFaultKind::Jump) && faults[1].is_none() && armed && tracking {
+        if faults[0].is_some_and(ReadingFaultKind::is_spike)
+            && faults[1].is_none()
+            && armed
+            && tracking
+        {
             // A spike above the jump bound: the run goes on with its clean prediction in
             // its place, so that one large spike among smaller ones does not stand the
             // check down. (After the other faults, a replay, a frozen or missing reading,
@@ -1533,7 +1601,7 @@ impl ChannelCheck {
                 self.last_good = Some(value);
                 self.gap_steps = 0;
             }
-            Some(ReadingFaultKind::Jump) => self.forget_change(),
+            Some(ReadingFaultKind::Jump | ReadingFaultKind::OutOfRange) => self.forget_change(),
             Some(kind) => {
                 // The run's first stuck reading: its earlier readings were the frozen value too.
                 if kind == ReadingFaultKind::Stuck {
@@ -1629,6 +1697,9 @@ impl ChannelCheck {
             }
         }
         self.remember(value);
+        if value.abs() > validation.gyro_range_dps {
+            return Some(ReadingFaultKind::OutOfRange);
+        }
         let per_step = validation.max_acceleration_dps2(gyro) * period_s;
         if let Some(good) = self.last_good
             && (value - good).abs() > per_step * (1 + self.gap_steps) as f64

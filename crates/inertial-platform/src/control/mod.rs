@@ -34,8 +34,8 @@ pub use fallback::{
 pub use guard::SafetyGuard;
 pub use hold::Hold;
 pub use measurement::{
-    InconsistentWith, Measurement, MeasurementNeeds, MeasurementPipeline, MeasurementSettings,
-    ReadingFault, ReadingFaultKind, ReadingValidation,
+    BASE_ACCELERATION_MARGIN, InconsistentWith, Measurement, MeasurementNeeds, MeasurementPipeline,
+    MeasurementSettings, ReadingFault, ReadingFaultKind, ReadingValidation,
 };
 pub use pid::{Pid, PidGains, PidSettings};
 

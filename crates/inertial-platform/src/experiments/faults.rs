@@ -698,7 +698,8 @@ fn record_run(
 ) -> Result<Record> {
     let n = settings.steps;
     controller.reset();
-    let mut pipeline = MeasurementPipeline::new(settings.measurement, controller.needs())?;
+    let measurement = settings.measurement.for_plant(plant);
+    let mut pipeline = MeasurementPipeline::new(measurement, controller.needs())?;
     let mut r = Record {
         u: Vec::with_capacity(n),
         theta: Vec::with_capacity(n),

@@ -82,6 +82,14 @@ impl VibrationCondition {
         }
         Ok(())
     }
+
+    /// An upper bound of the base's angular acceleration over a run, deg/s^2: the sine's
+    /// `A w^2` plus the terms of the start's ramp `e` (`|e'| <= 1.5 / T`, `|e''| <= 6 / T^2`,
+    /// `T` = [`RAMP_S`]; [`BaseMotion::at`] is `A (e'' sin + 2 e' w cos - e w^2 sin)`).
+    pub fn peak_acceleration_dps2(&self) -> f64 {
+        let w = TAU * self.frequency_hz;
+        self.amplitude_deg * (w * w + 3.0 * w / RAMP_S + 6.0 / (RAMP_S * RAMP_S))
+    }
 }
 
 /// Base angle, rate and acceleration at one instant (rad, rad/s, rad/s^2).

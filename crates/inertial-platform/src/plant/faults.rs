@@ -41,7 +41,9 @@ use rand_chacha::ChaCha8Rng;
 use sampo_core::setting::{InvalidSetting, check};
 use serde::{Deserialize, Serialize};
 
-use super::{CONTROL_STEP_S, Gyro, GyroReadings, Plant, PlantTruth, SampleFreshness};
+use super::{
+    CONTROL_STEP_S, Gyro, GyroReadings, Plant, PlantTruth, ReadingLimits, SampleFreshness,
+};
 use crate::error::Result;
 
 /// Longest added delay, control steps (10 s): bounds the wrapper's history buffer.
@@ -519,6 +521,11 @@ impl<P: Plant> Plant for FaultyGyros<P> {
 
     fn truth(&self) -> Option<PlantTruth<'_>> {
         self.inner.truth()
+    }
+
+    /// The inner plant's: an injected fault's reading beyond them is a fault to report.
+    fn reading_limits(&self) -> Option<ReadingLimits> {
+        self.inner.reading_limits()
     }
 
     fn sample_freshness(&self) -> SampleFreshness {

@@ -136,6 +136,18 @@ pub struct PlantTruth<'a> {
     pub omega_base_dps: f64,
 }
 
+/// What a plant's specification says its gyros can read, for the checks of the measurement
+/// pipeline ([`ReadingValidation::covering`](crate::control::ReadingValidation::covering)):
+/// a reading beyond these is a fault, one within them must not look like one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReadingLimits {
+    /// The gyros' output range: every reading lies within +-this, deg/s.
+    pub gyro_range_dps: f64,
+    /// The base's largest angular acceleration, deg/s^2 (for a sinusoidal vibration of
+    /// amplitude `A` and angular frequency `w`, `A w^2`).
+    pub base_acceleration_dps2: f64,
+}
+
 /// A platform driven one control step at a time: the simulator, or later a real rig.
 ///
 /// Step `k` covers `[t_k, t_k + 0.02)` s with `t_k = 0.02 k`; [`Plant::step`] applies the PWM
@@ -169,5 +181,11 @@ pub trait Plant {
     /// reading). Default: both, always.
     fn sample_freshness(&self) -> SampleFreshness {
         SampleFreshness::BOTH
+    }
+
+    /// What its gyros can read (a simulator knows its parameters and vibration; a rig its
+    /// data sheet and site). Default: `None`, the validation's own bounds apply.
+    fn reading_limits(&self) -> Option<ReadingLimits> {
+        None
     }
 }

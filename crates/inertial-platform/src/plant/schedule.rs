@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use super::params::PlantParams;
 use super::simulator::Simulator;
-use super::{CONTROL_STEP_S, GyroReadings, Plant, PlantTruth};
+use super::{CONTROL_STEP_S, GyroReadings, Plant, PlantTruth, ReadingLimits};
 use crate::error::{Result, check};
 
 /// One scripted change: from `at_s` on, the friction parameters are the base ones times
@@ -189,6 +189,10 @@ impl Plant for ScheduledSimulator {
 
     fn truth(&self) -> Option<PlantTruth<'_>> {
         self.sim.truth()
+    }
+
+    fn reading_limits(&self) -> Option<ReadingLimits> {
+        self.sim.reading_limits()
     }
 }
 

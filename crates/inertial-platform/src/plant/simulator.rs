@@ -19,8 +19,8 @@ use super::dynamics::{BaseSample, Model, State};
 use super::gyro::{ButterworthCoefficients, GYRO_RATE_HZ, GyroChannel, quantise};
 use super::params::PlantParams;
 use super::{
-    CONTROL_STEP_S, GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL, Plant, PlantTruth, SUBSTEP_S,
-    SUBSTEPS, SUBSTEPS_PER_GYRO_SAMPLE,
+    CONTROL_STEP_S, GyroReadings, PWM_MAX, PWM_MIN, PWM_NEUTRAL, Plant, PlantTruth, ReadingLimits,
+    SUBSTEP_S, SUBSTEPS, SUBSTEPS_PER_GYRO_SAMPLE,
 };
 use crate::error::{Error, Result};
 
@@ -310,6 +310,13 @@ impl Plant for Simulator {
         self.substep_angles_deg = [0.0; SUBSTEPS];
         self.end_base_angle = 0.0;
         self.end_base_rate = 0.0;
+    }
+
+    fn reading_limits(&self) -> Option<ReadingLimits> {
+        Some(ReadingLimits {
+            gyro_range_dps: self.params.gyro.range,
+            base_acceleration_dps2: self.condition.peak_acceleration_dps2(),
+        })
     }
 
     fn truth(&self) -> Option<PlantTruth<'_>> {

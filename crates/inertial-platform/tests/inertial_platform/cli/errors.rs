@@ -148,6 +148,7 @@ fn invalid_config_value_names_the_config_key() {
         ("stuck_steps = 1", "stuck_steps"),
         ("stuck_coincidence = 1.5", "stuck_coincidence"),
         ("innovation_sigmas = 0.0", "innovation_sigmas"),
+        ("gyro_range_dps = -1.0", "gyro_range_dps"),
         ("innovation_memory_steps = 1.0", "innovation_memory_steps"),
         (
             "innovation_reports_in_a_row = 0",
