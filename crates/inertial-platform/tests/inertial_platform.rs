@@ -11,6 +11,7 @@ mod inertial_platform {
     mod library_user;
     mod measurement;
     mod noise;
+    mod outside_loop;
     mod params;
     mod reference;
     // `reproduce` writes figures, which need the plots.
