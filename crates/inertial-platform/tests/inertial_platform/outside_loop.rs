@@ -1,7 +1,9 @@
 //! An outside audit of the closed loop's promises (docs/reliability.md, issue 11 items 1, 2
 //! and 6) on conditions no other test names.
 
-use inertial_platform::control::{Controller, MeasurementPipeline, MeasurementSettings, Pid};
+use inertial_platform::control::{
+    Controller, MeasurementPipeline, MeasurementSettings, Pid, ReadingFaultKind,
+};
 use inertial_platform::plant::{
     FaultKind, FaultSchedule, FaultyGyros, Gyro, GyroReadings, NoiseSettings, Plant, PlantParams,
     SensorFault, Simulator, VibrationCondition,
@@ -12,11 +14,14 @@ mod other_plant;
 use other_plant::other_plant;
 
 /// One step of a run: the verdict per gyro, whether a fault changed each gyro's reading, the
-/// gyro-integrated platform angle (0 while calibrating) and the true one, deg.
+/// kind reported per gyro, the readings (platform, base), the gyro-integrated platform angle
+/// (0 while calibrating) and the true one, deg.
 #[derive(Debug, Clone, Copy)]
 struct Step {
     reported: [bool; 2],
     affected: [bool; 2],
+    kinds: [Option<ReadingFaultKind>; 2],
+    readings: [f64; 2],
     angle: f64,
     theta: f64,
 }
@@ -67,7 +72,9 @@ fn run(
         faults: scenario.faults.clone(),
     };
     let mut plant = FaultyGyros::new(sim, schedule).unwrap();
-    let mut pipeline = MeasurementPipeline::new(scenario.settings, controller.needs()).unwrap();
+    // The checks widened to what the simulated gyros can read (as `run_closed_loop` does).
+    let settings = scenario.settings.for_plant(&plant);
+    let mut pipeline = MeasurementPipeline::new(settings, controller.needs()).unwrap();
     let steps = scenario.steps;
     controller.reset();
     let mut out = Vec::with_capacity(steps);
@@ -87,7 +94,8 @@ fn run(
             k + 1,
             controller.predicted_platform_rate(),
         );
-        let reported = [Gyro::Platform, Gyro::Base].map(|g| m.gyro_fault(g).is_some());
+        let kinds = [Gyro::Platform, Gyro::Base].map(|g| m.gyro_fault(g));
+        let reported = kinds.map(|k| k.is_some());
         let angle = match m.platform {
             inertial_platform::estimate::GyroEstimate::Tracking { angle_deg, .. } => angle_deg,
             inertial_platform::estimate::GyroEstimate::Calibrating => 0.0,
@@ -96,6 +104,8 @@ fn run(
         out.push(Step {
             reported,
             affected,
+            kinds,
+            readings: [readings.y_p, readings.base_rate()],
             angle,
             theta,
         });
@@ -142,20 +152,36 @@ fn angle_offset(steps: &[Step], from: usize) -> f64 {
 /// to 2 A w sin(w dt / 2) = 457 and 484 deg/s per step, above the bound's 400: healthy base
 /// readings are reported as jumps, 172 and 549 of 1000, and the EM-MPC, whose lock they
 /// break, never acts (faults --model: mean |theta| 1.139 deg, the PID's, against 0.528 deg
-/// with `max_base_acceleration_dps2 = 1e6`).
+/// with `max_base_acceleration_dps2 = 1e6`). Fixed: the pipeline's settings cover what the
+/// simulated plant states its base can do (`MeasurementSettings::for_plant`, 1.25 times the
+/// condition's peak acceleration).
 #[test]
-#[ignore = "defect: healthy base readings of a fast vibration (3 deg at 15 Hz, 10 deg at 8 Hz) are reported as jumps"]
 fn healthy_readings_of_a_fast_base_vibration_are_not_reported() {
     let mut reported = Vec::new();
     // (8, 4.8) is the paper's condition, where none is reported.
     for seed in 1..=2 {
-        for (a, f) in [(8.0, 4.8), (3.0, 15.0), (10.0, 8.0)] {
+        for (a, f) in [(8.0, 4.8), (3.0, 15.0), (5.0, 12.0), (10.0, 8.0)] {
             let scenario = Scenario {
                 seed,
                 ..Scenario::at(a, f, 1000)
             };
             let steps = run(&scenario, &mut Pid::default(), &no_tamper);
-            let false_reports = false_reports(&steps);
+            // A gyro at its range has clipped (at (10, 8) the base rate's amplitude, 503
+            // deg/s, exceeds the 500 deg/s range when the seed's scale-factor error is
+            // positive): its reading repeats while the rate goes on, and a report of it is no
+            // false one. Never out of range: the gyro gave it.
+            assert!(
+                steps
+                    .iter()
+                    .all(|s| !s.kinds.contains(&Some(ReadingFaultKind::OutOfRange))),
+                "{a} {f} {seed}"
+            );
+            let false_reports = [0, 1].map(|g| {
+                steps
+                    .iter()
+                    .filter(|s| s.reported[g] && !s.affected[g] && s.readings[g].abs() < 500.0)
+                    .count()
+            });
             if false_reports != [0, 0] {
                 reported.push(((a, f), seed, false_reports));
             }
@@ -173,9 +199,9 @@ fn healthy_readings_of_a_fast_base_vibration_are_not_reported() {
 /// (beyond the gyro's +-500 deg/s range, `GyroParams::range`) passes, enters the bias, and the
 /// gyro-integrated angle runs away: 815 deg mean |gyro angle| and 14.5 deg mean |theta| with
 /// the PID (`simulate --config d2_first_reading.toml`, 0.715 deg when the same reading is the
-/// second one); the next two healthy readings are reported as jumps.
+/// second one); the next two healthy readings are reported as jumps. Fixed: a reading beyond
+/// `ReadingValidation::gyro_range_dps` is out of range, whatever came before it.
 #[test]
-#[ignore = "defect: a first reading beyond the gyro's range is accepted into the bias calibration"]
 fn a_first_reading_beyond_the_gyro_range_is_kept_out_of_the_calibration() {
     let mut wrong = Vec::new();
     for (a, f) in [(8.0, 4.8), (0.0, 0.0)] {
@@ -276,9 +302,9 @@ fn a_platform_spike_with_a_bad_base_reading_is_reported() {
 /// platform reading 3000 deg/s off (6 times the gyro's +-500 deg/s range) is accepted as good
 /// and integrated (60 deg lost; `simulate --config d4_far_out_after_gap.toml`: mean |theta|
 /// 1.341 -> 10.171 deg with the PID, 0.205 -> 9.439 with the EM-MPC); after a 50-step dropout
-/// 1e4 deg/s, after 100 NaN readings 2e4 deg/s (the base too).
+/// 1e4 deg/s, after 100 NaN readings 2e4 deg/s (the base too). Fixed as the first reading's
+/// case: such a reading is out of range.
 #[test]
-#[ignore = "defect: after a gap a reading far beyond the gyro's range is accepted"]
 fn a_reading_beyond_the_gyro_range_after_a_gap_is_reported() {
     let mut missed = Vec::new();
     for (a, f) in [(8.0, 4.8), (0.0, 0.0)] {
