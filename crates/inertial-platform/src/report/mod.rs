@@ -26,6 +26,35 @@ use std::sync::{Arc, Mutex, PoisonError};
 /// `Result` with [`ReportError`].
 pub type Result<T> = std::result::Result<T, ReportError>;
 
+/// Longest wait of a set's commit for another run's commit into the same directory (which
+/// takes milliseconds: a few removes, renames and flushes): a run stopped while it commits
+/// (SIGSTOP) must not hold every other run forever.
+const SET_LOCK_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// An advisory lock (`flock` on Unix) on the directory `dir` itself, held while a set of files
+/// replaces the set of an earlier run, so that two runs committing into the same directory at
+/// once put their sets in one after the other: the directory ends with the whole set of the
+/// later one. Before, the removes and renames of two `faults` runs could interleave and leave
+/// the `faults.md` of one beside the `faults.csv` and `faults.json` of the other (1 of 40
+/// pairs started together, 2026-12-25 10:10 UTC).
+///
+/// Best effort, never an error: where the directory cannot be opened or locked (Windows, a
+/// network file system whose locks need a file open for writing) or the lock stays taken for
+/// [`SET_LOCK_WAIT`], the set is committed without it, as before.
+fn lock_for_set(dir: &Path) -> Option<fs::File> {
+    let file = fs::File::open(dir).ok()?;
+    let deadline = std::time::Instant::now() + SET_LOCK_WAIT;
+    loop {
+        match file.try_lock() {
+            Ok(()) => return Some(file),
+            Err(fs::TryLockError::WouldBlock) if std::time::Instant::now() < deadline => {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+            }
+            Err(_) => return None,
+        }
+    }
+}
+
 /// A writer of one file's contents, for [`OutputDir::write_all_atomic`].
 pub type FileWriter<'a> = &'a mut dyn FnMut(&mut dyn Write) -> io::Result<()>;
 
@@ -262,6 +291,8 @@ impl OutputDir {
     /// are removed first (and the directory flushed), so a crash between the renames leaves
     /// files of the new run and missing ones, never a new file beside an old one of another
     /// run (before, a SIGKILL there left e.g. a new `faults.md` beside the old `faults.json`).
+    /// Two runs committing sets into the directory at once take turns (a lock on the
+    /// directory, `lock_for_set`): it ends with the whole set of one of them.
     ///
     /// # Errors
     /// [`ReportError::Io`] naming the file that failed.
@@ -273,6 +304,8 @@ impl OutputDir {
 
     /// [`OutputDir::commit_all`] but the claim's release.
     fn replace_all(&self, mut staged: Staged) -> Result<Vec<PathBuf>> {
+        // Held until the set is in place (dropped at the end of this function).
+        let _set_lock = (staged.files.len() > 1).then(|| lock_for_set(&self.path));
         if staged.files.len() > 1 {
             for (_, name) in &staged.files {
                 let target = self.file(name);

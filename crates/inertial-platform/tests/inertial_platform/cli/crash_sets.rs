@@ -251,3 +251,52 @@ fn a_killed_runs_temporaries_go_with_the_next_run_a_live_runs_stay() {
         assert_eq!(found, text, "{name}");
     }
 }
+
+/// Two runs committing their sets into one directory at once take turns: a `faults` child
+/// whose files are written waits while the directory is locked (as another run's commit locks
+/// it, `OutputDir::commit_all`), the old set intact, and puts its whole set in once the lock
+/// is released. Before, the removes and renames of two `faults` runs started together into one
+/// directory could interleave: 1 of 40 such pairs left the `faults.md` of one run beside the
+/// `faults.csv` and `faults.json` of the other (2026-12-25 10:10 UTC), and this child committed
+/// at once, lock or not.
+#[test]
+fn a_set_is_committed_only_while_no_other_run_commits_into_the_directory() {
+    let root = std::env::temp_dir().join(format!("crash-turns-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let out = root.join("out");
+    assert!(faults(&out, "1").status().unwrap().success());
+    let old = contents(&out);
+    let lock = std::fs::File::open(&out).unwrap();
+    lock.lock().unwrap();
+    let mut child = faults(&out, "2").spawn().unwrap();
+    let (pid, started) = (child.id(), Instant::now());
+    while child.try_wait().unwrap().is_none()
+        && !temporaries(&out, pid)
+            .iter()
+            .any(|n| n.ends_with("-faults.json"))
+    {
+        assert!(started.elapsed() < Duration::from_secs(60));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let waiting = child.try_wait().unwrap().is_none();
+    let during = contents(&out);
+    lock.unlock().unwrap();
+    let finished = child.wait().unwrap();
+    let after = contents(&out);
+    let left = temporaries(&out, pid);
+    let _ = std::fs::remove_dir_all(&root);
+    assert!(
+        waiting,
+        "the child committed while the directory was locked"
+    );
+    assert!(
+        during == old,
+        "the old set changed while the directory was locked"
+    );
+    assert!(finished.success());
+    for (name, (new, old)) in NAMES.iter().zip(after.iter().zip(&old)) {
+        let new = new.as_ref().unwrap_or_else(|| panic!("{name} missing"));
+        assert!(Some(new) != old.as_ref(), "{name} is the old one");
+    }
+    assert!(left.is_empty(), "{left:?}");
+}
