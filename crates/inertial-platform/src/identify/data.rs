@@ -138,8 +138,9 @@ impl LoadedDataset {
     /// # Errors
     /// [`IdentifyError::Platform`] naming the first invalid field of `plant`;
     /// [`IdentifyError::Data`] without a run, for a run without steps, or naming the run and
-    /// step of the first value that a dataset file may not hold either: a non-finite reading,
-    /// a PWM that is not finite or outside [40, 60], a non-finite condition.
+    /// step of the first value that a dataset file may not hold either: a reading that is not
+    /// finite or beyond the gyros' range (`plant.gyro.range` for `y_p`, twice it for `y_b`), a
+    /// PWM that is not finite or outside [40, 60], a condition `collect` refuses.
     pub fn from_runs(plant: PlantParams, runs: Vec<RecordedRun>) -> IdentifyResult<Self> {
         plant
             .validate()
@@ -153,7 +154,7 @@ impl LoadedDataset {
                 i + 1
             )));
         }
-        check_runs(Path::new(""), &runs)?;
+        check_runs(Path::new(""), &runs, plant.gyro.range)?;
         let mut conditions: Vec<Condition> = Vec::new();
         let mut seeds: Vec<u64> = Vec::new();
         for run in &runs {
@@ -198,9 +199,11 @@ impl LoadedDataset {
 /// The controller name in the metadata of a dataset made by [`LoadedDataset::from_runs`].
 pub const RECORDED_CONTROLLER: &str = "recorded";
 
-/// Checks every recorded step of `runs` (of the dataset in `dir`) as the CSV reader checks a
-/// row: finite readings, a finite PWM in [`PWM_MIN`, `PWM_MAX`], a finite condition.
-fn check_runs(dir: &Path, runs: &[RecordedRun]) -> IdentifyResult<()> {
+/// Checks every recorded step of `runs` (of the dataset in `dir`, on a plant whose gyros clip
+/// at +-`gyro_range` deg/s) as the CSV reader checks a row: a condition `collect` accepts
+/// (amplitude in [0, 90] deg, frequency in [0, 50] Hz), readings within the gyros' range
+/// ([`reading_problem`]), a finite PWM in [`PWM_MIN`, `PWM_MAX`].
+fn check_runs(dir: &Path, runs: &[RecordedRun], gyro_range: f64) -> IdentifyResult<()> {
     for (i, run) in runs.iter().enumerate() {
         let at = |k: usize, problem: String| {
             let place = if dir.as_os_str().is_empty() {
@@ -216,9 +219,8 @@ fn check_runs(dir: &Path, runs: &[RecordedRun]) -> IdentifyResult<()> {
                 run.seed
             ))
         };
-        let condition = run.condition;
-        if !(condition.amplitude_deg.is_finite() && condition.frequency_hz.is_finite()) {
-            return Err(at(0, "the condition is not finite".to_owned()));
+        if let Err(e) = run.condition.vibration().validate() {
+            return Err(at(0, format!("the condition is not one collect runs: {e}")));
         }
         for (k, step) in run.steps.iter().enumerate() {
             if !step.pwm.is_finite() || !(PWM_MIN..=PWM_MAX).contains(&step.pwm) {
@@ -230,19 +232,40 @@ fn check_runs(dir: &Path, runs: &[RecordedRun]) -> IdentifyResult<()> {
                     ),
                 ));
             }
-            for (field, value) in [("y_p", step.y_p), ("y_b", step.y_b)] {
-                if !value.is_finite() {
-                    return Err(at(
-                        k,
-                        format!(
-                            "`{field}` is {value}, not a finite reading (a dataset holds only finite readings)"
-                        ),
-                    ));
+            for (field, value, base) in [("y_p", step.y_p, false), ("y_b", step.y_b, true)] {
+                if let Some(problem) = reading_problem(value, base, gyro_range) {
+                    return Err(at(k, format!("`{field}` is {value}, {problem}")));
                 }
             }
         }
     }
     Ok(())
+}
+
+/// What is wrong with a recorded reading, `None` if nothing: it must be finite and within what
+/// the plant's gyros can read. Each gyro clips its reading to +-`gyro_range` deg/s
+/// (`plant.gyro.range`), so the platform gyro's `y_p` lies in [-range, range] and the relative
+/// reading `y_b` (`base`: the base gyro's reading minus the platform gyro's) in
+/// [-2 range, 2 range]. A reading beyond is not of this plant (as a PWM outside [40, 60] is
+/// not); before this check a finite reading like 1e300 passed the reader and failed the fit
+/// with "nonlinear features[5] must be finite", naming neither the file nor the line.
+fn reading_problem(value: f64, base: bool, gyro_range: f64) -> Option<String> {
+    if !value.is_finite() {
+        return Some("not a finite reading (a dataset holds only finite readings)".to_owned());
+    }
+    let (bound, what) = if base {
+        (
+            2.0 * gyro_range,
+            "twice the gyros' range: it is the base gyro's reading minus the platform gyro's, each clipped to",
+        )
+    } else {
+        (gyro_range, "the gyro's range: every reading is clipped to")
+    };
+    (value.abs() > bound).then(|| {
+        format!(
+            "beyond +-{bound} deg/s, {what} +-{gyro_range} deg/s (`plant.gyro.range` of the metadata): these data are not of this plant"
+        )
+    })
 }
 
 fn read_bytes(path: &Path) -> IdentifyResult<Vec<u8>> {
@@ -294,12 +317,15 @@ pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
 /// The dataset of `dir` from the bytes of its metadata file and of its data file (what
 /// [`read_dataset`] does after reading them; the fuzz target and tests call it directly).
 ///
-/// Checks: the metadata's format and version, its data file name (a plain name), its column
-/// list, its runs (contiguous, in file order, within [`MAX_DATASET_STEPS`] rows); the header
+/// Checks: the metadata's format and version, its data file name (a plain name), its settings
+/// (those `collect` accepts: `CollectSettings::validate`, the plant's parameters included), its
+/// column list, its runs (contiguous, in file order, within [`MAX_DATASET_STEPS`] rows, each at
+/// a condition `collect` accepts); the header
 /// (a missing, duplicate, unknown or moved column is named; a byte-order mark or CR-only line
 /// ends are named; CRLF line ends read as LF); on every row: not empty, the field count,
 /// finite numbers (the true angles finite or empty), a PWM in the platform's range
-/// [`PWM_MIN`, `PWM_MAX`], the step index, the time `t_end_s = 0.02 (k + 1)` (a dataset
+/// [`PWM_MIN`, `PWM_MAX`], readings within the gyros' range (`y_p_dps` within +-`range`,
+/// `y_b_dps` within +-2 `range`, `range` the metadata's `plant.gyro.range`), the step index, the time `t_end_s = 0.02 (k + 1)` (a dataset
 /// sampled at another period is rejected), and the condition and seed of the run the metadata
 /// puts it in. Quoted values are shortened to 60 characters.
 ///
@@ -334,6 +360,27 @@ fn parse_metadata(path: &Path, bytes: &[u8]) -> IdentifyResult<DatasetMetadata> 
         })
     };
     plain_file_name(&metadata.data_file).map_err(|m| invalid(format!("`data_file`: {m}")))?;
+    // The settings are those `collect` ran (and `--from-metadata` runs again): they pass its
+    // checks. The plant's are checked first, naming the key in the file.
+    let setting = |e: crate::Error| match e {
+        crate::Error::InvalidSetting(s) => s.to_string(),
+        other => other.to_string(),
+    };
+    metadata
+        .settings
+        .plant
+        .validate()
+        .map_err(|e| invalid(format!("`settings.plant`: {}", setting(e))))?;
+    metadata
+        .settings
+        .validate()
+        .map_err(|e| invalid(format!("`settings`: {}", setting(e))))?;
+    for (i, run) in metadata.runs.iter().enumerate() {
+        run.condition
+            .vibration()
+            .validate()
+            .map_err(|e| invalid(format!("`runs[{i}].condition`: {}", setting(e))))?;
+    }
     if metadata.columns != DATASET_HEADER {
         return Err(invalid(format!(
             "`columns` is `{}`, expected `{DATASET_HEADER}`",
@@ -366,10 +413,25 @@ const QUOTE_CHARS: usize = 60;
 
 /// `text` for an error message: whole if short, else its first [`QUOTE_CHARS`] characters and
 /// its length.
+/// Control characters (a NUL, a tab, an escape) are written as escapes (`\u{0}`, `\t`), so a
+/// message shows what the field holds: before, `1` followed by a NUL was quoted as `1`, "not a
+/// finite number".
 fn quoted(text: &str) -> String {
+    let shown = |t: &str| -> String {
+        t.chars()
+            .flat_map(|c| {
+                let escaped: Vec<char> = if c.is_control() {
+                    c.escape_default().collect()
+                } else {
+                    vec![c]
+                };
+                escaped
+            })
+            .collect()
+    };
     match text.char_indices().nth(QUOTE_CHARS) {
-        None => text.to_owned(),
-        Some((end, _)) => format!("{}... ({} bytes)", &text[..end], text.len()),
+        None => shown(text),
+        Some((end, _)) => format!("{}... ({} bytes)", shown(&text[..end]), text.len()),
     }
 }
 
@@ -412,8 +474,20 @@ fn parse_rows(
         line,
         message,
     };
-    let text =
-        std::str::from_utf8(data_bytes).map_err(|e| csv_error(0, format!("not UTF-8: {e}")))?;
+    // The line of the first byte that is no UTF-8 (before, every such file was "line 0").
+    let text = std::str::from_utf8(data_bytes).map_err(|e| {
+        let valid = &data_bytes[..e.valid_up_to()];
+        let line = 1 + valid.iter().filter(|b| **b == b'\n').count();
+        let column = 1 + valid.len() - valid.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+        csv_error(
+            line,
+            format!(
+                "byte {column} of the line (0x{:02X}, offset {} of the file) is not UTF-8 text (collect writes ASCII only)",
+                data_bytes[e.valid_up_to()],
+                e.valid_up_to()
+            ),
+        )
+    })?;
     if text.starts_with('\u{feff}') {
         return Err(csv_error(1, BYTE_ORDER_MARK.to_owned()));
     }
@@ -437,6 +511,7 @@ fn parse_rows(
     let (c_a, c_f, c_s) = (col("amplitude_deg"), col("frequency_hz"), col("seed"));
     let (c_theta, c_theta_base) = (col("theta_deg"), col("theta_base_deg"));
     let expected: usize = metadata.runs.iter().map(|r| r.rows).sum();
+    let gyro_range = metadata.settings.plant.gyro.range;
     let mut runs: Vec<RecordedRun> = metadata
         .runs
         .iter()
@@ -562,10 +637,20 @@ fn parse_rows(
                 ),
             ));
         }
+        let reading = |c: usize, base: bool| -> IdentifyResult<f64> {
+            let v = value(c)?;
+            match reading_problem(v, base, gyro_range) {
+                None => Ok(v),
+                Some(problem) => Err(csv_error(
+                    number,
+                    format!("`{}` is `{}`, {problem}", columns[c], quoted(fields[c])),
+                )),
+            }
+        };
         runs[run_index].steps.push(RecordedStep {
             pwm,
-            y_p: value(c_p)?,
-            y_b: value(c_b)?,
+            y_p: reading(c_p, false)?,
+            y_b: reading(c_b, true)?,
         });
         row += 1;
     }
@@ -615,8 +700,9 @@ pub fn plant_difference(
 }
 
 /// Checks that `datasets` can be fitted together: at least one, every recorded step one a
-/// dataset file may hold (finite readings, a finite PWM in [40, 60], a finite condition: a
-/// dataset built or changed in memory is checked as a file is), all collected on the same
+/// dataset file may hold (finite readings within the gyros' range, a finite PWM in [40, 60],
+/// a valid condition: a dataset built or changed in memory is checked as a file is), all
+/// collected on the same
 /// plant (the differing parameter is named), none given twice (the same data file hash), and
 /// no run twice (the same condition, seed and recorded steps, in any dataset of the list).
 ///
@@ -628,7 +714,11 @@ pub fn check_datasets(datasets: &[LoadedDataset]) -> IdentifyResult<()> {
         return Err(IdentifyError::Data("no dataset given".to_owned()));
     };
     for dataset in datasets {
-        check_runs(&dataset.dir, &dataset.runs)?;
+        check_runs(
+            &dataset.dir,
+            &dataset.runs,
+            dataset.metadata.settings.plant.gyro.range,
+        )?;
     }
     for (i, other) in datasets.iter().enumerate().skip(1) {
         if let Some((field, theirs, ours)) = plant_difference(

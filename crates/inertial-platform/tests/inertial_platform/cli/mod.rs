@@ -14,4 +14,5 @@ mod simulate;
 mod simulate_faults;
 mod special_files;
 mod threads;
+mod training_data;
 mod tune_pid;

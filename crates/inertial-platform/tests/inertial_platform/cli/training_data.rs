@@ -1,0 +1,211 @@
+//! Bad training data given to `identify` as a user would (a dataset `collect` wrote, then
+//! edited): each is refused with exit 2 and one line naming the file and the line and column,
+//! or the metadata key. The cases the data audit of 2026-12-25 found passing the reader.
+
+use std::path::{Path, PathBuf};
+
+use super::common::{run, s, scratch, success};
+
+/// A dataset of 2 PID runs of 3 s at (8, 4.8) in `dir/data`.
+fn dataset(dir: &Path) -> PathBuf {
+    let data = dir.join("data");
+    success(&run(&[
+        "collect",
+        "--conditions",
+        "8:4.8",
+        "--seeds",
+        "1,2",
+        "--duration",
+        "3",
+        "--out",
+        s(&data),
+    ]));
+    data
+}
+
+/// A copy of the dataset `data` as `dir/name`, its CSV bytes through `csv` and its metadata
+/// through `metadata`.
+fn edited(
+    data: &Path,
+    name: &str,
+    csv: impl FnOnce(Vec<u8>) -> Vec<u8>,
+    metadata: impl FnOnce(&mut serde_json::Value),
+) -> PathBuf {
+    let case = data.parent().unwrap().join(name);
+    std::fs::create_dir_all(&case).unwrap();
+    let bytes = std::fs::read(data.join("dataset.csv")).unwrap();
+    std::fs::write(case.join("dataset.csv"), csv(bytes)).unwrap();
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(data.join("metadata.json")).unwrap()).unwrap();
+    metadata(&mut json);
+    std::fs::write(
+        case.join("metadata.json"),
+        serde_json::to_string_pretty(&json).unwrap(),
+    )
+    .unwrap();
+    case
+}
+
+/// The CSV with field `column` (0-based) of data row `row` (0-based) replaced by `value`.
+fn field(bytes: Vec<u8>, row: usize, column: usize, value: &str) -> Vec<u8> {
+    let text = String::from_utf8(bytes).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let mut fields: Vec<&str> = lines[row + 1].split(',').collect();
+    fields[column] = value;
+    lines[row + 1] = fields.join(",");
+    (lines.join("\n") + "\n").into_bytes()
+}
+
+/// `identify` on `case` fails with exit 2 and one line holding every one of `parts`; nothing
+/// is written.
+fn refused(case: &Path, parts: &[&str]) {
+    let out = case.with_extension("model");
+    let output = run(&["identify", "--data", s(case), "--out", s(&out)]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(
+        output.status.code(),
+        Some(2),
+        "{}: {stderr}",
+        case.display()
+    );
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    for part in parts {
+        assert!(
+            stderr.contains(part),
+            "{}: `{part}` not in {stderr}",
+            case.display()
+        );
+    }
+    assert!(!out.exists());
+}
+
+fn keep(_: &mut serde_json::Value) {}
+
+#[test]
+fn readings_beyond_the_gyros_range_name_their_line_and_column() {
+    let dir = scratch("training-range");
+    let data = dataset(&dir);
+    // Before: accepted by the reader, then "error: nonlinear features[5] must be finite"
+    // (exit 1) from the fit, naming neither file nor line.
+    let case = edited(&data, "huge-yp", |b| field(b, 50, 3, "1e300"), keep);
+    refused(
+        &case,
+        &[
+            "dataset.csv` line 52",
+            "`y_p_dps` is `1e300`",
+            "+-500 deg/s",
+            "plant.gyro.range",
+        ],
+    );
+    // The relative reading may reach twice the range (the difference of two clipped
+    // readings), no more.
+    let case = edited(&data, "yb-beyond", |b| field(b, 60, 4, "-1000.5"), keep);
+    refused(
+        &case,
+        &["dataset.csv` line 62", "`y_b_dps` is `-1000.5`", "+-1000"],
+    );
+    // The bound is the metadata's plant's: with a gyro range of 2000 deg/s in the metadata,
+    // the same 1500 deg/s that 500 refuses is a reading (whatever the fit makes of it).
+    let case = edited(&data, "yp-1500", |b| field(b, 60, 3, "1500"), keep);
+    refused(&case, &["dataset.csv` line 62", "`y_p_dps` is `1500`"]);
+    let case = edited(
+        &data,
+        "yp-1500-range-2000",
+        |b| field(b, 60, 3, "1500"),
+        |m| m["settings"]["plant"]["gyro"]["range"] = 2000.0.into(),
+    );
+    let out = dir.join("range-2000-model");
+    let output = run(&["identify", "--data", s(&case), "--out", s(&out)]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains("y_p_dps"), "{stderr}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn metadata_settings_collect_would_refuse_are_named() {
+    let dir = scratch("training-settings");
+    let data = dataset(&dir);
+    // Before: each of these was identified (exit 0), the invalid plant recorded in the model.
+    for (name, key, value, parts) in [
+        (
+            "inertia-negative",
+            "inertia",
+            -1.0,
+            &["`settings.plant`", "inertia"][..],
+        ),
+        (
+            "inertia-zero",
+            "inertia",
+            0.0,
+            &["`settings.plant`", "inertia"][..],
+        ),
+        (
+            "gyro-range-zero",
+            "gyro.range",
+            0.0,
+            &["`settings.plant`", "gyro.range"][..],
+        ),
+    ] {
+        let case = edited(
+            &data,
+            name,
+            |b| b,
+            |m| {
+                let plant = &mut m["settings"]["plant"];
+                match key.split_once('.') {
+                    Some((a, b)) => plant[a][b] = value.into(),
+                    None => plant[key] = value.into(),
+                }
+            },
+        );
+        let mut parts = parts.to_vec();
+        parts.push("metadata.json");
+        refused(&case, &parts);
+    }
+    let case = edited(
+        &data,
+        "duration-negative",
+        |b| b,
+        |m| m["settings"]["duration_s"] = (-3.0).into(),
+    );
+    refused(&case, &["metadata.json", "`settings`", "duration_s"]);
+    let case = edited(
+        &data,
+        "amplitude-negative",
+        |b| {
+            String::from_utf8(b)
+                .unwrap()
+                .replace(",8,4.8,1,", ",-8,4.8,1,")
+                .into_bytes()
+        },
+        |m| m["runs"][0]["condition"]["amplitude_deg"] = (-8.0).into(),
+    );
+    refused(
+        &case,
+        &["metadata.json", "`runs[0].condition`", "amplitude_deg"],
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_byte_that_is_no_utf8_and_a_control_character_are_shown_where_they_are() {
+    let dir = scratch("training-bytes");
+    let data = dataset(&dir);
+    // Before: "line 0: not UTF-8: invalid utf-8 sequence of 1 bytes from index ..."
+    let case = edited(
+        &data,
+        "latin1",
+        |b| {
+            let mut b = field(b, 20, 3, "1.5X");
+            let at = b.iter().position(|c| *c == b'X').unwrap();
+            b[at] = 0xB5;
+            b
+        },
+        keep,
+    );
+    refused(&case, &["dataset.csv` line 22", "0xB5", "not UTF-8"]);
+    // Before: "`y_p_dps` is `1`, not a finite number", the NUL invisible.
+    let case = edited(&data, "nul", |b| field(b, 10, 3, "1\0"), keep);
+    refused(&case, &["dataset.csv` line 12", "`y_p_dps` is `1\\u{0}`"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
