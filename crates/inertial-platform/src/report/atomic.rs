@@ -224,18 +224,23 @@ fn absolute_target(target: &Path) -> Result<PathBuf> {
 }
 
 /// Checks that [`StagedDir::prepare`] may replace `target`: it is absent, or a directory whose
-/// every entry is one of `owned` (or a temporary file of an earlier run), and no live run is
-/// staging it. Commands call it before their work, so a refusal costs nothing.
+/// every entry is one of `owned` (or a temporary file of an earlier run), its staging directory
+/// can be made beside it (the parent, or the nearest existing directory above, can be
+/// written), and no live run is staging it. Commands call it before their work, so a refusal
+/// costs nothing.
 ///
 /// # Errors
-/// [`ReportError::Io`] naming `target` and the first foreign entry; [`ReportError::Busy`]
-/// naming `target` and the other run's process id.
+/// [`ReportError::Io`] naming `target` and the first foreign entry, or the directory that
+/// cannot be written; [`ReportError::Busy`] naming `target` and the other run's process id.
 pub fn check_replaceable(target: &Path, owned: &[&str]) -> Result<()> {
     check_not_empty(target)?;
     let meta = match fs::symlink_metadata(target) {
         Ok(meta) => meta,
         // Absent: a live run may still be staging it.
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return check_not_staged(target),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => {
+            check_parent_writable(target)?;
+            return check_not_staged(target);
+        }
         Err(e) => {
             return Err(
                 not_a_directory(target).unwrap_or_else(|| io_error("cannot read", target)(e))
@@ -261,7 +266,49 @@ pub fn check_replaceable(target: &Path, owned: &[&str]) -> Result<()> {
             )));
         }
     }
+    check_parent_writable(target)?;
     check_not_staged(target)
+}
+
+/// Checks that the staging directory of `target` can be made beside it: a probe file can be
+/// created (and is removed again) in its parent, or in the nearest existing directory above
+/// it when the parent does not exist yet. So a command that checks its output before the work
+/// ([`check_replaceable`]) refuses an output directory in a read-only place at once (exit 2),
+/// not after the work: before, `identify --out /sys/kernel/x` fitted the model, then failed
+/// with exit 1.
+///
+/// # Errors
+/// [`ReportError::Io`] naming the directory that cannot be written.
+fn check_parent_writable(target: &Path) -> Result<()> {
+    let parent = target
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let existing = parent
+        .ancestors()
+        .filter(|p| !p.as_os_str().is_empty())
+        .find(|p| fs::metadata(p).is_ok_and(|m| m.is_dir()))
+        .unwrap_or(Path::new("."));
+    let probe = existing.join(format!(".inertial-platform-probe-{}", std::process::id()));
+    match fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(file) => {
+            drop(file);
+            // Best effort: a probe that cannot be removed is harmless (and skipped as stale).
+            let _ = fs::remove_file(&probe);
+            Ok(())
+        }
+        // This process's probe of another output, at the same moment: the place is writable.
+        Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Ok(()),
+        Err(source) => Err(ReportError::Io {
+            action: "cannot write in output directory",
+            path: existing.to_owned(),
+            source,
+        }),
+    }
 }
 
 /// [`ReportError::Busy`] if a live run stages `target` (a [`StagedDir`] of it exists whose

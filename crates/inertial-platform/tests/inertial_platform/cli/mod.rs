@@ -16,3 +16,4 @@ mod special_files;
 mod threads;
 mod training_data;
 mod tune_pid;
+mod unwritable;
