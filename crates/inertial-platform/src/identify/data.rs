@@ -319,8 +319,9 @@ pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
 ///
 /// Checks: the metadata's format and version, its data file name (a plain name), its settings
 /// (those `collect` accepts: `CollectSettings::validate`, the plant's parameters included), its
-/// column list, its runs (contiguous, in file order, within [`MAX_DATASET_STEPS`] rows, each at
-/// a condition `collect` accepts); the header
+/// column list, its runs (at least one, contiguous, in file order, within
+/// [`MAX_DATASET_STEPS`] rows, each at a condition `collect` accepts and with a condition and
+/// a seed the settings list); the header
 /// (a missing, duplicate, unknown or moved column is named; a byte-order mark or CR-only line
 /// ends are named; CRLF line ends read as LF); on every row: not empty, the field count,
 /// finite numbers (the true angles finite or empty), a PWM in the platform's range
@@ -375,11 +376,32 @@ fn parse_metadata(path: &Path, bytes: &[u8]) -> IdentifyResult<DatasetMetadata> 
         .settings
         .validate()
         .map_err(|e| invalid(format!("`settings`: {}", setting(e))))?;
+    // The runs are those of the settings: at least one (collect runs every condition with
+    // every seed), each at a condition and with a seed the settings list (else
+    // `collect --from-metadata` would not make them again).
+    if metadata.runs.is_empty() {
+        return Err(invalid(
+            "`runs` is empty: the dataset holds no run (collect writes one per condition and seed)"
+                .to_owned(),
+        ));
+    }
     for (i, run) in metadata.runs.iter().enumerate() {
         run.condition
             .vibration()
             .validate()
             .map_err(|e| invalid(format!("`runs[{i}].condition`: {}", setting(e))))?;
+        if !metadata.settings.conditions.contains(&run.condition) {
+            return Err(invalid(format!(
+                "`runs[{i}].condition` ({} deg, {} Hz) is not one of `settings.conditions`: the settings would not make this run",
+                run.condition.amplitude_deg, run.condition.frequency_hz
+            )));
+        }
+        if !metadata.settings.seeds.contains(&run.seed) {
+            return Err(invalid(format!(
+                "`runs[{i}].seed` {} is not one of `settings.seeds`: the settings would not make this run",
+                run.seed
+            )));
+        }
     }
     if metadata.columns != DATASET_HEADER {
         return Err(invalid(format!(

@@ -209,3 +209,48 @@ fn a_byte_that_is_no_utf8_and_a_control_character_are_shown_where_they_are() {
     refused(&case, &["dataset.csv` line 12", "`y_p_dps` is `1\\u{0}`"]);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn runs_the_metadata_settings_would_not_make_are_named() {
+    let dir = scratch("training-runs");
+    let data = dataset(&dir);
+    let header = |b: Vec<u8>| {
+        let text = String::from_utf8(b).unwrap();
+        format!("{}\n", text.lines().next().unwrap()).into_bytes()
+    };
+    // Before: "cannot identify: every run is held out: give more seeds per condition or lower
+    // held_out_per_condition" for a dataset holding no run at all.
+    let case = edited(&data, "no-run", header, |m| {
+        m["runs"] = serde_json::Value::Array(Vec::new())
+    });
+    refused(&case, &["metadata.json", "`runs` is empty"]);
+    // Before: identified (exit 0) from runs that `collect --from-metadata` would not make.
+    let case = edited(
+        &data,
+        "seed-not-listed",
+        |b| b,
+        |m| m["settings"]["seeds"] = serde_json::json!([1, 7]),
+    );
+    refused(
+        &case,
+        &["metadata.json", "`runs[1].seed` 2", "`settings.seeds`"],
+    );
+    let case = edited(
+        &data,
+        "condition-not-listed",
+        |b| b,
+        |m| {
+            m["settings"]["conditions"] =
+                serde_json::json!([{"amplitude_deg": 6.0, "frequency_hz": 4.8}])
+        },
+    );
+    refused(
+        &case,
+        &[
+            "metadata.json",
+            "`runs[0].condition` (8 deg, 4.8 Hz)",
+            "`settings.conditions`",
+        ],
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
