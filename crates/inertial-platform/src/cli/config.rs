@@ -83,10 +83,15 @@ impl ConfigFile {
     /// # Errors
     /// [`CliError::Config`] naming the file (and the line and key for a bad entry).
     pub fn read(path: &Path) -> Result<Self, CliError> {
-        let text = std::fs::read_to_string(path).map_err(|e| CliError::Config {
+        let unreadable = |message: String| CliError::Config {
             path: path.display().to_string(),
-            message: format!("cannot read: {e}"),
-        })?;
+            message: format!("cannot read: {message}"),
+        };
+        // A regular file only: a FIFO would block, a device such as /dev/zero never end.
+        let bytes =
+            crate::report::read_regular_file(path).map_err(|e| unreadable(e.to_string()))?;
+        let text = String::from_utf8(bytes)
+            .map_err(|e| unreadable(format!("not UTF-8 text: {}", e.utf8_error())))?;
         Self::parse(&text).map_err(|e| match e {
             CliError::Config { message, .. } => CliError::Config {
                 path: path.display().to_string(),

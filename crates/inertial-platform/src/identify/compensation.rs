@@ -294,7 +294,7 @@ pub fn read_compensation(
     sha256: &str,
 ) -> IdentifyResult<FittedCompensation> {
     let path = dir.join(file);
-    let bytes = std::fs::read(&path).map_err(|source| IdentifyError::Io {
+    let bytes = crate::report::read_regular_file(&path).map_err(|source| IdentifyError::Io {
         action: "cannot read compensation file",
         path: path.clone(),
         source,

@@ -2,7 +2,6 @@
 //! directory holds `jobs.json` (the fingerprint and the job outputs), and `--merge` checks the
 //! fingerprints and combines the outputs into the same report a single run writes.
 
-use std::fs;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -146,10 +145,15 @@ impl JobsFile {
     /// [`ReproduceError::NotAShard`] if it is missing or unreadable.
     pub fn read(dir: &Path) -> ReproduceResult<Self> {
         let path = dir.join(JOBS_FILE);
-        let text = fs::read_to_string(&path).map_err(|e| ReproduceError::NotAShard {
+        let not_a_shard = |message: String| ReproduceError::NotAShard {
             path: dir.to_owned(),
-            message: format!("cannot read {JOBS_FILE}: {e}"),
-        })?;
+            message: format!("cannot read {JOBS_FILE}: {message}"),
+        };
+        // A regular file only: a FIFO would block the merge, a device never end.
+        let bytes =
+            crate::report::read_regular_file(&path).map_err(|e| not_a_shard(e.to_string()))?;
+        let text = String::from_utf8(bytes)
+            .map_err(|e| not_a_shard(format!("not UTF-8 text: {}", e.utf8_error())))?;
         Self::parse(&text, dir)
     }
 }

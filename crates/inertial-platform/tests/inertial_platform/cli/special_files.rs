@@ -150,3 +150,91 @@ fn a_fifo_or_a_device_in_a_model_directory_is_refused_at_once() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// As [`refused`] for messages that name the directory and the file apart (a shard).
+fn refused_naming(args: &[&str], parts: &[&str]) {
+    let (code, stderr) = run_within(args, Duration::from_secs(20))
+        .unwrap_or_else(|| panic!("{args:?} still ran after 20 s"));
+    assert_eq!(code, 2, "{args:?}: {stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+    for part in parts {
+        assert!(stderr.contains(part), "{args:?}: `{part}` not in {stderr}");
+    }
+}
+
+#[test]
+fn a_fifo_or_a_device_as_the_config_file_or_a_shards_jobs_file_is_refused_at_once() {
+    let dir = scratch("special-config");
+    let fifo = dir.join("config.toml");
+    mkfifo(&fifo);
+    let zero = dir.join("zero.toml");
+    std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+    for (config, kind) in [
+        (&fifo, "a FIFO (named pipe)"),
+        (&zero, "a character device"),
+    ] {
+        refused(
+            &[
+                "--config",
+                s(config),
+                "simulate",
+                "--duration",
+                "1",
+                "--json",
+            ],
+            config,
+            kind,
+        );
+    }
+    // `reproduce --merge` reads each shard's jobs.json.
+    let (one, two, out) = (dir.join("shard-1"), dir.join("shard-2"), dir.join("report"));
+    for shard in [&one, &two] {
+        std::fs::create_dir(shard).unwrap();
+    }
+    mkfifo(&one.join("jobs.json"));
+    std::os::unix::fs::symlink("/dev/zero", two.join("jobs.json")).unwrap();
+    refused_naming(
+        &["reproduce", "--merge", s(&one), s(&two), "--out", s(&out)],
+        &[
+            s(&one),
+            "jobs.json",
+            "it is a FIFO (named pipe), not a regular file",
+        ],
+    );
+    refused_naming(
+        &["reproduce", "--merge", s(&two), "--out", s(&out)],
+        &[
+            s(&two),
+            "jobs.json",
+            "it is a character device, not a regular file",
+        ],
+    );
+    assert!(!out.exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The library's reader of a compensation file alone (`identify::compensation::read_compensation`).
+#[test]
+fn a_fifo_as_a_compensation_file_is_refused_at_once() {
+    let dir = scratch("special-compensation");
+    mkfifo(&dir.join("compensation.json"));
+    let (send, receive) = std::sync::mpsc::channel();
+    let at = dir.clone();
+    std::thread::spawn(move || {
+        let result = inertial_platform::identify::compensation::read_compensation(
+            &at,
+            "compensation.json",
+            "0",
+        );
+        let _ = send.send(result.map(|_| ()).map_err(|e| e.to_string()));
+    });
+    let result = receive
+        .recv_timeout(Duration::from_secs(20))
+        .expect("read_compensation still blocked after 20 s");
+    let message = result.expect_err("a FIFO is no compensation file");
+    assert!(
+        message.contains("it is a FIFO (named pipe), not a regular file"),
+        "{message}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
