@@ -14,4 +14,6 @@ mod simulate;
 mod simulate_faults;
 mod special_files;
 mod threads;
+mod training_data;
 mod tune_pid;
+mod unwritable;
