@@ -19,6 +19,9 @@ struct Step {
     affected: [bool; 2],
     angle: f64,
     theta: f64,
+    /// The command applied over this step and who made it.
+    u: f64,
+    source: inertial_platform::control::CommandSource,
 }
 
 /// A closed-loop run: the plant, its condition and seed (noise on), the sensor faults, the
@@ -31,6 +34,7 @@ struct Scenario {
     faults: Vec<SensorFault>,
     steps: usize,
     settings: MeasurementSettings,
+    noise: NoiseSettings,
 }
 
 impl Scenario {
@@ -43,13 +47,15 @@ impl Scenario {
             faults: Vec::new(),
             steps,
             settings: MeasurementSettings::default(),
+            noise: NoiseSettings::ON,
         }
     }
 }
 
 /// Runs `scenario` with `controller`, every command asserted finite and in [40, 60], with
 /// `tamper` applied to the readings of step `k` after the faults; a reading is "affected" when
-/// it differs from the healthy one bit for bit (a twin simulator fed the same commands).
+/// it differs from the healthy one (a twin simulator fed the same commands: the platform's
+/// bit for bit, the base's beyond rounding) or a fault other than spikes is on for its gyro.
 fn run(
     scenario: &Scenario,
     controller: &mut dyn Controller,
@@ -58,7 +64,7 @@ fn run(
     let sim = Simulator::new(
         scenario.plant,
         scenario.condition,
-        NoiseSettings::ON,
+        scenario.noise,
         scenario.seed,
     )
     .unwrap();
@@ -71,15 +77,27 @@ fn run(
     let steps = scenario.steps;
     controller.reset();
     let mut out = Vec::with_capacity(steps);
-    let mut u = controller.first_command().pwm;
+    let mut out_k = controller.first_command();
     for k in 0..steps {
+        let u = out_k.pwm;
         assert!(u.is_finite() && (40.0..=60.0).contains(&u), "step {k}: {u}");
         pipeline.note_command(u);
         let healthy = twin.step(u).unwrap();
         let readings = tamper(k, plant.step(u).unwrap());
+        // The base reading is `y_p + y_b`: a platform fault changes `y_b` with it, which may
+        // round the sum in its last bit.
+        // A fault that leaves a reading equal to the healthy one by chance (a frozen reading at
+        // rest) still acts on it.
+        let differs = |a: f64, b: f64| !(a == b || (a - b).abs() <= 1e-9 * b.abs().max(1.0));
+        let on = |g: Gyro| {
+            scenario
+                .faults
+                .iter()
+                .any(|f| f.gyro == g && f.kind != FaultKind::Spike && f.is_on(k))
+        };
         let affected = [
-            readings.y_p.to_bits() != healthy.y_p.to_bits(),
-            readings.base_rate().to_bits() != healthy.base_rate().to_bits(),
+            readings.y_p.to_bits() != healthy.y_p.to_bits() || on(Gyro::Platform),
+            differs(readings.base_rate(), healthy.base_rate()) || on(Gyro::Base),
         ];
         let m = pipeline.update_predicted(
             readings,
@@ -98,8 +116,10 @@ fn run(
             affected,
             angle,
             theta,
+            u,
+            source: out_k.source,
         });
-        u = controller.control(m).pwm;
+        out_k = controller.control(m);
     }
     out
 }
@@ -334,4 +354,270 @@ fn a_reading_beyond_the_gyro_range_after_a_gap_is_reported() {
         }
     }
     assert!(missed.is_empty(), "not reported: {missed:?}");
+}
+
+/// The coarse gyro's plant of `tests/faults.rs`: 4 times the quantum, twice the noise.
+fn coarse_gyro_plant() -> PlantParams {
+    let default = PlantParams::default();
+    PlantParams {
+        gyro: inertial_platform::plant::GyroParams {
+            quantum: default.gyro.quantum * 4.0,
+            noise_density: default.gyro.noise_density * 2.0,
+            ..default.gyro
+        },
+        ..default
+    }
+}
+
+/// docs/reliability.md, the model-free prediction: a report starts "at a given reading with
+/// chance at most 1e-7, the stuck rule's budget, if the spreads are honest", and
+/// `tests/faults.rs` finds no clean reading reported on its 3 plants x 4 conditions. On
+/// conditions it does not name, noise on, healthy platform readings are reported as
+/// inconsistent (residuals of 8.0-11.2 spreads): the lighter plant at (0.5 deg, 1 Hz) under
+/// the default plant's tune-pid gains (4.362, 0.0021, 0.18), 8 in 5 x 60 s (seeds 1, 3, 4;
+/// `faults --config other_plant_clean.toml --amplitude 0.5 --frequency 1 --seed 1 --kp 4.362
+/// --ki 0.0021 --kd 0.18`: 4 healthy readings reported, mean |theta| 0.2863 deg against 0.2546
+/// with `innovation_sigmas = inf`), and the coarse gyro's plant at (2 deg, 0.3 Hz) under the
+/// default PID, 6 in 3 x 30 s. A rate of about 5e-4 per step against the budget of 1e-7.
+#[test]
+#[ignore = "defect: the model-free check reports healthy platform readings at slow vibrations (lighter plant 0.5 deg 1 Hz, coarse gyro 2 deg 0.3 Hz)"]
+fn no_healthy_platform_reading_is_reported_at_slow_vibrations() {
+    let tuned = inertial_platform::control::PidGains {
+        kp: 4.362,
+        ki: 0.0021,
+        kd: 0.18,
+    };
+    let mut reported = Vec::new();
+    let cases = [
+        (
+            "lighter plant, tuned gains",
+            other_plant(),
+            (0.5, 1.0),
+            tuned,
+            1..=5,
+            3000,
+        ),
+        (
+            "coarse gyro, default PID",
+            coarse_gyro_plant(),
+            (2.0, 0.3),
+            inertial_platform::control::PidGains::default(),
+            1..=3,
+            1500,
+        ),
+    ];
+    for (label, plant, (a, f), gains, seeds, steps) in cases {
+        for seed in seeds {
+            let scenario = Scenario {
+                plant,
+                seed,
+                ..Scenario::at(a, f, steps)
+            };
+            let mut pid = Pid::with_gains(gains).unwrap();
+            let run = run(&scenario, &mut pid, &no_tamper);
+            let false_reports = false_reports(&run);
+            if false_reports != [0, 0] {
+                reported.push((label, seed, false_reports));
+            }
+        }
+    }
+    assert!(
+        reported.is_empty(),
+        "(case, seed, healthy [platform, base] readings reported): {reported:?}"
+    );
+}
+
+/// A small model of the default plant, identified here once: `collect` of 2 PID runs of 20 s
+/// at (8, 4.8), the hybrid formulation with 8 trees.
+fn small_model() -> &'static inertial_platform::identify::PlatformModel {
+    use inertial_platform::experiments::{CollectSettings, Condition, collect};
+    use inertial_platform::identify::{
+        Formulation, IdentifySettings, LoadedDataset, TreeSettings, identify,
+    };
+    static MODEL: std::sync::OnceLock<inertial_platform::identify::PlatformModel> =
+        std::sync::OnceLock::new();
+    MODEL.get_or_init(|| {
+        let settings = CollectSettings {
+            conditions: vec![Condition::new(8.0, 4.8)],
+            seeds: vec![1, 2],
+            duration_s: 20.0,
+            ..CollectSettings::default()
+        };
+        let data = collect(&settings, &|| {}).unwrap();
+        let settings = IdentifySettings {
+            formulation: Formulation::Hybrid,
+            trees: TreeSettings {
+                n_estimators: 8,
+                ..TreeSettings::paper()
+            },
+            ..IdentifySettings::default()
+        };
+        identify(&[LoadedDataset::from_dataset(&data)], &settings)
+            .unwrap()
+            .model
+    })
+}
+
+/// docs/reliability.md, "Deadline, guard and fallback" and `simulate --config` ("overlapping
+/// faults ..., the EM-MPC's trajectory the same for 1 and 3 threads"): here every kind of
+/// trouble at once, on conditions no test names. Sensor faults overlapping on both gyros, back
+/// to back, in the calibration (from the first reading), 1-step ones of every visible kind, odd
+/// intermittent periods, a delay, a base bias step to the end of the run; the model returning
+/// NaN on 30 % of the control steps over 8 s; then rollouts slowed to 3 ms per batch against a
+/// 2 ms deadline on a virtual clock for 6 s (every optimisation late). The commands (and every measurement) are bit-identical in rayon
+/// pools of 1, 2, 3 and 7 threads; every command is finite and in [40, 60]; no hold lasts
+/// longer than `hold_time_s` (3 steps); every handover to the PID starts at the held command
+/// exactly; the MPC returns after the model's failures end; every reading changed by a
+/// visible fault (non-finite, dropout, spikes above the jump bound) is reported.
+#[test]
+fn every_trouble_at_once_gives_the_same_commands_for_1_2_3_and_7_threads() {
+    use inertial_platform::control::{CommandSource, EmMpc, EmMpcPreset, EmMpcSettings};
+    use inertial_platform::plant::Intermittent;
+    use sampo_core::VirtualClock;
+    use sampo_core::faults::{FaultWindow, NanScope, NanSettings, SlowSettings};
+    use std::sync::Arc;
+    let intermittent = |f: SensorFault, on_s, off_s| SensorFault {
+        intermittent: Some(Intermittent { on_s, off_s }),
+        ..f
+    };
+    let faults = vec![
+        fault(FaultKind::Nan, Gyro::Base, 0.02, 20),
+        fault(FaultKind::Dropout, Gyro::Platform, 0.3, 5),
+        fault(FaultKind::Nan, Gyro::Platform, 6.0, 15),
+        fault(FaultKind::Stuck, Gyro::Base, 6.2, 30),
+        fault(FaultKind::Dropout, Gyro::Platform, 9.0, 10),
+        fault(FaultKind::Inf, Gyro::Base, 9.2, 3),
+        fault(FaultKind::Inf, Gyro::Platform, 10.0, 1),
+        fault(FaultKind::NegInf, Gyro::Base, 10.5, 1),
+        fault(FaultKind::Dropout, Gyro::Base, 11.5, 1),
+        SensorFault {
+            magnitude_dps: Some(700.0),
+            probability: Some(0.3),
+            seed: 9,
+            ..fault(FaultKind::Spike, Gyro::Platform, 12.0, 25)
+        },
+        intermittent(
+            fault(FaultKind::Dropout, Gyro::Platform, 14.0, 100),
+            0.06,
+            0.14,
+        ),
+        intermittent(fault(FaultKind::Nan, Gyro::Base, 17.0, 50), 0.02, 0.1),
+        SensorFault {
+            delay_steps: Some(3),
+            ..fault(FaultKind::Delay, Gyro::Platform, 20.0, 25)
+        },
+        bias(Gyro::Base, 22.0, 1000, 2.0),
+    ];
+    let scenario = Scenario {
+        faults,
+        seed: 2,
+        ..Scenario::at(8.0, 4.8, 1300)
+    };
+    let settings = EmMpcSettings {
+        seed: 3,
+        deadline_ms: Some(2.0),
+        batch_size: 32,
+        ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+    };
+    let hold_steps = (settings.hold_time_s / 0.02).round() as usize;
+    let run_in = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut c = EmMpc::new(small_model().clone(), settings).unwrap();
+            let nan = NanSettings {
+                window: FaultWindow {
+                    start_step: 300,
+                    end_step: Some(700),
+                },
+                probability: 0.3,
+                scope: NanScope::ControlStep,
+                seed: 5,
+            };
+            c.set_nan_fault(Some(nan)).unwrap();
+            let slow = SlowSettings {
+                window: FaultWindow {
+                    start_step: 750,
+                    end_step: Some(1050),
+                },
+                delay_per_batch: std::time::Duration::from_millis(3),
+                ..SlowSettings::default()
+            };
+            c.set_slow_fault(Some(slow), Some(Arc::new(VirtualClock::new())))
+                .unwrap();
+            let steps = run(&scenario, &mut c, &no_tamper);
+            (steps, c.fallback_counts(), c.stats())
+        })
+    };
+    let (steps, counts, stats) = run_in(1);
+    let trace = format!("{steps:?}");
+    for threads in [2, 3, 7] {
+        assert!(
+            format!("{:?}", run_in(threads).0) == trace,
+            "{threads} threads"
+        );
+    }
+    // The troubles happened and the guard saw them.
+    assert!(counts.held_steps > 10 && counts.held_late > 0, "{counts:?}");
+    assert!(
+        counts.handovers >= 2 && counts.returns_to_primary >= 2,
+        "{counts:?}"
+    );
+    assert!(
+        stats.overruns > 100 && counts.overruns == stats.overruns,
+        "{stats:?}"
+    );
+    // The gyro calibration (the first 94 readings): every controller holds its first command.
+    let calibration = MeasurementSettings::default().gyro.calibration_samples;
+    assert!(steps[..calibration].iter().all(|s| s.u == steps[0].u));
+    let (mut hold, mut longest_hold) = (0, 0);
+    for (k, pair) in steps.windows(2).enumerate().skip(calibration) {
+        let (before, step) = (pair[0], pair[1]);
+        hold = if step.source == CommandSource::Hold {
+            hold + 1
+        } else {
+            0
+        };
+        longest_hold = longest_hold.max(hold);
+        if before.source == CommandSource::Hold && step.source == CommandSource::Fallback {
+            assert!(
+                (step.u - before.u).abs() <= 1e-9,
+                "step {}: {} after {}",
+                k + 1,
+                step.u,
+                before.u
+            );
+        }
+    }
+    assert!(longest_hold <= hold_steps, "{longest_hold}");
+    // Acting again after the model's failures and the slow rollouts, before the base bias.
+    assert!(
+        steps[1050..1100]
+            .iter()
+            .any(|s| s.source == CommandSource::Primary)
+    );
+    // The faults visible in the reading itself: every reading they changed reported.
+    for f in &scenario.faults {
+        let visible = matches!(
+            f.kind,
+            FaultKind::Nan
+                | FaultKind::Inf
+                | FaultKind::NegInf
+                | FaultKind::Dropout
+                | FaultKind::Spike
+        );
+        if !visible {
+            continue;
+        }
+        let (first, after) = f.step_span();
+        for (k, step) in steps.iter().enumerate().take(after).skip(first) {
+            let g = f.gyro as usize;
+            assert!(
+                !step.affected[g] || step.reported[g],
+                "{f:?}: step {k} not reported"
+            );
+        }
+    }
 }
