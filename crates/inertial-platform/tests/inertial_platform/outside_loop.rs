@@ -427,6 +427,57 @@ fn no_healthy_platform_reading_is_reported_at_slow_vibrations() {
     );
 }
 
+/// docs/reliability.md, the sensor faults' promise: "a stuck gyro once it has repeated for
+/// longer than noise allows"; a moving gyro "can pass a value once, at a turning point". A
+/// platform gyro that hands every other reading out again (a stuck fault on for 1 step, off
+/// for 1 step, over 4 s under vibration: 100 readings each equal to the one before) repeats
+/// far more often than a moving rate can, yet each run is a single repeat: the stuck rule
+/// needs two, the replay rule starts at a lag of 2, and the model-free check finds most
+/// repeats within its spread. `faults --config d6_half_rate_platform.toml --model
+/// /work/models/hybrid --kp 4.362 --ki 0.0021 --kd 0.18 --steps 1000 --repeat-every 0`:
+/// the PID 10 of 100 reported (first after 4 steps), 4.3 deg lost; the EM-MPC 1 of 100
+/// (after 97 steps), 1.4 deg lost, mean |theta| 0.694 deg. The same on the base gyro: 100 of
+/// 100 at once (`d6_half_rate_base.toml`).
+#[test]
+#[ignore = "defect: a platform gyro repeating every other reading under vibration is hardly reported"]
+fn a_platform_gyro_repeating_every_other_reading_is_reported() {
+    use inertial_platform::plant::Intermittent;
+    let mut missed = Vec::new();
+    for plant in [PlantParams::default(), other_plant()] {
+        for (a, f) in [(8.0, 4.8), (5.0, 3.2)] {
+            let half_rate = SensorFault {
+                intermittent: Some(Intermittent {
+                    on_s: 0.02,
+                    off_s: 0.02,
+                }),
+                ..fault(FaultKind::Stuck, Gyro::Platform, 8.0, 200)
+            };
+            let (first, after) = half_rate.step_span();
+            let scenario = Scenario {
+                plant,
+                faults: vec![half_rate],
+                ..Scenario::at(a, f, 800)
+            };
+            let steps = run(&scenario, &mut Pid::default(), &no_tamper);
+            let frozen = (first..after).filter(|&k| steps[k].affected[0]).count();
+            let reported = (first..after)
+                .filter(|&k| steps[k].affected[0] && steps[k].reported[0])
+                .count();
+            let onset = (first..after)
+                .find(|&k| steps[k].reported[0])
+                .map(|k| k - first);
+            // Reported by its second repeat, and most repeats.
+            if onset.is_none_or(|o| o > 2) || 2 * reported < frozen {
+                missed.push(((a, f), onset, reported, frozen));
+            }
+        }
+    }
+    assert!(
+        missed.is_empty(),
+        "((A, f), onset to report, frozen readings reported, frozen readings): {missed:?}"
+    );
+}
+
 /// A small model of the default plant, identified here once: `collect` of 2 PID runs of 20 s
 /// at (8, 4.8), the hybrid formulation with 8 trees.
 fn small_model() -> &'static inertial_platform::identify::PlatformModel {
