@@ -997,10 +997,17 @@ impl MeasurementPipeline {
         if faults[1] != Some(ReadingFaultKind::Inconsistent) {
             self.base_level = BaseLevel::default();
         }
+        // A bad base reading the locked vibration estimate bridges: the model-free check of
+        // the platform reading goes on, with the bridged reading as the base's input (its
+        // error, the fit's residual, is a fraction of the prediction's spread), so a platform
+        // spike during a base fault (or a glitch on both gyros) is still reported.
+        let base_bridge = faults[1]
+            .and(bridged_base_reading(self.bridge, self.bridge_steps + 1))
+            .filter(|_| faults[0].is_none());
         // The model-free check: the prediction the reading is learnt with if it is good, and
         // the run of reports it continues (with the clean prediction fed in its place).
         let (innovation_z, learn_with, run) =
-            self.check_innovation(values[0], innovation, &mut faults, tracking);
+            self.check_innovation(values[0], innovation, &mut faults, tracking, base_bridge);
         if faults[0] == Some(ReadingFaultKind::Inconsistent) && inconsistent_with[0].is_none() {
             // Not the controller's model (the model-free check runs only on readings no other
             // check reported).
@@ -1145,13 +1152,13 @@ impl MeasurementPipeline {
         let good = faults[0].is_none() && faults[1].is_none() && tracking;
         let input = PredictorInput {
             platform_dps: values[0],
-            base_dps: values[1],
+            base_dps: base_bridge.unwrap_or(values[1]),
             platform_deg: self.angles.platform.angle_deg(),
             base_deg: self.angles.base.angle_deg(),
         };
         self.predictor.push(
             input,
-            usable(0) && usable(1) && tracking,
+            usable(0) && (usable(1) || base_bridge.is_some()) && tracking,
             learn_with.filter(|_| good),
         );
         self.reported = run.map(|(mut run, clean)| {
@@ -1179,6 +1186,7 @@ impl MeasurementPipeline {
         innovation: Option<Prediction>,
         faults: &mut [Option<ReadingFaultKind>; 2],
         tracking: bool,
+        base_bridge: Option<f64>,
     ) -> (
         Option<(f64, f64)>,
         Option<Prediction>,
@@ -1186,11 +1194,8 @@ impl MeasurementPipeline {
     ) {
         let reported = self.reported.take();
         let armed = reported.is_some() || self.innovation_consistent >= INNOVATION_REARM_STEPS;
-        if faults[0].is_some_and(ReadingFaultKind::is_spike)
-            && faults[1].is_none()
-            && armed
-            && tracking
-        {
+        let base_known = faults[1].is_none() || base_bridge.is_some();
+        if faults[0].is_some_and(ReadingFaultKind::is_spike) && base_known && armed && tracking {
             // A spike above the jump bound: the run goes on with its clean prediction in
             // its place, so that one large spike among smaller ones does not stand the
             // check down. (After the other faults, a replay, a frozen or missing reading,
@@ -1213,7 +1218,7 @@ impl MeasurementPipeline {
             self.innovation_consistent = 0;
             return (None, innovation, None);
         }
-        if faults[0].is_some() || faults[1].is_some() {
+        if faults[0].is_some() || !base_known {
             // A gap (or a report of another check) the run does not bridge: the loop after
             // it may be in a transient the regression has not seen; consistent readings
             // must show first that it describes the loop again.

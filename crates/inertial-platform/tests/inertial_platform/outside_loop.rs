@@ -263,7 +263,6 @@ fn a_first_reading_beyond_the_gyro_range_is_kept_out_of_the_calibration() {
 /// d3_spike_during_base_nan.toml`: mean |theta| 0.715 -> 3.634 deg with the PID, 0.149 ->
 /// 2.587 with the EM-MPC). Alone, the same reading is reported at once.
 #[test]
-#[ignore = "defect: a platform spike below the jump bound on a step with a bad base reading is accepted"]
 fn a_platform_spike_with_a_bad_base_reading_is_reported() {
     let mut missed = Vec::new();
     for plant in [PlantParams::default(), other_plant()] {
