@@ -513,6 +513,15 @@ fn parse_rows(
     if text.starts_with('\u{feff}') {
         return Err(csv_error(1, BYTE_ORDER_MARK.to_owned()));
     }
+    if data_bytes.is_empty() {
+        return Err(csv_error(
+            1,
+            format!(
+                "{}, expected the header `{DATASET_HEADER}` and the data rows",
+                crate::report::metadata::empty_file(data_bytes)
+            ),
+        ));
+    }
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
     if header != DATASET_HEADER {

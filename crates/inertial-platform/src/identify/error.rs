@@ -32,8 +32,9 @@ pub enum IdentifyError {
         /// What is wrong.
         message: String,
     },
-    /// A file of a model directory is missing, malformed or inconsistent.
-    #[error("`{path}`: field `{field}`: {message}")]
+    /// A file of a model directory is missing, malformed or inconsistent (`field` empty: the
+    /// file as a whole, e.g. not JSON; the message then names no field).
+    #[error("`{path}`: {}", field_message(field, message))]
     Model {
         /// The file.
         path: PathBuf,
@@ -81,6 +82,16 @@ pub enum IdentifyError {
     /// The gyro integration settings are invalid.
     #[error(transparent)]
     Platform(#[from] Box<crate::Error>),
+}
+
+/// The message of [`IdentifyError::Model`]: "field `F`: MESSAGE", or the message alone when
+/// no field is at fault (before, such errors read "field ``: ...").
+fn field_message(field: &str, message: &str) -> String {
+    if field.is_empty() {
+        message.to_owned()
+    } else {
+        format!("field `{field}`: {message}")
+    }
 }
 
 /// `Result` with [`IdentifyError`].

@@ -373,6 +373,9 @@ pub fn parse_model(
             crate::report::metadata::BYTE_ORDER_MARK.to_owned(),
         ));
     }
+    if model_json.iter().all(u8::is_ascii_whitespace) {
+        return Err(fail("", crate::report::metadata::empty_file(model_json)));
+    }
     let json: ModelJson =
         serde_json::from_slice(model_json).map_err(|e| fail("", e.to_string()))?;
     if json.format != MODEL_FORMAT {

@@ -22,6 +22,17 @@ pub(crate) const BYTE_ORDER_MARK_BYTES: &[u8] = b"\xEF\xBB\xBF";
 /// quoted header and JSON parsers only say "expected value at line 1 column 1".
 pub(crate) const BYTE_ORDER_MARK: &str = "the file starts with a UTF-8 byte-order mark (U+FEFF, bytes EF BB BF), which the commands never write: save it without one";
 
+/// The message for a file that holds nothing (or only white space): named as such, as a JSON
+/// parser says only "EOF while parsing a value at line 1 column 0" (what a file truncated to
+/// nothing, or created and never written, holds).
+pub(crate) fn empty_file(bytes: &[u8]) -> String {
+    if bytes.is_empty() {
+        "the file is empty (0 bytes)".to_owned()
+    } else {
+        format!("the file holds only white space ({} bytes)", bytes.len())
+    }
+}
+
 /// One run of the dataset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -152,6 +163,9 @@ impl DatasetMetadata {
         };
         if bytes.starts_with(BYTE_ORDER_MARK_BYTES) {
             return Err(invalid(BYTE_ORDER_MARK.to_owned()));
+        }
+        if bytes.iter().all(u8::is_ascii_whitespace) {
+            return Err(invalid(empty_file(bytes)));
         }
         let metadata: Self = serde_json::from_slice(bytes).map_err(|e| invalid(e.to_string()))?;
         if metadata.format != METADATA_FORMAT {

@@ -254,3 +254,49 @@ fn runs_the_metadata_settings_would_not_make_are_named() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// A file truncated to nothing (or created and never written) is named as empty. Before:
+/// "EOF while parsing a value at line 1 column 0" for `metadata.json`, "field ``: EOF while
+/// parsing ..." for `model.json`, "header ``: the header line is empty" for `dataset.csv`.
+#[test]
+fn an_empty_file_is_named_as_empty() {
+    let dir = scratch("training-empty");
+    let data = dataset(&dir);
+    let case = edited(&data, "empty-csv", |_| Vec::new(), keep);
+    refused(
+        &case,
+        &["dataset.csv` line 1", "the file is empty (0 bytes)"],
+    );
+    for (name, bytes, says) in [
+        ("empty-metadata", &b""[..], "the file is empty (0 bytes)"),
+        (
+            "blank-metadata",
+            &b"\n \n"[..],
+            "the file holds only white space (3 bytes)",
+        ),
+    ] {
+        let case = edited(&data, name, |b| b, keep);
+        std::fs::write(case.join("metadata.json"), bytes).unwrap();
+        refused(&case, &["metadata.json", says]);
+    }
+    let model = dir.join("model");
+    success(&run(&["identify", "--data", s(&data), "--out", s(&model)]));
+    std::fs::write(model.join("model.json"), b"").unwrap();
+    let output = run(&[
+        "simulate",
+        "--controller",
+        "em-mpc",
+        "--model",
+        s(&model),
+        "--duration",
+        "1",
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("model.json`: the file is empty (0 bytes)"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
