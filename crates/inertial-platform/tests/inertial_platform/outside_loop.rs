@@ -672,3 +672,49 @@ fn every_trouble_at_once_gives_the_same_commands_for_1_2_3_and_7_threads() {
         }
     }
 }
+
+/// docs/reliability.md, "Model bridge of the platform angle": through a bad platform reading
+/// "the PID acts on the bridged angle otherwise", for up to `platform_bridge_s` (1 s). After a
+/// platform NaN (6.0-6.3 s) that overlaps a frozen base gyro (6.2-6.8 s), a 0.2 s platform
+/// dropout at 7.0 s is bridged with predictions that leave the true angle 8-14 deg off the
+/// gyro-integrated one for good; any two of the three faults leave it within 0.3 deg
+/// (`simulate --config d7_chain.toml --controller em-mpc --model /work/models/hybrid --kp
+/// 4.362 --ki 0.0021 --kd 0.18`: mean |theta| 10.033 deg, the controller's own angle 1.107;
+/// without the NaN 0.332, without the frozen base 0.180, without the dropout 0.702). On this
+/// test's small model, 26-27 deg after 8 s, against at most 1 deg asked.
+#[test]
+#[ignore = "defect: after a platform NaN overlapping a frozen base gyro, a platform dropout is bridged 8-27 deg wrong"]
+fn a_platform_dropout_after_a_nan_overlapping_a_frozen_base_is_bridged() {
+    use inertial_platform::control::{EmMpc, EmMpcPreset, EmMpcSettings};
+    let settings = EmMpcSettings {
+        seed: 3,
+        ..EmMpcSettings::preset(EmMpcPreset::Tuned)
+    };
+    let nan = fault(FaultKind::Nan, Gyro::Platform, 6.0, 15);
+    let stuck = fault(FaultKind::Stuck, Gyro::Base, 6.2, 30);
+    let dropout = fault(FaultKind::Dropout, Gyro::Platform, 7.0, 10);
+    let mut wrong = Vec::new();
+    for seed in 1..=2 {
+        for (label, faults) in [
+            ("all three", vec![nan, stuck, dropout]),
+            ("without the NaN", vec![stuck, dropout]),
+            ("without the frozen base", vec![nan, dropout]),
+        ] {
+            let scenario = Scenario {
+                faults,
+                seed,
+                ..Scenario::at(8.0, 4.8, 600)
+            };
+            let mut c = EmMpc::new(small_model().clone(), settings).unwrap();
+            let steps = run(&scenario, &mut c, &no_tamper);
+            let offset = angle_offset(&steps, 400);
+            if offset > 1.0 {
+                wrong.push((label, seed, offset));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "(faults, seed, mean |theta - gyro angle| deg after 8 s): {wrong:?}"
+    );
+}
