@@ -218,7 +218,8 @@ impl SensorFault {
             "end_s",
             self.end_s,
             after > first,
-            "must be at least one control step (0.02 s) after start_s",
+            "must leave at least one reading in [start_s, end_s): readings are taken at the \
+             ends of the control steps, 0.02 s, 0.04 s, ... (the first at 0.02 s)",
         )?;
         let needs_magnitude = matches!(self.kind, FaultKind::Spike | FaultKind::BiasStep);
         match (self.magnitude_dps, needs_magnitude) {

@@ -306,7 +306,8 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     assert!(missing[AT + 1].reading_ok());
 
     // A spike on the platform gyro only (the relative channel keeps the base reading), above
-    // the default bound of 25000 deg/s^2 x 0.02 s = 500 deg/s.
+    // the default bound of 25000 deg/s^2 x 0.02 s = 500 deg/s: at rest beyond the gyro's
+    // range (500 deg/s) too, so out of range (handled as a jump after that).
     let spike = corrupted(|k, mut r, _| {
         if k == AT {
             r.y_p += 700.0;
@@ -316,7 +317,7 @@ fn bad_readings_are_reported_at_once_and_kept_out_of_the_angles() {
     });
     assert_eq!(
         kind_at(&spike, AT),
-        Some((Gyro::Platform, ReadingFaultKind::Jump))
+        Some((Gyro::Platform, ReadingFaultKind::OutOfRange))
     );
     assert_eq!(spike[AT].gyro_fault(Gyro::Base), None);
     assert_eq!(angle(&spike[AT]), angle(&spike[AT - 1]));
