@@ -323,7 +323,8 @@ pub fn read_dataset(dir: &Path) -> IdentifyResult<LoadedDataset> {
 /// [`MAX_DATASET_STEPS`] rows, each at a condition `collect` accepts and with a condition and
 /// a seed the settings list); the header
 /// (a missing, duplicate, unknown or moved column is named; a byte-order mark or CR-only line
-/// ends are named; CRLF line ends read as LF); on every row: not empty, the field count,
+/// ends are named; CRLF line ends read as LF; the last line must end with a line end, else
+/// the file may be cut short); on every row: not empty, the field count,
 /// finite numbers (the true angles finite or empty), a PWM in the platform's range
 /// [`PWM_MIN`, `PWM_MAX`], readings within the gyros' range (`y_p_dps` within +-`range`,
 /// `y_b_dps` within +-2 `range`, `range` the metadata's `plant.gyro.range`), the step index, the time `t_end_s = 0.02 (k + 1)` (a dataset
@@ -689,6 +690,15 @@ fn parse_rows(
         return Err(csv_error(
             row + 2,
             format!("{row} data rows, the metadata lists {expected}"),
+        ));
+    }
+    // `collect` ends every line with LF: a last row without one may be cut short (a copy
+    // interrupted, a disk full), its last field shortened to another valid number (before,
+    // such a file read as valid).
+    if !text.ends_with('\n') {
+        return Err(csv_error(
+            row + 1,
+            "the last row ends without a line end (collect ends every row with one): the file may be cut short".to_owned(),
         ));
     }
     Ok(runs)

@@ -300,3 +300,31 @@ fn an_empty_file_is_named_as_empty() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// A dataset.csv cut short inside its last row: before, a cut that left its last field a
+/// shorter number (or empty: `theta_base_deg` may be) read as a whole dataset (exit 0).
+#[test]
+fn a_csv_cut_short_in_its_last_row_is_refused() {
+    let dir = scratch("training-cut");
+    let data = dataset(&dir);
+    let rows = 300; // 2 runs of 3 s
+    for (name, cut) in [("no-final-lf", 1), ("a-digit-short", 2), ("in-a-number", 6)] {
+        let case = edited(
+            &data,
+            name,
+            |mut b| {
+                b.truncate(b.len() - cut);
+                b
+            },
+            keep,
+        );
+        refused(
+            &case,
+            &[
+                &format!("dataset.csv` line {}", rows + 1),
+                "the file may be cut short",
+            ],
+        );
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
