@@ -478,35 +478,39 @@ fn a_platform_gyro_repeating_every_other_reading_is_reported() {
     );
 }
 
-/// A small model of the default plant, identified here once: `collect` of 2 PID runs of 20 s
-/// at (8, 4.8), the hybrid formulation with 8 trees.
-fn small_model() -> &'static inertial_platform::identify::PlatformModel {
+/// A small model of `plant`: `collect` of 2 PID runs of 20 s at (8, 4.8), the hybrid
+/// formulation with 8 trees.
+fn identified(plant: PlantParams) -> inertial_platform::identify::PlatformModel {
     use inertial_platform::experiments::{CollectSettings, Condition, collect};
     use inertial_platform::identify::{
         Formulation, IdentifySettings, LoadedDataset, TreeSettings, identify,
     };
+    let settings = CollectSettings {
+        conditions: vec![Condition::new(8.0, 4.8)],
+        seeds: vec![1, 2],
+        duration_s: 20.0,
+        plant,
+        ..CollectSettings::default()
+    };
+    let data = collect(&settings, &|| {}).unwrap();
+    let settings = IdentifySettings {
+        formulation: Formulation::Hybrid,
+        trees: TreeSettings {
+            n_estimators: 8,
+            ..TreeSettings::paper()
+        },
+        ..IdentifySettings::default()
+    };
+    identify(&[LoadedDataset::from_dataset(&data)], &settings)
+        .unwrap()
+        .model
+}
+
+/// [`identified`] for the default plant, once.
+fn small_model() -> &'static inertial_platform::identify::PlatformModel {
     static MODEL: std::sync::OnceLock<inertial_platform::identify::PlatformModel> =
         std::sync::OnceLock::new();
-    MODEL.get_or_init(|| {
-        let settings = CollectSettings {
-            conditions: vec![Condition::new(8.0, 4.8)],
-            seeds: vec![1, 2],
-            duration_s: 20.0,
-            ..CollectSettings::default()
-        };
-        let data = collect(&settings, &|| {}).unwrap();
-        let settings = IdentifySettings {
-            formulation: Formulation::Hybrid,
-            trees: TreeSettings {
-                n_estimators: 8,
-                ..TreeSettings::paper()
-            },
-            ..IdentifySettings::default()
-        };
-        identify(&[LoadedDataset::from_dataset(&data)], &settings)
-            .unwrap()
-            .model
-    })
+    MODEL.get_or_init(|| identified(PlantParams::default()))
 }
 
 /// docs/reliability.md, "Deadline, guard and fallback" and `simulate --config` ("overlapping
@@ -681,7 +685,8 @@ fn every_trouble_at_once_gives_the_same_commands_for_1_2_3_and_7_threads() {
 /// (`simulate --config d7_chain.toml --controller em-mpc --model /work/models/hybrid --kp
 /// 4.362 --ki 0.0021 --kd 0.18`: mean |theta| 10.033 deg, the controller's own angle 1.107;
 /// without the NaN 0.332, without the frozen base 0.180, without the dropout 0.702). On this
-/// test's small model, 26-27 deg after 8 s, against at most 1 deg asked.
+/// test's small models, 26-27 deg after 8 s on the default plant and 16-17 deg on the
+/// lighter one, against at most 1 deg asked (the controls 0.2-0.6 deg).
 #[test]
 #[ignore = "defect: after a platform NaN overlapping a frozen base gyro, a platform dropout is bridged 8-27 deg wrong"]
 fn a_platform_dropout_after_a_nan_overlapping_a_frozen_base_is_bridged() {
@@ -693,28 +698,35 @@ fn a_platform_dropout_after_a_nan_overlapping_a_frozen_base_is_bridged() {
     let nan = fault(FaultKind::Nan, Gyro::Platform, 6.0, 15);
     let stuck = fault(FaultKind::Stuck, Gyro::Base, 6.2, 30);
     let dropout = fault(FaultKind::Dropout, Gyro::Platform, 7.0, 10);
+    let lighter = identified(other_plant());
     let mut wrong = Vec::new();
-    for seed in 1..=2 {
-        for (label, faults) in [
-            ("all three", vec![nan, stuck, dropout]),
-            ("without the NaN", vec![stuck, dropout]),
-            ("without the frozen base", vec![nan, dropout]),
-        ] {
-            let scenario = Scenario {
-                faults,
-                seed,
-                ..Scenario::at(8.0, 4.8, 600)
-            };
-            let mut c = EmMpc::new(small_model().clone(), settings).unwrap();
-            let steps = run(&scenario, &mut c, &no_tamper);
-            let offset = angle_offset(&steps, 400);
-            if offset > 1.0 {
-                wrong.push((label, seed, offset));
+    for (plant, model) in [
+        (PlantParams::default(), small_model()),
+        (other_plant(), &lighter),
+    ] {
+        for seed in 1..=2 {
+            for (label, faults) in [
+                ("all three", vec![nan, stuck, dropout]),
+                ("without the NaN", vec![stuck, dropout]),
+                ("without the frozen base", vec![nan, dropout]),
+            ] {
+                let scenario = Scenario {
+                    plant,
+                    faults,
+                    seed,
+                    ..Scenario::at(8.0, 4.8, 600)
+                };
+                let mut c = EmMpc::new(model.clone(), settings).unwrap();
+                let steps = run(&scenario, &mut c, &no_tamper);
+                let offset = angle_offset(&steps, 400);
+                if offset > 1.0 {
+                    wrong.push((plant.inertia, label, seed, offset));
+                }
             }
         }
     }
     assert!(
         wrong.is_empty(),
-        "(faults, seed, mean |theta - gyro angle| deg after 8 s): {wrong:?}"
+        "(plant inertia, faults, seed, mean |theta - gyro angle| deg after 8 s): {wrong:?}"
     );
 }
