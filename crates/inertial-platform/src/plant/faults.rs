@@ -41,7 +41,9 @@ use rand_chacha::ChaCha8Rng;
 use sampo_core::setting::{InvalidSetting, check};
 use serde::{Deserialize, Serialize};
 
-use super::{CONTROL_STEP_S, Gyro, GyroReadings, Plant, PlantTruth, SampleFreshness};
+use super::{
+    CONTROL_STEP_S, Gyro, GyroReadings, Plant, PlantTruth, ReadingLimits, SampleFreshness,
+};
 use crate::error::Result;
 
 /// Longest added delay, control steps (10 s): bounds the wrapper's history buffer.
@@ -216,7 +218,8 @@ impl SensorFault {
             "end_s",
             self.end_s,
             after > first,
-            "must be at least one control step (0.02 s) after start_s",
+            "must leave at least one reading in [start_s, end_s): readings are taken at the \
+             ends of the control steps, 0.02 s, 0.04 s, ... (the first at 0.02 s)",
         )?;
         let needs_magnitude = matches!(self.kind, FaultKind::Spike | FaultKind::BiasStep);
         match (self.magnitude_dps, needs_magnitude) {
@@ -519,6 +522,11 @@ impl<P: Plant> Plant for FaultyGyros<P> {
 
     fn truth(&self) -> Option<PlantTruth<'_>> {
         self.inner.truth()
+    }
+
+    /// The inner plant's: an injected fault's reading beyond them is a fault to report.
+    fn reading_limits(&self) -> Option<ReadingLimits> {
+        self.inner.reading_limits()
     }
 
     fn sample_freshness(&self) -> SampleFreshness {

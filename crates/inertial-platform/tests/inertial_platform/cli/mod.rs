@@ -12,5 +12,8 @@ mod generalisation;
 mod help;
 mod simulate;
 mod simulate_faults;
+mod special_files;
 mod threads;
+mod training_data;
 mod tune_pid;
+mod unwritable;
