@@ -394,6 +394,37 @@ fn coarse_gyro_plant() -> PlantParams {
     }
 }
 
+/// What the range rule (main 5e38c45) leaves of D2: a first reading within the gyro's range,
+/// 100-499 deg/s, while the platform rests in the quiet start and every later calibration
+/// reading is near 0, still enters the bias: the gyro-integrated angle ends 7.6-38 deg off
+/// the true one (measured on main e74fc42 + this branch). The doc's rule is that the bias is
+/// "the mean of the good readings": this one is not good, as the other 93 readings show.
+#[test]
+#[ignore = "defect: a first reading within the gyro's range but far from the rest of the calibration enters the bias"]
+fn a_first_reading_far_from_the_other_calibration_readings_is_kept_out_of_the_bias() {
+    let mut wrong = Vec::new();
+    for (a, f) in [(8.0, 4.8), (0.0, 0.0)] {
+        for v in [100.0, 450.0, -499.0] {
+            let tamper = move |k: usize, mut r: GyroReadings| {
+                if k == 0 {
+                    r.y_b += r.y_p - v;
+                    r.y_p = v;
+                }
+                r
+            };
+            let steps = run(&Scenario::at(a, f, 600), &mut Pid::default(), &tamper);
+            let offset = angle_offset(&steps, 300);
+            if offset > 1.0 {
+                wrong.push(((a, f), v, offset));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "((A, f), first platform reading, mean |theta - gyro angle| deg): {wrong:?}"
+    );
+}
+
 /// docs/reliability.md, the model-free prediction: a report starts "at a given reading with
 /// chance at most 1e-7, the stuck rule's budget, if the spreads are honest", and
 /// `tests/faults.rs` finds no clean reading reported on its 3 plants x 4 conditions. On
