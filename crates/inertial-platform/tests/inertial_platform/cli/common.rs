@@ -65,6 +65,24 @@ pub fn golden_mean(name: &str) -> f64 {
     line.split('=').nth(1).unwrap().trim().parse().unwrap()
 }
 
+/// A dataset of 2 PID runs of 3 s at (8, 4.8) in `dir/data` (for tests of what `identify` and
+/// the readers do with it).
+pub fn small_dataset(dir: &Path) -> PathBuf {
+    let data = dir.join("data");
+    success(&run(&[
+        "collect",
+        "--conditions",
+        "8:4.8",
+        "--seeds",
+        "1,2",
+        "--duration",
+        "3",
+        "--out",
+        s(&data),
+    ]));
+    data
+}
+
 /// A small model shared by the tests that run the EM-MPC (read-only): `collect` 2 PID runs of
 /// 9 s at (8, 4.8) on the default plant, then `identify` with the defaults. Built once.
 pub fn small_model() -> &'static Path {

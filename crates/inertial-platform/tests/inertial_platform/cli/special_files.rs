@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use super::common::{s, scratch, small_model, success};
+use super::common::{s, scratch, small_dataset, small_model};
 
 /// Runs the binary with `args`, killing it after `limit`: `None` when it had to be killed.
 fn run_within(args: &[&str], limit: Duration) -> Option<(i32, String)> {
@@ -68,18 +68,7 @@ fn refused(args: &[&str], path: &Path, kind: &str) {
 #[test]
 fn a_fifo_a_device_or_a_directory_in_a_dataset_is_refused_at_once() {
     let dir = scratch("special-dataset");
-    let data = dir.join("data");
-    success(&super::common::run(&[
-        "collect",
-        "--conditions",
-        "8:4.8",
-        "--seeds",
-        "1,2",
-        "--duration",
-        "3",
-        "--out",
-        s(&data),
-    ]));
+    let data = small_dataset(&dir);
     let out = dir.join("model");
     for (name, file, kind) in [
         ("csv-fifo", "dataset.csv", "a FIFO (named pipe)"),

@@ -4,24 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::common::{run, s, scratch, success};
-
-/// A dataset of 2 PID runs of 3 s at (8, 4.8) in `dir/data`.
-fn dataset(dir: &Path) -> PathBuf {
-    let data = dir.join("data");
-    success(&run(&[
-        "collect",
-        "--conditions",
-        "8:4.8",
-        "--seeds",
-        "1,2",
-        "--duration",
-        "3",
-        "--out",
-        s(&data),
-    ]));
-    data
-}
+use super::common::{run, s, scratch, small_dataset, success};
 
 /// A copy of the dataset `data` as `dir/name`, its CSV bytes through `csv` and its metadata
 /// through `metadata`.
@@ -84,7 +67,7 @@ fn keep(_: &mut serde_json::Value) {}
 #[test]
 fn readings_beyond_the_gyros_range_name_their_line_and_column() {
     let dir = scratch("training-range");
-    let data = dataset(&dir);
+    let data = small_dataset(&dir);
     // Before: accepted by the reader, then "error: nonlinear features[5] must be finite"
     // (exit 1) from the fit, naming neither file nor line.
     let case = edited(&data, "huge-yp", |b| field(b, 50, 3, "1e300"), keep);
@@ -124,7 +107,7 @@ fn readings_beyond_the_gyros_range_name_their_line_and_column() {
 #[test]
 fn metadata_settings_collect_would_refuse_are_named() {
     let dir = scratch("training-settings");
-    let data = dataset(&dir);
+    let data = small_dataset(&dir);
     // Before: each of these was identified (exit 0), the invalid plant recorded in the model.
     for (name, key, value, parts) in [
         (
@@ -190,7 +173,7 @@ fn metadata_settings_collect_would_refuse_are_named() {
 #[test]
 fn a_byte_that_is_no_utf8_and_a_control_character_are_shown_where_they_are() {
     let dir = scratch("training-bytes");
-    let data = dataset(&dir);
+    let data = small_dataset(&dir);
     // Before: "line 0: not UTF-8: invalid utf-8 sequence of 1 bytes from index ..."
     let case = edited(
         &data,
@@ -213,7 +196,7 @@ fn a_byte_that_is_no_utf8_and_a_control_character_are_shown_where_they_are() {
 #[test]
 fn runs_the_metadata_settings_would_not_make_are_named() {
     let dir = scratch("training-runs");
-    let data = dataset(&dir);
+    let data = small_dataset(&dir);
     let header = |b: Vec<u8>| {
         let text = String::from_utf8(b).unwrap();
         format!("{}\n", text.lines().next().unwrap()).into_bytes()
@@ -261,7 +244,7 @@ fn runs_the_metadata_settings_would_not_make_are_named() {
 #[test]
 fn an_empty_file_is_named_as_empty() {
     let dir = scratch("training-empty");
-    let data = dataset(&dir);
+    let data = small_dataset(&dir);
     let case = edited(&data, "empty-csv", |_| Vec::new(), keep);
     refused(
         &case,
@@ -306,7 +289,7 @@ fn an_empty_file_is_named_as_empty() {
 #[test]
 fn a_csv_cut_short_in_its_last_row_is_refused() {
     let dir = scratch("training-cut");
-    let data = dataset(&dir);
+    let data = small_dataset(&dir);
     let rows = 300; // 2 runs of 3 s
     for (name, cut) in [("no-final-lf", 1), ("a-digit-short", 2), ("in-a-number", 6)] {
         let case = edited(

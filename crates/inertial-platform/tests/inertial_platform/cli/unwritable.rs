@@ -6,23 +6,12 @@
 
 use std::path::Path;
 
-use super::common::{run, s, scratch, success};
+use super::common::{run, s, scratch, small_dataset};
 
 #[test]
 fn an_output_in_a_place_that_cannot_be_written_is_refused_before_the_work() {
     let dir = scratch("unwritable");
-    let data = dir.join("data");
-    success(&run(&[
-        "collect",
-        "--conditions",
-        "8:4.8",
-        "--seeds",
-        "1,2",
-        "--duration",
-        "3",
-        "--out",
-        s(&data),
-    ]));
+    let data = small_dataset(&dir);
     for (out, unwritable) in [
         ("/sys/kernel/inertial-platform-test-model", "`/sys/kernel`"),
         ("/sys/inertial-platform-test/model", "`/sys`"),
