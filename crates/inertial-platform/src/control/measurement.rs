@@ -744,7 +744,10 @@ const INNOVATION_REARM_STEPS: usize = 50;
 const BRIDGE_MAX_STEPS: usize = 100;
 
 impl MeasurementPipeline {
-    /// A pipeline computing what `needs` asks for.
+    /// A pipeline computing what `needs` asks for. For a plant that states what its gyros can
+    /// read, pass `settings.for_plant(&plant)` ([`MeasurementSettings::for_plant`]), as
+    /// [`run_closed_loop`](super::run_closed_loop) does: otherwise a faster vibration than the
+    /// defaults cover looks like jumps.
     ///
     /// # Errors
     /// From [`MeasurementSettings::validate`].
