@@ -222,6 +222,8 @@ fn a_run_too_short_names_the_dataset_and_run() {
         message.contains("seed 1") && message.contains("calibration"),
         "{message}"
     );
+    // Shown as "cannot identify: {message}": the prefix once.
+    assert!(!message.contains("cannot identify"), "{message}");
 }
 
 #[test]

@@ -354,6 +354,11 @@ pub fn identify(
     for (d, dataset) in datasets.iter().enumerate() {
         for (run, is_held) in split(&dataset.runs, settings.held_out_per_condition) {
             let series = PlatformSeries::from_steps(&run.steps, settings.gyro).map_err(|e| {
+                // A data error's own text, without a second "cannot identify:" prefix.
+                let e = match e {
+                    IdentifyError::Data(message) => message,
+                    other => other.to_string(),
+                };
                 IdentifyError::Data(format!(
                     "`{}`, run at {} deg {} Hz seed {}: {e}",
                     dataset.dir.display(),
