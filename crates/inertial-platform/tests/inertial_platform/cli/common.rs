@@ -65,10 +65,9 @@ pub fn golden_mean(name: &str) -> f64 {
     line.split('=').nth(1).unwrap().trim().parse().unwrap()
 }
 
-/// A dataset of 2 PID runs of 3 s at (8, 4.8) in `dir/data` (for tests of what `identify` and
-/// the readers do with it).
-pub fn small_dataset(dir: &Path) -> PathBuf {
-    let data = dir.join("data");
+/// `collect` 2 PID runs (seeds 1, 2) of `duration_s` at (8, 4.8) on the default plant into
+/// `data`.
+fn collect_two_runs(data: &Path, duration_s: &str) {
     success(&run(&[
         "collect",
         "--conditions",
@@ -76,10 +75,17 @@ pub fn small_dataset(dir: &Path) -> PathBuf {
         "--seeds",
         "1,2",
         "--duration",
-        "3",
+        duration_s,
         "--out",
-        s(&data),
+        s(data),
     ]));
+}
+
+/// A dataset of 2 PID runs of 3 s at (8, 4.8) in `dir/data` (for tests of what `identify` and
+/// the readers do with it).
+pub fn small_dataset(dir: &Path) -> PathBuf {
+    let data = dir.join("data");
+    collect_two_runs(&data, "3");
     data
 }
 
@@ -90,17 +96,7 @@ pub fn small_model() -> &'static Path {
     MODEL.get_or_init(|| {
         let dir = scratch("small-model");
         let (data, model) = (dir.join("data"), dir.join("model"));
-        success(&run(&[
-            "collect",
-            "--conditions",
-            "8:4.8",
-            "--seeds",
-            "1,2",
-            "--duration",
-            "9",
-            "--out",
-            s(&data),
-        ]));
+        collect_two_runs(&data, "9");
         success(&run(&["identify", "--data", s(&data), "--out", s(&model)]));
         model
     })
