@@ -1000,13 +1000,16 @@ impl MeasurementPipeline {
         if faults[1] != Some(ReadingFaultKind::Inconsistent) {
             self.base_level = BaseLevel::default();
         }
-        // A bad base reading the locked vibration estimate bridges: the model-free check of
-        // the platform reading goes on, with the bridged reading as the base's input (its
-        // error, the fit's residual, is a fraction of the prediction's spread), so a platform
-        // spike during a base fault (or a glitch on both gyros) is still reported.
-        let base_bridge = faults[1]
-            .and(bridged_base_reading(self.bridge, self.bridge_steps + 1))
-            .filter(|_| faults[0].is_none());
+        // The bridge's prediction of a bad base reading (the base angle goes on with it,
+        // below). While the platform reading is good the model-free check of it goes on too,
+        // with the bridged reading as the base's input (its error, the fit's residual, is a
+        // fraction of the prediction's spread), so a platform spike during a base fault (or a
+        // glitch on both gyros) is still reported.
+        let bridged_base = faults[1].and(bridged_base_reading(
+            self.bridge,
+            self.bridge_steps.saturating_add(1),
+        ));
+        let base_bridge = bridged_base.filter(|_| faults[0].is_none());
         // The model-free check: the prediction the reading is learnt with if it is good, and
         // the run of reports it continues (with the clean prediction fed in its place).
         let (innovation_z, learn_with, run) =
@@ -1095,8 +1098,7 @@ impl MeasurementPipeline {
         };
         // Steps since the bridge estimate's last reading.
         self.bridge_steps = self.bridge_steps.saturating_add(1);
-        let base_prediction = faults[1].and(bridged_base_reading(self.bridge, self.bridge_steps));
-        m.base = match (faults[1], base_prediction) {
+        m.base = match (faults[1], bridged_base) {
             (None, _) => self.angles.base.update(values[1]),
             (Some(_), _) if !self.angles.base.is_tracking() => self.angles.base.update(f64::NAN),
             // The base vibrates as the locked estimate says: its predicted reading keeps
@@ -1111,7 +1113,7 @@ impl MeasurementPipeline {
         if let Some(estimator) = &mut self.vibration {
             // Imputed only while the platform reading is good: with both gyros bridged nothing
             // measured is left to act on, and the lock, the MPC's licence to act, goes.
-            let imputable = base_prediction.filter(|_| faults[0].is_none());
+            let imputable = bridged_base.filter(|_| faults[0].is_none());
             let imputed = push_base_sample(estimator, values[1], faults[1].is_none(), imputable);
             m.vibration = estimator.estimate().ok();
             // A gap is bridged from the locked estimate of the last good reading that moved:
@@ -1122,14 +1124,8 @@ impl MeasurementPipeline {
             // A reading off its prediction (inconsistent, or a jump), imputed, renews it too:
             // the fit leaves the imputed sample out and is as current as the window.
             let off_prediction = imputed
-                && matches!(
-                    faults[1],
-                    Some(
-                        ReadingFaultKind::Inconsistent
-                            | ReadingFaultKind::Jump
-                            | ReadingFaultKind::OutOfRange
-                    )
-                );
+                && faults[1]
+                    .is_some_and(|kind| kind == ReadingFaultKind::Inconsistent || kind.is_spike());
             if (faults[1].is_none() || off_prediction) && self.checks[1].repeats == 0 {
                 match m.vibration.map(|e| e.status) {
                     Some(VibrationStatus::Locked) => {
@@ -1609,7 +1605,7 @@ impl ChannelCheck {
                 self.last_good = Some(value);
                 self.gap_steps = 0;
             }
-            Some(ReadingFaultKind::Jump | ReadingFaultKind::OutOfRange) => self.forget_change(),
+            Some(kind) if kind.is_spike() => self.forget_change(),
             Some(kind) => {
                 // The run's first stuck reading: its earlier readings were the frozen value too.
                 if kind == ReadingFaultKind::Stuck {
