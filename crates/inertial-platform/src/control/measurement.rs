@@ -21,7 +21,9 @@
 
 use super::innovation::{PlatformPredictor, Prediction, PredictorInput};
 use crate::error::{Result, check};
-use crate::estimate::{GyroEstimate, GyroIntegratorSettings, IntegratedAngles};
+use crate::estimate::{
+    GyroEstimate, GyroIntegratorSettings, IntegratedAngles, RESERVED_CALIBRATION_READINGS,
+};
 use crate::plant::{Gyro, GyroReadings, Plant, ReadingLimits, SampleFreshness};
 use crate::vibration::{
     HorizonForecast, VibrationEstimate, VibrationEstimator, VibrationSettings, VibrationStatus,
@@ -761,7 +763,12 @@ impl MeasurementPipeline {
             vibration,
             validation: settings.validation,
             calibration_samples: settings.gyro.calibration_samples,
-            checks: [(); 2].map(|_| ChannelCheck::new(settings.validation.replay_window)),
+            checks: [(); 2].map(|_| {
+                ChannelCheck::new(
+                    settings.validation.replay_window,
+                    settings.gyro.calibration_samples,
+                )
+            }),
             residual_checks: [ResidualCheck::default(); 2],
             predictor: PlatformPredictor::new(settings.validation.innovation_memory_steps),
             innovation_check: ResidualCheck::default(),
@@ -1110,6 +1117,13 @@ impl MeasurementPipeline {
             }
             (Some(_), None) => held(m.base),
         };
+        // The calibration's last step: a glitch the bias left out leaves the noise figures.
+        let bands = [&self.angles.platform, &self.angles.base].map(|g| g.calibration_band());
+        for (check, band) in self.checks.iter_mut().zip(bands) {
+            if let Some(band) = band.filter(|_| check.seen == self.calibration_samples) {
+                check.leave_out_calibration_outside(band);
+            }
+        }
         if let Some(estimator) = &mut self.vibration {
             // Imputed only while the platform reading is good: with both gyros bridged nothing
             // measured is left to act on, and the lock, the MPC's licence to act, goes.
@@ -1460,6 +1474,9 @@ struct ChannelCheck {
     /// as far as they show it).
     calibration_min_change: Option<f64>,
     calibration_changes: usize,
+    /// The calibration's step changes as (the reading before, the reading), in order: at
+    /// the calibration's end those of a glitch the bias left out leave these figures too.
+    calibration_pairs: Vec<(f64, f64)>,
     /// The latest step changes `|reading - previous|` of fresh finite readings (a ring).
     recent_changes: [f64; MOTION_HISTORY],
     recent_count: usize,
@@ -1478,27 +1495,62 @@ struct ChannelCheck {
 impl ChannelCheck {
     /// A fresh state whose replay history holds `replay_window` readings (allocated here
     /// only).
-    fn new(replay_window: usize) -> Self {
+    fn new(replay_window: usize, calibration_samples: usize) -> Self {
         let size = if replay_window == 0 {
             0
         } else {
             replay_window + MOTION_HISTORY
         };
+        let reserved = calibration_samples.min(RESERVED_CALIBRATION_READINGS);
         Self {
             history: vec![0.0; size],
             replay_window,
+            calibration_pairs: Vec::with_capacity(reserved),
             ..Self::default()
         }
     }
 
-    /// Forgets every reading, keeping the history's buffer.
+    /// Forgets every reading, keeping the buffers.
     fn reset(&mut self) {
         let history = std::mem::take(&mut self.history);
+        let mut calibration_pairs = std::mem::take(&mut self.calibration_pairs);
+        calibration_pairs.clear();
         *self = Self {
             history,
             replay_window: self.replay_window,
+            calibration_pairs,
             ..Self::default()
         };
+    }
+
+    /// The end of a calibration whose bias left readings outside `(low, high)` out (a
+    /// glitch): the noise figures (rms and smallest step change, repeats) are taken again
+    /// from the step changes between readings inside it, so that a glitch's large changes
+    /// do not make the gyro look noisier than it is (which would make the later rules that
+    /// scale with that noise wait longer).
+    fn leave_out_calibration_outside(&mut self, (low, high): (f64, f64)) {
+        let inside = |v: f64| (low..=high).contains(&v);
+        let kept = |&&(before, after): &&(f64, f64)| inside(before) && inside(after);
+        if self.calibration_pairs.iter().all(|pair| kept(&pair)) {
+            return;
+        }
+        self.calibration_change_sq = 0.0;
+        self.calibration_changes = 0;
+        self.calibration_repeat_count = 0;
+        self.calibration_min_change = None;
+        for &(before, after) in self.calibration_pairs.iter().filter(kept) {
+            let change = (after - before).abs();
+            self.calibration_change_sq += change * change;
+            self.calibration_changes += 1;
+            if change <= REPEAT_TOLERANCE_DPS {
+                self.calibration_repeat_count += 1;
+            } else {
+                self.calibration_min_change = Some(
+                    self.calibration_min_change
+                        .map_or(change, |least| least.min(change)),
+                );
+            }
+        }
     }
 
     /// The lag (in `2..=replay_window` fresh readings back) of the most recent earlier
@@ -1651,7 +1703,7 @@ impl ChannelCheck {
         } else {
             0
         };
-        self.previous = Some(value);
+        let before = self.previous.replace(value);
         if self.repeats == 0 {
             self.run_steps = 0;
         } else if self.repeats == 1 {
@@ -1661,6 +1713,9 @@ impl ChannelCheck {
         self.replaced_change = None;
         if let Some(change) = change {
             if calibrating {
+                if let Some(before) = before {
+                    self.calibration_pairs.push((before, value));
+                }
                 self.calibration_change_sq += change * change;
                 if change <= REPEAT_TOLERANCE_DPS {
                     self.calibration_repeat_count += 1;

@@ -394,16 +394,27 @@ fn coarse_gyro_plant() -> PlantParams {
     }
 }
 
-/// What the range rule (main 5e38c45) leaves of D2: a first reading within the gyro's range,
+/// What the range rule (main 5e38c45) left of D2: a first reading within the gyro's range,
 /// 100-499 deg/s, while the platform rests in the quiet start and every later calibration
-/// reading is near 0, still enters the bias: the gyro-integrated angle ends 7.6-38 deg off
-/// the true one (measured on main e74fc42 + this branch). The doc's rule is that the bias is
-/// "the mean of the good readings": this one is not good, as the other 93 readings show.
+/// reading is near 0, entered the bias: the gyro-integrated angle ended 7.6-38 deg off the
+/// true one (main e74fc42). The doc's rule is that the bias is "the mean of the good
+/// readings": this one is not good, as the other 93 readings show. Its step changes spoilt the
+/// calibration's noise figures too: a platform gyro stuck under vibration was reported after
+/// 6 steps instead of 1. Fixed: the calibration leaves out readings beyond
+/// `calibration_outlier_scales` robust spreads of its median, and their changes.
 #[test]
-#[ignore = "defect: a first reading within the gyro's range but far from the rest of the calibration enters the bias"]
 fn a_first_reading_far_from_the_other_calibration_readings_is_kept_out_of_the_bias() {
     let mut wrong = Vec::new();
     for (a, f) in [(8.0, 4.8), (0.0, 0.0)] {
+        // A stuck platform gyro at 10 s: reported as soon as with a clean calibration.
+        let stuck = fault(FaultKind::Stuck, Gyro::Platform, 10.0, 50);
+        let (first, after) = stuck.step_span();
+        let scenario = Scenario {
+            faults: vec![stuck],
+            ..Scenario::at(a, f, 600)
+        };
+        let onset = |steps: &[Step]| (first..after).find(|&k| steps[k].reported[0]);
+        let clean_onset = onset(&run(&scenario, &mut Pid::default(), &no_tamper));
         for v in [100.0, 450.0, -499.0] {
             let tamper = move |k: usize, mut r: GyroReadings| {
                 if k == 0 {
@@ -412,16 +423,19 @@ fn a_first_reading_far_from_the_other_calibration_readings_is_kept_out_of_the_bi
                 }
                 r
             };
-            let steps = run(&Scenario::at(a, f, 600), &mut Pid::default(), &tamper);
-            let offset = angle_offset(&steps, 300);
-            if offset > 1.0 {
-                wrong.push(((a, f), v, offset));
+            let steps = run(&scenario, &mut Pid::default(), &tamper);
+            let offset = angle_offset(&steps[..first], 300);
+            let false_reports = false_reports(&steps);
+            let onset = onset(&steps);
+            if offset > 1.0 || false_reports != [0, 0] || onset != clean_onset {
+                wrong.push(((a, f), v, offset, false_reports, onset, clean_onset));
             }
         }
     }
     assert!(
         wrong.is_empty(),
-        "((A, f), first platform reading, mean |theta - gyro angle| deg): {wrong:?}"
+        "((A, f), first platform reading, mean |theta - gyro angle| deg, healthy readings \
+         reported, stuck reported at, with a clean calibration): {wrong:?}"
     );
 }
 
