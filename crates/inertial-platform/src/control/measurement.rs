@@ -700,6 +700,11 @@ pub struct MeasurementPipeline {
     bridge_steps: usize,
     /// Bad platform readings in a row.
     platform_gap: usize,
+    /// The last base reading was bad, and the good base reading that began the current run
+    /// of equal ones came after a bad one (a gap): a gyro that froze during the gap hands
+    /// out a stale value from before it first, which repeats no reading and passes.
+    base_was_bad: bool,
+    base_run_after_gap: bool,
     /// The base readings just reported as inconsistent, in a row, whose residuals agree with
     /// each other (a new level, see [`BaseLevel`]).
     base_level: BaseLevel,
@@ -770,6 +775,8 @@ impl MeasurementPipeline {
             bridge: None,
             bridge_steps: 0,
             platform_gap: 0,
+            base_was_bad: false,
+            base_run_after_gap: false,
             base_level: BaseLevel::default(),
             measurement: Measurement {
                 k: 0,
@@ -802,6 +809,8 @@ impl MeasurementPipeline {
         self.bridge = None;
         self.bridge_steps = 0;
         self.platform_gap = 0;
+        self.base_was_bad = false;
+        self.base_run_after_gap = false;
         self.base_level = BaseLevel::default();
         if let Some(estimator) = &mut self.vibration {
             estimator.clear();
@@ -1044,17 +1053,30 @@ impl MeasurementPipeline {
         // A gyro just found frozen: the frozen readings integrated before the run was long
         // enough to tell are taken back (a frozen rate integrated for stuck_steps - 1 steps
         // is a large angle error; holding the angle over them is a bounded one).
-        let retract = [0, 1].map(|i| std::mem::take(&mut self.checks[i].retract));
+        let mut retract = [0, 1].map(|i| std::mem::take(&mut self.checks[i].retract));
         if retract[0] > 0 {
             m.platform = self.angles.platform.retract(values[0], retract[0]);
+        }
+        let base_bridge_estimate = self.bridge.filter(|_| self.bridge_steps < BRIDGE_MAX_STEPS);
+        // A base run found frozen whose first reading followed a gap: the gyro may have
+        // frozen during the gap, at a value from before it, and that first reading (which
+        // repeated nothing, so passed) is taken back too. With the bridge it is replaced by
+        // the prediction, which is right whether the reading was stale or not (the error is
+        // the prediction's); a stale one is a step of the base angle (up to twice the rate
+        // amplitude times the step) that moves the model's relative angle for good.
+        if faults[1] == Some(ReadingFaultKind::Stuck)
+            && std::mem::take(&mut self.base_run_after_gap)
+        {
+            retract[1] += usize::from(base_bridge_estimate.is_some());
         }
         if retract[1] > 0 {
             m.base = self.angles.base.retract(values[1], retract[1]);
             // The frozen readings taken back are replaced by what the base did meanwhile,
             // as the estimate from before the freeze predicts (the bridge is not renewed
-            // during a run of repeats, so it is that estimate, `bridge_steps` old).
-            if let Some(estimate) = self.bridge.filter(|_| self.bridge_steps < BRIDGE_MAX_STEPS) {
-                let first = self.bridge_steps.saturating_sub(retract[1]) + 1;
+            // during a run of repeats, so it is that estimate, `bridge_steps` old; it may be
+            // the run's first reading's own, 0 steps before it).
+            if let Some(estimate) = base_bridge_estimate {
+                let first = (self.bridge_steps + 1).saturating_sub(retract[1]);
                 for step in first..=self.bridge_steps {
                     let tau_s = step as f64 * estimate.sample_period_s;
                     m.base = self.angles.base.bridge(estimate.measured_rate_at(tau_s));
@@ -1110,6 +1132,10 @@ impl MeasurementPipeline {
             }
             (Some(_), None) => held(m.base),
         };
+        if faults[1].is_none() && self.checks[1].repeats == 0 {
+            self.base_run_after_gap = self.base_was_bad;
+        }
+        self.base_was_bad = faults[1].is_some();
         if let Some(estimator) = &mut self.vibration {
             // Imputed only while the platform reading is good: with both gyros bridged nothing
             // measured is left to act on, and the lock, the MPC's licence to act, goes.

@@ -736,15 +736,17 @@ fn every_trouble_at_once_gives_the_same_commands_for_1_2_3_and_7_threads() {
 /// docs/reliability.md, "Model bridge of the platform angle": through a bad platform reading
 /// "the PID acts on the bridged angle otherwise", for up to `platform_bridge_s` (1 s). After a
 /// platform NaN (6.0-6.3 s) that overlaps a frozen base gyro (6.2-6.8 s), a 0.2 s platform
-/// dropout at 7.0 s is bridged with predictions that leave the true angle 8-14 deg off the
-/// gyro-integrated one for good; any two of the three faults leave it within 0.3 deg
-/// (`simulate --config d7_chain.toml --controller em-mpc --model /work/models/hybrid --kp
-/// 4.362 --ki 0.0021 --kd 0.18`: mean |theta| 10.033 deg, the controller's own angle 1.107;
-/// without the NaN 0.332, without the frozen base 0.180, without the dropout 0.702). On this
-/// test's small models, 26-27 deg after 8 s on the default plant and 16-17 deg on the
-/// lighter one, against at most 1 deg asked (the controls 0.2-0.6 deg).
+/// dropout at 7.0 s was bridged with predictions that left the true angle 8-27 deg off the
+/// gyro-integrated one for good (any two of the three faults within 1 deg). The cause: the
+/// base gyro froze during the NaN at its reading from before it, and its first reading after
+/// the NaN, that stale value, repeated none before it and passed, a step of up to 9 deg in the
+/// base angle; the relative angle the model reads was that much off for good, its predicted
+/// platform rate some 30 deg/s off, and the dropout's bridge integrated it. Fixed: a base run
+/// found frozen whose first reading followed a gap takes that reading back too, replaced by
+/// the vibration estimate's prediction. Checked on this test's small models, the default
+/// plant and the lighter one, seeds 1 and 2, with the two controls (printed with
+/// `--nocapture`).
 #[test]
-#[ignore = "defect: after a platform NaN overlapping a frozen base gyro, a platform dropout is bridged 8-27 deg wrong"]
 fn a_platform_dropout_after_a_nan_overlapping_a_frozen_base_is_bridged() {
     use inertial_platform::control::{EmMpc, EmMpcPreset, EmMpcSettings};
     let settings = EmMpcSettings {
@@ -775,6 +777,10 @@ fn a_platform_dropout_after_a_nan_overlapping_a_frozen_base_is_bridged() {
                 let mut c = EmMpc::new(model.clone(), settings).unwrap();
                 let steps = run(&scenario, &mut c, &no_tamper);
                 let offset = angle_offset(&steps, 400);
+                println!(
+                    "inertia {}, {label}, seed {seed}: {offset:.3} deg",
+                    plant.inertia
+                );
                 if offset > 1.0 {
                     wrong.push((plant.inertia, label, seed, offset));
                 }
