@@ -700,9 +700,9 @@ pub struct MeasurementPipeline {
     bridge_steps: usize,
     /// Bad platform readings in a row.
     platform_gap: usize,
-    /// The last base reading was bad, and the good base reading that began the current run
-    /// of equal ones came after a bad one (a gap): a gyro that froze during the gap hands
-    /// out a stale value from before it first, which repeats no reading and passes.
+    /// The last base reading was bad, and the current run of equal base readings began with
+    /// a good one after a bad one (a gap): a gyro that froze during the gap hands out a
+    /// stale value from before it first, which repeats no reading and passes.
     base_was_bad: bool,
     base_run_after_gap: bool,
     /// The base readings just reported as inconsistent, in a row, whose residuals agree with
@@ -1132,8 +1132,10 @@ impl MeasurementPipeline {
             }
             (Some(_), None) => held(m.base),
         };
-        if faults[1].is_none() && self.checks[1].repeats == 0 {
-            self.base_run_after_gap = self.base_was_bad;
+        // A fresh reading that repeats none begins a run (a missing one continues it): the
+        // run's first reading is one to take back only if it was integrated.
+        if fresh.of(Gyro::Base) && self.checks[1].repeats == 0 {
+            self.base_run_after_gap = faults[1].is_none() && self.base_was_bad;
         }
         self.base_was_bad = faults[1].is_some();
         if let Some(estimator) = &mut self.vibration {
