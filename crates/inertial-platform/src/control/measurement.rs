@@ -252,6 +252,13 @@ pub struct ReadingValidation {
     /// (the running mean size of its residuals, widened by the regressor's leverage) (`> 0`;
     /// `inf` switches the check off). It needs the applied commands
     /// ([`MeasurementPipeline::note_command`]) and gives the PID a check of its own.
+    /// Default 8. The threshold widens when the good residuals' tail is heavier than this
+    /// allows for: residuals beyond half of it are fitted with an exponential tail, and the
+    /// threshold is where that tail's chance falls to `stuck_coincidence` (from 3 of them
+    /// in the running means' memory of 500 residuals on; a platform breaking away from
+    /// stiction every half period of a slow vibration). A residual beyond it right after a
+    /// good one beyond half of it, of the same sign, is the onset of such a breakaway (the
+    /// slip starts within a step) and is not reported; the check re-arms after it.
     pub innovation_sigmas: f64,
     /// The memory of that regression, steps: each step the earlier samples' weights are
     /// multiplied by `1 - 1 / innovation_memory_steps` (`> 1`, finite).
@@ -1192,6 +1199,8 @@ impl MeasurementPipeline {
         Option<(ReportedRun, f64)>,
     ) {
         let reported = self.reported.take();
+        // The last good residual, only for a fresh prediction right after it.
+        let last_sigmas = std::mem::take(&mut self.innovation_check.last_sigmas);
         let armed = reported.is_some() || self.innovation_consistent >= INNOVATION_REARM_STEPS;
         let base_known = faults[1].is_none() || base_bridge.is_some();
         if faults[0].is_some_and(ReadingFaultKind::is_spike) && base_known && armed && tracking {
@@ -1224,7 +1233,12 @@ impl MeasurementPipeline {
             self.innovation_consistent = 0;
             return (None, innovation, None);
         }
-        let sigmas = self.validation.innovation_sigmas;
+        // The threshold, widened when the good residuals' tail is heavy.
+        let sigmas = self.innovation_check.tail_threshold(
+            self.validation.innovation_sigmas,
+            self.validation.stuck_coincidence,
+        );
+        let tail_level = TAIL_LEVEL * self.validation.innovation_sigmas;
         // The residual scaled to the spread of a regressor of leverage 0.
         let scaled =
             |p: &Prediction, reading: f64| (reading - p.reading_dps) / (1.0 + p.leverage).sqrt();
@@ -1258,6 +1272,10 @@ impl MeasurementPipeline {
                 let (z, _) =
                     self.innovation_check
                         .check(spike / chained, None, sigmas, &self.validation);
+                if let Some(z) = z {
+                    self.innovation_check
+                        .learn_tail(z, self.validation.innovation_sigmas);
+                }
                 self.predictor = run.clean;
                 self.innovation_consistent = self.innovation_consistent.saturating_add(1);
                 (with_spread(z, &p, chained), Some(p), None)
@@ -1288,10 +1306,21 @@ impl MeasurementPipeline {
             let (z, fault) = self
                 .innovation_check
                 .check(residual, None, sigmas, &self.validation);
+            if let Some(z) = z.filter(|_| !fault) {
+                self.innovation_check
+                    .learn_tail(z, self.validation.innovation_sigmas);
+                self.innovation_check.last_sigmas = z;
+            }
+            // The onset of a transient the regression cannot foresee: a platform breaking
+            // away from stiction starts to slip within a step, so the first residual of the
+            // change in its acceleration is a part of the next (a good one beyond the tail
+            // level, then one beyond the threshold of the same sign; 4.4 and 15 spreads on
+            // the coarse gyro's plant at 2 deg, 0.3 Hz). Not reported: the check re-arms.
+            let onset = z.is_some_and(|z| last_sigmas.abs() > tail_level && last_sigmas * z > 0.0);
             // Reported only after a stretch of consistent readings: residuals that stay
             // large mean that the regression does not describe the loop at the moment (a
             // limit cycle, a saturated command), not that the gyro is wrong.
-            let run = if fault && self.innovation_consistent >= INNOVATION_REARM_STEPS {
+            let run = if fault && !onset && self.innovation_consistent >= INNOVATION_REARM_STEPS {
                 faults[0] = Some(ReadingFaultKind::Inconsistent);
                 self.checks[0].note_inconsistent();
                 let run = ReportedRun {
@@ -1897,6 +1926,17 @@ impl ChannelCheck {
 const RESIDUAL_WARMUP: usize = 250;
 const RESIDUAL_SPREAD_STEPS: f64 = 500.0;
 
+/// The model-free check's tail level, a share of its threshold
+/// ([`ReadingValidation::innovation_sigmas`]): half, 4 spreads at the default, which a normal
+/// residual exceeds with chance 6e-5. A good residual beyond it of the sign of the next
+/// reading's is also the onset the check does not report on (`check_innovation`).
+const TAIL_LEVEL: f64 = 0.5;
+
+/// Residuals beyond the tail level, in the memory of the running means
+/// ([`RESIDUAL_SPREAD_STEPS`]), before their tail widens the threshold
+/// ([`ResidualCheck::tail_threshold`]).
+const TAIL_MIN_EXCEEDANCES: f64 = 3.0;
+
 /// The residual test of one gyro: a one-step threshold and a two-sided CUSUM of the
 /// residuals in units of their spread ([`ReadingValidation::residual_sigmas`]).
 #[derive(Debug, Clone, Copy, Default)]
@@ -1912,6 +1952,14 @@ struct ResidualCheck {
     low: f64,
     /// The previous reading was good or inconsistent (not a gap of another kind).
     ready: bool,
+    /// The model-free check's tail ([`ResidualCheck::tail_threshold`]): running means, over
+    /// the good residuals, of the share beyond the tail level and of the excess over it, in
+    /// spreads.
+    tail_share: f64,
+    tail_excess: f64,
+    /// The model-free check's last good residual in spreads (0 after any other reading),
+    /// for its onset rule (see `check_innovation`).
+    last_sigmas: f64,
 }
 
 impl ResidualCheck {
@@ -1978,6 +2026,48 @@ impl ResidualCheck {
     /// residual is sqrt(2 / pi) of its standard deviation).
     fn spread(&self) -> Option<f64> {
         (self.count >= RESIDUAL_WARMUP).then(|| self.mean_abs * (std::f64::consts::PI / 2.0).sqrt())
+    }
+
+    /// The model-free check's threshold, in spreads, for `sigmas`
+    /// ([`ReadingValidation::innovation_sigmas`]): `sigmas` itself while the good residuals'
+    /// tail is normal, wider once it is heavy. The residuals beyond the tail level `u`
+    /// (half of `sigmas`) are modelled as an exponential tail, the classic peaks over a
+    /// threshold: a share `p` of the readings exceeds `u`, by `beta` spreads on average, so
+    /// a residual exceeds `u + x` with chance `p exp(-x / beta)`, which is `budget` at
+    /// `x = beta ln(p / budget)`. A normal residual's tail is far inside `sigmas` (8 at the
+    /// default: `p` = 6e-5, `beta` = 1 / u, `u + x` under 6); a platform that breaks away from
+    /// stiction every half period of a slow vibration (residuals of 4-10 spreads on 4 % of
+    /// the readings: `p` = 0.04, `beta` = 1.6-1.9) is not predicted within `sigmas`, and the
+    /// threshold is what its residuals reach at the budget. Trusted from
+    /// [`TAIL_MIN_EXCEEDANCES`] residuals beyond `u` in the memory on: one or two (a spike
+    /// within `sigmas`) say nothing of a tail.
+    fn tail_threshold(&self, sigmas: f64, budget: f64) -> f64 {
+        let u = TAIL_LEVEL * sigmas;
+        let share = self.tail_share;
+        if !(u.is_finite() && share * RESIDUAL_SPREAD_STEPS >= TAIL_MIN_EXCEEDANCES) {
+            return sigmas;
+        }
+        let beta = self.tail_excess / share;
+        let wide = u + beta * (share / budget).ln();
+        if wide.is_finite() {
+            wide.max(sigmas)
+        } else {
+            sigmas
+        }
+    }
+
+    /// A good residual of `z` spreads enters the tail's running means (after
+    /// [`learn`](Self::learn) took it, with its weight), `sigmas` as for
+    /// [`tail_threshold`](Self::tail_threshold).
+    fn learn_tail(&mut self, z: f64, sigmas: f64) {
+        let u = TAIL_LEVEL * sigmas;
+        if !(z.is_finite() && u.is_finite()) {
+            return;
+        }
+        let weight = 1.0 / (self.count.max(1) as f64).min(RESIDUAL_SPREAD_STEPS);
+        let beyond = z.abs() - u;
+        self.tail_share += (f64::from(u8::from(beyond > 0.0)) - self.tail_share) * weight;
+        self.tail_excess += (beyond.max(0.0) - self.tail_excess) * weight;
     }
 
     fn learn(&mut self, residual: f64) {

@@ -435,8 +435,11 @@ fn a_first_reading_far_from_the_other_calibration_readings_is_kept_out_of_the_bi
 /// --ki 0.0021 --kd 0.18`: 4 healthy readings reported, mean |theta| 0.2863 deg against 0.2546
 /// with `innovation_sigmas = inf`), and the coarse gyro's plant at (2 deg, 0.3 Hz) under the
 /// default PID, 6 in 3 x 30 s. A rate of about 5e-4 per step against the budget of 1e-7.
+/// The cause: stick-slip (the platform breaks away from the base's stiction at a step the
+/// regression cannot foresee; docs/reliability.md, D5). Fixed by the threshold that follows
+/// the residuals' tail and the onset rule (`ReadingValidation::innovation_sigmas`): none
+/// reported on either plant.
 #[test]
-#[ignore = "defect: the model-free check reports healthy platform readings at slow vibrations (lighter plant 0.5 deg 1 Hz, coarse gyro 2 deg 0.3 Hz)"]
 fn no_healthy_platform_reading_is_reported_at_slow_vibrations() {
     let tuned = inertial_platform::control::PidGains {
         kp: 4.362,
