@@ -100,7 +100,15 @@ pub struct MeasurementSettings {
 ///   repeat implausible (same arming): after `moving_stuck_steps` repeats when the gyro was
 ///   moving (its recent step changes far above its calibration noise), and at once for the
 ///   base gyro when the locked vibration estimate says the reading should have moved by
-///   many times the fit's residual (`forecast_stuck_sigmas`). The frozen readings
+///   many times the fit's residual (`forecast_stuck_sigmas`). And a single repeat once
+///   repeats come far more often than the noise allows (same arming): a CUSUM over the
+///   readings after fresh ones, each repeat's chance under "no fault" (at most `sqrt(2)`
+///   times `p`, the most for any rate; the trusted prediction's chance of the old value
+///   where smaller, as for the replay rule) against "half the readings repeat", reaching
+///   `ln(1 / stuck_coincidence)`: a gyro handing out its previous sample every other
+///   reading (a half-rate one) is reported within its first few repeats while it moves and
+///   at every repeat after; a false report at most once in `1 / stuck_coincidence` steps on
+///   average (the derivation on the channel's `repeat_evidence`). The frozen readings
 ///   integrated before the report are then taken back from its angle
 ///   ([`GyroIntegrator::retract`](crate::estimate::GyroIntegrator::retract)); the base
 ///   angle's are replaced by the estimate's prediction, as over a gap;
@@ -154,8 +162,10 @@ pub struct ReadingValidation {
     /// coincidence chance, as for `replay_coincidence`, and the fraction of calibration
     /// readings that did) is stuck after the least `n >= 2` exact repeats with
     /// `p^n <= stuck_coincidence`, if that is below `stuck_steps` (and the calibration
-    /// made no such run; else after `stuck_steps`) (in (0, 1)). Default 1e-7: a false
-    /// report at rest about once in 10^7 steps (2.3 days at 50 Hz).
+    /// made no such run; else after `stuck_steps`) (in (0, 1)). Also the budget of the
+    /// CUSUM of isolated repeats (see the list above: its threshold is
+    /// `ln(1 / stuck_coincidence)`). Default 1e-7: a false report at rest about once in 10^7
+    /// steps (2.3 days at 50 Hz).
     pub stuck_coincidence: f64,
     /// Largest plausible change of the platform gyro's reading, per second, deg/s^2 (`> 0`;
     /// `inf` switches the check off). Default 25000: above what the default plant's motor
@@ -1382,6 +1392,12 @@ const REPEAT_TOLERANCE_DPS: f64 = 1e-9;
 /// ([`ReadingValidation::moving_change_factor`]): 0.08 s.
 const MOTION_HISTORY: usize = 4;
 
+/// The share of repeated readings the CUSUM of isolated repeats tests for
+/// ([`ChannelCheck::repeat_evidence`]): a gyro handing out its previous sample every other
+/// reading. One that does so more often is found sooner (and its runs of repeats by the stuck
+/// rule), one that does so less often later.
+const REPEAT_SHARE: f64 = 0.5;
+
 /// What a [`ChannelCheck`] needs besides the reading.
 struct CheckContext<'a> {
     validation: &'a ReadingValidation,
@@ -1473,6 +1489,9 @@ struct ChannelCheck {
     run_moving: bool,
     /// Steps since the current run's first reading (missing ones included).
     run_steps: usize,
+    /// The CUSUM of the isolated repeats, natural log, in `[0, ln(1 / stuck_coincidence)]`
+    /// (see [`ChannelCheck::repeat_evidence`]).
+    repeat_cusum: f64,
 }
 
 impl ChannelCheck {
@@ -1642,6 +1661,8 @@ impl ChannelCheck {
             return Some(ReadingFaultKind::Missing);
         }
         let calibrating = self.seen <= calibration_samples;
+        let before = self.previous;
+        let previous_repeats = self.repeats;
         let change = self
             .previous
             .map(|previous| (value - previous).abs())
@@ -1719,9 +1740,13 @@ impl ChannelCheck {
             }
         }
         let n = self.stuck_run_needed(validation);
-        let armed = n > 0 && !calibrating && self.calibration_repeats < n && self.repeats > 0;
+        let armed = n > 0 && !calibrating && self.calibration_repeats < n;
+        let repeats_too_often =
+            armed && self.repeat_evidence(before, previous_repeats, prediction, validation);
+        let armed = armed && self.repeats > 0;
         if armed
             && (self.repeats >= n
+                || repeats_too_often
                 || (validation.moving_stuck_steps > 0
                     && self.run_moving
                     && self.repeats >= validation.moving_stuck_steps)
@@ -1842,6 +1867,83 @@ impl ChannelCheck {
         } else {
             cap
         }
+    }
+
+    /// The chance that a reading equals its predecessor `previous` by chance, given the
+    /// readings before it, bounded above: the largest chance of it for any rate, `sqrt(2)`
+    /// times the calibrated coincidence chance `p` (the quantum times the peak density of
+    /// one reading's noise, whose rms is the calibration's rms step change over `sqrt(2)`:
+    /// the rate's own motion, spread over the noise, only lowers the density at any value),
+    /// or the fraction of calibration readings that repeated their predecessor if larger;
+    /// with a trusted prediction, its chance of the cell of `previous` if smaller (as for
+    /// the replay rule, [`log_coincidence`](Self::log_coincidence)). `None` without a
+    /// calibrated quantum.
+    fn repeat_chance(&self, previous: f64, prediction: Option<ReadingPrediction>) -> Option<f64> {
+        let (p, quantum) = self.coincidence_chance().zip(self.calibration_min_change)?;
+        let observed = (self.calibration_changes > 0)
+            .then(|| self.calibration_repeat_count as f64 / self.calibration_changes as f64)
+            .unwrap_or(0.0);
+        let bound = (std::f64::consts::SQRT_2 * p).max(observed);
+        let predicted = prediction.map_or(bound, |pr| log_cell_chance(previous, pr, quantum).exp());
+        let chance = bound.min(predicted);
+        (chance.is_finite() && chance > 0.0).then_some(chance)
+    }
+
+    /// Adds this reading (a repeat of its predecessor `previous` or not; `previous_repeats`
+    /// the repeats in a row that `previous` ended) to the CUSUM of the isolated repeats and
+    /// says whether this reading is a repeat and the sum is at `ln(1 / stuck_coincidence)`:
+    /// the gyro repeats its readings far more often than their noise allows. A gyro handing
+    /// out its previous sample every other reading (a half-rate one) makes single repeats,
+    /// the runs the stuck rules never see.
+    ///
+    /// Each reading after a fresh (non-repeated) one adds the log of the ratio of its chance
+    /// under "half the readings repeat" to its chance under "no fault": a repeat `ln(r / c)`,
+    /// any other reading `ln((1 - r) / (1 - c))`, `c` its
+    /// [`repeat_chance`](Self::repeat_chance) and `r` the larger of 1/2 and `c` (no evidence
+    /// where noise alone repeats that often); a reading after a repeat adds nothing (the
+    /// alternative is "isolated repeats": the readings of a run are the stuck rules'). The
+    /// sum restarts at 0 when it falls below (Page's CUSUM) and when a run of 2 or more
+    /// repeats ends. Under "no fault" `c` bounds each reading's chance of a repeat given the
+    /// readings before, so every product of ratios from a start is a supermartingale, and
+    /// the mean time to a false report is at least `1 / stuck_coincidence` steps (Lorden's
+    /// bound, through the Shiryaev-Roberts sum): the stuck rule's budget, for any rate. The
+    /// sum is kept at most at the threshold, so each repeat of a half-rate gyro is reported
+    /// while it goes on (at the threshold a repeat adds at least `ln(1/2 / c) > 0` and the
+    /// fresh reading after it nothing), and it falls below within a few readings of its end.
+    fn repeat_evidence(
+        &mut self,
+        previous: Option<f64>,
+        previous_repeats: usize,
+        prediction: Option<ReadingPrediction>,
+        validation: &ReadingValidation,
+    ) -> bool {
+        let Some(c) = previous
+            .filter(|v| v.is_finite())
+            .and_then(|v| self.repeat_chance(v, prediction))
+        else {
+            return false;
+        };
+        // A run of repeats is the stuck rules' fault: once it ends the sum starts over (so a
+        // frozen gyro's run found here at its first repeat does not carry its evidence to
+        // the healthy readings after it).
+        if self.repeats == 0 && previous_repeats >= 2 {
+            self.repeat_cusum = 0.0;
+        }
+        // After a repeat the alternative is "no fault" (the ratio 1): isolated repeats are
+        // tested here, runs of them by the stuck rules.
+        let r = if previous_repeats > 0 {
+            c
+        } else {
+            REPEAT_SHARE.max(c)
+        };
+        let ratio = if self.repeats > 0 {
+            (r / c).ln()
+        } else {
+            ((1.0 - r) / (1.0 - c)).ln()
+        };
+        let threshold = -validation.stuck_coincidence.ln();
+        self.repeat_cusum = (self.repeat_cusum + ratio).clamp(0.0, threshold);
+        self.repeats > 0 && self.repeat_cusum >= threshold
     }
 
     /// The replayed readings in a row after which a run is a replay: the least `m` with
