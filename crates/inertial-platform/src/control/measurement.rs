@@ -1880,9 +1880,11 @@ impl ChannelCheck {
     /// calibrated quantum.
     fn repeat_chance(&self, previous: f64, prediction: Option<ReadingPrediction>) -> Option<f64> {
         let (p, quantum) = self.coincidence_chance().zip(self.calibration_min_change)?;
-        let observed = (self.calibration_changes > 0)
-            .then(|| self.calibration_repeat_count as f64 / self.calibration_changes as f64)
-            .unwrap_or(0.0);
+        let observed = if self.calibration_changes > 0 {
+            self.calibration_repeat_count as f64 / self.calibration_changes as f64
+        } else {
+            0.0
+        };
         let bound = (std::f64::consts::SQRT_2 * p).max(observed);
         let predicted = prediction.map_or(bound, |pr| log_cell_chance(previous, pr, quantum).exp());
         let chance = bound.min(predicted);
