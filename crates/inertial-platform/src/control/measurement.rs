@@ -1614,19 +1614,25 @@ impl ChannelCheck {
         self.calibration_changes = 0;
         self.calibration_repeat_count = 0;
         self.calibration_min_change = None;
-        for &(before, after) in self.calibration_pairs.iter().filter(kept) {
-            let change = (after - before).abs();
-            self.calibration_change_sq += change * change;
-            self.calibration_changes += 1;
-            if change <= REPEAT_TOLERANCE_DPS {
-                self.calibration_repeat_count += 1;
-            } else {
-                self.calibration_min_change = Some(
-                    self.calibration_min_change
-                        .map_or(change, |least| least.min(change)),
-                );
-            }
+        let pairs = std::mem::take(&mut self.calibration_pairs);
+        for &(before, after) in pairs.iter().filter(kept) {
+            self.note_calibration_change((after - before).abs());
         }
+        self.calibration_pairs = pairs;
+    }
+
+    /// A calibration reading's step change enters the noise figures.
+    fn note_calibration_change(&mut self, change: f64) {
+        self.calibration_change_sq += change * change;
+        if change <= REPEAT_TOLERANCE_DPS {
+            self.calibration_repeat_count += 1;
+        } else {
+            self.calibration_min_change = Some(
+                self.calibration_min_change
+                    .map_or(change, |least| least.min(change)),
+            );
+        }
+        self.calibration_changes += 1;
     }
 
     /// The lag (in `2..=replay_window` fresh readings back) of the most recent earlier
@@ -1770,7 +1776,6 @@ impl ChannelCheck {
             return Some(ReadingFaultKind::Missing);
         }
         let calibrating = self.seen <= calibration_samples;
-        let before = self.previous;
         let previous_repeats = self.repeats;
         let change = self
             .previous
@@ -1794,16 +1799,7 @@ impl ChannelCheck {
                 if let Some(before) = before {
                     self.calibration_pairs.push((before, value));
                 }
-                self.calibration_change_sq += change * change;
-                if change <= REPEAT_TOLERANCE_DPS {
-                    self.calibration_repeat_count += 1;
-                } else {
-                    self.calibration_min_change = Some(
-                        self.calibration_min_change
-                            .map_or(change, |least| least.min(change)),
-                    );
-                }
-                self.calibration_changes += 1;
+                self.note_calibration_change(change);
             }
             let slot = &mut self.recent_changes[self.recent_count % MOTION_HISTORY];
             self.replaced_change = Some(std::mem::replace(slot, change));
