@@ -1995,7 +1995,9 @@ impl ChannelCheck {
         };
         let bound = (std::f64::consts::SQRT_2 * p).max(observed);
         let predicted = prediction.map_or(bound, |pr| log_cell_chance(previous, pr, quantum).exp());
-        let chance = bound.min(predicted);
+        // At or above the fault's share a repeat says nothing either way (the ratios are 1);
+        // capped there, a chance of exactly 1 cannot make them 0 / 0.
+        let chance = bound.min(predicted).min(REPEAT_SHARE);
         (chance.is_finite() && chance > 0.0).then_some(chance)
     }
 
