@@ -82,9 +82,9 @@ fn calibration_band(readings: &[f64], scales: f64, scratch: &mut Vec<f64>) -> Op
     }
     scratch.clear();
     scratch.extend_from_slice(readings);
-    let median = median_of(scratch);
+    let centre = median(scratch)?;
     scratch.clear();
-    scratch.extend(readings.iter().map(|r| (r - median).abs()));
+    scratch.extend(readings.iter().map(|r| (r - centre).abs()));
     let smallest = scratch
         .iter()
         .copied()
@@ -93,27 +93,28 @@ fn calibration_band(readings: &[f64], scales: f64, scratch: &mut Vec<f64>) -> Op
     if smallest.is_infinite() {
         return None; // every reading the same
     }
-    let spread = (1.4826 * median_of(scratch)).max(smallest);
+    let spread = (1.4826 * median(scratch)?).max(smallest);
     let bound = scales * spread;
-    let band = (median - bound, median + bound);
+    let band = (centre - bound, centre + bound);
     readings
         .iter()
         .any(|&r| r < band.0 || r > band.1)
         .then_some(band)
 }
 
-/// The median of `values` (non-empty, finite), reordering them.
-fn median_of(values: &mut [f64]) -> f64 {
+/// The median of `values` (the mean of the middle two for an even count, in `total_cmp`
+/// order), reordering them; `None` when empty.
+pub(crate) fn median(values: &mut [f64]) -> Option<f64> {
     let n = values.len();
-    let (_, &mut upper, _) = values.select_nth_unstable_by(n / 2, f64::total_cmp);
-    if n % 2 == 1 {
-        return upper;
+    if n == 0 {
+        return None;
     }
-    let lower = values[..n / 2]
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max);
-    0.5 * (lower + upper)
+    let (below, &mut upper, _) = values.select_nth_unstable_by(n / 2, f64::total_cmp);
+    if n % 2 == 1 {
+        return Some(upper);
+    }
+    let lower = below.iter().copied().max_by(f64::total_cmp)?;
+    Some(0.5 * (lower + upper))
 }
 
 /// The most calibration readings a [`GyroIntegrator`] reserves room for at construction (more

@@ -8,6 +8,7 @@ use super::jobs::{
 };
 use super::settings::ReproduceSettings;
 use crate::control::{AdaptiveCompensationStats, EmMpcPreset};
+use crate::estimate::median;
 use crate::experiments::diagnostics::RunDiagnostics;
 use crate::experiments::{Condition, FaultRow};
 use crate::identify::Formulation;
@@ -86,19 +87,6 @@ pub struct Results {
     pub curves: Vec<(Sweep, CurveOutput)>,
     /// The rows of the fault section, in job-list order.
     pub faults: Vec<FaultRow>,
-}
-
-fn median(values: &mut [f64]) -> Option<f64> {
-    if values.is_empty() {
-        return None;
-    }
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
-    Some(if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        0.5 * (values[n / 2 - 1] + values[n / 2])
-    })
 }
 
 fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
