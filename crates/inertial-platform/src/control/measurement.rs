@@ -1946,6 +1946,13 @@ impl ChannelCheck {
         }
     }
 
+    /// The fraction of the calibration's step changes that were exact repeats; `None`
+    /// before any.
+    fn calibration_repeat_fraction(&self) -> Option<f64> {
+        (self.calibration_changes > 0)
+            .then(|| self.calibration_repeat_count as f64 / self.calibration_changes as f64)
+    }
+
     /// The exact repeats after which a reading is stuck at rest: the least `n >= 2` with
     /// `p^n <= stuck_coincidence`, `p` the larger of the calibrated coincidence chance and
     /// the fraction of calibration readings that repeated their predecessor, if that is
@@ -1956,8 +1963,7 @@ impl ChannelCheck {
         if cap == 0 {
             return 0;
         }
-        let observed = (self.calibration_changes > 0)
-            .then(|| self.calibration_repeat_count as f64 / self.calibration_changes as f64);
+        let observed = self.calibration_repeat_fraction();
         let Some(p) = self
             .coincidence_chance()
             .map(|p| observed.map_or(p, |o| p.max(o)))
@@ -1988,11 +1994,7 @@ impl ChannelCheck {
     /// calibrated quantum.
     fn repeat_chance(&self, previous: f64, prediction: Option<ReadingPrediction>) -> Option<f64> {
         let (p, quantum) = self.coincidence_chance().zip(self.calibration_min_change)?;
-        let observed = if self.calibration_changes > 0 {
-            self.calibration_repeat_count as f64 / self.calibration_changes as f64
-        } else {
-            0.0
-        };
+        let observed = self.calibration_repeat_fraction().unwrap_or(0.0);
         let bound = (std::f64::consts::SQRT_2 * p).max(observed);
         let predicted = prediction.map_or(bound, |pr| log_cell_chance(previous, pr, quantum).exp());
         // At or above the fault's share a repeat says nothing either way (the ratios are 1);
